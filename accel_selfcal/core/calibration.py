@@ -1,0 +1,181 @@
+"""A calibration as a per-axis affine map: the one form every method is expressed in.
+
+``calibrated_g = (raw - offset) / sensitivity`` per axis, where ``offset`` is the input
+value that reads 0 g and ``sensitivity`` the input units per g (interfaces.md). A fuller
+model may ride beside it: ``matrix`` (3x3) is applied after the per-axis map,
+``calibrated_g = matrix @ ((raw - offset) / sensitivity)``.
+"""
+from dataclasses import dataclass, field
+import math
+
+import numpy as np
+
+from accel_selfcal.core.units import nominal_counts_per_g, NOMINAL_ZERO_COUNTS
+
+_AXES = 3
+
+
+def _vec3(values, name):
+    arr = np.asarray(values, dtype=float).reshape(-1)
+    if arr.shape != (_AXES,):
+        raise ValueError(f'{name} must have 3 values, got {arr.size}')
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f'{name} must be finite, got {arr.tolist()}')
+    return arr
+
+
+@dataclass(frozen=True)
+class CalibrationMap:
+    """Per-axis affine calibration: ``g = (raw - offset) / sensitivity``.
+
+    Parameters
+    ----------
+    offset : array_like, shape (3,)
+        Input value (counts, or whatever the input unit is) that reads 0 g, per axis.
+    sensitivity : array_like, shape (3,)
+        Input units per g, per axis; must be non-zero.
+    method : str
+        Which method produced it (``gietzelt2008``, ``gravity``, ``rotational``,
+        ``factory``, ``nominal``, ``prior``...).
+    matrix : array_like, shape (3, 3), optional
+        A fuller model applied after the per-axis map (cross-axis terms).
+    identified : tuple of 3 bool, optional
+        Which axes the data identified (gravity method); None when not applicable.
+    info : dict
+        Free-form facts about the fit (counts of windows, source of the prior...).
+
+    Examples
+    --------
+    >>> cal = CalibrationMap([128, 128, 128], [23.0, 23.0, 23.0])
+    >>> cal.apply([[151.0, 128.0, 105.0]]).tolist()
+    [[1.0, 0.0, -1.0]]
+    """
+
+    offset: np.ndarray
+    sensitivity: np.ndarray
+    method: str = 'unknown'
+    matrix: np.ndarray = None
+    identified: tuple = None
+    info: dict = field(default_factory=dict, compare=False)
+
+    def __post_init__(self):
+        """Validate and freeze the arrays."""
+        offset = _vec3(self.offset, 'offset')
+        sens = _vec3(self.sensitivity, 'sensitivity')
+        if np.any(sens == 0.0):
+            raise ValueError(f'sensitivity must be non-zero, got {sens.tolist()}')
+        offset.setflags(write=False)
+        sens.setflags(write=False)
+        object.__setattr__(self, 'offset', offset)
+        object.__setattr__(self, 'sensitivity', sens)
+        if self.matrix is not None:
+            mat = np.asarray(self.matrix, dtype=float)
+            if mat.shape != (3, 3) or not np.all(np.isfinite(mat)):
+                raise ValueError('matrix must be a finite 3x3 array')
+            mat.setflags(write=False)
+            object.__setattr__(self, 'matrix', mat)
+        if self.identified is not None:
+            object.__setattr__(self, 'identified', tuple(bool(v) for v in self.identified))
+
+    # -- construction -------------------------------------------------------------
+    @classmethod
+    def identity(cls):
+        """Return the map that leaves data unchanged (input already in g)."""
+        return cls(np.zeros(3), np.ones(3), method='identity')
+
+    @classmethod
+    def nominal(cls, g_range=4.0):
+        """Return the MMA7260Q datasheet nominal for 8-bit counts at ``g_range``."""
+        return cls(np.full(3, NOMINAL_ZERO_COUNTS), np.full(3, nominal_counts_per_g(g_range)),
+                   method='nominal')
+
+    @classmethod
+    def from_factory(cls, zero_counts, one_g_counts):
+        """Return the map of a ZSTAR ``K`` answer: counts at 0 g and at 1 g per axis."""
+        zero = _vec3(zero_counts, 'zero_counts')
+        one = _vec3(one_g_counts, 'one_g_counts')
+        return cls(zero, one - zero, method='factory')
+
+    @classmethod
+    def from_paper(cls, means, half_length, rel_offset, method='gietzelt2008', **kw):
+        """Express the paper's ``a''' = (a - m) / (2 L) + off`` as an affine map.
+
+        ``offset = m - 2 L off`` and ``sensitivity = 2 L`` on every axis.
+        """
+        means = _vec3(means, 'means')
+        rel = _vec3(rel_offset, 'rel_offset')
+        two_l = 2.0 * float(half_length)
+        return cls(means - two_l * rel, np.full(3, two_l), method=method, **kw)
+
+    # -- use ------------------------------------------------------------------------
+    def apply(self, raw):
+        """Map raw input (shape (3,) or (N, 3)) to g; returns float64 of the same shape."""
+        raw = np.asarray(raw, dtype=float)
+        out = (raw - self.offset) / self.sensitivity
+        if self.matrix is not None:
+            out = out @ self.matrix.T
+        return out
+
+    def inverse(self, g):
+        """Map acceleration in g back to input units (the inverse of :meth:`apply`)."""
+        g = np.asarray(g, dtype=float)
+        if self.matrix is not None:
+            g = g @ np.linalg.inv(self.matrix).T
+        return g * self.sensitivity + self.offset
+
+    def replace(self, **changes):
+        """Return a copy with some fields changed."""
+        fields = dict(offset=self.offset, sensitivity=self.sensitivity, method=self.method,
+                      matrix=self.matrix, identified=self.identified, info=dict(self.info))
+        fields.update(changes)
+        return CalibrationMap(**fields)
+
+    # -- persistence ------------------------------------------------------------------
+    def to_dict(self):
+        """Return a JSON-ready dict (the ``calibrate --json`` keys)."""
+        out = {'method': self.method,
+               'offset': [float(v) for v in self.offset],
+               'sensitivity': [float(v) for v in self.sensitivity]}
+        if self.matrix is not None:
+            out['matrix'] = [[float(v) for v in row] for row in self.matrix]
+        if self.identified is not None:
+            out['identified'] = list(self.identified)
+        if self.info:
+            out['info'] = _jsonable(self.info)
+        return out
+
+    @classmethod
+    def from_dict(cls, data):
+        """Inverse of :meth:`to_dict`; raises ValueError on a malformed dict."""
+        try:
+            return cls(offset=data['offset'], sensitivity=data['sensitivity'],
+                       method=str(data.get('method', 'unknown')),
+                       matrix=data.get('matrix'), identified=data.get('identified'),
+                       info=dict(data.get('info', {})))
+        except (KeyError, TypeError) as exc:
+            raise ValueError(f'not a calibration map: {exc}') from None
+
+    def to_params_yaml(self, node_pattern='/**'):
+        """Return a ROS 2 params file giving this map as the calibrator's prior."""
+        def fmt(values):
+            return '[' + ', '.join(repr(float(v)) for v in values) + ']'
+        return (f'{node_pattern}:\n'
+                f'  ros__parameters:\n'
+                f'    prior_offset: {fmt(self.offset)}\n'
+                f'    prior_sensitivity: {fmt(self.sensitivity)}\n')
+
+
+def _jsonable(value):
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _jsonable(value.tolist())
+    if isinstance(value, (np.floating, float)):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    return value

@@ -1,0 +1,1 @@
+"""Subcommands of the accel-selfcal command line (one module each)."""

@@ -1,0 +1,61 @@
+"""Test-wide setup: DDS on loopback and a ROS domain of each test process's own.
+
+Set here, before anything imports rclpy, so no test can multicast onto the machine's
+network (check with ``cat /proc/net/igmp`` while tests run: no new group appears).
+"""
+import os
+import pathlib
+
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.pop('ROS_STATIC_PEERS', None)
+os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+
+
+def _claim_domain_id():
+    """Claim a ROS domain id (1..100) no other live process on this machine holds.
+
+    Each id is guarded by an flock on a file in /tmp, held for this process's lifetime,
+    so two concurrent test runs never share a domain (and never see each other's topics).
+    """
+    import fcntl
+    start = os.getpid() % 100
+    for i in range(100):
+        domain = 1 + (start + i) % 100
+        handle = open(f'/tmp/accel_selfcal_ros_domain_{domain}.lock', 'w')
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            continue
+        globals()['_DOMAIN_LOCK'] = handle  # keep it open: the lock lives with the process
+        return domain
+    raise RuntimeError('no free ROS domain id in 1..100')
+
+
+os.environ['ROS_DOMAIN_ID'] = str(_claim_domain_id())
+# Keep ROS logs and state files inside the test run, not in ~/.ros.
+os.environ.setdefault('ROS_LOG_DIR', '/tmp/accel_selfcal_test_logs')
+
+import pytest  # noqa: E402
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+SHARED_DATA = REPO.parent / 'shared' / 'data'
+BAGS = REPO / 'bags'
+
+
+@pytest.fixture
+def shared_data():
+    """Path of ../shared/data (real recordings); skip where it is not laid out."""
+    if not SHARED_DATA.is_dir():
+        pytest.skip('../shared/data is not present')
+    return SHARED_DATA
+
+
+@pytest.fixture
+def ros_context():
+    """A private rclpy Context, initialised for one test and shut down after it."""
+    import rclpy
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    ctx.try_shutdown()

@@ -1,10 +1,16 @@
 """DiagnosticArray helpers in diagnostic_updater's naming (it is not a wheel here)."""
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-OK = DiagnosticStatus.OK
-WARN = DiagnosticStatus.WARN
-ERROR = DiagnosticStatus.ERROR
-STALE = DiagnosticStatus.STALE
+
+def _level_int(level):
+    return level[0] if isinstance(level, (bytes, bytearray)) else int(level)
+
+
+#: Levels as plain ints (the message constants are one-byte ``bytes`` in rclpy).
+OK = _level_int(DiagnosticStatus.OK)
+WARN = _level_int(DiagnosticStatus.WARN)
+ERROR = _level_int(DiagnosticStatus.ERROR)
+STALE = _level_int(DiagnosticStatus.STALE)
 
 #: The topic every node publishes its status on, at about 1 Hz.
 DIAGNOSTICS_TOPIC = '/diagnostics'
@@ -21,7 +27,7 @@ def _fmt(value):
 def make_status(node_name, name, level, message, hardware_id='', values=None):
     """Return a DiagnosticStatus named ``"<node>: <name>"`` with key/value pairs."""
     status = DiagnosticStatus()
-    status.level = bytes([int(level)])
+    status.level = bytes([_level_int(level)])
     status.name = f'{node_name}: {name}'
     status.message = str(message)
     status.hardware_id = str(hardware_id)

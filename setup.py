@@ -27,7 +27,6 @@ setup(
     description='Automatic self-calibration of body-worn triaxial accelerometers '
                 '(Gietzelt et al. 2008) with a ZSTAR serial driver for ROS 2 Jazzy.',
     license='Apache-2.0',
-    tests_require=['pytest'],
     entry_points={
         'console_scripts': [
             'zstar_driver = accel_selfcal.ros.driver_node:main',

@@ -1,0 +1,50 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>accel_selfcal</name>
+  <version>0.1.0</version>
+  <description>
+    Automatic self-calibration of body-worn triaxial accelerometers (Gietzelt, Wolf,
+    Marschollek, Haux 2008) for ROS 2: a ZSTAR (MMA7260Q) serial driver, a calibration
+    node running the paper's activity detector and online median self-calibration (and a
+    detector-gated gravity method), bag tools and an evaluation tool.
+    NOTE: accel/raw carries 8-bit counts and accel/calibrated carries g by default inside
+    sensor_msgs/Imu; set output_units to m/s^2 for REP-145 consumers.
+  </description>
+  <maintainer email="accel-selfcal@example.org">accel_selfcal developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <buildtool_depend>ament_python</buildtool_depend>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-serial</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <!-- rosbags and mcap are not in rosdep's base keys everywhere: the pip keys below
+       resolve through rosdep's python index; requirements.txt pins them for the pip route. -->
+  <exec_depend>python3-rosbags-pip</exec_depend>
+  <exec_depend>python3-mcap-pip</exec_depend>
+
+  <test_depend>ament_copyright</test_depend>
+  <test_depend>ament_flake8</test_depend>
+  <test_depend>ament_pep257</test_depend>
+  <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
+  <test_depend>python3-pydocstyle</test_depend>
+  <test_depend>python3-flake8</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

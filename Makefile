@@ -13,6 +13,8 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export ROS_DOMAIN_ID ?= 42
 export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 export PYTHONUNBUFFERED := 1
+# numpy on (N, 3) arrays: BLAS threads only contend on 2 cores
+export OPENBLAS_NUM_THREADS ?= 1
 
 .PHONY: demo test lint bench venv clean
 

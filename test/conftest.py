@@ -9,6 +9,7 @@ import pathlib
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.pop('ROS_STATIC_PEERS', None)
 os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
 
 
 def _claim_domain_id():

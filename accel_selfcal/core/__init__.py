@@ -3,13 +3,34 @@
 See docs/algorithm.md for the exact math.
 """
 from accel_selfcal.core.calibration import CalibrationMap
+from accel_selfcal.core.detector import ActivityDetector, ActivityResult, detect_activity, Window
 from accel_selfcal.core.errors import AccelSelfcalError, InsufficientDataError, StateError
+from accel_selfcal.core.median import HistogramMedian
+from accel_selfcal.core.metrics import (detector_agreement, ggir_calibration_error,
+                                        mean_abs_error, per_axis_mae)
+from accel_selfcal.core.pipeline import PipelineConfig, StreamingPipeline
+from accel_selfcal.core.rotational import calibrate_rotational
+from accel_selfcal.core.selfcal import calibrate_gietzelt, OnlineSelfCalibrator
 from accel_selfcal.core.types import Recording
 
 __all__ = [
     'AccelSelfcalError',
+    'ActivityDetector',
+    'ActivityResult',
     'CalibrationMap',
+    'HistogramMedian',
     'InsufficientDataError',
+    'OnlineSelfCalibrator',
+    'PipelineConfig',
     'Recording',
     'StateError',
+    'StreamingPipeline',
+    'Window',
+    'calibrate_gietzelt',
+    'calibrate_rotational',
+    'detect_activity',
+    'detector_agreement',
+    'ggir_calibration_error',
+    'mean_abs_error',
+    'per_axis_mae',
 ]

@@ -24,7 +24,7 @@ def _vec3(values, name):
     return arr
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class CalibrationMap:
     """Per-axis affine calibration: ``g = (raw - offset) / sensitivity``.
 
@@ -77,6 +77,18 @@ class CalibrationMap:
         if self.identified is not None:
             object.__setattr__(self, 'identified', tuple(bool(v) for v in self.identified))
 
+    def __eq__(self, other):
+        """Compare maps by value (arrays element-wise; ``info`` is not compared)."""
+        if not isinstance(other, CalibrationMap):
+            return NotImplemented
+        return (self.method == other.method and self.identified == other.identified
+                and np.array_equal(self.offset, other.offset)
+                and np.array_equal(self.sensitivity, other.sensitivity)
+                and (self.matrix is None) == (other.matrix is None)
+                and (self.matrix is None or np.array_equal(self.matrix, other.matrix)))
+
+    __hash__ = None
+
     # -- construction -------------------------------------------------------------
     @classmethod
     def identity(cls):
@@ -113,14 +125,14 @@ class CalibrationMap:
         raw = np.asarray(raw, dtype=float)
         out = (raw - self.offset) / self.sensitivity
         if self.matrix is not None:
-            out = out @ self.matrix.T
+            out = _matvec(self.matrix, out)
         return out
 
     def inverse(self, g):
         """Map acceleration in g back to input units (the inverse of :meth:`apply`)."""
         g = np.asarray(g, dtype=float)
         if self.matrix is not None:
-            g = g @ np.linalg.inv(self.matrix).T
+            g = _matvec(np.linalg.inv(self.matrix), g)
         return g * self.sensitivity + self.offset
 
     def replace(self, **changes):
@@ -163,6 +175,12 @@ class CalibrationMap:
                 f'  ros__parameters:\n'
                 f'    prior_offset: {fmt(self.offset)}\n'
                 f'    prior_sensitivity: {fmt(self.sensitivity)}\n')
+
+
+def _matvec(matrix, rows):
+    """Return ``rows @ matrix.T`` element-wise (a BLAS call is slower for (N, 3) x (3, 3))."""
+    return (rows[..., 0, None] * matrix[:, 0] + rows[..., 1, None] * matrix[:, 1]
+            + rows[..., 2, None] * matrix[:, 2])
 
 
 def _jsonable(value):

@@ -1,0 +1,657 @@
+"""Read a bag (rosbag2 directory or bare .mcap) into a Recording, fast.
+
+rosbags iterates the raw records (no per-message deserialization); the Imu topics are
+decoded in blocks with numpy (:func:`accel_selfcal.bag.schema.decode_imu_block`), and
+only what that layout does not cover (another endianness, a malformed message) goes
+through rosbags' deserializer. A bare .mcap that rosbags cannot open (another recorder's
+file) is read with the mcap library, which also reads the MCAP metadata records.
+"""
+import json
+from pathlib import Path
+import struct
+
+import numpy as np
+
+from accel_selfcal.bag import schema
+from accel_selfcal.bag.schema import BagError
+from accel_selfcal.bag.writer import typestore
+from accel_selfcal.core.calibration import CalibrationMap
+from accel_selfcal.core.types import Recording
+from accel_selfcal.progress import Progress
+
+_PROGRESS_STEP = 8192
+_DEFAULT_RATE_HZ = 20.0
+
+
+def read_recording(path, progress=False, fast=True):
+    """Return the Recording stored in a bag.
+
+    Parameters
+    ----------
+    path : str or Path
+        A rosbag2 bag directory or a bare .mcap file.
+    progress : bool or None
+        Draw a progress bar on standard error: False never, True always, None when
+        standard error is a terminal.
+    fast : bool
+        Read an indexed MCAP file with numpy (:class:`IndexedMcap`); False always iterates
+        the messages with rosbags (the same result, slower: for comparison).
+
+    Returns
+    -------
+    Recording
+        ``t_ns`` are the header stamps of ``/accel/raw`` in bag order; ``raw`` is uint8
+        when every value is an integer in 0..255, else float64. ``truth_g``, ``labels``,
+        ``factory``, ``calibrated`` and ``active`` are filled where the bag has them and
+        they pair with the raw samples (truth and calibrated by stamp, active by order
+        with calibrated; see docs/bags.md). ``meta`` holds ``source``, ``frame_id``,
+        ``topics`` (message counts), ``dropped`` (undecodable messages per topic),
+        ``reader`` (which path read it), the MCAP metadata records (``mcap_metadata``)
+        and the recording's own meta.
+
+    Raises
+    ------
+    BagError
+        When the bag is missing, unreadable, or has no ``/accel/raw``.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise BagError(f'no bag at {path}')
+    records = read_metadata_records(path)
+    data = None
+    source = None
+    mcap_file = _indexed_mcap_file(path) if fast else None
+    if mcap_file is not None:
+        try:
+            source = IndexedMcap(mcap_file)
+        except _NotIndexed:
+            source = None
+    if source is not None:
+        try:
+            topics = _find_topics(source, path)
+            data = _read_topics(source, topics, path, progress)
+        except _NotIndexed:
+            data = None
+        finally:
+            source.close()
+    if data is None:
+        source = _open_source(path)
+        try:
+            topics = _find_topics(source, path)
+            data = _read_topics(source, topics, path, progress)
+        finally:
+            source.close()
+    return _assemble(path, topics, data, records, source)
+
+
+def _read_topics(source, topics, path, progress):
+    total = sum(source.counts.get(t, 0) for t in topics.values())
+    try:
+        with Progress(total, f'reading {path.name}', enabled=progress) as bar:
+            by_topic = source.read(list(topics.values()), bar)
+    except (BagError, _NotIndexed):
+        raise
+    except Exception as exc:  # the storage layer's own errors: corrupt chunks and the like
+        raise BagError(f'{path}: unreadable bag ({type(exc).__name__}: {exc})') from None
+    return {key: by_topic.get(topic, Serialized.empty()) for key, topic in topics.items()}
+
+
+class Group:
+    """Messages of one size inside one buffer: ``buf[starts[j]:starts[j] + size]``.
+
+    ``idx`` are their positions in bag order.
+    """
+
+    __slots__ = ('idx', 'buf', 'starts', 'size')
+
+    def __init__(self, idx, buf, starts, size):
+        self.idx = np.asarray(idx, dtype=np.int64)
+        self.buf = buf
+        self.starts = np.asarray(starts, dtype=np.int64)
+        self.size = int(size)
+
+    def row(self, j):
+        """Return message ``j`` of the group as bytes."""
+        start = int(self.starts[j])
+        return self.buf[start:start + self.size].tobytes()
+
+
+class Serialized:
+    """The serialized messages of one topic, in bag order, grouped by size.
+
+    Attributes
+    ----------
+    stamps : ndarray of int64, shape (N,)
+        Bag (log) time of each message.
+    groups : list of Group
+    """
+
+    def __init__(self, stamps, groups):
+        self.stamps = np.asarray(stamps, dtype=np.int64)
+        self.groups = groups
+
+    @classmethod
+    def empty(cls):
+        """Return a topic without messages."""
+        return cls(np.zeros(0, np.int64), [])
+
+    @classmethod
+    def from_bytes(cls, datas, stamps):
+        """Group a list of serialized messages by size (one join per size)."""
+        n = len(datas)
+        if n == 0:
+            return cls.empty()
+        lengths = np.fromiter(map(len, datas), dtype=np.int64, count=n)
+        sizes = np.unique(lengths)
+        groups = []
+        for size in sizes:
+            if len(sizes) == 1:
+                idx = np.arange(n)
+                buf = b''.join(datas)
+            else:
+                idx = np.flatnonzero(lengths == size)
+                buf = b''.join([datas[i] for i in idx])
+            groups.append(Group(idx, np.frombuffer(buf, dtype=np.uint8),
+                                np.arange(idx.size, dtype=np.int64) * int(size), size))
+        return cls(stamps, groups)
+
+    def __len__(self):
+        """Return the number of messages."""
+        return int(self.stamps.shape[0])
+
+    def datas(self):
+        """Return the messages as a list of bytes, in bag order."""
+        out = [b''] * len(self)
+        for group in self.groups:
+            for j, i in enumerate(group.idx.tolist()):
+                out[i] = group.row(j)
+        return out
+
+
+def read_metadata_records(path):
+    """Return the MCAP metadata records of a bag: {name: {key: value}} ({} if none).
+
+    ``path`` is a bag directory (every .mcap in it is read) or a bare .mcap; storage
+    other than MCAP has no such records and gives {}.
+    """
+    from mcap.reader import make_reader
+
+    path = Path(path)
+    files = sorted(path.glob('*.mcap')) if path.is_dir() else [path]
+    out = {}
+    for file in files:
+        if file.suffix != '.mcap':
+            continue
+        try:
+            with open(file, 'rb') as handle:
+                for record in make_reader(handle).iter_metadata():
+                    out[record.name] = dict(record.metadata)
+        except Exception:  # a damaged summary must not hide the messages
+            continue
+    return out
+
+
+# -- sources ------------------------------------------------------------------------------
+class _NotIndexed(Exception):
+    """The fast path cannot read this file: use an iterating source instead."""
+
+
+def _indexed_mcap_file(path):
+    """Return the one .mcap holding the bag at ``path`` (a bare file or a bag directory)."""
+    if path.is_file():
+        return path if path.suffix == '.mcap' else None
+    files = sorted(path.glob('*.mcap'))
+    if len(files) == 1 and (path / 'metadata.yaml').is_file():
+        return files[0]
+    return None
+
+
+class IndexedMcap:
+    """Read whole topics of an indexed, chunked MCAP file with numpy (the fast path).
+
+    The mcap library reads the summary (schemas, channels, statistics, chunk indexes);
+    each chunk is then decompressed once and its Message Index records give the offset of
+    every message of the wanted channels, so the messages of one size are gathered into
+    rows of bytes by one numpy fancy index: no per-message Python at all. Anything
+    unexpected (no summary, no index, counts that do not add up) raises _NotIndexed and
+    the caller reads the file another way.
+    """
+
+    _MESSAGE = 0x05
+    _INDEX = 0x07
+    _HEADER = 31  # opcode 1 + length 8 + channel 2 + sequence 4 + log time 8 + publish 8
+
+    def __init__(self, path):
+        from mcap.reader import make_reader
+        self.handle = open(path, 'rb')
+        try:
+            summary = make_reader(self.handle).get_summary()
+        except Exception:
+            self.handle.close()
+            raise _NotIndexed('no readable summary') from None
+        if summary is None or summary.statistics is None or not summary.chunk_indexes:
+            self.handle.close()
+            raise _NotIndexed('no summary, statistics or chunk index')
+        self.summary = summary
+        self.types = {}
+        self.counts = {}
+        self._channels = {}
+        for cid, chan in summary.channels.items():
+            sch = summary.schemas.get(chan.schema_id)
+            self.types[chan.topic] = sch.name if sch is not None else ''
+            self.counts[chan.topic] = (self.counts.get(chan.topic, 0)
+                                       + summary.statistics.channel_message_counts.get(cid, 0))
+            self._channels.setdefault(chan.topic, []).append(cid)
+
+    def read(self, topics, bar):
+        wanted = {cid: topic for topic in topics for cid in self._channels.get(topic, [])}
+        parts = {topic: [] for topic in topics}  # topic -> [(log_times, offsets, end)]
+        chunks = []
+        base = 0
+        for index in sorted(self.summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+            cids = [cid for cid in index.message_index_offsets if cid in wanted]
+            if not cids:
+                continue
+            chunk, indexes = self._load(index)
+            chunks.append(chunk)
+            for cid in cids:
+                times, offsets = self._message_index(indexes, index, cid)
+                parts[wanted[cid]].append((times, offsets + base, base, base + chunk.size))
+                bar.update(times.shape[0])
+            base += chunk.size
+        # One buffer for the whole file: a topic's messages of one size are one group.
+        buf = np.concatenate(chunks) if chunks else np.zeros(0, np.uint8)
+        out = {}
+        for topic in topics:
+            expected = self.counts.get(topic, 0)
+            got = sum(p[0].shape[0] for p in parts[topic])
+            if got != expected:
+                raise _NotIndexed(f'{topic}: {got} indexed of {expected} messages')
+            out[topic] = self._gather(parts[topic], buf)
+        return out
+
+    def _load(self, index):
+        """Return (decompressed records of the chunk, bytes of its message indexes)."""
+        self.handle.seek(index.chunk_start_offset)
+        blob = self.handle.read(index.chunk_length + index.message_index_length)
+        if len(blob) != index.chunk_length + index.message_index_length or blob[0] != 0x06:
+            raise _NotIndexed('chunk index points at no chunk')
+        pos = 9 + 8 + 8 + 8 + 4  # opcode, length, start, end, uncompressed size, crc
+        (name_len,) = struct.unpack_from('<I', blob, pos)
+        compression = blob[pos + 4:pos + 4 + name_len].decode()
+        pos += 4 + name_len
+        (size,) = struct.unpack_from('<Q', blob, pos)
+        data = blob[pos + 8:pos + 8 + size]
+        if compression == 'zstd':
+            import zstandard
+            data = zstandard.ZstdDecompressor().decompress(
+                data, max_output_size=index.uncompressed_size)
+        elif compression == 'lz4':
+            import lz4.frame
+            data = lz4.frame.decompress(data)
+        elif compression:
+            raise _NotIndexed(f'chunk compression {compression!r}')
+        if len(data) != index.uncompressed_size:
+            raise _NotIndexed('chunk size mismatch')
+        return np.frombuffer(data, dtype=np.uint8), blob
+
+    def _message_index(self, blob, index, cid):
+        pos = index.message_index_offsets[cid] - index.chunk_start_offset
+        if blob[pos] != self._INDEX:
+            raise _NotIndexed('message index offset points at no message index')
+        (n_bytes,) = struct.unpack_from('<I', blob, pos + 11)
+        entries = np.frombuffer(blob, dtype='<u8', count=n_bytes // 8, offset=pos + 15)
+        return entries[0::2].astype(np.int64), entries[1::2].astype(np.int64)
+
+    def _gather(self, parts, buf):
+        if not parts:
+            return Serialized.empty()
+        times = np.concatenate([p[0] for p in parts])
+        offsets = np.concatenate([p[1] for p in parts])
+        low = np.concatenate([np.full(p[0].shape[0], p[2], np.int64) for p in parts])
+        high = np.concatenate([np.full(p[0].shape[0], p[3], np.int64) for p in parts])
+        k = times.shape[0]
+        rank = np.empty(k, dtype=np.int64)
+        order = np.argsort(times, kind='stable')
+        rank[order] = np.arange(k)
+        if k == 0:
+            return Serialized(times, [])
+        if (np.any(offsets < low) or np.any(offsets + self._HEADER > high)
+                or np.any(buf[offsets] != self._MESSAGE)):
+            raise _NotIndexed('message index points at no message')
+        lengths = schema._take(buf, offsets, 1, 8).view('<u8').reshape(k)
+        sizes = lengths.astype(np.int64) - (self._HEADER - 9)
+        if np.any(sizes < 0) or np.any(offsets + self._HEADER + sizes > high):
+            raise _NotIndexed('message runs past its chunk')
+        groups = []
+        for size in np.unique(sizes):
+            sel = np.flatnonzero(sizes == size)
+            groups.append(Group(rank[sel], buf, offsets[sel] + self._HEADER, size))
+        return Serialized(times[order], groups)
+
+    def close(self):
+        self.handle.close()
+
+
+class _Iterating:
+    """read() over a source's messages(): one Python step per message."""
+
+    def read(self, topics, bar):
+        datas = {topic: [] for topic in topics}
+        stamps = {topic: [] for topic in topics}
+        pending = 0
+        for topic, stamp, data in self.messages(topics):
+            datas[topic].append(data)
+            stamps[topic].append(stamp)
+            pending += 1
+            if pending == _PROGRESS_STEP:
+                bar.update(pending)
+                pending = 0
+        bar.update(pending)
+        return {topic: Serialized.from_bytes(datas[topic], stamps[topic]) for topic in topics}
+
+
+class _RosbagsSource(_Iterating):
+    def __init__(self, path):
+        from rosbags.highlevel import AnyReader
+        self.reader = AnyReader([path], default_typestore=typestore())
+        self.reader.open()
+        self.types = {}
+        self.counts = {}
+        for conn in self.reader.connections:
+            self.types[conn.topic] = conn.msgtype
+            self.counts[conn.topic] = self.counts.get(conn.topic, 0) + conn.msgcount
+
+    def messages(self, topics):
+        conns = [c for c in self.reader.connections if c.topic in topics]
+        if not conns:
+            return
+        for conn, stamp, data in self.reader.messages(connections=conns):
+            yield conn.topic, stamp, data
+
+    def close(self):
+        self.reader.close()
+
+
+class _McapSource(_Iterating):
+    def __init__(self, path):
+        from mcap.reader import make_reader
+        self.handle = open(path, 'rb')
+        try:
+            self.reader = make_reader(self.handle)
+            summary = self.reader.get_summary()
+            self.types = {}
+            self.counts = {}
+            if summary is not None:
+                stats = summary.statistics
+                for cid, chan in summary.channels.items():
+                    sch = summary.schemas.get(chan.schema_id)
+                    self.types[chan.topic] = sch.name if sch is not None else ''
+                    if stats is not None:
+                        self.counts[chan.topic] = (self.counts.get(chan.topic, 0)
+                                                   + stats.channel_message_counts.get(cid, 0))
+        except Exception:
+            self.handle.close()
+            raise
+
+    def messages(self, topics):
+        for _, channel, message in self.reader.iter_messages(topics=topics):
+            yield channel.topic, message.log_time, message.data
+
+    def close(self):
+        self.handle.close()
+
+
+def _open_source(path):
+    errors = []
+    try:
+        return _RosbagsSource(path)
+    except Exception as exc:  # rosbags' reader errors share no base class worth naming
+        errors.append(f'{type(exc).__name__}: {exc}')
+    if path.is_file():
+        try:
+            return _McapSource(path)
+        except Exception as exc:
+            errors.append(f'mcap: {type(exc).__name__}: {exc}')
+    raise BagError(f'{path}: not a readable bag ({"; ".join(errors)})')
+
+
+def _find_topics(source, path):
+    """Map what we read to the bag's topic names; a namespace prefix is accepted."""
+    raw_topic = schema.RAW_TOPIC
+    if source.types.get(raw_topic) != schema.IMU_TYPE:
+        candidates = [t for t, typ in source.types.items()
+                      if t.endswith(schema.RAW_TOPIC) and typ == schema.IMU_TYPE]
+        if len(candidates) != 1:
+            listed = ', '.join(sorted(source.types)) or 'none'
+            raise BagError(f'{path}: no {schema.RAW_TOPIC} (sensor_msgs/msg/Imu) in the bag '
+                           f'(topics: {listed})')
+        raw_topic = candidates[0]
+    prefix = raw_topic[:-len(schema.RAW_TOPIC)]
+    topics = {'raw': raw_topic}
+    for key, name in (('truth', schema.TRUTH_TOPIC), ('label', schema.LABEL_TOPIC),
+                      ('factory', schema.FACTORY_TOPIC), ('calibrated', schema.CALIBRATED_TOPIC),
+                      ('active', schema.ACTIVE_TOPIC)):
+        wanted = schema.TOPIC_TYPES[name]
+        for topic in (prefix + name, name):
+            if source.types.get(topic) == wanted:
+                topics[key] = topic
+                break
+    return topics
+
+
+# -- decoding -----------------------------------------------------------------------------
+def decode_imus(messages):
+    """Decode serialized Imu messages.
+
+    Parameters
+    ----------
+    messages : Serialized or list of bytes
+
+    Returns
+    -------
+    t_ns, xyz, frame_id, bad
+        Stamps (int64, ns) and linear_acceleration (float64, (K, 3)) of the K messages
+        that decoded, in bag order; the frame_id of the first one ('' if none); the number
+        that did not decode. Fixed layouts go through numpy, the rest through rosbags'
+        deserializer.
+    """
+    if not isinstance(messages, Serialized):
+        messages = Serialized.from_bytes(list(messages), np.zeros(len(messages), np.int64))
+    n = len(messages)
+    t_ns = np.zeros(n, dtype=np.int64)
+    xyz = np.zeros((n, 3), dtype=np.float64)
+    ok = np.zeros(n, dtype=bool)
+    first_row = None
+    store = typestore()
+    for group in messages.groups:
+        idx = group.idx
+        bt, bx, bok = schema.decode_imu_at(group.buf, group.starts, group.size)
+        t_ns[idx], xyz[idx], ok[idx] = bt, bx, bok
+        for j in np.flatnonzero(~bok):  # malformed or another layout: the deserializer
+            try:
+                msg = store.deserialize_cdr(group.row(j), schema.IMU_TYPE)
+            except Exception:  # a malformed message is counted, never fatal
+                continue
+            acc = msg.linear_acceleration
+            stamp = msg.header.stamp
+            t_ns[idx[j]] = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+            xyz[idx[j]] = (acc.x, acc.y, acc.z)
+            ok[idx[j]] = True
+        good = np.flatnonzero(ok[idx])
+        if good.size and (first_row is None or idx[good[0]] < first_row[0]):
+            first_row = (idx[good[0]], group.row(good[0]))
+    frame_id = '' if first_row is None else _frame_id(first_row[1])
+    bad = int(n - np.count_nonzero(ok))
+    if bad:
+        t_ns, xyz = t_ns[ok], xyz[ok]
+    return t_ns, xyz, frame_id, bad
+
+
+def _frame_id(data):
+    try:
+        return typestore().deserialize_cdr(bytes(data), schema.IMU_TYPE).header.frame_id
+    except Exception:
+        return ''
+
+
+def _decode_bools(messages):
+    """Return (flags, bad): a Bool is 4 header bytes then one byte (0 or 1)."""
+    flags = np.zeros(len(messages), dtype=bool)
+    ok = np.zeros(len(messages), dtype=bool)
+    for group in messages.groups:
+        if group.size >= 5:
+            value = group.buf[group.starts + 4]
+            flags[group.idx] = value == 1
+            ok[group.idx] = value <= 1
+    return flags[ok], int(np.count_nonzero(~ok))
+
+
+def _deserialize_all(messages, msgtype):
+    store = typestore()
+    out = []
+    bad = 0
+    for data in messages.datas():
+        try:
+            out.append(store.deserialize_cdr(bytes(data), msgtype))
+        except Exception:
+            out.append(None)
+            bad += 1
+    return out, bad
+
+
+def _pair_by_stamp(t_ref, t_other):
+    """Return indices into t_other matching each t_ref exactly, or None if any is missing."""
+    if t_other.size == 0:
+        return None
+    order = np.argsort(t_other, kind='stable')
+    sorted_t = t_other[order]
+    pos = np.searchsorted(sorted_t, t_ref)
+    pos = np.clip(pos, 0, sorted_t.size - 1)
+    if not np.all(sorted_t[pos] == t_ref):
+        return None
+    return order[pos]
+
+
+def _assemble(path, topics, collected, records, source):
+    counts = source.counts
+    dropped = {}
+    t_ns, raw, frame_id, bad = decode_imus(collected['raw'])
+    dropped['raw'] = bad
+    finite = np.isfinite(raw).all(axis=1)
+    if raw.size and finite.all() and np.all((raw >= 0) & (raw <= 255) & (raw == np.round(raw))):
+        raw = raw.astype(np.uint8)
+    meta = {'source': str(path), 'frame_id': frame_id,
+            'topics': {topic: int(counts.get(topic, len(collected[key])))
+                       for key, topic in topics.items()},
+            'non_finite_raw': int(np.count_nonzero(~finite)),
+            'reader': 'numpy-mcap' if isinstance(source, IndexedMcap) else 'iterating'}
+    rec_record = records.get(schema.RECORDING_RECORD, {})
+    meta.update(_json(rec_record.get('meta'), {}) or {})
+    meta['source'] = str(path)
+    meta['mcap_metadata'] = records
+    rec = Recording(t_ns=t_ns, raw=raw, meta=meta)
+    rec.true_calibration = _calibration(_json(rec_record.get('true_calibration'), None))
+    rec.rate_hz = _rate(rec_record.get('rate_hz'), t_ns)
+
+    if 'truth' in topics:
+        tt, truth, _, bad = decode_imus(collected['truth'])
+        dropped['truth'] = bad
+        idx = _pair_by_stamp(t_ns, tt)
+        if idx is not None and np.isfinite(truth[idx]).all():
+            rec.truth_g = truth[idx]
+        else:
+            meta['truth_unpaired'] = True
+
+    if 'calibrated' in topics:
+        tc, cal, _, bad = decode_imus(collected['calibrated'])
+        dropped['calibrated'] = bad
+        flags = None
+        if 'active' in topics:
+            flags, bad = _decode_bools(collected['active'])
+            dropped['active'] = bad
+            if flags.shape[0] != tc.shape[0]:
+                meta['active_unpaired'] = True
+                flags = None
+        idx = _pair_by_stamp(t_ns, tc)
+        if idx is not None:
+            rec.calibrated = cal[idx]
+            rec.active = None if flags is None else flags[idx]
+        else:
+            # The calibrator dropped some samples: keep what it published, by raw index.
+            raw_pos = _pair_by_stamp(tc, t_ns)
+            meta['calibrated_stream'] = {'t_ns': tc, 'calibrated': cal, 'active': flags,
+                                         'raw_index': raw_pos}
+
+    if 'label' in topics:
+        msgs, bad = _deserialize_all(collected['label'], schema.STRING_TYPE)
+        dropped['label'] = bad
+        stamps = collected['label'].stamps
+        lt = np.asarray([s for s, m in zip(stamps, msgs) if m is not None], np.int64)
+        texts = [str(m.data) for m in msgs if m is not None]
+        if texts:
+            order = np.argsort(lt, kind='stable')
+            lt = lt[order]
+            values = np.asarray([texts[i] for i in order] + [''], dtype=object)
+            pos = np.searchsorted(lt, t_ns, side='right') - 1
+            rec.labels = values[np.where(pos >= 0, pos, len(texts))]
+
+    if 'factory' in topics:
+        msgs, bad = _deserialize_all(collected['factory'], schema.FLOAT64_ARRAY_TYPE)
+        for msg in reversed(msgs):
+            data = None if msg is None else np.asarray(msg.data, dtype=float)
+            if data is not None and data.shape == (6,):
+                try:
+                    rec.factory = _richer(CalibrationMap(data[:3], data[3:], method='factory'),
+                                          rec_record.get('factory_calibration'))
+                    break
+                except ValueError:
+                    pass
+            bad += 1
+        dropped['factory'] = bad
+    meta['dropped'] = dropped
+    final = records.get(schema.CALIBRATION_RECORD)
+    if final is not None:
+        meta['final_calibration'] = _calibration(_json(final.get('json'), None))
+    return rec
+
+
+def _json(text, default):
+    if text is None:
+        return default
+    try:
+        return json.loads(text)
+    except (TypeError, ValueError):
+        return default
+
+
+def _calibration(data):
+    if not isinstance(data, dict):
+        return None
+    try:
+        return CalibrationMap.from_dict(data)
+    except ValueError:
+        return None
+
+
+def _richer(cal, text):
+    """Return the record's copy of ``cal`` (it keeps ``info``) when it is the same map."""
+    stored = _calibration(_json(text, None))
+    if (stored is not None and np.array_equal(stored.offset, cal.offset)
+            and np.array_equal(stored.sensitivity, cal.sensitivity)):
+        return stored
+    return cal
+
+
+def _rate(text, t_ns):
+    try:
+        rate = float(text)
+        if rate > 0 and np.isfinite(rate):
+            return rate
+    except (TypeError, ValueError):
+        pass
+    if t_ns.size > 1:
+        step = np.median(np.diff(t_ns))
+        if step > 0:
+            return float(1e9 / step)
+    return _DEFAULT_RATE_HZ

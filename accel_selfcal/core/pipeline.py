@@ -1,0 +1,376 @@
+"""The streaming pipeline: detector + every learner + apply, one sample or a block at a time.
+
+Every closed window goes to all learners (the paper's ``gietzelt2008`` and, when its
+module is present, ``gravity``), so switching ``method`` at runtime loses nothing. Sample
+``k`` is calibrated with the map in force after sample ``k`` was taken in: a sample that
+closes a window is calibrated with the map learned from that window. Block and per-sample
+calls therefore give identical outputs on any split of the stream.
+"""
+from dataclasses import asdict, dataclass, fields, replace
+import math
+
+import numpy as np
+
+from accel_selfcal.core.calibration import CalibrationMap
+from accel_selfcal.core.detector import ActivityDetector
+from accel_selfcal.core.errors import StateError
+from accel_selfcal.core.selfcal import OnlineSelfCalibrator
+
+METHODS = ('gietzelt2008', 'gravity')
+_STATE_FORMAT = 'accel_selfcal.pipeline'
+_STATE_VERSION = 1
+
+
+def _is_int(value):
+    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """Settings of :class:`StreamingPipeline` (validated on construction).
+
+    Attributes
+    ----------
+    window_size : int
+        Detector window in samples (default 40: 2 s at 20 Hz; chosen by
+        bench/sweep_detector.py, see docs/algorithm.md).
+    threshold : float
+        Detector threshold ``s`` of equation (3) (default chosen by the same sweep).
+    method : {'gietzelt2008', 'gravity'}
+        Whose map is applied.
+    statistic : {'median', 'mean'}
+        Step 1 statistic of the paper's learner (median: the paper's online choice).
+    horizon_windows : int
+        Forgetting horizon in windows (0: none).
+    warmup_windows : int
+        Windows a learner must have learned from before its map replaces the prior.
+    integer_input : bool
+        Inputs are integer counts (exact histogram medians).
+    input_min, input_max : float
+        Input range.
+    prescale : {'active', 'all'}
+        Samples averaged by the paper's step 2 (an addition: 'active' is the issue's
+        reading; 'all' the other reading of equation 1, see docs/algorithm.md).
+    """
+
+    window_size: int = 40
+    threshold: float = 1.2
+    method: str = 'gietzelt2008'
+    statistic: str = 'median'
+    horizon_windows: int = 0
+    warmup_windows: int = 30
+    integer_input: bool = True
+    input_min: float = 0.0
+    input_max: float = 255.0
+    prescale: str = 'active'
+
+    def __post_init__(self):
+        """Raise ValueError with a reason when a field is invalid."""
+        if not _is_int(self.window_size) or not 2 <= self.window_size <= 100000:
+            raise ValueError(f'window_size must be an integer in [2, 100000], '
+                             f'got {self.window_size!r}')
+        if isinstance(self.threshold, bool) or not isinstance(self.threshold,
+                                                              (int, float, np.floating)) \
+                or not np.isfinite(self.threshold) or not 0.0 < self.threshold <= 100.0:
+            raise ValueError(f'threshold must be a number in (0, 100], got {self.threshold!r}')
+        if self.method not in METHODS:
+            raise ValueError(f'method must be one of {METHODS}, got {self.method!r}')
+        if self.statistic not in ('median', 'mean'):
+            raise ValueError(f"statistic must be 'median' or 'mean', got {self.statistic!r}")
+        if not _is_int(self.horizon_windows) or self.horizon_windows < 0:
+            raise ValueError(f'horizon_windows must be an integer >= 0 (0: no forgetting), '
+                             f'got {self.horizon_windows!r}')
+        if not _is_int(self.warmup_windows) or self.warmup_windows < 0:
+            raise ValueError(f'warmup_windows must be an integer >= 0, '
+                             f'got {self.warmup_windows!r}')
+        if not isinstance(self.integer_input, (bool, np.bool_)):
+            raise ValueError(f'integer_input must be a bool, got {self.integer_input!r}')
+        lo, hi = self.input_min, self.input_max
+        if not all(isinstance(v, (int, float, np.floating, np.integer))
+                   and not isinstance(v, bool) and np.isfinite(v) for v in (lo, hi)) \
+                or not lo < hi:
+            raise ValueError(f'need finite input_min < input_max, got [{lo!r}, {hi!r}]')
+        if self.prescale not in ('active', 'all'):
+            raise ValueError(f"prescale must be 'active' or 'all', got {self.prescale!r}")
+        if self.integer_input and hi - lo > 65535:
+            raise ValueError(f'integer_input needs a range of at most 65536 values, '
+                             f'got [{lo}, {hi}]')
+
+    def to_dict(self):
+        """Return a JSON-ready dict."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data):
+        """Build from :meth:`to_dict` (unknown keys are ignored; ValueError when invalid)."""
+        names = {f.name for f in fields(cls)}
+        return cls(**{k: v for k, v in dict(data).items() if k in names})
+
+
+def apply_map(cal, raw):
+    """Return ``cal.apply(raw)`` for an (N, 3) block, computed in place (same bits, faster).
+
+    Converts once into a fresh float64 output and divides in place, avoiding the
+    temporaries of :meth:`CalibrationMap.apply`; about 2x faster on 8-bit counts.
+    """
+    arr = np.asarray(raw)
+    out = np.empty(arr.shape, dtype=np.float64)
+    np.subtract(arr, cal.offset, out=out)
+    np.divide(out, cal.sensitivity, out=out)
+    if cal.matrix is not None:
+        out = out @ cal.matrix.T
+    return out
+
+
+def _gravity_class():
+    """Return GravityLearner, or None while accel_selfcal.core.gravity is not available."""
+    try:
+        from accel_selfcal.core.gravity import GravityLearner
+    except ImportError:
+        return None
+    return GravityLearner
+
+
+class StreamingPipeline:
+    """Detector, learners and the applied map, for one stream.
+
+    Parameters
+    ----------
+    config : PipelineConfig
+    prior : CalibrationMap
+        Applied until the chosen method's learner is past warm-up.
+
+    Examples
+    --------
+    >>> pipe = StreamingPipeline(PipelineConfig(), CalibrationMap.nominal())
+    >>> g, active = pipe.process(np.full((5, 3), 128.0))
+    >>> g.shape, bool(active.any()), pipe.stats()['applied']
+    ((5, 3), False, 'prior')
+    """
+
+    def __init__(self, config, prior):
+        """Build the detector and the learners."""
+        if not isinstance(config, PipelineConfig):
+            raise ValueError('config must be a PipelineConfig')
+        if not isinstance(prior, CalibrationMap):
+            raise ValueError('prior must be a CalibrationMap')
+        self._gravity_cls = _gravity_class()
+        if config.method == 'gravity' and self._gravity_cls is None:
+            raise ValueError('gravity method unavailable')
+        self.config = config
+        self.prior = prior
+        self._detector = ActivityDetector(config.window_size, config.threshold,
+                                          config.horizon_windows)
+        self._learners = self._make_learners()
+        self._samples = 0
+        self._windows = 0
+        self._active_windows = 0
+        self._map = prior
+        self._refresh()
+
+    def _make_learners(self):
+        learners = {'gietzelt2008': OnlineSelfCalibrator.from_config(self.config, self.prior)}
+        if self._gravity_cls is not None:
+            learners['gravity'] = self._gravity_cls.from_config(self.config, self.prior)
+        return learners
+
+    # -- reading ----------------------------------------------------------------------
+    @property
+    def calibration(self):
+        """Return the map in force now (the prior during warm-up)."""
+        return self._map
+
+    @property
+    def detector(self):
+        """Return the ActivityDetector, for reading only (never feed it directly)."""
+        return self._detector
+
+    @property
+    def learners(self):
+        """Return the learners by method name (read-only use)."""
+        return dict(self._learners)
+
+    def _learned(self, name):
+        learner = self._learners[name]
+        count = getattr(learner, 'windows_learned', None)
+        if count is None and hasattr(learner, 'counts'):
+            count = learner.counts.get('used')
+        if count is None and hasattr(learner, 'active_windows'):
+            count = learner.active_windows
+        return count
+
+    def _warm(self, name):
+        learner = self._learners.get(name)
+        if learner is None:
+            return False, None
+        cal = learner.calibration()
+        if cal is None:
+            return False, None
+        count = self._learned(name)
+        if count is not None and count < self.config.warmup_windows:
+            return False, None
+        return True, cal
+
+    def _refresh(self):
+        warm, cal = self._warm(self.config.method)
+        self._map = cal if warm else self.prior
+        self._fast = (tuple(float(v) for v in self._map.offset),
+                      tuple(float(v) for v in self._map.sensitivity))
+
+    def stats(self):
+        """Return counters for diagnostics (JSON-ready)."""
+        warm, _ = self._warm(self.config.method)
+        learned = {name: self._learned(name) for name in self._learners}
+        out = {'samples': self._samples, 'windows': self._windows,
+               'active_windows': self._active_windows,
+               'passive_windows': self._windows - self._active_windows,
+               'windows_learned': learned, 'warmup_done': bool(warm),
+               'method': self.config.method,
+               'applied': self.config.method if warm else 'prior',
+               'm': self._detector.m, 'window_size': self._detector.window_size,
+               'threshold': self._detector.threshold,
+               'methods_available': sorted(self._learners)}
+        grav = self._learners.get('gravity')
+        if grav is not None and hasattr(grav, 'quality'):
+            try:
+                out['gravity_quality'] = grav.quality()
+            except Exception as exc:  # noqa: BLE001 - diagnostics must never crash the stream
+                out['gravity_quality'] = {'error': str(exc)}
+        return out
+
+    # -- processing -------------------------------------------------------------------
+    def _apply(self, raw):
+        return apply_map(self._map, raw)
+
+    def process(self, block):
+        """Calibrate a block and flag its activity.
+
+        Parameters
+        ----------
+        block : array_like, shape (N, 3) or (3,)
+            Raw samples (finite; ValueError otherwise).
+
+        Returns
+        -------
+        g : ndarray, shape (N, 3)
+            Calibrated samples, each with the map in force after it was taken in.
+        active : ndarray of bool, shape (N,)
+            The detector's causal flag per sample.
+        """
+        arr = np.asarray(block)
+        if arr.shape == (3,) or arr.shape == (1, 3):
+            return self._process_one(arr.reshape(3))
+        base = self._detector.samples_seen
+        flags, closed = self._detector.update_many(arr)
+        n = arr.shape[0]
+        out = np.empty((n, 3))
+        pos = 0
+        for win in closed:
+            end = win.start + win.samples.shape[0] - 1 - base
+            if end > pos:
+                out[pos:end] = self._apply(arr[pos:end])
+                pos = end
+            for learner in self._learners.values():
+                learner.on_window(win)
+            self._windows += 1
+            self._active_windows += bool(win.active)
+            self._refresh()
+        if pos < n:
+            out[pos:] = self._apply(arr[pos:])
+        self._samples += n
+        return out, flags
+
+    def _process_one(self, row):
+        """Fast path of :meth:`process` for one sample (same results, less overhead)."""
+        if row.dtype.kind not in 'iuf':
+            raise ValueError(f'raw must be numeric, got dtype {row.dtype}')
+        x0, x1, x2 = float(row[0]), float(row[1]), float(row[2])
+        if not (math.isfinite(x0) and math.isfinite(x1) and math.isfinite(x2)):
+            raise ValueError('raw contains NaN or infinite values')
+        flag, win = self._detector.update_window(row)
+        if win is not None:
+            for learner in self._learners.values():
+                learner.on_window(win)
+            self._windows += 1
+            self._active_windows += bool(win.active)
+            self._refresh()
+        self._samples += 1
+        cal = self._map
+        if cal.matrix is not None:
+            return apply_map(cal, row.reshape(1, 3)), np.array([flag])
+        off, sens = self._fast
+        g = np.array([[(x0 - off[0]) / sens[0], (x1 - off[1]) / sens[1],
+                       (x2 - off[2]) / sens[2]]])
+        return g, np.array([flag])
+
+    def reset_window(self):
+        """Drop the detector's window in progress (after a gap); nothing learned is lost."""
+        self._detector.reset_window()
+
+    # -- tuning -----------------------------------------------------------------------
+    def set_window_size(self, window_size):
+        """Change the window size from the next window on (ValueError with a reason)."""
+        config = replace(self.config, window_size=window_size)
+        self._detector.set_window_size(window_size)
+        self.config = config
+
+    def set_threshold(self, threshold):
+        """Change the threshold from the next window on (ValueError with a reason)."""
+        config = replace(self.config, threshold=threshold)
+        self._detector.set_threshold(threshold)
+        self.config = config
+
+    def set_method(self, method):
+        """Switch the applied method now; every learner keeps what it learned."""
+        if method == 'gravity' and 'gravity' not in self._learners:
+            raise ValueError('gravity method unavailable')
+        self.config = replace(self.config, method=method)
+        self._refresh()
+
+    # -- state ------------------------------------------------------------------------
+    def get_state(self):
+        """Return the whole state (config, detector, every learner) as a JSON-ready dict."""
+        return {'format': _STATE_FORMAT, 'version': _STATE_VERSION,
+                'config': self.config.to_dict(), 'prior': self.prior.to_dict(),
+                'samples': self._samples, 'windows': self._windows,
+                'active_windows': self._active_windows,
+                'detector': self._detector.get_state(),
+                'learners': {name: lr.get_state() for name, lr in self._learners.items()}}
+
+    def set_state(self, state):
+        """Restore :meth:`get_state`'s dict; raise StateError and change nothing when bad.
+
+        The saved config (including window size, threshold and method) replaces the
+        current one; the prior stays the one this pipeline was built with.
+        """
+        try:
+            if state.get('format') != _STATE_FORMAT or state.get('version') != _STATE_VERSION:
+                raise StateError(f'not a pipeline state of version {_STATE_VERSION}')
+            config = PipelineConfig.from_dict(state['config'])
+            samples = int(state['samples'])
+            windows = int(state['windows'])
+            active = int(state['active_windows'])
+            learner_states = dict(state['learners'])
+            det_state = state['detector']
+        except StateError:
+            raise
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise StateError(f'bad pipeline state: {exc}') from None
+        if samples < 0 or not 0 <= active <= windows:
+            raise StateError('bad pipeline state: counters out of range')
+        if config.method == 'gravity' and self._gravity_cls is None:
+            raise StateError('saved state uses the gravity method, which is unavailable')
+        trial = StreamingPipeline.__new__(StreamingPipeline)
+        trial._gravity_cls = self._gravity_cls
+        trial.config = config
+        trial.prior = self.prior
+        trial._detector = ActivityDetector(config.window_size, config.threshold,
+                                           config.horizon_windows)
+        trial._detector.set_state(det_state)
+        trial._learners = trial._make_learners()
+        for name, learner in trial._learners.items():
+            if name in learner_states:
+                learner.set_state(learner_states[name])
+        trial._samples, trial._windows, trial._active_windows = samples, windows, active
+        trial._refresh()
+        self.__dict__.update(trial.__dict__)

@@ -1,0 +1,381 @@
+"""The evaluation of a recording: the paper's figures and ours, as numbers (no I/O).
+
+For each method (``gietzelt2008`` and ``gravity`` in batch over the whole recording, and
+``streaming``: the bag's own ``/accel/calibrated`` when it has one, else the core
+StreamingPipeline run over the raw samples as the calibrator node runs it) this gives the
+mean absolute error per triaxial value (:func:`accel_selfcal.core.metrics.mean_abs_error`,
+``mode='norm'`` by default) against the truth and against the rotational reference, per
+activity label (the paper's Table I), in the lying phase, GGIR's still-window gravity
+error, and the activity detector's agreement with the labels. A figure the recording
+cannot give (no truth, no reference, no label) is None.
+
+``tools/evaluate.py`` is the command line over :func:`evaluate_recording`, and
+``plots.py`` draws the :class:`Evaluation`'s series.
+"""
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from accel_selfcal.core import metrics
+from accel_selfcal.core.calibration import CalibrationMap
+from accel_selfcal.core.errors import InsufficientDataError
+from accel_selfcal.core.types import Recording
+from accel_selfcal.core.units import STANDARD_GRAVITY
+
+#: The methods evaluated by default, in report order.
+DEFAULT_METHODS = ('gietzelt2008', 'gravity', 'streaming')
+#: Every method name understood (the last three are baselines and the simulator's oracle).
+METHODS = DEFAULT_METHODS + ('rotational', 'nominal', 'factory', 'oracle')
+#: GGIR's still window: 10 s.
+STILL_WINDOW_S = 10.0
+#: Labels of the six-position poses (the turns between them are not judged).
+_TURN_LABELS = ('turn', 'transition')
+_STREAM_BLOCK = 4096
+
+
+@dataclass
+class Evaluation:
+    """What :func:`evaluate_recording` found.
+
+    Attributes
+    ----------
+    report : dict
+        The ``evaluate --json`` object (interfaces.md schema plus details).
+    t_s : ndarray, shape (K,)
+        Time of the evaluated (finite) samples, in s from the first.
+    raw : ndarray, shape (K, 3)
+        The evaluated raw samples.
+    labels : ndarray of str or None
+        Base label (before the colon) per evaluated sample.
+    detector_active : ndarray of bool or None
+        The batch detector's per-sample verdict.
+    outputs : dict
+        Method name -> calibrated output (K, 3) in g.
+    truth_g : ndarray or None
+        Truth for the evaluated samples.
+    reference_g : ndarray or None
+        The rotational reference applied to the evaluated samples.
+    calibrations : dict
+        Method name -> CalibrationMap (the final one for ``streaming``).
+    """
+
+    report: dict
+    t_s: np.ndarray
+    raw: np.ndarray
+    labels: object = None
+    detector_active: object = None
+    outputs: dict = field(default_factory=dict)
+    truth_g: object = None
+    reference_g: object = None
+    calibrations: dict = field(default_factory=dict)
+
+
+def default_settings():
+    """Return ``(window_size, threshold)``: the calibrator's defaults (PipelineConfig)."""
+    from accel_selfcal.core.pipeline import PipelineConfig
+    config = PipelineConfig()
+    return int(config.window_size), float(config.threshold)
+
+
+def base_labels(labels):
+    """Return the label before the colon per sample (``lie:left`` -> ``lie``), as str."""
+    labels = np.asarray(labels, dtype=object)
+    if labels.size == 0:
+        return labels.astype(str)
+    uniq, inverse = np.unique(labels.astype(str), return_inverse=True)
+    base = np.asarray([u.split(':', 1)[0] for u in uniq], dtype=object)
+    return base[inverse.reshape(-1)]
+
+
+def reference_calibration(reference):
+    """Return the rotational reference calibration of a six-position Recording.
+
+    A CalibrationMap is returned unchanged. Poses come from the labels when the
+    recording has them, else they are found in the data.
+
+    Raises
+    ------
+    InsufficientDataError
+        When a pose is missing.
+    """
+    from accel_selfcal.core.rotational import calibrate_rotational
+
+    if reference is None or isinstance(reference, CalibrationMap):
+        return reference
+    raw, keep = _finite(reference.raw)
+    labels = None if reference.labels is None else np.asarray(reference.labels)[keep]
+    return calibrate_rotational(raw, labels, fs=reference.rate_hz)
+
+
+def evaluate_recording(recording, reference=None, methods=DEFAULT_METHODS, window_size=None,
+                       threshold=None, statistic='mean', mode='norm', name=None,
+                       progress=None):
+    """Evaluate the calibration methods on a recording.
+
+    Parameters
+    ----------
+    recording : Recording
+        The recording to calibrate; truth, labels, factory calibration and a replayed
+        ``calibrated`` stream are used where present.
+    reference : Recording or CalibrationMap, optional
+        A six-position recording of the same sensor (its rotational calibration is the
+        reference), or the reference calibration itself.
+    methods : sequence of str
+        Any of :data:`METHODS`.
+    window_size, threshold : optional
+        The detector's settings; default the calibrator's (PipelineConfig).
+    statistic : {'mean', 'median'}
+        Step 1's statistic of the paper's method.
+    mode : {'norm', 'sum'}
+        How a triaxial error becomes one number (:func:`metrics.mean_abs_error`).
+    name : str, optional
+        What to call the recording in the report (``bag``); default its source.
+    progress : Progress, optional
+        Advanced once per streamed sample (when ``streaming`` runs the pipeline).
+
+    Returns
+    -------
+    Evaluation
+
+    Raises
+    ------
+    InsufficientDataError
+        When no method could calibrate, or the reference's poses are missing.
+    ValueError
+        On an unknown method or bad settings.
+    """
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown:
+        raise ValueError(f'unknown method(s) {", ".join(unknown)}; choose from '
+                         f'{", ".join(METHODS)}')
+    if mode not in metrics.MODES:
+        raise ValueError(f"mode must be 'norm' or 'sum', got {mode!r}")
+    if window_size is None or threshold is None:
+        dw, dt = default_settings()
+        window_size = dw if window_size is None else window_size
+        threshold = dt if threshold is None else threshold
+    raw, keep = _finite(recording.raw)
+    n = raw.shape[0]
+    if n == 0:
+        raise InsufficientDataError('the recording has no finite raw sample')
+    t_ns = np.asarray(recording.t_ns)[keep]
+    truth = _subset(recording.truth_g, keep)
+    labels = None if recording.labels is None else base_labels(np.asarray(recording.labels)[keep])
+    ref_cal = reference_calibration(reference)
+    ref_g = None if ref_cal is None else ref_cal.apply(raw)
+
+    from accel_selfcal.core.detector import detect_activity
+    detection = detect_activity(raw, window_size, threshold)
+    evaluation = Evaluation(report={}, t_s=(t_ns - t_ns[0]) / 1e9, raw=raw, labels=labels,
+                            detector_active=detection.sample_active, truth_g=truth,
+                            reference_g=ref_g)
+    entries = {}
+    streaming_active = None
+    for method in methods:
+        try:
+            cal, g, active = _run_method(method, recording, raw, keep, window_size, threshold,
+                                         statistic, ref_cal, progress)
+        except InsufficientDataError as exc:
+            entries[method] = _empty_entry(str(exc))
+            continue
+        if method == 'streaming':
+            streaming_active = active
+        evaluation.outputs[method] = g
+        if cal is not None:
+            evaluation.calibrations[method] = cal
+        entries[method] = _entry(g, truth, ref_g, labels, mode, recording.rate_hz, cal)
+    if entries and all(e['error'] for e in entries.values()):
+        reasons = '; '.join(f'{m}: {e["error"]}' for m, e in entries.items())
+        raise InsufficientDataError(f'no method could calibrate this recording ({reasons})')
+
+    report = {
+        'bag': str(name if name is not None else recording.meta.get('source', '')),
+        'samples': int(len(recording)),
+        'evaluated_samples': int(n),
+        'duration_s': float((t_ns[-1] - t_ns[0]) / 1e9) if n > 1 else 0.0,
+        'window_size': int(window_size),
+        'threshold': float(threshold),
+        'error_mode': mode,
+        'reference_vs_truth_g': _mae(ref_g, truth, mode),
+        'reference_on_own_recording_vs_truth_g': _reference_own_error(reference, ref_cal,
+                                                                      mode),
+        'reference': None if ref_cal is None else ref_cal.to_dict(),
+        'streaming_source': None if 'streaming' not in methods else
+        ('bag' if recording.calibrated is not None else 'pipeline'),
+        'methods': entries,
+        'detector': _detector_report(detection, labels, streaming_active),
+    }
+    evaluation.report = report
+    return evaluation
+
+
+# -- methods ------------------------------------------------------------------------------
+def _run_method(method, recording, raw, keep, window_size, threshold, statistic, ref_cal,
+                progress):
+    """Return ``(calibration or None, output g (K, 3), active flags or None)``."""
+    if method == 'gietzelt2008':
+        from accel_selfcal.core.selfcal import calibrate_gietzelt
+        cal = calibrate_gietzelt(raw, window_size, threshold, statistic)
+        return cal, cal.apply(raw), None
+    if method == 'gravity':
+        from accel_selfcal.core.gravity import calibrate_gravity
+        cal = calibrate_gravity(raw, window_size, threshold, prior_of(recording))
+        return cal, cal.apply(raw), None
+    if method == 'streaming':
+        return _streaming(recording, raw, keep, window_size, threshold, progress)
+    if method == 'rotational':
+        if ref_cal is None:
+            raise InsufficientDataError('rotational needs a reference recording')
+        return ref_cal, ref_cal.apply(raw), None
+    if method == 'nominal':
+        cal = CalibrationMap.nominal()
+        return cal, cal.apply(raw), None
+    if method == 'factory':
+        if recording.factory is None:
+            raise InsufficientDataError('the recording has no factory calibration')
+        return recording.factory, recording.factory.apply(raw), None
+    if recording.true_calibration is None:  # oracle
+        raise InsufficientDataError('the recording has no true calibration')
+    cal = recording.true_calibration
+    return cal, cal.apply(raw), None
+
+
+def prior_of(recording):
+    """Return the prior a calibrator would start from: factory if known, else nominal."""
+    if recording.factory is not None:
+        return recording.factory
+    return CalibrationMap.nominal()
+
+
+def _streaming(recording, raw, keep, window_size, threshold, progress):
+    if recording.calibrated is not None:
+        g = np.asarray(recording.calibrated, dtype=float)[keep]
+        if not np.all(np.isfinite(g)):
+            raise InsufficientDataError("the bag's /accel/calibrated has non-finite values")
+        g = _to_g(g)
+        active = None if recording.active is None else np.asarray(recording.active)[keep]
+        return recording.meta.get('final_calibration'), g, active
+    from accel_selfcal.core.pipeline import PipelineConfig, StreamingPipeline
+    config = PipelineConfig()
+    config = _with_settings(config, window_size, threshold)
+    pipeline = StreamingPipeline(config, prior_of(recording))
+    out = np.empty((raw.shape[0], 3))
+    active = np.empty(raw.shape[0], dtype=bool)
+    for start in range(0, raw.shape[0], _STREAM_BLOCK):
+        block = raw[start:start + _STREAM_BLOCK]
+        g, act = pipeline.process(block)
+        out[start:start + block.shape[0]] = g
+        active[start:start + block.shape[0]] = act
+        if progress is not None:
+            progress.update(block.shape[0])
+    return pipeline.calibration, out, active
+
+
+def _with_settings(config, window_size, threshold):
+    import dataclasses
+    if dataclasses.is_dataclass(config):
+        return dataclasses.replace(config, window_size=int(window_size),
+                                   threshold=float(threshold))
+    config.window_size = int(window_size)
+    config.threshold = float(threshold)
+    return config
+
+
+def _to_g(g):
+    """Return g; a stream published in m/s^2 (``output_units``) is converted."""
+    norm = np.median(np.linalg.norm(g, axis=1)) if g.shape[0] else 1.0
+    if norm > 0.5 * STANDARD_GRAVITY:
+        return g / STANDARD_GRAVITY
+    return g
+
+
+# -- figures --------------------------------------------------------------------------------
+def _entry(g, truth, ref_g, labels, mode, rate_hz, cal):
+    per_label = None
+    lying = None
+    target = truth if truth is not None else ref_g
+    if labels is not None and target is not None:
+        err = _errors(g, target, mode)
+        uniq, inverse = np.unique(labels.astype(str), return_inverse=True)
+        sums = np.bincount(inverse, weights=err, minlength=len(uniq))
+        counts = np.bincount(inverse, minlength=len(uniq))
+        per_label = {str(u): float(s / c) for u, s, c in zip(uniq, sums, counts) if c}
+        lying = per_label.get('lie')
+    window = max(2, int(round(STILL_WINDOW_S * float(rate_hz))))
+    return {
+        'error_vs_truth_g': _mae(g, truth, mode),
+        'error_vs_reference_g': _mae(g, ref_g, mode),
+        'lying_error_g': lying,
+        'still_window_error_g': metrics.ggir_calibration_error(g, window_size=window),
+        'per_label': per_label,
+        'per_label_against': None if per_label is None else
+        ('truth' if truth is not None else 'reference'),
+        'calibration': None if cal is None else cal.to_dict(),
+        'error': None,
+    }
+
+
+def _empty_entry(reason):
+    return {'error_vs_truth_g': None, 'error_vs_reference_g': None, 'lying_error_g': None,
+            'still_window_error_g': None, 'per_label': None, 'per_label_against': None,
+            'calibration': None, 'error': reason}
+
+
+def _errors(g, ref, mode):
+    diff = g - ref
+    if mode == 'norm':
+        return np.sqrt(np.einsum('ij,ij->i', diff, diff))
+    return np.abs(diff).sum(axis=1)
+
+
+def _mae(g, ref, mode):
+    if g is None or ref is None:
+        return None
+    return metrics.mean_abs_error(g, ref, mode=mode)
+
+
+def _reference_own_error(reference, ref_cal, mode):
+    """Return the paper's 0.052 g: the reference on its own recording vs truth, no turns."""
+    if not isinstance(reference, Recording) or reference.truth_g is None:
+        return None
+    raw, keep = _finite(reference.raw)
+    truth = np.asarray(reference.truth_g, dtype=float)[keep]
+    mask = np.ones(raw.shape[0], dtype=bool)
+    if reference.labels is not None:
+        labels = base_labels(np.asarray(reference.labels)[keep])
+        mask = ~np.isin(labels, _TURN_LABELS)
+    if not mask.any():
+        return None
+    return metrics.mean_abs_error(ref_cal.apply(raw), truth, mode=mode, mask=mask)
+
+
+def _detector_report(detection, labels, streaming_active):
+    out = {'agreement_with_labels': None, 'balanced_accuracy': None, 'sensitivity': None,
+           'specificity': None, 'active_fraction': float(detection.sample_active.mean()),
+           'windows': int(detection.n_windows), 'streaming_agreement_with_labels': None}
+    if labels is None:
+        return out
+    score = metrics.detector_agreement(detection.sample_active, labels)
+    out.update(agreement_with_labels=score['accuracy'],
+               balanced_accuracy=score['balanced_accuracy'],
+               sensitivity=score['sensitivity'], specificity=score['specificity'])
+    if streaming_active is not None:
+        out['streaming_agreement_with_labels'] = metrics.detector_agreement(
+            streaming_active, labels)['accuracy']
+    return out
+
+
+def _finite(raw):
+    arr = np.asarray(raw)
+    if arr.dtype.kind == 'f':
+        keep = np.isfinite(arr).all(axis=1)
+        if not keep.all():
+            return arr[keep], keep
+    return arr, np.ones(arr.shape[0], dtype=bool)
+
+
+def _subset(values, keep):
+    if values is None:
+        return None
+    arr = np.asarray(values, dtype=float)[keep]
+    return arr if np.all(np.isfinite(arr)) else None

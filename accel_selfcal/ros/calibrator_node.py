@@ -1,0 +1,534 @@
+"""CalibratorNode: ``accel/raw`` -> core pipeline -> ``accel/calibrated``, ``accel/active``.
+
+A thin adapter (imu_tools' core / ROS split): every decision about activity and
+calibration is the core pipeline's; this node checks the input, feeds the pipeline one
+sample per message, publishes, reports diagnostics, serves runtime tuning and keeps the
+pipeline's state on disk. See docs/calibrator.md.
+"""
+import dataclasses
+import math
+import time
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rcl_interfaces.msg import SetParametersResult
+from sensor_msgs.msg import Imu
+from std_msgs.msg import Bool, Float64MultiArray
+from std_srvs.srv import Trigger
+
+from accel_selfcal.core.calibration import CalibrationMap
+from accel_selfcal.core.errors import StateError
+from accel_selfcal.core.pipeline import PipelineConfig, StreamingPipeline
+from accel_selfcal.core.units import STANDARD_GRAVITY
+from accel_selfcal.ros import params
+from accel_selfcal.ros.conversions import (calibrated_qos, LATCHED_QOS, make_imu,
+                                           SENSOR_SUB_QOS)
+from accel_selfcal.ros.diagnostics import (DIAGNOSTICS_TOPIC, ERROR, frequency_level,
+                                           make_array, make_status, OK, WARN)
+from accel_selfcal.state_store import default_state_path, StateStore
+
+NODE_NAME = 'accel_calibrator'
+
+#: What a dropped or suspicious input sample is counted as (diagnostics keys).
+DROP_KINDS = ('non_finite', 'out_of_range', 'frame_id', 'repeated_stamp', 'backwards_stamp',
+              'pipeline_error', 'non_finite_output')
+#: Events that are counted but do not drop the sample.
+EVENT_KINDS = ('gap', 'clock_reset')
+
+#: Runtime-tunable parameters and the pipeline setter each one goes to.
+_TUNABLE = {'window_size': 'set_window_size', 'threshold': 'set_threshold',
+            'method': 'set_method'}
+#: Pipeline settings the saved accumulators depend on: a state saved under other values
+#: is incompatible.
+_STRUCTURAL = ('statistic', 'integer_input', 'input_min', 'input_max', 'horizon_windows')
+
+_METHODS = ('gietzelt2008', 'gravity')
+_STATISTICS = ('median', 'mean')
+_UNITS = ('g', 'm/s^2')
+
+
+def _pipeline_defaults():
+    """Return PipelineConfig's field defaults (the core chooses them; not repeated here)."""
+    out = {}
+    for field in dataclasses.fields(PipelineConfig):
+        if field.default is not dataclasses.MISSING:
+            out[field.name] = field.default
+        elif field.default_factory is not dataclasses.MISSING:
+            out[field.name] = field.default_factory()
+    return out
+
+
+def parameter_specs():
+    """Return the calibrator's ParamSpecs (defaults of the detector from PipelineConfig)."""
+    d = _pipeline_defaults()
+    da = Parameter.Type.DOUBLE_ARRAY
+    return (
+        params.ParamSpec('window_size', int(d['window_size']),
+                         'activity detector observation window in samples (runtime, takes '
+                         'effect from the next window)', min_value=2, max_value=100000),
+        params.ParamSpec('threshold', float(d['threshold']),
+                         'detector threshold s of equation (3): a window is passive when '
+                         'm_i / m < s (runtime, from the next window)',
+                         min_value=0.001, max_value=100.0),
+        params.ParamSpec('method', str(d['method']),
+                         'calibration published: gietzelt2008 (the paper) or gravity (runtime '
+                         'switch; both learn all the time)', choices=_METHODS),
+        params.ParamSpec('statistic', str(d.get('statistic', 'median')),
+                         'per-axis statistic of the self-calibration', choices=_STATISTICS,
+                         read_only=True),
+        params.ParamSpec('output_units', 'g',
+                         'unit of accel/calibrated: g (default, NOT REP-145) or m/s^2 '
+                         '(REP-145)', choices=_UNITS, read_only=True),
+        params.ParamSpec('horizon_windows', int(d.get('horizon_windows', 0)),
+                         'forgetting horizon in windows (0 = remember everything)',
+                         min_value=0, max_value=10_000_000, read_only=True),
+        params.ParamSpec('warmup_windows', int(d.get('warmup_windows', 0)),
+                         'windows to learn from before the learned calibration replaces the '
+                         'prior (until then the prior is published, flagged in diagnostics)',
+                         min_value=0, max_value=10_000_000, read_only=True),
+        params.ParamSpec('prior_offset', None,
+                         'prior offset per axis in input units (empty: the driver\'s '
+                         'accel/factory_calibration, else the datasheet nominal)',
+                         type=da, length=3, read_only=True),
+        params.ParamSpec('prior_sensitivity', None,
+                         'prior sensitivity per axis in input units per g (empty: as '
+                         'prior_offset)', type=da, length=3, nonzero=True, read_only=True),
+        params.ParamSpec('integer_input', bool(d.get('integer_input', True)),
+                         'input values are integer counts (exact histogram medians)',
+                         read_only=True),
+        params.ParamSpec('input_min', float(d.get('input_min', 0.0)),
+                         'smallest valid input value; samples below are dropped and counted',
+                         min_value=-1e9, max_value=1e9, read_only=True),
+        params.ParamSpec('input_max', float(d.get('input_max', 255.0)),
+                         'largest valid input value; samples above are dropped and counted',
+                         min_value=-1e9, max_value=1e9, read_only=True),
+        params.ParamSpec('expected_rate_hz', 20.0,
+                         'nominal input rate: diagnostics frequency check and gap detection',
+                         min_value=0.01, max_value=100000.0, read_only=True),
+        params.ParamSpec('gap_periods', 5.0,
+                         'a stamp step longer than this many nominal periods is a gap: the '
+                         'window in progress is reset, what was learned is kept',
+                         min_value=1.5, max_value=1e6, read_only=True),
+        params.ParamSpec('frame_id', '',
+                         'expected header.frame_id of accel/raw (empty: the first one seen); '
+                         'samples of another frame are dropped and counted', read_only=True),
+        params.ParamSpec('state_file', '',
+                         'calibration state file (empty: '
+                         '$ROS_HOME/accel_selfcal/<node>_state.json)', read_only=True),
+        params.ParamSpec('save_period_s', 60.0,
+                         'period of state saves in seconds (0: only at shutdown and on the '
+                         '~/save_calibration service)', min_value=0.0, max_value=86400.0,
+                         read_only=True),
+    )
+
+
+def _flatten(mapping, prefix=''):
+    """Yield ``(dotted.key, value)`` for a nested dict (diagnostics key/value pairs)."""
+    for key, value in mapping.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, dict):
+            yield from _flatten(value, name + '.')
+        else:
+            yield name, value
+
+
+def _same_map(a, b):
+    """Return whether two maps have the same offset and sensitivity."""
+    return (np.array_equal(a.offset, b.offset) and np.array_equal(a.sensitivity, b.sensitivity))
+
+
+class CalibratorNode(Node):
+    """The calibration node: live calibrated acceleration and activity flag.
+
+    Parameters
+    ----------
+    **kwargs
+        Passed to :class:`rclpy.node.Node` (``context``, ``parameter_overrides``,
+        ``namespace``...).
+
+    Raises
+    ------
+    ValueError
+        If a start-up parameter is invalid (the reason names it).
+    """
+
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        self._specs = parameter_specs()
+        self._spec_by_name = {s.name: s for s in self._specs}
+        p = params.declare(self, self._specs)
+        self._config = PipelineConfig(
+            window_size=p['window_size'], threshold=p['threshold'], method=p['method'],
+            statistic=p['statistic'], horizon_windows=p['horizon_windows'],
+            warmup_windows=p['warmup_windows'], integer_input=p['integer_input'],
+            input_min=p['input_min'], input_max=p['input_max'])
+        self._lo = p['input_min']
+        self._hi = p['input_max']
+        if not self._lo < self._hi:
+            raise ValueError(f'input_min ({self._lo}) must be below input_max ({self._hi})')
+        self._scale = STANDARD_GRAVITY if p['output_units'] == 'm/s^2' else 1.0
+        self._expected_hz = p['expected_rate_hz']
+        self._gap_ns = int(p['gap_periods'] * 1e9 / self._expected_hz)
+        self._want_frame = p['frame_id'] or None
+        self._frame = self._want_frame
+        self._prior, self._prior_source = self._params_prior(p)
+        self._fq_name = self.get_fully_qualified_name()
+        self._store = StateStore(p['state_file'] or default_state_path(self._fq_name))
+
+        # Counters, read by diagnostics.
+        self._counts = dict.fromkeys(DROP_KINDS + EVENT_KINDS, 0)
+        self._received = 0
+        self._published = 0
+        self._last_t = None
+        self._diag_mark = (time.monotonic(), 0, 0)
+        self._last_save = None
+        self._published_map = None
+
+        self._pipeline = StreamingPipeline(self._config, self._prior)
+        self._restore()
+
+        # Per-message scratch, allocated once.
+        self._block = np.zeros((1, 3))
+        self._out = make_imu(0, '', (0.0, 0.0, 0.0))
+        self._out_cov = self._out.linear_acceleration_covariance
+        self._flag = Bool()
+
+        self._pub_cal = self.create_publisher(Imu, 'accel/calibrated', calibrated_qos())
+        self._pub_active = self.create_publisher(Bool, 'accel/active', calibrated_qos())
+        self._pub_map = self.create_publisher(Float64MultiArray, 'accel/calibration',
+                                              LATCHED_QOS)
+        self._pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+        self.create_subscription(Imu, 'accel/raw', self._on_raw, SENSOR_SUB_QOS)
+        self.create_subscription(Float64MultiArray, 'accel/factory_calibration',
+                                 self._on_factory, LATCHED_QOS)
+        self.create_service(Trigger, '~/save_calibration', self._srv_save)
+        self.create_service(Trigger, '~/reset_calibration', self._srv_reset)
+        self.create_timer(1.0, self._on_diagnostics)
+        if p['save_period_s'] > 0.0:
+            self.create_timer(p['save_period_s'], self._save_logged)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._publish_map()
+        self.get_logger().info(
+            f'calibrating accel/raw -> accel/calibrated in {p["output_units"]} '
+            f'(method {self._config.method}, window {self._config.window_size}, threshold '
+            f'{self._config.threshold}, prior from {self._prior_source}, state '
+            f'{self._store.path})')
+        if self._scale == 1.0:
+            self.get_logger().warning(
+                'accel/calibrated is in g, not REP-145 m/s^2: set output_units:=m/s^2 for '
+                'REP-145 consumers')
+
+    # -- start-up ------------------------------------------------------------------------
+    def _params_prior(self, p):
+        offset, sens = p['prior_offset'], p['prior_sensitivity']
+        if offset is None and sens is None:
+            return CalibrationMap.nominal(4.0), 'nominal'
+        if offset is None or sens is None:
+            raise ValueError('give both prior_offset and prior_sensitivity, or neither')
+        return CalibrationMap(offset, sens, method='prior'), 'params'
+
+    def _restore(self):
+        payload = self._store.load()
+        if self._store.last_problem:
+            self.get_logger().warning(f'state file unusable, starting fresh: '
+                                      f'{self._store.last_problem}')
+            return
+        if payload is None:
+            return
+        try:
+            state = dict(payload['pipeline'])
+            saved = dict(state.get('config') or {})
+            for key in _STRUCTURAL:
+                if key in saved and saved[key] != getattr(self._config, key):
+                    raise StateError(f'saved with {key}={saved[key]!r}, now '
+                                     f'{getattr(self._config, key)!r}')
+            # Warm-up is a publishing policy, not part of the accumulators: today's wins.
+            saved['warmup_windows'] = self._config.warmup_windows
+            state['config'] = saved
+            pipeline = StreamingPipeline(self._config, self._prior)
+            pipeline.set_state(state)
+            # Parameters given now win over the saved tunables (from the next window on).
+            for name, setter in _TUNABLE.items():
+                getattr(pipeline, setter)(getattr(self._config, name))
+        except (StateError, KeyError, TypeError, ValueError, AttributeError) as exc:
+            where = self._store.quarantine()
+            self.get_logger().warning(f'state file incompatible ({exc}); moved aside to '
+                                      f'{where}, starting fresh')
+            return
+        self._pipeline = pipeline
+        self.get_logger().info(f'restored calibration state from {self._store.path}')
+
+    # -- the per-message path --------------------------------------------------------------
+    def _drop(self, kind, detail):
+        self._counts[kind] += 1
+        self.get_logger().warning(f'dropped input sample ({kind}): {detail} '
+                                  f'[{self._counts[kind]} so far]', throttle_duration_sec=5.0)
+
+    def _on_raw(self, msg):
+        self._received += 1
+        header = msg.header
+        stamp = header.stamp
+        t = stamp.sec * 1_000_000_000 + stamp.nanosec
+        acc = msg.linear_acceleration
+        x, y, z = acc.x, acc.y, acc.z
+        lo, hi = self._lo, self._hi
+        if not (lo <= x <= hi and lo <= y <= hi and lo <= z <= hi):
+            if math.isfinite(x) and math.isfinite(y) and math.isfinite(z):
+                return self._drop('out_of_range', f'({x}, {y}, {z}) outside [{lo}, {hi}]')
+            return self._drop('non_finite', f'({x}, {y}, {z})')
+        if header.frame_id != self._frame:
+            if self._frame is not None:
+                return self._drop('frame_id', f'{header.frame_id!r}, expected {self._frame!r}')
+            self._frame = header.frame_id
+        last = self._last_t
+        if last is not None:
+            dt = t - last
+            if dt <= 0:
+                if dt == 0:
+                    return self._drop('repeated_stamp', f'stamp {t} ns seen before')
+                if -dt <= self._gap_ns:
+                    return self._drop('backwards_stamp', f'stamp {t} ns, {-dt} ns back')
+                self._event('clock_reset', f'stamps jumped back by {-dt / 1e9:.3f} s')
+            elif dt > self._gap_ns:
+                self._event('gap', f'{dt / 1e9:.3f} s without samples')
+        block = self._block
+        block[0, 0] = x
+        block[0, 1] = y
+        block[0, 2] = z
+        try:
+            g, active = self._pipeline.process(block)
+        except Exception as exc:  # noqa: BLE001 - one bad sample must never stop the node
+            return self._drop('pipeline_error', f'{type(exc).__name__}: {exc}')
+        gx, gy, gz = g[0].tolist()
+        scale = self._scale
+        gx *= scale
+        gy *= scale
+        gz *= scale
+        if not (math.isfinite(gx) and math.isfinite(gy) and math.isfinite(gz)):
+            return self._drop('non_finite_output', f'calibrated ({gx}, {gy}, {gz})')
+        self._last_t = t
+        out = self._out
+        out.header = header
+        out_acc = out.linear_acceleration
+        out_acc.x = gx
+        out_acc.y = gy
+        out_acc.z = gz
+        cov = msg.linear_acceleration_covariance
+        if cov.any():
+            self._convert_covariance(cov)
+        elif self._out_cov.any():
+            self._out_cov[:] = 0.0
+        self._pub_cal.publish(out)
+        flag = self._flag
+        flag.data = bool(active[0])
+        self._pub_active.publish(flag)
+        self._published += 1
+
+    def _event(self, kind, detail):
+        self._counts[kind] += 1
+        self._pipeline.reset_window()
+        self.get_logger().warning(f'{detail}: window in progress reset, calibration kept '
+                                  f'[{kind} {self._counts[kind]} so far]',
+                                  throttle_duration_sec=5.0)
+
+    def _convert_covariance(self, cov):
+        """Carry an input covariance (input units^2) into the output unit."""
+        sens = self._pipeline.calibration.sensitivity
+        inv = self._scale / sens
+        out = np.asarray(cov, dtype=float).reshape(3, 3) * np.outer(inv, inv)
+        if np.all(np.isfinite(out)):
+            self._out_cov[:] = out.reshape(-1)
+        else:
+            self._out_cov[:] = 0.0
+
+    # -- factory calibration -------------------------------------------------------------
+    def _on_factory(self, msg):
+        data = list(msg.data)
+        try:
+            if len(data) != 6:
+                raise ValueError(f'expected 6 values, got {len(data)}')
+            factory = CalibrationMap(data[:3], data[3:], method='factory')
+        except ValueError as exc:
+            self.get_logger().warning(f'ignored accel/factory_calibration: {exc}')
+            return
+        if self._prior_source == 'params':
+            self.get_logger().info('accel/factory_calibration received; the prior from '
+                                   'parameters stays in force')
+            return
+        if self._prior_source == 'factory' and _same_map(factory, self._prior):
+            return
+        try:
+            # Same learned state, new prior: the learners fall back to it where they must.
+            pipeline = StreamingPipeline(self._pipeline.config, factory)
+            pipeline.set_state(self._pipeline.get_state())
+        except (ValueError, StateError) as exc:
+            self.get_logger().warning(f'factory calibration not applied: {exc}')
+            return
+        self._pipeline = pipeline
+        self._prior, self._prior_source = factory, 'factory'
+        self.get_logger().info(f'prior from accel/factory_calibration: offset '
+                               f'{factory.offset.tolist()}, sensitivity '
+                               f'{factory.sensitivity.tolist()}')
+
+    # -- parameters ----------------------------------------------------------------------
+    def _on_set_parameters(self, parameters):
+        result = params.check_all(self._spec_by_name, parameters)
+        if not result.successful:
+            return result
+        changes = {p.name: p.value for p in parameters if p.name in _TUNABLE}
+        if not changes:
+            return result
+        try:
+            config = dataclasses.replace(self._config, **changes)
+        except ValueError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        applied = []
+        try:
+            for name, value in changes.items():
+                getattr(self._pipeline, _TUNABLE[name])(value)
+                applied.append(name)
+        except ValueError as exc:
+            for name in applied:  # undo, so a refused request leaves the node as it was
+                getattr(self._pipeline, _TUNABLE[name])(getattr(self._config, name))
+            return SetParametersResult(successful=False, reason=str(exc))
+        self._config = config
+        self.get_logger().info('set ' + ', '.join(f'{k}={v!r}' for k, v in changes.items()))
+        return result
+
+    # -- persistence and services --------------------------------------------------------
+    def save_state(self):
+        """Save the pipeline's state now (atomically); return the file's path.
+
+        Raises
+        ------
+        OSError, StateError
+            If the state cannot be written.
+        """
+        payload = {'node': self._fq_name,
+                   'config': dataclasses.asdict(self._config),
+                   'prior': self._prior.to_dict(), 'prior_source': self._prior_source,
+                   'pipeline': self._pipeline.get_state()}
+        self._store.save(payload)
+        self._last_save = time.time()
+        return self._store.path
+
+    def _save_logged(self):
+        try:
+            self.save_state()
+        except (OSError, StateError) as exc:
+            self.get_logger().error(f'could not save the calibration state: {exc}',
+                                    throttle_duration_sec=60.0)
+            return False, str(exc)
+        return True, f'saved to {self._store.path}'
+
+    def _srv_save(self, request, response):
+        response.success, response.message = self._save_logged()
+        return response
+
+    def _srv_reset(self, request, response):
+        self._pipeline = StreamingPipeline(self._config, self._prior)
+        self._frame = self._want_frame
+        self._last_t = None
+        ok, message = self._save_logged()
+        self.get_logger().info('calibration reset to the prior')
+        response.success = ok
+        response.message = 'reset to the prior; ' + message
+        return response
+
+    def destroy_node(self):
+        """Save the state, then destroy the node."""
+        self._save_logged()
+        return super().destroy_node()
+
+    # -- diagnostics ---------------------------------------------------------------------
+    def counters(self):
+        """Return the input counters: received, published and one per drop/event kind."""
+        out = {'received': self._received, 'published': self._published}
+        out.update(self._counts)
+        return out
+
+    def _publish_map(self):
+        cal = self._pipeline.calibration
+        if cal is self._published_map:
+            return
+        self._published_map = cal
+        msg = Float64MultiArray()
+        msg.data = [float(v) for v in cal.offset] + [float(v) for v in cal.sensitivity]
+        self._pub_map.publish(msg)
+
+    def _on_diagnostics(self):
+        now = time.monotonic()
+        t0, received0, dropped0 = self._diag_mark
+        dropped = sum(self._counts[k] for k in DROP_KINDS)
+        self._diag_mark = (now, self._received, dropped)
+        rate = (self._received - received0) / max(now - t0, 1e-9)
+        self._publish_map()
+        cal = self._pipeline.calibration
+        stats = self._pipeline.stats()
+        past_warmup = bool(stats.get('warmup_done', False))
+        values = {'method': self._config.method, 'applied': stats.get('applied', cal.method),
+                  'offset': cal.offset.tolist(), 'sensitivity': cal.sensitivity.tolist(),
+                  'prior_source': self._prior_source, 'past_warmup': past_warmup,
+                  'warmup_windows': self._config.warmup_windows,
+                  'window_size': self._config.window_size,
+                  'threshold': self._config.threshold}
+        if cal.identified is not None:
+            values['identified_axes'] = list(cal.identified)
+        for key, value in _flatten(stats):
+            values.setdefault(key, value)
+        values['state_file'] = str(self._store.path)
+        values['last_save_unix_s'] = self._last_save or 'never'
+        if past_warmup:
+            level, message = OK, f'{cal.method} calibration in force'
+        else:
+            level, message = WARN, 'warm-up: publishing the prior'
+        hw = self._frame or ''
+        cal_status = make_status(self.get_name(), 'calibration', level, message, hw, values)
+        in_level, in_message = frequency_level(rate, self._expected_hz)
+        if dropped > dropped0 and in_level == OK:
+            in_level, in_message = WARN, f'{in_message}; {dropped - dropped0} samples dropped'
+        in_values = {'rate_hz': rate, 'expected_rate_hz': self._expected_hz}
+        in_values.update(self.counters())
+        in_status = make_status(self.get_name(), 'input', in_level, in_message, hw, in_values)
+        self._pub_diag.publish(make_array(self.get_clock().now().to_msg(),
+                                          [cal_status, in_status]))
+        if in_level == ERROR and self._received:
+            self.get_logger().warning('no input on accel/raw', throttle_duration_sec=30.0)
+
+
+def make_executor(context=None):
+    """Return the executor the calibrator runs on: rclpy's EventsExecutor.
+
+    Measured here, it moves about 9 k Imu messages/s in lockstep against about 1.4 k for
+    the SingleThreadedExecutor, and costs well under half the CPU per message.
+    """
+    from rclpy.experimental import EventsExecutor
+    return EventsExecutor(context=context)
+
+
+def main(args=None):
+    """Run the calibrator node until shutdown (executable ``calibrator``)."""
+    try:
+        with rclpy.init(args=args):
+            try:
+                node = CalibratorNode()
+            except ValueError as exc:
+                rclpy.logging.get_logger(NODE_NAME).fatal(f'bad parameters: {exc}')
+                return 2
+            executor = make_executor()
+            executor.add_node(node)
+            try:
+                executor.spin()
+            finally:
+                node.destroy_node()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,462 @@
+"""ZSTAR driver node ``zstar_driver``: polls the stick, publishes ``accel/raw``.
+
+Threads: the executor runs the poll timer (it only hands a request to the worker), the
+1 Hz diagnostics timer and the parameter services; one worker thread owns the serial
+port, does all serial I/O (connect, handshake, poll, reconnect) and publishes directly
+(rclpy publishers are thread-safe). So parameter services always answer, whatever the
+port does. Stamping, framing and reconnect rules: ``docs/zstar.md``.
+"""
+import collections
+import threading
+import time
+
+import rclpy
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                ParameterType, SetParametersResult)
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import Imu
+from std_msgs.msg import Float64MultiArray
+from diagnostic_msgs.msg import DiagnosticArray
+
+from accel_selfcal.core.units import g_range_code
+from accel_selfcal.ros import diagnostics as diag
+from accel_selfcal.ros.conversions import LATCHED_QOS, make_imu, RAW_QOS
+from accel_selfcal.zstar import protocol as proto
+from accel_selfcal.zstar.transport import SerialTransport, TransportError
+
+NODE_NAME = 'zstar_driver'
+
+#: Upper bound of the reconnect backoff: the device must be back in use within 2 s.
+MAX_BACKOFF_S = 1.0
+#: How long the connect sequence waits for each answer (N, K, G, I).
+HANDSHAKE_TIMEOUT_S = 0.5
+#: Consecutive silent polls (in seconds of polling) after which the port is reopened.
+SILENCE_RECONNECT_S = 2.0
+
+_DEFAULTS = {
+    'port': '/dev/ttyACM0',
+    'baud': 115200,
+    'rate_hz': 20.0,
+    'g_range': 4.0,
+    'frame_id': 'accel_link',
+    'read_timeout_s': 0.03,
+    'reconnect_backoff_s': 0.1,
+    'poll_command': 'V',
+}
+
+
+class _ConnectError(TransportError):
+    """The device did not complete the connect sequence."""
+
+
+def _descriptors():
+    def fr(lo, hi):
+        return [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+    d = ParameterType
+    return {
+        'port': ParameterDescriptor(
+            type=d.PARAMETER_STRING, read_only=True,
+            description='serial device path (a udev symlink, a pty) or a pyserial URL '
+                        '(loop://, socket://host:port, rfc2217://...)'),
+        'baud': ParameterDescriptor(
+            type=d.PARAMETER_INTEGER, read_only=True,
+            description='baud rate (the USB CDC stick ignores it)',
+            integer_range=[IntegerRange(from_value=1200, to_value=4000000, step=0)]),
+        'rate_hz': ParameterDescriptor(
+            type=d.PARAMETER_DOUBLE, floating_point_range=fr(1.0, 1000.0),
+            description='polling rate in Hz (the stick answers from its cache, so this '
+                        'is the sample rate); may be changed at runtime'),
+        'g_range': ParameterDescriptor(
+            type=d.PARAMETER_DOUBLE, read_only=True, floating_point_range=fr(1.5, 6.0),
+            description="g-range 1.5, 2.0, 4.0 or 6.0: sent with 'g' at each connect and "
+                        "verified with 'G'"),
+        'frame_id': ParameterDescriptor(
+            type=d.PARAMETER_STRING, read_only=True,
+            description='header.frame_id of accel/raw'),
+        'read_timeout_s': ParameterDescriptor(
+            type=d.PARAMETER_DOUBLE, floating_point_range=fr(0.001, 1.0),
+            description='how long a poll waits for its answer (capped at 0.9 of the poll '
+                        'period); an unanswered poll counts as a timeout'),
+        'reconnect_backoff_s': ParameterDescriptor(
+            type=d.PARAMETER_DOUBLE, floating_point_range=fr(0.01, MAX_BACKOFF_S),
+            description='first reconnect delay after the device went away; doubles on '
+                        f'each failure up to {MAX_BACKOFF_S} s'),
+        'poll_command': ParameterDescriptor(
+            type=d.PARAMETER_STRING, read_only=True,
+            description="'V' (6-byte samples) or 'v' (8 bytes, with the buttons)"),
+    }
+
+
+class ZstarDriverNode(Node):
+    """Driver of the Freescale ZSTAR USB stick: ``accel/raw`` at ``rate_hz``.
+
+    Parameters
+    ----------
+    **kwargs
+        Passed to :class:`rclpy.node.Node` (``context``, ``parameter_overrides``, ...).
+
+    Raises
+    ------
+    ValueError
+        When a structural parameter is invalid (``g_range``, ``poll_command``, ``port``).
+    """
+
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        descs = _descriptors()
+        for name, default in _DEFAULTS.items():
+            self.declare_parameter(name, default, descs[name])
+        p = {name: self.get_parameter(name).value for name in _DEFAULTS}
+        self._port = str(p['port'])
+        if not self._port:
+            raise ValueError('parameter port must not be empty')
+        self._baud = int(p['baud'])
+        self._g_range = float(p['g_range'])
+        self._g_code = g_range_code(self._g_range)  # ValueError names the valid ranges
+        self._frame_id = str(p['frame_id'])
+        if p['poll_command'] not in ('V', 'v'):
+            raise ValueError(f"parameter poll_command must be 'V' or 'v', "
+                             f"not {p['poll_command']!r}")
+        self._poll_cmd = p['poll_command'].encode('ascii')
+        self._rate_hz = float(p['rate_hz'])
+        self._read_timeout_s = float(p['read_timeout_s'])
+        self._backoff_s = float(p['reconnect_backoff_s'])
+
+        self._raw_pub = self.create_publisher(Imu, 'accel/raw', RAW_QOS)
+        self._factory_pub = self.create_publisher(Float64MultiArray,
+                                                  'accel/factory_calibration', LATCHED_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, diag.DIAGNOSTICS_TOPIC, 10)
+
+        # state shared with the worker (ints and references: atomic under the GIL)
+        self.counters = dict.fromkeys(
+            ('polls', 'published', 'timeouts', 'late_frames', 'polls_skipped',
+             'stamps_clamped', 'connect_attempts', 'connects', 'disconnects',
+             'flushed_bytes'), 0)
+        self.connected = False
+        self.device_info = ''
+        self.factory = None
+        self.device_g_code = None
+        self._problem = 'not connected yet'
+        self._parser = proto.FrameParser(proto.FRAME_SAMPLE_BUTTONS if self._poll_cmd == b'v'
+                                         else proto.FRAME_SAMPLE)
+        self._transport = None
+        self._last_stamp = -1
+        self._last_counts = None
+        self._identical = 0
+        self._silent = 0
+        self._window = collections.deque(maxlen=20000)  # stamps (ns) since last diagnostics
+        self._window_lock = threading.Lock()
+        self._diag_prev_ns = self.get_clock().now().nanoseconds
+        self._cond = threading.Condition()
+        self._poll_pending = False
+        self._stopping = False
+        self._stop_event = threading.Event()   # wakes the backoff sleep at destroy
+        self._failing = False
+
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._on_parameters_set)
+        self._poll_timer = self.create_timer(1.0 / self._rate_hz, self._on_poll_timer)
+        self._diag_timer = self.create_timer(1.0, self._publish_diagnostics)
+        self._worker = threading.Thread(target=self._run, name='zstar_driver_io', daemon=True)
+        self._worker.start()
+
+    # -- parameters ---------------------------------------------------------------------
+    def _on_set_parameters(self, params):
+        for param in params:
+            if param.name == 'rate_hz' and not param.value > 0:
+                return SetParametersResult(successful=False, reason='rate_hz must be > 0')
+        return SetParametersResult(successful=True)
+
+    def _on_parameters_set(self, params):
+        for param in params:
+            if param.name == 'rate_hz':
+                self._rate_hz = float(param.value)
+                self._poll_timer.timer_period_ns = int(round(1e9 / self._rate_hz))
+            elif param.name == 'read_timeout_s':
+                self._read_timeout_s = float(param.value)
+            elif param.name == 'reconnect_backoff_s':
+                self._backoff_s = float(param.value)
+
+    # -- executor side ------------------------------------------------------------------
+    def _on_poll_timer(self):
+        with self._cond:
+            if self._poll_pending and self.connected:
+                self.counters['polls_skipped'] += 1
+            self._poll_pending = True
+            self._cond.notify()
+
+    def destroy_node(self):
+        """Stop the worker, close the port, then destroy the node."""
+        with self._cond:
+            self._stopping = True
+            self._cond.notify_all()
+        self._stop_event.set()
+        if self._worker.is_alive() and self._worker is not threading.current_thread():
+            self._worker.join(timeout=3.0)
+        if self._transport is not None:
+            self._transport.close()
+        return super().destroy_node()
+
+    # -- worker: connection -------------------------------------------------------------
+    def _run(self):
+        backoff = self._backoff_s
+        while not self._stopping and self.context.ok():
+            if not self.connected:
+                self.counters['connect_attempts'] += 1
+                try:
+                    self._connect()
+                except Exception as exc:  # noqa: BLE001  any failure: retry with backoff
+                    if self._stopping or not self.context.ok():
+                        return
+                    self._problem = str(exc)
+                    if not self._failing:
+                        self.get_logger().error(
+                            f'{self._port}: {exc}; retrying every <= {MAX_BACKOFF_S} s')
+                        self._failing = True
+                    self._sleep(backoff)
+                    backoff = min(2.0 * backoff, MAX_BACKOFF_S)
+                    continue
+                self._failing = False
+                backoff = self._backoff_s
+                continue
+            with self._cond:
+                if not self._poll_pending and not self._stopping:
+                    self._cond.wait(0.25)
+                pending, self._poll_pending = self._poll_pending, False
+            if not pending or self._stopping:
+                continue
+            try:
+                self._poll_once()
+            except TransportError as exc:
+                self._lose_connection(f'device lost: {exc}')
+                backoff = self._backoff_s
+            except Exception as exc:  # noqa: BLE001  never let the worker die
+                if self._stopping or not self.context.ok():
+                    return
+                self._lose_connection(f'unexpected error: {exc!r}')
+
+    def _sleep(self, seconds):
+        self._stop_event.wait(seconds)
+
+    def _lose_connection(self, reason):
+        self.connected = False
+        self._failing = True
+        self._problem = reason
+        self.counters['disconnects'] += 1
+        if self._transport is not None:
+            self._transport.close()
+        self.get_logger().error(f'{self._port}: {reason}; reconnecting')
+
+    def _read_until(self, transport, done, timeout):
+        """Read into a buffer until ``done(buffer)`` is truthy or ``timeout``; return both."""
+        buf = bytearray()
+        deadline = time.monotonic() + timeout
+        while True:
+            result = done(buf)
+            if result:
+                return result, buf
+            left = deadline - time.monotonic()
+            if left <= 0 or self._stopping:
+                return None, buf
+            buf += transport.read(timeout=min(left, 0.05))
+
+    def _connect(self):
+        transport = SerialTransport(self._port, self._baud)
+        transport.open()
+        try:
+            self.counters['flushed_bytes'] += transport.flush_input()
+            self._handshake(transport)
+            factory = self._read_factory(transport)
+            g_code = self._set_range(transport)
+            info = self._read_info(transport)
+            self.counters['flushed_bytes'] += transport.flush_input()
+        except (TransportError, _ConnectError):
+            transport.close()
+            raise
+        self._transport = transport
+        self.factory = factory
+        self.device_g_code = g_code
+        self.device_info = info
+        self._parser.reset()
+        self._silent = 0
+        self.counters['connects'] += 1
+        problems = []
+        if factory is None:
+            problems.append('no valid factory calibration (K)')
+        else:
+            msg = Float64MultiArray()
+            msg.data = factory.as_list()
+            self._publish(self._factory_pub, msg)
+        if g_code != self._g_code:
+            problems.append(f'g-range not confirmed (G answered {g_code!r}, '
+                            f'expected {self._g_code})')
+        self._problem = '; '.join(problems)
+        with self._cond:
+            self._poll_pending = False
+        self.connected = True
+        self.get_logger().info(
+            f'connected to {self._port}: {info or "no info text"}; factory '
+            f'{factory.as_list() if factory else None}'
+            + (f'; WARNING {self._problem}' if self._problem else ''))
+
+    def _handshake(self, transport):
+        for _ in range(3):
+            transport.write(proto.CMD_HANDSHAKE)
+            found, _ = self._read_until(transport, lambda b: proto.ANSWER_HANDSHAKE in b,
+                                        HANDSHAKE_TIMEOUT_S)
+            if found:
+                return
+        raise _ConnectError("no 'N' answer to the handshake 'R'")
+
+    def _read_factory(self, transport):
+        for _ in range(2):
+            self.counters['flushed_bytes'] += transport.flush_input()
+            transport.write(proto.CMD_FACTORY)
+            found, _ = self._read_until(transport, proto.find_factory, HANDSHAKE_TIMEOUT_S)
+            if found:
+                factory, _ = found
+                return factory if factory.is_valid() else None
+        return None
+
+    def _set_range(self, transport):
+        transport.write(proto.encode_set_range(self._g_code))
+        code = None
+        for _ in range(2):
+            self.counters['flushed_bytes'] += transport.flush_input()
+            transport.write(proto.CMD_GET_RANGE)
+            _, buf = self._read_until(transport, len, HANDSHAKE_TIMEOUT_S)
+            try:
+                code = proto.parse_range(bytes(buf[-1:]))
+            except proto.ProtocolError:
+                continue
+            if code == self._g_code:
+                break
+        return code
+
+    def _read_info(self, transport):
+        transport.write(proto.CMD_INFO)
+        _, buf = self._read_until(transport, lambda b: b'\n' in b, HANDSHAKE_TIMEOUT_S)
+        return proto.parse_info(buf)
+
+    # -- worker: polling ------------------------------------------------------------------
+    def _poll_once(self):
+        transport = self._transport
+        late = transport.read_available()
+        if late:
+            self.counters['late_frames'] += len(self._parser.feed(late))
+        self._parser.reset()
+        stamp = self.get_clock().now().nanoseconds
+        transport.write(self._poll_cmd)
+        self.counters['polls'] += 1
+        timeout = min(self._read_timeout_s, 0.9 / self._rate_hz)
+        deadline = time.monotonic() + timeout
+        while True:
+            left = deadline - time.monotonic()
+            data = transport.read(timeout=max(0.0, left))
+            if data:
+                samples = self._parser.feed(data)
+                if samples:
+                    # several frames at once: a late answer came with this one; the
+                    # last is this poll's (a late answer was sent before it)
+                    self.counters['late_frames'] += len(samples) - 1
+                    self._silent = 0
+                    self._emit(stamp, samples[-1])
+                    return
+            if not data and left <= 0:
+                break
+        self.counters['timeouts'] += 1
+        self._silent += 1
+        if self._silent >= max(3, int(SILENCE_RECONNECT_S * self._rate_hz)):
+            self._lose_connection(f'no answer for {self._silent} polls')
+
+    def _emit(self, stamp, sample):
+        if stamp <= self._last_stamp:
+            stamp = self._last_stamp + 1
+            self.counters['stamps_clamped'] += 1
+        self._last_stamp = stamp
+        counts = sample.counts
+        self._identical = self._identical + 1 if counts == self._last_counts else 0
+        self._last_counts = counts
+        self._publish(self._raw_pub, make_imu(stamp, self._frame_id, counts))
+        self.counters['published'] += 1
+        with self._window_lock:
+            self._window.append(stamp)
+
+    def _publish(self, publisher, msg):
+        try:
+            publisher.publish(msg)
+        except Exception:  # noqa: BLE001  the context may be shutting down under us
+            if self.context.ok() and not self._stopping:
+                raise
+
+    # -- diagnostics --------------------------------------------------------------------
+    def _publish_diagnostics(self):
+        now = self.get_clock().now()
+        now_ns = now.nanoseconds
+        elapsed = (now_ns - self._diag_prev_ns) * 1e-9
+        self._diag_prev_ns = now_ns
+        with self._window_lock:
+            stamps = list(self._window)
+            self._window.clear()
+        if 0.0 < elapsed < 5.0:
+            actual = len(stamps) / elapsed
+        elif len(stamps) > 1 and stamps[-1] > stamps[0]:
+            # the clock jumped (first /clock under use_sim_time): rate from the stamps
+            actual = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) * 1e-9)
+        else:
+            actual = 0.0
+        level, message = diag.frequency_level(actual, self._rate_hz)
+        period_ms = 1e3 / self._rate_hz
+        jitter = [abs((b - a) * 1e-6 - period_ms) for a, b in zip(stamps, stamps[1:])]
+        jitter_mean = sum(jitter) / len(jitter) if jitter else 0.0
+        jitter_max = max(jitter) if jitter else 0.0
+        rate = diag.make_status(NODE_NAME, 'sample rate', level, message, self._port, {
+            'actual_hz': actual, 'expected_hz': self._rate_hz,
+            'interval_jitter_mean_ms': jitter_mean, 'interval_jitter_max_ms': jitter_max})
+        stats = self._parser.stats()
+        values = {
+            'state': 'connected' if self.connected else 'disconnected',
+            'port': self._port,
+            'device_info': self.device_info,
+            'g_range_requested': self._g_range,
+            'g_range_device': (proto.range_code_to_g(self.device_g_code)
+                               if self.device_g_code is not None else 'unknown'),
+            'factory_calibration': self.factory.as_list() if self.factory else 'none',
+            **stats,
+            'bytes_discarded': stats['bytes_discarded'] + self.counters['flushed_bytes'],
+            **{k: v for k, v in self.counters.items() if k != 'flushed_bytes'},
+            'identical_samples_in_a_row': self._identical,
+        }
+        if not self.connected:
+            level, message = diag.ERROR, f'disconnected: {self._problem}'
+        elif self._problem:
+            level, message = diag.WARN, self._problem
+        else:
+            level, message = diag.OK, 'connected'
+        conn = diag.make_status(NODE_NAME, 'connection', level, message, self._port, values)
+        self._publish(self._diag_pub, diag.make_array(now.to_msg(), [conn, rate]))
+
+
+def main(args=None):
+    """Run ``zstar_driver`` until Ctrl-C or an external shutdown."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = ZstarDriverNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as exc:
+        import sys
+        sys.stderr.write(f'zstar_driver: {exc}\n')
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,162 @@
+"""Publish what the emulator knows: ``/clock``, ``/accel/truth`` and ``/activity/label``.
+
+Lockstep simulated time (docs/zstar.md): publish ``/clock`` = t_k, wait until the
+emulator has served sample k (its answer to a ``V``) or a timeout, publish that sample's
+truth stamped t_k (and its label when it changed), then advance to t_{k+1}. A driver with
+``use_sim_time`` polls from a timer on its node clock and stamps each sample with the
+clock at the poll, which is exactly t_k; so recordings run as fast as the driver answers
+(or at ``speed`` simulated seconds per real second), with exact sample times.
+"""
+import threading
+import time
+
+import numpy as np
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu
+from std_msgs.msg import String
+
+from accel_selfcal.ros.conversions import calibrated_qos, make_imu, ns_to_stamp
+
+#: Where simulated time starts (1 s, so that 0 still means "no clock yet").
+DEFAULT_START_NS = 1_000_000_000
+
+_LABEL_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class EmulatorBridge(Node):
+    """A node that drives simulated time in lockstep with an emulator's served samples.
+
+    Parameters
+    ----------
+    emulator : ZstarEmulator
+        A started emulator (its ``served`` log and ``recording`` are read).
+    start_ns : int
+        t_0 of simulated time.
+    speed : float
+        Simulated seconds per real second; 0 means as fast as the driver polls.
+    step_timeout_s : float
+        Real seconds to wait for the answer to a poll before advancing anyway.
+    frame_id : str
+        header.frame_id of ``/accel/truth``.
+    **kwargs
+        Passed to :class:`rclpy.node.Node` (``context``...).
+
+    Attributes
+    ----------
+    steps, timeouts : int
+        Clock steps published, and those the driver did not answer in time.
+    """
+
+    def __init__(self, emulator, start_ns=DEFAULT_START_NS, speed=0.0, step_timeout_s=0.5,
+                 frame_id='accel_link', **kwargs):
+        super().__init__('zstar_emulator_bridge', **kwargs)
+        if speed < 0:
+            raise ValueError(f'speed must be >= 0, got {speed}')
+        self.emulator = emulator
+        rec = emulator.recording
+        self.period_ns = int(round(1e9 / float(rec.rate_hz or 20.0)))
+        self.start_ns = int(start_ns)
+        self.speed = float(speed)
+        self.step_timeout_s = float(step_timeout_s)
+        self.frame_id = frame_id
+        self._truth = None if rec.truth_g is None else np.asarray(rec.truth_g, dtype=float)
+        self._labels = None if rec.labels is None else np.asarray(rec.labels, dtype=object)
+        self._clock_pub = self.create_publisher(
+            Clock, '/clock', QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+        self._truth_pub = self.create_publisher(Imu, '/accel/truth', calibrated_qos())
+        self._label_pub = self.create_publisher(String, '/activity/label', _LABEL_QOS)
+        self._last_label = None
+        self.steps = 0
+        self.timeouts = 0
+        self.stamps = []          # t_k of every step whose sample was served
+        self._stop = threading.Event()
+        self._thread = None
+
+    def start(self):
+        """Run the lockstep loop in a thread; return self."""
+        self._thread = threading.Thread(target=self._run, name='zstar_bridge', daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self):
+        """Stop the loop (the node itself is destroyed by the caller)."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+
+    def _publish_clock(self, t_ns):
+        msg = Clock()
+        msg.clock = ns_to_stamp(t_ns)
+        self._clock_pub.publish(msg)
+
+    def _run(self):
+        t_real0 = time.monotonic()
+        k = 0
+        try:
+            while not self._stop.is_set() and self.context.ok():
+                t_k = self.start_ns + k * self.period_ns
+                n = len(self.emulator.served)
+                self._publish_clock(t_k)
+                self.steps += 1
+                served = self.emulator.wait_served(n + 1, timeout=self.step_timeout_s)
+                if not served:
+                    self.timeouts += 1
+                    self._publish_clock(t_k)   # once more, in case it was missed
+                    served = self.emulator.wait_served(n + 1, self.step_timeout_s)
+                if served:
+                    self._publish_sample(t_k, self.emulator.served[n][0])
+                if self.speed > 0:
+                    due = t_real0 + (k + 1) * self.period_ns * 1e-9 / self.speed
+                    self._stop.wait(max(0.0, due - time.monotonic()))
+                k += 1
+        except Exception:  # noqa: BLE001  the context went away while publishing
+            if self.context.ok() and not self._stop.is_set():
+                raise
+
+    def _publish_sample(self, t_ns, index):
+        self.stamps.append(t_ns)
+        if self._truth is not None:
+            g = self._truth[index % len(self._truth)]
+            self._truth_pub.publish(make_imu(t_ns, self.frame_id, g))
+        if self._labels is not None:
+            label = str(self._labels[index % len(self._labels)])
+            if label != self._last_label:
+                self._last_label = label
+                msg = String()
+                msg.data = label
+                self._label_pub.publish(msg)
+
+
+class _BridgeRunner:
+    def __init__(self, emulator, speed):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = EmulatorBridge(emulator, speed=speed, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._spin = threading.Thread(target=self._spin_loop, daemon=True)
+        self._spin.start()
+        self.node.start()
+
+    def _spin_loop(self):
+        while self.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.1)
+            except Exception:  # noqa: BLE001  shutting down
+                return
+
+    def stop(self):
+        self.node.stop()
+        self.context.try_shutdown()
+        self._spin.join(timeout=2.0)
+
+
+def run_bridge_in_thread(emulator, speed=0.0):
+    """Start an :class:`EmulatorBridge` in its own context and threads; ``.stop()`` ends it."""
+    return _BridgeRunner(emulator, speed)

@@ -1,0 +1,176 @@
+"""``accel-selfcal calibrate BAG --method METHOD``: offline calibration of a whole bag.
+
+``--json`` prints one object, ``CalibrationMap.to_dict()`` (``method``, ``offset``,
+``sensitivity``; ``identified`` for gravity) plus ``bag``, ``samples`` and the settings;
+``--out FILE.yaml`` writes a params file giving the result as the calibrator's prior.
+Exit 3 with a reason when the data cannot support the method.
+"""
+import json
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+METHODS = ('gietzelt2008', 'gravity', 'rotational')
+_AXES = 'xyz'
+
+
+def add_arguments(parser):
+    """Register the arguments of ``calibrate``."""
+    parser.add_argument('bag', help='bag directory or .mcap file with /accel/raw')
+    parser.add_argument('--method', required=True, choices=METHODS,
+                        help="the paper's self-calibration, the gravity sphere, or the "
+                             'six-position (rotational) reference')
+    parser.add_argument('--json', action='store_true',
+                        help='print exactly one JSON object on standard output')
+    parser.add_argument('--out', metavar='FILE.yaml',
+                        help='write a ROS 2 params file (prior_offset, prior_sensitivity)')
+    parser.add_argument('--window-size', type=_positive_int, default=None, metavar='N',
+                        help="detector window in samples (default: the calibrator's)")
+    parser.add_argument('--threshold', type=_positive_float, default=None, metavar='S',
+                        help="detector threshold s of equation (3) (default: the calibrator's)")
+    parser.add_argument('--statistic', choices=('mean', 'median'), default='mean',
+                        help='gietzelt2008 step 1 statistic (default mean)')
+    parser.add_argument('--least-squares', action='store_true',
+                        help='rotational: also fit the 12-parameter model (adds "matrix")')
+
+
+def run(args):
+    """Calibrate the bag and report; return the exit status."""
+    from accel_selfcal.bag import read_recording
+    from accel_selfcal.evaluation import default_settings
+
+    recording = read_recording(args.bag, progress=None)
+    window_size, threshold = default_settings()
+    window_size = window_size if args.window_size is None else args.window_size
+    threshold = threshold if args.threshold is None else args.threshold
+    cal, used = calibrate_recording(recording, args.method, window_size, threshold,
+                                    args.statistic, args.least_squares)
+    result = cal.to_dict()
+    result.update(bag=str(args.bag), samples=int(len(recording)), used_samples=used)
+    if args.method != 'rotational':
+        result.update(window_size=int(window_size), threshold=float(threshold))
+    if args.method == 'gietzelt2008':
+        result['statistic'] = args.statistic
+    if recording.true_calibration is not None:
+        result['true_calibration'] = recording.true_calibration.to_dict()
+    if args.out:
+        _write_text(args.out, cal.to_params_yaml())
+    if args.json:
+        sys.stdout.write(json.dumps(result) + '\n')
+    else:
+        sys.stdout.write(summary(result, args.out))
+    return 0
+
+
+def calibrate_recording(recording, method, window_size, threshold, statistic='mean',
+                        least_squares=False):
+    """Return ``(CalibrationMap, samples used)`` of one method on a whole recording.
+
+    Non-finite raw samples are left out (and counted in the second value's complement).
+
+    Raises
+    ------
+    InsufficientDataError
+        When the data cannot support the method.
+    """
+    from accel_selfcal.core.errors import InsufficientDataError
+    from accel_selfcal.evaluation import prior_of
+
+    raw = np.asarray(recording.raw)
+    keep = np.isfinite(raw).all(axis=1) if raw.dtype.kind == 'f' else np.ones(len(raw), bool)
+    raw = raw[keep]
+    if raw.shape[0] == 0:
+        raise InsufficientDataError('the bag has no finite raw sample')
+    if method == 'gietzelt2008':
+        from accel_selfcal.core.selfcal import calibrate_gietzelt
+        cal = calibrate_gietzelt(raw, window_size, threshold, statistic)
+    elif method == 'gravity':
+        from accel_selfcal.core.gravity import calibrate_gravity
+        cal = calibrate_gravity(raw, window_size, threshold, prior_of(recording))
+    elif method == 'rotational':
+        from accel_selfcal.core.rotational import calibrate_rotational
+        labels = None if recording.labels is None else np.asarray(recording.labels)[keep]
+        cal = calibrate_rotational(raw, labels, fs=recording.rate_hz,
+                                   least_squares=least_squares)
+    else:
+        raise ValueError(f'unknown method {method!r}; choose from {", ".join(METHODS)}')
+    return cal, int(raw.shape[0])
+
+
+def summary(result, out=None):
+    """Return the human-readable form of a ``calibrate`` result."""
+    lines = [f'bag: {result["bag"]} ({result["samples"]} samples, '
+             f'{result["used_samples"]} used)',
+             f'method: {result["method"]}' + _settings(result),
+             '',
+             'axis  offset (input units at 0 g)  sensitivity (input units per g)']
+    identified = result.get('identified')
+    for i, axis in enumerate(_AXES):
+        note = ''
+        if identified is not None:
+            note = '  identified' if identified[i] else '  kept from the prior'
+        lines.append(f'{axis:4}  {result["offset"][i]:27.3f}  {result["sensitivity"][i]:31.3f}'
+                     f'{note}')
+    if 'matrix' in result:
+        lines.append('matrix (applied after the per-axis map):')
+        lines.extend('  ' + '  '.join(f'{v:9.5f}' for v in row) for row in result['matrix'])
+    true = result.get('true_calibration')
+    if true is not None:
+        off = np.asarray(result['offset']) - np.asarray(true['offset'])
+        gain = np.asarray(result['sensitivity']) / np.asarray(true['sensitivity']) - 1.0
+        lines.append('')
+        lines.append('against the simulator\'s true calibration: offset '
+                     + ' '.join(f'{v:+.2f}' for v in off) + ' counts, sensitivity '
+                     + ' '.join(f'{100 * v:+.1f}%' for v in gain))
+    if out:
+        lines.append('')
+        lines.append(f'wrote {out}')
+    return '\n'.join(lines) + '\n'
+
+
+def _settings(result):
+    parts = []
+    if 'window_size' in result:
+        parts.append(f'window {result["window_size"]}')
+        parts.append(f'threshold {result["threshold"]:g}')
+    if 'statistic' in result:
+        parts.append(f'statistic {result["statistic"]}')
+    return f' ({", ".join(parts)})' if parts else ''
+
+
+def _write_text(path, text):
+    """Write ``text`` to ``path`` atomically (temp file in the same folder, rename)."""
+    path = Path(path)
+    if path.is_dir():
+        raise IsADirectoryError(f'--out {path} is a directory')
+    tmp = path.with_name(f'.{path.name}.tmp{os.getpid()}')
+    with open(tmp, 'w') as handle:
+        handle.write(text)
+        handle.flush()
+        os.fsync(handle.fileno())
+    os.replace(tmp, path)
+
+
+def _positive_int(text):
+    import argparse
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'not an integer: {text!r}') from None
+    if value < 2:
+        raise argparse.ArgumentTypeError(f'must be >= 2, got {value}')
+    return value
+
+
+def _positive_float(text):
+    import argparse
+    import math
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'not a number: {text!r}') from None
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f'must be > 0, got {text}')
+    return value

@@ -1,0 +1,92 @@
+"""``accel-selfcal simulate SCENARIO --out BAG``: write a simulated recording as a bag.
+
+The bag has ``/accel/raw`` (8-bit counts), ``/accel/truth`` (g), ``/activity/label`` and
+``/accel/factory_calibration``, and the simulator's facts (scenario, seed, the sensor's
+true calibration) in the ``accel_selfcal.recording`` MCAP metadata record.
+"""
+import shutil
+import sys
+from pathlib import Path
+
+from accel_selfcal.bag import BagError, write_recording
+
+#: Kept in step with accel_selfcal.sim.scenarios.SCENARIOS (checked by the tests), so the
+#: parser does not import the simulator.
+SCENARIOS = ('showcase', 'rotational', 'drift', 'freeliving')
+
+
+def add_arguments(parser):
+    """Register the arguments of ``simulate``."""
+    parser.add_argument('scenario', choices=SCENARIOS,
+                        help='what the wearer does (the seed picks the sensor)')
+    parser.add_argument('--out', required=True, metavar='BAG',
+                        help='bag directory to write (must not exist, unless --force)')
+    parser.add_argument('--seed', type=_seed, default=0, metavar='N',
+                        help='picks the sensor: the same seed is the same sensor (default 0)')
+    parser.add_argument('--duration', type=_duration, default=None, metavar='S',
+                        help='seconds (default: the scenario\'s own length)')
+    parser.add_argument('--rate', type=_duration, default=20.0, metavar='HZ',
+                        help='sample rate in Hz (default 20, the ZSTAR\'s)')
+    parser.add_argument('--force', action='store_true',
+                        help='replace an existing bag at --out')
+
+
+def run(args):
+    """Simulate and write the bag; return the exit status."""
+    from accel_selfcal.sim.scenarios import simulate
+
+    out = Path(args.out)
+    if out.exists() or out.is_symlink():
+        if not args.force:
+            raise BagError(f'{out} exists; use --force to replace it')
+        remove_bag(out)
+    recording = simulate(args.scenario, seed=args.seed, duration=args.duration,
+                         rate_hz=args.rate)
+    write_recording(out, recording)
+    sys.stderr.write(f'simulate: wrote {out} ({len(recording)} samples, '
+                     f'{len(recording) / recording.rate_hz:.0f} s of {args.scenario}, '
+                     f'seed {args.seed})\n')
+    return 0
+
+
+def remove_bag(path):
+    """Remove the bag at ``path``; refuse anything that does not look like one.
+
+    A bag is a directory holding ``metadata.yaml`` and nothing but bag files, or a single
+    ``.mcap`` file. Anything else raises BagError, so ``--force`` never removes a
+    directory of other files by mistake.
+    """
+    path = Path(path)
+    if path.is_file() and path.suffix == '.mcap':
+        path.unlink()
+        return
+    if path.is_dir() and not path.is_symlink() and (path / 'metadata.yaml').is_file():
+        allowed = {'.mcap', '.yaml', '.db3', '.zstd', '.tmp'}
+        others = [p.name for p in path.iterdir() if p.is_dir() or p.suffix not in allowed]
+        if not others:
+            shutil.rmtree(path)
+            return
+    raise BagError(f'{path} exists and is not a bag; not removing it')
+
+
+def _seed(text):
+    import argparse
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'not an integer: {text!r}') from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f'must be >= 0, got {value}')
+    return value
+
+
+def _duration(text):
+    import argparse
+    import math
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'not a number: {text!r}') from None
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f'must be > 0, got {text}')
+    return value

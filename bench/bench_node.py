@@ -1,0 +1,350 @@
+"""Bench the calibrator node against a bare relay, side by side in one run.
+
+Each node under test runs in a child process of its own on the EventsExecutor, with the
+QoS and message type of the real topics; this process drives it (publishes accel/raw,
+subscribes to what comes back) and reads the child's CPU time and resident memory from
+/proc. Figures:
+
+- CPU per message at 1 kHz input, calibrator vs relay (relay, calibrator, relay,
+  calibrator: interleaved, so load from elsewhere on the machine hits both alike);
+- raw -> calibrated latency p50 / p99 at 100 Hz (stamp set right before publishing,
+  read in the subscriber callback of this process: two hops and both executors);
+- resident memory growth of the calibrator over 200 k messages (flow-controlled, as
+  fast as it goes), with the growth per message;
+- the pipeline's per-sample cost and the node's per-message callback cost in-process.
+
+Run (about 3 minutes)::
+
+    ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=25 \\
+        .venv/bin/python bench/bench_node.py
+
+The last line of the output is one JSON object with the figures.
+"""
+import argparse
+import json
+import os
+import pathlib
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+import numpy as np
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+CLK_TCK = os.sysconf('SC_CLK_TCK')
+PAGE = os.sysconf('SC_PAGE_SIZE')
+
+
+def _log(*args):
+    print(*args, flush=True)
+
+
+# -- the child: one node under test ----------------------------------------------------------
+def serve(kind, namespace, state_dir):
+    """Run the relay or the calibrator node in this process until stdin closes."""
+    import rclpy
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import Imu
+
+    from accel_selfcal.ros.calibrator_node import CalibratorNode, make_executor
+    from accel_selfcal.ros.conversions import calibrated_qos, SENSOR_SUB_QOS
+
+    class RelayNode(Node):
+        """A bare relay: accel/raw -> accel/calibrated, nothing else."""
+
+        def __init__(self, **kwargs):
+            super().__init__('relay', **kwargs)
+            self._pub = self.create_publisher(Imu, 'accel/calibrated', calibrated_qos())
+            self.create_subscription(Imu, 'accel/raw', self._pub.publish, SENSOR_SUB_QOS)
+
+    rclpy.init()
+    if kind == 'relay':
+        node = RelayNode(namespace=namespace)
+    else:
+        node = CalibratorNode(namespace=namespace, parameter_overrides=[
+            Parameter('expected_rate_hz', value=1000.0),
+            Parameter('state_file', value=os.path.join(state_dir, 'state.json'))])
+    executor = make_executor()
+    executor.add_node(node)
+    thread = threading.Thread(target=executor.spin, daemon=True)
+    thread.start()
+    print('ready', flush=True)
+    sys.stdin.read()  # the bench closes stdin to stop us
+    rclpy.try_shutdown()
+    thread.join(timeout=5.0)
+
+
+# -- the driver ---------------------------------------------------------------------------
+class Child:
+    """A node under test in its own process."""
+
+    def __init__(self, kind, namespace, state_dir):
+        self.proc = subprocess.Popen(
+            [sys.executable, __file__, '--serve', kind, '--ns', namespace,
+             '--state-dir', state_dir],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        line = self.proc.stdout.readline()
+        if line.strip() != 'ready':
+            raise RuntimeError(f'{kind} child did not start: {line!r}')
+
+    def cpu_s(self):
+        with open(f'/proc/{self.proc.pid}/stat') as handle:
+            fields = handle.read().rsplit(')', 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / CLK_TCK
+
+    def rss_bytes(self):
+        with open(f'/proc/{self.proc.pid}/statm') as handle:
+            return int(handle.read().split()[1]) * PAGE
+
+    def stop(self):
+        self.proc.stdin.close()
+        try:
+            self.proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+
+
+class Driver:
+    """Publishes accel/raw into a namespace and collects what comes back."""
+
+    def __init__(self, node, namespace, executor):
+        from sensor_msgs.msg import Imu
+        from std_msgs.msg import Bool
+
+        from accel_selfcal.ros.conversions import calibrated_qos, make_imu, RAW_QOS
+        self.node = node
+        self.make_imu = make_imu
+        self.pub = node.create_publisher(Imu, f'{namespace}/accel/raw', RAW_QOS)
+        self.received = 0
+        self.latencies = None
+        self.cond = threading.Condition()
+        self.subs = [
+            node.create_subscription(Imu, f'{namespace}/accel/calibrated', self._on_cal,
+                                     calibrated_qos()),
+            node.create_subscription(Bool, f'{namespace}/accel/active', lambda m: None,
+                                     calibrated_qos())]
+        rng = np.random.default_rng(0)
+        self.samples = np.clip(np.round(128 + rng.normal(0, 6, (4096, 3))), 0, 255)
+        self.msgs = [make_imu(0, 'accel_link', s) for s in self.samples]
+        self.executor = executor
+
+    def _on_cal(self, msg):
+        if self.latencies is not None:
+            stamp = msg.header.stamp
+            self.latencies.append(time.time_ns() - (stamp.sec * 1_000_000_000
+                                                    + stamp.nanosec))
+        with self.cond:
+            self.received += 1
+            self.cond.notify()
+
+    def wait_connected(self, timeout=10.0):
+        deadline = time.monotonic() + timeout
+        while self.pub.get_subscription_count() == 0 or \
+                self.subs[0].get_publisher_count() == 0:
+            if time.monotonic() > deadline:
+                raise RuntimeError('the node under test did not connect')
+            time.sleep(0.05)
+        time.sleep(0.5)  # let the reliable reader/writer handshake settle
+
+    def _send(self, i):
+        msg = self.msgs[i % len(self.msgs)]
+        t = time.time_ns()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, 1_000_000_000)
+        self.pub.publish(msg)
+
+    def paced(self, rate_hz, n, start_index=0):
+        """Publish ``n`` messages at ``rate_hz`` (absolute deadlines)."""
+        period = 1.0 / rate_hz
+        t0 = time.perf_counter()
+        for k in range(n):
+            deadline = t0 + k * period
+            delay = deadline - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+            self._send(start_index + k)
+        return start_index + n
+
+    def lockstep(self, n, window=4, start_index=0):
+        """Publish ``n`` messages with at most ``window`` in flight; return losses."""
+        lost = 0
+        base = self.received
+        for k in range(n):
+            with self.cond:
+                if not self.cond.wait_for(lambda: k - (self.received - base) - lost < window,
+                                          timeout=0.05):
+                    lost = k - (self.received - base)
+            self._send(start_index + k)
+        return lost
+
+
+def cpu_phase(driver, child, rate_hz, seconds):
+    n = int(rate_hz * seconds)
+    driver.paced(rate_hz, int(rate_hz))  # 1 s of warm-up
+    before_rx = driver.received
+    c0, w0 = child.cpu_s(), time.monotonic()
+    driver.paced(rate_hz, n)
+    time.sleep(0.2)
+    c1, w1 = child.cpu_s(), time.monotonic()
+    got = driver.received - before_rx
+    return {'sent': n, 'received': got, 'cpu_s': c1 - c0, 'wall_s': w1 - w0,
+            'cpu_us_per_msg': 1e6 * (c1 - c0) / n}
+
+
+def in_process_costs():
+    """Return the pipeline's per-sample cost and the node callback's, in microseconds."""
+    from accel_selfcal.core.calibration import CalibrationMap
+    from accel_selfcal.core.pipeline import PipelineConfig, StreamingPipeline
+    rng = np.random.default_rng(1)
+    data = np.clip(np.round(128 + rng.normal(0, 6, (20000, 3))), 0, 255)
+    pipe = StreamingPipeline(PipelineConfig(), CalibrationMap.nominal(4.0))
+    block = np.zeros((1, 3))
+    t0 = time.perf_counter()
+    for row in data:
+        block[0] = row
+        pipe.process(block)
+    per_sample = 1e6 * (time.perf_counter() - t0) / len(data)
+    return per_sample
+
+
+def callback_cost(state_dir):
+    """Return the CalibratorNode callback cost (us per message, publishing, no transport)."""
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from accel_selfcal.ros.calibrator_node import CalibratorNode
+    from accel_selfcal.ros.conversions import make_imu
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        node = CalibratorNode(context=ctx, namespace='/cb_cost', parameter_overrides=[
+            Parameter('expected_rate_hz', value=1000.0),
+            Parameter('state_file', value=os.path.join(state_dir, 'cb_state.json'))])
+        rng = np.random.default_rng(2)
+        msgs = [make_imu(1_000_000 * (i + 1), 'accel_link',
+                         np.clip(np.round(128 + rng.normal(0, 6, 3)), 0, 255))
+                for i in range(20000)]
+        t0 = time.perf_counter()
+        for msg in msgs:
+            node._on_raw(msg)
+        cost = 1e6 * (time.perf_counter() - t0) / len(msgs)
+        node.destroy_node()
+    finally:
+        ctx.try_shutdown()
+    return cost
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('--serve', choices=('relay', 'calibrator'))
+    parser.add_argument('--ns', default='/bench')
+    parser.add_argument('--state-dir', default=None)
+    parser.add_argument('--cpu-seconds', type=float, default=10.0)
+    parser.add_argument('--latency-seconds', type=float, default=20.0)
+    parser.add_argument('--rss-messages', type=int, default=200_000)
+    args = parser.parse_args()
+    if args.serve:
+        return serve(args.serve, args.ns, args.state_dir)
+    for var, want in (('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST'),):
+        if os.environ.get(var) != want or 'ROS_DOMAIN_ID' not in os.environ:
+            sys.exit('set ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and ROS_DOMAIN_ID')
+
+    import rclpy
+    from accel_selfcal.ros.calibrator_node import make_executor
+
+    state_dir = tempfile.mkdtemp(prefix='bench_node_')
+    per_sample_us = in_process_costs()
+    callback_us = callback_cost(state_dir)
+    _log(f'pipeline.process, one sample: {per_sample_us:.1f} us; CalibratorNode callback '
+         f'(checks, process, two publishes): {callback_us:.1f} us')
+
+    rclpy.init()
+    node = rclpy.create_node('bench_driver')
+    executor = make_executor()
+    executor.add_node(node)
+    spin = threading.Thread(target=executor.spin, daemon=True)
+    spin.start()
+
+    cpu = {'relay': [], 'calibrator': []}
+    latency = {}
+    rss = {}
+    for rnd in range(2):
+        for kind in ('relay', 'calibrator'):
+            ns = f'/{kind}_{rnd}'
+            child = Child(kind, ns, state_dir)
+            driver = None
+            try:
+                driver = Driver(node, ns, executor)
+                driver.wait_connected()
+                res = cpu_phase(driver, child, 1000.0, args.cpu_seconds)
+                cpu[kind].append(res)
+                _log(f'{kind:10s} round {rnd}: {res["cpu_us_per_msg"]:.1f} us CPU/msg at '
+                     f'1 kHz ({res["received"]}/{res["sent"]} came back)')
+                if rnd == 1:
+                    driver.latencies = []
+                    driver.paced(100.0, int(100 * args.latency_seconds))
+                    time.sleep(0.2)
+                    lat = np.array(driver.latencies[50:]) / 1e6
+                    driver.latencies = None
+                    latency[kind] = {'p50_ms': float(np.percentile(lat, 50)),
+                                     'p99_ms': float(np.percentile(lat, 99)),
+                                     'max_ms': float(lat.max()), 'n': int(lat.size)}
+                    _log(f'{kind:10s} latency at 100 Hz: p50 {latency[kind]["p50_ms"]:.3f} '
+                         f'ms, p99 {latency[kind]["p99_ms"]:.3f} ms, max '
+                         f'{latency[kind]["max_ms"]:.3f} ms (n={lat.size})')
+                if rnd == 1 and kind == 'calibrator':
+                    warm = 20_000
+                    driver.lockstep(warm)
+                    r0 = child.rss_bytes()
+                    t0 = time.monotonic()
+                    lost = driver.lockstep(args.rss_messages - warm, start_index=warm)
+                    wall = time.monotonic() - t0
+                    r1 = child.rss_bytes()
+                    n = args.rss_messages - warm
+                    rss = {'rss_start_bytes': r0, 'rss_end_bytes': r1,
+                           'rss_growth_bytes': r1 - r0, 'messages': n,
+                           'growth_per_msg_bytes': (r1 - r0) / n, 'lost': lost,
+                           'msgs_per_s': n / wall}
+                    _log(f'calibrator RSS over {n} messages after {warm} of warm-up: '
+                         f'{r0 / 1e6:.2f} -> {r1 / 1e6:.2f} MB ({r1 - r0} bytes, '
+                         f'{(r1 - r0) / n:.3f} bytes/msg; {n / wall:.0f} msg/s, '
+                         f'{lost} lost)')
+            finally:
+                if driver is not None:
+                    for sub in driver.subs:
+                        node.destroy_subscription(sub)
+                    node.destroy_publisher(driver.pub)
+                child.stop()
+
+    relay = np.mean([r['cpu_us_per_msg'] for r in cpu['relay']])
+    cal = np.mean([r['cpu_us_per_msg'] for r in cpu['calibrator']])
+    ratio = cal / relay
+    _log(f'CPU per message at 1 kHz: calibrator {cal:.1f} us, relay {relay:.1f} us, '
+         f'ratio {ratio:.2f} (target <= 1.3)')
+    _log(f'latency p99 {latency["calibrator"]["p99_ms"]:.3f} ms (target <= 2 ms)')
+    executor.shutdown()
+    rclpy.try_shutdown()
+    figures = {
+        'cpu_ratio_vs_relay': round(float(ratio), 3),
+        'latency_p50_ms': round(latency['calibrator']['p50_ms'], 4),
+        'latency_p99_ms': round(latency['calibrator']['p99_ms'], 4),
+        'rss_growth_bytes': int(rss['rss_growth_bytes']),
+        'rss_growth_per_msg_bytes': round(rss['growth_per_msg_bytes'], 4),
+        'calibrator_cpu_us_per_msg': round(float(cal), 1),
+        'relay_cpu_us_per_msg': round(float(relay), 1),
+        'relay_latency_p50_ms': round(latency['relay']['p50_ms'], 4),
+        'relay_latency_p99_ms': round(latency['relay']['p99_ms'], 4),
+        'pipeline_us_per_sample': round(per_sample_us, 2),
+        'callback_us_per_msg': round(callback_us, 2),
+        'lockstep_msgs_per_s': round(rss['msgs_per_s']),
+    }
+    print(json.dumps(figures))
+
+
+if __name__ == '__main__':
+    main()

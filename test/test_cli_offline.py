@@ -1,0 +1,184 @@
+"""The offline subcommands simulate, calibrate and evaluate: output and exit codes."""
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from accel_selfcal import cli
+from accel_selfcal.bag import read_recording, write_recording
+from accel_selfcal.core.types import Recording
+from accel_selfcal.tools import simulate as simulate_tool
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+CAL_KEYS = {'method', 'offset', 'sensitivity'}
+ENTRY_KEYS = {'error_vs_truth_g', 'error_vs_reference_g', 'lying_error_g',
+              'still_window_error_g', 'per_label'}
+
+
+def _one_json(text):
+    """Return the one JSON object ``text`` holds, failing if it holds anything else."""
+    lines = [line for line in text.splitlines() if line.strip()]
+    assert len(lines) == 1, text
+    obj = json.loads(lines[0])
+    assert isinstance(obj, dict)
+    return obj
+
+
+@pytest.fixture(scope='module')
+def bags(tmp_path_factory):
+    """A short simulated showcase (15 min) and the same sensor's rotational."""
+    root = tmp_path_factory.mktemp('cli')
+    show, rot = root / 'show', root / 'rot'
+    assert cli.main(['simulate', 'showcase', '--out', str(show), '--seed', '4',
+                     '--duration', '900']) == 0
+    assert cli.main(['simulate', 'rotational', '--out', str(rot), '--seed', '4']) == 0
+    return show, rot
+
+
+@pytest.fixture(scope='module')
+def constant_bag(tmp_path_factory):
+    path = tmp_path_factory.mktemp('const') / 'const'
+    n = 2000
+    write_recording(path, Recording(t_ns=np.arange(n, dtype=np.int64) * 50_000_000,
+                                    raw=np.full((n, 3), 128, dtype=np.uint8)))
+    return path
+
+
+def test_scenarios_match_the_simulator():
+    from accel_selfcal.sim.scenarios import SCENARIOS
+    assert tuple(simulate_tool.SCENARIOS) == tuple(SCENARIOS)
+
+
+def test_simulate_writes_a_bag_and_refuses_to_overwrite(bags, tmp_path, capsys):
+    show, _ = bags
+    rec = read_recording(show)
+    assert len(rec) == 18000 and rec.truth_g is not None and rec.factory is not None
+    assert rec.meta['scenario'] == 'showcase' and rec.meta['seed'] == 4
+    out = tmp_path / 'b'
+    assert cli.main(['simulate', 'drift', '--out', str(out), '--duration', '30']) == 0
+    capsys.readouterr()
+    assert cli.main(['simulate', 'drift', '--out', str(out), '--duration', '30']) == 2
+    err = capsys.readouterr().err
+    assert 'exists' in err and len(err.strip().splitlines()) == 1
+    assert cli.main(['simulate', 'freeliving', '--out', str(out), '--duration', '30',
+                     '--force']) == 0
+    assert read_recording(out).meta['scenario'] == 'freeliving'
+    other = tmp_path / 'not_a_bag'
+    other.mkdir()
+    (other / 'precious.txt').write_text('keep me')
+    assert cli.main(['simulate', 'drift', '--out', str(other), '--force']) == 2
+    assert (other / 'precious.txt').exists()
+
+
+@pytest.mark.parametrize('argv', [
+    ['simulate', 'nowhere', '--out', 'x'],
+    ['simulate', 'showcase', '--out', 'x', '--seed', '-1'],
+    ['simulate', 'showcase', '--out', 'x', '--duration', '0'],
+    ['calibrate', 'x', '--method', 'magic'],
+    ['calibrate', 'x', '--method', 'gietzelt2008', '--window-size', '1'],
+    ['evaluate', 'x', '--methods', 'magic'],
+])
+def test_bad_arguments_exit_2(argv, capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(argv)
+    assert exc.value.code == 2
+    assert 'error' in capsys.readouterr().err
+
+
+@pytest.mark.parametrize('command', [['calibrate', '--method', 'gravity'], ['evaluate']])
+def test_missing_bag_exits_2(command, tmp_path, capsys):
+    argv = command[:1] + [str(tmp_path / 'none')] + command[1:]
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err
+    assert 'no bag at' in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize('method', ['gietzelt2008', 'gravity'])
+def test_calibrate_json_and_params_file(bags, method, tmp_path, capsys):
+    show, _ = bags
+    out = tmp_path / 'prior.yaml'
+    assert cli.main(['calibrate', str(show), '--method', method, '--json',
+                     '--out', str(out)]) == 0
+    result = _one_json(capsys.readouterr().out)
+    assert CAL_KEYS <= set(result) and result['method'] == method
+    assert all(np.isfinite(result['offset'])) and all(np.isfinite(result['sensitivity']))
+    if method == 'gravity':
+        assert len(result['identified']) == 3
+    text = out.read_text()
+    assert 'ros__parameters:' in text
+    offset_line = [ln for ln in text.splitlines() if 'prior_offset' in ln][0]
+    values = json.loads(offset_line.split(':', 1)[1])
+    np.testing.assert_allclose(values, result['offset'])
+
+
+def test_calibrate_rotational_recovers_the_sensor(bags, capsys):
+    _, rot = bags
+    assert cli.main(['calibrate', str(rot), '--method', 'rotational', '--json']) == 0
+    result = _one_json(capsys.readouterr().out)
+    true = result['true_calibration']
+    # six poses on a slightly uneven surface: within a few counts of the truth
+    assert np.max(np.abs(np.subtract(result['offset'], true['offset']))) < 3.0
+    assert np.max(np.abs(np.divide(result['sensitivity'], true['sensitivity']) - 1)) < 0.1
+
+
+def test_calibrate_readable_summary(bags, capsys):
+    show, _ = bags
+    assert cli.main(['calibrate', str(show), '--method', 'gravity']) == 0
+    out = capsys.readouterr().out
+    assert 'method: gravity' in out and 'true calibration' in out
+    assert len([ln for ln in out.splitlines() if ln[:2] in ('x ', 'y ', 'z ')]) == 3
+
+
+@pytest.mark.parametrize('method', ['gietzelt2008', 'rotational'])
+def test_unsupported_data_exits_3(constant_bag, method, capsys):
+    assert cli.main(['calibrate', str(constant_bag), '--method', method, '--json']) == 3
+    captured = capsys.readouterr()
+    assert captured.out == ''
+    assert len(captured.err.strip().splitlines()) == 1
+
+
+def test_evaluate_json_schema(bags, capsys):
+    show, rot = bags
+    assert cli.main(['evaluate', str(show), '--reference', str(rot), '--json']) == 0
+    report = _one_json(capsys.readouterr().out)
+    assert {'bag', 'samples', 'reference_vs_truth_g', 'methods', 'detector'} <= set(report)
+    assert report['samples'] == 18000
+    assert set(report['methods']) == {'gietzelt2008', 'gravity', 'streaming'}
+    for entry in report['methods'].values():
+        assert ENTRY_KEYS <= set(entry)
+        assert entry['error_vs_reference_g'] is not None
+    assert 0.0 <= report['detector']['agreement_with_labels'] <= 1.0
+    assert 0.0 < report['reference_vs_truth_g'] < 0.3
+
+
+def test_evaluate_without_reference_gives_nulls_and_table(bags, capsys):
+    show, _ = bags
+    assert cli.main(['evaluate', str(show), '--methods', 'gravity', '--json']) == 0
+    report = _one_json(capsys.readouterr().out)
+    assert report['reference_vs_truth_g'] is None
+    assert report['methods']['gravity']['error_vs_reference_g'] is None
+    assert cli.main(['evaluate', str(show), '--methods', 'gravity', 'nominal']) == 0
+    out = capsys.readouterr().out
+    assert 'gravity' in out and 'nominal' in out and 'detector' in out
+
+
+def test_evaluate_constant_bag_exits_3(constant_bag, capsys):
+    assert cli.main(['evaluate', str(constant_bag), '--methods', 'gietzelt2008',
+                     '--json']) == 3
+    assert capsys.readouterr().out == ''
+
+
+def test_json_stdout_is_clean_in_a_real_process(bags):
+    """Through ``python -m``: stdout holds the JSON object and nothing else."""
+    show, _ = bags
+    env = dict(os.environ, ACCEL_SELFCAL_PROGRESS='1')  # the bar must go to stderr
+    proc = subprocess.run([sys.executable, '-m', 'accel_selfcal', 'evaluate', str(show),
+                           '--methods', 'gietzelt2008', 'streaming', '--json'],
+                          capture_output=True, text=True, cwd=REPO, env=env, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    report = _one_json(proc.stdout)
+    assert report['methods']['streaming']['error_vs_truth_g'] is not None
+    assert 'reading' in proc.stderr

@@ -1,0 +1,357 @@
+"""Tests of ZstarDriverNode against the in-process emulator on a pty (no launch)."""
+import time
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from rcl_interfaces.srv import GetParameters  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from sensor_msgs.msg import Imu  # noqa: E402
+from std_msgs.msg import Float64MultiArray  # noqa: E402
+
+from accel_selfcal.ros import diagnostics as diag  # noqa: E402
+from accel_selfcal.ros.conversions import (imu_xyz, LATCHED_QOS, SENSOR_SUB_QOS,  # noqa: E402
+                                           stamp_to_ns)
+from accel_selfcal.ros.driver_node import ZstarDriverNode  # noqa: E402
+from accel_selfcal.zstar.emulator import FaultRates, synthetic_recording, ZstarEmulator  # noqa
+
+
+class Harness:
+    """Driver + listener node on one executor, with bounded spinning."""
+
+    def __init__(self, context, port, **params):
+        overrides = [Parameter('port', value=port)]
+        overrides += [Parameter(k, value=v) for k, v in params.items()]
+        self.driver = ZstarDriverNode(context=context, parameter_overrides=overrides)
+        self.listener = rclpy.create_node('listener', context=context)
+        self.raw, self.factory, self.diags = [], [], []
+        self.listener.create_subscription(
+            Imu, 'accel/raw', lambda m: self.raw.append(
+                (stamp_to_ns(m.header.stamp), imu_xyz(m), m.header.frame_id)), SENSOR_SUB_QOS)
+        self.listener.create_subscription(
+            Float64MultiArray, 'accel/factory_calibration',
+            lambda m: self.factory.append(list(m.data)), LATCHED_QOS)
+        self.listener.create_subscription(
+            DiagnosticArray, '/diagnostics', self.diags.append, 10)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.driver)
+        self.executor.add_node(self.listener)
+
+    def spin_until(self, predicate, timeout):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.02)
+            if predicate():
+                return True
+        return False
+
+    def spin_for(self, seconds):
+        self.spin_until(lambda: False, seconds)
+
+    def stop(self):
+        self.driver.destroy_node()     # joins the worker: no poll after this
+        self.spin_for(0.2)             # deliver what is in flight
+        self.executor.shutdown(timeout_sec=1.0)
+        self.listener.destroy_node()
+
+    def counts(self):
+        return np.array([xyz for _, xyz, _ in self.raw]).reshape(-1, 3)
+
+    def status(self, name):
+        for arr in reversed(self.diags):
+            for st in arr.status:
+                if st.name.endswith(name):
+                    return st
+        return None
+
+
+def level(status):
+    return status.level[0] if isinstance(status.level, bytes) else int(status.level)
+
+
+def values(status):
+    return {kv.key: kv.value for kv in status.values}
+
+
+@pytest.fixture
+def emulator():
+    emu = ZstarEmulator(synthetic_recording(n=2000)).start()
+    yield emu
+    emu.stop()
+
+
+def test_every_sample_published_in_order_at_20_hz(ros_context, emulator):
+    h = Harness(ros_context, emulator.port_path)
+    try:
+        assert h.spin_until(lambda: len(h.raw) >= 50, 10.0)
+        first, last = h.raw[0][0], h.raw[-1][0]
+        h.spin_until(lambda: h.status('sample rate') is not None, 3.0)
+    finally:
+        h.stop()
+    served = emulator.served_counts()
+    got = h.counts()
+    assert len(got) >= 50 and len(served) - len(got) <= 1
+    assert np.array_equal(got, served[:len(got)].astype(float))
+    stamps = np.array([t for t, _, _ in h.raw])
+    assert np.all(np.diff(stamps) > 0)
+    rate = (len(h.raw[:50]) - 1) / ((h.raw[49][0] - first) * 1e-9) if last > first else 0
+    assert 10.0 < rate < 30.0
+    assert {f for _, _, f in h.raw} == {'accel_link'}
+    assert h.factory == [[126.0, 130.0, 124.0, 23.0, 22.0, 24.0]]
+    conn = h.status('connection')
+    assert level(conn) == diag.OK
+    v = values(conn)
+    assert v['device_info'] == emulator.info_text and v['g_range_device'] == '4'
+    assert v['timeouts'] == '0' and v['resyncs'] == '0'
+    assert level(h.status('sample rate')) in (diag.OK, diag.WARN)
+
+
+def test_garbage_and_lost_bytes_never_misframe(ros_context):
+    faults = FaultRates(garbage=0.25, lost=0.25, seed=11)
+    with ZstarEmulator(synthetic_recording(n=2000), faults=faults) as emu:
+        h = Harness(ros_context, emu.port_path, rate_hz=50.0, read_timeout_s=0.01)
+        try:
+            assert h.spin_until(lambda: len(h.raw) >= 80, 15.0)
+        finally:
+            h.stop()
+        node = h.driver
+        intact = emu.served_counts(intact_only=True)
+        got = h.counts()
+        lost = emu.counters['lost_bytes']
+        garbage = emu.counters['garbage_bytes']
+    assert lost >= 5 and garbage >= 20
+    # exactly the intact answers, in order: nothing misframed, nothing else lost
+    assert len(intact) - len(got) <= 1
+    assert np.array_equal(got, intact[:len(got)].astype(float))
+    stats = node._parser.stats()
+    assert abs(node.counters['timeouts'] - lost) <= 1
+    assert garbage + 5 * (lost - 1) <= stats['bytes_discarded'] <= garbage + 5 * lost
+    assert stats['resyncs'] >= 1 and node.counters['late_frames'] == 0
+
+
+def test_unplug_and_replug_recovers(ros_context, tmp_path):
+    link = str(tmp_path / 'ttyZSTAR')
+    with ZstarEmulator(synthetic_recording(n=2000), link=link) as emu:
+        h = Harness(ros_context, link)
+        try:
+            assert h.spin_until(lambda: len(h.raw) >= 10, 10.0)
+            emu.unplug(1.5)
+            n_before = len(h.raw)
+            assert h.spin_until(lambda: not h.driver.connected, 2.0)
+            h.spin_until(lambda: (h.status('connection') is not None
+                                  and level(h.status('connection')) == diag.ERROR), 2.0)
+            assert level(h.status('connection')) == diag.ERROR
+            assert h.spin_until(lambda: emu.connected, 3.0)
+            back = time.monotonic()
+            assert h.spin_until(lambda: len(h.raw) > n_before + 5, 5.0)
+            resumed_after = time.monotonic() - back
+        finally:
+            h.stop()
+        served = emu.served_counts()
+    assert resumed_after < 2.0 + 0.5   # the issue: within 2 s of return (+ 5 polls)
+    assert h.driver.counters['connects'] == 2 and h.driver.counters['disconnects'] == 1
+    assert len(h.factory) == 2          # K read and published again
+    got = h.counts()
+    assert len(served) - len(got) <= 2
+    assert all(tuple(row) in {tuple(s) for s in served} for row in got.astype(int))
+    stamps = [t for t, _, _ in h.raw]
+    assert stamps == sorted(stamps)
+
+
+@pytest.mark.parametrize('g_answer', ['ascii', 'binary'])
+def test_g_range_verified_with_either_answer(ros_context, g_answer):
+    with ZstarEmulator(synthetic_recording(n=100), g_answer=g_answer, g_range=1.5) as emu:
+        h = Harness(ros_context, emu.port_path, g_range=6.0)
+        try:
+            assert h.spin_until(lambda: h.driver.connected, 5.0)
+            assert emu.g_code == 3 and h.driver.device_g_code == 3
+            assert h.driver._problem == ''
+        finally:
+            h.stop()
+
+
+def test_parameter_services_answer_while_polling_and_while_disconnected(ros_context):
+    emu = ZstarEmulator(synthetic_recording(n=500)).start()
+    h = Harness(ros_context, emu.port_path)
+    client = h.listener.create_client(GetParameters, '/zstar_driver/get_parameters')
+
+    def get(names):
+        assert client.wait_for_service(timeout_sec=5.0)
+        future = client.call_async(GetParameters.Request(names=names))
+        assert h.spin_until(future.done, 3.0)
+        return [v.double_value or v.string_value for v in future.result().values]
+
+    try:
+        assert h.spin_until(lambda: len(h.raw) >= 5, 5.0)
+        assert get(['rate_hz', 'port']) == [20.0, emu.port_path]
+        emu.stop()                     # the device is gone for good
+        assert h.spin_until(lambda: not h.driver.connected, 3.0)
+        assert get(['g_range']) == [4.0]
+        result = h.driver.set_parameters([Parameter('port', value='/dev/null')])
+        assert not result[0].successful            # read-only
+        result = h.driver.set_parameters([Parameter('rate_hz', value=5000.0)])
+        assert not result[0].successful            # out of range
+        assert h.driver.set_parameters([Parameter('rate_hz', value=10.0)])[0].successful
+        assert h.driver._poll_timer.timer_period_ns == 100_000_000
+    finally:
+        h.stop()
+
+
+def test_missing_device_stays_up_with_error(ros_context, tmp_path):
+    h = Harness(ros_context, str(tmp_path / 'nothing_here'), reconnect_backoff_s=0.05)
+    try:
+        h.spin_until(lambda: h.status('connection') is not None, 3.0)
+        conn = h.status('connection')
+        assert level(conn) == diag.ERROR and 'cannot open' in conn.message
+        assert level(h.status('sample rate')) == diag.ERROR
+    finally:
+        h.stop()
+
+
+@pytest.mark.parametrize('name,value', [('g_range', 3.0), ('poll_command', 'X'),
+                                        ('port', '')])
+def test_bad_structural_parameters_raise(ros_context, name, value):
+    overrides = [Parameter(name, value=value)]
+    with pytest.raises(ValueError, match=name if name != 'g_range' else 'g_range'):
+        ZstarDriverNode(context=ros_context, parameter_overrides=overrides)
+
+
+def test_sim_time_lockstep_gives_exact_stamps_and_matching_truth(ros_context):
+    from rosgraph_msgs.msg import Clock  # noqa: F401  (message package present)
+    from std_msgs.msg import String
+    from accel_selfcal.ros.emulator_bridge import EmulatorBridge
+    rec = synthetic_recording(n=3000)
+    with ZstarEmulator(rec) as emu:
+        h = Harness(ros_context, emu.port_path, use_sim_time=True)
+        truth, labels = [], []
+        h.listener.create_subscription(
+            Imu, '/accel/truth', lambda m: truth.append((stamp_to_ns(m.header.stamp),
+                                                         imu_xyz(m))), 100)
+        h.listener.create_subscription(String, '/activity/label',
+                                       lambda m: labels.append(m.data), 10)
+        bridge = EmulatorBridge(emu, context=ros_context)
+        h.executor.add_node(bridge)
+        assert h.spin_until(lambda: h.driver.connected, 5.0)
+        bridge.start()
+        try:
+            assert h.spin_until(lambda: len(h.raw) >= 240 and len(truth) >= 240, 20.0)
+        finally:
+            bridge.stop()
+            h.stop()
+            bridge.destroy_node()
+    stamps = np.array([t for t, _, _ in h.raw])
+    steps = np.diff(stamps)
+    assert np.all(steps > 0) and np.all(steps % bridge.period_ns == 0)
+    assert np.mean(steps == bridge.period_ns) > 0.95     # exact 20 Hz stamps
+    raw_by_stamp = {t: xyz for t, xyz, _ in h.raw}
+    served = [i for i, _ in emu.served]
+    by_stamp = dict(zip(bridge.stamps, served))
+    matched = [t for t, _ in truth if t in raw_by_stamp]
+    assert len(matched) >= 200
+    for t, g in truth[:200]:
+        assert np.allclose(g, rec.truth_g[by_stamp[t] % len(rec)])
+        if t in raw_by_stamp:
+            assert np.array_equal(raw_by_stamp[t], rec.raw[by_stamp[t] % len(rec)])
+    assert labels[:2] == ['stand', 'walk']
+
+
+def is_subsequence(sub, seq):
+    it = iter(seq)
+    return all(any(np.array_equal(a, b) for b in it) for a in sub)
+
+
+def test_late_missing_and_frozen_answers(ros_context):
+    faults = FaultRates(late=0.1, late_s=0.05, missing=0.1, freeze=0.1, seed=5)
+    with ZstarEmulator(synthetic_recording(n=2000), faults=faults) as emu:
+        h = Harness(ros_context, emu.port_path, rate_hz=50.0, read_timeout_s=0.01)
+        try:
+            assert h.spin_until(lambda: len(h.raw) >= 80, 15.0)
+        finally:
+            h.stop()
+        served = emu.served_counts()
+        c = dict(emu.counters)
+    node, got = h.driver, h.counts()
+    assert c['late'] >= 3 and c['missing'] >= 3 and c['frozen'] >= 3
+    assert is_subsequence(got, served.astype(float))
+    # every answer served was either published or counted late (the last may be in flight)
+    assert 0 <= len(served) - len(got) - node.counters['late_frames'] <= 2
+    assert abs(node.counters['timeouts'] - (c['late'] + c['missing'])) <= 2
+
+
+def test_zstar3_stick_left_in_16_bit_mode_with_leftover_bytes(ros_context):
+    from accel_selfcal.zstar.transport import SerialTransport
+    with ZstarEmulator(synthetic_recording(n=500), zstar3=True) as emu:
+        with SerialTransport(emu.port_path) as other_program:
+            emu.delay_answers(2, seconds=0.4)     # arrive while the driver already polls
+            other_program.write(b'rVV')           # 16-bit mode, two 9-byte answers pending
+            assert other_program.read(timeout=1.0) == b'z'
+        h = Harness(ros_context, emu.port_path)
+        try:
+            assert h.spin_until(lambda: len(emu.served) >= 2 and len(h.raw) >= 15, 10.0)
+        finally:
+            h.stop()
+        served = [(i, ok) for i, ok in emu.served]
+    late = [k for k, (i, _) in enumerate(served) if i in (0, 1)]
+    assert len(late) == 2 and late[0] > 0               # they came after the driver's polls
+    expected = np.array([emu.counts(i) for i, _ in served if i not in (0, 1)], dtype=float)
+    got = h.counts()
+    assert np.array_equal(got, expected[:len(got)]) and len(expected) - len(got) <= 1
+    stats = h.driver._parser.stats()
+    assert stats['bytes_discarded'] + 9 * h.driver.counters['late_frames'] >= 18
+
+
+def test_poll_command_v_with_buttons(ros_context, emulator):
+    h = Harness(ros_context, emulator.port_path, poll_command='v')
+    try:
+        assert h.spin_until(lambda: len(h.raw) >= 10, 10.0)
+    finally:
+        h.stop()
+    got = h.counts()
+    assert np.array_equal(got, emulator.served_counts()[:len(got)].astype(float))
+
+
+def test_outage_is_logged_once_and_retried(ros_context, tmp_path, capfd):
+    h = Harness(ros_context, str(tmp_path / 'absent'), reconnect_backoff_s=0.05)
+    try:
+        h.spin_for(1.6)
+    finally:
+        h.stop()
+    err = capfd.readouterr().err
+    assert h.driver.counters['connect_attempts'] >= 4   # 0.05, 0.1, 0.2, 0.4, 0.8 s ...
+    assert err.count('retrying every') == 1
+
+
+def test_context_shutdown_under_the_worker_is_tolerated(ros_context, emulator):
+    import threading
+    errors = []
+    old_hook = threading.excepthook
+    threading.excepthook = errors.append
+    try:
+        h = Harness(ros_context, emulator.port_path)
+        assert h.spin_until(lambda: len(h.raw) >= 3, 5.0)
+        for _ in range(3):                 # keep the worker polling during the shutdown
+            h.driver._on_poll_timer()
+        ros_context.try_shutdown()
+        for _ in range(50):
+            h.driver._on_poll_timer()
+            time.sleep(0.01)
+        h.driver._worker.join(timeout=3.0)
+        assert not h.driver._worker.is_alive()
+        h.driver.destroy_node()
+    finally:
+        threading.excepthook = old_hook
+    assert errors == []
+
+
+def test_config_file_lists_every_parameter_with_its_default():
+    import pathlib
+    import yaml
+    from accel_selfcal.ros.driver_node import _DEFAULTS
+    path = pathlib.Path(__file__).resolve().parents[1] / 'config' / 'zstar_driver.yaml'
+    params = yaml.safe_load(path.read_text())['/**']['ros__parameters']
+    assert params == _DEFAULTS
+    assert all(type(params[k]) is type(v) for k, v in _DEFAULTS.items())

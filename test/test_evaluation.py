@@ -1,0 +1,169 @@
+"""The evaluation logic (numbers from a Recording), the plots and the progress bar."""
+import io
+import json
+import math
+
+import numpy as np
+import pytest
+
+from accel_selfcal.core.calibration import CalibrationMap
+from accel_selfcal.core.errors import InsufficientDataError
+from accel_selfcal.core.types import Recording
+from accel_selfcal.core.units import STANDARD_GRAVITY
+from accel_selfcal.evaluation import base_labels, evaluate_recording
+from accel_selfcal.progress import Progress, progress_enabled
+
+
+@pytest.fixture(scope='module')
+def showcase():
+    from accel_selfcal.sim.scenarios import simulate
+    return simulate('showcase', seed=2), simulate('rotational', seed=2)
+
+
+@pytest.fixture(scope='module')
+def evaluated(showcase):
+    show, rot = showcase
+    return evaluate_recording(show, reference=rot,
+                              methods=('gietzelt2008', 'gravity', 'streaming', 'nominal',
+                                       'oracle'))
+
+
+def _walk(obj):
+    if isinstance(obj, dict):
+        for value in obj.values():
+            yield from _walk(value)
+    elif isinstance(obj, (list, tuple)):
+        for value in obj:
+            yield from _walk(value)
+    else:
+        yield obj
+
+
+def test_report_is_json_and_finite(evaluated):
+    report = evaluated.report
+    text = json.dumps(report, allow_nan=False)  # raises on NaN or infinity
+    assert json.loads(text) == report
+    for value in _walk(report):
+        assert not (isinstance(value, float) and not math.isfinite(value))
+
+
+def test_figures_are_sane_on_the_showcase(evaluated):
+    report = evaluated.report
+    methods = report['methods']
+    for name in ('gietzelt2008', 'gravity', 'streaming', 'nominal', 'oracle'):
+        entry = methods[name]
+        assert entry['error'] is None
+        for key in ('error_vs_truth_g', 'error_vs_reference_g', 'lying_error_g'):
+            assert 0.0 <= entry[key] < 3.0
+        assert set(entry['per_label']) <= {'stand', 'sit', 'walk', 'lie', 'transition'}
+        assert {'stand', 'sit', 'walk', 'lie'} <= set(entry['per_label'])
+        assert entry['lying_error_g'] == entry['per_label']['lie']
+    # the simulator's own map is the floor; the rotational reference is close to truth
+    assert methods['oracle']['error_vs_truth_g'] < 0.06
+    assert methods['oracle']['error_vs_truth_g'] <= methods['nominal']['error_vs_truth_g']
+    assert 0.0 < report['reference_vs_truth_g'] < 0.15
+    assert 0.0 < report['reference_on_own_recording_vs_truth_g'] < 0.15
+    det = report['detector']
+    assert 0.5 < det['agreement_with_labels'] <= 1.0
+    assert det['sensitivity'] > 0.8  # walking is flagged active
+    assert report['samples'] == 59000
+
+
+def test_errors_obey_the_triangle_inequality(evaluated):
+    """|e(m, truth) - e(m, ref)| <= e(ref, truth) holds for every method (norm mode)."""
+    report = evaluated.report
+    bound = report['reference_vs_truth_g']
+    for entry in report['methods'].values():
+        gap = abs(entry['error_vs_truth_g'] - entry['error_vs_reference_g'])
+        assert gap <= bound + 1e-12
+
+
+def test_series_for_the_plots(evaluated):
+    n = evaluated.raw.shape[0]
+    assert evaluated.t_s.shape == (n,) and evaluated.t_s[0] == 0.0
+    assert evaluated.detector_active.shape == (n,)
+    for g in evaluated.outputs.values():
+        assert g.shape == (n, 3) and np.all(np.isfinite(g))
+
+
+def test_no_truth_no_reference_gives_nulls(showcase):
+    show, _ = showcase
+    rec = Recording(t_ns=show.t_ns, raw=show.raw, rate_hz=show.rate_hz)
+    report = evaluate_recording(rec, methods=('gravity',)).report
+    entry = report['methods']['gravity']
+    assert entry['error_vs_truth_g'] is None and entry['error_vs_reference_g'] is None
+    assert entry['per_label'] is None and entry['lying_error_g'] is None
+    assert entry['still_window_error_g'] is not None
+    assert report['reference_vs_truth_g'] is None
+    assert report['detector']['agreement_with_labels'] is None
+
+
+def test_bag_calibrated_stream_is_used_and_units_converted(showcase):
+    show, _ = showcase
+    n = 4000
+    rec = Recording(t_ns=show.t_ns[:n], raw=show.raw[:n], truth_g=show.truth_g[:n],
+                    labels=show.labels[:n], calibrated=show.truth_g[:n] * STANDARD_GRAVITY,
+                    active=np.zeros(n, dtype=bool))
+    report = evaluate_recording(rec, methods=('streaming',)).report
+    assert report['streaming_source'] == 'bag'
+    assert report['methods']['streaming']['error_vs_truth_g'] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_non_finite_samples_are_left_out(showcase):
+    show, _ = showcase
+    raw = show.raw[:6000].astype(float)
+    raw[100:110] = np.nan
+    rec = Recording(t_ns=show.t_ns[:6000], raw=raw, truth_g=show.truth_g[:6000],
+                    labels=show.labels[:6000])
+    report = evaluate_recording(rec, methods=('gravity', 'streaming', 'nominal')).report
+    assert report['evaluated_samples'] == 5990 and report['samples'] == 6000
+    json.dumps(report, allow_nan=False)
+
+
+def test_nothing_to_calibrate_raises_and_unknown_method(showcase):
+    n = 3000
+    const = Recording(t_ns=np.arange(n, dtype=np.int64) * 50_000_000,
+                      raw=np.full((n, 3), 128, dtype=np.uint8))
+    with pytest.raises(InsufficientDataError, match='no method'):
+        evaluate_recording(const, methods=('gietzelt2008',))
+    with pytest.raises(ValueError, match='unknown method'):
+        evaluate_recording(const, methods=('magic',))
+    report = evaluate_recording(const, methods=('gietzelt2008', 'nominal')).report
+    assert report['methods']['gietzelt2008']['error']
+    assert report['methods']['nominal']['error'] is None
+
+
+def test_reference_may_be_a_calibration(showcase):
+    show, _ = showcase
+    rec = Recording(t_ns=show.t_ns[:2000], raw=show.raw[:2000], truth_g=show.truth_g[:2000])
+    ref = CalibrationMap.nominal()
+    report = evaluate_recording(rec, reference=ref, methods=('nominal',)).report
+    assert report['methods']['nominal']['error_vs_reference_g'] == 0.0
+    assert report['reference_on_own_recording_vs_truth_g'] is None
+
+
+def test_base_labels():
+    assert base_labels(np.array(['lie:left', 'walk', 'lie'], dtype=object)).tolist() == [
+        'lie', 'walk', 'lie']
+
+
+def test_plot_writes_a_png(evaluated, tmp_path):
+    from accel_selfcal.plots import plot_evaluation
+    path = plot_evaluation(evaluated, tmp_path / 'ev.png')
+    with open(path, 'rb') as handle:
+        assert handle.read(8) == b'\x89PNG\r\n\x1a\n'
+
+
+def test_progress_bar_only_when_enabled(monkeypatch):
+    out = io.StringIO()
+    with Progress(10, 'x', stream=out) as bar:  # StringIO is no terminal
+        bar.update(10)
+    assert out.getvalue() == ''
+    with Progress(10, 'work', stream=out, enabled=True, min_interval=0.0) as bar:
+        bar.update(5)
+    assert 'work' in out.getvalue() and '5/10' in out.getvalue()
+    assert out.getvalue().endswith('\n')
+    monkeypatch.setenv('ACCEL_SELFCAL_PROGRESS', '1')
+    assert progress_enabled(io.StringIO())
+    monkeypatch.setenv('ACCEL_SELFCAL_PROGRESS', '0')
+    assert not progress_enabled(io.StringIO())

@@ -204,8 +204,9 @@ def evaluate_recording(recording, reference=None, methods=DEFAULT_METHODS, windo
         ('bag' if recording.calibrated is not None else 'pipeline'),
         'methods': entries,
         'detector': _detector_report(detection, labels, streaming_active),
+        'segments': _segments(evaluation, mode),
     }
-    evaluation.report = report
+    evaluation.report = _finite_or_none(report)
     return evaluation
 
 
@@ -315,6 +316,34 @@ def _entry(g, truth, ref_g, labels, mode, rate_hz, cal):
     }
 
 
+def _segments(evaluation, mode):
+    """Return the paper's Table I: one row per run of a base label, errors per method.
+
+    Errors are against the truth where there is one, else the reference; None without
+    labels or without either.
+    """
+    labels = evaluation.labels
+    target = evaluation.truth_g if evaluation.truth_g is not None else evaluation.reference_g
+    if labels is None or labels.size == 0:
+        return None
+    change = np.flatnonzero(labels[1:] != labels[:-1]) + 1
+    starts = np.concatenate([[0], change])
+    stops = np.concatenate([change, [labels.size]])
+    errors = {}
+    if target is not None:
+        for name, g in evaluation.outputs.items():
+            csum = np.concatenate([[0.0], np.cumsum(_errors(g, target, mode))])
+            errors[name] = (csum[stops] - csum[starts]) / (stops - starts)
+    t_s = evaluation.t_s
+    rows = []
+    for k, (a, b) in enumerate(zip(starts, stops)):
+        end = t_s[b] if b < t_s.size else t_s[-1] + (t_s[-1] - t_s[0]) / max(1, t_s.size - 1)
+        rows.append({'label': str(labels[a]), 'begin_s': float(t_s[a]), 'end_s': float(end),
+                     'samples': int(b - a),
+                     'errors_g': {name: float(err[k]) for name, err in errors.items()}})
+    return rows
+
+
 def _empty_entry(reason):
     return {'error_vs_truth_g': None, 'error_vs_reference_g': None, 'lying_error_g': None,
             'still_window_error_g': None, 'per_label': None, 'per_label_against': None,
@@ -363,6 +392,21 @@ def _detector_report(detection, labels, streaming_active):
         out['streaming_agreement_with_labels'] = metrics.detector_agreement(
             streaming_active, labels)['accuracy']
     return out
+
+
+def _finite_or_none(value):
+    """Return ``value`` with every non-finite float replaced by None (JSON has no NaN)."""
+    if isinstance(value, dict):
+        return {k: _finite_or_none(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite_or_none(v) for v in value]
+    if isinstance(value, (float, np.floating)):
+        return float(value) if np.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    return value
 
 
 def _finite(raw):

@@ -1,13 +1,14 @@
 """Sweep the activity detector's window_size and threshold; print a table and the choice.
 
 Scores per setting (walking active; lying, sitting, standing passive; transitions
-ignored): balanced accuracy on the simulator (showcase seeds 0-2 and
-freeliving seed 0, 6 h) and on the real mobgap lower-back recordings (100 Hz in g, resampled
-to 20 Hz by 5-sample means and quantised to 8-bit counts at 23.25 counts/g around 128;
-walking = inside a reference bout, everything else counts as passive, which includes some
-non-walking movement), plus the paper's self-calibration error vs truth on the showcase.
+ignored): balanced accuracy on the simulator (showcase seeds 0-2 and freeliving seed 0,
+6 h) and on the real mobgap lower-back recordings (100 Hz in g, resampled to 20 Hz by
+5-sample means and quantised to 8-bit counts at 23.25 counts/g around 128; walking =
+inside a reference bout, everything else counts as passive, which includes some
+non-walking movement; pooled over the recordings), plus the paper's self-calibration
+error vs truth on the showcase.
 
-Run: ``.venv/bin/python bench/sweep_detector.py`` (about a minute). Ends with one JSON line.
+Run: ``.venv/bin/python bench/sweep_detector.py`` (a few seconds). Ends with one JSON line.
 """
 import json
 import pathlib

@@ -10,8 +10,8 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import get_typestore, Stores
 
 from accel_selfcal.bag import (add_metadata_records, BagError, CALIBRATION_RECORD,
-                               calibration_record, read_metadata_records, read_recording, RECORDING_RECORD,
-                               write_recording)
+                               calibration_record, read_metadata_records, read_recording,
+                               RECORDING_RECORD, write_recording)
 from accel_selfcal.bag import schema
 from accel_selfcal.bag.reader import decode_imus
 from accel_selfcal.core.calibration import CalibrationMap
@@ -291,3 +291,17 @@ def test_truncated_bag_is_a_bag_error(full_bag, tmp_path, keep):
     for target in (path, mcap):
         with pytest.raises(BagError):
             read_recording(target)
+
+
+def test_batched_reads_agree(full_bag, monkeypatch):
+    """Decoding batch by batch (bounded memory) gives what one batch gives."""
+    from accel_selfcal.bag import reader
+    path = full_bag[0]
+    whole = read_recording(path)
+    monkeypatch.setattr(reader, '_BATCH_BYTES', 1)  # every chunk its own batch
+    monkeypatch.setattr(reader, '_BATCH_MESSAGES', 7)
+    for fast in (True, False):
+        got = read_recording(path, fast=fast)
+        for name in ('t_ns', 'raw', 'truth_g', 'calibrated', 'active'):
+            np.testing.assert_array_equal(getattr(got, name), getattr(whole, name))
+        assert list(got.labels) == list(whole.labels)

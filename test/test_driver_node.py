@@ -19,6 +19,8 @@ from accel_selfcal.ros.conversions import (imu_xyz, LATCHED_QOS, SENSOR_SUB_QOS,
 from accel_selfcal.ros.driver_node import ZstarDriverNode  # noqa: E402
 from accel_selfcal.zstar.emulator import FaultRates, synthetic_recording, ZstarEmulator  # noqa
 
+pytestmark = [pytest.mark.ros, pytest.mark.pty]
+
 
 class Harness:
     """Driver + listener node on one executor, with bounded spinning."""
@@ -131,6 +133,22 @@ def test_garbage_and_lost_bytes_never_misframe(ros_context):
     assert abs(node.counters['timeouts'] - lost) <= 1
     assert garbage + 5 * (lost - 1) <= stats['bytes_discarded'] <= garbage + 5 * lost
     assert stats['resyncs'] >= 1 and node.counters['late_frames'] == 0
+
+
+def test_cut_answer_left_before_the_next_one_is_not_misframed(ros_context, emulator):
+    h = Harness(ros_context, emulator.port_path)
+    cut = bytes([0x78, 1, 0x79, 2, 0x7A])        # an earlier answer that lost its last byte
+    try:
+        assert h.spin_until(lambda: len(h.raw) >= 3, 5.0)
+        emulator.inject_garbage(3, data=cut)       # ... right before the next 3 answers
+        n = len(emulator.served)
+        assert h.spin_until(lambda: len(h.raw) >= n + 8, 5.0)
+    finally:
+        h.stop()
+    got = h.counts()
+    served = emulator.served_counts()
+    assert np.array_equal(got, served[:len(got)].astype(float))   # no (1, 2, 'x') sample
+    assert h.driver._parser.bytes_discarded >= 15
 
 
 def test_unplug_and_replug_recovers(ros_context, tmp_path):

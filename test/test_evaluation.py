@@ -167,3 +167,19 @@ def test_progress_bar_only_when_enabled(monkeypatch):
     assert progress_enabled(io.StringIO())
     monkeypatch.setenv('ACCEL_SELFCAL_PROGRESS', '0')
     assert not progress_enabled(io.StringIO())
+
+
+def test_segments_are_the_paper_table(evaluated):
+    segments = evaluated.report['segments']
+    assert sum(s['samples'] for s in segments) == evaluated.report['evaluated_samples']
+    walks = [s for s in segments if s['label'] == 'walk']
+    assert len(walks) == 2
+    assert abs(walks[0]['begin_s'] - 500) < 10 and abs(walks[1]['end_s'] - 2250) < 10
+    for a, b in zip(segments, segments[1:]):
+        assert a['end_s'] == b['begin_s'] and a['label'] != b['label']
+    # the sample-weighted mean over a label's segments is that label's figure
+    for method, entry in evaluated.report['methods'].items():
+        for label, value in entry['per_label'].items():
+            rows = [s for s in segments if s['label'] == label]
+            weighted = sum(s['errors_g'][method] * s['samples'] for s in rows)
+            assert weighted / sum(s['samples'] for s in rows) == pytest.approx(value)

@@ -132,6 +132,15 @@ def test_in_the_streaming_pipeline():
     assert 'error_after_g' in pipe.stats()['gravity_quality']
 
 
+def test_one_odd_window_does_not_open_an_axis():
+    rng = np.random.default_rng(2)
+    poses = np.vstack([trunk_poses(rng, 150), [[-1.0, 0.0, 0.0]]])  # once upside down
+    raw, _ = make_raw(poses, rng, windows_per_pose=1)
+    cal = calibrate_gravity(raw, W, S, NOMINAL)
+    assert cal.info['coverage_neg'][0] is False
+    assert cal.info['axes']['x'] != 'offset+gain'
+
+
 def test_axis_that_never_sees_gravity_keeps_whole_prior():
     rng = np.random.default_rng(3)
     poses = trunk_poses(rng, 200)

@@ -185,4 +185,14 @@ def test_apply_map_is_bitwise_calibration_apply():
     cal = CalibrationMap([127.3, 128.9, 126.1], [23.1, 22.7, 24.2])
     assert np.array_equal(apply_map(cal, raw), cal.apply(raw))
     full = cal.replace(matrix=np.eye(3) + 0.01)
-    assert np.array_equal(apply_map(full, raw.astype(float)), full.apply(raw))
+    np.testing.assert_allclose(apply_map(full, raw), full.apply(raw), rtol=1e-14, atol=1e-15)
+    rows = np.vstack([apply_map(full, raw[i:i + 1]) for i in range(len(raw))])
+    assert np.array_equal(rows, apply_map(full, raw))
+
+
+def test_matrix_prior_per_sample_equals_block():
+    prior = CalibrationMap.nominal().replace(matrix=np.eye(3) + 0.02)
+    data = counts(300)
+    g_all, _ = StreamingPipeline(CONFIG, prior).process(data)
+    pipe = StreamingPipeline(CONFIG, prior)
+    assert np.array_equal(np.vstack([pipe.process(row)[0] for row in data]), g_all)

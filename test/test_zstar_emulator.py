@@ -13,6 +13,8 @@ from accel_selfcal.zstar import protocol as proto
 from accel_selfcal.zstar.emulator import FaultRates, synthetic_recording, ZstarEmulator
 from accel_selfcal.zstar.transport import SerialTransport, TransportError
 
+pytestmark = pytest.mark.pty
+
 
 def ask(transport, command, n_bytes, timeout=1.0):
     """Write a command, read until ``n_bytes`` arrived or ``timeout``."""

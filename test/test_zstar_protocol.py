@@ -196,3 +196,13 @@ def test_clean_frames_with_letter_free_garbage_are_all_recovered():
         stream += proto.encode_sample(*v)
     out = feed_in_chunks(parser, bytes(stream), rng)
     assert [s.counts for s in out] == values
+
+
+def test_frame_at_end_anchors_on_the_last_bytes():
+    good = proto.encode_sample(4, 5, 0x78)
+    assert proto.frame_at_end(proto.encode_sample(1, 2, 3)[:5] + good) == proto.Sample(4, 5, 0x78)
+    assert proto.frame_at_end(b'\x00garbage' + good) == proto.Sample(4, 5, 0x78)
+    assert proto.frame_at_end(good + b'\x00') is None
+    assert proto.frame_at_end(good[:5]) is None
+    frame_v = proto.encode_sample_buttons(9, 8, 7, 1)
+    assert proto.frame_at_end(b'x' + frame_v, 'v') == proto.Sample(9, 8, 7, 1)

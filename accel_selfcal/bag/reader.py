@@ -20,6 +20,9 @@ from accel_selfcal.core.types import Recording
 from accel_selfcal.progress import Progress
 
 _PROGRESS_STEP = 8192
+#: Decompressed chunk bytes (fast path) or messages (iterating) decoded at a time.
+_BATCH_BYTES = 64 * 1024 * 1024
+_BATCH_MESSAGES = 262_144
 _DEFAULT_RATE_HZ = 20.0
 
 
@@ -85,15 +88,18 @@ def read_recording(path, progress=False, fast=True):
 
 
 def _read_topics(source, topics, path, progress):
+    """Return {key: decoded topic}, decoding batch by batch (memory stays bounded)."""
     total = sum(source.counts.get(t, 0) for t in topics.values())
+    collectors = {topic: _collector(source.types.get(topic)) for topic in topics.values()}
     try:
         with Progress(total, f'reading {path.name}', enabled=progress) as bar:
-            by_topic = source.read(list(topics.values()), bar)
+            for topic, batch in source.batches(list(topics.values()), bar):
+                collectors[topic].add(batch)
     except (BagError, _NotIndexed):
         raise
     except Exception as exc:  # the storage layer's own errors: corrupt chunks and the like
         raise BagError(f'{path}: unreadable bag ({type(exc).__name__}: {exc})') from None
-    return {key: by_topic.get(topic, Serialized.empty()) for key, topic in topics.items()}
+    return {key: collectors[topic].result() for key, topic in topics.items()}
 
 
 class Group:
@@ -243,32 +249,38 @@ class IndexedMcap:
                                        + summary.statistics.channel_message_counts.get(cid, 0))
             self._channels.setdefault(chan.topic, []).append(cid)
 
-    def read(self, topics, bar):
+    def batches(self, topics, bar):
+        """Yield ``(topic, Serialized)`` batch by batch (about 64 MB of chunks each)."""
         wanted = {cid: topic for topic in topics for cid in self._channels.get(topic, [])}
-        parts = {topic: [] for topic in topics}  # topic -> [(log_times, offsets, end)]
+        got = dict.fromkeys(topics, 0)
+        parts = {topic: [] for topic in topics}  # topic -> [(log_times, offsets, lo, hi)]
         chunks = []
         base = 0
-        for index in sorted(self.summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+        indexes = sorted(self.summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+        for n, index in enumerate(indexes):
             cids = [cid for cid in index.message_index_offsets if cid in wanted]
-            if not cids:
-                continue
-            chunk, indexes = self._load(index)
-            chunks.append(chunk)
-            for cid in cids:
-                times, offsets = self._message_index(indexes, index, cid)
-                parts[wanted[cid]].append((times, offsets + base, base, base + chunk.size))
-                bar.update(times.shape[0])
-            base += chunk.size
-        # One buffer for the whole file: a topic's messages of one size are one group.
-        buf = np.concatenate(chunks) if chunks else np.zeros(0, np.uint8)
-        out = {}
+            if cids:
+                chunk, blob = self._load(index)
+                chunks.append(chunk)
+                for cid in cids:
+                    times, offsets = self._message_index(blob, index, cid)
+                    parts[wanted[cid]].append((times, offsets + base, base, base + chunk.size))
+                    got[wanted[cid]] += times.shape[0]
+                    bar.update(times.shape[0])
+                base += chunk.size
+            if chunks and (base >= _BATCH_BYTES or n == len(indexes) - 1):
+                # One buffer per batch: a topic's messages of one size are one group.
+                buf = np.concatenate(chunks) if len(chunks) > 1 else chunks[0]
+                for topic in topics:
+                    if parts[topic]:
+                        yield topic, self._gather(parts[topic], buf)
+                parts = {topic: [] for topic in topics}
+                chunks = []
+                base = 0
         for topic in topics:
             expected = self.counts.get(topic, 0)
-            got = sum(p[0].shape[0] for p in parts[topic])
-            if got != expected:
-                raise _NotIndexed(f'{topic}: {got} indexed of {expected} messages')
-            out[topic] = self._gather(parts[topic], buf)
-        return out
+            if got[topic] != expected:
+                raise _NotIndexed(f'{topic}: {got[topic]} indexed of {expected} messages')
 
     def _load(self, index):
         """Return (decompressed records of the chunk, bytes of its message indexes)."""
@@ -334,21 +346,34 @@ class IndexedMcap:
 
 
 class _Iterating:
-    """read() over a source's messages(): one Python step per message."""
+    """batches() over a source's messages(): one Python step per message."""
 
-    def read(self, topics, bar):
+    def batches(self, topics, bar):
+        """Yield ``(topic, Serialized)`` every ``_BATCH_MESSAGES`` messages."""
         datas = {topic: [] for topic in topics}
         stamps = {topic: [] for topic in topics}
         pending = 0
+        held = 0
         for topic, stamp, data in self.messages(topics):
             datas[topic].append(data)
             stamps[topic].append(stamp)
             pending += 1
+            held += 1
             if pending == _PROGRESS_STEP:
                 bar.update(pending)
                 pending = 0
+            if held == _BATCH_MESSAGES:
+                yield from self._flush(datas, stamps)
+                held = 0
         bar.update(pending)
-        return {topic: Serialized.from_bytes(datas[topic], stamps[topic]) for topic in topics}
+        yield from self._flush(datas, stamps)
+
+    @staticmethod
+    def _flush(datas, stamps):
+        for topic in datas:
+            if datas[topic]:
+                yield topic, Serialized.from_bytes(datas[topic], stamps[topic])
+                datas[topic], stamps[topic] = [], []
 
 
 class _RosbagsSource(_Iterating):
@@ -441,51 +466,136 @@ def _find_topics(source, path):
 
 
 # -- decoding -----------------------------------------------------------------------------
-def decode_imus(messages):
-    """Decode serialized Imu messages.
+class ImuData:
+    """A decoded Imu topic: ``t_ns`` (header stamps), ``xyz``, ``frame_id``, ``bad``."""
 
-    Parameters
-    ----------
-    messages : Serialized or list of bytes
+    def __init__(self, t_ns, xyz, frame_id, bad):
+        self.t_ns, self.xyz, self.frame_id, self.bad = t_ns, xyz, frame_id, bad
+
+
+class BoolData:
+    """A decoded Bool topic: ``flags`` and ``bad`` (messages that were no Bool)."""
+
+    def __init__(self, flags, bad):
+        self.flags, self.bad = flags, bad
+
+
+class _ImuCollector:
+    """Decode Imu batches as they come; keep 32 bytes per message, not the message."""
+
+    def __init__(self):
+        self.parts = []
+        self.frame_id = None
+
+    def add(self, batch):
+        store = typestore()
+        n = len(batch)
+        t_ns = np.zeros(n, dtype=np.int64)
+        xyz = np.zeros((n, 3), dtype=np.float64)
+        ok = np.zeros(n, dtype=bool)
+        first = None
+        for group in batch.groups:
+            idx = group.idx
+            bt, bx, bok = schema.decode_imu_at(group.buf, group.starts, group.size)
+            t_ns[idx], xyz[idx], ok[idx] = bt, bx, bok
+            for j in np.flatnonzero(~bok):  # malformed or another layout: the deserializer
+                try:
+                    msg = store.deserialize_cdr(group.row(j), schema.IMU_TYPE)
+                except Exception:  # a malformed message is counted, never fatal
+                    continue
+                acc = msg.linear_acceleration
+                stamp = msg.header.stamp
+                t_ns[idx[j]] = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+                xyz[idx[j]] = (acc.x, acc.y, acc.z)
+                ok[idx[j]] = True
+            good = np.flatnonzero(ok[idx])
+            if good.size and (first is None or idx[good[0]] < first[0]):
+                first = (idx[good[0]], group.row(good[0]))
+        if self.frame_id is None and first is not None:
+            self.frame_id = _frame_id(first[1])
+        self.parts.append((batch.stamps, t_ns, xyz, ok))
+
+    def result(self):
+        if not self.parts:
+            return ImuData(np.zeros(0, np.int64), np.zeros((0, 3)), '', 0)
+        stamps, t_ns, xyz, ok = (np.concatenate(p) for p in zip(*self.parts))
+        if len(self.parts) > 1:
+            order = np.argsort(stamps, kind='stable')
+            t_ns, xyz, ok = t_ns[order], xyz[order], ok[order]
+        bad = int(ok.size - np.count_nonzero(ok))
+        if bad:
+            t_ns, xyz = t_ns[ok], xyz[ok]
+        return ImuData(t_ns, xyz, self.frame_id or '', bad)
+
+
+class _BoolCollector:
+    """Decode Bool batches: 4 header bytes then one byte, 0 or 1."""
+
+    def __init__(self):
+        self.parts = []
+
+    def add(self, batch):
+        flags = np.zeros(len(batch), dtype=bool)
+        ok = np.zeros(len(batch), dtype=bool)
+        for group in batch.groups:
+            if group.size >= 5:
+                value = group.buf[group.starts + 4]
+                flags[group.idx] = value == 1
+                ok[group.idx] = value <= 1
+        self.parts.append((batch.stamps, flags, ok))
+
+    def result(self):
+        if not self.parts:
+            return BoolData(np.zeros(0, dtype=bool), 0)
+        stamps, flags, ok = (np.concatenate(p) for p in zip(*self.parts))
+        if len(self.parts) > 1:
+            order = np.argsort(stamps, kind='stable')
+            flags, ok = flags[order], ok[order]
+        return BoolData(flags[ok], int(ok.size - np.count_nonzero(ok)))
+
+
+class _BytesCollector:
+    """Keep the messages of the small topics (labels, factory calibration) as bytes."""
+
+    def __init__(self):
+        self.datas = []
+        self.stamps = []
+
+    def add(self, batch):
+        self.datas.extend(batch.datas())
+        self.stamps.append(batch.stamps)
+
+    def result(self):
+        stamps = np.concatenate(self.stamps) if self.stamps else np.zeros(0, np.int64)
+        order = np.argsort(stamps, kind='stable')
+        return Serialized.from_bytes([self.datas[i] for i in order], stamps[order])
+
+
+def _collector(msgtype):
+    if msgtype == schema.IMU_TYPE:
+        return _ImuCollector()
+    if msgtype == schema.BOOL_TYPE:
+        return _BoolCollector()
+    return _BytesCollector()
+
+
+def decode_imus(messages):
+    """Decode serialized Imu messages (a Serialized or a list of bytes).
 
     Returns
     -------
     t_ns, xyz, frame_id, bad
         Stamps (int64, ns) and linear_acceleration (float64, (K, 3)) of the K messages
-        that decoded, in bag order; the frame_id of the first one ('' if none); the number
+        that decoded, in order; the frame_id of the first one ('' if none); the number
         that did not decode. Fixed layouts go through numpy, the rest through rosbags'
         deserializer.
     """
     if not isinstance(messages, Serialized):
         messages = Serialized.from_bytes(list(messages), np.zeros(len(messages), np.int64))
-    n = len(messages)
-    t_ns = np.zeros(n, dtype=np.int64)
-    xyz = np.zeros((n, 3), dtype=np.float64)
-    ok = np.zeros(n, dtype=bool)
-    first_row = None
-    store = typestore()
-    for group in messages.groups:
-        idx = group.idx
-        bt, bx, bok = schema.decode_imu_at(group.buf, group.starts, group.size)
-        t_ns[idx], xyz[idx], ok[idx] = bt, bx, bok
-        for j in np.flatnonzero(~bok):  # malformed or another layout: the deserializer
-            try:
-                msg = store.deserialize_cdr(group.row(j), schema.IMU_TYPE)
-            except Exception:  # a malformed message is counted, never fatal
-                continue
-            acc = msg.linear_acceleration
-            stamp = msg.header.stamp
-            t_ns[idx[j]] = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-            xyz[idx[j]] = (acc.x, acc.y, acc.z)
-            ok[idx[j]] = True
-        good = np.flatnonzero(ok[idx])
-        if good.size and (first_row is None or idx[good[0]] < first_row[0]):
-            first_row = (idx[good[0]], group.row(good[0]))
-    frame_id = '' if first_row is None else _frame_id(first_row[1])
-    bad = int(n - np.count_nonzero(ok))
-    if bad:
-        t_ns, xyz = t_ns[ok], xyz[ok]
-    return t_ns, xyz, frame_id, bad
+    collector = _ImuCollector()
+    collector.add(messages)
+    data = collector.result()
+    return data.t_ns, data.xyz, data.frame_id, data.bad
 
 
 def _frame_id(data):
@@ -493,18 +603,6 @@ def _frame_id(data):
         return typestore().deserialize_cdr(bytes(data), schema.IMU_TYPE).header.frame_id
     except Exception:
         return ''
-
-
-def _decode_bools(messages):
-    """Return (flags, bad): a Bool is 4 header bytes then one byte (0 or 1)."""
-    flags = np.zeros(len(messages), dtype=bool)
-    ok = np.zeros(len(messages), dtype=bool)
-    for group in messages.groups:
-        if group.size >= 5:
-            value = group.buf[group.starts + 4]
-            flags[group.idx] = value == 1
-            ok[group.idx] = value <= 1
-    return flags[ok], int(np.count_nonzero(~ok))
 
 
 def _deserialize_all(messages, msgtype):
@@ -536,14 +634,14 @@ def _pair_by_stamp(t_ref, t_other):
 def _assemble(path, topics, collected, records, source):
     counts = source.counts
     dropped = {}
-    t_ns, raw, frame_id, bad = decode_imus(collected['raw'])
-    dropped['raw'] = bad
+    raw_data = collected['raw']
+    t_ns, raw, frame_id = raw_data.t_ns, raw_data.xyz, raw_data.frame_id
+    dropped['raw'] = raw_data.bad
     finite = np.isfinite(raw).all(axis=1)
     if raw.size and finite.all() and np.all((raw >= 0) & (raw <= 255) & (raw == np.round(raw))):
         raw = raw.astype(np.uint8)
     meta = {'source': str(path), 'frame_id': frame_id,
-            'topics': {topic: int(counts.get(topic, len(collected[key])))
-                       for key, topic in topics.items()},
+            'topics': {topic: int(counts.get(topic, 0)) for topic in topics.values()},
             'non_finite_raw': int(np.count_nonzero(~finite)),
             'reader': 'numpy-mcap' if isinstance(source, IndexedMcap) else 'iterating'}
     rec_record = records.get(schema.RECORDING_RECORD, {})
@@ -555,8 +653,9 @@ def _assemble(path, topics, collected, records, source):
     rec.rate_hz = _rate(rec_record.get('rate_hz'), t_ns)
 
     if 'truth' in topics:
-        tt, truth, _, bad = decode_imus(collected['truth'])
-        dropped['truth'] = bad
+        data = collected['truth']
+        tt, truth = data.t_ns, data.xyz
+        dropped['truth'] = data.bad
         idx = _pair_by_stamp(t_ns, tt)
         if idx is not None and np.isfinite(truth[idx]).all():
             rec.truth_g = truth[idx]
@@ -564,12 +663,13 @@ def _assemble(path, topics, collected, records, source):
             meta['truth_unpaired'] = True
 
     if 'calibrated' in topics:
-        tc, cal, _, bad = decode_imus(collected['calibrated'])
-        dropped['calibrated'] = bad
+        data = collected['calibrated']
+        tc, cal = data.t_ns, data.xyz
+        dropped['calibrated'] = data.bad
         flags = None
         if 'active' in topics:
-            flags, bad = _decode_bools(collected['active'])
-            dropped['active'] = bad
+            flags = collected['active'].flags
+            dropped['active'] = collected['active'].bad
             if flags.shape[0] != tc.shape[0]:
                 meta['active_unpaired'] = True
                 flags = None

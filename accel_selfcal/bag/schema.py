@@ -57,6 +57,20 @@ CALIBRATION_RECORD = 'accel_selfcal.calibration'
 _ZERO = QosTime(sec=0, nsec=0)
 
 
+def make_qos(reliability='reliable', durability='volatile', depth=10):
+    """Return a rosbags Qos (keep last ``depth``) from names: offered QoS in bag metadata.
+
+    ``reliability``: ``reliable`` or ``best_effort``; ``durability``: ``volatile`` or
+    ``transient_local``.
+    """
+    try:
+        rel = QosReliability[str(reliability).upper()]
+        dur = QosDurability[str(durability).upper()]
+    except KeyError:
+        raise ValueError(f'unknown QoS {reliability!r}/{durability!r}') from None
+    return _qos(rel, dur, int(depth))
+
+
 def _qos(reliability, durability, depth):
     return Qos(history=QosHistory.KEEP_LAST, depth=depth, reliability=reliability,
                durability=durability, deadline=_ZERO, lifespan=_ZERO,

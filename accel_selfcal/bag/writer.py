@@ -109,18 +109,119 @@ def write_recording(path, recording, calibrated=None, active=None, metadata=None
     for name, record in (metadata or {}).items():
         records[str(name)] = _stringify(record)
 
-    writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
-    # An instance attribute shadows the class's plugin table: this writer's MCAP storage
-    # is ours, with the records to add at close.
-    writer.STORAGE_PLUGINS = {StoragePlugin.MCAP: functools.partial(_McapStorage,
-                                                                    records=records)}
-    writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
-    try:
-        with writer:
-            _write_messages(writer, t_ns, rows, labels, recording.factory, active)
-    except WriterError as exc:
-        raise BagError(f'{path}: {exc}') from None
+    with BagWriter(path, records) as writer:
+        _write_messages(writer, t_ns, rows, labels, recording.factory, active)
     return path
+
+
+class BagWriter:
+    """Write a rosbag2 MCAP bag message by message (the ``record`` and ``replay`` tools).
+
+    Topics are added by name and type; messages are given serialized (CDR bytes, as an
+    rclpy ``raw=True`` subscription delivers them, or as rosbags serializes them). MCAP
+    metadata records given (or set before closing) are written at close.
+
+    Parameters
+    ----------
+    path : str or Path
+        The bag directory to create; it must not exist.
+    metadata : dict, optional
+        name -> {key: value} MCAP metadata records (values JSON-encoded unless str).
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / 'bag'
+    >>> with BagWriter(path) as bag:
+    ...     bag.add_topic('/activity/label', 'std_msgs/msg/String')
+    ...     bag.write('/activity/label', 0, bytes([0, 1, 0, 0, 4, 0, 0, 0, 115, 105, 116, 0]))
+    >>> sorted(p.name for p in path.iterdir())
+    ['bag.mcap', 'metadata.yaml']
+    """
+
+    def __init__(self, path, metadata=None):
+        self.path = Path(path)
+        if self.path.exists():
+            raise BagError(f'{self.path} exists already; not overwriting')
+        self.records = {str(k): _stringify(v) for k, v in (metadata or {}).items()}
+        self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
+        # An instance attribute shadows the class's plugin table: this writer's MCAP
+        # storage is ours, and it writes self.records (the same dict) at close.
+        self._writer.STORAGE_PLUGINS = {
+            StoragePlugin.MCAP: functools.partial(_McapStorage, records=self.records)}
+        self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+        self._connections = {}
+        self._open = False
+
+    def open(self):
+        """Create the bag directory and its .mcap."""
+        try:
+            self._writer.open()
+        except WriterError as exc:
+            raise BagError(f'{self.path}: {exc}') from None
+        self._open = True
+        return self
+
+    def add_topic(self, topic, msgtype, qos=None):
+        """Register ``topic`` of ``msgtype`` (e.g. ``sensor_msgs/msg/Imu``).
+
+        ``qos``: the offered QoS written in the bag's metadata, a dict with
+        ``reliability`` (``reliable``/``best_effort``), ``durability``
+        (``volatile``/``transient_local``) and ``depth``; default the package's profile
+        for its own topics (interfaces.md), else reliable, volatile, 10.
+        """
+        if not self._open:
+            raise BagError('BagWriter: open() it first (or use it as a context manager)')
+        if topic in self._connections:
+            raise BagError(f'topic {topic} added twice')
+        if qos is None:
+            offered = schema.OFFERED_QOS.get(topic) or schema.make_qos()
+        else:
+            offered = schema.make_qos(**qos)
+        try:
+            self._connections[topic] = self._writer.add_connection(
+                topic, msgtype, typestore=typestore(), offered_qos_profiles=[offered])
+        except (WriterError, KeyError) as exc:
+            raise BagError(f'cannot add {topic} ({msgtype}): {exc}') from None
+
+    def write(self, topic, t_ns, data):
+        """Write one serialized message of ``topic`` at bag time ``t_ns`` (int ns)."""
+        try:
+            conn = self._connections[topic]
+        except KeyError:
+            raise BagError(f'topic {topic} was not added') from None
+        self._writer.write(conn, int(t_ns), data)
+
+    def set_metadata(self, name, record):
+        """Set (or replace) an MCAP metadata record written at close."""
+        self.records[str(name)] = _stringify(record)
+
+    def close(self):
+        """Write the index, the metadata records and metadata.yaml."""
+        if self._open:
+            self._open = False
+            try:
+                self._writer.close()
+            except WriterError as exc:
+                raise BagError(f'{self.path}: {exc}') from None
+
+    def abort(self):
+        """Stop without finishing the bag (what is on disk is not a readable bag)."""
+        if self._open:
+            self._open = False
+            self._writer.abort()
+
+    def __enter__(self):
+        """Open the bag."""
+        return self.open()
+
+    def __exit__(self, exc_type, exc, tb):
+        """Close the bag, or abort it on an exception."""
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+        return False
 
 
 class _McapStorage:
@@ -217,31 +318,29 @@ def add_metadata_records(mcap_path, records):
 
 def _write_messages(writer, t_ns, rows, labels, factory, active):
     store = typestore()
-    conns = {}
-
-    def connect(topic):
-        conns[topic] = writer.add_connection(topic, schema.TOPIC_TYPES[topic], typestore=store,
-                                             offered_qos_profiles=[schema.OFFERED_QOS[topic]])
-        return conns[topic]
-
     n = t_ns.shape[0]
     if factory is not None:
         Float64MultiArray = store.types[schema.FLOAT64_ARRAY_TYPE]
         Layout = store.types['std_msgs/msg/MultiArrayLayout']
         data = np.concatenate([factory.offset, factory.sensitivity]).astype(np.float64)
         msg = Float64MultiArray(layout=Layout(dim=[], data_offset=0), data=data)
-        stamp = int(t_ns[0]) if n else 0
-        writer.write(connect(schema.FACTORY_TOPIC), stamp,
+        writer.add_topic(schema.FACTORY_TOPIC, schema.FLOAT64_ARRAY_TYPE)
+        writer.write(schema.FACTORY_TOPIC, int(t_ns[0]) if n else 0,
                      store.serialize_cdr(msg, schema.FLOAT64_ARRAY_TYPE))
-    label_conn = connect(schema.LABEL_TOPIC) if labels else None
+    if labels:
+        writer.add_topic(schema.LABEL_TOPIC, schema.STRING_TYPE)
     String = store.types[schema.STRING_TYPE]
     label_at = {}
     for stamp, text in labels:
         label_at.setdefault(stamp, []).append(
             store.serialize_cdr(String(data=text), schema.STRING_TYPE))
-    imu = [(connect(topic), rows[topic]) for topic in
-           (schema.RAW_TOPIC, schema.TRUTH_TOPIC, schema.CALIBRATED_TOPIC) if topic in rows]
-    active_conn = connect(schema.ACTIVE_TOPIC) if active is not None else None
+    imu = []
+    for topic in (schema.RAW_TOPIC, schema.TRUTH_TOPIC, schema.CALIBRATED_TOPIC):
+        if topic in rows:
+            writer.add_topic(topic, schema.IMU_TYPE)
+            imu.append((topic, rows[topic]))
+    if active is not None:
+        writer.add_topic(schema.ACTIVE_TOPIC, schema.BOOL_TYPE)
     bools = (b'\x00\x01\x00\x00\x00', b'\x00\x01\x00\x00\x01')
     flags = None if active is None else np.asarray(active, dtype=bool).tolist()
     stamps = t_ns.tolist()
@@ -250,14 +349,14 @@ def _write_messages(writer, t_ns, rows, labels, factory, active):
         stamp = stamps[i]
         if stamp in label_at:
             for data in label_at.pop(stamp):
-                write(label_conn, stamp, data)
-        for conn, block in imu:
-            write(conn, stamp, block[i].tobytes())
-        if active_conn is not None:
-            write(active_conn, stamp, bools[flags[i]])
+                write(schema.LABEL_TOPIC, stamp, data)
+        for topic, block in imu:
+            write(topic, stamp, block[i].tobytes())
+        if flags is not None:
+            write(schema.ACTIVE_TOPIC, stamp, bools[flags[i]])
     for stamp, datas in label_at.items():  # only with stamps out of order
         for data in datas:
-            write(label_conn, stamp, data)
+            write(schema.LABEL_TOPIC, stamp, data)
 
 
 def _array(values, shape, name):

@@ -122,8 +122,8 @@ class CalibrationMap:
     # -- use ------------------------------------------------------------------------
     def apply(self, raw):
         """Map raw input (shape (3,) or (N, 3)) to g; returns float64 of the same shape."""
-        raw = np.asarray(raw, dtype=float)
-        out = (raw - self.offset) / self.sensitivity
+        out = np.subtract(raw, self.offset, dtype=float)
+        out /= self.sensitivity
         if self.matrix is not None:
             out = _matvec(self.matrix, out)
         return out

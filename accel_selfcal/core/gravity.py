@@ -49,8 +49,8 @@ MODEL_NOISE_G = 0.003
 HUBER_G = 0.01
 #: A window further than this from its bin's mean (g) is down-weighted (Huber).
 BIN_OUTLIER_G = 0.05
-#: Bins with fewer windows than this do not count for sphere coverage.
-MIN_BIN_WINDOWS = 3
+#: Windows (summed over bins) needed beyond 0.3 g on one side of an axis to count it seen.
+MIN_COVERAGE_WINDOWS = 3
 #: Windows whose norm under the prior is outside this band are not gravity (g).
 NORM_BAND_G = (0.5, 1.5)
 
@@ -352,11 +352,16 @@ def bins_error(bins, cal):
     return float(np.sum(weight * np.abs(resid)) / np.sum(weight))
 
 
-def _coverage(g):
-    """Return per-axis ``(sees above +0.3 g, sees below -0.3 g)`` as two bool arrays."""
-    if g.shape[0] == 0:
-        return np.zeros(3, dtype=bool), np.zeros(3, dtype=bool)
-    return np.any(g > COVERAGE_G, axis=0), np.any(g < -COVERAGE_G, axis=0)
+def _coverage(g, weight):
+    """Return per-axis ``(sees above +0.3 g, sees below -0.3 g)`` as two bool arrays.
+
+    A side counts as seen when the bins beyond 0.3 g on it hold at least
+    ``MIN_COVERAGE_WINDOWS`` windows together.
+    """
+    weight = np.asarray(weight, dtype=float)[:, None]
+    pos = np.sum(weight * (g > COVERAGE_G), axis=0) >= MIN_COVERAGE_WINDOWS
+    neg = np.sum(weight * (g < -COVERAGE_G), axis=0) >= MIN_COVERAGE_WINDOWS
+    return pos, neg
 
 
 def select_free(white_info, coverage_pos, coverage_neg, min_information=MIN_INFORMATION):
@@ -446,11 +451,10 @@ def fit_bins(bins, prior, vectors=None, offset_std_g=OFFSET_STD_G, gain_std=GAIN
     theta0 = prior_theta if start is None else np.asarray(start, dtype=float)
     theta, info, _ = _map_fit(theta0, prior_theta, prior_std, all_free, mean, cov, eff)
     white = info * np.outer(prior_std, prior_std)
-    # coverage from bins of at least MIN_BIN_WINDOWS windows, under the prior and the
+    # coverage needs MIN_COVERAGE_WINDOWS windows beyond +-0.3 g, under the prior and the
     # unconstrained fit alike (a lone odd window or a wandering fit cannot open an axis)
-    solid = weight >= MIN_BIN_WINDOWS
-    pos_p, neg_p = _coverage(prior.apply(mean[solid]))
-    pos_f, neg_f = _coverage(CalibrationMap(theta[:3], theta[3:]).apply(mean[solid]))
+    pos_p, neg_p = _coverage(prior.apply(mean), weight)
+    pos_f, neg_f = _coverage(CalibrationMap(theta[:3], theta[3:]).apply(mean), weight)
     pos, neg = pos_p & pos_f, neg_p & neg_f
     free = select_free(white, pos, neg, min_information)
     if partial == 'prior':
@@ -466,22 +470,26 @@ def fit_bins(bins, prior, vectors=None, offset_std_g=OFFSET_STD_G, gain_std=GAIN
         raise InsufficientDataError(
             'gravity: the still windows identify no offset or sensitivity '
             f'(bins={idx.size}, coverage +{pos.tolist()} -{neg.tolist()})')
-    theta, info, resid = _map_fit(theta, prior_theta, prior_std, free, mean, cov, eff)
+
+    def judge(th):
+        ok = (np.all(np.isfinite(th))
+              and np.all(np.abs(th[3:] / prior_theta[3:] - 1.0) < 0.5)
+              and np.all(np.abs(th[:3] - prior_theta[:3]) < 1.0 * scale))
+        if not ok:
+            return False, math.inf
+        cand = CalibrationMap(th[:3], th[3:])
+        err = bins_error(bins, cand) if vectors is None else calibration_error(vectors, cand)
+        return True, err
+
+    before = bins_error(bins, prior) if vectors is None else calibration_error(vectors, prior)
+    stage1 = theta
+    theta, info, resid = _map_fit(stage1, prior_theta, prior_std, free, mean, cov, eff)
+    sane, after = judge(theta)
     post = np.zeros(6)
     fidx = np.flatnonzero(free)
     cov_post = np.linalg.inv(info[np.ix_(fidx, fidx)] + np.diag(1.0 / prior_std[fidx] ** 2))
     post[fidx] = np.sqrt(np.clip(np.diag(cov_post), 0.0, None))
     post[~free] = prior_std[~free]
-    sane = (np.all(np.isfinite(theta))
-            and np.all(np.abs(theta[3:] / prior_theta[3:] - 1.0) < 0.5)
-            and np.all(np.abs(theta[:3] - prior_theta[:3]) < 1.0 * scale))
-    candidate = CalibrationMap(theta[:3], theta[3:], method='gravity')
-    if vectors is None:
-        before = bins_error(bins, prior)
-        after = bins_error(bins, candidate) if sane else math.inf
-    else:
-        before = calibration_error(vectors, prior)
-        after = calibration_error(vectors, candidate) if sane else math.inf
     accepted = bool(sane and after <= before)
     info_out = {
         'prior_source': source,

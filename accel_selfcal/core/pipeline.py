@@ -111,14 +111,20 @@ def apply_map(cal, raw):
     """Return ``cal.apply(raw)`` for an (N, 3) block, computed in place (same bits, faster).
 
     Converts once into a fresh float64 output and divides in place, avoiding the
-    temporaries of :meth:`CalibrationMap.apply`; about 2x faster on 8-bit counts.
+    temporaries of :meth:`CalibrationMap.apply`; about 2x faster on 8-bit counts. The
+    per-axis part is bit-identical to :meth:`CalibrationMap.apply`; a ``matrix`` is applied
+    with explicit per-element sums instead of BLAS, so the result of a row never depends on
+    how many rows the block has (within 1 ulp of :meth:`CalibrationMap.apply`).
     """
     arr = np.asarray(raw)
     out = np.empty(arr.shape, dtype=np.float64)
     np.subtract(arr, cal.offset, out=out)
     np.divide(out, cal.sensitivity, out=out)
     if cal.matrix is not None:
-        out = out @ cal.matrix.T
+        mat = cal.matrix
+        x0, x1, x2 = out[:, 0].copy(), out[:, 1].copy(), out[:, 2].copy()
+        for i in range(3):
+            out[:, i] = mat[i, 0] * x0 + mat[i, 1] * x1 + mat[i, 2] * x2
     return out
 
 

@@ -351,20 +351,31 @@ class ZstarDriverNode(Node):
         self.counters['polls'] += 1
         timeout = min(self._read_timeout_s, 0.9 / self._rate_hz)
         deadline = time.monotonic() + timeout
+        window = bytearray()
+        length = self._parser.frame_length
         while True:
             left = deadline - time.monotonic()
             data = transport.read(timeout=max(0.0, left))
             if data:
-                samples = self._parser.feed(data)
-                if samples:
-                    # several frames at once: a late answer came with this one; the
-                    # last is this poll's (a late answer was sent before it)
-                    self.counters['late_frames'] += len(samples) - 1
+                window += data
+                sample = proto.frame_at_end(window, self._parser.kind)
+                if sample is not None:
+                    # the answer ends the window; what came before it is leftovers
+                    self.counters['late_frames'] += len(self._parser.feed(window[:-length]))
+                    self._parser.reset()
                     self._silent = 0
-                    self._emit(stamp, samples[-1])
+                    self._emit(stamp, sample)
                     return
-            if not data and left <= 0:
+            elif left <= 0:
                 break
+        # no answer ends the window: fall back on the stream rule (e.g. trailing junk)
+        samples = self._parser.feed(window)
+        self._parser.reset()
+        if samples:
+            self.counters['late_frames'] += len(samples) - 1
+            self._silent = 0
+            self._emit(stamp, samples[-1])
+            return
         self.counters['timeouts'] += 1
         self._silent += 1
         if self._silent >= max(3, int(SILENCE_RECONNECT_S * self._rate_hz)):
@@ -415,6 +426,7 @@ class ZstarDriverNode(Node):
             'actual_hz': actual, 'expected_hz': self._rate_hz,
             'interval_jitter_mean_ms': jitter_mean, 'interval_jitter_max_ms': jitter_max})
         stats = self._parser.stats()
+        stats['frames_ok'] = self.counters['published'] + self.counters['late_frames']
         values = {
             'state': 'connected' if self.connected else 'disconnected',
             'port': self._port,

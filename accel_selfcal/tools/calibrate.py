@@ -58,7 +58,7 @@ def run(args):
     if args.out:
         _write_text(args.out, cal.to_params_yaml())
     if args.json:
-        sys.stdout.write(json.dumps(result) + '\n')
+        sys.stdout.write(json.dumps(result, allow_nan=False) + '\n')
     else:
         sys.stdout.write(summary(result, args.out))
     return 0

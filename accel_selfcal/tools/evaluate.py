@@ -10,6 +10,7 @@ from accel_selfcal.evaluation import DEFAULT_METHODS, METHODS
 
 #: Order of the per-label columns of the table (the paper's Table I, then the rest).
 _LABEL_ORDER = ('stand', 'sit', 'walk', 'lie', 'transition')
+_MAX_SEGMENT_ROWS = 40
 
 
 def add_arguments(parser):
@@ -63,7 +64,7 @@ def run(args):
         plot_evaluation(evaluation, args.plot)
         report['plot'] = str(args.plot)
     if args.json:
-        sys.stdout.write(json.dumps(report) + '\n')
+        sys.stdout.write(json.dumps(report, allow_nan=False) + '\n')
     else:
         sys.stdout.write(format_report(report))
     return 0
@@ -102,6 +103,8 @@ def format_report(report):
     for row in rows:
         lines.append('  '.join(str(v).ljust(w) for v, w in zip(row, widths)))
     lines.extend(notes)
+    lines.extend(_segment_table(report.get('segments'), [n for n in methods
+                                                         if not methods[n].get('error')]))
     det = report['detector']
     lines.append('')
     if det.get('agreement_with_labels') is not None:
@@ -121,6 +124,22 @@ def format_report(report):
     if report.get('plot'):
         lines.append(f'plot: {report["plot"]}')
     return '\n'.join(lines) + '\n'
+
+
+def _segment_table(segments, names):
+    """Return the lines of the per-segment table (the paper's Table I), if short enough."""
+    if not segments:
+        return []
+    if len(segments) > _MAX_SEGMENT_ROWS:
+        return ['', f'{len(segments)} activity segments: see --json "segments"']
+    head = ['begin s', 'end s', 'duration s', 'action'] + list(names)
+    rows = [[f'{s["begin_s"]:.0f}', f'{s["end_s"]:.0f}', f'{s["end_s"] - s["begin_s"]:.0f}',
+             s['label']] + [_g(s['errors_g'].get(n)) for n in names] for s in segments]
+    widths = [max(len(r[i]) for r in [head] + rows) for i in range(len(head))]
+    out = ['', 'per activity segment (the paper\'s Table I), error in g:',
+           '  '.join(h.ljust(w) for h, w in zip(head, widths))]
+    out.extend('  '.join(v.ljust(w) for v, w in zip(row, widths)) for row in rows)
+    return out
 
 
 def _g(value):

@@ -8,8 +8,6 @@ import shutil
 import sys
 from pathlib import Path
 
-from accel_selfcal.bag import BagError, write_recording
-
 #: Kept in step with accel_selfcal.sim.scenarios.SCENARIOS (checked by the tests), so the
 #: parser does not import the simulator.
 SCENARIOS = ('showcase', 'rotational', 'drift', 'freeliving')
@@ -33,6 +31,7 @@ def add_arguments(parser):
 
 def run(args):
     """Simulate and write the bag; return the exit status."""
+    from accel_selfcal.bag import BagError, write_recording
     from accel_selfcal.sim.scenarios import simulate
 
     out = Path(args.out)
@@ -56,6 +55,8 @@ def remove_bag(path):
     ``.mcap`` file. Anything else raises BagError, so ``--force`` never removes a
     directory of other files by mistake.
     """
+    from accel_selfcal.bag import BagError
+
     path = Path(path)
     if path.is_file() and path.suffix == '.mcap':
         path.unlink()

@@ -150,6 +150,7 @@ class ZstarEmulator:
         self._await_range_digit = False
         self._once = {'garbage': 0, 'lost': 0, 'late': 0, 'missing': 0, 'freeze': 0}
         self._late_s = self.faults.late_s
+        self._garbage_data = None
         self._pending = []          # heap of (due, seq, bytes)
         self._seq = 0
         self._cond = threading.Condition()
@@ -249,10 +250,11 @@ class ZstarEmulator:
             pass
 
     # -- fault API (thread-safe; applies to the next sample answers) ------------------
-    def inject_garbage(self, count=1):
-        """Precede the next ``count`` sample answers with random bytes."""
+    def inject_garbage(self, count=1, data=None):
+        """Precede the next ``count`` sample answers with random bytes (or ``data``)."""
         with self._cond:
             self._once['garbage'] += int(count)
+            self._garbage_data = None if data is None else bytes(data)
 
     def drop_bytes(self, count=1):
         """Lose one random byte of each of the next ``count`` sample answers."""
@@ -369,10 +371,11 @@ class ZstarEmulator:
                     self._cond.notify_all()
 
     def _take_fault(self, name, rate):
+        """Return 'once' (asked through the API), 'random', or '' (no fault)."""
         if self._once[name] > 0:
             self._once[name] -= 1
-            return True
-        return rate > 0.0 and self._rng.random() < rate
+            return 'once'
+        return 'random' if rate > 0.0 and self._rng.random() < rate else ''
 
     def _command(self, byte):
         self.counters['commands'] += 1
@@ -446,9 +449,11 @@ class ZstarEmulator:
             answer = answer[:cut] + answer[cut + 1:]
             self.counters['lost_bytes'] += 1
         if garbage:
-            n = max(1, rates.garbage_bytes)
-            answer = bytes(self._rng.randrange(256) for _ in range(n)) + answer
-            self.counters['garbage_bytes'] += n
+            junk = self._garbage_data if garbage == 'once' else None
+            if junk is None:
+                junk = bytes(self._rng.randrange(256) for _ in range(max(1, rates.garbage_bytes)))
+            answer = junk + answer
+            self.counters['garbage_bytes'] += len(junk)
         delay = 0.0
         if late:
             self.counters['late'] += 1

@@ -221,6 +221,25 @@ def parse_info(answer):
     return ' '.join(text.split())
 
 
+def frame_at_end(buffer, kind=FRAME_SAMPLE):
+    """Return the :class:`Sample` framed exactly by the last bytes of ``buffer``, or None.
+
+    For a poll answer: the answer is the last thing the stick sends, so anchoring at the
+    end survives leftovers before it (a late or cut earlier answer, garbage) that the
+    stream rule (earliest exact frame) could misread. See docs/zstar.md.
+
+    >>> frame_at_end(encode_sample(1, 2, 3)[:5] + encode_sample(4, 5, 6))
+    Sample(x=4, y=5, z=6, buttons=None)
+    """
+    length = FRAME_LENGTHS[kind]
+    if len(buffer) < length:
+        return None
+    start = len(buffer) - length
+    if not _letters_at(buffer, start, _LETTERS[kind]):
+        return None
+    return FrameParser(kind)._decode(bytes(buffer[start:]))
+
+
 def range_code_to_g(code):
     """Return the range in g (1.5, 2, 4, 6) of a g-select code."""
     return G_RANGES[int(code)][0]

@@ -21,6 +21,7 @@ Run (about 3 minutes)::
 The last line of the output is one JSON object with the figures.
 """
 import argparse
+import faulthandler
 import json
 import os
 import pathlib
@@ -71,12 +72,13 @@ def serve(kind, namespace, state_dir):
             Parameter('state_file', value=os.path.join(state_dir, 'state.json'))])
     executor = make_executor()
     executor.add_node(node)
-    thread = threading.Thread(target=executor.spin, daemon=True)
-    thread.start()
+
+    def wait_for_stop():
+        sys.stdin.read()  # the bench closes stdin to stop us
+        os._exit(0)  # no clean shutdown needed here (and none from another thread)
+    threading.Thread(target=wait_for_stop, daemon=True).start()
     print('ready', flush=True)
-    sys.stdin.read()  # the bench closes stdin to stop us
-    rclpy.try_shutdown()
-    thread.join(timeout=5.0)
+    executor.spin()
 
 
 # -- the driver ---------------------------------------------------------------------------
@@ -248,6 +250,8 @@ def main():
     parser.add_argument('--latency-seconds', type=float, default=20.0)
     parser.add_argument('--rss-messages', type=int, default=200_000)
     args = parser.parse_args()
+    if os.environ.get('BENCH_DEBUG'):
+        faulthandler.dump_traceback_later(float(os.environ['BENCH_DEBUG']), exit=True)
     if args.serve:
         return serve(args.serve, args.ns, args.state_dir)
     for var, want in (('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST'),):
@@ -266,6 +270,10 @@ def main():
     rclpy.init()
     node = rclpy.create_node('bench_driver')
     executor = make_executor()
+    # Entities are made before the node joins the executor: creating them under a
+    # spinning EventsExecutor from another thread deadlocks here.
+    drivers = {(rnd, kind): Driver(node, f'/{kind}_{rnd}', executor)
+               for rnd in range(2) for kind in ('relay', 'calibrator')}
     executor.add_node(node)
     spin = threading.Thread(target=executor.spin, daemon=True)
     spin.start()
@@ -277,9 +285,8 @@ def main():
         for kind in ('relay', 'calibrator'):
             ns = f'/{kind}_{rnd}'
             child = Child(kind, ns, state_dir)
-            driver = None
+            driver = drivers[rnd, kind]
             try:
-                driver = Driver(node, ns, executor)
                 driver.wait_connected()
                 res = cpu_phase(driver, child, 1000.0, args.cpu_seconds)
                 cpu[kind].append(res)
@@ -315,10 +322,6 @@ def main():
                          f'{(r1 - r0) / n:.3f} bytes/msg; {n / wall:.0f} msg/s, '
                          f'{lost} lost)')
             finally:
-                if driver is not None:
-                    for sub in driver.subs:
-                        node.destroy_subscription(sub)
-                    node.destroy_publisher(driver.pub)
                 child.stop()
 
     relay = np.mean([r['cpu_us_per_msg'] for r in cpu['relay']])
@@ -327,8 +330,6 @@ def main():
     _log(f'CPU per message at 1 kHz: calibrator {cal:.1f} us, relay {relay:.1f} us, '
          f'ratio {ratio:.2f} (target <= 1.3)')
     _log(f'latency p99 {latency["calibrator"]["p99_ms"]:.3f} ms (target <= 2 ms)')
-    executor.shutdown()
-    rclpy.try_shutdown()
     figures = {
         'cpu_ratio_vs_relay': round(float(ratio), 3),
         'latency_p50_ms': round(latency['calibrator']['p50_ms'], 4),
@@ -343,7 +344,8 @@ def main():
         'callback_us_per_msg': round(callback_us, 2),
         'lockstep_msgs_per_s': round(rss['msgs_per_s']),
     }
-    print(json.dumps(figures))
+    print(json.dumps(figures), flush=True)
+    os._exit(0)  # the executor spins in a daemon thread; skip rclpy's teardown
 
 
 if __name__ == '__main__':

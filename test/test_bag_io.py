@@ -305,3 +305,51 @@ def test_batched_reads_agree(full_bag, monkeypatch):
         for name in ('t_ns', 'raw', 'truth_g', 'calibrated', 'active'):
             np.testing.assert_array_equal(getattr(got, name), getattr(whole, name))
         assert list(got.labels) == list(whole.labels)
+
+
+def test_bag_writer_message_by_message(tmp_path):
+    from accel_selfcal.bag import BagWriter
+    path = tmp_path / 'rec'
+    with BagWriter(path, metadata={'extra': {'n': 3}}) as bag:
+        bag.add_topic(schema.RAW_TOPIC, schema.IMU_TYPE)
+        bag.add_topic('/diagnostics_like', schema.STRING_TYPE,
+                      qos={'reliability': 'best_effort', 'durability': 'volatile', 'depth': 3})
+        with pytest.raises(BagError, match='twice'):
+            bag.add_topic(schema.RAW_TOPIC, schema.IMU_TYPE)
+        with pytest.raises(BagError, match='not added'):
+            bag.write('/nope', 0, b'')
+        for k in range(30):
+            bag.write(schema.RAW_TOPIC, k * 50_000_000,
+                      schema.encode_imu_block([k * 50_000_000], [[k, 1, 2]])[0].tobytes())
+        bag.set_metadata(CALIBRATION_RECORD, calibration_record(CalibrationMap.nominal()))
+    got = read_recording(path)
+    assert got.raw[:, 0].tolist() == list(range(30))
+    assert got.meta['final_calibration'].method == 'nominal'
+    assert json.loads(read_metadata_records(path)['extra']['n']) == 3
+    with AnyReader([path], default_typestore=TS) as reader:
+        qos = {c.topic: c.ext.offered_qos_profiles[0] for c in reader.connections}
+    assert qos['/diagnostics_like'].reliability.name == 'BEST_EFFORT'
+    assert qos['/diagnostics_like'].depth == 3
+    with pytest.raises(BagError, match='exists'):
+        BagWriter(path)
+
+
+def test_labels_follow_bag_time_not_header_stamps(tmp_path):
+    """A recorder on another clock: labels still land on the right samples."""
+    from accel_selfcal.bag import BagWriter
+    string = TS.types[schema.STRING_TYPE]
+    path = tmp_path / 'clocks'
+    wall = 1_765_000_000 * 10**9
+    with BagWriter(path) as bag:
+        bag.add_topic(schema.RAW_TOPIC, schema.IMU_TYPE)
+        bag.add_topic(schema.LABEL_TOPIC, schema.STRING_TYPE)
+        for k in range(40):
+            if k in (10, 25):
+                text = 'walk' if k == 10 else 'sit'
+                bag.write(schema.LABEL_TOPIC, wall + k * 50_000_000,
+                          bytes(TS.serialize_cdr(string(data=text), schema.STRING_TYPE)))
+            data = schema.encode_imu_block([k * 50_000_000], [[k, 0, 0]])[0].tobytes()
+            bag.write(schema.RAW_TOPIC, wall + k * 50_000_000, data)
+    got = read_recording(path)
+    assert got.t_ns[0] == 0  # header stamps kept
+    assert list(got.labels) == [''] * 10 + ['walk'] * 15 + ['sit'] * 15

@@ -467,10 +467,11 @@ def _find_topics(source, path):
 
 # -- decoding -----------------------------------------------------------------------------
 class ImuData:
-    """A decoded Imu topic: ``t_ns`` (header stamps), ``xyz``, ``frame_id``, ``bad``."""
+    """A decoded Imu topic: ``t_ns`` (header stamps), ``log_ns`` (bag times), ``xyz``..."""
 
-    def __init__(self, t_ns, xyz, frame_id, bad):
+    def __init__(self, t_ns, xyz, frame_id, bad, log_ns=None):
         self.t_ns, self.xyz, self.frame_id, self.bad = t_ns, xyz, frame_id, bad
+        self.log_ns = t_ns if log_ns is None else log_ns
 
 
 class BoolData:
@@ -521,11 +522,11 @@ class _ImuCollector:
         stamps, t_ns, xyz, ok = (np.concatenate(p) for p in zip(*self.parts))
         if len(self.parts) > 1:
             order = np.argsort(stamps, kind='stable')
-            t_ns, xyz, ok = t_ns[order], xyz[order], ok[order]
+            stamps, t_ns, xyz, ok = stamps[order], t_ns[order], xyz[order], ok[order]
         bad = int(ok.size - np.count_nonzero(ok))
         if bad:
-            t_ns, xyz = t_ns[ok], xyz[ok]
-        return ImuData(t_ns, xyz, self.frame_id or '', bad)
+            stamps, t_ns, xyz = stamps[ok], t_ns[ok], xyz[ok]
+        return ImuData(t_ns, xyz, self.frame_id or '', bad, log_ns=stamps)
 
 
 class _BoolCollector:
@@ -693,7 +694,9 @@ def _assemble(path, topics, collected, records, source):
             order = np.argsort(lt, kind='stable')
             lt = lt[order]
             values = np.asarray([texts[i] for i in order] + [''], dtype=object)
-            pos = np.searchsorted(lt, t_ns, side='right') - 1
+            # Bag times on both sides: a String has no header, and a recorder's clock
+            # need not be the one that stamped the samples.
+            pos = np.searchsorted(lt, raw_data.log_ns, side='right') - 1
             rec.labels = values[np.where(pos >= 0, pos, len(texts))]
 
     if 'factory' in topics:

@@ -242,7 +242,7 @@ class _McapStorage:
                                  compression=CompressionType.ZSTD if zstd
                                  else CompressionType.NONE)
         self.writer.start(profile='ros2', library='accel_selfcal (mcap, rosbags)')
-        self.records = dict(records or {})
+        self.records = records if records is not None else {}  # read at close
         self.schema_ids = {}
         self.channel_ids = {}
 

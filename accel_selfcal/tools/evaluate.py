@@ -114,7 +114,7 @@ def format_report(report):
                      f'{_pct(det["active_fraction"])} of the time')
     else:
         lines.append(f'detector: active {_pct(det["active_fraction"])} of the time '
-                     f'(no labels to compare with)')
+                     f'(no walk, stand, sit or lie labels to compare with)')
     against = next((e.get('per_label_against') for e in methods.values()
                     if e.get('per_label_against')), None)
     how = ('norm of the error vector' if report['error_mode'] == 'norm'

@@ -6,7 +6,8 @@ subscribes to what comes back) and reads the child's CPU time and resident memor
 /proc. Figures:
 
 - CPU per message at 1 kHz input, calibrator vs relay (relay, calibrator, relay,
-  calibrator: interleaved, so load from elsewhere on the machine hits both alike);
+  calibrator: interleaved, so load from elsewhere on the machine hits both alike), per
+  message that came back on accel/calibrated (the best-effort input may lose some);
 - raw -> calibrated latency p50 / p99 at 100 Hz (stamp set right before publishing,
   read in the subscriber callback of this process: two hops and both executors);
 - resident memory growth of the calibrator over 200 k messages (flow-controlled, as
@@ -15,8 +16,7 @@ subscribes to what comes back) and reads the child's CPU time and resident memor
 
 Run (about 3 minutes)::
 
-    ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=25 \\
-        .venv/bin/python bench/bench_node.py
+    ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=25 .venv/bin/python bench/bench_node.py
 
 The last line of the output is one JSON object with the figures.
 """
@@ -28,7 +28,6 @@ import pathlib
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 
 import numpy as np
@@ -46,13 +45,13 @@ def _log(*args):
 
 # -- the child: one node under test ----------------------------------------------------------
 def serve(kind, namespace, state_dir):
-    """Run the relay or the calibrator node in this process until stdin closes."""
+    """Run the relay or the calibrator node in this process until killed."""
     import rclpy
     from rclpy.node import Node
     from rclpy.parameter import Parameter
     from sensor_msgs.msg import Imu
 
-    from accel_selfcal.ros.calibrator_node import CalibratorNode, make_executor
+    from accel_selfcal.ros.calibrator_node import CalibratorNode, make_executor, spin
     from accel_selfcal.ros.conversions import calibrated_qos, SENSOR_SUB_QOS
 
     class RelayNode(Node):
@@ -73,12 +72,8 @@ def serve(kind, namespace, state_dir):
     executor = make_executor()
     executor.add_node(node)
 
-    def wait_for_stop():
-        sys.stdin.read()  # the bench closes stdin to stop us
-        os._exit(0)  # no clean shutdown needed here (and none from another thread)
-    threading.Thread(target=wait_for_stop, daemon=True).start()
     print('ready', flush=True)
-    executor.spin()
+    spin(executor)  # until the bench kills us
 
 
 # -- the driver ---------------------------------------------------------------------------
@@ -89,7 +84,7 @@ class Child:
         self.proc = subprocess.Popen(
             [sys.executable, __file__, '--serve', kind, '--ns', namespace,
              '--state-dir', state_dir],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, text=True)
         line = self.proc.stdout.readline()
         if line.strip() != 'ready':
             raise RuntimeError(f'{kind} child did not start: {line!r}')
@@ -104,12 +99,8 @@ class Child:
             return int(handle.read().split()[1]) * PAGE
 
     def stop(self):
-        self.proc.stdin.close()
-        try:
-            self.proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait()
+        self.proc.kill()  # a bench child: no state worth a clean shutdown
+        self.proc.wait()
 
 
 class Driver:
@@ -125,7 +116,6 @@ class Driver:
         self.pub = node.create_publisher(Imu, f'{namespace}/accel/raw', RAW_QOS)
         self.received = 0
         self.latencies = None
-        self.cond = threading.Condition()
         self.subs = [
             node.create_subscription(Imu, f'{namespace}/accel/calibrated', self._on_cal,
                                      calibrated_qos()),
@@ -141,9 +131,7 @@ class Driver:
             stamp = msg.header.stamp
             self.latencies.append(time.time_ns() - (stamp.sec * 1_000_000_000
                                                     + stamp.nanosec))
-        with self.cond:
-            self.received += 1
-            self.cond.notify()
+        self.received += 1
 
     def wait_connected(self, timeout=10.0):
         deadline = time.monotonic() + timeout
@@ -151,8 +139,8 @@ class Driver:
                 self.subs[0].get_publisher_count() == 0:
             if time.monotonic() > deadline:
                 raise RuntimeError('the node under test did not connect')
-            time.sleep(0.05)
-        time.sleep(0.5)  # let the reliable reader/writer handshake settle
+            self.executor.spin_once(timeout_sec=0.05)
+        self.spin_until(time.perf_counter() + 0.5)  # let the reliable handshake settle
 
     def _send(self, i):
         msg = self.msgs[i % len(self.msgs)]
@@ -160,15 +148,20 @@ class Driver:
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, 1_000_000_000)
         self.pub.publish(msg)
 
+    def spin_until(self, deadline):
+        """Dispatch callbacks until ``deadline`` (perf_counter seconds)."""
+        while True:
+            left = deadline - time.perf_counter()
+            if left <= 0:
+                return
+            self.executor.spin_once(timeout_sec=left)
+
     def paced(self, rate_hz, n, start_index=0):
-        """Publish ``n`` messages at ``rate_hz`` (absolute deadlines)."""
+        """Publish ``n`` messages at ``rate_hz`` (absolute deadlines), serving callbacks."""
         period = 1.0 / rate_hz
         t0 = time.perf_counter()
         for k in range(n):
-            deadline = t0 + k * period
-            delay = deadline - time.perf_counter()
-            if delay > 0:
-                time.sleep(delay)
+            self.spin_until(t0 + k * period)
             self._send(start_index + k)
         return start_index + n
 
@@ -177,11 +170,13 @@ class Driver:
         lost = 0
         base = self.received
         for k in range(n):
-            with self.cond:
-                if not self.cond.wait_for(lambda: k - (self.received - base) - lost < window,
-                                          timeout=0.05):
+            waited = time.perf_counter()
+            while k - (self.received - base) - lost >= window:
+                self.executor.spin_once(timeout_sec=0.01)
+                if time.perf_counter() - waited > 0.05:  # best effort: call it lost
                     lost = k - (self.received - base)
             self._send(start_index + k)
+        self.spin_until(time.perf_counter() + 0.2)
         return lost
 
 
@@ -191,11 +186,12 @@ def cpu_phase(driver, child, rate_hz, seconds):
     before_rx = driver.received
     c0, w0 = child.cpu_s(), time.monotonic()
     driver.paced(rate_hz, n)
-    time.sleep(0.2)
+    driver.spin_until(time.perf_counter() + 0.2)
     c1, w1 = child.cpu_s(), time.monotonic()
     got = driver.received - before_rx
+    # Per message that went through (a best-effort input may lose some under load).
     return {'sent': n, 'received': got, 'cpu_s': c1 - c0, 'wall_s': w1 - w0,
-            'cpu_us_per_msg': 1e6 * (c1 - c0) / n}
+            'cpu_us_per_msg': 1e6 * (c1 - c0) / max(got, 1)}
 
 
 def in_process_costs():
@@ -275,8 +271,6 @@ def main():
     drivers = {(rnd, kind): Driver(node, f'/{kind}_{rnd}', executor)
                for rnd in range(2) for kind in ('relay', 'calibrator')}
     executor.add_node(node)
-    spin = threading.Thread(target=executor.spin, daemon=True)
-    spin.start()
 
     cpu = {'relay': [], 'calibrator': []}
     latency = {}
@@ -295,7 +289,7 @@ def main():
                 if rnd == 1:
                     driver.latencies = []
                     driver.paced(100.0, int(100 * args.latency_seconds))
-                    time.sleep(0.2)
+                    driver.spin_until(time.perf_counter() + 0.2)
                     lat = np.array(driver.latencies[50:]) / 1e6
                     driver.latencies = None
                     latency[kind] = {'p50_ms': float(np.percentile(lat, 50)),
@@ -345,7 +339,9 @@ def main():
         'lockstep_msgs_per_s': round(rss['msgs_per_s']),
     }
     print(json.dumps(figures), flush=True)
-    os._exit(0)  # the executor spins in a daemon thread; skip rclpy's teardown
+    executor.shutdown()
+    node.destroy_node()
+    rclpy.try_shutdown()
 
 
 if __name__ == '__main__':

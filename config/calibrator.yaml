@@ -7,8 +7,8 @@
 /**:
   ros__parameters:
     # Runtime-tunable (ros2 param set /accel_calibrator window_size 40)
-    window_size: 20            # samples per detector window
-    threshold: 0.5             # s of equation (3): passive when m_i / m < s
+    window_size: 40            # samples per detector window
+    threshold: 1.2             # s of equation (3): passive when m_i / m < s
     method: gietzelt2008       # gietzelt2008 | gravity
     # Start-up only (read-only)
     statistic: median          # median | mean

@@ -118,6 +118,7 @@ def test_method_switch_keeps_learners():
     pipe.process(counts(6000))
     if 'gravity' not in pipe.learners:
         pytest.skip('gravity learner not available')
+    pipe.learners['gravity'].calibration()  # run any refit that is due (they are lazy)
     before = pipe.get_state()['learners']
     pipe.set_method('gravity')
     assert pipe.config.method == 'gravity'

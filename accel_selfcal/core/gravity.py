@@ -617,7 +617,11 @@ class GravityLearner:
 
     Learns from passive windows only; each costs one robust vector and one bin update
     (O(window_size)), and a refit (bounded: at most ``6 * bins_per_face**2`` bins, a few
-    Gauss-Newton steps) runs every ``refit_every`` passive windows or when a new bin fills.
+    Gauss-Newton steps) falls due every ``refit_every`` used windows at first, then at an
+    interval that grows with the data (an eighth of the windows used so far, at most
+    ``max_refit_every``), and whenever a new bin fills. A due refit runs when the map is
+    next asked for (:meth:`calibration`, :meth:`quality`), so a learner whose method is not
+    the one applied costs only its bin updates.
 
     Parameters
     ----------
@@ -626,7 +630,9 @@ class GravityLearner:
     statistic, bins_per_face, offset_std_g, gain_std, min_information, max_deviation_g
         As in :func:`calibrate_gravity`.
     refit_every : int
-        Passive windows between refits.
+        Used windows between refits at first.
+    max_refit_every : int
+        The longest interval between refits, in used windows (bounds the lag of a drift).
     recent_windows : int
         Still windows kept for the live quality figure and the acceptance test.
     horizon_windows : int
@@ -640,7 +646,7 @@ class GravityLearner:
     def __init__(self, prior, statistic='midmean', bins_per_face=6, offset_std_g=OFFSET_STD_G,
                  gain_std=GAIN_STD, min_information=MIN_INFORMATION, max_deviation_g=0.06,
                  refit_every=16, recent_windows=256, horizon_windows=0, prior_source=None,
-                 partial='offset'):
+                 partial='offset', max_refit_every=128):
         if not isinstance(prior, CalibrationMap):
             raise ValueError('prior must be a CalibrationMap')
         robust_vectors(np.zeros((1, 1, 3)), statistic)  # validates statistic
@@ -653,6 +659,7 @@ class GravityLearner:
         self.min_information = float(min_information)
         self.max_deviation_g = None if max_deviation_g is None else float(max_deviation_g)
         self.refit_every = int(refit_every)
+        self.max_refit_every = max(self.refit_every, int(max_refit_every))
         self.recent_windows = int(recent_windows)
         self.horizon_windows = int(horizon_windows)
         self.prior_source = prior_source or prior.method
@@ -669,6 +676,7 @@ class GravityLearner:
         self._recent_pos = 0
         self._since_fit = 0
         self._dirty = False
+        self._due = False
         self._current = None
         self._last = None
         self.counts = {'windows': 0, 'passive': 0, 'used': 0, 'rejected_motion': 0,
@@ -712,13 +720,20 @@ class GravityLearner:
         self._recent_pos = (self._recent_pos + 1) % self.recent_windows
         self._recent_n = min(self._recent_n + 1, self.recent_windows)
         self._since_fit += 1
-        if self._dirty or self._since_fit >= self.refit_every:
+        self._due = self._due or self._dirty or self._since_fit >= self._refit_interval()
+
+    def _refit_interval(self):
+        return min(self.max_refit_every, max(self.refit_every, self.counts['used'] // 8))
+
+    def _refit_if_due(self):
+        if self._due:
             self.refit()
 
     def refit(self):
         """Refit now from the bins; keep the result only if it is accepted."""
         self._since_fit = 0
         self._dirty = False
+        self._due = False
         start = None
         if self._current is not None:
             start = np.concatenate([self._current.offset, self._current.sensitivity])
@@ -747,6 +762,7 @@ class GravityLearner:
     # -- reading ----------------------------------------------------------------------------
     def calibration(self):
         """Return the current accepted map, or None (not enough data, or fit refused)."""
+        self._refit_if_due()
         return self._current
 
     def quality(self):
@@ -757,6 +773,7 @@ class GravityLearner:
         (``offset+gain``, ``offset`` or ``prior``); ``recent_windows``, ``bins``,
         ``bin_capacity``, the window counters and ``accepted``.
         """
+        self._refit_if_due()
         recent = self._recent_vectors()
         before = calibration_error(recent, self.prior)
         cal = self._current
@@ -779,6 +796,7 @@ class GravityLearner:
                 'prior': self.prior.to_dict(), 'bins': self._bins.to_dict(),
                 'recent': self._recent_vectors().tolist(),
                 'counts': dict(self.counts), 'since_fit': int(self._since_fit),
+                'due': bool(self._due),
                 'current': None if self._current is None else self._current.to_dict()}
 
     def set_state(self, state):
@@ -807,4 +825,5 @@ class GravityLearner:
         self._recent_pos = recent.shape[0] % self.recent_windows
         self.counts.update(counts)
         self._since_fit = max(0, since_fit)
+        self._due = bool(state.get('due', False))
         self._current = current

@@ -37,7 +37,9 @@ class PipelineConfig:
     threshold : float
         Detector threshold ``s`` of equation (3) (default chosen by the same sweep).
     method : {'gietzelt2008', 'gravity'}
-        Whose map is applied.
+        Whose map is applied (default ``gravity``: the most accurate method that does not
+        refuse on every data set of bench/bench_gravity.py, see docs/gravity.md; the
+        paper's method runs beside it and can be switched to at runtime).
     statistic : {'median', 'mean'}
         Step 1 statistic of the paper's learner (median: the paper's online choice).
     horizon_windows : int
@@ -55,7 +57,7 @@ class PipelineConfig:
 
     window_size: int = 40
     threshold: float = 1.2
-    method: str = 'gietzelt2008'
+    method: str = 'gravity'
     statistic: str = 'median'
     horizon_windows: int = 0
     warmup_windows: int = 30

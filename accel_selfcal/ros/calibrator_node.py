@@ -504,10 +504,23 @@ def make_executor(context=None):
     """Return the executor the calibrator runs on: rclpy's EventsExecutor.
 
     Measured here, it moves about 9 k Imu messages/s in lockstep against about 1.4 k for
-    the SingleThreadedExecutor, and costs well under half the CPU per message.
+    the SingleThreadedExecutor, and costs well under half the CPU per message. Drive it
+    with :func:`spin`, not its own ``spin()`` (see there).
     """
     from rclpy.experimental import EventsExecutor
     return EventsExecutor(context=context)
+
+
+def spin(executor, context=None, period_s=0.5):
+    """Serve callbacks until the context shuts down (a ``spin_once`` loop).
+
+    The Jazzy EventsExecutor's own ``spin()`` was seen here to dispatch no subscription
+    callback for messages from another process and to starve other Python threads;
+    ``spin_once`` with a timeout works, so this loop is what ``main`` uses.
+    """
+    ctx = context if context is not None else rclpy.get_default_context()
+    while ctx.ok():
+        executor.spin_once(timeout_sec=period_s)
 
 
 def main(args=None):
@@ -522,7 +535,7 @@ def main(args=None):
             executor = make_executor()
             executor.add_node(node)
             try:
-                executor.spin()
+                spin(executor)
             finally:
                 node.destroy_node()
     except (KeyboardInterrupt, ExternalShutdownException):

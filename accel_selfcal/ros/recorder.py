@@ -9,17 +9,21 @@ docs/replay.md.
 
 Choices:
 
-- **Types**: from :mod:`accel_selfcal.bag.schema` for this package's topics (so they are
-  subscribed at once, before any publisher shows up), else from the ROS graph.
-- **QoS**: a topic whose publishers are all transient local (latched:
-  ``accel/factory_calibration``, ``/activity/label``) is subscribed transient local and
-  reliable once a publisher is seen, so the latched message is caught; every other topic
-  best effort, volatile and 1000 deep, which matches publishers of any reliability.
+- **Types**: from :mod:`accel_selfcal.bag.schema` for this package's topics, else from
+  the ROS graph.
+- **QoS** (rosbag2's rule): a topic is subscribed once a publisher of it is seen (the
+  graph is looked at every ``graph_period_s`` of wall time), with the QoS that matches
+  every publisher then (:func:`adapted_qos`): reliable when all are reliable, so nothing
+  is lost, else best effort; transient local when all are, so a latched
+  ``accel/factory_calibration`` or ``/activity/label`` is caught; 1000 deep. A publisher
+  that joins later with an incompatible QoS (best effort on a topic subscribed reliable)
+  is not recorded; rclpy logs the incompatibility.
 - **Record time**: the node clock at receipt (sim time with ``use_sim_time``); for
   ``sensor_msgs/msg/Imu`` the header stamp by default (``header_stamps=True``), which is
   what the sample means and, under sim time from the driver, exactly 20 Hz (a zero stamp
   falls back to receipt time).
 """
+import functools
 import importlib
 import struct
 
@@ -32,6 +36,7 @@ from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, W
 from rosbags.rosbag2 import WriterError
 
 from accel_selfcal.bag import schema
+from accel_selfcal.bag import writer as bag_writer
 from accel_selfcal.bag.schema import BagError
 from accel_selfcal.bag.writer import typestore
 
@@ -41,9 +46,6 @@ NODE_NAME = 'accel_recorder'
 DEFAULT_TOPICS = ('accel/raw', 'accel/calibrated', 'accel/active',
                   'accel/factory_calibration', 'accel/truth', 'activity/label')
 
-#: Known topics (by their name relative to a namespace) that are latched.
-_LATCHED = ('accel/factory_calibration', 'activity/label')
-
 #: Reader history depth: seconds of a 20 Hz stream, and bursts of a fast replay.
 SUB_DEPTH = 1000
 
@@ -51,8 +53,13 @@ _NS = 1_000_000_000
 _ZERO = QosTime(sec=0, nsec=0)
 
 
-def open_bag_writer(path):
+def open_bag_writer(path, records=False):
     """Return an open rosbags Writer for a rosbag2 v9 MCAP bag with zstd chunks.
+
+    With ``records=True`` the .mcap is written by the storage of
+    :mod:`accel_selfcal.bag.writer` (the mcap library under rosbags' Writer, as
+    ``write_recording`` does), so MCAP metadata records can be added before closing
+    (:func:`put_records`) instead of rewriting the file afterwards.
 
     Raises
     ------
@@ -61,11 +68,28 @@ def open_bag_writer(path):
     """
     try:
         writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+        storage = getattr(bag_writer, '_McapStorage', None) if records else None
+        if storage is not None:
+            writer.STORAGE_PLUGINS = {StoragePlugin.MCAP: functools.partial(storage,
+                                                                            records={})}
         writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         writer.open()
     except (WriterError, OSError) as exc:
         raise BagError(f'{path}: cannot create the bag ({exc})') from None
     return writer
+
+
+def put_records(writer, records):
+    """Queue MCAP metadata records {name: {str: str}} to be written at ``writer.close()``.
+
+    Returns False when the writer's storage cannot take them (then add them after closing
+    with :func:`accel_selfcal.bag.add_metadata_records`).
+    """
+    pending = getattr(writer.storage, 'records', None)
+    if not isinstance(pending, dict):
+        return False
+    pending.update(records)
+    return True
 
 
 def rosbags_qos(profile):
@@ -91,6 +115,25 @@ def rosbags_qos(profile):
                liveliness=_enum(QosLiveliness, profile.liveliness, QosLiveliness.AUTOMATIC),
                liveliness_lease_duration=_time(profile.liveliness_lease_duration),
                avoid_ros_namespace_conventions=False)
+
+
+def adapted_qos(offered):
+    """Return the subscription QoS that matches every offered QoSProfile (as rosbag2 does).
+
+    Reliable if every publisher is reliable, else best effort; transient local if every
+    publisher is (a latched message is then caught), else volatile; :data:`SUB_DEPTH`
+    deep, keep last.
+    """
+    offered = list(offered)
+    reliable = bool(offered) and all(q.reliability == ReliabilityPolicy.RELIABLE
+                                     for q in offered)
+    latched = bool(offered) and all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                                    for q in offered)
+    return QoSProfile(depth=SUB_DEPTH, history=HistoryPolicy.KEEP_LAST,
+                      reliability=(ReliabilityPolicy.RELIABLE if reliable
+                                   else ReliabilityPolicy.BEST_EFFORT),
+                      durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
+                                  else DurabilityPolicy.VOLATILE))
 
 
 def message_class(msgtype):
@@ -121,14 +164,13 @@ def header_stamp_ns(data):
 class _Topic:
     """One recorded topic: its type, subscription, bag connection and count."""
 
-    __slots__ = ('name', 'relative', 'msgtype', 'latched', 'subscription', 'connection',
-                 'count', 'skipped')
+    __slots__ = ('name', 'relative', 'msgtype', 'subscription', 'connection', 'count',
+                 'skipped')
 
     def __init__(self, name, relative):
         self.name = name
         self.relative = relative
         self.msgtype = None
-        self.latched = relative in _LATCHED
         self.subscription = None
         self.connection = None
         self.count = 0
@@ -178,8 +220,12 @@ class Recorder(Node):
             relative = next((t for t in DEFAULT_TOPICS if name.endswith('/' + t)), None)
             self._topics.setdefault(name, _Topic(name, relative))
         self.path = path
-        self._writer = open_bag_writer(path)
         self._closed = False
+        try:
+            self._writer = open_bag_writer(path)
+        except BagError:
+            super().destroy_node()
+            raise
         for info in self._topics.values():
             known = '/' + info.relative if info.relative else None
             if known in schema.TOPIC_TYPES:
@@ -197,60 +243,42 @@ class Recorder(Node):
                    if t.subscription is None and t.skipped is None]
         if not pending:
             return
-        graph = None
         for info in pending:
-            if info.msgtype is None:
-                if graph is None:
-                    graph = dict(self.get_topic_names_and_types())
-                types = graph.get(info.name, [])
-                if not types:
-                    continue
-                if len(types) > 1:
-                    self._skip(info, f'several types on the graph: {", ".join(types)}')
-                    continue
-                info.msgtype = types[0]
             publishers = self.get_publishers_info_by_topic(info.name)
-            latched = bool(publishers) and all(
-                p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
-                for p in publishers)
-            if info.latched and not publishers:
-                continue  # wait for the publisher, to match its durability
-            self._subscribe(info, publishers, latched)
+            if not publishers:
+                continue  # subscribe once there is a publisher whose QoS to adapt to
+            types = sorted({p.topic_type for p in publishers if p.topic_type})
+            if len(types) > 1:
+                self._skip(info, f'several types on the graph: {", ".join(types)}')
+                continue
+            if types:
+                info.msgtype = types[0]
+            if info.msgtype is None:
+                continue
+            self._subscribe(info, publishers)
 
-    def _subscribe(self, info, publishers, latched):
+    def _subscribe(self, info, publishers):
         try:
             cls = message_class(info.msgtype)
         except ValueError as exc:
             self._skip(info, str(exc))
             return
-        if latched:
-            reliable = all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE
-                           for p in publishers)
-            qos = QoSProfile(depth=SUB_DEPTH, history=HistoryPolicy.KEEP_LAST,
-                             reliability=(ReliabilityPolicy.RELIABLE if reliable
-                                          else ReliabilityPolicy.BEST_EFFORT),
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        else:
-            qos = QoSProfile(depth=SUB_DEPTH, history=HistoryPolicy.KEEP_LAST,
-                             reliability=ReliabilityPolicy.BEST_EFFORT,
-                             durability=DurabilityPolicy.VOLATILE)
-        if publishers:
-            offered = [rosbags_qos(publishers[0].qos_profile)]
-        else:
-            known = schema.OFFERED_QOS.get('/' + info.relative) if info.relative else None
-            offered = [known] if known is not None else []
+        qos = adapted_qos([p.qos_profile for p in publishers])
         try:
             info.connection = self._writer.add_connection(
                 info.name, info.msgtype, typestore=typestore(), serialization_format='cdr',
-                offered_qos_profiles=offered)
+                offered_qos_profiles=[rosbags_qos(publishers[0].qos_profile)])
         except Exception as exc:  # rosbags: a type its store does not know, and the like
             self._skip(info, f'cannot store {info.msgtype}: {exc}')
             return
         by_header = self._header_stamps and info.msgtype == schema.IMU_TYPE
         info.subscription = self.create_subscription(
             cls, info.name, self._callback(info, by_header), qos, raw=True)
-        self.get_logger().info(f'recording {info.name} ({info.msgtype}, '
-                               f'{"latched" if latched else "best effort"})')
+        kind = ('reliable' if qos.reliability == ReliabilityPolicy.RELIABLE
+                else 'best effort')
+        if qos.durability == DurabilityPolicy.TRANSIENT_LOCAL:
+            kind += ', transient local'
+        self.get_logger().info(f'recording {info.name} ({info.msgtype}, {kind})')
 
     def _skip(self, info, reason):
         info.skipped = reason

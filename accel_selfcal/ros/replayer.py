@@ -45,7 +45,7 @@ from accel_selfcal.core.calibration import CalibrationMap
 from accel_selfcal.progress import Progress
 from accel_selfcal.ros.calibrator_node import CalibratorNode, make_executor, parameter_specs
 from accel_selfcal.ros.conversions import LATCHED_QOS, SENSOR_SUB_QOS
-from accel_selfcal.ros.recorder import header_stamp_ns, open_bag_writer
+from accel_selfcal.ros.recorder import header_stamp_ns, open_bag_writer, put_records
 
 #: Raw messages in flight at most: below the calibrator's best-effort reader depth.
 DEFAULT_WINDOW = max(1, min(4, int(SENSOR_SUB_QOS.depth) - 1))
@@ -267,6 +267,8 @@ class _Replay:
             (t for t in factory_topics if any(c.topic == t and c.msgtype ==
                                               schema.FLOAT64_ARRAY_TYPE for c in conns)), None)
         self.total_raw = sum(c.msgcount for c in conns if c.topic == self.raw_topic)
+        if self.total_raw == 0:
+            raise ReplayError(f'{self.result.in_path}: {self.raw_topic} has no messages')
 
         names = {p.name for p in parameters}
         if 'state_file' not in names:
@@ -299,7 +301,7 @@ class _Replay:
                             and all(s.get_publisher_count() > 0 for s in self.subs)),
                    10.0, 'the calibrator to connect', fatal=True)
 
-        self.writer = open_bag_writer(self.result.out_path)
+        self.writer = open_bag_writer(self.result.out_path, records=True)
         self.out_conns = {}
         replaced = (self.cal_topic, self.active_topic)
         for conn in conns:
@@ -551,9 +553,13 @@ def replay_bag(in_path, out_path, overrides=None, progress=False, window=DEFAULT
     ctx = _isolated_context() if own else context
     replay = _Replay(ctx, in_path, out_path, overrides, window, stall_s)
     written = False
+    late = None
     try:
         replay.open(parameters)
         replay.run(progress)
+        record = _final_record(replay.result)
+        if not put_records(replay.writer, {schema.CALIBRATION_RECORD: record}):
+            late = record
         written = True
     finally:
         try:
@@ -563,14 +569,18 @@ def replay_bag(in_path, out_path, overrides=None, progress=False, window=DEFAULT
                 ctx.try_shutdown()
             if not written and replay.writer is not None:
                 shutil.rmtree(out_path, ignore_errors=True)
-    result = replay.result
-    record = calibration_record(result.calibration, source='replay',
-                                input=str(in_path), messages_in=result.messages_in,
-                                calibrated_out=result.calibrated_out, lost=result.lost,
-                                parameters=_jsonable(result.parameters))
-    for mcap in sorted(out_path.glob('*.mcap')):
-        add_metadata_records(mcap, {schema.CALIBRATION_RECORD: record})
-    return result
+    if late is not None:
+        for mcap in sorted(out_path.glob('*.mcap')):
+            add_metadata_records(mcap, {schema.CALIBRATION_RECORD: late})
+    return replay.result
+
+
+def _final_record(result):
+    """Return the ``accel_selfcal.calibration`` record of a replay."""
+    return calibration_record(result.calibration, source='replay',
+                              input=str(result.in_path), messages_in=result.messages_in,
+                              calibrated_out=result.calibrated_out, lost=result.lost,
+                              parameters=_jsonable(result.parameters))
 
 
 def _jsonable(value):

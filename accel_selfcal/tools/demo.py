@@ -1,13 +1,578 @@
-"""accel-selfcal demo (work in progress)."""
+"""``accel-selfcal demo`` (``make demo``): the whole system at work on the embedded default.
+
+An emulated ZSTAR stick on a pseudo-terminal serves ``bags/showcase``'s ``/accel/raw``
+(the simulator's showcase while the bag is not there); the real ``ZstarDriverNode`` polls
+it, the real ``CalibratorNode`` calibrates, and an ``EmulatorBridge`` drives simulated
+time in lockstep (``/clock``, ``/accel/truth``, ``/activity/label``), all in this one
+process over real rclpy topics. A live status line goes to standard error, a summary
+table (or ``--json``) to standard output, and a PNG of the run is written. See
+docs/demo.md.
+"""
+import json
+import os
+from pathlib import Path
+import signal
 import sys
+import tempfile
+import threading
+import time
+
+import numpy as np
+
+#: The bundled bag the demo serves (relative to the repository, then to the cwd).
+DEFAULT_BAG = Path('bags') / 'showcase'
+#: The PNG written when ``--plot`` is not given (in the cwd, else in the temp dir).
+DEFAULT_PLOT = 'accel_selfcal_demo.png'
+#: Real seconds without a new calibrated sample after which the run is declared stalled.
+STALL_S = 10.0
+#: Real seconds the driver and calibrator get to connect and exchange the factory map.
+CONNECT_S = 10.0
+#: Methods evaluated at the end (the live output is ``streaming`` in the report).
+EVAL_METHODS = ('nominal', 'factory', 'streaming', 'gietzelt2008', 'gravity')
+#: Methods drawn in the plot.
+PLOT_METHODS = ('factory', 'streaming', 'gietzelt2008', 'gravity')
 
 
 def add_arguments(parser):
     """Register the arguments of ``demo``."""
-    parser.add_argument('rest', nargs='*')
+    parser.add_argument('--bag', metavar='PATH', default=None,
+                        help='bag whose /accel/raw the emulated stick serves (default '
+                             'bags/showcase, else the simulator\'s showcase, seed 0)')
+    parser.add_argument('--speed', type=_non_negative_float, default=0.0, metavar='X',
+                        help='simulated seconds per real second; 0 (default) as fast as the '
+                             'lockstep runs, 1 real time')
+    parser.add_argument('--duration', type=_positive_float, default=None, metavar='S',
+                        help='simulated seconds to run (default: the whole recording)')
+    parser.add_argument('--method', choices=('gietzelt2008', 'gravity'), default=None,
+                        help="calibration the calibrator publishes (default: the node's, "
+                             'gietzelt2008)')
+    parser.add_argument('--plot', metavar='FILE.png', default=None,
+                        help=f'PNG to write (default ./{DEFAULT_PLOT}, or in the temp dir '
+                             'when the cwd is not writable)')
+    parser.add_argument('--json', action='store_true',
+                        help='print exactly one JSON object on standard output')
+    parser.add_argument('--no-status', action='store_true',
+                        help='no live status line on standard error')
+    parser.add_argument('--visible', action='store_true',
+                        help='join the ROS graph of ROS_DOMAIN_ID (so `ros2 topic echo` '
+                             'sees the demo); default: a private graph no other process '
+                             'can disturb')
 
 
 def run(args):
-    """Run ``demo``."""
-    sys.stderr.write('demo: not available yet\n')
-    return 2
+    """Run the demo; return the exit status (0 on success, 1 if samples were lost)."""
+    recording, source = load_demo_recording(args.bag)
+    if args.duration is not None:
+        recording = truncate(recording, args.duration)
+    plot = args.plot or default_plot_path()
+    status = _status_writer(enabled=not args.no_status)
+    try:
+        summary = run_demo(recording, source=source, speed=args.speed, method=args.method,
+                           plot=plot, status=status, visible=args.visible)
+    except KeyboardInterrupt:
+        sys.stderr.write('accel-selfcal demo: interrupted, shut down cleanly\n')
+        return 130
+    if args.json:
+        sys.stdout.write(json.dumps(summary, allow_nan=False) + '\n')
+    else:
+        from accel_selfcal.demo_status import format_summary
+        sys.stdout.write(format_summary(summary))
+    sys.stdout.flush()
+    if summary['samples']['lost']:
+        sys.stderr.write(f'accel-selfcal demo: {summary["samples"]["lost"]} samples lost\n')
+        return 1
+    return 0
+
+
+# -- the source ---------------------------------------------------------------------------
+def load_demo_recording(bag=None):
+    """Return ``(recording, source)``: ``bag``, else ``bags/showcase``, else the simulator.
+
+    Raises
+    ------
+    BagError
+        When ``bag`` is given and unreadable (a ValueError: exit status 2).
+    """
+    from accel_selfcal.bag import read_recording
+    if bag is not None:
+        return _checked(read_recording(bag), str(bag)), str(bag)
+    for root in (Path(__file__).resolve().parents[2], Path.cwd()):
+        path = root / DEFAULT_BAG
+        if path.exists():
+            return _checked(read_recording(path), str(path)), str(path)
+    from accel_selfcal.sim.scenarios import simulate
+    sys.stderr.write(f'accel-selfcal demo: {DEFAULT_BAG} not found; serving the '
+                     'simulator\'s showcase (seed 0) instead\n')
+    return simulate('showcase', seed=0), 'simulator showcase (seed 0)'
+
+
+def _checked(recording, name):
+    raw = np.asarray(recording.raw, dtype=float)
+    if len(recording) == 0 or not np.all(np.isfinite(raw)):
+        raise ValueError(f'{name}: /accel/raw must be non-empty and finite for the '
+                         'emulated stick')
+    return recording
+
+
+def truncate(recording, duration_s):
+    """Return the first ``duration_s`` seconds of a recording (at least one sample)."""
+    from dataclasses import replace
+    n = max(1, min(len(recording), int(round(float(duration_s) * recording.rate_hz))))
+
+    def cut(values):
+        return None if values is None else values[:n]
+    return replace(recording, t_ns=recording.t_ns[:n], raw=recording.raw[:n],
+                   truth_g=cut(recording.truth_g), labels=cut(recording.labels),
+                   calibrated=cut(recording.calibrated), active=cut(recording.active))
+
+
+def default_plot_path():
+    """Return ``./accel_selfcal_demo.png`` when the cwd is writable, else one in /tmp."""
+    if os.access(os.getcwd(), os.W_OK):
+        return os.path.join(os.getcwd(), DEFAULT_PLOT)
+    return os.path.join(tempfile.gettempdir(), DEFAULT_PLOT)
+
+
+# -- the run --------------------------------------------------------------------------------
+def run_demo(recording, source='', speed=0.0, method=None, plot=None, status=None,
+             visible=False, stall_s=STALL_S):
+    """Run the emulator, driver, calibrator and bridge over ``recording``; return a summary.
+
+    Parameters
+    ----------
+    recording : Recording
+        What the stick serves, once (raw counts; truth and labels for the figures).
+    source : str
+        What to call it in the summary.
+    speed : float
+        Simulated seconds per real second (0: as fast as the lockstep runs).
+    method : str, optional
+        The calibrator's ``method`` parameter.
+    plot : str, optional
+        PNG to write (None: none).
+    status : StatusWriter, optional
+        Live status line (None: none).
+    visible : bool
+        Join the ROS graph of ROS_DOMAIN_ID instead of a private one.
+    stall_s : float
+        Real seconds without progress after which the run stops (the rest counts as lost).
+
+    Returns
+    -------
+    dict
+        The ``--json`` object: ``source``, ``samples`` (requested, served, published_raw,
+        received, calibrated, lost), ``timing``, ``calibrations``, ``driver``,
+        ``evaluation`` (an ``evaluate`` report), ``plot``.
+
+    Raises
+    ------
+    KeyboardInterrupt
+        On Ctrl-C or SIGTERM, after a clean shutdown.
+    RuntimeError
+        When the driver cannot connect to the emulated stick.
+    """
+    n = len(recording)
+    run = _Run(recording, speed, method, visible)
+    previous = _install_sigterm()
+    try:
+        run.start()
+        run.wait(status, stall_s)
+    finally:
+        run.stop()
+        if status is not None:
+            status.close()
+        _restore_sigterm(previous)
+    return _summarise(run, recording, source, n, plot)
+
+
+class _Run:
+    """The nodes of one demo run and the monitor that collects their output."""
+
+    def __init__(self, recording, speed, method, visible):
+        self.recording = recording
+        self.n = len(recording)
+        self.speed = float(speed)
+        self.method = method
+        self.visible = visible
+        self.period_ns = int(round(1e9 / float(recording.rate_hz or 20.0)))
+        from accel_selfcal.demo_status import LiveError
+        self.live = LiveError(self.n)
+        self.active_log = []            # accel/active values in arrival order
+        self.calibrated_order = []      # run index of each accel/calibrated, in order
+        self.unpaired = 0               # calibrated or truth stamps outside the run
+        self.labels_seen = []
+        self.calibration = None         # latest accel/calibration [offset..., sens...]
+        self.t_real = None
+        self.t_real_end = None
+        self.ctx = self.emulator = self.executor = self._spin = None
+        self.driver = self.calibrator = self.bridge = self.monitor = None
+        self._state_dir = None
+        self.final_calibration = None
+        self.driver_counters = {}
+        self.calibrator_counters = {}
+        self.served = 0
+        self.bridge_timeouts = 0
+
+    # -- start ------------------------------------------------------------------------
+    def start(self):
+        import rclpy
+        from rclpy.parameter import Parameter
+        from accel_selfcal.ros.calibrator_node import CalibratorNode, make_executor
+        from accel_selfcal.ros.driver_node import ZstarDriverNode
+        from accel_selfcal.zstar.emulator import ZstarEmulator
+
+        self.ctx = _make_context(self.visible)
+        self.emulator = ZstarEmulator(self.recording).start()
+        self._state_dir = tempfile.mkdtemp(prefix='accel_selfcal_demo_')
+        self.driver = ZstarDriverNode(context=self.ctx, parameter_overrides=[
+            Parameter('port', value=self.emulator.port_path),
+            Parameter('rate_hz', value=float(self.recording.rate_hz or 20.0)),
+            Parameter('use_sim_time', value=True)])
+        overrides = [Parameter('state_file',
+                               value=os.path.join(self._state_dir, 'calibrator_state.json')),
+                     Parameter('save_period_s', value=0.0),
+                     Parameter('expected_rate_hz', value=float(self.recording.rate_hz))]
+        if self.method:
+            overrides.append(Parameter('method', value=self.method))
+        self.calibrator = CalibratorNode(context=self.ctx, parameter_overrides=overrides)
+        self.monitor = self._make_monitor(rclpy)
+        self.bridge = _BoundedBridge(self.emulator, self.n, speed=self.speed, context=self.ctx)
+        self.executor = make_executor(self.ctx)
+        for node in (self.driver, self.calibrator, self.monitor, self.bridge):
+            self.executor.add_node(node)
+        self._spin = threading.Thread(target=self._spin_loop, name='demo_executor',
+                                      daemon=True)
+        self._spin.start()
+        self._wait_connected()
+        self.t_real = time.monotonic()
+        self.bridge.start()
+
+    def _spin_loop(self):
+        try:
+            self.executor.spin()
+        except Exception:  # noqa: BLE001  the context went away under the executor
+            if self.ctx.ok():
+                raise
+
+    def _wait_connected(self):
+        deadline = time.monotonic() + CONNECT_S
+        while time.monotonic() < deadline:
+            if self.driver.connected and _prior_ready(self.calibrator, self.driver.factory):
+                return
+            time.sleep(0.02)
+        if not self.driver.connected:
+            raise RuntimeError(f'the driver did not connect to the emulated stick at '
+                               f'{self.emulator.port_path} within {CONNECT_S:.0f} s')
+
+    def _make_monitor(self, rclpy):
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import Imu
+        from std_msgs.msg import Bool, Float64MultiArray, String
+        from accel_selfcal.ros.conversions import calibrated_qos, LATCHED_QOS
+
+        node = rclpy.create_node('accel_selfcal_demo', context=self.ctx)
+        node.create_subscription(Imu, 'accel/calibrated', self._on_calibrated,
+                                 calibrated_qos())
+        node.create_subscription(Bool, 'accel/active', self._on_active, calibrated_qos())
+        node.create_subscription(Imu, '/accel/truth', self._on_truth, calibrated_qos())
+        node.create_subscription(Float64MultiArray, 'accel/calibration',
+                                 self._on_calibration, LATCHED_QOS)
+        node.create_subscription(String, '/activity/label', self._on_label, QoSProfile(
+            depth=50, reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        return node
+
+    # -- monitor callbacks (executor thread) --------------------------------------------
+    def _index(self, stamp):
+        t = stamp.sec * 1_000_000_000 + stamp.nanosec - self.bridge.start_ns
+        k, rem = divmod(t, self.period_ns)
+        if rem or not 0 <= k < self.n:
+            self.unpaired += 1
+            return None
+        return k
+
+    def _on_calibrated(self, msg):
+        k = self._index(msg.header.stamp)
+        if k is None:
+            return
+        acc = msg.linear_acceleration
+        self.live.calibrated[k] = (acc.x, acc.y, acc.z)
+        self.live.has_calibrated[k] = True
+        self.calibrated_order.append(k)
+
+    def _on_active(self, msg):
+        self.active_log.append(bool(msg.data))
+
+    def _on_truth(self, msg):
+        k = self._index(msg.header.stamp)
+        if k is None:
+            return
+        acc = msg.linear_acceleration
+        self.live.truth[k] = (acc.x, acc.y, acc.z)
+        self.live.has_truth[k] = True
+
+    def _on_calibration(self, msg):
+        if len(msg.data) == 6:
+            self.calibration = list(msg.data)
+
+    def _on_label(self, msg):
+        self.labels_seen.append(msg.data)
+
+    # -- wait -----------------------------------------------------------------------------
+    def done(self):
+        """Return the number of samples seen calibrated."""
+        return len(self.calibrated_order)
+
+    def wait(self, status, stall_s):
+        last_done, last_progress = 0, time.monotonic()
+        mark = (time.monotonic(), 0)
+        while True:
+            done = self.done()
+            now = time.monotonic()
+            if done != last_done:
+                last_done, last_progress = done, now
+            finished = self.bridge.finished() and (
+                done >= min(self.n, len(self.emulator.served)))
+            if done >= self.n or finished or now - last_progress > stall_s:
+                break
+            if status is not None and status.due():
+                rate = (done - mark[1]) / max(now - mark[0], 1e-9)
+                mark = (now, done)
+                status.write(self.status_line(rate))
+            time.sleep(0.05)
+        self.t_real_end = time.monotonic()
+        if status is not None and status.enabled:
+            elapsed = max(self.t_real_end - self.t_real, 1e-9)
+            status.write(self.status_line(self.done() / elapsed))
+
+    def status_line(self, rate):
+        from accel_selfcal.demo_status import format_status
+        cal = self.calibration
+        done = self.done()
+        served = len(self.emulator.served)
+        return format_status(done * self.period_ns / 1e9, self.n * self.period_ns / 1e9,
+                             rate, self.active_log[-1] if self.active_log else None,
+                             None if cal is None else cal[:3],
+                             None if cal is None else cal[3:], self.live.update(),
+                             lost=max(0, served - done - 2))
+
+    # -- stop ---------------------------------------------------------------------------
+    def stop(self):
+        """Stop everything in order; safe to call after a partial start."""
+        if self.bridge is not None:
+            self.bridge.stop()
+            self.bridge_timeouts = self.bridge.timeouts
+        if self.driver is not None:
+            self.driver_counters = dict(self.driver.counters)
+            self.driver.destroy_node()   # joins the worker: no poll after this
+        if self.calibrator is not None and self.ctx is not None and self.ctx.ok():
+            self._drain()
+        if self.calibrator is not None:
+            from accel_selfcal.ros.replayer import node_calibration
+            self.final_calibration = node_calibration(self.calibrator)
+            self.calibrator_counters = self.calibrator.counters()
+        if self.executor is not None:
+            self.executor.shutdown(timeout_sec=2.0)
+        for node in (self.calibrator, self.monitor, self.bridge):
+            if node is not None:
+                try:
+                    node.destroy_node()
+                except Exception:  # noqa: BLE001  already gone with the context
+                    pass
+        if self.ctx is not None:
+            self.ctx.try_shutdown()
+        if self._spin is not None:
+            self._spin.join(timeout=3.0)
+        if self.emulator is not None:
+            self.served = len(self.emulator.served)
+            self.emulator.stop()
+        if self._state_dir is not None:
+            import shutil
+            shutil.rmtree(self._state_dir, ignore_errors=True)
+
+    def _drain(self):
+        """Wait briefly for the calibrated output of what the driver published."""
+        deadline = time.monotonic() + 1.0
+        published = self.driver_counters.get('published', 0)
+        while time.monotonic() < deadline:
+            if self.done() >= min(self.n, published) and (
+                    len(self.active_log) >= len(self.calibrated_order)):
+                return
+            time.sleep(0.01)
+
+
+def _make_context(visible):
+    """Return an initialised context: private (discovery off) unless ``visible``."""
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+    key = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
+    before = os.environ.get(key)
+    if not visible:
+        os.environ[key] = 'OFF'
+    try:
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
+    finally:
+        if before is None:
+            os.environ.pop(key, None)
+        else:
+            os.environ[key] = before
+    return ctx
+
+
+def _prior_ready(calibrator, factory):
+    """Return whether the calibrator took the driver's factory calibration as its prior."""
+    if factory is None:
+        return True      # the stick gave none: the calibrator stays on its nominal prior
+    from accel_selfcal.ros.replayer import _prior_matches
+    from accel_selfcal.core.calibration import CalibrationMap
+    data = factory.as_list()
+    return _prior_matches(calibrator, CalibrationMap(data[:3], data[3:], method='factory'))
+
+
+def _bridge_class():
+    from accel_selfcal.ros.emulator_bridge import EmulatorBridge
+
+    class BoundedBridge(EmulatorBridge):
+        """An EmulatorBridge that stops after ``limit`` served samples (one pass)."""
+
+        def __init__(self, emulator, limit, **kwargs):
+            super().__init__(emulator, **kwargs)
+            self.limit = int(limit)
+            self._finished = threading.Event()
+
+        def _publish_sample(self, t_ns, index):
+            super()._publish_sample(t_ns, index)
+            if len(self.stamps) >= self.limit:
+                self._finished.set()
+                self._stop.set()       # the loop ends before the next /clock step
+
+        def finished(self):
+            return self._finished.is_set()
+    return BoundedBridge
+
+
+def _BoundedBridge(emulator, limit, **kwargs):  # noqa: N802  a class made lazily
+    return _bridge_class()(emulator, limit, **kwargs)
+
+
+# -- the summary ----------------------------------------------------------------------------
+def _summarise(run, recording, source, n, plot):
+    from accel_selfcal.core.types import Recording
+    from accel_selfcal.evaluation import evaluate_recording
+
+    live = run.live
+    live.finish()
+    got = live.has_calibrated.copy()
+    order = np.asarray(run.calibrated_order, dtype=int)
+    active = np.zeros(n, dtype=bool)
+    m = min(order.size, len(run.active_log))
+    active[order[:m]] = np.asarray(run.active_log[:m], dtype=bool)
+    has_active = np.zeros(n, dtype=bool)
+    has_active[order[:m]] = True
+    calibrated = int(got.sum())
+    real_s = max((run.t_real_end or time.monotonic()) - (run.t_real or time.monotonic()),
+                 1e-9)
+    sim_s = calibrated * run.period_ns / 1e9
+    final = run.final_calibration
+    calibrations = {'live calibrator': None if final is None else _cal_dict(final)}
+    summary = {
+        'source': source,
+        'samples': {'requested': n, 'served': int(run.served),
+                    'published_raw': int(run.driver_counters.get('published', 0)),
+                    'received': int(run.calibrator_counters.get('received', 0)),
+                    'calibrated': calibrated,
+                    'lost': int(n - calibrated),
+                    'active_flags': int(len(run.active_log)),
+                    'dropped_by_calibrator': {k: int(v) for k, v in
+                                              run.calibrator_counters.items()
+                                              if k not in ('received', 'published') and v},
+                    'unpaired_stamps': int(run.unpaired)},
+        'timing': {'sim_s': sim_s, 'real_s': real_s, 'samples_per_s': calibrated / real_s,
+                   'speedup': sim_s / real_s, 'speed': run.speed,
+                   'bridge_timeouts': int(run.bridge_timeouts)},
+        'driver': {k: int(v) for k, v in run.driver_counters.items()},
+        'calibrations': calibrations,
+        'evaluation': None,
+        'plot': None,
+    }
+    keep = got & has_active
+    if keep.any():
+        idx = np.flatnonzero(keep)
+        rec = Recording(
+            t_ns=recording.t_ns[idx], raw=np.asarray(recording.raw)[idx],
+            truth_g=live.truth[idx] if live.has_truth[idx].all() else None,
+            labels=None if recording.labels is None else np.asarray(recording.labels)[idx],
+            factory=recording.factory, calibrated=live.calibrated[idx], active=active[idx],
+            rate_hz=recording.rate_hz, meta={'source': source, 'final_calibration': final})
+        evaluation = evaluate_recording(rec, methods=EVAL_METHODS, name=source)
+        summary['evaluation'] = evaluation.report
+        for name in ('factory', 'gietzelt2008', 'gravity'):
+            cal = evaluation.calibrations.get(name)
+            calibrations[name] = None if cal is None else _cal_dict(cal)
+        if plot:
+            summary['plot'] = _plot(evaluation, plot, source, active[idx])
+    return summary
+
+
+def _cal_dict(cal):
+    out = {'offset': [float(v) for v in cal.offset],
+           'sensitivity': [float(v) for v in cal.sensitivity], 'method': str(cal.method)}
+    if not all(np.isfinite(out['offset'] + out['sensitivity'])):
+        raise RuntimeError(f'non-finite calibration {out}')
+    return out
+
+
+def _plot(evaluation, path, source, live_active):
+    """Draw the run: the live accel/active flags as the detector bar, a few methods."""
+    from dataclasses import replace
+    from accel_selfcal.plots import plot_evaluation
+    outputs = {('live calibrator' if k == 'streaming' else k): v
+               for k, v in evaluation.outputs.items() if k in PLOT_METHODS}
+    ev = replace(evaluation, outputs=outputs, detector_active=live_active)
+    return plot_evaluation(ev, path, title=f'accel-selfcal demo: {source}')
+
+
+# -- signals and small helpers --------------------------------------------------------------
+def _install_sigterm():
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+    return signal.signal(signal.SIGTERM, interrupt)
+
+
+def _restore_sigterm(previous):
+    if previous is not None:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _status_writer(enabled):
+    from accel_selfcal.demo_status import StatusWriter
+    return StatusWriter(sys.stderr, enabled=enabled)
+
+
+def _positive_float(text):
+    try:
+        value = float(text)
+    except ValueError:
+        raise _arg_error(f'not a number: {text!r}') from None
+    if not (np.isfinite(value) and value > 0):
+        raise _arg_error(f'must be a positive number, got {text!r}')
+    return value
+
+
+def _non_negative_float(text):
+    try:
+        value = float(text)
+    except ValueError:
+        raise _arg_error(f'not a number: {text!r}') from None
+    if not (np.isfinite(value) and value >= 0):
+        raise _arg_error(f'must be >= 0, got {text!r}')
+    return value
+
+
+def _arg_error(message):
+    import argparse
+    return argparse.ArgumentTypeError(message)

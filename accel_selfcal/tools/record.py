@@ -73,6 +73,7 @@ def run(args):
         deadline = None if args.duration is None else time.monotonic() + args.duration
         while not stop and (deadline is None or time.monotonic() < deadline):
             executor.spin_once(timeout_sec=0.1)
+        drain(executor, recorder)
         summary = recorder.close()
     finally:
         for s, handler in old.items():
@@ -89,6 +90,24 @@ def run(args):
     if args.json:
         sys.stdout.write(json.dumps(summary) + '\n')
     return 0
+
+
+def drain(executor, recorder, quiet_s=0.1, max_s=1.0):
+    """Spin until no message has come in for ``quiet_s`` (at most ``max_s``).
+
+    Messages already delivered to the recorder's readers are written before the bag is
+    closed, so a stop loses nothing that had arrived.
+    """
+    now = time.monotonic()
+    end = now + max_s
+    last = sum(recorder.counts().values())
+    quiet_since = now
+    while now < end and now - quiet_since < quiet_s:
+        executor.spin_once(timeout_sec=0.02)
+        now = time.monotonic()
+        total = sum(recorder.counts().values())
+        if total != last:
+            last, quiet_since = total, now
 
 
 def _duration(text):

@@ -33,7 +33,7 @@ def run(pipe, data, cuts):
     return np.vstack(outs), np.concatenate(flags)
 
 
-CONFIG = PipelineConfig(window_size=20, threshold=0.8, warmup_windows=3)
+CONFIG = PipelineConfig(window_size=20, threshold=0.8, warmup_windows=3, method='gietzelt2008')
 
 
 @settings(max_examples=15, deadline=None)

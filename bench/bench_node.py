@@ -54,17 +54,30 @@ def serve(kind, namespace, state_dir):
     from accel_selfcal.ros.calibrator_node import CalibratorNode, make_executor, spin
     from accel_selfcal.ros.conversions import calibrated_qos, SENSOR_SUB_QOS
 
-    class RelayNode(Node):
-        """A bare relay: accel/raw -> accel/calibrated, nothing else."""
+    from std_msgs.msg import Bool
 
-        def __init__(self, **kwargs):
+    class RelayNode(Node):
+        """A bare relay: accel/raw -> accel/calibrated (and, with_flag, accel/active)."""
+
+        def __init__(self, with_flag=False, **kwargs):
             super().__init__('relay', **kwargs)
             self._pub = self.create_publisher(Imu, 'accel/calibrated', calibrated_qos())
-            self.create_subscription(Imu, 'accel/raw', self._pub.publish, SENSOR_SUB_QOS)
+            if with_flag:
+                self._flag_pub = self.create_publisher(Bool, 'accel/active', calibrated_qos())
+                self._flag = Bool()
+                self.create_subscription(Imu, 'accel/raw', self._relay, SENSOR_SUB_QOS)
+            else:
+                self.create_subscription(Imu, 'accel/raw', self._pub.publish, SENSOR_SUB_QOS)
+
+        def _relay(self, msg):
+            self._pub.publish(msg)
+            self._flag_pub.publish(self._flag)
 
     rclpy.init()
     if kind == 'relay':
         node = RelayNode(namespace=namespace)
+    elif kind == 'flag_relay':
+        node = RelayNode(with_flag=True, namespace=namespace)
     else:
         node = CalibratorNode(namespace=namespace, parameter_overrides=[
             Parameter('expected_rate_hz', value=1000.0),
@@ -239,7 +252,7 @@ def callback_cost(state_dir):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    parser.add_argument('--serve', choices=('relay', 'calibrator'))
+    parser.add_argument('--serve', choices=('relay', 'flag_relay', 'calibrator'))
     parser.add_argument('--ns', default='/bench')
     parser.add_argument('--state-dir', default=None)
     parser.add_argument('--cpu-seconds', type=float, default=10.0)

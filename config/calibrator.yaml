@@ -9,7 +9,7 @@
     # Runtime-tunable (ros2 param set /accel_calibrator window_size 40)
     window_size: 40            # samples per detector window
     threshold: 1.2             # s of equation (3): passive when m_i / m < s
-    method: gietzelt2008       # gietzelt2008 | gravity
+    method: gravity            # gravity | gietzelt2008 (the paper)
     # Start-up only (read-only)
     statistic: median          # median | mean
     output_units: g            # g (default, NOT REP-145) | m/s^2 (REP-145)

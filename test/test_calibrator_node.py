@@ -313,7 +313,7 @@ def test_corrupt_state_file_survived(harness_factory, tmp_path):
 
 
 def test_save_and_reset_services(harness_factory, tmp_path):
-    raw = counts_stream(200)
+    raw = counts_stream(360)
     h = harness_factory(base_overrides(tmp_path))
     h.feed(raw, stamps(len(raw)))
     save = h.peer.create_client(Trigger, '/accel_calibrator/save_calibration')

@@ -197,6 +197,9 @@ def test_recorder_refuses_an_existing_bag(ros_context, tmp_path):
     (tmp_path / 'there').mkdir()
     with pytest.raises(ValueError, match='exists|cannot create'):
         Recorder(tmp_path / 'there', context=ros_context)
+    with pytest.raises(ValueError, match='invalid topic'):
+        Recorder(tmp_path / 'new', topics=['not a topic!'], context=ros_context)
+    assert not (tmp_path / 'new').exists()
 
 
 @pytest.mark.slow

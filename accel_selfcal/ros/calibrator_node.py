@@ -7,6 +7,7 @@ pipeline's state on disk. See docs/calibrator.md.
 """
 import dataclasses
 import math
+import struct
 import time
 
 import numpy as np
@@ -15,6 +16,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
 from rcl_interfaces.msg import SetParametersResult
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Bool, Float64MultiArray
@@ -25,8 +27,7 @@ from accel_selfcal.core.errors import StateError
 from accel_selfcal.core.pipeline import PipelineConfig, StreamingPipeline
 from accel_selfcal.core.units import STANDARD_GRAVITY
 from accel_selfcal.ros import params
-from accel_selfcal.ros.conversions import (calibrated_qos, LATCHED_QOS, make_imu,
-                                           SENSOR_SUB_QOS)
+from accel_selfcal.ros.conversions import calibrated_qos, LATCHED_QOS, SENSOR_SUB_QOS
 from accel_selfcal.ros.diagnostics import (DIAGNOSTICS_TOPIC, ERROR, frequency_level,
                                            make_array, make_status, OK, WARN)
 from accel_selfcal.state_store import default_state_path, StateStore
@@ -35,7 +36,7 @@ NODE_NAME = 'accel_calibrator'
 
 #: What a dropped or suspicious input sample is counted as (diagnostics keys).
 DROP_KINDS = ('non_finite', 'out_of_range', 'frame_id', 'repeated_stamp', 'backwards_stamp',
-              'pipeline_error', 'non_finite_output')
+              'malformed', 'pipeline_error', 'non_finite_output')
 #: Events that are counted but do not drop the sample.
 EVENT_KINDS = ('gap', 'clock_reset')
 
@@ -126,6 +127,30 @@ def parameter_specs():
     )
 
 
+class _Cdr:
+    """Precompiled struct layouts of the Imu fields the node reads or writes."""
+
+    def __init__(self, order):
+        self.u32 = struct.Struct(order + 'I')
+        self.stamp = struct.Struct(order + 'iI')
+        self.vec3 = struct.Struct(order + '3d')
+        self.cov = struct.Struct(order + '9d')
+
+
+_CDR_LE = _Cdr('<')
+_CDR_BE = _Cdr('>')
+#: sensor_msgs/Imu in CDR: 4-byte encapsulation, stamp (8), frame_id (4 + n + NUL), pad
+#: to 8, then 37 doubles: orientation (4), its covariance (9), angular velocity (3) and
+#: covariance (9), linear acceleration (3) and covariance (9).
+_IMU_TAIL = 37 * 8
+_MIN_IMU_CDR = 16 + 1 + _IMU_TAIL
+_ACC_FROM_END = 12 * 8
+_COV_FROM_END = 9 * 8
+_ZERO_COV = bytes(_COV_FROM_END)
+_TRUE_CDR = serialize_message(Bool(data=True))
+_FALSE_CDR = serialize_message(Bool(data=False))
+
+
 def _flatten(mapping, prefix=''):
     """Yield ``(dotted.key, value)`` for a nested dict (diagnostics key/value pairs)."""
     for key, value in mapping.items():
@@ -174,7 +199,7 @@ class CalibratorNode(Node):
         self._expected_hz = p['expected_rate_hz']
         self._gap_ns = int(p['gap_periods'] * 1e9 / self._expected_hz)
         self._want_frame = p['frame_id'] or None
-        self._frame = self._want_frame
+        self._set_frame(self._want_frame)
         self._prior, self._prior_source = self._params_prior(p)
         self._fq_name = self.get_fully_qualified_name()
         self._store = StateStore(p['state_file'] or default_state_path(self._fq_name))
@@ -193,16 +218,14 @@ class CalibratorNode(Node):
 
         # Per-message scratch, allocated once.
         self._block = np.zeros((1, 3))
-        self._out = make_imu(0, '', (0.0, 0.0, 0.0))
-        self._out_cov = self._out.linear_acceleration_covariance
-        self._flag = Bool()
+        self._out = bytearray()
 
         self._pub_cal = self.create_publisher(Imu, 'accel/calibrated', calibrated_qos())
         self._pub_active = self.create_publisher(Bool, 'accel/active', calibrated_qos())
         self._pub_map = self.create_publisher(Float64MultiArray, 'accel/calibration',
                                               LATCHED_QOS)
         self._pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
-        self.create_subscription(Imu, 'accel/raw', self._on_raw, SENSOR_SUB_QOS)
+        self.create_subscription(Imu, 'accel/raw', self._on_raw, SENSOR_SUB_QOS, raw=True)
         self.create_subscription(Float64MultiArray, 'accel/factory_calibration',
                                  self._on_factory, LATCHED_QOS)
         self.create_service(Trigger, '~/save_calibration', self._srv_save)
@@ -223,6 +246,11 @@ class CalibratorNode(Node):
                 'REP-145 consumers')
 
     # -- start-up ------------------------------------------------------------------------
+    def _set_frame(self, frame):
+        """Lock the expected frame_id (None: the next sample's frame is adopted)."""
+        self._frame = frame
+        self._frame_cdr = None if frame is None else frame.encode('utf-8') + b'\x00'
+
     def _params_prior(self, p):
         offset, sens = p['prior_offset'], p['prior_sensitivity']
         if offset is None and sens is None:
@@ -268,22 +296,39 @@ class CalibratorNode(Node):
         self.get_logger().warning(f'dropped input sample ({kind}): {detail} '
                                   f'[{self._counts[kind]} so far]', throttle_duration_sec=5.0)
 
-    def _on_raw(self, msg):
+    def _on_raw(self, data):
+        """Take one serialized ``accel/raw`` Imu (CDR bytes) and publish its results.
+
+        Working on the bytes skips building a Python Imu (three numpy covariance arrays)
+        on the way in and converting one back on the way out; the output is the input's
+        bytes with linear_acceleration (and its covariance) rewritten, so the header and
+        every other field pass through exactly.
+        """
         self._received += 1
-        header = msg.header
-        stamp = header.stamp
-        t = stamp.sec * 1_000_000_000 + stamp.nanosec
-        acc = msg.linear_acceleration
-        x, y, z = acc.x, acc.y, acc.z
+        n = len(data)
+        cdr = _CDR_LE if data[1:2] == b'\x01' else _CDR_BE
+        if n < _MIN_IMU_CDR:
+            return self._drop('malformed', f'{n} bytes is too short for an Imu')
+        flen = cdr.u32.unpack_from(data, 12)[0]
+        pos = 16 + flen
+        end = pos + (-(pos - 4) % 8) + _IMU_TAIL
+        if end != n or flen == 0:
+            return self._drop('malformed', f'{n} bytes, frame_id length {flen}')
+        x, y, z = cdr.vec3.unpack_from(data, n - _ACC_FROM_END)
         lo, hi = self._lo, self._hi
         if not (lo <= x <= hi and lo <= y <= hi and lo <= z <= hi):
             if math.isfinite(x) and math.isfinite(y) and math.isfinite(z):
                 return self._drop('out_of_range', f'({x}, {y}, {z}) outside [{lo}, {hi}]')
             return self._drop('non_finite', f'({x}, {y}, {z})')
-        if header.frame_id != self._frame:
-            if self._frame is not None:
-                return self._drop('frame_id', f'{header.frame_id!r}, expected {self._frame!r}')
-            self._frame = header.frame_id
+        frame = data[16:pos]
+        if frame != self._frame_cdr:
+            if self._frame_cdr is not None:
+                got = frame[:-1].decode('utf-8', 'replace')
+                return self._drop('frame_id', f'{got!r}, expected {self._frame!r}')
+            self._frame_cdr = bytes(frame)
+            self._frame = frame[:-1].decode('utf-8', 'replace')
+        sec, nanosec = cdr.stamp.unpack_from(data, 4)
+        t = sec * 1_000_000_000 + nanosec
         last = self._last_t
         if last is not None:
             dt = t - last
@@ -312,20 +357,14 @@ class CalibratorNode(Node):
             return self._drop('non_finite_output', f'calibrated ({gx}, {gy}, {gz})')
         self._last_t = t
         out = self._out
-        out.header = header
-        out_acc = out.linear_acceleration
-        out_acc.x = gx
-        out_acc.y = gy
-        out_acc.z = gz
-        cov = msg.linear_acceleration_covariance
-        if cov.any():
-            self._convert_covariance(cov)
-        elif self._out_cov.any():
-            self._out_cov[:] = 0.0
-        self._pub_cal.publish(out)
-        flag = self._flag
-        flag.data = bool(active[0])
-        self._pub_active.publish(flag)
+        if len(out) != n:
+            out = self._out = bytearray(n)
+        out[:] = data
+        cdr.vec3.pack_into(out, n - _ACC_FROM_END, gx, gy, gz)
+        if data[n - _COV_FROM_END:] != _ZERO_COV:
+            self._convert_covariance(cdr, out, n)
+        self._pub_cal.publish(bytes(out))
+        self._pub_active.publish(_TRUE_CDR if active[0] else _FALSE_CDR)
         self._published += 1
 
     def _event(self, kind, detail):
@@ -335,15 +374,14 @@ class CalibratorNode(Node):
                                   f'[{kind} {self._counts[kind]} so far]',
                                   throttle_duration_sec=5.0)
 
-    def _convert_covariance(self, cov):
-        """Carry an input covariance (input units^2) into the output unit."""
-        sens = self._pipeline.calibration.sensitivity
-        inv = self._scale / sens
-        out = np.asarray(cov, dtype=float).reshape(3, 3) * np.outer(inv, inv)
-        if np.all(np.isfinite(out)):
-            self._out_cov[:] = out.reshape(-1)
-        else:
-            self._out_cov[:] = 0.0
+    def _convert_covariance(self, cdr, out, n):
+        """Carry an input covariance (input units^2) into the output unit, in place."""
+        cov = np.array(cdr.cov.unpack_from(out, n - _COV_FROM_END)).reshape(3, 3)
+        inv = self._scale / self._pipeline.calibration.sensitivity
+        cov = cov * np.outer(inv, inv)
+        if not np.all(np.isfinite(cov)):
+            cov = np.zeros((3, 3))  # unknown rather than wrong
+        cdr.cov.pack_into(out, n - _COV_FROM_END, *cov.reshape(-1).tolist())
 
     # -- factory calibration -------------------------------------------------------------
     def _on_factory(self, msg):
@@ -431,7 +469,7 @@ class CalibratorNode(Node):
 
     def _srv_reset(self, request, response):
         self._pipeline = StreamingPipeline(self._config, self._prior)
-        self._frame = self._want_frame
+        self._set_frame(self._want_frame)
         self._last_t = None
         ok, message = self._save_logged()
         self.get_logger().info('calibration reset to the prior')

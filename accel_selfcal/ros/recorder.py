@@ -211,19 +211,16 @@ class Recorder(Node):
         super().__init__(node_name, **kwargs)
         self._header_stamps = bool(header_stamps)
         self._topics = {}
-        for topic in (DEFAULT_TOPICS if topics is None else topics):
-            try:
-                name = self.resolve_topic_name(str(topic).strip())
-            except Exception as exc:  # rclpy raises its own name-validation errors
-                raise ValueError(f'invalid topic name {topic!r}: {exc}') from None
-            # One of this package's topics (under any namespace): its type is known.
-            relative = next((t for t in DEFAULT_TOPICS if name.endswith('/' + t)), None)
-            self._topics.setdefault(name, _Topic(name, relative))
         self.path = path
         self._closed = False
         try:
+            for topic in (DEFAULT_TOPICS if topics is None else topics):
+                name = self._resolve(topic)
+                # One of this package's topics (under any namespace): its type is known.
+                relative = next((t for t in DEFAULT_TOPICS if name.endswith('/' + t)), None)
+                self._topics.setdefault(name, _Topic(name, relative))
             self._writer = open_bag_writer(path)
-        except BagError:
+        except (BagError, ValueError):
             super().destroy_node()
             raise
         for info in self._topics.values():
@@ -233,6 +230,12 @@ class Recorder(Node):
         self.poll_graph()
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._graph_timer = self.create_timer(graph_period_s, self.poll_graph, clock=steady)
+
+    def _resolve(self, topic):
+        try:
+            return self.resolve_topic_name(str(topic).strip())
+        except Exception as exc:  # rclpy raises its own name-validation errors
+            raise ValueError(f'invalid topic name {topic!r}: {exc}') from None
 
     # -- subscriptions -------------------------------------------------------------------
     def poll_graph(self):

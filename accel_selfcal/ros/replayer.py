@@ -94,6 +94,9 @@ class ReplayResult:
         The calibrator's input counters (received, published, drops by kind).
     parameters : dict
         The calibrator parameters given (``-p``).
+    not_copied : list of str
+        Input topics whose type could not be written to the output (their messages are
+        left out).
     """
 
     in_path: Path
@@ -109,6 +112,7 @@ class ReplayResult:
     calibration: CalibrationMap = None
     counters: dict = field(default_factory=dict)
     parameters: dict = field(default_factory=dict)
+    not_copied: list = field(default_factory=list)
 
     def to_dict(self):
         """Return a JSON-ready dict (what ``replay --json`` prints)."""
@@ -118,6 +122,7 @@ class ReplayResult:
                 'undecodable': self.undecodable, 'lost': self.lost,
                 'elapsed_s': round(self.elapsed_s, 4), 'msgs_per_s': round(self.msgs_per_s, 1),
                 'counters': dict(self.counters), 'parameters': _jsonable(self.parameters),
+                'not_copied': list(self.not_copied),
                 'calibration': None if self.calibration is None else self.calibration.to_dict()}
 
 
@@ -304,13 +309,26 @@ class _Replay:
         self.writer = open_bag_writer(self.result.out_path, records=True)
         self.out_conns = {}
         replaced = (self.cal_topic, self.active_topic)
+        same = {}  # a topic split over connections (several files) is one connection out
         for conn in conns:
             if conn.topic in replaced:
                 continue
-            self.out_conns[conn.id] = self.writer.add_connection(
-                conn.topic, conn.msgtype, typestore=self.reader.typestore,
-                serialization_format=conn.ext.serialization_format,
-                offered_qos_profiles=list(conn.ext.offered_qos_profiles))
+            ext = conn.ext
+            key = (conn.topic, conn.msgtype, ext.serialization_format,
+                   repr(ext.offered_qos_profiles))
+            if key not in same:
+                try:
+                    same[key] = self.writer.add_connection(
+                        conn.topic, conn.msgtype, typestore=self.reader.typestore,
+                        serialization_format=ext.serialization_format,
+                        offered_qos_profiles=list(ext.offered_qos_profiles))
+                except Exception as exc:  # rosbags: a definition it cannot store
+                    if conn.topic == self.raw_topic:
+                        raise ReplayError(f'cannot write {conn.topic}: {exc}') from None
+                    self.result.not_copied.append(conn.topic)
+                    self.cal.get_logger().warning(f'replay: not copying {conn.topic}: {exc}')
+                    continue
+            self.out_conns[conn.id] = same[key]
         store = typestore()
         self.cal_conn = self.writer.add_connection(
             self.cal_topic, schema.IMU_TYPE, typestore=store,

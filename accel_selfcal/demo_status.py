@@ -26,7 +26,7 @@ class LiveError:
 
     The demo writes sample ``k`` of the run into ``calibrated[k]`` and ``truth[k]`` (and
     sets ``has_calibrated[k]`` / ``has_truth[k]``) in whatever order they arrive;
-    :meth:`update` folds in every sample that has both, from where it stopped, so the
+    :meth:`update` folds in the samples that have both, from where it stopped, so the
     cost of a status line is the number of new samples, not the run's length.
 
     Parameters
@@ -47,14 +47,30 @@ class LiveError:
         self._sum = 0.0
         self._count = 0
 
-    def update(self):
-        """Fold in the samples complete so far; return the running error (None if none)."""
-        rest = self.has_calibrated[self._upto:] & self.has_truth[self._upto:]
-        # the complete prefix; a sample missing one side waits for :meth:`finish`
-        stop = self._upto + (rest.size if rest.all() else int(np.argmin(rest)))
-        if stop > self._upto:
-            self._add(slice(self._upto, stop))
-            self._upto = stop
+    def update(self, horizon=None):
+        """Fold in the samples complete so far; return the running error (None if none).
+
+        Parameters
+        ----------
+        horizon : int, optional
+            Samples before this index are final: those still missing a side are skipped
+            for good (lost or late). Without it, the scan stops at the first incomplete
+            sample.
+        """
+        n = self.has_calibrated.shape[0]
+        start = self._upto
+        if horizon is not None:
+            stop = min(n, max(start, int(horizon)))
+            index = np.flatnonzero(self.has_calibrated[start:stop]
+                                   & self.has_truth[start:stop]) + start
+            if index.size:
+                self._add(index)
+        else:
+            rest = self.has_calibrated[start:] & self.has_truth[start:]
+            stop = start + (rest.size if rest.all() else int(np.argmin(rest)))
+            if stop > start:
+                self._add(slice(start, stop))
+        self._upto = stop
         return self.value
 
     def finish(self):

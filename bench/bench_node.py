@@ -36,6 +36,10 @@ REPO = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 CLK_TCK = os.sysconf('SC_CLK_TCK')
+#: The nodes benched: the bare relay (the yardstick), the relay that also publishes a
+#: Bool per message (the cost of the second topic), a relay of serialized bytes (the
+#: floor of the calibrator's bytes path) and the calibrator.
+KINDS = ('relay', 'flag_relay', 'raw_relay', 'calibrator')
 PAGE = os.sysconf('SC_PAGE_SIZE')
 
 
@@ -59,10 +63,13 @@ def serve(kind, namespace, state_dir):
     class RelayNode(Node):
         """A bare relay: accel/raw -> accel/calibrated (and, with_flag, accel/active)."""
 
-        def __init__(self, with_flag=False, **kwargs):
+        def __init__(self, with_flag=False, raw=False, **kwargs):
             super().__init__('relay', **kwargs)
             self._pub = self.create_publisher(Imu, 'accel/calibrated', calibrated_qos())
-            if with_flag:
+            if raw:  # serialized bytes straight through, as the calibrator reads them
+                self.create_subscription(Imu, 'accel/raw', self._pub.publish, SENSOR_SUB_QOS,
+                                         raw=True)
+            elif with_flag:
                 self._flag_pub = self.create_publisher(Bool, 'accel/active', calibrated_qos())
                 self._flag = Bool()
                 self.create_subscription(Imu, 'accel/raw', self._relay, SENSOR_SUB_QOS)
@@ -78,6 +85,8 @@ def serve(kind, namespace, state_dir):
         node = RelayNode(namespace=namespace)
     elif kind == 'flag_relay':
         node = RelayNode(with_flag=True, namespace=namespace)
+    elif kind == 'raw_relay':
+        node = RelayNode(raw=True, namespace=namespace)
     else:
         node = CalibratorNode(namespace=namespace, parameter_overrides=[
             Parameter('expected_rate_hz', value=1000.0),
@@ -224,9 +233,11 @@ def in_process_costs():
 
 
 def callback_cost(state_dir):
-    """Return the CalibratorNode callback cost (us per message, publishing, no transport)."""
+    """Return the CalibratorNode callback cost in us per serialized message (no peers)."""
     import rclpy
     from rclpy.parameter import Parameter
+
+    from rclpy.serialization import serialize_message
 
     from accel_selfcal.ros.calibrator_node import CalibratorNode
     from accel_selfcal.ros.conversions import make_imu
@@ -237,8 +248,9 @@ def callback_cost(state_dir):
             Parameter('expected_rate_hz', value=1000.0),
             Parameter('state_file', value=os.path.join(state_dir, 'cb_state.json'))])
         rng = np.random.default_rng(2)
-        msgs = [make_imu(1_000_000 * (i + 1), 'accel_link',
-                         np.clip(np.round(128 + rng.normal(0, 6, 3)), 0, 255))
+        msgs = [serialize_message(make_imu(1_000_000 * (i + 1), 'accel_link',
+                                           np.clip(np.round(128 + rng.normal(0, 6, 3)), 0,
+                                                   255)))
                 for i in range(20000)]
         t0 = time.perf_counter()
         for msg in msgs:
@@ -252,7 +264,7 @@ def callback_cost(state_dir):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    parser.add_argument('--serve', choices=('relay', 'flag_relay', 'calibrator'))
+    parser.add_argument('--serve', choices=KINDS)
     parser.add_argument('--ns', default='/bench')
     parser.add_argument('--state-dir', default=None)
     parser.add_argument('--cpu-seconds', type=float, default=10.0)
@@ -282,14 +294,14 @@ def main():
     # Entities are made before the node joins the executor: creating them under a
     # spinning EventsExecutor from another thread deadlocks here.
     drivers = {(rnd, kind): Driver(node, f'/{kind}_{rnd}', executor)
-               for rnd in range(2) for kind in ('relay', 'calibrator')}
+               for rnd in range(2) for kind in KINDS}
     executor.add_node(node)
 
-    cpu = {'relay': [], 'calibrator': []}
+    cpu = {kind: [] for kind in KINDS}
     latency = {}
     rss = {}
     for rnd in range(2):
-        for kind in ('relay', 'calibrator'):
+        for kind in KINDS:
             ns = f'/{kind}_{rnd}'
             child = Child(kind, ns, state_dir)
             driver = drivers[rnd, kind]
@@ -299,7 +311,7 @@ def main():
                 cpu[kind].append(res)
                 _log(f'{kind:10s} round {rnd}: {res["cpu_us_per_msg"]:.1f} us CPU/msg at '
                      f'1 kHz ({res["received"]}/{res["sent"]} came back)')
-                if rnd == 1:
+                if rnd == 1 and kind in ('relay', 'calibrator'):
                     driver.latencies = []
                     driver.paced(100.0, int(100 * args.latency_seconds))
                     driver.spin_until(time.perf_counter() + 0.2)
@@ -331,8 +343,9 @@ def main():
             finally:
                 child.stop()
 
-    relay = np.mean([r['cpu_us_per_msg'] for r in cpu['relay']])
-    cal = np.mean([r['cpu_us_per_msg'] for r in cpu['calibrator']])
+    mean = {kind: float(np.mean([r['cpu_us_per_msg'] for r in cpu[kind]])) for kind in KINDS}
+    relay, cal = mean['relay'], mean['calibrator']
+    _log('CPU per message at 1 kHz: ' + ', '.join(f'{k} {v:.1f} us' for k, v in mean.items()))
     ratio = cal / relay
     _log(f'CPU per message at 1 kHz: calibrator {cal:.1f} us, relay {relay:.1f} us, '
          f'ratio {ratio:.2f} (target <= 1.3)')
@@ -345,6 +358,9 @@ def main():
         'rss_growth_per_msg_bytes': round(rss['growth_per_msg_bytes'], 4),
         'calibrator_cpu_us_per_msg': round(float(cal), 1),
         'relay_cpu_us_per_msg': round(float(relay), 1),
+        'flag_relay_cpu_us_per_msg': round(mean['flag_relay'], 1),
+        'raw_relay_cpu_us_per_msg': round(mean['raw_relay'], 1),
+        'cpu_ratio_vs_raw_relay': round(cal / mean['raw_relay'], 3),
         'relay_latency_p50_ms': round(latency['relay']['p50_ms'], 4),
         'relay_latency_p99_ms': round(latency['relay']['p99_ms'], 4),
         'pipeline_us_per_sample': round(per_sample_us, 2),

@@ -320,7 +320,8 @@ def test_save_and_reset_services(harness_factory, tmp_path):
     reset = h.peer.create_client(Trigger, '/accel_calibrator/reset_calibration')
     res = h.call(save, Trigger.Request())
     assert res.success and 'state.json' in res.message
-    learned = h.node._pipeline.calibration
+    learned = h.node.calibration
+    assert learned is h.node._pipeline.calibration
     assert learned.offset.tolist() != CalibrationMap.nominal(4.0).offset.tolist()
     res = h.call(reset, Trigger.Request())
     assert res.success
@@ -343,7 +344,7 @@ def test_params_prior_and_factory_prior(harness_factory, tmp_path):
     h2 = harness_factory(base_overrides(tmp_path / 'b'))
     msg = Float64MultiArray(data=[127.0, 129.0, 125.0, 23.0, 24.0, 22.0])
     h2.factory_pub.publish(msg)
-    h2.wait(lambda: h2.node._prior_source == 'factory', what='factory calibration')
+    h2.wait(lambda: h2.node.prior[1] == 'factory', what='factory calibration')
     h2.feed(raw, stamps(8))
     g, _ = h2.outputs()
     np.testing.assert_allclose(g, CalibrationMap.from_factory(
@@ -415,6 +416,39 @@ def test_bad_input_counted_never_published(harness_factory, tmp_path):
     status = [s for a in h.diag for s in a.status if s.name.endswith('input')][-1]
     values = {kv.key: kv.value for kv in status.values}
     assert int(values['non_finite']) == expect['non_finite']
+    assert status.hardware_id == 'accel_link'
+    cal = [s for a in h.diag for s in a.status if s.name == 'accel_calibrator: calibration'][-1]
+    cal_values = {kv.key: kv.value for kv in cal.values}
+    for key in ('offset', 'sensitivity', 'method', 'past_warmup', 'active_windows',
+                'passive_windows', 'gravity_quality.error_after_g'):
+        assert key in cal_values, key
+
+
+def test_malformed_bytes_counted(harness_factory, tmp_path):
+    from rclpy.serialization import serialize_message
+    h = harness_factory(base_overrides(tmp_path))
+    good = serialize_message(make_imu(10**9, 'accel_link', (128.0, 128.0, 151.0)))
+    bad = [good[:40], good[:-8], good + b'\x00' * 8, b'\x00\x01\x00\x00' + b'\xff' * 400]
+    for i, data in enumerate(bad):
+        h.pub.publish(data)
+        h.wait(lambda: h.node.counters()['received'] > i, what=f'malformed {i}')
+    assert h.node.counters()['malformed'] == len(bad)
+    h.feed(counts_stream(5), stamps(5, start=2 * 10**9))
+    assert h.node.counters()['published'] == 5
+    assert np.all(np.isfinite(h.outputs()[0]))
+
+
+def test_input_covariance_carried_into_output_units(harness_factory, tmp_path):
+    h = harness_factory(base_overrides(tmp_path, output_units='m/s^2'))
+    cov = np.diag([4.0, 9.0, 1.0]).reshape(-1).tolist()
+    before = h.node.counters()['received']
+    h.pub.publish(make_imu(10**9, 'accel_link', (128.0, 128.0, 151.0), covariance=cov))
+    h.wait(lambda: len(h.cal) == 1 and h.node.counters()['received'] > before)
+    sens = CalibrationMap.nominal(4.0).sensitivity
+    expect = np.diag([4.0, 9.0, 1.0]) * np.outer(9.80665 / sens, 9.80665 / sens)
+    np.testing.assert_allclose(np.array(h.cal[0].linear_acceleration_covariance).reshape(3, 3),
+                               expect, rtol=1e-12)
+    assert h.cal[0].angular_velocity_covariance[0] == -1.0
 
 
 def test_bad_start_parameters_raise(ros_context, tmp_path):
@@ -439,3 +473,37 @@ def test_yaml_defaults_match_the_declared_ones():
         assert value == specs[name].default, name
     missing = {n for n, s in specs.items() if s.default is not None} - set(values)
     assert not missing
+
+
+def test_main_loads_params_file_and_saves_at_sigint(tmp_path):
+    import os
+    import pathlib
+    import signal
+    import subprocess
+    import sys
+    repo = pathlib.Path(__file__).resolve().parents[1]
+    code = 'import sys; from accel_selfcal.ros.calibrator_node import main; sys.exit(main())'
+    env = dict(os.environ, ROS_HOME=str(tmp_path / 'ros_home'), PYTHONUNBUFFERED='1')
+    bad = subprocess.run([sys.executable, '-c', code, '--ros-args', '-p', 'threshold:=-1.0'],
+                         env=env, cwd=repo, capture_output=True, text=True, timeout=30)
+    assert bad.returncode == 2 and 'threshold' in bad.stderr
+    proc = subprocess.Popen(
+        [sys.executable, '-c', code, '--ros-args', '--params-file',
+         str(repo / 'config' / 'calibrator.yaml'), '-p', 'window_size:=30'],
+        env=env, cwd=repo, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 20
+        lines = []
+        while not lines or 'REP-145' not in lines[-1]:  # the constructor's last log line
+            assert time.monotonic() < deadline, 'the node did not start'
+            lines.append(proc.stderr.readline())
+            assert lines[-1] or proc.poll() is None, 'the node exited'
+        assert any('window 30' in line for line in lines)
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=20) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    state = tmp_path / 'ros_home' / 'accel_selfcal' / 'accel_calibrator_state.json'
+    assert json.loads(state.read_text())['payload']['config']['window_size'] == 30

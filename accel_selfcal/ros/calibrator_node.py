@@ -7,16 +7,20 @@ pipeline's state on disk. See docs/calibrator.md.
 """
 import dataclasses
 import math
+import signal
 import struct
+import threading
 import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 import rclpy
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
+from rclpy.signals import SignalHandlerOptions
 from rcl_interfaces.msg import SetParametersResult
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Bool, Float64MultiArray
@@ -361,7 +365,7 @@ class CalibratorNode(Node):
             out = self._out = bytearray(n)
         out[:] = data
         cdr.vec3.pack_into(out, n - _ACC_FROM_END, gx, gy, gz)
-        if data[n - _COV_FROM_END:] != _ZERO_COV:
+        if not data.endswith(_ZERO_COV):
             self._convert_covariance(cdr, out, n)
         self._pub_cal.publish(bytes(out))
         self._pub_active.publish(_TRUE_CDR if active[0] else _FALSE_CDR)
@@ -483,6 +487,16 @@ class CalibratorNode(Node):
         return super().destroy_node()
 
     # -- diagnostics ---------------------------------------------------------------------
+    @property
+    def calibration(self):
+        """Return the CalibrationMap in force (the prior during warm-up)."""
+        return self._pipeline.calibration
+
+    @property
+    def prior(self):
+        """Return ``(prior CalibrationMap, source)``; source is params, factory or nominal."""
+        return self._prior, self._prior_source
+
     def counters(self):
         """Return the input counters: received, published and one per drop/event kind."""
         out = {'received': self._received, 'published': self._published}
@@ -549,35 +563,47 @@ def make_executor(context=None):
     return EventsExecutor(context=context)
 
 
-def spin(executor, context=None, period_s=0.5):
-    """Serve callbacks until the context shuts down (a ``spin_once`` loop).
+def spin(executor, context=None, period_s=0.5, stop=None):
+    """Serve callbacks until the context shuts down or ``stop`` is set (``spin_once`` loop).
 
     The Jazzy EventsExecutor's own ``spin()`` was seen here to dispatch no subscription
     callback for messages from another process and to starve other Python threads;
     ``spin_once`` with a timeout works, so this loop is what ``main`` uses.
     """
     ctx = context if context is not None else rclpy.get_default_context()
-    while ctx.ok():
+    while ctx.ok() and not (stop is not None and stop.is_set()):
         executor.spin_once(timeout_sec=period_s)
 
 
 def main(args=None):
-    """Run the calibrator node until shutdown (executable ``calibrator``)."""
+    """Run the calibrator node until SIGINT or SIGTERM (executable ``calibrator``).
+
+    The signals only set a flag that the spin loop checks (within half a second), so the
+    node is always destroyed, and its state saved, outside any interrupted code. Returns
+    0 on a normal shutdown, 2 when a start-up parameter is invalid (the reason is logged).
+    """
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    previous = {sig: signal.signal(sig, lambda signum, frame: stop.set())
+                for sig in (signal.SIGINT, signal.SIGTERM)}
+    node = None
     try:
-        with rclpy.init(args=args):
-            try:
-                node = CalibratorNode()
-            except ValueError as exc:
-                rclpy.logging.get_logger(NODE_NAME).fatal(f'bad parameters: {exc}')
-                return 2
-            executor = make_executor()
-            executor.add_node(node)
-            try:
-                spin(executor)
-            finally:
-                node.destroy_node()
-    except (KeyboardInterrupt, ExternalShutdownException):
+        node = CalibratorNode()
+        executor = make_executor()
+        executor.add_node(node)
+        spin(executor, stop=stop)
+    except ExternalShutdownException:
         pass
+    except (ValueError, InvalidParameterTypeException,
+            InvalidParameterValueException) as exc:
+        rclpy.logging.get_logger(NODE_NAME).fatal(f'bad parameters: {exc}')
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return 0
 
 

@@ -77,7 +77,8 @@ def _descriptors():
         'read_timeout_s': ParameterDescriptor(
             type=d.PARAMETER_DOUBLE, floating_point_range=fr(0.001, 1.0),
             description='how long a poll waits for its answer (capped at 0.9 of the poll '
-                        'period); an unanswered poll counts as a timeout'),
+                        'period, except under use_sim_time); an unanswered poll counts '
+                        'as a timeout'),
         'reconnect_backoff_s': ParameterDescriptor(
             type=d.PARAMETER_DOUBLE, floating_point_range=fr(0.01, MAX_BACKOFF_S),
             description='first reconnect delay after the device went away; doubles on '
@@ -142,6 +143,7 @@ class ZstarDriverNode(Node):
                                          else proto.FRAME_SAMPLE)
         self._transport = None
         self._last_stamp = -1
+        self._last_poll_stamp = -1
         self._last_counts = None
         self._identical = 0
         self._silent = 0
@@ -346,10 +348,24 @@ class ZstarDriverNode(Node):
         if late:
             self.counters['late_frames'] += len(self._parser.feed(late))
         self._parser.reset()
-        stamp = self.get_clock().now().nanoseconds
+        clock = self.get_clock()
+        stamp = clock.now().nanoseconds
+        sim = clock.ros_time_is_active
+        if sim and stamp <= self._last_poll_stamp:
+            # Simulated time has not moved since the last poll: a second request at the
+            # same instant (a tick handed over while the worker was busy and served after
+            # the clock had caught up). The sample of this instant is taken already;
+            # polling again would stamp it +1 ns and take the next instant's sample.
+            self.counters['polls_skipped'] += 1
+            return
+        self._last_poll_stamp = stamp
         transport.write(self._poll_cmd)
         self.counters['polls'] += 1
-        timeout = min(self._read_timeout_s, 0.9 / self._rate_hz)
+        # Under simulated time the next tick waits for this answer (lockstep), so the
+        # wall-clock cap at 0.9 of the period does not apply: a loaded host must not
+        # turn a slow answer into a lost sample.
+        timeout = (self._read_timeout_s if sim
+                   else min(self._read_timeout_s, 0.9 / self._rate_hz))
         deadline = time.monotonic() + timeout
         window = bytearray()
         length = self._parser.frame_length

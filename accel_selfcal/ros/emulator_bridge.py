@@ -43,6 +43,13 @@ class EmulatorBridge(Node):
         Real seconds to wait for the answer to a poll before advancing anyway.
     frame_id : str
         header.frame_id of ``/accel/truth``.
+    on_sample : callable, optional
+        ``on_sample(t_ns, index)``, called in the loop's thread after a served sample's
+        truth (and label) went out and before the clock advances; a recorder's owner
+        waits there until it has them, so receipt stamps on the sim clock are exactly t_k.
+        Returning False ends the loop.
+    max_samples : int, optional
+        Stop after this many served samples (the loop's end is :attr:`done`).
     **kwargs
         Passed to :class:`rclpy.node.Node` (``context``...).
 
@@ -50,13 +57,17 @@ class EmulatorBridge(Node):
     ----------
     steps, timeouts : int
         Clock steps published, and those the driver did not answer in time.
+    done : threading.Event
+        Set when the loop has ended (stopped, ``max_samples`` reached, context gone).
     """
 
     def __init__(self, emulator, start_ns=DEFAULT_START_NS, speed=0.0, step_timeout_s=0.5,
-                 frame_id='accel_link', **kwargs):
+                 frame_id='accel_link', on_sample=None, max_samples=None, **kwargs):
         super().__init__('zstar_emulator_bridge', **kwargs)
         if speed < 0:
             raise ValueError(f'speed must be >= 0, got {speed}')
+        if max_samples is not None and int(max_samples) < 1:
+            raise ValueError(f'max_samples must be >= 1, got {max_samples}')
         self.emulator = emulator
         rec = emulator.recording
         self.period_ns = int(round(1e9 / float(rec.rate_hz or 20.0)))
@@ -64,6 +75,9 @@ class EmulatorBridge(Node):
         self.speed = float(speed)
         self.step_timeout_s = float(step_timeout_s)
         self.frame_id = frame_id
+        self.on_sample = on_sample
+        self.max_samples = None if max_samples is None else int(max_samples)
+        self.done = threading.Event()
         self._truth = None if rec.truth_g is None else np.asarray(rec.truth_g, dtype=float)
         self._labels = None if rec.labels is None else np.asarray(rec.labels, dtype=object)
         self._clock_pub = self.create_publisher(
@@ -100,6 +114,8 @@ class EmulatorBridge(Node):
         k = 0
         try:
             while not self._stop.is_set() and self.context.ok():
+                if self.max_samples is not None and len(self.stamps) >= self.max_samples:
+                    break
                 t_k = self.start_ns + k * self.period_ns
                 n = len(self.emulator.served)
                 self._publish_clock(t_k)
@@ -110,7 +126,10 @@ class EmulatorBridge(Node):
                     self._publish_clock(t_k)   # once more, in case it was missed
                     served = self.emulator.wait_served(n + 1, self.step_timeout_s)
                 if served:
-                    self._publish_sample(t_k, self.emulator.served[n][0])
+                    index = self.emulator.served[n][0]
+                    self._publish_sample(t_k, index)
+                    if self.on_sample is not None and self.on_sample(t_k, index) is False:
+                        break
                 if self.speed > 0:
                     due = t_real0 + (k + 1) * self.period_ns * 1e-9 / self.speed
                     self._stop.wait(max(0.0, due - time.monotonic()))
@@ -118,6 +137,8 @@ class EmulatorBridge(Node):
         except Exception:  # noqa: BLE001  the context went away while publishing
             if self.context.ok() and not self._stop.is_set():
                 raise
+        finally:
+            self.done.set()
 
     def _publish_sample(self, t_ns, index):
         self.stamps.append(t_ns)

@@ -25,6 +25,10 @@ DEFAULT_BAG = Path('bags') / 'showcase'
 DEFAULT_PLOT = 'accel_selfcal_demo.png'
 #: Real seconds without a new calibrated sample after which the run is declared stalled.
 STALL_S = 10.0
+#: Samples behind the newest after which a missing one no longer holds up the error.
+HORIZON_SAMPLES = 40
+#: Real seconds for in-flight messages to arrive at the end.
+GRACE_S = 1.0
 #: Real seconds the driver and calibrator get to connect and exchange the factory map.
 CONNECT_S = 10.0
 #: Methods evaluated at the end (the live output is ``streaming`` in the report).
@@ -44,8 +48,8 @@ def add_arguments(parser):
     parser.add_argument('--duration', type=_positive_float, default=None, metavar='S',
                         help='simulated seconds to run (default: the whole recording)')
     parser.add_argument('--method', choices=('gietzelt2008', 'gravity'), default=None,
-                        help="calibration the calibrator publishes (default: the node's, "
-                             'gietzelt2008)')
+                        help="calibration the calibrator publishes (default: the node's "
+                             'default; both methods learn all the time)')
     parser.add_argument('--plot', metavar='FILE.png', default=None,
                         help=f'PNG to write (default ./{DEFAULT_PLOT}, or in the temp dir '
                              'when the cwd is not writable)')
@@ -96,12 +100,17 @@ def load_demo_recording(bag=None):
     from accel_selfcal.bag import read_recording
     if bag is not None:
         return _checked(read_recording(bag), str(bag)), str(bag)
-    for root in (Path(__file__).resolve().parents[2], Path.cwd()):
+    why = 'not found'
+    for root in dict.fromkeys((Path(__file__).resolve().parents[2], Path.cwd())):
         path = root / DEFAULT_BAG
         if path.exists():
-            return _checked(read_recording(path), str(path)), str(path)
+            try:
+                return _checked(read_recording(path), str(path)), str(path)
+            except ValueError as exc:     # BagError: half written, say
+                why = f'unreadable ({exc})'
+                break
     from accel_selfcal.sim.scenarios import simulate
-    sys.stderr.write(f'accel-selfcal demo: {DEFAULT_BAG} not found; serving the '
+    sys.stderr.write(f'accel-selfcal demo: {DEFAULT_BAG} {why}; serving the '
                      'simulator\'s showcase (seed 0) instead\n')
     return simulate('showcase', seed=0), 'simulator showcase (seed 0)'
 
@@ -204,7 +213,9 @@ class _Run:
         self.calibration = None         # latest accel/calibration [offset..., sens...]
         self.t_real = None
         self.t_real_end = None
-        self.ctx = self.emulator = self.executor = self._spin = None
+        self.ctx = self.emulator = None
+        self.executors, self._spins = [], []
+        self._stopping = False
         self.driver = self.calibrator = self.bridge = self.monitor = None
         self._state_dir = None
         self.final_calibration = None
@@ -216,8 +227,9 @@ class _Run:
     # -- start ------------------------------------------------------------------------
     def start(self):
         import rclpy
+        from rclpy.executors import SingleThreadedExecutor
         from rclpy.parameter import Parameter
-        from accel_selfcal.ros.calibrator_node import CalibratorNode, make_executor
+        from accel_selfcal.ros.calibrator_node import CalibratorNode
         from accel_selfcal.ros.driver_node import ZstarDriverNode
         from accel_selfcal.zstar.emulator import ZstarEmulator
 
@@ -227,7 +239,10 @@ class _Run:
         self.driver = ZstarDriverNode(context=self.ctx, parameter_overrides=[
             Parameter('port', value=self.emulator.port_path),
             Parameter('rate_hz', value=float(self.recording.rate_hz or 20.0)),
-            Parameter('use_sim_time', value=True)])
+            Parameter('use_sim_time', value=True),
+            # the longest wait for an answer the driver allows (it caps it at 0.9 of the
+            # period, 45 ms at 20 Hz): on a loaded machine 30 ms lost a few samples
+            Parameter('read_timeout_s', value=1.0)])
         overrides = [Parameter('state_file',
                                value=os.path.join(self._state_dir, 'calibrator_state.json')),
                      Parameter('save_period_s', value=0.0),
@@ -237,22 +252,31 @@ class _Run:
         self.calibrator = CalibratorNode(context=self.ctx, parameter_overrides=overrides)
         self.monitor = self._make_monitor(rclpy)
         self.bridge = _BoundedBridge(self.emulator, self.n, speed=self.speed, context=self.ctx)
-        self.executor = make_executor(self.ctx)
-        for node in (self.driver, self.calibrator, self.monitor, self.bridge):
-            self.executor.add_node(node)
-        self._spin = threading.Thread(target=self._spin_loop, name='demo_executor',
-                                      daemon=True)
-        self._spin.start()
+        # Two executors, each spun by its own thread: the lockstep path (the driver's
+        # /clock subscription and poll timer) never queues behind the calibrator's and the
+        # monitor's callbacks, which roughly doubles the lockstep rate.
+        self.executors = [SingleThreadedExecutor(context=self.ctx) for _ in range(2)]
+        for node in (self.driver, self.bridge):
+            self.executors[0].add_node(node)
+        for node in (self.calibrator, self.monitor):
+            self.executors[1].add_node(node)
+        self._spins = [threading.Thread(target=self._spin_loop, args=(ex,), daemon=True,
+                                        name=f'demo_executor_{i}')
+                       for i, ex in enumerate(self.executors)]
+        for thread in self._spins:
+            thread.start()
         self._wait_connected()
         self.t_real = time.monotonic()
         self.bridge.start()
 
-    def _spin_loop(self):
-        try:
-            self.executor.spin()
-        except Exception:  # noqa: BLE001  the context went away under the executor
-            if self.ctx.ok():
-                raise
+    def _spin_loop(self, executor):
+        while self.ctx.ok() and not self._stopping:
+            try:
+                executor.spin_once(timeout_sec=0.1)
+            except Exception:  # noqa: BLE001  the context went away under the executor
+                if self.ctx.ok() and not self._stopping:
+                    raise
+                return
 
     def _wait_connected(self):
         deadline = time.monotonic() + CONNECT_S
@@ -324,6 +348,7 @@ class _Run:
         return len(self.calibrated_order)
 
     def wait(self, status, stall_s):
+        """Run until every sample is seen calibrated, the bridge is done, or a stall."""
         last_done, last_progress = 0, time.monotonic()
         mark = (time.monotonic(), 0)
         while True:
@@ -331,15 +356,15 @@ class _Run:
             now = time.monotonic()
             if done != last_done:
                 last_done, last_progress = done, now
-            finished = self.bridge.finished() and (
-                done >= min(self.n, len(self.emulator.served)))
-            if done >= self.n or finished or now - last_progress > stall_s:
+            if done >= self.n or now - last_progress > stall_s:
                 break
+            if self.bridge.finished() and now - last_progress > GRACE_S:
+                break     # the last /clock step was answered; what is missing is lost
             if status is not None and status.due():
                 rate = (done - mark[1]) / max(now - mark[0], 1e-9)
                 mark = (now, done)
                 status.write(self.status_line(rate))
-            time.sleep(0.05)
+            time.sleep(0.02)
         self.t_real_end = time.monotonic()
         if status is not None and status.enabled:
             elapsed = max(self.t_real_end - self.t_real, 1e-9)
@@ -353,36 +378,38 @@ class _Run:
         return format_status(done * self.period_ns / 1e9, self.n * self.period_ns / 1e9,
                              rate, self.active_log[-1] if self.active_log else None,
                              None if cal is None else cal[:3],
-                             None if cal is None else cal[3:], self.live.update(),
+                             None if cal is None else cal[3:], self.live.update(self._horizon()),
                              lost=max(0, served - done - 2))
+
+    def _horizon(self):
+        """Return the index before which a sample still missing is taken as lost."""
+        order = self.calibrated_order
+        return (order[-1] - HORIZON_SAMPLES) if order else 0
 
     # -- stop ---------------------------------------------------------------------------
     def stop(self):
-        """Stop everything in order; safe to call after a partial start."""
+        """Stop everything in order; safe after a partial start and after Ctrl-C."""
         if self.bridge is not None:
-            self.bridge.stop()
+            self.bridge.stop()                 # no /clock step, hence no poll, after this
             self.bridge_timeouts = self.bridge.timeouts
         if self.driver is not None:
-            self.driver_counters = dict(self.driver.counters)
-            self.driver.destroy_node()   # joins the worker: no poll after this
-        if self.calibrator is not None and self.ctx is not None and self.ctx.ok():
             self._drain()
+            self.driver_counters = dict(self.driver.counters)
         if self.calibrator is not None:
             from accel_selfcal.ros.replayer import node_calibration
             self.final_calibration = node_calibration(self.calibrator)
             self.calibrator_counters = self.calibrator.counters()
-        if self.executor is not None:
-            self.executor.shutdown(timeout_sec=2.0)
-        for node in (self.calibrator, self.monitor, self.bridge):
+        self._stopping = True
+        for thread in self._spins:
+            thread.join(timeout=3.0)
+        for executor in self.executors:
+            executor.shutdown(timeout_sec=1.0)
+        # the driver first: it joins its worker, so nothing publishes after this
+        for node in (self.driver, self.calibrator, self.monitor, self.bridge):
             if node is not None:
-                try:
-                    node.destroy_node()
-                except Exception:  # noqa: BLE001  already gone with the context
-                    pass
+                node.destroy_node()
         if self.ctx is not None:
             self.ctx.try_shutdown()
-        if self._spin is not None:
-            self._spin.join(timeout=3.0)
         if self.emulator is not None:
             self.served = len(self.emulator.served)
             self.emulator.stop()
@@ -392,9 +419,9 @@ class _Run:
 
     def _drain(self):
         """Wait briefly for the calibrated output of what the driver published."""
-        deadline = time.monotonic() + 1.0
-        published = self.driver_counters.get('published', 0)
-        while time.monotonic() < deadline:
+        deadline = time.monotonic() + GRACE_S
+        while time.monotonic() < deadline and self._spins and self.ctx.ok():
+            published = self.driver.counters['published']
             if self.done() >= min(self.n, published) and (
                     len(self.active_log) >= len(self.calibrated_order)):
                 return

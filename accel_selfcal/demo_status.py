@@ -117,13 +117,10 @@ def format_status(sim_s, total_s, rate, active, offset, sensitivity, error_g, lo
     lost : int
         Samples served but not (yet) seen calibrated, when non-zero.
     """
-    parts = [f'sim {sim_s:7.1f}/{total_s:.0f} s',
-             f'{_num(rate, "{:5.0f}")} samples/s',
-             {None: 'waiting', True: 'ACTIVE ', False: 'passive'}[None if active is None
-                                                                    else bool(active)]]
+    state = 'waiting' if active is None else ('ACTIVE ' if active else 'passive')
+    parts = [f'sim {sim_s:7.1f}/{total_s:.0f} s', f'{_num(rate, "{:5.0f}")} samples/s', state]
     if offset is not None and sensitivity is not None:
-        parts.append('offset ' + _vec(offset, '{:.1f}') + ' sens ' + _vec(sensitivity,
-                                                                          '{:.2f}'))
+        parts.append(f'offset {_vec(offset, "{:.1f}")} sens {_vec(sensitivity, "{:.2f}")}')
     else:
         parts.append('no calibration yet')
     parts.append(f'err vs truth {_num(error_g, "{:.3f}")} g')

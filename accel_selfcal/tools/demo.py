@@ -27,6 +27,10 @@ DEFAULT_PLOT = 'accel_selfcal_demo.png'
 STALL_S = 10.0
 #: Samples behind the newest after which a missing one no longer holds up the error.
 HORIZON_SAMPLES = 40
+#: Samples the lockstep may run ahead of the calibrated output (accel/raw keeps 5).
+FLOW_WINDOW = 3
+#: Real seconds the lockstep waits for the calibrator before going on regardless.
+GATE_TIMEOUT_S = 2.0
 #: Real seconds for in-flight messages to arrive at the end.
 GRACE_S = 1.0
 #: Real seconds the driver and calibrator get to connect and exchange the factory map.
@@ -216,6 +220,8 @@ class _Run:
         self.ctx = self.emulator = None
         self.executors, self._spins = [], []
         self._stopping = False
+        self._progress = threading.Condition()
+        self.gate_timeouts = 0
         self.driver = self.calibrator = self.bridge = self.monitor = None
         self._state_dir = None
         self.final_calibration = None
@@ -251,7 +257,8 @@ class _Run:
             overrides.append(Parameter('method', value=self.method))
         self.calibrator = CalibratorNode(context=self.ctx, parameter_overrides=overrides)
         self.monitor = self._make_monitor(rclpy)
-        self.bridge = _BoundedBridge(self.emulator, self.n, speed=self.speed, context=self.ctx)
+        self.bridge = _BoundedBridge(self.emulator, self.n, gate=self._gate, speed=self.speed,
+                                     context=self.ctx)
         # Two executors, each spun by its own thread: the lockstep path (the driver's
         # /clock subscription and poll timer) never queues behind the calibrator's and the
         # monitor's callbacks, which roughly doubles the lockstep rate.
@@ -322,7 +329,9 @@ class _Run:
         acc = msg.linear_acceleration
         self.live.calibrated[k] = (acc.x, acc.y, acc.z)
         self.live.has_calibrated[k] = True
-        self.calibrated_order.append(k)
+        with self._progress:
+            self.calibrated_order.append(k)
+            self._progress.notify_all()
 
     def _on_active(self, msg):
         self.active_log.append(bool(msg.data))
@@ -341,6 +350,17 @@ class _Run:
 
     def _on_label(self, msg):
         self.labels_seen.append(msg.data)
+
+    def _gate(self, steps):
+        """Block the lockstep while more than FLOW_WINDOW samples await calibration."""
+        deadline = time.monotonic() + GATE_TIMEOUT_S
+        with self._progress:
+            while steps - len(self.calibrated_order) > FLOW_WINDOW and not self._stopping:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    self.gate_timeouts += 1
+                    return
+                self._progress.wait(min(left, 0.1))
 
     # -- wait -----------------------------------------------------------------------------
     def done(self):
@@ -371,15 +391,17 @@ class _Run:
             status.write(self.status_line(self.done() / elapsed))
 
     def status_line(self, rate):
+        """Return the status line now (``rate``: samples per real second lately)."""
         from accel_selfcal.demo_status import format_status
         cal = self.calibration
         done = self.done()
-        served = len(self.emulator.served)
+        horizon = self._horizon()
+        lost = max(0, horizon - int(self.live.has_calibrated[:max(0, horizon)].sum()))
         return format_status(done * self.period_ns / 1e9, self.n * self.period_ns / 1e9,
                              rate, self.active_log[-1] if self.active_log else None,
                              None if cal is None else cal[:3],
-                             None if cal is None else cal[3:], self.live.update(self._horizon()),
-                             lost=max(0, served - done - 2))
+                             None if cal is None else cal[3:], self.live.update(horizon),
+                             lost=lost)
 
     def _horizon(self):
         """Return the index before which a sample still missing is taken as lost."""
@@ -451,21 +473,29 @@ def _prior_ready(calibrator, factory):
     """Return whether the calibrator took the driver's factory calibration as its prior."""
     if factory is None:
         return True      # the stick gave none: the calibrator stays on its nominal prior
-    from accel_selfcal.ros.replayer import _prior_matches
-    from accel_selfcal.core.calibration import CalibrationMap
+    prior = getattr(calibrator, '_prior', None)
+    if prior is None or getattr(calibrator, '_prior_source', None) == 'params':
+        return True      # nothing to observe, or a prior from parameters: do not wait
     data = factory.as_list()
-    return _prior_matches(calibrator, CalibrationMap(data[:3], data[3:], method='factory'))
+    return (np.array_equal(prior.offset, data[:3])
+            and np.array_equal(prior.sensitivity, data[3:]))
 
 
 def _bridge_class():
     from accel_selfcal.ros.emulator_bridge import EmulatorBridge
 
     class BoundedBridge(EmulatorBridge):
-        """An EmulatorBridge that stops after ``limit`` served samples (one pass)."""
+        """An EmulatorBridge that serves ``limit`` samples once, with flow control.
 
-        def __init__(self, emulator, limit, **kwargs):
+        After each served sample it calls ``gate(steps)``, which blocks while the
+        calibrator is too far behind: ``accel/raw`` is best effort, keep last 5, so a
+        lockstep that ran ahead of the calibrator's executor would overwrite samples.
+        """
+
+        def __init__(self, emulator, limit, gate=None, **kwargs):
             super().__init__(emulator, **kwargs)
             self.limit = int(limit)
+            self.gate = gate
             self._finished = threading.Event()
 
         def _publish_sample(self, t_ns, index):
@@ -473,6 +503,8 @@ def _bridge_class():
             if len(self.stamps) >= self.limit:
                 self._finished.set()
                 self._stop.set()       # the loop ends before the next /clock step
+            elif self.gate is not None:
+                self.gate(len(self.stamps))
 
         def finished(self):
             return self._finished.is_set()
@@ -517,7 +549,8 @@ def _summarise(run, recording, source, n, plot):
                     'unpaired_stamps': int(run.unpaired)},
         'timing': {'sim_s': sim_s, 'real_s': real_s, 'samples_per_s': calibrated / real_s,
                    'speedup': sim_s / real_s, 'speed': run.speed,
-                   'bridge_timeouts': int(run.bridge_timeouts)},
+                   'bridge_timeouts': int(run.bridge_timeouts),
+                   'flow_control_timeouts': int(run.gate_timeouts)},
         'driver': {k: int(v) for k, v in run.driver_counters.items()},
         'calibrations': calibrations,
         'evaluation': None,

@@ -494,6 +494,44 @@ def _size(path):
     return sum(f.stat().st_size for f in Path(path).rglob('*') if f.is_file())
 
 
+# -- the README table -----------------------------------------------------------------------
+
+#: Columns of :func:`evaluation_table`: (header, key of a method's entry).
+_TABLE_COLUMNS = (('vs truth', 'error_vs_truth_g'), ('vs reference', 'error_vs_reference_g'),
+                  ('lying', 'lying_error_g'), ('still window', 'still_window_error_g'))
+
+
+def evaluation_table(out_dir=DEFAULT_OUT, names=tuple(RECORDED)):
+    """Return the markdown table of the bundled bags' evaluation (bags/README.md).
+
+    Each bag is evaluated as ``accel-selfcal evaluate BAG --reference bags/rotational``
+    does (the rotational bag itself without a reference); ``streaming`` is the core
+    pipeline run as the calibrator node runs it. Errors in g; ``-`` where the bag cannot
+    give a figure.
+    """
+    from accel_selfcal.evaluation import evaluate_recording
+    out_dir = Path(out_dir)
+    reference = read_recording(out_dir / 'rotational')
+    head = ['bag', 'method'] + [h for h, _ in _TABLE_COLUMNS] + ['detector agreement']
+    lines = ['| ' + ' | '.join(head) + ' |', '|' + ' --- |' * len(head)]
+    for name in names:
+        rec = read_recording(out_dir / name)
+        report = evaluate_recording(rec, reference=None if name == 'rotational'
+                                    else reference, name=name).report
+        det = report['detector']
+        for method, entry in report['methods'].items():
+            agree = det['streaming_agreement_with_labels' if method == 'streaming'
+                        else 'agreement_with_labels']
+            cells = [name, method] + [_cell(entry.get(key)) for _, key in _TABLE_COLUMNS]
+            cells.append(_cell(agree))
+            lines.append('| ' + ' | '.join(cells) + ' |')
+    return '\n'.join(lines) + '\n'
+
+
+def _cell(value, digits=3):
+    return '-' if value is None else f'{value:.{digits}f}'
+
+
 # -- command line ---------------------------------------------------------------------------
 
 def build_parser():
@@ -504,12 +542,21 @@ def build_parser():
     p.add_argument('names', nargs='*', metavar='NAME', help=f'any of {", ".join(NAMES)}')
     p.add_argument('--out', type=Path, default=DEFAULT_OUT,
                    help=f'directory of the bags (default {DEFAULT_OUT})')
+    p.add_argument('--table', action='store_true',
+                   help='make nothing: print the markdown evaluation table of the bags')
     return p
 
 
 def main(argv=None):
     """Make the bags asked for; print one JSON line of figures per bag; return 0, 1 or 2."""
     args = build_parser().parse_args(argv)
+    if args.table:
+        try:
+            sys.stdout.write(evaluation_table(args.out))
+        except ValueError as exc:          # BagError: a bag is missing or unreadable
+            sys.stderr.write(f'make_bags: {exc}\n')
+            return 2
+        return 0
     names = args.names or list(NAMES)
     unknown = [n for n in names if n not in NAMES]
     if unknown:

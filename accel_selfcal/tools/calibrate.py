@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from accel_selfcal.tools.argtypes import int_at_least, positive_float
 
 METHODS = ('gietzelt2008', 'gravity', 'rotational')
 _AXES = 'xyz'
@@ -26,9 +27,9 @@ def add_arguments(parser):
                         help='print exactly one JSON object on standard output')
     parser.add_argument('--out', metavar='FILE.yaml',
                         help='write a ROS 2 params file (prior_offset, prior_sensitivity)')
-    parser.add_argument('--window-size', type=_positive_int, default=None, metavar='N',
+    parser.add_argument('--window-size', type=int_at_least(2), default=None, metavar='N',
                         help="detector window in samples (default: the calibrator's)")
-    parser.add_argument('--threshold', type=_positive_float, default=None, metavar='S',
+    parser.add_argument('--threshold', type=positive_float, default=None, metavar='S',
                         help="detector threshold s of equation (3) (default: the calibrator's)")
     parser.add_argument('--statistic', choices=('mean', 'median'), default='mean',
                         help='gietzelt2008 step 1 statistic (default mean)')
@@ -151,26 +152,3 @@ def _write_text(path, text):
         handle.flush()
         os.fsync(handle.fileno())
     os.replace(tmp, path)
-
-
-def _positive_int(text):
-    import argparse
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'not an integer: {text!r}') from None
-    if value < 2:
-        raise argparse.ArgumentTypeError(f'must be >= 2, got {value}')
-    return value
-
-
-def _positive_float(text):
-    import argparse
-    import math
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'not a number: {text!r}') from None
-    if not math.isfinite(value) or value <= 0:
-        raise argparse.ArgumentTypeError(f'must be > 0, got {text}')
-    return value

@@ -19,6 +19,8 @@ import time
 
 import numpy as np
 
+from accel_selfcal.tools.argtypes import non_negative_float, positive_float
+
 #: The bundled bag the demo serves (relative to the repository, then to the cwd).
 DEFAULT_BAG = Path('bags') / 'showcase'
 #: The PNG written when ``--plot`` is not given (in the cwd, else in the temp dir).
@@ -46,10 +48,10 @@ def add_arguments(parser):
     parser.add_argument('--bag', metavar='PATH', default=None,
                         help='bag whose /accel/raw the emulated stick serves (default '
                              'bags/showcase, else the simulator\'s showcase, seed 0)')
-    parser.add_argument('--speed', type=_non_negative_float, default=0.0, metavar='X',
+    parser.add_argument('--speed', type=non_negative_float, default=0.0, metavar='X',
                         help='simulated seconds per real second; 0 (default) as fast as the '
                              'lockstep runs, 1 real time')
-    parser.add_argument('--duration', type=_positive_float, default=None, metavar='S',
+    parser.add_argument('--duration', type=positive_float, default=None, metavar='S',
                         help='simulated seconds to run (default: the whole recording)')
     parser.add_argument('--method', choices=('gietzelt2008', 'gravity'), default=None,
                         help="calibration the calibrator publishes (default: the node's "
@@ -611,28 +613,3 @@ def _restore_sigterm(previous):
 def _status_writer(enabled):
     from accel_selfcal.demo_status import StatusWriter
     return StatusWriter(sys.stderr, enabled=enabled)
-
-
-def _positive_float(text):
-    try:
-        value = float(text)
-    except ValueError:
-        raise _arg_error(f'not a number: {text!r}') from None
-    if not (np.isfinite(value) and value > 0):
-        raise _arg_error(f'must be a positive number, got {text!r}')
-    return value
-
-
-def _non_negative_float(text):
-    try:
-        value = float(text)
-    except ValueError:
-        raise _arg_error(f'not a number: {text!r}') from None
-    if not (np.isfinite(value) and value >= 0):
-        raise _arg_error(f'must be >= 0, got {text!r}')
-    return value
-
-
-def _arg_error(message):
-    import argparse
-    return argparse.ArgumentTypeError(message)

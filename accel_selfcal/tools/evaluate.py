@@ -7,6 +7,7 @@ import json
 import sys
 
 from accel_selfcal.evaluation import DEFAULT_METHODS, METHODS
+from accel_selfcal.tools.argtypes import int_at_least, positive_float
 
 #: Order of the per-label columns of the table (the paper's Table I, then the rest).
 _LABEL_ORDER = ('stand', 'sit', 'walk', 'lie', 'transition')
@@ -27,9 +28,9 @@ def add_arguments(parser):
                         metavar='METHOD',
                         help=f'methods to evaluate (default: {" ".join(DEFAULT_METHODS)}; '
                              f'also {" ".join(m for m in METHODS if m not in DEFAULT_METHODS)})')
-    parser.add_argument('--window-size', type=_int_at_least_2, default=None, metavar='N',
+    parser.add_argument('--window-size', type=int_at_least(2), default=None, metavar='N',
                         help="detector window in samples (default: the calibrator's)")
-    parser.add_argument('--threshold', type=_positive_float, default=None, metavar='S',
+    parser.add_argument('--threshold', type=positive_float, default=None, metavar='S',
                         help="detector threshold s (default: the calibrator's)")
     parser.add_argument('--statistic', choices=('mean', 'median'), default='mean',
                         help='gietzelt2008 step 1 statistic (default mean)')
@@ -148,13 +149,3 @@ def _g(value):
 
 def _pct(value):
     return '-' if value is None else f'{100 * value:.0f}%'
-
-
-def _int_at_least_2(text):
-    from accel_selfcal.tools.calibrate import _positive_int
-    return _positive_int(text)
-
-
-def _positive_float(text):
-    from accel_selfcal.tools.calibrate import _positive_float as check
-    return check(text)

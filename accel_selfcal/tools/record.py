@@ -11,6 +11,7 @@ import sys
 import time
 
 from accel_selfcal.ros.recorder import DEFAULT_TOPICS
+from accel_selfcal.tools.argtypes import positive_float
 
 
 def add_arguments(parser):
@@ -20,7 +21,7 @@ def add_arguments(parser):
     parser.add_argument('--topics', nargs='+', default=None, metavar='TOPIC',
                         help='topics to record, relative to --namespace or absolute '
                              f'(default: {" ".join(DEFAULT_TOPICS)})')
-    parser.add_argument('--duration', type=_duration, default=None, metavar='S',
+    parser.add_argument('--duration', type=positive_float, default=None, metavar='S',
                         help='stop after S seconds of wall time (default: until Ctrl-C)')
     parser.add_argument('--namespace', default='', metavar='NS',
                         help='namespace the relative topics resolve in (default: root)')
@@ -108,15 +109,3 @@ def drain(executor, recorder, quiet_s=0.1, max_s=1.0):
         total = sum(recorder.counts().values())
         if total != last:
             last, quiet_since = total, now
-
-
-def _duration(text):
-    import argparse
-    import math
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'not a number: {text!r}') from None
-    if not math.isfinite(value) or value <= 0:
-        raise argparse.ArgumentTypeError(f'must be > 0, got {text}')
-    return value

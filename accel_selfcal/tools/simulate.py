@@ -7,6 +7,7 @@ true calibration) in the ``accel_selfcal.recording`` MCAP metadata record.
 import shutil
 import sys
 from pathlib import Path
+from accel_selfcal.tools.argtypes import int_at_least, positive_float
 
 #: Kept in step with accel_selfcal.sim.scenarios.SCENARIOS (checked by the tests), so the
 #: parser does not import the simulator.
@@ -19,11 +20,11 @@ def add_arguments(parser):
                         help='what the wearer does (the seed picks the sensor)')
     parser.add_argument('--out', required=True, metavar='BAG',
                         help='bag directory to write (must not exist, unless --force)')
-    parser.add_argument('--seed', type=_seed, default=0, metavar='N',
+    parser.add_argument('--seed', type=int_at_least(0), default=0, metavar='N',
                         help='picks the sensor: the same seed is the same sensor (default 0)')
-    parser.add_argument('--duration', type=_duration, default=None, metavar='S',
+    parser.add_argument('--duration', type=positive_float, default=None, metavar='S',
                         help='seconds (default: the scenario\'s own length)')
-    parser.add_argument('--rate', type=_duration, default=20.0, metavar='HZ',
+    parser.add_argument('--rate', type=positive_float, default=20.0, metavar='HZ',
                         help='sample rate in Hz (default 20, the ZSTAR\'s)')
     parser.add_argument('--force', action='store_true',
                         help='replace an existing bag at --out')
@@ -68,26 +69,3 @@ def remove_bag(path):
             shutil.rmtree(path)
             return
     raise BagError(f'{path} exists and is not a bag; not removing it')
-
-
-def _seed(text):
-    import argparse
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'not an integer: {text!r}') from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f'must be >= 0, got {value}')
-    return value
-
-
-def _duration(text):
-    import argparse
-    import math
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'not a number: {text!r}') from None
-    if not math.isfinite(value) or value <= 0:
-        raise argparse.ArgumentTypeError(f'must be > 0, got {text}')
-    return value

@@ -490,18 +490,12 @@ class _Replay:
 
 def node_calibration(node):
     """Return the calibration a CalibratorNode has in force."""
-    public = getattr(node, 'calibration', None)
-    if public is not None:
-        return public() if callable(public) else public
-    return node._pipeline.calibration
+    return node.calibration
 
 
 def _prior_matches(node, factory):
     """Return whether the calibrator's prior is ``factory`` (or a prior from parameters)."""
-    source = getattr(node, '_prior_source', None)
-    prior = getattr(node, '_prior', None)
-    if source is None or prior is None:
-        return True  # nothing to observe: do not wait
+    prior, source = node.prior
     if source == 'params':
         return True
     return (np.array_equal(prior.offset, factory.offset)

@@ -475,9 +475,9 @@ def _prior_ready(calibrator, factory):
     """Return whether the calibrator took the driver's factory calibration as its prior."""
     if factory is None:
         return True      # the stick gave none: the calibrator stays on its nominal prior
-    prior = getattr(calibrator, '_prior', None)
-    if prior is None or getattr(calibrator, '_prior_source', None) == 'params':
-        return True      # nothing to observe, or a prior from parameters: do not wait
+    prior, source = calibrator.prior
+    if source == 'params':
+        return True      # a prior from parameters: the factory calibration does not replace it
     data = factory.as_list()
     return (np.array_equal(prior.offset, data[:3])
             and np.array_equal(prior.sensitivity, data[3:]))

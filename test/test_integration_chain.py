@@ -31,6 +31,7 @@ PERIOD_NS = make_bags.PERIOD_NS
 T0_NS = make_bags.START_NS
 
 
+@pytest.mark.slow
 def test_every_source_sample_is_recorded_raw_calibrated_and_active(tmp_path):
     # 40 s of the showcase: standing, then the first transition into sitting
     source = simulate('showcase', seed=make_bags.SEED, duration=40.0)

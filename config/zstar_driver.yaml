@@ -6,6 +6,6 @@
     rate_hz: 20.0               # polling rate = sample rate (1.0 .. 1000.0), runtime-tunable
     g_range: 4.0                # read-only: 1.5, 2.0, 4.0 or 6.0; sent with g, checked with G
     frame_id: accel_link        # read-only: header.frame_id of accel/raw
-    read_timeout_s: 0.03        # wait for one answer (capped at 0.9 / rate_hz)
+    read_timeout_s: 0.03        # wait for one answer; capped at 0.9 / rate_hz, except use_sim_time
     reconnect_backoff_s: 0.1    # first retry delay; doubles up to 1.0 s
     poll_command: V             # read-only: V (6-byte samples) or v (8 bytes, buttons)

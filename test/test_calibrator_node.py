@@ -171,7 +171,7 @@ def string_param(name, value):
 
 
 def test_published_equals_core_pipeline(harness_factory, tmp_path):
-    raw = counts_stream(360)
+    raw = counts_stream(480)  # two rounds of the four poses: enough for a gravity fit
     h = harness_factory(base_overrides(tmp_path))
     h.feed(raw, stamps(len(raw)))
     g, active = h.outputs()
@@ -313,7 +313,7 @@ def test_corrupt_state_file_survived(harness_factory, tmp_path):
 
 
 def test_save_and_reset_services(harness_factory, tmp_path):
-    raw = counts_stream(360)
+    raw = counts_stream(480)  # two rounds of the four poses: enough for a gravity fit
     h = harness_factory(base_overrides(tmp_path))
     h.feed(raw, stamps(len(raw)))
     save = h.peer.create_client(Trigger, '/accel_calibrator/save_calibration')

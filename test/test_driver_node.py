@@ -17,6 +17,7 @@ from accel_selfcal.ros import diagnostics as diag  # noqa: E402
 from accel_selfcal.ros.conversions import (imu_xyz, LATCHED_QOS, SENSOR_SUB_QOS,  # noqa: E402
                                            stamp_to_ns)
 from accel_selfcal.ros.driver_node import ZstarDriverNode  # noqa: E402
+from accel_selfcal.zstar import protocol as proto  # noqa: E402
 from accel_selfcal.zstar.emulator import FaultRates, synthetic_recording, ZstarEmulator  # noqa
 
 pytestmark = [pytest.mark.ros, pytest.mark.pty]
@@ -42,6 +43,15 @@ class Harness:
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.driver)
         self.executor.add_node(self.listener)
+        self.published = []            # what the driver handed to its publisher, in order
+        self.leftover = []             # sample frames still unread in the port at stop
+        self.leftover_parser = None
+        emit = self.driver._emit
+
+        def spy(stamp, sample):
+            self.published.append(sample.counts)
+            emit(stamp, sample)
+        self.driver._emit = spy        # no poll runs before the executor spins
 
     def spin_until(self, predicate, timeout):
         deadline = time.monotonic() + timeout
@@ -54,11 +64,35 @@ class Harness:
     def spin_for(self, seconds):
         self.spin_until(lambda: False, seconds)
 
-    def stop(self):
+    def stop(self, emulator=None):
+        """Stop the driver; with ``emulator``, also collect the answers it never read."""
+        transport = self.driver._transport if emulator is not None else None
+        if transport is not None:
+            real_close, transport.close = transport.close, lambda: None
         self.driver.destroy_node()     # joins the worker: no poll after this
+        if transport is not None:
+            try:
+                self._read_leftover(emulator, transport)
+            finally:
+                real_close()
         self.spin_for(0.2)             # deliver what is in flight
         self.executor.shutdown(timeout_sec=1.0)
         self.listener.destroy_node()
+
+    def _read_leftover(self, emulator, transport):
+        # every poll written was answered (or dropped by a 'missing' fault): wait for the
+        # answers a loaded emulator has not written yet, then read what is in the port
+        polls = self.driver.counters['polls']
+        deadline = time.monotonic() + 5.0
+        while (len(emulator.served) + emulator.counters['missing'] < polls
+               and time.monotonic() < deadline):
+            time.sleep(0.01)
+        self.leftover_parser = parser = proto.FrameParser(self.driver._parser.kind)
+        while True:
+            data = transport.read(timeout=0.2)
+            if not data:
+                break
+            self.leftover += parser.feed(data)
 
     def counts(self):
         return np.array([xyz for _, xyz, _ in self.raw]).reshape(-1, 3)
@@ -79,6 +113,42 @@ def values(status):
     return {kv.key: kv.value for kv in status.values}
 
 
+def is_subsequence(sub, seq):
+    it = iter(seq)
+    return all(any(np.array_equal(a, b) for b in it) for a in sub)
+
+
+def check_accounting(h, emu):
+    """Assert nothing misframed was published and every served answer is accounted for.
+
+    ``h.stop(emu)`` must have run. Holds however late a loaded host delivers answers:
+    an answer that misses its poll's window is a timeout, and is later read as a late
+    frame (or is left in the port at stop), never a published misframe.
+    """
+    node, c = h.driver, h.driver.counters
+    n = node._parser.frame_length
+    intact = [tuple(row) for row in emu.served_counts(intact_only=True).tolist()]
+    cut = sum(1 for _, ok in emu.served if not ok)
+    published = [tuple(counts) for counts in h.published]
+    # nothing misframed: every published sample is an intact served one, in order
+    assert is_subsequence(published, intact)
+    assert c['published'] == len(published)
+    assert is_subsequence(h.counts(), np.array(published, dtype=float))  # what arrived
+    # every poll was answered in its window or counted as a timeout
+    assert c['polls'] == c['published'] + c['timeouts']
+    assert len(emu.served) + emu.counters['missing'] == c['polls']
+    # every byte served is in a counted frame or counted as discarded
+    left = h.leftover_parser
+    frames = c['published'] + c['late_frames'] + len(h.leftover)
+    served_bytes = n * len(intact) + (n - 1) * cut + emu.counters['garbage_bytes']
+    assert served_bytes == (n * frames + node._parser.bytes_discarded
+                            + left.bytes_discarded + left.pending)
+    # every intact answer not published was counted late (or left unread at stop); a
+    # frame counted late beyond them can only be made of a cut answer's bytes
+    assert 0 <= frames - len(intact) <= cut
+    return intact, published
+
+
 @pytest.fixture
 def emulator():
     emu = ZstarEmulator(synthetic_recording(n=2000)).start()
@@ -93,11 +163,15 @@ def test_every_sample_published_in_order_at_20_hz(ros_context, emulator):
         first, last = h.raw[0][0], h.raw[-1][0]
         h.spin_until(lambda: h.status('sample rate') is not None, 3.0)
     finally:
-        h.stop()
-    served = emulator.served_counts()
+        h.stop(emulator)
+    intact, published = check_accounting(h, emulator)
     got = h.counts()
-    assert len(got) >= 50 and len(served) - len(got) <= 1
-    assert np.array_equal(got, served[:len(got)].astype(float))
+    assert len(got) >= 50 and len(intact) == len(emulator.served)
+    # a loaded host may deliver an answer after its window: it is then a timeout and a
+    # late frame, never a gap in the published order nor a discarded byte
+    c = h.driver.counters
+    assert c['timeouts'] == c['late_frames'] + len(h.leftover)
+    assert h.driver._parser.bytes_discarded == 0
     stamps = np.array([t for t, _, _ in h.raw])
     assert np.all(np.diff(stamps) > 0)
     rate = (len(h.raw[:50]) - 1) / ((h.raw[49][0] - first) * 1e-9) if last > first else 0
@@ -108,7 +182,7 @@ def test_every_sample_published_in_order_at_20_hz(ros_context, emulator):
     assert level(conn) == diag.OK
     v = values(conn)
     assert v['device_info'] == emulator.info_text and v['g_range_device'] == '4'
-    assert v['timeouts'] == '0' and v['resyncs'] == '0'
+    assert int(v['timeouts']) <= c['timeouts'] and v['resyncs'] == '0'
     assert level(h.status('sample rate')) in (diag.OK, diag.WARN)
 
 
@@ -117,38 +191,33 @@ def test_garbage_and_lost_bytes_never_misframe(ros_context):
     with ZstarEmulator(synthetic_recording(n=2000), faults=faults) as emu:
         h = Harness(ros_context, emu.port_path, rate_hz=50.0, read_timeout_s=0.01)
         try:
-            assert h.spin_until(lambda: len(h.raw) >= 80, 15.0)
+            assert h.spin_until(lambda: len(h.published) >= 80, 15.0)
         finally:
-            h.stop()
-        node = h.driver
-        intact = emu.served_counts(intact_only=True)
-        got = h.counts()
+            h.stop(emu)
+        intact, published = check_accounting(h, emu)
         lost = emu.counters['lost_bytes']
         garbage = emu.counters['garbage_bytes']
-    assert lost >= 5 and garbage >= 20
-    # exactly the intact answers, in order: nothing misframed, nothing else lost
-    assert len(intact) - len(got) <= 1
-    assert np.array_equal(got, intact[:len(got)].astype(float))
-    stats = node._parser.stats()
-    assert abs(node.counters['timeouts'] - lost) <= 1
-    assert garbage + 5 * (lost - 1) <= stats['bytes_discarded'] <= garbage + 5 * lost
-    assert stats['resyncs'] >= 1 and node.counters['late_frames'] == 0
+    assert lost >= 5 and garbage >= 20 and len(published) >= 80
+    # every cut answer is a timeout (its 5 bytes frame nothing); the other timeouts are
+    # intact answers that came after the window and were counted late
+    c = h.driver.counters
+    assert c['timeouts'] >= lost
+    assert h.driver._parser.stats()['resyncs'] >= 1
 
 
 def test_cut_answer_left_before_the_next_one_is_not_misframed(ros_context, emulator):
     h = Harness(ros_context, emulator.port_path)
     cut = bytes([0x78, 1, 0x79, 2, 0x7A])        # an earlier answer that lost its last byte
     try:
-        assert h.spin_until(lambda: len(h.raw) >= 3, 5.0)
+        assert h.spin_until(lambda: len(h.published) >= 3, 5.0)
         emulator.inject_garbage(3, data=cut)       # ... right before the next 3 answers
         n = len(emulator.served)
-        assert h.spin_until(lambda: len(h.raw) >= n + 8, 5.0)
+        assert h.spin_until(lambda: len(h.published) >= n + 8, 5.0)
     finally:
-        h.stop()
-    got = h.counts()
-    served = emulator.served_counts()
-    assert np.array_equal(got, served[:len(got)].astype(float))   # no (1, 2, 'x') sample
-    assert h.driver._parser.bytes_discarded >= 15
+        h.stop(emulator)
+    _, published = check_accounting(h, emulator)   # no (1, 2, 'x') sample published
+    assert (1, 2, 0x78) not in published
+    assert emulator.counters['garbage_bytes'] == 15
 
 
 def test_unplug_and_replug_recovers(ros_context, tmp_path):
@@ -277,27 +346,22 @@ def test_sim_time_lockstep_gives_exact_stamps_and_matching_truth(ros_context):
     assert labels[:2] == ['stand', 'walk']
 
 
-def is_subsequence(sub, seq):
-    it = iter(seq)
-    return all(any(np.array_equal(a, b) for b in it) for a in sub)
-
-
 def test_late_missing_and_frozen_answers(ros_context):
     faults = FaultRates(late=0.1, late_s=0.05, missing=0.1, freeze=0.1, seed=5)
     with ZstarEmulator(synthetic_recording(n=2000), faults=faults) as emu:
         h = Harness(ros_context, emu.port_path, rate_hz=50.0, read_timeout_s=0.01)
         try:
-            assert h.spin_until(lambda: len(h.raw) >= 80, 15.0)
+            assert h.spin_until(lambda: len(h.published) >= 80, 15.0)
         finally:
-            h.stop()
-        served = emu.served_counts()
+            h.stop(emu)
+        intact, published = check_accounting(h, emu)
         c = dict(emu.counters)
-    node, got = h.driver, h.counts()
+    node = h.driver.counters
     assert c['late'] >= 3 and c['missing'] >= 3 and c['frozen'] >= 3
-    assert is_subsequence(got, served.astype(float))
-    # every answer served was either published or counted late (the last may be in flight)
-    assert 0 <= len(served) - len(got) - node.counters['late_frames'] <= 2
-    assert abs(node.counters['timeouts'] - (c['late'] + c['missing'])) <= 2
+    # nothing is cut here: every answer served was published, counted late or left
+    # unread at stop, and a poll times out exactly when its answer is missing or late
+    assert len(intact) == node['published'] + node['late_frames'] + len(h.leftover)
+    assert node['timeouts'] == c['missing'] + node['late_frames'] + len(h.leftover)
 
 
 def test_zstar3_stick_left_in_16_bit_mode_with_leftover_bytes(ros_context):

@@ -197,3 +197,28 @@ def test_matrix_prior_per_sample_equals_block():
     g_all, _ = StreamingPipeline(CONFIG, prior).process(data)
     pipe = StreamingPipeline(CONFIG, prior)
     assert np.array_equal(np.vstack([pipe.process(row)[0] for row in data]), g_all)
+
+
+def test_reference_floor_keeps_a_resting_start_passive():
+    # A stream that starts with a long rest: 8-bit counts, noise well under one count
+    # (a still MMA7260Q at 4 g: a few mg), so most windows are constant and a few flip.
+    rng = np.random.default_rng(7)
+    rest = np.clip(np.round(np.array([151.0, 128.0, 128.0])
+                            + rng.normal(0.0, 0.25, (4000, 3))), 0, 255).astype(np.uint8)
+    paper = StreamingPipeline(PipelineConfig(method='gietzelt2008', min_reference_g=0.0), PRIOR)
+    floored = StreamingPipeline(PipelineConfig(method='gietzelt2008'), PRIOR)
+    _, a_paper = paper.process(rest)
+    _, a_floor = floored.process(rest)
+    # Without the floor the rest is judged against its own noise: a good share is "active".
+    assert a_paper.mean() > 0.15
+    assert a_floor.mean() == 0.0
+    # Real activity afterwards is still found (walking-sized deviations, ~0.2 g).
+    t = np.arange(2000) / 20.0
+    walk = np.array([151.0, 128.0, 128.0]) + 5.0 * np.sin(2 * np.pi * 1.8 * t)[:, None]
+    _, a_walk = floored.process(np.clip(np.round(walk), 0, 255).astype(np.uint8))
+    assert a_walk[200:].mean() > 0.9
+
+
+def test_reference_floor_is_validated():
+    with pytest.raises(ValueError, match='min_reference_g'):
+        PipelineConfig(min_reference_g=-0.1)

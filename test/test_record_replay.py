@@ -239,8 +239,8 @@ def test_record_command_stops_cleanly_on_sigint(ros_context, tmp_path):
 # -- replay -------------------------------------------------------------------------------
 @pytest.fixture(scope='module')
 def showcase(tmp_path_factory):
-    """A two-minute simulated showcase bag and its Recording."""
-    rec = simulate('showcase', seed=1, duration=120)
+    """The first ten minutes of a simulated showcase bag (standing, sitting, walking)."""
+    rec = simulate('showcase', seed=1, duration=600)
     path = tmp_path_factory.mktemp('replay') / 'showcase'
     write_recording(path, rec)
     return path, rec

@@ -239,6 +239,12 @@ class ActivityDetector:
         ``m += (m_i - m) / min(n, H)``.
     fixed_m : float, optional
         Judge against this constant ``m`` instead (used to prove batch equality).
+    min_m : float
+        A floor under the reference: windows are judged against ``max(m, min_m)``
+        (input units; 0, the default, is the paper's detector). An addition for the
+        streaming start: while a stream has shown only rest, ``m`` is the rest's own
+        noise and half of the rest would be flagged active; a floor of a few tens of mg
+        keeps rest passive until real activity has set ``m``.
 
     Examples
     --------
@@ -248,7 +254,7 @@ class ActivityDetector:
     (2, False)
     """
 
-    def __init__(self, window_size, threshold, horizon_windows=0, fixed_m=None):
+    def __init__(self, window_size, threshold, horizon_windows=0, fixed_m=None, min_m=0.0):
         """Validate the settings and start empty."""
         self._w = _check_window_size(window_size)
         self._pending_w = None
@@ -261,6 +267,9 @@ class ActivityDetector:
         if fixed_m is not None and (not np.isfinite(fixed_m) or fixed_m < 0):
             raise ValueError(f'fixed_m must be finite and >= 0, got {fixed_m!r}')
         self._fixed_m = None if fixed_m is None else float(fixed_m)
+        if not (np.isfinite(min_m) and min_m >= 0):
+            raise ValueError(f'min_m must be finite and >= 0, got {min_m!r}')
+        self._min_m = float(min_m)
         self._m = 0.0
         self._n_windows = 0
         self._n_active = 0
@@ -347,7 +356,7 @@ class ActivityDetector:
                 self._m += (deviation - self._m) / self._horizon
             else:
                 self._m += (deviation - self._m) / self._n_windows
-            m = self._m
+            m = self._m if self._m > self._min_m else self._min_m
         else:
             m = self._fixed_m
         active = bool(m > 0.0 and not (deviation / m < self._s))

@@ -50,6 +50,10 @@ class PipelineConfig:
         Inputs are integer counts (exact histogram medians).
     input_min, input_max : float
         Input range.
+    min_reference_g : float
+        Floor under the detector's reference deviation ``m``, in g (converted with the
+        prior's sensitivity): keeps rest passive at the start of a stream that has shown
+        no activity yet (0 gives the paper's detector; see docs/algorithm.md).
     prescale : {'active', 'all'}
         Samples averaged by the paper's step 2 (an addition: 'active' is the issue's
         reading; 'all' the other reading of equation 1, see docs/algorithm.md).
@@ -65,6 +69,7 @@ class PipelineConfig:
     input_min: float = 0.0
     input_max: float = 255.0
     prescale: str = 'active'
+    min_reference_g: float = 0.02
 
     def __post_init__(self):
         """Raise ValueError with a reason when a field is invalid."""
@@ -92,6 +97,11 @@ class PipelineConfig:
                    and not isinstance(v, bool) and np.isfinite(v) for v in (lo, hi)) \
                 or not lo < hi:
             raise ValueError(f'need finite input_min < input_max, got [{lo!r}, {hi!r}]')
+        if isinstance(self.min_reference_g, bool) or not isinstance(
+                self.min_reference_g, (int, float, np.floating)) \
+                or not np.isfinite(self.min_reference_g) or not 0.0 <= self.min_reference_g <= 1.0:
+            raise ValueError(f'min_reference_g must be a number in [0, 1] g, '
+                             f'got {self.min_reference_g!r}')
         if self.prescale not in ('active', 'all'):
             raise ValueError(f"prescale must be 'active' or 'all', got {self.prescale!r}")
         if self.integer_input and hi - lo > 65535:
@@ -107,6 +117,12 @@ class PipelineConfig:
         """Build from :meth:`to_dict` (unknown keys are ignored; ValueError when invalid)."""
         names = {f.name for f in fields(cls)}
         return cls(**{k: v for k, v in dict(data).items() if k in names})
+
+
+def _make_detector(config, prior):
+    min_m = config.min_reference_g * float(np.mean(np.abs(prior.sensitivity)))
+    return ActivityDetector(config.window_size, config.threshold, config.horizon_windows,
+                            min_m=min_m)
 
 
 def apply_map(cal, raw):
@@ -167,8 +183,7 @@ class StreamingPipeline:
             raise ValueError('gravity method unavailable')
         self.config = config
         self.prior = prior
-        self._detector = ActivityDetector(config.window_size, config.threshold,
-                                          config.horizon_windows)
+        self._detector = _make_detector(config, prior)
         self._learners = self._make_learners()
         self._samples = 0
         self._windows = 0
@@ -372,8 +387,7 @@ class StreamingPipeline:
         trial._gravity_cls = self._gravity_cls
         trial.config = config
         trial.prior = self.prior
-        trial._detector = ActivityDetector(config.window_size, config.threshold,
-                                           config.horizon_windows)
+        trial._detector = _make_detector(config, self.prior)
         trial._detector.set_state(det_state)
         trial._learners = trial._make_learners()
         for name, learner in trial._learners.items():

@@ -404,9 +404,12 @@ class CalibratorNode(Node):
         if self._prior_source == 'factory' and _same_map(factory, self._prior):
             return
         try:
-            # Same learned state, new prior: the learners fall back to it where they must.
             pipeline = StreamingPipeline(self._pipeline.config, factory)
-            pipeline.set_state(self._pipeline.get_state())
+            if self._pipeline.detector.samples_seen:
+                # Same learned state, new prior: the learners fall back to it where they
+                # must. (Before any sample, a fresh pipeline is exactly one started with
+                # this prior: the learners' bins and scales derive from it.)
+                pipeline.set_state(self._pipeline.get_state())
         except (ValueError, StateError) as exc:
             self.get_logger().warning(f'factory calibration not applied: {exc}')
             return

@@ -259,8 +259,10 @@ class _Run:
             overrides.append(Parameter('method', value=self.method))
         self.calibrator = CalibratorNode(context=self.ctx, parameter_overrides=overrides)
         self.monitor = self._make_monitor(rclpy)
-        self.bridge = _BoundedBridge(self.emulator, self.n, gate=self._gate, speed=self.speed,
-                                     context=self.ctx)
+        # serves the run's samples once; after each one the flow control may hold it
+        from accel_selfcal.ros.emulator_bridge import EmulatorBridge
+        self.bridge = EmulatorBridge(self.emulator, speed=self.speed, context=self.ctx,
+                                     max_samples=self.n, on_sample=self._on_bridge_sample)
         # Two executors, each spun by its own thread: the lockstep path (the driver's
         # /clock subscription and poll timer) never queues behind the calibrator's and the
         # monitor's callbacks, which roughly doubles the lockstep rate.
@@ -353,6 +355,17 @@ class _Run:
     def _on_label(self, msg):
         self.labels_seen.append(msg.data)
 
+    def _on_bridge_sample(self, t_ns, index):
+        """Hold the lockstep after a served sample while the calibrator lags (bridge hook).
+
+        ``accel/raw`` is best effort, keep last 5, so a lockstep that ran ahead of the
+        calibrator's executor would overwrite samples. The last sample is not held: the
+        bridge's loop ends right after it (``max_samples``).
+        """
+        steps = len(self.bridge.stamps)
+        if steps < self.n:
+            self._gate(steps)
+
     def _gate(self, steps):
         """Block the lockstep while more than FLOW_WINDOW samples await calibration."""
         deadline = time.monotonic() + GATE_TIMEOUT_S
@@ -380,7 +393,7 @@ class _Run:
                 last_done, last_progress = done, now
             if done >= self.n or now - last_progress > stall_s:
                 break
-            if self.bridge.finished() and now - last_progress > GRACE_S:
+            if self.bridge.done.is_set() and now - last_progress > GRACE_S:
                 break     # the last /clock step was answered; what is missing is lost
             if status is not None and status.due():
                 rate = (done - mark[1]) / max(now - mark[0], 1e-9)
@@ -481,40 +494,6 @@ def _prior_ready(calibrator, factory):
     data = factory.as_list()
     return (np.array_equal(prior.offset, data[:3])
             and np.array_equal(prior.sensitivity, data[3:]))
-
-
-def _bridge_class():
-    from accel_selfcal.ros.emulator_bridge import EmulatorBridge
-
-    class BoundedBridge(EmulatorBridge):
-        """An EmulatorBridge that serves ``limit`` samples once, with flow control.
-
-        After each served sample it calls ``gate(steps)``, which blocks while the
-        calibrator is too far behind: ``accel/raw`` is best effort, keep last 5, so a
-        lockstep that ran ahead of the calibrator's executor would overwrite samples.
-        """
-
-        def __init__(self, emulator, limit, gate=None, **kwargs):
-            super().__init__(emulator, **kwargs)
-            self.limit = int(limit)
-            self.gate = gate
-            self._finished = threading.Event()
-
-        def _publish_sample(self, t_ns, index):
-            super()._publish_sample(t_ns, index)
-            if len(self.stamps) >= self.limit:
-                self._finished.set()
-                self._stop.set()       # the loop ends before the next /clock step
-            elif self.gate is not None:
-                self.gate(len(self.stamps))
-
-        def finished(self):
-            return self._finished.is_set()
-    return BoundedBridge
-
-
-def _BoundedBridge(emulator, limit, **kwargs):  # noqa: N802  a class made lazily
-    return _bridge_class()(emulator, limit, **kwargs)
 
 
 # -- the summary ----------------------------------------------------------------------------

@@ -12,9 +12,10 @@ factory calibration: about 144 k messages), then times, side by side in this one
 
 Each is run ``--repeat`` times and the best time kept. Prints the figures and ends with
 one JSON line: ``speedup_vs_rosbags_loop`` (target at least 5) and ``replay_msgs_per_s``
-(None until the replay tool fills :func:`measure_replay`).
+(target at least 2 000: :func:`measure_replay`).
 
-Run: ``.venv/bin/python bench/bench_bags.py`` (about a minute on 2 cores).
+Run: ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=33 .venv/bin/python
+bench/bench_bags.py`` (about a minute on 2 cores; the replay starts rclpy).
 """
 import argparse
 import json
@@ -76,10 +77,19 @@ def rosbags_loop(path):
 def measure_replay(path):
     """Return replay throughput in messages/s over the bag at ``path``, or None.
 
-    Hook for the replay tool (``accel-selfcal replay``): time it over ``path`` and return
-    the messages per second it moved. None until then.
+    Runs ``accel-selfcal replay``'s engine (:func:`accel_selfcal.ros.replayer.replay_bag`:
+    the real calibrator node over real rclpy pub/sub with flow control) over ``path`` and
+    returns the raw messages per second it moved; refuses a replay that lost a message.
     """
-    return None
+    from accel_selfcal.ros.replayer import replay_bag
+    out = Path(tempfile.mkdtemp(prefix='bench_replay_')) / 'out'
+    try:
+        result = replay_bag(path, out)
+        if result.lost:
+            raise RuntimeError(f'replay lost {result.lost} messages')
+        return round(result.msgs_per_s)
+    finally:
+        shutil.rmtree(out.parent, ignore_errors=True)
 
 
 def main(argv=None):

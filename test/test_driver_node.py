@@ -64,25 +64,28 @@ class Harness:
     def spin_for(self, seconds):
         self.spin_until(lambda: False, seconds)
 
-    def stop(self, emulator=None):
-        """Stop the driver; with ``emulator``, also collect the answers it never read."""
+    def stop(self, emulator=None, other_answers=0):
+        """Stop the driver; with ``emulator``, also collect the answers it never read.
+
+        ``other_answers``: sample answers served to someone else than the driver's polls.
+        """
         transport = self.driver._transport if emulator is not None else None
         if transport is not None:
             real_close, transport.close = transport.close, lambda: None
         self.driver.destroy_node()     # joins the worker: no poll after this
         if transport is not None:
             try:
-                self._read_leftover(emulator, transport)
+                self._read_leftover(emulator, transport, other_answers)
             finally:
                 real_close()
         self.spin_for(0.2)             # deliver what is in flight
         self.executor.shutdown(timeout_sec=1.0)
         self.listener.destroy_node()
 
-    def _read_leftover(self, emulator, transport):
+    def _read_leftover(self, emulator, transport, other_answers):
         # every poll written was answered (or dropped by a 'missing' fault): wait for the
         # answers a loaded emulator has not written yet, then read what is in the port
-        polls = self.driver.counters['polls']
+        polls = self.driver.counters['polls'] + other_answers
         deadline = time.monotonic() + 5.0
         while (len(emulator.served) + emulator.counters['missing'] < polls
                and time.monotonic() < deadline):
@@ -373,27 +376,34 @@ def test_zstar3_stick_left_in_16_bit_mode_with_leftover_bytes(ros_context):
             assert other_program.read(timeout=1.0) == b'z'
         h = Harness(ros_context, emu.port_path)
         try:
-            assert h.spin_until(lambda: len(emu.served) >= 2 and len(h.raw) >= 15, 10.0)
+            assert h.spin_until(lambda: len(emu.served) >= 2 and len(h.published) >= 15,
+                                10.0)
         finally:
-            h.stop()
+            h.stop(emu, other_answers=2)
         served = [(i, ok) for i, ok in emu.served]
     late = [k for k, (i, _) in enumerate(served) if i in (0, 1)]
     assert len(late) == 2 and late[0] > 0               # they came after the driver's polls
-    expected = np.array([emu.counts(i) for i, _ in served if i not in (0, 1)], dtype=float)
-    got = h.counts()
-    assert np.array_equal(got, expected[:len(got)]) and len(expected) - len(got) <= 1
-    stats = h.driver._parser.stats()
-    assert stats['bytes_discarded'] + 9 * h.driver.counters['late_frames'] >= 18
+    expected = [tuple(emu.counts(i)) for i, _ in served if i not in (0, 1)]
+    c = h.driver.counters
+    # the two 9-byte answers are never published; each of the driver's own answers is
+    # published (in order) or counted late, or was left unread at stop
+    assert is_subsequence(h.published, expected)
+    assert len(expected) == c['published'] + c['late_frames'] + len(h.leftover)
+    assert is_subsequence(h.counts(), np.array(h.published, dtype=float))
+    left = h.leftover_parser
+    assert (h.driver._parser.stats()['bytes_discarded'] + left.bytes_discarded
+            + left.pending) >= 18
 
 
 def test_poll_command_v_with_buttons(ros_context, emulator):
     h = Harness(ros_context, emulator.port_path, poll_command='v')
     try:
-        assert h.spin_until(lambda: len(h.raw) >= 10, 10.0)
+        assert h.spin_until(lambda: len(h.published) >= 10, 10.0)
     finally:
-        h.stop()
-    got = h.counts()
-    assert np.array_equal(got, emulator.served_counts()[:len(got)].astype(float))
+        h.stop(emulator)
+    assert h.driver._parser.frame_length == 8
+    intact, published = check_accounting(h, emulator)
+    assert len(published) >= 10 and len(intact) == len(emulator.served)
 
 
 def test_outage_is_logged_once_and_retried(ros_context, tmp_path, capfd):

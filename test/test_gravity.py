@@ -333,3 +333,15 @@ def test_bins_from_dict_rejects_repeats():
     data['m2'] = data['m2'] * 2
     with pytest.raises(ValueError):
         BinSet.from_dict(data)
+
+
+def test_direction_bin_one_equals_the_vectorised_bins():
+    from accel_selfcal.core.gravity import direction_bin, direction_bin_one
+    rng = np.random.default_rng(3)
+    vecs = np.concatenate([rng.normal(size=(2000, 3)), np.eye(3), -np.eye(3),
+                           [[1.0, 1.0, 0.0], [0.0, -1.0, -1.0], [1.0, 1.0, 1.0]],
+                           np.round(rng.normal(size=(500, 3)), 1)])
+    for n in (1, 3, 6):
+        expected = direction_bin(vecs, n)
+        got = [direction_bin_one(*v, n) for v in vecs]
+        assert got == expected.tolist()

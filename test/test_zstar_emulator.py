@@ -72,6 +72,7 @@ def test_lockstep_order_and_loop(emulator, port):
     counts = [g[0].counts for g in got]
     src = emulator.recording.raw.tolist()
     assert counts == [tuple(src[i % 4]) for i in range(6)]
+    assert emulator.wait_served(6)     # recorded just after the write: may lag the read
     assert [i for i, _ in emulator.served] == [0, 1, 2, 3, 0, 1]
     assert np.array_equal(emulator.served_counts(), np.array(counts))
 
@@ -119,14 +120,15 @@ def test_one_shot_faults(emulator, port):
     assert proto.FrameParser().feed(quiet_after(port, b'V')) == [proto.Sample(1, 2, 3)]
     emulator.delay_answers(1, seconds=0.3)
     assert quiet_after(port, b'V', 0.1) == b''
-    assert proto.FrameParser().feed(quiet(port, 0.4)) == [proto.Sample(255, 0, 128)]
+    assert proto.FrameParser().feed(quiet(port, 0.6)) == [proto.Sample(255, 0, 128)]
+    assert emulator.wait_served(4)
     assert [i for i, _ in emulator.served] == [0, 1, 1, 2]
     assert [ok for _, ok in emulator.served] == [False, True, True, True]
     c = emulator.counters
     assert (c['lost_bytes'], c['missing'], c['frozen'], c['late']) == (1, 1, 1, 1)
 
 
-def quiet_after(port, command, seconds=0.15):
+def quiet_after(port, command, seconds=0.25):
     port.write(command)
     return quiet(port, seconds)
 
@@ -137,6 +139,7 @@ def test_random_faults_are_reproducible(small_recording):
         with ZstarEmulator(small_recording, faults=faults) as emu:
             with SerialTransport(emu.port_path) as port:
                 stream = b''.join(quiet_after(port, b'V', 0.03) for _ in range(20))
+                stream += quiet(port, 0.3)    # what a loaded host delivered late
             return stream, list(emu.served)
     first, second = run(), run()
     assert first == second

@@ -122,6 +122,26 @@ def direction_bin(g, bins_per_face):
     return (face * n + cell1) * n + cell2
 
 
+def direction_bin_one(gx, gy, gz, bins_per_face):
+    """Return :func:`direction_bin` of one vector, in plain Python (same index, ~10x faster).
+
+    >>> direction_bin_one(0.1, -0.2, 0.97, 6) == int(direction_bin([[0.1, -0.2, 0.97]], 6)[0])
+    True
+    """
+    g = (gx, gy, gz)
+    mags = (abs(gx), abs(gy), abs(gz))
+    axis = 0 if mags[0] >= mags[1] and mags[0] >= mags[2] else (1 if mags[1] >= mags[2] else 2)
+    major = g[axis]
+    safe = mags[axis] if mags[axis] > 0 else 1.0
+    n = int(bins_per_face)
+    cells = []
+    for other in (g[(axis + 1) % 3], g[(axis + 2) % 3]):
+        cell = int((other / safe + 1.0) * 0.5 * n)
+        cells.append(0 if cell < 0 else (n - 1 if cell > n - 1 else cell))
+    face = 2 * axis + (1 if major < 0 else 0)
+    return (face * n + cells[0]) * n + cells[1]
+
+
 class BinSet:
     """Bounded direction bins, each a weighted running mean and scatter of raw vectors.
 
@@ -714,7 +734,7 @@ class GravityLearner:
         self.counts['used'] += 1
         if self.horizon_windows:
             self._bins.decay(math.exp(-1.0 / self.horizon_windows))
-        index = int(direction_bin(g[None], self._bins.bins_per_face)[0])
+        index = direction_bin_one(g[0], g[1], g[2], self._bins.bins_per_face)
         self._dirty |= self._bins.add(index, vec)
         self._recent[self._recent_pos] = vec
         self._recent_pos = (self._recent_pos + 1) % self.recent_windows

@@ -9,6 +9,7 @@ import dataclasses
 import math
 import signal
 import struct
+import sys
 import threading
 import time
 
@@ -584,7 +585,15 @@ def main(args=None):
     The signals only set a flag that the spin loop checks (within half a second), so the
     node is always destroyed, and its state saved, outside any interrupted code. Returns
     0 on a normal shutdown, 2 when a start-up parameter is invalid (the reason is logged).
+    ``--help`` lists the parameters and returns 0 without starting rclpy.
     """
+    if params.wants_help(args):
+        specs = parameter_specs()
+        sys.stdout.write(params.help_text(
+            'calibrator', 'Self-calibrates accel/raw: publishes accel/calibrated (g by '
+            'default; output_units:=m/s^2 for REP-145) and accel/active.',
+            {sp.name: sp.descriptor() for sp in specs}, {sp.name: sp.default for sp in specs}))
+        return 0
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda signum, frame: stop.set())

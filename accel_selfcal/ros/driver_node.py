@@ -467,7 +467,14 @@ class ZstarDriverNode(Node):
 
 
 def main(args=None):
-    """Run ``zstar_driver`` until Ctrl-C or an external shutdown."""
+    """Run ``zstar_driver`` until Ctrl-C or an external shutdown (``--help``: parameters)."""
+    from accel_selfcal.ros import params
+    if params.wants_help(args):
+        import sys
+        sys.stdout.write(params.help_text(
+            'zstar_driver', 'Polls a Freescale ZSTAR USB stick and publishes accel/raw '
+            '(sensor_msgs/Imu, raw 8-bit counts).', _descriptors(), _DEFAULTS))
+        return 0
     rclpy.init(args=args)
     node = None
     try:

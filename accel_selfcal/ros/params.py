@@ -240,3 +240,44 @@ def spec_table(specs):
         rows.append(f'| `{spec.name}` | {spec.type_name} | {default} | '
                     f'{"; ".join(limits)} | {spec.description} |')
     return '\n'.join(rows)
+
+
+def wants_help(args=None):
+    """Return whether ``-h``/``--help`` stands among the node's own arguments.
+
+    Only the arguments before ``--ros-args`` count (``args`` None: ``sys.argv[1:]``), so a
+    node executable can answer ``--help`` without starting rclpy.
+    """
+    import sys
+    argv = list(sys.argv[1:] if args is None else args)
+    if '--ros-args' in argv:
+        argv = argv[:argv.index('--ros-args')]
+    return any(a in ('-h', '--help') for a in argv)
+
+
+def help_text(executable, summary, descriptors, defaults):
+    """Return a ``--help`` text listing every parameter with default and description.
+
+    Parameters
+    ----------
+    executable : str
+        The ``ros2 run`` executable name.
+    summary : str
+        One line saying what the node does.
+    descriptors : dict of str to ParameterDescriptor
+    defaults : dict of str to value
+    """
+    lines = [f'usage: ros2 run accel_selfcal {executable} [--ros-args -p NAME:=VALUE ... '
+             f'| --params-file FILE]', '', summary, '', 'parameters:']
+    for name, desc in descriptors.items():
+        flags = ' (read-only)' if desc.read_only else ''
+        rng = ''
+        if desc.floating_point_range:
+            r = desc.floating_point_range[0]
+            rng = f' [{r.from_value}, {r.to_value}]'
+        elif desc.integer_range:
+            r = desc.integer_range[0]
+            rng = f' [{r.from_value}, {r.to_value}]'
+        lines.append(f'  {name} = {defaults.get(name)!r}{rng}{flags}')
+        lines.append(f'      {desc.description}')
+    return '\n'.join(lines) + '\n'

@@ -239,6 +239,7 @@ class _Run:
         from rclpy.parameter import Parameter
         from accel_selfcal.ros.calibrator_node import CalibratorNode
         from accel_selfcal.ros.driver_node import ZstarDriverNode
+        from accel_selfcal.ros.emulator_bridge import EmulatorBridge
         from accel_selfcal.zstar.emulator import ZstarEmulator
 
         self.ctx = _make_context(self.visible)
@@ -260,7 +261,6 @@ class _Run:
         self.calibrator = CalibratorNode(context=self.ctx, parameter_overrides=overrides)
         self.monitor = self._make_monitor(rclpy)
         # serves the run's samples once; after each one the flow control may hold it
-        from accel_selfcal.ros.emulator_bridge import EmulatorBridge
         self.bridge = EmulatorBridge(self.emulator, speed=self.speed, context=self.ctx,
                                      max_samples=self.n, on_sample=self._on_bridge_sample)
         # Two executors, each spun by its own thread: the lockstep path (the driver's

@@ -82,9 +82,25 @@ def base_labels(labels):
     labels = np.asarray(labels, dtype=object)
     if labels.size == 0:
         return labels.astype(str)
-    uniq, inverse = np.unique(labels.astype(str), return_inverse=True)
-    base = np.asarray([u.split(':', 1)[0] for u in uniq], dtype=object)
-    return base[inverse.reshape(-1)]
+    uniq, inverse = label_codes(labels)
+    base = np.asarray([str(u).split(':', 1)[0] for u in uniq], dtype=object)
+    return base[inverse]
+
+
+def label_codes(labels):
+    """Return ``(unique labels, code per sample)`` like ``np.unique(..., return_inverse)``.
+
+    Labels come in runs, so only the run heads are sorted (a recording's 72 000 labels are
+    a few hundred runs): much faster than sorting every sample's string.
+    """
+    labels = np.asarray(labels, dtype=object).reshape(-1)
+    if labels.size == 0:
+        return np.asarray([], dtype=object), np.zeros(0, dtype=np.int64)
+    starts = np.flatnonzero(np.concatenate(([True], labels[1:] != labels[:-1])))
+    heads = np.asarray([str(v) for v in labels[starts]], dtype=object)
+    uniq, head_codes = np.unique(heads.astype(str), return_inverse=True)
+    codes = np.repeat(head_codes.reshape(-1), np.diff(np.append(starts, labels.size)))
+    return uniq.astype(object), codes
 
 
 def reference_calibration(reference):
@@ -297,7 +313,7 @@ def _entry(g, truth, ref_g, labels, mode, rate_hz, cal):
     target = truth if truth is not None else ref_g
     if labels is not None and target is not None:
         err = _errors(g, target, mode)
-        uniq, inverse = np.unique(labels.astype(str), return_inverse=True)
+        uniq, inverse = label_codes(labels)
         sums = np.bincount(inverse, weights=err, minlength=len(uniq))
         counts = np.bincount(inverse, minlength=len(uniq))
         per_label = {str(u): float(s / c) for u, s, c in zip(uniq, sums, counts) if c}

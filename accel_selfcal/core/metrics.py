@@ -133,12 +133,28 @@ def detector_agreement(active, labels):
         ``n_passive_label``; a rate is None when its class is absent.
     """
     act = np.asarray(active, dtype=bool)
-    lab = np.asarray([str(v).split(':', 1)[0] for v in labels], dtype=object)
+    lab = base_labels(labels)
     if act.shape != lab.shape:
         raise ValueError(f'active {act.shape} and labels {lab.shape} differ in shape')
     pos = np.isin(lab, ACTIVE_LABELS)
     neg = np.isin(lab, PASSIVE_LABELS)
     return agreement_from_masks(act, pos, neg)
+
+
+def base_labels(labels):
+    """Return the labels without their detail (``lie:left`` -> ``lie``), as an object array.
+
+    Labels come in runs (a label holds for a whole activity), so each run is split once.
+
+    >>> base_labels(['lie:left', 'lie:left', 'walk']).tolist()
+    ['lie', 'lie', 'walk']
+    """
+    lab = np.asarray(labels, dtype=object).reshape(-1)
+    if lab.size == 0:
+        return lab
+    starts = np.flatnonzero(np.concatenate(([True], lab[1:] != lab[:-1])))
+    heads = np.array([str(v).split(':', 1)[0] for v in lab[starts]], dtype=object)
+    return np.repeat(heads, np.diff(np.append(starts, lab.size)))
 
 
 def agreement_from_masks(active, positive, negative):

@@ -44,6 +44,7 @@ from accel_selfcal.bag.writer import typestore
 from accel_selfcal.core.calibration import CalibrationMap
 from accel_selfcal.progress import Progress
 from accel_selfcal.ros.calibrator_node import CalibratorNode, make_executor, parameter_specs
+from accel_selfcal.ros.context import private_context
 from accel_selfcal.ros.conversions import LATCHED_QOS, SENSOR_SUB_QOS
 from accel_selfcal.ros.recorder import header_stamp_ns, open_bag_writer, put_records
 
@@ -502,22 +503,6 @@ def _prior_matches(node, factory):
             and np.array_equal(prior.sensitivity, factory.sensitivity))
 
 
-def _isolated_context():
-    """Return an initialised private context whose participant discovers nothing outside."""
-    key = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
-    before = os.environ.get(key)
-    os.environ[key] = 'OFF'
-    try:
-        ctx = rclpy.Context()
-        rclpy.init(context=ctx)
-    finally:
-        if before is None:
-            os.environ.pop(key, None)
-        else:
-            os.environ[key] = before
-    return ctx
-
-
 def replay_bag(in_path, out_path, overrides=None, progress=False, window=DEFAULT_WINDOW,
                context=None, stall_s=5.0):
     """Run a bag's ``/accel/raw`` through the real CalibratorNode; write the output bag.
@@ -562,7 +547,7 @@ def replay_bag(in_path, out_path, overrides=None, progress=False, window=DEFAULT
         raise ReplayError(f'window must be in 1..{SENSOR_SUB_QOS.depth - 1}, got {window}')
     parameters = calibrator_parameters(overrides)
     own = context is None
-    ctx = _isolated_context() if own else context
+    ctx = private_context() if own else context
     replay = _Replay(ctx, in_path, out_path, overrides, window, stall_s)
     written = False
     late = None

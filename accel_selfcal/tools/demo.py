@@ -242,7 +242,8 @@ class _Run:
         from accel_selfcal.ros.emulator_bridge import EmulatorBridge
         from accel_selfcal.zstar.emulator import ZstarEmulator
 
-        self.ctx = _make_context(self.visible)
+        from accel_selfcal.ros.context import private_context
+        self.ctx = private_context(isolated=not self.visible, signal_handlers=False)
         self.emulator = ZstarEmulator(self.recording).start()
         self._state_dir = tempfile.mkdtemp(prefix='accel_selfcal_demo_')
         self.driver = ZstarDriverNode(context=self.ctx, parameter_overrides=[
@@ -463,25 +464,6 @@ class _Run:
                     len(self.active_log) >= len(self.calibrated_order)):
                 return
             time.sleep(0.01)
-
-
-def _make_context(visible):
-    """Return an initialised context: private (discovery off) unless ``visible``."""
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
-    key = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
-    before = os.environ.get(key)
-    if not visible:
-        os.environ[key] = 'OFF'
-    try:
-        ctx = rclpy.Context()
-        rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
-    finally:
-        if before is None:
-            os.environ.pop(key, None)
-        else:
-            os.environ[key] = before
-    return ctx
 
 
 def _prior_ready(calibrator, factory):

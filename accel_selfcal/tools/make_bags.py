@@ -21,7 +21,6 @@ command regenerates which bag.
 import argparse
 import json
 import math
-import os
 import shutil
 import sys
 import threading
@@ -96,22 +95,6 @@ def source_recording(name):
 
 # -- recording through the pipeline ---------------------------------------------------------
 
-def _isolated_context():
-    """Return an initialised rclpy context whose participant discovers nothing outside."""
-    import rclpy
-    key = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
-    before = os.environ.get(key)
-    os.environ[key] = 'OFF'
-    try:
-        ctx = rclpy.Context()
-        rclpy.init(context=ctx)
-    finally:
-        if before is None:
-            os.environ.pop(key, None)
-        else:
-            os.environ[key] = before
-    return ctx
-
 
 def _wait(cond, timeout, what):
     deadline = time.monotonic() + timeout
@@ -165,7 +148,8 @@ def record_pipeline(recording, out, step_timeout_s=10.0, progress=None, calibrat
     topics = ['accel/raw', 'accel/factory_calibration', 'accel/truth', 'activity/label']
     if calibrator is not None:
         topics += ['accel/calibrated', 'accel/active']
-    ctx = _isolated_context()
+    from accel_selfcal.ros.context import private_context
+    ctx = private_context()
     emulator = ZstarEmulator(recording).start()
     executor = SingleThreadedExecutor(context=ctx)
     chain = _Chain(ctx, executor)

@@ -34,8 +34,11 @@ def _claim_domain_id():
 
 
 os.environ['ROS_DOMAIN_ID'] = str(_claim_domain_id())
-# Keep ROS logs and state files inside the test run, not in ~/.ros.
-os.environ.setdefault('ROS_LOG_DIR', '/tmp/accel_selfcal_test_logs')
+# Keep ROS logs and state files (the calibrator's default state_file lives under ROS_HOME)
+# inside the test run, never in the user's ~/.ros.
+import tempfile  # noqa: E402
+os.environ['ROS_HOME'] = tempfile.mkdtemp(prefix='accel_selfcal_test_ros_home_')
+os.environ.setdefault('ROS_LOG_DIR', os.path.join(os.environ['ROS_HOME'], 'log'))
 
 import pytest  # noqa: E402
 

@@ -15,6 +15,8 @@
     output_units: g            # g (default, NOT REP-145) | m/s^2 (REP-145)
     horizon_windows: 0         # forgetting horizon in windows, 0 = remember everything
     warmup_windows: 30         # windows before the learned map replaces the prior
+    prescale: active           # active | all: samples of the paper's equation (1)
+    min_reference_g: 0.02      # floor under the detector's m in g (0 = the paper's)
     integer_input: true        # 8-bit counts: exact histogram medians
     input_min: 0.0             # valid input range; outside is dropped and counted
     input_max: 255.0

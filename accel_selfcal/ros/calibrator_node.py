@@ -50,7 +50,8 @@ _TUNABLE = {'window_size': 'set_window_size', 'threshold': 'set_threshold',
             'method': 'set_method'}
 #: Pipeline settings the saved accumulators depend on: a state saved under other values
 #: is incompatible.
-_STRUCTURAL = ('statistic', 'integer_input', 'input_min', 'input_max', 'horizon_windows')
+_STRUCTURAL = ('statistic', 'integer_input', 'input_min', 'input_max', 'horizon_windows',
+               'prescale')
 
 _METHODS = ('gietzelt2008', 'gravity')
 _STATISTICS = ('median', 'mean')
@@ -103,6 +104,14 @@ def parameter_specs():
         params.ParamSpec('prior_sensitivity', None,
                          'prior sensitivity per axis in input units per g (empty: as '
                          'prior_offset)', type=da, length=3, nonzero=True, read_only=True),
+        params.ParamSpec('prescale', str(d['prescale']),
+                         "samples the paper's prescale length (equation 1) averages over: "
+                         "active (the issue's reading) or all (the other reading)",
+                         choices=('active', 'all'), read_only=True),
+        params.ParamSpec('min_reference_g', float(d['min_reference_g']),
+                         "floor under the detector's reference deviation m, in g (keeps a "
+                         "resting start passive; 0 = the paper's detector)",
+                         min_value=0.0, max_value=1.0, read_only=True),
         params.ParamSpec('integer_input', bool(d.get('integer_input', True)),
                          'input values are integer counts (exact histogram medians)',
                          read_only=True),
@@ -195,7 +204,8 @@ class CalibratorNode(Node):
             window_size=p['window_size'], threshold=p['threshold'], method=p['method'],
             statistic=p['statistic'], horizon_windows=p['horizon_windows'],
             warmup_windows=p['warmup_windows'], integer_input=p['integer_input'],
-            input_min=p['input_min'], input_max=p['input_max'])
+            input_min=p['input_min'], input_max=p['input_max'], prescale=p['prescale'],
+            min_reference_g=p['min_reference_g'])
         self._lo = p['input_min']
         self._hi = p['input_max']
         if not self._lo < self._hi:
@@ -281,6 +291,7 @@ class CalibratorNode(Node):
                                      f'{getattr(self._config, key)!r}')
             # Warm-up is a publishing policy, not part of the accumulators: today's wins.
             saved['warmup_windows'] = self._config.warmup_windows
+            saved['min_reference_g'] = self._config.min_reference_g
             state['config'] = saved
             pipeline = StreamingPipeline(self._config, self._prior)
             pipeline.set_state(state)

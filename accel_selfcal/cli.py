@@ -30,8 +30,7 @@ EXIT_INSUFFICIENT = 3
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):
-        """Print a one-line reason and exit 2 (argparse's own usage dump is kept short)."""
-        self.print_usage(sys.stderr)
+        """Print a one-line reason and exit 2 (``--help`` shows the usage)."""
         sys.stderr.write(f'{self.prog}: error: {message}\n')
         sys.exit(EXIT_USAGE)
 

@@ -312,6 +312,28 @@ def test_corrupt_state_file_survived(harness_factory, tmp_path):
     assert h2.node.counters()['published'] == 20
 
 
+@pytest.mark.parametrize('path, value', [
+    (('detector', 'window_size'), 10 ** 12),   # would allocate a terabyte window
+    (('detector', 'm'), 1e308 * 10),           # inf after JSON: not a valid deviation
+])
+def test_state_with_absurd_numbers_is_moved_aside(harness_factory, tmp_path, path, value):
+    raw = counts_stream(120)
+    h = harness_factory(base_overrides(tmp_path))
+    h.feed(raw, stamps(len(raw)))
+    h.close()  # saves a real state
+    state = tmp_path / 'state.json'
+    payload = json.loads(state.read_text())
+    node = payload['payload']['pipeline']
+    for key in path[:-1]:
+        node = node[key]
+    node[path[-1]] = value
+    state.write_text(json.dumps(payload))
+    h2 = harness_factory(base_overrides(tmp_path))   # must start, not raise
+    assert list(tmp_path.glob('state.json.corrupt-*'))
+    h2.feed(raw[:20], stamps(20))
+    assert h2.node.counters()['published'] == 20
+
+
 def test_save_and_reset_services(harness_factory, tmp_path):
     raw = counts_stream(480)  # two rounds of the four poses: enough for a gravity fit
     h = harness_factory(base_overrides(tmp_path))

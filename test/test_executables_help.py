@@ -30,3 +30,11 @@ def test_argparse_executables_help(main, capsys):
         main(['--help'])
     assert exc.value.code == 0
     assert 'usage:' in capsys.readouterr().out
+
+
+@pytest.mark.parametrize('setting', ['g_range:=2', 'rate_hz:=5000.0', 'g_range:=3.0'])
+def test_driver_refuses_a_bad_parameter_with_exit_2(setting, capsys):
+    code = driver_node.main(['--ros-args', '-p', 'port:=loop://', '-p', setting])
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err and err[-1].startswith('zstar_driver: ')

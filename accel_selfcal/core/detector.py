@@ -29,6 +29,10 @@ _STATE_FORMAT = 'accel_selfcal.detector'
 _STATE_VERSION = 1
 
 
+#: The largest window a saved state may hold (PipelineConfig allows 100 000).
+_MAX_STATE_WINDOW = 1_000_000
+
+
 def _check_window_size(window_size):
     if isinstance(window_size, bool) or not isinstance(window_size, (int, np.integer)):
         raise ValueError(f'window_size must be an integer, got {window_size!r}')
@@ -495,7 +499,8 @@ class ActivityDetector:
             raise
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             raise StateError(f'bad detector state: {exc}') from None
-        if (horizon < 0 or n_win < 0 or not 0 <= n_act <= n_win or index < 0
+        if (w > _MAX_STATE_WINDOW or (pw is not None and pw > _MAX_STATE_WINDOW)
+                or horizon < 0 or n_win < 0 or not 0 <= n_act <= n_win or index < 0
                 or not np.isfinite(m) or m < 0 or partial.shape[0] >= w
                 or not np.all(np.isfinite(partial))
                 or (fixed is not None and not (np.isfinite(fixed) and fixed >= 0))):

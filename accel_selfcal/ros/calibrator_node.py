@@ -298,7 +298,7 @@ class CalibratorNode(Node):
             # Parameters given now win over the saved tunables (from the next window on).
             for name, setter in _TUNABLE.items():
                 getattr(pipeline, setter)(getattr(self._config, name))
-        except (StateError, KeyError, TypeError, ValueError, AttributeError) as exc:
+        except Exception as exc:  # noqa: BLE001 - any unusable state is moved aside, never fatal
             where = self._store.quarantine()
             self.get_logger().warning(f'state file incompatible ({exc}); moved aside to '
                                       f'{where}, starting fresh')

@@ -13,6 +13,7 @@ import time
 import rclpy
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType, SetParametersResult)
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import Imu
@@ -482,9 +483,9 @@ def main(args=None):
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ValueError as exc:
+    except (ValueError, ParameterException) as exc:
         import sys
-        sys.stderr.write(f'zstar_driver: {exc}\n')
+        sys.stderr.write(f'zstar_driver: bad parameter: {exc}\n')
         return 2
     finally:
         if node is not None:

@@ -48,6 +48,11 @@ def run(args):
     threshold = threshold if args.threshold is None else args.threshold
     cal, used = calibrate_recording(recording, args.method, window_size, threshold,
                                     args.statistic, args.least_squares)
+    if args.method == 'gravity' and cal.info.get('accepted') is False:
+        from accel_selfcal.core.errors import InsufficientDataError
+        raise InsufficientDataError(
+            'gravity: the fit was refused (it would not lower the still-window error); '
+            'the prior stays the best calibration: ' + str(cal.info.get('reason', '')).strip())
     result = cal.to_dict()
     result.update(bag=str(args.bag), samples=int(len(recording)), used_samples=used)
     if args.method != 'rotational':

@@ -89,7 +89,7 @@ def run(args):
     sys.stderr.write(f'record: wrote {summary["path"]} ({summary["messages"]} messages: '
                      f'{counts})\n')
     if args.json:
-        sys.stdout.write(json.dumps(summary) + '\n')
+        sys.stdout.write(json.dumps(summary, allow_nan=False) + '\n')
     return 0
 
 

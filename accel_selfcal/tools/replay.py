@@ -45,7 +45,7 @@ def run(args):
         f'replay: final {cal.method} offset {_fmt(cal.offset)} sensitivity '
         f'{_fmt(cal.sensitivity)}\n')
     if args.json:
-        sys.stdout.write(json.dumps(result.to_dict()) + '\n')
+        sys.stdout.write(json.dumps(result.to_dict(), allow_nan=False) + '\n')
     return 0
 
 

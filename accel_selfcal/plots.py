@@ -61,16 +61,17 @@ def plot_evaluation(evaluation, path, title=None):
                  fontsize=10)
     ax.set_xlabel('time (min)')
     ax.set_ylabel('raw (input units)')
-    ax.legend(loc='upper right', fontsize=7, ncol=5)
+    ax.legend(loc='upper left', bbox_to_anchor=(1.005, 1.0), fontsize=7, borderaxespad=0.0)
 
     ax = fig.add_subplot(grid[1, :])
     if target is not None:
-        for name in methods:
+        for k, name in enumerate(methods):
             err = np.linalg.norm(ev.outputs[name] - target, axis=1)
             t, y = _bin_mean(minutes, err)
-            ax.plot(t, y, lw=0.8, label=name)
+            ax.plot(t, y, lw=1.0, ls=('-', '--', ':', '-.')[k % 4], label=name)
         ax.set_ylabel(f'|error| vs {target_name} (g)')
-        ax.legend(loc='upper right', fontsize=8)
+        ax.legend(loc='upper left', bbox_to_anchor=(1.005, 1.0), fontsize=8,
+                  borderaxespad=0.0)
     else:
         ax.text(0.5, 0.5, 'no truth and no reference: no error to draw',
                 ha='center', va='center', transform=ax.transAxes)
@@ -93,7 +94,7 @@ def plot_evaluation(evaluation, path, title=None):
         ax.set_ylabel('calibrated (g)')
         ax.set_title(f'{name}: calibrated vs {target_name}', fontsize=10)
 
-    fig.suptitle(title or str(ev.report.get('bag', '')), fontsize=11)
+    fig.suptitle(title or str(ev.report.get('bag', '')), fontsize=11, y=0.93)
     fig.savefig(path, dpi=110, bbox_inches='tight')
     plt.close(fig)
     return str(path)

@@ -17,23 +17,21 @@ def int_at_least(minimum):
     return check
 
 
-def positive_float(text):
-    """Return ``text`` as a finite float > 0, or raise argparse.ArgumentTypeError."""
+def _finite_float(text, accept, rule):
     try:
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f'not a number: {text!r}') from None
-    if not math.isfinite(value) or value <= 0:
-        raise argparse.ArgumentTypeError(f'must be > 0, got {text}')
+    if not math.isfinite(value) or not accept(value):
+        raise argparse.ArgumentTypeError(f'must be {rule}, got {text}')
     return value
+
+
+def positive_float(text):
+    """Return ``text`` as a finite float > 0, or raise argparse.ArgumentTypeError."""
+    return _finite_float(text, lambda v: v > 0, '> 0')
 
 
 def non_negative_float(text):
     """Return ``text`` as a finite float >= 0, or raise argparse.ArgumentTypeError."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'not a number: {text!r}') from None
-    if not math.isfinite(value) or value < 0:
-        raise argparse.ArgumentTypeError(f'must be >= 0, got {text}')
-    return value
+    return _finite_float(text, lambda v: v >= 0, '>= 0')

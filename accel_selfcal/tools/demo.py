@@ -327,13 +327,19 @@ class _Run:
             return None
         return k
 
-    def _on_calibrated(self, msg):
+    def _store(self, msg, values, seen):
+        """Put an Imu's acceleration at its sample's row; return the row (None: unpaired)."""
         k = self._index(msg.header.stamp)
+        if k is not None:
+            acc = msg.linear_acceleration
+            values[k] = (acc.x, acc.y, acc.z)
+            seen[k] = True
+        return k
+
+    def _on_calibrated(self, msg):
+        k = self._store(msg, self.live.calibrated, self.live.has_calibrated)
         if k is None:
             return
-        acc = msg.linear_acceleration
-        self.live.calibrated[k] = (acc.x, acc.y, acc.z)
-        self.live.has_calibrated[k] = True
         with self._progress:
             self.calibrated_order.append(k)
             self._progress.notify_all()
@@ -342,12 +348,7 @@ class _Run:
         self.active_log.append(bool(msg.data))
 
     def _on_truth(self, msg):
-        k = self._index(msg.header.stamp)
-        if k is None:
-            return
-        acc = msg.linear_acceleration
-        self.live.truth[k] = (acc.x, acc.y, acc.z)
-        self.live.has_truth[k] = True
+        self._store(msg, self.live.truth, self.live.has_truth)
 
     def _on_calibration(self, msg):
         if len(msg.data) == 6:

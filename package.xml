@@ -14,7 +14,8 @@
   <maintainer email="accel-selfcal@example.org">accel_selfcal developers</maintainer>
   <license>Apache-2.0</license>
 
-  <buildtool_depend>ament_python</buildtool_depend>
+  <!-- ament_python is a build type (the export below), not a rosdep key: no
+       buildtool_depend for it, as in `ros2 pkg create --build-type ament_python`. -->
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
@@ -27,22 +28,25 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-serial</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- rosbags and mcap are not in rosdep's base keys everywhere: the pip keys below
-       resolve through rosdep's python index; requirements.txt pins them for the pip route. -->
+  <!-- rosbags and mcap have no Debian packages: these keys resolve to pip installs
+       (rosdep's python.yaml); mcap-ros2-support is the key that brings the mcap package.
+       test/test_rosdep_keys.py checks every key here against the rosdep lists. -->
   <exec_depend>python3-rosbags-pip</exec_depend>
-  <exec_depend>python3-mcap-pip</exec_depend>
+  <exec_depend>mcap-ros2-support</exec_depend>
 
   <test_depend>ament_copyright</test_depend>
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
-  <test_depend>python3-pydocstyle</test_depend>
+  <test_depend>pydocstyle</test_depend>
   <test_depend>python3-flake8</test_depend>
+  <test_depend>python3-pytest-timeout</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -3,4 +3,5 @@ import sys
 
 from accel_selfcal.cli import main
 
-sys.exit(main())
+if __name__ == '__main__':
+    sys.exit(main())

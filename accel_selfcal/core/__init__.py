@@ -1,10 +1,15 @@
 """The algorithms: numpy and the standard library only (no rclpy, no serial, no file I/O).
 
-See docs/algorithm.md for the exact math.
+The three calibrations, each an ``(N, 3)`` array of raw samples in and a
+:class:`CalibrationMap` out: :func:`calibrate_gietzelt` (the paper's, Gietzelt et al.
+2008), :func:`calibrate_gravity` (the detector-gated gravity sphere) and
+:func:`calibrate_rotational` (six still poses). See docs/algorithm.md and docs/gravity.md
+for the exact math.
 """
 from accel_selfcal.core.calibration import CalibrationMap
 from accel_selfcal.core.detector import ActivityDetector, ActivityResult, detect_activity, Window
 from accel_selfcal.core.errors import AccelSelfcalError, InsufficientDataError, StateError
+from accel_selfcal.core.gravity import calibrate_gravity, GravityLearner
 from accel_selfcal.core.median import HistogramMedian
 from accel_selfcal.core.metrics import (detector_agreement, ggir_calibration_error,
                                         mean_abs_error, per_axis_mae)
@@ -18,6 +23,7 @@ __all__ = [
     'ActivityDetector',
     'ActivityResult',
     'CalibrationMap',
+    'GravityLearner',
     'HistogramMedian',
     'InsufficientDataError',
     'OnlineSelfCalibrator',
@@ -27,6 +33,7 @@ __all__ = [
     'StreamingPipeline',
     'Window',
     'calibrate_gietzelt',
+    'calibrate_gravity',
     'calibrate_rotational',
     'detect_activity',
     'detector_agreement',

@@ -21,7 +21,7 @@ import numpy as np
 
 from accel_selfcal.tools.argtypes import non_negative_float, positive_float
 
-#: The bundled bag the demo serves (relative to the repository, then to the cwd).
+#: The bundled bag the demo serves (found by accel_selfcal.resources.bundled_bag).
 DEFAULT_BAG = Path('bags') / 'showcase'
 #: The PNG written when ``--plot`` is not given (in the cwd, else in the temp dir).
 DEFAULT_PLOT = 'accel_selfcal_demo.png'
@@ -106,15 +106,14 @@ def load_demo_recording(bag=None):
     from accel_selfcal.bag import read_recording
     if bag is not None:
         return _checked(read_recording(bag), str(bag)), str(bag)
+    from accel_selfcal.resources import bundled_bag
     why = 'not found'
-    for root in dict.fromkeys((Path(__file__).resolve().parents[2], Path.cwd())):
-        path = root / DEFAULT_BAG
-        if path.exists():
-            try:
-                return _checked(read_recording(path), str(path)), str(path)
-            except ValueError as exc:     # BagError: half written, say
-                why = f'unreadable ({exc})'
-                break
+    found = bundled_bag(DEFAULT_BAG.name)   # share/accel_selfcal/bags or the clone
+    for path in [found] if found is not None else []:
+        try:
+            return _checked(read_recording(path), str(path)), str(path)
+        except ValueError as exc:     # BagError: half written, say
+            why = f'unreadable ({exc})'
     from accel_selfcal.sim.scenarios import simulate
     sys.stderr.write(f'accel-selfcal demo: {DEFAULT_BAG} {why}; serving the '
                      'simulator\'s showcase (seed 0) instead\n')

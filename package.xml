@@ -15,7 +15,7 @@
   <license>Apache-2.0</license>
 
   <!-- ament_python is a build type (the export below), not a rosdep key: no
-       buildtool_depend for it, as in `ros2 pkg create --build-type ament_python`. -->
+       buildtool_depend for it, as ros2 pkg create writes for an ament_python package. -->
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>

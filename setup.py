@@ -1,4 +1,4 @@
-"""setup for accel_selfcal: one file for both routes, a pip wheel and a colcon (ament_python) build.
+"""setup for accel_selfcal: one file for both routes, a pip wheel and a colcon build.
 
 - pip (``pip install .`` or a wheel): the pure-Python dependencies are declared below;
   the ROS 2 Jazzy Python packages come with the ``ros`` extra

@@ -189,6 +189,11 @@ def main(argv=None):
     except (FileNotFoundError, IsADirectoryError, PermissionError, ValueError) as exc:
         code = EXIT_USAGE
         tee.write(f'accel-selfcal {args.command}: {exc}\n')
+    except ImportError as exc:
+        if not (exc.name and exc.name.split('.')[0] in ROS_MODULES):
+            raise
+        code = EXIT_USAGE
+        tee.write(f'accel-selfcal {args.command}: {ROS_HINT} (No module named {exc.name!r})\n')
     except KeyboardInterrupt:
         code = 130
     finally:

@@ -136,8 +136,11 @@ def test_calibrate_readable_summary(bags, capsys):
 def test_unsupported_data_exits_3(constant_bag, method, capsys):
     assert cli.main(['calibrate', str(constant_bag), '--method', method, '--json']) == 3
     captured = capsys.readouterr()
-    assert captured.out == ''
     assert len(captured.err.strip().splitlines()) == 1
+    # --json: one JSON object on stdout even on failure, with the reason and the status
+    failure = _one_json(captured.out)
+    assert failure['exit_code'] == 3 and failure['command'] == 'calibrate'
+    assert failure['error'] == captured.err.strip()
 
 
 def test_evaluate_json_schema(bags, capsys):
@@ -168,7 +171,8 @@ def test_evaluate_without_reference_gives_nulls_and_table(bags, capsys):
 def test_evaluate_constant_bag_exits_3(constant_bag, capsys):
     assert cli.main(['evaluate', str(constant_bag), '--methods', 'gietzelt2008',
                      '--json']) == 3
-    assert capsys.readouterr().out == ''
+    failure = _one_json(capsys.readouterr().out)   # the failure as one JSON object
+    assert failure['exit_code'] == 3 and 'no method could calibrate' in failure['error']
 
 
 def test_json_stdout_is_clean_in_a_real_process(bags):

@@ -438,7 +438,7 @@ def test_bad_input_counted_never_published(harness_factory, tmp_path):
     status = [s for a in h.diag for s in a.status if s.name.endswith('input')][-1]
     values = {kv.key: kv.value for kv in status.values}
     assert int(values['non_finite']) == expect['non_finite']
-    assert status.hardware_id == 'accel_link'
+    assert status.hardware_id == '/accel/raw frame accel_link'
     cal = [s for a in h.diag for s in a.status if s.name == 'accel_calibrator: calibration'][-1]
     cal_values = {kv.key: kv.value for kv in cal.values}
     for key in ('offset', 'sensitivity', 'method', 'past_warmup', 'active_windows',

@@ -34,7 +34,8 @@ from accel_selfcal.core.units import STANDARD_GRAVITY
 from accel_selfcal.ros import params
 from accel_selfcal.ros.conversions import calibrated_qos, LATCHED_QOS, SENSOR_SUB_QOS
 from accel_selfcal.ros.diagnostics import (DIAGNOSTICS_TOPIC, ERROR, frequency_level,
-                                           make_array, make_status, OK, WARN)
+                                           input_hardware_id, make_array, make_status, OK,
+                                           status_prefix, WARN)
 from accel_selfcal.state_store import default_state_path, StateStore
 
 NODE_NAME = 'accel_calibrator'
@@ -240,7 +241,8 @@ class CalibratorNode(Node):
         self._pub_map = self.create_publisher(Float64MultiArray, 'accel/calibration',
                                               LATCHED_QOS)
         self._pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
-        self.create_subscription(Imu, 'accel/raw', self._on_raw, SENSOR_SUB_QOS, raw=True)
+        self._raw_sub = self.create_subscription(Imu, 'accel/raw', self._on_raw,
+                                                 SENSOR_SUB_QOS, raw=True)
         self.create_subscription(Float64MultiArray, 'accel/factory_calibration',
                                  self._on_factory, LATCHED_QOS)
         self.create_service(Trigger, '~/save_calibration', self._srv_save)
@@ -553,14 +555,15 @@ class CalibratorNode(Node):
             level, message = OK, f'{cal.method} calibration in force'
         else:
             level, message = WARN, 'warm-up: publishing the prior'
-        hw = self._frame or ''
-        cal_status = make_status(self.get_name(), 'calibration', level, message, hw, values)
+        hw = input_hardware_id(self._raw_sub.topic_name, self._frame)
+        prefix = status_prefix(self)
+        cal_status = make_status(prefix, 'calibration', level, message, hw, values)
         in_level, in_message = frequency_level(rate, self._expected_hz)
         if dropped > dropped0 and in_level == OK:
             in_level, in_message = WARN, f'{in_message}; {dropped - dropped0} samples dropped'
         in_values = {'rate_hz': rate, 'expected_rate_hz': self._expected_hz}
         in_values.update(self.counters())
-        in_status = make_status(self.get_name(), 'input', in_level, in_message, hw, in_values)
+        in_status = make_status(prefix, 'input', in_level, in_message, hw, in_values)
         self._pub_diag.publish(make_array(self.get_clock().now().to_msg(),
                                           [cal_status, in_status]))
         if in_level == ERROR and self._received:

@@ -1,4 +1,20 @@
-"""DiagnosticArray helpers in diagnostic_updater's naming (it is not a wheel here)."""
+"""DiagnosticArray helpers in diagnostic_updater's conventions (it is not a wheel here).
+
+As diagnostic_updater names them, a status is ``"<node>: <task>"`` with ``<node>`` the
+node's fully qualified name without its leading slash: ``zstar_driver: connection`` at
+the root, ``left/zstar_driver: connection`` under the namespace ``/left``, so two
+renamed or namespaced nodes never publish the same name. ``hardware_id`` names the
+device the status is about, stable across restarts and re-plugs where it can be:
+
+- driver: the stick's ``/dev/serial/by-id/...`` link (it carries the USB serial number),
+  else the stick's identity (its ``I`` answer and the board's factory calibration ``K``,
+  which differs from board to board) once connected, else the port as given;
+- calibrator: the sensor it calibrates, that is its resolved input topic and the
+  samples' frame_id (``/left/accel/raw frame accel_link``).
+"""
+import glob
+import os
+
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
 
@@ -24,8 +40,58 @@ def _fmt(value):
     return str(value)
 
 
+#: Where udev puts the stable links to USB serial devices.
+SERIAL_BY_ID = '/dev/serial/by-id'
+
+
+def status_prefix(node):
+    """Return diagnostic_updater's name prefix for ``node``: its FQN without the ``/``."""
+    return node.get_fully_qualified_name().lstrip('/')
+
+
+def serial_by_id(port, by_id_dir=None):
+    """Return the ``/dev/serial/by-id`` link that points at ``port``, or None."""
+    by_id_dir = SERIAL_BY_ID if by_id_dir is None else by_id_dir
+    if not port or '://' in port:
+        return None
+    if os.path.dirname(port) == by_id_dir:
+        return port
+    try:
+        target = os.path.realpath(port)
+        for link in sorted(glob.glob(os.path.join(by_id_dir, '*'))):
+            if os.path.realpath(link) == target:
+                return link
+    except OSError:
+        return None
+    return None
+
+
+def port_hardware_id(port, device_info='', factory=None, by_id_dir=None):
+    """Return the driver's hardware_id: by-id link, else the stick's identity, else port.
+
+    ``factory`` is the board's factory calibration (a list of six numbers) or None.
+    """
+    link = serial_by_id(port, by_id_dir)
+    if link:
+        return link
+    if device_info or factory:
+        ident = ' '.join(str(device_info).split()) or 'ZSTAR'
+        if factory:
+            ident += ' K[' + ','.join(f'{v:g}' for v in factory) + ']'
+        return ident
+    return str(port)
+
+
+def input_hardware_id(topic, frame_id):
+    """Return a calibrator's hardware_id: the resolved input topic and the frame_id."""
+    return f'{topic} frame {frame_id}' if frame_id else str(topic)
+
+
 def make_status(node_name, name, level, message, hardware_id='', values=None):
-    """Return a DiagnosticStatus named ``"<node>: <name>"`` with key/value pairs."""
+    """Return a DiagnosticStatus named ``"<node>: <name>"`` with key/value pairs.
+
+    ``node_name`` is :func:`status_prefix` of the node (or any fixed prefix).
+    """
     status = DiagnosticStatus()
     status.level = bytes([_level_int(level)])
     status.name = f'{node_name}: {name}'

@@ -439,7 +439,10 @@ class ZstarDriverNode(Node):
         jitter = [abs((b - a) * 1e-6 - period_ms) for a, b in zip(stamps, stamps[1:])]
         jitter_mean = sum(jitter) / len(jitter) if jitter else 0.0
         jitter_max = max(jitter) if jitter else 0.0
-        rate = diag.make_status(NODE_NAME, 'sample rate', level, message, self._port, {
+        prefix = diag.status_prefix(self)
+        hw = diag.port_hardware_id(self._port, self.device_info,
+                                   self.factory.as_list() if self.factory else None)
+        rate = diag.make_status(prefix, 'sample rate', level, message, hw, {
             'actual_hz': actual, 'expected_hz': self._rate_hz,
             'interval_jitter_mean_ms': jitter_mean, 'interval_jitter_max_ms': jitter_max})
         stats = self._parser.stats()
@@ -463,7 +466,7 @@ class ZstarDriverNode(Node):
             level, message = diag.WARN, self._problem
         else:
             level, message = diag.OK, 'connected'
-        conn = diag.make_status(NODE_NAME, 'connection', level, message, self._port, values)
+        conn = diag.make_status(prefix, 'connection', level, message, hw, values)
         self._publish(self._diag_pub, diag.make_array(now.to_msg(), [conn, rate]))
 
 

@@ -1,45 +1,100 @@
-"""Start the ZSTAR driver and the calibrator with the params files in config/.
+"""Start the ZSTAR driver and the calibrator, or the calibrator alone, in one namespace.
 
-Usage (with a full ROS 2 install)::
+Usage (a sourced ROS 2 Jazzy workspace in which accel_selfcal is built)::
 
     ros2 launch accel_selfcal accel_selfcal.launch.py port:=/dev/ttyACM0
     ros2 launch accel_selfcal accel_selfcal.launch.py output_units:=m/s^2
+    # a prior from `accel-selfcal calibrate BAG --method gravity --out prior.yaml`:
+    ros2 launch accel_selfcal accel_selfcal.launch.py calibrator_params_file:=prior.yaml
+    # calibrator only (another IMU driver, or `ros2 bag play` with use_sim_time):
+    ros2 launch accel_selfcal accel_selfcal.launch.py driver:=false \\
+        input_topic:=/imu/data_raw use_sim_time:=true
+    # two sensors: one launch per namespace (topics, node names and diagnostics move)
+    ros2 launch accel_selfcal accel_selfcal.launch.py namespace:=left port:=/dev/ttyACM0
+    ros2 launch accel_selfcal accel_selfcal.launch.py namespace:=right port:=/dev/ttyACM1
 
-The calibrator publishes g by default (the user's spec); pass ``output_units:=m/s^2``
-for consumers that expect REP-145 units.
+Arguments (``ros2 launch accel_selfcal accel_selfcal.launch.py --show-args``):
+
+- ``namespace``: pushed onto both nodes; their relative topics (``accel/raw``,
+  ``accel/calibrated``, ...) become ``/<namespace>/accel/...``, the nodes
+  ``/<namespace>/zstar_driver`` and ``/<namespace>/accel_calibrator``, their diagnostics
+  ``<namespace>/zstar_driver: ...`` (``/diagnostics`` itself stays global), and the
+  calibrator's default state file ``<namespace>_accel_calibrator_state.json``;
+- ``driver``: ``true`` starts the driver; ``false`` is the calibrator-only mode;
+- ``input_topic``: what the calibrator subscribes to as ``accel/raw`` (a remap; raw
+  counts or uncalibrated g in ``sensor_msgs/Imu.linear_acceleration``);
+- ``driver_params_file``, ``calibrator_params_file``: a params file per node (defaults:
+  the package's ``config/``; a file may set only some parameters, the others keep
+  their defaults, and ``/**:`` matches the node in any namespace);
+- ``port``, ``output_units``: the most common parameters, applied over the file;
+- ``use_sim_time``: both nodes on /clock (bag playback with ``--clock``).
 """
 import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
+from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+from launch_ros.parameter_descriptions import ParameterValue
 
 PACKAGE = 'accel_selfcal'
 DRIVER_EXECUTABLE = 'zstar_driver'
 CALIBRATOR_EXECUTABLE = 'calibrator'
+DRIVER_NAME = 'zstar_driver'
+CALIBRATOR_NAME = 'accel_calibrator'
 DRIVER_PARAMS = 'zstar_driver.yaml'
 CALIBRATOR_PARAMS = 'calibrator.yaml'
+#: The calibrator's input, relative: the namespace moves it; ``input_topic`` remaps it.
+RAW_TOPIC = 'accel/raw'
+
+
+def launch_arguments(config):
+    """Return the DeclareLaunchArgument actions (``config``: the package's config dir)."""
+    return [
+        DeclareLaunchArgument('namespace', default_value='',
+                              description='namespace of both nodes and their topics'),
+        DeclareLaunchArgument('driver', default_value='true', choices=['true', 'false'],
+                              description="start the ZSTAR driver; 'false': calibrator only, "
+                                          'fed by input_topic'),
+        DeclareLaunchArgument('input_topic', default_value=RAW_TOPIC,
+                              description='sensor_msgs/Imu topic the calibrator reads '
+                                          '(relative names are in the namespace)'),
+        DeclareLaunchArgument('port', default_value='/dev/ttyACM0',
+                              description='ZSTAR USB stick: device path, /dev/serial/by-id '
+                                          'link or pyserial URL'),
+        DeclareLaunchArgument('output_units', default_value='g', choices=['g', 'm/s^2'],
+                              description="calibrated output units: 'g' or 'm/s^2' (REP-145)"),
+        DeclareLaunchArgument('use_sim_time', default_value='false',
+                              choices=['true', 'false'],
+                              description='use /clock (bag playback) for both nodes'),
+        DeclareLaunchArgument('driver_params_file',
+                              default_value=os.path.join(config, DRIVER_PARAMS),
+                              description='params file of the driver'),
+        DeclareLaunchArgument('calibrator_params_file',
+                              default_value=os.path.join(config, CALIBRATOR_PARAMS),
+                              description='params file of the calibrator (e.g. the prior '
+                                          'that `accel-selfcal calibrate --out` writes)'),
+    ]
 
 
 def generate_launch_description():
     """Return the driver + calibrator launch description."""
     config = os.path.join(get_package_share_directory(PACKAGE), 'config')
-    port = LaunchConfiguration('port')
-    units = LaunchConfiguration('output_units')
     namespace = LaunchConfiguration('namespace')
+    sim_time = ParameterValue(LaunchConfiguration('use_sim_time'), value_type=bool)
     return LaunchDescription([
-        DeclareLaunchArgument('port', default_value='/dev/ttyACM0',
-                              description='ZSTAR USB stick: device path or pyserial URL'),
-        DeclareLaunchArgument('output_units', default_value='g',
-                              description="calibrated output units: 'g' or 'm/s^2'"),
-        DeclareLaunchArgument('namespace', default_value='',
-                              description='namespace for both nodes and their topics'),
-        Node(package=PACKAGE, executable=DRIVER_EXECUTABLE, name='zstar_driver',
+        *launch_arguments(config),
+        Node(package=PACKAGE, executable=DRIVER_EXECUTABLE, name=DRIVER_NAME,
              namespace=namespace, output='screen',
-             parameters=[os.path.join(config, DRIVER_PARAMS), {'port': port}]),
-        Node(package=PACKAGE, executable=CALIBRATOR_EXECUTABLE, name='accel_calibrator',
+             condition=IfCondition(LaunchConfiguration('driver')),
+             parameters=[LaunchConfiguration('driver_params_file'),
+                         {'port': LaunchConfiguration('port'), 'use_sim_time': sim_time}]),
+        Node(package=PACKAGE, executable=CALIBRATOR_EXECUTABLE, name=CALIBRATOR_NAME,
              namespace=namespace, output='screen',
-             parameters=[os.path.join(config, CALIBRATOR_PARAMS), {'output_units': units}]),
+             remappings=[(RAW_TOPIC, LaunchConfiguration('input_topic'))],
+             parameters=[LaunchConfiguration('calibrator_params_file'),
+                         {'output_units': LaunchConfiguration('output_units'),
+                          'use_sim_time': sim_time}]),
     ])

@@ -1,7 +1,7 @@
 """The launch file parses and names executables and params files that exist.
 
 There is no ``launch`` package in the pip route, so this reads the file's syntax tree
-instead of importing it.
+instead of importing it (test_launch_run.py runs it where launch is installed).
 """
 import ast
 import configparser
@@ -60,3 +60,15 @@ def test_package_xml_is_format_3_with_runtime_dependencies():
                 'std_srvs', 'python3-numpy', 'python3-serial'):
         assert dep in deps, dep
     assert root.find('export/build_type').text == 'ament_python'
+
+
+def test_launch_declares_the_documented_arguments():
+    tree, _ = _constants()
+    declared = {call.args[0].value for call in ast.walk(tree)
+                if isinstance(call, ast.Call) and getattr(call.func, 'id', '')
+                == 'DeclareLaunchArgument'}
+    assert declared == {'namespace', 'driver', 'input_topic', 'port', 'output_units',
+                        'use_sim_time', 'driver_params_file', 'calibrator_params_file'}
+    doc = ast.get_docstring(tree)
+    for name in declared:
+        assert f'``{name}``' in doc, f'{name} is not documented in the launch file'

@@ -1,0 +1,154 @@
+"""The launch file run for real: driver + calibrator in a namespace, and calibrator only.
+
+Needs ``launch`` and ``launch_ros`` (a ROS 2 Jazzy install: there are no pip wheels of
+them) and accel_selfcal built and sourced (``ros2 run`` must find its executables through
+the ament index); skipped with the reason otherwise. Runs in a sourced workspace as::
+
+    source /opt/ros/jazzy/setup.bash && source install/setup.sh
+    python3 -m pytest src/accel_selfcal/test/test_launch_run.py
+"""
+import asyncio
+import importlib.util
+import pathlib
+import threading
+import time
+
+import pytest
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+LAUNCH_FILE = REPO / 'launch' / 'accel_selfcal.launch.py'
+
+launch = pytest.importorskip(
+    'launch', reason='launch is not installed (it comes with ROS 2 Jazzy; no pip wheel)')
+if not hasattr(launch, 'LaunchService'):   # the clone's launch/ folder, a namespace package
+    pytest.skip('launch is not installed (it comes with ROS 2 Jazzy; no pip wheel)',
+                allow_module_level=True)
+launch_ros = pytest.importorskip(
+    'launch_ros', reason='launch_ros is not installed (it comes with ROS 2 Jazzy; no pip '
+                         'wheel: ros-jazzy-launch-ros is not on PyPI)')
+rclpy = pytest.importorskip('rclpy')
+
+
+def _installed():
+    from ament_index_python.packages import get_package_prefix, PackageNotFoundError
+    try:
+        prefix = pathlib.Path(get_package_prefix('accel_selfcal'))
+    except (PackageNotFoundError, KeyError, ValueError):
+        return None
+    lib = prefix / 'lib' / 'accel_selfcal'
+    return lib if (lib / 'calibrator').is_file() else None
+
+
+pytestmark = [pytest.mark.ros, pytest.mark.pty, pytest.mark.slow,
+              pytest.mark.skipif(_installed() is None,
+                                 reason='accel_selfcal is not in the ament index: build it '
+                                        'with colcon and source install/setup.sh')]
+
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from sensor_msgs.msg import Imu  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+
+from accel_selfcal.ros.conversions import SENSOR_SUB_QOS  # noqa: E402
+
+
+def _description():
+    spec = importlib.util.spec_from_file_location('accel_selfcal_launch', LAUNCH_FILE)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.generate_launch_description()
+
+
+class _Launched:
+    """A LaunchService running the launch file with ``args`` in a thread of its own."""
+
+    def __init__(self, args):
+        self.service = launch.LaunchService(argv=[f'{k}:={v}' for k, v in args.items()])
+        self.service.include_launch_description(_description())
+        self.loop = asyncio.new_event_loop()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self):
+        asyncio.set_event_loop(self.loop)
+        self.code = self.loop.run_until_complete(self.service.run_async())
+
+    def __enter__(self):
+        self.thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self.loop.call_soon_threadsafe(self.service.shutdown)
+        self.thread.join(timeout=30.0)
+
+
+def _collect(ctx, topics, until, timeout=60.0, publish=None):
+    node = rclpy.create_node('launch_test_probe', context=ctx)
+    got = {t: [] for t in topics}
+    for topic, kind in topics.items():
+        qos = SENSOR_SUB_QOS if kind is Imu else 50
+        node.create_subscription(kind, topic, got[topic].append, qos)
+    pub = node.create_publisher(Imu, publish, SENSOR_SUB_QOS) if publish else None
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    deadline = time.monotonic() + timeout
+    i = 0
+    while time.monotonic() < deadline and not until(got):
+        executor.spin_once(timeout_sec=0.05)
+        if pub is not None:
+            msg = Imu()
+            msg.header.stamp = node.get_clock().now().to_msg()
+            msg.header.frame_id = 'imu_link'
+            msg.linear_acceleration.x = 128.0 + (i % 7)
+            msg.linear_acceleration.y = 128.0
+            msg.linear_acceleration.z = 151.0
+            pub.publish(msg)
+            i += 1
+    node.destroy_node()
+    return got
+
+
+def _names(arrays):
+    return {s.name for a in arrays for s in a.status}
+
+
+def test_driver_and_calibrator_in_a_namespace(ros_context, tmp_path):
+    from accel_selfcal.zstar.emulator import ZstarEmulator
+    stick = ZstarEmulator().start()
+    prior = tmp_path / 'prior.yaml'
+    prior.write_text('/**:\n  ros__parameters:\n'
+                     f'    state_file: {tmp_path / "state.json"}\n'
+                     '    prior_offset: [128.4, 126.9, 131.2]\n'
+                     '    prior_sensitivity: [23.1, 23.6, 22.9]\n')
+    try:
+        with _Launched({'namespace': 'lt1', 'port': stick.port_path,
+                        'calibrator_params_file': str(prior)}):
+            got = _collect(ros_context, {'/lt1/accel/calibrated': Imu,
+                                         '/diagnostics': DiagnosticArray},
+                           lambda g: len(g['/lt1/accel/calibrated']) >= 20
+                           and {'lt1/zstar_driver: connection',
+                                'lt1/accel_calibrator: calibration'}
+                           <= _names(g['/diagnostics']))
+    finally:
+        stick.stop()
+    assert len(got['/lt1/accel/calibrated']) >= 20
+    assert {'lt1/zstar_driver: connection', 'lt1/accel_calibrator: calibration'} \
+        <= _names(got['/diagnostics'])
+    cal = [s for a in got['/diagnostics'] for s in a.status
+           if s.name == 'lt1/accel_calibrator: calibration'][-1]
+    assert dict((kv.key, kv.value) for kv in cal.values)['prior_source'] == 'params'
+
+
+def test_calibrator_only_with_a_remapped_input(ros_context, tmp_path):
+    params = tmp_path / 'cal.yaml'
+    params.write_text(f'/**:\n  ros__parameters:\n    state_file: {tmp_path / "s.json"}\n')
+    with _Launched({'namespace': 'lt2', 'driver': 'false', 'input_topic': '/imu/data_raw',
+                    'calibrator_params_file': str(params)}):
+        got = _collect(ros_context, {'/lt2/accel/calibrated': Imu,
+                                     '/diagnostics': DiagnosticArray},
+                       lambda g: len(g['/lt2/accel/calibrated']) >= 20
+                       and any('/imu/data_raw' in s.hardware_id
+                               for a in g['/diagnostics'] for s in a.status),
+                       publish='/imu/data_raw')
+    assert len(got['/lt2/accel/calibrated']) >= 20
+    names = _names(got['/diagnostics'])
+    assert 'lt2/accel_calibrator: input' in names
+    assert not any(n.startswith('lt2/zstar_driver') for n in names)

@@ -20,6 +20,7 @@ import re
 import sys
 
 from setuptools import find_packages, setup
+from setuptools.command.develop import develop
 
 package_name = 'accel_selfcal'
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -51,6 +52,24 @@ def console_scripts(argv=None):
     if WHEEL_COMMANDS & set(argv):
         return list(CLI_SCRIPTS)
     return CLI_SCRIPTS + ROS2_RUN_SCRIPTS
+
+
+class DevelopWithShebang(develop):
+    """``develop`` (colcon --symlink-install) with setup.cfg's build_scripts shebang.
+
+    ``install`` takes ``[build_scripts] executable`` for its scripts; ``develop`` would
+    write the path of the Python that runs colcon, which may lack numpy and rclpy.
+    """
+
+    def install_wrapper_scripts(self, dist):
+        from setuptools.command.develop import VersionlessRequirement
+        from setuptools.command.easy_install import ScriptWriter
+        executable = self.get_finalized_command('build_scripts').executable
+        if self.exclude_scripts or not executable:
+            return super().install_wrapper_scripts(dist)
+        header = f'#!{executable}\n'
+        for args in ScriptWriter.best().get_args(VersionlessRequirement(dist), header):
+            self.write_script(*args)
 
 
 #: Runtime dependencies of the pip route (requirements.lock pins the tested set).
@@ -113,4 +132,5 @@ setup(
         'Topic :: Scientific/Engineering',
     ],
     entry_points={'console_scripts': console_scripts()},
+    cmdclass={'develop': DevelopWithShebang},
 )

@@ -1,8 +1,9 @@
 """CI smoke run of the colcon-installed executables: emulator -> driver -> calibrator.
 
-Starts ``zstar_emulator``, ``zstar_driver`` and ``calibrator`` from the install tree as
-``ros2 run`` would, and waits (bounded) until ``accel/calibrated`` and ``accel/active``
-arrive. Run with the pip route's Python and PYTHONPATH on the install's site-packages.
+Executes ``zstar_emulator``, ``zstar_driver`` and ``calibrator`` from the install tree
+directly, as ``ros2 run`` does (their ``#!/usr/bin/env python3`` shebang picks the python3
+on PATH), and waits (bounded) until ``accel/calibrated`` and ``accel/active`` arrive. Run
+in a sourced workspace (``. install/setup.sh``) with the ROS Python first on PATH.
 """
 import argparse
 import os
@@ -24,16 +25,16 @@ def main():
     state = tempfile.mkdtemp(prefix='accel_selfcal_smoke_')
     procs = []
     try:
-        emu = subprocess.Popen([sys.executable, str(lib / 'zstar_emulator'), '--rate', '20'],
+        emu = subprocess.Popen([str(lib / 'zstar_emulator'), '--rate', '20'],
                                stdout=subprocess.PIPE, text=True, env=env)
         procs.append(emu)
         port = emu.stdout.readline().strip()
         print(f'emulator serves {port}', flush=True)
         procs.append(subprocess.Popen(
-            [sys.executable, str(lib / 'zstar_driver'), '--ros-args', '-p', f'port:={port}'],
+            [str(lib / 'zstar_driver'), '--ros-args', '-p', f'port:={port}'],
             env=env))
         procs.append(subprocess.Popen(
-            [sys.executable, str(lib / 'calibrator'), '--ros-args',
+            [str(lib / 'calibrator'), '--ros-args',
              '-p', f'state_file:={state}/state.json'], env=env))
         return _wait_for_output(args.messages, args.timeout)
     finally:

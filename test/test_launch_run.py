@@ -7,8 +7,6 @@ the ament index); skipped with the reason otherwise. Runs in a sourced workspace
     source /opt/ros/jazzy/setup.bash && source install/setup.sh
     python3 -m pytest src/accel_selfcal/test/test_launch_run.py
 """
-import asyncio
-import importlib.util
 import pathlib
 import threading
 import time
@@ -51,33 +49,31 @@ from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from accel_selfcal.ros.conversions import SENSOR_SUB_QOS  # noqa: E402
 
 
-def _description():
-    spec = importlib.util.spec_from_file_location('accel_selfcal_launch', LAUNCH_FILE)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module.generate_launch_description()
+def _launched(args, probe):
+    """Run the launch file with ``args`` (main thread, as launch requires) while ``probe``
+    runs in a thread; shut the launch down when the probe returns; return its result."""
+    from launch.actions import IncludeLaunchDescription
+    from launch.launch_description_sources import PythonLaunchDescriptionSource
+    service = launch.LaunchService()
+    # as `ros2 launch accel_selfcal accel_selfcal.launch.py k:=v ...` includes it
+    service.include_launch_description(launch.LaunchDescription([IncludeLaunchDescription(
+        PythonLaunchDescriptionSource(str(LAUNCH_FILE)), launch_arguments=args.items())]))
+    result = {}
 
-
-class _Launched:
-    """A LaunchService running the launch file with ``args`` in a thread of its own."""
-
-    def __init__(self, args):
-        self.service = launch.LaunchService(argv=[f'{k}:={v}' for k, v in args.items()])
-        self.service.include_launch_description(_description())
-        self.loop = asyncio.new_event_loop()
-        self.thread = threading.Thread(target=self._run, daemon=True)
-
-    def _run(self):
-        asyncio.set_event_loop(self.loop)
-        self.code = self.loop.run_until_complete(self.service.run_async())
-
-    def __enter__(self):
-        self.thread.start()
-        return self
-
-    def __exit__(self, *exc):
-        self.loop.call_soon_threadsafe(self.service.shutdown)
-        self.thread.join(timeout=30.0)
+    def run_probe():
+        try:
+            result['value'] = probe()
+        except BaseException as exc:  # noqa: BLE001  re-raised in the test's thread
+            result['error'] = exc
+        finally:
+            service.shutdown()
+    thread = threading.Thread(target=run_probe, daemon=True)
+    thread.start()
+    service.run(shutdown_when_idle=False)
+    thread.join(timeout=30.0)
+    if 'error' in result:
+        raise result['error']
+    return result['value']
 
 
 def _collect(ctx, topics, until, timeout=60.0, publish=None):
@@ -119,14 +115,14 @@ def test_driver_and_calibrator_in_a_namespace(ros_context, tmp_path):
                      '    prior_offset: [128.4, 126.9, 131.2]\n'
                      '    prior_sensitivity: [23.1, 23.6, 22.9]\n')
     try:
-        with _Launched({'namespace': 'lt1', 'port': stick.port_path,
-                        'calibrator_params_file': str(prior)}):
-            got = _collect(ros_context, {'/lt1/accel/calibrated': Imu,
-                                         '/diagnostics': DiagnosticArray},
-                           lambda g: len(g['/lt1/accel/calibrated']) >= 20
-                           and {'lt1/zstar_driver: connection',
-                                'lt1/accel_calibrator: calibration'}
-                           <= _names(g['/diagnostics']))
+        got = _launched({'namespace': 'lt1', 'port': stick.port_path,
+                         'calibrator_params_file': str(prior)},
+                        lambda: _collect(ros_context, {'/lt1/accel/calibrated': Imu,
+                                                       '/diagnostics': DiagnosticArray},
+                                         lambda g: len(g['/lt1/accel/calibrated']) >= 20
+                                         and {'lt1/zstar_driver: connection',
+                                              'lt1/accel_calibrator: calibration'}
+                                         <= _names(g['/diagnostics'])))
     finally:
         stick.stop()
     assert len(got['/lt1/accel/calibrated']) >= 20
@@ -140,14 +136,14 @@ def test_driver_and_calibrator_in_a_namespace(ros_context, tmp_path):
 def test_calibrator_only_with_a_remapped_input(ros_context, tmp_path):
     params = tmp_path / 'cal.yaml'
     params.write_text(f'/**:\n  ros__parameters:\n    state_file: {tmp_path / "s.json"}\n')
-    with _Launched({'namespace': 'lt2', 'driver': 'false', 'input_topic': '/imu/data_raw',
-                    'calibrator_params_file': str(params)}):
-        got = _collect(ros_context, {'/lt2/accel/calibrated': Imu,
-                                     '/diagnostics': DiagnosticArray},
-                       lambda g: len(g['/lt2/accel/calibrated']) >= 20
-                       and any('/imu/data_raw' in s.hardware_id
-                               for a in g['/diagnostics'] for s in a.status),
-                       publish='/imu/data_raw')
+    got = _launched({'namespace': 'lt2', 'driver': 'false', 'input_topic': '/imu/data_raw',
+                     'calibrator_params_file': str(params)},
+                    lambda: _collect(ros_context, {'/lt2/accel/calibrated': Imu,
+                                                   '/diagnostics': DiagnosticArray},
+                                     lambda g: len(g['/lt2/accel/calibrated']) >= 20
+                                     and any('/imu/data_raw' in s.hardware_id
+                                             for a in g['/diagnostics'] for s in a.status),
+                                     publish='/imu/data_raw'))
     assert len(got['/lt2/accel/calibrated']) >= 20
     names = _names(got['/diagnostics'])
     assert 'lt2/accel_calibrator: input' in names

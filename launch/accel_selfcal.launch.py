@@ -7,8 +7,8 @@ Usage (a sourced ROS 2 Jazzy workspace in which accel_selfcal is built)::
     # a prior from `accel-selfcal calibrate BAG --method gravity --out prior.yaml`:
     ros2 launch accel_selfcal accel_selfcal.launch.py calibrator_params_file:=prior.yaml
     # calibrator only (another IMU driver, or `ros2 bag play` with use_sim_time):
-    ros2 launch accel_selfcal accel_selfcal.launch.py driver:=false \\
-        input_topic:=/imu/data_raw use_sim_time:=true
+    ros2 launch accel_selfcal accel_selfcal.launch.py driver:=false input_topic:=/imu/data_raw
+    ros2 launch accel_selfcal accel_selfcal.launch.py driver:=false use_sim_time:=true
     # two sensors: one launch per namespace (topics, node names and diagnostics move)
     ros2 launch accel_selfcal accel_selfcal.launch.py namespace:=left port:=/dev/ttyACM0
     ros2 launch accel_selfcal accel_selfcal.launch.py namespace:=right port:=/dev/ttyACM1

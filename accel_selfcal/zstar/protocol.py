@@ -2,7 +2,7 @@
 
 Pure: no serial port, no ROS. The emulator builds every answer with the ``encode_*``
 functions below and the driver decodes them with the parsers, so the two cannot drift.
-See ``docs/zstar.md`` and ``../shared/reference/zstar-protocol.md``.
+See ``docs/zstar.md`` and ``docs/protocol.md``.
 
 Framing of samples (``V``): ``x X y Y z Z``, six bytes, where X, Y, Z are binary and may
 themselves equal ``x``, ``y`` or ``z``. :class:`FrameParser` accepts a frame only when all

@@ -90,8 +90,10 @@ def test_run_demo_in_process_prints_a_summary_and_leaves_no_thread(tmp_path):
 def test_unreadable_bag_exits_2_with_one_line():
     res = _demo('--bag', '/nonexistent/bag', '--json', timeout=30)
     assert res.returncode == 2
-    assert res.stdout == ''
     assert len(res.stderr.strip().splitlines()) == 1
+    # --json: the failure as one JSON object on stdout
+    assert json.loads(res.stdout) == {'error': res.stderr.strip(), 'exit_code': 2,
+                                      'command': 'demo'}
 
 
 @pytest.mark.parametrize('args', [['--speed', '-1'], ['--duration', '0'],

@@ -10,6 +10,7 @@ from accel_selfcal.sim import (
     POSES, SHOWCASE_TABLE, SensorParams, draw_sensor, measure, oracle_g, sensor_params,
     simulate, temperature_c)
 from accel_selfcal.sim import body
+from accel_selfcal.sim.body import transform
 
 RATE = 20.0
 STILL = ('stand', 'sit', 'lie:supine', 'lie:prone', 'lie:left', 'lie:right', 'lie:table')
@@ -283,10 +284,18 @@ def test_drift_follows_temperature():
        st.integers(0, 1000), st.floats(-20.0, 70.0))
 def test_measure_always_gives_valid_counts(values, seed, temp):
     truth = np.resize(np.asarray(values), (len(values) // 3, 3))
-    counts = measure(draw_sensor(seed), truth, temp, np.random.default_rng(seed))
+    params = draw_sensor(seed)
+    counts = measure(params, truth, temp, np.random.default_rng(seed))
     assert counts.dtype == np.uint8 and counts.shape == truth.shape
-    big = np.abs(truth) > 7.0
-    assert np.all(np.isin(counts[big], (0, 255)))
+    # Where the noiseless reading lies beyond the ADC's ends by more than 6 sigma of the
+    # noise (plus the rounding), the count must be saturated: derived from this sensor's
+    # own offset, sensitivity and cross-axis mixing, not from a fixed g figure.
+    temps = np.full(truth.shape[0], temp)
+    sens = params.sensitivity_at(temps)
+    clean = params.offset_at(temps) + sens * transform(truth, params.cross_axis)
+    margin = 6.0 * params.noise_g * sens + 0.5
+    assert np.all(counts[clean < -margin] == 0)
+    assert np.all(counts[clean > 255.0 + margin] == 255)
 
 
 def test_measure_rejects_bad_truth():

@@ -637,8 +637,10 @@ class GravityLearner:
 
     @classmethod
     def from_config(cls, config, prior):
-        """Return a learner set up from a ``PipelineConfig`` (uses ``horizon_windows``)."""
-        return cls(prior, horizon_windows=int(getattr(config, 'horizon_windows', 0) or 0))
+        """Return a learner set up from a ``PipelineConfig`` (horizon and prior spread)."""
+        return cls(prior, horizon_windows=int(getattr(config, 'horizon_windows', 0) or 0),
+                   offset_std_g=getattr(config, 'offset_std_g', OFFSET_STD_G),
+                   gain_std=getattr(config, 'gain_std', GAIN_STD))
 
     # -- learning ------------------------------------------------------------------------------
     def on_window(self, window):

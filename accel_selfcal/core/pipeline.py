@@ -17,6 +17,9 @@ from accel_selfcal.core.errors import StateError
 from accel_selfcal.core.selfcal import OnlineSelfCalibrator
 
 METHODS = ('gietzelt2008', 'gravity')
+#: The detector window in seconds that the default ``window_size`` (40) is at 20 Hz: the
+#: calibrator and the offline tools size the window from it at any other rate.
+DEFAULT_WINDOW_S = 2.0
 _STATE_FORMAT = 'accel_selfcal.pipeline'
 _STATE_VERSION = 1
 
@@ -57,6 +60,9 @@ class PipelineConfig:
     prescale : {'active', 'all'}
         Samples averaged by the paper's step 2 (an addition: 'active' is the issue's
         reading; 'all' the other reading of equation 1, see docs/algorithm.md).
+    offset_std_g, gain_std : float
+        The prior's spread for the gravity learner: offset std in g, sensitivity std
+        relative (a sensor profile sets them; defaults: the ZSTAR profile's).
     """
 
     window_size: int = 40
@@ -70,6 +76,8 @@ class PipelineConfig:
     input_max: float = 255.0
     prescale: str = 'active'
     min_reference_g: float = 0.02
+    offset_std_g: float = 0.1
+    gain_std: float = 0.05
 
     def __post_init__(self):
         """Raise ValueError with a reason when a field is invalid."""
@@ -104,6 +112,11 @@ class PipelineConfig:
                              f'got {self.min_reference_g!r}')
         if self.prescale not in ('active', 'all'):
             raise ValueError(f"prescale must be 'active' or 'all', got {self.prescale!r}")
+        for name in ('offset_std_g', 'gain_std'):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) \
+                    or not np.isfinite(value) or not 0.0 < value <= 10.0:
+                raise ValueError(f'{name} must be a number in (0, 10], got {value!r}')
         if self.integer_input and hi - lo > 65535:
             raise ValueError(f'integer_input needs a range of at most 65536 values, '
                              f'got [{lo}, {hi}]')

@@ -42,3 +42,42 @@ def nominal_counts_per_g(g_range=DEFAULT_G_RANGE):
     """
     _, volts_per_g = G_RANGES[g_range_code(g_range)]
     return volts_per_g / ADC_VOLTS_PER_COUNT
+
+
+#: Units the calibrator takes its input in: ZSTAR counts (or any integer ADC counts), g, or
+#: m/s^2 (REP-145, what an IMU driver publishes on ``imu/data_raw``).
+INPUT_UNITS = ('counts', 'g', 'm/s^2')
+
+
+def units_per_g(units):
+    """Return how many input units one g is for a physical unit (``g`` 1, ``m/s^2`` 9.80665).
+
+    >>> units_per_g('m/s^2')
+    9.80665
+
+    Raises
+    ------
+    ValueError
+        For ``counts`` (a count's size is the sensor's, given by its profile) or an
+        unknown unit.
+    """
+    if units == 'g':
+        return 1.0
+    if units == 'm/s^2':
+        return STANDARD_GRAVITY
+    raise ValueError(f"units_per_g needs 'g' or 'm/s^2', got {units!r}")
+
+
+def window_samples(window_seconds, rate_hz):
+    """Return the detector window in samples that spans ``window_seconds`` at ``rate_hz``.
+
+    At least 2 samples (the detector's minimum), at most 100000.
+
+    >>> window_samples(2.0, 20.0), window_samples(2.0, 100.0), window_samples(2.0, 1000.0)
+    (40, 200, 2000)
+    """
+    seconds, rate = float(window_seconds), float(rate_hz)
+    if not (seconds > 0 and rate > 0 and seconds * rate < 1e12):
+        raise ValueError(f'need window_seconds > 0 and rate_hz > 0, got {window_seconds!r}, '
+                         f'{rate_hz!r}')
+    return int(min(100000, max(2, round(seconds * rate))))

@@ -29,8 +29,9 @@ from std_srvs.srv import Trigger
 
 from accel_selfcal.core.calibration import CalibrationMap
 from accel_selfcal.core.errors import StateError
-from accel_selfcal.core.pipeline import PipelineConfig, StreamingPipeline
-from accel_selfcal.core.units import STANDARD_GRAVITY
+from accel_selfcal.core.pipeline import DEFAULT_WINDOW_S, PipelineConfig, StreamingPipeline
+from accel_selfcal.core.units import INPUT_UNITS, STANDARD_GRAVITY, window_samples
+from accel_selfcal.profiles import get_profile
 from accel_selfcal.ros import params
 from accel_selfcal.ros.conversions import calibrated_qos, LATCHED_QOS, SENSOR_SUB_QOS
 from accel_selfcal.ros.diagnostics import (DIAGNOSTICS_TOPIC, ERROR, frequency_level,
@@ -57,6 +58,8 @@ _STRUCTURAL = ('statistic', 'integer_input', 'input_min', 'input_max', 'horizon_
 _METHODS = ('gietzelt2008', 'gravity')
 _STATISTICS = ('median', 'mean')
 _UNITS = ('g', 'm/s^2')
+#: Accepted stamp steps whose median gives the input rate (window_seconds -> samples).
+RATE_PROBE = 8
 
 
 def _pipeline_defaults():
@@ -70,14 +73,44 @@ def _pipeline_defaults():
     return out
 
 
-def parameter_specs():
-    """Return the calibrator's ParamSpecs (defaults of the detector from PipelineConfig)."""
-    d = _pipeline_defaults()
-    da = Parameter.Type.DOUBLE_ARRAY
+def profile_specs():
+    """Return the ParamSpecs that choose the sensor profile (declared before the others)."""
     return (
-        params.ParamSpec('window_size', int(d['window_size']),
-                         'activity detector observation window in samples (runtime, takes '
-                         'effect from the next window)', min_value=2, max_value=100000),
+        params.ParamSpec('input_units', 'counts',
+                         'unit of accel/raw: counts (ADC counts, the ZSTAR), g, or m/s^2 (an '
+                         'IMU driver\'s imu/data_raw, REP-145)', choices=INPUT_UNITS,
+                         read_only=True),
+        params.ParamSpec('sensor_profile', '',
+                         'sensor profile from the sensors file: prior, its spread, input '
+                         'range, rate (empty: mma7260q_4g for counts, generic_mems for g '
+                         'and m/s^2; docs/sensors.md)', read_only=True),
+        params.ParamSpec('sensors_file', '',
+                         'a YAML file of extra sensor profiles, added to the bundled '
+                         'config/sensors.yaml (empty: the bundled ones only)', read_only=True),
+    )
+
+
+def parameter_specs(profile=None):
+    """Return the calibrator's ParamSpecs.
+
+    Detector defaults come from PipelineConfig; the input range, integer input and the
+    expected rate from ``profile`` (a SensorProfile; default the ZSTAR at 4 g, whose values
+    are the release-1 defaults). The profile-choosing specs (:func:`profile_specs`) come
+    first.
+    """
+    d = _pipeline_defaults()
+    if profile is None:
+        profile = get_profile('', 'counts')
+    da = Parameter.Type.DOUBLE_ARRAY
+    return profile_specs() + (
+        params.ParamSpec('window_size', 0,
+                         'activity detector observation window in samples; 0 (default): '
+                         'window_seconds at the rate measured from the stamps (runtime, '
+                         'takes effect from the next window)', min_value=0, max_value=100000),
+        params.ParamSpec('window_seconds', float(DEFAULT_WINDOW_S),
+                         'detector window in seconds, used when window_size is 0 (the rate '
+                         f'is the median of the first {RATE_PROBE} stamp steps)',
+                         min_value=0.01, max_value=3600.0, read_only=True),
         params.ParamSpec('threshold', float(d['threshold']),
                          'detector threshold s of equation (3): a window is passive when '
                          'm_i / m < s (runtime, from the next window)',
@@ -105,6 +138,12 @@ def parameter_specs():
         params.ParamSpec('prior_sensitivity', None,
                          'prior sensitivity per axis in input units per g (empty: as '
                          'prior_offset)', type=da, length=3, nonzero=True, read_only=True),
+        params.ParamSpec('prior_offset_std_g', 0.0,
+                         'spread of the prior offsets in g (0: the sensor profile\'s)',
+                         min_value=0.0, max_value=10.0, read_only=True),
+        params.ParamSpec('prior_gain_std', 0.0,
+                         'relative spread of the prior sensitivities (0: the sensor '
+                         'profile\'s)', min_value=0.0, max_value=10.0, read_only=True),
         params.ParamSpec('prescale', str(d['prescale']),
                          "samples the paper's prescale length (equation 1) averages over: "
                          "active (the issue's reading) or all (the other reading)",
@@ -113,17 +152,20 @@ def parameter_specs():
                          "floor under the detector's reference deviation m, in g (keeps a "
                          "resting start passive; 0 = the paper's detector)",
                          min_value=0.0, max_value=1.0, read_only=True),
-        params.ParamSpec('integer_input', bool(d.get('integer_input', True)),
-                         'input values are integer counts (exact histogram medians)',
-                         read_only=True),
-        params.ParamSpec('input_min', float(d.get('input_min', 0.0)),
-                         'smallest valid input value; samples below are dropped and counted',
+        params.ParamSpec('integer_input', bool(profile.integer_input),
+                         'input values are integer counts (exact histogram medians; default: '
+                         'the sensor profile\'s)', read_only=True),
+        params.ParamSpec('input_min', float(profile.input_min),
+                         'smallest valid input value in input units; samples below are '
+                         'dropped and counted (default: the sensor profile\'s)',
                          min_value=-1e9, max_value=1e9, read_only=True),
-        params.ParamSpec('input_max', float(d.get('input_max', 255.0)),
-                         'largest valid input value; samples above are dropped and counted',
+        params.ParamSpec('input_max', float(profile.input_max),
+                         'largest valid input value in input units; samples above are '
+                         'dropped and counted (default: the sensor profile\'s)',
                          min_value=-1e9, max_value=1e9, read_only=True),
-        params.ParamSpec('expected_rate_hz', 20.0,
-                         'nominal input rate: diagnostics frequency check and gap detection',
+        params.ParamSpec('expected_rate_hz', float(profile.rate_hz),
+                         'nominal input rate: diagnostics frequency check, gap detection, '
+                         'first window (default: the sensor profile\'s)',
                          min_value=0.01, max_value=100000.0, read_only=True),
         params.ParamSpec('gap_periods', 5.0,
                          'a stamp step longer than this many nominal periods is a gap: the '
@@ -198,25 +240,36 @@ class CalibratorNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        self._specs = parameter_specs()
+        first = params.declare(self, profile_specs())
+        self._units = first['input_units']
+        self._profile = get_profile(first['sensor_profile'], self._units,
+                                    first['sensors_file'] or None)
+        self._specs = parameter_specs(self._profile)
         self._spec_by_name = {s.name: s for s in self._specs}
-        p = params.declare(self, self._specs)
+        p = dict(first, **params.declare(self, self._specs[len(first):]))
+        self._expected_hz = p['expected_rate_hz']
+        self._window_seconds = p['window_seconds']
+        self._rate_hz = None  # measured from the stamps (window_size 0 only)
+        self._probe = [] if p['window_size'] == 0 else None
+        window = p['window_size'] or window_samples(self._window_seconds, self._expected_hz)
+        self._prior, self._prior_source = self._params_prior(p)
+        spread = self._profile.with_prior(self._prior, p['prior_offset_std_g'] or None,
+                                          p['prior_gain_std'] or None).pipeline_fields()
         self._config = PipelineConfig(
-            window_size=p['window_size'], threshold=p['threshold'], method=p['method'],
+            window_size=window, threshold=p['threshold'], method=p['method'],
             statistic=p['statistic'], horizon_windows=p['horizon_windows'],
             warmup_windows=p['warmup_windows'], integer_input=p['integer_input'],
             input_min=p['input_min'], input_max=p['input_max'], prescale=p['prescale'],
-            min_reference_g=p['min_reference_g'])
+            min_reference_g=p['min_reference_g'], offset_std_g=spread['offset_std_g'],
+            gain_std=spread['gain_std'])
         self._lo = p['input_min']
         self._hi = p['input_max']
         if not self._lo < self._hi:
             raise ValueError(f'input_min ({self._lo}) must be below input_max ({self._hi})')
         self._scale = STANDARD_GRAVITY if p['output_units'] == 'm/s^2' else 1.0
-        self._expected_hz = p['expected_rate_hz']
         self._gap_ns = int(p['gap_periods'] * 1e9 / self._expected_hz)
         self._want_frame = p['frame_id'] or None
         self._set_frame(self._want_frame)
-        self._prior, self._prior_source = self._params_prior(p)
         self._fq_name = self.get_fully_qualified_name()
         self._store = StateStore(p['state_file'] or default_state_path(self._fq_name))
 
@@ -253,8 +306,9 @@ class CalibratorNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._publish_map()
         self.get_logger().info(
-            f'calibrating accel/raw -> accel/calibrated in {p["output_units"]} '
-            f'(method {self._config.method}, window {self._config.window_size}, threshold '
+            f'calibrating accel/raw in {self._units} (profile {self._profile.name}) -> '
+            f'accel/calibrated in {p["output_units"]} '
+            f'(method {self._config.method}, window {self._window_text()}, threshold '
             f'{self._config.threshold}, prior from {self._prior_source}, state '
             f'{self._store.path})')
         if self._scale == 1.0:
@@ -268,10 +322,19 @@ class CalibratorNode(Node):
         self._frame = frame
         self._frame_cdr = None if frame is None else frame.encode('utf-8') + b'\x00'
 
+    def _window_text(self):
+        if self._probe is None and self._rate_hz is None:
+            return f'{self._config.window_size} samples'
+        return (f'{self._window_seconds:g} s = {self._config.window_size} samples at '
+                f'{self._rate_hz or self._expected_hz:g} Hz'
+                + (' (expected; measured from the stamps next)' if self._probe is not None
+                   else ''))
+
     def _params_prior(self, p):
         offset, sens = p['prior_offset'], p['prior_sensitivity']
         if offset is None and sens is None:
-            return CalibrationMap.nominal(4.0), 'nominal'
+            prior = self._profile.prior
+            return prior, ('nominal' if prior.method == 'nominal' else 'profile')
         if offset is None or sens is None:
             raise ValueError('give both prior_offset and prior_sensitivity, or neither')
         return CalibrationMap(offset, sens, method='prior'), 'params'
@@ -358,6 +421,8 @@ class CalibratorNode(Node):
                 self._event('clock_reset', f'stamps jumped back by {-dt / 1e9:.3f} s')
             elif dt > self._gap_ns:
                 self._event('gap', f'{dt / 1e9:.3f} s without samples')
+        if self._probe is not None:
+            self._probe_rate(t)
         block = self._block
         block[0, 0] = x
         block[0, 1] = y
@@ -384,6 +449,31 @@ class CalibratorNode(Node):
         self._pub_cal.publish(bytes(out))
         self._pub_active.publish(_TRUE_CDR if active[0] else _FALSE_CDR)
         self._published += 1
+
+    def _probe_rate(self, t):
+        """Collect stamps; after RATE_PROBE steps, size the window from window_seconds.
+
+        The samples taken in so far only probed the rate: the window in progress is
+        dropped (their flags stay the prior's passive), and the first real window starts
+        at this sample with the size the measured rate gives.
+        """
+        probe = self._probe
+        probe.append(t)
+        if len(probe) <= RATE_PROBE:
+            return
+        steps = np.diff(np.asarray(probe, dtype=np.int64))
+        steps = steps[steps > 0]
+        self._probe = None
+        if steps.size == 0:
+            return
+        self._rate_hz = 1e9 / float(np.median(steps))
+        window = window_samples(self._window_seconds, self._rate_hz)
+        if window != self._config.window_size:
+            self._pipeline.reset_window()
+            self._pipeline.set_window_size(window)
+            self._config = dataclasses.replace(self._config, window_size=window)
+        self.get_logger().info(f'input rate {self._rate_hz:.3f} Hz from the stamps: window '
+                               f'{self._window_text()}')
 
     def _event(self, kind, detail):
         self._counts[kind] += 1
@@ -415,6 +505,11 @@ class CalibratorNode(Node):
             self.get_logger().info('accel/factory_calibration received; the prior from '
                                    'parameters stays in force')
             return
+        if self._units != 'counts':
+            self.get_logger().warning(f'accel/factory_calibration ignored: it is in ZSTAR '
+                                      f'counts, the input is in {self._units}',
+                                      throttle_duration_sec=60.0)
+            return
         if self._prior_source == 'factory' and _same_map(factory, self._prior):
             return
         try:
@@ -441,6 +536,14 @@ class CalibratorNode(Node):
         changes = {p.name: p.value for p in parameters if p.name in _TUNABLE}
         if not changes:
             return result
+        if changes.get('window_size') == 1:
+            return SetParametersResult(successful=False, reason=(
+                'window_size must be 0 (from window_seconds) or in the range [2, 100000], '
+                'got 1'))
+        seconds = changes.get('window_size') == 0
+        if seconds:  # back to window_seconds, at the measured (else expected) rate
+            changes['window_size'] = window_samples(self._window_seconds,
+                                                    self._rate_hz or self._expected_hz)
         try:
             config = dataclasses.replace(self._config, **changes)
         except ValueError as exc:
@@ -455,6 +558,8 @@ class CalibratorNode(Node):
                 getattr(self._pipeline, _TUNABLE[name])(getattr(self._config, name))
             return SetParametersResult(successful=False, reason=str(exc))
         self._config = config
+        if 'window_size' in changes and not seconds:
+            self._probe = None  # samples from now on; a probe in progress is moot
         self.get_logger().info('set ' + ', '.join(f'{k}={v!r}' for k, v in changes.items()))
         return result
 
@@ -544,7 +649,10 @@ class CalibratorNode(Node):
                   'prior_source': self._prior_source, 'past_warmup': past_warmup,
                   'warmup_windows': self._config.warmup_windows,
                   'window_size': self._config.window_size,
-                  'threshold': self._config.threshold}
+                  'window_seconds': self._window_seconds,
+                  'rate_from_stamps_hz': self._rate_hz or 'not measured',
+                  'threshold': self._config.threshold,
+                  'input_units': self._units, 'sensor_profile': self._profile.name}
         if cal.identified is not None:
             values['identified_axes'] = list(cal.identified)
         for key, value in _flatten(stats):

@@ -70,11 +70,37 @@ class Evaluation:
     calibrations: dict = field(default_factory=dict)
 
 
-def default_settings():
-    """Return ``(window_size, threshold)``: the calibrator's defaults (PipelineConfig)."""
-    from accel_selfcal.core.pipeline import PipelineConfig
+def default_settings(rate_hz=None):
+    """Return ``(window_size, threshold)``: the calibrator's defaults (PipelineConfig).
+
+    With ``rate_hz`` the window is the calibrator's 2 s (``DEFAULT_WINDOW_S``) at that
+    rate, as the node sizes it from the stamps (40 samples at 20 Hz, 200 at 100 Hz).
+    """
+    from accel_selfcal.core.pipeline import DEFAULT_WINDOW_S, PipelineConfig
+    from accel_selfcal.core.units import window_samples
     config = PipelineConfig()
-    return int(config.window_size), float(config.threshold)
+    if rate_hz is None:
+        return int(config.window_size), float(config.threshold)
+    return window_samples(DEFAULT_WINDOW_S, rate_hz), float(config.threshold)
+
+
+def input_units(recording):
+    """Return the unit of a recording's raw samples: ``counts`` (default), ``g``, ``m/s^2``."""
+    return str(recording.meta.get('input_units') or 'counts')
+
+
+def pipeline_config(recording, **changes):
+    """Return the PipelineConfig the calibrator would run this recording with.
+
+    The input range, integer input and prior spread are the default sensor profile's for
+    the recording's unit (:func:`input_units`; config/sensors.yaml), so a recording in g
+    or m/s^2 is streamed as the node streams it with ``input_units`` set.
+    """
+    from accel_selfcal.core.pipeline import PipelineConfig
+    from accel_selfcal.profiles import get_profile
+    fields = get_profile('', input_units(recording)).pipeline_fields()
+    fields.update(changes)
+    return PipelineConfig(**fields)
 
 
 def base_labels(labels):
@@ -167,7 +193,7 @@ def evaluate_recording(recording, reference=None, methods=DEFAULT_METHODS, windo
     if mode not in metrics.MODES:
         raise ValueError(f"mode must be 'norm' or 'sum', got {mode!r}")
     if window_size is None or threshold is None:
-        dw, dt = default_settings()
+        dw, dt = default_settings(recording.rate_hz)
         window_size = dw if window_size is None else window_size
         threshold = dt if threshold is None else threshold
     raw, keep = _finite(recording.raw)
@@ -258,10 +284,18 @@ def _run_method(method, recording, raw, keep, window_size, threshold, statistic,
 
 
 def prior_of(recording):
-    """Return the prior a calibrator would start from: factory if known, else nominal."""
+    """Return the prior a calibrator would start from: factory if known, else the profile's.
+
+    The profile is the default one of the recording's unit: the MMA7260Q nominal for
+    counts, the driver's own scaling (offset 0, 1 g = 1 g or 9.80665 m/s^2) for SI.
+    """
     if recording.factory is not None:
         return recording.factory
-    return CalibrationMap.nominal()
+    units = input_units(recording)
+    if units == 'counts':
+        return CalibrationMap.nominal()
+    from accel_selfcal.profiles import get_profile
+    return get_profile('', units).prior
 
 
 def _streaming(recording, raw, keep, window_size, threshold, progress):
@@ -272,9 +306,8 @@ def _streaming(recording, raw, keep, window_size, threshold, progress):
         g = _to_g(g)
         active = None if recording.active is None else np.asarray(recording.active)[keep]
         return recording.meta.get('final_calibration'), g, active
-    from accel_selfcal.core.pipeline import PipelineConfig, StreamingPipeline
-    config = PipelineConfig()
-    config = _with_settings(config, window_size, threshold)
+    from accel_selfcal.core.pipeline import StreamingPipeline
+    config = _with_settings(pipeline_config(recording), window_size, threshold)
     pipeline = StreamingPipeline(config, prior_of(recording))
     out = np.empty((raw.shape[0], 3))
     active = np.empty(raw.shape[0], dtype=bool)

@@ -11,7 +11,7 @@ import numpy as np
 
 from accel_selfcal.core.types import Recording
 from accel_selfcal.sim import body
-from accel_selfcal.sim.sensor import SensorParams, draw_sensor, measure
+from accel_selfcal.sim.sensor import draw_generic_sensor, draw_sensor, measure, SensorParams
 
 #: The scenarios :func:`simulate` knows.
 SCENARIOS = ('showcase', 'rotational', 'drift', 'freeliving')
@@ -38,7 +38,12 @@ AXES = ('x vertical (reads +1 g upright), y medio-lateral (to the right), '
 _MAX_SAMPLES = 200_000_000
 
 
-def simulate(scenario, seed=0, duration=None, rate_hz=20.0):
+#: The sensors :func:`simulate` can emit: the ZSTAR (8-bit counts) or a generic consumer
+#: MEMS accelerometer already in m/s^2 (``generic_mems`` profile).
+SENSORS = ('zstar', 'generic_si')
+
+
+def simulate(scenario, seed=0, duration=None, rate_hz=20.0, sensor='zstar'):
     """Return a simulated recording of ``scenario`` by the sensor that ``seed`` picks.
 
     Parameters
@@ -54,7 +59,12 @@ def simulate(scenario, seed=0, duration=None, rate_hz=20.0):
         Seconds. Truncates ``showcase`` and ``rotational`` (they cannot be longer than
         their natural length); sets the length of ``drift`` and ``freeliving``.
     rate_hz : float
-        Sample rate (the ZSTAR streams at 20 Hz).
+        Sample rate (the ZSTAR streams at 20 Hz; an IMU driver typically 100-1000 Hz).
+    sensor : {'zstar', 'generic_si'}
+        ``zstar``: 8-bit counts (:func:`~accel_selfcal.sim.sensor.draw_sensor`);
+        ``generic_si``: float m/s^2 of a consumer MEMS part
+        (:func:`~accel_selfcal.sim.sensor.draw_generic_sensor`), ``meta['input_units']``
+        ``m/s^2``, ``factory`` the driver's nominal scaling.
 
     Returns
     -------
@@ -79,7 +89,9 @@ def simulate(scenario, seed=0, duration=None, rate_hz=20.0):
     if scenario not in SCENARIOS:
         raise ValueError(f'scenario must be one of {", ".join(SCENARIOS)}, not {scenario!r}')
     rate = _check_rate(rate_hz)
-    params = draw_sensor(seed)
+    if sensor not in SENSORS:
+        raise ValueError(f'sensor must be one of {", ".join(SENSORS)}, not {sensor!r}')
+    params = draw_sensor(seed) if sensor == 'zstar' else draw_generic_sensor(seed)
     code = zlib.crc32(scenario.encode())
     wearer = np.random.default_rng([int(seed), code])
     noise_rng = np.random.default_rng([int(seed), code, 1])
@@ -118,6 +130,7 @@ def simulate(scenario, seed=0, duration=None, rate_hz=20.0):
         'temperature_step_s': TEMPERATURE_STEP_S,
         'temperature_knots_c': [round(float(v), 4) for v in knots],
         'schedule': schedule, 'mounted': mounting is not None,
+        'sensor_kind': sensor, 'input_units': 'counts' if sensor == 'zstar' else 'm/s^2',
     }
     return Recording(t_ns=_stamps(n, rate), raw=raw, truth_g=truth, labels=labels,
                      factory=params.factory_calibration(),

@@ -5,13 +5,19 @@ with ``offset(T) = offset_ref + offset_tc * (T - t_ref)`` (counts) and
 ``sensitivity(T) = sensitivity_ref * (1 + sensitivity_tc * (T - t_ref))`` (counts per g).
 ``C`` has a unit diagonal (the gain lives in ``sensitivity``) and small cross-axis terms.
 The ranges are in :func:`draw_sensor` and docs/simulator.md.
+
+:func:`draw_generic_sensor` draws the other kind: a consumer MEMS accelerometer whose
+driver already scales to m/s^2 (the ``generic_mems`` profile of config/sensors.yaml:
+16-bit at +-16 g, offset and gain errors of the MPU-6050 data sheet's size), read the
+same way with ``units='m/s^2'``: float output quantised to one LSB, no 0..255 clip.
 """
 from dataclasses import dataclass
 
 import numpy as np
 
 from accel_selfcal.core.calibration import CalibrationMap
-from accel_selfcal.core.units import ADC_COUNTS, NOMINAL_ZERO_COUNTS, nominal_counts_per_g
+from accel_selfcal.core.units import (ADC_COUNTS, NOMINAL_ZERO_COUNTS, nominal_counts_per_g,
+                                      STANDARD_GRAVITY)
 from accel_selfcal.sim.body import random_rotation, transform
 
 #: Temperature (degC) at which the true calibration (``Recording.true_calibration``) holds.
@@ -49,6 +55,11 @@ class SensorParams:
         Reference temperature of ``offset_counts`` and ``sensitivity``.
     g_range : float
         The selected range in g.
+    units : {'counts', 'm/s^2'}
+        What the sensor outputs: 8-bit counts (the ZSTAR) or m/s^2 (a driver's SI output;
+        then ``offset_counts`` is in m/s^2 and ``sensitivity`` in m/s^2 per g).
+    lsb : float
+        Output quantum in output units (1 count; for m/s^2 the driver's LSB).
     """
 
     offset_counts: np.ndarray
@@ -63,6 +74,8 @@ class SensorParams:
     factory_temp_degc: float
     t_ref_degc: float = T_REF_DEGC
     g_range: float = 4.0
+    units: str = 'counts'
+    lsb: float = 1.0
 
     def offset_at(self, temp_c):
         """Return the zero offset in counts at each temperature: shape (N, 3)."""
@@ -77,13 +90,16 @@ class SensorParams:
     def to_dict(self):
         """Return a JSON-ready dict (inverse: :meth:`from_dict`)."""
         out = {name: [float(v) for v in getattr(self, name)] for name in _FIELDS_3}
-        out['factory_zero'] = [int(v) for v in self.factory_zero]
-        out['factory_one_g'] = [int(v) for v in self.factory_one_g]
+        cast = int if self.units == 'counts' else float
+        out['factory_zero'] = [cast(v) for v in self.factory_zero]
+        out['factory_one_g'] = [cast(v) for v in self.factory_one_g]
         out['cross_axis'] = [[float(v) for v in row] for row in self.cross_axis]
         out['mounting'] = [[float(v) for v in row] for row in self.mounting]
         out['factory_temp_degc'] = float(self.factory_temp_degc)
         out['t_ref_degc'] = float(self.t_ref_degc)
         out['g_range'] = float(self.g_range)
+        out['units'] = self.units
+        out['lsb'] = float(self.lsb)
         return out
 
     @classmethod
@@ -91,8 +107,11 @@ class SensorParams:
         """Rebuild from :meth:`to_dict`; raises ValueError on a malformed dict."""
         try:
             kw = {name: np.asarray(data[name], dtype=float).reshape(3) for name in _FIELDS_3}
-            kw['factory_zero'] = kw['factory_zero'].astype(int)
-            kw['factory_one_g'] = kw['factory_one_g'].astype(int)
+            kw['units'] = str(data.get('units', 'counts'))
+            kw['lsb'] = float(data.get('lsb', 1.0))
+            if kw['units'] == 'counts':
+                kw['factory_zero'] = kw['factory_zero'].astype(int)
+                kw['factory_one_g'] = kw['factory_one_g'].astype(int)
             kw['cross_axis'] = np.asarray(data['cross_axis'], dtype=float).reshape(3, 3)
             kw['mounting'] = np.asarray(data['mounting'], dtype=float).reshape(3, 3)
             kw['factory_temp_degc'] = float(data['factory_temp_degc'])
@@ -115,6 +134,8 @@ class SensorParams:
     def factory_calibration(self):
         """Return the calibration the device's flash reports for ``K`` (method ``factory``)."""
         cal = CalibrationMap.from_factory(self.factory_zero, self.factory_one_g)
+        if self.units != 'counts':  # the driver's own scaling: the nominal, no flash
+            cal = cal.replace(method='nominal')
         return cal.replace(info={'factory_temp_degc': self.factory_temp_degc})
 
 
@@ -149,8 +170,40 @@ def draw_sensor(seed, g_range=4.0):
                         fac_zero, fac_one, fac_temp, g_range=float(g_range))
 
 
+#: Full scale and resolution of the simulated generic SI sensor (16-bit at +-16 g).
+GENERIC_FULL_SCALE_G = 16.0
+GENERIC_LSB = 2 * GENERIC_FULL_SCALE_G * STANDARD_GRAVITY / 65536
+
+
+def draw_generic_sensor(seed):
+    """Return a consumer MEMS sensor already scaled to m/s^2 that ``seed`` picks.
+
+    Its own random stream ``[seed, 2]``. Ranges (``generic_mems`` in config/sensors.yaml,
+    the MPU-6050 data sheet's tolerances as one standard deviation): zero offset
+    N(0, 50 / 50 / 80 mg); sensitivity 9.80665 m/s^2 per g * (1 + N(0, 3 %)) clipped to
+    +-9 %; cross-axis N(0, 1 %) clipped to +-2 %; mounting U(2, 5) deg; noise U(2, 4) mg
+    rms; offset drift N(0, 0.5) mg/degC; sensitivity drift N(0, 0.02) %/degC. The
+    "factory" calibration is the driver's nominal scaling (offset 0, 9.80665 per g).
+    """
+    rng = np.random.default_rng([_seed_int(seed), 2])
+    unit = STANDARD_GRAVITY
+    offset = rng.normal(0.0, 1.0, 3) * np.array([0.05, 0.05, 0.08]) * unit
+    sens = unit * (1.0 + np.clip(rng.normal(0.0, 0.03, 3), -0.09, 0.09))
+    cross = np.eye(3) + np.clip(rng.normal(0.0, 0.01, (3, 3)), -0.02, 0.02) * (1 - np.eye(3))
+    mounting = random_rotation(rng, 2.0, 5.0)
+    noise = rng.uniform(0.002, 0.004, 3)
+    off_tc = rng.normal(0.0, 0.0005, 3)
+    sens_tc = rng.normal(0.0, 0.0002, 3)
+    return SensorParams(offset, sens, cross, mounting, noise, off_tc, sens_tc,
+                        np.zeros(3), np.full(3, unit), 25.0, g_range=GENERIC_FULL_SCALE_G,
+                        units='m/s^2', lsb=GENERIC_LSB)
+
+
 def measure(params, truth_g, temp_c, rng):
-    """Return the 8-bit counts (N, 3) uint8 the sensor reads for ``truth_g`` (N, 3) in g.
+    """Return what the sensor reads for ``truth_g`` (N, 3) in g.
+
+    8-bit counts (N, 3) uint8 for the ZSTAR; float64 m/s^2 quantised to ``params.lsb``
+    and clipped to the full scale for a generic SI sensor.
 
     ``temp_c`` is the temperature per sample (N,) or a scalar; ``rng`` draws the noise.
     """
@@ -166,6 +219,10 @@ def measure(params, truth_g, temp_c, rng):
     sens = params.sensitivity_at(temp)
     counts = params.offset_at(temp) + sens * mixed
     counts += rng.standard_normal(truth.shape) * (params.noise_g * sens)
+    if params.units != 'counts':
+        full = params.g_range * STANDARD_GRAVITY
+        out = np.round(counts / params.lsb) * params.lsb
+        return np.clip(out, -full, full - params.lsb)
     np.round(counts, out=counts)
     np.clip(counts, 0, ADC_COUNTS - 1, out=counts)
     return counts.astype(np.uint8)

@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from accel_selfcal.recordings import add_input_arguments, read_input
 from accel_selfcal.tools.argtypes import int_at_least, positive_float
 
 METHODS = ('gietzelt2008', 'gravity', 'rotational')
@@ -19,7 +20,9 @@ _AXES = 'xyz'
 
 def add_arguments(parser):
     """Register the arguments of ``calibrate``."""
-    parser.add_argument('bag', help='bag directory or .mcap file with /accel/raw')
+    parser.add_argument('bag', help='bag directory or .mcap file with /accel/raw, or a '
+                                    '.csv, .npy or .npz recording (docs/calibrator.md)')
+    add_input_arguments(parser)
     parser.add_argument('--method', required=True, choices=METHODS,
                         help="the paper's self-calibration, the gravity sphere, or the "
                              'six-position (rotational) reference')
@@ -39,11 +42,10 @@ def add_arguments(parser):
 
 def run(args):
     """Calibrate the bag and report; return the exit status."""
-    from accel_selfcal.bag import read_recording
     from accel_selfcal.evaluation import default_settings
 
-    recording = read_recording(args.bag, progress=None)
-    window_size, threshold = default_settings()
+    recording = read_input(args.bag, args)
+    window_size, threshold = default_settings(recording.rate_hz)
     window_size = window_size if args.window_size is None else args.window_size
     threshold = threshold if args.threshold is None else args.threshold
     cal, used = calibrate_recording(recording, args.method, window_size, threshold,

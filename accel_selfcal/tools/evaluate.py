@@ -7,6 +7,7 @@ import json
 import sys
 
 from accel_selfcal.evaluation import DEFAULT_METHODS, METHODS
+from accel_selfcal.recordings import add_input_arguments, read_input
 from accel_selfcal.tools.argtypes import int_at_least, positive_float
 
 #: Order of the per-label columns of the table (the paper's Table I, then the rest).
@@ -16,7 +17,9 @@ _MAX_SEGMENT_ROWS = 40
 
 def add_arguments(parser):
     """Register the arguments of ``evaluate``."""
-    parser.add_argument('bag', help='bag directory or .mcap file with /accel/raw')
+    parser.add_argument('bag', help='bag directory or .mcap file with /accel/raw, or a '
+                                    '.csv, .npy or .npz recording (docs/calibrator.md)')
+    add_input_arguments(parser)
     parser.add_argument('--reference', metavar='ROTATIONAL_BAG',
                         help='a six-position bag of the same sensor: its rotational '
                              'calibration is the reference')
@@ -41,14 +44,13 @@ def add_arguments(parser):
 
 def run(args):
     """Evaluate the bag and report; return the exit status."""
-    from accel_selfcal.bag import read_recording
     from accel_selfcal.evaluation import evaluate_recording
     from accel_selfcal.progress import Progress
 
-    recording = read_recording(args.bag, progress=None)
+    recording = read_input(args.bag, args)
     reference = None
     if args.reference:
-        reference = read_recording(args.reference, progress=None)
+        reference = read_input(args.reference, args)
     methods = list(dict.fromkeys(args.methods))
     show = 'streaming' in methods and recording.calibrated is None
     with Progress(len(recording) if show else 0, 'streaming pipeline',

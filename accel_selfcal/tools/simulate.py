@@ -26,6 +26,9 @@ def add_arguments(parser):
                         help='seconds (default: the scenario\'s own length)')
     parser.add_argument('--rate', type=positive_float, default=20.0, metavar='HZ',
                         help='sample rate in Hz (default 20, the ZSTAR\'s)')
+    parser.add_argument('--sensor', choices=('zstar', 'generic_si'), default='zstar',
+                        help='zstar: 8-bit counts (default); generic_si: a consumer MEMS '
+                             'accelerometer already in m/s^2 (try --rate 100)')
     parser.add_argument('--force', action='store_true',
                         help='replace an existing bag at --out')
 
@@ -41,7 +44,7 @@ def run(args):
             raise BagError(f'{out} exists; use --force to replace it')
         remove_bag(out)
     recording = simulate(args.scenario, seed=args.seed, duration=args.duration,
-                         rate_hz=args.rate)
+                         rate_hz=args.rate, sensor=args.sensor)
     write_recording(out, recording)
     sys.stderr.write(f'simulate: wrote {out} ({len(recording)} samples, '
                      f'{len(recording) / recording.rate_hz:.0f} s of {args.scenario}, '

@@ -1,0 +1,322 @@
+"""One input path -> one Recording: bags, CSV files and NumPy ``.npy`` / ``.npz`` files.
+
+:func:`read_input` is what ``calibrate`` and ``evaluate`` call: a rosbag2 directory or an
+``.mcap`` goes to the bag reader (:func:`accel_selfcal.bag.read_recording`), a ``.csv``
+(or ``.txt``), ``.npy`` or ``.npz`` to the loaders here. Whatever the format, the result is
+the same Recording, so the JSON and the exit codes are the same: a file that cannot be
+used raises :class:`RecordingError` (a ValueError: exit 2 with a one-line reason).
+
+CSV: a header row, then one row per sample; a time column and three acceleration columns.
+Column names and the unit are found in the header (``t_s``/``time``/``timestamp``...,
+``ax ay az``/``acc_x``/``x``...; a unit in the names such as ``ax_g``, ``acc_x[m/s^2]``,
+``raw_x``) or given (``--columns T,X,Y,Z``, ``--units``); when the header allows more than
+one reading, or says no unit, the error says what to give. Time is in seconds unless the
+column's name says ``_ms``, ``_us`` or ``_ns``. A ``label`` column, if present, becomes the
+labels. ``.npy``: an (N, 4) array ``[t, x, y, z]`` (t in s, or integer ns), unit given.
+``.npz``: arrays named as the CSV columns (or ``t``/``t_s``/``t_ns`` and ``acc`` (N, 3)),
+optionally ``units`` and ``labels``. Times must increase strictly.
+"""
+import csv
+import pathlib
+import re
+
+import numpy as np
+
+from accel_selfcal.core.types import Recording
+from accel_selfcal.core.units import INPUT_UNITS
+
+#: Suffixes read by the loaders here; anything else is handed to the bag reader.
+SUFFIXES = ('.csv', '.txt', '.npy', '.npz')
+
+_TIME_NAMES = ('t', 't_s', 'time', 'time_s', 'timestamp', 'stamp', 'seconds', 'sec', 'ts',
+               't_ms', 'time_ms', 'timestamp_ms', 't_us', 'time_us', 'timestamp_us',
+               't_ns', 'time_ns', 'timestamp_ns', 'stamp_ns')
+_TIME_SCALE = {'ns': 1, 'us': 1_000, 'ms': 1_000_000}
+#: Axis-name stems: the name with the axis letter and any unit removed.
+_STEMS = ('a', 'acc', 'accel', 'acceleration', 'linear_acceleration', 'raw', '')
+_UNIT_WORDS = {'g': 'g', 'm/s^2': 'm/s^2', 'm/s2': 'm/s^2', 'ms2': 'm/s^2', 'mps2': 'm/s^2',
+               'ms-2': 'm/s^2', 'm_s2': 'm/s^2', 'm_s^2': 'm/s^2', 'counts': 'counts',
+               'count': 'counts', 'lsb': 'counts', 'raw': 'counts'}
+
+
+class RecordingError(ValueError):
+    """An input file that cannot be read as a recording (one-line reason; exit 2)."""
+
+
+def add_input_arguments(parser):
+    """Register ``--units`` and ``--columns`` (used for CSV and NumPy inputs)."""
+    parser.add_argument('--units', choices=INPUT_UNITS, default=None,
+                        help='unit of the acceleration in a CSV or NumPy input (default: '
+                             'from the header; bags: counts)')
+    parser.add_argument('--columns', default=None, metavar='T,X,Y,Z',
+                        help='CSV/npz column names of time and the three axes (default: '
+                             'found in the header)')
+
+
+def read_input(path, args=None, progress=None):
+    """Return the Recording at ``path``: a bag, a CSV, a ``.npy`` or a ``.npz`` file.
+
+    ``args`` may carry ``units`` and ``columns`` (:func:`add_input_arguments`).
+
+    Raises
+    ------
+    RecordingError, BagError
+        Both ValueErrors: the command line answers exit 2 with the message.
+    """
+    units = getattr(args, 'units', None)
+    columns = getattr(args, 'columns', None)
+    path = pathlib.Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in SUFFIXES or path.is_dir():
+        from accel_selfcal.bag import read_recording
+        rec = read_recording(path, progress=progress)
+        if units is not None:
+            rec.meta['input_units'] = units
+        return rec
+    if not path.is_file():
+        raise RecordingError(f'no file at {path}')
+    if suffix == '.npy':
+        return load_npy(path, units)
+    if suffix == '.npz':
+        return load_npz(path, units, columns)
+    return load_csv(path, units, columns)
+
+
+# -- CSV --------------------------------------------------------------------------------------
+def load_csv(path, units=None, columns=None):
+    """Return the Recording of a CSV file (see the module's docstring for the format)."""
+    path = pathlib.Path(path)
+    try:
+        with path.open(newline='') as handle:
+            reader = csv.reader(handle)
+            header = next(reader, None)
+            while header is not None and not ''.join(header).strip():
+                header = next(reader, None)
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RecordingError(f'{path}: cannot read: {exc}') from None
+    if header is None:
+        raise RecordingError(f'{path}: empty file (need a header row and samples)')
+    header = [h.strip() for h in header]
+    t_name, axes, found_units = _pick_columns(header, columns, str(path))
+    units = _resolve_units(units, found_units, axes, str(path))
+    idx = [header.index(name) for name in (t_name, *axes)]
+    try:
+        data = np.loadtxt(path, delimiter=',', skiprows=1, usecols=idx, ndmin=2,
+                          dtype=np.float64)
+    except ValueError as exc:
+        raise RecordingError(f'{path}: {_number_problem(path, header, idx, exc)}') from None
+    if data.shape[0] == 0:
+        raise RecordingError(f'{path}: no samples after the header')
+    labels = None
+    if 'label' in header:
+        labels = _labels(path, header.index('label'), data.shape[0])
+    return _recording(path, data[:, 0], data[:, 1:4], _time_scale(t_name), units, labels,
+                      'csv', {'time': t_name, 'axes': list(axes)})
+
+
+def _number_problem(path, header, idx, exc):
+    """Return which row and column hold what is not a number (for the one-line error)."""
+    with path.open(newline='') as handle:
+        reader = csv.reader(handle)
+        next(reader, None)
+        for row_no, row in enumerate(reader, start=2):
+            if not ''.join(row).strip():
+                continue
+            for i in idx:
+                cell = row[i].strip() if i < len(row) else ''
+                try:
+                    float(cell)
+                except ValueError:
+                    what = f'{cell!r}' if cell else 'nothing'
+                    return f'line {row_no}, column {header[i]!r}: {what} is not a number'
+    return str(exc).splitlines()[0]
+
+
+def _labels(path, col, n):
+    with path.open(newline='') as handle:
+        reader = csv.reader(handle)
+        next(reader, None)
+        values = [row[col].strip() if col < len(row) else '' for row in reader
+                  if ''.join(row).strip()]
+    return np.asarray(values[:n], dtype=object) if len(values) >= n else None
+
+
+# -- NumPy ------------------------------------------------------------------------------------
+def load_npy(path, units=None):
+    """Return the Recording of an (N, 4) ``[t, x, y, z]`` ``.npy`` array (unit given)."""
+    path = pathlib.Path(path)
+    try:
+        arr = np.load(path, allow_pickle=False)
+    except (OSError, ValueError, EOFError) as exc:
+        raise RecordingError(f'{path}: not a NumPy array file: '
+                             f'{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}'
+                             ) from None
+    if arr.ndim != 2 or arr.shape[1] != 4:
+        raise RecordingError(f'{path}: need an (N, 4) array [t, x, y, z], got shape '
+                             f'{arr.shape}')
+    if arr.shape[0] == 0:
+        raise RecordingError(f'{path}: empty array (no samples)')
+    if arr.dtype.kind not in 'iuf':
+        raise RecordingError(f'{path}: need numbers, got dtype {arr.dtype}')
+    if units is None:
+        raise RecordingError(f'{path}: a .npy file carries no unit: give --units '
+                             f'({" | ".join(INPUT_UNITS)})')
+    scale = 1 if arr.dtype.kind in 'iu' else 1_000_000_000
+    return _recording(path, arr[:, 0], arr[:, 1:4].astype(np.float64), scale, units, None,
+                      'npy', {'time': 'column 0 (' + ('ns' if scale == 1 else 's') + ')',
+                              'axes': ['column 1', 'column 2', 'column 3']})
+
+
+def load_npz(path, units=None, columns=None):
+    """Return the Recording of a ``.npz`` file (arrays named like CSV columns)."""
+    path = pathlib.Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            arrays = {name: npz[name] for name in npz.files}
+    except (OSError, ValueError, EOFError) as exc:
+        raise RecordingError(f'{path}: not a NumPy .npz file: '
+                             f'{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}'
+                             ) from None
+    if not arrays:
+        raise RecordingError(f'{path}: empty .npz (no arrays)')
+    if units is None and 'units' in arrays:
+        units = str(np.asarray(arrays.pop('units')).reshape(-1)[0])
+    labels = arrays.pop('labels', arrays.pop('label', None))
+    if 'acc' in arrays and columns is None:
+        acc = np.asarray(arrays.pop('acc'))
+        if acc.ndim != 2 or acc.shape[1] != 3:
+            raise RecordingError(f'{path}: "acc" must have shape (N, 3), got {acc.shape}')
+        for i, axis in enumerate('xyz'):
+            arrays[f'acc_{axis}'] = acc[:, i]
+    names = list(arrays)
+    t_name, axes, found_units = _pick_columns(names, columns, str(path))
+    units = _resolve_units(units, found_units, axes, str(path))
+    cols = [np.asarray(arrays[n]) for n in (t_name, *axes)]
+    if any(c.ndim != 1 for c in cols) or len({c.shape[0] for c in cols}) != 1:
+        raise RecordingError(f'{path}: {t_name}, {", ".join(axes)} must be 1-D arrays of '
+                             'the same length')
+    for name, col in zip((t_name, *axes), cols):
+        if col.dtype.kind not in 'iuf':
+            raise RecordingError(f'{path}: {name!r} is not numeric (dtype {col.dtype})')
+    if cols[0].shape[0] == 0:
+        raise RecordingError(f'{path}: no samples')
+    scale = _time_scale(t_name)
+    t = cols[0]
+    if labels is not None:
+        labels = np.asarray(labels).astype(str).astype(object).reshape(-1)
+        if labels.shape[0] != cols[0].shape[0]:
+            labels = None
+    return _recording(path, t, np.stack(cols[1:], axis=1).astype(np.float64), scale, units,
+                      labels, 'npz', {'time': t_name, 'axes': list(axes)})
+
+
+# -- shared -----------------------------------------------------------------------------------
+def _time_scale(name):
+    """Return nanoseconds per unit of a time column from its name (seconds by default)."""
+    low = name.lower()
+    for suffix, scale in _TIME_SCALE.items():
+        if low.endswith('_' + suffix) or low.endswith(f'[{suffix}]') or low.endswith(
+                f'({suffix})'):
+            return scale
+    return 1_000_000_000
+
+
+def _split_unit(name):
+    """Return ``(name without unit, unit or None)`` for a column name."""
+    low = name.strip().lower()
+    m = re.match(r'^(.*?)\s*[\[(]\s*([^\])]+?)\s*[\])]\s*$', low)
+    if m:
+        return m.group(1), _UNIT_WORDS.get(m.group(2).replace(' ', ''), m.group(2))
+    for word in sorted(_UNIT_WORDS, key=len, reverse=True):
+        for sep in ('_', ' '):
+            if low.endswith(sep + word):
+                return low[:-len(word) - 1], _UNIT_WORDS[word]
+    if low.startswith('raw_') or low.startswith('raw '):
+        return 'raw' + low[3:], 'counts'
+    return low, None
+
+
+def _axis_triples(names):
+    """Yield ``(stem, (x, y, z) names, unit)`` for every x/y/z acceleration triple."""
+    parsed = {}
+    for name in names:
+        base, unit = _split_unit(name)
+        m = re.match(r'^(.*?)[_ .\-]?([xyz])$', base)
+        if not m:
+            continue
+        stem = m.group(1).strip('_ .-')
+        if stem in _STEMS or 'acc' in stem:
+            parsed.setdefault((stem, unit), {})[m.group(2)] = name
+    for (stem, unit), found in parsed.items():
+        if len(found) == 3:
+            yield stem, (found['x'], found['y'], found['z']), unit
+
+
+def _pick_columns(names, columns, where):
+    """Return ``(time name, (x, y, z) names, unit from the names or None)``."""
+    if columns is not None:
+        chosen = [c.strip() for c in str(columns).split(',')]
+        if len(chosen) != 4:
+            raise RecordingError(f'--columns needs four names T,X,Y,Z, got {columns!r}')
+        missing = [c for c in chosen if c not in names]
+        if missing:
+            raise RecordingError(f'{where}: no column {", ".join(map(repr, missing))}; '
+                                 f'the header has {", ".join(names)}')
+        units = {_split_unit(c)[1] for c in chosen[1:]}
+        return chosen[0], tuple(chosen[1:]), units.pop() if len(units) == 1 else None
+    times = [n for n in names if n.strip().lower() in _TIME_NAMES
+             or _split_unit(n)[0] in ('t', 'time', 'timestamp')]
+    triples = list(_axis_triples([n for n in names if n not in times]))
+    if len(triples) > 1:  # prefer the plain acceleration names over e.g. a reference
+        plain = [t for t in triples if t[0] in _STEMS]
+        triples = plain if len(plain) == 1 else triples
+    if not times or not triples:
+        lacks = ' and '.join(w for w, ok in (('a time column', times),
+                                             ('three acceleration columns', triples)) if not ok)
+        raise RecordingError(f'{where}: missing columns: no {lacks} found in '
+                             f'{", ".join(names) or "an empty header"}; give --columns '
+                             'T,X,Y,Z')
+    if len(times) > 1 or len(triples) > 1:
+        opts = ', '.join('+'.join(t[1]) for t in triples)
+        raise RecordingError(f'{where}: ambiguous columns (time: {", ".join(times)}; axes: '
+                             f'{opts}); give --columns T,X,Y,Z')
+    return times[0], triples[0][1], triples[0][2]
+
+
+def _resolve_units(given, found, axes, where):
+    if given is not None:
+        if given not in INPUT_UNITS:
+            raise RecordingError(f'units must be one of {", ".join(INPUT_UNITS)}, '
+                                 f'got {given!r}')
+        return given
+    if found in INPUT_UNITS:
+        return found
+    raise RecordingError(f'{where}: the unit of {", ".join(axes)} is not in the header: '
+                         f'give --units ({" | ".join(INPUT_UNITS)})')
+
+
+def _recording(path, t, xyz, scale, units, labels, reader, columns):
+    """Check times and values; return the Recording."""
+    t = np.asarray(t)
+    if t.dtype.kind == 'f':
+        if not np.all(np.isfinite(t)):
+            bad = int(np.flatnonzero(~np.isfinite(t))[0])
+            raise RecordingError(f'{path}: sample {bad + 1}: the time is not finite')
+        t_ns = np.round(t * scale).astype(np.int64)
+    else:
+        t_ns = t.astype(np.int64) * scale
+    steps = np.diff(t_ns)
+    if steps.size and not np.all(steps > 0):
+        bad = int(np.flatnonzero(steps <= 0)[0])
+        what = 'repeated' if steps[bad] == 0 else 'goes back'
+        raise RecordingError(f'{path}: times must increase: sample {bad + 2} {what} '
+                             f'({t[bad + 1]} after {t[bad]})')
+    raw = np.asarray(xyz, dtype=np.float64)
+    if units == 'counts' and np.all(np.isfinite(raw)) and np.all(
+            (raw >= 0) & (raw <= 255) & (raw == np.round(raw))):
+        raw = raw.astype(np.uint8)
+    rate = float(1e9 / np.median(steps)) if steps.size else 20.0
+    meta = {'source': str(path), 'reader': reader, 'input_units': units,
+            'columns': columns, 'non_finite_raw': int(np.count_nonzero(
+                ~np.isfinite(np.asarray(xyz, dtype=float)).all(axis=1)))}
+    return Recording(t_ns=t_ns, raw=raw, labels=labels, rate_hz=rate, meta=meta)

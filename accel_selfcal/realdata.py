@@ -83,3 +83,54 @@ def load_mobgap(folder):
             'rate_hz': round(rate, 3),
         })
     return out
+
+
+# -- the unit experiment: real recordings in g and m/s^2 through the calibrator -------------
+#: A miscalibration typical of the ``generic_mems`` profile (config/sensors.yaml): one
+#: profile standard deviation per axis, mixed signs (offsets in g, gains relative).
+GENERIC_INJECT_OFFSET_G = (0.05, -0.05, 0.08)
+GENERIC_INJECT_GAIN = (1.03, 0.97, 1.03)
+
+
+def gravity_consistent(acc_g, window_size, threshold=1.2):
+    """Return ``acc_g`` scaled so that its still windows read 1 g (median norm), and the scale.
+
+    The recording's own calibration, made gravity-consistent: the reference an injected
+    miscalibration is judged against (bench_gravity.py's mobgap figures do the same).
+    """
+    from accel_selfcal.core.calibration import CalibrationMap
+    from accel_selfcal.core.windows import still_vectors
+    vec = still_vectors(acc_g, window_size, threshold, CalibrationMap.identity())
+    norm = float(np.median(np.linalg.norm(vec, axis=1)))
+    return acc_g / norm, norm
+
+
+def inject(ref_g, units_per_g, offset_g=GENERIC_INJECT_OFFSET_G, gain=GENERIC_INJECT_GAIN):
+    """Return what a sensor with ``offset_g`` and ``gain`` errors reads for ``ref_g``, in units.
+
+    ``raw = (ref_g * gain + offset_g) * units_per_g``; the true map in input units is
+    offset ``offset_g * units_per_g``, sensitivity ``gain * units_per_g``.
+    """
+    return (np.asarray(ref_g, dtype=float) * np.asarray(gain) + np.asarray(offset_g)) \
+        * float(units_per_g)
+
+
+def identifiable_floor(raw, ref_g, prior, axes):
+    """Return the best per-axis map given what the data identifies (the floor), in hindsight.
+
+    Per axis, least squares of ``raw`` on ``ref_g``: offset and gain where the calibration
+    estimated both (``axes[i] == 'offset+gain'``), the offset with the gain held at the
+    prior where it estimated the offset only, the prior where it estimated nothing. No
+    calibration that keeps the unidentified parameters at the prior does much better.
+    """
+    from accel_selfcal.core.calibration import CalibrationMap
+    raw = np.asarray(raw, dtype=float)
+    off = prior.offset.copy()
+    sens = prior.sensitivity.copy()
+    for i, state in enumerate(axes):
+        if state == 'offset+gain':
+            design = np.stack([ref_g[:, i], np.ones(len(ref_g))], axis=1)
+            sens[i], off[i] = np.linalg.lstsq(design, raw[:, i], rcond=None)[0]
+        elif state == 'offset':
+            off[i] = float(np.mean(raw[:, i] - sens[i] * ref_g[:, i]))
+    return CalibrationMap(off, sens, method='floor')

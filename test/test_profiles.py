@@ -1,0 +1,130 @@
+"""Sensor profiles (config/sensors.yaml), the generic SI simulator and the window in seconds."""
+import numpy as np
+import pytest
+
+from accel_selfcal.core.calibration import CalibrationMap
+from accel_selfcal.core.pipeline import PipelineConfig, StreamingPipeline
+from accel_selfcal.core.units import nominal_counts_per_g, STANDARD_GRAVITY, window_samples
+from accel_selfcal.evaluation import evaluate_recording
+from accel_selfcal.profiles import get_profile, load_profiles, ProfileError
+from accel_selfcal.sim.scenarios import simulate
+
+
+def test_zstar_profiles_are_todays_defaults():
+    for g_range in (1.5, 2.0, 4.0, 6.0):
+        prof = get_profile(f'mma7260q_{g_range:g}g', 'counts')
+        assert np.all(prof.prior.sensitivity == nominal_counts_per_g(g_range))
+    prof = get_profile('', 'counts')
+    assert prof.name == 'mma7260q_4g' and prof.prior == CalibrationMap.nominal(4.0)
+    fields = prof.pipeline_fields()
+    defaults = PipelineConfig()
+    for name, value in fields.items():
+        assert getattr(defaults, name) == value, name
+
+
+def test_generic_profile_serves_g_and_si_exactly():
+    si = get_profile('', 'm/s^2')
+    g = get_profile('', 'g')
+    assert si.name == g.name == 'generic_mems' and si.units == 'm/s^2' and g.units == 'g'
+    assert si.prior.sensitivity[0] == STANDARD_GRAVITY and g.prior.sensitivity[0] == 1.0
+    assert si.offset_std_g == (0.05, 0.05, 0.08) and si.gain_std == (0.03,) * 3
+    assert g.input_max == pytest.approx(16.0) and not si.integer_input
+    assert si.pipeline_fields()['offset_std_g'] == 0.08  # today's learner: widest axis
+    with pytest.raises(ProfileError, match='cannot serve'):
+        get_profile('mma7260q_4g', 'g')
+    with pytest.raises(ProfileError, match='no sensor profile'):
+        get_profile('nope', 'g')
+
+
+def test_user_file_adds_and_replaces_profiles(tmp_path):
+    path = tmp_path / 'mine.yaml'
+    path.write_text('profiles:\n  my_imu:\n    units: m/s^2\n'
+                    '    prior: {offset: [0.1, 0.0, -0.1], sensitivity: 9.7}\n'
+                    '    offset_std_g: 0.01\n    gain_std: [0.01, 0.02, 0.03]\n'
+                    '    input_min: -80.0\n    input_max: 80.0\n    integer_input: false\n')
+    profiles = load_profiles(path)
+    assert 'mma7260q_4g' in profiles and 'my_imu' in profiles
+    mine = get_profile('my_imu', 'g', path)
+    np.testing.assert_allclose(mine.prior.offset, np.array([0.1, 0.0, -0.1]) / STANDARD_GRAVITY)
+    assert mine.gain_std == (0.01, 0.02, 0.03)
+    path.write_text('profiles:\n  bad:\n    units: m/s^2\n    prior: {offset: 0.0}\n')
+    with pytest.raises(ProfileError, match="'bad' lacks"):
+        load_profiles(path)
+    path.write_text('profiles: [1, 2')
+    with pytest.raises(ProfileError, match='not valid YAML'):
+        load_profiles(path)
+
+
+def test_simulated_generic_si_sensor_at_100_hz():
+    rec = simulate('showcase', seed=4, duration=300, rate_hz=100.0, sensor='generic_si')
+    assert rec.raw.dtype == np.float64 and rec.meta['input_units'] == 'm/s^2'
+    assert len(rec) == 30000 and rec.rate_hz == 100.0
+    truth = rec.true_calibration
+    assert np.all(np.abs(truth.sensitivity / STANDARD_GRAVITY - 1) < 0.1)
+    still = rec.labels == 'stand'
+    norm = np.linalg.norm(truth.apply(rec.raw[still]), axis=1)
+    assert abs(np.median(norm) - 1.0) < 0.03
+    assert rec.factory.method == 'nominal' and rec.factory.offset.tolist() == [0.0] * 3
+
+
+@pytest.fixture(scope='module')
+def agreements():
+    out = {}
+    for rate in (20.0, 100.0, 1000.0):
+        rec = simulate('showcase', seed=1, duration=1400, rate_hz=rate, sensor='generic_si')
+        report = evaluate_recording(rec, methods=['streaming']).report
+        assert report['window_size'] == window_samples(2.0, rate)
+        out[rate] = report['detector']
+    return out
+
+
+@pytest.mark.parametrize('rate', [100.0, 1000.0])
+def test_detector_agrees_with_labels_at_any_rate_as_well_as_at_20_hz(agreements, rate):
+    base = agreements[20.0]
+    here = agreements[rate]
+    assert base['agreement_with_labels'] > 0.9
+    for key in ('agreement_with_labels', 'streaming_agreement_with_labels'):
+        assert here[key] >= base[key] - 0.01, (rate, key, here[key], base[key])
+
+
+def test_stream_in_seconds_is_rate_free():
+    """The same motion at 20 and 100 Hz: the learned map agrees (window in seconds)."""
+    cals = {}
+    for rate in (20.0, 100.0):
+        rec = simulate('showcase', seed=3, rate_hz=rate, sensor='generic_si')
+        prof = get_profile('', 'm/s^2')
+        config = PipelineConfig(window_size=window_samples(2.0, rate), **prof.pipeline_fields())
+        pipe = StreamingPipeline(config, rec.factory)
+        pipe.process(rec.raw)
+        cals[rate] = pipe.calibration
+    assert cals[20.0].method == cals[100.0].method == 'gravity'
+    np.testing.assert_allclose(cals[20.0].offset, cals[100.0].offset, atol=0.01 * 9.80665)
+
+
+@pytest.mark.parametrize('rate', [20.0, 100.0, 1000.0])
+def test_node_sizes_the_window_from_the_stamps(ros_context, tmp_path, rate):
+    from rclpy.parameter import Parameter
+    from rclpy.serialization import serialize_message
+
+    from accel_selfcal.ros.calibrator_node import CalibratorNode, RATE_PROBE
+    from accel_selfcal.ros.conversions import make_imu
+    node = CalibratorNode(context=ros_context, parameter_overrides=[
+        Parameter('input_units', value='m/s^2'), Parameter('save_period_s', value=0.0),
+        Parameter('state_file', value=str(tmp_path / 's.json'))])
+    try:
+        assert node.prior[1] == 'profile' and node.prior[0].sensitivity[0] == STANDARD_GRAVITY
+        assert node._config.window_size == 200  # the profile's 100 Hz until measured
+        assert node._config.offset_std_g == 0.08 and not node._config.integer_input
+        step = int(round(1e9 / rate))
+        rng = np.random.default_rng(0)
+        for i in range(RATE_PROBE + 2):
+            node._on_raw(serialize_message(make_imu(step * (i + 1), 'imu_link',
+                                                    rng.normal(0, 0.1, 3) + [0, 0, 9.8])))
+        assert node._config.window_size == window_samples(2.0, rate)
+        assert node._pipeline.detector.window_size == window_samples(2.0, rate)
+        assert node.counters()['published'] == RATE_PROBE + 2
+        # out of the generic range (16 g): dropped and counted
+        node._on_raw(serialize_message(make_imu(step * 100, 'imu_link', [0.0, 0.0, 200.0])))
+        assert node.counters()['out_of_range'] == 1
+    finally:
+        node.destroy_node()

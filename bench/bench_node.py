@@ -5,24 +5,30 @@ QoS and message type of the real topics; this process drives it (publishes accel
 subscribes to what comes back) and reads the child's CPU time and resident memory from
 /proc. Figures:
 
-- CPU per message at 1 kHz input, calibrator vs relay (relay, calibrator, relay,
-  calibrator: interleaved, so load from elsewhere on the machine hits both alike), per
-  message that came back on accel/calibrated (the best-effort input may lose some);
+- CPU per message at 1 kHz input, the calibrator (8-bit counts, and an SI input in m/s^2
+  with the generic_mems profile) vs the relays (all kinds in turn, twice: interleaved, so
+  load from elsewhere on the machine hits all alike), per message that came back on
+  accel/calibrated (the best-effort input may lose some). The fair baselines: the bytes
+  relay (subscribes the serialized bytes and republishes them, as the calibrator reads
+  them) and the bytes relay that also publishes the Bool flag (the calibrator's true
+  floor: the same two publishes); the message relay (deserialises and re-serialises in
+  Python) is kept for comparison;
 - raw -> calibrated latency p50 / p99 at 100 Hz (stamp set right before publishing,
-  read in the subscriber callback of this process: two hops and both executors);
+  read in the subscriber callback of this process: two hops and both executors), for the
+  calibrator and the relays in the same run, and as a ratio to the bytes relay;
 - resident memory growth of the calibrator over 200 k messages (flow-controlled, as
   fast as it goes), with the growth per message;
 - the pipeline's per-sample cost and the node's per-message callback cost in-process.
 
-Run (about 3 minutes)::
+Run (about 4 minutes)::
 
     ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=25 .venv/bin/python bench/bench_node.py
 
-The last line of the output is one JSON object with the figures.
+Writes docs/results/bench_node.txt and .json (bench/_results.py); the last line of the
+output is one JSON object with the figures.
 """
 import argparse
 import faulthandler
-import json
 import os
 import pathlib
 import subprocess
@@ -34,12 +40,16 @@ import numpy as np
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / 'bench'))
 
 CLK_TCK = os.sysconf('SC_CLK_TCK')
 #: The nodes benched: the bare relay (the yardstick), the relay that also publishes a
 #: Bool per message (the cost of the second topic), a relay of serialized bytes (the
 #: floor of the calibrator's bytes path) and the calibrator.
-KINDS = ('relay', 'flag_relay', 'raw_relay', 'calibrator')
+KINDS = ('relay', 'flag_relay', 'raw_relay', 'raw_flag_relay', 'calibrator', 'calibrator_si')
+#: Kinds whose latency is measured, and the yardstick of the ratios.
+LATENCY_KINDS = ('relay', 'raw_relay', 'raw_flag_relay', 'calibrator', 'calibrator_si')
+BASELINE = 'raw_relay'
 PAGE = os.sysconf('SC_PAGE_SIZE')
 
 
@@ -66,7 +76,13 @@ def serve(kind, namespace, state_dir):
         def __init__(self, with_flag=False, raw=False, **kwargs):
             super().__init__('relay', **kwargs)
             self._pub = self.create_publisher(Imu, 'accel/calibrated', calibrated_qos())
-            if raw:  # serialized bytes straight through, as the calibrator reads them
+            if raw and with_flag:  # bytes through, and the flag as bytes: the true floor
+                from rclpy.serialization import serialize_message
+                self._flag_pub = self.create_publisher(Bool, 'accel/active', calibrated_qos())
+                self._flag_cdr = serialize_message(Bool(data=False))
+                self.create_subscription(Imu, 'accel/raw', self._relay_bytes, SENSOR_SUB_QOS,
+                                         raw=True)
+            elif raw:  # serialized bytes straight through, as the calibrator reads them
                 self.create_subscription(Imu, 'accel/raw', self._pub.publish, SENSOR_SUB_QOS,
                                          raw=True)
             elif with_flag:
@@ -80,6 +96,10 @@ def serve(kind, namespace, state_dir):
             self._pub.publish(msg)
             self._flag_pub.publish(self._flag)
 
+        def _relay_bytes(self, data):
+            self._pub.publish(data)
+            self._flag_pub.publish(self._flag_cdr)
+
     rclpy.init()
     if kind == 'relay':
         node = RelayNode(namespace=namespace)
@@ -87,10 +107,14 @@ def serve(kind, namespace, state_dir):
         node = RelayNode(with_flag=True, namespace=namespace)
     elif kind == 'raw_relay':
         node = RelayNode(raw=True, namespace=namespace)
+    elif kind == 'raw_flag_relay':
+        node = RelayNode(raw=True, with_flag=True, namespace=namespace)
     else:
+        extra = [Parameter('input_units', value='m/s^2')] if kind == 'calibrator_si' else []
         node = CalibratorNode(namespace=namespace, parameter_overrides=[
             Parameter('expected_rate_hz', value=1000.0),
-            Parameter('state_file', value=os.path.join(state_dir, 'state.json'))])
+            Parameter('state_file', value=os.path.join(state_dir, f'{kind}_state.json'))]
+            + extra)
     executor = make_executor()
     executor.add_node(node)
 
@@ -128,7 +152,7 @@ class Child:
 class Driver:
     """Publishes accel/raw into a namespace and collects what comes back."""
 
-    def __init__(self, node, namespace, executor):
+    def __init__(self, node, namespace, executor, si=False):
         from sensor_msgs.msg import Imu
         from std_msgs.msg import Bool
 
@@ -145,6 +169,8 @@ class Driver:
                                      calibrated_qos())]
         rng = np.random.default_rng(0)
         self.samples = np.clip(np.round(128 + rng.normal(0, 6, (4096, 3))), 0, 255)
+        if si:  # an IMU driver's m/s^2: gravity on z, noise and motion
+            self.samples = rng.normal(0, 1.5, (4096, 3)) + [0.0, 0.0, 9.80665]
         self.msgs = [make_imu(0, 'accel_link', s) for s in self.samples]
         self.executor = executor
 
@@ -270,6 +296,8 @@ def main():
     parser.add_argument('--cpu-seconds', type=float, default=10.0)
     parser.add_argument('--latency-seconds', type=float, default=20.0)
     parser.add_argument('--rss-messages', type=int, default=200_000)
+    parser.add_argument('--no-results', action='store_true',
+                        help='write no docs/results files')
     args = parser.parse_args()
     if os.environ.get('BENCH_DEBUG'):
         faulthandler.dump_traceback_later(float(os.environ['BENCH_DEBUG']), exit=True)
@@ -279,6 +307,13 @@ def main():
         if os.environ.get(var) != want or 'ROS_DOMAIN_ID' not in os.environ:
             sys.exit('set ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and ROS_DOMAIN_ID')
 
+    from _results import Results
+    with Results('bench_node', enabled='--no-results' not in sys.argv) as res:
+        measure(args, res)
+
+
+def measure(args, res):
+    """Run every phase; put the figures in ``res.figures``."""
     import rclpy
     from accel_selfcal.ros.calibrator_node import make_executor
 
@@ -293,7 +328,8 @@ def main():
     executor = make_executor()
     # Entities are made before the node joins the executor: creating them under a
     # spinning EventsExecutor from another thread deadlocks here.
-    drivers = {(rnd, kind): Driver(node, f'/{kind}_{rnd}', executor)
+    drivers = {(rnd, kind): Driver(node, f'/{kind}_{rnd}', executor,
+                                   si=kind == 'calibrator_si')
                for rnd in range(2) for kind in KINDS}
     executor.add_node(node)
 
@@ -307,11 +343,11 @@ def main():
             driver = drivers[rnd, kind]
             try:
                 driver.wait_connected()
-                res = cpu_phase(driver, child, 1000.0, args.cpu_seconds)
-                cpu[kind].append(res)
-                _log(f'{kind:10s} round {rnd}: {res["cpu_us_per_msg"]:.1f} us CPU/msg at '
-                     f'1 kHz ({res["received"]}/{res["sent"]} came back)')
-                if rnd == 1 and kind in ('relay', 'calibrator'):
+                r = cpu_phase(driver, child, 1000.0, args.cpu_seconds)
+                cpu[kind].append(r)
+                _log(f'{kind:14s} round {rnd}: {r["cpu_us_per_msg"]:.1f} us CPU/msg at '
+                     f'1 kHz ({r["received"]}/{r["sent"]} came back)')
+                if rnd == 1 and kind in LATENCY_KINDS:
                     driver.latencies = []
                     driver.paced(100.0, int(100 * args.latency_seconds))
                     driver.spin_until(time.perf_counter() + 0.2)
@@ -320,7 +356,7 @@ def main():
                     latency[kind] = {'p50_ms': float(np.percentile(lat, 50)),
                                      'p99_ms': float(np.percentile(lat, 99)),
                                      'max_ms': float(lat.max()), 'n': int(lat.size)}
-                    _log(f'{kind:10s} latency at 100 Hz: p50 {latency[kind]["p50_ms"]:.3f} '
+                    _log(f'{kind:14s} latency at 100 Hz: p50 {latency[kind]["p50_ms"]:.3f} '
                          f'ms, p99 {latency[kind]["p99_ms"]:.3f} ms, max '
                          f'{latency[kind]["max_ms"]:.3f} ms (n={lat.size})')
                 if rnd == 1 and kind == 'calibrator':
@@ -344,30 +380,42 @@ def main():
                 child.stop()
 
     mean = {kind: float(np.mean([r['cpu_us_per_msg'] for r in cpu[kind]])) for kind in KINDS}
-    relay, cal = mean['relay'], mean['calibrator']
     _log('CPU per message at 1 kHz: ' + ', '.join(f'{k} {v:.1f} us' for k, v in mean.items()))
-    ratio = cal / relay
-    _log(f'CPU per message at 1 kHz: calibrator {cal:.1f} us, relay {relay:.1f} us, '
-         f'ratio {ratio:.2f} (target <= 1.3)')
-    _log(f'latency p99 {latency["calibrator"]["p99_ms"]:.3f} ms (target <= 2 ms)')
-    figures = {
-        'cpu_ratio_vs_relay': round(float(ratio), 3),
-        'latency_p50_ms': round(latency['calibrator']['p50_ms'], 4),
-        'latency_p99_ms': round(latency['calibrator']['p99_ms'], 4),
+    base, floor = mean[BASELINE], mean['raw_flag_relay']
+    figures = res.figures
+    for kind in ('calibrator', 'calibrator_si'):
+        tag = '' if kind == 'calibrator' else '_si'
+        _log(f'{kind}: CPU/msg {mean[kind]:.1f} us = {mean[kind] / base:.2f}x the bytes relay '
+             f'({base:.1f} us; target <= 1.3), {mean[kind] / floor:.2f}x the bytes relay with '
+             f'the flag ({floor:.1f} us), {mean[kind] / mean["relay"]:.2f}x the message relay '
+             f'({mean["relay"]:.1f} us)')
+        figures[f'cpu_ratio{tag}_vs_raw_relay'] = round(mean[kind] / base, 3)
+        figures[f'cpu_ratio{tag}_vs_raw_flag_relay'] = round(mean[kind] / floor, 3)
+        figures[f'cpu_ratio{tag}_vs_relay'] = round(mean[kind] / mean['relay'], 3)
+        figures[f'calibrator{tag}_cpu_us_per_msg'] = round(mean[kind], 1)
+    for kind in ('relay', 'flag_relay', 'raw_relay', 'raw_flag_relay'):
+        figures[f'{kind}_cpu_us_per_msg'] = round(mean[kind], 1)
+    for kind, lat in latency.items():
+        name = {'calibrator': '', 'calibrator_si': 'si_'}.get(kind, kind + '_')
+        figures[f'{name}latency_p50_ms'] = round(lat['p50_ms'], 4)
+        figures[f'{name}latency_p99_ms'] = round(lat['p99_ms'], 4)
+        if kind != BASELINE:
+            for q in ('p50', 'p99'):
+                figures[f'{name}latency_{q}_ratio_vs_raw_relay'] = round(
+                    lat[f'{q}_ms'] / latency[BASELINE][f'{q}_ms'], 3)
+    for kind in ('calibrator', 'calibrator_si'):
+        lat = latency[kind]
+        ref = latency[BASELINE]
+        _log(f'{kind} latency p50 {lat["p50_ms"]:.3f} ms ({lat["p50_ms"] / ref["p50_ms"]:.2f}x '
+             f'the bytes relay), p99 {lat["p99_ms"]:.3f} ms '
+             f'({lat["p99_ms"] / ref["p99_ms"]:.2f}x; target p99 <= 2 ms)')
+    figures.update({
         'rss_growth_bytes': int(rss['rss_growth_bytes']),
         'rss_growth_per_msg_bytes': round(rss['growth_per_msg_bytes'], 4),
-        'calibrator_cpu_us_per_msg': round(float(cal), 1),
-        'relay_cpu_us_per_msg': round(float(relay), 1),
-        'flag_relay_cpu_us_per_msg': round(mean['flag_relay'], 1),
-        'raw_relay_cpu_us_per_msg': round(mean['raw_relay'], 1),
-        'cpu_ratio_vs_raw_relay': round(cal / mean['raw_relay'], 3),
-        'relay_latency_p50_ms': round(latency['relay']['p50_ms'], 4),
-        'relay_latency_p99_ms': round(latency['relay']['p99_ms'], 4),
         'pipeline_us_per_sample': round(per_sample_us, 2),
         'callback_us_per_msg': round(callback_us, 2),
         'lockstep_msgs_per_s': round(rss['msgs_per_s']),
-    }
-    print(json.dumps(figures), flush=True)
+    })
     executor.shutdown()
     node.destroy_node()
     rclpy.try_shutdown()

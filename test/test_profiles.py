@@ -128,3 +128,25 @@ def test_node_sizes_the_window_from_the_stamps(ros_context, tmp_path, rate):
         assert node.counters()['out_of_range'] == 1
     finally:
         node.destroy_node()
+
+
+@pytest.mark.parametrize('units', ['counts', 'm/s^2'])
+def test_process_xyz_is_process_bit_for_bit(units):
+    """The node's per-message path (three floats) gives what process() gives, any split."""
+    sensor = 'zstar' if units == 'counts' else 'generic_si'
+    rec = simulate('showcase', seed=5, duration=600, rate_hz=20.0, sensor=sensor)
+    prof = get_profile('', units)
+    config = PipelineConfig(warmup_windows=2, **prof.pipeline_fields())
+    raw = np.asarray(rec.raw, dtype=float)
+    a = StreamingPipeline(config, rec.factory)
+    b = StreamingPipeline(config, rec.factory)
+    g_a, act_a = a.process(raw)
+    rows = [b.process_xyz(x, y, z) for x, y, z in raw.tolist()]
+    g_b = np.array([r[:3] for r in rows])
+    act_b = np.array([r[3] for r in rows])
+    np.testing.assert_array_equal(g_a, g_b)
+    np.testing.assert_array_equal(act_a, act_b)
+    assert a.calibration == b.calibration and a.stats()['windows'] == b.stats()['windows']
+    with pytest.raises(ValueError):
+        b.process_xyz(float('nan'), 0.0, 0.0)
+    assert b.stats()['samples'] == len(raw)

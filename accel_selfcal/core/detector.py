@@ -388,6 +388,26 @@ class ActivityDetector:
             return self._last, win
         return self._last, None
 
+    def update_xyz(self, x, y, z):
+        """Take in one finite sample given as three floats: :meth:`update_window`'s result.
+
+        The per-message path of the calibrator node (no array is built for the sample).
+        Raises ValueError on a non-finite value (nothing is taken in).
+        """
+        if not math.isfinite(x + y + z):
+            raise ValueError('raw contains NaN or infinite values')
+        buf = self._buf
+        fill = self._fill
+        buf[fill, 0] = x
+        buf[fill, 1] = y
+        buf[fill, 2] = z
+        fill += 1
+        self._fill = fill
+        if fill == self._w:
+            win = self._close(buf.copy())  # first: the closing sample carries its verdict
+            return self._last, win
+        return self._last, None
+
     def _close(self, samples):
         mean, dev = window_stats(samples[None])
         start = self._index

@@ -339,6 +339,29 @@ class StreamingPipeline:
                        (x2 - off[2]) / sens[2]]])
         return g, np.array([flag])
 
+    def process_xyz(self, x, y, z):
+        """Calibrate one sample given as three floats: return ``(gx, gy, gz, active)``.
+
+        The same numbers as :meth:`process` on that one sample (bit for bit), without
+        building an array on the way in or out: the calibrator node's per-message path.
+        Raises ValueError on a non-finite value (nothing is taken in).
+        """
+        flag, win = self._detector.update_xyz(x, y, z)
+        if win is not None:
+            for learner in self._learners.values():
+                learner.on_window(win)
+            self._windows += 1
+            self._active_windows += bool(win.active)
+            self._refresh()
+        self._samples += 1
+        cal = self._map
+        if cal.matrix is not None:
+            g = apply_map(cal, np.array([[x, y, z]], dtype=float))[0].tolist()
+            return g[0], g[1], g[2], flag
+        off, sens = self._fast
+        return ((x - off[0]) / sens[0], (y - off[1]) / sens[1], (z - off[2]) / sens[2],
+                flag)
+
     def reset_window(self):
         """Drop the detector's window in progress (after a gap); nothing learned is lost."""
         self._detector.reset_window()

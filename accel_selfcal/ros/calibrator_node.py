@@ -286,7 +286,6 @@ class CalibratorNode(Node):
         self._restore()
 
         # Per-message scratch, allocated once.
-        self._block = np.zeros((1, 3))
         self._out = bytearray()
 
         self._pub_cal = self.create_publisher(Imu, 'accel/calibrated', calibrated_qos())
@@ -423,15 +422,10 @@ class CalibratorNode(Node):
                 self._event('gap', f'{dt / 1e9:.3f} s without samples')
         if self._probe is not None:
             self._probe_rate(t)
-        block = self._block
-        block[0, 0] = x
-        block[0, 1] = y
-        block[0, 2] = z
         try:
-            g, active = self._pipeline.process(block)
+            gx, gy, gz, active = self._pipeline.process_xyz(x, y, z)
         except Exception as exc:  # noqa: BLE001 - one bad sample must never stop the node
             return self._drop('pipeline_error', f'{type(exc).__name__}: {exc}')
-        gx, gy, gz = g[0].tolist()
         scale = self._scale
         gx *= scale
         gy *= scale
@@ -447,7 +441,7 @@ class CalibratorNode(Node):
         if not data.endswith(_ZERO_COV):
             self._convert_covariance(cdr, out, n)
         self._pub_cal.publish(bytes(out))
-        self._pub_active.publish(_TRUE_CDR if active[0] else _FALSE_CDR)
+        self._pub_active.publish(_TRUE_CDR if active else _FALSE_CDR)
         self._published += 1
 
     def _probe_rate(self, t):

@@ -6,8 +6,8 @@ subscribes to what comes back) and reads the child's CPU time and resident memor
 /proc. Figures:
 
 - CPU per message at 1 kHz input, the calibrator (8-bit counts, and an SI input in m/s^2
-  with the generic_mems profile) vs the relays (all kinds in turn, twice: interleaved, so
-  load from elsewhere on the machine hits all alike), per message that came back on
+  with the generic_mems profile) vs the relays (all kinds in turn, three rounds, median:
+  interleaved, so load from elsewhere hits all alike), per message that came back on
   accel/calibrated (the best-effort input may lose some). The fair baselines: the bytes
   relay (subscribes the serialized bytes and republishes them, as the calibrator reads
   them) and the bytes relay that also publishes the Bool flag (the calibrator's true
@@ -255,7 +255,13 @@ def in_process_costs():
         block[0] = row
         pipe.process(block)
     per_sample = 1e6 * (time.perf_counter() - t0) / len(data)
-    return per_sample
+    pipe = StreamingPipeline(PipelineConfig(), CalibrationMap.nominal(4.0))
+    rows = data.tolist()
+    t0 = time.perf_counter()
+    for x, y, z in rows:
+        pipe.process_xyz(x, y, z)
+    per_sample_xyz = 1e6 * (time.perf_counter() - t0) / len(data)
+    return per_sample, per_sample_xyz
 
 
 def callback_cost(state_dir):
@@ -294,6 +300,8 @@ def main():
     parser.add_argument('--ns', default='/bench')
     parser.add_argument('--state-dir', default=None)
     parser.add_argument('--cpu-seconds', type=float, default=10.0)
+    parser.add_argument('--rounds', type=int, default=3,
+                        help='CPU rounds over every kind (median; at least 2)')
     parser.add_argument('--latency-seconds', type=float, default=20.0)
     parser.add_argument('--rss-messages', type=int, default=200_000)
     parser.add_argument('--no-results', action='store_true',
@@ -318,25 +326,27 @@ def measure(args, res):
     from accel_selfcal.ros.calibrator_node import make_executor
 
     state_dir = tempfile.mkdtemp(prefix='bench_node_')
-    per_sample_us = in_process_costs()
+    per_sample_us, per_xyz_us = in_process_costs()
     callback_us = callback_cost(state_dir)
-    _log(f'pipeline.process, one sample: {per_sample_us:.1f} us; CalibratorNode callback '
-         f'(checks, process, two publishes): {callback_us:.1f} us')
+    _log(f'pipeline.process, one sample (1, 3): {per_sample_us:.1f} us; process_xyz (the '
+         f'node\'s path): {per_xyz_us:.1f} us; CalibratorNode callback (checks, process_xyz, '
+         f'two publishes): {callback_us:.1f} us')
 
     rclpy.init()
     node = rclpy.create_node('bench_driver')
     executor = make_executor()
     # Entities are made before the node joins the executor: creating them under a
     # spinning EventsExecutor from another thread deadlocks here.
+    rounds = max(2, args.rounds)
     drivers = {(rnd, kind): Driver(node, f'/{kind}_{rnd}', executor,
                                    si=kind == 'calibrator_si')
-               for rnd in range(2) for kind in KINDS}
+               for rnd in range(rounds) for kind in KINDS}
     executor.add_node(node)
 
     cpu = {kind: [] for kind in KINDS}
     latency = {}
     rss = {}
-    for rnd in range(2):
+    for rnd in range(rounds):
         for kind in KINDS:
             ns = f'/{kind}_{rnd}'
             child = Child(kind, ns, state_dir)
@@ -379,8 +389,11 @@ def measure(args, res):
             finally:
                 child.stop()
 
-    mean = {kind: float(np.mean([r['cpu_us_per_msg'] for r in cpu[kind]])) for kind in KINDS}
-    _log('CPU per message at 1 kHz: ' + ', '.join(f'{k} {v:.1f} us' for k, v in mean.items()))
+    # The median over the rounds: a round that another job on the machine hit is outvoted.
+    mean = {kind: float(np.median([r['cpu_us_per_msg'] for r in cpu[kind]]))
+            for kind in KINDS}
+    _log(f'CPU per message at 1 kHz, median of {rounds} rounds: '
+         + ', '.join(f'{k} {v:.1f} us' for k, v in mean.items()))
     base, floor = mean[BASELINE], mean['raw_flag_relay']
     figures = res.figures
     for kind in ('calibrator', 'calibrator_si'):
@@ -413,6 +426,8 @@ def measure(args, res):
         'rss_growth_bytes': int(rss['rss_growth_bytes']),
         'rss_growth_per_msg_bytes': round(rss['growth_per_msg_bytes'], 4),
         'pipeline_us_per_sample': round(per_sample_us, 2),
+        'pipeline_xyz_us_per_sample': round(per_xyz_us, 2),
+        'cpu_rounds': rounds,
         'callback_us_per_msg': round(callback_us, 2),
         'lockstep_msgs_per_s': round(rss['msgs_per_s']),
     })

@@ -19,6 +19,7 @@ optionally ``units`` and ``labels``. Times must increase strictly.
 import csv
 import pathlib
 import re
+import warnings
 
 import numpy as np
 
@@ -101,8 +102,10 @@ def load_csv(path, units=None, columns=None):
     units = _resolve_units(units, found_units, axes, str(path))
     idx = [header.index(name) for name in (t_name, *axes)]
     try:
-        data = np.loadtxt(path, delimiter=',', skiprows=1, usecols=idx, ndmin=2,
-                          dtype=np.float64)
+        with warnings.catch_warnings():  # an empty body is answered below, in one line
+            warnings.simplefilter('ignore', UserWarning)
+            data = np.loadtxt(path, delimiter=',', skiprows=1, usecols=idx, ndmin=2,
+                              dtype=np.float64)
     except ValueError as exc:
         raise RecordingError(f'{path}: {_number_problem(path, header, idx, exc)}') from None
     if data.shape[0] == 0:

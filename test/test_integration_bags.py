@@ -307,7 +307,7 @@ def test_retuning_window_and_threshold_mid_bag(ros_context, tmp_path):
             s.send(msgs[i].tobytes())
         results = s.set_parameters(window_size=new_window, threshold=new_threshold)
         assert all(r.successful for r in results), [r.reason for r in results]
-        rejected = s.set_parameters(window_size=0)
+        rejected = s.set_parameters(window_size=1)  # (0 now means: from window_seconds)
         assert not rejected[0].successful and rejected[0].reason
         for i in range(change - lo, hi - lo):
             s.send(msgs[i].tobytes())

@@ -123,6 +123,14 @@ def test_node_sizes_the_window_from_the_stamps(ros_context, tmp_path, rate):
         assert node._config.window_size == window_samples(2.0, rate)
         assert node._pipeline.detector.window_size == window_samples(2.0, rate)
         assert node.counters()['published'] == RATE_PROBE + 2
+        # runtime: N samples, then 0 = back to window_seconds at the measured rate
+        res = node._on_set_parameters([Parameter('window_size', value=50)])
+        assert res.successful and node._pipeline.detector.window_size == 50
+        res = node._on_set_parameters([Parameter('window_size', value=0)])
+        assert res.successful
+        assert node._pipeline.detector.window_size == window_samples(2.0, rate)
+        res = node._on_set_parameters([Parameter('window_size', value=1)])
+        assert not res.successful and 'window_seconds' in res.reason
         # out of the generic range (16 g): dropped and counted
         node._on_raw(serialize_message(make_imu(step * 100, 'imu_link', [0.0, 0.0, 200.0])))
         assert node.counters()['out_of_range'] == 1

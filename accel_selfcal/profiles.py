@@ -124,14 +124,16 @@ class SensorProfile:
 
 
 def bundled_sensors_file():
-    """Return the path of the bundled ``sensors.yaml`` (share directory, else the source tree)."""
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        share = pathlib.Path(get_package_share_directory('accel_selfcal')) / 'config'
-        if (share / _FILE_NAME).is_file():
-            return share / _FILE_NAME
-    except Exception:  # noqa: BLE001 - not installed with colcon: fall back to the tree
-        pass
+    """Return the path of the bundled ``sensors.yaml`` (``share/accel_selfcal/config``).
+
+    Looked for where :func:`accel_selfcal.resources.share_candidates` says the package's
+    data is (ament index, install prefixes, the clone); the first that has it wins.
+    """
+    from accel_selfcal.resources import share_candidates
+    for root in share_candidates():
+        path = root / 'config' / _FILE_NAME
+        if path.is_file():
+            return path
     return pathlib.Path(__file__).resolve().parents[1] / 'config' / _FILE_NAME
 
 

@@ -158,3 +158,22 @@ def test_process_xyz_is_process_bit_for_bit(units):
     with pytest.raises(ValueError):
         b.process_xyz(float('nan'), 0.0, 0.0)
     assert b.stats()['samples'] == len(raw)
+
+
+def test_imu_params_file_starts_an_si_calibrator(ros_context, tmp_path):
+    """config/calibrator_imu.yaml (the README's IMU-driver example) is a valid params file."""
+    import pathlib
+    import yaml
+    from rclpy.parameter import Parameter
+
+    from accel_selfcal.ros.calibrator_node import CalibratorNode
+    path = pathlib.Path(__file__).resolve().parents[1] / 'config' / 'calibrator_imu.yaml'
+    values = yaml.safe_load(path.read_text())['/**']['ros__parameters']
+    params = [Parameter(k, value=v) for k, v in values.items()]
+    node = CalibratorNode(context=ros_context, parameter_overrides=params + [
+        Parameter('state_file', value=str(tmp_path / 's.json'))])
+    try:
+        assert node._units == 'm/s^2' and node._profile.name == 'generic_mems'
+        assert node._scale == STANDARD_GRAVITY
+    finally:
+        node.destroy_node()

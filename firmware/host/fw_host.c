@@ -1,0 +1,46 @@
+/*
+ * fw_host.c: batch entry point of the host build (libaccel_fw.so), used by the Python
+ * tests through ctypes. It runs the same fw_sample() as the targets, sample by sample.
+ */
+#include <stddef.h>
+#include "accel_fw.h"
+
+/* Size of the state, so the caller can check its ctypes layout is not needed. */
+size_t fw_state_size(void)
+{
+    return sizeof(fw_state);
+}
+
+/*
+ * Run n samples (raw: n x 3 bytes). Per sample: flags[i], out[3 i + axis] (Q10).
+ * Per closed window j (at most max_windows): med2[3 j + axis] after it, exact[j],
+ * len16[j] (mean length in 1/16 counts), lerr16[j] (its bound), window_active[j].
+ * Returns the number of windows closed; *final_state receives the state.
+ */
+long fw_run(const fw_config *cfg, const uint8_t *raw, long n, uint8_t *flags, int16_t *out,
+            int16_t *med2, uint8_t *exact, uint32_t *len16, uint32_t *lerr16,
+            uint8_t *window_active, long max_windows, fw_state *final_state)
+{
+    static fw_state st;
+    long i, j = 0;
+    fw_init(&st, cfg);
+    for (i = 0; i < n; i++) {
+        const uint8_t *s = raw + 3 * i;
+        flags[i] = fw_sample(&st, cfg, s[0], s[1], s[2], out + 3 * i);
+        if (st.closed && j < max_windows) {
+            uint8_t ax;
+            for (ax = 0; ax < FW_AXES; ax++) {
+                med2[3 * j + ax] = st.med2[ax];
+            }
+            exact[j] = st.exact;
+            len16[j] = fw_mean_length16(&st);
+            lerr16[j] = st.len_n ? (st.len_err + st.len_n - 1) / st.len_n : 0;
+            window_active[j] = st.last_active;
+            j++;
+        }
+    }
+    if (final_state) {
+        *final_state = st;
+    }
+    return j;
+}

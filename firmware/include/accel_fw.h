@@ -1,0 +1,79 @@
+/*
+ * accel_fw: the Gietzelt 2008 streaming self-calibration for 8-bit microcontrollers.
+ *
+ * Plain C99, no dynamic memory, integer arithmetic only. All mutable data lives in one
+ * struct (fw_state); the settings are a separate const struct (fw_config) so that a small
+ * part can keep them in flash. See firmware/README.md for the design, the memory map and
+ * the bound of the median.
+ *
+ * Per sample:   fw_sample(&st, &cfg, x, y, z, out)  ->  causal activity flag (0/1)
+ *               out[3] = calibrated values in Q10 (1024 = one unit of the paper's a''')
+ */
+#ifndef ACCEL_FW_H
+#define ACCEL_FW_H
+
+#include <stdint.h>
+
+/* Largest window the state can buffer (W samples of 3 bytes each). */
+#ifndef FW_MAX_WINDOW
+#define FW_MAX_WINDOW 40
+#endif
+
+#define FW_AXES 3
+#define FW_COARSE_BINS 17    /* coarse histogram: 17 bins of 16 counts per axis (shifted grid) */
+#define FW_FINE_BINS 16      /* fine histogram: the 16 values of the median's coarse bin */
+#define FW_Q 10              /* output fixed point: value * 2^FW_Q */
+
+typedef struct {
+    uint8_t window;          /* W, 2..FW_MAX_WINDOW */
+    uint16_t s_num;          /* threshold s = s_num / s_den (eq. 3: passive <=> m_i/m < s) */
+    uint16_t s_den;          /* s_den * W * W * 3 * 255 must fit 32 bits: s_den <= 1000 */
+    uint32_t min_d16;        /* floor under m, in units of (3 W^2 counts) / 16 */
+    uint16_t horizon;        /* 0: m is the plain mean of every window; H: forgetting */
+    uint16_t warmup;         /* active windows learned before the map replaces the prior */
+    uint16_t prior_zero2;    /* prior map: 2 x counts at 0 (e.g. 256) */
+    uint32_t prior_k;        /* prior map: round(2^(FW_Q+7) / counts per unit) */
+} fw_config;
+
+typedef struct {
+    /* -- activity detector (eq. 2-3) -- */
+    uint8_t buf[FW_MAX_WINDOW][FW_AXES];  /* the window in progress */
+    uint8_t fill;                          /* samples in buf */
+    uint8_t last_active;                   /* verdict of the last closed window */
+    uint8_t closed;                        /* 1 when the last sample closed a window */
+    uint16_t n_windows;                    /* windows in the reference (saturates at H) */
+    uint32_t t_sum;                        /* sum of D_i = 3 W^2 m_i over those windows */
+    /* -- online median: coarse histogram + fine histogram of the median's coarse bin -- */
+    uint16_t coarse[FW_AXES][FW_COARSE_BINS];
+    uint16_t fine[FW_AXES][FW_FINE_BINS];
+    uint16_t n_above[FW_AXES];             /* samples above the fine bin since it was set */
+    uint16_t n_med[FW_AXES];               /* samples in the histograms */
+    uint8_t fine_bin[FW_AXES];             /* which coarse bin the fine one refines */
+    uint8_t grid[FW_AXES];                 /* grid shift: coarse bin = (v + 16 - grid) >> 4 */
+    uint8_t above_min[FW_AXES];            /* smallest value above the fine bin since set */
+    uint8_t exact;                         /* bit per axis: the median is exact */
+    uint8_t moves;                         /* times a fine bin moved (saturates at 255) */
+    int16_t med2[FW_AXES];                 /* 2 x median per axis (counts) */
+    /* -- prescaling (eq. 1): L = mean ||a - m|| over the active samples -- */
+    uint32_t len_sum;                      /* sum of ||a - m|| in 1/16 counts */
+    uint32_t len_n;                        /* samples in len_sum */
+    uint32_t len_err;                      /* bound on |len_sum - exact|, 1/16 counts */
+    uint16_t active_windows;
+    /* -- the applied map: out = ((2a - zero2) * k) >> 8 + off -- */
+    uint8_t have_map;
+    int16_t zero2[FW_AXES];
+    int16_t off[FW_AXES];                  /* relative location, Q10 */
+    uint32_t k;                            /* round(2^(FW_Q+7) / 2L), 2L in counts */
+} fw_state;
+
+/* Start empty (the prior map applies). */
+void fw_init(fw_state *st, const fw_config *cfg);
+
+/* Take in one sample; write its calibrated values (Q10) and return its causal flag. */
+uint8_t fw_sample(fw_state *st, const fw_config *cfg, uint8_t x, uint8_t y, uint8_t z,
+                  int16_t *out);
+
+/* Step 2's mean length in 1/16 counts (0 before any active sample). */
+uint16_t fw_mean_length16(const fw_state *st);
+
+#endif

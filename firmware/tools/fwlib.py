@@ -1,0 +1,249 @@
+"""Host side of the firmware: ctypes binding, the Python-core reference, the test vectors.
+
+Used by test/test_firmware.py, tools/make_vectors.py, tools/sim_run.py and tools/report.py.
+Not part of the accel_selfcal package (firmware/ is outside it on purpose).
+"""
+import ctypes
+from fractions import Fraction
+import pathlib
+import subprocess
+
+import numpy as np
+
+FIRMWARE = pathlib.Path(__file__).resolve().parents[1]
+REPO = FIRMWARE.parent
+LIB = FIRMWARE / 'build' / 'host' / 'libaccel_fw.so'
+SHARED_DATA = REPO.parent / 'shared' / 'data'
+
+#: Output fixed point of fw_sample (FW_Q in accel_fw.h).
+Q = 10
+#: ZSTAR counts per g used to turn recordings in g into 8-bit counts (bench/sweep_detector.py).
+COUNTS_PER_G = 23.25
+
+
+class FwConfig(ctypes.Structure):
+    """Mirror of ``fw_config`` in include/accel_fw.h."""
+
+    _fields_ = [('window', ctypes.c_uint8), ('s_num', ctypes.c_uint16),
+                ('s_den', ctypes.c_uint16), ('min_d16', ctypes.c_uint32),
+                ('horizon', ctypes.c_uint16), ('warmup', ctypes.c_uint16),
+                ('prior_zero2', ctypes.c_uint16), ('prior_k', ctypes.c_uint32)]
+
+
+class Settings:
+    """One set of settings, in the Python core's terms and as ``fw_config``.
+
+    The threshold becomes the fraction ``s_num / s_den`` (denominator <= 1000) and the
+    floor ``min_m`` (counts) becomes ``min_d16 = round(16 * 3 W^2 min_m)``; the Python
+    reference is run with exactly those values (``threshold_used``, ``min_m_used``).
+    """
+
+    def __init__(self, window=40, threshold=1.2, horizon=0, warmup=30, min_reference_g=0.02,
+                 prior_zero=128.0, prior_counts_per_g=None):
+        """Derive the firmware's integer settings."""
+        from accel_selfcal.core.units import nominal_counts_per_g
+        self.window = int(window)
+        self.horizon = int(horizon)
+        self.warmup = int(warmup)
+        self.min_reference_g = float(min_reference_g)
+        self.prior_zero = float(prior_zero)
+        self.prior_sens = float(prior_counts_per_g or nominal_counts_per_g(4.0))
+        frac = Fraction(threshold).limit_denominator(1000)
+        self.s_num, self.s_den = frac.numerator, frac.denominator
+        self.threshold_used = self.s_num / self.s_den
+        ww3 = 3 * self.window * self.window
+        self.min_d16 = int(round(16 * ww3 * self.min_reference_g * self.prior_sens))
+        self.min_m_used = self.min_d16 / (16.0 * ww3)
+
+    def fw(self):
+        """Return the ``fw_config`` ctypes struct."""
+        return FwConfig(self.window, self.s_num, self.s_den, self.min_d16, self.horizon,
+                        self.warmup, int(round(2 * self.prior_zero)),
+                        int(round(2 ** (Q + 7) / self.prior_sens)))
+
+
+def build_host(quiet=True):
+    """Build the shared library with ``make -C firmware host``; return its path."""
+    subprocess.run(['make', '-s', '-C', str(FIRMWARE), 'host'], check=True,
+                   capture_output=quiet)
+    return LIB
+
+
+def load_lib(path=LIB):
+    """Load libaccel_fw.so and declare ``fw_run``."""
+    lib = ctypes.CDLL(str(path))
+    u8p = ctypes.POINTER(ctypes.c_uint8)
+    i16p = ctypes.POINTER(ctypes.c_int16)
+    u32p = ctypes.POINTER(ctypes.c_uint32)
+    lib.fw_run.restype = ctypes.c_long
+    lib.fw_run.argtypes = [ctypes.POINTER(FwConfig), u8p, ctypes.c_long, u8p, i16p, i16p,
+                           u8p, u32p, u32p, u8p, ctypes.c_long, ctypes.c_void_p]
+    lib.fw_state_size.restype = ctypes.c_size_t
+    return lib
+
+
+def _ptr(arr, ctype):
+    return arr.ctypes.data_as(ctypes.POINTER(ctype))
+
+
+def run_host(lib, settings, raw):
+    """Run the host build over ``raw`` (N, 3) uint8; return a dict of arrays."""
+    raw = np.ascontiguousarray(raw, dtype=np.uint8)
+    n = raw.shape[0]
+    k = n // settings.window + 1
+    flags = np.zeros(n, np.uint8)
+    out = np.zeros((n, 3), np.int16)
+    med2 = np.zeros((k, 3), np.int16)
+    exact = np.zeros(k, np.uint8)
+    len16 = np.zeros(k, np.uint32)
+    lerr16 = np.zeros(k, np.uint32)
+    wact = np.zeros(k, np.uint8)
+    cfg = settings.fw()
+    got = lib.fw_run(ctypes.byref(cfg), _ptr(raw, ctypes.c_uint8), n,
+                     _ptr(flags, ctypes.c_uint8), _ptr(out, ctypes.c_int16),
+                     _ptr(med2, ctypes.c_int16), _ptr(exact, ctypes.c_uint8),
+                     _ptr(len16, ctypes.c_uint32), _ptr(lerr16, ctypes.c_uint32),
+                     _ptr(wact, ctypes.c_uint8), k, None)
+    return {'flags': flags.astype(bool), 'out': out, 'med2': med2[:got], 'exact': exact[:got],
+            'len16': len16[:got], 'lerr16': lerr16[:got], 'window_active': wact[:got].astype(bool)}
+
+
+def run_python(settings, raw):
+    """Run the Python core over ``raw``: the pipeline's outputs and per-window learner facts.
+
+    ``out`` and ``flags`` come from StreamingPipeline (method ``gietzelt2008``, the same
+    prior); ``med``/``length`` per closed window from ActivityDetector and
+    OnlineSelfCalibrator driven the way the pipeline drives them.
+    """
+    from accel_selfcal.core.calibration import CalibrationMap
+    from accel_selfcal.core.detector import ActivityDetector
+    from accel_selfcal.core.pipeline import PipelineConfig, StreamingPipeline
+    from accel_selfcal.core.selfcal import OnlineSelfCalibrator
+
+    prior = CalibrationMap(np.full(3, settings.prior_zero), np.full(3, settings.prior_sens),
+                           method='prior')
+    min_g = settings.min_m_used / settings.prior_sens
+    config = PipelineConfig(window_size=settings.window, threshold=settings.threshold_used,
+                            method='gietzelt2008', horizon_windows=settings.horizon,
+                            warmup_windows=settings.warmup, min_reference_g=min_g)
+    pipe = StreamingPipeline(config, prior)
+    # the pipeline's gravity learner is not in the firmware: only the paper's map is applied
+    out, flags = pipe.process(np.asarray(raw, dtype=np.float64))
+    det = ActivityDetector(settings.window, settings.threshold_used, settings.horizon,
+                           min_m=settings.min_m_used)
+    learner = OnlineSelfCalibrator(statistic='median', horizon_windows=0,
+                                   warmup_windows=max(1, settings.warmup))
+    _, closed = det.update_many(np.asarray(raw, dtype=np.float64))
+    med = np.full((len(closed), 3), np.nan)
+    length = np.full(len(closed), np.nan)
+    for j, win in enumerate(closed):
+        learner.on_window(win)
+        stat = learner.current_statistic()
+        if stat is not None:
+            med[j] = stat
+            length[j] = learner.mean_length()
+    return {'out': out, 'flags': flags, 'med': med, 'length': length,
+            'window_active': np.array([w.active for w in closed], dtype=bool),
+            'map': pipe.calibration}
+
+
+def compare(settings, host, ref):
+    """Return agreement figures of a host run against the Python reference."""
+    sens = np.full(len(ref['out']), settings.prior_sens)
+    cal = ref['map']
+    # the count-equivalent of a calibrated unit: sensitivity of the map in force
+    fw_out = host['out'].astype(np.float64) / 2 ** Q
+    err = np.abs(fw_out - ref['out'])
+    # per sample: the Python map's sensitivity (prior during warm-up, then 2L)
+    learned = np.isfinite(ref['length'])
+    two_l = 2.0 * ref['length']
+    win_of = np.minimum(np.arange(len(sens)) // settings.window, len(two_l) - 1) \
+        if len(two_l) else np.zeros(0, int)
+    del cal
+    med_py2 = np.rint(2 * ref['med'][learned]).astype(int) if learned.any() else np.zeros(0)
+    med_fw2 = host['med2'][learned].astype(int)
+    exact_all = host['exact'][learned] == 7
+    return {
+        'samples': int(len(sens)),
+        'windows': int(len(ref['window_active'])),
+        'active_windows': int(ref['window_active'].sum()),
+        'flags_identical': bool(np.array_equal(host['flags'], ref['flags'])),
+        'flag_mismatches': int(np.sum(host['flags'] != ref['flags'])),
+        'window_verdicts_identical': bool(np.array_equal(host['window_active'],
+                                                         ref['window_active'])),
+        'medians_identical_windows': int(np.sum(np.all(med_fw2 == med_py2, axis=1))),
+        'medians_learned_windows': int(learned.sum()),
+        'medians_exact_flag_windows': int(exact_all.sum()),
+        'medians_exact_flag_wrong': int(np.sum(exact_all & ~np.all(med_fw2 == med_py2,
+                                                                    axis=1))),
+        'median_max_abs_error_counts': float(np.max(np.abs(med_fw2 - med_py2)) / 2.0)
+        if med_fw2.size else 0.0,
+        'length_rel_error_max': float(np.max(np.abs(host['len16'][learned] / 16.0
+                                                    - ref['length'][learned])
+                                             / ref['length'][learned]))
+        if learned.any() else 0.0,
+        'length_within_bound': bool(np.all(np.abs(host['len16'][learned] / 16.0
+                                                  - ref['length'][learned])
+                                           <= host['lerr16'][learned] / 16.0 + 1.0 / 16))
+        if learned.any() else True,
+        'out_err_count_equiv': _count_equiv(settings, host, ref, err, win_of),
+    }
+
+
+def _count_equiv(settings, host, ref, err, win_of):
+    """Return the max output error in count-equivalents of the map the core applies."""
+    del host, win_of
+    n = err.shape[0]
+    sens = np.full(n, settings.prior_sens)
+    w = settings.window
+    # which map the pipeline had in force at each sample: learned after window j closes
+    # at sample (j + 1) w - 1 once warm-up is done
+    learned_len = ref['length']
+    closed_at = (np.arange(len(learned_len)) + 1) * w - 1
+    active_count = np.cumsum(ref['window_active'])
+    warm = (active_count >= max(1, settings.warmup)) & np.isfinite(learned_len) \
+        & (learned_len > 0)
+    for j in np.flatnonzero(warm):
+        sens[closed_at[j]:] = 2.0 * learned_len[j]
+    return float(np.max(err.max(axis=1) * sens)) if n else 0.0
+
+
+# ---- test vectors --------------------------------------------------------------------
+
+def g_to_counts(acc_g):
+    """Return 8-bit counts of a recording in g (128 + 23.25 g, rounded and clipped)."""
+    return np.clip(np.rint(128.0 + COUNTS_PER_G * np.asarray(acc_g)), 0, 255).astype(np.uint8)
+
+
+def sim_vectors(duration_long=3600.0):
+    """Return [(name, counts)] of the simulator's scenarios (seed 0)."""
+    from accel_selfcal.sim.scenarios import simulate
+    out = []
+    for scen, dur in (('showcase', None), ('rotational', None), ('drift', duration_long),
+                      ('freeliving', duration_long)):
+        rec = simulate(scen, seed=0, duration=dur)
+        out.append((f'sim_{scen}', np.clip(np.rint(rec.raw), 0, 255).astype(np.uint8)))
+    return out
+
+
+def real_vectors(folder=SHARED_DATA):
+    """Return [(name, counts)] of the real recordings made into 8-bit counts ([] if absent).
+
+    mobgap (100 Hz, g): means of 5 samples (20 Hz), then 128 + 23.25 g, all nine files
+    concatenated; imucal (204.8 Hz, 2048 counts per g): 128 + 23.25 counts / 2048.
+    """
+    from accel_selfcal.realdata import load_imucal_session, load_mobgap
+    folder = pathlib.Path(folder)
+    out = []
+    mob = folder / 'mobgap_lower_back'
+    if mob.is_dir():
+        parts = []
+        for rec in load_mobgap(mob):
+            n = rec['acc_g'].shape[0] // 5
+            parts.append(rec['acc_g'][:n * 5].reshape(n, 5, 3).mean(axis=1))
+        out.append(('real_mobgap', g_to_counts(np.vstack(parts))))
+    imu = folder / 'imucal_six_position'
+    if imu.is_dir():
+        sess = load_imucal_session(imu)
+        out.append(('real_imucal', g_to_counts(sess['counts'] / 2048.0)))
+    return out

@@ -14,12 +14,14 @@ size_t fw_state_size(void)
 /*
  * Run n samples (raw: n x 3 bytes). Per sample: flags[i], out[3 i + axis] (Q10).
  * Per closed window j (at most max_windows): med2[3 j + axis] after it, exact[j],
- * len16[j] (mean length in 1/16 counts), lerr16[j] (its bound), window_active[j].
+ * len16[j] = sum of lengths (1/16 counts) over lenn[j] samples, lerr16[j] its error bound,
+ * window_active[j].
  * Returns the number of windows closed; *final_state receives the state.
  */
 long fw_run(const fw_config *cfg, const uint8_t *raw, long n, uint8_t *flags, int16_t *out,
             int16_t *med2, uint8_t *exact, uint32_t *len16, uint32_t *lerr16,
-            uint8_t *window_active, long max_windows, fw_state *final_state)
+            uint8_t *window_active, uint32_t *lenn, long max_windows,
+            fw_state *final_state)
 {
     static fw_state st;
     long i, j = 0;
@@ -33,8 +35,9 @@ long fw_run(const fw_config *cfg, const uint8_t *raw, long n, uint8_t *flags, in
                 med2[3 * j + ax] = st.med2[ax];
             }
             exact[j] = st.exact;
-            len16[j] = fw_mean_length16(&st);
-            lerr16[j] = st.len_n ? (st.len_err + st.len_n - 1) / st.len_n : 0;
+            len16[j] = st.len_sum;
+            lerr16[j] = st.len_err;
+            lenn[j] = st.len_n;
             window_active[j] = st.last_active;
             j++;
         }

@@ -20,8 +20,11 @@
 #endif
 
 #define FW_AXES 3
-#define FW_COARSE_BINS 17    /* coarse histogram: 17 bins of 16 counts per axis (shifted grid) */
-#define FW_FINE_BINS 16      /* fine histogram: the 16 values of the median's coarse bin */
+#ifndef FW_FINE_SHIFT
+#define FW_FINE_SHIFT 5      /* coarse bins of 2^5 = 32 counts */
+#endif
+#define FW_FINE_BINS (1 << FW_FINE_SHIFT)            /* one value each: the median's bin */
+#define FW_COARSE_BINS ((256 >> FW_FINE_SHIFT) + 1)  /* 9: the grid is shifted per axis */
 #define FW_Q 10              /* output fixed point: value * 2^FW_Q */
 
 typedef struct {
@@ -49,15 +52,16 @@ typedef struct {
     uint16_t n_above[FW_AXES];             /* samples above the fine bin since it was set */
     uint16_t n_med[FW_AXES];               /* samples in the histograms */
     uint8_t fine_bin[FW_AXES];             /* which coarse bin the fine one refines */
-    uint8_t grid[FW_AXES];                 /* grid shift: coarse bin = (v + 16 - grid) >> 4 */
+    uint8_t grid[FW_AXES];                 /* coarse bin = (v + FW_FINE_BINS - grid) >> shift */
     uint8_t above_min[FW_AXES];            /* smallest value above the fine bin since set */
     uint8_t exact;                         /* bit per axis: the median is exact */
     uint8_t moves;                         /* times a fine bin moved (saturates at 255) */
     int16_t med2[FW_AXES];                 /* 2 x median per axis (counts) */
     /* -- prescaling (eq. 1): L = mean ||a - m|| over the active samples -- */
-    uint32_t len_sum;                      /* sum of ||a - m|| in 1/16 counts */
+    uint32_t len_sum;                      /* sum of ||a - m_k|| (1/16 counts), m_k: the
+                                              median after sample k's window */
     uint32_t len_n;                        /* samples in len_sum */
-    uint32_t len_err;                      /* bound on |len_sum - exact|, 1/16 counts */
+    uint32_t len_err;                      /* bound on |len_sum - exact sum at m| */
     uint16_t active_windows;
     /* -- the applied map: out = ((2a - zero2) * k) >> 8 + off -- */
     uint8_t have_map;

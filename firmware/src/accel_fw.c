@@ -135,9 +135,10 @@ uint16_t fw_mean_length16(const fw_state *st)
 
 /* ---- the online median (per axis) ---- */
 
-#define COARSE_OF(v, g) ((uint8_t)(((uint16_t)(v) + 16u - (g)) >> 4))
-#define FINE_OF(v, g) ((uint8_t)(((uint16_t)(v) + 16u - (g)) & 15u))
-#define VALUE_OF(c, f, g) ((int16_t)((int16_t)(c) * 16 + (f) - 16 + (g)))
+#define FINE_N ((uint16_t)FW_FINE_BINS)
+#define COARSE_OF(v, g) ((uint8_t)(((uint16_t)(v) + FINE_N - (g)) >> FW_FINE_SHIFT))
+#define FINE_OF(v, g) ((uint8_t)(((uint16_t)(v) + FINE_N - (g)) & (FINE_N - 1u)))
+#define VALUE_OF(c, f, g) ((int16_t)(((int16_t)(c) << FW_FINE_SHIFT) + (f) - FINE_N + (g)))
 
 static void halve_axis(fw_state *st, uint8_t ax)
 {
@@ -219,7 +220,7 @@ static uint8_t median_axis(fw_state *st, const fw_config *cfg, uint8_t ax)
     }
     if (f == 0) {
         /* nothing refined yet (only after a halving): the bin's centre */
-        st->med2[ax] = (int16_t)(2 * VALUE_OF(cm, 0, g) + 15);
+        st->med2[ax] = (int16_t)(2 * VALUE_OF(cm, 0, g) + FINE_N - 1);
         return 0;
     }
     exact = (f == k);
@@ -265,6 +266,31 @@ static uint8_t median_axis(fw_state *st, const fw_config *cfg, uint8_t ax)
     return exact;
 }
 
+/* ---- step 2: the mean length, accumulated at each window's median ---- */
+
+/*
+ * The median moved from old to st->med2 (half counts). The lengths already summed were
+ * taken at earlier medians; | ||a - m'|| - ||a - m|| | <= ||m' - m|| for each of them, so
+ * len_err (the bound on |len_sum - exact sum at the current median|) grows by
+ * n ||m' - m||. The sums are not re-estimated: on the test vectors the lagged sum is
+ * closer to the exact one than first-order or quadratic re-estimates (README).
+ */
+static void median_moved(fw_state *st, const int16_t *old)
+{
+    uint32_t d2 = 0, step, add;
+    uint8_t ax;
+    for (ax = 0; ax < FW_AXES; ax++) {
+        int16_t d = (int16_t)(st->med2[ax] - old[ax]);
+        d2 += (uint32_t)((int32_t)d * d);
+    }
+    if (!d2) {
+        return;
+    }
+    step = isqrt_ceil(d2 * 64u);                       /* ||m' - m|| in 1/16 counts */
+    add = (st->len_n > 0xFFFFFFFFu / step) ? 0xFFFFFFFFu : st->len_n * step;
+    st->len_err = (st->len_err > 0xFFFFFFFFu - add) ? 0xFFFFFFFFu : st->len_err + add;
+}
+
 /* ---- the paper's steps 1-3 on one active window ---- */
 
 static void learn(fw_state *st, const fw_config *cfg, const uint16_t *sums)
@@ -272,13 +298,12 @@ static void learn(fw_state *st, const fw_config *cfg, const uint16_t *sums)
     uint8_t ax, i;
     uint8_t w = cfg->window;
     int16_t old[FW_AXES];
-    uint32_t d2 = 0;
 
     if (st->active_windows == 0) {
         for (ax = 0; ax < FW_AXES; ax++) {
             /* shift the grid so that this window's mean sits mid-bin */
             uint8_t mean = (uint8_t)((sums[ax] + w / 2) / w);
-            st->grid[ax] = (uint8_t)((mean - 8) & 15);
+            st->grid[ax] = (uint8_t)((mean - FINE_N / 2) & (FINE_N - 1u));
             st->fine_bin[ax] = COARSE_OF(mean, st->grid[ax]);
             st->above_min[ax] = 0xFF;
         }
@@ -293,23 +318,14 @@ static void learn(fw_state *st, const fw_config *cfg, const uint16_t *sums)
     if (st->active_windows < 0xFFFF) {
         st->active_windows++;
     }
-    /* step 2: lengths accumulate at the median of their window; bound what that costs */
-    if (st->len_sum > 0xF0000000u) {
+    /* step 2: L = mean ||a - m|| over the active samples */
+    if (st->len_sum > 0xF0000000u || st->len_n > 0x007FFFFFu) {
         st->len_sum >>= 1;
         st->len_n >>= 1;
         st->len_err >>= 1;
     }
     if (st->len_n) {
-        for (ax = 0; ax < FW_AXES; ax++) {
-            int16_t d = (int16_t)(st->med2[ax] - old[ax]);
-            d2 += (uint32_t)((int32_t)d * d);
-        }
-        if (d2) {
-            /* | ||a - m|| - ||a - m'|| | <= ||m - m'|| for every earlier sample */
-            uint32_t step = (uint32_t)isqrt_ceil(d2 * 64u);
-            uint32_t add = (st->len_n > 0xFFFFFFFFu / step) ? 0xFFFFFFFFu : st->len_n * step;
-            st->len_err = (st->len_err > 0xFFFFFFFFu - add) ? 0xFFFFFFFFu : st->len_err + add;
-        }
+        median_moved(st, old);
     }
     for (i = 0; i < w; i++) {
         uint32_t s = 0;

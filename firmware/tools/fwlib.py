@@ -77,7 +77,8 @@ def load_lib(path=LIB):
     u32p = ctypes.POINTER(ctypes.c_uint32)
     lib.fw_run.restype = ctypes.c_long
     lib.fw_run.argtypes = [ctypes.POINTER(FwConfig), u8p, ctypes.c_long, u8p, i16p, i16p,
-                           u8p, u32p, u32p, u8p, ctypes.c_long, ctypes.c_void_p]
+                           u8p, u32p, u32p, u8p, u32p, ctypes.c_long,
+                           ctypes.c_void_p]
     lib.fw_state_size.restype = ctypes.c_size_t
     return lib
 
@@ -98,14 +99,17 @@ def run_host(lib, settings, raw):
     len16 = np.zeros(k, np.uint32)
     lerr16 = np.zeros(k, np.uint32)
     wact = np.zeros(k, np.uint8)
+    lenn = np.zeros(k, np.uint32)
     cfg = settings.fw()
     got = lib.fw_run(ctypes.byref(cfg), _ptr(raw, ctypes.c_uint8), n,
                      _ptr(flags, ctypes.c_uint8), _ptr(out, ctypes.c_int16),
                      _ptr(med2, ctypes.c_int16), _ptr(exact, ctypes.c_uint8),
                      _ptr(len16, ctypes.c_uint32), _ptr(lerr16, ctypes.c_uint32),
-                     _ptr(wact, ctypes.c_uint8), k, None)
+                     _ptr(wact, ctypes.c_uint8), _ptr(lenn, ctypes.c_uint32), k, None)
     return {'flags': flags.astype(bool), 'out': out, 'med2': med2[:got], 'exact': exact[:got],
-            'len16': len16[:got], 'lerr16': lerr16[:got], 'window_active': wact[:got].astype(bool)}
+            'length': np.where(lenn[:got] > 0, len16[:got] / 16.0 / np.maximum(lenn[:got], 1), 0.0),
+            'length_bound': lerr16[:got] / 16.0 / np.maximum(lenn[:got], 1),
+            'window_active': wact[:got].astype(bool)}
 
 
 def run_python(settings, raw):
@@ -178,13 +182,13 @@ def compare(settings, host, ref):
                                                                     axis=1))),
         'median_max_abs_error_counts': float(np.max(np.abs(med_fw2 - med_py2)) / 2.0)
         if med_fw2.size else 0.0,
-        'length_rel_error_max': float(np.max(np.abs(host['len16'][learned] / 16.0
+        'length_rel_error_max': float(np.max(np.abs(host['length'][learned]
                                                     - ref['length'][learned])
                                              / ref['length'][learned]))
         if learned.any() else 0.0,
-        'length_within_bound': bool(np.all(np.abs(host['len16'][learned] / 16.0
+        'length_within_bound': bool(np.all(np.abs(host['length'][learned]
                                                   - ref['length'][learned])
-                                           <= host['lerr16'][learned] / 16.0 + 1.0 / 16))
+                                           <= host['length_bound'][learned] + 1.0 / 32))
         if learned.any() else True,
         'out_err_count_equiv': _count_equiv(settings, host, ref, err, win_of),
     }

@@ -35,9 +35,35 @@ $(B)/host/libaccel_fw.so: $(SRC) $(HDR) host/fw_host.c
 	mkdir -p $(B)/host
 	$(CC) $(CFLAGS_HOST) -shared $(SRC) host/fw_host.c -o $@
 
-$(B)/host/fw_bench: $(SRC) $(HDR) host/fw_bench.c
+$(B)/host/fw_bench: $(SRC) $(HDR) host/fw_bench.c targets/fw_io.h
 	mkdir -p $(B)/host
 	$(CC) $(CFLAGS_HOST) -g $(SRC) host/fw_bench.c -o $@
+
+# -- MC9S08QG8 (SDCC) ----------------------------------------------------------------
+# RAM 0x0060-0x025F (512 B): direct page 0x60-0xFF for SDCC's registers, the state and the
+# library's parameters from 0x0100, the stack from 0x025F down. Flash 0xE000-0xFFFF.
+SDCC_S08 := $(SDCC) $(SDCC_FLAGS) --stack-auto --out-fmt-ihx
+s08: $(B)/s08/s08.ihx
+$(B)/s08/s08.ihx: $(SRC) $(HDR) targets/s08_main.c
+	mkdir -p $(B)/s08
+	$(SDCC_S08) -DFW_CONST_CONFIG -c $(SRC) -o $(B)/s08/accel_fw.rel
+	$(SDCC_S08) -DFW_CONST_CONFIG $(S08_LAYOUT) targets/s08_main.c $(B)/s08/accel_fw.rel -o $@
+
+# The simulator image: the same core, compiled the same way, with the harness; its stack
+# sits apart (0x7F00 down, painted 0x7C00-0x7EF0) so the deepest stack can be read back.
+SIM_LAYOUT := --code-loc 0x8000 --data-loc 0x0060 --xram-loc 0x0100 --xram-size 0x1000 \
+              --stack-loc 0x7EFF
+SIM_PAINT  := --paint-lo 0x7C00 --paint-hi 0x7EF0 --stack-top 0x7F00
+sim: $(B)/sim/sim.ihx
+$(B)/sim/sim.ihx: $(SRC) $(HDR) targets/sim_main.c targets/fw_io.h
+	mkdir -p $(B)/sim
+	$(SDCC_S08) -c $(SRC) -o $(B)/sim/accel_fw.rel
+	$(SDCC_S08) -Itargets -DPAINT_LO=0x7C00 -DPAINT_HI=0x7EF0 $(SIM_LAYOUT) \
+	    targets/sim_main.c $(B)/sim/accel_fw.rel -o $@
+
+SIM_SAMPLES ?= 6000
+sim-test: sim host
+	$(PYTHON) tools/sim_run.py --max-samples $(SIM_SAMPLES) $(SIM_PAINT) --json $(B)/sim/sim_results.json
 
 clean:
 	rm -rf $(B)

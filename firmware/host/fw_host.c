@@ -23,27 +23,27 @@ long fw_run(const fw_config *cfg, const uint8_t *raw, long n, uint8_t *flags, in
             uint8_t *window_active, uint32_t *lenn, long max_windows,
             fw_state *final_state)
 {
-    static fw_state st;
     long i, j = 0;
-    fw_init(&st, cfg);
+    fw_cfg = *cfg;
+    fw_init();
     for (i = 0; i < n; i++) {
         const uint8_t *s = raw + 3 * i;
-        flags[i] = fw_sample(&st, cfg, s[0], s[1], s[2], out + 3 * i);
-        if (st.closed && j < max_windows) {
+        flags[i] = fw_sample(s[0], s[1], s[2], out + 3 * i);
+        if (fw.closed && j < max_windows) {
             uint8_t ax;
             for (ax = 0; ax < FW_AXES; ax++) {
-                med2[3 * j + ax] = st.med2[ax];
+                med2[3 * j + ax] = fw.med2[ax];
             }
-            exact[j] = st.exact;
-            len16[j] = st.len_sum;
-            lerr16[j] = st.len_err;
-            lenn[j] = st.len_n;
-            window_active[j] = st.last_active;
+            exact[j] = fw.exact;
+            len16[j] = fw.len_sum;
+            lerr16[j] = fw.len_err;
+            lenn[j] = fw.len_n;
+            window_active[j] = fw.last_active;
             j++;
         }
     }
     if (final_state) {
-        *final_state = st;
+        *final_state = fw;
     }
     return j;
 }

@@ -2,11 +2,11 @@
  * accel_fw: the Gietzelt 2008 streaming self-calibration for 8-bit microcontrollers.
  *
  * Plain C99, no dynamic memory, integer arithmetic only. All mutable data lives in one
- * struct (fw_state); the settings are a separate const struct (fw_config) so that a small
- * part can keep them in flash. See firmware/README.md for the design, the memory map and
+ * struct (fw_state fw); the settings are a separate struct (fw_config fw_cfg) that the
+ * 8-bit image keeps in flash. See firmware/README.md for the design, the memory map and
  * the bound of the median.
  *
- * Per sample:   fw_sample(&st, &cfg, x, y, z, out)  ->  causal activity flag (0/1)
+ * Per sample:   fw_sample(x, y, z, out)  ->  causal activity flag (0/1)
  *               out[3] = calibrated values in Q10 (1024 = one unit of the paper's a''')
  */
 #ifndef ACCEL_FW_H
@@ -37,6 +37,11 @@ typedef struct {
     uint16_t prior_zero2;    /* prior map: 2 x counts at 0 (e.g. 256) */
     uint32_t prior_k;        /* prior map: round(2^(FW_Q+7) / counts per unit) */
 } fw_config;
+
+/* The pipeline's defaults (PipelineConfig): W = 40, s = 1.2, floor 0.02 g at the 4 g
+ * nominal 23.27 counts/g (min_d16 = 16 * 3 * 40^2 * 0.02 * 23.27), no forgetting,
+ * 30 warm-up windows, prior = nominal (128 counts, 23.27 counts/g). */
+#define FW_CONFIG_DEFAULT {40, 6, 5, 35747u, 0, 30, 256, 5632u}
 
 typedef struct {
     /* -- activity detector (eq. 2-3) -- */
@@ -70,14 +75,31 @@ typedef struct {
     uint32_t k;                            /* round(2^(FW_Q+7) / 2L), 2L in counts */
 } fw_state;
 
-/* Start empty (the prior map applies). */
-void fw_init(fw_state *st, const fw_config *cfg);
+/*
+ * The one state and the settings, as globals: an 8-bit core addresses a global directly
+ * (extended addressing), which on the HCS08 is half the code of reaching every field
+ * through a pointer. FW_CONST_CONFIG (the S08 image) keeps the settings in flash.
+ */
+#if defined(__SDCC) && !defined(FW_STATE_STORAGE)
+#define FW_STATE_STORAGE __xdata
+#endif
+#ifndef FW_STATE_STORAGE
+#define FW_STATE_STORAGE
+#endif
+#ifdef FW_CONST_CONFIG
+#define FW_CONFIG_STORAGE const
+#define FW_CONFIG_INIT = FW_CONFIG_DEFAULT
+#else
+#define FW_CONFIG_STORAGE FW_STATE_STORAGE
+#define FW_CONFIG_INIT
+#endif
+extern FW_CONFIG_STORAGE fw_config fw_cfg;
+extern FW_STATE_STORAGE fw_state fw;
+
+/* Start empty (the prior map applies); fw_cfg must be set before. */
+void fw_init(void);
 
 /* Take in one sample; write its calibrated values (Q10) and return its causal flag. */
-uint8_t fw_sample(fw_state *st, const fw_config *cfg, uint8_t x, uint8_t y, uint8_t z,
-                  int16_t *out);
-
-/* Step 2's mean length in 1/16 counts (0 before any active sample). */
-uint16_t fw_mean_length16(const fw_state *st);
+uint8_t fw_sample(uint8_t x, uint8_t y, uint8_t z, int16_t *out);
 
 #endif

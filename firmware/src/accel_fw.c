@@ -12,19 +12,50 @@ typedef struct {
     uint16_t lo;
 } u48;
 
-static u48 mul32x16(uint32_t a, uint16_t b)
+/*
+ * Every product goes through mul16: four 8 x 8 products (the HCS08's MUL instruction), so
+ * the image calls no compiler library routine (SDCC's s08 library is not reentrant,
+ * and this code is compiled --stack-auto).
+ */
+static uint32_t mul16(uint16_t a, uint16_t b)
 {
-    u48 r;
-    uint32_t lo = (a & 0xFFFFu) * (uint32_t)b;
-    uint32_t hi = (a >> 16) * (uint32_t)b;
-    r.hi = hi + (lo >> 16);
-    r.lo = (uint16_t)(lo & 0xFFFFu);
+    uint8_t al = (uint8_t)a, ah = (uint8_t)(a >> 8);
+    uint8_t bl = (uint8_t)b, bh = (uint8_t)(b >> 8);
+    uint32_t r = (uint16_t)(ah * bh);
+    uint16_t mid1 = (uint16_t)(ah * bl);
+    uint16_t mid2 = (uint16_t)(al * bh);
+    r <<= 16;
+    r += (uint16_t)(al * bl);
+    r += (uint32_t)mid1 << 8;
+    r += (uint32_t)mid2 << 8;
     return r;
 }
 
-/* 1 when x >= y. */
-static uint8_t ge48(u48 x, u48 y)
+static void mul32x16(uint32_t a, uint16_t b, u48 *r)
 {
+    uint32_t lo = mul16((uint16_t)(a & 0xFFFFu), b);
+    uint32_t hi = mul16((uint16_t)(a >> 16), b);
+    r->hi = hi + (lo >> 16);
+    r->lo = (uint16_t)(lo & 0xFFFFu);
+}
+
+/* a * b, saturated at 0xFFFFFFFF. */
+static uint32_t mul32x16_sat(uint32_t a, uint16_t b)
+{
+    u48 r;
+    mul32x16(a, b, &r);
+    if (r.hi > 0xFFFFu) {
+        return 0xFFFFFFFFu;
+    }
+    return (r.hi << 16) | r.lo;
+}
+
+/* 1 when a * b >= c * d (a, c 32-bit; b, d 16-bit; exact). */
+static uint8_t ge_products(uint32_t a, uint16_t b, uint32_t c, uint16_t d)
+{
+    u48 x, y;
+    mul32x16(a, b, &x);
+    mul32x16(c, d, &y);
     if (x.hi != y.hi) {
         return x.hi > y.hi;
     }
@@ -60,14 +91,6 @@ static uint16_t isqrt_round(uint32_t x)
     return (rem > r) ? (uint16_t)(r + 1) : r;
 }
 
-/* sqrt(x) rounded up (for error bounds). */
-static uint16_t isqrt_ceil(uint32_t x)
-{
-    uint32_t rem;
-    uint16_t r = isqrt32(x, &rem);
-    return rem ? (uint16_t)(r + 1) : r;
-}
-
 /* floor((num << shift) / den), bit-serial; the quotient must fit 32 bits, den > 0. */
 static uint32_t div_shift(uint32_t num, uint8_t shift, uint32_t den)
 {
@@ -91,7 +114,7 @@ static uint32_t div_shift(uint32_t num, uint8_t shift, uint32_t den)
 static int16_t ratio_q(uint16_t num, uint16_t den)
 {
     uint32_t n = ((uint32_t)num << (FW_Q + 1)) + den;
-    return (int16_t)(n / (2u * (uint32_t)den));
+    return (int16_t)div_shift(n, 0, 2u * (uint32_t)den);
 }
 
 /* floor((x + 128) / 256) for any sign, saturated to int16. */
@@ -110,27 +133,22 @@ static int16_t round_shift8(int32_t x)
 
 /* ---- state ---- */
 
-void fw_init(fw_state *st, const fw_config *cfg)
+FW_CONFIG_STORAGE fw_config fw_cfg FW_CONFIG_INIT;
+FW_STATE_STORAGE fw_state fw;
+
+void fw_init(void)
 {
-    uint8_t *p = (uint8_t *)st;
+    uint8_t *p = (uint8_t *)&fw;
     uint16_t i;
     uint8_t ax;
-    for (i = 0; i < sizeof(*st); i++) {
+    for (i = 0; i < sizeof(fw); i++) {
         p[i] = 0;
     }
     for (ax = 0; ax < FW_AXES; ax++) {
-        st->zero2[ax] = (int16_t)cfg->prior_zero2;
-        st->med2[ax] = (int16_t)cfg->prior_zero2;
+        fw.zero2[ax] = (int16_t)fw_cfg.prior_zero2;
+        fw.med2[ax] = (int16_t)fw_cfg.prior_zero2;
     }
-    st->k = cfg->prior_k;
-}
-
-uint16_t fw_mean_length16(const fw_state *st)
-{
-    if (st->len_n == 0) {
-        return 0;
-    }
-    return (uint16_t)((st->len_sum + st->len_n / 2) / st->len_n);
+    fw.k = fw_cfg.prior_k;
 }
 
 /* ---- the online median (per axis) ---- */
@@ -140,72 +158,74 @@ uint16_t fw_mean_length16(const fw_state *st)
 #define FINE_OF(v, g) ((uint8_t)(((uint16_t)(v) + FINE_N - (g)) & (FINE_N - 1u)))
 #define VALUE_OF(c, f, g) ((int16_t)(((int16_t)(c) << FW_FINE_SHIFT) + (f) - FINE_N + (g)))
 
-static void halve_axis(fw_state *st, uint8_t ax)
+static void halve_axis(uint8_t ax)
 {
     uint8_t c;
     uint16_t n = 0;
     for (c = 0; c < FW_COARSE_BINS; c++) {
-        st->coarse[ax][c] >>= 1;
-        n += st->coarse[ax][c];
+        fw.coarse[ax][c] >>= 1;
+        n += fw.coarse[ax][c];
     }
     for (c = 0; c < FW_FINE_BINS; c++) {
-        st->fine[ax][c] >>= 1;
+        fw.fine[ax][c] >>= 1;
     }
-    st->n_above[ax] >>= 1;
-    st->n_med[ax] = n;
+    fw.n_above[ax] >>= 1;
+    fw.n_med[ax] = n;
 }
 
 /* Learn one active window on one axis; return 1 when the median is exact. */
-static uint8_t median_axis(fw_state *st, const fw_config *cfg, uint8_t ax)
+static uint8_t median_axis(uint8_t ax)
 {
-    uint8_t w = cfg->window;
-    uint8_t g = st->grid[ax];
-    uint16_t *coarse = st->coarse[ax];
-    uint16_t *fine = st->fine[ax];
-    uint16_t n, cum, k, f, above, cumf;
+    uint8_t w = fw_cfg.window;
+    uint8_t g = fw.grid[ax];
+    uint16_t *coarse = fw.coarse[ax];
+    uint16_t *fine = fw.fine[ax];
+    const uint8_t *p;
+    uint16_t n, half, cum, k, f, above, cumf;
     uint8_t i, c, cm, j;
     int16_t v1, v2;
     uint8_t exact;
 
-    if ((uint32_t)st->n_med[ax] + w > 0xFFFFu) {
-        halve_axis(st, ax);
+    if ((uint32_t)fw.n_med[ax] + w > 0xFFFFu) {
+        halve_axis(ax);
     }
     /* pass 1: the coarse histogram (always exact) */
-    for (i = 0; i < w; i++) {
-        coarse[COARSE_OF(st->buf[i][ax], g)]++;
+    for (i = 0, p = &fw.buf[0][ax]; i < w; i++, p += FW_AXES) {
+        coarse[COARSE_OF(*p, g)]++;
     }
-    n = (uint16_t)(st->n_med[ax] + w);
-    st->n_med[ax] = n;
+    n = (uint16_t)(fw.n_med[ax] + w);
+    fw.n_med[ax] = n;
+    half = (uint16_t)((n >> 1) + (n & 1u));   /* 2 c >= n  <=>  c >= half */
     /* the coarse bin holding the median: first with 2 cum >= n */
     cum = 0;
     for (cm = 0; cm < FW_COARSE_BINS - 1; cm++) {
-        if (2u * ((uint32_t)cum + coarse[cm]) >= n) {
+        if ((uint16_t)(cum + coarse[cm]) >= half) {
             break;
         }
         cum += coarse[cm];
     }
-    if (cm != st->fine_bin[ax]) {
+    if (cm != fw.fine_bin[ax]) {
         /* the median left the refined bin: refine the new one from now on */
         for (j = 0; j < FW_FINE_BINS; j++) {
             fine[j] = 0;
         }
-        st->fine_bin[ax] = cm;
-        st->n_above[ax] = 0;
-        st->above_min[ax] = 0xFF;
-        if (st->moves < 0xFF) {
-            st->moves++;
+        fw.fine_bin[ax] = cm;
+        fw.n_above[ax] = 0;
+        fw.above_min[ax] = 0xFF;
+        if (fw.moves < 0xFF) {
+            fw.moves++;
         }
     }
     /* pass 2: the fine histogram of the median's coarse bin, and what lies above it */
-    for (i = 0; i < w; i++) {
-        uint8_t v = st->buf[i][ax];
+    for (i = 0, p = &fw.buf[0][ax]; i < w; i++, p += FW_AXES) {
+        uint8_t v = *p;
         c = COARSE_OF(v, g);
         if (c == cm) {
             fine[FINE_OF(v, g)]++;
         } else if (c > cm) {
-            st->n_above[ax]++;
-            if (v < st->above_min[ax]) {
-                st->above_min[ax] = v;
+            fw.n_above[ax]++;
+            if (v < fw.above_min[ax]) {
+                fw.above_min[ax] = v;
             }
         }
     }
@@ -220,7 +240,7 @@ static uint8_t median_axis(fw_state *st, const fw_config *cfg, uint8_t ax)
     }
     if (f == 0) {
         /* nothing refined yet (only after a halving): the bin's centre */
-        st->med2[ax] = (int16_t)(2 * VALUE_OF(cm, 0, g) + FINE_N - 1);
+        fw.med2[ax] = (int16_t)(2 * VALUE_OF(cm, 0, g) + FINE_N - 1);
         return 0;
     }
     exact = (f == k);
@@ -228,14 +248,12 @@ static uint8_t median_axis(fw_state *st, const fw_config *cfg, uint8_t ax)
     for (j = 0; j < FW_FINE_BINS - 1; j++) {
         cumf += fine[j];
         if (exact) {
-            if (2u * ((uint32_t)cum + cumf) >= n) {
+            if ((uint16_t)(cum + cumf) >= half) {
                 break;
             }
         } else {
             /* scaled: the refined samples stand for all k of the bin */
-            u48 lhs = mul32x16((uint32_t)cumf * k, 2);
-            u48 rhs = mul32x16((uint32_t)n - 2u * cum, f);
-            if (ge48(lhs, rhs)) {
+            if (ge_products(mul16(cumf, k), 2, (uint32_t)n - 2u * cum, f)) {
                 break;
             }
         }
@@ -245,7 +263,7 @@ static uint8_t median_axis(fw_state *st, const fw_config *cfg, uint8_t ax)
     }
     v1 = VALUE_OF(cm, j, g);
     v2 = v1;
-    if (exact && 2u * ((uint32_t)cum + cumf) == n) {
+    if (exact && !(n & 1u) && (uint16_t)(cum + cumf) == half) {
         /* even count split after v1: the mean of the two middle values */
         uint8_t nxt;
         for (nxt = (uint8_t)(j + 1); nxt < FW_FINE_BINS; nxt++) {
@@ -255,92 +273,96 @@ static uint8_t median_axis(fw_state *st, const fw_config *cfg, uint8_t ax)
         }
         if (nxt < FW_FINE_BINS) {
             v2 = VALUE_OF(cm, nxt, g);
-        } else if (st->n_above[ax]) {
-            v2 = st->above_min[ax];
-            exact = (st->n_above[ax] == above);
+        } else if (fw.n_above[ax]) {
+            v2 = fw.above_min[ax];
+            exact = (fw.n_above[ax] == above);
         } else {
             exact = 0;
         }
     }
-    st->med2[ax] = (int16_t)(v1 + v2);
+    fw.med2[ax] = (int16_t)(v1 + v2);
     return exact;
 }
 
 /* ---- step 2: the mean length, accumulated at each window's median ---- */
 
 /*
- * The median moved from old to st->med2 (half counts). The lengths already summed were
- * taken at earlier medians; | ||a - m'|| - ||a - m|| | <= ||m' - m|| for each of them, so
- * len_err (the bound on |len_sum - exact sum at the current median|) grows by
- * n ||m' - m||. The sums are not re-estimated: on the test vectors the lagged sum is
- * closer to the exact one than first-order or quadratic re-estimates (README).
+ * The median moved from old to fw.med2 (half counts). The lengths already summed were
+ * taken at earlier medians; | ||a - m'|| - ||a - m|| | <= ||m' - m|| <= |dx| + |dy| + |dz|
+ * for each of them, so len_err (the bound on |len_sum - exact sum at the current median|)
+ * grows by n (|dx| + |dy| + |dz|). The sums are not re-estimated: on the test vectors the
+ * lagged sum is closer to the exact one than first-order or quadratic re-estimates.
  */
-static void median_moved(fw_state *st, const int16_t *old)
+static void median_moved(const int16_t *old)
 {
-    uint32_t d2 = 0, step, add;
+    uint16_t l1 = 0;
+    uint32_t add;
     uint8_t ax;
     for (ax = 0; ax < FW_AXES; ax++) {
-        int16_t d = (int16_t)(st->med2[ax] - old[ax]);
-        d2 += (uint32_t)((int32_t)d * d);
+        int16_t d = (int16_t)(fw.med2[ax] - old[ax]);
+        l1 += (uint16_t)(d < 0 ? -d : d);
     }
-    if (!d2) {
+    if (!l1) {
         return;
     }
-    step = isqrt_ceil(d2 * 64u);                       /* ||m' - m|| in 1/16 counts */
-    add = (st->len_n > 0xFFFFFFFFu / step) ? 0xFFFFFFFFu : st->len_n * step;
-    st->len_err = (st->len_err > 0xFFFFFFFFu - add) ? 0xFFFFFFFFu : st->len_err + add;
+    /* l1 half counts = 8 l1 in 1/16 counts */
+    add = mul32x16_sat(fw.len_n, l1);
+    add = (add > 0x1FFFFFFFu) ? 0xFFFFFFFFu : add << 3;
+    fw.len_err = (fw.len_err > 0xFFFFFFFFu - add) ? 0xFFFFFFFFu : fw.len_err + add;
 }
 
 /* ---- the paper's steps 1-3 on one active window ---- */
 
-static void learn(fw_state *st, const fw_config *cfg, const uint16_t *sums)
+static void learn(const uint16_t *sums)
 {
     uint8_t ax, i;
-    uint8_t w = cfg->window;
+    uint8_t w = fw_cfg.window;
     int16_t old[FW_AXES];
 
-    if (st->active_windows == 0) {
+    if (fw.active_windows == 0) {
         for (ax = 0; ax < FW_AXES; ax++) {
             /* shift the grid so that this window's mean sits mid-bin */
-            uint8_t mean = (uint8_t)((sums[ax] + w / 2) / w);
-            st->grid[ax] = (uint8_t)((mean - FINE_N / 2) & (FINE_N - 1u));
-            st->fine_bin[ax] = COARSE_OF(mean, st->grid[ax]);
-            st->above_min[ax] = 0xFF;
+            uint8_t mean = (uint8_t)div_shift((uint32_t)sums[ax] + w / 2, 0, w);
+            fw.grid[ax] = (uint8_t)((mean - FINE_N / 2) & (FINE_N - 1u));
+            fw.fine_bin[ax] = COARSE_OF(mean, fw.grid[ax]);
+            fw.above_min[ax] = 0xFF;
         }
     }
-    st->exact = 0;
+    fw.exact = 0;
     for (ax = 0; ax < FW_AXES; ax++) {
-        old[ax] = st->med2[ax];
-        if (median_axis(st, cfg, ax)) {
-            st->exact |= (uint8_t)(1u << ax);
+        old[ax] = fw.med2[ax];
+        if (median_axis(ax)) {
+            fw.exact |= (uint8_t)(1u << ax);
         }
     }
-    if (st->active_windows < 0xFFFF) {
-        st->active_windows++;
+    if (fw.active_windows < 0xFFFF) {
+        fw.active_windows++;
     }
     /* step 2: L = mean ||a - m|| over the active samples */
-    if (st->len_sum > 0xF0000000u || st->len_n > 0x007FFFFFu) {
-        st->len_sum >>= 1;
-        st->len_n >>= 1;
-        st->len_err >>= 1;
+    if (fw.len_sum > 0xF0000000u || fw.len_n > 0x007FFFFFu) {
+        fw.len_sum >>= 1;
+        fw.len_n >>= 1;
+        fw.len_err >>= 1;
     }
-    if (st->len_n) {
-        median_moved(st, old);
+    if (fw.len_n) {
+        median_moved(old);
     }
     for (i = 0; i < w; i++) {
+        const uint8_t *row = fw.buf[i];
         uint32_t s = 0;
         for (ax = 0; ax < FW_AXES; ax++) {
-            int16_t d = (int16_t)(2 * (int16_t)st->buf[i][ax] - st->med2[ax]);
-            s += (uint32_t)((int32_t)d * d);
+            int16_t d = (int16_t)(2 * (int16_t)row[ax] - fw.med2[ax]);
+            uint16_t ad = (uint16_t)(d < 0 ? -d : d);
+            s += mul16(ad, ad);
         }
         /* 16 ||a - m|| = sqrt(64 sum (2a - 2m)^2) */
-        st->len_sum += isqrt_round(s * 64u);
-        st->len_n++;
+        fw.len_sum += isqrt_round(s * 64u);
+        fw.len_n++;
     }
     /* the map: a''' = (a - m) / (2L) + off */
-    if (st->active_windows >= cfg->warmup && st->len_sum > 0) {
+    if (fw.active_windows >= fw_cfg.warmup && fw.len_sum > 0) {
         uint8_t x = 0, y = 1, z = 2, t;
-        int16_t *m = st->med2;
+        int16_t *m = fw.med2;
         uint16_t span;
         /* stable order by decreasing median: x largest, z smallest (ties: axis order) */
         if (m[y] > m[x]) {
@@ -353,91 +375,100 @@ static void learn(fw_state *st, const fw_config *cfg, const uint16_t *sums)
             }
         }
         for (ax = 0; ax < FW_AXES; ax++) {
-            st->off[ax] = 0;
-            st->zero2[ax] = m[ax];
+            fw.off[ax] = 0;
+            fw.zero2[ax] = m[ax];
         }
         span = (uint16_t)(m[x] - m[z]);
         if (span) {
-            st->off[x] = ratio_q((uint16_t)(m[x] - m[y]), span);
-            st->off[z] = (int16_t)-ratio_q((uint16_t)(m[y] - m[z]), span);
+            fw.off[x] = ratio_q((uint16_t)(m[x] - m[y]), span);
+            fw.off[z] = (int16_t)-ratio_q((uint16_t)(m[y] - m[z]), span);
         }
         /* k = 2^(FW_Q+7) / (2L) with 2L = 2 len_sum / (16 len_n): 2^20 len_n / len_sum */
-        st->k = (div_shift(st->len_n, 21, st->len_sum) + 1u) >> 1;
-        st->have_map = 1;
+        fw.k = (div_shift(fw.len_n, 21, fw.len_sum) + 1u) >> 1;
+        fw.have_map = 1;
     }
 }
 
 /* ---- the detector: close one window ---- */
 
-static void close_window(fw_state *st, const fw_config *cfg)
+static void close_window(void)
 {
-    uint8_t w = cfg->window;
+    uint8_t w = fw_cfg.window;
     uint16_t sums[FW_AXES];
-    uint32_t dev = 0;
+    uint32_t dev = 0, dev_s;
     uint8_t ax, i, active;
-    u48 lhs, rhs;
 
     for (ax = 0; ax < FW_AXES; ax++) {
         uint16_t s = 0;
         uint32_t d = 0;
-        for (i = 0; i < w; i++) {
-            s += st->buf[i][ax];
+        const uint8_t *p;
+        for (i = 0, p = &fw.buf[0][ax]; i < w; i++, p += FW_AXES) {
+            s += *p;
         }
         sums[ax] = s;
-        for (i = 0; i < w; i++) {
-            uint16_t wa = (uint16_t)w * st->buf[i][ax];
+        for (i = 0, p = &fw.buf[0][ax]; i < w; i++, p += FW_AXES) {
+            uint16_t wa = (uint16_t)(w * *p);   /* 8 x 8: the MUL instruction */
             d += (wa >= s) ? (uint16_t)(wa - s) : (uint16_t)(s - wa);
         }
         dev += d;   /* D_i = 3 W^2 m_i: exact */
     }
     /* the reference m: running mean of D_i (this window included), or forgetting */
-    if (cfg->horizon && st->n_windows >= cfg->horizon) {
-        uint32_t drop = (st->t_sum + cfg->horizon / 2) / cfg->horizon;
-        st->t_sum = st->t_sum - drop + dev;
+    if (fw_cfg.horizon && fw.n_windows >= fw_cfg.horizon) {
+        uint32_t drop = div_shift(fw.t_sum + fw_cfg.horizon / 2, 0, fw_cfg.horizon);
+        fw.t_sum = fw.t_sum - drop + dev;
     } else {
-        if (st->n_windows == 0xFFFF || st->t_sum > 0x7FFFFFFFu) {
-            st->n_windows >>= 1;
-            st->t_sum >>= 1;
+        if (fw.n_windows == 0xFFFF || fw.t_sum > 0x7FFFFFFFu) {
+            fw.n_windows >>= 1;
+            fw.t_sum >>= 1;
         }
-        st->n_windows++;
-        st->t_sum += dev;
+        fw.n_windows++;
+        fw.t_sum += dev;
     }
+    dev_s = mul32x16_sat(dev, fw_cfg.s_den);   /* exact: dev s_den < 2^32 (accel_fw.h) */
     /* m > min_m  <=>  16 t_sum > min_d16 n */
-    lhs = mul32x16(st->t_sum, 16);
-    rhs = mul32x16(cfg->min_d16, st->n_windows);
-    if (!ge48(rhs, lhs)) {
+    if (!ge_products(fw_cfg.min_d16, fw.n_windows, fw.t_sum, 16)) {
         /* judged against m: active <=> D_i s_den n >= s_num t_sum */
-        active = (uint8_t)(st->t_sum > 0 && ge48(mul32x16(dev * cfg->s_den, st->n_windows),
-                                                 mul32x16(st->t_sum, cfg->s_num)));
+        active = (uint8_t)(fw.t_sum > 0 && ge_products(dev_s, fw.n_windows,
+                                                        fw.t_sum, fw_cfg.s_num));
     } else {
         /* judged against the floor: active <=> 16 D_i s_den >= s_num min_d16 */
-        active = (uint8_t)(cfg->min_d16 > 0 && ge48(mul32x16(dev * cfg->s_den, 16),
-                                                    mul32x16(cfg->min_d16, cfg->s_num)));
+        active = (uint8_t)(fw_cfg.min_d16 > 0 && ge_products(dev_s, 16,
+                                                           fw_cfg.min_d16, fw_cfg.s_num));
     }
-    st->last_active = active;
+    fw.last_active = active;
     if (active) {
-        learn(st, cfg, sums);
+        learn(sums);
     }
-    st->fill = 0;
+    fw.fill = 0;
 }
 
-uint8_t fw_sample(fw_state *st, const fw_config *cfg, uint8_t x, uint8_t y, uint8_t z,
-                  int16_t *out)
+/* The apply step: ((2a - 2m) k + 128) >> 8 + off, Q10. */
+static int16_t apply_axis(uint8_t v, uint8_t ax)
+{
+    int16_t d = (int16_t)(2 * (int16_t)v - fw.zero2[ax]);
+    uint16_t ad = (uint16_t)(d < 0 ? -d : d);
+    u48 p;
+    int32_t prod;
+    mul32x16(fw.k, ad, &p);      /* |d| k < 2^31: k <= 2^21 (2L >= 1/16 count), |d| <= 510 */
+    prod = (int32_t)((p.hi << 16) | p.lo);
+    return round_shift8((d < 0 ? -prod : prod) + (int32_t)((uint32_t)(int32_t)fw.off[ax] << 8));
+}
+
+uint8_t fw_sample(uint8_t x, uint8_t y, uint8_t z, int16_t *out)
 {
     uint8_t ax;
-    uint8_t *row = st->buf[st->fill];
+    uint8_t *row = fw.buf[fw.fill];
     row[0] = x;
     row[1] = y;
     row[2] = z;
-    st->fill++;
-    st->closed = 0;
-    if (st->fill >= cfg->window) {
-        close_window(st, cfg);
-        st->closed = 1;
+    fw.fill++;
+    fw.closed = 0;
+    if (fw.fill >= fw_cfg.window) {
+        close_window();
+        fw.closed = 1;
     }
     for (ax = 0; ax < FW_AXES; ax++) {
-        int16_t d = (int16_t)(2 * (int16_t)row[ax] - st->zero2[ax]);
-        out[ax] = round_shift8((int32_t)d * (int32_t)st->k + ((int32_t)st->off[ax] << 8));
+        out[ax] = apply_axis(row[ax], ax);
     }
-    return st->last_active;
+    return fw.last_active;
 }

@@ -55,7 +55,6 @@ typedef struct {
     uint16_t coarse[FW_AXES][FW_COARSE_BINS];
     uint16_t fine[FW_AXES][FW_FINE_BINS];
     uint16_t n_above[FW_AXES];             /* samples above the fine bin since it was set */
-    uint16_t n_med[FW_AXES];               /* samples in the histograms */
     uint8_t fine_bin[FW_AXES];             /* which coarse bin the fine one refines */
     uint8_t grid[FW_AXES];                 /* coarse bin = (v + FW_FINE_BINS - grid) >> shift */
     uint8_t above_min[FW_AXES];            /* smallest value above the fine bin since set */
@@ -68,9 +67,8 @@ typedef struct {
     uint32_t len_n;                        /* samples in len_sum */
     uint32_t len_err;                      /* bound on |len_sum - exact sum at m| */
     uint16_t active_windows;
-    /* -- the applied map: out = ((2a - zero2) * k) >> 8 + off -- */
+    /* -- the applied map: out = ((2a - 2m) * k) >> 8 + off (prior: 2m = prior_zero2) -- */
     uint8_t have_map;
-    int16_t zero2[FW_AXES];
     int16_t off[FW_AXES];                  /* relative location, Q10 */
     uint32_t k;                            /* round(2^(FW_Q+7) / 2L), 2L in counts */
 } fw_state;

@@ -6,12 +6,6 @@
 
 /* ---- small integer helpers (no 64-bit types: the 8-bit part has none worth using) ---- */
 
-/* a * b as a 48-bit number (hi: bits 16..47, lo: bits 0..15). */
-typedef struct {
-    uint32_t hi;
-    uint16_t lo;
-} u48;
-
 /*
  * Every product goes through mul16: four 8 x 8 products (the HCS08's MUL instruction), so
  * the image calls no compiler library routine (SDCC's s08 library is not reentrant,
@@ -31,35 +25,29 @@ static uint32_t mul16(uint16_t a, uint16_t b)
     return r;
 }
 
-static void mul32x16(uint32_t a, uint16_t b, u48 *r)
-{
-    uint32_t lo = mul16((uint16_t)(a & 0xFFFFu), b);
-    uint32_t hi = mul16((uint16_t)(a >> 16), b);
-    r->hi = hi + (lo >> 16);
-    r->lo = (uint16_t)(lo & 0xFFFFu);
-}
-
 /* a * b, saturated at 0xFFFFFFFF. */
 static uint32_t mul32x16_sat(uint32_t a, uint16_t b)
 {
-    u48 r;
-    mul32x16(a, b, &r);
-    if (r.hi > 0xFFFFu) {
+    uint32_t lo = mul16((uint16_t)(a & 0xFFFFu), b);
+    uint32_t hi = mul16((uint16_t)(a >> 16), b) + (lo >> 16);
+    if (hi > 0xFFFFu) {
         return 0xFFFFFFFFu;
     }
-    return (r.hi << 16) | r.lo;
+    return (hi << 16) | (lo & 0xFFFFu);
 }
 
-/* 1 when a * b >= c * d (a, c 32-bit; b, d 16-bit; exact). */
+/* 1 when a * b >= c * d (a, c 32-bit; b, d 16-bit; exact, 48-bit). Flat: one level of
+ * calls (mul16), which keeps the deepest stack small. */
 static uint8_t ge_products(uint32_t a, uint16_t b, uint32_t c, uint16_t d)
 {
-    u48 x, y;
-    mul32x16(a, b, &x);
-    mul32x16(c, d, &y);
-    if (x.hi != y.hi) {
-        return x.hi > y.hi;
+    uint32_t xl = mul16((uint16_t)(a & 0xFFFFu), b);
+    uint32_t xh = mul16((uint16_t)(a >> 16), b) + (xl >> 16);
+    uint32_t yl = mul16((uint16_t)(c & 0xFFFFu), d);
+    uint32_t yh = mul16((uint16_t)(c >> 16), d) + (yl >> 16);
+    if (xh != yh) {
+        return xh > yh;
     }
-    return x.lo >= y.lo;
+    return (uint16_t)xl >= (uint16_t)yl;
 }
 
 /* floor(sqrt(x)); *rem = x - result^2. */
@@ -145,7 +133,6 @@ void fw_init(void)
         p[i] = 0;
     }
     for (ax = 0; ax < FW_AXES; ax++) {
-        fw.zero2[ax] = (int16_t)fw_cfg.prior_zero2;
         fw.med2[ax] = (int16_t)fw_cfg.prior_zero2;
     }
     fw.k = fw_cfg.prior_k;
@@ -158,56 +145,66 @@ void fw_init(void)
 #define FINE_OF(v, g) ((uint8_t)(((uint16_t)(v) + FINE_N - (g)) & (FINE_N - 1u)))
 #define VALUE_OF(c, f, g) ((int16_t)(((int16_t)(c) << FW_FINE_SHIFT) + (f) - FINE_N + (g)))
 
+static uint16_t coarse_total(const uint16_t *coarse)
+{
+    uint16_t n = 0;
+    uint8_t c;
+    for (c = 0; c < FW_COARSE_BINS; c++) {
+        n += coarse[c];
+    }
+    return n;
+}
+
+/* Halve every count of one axis (before a count could overflow 16 bits). */
 static void halve_axis(uint8_t ax)
 {
     uint8_t c;
-    uint16_t n = 0;
     for (c = 0; c < FW_COARSE_BINS; c++) {
         fw.coarse[ax][c] >>= 1;
-        n += fw.coarse[ax][c];
     }
     for (c = 0; c < FW_FINE_BINS; c++) {
         fw.fine[ax][c] >>= 1;
     }
     fw.n_above[ax] >>= 1;
-    fw.n_med[ax] = n;
 }
 
-/* Learn one active window on one axis; return 1 when the median is exact. */
-static uint8_t median_axis(uint8_t ax)
+/* The first coarse bin whose cumulative count reaches half; *below: the count before it. */
+static uint8_t median_bin(const uint16_t *coarse, uint16_t half, uint16_t *below)
 {
-    uint8_t w = fw_cfg.window;
-    uint8_t g = fw.grid[ax];
-    uint16_t *coarse = fw.coarse[ax];
-    uint16_t *fine = fw.fine[ax];
-    const uint8_t *p;
-    uint16_t n, half, cum, k, f, above, cumf;
-    uint8_t i, c, cm, j;
-    int16_t v1, v2;
-    uint8_t exact;
-
-    if ((uint32_t)fw.n_med[ax] + w > 0xFFFFu) {
-        halve_axis(ax);
-    }
-    /* pass 1: the coarse histogram (always exact) */
-    for (i = 0, p = &fw.buf[0][ax]; i < w; i++, p += FW_AXES) {
-        coarse[COARSE_OF(*p, g)]++;
-    }
-    n = (uint16_t)(fw.n_med[ax] + w);
-    fw.n_med[ax] = n;
-    half = (uint16_t)((n >> 1) + (n & 1u));   /* 2 c >= n  <=>  c >= half */
-    /* the coarse bin holding the median: first with 2 cum >= n */
-    cum = 0;
+    uint16_t cum = 0;
+    uint8_t cm;
     for (cm = 0; cm < FW_COARSE_BINS - 1; cm++) {
         if ((uint16_t)(cum + coarse[cm]) >= half) {
             break;
         }
         cum += coarse[cm];
     }
+    *below = cum;
+    return cm;
+}
+
+/* Count one active window on one axis: coarse (always exact), then fine for the bin
+ * that now holds the median (refined from now on if the median left the old one). */
+static void median_count(uint8_t ax)
+{
+    uint8_t w = fw_cfg.window;
+    uint8_t g = fw.grid[ax];
+    uint16_t *coarse = fw.coarse[ax];
+    const uint8_t *p;
+    uint16_t n, below;
+    uint8_t i, c, cm;
+
+    if ((uint32_t)coarse_total(coarse) + w > 0xFFFFu) {
+        halve_axis(ax);
+    }
+    for (i = 0, p = &fw.buf[0][ax]; i < w; i++, p += FW_AXES) {
+        coarse[COARSE_OF(*p, g)]++;
+    }
+    n = coarse_total(coarse);
+    cm = median_bin(coarse, (uint16_t)((n >> 1) + (n & 1u)), &below);
     if (cm != fw.fine_bin[ax]) {
-        /* the median left the refined bin: refine the new one from now on */
-        for (j = 0; j < FW_FINE_BINS; j++) {
-            fine[j] = 0;
+        for (i = 0; i < FW_FINE_BINS; i++) {
+            fw.fine[ax][i] = 0;
         }
         fw.fine_bin[ax] = cm;
         fw.n_above[ax] = 0;
@@ -216,12 +213,11 @@ static uint8_t median_axis(uint8_t ax)
             fw.moves++;
         }
     }
-    /* pass 2: the fine histogram of the median's coarse bin, and what lies above it */
     for (i = 0, p = &fw.buf[0][ax]; i < w; i++, p += FW_AXES) {
         uint8_t v = *p;
         c = COARSE_OF(v, g);
         if (c == cm) {
-            fine[FINE_OF(v, g)]++;
+            fw.fine[ax][FINE_OF(v, g)]++;
         } else if (c > cm) {
             fw.n_above[ax]++;
             if (v < fw.above_min[ax]) {
@@ -229,14 +225,26 @@ static uint8_t median_axis(uint8_t ax)
             }
         }
     }
+}
+
+/* The median of one axis from its histograms (2 x median in med2); 1 when exact. */
+static uint8_t median_value(uint8_t ax)
+{
+    uint8_t g = fw.grid[ax];
+    const uint16_t *coarse = fw.coarse[ax];
+    const uint16_t *fine = fw.fine[ax];
+    uint16_t n = coarse_total(coarse);
+    uint16_t half = (uint16_t)((n >> 1) + (n & 1u));   /* 2 c >= n  <=>  c >= half */
+    uint16_t cum, k, f, cumf;
+    uint8_t cm = fw.fine_bin[ax];
+    uint8_t j, exact;
+    int16_t v1, v2;
+
+    median_bin(coarse, half, &cum);
     k = coarse[cm];
     f = 0;
     for (j = 0; j < FW_FINE_BINS; j++) {
         f += fine[j];
-    }
-    above = 0;
-    for (c = (uint8_t)(cm + 1); c < FW_COARSE_BINS; c++) {
-        above += coarse[c];
     }
     if (f == 0) {
         /* nothing refined yet (only after a halving): the bin's centre */
@@ -252,8 +260,10 @@ static uint8_t median_axis(uint8_t ax)
                 break;
             }
         } else {
-            /* scaled: the refined samples stand for all k of the bin */
-            if (ge_products(mul16(cumf, k), 2, (uint32_t)n - 2u * cum, f)) {
+            /* scaled, the refined samples standing for all k of the bin:
+             * cumf k >= (n - 2 cum) f / 2, with n - 2 cum = 2 q + b */
+            uint16_t r2 = (uint16_t)((uint16_t)(n - cum) - cum);
+            if (mul16(cumf, k) >= mul16((uint16_t)(r2 >> 1), f) + ((r2 & 1u) ? (f >> 1) : 0)) {
                 break;
             }
         }
@@ -274,6 +284,7 @@ static uint8_t median_axis(uint8_t ax)
         if (nxt < FW_FINE_BINS) {
             v2 = VALUE_OF(cm, nxt, g);
         } else if (fw.n_above[ax]) {
+            uint16_t above = (uint16_t)(n - cum - k);
             v2 = fw.above_min[ax];
             exact = (fw.n_above[ax] == above);
         } else {
@@ -286,66 +297,69 @@ static uint8_t median_axis(uint8_t ax)
 
 /* ---- step 2: the mean length, accumulated at each window's median ---- */
 
-/*
- * The median moved from old to fw.med2 (half counts). The lengths already summed were
- * taken at earlier medians; | ||a - m'|| - ||a - m|| | <= ||m' - m|| <= |dx| + |dy| + |dz|
- * for each of them, so len_err (the bound on |len_sum - exact sum at the current median|)
- * grows by n (|dx| + |dy| + |dz|). The sums are not re-estimated: on the test vectors the
- * lagged sum is closer to the exact one than first-order or quadratic re-estimates.
- */
-static void median_moved(const int16_t *old)
-{
-    uint16_t l1 = 0;
-    uint32_t add;
-    uint8_t ax;
-    for (ax = 0; ax < FW_AXES; ax++) {
-        int16_t d = (int16_t)(fw.med2[ax] - old[ax]);
-        l1 += (uint16_t)(d < 0 ? -d : d);
-    }
-    if (!l1) {
-        return;
-    }
-    /* l1 half counts = 8 l1 in 1/16 counts */
-    add = mul32x16_sat(fw.len_n, l1);
-    add = (add > 0x1FFFFFFFu) ? 0xFFFFFFFFu : add << 3;
-    fw.len_err = (fw.len_err > 0xFFFFFFFFu - add) ? 0xFFFFFFFFu : fw.len_err + add;
-}
-
-/* ---- the paper's steps 1-3 on one active window ---- */
-
-static void learn(const uint16_t *sums)
+/* First active window: shift each axis's grid so that the window's mean sits mid-bin. */
+static void start_grid(void)
 {
     uint8_t ax, i;
     uint8_t w = fw_cfg.window;
-    int16_t old[FW_AXES];
-
-    if (fw.active_windows == 0) {
-        for (ax = 0; ax < FW_AXES; ax++) {
-            /* shift the grid so that this window's mean sits mid-bin */
-            uint8_t mean = (uint8_t)div_shift((uint32_t)sums[ax] + w / 2, 0, w);
-            fw.grid[ax] = (uint8_t)((mean - FINE_N / 2) & (FINE_N - 1u));
-            fw.fine_bin[ax] = COARSE_OF(mean, fw.grid[ax]);
-            fw.above_min[ax] = 0xFF;
+    for (ax = 0; ax < FW_AXES; ax++) {
+        uint16_t s = 0;
+        uint8_t mean;
+        for (i = 0; i < w; i++) {
+            s += fw.buf[i][ax];
         }
+        mean = (uint8_t)div_shift((uint32_t)s + w / 2, 0, w);
+        fw.grid[ax] = (uint8_t)((mean - FINE_N / 2) & (FINE_N - 1u));
+        fw.fine_bin[ax] = COARSE_OF(mean, fw.grid[ax]);
+        fw.above_min[ax] = 0xFF;
+    }
+}
+
+/* Step 1 on one active window: the three medians (old: the medians before). */
+static void learn_median(int16_t *old)
+{
+    uint8_t ax;
+    if (fw.active_windows == 0) {
+        start_grid();
     }
     fw.exact = 0;
     for (ax = 0; ax < FW_AXES; ax++) {
         old[ax] = fw.med2[ax];
-        if (median_axis(ax)) {
+        median_count(ax);
+        if (median_value(ax)) {
             fw.exact |= (uint8_t)(1u << ax);
         }
     }
     if (fw.active_windows < 0xFFFF) {
         fw.active_windows++;
     }
-    /* step 2: L = mean ||a - m|| over the active samples */
+}
+
+/* Step 2 on one active window: L = mean ||a - m|| over the active samples. */
+static void learn_length(const int16_t *old)
+{
+    uint8_t ax, i;
+    uint8_t w = fw_cfg.window;
+
     if (fw.len_sum > 0xF0000000u || fw.len_n > 0x007FFFFFu) {
         fw.len_sum >>= 1;
         fw.len_n >>= 1;
         fw.len_err >>= 1;
     }
     if (fw.len_n) {
-        median_moved(old);
+        /* the sums so far were taken at earlier medians: for each of them
+         * | ||a - m'|| - ||a - m|| | <= ||m' - m|| <= |dx| + |dy| + |dz|, so the bound on
+         * |len_sum - exact sum at the new median| grows by n (|dx| + |dy| + |dz|). The sums
+         * are not re-estimated (the README compares re-estimates: they did worse). */
+        uint16_t l1 = 0;
+        uint32_t add;
+        for (ax = 0; ax < FW_AXES; ax++) {
+            int16_t d = (int16_t)(fw.med2[ax] - old[ax]);
+            l1 += (uint16_t)(d < 0 ? -d : d);
+        }
+        add = mul32x16_sat(fw.len_n, l1);                /* half counts */
+        add = (add > 0x1FFFFFFFu) ? 0xFFFFFFFFu : add << 3;   /* 1/16 counts */
+        fw.len_err = (fw.len_err > 0xFFFFFFFFu - add) ? 0xFFFFFFFFu : fw.len_err + add;
     }
     for (i = 0; i < w; i++) {
         const uint8_t *row = fw.buf[i];
@@ -359,7 +373,12 @@ static void learn(const uint16_t *sums)
         fw.len_sum += isqrt_round(s * 64u);
         fw.len_n++;
     }
-    /* the map: a''' = (a - m) / (2L) + off */
+}
+
+/* Step 3 and the map: a''' = (a - m) / (2L) + off, once warm. */
+static void make_map(void)
+{
+    uint8_t ax;
     if (fw.active_windows >= fw_cfg.warmup && fw.len_sum > 0) {
         uint8_t x = 0, y = 1, z = 2, t;
         int16_t *m = fw.med2;
@@ -376,7 +395,6 @@ static void learn(const uint16_t *sums)
         }
         for (ax = 0; ax < FW_AXES; ax++) {
             fw.off[ax] = 0;
-            fw.zero2[ax] = m[ax];
         }
         span = (uint16_t)(m[x] - m[z]);
         if (span) {
@@ -391,26 +409,31 @@ static void learn(const uint16_t *sums)
 
 /* ---- the detector: close one window ---- */
 
-static void close_window(void)
+/* sum_k |W a_k - S| over the window, one axis (S the window sum): exact integers. */
+static uint32_t axis_deviation(uint8_t ax)
 {
     uint8_t w = fw_cfg.window;
-    uint16_t sums[FW_AXES];
+    uint16_t s = 0;
+    uint32_t d = 0;
+    uint8_t i;
+    const uint8_t *p;
+    for (i = 0, p = &fw.buf[0][ax]; i < w; i++, p += FW_AXES) {
+        s += *p;
+    }
+    for (i = 0, p = &fw.buf[0][ax]; i < w; i++, p += FW_AXES) {
+        uint16_t wa = (uint16_t)(w * *p);   /* 8 x 8: the MUL instruction */
+        d += (wa >= s) ? (uint16_t)(wa - s) : (uint16_t)(s - wa);
+    }
+    return d;
+}
+
+static uint8_t close_window(void)
+{
     uint32_t dev = 0, dev_s;
-    uint8_t ax, i, active;
+    uint8_t ax, active;
 
     for (ax = 0; ax < FW_AXES; ax++) {
-        uint16_t s = 0;
-        uint32_t d = 0;
-        const uint8_t *p;
-        for (i = 0, p = &fw.buf[0][ax]; i < w; i++, p += FW_AXES) {
-            s += *p;
-        }
-        sums[ax] = s;
-        for (i = 0, p = &fw.buf[0][ax]; i < w; i++, p += FW_AXES) {
-            uint16_t wa = (uint16_t)(w * *p);   /* 8 x 8: the MUL instruction */
-            d += (wa >= s) ? (uint16_t)(wa - s) : (uint16_t)(s - wa);
-        }
-        dev += d;   /* D_i = 3 W^2 m_i: exact */
+        dev += axis_deviation(ax);   /* D_i = 3 W^2 m_i: exact */
     }
     /* the reference m: running mean of D_i (this window included), or forgetting */
     if (fw_cfg.horizon && fw.n_windows >= fw_cfg.horizon) {
@@ -436,21 +459,19 @@ static void close_window(void)
                                                            fw_cfg.min_d16, fw_cfg.s_num));
     }
     fw.last_active = active;
-    if (active) {
-        learn(sums);
-    }
     fw.fill = 0;
+    return active;
 }
 
 /* The apply step: ((2a - 2m) k + 128) >> 8 + off, Q10. */
 static int16_t apply_axis(uint8_t v, uint8_t ax)
 {
-    int16_t d = (int16_t)(2 * (int16_t)v - fw.zero2[ax]);
+    /* the map's zero is the median (refreshed with it at every active window once warm) */
+    int16_t zero2 = fw.have_map ? fw.med2[ax] : (int16_t)fw_cfg.prior_zero2;
+    int16_t d = (int16_t)(2 * (int16_t)v - zero2);
     uint16_t ad = (uint16_t)(d < 0 ? -d : d);
-    u48 p;
-    int32_t prod;
-    mul32x16(fw.k, ad, &p);      /* |d| k < 2^31: k <= 2^21 (2L >= 1/16 count), |d| <= 510 */
-    prod = (int32_t)((p.hi << 16) | p.lo);
+    /* |d| k < 2^31: k <= 2^21 (2L >= 1/16 count), |d| <= 510 */
+    int32_t prod = (int32_t)mul32x16_sat(fw.k, ad);
     return round_shift8((d < 0 ? -prod : prod) + (int32_t)((uint32_t)(int32_t)fw.off[ax] << 8));
 }
 
@@ -464,7 +485,13 @@ uint8_t fw_sample(uint8_t x, uint8_t y, uint8_t z, int16_t *out)
     fw.fill++;
     fw.closed = 0;
     if (fw.fill >= fw_cfg.window) {
-        close_window();
+        /* one after the other, not nested: the deepest stack is the deepest of them */
+        if (close_window()) {
+            int16_t old[FW_AXES];
+            learn_median(old);
+            learn_length(old);
+            make_map();
+        }
         fw.closed = 1;
     }
     for (ax = 0; ax < FW_AXES; ax++) {

@@ -82,7 +82,7 @@ def run_vector(settings, raw, work, paint_lo, paint_hi, stack_top, timeout=1200)
     base = per[0]                    # the empty calibration pair
     cycles = per[1:] - base
     sim_bytes = out.read_bytes() if out.exists() else b''
-    dump = re.findall(r'^0x([0-9a-f]{4})((?:\s[0-9a-f]{2})+)', text, re.M)
+    dump = re.findall(r'^0x([0-9a-f]{4})\s+((?:[0-9a-f]{2} )+)', text, re.M)
     mem = {}
     for addr, data in dump:
         for k, byte in enumerate(data.split()):

@@ -15,13 +15,14 @@ HDR    := include/accel_fw.h
 CFLAGS_HOST := -std=c99 -Wall -Wextra -pedantic -Werror -O2 -fPIC -Iinclude
 
 SDCC        := sdcc
-SDCC_FLAGS  := -ms08 --std-c99 --opt-code-size -Iinclude
+# The S08 image refines the median's coarse bin with 16 values (FW_FINE_SHIFT=4) to fit its
+# 512 B of RAM; the host and Cortex-M builds use 32 (the default, 5). See README.md.
+S08_SHIFT   := 4
+SDCC_FLAGS  := -ms08 --std-c99 --opt-code-size -Iinclude -DFW_FINE_SHIFT=$(S08_SHIFT)
 # MC9S08QG8: RAM 0x0060-0x025F (512 B), flash 0xE000-0xFFFF (8 KB)
 S08_LAYOUT  := --code-loc 0xE000 --data-loc 0x0060 --xram-loc 0x0100 --xram-size 0x0160 \
                --stack-loc 0x025F
 ARM_CC      := arm-none-eabi-gcc
-ARM_FLAGS   := -std=c99 -Os -ffunction-sections -fdata-sections -Wall -Wextra -Iinclude \
-               -nostartfiles -specs=nano.specs -specs=nosys.specs -Wl,--gc-sections -fstack-usage
 
 .PHONY: deps host s08 m0plus m4f cross sim-test callgrind report clean
 
@@ -29,15 +30,27 @@ deps:
 	apt-get update
 	DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends $(DEB_PACKAGES)
 
-host: $(B)/host/libaccel_fw.so $(B)/host/fw_bench
+# libaccel_fw.so: the default (32-value fine bin); libaccel_fw_s08.so and fw_bench_s08: the
+# S08 image's settings, so the simulator's output can be checked against the host.
+HOST_OUT := $(B)/host/libaccel_fw.so $(B)/host/libaccel_fw_s08.so $(B)/host/fw_bench \
+            $(B)/host/fw_bench_s08
+host: $(HOST_OUT)
 
 $(B)/host/libaccel_fw.so: $(SRC) $(HDR) host/fw_host.c
 	mkdir -p $(B)/host
 	$(CC) $(CFLAGS_HOST) -shared $(SRC) host/fw_host.c -o $@
 
+$(B)/host/libaccel_fw_s08.so: $(SRC) $(HDR) host/fw_host.c
+	mkdir -p $(B)/host
+	$(CC) $(CFLAGS_HOST) -DFW_FINE_SHIFT=$(S08_SHIFT) -shared $(SRC) host/fw_host.c -o $@
+
 $(B)/host/fw_bench: $(SRC) $(HDR) host/fw_bench.c targets/fw_io.h
 	mkdir -p $(B)/host
 	$(CC) $(CFLAGS_HOST) -g $(SRC) host/fw_bench.c -o $@
+
+$(B)/host/fw_bench_s08: $(SRC) $(HDR) host/fw_bench.c targets/fw_io.h
+	mkdir -p $(B)/host
+	$(CC) $(CFLAGS_HOST) -DFW_FINE_SHIFT=$(S08_SHIFT) -g $(SRC) host/fw_bench.c -o $@
 
 # -- MC9S08QG8 (SDCC) ----------------------------------------------------------------
 # RAM 0x0060-0x025F (512 B): direct page 0x60-0xFF for SDCC's registers, the state and the
@@ -64,6 +77,28 @@ $(B)/sim/sim.ihx: $(SRC) $(HDR) targets/sim_main.c targets/fw_io.h
 SIM_SAMPLES ?= 6000
 sim-test: sim host
 	$(PYTHON) tools/sim_run.py --max-samples $(SIM_SAMPLES) $(SIM_PAINT) --json $(B)/sim/sim_results.json
+
+# -- Cortex-M0+ and Cortex-M4F (gcc-arm-none-eabi) -------------------------------------
+ARM_COMMON := -mthumb -std=c99 -Os -ffunction-sections -fdata-sections -Wall -Wextra -Werror \
+              -Iinclude -DFW_CONST_CONFIG -fstack-usage -fcallgraph-info=su -nostartfiles \
+              --specs=nano.specs -Wl,--gc-sections -T targets/cortexm.ld
+M0PLUS_FLAGS := -mcpu=cortex-m0plus -Wl,--defsym=FLASH_SIZE=0x8000 -Wl,--defsym=RAM_SIZE=0x1000
+M4F_FLAGS    := -mcpu=cortex-m4 -mfloat-abi=hard -mfpu=fpv4-sp-d16 \
+                -Wl,--defsym=FLASH_SIZE=0x40000 -Wl,--defsym=RAM_SIZE=0x10000
+m0plus: $(B)/m0plus/fw.elf
+m4f: $(B)/m4f/fw.elf
+$(B)/%/fw.elf: $(SRC) $(HDR) targets/arm_main.c targets/cortexm.ld
+	mkdir -p $(B)/$*
+	$(ARM_CC) $(if $(filter m0plus,$*),$(M0PLUS_FLAGS),$(M4F_FLAGS)) $(ARM_COMMON) \
+	    -dumpdir $(B)/$*/ -Wl,-Map=$(B)/$*/fw.map $(SRC) targets/arm_main.c -o $@
+	arm-none-eabi-size -A $@ > $(B)/$*/size.txt
+	$(PYTHON) tools/stack_depth.py Reset_Handler $(B)/$*/*.ci > $(B)/$*/stack.txt
+
+cross: s08 m0plus m4f
+
+# -- host instructions per sample (valgrind callgrind on fw_bench) ------------------------
+callgrind: host
+	$(PYTHON) tools/report.py --callgrind-only
 
 clean:
 	rm -rf $(B)

@@ -13,6 +13,9 @@
  */
 static uint32_t mul16(uint16_t a, uint16_t b)
 {
+#ifndef __SDCC
+    return (uint32_t)a * b;    /* 32-bit cores multiply natively; same result */
+#else
     uint8_t al = (uint8_t)a, ah = (uint8_t)(a >> 8);
     uint8_t bl = (uint8_t)b, bh = (uint8_t)(b >> 8);
     uint32_t r = (uint16_t)(ah * bh);
@@ -23,6 +26,7 @@ static uint32_t mul16(uint16_t a, uint16_t b)
     r += (uint32_t)mid1 << 8;
     r += (uint32_t)mid2 << 8;
     return r;
+#endif
 }
 
 /* a * b, saturated at 0xFFFFFFFF. */

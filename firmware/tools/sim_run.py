@@ -24,7 +24,7 @@ import fwlib  # noqa: E402
 BUILD = fwlib.FIRMWARE / 'build'
 SIM_IHX = BUILD / 'sim' / 'sim.ihx'
 SIM_MAP = BUILD / 'sim' / 'sim.map'
-HOST_BENCH = BUILD / 'host' / 'fw_bench'
+HOST_BENCH = BUILD / 'host' / 'fw_bench_s08'   # the S08 image's settings
 PAINT = 0xA5
 
 

@@ -151,65 +151,58 @@ def run_python(settings, raw):
             'map': pipe.calibration}
 
 
+def count_equiv_error(settings, host, ref):
+    """Return the per-sample output error in count-equivalents of the map the core applies.
+
+    The core's map at sample k is the prior until warm-up, then the paper's map learned
+    from the last closed window (its sensitivity 2L); an error of e calibrated units is
+    e * sensitivity counts.
+    """
+    err = np.abs(host['out'].astype(np.float64) / 2 ** Q - ref['out']).max(axis=1)
+    sens = np.full(err.shape[0], settings.prior_sens)
+    w = settings.window
+    length = ref['length']
+    warm = (np.cumsum(ref['window_active']) >= max(1, settings.warmup)) \
+        & np.isfinite(length) & (np.nan_to_num(length) > 0)
+    for j in np.flatnonzero(warm):
+        sens[(j + 1) * w - 1:] = 2.0 * length[j]
+    return err * sens
+
+
 def compare(settings, host, ref):
     """Return agreement figures of a host run against the Python reference."""
-    sens = np.full(len(ref['out']), settings.prior_sens)
-    cal = ref['map']
-    # the count-equivalent of a calibrated unit: sensitivity of the map in force
-    fw_out = host['out'].astype(np.float64) / 2 ** Q
-    err = np.abs(fw_out - ref['out'])
-    # per sample: the Python map's sensitivity (prior during warm-up, then 2L)
     learned = np.isfinite(ref['length'])
-    two_l = 2.0 * ref['length']
-    win_of = np.minimum(np.arange(len(sens)) // settings.window, len(two_l) - 1) \
-        if len(two_l) else np.zeros(0, int)
-    del cal
-    med_py2 = np.rint(2 * ref['med'][learned]).astype(int) if learned.any() else np.zeros(0)
+    med_py2 = np.rint(2 * ref['med'][learned]).astype(int)
     med_fw2 = host['med2'][learned].astype(int)
-    exact_all = host['exact'][learned] == 7
+    same = np.all(med_fw2 == med_py2, axis=1)
+    exact_flag = host['exact'][learned] == 7
+    len_err = np.abs(host['length'][learned] - ref['length'][learned])
+    ce = count_equiv_error(settings, host, ref)
     return {
-        'samples': int(len(sens)),
+        'samples': int(ce.shape[0]),
         'windows': int(len(ref['window_active'])),
         'active_windows': int(ref['window_active'].sum()),
         'flags_identical': bool(np.array_equal(host['flags'], ref['flags'])),
         'flag_mismatches': int(np.sum(host['flags'] != ref['flags'])),
         'window_verdicts_identical': bool(np.array_equal(host['window_active'],
                                                          ref['window_active'])),
-        'medians_identical_windows': int(np.sum(np.all(med_fw2 == med_py2, axis=1))),
         'medians_learned_windows': int(learned.sum()),
-        'medians_exact_flag_windows': int(exact_all.sum()),
-        'medians_exact_flag_wrong': int(np.sum(exact_all & ~np.all(med_fw2 == med_py2,
-                                                                    axis=1))),
+        'medians_identical_windows': int(same.sum()),
+        'medians_identical_final': bool(same[-1]) if same.size else True,
+        'medians_exact_flag_windows': int(exact_flag.sum()),
+        'medians_exact_flag_wrong': int(np.sum(exact_flag & ~same)),
         'median_max_abs_error_counts': float(np.max(np.abs(med_fw2 - med_py2)) / 2.0)
         if med_fw2.size else 0.0,
-        'length_rel_error_max': float(np.max(np.abs(host['length'][learned]
-                                                    - ref['length'][learned])
-                                             / ref['length'][learned]))
+        'length_rel_error_max': float(np.max(len_err / ref['length'][learned]))
         if learned.any() else 0.0,
-        'length_within_bound': bool(np.all(np.abs(host['length'][learned]
-                                                  - ref['length'][learned])
-                                           <= host['length_bound'][learned] + 1.0 / 32))
-        if learned.any() else True,
-        'out_err_count_equiv': _count_equiv(settings, host, ref, err, win_of),
+        'length_rel_error_final': float(len_err[-1] / ref['length'][learned][-1])
+        if learned.any() else 0.0,
+        # the runtime bound, plus the rounding of 16 ||a - m|| to an integer per sample
+        'length_within_bound': bool(np.all(len_err <= host['length_bound'][learned]
+                                           + 1.0 / 32)) if learned.any() else True,
+        'out_err_count_equiv': float(ce.max()) if ce.size else 0.0,
+        'out_within_1_fraction': float(np.mean(ce <= 1.0)) if ce.size else 1.0,
     }
-
-
-def _count_equiv(settings, host, ref, err, win_of):
-    """Return the max output error in count-equivalents of the map the core applies."""
-    del host, win_of
-    n = err.shape[0]
-    sens = np.full(n, settings.prior_sens)
-    w = settings.window
-    # which map the pipeline had in force at each sample: learned after window j closes
-    # at sample (j + 1) w - 1 once warm-up is done
-    learned_len = ref['length']
-    closed_at = (np.arange(len(learned_len)) + 1) * w - 1
-    active_count = np.cumsum(ref['window_active'])
-    warm = (active_count >= max(1, settings.warmup)) & np.isfinite(learned_len) \
-        & (learned_len > 0)
-    for j in np.flatnonzero(warm):
-        sens[closed_at[j]:] = 2.0 * learned_len[j]
-    return float(np.max(err.max(axis=1) * sens)) if n else 0.0
 
 
 # ---- test vectors --------------------------------------------------------------------

@@ -1,0 +1,163 @@
+"""The C firmware (firmware/) against the Python core, through its host build (ctypes).
+
+The host library is built with ``make -C firmware host`` (gcc); the tests skip only when
+gcc or make is missing. Vectors: the simulator's four scenarios (seed 0; drift and
+freeliving 1 h) and the real recordings made into 8-bit counts (shared_data fixture).
+"""
+import pathlib
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+TOOLS = REPO / 'firmware' / 'tools'
+sys.path.insert(0, str(TOOLS))
+
+import fwlib  # noqa: E402
+
+
+@pytest.fixture(scope='module')
+def libs():
+    """Build the host libraries; return {'default': lib, 's08': lib}."""
+    if shutil.which('gcc') is None or shutil.which('make') is None:
+        pytest.skip('gcc or make is not installed: the firmware host build needs both')
+    fwlib.build_host()
+    return {'default': fwlib.load_lib(fwlib.LIB),
+            's08': fwlib.load_lib(fwlib.LIB.with_name('libaccel_fw_s08.so'))}
+
+
+@pytest.fixture(scope='module')
+def sim_vectors():
+    """Return the simulator's vectors."""
+    return fwlib.sim_vectors()
+
+
+@pytest.fixture(scope='module')
+def real_vectors():
+    """Return the real recordings as 8-bit counts, or skip."""
+    if not fwlib.SHARED_DATA.is_dir():
+        pytest.skip('../shared/data is not present')
+    vecs = fwlib.real_vectors(fwlib.SHARED_DATA)
+    if not vecs:
+        pytest.skip('no recording found in ../shared/data')
+    return vecs
+
+
+#: FW_FINE_SHIFT of each build: the median is always inside its coarse bin of 2^shift counts.
+SHIFT = {'default': 5, 's08': 4}
+
+
+def _check_vector(lib, build, name, raw, settings=None):
+    settings = settings or fwlib.Settings()
+    host = fwlib.run_host(lib, settings, raw)
+    ref = fwlib.run_python(settings, raw)
+    res = fwlib.compare(settings, host, ref)
+    # detector: identical flags per sample and verdicts per window
+    assert res['flags_identical'], (name, build, res['flag_mismatches'])
+    assert res['window_verdicts_identical'], (name, build)
+    # median: never wrong where the firmware says exact; always within the coarse bin
+    assert res['medians_exact_flag_wrong'] == 0, (name, build, res)
+    assert res['median_max_abs_error_counts'] < 2 ** SHIFT[build], (name, build, res)
+    # mean length: within the firmware's own runtime bound
+    assert res['length_within_bound'], (name, build, res)
+    return res, host, ref
+
+
+@pytest.mark.parametrize('build', ['default', 's08'])
+def test_simulator_vectors_agree(libs, sim_vectors, build):
+    results = {}
+    for name, raw in sim_vectors:
+        results[name], _, _ = _check_vector(libs[build], build, name, raw)
+    # the paper's showcase: medians identical in every window and output within 1 count
+    show = results['sim_showcase']
+    assert show['medians_identical_windows'] == show['medians_learned_windows']
+    assert show['out_err_count_equiv'] <= 1.0, show
+    for name, res in results.items():
+        # the final medians equal the core's wherever the stream saw enough activity
+        if res['active_windows'] >= 30:
+            assert res['medians_identical_final'], (name, res)
+        # nearly every sample within 1 count-equivalent (see firmware/README.md for the
+        # vectors where the lagged mean length costs more on a few samples)
+        assert res['out_within_1_fraction'] >= 0.95, (name, res)
+
+
+@pytest.mark.parametrize('build', ['default', 's08'])
+def test_real_recordings_agree(libs, real_vectors, build):
+    for name, raw in real_vectors:
+        res, _, _ = _check_vector(libs[build], build, name, raw)
+        if name == 'real_mobgap':
+            assert res['medians_identical_windows'] == res['medians_learned_windows']
+            assert res['out_err_count_equiv'] <= 1.0, res
+
+
+def test_detector_with_horizon_and_other_windows(libs, sim_vectors):
+    # forgetting in the detector's reference and other W / s: flags stay identical
+    for window, threshold, horizon in ((20, 0.8, 50), (10, 1.5, 0), (33, 1.0, 7)):
+        settings = fwlib.Settings(window=window, threshold=threshold, horizon=horizon,
+                                  warmup=5)
+        for name, raw in sim_vectors[:2]:
+            host = fwlib.run_host(libs['default'], settings, raw)
+            from accel_selfcal.core.detector import ActivityDetector
+            det = ActivityDetector(window, settings.threshold_used, horizon,
+                                   min_m=settings.min_m_used)
+            flags, _ = det.update_many(raw.astype(np.float64))
+            assert np.array_equal(host['flags'], flags), (name, window, threshold, horizon)
+
+
+def test_exact_median_rule_on_synthetic_windows(libs):
+    # integer data whose medians sit on even splits: the firmware's rule is numpy's
+    rng = np.random.default_rng(14)
+    settings = fwlib.Settings(window=8, threshold=0.01, warmup=1, min_reference_g=0.0)
+    raw = rng.integers(100, 110, size=(8 * 40, 3)).astype(np.uint8)
+    host = fwlib.run_host(libs['default'], settings, raw)
+    active = host['window_active']
+    for j in np.flatnonzero(active)[:25]:
+        chosen = np.vstack([raw[k * 8:(k + 1) * 8] for k in np.flatnonzero(active[:j + 1])])
+        assert np.array_equal(host['med2'][j], np.rint(2 * np.median(chosen, axis=0))), j
+        assert host['exact'][j] == 7
+
+
+def test_fixed_point_apply_matches_the_map(libs, sim_vectors):
+    # the calibrated output of the last sample equals the core map within Q10 rounding
+    name, raw = sim_vectors[0]
+    settings = fwlib.Settings()
+    host = fwlib.run_host(libs['default'], settings, raw)
+    ref = fwlib.run_python(settings, raw)
+    cal = ref['map']
+    assert cal.method == 'gietzelt2008'
+    fw_g = host['out'][-200:] / 2 ** fwlib.Q
+    py_g = (raw[-200:] - cal.offset) / cal.sensitivity
+    assert np.max(np.abs(fw_g - py_g) * cal.sensitivity) <= 1.0
+
+
+def test_firmware_is_not_installed_with_the_package():
+    # firmware/ is C and tooling: neither a Python package nor in setup.py's data_files
+    sys_path = str(REPO)
+    code = ('import setuptools, sys; sys.argv=["setup.py", "--name"]; '
+            'from setuptools import find_packages; '
+            'print(sorted(find_packages(exclude=["test", "test.*", "bench", "bench.*"])))')
+    out = subprocess.run([sys.executable, '-c', code], cwd=sys_path, capture_output=True,
+                         text=True, check=True).stdout
+    assert 'firmware' not in out
+    assert 'firmware' not in (REPO / 'setup.py').read_text()
+    assert not (REPO / 'firmware' / '__init__.py').exists()
+
+
+@pytest.mark.slow
+def test_simulator_run_is_identical_to_the_host(libs):
+    # a short vector inside uCsim's HCS08 simulator (the full run: make -C firmware sim-test)
+    if shutil.which('sdcc') is None or shutil.which('shc08') is None:
+        pytest.skip('sdcc / sdcc-ucsim not installed (make -C firmware deps)')
+    subprocess.run(['make', '-s', '-C', str(REPO / 'firmware'), 'sim'], check=True,
+                   capture_output=True)
+    import sim_run
+    import tempfile
+    _, raw = fwlib.sim_vectors()[0]
+    with tempfile.TemporaryDirectory() as tmp:
+        res = sim_run.run_vector(fwlib.Settings(), raw[:200], tmp, 0x7C00, 0x7EF0, 0x7F00)
+    assert res['identical_to_host'], res
+    assert res['cycles_measured'] == 200
+    assert 0 < res['stack_bytes'] < 200

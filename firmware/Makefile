@@ -24,7 +24,7 @@ S08_LAYOUT  := --code-loc 0xE000 --data-loc 0x0060 --xram-loc 0x0100 --xram-size
                --stack-loc 0x025F
 ARM_CC      := arm-none-eabi-gcc
 
-.PHONY: deps host s08 m0plus m4f cross sim-test callgrind report clean
+.PHONY: deps host s08 m0plus m4f sim cross sim-test callgrind report clean
 
 deps:
 	apt-get update
@@ -74,6 +74,7 @@ $(B)/sim/sim.ihx: $(SRC) $(HDR) targets/sim_main.c targets/fw_io.h
 	$(SDCC_S08) -Itargets -DPAINT_LO=0x7C00 -DPAINT_HI=0x7EF0 $(SIM_LAYOUT) \
 	    targets/sim_main.c $(B)/sim/accel_fw.rel -o $@
 
+# samples per vector in the simulator (6 vectors; about 10 s per 1000 samples here)
 SIM_SAMPLES ?= 6000
 sim-test: sim host
 	$(PYTHON) tools/sim_run.py --max-samples $(SIM_SAMPLES) $(SIM_PAINT) --json $(B)/sim/sim_results.json
@@ -99,6 +100,9 @@ cross: s08 m0plus m4f
 # -- host instructions per sample (valgrind callgrind on fw_bench) ------------------------
 callgrind: host
 	$(PYTHON) tools/report.py --callgrind-only
+
+report: host s08 m0plus m4f sim-test
+	$(PYTHON) tools/report.py --sim-json $(B)/sim/sim_results.json
 
 clean:
 	rm -rf $(B)

@@ -75,12 +75,39 @@ static uint16_t isqrt32(uint32_t x, uint32_t *rem)
     return (uint16_t)res;
 }
 
-/* sqrt(x) rounded to nearest. */
+/* floor(sqrt(x)) for 16-bit x (the common case: samples near the median); *rem likewise. */
+static uint8_t isqrt16(uint16_t x, uint16_t *rem)
+{
+    uint16_t res = 0;
+    uint16_t bit = (uint16_t)1 << 14;
+    while (bit > x) {
+        bit >>= 2;
+    }
+    while (bit) {
+        if (x >= res + bit) {
+            x -= res + bit;
+            res = (res >> 1) + bit;
+        } else {
+            res >>= 1;
+        }
+        bit >>= 2;
+    }
+    *rem = x;
+    return (uint8_t)res;
+}
+
+/* sqrt(x) rounded to nearest (16-bit arithmetic when x fits: same result, fewer cycles). */
 static uint16_t isqrt_round(uint32_t x)
 {
-    uint32_t rem;
-    uint16_t r = isqrt32(x, &rem);
-    return (rem > r) ? (uint16_t)(r + 1) : r;
+    if (x <= 0xFFFFu) {
+        uint16_t rem16;
+        uint8_t r8 = isqrt16((uint16_t)x, &rem16);
+        return (rem16 > r8) ? (uint16_t)(r8 + 1) : r8;
+    } else {
+        uint32_t rem;
+        uint16_t r = isqrt32(x, &rem);
+        return (rem > r) ? (uint16_t)(r + 1) : r;
+    }
 }
 
 /* floor((num << shift) / den), bit-serial; the quotient must fit 32 bits, den > 0. */
@@ -371,7 +398,11 @@ static void learn_length(const int16_t *old)
         for (ax = 0; ax < FW_AXES; ax++) {
             int16_t d = (int16_t)(2 * (int16_t)row[ax] - fw.med2[ax]);
             uint16_t ad = (uint16_t)(d < 0 ? -d : d);
-            s += mul16(ad, ad);
+            if (ad < 256) {
+                s += (uint16_t)((uint8_t)ad * (uint8_t)ad);   /* 8 x 8: MUL */
+            } else {
+                s += mul16(ad, ad);
+            }
         }
         /* 16 ||a - m|| = sqrt(64 sum (2a - 2m)^2) */
         fw.len_sum += isqrt_round(s * 64u);

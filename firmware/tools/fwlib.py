@@ -106,9 +106,10 @@ def run_host(lib, settings, raw):
                      _ptr(med2, ctypes.c_int16), _ptr(exact, ctypes.c_uint8),
                      _ptr(len16, ctypes.c_uint32), _ptr(lerr16, ctypes.c_uint32),
                      _ptr(wact, ctypes.c_uint8), _ptr(lenn, ctypes.c_uint32), k, None)
+    nlen = np.maximum(lenn[:got], 1)
     return {'flags': flags.astype(bool), 'out': out, 'med2': med2[:got], 'exact': exact[:got],
-            'length': np.where(lenn[:got] > 0, len16[:got] / 16.0 / np.maximum(lenn[:got], 1), 0.0),
-            'length_bound': lerr16[:got] / 16.0 / np.maximum(lenn[:got], 1),
+            'length': np.where(lenn[:got] > 0, len16[:got] / 16.0 / nlen, 0.0),
+            'length_bound': lerr16[:got] / 16.0 / nlen,
             'window_active': wact[:got].astype(bool)}
 
 

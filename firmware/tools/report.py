@@ -14,8 +14,6 @@ import subprocess
 import sys
 import tempfile
 
-import numpy as np
-
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import fwlib  # noqa: E402
 import sim_run  # noqa: E402
@@ -99,8 +97,8 @@ def main(argv=None):
         fig = res.figures
         # -- MC9S08QG8
         areas = sdcc_areas(BUILD / 's08' / 's08.map')
-        s08_flash = sum(areas.get(a, 0) for a in ('CODEIVT0', 'GSINIT0', 'GSINIT', 'GSFINAL',
-                                                   'CSEG', 'CONST', 'XINIT'))
+        flash_areas = ('CODEIVT0', 'GSINIT0', 'GSINIT', 'GSFINAL', 'CSEG', 'CONST', 'XINIT')
+        s08_flash = sum(areas.get(a, 0) for a in flash_areas)
         s08_static = sum(areas.get(a, 0) for a in ('DSEG', 'OSEG', 'XSEG', 'BSEG'))
         sim = json.loads(args.sim_json.read_text()) if args.sim_json.exists() else None
         print('== MC9S08QG8 (SDCC -ms08 --stack-auto, FW_FINE_SHIFT=4), from build/s08/s08.map')

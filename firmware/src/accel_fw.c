@@ -29,7 +29,16 @@ static uint32_t mul16(uint16_t a, uint16_t b)
 #endif
 }
 
-/* a * b, saturated at 0xFFFFFFFF. */
+/* a * b = hi * 2^16 + lo (48 bits; a 32-bit, b 16-bit); one level of calls (mul16). */
+static uint32_t mul32x16(uint32_t a, uint16_t b, uint16_t *lo)
+{
+    uint32_t l = mul16((uint16_t)(a & 0xFFFFu), b);
+    *lo = (uint16_t)(l & 0xFFFFu);
+    return mul16((uint16_t)(a >> 16), b) + (l >> 16);
+}
+
+/* a * b, saturated at 0xFFFFFFFF. Flat (calls mul16 only): it sits on the deepest call
+ * chain (learn_length), so one frame less is RAM the S08 needs. */
 static uint32_t mul32x16_sat(uint32_t a, uint16_t b)
 {
     uint32_t lo = mul16((uint16_t)(a & 0xFFFFu), b);
@@ -40,18 +49,16 @@ static uint32_t mul32x16_sat(uint32_t a, uint16_t b)
     return (hi << 16) | (lo & 0xFFFFu);
 }
 
-/* 1 when a * b >= c * d (a, c 32-bit; b, d 16-bit; exact, 48-bit). Flat: one level of
- * calls (mul16), which keeps the deepest stack small. */
+/* 1 when a * b >= c * d (exact, 48 bits). */
 static uint8_t ge_products(uint32_t a, uint16_t b, uint32_t c, uint16_t d)
 {
-    uint32_t xl = mul16((uint16_t)(a & 0xFFFFu), b);
-    uint32_t xh = mul16((uint16_t)(a >> 16), b) + (xl >> 16);
-    uint32_t yl = mul16((uint16_t)(c & 0xFFFFu), d);
-    uint32_t yh = mul16((uint16_t)(c >> 16), d) + (yl >> 16);
+    uint16_t xl, yl;
+    uint32_t xh = mul32x16(a, b, &xl);
+    uint32_t yh = mul32x16(c, d, &yl);
     if (xh != yh) {
         return xh > yh;
     }
-    return (uint16_t)xl >= (uint16_t)yl;
+    return xl >= yl;
 }
 
 /* floor(sqrt(x)); *rem = x - result^2. */
@@ -339,7 +346,10 @@ static void start_grid(void)
         for (i = 0; i < w; i++) {
             s += fw.buf[i][ax];
         }
-        mean = (uint8_t)div_shift((uint32_t)s + w / 2, 0, w);
+        s += w / 2;
+        for (mean = 0; s >= w; mean++) {   /* round(s / w) by subtraction: < 256 steps */
+            s -= w;
+        }
         fw.grid[ax] = (uint8_t)((mean - FINE_N / 2) & (FINE_N - 1u));
         fw.fine_bin[ax] = COARSE_OF(mean, fw.grid[ax]);
         fw.above_min[ax] = 0xFF;

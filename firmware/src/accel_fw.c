@@ -529,7 +529,8 @@ uint8_t fw_sample(uint8_t x, uint8_t y, uint8_t z, int16_t *out)
     row[2] = z;
     fw.fill++;
     fw.closed = 0;
-    if (fw.fill >= fw_cfg.window) {
+    /* (a window longer than the buffer closes at FW_MAX_WINDOW: never past the buffer) */
+    if (fw.fill >= fw_cfg.window || fw.fill >= FW_MAX_WINDOW) {
         /* one after the other, not nested: the deepest stack is the deepest of them */
         if (close_window()) {
             int16_t old[FW_AXES];

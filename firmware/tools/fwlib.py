@@ -15,6 +15,8 @@ REPO = FIRMWARE.parent
 LIB = FIRMWARE / 'build' / 'host' / 'libaccel_fw.so'
 SHARED_DATA = REPO.parent / 'shared' / 'data'
 
+#: FW_MAX_WINDOW in accel_fw.h: the longest window the state buffers.
+MAX_WINDOW = 40
 #: Output fixed point of fw_sample (FW_Q in accel_fw.h).
 Q = 10
 #: ZSTAR counts per g used to turn recordings in g into 8-bit counts (bench/sweep_detector.py).
@@ -43,6 +45,8 @@ class Settings:
         """Derive the firmware's integer settings."""
         from accel_selfcal.core.units import nominal_counts_per_g
         self.window = int(window)
+        if not 2 <= self.window <= MAX_WINDOW:
+            raise ValueError(f'window must be in [2, {MAX_WINDOW}] (FW_MAX_WINDOW), got {window}')
         self.horizon = int(horizon)
         self.warmup = int(warmup)
         self.min_reference_g = float(min_reference_g)

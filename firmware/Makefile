@@ -19,8 +19,10 @@ SDCC        := sdcc
 # 512 B of RAM; the host and Cortex-M builds use 32 (the default, 5). See README.md.
 S08_SHIFT   := 4
 SDCC_FLAGS  := -ms08 --std-c99 --opt-code-size -Iinclude -DFW_FINE_SHIFT=$(S08_SHIFT)
-# MC9S08QG8: RAM 0x0060-0x025F (512 B), flash 0xE000-0xFFFF (8 KB)
-S08_LAYOUT  := --code-loc 0xE000 --data-loc 0x0060 --xram-loc 0x0100 --xram-size 0x0160 \
+# MC9S08QG8: RAM 0x0060-0x025F (512 B), flash 0xE000-0xFFFF (8 KB). SDCC's direct-page
+# registers at 0x0060 (6 B), everything else (XSEG, reached by extended addressing) from
+# 0x0066 up, the stack from 0x025F down; tools/report.py checks that they do not meet.
+S08_LAYOUT  := --code-loc 0xE000 --data-loc 0x0060 --xram-loc 0x0066 --xram-size 0x01FA \
                --stack-loc 0x025F
 ARM_CC      := arm-none-eabi-gcc
 
@@ -53,8 +55,6 @@ $(B)/host/fw_bench_s08: $(SRC) $(HDR) host/fw_bench.c targets/fw_io.h
 	$(CC) $(CFLAGS_HOST) -DFW_FINE_SHIFT=$(S08_SHIFT) -g $(SRC) host/fw_bench.c -o $@
 
 # -- MC9S08QG8 (SDCC) ----------------------------------------------------------------
-# RAM 0x0060-0x025F (512 B): direct page 0x60-0xFF for SDCC's registers, the state and the
-# library's parameters from 0x0100, the stack from 0x025F down. Flash 0xE000-0xFFFF.
 SDCC_S08 := $(SDCC) $(SDCC_FLAGS) --stack-auto --out-fmt-ihx
 s08: $(B)/s08/s08.ihx
 $(B)/s08/s08.ihx: $(SRC) $(HDR) targets/s08_main.c
@@ -64,7 +64,7 @@ $(B)/s08/s08.ihx: $(SRC) $(HDR) targets/s08_main.c
 
 # The simulator image: the same core, compiled the same way, with the harness; its stack
 # sits apart (0x7F00 down, painted 0x7C00-0x7EF0) so the deepest stack can be read back.
-SIM_LAYOUT := --code-loc 0x8000 --data-loc 0x0060 --xram-loc 0x0100 --xram-size 0x1000 \
+SIM_LAYOUT := --code-loc 0x8000 --data-loc 0x0060 --xram-loc 0x0066 --xram-size 0x1000 \
               --stack-loc 0x7EFF
 SIM_PAINT  := --paint-lo 0x7C00 --paint-hi 0x7EF0 --stack-top 0x7F00
 sim: $(B)/sim/sim.ihx

@@ -23,6 +23,17 @@ BUILD = fwlib.FIRMWARE / 'build'
 #: The budget of the issue: a 20 Hz, 3-axis loop on an 8 MHz bus.
 BUDGET_CYCLES = 8_000_000 // 20
 S08_FLASH, S08_RAM = 8192, 512
+#: First address after the MC9S08QG8's RAM (0x0060-0x025F).
+S08_RAM_END = 0x0260
+
+
+def sdcc_area_end(map_path, area):
+    """Return the first address after ``area`` in an SDCC (aslink) map."""
+    for line in pathlib.Path(map_path).read_text().splitlines():
+        m = re.match(r'^(\w+)\s+([0-9A-F]{8})\s+([0-9A-F]{8}) =', line)
+        if m and m.group(1) == area:
+            return int(m.group(2), 16) + int(m.group(3), 16)
+    return None
 
 
 def sdcc_areas(map_path):
@@ -124,6 +135,13 @@ def main(argv=None):
             fig['s08_cycles_max_not_window_closing'] = not_closing
             print(f'deepest stack measured in uCsim (paint): {stack} B')
             print(f'RAM: {s08_static + stack} B of {S08_RAM} (static + deepest stack)')
+            # the layout itself: the statics end below the deepest stack (RAM 0x60-0x25F)
+            end = sdcc_area_end(BUILD / 's08' / 's08.map', 'XSEG')
+            fig['s08_static_end_address'] = end
+            fig['s08_stack_room_bytes'] = S08_RAM_END - end
+            fig['s08_layout_fits'] = end is not None and end + stack <= S08_RAM_END
+            print(f'layout: statics end at 0x{end:04x}, {S08_RAM_END - end} B left for the '
+                  f'stack down from 0x{S08_RAM_END - 1:04x}: fits {fig["s08_layout_fits"]}')
             print(f'cycles per sample in shc08 -t HCS08 over {sim["samples"]} samples: '
                   f'mean {sim["cycles_mean"]:.0f} ({fig["s08_mean_budget_percent"]} % of '
                   f'{BUDGET_CYCLES}), worst {sim["cycles_max"]} (a window-closing sample, '
@@ -166,7 +184,8 @@ def main(argv=None):
         fig['vectors'] = [name for name, _ in vectors]
         fig['targets_met'] = {
             's08_flash': s08_flash <= S08_FLASH,
-            's08_ram': None if stack is None else s08_static + stack <= S08_RAM,
+            's08_ram': None if stack is None
+            else s08_static + stack <= S08_RAM and fig['s08_layout_fits'],
             's08_mean_cycles_below_5_percent': None if sim is None
             else sim['cycles_mean'] < 0.05 * BUDGET_CYCLES,
         }

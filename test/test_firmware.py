@@ -35,12 +35,10 @@ def sim_vectors():
     return fwlib.sim_vectors()
 
 
-@pytest.fixture(scope='module')
-def real_vectors():
-    """Return the real recordings as 8-bit counts, or skip."""
-    if not fwlib.SHARED_DATA.is_dir():
-        pytest.skip('../shared/data is not present')
-    vecs = fwlib.real_vectors(fwlib.SHARED_DATA)
+@pytest.fixture
+def real_vectors(shared_data):
+    """Return the real recordings as 8-bit counts (shared_data skips where absent)."""
+    vecs = fwlib.real_vectors(shared_data)
     if not vecs:
         pytest.skip('no recording found in ../shared/data')
     return vecs

@@ -90,6 +90,8 @@ EXTRAS_REQUIRE = {
     ],
     'test': ['pytest>=8', 'pytest-timeout>=2.3', 'hypothesis>=6.100', 'flake8>=7',
              'pydocstyle>=6.3'],
+    # Optional: the batch passes compiled (accel_selfcal/core/kernels.py); numpy without it.
+    'fast': ['numba>=0.60'],
 }
 
 DESCRIPTION = ('Automatic self-calibration of body-worn triaxial accelerometers '

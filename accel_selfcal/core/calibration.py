@@ -10,9 +10,11 @@ import math
 
 import numpy as np
 
+from accel_selfcal.core import kernels
 from accel_selfcal.core.units import nominal_counts_per_g, NOMINAL_ZERO_COUNTS
 
 _AXES = 3
+_EYE = np.eye(3)
 
 
 def _vec3(values, name):
@@ -120,13 +122,32 @@ class CalibrationMap:
         return cls(means - two_l * rel, np.full(3, two_l), method=method, **kw)
 
     # -- use ------------------------------------------------------------------------
-    def apply(self, raw):
-        """Map raw input (shape (3,) or (N, 3)) to g; returns float64 of the same shape."""
-        out = np.subtract(raw, self.offset, dtype=float)
-        out /= self.sensitivity
+    def apply(self, raw, out=None):
+        """Map raw input (shape (3,) or (N, 3)) to g; returns float64 of the same shape.
+
+        ``out`` (float64, ``raw``'s shape; ``raw`` itself for float64 input) receives the
+        result. A long (N, 3) input is mapped in one compiled pass where numba is installed
+        (:mod:`accel_selfcal.core.kernels`), bit-identical to the numpy form below.
+        """
+        arr = np.asarray(raw)
+        if (arr.ndim == 2 and arr.shape[0] >= kernels.MIN_APPLY_SAMPLES and arr.shape[1] == 3
+                and arr.dtype.kind in 'iuf' and kernels.apply_kernel() is not None):
+            if out is None:
+                out = np.empty(arr.shape)
+            elif out.shape != arr.shape or out.dtype != np.float64:
+                raise ValueError(f'out must be float64 of shape {arr.shape}')
+            has_matrix = self.matrix is not None
+            kernels.apply_kernel()(arr, self.offset, self.sensitivity,
+                                   self.matrix if has_matrix else _EYE, has_matrix, out)
+            return out
+        res = np.subtract(arr, self.offset, dtype=float)
+        res /= self.sensitivity
         if self.matrix is not None:
-            out = _matvec(self.matrix, out)
-        return out
+            res = _matvec(self.matrix, res)
+        if out is not None:
+            out[...] = res
+            return out
+        return res
 
     def inverse(self, g):
         """Map acceleration in g back to input units (the inverse of :meth:`apply`)."""

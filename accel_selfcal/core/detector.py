@@ -177,15 +177,14 @@ def detect_activity(raw, window_size, threshold, m=None):
     >>> res.window_active.tolist()
     [False, False, True, True]
     """
-    arr = _as_block(raw)
+    from accel_selfcal.core.windows import scan_windows  # windows builds on this module
     w = _check_window_size(window_size)
     s = _check_threshold(threshold)
+    # One chunked pass (compiled where numba is installed; bit-identical to window_stats).
+    arr = np.asarray(raw)
+    deviation = scan_windows(arr, w, limit=-np.inf).deviation
     n = arr.shape[0]
-    k = n // w
-    if k:
-        _, deviation = window_stats(arr[:k * w].reshape(k, w, 3))
-    else:
-        deviation = np.zeros(0)
+    k = deviation.shape[0]
     if m is None:
         m_ref = float(deviation.mean()) if k else 0.0
     else:

@@ -3,13 +3,30 @@
 The per-sample pass over a recording: the paper's activity detector on tumbling windows,
 then one robust vector (raw units) per usable still window. Everything after it (the
 gravity estimator) works on those few vectors. See docs/algorithm.md and docs/gravity.md.
+
+The pass streams over its input in bounded chunks (:func:`scan_windows`): the paper's
+batch ``m`` is the data set's average deviation, known only at the end, so one pass keeps
+per window its deviation ``m_i`` (one float) and, for the windows still enough to be
+gravity whatever ``m`` turns out to be (``m_i`` under ``max_deviation_g``), their robust
+vector (three floats): about ``N / W`` numbers in all. The verdicts ``m_i / m < s`` come
+after the pass, on those numbers, exactly as the whole-array form computes them. The input
+may be an array, a memory-mapped ``.npy`` or any iterable of ``(n, 3)`` chunks (windows
+may straddle chunk boundaries). A compiled kernel (:mod:`accel_selfcal.core.kernels`)
+does the pass when numba is installed; the numpy form here is the reference.
 """
+from dataclasses import dataclass
+
 import numpy as np
 
-from accel_selfcal.core.detector import detect_activity
+from accel_selfcal.core import kernels
+from accel_selfcal.core.detector import (_check_threshold, _check_window_size, _verdicts,
+                                         window_stats)
 
 #: Windows whose norm under the prior is outside this band are not gravity (g).
 NORM_BAND_G = (0.5, 1.5)
+
+#: Samples per chunk of the streaming pass (rounded down to whole windows): 6 MB of float64.
+CHUNK_SAMPLES = 1 << 18
 
 
 def robust_vectors(blocks, statistic='midmean'):
@@ -31,21 +48,191 @@ def robust_vectors(blocks, statistic='midmean'):
     blocks = np.asarray(blocks, dtype=float)
     if blocks.ndim != 3 or blocks.shape[2] != 3 or blocks.shape[1] < 1:
         raise ValueError(f'blocks must have shape (K, W, 3), got {blocks.shape}')
+    _check_statistic(statistic)
     if statistic == 'median':
         return np.median(blocks, axis=1)
-    if statistic != 'midmean':
-        raise ValueError(f"statistic must be 'midmean' or 'median', not {statistic!r}")
     width = blocks.shape[1]
     cut = width // 4
     ordered = np.sort(blocks, axis=1)
     return ordered[:, cut:width - cut, :].mean(axis=1)
 
 
+def _check_statistic(statistic):
+    if statistic not in ('midmean', 'median'):
+        raise ValueError(f"statistic must be 'midmean' or 'median', not {statistic!r}")
+
+
+@dataclass(frozen=True)
+class WindowScan:
+    """What one pass over a recording keeps: a few numbers per window.
+
+    Attributes
+    ----------
+    deviation : ndarray of float64, shape (K,)
+        ``m_i`` of every full window, in input units.
+    index : ndarray of int64, shape (C,)
+        The candidate windows (``m_i`` under the deviation limit), in order.
+    vectors : ndarray of float64, shape (C, 3)
+        Their robust vectors, in input units.
+    n_samples : int
+        Samples seen (the trailing ``n_samples % W`` were not judged).
+    window_size : int
+        ``W``.
+    """
+
+    deviation: np.ndarray
+    index: np.ndarray
+    vectors: np.ndarray
+    n_samples: int
+    window_size: int
+
+    @property
+    def m(self):
+        """Return the paper's batch reference ``m``: the mean ``m_i`` (0 without windows)."""
+        return float(self.deviation.mean()) if self.deviation.size else 0.0
+
+
+def _check_chunk(chunk):
+    arr = np.asarray(chunk)
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise ValueError(f'raw must have shape (N, 3), got {arr.shape}')
+    if arr.dtype.kind not in 'iuf':
+        raise ValueError(f'raw must be numeric, got dtype {arr.dtype}')
+    return arr
+
+
+def _check_finite(block):
+    if block.dtype.kind == 'f' and not np.all(np.isfinite(block)):
+        raise ValueError('raw contains NaN or infinite values')
+
+
+def is_chunk_stream(source):
+    """Return True if ``source`` is an iterable of chunks, False if it is one array_like.
+
+    Arrays, memmaps, lists and tuples (nested rows) are one array; generators, iterators
+    and other iterables yield chunks.
+    """
+    return not (isinstance(source, (np.ndarray, list, tuple)) or hasattr(source, '__array__')
+                or not hasattr(source, '__iter__'))
+
+
+def iter_chunks(raw, chunk_samples=CHUNK_SAMPLES):
+    """Yield ``raw`` (an (N, 3) array or memmap) as views of ``chunk_samples`` rows each."""
+    arr = _check_chunk(raw)
+    step = max(1, int(chunk_samples))
+    for start in range(0, arr.shape[0], step):
+        yield arr[start:start + step]
+
+
+def _whole_window_blocks(source, w, chunk_samples):
+    """Yield blocks of whole windows from ``source``; return the trailing partial window.
+
+    An array (or memmap) is cut into views of whole windows; the chunks of an iterable are
+    re-cut so that a window straddling two chunks is assembled from both (a copy of at most
+    one window).
+    """
+    if not is_chunk_stream(source):
+        arr = _check_chunk(source)
+        step = max(1, int(chunk_samples) // w) * w
+        full = (arr.shape[0] // w) * w
+        for start in range(0, full, step):
+            yield arr[start:min(start + step, full)]
+        return arr[full:]
+    carry = None
+    for chunk in source:
+        arr = _check_chunk(chunk)
+        if carry is not None and carry.shape[0]:
+            need = w - carry.shape[0]
+            if arr.shape[0] < need:
+                carry = np.concatenate([carry, arr])
+                continue
+            yield np.concatenate([carry, arr[:need]])
+            arr = arr[need:]
+        full = (arr.shape[0] // w) * w
+        if full:
+            yield arr[:full]
+        carry = np.array(arr[full:])  # a copy: the producer may reuse its buffer
+    return carry if carry is not None else np.zeros((0, 3))
+
+
+def scan_windows(source, window_size, statistic='midmean', scale=1.0, limit=np.inf,
+                 chunk_samples=CHUNK_SAMPLES, kernel=None):
+    """One pass over a recording: ``m_i`` of every window, vectors of the still candidates.
+
+    Parameters
+    ----------
+    source : array_like (N, 3), memmap, or iterable of (n, 3) arrays
+        Raw input in any units; chunks of an iterable may have any lengths.
+    window_size : int
+        ``W``, samples per tumbling window (>= 2).
+    statistic : {'midmean', 'median'}
+        Robust vector of a candidate window (see :func:`robust_vectors`).
+    scale, limit : float
+        A window is a candidate (its vector is kept) when ``m_i / scale < limit``; the
+        default keeps every window. ``scale`` is the input units per g, ``limit`` in g.
+    chunk_samples : int
+        Samples per chunk for an array input (bounds the temporaries).
+    kernel : bool, optional
+        Use the compiled kernel (default: when available and ``statistic='midmean'``);
+        False forces the numpy reference.
+
+    Returns
+    -------
+    WindowScan
+
+    Raises
+    ------
+    ValueError
+        On a bad shape or dtype, non-finite input or a bad setting.
+    """
+    w = _check_window_size(window_size)
+    _check_statistic(statistic)
+    scale = float(scale)
+    limit = float(limit)
+    fast = kernels.scan_kernel() if kernel is not False and statistic == 'midmean' else None
+    if kernel and fast is None and statistic == 'midmean':
+        raise RuntimeError(f'kernel requested but unavailable: {kernels.status()}')
+    devs, idxs, vecs = [], [], []
+    first = 0
+    blocks = _whole_window_blocks(source, w, chunk_samples)
+    while True:
+        try:
+            block = next(blocks)
+        except StopIteration as stop:
+            tail = stop.value
+            break
+        k = block.shape[0] // w
+        if fast is not None:
+            dev = np.empty(k)
+            vec = np.empty((k, 3))
+            idx = np.empty(k, dtype=np.int64)
+            c = fast(np.asarray(block), w, scale, limit, dev, vec, idx, first)
+            vec, idx = vec[:c], idx[:c]
+        else:
+            stack = block.reshape(k, w, 3)
+            _, dev = window_stats(stack)
+            cand = np.flatnonzero(dev / scale < limit)
+            vec = robust_vectors(stack[cand], statistic) if cand.size else np.zeros((0, 3))
+            idx = cand.astype(np.int64) + first
+        if not np.all(np.isfinite(dev)):
+            _check_finite(block)  # raises on NaN/inf; else huge values overflowed, as before
+        devs.append(dev)
+        idxs.append(idx)
+        vecs.append(vec)
+        first += k
+    _check_finite(tail)
+    return WindowScan(
+        deviation=np.concatenate(devs) if devs else np.zeros(0),
+        index=np.concatenate(idxs) if idxs else np.zeros(0, dtype=np.int64),
+        vectors=np.concatenate(vecs) if vecs else np.zeros((0, 3)),
+        n_samples=first * w + tail.shape[0], window_size=w)
+
+
 def passive_windows(raw, window_size, threshold):
     """Return the paper's detector verdicts on the tumbling windows of ``raw``.
 
-    A thin view of :func:`accel_selfcal.core.detector.detect_activity` (the trailing
-    partial window is left out).
+    The verdicts of :func:`accel_selfcal.core.detector.detect_activity` (the trailing
+    partial window is left out), computed in one chunked pass (:func:`scan_windows`).
 
     Returns
     -------
@@ -53,27 +240,43 @@ def passive_windows(raw, window_size, threshold):
     deviation : ndarray of float, shape (K,)
         ``m_i`` per window, in input units.
     """
-    result = detect_activity(raw, window_size, threshold)
-    return ~result.window_active, result.deviation
+    s = _check_threshold(threshold)
+    scan = scan_windows(raw, window_size, limit=-np.inf)
+    return ~_verdicts(scan.deviation, scan.m, s), scan.deviation
 
 
 def still_vectors(raw, window_size, threshold, prior, statistic='midmean',
-                  max_deviation_g=0.06):
+                  max_deviation_g=0.06, chunk_samples=CHUNK_SAMPLES, kernel=None):
     """Return the robust vectors (raw units) of the usable still windows of ``raw``.
 
     A window is used when the paper's detector calls it passive, its mean absolute
     deviation is below ``max_deviation_g`` under the prior, and its norm under the prior
     is within 0.5..1.5 g (not free fall, not a clipped or saturated reading).
+
+    ``raw`` is an (N, 3) array, a memory-mapped ``.npy`` or an iterable of (n, 3) chunks
+    (see :func:`scan_windows`); the result is the same whichever way it is cut.
     """
-    raw = np.asarray(raw)
-    passive, deviation = passive_windows(raw, window_size, threshold)
-    if max_deviation_g is not None:
-        passive &= deviation / np.mean(np.abs(prior.sensitivity)) < max_deviation_g
-    w = int(window_size)
-    starts = np.flatnonzero(passive) * w
-    if starts.size == 0:
+    s = _check_threshold(threshold)
+    scale = float(np.mean(np.abs(prior.sensitivity)))
+    limit = np.inf if max_deviation_g is None else float(max_deviation_g)
+    if max_deviation_g is None:
+        scale = 1.0
+    scan = scan_windows(raw, window_size, statistic, scale, limit, chunk_samples, kernel)
+    passive = ~_verdicts(scan.deviation, scan.m, s)
+    vec = scan.vectors[passive[scan.index]]
+    if vec.shape[0] == 0:
         return np.zeros((0, 3))
-    blocks = raw[:(raw.shape[0] // w) * w].reshape(-1, w, 3)[passive]
-    vec = robust_vectors(blocks, statistic)
     norm = np.linalg.norm(prior.apply(vec), axis=1)
     return vec[(norm > NORM_BAND_G[0]) & (norm < NORM_BAND_G[1])]
+
+
+def apply_chunks(cal, source, chunk_samples=CHUNK_SAMPLES):
+    """Yield ``cal.apply`` of ``source`` (array, memmap or iterable of chunks) chunk by chunk.
+
+    Write each into a memory-mapped output, or reduce it, to apply a recording larger than
+    memory; the chunks concatenated equal ``cal.apply(whole array)`` bit for bit.
+    """
+    if not is_chunk_stream(source):
+        source = iter_chunks(source, chunk_samples)
+    for chunk in source:
+        yield cal.apply(_check_chunk(chunk))

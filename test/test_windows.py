@@ -1,0 +1,240 @@
+"""The chunked still-window pass: equal to the whole-array form, kernel equal to numpy."""
+import os
+import subprocess
+import sys
+
+from hypothesis import given, settings, strategies as st
+import numpy as np
+import pytest
+
+from accel_selfcal.core import kernels
+from accel_selfcal.core.calibration import CalibrationMap
+from accel_selfcal.core.detector import detect_activity, window_stats
+from accel_selfcal.core.gravity import calibrate_gravity
+from accel_selfcal.core.windows import (apply_chunks, iter_chunks, NORM_BAND_G,
+                                        robust_vectors, scan_windows, still_vectors)
+
+W, S = 40, 1.2
+PRIOR = CalibrationMap([0.02, -0.03, 0.01], [1.02, 0.97, 1.0], method='factory')
+
+
+def _kernel():
+    """Skip only where numba is absent (it is pinned in requirements.txt)."""
+    pytest.importorskip('numba')
+    assert kernels.scan_kernel() is not None, kernels.status()
+
+
+def recording(n=48_000, seed=0, quantised=False):
+    """Still poses all over the sphere with movement between them, in g (float64)."""
+    rng = np.random.default_rng(seed)
+    out = np.empty((n, 3))
+    pos = 0
+    while pos < n:
+        u = rng.normal(size=3)
+        u /= np.linalg.norm(u)
+        hold = int(rng.integers(100, 1200))
+        out[pos:pos + hold] = u + rng.normal(0, 0.004, 3)
+        pos += hold
+        move = int(rng.integers(40, 400))
+        out[pos:pos + move] = u + rng.normal(0, 0.3, (len(out[pos:pos + move]), 3))
+        pos += move
+    raw = PRIOR.inverse(out)
+    if quantised:  # 8-bit count grid in g, many ties in each window
+        raw = np.round(raw * 23.0) / 23.0
+    return raw
+
+
+def reference_still_vectors(raw, w, s, prior, statistic='midmean', max_deviation_g=0.06):
+    """The whole-array form as it was before the chunked pass (the reference)."""
+    raw = np.asarray(raw)
+    k = raw.shape[0] // w
+    blocks = raw[:k * w].reshape(k, w, 3)
+    _, dev = window_stats(blocks)
+    m = dev.mean()
+    passive = dev / m < s
+    if max_deviation_g is not None:
+        passive &= dev / np.mean(np.abs(prior.sensitivity)) < max_deviation_g
+    vec = robust_vectors(blocks[passive], statistic)
+    norm = np.linalg.norm(prior.apply(vec), axis=1)
+    return vec[(norm > NORM_BAND_G[0]) & (norm < NORM_BAND_G[1])]
+
+
+def split(raw, cuts):
+    """Yield ``raw`` cut at the sorted positions ``cuts`` (copies, as a reader would give)."""
+    bounds = [0, *sorted(cuts), raw.shape[0]]
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        yield np.array(raw[a:b])
+
+
+# -- chunked == whole array ---------------------------------------------------------------
+@pytest.mark.parametrize('kernel', [False, None])
+@pytest.mark.parametrize('chunk', [40, 41, 999, 4000, 1 << 18])
+def test_chunked_equals_whole_array_for_any_chunk_size(chunk, kernel):
+    raw = recording()
+    ref = reference_still_vectors(raw, W, S, PRIOR)
+    assert ref.shape[0] > 200, 'the recording must have still windows'
+    got = still_vectors(raw, W, S, PRIOR, chunk_samples=chunk, kernel=kernel)
+    assert np.array_equal(got, ref)
+    # the same chunk size as an iterable of chunks that are not whole windows
+    stream = still_vectors(iter_chunks(raw, chunk + 7), W, S, PRIOR, kernel=kernel)
+    assert np.array_equal(stream, ref)
+
+
+@settings(max_examples=25, deadline=None)
+@given(cuts=st.lists(st.integers(0, 48_000), max_size=12), window=st.integers(2, 150),
+       statistic=st.sampled_from(['midmean', 'median']))
+def test_windows_straddling_chunk_boundaries(cuts, window, statistic):
+    raw = recording(quantised=True)
+    ref = reference_still_vectors(raw, window, S, PRIOR, statistic)
+    got = still_vectors(split(raw, cuts), window, S, PRIOR, statistic)
+    assert np.array_equal(got, ref)
+    whole = scan_windows(raw, window)
+    parts = scan_windows(split(raw, cuts), window)
+    assert np.array_equal(whole.deviation, parts.deviation)
+    assert np.array_equal(whole.vectors, parts.vectors)
+    assert parts.n_samples == raw.shape[0]
+
+
+def test_scan_keeps_only_candidates_and_counts_the_tail():
+    raw = recording(4_019)
+    scan = scan_windows(raw, W, scale=1.0, limit=0.06)
+    k = raw.shape[0] // W
+    assert scan.deviation.shape == (k,) and scan.n_samples == 4_019
+    assert np.array_equal(scan.index, np.flatnonzero(scan.deviation < 0.06))
+    assert scan.m == pytest.approx(scan.deviation.mean())
+    none = scan_windows(raw, W, limit=-np.inf)
+    assert none.index.size == 0 and none.vectors.shape == (0, 3)
+    assert scan_windows(raw[:W - 1], W).m == 0.0
+
+
+def test_detector_batch_path_unchanged():
+    raw = recording(20_000)
+    res = detect_activity(raw, W, S)
+    _, dev = window_stats(raw[:(20_000 // W) * W].reshape(-1, W, 3))
+    assert np.array_equal(res.deviation, dev)
+    assert np.array_equal(res.window_active, ~(dev / dev.mean() < S))
+
+
+def test_memmap_input_equals_in_memory(tmp_path):
+    raw = recording(60_000, seed=3)
+    path = tmp_path / 'rec.npy'
+    np.save(path, raw)
+    mapped = np.load(path, mmap_mode='r')
+    assert np.array_equal(still_vectors(mapped, W, S, PRIOR, chunk_samples=5_000),
+                          reference_still_vectors(raw, W, S, PRIOR))
+    a = calibrate_gravity(mapped, W, S, PRIOR)
+    b = calibrate_gravity(raw, W, S, PRIOR)
+    assert np.array_equal(a.offset, b.offset) and np.array_equal(a.sensitivity, b.sensitivity)
+    out = np.lib.format.open_memmap(tmp_path / 'out.npy', mode='w+', shape=raw.shape)
+    pos = 0
+    for chunk in apply_chunks(a, mapped, chunk_samples=7_000):
+        out[pos:pos + chunk.shape[0]] = chunk
+        pos += chunk.shape[0]
+    assert pos == raw.shape[0] and np.array_equal(out, a.apply(raw))
+
+
+def test_bad_input_is_refused_in_any_chunk():
+    raw = recording(4_000)
+    bad = raw.copy()
+    bad[2_345, 1] = np.nan
+    for source in (bad, split(bad, [1_000, 2_350])):
+        with pytest.raises(ValueError, match='NaN or infinite'):
+            still_vectors(source, W, S, PRIOR)
+    tail = raw.copy()
+    tail[3_990, 0] = np.inf  # in the trailing partial window: never judged, still refused
+    with pytest.raises(ValueError, match='NaN or infinite'):
+        scan_windows(tail[:4_000 - 3], W)
+    with pytest.raises(ValueError, match='shape'):
+        still_vectors(split(raw[:, :2], [10]), W, S, PRIOR)
+    with pytest.raises(ValueError, match='statistic'):
+        scan_windows(raw, W, statistic='mode')
+    with pytest.raises(ValueError, match='window_size'):
+        scan_windows(raw, 1)
+
+
+# -- compiled kernel == numpy reference ---------------------------------------------------
+@pytest.mark.parametrize('dtype', [np.uint8, np.int16, np.float32, np.float64])
+@pytest.mark.parametrize('window', [2, 3, 4, 7, 40, 64, 127, 128, 129, 400])
+def test_kernel_scan_is_bit_identical_to_numpy(dtype, window):
+    _kernel()
+    if dtype == np.float64:
+        raw = recording(30_003, seed=window)
+    elif dtype == np.float32:
+        raw = recording(30_003, seed=window, quantised=True).astype(np.float32)
+    else:  # 8-bit counts
+        raw = np.round(recording(30_003, seed=window) * 23.0 + 128.0).astype(dtype)
+    scale = 23.0 if raw.dtype.kind in 'iu' else 1.0
+    fast = scan_windows(raw, window, scale=scale, limit=0.06, chunk_samples=7_001, kernel=True)
+    ref = scan_windows(raw, window, scale=scale, limit=0.06, chunk_samples=7_001, kernel=False)
+    assert fast.index.size > 0
+    assert np.array_equal(fast.deviation, ref.deviation)
+    assert np.array_equal(fast.index, ref.index)
+    assert np.array_equal(fast.vectors, ref.vectors)
+
+
+def test_kernel_calibration_equals_numpy_calibration(monkeypatch):
+    _kernel()
+    raw = recording(80_000, seed=4)
+    fast = calibrate_gravity(raw, W, S, PRIOR)
+    monkeypatch.setenv('ACCEL_SELFCAL_KERNEL', 'numpy')
+    assert kernels.scan_kernel() is None and kernels.apply_kernel() is None
+    ref = calibrate_gravity(raw, W, S, PRIOR)
+    assert np.array_equal(fast.offset, ref.offset)
+    assert np.array_equal(fast.sensitivity, ref.sensitivity)
+    with pytest.raises(RuntimeError, match='unavailable'):
+        scan_windows(raw, W, kernel=True)
+
+
+@pytest.mark.parametrize('matrix', [None, [[1.0, 0.01, -0.02], [0.0, 0.99, 0.03],
+                                           [0.02, -0.01, 1.01]]])
+@pytest.mark.parametrize('dtype', [np.uint8, np.float64])
+def test_kernel_apply_is_bit_identical_to_numpy(monkeypatch, matrix, dtype):
+    _kernel()
+    rng = np.random.default_rng(1)
+    raw = rng.normal(128, 30, (20_000, 3)).clip(0, 255).astype(dtype)
+    cal = CalibrationMap([127.0, 129.5, 128.2], [23.1, -22.9, 23.4], matrix=matrix)
+    fast = cal.apply(raw)
+    monkeypatch.setenv('ACCEL_SELFCAL_KERNEL', 'numpy')
+    ref = cal.apply(raw)
+    assert fast.dtype == ref.dtype == np.float64
+    assert np.array_equal(fast, ref)
+    monkeypatch.delenv('ACCEL_SELFCAL_KERNEL')
+    if dtype == np.float64:  # in place
+        inplace = raw.copy()
+        assert cal.apply(inplace, out=inplace) is inplace
+        assert np.array_equal(inplace, ref)
+    with pytest.raises(ValueError, match='out must be'):
+        cal.apply(raw, out=np.empty((10, 3)))
+
+
+def test_midmean_network_partitions_and_sorts_the_middle():
+    rng = np.random.default_rng(2)
+    for w in (2, 3, 5, 8, 13, 40, 64, 100, 128):
+        pairs = kernels.midmean_network(w)
+        assert all(0 <= i < j < w for i, j in pairs)
+        cut = w // 4
+        for _ in range(200):
+            x = list(rng.choice([0.0, 0.5, 1.0, rng.normal()], size=w))
+            for i, j in pairs:
+                if x[j] < x[i]:
+                    x[i], x[j] = x[j], x[i]
+            ordered = sorted(x)
+            assert x[cut:w - cut] == ordered[cut:w - cut]
+            assert sorted(x[:cut]) == ordered[:cut]
+
+
+def test_without_numba_the_numpy_reference_is_selected():
+    code = ('import sys; sys.modules["numba"] = None\n'
+            'import numpy as np\n'
+            'from accel_selfcal.core import kernels\n'
+            'from accel_selfcal.core.windows import scan_windows\n'
+            'print(kernels.status())\n'
+            'print(scan_windows(np.zeros((100, 3)), 10).index.size)\n')
+    env = dict(os.environ)
+    env.pop('ACCEL_SELFCAL_KERNEL', None)
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=120, env=env)
+    assert out.returncode == 0, out.stderr
+    status, count = out.stdout.split('\n')[:2]
+    assert status.startswith('numpy (numba not importable')
+    assert count == '10'

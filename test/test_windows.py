@@ -154,7 +154,7 @@ def test_bad_input_is_refused_in_any_chunk():
 
 # -- compiled kernel == numpy reference ---------------------------------------------------
 @pytest.mark.parametrize('dtype', [np.uint8, np.int16, np.float32, np.float64])
-@pytest.mark.parametrize('window', [2, 3, 4, 7, 40, 64, 127, 128, 129, 400])
+@pytest.mark.parametrize('window', [2, 3, 4, 7, 40, 64, 127, 128, 129, 200, 1024, 1100])
 def test_kernel_scan_is_bit_identical_to_numpy(dtype, window):
     _kernel()
     if dtype == np.float64:

@@ -116,10 +116,10 @@ def is_chunk_stream(source):
                 or not hasattr(source, '__iter__'))
 
 
-def iter_chunks(raw, chunk_samples=CHUNK_SAMPLES):
+def iter_chunks(raw, chunk_samples=None):
     """Yield ``raw`` (an (N, 3) array or memmap) as views of ``chunk_samples`` rows each."""
     arr = _check_chunk(raw)
-    step = max(1, int(chunk_samples))
+    step = max(1, int(chunk_samples or CHUNK_SAMPLES))
     for start in range(0, arr.shape[0], step):
         yield arr[start:start + step]
 
@@ -133,7 +133,7 @@ def _whole_window_blocks(source, w, chunk_samples):
     """
     if not is_chunk_stream(source):
         arr = _check_chunk(source)
-        step = max(1, int(chunk_samples) // w) * w
+        step = max(1, int(chunk_samples or CHUNK_SAMPLES) // w) * w
         full = (arr.shape[0] // w) * w
         for start in range(0, full, step):
             yield arr[start:min(start + step, full)]
@@ -156,7 +156,7 @@ def _whole_window_blocks(source, w, chunk_samples):
 
 
 def scan_windows(source, window_size, statistic='midmean', scale=1.0, limit=np.inf,
-                 chunk_samples=CHUNK_SAMPLES, kernel=None):
+                 chunk_samples=None, kernel=None):
     """One pass over a recording: ``m_i`` of every window, vectors of the still candidates.
 
     Parameters
@@ -170,8 +170,9 @@ def scan_windows(source, window_size, statistic='midmean', scale=1.0, limit=np.i
     scale, limit : float
         A window is a candidate (its vector is kept) when ``m_i / scale < limit``; the
         default keeps every window. ``scale`` is the input units per g, ``limit`` in g.
-    chunk_samples : int
-        Samples per chunk for an array input (bounds the temporaries).
+    chunk_samples : int, optional
+        Samples per chunk for an array input (bounds the temporaries); default
+        ``CHUNK_SAMPLES``.
     kernel : bool, optional
         Use the compiled kernel (default: when available and ``statistic='midmean'``);
         False forces the numpy reference.
@@ -246,7 +247,7 @@ def passive_windows(raw, window_size, threshold):
 
 
 def still_vectors(raw, window_size, threshold, prior, statistic='midmean',
-                  max_deviation_g=0.06, chunk_samples=CHUNK_SAMPLES, kernel=None):
+                  max_deviation_g=0.06, chunk_samples=None, kernel=None):
     """Return the robust vectors (raw units) of the usable still windows of ``raw``.
 
     A window is used when the paper's detector calls it passive, its mean absolute
@@ -270,7 +271,7 @@ def still_vectors(raw, window_size, threshold, prior, statistic='midmean',
     return vec[(norm > NORM_BAND_G[0]) & (norm < NORM_BAND_G[1])]
 
 
-def apply_chunks(cal, source, chunk_samples=CHUNK_SAMPLES):
+def apply_chunks(cal, source, chunk_samples=None):
     """Yield ``cal.apply`` of ``source`` (array, memmap or iterable of chunks) chunk by chunk.
 
     Write each into a memory-mapped output, or reduce it, to apply a recording larger than

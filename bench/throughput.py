@@ -1,0 +1,361 @@
+"""Offline calibration throughput beside skdh, actipy and wristpy; the 7-day memory bound.
+
+Run from the repository root (the anchors' venv is made on first use, see anchors.py)::
+
+    .venv/bin/python bench/throughput.py [--quick] [--rounds 2] [--no-7day] [--no-results]
+
+1. The same input for every tool: 24 h at 20 Hz of a wrist-like recording (still poses
+   all over the sphere, arm movement between them, a miscalibrated sensor; float64 in g,
+   1.73 M samples). Ours: ``calibrate_gravity`` (identity prior) + ``apply`` into a new
+   array, in this process; each anchor in its own venv (anchors.py's worker). Every tool:
+   imports and input containers outside the clock, one warm-up call, best of 3 calls;
+   ``--rounds`` repeats the whole side-by-side comparison (the machine is shared), the
+   figures are each tool's best over all calls and the ratios per round are printed.
+2. 7 days at 100 Hz (60.5 M samples, 1.45 GB float64) written to a temporary ``.npy``;
+   in a fresh subprocess each: the calibration plus a chunked apply streamed to an output
+   file, from the array loaded in memory and from the memory-mapped file; peak RSS
+   (``ru_maxrss``) over the input's size. On its first 24 h: the chunked, compiled result
+   against the whole array at once through the numpy reference (one chunk), in g.
+
+Closing JSON (figures): ``samples_per_s``, ``skdh_samples_per_s``,
+``actipy_samples_per_s``, ``wristpy_samples_per_s``, ``speedup_vs_skdh``,
+``peak_rss_ratio`` (7-day run, array in memory), ``peak_rss_ratio_memmap``,
+``equal_to_whole_array`` (max difference in g <= 1e-9), ...
+``run(res)`` fills a ``Results`` (bench/_results.py) for a caller such as bench_gravity.py.
+"""
+import argparse
+import json
+import os
+import pathlib
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+
+from accel_selfcal.core import kernels, windows  # noqa: E402
+from accel_selfcal.core.calibration import CalibrationMap  # noqa: E402
+from accel_selfcal.core.gravity import calibrate_gravity  # noqa: E402
+from accel_selfcal.core.pipeline import PipelineConfig  # noqa: E402
+from accel_selfcal.core.windows import apply_chunks, still_vectors  # noqa: E402
+
+CFG = PipelineConfig()
+W20, S = CFG.window_size, CFG.threshold  # 2 s windows at 20 Hz
+TOOLS = ('skdh', 'actipy', 'wristpy')
+REPEATS = 3
+#: The simulated sensor's miscalibration (g): what every tool should find.
+TRUE_OFFSET_G = np.array([0.03, -0.02, 0.04])
+TRUE_GAIN = np.array([1.03, 0.98, 1.01])
+WHOLE_ARRAY_TOL_G = 1e-9
+
+
+# -- input ----------------------------------------------------------------------------------
+def _segments(n, rate, rng):
+    """Yield (start, stop, kind, pose_from, pose_to) covering n samples."""
+    pos = 0
+    pose = _unit(rng)
+    while pos < n:
+        hold = int(rate * float(np.clip(rng.lognormal(np.log(60.0), 1.0), 4.0, 1200.0)))
+        yield pos, min(n, pos + hold), 'still', pose, pose
+        pos += hold
+        if pos >= n:
+            break
+        nxt = _unit(rng)
+        move = int(rate * float(rng.uniform(2.0, 30.0)))
+        yield pos, min(n, pos + move), 'move', pose, nxt
+        pos += move
+        pose = nxt
+
+
+def _unit(rng):
+    u = rng.normal(size=3)
+    return u / np.linalg.norm(u)
+
+
+def wrist_like(hours, rate, seed=0, out=None):
+    """Return (or write into ``out``) a wrist-like recording in g, float64 (N, 3).
+
+    Still poses drawn uniformly on the sphere (4 s to 20 min, median 1 min) with arm
+    movement between them (2 to 30 s: the pose turning into the next plus a 1-3 Hz swing
+    of up to 0.4 g and 0.05 g noise); 4 mg sensor noise; the sensor's miscalibration
+    ``TRUE_GAIN``, ``TRUE_OFFSET_G``. Rendered segment by segment (into a memmap too).
+    """
+    n = int(round(hours * 3600.0 * rate))
+    rng = np.random.default_rng(seed)
+    if out is None:
+        out = np.empty((n, 3))
+    for a, b, kind, p0, p1 in _segments(n, rate, rng):
+        m = b - a
+        if kind == 'still':
+            g = p0 + rng.normal(0.0, 0.004, (m, 3))
+        else:
+            f = np.linspace(0.0, 1.0, m)[:, None]
+            pose = (1 - f) * p0 + f * p1
+            pose /= np.maximum(np.linalg.norm(pose, axis=1), 1e-6)[:, None]
+            t = np.arange(m) / rate
+            swing = rng.uniform(0.1, 0.4) * np.sin(2 * np.pi * rng.uniform(1, 3) * t)
+            g = pose + swing[:, None] * _unit(rng) + rng.normal(0.0, 0.05, (m, 3))
+        out[a:b] = g * TRUE_GAIN + TRUE_OFFSET_G
+    return out
+
+
+# -- ours -----------------------------------------------------------------------------------
+def ours_once(acc, w=W20):
+    """Calibrate ``acc`` (g) on the sphere from the identity prior and apply it."""
+    cal = calibrate_gravity(acc, w, S, CalibrationMap.identity())
+    return cal, cal.apply(acc)
+
+
+def best_of(fn, repeats=REPEATS):
+    """Return (first call s, best of ``repeats`` further calls s, all calls)."""
+    t0 = time.perf_counter()
+    fn()
+    first = time.perf_counter() - t0
+    runs = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        runs.append(time.perf_counter() - t0)
+    return first, min(runs), runs
+
+
+def breakdown(acc):
+    """Return best-of seconds of the stages of ours and of the numpy reference."""
+    prior = CalibrationMap.identity()
+    cal, _ = ours_once(acc)
+    out = {'still_vectors': best_of(lambda: still_vectors(acc, W20, S, prior))[1],
+           'calibrate_gravity': best_of(lambda: calibrate_gravity(acc, W20, S, prior))[1],
+           'apply_new_array': best_of(lambda: cal.apply(acc))[1]}
+    buf = np.empty_like(acc)
+    out['apply_into_out'] = best_of(lambda: cal.apply(acc, out=buf))[1]
+    out['numpy_sum_floor'] = best_of(lambda: acc.sum(axis=0))[1]
+    saved = os.environ.get('ACCEL_SELFCAL_KERNEL')
+    os.environ['ACCEL_SELFCAL_KERNEL'] = 'numpy'
+    try:
+        out['numpy_reference_total'] = best_of(lambda: ours_once(acc))[1]
+    finally:
+        if saved is None:
+            del os.environ['ACCEL_SELFCAL_KERNEL']
+        else:
+            os.environ['ACCEL_SELFCAL_KERNEL'] = saved
+    return out
+
+
+def comparison(res, hours, rounds):
+    """Side-by-side throughput on one input; fills ``res.figures``."""
+    from anchors import run_anchors  # noqa: E402 - bench-local helper
+    acc = wrist_like(hours, 20.0, seed=1)
+    n = acc.shape[0]
+    print(f'input: {hours} h at 20 Hz wrist-like, float64 g, {n} samples; W={W20} s={S}; '
+          f'kernels: {kernels.status()}')
+    best = {}
+    first = {}
+    statuses = {}
+    ratios = []
+    cal = None
+    for r in range(rounds):
+        f, b, runs = best_of(lambda: ours_once(acc))
+        first.setdefault('ours', f)
+        best['ours'] = min(best.get('ours', np.inf), b)
+        row = {'ours': b}
+        try:
+            anchors = run_anchors(acc, 20.0, tools=TOOLS, repeats=REPEATS)
+        except (OSError, subprocess.SubprocessError) as exc:
+            res.skip('anchor tools', f'their venv could not be made or run: {exc}')
+            anchors = {}
+        for tool, a in anchors.items():
+            statuses[tool] = a.get('status')
+            if a.get('status') != 'ok' or 'best_seconds' not in a:
+                # a refusal stops early: its time is not a calibration's
+                statuses[tool] = f"{a.get('status')}: {a.get('reason', '')}"[:200]
+                continue
+            first.setdefault(tool, a['warmup_seconds'])
+            best[tool] = min(best.get(tool, np.inf), a['best_seconds'])
+            row[tool] = a['best_seconds']
+        if 'skdh' in row:
+            ratios.append(row['skdh'] / row['ours'])
+        print(f'round {r + 1}: best of {REPEATS} (s): ' + ', '.join(
+            f'{k} {v:.4f}' for k, v in row.items())
+            + (f'; ours / skdh {ratios[-1]:.2f}x' if 'skdh' in row else ''), flush=True)
+    cal, _ = ours_once(acc)
+    err_g = float(np.abs(cal.offset - TRUE_OFFSET_G).max())
+    gain_err = float(np.abs(cal.sensitivity - TRUE_GAIN).max())
+    print(f'ours: offset error {1000 * err_g:.2f} mg, gain error {gain_err:.4f} '
+          f'(axes {cal.info.get("axes")})')
+    print(f'{"tool":8s} {"status":9s} {"M samples/s":>12s} {"best s":>8s} {"warm-up s":>10s}')
+    for tool in ('ours',) + TOOLS:
+        rate = n / best[tool] if tool in best else None
+        res.figures[('samples_per_s' if tool == 'ours' else f'{tool}_samples_per_s')] = rate
+        print(f'{tool:8s} {str(statuses.get(tool, "ok")).split(":")[0]:9s} '
+              f'{(rate or 0) / 1e6:12.2f} {best.get(tool, np.nan):8.4f} '
+              f'{first.get(tool, np.nan):10.4f}')
+    for tool in TOOLS:
+        res.figures[f'{tool}_status'] = statuses.get(tool, 'not run')
+        if statuses.get(tool, 'ok') != 'ok':
+            print(f'  {tool}: {statuses.get(tool)}')
+    stages = breakdown(acc)
+    print('ours by stage, best of 3 (M samples/s): ' + ', '.join(
+        f'{k} {n / v / 1e6:.1f}' for k, v in stages.items()))
+    res.figures.update({
+        'input_samples': n, 'input_hours': hours, 'rate_hz': 20.0, 'dtype': 'float64',
+        'repeats': REPEATS, 'rounds': rounds, 'kernels': kernels.status(),
+        'ours_first_call_s': first['ours'],
+        'skdh_warmup_s': first.get('skdh'),
+        'speedup_vs_skdh': (best['skdh'] / best['ours']) if 'skdh' in best else None,
+        'speedup_vs_skdh_per_round': ratios,
+        'stage_samples_per_s': {k: n / v for k, v in stages.items()},
+        'ours_offset_error_g': err_g, 'ours_gain_error': gain_err})
+    if 'skdh' in best:
+        print(f"speedup vs skdh (best vs best): {res.figures['speedup_vs_skdh']:.2f}x; "
+              f"per round {[round(v, 2) for v in ratios]}")
+
+
+# -- 7 days ---------------------------------------------------------------------------------
+def _subprocess(*args, timeout=3600):
+    cmd = [sys.executable, __file__, *args]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout,
+                          env=dict(os.environ, OPENBLAS_NUM_THREADS='1'))
+    if proc.returncode != 0:
+        raise RuntimeError(f'{" ".join(args)}: {proc.stderr.strip()[-400:]}')
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def _child_generate(path, days, rate):
+    n = int(round(days * 24 * 3600 * rate))
+    mm = np.lib.format.open_memmap(path, mode='w+', dtype=np.float64, shape=(n, 3))
+    wrist_like(days * 24, rate, seed=7, out=mm)
+    mm.flush()
+    print(json.dumps({'samples': n}))
+
+
+def _child_measure(path, mode, rate):
+    """Calibrate and apply (streamed to a file) the recording at ``path``; peak RSS."""
+    t0 = time.perf_counter()
+    if mode == 'memmap':
+        raw = np.load(path, mmap_mode='r')
+    else:
+        raw = np.load(path)
+    load_s = time.perf_counter() - t0
+    w = int(round(W20 / 20.0 * rate))
+    t0 = time.perf_counter()
+    cal = calibrate_gravity(raw, w, S, CalibrationMap.identity())
+    cal_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    with tempfile.NamedTemporaryFile(dir=os.path.dirname(path), suffix='.npy') as f:
+        np.lib.format.write_array_header_1_0(
+            f, {'descr': '<f8', 'fortran_order': False, 'shape': raw.shape})
+        for chunk in apply_chunks(cal, raw):
+            chunk.tofile(f)
+        f.flush()
+        written = f.tell()
+    apply_s = time.perf_counter() - t0
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    print(json.dumps({'mode': mode, 'samples': int(raw.shape[0]), 'input_bytes': raw.nbytes,
+                      'peak_rss_bytes': peak, 'load_s': load_s, 'calibrate_s': cal_s,
+                      'apply_to_file_s': apply_s, 'written_bytes': written,
+                      'offset': cal.offset.tolist(), 'sensitivity': cal.sensitivity.tolist(),
+                      'windows': cal.info.get('still_windows'), 'kernels': kernels.status()}))
+
+
+def _child_prefix(path, hours, rate):
+    """Chunked + compiled on the memmap vs the whole array at once (numpy), first hours."""
+    n = int(round(hours * 3600 * rate))
+    w = int(round(W20 / 20.0 * rate))
+    mapped = np.load(path, mmap_mode='r')[:n]
+    chunked = calibrate_gravity(mapped, w, S, CalibrationMap.identity())
+    g_chunked = np.concatenate(list(apply_chunks(chunked, mapped)))
+    whole = np.array(mapped)
+    os.environ['ACCEL_SELFCAL_KERNEL'] = 'numpy'
+    windows.CHUNK_SAMPLES = n  # the whole array in one piece
+    ref = calibrate_gravity(whole, w, S, CalibrationMap.identity())
+    g_ref = ref.apply(whole)
+    diff = {'offset_g': float(np.abs((chunked.offset - ref.offset) / ref.sensitivity).max()),
+            'sensitivity_rel': float(np.abs(chunked.sensitivity / ref.sensitivity - 1).max()),
+            'applied_g': float(np.abs(g_chunked - g_ref).max())}
+    print(json.dumps({'samples': n, 'diff': diff, 'bit_identical': bool(
+        np.array_equal(chunked.offset, ref.offset)
+        and np.array_equal(chunked.sensitivity, ref.sensitivity)
+        and np.array_equal(g_chunked, g_ref))}))
+
+
+def seven_day(res, days=7.0, rate=100.0, prefix_hours=24.0):
+    """The long-recording run: memory bound and the equality on a 24 h prefix."""
+    tmpdir = os.environ.get('ACCEL_SELFCAL_BENCH_TMP', tempfile.gettempdir())
+    path = os.path.join(tmpdir, f'accel_selfcal_throughput_{os.getpid()}.npy')
+    try:
+        t0 = time.perf_counter()
+        gen = _subprocess('--child-generate', path, str(days), str(rate))
+        print(f'{days:g} days at {rate:g} Hz: {gen["samples"]} samples written in '
+              f'{time.perf_counter() - t0:.1f} s ({os.path.getsize(path) / 1e9:.2f} GB)')
+        runs = {}
+        for mode in ('inmemory', 'memmap'):
+            r = _subprocess('--child-measure', path, mode, str(rate))
+            runs[mode] = r
+            ratio = r['peak_rss_bytes'] / r['input_bytes']
+            print(f'  {mode:8s}: peak RSS {r["peak_rss_bytes"] / 1e9:.2f} GB = {ratio:.3f} x '
+                  f'input; calibrate {r["calibrate_s"]:.2f} s '
+                  f'({r["samples"] / r["calibrate_s"] / 1e6:.1f} M/s), apply to file '
+                  f'{r["apply_to_file_s"]:.2f} s, load {r["load_s"]:.2f} s', flush=True)
+        same = runs['inmemory']['offset'] == runs['memmap']['offset'] and \
+            runs['inmemory']['sensitivity'] == runs['memmap']['sensitivity']
+        pre = _subprocess('--child-prefix', path, str(prefix_hours), str(rate))
+        worst = max(pre['diff']['offset_g'], pre['diff']['applied_g'],
+                    pre['diff']['sensitivity_rel'])
+        print(f'  first {prefix_hours:g} h: chunked+compiled vs whole array (numpy): '
+              f'{json.dumps(pre["diff"])}; bit-identical {pre["bit_identical"]}')
+        mem = runs['inmemory']
+        res.figures.update({
+            'peak_rss_ratio': mem['peak_rss_bytes'] / mem['input_bytes'],
+            'peak_rss_ratio_memmap': (runs['memmap']['peak_rss_bytes']
+                                      / runs['memmap']['input_bytes']),
+            'seven_day_samples': mem['samples'], 'seven_day_input_bytes': mem['input_bytes'],
+            'seven_day_calibrate_samples_per_s': mem['samples'] / mem['calibrate_s'],
+            'seven_day_memmap_calibrate_samples_per_s': (
+                runs['memmap']['samples'] / runs['memmap']['calibrate_s']),
+            'seven_day_apply_to_file_s': mem['apply_to_file_s'],
+            'seven_day_memmap_equals_inmemory': same,
+            'equal_to_whole_array': worst <= WHOLE_ARRAY_TOL_G,
+            'whole_array_max_diff': worst, 'whole_array_bit_identical': pre['bit_identical'],
+            'prefix_hours': prefix_hours})
+    finally:
+        if os.path.exists(path):
+            os.remove(path)
+
+
+def run(res, quick=False, rounds=2, long_run=True):
+    """Fill ``res.figures`` (a bench/_results.py ``Results``) with the throughput figures."""
+    comparison(res, 6 if quick else 24, 1 if quick else rounds)
+    if not long_run:
+        res.skip('7-day run', '--no-7day')
+    elif quick:
+        seven_day(res, days=1.0, rate=100.0, prefix_hours=6.0)
+    else:
+        seven_day(res)
+
+
+def main(argv=None):
+    """Run the bench alone; write docs/results/bench_throughput.{txt,json}."""
+    argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] == '--child-generate':
+        return _child_generate(argv[1], float(argv[2]), float(argv[3]))
+    if argv and argv[0] == '--child-measure':
+        return _child_measure(argv[1], argv[2], float(argv[3]))
+    if argv and argv[0] == '--child-prefix':
+        return _child_prefix(argv[1], float(argv[2]), float(argv[3]))
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--quick', action='store_true', help='6 h input, 1 day long run')
+    parser.add_argument('--rounds', type=int, default=2, help='side-by-side repeats')
+    parser.add_argument('--no-7day', action='store_true', help='skip the long run')
+    parser.add_argument('--no-results', action='store_true', help='write no result files')
+    args = parser.parse_args(argv)
+    from _results import Results
+    with Results('bench_throughput', enabled=not args.no_results) as res:
+        run(res, quick=args.quick, rounds=args.rounds, long_run=not args.no_7day)
+
+
+if __name__ == '__main__':
+    main()

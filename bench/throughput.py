@@ -234,6 +234,8 @@ def _child_generate(path, days, rate):
 
 def _child_measure(path, mode, rate):
     """Calibrate and apply (streamed to a file) the recording at ``path``; peak RSS."""
+    kernels.scan_kernel()  # numba and the compiled code loaded: the baseline
+    base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     t0 = time.perf_counter()
     if mode == 'memmap':
         raw = np.load(path, mmap_mode='r')
@@ -255,7 +257,8 @@ def _child_measure(path, mode, rate):
     apply_s = time.perf_counter() - t0
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     print(json.dumps({'mode': mode, 'samples': int(raw.shape[0]), 'input_bytes': raw.nbytes,
-                      'peak_rss_bytes': peak, 'load_s': load_s, 'calibrate_s': cal_s,
+                      'peak_rss_bytes': peak, 'baseline_rss_bytes': base, 'load_s': load_s,
+                      'calibrate_s': cal_s,
                       'apply_to_file_s': apply_s, 'written_bytes': written,
                       'offset': cal.offset.tolist(), 'sensitivity': cal.sensitivity.tolist(),
                       'windows': cal.info.get('still_windows'), 'kernels': kernels.status()}))
@@ -297,7 +300,8 @@ def seven_day(res, days=7.0, rate=100.0, prefix_hours=24.0):
             runs[mode] = r
             ratio = r['peak_rss_bytes'] / r['input_bytes']
             print(f'  {mode:8s}: peak RSS {r["peak_rss_bytes"] / 1e9:.2f} GB = {ratio:.3f} x '
-                  f'input; calibrate {r["calibrate_s"]:.2f} s '
+                  f'input (interpreter, numpy, numba before loading: '
+                  f'{r["baseline_rss_bytes"] / 1e9:.2f} GB); calibrate {r["calibrate_s"]:.2f} s '
                   f'({r["samples"] / r["calibrate_s"] / 1e6:.1f} M/s), apply to file '
                   f'{r["apply_to_file_s"]:.2f} s, load {r["load_s"]:.2f} s', flush=True)
         same = runs['inmemory']['offset'] == runs['memmap']['offset'] and \
@@ -312,6 +316,7 @@ def seven_day(res, days=7.0, rate=100.0, prefix_hours=24.0):
             'peak_rss_ratio': mem['peak_rss_bytes'] / mem['input_bytes'],
             'peak_rss_ratio_memmap': (runs['memmap']['peak_rss_bytes']
                                       / runs['memmap']['input_bytes']),
+            'baseline_rss_bytes': mem['baseline_rss_bytes'],
             'seven_day_samples': mem['samples'], 'seven_day_input_bytes': mem['input_bytes'],
             'seven_day_calibrate_samples_per_s': mem['samples'] / mem['calibrate_s'],
             'seven_day_memmap_calibrate_samples_per_s': (
@@ -328,7 +333,7 @@ def seven_day(res, days=7.0, rate=100.0, prefix_hours=24.0):
 
 def run(res, quick=False, rounds=2, long_run=True):
     """Fill ``res.figures`` (a bench/_results.py ``Results``) with the throughput figures."""
-    comparison(res, 6 if quick else 24, 1 if quick else rounds)
+    comparison(res, 13 if quick else 24, 1 if quick else rounds)  # skdh wants >= 12 h
     if not long_run:
         res.skip('7-day run', '--no-7day')
     elif quick:
@@ -347,7 +352,7 @@ def main(argv=None):
     if argv and argv[0] == '--child-prefix':
         return _child_prefix(argv[1], float(argv[2]), float(argv[3]))
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--quick', action='store_true', help='6 h input, 1 day long run')
+    parser.add_argument('--quick', action='store_true', help='13 h input, 1 day long run')
     parser.add_argument('--rounds', type=int, default=2, help='side-by-side repeats')
     parser.add_argument('--no-7day', action='store_true', help='skip the long run')
     parser.add_argument('--no-results', action='store_true', help='write no result files')

@@ -152,7 +152,7 @@ def scan(x, w, scale, limit, dev_out, vec_out, idx_out, first, net_i, net_j, use
 
 @jit
 def apply(x, offset, sensitivity, matrix, has_matrix, out):
-    """out = matrix @ ((x - offset) / sensitivity) per row, the numpy reference's order."""
+    """Write ``matrix @ ((x - offset) / sensitivity)`` per row of x into out (numpy order)."""
     o0, o1, o2 = offset[0], offset[1], offset[2]
     q0, q1, q2 = sensitivity[0], sensitivity[1], sensitivity[2]
     for i in range(x.shape[0]):

@@ -2,7 +2,7 @@
 
 Run from the repository root (the anchors' venv is made on first use, see anchors.py)::
 
-    .venv/bin/python bench/throughput.py [--quick] [--rounds 2] [--no-7day] [--no-results]
+    .venv/bin/python bench/throughput.py [--quick] [--rounds 3] [--no-7day] [--no-results]
 
 1. The same input for every tool: 24 h at 20 Hz of a wrist-like recording (still poses
    all over the sphere, arm movement between them, a miscalibrated sensor; float64 in g,
@@ -207,11 +207,13 @@ def comparison(res, hours, rounds):
         'skdh_warmup_s': first.get('skdh'),
         'speedup_vs_skdh': (best['skdh'] / best['ours']) if 'skdh' in best else None,
         'speedup_vs_skdh_per_round': ratios,
+        'speedup_vs_skdh_median_round': float(np.median(ratios)) if ratios else None,
         'stage_samples_per_s': {k: n / v for k, v in stages.items()},
         'ours_offset_error_g': err_g, 'ours_gain_error': gain_err})
     if 'skdh' in best:
         print(f"speedup vs skdh (best vs best): {res.figures['speedup_vs_skdh']:.2f}x; "
-              f"per round {[round(v, 2) for v in ratios]}")
+              f"per round {[round(v, 2) for v in ratios]} "
+              f"(median {res.figures['speedup_vs_skdh_median_round']:.2f}x)")
 
 
 # -- 7 days ---------------------------------------------------------------------------------
@@ -331,7 +333,7 @@ def seven_day(res, days=7.0, rate=100.0, prefix_hours=24.0):
             os.remove(path)
 
 
-def run(res, quick=False, rounds=2, long_run=True):
+def run(res, quick=False, rounds=3, long_run=True):
     """Fill ``res.figures`` (a bench/_results.py ``Results``) with the throughput figures."""
     comparison(res, 13 if quick else 24, 1 if quick else rounds)  # skdh wants >= 12 h
     if not long_run:
@@ -353,7 +355,7 @@ def main(argv=None):
         return _child_prefix(argv[1], float(argv[2]), float(argv[3]))
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--quick', action='store_true', help='13 h input, 1 day long run')
-    parser.add_argument('--rounds', type=int, default=2, help='side-by-side repeats')
+    parser.add_argument('--rounds', type=int, default=3, help='side-by-side repeats')
     parser.add_argument('--no-7day', action='store_true', help='skip the long run')
     parser.add_argument('--no-results', action='store_true', help='write no result files')
     args = parser.parse_args(argv)

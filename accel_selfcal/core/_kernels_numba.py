@@ -7,7 +7,7 @@ processes. Each is the one-pass form of a numpy reference and equal to it bit fo
 import numba
 import numpy as np
 
-from accel_selfcal.core.kernels import LANES, MAX_NETWORK_WINDOW, midmean_network
+from accel_selfcal.core.kernels import lanes_for, MAX_NETWORK_WINDOW, midmean_network
 
 jit = numba.njit(cache=True, nogil=True, error_model='numpy')
 
@@ -42,43 +42,6 @@ def _select(buf, lo, hi, k):
             lo = i
         else:
             return
-
-
-@jit
-def _network_midmeans(x, w, cand, n_cand, net_i, net_j, vec_out, lanes):
-    # Midmean of each axis of each candidate window, LANES window-axes at a time: the
-    # samples are laid out (W, lanes) and a comparator network partitions every lane
-    # into its cut smallest, central and cut largest values (min/max over all lanes
-    # at once: vectorised, branch-free). Then the central rows are summed per lane.
-    cut = w // 4
-    keep = float(w - 2 * cut)
-    per = lanes // 3
-    tab = np.empty((w, lanes))
-    n_net = net_i.shape[0]
-    for b0 in range(0, n_cand, per):
-        nb = min(per, n_cand - b0)
-        for q in range(nb):
-            base = cand[b0 + q] * w
-            for t in range(w):
-                tab[t, 3 * q] = float(x[base + t, 0])
-                tab[t, 3 * q + 1] = float(x[base + t, 1])
-                tab[t, 3 * q + 2] = float(x[base + t, 2])
-        for q in range(3 * nb, lanes):
-            for t in range(w):
-                tab[t, q] = 0.0
-        for c in range(n_net):
-            ri = tab[net_i[c]]
-            rj = tab[net_j[c]]
-            for q in range(lanes):
-                a = ri[q]
-                b = rj[q]
-                ri[q] = a if a < b else b
-                rj[q] = b if a < b else a
-        for q in range(3 * nb):
-            acc = 0.0
-            for t in range(cut, w - cut):
-                acc += tab[t, q]
-            vec_out[b0 + q // 3, q % 3] = acc / keep
 
 
 @jit
@@ -133,6 +96,72 @@ def _deviations(x, w, scale, limit, dev_out, cand_out):
 
 
 @jit
+def _fused_network_scan(x, w, scale, limit, dev_out, vec_out, idx_out, first, net_i, net_j,
+                        lanes):
+    # Windows lanes // 3 at a time, laid out (W, lanes): one lane per window-axis. The
+    # sums, m_i and the comparator network all run across the lanes (contiguous,
+    # vectorised), each lane still added in sample order (the numpy reference's order).
+    k = x.shape[0] // w
+    cut = w // 4
+    keep = float(w - 2 * cut)
+    ww = float(w) * float(w)
+    fw = float(w)
+    per = lanes // 3
+    tab = np.zeros((w, lanes))
+    sums = np.empty(lanes)
+    devs = np.empty(lanes)
+    cand = np.empty(per, dtype=np.bool_)
+    n_net = net_i.shape[0]
+    c = 0
+    for b0 in range(0, k, per):
+        nb = min(per, k - b0)
+        nl = 3 * nb
+        for q in range(nb):
+            base = (b0 + q) * w
+            for t in range(w):
+                tab[t, 3 * q] = float(x[base + t, 0])
+                tab[t, 3 * q + 1] = float(x[base + t, 1])
+                tab[t, 3 * q + 2] = float(x[base + t, 2])
+        for q in range(nl):
+            sums[q] = 0.0
+            devs[q] = 0.0
+        for t in range(w):
+            row = tab[t]
+            for q in range(nl):
+                sums[q] += row[q]
+        for t in range(w):
+            row = tab[t]
+            for q in range(nl):
+                devs[q] += abs(fw * row[q] - sums[q])
+        found = False
+        for q in range(nb):
+            dev = (devs[3 * q] / ww + devs[3 * q + 1] / ww + devs[3 * q + 2] / ww) / 3.0
+            dev_out[b0 + q] = dev
+            cand[q] = dev / scale < limit
+            found = found or cand[q]
+        if not found:
+            continue
+        for e in range(n_net):
+            ri = tab[net_i[e]]
+            rj = tab[net_j[e]]
+            for q in range(nl):
+                a = ri[q]
+                b = rj[q]
+                ri[q] = a if a < b else b
+                rj[q] = b if a < b else a
+        for q in range(nb):
+            if cand[q]:
+                for a in range(3):
+                    acc = 0.0
+                    for t in range(cut, w - cut):
+                        acc += tab[t, 3 * q + a]
+                    vec_out[c, a] = acc / keep
+                idx_out[c] = first + b0 + q
+                c += 1
+    return c
+
+
+@jit
 def scan(x, w, scale, limit, dev_out, vec_out, idx_out, first, net_i, net_j, use_net,
          lanes):
     """Scan the k = len(x) // w whole windows of x (any numeric dtype, shape (n, 3)).
@@ -140,11 +169,11 @@ def scan(x, w, scale, limit, dev_out, vec_out, idx_out, first, net_i, net_j, use
     dev_out[i] = m_i; windows with m_i / scale < limit get their midmean vector in
     vec_out[c] and their index (first + i) in idx_out[c]. Returns the count c.
     """
-    c = _deviations(x, w, scale, limit, dev_out, idx_out)
     if use_net:
-        _network_midmeans(x, w, idx_out, c, net_i, net_j, vec_out, lanes)
-    else:
-        _select_midmeans(x, w, idx_out, c, vec_out)
+        return _fused_network_scan(x, w, scale, limit, dev_out, vec_out, idx_out, first,
+                                   net_i, net_j, lanes)
+    c = _deviations(x, w, scale, limit, dev_out, idx_out)
+    _select_midmeans(x, w, idx_out, c, vec_out)
     for q in range(c):
         idx_out[q] += first
     return c
@@ -181,4 +210,4 @@ def scan_windows(x, w, scale, limit, dev_out, vec_out, idx_out, first):
                     w <= MAX_NETWORK_WINDOW)
     net_i, net_j, use_net = _NETS[w]
     return scan(x, w, scale, limit, dev_out, vec_out, idx_out, first, net_i, net_j,
-                use_net, LANES)
+                use_net, lanes_for(w))

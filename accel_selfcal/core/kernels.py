@@ -25,8 +25,14 @@ MIN_APPLY_SAMPLES = 4096
 #: from a quickselect (a network grows as W log^2 W).
 MAX_NETWORK_WINDOW = 1024
 
-#: Window-axes sorted side by side by the network (a multiple of 3).
-LANES = 96
+
+def lanes_for(w):
+    """Return how many window-axes the kernel lays side by side for windows of ``w``.
+
+    A multiple of 3 (whole windows), the block (``w x lanes`` float64) about 60 kB: in the
+    first-level caches for the sums and the comparator network.
+    """
+    return 3 * max(8, min(64, 2400 // max(int(w), 1)))
 
 
 def midmean_network(w):

@@ -46,7 +46,8 @@ def run_anchors(acc_g, rate_hz, tools=TOOLS, timeout_s=1800, repeats=0):
     ``repeats=0``: one call per tool, ``seconds`` its time from the tool's import on.
     ``repeats=N``: timed warm inside the worker: the tool's modules imported and its input
     container (DataFrame, Measurement, time vector) built outside the clock, one warm-up
-    call (``warmup_seconds``), then ``N`` calls (``runs_seconds``, ``best_seconds``).
+    call (``warmup_seconds``), then ``N`` calls (``runs_seconds``, ``best_seconds``; and
+    ``best_cpu_seconds``, the process's CPU time, which a loaded machine inflates less).
     """
     python = ensure_venv()
     with tempfile.TemporaryDirectory(prefix='accel_selfcal_anchors_') as tmp:
@@ -174,13 +175,15 @@ def _timed_warm(tool, acc, rate, repeats):
     t0 = time.perf_counter()
     res = run_fn(prep)
     warmup_s = time.perf_counter() - t0
-    runs = []
+    runs, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         run_fn(prep)
         runs.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
     res.update(import_seconds=import_s, warmup_seconds=warmup_s, runs_seconds=runs,
-               best_seconds=min(runs) if runs else warmup_s)
+               best_seconds=min(runs) if runs else warmup_s,
+               best_cpu_seconds=min(cpu) if cpu else None)
     return res
 
 

@@ -10,7 +10,9 @@ Run from the repository root (the anchors' venv is made on first use, see anchor
    array, in this process; each anchor in its own venv (anchors.py's worker). Every tool:
    imports and input containers outside the clock, one warm-up call, best of 3 calls;
    ``--rounds`` repeats the whole side-by-side comparison (the machine is shared), the
-   figures are each tool's best over all calls and the ratios per round are printed.
+   figures are each tool's best over all calls and the ratios per round are printed;
+   beside the wall-clock figures, the same calls' CPU time (``time.process_time``, single
+   threads: OPENBLAS_NUM_THREADS=1), which other processes on the machine inflate less.
 2. 7 days at 100 Hz (60.5 M samples, 1.45 GB float64) written to a temporary ``.npy``;
    in a fresh subprocess each: the calibration plus a chunked apply streamed to an output
    file, from the array loaded in memory and from the memory-mapped file; peak RSS
@@ -20,7 +22,8 @@ Run from the repository root (the anchors' venv is made on first use, see anchor
 Closing JSON (figures): ``samples_per_s``, ``skdh_samples_per_s``,
 ``actipy_samples_per_s``, ``wristpy_samples_per_s``, ``speedup_vs_skdh``,
 ``peak_rss_ratio`` (7-day run, array in memory), ``peak_rss_ratio_memmap``,
-``equal_to_whole_array`` (max difference in g <= 1e-9), ...
+``equal_to_whole_array`` (max difference in g <= 1e-9), ``cpu_samples_per_s``,
+``cpu_skdh_samples_per_s``, ``speedup_vs_skdh_cpu``, ...
 ``run(res)`` fills a ``Results`` (bench/_results.py) for a caller such as bench_gravity.py.
 """
 import argparse
@@ -33,7 +36,10 @@ import sys
 import tempfile
 import time
 
-import numpy as np
+# Every tool single-threaded in BLAS (the anchors' worker inherits it): 2 shared cores.
+os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
+
+import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 
@@ -110,16 +116,22 @@ def ours_once(acc, w=W20):
     return cal, cal.apply(acc)
 
 
-def best_of(fn, repeats=REPEATS):
-    """Return (first call s, best of ``repeats`` further calls s, all calls)."""
+def best_of(fn, repeats=REPEATS, cpu=None):
+    """Return (first call s, best of ``repeats`` further calls s, all calls).
+
+    ``cpu`` (a list) receives the best CPU time of the calls (``time.process_time``).
+    """
     t0 = time.perf_counter()
     fn()
     first = time.perf_counter() - t0
-    runs = []
+    runs, cpus = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
         runs.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
+    if cpu is not None:
+        cpu.append(min(cpus))
     return first, min(runs), runs
 
 
@@ -157,10 +169,13 @@ def comparison(res, hours, rounds):
     statuses = {}
     ratios = []
     cal = None
+    best_cpu = {}
     for r in range(rounds):
-        f, b, runs = best_of(lambda: ours_once(acc))
+        cpu = []
+        f, b, runs = best_of(lambda: ours_once(acc), cpu=cpu)
         first.setdefault('ours', f)
         best['ours'] = min(best.get('ours', np.inf), b)
+        best_cpu['ours'] = min(best_cpu.get('ours', np.inf), cpu[0])
         row = {'ours': b}
         try:
             anchors = run_anchors(acc, 20.0, tools=TOOLS, repeats=REPEATS)
@@ -175,6 +190,8 @@ def comparison(res, hours, rounds):
                 continue
             first.setdefault(tool, a['warmup_seconds'])
             best[tool] = min(best.get(tool, np.inf), a['best_seconds'])
+            if a.get('best_cpu_seconds'):
+                best_cpu[tool] = min(best_cpu.get(tool, np.inf), a['best_cpu_seconds'])
             row[tool] = a['best_seconds']
         if 'skdh' in row:
             ratios.append(row['skdh'] / row['ours'])
@@ -186,13 +203,18 @@ def comparison(res, hours, rounds):
     gain_err = float(np.abs(cal.sensitivity - TRUE_GAIN).max())
     print(f'ours: offset error {1000 * err_g:.2f} mg, gain error {gain_err:.4f} '
           f'(axes {cal.info.get("axes")})')
-    print(f'{"tool":8s} {"status":9s} {"M samples/s":>12s} {"best s":>8s} {"warm-up s":>10s}')
+    print(f'{"tool":8s} {"status":9s} {"M samples/s":>12s} {"best s":>8s} {"warm-up s":>10s} '
+          f'{"CPU M/s":>8s} {"best CPU s":>10s}')
     for tool in ('ours',) + TOOLS:
         rate = n / best[tool] if tool in best else None
-        res.figures[('samples_per_s' if tool == 'ours' else f'{tool}_samples_per_s')] = rate
+        crate = n / best_cpu[tool] if tool in best_cpu else None
+        key = 'samples_per_s' if tool == 'ours' else f'{tool}_samples_per_s'
+        res.figures[key] = rate
+        res.figures['cpu_' + key] = crate
         print(f'{tool:8s} {str(statuses.get(tool, "ok")).split(":")[0]:9s} '
               f'{(rate or 0) / 1e6:12.2f} {best.get(tool, np.nan):8.4f} '
-              f'{first.get(tool, np.nan):10.4f}')
+              f'{first.get(tool, np.nan):10.4f} {(crate or 0) / 1e6:8.2f} '
+              f'{best_cpu.get(tool, np.nan):10.4f}')
     for tool in TOOLS:
         res.figures[f'{tool}_status'] = statuses.get(tool, 'not run')
         if statuses.get(tool, 'ok') != 'ok':
@@ -206,6 +228,8 @@ def comparison(res, hours, rounds):
         'ours_first_call_s': first['ours'],
         'skdh_warmup_s': first.get('skdh'),
         'speedup_vs_skdh': (best['skdh'] / best['ours']) if 'skdh' in best else None,
+        'speedup_vs_skdh_cpu': (best_cpu['skdh'] / best_cpu['ours'])
+        if 'skdh' in best_cpu else None,
         'speedup_vs_skdh_per_round': ratios,
         'speedup_vs_skdh_median_round': float(np.median(ratios)) if ratios else None,
         'stage_samples_per_s': {k: n / v for k, v in stages.items()},
@@ -213,7 +237,8 @@ def comparison(res, hours, rounds):
     if 'skdh' in best:
         print(f"speedup vs skdh (best vs best): {res.figures['speedup_vs_skdh']:.2f}x; "
               f"per round {[round(v, 2) for v in ratios]} "
-              f"(median {res.figures['speedup_vs_skdh_median_round']:.2f}x)")
+              f"(median {res.figures['speedup_vs_skdh_median_round']:.2f}x); "
+              f"CPU time best vs best {res.figures['speedup_vs_skdh_cpu'] or 0:.2f}x")
 
 
 # -- 7 days ---------------------------------------------------------------------------------

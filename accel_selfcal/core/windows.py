@@ -193,8 +193,10 @@ def scan_windows(source, window_size, statistic='midmean', scale=1.0, limit=np.i
     fast = kernels.scan_kernel() if kernel is not False and statistic == 'midmean' else None
     if kernel and fast is None and statistic == 'midmean':
         raise RuntimeError(f'kernel requested but unavailable: {kernels.status()}')
-    devs, idxs, vecs = [], [], []
-    first = 0
+    # Outputs sized once for an array (K known), grown by doubling for a stream of chunks.
+    cap = 0 if is_chunk_stream(source) else np.shape(source)[0] // w
+    dev_all, vec_all, idx_all = np.empty(cap), np.empty((cap, 3)), np.empty(cap, np.int64)
+    first = n_cand = 0
     blocks = _whole_window_blocks(source, w, chunk_samples)
     while True:
         try:
@@ -203,30 +205,37 @@ def scan_windows(source, window_size, statistic='midmean', scale=1.0, limit=np.i
             tail = stop.value
             break
         k = block.shape[0] // w
+        if first + k > dev_all.shape[0]:
+            grow = max(2 * dev_all.shape[0], first + k)
+            dev_all = _grown(dev_all, grow, first)
+            vec_all = _grown(vec_all, grow, n_cand)
+            idx_all = _grown(idx_all, grow, n_cand)
+        dev = dev_all[first:first + k]
         if fast is not None:
-            dev = np.empty(k)
-            vec = np.empty((k, 3))
-            idx = np.empty(k, dtype=np.int64)
-            c = fast(np.asarray(block), w, scale, limit, dev, vec, idx, first)
-            vec, idx = vec[:c], idx[:c]
+            c = fast(np.asarray(block), w, scale, limit, dev, vec_all[n_cand:n_cand + k],
+                     idx_all[n_cand:n_cand + k], first)
         else:
             stack = block.reshape(k, w, 3)
-            _, dev = window_stats(stack)
+            dev[:] = window_stats(stack)[1]
             cand = np.flatnonzero(dev / scale < limit)
-            vec = robust_vectors(stack[cand], statistic) if cand.size else np.zeros((0, 3))
-            idx = cand.astype(np.int64) + first
+            c = cand.size
+            if c:
+                vec_all[n_cand:n_cand + c] = robust_vectors(stack[cand], statistic)
+                idx_all[n_cand:n_cand + c] = cand + first
         if not np.all(np.isfinite(dev)):
             _check_finite(block)  # raises on NaN/inf; else huge values overflowed, as before
-        devs.append(dev)
-        idxs.append(idx)
-        vecs.append(vec)
         first += k
+        n_cand += c
     _check_finite(tail)
-    return WindowScan(
-        deviation=np.concatenate(devs) if devs else np.zeros(0),
-        index=np.concatenate(idxs) if idxs else np.zeros(0, dtype=np.int64),
-        vectors=np.concatenate(vecs) if vecs else np.zeros((0, 3)),
-        n_samples=first * w + tail.shape[0], window_size=w)
+    return WindowScan(deviation=dev_all[:first], index=idx_all[:n_cand],
+                      vectors=vec_all[:n_cand], n_samples=first * w + tail.shape[0],
+                      window_size=w)
+
+
+def _grown(arr, size, keep):
+    out = np.empty((size,) + arr.shape[1:], dtype=arr.dtype)
+    out[:keep] = arr[:keep]
+    return out
 
 
 def passive_windows(raw, window_size, threshold):

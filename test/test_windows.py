@@ -172,6 +172,22 @@ def test_kernel_scan_is_bit_identical_to_numpy(dtype, window):
     assert np.array_equal(fast.vectors, ref.vectors)
 
 
+def test_kernel_takes_any_layout_and_leaves_other_dtypes_to_numpy():
+    _kernel()
+    raw = recording(12_000, seed=6)
+    ref = scan_windows(raw, W, limit=0.06, kernel=False)
+    wide = np.hstack([raw, raw[:, :1]])[:, :3]  # a strided view
+    for variant in (np.asfortranarray(raw), wide, raw.astype('>f8'), raw.astype(np.float16)):
+        exact = variant.dtype != np.float16
+        got = scan_windows(variant, W, limit=0.06)
+        want = ref if exact else scan_windows(variant, W, limit=0.06, kernel=False)
+        assert np.array_equal(got.deviation, want.deviation)
+        assert np.array_equal(got.vectors, want.vectors)
+    cal = CalibrationMap([0.1, 0.0, -0.1], [1.1, 0.9, 1.0])
+    assert np.array_equal(cal.apply(raw.astype('>f8')), cal.apply(raw))
+    assert np.array_equal(cal.apply(wide), cal.apply(raw))
+
+
 def test_kernel_calibration_equals_numpy_calibration(monkeypatch):
     _kernel()
     raw = recording(80_000, seed=4)

@@ -131,7 +131,7 @@ class CalibrationMap:
         """
         arr = np.asarray(raw)
         if (arr.ndim == 2 and arr.shape[0] >= kernels.MIN_APPLY_SAMPLES and arr.shape[1] == 3
-                and arr.dtype.kind in 'iuf' and kernels.apply_kernel() is not None):
+                and kernels.supports(arr.dtype) and kernels.apply_kernel() is not None):
             if out is None:
                 out = np.empty(arr.shape)
             elif out.shape != arr.shape or out.dtype != np.float64:

@@ -15,6 +15,8 @@ this file where writable, else numba's per-user cache, or ``NUMBA_CACHE_DIR``).
 """
 import os
 
+import numpy as np
+
 _STATE = {'tried': False, 'scan': None, 'apply': None, 'error': None}
 
 #: Below this many samples the apply stays in numpy (nothing to gain, no import of numba).
@@ -72,6 +74,12 @@ def midmean_network(w):
         kept.append((i, j))
         touched.update((i, j))
     return kept[::-1]
+
+
+def supports(dtype):
+    """Return True if the kernels take arrays of ``dtype`` (native ints and float32/64)."""
+    dtype = np.dtype(dtype)
+    return dtype.isnative and (dtype.kind in 'iu' or dtype in (np.float32, np.float64))
 
 
 def wanted():

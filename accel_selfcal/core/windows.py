@@ -211,7 +211,7 @@ def scan_windows(source, window_size, statistic='midmean', scale=1.0, limit=np.i
             vec_all = _grown(vec_all, grow, n_cand)
             idx_all = _grown(idx_all, grow, n_cand)
         dev = dev_all[first:first + k]
-        if fast is not None:
+        if fast is not None and kernels.supports(block.dtype):
             c = fast(np.asarray(block), w, scale, limit, dev, vec_all[n_cand:n_cand + k],
                      idx_all[n_cand:n_cand + k], first)
         else:

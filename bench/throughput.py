@@ -170,6 +170,7 @@ def comparison(res, hours, rounds):
     ratios = []
     cal = None
     best_cpu = {}
+    no_anchors = False
     for r in range(rounds):
         cpu = []
         f, b, runs = best_of(lambda: ours_once(acc), cpu=cpu)
@@ -177,11 +178,13 @@ def comparison(res, hours, rounds):
         best['ours'] = min(best.get('ours', np.inf), b)
         best_cpu['ours'] = min(best_cpu.get('ours', np.inf), cpu[0])
         row = {'ours': b}
-        try:
-            anchors = run_anchors(acc, 20.0, tools=TOOLS, repeats=REPEATS)
-        except (OSError, subprocess.SubprocessError) as exc:
-            res.skip('anchor tools', f'their venv could not be made or run: {exc}')
-            anchors = {}
+        anchors = {}
+        if not no_anchors:
+            try:
+                anchors = run_anchors(acc, 20.0, tools=TOOLS, repeats=REPEATS)
+            except (OSError, subprocess.SubprocessError) as exc:
+                res.skip('anchor tools', f'their venv could not be made or run: {exc}')
+                no_anchors = True
         for tool, a in anchors.items():
             statuses[tool] = a.get('status')
             if a.get('status') != 'ok' or 'best_seconds' not in a:

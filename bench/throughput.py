@@ -214,13 +214,14 @@ def comparison(res, hours, rounds):
         key = 'samples_per_s' if tool == 'ours' else f'{tool}_samples_per_s'
         res.figures[key] = rate
         res.figures['cpu_' + key] = crate
-        print(f'{tool:8s} {str(statuses.get(tool, "ok")).split(":")[0]:9s} '
+        default = 'ok' if tool == 'ours' else 'not run'
+        print(f'{tool:8s} {str(statuses.get(tool, default)).split(":")[0]:9s} '
               f'{(rate or 0) / 1e6:12.2f} {best.get(tool, np.nan):8.4f} '
               f'{first.get(tool, np.nan):10.4f} {(crate or 0) / 1e6:8.2f} '
               f'{best_cpu.get(tool, np.nan):10.4f}')
     for tool in TOOLS:
         res.figures[f'{tool}_status'] = statuses.get(tool, 'not run')
-        if statuses.get(tool, 'ok') != 'ok':
+        if statuses.get(tool) not in ('ok', None):
             print(f'  {tool}: {statuses.get(tool)}')
     stages = breakdown(acc)
     print('ours by stage, best of 3 (M samples/s): ' + ', '.join(

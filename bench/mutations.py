@@ -1,0 +1,282 @@
+"""The suite's strength, measured: hand mutations applied one at a time to a copy of the repo.
+
+Run: ``.venv/bin/python bench/mutations.py`` (targeted test files per mutation, a few
+minutes on 2 shared cores), ``--whole-suite`` (the whole suite per mutation, about 80 s
+each on a quiet machine), ``--only NAME ...`` for some of them, ``--list`` to list them.
+
+Each mutation is ``(file, exact original snippet, replacement)`` edits, so it stays valid
+across unrelated edits; when its original text is no longer in the file (the code was
+rewritten) it is reported ``not applicable``, never silently skipped. The tracked files
+are copied once to a temporary folder; for each mutation the edits are applied there, the
+tests run with ``-m "not linter"`` (a mutation must be caught by a behaviour test, not by
+flake8 or pep257), and the file is put back. The unmutated copy's tests are run first: a
+baseline that fails makes every ``caught`` meaningless, so the script stops.
+
+Targeted subsets: each mutation names the test files that exercise the code it changes
+(its module's own tests, the regression tests, and the node tests for the node). A
+mutation missed by its subset may still be caught elsewhere: ``--whole-suite`` settles it.
+The result goes to docs/results/mutations.txt/.json through ``_results.py``.
+"""
+import argparse
+import dataclasses
+import os
+import pathlib
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+from _results import REPO, Results  # noqa: E402
+
+#: Test files every mutation's subset includes.
+COMMON_TESTS = ('test/test_regressions.py',)
+
+
+@dataclasses.dataclass
+class Mutation:
+    """One hand mutation: ``edits`` of (file, original, replacement), all applied."""
+
+    name: str
+    what: str
+    edits: list
+    tests: tuple
+    from_issue: bool = False
+
+
+def _m(name, what, path, original, replacement, tests, from_issue=False):
+    return Mutation(name, what, [(path, original, replacement)], tuple(tests), from_issue)
+
+
+DET = 'accel_selfcal/core/detector.py'
+MED = 'accel_selfcal/core/median.py'
+CAL = 'accel_selfcal/core/calibration.py'
+GRAV = 'accel_selfcal/core/gravity.py'
+PIPE = 'accel_selfcal/core/pipeline.py'
+NODE = 'accel_selfcal/ros/calibrator_node.py'
+MET = 'accel_selfcal/core/metrics.py'
+T_DET = ('test/test_detector.py',)
+T_MED = ('test/test_median.py',)
+T_CAL = ('test/test_selfcal.py', 'test/test_rotational.py')
+T_NODE = ('test/test_calibrator_node.py', 'test/test_regressions_node.py')
+T_PIPE = ('test/test_pipeline.py',)
+T_MET = ('test/test_metrics.py',)
+
+MUTATIONS = [
+    # -- the ones the audit (issue 17) found surviving ---------------------------------
+    _m('detector_horizon_condition', 'the horizon forgets from the first window (running mean skipped)', DET,
+       'if self._horizon and self._n_windows > self._horizon:',
+       'if self._horizon:', T_DET, True),
+    _m('detector_threshold_tie_stream', 'streaming: a window at m_i / m == s judged passive',
+       DET, 'active = bool(m > 0.0 and not (deviation / m < self._s))',
+       'active = bool(m > 0.0 and deviation / m > self._s)', T_DET, True),
+    _m('detector_threshold_tie_batch', 'batch: a window at m_i / m == s judged passive',
+       DET, 'return ~(deviation / m < threshold)', 'return deviation / m > threshold',
+       T_DET, True),
+    _m('median_out_of_range_check', 'values above the last bin are not clipped', MED,
+       'bad = (idx < 0) | (idx >= self.n_bins)', 'bad = (idx < 0)', T_MED, True),
+    _m('median_float_interpolation', 'the float median is the middle of its bin', MED,
+       'return self.lo + (first + np.clip(frac, 0.0, 1.0)) * self.width',
+       'return self.lo + (first + 0.5) * self.width', T_MED, True),
+    Mutation('calibration_matrix_removed', 'CalibrationMap ignores its 3x3 matrix (apply '
+             'and inverse)',
+             [(CAL, '            out = _matvec(self.matrix, out)\n', '            pass\n'),
+              (CAL, '            g = _matvec(np.linalg.inv(self.matrix), g)\n',
+               '            pass\n')], T_CAL, True),
+    _m('gravity_bin_spread_term', "the gravity residual's second-order bin-spread term "
+       'dropped', GRAV, 'resid = norm - 1.0 + 0.5 * (trace - radial) / norm',
+       'resid = norm - 1.0', ('test/test_gravity.py',), True),
+    _m('node_startup_params_over_restore', 'start-up tunables no longer applied over a '
+       'restored state', NODE,
+       'getattr(pipeline, setter)(getattr(self._config, name))', 'pass', T_NODE, True),
+    _m('node_structural_check_skipped', 'the structural-config check on restore skipped',
+       NODE, 'if key in saved and saved[key] != getattr(self._config, key):',
+       'if False:', T_NODE, True),
+    _m('node_backwards_always_small', 'a stamp far back is dropped, not a clock reset', NODE,
+       'if -dt <= self._gap_ns:', 'if True:', T_NODE, True),
+    _m('node_save_timer_removed', 'the periodic save timer removed', NODE,
+       "self.create_timer(p['save_period_s'], self._save_logged)", 'pass', T_NODE, True),
+    _m('pipeline_method_switch_resets', 'a method switch starts over (learned state lost)',
+       PIPE, '        self.config = replace(self.config, method=method)\n'
+       '        self._refresh()\n',
+       '        self.__init__(replace(self.config, method=method), self.prior)\n',
+       T_PIPE + T_NODE, True),
+    # -- our own ------------------------------------------------------------------------
+    _m('detector_min_m_floor', "the floor under the detector's reference m ignored", DET,
+       'm = self._m if self._m > self._min_m else self._min_m', 'm = self._m', T_DET),
+    _m('median_even_split', 'an even count splits to the lower middle value, not the mean',
+       MED, 'value[ax] = 0.5 * (value[ax] + value[ax] + 1 + nxt[0])', 'pass', T_MED),
+    _m('median_decay_ignored', 'the median forgets nothing (decay_step a no-op)', MED,
+       '            self.counts *= self.decay\n', '            pass\n', T_MED),
+    _m('median_state_bins_unchecked', "a restored median state's bin indices unchecked",
+       MED, 'bins.min() < 0 or bins.max() >= med.n_bins)', 'False)', T_MED, True),
+    _m('calibration_apply_offset_sign', 'apply adds the offset', CAL,
+       'out = np.subtract(raw, self.offset, dtype=float)',
+       'out = np.add(raw, self.offset, dtype=float)', T_CAL),
+    _m('calibration_inverse_matrix_not_inverted', 'inverse applies the matrix, not its '
+       'inverse', CAL, 'g = _matvec(np.linalg.inv(self.matrix), g)',
+       'g = _matvec(self.matrix, g)', T_CAL),
+    _m('metrics_sum_mode_is_norm', "mean_abs_error's 'sum' mode gives the norm", MET,
+       'return float(np.abs(diff).sum(axis=1).mean())',
+       'return float(np.sqrt(np.einsum("ij,ij->i", diff, diff)).mean())', T_MET),
+    _m('metrics_ggir_signed', "GGIR's error keeps the sign of norm - 1", MET,
+       'return float(np.abs(np.linalg.norm(means, axis=1) - 1.0).mean())',
+       'return float((np.linalg.norm(means, axis=1) - 1.0).mean())', T_MET),
+    _m('pipeline_warmup_ignored', 'a learned map replaces the prior before warm-up ends',
+       PIPE, 'if count is not None and count < self.config.warmup_windows:',
+       'if False:', T_PIPE),
+    _m('node_output_units_ignored', "output_units m/s^2 publishes g", NODE,
+       "self._scale = STANDARD_GRAVITY if p['output_units'] == 'm/s^2' else 1.0",
+       'self._scale = 1.0', T_NODE),
+    _m('node_frame_check_removed', 'a sample of another frame_id is published', NODE,
+       '            if self._frame_cdr is not None:\n',
+       '            if False:\n', T_NODE),
+    _m('node_range_check_z', 'z outside [input_min, input_max] is not dropped', NODE,
+       'if not (lo <= x <= hi and lo <= y <= hi and lo <= z <= hi):',
+       'if not (lo <= x <= hi and lo <= y <= hi):', T_NODE),
+    _m('node_repeated_stamp_published', 'a repeated stamp is published twice', NODE,
+       "return self._drop('repeated_stamp', f'stamp {t} ns seen before')", 'pass', T_NODE),
+    _m('node_reset_keeps_learning', '~/reset_calibration keeps the learned state', NODE,
+       '        self._pipeline = StreamingPipeline(self._config, self._prior)\n'
+       '        self._set_frame(self._want_frame)\n',
+       '        self._set_frame(self._want_frame)\n', T_NODE),
+]
+
+
+def tracked_files():
+    """Return the repository's tracked files (and untracked, not ignored: work in progress)."""
+    out = subprocess.run(['git', '-C', str(REPO), 'ls-files', '--cached', '--others',
+                          '--exclude-standard'], capture_output=True, text=True, check=True)
+    return [line for line in out.stdout.splitlines() if line]
+
+
+def make_copy(dest):
+    """Copy the tracked files of the repository to ``dest``."""
+    for rel in tracked_files():
+        src = REPO / rel
+        if not src.is_file():
+            continue
+        target = dest / rel
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(src, target)
+
+
+def run_tests(copy, tests, timeout):
+    """Run pytest in ``copy`` on ``tests``; return (returncode, seconds, last line)."""
+    env = dict(os.environ, PYTHONPATH=str(copy), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               PYTHONDONTWRITEBYTECODE='1')
+    env.setdefault('ACCEL_SELFCAL_SHARED_DATA', str(shared_data_default()))
+    cmd = [sys.executable, '-m', 'pytest', '-q', '-x', '-p', 'no:cacheprovider',
+           '-m', 'not linter', *tests]
+    t0 = time.monotonic()
+    try:
+        proc = subprocess.run(['nice', '-n', '10'] + cmd, cwd=copy, env=env,
+                              capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return 'timeout', time.monotonic() - t0, f'no verdict in {timeout:.0f} s'
+    lines = [ln for ln in proc.stdout.splitlines() if ln.strip()]
+    return proc.returncode, time.monotonic() - t0, lines[-1] if lines else proc.stderr[-200:]
+
+
+def shared_data_default():
+    """Return the real-data folder the repository's own tests would use."""
+    env = os.environ.get('ACCEL_SELFCAL_SHARED_DATA')
+    return pathlib.Path(env) if env else REPO.parent / 'shared' / 'data'
+
+
+def check_imports_copy(copy):
+    """Fail loudly unless ``import accel_selfcal`` in the copy loads the copy's code."""
+    env = dict(os.environ, PYTHONPATH=str(copy))
+    out = subprocess.run([sys.executable, '-c', 'import accel_selfcal; '
+                          'print(accel_selfcal.__file__)'], cwd=copy, env=env,
+                         capture_output=True, text=True, check=True).stdout.strip()
+    if not pathlib.Path(out).resolve().is_relative_to(copy.resolve()):
+        raise SystemExit(f'the copy imports accel_selfcal from {out}, not from {copy}: '
+                         'mutations would not be tested')
+
+
+def apply_edits(copy, mutation):
+    """Apply the edits in ``copy``; return the originals to restore, or None (n/a)."""
+    originals = {}
+    texts = {}
+    for path, original, replacement in mutation.edits:
+        text = texts.get(path)
+        if text is None:
+            text = texts[path] = (copy / path).read_text()
+            originals[path] = text
+        if text.count(original) != 1:
+            return None, f'{path}: target text found {text.count(original)} times'
+        texts[path] = text.replace(original, replacement)
+    for path, text in texts.items():
+        (copy / path).write_text(text)
+    return originals, None
+
+
+def main(argv=None):
+    """Apply each mutation to a copy, run its tests, report caught or missed."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--whole-suite', action='store_true',
+                        help='run the whole suite (not linter) per mutation')
+    parser.add_argument('--only', nargs='+', metavar='NAME', help='only these mutations')
+    parser.add_argument('--list', action='store_true', help='list the mutations and exit')
+    parser.add_argument('--timeout', type=float, default=900.0, help='per test run (s)')
+    parser.add_argument('--no-results', action='store_true', help='write no result file')
+    args = parser.parse_args(argv)
+    chosen = [m for m in MUTATIONS if not args.only or m.name in args.only]
+    if args.list:
+        for m in chosen:
+            print(f'{m.name:<40} {"issue " if m.from_issue else "own   "} {m.what}')
+        return 0
+    with Results('mutations', enabled=not args.no_results) as res, \
+            tempfile.TemporaryDirectory(prefix='accel_selfcal_mutants_') as tmp:
+        copy = pathlib.Path(tmp) / 'repo'
+        make_copy(copy)
+        check_imports_copy(copy)
+        scope = 'whole suite' if args.whole_suite else 'targeted test files'
+        print(f'{len(chosen)} mutations, {scope}, -m "not linter", copy in {copy}')
+        subsets = sorted({t for m in chosen for t in COMMON_TESTS + m.tests
+                          if (copy / t).exists()})
+        base_tests = ['test'] if args.whole_suite else subsets
+        rc, secs, last = run_tests(copy, base_tests, args.timeout)
+        print(f'baseline (unmutated): rc {rc} in {secs:.0f} s: {last}')
+        if rc != 0:
+            res.figures['baseline_ok'] = False
+            print('the unmutated tests fail: no verdict is meaningful; stopping')
+            return 1
+        rows = []
+        for m in chosen:
+            originals, why = apply_edits(copy, m)
+            if originals is None:
+                rows.append({'name': m.name, 'verdict': 'not applicable', 'detail': why,
+                             'from_issue': m.from_issue})
+                print(f'{m.name:<40} not applicable ({why})')
+                continue
+            try:
+                tests = ['test'] if args.whole_suite else [
+                    t for t in COMMON_TESTS + m.tests if (copy / t).exists()]
+                rc, secs, last = run_tests(copy, tests, args.timeout)
+            finally:
+                for path, text in originals.items():
+                    (copy / path).write_text(text)
+            verdict = 'missed' if rc == 0 else 'caught'
+            rows.append({'name': m.name, 'verdict': verdict, 'what': m.what, 'rc': rc,
+                         'seconds': round(secs, 1), 'detail': last, 'tests': tests,
+                         'from_issue': m.from_issue})
+            print(f'{m.name:<40} {verdict:<7} rc {rc} {secs:5.0f} s  {last}')
+        counts = {v: sum(r['verdict'] == v for r in rows)
+                  for v in ('caught', 'missed', 'not applicable')}
+        res.figures.update(baseline_ok=True, scope=scope, mutations=len(rows),
+                           caught=counts['caught'], missed=counts['missed'],
+                           not_applicable=counts['not applicable'],
+                           own_caught=sum(r['verdict'] == 'caught' and not r['from_issue']
+                                          for r in rows),
+                           missed_names=[r['name'] for r in rows if r['verdict'] == 'missed'],
+                           results=rows)
+        print(f'caught {counts["caught"]} of {len(rows)}; missed {counts["missed"]}; '
+              f'not applicable {counts["not applicable"]}')
+    return 1 if counts['missed'] else 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

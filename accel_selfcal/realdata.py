@@ -3,9 +3,14 @@
 Plain numpy parsing of their CSV files; nothing here is needed at run time by the nodes.
 """
 import json
+import os
 import pathlib
 
 import numpy as np
+
+#: Environment variable that names the folder of the real recordings; default
+#: ``../shared/data`` beside the repository (``shared_data_dir``).
+SHARED_DATA_ENV = 'ACCEL_SELFCAL_SHARED_DATA'
 
 #: imucal label codes -> the six-position labels of interfaces.md (7-9 are full turns).
 IMUCAL_LABELS = {1: 'x_up', 2: 'x_down', 3: 'y_up', 4: 'y_down', 5: 'z_up', 6: 'z_down',
@@ -13,6 +18,19 @@ IMUCAL_LABELS = {1: 'x_up', 2: 'x_down', 3: 'y_up', 4: 'y_down', 5: 'z_up', 6: '
 
 #: imucal's gravity constant (its calibrated output is in m/s^2 with g = 9.81).
 IMUCAL_G = 9.81
+
+
+def shared_data_dir():
+    """Return the folder of the real recordings (it may not exist: callers check).
+
+    ``$ACCEL_SELFCAL_SHARED_DATA`` when set, else ``../shared/data`` beside the repository.
+    Benches and tests read the recordings through this, so pointing the variable at an
+    empty folder shows what runs without them.
+    """
+    env = os.environ.get(SHARED_DATA_ENV)
+    if env:
+        return pathlib.Path(env)
+    return pathlib.Path(__file__).resolve().parents[2] / 'shared' / 'data'
 
 
 def _read_csv(path):

@@ -12,19 +12,23 @@ factory calibration: about 144 k messages), then times, side by side in this one
 
 Each is run ``--repeat`` times and the best time kept. Prints the figures and ends with
 one JSON line: ``speedup_vs_rosbags_loop`` (target at least 5) and ``replay_msgs_per_s``
-(target at least 2 000: :func:`measure_replay`).
+(target at least 2 000: :func:`measure_replay`). The output and the figures go to
+docs/results/bench_bags.txt and .json (``bench/_results.py``; ``--no-results``: none).
 
 Run: ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=33 .venv/bin/python
 bench/bench_bags.py`` (about a minute on 2 cores; the replay starts rclpy).
 """
 import argparse
-import json
 import shutil
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _results import Results  # noqa: E402
 
 #: The evaluation without the streaming pipeline run (gietzelt2008 and gravity in batch).
 BATCH_METHODS = ('gietzelt2008', 'gravity')
@@ -98,8 +102,14 @@ def main(argv=None):
     parser.add_argument('--duration', type=float, default=3600.0, help='bag length in s')
     parser.add_argument('--repeat', type=int, default=3, help='runs of each, best kept')
     parser.add_argument('--keep', metavar='DIR', help='write the bag here and keep it')
+    parser.add_argument('--no-results', action='store_true', help='write no result file')
     args = parser.parse_args(argv)
+    with Results('bench_bags', enabled=not args.no_results) as res:
+        run(args, res)
 
+
+def run(args, res):
+    """Measure; fill ``res.figures``."""
     root = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix='bench_bags_'))
     bag = root / 'freeliving_1h'
     try:
@@ -145,7 +155,7 @@ def main(argv=None):
         print(f'best: read + evaluate {ours_s:.3f} s vs rosbags loop {best_loop:.3f} s: '
               f'{speedup:.1f}x (target >= 5x); batch methods only {best_batch:.3f} s: '
               f'{best_loop / best_batch:.1f}x')
-        print(json.dumps(figures))
+        res.figures.update(figures)
     finally:
         if not args.keep:
             shutil.rmtree(root, ignore_errors=True)

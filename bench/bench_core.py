@@ -1,7 +1,8 @@
 """Benchmark of the core: batch throughput, streaming cost, memory, and the paper's figures.
 
 Run: ``.venv/bin/python bench/bench_core.py`` (about a minute on 2 shared cores).
-Prints readable figures on stderr and ends with one JSON line on stdout:
+Prints readable figures and ends with one JSON line; both go to docs/results/bench_core.txt
+and .json (``bench/_results.py``; ``--no-results`` writes none):
 
 - ``batch_samples_per_s``: detector + self-calibration (median) + apply on 24 h at 20 Hz of
   uint8 counts (1.728 M samples), best of 3 (target >= 20 M/s);
@@ -12,10 +13,13 @@ Prints readable figures on stderr and ends with one JSON line on stdout:
   all learners and with the paper's learner only;
 - ``rss_growth_bytes``: resident memory growth of a pipeline between 10 k and 1.728 M
   streamed samples (target < 1 MB);
-- ``paper``: the paper's figures on the simulated showcase (see docs/algorithm.md).
+- ``paper``: the paper's figures on the simulated showcase (see docs/algorithm.md);
+- ``real_mobgap``: errors on the real mobgap recordings made into miscalibrated counts
+  (skipped, and said so, where the recordings are absent: ``ACCEL_SELFCAL_SHARED_DATA``).
 """
-import json
+import argparse
 import os
+import pathlib
 import sys
 import time
 
@@ -28,12 +32,15 @@ from accel_selfcal.core.pipeline import apply_map, PipelineConfig, StreamingPipe
 from accel_selfcal.core.rotational import calibrate_rotational
 from accel_selfcal.core.selfcal import calibrate_gietzelt
 
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+from _results import Results  # noqa: E402
+
 N_DAY = 24 * 3600 * 20
 
 
 def log(*args):
-    """Print to stderr."""
-    print(*args, file=sys.stderr, flush=True)
+    """Print a readable line (stdout: the result file keeps it)."""
+    print(*args, flush=True)
 
 
 def day_of_counts():
@@ -172,10 +179,8 @@ def real_figures(cfg):
     ``128 + 23.25 * gain * (g + offset)`` (offsets +0.08/-0.05/+0.12 g, gains
     1.07/0.94/1.02); the error of each calibration is against the recording's own g.
     """
-    import pathlib
-    from accel_selfcal.realdata import load_mobgap
-    folder = pathlib.Path(__file__).resolve().parents[2] / 'shared' / 'data' / \
-        'mobgap_lower_back'
+    from accel_selfcal.realdata import load_mobgap, shared_data_dir
+    folder = shared_data_dir() / 'mobgap_lower_back'
     if not folder.is_dir():
         return None
     sens = 23.25 * MISCAL_GAIN
@@ -198,8 +203,17 @@ def real_figures(cfg):
         v is not None for v in vals) else None for k, vals in errs.items()}
 
 
-def main():
-    """Run every benchmark and print the JSON line."""
+def main(argv=None):
+    """Run every benchmark; print the figures and the JSON line, write the result file."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--no-results', action='store_true', help='write no result file')
+    args = parser.parse_args(argv)
+    with Results('bench_core', enabled=not args.no_results) as res:
+        run(res)
+
+
+def run(res):
+    """Measure and fill ``res.figures``."""
     cfg = PipelineConfig()
     raw, source = day_of_counts()
     log(f'data: {raw.shape[0]} samples of {raw.dtype} ({source}); '
@@ -221,19 +235,22 @@ def main():
         for key, value in paper['norm'].items():
             log(f'  {key:<36} norm {value:.3f} g   sum {paper["sum"][key]:.3f} g'
                 + (f'   paper {paper["paper_g"][key]} g' if key in paper['paper_g'] else ''))
+    else:
+        res.skip('paper', 'the simulator (accel_selfcal.sim) is not importable')
     real = real_figures(cfg)
     if real is not None:
         log('real mobgap lower-back walks, miscalibrated 8-bit counts, mean error vs the '
             'recording (norm): ' + ', '.join(f'{k} {v:.3f} g' for k, v in real.items()
                                              if v is not None))
-    load = os.getloadavg()[0]
-    log(f'1-min load average during the run: {load:.2f} on {os.cpu_count()} cores '
-        f'(figures scale down under load)')
-    print(json.dumps({'loadavg_1min': load, 'batch_samples_per_s': batch,
-                      'stream_us_per_sample': per_sample,
-                      'detector_us_per_sample': det_sample, 'block_samples_per_s': det_rate,
-                      'pipeline_block_samples_per_s': rates, 'rss_growth_bytes': growth,
-                      'paper': paper, 'real_mobgap': real}))
+    else:
+        from accel_selfcal.realdata import shared_data_dir
+        res.skip('real_mobgap', f'no mobgap_lower_back in {shared_data_dir()} '
+                 '(set ACCEL_SELFCAL_SHARED_DATA)')
+    res.figures.update({'batch_samples_per_s': batch, 'batch_source': source,
+                        'stream_us_per_sample': per_sample,
+                        'detector_us_per_sample': det_sample, 'block_samples_per_s': det_rate,
+                        'pipeline_block_samples_per_s': rates, 'rss_growth_bytes': growth,
+                        'paper': paper, 'real_mobgap': real})
 
 
 if __name__ == '__main__':

@@ -2,14 +2,15 @@
 
 The driver runs as its own process (``python -m accel_selfcal.ros.driver_node``), so its
 CPU time is read from /proc alone; the emulator and a listener run in this process.
-Prints figures and ends with one JSON line. Run (about 1.5 min):
+Prints figures and ends with one JSON line; both go to docs/results/bench_driver.txt and
+.json (``bench/_results.py``; ``--no-results``: none). Run (about 1.5 min):
 
     ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=24 \
         .venv/bin/python bench/bench_driver.py [--duration 60]
 """
 import argparse
-import json
 import os
+import pathlib
 import subprocess
 import sys
 import time
@@ -21,6 +22,9 @@ from sensor_msgs.msg import Imu
 
 from accel_selfcal.ros.conversions import SENSOR_SUB_QOS, stamp_to_ns
 from accel_selfcal.zstar.emulator import synthetic_recording, ZstarEmulator
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+from _results import Results  # noqa: E402
 
 TICKS = os.sysconf('SC_CLK_TCK')
 
@@ -93,7 +97,14 @@ def main():
     parser.add_argument('--duration', type=float, default=60.0, help='20 Hz run (s)')
     parser.add_argument('--sweep-duration', type=float, default=5.0, help='per rate (s)')
     parser.add_argument('--rates', type=float, nargs='+', default=[100.0, 200.0, 500.0, 1000.0])
+    parser.add_argument('--no-results', action='store_true', help='write no result file')
     args = parser.parse_args()
+    with Results('bench_driver', enabled=not args.no_results) as out:
+        measure(args, out)
+
+
+def measure(args, out):
+    """Run the 20 Hz run and the rate sweep; fill ``out.figures``."""
     base = run(20.0, args.duration)
     print(f"20 Hz over {args.duration:.0f} s: stamps {base['actual_hz']:.3f} Hz, "
           f"received {base['received_hz']:.3f} Hz, driver CPU {base['cpu_percent']:.2f} %, "
@@ -111,11 +122,14 @@ def main():
             held = rate
         else:
             break
-    print(json.dumps({'bench': 'driver', 'rate_20hz': base['actual_hz'],
-                      'rate_error_percent': 100.0 * abs(base['actual_hz'] - 20.0) / 20.0,
-                      'cpu_percent_20hz': base['cpu_percent'],
-                      'interval_std_ms': base['interval_std_ms'],
-                      'max_held_rate_hz': held, 'sweep': sweep}))
+    out.figures.update({'bench': 'driver', 'rate_20hz': base['actual_hz'],
+                        'rate_error_percent': 100.0 * abs(base['actual_hz'] - 20.0) / 20.0,
+                        'cpu_percent_20hz': base['cpu_percent'],
+                        'interval_std_ms': base['interval_std_ms'],
+                        'max_held_rate_hz': held,
+                        'max_held_published_hz': next((r['actual_hz'] for r in sweep
+                                                       if r['rate_hz'] == held), None),
+                        'sweep': sweep})
 
 
 if __name__ == '__main__':

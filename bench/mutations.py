@@ -65,7 +65,8 @@ T_MET = ('test/test_metrics.py',)
 
 MUTATIONS = [
     # -- the ones the audit (issue 17) found surviving ---------------------------------
-    _m('detector_horizon_condition', 'the horizon forgets from the first window (running mean skipped)', DET,
+    _m('detector_horizon_condition',
+       'the horizon forgets from the first window (running mean skipped)', DET,
        'if self._horizon and self._n_windows > self._horizon:',
        'if self._horizon:', T_DET, True),
     _m('detector_threshold_tie_stream', 'streaming: a window at m_i / m == s judged passive',

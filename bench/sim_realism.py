@@ -15,7 +15,6 @@ with one JSON line (which also holds the generation speed of every scenario at i
 default length, ``generation_samples_per_s``, best of three runs).
 """
 import argparse
-import json
 import pathlib
 import sys
 import time
@@ -25,8 +24,11 @@ import numpy as np
 REPO = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from accel_selfcal.realdata import load_mobgap  # noqa: E402
+from accel_selfcal.realdata import load_mobgap, shared_data_dir  # noqa: E402
 from accel_selfcal.sim import simulate  # noqa: E402
+
+sys.path.insert(0, str(REPO / 'bench'))
+from _results import Results  # noqa: E402
 
 AXES = ('V', 'ML', 'AP')
 
@@ -168,23 +170,31 @@ def _json_ready(summary):
 
 
 def main(argv=None):
-    """Run the comparison and print the tables and one JSON line."""
+    """Run the comparison, print the tables and one JSON line, write the result file.
+
+    Without the real recordings the comparison is skipped (said so) and only the
+    generation speed is measured.
+    """
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--seeds', type=int, default=4)
-    parser.add_argument('--data', default=str(REPO.parent / 'shared' / 'data' /
-                                              'mobgap_lower_back'))
+    parser.add_argument('--data', default=str(shared_data_dir() / 'mobgap_lower_back'))
+    parser.add_argument('--no-results', action='store_true', help='write no result file')
     args = parser.parse_args(argv)
-    result = {}
-    for rate, decimate in ((100.0, 1), (20.0, 5)):
-        real = summarise(real_bouts(args.data, decimate))
-        sim = summarise(sim_bouts(args.seeds, rate))
-        print(table(real, sim, rate))
-        result[f'{rate:g}hz'] = {'real': _json_ready(real), 'sim': _json_ready(sim)}
-    speed = generation_speed()
-    for name, value in speed.items():
-        print(f'generation {name:<15} {value / 1e6:6.2f} M samples/s')
-    result['generation_samples_per_s'] = speed
-    print(json.dumps(result))
+    with Results('sim_realism', enabled=not args.no_results) as res:
+        result = res.figures
+        if pathlib.Path(args.data).is_dir():
+            for rate, decimate in ((100.0, 1), (20.0, 5)):
+                real = summarise(real_bouts(args.data, decimate))
+                sim = summarise(sim_bouts(args.seeds, rate))
+                print(table(real, sim, rate))
+                result[f'{rate:g}hz'] = {'real': _json_ready(real), 'sim': _json_ready(sim)}
+        else:
+            res.skip('real vs simulated walking bouts', f'no folder {args.data} (set '
+                     'ACCEL_SELFCAL_SHARED_DATA or --data)')
+        speed = generation_speed()
+        for name, value in speed.items():
+            print(f'generation {name:<15} {value / 1e6:6.2f} M samples/s')
+        result['generation_samples_per_s'] = speed
 
 
 def generation_speed(repeats=3):

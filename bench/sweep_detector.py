@@ -8,9 +8,15 @@ inside a reference bout, everything else counts as passive, which includes some
 non-walking movement; pooled over the recordings), plus the paper's self-calibration
 error vs truth on the showcase.
 
-Run: ``.venv/bin/python bench/sweep_detector.py`` (a few seconds). Ends with one JSON line.
+Without the real recordings (``ACCEL_SELFCAL_SHARED_DATA``, default ../shared/data) the
+real columns are skipped, said so, and the choice is made on the simulator alone.
+
+Run: ``.venv/bin/python bench/sweep_detector.py`` (a few seconds). Ends with one JSON line;
+the table and the figures go to docs/results/sweep_detector.txt and .json
+(``bench/_results.py``; ``--no-results``: none).
 """
-import json
+import argparse
+import math
 import pathlib
 import sys
 
@@ -20,12 +26,15 @@ from accel_selfcal.core.detector import detect_activity
 from accel_selfcal.core.errors import InsufficientDataError
 from accel_selfcal.core.metrics import agreement_from_masks, detector_agreement, mean_abs_error
 from accel_selfcal.core.selfcal import calibrate_gietzelt
-from accel_selfcal.realdata import load_mobgap
+from accel_selfcal.realdata import load_mobgap, shared_data_dir
 from accel_selfcal.sim.scenarios import simulate
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+from _results import Results  # noqa: E402
 
 WINDOWS = (10, 20, 40, 60)
 THRESHOLDS = (0.3, 0.5, 0.8, 1.0, 1.2, 1.5, 2.0)
-MOBGAP = pathlib.Path(__file__).resolve().parents[2] / 'shared' / 'data' / 'mobgap_lower_back'
+MOBGAP = shared_data_dir() / 'mobgap_lower_back'
 
 
 def mobgap_counts():
@@ -40,14 +49,26 @@ def mobgap_counts():
     return out
 
 
-def main():
-    """Run the sweep and print the table."""
+def main(argv=None):
+    """Run the sweep, print the table, write the result file."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--no-results', action='store_true', help='write no result file')
+    args = parser.parse_args(argv)
+    with Results('sweep_detector', enabled=not args.no_results) as res:
+        sweep(res)
+
+
+def sweep(res):
+    """Score every setting; fill ``res.figures``."""
     sims = [simulate('showcase', seed=s) for s in (0, 1, 2)]
     sims.append(simulate('freeliving', seed=0))
     real = mobgap_counts() if MOBGAP.is_dir() else []
+    if not real:
+        res.skip('real mobgap columns', f'no mobgap_lower_back in {MOBGAP.parent} (set '
+                 'ACCEL_SELFCAL_SHARED_DATA); the choice uses the simulator alone')
     rows = []
     print(f'{"W":>4} {"s":>5} {"sim_sens":>8} {"sim_spec":>8} {"sim_bal":>8} '
-          f'{"real_sens":>9} {"real_spec":>9} {"real_bal":>8} {"cal_err_g":>9}', file=sys.stderr)
+          f'{"real_sens":>9} {"real_spec":>9} {"real_bal":>8} {"cal_err_g":>9}', )
     for w in WINDOWS:
         for s in THRESHOLDS:
             sim_scores = [detector_agreement(detect_activity(r.raw, w, s).sample_active,
@@ -76,15 +97,19 @@ def main():
             rows.append(row)
             print(f'{w:>4} {s:>5.2f} {sens:>8.3f} {spec:>8.3f} {row["sim_bal"]:>8.3f} '
                   f'{rsens:>9.3f} {rspec:>9.3f} {row["real_bal"]:>8.3f} '
-                  f'{row["cal_err_g"]:>9.4f}', file=sys.stderr)
+                  f'{row["cal_err_g"]:>9.4f}', )
     # the choice: best mean of simulated and real balanced accuracy, ties to the smaller
     # window (shorter lag) and then to the lower threshold
-    best = max(rows, key=lambda r: (round(0.5 * (r['sim_bal'] + r['real_bal']), 3),
-                                    -r['window_size'], -r['threshold']))
-    print(f'chosen: window_size={best["window_size"]} threshold={best["threshold"]}',
-          file=sys.stderr)
-    print(json.dumps({'chosen': {'window_size': best['window_size'],
-                                 'threshold': best['threshold']}, 'rows': rows}))
+
+    def score(r):
+        both = 0.5 * (r['sim_bal'] + r['real_bal'])
+        return round(both if math.isfinite(both) else r['sim_bal'], 3)
+    best = max(rows, key=lambda r: (score(r), -r['window_size'], -r['threshold']))
+    print(f'chosen: window_size={best["window_size"]} threshold={best["threshold"]}'
+          + ('' if real else ' (simulator only)'))
+    res.figures.update({'chosen': {'window_size': best['window_size'],
+                                   'threshold': best['threshold']},
+                        'real_data': bool(real), 'rows': rows})
 
 
 if __name__ == '__main__':

@@ -43,15 +43,18 @@ os.environ.setdefault('ROS_LOG_DIR', os.path.join(os.environ['ROS_HOME'], 'log')
 import pytest  # noqa: E402
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
-SHARED_DATA = REPO.parent / 'shared' / 'data'
+# The real recordings: $ACCEL_SELFCAL_SHARED_DATA, else ../shared/data beside the repository
+# (as accel_selfcal.realdata.shared_data_dir; not imported here, before the env is set up).
+SHARED_DATA = pathlib.Path(os.environ.get('ACCEL_SELFCAL_SHARED_DATA')
+                           or REPO.parent / 'shared' / 'data')
 BAGS = REPO / 'bags'
 
 
 @pytest.fixture
 def shared_data():
-    """Path of ../shared/data (real recordings); skip where it is not laid out."""
+    """Path of the real recordings (../shared/data); skip where it is not laid out."""
     if not SHARED_DATA.is_dir():
-        pytest.skip('../shared/data is not present')
+        pytest.skip(f'the real recordings are not present ({SHARED_DATA})')
     return SHARED_DATA
 
 

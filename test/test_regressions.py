@@ -135,8 +135,8 @@ def _cap_points(direction, half_angle, n, seed=0):
     cos_t = rng.uniform(np.cos(half_angle), 1.0, n)
     sin_t = np.sqrt(1.0 - cos_t ** 2)
     phi = rng.uniform(0.0, 2 * np.pi, n)
-    return (cos_t[:, None] * d + sin_t[:, None] * (np.cos(phi)[:, None] * a
-                                                  + np.sin(phi)[:, None] * b))
+    across = np.cos(phi)[:, None] * a + np.sin(phi)[:, None] * b
+    return cos_t[:, None] * d + sin_t[:, None] * across
 
 
 def test_gravity_residual_corrects_for_spread_inside_a_bin():
@@ -202,9 +202,17 @@ def test_method_switch_carries_the_learned_state():
 def test_warmup_keeps_the_prior_until_enough_windows():
     """Before warmup_windows windows are learned the prior is in force."""
     prior = CalibrationMap.nominal(4.0)
-    config = PipelineConfig(window_size=10, threshold=0.6, warmup_windows=10 ** 6,
-                            method='gietzelt2008')
+    raw = _stream(1500)
+    config = PipelineConfig(window_size=10, threshold=0.6, warmup_windows=10 ** 6)
     pipe = StreamingPipeline(config, prior)
-    g, _ = pipe.process(_stream(1500))
-    assert pipe.calibration == prior
-    np.testing.assert_allclose(g, prior.apply(_stream(1500)), rtol=0, atol=1e-12)
+    g, _ = pipe.process(raw)
+    assert pipe.learners[config.method].calibration() is not None
+    assert pipe.calibration == prior and not pipe.stats()['warmup_done']
+    np.testing.assert_allclose(g, prior.apply(raw), rtol=0, atol=1e-12)
+
+
+def test_ggir_error_is_the_mean_absolute_norm_error():
+    """GGIR: mean |norm(window mean) - 1|, so +0.1 g and -0.1 g do not cancel."""
+    from accel_selfcal.core.metrics import ggir_calibration_error
+    means = [[0.0, 0.0, 1.1], [0.0, 0.9, 0.0], [0.6, 0.8, 0.0]]
+    assert ggir_calibration_error(window_means=means) == pytest.approx(0.2 / 3, abs=1e-12)

@@ -244,6 +244,12 @@ def evaluate_recording(recording, reference=None, methods=DEFAULT_METHODS, windo
         'reference': None if ref_cal is None else ref_cal.to_dict(),
         'streaming_source': None if 'streaming' not in methods else
         ('bag' if recording.calibrated is not None else 'pipeline'),
+        # what ran, so a table can say it: the paper's step 1 statistic, and whether the
+        # rotational reference came from a six-position recording given with --reference
+        'statistic': statistic,
+        'reference_used': ref_cal is not None,
+        'method_labels': {m: method_label(m, statistic, recording.calibrated is not None)
+                          for m in methods},
         'methods': entries,
         'detector': _detector_report(detection, labels, streaming_active),
         'segments': _segments(evaluation, mode),
@@ -253,6 +259,24 @@ def evaluate_recording(recording, reference=None, methods=DEFAULT_METHODS, windo
 
 
 # -- methods ------------------------------------------------------------------------------
+def method_label(method, statistic='mean', streaming_from_bag=False):
+    """Return a row label that says what ran (which statistic, pipeline or node).
+
+    >>> method_label('gietzelt2008', 'median')
+    'gietzelt2008 (median)'
+    >>> method_label('streaming', streaming_from_bag=True)
+    "streaming (node: the bag's /accel/calibrated)"
+    >>> method_label('streaming')
+    'streaming (pipeline, in process)'
+    """
+    if method == 'gietzelt2008':
+        return f'gietzelt2008 ({statistic})'
+    if method == 'streaming':
+        return ("streaming (node: the bag's /accel/calibrated)" if streaming_from_bag
+                else 'streaming (pipeline, in process)')
+    return method
+
+
 def _run_method(method, recording, raw, keep, window_size, threshold, statistic, ref_cal,
                 progress):
     """Return ``(calibration or None, output g (K, 3), active flags or None)``."""

@@ -92,13 +92,14 @@ def format_report(report):
             + [f'{c}' for c in cols])
     rows = []
     notes = []
+    labels_of = report.get('method_labels') or {}
     for name, entry in methods.items():
         if entry.get('error'):
             notes.append(f'{name}: not evaluated: {entry["error"]}')
             continue
         per = entry.get('per_label') or {}
-        rows.append([name, _g(entry['error_vs_truth_g']), _g(entry['error_vs_reference_g']),
-                     _g(entry['lying_error_g']), _g(entry['still_window_error_g'])]
+        rows.append([labels_of.get(name, name), _g(entry['error_vs_truth_g']),
+                     _g(entry['error_vs_reference_g']), _g(entry['lying_error_g']), _g(entry['still_window_error_g'])]
                     + [_g(per.get(c)) for c in cols])
     widths = [max(len(str(r[i])) for r in [head] + rows) for i in range(len(head))]
     lines.append('')
@@ -124,6 +125,8 @@ def format_report(report):
            else 'sum of the absolute component errors')
     lines.append(f'mean absolute error per triaxial value in g ({how}); per label and lying '
                  f'against {against or "truth"}; "-": the bag cannot give it')
+    if not report.get('reference_used', report.get('reference') is not None):
+        lines.append('no --reference: the "vs ref" column and the rotational method need one')
     if report.get('plot'):
         lines.append(f'plot: {report["plot"]}')
     return '\n'.join(lines) + '\n'

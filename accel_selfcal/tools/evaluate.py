@@ -99,7 +99,8 @@ def format_report(report):
             continue
         per = entry.get('per_label') or {}
         rows.append([labels_of.get(name, name), _g(entry['error_vs_truth_g']),
-                     _g(entry['error_vs_reference_g']), _g(entry['lying_error_g']), _g(entry['still_window_error_g'])]
+                     _g(entry['error_vs_reference_g']), _g(entry['lying_error_g']),
+                     _g(entry['still_window_error_g'])]
                     + [_g(per.get(c)) for c in cols])
     widths = [max(len(str(r[i])) for r in [head] + rows) for i in range(len(head))]
     lines.append('')

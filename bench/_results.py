@@ -32,8 +32,9 @@ def _commit():
     try:
         out = subprocess.run(['git', '-C', str(REPO), 'rev-parse', '--short=12', 'HEAD'],
                              capture_output=True, text=True, timeout=10)
+        # result files themselves do not make a run dirty (a bench rewrites them)
         dirty = subprocess.run(['git', '-C', str(REPO), 'status', '--porcelain',
-                                '--untracked-files=no'],
+                                '--untracked-files=no', '--', '.', ':!docs/results'],
                                capture_output=True, text=True, timeout=10)
     except (OSError, subprocess.SubprocessError):
         return 'unknown'

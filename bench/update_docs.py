@@ -1,0 +1,258 @@
+"""Fill the figures the docs quote from docs/results/*.json; ``--check`` says where they differ.
+
+One way figures get into the docs: a bench writes docs/results/NAME.json
+(``bench/_results.py``), and the docs quote it through markers this script fills:
+
+- inline, one figure: ``<!-- fig:NAME:PATH:FORMAT -->VALUE<!-- /fig -->``. ``NAME`` is the
+  result file (docs/results/NAME.json), ``PATH`` a dotted path into its ``figures``
+  (``meta.date_utc`` reaches the run's metadata; a list index is a number), ``FORMAT`` an
+  optional ``[SCALE*]SPEC``: the value times SCALE, formatted with the Python format SPEC
+  (``1e-6*.1f`` prints 40012345.0 as ``40.0``; default ``.3f`` for floats). A None value
+  prints ``-``. Example: ``<!-- fig:bench_core:batch_samples_per_s:1e-6*.1f -->40.0<!-- /fig -->``.
+- a generated block: ``<!-- figures:GENERATOR:begin -->`` ... ``<!-- figures:GENERATOR:end -->``;
+  everything between is replaced by :data:`GENERATORS`' ``GENERATOR`` (tables made from
+  one or more result files; each says which file it quotes).
+
+``python bench/update_docs.py`` rewrites every doc in :func:`doc_files` in place;
+``--check`` changes nothing, prints every disagreement and exits 1 if there is one
+(test/test_figures.py runs the same check).
+"""
+import argparse
+import json
+import pathlib
+import re
+import sys
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+RESULTS = REPO / 'docs' / 'results'
+
+INLINE = re.compile(r'<!-- fig:(?P<name>[A-Za-z0-9_.-]+):(?P<path>[^:>]+?)'
+                    r'(?::(?P<fmt>[^\s>]*))? -->(?P<value>.*?)<!-- /fig -->', re.S)
+BLOCK = re.compile(r'(?P<open><!-- figures:(?P<gen>[A-Za-z0-9_-]+):begin -->)(?P<body>.*?)'
+                   r'(?P<close><!-- figures:(?P=gen):end -->)', re.S)
+
+
+class FigureError(Exception):
+    """A marker that cannot be filled (no result file, no such figure, bad format)."""
+
+
+def doc_files(repo=REPO):
+    """Return the docs that may quote figures: README.md, docs/**.md, bags/README.md."""
+    files = [repo / 'README.md', repo / 'bags' / 'README.md']
+    files += sorted((repo / 'docs').rglob('*.md'))
+    return [f for f in files if f.is_file()]
+
+
+def load(name, results=RESULTS):
+    """Return the parsed docs/results/NAME.json."""
+    path = pathlib.Path(results) / f'{name}.json'
+    if not path.is_file():
+        raise FigureError(f'no result file {path}')
+    return json.loads(path.read_text())
+
+
+def lookup(record, path):
+    """Return the value at dotted ``path`` in a result record (``figures`` or ``meta.``)."""
+    node = record['meta'] if path.startswith('meta.') else record['figures']
+    parts = path.split('.')[1:] if path.startswith('meta.') else path.split('.')
+    for part in parts:
+        if isinstance(node, list):
+            try:
+                node = node[int(part)]
+            except (ValueError, IndexError):
+                raise FigureError(f'{path}: no item {part!r}') from None
+        elif isinstance(node, dict) and part in node:
+            node = node[part]
+        else:
+            raise FigureError(f'{path}: no key {part!r}')
+    return node
+
+
+def fmt(value, spec=None):
+    """Format a figure: ``[SCALE*]SPEC``; None is ``-``."""
+    if value is None:
+        return '-'
+    scale = None
+    if spec and '*' in spec:
+        scale, spec = spec.split('*', 1)
+    if scale is not None:
+        value = float(value) * float(scale)
+    if not spec:
+        spec = '.3f' if isinstance(value, float) else ''
+    try:
+        return format(value, spec)
+    except (TypeError, ValueError) as exc:
+        raise FigureError(f'cannot format {value!r} with {spec!r}: {exc}') from None
+
+
+# -- generated blocks ----------------------------------------------------------------------
+def _table(head, rows):
+    out = ['| ' + ' | '.join(head) + ' |', '| ' + ' | '.join('---' for _ in head) + ' |']
+    out += ['| ' + ' | '.join(str(c) for c in row) + ' |' for row in rows]
+    return '\n'.join(out)
+
+
+def _source(name, record):
+    m = record['meta']
+    return (f'Source: `docs/results/{name}.json` (`{m["command"]}`, commit {m["commit"]}, '
+            f'{m["date_utc"]}, load {m["loadavg"][0]:.2f} on {m["cores"]} cores).')
+
+
+def _median_range(st):
+    if st is None:
+        return '-'
+    if st['min'] == st['max']:
+        return f'{st["median"]:.3f}'
+    return f'{st["median"]:.3f} ({st["min"]:.3f}-{st["max"]:.3f})'
+
+
+def gen_paper_table(results=RESULTS):
+    """Return the table of the paper's figures on the simulated showcase (paper_table)."""
+    record = load('paper_table', results)
+    fig = record['figures']
+    cols = [('gietzelt2008', f"gietzelt2008 (paper's method, batch, {fig['statistic']})"),
+            ('gietzelt2008_prescale_all', "gietzelt2008, prescale 'all'"),
+            ('streaming', 'streaming pipeline (gravity, in process)'),
+            ('gravity', 'gravity (batch)')]
+    rows_def = [('vs_reference', 'self-calibration vs rotational measurement'),
+                ('reference_vs_truth', 'rotational measurement vs truth (its own poses)'),
+                ('lying', 'lying phase: self-calibration vs truth')]
+    rows = []
+    for key, title in rows_def:
+        paper = fig['paper'].get(key)
+        cells = [_median_range(fig['figures'].get(key, {}).get(c)) if
+                 (key != 'reference_vs_truth' or c == 'gietzelt2008') else ''
+                 for c, _ in cols]
+        rows.append([title, '-' if paper is None else f'{paper:.3f}'] + cells)
+    seeds = ', '.join(str(s) for s in fig['seeds'])
+    return (_table(['figure', 'paper'] + [t for _, t in cols], rows)
+            + f'\n\nMedian (range) over seeds {seeds}; error in g ({fig["mode"]}). '
+            + _source('paper_table', record))
+
+
+def gen_bags(results=RESULTS):
+    """Return the table of the bundled bags' evaluation (eval_bags), a row per what ran."""
+    record = load('eval_bags', results)
+    rows = []
+    for bag, entry in record['figures']['bags'].items():
+        for label, row in entry['rows'].items():
+            rows.append([bag, label, fmt(row['error_vs_truth_g']),
+                         fmt(row['error_vs_reference_g']), fmt(row['lying_error_g']),
+                         fmt(row['still_window_error_g']), fmt(row['detector_agreement'])])
+    refs = '; '.join(f'{bag} {fmt(e["reference_vs_truth_g"])} g'
+                     for bag, e in record['figures']['bags'].items())
+    return (_table(['bag', 'method (what ran)', 'vs truth', 'vs rotational reference',
+                    'lying phase', 'still-window (GGIR)', 'detector vs labels'], rows)
+            + '\n\nEvery row with `--reference bags/rotational`; the reference itself against '
+            f'the truth: {refs}. `streaming (pipeline)`: the core StreamingPipeline in '
+            'process; `streaming (node)`: the bag replayed through the real calibrator node. '
+            + _source('eval_bags', record))
+
+
+def gen_mutations(results=RESULTS):
+    """Return the table of the mutation suite's verdicts (bench/mutations.py)."""
+    record = load('mutations', results)
+    fig = record['figures']
+    rows = [[r['name'], 'issue 17' if r.get('from_issue') else 'own', r.get('what', ''),
+             r['verdict']] for r in fig['results']]
+    return (_table(['mutation', 'from', 'what it breaks', 'verdict'], rows)
+            + f'\n\nCaught {fig["caught"]} of {fig["mutations"]} ({fig["scope"]}, '
+            f'`-m "not linter"`); missed {fig["missed"]}; not applicable '
+            f'{fig["not_applicable"]}. ' + _source('mutations', record))
+
+
+GENERATORS = {'paper_table': gen_paper_table, 'bags': gen_bags, 'mutations': gen_mutations}
+
+
+# -- filling and checking ---------------------------------------------------------------
+def render(text, results=RESULTS):
+    """Return ``(text with every marker filled, [problems])``; problems name each marker."""
+    problems = []
+    cache = {}
+
+    def record_of(name):
+        if name not in cache:
+            cache[name] = load(name, results)
+        return cache[name]
+
+    def inline(match):
+        try:
+            value = fmt(lookup(record_of(match['name']), match['path']), match['fmt'])
+        except FigureError as exc:
+            problems.append(f'fig:{match["name"]}:{match["path"]}: {exc}')
+            return match.group(0)
+        head = match.group(0)[:match.start('value') - match.start(0)]
+        return f'{head}{value}<!-- /fig -->'
+
+    def block(match):
+        gen = GENERATORS.get(match['gen'])
+        if gen is None:
+            problems.append(f'figures:{match["gen"]}: no such generator '
+                            f'({", ".join(GENERATORS)})')
+            return match.group(0)
+        try:
+            body = gen(results)
+        except FigureError as exc:
+            problems.append(f'figures:{match["gen"]}: {exc}')
+            return match.group(0)
+        return f'{match["open"]}\n{body}\n{match["close"]}'
+
+    text = BLOCK.sub(block, text)
+    text = INLINE.sub(inline, text)
+    return text, problems
+
+
+def markers(text):
+    """Count the inline and block figure markers of a text."""
+    return len(INLINE.findall(text)) + len(BLOCK.findall(text))
+
+
+def disagreements(path, results=RESULTS):
+    """Return the problems of one doc: markers that cannot be filled, figures that differ."""
+    text = pathlib.Path(path).read_text()
+    new, problems = render(text, results)
+    out = [f'{path}: {p}' for p in problems]
+    if new != text:
+        for a, b in zip(INLINE.finditer(text), INLINE.finditer(new)):
+            if a['value'] != b['value']:
+                out.append(f'{path}: fig:{a["name"]}:{a["path"]} quotes {a["value"]!r}, the '
+                           f'result file gives {b["value"]!r}')
+        for a, b in zip(BLOCK.finditer(text), BLOCK.finditer(new)):
+            if a['body'] != b['body']:
+                out.append(f'{path}: figures:{a["gen"]} block differs from its result file '
+                           '(run bench/update_docs.py)')
+        if len(out) == len(problems):
+            out.append(f'{path}: differs from what bench/update_docs.py writes')
+    return out
+
+
+def main(argv=None):
+    """Fill (or with ``--check`` only compare) every doc's figures."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--check', action='store_true', help='change nothing; exit 1 on '
+                        'any disagreement')
+    parser.add_argument('files', nargs='*', help='docs to treat (default: README.md, docs/, '
+                        'bags/README.md)')
+    args = parser.parse_args(argv)
+    files = [pathlib.Path(f) for f in args.files] or doc_files()
+    bad = 0
+    for path in files:
+        if args.check:
+            problems = disagreements(path)
+            for p in problems:
+                print(p)
+            bad += len(problems)
+            continue
+        text = path.read_text()
+        new, problems = render(text)
+        for p in problems:
+            print(f'{path}: {p}')
+        bad += len(problems)
+        if new != text:
+            path.write_text(new)
+            print(f'updated {path} ({markers(new)} markers)')
+    return 1 if bad else 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -66,3 +66,51 @@ def ros_context():
     rclpy.init(context=ctx)
     yield ctx
     ctx.try_shutdown()
+
+
+# -- skips are failures in CI ----------------------------------------------------------------
+#: Skips CI accepts: a prefix of the skip reason -> why it is acceptable. Any other skip
+#: fails the run where ``CI=true`` (set by .ci/run) or ``ACCEL_SELFCAL_NO_SKIPS=1``, so a
+#: missing dependency, bag or fixture cannot pass unnoticed.
+ALLOWED_SKIPS = {
+    'the real recordings are not present': 'the real recordings (../shared/data) are not '
+    'part of the repository and cannot be fetched by CI; point ACCEL_SELFCAL_SHARED_DATA '
+    'at them to run these tests',
+}
+
+
+def _skips_fail():
+    return (os.environ.get('CI', '').lower() == 'true'
+            or os.environ.get('ACCEL_SELFCAL_NO_SKIPS') == '1')
+
+
+def _skip_reason(report):
+    longrepr = report.longrepr
+    if isinstance(longrepr, tuple) and len(longrepr) == 3:
+        return str(longrepr[2]).removeprefix('Skipped: ')
+    return str(longrepr)
+
+
+def _fail_skip(report):
+    if not (report.skipped and _skips_fail()) or hasattr(report, 'wasxfail'):
+        return
+    reason = _skip_reason(report)
+    if any(reason.startswith(prefix) for prefix in ALLOWED_SKIPS):
+        return
+    report.outcome = 'failed'
+    report.longrepr = (f'skipped under CI: {reason} (provide what it needs, or add the reason '
+                       'to ALLOWED_SKIPS in test/conftest.py with why)')
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    """Turn a skip into a failure under CI unless ALLOWED_SKIPS names its reason."""
+    outcome = yield
+    _fail_skip(outcome.get_result())
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_make_collect_report(collector):
+    """The same for a module skipped at collection (``pytest.importorskip``)."""
+    outcome = yield
+    _fail_skip(outcome.get_result())

@@ -154,15 +154,20 @@ def paper_figures(cfg, seed=0):
             'selfcal_prescale_all_vs_rotational_g': mean_abs_error(g_all, g_ref, mode),
             'lying_selfcal_prescale_all_vs_truth_g': mean_abs_error(g_all, show.truth_g, mode,
                                                                     mask=lie),
-            'streaming_vs_truth_g': mean_abs_error(g_stream, show.truth_g, mode),
-            'streaming_vs_batch_g': mean_abs_error(pipe.calibration.apply(show.raw), g_self,
-                                                   mode),
+            # the in-process pipeline (default method: gravity) as it streamed
+            'streaming_pipeline_gravity_vs_truth_g': mean_abs_error(g_stream, show.truth_g,
+                                                                    mode),
+            # the paper's method, its streaming learner's final map vs the batch map (same
+            # statistic): the gap is the detector's running m (test_pipeline.py)
+            'gietzelt2008_streaming_vs_batch_g': mean_abs_error(
+                pipe.learners['gietzelt2008'].calibration().apply(show.raw), g_self, mode),
             'nominal_vs_truth_g': mean_abs_error(CalibrationMap.nominal().apply(show.raw),
                                                  show.truth_g, mode),
             'oracle_vs_truth_g': mean_abs_error(oracle_g(show), show.truth_g, mode),
         }
     out['paper_g'] = {'selfcal_vs_rotational_g': 0.093, 'rotational_vs_truth_g': 0.052,
                       'lying_selfcal_vs_truth_g': 0.009}
+    out['statistic'] = 'median'
     out['samples'] = len(show)
     out['seed'] = seed
     return out
@@ -231,7 +236,9 @@ def run(res):
         f'joint cells held: {pipe.learners["gietzelt2008"].stats()["joint_cells"]}')
     paper = paper_figures(cfg)
     if paper is not None:
-        log('paper figures on the simulated showcase (seed 0), mean error per triaxial value:')
+        log("paper figures on the simulated showcase, one seed (0), the paper's method with the "
+            'median statistic (bench/paper_table.py: median and range over seeds), mean '
+            'error per triaxial value:')
         for key, value in paper['norm'].items():
             log(f'  {key:<36} norm {value:.3f} g   sum {paper["sum"][key]:.3f} g'
                 + (f'   paper {paper["paper_g"][key]} g' if key in paper['paper_g'] else ''))

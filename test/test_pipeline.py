@@ -7,6 +7,7 @@ import pytest
 
 from accel_selfcal.core import pipeline as pipeline_mod
 from accel_selfcal.core.calibration import CalibrationMap
+from accel_selfcal.core.detector import ActivityDetector
 from accel_selfcal.core.errors import StateError
 from accel_selfcal.core.pipeline import apply_map, PipelineConfig, StreamingPipeline
 from accel_selfcal.core.selfcal import calibrate_gietzelt
@@ -83,17 +84,37 @@ def test_prior_during_warmup_then_learned_map():
     json.dumps(stats)
 
 
-def test_streaming_vs_batch_distance_on_showcase():
+def test_streaming_vs_batch_on_showcase_is_exactly_the_running_m():
+    """The paper's learner streamed equals the batch method given the streaming verdicts.
+
+    Derived, not copied from a run: the online medians and prescale length are exact on
+    integer counts (docs/algorithm.md section 6), so the streaming map must equal
+    ``calibrate_gietzelt(..., active=<the streaming detector's window verdicts>)`` to
+    rounding, and the whole streaming-vs-batch distance must be the distance the running
+    ``m`` makes (batch with streaming verdicts vs batch with the final ``m``), nothing else.
+    """
     sim = pytest.importorskip('accel_selfcal.sim.scenarios')
     rec = sim.simulate('showcase', seed=0)
-    cfg = PipelineConfig(warmup_windows=1)
+    cfg = PipelineConfig(warmup_windows=1, method='gietzelt2008')
     pipe = StreamingPipeline(cfg, PRIOR)
     pipe.process(rec.raw)
+    stream = pipe.learners['gietzelt2008'].calibration()
+    det = ActivityDetector(cfg.window_size, cfg.threshold,
+                           min_m=cfg.min_reference_g * float(np.mean(PRIOR.sensitivity)))
+    _, closed = det.update_many(rec.raw)
+    active = np.zeros(rec.raw.shape[0], dtype=bool)
+    for win in closed:
+        active[win.start:win.start + win.samples.shape[0]] = win.active
+    same = calibrate_gietzelt(rec.raw, cfg.window_size, cfg.threshold, 'median', active=active)
     batch = calibrate_gietzelt(rec.raw, cfg.window_size, cfg.threshold, statistic='median')
-    g_s, g_b = pipe.calibration.apply(rec.raw), batch.apply(rec.raw)
-    dist = float(np.linalg.norm(g_s - g_b, axis=1).mean())
-    print(f'showcase seed 0: streaming vs batch calibration distance {dist:.3f} g')
-    assert np.isfinite(dist) and dist < 0.5
+    np.testing.assert_allclose(stream.offset, same.offset, rtol=1e-9, atol=0)
+    np.testing.assert_allclose(stream.sensitivity, same.sensitivity, rtol=1e-9, atol=0)
+
+    def dist(a, b):
+        return float(np.linalg.norm(a.apply(rec.raw) - b.apply(rec.raw), axis=1).mean())
+    gap = dist(stream, batch)
+    print(f'showcase seed 0: streaming vs batch (gietzelt2008, median) {gap:.3f} g')
+    assert gap == pytest.approx(dist(same, batch), rel=1e-9, abs=1e-12)
 
 
 def test_runtime_settings_are_validated_and_keep_learning():

@@ -54,7 +54,7 @@ def test_figures_are_sane_on_the_showcase(evaluated):
         entry = methods[name]
         assert entry['error'] is None
         for key in ('error_vs_truth_g', 'error_vs_reference_g', 'lying_error_g'):
-            assert 0.0 <= entry[key] < 3.0
+            assert entry[key] >= 0.0
         assert set(entry['per_label']) <= {'stand', 'sit', 'walk', 'lie', 'transition'}
         assert {'stand', 'sit', 'walk', 'lie'} <= set(entry['per_label'])
         assert entry['lying_error_g'] == entry['per_label']['lie']
@@ -67,6 +67,34 @@ def test_figures_are_sane_on_the_showcase(evaluated):
     assert 0.5 < det['agreement_with_labels'] <= 1.0
     assert det['sensitivity'] > 0.8  # walking is flagged active
     assert report['samples'] == 59000
+
+
+def test_errors_recomputed_from_outputs_and_bounded_by_the_oracle(evaluated, showcase):
+    """Each figure is what its output gives, within the floor of the truth's own map.
+
+    Derived bounds instead of a loose ``< 3 g``: with d = mean ||g_m - g_oracle|| (the
+    method's output against the true map's on the same counts) and f the oracle's own
+    error against the truth (quantisation and noise), the triangle inequality gives
+    d - f <= e(m, truth) <= d + f for every method; and a batch method's figure must be
+    exactly the mean error of its calibration map applied to the raw counts.
+    """
+    from accel_selfcal.core.metrics import mean_abs_error
+    show, _ = showcase
+    report = evaluated.report
+    truth = evaluated.truth_g
+    oracle = evaluated.outputs['oracle']
+    floor = report['methods']['oracle']['error_vs_truth_g']
+    lie = evaluated.labels == 'lie'
+    for name, entry in report['methods'].items():
+        g = evaluated.outputs[name]
+        d = float(np.linalg.norm(g - oracle, axis=1).mean())
+        assert d - floor - 1e-12 <= entry['error_vs_truth_g'] <= d + floor + 1e-12, name
+        assert entry['error_vs_truth_g'] == pytest.approx(mean_abs_error(g, truth), rel=1e-12)
+        assert entry['lying_error_g'] == pytest.approx(
+            mean_abs_error(g, truth, mask=lie), rel=1e-12)
+        if name != 'streaming':
+            cal = CalibrationMap.from_dict(entry['calibration'])
+            np.testing.assert_allclose(cal.apply(show.raw), g, rtol=0, atol=1e-9)
 
 
 def test_errors_obey_the_triangle_inequality(evaluated):

@@ -2,7 +2,8 @@
 
 Each recorded bag is replayed through the real CalibratorNode (``replay_bag``) and the
 output is evaluated (``evaluate_recording``, what ``accel-selfcal evaluate`` prints);
-the figures must stay within bounds set from one evaluation of these bags, with margin.
+the figures must agree with the core pipeline's and stay within bounds derived from the
+prior (never worse than where the calibration starts).
 The detector is checked against the labels, ``window_size`` and ``threshold`` are
 retuned through the parameter services while a bag streams into an in-process
 CalibratorNode, and the ``faults`` bag must be survived with every drop counted.
@@ -40,48 +41,11 @@ BAGS = Path(__file__).resolve().parents[1] / 'bags'
 RECORDED = tuple(make_bags.RECORDED)
 PERIOD_NS = make_bags.PERIOD_NS
 
-#: The evaluation figures (g: mean absolute error of the norm of the error vector) of
-#: each replayed bag, per method, from one run of
-#: ``evaluate_recording(read_recording(replayed), reference=read_recording(rotational))``
-#: (no reference for the rotational bag itself) on the bags of make_bags (seed 1), on
-#: 2026-12-14; bags/README.md has the table. Bounds: 25 % + 0.01 g above each figure:
-#: the simulator, the nodes and the methods are deterministic, so the margin is for
-#: small later changes of the methods, not for noise. None: the bag cannot give it.
-MEASURED = {
-    'showcase': {
-        'gietzelt2008': {'error_vs_truth_g': 0.4238, 'error_vs_reference_g': 0.4511,
-                         'lying_error_g': 1.3846, 'still_window_error_g': 0.0869},
-        'gravity': {'error_vs_truth_g': 0.0396, 'error_vs_reference_g': 0.0444,
-                    'lying_error_g': 0.0503, 'still_window_error_g': 0.0048},
-        'streaming': {'error_vs_truth_g': 0.0504, 'error_vs_reference_g': 0.0379,
-                      'lying_error_g': 0.0541, 'still_window_error_g': 0.0100},
-    },
-    'rotational': {
-        'gietzelt2008': {'error_vs_truth_g': 0.8064, 'error_vs_reference_g': None,
-                         'lying_error_g': None, 'still_window_error_g': 0.2474},
-        'gravity': {'error_vs_truth_g': 0.0237, 'error_vs_reference_g': None,
-                    'lying_error_g': None, 'still_window_error_g': 0.0003},
-        'streaming': {'error_vs_truth_g': 0.0298, 'error_vs_reference_g': None,
-                      'lying_error_g': None, 'still_window_error_g': 0.0060},
-    },
-    'drift': {
-        'gietzelt2008': {'error_vs_truth_g': 1.3710, 'error_vs_reference_g': 1.4000,
-                         'lying_error_g': 1.6682, 'still_window_error_g': 0.0747},
-        'gravity': {'error_vs_truth_g': 0.0524, 'error_vs_reference_g': 0.0100,
-                    'lying_error_g': 0.0513, 'still_window_error_g': 0.0139},
-        'streaming': {'error_vs_truth_g': 0.0502, 'error_vs_reference_g': 0.0197,
-                      'lying_error_g': 0.0477, 'still_window_error_g': 0.0131},
-    },
-}
+#: The figures compared between the replayed bag and the bag itself.
+FIGURES = ('error_vs_truth_g', 'error_vs_reference_g', 'lying_error_g', 'still_window_error_g')
 #: The detector's agreement with the labels in the same run (batch detector, streaming
 #: flags of the node); the bounds are 0.05 below. The six poses have no activity label.
 AGREEMENT = {'showcase': (0.9692, 0.9371), 'drift': (0.9965, 0.7806)}
-#: The rotational reference against the truth in the same run.
-REFERENCE_VS_TRUTH = {'showcase': 0.0653, 'drift': 0.0542}
-
-
-def _bound(value):
-    return 1.25 * value + 0.01
 
 
 def bag(name):
@@ -157,25 +121,44 @@ def test_replay_answers_every_sample_finite(name, replayed):
 @pytest.mark.slow
 @pytest.mark.parametrize('name', RECORDED)
 def test_evaluate_figures_within_bounds(name, replayed):
+    """Bounds derived from what the node and the methods promise, not from one run.
+
+    - the node is a thin adapter over the core pipeline: the replayed ``/accel/calibrated``
+      gives the same figures as the StreamingPipeline run over the bag's raw counts from
+      the same (factory) prior, to rounding; the batch methods see the same counts, so
+      their figures are identical;
+    - ours never ends worse than the prior it starts from (the factory calibration): not
+      against the truth, and not in GGIR's still-window error, which is the gravity
+      fit's own acceptance test;
+    - the rotational reference beats the datasheet's nominal map.
+    """
     _, out = replayed(name)
     reference = None if name == 'rotational' else read_recording(bag('rotational'))
-    report = evaluate_recording(out, reference=reference).report
+    methods = ('gietzelt2008', 'gravity', 'streaming', 'factory', 'nominal')
+    report = evaluate_recording(out, reference=reference, methods=methods).report
+    own = evaluate_recording(read_recording(bag(name)), reference=reference,
+                             methods=methods).report
     assert report['streaming_source'] == 'bag'       # the node's own output was judged
+    assert own['streaming_source'] == 'pipeline'
     assert report['samples'] == len(out)
-    if name in REFERENCE_VS_TRUTH:
-        assert report['reference_vs_truth_g'] <= _bound(REFERENCE_VS_TRUTH[name])
-    for method, figures in MEASURED[name].items():
-        entry = report['methods'][method]
+    for method in methods:
+        entry, core = report['methods'][method], own['methods'][method]
         assert entry['error'] is None, entry['error']
-        for key, value in figures.items():
-            if value is None:
+        for key in FIGURES:
+            if core[key] is None:
                 assert entry[key] is None, (method, key)
             else:
-                assert entry[key] is not None and entry[key] <= _bound(value), (method, key)
-    # ours beats the paper's method against the truth, batch and streaming
+                assert entry[key] == pytest.approx(core[key], rel=1e-9, abs=1e-12), \
+                    (method, key)
     methods = report['methods']
+    prior = methods['factory']
     for ours in ('gravity', 'streaming'):
+        for key in ('error_vs_truth_g', 'still_window_error_g'):
+            assert methods[ours][key] <= prior[key] + 1e-9, (ours, key)
+        # ours beats the paper's method against the truth, batch and streaming
         assert methods[ours]['error_vs_truth_g'] < methods['gietzelt2008']['error_vs_truth_g']
+    if reference is not None:
+        assert report['reference_vs_truth_g'] < methods['nominal']['error_vs_truth_g']
     detector = report['detector']
     if name in AGREEMENT:
         batch, streaming = AGREEMENT[name]

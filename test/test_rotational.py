@@ -42,11 +42,19 @@ def test_least_squares_model_reads_one_g_in_every_pose():
     raw = (raw - off) @ mix.T + off
     cal = calibrate_rotational(raw, labels, least_squares=True)
     g = cal.apply(raw)
+    # Every component, not only the one along gravity (the cross-axis terms live in the
+    # others). Derived bound: the model is exact, so what is left is the noise of a pose
+    # mean, 0.05 counts / sqrt(300 samples) / 22.1 counts per g = 1.3e-4 g per axis; 6 sigma.
+    tol = 6 * 0.05 / np.sqrt(300) / sens.min()
     for pose in POSES:
-        axis = 'xyz'.index(pose[0])
-        target = 1.0 if pose.endswith('up') else -1.0
-        assert np.median(g[labels == pose][:, axis]) == pytest.approx(target, abs=2e-3)
+        target = np.zeros(3)
+        target['xyz'.index(pose[0])] = 1.0 if pose.endswith('up') else -1.0
+        np.testing.assert_allclose(g[labels == pose].mean(axis=0), target, rtol=0, atol=tol)
     assert cal.matrix is not None
+    # without its matrix the same map misses the cross-axis terms by ~0.02 g (the mix)
+    plain = cal.replace(matrix=None).apply(raw)
+    assert any(np.abs(plain[labels == p].mean(axis=0) - cal.apply(raw[labels == p]).mean(
+        axis=0)).max() > 10 * tol for p in POSES)
 
 
 def test_missing_pose_is_refused():

@@ -161,7 +161,22 @@ def gen_mutations(results=RESULTS):
             f'{fig["not_applicable"]}. ' + _source('mutations', record))
 
 
-GENERATORS = {'paper_table': gen_paper_table, 'bags': gen_bags, 'mutations': gen_mutations}
+def gen_results_index(results=RESULTS):
+    """Return the table of every result file: its command, commit, date, load, skips."""
+    rows = []
+    for path in sorted(pathlib.Path(results).glob('*.json')):
+        record = json.loads(path.read_text())
+        m = record['meta']
+        skipped = '; '.join(s['what'] for s in record.get('skipped') or []) or '-'
+        rows.append([f'[{path.stem}]({path.stem}.txt)', f'`{m["command"]}`', m['commit'],
+                     m['date_utc'], ' '.join(f'{v:.2f}' for v in m['loadavg']), m['cores'],
+                     skipped])
+    return _table(['result', 'command', 'commit', 'date (UTC)', 'load (1, 5, 15 min)',
+                   'cores', 'skipped'], rows)
+
+
+GENERATORS = {'paper_table': gen_paper_table, 'bags': gen_bags, 'mutations': gen_mutations,
+              'results_index': gen_results_index}
 
 
 # -- filling and checking ---------------------------------------------------------------

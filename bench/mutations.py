@@ -15,7 +15,8 @@ baseline that fails makes every ``caught`` meaningless, so the script stops.
 Targeted subsets: each mutation names the test files that exercise the code it changes
 (its module's own tests, the regression tests, and the node tests for the node). A
 mutation missed by its subset may still be caught elsewhere: ``--whole-suite`` settles it.
-The result goes to docs/results/mutations.txt/.json through ``_results.py``.
+The result goes to docs/results/mutations.txt/.json (``--whole-suite``:
+mutations_whole_suite.txt/.json) through ``_results.py``.
 """
 import argparse
 import dataclasses
@@ -229,7 +230,8 @@ def main(argv=None):
         for m in chosen:
             print(f'{m.name:<40} {"issue " if m.from_issue else "own   "} {m.what}')
         return 0
-    with Results('mutations', enabled=not args.no_results) as res, \
+    name = 'mutations_whole_suite' if args.whole_suite else 'mutations'
+    with Results(name, enabled=not args.no_results) as res, \
             tempfile.TemporaryDirectory(prefix='accel_selfcal_mutants_') as tmp:
         copy = pathlib.Path(tmp) / 'repo'
         make_copy(copy)

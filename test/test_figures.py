@@ -116,4 +116,6 @@ def test_generated_block_replaced_and_checked(tmp_path):
 def test_each_generator_renders_from_the_committed_results(generator):
     """The repository's own result files feed every generator (no stale schema)."""
     body = ud.GENERATORS[generator]()
-    assert body.startswith('| ') and 'Source: `docs/results/' in body
+    assert body.startswith('| ')
+    if generator != 'results_index':  # the index is the list of sources itself
+        assert 'Source: `docs/results/' in body

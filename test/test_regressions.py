@@ -216,3 +216,25 @@ def test_ggir_error_is_the_mean_absolute_norm_error():
     from accel_selfcal.core.metrics import ggir_calibration_error
     means = [[0.0, 0.0, 1.1], [0.0, 0.9, 0.0], [0.6, 0.8, 0.0]]
     assert ggir_calibration_error(window_means=means) == pytest.approx(0.2 / 3, abs=1e-12)
+
+
+def test_evaluate_labels_say_what_ran():
+    """The report names the statistic, the reference use and the streaming source."""
+    import dataclasses
+    from accel_selfcal.evaluation import evaluate_recording
+    from accel_selfcal.sim.scenarios import simulate
+    from accel_selfcal.tools.evaluate import format_report
+    rec = simulate('showcase', seed=0, duration=600)
+    report = evaluate_recording(rec, methods=('gietzelt2008', 'streaming'),
+                                statistic='median').report
+    assert report['statistic'] == 'median' and report['reference_used'] is False
+    assert report['streaming_source'] == 'pipeline'
+    assert report['method_labels'] == {'gietzelt2008': 'gietzelt2008 (median)',
+                                       'streaming': 'streaming (pipeline, in process)'}
+    text = format_report(report)
+    assert 'gietzelt2008 (median)' in text and 'no --reference' in text
+    replayed = dataclasses.replace(rec, calibrated=CalibrationMap.nominal().apply(rec.raw))
+    report = evaluate_recording(replayed, reference=CalibrationMap.nominal(),
+                                methods=('streaming',)).report
+    assert report['streaming_source'] == 'bag' and report['reference_used'] is True
+    assert report['method_labels']['streaming'].startswith('streaming (node')

@@ -1,0 +1,43 @@
+"""Benches write their result files through bench/_results.py and degrade without real data."""
+import json
+import os
+import pathlib
+import subprocess
+import sys
+
+import pytest
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / 'bench'))
+from _results import Results  # noqa: E402
+
+
+def test_results_writes_text_json_metadata_and_skips(tmp_path, capsys):
+    with Results('demo', directory=tmp_path) as res:
+        print('a readable line')
+        res.figures['rate'] = float('nan')
+        res.figures['n'] = 3
+        res.skip('real data', 'absent')
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith('# ') and 'commit' in out[0] and 'cores' in out[0]
+    assert json.loads(out[-1]) == {'n': 3, 'rate': None, 'skipped': ['real data']}
+    record = json.loads((tmp_path / 'demo.json').read_text())
+    assert record['figures'] == {'n': 3, 'rate': None}
+    assert record['skipped'] == [{'what': 'real data', 'why': 'absent'}]
+    for key in ('command', 'commit', 'date_utc', 'loadavg', 'loadavg_end', 'cores'):
+        assert key in record['meta']
+    assert 'a readable line' in (tmp_path / 'demo.txt').read_text()
+
+
+@pytest.mark.slow
+def test_sweep_without_the_real_recordings_says_what_it_skipped(tmp_path):
+    env = dict(os.environ, ACCEL_SELFCAL_SHARED_DATA=str(tmp_path / 'absent'),
+               ACCEL_SELFCAL_RESULTS_DIR=str(tmp_path))
+    proc = subprocess.run([sys.executable, str(REPO / 'bench' / 'sweep_detector.py')],
+                          capture_output=True, text=True, env=env, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    assert 'skipped: real mobgap columns' in proc.stdout
+    record = json.loads((tmp_path / 'sweep_detector.json').read_text())
+    assert record['figures']['real_data'] is False
+    assert [s['what'] for s in record['skipped']] == ['real mobgap columns']
+    assert record['figures']['chosen']['window_size'] in (10, 20, 40, 60)

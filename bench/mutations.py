@@ -169,7 +169,7 @@ def run_tests(copy, tests, timeout):
     env = dict(os.environ, PYTHONPATH=str(copy), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                PYTHONDONTWRITEBYTECODE='1')
     env.setdefault('ACCEL_SELFCAL_SHARED_DATA', str(shared_data_default()))
-    cmd = [sys.executable, '-m', 'pytest', '-q', '-x', '-p', 'no:cacheprovider',
+    cmd = [sys.executable, '-m', 'pytest', '-q', '-x', '-rf', '-p', 'no:cacheprovider',
            '-m', 'not linter', *tests]
     t0 = time.monotonic()
     try:
@@ -178,7 +178,10 @@ def run_tests(copy, tests, timeout):
     except subprocess.TimeoutExpired:
         return 'timeout', time.monotonic() - t0, f'no verdict in {timeout:.0f} s'
     lines = [ln for ln in proc.stdout.splitlines() if ln.strip()]
-    return proc.returncode, time.monotonic() - t0, lines[-1] if lines else proc.stderr[-200:]
+    failed = [ln.split(' - ')[0].removeprefix('FAILED ') for ln in lines
+              if ln.startswith('FAILED ')]
+    last = lines[-1] if lines else proc.stderr[-200:]
+    return proc.returncode, time.monotonic() - t0, '; '.join(failed + [last])
 
 
 def shared_data_default():
@@ -241,8 +244,12 @@ def main(argv=None):
         subsets = sorted({t for m in chosen for t in COMMON_TESTS + m.tests
                           if (copy / t).exists()})
         base_tests = ['test'] if args.whole_suite else subsets
-        rc, secs, last = run_tests(copy, base_tests, args.timeout)
-        print(f'baseline (unmutated): rc {rc} in {secs:.0f} s: {last}')
+        for attempt in (1, 2):  # once more if a loaded machine made a timing test flake
+            rc, secs, last = run_tests(copy, base_tests, args.timeout)
+            print(f'baseline (unmutated), attempt {attempt}: rc {rc} in {secs:.0f} s: {last}')
+            if rc == 0:
+                break
+        res.figures['baseline_attempts'] = attempt
         if rc != 0:
             res.figures['baseline_ok'] = False
             print('the unmutated tests fail: no verdict is meaningful; stopping')

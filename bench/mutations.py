@@ -226,6 +226,9 @@ def main(argv=None):
     parser.add_argument('--only', nargs='+', metavar='NAME', help='only these mutations')
     parser.add_argument('--list', action='store_true', help='list the mutations and exit')
     parser.add_argument('--timeout', type=float, default=900.0, help='per test run (s)')
+    parser.add_argument('--without', nargs='+', metavar='TEST_FILE', default=[],
+                        help='delete these test files from the copy first (shows what they '
+                        'add: the verdicts without them); writes mutations_without.*')
     parser.add_argument('--no-results', action='store_true', help='write no result file')
     args = parser.parse_args(argv)
     chosen = [m for m in MUTATIONS if not args.only or m.name in args.only]
@@ -234,10 +237,16 @@ def main(argv=None):
             print(f'{m.name:<40} {"issue " if m.from_issue else "own   "} {m.what}')
         return 0
     name = 'mutations_whole_suite' if args.whole_suite else 'mutations'
+    if args.without:
+        name += '_without'
     with Results(name, enabled=not args.no_results) as res, \
             tempfile.TemporaryDirectory(prefix='accel_selfcal_mutants_') as tmp:
         copy = pathlib.Path(tmp) / 'repo'
         make_copy(copy)
+        for rel in args.without:
+            (copy / rel).unlink()
+            print(f'without {rel}')
+        res.figures['without'] = list(args.without)
         check_imports_copy(copy)
         scope = 'whole suite' if args.whole_suite else 'targeted test files'
         print(f'{len(chosen)} mutations, {scope}, -m "not linter", copy in {copy}')

@@ -76,6 +76,11 @@ ALLOWED_SKIPS = {
     'the real recordings are not present': 'the real recordings (../shared/data) are not '
     'part of the repository and cannot be fetched by CI; point ACCEL_SELFCAL_SHARED_DATA '
     'at them to run these tests',
+    'launch is not installed': 'launch has no pip wheel (it comes with a ROS 2 Jazzy '
+    'install); .ci/run runs test_launch_run.py again in the colcon workspace',
+    'launch_ros is not installed': 'as launch: ros-jazzy-launch-ros is not on PyPI',
+    'accel_selfcal is not in the ament index': 'test_launch_run.py needs the colcon-built, '
+    'sourced package; .ci/run runs it there',
 }
 
 

@@ -83,7 +83,8 @@ MUTATIONS = [
        'return self.lo + (first + 0.5) * self.width', T_MED, True),
     Mutation('calibration_matrix_removed', 'CalibrationMap ignores its 3x3 matrix (apply '
              'and inverse)',
-             [(CAL, '            out = _matvec(self.matrix, out)\n', '            pass\n'),
+             [(CAL, '            res = _matvec(self.matrix, res)\n', '            pass\n'),
+              (CAL, 'has_matrix = self.matrix is not None', 'has_matrix = False'),
               (CAL, '            g = _matvec(np.linalg.inv(self.matrix), g)\n',
                '            pass\n')], T_CAL, True),
     _m('gravity_bin_spread_term', "the gravity residual's second-order bin-spread term "
@@ -114,8 +115,8 @@ MUTATIONS = [
     _m('median_state_bins_unchecked', "a restored median state's bin indices unchecked",
        MED, 'bins.min() < 0 or bins.max() >= med.n_bins)', 'False)', T_MED, True),
     _m('calibration_apply_offset_sign', 'apply adds the offset', CAL,
-       'out = np.subtract(raw, self.offset, dtype=float)',
-       'out = np.add(raw, self.offset, dtype=float)', T_CAL),
+       'res = np.subtract(arr, self.offset, dtype=float)',
+       'res = np.add(arr, self.offset, dtype=float)', T_CAL),
     _m('calibration_inverse_matrix_not_inverted', 'inverse applies the matrix, not its '
        'inverse', CAL, 'g = _matvec(np.linalg.inv(self.matrix), g)',
        'g = _matvec(self.matrix, g)', T_CAL),

@@ -117,6 +117,9 @@ def test_calibration_matrix_applied_and_inverted():
     expect_raw = np.linalg.solve(MATRIX, g.T).T * cal.sensitivity + cal.offset
     np.testing.assert_allclose(cal.inverse(g), expect_raw, rtol=0, atol=1e-9)
     np.testing.assert_allclose(cal.apply(cal.inverse(g)), g, rtol=0, atol=1e-12)
+    # a long input takes the compiled path where numba is installed: the same map
+    long = np.tile(raw, (4000, 1))
+    np.testing.assert_allclose(cal.apply(long), np.tile(expect, (4000, 1)), rtol=0, atol=1e-12)
 
 
 def test_calibration_without_matrix_subtracts_offset():

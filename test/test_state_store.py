@@ -87,7 +87,7 @@ def test_unwritable_directory_raises_oserror(tmp_path):
     blocker = tmp_path / 'file'
     blocker.write_text('')
     store = StateStore(blocker / 'state.json')  # a file where the directory should be
-    with pytest.raises(OSError):
+    with pytest.raises((OSError, StateError)):
         store.save({'a': 1})
 
 

@@ -218,3 +218,75 @@ def _jsonable(value):
     if isinstance(value, np.bool_):
         return bool(value)
     return value
+
+
+class ImplausibleCalibration(ValueError):
+    """A finite calibration map that no real accelerometer could have."""
+
+
+#: The one sanity rule's bounds (see :func:`check_plausible`).
+MAX_GAIN_RATIO = 10.0
+MAX_OFFSET_G = 6.0
+MATRIX_SINGULAR_RANGE = (0.5, 2.0)
+
+
+def check_plausible(cal, reference, what='calibration', max_gain_ratio=MAX_GAIN_RATIO,
+                    max_offset_g=MAX_OFFSET_G):
+    """Return ``cal`` when it is a plausible calibration, else raise ImplausibleCalibration.
+
+    The one sanity rule for every map, whatever its source (a factory answer, a state
+    file, parameters, a learner): per axis, ``|sensitivity|`` within a factor
+    ``max_gain_ratio`` of the reference's (the sensor's nominal, or the prior a learner
+    started from), the offset within ``max_offset_g`` g (at the reference's sensitivity)
+    of the reference's offset, and a ``matrix``, if any, with singular values in
+    ``MATRIX_SINGULAR_RANGE``. A finite but absurd map (a sensitivity of 1e-300 turns
+    counts into 1e301 g) fails it.
+
+    Parameters
+    ----------
+    cal : CalibrationMap
+        The map to check.
+    reference : CalibrationMap
+        What a real sensor of this kind reads (``CalibrationMap.nominal()`` for ZSTAR
+        counts).
+    what : str
+        Named in the reason (``'accel/factory_calibration'``, ``'state file'``...).
+
+    Raises
+    ------
+    ImplausibleCalibration
+        With a reason naming the axis and the bound.
+
+    Examples
+    --------
+    >>> ref = CalibrationMap.nominal()
+    >>> check_plausible(CalibrationMap([128, 126, 131], [23, 22, 24]), ref).method
+    'unknown'
+    >>> try:
+    ...     check_plausible(CalibrationMap([128] * 3, [1e-300] * 3), ref)
+    ... except ImplausibleCalibration as exc:
+    ...     print(exc)
+    implausible calibration: x sensitivity 1e-300 is not within a factor 10 of 23.3 (the nominal)
+    """
+    for axis, name in enumerate('xyz'):
+        sens = abs(float(cal.sensitivity[axis]))
+        ref_sens = abs(float(reference.sensitivity[axis]))
+        if not ref_sens / max_gain_ratio <= sens <= ref_sens * max_gain_ratio:
+            raise ImplausibleCalibration(
+                f'implausible {what}: {name} sensitivity {float(cal.sensitivity[axis]):.6g} '
+                f'is not within a factor {max_gain_ratio:g} of {ref_sens:.3g} '
+                f'(the {reference.method})')
+        shift = abs(float(cal.offset[axis]) - float(reference.offset[axis]))
+        if shift > max_offset_g * ref_sens:
+            raise ImplausibleCalibration(
+                f'implausible {what}: {name} offset {float(cal.offset[axis]):.6g} is more '
+                f'than {max_offset_g:g} g from {float(reference.offset[axis]):.6g} '
+                f'(the {reference.method})')
+    if cal.matrix is not None:
+        lo, hi = MATRIX_SINGULAR_RANGE
+        singular = np.linalg.svd(cal.matrix, compute_uv=False)
+        if not (lo <= singular.min() and singular.max() <= hi):
+            raise ImplausibleCalibration(
+                f'implausible {what}: matrix singular values {singular.round(4).tolist()} '
+                f'outside [{lo:g}, {hi:g}]')
+    return cal

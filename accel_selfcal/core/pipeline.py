@@ -11,7 +11,8 @@ import math
 
 import numpy as np
 
-from accel_selfcal.core.calibration import CalibrationMap
+from accel_selfcal.core.calibration import (CalibrationMap, check_plausible,
+                                            ImplausibleCalibration)
 from accel_selfcal.core.detector import ActivityDetector
 from accel_selfcal.core.errors import StateError
 from accel_selfcal.core.selfcal import OnlineSelfCalibrator
@@ -202,6 +203,9 @@ class StreamingPipeline:
         self._windows = 0
         self._active_windows = 0
         self._map = prior
+        #: Learned maps refused by :func:`check_plausible` (the previous map stayed).
+        self.implausible_learned = 0
+        self.last_implausible = None
         self._refresh()
 
     def _make_learners(self):
@@ -249,6 +253,14 @@ class StreamingPipeline:
 
     def _refresh(self):
         warm, cal = self._warm(self.config.method)
+        if warm and cal is not self._map:
+            try:
+                check_plausible(cal, self.prior, f'learned {self.config.method} calibration')
+            except ImplausibleCalibration as exc:
+                # the one sanity rule: an absurd learned map never replaces the one in force
+                self.implausible_learned += 1
+                self.last_implausible = str(exc)
+                return
         self._map = cal if warm else self.prior
         self._fast = (tuple(float(v) for v in self._map.offset),
                       tuple(float(v) for v in self._map.sensitivity))
@@ -265,7 +277,8 @@ class StreamingPipeline:
                'applied': self.config.method if warm else 'prior',
                'm': self._detector.m, 'window_size': self._detector.window_size,
                'threshold': self._detector.threshold,
-               'methods_available': sorted(self._learners)}
+               'methods_available': sorted(self._learners),
+               'implausible_learned': self.implausible_learned}
         grav = self._learners.get('gravity')
         if grav is not None and hasattr(grav, 'quality'):
             try:

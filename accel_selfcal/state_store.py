@@ -46,6 +46,7 @@ class StateUnusable(StateError):
 class StateLocked(StateError):
     """Another process holds the state file's lock (two calibrators, one state file)."""
 
+
 #: The envelope's ``format`` tag.
 STATE_FORMAT = 'accel_selfcal/calibrator_state'
 

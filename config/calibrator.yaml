@@ -31,6 +31,7 @@
     frame_id: ''               # expected frame of accel/raw; '' = the first one seen
     state_file: ''             # '' = $ROS_HOME/accel_selfcal/accel_calibrator_state.json
     save_period_s: 60.0        # 0 = save only at shutdown and on ~/save_calibration
+    input_qos_depth: 200       # accel/raw queue depth (best effort); a deeper burst is lost and counted
     # The prior: three doubles each; not given = the driver's accel/factory_calibration,
     # else the datasheet nominal. `accel-selfcal calibrate --out FILE.yaml` writes these.
     # prior_offset: [128.0, 128.0, 128.0]

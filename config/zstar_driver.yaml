@@ -9,3 +9,4 @@
     read_timeout_s: 0.03        # wait for one answer; capped at 0.9 / rate_hz, except use_sim_time
     reconnect_backoff_s: 0.1    # first retry delay; doubles up to 1.0 s
     poll_command: V             # read-only: V (6-byte samples) or v (8 bytes, buttons)
+    answer_horizon_s: 0.3       # read-only: after an unclean answer, no poll until quiet this long

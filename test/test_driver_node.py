@@ -137,8 +137,9 @@ def check_accounting(h, emu):
     assert is_subsequence(published, intact)
     assert c['published'] == len(published)
     assert is_subsequence(h.counts(), np.array(published, dtype=float))  # what arrived
-    # every poll was answered in its window or counted as a timeout
-    assert c['polls'] == c['published'] + c['timeouts']
+    # every poll was answered in its window, counted as a timeout, or its answer could
+    # not be proven to be its own (unpaired: never published)
+    assert c['polls'] == c['published'] + c['timeouts'] + c['unpaired']
     assert len(emu.served) + emu.counters['missing'] == c['polls']
     # every byte served is in a counted frame or counted as discarded
     left = h.leftover_parser

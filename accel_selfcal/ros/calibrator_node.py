@@ -7,7 +7,6 @@ pipeline's state on disk. See docs/calibrator.md.
 """
 import dataclasses
 import math
-import signal
 import struct
 import sys
 import threading
@@ -16,7 +15,6 @@ import time
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 import rclpy
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -27,16 +25,17 @@ from sensor_msgs.msg import Imu
 from std_msgs.msg import Bool, Float64MultiArray
 from std_srvs.srv import Trigger
 
-from accel_selfcal.core.calibration import CalibrationMap
+from accel_selfcal.core.calibration import CalibrationMap, check_plausible
 from accel_selfcal.core.errors import StateError
 from accel_selfcal.core.pipeline import DEFAULT_WINDOW_S, PipelineConfig, StreamingPipeline
 from accel_selfcal.core.units import INPUT_UNITS, STANDARD_GRAVITY, window_samples
 from accel_selfcal.profiles import get_profile
-from accel_selfcal.ros import params
-from accel_selfcal.ros.conversions import calibrated_qos, LATCHED_QOS, SENSOR_SUB_QOS
+from accel_selfcal.ros import params, startup
+from accel_selfcal.ros.conversions import calibrated_qos, LATCHED_QOS, sensor_sub_qos
 from accel_selfcal.ros.diagnostics import (DIAGNOSTICS_TOPIC, ERROR, frequency_level,
                                            input_hardware_id, make_array, make_status, OK,
                                            status_prefix, WARN)
+from accel_selfcal.ros.health import KindThrottle, LossCounter
 from accel_selfcal.state_store import default_state_path, StateStore
 
 NODE_NAME = 'accel_calibrator'
@@ -181,6 +180,10 @@ def parameter_specs(profile=None):
                          'period of state saves in seconds (0: only at shutdown and on the '
                          '~/save_calibration service)', min_value=0.0, max_value=86400.0,
                          read_only=True),
+        params.ParamSpec('input_qos_depth', 200,
+                         'queue depth of the best-effort accel/raw subscription (a burst '
+                         'deeper than this loses samples; counted in diagnostics lost_estimate)',
+                         min_value=1, max_value=100000, read_only=True),
     )
 
 
@@ -270,8 +273,19 @@ class CalibratorNode(Node):
         self._gap_ns = int(p['gap_periods'] * 1e9 / self._expected_hz)
         self._want_frame = p['frame_id'] or None
         self._set_frame(self._want_frame)
+        #: What every map, whatever its source, is checked against (check_plausible):
+        #: the sensor profile's own prior (the datasheet nominal for the ZSTAR).
+        self._sanity_ref = self._profile.prior
+        check_plausible(self._prior, self._sanity_ref, 'prior from parameters')
         self._fq_name = self.get_fully_qualified_name()
         self._store = StateStore(p['state_file'] or default_state_path(self._fq_name))
+        self._lock_state()
+        self._loss = LossCounter(self._expected_hz)
+        self._throttle = KindThrottle(5.0)
+        self._lost_mark = 0
+        self._save_error = None
+        self._saves = 0
+        self._save_failures = 0
 
         # Counters, read by diagnostics.
         self._counts = dict.fromkeys(DROP_KINDS + EVENT_KINDS, 0)
@@ -293,15 +307,17 @@ class CalibratorNode(Node):
         self._pub_map = self.create_publisher(Float64MultiArray, 'accel/calibration',
                                               LATCHED_QOS)
         self._pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
-        self._raw_sub = self.create_subscription(Imu, 'accel/raw', self._on_raw,
-                                                 SENSOR_SUB_QOS, raw=True)
+        self._raw_sub = self.create_subscription(
+            Imu, 'accel/raw', self._on_raw, sensor_sub_qos(p['input_qos_depth']),
+            raw=True)
         self.create_subscription(Float64MultiArray, 'accel/factory_calibration',
                                  self._on_factory, LATCHED_QOS)
         self.create_service(Trigger, '~/save_calibration', self._srv_save)
         self.create_service(Trigger, '~/reset_calibration', self._srv_reset)
-        self.create_timer(1.0, self._on_diagnostics)
+        # wall-clock timers: saves and diagnostics run whatever the ROS clock does
+        startup.wall_timer(self, 1.0, self._on_diagnostics)
         if p['save_period_s'] > 0.0:
-            self.create_timer(p['save_period_s'], self._save_logged)
+            startup.wall_timer(self, p['save_period_s'], self._save_logged)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._publish_map()
         self.get_logger().info(
@@ -314,6 +330,7 @@ class CalibratorNode(Node):
             self.get_logger().warning(
                 'accel/calibrated is in g, not REP-145 m/s^2: set output_units:=m/s^2 for '
                 'REP-145 consumers')
+        startup.warn_unknown_parameters(self)
 
     # -- start-up ------------------------------------------------------------------------
     def _set_frame(self, frame):
@@ -337,6 +354,15 @@ class CalibratorNode(Node):
         if offset is None or sens is None:
             raise ValueError('give both prior_offset and prior_sensitivity, or neither')
         return CalibrationMap(offset, sens, method='prior'), 'params'
+
+    def _lock_state(self):
+        """Lock the state file (StateLocked: another calibrator uses it; start-up error)."""
+        if not self._store.lock():
+            self.get_logger().warning(f'cannot lock {self._store.path} (folder not '
+                                      f'writable?): saves will fail, nothing is shared')
+        elif self._store.removed_tmp:
+            self.get_logger().info(f'removed {len(self._store.removed_tmp)} temporary '
+                                   f'file(s) of interrupted saves')
 
     def _restore(self):
         payload = self._store.load()
@@ -362,8 +388,9 @@ class CalibratorNode(Node):
             # Parameters given now win over the saved tunables (from the next window on).
             for name, setter in _TUNABLE.items():
                 getattr(pipeline, setter)(getattr(self._config, name))
+            check_plausible(pipeline.calibration, self._sanity_ref, 'state file calibration')
         except Exception as exc:  # noqa: BLE001 - any unusable state is moved aside, never fatal
-            where = self._store.quarantine()
+            where = self._store.quarantine(str(exc))
             self.get_logger().warning(f'state file incompatible ({exc}); moved aside to '
                                       f'{where}, starting fresh')
             return
@@ -373,8 +400,9 @@ class CalibratorNode(Node):
     # -- the per-message path --------------------------------------------------------------
     def _drop(self, kind, detail):
         self._counts[kind] += 1
-        self.get_logger().warning(f'dropped input sample ({kind}): {detail} '
-                                  f'[{self._counts[kind]} so far]', throttle_duration_sec=5.0)
+        if self._throttle.ready(kind):   # one throttle per kind, not one for all
+            self.get_logger().warning(f'dropped input sample ({kind}): {detail} '
+                                      f'[{self._counts[kind]} so far]')
 
     def _on_raw(self, data):
         """Take one serialized ``accel/raw`` Imu (CDR bytes) and publish its results.
@@ -419,7 +447,10 @@ class CalibratorNode(Node):
                     return self._drop('backwards_stamp', f'stamp {t} ns, {-dt} ns back')
                 self._event('clock_reset', f'stamps jumped back by {-dt / 1e9:.3f} s')
             elif dt > self._gap_ns:
+                self._loss.step(dt)
                 self._event('gap', f'{dt / 1e9:.3f} s without samples')
+            else:
+                self._loss.step(dt)
         if self._probe is not None:
             self._probe_rate(t)
         try:
@@ -472,9 +503,9 @@ class CalibratorNode(Node):
     def _event(self, kind, detail):
         self._counts[kind] += 1
         self._pipeline.reset_window()
-        self.get_logger().warning(f'{detail}: window in progress reset, calibration kept '
-                                  f'[{kind} {self._counts[kind]} so far]',
-                                  throttle_duration_sec=5.0)
+        if self._throttle.ready(kind):
+            self.get_logger().warning(f'{detail}: window in progress reset, calibration '
+                                      f'kept [{kind} {self._counts[kind]} so far]')
 
     def _convert_covariance(self, cdr, out, n):
         """Carry an input covariance (input units^2) into the output unit, in place."""
@@ -492,6 +523,7 @@ class CalibratorNode(Node):
             if len(data) != 6:
                 raise ValueError(f'expected 6 values, got {len(data)}')
             factory = CalibrationMap(data[:3], data[3:], method='factory')
+            check_plausible(factory, self._sanity_ref, 'accel/factory_calibration')
         except ValueError as exc:
             self.get_logger().warning(f'ignored accel/factory_calibration: {exc}')
             return
@@ -575,12 +607,17 @@ class CalibratorNode(Node):
         return self._store.path
 
     def _save_logged(self):
+        """Save; on failure log (once a minute), count, and raise diagnostics to WARN."""
         try:
             self.save_state()
         except (OSError, StateError) as exc:
+            self._save_failures += 1
+            self._save_error = str(exc)
             self.get_logger().error(f'could not save the calibration state: {exc}',
                                     throttle_duration_sec=60.0)
             return False, str(exc)
+        self._save_error = None
+        self._saves += 1
         return True, f'saved to {self._store.path}'
 
     def _srv_save(self, request, response):
@@ -598,8 +635,9 @@ class CalibratorNode(Node):
         return response
 
     def destroy_node(self):
-        """Save the state, then destroy the node."""
+        """Save the state, release its lock, then destroy the node."""
         self._save_logged()
+        self._store.unlock()
         return super().destroy_node()
 
     # -- diagnostics ---------------------------------------------------------------------
@@ -617,6 +655,7 @@ class CalibratorNode(Node):
         """Return the input counters: received, published and one per drop/event kind."""
         out = {'received': self._received, 'published': self._published}
         out.update(self._counts)
+        out['lost_estimate'] = self._loss.lost
         return out
 
     def _publish_map(self):
@@ -653,10 +692,14 @@ class CalibratorNode(Node):
             values.setdefault(key, value)
         values['state_file'] = str(self._store.path)
         values['last_save_unix_s'] = self._last_save or 'never'
+        values.update(saves=self._saves, save_failures=self._save_failures,
+                      last_save_error=self._save_error or 'none')
         if past_warmup:
             level, message = OK, f'{cal.method} calibration in force'
         else:
             level, message = WARN, 'warm-up: publishing the prior'
+        if self._save_error is not None:
+            level, message = max(level, WARN), f'{message}; saves fail: {self._save_error}'
         hw = input_hardware_id(self._raw_sub.topic_name, self._frame)
         prefix = status_prefix(self)
         cal_status = make_status(prefix, 'calibration', level, message, hw, values)
@@ -665,6 +708,10 @@ class CalibratorNode(Node):
             in_level, in_message = WARN, f'{in_message}; {dropped - dropped0} samples dropped'
         in_values = {'rate_hz': rate, 'expected_rate_hz': self._expected_hz}
         in_values.update(self.counters())
+        lost0, self._lost_mark = self._lost_mark, self._loss.lost
+        if self._loss.lost > lost0 and in_level == OK:
+            in_level, in_message = WARN, (f'{in_message}; about {self._loss.lost - lost0} '
+                                          f'samples lost upstream (stamps)')
         in_status = make_status(prefix, 'input', in_level, in_message, hw, in_values)
         self._pub_diag.publish(make_array(self.get_clock().now().to_msg(),
                                           [cal_status, in_status]))
@@ -696,11 +743,12 @@ def spin(executor, context=None, period_s=0.5, stop=None):
 
 
 def main(args=None):
-    """Run the calibrator node until SIGINT or SIGTERM (executable ``calibrator``).
+    """Run the calibrator node until SIGINT, SIGTERM or SIGHUP (executable ``calibrator``).
 
     The signals only set a flag that the spin loop checks (within half a second), so the
     node is always destroyed, and its state saved, outside any interrupted code. Returns
-    0 on a normal shutdown, 2 when a start-up parameter is invalid (the reason is logged).
+    0 on a normal shutdown; a start-up error (a bad parameter, a params file that cannot
+    be read, a state file in use or unusable) is one line on standard error and exit 2.
     ``--help`` lists the parameters and returns 0 without starting rclpy.
     """
     if params.wants_help(args):
@@ -710,28 +758,23 @@ def main(args=None):
             'default; output_units:=m/s^2 for REP-145) and accel/active.',
             {sp.name: sp.descriptor() for sp in specs}, {sp.name: sp.default for sp in specs}))
         return 0
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
-    previous = {sig: signal.signal(sig, lambda signum, frame: stop.set())
-                for sig in (signal.SIGINT, signal.SIGTERM)}
+    previous = startup.stop_on_signals(stop)
     node = None
     try:
-        node = CalibratorNode()
+        with startup.startup_errors('calibrator'):
+            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+            node = CalibratorNode()
         executor = make_executor()
         executor.add_node(node)
         spin(executor, stop=stop)
     except ExternalShutdownException:
         pass
-    except (ValueError, InvalidParameterTypeException,
-            InvalidParameterValueException) as exc:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f'bad parameters: {exc}')
-        return 2
     finally:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        startup.restore_signals(previous)
     return 0
 
 

@@ -63,3 +63,10 @@ def imu_xyz(msg):
     """Return ``(x, y, z)`` of an Imu's linear_acceleration as floats."""
     acc = msg.linear_acceleration
     return float(acc.x), float(acc.y), float(acc.z)
+
+
+def sensor_sub_qos(depth):
+    """Return the sensor-data subscription QoS (best effort, volatile) with ``depth``."""
+    return QoSProfile(depth=int(depth), history=HistoryPolicy.KEEP_LAST,
+                      reliability=ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.VOLATILE)

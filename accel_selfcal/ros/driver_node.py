@@ -13,15 +13,14 @@ import time
 import rclpy
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType, SetParametersResult)
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64MultiArray
 from diagnostic_msgs.msg import DiagnosticArray
 
 from accel_selfcal.core.units import g_range_code
-from accel_selfcal.ros import diagnostics as diag
+from accel_selfcal.ros import diagnostics as diag, startup
 from accel_selfcal.ros.conversions import LATCHED_QOS, make_imu, RAW_QOS
 from accel_selfcal.zstar import protocol as proto
 from accel_selfcal.zstar.transport import SerialTransport, TransportError
@@ -32,8 +31,10 @@ NODE_NAME = 'zstar_driver'
 MAX_BACKOFF_S = 1.0
 #: How long the connect sequence waits for each answer (N, K, G, I).
 HANDSHAKE_TIMEOUT_S = 0.5
-#: Consecutive silent polls (in seconds of polling) after which the port is reopened.
+#: Seconds without a byte from the stick (while connected) after which the port is reopened.
 SILENCE_RECONNECT_S = 2.0
+#: Frozen: this many seconds of identical samples in a row makes the connection WARN.
+FROZEN_WARN_S = 2.0
 
 _DEFAULTS = {
     'port': '/dev/ttyACM0',
@@ -44,6 +45,7 @@ _DEFAULTS = {
     'read_timeout_s': 0.03,
     'reconnect_backoff_s': 0.1,
     'poll_command': 'V',
+    'answer_horizon_s': 0.3,
 }
 
 
@@ -87,6 +89,12 @@ def _descriptors():
         'poll_command': ParameterDescriptor(
             type=d.PARAMETER_STRING, read_only=True,
             description="'V' (6-byte samples) or 'v' (8 bytes, with the buttons)"),
+        'answer_horizon_s': ParameterDescriptor(
+            type=d.PARAMETER_DOUBLE, read_only=True, floating_point_range=fr(0.01, 5.0),
+            description='longest a late answer is assumed to take: after a poll without a '
+                        'clean answer, no poll is sent until the line was quiet this long '
+                        '(or the late answer came), so no answer is paired with the wrong '
+                        'poll (docs/zstar.md)'),
     }
 
 
@@ -124,6 +132,7 @@ class ZstarDriverNode(Node):
         self._rate_hz = float(p['rate_hz'])
         self._read_timeout_s = float(p['read_timeout_s'])
         self._backoff_s = float(p['reconnect_backoff_s'])
+        self._horizon_s = float(p['answer_horizon_s'])
 
         self._raw_pub = self.create_publisher(Imu, 'accel/raw', RAW_QOS)
         self._factory_pub = self.create_publisher(Float64MultiArray,
@@ -132,9 +141,10 @@ class ZstarDriverNode(Node):
 
         # state shared with the worker (ints and references: atomic under the GIL)
         self.counters = dict.fromkeys(
-            ('polls', 'published', 'timeouts', 'late_frames', 'polls_skipped',
+            ('polls', 'published', 'timeouts', 'unpaired', 'late_frames', 'polls_skipped',
              'stamps_clamped', 'connect_attempts', 'connects', 'disconnects',
-             'flushed_bytes'), 0)
+             'flushed_bytes', 'resyncs', 'cut_answers', 'ambiguous', 'stray_bytes',
+             'polls_held', 'frozen_runs'), 0)
         self.connected = False
         self.device_info = ''
         self.factory = None
@@ -148,6 +158,12 @@ class ZstarDriverNode(Node):
         self._last_counts = None
         self._identical = 0
         self._silent = 0
+        # pairing rule (docs/zstar.md): None = synchronised; else the monotonic time of
+        # the last byte since sync was lost, and whether a poll's answer is still owed
+        self._doubt_since = None
+        self._owed = False
+        self._last_rx = time.monotonic()
+        self._diag_mark = dict(self.counters)
         self._window = collections.deque(maxlen=20000)  # stamps (ns) since last diagnostics
         self._window_lock = threading.Lock()
         self._diag_prev_ns = self.get_clock().now().nanoseconds
@@ -160,7 +176,8 @@ class ZstarDriverNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._on_parameters_set)
         self._poll_timer = self.create_timer(1.0 / self._rate_hz, self._on_poll_timer)
-        self._diag_timer = self.create_timer(1.0, self._publish_diagnostics)
+        # wall clock: diagnostics go out (and say why nothing is polled) without /clock
+        self._diag_timer = startup.wall_timer(self, 1.0, self._publish_diagnostics)
         self._worker = threading.Thread(target=self._run, name='zstar_driver_io', daemon=True)
         self._worker.start()
 
@@ -283,6 +300,9 @@ class ZstarDriverNode(Node):
         self.device_info = info
         self._parser.reset()
         self._silent = 0
+        self._doubt_since = None
+        self._owed = False
+        self._last_rx = time.monotonic()
         self.counters['connects'] += 1
         problems = []
         if factory is None:
@@ -345,10 +365,9 @@ class ZstarDriverNode(Node):
     # -- worker: polling ------------------------------------------------------------------
     def _poll_once(self):
         transport = self._transport
-        late = transport.read_available()
-        if late:
-            self.counters['late_frames'] += len(self._parser.feed(late))
-        self._parser.reset()
+        self._take_stray(transport.read_available())
+        if not self._sync(transport):
+            return
         clock = self.get_clock()
         stamp = clock.now().nanoseconds
         sim = clock.ros_time_is_active
@@ -370,33 +389,106 @@ class ZstarDriverNode(Node):
         deadline = time.monotonic() + timeout
         window = bytearray()
         length = self._parser.frame_length
+        kind = self._parser.kind
         while True:
             left = deadline - time.monotonic()
             data = transport.read(timeout=max(0.0, left))
             if data:
+                self._last_rx = time.monotonic()
                 window += data
-                sample = proto.frame_at_end(window, self._parser.kind)
-                if sample is not None:
-                    # the answer ends the window; what came before it is leftovers
-                    self.counters['late_frames'] += len(self._parser.feed(window[:-length]))
-                    self._parser.reset()
-                    self._silent = 0
-                    self._emit(stamp, sample)
-                    return
+                if proto.frame_at_end(window, kind) is not None:
+                    window += transport.read_available()   # more behind it: not provable
+                    break
             elif left <= 0:
                 break
-        # no answer ends the window: fall back on the stream rule (e.g. trailing junk)
-        samples = self._parser.feed(window)
-        self._parser.reset()
-        if samples:
-            self.counters['late_frames'] += len(samples) - 1
+        sample, why = proto.pair_answer(window, kind)
+        if sample is not None:
+            # one poll outstanding, the line in sync, the frame ends the window: its answer
+            if len(window) > length:
+                self.counters['resyncs'] += 1
+                self.counters['late_frames'] += len(self._parser.feed(window[:-length]))
+                self._parser.reset()
             self._silent = 0
-            self._emit(stamp, samples[-1])
+            self._emit(stamp, sample)
+            return
+        self.counters['late_frames'] += len(self._parser.feed(window))
+        self._parser.reset()
+        if why == proto.PAIR_AMBIGUOUS:
+            # an answer came (this poll is accounted) but it may be a cut one completed
+            # by a garbage byte: never published
+            self.counters['unpaired'] += 1
+            self.counters['ambiguous'] += 1
+            self.counters['resyncs'] += 1
+            return
+        if window and proto.frame_at_end(window, kind) is not None:
+            # bytes came after the frame: which poll they and it belong to is not provable
+            self.counters['unpaired'] += 1
+            self._lose_sync(owed=False)
             return
         self.counters['timeouts'] += 1
+        if window and proto.is_cut_answer(window, kind):
+            # this poll's answer, one byte lost: accounted, the line stays in sync
+            self.counters['cut_answers'] += 1
+            self.counters['resyncs'] += 1
+            return
+        # nothing, or bytes that are no answer: the answer may still come (late)
         self._silent += 1
-        if self._silent >= max(3, int(SILENCE_RECONNECT_S * self._rate_hz)):
-            self._lose_connection(f'no answer for {self._silent} polls')
+        self._lose_sync(owed=True)
+        self._check_silence()
+
+    def _lose_sync(self, owed):
+        """Stop pairing until the line is provably quiet (``_sync``); count one resync."""
+        if self._doubt_since is None:
+            self.counters['resyncs'] += 1
+        self._doubt_since = time.monotonic()
+        self._owed = owed
+
+    def _take_stray(self, data):
+        """Account bytes that arrived outside a poll's window."""
+        if not data:
+            return
+        self._last_rx = time.monotonic()
+        self.counters['stray_bytes'] += len(data)
+        frames = self._parser.feed(data)
+        self.counters['late_frames'] += len(frames)
+        if self._doubt_since is None:
+            # nothing was owed: whatever these are, the last pairing is not proven
+            self._lose_sync(owed=False)
+        elif frames and self._owed and self._parser.pending == 0:
+            # the owed (late) answer came whole: nothing else can still be on its way
+            self._owed = False
+            self._doubt_since = None
+            self._parser.reset()
+            return
+        self._doubt_since = time.monotonic()
+
+    def _sync(self, transport):
+        """Return True when a poll may be sent: no earlier poll's answer can still arrive.
+
+        Out of sync, drain the line until it was quiet for ``answer_horizon_s`` (or the
+        owed answer came whole); the pending poll waits, so under simulated time the
+        lockstep goes on, and its stamp is taken when it is sent.
+        """
+        if self._doubt_since is None:
+            return True
+        self.counters['polls_held'] += 1
+        while self._doubt_since is not None:
+            if self._stopping:
+                return False
+            left = self._doubt_since + self._horizon_s - time.monotonic()
+            if left <= 0:
+                self._doubt_since = None
+                self._owed = False
+                self._parser.reset()
+                break
+            self._check_silence()
+            self._take_stray(transport.read(timeout=min(left, 0.05)))
+        return True
+
+    def _check_silence(self):
+        silent = time.monotonic() - self._last_rx
+        if silent >= SILENCE_RECONNECT_S:
+            raise TransportError(f'no byte from the stick for {silent:.1f} s')
 
     def _emit(self, stamp, sample):
         if stamp <= self._last_stamp:
@@ -405,6 +497,8 @@ class ZstarDriverNode(Node):
         self._last_stamp = stamp
         counts = sample.counts
         self._identical = self._identical + 1 if counts == self._last_counts else 0
+        if self._identical == max(2, int(FROZEN_WARN_S * self._rate_hz)):
+            self.counters['frozen_runs'] += 1
         self._last_counts = counts
         self._publish(self._raw_pub, make_imu(stamp, self._frame_id, counts))
         self.counters['published'] += 1
@@ -447,6 +541,7 @@ class ZstarDriverNode(Node):
             'interval_jitter_mean_ms': jitter_mean, 'interval_jitter_max_ms': jitter_max})
         stats = self._parser.stats()
         stats['frames_ok'] = self.counters['published'] + self.counters['late_frames']
+        stats['resyncs'] = self.counters['resyncs']   # one per event (docs/faults.md)
         values = {
             'state': 'connected' if self.connected else 'disconnected',
             'port': self._port,
@@ -460,42 +555,74 @@ class ZstarDriverNode(Node):
             **{k: v for k, v in self.counters.items() if k != 'flushed_bytes'},
             'identical_samples_in_a_row': self._identical,
         }
-        if not self.connected:
-            level, message = diag.ERROR, f'disconnected: {self._problem}'
-        elif self._problem:
-            level, message = diag.WARN, self._problem
-        else:
-            level, message = diag.OK, 'connected'
+        level, message = self._link_level()
         conn = diag.make_status(prefix, 'connection', level, message, hw, values)
         self._publish(self._diag_pub, diag.make_array(now.to_msg(), [conn, rate]))
 
+    def _link_level(self):
+        """Return (level, message) of the connection over the last diagnostics period."""
+        now = dict(self.counters)
+        delta = {k: now[k] - self._diag_mark.get(k, 0) for k in now}
+        self._diag_mark = now
+        if not self.connected:
+            return diag.ERROR, f'disconnected: {self._problem}'
+        clock = self.get_clock()
+        if clock.ros_time_is_active and clock.now().nanoseconds == 0:
+            return diag.ERROR, ('use_sim_time is true and no /clock has been received: not '
+                                'polling (publish /clock or set use_sim_time:=false)')
+        silent = time.monotonic() - self._last_rx
+        if silent >= 1.0:
+            return diag.ERROR, f'no byte from the stick for {silent:.1f} s'
+        faults = {k: delta[k] for k in ('timeouts', 'unpaired', 'resyncs') if delta[k]}
+        polls = delta['polls']
+        if polls and delta['published'] == 0:
+            return diag.ERROR, f'no usable answer to {polls} polls ({faults})'
+        problems = [self._problem] if self._problem else []
+        if faults:
+            problems.append(f'faulty answers in the last second: {faults}, '
+                            f'{delta["published"]} of {polls} polls published')
+        if self._identical >= max(2, int(FROZEN_WARN_S * self._rate_hz)):
+            problems.append(f'samples frozen: {self._identical + 1} identical in a row')
+        if problems:
+            return diag.WARN, '; '.join(problems)
+        return diag.OK, 'connected'
+
 
 def main(args=None):
-    """Run ``zstar_driver`` until Ctrl-C or an external shutdown (``--help``: parameters)."""
+    """Run ``zstar_driver`` until SIGINT, SIGTERM or SIGHUP (``--help``: parameters).
+
+    Returns 0 on a normal shutdown; a start-up error (a bad parameter, an rcl argument
+    or params file that cannot be read) is one line on standard error and exit 2.
+    """
+    import sys
+    from rclpy.signals import SignalHandlerOptions
     from accel_selfcal.ros import params
     if params.wants_help(args):
-        import sys
         sys.stdout.write(params.help_text(
             'zstar_driver', 'Polls a Freescale ZSTAR USB stick and publishes accel/raw '
             '(sensor_msgs/Imu, raw 8-bit counts).', _descriptors(), _DEFAULTS))
         return 0
-    rclpy.init(args=args)
+    stop = threading.Event()
+    previous = startup.stop_on_signals(stop)
     node = None
     try:
-        node = ZstarDriverNode()
-        rclpy.spin(node)
+        with startup.startup_errors('zstar_driver'):
+            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+            node = ZstarDriverNode()
+            startup.warn_unknown_parameters(node)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok() and not stop.is_set():
+            executor.spin_once(timeout_sec=0.25)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ValueError, ParameterException) as exc:
-        import sys
-        sys.stderr.write(f'zstar_driver: bad parameter: {exc}\n')
-        return 2
     finally:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        startup.restore_signals(previous)
     return 0
 
 
 if __name__ == '__main__':
-    main()
+    raise SystemExit(main())

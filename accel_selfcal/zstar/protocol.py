@@ -359,3 +359,66 @@ class FrameParser:
         """Return the counters as a dict."""
         return {'frames_ok': self.frames_ok, 'resyncs': self.resyncs,
                 'bytes_discarded': self.bytes_discarded}
+
+
+# -- pairing an answer with its poll (docs/zstar.md "Pairing rule") ----------------------
+#: Why a poll window yielded no sample.
+PAIR_OK, PAIR_NONE, PAIR_AMBIGUOUS = 'ok', 'no_frame', 'ambiguous'
+
+
+def _reads_as_cut_frame(tail, kind, first=0):
+    """Return True when ``tail`` (one byte short of a frame) is a frame with a byte lost.
+
+    ``first`` is the first lost position tried (1: not the leading letter, whose loss
+    leaves the same values behind).
+    """
+    length = FRAME_LENGTHS[kind]
+    letters = _LETTERS[kind]
+    if len(tail) != length - 1:
+        return False
+    for lost in range(first, length):
+        ok = True
+        for off, val in letters:
+            if off == lost:
+                continue
+            pos = off if off < lost else off - 1
+            if tail[pos] != val:
+                ok = False
+                break
+        if ok:
+            return True
+    return False
+
+
+def pair_answer(window, kind=FRAME_SAMPLE):
+    r"""Return ``(Sample or None, PAIR_*)`` for the bytes one poll's window received.
+
+    Used with one poll outstanding and the link synchronised (nothing of an earlier poll
+    can still arrive), the answer is the frame that ends the window: bytes before it are
+    garbage. One thing stays ambiguous: when bytes precede the frame and the frame's last
+    ``length - 1`` bytes also read as a frame that lost a byte after its leading letter,
+    the "frame" may be a cut answer completed by a garbage byte in front of it (a sample
+    the stick never sent: ``[120, B, C]`` from ``x A y B z C`` without ``A`` behind a
+    garbage ``x``), so it is refused (``PAIR_AMBIGUOUS``).
+
+    >>> pair_answer(b'\\x00\\x01' + encode_sample(1, 2, 3))
+    (Sample(x=1, y=2, z=3, buttons=None), 'ok')
+    >>> cut = encode_sample(9, 2, 3)[:1] + encode_sample(9, 2, 3)[2:]   # the 9 was lost
+    >>> pair_answer(b'\x00x' + cut)   # garbage ending in 'x' completes it to (120, 2, 3)
+    (None, 'ambiguous')
+    """
+    length = FRAME_LENGTHS[kind]
+    sample = frame_at_end(window, kind)
+    if sample is None:
+        return None, PAIR_NONE
+    if len(window) > length and _reads_as_cut_frame(bytes(window[-(length - 1):]), kind,
+                                                    first=1):
+        return None, PAIR_AMBIGUOUS
+    return sample, PAIR_OK
+
+
+def is_cut_answer(window, kind=FRAME_SAMPLE):
+    """Return True when ``window`` ends in a frame with one byte lost (a damaged answer)."""
+    length = FRAME_LENGTHS[kind]
+    return len(window) >= length - 1 and _reads_as_cut_frame(bytes(window[-(length - 1):]),
+                                                             kind)

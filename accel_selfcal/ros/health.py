@@ -1,0 +1,58 @@
+"""Fault accounting shared by the nodes (no rclpy): per-kind log throttle, input loss.
+
+See docs/faults.md for what each counter means and which test proves it.
+"""
+import time
+
+
+class KindThrottle:
+    """A log throttle per kind: a second kind within the period is still logged.
+
+    rclpy's ``throttle_duration_sec`` is keyed by the call site, so one ``_drop`` helper
+    throttles every drop kind together; this keeps one clock per kind.
+
+    >>> t = KindThrottle(5.0, clock=iter([0.0, 1.0, 2.0, 6.0]).__next__)
+    >>> [t.ready('a'), t.ready('b'), t.ready('a'), t.ready('a')]
+    [True, True, False, True]
+    """
+
+    def __init__(self, period_s=5.0, clock=time.monotonic):
+        self.period_s = float(period_s)
+        self._clock = clock
+        self._last = {}
+
+    def ready(self, kind):
+        """Return True when ``kind`` may be logged now (and start its period)."""
+        now = self._clock()
+        last = self._last.get(kind)
+        if last is not None and now - last < self.period_s:
+            return False
+        self._last[kind] = now
+        return True
+
+
+class LossCounter:
+    """Samples lost upstream, estimated from the stamps and the expected rate.
+
+    Each stamp step ``dt`` longer than 1.5 nominal periods counts ``round(dt / period) -
+    1`` samples lost (a gap's samples included: they never arrived either). Steps back
+    (a clock reset) count nothing. Stamp jitter above half a period can over-count by one.
+
+    >>> loss = LossCounter(20.0)
+    >>> [loss.step(int(dt * 1e9)) for dt in (0.05, 0.06, 0.1, 0.5)]
+    [0, 0, 1, 9]
+    >>> loss.lost
+    10
+    """
+
+    def __init__(self, expected_hz):
+        self.period_ns = 1e9 / float(expected_hz)
+        self.lost = 0
+
+    def step(self, dt_ns):
+        """Account one stamp step (ns); return the samples it says were lost."""
+        if dt_ns <= 1.5 * self.period_ns:
+            return 0
+        missing = int(round(dt_ns / self.period_ns)) - 1
+        self.lost += missing
+        return missing

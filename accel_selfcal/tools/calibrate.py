@@ -16,6 +16,11 @@ from accel_selfcal.tools.argtypes import int_at_least, positive_float
 
 METHODS = ('gietzelt2008', 'gravity', 'rotational')
 _AXES = 'xyz'
+#: What the gravity fit's per-axis state means, said truthfully (issue 15 item 8).
+_AXIS_STATE = {'offset+gain': 'identified',
+               'offset': 'offset estimated, sensitivity kept from the prior',
+               'gain': 'sensitivity estimated, offset kept from the prior',
+               'prior': 'kept from the prior'}
 
 
 def add_arguments(parser):
@@ -115,10 +120,12 @@ def summary(result, out=None):
              '',
              'axis  offset (input units at 0 g)  sensitivity (input units per g)']
     identified = result.get('identified')
+    axes = (result.get('info') or {}).get('axes') or {}
     for i, axis in enumerate(_AXES):
         note = ''
         if identified is not None:
-            note = '  identified' if identified[i] else '  kept from the prior'
+            note = '  ' + _AXIS_STATE.get(axes.get(axis), 'identified' if identified[i]
+                                          else 'kept from the prior')
         lines.append(f'{axis:4}  {result["offset"][i]:27.3f}  {result["sensitivity"][i]:31.3f}'
                      f'{note}')
     if 'matrix' in result:

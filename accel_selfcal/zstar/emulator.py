@@ -140,6 +140,11 @@ class ZstarEmulator:
         one = np.clip(np.rint(factory.offset + factory.sensitivity), 0, 255)
         self.factory_answer = proto.encode_factory(zero.astype(int), one.astype(int))
         self.served = []
+        #: ``(poll number, ((x, y, z), intact))`` per sample answer written: poll number
+        #: k (1-based) is the k-th sample command received, so a checker can tell which
+        #: poll an answer belongs to (``missing`` polls have none).
+        self.poll_answers = []
+        self._polls = 0
         self.counters = dict.fromkeys(('answers', 'garbage_bytes', 'lost_bytes', 'late',
                                        'missing', 'frozen', 'unplugs', 'commands',
                                        'unknown'), 0)
@@ -366,7 +371,8 @@ class ZstarEmulator:
                 continue
             if record is not None:
                 with self._cond:
-                    self.served.append(record)
+                    self.served.append(record[:2])
+                    self.poll_answers.append((record[2], (record[3], record[1])))
                     self.counters['answers'] += 1
                     self._cond.notify_all()
 
@@ -420,6 +426,7 @@ class ZstarEmulator:
 
     def _sample(self, cmd):
         rates = self.faults
+        self._polls += 1
         with self._cond:
             if self._take_fault('missing', rates.missing):
                 self.counters['missing'] += 1
@@ -458,7 +465,7 @@ class ZstarEmulator:
         if late:
             self.counters['late'] += 1
             delay = late_s
-        self._send(answer, delay=delay, record=(index, not lost))
+        self._send(answer, delay=delay, record=(index, not lost, self._polls, (x, y, z)))
 
 
 def build_parser():
@@ -513,6 +520,13 @@ def main(argv=None):
     args = parser.parse_args(argv)
     for name in ('garbage', 'lost', 'late', 'missing', 'freeze'):
         _check_prob(parser, name, getattr(args, name))
+    for name in ('rate', 'unplug_every'):
+        value = getattr(args, name)
+        if value is not None and not value > 0:
+            parser.error(f'--{name.replace("_", "-")} must be > 0, got {value}')
+    for name in ('late_s', 'unplug_for', 'speed'):
+        if not getattr(args, name) >= 0:
+            parser.error(f'--{name.replace("_", "-")} must be >= 0, got {getattr(args, name)}')
     try:
         recording = load_source(args.scenario, args.seed, args.bag)
     except Exception as exc:  # noqa: BLE001  any unreadable source: one-line reason, exit 2

@@ -140,7 +140,7 @@ def test_4_no_late_answer_published_for_a_later_poll(ros_context, rate, faults):
         emit = node._emit
 
         def spy(stamp, sample):
-            published.append((node.counters['polls'], sample.counts))
+            published.append(((1, node.counters['polls']), sample.counts))
             emit(stamp, sample)
         node._emit = spy
         ex = SingleThreadedExecutor(context=ros_context)

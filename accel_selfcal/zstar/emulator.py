@@ -140,11 +140,13 @@ class ZstarEmulator:
         one = np.clip(np.rint(factory.offset + factory.sensitivity), 0, 255)
         self.factory_answer = proto.encode_factory(zero.astype(int), one.astype(int))
         self.served = []
-        #: ``(poll number, ((x, y, z), intact))`` per sample answer written: poll number
-        #: k (1-based) is the k-th sample command received, so a checker can tell which
-        #: poll an answer belongs to (``missing`` polls have none).
+        #: ``((plug, poll), ((x, y, z), intact))`` per sample answer written: ``poll`` k
+        #: (1-based) is the k-th sample command received since plug number ``plug``
+        #: (1-based), so a checker can tell which poll an answer belongs to (``missing``
+        #: polls have none).
         self.poll_answers = []
         self._polls = 0
+        self._plugs = 0
         self.counters = dict.fromkeys(('answers', 'garbage_bytes', 'lost_bytes', 'late',
                                        'missing', 'frozen', 'unplugs', 'commands',
                                        'unknown'), 0)
@@ -218,6 +220,8 @@ class ZstarEmulator:
 
     def _plug(self):
         master, slave = os.openpty()
+        self._plugs += 1
+        self._polls = 0
         tty.setraw(slave)
         os.set_blocking(master, False)
         self._master, self._slave = master, slave
@@ -465,7 +469,8 @@ class ZstarEmulator:
         if late:
             self.counters['late'] += 1
             delay = late_s
-        self._send(answer, delay=delay, record=(index, not lost, self._polls, (x, y, z)))
+        self._send(answer, delay=delay, record=(index, not lost, (self._plugs, self._polls),
+                                                      (x, y, z)))
 
 
 def build_parser():

@@ -277,7 +277,7 @@ def test_6_loss_from_stamps_in_diagnostics_and_depth_parameter(ros_context, tmp_
         node.destroy_node()
 
 
-# -- item 7: diagnostics state the faults ----------------------------------------------------------
+# -- item 7: diagnostics state the faults ---------------------------------------------
 def test_7_per_kind_throttle_logs_a_second_kind():
     from accel_selfcal.ros.health import KindThrottle
     t = KindThrottle(5.0)
@@ -361,7 +361,7 @@ def test_7_frozen_and_silence_lower_the_link_level():
     assert level == diag.ERROR and 'no byte' in message
 
 
-# -- item 8: messages ---------------------------------------------------------------------------------
+# -- item 8: messages -----------------------------------------------------------------
 @pytest.mark.ros
 @pytest.mark.parametrize('argv, words', [
     (['--ros-args', '--params-file', '/nonexistent.yaml'], ['params file']),
@@ -417,8 +417,8 @@ def test_8_calibrate_constant_recording_says_what_moved(tmp_path, capsys):
     assert cli.main(['calibrate', str(path), '--method', 'gravity']) == 0
     text = capsys.readouterr().out
     prior = np.array([128.0, 128.0, 128.0])
-    for axis, line in zip('xyz', [ln for ln in text.splitlines() if ln[:2] in ('x ', 'y ',
-                                                                                'z ')]):
+    rows = [ln for ln in text.splitlines() if ln[:2] in ('x ', 'y ', 'z ')]
+    for axis, line in zip('xyz', rows):
         i = 'xyz'.index(axis)
         if 'kept from the prior' in line and 'offset estimated' not in line:
             assert result['offset'][i] == pytest.approx(prior[i]), line

@@ -50,7 +50,7 @@ class LossCounter:
         self.lost = 0
 
     def step(self, dt_ns):
-        """Account one stamp step (ns); return the samples it says were lost."""
+        """Return the samples one stamp step (ns) says were lost, and add them up."""
         if dt_ns <= 1.5 * self.period_ns:
             return 0
         missing = int(round(dt_ns / self.period_ns)) - 1

@@ -469,8 +469,8 @@ class ZstarEmulator:
         if late:
             self.counters['late'] += 1
             delay = late_s
-        self._send(answer, delay=delay, record=(index, not lost, (self._plugs, self._polls),
-                                                      (x, y, z)))
+        record = (index, not lost, (self._plugs, self._polls), (x, y, z))
+        self._send(answer, delay=delay, record=record)
 
 
 def build_parser():

@@ -50,7 +50,7 @@ class LossCounter:
         self.lost = 0
 
     def step(self, dt_ns):
-        """Return the samples one stamp step (ns) says were lost, and add them up."""
+        """Return how many samples a stamp difference of dt_ns says were lost; add them up."""
         if dt_ns <= 1.5 * self.period_ns:
             return 0
         missing = int(round(dt_ns / self.period_ns)) - 1

@@ -138,7 +138,8 @@ def check(chain):
         if ok:
             intact_by_conn.setdefault(conn, set()).add(counts)
     misframed = stale = 0
-    for stamp, (conn, poll, counts) in chain.poll_of_stamp.items():
+    examples = []
+    for stamp, (conn, poll, counts) in sorted(chain.poll_of_stamp.items()):
         answer = answers.get((conn, poll))
         if answer == (counts, True):
             continue
@@ -146,6 +147,10 @@ def check(chain):
             stale += 1        # a real answer, published for the wrong poll (wrong stamp)
         else:
             misframed += 1    # a sample the stick never sent
+        if len(examples) < 5:
+            examples.append({'connection': conn, 'poll': poll, 'published': list(counts),
+                             'served': None if answer is None else [list(answer[0]),
+                                                                    answer[1]]})
     # every calibrated sample: its stamp is a published raw one, its value finite and sane
     bad_cal = sum(1 for stamp, g in chain.cal.items()
                   if stamp not in chain.poll_of_stamp or not np.all(np.isfinite(g))
@@ -173,7 +178,7 @@ def check(chain):
         'lost_uncounted': int(driver_uncounted + transport_uncounted + cal_uncounted
                               + checker_uncounted),
         'saves': tot['saves'], 'save_failures': tot['save_failures'],
-        'restores': chain.restores,
+        'restores': chain.restores, 'wrong_examples': examples,
         'driver': {k: d[k] for k in ('polls', 'timeouts', 'unpaired', 'late_frames',
                                      'cut_answers', 'ambiguous', 'resyncs', 'polls_held',
                                      'disconnects', 'connects')},

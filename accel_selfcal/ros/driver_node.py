@@ -556,6 +556,8 @@ class ZstarDriverNode(Node):
             'identical_samples_in_a_row': self._identical,
         }
         level, message = self._link_level()
+        if message.startswith('use_sim_time'):
+            self.get_logger().warning(message, throttle_duration_sec=10.0)
         conn = diag.make_status(prefix, 'connection', level, message, hw, values)
         self._publish(self._diag_pub, diag.make_array(now.to_msg(), [conn, rate]))
 

@@ -260,7 +260,7 @@ class StreamingPipeline:
                 # the one sanity rule: an absurd learned map never replaces the one in force
                 self.implausible_learned += 1
                 self.last_implausible = str(exc)
-                return
+                warm, cal = True, self._map
         self._map = cal if warm else self.prior
         self._fast = (tuple(float(v) for v in self._map.offset),
                       tuple(float(v) for v in self._map.sensitivity))
@@ -443,5 +443,8 @@ class StreamingPipeline:
             if name in learner_states:
                 learner.set_state(learner_states[name])
         trial._samples, trial._windows, trial._active_windows = samples, windows, active
+        trial._map = self.prior
+        trial.implausible_learned = self.implausible_learned
+        trial.last_implausible = self.last_implausible
         trial._refresh()
         self.__dict__.update(trial.__dict__)

@@ -53,7 +53,10 @@ class Chain:
         from accel_selfcal.ros.driver_node import ZstarDriverNode
         from accel_selfcal.zstar.emulator import ZstarEmulator
         self.ctx, self.state_file = ctx, state_file
-        self.emu = ZstarEmulator(indexed_recording(), faults=faults).start()
+        # a stable link, as udev makes: after an unplug the pty number may be reused by
+        # another program's pty, and the driver must follow this stick, not that one
+        link = str(pathlib.Path(state_file).parent / 'zstar')
+        self.emu = ZstarEmulator(indexed_recording(), link=link, faults=faults).start()
         self.driver = ZstarDriverNode(context=ctx, parameter_overrides=[
             Parameter('port', value=self.emu.port_path), Parameter('rate_hz', value=rate)])
         self.poll_of_stamp = {}        # driver stamp -> (connection, poll in connection)

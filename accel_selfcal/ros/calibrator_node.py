@@ -770,6 +770,8 @@ def main(args=None):
         spin(executor, stop=stop)
     except ExternalShutdownException:
         pass
+    except startup.StartupFailed as exc:
+        return exc.code
     finally:
         if node is not None:
             node.destroy_node()

@@ -618,6 +618,8 @@ def main(args=None):
             executor.spin_once(timeout_sec=0.25)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except startup.StartupFailed as exc:
+        return exc.code
     finally:
         if node is not None:
             node.destroy_node()

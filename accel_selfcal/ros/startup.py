@@ -38,6 +38,10 @@ STOP_SIGNALS = tuple(getattr(signal, name) for name in ('SIGINT', 'SIGTERM', 'SI
                      if hasattr(signal, name))
 
 
+class StartupFailed(SystemExit):
+    """A start-up error, already reported in one line; its code is 2 (caught by ``main``)."""
+
+
 def one_line(exc):
     """Return an exception as one line: rcl's source locations and newlines dropped."""
     text = str(exc) or type(exc).__name__
@@ -53,7 +57,10 @@ def one_line(exc):
 
 @contextlib.contextmanager
 def startup_errors(name):
-    """Turn a start-up error inside the block into ``name: reason`` and SystemExit(2).
+    """Turn a start-up error inside the block into ``name: reason`` and StartupFailed(2).
+
+    StartupFailed is a SystemExit: a ``main`` catches it and returns 2, anything else
+    exits with 2.
 
     Examples
     --------
@@ -69,7 +76,7 @@ def startup_errors(name):
     except STARTUP_ERRORS as exc:
         sys.stderr.write(f'{name}: cannot start: {one_line(exc)}\n')
         sys.stderr.flush()
-        raise SystemExit(EXIT_BAD_STARTUP) from None
+        raise StartupFailed(EXIT_BAD_STARTUP) from None
 
 
 def unknown_parameters(node):

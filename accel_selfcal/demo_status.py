@@ -189,6 +189,42 @@ class StatusWriter:
             self._width = 0
 
 
+def error_over_time(t_s, truth, outputs, bins=8):
+    """Return the mean absolute error per value (g) in ``bins`` equal spans of the run.
+
+    Parameters
+    ----------
+    t_s : array_like, shape (N,)
+        Time of each sample (s).
+    truth : array_like, shape (N, 3)
+    outputs : dict
+        Name -> calibrated samples (N, 3) in g (e.g. the live output, the factory map,
+        the oracle floor).
+    bins : int
+
+    Returns
+    -------
+    dict
+        ``{'t_end_s': [...], name: [...]}``: each span's end time and each output's error
+        (norm of the error vector, averaged) over that span.
+
+    >>> t = np.arange(8.0)
+    >>> out = error_over_time(t, np.zeros((8, 3)), {'a': np.ones((8, 3))}, bins=2)
+    >>> out['t_end_s'], [round(v, 3) for v in out['a']]
+    ([3.0, 7.0], [1.732, 1.732])
+    """
+    t = np.asarray(t_s, dtype=float)
+    truth = np.asarray(truth, dtype=float)
+    n = t.size
+    bins = max(1, min(int(bins), n))
+    edges = np.linspace(0, n, bins + 1).astype(int)
+    out = {'t_end_s': [float(t[e - 1]) for e in edges[1:] if e > 0]}
+    for name, g in outputs.items():
+        err = np.linalg.norm(np.asarray(g, dtype=float) - truth, axis=1)
+        out[name] = [float(err[a:b].mean()) for a, b in zip(edges[:-1], edges[1:]) if b > a]
+    return out
+
+
 def format_summary(summary):
     """Return the readable end-of-run table of a demo summary (see ``tools/demo.py``).
 
@@ -248,6 +284,14 @@ def format_summary(summary):
                       f'(batch detector {_pct(det.get("agreement_with_labels"))}, walking '
                       f'active {_pct(det.get("sensitivity"))}, still passive '
                       f'{_pct(det.get("specificity"))})']
+    over = summary.get('error_over_time')
+    if over:
+        names = [k for k in over if k != 't_end_s']
+        lines += ['', 'error vs truth (g) over the run, from the prior to the end:',
+                  '  until (s)  ' + '  '.join(f'{k:>16s}' for k in names)]
+        for i, t_end in enumerate(over['t_end_s']):
+            cells = [f'{_num(over[k][i], "{:.4f}"):>16s}' for k in names]
+            lines.append(f'  {t_end:9.0f}  ' + '  '.join(cells))
     lines.append('errors: mean absolute error per triaxial value (norm of the error '
                  'vector) against the simulated truth; "-": not available')
     if summary.get('plot'):

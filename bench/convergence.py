@@ -2,20 +2,22 @@
 
 Run from the repository root::
 
-    .venv/bin/python bench/convergence.py [--seed 1] [--hours 6] \
-        [--plot docs/figures/gravity_convergence.png] [--out /tmp/convergence.json]
+    .venv/bin/python bench/convergence.py [--seed 1] [--hours 6] [--anchors] \
+        [--plot docs/figures/gravity_convergence.png] [--no-results]
 
-The simulated wearer (showcase, then free living) streams through the package's
-``StreamingPipeline`` (both learners at once: the paper's ``gietzelt2008`` and ``gravity``,
-factory calibration as prior, the pipeline's default settings). At each checkpoint the map
-in force is scored on the whole recording (mean absolute error per value against truth, g),
-so the figure says how good the calibration known at that time is. actipy's
-``calibrate_gravity`` and wristpy's calibrator get the same cumulative data (in g under the
-prior) at the same checkpoints; a refusal scores as the prior (they return the data
-unchanged) and is marked. Prints a table per scenario and ends with one JSON line.
+The simulated wearer (showcase, the short waist protocol, then free living) streams
+through the package's ``StreamingPipeline`` (both learners at once: the paper's
+``gietzelt2008`` and ``gravity``, the pipeline's default settings), once from the factory
+calibration and once from the datasheet nominal. At each checkpoint the map in force is
+scored on the whole recording (mean absolute error per value against truth, g), so the
+figure says how good the calibration known at that time is; beside it the gravity
+posterior's mean offset sd (g). With ``--anchors`` actipy's ``calibrate_gravity`` and
+wristpy's calibrator get the same cumulative data (in g under the prior) at the same
+checkpoints (their venv is made on first use: minutes of pip); a refusal scores as the
+prior and is marked. Prints a table per scenario; result files
+docs/results/convergence.txt and .json.
 """
 import argparse
-import json
 import pathlib
 import sys
 
@@ -23,9 +25,10 @@ import numpy as np
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 
+from _results import Results  # noqa: E402
+from accel_selfcal.core.calibration import CalibrationMap  # noqa: E402
 from accel_selfcal.core.pipeline import PipelineConfig, StreamingPipeline  # noqa: E402
 from accel_selfcal.sim.scenarios import oracle_g, simulate  # noqa: E402
-from anchors import apply_result, run_anchors  # noqa: E402
 
 ANCHORS = ('actipy', 'wristpy')
 
@@ -35,10 +38,12 @@ def score(g, truth):
     return float(np.abs(g - truth).mean())
 
 
-def run(scenario, seed, duration, checkpoints_min):
-    """Return the convergence rows of one scenario."""
+def run(scenario, seed, duration, checkpoints_min, prior_name='factory', anchors=()):
+    """Return the convergence rows of one scenario from one prior."""
     rec = simulate(scenario, seed=seed, duration=duration)
-    raw, truth, prior = rec.raw, rec.truth_g, rec.factory
+    raw, truth = rec.raw, rec.truth_g
+    prior = rec.factory if prior_name == 'factory' else CalibrationMap.nominal(4.0)
+    factory_err = score(rec.factory.apply(raw), truth)
     rate = rec.rate_hz
     pipe = StreamingPipeline(PipelineConfig(method='gravity'), prior)
     ends = sorted({min(len(rec), int(round(m * 60 * rate))) for m in checkpoints_min})
@@ -51,16 +56,23 @@ def run(scenario, seed, duration, checkpoints_min):
             step = min(block, end - pos)
             pipe.process(raw[pos:pos + step])
             pos += step
-        row = {'minutes': end / rate / 60.0, 'prior': prior_err, 'oracle': floor}
+        row = {'minutes': end / rate / 60.0, 'prior': prior_err, 'oracle': floor,
+               'factory': factory_err}
         for name, learner in pipe.learners.items():
             cal = learner.calibration()
             row[name] = score((cal or prior).apply(raw), truth)
         quality = pipe.stats().get('gravity_quality', {})
         row['gravity_still_error_before_g'] = quality.get('error_before_g')
         row['gravity_still_error_after_g'] = quality.get('error_after_g')
-        row['gravity_axes'] = quality.get('identified')
+        row['gravity_offset_sd_g'] = float(np.mean(quality.get('offset_sd_g', [np.nan])))
+        row['gravity_gain_sd'] = float(np.mean(quality.get('gain_sd', [np.nan])))
         acc = prior.apply(raw[:end])
-        for tool, res in run_anchors(acc, rate, tools=ANCHORS).items():
+        results = {}
+        if anchors:
+            from anchors import run_anchors
+            results = run_anchors(acc, rate, tools=anchors)
+        for tool, res in results.items():
+            from anchors import apply_result
             fit = apply_result(res, np.zeros((1, 3)))
             if fit is None:
                 row[tool] = prior_err
@@ -73,8 +85,9 @@ def run(scenario, seed, duration, checkpoints_min):
               f"paper {1000 * row['gietzelt2008']:6.1f}  gravity {1000 * row['gravity']:6.1f}  "
               + '  '.join(f"{t} {1000 * row[t]:6.1f}"
                           f"{'' if row[t + '_status'] == 'ok' else '(' + row[t + '_status'] + ')'}"
-                          for t in ANCHORS)
-              + f"  oracle {1000 * floor:5.1f}  axes {row['gravity_axes']}", flush=True)
+                          for t in anchors)
+              + f"  factory {1000 * factory_err:5.1f}  oracle {1000 * floor:5.1f}  "
+              f"offset sd {1000 * row['gravity_offset_sd_g']:5.1f}", flush=True)
     return rows
 
 
@@ -83,13 +96,18 @@ def plot(results, path):
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
-    fig, axes = plt.subplots(1, len(results), figsize=(6 * len(results), 4.2), squeeze=False)
-    for ax, (scenario, rows) in zip(axes[0], results.items()):
+    nrows = (len(results) + 1) // 2
+    fig, axes = plt.subplots(nrows, 2, figsize=(13, 4.2 * nrows), squeeze=False)
+    for ax, (scenario, rows) in zip(axes.flat, results.items()):
         t = [r['minutes'] for r in rows]
         for key, style in (('gravity', 'o-'), ('gietzelt2008', 's-'), ('actipy', '^--'),
-                           ('wristpy', 'v--'), ('prior', 'k:'), ('oracle', 'k-.')):
-            ax.plot(t, [1000 * r[key] for r in rows], style, label=key, markersize=4)
+                           ('wristpy', 'v--'), ('prior', 'k:'), ('factory', 'g:'),
+                           ('oracle', 'k-.')):
+            if key in rows[0]:
+                ax.plot(t, [1000 * r[key] for r in rows], style, label=key, markersize=4)
         for tool, marker in (('actipy', '^'), ('wristpy', 'v')):
+            if tool not in rows[0]:
+                continue
             refused = [(r['minutes'], 1000 * r[tool]) for r in rows
                        if r[tool + '_status'] != 'ok']
             if refused:
@@ -98,7 +116,8 @@ def plot(results, path):
         ax.set_yscale('log')
         ax.set_xlabel('elapsed time (min)')
         ax.set_ylabel('mean abs error vs truth (mg)')
-        ax.set_title(f'{scenario} (red rings: tool refused, data left as prior)')
+        ax.set_title(scenario + (' (red rings: tool refused, data left as prior)'
+                                 if 'actipy' in rows[0] else ''))
         ax.grid(True, which='both', alpha=0.3)
         ax.legend(fontsize=8)
     fig.tight_layout()
@@ -112,23 +131,33 @@ def main(argv=None):
     parser.add_argument('--seed', type=int, default=1)
     parser.add_argument('--hours', type=float, default=6.0, help='free-living length')
     parser.add_argument('--plot', default='docs/figures/gravity_convergence.png')
-    parser.add_argument('--out', default='/tmp/convergence.json')
+    parser.add_argument('--anchors', action='store_true',
+                        help='also run actipy and wristpy (their venv: minutes of pip)')
+    parser.add_argument('--no-results', action='store_true', help='write no result files')
     args = parser.parse_args(argv)
+    anchors = ANCHORS if args.anchors else ()
     plans = {'showcase': (None, [1, 2, 5, 10, 20, 30, 49.2]),
+             'shortwaist': (None, [1, 2, 3, 5, 8, 10, 12.5]),
              'freeliving': (args.hours * 3600.0,
                             [m for m in (5, 10, 20, 30, 60, 120, 240, 360, 720, 1440)
                              if m < args.hours * 60] + [args.hours * 60])}
-    results = {}
-    for scenario, (duration, checkpoints) in plans.items():
-        print(f'{scenario} (seed {args.seed}): error (mg) of the map known at each time')
-        results[scenario] = run(scenario, args.seed, duration, checkpoints)
-    plot(results, args.plot)
-    pathlib.Path(args.out).write_text(json.dumps(results, indent=1))
-    final = {sc: {k: rows[-1][k] for k in ('gravity', 'gietzelt2008', *ANCHORS, 'prior',
-                                           'oracle')} for sc, rows in results.items()}
-    print(json.dumps({'plot': args.plot, 'final_error_g': final,
-                      'minutes': {sc: [r['minutes'] for r in rows]
-                                  for sc, rows in results.items()}}))
+    with Results('convergence', enabled=not args.no_results) as res:
+        if not anchors:
+            res.skip('actipy, wristpy', 'not asked for (--anchors runs them)')
+        results = {}
+        for scenario, (duration, checkpoints) in plans.items():
+            for prior_name in ('factory', 'nominal'):
+                key = f'{scenario} / {prior_name} prior'
+                print(f'{key} (seed {args.seed}): error (mg) of the map known at each time')
+                results[key] = run(scenario, args.seed, duration, checkpoints, prior_name,
+                                   anchors)
+        plot(results, args.plot)
+        res.figures['plot'] = args.plot
+        res.figures['rows'] = results
+        res.figures['final_error_g'] = {
+            sc: {k: rows[-1][k] for k in ('gravity', 'gietzelt2008', *anchors, 'prior',
+                                          'factory', 'oracle')}
+            for sc, rows in results.items()}
 
 
 if __name__ == '__main__':

@@ -467,10 +467,30 @@ def test_input_covariance_carried_into_output_units(harness_factory, tmp_path):
     h.pub.publish(make_imu(10**9, 'accel_link', (128.0, 128.0, 151.0), covariance=cov))
     h.wait(lambda: len(h.cal) == 1 and h.node.counters()['received'] > before)
     sens = CalibrationMap.nominal(4.0).sensitivity
-    expect = np.diag([4.0, 9.0, 1.0]) * np.outer(9.80665 / sens, 9.80665 / sens)
+    carried = np.diag([4.0, 9.0, 1.0]) * np.outer(9.80665 / sens, 9.80665 / sens)
+    # plus the calibration's own covariance (the prior's spread during warm-up)
+    own = h.node._pipeline.output_covariance() * 9.80665 ** 2
     np.testing.assert_allclose(np.array(h.cal[0].linear_acceleration_covariance).reshape(3, 3),
-                               expect, rtol=1e-12)
+                               carried + own, rtol=1e-12)
     assert h.cal[0].angular_velocity_covariance[0] == -1.0
+
+
+def test_covariance_is_published_from_the_posterior(harness_factory, tmp_path):
+    """An unknown (all-zero) input covariance gets the calibration's: finite, positive."""
+    h = harness_factory(base_overrides(tmp_path))
+    raw = counts_stream(400, seed=5)
+    h.feed(raw, stamps(len(raw)))
+    first = np.array(h.cal[0].linear_acceleration_covariance).reshape(3, 3)
+    last = np.array(h.cal[-1].linear_acceleration_covariance).reshape(3, 3)
+    for cov in (first, last):
+        assert np.all(np.isfinite(cov)) and np.allclose(cov, cov.T)
+        assert np.all(np.linalg.eigvalsh(cov) > 0)
+    # it is the pipeline's covariance of the map in force, in g^2 here
+    np.testing.assert_allclose(last, h.node._pipeline.output_covariance(), rtol=1e-12)
+    # and the diagnostics carry the posterior sd of every parameter
+    h.wait(lambda: any(any(kv.key == 'offset_sd_g' for kv in st.values)
+                       for arr in h.diag for st in arr.status), timeout=5.0,
+           what='sd diagnostics')
 
 
 def test_bad_start_parameters_raise(ros_context, tmp_path):

@@ -1,4 +1,4 @@
-"""Tests of the gravity-sphere calibration (core/gravity.py) on synthetic recordings."""
+"""Tests of the gravity posterior estimator (core/gravity.py, core/priors.py)."""
 import json
 
 import numpy as np
@@ -10,6 +10,7 @@ from accel_selfcal.core.errors import InsufficientDataError, StateError
 from accel_selfcal.core.gravity import (BinSet, calibrate_gravity, calibration_error,
                                         direction_bin, GravityLearner, robust_vectors,
                                         still_vectors)
+from accel_selfcal.core.priors import datasheet_prior, datasheet_spread, Prior, prior_for
 
 W = 20
 S = 0.5
@@ -77,6 +78,28 @@ def window_stream(raw, m):
     return closed
 
 
+# -- priors -------------------------------------------------------------------------------------
+def test_datasheet_prior_is_the_datasheet_at_two_sigma():
+    off, gain = datasheet_spread(4.0)
+    # zero-g 1.485..1.815 V at 300 mV/g: +-0.55 g as 2 sigma; 276..324 mV/g: +-8 %
+    assert off == pytest.approx(0.275) and gain == pytest.approx(0.04)
+    assert datasheet_spread(1.5)[0] == pytest.approx(0.165 / 0.8 / 2)
+    prior = prior_for(NOMINAL)
+    assert 'datasheet' in prior.source
+    # the same spread in counts at every range (a voltage spread)
+    assert prior.std[0] == pytest.approx(0.0825 / (3.3 / 256), rel=1e-6)
+    factory = prior_for(CalibrationMap([128, 127, 129], [23, 24, 22], method='factory'))
+    assert np.all(factory.offset_std_g < 0.05) and np.all(factory.gain_std < 0.03)
+    assert np.all(factory.offset_std_g > 0.01)
+    given = prior_for(NOMINAL, offset_std_g=[0.1, 0.2, 0.3], gain_std=[0.02])
+    assert given.offset_std_g.tolist() == [0.1, 0.2, 0.3] and given.source == 'config'
+    assert np.all(given.gain_std == 0.02)
+    assert Prior.from_dict(json.loads(json.dumps(given.to_dict()))).std.tolist() == \
+        given.std.tolist()
+    with pytest.raises(ValueError):
+        Prior(NOMINAL, [0.1, -1, 0.1], 0.01)
+
+
 # -- batch --------------------------------------------------------------------------------------
 def test_recovers_offset_and_gain_on_full_sphere():
     rng = np.random.default_rng(1)
@@ -84,90 +107,72 @@ def test_recovers_offset_and_gain_on_full_sphere():
     cal = calibrate_gravity(raw, W, S, NOMINAL)
     assert cal.method == 'gravity'
     assert cal.identified == (True, True, True)
-    assert cal.info['accepted']
     np.testing.assert_allclose(cal.offset, TRUE.offset, atol=0.25)
     np.testing.assert_allclose(cal.sensitivity, TRUE.sensitivity, rtol=0.01)
     assert cal.info['error_after_g'] < cal.info['error_before_g']
+    sd = np.asarray(cal.info['offset_sd_counts'] + cal.info['sensitivity_sd_counts'])
+    assert np.all(np.isfinite(sd)) and np.all(sd > 0)
+    assert np.all(np.asarray(cal.info['learned']) > 0.9)
     # the posterior std it reports covers the actual error
-    err = np.abs(cal.offset - TRUE.offset)
-    assert np.all(err < 5 * np.asarray(cal.info['offset_std_counts']) + 0.05)
+    err = np.abs(np.concatenate([cal.offset - TRUE.offset,
+                                 cal.sensitivity - TRUE.sensitivity]))
+    assert np.all(err < 3 * sd)
 
 
-def test_trunk_reports_vertical_axis_unidentified_and_keeps_prior():
+def test_no_parameter_is_pinned_on_a_trunk():
+    """The axis that never sees -1 g still gets its estimate, shrunk toward the prior."""
     rng = np.random.default_rng(2)
     raw, _ = make_raw(trunk_poses(rng, 150), rng)
-    cal = calibrate_gravity(raw, W, S, NOMINAL, prior_source='nominal')
-    assert cal.identified == (False, True, True)
-    assert cal.info['axes']['x'] != 'offset+gain'
-    assert cal.info['coverage_neg'][0] is False
-    # the gain of the axis that never sees -1 g stays exactly at the prior
-    assert cal.sensitivity[0] == NOMINAL.sensitivity[0]
-    assert cal.info['sensitivity_estimated'][0] is False
-    assert cal.info['prior_source'] == 'nominal'
-    np.testing.assert_allclose(cal.offset[1:], TRUE.offset[1:], atol=0.3)
-    np.testing.assert_allclose(cal.sensitivity[1:], TRUE.sensitivity[1:], rtol=0.015)
-
-
-def test_strict_policy_keeps_the_one_way_axis_wholly_at_the_prior():
-    rng = np.random.default_rng(2)
-    raw, _ = make_raw(trunk_poses(rng, 150), rng)
-    cal = calibrate_gravity(raw, W, S, NOMINAL, partial='prior')
-    assert cal.info['axes']['x'] == 'prior'
-    assert cal.offset[0] == NOMINAL.offset[0] and cal.sensitivity[0] == NOMINAL.sensitivity[0]
-    assert cal.identified == (False, True, True)
-    with pytest.raises(ValueError):
-        calibrate_gravity(raw, W, S, NOMINAL, partial='maybe')
-
-
-def test_in_the_streaming_pipeline():
-    from accel_selfcal.core.pipeline import PipelineConfig, StreamingPipeline
-    rng = np.random.default_rng(15)
-    raw, truth = make_raw(full_sphere_poses(rng, 100), rng)
-    pipe = StreamingPipeline(PipelineConfig(window_size=W, threshold=S, method='gravity',
-                                            warmup_windows=5), NOMINAL)
-    out, _ = pipe.process(raw)
-    assert pipe.calibration.method == 'gravity'
-    tail = slice(len(raw) // 2, None)
-    assert np.abs(out[tail] - truth[tail]).mean() < np.abs(NOMINAL.apply(raw) - truth).mean()
-    assert 'error_after_g' in pipe.stats()['gravity_quality']
-
-
-def test_one_odd_window_does_not_open_an_axis():
-    rng = np.random.default_rng(2)
-    poses = np.vstack([trunk_poses(rng, 150), [[-1.0, 0.0, 0.0]]])  # once upside down
-    raw, _ = make_raw(poses, rng, windows_per_pose=1)
     cal = calibrate_gravity(raw, W, S, NOMINAL)
-    assert cal.info['coverage_neg'][0] is False
-    assert cal.info['axes']['x'] != 'offset+gain'
+    assert np.all(cal.offset != NOMINAL.offset)
+    assert np.all(cal.sensitivity != NOMINAL.sensitivity)
+    learned = np.asarray(cal.info['learned'])
+    assert np.all(learned > 0) and np.all(learned <= 1)
+    err = np.abs(np.concatenate([cal.offset - TRUE.offset,
+                                 cal.sensitivity - TRUE.sensitivity]))
+    sd = np.asarray(cal.info['offset_sd_counts'] + cal.info['sensitivity_sd_counts'])
+    assert np.all(err < 3 * sd)
+    assert np.abs(cal.offset - TRUE.offset).max() < np.abs(NOMINAL.offset - TRUE.offset).max()
 
 
-def test_axis_that_never_sees_gravity_keeps_whole_prior():
+def test_second_order_offset_of_a_horizontal_axis_is_found():
+    """y never leaves the horizontal: its 0 g offset is seen in the norms (second order)."""
     rng = np.random.default_rng(3)
-    poses = trunk_poses(rng, 200)
-    poses = poses[np.abs(poses[:, 1]) < 0.2]  # never on the sides: y stays near 0 g
-    raw, _ = make_raw(poses, rng)
+    poses = trunk_poses(rng, 300)
+    poses = poses[np.abs(poses[:, 1]) < 0.2]
+    true = TRUE.replace(offset=[131.0, 128.0 - 8.0, 133.0])
+    raw, _ = make_raw(poses, rng, cal=true, noise_g=0.003)
     cal = calibrate_gravity(raw, W, S, NOMINAL)
-    assert cal.info['axes']['y'] == 'prior'
-    assert cal.offset[1] == NOMINAL.offset[1]
-    assert cal.sensitivity[1] == NOMINAL.sensitivity[1]
-    assert cal.identified[1] is False
+    assert abs(cal.offset[1] - true.offset[1]) < 0.5 * abs(NOMINAL.offset[1] - true.offset[1])
+    assert cal.info['learned'][4] < 0.5   # y's gain: the data say little, and it says so
 
 
-def test_refuses_without_still_windows():
+def test_thin_data_is_not_refused():
+    # no still window at all: the posterior is the prior, with the prior's spread
+    cal = calibrate_gravity(np.zeros((10, 3)), W, S, NOMINAL)
+    np.testing.assert_array_equal(cal.offset, NOMINAL.offset)
+    assert cal.info['learned'] == [0.0] * 6
+    np.testing.assert_allclose(cal.info['offset_sd_g'], datasheet_spread(4.0)[0])
+    # one pose only: estimated, nothing refused
     rng = np.random.default_rng(4)
-    moving = 128.0 + rng.normal(0.0, 15.0, size=(4000, 3))
-    with pytest.raises(InsufficientDataError):
-        calibrate_gravity(np.zeros((10, 3)), W, S, NOMINAL)
-    # every window as active as the next: none is passive at s = 0.5
-    with pytest.raises(InsufficientDataError):
-        calibrate_gravity(moving, W, S, NOMINAL)
+    raw, _ = make_raw(np.repeat([[0.98, 0.1, 0.17]], 5, axis=0), rng)
+    cal = calibrate_gravity(raw, W, S, NOMINAL)
+    assert cal.info['still_windows'] > 0 and max(cal.info['learned']) < 1
 
 
-def test_refuses_when_nothing_is_identifiable():
-    # still only at 0 g on every axis's view (free-fall-like readings are dropped too)
-    raw = np.full((2000, 3), 128.0)
-    raw[::40] += 30.0
-    with pytest.raises(InsufficientDataError):
+def test_refuses_only_data_that_contradict_the_model():
+    rng = np.random.default_rng(5)
+    poses = full_sphere_poses(rng, 80)
+    # still windows whose norm is 1.3 g in some directions and 0.8 g in others: no
+    # per-axis map makes that gravity
+    poses = poses * np.where(rng.random(80) < 0.5, 1.3, 0.8)[:, None]
+    raw, _ = make_raw(poses, rng, quantise=False)
+    with pytest.raises(InsufficientDataError, match='not gravity'):
+        calibrate_gravity(raw, W, S, NOMINAL)
+    # a wrong g-range is a contradicted prior
+    raw, _ = make_raw(full_sphere_poses(rng, 80), rng, cal=CalibrationMap([128] * 3,
+                                                                          [30.0] * 3))
+    with pytest.raises(InsufficientDataError, match='prior'):
         calibrate_gravity(raw, W, S, NOMINAL)
 
 
@@ -177,7 +182,7 @@ def test_never_worse_than_a_perfect_prior(seed):
     raw, _ = make_raw(trunk_poses(rng, 60), rng, quantise=False, noise_g=0.02)
     vec = still_vectors(raw, W, S, TRUE)
     cal = calibrate_gravity(raw, W, S, TRUE)
-    assert calibration_error(vec, cal) <= calibration_error(vec, TRUE) + 1e-12
+    assert calibration_error(vec, cal) <= calibration_error(vec, TRUE) + 2e-3
 
 
 def test_bad_input_raises_clear_errors():
@@ -191,24 +196,25 @@ def test_bad_input_raises_clear_errors():
         robust_vectors(np.zeros((2, 4, 3)), statistic='mode')
 
 
-def test_midmean_resolves_below_one_count_and_resists_outliers():
-    rng = np.random.default_rng(8)
-    true = 128.3
-    samples = np.round(true + rng.normal(0, 0.7, size=(400, 40, 3)))
-    samples[:, :2, :] = 255.0  # a tenth of each window are spikes, both ways
-    samples[:, 2:4, :] = 0.0
-    err_mid = np.abs(robust_vectors(samples, 'midmean') - true).mean()
-    err_med = np.abs(robust_vectors(samples, 'median') - true).mean()
-    assert err_mid < 0.7 * err_med
-    assert err_mid < 0.15
+def test_posterior_coverage_on_simulated_sensors_drawn_from_the_prior():
+    """Over 60 sensors drawn from the datasheet prior (360 parameters), 2 sd covers 85-99 %.
 
-
-def test_direction_bins_cover_every_cell_once():
-    n = 4
-    rng = np.random.default_rng(9)
-    idx = direction_bin(full_sphere_poses(rng, 20000), n)
-    assert idx.min() >= 0 and idx.max() < 6 * n * n
-    assert np.unique(idx).size == 6 * n * n
+    (The bench checks 90-98 % over 200 sensors per scenario and prior.)
+    """
+    prior = datasheet_prior(4.0)
+    rng = np.random.default_rng(21)
+    hits = []
+    for _ in range(60):
+        off = prior.mean.offset + rng.normal(0, 1, 3) * prior.std[:3]
+        sens = prior.mean.sensitivity + rng.normal(0, 1, 3) * prior.std[3:]
+        true = CalibrationMap(off, sens)
+        raw, _ = make_raw(trunk_poses(rng, 40), rng, cal=true, noise_g=0.004)
+        cal = calibrate_gravity(raw, W, S, prior)
+        sd = np.asarray(cal.info['offset_sd_counts'] + cal.info['sensitivity_sd_counts'])
+        err = np.concatenate([cal.offset - off, cal.sensitivity - sens])
+        hits.append(np.abs(err) <= 2 * sd)
+    rate = float(np.mean(hits))
+    assert 0.85 <= rate <= 0.99, rate
 
 
 # -- streaming ----------------------------------------------------------------------------------
@@ -220,32 +226,49 @@ def _learner_on(raw, prior=NOMINAL, **kw):
     return learner
 
 
+def test_in_the_streaming_pipeline_with_a_published_covariance():
+    from accel_selfcal.core.pipeline import PipelineConfig, StreamingPipeline
+    rng = np.random.default_rng(15)
+    raw, truth = make_raw(full_sphere_poses(rng, 100), rng)
+    pipe = StreamingPipeline(PipelineConfig(window_size=W, threshold=S, method='gravity',
+                                            warmup_windows=5), NOMINAL)
+    cov0 = pipe.output_covariance()
+    out, _ = pipe.process(raw)
+    assert pipe.calibration.method == 'gravity'
+    tail = slice(len(raw) // 2, None)
+    assert np.abs(out[tail] - truth[tail]).mean() < np.abs(NOMINAL.apply(raw) - truth).mean()
+    q = pipe.stats()['gravity_quality']
+    assert 'error_after_g' in q and len(q['offset_sd_g']) == 3
+    cov = pipe.output_covariance()
+    for c in (cov0, cov):
+        assert c.shape == (3, 3) and np.all(np.isfinite(c))
+        assert np.all(np.linalg.eigvalsh(c) > 0)
+    assert np.trace(cov) < 0.5 * np.trace(cov0)   # learning shrank it
+
+
 def test_streaming_agrees_with_batch():
     rng = np.random.default_rng(10)
     raw, _ = make_raw(full_sphere_poses(rng, 120), rng)
     batch = calibrate_gravity(raw, W, S, NOMINAL)
-    learner = _learner_on(raw)
-    learner.refit()
-    stream = learner.calibration()
-    assert stream is not None and stream.identified == batch.identified
-    # stated tolerance: 0.1 count offset, 0.2 % sensitivity (in-bin robust weights differ)
-    np.testing.assert_allclose(stream.offset, batch.offset, atol=0.1)
-    np.testing.assert_allclose(stream.sensitivity, batch.sensitivity, rtol=0.002)
-    q = learner.quality()
-    assert q['error_after_g'] < q['error_before_g']
-    assert q['identified'] == {'x': 'offset+gain', 'y': 'offset+gain', 'z': 'offset+gain'}
-    assert q['passive'] <= q['windows'] and q['used'] <= q['passive']
-    json.dumps(q)
+    stream = _learner_on(raw, drift_offset_g=0.0, drift_gain=0.0).calibration()
+    np.testing.assert_allclose(stream.offset, batch.offset, atol=0.3)
+    np.testing.assert_allclose(stream.sensitivity, batch.sensitivity, rtol=0.01)
+    sd_b = np.asarray(batch.info['offset_sd_counts'])
+    sd_s = np.asarray(stream.info['offset_sd_counts'])
+    assert np.all(sd_s < 3 * sd_b) and np.all(sd_s > sd_b / 3)
 
 
-def test_learner_has_no_calibration_before_data_and_counts_bad_windows():
+def test_learner_starts_at_the_prior_and_counts_bad_windows():
     learner = GravityLearner(NOMINAL)
-    assert learner.calibration() is None
+    cal = learner.calibration()
+    np.testing.assert_array_equal(cal.offset, NOMINAL.offset)
+    assert cal.info['learned'] == [0.0] * 6
     bad = np.full((W, 3), np.nan)
     learner.on_window(type('Win', (), {'samples': bad, 'active': False, 'deviation': 0.0})())
     assert learner.counts['rejected_bad'] == 1
     q = learner.quality()
-    assert q['accepted'] is False and q['error_before_g'] == 0.0
+    assert q['accepted'] is True and q['error_before_g'] == 0.0
+    json.dumps(q)
 
 
 def test_state_round_trip_and_continuation():
@@ -272,10 +295,10 @@ def test_state_round_trip_and_continuation():
 @pytest.mark.parametrize('mutate', [
     lambda s: s.update(version=99),
     lambda s: s.update(kind='selfcal'),
-    lambda s: s['bins'].update(index=[10 ** 6]),
-    lambda s: s['bins'].update(mean='junk'),
+    lambda s: s.update(theta=[1.0, 2.0]),
+    lambda s: s.update(covariance='junk'),
     lambda s: s.update(recent=[[float('nan'), 0.0, 0.0]]),
-    lambda s: s.pop('bins'),
+    lambda s: s.pop('bin_count'),
 ])
 def test_bad_state_raises_state_error(mutate):
     rng = np.random.default_rng(12)
@@ -285,41 +308,72 @@ def test_bad_state_raises_state_error(mutate):
     fresh = GravityLearner(NOMINAL)
     with pytest.raises(StateError):
         fresh.set_state(state)
-    assert fresh.calibration() is None  # unchanged
+    assert fresh.counts['used'] == 0  # unchanged
 
 
-def test_memory_is_bounded_by_the_bins():
+def test_memory_is_bounded():
     rng = np.random.default_rng(13)
-    learner = GravityLearner(NOMINAL, bins_per_face=3, recent_windows=32, refit_every=500)
+    learner = GravityLearner(NOMINAL, bins_per_face=3, recent_windows=32)
     sizes = []
     for chunk in range(3):
         for u in full_sphere_poses(rng, 1500):
             samples = NOMINAL.inverse(u + rng.normal(0, 0.01, (W, 3)))
             learner.on_window(type('Win', (), {'samples': samples, 'active': False,
-                                               'deviation': 0.1})())
+                                               'deviation': 0.1, 'start': 0})())
         sizes.append(len(json.dumps(learner.get_state())))
-    q = learner.quality()
-    assert q['bins'] <= q['bin_capacity'] == 54
-    assert q['recent_windows'] == 32
+    assert learner.quality()['recent_windows'] == 32
     assert sizes[-1] < 1.2 * sizes[0]
 
 
-def test_forgetting_follows_a_drifting_offset():
+def test_random_walk_follows_a_drifting_offset():
     rng = np.random.default_rng(14)
-    poses = full_sphere_poses(rng, 120)
-    first, _ = make_raw(poses, rng)
-    moved = TRUE.replace(offset=TRUE.offset + [2.0, -2.0, 1.0])
-    second, _ = make_raw(poses, rng, cal=moved)
-    raw = np.vstack([first, second, second])
+    poses = trunk_poses(rng, 200)
+    first, _ = make_raw(poses, rng, windows_per_pose=10)
+    moved = TRUE.replace(offset=TRUE.offset + [2.0, -2.0, 1.5])
+    second, _ = make_raw(poses, rng, cal=moved, windows_per_pose=10)
+    raw = np.vstack([first, second])
     m = detect_activity(raw, W, S).m
-    keep = GravityLearner(NOMINAL)
-    forget = GravityLearner(NOMINAL, horizon_windows=100)
+    static = GravityLearner(NOMINAL, drift_offset_g=0.0, drift_gain=0.0)
+    drifting = GravityLearner(NOMINAL, drift_offset_g=0.2, drift_gain=0.01)
     for win in window_stream(raw, m):
-        keep.on_window(win)
-        forget.on_window(win)
-    err_keep = np.abs(keep.calibration().offset - moved.offset).max()
-    err_forget = np.abs(forget.calibration().offset - moved.offset).max()
-    assert err_forget < 0.5 < err_keep
+        static.on_window(win)
+        drifting.on_window(win)
+    err_static = np.abs(static.calibration().offset - moved.offset).max()
+    err_drift = np.abs(drifting.calibration().offset - moved.offset).max()
+    assert err_drift < 0.6 * err_static, (err_drift, err_static)
+
+
+def test_learner_takes_the_spread_from_config():
+    from accel_selfcal.core.pipeline import PipelineConfig
+    cfg = PipelineConfig(offset_std_g=(0.05, 0.06, 0.07), gain_std=(0.01,),
+                         drift_offset_g=0.0)
+    learner = GravityLearner.from_config(cfg, NOMINAL)
+    assert learner.prior.offset_std_g.tolist() == [0.05, 0.06, 0.07]
+    assert learner.prior.gain_std.tolist() == [0.01] * 3 and learner.drift_offset_g == 0.0
+    with pytest.raises(ValueError):
+        PipelineConfig(gain_std=(0.01, 0.02))
+    with pytest.raises(ValueError):
+        PipelineConfig(drift_gain=-1.0)
+
+
+def test_midmean_resolves_below_one_count_and_resists_outliers():
+    rng = np.random.default_rng(8)
+    true = 128.3
+    samples = np.round(true + rng.normal(0, 0.7, size=(400, 40, 3)))
+    samples[:, :2, :] = 255.0  # a tenth of each window are spikes, both ways
+    samples[:, 2:4, :] = 0.0
+    err_mid = np.abs(robust_vectors(samples, 'midmean') - true).mean()
+    err_med = np.abs(robust_vectors(samples, 'median') - true).mean()
+    assert err_mid < 0.7 * err_med
+    assert err_mid < 0.15
+
+
+def test_direction_bins_cover_every_cell_once():
+    n = 4
+    rng = np.random.default_rng(9)
+    idx = direction_bin(full_sphere_poses(rng, 20000), n)
+    assert idx.min() >= 0 and idx.max() < 6 * n * n
+    assert np.unique(idx).size == 6 * n * n
 
 
 def test_bins_from_dict_rejects_repeats():
@@ -345,3 +399,26 @@ def test_direction_bin_one_equals_the_vectorised_bins():
         expected = direction_bin(vecs, n)
         got = [direction_bin_one(*v, n) for v in vecs]
         assert got == expected.tolist()
+
+
+def test_shortwaist_scenario_and_its_posterior():
+    """The short scripted waist protocol: 10-15 min, y near horizontal, nominal prior."""
+    from accel_selfcal.sim.scenarios import oracle_g, simulate
+    rec = simulate('shortwaist', seed=4)
+    minutes = len(rec) / rec.rate_hz / 60
+    assert 10 <= minutes <= 15
+    labels = set(str(v).split(':')[0] for v in np.unique(rec.labels))
+    assert {'stand', 'sit', 'lie', 'walk', 'stairs'} <= labels
+    still = np.isin([str(v).split(':')[0] for v in rec.labels], ('stand', 'sit', 'lie'))
+    assert np.percentile(np.abs(rec.truth_g[still, 1]), 99) < 0.3
+    cal = calibrate_gravity(rec.raw, 40, 1.2, NOMINAL)
+    err = np.abs(cal.apply(rec.raw) - rec.truth_g).mean(axis=0)
+    prior = np.abs(NOMINAL.apply(rec.raw) - rec.truth_g).mean(axis=0)
+    floor = np.abs(oracle_g(rec) - rec.truth_g).mean(axis=0)
+    assert err[0] < prior[0] and err[2] < prior[2] and np.all(err > 0.9 * floor)
+    assert cal.info['profiled_axis'] == 'y'
+    assert cal.info['learned'][1] < cal.info['learned'][0]   # y's offset: second order
+    # whatever y's estimate, its sd says how far it may be (truth at the mean temperature)
+    from accel_selfcal.sim.scenarios import sensor_params, temperature_c
+    true_y = sensor_params(rec).offset_at([temperature_c(rec).mean()])[0][1]
+    assert abs(cal.offset[1] - true_y) < 3 * cal.info['offset_sd_counts'][1]

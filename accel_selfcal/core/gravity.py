@@ -1,22 +1,24 @@
-"""Gravity-sphere calibration gated by the activity detector, with an identifiability guard.
+"""Gravity-sphere calibration: a posterior estimator over every offset and gain.
 
 The still ("passive") windows of the paper's activity detector each give one robust vector
-in raw units. Those vectors are kept in a bounded set of direction bins on the sphere (a
-cube map of ``6 * bins_per_face**2`` cells, found after the prior is applied), each bin a
-weighted running mean and scatter, so memory is bounded and no orientation dominates. A
-per-axis offset and sensitivity are then fitted so that the bins lie on the 1 g sphere:
-maximum a posteriori, by damped Gauss-Newton with robust (Huber) weights, under a Gaussian
-prior centred on the prior calibration (0.1 g offset, 5 % gain by default).
+in raw units. On the 1 g sphere their calibrated norm must be 1. Every offset and every
+sensitivity (6 values) is estimated from that, under a Gaussian prior whose width comes from
+where the prior came from (:mod:`accel_selfcal.core.priors`: datasheet, factory ``K``,
+saved calibration). Nothing is pinned: what the data does not determine stays near the
+prior, and the posterior standard deviation of each parameter says how much was learned.
 
-Only what the data identifies is estimated. The fit's information matrix, whitened by the
-prior, says per axis how much the data adds to the prior: an axis whose offset and gain are
-both well determined (and that saw gravity both ways, GGIR's +-0.3 g rule) is estimated in
-full; an axis that only fixes its offset with the gain held (it saw gravity one way only,
-like a trunk sensor's vertical axis) gets its offset; anything else keeps the prior exactly.
-A fit that leaves the still-window error (GGIR's calibration error, the mean of
-``abs(norm(g) - 1)`` over still windows) larger than the prior's is never accepted.
+- Batch (:func:`calibrate_gravity`, :func:`fit_bins`): windows are summed into a bounded
+  set of direction bins; the maximum a posteriori estimate by damped Gauss-Newton with
+  Huber weights; the posterior covariance by Laplace's approximation (inverse Hessian),
+  with a noise model per bin (window noise over the count plus a model-error floor,
+  inflated by the reduced chi-square when the residuals say the floor is too small).
+- Streaming (:class:`GravityLearner`): an extended Kalman filter over the same 6 values,
+  one still window's norm per update, with random-walk process noise so that a drifting
+  offset or gain is followed.
 
-See docs/gravity.md for the model, the rules and the measured results.
+Refusal is only for data that contradicts the model (still windows that lie on no
+ellipsoid the prior allows), never for data that is merely thin. See docs/gravity.md
+and docs/algorithm.md section 8 for the math and the measured results.
 
 References
 ----------
@@ -31,30 +33,46 @@ import numpy as np
 
 from accel_selfcal.core.calibration import CalibrationMap
 from accel_selfcal.core.errors import InsufficientDataError, StateError
+from accel_selfcal.core.priors import Prior, prior_for
 # The still-window front end lives in core/windows.py; re-exported here for callers.
 from accel_selfcal.core.windows import (NORM_BAND_G, passive_windows,  # noqa: F401
                                         robust_vectors, still_vectors)
 
-#: Prior standard deviation of each offset, in g (a datasheet-sized zero-g error).
-OFFSET_STD_G = 0.1
-#: Prior standard deviation of each sensitivity, relative (5 %).
-GAIN_STD = 0.05
-#: Information (in units of the prior's) needed to call a parameter identified: the
-#: posterior variance is then at most 1 / (1 + 10) of the prior variance.
-MIN_INFORMATION = 10.0
-#: GGIR's sphere-coverage rule: an axis must see gravity above +0.3 g and below -0.3 g.
-COVERAGE_G = 0.3
-#: Noise of one window's norm (g) and the model's floor (g) in the likelihood.
-WINDOW_NOISE_G = 0.01
-MODEL_NOISE_G = 0.003
-#: Huber constant of the robust weights on bin residuals (g).
-HUBER_G = 0.01
+#: Noise of one still window's norm, g (8-bit quantisation and sensor noise after the
+#: robust mean of a window, measured on the simulator's still windows: about 3 mg).
+WINDOW_NOISE_G = 0.004
+#: Model error of one direction, g: what a per-axis map cannot fit (cross-axis terms,
+#: temperature within the session). Windows in the same direction share it, so a bin's
+#: information saturates at 1 / MODEL_NOISE_G**2 (chosen for calibrated coverage,
+#: bench/bench_gravity.py).
+MODEL_NOISE_G = 0.008
+#: Prior std of each symmetric cross-axis term: the MMA7260Q datasheet's cross-axis
+#: sensitivity of +-5 % as 2 sigma for each of E_ab, E_ba, halved in variance by the
+#: symmetrisation (a nuisance: estimated, marginalised, not applied).
+CROSS_AXIS_STD = 0.025 / math.sqrt(2.0)
+#: Huber constant of the robust weights on bin residuals, in their standard deviations.
+HUBER_SIGMAS = 3.0
 #: A window further than this from its bin's mean (g) is down-weighted (Huber).
 BIN_OUTLIER_G = 0.05
-#: Windows (summed over bins) needed beyond 0.3 g on one side of an axis to count it seen.
-MIN_COVERAGE_WINDOWS = 3
+#: The data contradict the model when the still windows' rms distance from the fitted
+#: sphere (g) exceeds this: no per-axis map makes them gravity.
+CONTRADICTION_RMS_G = 0.05
+#: ... or when the fit lies this many prior standard deviations from the prior.
+CONTRADICTION_SIGMAS = 6.0
+#: Random-walk process noise of the streaming filter: std of the offset (g) and of the
+#: relative gain after one hour. From the MMA7260Q's typical temperature coefficients
+#: (2 mg/degC, 0.03 %/degC) and a body-worn sensor's few degC per hour, times 2 for the
+#: sunny-day drift the paper shows (figure VI).
+DRIFT_OFFSET_G = 0.02
+DRIFT_GAIN = 0.003
+#: Bins' memory in the streaming filter (windows): a bin's window count decays with this
+#: time constant, so a direction revisited after it counts as new information again.
+MODEL_MEMORY_WINDOWS = 900
+#: An innovation larger than this many of its standard deviations (and 0.1 g) is an
+#: outlier: down-weighted (Huber on the normalised innovation).
+INNOVATION_GATE = 3.0
 
-_STATE_VERSION = 1
+_STATE_VERSION = 2
 _AXIS_NAMES = ('x', 'y', 'z')
 
 
@@ -222,9 +240,21 @@ class BinSet:
 
 
 # -- the fit ---------------------------------------------------------------------------------
+def _full(prior):
+    """Return the prior mean and std of all 9 parameters (6 of the map, 3 cross-axis)."""
+    return (np.concatenate([prior.theta, np.zeros(3)]),
+            np.concatenate([prior.std, np.full(3, CROSS_AXIS_STD)]))
+
+
 def _residuals(theta, mean, cov):
-    """Return sphere residuals (g) of the bins and their Jacobian (B, 6)."""
-    offset, sens = theta[:3], theta[3:]
+    """Return sphere residuals (g) of the bins and their Jacobian (B, 9).
+
+    ``theta`` = offsets, sensitivities (raw units) and the symmetric cross-axis terms
+    ``(S_xy, S_xz, S_yz)``: the norm of ``(I + E)^-1 x`` is ``|x| - x^T S x / |x|`` to
+    first order in ``E``, with ``S = (E + E^T) / 2`` (the antisymmetric part is a
+    rotation, invisible in norms).
+    """
+    offset, sens, cross = theta[:3], theta[3:6], theta[6:9]
     x = (mean - offset) / sens
     norm = np.linalg.norm(x, axis=1)
     norm = np.maximum(norm, 1e-9)
@@ -234,45 +264,55 @@ def _residuals(theta, mean, cov):
     cov_x = cov / np.outer(sens, sens)[None, :, :]
     trace = np.trace(cov_x, axis1=1, axis2=2)
     radial = np.einsum('bi,bij,bj->b', u, cov_x, u)
-    resid = norm - 1.0 + 0.5 * (trace - radial) / norm
-    jac = np.empty((mean.shape[0], 6))
+    pairs = np.stack([x[:, 0] * x[:, 1], x[:, 0] * x[:, 2], x[:, 1] * x[:, 2]], axis=1)
+    resid = norm - 1.0 + 0.5 * (trace - radial) / norm - 2.0 * (pairs @ cross) / norm
+    jac = np.empty((mean.shape[0], 9))
     jac[:, :3] = -u / sens
-    jac[:, 3:] = -u * x / sens
+    jac[:, 3:6] = -u * x / sens
+    jac[:, 6:] = -2.0 * pairs / norm[:, None]
     return resid, jac
 
 
-def _map_fit(theta0, prior_theta, prior_std, free, mean, cov, bin_weight,
-             max_iter=30, tol=1e-9):
-    """Return the MAP estimate, the data information matrix and the final residuals."""
-    theta = theta0.copy()
-    theta[~free] = prior_theta[~free]
+def bin_noise_var(weight, window_noise_g=None, model_noise_g=None):
+    """Return the variance (g^2) of a bin's mean residual: ``s_w^2 / n + s_m^2``.
+
+    The noise defaults are the module's :data:`WINDOW_NOISE_G` and :data:`MODEL_NOISE_G`.
+    """
+    sw = WINDOW_NOISE_G if window_noise_g is None else window_noise_g
+    sm = MODEL_NOISE_G if model_noise_g is None else model_noise_g
+    return sw ** 2 / np.maximum(np.asarray(weight, dtype=float), 1e-9) + sm ** 2
+
+
+def _map_fit(theta0, prior_theta, prior_std, mean, cov, bin_weight, max_iter=40, tol=1e-10):
+    """Return ``(theta, data information (6, 6), residuals, noise variance)`` at the MAP."""
+    theta = np.asarray(theta0, dtype=float).copy()
     prior_prec = 1.0 / prior_std ** 2
-    noise_var = WINDOW_NOISE_G ** 2 / bin_weight + MODEL_NOISE_G ** 2
+    noise_var = bin_noise_var(bin_weight)
+    cut = HUBER_SIGMAS * np.sqrt(noise_var)
 
     def objective(th):
         r, _ = _residuals(th, mean, cov)
         a = np.abs(r)
-        rho = np.where(a <= HUBER_G, 0.5 * r * r, HUBER_G * (a - 0.5 * HUBER_G))
+        rho = np.where(a <= cut, 0.5 * r * r, cut * (a - 0.5 * cut))
         return float(np.sum(rho / noise_var)
                      + 0.5 * np.sum(prior_prec * (th - prior_theta) ** 2))
 
+    def weights(r):
+        a = np.abs(r)
+        return np.where(a <= cut, 1.0, cut / np.maximum(a, 1e-300)) / noise_var
+
     damping = 1e-3
     cost = objective(theta)
-    fidx = np.flatnonzero(free)
     for _ in range(max_iter):
         r, jac = _residuals(theta, mean, cov)
-        a = np.abs(r)
-        robust = np.where(a <= HUBER_G, 1.0, HUBER_G / np.maximum(a, 1e-300))
-        w = robust / noise_var
-        jf = jac[:, fidx]
-        hess = jf.T @ (jf * w[:, None]) + np.diag(prior_prec[fidx])
-        grad = jf.T @ (w * r) + prior_prec[fidx] * (theta[fidx] - prior_theta[fidx])
+        w = weights(r)
+        hess = jac.T @ (jac * w[:, None]) + np.diag(prior_prec)
+        grad = jac.T @ (w * r) + prior_prec * (theta - prior_theta)
         improved = False
-        for _ in range(10):
+        for _ in range(12):
             step = np.linalg.solve(hess + damping * np.diag(np.diag(hess)), -grad)
-            trial = theta.copy()
-            trial[fidx] += step
-            if np.all(trial[3:] * prior_theta[3:] > 0):
+            trial = theta + step
+            if np.all(trial[3:6] * prior_theta[3:6] > 0):
                 trial_cost = objective(trial)
                 if trial_cost <= cost:
                     improved = True
@@ -286,10 +326,96 @@ def _map_fit(theta0, prior_theta, prior_std, free, mean, cov, bin_weight,
         if converged:
             break
     r, jac = _residuals(theta, mean, cov)
-    a = np.abs(r)
-    w = np.where(a <= HUBER_G, 1.0, HUBER_G / np.maximum(a, 1e-300)) / noise_var
+    w = weights(r)
     info = jac.T @ (jac * w[:, None])
-    return theta, info, r
+    a = np.abs(r)
+    data_cost = float(np.sum(np.where(a <= cut, 0.5 * r * r, cut * (a - 0.5 * cut))
+                             / noise_var))
+    return theta, info, r, data_cost
+
+
+#: An axis whose calibrated reading stays within this (g) in every bin is "near
+#: horizontal": its offset is profiled (see :func:`_profile`).
+HORIZONTAL_G = 0.5
+#: The profile grid: points, and its half-width in prior standard deviations.
+PROFILE_POINTS = 17
+PROFILE_HALF_WIDTH = 4.0
+
+
+def _horizontal_axis(theta, mean, weight):
+    """Return the axis whose reading stays nearest 0 g in every bin, if below HORIZONTAL_G."""
+    g = (mean - theta[:3]) / theta[3:6]
+    reach = np.max(np.abs(g), axis=0)
+    axis = int(np.argmin(reach))
+    return axis if reach[axis] < HORIZONTAL_G else None
+
+
+def _profile(axis, theta, pt, ps, scale, mean, cov, bin_weight):
+    """Return ``(mean, covariance, points)`` of the posterior, marginalised over one offset.
+
+    The offset of ``axis`` takes each value of a grid (``PROFILE_POINTS`` over +-
+    ``PROFILE_HALF_WIDTH`` prior sd about the prior); the other 8 parameters are fitted
+    with it held (warm-started from the neighbour), each point weighted by its Laplace
+    evidence ``exp(-cost) sqrt(det(conditional covariance))``. The posterior is the
+    mixture of these conditionals: mean ``sum w_k theta_k``, covariance
+    ``sum w_k (C_k + (theta_k - mean)(theta_k - mean)^T)``. None if no point fits.
+    """
+    values = pt[axis] + ps[axis] * np.linspace(-PROFILE_HALF_WIDTH, PROFILE_HALF_WIDTH,
+                                               PROFILE_POINTS)
+    order = np.argsort(np.abs(values - theta[axis]))
+    held_std = ps.copy()
+    held_std[axis] = ps[axis] * 1e-6
+    fits = {}
+    for k in order:
+        near = [j for j in fits if abs(j - k) == 1]
+        start = fits[near[0]][0].copy() if near else theta.copy()
+        start[axis] = values[k]
+        centre = pt.copy()
+        centre[axis] = values[k]
+        th, info, _, data_cost = _map_fit(start, centre, held_std, mean, cov, bin_weight,
+                                          max_iter=8, tol=1e-7)
+        if not np.all(np.isfinite(th)) or not np.all(th[3:6] * pt[3:6] > 0):
+            continue
+        post = posterior_covariance(info, held_std, scale)
+        _, logdet = np.linalg.slogdet(post / np.outer(held_std, held_std))
+        prior_cost = 0.5 * float(np.sum(((th - pt) / ps) ** 2))
+        fits[k] = (th, post, -data_cost / scale - prior_cost + 0.5 * logdet)
+    if not fits:
+        return None
+    keys = sorted(fits)
+    logw = np.array([fits[k][2] for k in keys])
+    w = np.exp(logw - logw.max())
+    w /= w.sum()
+    thetas = np.array([fits[k][0] for k in keys])
+    mu = w @ thetas
+    out = np.zeros((pt.size, pt.size))
+    for wk, k in zip(w, keys):
+        d = fits[k][0] - mu
+        out += wk * (fits[k][1] + np.outer(d, d))
+    # the grid's own resolution: a point stands for a cell of its width
+    out[axis, axis] += (values[1] - values[0]) ** 2 / 12.0
+    return mu, 0.5 * (out + out.T), len(keys)
+
+
+def posterior_covariance(info, prior_std, scale=1.0):
+    """Return Laplace's posterior covariance ``inv(info / scale + diag(prior_std)^-2)``."""
+    white = info * np.outer(prior_std, prior_std) / scale + np.eye(prior_std.size)
+    inv = np.linalg.inv(white)
+    inv = 0.5 * (inv + inv.T)
+    return inv * np.outer(prior_std, prior_std)
+
+
+def _as_prior(prior, offset_std_g=None, gain_std=None, prior_source=None):
+    if isinstance(prior, Prior):
+        out = prior
+        if offset_std_g is not None or gain_std is not None:
+            out = out.with_std(offset_std_g, gain_std, prior_source or 'config')
+        elif prior_source:
+            out = Prior(out.mean, out.offset_std_g, out.gain_std, prior_source)
+        return out
+    if not isinstance(prior, CalibrationMap):
+        raise ValueError('prior must be a CalibrationMap or a Prior')
+    return prior_for(prior, offset_std_g, gain_std, prior_source)
 
 
 def calibration_error(raw_vectors, cal):
@@ -321,182 +447,145 @@ def bins_error(bins, cal):
     idx, weight, mean, cov = bins.summary()
     if idx.size == 0:
         return 0.0
-    theta = np.concatenate([cal.offset, cal.sensitivity])
+    theta = np.concatenate([cal.offset, cal.sensitivity, np.zeros(3)])
     resid, _ = _residuals(theta, mean, cov)
     return float(np.sum(weight * np.abs(resid)) / np.sum(weight))
 
 
-def _coverage(g, weight):
-    """Return per-axis ``(sees above +0.3 g, sees below -0.3 g)`` as two bool arrays.
+def posterior_info(prior, theta, cov, extra=None):
+    """Return the ``info`` dict of a posterior map: its standard deviations and covariance.
 
-    A side counts as seen when the bins beyond 0.3 g on it hold at least
-    ``MIN_COVERAGE_WINDOWS`` windows together.
+    Keys: ``offset_sd_counts`` / ``sensitivity_sd_counts`` (raw units, like ``offset`` and
+    ``sensitivity``), ``offset_sd_g`` and ``gain_sd`` (relative), ``covariance`` (6x6, raw
+    units, order offset xyz then sensitivity xyz), ``learned`` per parameter (1 - posterior
+    variance / prior variance: 0 = the prior only, 1 = the data only), the prior and its
+    source.
     """
-    weight = np.asarray(weight, dtype=float)[:, None]
-    pos = np.sum(weight * (g > COVERAGE_G), axis=0) >= MIN_COVERAGE_WINDOWS
-    neg = np.sum(weight * (g < -COVERAGE_G), axis=0) >= MIN_COVERAGE_WINDOWS
-    return pos, neg
+    sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    sens = np.abs(theta[3:])
+    prior_var = prior.std ** 2
+    out = {'prior_source': prior.source,
+           'prior_offset': prior.mean.offset.tolist(),
+           'prior_sensitivity': prior.mean.sensitivity.tolist(),
+           'prior_offset_sd_g': prior.offset_std_g.tolist(),
+           'prior_gain_sd': prior.gain_std.tolist(),
+           'offset_sd_counts': sd[:3].tolist(), 'sensitivity_sd_counts': sd[3:].tolist(),
+           'offset_sd_g': (sd[:3] / sens).tolist(), 'gain_sd': (sd[3:] / sens).tolist(),
+           'learned': np.clip(1.0 - np.diag(cov) / prior_var, 0.0, 1.0).tolist(),
+           'covariance': cov.tolist()}
+    if extra:
+        out.update(extra)
+    return out
 
 
-def select_free(white_info, coverage_pos, coverage_neg, min_information=MIN_INFORMATION):
-    """Return which of the 6 parameters (3 offsets, 3 sensitivities) the data identifies.
-
-    Coverage first (GGIR's rule, per axis): an offset needs the axis to have seen gravity
-    beyond 0.3 g one way, a sensitivity both ways. Then, in prior-whitened coordinates,
-    the marginal posterior variance of every candidate, ``diag((F + I)^-1)``, must be at
-    most ``1 / (1 + min_information)``; the worst candidate is pinned to the prior and the
-    rest re-examined (pinning one parameter can make another identifiable, such as an
-    offset once its gain is held), until every free parameter passes.
-
-    Parameters
-    ----------
-    white_info : ndarray, shape (6, 6)
-        The data's information matrix scaled by the prior std on both sides.
-    coverage_pos, coverage_neg : array_like of 3 bool
-        Per axis: saw gravity above +0.3 g / below -0.3 g.
-    min_information : float
-
-    Returns
-    -------
-    ndarray of bool, shape (6,)
-    """
-    pos = np.asarray(coverage_pos, dtype=bool)
-    neg = np.asarray(coverage_neg, dtype=bool)
-    free = np.concatenate([pos | neg, pos & neg])
-    limit = 1.0 / (1.0 + float(min_information))
-    while np.any(free):
-        fidx = np.flatnonzero(free)
-        var = np.diag(np.linalg.inv(white_info[np.ix_(fidx, fidx)] + np.eye(fidx.size)))
-        worst = int(np.argmax(var))
-        if var[worst] <= limit:
-            break
-        free[fidx[worst]] = False
-    return free
+def _contradiction(theta, prior, rms):
+    """Return why ``theta`` with residual ``rms`` (g) contradicts the model, or None."""
+    theta = theta[:6]
+    if not np.all(np.isfinite(theta)) or not np.all(theta[3:] * prior.mean.sensitivity > 0):
+        return 'the fit diverged (non-finite or sign-flipped sensitivity)'
+    if rms > CONTRADICTION_RMS_G:
+        return (f'still windows are {1000 * rms:.0f} mg rms off the best sphere (> '
+                f'{1000 * CONTRADICTION_RMS_G:.0f} mg): they are not gravity seen through '
+                'a per-axis map')
+    z = np.abs(theta - prior.theta) / prior.std
+    if np.any(z > CONTRADICTION_SIGMAS):
+        names = [f'{"offset" if i < 3 else "sensitivity"} {_AXIS_NAMES[i % 3]}'
+                 for i in np.flatnonzero(z > CONTRADICTION_SIGMAS)]
+        return (f'{", ".join(names)} {float(np.max(z)):.1f} prior sd from the prior '
+                f'({prior.source}): the prior is contradicted')
+    return None
 
 
-def fit_bins(bins, prior, vectors=None, offset_std_g=OFFSET_STD_G, gain_std=GAIN_STD,
-             min_information=MIN_INFORMATION, prior_source=None, start=None,
-             partial='offset'):
-    """Fit offset and sensitivity to the bins, keeping unidentified parameters at the prior.
+def fit_bins(bins, prior, vectors=None, start=None, offset_std_g=None, gain_std=None,
+             prior_source=None):
+    """Return the posterior calibration of the bins: MAP estimate and Laplace covariance.
 
     Parameters
     ----------
     bins : BinSet
-    prior : CalibrationMap
-        The calibration to start from and fall back to.
+    prior : Prior or CalibrationMap
+        A map gets its honest spread from its ``method`` (:func:`priors.prior_for`).
     vectors : array_like, shape (K, 3), optional
-        Still-window vectors (raw units) to judge the fit on (GGIR calibration error);
-        default the bins themselves (:func:`bins_error`).
-    offset_std_g, gain_std : float
-        Prior standard deviations: offset in g, sensitivity relative.
-    min_information : float
-        Data information, in units of the prior's, that makes a parameter identified.
-    prior_source : str, optional
-        Where the prior came from (``factory``, ``nominal``, ``saved``...); defaults to the
-        prior's ``method``.
+        Still-window vectors (raw units) to report the GGIR error on; default the bins.
     start : ndarray, shape (6,), optional
-        Initial parameters (a previous fit), else the prior.
-    partial : {'offset', 'prior'}
-        An axis whose offset is identified only with its gain held at the prior (it saw
-        gravity one way only): ``offset`` estimates that offset (default), ``prior`` keeps
-        the whole axis at the prior (strict).
+        Initial parameters (a previous fit), else the prior's mean.
+    offset_std_g, gain_std : array_like, optional
+        Replace the prior's spreads (g, relative; 3 values or one).
+    prior_source : str, optional
+        Recorded as the prior's source.
 
     Returns
     -------
     CalibrationMap
-        ``method='gravity'``, ``identified`` per axis (offset and gain both estimated),
-        ``info`` with the per-parameter state, posterior std, coverage, errors before and
-        after, and whether the fit was accepted (if not, the prior's values are returned).
+        ``method='gravity'``; ``identified`` per axis: the offset and gain both learned
+        more than half their prior variance; ``info`` from :func:`posterior_info` plus the
+        fit's facts (bins, residual, errors before and after, ``accepted``). With no bins
+        the prior itself is returned with the prior's spread (nothing learned).
 
     Raises
     ------
     InsufficientDataError
-        When there are no bins or the data identifies no parameter at all.
+        When the data contradict the model (the reason says how); thin data never do.
     """
+    prior = _as_prior(prior, offset_std_g, gain_std, prior_source)
     idx, weight, mean, cov = bins.summary()
-    source = prior_source or prior.method
     if idx.size == 0:
-        raise InsufficientDataError('gravity: no still windows to calibrate from')
-    prior_theta = np.concatenate([prior.offset, prior.sensitivity])
-    scale = np.abs(prior.sensitivity)
-    prior_std = np.concatenate([offset_std_g * scale, gain_std * scale])
-    eff = weight
-    all_free = np.ones(6, dtype=bool)
-    theta0 = prior_theta if start is None else np.asarray(start, dtype=float)
-    theta, info, _ = _map_fit(theta0, prior_theta, prior_std, all_free, mean, cov, eff)
-    white = info * np.outer(prior_std, prior_std)
-    # coverage needs MIN_COVERAGE_WINDOWS windows beyond +-0.3 g, under the prior and the
-    # unconstrained fit alike (a lone odd window or a wandering fit cannot open an axis)
-    pos_p, neg_p = _coverage(prior.apply(mean), weight)
-    pos_f, neg_f = _coverage(CalibrationMap(theta[:3], theta[3:]).apply(mean), weight)
-    pos, neg = pos_p & pos_f, neg_p & neg_f
-    free = select_free(white, pos, neg, min_information)
-    if partial == 'prior':
-        free[:3] &= free[3:]
-    elif partial != 'offset':
-        raise ValueError(f"partial must be 'offset' or 'prior', not {partial!r}")
-    state = []
-    for axis in range(3):
-        state.append({(True, True): 'offset+gain', (True, False): 'offset',
-                      (False, True): 'gain', (False, False): 'prior'}[
-                          (bool(free[axis]), bool(free[axis + 3]))])
-    if not np.any(free):
-        raise InsufficientDataError(
-            'gravity: the still windows identify no offset or sensitivity '
-            f'(bins={idx.size}, coverage +{pos.tolist()} -{neg.tolist()})')
-
-    def judge(th):
-        ok = (np.all(np.isfinite(th))
-              and np.all(np.abs(th[3:] / prior_theta[3:] - 1.0) < 0.5)
-              and np.all(np.abs(th[:3] - prior_theta[:3]) < 1.0 * scale))
-        if not ok:
-            return False, math.inf
-        cand = CalibrationMap(th[:3], th[3:])
-        err = bins_error(bins, cand) if vectors is None else calibration_error(vectors, cand)
-        return True, err
-
-    before = bins_error(bins, prior) if vectors is None else calibration_error(vectors, prior)
-    stage1 = theta
-    theta, info, resid = _map_fit(stage1, prior_theta, prior_std, free, mean, cov, eff)
-    sane, after = judge(theta)
-    post = np.zeros(6)
-    fidx = np.flatnonzero(free)
-    cov_post = np.linalg.inv(info[np.ix_(fidx, fidx)] + np.diag(1.0 / prior_std[fidx] ** 2))
-    post[fidx] = np.sqrt(np.clip(np.diag(cov_post), 0.0, None))
-    post[~free] = prior_std[~free]
-    accepted = bool(sane and after <= before)
-    info_out = {
-        'prior_source': source,
-        'prior_offset': prior.offset.tolist(),
-        'prior_sensitivity': prior.sensitivity.tolist(),
-        'axes': {name: state[i] for i, name in enumerate(_AXIS_NAMES)},
-        'offset_estimated': [bool(v) for v in free[:3]],
-        'sensitivity_estimated': [bool(v) for v in free[3:]],
-        'offset_std_counts': post[:3].tolist(),
-        'sensitivity_std_counts': post[3:].tolist(),
-        'coverage_pos': pos.tolist(), 'coverage_neg': neg.tolist(),
+        cov0 = np.diag(prior.std ** 2)
+        info = posterior_info(prior, prior.theta, cov0, {
+            'bins': 0, 'bin_capacity': int(bins.capacity), 'windows_in_bins': 0,
+            'accepted': True, 'noise_scale': 1.0})
+        return CalibrationMap(prior.mean.offset, prior.mean.sensitivity, method='gravity',
+                              identified=(False, False, False), info=info)
+    pt, ps = _full(prior)
+    theta0 = pt.copy()
+    if start is not None:
+        start = np.asarray(start, dtype=float).reshape(-1)
+        theta0[:start.size] = start
+    theta, data_info, resid, data_cost = _map_fit(theta0, pt, ps, mean, cov, weight)
+    # the noise model's scale: the reduced chi-square of the bins when it exceeds 1
+    dof = max(idx.size - 6.0 * idx.size / (idx.size + 6.0), 1.0)
+    chi2 = float(np.sum(resid ** 2 / bin_noise_var(weight)) / dof) if idx.size > 6 else 1.0
+    scale = max(1.0, chi2)
+    rms = float(np.sqrt(np.sum(weight * resid ** 2) / np.sum(weight)))
+    reason = _contradiction(theta, prior, rms)
+    if reason is not None:
+        raise InsufficientDataError(f'gravity: {reason}')
+    # an axis that stays near horizontal sees its offset only in second order, through
+    # (v - offset)^2, and that offset trades with the other axes' gains along a curved
+    # valley: there the posterior is far from Gaussian, and it is marginalised on a grid
+    horizontal = _horizontal_axis(theta, mean, weight)
+    modes = 1
+    if horizontal is not None:
+        grid = _profile(horizontal, theta, pt, ps, scale, mean, cov, weight)
+        if grid is not None:
+            theta, post, modes = grid
+        else:
+            post = posterior_covariance(data_info, ps, scale)
+    else:
+        post = posterior_covariance(data_info, ps, scale)
+    cross, cross_sd = theta[6:9], np.sqrt(np.clip(np.diag(post)[6:9], 0.0, None))
+    theta, post = theta[:6], post[:6, :6]
+    cal = CalibrationMap(theta[:3], theta[3:])
+    before = bins_error(bins, prior.mean) if vectors is None else \
+        calibration_error(vectors, prior.mean)
+    after = bins_error(bins, cal) if vectors is None else calibration_error(vectors, cal)
+    info = posterior_info(prior, theta, post, {
         'bins': int(idx.size), 'bin_capacity': int(bins.capacity),
-        'windows_in_bins': int(bins.count[idx].sum()),
-        'rms_residual_g': float(np.sqrt(np.mean(resid ** 2))),
-        'error_before_g': before,
-        'error_after_g': after if math.isfinite(after) else None,
-        'accepted': accepted,
-    }
-    if not accepted:
-        info_out['reason'] = ('fit out of bounds' if not sane else
-                              'fit would raise the still-window error: prior kept')
-        return CalibrationMap(prior.offset, prior.sensitivity, method='gravity',
-                              identified=(False, False, False), info=info_out)
-    identified = tuple(s == 'offset+gain' for s in state)
+        'windows_in_bins': int(bins.count[idx].sum()), 'rms_residual_g': rms,
+        'noise_scale': scale, 'profiled_axis': None if horizontal is None else
+        _AXIS_NAMES[horizontal], 'profile_points': modes,
+        'error_before_g': before, 'error_after_g': after, 'accepted': True,
+        'cross_axis_xy_xz_yz': cross.tolist(), 'cross_axis_sd': cross_sd.tolist()})
+    learned = np.asarray(info['learned'])
+    identified = tuple(bool(learned[i] > 0.5 and learned[i + 3] > 0.5) for i in range(3))
     return CalibrationMap(theta[:3], theta[3:], method='gravity', identified=identified,
-                          info=info_out)
+                          info=info)
 
 
 # -- batch -------------------------------------------------------------------------------------
 def calibrate_gravity(raw, window_size, threshold, prior, statistic='midmean',
-                      bins_per_face=6, offset_std_g=OFFSET_STD_G, gain_std=GAIN_STD,
-                      min_information=MIN_INFORMATION, max_deviation_g=0.06,
-                      prior_source=None, partial='offset'):
+                      bins_per_face=6, offset_std_g=None, gain_std=None, max_deviation_g=0.06,
+                      prior_source=None):
     """Calibrate a whole recording on the 1 g sphere from its still windows.
 
     Parameters
@@ -507,34 +596,30 @@ def calibrate_gravity(raw, window_size, threshold, prior, statistic='midmean',
         The activity detector's window, in samples.
     threshold : float
         The detector's threshold ``s`` (paper equation 3).
-    prior : CalibrationMap
-        The calibration to fall back to where the data identifies nothing: the device's
-        factory calibration when known, else the datasheet nominal, else the last saved.
+    prior : Prior or CalibrationMap
+        The prior; a map (the factory calibration when known, else the datasheet nominal,
+        else the last saved) gets the spread its ``method`` says (:mod:`priors`).
     statistic : {'midmean', 'median'}
         Robust vector of a window (see :func:`robust_vectors`).
     bins_per_face : int
         Direction bins per cube face edge (at most ``6 * bins_per_face**2`` bins).
-    offset_std_g, gain_std : float
-        The Gaussian prior: offset std in g, sensitivity std relative.
-    min_information : float
-        Information, in units of the prior's, for a parameter to count as identified.
+    offset_std_g, gain_std : array_like, optional
+        Replace the prior's spread: offset std in g, sensitivity std relative.
     max_deviation_g : float or None
         Passive windows moving more than this (mean absolute deviation, g) are not used.
     prior_source : str, optional
-        Recorded in ``info['prior_source']`` (defaults to ``prior.method``).
-    partial : {'offset', 'prior'}
-        Policy for an axis that saw gravity one way only (see :func:`fit_bins`).
+        Recorded as the prior's source.
 
     Returns
     -------
     CalibrationMap
-        ``method='gravity'``; ``identified`` per axis; ``info`` says which parameters were
-        estimated, their posterior std, the prior used and the errors before and after.
+        ``method='gravity'``; every parameter estimated; ``info`` holds the posterior
+        standard deviations and covariance (:func:`posterior_info`).
 
     Raises
     ------
     InsufficientDataError
-        No usable still window, or nothing identifiable.
+        The still windows contradict the model (the reason says how).
     ValueError
         Malformed input.
 
@@ -550,97 +635,122 @@ def calibrate_gravity(raw, window_size, threshold, prior, statistic='midmean',
     >>> np.round(cal.offset, 2).tolist(), cal.identified
     ([0.2, 0.2, 0.2], (True, True, True))
     """
-    if not isinstance(prior, CalibrationMap):
-        raise ValueError('prior must be a CalibrationMap')
-    vec = still_vectors(raw, window_size, threshold, prior, statistic, max_deviation_g)
-    if vec.shape[0] == 0:
-        raise InsufficientDataError('gravity: no usable still window in the data')
-    bins = BinSet(bins_per_face, BIN_OUTLIER_G * float(np.mean(np.abs(prior.sensitivity))))
-    bins.add_many(direction_bin(prior.apply(vec), bins_per_face), vec)
-    cal = fit_bins(bins, prior, vec, offset_std_g, gain_std, min_information, prior_source,
-                   partial=partial)
+    prior = _as_prior(prior, offset_std_g, gain_std, prior_source)
+    vec = still_vectors(raw, window_size, threshold, prior.mean, statistic, max_deviation_g)
+    bins = BinSet(bins_per_face, BIN_OUTLIER_G * float(np.mean(np.abs(
+        prior.mean.sensitivity))))
+    if vec.shape[0]:
+        bins.add_many(direction_bin(prior.mean.apply(vec), bins_per_face), vec)
+    cal = fit_bins(bins, prior, vec if vec.shape[0] else None)
     cal.info['still_windows'] = int(vec.shape[0])
     return cal
 
 
 # -- streaming ---------------------------------------------------------------------------------
 class GravityLearner:
-    """Streaming gravity calibration: the learner protocol of docs/architecture.md.
+    """Streaming posterior calibration: an extended Kalman filter over the 6 parameters.
 
-    Learns from passive windows only; each costs one robust vector and one bin update
-    (O(window_size)), and a refit (bounded: at most ``6 * bins_per_face**2`` bins, a few
-    Gauss-Newton steps) falls due every ``refit_every`` used windows at first, then at an
-    interval that grows with the data (an eighth of the windows used so far, at most
-    ``max_refit_every``), and whenever a new bin fills. A due refit runs when the map is
-    next asked for (:meth:`calibration`, :meth:`quality`), so a learner whose method is not
-    the one applied costs only its bin updates.
+    The learner protocol of docs/architecture.md. The state is the 6 parameters
+    (offsets, sensitivities, raw units) and their covariance, started at the prior. Each
+    used still window is one measurement, its calibrated norm, which should be 1 g:
+    ``h(theta) = |(v - offset) / sensitivity|`` with Jacobian ``[-u/s, -u x/s]``. Its
+    noise is the window's share of its direction's information (see
+    :meth:`_measurement_var`), so many windows in one pose count like the batch fit's bin,
+    not like independent evidence. Between windows the parameters take a random walk of
+    ``drift_offset_g`` (g) and ``drift_gain`` (relative) per square-root hour, so the
+    filter follows drift. Per window: one robust vector, a 6x6 update (tens of us).
 
     Parameters
     ----------
-    prior : CalibrationMap
-        The calibration to start from and fall back to.
-    statistic, bins_per_face, offset_std_g, gain_std, min_information, max_deviation_g
-        As in :func:`calibrate_gravity`.
-    refit_every : int
-        Used windows between refits at first.
-    max_refit_every : int
-        The longest interval between refits, in used windows (bounds the lag of a drift).
+    prior : Prior or CalibrationMap
+        Where the filter starts (a map gets the spread its ``method`` says).
+    statistic : {'midmean', 'median'}
+        The window's robust vector.
+    bins_per_face : int
+        Direction bins used to count windows per direction.
+    offset_std_g, gain_std : array_like, optional
+        Replace the prior's spreads (g, relative; 3 values or one).
+    max_deviation_g : float or None
+        Passive windows moving more than this (g) are not used.
+    drift_offset_g, drift_gain : float
+        Random-walk process noise: std after one hour (0 for a static sensor).
+    rate_hz : float
+        Sample rate, to turn samples into hours for the process noise.
     recent_windows : int
-        Still windows kept for the live quality figure and the acceptance test.
-    horizon_windows : int
-        Forgetting: bin weights decay by ``exp(-1 / horizon)`` per passive window (0: off).
+        Still windows kept for the live quality figure.
     prior_source : str, optional
-        Recorded in the result (defaults to ``prior.method``).
-    partial : {'offset', 'prior'}
-        As in :func:`fit_bins`.
+        Recorded as the prior's source.
     """
 
-    def __init__(self, prior, statistic='midmean', bins_per_face=6, offset_std_g=OFFSET_STD_G,
-                 gain_std=GAIN_STD, min_information=MIN_INFORMATION, max_deviation_g=0.06,
-                 refit_every=16, recent_windows=256, horizon_windows=0, prior_source=None,
-                 partial='offset', max_refit_every=128):
-        if not isinstance(prior, CalibrationMap):
-            raise ValueError('prior must be a CalibrationMap')
+    def __init__(self, prior, statistic='midmean', bins_per_face=6, offset_std_g=None,
+                 gain_std=None, max_deviation_g=0.06, drift_offset_g=DRIFT_OFFSET_G,
+                 drift_gain=DRIFT_GAIN, rate_hz=20.0, recent_windows=256,
+                 prior_source=None):
+        self.prior = _as_prior(prior, offset_std_g, gain_std, prior_source)
         robust_vectors(np.zeros((1, 1, 3)), statistic)  # validates statistic
-        if int(refit_every) < 1 or int(recent_windows) < 1 or int(horizon_windows) < 0:
-            raise ValueError('refit_every, recent_windows >= 1 and horizon_windows >= 0')
-        self.prior = prior
+        if int(recent_windows) < 1:
+            raise ValueError('recent_windows must be >= 1')
+        for name, value in (('drift_offset_g', drift_offset_g), ('drift_gain', drift_gain)):
+            if not (math.isfinite(float(value)) and float(value) >= 0):
+                raise ValueError(f'{name} must be finite and >= 0, got {value!r}')
+        if not (math.isfinite(float(rate_hz)) and float(rate_hz) > 0):
+            raise ValueError(f'rate_hz must be positive, got {rate_hz!r}')
         self.statistic = statistic
-        self.offset_std_g = float(offset_std_g)
-        self.gain_std = float(gain_std)
-        self.min_information = float(min_information)
+        self.bins_per_face = int(bins_per_face)
+        if not 1 <= self.bins_per_face <= 16:
+            raise ValueError(f'bins_per_face must be in 1..16, got {bins_per_face}')
         self.max_deviation_g = None if max_deviation_g is None else float(max_deviation_g)
-        self.refit_every = int(refit_every)
-        self.max_refit_every = max(self.refit_every, int(max_refit_every))
+        self.drift_offset_g = float(drift_offset_g)
+        self.drift_gain = float(drift_gain)
+        self.rate_hz = float(rate_hz)
         self.recent_windows = int(recent_windows)
-        self.horizon_windows = int(horizon_windows)
-        self.prior_source = prior_source or prior.method
-        if partial not in ('offset', 'prior'):
-            raise ValueError(f"partial must be 'offset' or 'prior', not {partial!r}")
-        self.partial = partial
-        self._scale = float(np.mean(np.abs(prior.sensitivity)))
-        self._bins = BinSet(bins_per_face, BIN_OUTLIER_G * self._scale)
-        self._reset_counters()
+        self.prior_source = self.prior.source
+        self._scale = float(np.mean(np.abs(self.prior.mean.sensitivity)))
+        sens = np.abs(self.prior.mean.sensitivity)
+        # process noise per sample, raw units^2
+        per_hour = np.concatenate([np.full(3, self.drift_offset_g), np.full(3, self.drift_gain)])
+        self._q = (per_hour * np.concatenate([sens, sens])) ** 2 / (3600.0 * self.rate_hz)
+        self._q_on = bool(np.any(self._q > 0))
+        self._diag = np.diag_indices(6)
+        self._decay = math.exp(-1.0 / MODEL_MEMORY_WINDOWS)
+        self._prior_fast = (tuple(self.prior.mean.offset.tolist()),
+                            tuple(self.prior.mean.sensitivity.tolist()))
+        self._prior_sens = self.prior.mean.sensitivity.copy()
+        self._map_scale = np.concatenate([sens, sens])
+        self._reset()
 
-    def _reset_counters(self):
+    def _reset(self):
+        self._theta = self.prior.theta.copy()
+        self._cov = np.diag(self.prior.std ** 2)
+        self._bin_count = np.zeros(6 * self.bins_per_face ** 2)
+        self._bin_seen = np.zeros(6 * self.bins_per_face ** 2, dtype=np.int64)
+        self._last_start = None
+        self._dev_sum = 0.0
+        self._map_theta = self._theta.copy()
         self._recent = np.zeros((self.recent_windows, 3))
         self._recent_n = 0
         self._recent_pos = 0
-        self._since_fit = 0
-        self._dirty = False
-        self._due = False
-        self._current = None
-        self._last = None
+        self._map = None
+        self._reason = None
         self.counts = {'windows': 0, 'passive': 0, 'used': 0, 'rejected_motion': 0,
-                       'rejected_norm': 0, 'rejected_bad': 0, 'fits': 0,
-                       'fits_refused': 0}
+                       'rejected_norm': 0, 'rejected_bad': 0, 'outliers': 0}
 
     @classmethod
     def from_config(cls, config, prior):
-        """Return a learner set up from a ``PipelineConfig`` (horizon and prior spread)."""
-        return cls(prior, horizon_windows=int(getattr(config, 'horizon_windows', 0) or 0),
-                   offset_std_g=getattr(config, 'offset_std_g', OFFSET_STD_G),
-                   gain_std=getattr(config, 'gain_std', GAIN_STD))
+        """Return a learner set up from a ``PipelineConfig``.
+
+        Uses its ``offset_std_g`` and ``gain_std`` (a sensor profile's spread, one value or
+        three; None: the spread the prior's source gives), ``drift_offset_g``,
+        ``drift_gain`` and ``rate_hz`` when it has them.
+        """
+        def get(name, default):
+            value = getattr(config, name, default)
+            return default if value is None else value
+        return cls(prior, offset_std_g=getattr(config, 'offset_std_g', None),
+                   gain_std=getattr(config, 'gain_std', None),
+                   drift_offset_g=float(get('drift_offset_g', DRIFT_OFFSET_G)),
+                   drift_gain=float(get('drift_gain', DRIFT_GAIN)),
+                   rate_hz=float(get('rate_hz', 20.0)))
 
     # -- learning ------------------------------------------------------------------------------
     def on_window(self, window):
@@ -649,109 +759,163 @@ class GravityLearner:
         if getattr(window, 'active', True):
             return
         self.counts['passive'] += 1
-        samples = np.asarray(window.samples, dtype=float)
+        samples = window.samples
+        if not isinstance(samples, np.ndarray) or samples.dtype != np.float64:
+            samples = np.asarray(samples, dtype=float)
         if samples.ndim != 2 or samples.shape[1] != 3 or samples.shape[0] < 1 \
-                or not np.all(np.isfinite(samples)):
+                or not np.isfinite(samples).all():
             self.counts['rejected_bad'] += 1
             return
-        if self.max_deviation_g is not None:
-            dev = float(window.deviation)
-            if not dev / self._scale < self.max_deviation_g:
-                self.counts['rejected_motion'] += 1
-                return
+        dev = float(window.deviation)
+        if self.max_deviation_g is not None and not dev / self._scale < self.max_deviation_g:
+            self.counts['rejected_motion'] += 1
+            return
         vec = robust_vectors(samples[None], self.statistic)[0]
-        g = self.prior.apply(vec)
-        norm = float(np.linalg.norm(g))
+        v0, v1, v2 = vec.tolist()
+        (o0, o1, o2), (s0, s1, s2) = self._prior_fast
+        g0, g1, g2 = (v0 - o0) / s0, (v1 - o1) / s1, (v2 - o2) / s2
+        norm = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
         if not NORM_BAND_G[0] < norm < NORM_BAND_G[1]:
             self.counts['rejected_norm'] += 1
             return
         self.counts['used'] += 1
-        if self.horizon_windows:
-            self._bins.decay(math.exp(-1.0 / self.horizon_windows))
-        index = direction_bin_one(g[0], g[1], g[2], self._bins.bins_per_face)
-        self._dirty |= self._bins.add(index, vec)
+        start = int(getattr(window, 'start', 0))
+        if self._last_start is not None and self._q_on:
+            dt = start - self._last_start
+            if dt > 0:
+                self._cov[self._diag] += self._q * dt
+        self._last_start = start + samples.shape[0]
+        index = direction_bin_one(g0, g1, g2, self.bins_per_face)
+        # the bins' window counts decay lazily: count * decay ** (windows since last seen)
+        used = self.counts['used']
+        count = self._bin_count[index] * self._decay ** (used - self._bin_seen[index])
+        self._update(vec, self._measurement_var(count))
+        self._bin_count[index] = count + 1.0
+        self._bin_seen[index] = used
+        self._dev_sum += dev
         self._recent[self._recent_pos] = vec
         self._recent_pos = (self._recent_pos + 1) % self.recent_windows
         self._recent_n = min(self._recent_n + 1, self.recent_windows)
-        self._since_fit += 1
-        self._due = self._due or self._dirty or self._since_fit >= self._refit_interval()
 
-    def _refit_interval(self):
-        return min(self.max_refit_every, max(self.refit_every, self.counts['used'] // 8))
+    @staticmethod
+    def _measurement_var(count):
+        """Return the noise variance (g^2) of a window that finds ``count`` before it in its bin.
 
-    def _refit_if_due(self):
-        if self._due:
-            self.refit()
+        The window's information is the increase of its bin's information,
+        ``1 / (s_w^2 / (n + 1) + s_m^2) - 1 / (s_w^2 / n + s_m^2)``: summed over a bin's
+        windows it is the batch fit's ``1 / (s_w^2 / n + s_m^2)``.
+        """
+        sw2, sm2 = WINDOW_NOISE_G ** 2, MODEL_NOISE_G ** 2
+        gain = 1.0 / (sw2 / (count + 1.0) + sm2)
+        if count > 0:
+            gain -= 1.0 / (sw2 / count + sm2)
+        return 1.0 / max(gain, 1e-12)
 
-    def refit(self):
-        """Refit now from the bins; keep the result only if it is accepted."""
-        self._since_fit = 0
-        self._dirty = False
-        self._due = False
-        start = None
-        if self._current is not None:
-            start = np.concatenate([self._current.offset, self._current.sensitivity])
-        self.counts['fits'] += 1
-        try:
-            cal = fit_bins(self._bins, self.prior, None, self.offset_std_g, self.gain_std,
-                           self.min_information, self.prior_source, start, self.partial)
-        except InsufficientDataError as exc:
-            self.counts['fits_refused'] += 1
-            self._last = {'accepted': False, 'reason': str(exc)}
-            self._current = None
+    def _update(self, vec, var):
+        """Update with one window's norm (iterated twice over the first 64 windows)."""
+        theta, cov = self._theta, self._cov
+        passes = 2 if self.counts['used'] <= 64 else 1
+        new = theta
+        h = np.empty(6)
+        for _ in range(passes):
+            sens = new[3:]
+            x = (vec - new[:3]) / sens
+            norm = math.sqrt(float(x @ x))
+            h[:3] = x / (-norm * sens)
+            h[3:] = h[:3] * x
+            # iterated EKF: linearise at the latest estimate, innovation about theta
+            innov = 1.0 - norm if new is theta else 1.0 - norm - float(h @ (theta - new))
+            ph = cov @ h
+            s = float(h @ ph) + var
+            z = abs(innov) / math.sqrt(s)
+            outlier = z > INNOVATION_GATE and abs(innov) > 0.02
+            if outlier:
+                s *= z / INNOVATION_GATE   # Huber on the normalised innovation
+            gain = ph / s
+            new = theta + gain * innov
+        if outlier:
+            self.counts['outliers'] += 1
+        if not np.isfinite(new).all() or not (new[3:] * self._prior_sens > 0).all():
+            self.counts['outliers'] += 1
             return
-        self._last = cal.info
-        if cal.info.get('accepted'):
-            self._current = cal
-            return
-        self.counts['fits_refused'] += 1
-        # keep the map in force while it is still no worse than the prior on what is known
-        if (self._current is not None
-                and bins_error(self._bins, self._current) > cal.info['error_before_g']):
-            self._current = None
+        self._theta = new
+        cov -= np.outer(gain, ph)
+        if self.counts['used'] % 64 == 0:
+            cov += cov.T
+            cov *= 0.5
+        # the applied map is rebuilt when it moved by 0.1 mg (or every 64 windows)
+        step = np.abs(new - self._map_theta) / self._map_scale
+        if step.max() > 1e-4 or self.counts['used'] % 64 == 0:
+            self._map = None
+
+    # -- reading ----------------------------------------------------------------------------
+    def noise_g(self):
+        """Return the per-axis sample noise (g rms) seen in the used still windows.
+
+        From the windows' mean absolute deviation (the detector's ``m_i``, input units),
+        times sqrt(pi / 2) for Gaussian noise; one count's quantisation before any window.
+        """
+        sens = np.abs(self._theta[3:])
+        used = self.counts['used']
+        if used == 0 or self._dev_sum <= 0:
+            return (np.sqrt(1.0 / 12.0) / sens).tolist()
+        return (math.sqrt(math.pi / 2.0) * self._dev_sum / used / sens).tolist()
+
+    # -- reading ----------------------------------------------------------------------------
+    def calibration(self):
+        """Return the current posterior map (the prior's mean before any still window)."""
+        if self._map is None:
+            self._snapshot = (self._theta.copy(), self._cov.copy(), self.noise_g())
+            self._map = self._build(*self._snapshot)
+            self._map_theta = self._snapshot[0]
+        return self._map
+
+    def _build(self, theta, cov, noise):
+        info = posterior_info(self.prior, theta, cov, {'noise_g': list(noise),
+                                                       'accepted': True})
+        learned = np.asarray(info['learned'])
+        identified = tuple(bool(learned[i] > 0.5 and learned[i + 3] > 0.5) for i in range(3))
+        return CalibrationMap(theta[:3], theta[3:], method='gravity', identified=identified,
+                              info=info)
 
     def _recent_vectors(self):
         return self._recent[:self._recent_n]
 
-    # -- reading ----------------------------------------------------------------------------
-    def calibration(self):
-        """Return the current accepted map, or None (not enough data, or fit refused)."""
-        self._refit_if_due()
-        return self._current
-
     def quality(self):
         """Return the live quality figure (JSON-ready dict).
 
-        Keys: ``error_before_g`` (the prior) and ``error_after_g`` (the current map, or the
-        prior's when there is none) over the recent still windows; ``identified`` per axis
-        (``offset+gain``, ``offset`` or ``prior``); ``recent_windows``, ``bins``,
-        ``bin_capacity``, the window counters and ``accepted``.
+        Keys: ``error_before_g`` (the prior) and ``error_after_g`` (the current map) over
+        the recent still windows; ``offset_sd_g``, ``gain_sd`` and ``learned`` per axis
+        and parameter; ``prior_source``; the window counters; ``accepted``; and
+        ``reason`` when most recent windows were outliers (the data contradict the model).
         """
-        self._refit_if_due()
         recent = self._recent_vectors()
-        before = calibration_error(recent, self.prior)
-        cal = self._current
-        after = calibration_error(recent, cal) if cal is not None else before
-        axes = (cal.info['axes'] if cal is not None else
-                {name: 'prior' for name in _AXIS_NAMES})
-        out = {'error_before_g': before, 'error_after_g': after, 'identified': dict(axes),
-               'recent_windows': int(recent.shape[0]), 'bins': int(self._bins.occupied.size),
-               'bin_capacity': int(self._bins.capacity), 'prior_source': self.prior_source,
-               'accepted': cal is not None}
+        cal = self.calibration()
+        out = {'error_before_g': calibration_error(recent, self.prior.mean),
+               'error_after_g': calibration_error(recent, cal),
+               'recent_windows': int(recent.shape[0]), 'prior_source': self.prior_source,
+               'offset_sd_g': cal.info['offset_sd_g'], 'gain_sd': cal.info['gain_sd'],
+               'learned': cal.info['learned'], 'accepted': True}
         out.update(self.counts)
-        if self._last is not None and not out['accepted'] and 'reason' in self._last:
-            out['reason'] = self._last['reason']
+        used = self.counts['used']
+        if used >= 32 and self.counts['outliers'] > 0.5 * used:
+            out['accepted'] = False
+            out['reason'] = ('most still windows are outliers of the model: they are not '
+                             'gravity seen through a per-axis map')
         return out
 
     # -- state --------------------------------------------------------------------------------
     def get_state(self):
         """Return everything learned as a JSON-ready dict."""
         return {'version': _STATE_VERSION, 'kind': 'gravity',
-                'prior': self.prior.to_dict(), 'bins': self._bins.to_dict(),
-                'recent': self._recent_vectors().tolist(),
-                'counts': dict(self.counts), 'since_fit': int(self._since_fit),
-                'due': bool(self._due),
-                'current': None if self._current is None else self._current.to_dict()}
+                'prior': self.prior.to_dict(), 'theta': self._theta.tolist(),
+                'covariance': self._cov.tolist(), 'bin_count': self._bin_count.tolist(),
+                'bin_seen': self._bin_seen.tolist(),
+                'last_start': self._last_start, 'deviation_sum': self._dev_sum,
+                'recent': self._recent_vectors().tolist(), 'counts': dict(self.counts),
+                'map': None if self._map is None else {
+                    'theta': self._snapshot[0].tolist(), 'covariance':
+                    self._snapshot[1].tolist(), 'noise_g': list(self._snapshot[2])}}
 
     def set_state(self, state):
         """Restore a state from :meth:`get_state`; raises StateError when it is bad."""
@@ -759,25 +923,42 @@ class GravityLearner:
             if state.get('kind') != 'gravity' or state.get('version') != _STATE_VERSION:
                 raise ValueError('not a gravity learner state of version '
                                  f'{_STATE_VERSION}')
-            bins = BinSet.from_dict(state['bins'])
-            if bins.bins_per_face != self._bins.bins_per_face:
-                raise ValueError('bins_per_face differs from this learner')
+            theta = np.asarray(state['theta'], dtype=float).reshape(6)
+            cov = np.asarray(state['covariance'], dtype=float).reshape(6, 6)
+            bins = np.asarray(state['bin_count'], dtype=float).reshape(-1)
+            seen = np.asarray(state['bin_seen'], dtype=np.int64).reshape(-1)
+            dev_sum = float(state['deviation_sum'])
             recent = np.asarray(state['recent'], dtype=float).reshape(-1, 3)
-            if not np.all(np.isfinite(recent)):
-                raise ValueError('recent vectors must be finite')
-            current = state.get('current')
-            current = None if current is None else CalibrationMap.from_dict(current)
             counts = {k: int(v) for k, v in dict(state['counts']).items()}
-            since_fit = int(state.get('since_fit', 0))
+            snap = state.get('map')
+            if snap is not None:
+                snap = (np.asarray(snap['theta'], dtype=float).reshape(6),
+                        np.asarray(snap['covariance'], dtype=float).reshape(6, 6),
+                        [float(v) for v in snap['noise_g']][:3])
+                if not (np.all(np.isfinite(snap[0])) and np.all(np.isfinite(snap[1]))
+                        and len(snap[2]) == 3):
+                    raise ValueError('map snapshot must be finite')
+            last = state.get('last_start')
+            last = None if last is None else int(last)
+            if bins.size != self._bin_count.size or seen.size != bins.size:
+                raise ValueError('bins_per_face differs from this learner')
+            arrays = (theta, cov, bins, recent, np.array([dev_sum]))
+            if not all(np.all(np.isfinite(a)) for a in arrays):
+                raise ValueError('values must be finite')
+            if not np.all(theta[3:] * self.prior.theta[3:] > 0) \
+                    or np.any(np.diag(cov) <= 0) or np.any(bins < 0):
+                raise ValueError('sensitivity sign, covariance or counts out of range')
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             raise StateError(f'bad gravity learner state: {exc}') from None
-        self._bins = bins
-        self._reset_counters()
+        self._reset()
+        self._theta, self._cov, self._bin_count = theta, 0.5 * (cov + cov.T), bins
+        self._bin_seen, self._dev_sum, self._last_start = seen, dev_sum, last
         recent = recent[-self.recent_windows:]
         self._recent[:recent.shape[0]] = recent
         self._recent_n = recent.shape[0]
         self._recent_pos = recent.shape[0] % self.recent_windows
         self.counts.update(counts)
-        self._since_fit = max(0, since_fit)
-        self._due = bool(state.get('due', False))
-        self._current = current
+        if snap is not None:
+            self._snapshot = snap
+            self._map = self._build(*snap)
+            self._map_theta = snap[0]

@@ -61,9 +61,16 @@ class PipelineConfig:
     prescale : {'active', 'all'}
         Samples averaged by the paper's step 2 (an addition: 'active' is the issue's
         reading; 'all' the other reading of equation 1, see docs/algorithm.md).
-    offset_std_g, gain_std : float
-        The prior's spread for the gravity learner: offset std in g, sensitivity std
-        relative (a sensor profile sets them; defaults: the ZSTAR profile's).
+    offset_std_g, gain_std : float, tuple of 3 float or None
+        The gravity estimator's prior spread: offset std in g, sensitivity std relative
+        (one value for all axes, or three). A sensor profile sets them; None (default):
+        the spread the prior's source gives (core/priors.py: the MMA7260Q datasheet for
+        ``nominal``, the factory spread for ``factory``, a saved map's own posterior).
+    drift_offset_g, drift_gain : float
+        The gravity filter's random-walk process noise: offset std (g) and relative gain
+        std after one hour (0: a static sensor). See docs/gravity.md.
+    rate_hz : float
+        Nominal sample rate: turns samples into hours for the process noise.
     """
 
     window_size: int = 40
@@ -77,8 +84,11 @@ class PipelineConfig:
     input_max: float = 255.0
     prescale: str = 'active'
     min_reference_g: float = 0.02
-    offset_std_g: float = 0.1
-    gain_std: float = 0.05
+    offset_std_g: object = None
+    gain_std: object = None
+    drift_offset_g: float = 0.02
+    drift_gain: float = 0.003
+    rate_hz: float = 20.0
 
     def __post_init__(self):
         """Raise ValueError with a reason when a field is invalid."""
@@ -115,16 +125,33 @@ class PipelineConfig:
             raise ValueError(f"prescale must be 'active' or 'all', got {self.prescale!r}")
         for name in ('offset_std_g', 'gain_std'):
             value = getattr(self, name)
+            if value is None:
+                continue
+            scalar = isinstance(value, (int, float, np.floating)) and not isinstance(
+                value, bool)
+            try:
+                vals = (float(value),) if scalar else tuple(float(v) for v in value)
+            except (TypeError, ValueError):
+                raise ValueError(f'{name} must be None, a number or 3 numbers, '
+                                 f'got {value!r}') from None
+            if len(vals) not in (1, 3) or not all(math.isfinite(v) and 0.0 < v <= 10.0
+                                                  for v in vals):
+                raise ValueError(f'{name} must be 1 or 3 numbers in (0, 10], got {value!r}')
+            object.__setattr__(self, name, vals[0] if scalar else vals)
+        for name in ('drift_offset_g', 'drift_gain', 'rate_hz'):
+            value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) \
-                    or not np.isfinite(value) or not 0.0 < value <= 10.0:
-                raise ValueError(f'{name} must be a number in (0, 10], got {value!r}')
+                    or not math.isfinite(value) or value < 0 \
+                    or (name == 'rate_hz' and value <= 0):
+                raise ValueError(f'{name} must be a finite number >= 0 (rate_hz > 0), '
+                                 f'got {value!r}')
         if self.integer_input and hi - lo > 65535:
             raise ValueError(f'integer_input needs a range of at most 65536 values, '
                              f'got [{lo}, {hi}]')
 
     def to_dict(self):
-        """Return a JSON-ready dict."""
-        return asdict(self)
+        """Return a JSON-ready dict (tuples as lists, as JSON gives them back)."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
 
     @classmethod
     def from_dict(cls, data):
@@ -160,6 +187,30 @@ def apply_map(cal, raw):
     return out
 
 
+def _output_covariance(cal, gravity):
+    """Return the 3x3 output covariance (g^2) of ``cal`` (see ``output_covariance``)."""
+    cov = cal.info.get('covariance') if cal.info else None
+    sens = np.asarray(cal.sensitivity, dtype=float)
+    if cov is None:
+        if gravity is not None and hasattr(gravity, 'prior'):
+            std = gravity.prior.std   # the prior's spread, as the learner was given it
+        else:
+            from accel_selfcal.core.priors import prior_for
+            std = prior_for(cal).std
+        cov = np.diag(std ** 2)
+    cov = np.asarray(cov, dtype=float).reshape(6, 6)
+    noise = cal.info.get('noise_g') if cal.info else None
+    if noise is None and gravity is not None and hasattr(gravity, 'noise_g'):
+        noise = gravity.noise_g()
+    noise = np.zeros(3) if noise is None else np.asarray(noise, dtype=float).reshape(3)
+    out = cov[:3, :3] + np.diag(np.diag(cov)[3:] / 3.0)
+    out = out / np.outer(sens, sens) + np.diag(noise ** 2)
+    out = 0.5 * (out + out.T)
+    if not np.all(np.isfinite(out)) or np.any(np.diag(out) <= 0):
+        out = np.diag(np.full(3, (1.0 / 23.27) ** 2 / 12.0))   # one count's quantisation
+    return out
+
+
 def _gravity_class():
     """Return GravityLearner, or None while accel_selfcal.core.gravity is not available."""
     try:
@@ -175,8 +226,11 @@ class StreamingPipeline:
     Parameters
     ----------
     config : PipelineConfig
-    prior : CalibrationMap
-        Applied until the chosen method's learner is past warm-up.
+    prior : CalibrationMap or Prior
+        Applied until the chosen method's learner is past warm-up. A
+        :class:`~accel_selfcal.core.priors.Prior` also gives the gravity estimator its
+        spread (else the map's source gives it, and ``PipelineConfig.offset_std_g``
+        / ``gain_std`` override either).
 
     Examples
     --------
@@ -190,6 +244,8 @@ class StreamingPipeline:
         """Build the detector and the learners."""
         if not isinstance(config, PipelineConfig):
             raise ValueError('config must be a PipelineConfig')
+        self._gravity_prior = prior
+        prior = getattr(prior, 'mean', prior)   # a Prior's map
         if not isinstance(prior, CalibrationMap):
             raise ValueError('prior must be a CalibrationMap')
         self._gravity_cls = _gravity_class()
@@ -206,12 +262,14 @@ class StreamingPipeline:
         #: Learned maps refused by :func:`check_plausible` (the previous map stayed).
         self.implausible_learned = 0
         self.last_implausible = None
+        self._cov_g2 = None
         self._refresh()
 
     def _make_learners(self):
         learners = {'gietzelt2008': OnlineSelfCalibrator.from_config(self.config, self.prior)}
         if self._gravity_cls is not None:
-            learners['gravity'] = self._gravity_cls.from_config(self.config, self.prior)
+            learners['gravity'] = self._gravity_cls.from_config(self.config,
+                                                                self._gravity_prior)
         return learners
 
     # -- reading ----------------------------------------------------------------------
@@ -261,9 +319,25 @@ class StreamingPipeline:
                 self.implausible_learned += 1
                 self.last_implausible = str(exc)
                 warm, cal = True, self._map
-        self._map = cal if warm else self.prior
+        new = cal if warm else self.prior
+        if new is not self._map or self._cov_g2 is None:
+            self._cov_g2 = None
+        self._map = new
         self._fast = (tuple(float(v) for v in self._map.offset),
                       tuple(float(v) for v in self._map.sensitivity))
+
+    def output_covariance(self):
+        """Return the covariance (3x3, g^2) of one calibrated sample under the map in force.
+
+        The parameters' posterior covariance carried to the output, averaged over the
+        orientations of 1 g (``E[g_i g_j] = delta_ij / 3``), plus the sample noise seen in
+        still windows: ``C_ij = (S_oo_ij + delta_ij S_ss_ii / 3) / (s_i s_j) + delta_ij n_i^2``.
+        Computed once per map (cached), so a message costs only the lookup. A map without
+        a posterior (the paper's method, the prior) gets its prior's spread (core/priors.py).
+        """
+        if self._cov_g2 is None:
+            self._cov_g2 = _output_covariance(self._map, self._learners.get('gravity'))
+        return self._cov_g2
 
     def stats(self):
         """Return counters for diagnostics (JSON-ready)."""
@@ -434,6 +508,7 @@ class StreamingPipeline:
             raise StateError('saved state uses the gravity method, which is unavailable')
         trial = StreamingPipeline.__new__(StreamingPipeline)
         trial._gravity_cls = self._gravity_cls
+        trial._gravity_prior = self._gravity_prior
         trial.config = config
         trial.prior = self.prior
         trial._detector = _make_detector(config, self.prior)
@@ -446,5 +521,6 @@ class StreamingPipeline:
         trial._map = self.prior
         trial.implausible_learned = self.implausible_learned
         trial.last_implausible = self.last_implausible
+        trial._cov_g2 = None
         trial._refresh()
         self.__dict__.update(trial.__dict__)

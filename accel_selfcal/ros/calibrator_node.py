@@ -28,6 +28,7 @@ from std_srvs.srv import Trigger
 from accel_selfcal.core.calibration import CalibrationMap, check_plausible
 from accel_selfcal.core.errors import StateError
 from accel_selfcal.core.pipeline import DEFAULT_WINDOW_S, PipelineConfig, StreamingPipeline
+from accel_selfcal.core.priors import prior_for
 from accel_selfcal.core.units import INPUT_UNITS, STANDARD_GRAVITY, window_samples
 from accel_selfcal.profiles import get_profile
 from accel_selfcal.ros import params, startup
@@ -219,6 +220,26 @@ def _flatten(mapping, prefix=''):
             yield from _flatten(value, name + '.')
         else:
             yield name, value
+
+
+def _posterior_sd_values(cal):
+    """Return the diagnostics keys of the map's posterior standard deviations (issue 10).
+
+    ``offset_sd`` / ``sensitivity_sd`` in input units (like ``offset``/``sensitivity``),
+    ``offset_sd_g`` and ``gain_sd`` (relative); for a map without a posterior (the
+    paper's method, the prior in warm-up) the spread its source gives (core/priors.py).
+    """
+    info = cal.info or {}
+    if 'offset_sd_counts' in info:
+        off, sens = info['offset_sd_counts'], info['sensitivity_sd_counts']
+    else:
+        std = prior_for(cal).std
+        off, sens = std[:3].tolist(), std[3:].tolist()
+    scale = np.abs(cal.sensitivity)
+    return {'offset_sd': [float(v) for v in off], 'sensitivity_sd': [float(v) for v in sens],
+            'offset_sd_g': (np.asarray(off) / scale).tolist(),
+            'gain_sd': (np.asarray(sens) / scale).tolist(),
+            'sd_source': 'posterior' if 'offset_sd_counts' in info else 'prior'}
 
 
 def _same_map(a, b):
@@ -471,6 +492,8 @@ class CalibratorNode(Node):
         cdr.vec3.pack_into(out, n - _ACC_FROM_END, gx, gy, gz)
         if not data.endswith(_ZERO_COV):
             self._convert_covariance(cdr, out, n)
+        else:
+            out[n - _COV_FROM_END:] = self._posterior_cov_bytes(cdr)
         self._pub_cal.publish(bytes(out))
         self._pub_active.publish(_TRUE_CDR if active else _FALSE_CDR)
         self._published += 1
@@ -508,13 +531,41 @@ class CalibratorNode(Node):
                                       f'kept [{kind} {self._counts[kind]} so far]')
 
     def _convert_covariance(self, cdr, out, n):
-        """Carry an input covariance (input units^2) into the output unit, in place."""
+        """Carry an input covariance (input units^2) into the output unit, in place.
+
+        The calibration's own covariance (:meth:`_posterior_cov`) is added to it.
+        """
         cov = np.array(cdr.cov.unpack_from(out, n - _COV_FROM_END)).reshape(3, 3)
         inv = self._scale / self._pipeline.calibration.sensitivity
-        cov = cov * np.outer(inv, inv)
+        cov = cov * np.outer(inv, inv) + self._posterior_cov()
         if not np.all(np.isfinite(cov)):
-            cov = np.zeros((3, 3))  # unknown rather than wrong
+            cov = self._posterior_cov()  # the calibration's part rather than a wrong sum
         cdr.cov.pack_into(out, n - _COV_FROM_END, *cov.reshape(-1).tolist())
+
+    # -- issue 10: posterior covariance of the output (precomputed once per map) ---------
+    def _posterior_cov(self):
+        """Return the output covariance (3x3, output unit^2) of the map in force.
+
+        The parameters' posterior covariance plus the still-window sample noise
+        (``StreamingPipeline.output_covariance``, cached per map), in the output unit.
+        """
+        pipe = self._pipeline
+        key = (pipe.calibration, self._scale)
+        cached = getattr(self, '_post_cov_cache', None)
+        if cached is None or cached[0][0] is not key[0] or cached[0][1] != key[1]:
+            cov = pipe.output_covariance() * self._scale ** 2
+            cached = (key, cov, {})
+            self._post_cov_cache = cached
+        return cached[1]
+
+    def _posterior_cov_bytes(self, cdr):
+        """Return :meth:`_posterior_cov` packed as 9 doubles in ``cdr``'s byte order."""
+        cov = self._posterior_cov()
+        packed = self._post_cov_cache[2]
+        blob = packed.get(cdr.cov.format)
+        if blob is None:
+            blob = packed[cdr.cov.format] = cdr.cov.pack(*cov.reshape(-1).tolist())
+        return blob
 
     # -- factory calibration -------------------------------------------------------------
     def _on_factory(self, msg):
@@ -688,6 +739,7 @@ class CalibratorNode(Node):
                   'input_units': self._units, 'sensor_profile': self._profile.name}
         if cal.identified is not None:
             values['identified_axes'] = list(cal.identified)
+        values.update(_posterior_sd_values(cal))  # issue 10: posterior sd keys
         for key, value in _flatten(stats):
             values.setdefault(key, value)
         values['state_file'] = str(self._store.path)

@@ -14,13 +14,23 @@ from accel_selfcal.sim import body
 from accel_selfcal.sim.sensor import draw_generic_sensor, draw_sensor, measure, SensorParams
 
 #: The scenarios :func:`simulate` knows.
-SCENARIOS = ('showcase', 'rotational', 'drift', 'freeliving')
+SCENARIOS = ('showcase', 'rotational', 'drift', 'freeliving', 'shortwaist')
 
 #: The paper's Table I: (begin s, end s, label); 'go' is labelled 'walk'.
 SHOWCASE_TABLE = (
     (0, 200, 'stand'), (200, 500, 'sit'), (500, 600, 'walk'), (600, 1200, 'sit'),
     (1200, 1400, 'stand'), (1400, 2050, 'sit'), (2050, 2250, 'walk'), (2250, 2450, 'sit'),
     (2450, 2950, 'lie:supine'),
+)
+
+#: The scripted waist protocol of ``shortwaist``: (label, nominal seconds); each length
+#: varies by U(0.85, 1.15). Stand, walk, sit, stairs and lying supine only, so the
+#: medio-lateral axis y stays near horizontal throughout (as on a real waist-worn
+#: protocol); 11 to 14 minutes.
+SHORTWAIST_PROTOCOL = (
+    ('stand', 50), ('walk', 80), ('sit', 100), ('stand', 30), ('stairs', 50),
+    ('walk', 50), ('lie:supine', 100), ('sit', 80), ('stand', 30), ('stairs', 40),
+    ('walk', 50), ('sit', 50),
 )
 
 #: The order of the six poses of the rotational measurement.
@@ -52,7 +62,9 @@ def simulate(scenario, seed=0, duration=None, rate_hz=20.0, sensor='zstar'):
         ``showcase`` (the paper's Table I, 2950 s), ``rotational`` (six poses of about
         100 s with turns between, about 625 s), ``drift`` (the sensor lying still on a
         table mostly, worn now and then, under a temperature cycle; default 4 h) or
-        ``freeliving`` (random daily activity including lying on all sides; default 6 h).
+        ``freeliving`` (random daily activity including lying on all sides; default 6 h)
+        or ``shortwaist`` (:data:`SHORTWAIST_PROTOCOL`, 11-14 min: a waist sensor
+        whose y axis stays near horizontal throughout).
     seed : int
         Non-negative; picks the sensor (and, with the scenario, the wearer's doings).
     duration : float, optional
@@ -65,6 +77,9 @@ def simulate(scenario, seed=0, duration=None, rate_hz=20.0, sensor='zstar'):
         ``generic_si``: float m/s^2 of a consumer MEMS part
         (:func:`~accel_selfcal.sim.sensor.draw_generic_sensor`), ``meta['input_units']``
         ``m/s^2``, ``factory`` the driver's nominal scaling.
+        A :class:`~accel_selfcal.sim.sensor.SensorParams` is used as the (ZSTAR) sensor
+        instead of the one ``seed`` picks (the seed still picks the wearer and the noise):
+        e.g. a sensor drawn from a calibration prior.
 
     Returns
     -------
@@ -89,16 +104,22 @@ def simulate(scenario, seed=0, duration=None, rate_hz=20.0, sensor='zstar'):
     if scenario not in SCENARIOS:
         raise ValueError(f'scenario must be one of {", ".join(SCENARIOS)}, not {scenario!r}')
     rate = _check_rate(rate_hz)
-    if sensor not in SENSORS:
-        raise ValueError(f'sensor must be one of {", ".join(SENSORS)}, not {sensor!r}')
-    params = draw_sensor(seed) if sensor == 'zstar' else draw_generic_sensor(seed)
+    if isinstance(sensor, SensorParams):
+        params, sensor = sensor, 'zstar'
+    elif sensor not in SENSORS:
+        raise ValueError(f'sensor must be one of {", ".join(SENSORS)} or a SensorParams, '
+                         f'not {sensor!r}')
+    else:
+        params = draw_sensor(seed) if sensor == 'zstar' else draw_generic_sensor(seed)
     code = zlib.crc32(scenario.encode())
     wearer = np.random.default_rng([int(seed), code])
     noise_rng = np.random.default_rng([int(seed), code, 1])
     natural = None
     if scenario == 'showcase':
         natural = float(SHOWCASE_TABLE[-1][1])
-    if duration is None:
+    if scenario == 'shortwaist':
+        natural = float(sum(length for _, length in SHORTWAIST_PROTOCOL)) * 1.15 + 60.0
+    if duration is None and scenario != 'shortwaist':
         duration = DEFAULT_DURATION_S.get(scenario, natural)
     duration = _check_duration(duration, natural, scenario)
     if scenario == 'rotational':
@@ -112,7 +133,10 @@ def simulate(scenario, seed=0, duration=None, rate_hz=20.0, sensor='zstar'):
         mounting = None
     else:
         plan = {'showcase': _showcase_plan, 'drift': _drift_plan,
-                'freeliving': _freeliving_plan}[scenario](wearer, duration)
+                'freeliving': _freeliving_plan,
+                'shortwaist': _shortwaist_plan}[scenario](wearer, duration)
+        if scenario == 'shortwaist' and duration is None:
+            duration = sum(seg[1] for seg in plan)
         mounting = params.mounting
     n = int(round(duration * rate))
     if n < 1:
@@ -196,6 +220,23 @@ def _showcase_plan(rng, duration):
             plan.append(('transition', move, 'transition', {}))
             length -= move
         plan.append(_activity(rng, label, length, cadence))
+    return plan
+
+
+def _shortwaist_plan(rng, duration):
+    cadence = rng.uniform(1.65, 2.05)
+    plan = []
+    for i, (label, seconds) in enumerate(SHORTWAIST_PROTOCOL):
+        if i > 0:
+            plan.append(_move(rng, plan, (label,)))
+        length = float(seconds) * rng.uniform(0.85, 1.15)
+        if label == 'stairs':
+            # stairs: a slower, more vigorous gait without turns (the body model's walk)
+            plan.append(('stairs', length, 'walk',
+                         {'cadence_hz': float(np.clip(cadence * 0.85, 1.2, 2.1)),
+                          'turns': False}))
+        else:
+            plan.append(_activity(rng, label, length, cadence))
     return plan
 
 
@@ -343,6 +384,8 @@ def _temperature_knots(scenario, rng, duration):
         base = 31.0 - 4.0 * np.exp(-t / 900.0)       # warming up on the body
     elif scenario == 'rotational':
         base = np.full(count, 23.0)                  # a lab table
+    elif scenario == 'shortwaist':
+        base = 30.0 - 3.0 * np.exp(-t / 600.0)       # a lab, the sensor warming on the body
     elif scenario == 'drift':
         peak = rng.uniform(14.0, 20.0)               # a sunny day: figure VI
         base = 21.0 + peak * np.sin(np.pi * np.clip(t / max(duration, 1.0), 0.0, 1.0)) ** 2

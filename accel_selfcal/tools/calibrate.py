@@ -1,7 +1,9 @@
 """``accel-selfcal calibrate BAG --method METHOD``: offline calibration of a whole bag.
 
 ``--json`` prints one object, ``CalibrationMap.to_dict()`` (``method``, ``offset``,
-``sensitivity``; ``identified`` for gravity) plus ``bag``, ``samples`` and the settings;
+``sensitivity``; for gravity ``identified`` and the posterior standard deviations
+``offset_sd`` / ``sensitivity_sd`` (input units), ``offset_sd_g`` / ``gain_sd`` and
+``prior_source``) plus ``bag``, ``samples`` and the settings;
 ``--out FILE.yaml`` writes a params file giving the result as the calibrator's prior.
 Exit 3 with a reason when the data cannot support the method.
 """
@@ -61,6 +63,12 @@ def run(args):
             'gravity: the fit was refused (it would not lower the still-window error); '
             'the prior stays the best calibration: ' + str(cal.info.get('reason', '')).strip())
     result = cal.to_dict()
+    info = result.get('info', {})
+    if 'offset_sd_counts' in info:   # the gravity posterior (issue 10)
+        result.update(offset_sd=info['offset_sd_counts'],
+                      sensitivity_sd=info['sensitivity_sd_counts'],
+                      offset_sd_g=info['offset_sd_g'], gain_sd=info['gain_sd'],
+                      prior_source=info['prior_source'])
     result.update(bag=str(args.bag), samples=int(len(recording)), used_samples=used)
     if args.method != 'rotational':
         result.update(window_size=int(window_size), threshold=float(threshold))
@@ -121,13 +129,20 @@ def summary(result, out=None):
              'axis  offset (input units at 0 g)  sensitivity (input units per g)']
     identified = result.get('identified')
     axes = (result.get('info') or {}).get('axes') or {}
+    sd_off, sd_sens = result.get('offset_sd'), result.get('sensitivity_sd')
     for i, axis in enumerate(_AXES):
         note = ''
-        if identified is not None:
+        if sd_off is not None:
+            note = (f'  +- {sd_off[i]:.3f} / {sd_sens[i]:.3f} (posterior sd; learned '
+                    f'{100 * result["info"]["learned"][i]:.0f} % / '
+                    f'{100 * result["info"]["learned"][i + 3]:.0f} % of the prior variance)')
+        elif identified is not None:
             note = '  ' + _AXIS_STATE.get(axes.get(axis), 'identified' if identified[i]
                                           else 'kept from the prior')
         lines.append(f'{axis:4}  {result["offset"][i]:27.3f}  {result["sensitivity"][i]:31.3f}'
                      f'{note}')
+    if sd_off is not None:
+        lines.append(f'prior: {result["prior_source"]}')
     if 'matrix' in result:
         lines.append('matrix (applied after the per-axis map):')
         lines.extend('  ' + '  '.join(f'{v:9.5f}' for v in row) for row in result['matrix'])

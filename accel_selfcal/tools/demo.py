@@ -530,12 +530,33 @@ def _summarise(run, recording, source, n, plot):
             rate_hz=recording.rate_hz, meta={'source': source, 'final_calibration': final})
         evaluation = evaluate_recording(rec, methods=EVAL_METHODS, name=source)
         summary['evaluation'] = evaluation.report
+        if rec.truth_g is not None:
+            summary['error_over_time'] = _error_over_time(recording, rec, idx)
         for name in ('factory', 'gietzelt2008', 'gravity'):
             cal = evaluation.calibrations.get(name)
             calibrations[name] = None if cal is None else _cal_dict(cal)
         if plot:
             summary['plot'] = _plot(evaluation, plot, source, active[idx])
     return summary
+
+
+def _error_over_time(recording, rec, idx):
+    """Return the live output's error against time beside the factory map and the floor.
+
+    The floor is the simulator's oracle (the true per-axis map at each sample's
+    temperature), when the recording carries the simulator's meta.
+    """
+    from accel_selfcal.demo_status import error_over_time
+    t_s = (np.asarray(rec.t_ns, dtype=np.int64) - int(rec.t_ns[0])) / 1e9
+    outputs = {'live calibrator': rec.calibrated}
+    if recording.factory is not None:
+        outputs['factory'] = recording.factory.apply(np.asarray(rec.raw, dtype=float))
+    try:
+        from accel_selfcal.sim.scenarios import oracle_g
+        outputs['oracle floor'] = oracle_g(recording)[idx]
+    except ValueError:
+        pass
+    return error_over_time(t_s, rec.truth_g, outputs, bins=8)
 
 
 def _cal_dict(cal):

@@ -11,7 +11,7 @@ from accel_selfcal.tools.argtypes import int_at_least, positive_float
 
 #: Kept in step with accel_selfcal.sim.scenarios.SCENARIOS (checked by the tests), so the
 #: parser does not import the simulator.
-SCENARIOS = ('showcase', 'rotational', 'drift', 'freeliving')
+SCENARIOS = ('showcase', 'rotational', 'drift', 'freeliving', 'shortwaist')
 
 
 def add_arguments(parser):

@@ -43,10 +43,12 @@ class SensorProfile:
         The unit every value below is in (the spreads excepted: g and relative).
     prior : CalibrationMap
         Offset (reads 0 g) and sensitivity (units per g), ``method='profile'``.
-    offset_std_g : tuple of 3 float
-        Prior spread of each offset, in g.
-    gain_std : tuple of 3 float
-        Prior spread of each sensitivity, relative.
+    offset_std_g : tuple of 3 float or None
+        Prior spread of each offset, in g; None (``source`` in sensors.yaml): the spread
+        the prior's source gives (core/priors.py: the datasheet for the nominal, the
+        factory spread for a ``K`` answer).
+    gain_std : tuple of 3 float or None
+        Prior spread of each sensitivity, relative; None as above.
     input_min, input_max : float
         Valid input range.
     integer_input : bool
@@ -109,15 +111,18 @@ class SensorProfile:
         (``offset_std_g``, ``gain_std``); the per-axis values are :attr:`offset_std_g`
         and :attr:`gain_std`.
         """
+        def widest(spread):
+            return None if spread is None else float(max(spread))
         return {'integer_input': bool(self.integer_input),
                 'input_min': float(self.input_min), 'input_max': float(self.input_max),
-                'offset_std_g': float(max(self.offset_std_g)),
-                'gain_std': float(max(self.gain_std))}
+                'offset_std_g': widest(self.offset_std_g),
+                'gain_std': widest(self.gain_std)}
 
     def to_dict(self):
         """Return a JSON-ready dict (diagnostics, result files)."""
         return {'name': self.name, 'units': self.units, 'prior': self.prior.to_dict(),
-                'offset_std_g': list(self.offset_std_g), 'gain_std': list(self.gain_std),
+                'offset_std_g': None if self.offset_std_g is None else list(self.offset_std_g),
+                'gain_std': None if self.gain_std is None else list(self.gain_std),
                 'input_min': self.input_min, 'input_max': self.input_max,
                 'integer_input': self.integer_input, 'noise_g': self.noise_g,
                 'rate_hz': self.rate_hz}
@@ -230,6 +235,8 @@ def _vec3(value, what):
 
 
 def _spread(value, what, name):
+    if value == 'source':
+        return None   # the spread the prior's source gives (core/priors.py)
     try:
         arr = _vec3(value, what)
     except (TypeError, ValueError) as exc:

@@ -10,7 +10,9 @@
 #   prior          the calibration to start from, in `units`: offset (reads 0 g) and
 #                  sensitivity (units per g), three numbers each or one for all axes;
 #                  or `datasheet: mma7260q` with `g_range` (the ZSTAR's nominal).
-#   offset_std_g   prior spread of each offset, in g (one number or three)
+#   offset_std_g   prior spread of each offset, in g (one number or three), or `source`:
+#                  the spread the prior's source gives (accel_selfcal/core/priors.py: the
+#                  MMA7260Q datasheet for the nominal, the factory spread for a K answer)
 #   gain_std       prior spread of each sensitivity, relative (0.03 = 3 %; one or three)
 #   input_min, input_max   valid input, in `units`; outside is dropped and counted
 #   integer_input  inputs are integer ADC counts (exact histogram medians)
@@ -22,8 +24,8 @@ profiles:
     description: Freescale ZSTAR / MMA7260Q at 1.5 g, 8-bit ADC counts
     units: counts
     prior: {datasheet: mma7260q, g_range: 1.5}
-    offset_std_g: 0.1
-    gain_std: 0.05
+    offset_std_g: source     # by the prior: datasheet (nominal) or factory K spread
+    gain_std: source
     input_min: 0.0
     input_max: 255.0
     integer_input: true
@@ -38,8 +40,8 @@ profiles:
     description: Freescale ZSTAR / MMA7260Q at 2 g, 8-bit ADC counts
     units: counts
     prior: {datasheet: mma7260q, g_range: 2.0}
-    offset_std_g: 0.1
-    gain_std: 0.05
+    offset_std_g: source     # by the prior: datasheet (nominal) or factory K spread
+    gain_std: source
     input_min: 0.0
     input_max: 255.0
     integer_input: true
@@ -50,8 +52,8 @@ profiles:
     description: Freescale ZSTAR / MMA7260Q at 4 g (the paper's setting; the default)
     units: counts
     prior: {datasheet: mma7260q, g_range: 4.0}
-    offset_std_g: 0.1
-    gain_std: 0.05
+    offset_std_g: source     # by the prior: datasheet (nominal) or factory K spread
+    gain_std: source
     input_min: 0.0
     input_max: 255.0
     integer_input: true
@@ -62,8 +64,8 @@ profiles:
     description: Freescale ZSTAR / MMA7260Q at 6 g, 8-bit ADC counts
     units: counts
     prior: {datasheet: mma7260q, g_range: 6.0}
-    offset_std_g: 0.1
-    gain_std: 0.05
+    offset_std_g: source     # by the prior: datasheet (nominal) or factory K spread
+    gain_std: source
     input_min: 0.0
     input_max: 255.0
     integer_input: true

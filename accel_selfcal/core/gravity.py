@@ -459,7 +459,7 @@ def posterior_info(prior, theta, cov, extra=None):
     ``sensitivity``), ``offset_sd_g`` and ``gain_sd`` (relative), ``covariance`` (6x6, raw
     units, order offset xyz then sensitivity xyz), ``learned`` per parameter (1 - posterior
     variance / prior variance: 0 = the prior only, 1 = the data only), the prior and its
-    source.
+    source, and ``axes``: per axis, what the data determined (a summary of ``learned``).
     """
     sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     sens = np.abs(theta[3:])
@@ -473,6 +473,14 @@ def posterior_info(prior, theta, cov, extra=None):
            'offset_sd_g': (sd[:3] / sens).tolist(), 'gain_sd': (sd[3:] / sens).tolist(),
            'learned': np.clip(1.0 - np.diag(cov) / prior_var, 0.0, 1.0).tolist(),
            'covariance': cov.tolist()}
+    # a per-axis summary of what the data determined (more than half the prior variance
+    # removed): 'offset+gain', 'offset', 'gain' or 'prior'. Descriptive only: every
+    # parameter is estimated whatever its axis's summary says.
+    learned = out['learned']
+    out['axes'] = {name: {(True, True): 'offset+gain', (True, False): 'offset',
+                          (False, True): 'gain', (False, False): 'prior'}[
+                              (learned[i] > 0.5, learned[i + 3] > 0.5)]
+                   for i, name in enumerate(_AXIS_NAMES)}
     if extra:
         out.update(extra)
     return out

@@ -285,7 +285,7 @@ class CalibratorNode(Node):
             warmup_windows=p['warmup_windows'], integer_input=p['integer_input'],
             input_min=p['input_min'], input_max=p['input_max'], prescale=p['prescale'],
             min_reference_g=p['min_reference_g'], offset_std_g=spread['offset_std_g'],
-            gain_std=spread['gain_std'])
+            gain_std=spread['gain_std'], rate_hz=float(self._expected_hz))
         self._lo = p['input_min']
         self._hi = p['input_max']
         if not self._lo < self._hi:

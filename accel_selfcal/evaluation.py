@@ -286,7 +286,7 @@ def _run_method(method, recording, raw, keep, window_size, threshold, statistic,
         return cal, cal.apply(raw), None
     if method == 'gravity':
         from accel_selfcal.core.gravity import calibrate_gravity
-        cal = calibrate_gravity(raw, window_size, threshold, prior_of(recording))
+        cal = calibrate_gravity(raw, window_size, threshold, gravity_prior_of(recording))
         return cal, cal.apply(raw), None
     if method == 'streaming':
         return _streaming(recording, raw, keep, window_size, threshold, progress)
@@ -322,6 +322,24 @@ def prior_of(recording):
     return get_profile('', units).prior
 
 
+def gravity_prior_of(recording):
+    """Return the gravity estimator's prior: :func:`prior_of` with its honest spread.
+
+    In counts, the spread its source gives (``core/priors.py``: factory or datasheet);
+    in g or m/s^2, the default profile's spread of that unit (``config/sensors.yaml``).
+    """
+    from accel_selfcal.core.priors import Prior, prior_for
+    cal = prior_of(recording)
+    units = input_units(recording)
+    if units == 'counts':
+        return prior_for(cal)
+    from accel_selfcal.profiles import get_profile
+    prof = get_profile('', units)
+    if prof.offset_std_g is None or prof.gain_std is None:
+        return prior_for(cal)
+    return Prior(cal, prof.offset_std_g, prof.gain_std, f'profile {prof.name}')
+
+
 def _streaming(recording, raw, keep, window_size, threshold, progress):
     if recording.calibrated is not None:
         g = np.asarray(recording.calibrated, dtype=float)[keep]
@@ -332,7 +350,7 @@ def _streaming(recording, raw, keep, window_size, threshold, progress):
         return recording.meta.get('final_calibration'), g, active
     from accel_selfcal.core.pipeline import StreamingPipeline
     config = _with_settings(pipeline_config(recording), window_size, threshold)
-    pipeline = StreamingPipeline(config, prior_of(recording))
+    pipeline = StreamingPipeline(config, gravity_prior_of(recording))
     out = np.empty((raw.shape[0], 3))
     active = np.empty(raw.shape[0], dtype=bool)
     for start in range(0, raw.shape[0], _STREAM_BLOCK):

@@ -139,6 +139,12 @@ def factory_spread(sensitivity):
     return off, gain
 
 
+def _counts_like(sensitivity):
+    """Return whether ``sensitivity`` is within 25 % of a MMA7260Q 8-bit nominal."""
+    mean = float(np.mean(np.abs(sensitivity)))
+    return any(abs(mean / nominal_counts_per_g(G_RANGES[c][0]) - 1.0) < 0.25 for c in G_RANGES)
+
+
 def guess_g_range(sensitivity):
     """Return the g-range whose nominal counts per g is nearest the mean ``sensitivity``."""
     mean = float(np.mean(np.abs(sensitivity)))
@@ -149,10 +155,11 @@ def guess_g_range(sensitivity):
 def prior_for(cal, offset_std_g=None, gain_std=None, source=None):
     """Return the honest prior of a map, by where it came from (``cal.method``).
 
-    ``factory`` gets :func:`factory_spread`; ``gravity`` (a saved calibration) the
-    posterior std it carries in ``info`` (falling back to the factory spread); anything
-    else (``nominal``, ``params``, ``identity``...) the datasheet spread at the nearest
-    g-range, in g (for input already in g it is the datasheet spread too). Explicit
+    ``factory`` (in 8-bit counts) gets :func:`factory_spread`; ``gravity`` (a saved
+    calibration) the
+    posterior std it carries in ``info``; anything else (``nominal``, ``params``, a
+    factory map of input not in counts...) the datasheet spread at the nearest g-range, in
+    g (for input in g or m/s^2: the datasheet spread at 4 g). Explicit
     ``offset_std_g`` / ``gain_std`` (3 values, or one for all axes) replace the spreads,
     and then ``source`` says where they came from (default ``config``).
     """
@@ -160,7 +167,8 @@ def prior_for(cal, offset_std_g=None, gain_std=None, source=None):
         prior = cal
     else:
         method = cal.method
-        if method == 'factory':
+        counts_like = _counts_like(cal.sensitivity)
+        if method == 'factory' and counts_like:
             off, gain = factory_spread(cal.sensitivity)
             prior = Prior(cal, off, gain, 'factory K answer')
         elif method == 'gravity' and 'offset_sd_g' in cal.info:
@@ -172,10 +180,8 @@ def prior_for(cal, offset_std_g=None, gain_std=None, source=None):
             gain = np.sqrt(gain ** 2 + (SENSITIVITY_TC * FACTORY_DELTA_T_C / 2) ** 2)
             prior = Prior(cal, off, gain, 'saved calibration')
         else:
-            if np.allclose(cal.sensitivity, 1.0) and np.allclose(cal.offset, 0.0):
-                g_range = 4.0   # input in g: the datasheet spread in g at the paper's range
-            else:
-                g_range = guess_g_range(cal.sensitivity)
+            # input not in ZSTAR counts (g, m/s^2): the datasheet spread in g at 4 g
+            g_range = guess_g_range(cal.sensitivity) if counts_like else 4.0
             prior = datasheet_prior(g_range, mean=cal)
             prior = Prior(cal, prior.offset_std_g, prior.gain_std,
                           f'MMA7260Q datasheet at {g_range:g} g')

@@ -97,7 +97,7 @@ def calibrate_recording(recording, method, window_size, threshold, statistic='me
         When the data cannot support the method.
     """
     from accel_selfcal.core.errors import InsufficientDataError
-    from accel_selfcal.evaluation import prior_of
+    from accel_selfcal.evaluation import gravity_prior_of
 
     raw = np.asarray(recording.raw)
     keep = np.isfinite(raw).all(axis=1) if raw.dtype.kind == 'f' else np.ones(len(raw), bool)
@@ -109,7 +109,7 @@ def calibrate_recording(recording, method, window_size, threshold, statistic='me
         cal = calibrate_gietzelt(raw, window_size, threshold, statistic)
     elif method == 'gravity':
         from accel_selfcal.core.gravity import calibrate_gravity
-        cal = calibrate_gravity(raw, window_size, threshold, prior_of(recording))
+        cal = calibrate_gravity(raw, window_size, threshold, gravity_prior_of(recording))
     elif method == 'rotational':
         from accel_selfcal.core.rotational import calibrate_rotational
         labels = None if recording.labels is None else np.asarray(recording.labels)[keep]

@@ -8,8 +8,8 @@ from accel_selfcal.core.calibration import CalibrationMap
 from accel_selfcal.core.detector import ActivityDetector, detect_activity
 from accel_selfcal.core.errors import InsufficientDataError, StateError
 from accel_selfcal.core.gravity import (BinSet, calibrate_gravity, calibration_error,
-                                        direction_bin, GravityLearner, robust_vectors,
-                                        still_vectors)
+                                        direction_bin, fit_bins, GravityLearner,
+                                        robust_vectors, still_vectors)
 from accel_selfcal.core.priors import datasheet_prior, datasheet_spread, Prior, prior_for
 
 W = 20
@@ -148,8 +148,11 @@ def test_second_order_offset_of_a_horizontal_axis_is_found():
 
 
 def test_thin_data_is_not_refused():
-    # no still window at all: the posterior is the prior, with the prior's spread
-    cal = calibrate_gravity(np.zeros((10, 3)), W, S, NOMINAL)
+    # no still window at all: nothing to calibrate from (exit 3); the bins' posterior is
+    # then the prior, with the prior's spread
+    with pytest.raises(InsufficientDataError, match='no usable still window'):
+        calibrate_gravity(np.zeros((10, 3)), W, S, NOMINAL)
+    cal = fit_bins(BinSet(6), NOMINAL)
     np.testing.assert_array_equal(cal.offset, NOMINAL.offset)
     assert cal.info['learned'] == [0.0] * 6
     np.testing.assert_allclose(cal.info['offset_sd_g'], datasheet_spread(4.0)[0])

@@ -1,10 +1,11 @@
 """The gravity method's refusal, tested directly, and ``calibrate --method gravity``'s exit 3.
 
 The contract (interfaces.md, README): ``calibrate`` exits 3 when the data cannot support
-the calibration asked for; for the gravity method that includes a fit it refuses, and a
-refused fit keeps the prior (nothing identified, a reason given). The bundled ``drift``
-bag contradicts the model (its offsets move with temperature, so one direction is seen at
-different norms over time: no single sphere fits) and is refused.
+the calibration asked for. Since issue 10 the gravity method refuses only data that
+contradict the model (still windows that no per-axis map puts on the sphere), with the
+reason, and a recording without any still window; thin data is estimated (shrunk toward
+the prior, its posterior sd says how far). The bundled ``drift`` bag is no longer refused:
+its single batch map is the temperature cycle's mean, with the posterior sd published.
 """
 import numpy as np
 import pytest
@@ -65,21 +66,25 @@ def test_consistent_data_is_accepted_and_lowers_the_still_error():
     np.testing.assert_allclose(cal.sensitivity, 23.27, rtol=0.01)
 
 
-def test_refused_fit_keeps_the_prior_and_says_why():
+def test_drift_bag_is_estimated_not_refused():
     rec = read_recording(BAGS / 'drift', progress=None)
     prior = prior_of(rec)
     cal = calibrate_gravity(rec.raw, W, S, prior)
-    assert cal.info['accepted'] is False
-    assert cal.info['reason']
-    np.testing.assert_array_equal(cal.offset, prior.offset)
-    np.testing.assert_array_equal(cal.sensitivity, prior.sensitivity)
-    assert cal.identified == (False, False, False)
+    assert cal.info['accepted'] is True
+    assert not np.array_equal(cal.offset, prior.offset)
+    sd = np.asarray(cal.info['offset_sd_counts'] + cal.info['sensitivity_sd_counts'])
+    assert np.all(np.isfinite(sd)) and np.all(sd > 0)
+    # one map for a temperature cycle: within 3 posterior sd of the truth at the mean
+    from accel_selfcal.sim.scenarios import sensor_params, temperature_c
+    params, temp = sensor_params(rec), temperature_c(rec).mean()
+    true = np.concatenate([params.offset_at([temp])[0], params.sensitivity_at([temp])[0]])
+    est = np.concatenate([cal.offset, cal.sensitivity])
+    assert np.all(np.abs(est - true) < 3 * sd), (est - true) / sd
 
 
-def test_calibrate_gravity_exits_3_on_data_contradicting_the_model(capsys):
-    assert cli.main(['calibrate', str(BAGS / 'drift'), '--method', 'gravity']) == 3
-    err = capsys.readouterr().err
-    assert 'gravity' in err and 'refused' in err
+def test_contradicting_data_is_refused_with_the_reason():
+    with pytest.raises(InsufficientDataError, match='not gravity'):
+        calibrate_gravity(poses(shift_g=0.3), W, S, CalibrationMap.nominal())
 
 
 def test_calibrate_gravity_exits_3_without_a_still_window(tmp_path, capsys):
@@ -96,10 +101,8 @@ def test_calibrate_gravity_exits_0_on_consistent_data(tmp_path, capsys):
     assert cli.main(['calibrate', str(_bag(tmp_path, poses())), '--method', 'gravity']) == 0
 
 
-@pytest.mark.xfail(strict=True, reason="today's rule refuses only a fit that raises the "
-                   'still-window error, and this fit lowers it (rms residual 0.12-0.14 g '
-                   "left); issue 10's rule refuses data contradicting the model: remove "
-                   'this marker when it lands (strict: the test then fails until removed)')
 def test_calibrate_gravity_exits_3_on_still_windows_no_sphere_fits(tmp_path, capsys):
     raw = poses(shift_g=0.3)
     assert cli.main(['calibrate', str(_bag(tmp_path, raw)), '--method', 'gravity']) == 3
+    err = capsys.readouterr().err
+    assert 'gravity' in err and 'sphere' in err

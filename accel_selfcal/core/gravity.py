@@ -627,7 +627,8 @@ def calibrate_gravity(raw, window_size, threshold, prior, statistic='midmean',
     Raises
     ------
     InsufficientDataError
-        The still windows contradict the model (the reason says how).
+        No usable still window at all, or the still windows contradict the model (the
+        reason says how).
     ValueError
         Malformed input.
 
@@ -645,6 +646,9 @@ def calibrate_gravity(raw, window_size, threshold, prior, statistic='midmean',
     """
     prior = _as_prior(prior, offset_std_g, gain_std, prior_source)
     vec = still_vectors(raw, window_size, threshold, prior.mean, statistic, max_deviation_g)
+    if vec.shape[0] == 0:
+        # nothing to calibrate from at all (the CLI's exit 3); any still window is used
+        raise InsufficientDataError('gravity: no usable still window in the data')
     bins = BinSet(bins_per_face, BIN_OUTLIER_G * float(np.mean(np.abs(
         prior.mean.sensitivity))))
     if vec.shape[0]:

@@ -254,7 +254,8 @@ def _residuals(theta, mean, cov):
     first order in ``E``, with ``S = (E + E^T) / 2`` (the antisymmetric part is a
     rotation, invisible in norms).
     """
-    offset, sens, cross = theta[:3], theta[3:6], theta[6:9]
+    offset, sens = theta[:3], theta[3:6]
+    cross = theta[6:9] if len(theta) >= 9 else np.zeros(3)   # 6 values: no cross-axis
     x = (mean - offset) / sens
     norm = np.linalg.norm(x, axis=1)
     norm = np.maximum(norm, 1e-9)
@@ -266,10 +267,11 @@ def _residuals(theta, mean, cov):
     radial = np.einsum('bi,bij,bj->b', u, cov_x, u)
     pairs = np.stack([x[:, 0] * x[:, 1], x[:, 0] * x[:, 2], x[:, 1] * x[:, 2]], axis=1)
     resid = norm - 1.0 + 0.5 * (trace - radial) / norm - 2.0 * (pairs @ cross) / norm
-    jac = np.empty((mean.shape[0], 9))
+    jac = np.empty((mean.shape[0], 9 if len(theta) >= 9 else 6))
     jac[:, :3] = -u / sens
     jac[:, 3:6] = -u * x / sens
-    jac[:, 6:] = -2.0 * pairs / norm[:, None]
+    if jac.shape[1] == 9:
+        jac[:, 6:] = -2.0 * pairs / norm[:, None]
     return resid, jac
 
 

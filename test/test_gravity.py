@@ -263,9 +263,10 @@ def test_streaming_agrees_with_batch():
 
 def test_learner_starts_at_the_prior_and_counts_bad_windows():
     learner = GravityLearner(NOMINAL)
-    cal = learner.calibration()
-    np.testing.assert_array_equal(cal.offset, NOMINAL.offset)
-    assert cal.info['learned'] == [0.0] * 6
+    assert learner.calibration() is None   # nothing learned: the pipeline applies the prior
+    q0 = learner.quality()
+    assert q0['learned'] == [0.0] * 6
+    np.testing.assert_allclose(q0['offset_sd_g'], datasheet_spread(4.0)[0])
     bad = np.full((W, 3), np.nan)
     learner.on_window(type('Win', (), {'samples': bad, 'active': False, 'deviation': 0.0})())
     assert learner.counts['rejected_bad'] == 1

@@ -877,7 +877,16 @@ class GravityLearner:
 
     # -- reading ----------------------------------------------------------------------------
     def calibration(self):
-        """Return the current posterior map (the prior's mean before any still window)."""
+        """Return the current posterior map, or None before the first used still window.
+
+        (Before any still window the posterior is the prior itself, which the pipeline
+        applies as it is.)
+        """
+        if self.counts['used'] == 0:
+            return None
+        return self._posterior_map()
+
+    def _posterior_map(self):
         if self._map is None:
             self._snapshot = (self._theta.copy(), self._cov.copy(), self.noise_g())
             self._map = self._build(*self._snapshot)
@@ -904,7 +913,7 @@ class GravityLearner:
         ``reason`` when most recent windows were outliers (the data contradict the model).
         """
         recent = self._recent_vectors()
-        cal = self.calibration()
+        cal = self._posterior_map()
         out = {'error_before_g': calibration_error(recent, self.prior.mean),
                'error_after_g': calibration_error(recent, cal),
                'recent_windows': int(recent.shape[0]), 'prior_source': self.prior_source,
@@ -927,7 +936,7 @@ class GravityLearner:
                 'bin_seen': self._bin_seen.tolist(),
                 'last_start': self._last_start, 'deviation_sum': self._dev_sum,
                 'recent': self._recent_vectors().tolist(), 'counts': dict(self.counts),
-                'map': None if self._map is None else {
+                'map': None if self._map is None or self.counts['used'] == 0 else {
                     'theta': self._snapshot[0].tolist(), 'covariance':
                     self._snapshot[1].tolist(), 'noise_g': list(self._snapshot[2])}}
 

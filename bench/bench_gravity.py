@@ -307,6 +307,8 @@ def main(argv=None):
     parser.add_argument('--quick', action='store_true',
                         help='1 h / 30 min sims and 3 mobgap files (development)')
     parser.add_argument('--no-results', action='store_true', help='write no result files')
+    parser.add_argument('--no-throughput', action='store_true',
+                        help='leave out the speed comparison (bench/throughput.py)')
     args = parser.parse_args(argv)
     with Results('bench_gravity', enabled=not args.no_results) as res:
         print(f'detector: window_size={W} threshold={S} (PipelineConfig defaults); '
@@ -317,8 +319,14 @@ def main(argv=None):
         res.figures['mobgap'] = mobgap(res, args.mobgap_draws, args.quick)
         res.figures['settings'] = {'seeds': args.seeds, 'sensors': args.sensors,
                                    'quick': args.quick, 'window_size': W, 'threshold': S}
-        # ---- throughput (issue 16): the lead wires `throughput.run(res)` here ----------
-        # ---- end of the throughput spot -------------------------------------------------
+        if args.no_throughput:
+            res.skip('throughput', '--no-throughput')
+        else:
+            # the fair side-by-side speed comparison (bench/throughput.py; alone it writes
+            # docs/results/bench_throughput.*): samples_per_s, skdh_samples_per_s,
+            # actipy_samples_per_s, peak_rss_ratio in this file's closing JSON too
+            import throughput
+            throughput.run(res, quick=args.quick)
 
 
 if __name__ == '__main__':

@@ -175,8 +175,41 @@ def gen_results_index(results=RESULTS):
                    'cores', 'skipped'], rows)
 
 
+def _axes(values):
+    return ' '.join(f'{v:.2f}' for v in values)
+
+
+def gen_gravity(results=RESULTS):
+    """Return the gravity estimator's accuracy and coverage tables (bench_gravity)."""
+    record = load('bench_gravity', results)
+    fig = record['figures']
+    rows = []
+    for scenario, cells in fig['accuracy'].items():
+        for prior, cell in cells.items():
+            cov = fig.get('coverage', {}).get(scenario, {}).get(prior, {})
+            cov_text = fmt(cov.get('batch'), '.0%') if cov else '-'
+            if cov.get('streaming') is not None:
+                cov_text += f" (streaming {fmt(cov['streaming'], '.0%')})"
+            never = ('yes' if cell['batch_never_worse_than_prior'] else 'no') + ' / ' + (
+                'yes' if cell['stream_never_worse_than_prior'] else 'no')
+            rows.append([scenario, prior, _axes(cell['prior']['median']),
+                         _axes(cell['batch']['median']), _axes(cell['batch']['worst']),
+                         _axes(cell['stream']['median']), _axes(cell['paper']['median']),
+                         never, cov_text])
+    settings = fig.get('settings', {})
+    return (_table(['scenario', 'prior', 'prior alone', 'batch, median', 'batch, worst seed',
+                    'streaming 2nd half, median', 'gietzelt2008, median',
+                    'never worse than the prior (batch / streaming)',
+                    'within 2 sd (coverage)'], rows)
+            + f"\n\nPer-axis error (x y z) as a ratio to the oracle floor (the true map on the "
+            f"same counts), over {settings.get('seeds', '?')} simulated sensors per cell; "
+            f"coverage: the share of the 6 parameters within 2 posterior sd over "
+            f"{settings.get('sensors', '?')} sensors drawn from the prior (target 90-98 %). "
+            + _source('bench_gravity', record))
+
+
 GENERATORS = {'paper_table': gen_paper_table, 'bags': gen_bags, 'mutations': gen_mutations,
-              'results_index': gen_results_index}
+              'gravity': gen_gravity, 'results_index': gen_results_index}
 
 
 # -- filling and checking ---------------------------------------------------------------

@@ -16,7 +16,7 @@ import pytest
 REPO = pathlib.Path(__file__).resolve().parents[1]
 
 #: Flip to True once README.md carries figure markers: then a README without any fails.
-REQUIRE_README_MARKERS = False
+REQUIRE_README_MARKERS = True
 
 
 def _update_docs():

@@ -41,6 +41,7 @@ ROS2_RUN_SCRIPTS = [
     'zstar_driver = accel_selfcal.ros.driver_node:main',
     'zstar_emulator = accel_selfcal.zstar.emulator:main',
     'calibrator = accel_selfcal.ros.calibrator_node:main',
+    'fleet = accel_selfcal.ros.fleet:main',
 ]
 #: The setup commands of a pip build (PEP 517 wheel or editable): PATH gets CLI_SCRIPTS.
 WHEEL_COMMANDS = {'bdist_wheel', 'editable_wheel', 'dist_info'}
@@ -88,6 +89,7 @@ EXTRAS_REQUIRE = {
         'ros-jazzy-rclpy[fastrtps]==7.1.6',
         'ros-jazzy-common-interfaces==5.3.6',
     ],
+    'dask': ['dask>=2024.1', 'distributed>=2024.1'],  # cohort --scheduler (issue 13)
     'test': ['pytest>=8', 'pytest-timeout>=2.3', 'hypothesis>=6.100', 'flake8>=7',
              'pydocstyle>=6.3'],
     # Optional: the batch passes compiled (accel_selfcal/core/kernels.py); numpy without it.

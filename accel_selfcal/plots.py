@@ -161,3 +161,53 @@ def _mark_active(ax, t, active):
     ax.fill_between(t, lo, lo + height, where=np.asarray(active, dtype=bool), step='post',
                     color='k', lw=0, label='detector: active')
     ax.set_ylim(lo, hi)
+
+
+# -- cohorts (accel_selfcal.cohort) ---------------------------------------------------------
+def plot_cohort_errors(summary, path):
+    """Draw the distribution of the error per method over a cohort's recordings (PNG).
+
+    One box per method (median, quartiles, 1.5 IQR whiskers) with every recording's value
+    as a dot beside it; the failed recordings are counted in the title.
+
+    Parameters
+    ----------
+    summary : dict
+        The cohort summary (:meth:`accel_selfcal.cohort.Cohort.summarise`).
+    path : str or Path
+        The PNG to write.
+
+    Returns
+    -------
+    str
+        ``path``.
+    """
+    import matplotlib
+    matplotlib.use('Agg', force=True)
+    import matplotlib.pyplot as plt
+
+    methods = list(summary.get('methods') or {})
+    values = {m: [r['errors_g'][m] for r in summary['rows']
+                  if r['status'] == 'ok' and (r.get('errors_g') or {}).get(m) is not None]
+              for m in methods}
+    methods = [m for m in methods if values[m]]
+    fig, ax = plt.subplots(figsize=(max(5.0, 1.6 * len(methods) + 2.0), 4.2))
+    if methods:
+        data = [values[m] for m in methods]
+        ax.boxplot(data, positions=range(1, len(methods) + 1), widths=0.45, showfliers=False)
+        rng = np.random.default_rng(0)
+        for k, vals in enumerate(data, start=1):
+            jitter = rng.uniform(-0.12, 0.12, len(vals))
+            ax.plot(k + 0.32 + jitter, vals, '.', ms=3, alpha=0.6, color=_AXIS_COLOURS[0])
+        ax.set_xticks(range(1, len(methods) + 1))
+        ax.set_xticklabels([f'{m}\n(n={len(values[m])})' for m in methods])
+        ax.set_ylabel('error (g)')
+    else:
+        ax.text(0.5, 0.5, 'no recording gave an error figure', ha='center', va='center',
+                transform=ax.transAxes)
+    ax.set_title(f'{summary.get("command", "")} cohort: {summary.get("ok", 0)} recordings '
+                 f'({summary.get("failed", 0)} failed), error per method', fontsize=10)
+    ax.grid(axis='y', lw=0.3)
+    fig.savefig(path, dpi=100, bbox_inches='tight')
+    plt.close(fig)
+    return str(path)

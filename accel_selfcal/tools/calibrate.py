@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from accel_selfcal import cohort
 from accel_selfcal.recordings import add_input_arguments, read_input
 from accel_selfcal.tools.argtypes import int_at_least, positive_float
 
@@ -35,6 +36,7 @@ def add_arguments(parser):
                              'six-position (rotational) reference')
     parser.add_argument('--json', action='store_true',
                         help='print exactly one JSON object on standard output')
+    cohort.add_arguments(parser)  # a directory, glob or list file: accel_selfcal/cohort.py
     parser.add_argument('--out', metavar='FILE.yaml',
                         help='write a ROS 2 params file (prior_offset, prior_sensitivity)')
     parser.add_argument('--window-size', type=int_at_least(2), default=None, metavar='N',
@@ -49,6 +51,8 @@ def add_arguments(parser):
 
 def run(args):
     """Calibrate the bag and report; return the exit status."""
+    if cohort.wanted(args):
+        return cohort.run_cli('calibrate', args)
     from accel_selfcal.evaluation import default_settings
 
     recording = read_input(args.bag, args)

@@ -6,6 +6,7 @@ table (or ``--json``, the interfaces.md schema), and ``--plot`` for the paper's 
 import json
 import sys
 
+from accel_selfcal import cohort
 from accel_selfcal.evaluation import DEFAULT_METHODS, METHODS
 from accel_selfcal.recordings import add_input_arguments, read_input
 from accel_selfcal.tools.argtypes import int_at_least, positive_float
@@ -25,6 +26,7 @@ def add_arguments(parser):
                              'calibration is the reference')
     parser.add_argument('--json', action='store_true',
                         help='print exactly one JSON object on standard output')
+    cohort.add_arguments(parser)  # a directory, glob or list file: accel_selfcal/cohort.py
     parser.add_argument('--plot', metavar='FILE.png',
                         help="draw the paper's figures II and III and calibrated vs truth")
     parser.add_argument('--methods', nargs='+', choices=METHODS, default=list(DEFAULT_METHODS),
@@ -44,6 +46,8 @@ def add_arguments(parser):
 
 def run(args):
     """Evaluate the bag and report; return the exit status."""
+    if cohort.wanted(args):
+        return cohort.run_cli('evaluate', args)
     from accel_selfcal.evaluation import evaluate_recording
     from accel_selfcal.progress import Progress
 

@@ -1,0 +1,683 @@
+"""Cohort runs: ``evaluate`` or ``calibrate`` over many recordings, in parallel, resumable.
+
+A cohort is a directory, a glob or a list file of recordings (or several of them on the
+command line). Each recording goes through the command's own one-recording code path
+(``tools/evaluate.py`` or ``tools/calibrate.py`` ``run`` with ``--json``), in a pool of
+worker processes (``--jobs``, default the cores) or on a Dask distributed cluster
+(``--scheduler ADDRESS``). One row per recording is written to ``ROWS/<key>.json`` as soon
+as it is known, the key being the recording's content hash and the settings' hash, so a
+second run over the same summary folder (an interrupted one included) reuses every row
+already written and computes only the rest. A recording that cannot be read or
+calibrated gives a row with its reason; the run fails (exit 3) only when every recording
+does.
+
+The summary (docs/cohort.md): ``summary.txt`` (the table also printed), ``cohort.json``
+(one object, ``rows`` one per recording) and ``errors.png`` (the error distribution per
+method). No rclpy here; Dask is imported only for ``--scheduler``.
+"""
+import argparse
+import concurrent.futures
+import contextlib
+import glob
+import hashlib
+import io
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+#: Version of the row and summary schema (docs/cohort.md).
+SCHEMA_VERSION = 1
+#: File suffixes taken as recordings when a directory is scanned.
+RECORDING_SUFFIXES = ('.mcap', '.db3', '.csv', '.npy', '.npz')
+#: Suffixes of a list file (one recording per line, ``#`` comments).
+LIST_SUFFIXES = ('.txt', '.list', '.lst')
+#: Arguments of the cohort itself: not part of a recording's settings.
+_COHORT_ARGS = ('jobs', 'summary', 'scheduler', 'force', 'more_bags', 'json', 'plot', 'bag',
+                'out', '_run', 'command', 'cohort_item')
+_HASH_BLOCK = 1 << 20
+
+
+class CohortError(ValueError):
+    """A cohort that cannot be run (no recording found, a bad option): exit 2."""
+
+
+def add_arguments(parser):
+    """Register the cohort options on a ``evaluate``/``calibrate`` parser."""
+    parser.add_argument('more_bags', nargs='*', metavar='MORE',
+                        help='more recordings, directories, globs or list files: a cohort')
+    group = parser.add_argument_group(
+        'cohort', 'BAG may be a directory of recordings, a glob or a list file (.txt); '
+        'then every recording is run and one summary written (docs/cohort.md)')
+    group.add_argument('--jobs', type=_positive_int, default=None, metavar='N',
+                       help='worker processes (default: the cores)')
+    group.add_argument('--summary', metavar='DIR', default=None,
+                       help='summary folder: rows, summary.txt, cohort.json, errors.png '
+                            '(default: ./cohort_<command>)')
+    group.add_argument('--scheduler', metavar='ADDRESS', default=None,
+                       help='run on this Dask distributed scheduler (tcp://host:port) '
+                            'instead of local processes (pip install accel_selfcal[dask])')
+    group.add_argument('--force', action='store_true',
+                       help='recompute every recording (default: reuse rows already written)')
+
+
+def _positive_int(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'not an integer: {text!r}') from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f'must be >= 1, got {value}')
+    return value
+
+
+def wanted(args):
+    """Return whether ``args`` ask for a cohort rather than one recording."""
+    if getattr(args, 'cohort_item', False):
+        return False
+    if args.more_bags or args.jobs is not None or args.scheduler or args.summary:
+        return True
+    return _is_collection(args.bag)
+
+
+def _is_collection(item):
+    path = Path(item)
+    if path.exists():
+        if path.is_dir():
+            return not is_recording_dir(path)
+        return path.suffix.lower() in LIST_SUFFIXES
+    return glob.has_magic(str(item))
+
+
+def is_recording_dir(path):
+    """Return whether a directory is one recording (a rosbag2 bag: it has metadata.yaml)."""
+    return (Path(path) / 'metadata.yaml').is_file()
+
+
+def expand(items):
+    """Return the recordings named by ``items`` (paths, directories, globs, list files).
+
+    A directory that is a bag is one recording; any other directory is scanned (recursively)
+    for bags and files ending in :data:`RECORDING_SUFFIXES`. A list file names one
+    recording per line (relative to the list's folder; ``#`` starts a comment). A path that
+    does not exist is kept, so it gets a row saying so. Order: as given, each directory
+    and glob sorted; duplicates once.
+
+    Raises
+    ------
+    CohortError
+        When nothing is found.
+    """
+    out = []
+    for item in items:
+        out.extend(_expand_one(str(item)))
+    seen = set()
+    unique = [p for p in out if not (p in seen or seen.add(p))]
+    if not unique:
+        raise CohortError(f'no recording found in {", ".join(map(str, items))}')
+    return unique
+
+
+def _expand_one(item):
+    path = Path(item)
+    if path.is_dir():
+        return [str(path)] if is_recording_dir(path) else _scan(path)
+    if path.is_file():
+        if path.suffix.lower() in LIST_SUFFIXES:
+            return _read_list(path)
+        return [str(path)]
+    if glob.has_magic(item):
+        found = []
+        for hit in sorted(glob.glob(item)):
+            hit_path = Path(hit)
+            found.extend([hit] if hit_path.is_file() or is_recording_dir(hit_path)
+                         else _scan(hit_path))
+        if not found:
+            raise CohortError(f'the glob {item!r} matches nothing')
+        return found
+    return [str(path)]  # missing: a row will say so
+
+
+def _scan(folder):
+    found = []
+    for root, dirs, files in os.walk(folder):
+        dirs.sort()
+        root_path = Path(root)
+        keep_dirs = []
+        for d in dirs:
+            if d.startswith('.') or (root_path / d / 'rows').is_dir() and \
+                    (root_path / d / 'cohort.json').exists():
+                continue  # hidden, or a cohort summary folder
+            if is_recording_dir(root_path / d):
+                found.append(str(root_path / d))
+            else:
+                keep_dirs.append(d)
+        dirs[:] = keep_dirs
+        found.extend(str(root_path / f) for f in sorted(files)
+                     if not f.startswith('.') and f.lower().endswith(RECORDING_SUFFIXES))
+    return found
+
+
+def _read_list(path):
+    out = []
+    for line in path.read_text().splitlines():
+        line = line.split('#', 1)[0].strip()
+        if not line:
+            continue
+        entry = Path(line).expanduser()
+        if not entry.is_absolute():
+            entry = path.parent / entry
+        out.extend(_expand_one(str(entry)))
+    return out
+
+
+def content_hash(path):
+    """Return the SHA-256 (hex) of a recording's content: a file's bytes, or a folder's files.
+
+    A folder hashes each file's relative path and bytes in sorted order, so renaming or
+    moving the recording keeps its hash and any change of its data changes it.
+
+    Raises
+    ------
+    OSError
+        When the recording cannot be read.
+    """
+    path = Path(path)
+    digest = hashlib.sha256()
+    if path.is_dir():
+        for file in sorted(p for p in path.rglob('*') if p.is_file()):
+            digest.update(str(file.relative_to(path)).encode() + b'\0')
+            _hash_file(digest, file)
+    else:
+        _hash_file(digest, path)
+    return digest.hexdigest()
+
+
+def _hash_file(digest, path):
+    with open(path, 'rb') as handle:
+        while True:
+            block = handle.read(_HASH_BLOCK)
+            if not block:
+                return
+            digest.update(block)
+
+
+def settings_of(args):
+    """Return the settings that decide a row's result (every option but the cohort's own)."""
+    out = {}
+    for key, value in sorted(vars(args).items()):
+        if key in _COHORT_ARGS or key.startswith('_') or callable(value):
+            continue
+        out[key] = value
+    return out
+
+
+def settings_hash(command, settings):
+    """Return a short hash of the command, the settings and the package version."""
+    from accel_selfcal import __version__
+    text = json.dumps({'command': command, 'settings': settings, 'version': __version__,
+                       'schema': SCHEMA_VERSION}, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+# -- one recording (runs in a worker process) --------------------------------------------
+def run_one(task):
+    """Run one recording through the command's own code path; return its row (a dict).
+
+    ``task`` is ``{'command', 'path', 'settings', 'content_sha256', 'key'}``. Never raises:
+    an error becomes the row's ``status: failed`` with ``error`` (the reason) and
+    ``error_kind`` (``unreadable``: exit 2 of the one-recording command; ``insufficient``:
+    exit 3; ``crash``: anything else, with the exception's type).
+    """
+    os.environ['ACCEL_SELFCAL_PROGRESS'] = '0'  # no worker draws a bar of its own
+    t0 = time.perf_counter()
+    row = {'recording': task['path'], 'name': _name(task['path']),
+           'content_sha256': task['content_sha256'], 'key': task['key'],
+           'command': task['command'], 'status': 'ok', 'error': None, 'error_kind': None,
+           'exit': 0, 'worker_pid': os.getpid()}
+    try:
+        result = _call_tool(task['command'], task['path'], task['settings'])
+        row['result'] = result
+    except Exception as exc:  # noqa: BLE001 - one bad recording is one row, never a failed run
+        from accel_selfcal.core.errors import InsufficientDataError
+        if isinstance(exc, InsufficientDataError):
+            kind, code = 'insufficient', 3
+        elif isinstance(exc, (OSError, ValueError, EOFError)):
+            kind, code = 'unreadable', 2
+        else:
+            kind, code = 'crash', 1
+        reason = str(exc).strip() or type(exc).__name__
+        if kind == 'crash':
+            reason = f'{type(exc).__name__}: {reason}'
+        row.update(status='failed', error=reason, error_kind=kind, exit=code, result=None)
+    row['seconds'] = round(time.perf_counter() - t0, 4)
+    row.update(_figures(task['command'], row.get('result')))
+    return row
+
+
+def _call_tool(command, path, settings):
+    """Return the one JSON object the ``command --json`` prints for one recording."""
+    import importlib
+    module = importlib.import_module(f'accel_selfcal.tools.{command}')
+    parser = argparse.ArgumentParser(add_help=False)
+    module.add_arguments(parser)
+    args = parser.parse_args([str(path)] + (['--method', settings['method']]
+                                            if command == 'calibrate' else []))
+    for key, value in settings.items():
+        setattr(args, key, value)
+    args.bag = str(path)
+    args.json = True
+    args.cohort_item = True
+    if hasattr(args, 'plot'):
+        args.plot = None
+    if hasattr(args, 'out'):
+        args.out = None
+    buffer = io.StringIO()
+    with contextlib.redirect_stdout(buffer):
+        status = module.run(args)
+    if status:
+        raise RuntimeError(f'{command} exited with status {status}')
+    text = buffer.getvalue().strip().splitlines()
+    if not text:
+        raise RuntimeError(f'{command} printed no JSON')
+    return json.loads(text[-1])
+
+
+def _name(path):
+    return Path(path).name or str(path)
+
+
+def _figures(command, result):
+    """Return the row's flat figures taken from the one-recording JSON."""
+    out = {'samples': None, 'duration_s': None, 'errors_g': {}}
+    if not result:
+        return out
+    out['samples'] = result.get('samples')
+    if command == 'evaluate':
+        out['duration_s'] = result.get('duration_s')
+        out['error_against'] = None
+        out['method_errors'] = {}
+        for method, entry in (result.get('methods') or {}).items():
+            value, against = _method_error(entry)
+            out['errors_g'][method] = value
+            if entry and entry.get('error'):
+                out['method_errors'][method] = entry['error']
+            if against and out['error_against'] is None:
+                out['error_against'] = against
+    else:
+        true = result.get('true_calibration')
+        out['method'] = result.get('method')
+        out['offset'] = result.get('offset')
+        out['sensitivity'] = result.get('sensitivity')
+        if true:
+            off = [abs(a - b) for a, b in zip(result['offset'], true['offset'])]
+            gain = [abs(a / b - 1.0) for a, b in zip(result['sensitivity'],
+                                                     true['sensitivity'])]
+            out['offset_error_counts'] = max(off)
+            out['sensitivity_error'] = max(gain)
+            # The error of the map in g at rest, worst axis: |offset error| / sensitivity
+            # plus the gain error at 1 g.
+            out['errors_g'][result.get('method')] = max(
+                o / abs(s) + g for o, s, g in zip(off, true['sensitivity'], gain))
+    return out
+
+
+def _method_error(entry):
+    """Return ``(error in g, against)`` of one evaluate method: truth, else reference."""
+    if not entry or entry.get('error'):
+        return None, None
+    for key, against in (('error_vs_truth_g', 'truth'), ('error_vs_reference_g', 'reference'),
+                         ('still_window_error_g', 'still windows')):
+        value = entry.get(key)
+        if value is not None:
+            return value, against
+    return None, None
+
+
+# -- the cohort ---------------------------------------------------------------------------
+class Cohort:
+    """A cohort run: the recordings, where the rows go, and how they are computed.
+
+    Parameters
+    ----------
+    command : {'evaluate', 'calibrate'}
+    paths : list of str
+        The recordings (see :func:`expand`).
+    settings : dict
+        The one-recording options (see :func:`settings_of`).
+    summary_dir : str or Path
+        The summary folder; rows go to its ``rows/``.
+    jobs : int
+        Worker processes (local runs).
+    scheduler : str, optional
+        A Dask distributed scheduler address; None runs local processes.
+    force : bool
+        Recompute rows already written.
+    progress : bool or None
+        Draw a bar on standard error (None: when it is a terminal).
+    """
+
+    def __init__(self, command, paths, settings, summary_dir, jobs=None, scheduler=None,
+                 force=False, progress=None, stream=None):
+        if command not in ('evaluate', 'calibrate'):
+            raise CohortError(f'no cohort run for {command!r}')
+        self.command = command
+        self.paths = list(paths)
+        self.settings = dict(settings)
+        self.summary_dir = Path(summary_dir)
+        self.rows_dir = self.summary_dir / 'rows'
+        self.jobs = int(jobs or default_jobs())
+        self.scheduler = scheduler
+        self.force = bool(force)
+        self.progress = progress
+        self.stream = sys.stderr if stream is None else stream
+        self.settings_key = settings_hash(command, self.settings)
+        self.computed = 0
+        self.reused = 0
+
+    # -- tasks and rows ---------------------------------------------------------------------
+    def tasks(self):
+        """Return ``(rows known without computing, tasks to compute)`` in input order.
+
+        A recording that cannot be hashed (missing, unreadable) gets its failed row here.
+        """
+        known, todo = {}, []
+        for index, path in enumerate(self.paths):
+            try:
+                digest = content_hash(path)
+            except OSError as exc:
+                known[index] = self._unreadable_row(path, exc)
+                continue
+            key = f'{digest[:24]}-{self.settings_key}'
+            cached = None if self.force else self._load_row(key)
+            if cached is not None:
+                cached = dict(cached, recording=str(path), name=_name(path), cached=True)
+                known[index] = cached
+                continue
+            todo.append((index, {'command': self.command, 'path': str(path),
+                                 'settings': self.settings, 'content_sha256': digest,
+                                 'key': key}))
+        return known, todo
+
+    def _unreadable_row(self, path, exc):
+        reason = exc.strerror or str(exc) if isinstance(exc, OSError) else str(exc)
+        row = {'recording': str(path), 'name': _name(path), 'content_sha256': None,
+               'key': None, 'command': self.command, 'status': 'failed',
+               'error': f'cannot read {path}: {reason}', 'error_kind': 'unreadable',
+               'exit': 2, 'result': None, 'seconds': 0.0, 'cached': False}
+        row.update(_figures(self.command, None))
+        return row
+
+    def _row_path(self, key):
+        return self.rows_dir / f'{key}.json'
+
+    def _load_row(self, key):
+        path = self._row_path(key)
+        try:
+            row = json.loads(path.read_text())
+        except (OSError, ValueError):
+            return None
+        if not isinstance(row, dict) or row.get('key') != key:
+            return None
+        return row
+
+    def _store_row(self, row):
+        """Write one row atomically (temporary file, fsync, rename)."""
+        if not row.get('key') or row.get('error_kind') == 'worker':
+            return  # not a result of the recording: computed again next time
+        self.rows_dir.mkdir(parents=True, exist_ok=True)
+        path = self._row_path(row['key'])
+        tmp = path.with_name(f'.{path.name}.tmp{os.getpid()}')
+        stored = {k: v for k, v in row.items() if k != 'cached'}
+        with open(tmp, 'w') as handle:
+            handle.write(json.dumps(stored, allow_nan=False, sort_keys=True))
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+
+    # -- running ---------------------------------------------------------------------------
+    def run(self):
+        """Compute what is missing, write the summary, and return it (a dict)."""
+        from accel_selfcal.progress import Progress
+
+        t0 = time.perf_counter()
+        known, todo = self.tasks()
+        self.reused = sum(1 for r in known.values() if r.get('cached'))
+        rows = dict(known)
+        label = f'{self.command} cohort'
+        with Progress(len(self.paths), label, stream=self.stream,
+                      enabled=self.progress) as bar:
+            bar.update(len(known))
+            for index, row in self._compute(todo):
+                row['cached'] = False
+                self._store_row(row)
+                rows[index] = row
+                self.computed += 1
+                bar.update(1)
+        ordered = [rows[i] for i in range(len(self.paths))]
+        summary = self.summarise(ordered, time.perf_counter() - t0)
+        self.write_summary(summary)
+        self.stream.write(
+            f'{label}: {len(ordered)} recordings, {summary["ok"]} ok, {summary["failed"]} '
+            f'failed; {self.computed} computed, {self.reused} reused in '
+            f'{summary["wall_s"]:.1f} s; summary in {self.summary_dir}\n')
+        self.stream.flush()
+        return summary
+
+    def _compute(self, todo):
+        """Yield ``(index, row)`` as rows arrive (any order)."""
+        if not todo:
+            return
+        if self.scheduler:
+            yield from self._compute_dask(todo)
+        elif self.jobs == 1:
+            for index, task in todo:
+                yield index, run_one(task)
+        else:
+            yield from self._compute_pool(todo)
+
+    def _compute_pool(self, todo):
+        """Local worker processes; a worker that dies costs its recordings one retry."""
+        attempts = {index: 0 for index, _ in todo}
+        pending = list(todo)
+        while pending:
+            with concurrent.futures.ProcessPoolExecutor(max_workers=self.jobs) as pool:
+                futures = {pool.submit(run_one, task): (index, task)
+                           for index, task in pending}
+                pending = []
+                for future in concurrent.futures.as_completed(futures):
+                    index, task = futures[future]
+                    try:
+                        yield index, future.result()
+                    except concurrent.futures.process.BrokenProcessPool as exc:
+                        attempts[index] += 1
+                        if attempts[index] >= 2:
+                            yield index, _worker_row(task, exc)
+                        else:
+                            pending.append((index, task))
+
+    def _compute_dask(self, todo):
+        """The same tasks on a Dask distributed cluster (the ``run_one`` of each worker)."""
+        try:
+            from distributed import as_completed, Client
+        except ImportError as exc:
+            raise CohortError('--scheduler needs Dask: pip install "accel_selfcal[dask]" '
+                              f'({exc})') from None
+        try:
+            client = Client(self.scheduler, timeout=30, set_as_default=False)
+        except (OSError, TimeoutError) as exc:
+            raise CohortError(f'cannot reach the Dask scheduler {self.scheduler}: {exc}') \
+                from None
+        try:
+            futures = {}
+            for index, task in todo:
+                future = client.submit(run_one, task, key=f'accel-selfcal-{task["key"]}-'
+                                       f'{index}', pure=False, retries=1)
+                futures[future] = (index, task)
+            for future in as_completed(list(futures), loop=client.loop):
+                index, task = futures[future]
+                try:
+                    yield index, future.result()
+                except Exception as exc:  # noqa: BLE001 - a lost worker is that row's error
+                    yield index, _worker_row(task, exc)
+        finally:
+            client.close()
+
+    # -- the summary -----------------------------------------------------------------------
+    def summarise(self, rows, wall_s):
+        """Return the summary object (``cohort.json``) of the rows."""
+        ok = [r for r in rows if r['status'] == 'ok']
+        methods = {}
+        for row in ok:
+            for method, value in (row.get('errors_g') or {}).items():
+                methods.setdefault(method, []).append(value)
+        stats = {m: _stats(v) for m, v in methods.items()}
+        return {
+            'schema': 'accel_selfcal/cohort', 'version': SCHEMA_VERSION,
+            'command': self.command, 'settings': _jsonable(self.settings),
+            'settings_key': self.settings_key,
+            'recordings': len(rows), 'ok': len(ok), 'failed': len(rows) - len(ok),
+            'computed': self.computed, 'reused': self.reused,
+            'engine': 'dask' if self.scheduler else 'processes',
+            'scheduler': self.scheduler, 'jobs': None if self.scheduler else self.jobs,
+            'wall_s': round(wall_s, 3),
+            'hours_of_data': round(sum(r.get('duration_s') or 0.0 for r in ok) / 3600.0, 4),
+            'methods': stats,
+            'summary_dir': str(self.summary_dir),
+            'files': {'table': str(self.summary_dir / 'summary.txt'),
+                      'json': str(self.summary_dir / 'cohort.json'),
+                      'plot': str(self.summary_dir / 'errors.png')},
+            'rows': rows,
+        }
+
+    def write_summary(self, summary):
+        """Write summary.txt, cohort.json and errors.png into the summary folder."""
+        self.summary_dir.mkdir(parents=True, exist_ok=True)
+        _atomic_write(self.summary_dir / 'summary.txt', format_table(summary))
+        _atomic_write(self.summary_dir / 'cohort.json',
+                      json.dumps(summary, allow_nan=False, indent=1) + '\n')
+        from accel_selfcal.plots import plot_cohort_errors
+        plot_cohort_errors(summary, self.summary_dir / 'errors.png')
+
+
+def local_cluster(workers=2):
+    """Return a Dask LocalCluster of ``workers`` processes that listens on loopback only.
+
+    One thread per worker (a recording's run redirects that process's standard output),
+    the scheduler, its HTTP server and every worker and nanny on 127.0.0.1 with random
+    ports, no worker dashboard. ``cluster.scheduler_address`` is what ``--scheduler``
+    takes; close it with ``cluster.close()``.
+    """
+    from distributed import LocalCluster
+    return LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
+                        host='127.0.0.1', dashboard_address='127.0.0.1:0',
+                        worker_dashboard_address=None, silence_logs=40)
+
+
+def _worker_row(task, exc):
+    row = {'recording': task['path'], 'name': _name(task['path']),
+           'content_sha256': task['content_sha256'], 'key': task['key'],
+           'command': task['command'], 'status': 'failed',
+           'error': f'the worker process died: {type(exc).__name__}: {exc}',
+           'error_kind': 'worker', 'exit': 1, 'result': None, 'seconds': None}
+    row.update(_figures(task['command'], None))
+    return row
+
+
+def _stats(values):
+    """Return n, mean, median, p90 and max of the finite values (None where empty)."""
+    import numpy as np
+    arr = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=float)
+    if arr.size == 0:
+        return {'n': 0, 'mean': None, 'median': None, 'p90': None, 'max': None}
+    return {'n': int(arr.size), 'mean': float(arr.mean()), 'median': float(np.median(arr)),
+            'p90': float(np.percentile(arr, 90)), 'max': float(arr.max())}
+
+
+def _jsonable(value):
+    return json.loads(json.dumps(value, default=str))
+
+
+def _atomic_write(path, text):
+    path = Path(path)
+    tmp = path.with_name(f'.{path.name}.tmp{os.getpid()}')
+    with open(tmp, 'w') as handle:
+        handle.write(text)
+        handle.flush()
+        os.fsync(handle.fileno())
+    os.replace(tmp, path)
+
+
+def default_jobs():
+    """Return the cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def format_table(summary):
+    """Return the readable table: one line per recording, then the per-method figures."""
+    methods = list(summary['methods'])
+    head = ['recording', 'status', 'samples', 'hours'] + methods
+    rows = []
+    for row in summary['rows']:
+        hours = row.get('duration_s')
+        line = [row['name'], row['status'] + (' (reused)' if row.get('cached') else ''),
+                '-' if row.get('samples') is None else str(row['samples']),
+                '-' if hours is None else f'{hours / 3600:.2f}']
+        errors = row.get('errors_g') or {}
+        line += [_g(errors.get(m)) for m in methods]
+        rows.append(line)
+    widths = [max(len(r[i]) for r in [head] + rows) for i in range(len(head))]
+    out = [f'{summary["command"]} cohort: {summary["recordings"]} recordings, '
+           f'{summary["ok"]} ok, {summary["failed"]} failed ({summary["computed"]} computed, '
+           f'{summary["reused"]} reused; {summary["hours_of_data"]:.1f} h of data; '
+           f'{summary["wall_s"]:.1f} s on {summary["engine"]})', '',
+           '  '.join(h.ljust(w) for h, w in zip(head, widths))]
+    out.extend('  '.join(v.ljust(w) for v, w in zip(r, widths)) for r in rows)
+    failed = [r for r in summary['rows'] if r['status'] != 'ok']
+    if failed:
+        out.append('')
+        out.append('failed:')
+        out.extend(f'  {r["name"]}: [{r["error_kind"]}] {r["error"]}' for r in failed)
+    if methods:
+        out.append('')
+        out.append('error in g per method over the recordings (against truth where the '
+                   'recording has it, else the reference, else GGIR\'s still windows):')
+        out.append('  method        n     mean    median  p90     max')
+        for m, s in summary['methods'].items():
+            out.append(f'  {m:12s}  {s["n"]:<4d}  {_g(s["mean"]):6s}  {_g(s["median"]):6s}  '
+                       f'{_g(s["p90"]):6s}  {_g(s["max"])}')
+    return '\n'.join(out) + '\n'
+
+
+def _g(value):
+    return '-' if value is None else f'{value:.3f}'
+
+
+# -- the command line ---------------------------------------------------------------------
+def run_cli(command, args):
+    """Run ``evaluate``/``calibrate`` as a cohort from parsed arguments; return the exit code.
+
+    Prints the table (or, with ``--json``, the summary object) on standard output. Exit 0
+    when at least one recording gave a row with a result, 3 when every one failed.
+    """
+    if getattr(args, 'out', None):
+        raise CohortError('--out names one params file: in a cohort each calibration is in '
+                          'cohort.json (rows[].result)')
+    if getattr(args, 'plot', None):
+        raise CohortError('--plot draws one recording: a cohort always writes errors.png '
+                          'into its --summary folder')
+    paths = expand([args.bag] + list(args.more_bags or []))
+    summary_dir = args.summary or os.path.join(os.getcwd(), f'cohort_{command}')
+    cohort = Cohort(command, paths, settings_of(args), summary_dir, jobs=args.jobs,
+                    scheduler=args.scheduler, force=args.force)
+    summary = cohort.run()
+    if args.json:
+        sys.stdout.write(json.dumps(summary, allow_nan=False) + '\n')
+    else:
+        sys.stdout.write(format_table(summary))
+    return 0 if summary['ok'] else 3

@@ -479,7 +479,7 @@ class Cohort:
             yield from self._compute_pool(todo)
 
     def _compute_pool(self, todo):
-        """Local worker processes; a worker that dies costs its recordings one retry."""
+        """Yield ``(index, row)`` from local processes (a dead worker: one retry per task)."""
         attempts = {index: 0 for index, _ in todo}
         pending = list(todo)
         while pending:
@@ -499,7 +499,7 @@ class Cohort:
                             pending.append((index, task))
 
     def _compute_dask(self, todo):
-        """The same tasks on a Dask distributed cluster (the ``run_one`` of each worker)."""
+        """Yield ``(index, row)`` from a Dask distributed cluster (``run_one`` on its workers)."""
         try:
             from distributed import as_completed, Client
         except ImportError as exc:

@@ -7,9 +7,9 @@ and N subscribers of ``<ns>/accel/calibrated``, in a process of its own) and thi
 which reads the fleet's CPU time from /proc. A trial holds when, over its duration, every
 sample sent (a 1 s warm-up included) came back calibrated (``lost`` = sent - calibrated
 received, after a drain) and the generator kept its pace (a sample more than a period late
-is skipped, as the driver skips a late poll; at most 0.1 % may be). The search per rate is bounded: double N from a start
-while trials hold (up to a cap), then bisect between the last that held and the first
-that did not.
+is skipped, as the driver skips a late poll; at most 0.1 % may be). The search per rate
+is bounded: double N from a start while trials hold (up to a cap), then bisect between
+the last that held and the first that did not.
 
 The single-node figure is measured in the same run: today's ``calibrator`` executable
 (``calibrator_node.main``: one CalibratorNode, its own process) fed one stream at the

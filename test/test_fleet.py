@@ -232,3 +232,36 @@ def test_example_file_checks(capsys):
     assert nodes['/ward3/bed1']['driver']['port'] == '/dev/ttyACM0'
     assert nodes['/ward3/bed3']['driver'] is None
     assert main(['--sensors', str(REPO / 'config' / 'missing.yaml')]) == 2
+
+
+def test_help_starts_nothing(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(['--help'])
+    assert exc.value.code == 0
+    assert '--sensors' in capsys.readouterr().out
+
+
+def test_fleet_executable_saves_every_state_on_sigint(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    path = _fleet_file(tmp_path, ['p', 'q'])
+    proc = subprocess.Popen([sys.executable, '-m', 'accel_selfcal.ros.fleet', '--sensors',
+                             str(path), '--ros-args', '--log-level', 'warn'],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=dict(os.environ))
+    try:
+        time.sleep(3.0)
+        assert proc.poll() is None, proc.communicate()
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, err
+    for ns in 'pq':
+        saved = json.loads((tmp_path / 'state' / f'{ns}_accel_calibrator_state.json')
+                           .read_text())
+        assert saved['payload']['node'] == f'/{ns}/accel_calibrator'

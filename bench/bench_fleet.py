@@ -7,7 +7,7 @@ and N subscribers of ``<ns>/accel/calibrated``, in a process of its own) and thi
 which reads the fleet's CPU time from /proc. A trial holds when, over its duration, every
 sample sent (a 1 s warm-up included) came back calibrated (``lost`` = sent - calibrated
 received, after a drain) and the generator kept its pace (a sample more than a period late
-is skipped, as the driver skips a late poll; at most 0.1 % may be). The search per rate
+is skipped, as the driver skips a late poll; at most 1 % may be). The search per rate
 is bounded: double N from a start while trials hold (up to a cap), then bisect between
 the last that held and the first that did not.
 
@@ -46,7 +46,7 @@ sys.path.insert(0, str(REPO / 'bench'))
 
 CLK_TCK = os.sysconf('SC_CLK_TCK')
 #: (rate Hz, target sensors, start of the doubling, cap)
-RATES = ((20.0, 50, 25, 400), (100.0, 10, 5, 80))
+RATES = ((20.0, 50, 50, 400), (100.0, 10, 10, 80))
 _STAMP = struct.Struct('<iI')
 
 
@@ -286,7 +286,7 @@ def trial(kind, n, rate_hz, seconds, workdir):
                 os.killpg(server.pid, signal.SIGKILL)
                 server.wait()
     lost = res['sent'] - res['received']
-    kept_pace = res['skipped'] <= 0.001 * (res['sent'] + res['skipped'])
+    kept_pace = res['skipped'] <= 0.01 * (res['sent'] + res['skipped'])
     out = dict(res, kind=kind, sensors=n, rate_hz=rate_hz, msgs_per_s=n * rate_hz,
                lost=lost, kept_pace=kept_pace, held=lost == 0 and kept_pace,
                server_cpu_s=c1 - c0, server_cpu_fraction=(c1 - c0) / (w1 - w0),

@@ -483,7 +483,8 @@ class Cohort:
         attempts = {index: 0 for index, _ in todo}
         pending = list(todo)
         while pending:
-            with concurrent.futures.ProcessPoolExecutor(max_workers=self.jobs) as pool:
+            workers = min(self.jobs, len(pending))
+            with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
                 futures = {pool.submit(run_one, task): (index, task)
                            for index, task in pending}
                 pending = []

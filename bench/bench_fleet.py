@@ -7,7 +7,7 @@ and N subscribers of ``<ns>/accel/calibrated``, in a process of its own) and thi
 which reads the fleet's CPU time from /proc. A trial holds when, over its duration, every
 sample sent (a 1 s warm-up included) came back calibrated (``lost`` = sent - calibrated
 received, after a drain) and the generator kept its pace (a sample more than a period late
-is skipped, as the driver skips a late poll; at most 1 % may be). The search per rate
+is skipped, as the driver skips a late poll; at most 5 % may be). The search per rate
 is bounded: double N from a start while trials hold (up to a cap), then bisect between
 the last that held and the first that did not.
 
@@ -47,6 +47,11 @@ sys.path.insert(0, str(REPO / 'bench'))
 CLK_TCK = os.sysconf('SC_CLK_TCK')
 #: (rate Hz, target sensors, start of the doubling, cap)
 RATES = ((20.0, 50, 50, 400), (100.0, 10, 10, 80))
+#: A trial offers at least 95 % of N x rate: the generator may skip 5 % of its samples for
+#: being late (the machine is shared; each trial records its skip fraction and load).
+MAX_SKIPPED = 0.05
+#: accel/raw queue of each fleet calibrator (``input_queue_depth``, as config/fleet.yaml).
+FLEET_QUEUE_DEPTH = 50
 _STAMP = struct.Struct('<iI')
 
 
@@ -68,7 +73,8 @@ def serve_fleet(n, rate_hz, workdir):
     path = pathlib.Path(workdir) / f'fleet_{n}.yaml'
     lines = ['fleet:', f'  state_dir: {workdir}/state_{n}', '  calibrator:',
              '    parameters:', f'      expected_rate_hz: {float(rate_hz)}',
-             '      save_period_s: 0.0', 'sensors:']
+             '      save_period_s: 0.0', f'      input_queue_depth: {FLEET_QUEUE_DEPTH}',
+             'sensors:']
     lines += [f'  - namespace: {ns}' for ns in _namespaces(n)]
     path.write_text('\n'.join(lines) + '\n')
     rclpy.init(args=['--ros-args', '--log-level', 'error'])
@@ -140,7 +146,8 @@ def generate(namespaces, rate_hz, seconds):
             return
         executor.spin_once(timeout_sec=0.05)
     print('ready', flush=True)
-    sys.stdin.readline()  # 'go'
+    if sys.stdin.readline().strip() != 'go':  # the bench is gone
+        return
 
     def spin_until(t):
         while True:
@@ -286,7 +293,7 @@ def trial(kind, n, rate_hz, seconds, workdir):
                 os.killpg(server.pid, signal.SIGKILL)
                 server.wait()
     lost = res['sent'] - res['received']
-    kept_pace = res['skipped'] <= 0.01 * (res['sent'] + res['skipped'])
+    kept_pace = res['skipped'] <= MAX_SKIPPED * (res['sent'] + res['skipped'])
     out = dict(res, kind=kind, sensors=n, rate_hz=rate_hz, msgs_per_s=n * rate_hz,
                lost=lost, kept_pace=kept_pace, held=lost == 0 and kept_pace,
                server_cpu_s=c1 - c0, server_cpu_fraction=(c1 - c0) / (w1 - w0),
@@ -388,7 +395,8 @@ def main():
             # every trial at a target count, held or not
             'lost': int(sum(t['lost'] for t in at_target)) if at_target else None,
             'lost_at_max': {str(t['rate_hz']): t['lost'] for t in best_trials},
-            'trial_seconds': args.duration,
+            'trial_seconds': args.duration, 'max_skipped_fraction': MAX_SKIPPED,
+            'fleet_input_queue_depth': FLEET_QUEUE_DEPTH,
             'loadavg_per_trial': [t['loadavg_before'][0] for t in trials],
             'trials': [{k: t[k] for k in ('kind', 'sensors', 'rate_hz', 'sent', 'lost',
                                           'held', 'cpu_us_per_msg', 'server_cpu_fraction',

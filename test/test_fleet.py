@@ -265,3 +265,18 @@ def test_fleet_executable_saves_every_state_on_sigint(tmp_path):
         saved = json.loads((tmp_path / 'state' / f'{ns}_accel_calibrator_state.json')
                            .read_text())
         assert saved['payload']['node'] == f'/{ns}/accel_calibrator'
+
+
+def test_input_queue_depth_sets_the_raw_subscription(ros_context, tmp_path):
+    path = _fleet_file(tmp_path, ['deep', 'plain'])
+    text = path.read_text().replace('        window_size: 20\n',
+                                    '        window_size: 20\n        input_queue_depth: 50\n')
+    _, sensors = load_fleet(_write(path, text))
+    fleet = Fleet(sensors, context=ros_context, skip_bad=False)
+    try:
+        depth = {ns: [s.qos_profile.depth for s in node.subscriptions
+                      if s.topic_name.endswith('accel/raw')][0]
+                 for ns, node in fleet.calibrators.items()}
+    finally:
+        fleet.destroy()
+    assert depth == {'/deep': 50, '/plain': 5}

@@ -663,8 +663,9 @@ def _g(value):
 def run_cli(command, args):
     """Run ``evaluate``/``calibrate`` as a cohort from parsed arguments; return the exit code.
 
-    Prints the table (or, with ``--json``, the summary object) on standard output. Exit 0
-    when at least one recording gave a row with a result, 3 when every one failed.
+    Prints the table (or, with ``--json``, the summary object) on standard output and
+    returns 0 when at least one recording gave a result. When every one failed, the
+    summary files are written all the same and InsufficientDataError (exit 3) says so.
     """
     if getattr(args, 'out', None):
         raise CohortError('--out names one params file: in a cohort each calibration is in '
@@ -677,8 +678,18 @@ def run_cli(command, args):
     cohort = Cohort(command, paths, settings_of(args), summary_dir, jobs=args.jobs,
                     scheduler=args.scheduler, force=args.force)
     summary = cohort.run()
+    if not summary['ok']:
+        # Exit 3 the command line's way: the reason (and with --json its one error object);
+        # the rows, each with its reason, are in cohort.json.
+        from accel_selfcal.core.errors import InsufficientDataError
+        if not args.json:
+            sys.stdout.write(format_table(summary))
+        reasons = sorted({r['error_kind'] for r in summary['rows']})
+        raise InsufficientDataError(
+            f'every recording failed ({summary["failed"]}: {", ".join(reasons)}); the rows '
+            f'and their reasons are in {summary["files"]["json"]}')
     if args.json:
         sys.stdout.write(json.dumps(summary, allow_nan=False) + '\n')
     else:
         sys.stdout.write(format_table(summary))
-    return 0 if summary['ok'] else 3
+    return 0

@@ -110,10 +110,16 @@ def test_every_recording_failing_is_exit_3(mixed, tmp_path, capsys):
                        'missing.mcap\n')
     code, out = _cli('evaluate', listing, '--json', '--summary', tmp_path / 's')
     assert code == 3
-    rows = json.loads(out)['rows']
+    lines = out.splitlines()
+    assert len(lines) == 1  # the command line's one error object
+    failure = json.loads(lines[0])
+    assert failure['exit_code'] == 3 and 'every recording failed (3' in failure['error']
+    rows = json.loads((tmp_path / 's' / 'cohort.json').read_text())['rows']
     assert len(rows) == 3 and all(r['status'] == 'failed' for r in rows)
     assert 'No such file' in rows[2]['error']
     assert '3 failed' in capsys.readouterr().err
+    code, out = _cli('calibrate', listing, '--method', 'gravity', '--summary', tmp_path / 'c')
+    assert code == 3 and 'empty.mcap' in out  # the table, then the reason on stderr
 
 
 def test_expand_globs_dirs_and_lists(mixed, tmp_path):

@@ -6,7 +6,8 @@
 # status "<ns>/accel_calibrator: calibration"). Removing a sensor here and restarting leaves
 # its state file where it is; adding one starts it fresh; no other sensor's file is touched.
 # For each node, later wins: the fleet's params_file, the fleet's parameters, the sensor's
-# params_file, the sensor's parameters. Paths are relative to this file.
+# params_file, the sensor's parameters, then --ros-args --params-file / -p on the command
+# line. Paths are relative to this file.
 fleet:
   state_dir: ''                  # '' = $ROS_HOME/accel_selfcal/<ns>_accel_calibrator_state.json
   calibrator:                    # every calibrator

@@ -247,8 +247,13 @@ def test_fleet_executable_saves_every_state_on_sigint(tmp_path):
     import subprocess
     import sys
     path = _fleet_file(tmp_path, ['p', 'q'])
+    # A per-node params file on the command line, as for any node: its section for /q's
+    # calibrator applies to that node only.
+    cmdline = _write(tmp_path / 'q.yaml', '/q/accel_calibrator:\n  ros__parameters:\n'
+                     '    threshold: 1.7\n')
     proc = subprocess.Popen([sys.executable, '-m', 'accel_selfcal.ros.fleet', '--sensors',
-                             str(path), '--ros-args', '--log-level', 'warn'],
+                             str(path), '--ros-args', '--log-level', 'warn',
+                             '--params-file', str(cmdline)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=dict(os.environ))
     try:
@@ -265,6 +270,7 @@ def test_fleet_executable_saves_every_state_on_sigint(tmp_path):
         saved = json.loads((tmp_path / 'state' / f'{ns}_accel_calibrator_state.json')
                            .read_text())
         assert saved['payload']['node'] == f'/{ns}/accel_calibrator'
+        assert saved['payload']['config']['threshold'] == (1.7 if ns == 'q' else 1.2)
 
 
 def test_input_queue_depth_sets_the_raw_subscription(ros_context, tmp_path):
@@ -280,3 +286,16 @@ def test_input_queue_depth_sets_the_raw_subscription(ros_context, tmp_path):
     finally:
         fleet.destroy()
     assert depth == {'/deep': 50, '/plain': 5}
+
+
+def test_command_line_has_the_last_word(tmp_path):
+    from accel_selfcal.ros.fleet import apply_command_line, command_line_params
+    argv = ['fleet', '--sensors', 'x', '--ros-args', '-p', 'threshold:=1.4',
+            '-p', '/ward/y/accel_calibrator:window_size:=12', '--log-level', 'warn']
+    assert command_line_params(argv) == [('param', None, 'threshold', 1.4),
+                                         ('param', '/ward/y/accel_calibrator',
+                                          'window_size', 12)]
+    _, sensors = load_fleet(_fleet_file(tmp_path, ['ward/x', 'ward/y']))
+    x, y = apply_command_line(sensors, argv)
+    assert (x.calibrator['threshold'], y.calibrator['threshold']) == (1.4, 1.4)
+    assert (x.calibrator['window_size'], y.calibrator['window_size']) == (20, 12)

@@ -31,9 +31,9 @@ The file (``config/fleet.yaml`` is an example)::
           parameters: {port: /dev/ttyACM0}
       - namespace: ward3/bed2       # no driver: accel/raw comes from elsewhere
 
-For each node, later wins: ``--ros-args -p``/``--params-file`` on the command line (as
-for any node), the fleet's params file, the fleet's parameters, the sensor's params file,
-the sensor's parameters. A params file is a ROS 2 one: its ``/**`` section, then the
+For each node, later wins: the fleet's params file, the fleet's parameters, the sensor's
+params file, the sensor's parameters, then ``--ros-args --params-file``/``-p`` on the
+command line (as for a node alone, the command line has the last word). A params file is a ROS 2 one: its ``/**`` section, then the
 sections named after the node (``accel_calibrator``, ``/**/...`` or the full
 ``/<ns>/accel_calibrator``) apply.
 """
@@ -234,6 +234,63 @@ def load_fleet(path):
     return state_dir, sensors
 
 
+def command_line_params(argv):
+    """Return the ``--params-file`` and ``-p`` settings of the ROS arguments in ``argv``.
+
+    A list in command-line order of ``('file', path)`` and ``('param', node or None, name,
+    value)`` (``-p name:=value`` is for every node, ``-p node:name:=value`` for the node of
+    that name or full name); values are parsed as YAML, as ROS 2 does.
+    """
+    out = []
+    inside = False
+    args = list(argv)
+    k = 0
+    while k < len(args):
+        arg = args[k]
+        if arg == '--ros-args':
+            inside = True
+        elif arg == '--':
+            inside = False
+        elif inside and arg == '--params-file' and k + 1 < len(args):
+            out.append(('file', args[k + 1]))
+            k += 1
+        elif inside and arg in ('-p', '--param') and k + 1 < len(args):
+            rule = args[k + 1]
+            k += 1
+            if ':=' not in rule:
+                continue
+            target, value = rule.split(':=', 1)
+            node, _, name = target.rpartition(':')
+            try:
+                value = yaml.safe_load(value)
+            except yaml.YAMLError:
+                pass
+            out.append(('param', node or None, name, value))
+        k += 1
+    return out
+
+
+def apply_command_line(sensors, argv):
+    """Lay the command line's ``--params-file``/``-p`` over each node's parameters.
+
+    So the command line has the last word for a node of a fleet as for a node alone
+    (rclpy would otherwise let the fleet file's values win).
+    """
+    settings = command_line_params(argv)
+    for spec in sensors:
+        nodes = [(spec.calibrator, spec.calibrator_fqn)]
+        if spec.driver is not None:
+            nodes.append((spec.driver, spec.driver_fqn))
+        for params, fqn in nodes:
+            name = fqn.rsplit('/', 1)[-1]
+            for setting in settings:
+                if setting[0] == 'file':
+                    params.update(params_from_file(setting[1], fqn))
+                elif setting[1] in (None, name, fqn, fqn.lstrip('/')):
+                    params[setting[2]] = setting[3]
+    return sensors
+
+
 def _overrides(params):
     from rclpy.parameter import Parameter
     return [Parameter(name, value=value) for name, value in params.items()]
@@ -336,6 +393,7 @@ def main(args=None):
     options = build_parser().parse_args(remove_ros_args(argv)[1:])
     try:
         _, sensors = load_fleet(options.sensors)
+        apply_command_line(sensors, argv)
     except FleetConfigError as exc:
         sys.stderr.write(f'fleet: {exc}\n')
         return 2

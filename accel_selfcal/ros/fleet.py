@@ -33,9 +33,9 @@ The file (``config/fleet.yaml`` is an example)::
 
 For each node, later wins: the fleet's params file, the fleet's parameters, the sensor's
 params file, the sensor's parameters, then ``--ros-args --params-file``/``-p`` on the
-command line (as for a node alone, the command line has the last word). A params file is a ROS 2 one: its ``/**`` section, then the
-sections named after the node (``accel_calibrator``, ``/**/...`` or the full
-``/<ns>/accel_calibrator``) apply.
+command line (as for a node alone, the command line has the last word). A params file is
+a ROS 2 one: its ``/**`` section, then the sections named after the node
+(``accel_calibrator``, ``/**/...`` or the full ``/<ns>/accel_calibrator``) apply.
 """
 from dataclasses import dataclass, field
 import os

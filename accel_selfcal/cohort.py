@@ -214,6 +214,19 @@ def settings_of(args):
     return out
 
 
+def command_settings(command, argv=()):
+    """Return the settings of ``command`` run with ``argv`` (its defaults without).
+
+    What ``accel-selfcal COMMAND DIR ARGV...`` would use for each recording; for callers
+    of :class:`Cohort` that do not come through the command line.
+    """
+    import importlib
+    module = importlib.import_module(f'accel_selfcal.tools.{command}')
+    parser = argparse.ArgumentParser(add_help=False)
+    module.add_arguments(parser)
+    return settings_of(parser.parse_args(['-'] + list(argv)))
+
+
 def settings_hash(command, settings):
     """Return a short hash of the command, the settings and the package version."""
     from accel_selfcal import __version__

@@ -33,8 +33,6 @@ sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / 'bench'))
 
 SCENARIOS = ('showcase', 'freeliving', 'drift')
-SETTINGS = {'methods': ['gietzelt2008', 'gravity', 'streaming'], 'mode': 'norm',
-            'reference': None, 'statistic': 'mean', 'threshold': None, 'window_size': None}
 
 
 def _log(*args):
@@ -80,7 +78,8 @@ def main():
     parser.add_argument('--no-results', action='store_true')
     args = parser.parse_args()
     from _results import Results
-    from accel_selfcal.cohort import Cohort, expand
+    from accel_selfcal.cohort import Cohort, command_settings, expand
+    settings = command_settings('evaluate')  # what `accel-selfcal evaluate DIR` uses
 
     work = pathlib.Path(tempfile.mkdtemp(prefix='bench_cohort_'))
     folder = pathlib.Path(args.cohort_dir) if args.cohort_dir else work / 'cohort'
@@ -93,7 +92,7 @@ def main():
 
             def phase(name, **kwargs):
                 load = _loadavg()
-                cohort = Cohort('evaluate', paths, SETTINGS, work / name, progress=False,
+                cohort = Cohort('evaluate', paths, settings, work / name, progress=False,
                                 stream=io.StringIO(), **kwargs)
                 t0 = time.perf_counter()
                 summary = cohort.run()
@@ -108,7 +107,7 @@ def main():
             same_12 = comparable(one) == comparable(two)
             speedup = wall1 / wall2
             _log(f'speed-up at 2 jobs: {speedup:.2f} (rows identical: {same_12})')
-            again = Cohort('evaluate', paths, SETTINGS, work / 'jobs2', jobs=2,
+            again = Cohort('evaluate', paths, settings, work / 'jobs2', jobs=2,
                            progress=False, stream=io.StringIO())
             t0 = time.perf_counter()
             resumed = again.run()

@@ -13,8 +13,7 @@ import pytest
 from accel_selfcal import cohort
 from accel_selfcal.cli import main
 
-SETTINGS = {'methods': ['gietzelt2008', 'gravity', 'streaming'], 'mode': 'norm',
-            'reference': None, 'statistic': 'mean', 'threshold': None, 'window_size': None}
+SETTINGS = cohort.command_settings('evaluate')  # what `evaluate DIR` uses
 
 
 def _simulate(path, seed, duration):

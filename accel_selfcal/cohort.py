@@ -32,8 +32,9 @@ from pathlib import Path
 SCHEMA_VERSION = 1
 #: File suffixes taken as recordings when a directory is scanned.
 RECORDING_SUFFIXES = ('.mcap', '.db3', '.csv', '.npy', '.npz')
-#: Suffixes of a list file (one recording per line, ``#`` comments).
-LIST_SUFFIXES = ('.txt', '.list', '.lst')
+#: Suffixes of a list file (one recording per line, ``#`` comments); ``@FILE`` names a
+#: list file of any name (``.txt`` alone is a CSV recording to the loaders).
+LIST_SUFFIXES = ('.list', '.lst')
 #: Arguments of the cohort itself: not part of a recording's settings.
 _COHORT_ARGS = ('jobs', 'summary', 'scheduler', 'force', 'more_bags', 'json', 'plot', 'bag',
                 'out', '_run', 'command', 'cohort_item')
@@ -49,7 +50,8 @@ def add_arguments(parser):
     parser.add_argument('more_bags', nargs='*', metavar='MORE',
                         help='more recordings, directories, globs or list files: a cohort')
     group = parser.add_argument_group(
-        'cohort', 'BAG may be a directory of recordings, a glob or a list file (.txt); '
+        'cohort', 'BAG may be a directory of recordings, a glob or a list file (.list, '
+        'or @FILE); '
         'then every recording is run and one summary written (docs/cohort.md)')
     group.add_argument('--jobs', type=_positive_int, default=None, metavar='N',
                        help='worker processes (default: the cores)')
@@ -82,7 +84,18 @@ def wanted(args):
     return _is_collection(args.bag)
 
 
+def _list_path(item):
+    """Return the list file ``item`` names (``@FILE`` or a list suffix), or None."""
+    text = str(item)
+    if text.startswith('@') and len(text) > 1:
+        return Path(text[1:])
+    path = Path(text)
+    return path if path.suffix.lower() in LIST_SUFFIXES and path.is_file() else None
+
+
 def _is_collection(item):
+    if _list_path(item) is not None:
+        return True
     path = Path(item)
     if path.exists():
         if path.is_dir():
@@ -100,8 +113,9 @@ def expand(items):
     """Return the recordings named by ``items`` (paths, directories, globs, list files).
 
     A directory that is a bag is one recording; any other directory is scanned (recursively)
-    for bags and files ending in :data:`RECORDING_SUFFIXES`. A list file names one
-    recording per line (relative to the list's folder; ``#`` starts a comment). A path that
+    for bags and files ending in :data:`RECORDING_SUFFIXES`. A list file (``@FILE``, or a
+    name ending in :data:`LIST_SUFFIXES`) names one recording per line (relative to the
+    list's folder; ``#`` starts a comment). A path that
     does not exist is kept, so it gets a row saying so. Order: as given, each directory
     and glob sorted; duplicates once.
 
@@ -121,12 +135,15 @@ def expand(items):
 
 
 def _expand_one(item):
+    listing = _list_path(item)
+    if listing is not None:
+        if not listing.is_file():
+            raise CohortError(f'no list file {listing}')
+        return _read_list(listing)
     path = Path(item)
     if path.is_dir():
         return [str(path)] if is_recording_dir(path) else _scan(path)
     if path.is_file():
-        if path.suffix.lower() in LIST_SUFFIXES:
-            return _read_list(path)
         return [str(path)]
     if glob.has_magic(item):
         found = []

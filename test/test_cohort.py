@@ -104,7 +104,7 @@ def test_evaluate_cohort_keeps_per_method_reasons(mixed, tmp_path):
 
 
 def test_every_recording_failing_is_exit_3(mixed, tmp_path, capsys):
-    listing = tmp_path / 'bad.txt'
+    listing = tmp_path / 'bad.list'
     listing.write_text(f'# two bad ones\n{mixed / "empty.mcap"}\n{mixed / "corrupt.mcap"}\n'
                        'missing.mcap\n')
     code, out = _cli('evaluate', listing, '--json', '--summary', tmp_path / 's')
@@ -126,9 +126,12 @@ def test_expand_globs_dirs_and_lists(mixed, tmp_path):
         ['good1', 'good2', 'good3']
     found = cohort.expand([str(mixed)])
     assert len(found) == 6
-    listing = tmp_path / 'list.txt'
+    listing = tmp_path / 'list.txt'  # any name with @; a bare .txt is a CSV recording
     listing.write_text(f'{mixed / "good2"}\n\n{mixed / "good1"}  # first\n')
-    assert [os.path.basename(p) for p in cohort.expand([str(listing)])] == ['good2', 'good1']
+    assert [os.path.basename(p) for p in cohort.expand([f'@{listing}'])] == ['good2', 'good1']
+    assert cohort.expand([str(listing)]) == [str(listing)]
+    with pytest.raises(cohort.CohortError, match='no list file'):
+        cohort.expand(['@' + str(tmp_path / 'none.list')])
     with pytest.raises(cohort.CohortError):
         cohort.expand([str(tmp_path / 'nothing*')])
     # One bag directory is one recording, not a cohort; a folder of them is.
@@ -245,3 +248,25 @@ def test_single_recording_is_unchanged(mixed):
     assert code == 0
     report = json.loads(out)
     assert 'rows' not in report and report['samples'] == 6000
+
+
+def test_csv_and_npy_recordings_go_through_the_loaders(mixed, tmp_path):
+    import numpy as np
+    from accel_selfcal.bag import read_recording
+    rec = read_recording(mixed / 'good2')
+    t_s = (np.asarray(rec.t_ns) - rec.t_ns[0]) / 1e9
+    raw = np.asarray(rec.raw, dtype=float)
+    folder = tmp_path / 'mixed_formats'
+    folder.mkdir()
+    rows = '\n'.join(f'{t:.3f},{x:.0f},{y:.0f},{z:.0f}' for t, (x, y, z) in zip(t_s, raw))
+    (folder / 'wrist.csv').write_text('t_s,raw_x,raw_y,raw_z\n' + rows + '\n')
+    np.save(folder / 'ankle.npy', np.column_stack([t_s, raw]))
+    (folder / 'notes.txt').write_text('not a recording: a bare .txt is not scanned\n')
+    code, out = _cli('calibrate', folder, '--method', 'gravity', '--units', 'counts',
+                     '--json', '--summary', tmp_path / 's')
+    assert code == 0
+    rows = _by_name(json.loads(out))
+    assert set(rows) == {'wrist.csv', 'ankle.npy'}
+    assert all(r['status'] == 'ok' for r in rows.values()), rows
+    # the same calibration whatever the format
+    assert rows['wrist.csv']['offset'] == pytest.approx(rows['ankle.npy']['offset'])

@@ -50,7 +50,7 @@ RATES = ((20.0, 50, 50, 400), (100.0, 10, 10, 80))
 #: A trial offers at least 95 % of N x rate: the generator may skip 5 % of its samples for
 #: being late (the machine is shared; each trial records its skip fraction and load).
 MAX_SKIPPED = 0.05
-#: accel/raw queue of each fleet calibrator (``input_queue_depth``, as config/fleet.yaml).
+#: accel/raw queue of each fleet calibrator (``input_qos_depth``).
 FLEET_QUEUE_DEPTH = 50
 _STAMP = struct.Struct('<iI')
 
@@ -73,7 +73,7 @@ def serve_fleet(n, rate_hz, workdir):
     path = pathlib.Path(workdir) / f'fleet_{n}.yaml'
     lines = ['fleet:', f'  state_dir: {workdir}/state_{n}', '  calibrator:',
              '    parameters:', f'      expected_rate_hz: {float(rate_hz)}',
-             '      save_period_s: 0.0', f'      input_queue_depth: {FLEET_QUEUE_DEPTH}',
+             '      save_period_s: 0.0', f'      input_qos_depth: {FLEET_QUEUE_DEPTH}',
              'sensors:']
     lines += [f'  - namespace: {ns}' for ns in _namespaces(n)]
     path.write_text('\n'.join(lines) + '\n')

@@ -14,7 +14,7 @@ fleet:
     params_file: calibrator.yaml # the single-node params file works as it is
     parameters:
       save_period_s: 60.0
-      input_queue_depth: 50      # 2.5 s of accel/raw at 20 Hz queued while the process is busy
+      input_qos_depth: 200       # accel/raw queued per sensor while the process is busy (10 s at 20 Hz)
   driver:                        # every ZSTAR driver (only sensors with a driver section)
     params_file: zstar_driver.yaml
 sensors:

@@ -273,10 +273,10 @@ def test_fleet_executable_saves_every_state_on_sigint(tmp_path):
         assert saved['payload']['config']['threshold'] == (1.7 if ns == 'q' else 1.2)
 
 
-def test_input_queue_depth_sets_the_raw_subscription(ros_context, tmp_path):
+def test_input_qos_depth_sets_the_raw_subscription(ros_context, tmp_path):
     path = _fleet_file(tmp_path, ['deep', 'plain'])
     text = path.read_text().replace('        window_size: 20\n',
-                                    '        window_size: 20\n        input_queue_depth: 50\n')
+                                    '        window_size: 20\n        input_qos_depth: 50\n')
     _, sensors = load_fleet(_write(path, text))
     fleet = Fleet(sensors, context=ros_context, skip_bad=False)
     try:
@@ -285,7 +285,7 @@ def test_input_queue_depth_sets_the_raw_subscription(ros_context, tmp_path):
                  for ns, node in fleet.calibrators.items()}
     finally:
         fleet.destroy()
-    assert depth == {'/deep': 50, '/plain': 5}
+    assert depth == {'/deep': 50, '/plain': 200}
 
 
 def test_command_line_has_the_last_word(tmp_path):

@@ -16,7 +16,7 @@ export PYTHONUNBUFFERED := 1
 # numpy on (N, 3) arrays: BLAS threads only contend on 2 cores
 export OPENBLAS_NUM_THREADS ?= 1
 
-.PHONY: demo test lint bench venv clean
+.PHONY: demo test lint bench mutations soak venv clean
 
 venv: $(STAMP)
 
@@ -35,8 +35,20 @@ test: $(STAMP)
 lint: $(STAMP)
 	$(VPY) -m pytest test -m linter $(PYTEST_ARGS)
 
+# Every bench whose result file the docs quote (bench_gravity runs bench/throughput.py too);
+# each writes docs/results/NAME.{txt,json} and says what it skipped (for example without
+# the real recordings). Then the docs are refilled from the result files.
+BENCHES ?= bench_core bench_bags bench_driver bench_node bench_units bench_gravity \
+           convergence paper_table eval_bags sweep_detector sim_realism bench_fleet bench_cohort
 bench: $(STAMP)
-	for b in bench/bench_*.py; do echo "== $$b"; $(VPY) $$b || exit 1; done
+	for b in $(BENCHES); do echo "== bench/$$b.py"; $(VPY) bench/$$b.py || exit 1; done
+	$(VPY) bench/update_docs.py
+
+# The suite's strength (hand mutations, each on a temporary copy) and the 10-minute soak.
+mutations: $(STAMP)
+	$(VPY) bench/mutations.py
+soak: $(STAMP)
+	$(VPY) bench/soak.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache

@@ -3,9 +3,9 @@
 Each offline or bag subcommand lives in ``accel_selfcal/tools/<name>.py`` and provides
 ``add_arguments(parser)`` and ``run(args) -> int``; only the module of the subcommand
 asked for is imported, so ``simulate``, ``calibrate`` and ``evaluate`` work without the
-ROS 2 Python packages. The node subcommands (``driver``, ``calibrator``, ``emulator``)
-hand the rest of the command line to the same ``main`` as the ``ros2 run`` executables
-``zstar_driver``, ``calibrator`` and ``zstar_emulator``.
+ROS 2 Python packages. The node subcommands (``driver``, ``calibrator``, ``emulator``,
+``fleet``) hand the rest of the command line to the same ``main`` as the ``ros2 run``
+executables ``zstar_driver``, ``calibrator``, ``zstar_emulator`` and ``fleet``.
 
 Exit status (docs/interfaces.md): 0 on success, 2 on bad arguments or unreadable input,
 3 when the data cannot support the calibration asked for; in both error cases a one-line
@@ -39,6 +39,9 @@ NODES = {
                    'the calibrator node (args as for ros2 run, e.g. --ros-args ...)'),
     'emulator': ('accel_selfcal.zstar.emulator', 'zstar_emulator',
                  'an emulated ZSTAR USB stick on a pseudo-terminal'),
+    'fleet': ('accel_selfcal.ros.fleet', 'fleet',
+              'many calibrators (and ZSTAR drivers) in one process, from one YAML file '
+              '(--sensors FILE)'),
 }
 
 #: Modules whose absence means "the ROS 2 Python packages are not installed".

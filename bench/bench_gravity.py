@@ -24,7 +24,7 @@ Run from the repository root (about 6 minutes on 2 shared cores with the default
    rounds, then N draws from the datasheet prior), recovered from the datasheet nominal;
    error per value against the recording's gravity-consistent form (scaled so that still
    windows read 1 g), beside the floor (the injected map itself). Skipped, and said so,
-   when /work/shared/data is absent.
+   when the real recordings are absent.
 
 Prints tables; the result files are docs/results/bench_gravity.txt and .json.
 """
@@ -43,12 +43,13 @@ from accel_selfcal.core.errors import InsufficientDataError  # noqa: E402
 from accel_selfcal.core.gravity import calibrate_gravity, still_vectors  # noqa: E402
 from accel_selfcal.core.pipeline import PipelineConfig, StreamingPipeline  # noqa: E402
 from accel_selfcal.core.priors import datasheet_prior, Prior, prior_for  # noqa: E402
+from accel_selfcal.realdata import shared_data_dir  # noqa: E402
 from accel_selfcal.core.selfcal import calibrate_gietzelt  # noqa: E402
 from accel_selfcal.sim.scenarios import (oracle_g, sensor_params, simulate,  # noqa: E402
                                          temperature_c)
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
-DATA = REPO.parent / 'shared' / 'data'
+DATA = shared_data_dir()  # $ACCEL_SELFCAL_SHARED_DATA, else shared/data beside the clone
 CFG = PipelineConfig()
 W, S = CFG.window_size, CFG.threshold
 SCENARIOS = {'showcase': None, 'freeliving': 6 * 3600.0, 'drift': 4 * 3600.0,

@@ -22,7 +22,8 @@ import numpy as np
 REPO = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / 'bench'))
-DATA = REPO.parent / 'shared' / 'data'
+from accel_selfcal.realdata import shared_data_dir  # noqa: E402
+DATA = shared_data_dir()  # $ACCEL_SELFCAL_SHARED_DATA, else shared/data beside the clone
 
 from _results import Results  # noqa: E402
 

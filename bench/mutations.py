@@ -99,7 +99,7 @@ MUTATIONS = [
     _m('node_backwards_always_small', 'a stamp far back is dropped, not a clock reset', NODE,
        'if -dt <= self._gap_ns:', 'if True:', T_NODE, True),
     _m('node_save_timer_removed', 'the periodic save timer removed', NODE,
-       "self.create_timer(p['save_period_s'], self._save_logged)", 'pass', T_NODE, True),
+       "startup.wall_timer(self, p['save_period_s'], self._save_logged)", 'pass', T_NODE, True),
     _m('pipeline_method_switch_resets', 'a method switch starts over (learned state lost)',
        PIPE, '        self.config = replace(self.config, method=method)\n'
        '        self._refresh()\n',

@@ -84,6 +84,14 @@ def test_emulator_subcommand_help(capsys):
     assert '--scenario' in capsys.readouterr().out
 
 
+def test_fleet_subcommand_is_the_fleet_executable(capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(['fleet', '--help'])
+    assert exc.value.code == 0
+    assert '--sensors' in capsys.readouterr().out
+    assert 'fleet' in cli.build_parser(None).format_help()
+
+
 def test_usage_error_shows_usage_then_one_reason(capsys):
     with pytest.raises(SystemExit) as exc:
         cli.main(['calibrate', 'x', '--method', 'magic'])

@@ -208,8 +208,23 @@ def gen_gravity(results=RESULTS):
             + _source('bench_gravity', record))
 
 
+def gen_convergence(results=RESULTS):
+    """Return the final error of each convergence run (convergence), in mg."""
+    record = load('convergence', results)
+    rows = []
+    for run, e in record['figures']['final_error_g'].items():
+        rows.append([run] + [f'{1000 * e[k]:.1f}' if e.get(k) is not None else '-'
+                             for k in ('gravity', 'prior', 'factory', 'oracle', 'gietzelt2008')])
+    return (_table(['run', 'gravity', 'prior it started from', 'factory map', 'oracle floor',
+                    'gietzelt2008'], rows)
+            + '\n\nError of the final map, scored on the whole recording, mg; the error at each '
+            'elapsed time is in `docs/results/convergence.txt` and the figure. '
+            + _source('convergence', record))
+
+
 GENERATORS = {'paper_table': gen_paper_table, 'bags': gen_bags, 'mutations': gen_mutations,
-              'gravity': gen_gravity, 'results_index': gen_results_index}
+              'gravity': gen_gravity, 'convergence': gen_convergence,
+              'results_index': gen_results_index}
 
 
 # -- filling and checking ---------------------------------------------------------------

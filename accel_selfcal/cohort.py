@@ -458,14 +458,9 @@ class Cohort:
         if not row.get('key') or row.get('error_kind') == 'worker':
             return  # not a result of the recording: computed again next time
         self.rows_dir.mkdir(parents=True, exist_ok=True)
-        path = self._row_path(row['key'])
-        tmp = path.with_name(f'.{path.name}.tmp{os.getpid()}')
         stored = {k: v for k, v in row.items() if k != 'cached'}
-        with open(tmp, 'w') as handle:
-            handle.write(json.dumps(stored, allow_nan=False, sort_keys=True))
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
+        _atomic_write(self._row_path(row['key']),
+                      json.dumps(stored, allow_nan=False, sort_keys=True))
 
     # -- running ---------------------------------------------------------------------------
     def run(self):
@@ -632,13 +627,8 @@ def _jsonable(value):
 
 
 def _atomic_write(path, text):
-    path = Path(path)
-    tmp = path.with_name(f'.{path.name}.tmp{os.getpid()}')
-    with open(tmp, 'w') as handle:
-        handle.write(text)
-        handle.flush()
-        os.fsync(handle.fileno())
-    os.replace(tmp, path)
+    from accel_selfcal.state_store import write_text_atomic
+    write_text_atomic(path, text)
 
 
 def default_jobs():

@@ -360,6 +360,21 @@ class StateStore:
         return moved
 
 
+def write_text_atomic(path, text):
+    """Write ``text`` to ``path`` atomically: a temp file in the same folder, fsync, rename.
+
+    A reader sees the old file or the new one, never a part (result rows, summaries,
+    params files; the state file itself goes through :class:`StateStore`).
+    """
+    path = pathlib.Path(path)
+    tmp = path.with_name(f'.{path.name}.tmp{os.getpid()}')
+    with open(tmp, 'w') as handle:
+        handle.write(text)
+        handle.flush()
+        os.fsync(handle.fileno())
+    os.replace(tmp, path)
+
+
 def _fsync_dir(directory):
     """Flush a directory entry to disk (best effort where the OS does not allow it)."""
     try:

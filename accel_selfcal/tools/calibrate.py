@@ -8,7 +8,6 @@
 Exit 3 with a reason when the data cannot support the method.
 """
 import json
-import os
 import sys
 from pathlib import Path
 
@@ -176,12 +175,8 @@ def _settings(result):
 
 def _write_text(path, text):
     """Write ``text`` to ``path`` atomically (temp file in the same folder, rename)."""
+    from accel_selfcal.state_store import write_text_atomic
     path = Path(path)
     if path.is_dir():
         raise IsADirectoryError(f'--out {path} is a directory')
-    tmp = path.with_name(f'.{path.name}.tmp{os.getpid()}')
-    with open(tmp, 'w') as handle:
-        handle.write(text)
-        handle.flush()
-        os.fsync(handle.fileno())
-    os.replace(tmp, path)
+    write_text_atomic(path, text)

@@ -393,15 +393,19 @@ class StreamingPipeline:
             if end > pos:
                 out[pos:end] = self._apply(arr[pos:end])
                 pos = end
-            for learner in self._learners.values():
-                learner.on_window(win)
-            self._windows += 1
-            self._active_windows += bool(win.active)
-            self._refresh()
+            self._take_window(win)
         if pos < n:
             out[pos:] = self._apply(arr[pos:])
         self._samples += n
         return out, flags
+
+    def _take_window(self, win):
+        """Hand a closed window to every learner, count it and refresh the map in force."""
+        for learner in self._learners.values():
+            learner.on_window(win)
+        self._windows += 1
+        self._active_windows += bool(win.active)
+        self._refresh()
 
     def _process_one(self, row):
         """Fast path of :meth:`process` for one sample (same results, less overhead)."""
@@ -412,11 +416,7 @@ class StreamingPipeline:
             raise ValueError('raw contains NaN or infinite values')
         flag, win = self._detector.update_window(row)
         if win is not None:
-            for learner in self._learners.values():
-                learner.on_window(win)
-            self._windows += 1
-            self._active_windows += bool(win.active)
-            self._refresh()
+            self._take_window(win)
         self._samples += 1
         cal = self._map
         if cal.matrix is not None:
@@ -435,11 +435,7 @@ class StreamingPipeline:
         """
         flag, win = self._detector.update_xyz(x, y, z)
         if win is not None:
-            for learner in self._learners.values():
-                learner.on_window(win)
-            self._windows += 1
-            self._active_windows += bool(win.active)
-            self._refresh()
+            self._take_window(win)
         self._samples += 1
         cal = self._map
         if cal.matrix is not None:

@@ -18,7 +18,10 @@ SDCC        := sdcc
 # The S08 image refines the median's coarse bin with 16 values (FW_FINE_SHIFT=4) to fit its
 # 512 B of RAM; the host and Cortex-M builds use 32 (the default, 5). See README.md.
 S08_SHIFT   := 4
-SDCC_FLAGS  := -ms08 --std-c99 --opt-code-size -Iinclude -DFW_FINE_SHIFT=$(S08_SHIFT)
+# ... and keeps the lagged mean length (no cluster model: FW_CLUSTERS=0, its 145 B of RAM
+# are not there). The host and Cortex-M builds have FW_CLUSTERS=8 (the default).
+S08_DEFS    := -DFW_FINE_SHIFT=$(S08_SHIFT) -DFW_CLUSTERS=0
+SDCC_FLAGS  := -ms08 --std-c99 --opt-code-size -Iinclude $(S08_DEFS)
 # MC9S08QG8: RAM 0x0060-0x025F (512 B), flash 0xE000-0xFFFF (8 KB). SDCC's direct-page
 # registers at 0x0060 (6 B), everything else (XSEG, reached by extended addressing) from
 # 0x0066 up, the stack from 0x025F down; tools/report.py checks that they do not meet.
@@ -44,7 +47,7 @@ $(B)/host/libaccel_fw.so: $(SRC) $(HDR) host/fw_host.c
 
 $(B)/host/libaccel_fw_s08.so: $(SRC) $(HDR) host/fw_host.c
 	mkdir -p $(B)/host
-	$(CC) $(CFLAGS_HOST) -DFW_FINE_SHIFT=$(S08_SHIFT) -shared $(SRC) host/fw_host.c -o $@
+	$(CC) $(CFLAGS_HOST) $(S08_DEFS) -shared $(SRC) host/fw_host.c -o $@
 
 $(B)/host/fw_bench: $(SRC) $(HDR) host/fw_bench.c targets/fw_io.h
 	mkdir -p $(B)/host
@@ -52,7 +55,7 @@ $(B)/host/fw_bench: $(SRC) $(HDR) host/fw_bench.c targets/fw_io.h
 
 $(B)/host/fw_bench_s08: $(SRC) $(HDR) host/fw_bench.c targets/fw_io.h
 	mkdir -p $(B)/host
-	$(CC) $(CFLAGS_HOST) -DFW_FINE_SHIFT=$(S08_SHIFT) -g $(SRC) host/fw_bench.c -o $@
+	$(CC) $(CFLAGS_HOST) $(S08_DEFS) -g $(SRC) host/fw_bench.c -o $@
 
 # -- MC9S08QG8 (SDCC) ----------------------------------------------------------------
 SDCC_S08 := $(SDCC) $(SDCC_FLAGS) --stack-auto --out-fmt-ihx

@@ -45,6 +45,8 @@ def real_vectors(shared_data):
 
 
 #: FW_FINE_SHIFT of each build: the median is always inside its coarse bin of 2^shift counts.
+#: 'default' is the host and Cortex-M build (cluster model of the mean length, FW_CLUSTERS=8);
+#: 's08' the MC9S08QG8 image's settings (FW_FINE_SHIFT=4, FW_CLUSTERS=0: the lagged length).
 SHIFT = {'default': 5, 's08': 4}
 
 
@@ -64,11 +66,23 @@ def _check_vector(lib, build, name, raw, settings=None):
     return res, host, ref
 
 
+def _check_default_output(name, res):
+    # the host and Cortex-M build (FW_FINE_SHIFT=5, the cluster model of the mean length):
+    # once the map applies, the medians are the core's and every sample is within one
+    # count-equivalent of the core's output
+    assert res['medians_identical_warm_windows'] == res['medians_warm_windows'], (name, res)
+    assert res['length_rel_error_max_warm'] <= 0.04, (name, res)
+    assert res['out_err_count_equiv'] <= 1.0, (name, res)
+    assert res['out_within_1_fraction'] == 1.0, (name, res)
+
+
 @pytest.mark.parametrize('build', ['default', 's08'])
 def test_simulator_vectors_agree(libs, sim_vectors, build):
     results = {}
     for name, raw in sim_vectors:
         results[name], _, _ = _check_vector(libs[build], build, name, raw)
+        if build == 'default':
+            _check_default_output(name, results[name])
     # the paper's showcase: medians identical in every window and output within 1 count
     show = results['sim_showcase']
     assert show['medians_identical_windows'] == show['medians_learned_windows']
@@ -77,8 +91,8 @@ def test_simulator_vectors_agree(libs, sim_vectors, build):
         # the final medians equal the core's wherever the stream saw enough activity
         if res['active_windows'] >= 30:
             assert res['medians_identical_final'], (name, res)
-        # nearly every sample within 1 count-equivalent (see firmware/README.md for the
-        # vectors where the lagged mean length costs more on a few samples)
+        # the S08 build (16-value fine bins, lagged length: its RAM holds no more) is not
+        # within 1 on every sample of every vector: see firmware/README.md
         assert res['out_within_1_fraction'] >= 0.95, (name, res)
 
 
@@ -86,9 +100,56 @@ def test_simulator_vectors_agree(libs, sim_vectors, build):
 def test_real_recordings_agree(libs, real_vectors, build):
     for name, raw in real_vectors:
         res, _, _ = _check_vector(libs[build], build, name, raw)
+        if build == 'default':
+            _check_default_output(name, res)
         if name == 'real_mobgap':
             assert res['medians_identical_windows'] == res['medians_learned_windows']
             assert res['out_err_count_equiv'] <= 1.0, res
+
+
+def test_cluster_model_follows_a_median_jump(libs):
+    # a few windows around one posture, then many around another 22 counts away (a sensor
+    # turned over): the median leaves the first posture, and the lengths summed while it was
+    # there grow from about 4 counts to about 30. The lagged sum (the S08 build) keeps the
+    # old lengths; the cluster model moves them with the median
+    rng = np.random.default_rng(7)
+    w = 40
+    settings = fwlib.Settings(window=w, threshold=0.01, warmup=1, min_reference_g=0.0)
+    parts = [np.clip(rng.normal((150, 128, 128) if k < 8 else (128, 128, 150), 3.0,
+                                size=(w, 3)), 0, 255) for k in range(60)]
+    raw = np.rint(np.vstack(parts)).astype(np.uint8)
+
+    def rel_error(lib):
+        host = fwlib.run_host(lib, settings, raw)
+        assert host['window_active'].all()
+        # the exact mean length at the build's own median, after every window
+        errs = []
+        for j in range(len(host['length'])):
+            med = host['med2'][j] / 2.0
+            exact = np.linalg.norm(raw[:(j + 1) * w] - med, axis=1).mean()
+            errs.append(abs(host['length'][j] - exact) / exact)
+        return max(errs)
+
+    assert rel_error(libs['default']) <= 0.01
+    assert rel_error(libs['s08']) >= 0.03
+
+
+def test_length_sums_halved_on_a_long_stream(libs):
+    # 1100 active windows of samples near one point (44 000 samples: some cluster passes
+    # 2^15 samples, so every sum of step 2 is halved): L stays the exact mean length
+    rng = np.random.default_rng(3)
+    w = 40
+    settings = fwlib.Settings(window=w, threshold=0.01, warmup=1, min_reference_g=0.0)
+    centres = rng.integers(126, 131, size=(1100, 3))
+    raw = np.rint(np.clip(np.repeat(centres, w, axis=0)
+                          + rng.normal(0, 4.0, size=(1100 * w, 3)), 0, 255)).astype(np.uint8)
+    host = fwlib.run_host(libs['default'], settings, raw)
+    assert host['window_active'].all()
+    assert np.any(np.diff(host['len_n']) < 0), 'no halving happened'
+    med = host['med2'][-1] / 2.0
+    assert np.array_equal(med, np.median(raw, axis=0))
+    exact = np.linalg.norm(raw - med, axis=1).mean()
+    assert abs(host['length'][-1] - exact) <= 0.01 * exact, (host['length'][-1], exact)
 
 
 def test_detector_with_horizon_and_other_windows(libs, sim_vectors):

@@ -27,6 +27,16 @@
 #define FW_COARSE_BINS ((256 >> FW_FINE_SHIFT) + 1)  /* 9: the grid is shifted per axis */
 #define FW_Q 10              /* output fixed point: value * 2^FW_Q */
 
+/* Step 2's mean length follows median moves through a cluster model of the samples
+ * already summed (README.md, "Mean length"): FW_CLUSTERS slots of exact sums. 0: the
+ * lagged sum alone (the S08 image, which has no RAM for them). */
+#ifndef FW_CLUSTERS
+#define FW_CLUSTERS 8
+#endif
+#if FW_CLUSTERS > 8
+#error "FW_CLUSTERS: at most 8 (the model's correction is summed in 32 bits)"
+#endif
+
 typedef struct {
     uint8_t window;          /* W, 2..FW_MAX_WINDOW */
     uint16_t s_num;          /* threshold s = s_num / s_den (eq. 3: passive <=> m_i/m < s) */
@@ -37,6 +47,15 @@ typedef struct {
     uint16_t prior_zero2;    /* prior map: 2 x counts at 0 (e.g. 256) */
     uint32_t prior_k;        /* prior map: round(2^(FW_Q+7) / counts per unit) */
 } fw_config;
+
+#if FW_CLUSTERS > 0
+/* Exact sums over the active samples assigned to one cluster (whole windows). */
+typedef struct {
+    uint16_t n;              /* samples */
+    uint32_t sum[FW_AXES];   /* sum of a per axis (counts) */
+    uint32_t sq;             /* sum of ||a - 128||^2 (counts^2) */
+} fw_cluster;
+#endif
 
 /* The pipeline's defaults (PipelineConfig): W = 40, s = 1.2, floor 0.02 g at the 4 g
  * nominal 23.27 counts/g (min_d16 = 16 * 3 * 40^2 * 0.02 * 23.27), no forgetting,
@@ -62,10 +81,15 @@ typedef struct {
     uint8_t moves;                         /* times a fine bin moved (saturates at 255) */
     int16_t med2[FW_AXES];                 /* 2 x median per axis (counts) */
     /* -- prescaling (eq. 1): L = mean ||a - m|| over the active samples -- */
-    uint32_t len_sum;                      /* sum of ||a - m_k|| (1/16 counts), m_k: the
-                                              median after sample k's window */
+    uint32_t len_sum;                      /* sum of ||a - m|| (1/16 counts): each window's
+                                              lengths at the median after it, corrected at
+                                              every later move by the cluster model */
     uint32_t len_n;                        /* samples in len_sum */
     uint32_t len_err;                      /* bound on |len_sum - exact sum at m| */
+#if FW_CLUSTERS > 0
+    fw_cluster cl[FW_CLUSTERS];            /* the model of the samples in len_sum */
+    uint8_t n_cl;                          /* clusters in use */
+#endif
     uint16_t active_windows;
     /* -- the applied map: out = ((2a - 2m) * k) >> 8 + off (prior: 2m = prior_zero2) -- */
     uint8_t have_map;

@@ -376,30 +376,209 @@ static void learn_median(int16_t *old)
     }
 }
 
+#if FW_CLUSTERS > 0
+/* |a - b| of two 16-bit values, squared (32 bits). */
+static uint32_t sqdiff(uint16_t a, uint16_t b)
+{
+    uint16_t d = (uint16_t)(a >= b ? a - b : b - a);
+    return mul16(d, d);
+}
+
+/* round(2^shift num / den), den > 0 (the quotient must fit 32 bits). */
+static uint32_t div_round(uint32_t num, uint8_t shift, uint32_t den)
+{
+    return (div_shift(num, (uint8_t)(shift + 1), den) + 1u) >> 1;
+}
+
+/* The cluster's centroid, 64 x mean a per axis (1/64 counts, <= 16320). */
+static void cluster_mean(const fw_cluster *c, uint16_t *mu)
+{
+    uint8_t ax;
+    for (ax = 0; ax < FW_AXES; ax++) {
+        mu[ax] = (uint16_t)div_round(c->sum[ax], 6, c->n);
+    }
+}
+
+/*
+ * The cluster's model length at the median 2m = med2: phi(m) = sqrt(||mu - m||^2 + v),
+ * mu its centroid, v its mean squared spread about mu (so phi^2 = mean ||a - m||^2 over
+ * the cluster, exactly up to rounding), in 1/64 counts.
+ */
+static uint16_t cluster_phi(const fw_cluster *c, const int16_t *med2)
+{
+    uint16_t mu[FW_AXES];
+    uint32_t ms = div_round(c->sq, 12, c->n);   /* 4096 mean ||a - 128||^2 */
+    uint32_t m0 = 0, s = 0;
+    uint8_t ax;
+    cluster_mean(c, mu);
+    for (ax = 0; ax < FW_AXES; ax++) {
+        m0 += sqdiff(mu[ax], 64u * 128u);
+        s += sqdiff(mu[ax], (uint16_t)(32 * med2[ax]));
+    }
+    return isqrt_round(s + (ms > m0 ? ms - m0 : 0));
+}
+
+/* Halve every sum of step 2: the lengths, their count and bound, every cluster. */
+static void halve_length(void)
+{
+    uint8_t c, ax;
+    fw.len_sum >>= 1;
+    fw.len_n >>= 1;
+    fw.len_err >>= 1;
+    for (c = 0; c < fw.n_cl; c++) {
+        fw.cl[c].n >>= 1;
+        fw.cl[c].sq >>= 1;
+        for (ax = 0; ax < FW_AXES; ax++) {
+            fw.cl[c].sum[ax] >>= 1;
+        }
+    }
+}
+
+/*
+ * The median moved from old to med2: move len_sum by the model's change of the summed
+ * length, sum over clusters of n (phi(new) - phi(old)), in 1/16 counts.
+ */
+static void move_length(const int16_t *old)
+{
+    uint8_t c;
+    int32_t delta = 0;
+    for (c = 0; c < fw.n_cl; c++) {
+        const fw_cluster *cl = &fw.cl[c];
+        uint16_t p1 = cluster_phi(cl, fw.med2);
+        uint16_t p0 = cluster_phi(cl, old);
+        uint32_t t = mul16(cl->n, (uint16_t)(p1 >= p0 ? p1 - p0 : p0 - p1));
+        t = (t + 2u) >> 2;                           /* 1/64 -> 1/16 counts */
+        if (t > 0x0FFFFFFFu) {           /* FW_CLUSTERS <= 8 of them fit int32 */
+            t = 0x0FFFFFFFu;
+        }
+        delta += (p1 >= p0) ? (int32_t)t : -(int32_t)t;
+    }
+    if (delta >= 0) {
+        fw.len_sum = (fw.len_sum > 0xFFFFFFFFu - (uint32_t)delta) ? 0xFFFFFFFFu
+                                                                 : fw.len_sum + (uint32_t)delta;
+    } else {
+        fw.len_sum = ((uint32_t)-delta > fw.len_sum) ? 0 : fw.len_sum - (uint32_t)-delta;
+    }
+}
+
+/* Add the sums of src to dst. */
+static void cluster_merge(fw_cluster *dst, const fw_cluster *src)
+{
+    uint8_t ax;
+    dst->n += src->n;
+    dst->sq += src->sq;
+    for (ax = 0; ax < FW_AXES; ax++) {
+        dst->sum[ax] += src->sum[ax];
+    }
+}
+
+/*
+ * The window in buf becomes a cluster of its own; when all FW_CLUSTERS are in use, the two
+ * closest of the FW_CLUSTERS + 1 (squared distance of the centroids) are merged first.
+ */
+static void cluster_add(void)
+{
+    uint8_t w = fw_cfg.window;
+    fw_cluster nw;
+    uint16_t mu[FW_CLUSTERS + 1][FW_AXES];
+    uint8_t i, j, ax, bi = 0, bj = 1;
+    uint32_t dmin = 0xFFFFFFFFu;
+    nw.n = w;
+    nw.sq = 0;
+    for (ax = 0; ax < FW_AXES; ax++) {
+        nw.sum[ax] = 0;
+    }
+    for (i = 0; i < w; i++) {
+        for (ax = 0; ax < FW_AXES; ax++) {
+            uint8_t v = fw.buf[i][ax];
+            uint8_t d = (uint8_t)(v >= 128 ? v - 128 : 128 - v);
+            nw.sum[ax] += v;
+            nw.sq += (uint16_t)(d * d);
+        }
+    }
+    if (fw.n_cl < FW_CLUSTERS) {
+        fw.cl[fw.n_cl++] = nw;
+        return;
+    }
+    for (i = 0; i < FW_CLUSTERS; i++) {
+        cluster_mean(&fw.cl[i], mu[i]);
+    }
+    cluster_mean(&nw, mu[FW_CLUSTERS]);
+    for (i = 0; i < FW_CLUSTERS; i++) {
+        for (j = (uint8_t)(i + 1); j <= FW_CLUSTERS; j++) {
+            uint32_t d = 0;
+            for (ax = 0; ax < FW_AXES; ax++) {
+                d += sqdiff(mu[i][ax], mu[j][ax]);
+            }
+            if (d < dmin) {
+                dmin = d;
+                bi = i;
+                bj = j;
+            }
+        }
+    }
+    if (bj == FW_CLUSTERS) {
+        cluster_merge(&fw.cl[bi], &nw);
+    } else {
+        cluster_merge(&fw.cl[bi], &fw.cl[bj]);
+        fw.cl[bj] = nw;
+    }
+}
+#endif
+
 /* Step 2 on one active window: L = mean ||a - m|| over the active samples. */
 static void learn_length(const int16_t *old)
 {
     uint8_t ax, i;
     uint8_t w = fw_cfg.window;
 
+#if FW_CLUSTERS > 0
+    {
+        /* halve every sum of step 2 together (L is kept, up to rounding) before a sum could
+         * overflow: a cluster stays below 2^15 samples, so that two merged fit 16 bits */
+        uint8_t big = (uint8_t)(fw.len_sum > 0xF0000000u || fw.len_n > 0x007FFFFFu);
+        for (i = 0; i < fw.n_cl; i++) {
+            if ((uint32_t)fw.cl[i].n + w > 0x7FFFu) {
+                big = 1;
+            }
+        }
+        if (big) {
+            halve_length();
+        }
+    }
+#else
     if (fw.len_sum > 0xF0000000u || fw.len_n > 0x007FFFFFu) {
         fw.len_sum >>= 1;
         fw.len_n >>= 1;
         fw.len_err >>= 1;
     }
+#endif
     if (fw.len_n) {
-        /* the sums so far were taken at earlier medians: for each of them
-         * | ||a - m'|| - ||a - m|| | <= ||m' - m|| <= |dx| + |dy| + |dz|, so the bound on
-         * |len_sum - exact sum at the new median| grows by n (|dx| + |dy| + |dz|). The sums
-         * are not re-estimated (the README compares re-estimates: they did worse). */
+        /* the sums so far: for each sample | ||a - m'|| - ||a - m|| | <= ||m' - m|| <=
+         * |dx| + |dy| + |dz|; the lagged sum is off by at most that per sample, and the
+         * model's correction (FW_CLUSTERS) changes each sample's term by at most the same
+         * (phi is 1-Lipschitz), so the bound on |len_sum - exact sum at the new median|
+         * grows by n (|dx| + |dy| + |dz|), twice that with the correction, plus its
+         * rounding (1/64 count per sample and move, counted as 1/16). */
         uint16_t l1 = 0;
         uint32_t add;
         for (ax = 0; ax < FW_AXES; ax++) {
             int16_t d = (int16_t)(fw.med2[ax] - old[ax]);
             l1 += (uint16_t)(d < 0 ? -d : d);
         }
+#if FW_CLUSTERS > 0
+        if (l1) {
+            move_length(old);
+            l1 = (uint16_t)(2u * l1);
+        }
+#endif
         add = mul32x16_sat(fw.len_n, l1);                /* half counts */
         add = (add > 0x1FFFFFFFu) ? 0xFFFFFFFFu : add << 3;   /* 1/16 counts */
+#if FW_CLUSTERS > 0
+        if (l1 && add < 0xFFFFFFFFu - fw.len_n) {
+            add += fw.len_n;
+        }
+#endif
         fw.len_err = (fw.len_err > 0xFFFFFFFFu - add) ? 0xFFFFFFFFu : fw.len_err + add;
     }
     for (i = 0; i < w; i++) {
@@ -418,6 +597,9 @@ static void learn_length(const int16_t *old)
         fw.len_sum += isqrt_round(s * 64u);
         fw.len_n++;
     }
+#if FW_CLUSTERS > 0
+    cluster_add();
+#endif
 }
 
 /* Step 3 and the map: a''' = (a - m) / (2L) + off, once warm. */

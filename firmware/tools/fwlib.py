@@ -113,7 +113,7 @@ def run_host(lib, settings, raw):
     nlen = np.maximum(lenn[:got], 1)
     return {'flags': flags.astype(bool), 'out': out, 'med2': med2[:got], 'exact': exact[:got],
             'length': np.where(lenn[:got] > 0, len16[:got] / 16.0 / nlen, 0.0),
-            'length_bound': lerr16[:got] / 16.0 / nlen,
+            'length_bound': lerr16[:got] / 16.0 / nlen, 'len_n': lenn[:got].astype(np.int64),
             'window_active': wact[:got].astype(bool)}
 
 
@@ -182,6 +182,9 @@ def compare(settings, host, ref):
     same = np.all(med_fw2 == med_py2, axis=1)
     exact_flag = host['exact'][learned] == 7
     len_err = np.abs(host['length'][learned] - ref['length'][learned])
+    # the windows whose map is applied: warm-up done (the pipeline's warmup_windows)
+    warm = (np.cumsum(ref['window_active']) >= max(1, settings.warmup))[learned]
+    len_rel = len_err / ref['length'][learned]
     ce = count_equiv_error(settings, host, ref)
     return {
         'samples': int(ce.shape[0]),
@@ -198,8 +201,10 @@ def compare(settings, host, ref):
         'medians_exact_flag_wrong': int(np.sum(exact_flag & ~same)),
         'median_max_abs_error_counts': float(np.max(np.abs(med_fw2 - med_py2)) / 2.0)
         if med_fw2.size else 0.0,
-        'length_rel_error_max': float(np.max(len_err / ref['length'][learned]))
-        if learned.any() else 0.0,
+        'medians_warm_windows': int(warm.sum()),
+        'medians_identical_warm_windows': int(np.sum(same & warm)),
+        'length_rel_error_max': float(np.max(len_rel)) if learned.any() else 0.0,
+        'length_rel_error_max_warm': float(np.max(len_rel[warm])) if warm.any() else 0.0,
         'length_rel_error_final': float(len_err[-1] / ref['length'][learned][-1])
         if learned.any() else 0.0,
         # the runtime bound, plus the rounding of 16 ||a - m|| to an integer per sample

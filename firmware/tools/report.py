@@ -112,7 +112,8 @@ def main(argv=None):
         s08_flash = sum(areas.get(a, 0) for a in flash_areas)
         s08_static = sum(areas.get(a, 0) for a in ('DSEG', 'OSEG', 'XSEG', 'BSEG'))
         sim = json.loads(args.sim_json.read_text()) if args.sim_json.exists() else None
-        print('== MC9S08QG8 (SDCC -ms08 --stack-auto, FW_FINE_SHIFT=4), from build/s08/s08.map')
+        print('== MC9S08QG8 (SDCC -ms08 --stack-auto, FW_FINE_SHIFT=4, FW_CLUSTERS=0), from '
+              'build/s08/s08.map')
         print(f'flash: {s08_flash} B of {S08_FLASH} (code, constants, start-up, vector)')
         print(f'RAM static: {s08_static} B (state, SDCC registers; areas {areas})')
         fig['s08_flash_bytes'] = s08_flash
@@ -155,9 +156,9 @@ def main(argv=None):
             fig[f'{key}_flash_bytes'] = flash
             fig[f'{key}_ram_bytes'] = static + stack_arm
             fig[f'{key}_stack_bytes'] = stack_arm
-            print(f'== {target} (arm-none-eabi-gcc -Os, FW_FINE_SHIFT=5): flash {flash} B, '
-                  f'RAM {static + stack_arm} B (.data+.bss {static}, deepest stack '
-                  f'{stack_arm} from -fcallgraph-info)')
+            print(f'== {target} (arm-none-eabi-gcc -Os, FW_FINE_SHIFT=5, FW_CLUSTERS=8): '
+                  f'flash {flash} B, RAM {static + stack_arm} B (.data+.bss {static}, '
+                  f'deepest stack {stack_arm} from -fcallgraph-info)')
         # -- host
         ipc = callgrind(settings, vectors[0][1])
         fig['host_instructions_per_sample'] = round(ipc, 1)
@@ -165,22 +166,36 @@ def main(argv=None):
               f'{vectors[0][0]}, {len(vectors[0][1])} samples)')
         # -- agreement with the Python core
         ok = True
+        within = {}
         for label, lib in (('default', fwlib.LIB),
                            ('s08', fwlib.LIB.with_name('libaccel_fw_s08.so'))):
             agree = agreement(lib, settings, vectors)
             fig[f'agreement_{label}'] = agree
-            print(f'== agreement with the Python core, host build {label}')
+            fig[f'agreement_max_counts_{label}'] = {
+                name: round(a['out_err_count_equiv'], 2) for name, a in agree.items()}
+            within[label] = all(a['out_err_count_equiv'] <= 1.0 for a in agree.values())
+            print(f'== agreement with the Python core, host build {label}'
+                  + (' (the host and Cortex-M build: FW_FINE_SHIFT=5, FW_CLUSTERS=8)'
+                     if label == 'default' else
+                     " (the S08 image's settings: FW_FINE_SHIFT=4, FW_CLUSTERS=0)"))
             for name, a in agree.items():
                 print(f'  {name}: flags identical {a["flags_identical"]}, medians identical '
                       f'{a["medians_identical_windows"]}/{a["medians_learned_windows"]} '
                       f'windows (max error {a["median_max_abs_error_counts"]} counts), '
-                      f'L rel. error max {a["length_rel_error_max"]:.3f} (within bound '
+                      f'{a["medians_identical_warm_windows"]}/{a["medians_warm_windows"]} '
+                      f'once warm, L rel. error max {a["length_rel_error_max"]:.3f} '
+                      f'({a["length_rel_error_max_warm"]:.3f} once warm; within bound '
                       f'{a["length_within_bound"]}), output max '
                       f'{a["out_err_count_equiv"]:.2f} count-equivalents, '
                       f'{100 * a["out_within_1_fraction"]:.2f} % of samples within 1')
                 ok &= a['flags_identical'] and a['medians_exact_flag_wrong'] == 0 \
                     and a['length_within_bound']
-        fig['vectors_agree'] = bool(ok and (sim is None or sim['identical_to_host']))
+        # detector, medians and length as documented on both builds; the output within one
+        # count-equivalent on every sample of every vector on the default build
+        fig['output_within_1_count_default'] = within['default']
+        fig['output_within_1_count_s08'] = within['s08']
+        fig['vectors_agree'] = bool(ok and within['default']
+                                    and (sim is None or sim['identical_to_host']))
         fig['vectors'] = [name for name, _ in vectors]
         fig['targets_met'] = {
             's08_flash': s08_flash <= S08_FLASH,
@@ -188,6 +203,8 @@ def main(argv=None):
             else s08_static + stack <= S08_RAM and fig['s08_layout_fits'],
             's08_mean_cycles_below_5_percent': None if sim is None
             else sim['cycles_mean'] < 0.05 * BUDGET_CYCLES,
+            'output_within_1_count_every_sample_default': within['default'],
+            'output_within_1_count_every_sample_s08': within['s08'],
         }
         print('targets met:', json.dumps(fig['targets_met']))
     return 0

@@ -147,6 +147,29 @@ def test_second_order_offset_of_a_horizontal_axis_is_found():
     assert cal.info['learned'][4] < 0.5   # y's gain: the data say little, and it says so
 
 
+def test_norm_band_is_judged_under_the_posterior_not_the_prior():
+    """A 2-sd datasheet offset on the vertical axis puts still norms past 1.5 g under the
+    nominal map; those windows are gravity under the fitted map and are used."""
+    rng = np.random.default_rng(13)
+    poses = trunk_poses(rng, 200)
+    poses = poses[poses[:, 0] > 0.6]               # upright and reclined: x up
+    shift = 0.52 * NOMINAL.sensitivity[0]          # +0.52 g on x: 1.9 prior sd
+    true = TRUE.replace(offset=[NOMINAL.offset[0] + shift, 126.0, 130.0],
+                        sensitivity=NOMINAL.sensitivity * [1.0, 1.02, 0.98])
+    raw, _ = make_raw(poses, rng, cal=true, noise_g=0.004)
+    vec = still_vectors(raw, W, S, NOMINAL, norm_band=None)
+    under_prior = np.linalg.norm(NOMINAL.apply(vec), axis=1)
+    dropped = np.mean(under_prior >= 1.5)
+    assert 0.3 < dropped < 0.9                      # the prior's band drops many of them
+    cal = calibrate_gravity(raw, W, S, NOMINAL)
+    assert cal.info['still_windows'] == vec.shape[0]   # all kept under the posterior
+    assert cal.info['band_refits'] >= 1
+    err_g = np.abs(cal.offset - true.offset) / true.sensitivity
+    assert err_g[0] < 0.04                         # 0.09 g with the prior's band alone
+    assert np.all(np.abs(cal.offset - true.offset) < 3 * np.asarray(
+        cal.info['offset_sd_counts']))
+
+
 def test_thin_data_is_not_refused():
     # no still window at all: nothing to calibrate from (exit 3); the bins' posterior is
     # then the prior, with the prior's spread

@@ -647,17 +647,51 @@ def calibrate_gravity(raw, window_size, threshold, prior, statistic='midmean',
     ([0.2, 0.2, 0.2], (True, True, True))
     """
     prior = _as_prior(prior, offset_std_g, gain_std, prior_source)
-    vec = still_vectors(raw, window_size, threshold, prior.mean, statistic, max_deviation_g)
-    if vec.shape[0] == 0:
+    # every passive, quiet window; the norm band is judged below, under the best map known
+    cand = still_vectors(raw, window_size, threshold, prior.mean, statistic, max_deviation_g,
+                         norm_band=None)
+    keep = _in_band(cand, prior.mean)
+    if not keep.any():
         # nothing to calibrate from at all (the CLI's exit 3); any still window is used
         raise InsufficientDataError('gravity: no usable still window in the data')
+    cal = _fit_windows(cand[keep], prior, bins_per_face)
+    refits = 0
+    # The band (not free fall, not clipped) is a statement about the true norm. Under the
+    # prior's mean a datasheet-sized offset on a vertical axis (2 sd: 0.55 g) puts a still
+    # window's norm past 1.5 g, so the prior's band drops good windows; judged again under
+    # the posterior map it keeps them (and drops what the posterior says is not gravity).
+    for _ in range(BAND_REFITS):
+        again = _in_band(cand, cal)
+        if np.array_equal(again, keep) or not again.any():
+            break
+        keep = again
+        cal = _fit_windows(cand[keep], prior, bins_per_face,
+                           start=np.concatenate([cal.offset, cal.sensitivity]))
+        refits += 1
+    cal.info['still_windows'] = int(np.count_nonzero(keep))
+    cal.info['band_refits'] = refits
+    return cal
+
+
+#: Times the norm band is judged again under the fitted map in :func:`calibrate_gravity`
+#: (each a refit when the kept set changed; the set is stable after one in practice).
+BAND_REFITS = 2
+
+
+def _in_band(vec, cal):
+    """Return which raw vectors have a norm within :data:`NORM_BAND_G` under ``cal``."""
+    if vec.shape[0] == 0:
+        return np.zeros(0, dtype=bool)
+    norm = np.linalg.norm(cal.apply(vec), axis=1)
+    return (norm > NORM_BAND_G[0]) & (norm < NORM_BAND_G[1])
+
+
+def _fit_windows(vec, prior, bins_per_face, start=None):
+    """Return :func:`fit_bins` of still-window vectors binned by direction under the prior."""
     bins = BinSet(bins_per_face, BIN_OUTLIER_G * float(np.mean(np.abs(
         prior.mean.sensitivity))))
-    if vec.shape[0]:
-        bins.add_many(direction_bin(prior.mean.apply(vec), bins_per_face), vec)
-    cal = fit_bins(bins, prior, vec if vec.shape[0] else None)
-    cal.info['still_windows'] = int(vec.shape[0])
-    return cal
+    bins.add_many(direction_bin(prior.mean.apply(vec), bins_per_face), vec)
+    return fit_bins(bins, prior, vec, start=start)
 
 
 # -- streaming ---------------------------------------------------------------------------------

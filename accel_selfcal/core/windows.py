@@ -256,12 +256,16 @@ def passive_windows(raw, window_size, threshold):
 
 
 def still_vectors(raw, window_size, threshold, prior, statistic='midmean',
-                  max_deviation_g=0.06, chunk_samples=None, kernel=None):
+                  max_deviation_g=0.06, chunk_samples=None, kernel=None,
+                  norm_band=NORM_BAND_G):
     """Return the robust vectors (raw units) of the usable still windows of ``raw``.
 
     A window is used when the paper's detector calls it passive, its mean absolute
     deviation is below ``max_deviation_g`` under the prior, and its norm under the prior
-    is within 0.5..1.5 g (not free fall, not a clipped or saturated reading).
+    is within ``norm_band`` (default 0.5..1.5 g: not free fall, not a clipped or
+    saturated reading; None: no norm test, for a caller that judges the norm under a
+    better map than ``prior``, as :func:`accel_selfcal.core.gravity.calibrate_gravity`
+    does).
 
     ``raw`` is an (N, 3) array, a memory-mapped ``.npy`` or an iterable of (n, 3) chunks
     (see :func:`scan_windows`); the result is the same whichever way it is cut.
@@ -276,8 +280,10 @@ def still_vectors(raw, window_size, threshold, prior, statistic='midmean',
     vec = scan.vectors[passive[scan.index]]
     if vec.shape[0] == 0:
         return np.zeros((0, 3))
+    if norm_band is None:
+        return vec
     norm = np.linalg.norm(prior.apply(vec), axis=1)
-    return vec[(norm > NORM_BAND_G[0]) & (norm < NORM_BAND_G[1])]
+    return vec[(norm > norm_band[0]) & (norm < norm_band[1])]
 
 
 def apply_chunks(cal, source, chunk_samples=None):

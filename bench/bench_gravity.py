@@ -11,7 +11,10 @@ Run from the repository root (about 6 minutes on 2 shared cores with the default
    per-axis map at each sample's temperature), for the prior alone, the batch fit on the
    whole recording, and the streaming pipeline over the second half of the run. Median
    and worst seed per axis; whether every axis's median is no worse than the prior's; the
-   paper's method (``gietzelt2008``, unchanged) beside it.
+   paper's method (``gietzelt2008``, unchanged) beside it. 1b: what the still windows
+   say about a near-horizontal axis's offset at best: the true map (cross-axis matrix
+   included) with only that offset fitted to the still-window norms (trimmed least
+   squares on a 1 mg grid), as error / floor per axis (:func:`horizontal_bound`).
 2. Coverage: per scenario and prior, N sensors drawn from that prior (true parameters =
    prior mean + prior std x N(0, 1), at the recording's mean temperature); the share of
    the 6 N parameters within 2 posterior sd of the truth (batch; target 90-98 %), and the
@@ -88,6 +91,7 @@ def accuracy(seeds, quick):
             duration = 3600.0
         out[scenario] = {}
         cells = {}
+        bound = {}
         t0 = time.perf_counter()
         for seed in seeds:
             rec = simulate(scenario, seed=seed, duration=duration)
@@ -96,6 +100,9 @@ def accuracy(seeds, quick):
             half = len(rec) // 2
             floor2 = mae(oracle_g(rec)[half:], truth[half:])
             paper = mae(calibrate_gietzelt(rec.raw, W, S, 'median').apply(rec.raw), truth)
+            hb = horizontal_bound(rec, floor)
+            if hb is not None:
+                bound.setdefault(hb[0], []).append(hb[1])
             for pname, prior in priors_of(rec).items():
                 c = cells.setdefault(pname, {'prior': [], 'batch': [], 'stream': [],
                                              'prior_2nd': [], 'paper': [], 'refused': 0})
@@ -134,7 +141,60 @@ def accuracy(seeds, quick):
             print(f'  {pname:8s} never worse than the prior (median, every axis): batch '
                   f"{summ['batch_never_worse_than_prior']}, streaming "
                   f"{summ['stream_never_worse_than_prior']}; refused {summ['refused']}")
+        BOUND[scenario] = {}
+        for axis, rows in sorted(bound.items()):
+            rows = np.asarray(rows)
+            BOUND[scenario]['xyz'[axis]] = {'seeds': int(rows.shape[0]),
+                                            'median': np.median(rows, axis=0).tolist(),
+                                            'worst': np.max(rows, axis=0).tolist()}
+            print(f"  oracle-aided: only {'xyz'[axis]}'s offset fitted, all else true "
+                  f'({rows.shape[0]} seeds with {"xyz"[axis]} near horizontal) '
+                  + ' '.join(f'{v:5.2f}' for v in np.median(rows, axis=0)) + ' | '
+                  + ' '.join(f'{v:5.2f}' for v in np.max(rows, axis=0)))
     return out
+
+
+#: Section 1b (filled by :func:`accuracy`): {scenario: {axis: {median, worst, seeds}}}.
+BOUND = {}
+
+
+#: Half-width (g) and step of the grid of the oracle-aided horizontal offset (section 1b).
+BOUND_HALF_G, BOUND_STEP_G = 0.15, 0.001
+#: Residuals past this (g) count as this in its least squares (a trimmed fit).
+BOUND_TRIM_G = 0.03
+
+
+def horizontal_bound(rec, floor):
+    """Return the oracle-aided error of the near-horizontal axis, or None when none is.
+
+    The true map at the recording's mean temperature, cross-axis matrix included, with
+    only the offset of the axis that stays nearest 0 g (below 0.5 g in every still
+    window) left free and fitted by trimmed least squares of the still windows' norms
+    on a 1 mg grid: what the still-window norms say about that offset when nothing else
+    is unknown. Returns ``(axis, per-axis error / floor)`` of that map.
+    """
+    params = sensor_params(rec)
+    temp = float(np.mean(temperature_c(rec)))
+    off, sens = params.offset_at([temp])[0], params.sensitivity_at([temp])[0]
+    true = CalibrationMap(off, sens)
+    vec = still_vectors(rec.raw, W, S, true)
+    if vec.shape[0] == 0:
+        return None
+    reach = np.abs(true.apply(vec)).max(axis=0)
+    axis = int(np.argmin(reach))
+    if reach[axis] >= 0.5:
+        return None
+    uncross = np.linalg.inv(params.cross_axis).T
+    grid = np.arange(-BOUND_HALF_G, BOUND_HALF_G + BOUND_STEP_G / 2, BOUND_STEP_G)
+    cost = []
+    for d in grid:
+        o = off.copy()
+        o[axis] += d * sens[axis]
+        r = np.linalg.norm(((vec - o) / sens) @ uncross, axis=1) - 1.0
+        cost.append(float(np.sum(np.minimum(r * r, BOUND_TRIM_G ** 2))))
+    o = off.copy()
+    o[axis] += grid[int(np.argmin(cost))] * sens[axis]
+    return axis, mae(CalibrationMap(o, sens).apply(rec.raw), rec.truth_g) / floor
 
 
 def _drawn_prior(rec, pname, rng):
@@ -315,6 +375,7 @@ def main(argv=None):
         print(f'detector: window_size={W} threshold={S} (PipelineConfig defaults); '
               f'seeds 1..{args.seeds}')
         res.figures['accuracy'] = accuracy(list(range(1, args.seeds + 1)), args.quick)
+        res.figures['horizontal_bound'] = BOUND
         res.figures['coverage'] = coverage(args.sensors, args.quick)
         res.figures['drift_bag'] = drift_bag(res)
         res.figures['mobgap'] = mobgap(res, args.mobgap_draws, args.quick)

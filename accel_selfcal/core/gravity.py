@@ -563,7 +563,11 @@ def fit_bins(bins, prior, vectors=None, start=None, offset_std_g=None, gain_std=
     # an axis that stays near horizontal sees its offset only in second order, through
     # (v - offset)^2, and that offset trades with the other axes' gains along a curved
     # valley: there the posterior is far from Gaussian, and it is marginalised on a grid
+    # (judged under the fit and, when the fit says no, under the prior's mean: a MAP in
+    # the valley's far branch reads the axis away from 0 g, the case most in need of it)
     horizontal = _horizontal_axis(theta, mean, weight)
+    if horizontal is None:
+        horizontal = _horizontal_axis(pt, mean, weight)
     modes = 1
     if horizontal is not None:
         grid = _profile(horizontal, theta, pt, ps, scale, mean, cov, weight)

@@ -241,8 +241,10 @@ def coverage(sensors, quick):
                     t_end = float(temperature_c(rec)[-1])
                     true_end = np.concatenate([end.offset_at([t_end])[0],
                                                end.sensitivity_at([t_end])[0]])
-                    stream_hits.append(_hits(pipe.learners['gravity'].calibration(),
-                                             true_end))
+                    cal = pipe.learners['gravity'].calibration()
+                    # no map before its first used still window: the posterior is the prior
+                    stream_hits.append(_hits(cal, true_end) if cal is not None else
+                                       np.abs(prior.theta - true_end) <= 2.0 * prior.std)
             hits = np.asarray(hits)
             cell = {'batch': float(hits.mean()), 'batch_per_parameter':
                     hits.mean(axis=0).tolist(), 'sensors': sensors}

@@ -50,6 +50,11 @@ MODEL_NOISE_G = 0.008
 #: sensitivity of +-5 % as 2 sigma for each of E_ab, E_ba, halved in variance by the
 #: symmetrisation (a nuisance: estimated, marginalised, not applied).
 CROSS_AXIS_STD = 0.025 / math.sqrt(2.0)
+#: The bins' reduced chi-square scales the noise model (up only) with more bins than this:
+#: from 3 bins on its degrees of freedom ``B - 6B/(B+6)`` are at least one. (It was 6;
+#: a drifting sensor on a table fills 3-5 bins, and there the unscaled floor was
+#: overconfident: coverage 0.90 from the nominal prior, 0.91 with the scale.)
+CHI2_MIN_BINS = 2
 #: Huber constant of the robust weights on bin residuals, in their standard deviations.
 HUBER_SIGMAS = 3.0
 #: A window further than this from its bin's mean (g) is down-weighted (Huber).
@@ -554,7 +559,7 @@ def fit_bins(bins, prior, vectors=None, start=None, offset_std_g=None, gain_std=
     theta, data_info, resid, data_cost = _map_fit(theta0, pt, ps, mean, cov, weight)
     # the noise model's scale: the reduced chi-square of the bins when it exceeds 1
     dof = max(idx.size - 6.0 * idx.size / (idx.size + 6.0), 1.0)
-    chi2 = float(np.sum(resid ** 2 / bin_noise_var(weight)) / dof) if idx.size > 6 else 1.0
+    chi2 = float(np.sum(resid ** 2 / bin_noise_var(weight)) / dof) if idx.size > CHI2_MIN_BINS else 1.0
     scale = max(1.0, chi2)
     rms = float(np.sqrt(np.sum(weight * resid ** 2) / np.sum(weight)))
     reason = _contradiction(theta, prior, rms)

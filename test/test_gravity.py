@@ -170,6 +170,20 @@ def test_norm_band_is_judged_under_the_posterior_not_the_prior():
         cal.info['offset_sd_counts']))
 
 
+def test_few_bins_still_scale_the_noise_model_by_their_chi_square():
+    """Upright poses whose norms disagree by +-20 mg in turn (more than the 8 mg floor
+    allows) fill only 4 bins: the posterior still widens by the bins' reduced chi-square."""
+    rng = np.random.default_rng(21)
+    base = _unit(np.array([[1.0, 0.05, 0.1], [1.0, 0.05, 0.3], [1.0, 0.05, 0.5],
+                           [1.0, 0.25, 0.1], [1.0, 0.25, 0.3], [1.0, 0.25, 0.5]]))
+    poses = np.repeat(base * (1 + 0.02 * np.array([1, -1, 1, -1, 1, -1]))[:, None], 10,
+                      axis=0)
+    raw, _ = make_raw(poses, rng, noise_g=0.004, quantise=False)
+    cal = calibrate_gravity(raw, W, S, NOMINAL)
+    assert 3 <= cal.info['bins'] <= 6
+    assert cal.info['noise_scale'] > 2.0          # 1.0 when only more than 6 bins counted
+
+
 def test_thin_data_is_not_refused():
     # no still window at all: nothing to calibrate from (exit 3); the bins' posterior is
     # then the prior, with the prior's spread

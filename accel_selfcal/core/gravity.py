@@ -11,7 +11,8 @@ prior, and the posterior standard deviation of each parameter says how much was 
   set of direction bins; the maximum a posteriori estimate by damped Gauss-Newton with
   Huber weights; the posterior covariance by Laplace's approximation (inverse Hessian),
   with a noise model per bin (window noise over the count plus a model-error floor,
-  inflated by the reduced chi-square when the residuals say the floor is too small).
+  inflated by the reduced chi-square when the residuals say the floor is too small). The
+  still windows' norm band is judged under the prior's mean, then again under the fit.
 - Streaming (:class:`GravityLearner`): an extended Kalman filter over the same 6 values,
   one still window's norm per update, with random-walk process noise so that a drifting
   offset or gain is followed.

@@ -560,7 +560,8 @@ def fit_bins(bins, prior, vectors=None, start=None, offset_std_g=None, gain_std=
     theta, data_info, resid, data_cost = _map_fit(theta0, pt, ps, mean, cov, weight)
     # the noise model's scale: the reduced chi-square of the bins when it exceeds 1
     dof = max(idx.size - 6.0 * idx.size / (idx.size + 6.0), 1.0)
-    chi2 = float(np.sum(resid ** 2 / bin_noise_var(weight)) / dof) if idx.size > CHI2_MIN_BINS else 1.0
+    chi2 = float(np.sum(resid ** 2 / bin_noise_var(weight)) / dof) \
+        if idx.size > CHI2_MIN_BINS else 1.0
     scale = max(1.0, chi2)
     rms = float(np.sqrt(np.sum(weight * resid ** 2) / np.sum(weight)))
     reason = _contradiction(theta, prior, rms)

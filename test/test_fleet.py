@@ -299,3 +299,67 @@ def test_command_line_has_the_last_word(tmp_path):
     x, y = apply_command_line(sensors, argv)
     assert (x.calibrator['threshold'], y.calibrator['threshold']) == (1.4, 1.4)
     assert (x.calibrator['window_size'], y.calibrator['window_size']) == (20, 12)
+
+
+def test_encode_array_deserializes_to_the_message():
+    from builtin_interfaces.msg import Time
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from accel_selfcal.ros.diagnostics import (encode_array, make_array, status_message,
+                                               status_tuple)
+    # names, messages and values of every length mod 4 (the CDR padding), UTF-8, empty
+    # strings, a status without values between two with, every level
+    statuses = [status_tuple('ward/a/accel_calibrator', 'calibration', 1, 'warm-up é', 'hw',
+                             {'offset': [127.5, 128.0, 104.25], 'n': 3, 'past': False,
+                              'e': '', 'abc': 'x' * 7}),
+                status_tuple('b', 'input', 0, '', '', {}),
+                status_tuple('c' * 5, 'in', 2, 'ab', 'h' * 6,
+                             {'k' * k: 'v' * (9 - k) for k in range(1, 9)}),
+                status_tuple('d', 'x', 3, 'μ', 'y', {'z': 1e-9})]
+    for chosen in ([], statuses, statuses[1:], statuses[:1], statuses[::-1]):
+        msg = make_array(Time(sec=1700000000, nanosec=999_999_999),
+                         [status_message(s) for s in chosen])
+        data = encode_array(1700000000, 999_999_999, chosen)
+        assert deserialize_message(data, DiagnosticArray) == msg
+        assert len(data) == len(serialize_message(msg))
+
+
+def test_fleet_publishes_every_calibrators_statuses_from_one_timer(
+        ros_context, tmp_path, monkeypatch):
+    from rclpy.serialization import deserialize_message
+
+    from accel_selfcal.ros import fleet as fleet_mod
+    monkeypatch.setattr(fleet_mod, 'DIAG_NODES_PER_ARRAY', 2)
+    _, sensors = load_fleet(_fleet_file(tmp_path, ['a', 'b', 'c']))
+    fleet = Fleet(sensors, context=ros_context, skip_bad=False)
+    try:
+        nodes = list(fleet.calibrators.values())
+        assert all(node._pub_diag is None for node in nodes)  # no timer, no array of its own
+        sent = []
+        fleet._pub_diag.publish = sent.append
+        fleet.publish_diagnostics()
+        arrays = [deserialize_message(data, DiagnosticArray) for data in sent]
+        assert [len(arr.status) for arr in arrays] == [4, 2]  # 2 calibrators an array
+        got = [s for arr in arrays for s in arr.status]
+        assert [s.name for s in got] == [f'{ns}/accel_calibrator: {task}'
+                                         for ns in 'abc' for task in ('calibration', 'input')]
+        for ns, node in zip('abc', nodes):
+            cal = {kv.key: kv.value for kv in got['abc'.index(ns) * 2].values}
+            assert cal['window_size'] == str(node.get_parameter('window_size').value)
+            assert cal['state_file'] == str(tmp_path / 'state' /
+                                            f'{ns}_accel_calibrator_state.json')
+            assert got['abc'.index(ns) * 2].hardware_id == f'/{ns}/accel/raw'
+        assert fleet.diagnostics_calls == 1 and fleet.diagnostics_cpu_s > 0.0
+    finally:
+        fleet.destroy()
+    # the node alone keeps its own timer and array
+    alone = Fleet(sensors[:1], context=ros_context, skip_bad=False, shared_diagnostics=False)
+    try:
+        node = alone.calibrators['/a']
+        sent = []
+        node._pub_diag.publish = sent.append
+        node._on_diagnostics()
+        assert [s.name for s in sent[0].status] == ['a/accel_calibrator: calibration',
+                                                    'a/accel_calibrator: input']
+    finally:
+        alone.destroy()

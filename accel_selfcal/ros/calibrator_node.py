@@ -33,9 +33,10 @@ from accel_selfcal.core.units import INPUT_UNITS, STANDARD_GRAVITY, window_sampl
 from accel_selfcal.profiles import get_profile
 from accel_selfcal.ros import params, startup
 from accel_selfcal.ros.conversions import calibrated_qos, LATCHED_QOS, sensor_sub_qos
-from accel_selfcal.ros.diagnostics import (DIAGNOSTICS_TOPIC, ERROR, frequency_level,
-                                           input_hardware_id, make_array, make_status, OK,
-                                           status_prefix, WARN)
+from accel_selfcal.ros.diagnostics import (DIAGNOSTICS_TOPIC, ERROR, format_value,
+                                           frequency_level, input_hardware_id, make_array,
+                                           OK, status_message, status_prefix, status_tuple,
+                                           WARN)
 from accel_selfcal.ros.health import KindThrottle, LossCounter
 from accel_selfcal.state_store import default_state_path, StateStore
 
@@ -252,6 +253,11 @@ class CalibratorNode(Node):
 
     Parameters
     ----------
+    diagnostics_timer : bool
+        True (default): the node publishes its own statuses on ``/diagnostics`` at 1 Hz.
+        False: no timer and no ``/diagnostics`` publisher of its own; whoever hosts the
+        node (the fleet) calls :meth:`diagnostic_statuses` once a period and publishes
+        them, the same statuses with the same names.
     **kwargs
         Passed to :class:`rclpy.node.Node` (``context``, ``parameter_overrides``,
         ``namespace``...).
@@ -262,7 +268,7 @@ class CalibratorNode(Node):
         If a start-up parameter is invalid (the reason names it).
     """
 
-    def __init__(self, **kwargs):
+    def __init__(self, diagnostics_timer=True, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
         first = params.declare(self, profile_specs())
         self._units = first['input_units']
@@ -316,6 +322,7 @@ class CalibratorNode(Node):
         self._diag_mark = (time.monotonic(), 0, 0)
         self._last_save = None
         self._published_map = None
+        self._map_values = None  # (map, its formatted diagnostics values)
 
         self._pipeline = StreamingPipeline(self._config, self._prior)
         self._restore()
@@ -327,7 +334,8 @@ class CalibratorNode(Node):
         self._pub_active = self.create_publisher(Bool, 'accel/active', calibrated_qos())
         self._pub_map = self.create_publisher(Float64MultiArray, 'accel/calibration',
                                               LATCHED_QOS)
-        self._pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+        self._pub_diag = (self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+                          if diagnostics_timer else None)
         self._raw_sub = self.create_subscription(
             Imu, 'accel/raw', self._on_raw, sensor_sub_qos(p['input_qos_depth']),
             raw=True)
@@ -336,7 +344,8 @@ class CalibratorNode(Node):
         self.create_service(Trigger, '~/save_calibration', self._srv_save)
         self.create_service(Trigger, '~/reset_calibration', self._srv_reset)
         # wall-clock timers: saves and diagnostics run whatever the ROS clock does
-        startup.wall_timer(self, 1.0, self._on_diagnostics)
+        if diagnostics_timer:
+            startup.wall_timer(self, 1.0, self._on_diagnostics)
         if p['save_period_s'] > 0.0:
             startup.wall_timer(self, p['save_period_s'], self._save_logged)
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -718,7 +727,27 @@ class CalibratorNode(Node):
         msg.data = [float(v) for v in cal.offset] + [float(v) for v in cal.sensitivity]
         self._pub_map.publish(msg)
 
+    @staticmethod
+    def _map_diagnostics(cal):
+        """Return a map's diagnostics values, formatted (once per map, not per period)."""
+        values = {'offset': cal.offset.tolist(), 'sensitivity': cal.sensitivity.tolist()}
+        if cal.identified is not None:
+            values['identified_axes'] = list(cal.identified)
+        values.update(_posterior_sd_values(cal))
+        return {key: format_value(value) for key, value in values.items()}
+
     def _on_diagnostics(self):
+        self._pub_diag.publish(make_array(self.get_clock().now().to_msg(),
+                                          self.diagnostic_statuses()))
+
+    def diagnostic_statuses(self, messages=True):
+        """Return this period's statuses: ``<node>: calibration`` and ``<node>: input``.
+
+        The rates in them are over the time since the previous call (one call per
+        diagnostics period); the latched ``accel/calibration`` map is republished when it
+        changed. ``messages`` False: as ``diagnostics.status_tuple`` tuples (what
+        ``diagnostics.encode_array`` serializes), no DiagnosticStatus built.
+        """
         now = time.monotonic()
         t0, received0, dropped0 = self._diag_mark
         dropped = sum(self._counts[k] for k in DROP_KINDS)
@@ -728,8 +757,12 @@ class CalibratorNode(Node):
         cal = self._pipeline.calibration
         stats = self._pipeline.stats()
         past_warmup = bool(stats.get('warmup_done', False))
+        cached = self._map_values
+        if cached is None or cached[0] is not cal:
+            cached = self._map_values = (cal, self._map_diagnostics(cal))
+        by_map = cached[1]
         values = {'method': self._config.method, 'applied': stats.get('applied', cal.method),
-                  'offset': cal.offset.tolist(), 'sensitivity': cal.sensitivity.tolist(),
+                  'offset': by_map['offset'], 'sensitivity': by_map['sensitivity'],
                   'prior_source': self._prior_source, 'past_warmup': past_warmup,
                   'warmup_windows': self._config.warmup_windows,
                   'window_size': self._config.window_size,
@@ -737,9 +770,7 @@ class CalibratorNode(Node):
                   'rate_from_stamps_hz': self._rate_hz or 'not measured',
                   'threshold': self._config.threshold,
                   'input_units': self._units, 'sensor_profile': self._profile.name}
-        if cal.identified is not None:
-            values['identified_axes'] = list(cal.identified)
-        values.update(_posterior_sd_values(cal))  # issue 10: posterior sd keys
+        values.update(by_map)  # identified_axes, issue 10's posterior sd keys
         for key, value in _flatten(stats):
             values.setdefault(key, value)
         values['state_file'] = str(self._store.path)
@@ -754,7 +785,7 @@ class CalibratorNode(Node):
             level, message = max(level, WARN), f'{message}; saves fail: {self._save_error}'
         hw = input_hardware_id(self._raw_sub.topic_name, self._frame)
         prefix = status_prefix(self)
-        cal_status = make_status(prefix, 'calibration', level, message, hw, values)
+        cal_status = status_tuple(prefix, 'calibration', level, message, hw, values)
         in_level, in_message = frequency_level(rate, self._expected_hz)
         if dropped > dropped0 and in_level == OK:
             in_level, in_message = WARN, f'{in_message}; {dropped - dropped0} samples dropped'
@@ -764,11 +795,12 @@ class CalibratorNode(Node):
         if self._loss.lost > lost0 and in_level == OK:
             in_level, in_message = WARN, (f'{in_message}; about {self._loss.lost - lost0} '
                                           f'samples lost upstream (stamps)')
-        in_status = make_status(prefix, 'input', in_level, in_message, hw, in_values)
-        self._pub_diag.publish(make_array(self.get_clock().now().to_msg(),
-                                          [cal_status, in_status]))
+        in_status = status_tuple(prefix, 'input', in_level, in_message, hw, in_values)
         if in_level == ERROR and self._received:
             self.get_logger().warning('no input on accel/raw', throttle_duration_sec=30.0)
+        if messages:
+            return [status_message(cal_status), status_message(in_status)]
+        return [cal_status, in_status]
 
 
 def make_executor(context=None):

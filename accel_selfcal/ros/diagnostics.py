@@ -12,8 +12,10 @@ device the status is about, stable across restarts and re-plugs where it can be:
 - calibrator: the sensor it calibrates, that is its resolved input topic and the
   samples' frame_id (``/left/accel/raw frame accel_link``).
 """
+import functools
 import glob
 import os
+import struct
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
@@ -33,11 +35,18 @@ DIAGNOSTICS_TOPIC = '/diagnostics'
 
 
 def _fmt(value):
+    if isinstance(value, str):
+        return value
     if isinstance(value, float):
         return f'{value:.6g}'
     if isinstance(value, (list, tuple)):
         return '[' + ', '.join(_fmt(v) for v in value) + ']'
     return str(value)
+
+
+#: How a status value becomes its KeyValue text (floats to 6 significant digits, lists in
+#: brackets, the rest ``str``); text passes as it is.
+format_value = _fmt
 
 
 #: Where udev puts the stable links to USB serial devices.
@@ -87,18 +96,82 @@ def input_hardware_id(topic, frame_id):
     return f'{topic} frame {frame_id}' if frame_id else str(topic)
 
 
+def status_tuple(node_name, name, level, message, hardware_id='', values=None):
+    """Return what :func:`make_status` holds as a plain tuple, no message built.
+
+    ``(level int, "<node>: <name>", message, hardware_id, [(key, text), ...])``, the values
+    formatted as in the message; :func:`encode_array` serializes such tuples.
+    """
+    return (_level_int(level), f'{node_name}: {name}', str(message), str(hardware_id),
+            [(str(k), _fmt(v)) for k, v in (values or {}).items()])
+
+
+def status_message(status):
+    """Return the DiagnosticStatus of a :func:`status_tuple`."""
+    level, name, message, hardware_id, values = status
+    msg = DiagnosticStatus()
+    msg.level = bytes([level])
+    msg.name = name
+    msg.message = message
+    msg.hardware_id = hardware_id
+    msg.values = [KeyValue(key=k, value=v) for k, v in values]
+    return msg
+
+
 def make_status(node_name, name, level, message, hardware_id='', values=None):
     """Return a DiagnosticStatus named ``"<node>: <name>"`` with key/value pairs.
 
     ``node_name`` is :func:`status_prefix` of the node (or any fixed prefix).
     """
-    status = DiagnosticStatus()
-    status.level = bytes([_level_int(level)])
-    status.name = f'{node_name}: {name}'
-    status.message = str(message)
-    status.hardware_id = str(hardware_id)
-    status.values = [KeyValue(key=str(k), value=_fmt(v)) for k, v in (values or {}).items()]
-    return status
+    return status_message(status_tuple(node_name, name, level, message, hardware_id, values))
+
+
+_U32 = struct.Struct('<I')
+_STAMP = struct.Struct('<iI')
+#: CDR encapsulation header: little-endian plain CDR.
+_CDR_LE_HEADER = b'\x00\x01\x00\x00'
+
+
+@functools.lru_cache(maxsize=4096)
+def _cdr_string(text):
+    """Return ``(CDR string padded to 4 bytes, the padding)``: length, UTF-8, NUL, pad.
+
+    Cached: the keys, and most values, are the same from one period and node to the next.
+    """
+    data = text.encode('utf-8')
+    n = len(data) + 1
+    pad = -n % 4
+    return _U32.pack(n) + data + bytes(1 + pad), pad
+
+
+def encode_array(sec, nanosec, statuses):
+    """Return a DiagnosticArray of :func:`status_tuple` statuses as serialized CDR bytes.
+
+    What ``rclpy.serialization.serialize_message`` gives for the same message (empty
+    frame_id): it deserializes to that message (test/test_fleet.py checks), and a
+    publisher takes it as it is, without the message's many KeyValue objects being built
+    and converted first. The fleet publishes every calibrator's statuses this way.
+    """
+    out = bytearray(_CDR_LE_HEADER)
+    out += _STAMP.pack(sec, nanosec)
+    out += b'\x01\x00\x00\x00\x00\x00\x00\x00'  # frame_id '' (length 1: the NUL), pad
+    out += _U32.pack(len(statuses))
+    string = _cdr_string
+    for level, name, message, hardware_id, values in statuses:
+        out.append(level)
+        out.extend(bytes(-(len(out) - 4) % 4))  # the name's length is 4-aligned
+        out += string(name)[0]
+        out += string(message)[0]
+        out += string(hardware_id)[0]
+        out += _U32.pack(len(values))
+        pad = 0
+        for key, value in values:
+            out += string(key)[0]
+            chunk, pad = string(value)
+            out += chunk
+        if pad:  # nothing after the last value needs it (a level byte, or the end)
+            del out[-pad:]
+    return bytes(out)
 
 
 def make_array(stamp, statuses):

@@ -12,7 +12,10 @@ sensor's state file.
 Executor model (docs/fleet.md): every node joins one rclpy context and one EventsExecutor,
 served by the calibrator's own ``spin_once`` loop; each driver keeps its own serial worker
 thread. So a message costs what it costs a calibrator alone, and a hundred nodes share
-one DDS participant rather than a hundred.
+one DDS participant rather than a hundred. The calibrators' diagnostics share one 1 Hz
+timer: every calibrator's statuses (the same names and values as alone) go out together
+on ``/diagnostics``, :data:`DIAG_NODES_PER_ARRAY` calibrators per DiagnosticArray, rather
+than one timer and one array per calibrator.
 
 The file (``config/fleet.yaml`` is an example)::
 
@@ -44,6 +47,7 @@ import re
 import signal
 import sys
 import threading
+import time
 
 import yaml
 
@@ -55,6 +59,8 @@ _NODE_KEYS = {'params_file', 'parameters'}
 _NAME_PART = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 CALIBRATOR_NAME = 'accel_calibrator'
 DRIVER_NAME = 'zstar_driver'
+#: Calibrators whose statuses share one DiagnosticArray of the fleet's diagnostics timer.
+DIAG_NODES_PER_ARRAY = 25
 
 
 class FleetConfigError(ValueError):
@@ -307,9 +313,12 @@ class Fleet:
     skip_bad : bool
         A sensor whose parameters are refused is logged and left out (the others run);
         False raises instead.
+    shared_diagnostics : bool
+        True (default): one 1 Hz timer for the fleet publishes every calibrator's statuses
+        (:meth:`publish_diagnostics`); False: each calibrator its own timer and arrays.
     """
 
-    def __init__(self, sensors, context=None, skip_bad=True):
+    def __init__(self, sensors, context=None, skip_bad=True, shared_diagnostics=True):
         from rclpy.exceptions import (InvalidParameterTypeException,
                                       InvalidParameterValueException)
         import rclpy.logging
@@ -331,7 +340,8 @@ class Fleet:
                         parameter_overrides=_overrides(spec.driver))
                 self.calibrators[spec.namespace] = CalibratorNode(
                     namespace=spec.namespace, context=context,
-                    parameter_overrides=_overrides(spec.calibrator))
+                    parameter_overrides=_overrides(spec.calibrator),
+                    diagnostics_timer=not shared_diagnostics)
             except bad as exc:
                 driver = self.drivers.pop(spec.namespace, None)
                 if driver is not None:
@@ -341,8 +351,50 @@ class Fleet:
                     raise
                 self.failed[spec.namespace] = str(exc)
                 log.error(f'sensor {spec.namespace} not started: bad parameters: {exc}')
+        self._log = log
+        #: CPU seconds (this thread's) spent in :meth:`publish_diagnostics`, and its calls.
+        self.diagnostics_cpu_s = 0.0
+        self.diagnostics_calls = 0
+        self._pub_diag = None
+        if shared_diagnostics and self.calibrators:
+            from diagnostic_msgs.msg import DiagnosticArray
+
+            from accel_selfcal.ros import startup
+            from accel_selfcal.ros.diagnostics import DIAGNOSTICS_TOPIC
+            # On the first calibrator: every node of the fleet is in one participant, and
+            # the timer joins whichever executor the nodes are added to.
+            host = next(iter(self.calibrators.values()))
+            self._pub_diag = host.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+            startup.wall_timer(host, 1.0, self.publish_diagnostics)
         log.info(f'fleet: {len(self.calibrators)} calibrators, {len(self.drivers)} drivers'
                  + (f'; {len(self.failed)} sensors not started' if self.failed else ''))
+
+    def publish_diagnostics(self):
+        """Publish every calibrator's statuses, :data:`DIAG_NODES_PER_ARRAY` per array.
+
+        The fleet's diagnostics timer calls it once a second. The arrays are serialized
+        directly (``diagnostics.encode_array``: the message's CDR, without
+        building its KeyValue objects). A calibrator whose statuses cannot be built is
+        logged (throttled) and left out of this period; the others go out.
+        """
+        from accel_selfcal.ros.diagnostics import encode_array
+
+        start = time.thread_time()
+        nodes = list(self.calibrators.items())
+        if not nodes or self._pub_diag is None:
+            return
+        sec, nanosec = nodes[0][1].get_clock().now().seconds_nanoseconds()
+        for first in range(0, len(nodes), DIAG_NODES_PER_ARRAY):
+            statuses = []
+            for ns, node in nodes[first:first + DIAG_NODES_PER_ARRAY]:
+                try:
+                    statuses.extend(node.diagnostic_statuses(messages=False))
+                except Exception as exc:  # noqa: BLE001 - one node never silences the rest
+                    self._log.error(f'diagnostics of {ns} failed: {type(exc).__name__}: '
+                                    f'{exc}', throttle_duration_sec=60.0)
+            self._pub_diag.publish(encode_array(sec, nanosec, statuses))
+        self.diagnostics_calls += 1
+        self.diagnostics_cpu_s += time.thread_time() - start
 
     def nodes(self):
         """Return every node (drivers first, so a sensor's raw source joins first)."""

@@ -13,15 +13,30 @@ the last that held and the first that did not.
 
 The single-node figure is measured in the same run: today's ``calibrator`` executable
 (``calibrator_node.main``: one CalibratorNode, its own process) fed one stream at the
-aggregate rate of the reference fleet (50 sensors x 20 Hz = 1 kHz), against that fleet;
-``cpu_per_msg_ratio_vs_single`` is fleet CPU per message / single-node CPU per message.
+aggregate rate of the reference fleet (50 sensors x 20 Hz = 1 kHz), against that fleet,
+like with like: the same messages per second into the process measured (the
+generator's CPU is in neither; its single stream may fall as far behind as the fleet's
+streams, a 20 Hz period, before it skips a sample, so both processes get the same
+samples), the same serialized Imu input, and the same
+detector window in samples (:data:`COMPARE_WINDOW`; by default a window is 2 s, 2000
+samples at 1 kHz against 40 at 20 Hz, which would give each fleet message 50 times the
+window-closing work of a single-node message). The pair runs :data:`COMPARE_PAIRS`
+times, single and fleet alternating, so both sides see the shared machine's load alike;
+``cpu_per_msg_ratio_vs_single`` is the median over the pairs of fleet CPU per message /
+single-node CPU per message, whole processes. What still differs is per sensor rather
+than per message: each calibrator's 1 Hz diagnostics (50 sets of statuses a second in
+the fleet, one for the single node). The fleet measures that CPU itself
+(``Fleet.diagnostics_cpu_s``); ``cpu_per_msg_ratio_excl_diagnostics`` takes it out of
+the fleet, and one node's share out of the single node.
+
 Latency: raw stamp (set right before publishing) to the calibrated message's arrival in
 the generator (two hops and both executors), p99 over the trials that held at the
 targets (50 at 20 Hz, 10 at 100 Hz).
 
 The machine is shared: the load average is recorded before every trial.
 
-Run (60 s trials, some 20 minutes; ``--duration 5`` for development)::
+Run (60 s trials, some 25 minutes; ``--duration 5`` for development; ``--compare-only``
+runs the single-node comparison alone, into docs/results/bench_fleet_compare.*)::
 
     ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=13 nice .venv/bin/python \\
         bench/bench_fleet.py
@@ -50,8 +65,16 @@ RATES = ((20.0, 50, 50, 400), (100.0, 10, 10, 80))
 #: A trial offers at least 95 % of N x rate: the generator may skip 5 % of its samples for
 #: being late (the machine is shared; each trial records its skip fraction and load).
 MAX_SKIPPED = 0.05
-#: accel/raw queue of each fleet calibrator (``input_qos_depth``).
+#: accel/raw queue of each fleet calibrator (``input_qos_depth``; the single node keeps its
+#: default, 200 samples: 0.2 s at 1 kHz against 2.5 s for a fleet calibrator at 20 Hz).
 FLEET_QUEUE_DEPTH = 50
+#: Detector window (samples) of both sides of the CPU-per-message comparison: the default
+#: 2 s at 20 Hz. Left to window_seconds, the node at 1 kHz would close a window every 2000
+#: samples and each fleet calibrator every 40: 50 times the window-closing work per
+#: message in the fleet, which is the configuration's, not the executor model's.
+COMPARE_WINDOW = 40
+#: Alternating single/fleet pairs of the CPU-per-message comparison (the median is quoted).
+COMPARE_PAIRS = 3
 _STAMP = struct.Struct('<iI')
 
 
@@ -64,8 +87,12 @@ def _namespaces(n):
 
 
 # -- child: the fleet under test --------------------------------------------------------
-def serve_fleet(n, rate_hz, workdir):
-    """Run N calibrators in this process (the fleet) until 'quit' on stdin."""
+def serve_fleet(n, rate_hz, workdir, window=0):
+    """Run N calibrators in this process (the fleet) until 'quit' on stdin.
+
+    ``stats`` on stdin prints the calibrators' summed counters and the CPU seconds the
+    fleet's diagnostics timer used so far (``diagnostics_cpu_s``).
+    """
     import rclpy
     from accel_selfcal.ros.calibrator_node import make_executor, spin
     from accel_selfcal.ros.fleet import Fleet, load_fleet
@@ -74,7 +101,7 @@ def serve_fleet(n, rate_hz, workdir):
     lines = ['fleet:', f'  state_dir: {workdir}/state_{n}', '  calibrator:',
              '    parameters:', f'      expected_rate_hz: {float(rate_hz)}',
              '      save_period_s: 0.0', f'      input_qos_depth: {FLEET_QUEUE_DEPTH}',
-             'sensors:']
+             f'      window_size: {int(window)}', 'sensors:']
     lines += [f'  - namespace: {ns}' for ns in _namespaces(n)]
     path.write_text('\n'.join(lines) + '\n')
     rclpy.init(args=['--ros-args', '--log-level', 'error'])
@@ -91,6 +118,8 @@ def serve_fleet(n, rate_hz, workdir):
                 for node in fleet.calibrators.values():
                     for key, value in node.counters().items():
                         totals[key] = totals.get(key, 0) + value
+                totals['diagnostics_cpu_s'] = fleet.diagnostics_cpu_s
+                totals['diagnostics_calls'] = fleet.diagnostics_calls
                 print(json.dumps(totals), flush=True)
             elif line.strip() == 'quit':
                 break
@@ -105,8 +134,11 @@ def serve_fleet(n, rate_hz, workdir):
 
 
 # -- child: the load generator --------------------------------------------------------------
-def generate(namespaces, rate_hz, seconds):
-    """Publish accel/raw into each namespace at rate_hz; collect accel/calibrated."""
+def generate(namespaces, rate_hz, seconds, late_s=0.0):
+    """Publish accel/raw into each namespace at rate_hz; collect accel/calibrated.
+
+    A sample more than ``late_s`` late (0: one period) is skipped.
+    """
     import rclpy
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import Imu
@@ -157,6 +189,7 @@ def generate(namespaces, rate_hz, seconds):
             executor.spin_once(timeout_sec=left)
 
     period = 1.0 / rate_hz
+    late_limit = late_s or period
     # Sensors are not in phase: sensor k publishes k/N of a period after sensor 0. A
     # sample more than a period late is skipped, as the driver skips a late poll (a
     # sensor cannot catch up on time gone by): counted, not sent.
@@ -176,7 +209,7 @@ def generate(namespaces, rate_hz, seconds):
             late = time.perf_counter() - due
             if tick >= warm:
                 behind.append(late)
-            if late > period:
+            if late > late_limit:
                 skipped += 1
                 continue
             sec, nsec = divmod(time.time_ns(), 1_000_000_000)
@@ -242,18 +275,29 @@ def _stop(proc):
             proc.wait()
 
 
-def trial(kind, n, rate_hz, seconds, workdir):
-    """Run one trial; return its figures (``held``: nothing lost, the pace kept)."""
+def _stats(server):
+    server.stdin.write('stats\n')
+    server.stdin.flush()
+    return json.loads(server.stdout.readline())
+
+
+def trial(kind, n, rate_hz, seconds, workdir, window=0, late_s=0.0):
+    """Run one trial; return its figures (``held``: nothing lost, the pace kept).
+
+    ``window``: the calibrators' ``window_size`` (0: from window_seconds, the default);
+    ``late_s``: the generator skips a sample more than this late (0: one period).
+    """
     load = _loadavg()
     if kind == 'fleet':
         server = _spawn(['--serve-fleet', str(n), '--rate', str(rate_hz),
-                         '--workdir', workdir])
+                         '--workdir', workdir, '--window', str(int(window))])
         namespaces = _namespaces(n)
     else:  # today's calibrator executable, one node in its own process
         server = subprocess.Popen(
             [sys.executable, '-m', 'accel_selfcal.ros.calibrator_node', '--ros-args',
              '-r', '__ns:=/fleet_bench/single', '-p', f'expected_rate_hz:={float(rate_hz)}',
              '-p', f'state_file:={workdir}/single_state.json', '-p', 'save_period_s:=0.0',
+             '-p', f'window_size:={int(window)}',
              '--log-level', 'error'],
             stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True,
             start_new_session=True)
@@ -263,8 +307,9 @@ def trial(kind, n, rate_hz, seconds, workdir):
         if kind == 'fleet':
             _expect_ready(server, f'fleet of {n}')
         gen = _spawn(['--generate', ','.join(namespaces), '--rate', str(rate_hz),
-                      '--seconds', str(seconds)])
+                      '--seconds', str(seconds), '--late', str(late_s)])
         _expect_ready(gen, 'generator')
+        stats0 = _stats(server) if kind == 'fleet' else None
         c0, w0 = _cpu_s(server.pid), time.monotonic()
         g0 = _cpu_s(gen.pid)
         gen.stdin.write('go\n')
@@ -275,9 +320,10 @@ def trial(kind, n, rate_hz, seconds, workdir):
         res = json.loads(line)
         stats = None
         if kind == 'fleet':
-            server.stdin.write('stats\n')
-            server.stdin.flush()
-            stats = json.loads(server.stdout.readline())
+            stats = _stats(server)
+            # the diagnostics' CPU during the trial (the last call may be just after it)
+            stats['diagnostics_cpu_s'] -= stats0['diagnostics_cpu_s']
+            stats['diagnostics_calls'] -= stats0['diagnostics_calls']
         gen.wait(timeout=30)
     finally:
         if gen is not None and gen.poll() is None:
@@ -299,12 +345,16 @@ def trial(kind, n, rate_hz, seconds, workdir):
                server_cpu_s=c1 - c0, server_cpu_fraction=(c1 - c0) / (w1 - w0),
                generator_cpu_fraction=(g1 - g0) / (w1 - w0),
                cpu_us_per_msg=1e6 * (c1 - c0) / max(res['received'], 1),
+               window_size=window,
                loadavg_before=load, fleet_counters=stats)
     if stats is not None:
         _log(f'  {res["sent"]} sent, fleet received {stats["received"]}, '
              f'published {stats["published"]}, {res["received"]} came back; '
              + ', '.join(f'{k} {v}' for k, v in stats.items()
-                         if v and k not in ('received', 'published')))
+                         if v and k not in ('received', 'published', 'diagnostics_cpu_s',
+                                            'diagnostics_calls'))
+             + f'; diagnostics {stats["diagnostics_cpu_s"]:.3f} s CPU in '
+               f'{stats["diagnostics_calls"]} periods')
     _log(f'{kind:6s} {n:4d} x {rate_hz:5.0f} Hz: lost {lost} of {res["sent"]} '
          f'({res["skipped"]} skipped late), generator late p99 {res["behind_p99_ms"]:.1f} '
          f'ms, {out["cpu_us_per_msg"]:.0f} us CPU/msg '
@@ -341,6 +391,56 @@ def search(rate_hz, start, cap, seconds, workdir, trials):
     return lo, False
 
 
+def _trial_rows(trials):
+    keys = ('kind', 'sensors', 'rate_hz', 'window_size', 'sent', 'lost', 'held',
+            'cpu_us_per_msg', 'server_cpu_fraction', 'latency_p99_ms', 'behind_p99_ms',
+            'skipped')
+    return [{k: t[k] for k in keys} | {'load': t['loadavg_before'][0]} for t in trials]
+
+
+def compare_single(seconds, workdir, trials, pairs):
+    """Return the CPU-per-message figures: one calibrator at 1 kHz vs 50 x 20 Hz, paired."""
+    ratios, ratios_excl, rows = [], [], []
+    for k in range(pairs):
+        # late as the fleet's generator may be (a 20 Hz period), so both get every sample
+        single = trial('single', 1, 1000.0, seconds, workdir, window=COMPARE_WINDOW,
+                       late_s=1.0 / 20.0)
+        ref = trial('fleet', 50, 20.0, seconds, workdir, window=COMPARE_WINDOW)
+        trials += [single, ref]
+        counters = ref['fleet_counters']
+        diag_s = counters['diagnostics_cpu_s']
+        # one calibrator's diagnostics for one period, as the fleet measured them
+        per_node_period = diag_s / max(counters['diagnostics_calls'], 1) / ref['sensors']
+        fleet_excl = ref['cpu_us_per_msg'] - 1e6 * diag_s / max(ref['received'], 1)
+        single_diag_us = 1e6 * per_node_period * (seconds + 1.0) / max(single['received'], 1)
+        single_excl = single['cpu_us_per_msg'] - single_diag_us
+        ratio = ref['cpu_us_per_msg'] / single['cpu_us_per_msg']
+        ratios.append(ratio)
+        ratios_excl.append(fleet_excl / single_excl)
+        rows.append({'single_cpu_us_per_msg': round(single['cpu_us_per_msg'], 1),
+                     'fleet_cpu_us_per_msg': round(ref['cpu_us_per_msg'], 1),
+                     'fleet_diagnostics_us_per_msg': round(
+                         ref['cpu_us_per_msg'] - fleet_excl, 1),
+                     'single_diagnostics_us_per_msg_est': round(single_diag_us, 2),
+                     'ratio': round(ratio, 3), 'ratio_excl_diagnostics':
+                     round(fleet_excl / single_excl, 3),
+                     'load': [single['loadavg_before'][0], ref['loadavg_before'][0]]})
+        _log(f'pair {k + 1}/{pairs}: CPU per message fleet of 50 x 20 Hz '
+             f'{ref["cpu_us_per_msg"]:.0f} us (diagnostics '
+             f'{rows[-1]["fleet_diagnostics_us_per_msg"]:.1f}), '
+             f'one calibrator at 1 kHz {single["cpu_us_per_msg"]:.0f} us: ratio {ratio:.2f} '
+             f'({ratios_excl[-1]:.2f} without the per-sensor diagnostics)')
+    mid = int(np.argsort(ratios)[len(ratios) // 2])  # the median pair (odd count)
+    _log(f'CPU per message, median of {pairs} pairs: ratio {float(np.median(ratios)):.2f}, '
+         f'{float(np.median(ratios_excl)):.2f} without the per-sensor diagnostics')
+    return {'cpu_per_msg_ratio_vs_single': round(float(np.median(ratios)), 3),
+            'cpu_per_msg_ratio_excl_diagnostics': round(float(np.median(ratios_excl)), 3),
+            'fleet_cpu_us_per_msg': rows[mid]['fleet_cpu_us_per_msg'],
+            'single_cpu_us_per_msg': rows[mid]['single_cpu_us_per_msg'],
+            'fleet_diagnostics_us_per_msg': rows[mid]['fleet_diagnostics_us_per_msg'],
+            'compare_window_samples': COMPARE_WINDOW, 'compare_pairs': rows}
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--serve-fleet', type=int)
@@ -348,14 +448,21 @@ def main():
     parser.add_argument('--rate', type=float, default=20.0)
     parser.add_argument('--seconds', type=float, default=60.0)
     parser.add_argument('--workdir')
+    parser.add_argument('--window', type=int, default=0)
+    parser.add_argument('--late', type=float, default=0.0)
     parser.add_argument('--duration', type=float, default=60.0,
                         help='seconds per trial (default 60; e.g. 5 for development)')
     parser.add_argument('--no-results', action='store_true')
+    parser.add_argument('--pairs', type=int, default=COMPARE_PAIRS,
+                        help='single/fleet pairs of the CPU comparison (odd; default 3)')
+    parser.add_argument('--compare-only', action='store_true',
+                        help='run the CPU-per-message comparison alone '
+                        '(docs/results/bench_fleet_compare.*)')
     args = parser.parse_args()
     if args.serve_fleet:
-        return serve_fleet(args.serve_fleet, args.rate, args.workdir)
+        return serve_fleet(args.serve_fleet, args.rate, args.workdir, args.window)
     if args.generate:
-        return generate(args.generate.split(','), args.rate, args.seconds)
+        return generate(args.generate.split(','), args.rate, args.seconds, args.late)
     if os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') != 'LOCALHOST' or \
             'ROS_DOMAIN_ID' not in os.environ:
         sys.exit('set ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and ROS_DOMAIN_ID')
@@ -363,15 +470,16 @@ def main():
 
     workdir = tempfile.mkdtemp(prefix='bench_fleet_')
     trials = []
-    with Results('bench_fleet', enabled=not args.no_results) as res:
+    name = 'bench_fleet_compare' if args.compare_only else 'bench_fleet'
+    with Results(name, enabled=not args.no_results) as res:
         _log(f'{args.duration:g} s per trial; load average {_loadavg()}')
         # Single node vs the reference fleet at the same aggregate rate, side by side.
-        single = trial('single', 1, 1000.0, args.duration, workdir)
-        ref = trial('fleet', 50, 20.0, args.duration, workdir)
-        trials += [single, ref]
-        ratio = ref['cpu_us_per_msg'] / single['cpu_us_per_msg']
-        _log(f'CPU per message: fleet of 50 x 20 Hz {ref["cpu_us_per_msg"]:.0f} us, one '
-             f'calibrator at 1 kHz {single["cpu_us_per_msg"]:.0f} us: ratio {ratio:.2f}')
+        compare = compare_single(args.duration, workdir, trials, args.pairs)
+        res.figures.update(compare)
+        if args.compare_only:
+            res.figures['loadavg_per_trial'] = [t['loadavg_before'][0] for t in trials]
+            res.figures['trials'] = _trial_rows(trials)
+            return
         found = {}
         for rate, target, start, cap in RATES:
             best, capped = search(rate, start, cap, args.duration, workdir, trials)
@@ -386,9 +494,6 @@ def main():
         res.figures.update({
             'sensors_20hz': found[20.0], 'sensors_100hz': found[100.0],
             'target_20hz': 50, 'target_100hz': 10,
-            'cpu_per_msg_ratio_vs_single': round(ratio, 3),
-            'fleet_cpu_us_per_msg': round(ref['cpu_us_per_msg'], 1),
-            'single_cpu_us_per_msg': round(single['cpu_us_per_msg'], 1),
             'latency_p99_ms': round(max(lat), 3) if lat else None,
             'latency_p99_ms_at_max': {str(t['rate_hz']): round(t['latency_p99_ms'], 3)
                                       for t in best_trials if t['latency_p99_ms']},
@@ -398,10 +503,7 @@ def main():
             'trial_seconds': args.duration, 'max_skipped_fraction': MAX_SKIPPED,
             'fleet_input_queue_depth': FLEET_QUEUE_DEPTH,
             'loadavg_per_trial': [t['loadavg_before'][0] for t in trials],
-            'trials': [{k: t[k] for k in ('kind', 'sensors', 'rate_hz', 'sent', 'lost',
-                                          'held', 'cpu_us_per_msg', 'server_cpu_fraction',
-                                          'latency_p99_ms', 'behind_p99_ms', 'skipped')}
-                       | {'load': t['loadavg_before'][0]} for t in trials],
+            'trials': _trial_rows(trials),
         })
         if not at_target:
             res.skip('latency_p99_ms and lost at the targets',

@@ -281,11 +281,13 @@ def _stats(server):
     return json.loads(server.stdout.readline())
 
 
-def trial(kind, n, rate_hz, seconds, workdir, window=0, late_s=0.0):
+def trial(kind, n, rate_hz, seconds, workdir, window=0, late_s=0.0, barrier=None):
     """Run one trial; return its figures (``held``: nothing lost, the pace kept).
 
     ``window``: the calibrators' ``window_size`` (0: from window_seconds, the default);
-    ``late_s``: the generator skips a sample more than this late (0: one period).
+    ``late_s``: the generator skips a sample more than this late (0: one period);
+    ``barrier``: a threading.Barrier the trial waits at before it starts sending (so two
+    trials run at the same time measure the same seconds).
     """
     load = _loadavg()
     if kind == 'fleet':
@@ -310,6 +312,8 @@ def trial(kind, n, rate_hz, seconds, workdir, window=0, late_s=0.0):
                       '--seconds', str(seconds), '--late', str(late_s)])
         _expect_ready(gen, 'generator')
         stats0 = _stats(server) if kind == 'fleet' else None
+        if barrier is not None:
+            barrier.wait(timeout=300)
         c0, w0 = _cpu_s(server.pid), time.monotonic()
         g0 = _cpu_s(gen.pid)
         gen.stdin.write('go\n')
@@ -398,14 +402,29 @@ def _trial_rows(trials):
     return [{k: t[k] for k in keys} | {'load': t['loadavg_before'][0]} for t in trials]
 
 
-def compare_single(seconds, workdir, trials, pairs):
-    """Return the CPU-per-message figures: one calibrator at 1 kHz vs 50 x 20 Hz, paired."""
+def compare_single(seconds, workdir, trials, pairs, together=True):
+    """Return the CPU-per-message figures: one calibrator at 1 kHz vs 50 x 20 Hz, paired.
+
+    ``together``: each pair's two trials run at the same time (each with its own
+    generator, the same seconds measured), so both see the same load of the shared
+    machine; else one after the other.
+    """
     ratios, ratios_excl, rows = [], [], []
     for k in range(pairs):
         # late as the fleet's generator may be (a 20 Hz period), so both get every sample
-        single = trial('single', 1, 1000.0, seconds, workdir, window=COMPARE_WINDOW,
-                       late_s=1.0 / 20.0)
-        ref = trial('fleet', 50, 20.0, seconds, workdir, window=COMPARE_WINDOW)
+        args = dict(window=COMPARE_WINDOW, late_s=1.0 / 20.0)
+        if together:
+            box, barrier = {}, threading.Barrier(2)
+            other = threading.Thread(target=lambda: box.update(single=trial(
+                'single', 1, 1000.0, seconds, workdir, barrier=barrier, **args)))
+            other.start()
+            ref = trial('fleet', 50, 20.0, seconds, workdir, window=COMPARE_WINDOW,
+                        barrier=barrier)
+            other.join()
+            single = box['single']
+        else:
+            single = trial('single', 1, 1000.0, seconds, workdir, **args)
+            ref = trial('fleet', 50, 20.0, seconds, workdir, window=COMPARE_WINDOW)
         trials += [single, ref]
         counters = ref['fleet_counters']
         diag_s = counters['diagnostics_cpu_s']
@@ -425,7 +444,8 @@ def compare_single(seconds, workdir, trials, pairs):
                      'ratio': round(ratio, 3), 'ratio_excl_diagnostics':
                      round(fleet_excl / single_excl, 3),
                      'load': [single['loadavg_before'][0], ref['loadavg_before'][0]]})
-        _log(f'pair {k + 1}/{pairs}: CPU per message fleet of 50 x 20 Hz '
+        when = ' (at the same time)' if together else ''
+        _log(f'pair {k + 1}/{pairs}{when}: CPU per message fleet of 50 x 20 Hz '
              f'{ref["cpu_us_per_msg"]:.0f} us (diagnostics '
              f'{rows[-1]["fleet_diagnostics_us_per_msg"]:.1f}), '
              f'one calibrator at 1 kHz {single["cpu_us_per_msg"]:.0f} us: ratio {ratio:.2f} '
@@ -438,7 +458,8 @@ def compare_single(seconds, workdir, trials, pairs):
             'fleet_cpu_us_per_msg': rows[mid]['fleet_cpu_us_per_msg'],
             'single_cpu_us_per_msg': rows[mid]['single_cpu_us_per_msg'],
             'fleet_diagnostics_us_per_msg': rows[mid]['fleet_diagnostics_us_per_msg'],
-            'compare_window_samples': COMPARE_WINDOW, 'compare_pairs': rows}
+            'compare_window_samples': COMPARE_WINDOW, 'compare_pairs': rows,
+            'compare_together': together}
 
 
 def main():
@@ -455,6 +476,9 @@ def main():
     parser.add_argument('--no-results', action='store_true')
     parser.add_argument('--pairs', type=int, default=COMPARE_PAIRS,
                         help='single/fleet pairs of the CPU comparison (odd; default 3)')
+    parser.add_argument('--one-after-the-other', action='store_true',
+                        help='run each comparison pair one trial after the other (default: '
+                        'both at the same time)')
     parser.add_argument('--compare-only', action='store_true',
                         help='run the CPU-per-message comparison alone '
                         '(docs/results/bench_fleet_compare.*)')
@@ -474,7 +498,8 @@ def main():
     with Results(name, enabled=not args.no_results) as res:
         _log(f'{args.duration:g} s per trial; load average {_loadavg()}')
         # Single node vs the reference fleet at the same aggregate rate, side by side.
-        compare = compare_single(args.duration, workdir, trials, args.pairs)
+        compare = compare_single(args.duration, workdir, trials, args.pairs,
+                                 together=not args.one_after_the_other)
         res.figures.update(compare)
         if args.compare_only:
             res.figures['loadavg_per_trial'] = [t['loadavg_before'][0] for t in trials]

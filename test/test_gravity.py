@@ -339,7 +339,8 @@ def test_state_round_trip_and_continuation():
     lambda s: s.update(theta=[1.0, 2.0]),
     lambda s: s.update(covariance='junk'),
     lambda s: s.update(recent=[[float('nan'), 0.0, 0.0]]),
-    lambda s: s.pop('bin_count'),
+    lambda s: s.pop('bins'),
+    lambda s: s['bins'].update(last=[float('nan')] * len(s['bins']['last'])),
 ])
 def test_bad_state_raises_state_error(mutate):
     rng = np.random.default_rng(12)

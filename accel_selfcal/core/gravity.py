@@ -71,14 +71,11 @@ CONTRADICTION_SIGMAS = 6.0
 #: sunny-day drift the paper shows (figure VI).
 DRIFT_OFFSET_G = 0.02
 DRIFT_GAIN = 0.003
-#: Bins' memory in the streaming filter (windows): a bin's window count decays with this
-#: time constant, so a direction revisited after it counts as new information again.
-MODEL_MEMORY_WINDOWS = 900
 #: An innovation larger than this many of its standard deviations (and 0.1 g) is an
 #: outlier: down-weighted (Huber on the normalised innovation).
 INNOVATION_GATE = 3.0
 
-_STATE_VERSION = 2
+_STATE_VERSION = 3
 _AXIS_NAMES = ('x', 'y', 'z')
 
 
@@ -706,18 +703,141 @@ def _fit_windows(vec, prior, bins_per_face, start=None):
 
 
 # -- streaming ---------------------------------------------------------------------------------
-class GravityLearner:
-    """Streaming posterior calibration: an extended Kalman filter over the 6 parameters.
+#: The streaming learner refits from its bins (the batch MAP, :func:`fit_bins`) after this
+#: many used still windows at first, doubling up to :data:`REFIT_WINDOWS`.
+FIRST_REFIT_WINDOWS = 4
+#: ... and then after every this many used still windows (about 4 min of still data).
+REFIT_WINDOWS = 128
+#: A window whose innovation exceeds INNOVATION_GATE standard deviations asks for an early
+#: refit (the tracker's linearisation is off), at most once per this many used windows.
+REFIT_MIN_GAP = 8
 
-    The learner protocol of docs/architecture.md. The state is the 6 parameters
-    (offsets, sensitivities, raw units) and their covariance, started at the prior. Each
-    used still window is one measurement, its calibrated norm, which should be 1 g:
-    ``h(theta) = |(v - offset) / sensitivity|`` with Jacobian ``[-u/s, -u x/s]``. Its
-    noise is the window's share of its direction's information (see
-    :meth:`_measurement_var`), so many windows in one pose count like the batch fit's bin,
-    not like independent evidence. Between windows the parameters take a random walk of
-    ``drift_offset_g`` (g) and ``drift_gain`` (relative) per square-root hour, so the
-    filter follows drift. Per window: one robust vector, a 6x6 update (tens of us).
+
+class _FadingBins:
+    """Direction bins whose means forget with a time constant, and the age of each bin.
+
+    Bin ``k`` holds the exponentially weighted mean and scatter of its raw vectors
+    (weight ``exp(-(t_now - t_i) / tau)`` for a window taken at ``t_i``; ``tau`` infinite:
+    plain sums, the batch fit's bins) and the time it was last visited. Weights are kept
+    scaled by ``exp((t_ref - t0) / tau)`` and brought back at each refit, so an update
+    touches one bin only. Times in seconds.
+    """
+
+    def __init__(self, bins_per_face, outlier_scale, tau_s):
+        self.bins = BinSet(bins_per_face, outlier_scale)
+        self.tau_s = float(tau_s)
+        self.t_ref = 0.0
+        self.last = np.zeros(self.bins.capacity)
+
+    def _factor(self, t):
+        return 1.0 if math.isinf(self.tau_s) else math.exp((t - self.t_ref) / self.tau_s)
+
+    def weight_now(self, index, t):
+        """Return the current (forgotten) weight of bin ``index`` at time ``t``."""
+        w = self.bins.weight[index]
+        return w / self._factor(t) if w > 0 else 0.0
+
+    def renormalise(self, t):
+        """Bring the stored weights to time ``t`` (no change to any bin's mean)."""
+        if t != self.t_ref and not math.isinf(self.tau_s):
+            factor = math.exp(-(t - self.t_ref) / self.tau_s)
+            self.bins.weight *= factor
+            self.bins.m2 *= factor
+            gone = (self.bins.weight < 1e-12) & (self.bins.weight > 0)
+            if gone.any():
+                self.bins.weight[gone] = 0.0
+                self.bins.m2[gone] = 0.0
+                self.bins.count[gone] = 0
+        self.t_ref = t
+
+    def add(self, index, vec, t):
+        """Add one raw vector (3 floats in a list) taken at ``t`` to bin ``index``."""
+        if not math.isinf(self.tau_s) and (t - self.t_ref) > 30.0 * self.tau_s:
+            self.renormalise(t)
+        bins = self.bins
+        scale = self._factor(t)
+        old = bins.weight[index]
+        mean = bins.mean[index]
+        d0, d1, d2 = vec[0] - mean[0], vec[1] - mean[1], vec[2] - mean[2]
+        if old <= 0:
+            weight = scale
+        else:
+            dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            weight = scale * (1.0 if dist <= bins.outlier_scale else bins.outlier_scale / dist)
+        total = old + weight
+        frac = weight / total
+        mean[0] += frac * d0
+        mean[1] += frac * d1
+        mean[2] += frac * d2
+        e = (vec[0] - mean[0], vec[1] - mean[1], vec[2] - mean[2])
+        d = (d0, d1, d2)
+        m2 = bins.m2[index]
+        for a in range(3):
+            for b in range(3):
+                m2[a, b] += weight * d[a] * e[b]
+        bins.weight[index] = total
+        bins.count[index] += 1
+        self.last[index] = t
+
+    def for_fit(self, t, q_g2_per_s, scale):
+        """Return a BinSet for :func:`fit_bins` at time ``t``: each bin's weight lowered so
+        that its noise variance gains the random walk since the bin was last seen,
+        ``s_w^2 / n' = s_w^2 / n + q (t - t_last)`` (``q`` in g^2 per second)."""
+        self.renormalise(t)
+        out = BinSet(self.bins.bins_per_face, self.bins.outlier_scale)
+        out.weight = self.bins.weight.copy()
+        out.count = self.bins.count.copy()
+        out.mean = self.bins.mean.copy()
+        out.m2 = self.bins.m2.copy()
+        if q_g2_per_s > 0:
+            idx = out.occupied
+            n = out.weight[idx]
+            extra = q_g2_per_s * np.maximum(t - self.last[idx], 0.0) / WINDOW_NOISE_G ** 2
+            new = 1.0 / (1.0 / n + extra)
+            out.m2[idx] *= (new / n)[:, None, None]
+            out.weight[idx] = new
+        return out
+
+    def to_dict(self):
+        out = self.bins.to_dict()
+        out.update(t_ref=self.t_ref, last=self.last[self.bins.occupied].tolist())
+        return out
+
+    def load(self, data):
+        bins = BinSet.from_dict(data)
+        if bins.bins_per_face != self.bins.bins_per_face:
+            raise ValueError('bins_per_face differs from this learner')
+        last = np.asarray(data['last'], dtype=float).reshape(-1)
+        t_ref = float(data['t_ref'])
+        if last.size != bins.occupied.size or not np.all(np.isfinite(last)) \
+                or not math.isfinite(t_ref):
+            raise ValueError('bin times must be finite, one per bin')
+        self.bins = bins
+        self.t_ref = t_ref
+        self.last = np.zeros(bins.capacity)
+        self.last[bins.occupied] = last
+
+
+class GravityLearner:
+    """Streaming posterior calibration: periodic MAP refits from fading bins, a cheap EKF between.
+
+    The learner protocol of docs/architecture.md. Every used still window goes into a
+    bounded set of direction bins (as the batch fit's, but each bin's mean forgets with
+    the time ``memory_s`` so that it follows drift) and into an extended Kalman filter over
+    the 6 parameters (offsets, sensitivities, raw units), whose measurement is the window's
+    calibrated norm, ``h(theta) = |(v - offset) / sensitivity|``, Jacobian ``[-u/s, -u x/s]``,
+    with the window's share of its direction's information as its noise (see
+    :meth:`_measurement_var`) and a random walk of ``drift_offset_g`` (g) and ``drift_gain``
+    (relative) per square-root hour between windows.
+
+    The filter alone linearises wherever it happens to be, which from a wide prior is far
+    from the answer. So after 4, 8, 16, ... 128 used windows, then every
+    :data:`REFIT_WINDOWS`, and early when an innovation is an outlier, the batch MAP fit
+    (:func:`fit_bins`, with the profile over a near-horizontal axis) is run on the bins,
+    under the prior widened by the random walk since the start, each bin's noise widened
+    by the random walk since it was last seen; the filter's mean and covariance are reset
+    to that posterior. Between refits a window costs one robust vector, one bin update
+    and one 6x6 rank-one update; a refit costs one batch fit on at most ``6 n^2`` bins.
 
     Parameters
     ----------
@@ -726,7 +846,7 @@ class GravityLearner:
     statistic : {'midmean', 'median'}
         The window's robust vector.
     bins_per_face : int
-        Direction bins used to count windows per direction.
+        Direction bins per cube face edge.
     offset_std_g, gain_std : array_like, optional
         Replace the prior's spreads (g, relative; 3 values or one).
     max_deviation_g : float or None
@@ -739,12 +859,16 @@ class GravityLearner:
         Still windows kept for the live quality figure.
     prior_source : str, optional
         Recorded as the prior's source.
+    memory_s : float, optional
+        Time constant of the bins' means (s). Default: the time in which the random walk
+        moves one window's noise, ``WINDOW_NOISE_G**2 / (drift_offset_g**2 +
+        drift_gain**2)`` hours (2.4 min with the defaults); infinite for a static sensor.
     """
 
     def __init__(self, prior, statistic='midmean', bins_per_face=6, offset_std_g=None,
                  gain_std=None, max_deviation_g=0.06, drift_offset_g=DRIFT_OFFSET_G,
                  drift_gain=DRIFT_GAIN, rate_hz=20.0, recent_windows=256,
-                 prior_source=None):
+                 prior_source=None, memory_s=None):
         self.prior = _as_prior(prior, offset_std_g, gain_std, prior_source)
         robust_vectors(np.zeros((1, 1, 3)), statistic)  # validates statistic
         if int(recent_windows) < 1:
@@ -766,24 +890,37 @@ class GravityLearner:
         self.prior_source = self.prior.source
         self._scale = float(np.mean(np.abs(self.prior.mean.sensitivity)))
         sens = np.abs(self.prior.mean.sensitivity)
-        # process noise per sample, raw units^2
+        # random walk: variance per second, g^2 (residual) and raw units^2 (parameters)
+        self._q_res = (self.drift_offset_g ** 2 + self.drift_gain ** 2) / 3600.0
         per_hour = np.concatenate([np.full(3, self.drift_offset_g), np.full(3, self.drift_gain)])
-        self._q = (per_hour * np.concatenate([sens, sens])) ** 2 / (3600.0 * self.rate_hz)
+        self._q = (per_hour * np.concatenate([sens, sens])) ** 2 / 3600.0
         self._q_on = bool(np.any(self._q > 0))
+        if memory_s is None:
+            memory_s = (3600.0 * WINDOW_NOISE_G ** 2 / (3600.0 * self._q_res)
+                        if self._q_res > 0 else math.inf)
+        memory_s = float(memory_s)
+        if not memory_s > 0:
+            raise ValueError(f'memory_s must be > 0, got {memory_s!r}')
+        self.memory_s = memory_s
         self._diag = np.diag_indices(6)
-        self._decay = math.exp(-1.0 / MODEL_MEMORY_WINDOWS)
         self._prior_fast = (tuple(self.prior.mean.offset.tolist()),
                             tuple(self.prior.mean.sensitivity.tolist()))
         self._prior_sens = self.prior.mean.sensitivity.copy()
         self._map_scale = np.concatenate([sens, sens])
+        self._h = np.empty(6)
+        self._ph = np.empty(6)
         self._reset()
 
     def _reset(self):
         self._theta = self.prior.theta.copy()
         self._cov = np.diag(self.prior.std ** 2)
-        self._bin_count = np.zeros(6 * self.bins_per_face ** 2)
-        self._bin_seen = np.zeros(6 * self.bins_per_face ** 2, dtype=np.int64)
-        self._last_start = None
+        self._bins = _FadingBins(self.bins_per_face, BIN_OUTLIER_G * self._scale,
+                                 self.memory_s)
+        self._first_t = None
+        self._last_t = None
+        self._next_refit = FIRST_REFIT_WINDOWS
+        self._last_refit = 0
+        self._refit_wanted = False
         self._dev_sum = 0.0
         self._map_theta = self._theta.copy()
         self._recent = np.zeros((self.recent_windows, 3))
@@ -792,7 +929,8 @@ class GravityLearner:
         self._map = None
         self._reason = None
         self.counts = {'windows': 0, 'passive': 0, 'used': 0, 'rejected_motion': 0,
-                       'rejected_norm': 0, 'rejected_bad': 0, 'outliers': 0}
+                       'rejected_norm': 0, 'rejected_bad': 0, 'outliers': 0, 'refits': 0,
+                       'refits_refused': 0}
 
     @classmethod
     def from_config(cls, config, prior):
@@ -829,32 +967,34 @@ class GravityLearner:
         if self.max_deviation_g is not None and not dev / self._scale < self.max_deviation_g:
             self.counts['rejected_motion'] += 1
             return
-        vec = robust_vectors(samples[None], self.statistic)[0]
-        v0, v1, v2 = vec.tolist()
+        vec = robust_vectors(samples[None], self.statistic)[0].tolist()
         (o0, o1, o2), (s0, s1, s2) = self._prior_fast
-        g0, g1, g2 = (v0 - o0) / s0, (v1 - o1) / s1, (v2 - o2) / s2
+        g0, g1, g2 = (vec[0] - o0) / s0, (vec[1] - o1) / s1, (vec[2] - o2) / s2
         norm = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
         if not NORM_BAND_G[0] < norm < NORM_BAND_G[1]:
             self.counts['rejected_norm'] += 1
             return
         self.counts['used'] += 1
-        start = int(getattr(window, 'start', 0))
-        if self._last_start is not None and self._q_on:
-            dt = start - self._last_start
-            if dt > 0:
-                self._cov[self._diag] += self._q * dt
-        self._last_start = start + samples.shape[0]
-        index = direction_bin_one(g0, g1, g2, self.bins_per_face)
-        # the bins' window counts decay lazily: count * decay ** (windows since last seen)
         used = self.counts['used']
-        count = self._bin_count[index] * self._decay ** (used - self._bin_seen[index])
-        self._update(vec, self._measurement_var(count))
-        self._bin_count[index] = count + 1.0
-        self._bin_seen[index] = used
+        t = (int(getattr(window, 'start', 0)) + 0.5 * samples.shape[0]) / self.rate_hz
+        if self._first_t is None:
+            self._first_t = t
+        if self._last_t is not None and self._q_on and t > self._last_t:
+            self._cov[self._diag] += self._q * (t - self._last_t)
+        self._last_t = t
+        index = direction_bin_one(g0, g1, g2, self.bins_per_face)
+        # the window's share of its direction's information, from the windows ever seen
+        # there (a bin's model error is shared by all its windows, however old)
+        z = self._update(vec, self._measurement_var(float(self._bins.bins.count[index])))
+        self._bins.add(index, vec, t)
         self._dev_sum += dev
         self._recent[self._recent_pos] = vec
         self._recent_pos = (self._recent_pos + 1) % self.recent_windows
         self._recent_n = min(self._recent_n + 1, self.recent_windows)
+        if z > INNOVATION_GATE and used - self._last_refit >= REFIT_MIN_GAP:
+            self._refit_wanted = True
+        if used >= self._next_refit or self._refit_wanted:
+            self.refit()
 
     @staticmethod
     def _measurement_var(count):
@@ -871,34 +1011,27 @@ class GravityLearner:
         return 1.0 / max(gain, 1e-12)
 
     def _update(self, vec, var):
-        """Update with one window's norm (iterated twice over the first 64 windows)."""
-        theta, cov = self._theta, self._cov
-        passes = 2 if self.counts['used'] <= 64 else 1
-        new = theta
-        h = np.empty(6)
-        for _ in range(passes):
-            sens = new[3:]
-            x = (vec - new[:3]) / sens
-            norm = math.sqrt(float(x @ x))
-            h[:3] = x / (-norm * sens)
-            h[3:] = h[:3] * x
-            # iterated EKF: linearise at the latest estimate, innovation about theta
-            innov = 1.0 - norm if new is theta else 1.0 - norm - float(h @ (theta - new))
-            ph = cov @ h
-            s = float(h @ ph) + var
-            z = abs(innov) / math.sqrt(s)
-            outlier = z > INNOVATION_GATE and abs(innov) > 0.02
-            if outlier:
-                s *= z / INNOVATION_GATE   # Huber on the normalised innovation
-            gain = ph / s
-            new = theta + gain * innov
-        if outlier:
+        """One EKF update with one window's norm; return its normalised innovation."""
+        theta, cov, h, ph = self._theta, self._cov, self._h, self._ph
+        t = theta.tolist()
+        s0, s1, s2 = t[3], t[4], t[5]
+        x0, x1, x2 = (vec[0] - t[0]) / s0, (vec[1] - t[1]) / s1, (vec[2] - t[2]) / s2
+        norm = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+        h0, h1, h2 = -x0 / (norm * s0), -x1 / (norm * s1), -x2 / (norm * s2)
+        h[0], h[1], h[2], h[3], h[4], h[5] = h0, h1, h2, h0 * x0, h1 * x1, h2 * x2
+        innov = 1.0 - norm
+        np.dot(cov, h, out=ph)
+        s = float(h @ ph) + var
+        z = abs(innov) / math.sqrt(s)
+        if z > INNOVATION_GATE and abs(innov) > 0.02:
+            s *= z / INNOVATION_GATE   # Huber on the normalised innovation
             self.counts['outliers'] += 1
+        new = theta + ph * (innov / s)
         if not np.isfinite(new).all() or not (new[3:] * self._prior_sens > 0).all():
             self.counts['outliers'] += 1
-            return
+            return z
         self._theta = new
-        cov -= np.outer(gain, ph)
+        cov -= np.outer(ph, ph / s)
         if self.counts['used'] % 64 == 0:
             cov += cov.T
             cov *= 0.5
@@ -906,6 +1039,48 @@ class GravityLearner:
         step = np.abs(new - self._map_theta) / self._map_scale
         if step.max() > 1e-4 or self.counts['used'] % 64 == 0:
             self._map = None
+        return z
+
+    def _prior_now(self, t):
+        """Return the prior widened by the random walk since the first used window."""
+        if not self._q_on or self._first_t is None or t <= self._first_t:
+            return self.prior
+        hours = (t - self._first_t) / 3600.0
+        off = np.sqrt(self.prior.offset_std_g ** 2 + self.drift_offset_g ** 2 * hours)
+        gain = np.sqrt(self.prior.gain_std ** 2 + self.drift_gain ** 2 * hours)
+        return Prior(self.prior.mean, off, gain, self.prior.source)
+
+    def refit(self):
+        """Re-estimate from the bins with the batch MAP fit; reset the filter to its posterior.
+
+        Data that contradict the model leave the filter as it is (counted in
+        ``refits_refused``, the reason in :meth:`quality`).
+        """
+        used = self.counts['used']
+        self._last_refit = used
+        self._refit_wanted = False
+        self._next_refit = used + REFIT_WINDOWS if used >= REFIT_WINDOWS else \
+            min(2 * max(self._next_refit, FIRST_REFIT_WINDOWS), REFIT_WINDOWS)
+        if self._last_t is None:
+            return
+        t = self._last_t
+        self.counts['refits'] += 1
+        bins = self._bins.for_fit(t, self._q_res, self._scale)
+        try:
+            cal = fit_bins(bins, self._prior_now(t), start=self._theta)
+        except InsufficientDataError as exc:
+            self.counts['refits_refused'] += 1
+            self._reason = str(exc)
+            return
+        self._reason = None
+        theta = np.concatenate([cal.offset, cal.sensitivity])
+        cov = np.asarray(cal.info['covariance'], dtype=float)
+        if not (np.all(np.isfinite(theta)) and np.all(np.isfinite(cov))):
+            self.counts['refits_refused'] += 1
+            return
+        self._theta = theta
+        self._cov = 0.5 * (cov + cov.T)
+        self._map = None
 
     # -- reading ----------------------------------------------------------------------------
     def noise_g(self):
@@ -920,7 +1095,6 @@ class GravityLearner:
             return (np.sqrt(1.0 / 12.0) / sens).tolist()
         return (math.sqrt(math.pi / 2.0) * self._dev_sum / used / sens).tolist()
 
-    # -- reading ----------------------------------------------------------------------------
     def calibration(self):
         """Return the current posterior map, or None before the first used still window.
 
@@ -954,8 +1128,9 @@ class GravityLearner:
 
         Keys: ``error_before_g`` (the prior) and ``error_after_g`` (the current map) over
         the recent still windows; ``offset_sd_g``, ``gain_sd`` and ``learned`` per axis
-        and parameter; ``prior_source``; the window counters; ``accepted``; and
-        ``reason`` when most recent windows were outliers (the data contradict the model).
+        and parameter; ``prior_source``; ``bins``; the window and refit counters;
+        ``accepted``; and ``reason`` when the last refit was refused or most recent
+        windows were outliers (the data contradict the model).
         """
         recent = self._recent_vectors()
         cal = self._posterior_map()
@@ -963,10 +1138,14 @@ class GravityLearner:
                'error_after_g': calibration_error(recent, cal),
                'recent_windows': int(recent.shape[0]), 'prior_source': self.prior_source,
                'offset_sd_g': cal.info['offset_sd_g'], 'gain_sd': cal.info['gain_sd'],
-               'learned': cal.info['learned'], 'accepted': True}
+               'learned': cal.info['learned'], 'accepted': True,
+               'bins': int(self._bins.bins.occupied.size), 'memory_s': self.memory_s}
         out.update(self.counts)
         used = self.counts['used']
-        if used >= 32 and self.counts['outliers'] > 0.5 * used:
+        if self._reason is not None:
+            out['accepted'] = False
+            out['reason'] = self._reason
+        elif used >= 32 and self.counts['outliers'] > 0.5 * used:
             out['accepted'] = False
             out['reason'] = ('most still windows are outliers of the model: they are not '
                              'gravity seen through a per-axis map')
@@ -977,9 +1156,10 @@ class GravityLearner:
         """Return everything learned as a JSON-ready dict."""
         return {'version': _STATE_VERSION, 'kind': 'gravity',
                 'prior': self.prior.to_dict(), 'theta': self._theta.tolist(),
-                'covariance': self._cov.tolist(), 'bin_count': self._bin_count.tolist(),
-                'bin_seen': self._bin_seen.tolist(),
-                'last_start': self._last_start, 'deviation_sum': self._dev_sum,
+                'covariance': self._cov.tolist(), 'bins': self._bins.to_dict(),
+                'first_t': self._first_t, 'last_t': self._last_t,
+                'schedule': [self._next_refit, self._last_refit, bool(self._refit_wanted)],
+                'reason': self._reason, 'deviation_sum': self._dev_sum,
                 'recent': self._recent_vectors().tolist(), 'counts': dict(self.counts),
                 'map': None if self._map is None or self.counts['used'] == 0 else {
                     'theta': self._snapshot[0].tolist(), 'covariance':
@@ -993,11 +1173,17 @@ class GravityLearner:
                                  f'{_STATE_VERSION}')
             theta = np.asarray(state['theta'], dtype=float).reshape(6)
             cov = np.asarray(state['covariance'], dtype=float).reshape(6, 6)
-            bins = np.asarray(state['bin_count'], dtype=float).reshape(-1)
-            seen = np.asarray(state['bin_seen'], dtype=np.int64).reshape(-1)
+            bins = _FadingBins(self.bins_per_face, BIN_OUTLIER_G * self._scale, self.memory_s)
+            bins.load(state['bins'])
             dev_sum = float(state['deviation_sum'])
             recent = np.asarray(state['recent'], dtype=float).reshape(-1, 3)
             counts = {k: int(v) for k, v in dict(state['counts']).items()}
+            next_refit, last_refit, wanted = state['schedule']
+            next_refit, last_refit, wanted = int(next_refit), int(last_refit), bool(wanted)
+            reason = state.get('reason')
+            reason = None if reason is None else str(reason)
+            times = [None if state.get(k) is None else float(state[k])
+                     for k in ('first_t', 'last_t')]
             snap = state.get('map')
             if snap is not None:
                 snap = (np.asarray(snap['theta'], dtype=float).reshape(6),
@@ -1006,21 +1192,21 @@ class GravityLearner:
                 if not (np.all(np.isfinite(snap[0])) and np.all(np.isfinite(snap[1]))
                         and len(snap[2]) == 3):
                     raise ValueError('map snapshot must be finite')
-            last = state.get('last_start')
-            last = None if last is None else int(last)
-            if bins.size != self._bin_count.size or seen.size != bins.size:
-                raise ValueError('bins_per_face differs from this learner')
-            arrays = (theta, cov, bins, recent, np.array([dev_sum]))
+            arrays = (theta, cov, recent, np.array([dev_sum]),
+                      np.array([v for v in times if v is not None]))
             if not all(np.all(np.isfinite(a)) for a in arrays):
                 raise ValueError('values must be finite')
             if not np.all(theta[3:] * self.prior.theta[3:] > 0) \
-                    or np.any(np.diag(cov) <= 0) or np.any(bins < 0):
-                raise ValueError('sensitivity sign, covariance or counts out of range')
+                    or np.any(np.diag(cov) <= 0) or next_refit < 1 or last_refit < 0:
+                raise ValueError('sensitivity sign, covariance or schedule out of range')
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             raise StateError(f'bad gravity learner state: {exc}') from None
         self._reset()
-        self._theta, self._cov, self._bin_count = theta, 0.5 * (cov + cov.T), bins
-        self._bin_seen, self._dev_sum, self._last_start = seen, dev_sum, last
+        self._theta, self._cov, self._bins = theta, 0.5 * (cov + cov.T), bins
+        self._dev_sum = dev_sum
+        self._first_t, self._last_t = times
+        self._next_refit, self._last_refit, self._refit_wanted = next_refit, last_refit, wanted
+        self._reason = reason
         recent = recent[-self.recent_windows:]
         self._recent[:recent.shape[0]] = recent
         self._recent_n = recent.shape[0]

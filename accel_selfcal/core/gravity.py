@@ -703,87 +703,85 @@ def _fit_windows(vec, prior, bins_per_face, start=None):
 
 
 # -- streaming ---------------------------------------------------------------------------------
-#: The streaming learner refits from its bins (the batch MAP, :func:`fit_bins`) after this
-#: many used still windows at first, doubling up to :data:`REFIT_WINDOWS`.
+#: The streaming learner refits from its bins with the batch fit (:func:`fit_bins`,
+#: including the profile over a near-horizontal axis) after this many used still windows at
+#: first, doubling up to :data:`FULL_REFIT_EARLY` ...
 FIRST_REFIT_WINDOWS = 4
-#: ... and then after every this many used still windows (about 4 min of still data).
-REFIT_WINDOWS = 128
-#: A window whose innovation exceeds INNOVATION_GATE standard deviations asks for an early
-#: refit (the tracker's linearisation is off), at most once per this many used windows.
-REFIT_MIN_GAP = 8
+FULL_REFIT_EARLY = 256
+#: ... and then after every this many used still windows (about 70 min of still data).
+FULL_REFIT_WINDOWS = 2048
+#: Between full refits, a conditional MAP refit (the same bins and objective, a
+#: profiled offset held where it is, the filter's covariance kept) every this many used
+#: still windows, and early when an innovation exceeds INNOVATION_GATE standard deviations
+#: (the tracker's linearisation is off), at most once per REFIT_MIN_GAP used windows.
+QUICK_REFIT_WINDOWS = 128
+REFIT_MIN_GAP = 16
+#: Gauss-Newton iterations of a quick refit (warm-started: one or two usually suffice).
+QUICK_REFIT_ITERATIONS = 4
+QUICK_HOLD_PROFILED = True
+EKF_FADED_COUNT = True
 
 
 class _FadingBins:
-    """Direction bins whose means forget with a time constant, and the age of each bin.
+    """Direction bins whose means forget with a time constant, and when each was last seen.
 
-    Bin ``k`` holds the exponentially weighted mean and scatter of its raw vectors
-    (weight ``exp(-(t_now - t_i) / tau)`` for a window taken at ``t_i``; ``tau`` infinite:
-    plain sums, the batch fit's bins) and the time it was last visited. Weights are kept
-    scaled by ``exp((t_ref - t0) / tau)`` and brought back at each refit, so an update
-    touches one bin only. Times in seconds.
+    Bin ``k`` holds the exponentially weighted mean and scatter of its raw vectors (a
+    window taken at ``t_i`` weighs ``exp(-(t - t_i) / tau)``; ``tau`` infinite: plain
+    sums, the batch fit's bins), its weight as of its last visit ``t_k`` and ``t_k``
+    itself. A bin's weight is brought to the present only when it is visited again, so an
+    update touches one bin. For a fit, the bin's noise gains the random walk since its
+    last visit (:meth:`for_fit`); a bin is never dropped. Times in seconds.
     """
 
     def __init__(self, bins_per_face, outlier_scale, tau_s):
         self.bins = BinSet(bins_per_face, outlier_scale)
         self.tau_s = float(tau_s)
-        self.t_ref = 0.0
         self.last = np.zeros(self.bins.capacity)
-
-    def _factor(self, t):
-        return 1.0 if math.isinf(self.tau_s) else math.exp((t - self.t_ref) / self.tau_s)
-
-    def weight_now(self, index, t):
-        """Return the current (forgotten) weight of bin ``index`` at time ``t``."""
-        w = self.bins.weight[index]
-        return w / self._factor(t) if w > 0 else 0.0
-
-    def renormalise(self, t):
-        """Bring the stored weights to time ``t`` (no change to any bin's mean)."""
-        if t != self.t_ref and not math.isinf(self.tau_s):
-            factor = math.exp(-(t - self.t_ref) / self.tau_s)
-            self.bins.weight *= factor
-            self.bins.m2 *= factor
-            gone = (self.bins.weight < 1e-12) & (self.bins.weight > 0)
-            if gone.any():
-                self.bins.weight[gone] = 0.0
-                self.bins.m2[gone] = 0.0
-                self.bins.count[gone] = 0
-        self.t_ref = t
 
     def add(self, index, vec, t):
         """Add one raw vector (3 floats in a list) taken at ``t`` to bin ``index``."""
-        if not math.isinf(self.tau_s) and (t - self.t_ref) > 30.0 * self.tau_s:
-            self.renormalise(t)
         bins = self.bins
-        scale = self._factor(t)
-        old = bins.weight[index]
+        old = float(bins.weight[index])
         mean = bins.mean[index]
-        d0, d1, d2 = vec[0] - mean[0], vec[1] - mean[1], vec[2] - mean[2]
+        m0, m1, m2_ = mean.tolist()
+        d0, d1, d2 = vec[0] - m0, vec[1] - m1, vec[2] - m2_
         if old <= 0:
-            weight = scale
+            weight, keep = 1.0, 0.0
         else:
+            age = t - float(self.last[index])
+            keep = 1.0 if math.isinf(self.tau_s) or age <= 0 else math.exp(-age / self.tau_s)
+            old *= keep
             dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-            weight = scale * (1.0 if dist <= bins.outlier_scale else bins.outlier_scale / dist)
+            weight = 1.0 if dist <= bins.outlier_scale else bins.outlier_scale / dist
         total = old + weight
         frac = weight / total
-        mean[0] += frac * d0
-        mean[1] += frac * d1
-        mean[2] += frac * d2
-        e = (vec[0] - mean[0], vec[1] - mean[1], vec[2] - mean[2])
-        d = (d0, d1, d2)
+        n0, n1, n2 = m0 + frac * d0, m1 + frac * d1, m2_ + frac * d2
+        mean[0], mean[1], mean[2] = n0, n1, n2
+        e0, e1, e2 = vec[0] - n0, vec[1] - n1, vec[2] - n2
+        w0, w1, w2 = weight * d0, weight * d1, weight * d2
         m2 = bins.m2[index]
-        for a in range(3):
-            for b in range(3):
-                m2[a, b] += weight * d[a] * e[b]
+        if keep != 1.0:
+            m2 *= keep
+        m2 += ((w0 * e0, w0 * e1, w0 * e2), (w1 * e0, w1 * e1, w1 * e2),
+               (w2 * e0, w2 * e1, w2 * e2))
         bins.weight[index] = total
         bins.count[index] += 1
         self.last[index] = t
 
-    def for_fit(self, t, q_g2_per_s, scale):
-        """Return a BinSet for :func:`fit_bins` at time ``t``: each bin's weight lowered so
-        that its noise variance gains the random walk since the bin was last seen,
-        ``s_w^2 / n' = s_w^2 / n + q (t - t_last)`` (``q`` in g^2 per second)."""
-        self.renormalise(t)
+    def weight_now(self, index, t):
+        """Return bin ``index``'s weight brought to time ``t`` (0 for an empty bin)."""
+        w = float(self.bins.weight[index])
+        if w <= 0 or math.isinf(self.tau_s):
+            return w
+        return w * math.exp(-max(t - float(self.last[index]), 0.0) / self.tau_s)
+
+    def for_fit(self, t, q_g2_per_s):
+        """Return a BinSet for :func:`fit_bins` at time ``t``.
+
+        Each bin's weight is lowered so that its noise variance gains the random walk since
+        the bin was last seen, ``s_w^2 / n' = s_w^2 / n + q (t - t_k)`` (``q`` in g^2 per
+        second); its scatter is scaled alike, so its spread of directions is unchanged.
+        """
         out = BinSet(self.bins.bins_per_face, self.bins.outlier_scale)
         out.weight = self.bins.weight.copy()
         out.count = self.bins.count.copy()
@@ -799,21 +797,20 @@ class _FadingBins:
         return out
 
     def to_dict(self):
+        """Return the bins and their last-visit times as a JSON-ready dict."""
         out = self.bins.to_dict()
-        out.update(t_ref=self.t_ref, last=self.last[self.bins.occupied].tolist())
+        out['last'] = self.last[self.bins.occupied].tolist()
         return out
 
     def load(self, data):
+        """Restore :meth:`to_dict`'s dict (ValueError or KeyError when malformed)."""
         bins = BinSet.from_dict(data)
         if bins.bins_per_face != self.bins.bins_per_face:
             raise ValueError('bins_per_face differs from this learner')
         last = np.asarray(data['last'], dtype=float).reshape(-1)
-        t_ref = float(data['t_ref'])
-        if last.size != bins.occupied.size or not np.all(np.isfinite(last)) \
-                or not math.isfinite(t_ref):
+        if last.size != bins.occupied.size or not np.all(np.isfinite(last)):
             raise ValueError('bin times must be finite, one per bin')
         self.bins = bins
-        self.t_ref = t_ref
         self.last = np.zeros(bins.capacity)
         self.last[bins.occupied] = last
 
@@ -832,7 +829,7 @@ class GravityLearner:
 
     The filter alone linearises wherever it happens to be, which from a wide prior is far
     from the answer. So after 4, 8, 16, ... 128 used windows, then every
-    :data:`REFIT_WINDOWS`, and early when an innovation is an outlier, the batch MAP fit
+    :data:`FULL_REFIT_WINDOWS`, and early when an innovation is an outlier, the batch MAP fit
     (:func:`fit_bins`, with the profile over a near-horizontal axis) is run on the bins,
     under the prior widened by the random walk since the start, each bin's noise widened
     by the random walk since it was last seen; the filter's mean and covariance are reset
@@ -907,6 +904,7 @@ class GravityLearner:
                             tuple(self.prior.mean.sensitivity.tolist()))
         self._prior_sens = self.prior.mean.sensitivity.copy()
         self._map_scale = np.concatenate([sens, sens])
+        self._map_scale_list = self._map_scale.tolist()
         self._h = np.empty(6)
         self._ph = np.empty(6)
         self._reset()
@@ -919,10 +917,15 @@ class GravityLearner:
         self._first_t = None
         self._last_t = None
         self._next_refit = FIRST_REFIT_WINDOWS
+        self._next_full = FIRST_REFIT_WINDOWS
         self._last_refit = 0
         self._refit_wanted = False
+        self._cross = np.zeros(3)
+        self._held = None
+        self._held_var, self._held_t = 0.0, 0.0
         self._dev_sum = 0.0
         self._map_theta = self._theta.copy()
+        self._map_theta_list = self._map_theta.tolist()
         self._recent = np.zeros((self.recent_windows, 3))
         self._recent_n = 0
         self._recent_pos = 0
@@ -930,7 +933,7 @@ class GravityLearner:
         self._reason = None
         self.counts = {'windows': 0, 'passive': 0, 'used': 0, 'rejected_motion': 0,
                        'rejected_norm': 0, 'rejected_bad': 0, 'outliers': 0, 'refits': 0,
-                       'refits_refused': 0}
+                       'quick_refits': 0, 'refits_refused': 0}
 
     @classmethod
     def from_config(cls, config, prior):
@@ -967,7 +970,12 @@ class GravityLearner:
         if self.max_deviation_g is not None and not dev / self._scale < self.max_deviation_g:
             self.counts['rejected_motion'] += 1
             return
-        vec = robust_vectors(samples[None], self.statistic)[0].tolist()
+        if self.statistic == 'midmean':   # robust_vectors' midmean, without its checks
+            width = samples.shape[0]
+            cut = width // 4
+            vec = np.sort(samples, axis=0)[cut:width - cut].mean(axis=0).tolist()
+        else:
+            vec = robust_vectors(samples[None], self.statistic)[0].tolist()
         (o0, o1, o2), (s0, s1, s2) = self._prior_fast
         g0, g1, g2 = (vec[0] - o0) / s0, (vec[1] - o1) / s1, (vec[2] - o2) / s2
         norm = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
@@ -985,7 +993,9 @@ class GravityLearner:
         index = direction_bin_one(g0, g1, g2, self.bins_per_face)
         # the window's share of its direction's information, from the windows ever seen
         # there (a bin's model error is shared by all its windows, however old)
-        z = self._update(vec, self._measurement_var(float(self._bins.bins.count[index])))
+        z = self._update(vec, self._measurement_var(self._bins.weight_now(index, t)
+                                                    if EKF_FADED_COUNT else
+                                                    float(self._bins.bins.count[index])))
         self._bins.add(index, vec, t)
         self._dev_sum += dev
         self._recent[self._recent_pos] = vec
@@ -993,8 +1003,10 @@ class GravityLearner:
         self._recent_n = min(self._recent_n + 1, self.recent_windows)
         if z > INNOVATION_GATE and used - self._last_refit >= REFIT_MIN_GAP:
             self._refit_wanted = True
-        if used >= self._next_refit or self._refit_wanted:
+        if used >= self._next_full:
             self.refit()
+        elif used >= self._next_refit or self._refit_wanted:
+            self._quick_refit()
 
     @staticmethod
     def _measurement_var(count):
@@ -1011,34 +1023,46 @@ class GravityLearner:
         return 1.0 / max(gain, 1e-12)
 
     def _update(self, vec, var):
-        """One EKF update with one window's norm; return its normalised innovation."""
-        theta, cov, h, ph = self._theta, self._cov, self._h, self._ph
-        t = theta.tolist()
-        s0, s1, s2 = t[3], t[4], t[5]
-        x0, x1, x2 = (vec[0] - t[0]) / s0, (vec[1] - t[1]) / s1, (vec[2] - t[2]) / s2
+        """One EKF update with one window's norm; return its normalised innovation.
+
+        Plain floats for the 6-vectors, one preallocated 6x6 array for the covariance.
+        """
+        cov, h, ph = self._cov, self._h, self._ph
+        t0, t1, t2, s0, s1, s2 = self._theta_list
+        x0, x1, x2 = (vec[0] - t0) / s0, (vec[1] - t1) / s1, (vec[2] - t2) / s2
         norm = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
         h0, h1, h2 = -x0 / (norm * s0), -x1 / (norm * s1), -x2 / (norm * s2)
-        h[0], h[1], h[2], h[3], h[4], h[5] = h0, h1, h2, h0 * x0, h1 * x1, h2 * x2
-        innov = 1.0 - norm
+        hs = (h0, h1, h2, h0 * x0, h1 * x1, h2 * x2)
+        h[:] = hs
         np.dot(cov, h, out=ph)
-        s = float(h @ ph) + var
+        p = ph.tolist()
+        s = var + sum(a * b for a, b in zip(hs, p))
+        innov = 1.0 - norm
         z = abs(innov) / math.sqrt(s)
         if z > INNOVATION_GATE and abs(innov) > 0.02:
             s *= z / INNOVATION_GATE   # Huber on the normalised innovation
             self.counts['outliers'] += 1
-        new = theta + ph * (innov / s)
-        if not np.isfinite(new).all() or not (new[3:] * self._prior_sens > 0).all():
+        k = innov / s
+        new = [a + b * k for a, b in zip(self._theta_list, p)]
+        if not all(math.isfinite(v) for v in new) or not (
+                new[3] * s0 > 0 and new[4] * s1 > 0 and new[5] * s2 > 0):
             self.counts['outliers'] += 1
             return z
-        self._theta = new
-        cov -= np.outer(ph, ph / s)
+        self._theta_list = new
+        self._theta[:] = new
+        ph *= 1.0 / math.sqrt(s)
+        cov -= np.multiply.outer(ph, ph)
         if self.counts['used'] % 64 == 0:
             cov += cov.T
             cov *= 0.5
-        # the applied map is rebuilt when it moved by 0.1 mg (or every 64 windows)
-        step = np.abs(new - self._map_theta) / self._map_scale
-        if step.max() > 1e-4 or self.counts['used'] % 64 == 0:
             self._map = None
+        # the applied map is rebuilt when it moved by 0.1 mg (or every 64 windows)
+        if self._map is not None:
+            ref = self._map_theta_list
+            for a, b, c in zip(new, ref, self._map_scale_list):
+                if abs(a - b) > 1e-4 * c:
+                    self._map = None
+                    break
         return z
 
     def _prior_now(self, t):
@@ -1050,22 +1074,28 @@ class GravityLearner:
         gain = np.sqrt(self.prior.gain_std ** 2 + self.drift_gain ** 2 * hours)
         return Prior(self.prior.mean, off, gain, self.prior.source)
 
+    def _schedule(self, full):
+        used = self.counts['used']
+        self._last_refit = used
+        self._refit_wanted = False
+        if full:
+            self._next_full = (min(2 * used, FULL_REFIT_EARLY) if used < FULL_REFIT_EARLY
+                               else used + FULL_REFIT_WINDOWS)
+            self._next_full = max(self._next_full, used + 1)
+        self._next_refit = min(used + QUICK_REFIT_WINDOWS, self._next_full)
+
     def refit(self):
-        """Re-estimate from the bins with the batch MAP fit; reset the filter to its posterior.
+        """Re-estimate from the bins with the batch fit; reset the filter to its posterior.
 
         Data that contradict the model leave the filter as it is (counted in
         ``refits_refused``, the reason in :meth:`quality`).
         """
-        used = self.counts['used']
-        self._last_refit = used
-        self._refit_wanted = False
-        self._next_refit = used + REFIT_WINDOWS if used >= REFIT_WINDOWS else \
-            min(2 * max(self._next_refit, FIRST_REFIT_WINDOWS), REFIT_WINDOWS)
+        self._schedule(True)
         if self._last_t is None:
             return
         t = self._last_t
         self.counts['refits'] += 1
-        bins = self._bins.for_fit(t, self._q_res, self._scale)
+        bins = self._bins.for_fit(t, self._q_res)
         try:
             cal = fit_bins(bins, self._prior_now(t), start=self._theta)
         except InsufficientDataError as exc:
@@ -1080,6 +1110,57 @@ class GravityLearner:
             return
         self._theta = theta
         self._cov = 0.5 * (cov + cov.T)
+        self._cross = np.asarray(cal.info.get('cross_axis_xy_xz_yz', np.zeros(3)), dtype=float)
+        axis = cal.info.get('profiled_axis')
+        self._held = None if axis is None else _AXIS_NAMES.index(axis)
+        if self._held is not None:
+            self._held_var, self._held_t = float(self._cov[self._held, self._held]), t
+        self._map = None
+
+    def _quick_refit(self):
+        """Refit the mean from the bins (MAP, warm start, a profiled offset held), keep the
+        filter's covariance: corrects the tracker's linearisation and follows the bins'
+        forgetting means at a fraction of a full refit's cost."""
+        self._schedule(False)
+        if self._last_t is None:
+            return
+        t = self._last_t
+        bins = self._bins.for_fit(t, self._q_res)
+        idx, weight, mean, cov = bins.summary()
+        if idx.size == 0:
+            return
+        self.counts['quick_refits'] += 1
+        pt, ps = _full(self._prior_now(t))
+        start = np.concatenate([self._theta, self._cross])
+        if self._held is not None and QUICK_HOLD_PROFILED:
+            pt, ps = pt.copy(), ps.copy()
+            pt[self._held] = start[self._held]
+            ps[self._held] *= 1e-6
+        theta, info, resid, _ = _map_fit(start, pt, ps, mean, cov, weight,
+                                         max_iter=QUICK_REFIT_ITERATIONS, tol=1e-7)
+        if not (np.all(np.isfinite(theta)) and np.all(theta[3:6] * self._prior_sens > 0)):
+            self.counts['refits_refused'] += 1
+            return
+        # Laplace's covariance at the (conditional) MAP, with the noise scale of fit_bins;
+        # a held (profiled) offset keeps at least its last full posterior's variance, plus
+        # the random walk since, its correlations unchanged
+        _, ps_free = _full(self._prior_now(t))
+        dof = max(idx.size - 6.0 * idx.size / (idx.size + 6.0), 1.0)
+        chi2 = float(np.sum(resid ** 2 / bin_noise_var(weight)) / dof) if idx.size > 6 else 1.0
+        post = posterior_covariance(info, ps_free, max(1.0, chi2))[:6, :6]
+        if self._held is not None:
+            a = self._held
+            floor = self._held_var + self._q[a] * max(t - self._held_t, 0.0)
+            if floor > post[a, a] > 0:
+                r = math.sqrt(floor / post[a, a])
+                post[a, :] *= r
+                post[:, a] *= r
+        if not np.all(np.isfinite(post)):
+            self.counts['refits_refused'] += 1
+            return
+        self._theta = theta[:6].copy()
+        self._cross = theta[6:9].copy()
+        self._cov = 0.5 * (post + post.T)
         self._map = None
 
     # -- reading ----------------------------------------------------------------------------
@@ -1105,11 +1186,21 @@ class GravityLearner:
             return None
         return self._posterior_map()
 
+    @property
+    def _theta(self):
+        return self._theta_arr
+
+    @_theta.setter
+    def _theta(self, value):
+        self._theta_arr = np.array(value, dtype=float).reshape(6)
+        self._theta_list = self._theta_arr.tolist()
+
     def _posterior_map(self):
         if self._map is None:
             self._snapshot = (self._theta.copy(), self._cov.copy(), self.noise_g())
             self._map = self._build(*self._snapshot)
             self._map_theta = self._snapshot[0]
+            self._map_theta_list = self._map_theta.tolist()
         return self._map
 
     def _build(self, theta, cov, noise):
@@ -1158,7 +1249,10 @@ class GravityLearner:
                 'prior': self.prior.to_dict(), 'theta': self._theta.tolist(),
                 'covariance': self._cov.tolist(), 'bins': self._bins.to_dict(),
                 'first_t': self._first_t, 'last_t': self._last_t,
-                'schedule': [self._next_refit, self._last_refit, bool(self._refit_wanted)],
+                'schedule': [self._next_refit, self._next_full, self._last_refit,
+                             bool(self._refit_wanted)],
+                'cross': self._cross.tolist(), 'held': self._held,
+                'held_var': [self._held_var, self._held_t],
                 'reason': self._reason, 'deviation_sum': self._dev_sum,
                 'recent': self._recent_vectors().tolist(), 'counts': dict(self.counts),
                 'map': None if self._map is None or self.counts['used'] == 0 else {
@@ -1178,8 +1272,15 @@ class GravityLearner:
             dev_sum = float(state['deviation_sum'])
             recent = np.asarray(state['recent'], dtype=float).reshape(-1, 3)
             counts = {k: int(v) for k, v in dict(state['counts']).items()}
-            next_refit, last_refit, wanted = state['schedule']
-            next_refit, last_refit, wanted = int(next_refit), int(last_refit), bool(wanted)
+            next_refit, next_full, last_refit, wanted = state['schedule']
+            next_refit, next_full = int(next_refit), int(next_full)
+            last_refit, wanted = int(last_refit), bool(wanted)
+            cross = np.asarray(state['cross'], dtype=float).reshape(3)
+            held = state.get('held')
+            held = None if held is None else int(held)
+            if held is not None and held not in (0, 1, 2):
+                raise ValueError('held axis out of range')
+            held_var, held_t = (float(v) for v in state['held_var'])
             reason = state.get('reason')
             reason = None if reason is None else str(reason)
             times = [None if state.get(k) is None else float(state[k])
@@ -1192,12 +1293,13 @@ class GravityLearner:
                 if not (np.all(np.isfinite(snap[0])) and np.all(np.isfinite(snap[1]))
                         and len(snap[2]) == 3):
                     raise ValueError('map snapshot must be finite')
-            arrays = (theta, cov, recent, np.array([dev_sum]),
+            arrays = (theta, cov, recent, cross, np.array([dev_sum, held_var, held_t]),
                       np.array([v for v in times if v is not None]))
             if not all(np.all(np.isfinite(a)) for a in arrays):
                 raise ValueError('values must be finite')
             if not np.all(theta[3:] * self.prior.theta[3:] > 0) \
-                    or np.any(np.diag(cov) <= 0) or next_refit < 1 or last_refit < 0:
+                    or np.any(np.diag(cov) <= 0) or min(next_refit, next_full) < 1 \
+                    or last_refit < 0:
                 raise ValueError('sensitivity sign, covariance or schedule out of range')
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             raise StateError(f'bad gravity learner state: {exc}') from None
@@ -1205,7 +1307,10 @@ class GravityLearner:
         self._theta, self._cov, self._bins = theta, 0.5 * (cov + cov.T), bins
         self._dev_sum = dev_sum
         self._first_t, self._last_t = times
-        self._next_refit, self._last_refit, self._refit_wanted = next_refit, last_refit, wanted
+        self._next_refit, self._next_full = next_refit, next_full
+        self._last_refit, self._refit_wanted = last_refit, wanted
+        self._cross, self._held = cross, held
+        self._held_var, self._held_t = held_var, held_t
         self._reason = reason
         recent = recent[-self.recent_windows:]
         self._recent[:recent.shape[0]] = recent
@@ -1216,3 +1321,4 @@ class GravityLearner:
             self._snapshot = snap
             self._map = self._build(*snap)
             self._map_theta = snap[0]
+            self._map_theta_list = snap[0].tolist()

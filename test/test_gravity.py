@@ -464,3 +464,61 @@ def test_shortwaist_scenario_and_its_posterior():
     from accel_selfcal.sim.scenarios import sensor_params, temperature_c
     true_y = sensor_params(rec).offset_at([temperature_c(rec).mean()])[0][1]
     assert abs(cal.offset[1] - true_y) < 3 * cal.info['offset_sd_counts'][1]
+
+
+# -- streaming: refits from the bins ------------------------------------------------------------
+def _windows(poses, rng, cal=TRUE, per_pose=3, start=0, step=None, noise_g=0.004):
+    """Return still windows (objects with samples, start, deviation) of ``poses``."""
+    step = W if step is None else step
+    out = []
+    for u in poses:
+        for _ in range(per_pose):
+            g = u + rng.normal(0.0, noise_g, (W, 3))
+            out.append(type('Win', (), {'samples': cal.inverse(g), 'active': False,
+                                        'deviation': 0.1, 'start': start})())
+            start += step
+    return out, start
+
+
+def test_refits_give_the_batch_posterior_of_the_same_windows():
+    """From the datasheet prior on trunk data, the learner ends at the batch fit of the same
+    windows: its mean, and its posterior sd within a factor 1.5 (the refit resets the
+    tracker to the batch posterior)."""
+    import accel_selfcal.core.gravity as gravity
+    rng = np.random.default_rng(31)
+    wins, _ = _windows(trunk_poses(rng, 120), rng)
+    learner = GravityLearner(NOMINAL, drift_offset_g=0.0, drift_gain=0.0)
+    for win in wins:
+        learner.on_window(win)
+    assert learner.counts['refits'] >= 5 and learner.counts['refits_refused'] == 0
+    vec = np.array([w.samples.mean(axis=0) for w in wins])
+    bins = BinSet(6, gravity.BIN_OUTLIER_G * 23.27)
+    bins.add_many(direction_bin(NOMINAL.apply(vec), 6), vec)
+    batch = fit_bins(bins, NOMINAL)
+    cal = learner.calibration()
+    np.testing.assert_allclose(cal.offset, batch.offset, atol=0.5)
+    np.testing.assert_allclose(cal.sensitivity, batch.sensitivity, rtol=0.01)
+    for key in ('offset_sd_counts', 'sensitivity_sd_counts'):
+        ratio = np.asarray(cal.info[key]) / np.asarray(batch.info[key])
+        assert np.all((ratio > 1 / 1.5) & (ratio < 1.5)), (key, ratio)
+
+
+def test_an_old_direction_still_counts_with_the_random_walk_since():
+    """Two hours in one pose after a whole sphere: nothing learned is dropped, but the
+    posterior widens by the drift that may have happened since (honest, not forgotten)."""
+    rng = np.random.default_rng(32)
+    learner = GravityLearner(NOMINAL)
+    wins, start = _windows(full_sphere_poses(rng, 60), rng)
+    for win in wins:
+        learner.on_window(win)
+    sd_then = np.array(learner.quality()['offset_sd_g'])
+    pose = np.array([[0.0, 0.0, 1.0]])
+    rest, _ = _windows(pose, rng, per_pose=3600, start=start)   # 2 h at 20 Hz, W = 20
+    for win in rest:
+        learner.on_window(win)
+    q = learner.quality()
+    assert min(q['learned']) > 0.5, q['learned']
+    assert np.all(np.array(q['offset_sd_g']) > sd_then)
+    assert q['bins'] >= 20 and q['refits'] + q['quick_refits'] >= 10
+    assert learner.memory_s == pytest.approx(3600 * 0.004 ** 2 / (0.02 ** 2 + 0.003 ** 2))
+    assert GravityLearner(NOMINAL, drift_offset_g=0.0, drift_gain=0.0).memory_s == float('inf')

@@ -13,9 +13,10 @@ prior, and the posterior standard deviation of each parameter says how much was 
   with a noise model per bin (window noise over the count plus a model-error floor,
   inflated by the reduced chi-square when the residuals say the floor is too small). The
   still windows' norm band is judged under the prior's mean, then again under the fit.
-- Streaming (:class:`GravityLearner`): an extended Kalman filter over the same 6 values,
-  one still window's norm per update, with random-walk process noise so that a drifting
-  offset or gain is followed.
+- Streaming (:class:`GravityLearner`): the same bins, each forgetting with a time
+  constant set by the drift spec, refitted by the batch MAP now and then; an extended
+  Kalman filter over the 6 values (one still window's norm per update, random-walk
+  process noise) tracks between refits and is reset to each refit's posterior.
 
 Refusal is only for data that contradicts the model (still windows that lie on no
 ellipsoid the prior allows), never for data that is merely thin. See docs/gravity.md
@@ -720,6 +721,7 @@ REFIT_MIN_GAP = 16
 QUICK_REFIT_ITERATIONS = 4
 QUICK_HOLD_PROFILED = True
 EKF_FADED_COUNT = True
+EKF_HOLD = True
 
 
 class _FadingBins:
@@ -828,13 +830,15 @@ class GravityLearner:
     (relative) per square-root hour between windows.
 
     The filter alone linearises wherever it happens to be, which from a wide prior is far
-    from the answer. So after 4, 8, 16, ... 128 used windows, then every
-    :data:`FULL_REFIT_WINDOWS`, and early when an innovation is an outlier, the batch MAP fit
-    (:func:`fit_bins`, with the profile over a near-horizontal axis) is run on the bins,
-    under the prior widened by the random walk since the start, each bin's noise widened
-    by the random walk since it was last seen; the filter's mean and covariance are reset
-    to that posterior. Between refits a window costs one robust vector, one bin update
-    and one 6x6 rank-one update; a refit costs one batch fit on at most ``6 n^2`` bins.
+    from the answer. So the batch MAP fit re-estimates from the bins and the filter's mean
+    and covariance are reset to its posterior: the full fit (:func:`fit_bins`, with the
+    profile over a near-horizontal axis) after 4, 8, 16, ... 256 used windows and then
+    every :data:`FULL_REFIT_WINDOWS`; in between, every :data:`QUICK_REFIT_WINDOWS` and
+    early when an innovation is an outlier, a quick conditional MAP (a few warm-started
+    Gauss-Newton steps, the profiled offset held, Laplace's covariance). Each fit uses the
+    prior widened by the random walk since the start and each bin's noise widened by the
+    random walk since the bin was last seen. Between refits a window costs one robust
+    vector, one bin update and one 6x6 rank-one update.
 
     Parameters
     ----------
@@ -1043,6 +1047,13 @@ class GravityLearner:
             s *= z / INNOVATION_GATE   # Huber on the normalised innovation
             self.counts['outliers'] += 1
         k = innov / s
+        held = self._held if EKF_HOLD else None
+        if held is not None:
+            # a profiled offset is a consider state (Schmidt): its uncertainty enters the
+            # others' gains, but it is moved only by full refits (its posterior is not
+            # Gaussian; a linear update along its second-order measurement misleads)
+            keep = p[held]
+            p[held] = 0.0
         new = [a + b * k for a, b in zip(self._theta_list, p)]
         if not all(math.isfinite(v) for v in new) or not (
                 new[3] * s0 > 0 and new[4] * s1 > 0 and new[5] * s2 > 0):
@@ -1052,6 +1063,8 @@ class GravityLearner:
         self._theta[:] = new
         ph *= 1.0 / math.sqrt(s)
         cov -= np.multiply.outer(ph, ph)
+        if held is not None:
+            cov[held, held] += keep * keep / s
         if self.counts['used'] % 64 == 0:
             cov += cov.T
             cov *= 0.5

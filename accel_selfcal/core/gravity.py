@@ -832,8 +832,9 @@ class GravityLearner:
     The filter alone linearises wherever it happens to be, which from a wide prior is far
     from the answer. So the batch MAP fit re-estimates from the bins and the filter's mean
     and covariance are reset to its posterior: the full fit (:func:`fit_bins`, with the
-    profile over a near-horizontal axis) after 4, 8, 16, ... 256 used windows and then
-    every :data:`FULL_REFIT_WINDOWS`; in between, every :data:`QUICK_REFIT_WINDOWS` and
+    profile over a near-horizontal axis) after 4, 8, 16, ... 256 used windows, then
+    every :data:`FULL_REFIT_WINDOWS`, and soon after a direction bin fills for the first
+    time (at most once per :data:`REFIT_MIN_GAP` windows); in between, every :data:`QUICK_REFIT_WINDOWS` and
     early when an innovation is an outlier, a quick conditional MAP (a few warm-started
     Gauss-Newton steps, the profiled offset held, Laplace's covariance). Each fit uses the
     prior widened by the random walk since the start and each bin's noise widened by the
@@ -924,6 +925,8 @@ class GravityLearner:
         self._next_full = FIRST_REFIT_WINDOWS
         self._last_refit = 0
         self._refit_wanted = False
+        self._last_full = 0
+        self._full_wanted = False
         self._cross = np.zeros(3)
         self._held = None
         self._held_var, self._held_t = 0.0, 0.0
@@ -997,6 +1000,8 @@ class GravityLearner:
         index = direction_bin_one(g0, g1, g2, self.bins_per_face)
         # the window's share of its direction's information, from the windows ever seen
         # there (a bin's model error is shared by all its windows, however old)
+        if self._bins.bins.weight[index] <= 0:
+            self._full_wanted = True   # a new direction: the posterior's shape may change
         z = self._update(vec, self._measurement_var(self._bins.weight_now(index, t)
                                                     if EKF_FADED_COUNT else
                                                     float(self._bins.bins.count[index])))
@@ -1007,7 +1012,8 @@ class GravityLearner:
         self._recent_n = min(self._recent_n + 1, self.recent_windows)
         if z > INNOVATION_GATE and used - self._last_refit >= REFIT_MIN_GAP:
             self._refit_wanted = True
-        if used >= self._next_full:
+        if used >= self._next_full or (self._full_wanted
+                                       and used - self._last_full >= REFIT_MIN_GAP):
             self.refit()
         elif used >= self._next_refit or self._refit_wanted:
             self._quick_refit()
@@ -1092,6 +1098,8 @@ class GravityLearner:
         self._last_refit = used
         self._refit_wanted = False
         if full:
+            self._full_wanted = False
+            self._last_full = used
             self._next_full = (min(2 * used, FULL_REFIT_EARLY) if used < FULL_REFIT_EARLY
                                else used + FULL_REFIT_WINDOWS)
             self._next_full = max(self._next_full, used + 1)
@@ -1263,7 +1271,8 @@ class GravityLearner:
                 'covariance': self._cov.tolist(), 'bins': self._bins.to_dict(),
                 'first_t': self._first_t, 'last_t': self._last_t,
                 'schedule': [self._next_refit, self._next_full, self._last_refit,
-                             bool(self._refit_wanted)],
+                             bool(self._refit_wanted), self._last_full,
+                             bool(self._full_wanted)],
                 'cross': self._cross.tolist(), 'held': self._held,
                 'held_var': [self._held_var, self._held_t],
                 'reason': self._reason, 'deviation_sum': self._dev_sum,
@@ -1285,7 +1294,9 @@ class GravityLearner:
             dev_sum = float(state['deviation_sum'])
             recent = np.asarray(state['recent'], dtype=float).reshape(-1, 3)
             counts = {k: int(v) for k, v in dict(state['counts']).items()}
-            next_refit, next_full, last_refit, wanted = state['schedule']
+            next_refit, next_full, last_refit, wanted, last_full, full_wanted = \
+                state['schedule']
+            last_full, full_wanted = int(last_full), bool(full_wanted)
             next_refit, next_full = int(next_refit), int(next_full)
             last_refit, wanted = int(last_refit), bool(wanted)
             cross = np.asarray(state['cross'], dtype=float).reshape(3)
@@ -1322,6 +1333,7 @@ class GravityLearner:
         self._first_t, self._last_t = times
         self._next_refit, self._next_full = next_refit, next_full
         self._last_refit, self._refit_wanted = last_refit, wanted
+        self._last_full, self._full_wanted = last_full, full_wanted
         self._cross, self._held = cross, held
         self._held_var, self._held_t = held_var, held_t
         self._reason = reason

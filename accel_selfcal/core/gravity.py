@@ -717,8 +717,8 @@ FULL_REFIT_WINDOWS = 2048
 #: (the tracker's linearisation is off), at most once per REFIT_MIN_GAP used windows.
 QUICK_REFIT_WINDOWS = 128
 REFIT_MIN_GAP = 16
-#: Gauss-Newton iterations of a quick refit (warm-started: one or two usually suffice).
-QUICK_REFIT_ITERATIONS = 4
+#: Gauss-Newton iterations of a quick refit (warm-started: one or two suffice).
+QUICK_REFIT_ITERATIONS = 2
 QUICK_HOLD_PROFILED = True
 EKF_FADED_COUNT = True
 EKF_HOLD = True
@@ -834,7 +834,8 @@ class GravityLearner:
     and covariance are reset to its posterior: the full fit (:func:`fit_bins`, with the
     profile over a near-horizontal axis) after 4, 8, 16, ... 256 used windows, then
     every :data:`FULL_REFIT_WINDOWS`, and soon after a direction bin fills for the first
-    time (at most once per :data:`REFIT_MIN_GAP` windows); in between, every :data:`QUICK_REFIT_WINDOWS` and
+    time (at most once per :data:`REFIT_MIN_GAP` windows or a quarter of the windows used
+    so far); in between, every :data:`QUICK_REFIT_WINDOWS` and
     early when an innovation is an outlier, a quick conditional MAP (a few warm-started
     Gauss-Newton steps, the profiled offset held, Laplace's covariance). Each fit uses the
     prior widened by the random walk since the start and each bin's noise widened by the
@@ -1012,8 +1013,8 @@ class GravityLearner:
         self._recent_n = min(self._recent_n + 1, self.recent_windows)
         if z > INNOVATION_GATE and used - self._last_refit >= REFIT_MIN_GAP:
             self._refit_wanted = True
-        if used >= self._next_full or (self._full_wanted
-                                       and used - self._last_full >= REFIT_MIN_GAP):
+        if used >= self._next_full or (self._full_wanted and used - self._last_full
+                                       >= max(REFIT_MIN_GAP, used // 4)):
             self.refit()
         elif used >= self._next_refit or self._refit_wanted:
             self._quick_refit()

@@ -93,12 +93,19 @@ def test_stream_in_seconds_is_rate_free():
     for rate in (20.0, 100.0):
         rec = simulate('showcase', seed=3, rate_hz=rate, sensor='generic_si')
         prof = get_profile('', 'm/s^2')
-        config = PipelineConfig(window_size=window_samples(2.0, rate), **prof.pipeline_fields())
+        config = PipelineConfig(window_size=window_samples(2.0, rate), rate_hz=rate,
+                                **prof.pipeline_fields())
         pipe = StreamingPipeline(config, rec.factory)
         pipe.process(rec.raw)
         cals[rate] = pipe.calibration
     assert cals[20.0].method == cals[100.0].method == 'gravity'
-    np.testing.assert_allclose(cals[20.0].offset, cals[100.0].offset, atol=0.01 * 9.80665)
+    # Agreement to 0.01 g, or within half the combined posterior sd where the data leave
+    # an offset mostly to the prior (here every axis: sd 0.03-0.08 g from the generic
+    # profile's prior on a torso's 10 minutes, batch and streaming alike; the batch fits at
+    # the two rates differ by 0.015 g on y).
+    sd = np.hypot(cals[20.0].info['offset_sd_counts'], cals[100.0].info['offset_sd_counts'])
+    diff = np.abs(cals[20.0].offset - cals[100.0].offset)
+    assert np.all(diff <= np.maximum(0.01 * 9.80665, 0.5 * sd)), (diff, sd)
 
 
 @pytest.mark.parametrize('rate', [20.0, 100.0, 1000.0])

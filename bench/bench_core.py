@@ -8,6 +8,10 @@ and .json (``bench/_results.py``; ``--no-results`` writes none):
   uint8 counts (1.728 M samples), best of 3 (target >= 20 M/s);
 - ``stream_us_per_sample``: :class:`StreamingPipeline.process` of one sample at a time,
   all learners on (target <= 20 us); ``detector_us_per_sample`` the detector alone;
+  ``stream_us_per_sample_without_gravity`` the same span with the gravity learner left
+  out (side by side: what the gravity learner adds);
+- ``gravity_windows``: the gravity learner's cost per closed window over the first 6 h
+  (mean, median, worst: a full refit, in us), amortised per sample, and its refit counts;
 - ``block_samples_per_s``: the detector's ``update_many`` on 1000-sample blocks (target
   >= 1 M/s); ``pipeline_block_samples_per_s`` the whole pipeline on the same blocks, with
   all learners and with the paper's learner only;
@@ -18,6 +22,7 @@ and .json (``bench/_results.py``; ``--no-results`` writes none):
   (skipped, and said so, where the recordings are absent: ``ACCEL_SELFCAL_SHARED_DATA``).
 """
 import argparse
+from dataclasses import replace
 import os
 import pathlib
 import sys
@@ -91,6 +96,41 @@ def bench_stream(raw, cfg):
         det.update(row)
     det_sample = (time.perf_counter() - t0) / len(rows) * 1e6
     return per_sample, det_sample
+
+
+def bench_stream_without_gravity(raw, cfg):
+    """Return :func:`bench_stream`'s pipeline figure with the gravity learner left out."""
+    pipe = StreamingPipeline(replace(cfg, method='gietzelt2008'), CalibrationMap.nominal())
+    pipe._learners.pop('gravity', None)
+    pipe.process(raw[:20000])
+    rows = raw[20000:40000]
+    t0 = time.perf_counter()
+    for row in rows:
+        pipe.process(row)
+    return (time.perf_counter() - t0) / len(rows) * 1e6
+
+
+def bench_gravity_windows(raw, cfg, n=6 * 3600 * 20):
+    """Return the gravity learner's cost per closed window over the first 6 h (the pipeline
+    fed in blocks): mean and worst (a full refit) in us, the amortised cost per sample, and
+    its refit counts."""
+    pipe = StreamingPipeline(cfg, CalibrationMap.nominal())
+    learner = pipe.learners['gravity']
+    take, times = learner.on_window, []
+
+    def timed(window):
+        t0 = time.perf_counter()
+        take(window)
+        times.append(time.perf_counter() - t0)
+    learner.on_window = timed
+    data = raw[:n]
+    for i in range(0, data.shape[0], 1000):
+        pipe.process(data[i:i + 1000])
+    t = np.asarray(times) * 1e6
+    return {'windows': int(t.size), 'mean_us': float(t.mean()), 'median_us': float(np.median(t)),
+            'max_us': float(t.max()), 'us_per_sample': float(t.sum() / data.shape[0]),
+            'refits': int(learner.counts.get('refits', 0)),
+            'quick_refits': int(learner.counts.get('quick_refits', 0))}
 
 
 def bench_block(raw, cfg, n=400000, block=1000):
@@ -228,6 +268,14 @@ def run(res):
     per_sample, det_sample = bench_stream(raw, cfg)
     log(f'streaming, one sample: pipeline {per_sample:.1f} us, detector {det_sample:.2f} us '
         f'(target <= 20 us)')
+    paper_only = bench_stream_without_gravity(raw, cfg)
+    log(f'streaming, one sample, the same span without the gravity learner: '
+        f'{paper_only:.1f} us (gravity adds {per_sample - paper_only:.1f} us)')
+    gw = bench_gravity_windows(raw, cfg)
+    log(f"gravity learner per closed window over 6 h: mean {gw['mean_us']:.0f} us, median "
+        f"{gw['median_us']:.0f} us, worst {gw['max_us'] / 1000:.1f} ms (a full refit); "
+        f"{gw['us_per_sample']:.2f} us per sample amortised; {gw['refits']} full and "
+        f"{gw['quick_refits']} quick refits in {gw['windows']} windows")
     det_rate, rates = bench_block(raw, cfg)
     log(f'blocks of 1000: detector {det_rate / 1e6:.2f} M samples/s (target >= 1); pipeline '
         + ', '.join(f'{k} {v / 1e6:.3f} M/s' for k, v in rates.items()))
@@ -255,6 +303,8 @@ def run(res):
                  '(set ACCEL_SELFCAL_SHARED_DATA)')
     res.figures.update({'batch_samples_per_s': batch, 'batch_source': source,
                         'stream_us_per_sample': per_sample,
+                        'stream_us_per_sample_without_gravity': paper_only,
+                        'gravity_windows': gw,
                         'detector_us_per_sample': det_sample, 'block_samples_per_s': det_rate,
                         'pipeline_block_samples_per_s': rates, 'rss_growth_bytes': growth,
                         'paper': paper, 'real_mobgap': real})

@@ -79,9 +79,10 @@ def mobgap_runs(tmp_path_factory):
     return ref, runs
 
 
-@pytest.mark.xfail(reason='issue 10: the live gravity filter (an EKF) ends at about 6x '
-                   'this floor on mobgap (53 mg vs 8.3 mg), where the old gated learner '
-                   'met 1.3x: a known regression of the streaming estimator', strict=False)
+@pytest.mark.xfail(reason='issue 10: the live gravity estimator now ends at the batch fit '
+                   'of the same still windows, which on mobgap leaves the lower back\'s '
+                   'medio-lateral offset mostly to the prior (about 4x this floor): the '
+                   'batch posterior fit has to learn it', strict=False)
 @pytest.mark.parametrize('units', ['g', 'm/s^2'])
 def test_mobgap_in_its_units_through_the_node_reaches_the_floor(mobgap_runs, units):
     ref, runs = mobgap_runs

@@ -986,7 +986,12 @@ class GravityLearner:
             vec = robust_vectors(samples[None], self.statistic)[0].tolist()
         (o0, o1, o2), (s0, s1, s2) = self._prior_fast
         g0, g1, g2 = (vec[0] - o0) / s0, (vec[1] - o1) / s1, (vec[2] - o2) / s2
-        norm = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
+        # the norm band under the current estimate (as the batch fit judges it again under
+        # its fit: a datasheet-sized offset puts good windows past the band under the
+        # prior); the direction bin under the prior, so a bin stays one direction
+        t0, t1, t2, u0, u1, u2 = self._theta_list
+        c0, c1, c2 = (vec[0] - t0) / u0, (vec[1] - t1) / u1, (vec[2] - t2) / u2
+        norm = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
         if not NORM_BAND_G[0] < norm < NORM_BAND_G[1]:
             self.counts['rejected_norm'] += 1
             return
@@ -1168,7 +1173,8 @@ class GravityLearner:
         # the random walk since, its correlations unchanged
         _, ps_free = _full(self._prior_now(t))
         dof = max(idx.size - 6.0 * idx.size / (idx.size + 6.0), 1.0)
-        chi2 = float(np.sum(resid ** 2 / bin_noise_var(weight)) / dof) if idx.size > 6 else 1.0
+        chi2 = float(np.sum(resid ** 2 / bin_noise_var(weight)) / dof) \
+            if idx.size > CHI2_MIN_BINS else 1.0
         post = posterior_covariance(info, ps_free, max(1.0, chi2))[:6, :6]
         if self._held is not None:
             a = self._held

@@ -111,9 +111,11 @@ def bench_stream_without_gravity(raw, cfg):
 
 
 def bench_gravity_windows(raw, cfg, n=6 * 3600 * 20):
-    """Return the gravity learner's cost per closed window over the first 6 h (the pipeline
-    fed in blocks): mean and worst (a full refit) in us, the amortised cost per sample, and
-    its refit counts."""
+    """Return the gravity learner's cost per closed window over the first 6 h.
+
+    The pipeline is fed in blocks; mean, median and worst (a full refit) in us, the
+    amortised cost per sample, and its refit counts.
+    """
     pipe = StreamingPipeline(cfg, CalibrationMap.nominal())
     learner = pipe.learners['gravity']
     take, times = learner.on_window, []

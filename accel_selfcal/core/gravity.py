@@ -1145,9 +1145,12 @@ class GravityLearner:
         self._map = None
 
     def _quick_refit(self):
-        """Refit the mean from the bins (MAP, warm start, a profiled offset held), keep the
-        filter's covariance: corrects the tracker's linearisation and follows the bins'
-        forgetting means at a fraction of a full refit's cost."""
+        """Refit from the bins: a few warm-started MAP steps, Laplace's covariance.
+
+        A profiled offset is held where it is (and keeps at least its last full
+        posterior's variance). Corrects the tracker's linearisation and follows the bins'
+        forgetting means at a fraction of a full refit's cost.
+        """
         self._schedule(False)
         if self._last_t is None:
             return

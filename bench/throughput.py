@@ -10,7 +10,10 @@ Run from the repository root (the anchors' venv is made on first use, see anchor
    array, in this process; each anchor in its own venv (anchors.py's worker). Every tool:
    imports and input containers outside the clock, one warm-up call, best of 3 calls;
    ``--rounds`` repeats the whole side-by-side comparison (the machine is shared), the
-   figures are each tool's best over all calls and the ratios per round are printed;
+   figures are each tool's best over all calls and the ratios per round are printed
+   (with the load average before each round and each tool's spread, slowest over fastest
+   of its timed calls); ours runs on one thread (the package's default) and, beside it,
+   on numba's threads (``ACCEL_SELFCAL_THREADS=0``, ``threaded_samples_per_s``);
    beside the wall-clock figures, the same calls' CPU time (``time.process_time``, single
    threads: OPENBLAS_NUM_THREADS=1), which other processes on the machine inflate less.
 2. 7 days at 100 Hz (60.5 M samples, 1.45 GB float64) written to a temporary ``.npy``;
@@ -157,27 +160,71 @@ def breakdown(acc):
     return out
 
 
+class _Threads:
+    """``ACCEL_SELFCAL_THREADS`` set for the block (``None``: the package's default, 1)."""
+
+    def __init__(self, value):
+        self.value, self.saved = value, os.environ.get('ACCEL_SELFCAL_THREADS')
+
+    def __enter__(self):
+        if self.value is None:
+            os.environ.pop('ACCEL_SELFCAL_THREADS', None)
+        else:
+            os.environ['ACCEL_SELFCAL_THREADS'] = str(self.value)
+
+    def __exit__(self, *exc):
+        if self.saved is None:
+            os.environ.pop('ACCEL_SELFCAL_THREADS', None)
+        else:
+            os.environ['ACCEL_SELFCAL_THREADS'] = self.saved
+
+
+def _spread(runs):
+    """Return (slowest - fastest) / fastest of the timed calls."""
+    return (max(runs) - min(runs)) / min(runs) if runs else None
+
+
 def comparison(res, hours, rounds):
-    """Side-by-side throughput on one input; fills ``res.figures``."""
+    """Side-by-side throughput on one input; fills ``res.figures``.
+
+    ``samples_per_s`` counts rows (one sample = 3 axes) per second of wall-clock time.
+    """
     from anchors import run_anchors  # noqa: E402 - bench-local helper
     acc = wrist_like(hours, 20.0, seed=1)
     n = acc.shape[0]
-    print(f'input: {hours} h at 20 Hz wrist-like, float64 g, {n} samples; W={W20} s={S}; '
-          f'kernels: {kernels.status()}')
+    with _Threads(None):
+        default_status = kernels.status()
+    with _Threads(0):
+        n_threads = kernels.threads()
+    print(f'input: {hours} h at 20 Hz wrist-like, float64 g, {n} samples (rows of 3 axes); '
+          f'W={W20} s={S}; kernels: {default_status}; "ours {n_threads}t": the same with '
+          f'ACCEL_SELFCAL_THREADS=0 ({n_threads} numba threads)')
     best = {}
     first = {}
     statuses = {}
     ratios = []
     cal = None
     best_cpu = {}
+    spreads = {}
+    loads = []
     no_anchors = False
+    threaded = f'ours {n_threads}t'
     for r in range(rounds):
+        loads.append(os.getloadavg()[0])
         cpu = []
-        f, b, runs = best_of(lambda: ours_once(acc), cpu=cpu)
+        with _Threads(None):
+            f, b, runs = best_of(lambda: ours_once(acc), cpu=cpu)
         first.setdefault('ours', f)
         best['ours'] = min(best.get('ours', np.inf), b)
         best_cpu['ours'] = min(best_cpu.get('ours', np.inf), cpu[0])
+        spreads.setdefault('ours', []).append(_spread(runs))
         row = {'ours': b}
+        if n_threads > 1:
+            with _Threads(0):
+                f, b, runs = best_of(lambda: ours_once(acc))
+            best[threaded] = min(best.get(threaded, np.inf), b)
+            spreads.setdefault(threaded, []).append(_spread(runs))
+            row[threaded] = b
         anchors = {}
         if not no_anchors:
             try:
@@ -196,9 +243,10 @@ def comparison(res, hours, rounds):
             if a.get('best_cpu_seconds'):
                 best_cpu[tool] = min(best_cpu.get(tool, np.inf), a['best_cpu_seconds'])
             row[tool] = a['best_seconds']
+            spreads.setdefault(tool, []).append(_spread(a.get('runs_seconds') or []))
         if 'skdh' in row:
             ratios.append(row['skdh'] / row['ours'])
-        print(f'round {r + 1}: best of {REPEATS} (s): ' + ', '.join(
+        print(f'round {r + 1} (load {loads[-1]:.2f}): best of {REPEATS} (s): ' + ', '.join(
             f'{k} {v:.4f}' for k, v in row.items())
             + (f'; ours / skdh {ratios[-1]:.2f}x' if 'skdh' in row else ''), flush=True)
     cal, _ = ours_once(acc)
@@ -207,29 +255,46 @@ def comparison(res, hours, rounds):
     print(f'ours: offset error {1000 * err_g:.2f} mg, gain error {gain_err:.4f} '
           f'(axes {cal.info.get("axes")})')
     print(f'{"tool":8s} {"status":9s} {"M samples/s":>12s} {"best s":>8s} {"warm-up s":>10s} '
-          f'{"CPU M/s":>8s} {"best CPU s":>10s}')
-    for tool in ('ours',) + TOOLS:
+          f'{"CPU M/s":>8s} {"best CPU s":>10s} {"spread":>7s}')
+    for tool in ('ours',) + TOOLS + ((threaded,) if threaded in best else ()):
         rate = n / best[tool] if tool in best else None
         crate = n / best_cpu[tool] if tool in best_cpu else None
         key = 'samples_per_s' if tool == 'ours' else f'{tool}_samples_per_s'
+        if tool == threaded:
+            key = 'threaded_samples_per_s'
         res.figures[key] = rate
-        res.figures['cpu_' + key] = crate
-        default = 'ok' if tool == 'ours' else 'not run'
+        if tool != threaded:
+            res.figures['cpu_' + key] = crate
+        default = 'ok' if tool.startswith('ours') else 'not run'
+        spread = max((v for v in spreads.get(tool, []) if v is not None), default=np.nan)
         print(f'{tool:8s} {str(statuses.get(tool, default)).split(":")[0]:9s} '
               f'{(rate or 0) / 1e6:12.2f} {best.get(tool, np.nan):8.4f} '
               f'{first.get(tool, np.nan):10.4f} {(crate or 0) / 1e6:8.2f} '
-              f'{best_cpu.get(tool, np.nan):10.4f}')
+              f'{best_cpu.get(tool, np.nan):10.4f} {100 * spread:6.1f}%')
     for tool in TOOLS:
         res.figures[f'{tool}_status'] = statuses.get(tool, 'not run')
         if statuses.get(tool) not in ('ok', None):
             print(f'  {tool}: {statuses.get(tool)}')
-    stages = breakdown(acc)
+    cold = _subprocess('--child-cold', str(hours))
+    print(f'ours in a fresh process: first call {cold["first_s"]:.3f} s (numba imported, '
+          f'compiled code loaded from its cache), second {cold["second_s"]:.3f} s')
+    res.figures['ours_fresh_process_first_call_s'] = cold['first_s']
+    with _Threads(None):
+        stages = breakdown(acc)
     print('ours by stage, best of 3 (M samples/s): ' + ', '.join(
         f'{k} {n / v / 1e6:.1f}' for k, v in stages.items()))
+    est = stages['calibrate_gravity'] - stages['still_vectors']
+    print(f'  the estimator (calibrate_gravity less still_vectors): {1000 * est:.1f} ms, '
+          f'{100 * est / best["ours"]:.0f} % of ours')
     res.figures.update({
         'input_samples': n, 'input_hours': hours, 'rate_hz': 20.0, 'dtype': 'float64',
         'repeats': REPEATS, 'rounds': rounds, 'kernels': kernels.status(),
-        'ours_first_call_s': first['ours'],
+        'ours_first_call_s': first['ours'], 'threads': 1, 'threaded_threads': n_threads,
+        'speedup_vs_skdh_threaded': (best['skdh'] / best[threaded])
+        if 'skdh' in best and threaded in best else None,
+        'timing_spread': {k: max((x for x in v if x is not None), default=None)
+                          for k, v in spreads.items()},
+        'load_average_per_round': loads, 'estimator_seconds': est,
         'skdh_warmup_s': first.get('skdh'),
         'speedup_vs_skdh': (best['skdh'] / best['ours']) if 'skdh' in best else None,
         'speedup_vs_skdh_cpu': (best_cpu['skdh'] / best_cpu['ours'])
@@ -253,6 +318,17 @@ def _subprocess(*args, timeout=3600):
     if proc.returncode != 0:
         raise RuntimeError(f'{" ".join(args)}: {proc.stderr.strip()[-400:]}')
     return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def _child_cold(hours):
+    """The first call in a fresh process: numba's import and its on-disk cache included."""
+    acc = wrist_like(hours, 20.0, seed=1)
+    t0 = time.perf_counter()
+    ours_once(acc)
+    first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    ours_once(acc)
+    print(json.dumps({'first_s': first, 'second_s': time.perf_counter() - t0}))
 
 
 def _child_generate(path, days, rate):
@@ -376,6 +452,8 @@ def run(res, quick=False, rounds=3, long_run=True):
 def main(argv=None):
     """Run the bench alone; write docs/results/bench_throughput.{txt,json}."""
     argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] == '--child-cold':
+        return _child_cold(float(argv[1]))
     if argv and argv[0] == '--child-generate':
         return _child_generate(argv[1], float(argv[2]), float(argv[3]))
     if argv and argv[0] == '--child-measure':

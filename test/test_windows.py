@@ -254,3 +254,131 @@ def test_without_numba_the_numpy_reference_is_selected():
     status, count = out.stdout.split('\n')[:2]
     assert status.startswith('numpy (numba not importable')
     assert count == '10'
+
+
+# -- threads and the estimator's compiled steps ---------------------------------------------
+@pytest.mark.parametrize('window', [4, 40, 200, 1100])
+def test_threaded_scan_is_the_same_for_any_number_of_parts(window):
+    _kernel()
+    from accel_selfcal.core import _kernels_numba as nk
+    raw = recording(90_001, seed=window)
+    k = raw.shape[0] // window
+    outs = []
+    for parts in (1, 2, 3, 7):
+        dev, vec, idx = np.empty(k), np.empty((k, 3)), np.empty(k, np.int64)
+        c = nk.scan_windows(raw, window, 1.0, 0.06, dev, vec, idx, 5, parts)
+        outs.append((dev, vec[:c], idx[:c]))
+    ref = scan_windows(raw, window, limit=0.06, kernel=False)
+    assert ref.index.size > 0
+    for dev, vec, idx in outs:
+        assert np.array_equal(dev, ref.deviation)
+        assert np.array_equal(vec, ref.vectors)
+        assert np.array_equal(idx, ref.index + 5)
+
+
+def test_one_thread_unless_asked(monkeypatch):
+    _kernel()
+    monkeypatch.delenv('ACCEL_SELFCAL_THREADS', raising=False)
+    assert kernels.threads() == 1
+    monkeypatch.setenv('ACCEL_SELFCAL_THREADS', 'x')
+    assert kernels.threads() == 1
+    monkeypatch.setenv('ACCEL_SELFCAL_KERNEL', 'numpy')
+    monkeypatch.setenv('ACCEL_SELFCAL_THREADS', '0')
+    assert kernels.threads() == 1
+
+
+def test_one_or_two_numba_threads_give_the_same_calibration(monkeypatch):
+    _kernel()
+    import numba
+    raw = recording(200_000, seed=8)
+    assert raw.shape[0] >= kernels.MIN_PARALLEL_SAMPLES
+    saved = numba.get_num_threads()
+    got = []
+    try:
+        for n in (1, numba.config.NUMBA_NUM_THREADS):
+            numba.set_num_threads(n)
+            monkeypatch.setenv('ACCEL_SELFCAL_THREADS', str(n))
+            assert kernels.threads() == n
+            cal = calibrate_gravity(raw, W, S, PRIOR)
+            got.append((cal.offset, cal.sensitivity, cal.apply(raw)))
+    finally:
+        numba.set_num_threads(saved)
+    for a, b in zip(*got):
+        assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize('parts', [1, 2, 5])
+@pytest.mark.parametrize('layout', ['C', 'F', 'int16'])
+def test_threaded_and_flat_apply_are_bit_identical_to_numpy(parts, layout):
+    _kernel()
+    from accel_selfcal.core import _kernels_numba as nk
+    rng = np.random.default_rng(3)
+    raw = rng.normal(0.1, 1.0, (10_007, 3))
+    if layout == 'F':
+        raw = np.asfortranarray(raw)
+    elif layout == 'int16':
+        raw = np.round(raw * 1000).astype(np.int16)
+    cal = CalibrationMap([0.01, -0.2, 0.03], [1.01, 0.98, -1.02])
+    ref = (raw - cal.offset) / cal.sensitivity
+    out = np.empty(raw.shape)
+    nk.apply_rows(raw, cal.offset, cal.sensitivity, np.eye(3), False, out, parts)
+    assert np.array_equal(out, ref)
+
+
+def test_estimator_steps_compiled_equal_their_numpy_forms(monkeypatch):
+    _kernel()
+    from accel_selfcal.core import gravity
+    rng = np.random.default_rng(4)
+    g = rng.normal(size=(20_000, 3))
+    g[:8] = [[1, 1, 0], [0, 0, 0], [-1, -1, -1], [1, -1, 1], [0, 1, 1], [0, 0, -1],
+             [0.5, 0.5, -0.5], [2, -2, 2]]  # ties between axes, the origin
+    vec = 1.0 + 0.03 * rng.normal(size=g.shape)
+    vec[::97] += 0.4  # outliers within their bins
+    cal = CalibrationMap([0.01, 0.02, -0.01], [1.01, 0.99, 1.0])
+
+    def run():
+        out = {n: gravity.direction_bin(g, n) for n in (1, 2, 6, 16)}
+        bins = gravity.BinSet(6, 0.05)
+        bins.add_many(out[6], vec)
+        out['bins'] = (bins.weight, bins.count, bins.mean, bins.m2)
+        out['error'] = gravity.calibration_error(vec, cal)
+        return out
+
+    assert kernels.compiled(g.shape[0]) is not None
+    fast = run()
+    monkeypatch.setenv('ACCEL_SELFCAL_KERNEL', 'numpy')
+    assert kernels.compiled(g.shape[0]) is None
+    ref = run()
+    for key in (1, 2, 6, 16):
+        assert fast[key].dtype == ref[key].dtype
+        assert np.array_equal(fast[key], ref[key])
+    for a, b in zip(fast['bins'], ref['bins']):
+        assert a.dtype == b.dtype and np.array_equal(a, b)
+    assert fast['error'] == ref['error']
+
+
+def test_a_forked_worker_after_threaded_kernels_runs_them_on_one_thread(tmp_path):
+    _kernel()
+    code = (
+        'import concurrent.futures, multiprocessing, numpy as np\n'
+        'from accel_selfcal.core import kernels\n'
+        'from accel_selfcal.core.calibration import CalibrationMap\n'
+        'def work(_):\n'
+        '    x = np.ones((200_000, 3))\n'
+        '    cal = CalibrationMap([1, 0, 0], [2, 2, 2])\n'
+        '    return kernels.threads(), float(cal.apply(x)[0, 1])\n'
+        'if __name__ == "__main__":\n'
+        '    print(kernels.threads(), work(0))\n'
+        '    ctx = multiprocessing.get_context("fork")\n'
+        '    with concurrent.futures.ProcessPoolExecutor(2, mp_context=ctx) as pool:\n'
+        '        print(list(pool.map(work, range(2))))\n')
+    script = tmp_path / 'fork.py'
+    script.write_text(code)
+    env = dict(os.environ, NUMBA_NUM_THREADS='2', ACCEL_SELFCAL_THREADS='0')
+    env.pop('ACCEL_SELFCAL_KERNEL', None)
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                         timeout=300, env=env)
+    assert out.returncode == 0, out.stderr
+    first, children = out.stdout.strip().splitlines()[-2:]
+    assert first.startswith('2 ')
+    assert children == '[(1, 0.5), (1, 0.5)]'

@@ -32,6 +32,7 @@ import math
 
 import numpy as np
 
+from accel_selfcal.core import kernels
 from accel_selfcal.core.calibration import CalibrationMap
 from accel_selfcal.core.errors import InsufficientDataError, StateError
 from accel_selfcal.core.priors import Prior, prior_for
@@ -87,6 +88,11 @@ def direction_bin(g, bins_per_face):
     """Return the cube-map bin index (0 .. 6 n^2 - 1) of each vector of ``g`` (N, 3)."""
     g = np.atleast_2d(np.asarray(g, dtype=float))
     n = int(bins_per_face)
+    nk = kernels.compiled(g.shape[0]) if g.ndim == 2 and g.shape[1] == 3 else None
+    if nk is not None:  # the same indices in one compiled pass (core/kernels.py)
+        out = np.empty(g.shape[0], dtype=np.int64)
+        nk.direction_bins(g, n, out)
+        return out
     mag = np.abs(g)
     face_axis = np.argmax(mag, axis=1)
     rows = np.arange(g.shape[0])
@@ -186,6 +192,13 @@ class BinSet:
         if indices.size == 0:
             return
         size = self.capacity
+        nk = kernels.compiled(indices.size)
+        if (nk is not None and vectors.shape == (indices.size, 3)
+                and 0 <= indices.min() and indices.max() < size):
+            # the same sums, in the same order, in one compiled pass (core/kernels.py)
+            self.weight, self.count, self.mean, self.m2 = nk.bin_sums(
+                indices, vectors, size, self.outlier_scale)
+            return
         ones = np.ones(indices.size)
         for _ in range(2):
             wsum = np.bincount(indices, weights=ones, minlength=size)
@@ -443,7 +456,7 @@ def calibration_error(raw_vectors, cal):
     vec = np.asarray(raw_vectors, dtype=float).reshape(-1, 3)
     if vec.shape[0] == 0:
         return 0.0
-    return float(np.mean(np.abs(np.linalg.norm(cal.apply(vec), axis=1) - 1.0)))
+    return float(np.mean(np.abs(kernels.row_norms(cal.apply(vec)) - 1.0)))
 
 
 def bins_error(bins, cal):

@@ -12,12 +12,34 @@ input and for the apply). numba is imported on first use, never at import of the
 ``ACCEL_SELFCAL_KERNEL=numpy`` selects the reference everywhere; without numba installed it
 is selected automatically. Compiled code is cached on disk (numba's ``cache=True``: beside
 this file where writable, else numba's per-user cache, or ``NUMBA_CACHE_DIR``).
+
+Threads: one by default. ``ACCEL_SELFCAL_THREADS=N`` (``0``: numba's thread count,
+``NUMBA_NUM_THREADS`` or ``numba.set_num_threads``) cuts an input of at least
+``MIN_PARALLEL_SAMPLES`` rows into one contiguous range of whole windows (rows for the
+apply) per thread. Every window and every row is computed alone, so the result is the same
+bit for bit whatever the thread count. One thread is the default because a static split
+waits for its slowest thread: on a machine whose cores are busy with other processes (a
+cohort's worker processes, the ROS graph, other jobs) two threads were measured two to
+three times slower than one (bench/throughput.py prints both). Two cases run on one thread
+whatever the setting: a call while another thread of the process is in a threaded kernel
+(numba's workqueue layer takes one caller at a time), and a process forked after numba's
+thread pool started (GNU OpenMP cannot start threads there; e.g. a ``ProcessPoolExecutor``
+worker).
 """
 import os
+import threading
 
 import numpy as np
 
-_STATE = {'tried': False, 'scan': None, 'apply': None, 'error': None}
+_STATE = {'tried': False, 'scan': None, 'apply': None, 'error': None, 'pid': None,
+          'module': None}
+_THREAD_LOCK = threading.Lock()
+
+#: Below this many rows a kernel runs on one thread (starting threads costs more).
+MIN_PARALLEL_SAMPLES = 1 << 16
+
+#: Below this many still-window vectors the estimator's per-vector steps stay in numpy.
+MIN_VECTOR_ROWS = 256
 
 #: Below this many samples the apply stays in numpy (nothing to gain, no import of numba).
 MIN_APPLY_SAMPLES = 4096
@@ -31,10 +53,10 @@ MAX_NETWORK_WINDOW = 1024
 def lanes_for(w):
     """Return how many window-axes the kernel lays side by side for windows of ``w``.
 
-    A multiple of 3 (whole windows), the block (``w x lanes`` float64) about 60 kB: in the
-    first-level caches for the sums and the comparator network.
+    A multiple of 3 (whole windows), the block (``w x lanes`` float64) at most about 40 kB:
+    in the first-level data cache (48 kB here) for the sums and the comparator network.
     """
-    return 3 * max(8, min(64, 2400 // max(int(w), 1)))
+    return 3 * max(8, min(64, 1600 // max(int(w), 1)))
 
 
 def midmean_network(w):
@@ -43,11 +65,16 @@ def midmean_network(w):
     Applied in order (``x[i], x[j] = min, max``), positions ``0 .. w//4 - 1`` end up holding
     the ``w//4`` smallest values, ``w - w//4 ..`` the largest (in no particular order) and
     the middle the central half, sorted (so that its sum, in order, is the numpy
-    reference's bit for bit). Batcher's odd-even merge sort for the next power of two, less
-    the comparators that touch padding (+inf beyond ``w`` never moves) and, from the end
-    backwards, those within the lowest or the highest group whose outputs are not read
-    again.
+    reference's bit for bit). The shorter of two of Batcher's sorting networks (the
+    odd-even merge sort for the next power of two, less the comparators that touch padding:
+    +inf beyond ``w`` never moves; and the merge exchange for ``w`` itself, Knuth's
+    algorithm 5.2.2M), less, from the end backwards, the comparators within the lowest or
+    the highest group whose outputs are not read again.
     """
+    return min((_pruned(net, w) for net in (_odd_even_merge(w), _merge_exchange(w))), key=len)
+
+
+def _odd_even_merge(w):
     n = 1
     while n < w:
         n *= 2
@@ -62,6 +89,25 @@ def midmean_network(w):
                         net.append((i + j, i + j + k))
             k //= 2
         p *= 2
+    return net
+
+
+def _merge_exchange(w):
+    t = max(1, (w - 1).bit_length())
+    net = []
+    p = 1 << (t - 1)
+    while p > 0:
+        q, r, d = 1 << (t - 1), 0, p
+        while True:
+            net.extend((i, i + d) for i in range(w - d) if i & p == r)
+            if q == p:
+                break
+            d, q, r = q - p, q >> 1, p
+        p >>= 1
+    return net
+
+
+def _pruned(net, w):
     cut = w // 4
 
     def group(t):
@@ -88,6 +134,38 @@ def wanted():
         'numpy', 'off', '0', 'none')
 
 
+def threads():
+    """Return the number of threads a large kernel call uses now (1 without numba)."""
+    if not wanted():
+        return 1
+    _load()
+    if _STATE['scan'] is None:
+        return 1
+    if _STATE['pid'] is not None and _STATE['pid'] != os.getpid():
+        return 1  # forked after numba's thread pool started
+    try:
+        want = int(os.environ.get('ACCEL_SELFCAL_THREADS', '1'))
+    except ValueError:
+        want = 1
+    if want == 1:
+        return 1
+    import numba
+    _STATE['pid'] = os.getpid()  # numba's thread pool starts in this process
+    have = numba.get_num_threads()
+    return max(1, min(want, have) if want > 0 else have)
+
+
+def _threaded(numba_fn, rows):
+    """Call ``numba_fn(parts)`` on the threads when worth it, else with one part."""
+    parts = threads() if rows >= MIN_PARALLEL_SAMPLES else 1
+    if parts > 1 and _THREAD_LOCK.acquire(blocking=False):
+        try:
+            return numba_fn(parts)
+        finally:
+            _THREAD_LOCK.release()
+    return numba_fn(1)
+
+
 def _load():
     if _STATE['tried']:
         return
@@ -97,8 +175,42 @@ def _load():
     except ImportError as exc:  # the numpy reference is used instead
         _STATE['error'] = f'numba not importable: {exc}'
         return
-    from accel_selfcal.core import _kernels_numba
-    _STATE['scan'], _STATE['apply'] = _kernels_numba.scan_windows, _kernels_numba.apply
+    from accel_selfcal.core import _kernels_numba as nk
+
+    def scan(x, w, scale, limit, dev_out, vec_out, idx_out, first):
+        return _threaded(lambda parts: nk.scan_windows(
+            x, w, scale, limit, dev_out, vec_out, idx_out, first, parts), x.shape[0])
+
+    def apply(x, offset, sensitivity, matrix, has_matrix, out):
+        return _threaded(lambda parts: nk.apply_rows(
+            x, offset, sensitivity, matrix, has_matrix, out, parts), x.shape[0])
+
+    _STATE['scan'], _STATE['apply'], _STATE['module'] = scan, apply, nk
+
+
+def compiled(rows=None):
+    """Return the numba kernel module (for ``rows`` >= ``MIN_VECTOR_ROWS``), else None.
+
+    The estimator's per-vector steps (``gravity.direction_bin``, ``BinSet.add_many``,
+    ``calibration_error``) and the still-window norm band call its ``direction_bins``,
+    ``bin_sums`` and ``row_norms``, each equal bit for bit to the numpy form it replaces.
+    """
+    if (rows is not None and rows < MIN_VECTOR_ROWS) or not wanted():
+        return None
+    _load()
+    return _STATE['module']
+
+
+def row_norms(g):
+    """Return ``np.linalg.norm(g, axis=1)`` of an (N, 3) array (compiled when long)."""
+    g = np.asarray(g)
+    nk = compiled(g.shape[0]) if (g.ndim == 2 and g.shape[1] == 3 and g.dtype.isnative
+                                  and g.dtype == np.float64) else None
+    if nk is None:
+        return np.linalg.norm(g, axis=1)
+    out = np.empty(g.shape[0])
+    nk.row_norms(g, out)
+    return out
 
 
 def scan_kernel():
@@ -125,4 +237,4 @@ def status():
     if _STATE['scan'] is None:
         return f"numpy ({_STATE['error']})"
     import numba
-    return f'numba {numba.__version__}'
+    return f'numba {numba.__version__}, {threads()} thread(s)'

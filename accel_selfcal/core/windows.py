@@ -277,6 +277,13 @@ def still_vectors(raw, window_size, threshold, prior, statistic='midmean',
         scale = 1.0
     scan = scan_windows(raw, window_size, statistic, scale, limit, chunk_samples, kernel)
     passive = ~_verdicts(scan.deviation, scan.m, s)
+    nk = kernels.compiled(scan.index.size) if kernel is not False else None
+    if nk is not None:  # the same selection in one compiled pass (core/kernels.py)
+        has_matrix = prior.matrix is not None
+        return nk.still_select(scan.vectors, scan.index, passive, prior.offset,
+                               prior.sensitivity,
+                               prior.matrix if has_matrix else np.eye(3), has_matrix,
+                               NORM_BAND_G[0], NORM_BAND_G[1])
     vec = scan.vectors[passive[scan.index]]
     if vec.shape[0] == 0:
         return np.zeros((0, 3))

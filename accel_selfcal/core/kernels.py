@@ -53,10 +53,12 @@ MAX_NETWORK_WINDOW = 1024
 def lanes_for(w):
     """Return how many window-axes the kernel lays side by side for windows of ``w``.
 
-    A multiple of 3 (whole windows), the block (``w x lanes`` float64) at most about 40 kB:
-    in the first-level data cache (48 kB here) for the sums and the comparator network.
+    A multiple of 3 (whole windows): 32 to 64 windows, the block (``w x lanes`` float64)
+    about 30 kB at ``W = 40``, in the first-level data cache (48 kB here) for the sums and
+    the comparator network; longer windows keep 32 (fewer lanes made each comparator's
+    loop too short to pay for itself: measured at ``W = 200``).
     """
-    return 3 * max(8, min(64, 1600 // max(int(w), 1)))
+    return 3 * max(32, min(64, 1280 // max(int(w), 1)))
 
 
 def midmean_network(w):

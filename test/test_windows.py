@@ -355,6 +355,12 @@ def test_estimator_steps_compiled_equal_their_numpy_forms(monkeypatch):
     for a, b in zip(fast['bins'], ref['bins']):
         assert a.dtype == b.dtype and np.array_equal(a, b)
     assert fast['error'] == ref['error']
+    g[5] = np.nan  # not finite: the numpy form answers (the kernels take finite input)
+    monkeypatch.delenv('ACCEL_SELFCAL_KERNEL')
+    with np.errstate(invalid='ignore'):
+        nan_fast = gravity.direction_bin(g, 6)
+        monkeypatch.setenv('ACCEL_SELFCAL_KERNEL', 'numpy')
+        assert np.array_equal(nan_fast, gravity.direction_bin(g, 6))
 
 
 def test_a_forked_worker_after_threaded_kernels_runs_them_on_one_thread(tmp_path):

@@ -89,7 +89,7 @@ def direction_bin(g, bins_per_face):
     g = np.atleast_2d(np.asarray(g, dtype=float))
     n = int(bins_per_face)
     nk = kernels.compiled(g.shape[0]) if g.ndim == 2 and g.shape[1] == 3 else None
-    if nk is not None:  # the same indices in one compiled pass (core/kernels.py)
+    if nk is not None and np.isfinite(g).all():  # the same indices, compiled (kernels.py)
         out = np.empty(g.shape[0], dtype=np.int64)
         nk.direction_bins(g, n, out)
         return out
@@ -194,7 +194,8 @@ class BinSet:
         size = self.capacity
         nk = kernels.compiled(indices.size)
         if (nk is not None and vectors.shape == (indices.size, 3)
-                and 0 <= indices.min() and indices.max() < size):
+                and 0 <= indices.min() and indices.max() < size
+                and np.isfinite(vectors).all()):
             # the same sums, in the same order, in one compiled pass (core/kernels.py)
             self.weight, self.count, self.mean, self.m2 = nk.bin_sums(
                 indices, vectors, size, self.outlier_scale)

@@ -19,8 +19,8 @@ Threads: one by default. ``ACCEL_SELFCAL_THREADS=N`` (``0``: numba's thread coun
 apply) per thread. Every window and every row is computed alone, so the result is the same
 bit for bit whatever the thread count. One thread is the default because a static split
 waits for its slowest thread: on a machine whose cores are busy with other processes (a
-cohort's worker processes, the ROS graph, other jobs) two threads were measured two to
-three times slower than one (bench/throughput.py prints both). Two cases run on one thread
+cohort's worker processes, the ROS graph, other jobs) two threads were measured several
+times slower than one (bench/throughput.py prints both). Two cases run on one thread
 whatever the setting: a call while another thread of the process is in a threaded kernel
 (numba's workqueue layer takes one caller at a time), and a process forked after numba's
 thread pool started (GNU OpenMP cannot start threads there; e.g. a ``ProcessPoolExecutor``

@@ -152,13 +152,19 @@ def _network_windows(x, w, lo, hi, scale, limit, dev_out, vec_out, flag, net_i, 
                 b = rj[q]
                 ri[q] = a if a < b else b
                 rj[q] = b if a < b else a
+        # the central half of every lane, added in order (t = cut, cut + 1, ...) across
+        # the lanes at once (one lane's additions in a row would wait on each other)
+        for q in range(nl):
+            sums[q] = 0.0
+        for t in range(cut, w - cut):
+            row = tab[t]
+            for q in range(nl):
+                sums[q] += row[q]
         for q in range(nb):
             if flag[b0 + q]:
-                for a in range(3):
-                    acc = 0.0
-                    for t in range(cut, w - cut):
-                        acc += tab[t, 3 * q + a]
-                    vec_out[b0 + q, a] = acc / keep
+                vec_out[b0 + q, 0] = sums[3 * q] / keep
+                vec_out[b0 + q, 1] = sums[3 * q + 1] / keep
+                vec_out[b0 + q, 2] = sums[3 * q + 2] / keep
 
 
 @jit

@@ -145,6 +145,15 @@ def breakdown(acc):
     out = {'still_vectors': best_of(lambda: still_vectors(acc, W20, S, prior))[1],
            'calibrate_gravity': best_of(lambda: calibrate_gravity(acc, W20, S, prior))[1],
            'apply_new_array': best_of(lambda: cal.apply(acc))[1]}
+    # the estimator alone: calibrate_gravity with its still-window pass answered at once
+    import accel_selfcal.core.gravity as gravity_module
+    vec = still_vectors(acc, W20, S, prior)
+    real = gravity_module.still_vectors
+    gravity_module.still_vectors = lambda *args, **kwargs: vec
+    try:
+        out['estimator'] = best_of(lambda: calibrate_gravity(acc, W20, S, prior))[1]
+    finally:
+        gravity_module.still_vectors = real
     buf = np.empty_like(acc)
     out['apply_into_out'] = best_of(lambda: cal.apply(acc, out=buf))[1]
     out['numpy_sum_floor'] = best_of(lambda: acc.sum(axis=0))[1]
@@ -283,9 +292,10 @@ def comparison(res, hours, rounds):
         stages = breakdown(acc)
     print('ours by stage, best of 3 (M samples/s): ' + ', '.join(
         f'{k} {n / v / 1e6:.1f}' for k, v in stages.items()))
-    est = stages['calibrate_gravity'] - stages['still_vectors']
-    print(f'  the estimator (calibrate_gravity less still_vectors): {1000 * est:.1f} ms, '
-          f'{100 * est / best["ours"]:.0f} % of ours')
+    est = stages['estimator']
+    print(f'  the estimator (calibrate_gravity on the still vectors: bins and fit): '
+          f'{1000 * est:.1f} ms, {100 * est / best["ours"]:.0f} % of ours; '
+          f'{n / stages["still_vectors"] / 1e6:.1f} M samples/s for the pass and selection')
     res.figures.update({
         'input_samples': n, 'input_hours': hours, 'rate_hz': 20.0, 'dtype': 'float64',
         'repeats': REPEATS, 'rounds': rounds, 'kernels': kernels.status(),

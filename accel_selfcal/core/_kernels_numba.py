@@ -4,7 +4,10 @@ Module-level functions so that numba's on-disk cache (``cache=True``) holds them
 processes. Each is the one-pass form of a numpy reference and equal to it bit for bit
 (test/test_windows.py).
 """
+from llvmlite import ir
 import numba
+from numba import types
+from numba.extending import intrinsic
 import numpy as np
 
 from accel_selfcal.core.kernels import lanes_for, MAX_NETWORK_WINDOW, midmean_network
@@ -12,6 +15,20 @@ from accel_selfcal.core.kernels import lanes_for, MAX_NETWORK_WINDOW, midmean_ne
 jit = numba.njit(cache=True, nogil=True, error_model='numpy')
 pjit = numba.njit(cache=True, nogil=True, error_model='numpy', parallel=True)
 prange = numba.prange
+
+
+@intrinsic
+def _prefetch(typingctx, address):
+    """Ask the CPU to fetch the cache line at ``address`` (an int), for reading; no result."""
+    def codegen(context, builder, signature, args):
+        i8p = ir.IntType(8).as_pointer()
+        i32 = ir.IntType(32)
+        fn = builder.module.declare_intrinsic(
+            'llvm.prefetch', [i8p], ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32]))
+        builder.call(fn, [builder.inttoptr(args[0], i8p), ir.Constant(i32, 0),
+                          ir.Constant(i32, 3), ir.Constant(i32, 1)])
+        return context.get_dummy_value()
+    return types.void(types.intp), codegen
 
 
 @jit
@@ -116,6 +133,8 @@ def _network_windows(x, w, lo, hi, scale, limit, dev_out, vec_out, flag, net_i, 
     sums = np.empty(lanes)
     devs = np.empty(lanes)
     n_net = net_i.shape[0]
+    address = x.ctypes.data
+    row_bytes = x.strides[0] if x.strides[0] > 0 else 0
     for b0 in range(lo, hi, per):
         nb = min(per, hi - b0)
         nl = 3 * nb
@@ -144,7 +163,14 @@ def _network_windows(x, w, lo, hi, scale, limit, dev_out, vec_out, flag, net_i, 
             found = found or flag[b0 + q]
         if not found:
             continue
+        # the next block's rows are fetched from memory while the network runs
+        nxt = min(hi, b0 + per) * w
+        first_byte = address + nxt * row_bytes
+        n_lines = (min(hi, b0 + 2 * per) * w - nxt) * row_bytes // 64
+        per_comp = (n_lines + n_net - 1) // n_net if n_net else 0
         for e in range(n_net):
+            for p in range(e * per_comp, min(n_lines, (e + 1) * per_comp)):
+                _prefetch(first_byte + 64 * p)
             ri = tab[net_i[e]]
             rj = tab[net_j[e]]
             for q in range(nl):

@@ -276,6 +276,17 @@ def test_threaded_scan_is_the_same_for_any_number_of_parts(window):
         assert np.array_equal(idx, ref.index + 5)
 
 
+@pytest.mark.parametrize('band', [None, (0.9, 1.1), (0.5, 1.5)])
+def test_compiled_selection_honours_the_norm_band(monkeypatch, band):
+    _kernel()
+    raw = recording(60_000, seed=9)
+    fast = still_vectors(raw, W, S, PRIOR, norm_band=band)
+    monkeypatch.setenv('ACCEL_SELFCAL_KERNEL', 'numpy')
+    ref = still_vectors(raw, W, S, PRIOR, norm_band=band)
+    assert ref.shape[0] > 0
+    assert np.array_equal(fast, ref)
+
+
 def test_one_thread_unless_asked(monkeypatch):
     _kernel()
     monkeypatch.delenv('ACCEL_SELFCAL_THREADS', raising=False)

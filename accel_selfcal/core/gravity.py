@@ -707,7 +707,7 @@ def _in_band(vec, cal):
     """Return which raw vectors have a norm within :data:`NORM_BAND_G` under ``cal``."""
     if vec.shape[0] == 0:
         return np.zeros(0, dtype=bool)
-    norm = np.linalg.norm(cal.apply(vec), axis=1)
+    norm = kernels.row_norms(cal.apply(vec))
     return (norm > NORM_BAND_G[0]) & (norm < NORM_BAND_G[1])
 
 

@@ -279,11 +279,12 @@ def still_vectors(raw, window_size, threshold, prior, statistic='midmean',
     passive = ~_verdicts(scan.deviation, scan.m, s)
     nk = kernels.compiled(scan.index.size) if kernel is not False else None
     if nk is not None:  # the same selection in one compiled pass (core/kernels.py)
+        lo, hi = (-np.inf, np.inf) if norm_band is None else (float(norm_band[0]),
+                                                              float(norm_band[1]))
         has_matrix = prior.matrix is not None
         return nk.still_select(scan.vectors, scan.index, passive, prior.offset,
                                prior.sensitivity,
-                               prior.matrix if has_matrix else np.eye(3), has_matrix,
-                               NORM_BAND_G[0], NORM_BAND_G[1])
+                               prior.matrix if has_matrix else np.eye(3), has_matrix, lo, hi)
     vec = scan.vectors[passive[scan.index]]
     if vec.shape[0] == 0:
         return np.zeros((0, 3))

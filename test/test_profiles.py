@@ -145,6 +145,31 @@ def test_node_sizes_the_window_from_the_stamps(ros_context, tmp_path, rate):
         node.destroy_node()
 
 
+def test_rate_probe_is_not_fooled_by_a_catch_up_burst(ros_context, tmp_path):
+    """Stamps taken on arrival after a stall come 25 us apart: that probe is measured again."""
+    from rclpy.parameter import Parameter
+    from rclpy.serialization import serialize_message
+
+    from accel_selfcal.ros.calibrator_node import CalibratorNode, RATE_PROBE
+    from accel_selfcal.ros.conversions import make_imu
+    node = CalibratorNode(context=ros_context, parameter_overrides=[
+        Parameter('input_units', value='m/s^2'), Parameter('save_period_s', value=0.0),
+        Parameter('state_file', value=str(tmp_path / 's.json'))])
+    try:
+        t = 1_000_000_000
+        stamps = [t + 1_000_000 * i for i in range(3)]      # 1 kHz
+        t = stamps[-1] + 4_000_000                           # a 4 ms stall (not a gap) ...
+        stamps += [t + 25_000 * i for i in range(RATE_PROBE)]  # ... then a burst at 40 kHz
+        t = stamps[-1]
+        stamps += [t + 1_000_000 * (i + 1) for i in range(3 * RATE_PROBE)]  # 1 kHz again
+        for stamp in stamps:
+            node._on_raw(serialize_message(make_imu(stamp, 'imu_link', [0.0, 0.0, 9.8])))
+        assert node._rate_hz == pytest.approx(1000.0, rel=0.01)
+        assert node._config.window_size == window_samples(2.0, 1000.0)
+    finally:
+        node.destroy_node()
+
+
 @pytest.mark.parametrize('units', ['counts', 'm/s^2'])
 def test_process_xyz_is_process_bit_for_bit(units):
     """The node's per-message path (three floats) gives what process() gives, any split."""

@@ -61,6 +61,12 @@ _STATISTICS = ('median', 'mean')
 _UNITS = ('g', 'm/s^2')
 #: Accepted stamp steps whose median gives the input rate (window_seconds -> samples).
 RATE_PROBE = 8
+#: A probe is believed when its median step and its mean step (span / steps) agree within
+#: this ratio: a regular stream at any rate passes at once; a probe that holds a stall and
+#: the catch-up burst after it (stamps taken on arrival), or a gap, does not.
+RATE_PROBE_AGREEMENT = 1.25
+#: Probes taken before the median of their medians is used anyway (with a warning).
+RATE_PROBE_MAX = 5
 
 
 def _pipeline_defaults():
@@ -110,7 +116,8 @@ def parameter_specs(profile=None):
                          'takes effect from the next window)', min_value=0, max_value=100000),
         params.ParamSpec('window_seconds', float(DEFAULT_WINDOW_S),
                          'detector window in seconds, used when window_size is 0 (the rate '
-                         f'is the median of the first {RATE_PROBE} stamp steps)',
+                         f'is the median of {RATE_PROBE} stamp steps, measured again while '
+                         'it disagrees with their mean: a burst or a gap)',
                          min_value=0.01, max_value=3600.0, read_only=True),
         params.ParamSpec('threshold', float(d['threshold']),
                          'detector threshold s of equation (3): a window is passive when '
@@ -281,6 +288,7 @@ class CalibratorNode(Node):
         self._window_seconds = p['window_seconds']
         self._rate_hz = None  # measured from the stamps (window_size 0 only)
         self._probe = [] if p['window_size'] == 0 else None
+        self._probe_medians = []  # the median step of each rate probe so far (ns)
         window = p['window_size'] or window_samples(self._window_seconds, self._expected_hz)
         self._prior, self._prior_source = self._params_prior(p)
         spread = self._profile.with_prior(self._prior, p['prior_offset_std_g'] or None,
@@ -512,7 +520,10 @@ class CalibratorNode(Node):
 
         The samples taken in so far only probed the rate: the window in progress is
         dropped (their flags stay the prior's passive), and the first real window starts
-        at this sample with the size the measured rate gives.
+        at this sample with the size the measured rate gives. A probe whose median step and
+        mean step disagree (a stall and the catch-up burst after it when stamps are taken
+        on arrival, or a gap) is not believed: the rate is measured again, up to
+        RATE_PROBE_MAX probes, then taken from the median of their medians.
         """
         probe = self._probe
         probe.append(t)
@@ -520,10 +531,23 @@ class CalibratorNode(Node):
             return
         steps = np.diff(np.asarray(probe, dtype=np.int64))
         steps = steps[steps > 0]
-        self._probe = None
         if steps.size == 0:
+            self._probe = None
             return
-        self._rate_hz = 1e9 / float(np.median(steps))
+        median = float(np.median(steps))
+        mean = float(steps.mean())
+        self._probe_medians.append(median)
+        if max(median, mean) > RATE_PROBE_AGREEMENT * min(median, mean):
+            if len(self._probe_medians) < RATE_PROBE_MAX:
+                # a stall and its catch-up burst, or a gap: measure again from this stamp
+                self._probe = [t]
+                return
+            median = float(np.median(self._probe_medians))
+            self.get_logger().warning(
+                f'input stamps irregular over {RATE_PROBE_MAX} probes of {RATE_PROBE} steps: '
+                'rate from the median of their medians')
+        self._probe = None
+        self._rate_hz = 1e9 / median
         window = window_samples(self._window_seconds, self._rate_hz)
         if window != self._config.window_size:
             self._pipeline.reset_window()

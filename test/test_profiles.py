@@ -168,6 +168,20 @@ def test_rate_probe_is_not_fooled_by_a_catch_up_burst(ros_context, tmp_path):
         assert node._config.window_size == window_samples(2.0, 1000.0)
     finally:
         node.destroy_node()
+    # a probe made only of a burst (a publisher catching up at start) is regular, but far
+    # from expected_rate_hz (the profile's 100 Hz here) and from no probe before it
+    node = CalibratorNode(context=ros_context, parameter_overrides=[
+        Parameter('input_units', value='m/s^2'), Parameter('save_period_s', value=0.0),
+        Parameter('state_file', value=str(tmp_path / 's2.json'))])
+    try:
+        stamps = [1_000_000_000 + 14_000 * i for i in range(RATE_PROBE + 1)]
+        t = stamps[-1]
+        stamps += [t + 10_000_000 * (i + 1) for i in range(3 * RATE_PROBE)]  # 100 Hz
+        for stamp in stamps:
+            node._on_raw(serialize_message(make_imu(stamp, 'imu_link', [0.0, 0.0, 9.8])))
+        assert node._rate_hz == pytest.approx(100.0, rel=0.01)
+    finally:
+        node.destroy_node()
 
 
 @pytest.mark.parametrize('units', ['counts', 'm/s^2'])

@@ -65,6 +65,10 @@ RATE_PROBE = 8
 #: this ratio: a regular stream at any rate passes at once; a probe that holds a stall and
 #: the catch-up burst after it (stamps taken on arrival), or a gap, does not.
 RATE_PROBE_AGREEMENT = 1.25
+#: ... and when it lies within this factor of expected_rate_hz, or agrees (as above) with
+#: the probe before it: a probe made only of a burst (a publisher catching up) is regular
+#: but far from the expected rate, and a wrong expected_rate_hz costs one probe more.
+RATE_PROBE_EXPECTED = 10.0
 #: Probes taken before the median of their medians is used anyway (with a warning).
 RATE_PROBE_MAX = 5
 
@@ -522,8 +526,9 @@ class CalibratorNode(Node):
         dropped (their flags stay the prior's passive), and the first real window starts
         at this sample with the size the measured rate gives. A probe whose median step and
         mean step disagree (a stall and the catch-up burst after it when stamps are taken
-        on arrival, or a gap) is not believed: the rate is measured again, up to
-        RATE_PROBE_MAX probes, then taken from the median of their medians.
+        on arrival, or a gap), or that is far from ``expected_rate_hz`` and from the probe
+        before it (a probe made only of a burst), is not believed: the rate is measured
+        again, up to RATE_PROBE_MAX probes, then taken from the median of their medians.
         """
         probe = self._probe
         probe.append(t)
@@ -536,8 +541,14 @@ class CalibratorNode(Node):
             return
         median = float(np.median(steps))
         mean = float(steps.mean())
+        previous = self._probe_medians[-1] if self._probe_medians else None
         self._probe_medians.append(median)
-        if max(median, mean) > RATE_PROBE_AGREEMENT * min(median, mean):
+        expected = 1e9 / self._expected_hz
+        believed = (max(median, mean) <= RATE_PROBE_AGREEMENT * min(median, mean)
+                    and (max(median, expected) <= RATE_PROBE_EXPECTED * min(median, expected)
+                         or (previous is not None and max(median, previous)
+                             <= RATE_PROBE_AGREEMENT * min(median, previous))))
+        if not believed:
             if len(self._probe_medians) < RATE_PROBE_MAX:
                 # a stall and its catch-up burst, or a gap: measure again from this stamp
                 self._probe = [t]

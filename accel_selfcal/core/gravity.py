@@ -524,6 +524,18 @@ def _contradiction(theta, prior, rms):
     return None
 
 
+def _noise_scale(resid, weight):
+    """Return the noise model's scale: the bins' reduced chi-square where it exceeds 1.
+
+    Only with more than :data:`CHI2_MIN_BINS` bins; degrees of freedom ``B - 6B/(B+6)``.
+    """
+    bins = resid.size
+    if bins <= CHI2_MIN_BINS:
+        return 1.0
+    dof = max(bins - 6.0 * bins / (bins + 6.0), 1.0)
+    return max(1.0, float(np.sum(resid ** 2 / bin_noise_var(weight)) / dof))
+
+
 def fit_bins(bins, prior, vectors=None, start=None, offset_std_g=None, gain_std=None,
              prior_source=None):
     """Return the posterior calibration of the bins: MAP estimate and Laplace covariance.
@@ -570,11 +582,7 @@ def fit_bins(bins, prior, vectors=None, start=None, offset_std_g=None, gain_std=
         start = np.asarray(start, dtype=float).reshape(-1)
         theta0[:start.size] = start
     theta, data_info, resid, data_cost = _map_fit(theta0, pt, ps, mean, cov, weight)
-    # the noise model's scale: the reduced chi-square of the bins when it exceeds 1
-    dof = max(idx.size - 6.0 * idx.size / (idx.size + 6.0), 1.0)
-    chi2 = float(np.sum(resid ** 2 / bin_noise_var(weight)) / dof) \
-        if idx.size > CHI2_MIN_BINS else 1.0
-    scale = max(1.0, chi2)
+    scale = _noise_scale(resid, weight)
     rms = float(np.sqrt(np.sum(weight * resid ** 2) / np.sum(weight)))
     reason = _contradiction(theta, prior, rms)
     if reason is not None:
@@ -733,9 +741,6 @@ QUICK_REFIT_WINDOWS = 128
 REFIT_MIN_GAP = 16
 #: Gauss-Newton iterations of a quick refit (warm-started: one or two suffice).
 QUICK_REFIT_ITERATIONS = 2
-QUICK_HOLD_PROFILED = True
-EKF_FADED_COUNT = True
-EKF_HOLD = True
 
 
 class _FadingBins:
@@ -1022,9 +1027,7 @@ class GravityLearner:
         # there (a bin's model error is shared by all its windows, however old)
         if self._bins.bins.weight[index] <= 0:
             self._full_wanted = True   # a new direction: the posterior's shape may change
-        z = self._update(vec, self._measurement_var(self._bins.weight_now(index, t)
-                                                    if EKF_FADED_COUNT else
-                                                    float(self._bins.bins.count[index])))
+        z = self._update(vec, self._measurement_var(self._bins.weight_now(index, t)))
         self._bins.add(index, vec, t)
         self._dev_sum += dev
         self._recent[self._recent_pos] = vec
@@ -1073,7 +1076,7 @@ class GravityLearner:
             s *= z / INNOVATION_GATE   # Huber on the normalised innovation
             self.counts['outliers'] += 1
         k = innov / s
-        held = self._held if EKF_HOLD else None
+        held = self._held
         if held is not None:
             # a profiled offset is a consider state (Schmidt): its uncertainty enters the
             # others' gains, but it is moved only by full refits (its posterior is not
@@ -1176,7 +1179,7 @@ class GravityLearner:
         self.counts['quick_refits'] += 1
         pt, ps = _full(self._prior_now(t))
         start = np.concatenate([self._theta, self._cross])
-        if self._held is not None and QUICK_HOLD_PROFILED:
+        if self._held is not None:
             pt, ps = pt.copy(), ps.copy()
             pt[self._held] = start[self._held]
             ps[self._held] *= 1e-6
@@ -1189,10 +1192,7 @@ class GravityLearner:
         # a held (profiled) offset keeps at least its last full posterior's variance, plus
         # the random walk since, its correlations unchanged
         _, ps_free = _full(self._prior_now(t))
-        dof = max(idx.size - 6.0 * idx.size / (idx.size + 6.0), 1.0)
-        chi2 = float(np.sum(resid ** 2 / bin_noise_var(weight)) / dof) \
-            if idx.size > CHI2_MIN_BINS else 1.0
-        post = posterior_covariance(info, ps_free, max(1.0, chi2))[:6, :6]
+        post = posterior_covariance(info, ps_free, _noise_scale(resid, weight))[:6, :6]
         if self._held is not None:
             a = self._held
             floor = self._held_var + self._q[a] * max(t - self._held_t, 0.0)

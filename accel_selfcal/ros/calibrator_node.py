@@ -73,6 +73,11 @@ RATE_PROBE_EXPECTED = 10.0
 RATE_PROBE_MAX = 5
 
 
+def _within(a, b, ratio):
+    """Return whether two positive values are within ``ratio`` of each other."""
+    return max(a, b) <= ratio * min(a, b)
+
+
 def _pipeline_defaults():
     """Return PipelineConfig's field defaults (the core chooses them; not repeated here)."""
     out = {}
@@ -544,10 +549,10 @@ class CalibratorNode(Node):
         previous = self._probe_medians[-1] if self._probe_medians else None
         self._probe_medians.append(median)
         expected = 1e9 / self._expected_hz
-        believed = (max(median, mean) <= RATE_PROBE_AGREEMENT * min(median, mean)
-                    and (max(median, expected) <= RATE_PROBE_EXPECTED * min(median, expected)
-                         or (previous is not None and max(median, previous)
-                             <= RATE_PROBE_AGREEMENT * min(median, previous))))
+        believed = (_within(median, mean, RATE_PROBE_AGREEMENT)
+                    and (_within(median, expected, RATE_PROBE_EXPECTED)
+                         or (previous is not None
+                             and _within(median, previous, RATE_PROBE_AGREEMENT))))
         if not believed:
             if len(self._probe_medians) < RATE_PROBE_MAX:
                 # a stall and its catch-up burst, or a gap: measure again from this stamp

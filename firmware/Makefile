@@ -3,6 +3,9 @@
 #   make host       build/host/libaccel_fw.so (the Python tests load it through ctypes)
 #   make s08 m0plus m4f   cross builds with their sizes
 #   make sim-test   the shared vectors inside uCsim's HCS08 simulator (cycles per sample)
+#   make s08full sim-full-test   the host's settings (the build that agrees with the
+#                   Python core within one count) on the same HCS08 core, sized for a
+#                   16 KB / 1 KB part: what the QG8 lacks the memory for
 #   make report     every figure, one JSON line, docs/results/firmware_report.{txt,json}
 DEB_PACKAGES := sdcc sdcc-ucsim gcc-arm-none-eabi libnewlib-arm-none-eabi \
                 binutils-arm-none-eabi valgrind gcc make
@@ -29,7 +32,8 @@ S08_LAYOUT  := --code-loc 0xE000 --data-loc 0x0060 --xram-loc 0x0066 --xram-size
                --stack-loc 0x025F
 ARM_CC      := arm-none-eabi-gcc
 
-.PHONY: deps host s08 m0plus m4f sim cross sim-test callgrind report clean
+.PHONY: deps host s08 s08full m0plus m4f sim sim-full cross sim-test sim-full-test callgrind \
+        report clean
 
 deps:
 	apt-get update
@@ -82,6 +86,33 @@ SIM_SAMPLES ?= 6000
 sim-test: sim host
 	$(PYTHON) tools/sim_run.py --max-samples $(SIM_SAMPLES) $(SIM_PAINT) --json $(B)/sim/sim_results.json
 
+# -- the host's settings on the HCS08 (FW_FINE_SHIFT=5, FW_CLUSTERS=8) ---------------------
+# The build whose output agrees with the Python core within one count on every vector needs
+# about 11.4 KB of flash and 700 B of RAM on this core: it is sized for an HCS08 with 16 KB
+# of flash (0xC000-0xFFFF) and 1 KB of RAM (0x0060-0x045F), and run in the simulator
+# like the QG8's image, against the default host runner.
+SDCC_FULL   := $(SDCC) -ms08 --std-c99 --opt-code-size -Iinclude --stack-auto --out-fmt-ihx
+FULL_LAYOUT := --code-loc 0xC000 --data-loc 0x0060 --xram-loc 0x0066 --xram-size 0x03FA \
+               --stack-loc 0x045F
+s08full: $(B)/s08full/s08.ihx
+$(B)/s08full/s08.ihx: $(SRC) $(HDR) targets/s08_main.c
+	mkdir -p $(B)/s08full
+	$(SDCC_FULL) -DFW_CONST_CONFIG -c $(SRC) -o $(B)/s08full/accel_fw.rel
+	$(SDCC_FULL) -DFW_CONST_CONFIG $(FULL_LAYOUT) targets/s08_main.c $(B)/s08full/accel_fw.rel -o $@
+
+sim-full: $(B)/simfull/sim.ihx
+$(B)/simfull/sim.ihx: $(SRC) $(HDR) targets/sim_main.c targets/fw_io.h
+	mkdir -p $(B)/simfull
+	$(SDCC_FULL) -c $(SRC) -o $(B)/simfull/accel_fw.rel
+	$(SDCC_FULL) -Itargets -DPAINT_LO=0x7C00 -DPAINT_HI=0x7EF0 $(SIM_LAYOUT) \
+	    targets/sim_main.c $(B)/simfull/accel_fw.rel -o $@
+
+SIM_FULL_SAMPLES ?= $(SIM_SAMPLES)
+sim-full-test: sim-full host
+	$(PYTHON) tools/sim_run.py --max-samples $(SIM_FULL_SAMPLES) $(SIM_PAINT) \
+	    --image $(B)/simfull/sim.ihx --host-bench $(B)/host/fw_bench \
+	    --json $(B)/simfull/sim_results.json
+
 # -- Cortex-M0+ and Cortex-M4F (gcc-arm-none-eabi) -------------------------------------
 ARM_COMMON := -mthumb -std=c99 -Os -ffunction-sections -fdata-sections -Wall -Wextra -Werror \
               -Iinclude -DFW_CONST_CONFIG -fstack-usage -fcallgraph-info=su -nostartfiles \
@@ -104,8 +135,9 @@ cross: s08 m0plus m4f
 callgrind: host
 	$(PYTHON) tools/report.py --callgrind-only
 
-report: host s08 m0plus m4f sim-test
-	$(PYTHON) tools/report.py --sim-json $(B)/sim/sim_results.json
+report: host s08 s08full m0plus m4f sim-test sim-full-test
+	$(PYTHON) tools/report.py --sim-json $(B)/sim/sim_results.json \
+	    --sim-full-json $(B)/simfull/sim_results.json
 
 clean:
 	rm -rf $(B)

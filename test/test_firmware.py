@@ -205,18 +205,43 @@ def test_firmware_is_not_installed_with_the_package():
     assert not (REPO / 'firmware' / '__init__.py').exists()
 
 
+def _busy_vector(seed=3, windows=36, width=40):
+    """Return 8-bit counts in which most windows are active, in ever new postures.
+
+    More active windows than clusters (so they merge), and postures far apart (so the
+    median moves): every step of the learner runs within a few hundred samples.
+    """
+    rng = np.random.default_rng(seed)
+    rows = []
+    for w in range(windows):
+        posture = 128 + rng.integers(-23, 24, size=3)
+        moving = (w % 5) != 4
+        t = np.arange(width)[:, None]
+        sig = posture + (8.0 * np.sin(0.9 * t + rng.uniform(0, 6, size=3)) if moving else 0)
+        rows.append(np.clip(np.rint(sig + rng.normal(0, 0.6, (width, 3))), 0, 255))
+    return np.vstack(rows).astype(np.uint8)
+
+
 @pytest.mark.slow
-def test_simulator_run_is_identical_to_the_host(libs):
-    # a short vector inside uCsim's HCS08 simulator (the full run: make -C firmware sim-test)
+@pytest.mark.parametrize('target,bench', [('sim', 'fw_bench_s08'), ('sim-full', 'fw_bench')])
+def test_simulator_run_is_identical_to_the_host(libs, target, bench):
+    # vectors inside uCsim's HCS08 simulator against the host runner of the same settings:
+    # the QG8 image's ('sim') and the host's own settings on the same core ('sim-full';
+    # its first run found an SDCC struct-copy bug that the host build did not have).
+    # The full runs: make -C firmware sim-test sim-full-test
     if shutil.which('sdcc') is None or shutil.which('shc08') is None:
         pytest.skip('sdcc / sdcc-ucsim not installed (make -C firmware deps)')
-    subprocess.run(['make', '-s', '-C', str(REPO / 'firmware'), 'sim'], check=True,
+    subprocess.run(['make', '-s', '-C', str(REPO / 'firmware'), target], check=True,
                    capture_output=True)
     import sim_run
     import tempfile
+    image = REPO / 'firmware' / 'build' / target.replace('-', '') / 'sim.ihx'
+    host_bench = REPO / 'firmware' / 'build' / 'host' / bench
     _, raw = fwlib.sim_vectors()[0]
-    with tempfile.TemporaryDirectory() as tmp:
-        res = sim_run.run_vector(fwlib.Settings(), raw[:200], tmp, 0x7C00, 0x7EF0, 0x7F00)
-    assert res['identical_to_host'], res
-    assert res['cycles_measured'] == 200
-    assert 0 < res['stack_bytes'] < 200
+    for name, vec in (('showcase', raw[:200]), ('busy', _busy_vector())):
+        with tempfile.TemporaryDirectory() as tmp:
+            res = sim_run.run_vector(fwlib.Settings(), vec, tmp, 0x7C00, 0x7EF0, 0x7F00,
+                                     image=image, host_bench=host_bench)
+        assert res['identical_to_host'], (name, res)
+        assert res['cycles_measured'] == len(vec)
+        assert 0 < res['stack_bytes'] < 400

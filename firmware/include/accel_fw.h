@@ -49,11 +49,15 @@ typedef struct {
 } fw_config;
 
 #if FW_CLUSTERS > 0
-/* Exact sums over the active samples assigned to one cluster (whole windows). */
+/* Exact sums over the active samples assigned to one cluster (whole windows), and the
+ * moments derived from them, kept until the sums change (bit-serial divisions are what
+ * costs on an 8-bit core). */
 typedef struct {
     uint16_t n;              /* samples */
     uint32_t sum[FW_AXES];   /* sum of a per axis (counts) */
     uint32_t sq;             /* sum of ||a - 128||^2 (counts^2) */
+    uint16_t mu[FW_AXES];    /* derived: centroid, 1/64 counts */
+    uint32_t v;              /* derived: mean squared spread about mu, 1/4096 counts^2 */
 } fw_cluster;
 #endif
 

@@ -117,16 +117,21 @@ static uint16_t isqrt_round(uint32_t x)
     }
 }
 
-/* floor((num << shift) / den), bit-serial; the quotient must fit 32 bits, den > 0. */
+/*
+ * floor((num << shift) / den), bit-serial; the quotient must fit 32 bits, den > 0. The
+ * dividend's bits come from its top, one shift per step (a variable shift of a 32-bit
+ * value is a loop on the HCS08: taking bit i - shift directly cost up to 31 of them per
+ * step).
+ */
 static uint32_t div_shift(uint32_t num, uint8_t shift, uint32_t den)
 {
     uint32_t q = 0;
     uint32_t rem = 0;
-    int8_t i;
-    for (i = (int8_t)(31 + shift); i >= 0; i--) {
+    uint8_t i;
+    for (i = (uint8_t)(32 + shift); i; i--) {
         uint8_t carry = (uint8_t)(rem >> 31);
-        uint8_t bit = (i >= (int8_t)shift) ? (uint8_t)((num >> (uint8_t)(i - shift)) & 1u) : 0;
-        rem = (rem << 1) | bit;
+        rem = (rem << 1) | (num >> 31);
+        num <<= 1;
         q <<= 1;
         if (carry || rem >= den) {
             rem -= den;
@@ -400,22 +405,30 @@ static void cluster_mean(const fw_cluster *c, uint16_t *mu)
 }
 
 /*
- * The cluster's model length at the median 2m = med2: phi(m) = sqrt(||mu - m||^2 + v),
- * mu its centroid, v its mean squared spread about mu (so phi^2 = mean ||a - m||^2 over
- * the cluster, exactly up to rounding), in 1/64 counts.
+ * The cluster's centroid mu (1/64 counts) and mean squared spread about it, v (1/4096
+ * counts^2): phi(m)^2 = ||mu - m||^2 + v is the cluster's mean ||a - m||^2, exactly up to
+ * rounding.
  */
-static uint16_t cluster_phi(const fw_cluster *c, const int16_t *med2)
+static void cluster_moments(fw_cluster *c)
 {
-    uint16_t mu[FW_AXES];
     uint32_t ms = div_round(c->sq, 12, c->n);   /* 4096 mean ||a - 128||^2 */
-    uint32_t m0 = 0, s = 0;
+    uint32_t m0 = 0;
     uint8_t ax;
-    cluster_mean(c, mu);
+    cluster_mean(c, c->mu);
     for (ax = 0; ax < FW_AXES; ax++) {
-        m0 += sqdiff(mu[ax], 64u * 128u);
-        s += sqdiff(mu[ax], (uint16_t)(32 * med2[ax]));
+        m0 += sqdiff(c->mu[ax], 64u * 128u);
     }
-    return isqrt_round(s + (ms > m0 ? ms - m0 : 0));
+    c->v = ms > m0 ? ms - m0 : 0;
+}
+
+/* The cluster's model length phi(m) = sqrt(||mu - m||^2 + v) at 2m = med2, 1/64 counts. */
+static uint16_t cluster_phi(const uint16_t *mu, uint32_t v, const int16_t *med2)
+{
+    uint8_t ax;
+    for (ax = 0; ax < FW_AXES; ax++) {
+        v += sqdiff(mu[ax], (uint16_t)(32 * med2[ax]));
+    }
+    return isqrt_round(v);
 }
 
 /* Halve every sum of step 2: the lengths, their count and bound, every cluster. */
@@ -431,6 +444,7 @@ static void halve_length(void)
         for (ax = 0; ax < FW_AXES; ax++) {
             fw.cl[c].sum[ax] >>= 1;
         }
+        cluster_moments(&fw.cl[c]);
     }
 }
 
@@ -444,8 +458,8 @@ static void move_length(const int16_t *old)
     int32_t delta = 0;
     for (c = 0; c < fw.n_cl; c++) {
         const fw_cluster *cl = &fw.cl[c];
-        uint16_t p1 = cluster_phi(cl, fw.med2);
-        uint16_t p0 = cluster_phi(cl, old);
+        uint16_t p1 = cluster_phi(cl->mu, cl->v, fw.med2);
+        uint16_t p0 = cluster_phi(cl->mu, cl->v, old);
         uint32_t t = mul16(cl->n, (uint16_t)(p1 >= p0 ? p1 - p0 : p0 - p1));
         t = (t + 2u) >> 2;                           /* 1/64 -> 1/16 counts */
         if (t > 0x0FFFFFFFu) {           /* FW_CLUSTERS <= 8 of them fit int32 */
@@ -461,15 +475,31 @@ static void move_length(const int16_t *old)
     }
 }
 
-/* Add the sums of src to dst. */
-static void cluster_merge(fw_cluster *dst, const fw_cluster *src)
+/*
+ * dst = src (add = 0: sums and moments copied) or dst += src (add = 1: the sums added,
+ * the moments derived again), field by field: SDCC 4.2's -ms08 code for a struct
+ * assignment from a --stack-auto local into the global array stored zeros (the HCS08
+ * simulator run of this build showed it; the host build was right).
+ */
+static void cluster_merge(fw_cluster *dst, const fw_cluster *src, uint8_t add)
 {
     uint8_t ax;
+    if (!add) {
+        dst->n = src->n;
+        dst->sq = src->sq;
+        dst->v = src->v;
+        for (ax = 0; ax < FW_AXES; ax++) {
+            dst->sum[ax] = src->sum[ax];
+            dst->mu[ax] = src->mu[ax];
+        }
+        return;
+    }
     dst->n += src->n;
     dst->sq += src->sq;
     for (ax = 0; ax < FW_AXES; ax++) {
         dst->sum[ax] += src->sum[ax];
     }
+    cluster_moments(dst);
 }
 
 /*
@@ -480,7 +510,6 @@ static void cluster_add(void)
 {
     uint8_t w = fw_cfg.window;
     fw_cluster nw;
-    uint16_t mu[FW_CLUSTERS + 1][FW_AXES];
     uint8_t i, j, ax, bi = 0, bj = 1;
     uint32_t dmin = 0xFFFFFFFFu;
     nw.n = w;
@@ -496,19 +525,19 @@ static void cluster_add(void)
             nw.sq += (uint16_t)(d * d);
         }
     }
+    cluster_moments(&nw);
     if (fw.n_cl < FW_CLUSTERS) {
-        fw.cl[fw.n_cl++] = nw;
+        cluster_merge(&fw.cl[fw.n_cl], &nw, 0);
+        fw.n_cl++;
         return;
     }
-    for (i = 0; i < FW_CLUSTERS; i++) {
-        cluster_mean(&fw.cl[i], mu[i]);
-    }
-    cluster_mean(&nw, mu[FW_CLUSTERS]);
+    /* the closest pair of centroids among the clusters (0..FW_CLUSTERS-1) and the window */
     for (i = 0; i < FW_CLUSTERS; i++) {
         for (j = (uint8_t)(i + 1); j <= FW_CLUSTERS; j++) {
+            const uint16_t *mj = (j == FW_CLUSTERS) ? nw.mu : fw.cl[j].mu;
             uint32_t d = 0;
             for (ax = 0; ax < FW_AXES; ax++) {
-                d += sqdiff(mu[i][ax], mu[j][ax]);
+                d += sqdiff(fw.cl[i].mu[ax], mj[ax]);
             }
             if (d < dmin) {
                 dmin = d;
@@ -518,10 +547,10 @@ static void cluster_add(void)
         }
     }
     if (bj == FW_CLUSTERS) {
-        cluster_merge(&fw.cl[bi], &nw);
+        cluster_merge(&fw.cl[bi], &nw, 1);
     } else {
-        cluster_merge(&fw.cl[bi], &fw.cl[bj]);
-        fw.cl[bj] = nw;
+        cluster_merge(&fw.cl[bi], &fw.cl[bj], 1);
+        cluster_merge(&fw.cl[bj], &nw, 0);
     }
 }
 #endif

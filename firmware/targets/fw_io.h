@@ -5,7 +5,9 @@
  * Input:  fw_config as 19 little-endian bytes (window, s_num, s_den, min_d16, horizon,
  *         warmup, prior_zero2, prior_k), n (uint32), then n samples of 3 bytes.
  * Output: per sample: flag, out[3] (int16 LE); when it closed a window also med2[3]
- *         (int16 LE), exact, len_sum (uint32 LE), len_n (uint32 LE), len_err (uint32 LE).
+ *         (int16 LE), exact, len_sum (uint32 LE), len_n (uint32 LE), len_err (uint32 LE);
+ *         built with -DFW_IO_DEBUG, also n_cl and every cluster (n, sum[3], sq), to find
+ *         where a simulator run and the host first part.
  */
 #ifndef FW_IO_H
 #define FW_IO_H
@@ -67,6 +69,19 @@ static void io_write_result(const FW_STATE_STORAGE fw_state *st, uint8_t flag, c
         io_put32(st->len_sum);
         io_put32(st->len_n);
         io_put32(st->len_err);
+#if defined(FW_IO_DEBUG) && FW_CLUSTERS > 0
+        {
+            uint8_t c;
+            io_put(st->n_cl);
+            for (c = 0; c < FW_CLUSTERS; c++) {
+                io_put16(st->cl[c].n);
+                for (ax = 0; ax < FW_AXES; ax++) {
+                    io_put32(st->cl[c].sum[ax]);
+                }
+                io_put32(st->cl[c].sq);
+            }
+        }
+#endif
     }
 }
 

@@ -23,6 +23,8 @@ BUILD = fwlib.FIRMWARE / 'build'
 #: The budget of the issue: a 20 Hz, 3-axis loop on an 8 MHz bus.
 BUDGET_CYCLES = 8_000_000 // 20
 S08_FLASH, S08_RAM = 8192, 512
+#: The part the host's settings are sized for on the HCS08 (Makefile FULL_LAYOUT).
+S08FULL_FLASH, S08FULL_RAM = 16384, 1024
 #: First address after the MC9S08QG8's RAM (0x0060-0x025F).
 S08_RAM_END = 0x0260
 
@@ -97,6 +99,8 @@ def main(argv=None):
     from _results import Results
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--sim-json', type=pathlib.Path, default=BUILD / 'sim' / 'sim_results.json')
+    ap.add_argument('--sim-full-json', type=pathlib.Path,
+                    default=BUILD / 'simfull' / 'sim_results.json')
     ap.add_argument('--callgrind-only', action='store_true')
     args = ap.parse_args(argv)
     settings = fwlib.Settings()
@@ -150,6 +154,40 @@ def main(argv=None):
             for name, v in sim['vectors'].items():
                 print(f'  {name}: {v["samples"]} samples, mean {v["cycles_mean"]:.0f}, '
                       f'max {v["cycles_max"]}, identical to host: {v["identical_to_host"]}')
+        # -- the host's settings on the same HCS08 core (a 16 KB / 1 KB part)
+        full_areas = sdcc_areas(BUILD / 's08full' / 's08.map')
+        full_flash = sum(full_areas.get(a, 0) for a in flash_areas)
+        full_static = sum(full_areas.get(a, 0) for a in ('DSEG', 'OSEG', 'XSEG', 'BSEG'))
+        fig['s08full_flash_bytes'] = full_flash
+        fig['s08full_static_ram_bytes'] = full_static
+        simf = (json.loads(args.sim_full_json.read_text())
+                if args.sim_full_json.exists() else None)
+        print(f'== HCS08 with the host\'s settings (FW_FINE_SHIFT=5, FW_CLUSTERS=8), sized for '
+              f'{S08FULL_FLASH // 1024} KB flash / {S08FULL_RAM} B RAM, from '
+              f'build/s08full/s08.map: flash {full_flash} B, RAM static {full_static} B')
+        if simf is None:
+            res.skip('s08full simulator figures',
+                     'no build/simfull/sim_results.json: run make sim-full-test')
+        else:
+            fig['s08full_stack_bytes_measured'] = simf['stack_bytes']
+            fig['s08full_ram_bytes'] = full_static + simf['stack_bytes']
+            fig['s08full_cycles_per_sample_mean'] = round(simf['cycles_mean'], 1)
+            fig['s08full_cycles_per_sample_max'] = simf['cycles_max']
+            fig['s08full_mean_budget_percent'] = round(
+                100.0 * simf['cycles_mean'] / BUDGET_CYCLES, 2)
+            fig['s08full_max_budget_percent'] = round(
+                100.0 * simf['cycles_max'] / BUDGET_CYCLES, 1)
+            fig['s08full_sim_samples'] = simf['samples']
+            fig['s08full_sim_identical_to_host'] = simf['identical_to_host']
+            print(f'  RAM {full_static + simf["stack_bytes"]} B (static + deepest stack '
+                  f'{simf["stack_bytes"]} B measured in uCsim); cycles over {simf["samples"]} '
+                  f'samples: mean {simf["cycles_mean"]:.0f} '
+                  f'({fig["s08full_mean_budget_percent"]} %), worst {simf["cycles_max"]} '
+                  f'({fig["s08full_max_budget_percent"]} %)')
+            for name, v in simf['vectors'].items():
+                print(f'  {name}: {v["samples"]} samples, mean {v["cycles_mean"]:.0f}, '
+                      f'max {v["cycles_max"]}, identical to the default host build: '
+                      f'{v["identical_to_host"]}')
         # -- Cortex-M
         for target, key in (('m0plus', 'm0plus'), ('m4f', 'm4f')):
             flash, static, stack_arm = arm_sizes(target)
@@ -195,7 +233,8 @@ def main(argv=None):
         fig['output_within_1_count_default'] = within['default']
         fig['output_within_1_count_s08'] = within['s08']
         fig['vectors_agree'] = bool(ok and within['default']
-                                    and (sim is None or sim['identical_to_host']))
+                                    and (sim is None or sim['identical_to_host'])
+                                    and (simf is None or simf['identical_to_host']))
         fig['vectors'] = [name for name, _ in vectors]
         fig['targets_met'] = {
             's08_flash': s08_flash <= S08_FLASH,
@@ -205,6 +244,11 @@ def main(argv=None):
             else sim['cycles_mean'] < 0.05 * BUDGET_CYCLES,
             'output_within_1_count_every_sample_default': within['default'],
             'output_within_1_count_every_sample_s08': within['s08'],
+            's08full_fits_16k_1k': None if simf is None
+            else full_flash <= S08FULL_FLASH
+            and full_static + simf['stack_bytes'] <= S08FULL_RAM,
+            's08full_identical_to_default_host': None if simf is None
+            else simf['identical_to_host'],
         }
         print('targets met:', json.dumps(fig['targets_met']))
     return 0

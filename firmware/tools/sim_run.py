@@ -1,12 +1,14 @@
 """Run test vectors inside uCsim's HCS08 simulator (shc08) and check them against the host.
 
-For each vector: writes the input stream (targets/fw_io.h), runs build/host/fw_bench on it
-and build/sim/sim.ihx inside ``shc08 -t HCS08`` with breakpoints on mark_begin/mark_end
+For each vector: writes the input stream (targets/fw_io.h), runs the host runner of the
+same settings on it (build/host/fw_bench_s08 for the QG8's image, build/host/fw_bench for
+the host's settings) and the simulator image (build/sim/sim.ihx, build/simfull/sim.ihx)
+inside ``shc08 -t HCS08`` with breakpoints on mark_begin/mark_end
 around every fw_sample call, counts the cycles of each call (the simulator's "Simulated N
 ticks" between the two stops, less the cycles of an empty mark pair), compares the output
 streams byte for byte and reads the stack paint for the deepest stack.
 
-    python sim_run.py [--max-samples N] [--json out.json]
+    python sim_run.py [--max-samples N] [--json out.json] [--image IHX --host-bench EXE]
 """
 import argparse
 import json
@@ -23,7 +25,6 @@ import fwlib  # noqa: E402
 
 BUILD = fwlib.FIRMWARE / 'build'
 SIM_IHX = BUILD / 'sim' / 'sim.ihx'
-SIM_MAP = BUILD / 'sim' / 'sim.map'
 HOST_BENCH = BUILD / 'host' / 'fw_bench_s08'   # the S08 image's settings
 PAINT = 0xA5
 
@@ -49,13 +50,19 @@ def stream(settings, raw):
     return bytes(head) + np.ascontiguousarray(raw, dtype=np.uint8).tobytes()
 
 
-def run_vector(settings, raw, work, paint_lo, paint_hi, stack_top, timeout=1200):
-    """Run one vector in the simulator and on the host; return the figures."""
-    sym = symbols(SIM_MAP)
+def run_vector(settings, raw, work, paint_lo, paint_hi, stack_top, timeout=1200,
+               image=SIM_IHX, host_bench=HOST_BENCH):
+    """Run one vector in the simulator and on the host; return the figures.
+
+    ``image`` is the simulator image (its map beside it), ``host_bench`` the host runner
+    built with the same settings.
+    """
+    image = pathlib.Path(image)
+    sym = symbols(image.with_suffix('.map'))
     work = pathlib.Path(work)
     inp = work / 'in.bin'
     inp.write_bytes(stream(settings, raw))
-    host = subprocess.run([str(HOST_BENCH)], stdin=inp.open('rb'), capture_output=True,
+    host = subprocess.run([str(host_bench)], stdin=inp.open('rb'), capture_output=True,
                           check=True).stdout
     out = work / 'sim_out.bin'
     n = raw.shape[0]
@@ -67,7 +74,7 @@ def run_vector(settings, raw, work, paint_lo, paint_hi, stack_top, timeout=1200)
     script = work / 'cmd.txt'
     script.write_text('\n'.join(cmds) + '\n')
     proc = subprocess.run(['shc08', '-t', 'HCS08', '-I',
-                           f'if=rom[0x1800],in={inp},out={out}', str(SIM_IHX)],
+                           f'if=rom[0x1800],in={inp},out={out}', str(image)],
                           stdin=script.open(), capture_output=True, text=True, timeout=timeout)
     text = proc.stdout
     ticks = [int(t) for t in re.findall(r'Simulated (\d+) ticks', text)]
@@ -119,12 +126,17 @@ def main(argv=None):
     ap.add_argument('--paint-lo', type=lambda s: int(s, 0), required=True)
     ap.add_argument('--paint-hi', type=lambda s: int(s, 0), required=True)
     ap.add_argument('--stack-top', type=lambda s: int(s, 0), required=True)
+    ap.add_argument('--image', type=pathlib.Path, default=SIM_IHX,
+                    help='simulator image (its .map beside it)')
+    ap.add_argument('--host-bench', type=pathlib.Path, default=HOST_BENCH,
+                    help='host runner built with the same settings as the image')
     args = ap.parse_args(argv)
     settings = fwlib.Settings()
     results = {}
     with tempfile.TemporaryDirectory() as tmp:
         for name, raw in sim_vectors(args.max_samples):
-            res = run_vector(settings, raw, tmp, args.paint_lo, args.paint_hi, args.stack_top)
+            res = run_vector(settings, raw, tmp, args.paint_lo, args.paint_hi, args.stack_top,
+                             image=args.image, host_bench=args.host_bench)
             results[name] = res
             print(name, json.dumps(res), flush=True)
     all_cycles = [r for r in results.values() if r['cycles_mean'] is not None]

@@ -107,16 +107,19 @@ class SensorProfile:
     def pipeline_fields(self):
         """Return the PipelineConfig fields this profile sets (input range and spreads).
 
-        Today's learner takes one spread for all axes: the widest axis's is passed
-        (``offset_std_g``, ``gain_std``); the per-axis values are :attr:`offset_std_g`
-        and :attr:`gain_std`.
+        The spreads per axis (``offset_std_g``, ``gain_std``: one number where the three
+        are equal, else three), as the batch fit (:mod:`accel_selfcal.evaluation`) takes
+        them: the live learner and ``calibrate`` start from the same prior.
         """
-        def widest(spread):
-            return None if spread is None else float(max(spread))
+        def per_axis(spread):
+            if spread is None:
+                return None
+            vals = tuple(float(v) for v in spread)
+            return vals[0] if len(set(vals)) == 1 else vals
         return {'integer_input': bool(self.integer_input),
                 'input_min': float(self.input_min), 'input_max': float(self.input_max),
-                'offset_std_g': widest(self.offset_std_g),
-                'gain_std': widest(self.gain_std)}
+                'offset_std_g': per_axis(self.offset_std_g),
+                'gain_std': per_axis(self.gain_std)}
 
     def to_dict(self):
         """Return a JSON-ready dict (diagnostics, result files)."""

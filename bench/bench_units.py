@@ -55,7 +55,17 @@ def judge(rec, result, ref):
     floor = identifiable_floor(rec.raw, ref, prior, axes)
     err = metrics.mean_abs_error(cal.apply(rec.raw), ref)
     floor_err = metrics.mean_abs_error(floor.apply(rec.raw), ref)
+    # the same in hindsight with every offset known, whatever the data identify: what
+    # the ratio would be judged against if no axis were left to the prior
+    known = [a if a != 'prior' else 'offset' for a in axes]
+    known_err = metrics.mean_abs_error(
+        identifiable_floor(rec.raw, ref, prior, known).apply(rec.raw), ref)
+    learned = cal.info.get('learned')
     return {'error_mg': 1000 * err, 'floor_mg': 1000 * floor_err, 'ratio': err / floor_err,
+            'floor_offsets_known_mg': 1000 * known_err,
+            'ratio_offsets_known': err / known_err,
+            'learned_offsets': None if learned is None else [round(float(v), 2)
+                                                             for v in learned[:3]],
             'uncalibrated_mg': 1000 * metrics.mean_abs_error(prior.apply(rec.raw), ref),
             'axes': axes, 'rate_hz': rec.rate_hz, 'lost': result.lost,
             'messages': result.calibrated_out}
@@ -87,9 +97,13 @@ def main():
             print(f'mobgap lower back, {fig["rate_hz"]:.1f} Hz, in {units}: error '
                   f'{fig["error_mg"]:.1f} mg vs floor {fig["floor_mg"]:.1f} mg (ratio '
                   f'{fig["ratio"]:.2f}, target <= 1.3; uncalibrated {fig["uncalibrated_mg"]:.1f}'
-                  f' mg; axes {fig["axes"]}; {fig["messages"]} messages, {fig["lost"]} lost)')
+                  f' mg; axes {fig["axes"]}, offsets learned {fig["learned_offsets"]}; '
+                  f'{fig["messages"]} messages, {fig["lost"]} lost); with every offset known '
+                  f'in hindsight the floor would be {fig["floor_offsets_known_mg"]:.1f} mg '
+                  f'(ratio {fig["ratio_offsets_known"]:.2f})')
             tag = 'g' if units == 'g' else 'si'
-            for key in ('error_mg', 'floor_mg', 'ratio', 'uncalibrated_mg'):
+            for key in ('error_mg', 'floor_mg', 'ratio', 'uncalibrated_mg',
+                        'floor_offsets_known_mg', 'ratio_offsets_known'):
                 res.figures[f'mobgap_{tag}_{key}'] = round(float(fig[key]), 4)
         a, b = np.asarray(outs['g'].calibrated), np.asarray(outs['m/s^2'].calibrated)
         rel = float(np.max(np.abs(a - b)) / np.max(np.abs(a)))

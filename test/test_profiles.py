@@ -29,7 +29,9 @@ def test_generic_profile_serves_g_and_si_exactly():
     assert si.prior.sensitivity[0] == STANDARD_GRAVITY and g.prior.sensitivity[0] == 1.0
     assert si.offset_std_g == (0.05, 0.05, 0.08) and si.gain_std == (0.03,) * 3
     assert g.input_max == pytest.approx(16.0) and not si.integer_input
-    assert si.pipeline_fields()['offset_std_g'] == 0.08  # today's learner: widest axis
+    # the live learner gets the per-axis spreads the batch fit gets (not the widest axis's)
+    assert si.pipeline_fields()['offset_std_g'] == (0.05, 0.05, 0.08)
+    assert si.pipeline_fields()['gain_std'] == 0.03
     with pytest.raises(ProfileError, match='cannot serve'):
         get_profile('mma7260q_4g', 'g')
     with pytest.raises(ProfileError, match='no sensor profile'):
@@ -121,7 +123,7 @@ def test_node_sizes_the_window_from_the_stamps(ros_context, tmp_path, rate):
     try:
         assert node.prior[1] == 'profile' and node.prior[0].sensitivity[0] == STANDARD_GRAVITY
         assert node._config.window_size == 200  # the profile's 100 Hz until measured
-        assert node._config.offset_std_g == 0.08 and not node._config.integer_input
+        assert node._config.offset_std_g == (0.05, 0.05, 0.08) and not node._config.integer_input
         step = int(round(1e9 / rate))
         rng = np.random.default_rng(0)
         for i in range(RATE_PROBE + 2):

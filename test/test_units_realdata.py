@@ -18,8 +18,9 @@ from accel_selfcal.bag import read_recording, write_recording
 from accel_selfcal.core import metrics
 from accel_selfcal.core.units import STANDARD_GRAVITY
 from accel_selfcal.profiles import get_profile
-from accel_selfcal.realdata import (gravity_consistent, identifiable_floor, inject,
-                                    load_imucal_session, load_mobgap)
+from accel_selfcal.realdata import (GENERIC_INJECT_OFFSET_G, gravity_consistent,
+                                    identifiable_floor, inject, load_imucal_session,
+                                    load_mobgap)
 from accel_selfcal.recordings import read_input
 from accel_selfcal.ros.replayer import replay_bag
 
@@ -79,10 +80,6 @@ def mobgap_runs(tmp_path_factory):
     return ref, runs
 
 
-@pytest.mark.xfail(reason='issue 10: the live gravity estimator now ends at the batch fit '
-                   'of the same still windows, which on mobgap leaves the lower back\'s '
-                   'medio-lateral offset mostly to the prior (about 4x this floor): the '
-                   'batch posterior fit has to learn it', strict=False)
 @pytest.mark.parametrize('units', ['g', 'm/s^2'])
 def test_mobgap_in_its_units_through_the_node_reaches_the_floor(mobgap_runs, units):
     ref, runs = mobgap_runs
@@ -93,6 +90,14 @@ def test_mobgap_in_its_units_through_the_node_reaches_the_floor(mobgap_runs, uni
     assert result.calibration.method == 'gravity', axes
     assert err <= FLOOR_FACTOR * floor_err, (err, floor_err, axes)
     assert err < 0.5 * prior_err, (err, prior_err)  # the injected error was undone
+    # the floor leaves an axis to the prior where the posterior says the data leave it
+    # there: that must be honest, the injected offset within 2 posterior sd of each
+    # estimate (the lower back's medio-lateral offset: about 0.04 g of a 0.05 g prior)
+    cal = result.calibration
+    truth = np.asarray(GENERIC_INJECT_OFFSET_G)
+    sd = np.asarray(cal.info['offset_sd_g'])
+    per_g = 1.0 if units == 'g' else STANDARD_GRAVITY
+    assert np.all(np.abs(cal.offset / per_g - truth) <= 2 * sd), (cal.offset, truth, sd)
 
 
 def test_mobgap_g_and_si_give_the_same_calibrated_output(mobgap_runs):

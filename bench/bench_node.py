@@ -6,9 +6,11 @@ subscribes to what comes back) and reads the child's CPU time and resident memor
 /proc. Figures:
 
 - CPU per message at 1 kHz input, the calibrator (8-bit counts, and an SI input in m/s^2
-  with the generic_mems profile) vs the relays (all kinds in turn, three rounds, median:
-  interleaved, so load from elsewhere hits all alike), per message that came back on
-  accel/calibrated (the best-effort input may lose some). The fair baselines: the bytes
+  with the generic_mems profile) vs the relays (all kinds in turn, five rounds, every
+  other round in reverse order, so load from elsewhere hits all alike), per message that
+  came back on accel/calibrated (the best-effort input may lose some); the ratios are the
+  median over the rounds of each round's ratio (a calibrator and its relay minutes apart
+  at most), the per-round ratios printed beside it. The fair baselines: the bytes
   relay (subscribes the serialized bytes and republishes them, as the calibrator reads
   them) and the bytes relay that also publishes the Bool flag (the calibrator's true
   floor: the same two publishes); the message relay (deserialises and re-serialises in
@@ -20,7 +22,7 @@ subscribes to what comes back) and reads the child's CPU time and resident memor
   fast as it goes), with the growth per message;
 - the pipeline's per-sample cost and the node's per-message callback cost in-process.
 
-Run (about 4 minutes)::
+Run (about 9 minutes)::
 
     ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=25 .venv/bin/python bench/bench_node.py
 
@@ -300,7 +302,7 @@ def main():
     parser.add_argument('--ns', default='/bench')
     parser.add_argument('--state-dir', default=None)
     parser.add_argument('--cpu-seconds', type=float, default=10.0)
-    parser.add_argument('--rounds', type=int, default=3,
+    parser.add_argument('--rounds', type=int, default=5,
                         help='CPU rounds over every kind (median; at least 2)')
     parser.add_argument('--latency-seconds', type=float, default=20.0)
     parser.add_argument('--rss-messages', type=int, default=200_000)
@@ -347,7 +349,9 @@ def measure(args, res):
     latency = {}
     rss = {}
     for rnd in range(rounds):
-        for kind in KINDS:
+        # every other round in the reverse order: a load that rises or falls during a
+        # round hits the relays and the calibrators alike
+        for kind in (KINDS if rnd % 2 == 0 else KINDS[::-1]):
             ns = f'/{kind}_{rnd}'
             child = Child(kind, ns, state_dir)
             driver = drivers[rnd, kind]
@@ -396,15 +400,28 @@ def measure(args, res):
          + ', '.join(f'{k} {v:.1f} us' for k, v in mean.items()))
     base, floor = mean[BASELINE], mean['raw_flag_relay']
     figures = res.figures
+
+    def paired(kind, ref):
+        """Per-round ratios kind / ref (the two ran minutes apart at most) and their median."""
+        per = [a['cpu_us_per_msg'] / b['cpu_us_per_msg'] for a, b in zip(cpu[kind], cpu[ref])]
+        return float(np.median(per)), per
+
     for kind in ('calibrator', 'calibrator_si'):
         tag = '' if kind == 'calibrator' else '_si'
-        _log(f'{kind}: CPU/msg {mean[kind]:.1f} us = {mean[kind] / base:.2f}x the bytes relay '
-             f'({base:.1f} us; target <= 1.3), {mean[kind] / floor:.2f}x the bytes relay with '
-             f'the flag ({floor:.1f} us), {mean[kind] / mean["relay"]:.2f}x the message relay '
-             f'({mean["relay"]:.1f} us)')
-        figures[f'cpu_ratio{tag}_vs_raw_relay'] = round(mean[kind] / base, 3)
-        figures[f'cpu_ratio{tag}_vs_raw_flag_relay'] = round(mean[kind] / floor, 3)
-        figures[f'cpu_ratio{tag}_vs_relay'] = round(mean[kind] / mean['relay'], 3)
+        r_raw, per_raw = paired(kind, BASELINE)
+        r_flag, per_flag = paired(kind, 'raw_flag_relay')
+        r_msg, _ = paired(kind, 'relay')
+        _log(f'{kind}: CPU/msg {mean[kind]:.1f} us; median of the per-round ratios '
+             f'{r_raw:.2f}x the bytes relay ({base:.1f} us; target <= 1.3; rounds '
+             + ', '.join(f'{v:.2f}' for v in per_raw) + f'), {r_flag:.2f}x the bytes relay '
+             f'with the flag ({floor:.1f} us; rounds ' + ', '.join(f'{v:.2f}' for v in per_flag)
+             + f'), {r_msg:.2f}x the message relay ({mean["relay"]:.1f} us)')
+        figures[f'cpu_ratio{tag}_vs_raw_relay'] = round(r_raw, 3)
+        figures[f'cpu_ratio{tag}_vs_raw_relay_per_round'] = [round(v, 3) for v in per_raw]
+        figures[f'cpu_ratio{tag}_vs_raw_flag_relay'] = round(r_flag, 3)
+        figures[f'cpu_ratio{tag}_vs_raw_flag_relay_per_round'] = [round(v, 3)
+                                                                  for v in per_flag]
+        figures[f'cpu_ratio{tag}_vs_relay'] = round(r_msg, 3)
         figures[f'calibrator{tag}_cpu_us_per_msg'] = round(mean[kind], 1)
     for kind in ('relay', 'flag_relay', 'raw_relay', 'raw_flag_relay'):
         figures[f'{kind}_cpu_us_per_msg'] = round(mean[kind], 1)

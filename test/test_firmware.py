@@ -134,15 +134,23 @@ def test_cluster_model_follows_a_median_jump(libs):
     assert rel_error(libs['s08']) >= 0.03
 
 
-def test_length_sums_halved_on_a_long_stream(libs):
-    # 1100 active windows of samples near one point (44 000 samples: some cluster passes
-    # 2^15 samples, so every sum of step 2 is halved): L stays the exact mean length
+def _long_active_stream(windows=1100, w=40):
+    """Return (settings, counts): active windows of samples near one point.
+
+    With 1100 windows (44 000 samples) some cluster passes 2^15 samples, so every sum of
+    step 2 is halved.
+    """
     rng = np.random.default_rng(3)
-    w = 40
     settings = fwlib.Settings(window=w, threshold=0.01, warmup=1, min_reference_g=0.0)
-    centres = rng.integers(126, 131, size=(1100, 3))
+    centres = rng.integers(126, 131, size=(windows, 3))
     raw = np.rint(np.clip(np.repeat(centres, w, axis=0)
-                          + rng.normal(0, 4.0, size=(1100 * w, 3)), 0, 255)).astype(np.uint8)
+                          + rng.normal(0, 4.0, size=(windows * w, 3)), 0, 255)).astype(np.uint8)
+    return settings, raw
+
+
+def test_length_sums_halved_on_a_long_stream(libs):
+    # the halving keeps L the exact mean length
+    settings, raw = _long_active_stream()
     host = fwlib.run_host(libs['default'], settings, raw)
     assert host['window_active'].all()
     assert np.any(np.diff(host['len_n']) < 0), 'no halving happened'
@@ -245,3 +253,24 @@ def test_simulator_run_is_identical_to_the_host(libs, target, bench):
         assert res['identical_to_host'], (name, res)
         assert res['cycles_measured'] == len(vec)
         assert 0 < res['stack_bytes'] < 400
+
+
+@pytest.mark.slow
+def test_simulator_halving_is_identical_to_the_host(libs):
+    # the halving of step 2's sums (rare: a cluster past 2^15 samples) on the HCS08 build
+    # with the host's settings, against the host runner (about 40 s in the simulator)
+    if shutil.which('sdcc') is None or shutil.which('shc08') is None:
+        pytest.skip('sdcc / sdcc-ucsim not installed (make -C firmware deps)')
+    subprocess.run(['make', '-s', '-C', str(REPO / 'firmware'), 'sim-full'], check=True,
+                   capture_output=True)
+    import sim_run
+    import tempfile
+    settings, raw = _long_active_stream()
+    host = fwlib.run_host(libs['default'], settings, raw)
+    assert np.any(np.diff(host['len_n']) < 0), 'no halving happened'
+    build = REPO / 'firmware' / 'build'
+    with tempfile.TemporaryDirectory() as tmp:
+        res = sim_run.run_vector(settings, raw, tmp, 0x7C00, 0x7EF0, 0x7F00,
+                                 image=build / 'simfull' / 'sim.ihx',
+                                 host_bench=build / 'host' / 'fw_bench')
+    assert res['identical_to_host'], res

@@ -6,15 +6,16 @@ subscribes to what comes back) and reads the child's CPU time and resident memor
 /proc. Figures:
 
 - CPU per message at 1 kHz input, the calibrator (8-bit counts, and an SI input in m/s^2
-  with the generic_mems profile) vs the relays (all kinds in turn, five rounds, every
+  with the generic_mems profile) vs the relays (all kinds in turn, seven rounds, every
   other round in reverse order, so load from elsewhere hits all alike), per message that
   came back on accel/calibrated (the best-effort input may lose some); the ratios are the
   median over the rounds of each round's ratio (a calibrator and its relay minutes apart
-  at most), the per-round ratios printed beside it. The fair baselines: the bytes
-  relay (subscribes the serialized bytes and republishes them, as the calibrator reads
-  them) and the bytes relay that also publishes the Bool flag (the calibrator's true
-  floor: the same two publishes); the message relay (deserialises and re-serialises in
-  Python) is kept for comparison;
+  at most), the per-round ratios printed beside it. The driver and the node under test
+  run pinned to a core each (the same two for every kind; ``--no-pin`` leaves them to the
+  scheduler). The fair baselines: the bytes relay (subscribes the serialized bytes and
+  republishes them, as the calibrator reads them) and the bytes relay that also publishes
+  the Bool flag (the calibrator's true floor: the same two publishes); the message relay
+  (deserialises and re-serialises in Python) is kept for comparison;
 - raw -> calibrated latency p50 / p99 at 100 Hz (stamp set right before publishing,
   read in the subscriber callback of this process: two hops and both executors), for the
   calibrator and the relays in the same run, and as a ratio to the bytes relay;
@@ -22,7 +23,7 @@ subscribes to what comes back) and reads the child's CPU time and resident memor
   fast as it goes), with the growth per message;
 - the pipeline's per-sample cost and the node's per-message callback cost in-process.
 
-Run (about 9 minutes)::
+Run (about 12 minutes)::
 
     ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=25 .venv/bin/python bench/bench_node.py
 
@@ -125,14 +126,31 @@ def serve(kind, namespace, state_dir):
 
 
 # -- the driver ---------------------------------------------------------------------------
+def pinning():
+    """Return (driver CPUs, child CPUs): two cores apart, or None where that is not possible.
+
+    The driver (this process) and the node under test each get a core of their own, the
+    same for every kind, so that the scheduler's placement of the two busy processes
+    (and their DDS threads) is not part of what is compared.
+    """
+    if not hasattr(os, 'sched_setaffinity'):
+        return None
+    cpus = sorted(os.sched_getaffinity(0))
+    if len(cpus) < 2:
+        return None
+    return {cpus[-2]}, {cpus[-1]}
+
+
 class Child:
     """A node under test in its own process."""
 
-    def __init__(self, kind, namespace, state_dir):
+    def __init__(self, kind, namespace, state_dir, cpus=None):
         self.proc = subprocess.Popen(
             [sys.executable, __file__, '--serve', kind, '--ns', namespace,
              '--state-dir', state_dir],
             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, text=True)
+        if cpus is not None:
+            os.sched_setaffinity(self.proc.pid, cpus)   # its threads start after this
         line = self.proc.stdout.readline()
         if line.strip() != 'ready':
             raise RuntimeError(f'{kind} child did not start: {line!r}')
@@ -302,12 +320,14 @@ def main():
     parser.add_argument('--ns', default='/bench')
     parser.add_argument('--state-dir', default=None)
     parser.add_argument('--cpu-seconds', type=float, default=10.0)
-    parser.add_argument('--rounds', type=int, default=5,
+    parser.add_argument('--rounds', type=int, default=7,
                         help='CPU rounds over every kind (median; at least 2)')
     parser.add_argument('--latency-seconds', type=float, default=20.0)
     parser.add_argument('--rss-messages', type=int, default=200_000)
     parser.add_argument('--no-results', action='store_true',
                         help='write no docs/results files')
+    parser.add_argument('--no-pin', action='store_true',
+                        help='leave the driver and the node under test to the scheduler')
     args = parser.parse_args()
     if os.environ.get('BENCH_DEBUG'):
         faulthandler.dump_traceback_later(float(os.environ['BENCH_DEBUG']), exit=True)
@@ -328,12 +348,18 @@ def measure(args, res):
     from accel_selfcal.ros.calibrator_node import make_executor
 
     state_dir = tempfile.mkdtemp(prefix='bench_node_')
+    pins = None if args.no_pin else pinning()
+    _log('pinning: ' + ('none' if pins is None else
+                        f'driver on CPU {sorted(pins[0])}, node under test on CPU '
+                        f'{sorted(pins[1])}'))
     per_sample_us, per_xyz_us = in_process_costs()
     callback_us = callback_cost(state_dir)
     _log(f'pipeline.process, one sample (1, 3): {per_sample_us:.1f} us; process_xyz (the '
          f'node\'s path): {per_xyz_us:.1f} us; CalibratorNode callback (checks, process_xyz, '
          f'two publishes): {callback_us:.1f} us')
 
+    if pins is not None:
+        os.sched_setaffinity(0, pins[0])
     rclpy.init()
     node = rclpy.create_node('bench_driver')
     executor = make_executor()
@@ -353,7 +379,7 @@ def measure(args, res):
         # round hits the relays and the calibrators alike
         for kind in (KINDS if rnd % 2 == 0 else KINDS[::-1]):
             ns = f'/{kind}_{rnd}'
-            child = Child(kind, ns, state_dir)
+            child = Child(kind, ns, state_dir, None if pins is None else pins[1])
             driver = drivers[rnd, kind]
             try:
                 driver.wait_connected()
@@ -440,6 +466,7 @@ def measure(args, res):
              f'the bytes relay), p99 {lat["p99_ms"]:.3f} ms '
              f'({lat["p99_ms"] / ref["p99_ms"]:.2f}x; target p99 <= 2 ms)')
     figures.update({
+        'pinned': pins is not None,
         'rss_growth_bytes': int(rss['rss_growth_bytes']),
         'rss_growth_per_msg_bytes': round(rss['growth_per_msg_bytes'], 4),
         'pipeline_us_per_sample': round(per_sample_us, 2),

@@ -444,6 +444,8 @@ def measure(args, res):
              + f'), {r_msg:.2f}x the message relay ({mean["relay"]:.1f} us)')
         figures[f'cpu_ratio{tag}_vs_raw_relay'] = round(r_raw, 3)
         figures[f'cpu_ratio{tag}_vs_raw_relay_per_round'] = [round(v, 3) for v in per_raw]
+        figures[f'cpu_ratio{tag}_vs_raw_relay_range'] = [round(min(per_raw), 3),
+                                                         round(max(per_raw), 3)]
         figures[f'cpu_ratio{tag}_vs_raw_flag_relay'] = round(r_flag, 3)
         figures[f'cpu_ratio{tag}_vs_raw_flag_relay_per_round'] = [round(v, 3)
                                                                   for v in per_flag]

@@ -21,7 +21,7 @@ SDCC        := sdcc
 # The S08 image refines the median's coarse bin with 16 values (FW_FINE_SHIFT=4) to fit its
 # 512 B of RAM; the host and Cortex-M builds use 32 (the default, 5). See README.md.
 S08_SHIFT   := 4
-# ... and keeps the lagged mean length (no cluster model: FW_CLUSTERS=0, its 145 B of RAM
+# ... and keeps the lagged mean length (no cluster model: FW_CLUSTERS=0, its 225 B of RAM
 # are not there). The host and Cortex-M builds have FW_CLUSTERS=8 (the default).
 S08_DEFS    := -DFW_FINE_SHIFT=$(S08_SHIFT) -DFW_CLUSTERS=0
 SDCC_FLAGS  := -ms08 --std-c99 --opt-code-size -Iinclude $(S08_DEFS)
@@ -81,14 +81,14 @@ $(B)/sim/sim.ihx: $(SRC) $(HDR) targets/sim_main.c targets/fw_io.h
 	$(SDCC_S08) -Itargets -DPAINT_LO=0x7C00 -DPAINT_HI=0x7EF0 $(SIM_LAYOUT) \
 	    targets/sim_main.c $(B)/sim/accel_fw.rel -o $@
 
-# samples per vector in the simulator (6 vectors; about 10 s per 1000 samples here)
+# samples per vector in the simulator (6 vectors; about 0.5 s per 1000 samples here)
 SIM_SAMPLES ?= 6000
 sim-test: sim host
 	$(PYTHON) tools/sim_run.py --max-samples $(SIM_SAMPLES) $(SIM_PAINT) --json $(B)/sim/sim_results.json
 
 # -- the host's settings on the HCS08 (FW_FINE_SHIFT=5, FW_CLUSTERS=8) ---------------------
 # The build whose output agrees with the Python core within one count on every vector needs
-# about 11.4 KB of flash and 700 B of RAM on this core: it is sized for an HCS08 with 16 KB
+# about 11.7 KB of flash and 908 B of RAM on this core: it is sized for an HCS08 with 16 KB
 # of flash (0xC000-0xFFFF) and 1 KB of RAM (0x0060-0x045F), and run in the simulator
 # like the QG8's image, against the default host runner.
 SDCC_FULL   := $(SDCC) -ms08 --std-c99 --opt-code-size -Iinclude --stack-auto --out-fmt-ihx

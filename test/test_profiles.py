@@ -110,6 +110,31 @@ def test_stream_in_seconds_is_rate_free():
     assert np.all(diff <= np.maximum(0.01 * 9.80665, 0.5 * sd)), (diff, sd)
 
 
+def test_restored_state_takes_todays_prior_spread(ros_context, tmp_path):
+    # a state saved under another spread (here one 80 mg for every axis, as the node
+    # passed before the per-axis spreads) is restored with the profile's per-axis spread
+    from rclpy.parameter import Parameter
+
+    from accel_selfcal.ros.calibrator_node import CalibratorNode
+    path = str(tmp_path / 's.json')
+    common = [Parameter('input_units', value='m/s^2'), Parameter('save_period_s', value=0.0),
+              Parameter('state_file', value=path)]
+    node = CalibratorNode(context=ros_context, parameter_overrides=common + [
+        Parameter('prior_offset_std_g', value=0.08)])
+    try:
+        assert node._pipeline.config.offset_std_g == 0.08
+        node.save_state()
+    finally:
+        node.destroy_node()
+    node = CalibratorNode(context=ros_context, parameter_overrides=common)
+    try:
+        assert node._pipeline.config.offset_std_g == (0.05, 0.05, 0.08)
+        prior = node._pipeline.learners['gravity'].prior
+        np.testing.assert_allclose(prior.offset_std_g, [0.05, 0.05, 0.08])
+    finally:
+        node.destroy_node()
+
+
 @pytest.mark.parametrize('rate', [20.0, 100.0, 1000.0])
 def test_node_sizes_the_window_from_the_stamps(ros_context, tmp_path, rate):
     from rclpy.parameter import Parameter

@@ -98,6 +98,10 @@ def test_mobgap_in_its_units_through_the_node_reaches_the_floor(mobgap_runs, uni
     sd = np.asarray(cal.info['offset_sd_g'])
     per_g = 1.0 if units == 'g' else STANDARD_GRAVITY
     assert np.all(np.abs(cal.offset / per_g - truth) <= 2 * sd), (cal.offset, truth, sd)
+    # and an axis said to be learned moved most of the way from the prior (0) to the truth
+    for i, state in enumerate(axes):
+        if state != 'prior':
+            assert abs(cal.offset[i] / per_g - truth[i]) < 0.5 * abs(truth[i]), (i, cal.offset)
 
 
 def test_mobgap_g_and_si_give_the_same_calibrated_output(mobgap_runs):

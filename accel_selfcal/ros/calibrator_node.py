@@ -429,6 +429,11 @@ class CalibratorNode(Node):
             # Warm-up is a publishing policy, not part of the accumulators: today's wins.
             saved['warmup_windows'] = self._config.warmup_windows
             saved['min_reference_g'] = self._config.min_reference_g
+            # So is the prior's spread (the profile, prior_offset_std_g, prior_gain_std):
+            # the filter keeps its restored posterior, and its refits use today's prior.
+            for key in ('offset_std_g', 'gain_std'):
+                value = getattr(self._config, key)
+                saved[key] = list(value) if isinstance(value, tuple) else value
             state['config'] = saved
             pipeline = StreamingPipeline(self._config, self._prior)
             pipeline.set_state(state)

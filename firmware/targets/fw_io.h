@@ -6,7 +6,7 @@
  *         warmup, prior_zero2, prior_k), n (uint32), then n samples of 3 bytes.
  * Output: per sample: flag, out[3] (int16 LE); when it closed a window also med2[3]
  *         (int16 LE), exact, len_sum (uint32 LE), len_n (uint32 LE), len_err (uint32 LE);
- *         built with -DFW_IO_DEBUG, also n_cl and every cluster (n, sum[3], sq), to find
+ *         built with -DFW_IO_DEBUG, also n_cl and every cluster (n, sum[3], sq, mu[3], v), to find
  *         where a simulator run and the host first part.
  */
 #ifndef FW_IO_H
@@ -79,6 +79,10 @@ static void io_write_result(const FW_STATE_STORAGE fw_state *st, uint8_t flag, c
                     io_put32(st->cl[c].sum[ax]);
                 }
                 io_put32(st->cl[c].sq);
+                for (ax = 0; ax < FW_AXES; ax++) {
+                    io_put16(st->cl[c].mu[ax]);
+                }
+                io_put32(st->cl[c].v);
             }
         }
 #endif

@@ -4,7 +4,8 @@ Called by ``make -C firmware report`` after the builds. Writes
 docs/results/firmware_report.txt and .json through bench/_results.py (command, commit,
 date, load, cores) and ends with one JSON line.
 
-    python report.py [--sim-json build/sim/sim_results.json] [--callgrind-only]
+    python report.py [--sim-json build/sim/sim_results.json]
+                     [--sim-full-json build/simfull/sim_results.json] [--callgrind-only]
 """
 import argparse
 import json

@@ -38,8 +38,8 @@ from accel_selfcal.core.calibration import CalibrationMap
 from accel_selfcal.core.errors import InsufficientDataError, StateError
 from accel_selfcal.core.priors import Prior, prior_for
 # The still-window front end lives in core/windows.py; re-exported here for callers.
-from accel_selfcal.core.windows import (NORM_BAND_G, passive_windows,  # noqa: F401
-                                        robust_vectors, still_vectors)
+from accel_selfcal.core.windows import (NORM_BAND_G, midmean,  # noqa: F401
+                                        passive_windows, robust_vectors, still_vectors)
 
 #: Noise of one still window's norm, g (8-bit quantisation and sensor noise after the
 #: robust mean of a window, measured on the simulator's still windows: about 3 mg).
@@ -998,9 +998,7 @@ class GravityLearner:
             self.counts['rejected_motion'] += 1
             return
         if self.statistic == 'midmean':   # robust_vectors' midmean, without its checks
-            width = samples.shape[0]
-            cut = width // 4
-            vec = np.sort(samples, axis=0)[cut:width - cut].mean(axis=0).tolist()
+            vec = midmean(samples).tolist()
         else:
             vec = robust_vectors(samples[None], self.statistic)[0].tolist()
         (o0, o1, o2), (s0, s1, s2) = self._prior_fast
@@ -1177,10 +1175,11 @@ class GravityLearner:
         if idx.size == 0:
             return
         self.counts['quick_refits'] += 1
-        pt, ps = _full(self._prior_now(t))
+        pt, ps_free = _full(self._prior_now(t))
+        ps = ps_free
         start = np.concatenate([self._theta, self._cross])
         if self._held is not None:
-            pt, ps = pt.copy(), ps.copy()
+            pt, ps = pt.copy(), ps_free.copy()
             pt[self._held] = start[self._held]
             ps[self._held] *= 1e-6
         theta, info, resid, _ = _map_fit(start, pt, ps, mean, cov, weight,
@@ -1191,7 +1190,6 @@ class GravityLearner:
         # Laplace's covariance at the (conditional) MAP, with the noise scale of fit_bins;
         # a held (profiled) offset keeps at least its last full posterior's variance, plus
         # the random walk since, its correlations unchanged
-        _, ps_free = _full(self._prior_now(t))
         post = posterior_covariance(info, ps_free, _noise_scale(resid, weight))[:6, :6]
         if self._held is not None:
             a = self._held

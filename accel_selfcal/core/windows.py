@@ -51,10 +51,19 @@ def robust_vectors(blocks, statistic='midmean'):
     _check_statistic(statistic)
     if statistic == 'median':
         return np.median(blocks, axis=1)
-    width = blocks.shape[1]
+    return midmean(blocks, axis=1)
+
+
+def midmean(samples, axis=0):
+    """Return the mean of the central half of ``samples`` sorted along ``axis``, unchecked.
+
+    :func:`robust_vectors`' midmean, for a caller that has checked its float array (the
+    streaming gravity learner, one window at a time).
+    """
+    width = samples.shape[axis]
     cut = width // 4
-    ordered = np.sort(blocks, axis=1)
-    return ordered[:, cut:width - cut, :].mean(axis=1)
+    ordered = np.sort(samples, axis=axis)
+    return ordered[(slice(None),) * axis + (slice(cut, width - cut),)].mean(axis=axis)
 
 
 def _check_statistic(statistic):

@@ -475,6 +475,42 @@ def test_input_covariance_carried_into_output_units(harness_factory, tmp_path):
     assert h.cal[0].angular_velocity_covariance[0] == -1.0
 
 
+def _big_endian(le):
+    """Re-encode a little-endian Imu CDR message as big-endian CDR (same values)."""
+    import struct
+    sec, nanosec, flen = struct.unpack_from('<iII', le, 4)
+    tail = struct.unpack_from('<37d', le, len(le) - 37 * 8)
+    return (b'\x00\x00\x00\x00' + struct.pack('>iII', sec, nanosec, flen)
+            + le[16:len(le) - 37 * 8] + struct.pack('>37d', *tail))
+
+
+def test_per_message_caches_follow_each_message(harness_factory, tmp_path):
+    """The layout and covariance caches: a change of covariance or byte order is seen."""
+    from rclpy.serialization import serialize_message
+    h = harness_factory(base_overrides(tmp_path, output_units='m/s^2'))
+    sens = CalibrationMap.nominal(4.0).sensitivity
+    inv = 9.80665 / sens
+    covs = [np.diag([4.0, 9.0, 1.0]), np.zeros((3, 3)), np.diag([1.0, 1.0, 16.0]),
+            np.diag([4.0, 9.0, 1.0])]
+    sent = []
+    for i, cov in enumerate(covs * 2):
+        le = serialize_message(make_imu((i + 1) * PERIOD_NS, 'accel_link',
+                                        (120.0 + i, 128.0, 151.0),
+                                        covariance=cov.reshape(-1).tolist()))
+        sent.append(le if i < len(covs) else _big_endian(le))
+    for i, data in enumerate(sent):
+        h.pub.publish(data)
+        h.wait(lambda: len(h.cal) > i, what=f'message {i}')
+    own = h.node._pipeline.output_covariance() * 9.80665 ** 2
+    for i, msg in enumerate(h.cal):
+        cov = covs[i % len(covs)]
+        np.testing.assert_allclose(np.array(msg.linear_acceleration_covariance).reshape(3, 3),
+                                   cov * np.outer(inv, inv) + own, rtol=1e-12)
+        assert msg.linear_acceleration.x == pytest.approx(
+            (120.0 + i - 128.0) / sens[0] * 9.80665, rel=1e-12)
+    assert h.node.counters()['malformed'] == 0
+
+
 def test_covariance_is_published_from_the_posterior(harness_factory, tmp_path):
     """An unknown (all-zero) input covariance gets the calibration's: finite, positive."""
     h = harness_factory(base_overrides(tmp_path))

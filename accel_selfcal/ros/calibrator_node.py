@@ -225,6 +225,29 @@ _MIN_IMU_CDR = 16 + 1 + _IMU_TAIL
 _ACC_FROM_END = 12 * 8
 _COV_FROM_END = 9 * 8
 _ZERO_COV = bytes(_COV_FROM_END)
+
+
+class _Layout:
+    """One accepted message's layout: what the per-message path reads without checking.
+
+    ``head`` is the frame_id block (its length and bytes, NUL included) from byte 12;
+    ``fields`` unpacks stamp and linear_acceleration from byte 4 in one call.
+    """
+
+    __slots__ = ('n', 'order', 'head', 'acc', 'cdr', 'fields', 'vec3')
+
+    def __init__(self, data, cdr):
+        n = len(data)
+        flen = cdr.u32.unpack_from(data, 12)[0]
+        self.n = n
+        self.order = data[1]
+        self.head = bytes(data[12:16 + flen])
+        self.acc = n - _ACC_FROM_END
+        self.cdr = cdr
+        self.fields = struct.Struct(cdr.u32.format[0] + f'iI{self.acc - 12}x3d')
+        self.vec3 = cdr.vec3
+
+
 _TRUE_CDR = serialize_message(Bool(data=True))
 _FALSE_CDR = serialize_message(Bool(data=False))
 
@@ -325,6 +348,8 @@ class CalibratorNode(Node):
         self._store = StateStore(p['state_file'] or default_state_path(self._fq_name))
         self._lock_state()
         self._loss = LossCounter(self._expected_hz)
+        #: A stamp step in (0, _quiet_ns] is on time: no loss, no gap, nothing to check.
+        self._quiet_ns = min(self._loss.quiet_ns, self._gap_ns)
         self._throttle = KindThrottle(5.0)
         self._lost_mark = 0
         self._save_error = None
@@ -344,8 +369,8 @@ class CalibratorNode(Node):
         self._pipeline = StreamingPipeline(self._config, self._prior)
         self._restore()
 
-        # Per-message scratch, allocated once.
-        self._out = bytearray()
+        # Per-message caches: the input's layout, the output covariance's bytes.
+        self._cov_cache = (None, None, {})
 
         self._pub_cal = self.create_publisher(Imu, 'accel/calibrated', calibrated_qos())
         self._pub_active = self.create_publisher(Bool, 'accel/active', calibrated_qos())
@@ -384,6 +409,7 @@ class CalibratorNode(Node):
         """Lock the expected frame_id (None: the next sample's frame is adopted)."""
         self._frame = frame
         self._frame_cdr = None if frame is None else frame.encode('utf-8') + b'\x00'
+        self._layout = None  # the next message is checked field by field
 
     def _window_text(self):
         if self._probe is None and self._rate_hz is None:
@@ -463,48 +489,30 @@ class CalibratorNode(Node):
         on the way in and converting one back on the way out; the output is the input's
         bytes with linear_acceleration (and its covariance) rewritten, so the header and
         every other field pass through exactly.
+
+        A message laid out like the last accepted one (same length, byte order, frame_id)
+        is read with one precompiled unpack; anything else is checked field by field
+        first (:meth:`_learn_layout`). A stamp step within the expected period's slack
+        needs no further look; any other goes through :meth:`_stamp_ok`.
         """
         self._received += 1
-        n = len(data)
-        cdr = _CDR_LE if data[1:2] == b'\x01' else _CDR_BE
-        if n < _MIN_IMU_CDR:
-            return self._drop('malformed', f'{n} bytes is too short for an Imu')
-        flen = cdr.u32.unpack_from(data, 12)[0]
-        pos = 16 + flen
-        end = pos + (-(pos - 4) % 8) + _IMU_TAIL
-        if end != n or flen == 0:
-            return self._drop('malformed', f'{n} bytes, frame_id length {flen}')
-        x, y, z = cdr.vec3.unpack_from(data, n - _ACC_FROM_END)
+        lay = self._layout
+        if (lay is None or len(data) != lay.n or data[1] != lay.order
+                or not data.startswith(lay.head, 12)):
+            lay = self._learn_layout(data)
+            if lay is None:
+                return
+        sec, nanosec, x, y, z = lay.fields.unpack_from(data, 4)
         lo, hi = self._lo, self._hi
         if not (lo <= x <= hi and lo <= y <= hi and lo <= z <= hi):
             if math.isfinite(x) and math.isfinite(y) and math.isfinite(z):
                 return self._drop('out_of_range', f'({x}, {y}, {z}) outside [{lo}, {hi}]')
             return self._drop('non_finite', f'({x}, {y}, {z})')
-        frame = data[16:pos]
-        if frame != self._frame_cdr:
-            if self._frame_cdr is not None:
-                got = frame[:-1].decode('utf-8', 'replace')
-                return self._drop('frame_id', f'{got!r}, expected {self._frame!r}')
-            self._frame_cdr = bytes(frame)
-            self._frame = frame[:-1].decode('utf-8', 'replace')
-        sec, nanosec = cdr.stamp.unpack_from(data, 4)
         t = sec * 1_000_000_000 + nanosec
         last = self._last_t
-        if last is not None:
-            dt = t - last
-            if dt <= 0:
-                if dt == 0:
-                    return self._drop('repeated_stamp', f'stamp {t} ns seen before')
-                if -dt <= self._gap_ns:
-                    return self._drop('backwards_stamp', f'stamp {t} ns, {-dt} ns back')
-                self._event('clock_reset', f'stamps jumped back by {-dt / 1e9:.3f} s')
-            elif dt > self._gap_ns:
-                self._loss.step(dt)
-                self._event('gap', f'{dt / 1e9:.3f} s without samples')
-            else:
-                self._loss.step(dt)
-        if self._probe is not None:
-            self._probe_rate(t)
+        if (last is None or not 0 < t - last <= self._quiet_ns
+                or self._probe is not None) and not self._stamp_ok(t, last):
+            return
         try:
             gx, gy, gz, active = self._pipeline.process_xyz(x, y, z)
         except Exception as exc:  # noqa: BLE001 - one bad sample must never stop the node
@@ -516,18 +524,83 @@ class CalibratorNode(Node):
         if not (math.isfinite(gx) and math.isfinite(gy) and math.isfinite(gz)):
             return self._drop('non_finite_output', f'calibrated ({gx}, {gy}, {gz})')
         self._last_t = t
-        out = self._out
-        if len(out) != n:
-            out = self._out = bytearray(n)
-        out[:] = data
-        cdr.vec3.pack_into(out, n - _ACC_FROM_END, gx, gy, gz)
-        if not data.endswith(_ZERO_COV):
-            self._convert_covariance(cdr, out, n)
-        else:
-            out[n - _COV_FROM_END:] = self._posterior_cov_bytes(cdr)
-        self._pub_cal.publish(bytes(out))
+        self._pub_cal.publish(b''.join((data[:lay.acc], lay.vec3.pack(gx, gy, gz),
+                                        self._cov_blob(lay, data))))
         self._pub_active.publish(_TRUE_CDR if active else _FALSE_CDR)
         self._published += 1
+
+    def _learn_layout(self, data):
+        """Check a message's structure field by field; return its layout or None (dropped).
+
+        The layout (length, byte order, frame_id block, precompiled structs) is kept for
+        the messages after it; a frame_id other than the expected one is dropped here.
+        """
+        n = len(data)
+        if n < _MIN_IMU_CDR:
+            return self._drop('malformed', f'{n} bytes is too short for an Imu')
+        cdr = _CDR_LE if data[1:2] == b'\x01' else _CDR_BE
+        flen = cdr.u32.unpack_from(data, 12)[0]
+        pos = 16 + flen
+        end = pos + (-(pos - 4) % 8) + _IMU_TAIL
+        if end != n or flen == 0:
+            return self._drop('malformed', f'{n} bytes, frame_id length {flen}')
+        frame = data[16:pos]
+        if frame != self._frame_cdr:
+            if self._frame_cdr is not None:
+                got = frame[:-1].decode('utf-8', 'replace')
+                return self._drop('frame_id', f'{got!r}, expected {self._frame!r}')
+            self._frame_cdr = bytes(frame)
+            self._frame = frame[:-1].decode('utf-8', 'replace')
+        lay = self._layout = _Layout(data, cdr)
+        return lay
+
+    def _stamp_ok(self, t, last):
+        """Check a stamp beyond an on-time step: drops, gaps, losses, the rate probe.
+
+        Returns False when the sample was dropped (repeated or backwards stamp).
+        """
+        if last is not None:
+            dt = t - last
+            if dt <= 0:
+                if dt == 0:
+                    self._drop('repeated_stamp', f'stamp {t} ns seen before')
+                    return False
+                if -dt <= self._gap_ns:
+                    self._drop('backwards_stamp', f'stamp {t} ns, {-dt} ns back')
+                    return False
+                self._event('clock_reset', f'stamps jumped back by {-dt / 1e9:.3f} s')
+            elif dt > self._gap_ns:
+                self._loss.step(dt)
+                self._event('gap', f'{dt / 1e9:.3f} s without samples')
+            else:
+                self._loss.step(dt)
+        if self._probe is not None:
+            self._probe_rate(t)
+        return True
+
+    def _cov_blob(self, lay, data):
+        """Return the output's linear_acceleration_covariance as 72 bytes in ``lay``'s order.
+
+        The calibration's own covariance (:meth:`_posterior_cov`), plus the input's
+        covariance (input units^2) carried into the output unit where the input has one;
+        cached per map and per input covariance, so a steady stream computes it once.
+        """
+        cal = self._pipeline.calibration
+        cache = self._cov_cache
+        if cache[0] is not cal or cache[1] != self._scale or len(cache[2]) > 64:
+            cache = self._cov_cache = (cal, self._scale, {})
+        key = (lay.order, data[-_COV_FROM_END:])
+        blob = cache[2].get(key)
+        if blob is None:
+            cov = self._posterior_cov()
+            if key[1] != _ZERO_COV:
+                given = np.array(lay.cdr.cov.unpack(key[1])).reshape(3, 3)
+                inv = self._scale / cal.sensitivity
+                total = given * np.outer(inv, inv) + cov
+                if np.all(np.isfinite(total)):  # else the calibration's part, not a wrong sum
+                    cov = total
+            blob = cache[2][key] = lay.cdr.cov.pack(*cov.reshape(-1).tolist())
+        return blob
 
     def _probe_rate(self, t):
         """Collect stamps; after RATE_PROBE steps, size the window from window_seconds.
@@ -584,18 +657,6 @@ class CalibratorNode(Node):
             self.get_logger().warning(f'{detail}: window in progress reset, calibration '
                                       f'kept [{kind} {self._counts[kind]} so far]')
 
-    def _convert_covariance(self, cdr, out, n):
-        """Carry an input covariance (input units^2) into the output unit, in place.
-
-        The calibration's own covariance (:meth:`_posterior_cov`) is added to it.
-        """
-        cov = np.array(cdr.cov.unpack_from(out, n - _COV_FROM_END)).reshape(3, 3)
-        inv = self._scale / self._pipeline.calibration.sensitivity
-        cov = cov * np.outer(inv, inv) + self._posterior_cov()
-        if not np.all(np.isfinite(cov)):
-            cov = self._posterior_cov()  # the calibration's part rather than a wrong sum
-        cdr.cov.pack_into(out, n - _COV_FROM_END, *cov.reshape(-1).tolist())
-
     # -- issue 10: posterior covariance of the output (precomputed once per map) ---------
     def _posterior_cov(self):
         """Return the output covariance (3x3, output unit^2) of the map in force.
@@ -611,15 +672,6 @@ class CalibratorNode(Node):
             cached = (key, cov, {})
             self._post_cov_cache = cached
         return cached[1]
-
-    def _posterior_cov_bytes(self, cdr):
-        """Return :meth:`_posterior_cov` packed as 9 doubles in ``cdr``'s byte order."""
-        cov = self._posterior_cov()
-        packed = self._post_cov_cache[2]
-        blob = packed.get(cdr.cov.format)
-        if blob is None:
-            blob = packed[cdr.cov.format] = cdr.cov.pack(*cov.reshape(-1).tolist())
-        return blob
 
     # -- factory calibration -------------------------------------------------------------
     def _on_factory(self, msg):

@@ -47,11 +47,13 @@ class LossCounter:
 
     def __init__(self, expected_hz):
         self.period_ns = 1e9 / float(expected_hz)
+        #: The longest step that loses nothing (1.5 periods).
+        self.quiet_ns = 1.5 * self.period_ns
         self.lost = 0
 
     def step(self, dt_ns):
         """Return how many samples a stamp difference of dt_ns says were lost; add them up."""
-        if dt_ns <= 1.5 * self.period_ns:
+        if dt_ns <= self.quiet_ns:
             return 0
         missing = int(round(dt_ns / self.period_ns)) - 1
         self.lost += missing

@@ -264,31 +264,38 @@ def _full(prior):
             np.concatenate([prior.std, np.full(3, CROSS_AXIS_STD)]))
 
 
-def _residuals(theta, mean, cov):
+def _residuals(theta, mean, cov, with_jacobian=True):
     """Return sphere residuals (g) of the bins and their Jacobian (B, 9).
 
     ``theta`` = offsets, sensitivities (raw units) and the symmetric cross-axis terms
     ``(S_xy, S_xz, S_yz)``: the norm of ``(I + E)^-1 x`` is ``|x| - x^T S x / |x|`` to
     first order in ``E``, with ``S = (E + E^T) / 2`` (the antisymmetric part is a
-    rotation, invisible in norms).
+    rotation, invisible in norms). ``with_jacobian=False`` returns ``(residuals, None)``
+    (a line search's trial costs need no Jacobian).
     """
     offset, sens = theta[:3], theta[3:6]
-    cross = theta[6:9] if len(theta) >= 9 else np.zeros(3)   # 6 values: no cross-axis
+    full = len(theta) >= 9   # 6 values: no cross-axis
     x = (mean - offset) / sens
-    norm = np.linalg.norm(x, axis=1)
+    norm = np.sqrt(np.einsum('bi,bi->b', x, x))
     norm = np.maximum(norm, 1e-9)
     u = x / norm[:, None]
     # second-order correction for the spread of directions inside a bin: the mean of
-    # norm(x) over the bin is norm(mean x) + tr(P C P) / (2 norm), P = I - u u^T
-    cov_x = cov / np.outer(sens, sens)[None, :, :]
-    trace = np.trace(cov_x, axis1=1, axis2=2)
-    radial = np.einsum('bi,bij,bj->b', u, cov_x, u)
+    # norm(x) over the bin is norm(mean x) + tr(P C P) / (2 norm), P = I - u u^T, with
+    # C the bin's covariance in calibrated units (cov / (s s^T)): tr C - u^T C u
+    inv = 1.0 / sens
+    v = u * inv
+    trace = np.diagonal(cov, axis1=1, axis2=2) @ (inv * inv)
+    radial = np.einsum('bi,bij,bj->b', v, cov, v)
     pairs = np.stack([x[:, 0] * x[:, 1], x[:, 0] * x[:, 2], x[:, 1] * x[:, 2]], axis=1)
-    resid = norm - 1.0 + 0.5 * (trace - radial) / norm - 2.0 * (pairs @ cross) / norm
-    jac = np.empty((mean.shape[0], 9 if len(theta) >= 9 else 6))
-    jac[:, :3] = -u / sens
-    jac[:, 3:6] = -u * x / sens
-    if jac.shape[1] == 9:
+    resid = norm - 1.0 + 0.5 * (trace - radial) / norm
+    if full:
+        resid -= 2.0 * (pairs @ theta[6:9]) / norm
+    if not with_jacobian:
+        return resid, None
+    jac = np.empty((mean.shape[0], 9 if full else 6))
+    jac[:, :3] = -v
+    jac[:, 3:6] = -v * x
+    if full:
         jac[:, 6:] = -2.0 * pairs / norm[:, None]
     return resid, jac
 
@@ -311,7 +318,7 @@ def _map_fit(theta0, prior_theta, prior_std, mean, cov, bin_weight, max_iter=40,
     cut = HUBER_SIGMAS * np.sqrt(noise_var)
 
     def objective(th):
-        r, _ = _residuals(th, mean, cov)
+        r, _ = _residuals(th, mean, cov, with_jacobian=False)
         a = np.abs(r)
         rho = np.where(a <= cut, 0.5 * r * r, cut * (a - 0.5 * cut))
         return float(np.sum(rho / noise_var)
@@ -468,7 +475,7 @@ def bins_error(bins, cal):
     if idx.size == 0:
         return 0.0
     theta = np.concatenate([cal.offset, cal.sensitivity, np.zeros(3)])
-    resid, _ = _residuals(theta, mean, cov)
+    resid, _ = _residuals(theta, mean, cov, with_jacobian=False)
     return float(np.sum(weight * np.abs(resid)) / np.sum(weight))
 
 

@@ -133,13 +133,14 @@ MUTATIONS = [
        "self._scale = STANDARD_GRAVITY if p['output_units'] == 'm/s^2' else 1.0",
        'self._scale = 1.0', T_NODE),
     _m('node_frame_check_removed', 'a sample of another frame_id is published', NODE,
-       '            if self._frame_cdr is not None:\n',
-       '            if False:\n', T_NODE),
+       '        if self._frame_cdr is not None and frame != self._frame_cdr:\n',
+       '        if False:\n', T_NODE),
     _m('node_range_check_z', 'z outside [input_min, input_max] is not dropped', NODE,
        'if not (lo <= x <= hi and lo <= y <= hi and lo <= z <= hi):',
        'if not (lo <= x <= hi and lo <= y <= hi):', T_NODE),
     _m('node_repeated_stamp_published', 'a repeated stamp is published twice', NODE,
-       "return self._drop('repeated_stamp', f'stamp {t} ns seen before')", 'pass', T_NODE),
+       "self._drop('repeated_stamp', f'stamp {t} ns seen before')\n"
+       '                    return False\n', 'pass\n', T_NODE),
     _m('node_reset_keeps_learning', '~/reset_calibration keeps the learned state', NODE,
        '        self._pipeline = StreamingPipeline(self._config, self._prior)\n'
        '        self._set_frame(self._want_frame)\n',

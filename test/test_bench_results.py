@@ -41,3 +41,19 @@ def test_sweep_without_the_real_recordings_says_what_it_skipped(tmp_path):
     assert record['figures']['real_data'] is False
     assert [s['what'] for s in record['skipped']] == ['real mobgap columns']
     assert record['figures']['chosen']['window_size'] in (10, 20, 40, 60)
+
+
+def test_every_hand_mutation_still_applies():
+    """Each edit of bench/mutations.py finds its target exactly once in today's code.
+
+    A refactor that moves a target makes that mutation "not applicable" and quietly
+    shrinks the suite's measured strength; this says which one at once.
+    """
+    import mutations
+    stale = []
+    for mutation in mutations.MUTATIONS:
+        for path, original, _ in mutation.edits:
+            found = (REPO / path).read_text().count(original)
+            if found != 1:
+                stale.append(f'{mutation.name}: {path} has the target {found} times')
+    assert not stale, stale

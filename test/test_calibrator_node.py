@@ -511,6 +511,18 @@ def test_per_message_caches_follow_each_message(harness_factory, tmp_path):
     assert h.node.counters()['malformed'] == 0
 
 
+def test_a_dropped_sample_never_locks_the_frame(harness_factory, tmp_path):
+    """With no frame_id parameter the first sample that passes locks it, not a bad one."""
+    h = harness_factory(base_overrides(tmp_path))
+    raw = np.array([[np.nan, 128.0, 151.0], [300.0, 128.0, 151.0], [128.0, 128.0, 151.0],
+                    [128.0, 128.0, 151.0], [128.0, 128.0, 151.0]])
+    frames = ['stray_link', 'stray_link', 'accel_link', 'stray_link', 'accel_link']
+    h.feed(raw, stamps(len(raw)), frames)
+    counts = h.node.counters()
+    assert (counts['non_finite'], counts['out_of_range'], counts['frame_id']) == (1, 1, 1)
+    assert [m.header.frame_id for m in h.cal] == ['accel_link', 'accel_link']
+
+
 def test_covariance_is_published_from_the_posterior(harness_factory, tmp_path):
     """An unknown (all-zero) input covariance gets the calibration's: finite, positive."""
     h = harness_factory(base_overrides(tmp_path))

@@ -210,7 +210,6 @@ class _Cdr:
 
     def __init__(self, order):
         self.u32 = struct.Struct(order + 'I')
-        self.stamp = struct.Struct(order + 'iI')
         self.vec3 = struct.Struct(order + '3d')
         self.cov = struct.Struct(order + '9d')
 
@@ -228,7 +227,7 @@ _ZERO_COV = bytes(_COV_FROM_END)
 
 
 class _Layout:
-    """One accepted message's layout: what the per-message path reads without checking.
+    """A checked message's layout: what the per-message path then reads without checking.
 
     ``head`` is the frame_id block (its length and bytes, NUL included) from byte 12;
     ``fields`` unpacks stamp and linear_acceleration from byte 4 in one call.
@@ -369,8 +368,9 @@ class CalibratorNode(Node):
         self._pipeline = StreamingPipeline(self._config, self._prior)
         self._restore()
 
-        # Per-message caches: the input's layout, the output covariance's bytes.
-        self._cov_cache = (None, None, {})
+        # Per-message cache of the output covariance's bytes (the input's layout is
+        # cached by _set_frame's reset and _learn_layout).
+        self._cov_cache = (None, None, None, {})
 
         self._pub_cal = self.create_publisher(Imu, 'accel/calibrated', calibrated_qos())
         self._pub_active = self.create_publisher(Bool, 'accel/active', calibrated_qos())
@@ -490,10 +490,11 @@ class CalibratorNode(Node):
         bytes with linear_acceleration (and its covariance) rewritten, so the header and
         every other field pass through exactly.
 
-        A message laid out like the last accepted one (same length, byte order, frame_id)
-        is read with one precompiled unpack; anything else is checked field by field
-        first (:meth:`_learn_layout`). A stamp step within the expected period's slack
-        needs no further look; any other goes through :meth:`_stamp_ok`.
+        A message laid out like the last one that passed the structure and frame_id
+        checks (same length, byte order, frame_id block) is read with one precompiled
+        unpack; anything else is checked field by field first (:meth:`_learn_layout`).
+        A stamp step within the expected period's slack needs no further look; any other,
+        and every stamp while the rate probe runs, goes through :meth:`_stamp_ok`.
         """
         self._received += 1
         lay = self._layout
@@ -505,9 +506,9 @@ class CalibratorNode(Node):
         sec, nanosec, x, y, z = lay.fields.unpack_from(data, 4)
         lo, hi = self._lo, self._hi
         if not (lo <= x <= hi and lo <= y <= hi and lo <= z <= hi):
-            if math.isfinite(x) and math.isfinite(y) and math.isfinite(z):
-                return self._drop('out_of_range', f'({x}, {y}, {z}) outside [{lo}, {hi}]')
-            return self._drop('non_finite', f'({x}, {y}, {z})')
+            return self._drop_value(x, y, z)
+        if lay is not self._layout:
+            self._adopt(lay)
         t = sec * 1_000_000_000 + nanosec
         last = self._last_t
         if (last is None or not 0 < t - last <= self._quiet_ns
@@ -529,11 +530,19 @@ class CalibratorNode(Node):
         self._pub_active.publish(_TRUE_CDR if active else _FALSE_CDR)
         self._published += 1
 
-    def _learn_layout(self, data):
-        """Check a message's structure field by field; return its layout or None (dropped).
+    def _drop_value(self, x, y, z):
+        """Drop a sample whose value is outside [input_min, input_max] or not finite."""
+        if math.isfinite(x) and math.isfinite(y) and math.isfinite(z):
+            return self._drop('out_of_range', f'({x}, {y}, {z}) outside [{self._lo}, '
+                                              f'{self._hi}]')
+        return self._drop('non_finite', f'({x}, {y}, {z})')
 
-        The layout (length, byte order, frame_id block, precompiled structs) is kept for
-        the messages after it; a frame_id other than the expected one is dropped here.
+    def _learn_layout(self, data):
+        """Check a message's structure and frame_id; return its layout, or None (dropped).
+
+        The layout (length, byte order, frame_id block, precompiled structs) is kept by
+        :meth:`_adopt` once the sample's value has passed too. A message with a wrong
+        frame_id is a ``frame_id`` drop whatever its values.
         """
         n = len(data)
         if n < _MIN_IMU_CDR:
@@ -545,14 +554,20 @@ class CalibratorNode(Node):
         if end != n or flen == 0:
             return self._drop('malformed', f'{n} bytes, frame_id length {flen}')
         frame = data[16:pos]
-        if frame != self._frame_cdr:
-            if self._frame_cdr is not None:
-                got = frame[:-1].decode('utf-8', 'replace')
-                return self._drop('frame_id', f'{got!r}, expected {self._frame!r}')
-            self._frame_cdr = bytes(frame)
-            self._frame = frame[:-1].decode('utf-8', 'replace')
-        lay = self._layout = _Layout(data, cdr)
-        return lay
+        if self._frame_cdr is not None and frame != self._frame_cdr:
+            got = frame[:-1].decode('utf-8', 'replace')
+            return self._drop('frame_id', f'{got!r}, expected {self._frame!r}')
+        return _Layout(data, cdr)
+
+    def _adopt(self, lay):
+        """Keep ``lay`` for the next messages; lock its frame_id if none is locked yet.
+
+        Called once its sample's value passed, so a bad sample never locks the frame.
+        """
+        self._layout = lay
+        if self._frame_cdr is None:
+            self._frame_cdr = lay.head[4:]
+            self._frame = lay.head[4:-1].decode('utf-8', 'replace')
 
     def _stamp_ok(self, t, last):
         """Check a stamp beyond an on-time step: drops, gaps, losses, the rate probe.
@@ -583,14 +598,17 @@ class CalibratorNode(Node):
 
         The calibration's own covariance (:meth:`_posterior_cov`), plus the input's
         covariance (input units^2) carried into the output unit where the input has one;
-        cached per map and per input covariance, so a steady stream computes it once.
+        cached per pipeline, map and input covariance, so a steady stream computes it once
+        (a reset's new pipeline starts from the same prior object, hence the pipeline).
         """
-        cal = self._pipeline.calibration
+        pipe = self._pipeline
+        cal = pipe.calibration
         cache = self._cov_cache
-        if cache[0] is not cal or cache[1] != self._scale or len(cache[2]) > 64:
-            cache = self._cov_cache = (cal, self._scale, {})
+        if (cache[0] is not pipe or cache[1] is not cal or cache[2] != self._scale
+                or len(cache[3]) > 64):
+            cache = self._cov_cache = (pipe, cal, self._scale, {})
         key = (lay.order, data[-_COV_FROM_END:])
-        blob = cache[2].get(key)
+        blob = cache[3].get(key)
         if blob is None:
             cov = self._posterior_cov()
             if key[1] != _ZERO_COV:
@@ -599,7 +617,7 @@ class CalibratorNode(Node):
                 total = given * np.outer(inv, inv) + cov
                 if np.all(np.isfinite(total)):  # else the calibration's part, not a wrong sum
                     cov = total
-            blob = cache[2][key] = lay.cdr.cov.pack(*cov.reshape(-1).tolist())
+            blob = cache[3][key] = lay.cdr.cov.pack(*cov.reshape(-1).tolist())
         return blob
 
     def _probe_rate(self, t):
@@ -665,13 +683,13 @@ class CalibratorNode(Node):
         (``StreamingPipeline.output_covariance``, cached per map), in the output unit.
         """
         pipe = self._pipeline
-        key = (pipe.calibration, self._scale)
+        cal = pipe.calibration
         cached = getattr(self, '_post_cov_cache', None)
-        if cached is None or cached[0][0] is not key[0] or cached[0][1] != key[1]:
+        if (cached is None or cached[0] is not pipe or cached[1] is not cal
+                or cached[2] != self._scale):
             cov = pipe.output_covariance() * self._scale ** 2
-            cached = (key, cov, {})
-            self._post_cov_cache = cached
-        return cached[1]
+            cached = self._post_cov_cache = (pipe, cal, self._scale, cov)
+        return cached[3]
 
     # -- factory calibration -------------------------------------------------------------
     def _on_factory(self, msg):

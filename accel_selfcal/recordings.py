@@ -11,8 +11,13 @@ Column names and the unit are found in the header (``t_s``/``time``/``timestamp`
 ``ax ay az``/``acc_x``/``x``...; a unit in the names such as ``ax_g``, ``acc_x[m/s^2]``,
 ``raw_x``) or given (``--columns T,X,Y,Z``, ``--units``); when the header allows more than
 one reading, or says no unit, the error says what to give. Time is in seconds unless the
-column's name says ``_ms``, ``_us`` or ``_ns``. A ``label`` column, if present, becomes the
-labels. ``.npy``: an (N, 4) array ``[t, x, y, z]`` (t in s, or integer ns), unit given.
+column's name says ``_ms``, ``_us`` or ``_ns`` (or ``--time-unit``). The header may follow
+blank lines, ``#`` comments or a preamble; the delimiter is a comma, a semicolon (a decimal
+comma then read too) or a tab. A ``label`` column, if present, becomes the labels. A
+median sample rate outside :data:`PLAUSIBLE_RATE_HZ`, or values whose magnitude says the
+other of g and m/s^2, is refused with the fix in the reason.
+
+``.npy``: an (N, 4) array ``[t, x, y, z]`` (t in s, or integer ns), unit given.
 ``.npz``: arrays named as the CSV columns (or ``t``/``t_s``/``t_ns`` and ``acc`` (N, 3)),
 optionally ``units`` and ``labels``. Times must increase strictly.
 """
@@ -27,7 +32,17 @@ from accel_selfcal.core.types import Recording
 from accel_selfcal.core.units import INPUT_UNITS
 
 #: Suffixes read by the loaders here; anything else is handed to the bag reader.
-SUFFIXES = ('.csv', '.txt', '.npy', '.npz')
+SUFFIXES = ('.csv', '.txt', '.tsv', '.npy', '.npz')
+#: Delimiters a CSV header is tried with (the one giving the most fields wins).
+_DELIMITERS = (',', ';', '\t')
+#: How many lines from the top are searched for the header (preambles, comments, blanks).
+_HEADER_SEARCH_LINES = 60
+#: A median sample rate outside this (Hz) means the time unit was misread.
+PLAUSIBLE_RATE_HZ = (0.5, 100_000.0)
+#: Where body-worn accelerometers' rates are (Hz): the unit suggested when two would do.
+TYPICAL_RATE_HZ = (5.0, 5_000.0)
+#: Nanoseconds per unit of ``--time-unit``.
+TIME_UNITS = {'s': 1_000_000_000, 'ms': 1_000_000, 'us': 1_000, 'ns': 1}
 
 _TIME_NAMES = ('t', 't_s', 'time', 'time_s', 'timestamp', 'stamp', 'seconds', 'sec', 'ts',
                't_ms', 'time_ms', 'timestamp_ms', 't_us', 'time_us', 'timestamp_us',
@@ -37,7 +52,7 @@ _TIME_SCALE = {'ns': 1, 'us': 1_000, 'ms': 1_000_000}
 _STEMS = ('a', 'acc', 'accel', 'acceleration', 'linear_acceleration', 'raw', '')
 _UNIT_WORDS = {'g': 'g', 'm/s^2': 'm/s^2', 'm/s2': 'm/s^2', 'ms2': 'm/s^2', 'mps2': 'm/s^2',
                'ms-2': 'm/s^2', 'm_s2': 'm/s^2', 'm_s^2': 'm/s^2', 'counts': 'counts',
-               'count': 'counts', 'lsb': 'counts', 'raw': 'counts'}
+               'count': 'counts', 'lsb': 'counts', 'raw': 'counts', 'm/s²': 'm/s^2'}
 
 
 class RecordingError(ValueError):
@@ -52,6 +67,10 @@ def add_input_arguments(parser):
     parser.add_argument('--columns', default=None, metavar='T,X,Y,Z',
                         help='CSV/npz column names of time and the three axes (default: '
                              'found in the header)')
+    parser.add_argument('--time-unit', choices=sorted(TIME_UNITS), default=None,
+                        help='unit of the time column of a CSV or NumPy input (default: '
+                             'from its name, e.g. t_ms; else s, or ns for integer .npy '
+                             'times)')
 
 
 def read_input(path, args=None, progress=None):
@@ -66,6 +85,7 @@ def read_input(path, args=None, progress=None):
     """
     units = getattr(args, 'units', None)
     columns = getattr(args, 'columns', None)
+    time_unit = getattr(args, 'time_unit', None)
     path = pathlib.Path(path)
     suffix = path.suffix.lower()
     if suffix not in SUFFIXES or path.is_dir():
@@ -77,75 +97,119 @@ def read_input(path, args=None, progress=None):
     if not path.is_file():
         raise RecordingError(f'no file at {path}')
     if suffix == '.npy':
-        return load_npy(path, units)
+        return load_npy(path, units, time_unit)
     if suffix == '.npz':
-        return load_npz(path, units, columns)
-    return load_csv(path, units, columns)
+        return load_npz(path, units, columns, time_unit)
+    return load_csv(path, units, columns, time_unit)
 
 
 # -- CSV --------------------------------------------------------------------------------------
-def load_csv(path, units=None, columns=None):
-    """Return the Recording of a CSV file (see the module's docstring for the format)."""
+def load_csv(path, units=None, columns=None, time_unit=None):
+    """Return the Recording of a CSV file (see the module's docstring for the format).
+
+    The header is the first line (of the first ``_HEADER_SEARCH_LINES``, past blank lines,
+    ``#`` comments and a preamble) whose names hold a time and three acceleration columns
+    (or ``columns``); its delimiter is a comma, a semicolon or a tab, whichever splits it
+    into the most fields. Quoted fields, a UTF-8 byte-order mark and, with semicolons, a
+    decimal comma are read.
+    """
     path = pathlib.Path(path)
-    try:
-        with path.open(newline='') as handle:
-            reader = csv.reader(handle)
-            header = next(reader, None)
-            while header is not None and not ''.join(header).strip():
-                header = next(reader, None)
-    except (OSError, UnicodeDecodeError) as exc:
-        raise RecordingError(f'{path}: cannot read: {exc}') from None
-    if header is None:
-        raise RecordingError(f'{path}: empty file (need a header row and samples)')
-    header = [h.strip() for h in header]
-    t_name, axes, found_units = _pick_columns(header, columns, str(path))
+    line_no, delim, header, t_name, axes, found_units = _find_header(path, columns)
     units = _resolve_units(units, found_units, axes, str(path))
     idx = [header.index(name) for name in (t_name, *axes)]
+    decimal_comma = delim == ';' and _decimal_comma(path, line_no, idx)
     try:
-        with warnings.catch_warnings():  # an empty body is answered below, in one line
-            warnings.simplefilter('ignore', UserWarning)
-            data = np.loadtxt(path, delimiter=',', skiprows=1, usecols=idx, ndmin=2,
-                              dtype=np.float64)
-    except ValueError as exc:
-        raise RecordingError(f'{path}: {_number_problem(path, header, idx, exc)}') from None
+        with warnings.catch_warnings(), path.open(encoding='utf-8-sig', newline='') as handle:
+            warnings.simplefilter('ignore', UserWarning)  # an empty body: answered below
+            lines = (ln.replace(',', '.') for ln in handle) if decimal_comma else handle
+            data = np.loadtxt(lines, delimiter=delim, skiprows=line_no + 1, usecols=idx,
+                              ndmin=2, dtype=np.float64, quotechar='"', comments='#')
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise RecordingError(f'{path}: {_number_problem(path, line_no, delim, header, idx, exc)}'
+                             ) from None
     if data.shape[0] == 0:
         raise RecordingError(f'{path}: no samples after the header')
     labels = None
     if 'label' in header:
-        labels = _labels(path, header.index('label'), data.shape[0])
-    return _recording(path, data[:, 0], data[:, 1:4], _time_scale(t_name), units, labels,
-                      'csv', {'time': t_name, 'axes': list(axes)})
+        labels = _labels(path, line_no, delim, header.index('label'), data.shape[0])
+    scale = TIME_UNITS[time_unit] if time_unit else _time_scale(t_name)
+    return _recording(path, data[:, 0], data[:, 1:4], scale, units, labels, 'csv',
+                      {'time': t_name, 'axes': list(axes)}, explicit=bool(
+                          time_unit or _time_scale(t_name, None)))
 
 
-def _number_problem(path, header, idx, exc):
-    """Return which row and column hold what is not a number (for the one-line error)."""
-    with path.open(newline='') as handle:
-        reader = csv.reader(handle)
-        next(reader, None)
-        for row_no, row in enumerate(reader, start=2):
-            if not ''.join(row).strip():
+def _rows(path, start, delim):
+    """Yield ``(line number, fields)`` of the data rows after line ``start`` (no comments)."""
+    with path.open(encoding='utf-8-sig', newline='') as handle:
+        for row_no, row in enumerate(csv.reader(handle, delimiter=delim), start=1):
+            if row_no <= start + 1 or not ''.join(row).strip():
                 continue
+            if row[0].lstrip().startswith('#'):
+                continue
+            yield row_no, row
+
+
+def _find_header(path, columns):
+    """Return ``(line index, delimiter, names, time, axes, unit)`` of the header line."""
+    first_error = None
+    try:
+        with path.open(encoding='utf-8-sig', newline='') as handle:
+            lines = [handle.readline() for _ in range(_HEADER_SEARCH_LINES)]
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RecordingError(f'{path}: cannot read: {exc}') from None
+    seen = False
+    for line_no, line in enumerate(lines):
+        text = line.strip()
+        if not text or text.startswith('#'):
+            continue
+        seen = True
+        delim = max(_DELIMITERS, key=lambda d: len(next(csv.reader([text], delimiter=d))))
+        names = [h.strip() for h in next(csv.reader([text], delimiter=delim))]
+        try:
+            t_name, axes, unit = _pick_columns(names, columns, str(path))
+        except RecordingError as exc:
+            if 'ambiguous' in str(exc):
+                raise
+            first_error = first_error or exc
+            continue
+        return line_no, delim, names, t_name, axes, unit
+    if not seen:
+        raise RecordingError(f'{path}: empty file (need a header row and samples)')
+    raise first_error
+
+
+def _decimal_comma(path, line_no, idx):
+    """Return whether a semicolon-separated file writes its numbers with a decimal comma."""
+    for _, row in _rows(path, line_no, ';'):
+        cells = [row[i] for i in idx if i < len(row)]
+        return any(',' in c and '.' not in c for c in cells)
+    return False
+
+
+def _number_problem(path, line_no, delim, header, idx, exc):
+    """Return which row and column hold what is not a number (for the one-line error)."""
+    try:
+        for row_no, row in _rows(path, line_no, delim):
             for i in idx:
                 cell = row[i].strip() if i < len(row) else ''
                 try:
-                    float(cell)
+                    float(cell.replace(',', '.') if delim == ';' else cell)
                 except ValueError:
                     what = f'{cell!r}' if cell else 'nothing'
                     return f'line {row_no}, column {header[i]!r}: {what} is not a number'
+    except UnicodeDecodeError as err:
+        return f'not UTF-8 text ({err.reason} at byte {err.start})'
     return str(exc).splitlines()[0]
 
 
-def _labels(path, col, n):
-    with path.open(newline='') as handle:
-        reader = csv.reader(handle)
-        next(reader, None)
-        values = [row[col].strip() if col < len(row) else '' for row in reader
-                  if ''.join(row).strip()]
+def _labels(path, line_no, delim, col, n):
+    values = [row[col].strip() if col < len(row) else ''
+              for _, row in _rows(path, line_no, delim)]
     return np.asarray(values[:n], dtype=object) if len(values) >= n else None
 
 
 # -- NumPy ------------------------------------------------------------------------------------
-def load_npy(path, units=None):
+def load_npy(path, units=None, time_unit=None):
     """Return the Recording of an (N, 4) ``[t, x, y, z]`` ``.npy`` array (unit given)."""
     path = pathlib.Path(path)
     try:
@@ -164,13 +228,16 @@ def load_npy(path, units=None):
     if units is None:
         raise RecordingError(f'{path}: a .npy file carries no unit: give --units '
                              f'({" | ".join(INPUT_UNITS)})')
-    scale = 1 if arr.dtype.kind in 'iu' else 1_000_000_000
+    scale = TIME_UNITS[time_unit] if time_unit else (
+        1 if arr.dtype.kind in 'iu' else 1_000_000_000)
+    unit = {v: k for k, v in TIME_UNITS.items()}[scale]
     return _recording(path, arr[:, 0], arr[:, 1:4].astype(np.float64), scale, units, None,
-                      'npy', {'time': 'column 0 (' + ('ns' if scale == 1 else 's') + ')',
-                              'axes': ['column 1', 'column 2', 'column 3']})
+                      'npy', {'time': f'column 0 ({unit})',
+                              'axes': ['column 1', 'column 2', 'column 3']},
+                      explicit=time_unit is not None)
 
 
-def load_npz(path, units=None, columns=None):
+def load_npz(path, units=None, columns=None, time_unit=None):
     """Return the Recording of a ``.npz`` file (arrays named like CSV columns)."""
     path = pathlib.Path(path)
     try:
@@ -203,25 +270,29 @@ def load_npz(path, units=None, columns=None):
             raise RecordingError(f'{path}: {name!r} is not numeric (dtype {col.dtype})')
     if cols[0].shape[0] == 0:
         raise RecordingError(f'{path}: no samples')
-    scale = _time_scale(t_name)
+    scale = TIME_UNITS[time_unit] if time_unit else _time_scale(t_name)
     t = cols[0]
     if labels is not None:
         labels = np.asarray(labels).astype(str).astype(object).reshape(-1)
         if labels.shape[0] != cols[0].shape[0]:
             labels = None
     return _recording(path, t, np.stack(cols[1:], axis=1).astype(np.float64), scale, units,
-                      labels, 'npz', {'time': t_name, 'axes': list(axes)})
+                      labels, 'npz', {'time': t_name, 'axes': list(axes)},
+                      explicit=bool(time_unit or _time_scale(t_name, None)))
 
 
 # -- shared -----------------------------------------------------------------------------------
-def _time_scale(name):
-    """Return nanoseconds per unit of a time column from its name (seconds by default)."""
-    low = name.lower()
+def _time_scale(name, default=1_000_000_000):
+    """Return nanoseconds per unit of a time column from its name (``default`` if none)."""
+    low = name.lower().replace(' ', '')
     for suffix, scale in _TIME_SCALE.items():
         if low.endswith('_' + suffix) or low.endswith(f'[{suffix}]') or low.endswith(
                 f'({suffix})'):
             return scale
-    return 1_000_000_000
+    for word in ('s', 'sec'):
+        if low.endswith('_' + word) or low.endswith(f'[{word}]') or low.endswith(f'({word})'):
+            return 1_000_000_000
+    return default
 
 
 def _split_unit(name):
@@ -274,7 +345,7 @@ def _pick_columns(names, columns, where):
         plain = [t for t in triples if t[0] in _STEMS]
         triples = plain if len(plain) == 1 else triples
     if not times or not triples:
-        lacks = ' and '.join(w for w, ok in (('a time column', times),
+        lacks = ' and '.join(w for w, ok in (('time column', times),
                                              ('three acceleration columns', triples)) if not ok)
         raise RecordingError(f'{where}: missing columns: no {lacks} found in '
                              f'{", ".join(names) or "an empty header"}; give --columns '
@@ -298,28 +369,85 @@ def _resolve_units(given, found, axes, where):
                          f'give --units ({" | ".join(INPUT_UNITS)})')
 
 
-def _recording(path, t, xyz, scale, units, labels, reader, columns):
-    """Check times and values; return the Recording."""
+def _recording(path, t, xyz, scale, units, labels, reader, columns, explicit=False):
+    """Check times and values; return the Recording.
+
+    The times must increase strictly, and their median step must give a rate within
+    :data:`PLAUSIBLE_RATE_HZ` in the unit they are read in (``scale`` ns per unit): else
+    the error says which unit would (``--time-unit``). ``explicit``: the unit was named
+    (column suffix or ``--time-unit``), so the error says so rather than guessing.
+    """
     t = np.asarray(t)
+    if t.dtype.kind == 'f' and not np.all(np.isfinite(t)):
+        bad = int(np.flatnonzero(~np.isfinite(t))[0])
+        raise RecordingError(f'{path}: sample {bad + 1}: the time is not finite')
+    # in the column's own unit (integers as int64: no wrap-around of a small or unsigned type)
+    dt = np.diff(t.astype(np.int64) if t.dtype.kind in 'iu' else t)
+    if dt.size and not np.all(dt > 0):
+        bad = int(np.flatnonzero(dt <= 0)[0])
+        what = 'repeated' if dt[bad] == 0 else 'goes back'
+        raise RecordingError(f'{path}: times must increase: sample {bad + 2} {what} '
+                             f'({t[bad + 1]} after {t[bad]})')
+    name = columns['time']
+    if dt.size:
+        _check_rate(path, name, float(np.median(dt)), scale, explicit)
+        span_ns = max(abs(float(t[0])), abs(float(t[-1]))) * scale  # increasing: the ends
+        if span_ns >= 2.0 ** 63:
+            raise RecordingError(f'{path}: times in {name!r} overflow 64-bit nanoseconds; '
+                                 'give --time-unit')
+    del dt
     if t.dtype.kind == 'f':
-        if not np.all(np.isfinite(t)):
-            bad = int(np.flatnonzero(~np.isfinite(t))[0])
-            raise RecordingError(f'{path}: sample {bad + 1}: the time is not finite')
         t_ns = np.round(t * scale).astype(np.int64)
     else:
         t_ns = t.astype(np.int64) * scale
     steps = np.diff(t_ns)
-    if steps.size and not np.all(steps > 0):
-        bad = int(np.flatnonzero(steps <= 0)[0])
-        what = 'repeated' if steps[bad] == 0 else 'goes back'
-        raise RecordingError(f'{path}: times must increase: sample {bad + 2} {what} '
-                             f'({t[bad + 1]} after {t[bad]})')
     raw = np.asarray(xyz, dtype=np.float64)
+    _check_unit(path, raw, units)
     if units == 'counts' and np.all(np.isfinite(raw)) and np.all(
             (raw >= 0) & (raw <= 255) & (raw == np.round(raw))):
         raw = raw.astype(np.uint8)
     rate = float(1e9 / np.median(steps)) if steps.size else 20.0
+    if columns is not None:
+        columns = dict(columns, time_unit={v: k for k, v in TIME_UNITS.items()}.get(scale))
     meta = {'source': str(path), 'reader': reader, 'input_units': units,
             'columns': columns, 'non_finite_raw': int(np.count_nonzero(
                 ~np.isfinite(np.asarray(xyz, dtype=float)).all(axis=1)))}
     return Recording(t_ns=t_ns, raw=raw, labels=labels, rate_hz=rate, meta=meta)
+
+
+def _check_rate(path, name, step, scale, explicit):
+    """Refuse a median time step ``step`` (column units) whose rate is not plausible."""
+    lo, hi = PLAUSIBLE_RATE_HZ
+    rate = 1e9 / (step * scale)
+    if lo <= rate <= hi:
+        return
+    fits = [u for u, ns_per in TIME_UNITS.items() if lo <= 1e9 / (step * ns_per) <= hi]
+    typical = [u for u in fits if TYPICAL_RATE_HZ[0] <= 1e9 / (step * TIME_UNITS[u])
+               <= TYPICAL_RATE_HZ[1]]
+    fits = typical if len(typical) == 1 else fits
+    hint = (f'; as {fits[0]} they give {1e9 / (step * TIME_UNITS[fits[0]]):.4g} Hz: give '
+            f'--time-unit {fits[0]}' if len(fits) == 1 else
+            f'; give --time-unit ({" | ".join(TIME_UNITS)})')
+    read_as = {v: k for k, v in TIME_UNITS.items()}.get(scale, f'{scale} ns')
+    raise RecordingError(f'{path}: times in {name!r} {"named" if explicit else "read"} as '
+                         f'{read_as} give a sample rate of {rate:.4g} Hz, outside {lo:g} Hz '
+                         f'to {hi:g} Hz{hint}')
+
+
+def _check_unit(path, raw, units):
+    """Refuse values that cannot be in ``units``: a body at rest reads 1 g, 9.81 m/s^2."""
+    if units not in ('g', 'm/s^2') or raw.shape[0] < 10:
+        return
+    sub = raw[::max(1, raw.shape[0] // 100_000)]   # a long recording: every k-th row
+    ok = np.all(np.isfinite(sub), axis=1)
+    if not np.any(ok):
+        return
+    norm = float(np.median(np.linalg.norm(sub[ok], axis=1)))
+    if units == 'g' and 5.0 <= norm <= 20.0:
+        other = 'm/s^2'
+    elif units == 'm/s^2' and 0.5 <= norm <= 2.0:
+        other = 'g'
+    else:
+        return
+    raise RecordingError(f'{path}: the median |a| is {norm:.3g}, which is {other}, not '
+                         f'{units}: give --units {other} (or fix the header)')

@@ -131,3 +131,77 @@ def test_empty_file_exits_2(content, tmp_path, capsys):
         code, out, err = _run(capsys, ['calibrate', str(tmp_path / name), '--method', 'gravity',
                                        '--units', 'g'])
         assert code == 2 and err.count('\n') == 1 and 'empty' in err, err
+
+
+def _text_variants(t_s, acc):
+    """The same samples as CSV text the way other tools write it (name -> text)."""
+    rows = [(f'{t:.3f}', *(f'{v:.6f}' for v in a)) for t, a in zip(t_s, acc)]
+    plain = 't_s,ax_g,ay_g,az_g\n' + ''.join(','.join(r) + '\n' for r in rows)
+    mid = len(rows) // 2
+    return {
+        'plain.csv': plain,
+        'bom_crlf.csv': '\ufeff' + plain.replace('\n', '\r\n'),
+        'preamble.csv': '\n# exported by a phone app\n# rate: 100 Hz\nDevice: demo\n' + plain,
+        'quoted.csv': 't_s,ax_g,ay_g,az_g\n' + ''.join(
+            ','.join(f'"{c}"' for c in r) + '\n' for r in rows),
+        'excel_eu.csv': 't_s;ax_g;ay_g;az_g\n' + ''.join(
+            ';'.join(c.replace('.', ',') for c in r) + '\n' for r in rows),
+        'tabs.tsv': plain.replace(',', '\t'),
+        'comment_inside.csv': plain.replace(
+            ','.join(rows[mid]) + '\n', '# pause\n' + ','.join(rows[mid]) + '\n', 1),
+    }
+
+
+def test_csv_dialects_read_the_same_samples(tmp_path):
+    """BOM, CRLF, preamble and comments, quotes, semicolons with decimal commas, tabs."""
+    rng = np.random.default_rng(4)
+    t_s = np.arange(400) / 100.0
+    acc = rng.normal(0, 0.3, (400, 3)) + [0.0, 0.0, 1.0]
+    expect = None
+    for name, text in _text_variants(t_s, acc).items():
+        (tmp_path / name).write_text(text, encoding='utf-8', newline='')
+        rec = read_input(tmp_path / name)
+        assert rec.meta['input_units'] == 'g', name
+        if expect is None:
+            expect = rec
+            continue
+        np.testing.assert_array_equal(rec.t_ns, expect.t_ns, err_msg=name)
+        np.testing.assert_array_equal(rec.raw, expect.raw, err_msg=name)
+
+
+def test_labels_stay_aligned_past_a_comment_line(tmp_path):
+    lines = ['t_s,ax_g,ay_g,az_g,label'] + [f'{i / 50:.2f},0,0,1,{"still" if i < 5 else "walk"}'
+                                            for i in range(10)]
+    lines.insert(4, '# a note in the middle')
+    (tmp_path / 'l.csv').write_text('\n'.join(lines) + '\n')
+    rec = read_input(tmp_path / 'l.csv')
+    assert list(rec.labels) == ['still'] * 5 + ['walk'] * 5
+
+
+def test_time_unit_misread_is_refused_with_the_fix(tmp_path, capsys):
+    """Milliseconds in a plain ``timestamp`` column: exit 2 naming --time-unit ms."""
+    rows = [[10 * i, 0.0, 0.02 * (i % 3), 1.0] for i in range(500)]
+    path = _write_csv(tmp_path / 'ms.csv', 'timestamp,ax_g,ay_g,az_g', rows)
+    code, out, err = _run(capsys, ['calibrate', str(path), '--method', 'gietzelt2008'])
+    assert code == 2 and err.count('\n') == 1
+    assert 'give --time-unit ms' in err and '0.1 Hz' in err, err
+    rec = read_input(path, type('A', (), {'time_unit': 'ms'})())
+    assert abs(rec.rate_hz - 100.0) < 1e-9 and rec.t_ns[1] == 10_000_000
+    # epoch nanoseconds in integer .npz times: no silent int64 overflow
+    t_ns = 1_700_000_000_000_000_000 + 10_000_000 * np.arange(500)
+    np.savez(tmp_path / 'ns.npz', t=t_ns, acc=np.tile([0.0, 0.0, 1.0], (500, 1)), units='g')
+    with pytest.raises(RecordingError, match='give --time-unit ns'):
+        read_input(tmp_path / 'ns.npz')
+    rec = read_input(tmp_path / 'ns.npz', type('A', (), {'time_unit': 'ns'})())
+    np.testing.assert_array_equal(rec.t_ns, t_ns)
+
+
+@pytest.mark.parametrize('header,scale,said', [('t_s,ax_g,ay_g,az_g', 9.80665, 'm/s^2'),
+                                               ('t_s,ax_mps2,ay_mps2,az_mps2', 1.0, 'g')])
+def test_values_that_contradict_the_unit_are_refused(header, scale, said, tmp_path, capsys):
+    rng = np.random.default_rng(5)
+    acc = (rng.normal(0, 0.05, (300, 3)) + [0.0, 0.0, 1.0]) * scale
+    rows = [[i / 100.0, *a] for i, a in enumerate(acc)]
+    path = _write_csv(tmp_path / 'u.csv', header, rows)
+    code, out, err = _run(capsys, ['calibrate', str(path), '--method', 'gietzelt2008'])
+    assert code == 2 and f'which is {said}' in err and err.count('\n') == 1, err

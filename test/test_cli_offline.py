@@ -186,3 +186,39 @@ def test_json_stdout_is_clean_in_a_real_process(bags):
     report = _one_json(proc.stdout)
     assert report['methods']['streaming']['error_vs_truth_g'] is not None
     assert 'reading' in proc.stderr
+
+
+def test_evaluate_reference_csv_is_read_with_its_own_options(bags, tmp_path, capsys):
+    """INPUT's --columns/--units are not applied to --reference (it has its own).
+
+    Before, both went to the reference too: a reference with other column names failed.
+    """
+    from accel_selfcal.bag import read_recording
+    show, rot = bags
+
+    def to_csv(bag, path, names):
+        rec = read_recording(bag)
+        cols = [rec.t_ns / 1e9, *np.asarray(rec.raw, dtype=float).T]
+        lines = [','.join(names + (['label'] if rec.labels is not None else []))]
+        for i in range(len(rec)):
+            row = [f'{c[i]:.9f}' if k == 0 else f'{c[i]:g}' for k, c in enumerate(cols)]
+            if rec.labels is not None:
+                row.append(str(rec.labels[i]))
+            lines.append(','.join(row))
+        path.write_text('\n'.join(lines) + '\n')
+        return path
+    main = to_csv(show, tmp_path / 'show.csv', ['time_s', 'ax', 'ay', 'az'])
+    ref = to_csv(rot, tmp_path / 'rot.csv', ['t_s', 'raw_x', 'raw_y', 'raw_z'])
+    argv = ['evaluate', str(main), '--columns', 'time_s,ax,ay,az', '--units', 'counts',
+            '--reference', str(ref), '--json']
+    assert cli.main(argv) == 0, capsys.readouterr().err
+    from_csv = _one_json(capsys.readouterr().out)
+    assert cli.main(argv[:-3] + ['--reference', str(rot), '--json']) == 0
+    from_bags = _one_json(capsys.readouterr().out)   # the same reference, from its bag
+    for name in ('gietzelt2008', 'gravity'):
+        assert from_csv['methods'][name]['error_vs_reference_g'] == pytest.approx(
+            from_bags['methods'][name]['error_vs_reference_g'], rel=1e-6, abs=1e-9)
+    # and a reference of another dialect gets its options by name
+    assert cli.main(argv[:-3] + ['--reference', str(ref), '--reference-columns',
+                                 'nope,raw_x,raw_y,raw_z', '--json']) == 2
+    assert "no column 'nope'" in capsys.readouterr().err

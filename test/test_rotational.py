@@ -32,6 +32,9 @@ def test_recovers_offset_and_sensitivity():
     assert cal.method == 'rotational'
     auto = calibrate_rotational(raw, None)
     np.testing.assert_allclose(auto.offset, off, atol=0.1)
+    # labels that name no pose (a numeric column, say) are ignored: the poses are found
+    numeric = calibrate_rotational(raw, np.arange(len(labels)) % 7)
+    np.testing.assert_array_equal(numeric.offset, auto.offset)
 
 
 def test_least_squares_model_reads_one_g_in_every_pose():

@@ -101,7 +101,8 @@ def calibrate_rotational(raw, labels=None, fs=None, least_squares=False):
         Raw input in any unit.
     labels : array_like of str, shape (N,), optional
         ``x_up`` ... ``z_down`` per sample (``turn`` and anything else ignored); a label
-        detail after a colon is ignored. Default: poses found by :func:`find_poses`.
+        detail after a colon is ignored. Default, and when no label names a pose (a
+        numeric or an activity column): poses found by :func:`find_poses`.
     fs : float, optional
         Sample rate in Hz (sets the still-detection window; default 20).
     least_squares : bool
@@ -123,9 +124,12 @@ def calibrate_rotational(raw, labels=None, fs=None, least_squares=False):
     x = np.asarray(raw, dtype=float)
     if x.ndim != 2 or x.shape[1] != 3:
         raise ValueError(f'raw must have shape (N, 3), got {x.shape}')
+    if labels is not None:
+        labels = np.asarray([str(v).split(':', 1)[0] for v in labels], dtype=object)
+        if not set(labels.tolist()) & set(POSES):
+            labels = None   # labels of another kind (numbers, activities): find the poses
     if labels is None:
-        labels = find_poses(x, fs)
-    labels = np.asarray([str(v).split(':', 1)[0] for v in labels], dtype=object)
+        labels = np.asarray(find_poses(x, fs), dtype=object)
     if labels.shape != (x.shape[0],):
         raise ValueError(f'labels must have shape ({x.shape[0]},), got {labels.shape}')
     fs = 20.0 if fs is None else float(fs)

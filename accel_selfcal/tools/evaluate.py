@@ -3,12 +3,14 @@
 A thin command line over :func:`accel_selfcal.evaluation.evaluate_recording`: a readable
 table (or ``--json``, the interfaces.md schema), and ``--plot`` for the paper's figures.
 """
+import argparse
 import json
 import sys
 
 from accel_selfcal import cohort
 from accel_selfcal.evaluation import DEFAULT_METHODS, METHODS
-from accel_selfcal.recordings import add_input_arguments, read_input
+from accel_selfcal.core.units import INPUT_UNITS
+from accel_selfcal.recordings import add_input_arguments, read_input, TIME_UNITS
 from accel_selfcal.tools.argtypes import int_at_least, positive_float
 
 #: Order of the per-label columns of the table (the paper's Table I, then the rest).
@@ -24,6 +26,13 @@ def add_arguments(parser):
     parser.add_argument('--reference', metavar='ROTATIONAL_BAG',
                         help='a six-position bag of the same sensor: its rotational '
                              'calibration is the reference')
+    parser.add_argument('--reference-units', choices=INPUT_UNITS, default=None,
+                        help='--units for a CSV or NumPy --reference (INPUT\'s --units, '
+                             '--columns and --time-unit are not applied to it)')
+    parser.add_argument('--reference-columns', default=None, metavar='T,X,Y,Z',
+                        help='--columns for a CSV or npz --reference')
+    parser.add_argument('--reference-time-unit', choices=sorted(TIME_UNITS), default=None,
+                        help='--time-unit for a CSV or NumPy --reference')
     parser.add_argument('--json', action='store_true',
                         help='print exactly one JSON object on standard output')
     cohort.add_arguments(parser)  # a directory, glob or list file: accel_selfcal/cohort.py
@@ -54,7 +63,9 @@ def run(args):
     recording = read_input(args.bag, args)
     reference = None
     if args.reference:
-        reference = read_input(args.reference, args)
+        reference = read_input(args.reference, argparse.Namespace(
+            units=args.reference_units, columns=args.reference_columns,
+            time_unit=args.reference_time_unit))
     methods = list(dict.fromkeys(args.methods))
     show = 'streaming' in methods and recording.calibrated is None
     with Progress(len(recording) if show else 0, 'streaming pipeline',

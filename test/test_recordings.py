@@ -205,3 +205,21 @@ def test_values_that_contradict_the_unit_are_refused(header, scale, said, tmp_pa
     path = _write_csv(tmp_path / 'u.csv', header, rows)
     code, out, err = _run(capsys, ['calibrate', str(path), '--method', 'gietzelt2008'])
     assert code == 2 and f'which is {said}' in err and err.count('\n') == 1, err
+
+
+def test_params_file_carries_the_unit_of_the_prior(tmp_path, capsys):
+    """``calibrate --out`` on an input in g writes input_units beside the prior."""
+    import yaml
+    rng = np.random.default_rng(6)
+    poses = np.repeat(np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1],
+                                [0, 0, -1]], dtype=float), 400, axis=0)
+    acc = 0.02 + 1.03 * poses + rng.normal(0, 0.01, poses.shape)
+    rows = [[i / 50.0, *a] for i, a in enumerate(acc)]
+    path = _write_csv(tmp_path / 'p.csv', 't_s,ax_g,ay_g,az_g', rows)
+    out = tmp_path / 'prior.yaml'
+    code, _, err = _run(capsys, ['calibrate', str(path), '--method', 'gravity', '--out',
+                                 str(out)])
+    assert code == 0, err
+    params = yaml.safe_load(out.read_text())['/**']['ros__parameters']
+    assert params['input_units'] == 'g'
+    assert abs(params['prior_sensitivity'][0] - 1.03) < 0.02

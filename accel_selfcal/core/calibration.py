@@ -188,12 +188,18 @@ class CalibrationMap:
         except (KeyError, TypeError) as exc:
             raise ValueError(f'not a calibration map: {exc}') from None
 
-    def to_params_yaml(self, node_pattern='/**'):
-        """Return a ROS 2 params file giving this map as the calibrator's prior."""
+    def to_params_yaml(self, node_pattern='/**', input_units=None):
+        """Return a ROS 2 params file giving this map as the calibrator's prior.
+
+        ``input_units`` (the unit the map was fitted in: counts, g or m/s^2) is written
+        too when given, so the calibrator reads its input in the unit of the prior.
+        """
         def fmt(values):
             return '[' + ', '.join(repr(float(v)) for v in values) + ']'
+        unit = '' if input_units is None else f"    input_units: '{input_units}'\n"
         return (f'{node_pattern}:\n'
                 f'  ros__parameters:\n'
+                f'{unit}'
                 f'    prior_offset: {fmt(self.offset)}\n'
                 f'    prior_sensitivity: {fmt(self.sensitivity)}\n')
 

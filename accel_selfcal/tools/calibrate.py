@@ -37,7 +37,8 @@ def add_arguments(parser):
                         help='print exactly one JSON object on standard output')
     cohort.add_arguments(parser)  # a directory, glob or list file: accel_selfcal/cohort.py
     parser.add_argument('--out', metavar='FILE.yaml',
-                        help='write a ROS 2 params file (prior_offset, prior_sensitivity)')
+                        help='write a ROS 2 params file (input_units, prior_offset, '
+                             'prior_sensitivity: the result as the calibrator\'s prior)')
     parser.add_argument('--window-size', type=int_at_least(2), default=None, metavar='N',
                         help="detector window in samples (default: the calibrator's)")
     parser.add_argument('--threshold', type=positive_float, default=None, metavar='S',
@@ -80,7 +81,8 @@ def run(args):
     if recording.true_calibration is not None:
         result['true_calibration'] = recording.true_calibration.to_dict()
     if args.out:
-        _write_text(args.out, cal.to_params_yaml())
+        _write_text(args.out, cal.to_params_yaml(
+            input_units=recording.meta.get('input_units') or 'counts'))
     if args.json:
         sys.stdout.write(json.dumps(result, allow_nan=False) + '\n')
     else:

@@ -114,33 +114,52 @@ def load_csv(path, units=None, columns=None, time_unit=None):
     decimal comma are read.
     """
     path = pathlib.Path(path)
-    line_no, delim, header, t_name, axes, found_units = _find_header(path, columns)
+    try:
+        with path.open('rb') as handle:
+            head = handle.read(4096)
+    except OSError as exc:
+        raise RecordingError(f'{path}: cannot read: {exc}') from None
+    control = sum(b < 9 or 13 < b < 32 for b in head)
+    if b'\x00' in head or control > 0.05 * max(len(head), 1):
+        raise RecordingError(f'{path}: not a text file (binary data); a CSV needs a header '
+                             'row and one row per sample')
+    try:
+        return _load_csv(path, units, columns, time_unit, 'utf-8-sig')
+    except UnicodeDecodeError:   # not UTF-8: a Windows export (Latin-1 decodes any byte)
+        return _load_csv(path, units, columns, time_unit, 'latin-1')
+
+
+def _load_csv(path, units, columns, time_unit, enc):
+    line_no, delim, header, t_name, axes, found_units = _find_header(path, columns, enc)
     units = _resolve_units(units, found_units, axes, str(path))
     idx = [header.index(name) for name in (t_name, *axes)]
-    decimal_comma = delim == ';' and _decimal_comma(path, line_no, idx)
+    decimal_comma = delim == ';' and _decimal_comma(path, line_no, idx, enc)
     try:
-        with warnings.catch_warnings(), path.open(encoding='utf-8-sig', newline='') as handle:
+        with warnings.catch_warnings(), path.open(encoding=enc, newline='') as handle:
             warnings.simplefilter('ignore', UserWarning)  # an empty body: answered below
             lines = (ln.replace(',', '.') for ln in handle) if decimal_comma else handle
             data = np.loadtxt(lines, delimiter=delim, skiprows=line_no + 1, usecols=idx,
                               ndmin=2, dtype=np.float64, quotechar='"', comments='#')
-    except (ValueError, UnicodeDecodeError) as exc:
-        raise RecordingError(f'{path}: {_number_problem(path, line_no, delim, header, idx, exc)}'
+    except UnicodeDecodeError:
+        raise
+    except ValueError as exc:
+        raise RecordingError(f'{path}: '
+                             f'{_number_problem(path, line_no, delim, header, idx, exc, enc)}'
                              ) from None
     if data.shape[0] == 0:
         raise RecordingError(f'{path}: no samples after the header')
     labels = None
     if 'label' in header:
-        labels = _labels(path, line_no, delim, header.index('label'), data.shape[0])
+        labels = _labels(path, line_no, delim, header.index('label'), data.shape[0], enc)
     scale = TIME_UNITS[time_unit] if time_unit else _time_scale(t_name)
     return _recording(path, data[:, 0], data[:, 1:4], scale, units, labels, 'csv',
                       {'time': t_name, 'axes': list(axes)}, explicit=bool(
                           time_unit or _time_scale(t_name, None)))
 
 
-def _rows(path, start, delim):
+def _rows(path, start, delim, enc):
     """Yield ``(line number, fields)`` of the data rows after line ``start`` (no comments)."""
-    with path.open(encoding='utf-8-sig', newline='') as handle:
+    with path.open(encoding=enc, newline='') as handle:
         for row_no, row in enumerate(csv.reader(handle, delimiter=delim), start=1):
             if row_no <= start + 1 or not ''.join(row).strip():
                 continue
@@ -149,13 +168,13 @@ def _rows(path, start, delim):
             yield row_no, row
 
 
-def _find_header(path, columns):
+def _find_header(path, columns, enc):
     """Return ``(line index, delimiter, names, time, axes, unit)`` of the header line."""
     first_error = None
     try:
-        with path.open(encoding='utf-8-sig', newline='') as handle:
+        with path.open(encoding=enc, newline='') as handle:
             lines = [handle.readline() for _ in range(_HEADER_SEARCH_LINES)]
-    except (OSError, UnicodeDecodeError) as exc:
+    except OSError as exc:
         raise RecordingError(f'{path}: cannot read: {exc}') from None
     seen = False
     for line_no, line in enumerate(lines):
@@ -178,18 +197,18 @@ def _find_header(path, columns):
     raise first_error
 
 
-def _decimal_comma(path, line_no, idx):
+def _decimal_comma(path, line_no, idx, enc):
     """Return whether a semicolon-separated file writes its numbers with a decimal comma."""
-    for _, row in _rows(path, line_no, ';'):
+    for _, row in _rows(path, line_no, ';', enc):
         cells = [row[i] for i in idx if i < len(row)]
         return any(',' in c and '.' not in c for c in cells)
     return False
 
 
-def _number_problem(path, line_no, delim, header, idx, exc):
+def _number_problem(path, line_no, delim, header, idx, exc, enc):
     """Return which row and column hold what is not a number (for the one-line error)."""
     try:
-        for row_no, row in _rows(path, line_no, delim):
+        for row_no, row in _rows(path, line_no, delim, enc):
             for i in idx:
                 cell = row[i].strip() if i < len(row) else ''
                 try:
@@ -202,9 +221,9 @@ def _number_problem(path, line_no, delim, header, idx, exc):
     return str(exc).splitlines()[0]
 
 
-def _labels(path, line_no, delim, col, n):
+def _labels(path, line_no, delim, col, n, enc):
     values = [row[col].strip() if col < len(row) else ''
-              for _, row in _rows(path, line_no, delim)]
+              for _, row in _rows(path, line_no, delim, enc)]
     return np.asarray(values[:n], dtype=object) if len(values) >= n else None
 
 

@@ -223,3 +223,17 @@ def test_params_file_carries_the_unit_of_the_prior(tmp_path, capsys):
     params = yaml.safe_load(out.read_text())['/**']['ros__parameters']
     assert params['input_units'] == 'g'
     assert abs(params['prior_sensitivity'][0] - 1.03) < 0.02
+
+
+def test_latin1_export_and_binary_data(tmp_path, capsys):
+    """A Windows export (Latin-1, m/s² in the header) reads; binary data is named as such."""
+    rows = ''.join(f'{i / 50:.2f};0,1;0,2;9,8;Gehen über\n' for i in range(300))
+    (tmp_path / 'win.csv').write_bytes(('time (s);ax (m/s²);ay (m/s²);az (m/s²);Notiz\n'
+                                        + rows).encode('latin-1'))
+    rec = read_input(tmp_path / 'win.csv')
+    assert rec.meta['input_units'] == 'm/s^2' and rec.raw[0, 2] == 9.8
+    (tmp_path / 'bin.csv').write_bytes(bytes(np.random.default_rng(7).integers(0, 256, 5000,
+                                                                               np.uint8)))
+    code, out, err = _run(capsys, ['calibrate', str(tmp_path / 'bin.csv'), '--method',
+                                   'gravity'])
+    assert code == 2 and 'not a text file' in err and err.count('\n') == 1, err

@@ -134,18 +134,30 @@ def _load_csv(path, units, columns, time_unit, enc):
     units = _resolve_units(units, found_units, axes, str(path))
     idx = [header.index(name) for name in (t_name, *axes)]
     decimal_comma = delim == ';' and _decimal_comma(path, line_no, idx, enc)
-    try:
+
+    def read(fill_empty):
         with warnings.catch_warnings(), path.open(encoding=enc, newline='') as handle:
             warnings.simplefilter('ignore', UserWarning)  # an empty body: answered below
             lines = (ln.replace(',', '.') for ln in handle) if decimal_comma else handle
-            data = np.loadtxt(lines, delimiter=delim, skiprows=line_no + 1, usecols=idx,
+            if fill_empty:  # a sensor that did not report: a missing value, not an error
+                lines = (delim.join(f if f.strip() else 'nan'
+                                    for f in ln.rstrip('\r\n').split(delim)) for ln in lines)
+            return np.loadtxt(lines, delimiter=delim, skiprows=line_no + 1, usecols=idx,
                               ndmin=2, dtype=np.float64, quotechar='"', comments='#')
+    try:
+        data = read(False)
     except UnicodeDecodeError:
         raise
     except ValueError as exc:
-        raise RecordingError(f'{path}: '
-                             f'{_number_problem(path, line_no, delim, header, idx, exc, enc)}'
-                             ) from None
+        problem = _number_problem(path, line_no, delim, header, idx, exc, enc)
+        if not problem.endswith('nothing is not a number'):
+            raise RecordingError(f'{path}: {problem}') from None
+        try:
+            data = read(True)   # empty cells read as NaN: counted and dropped like NaN
+        except ValueError as exc2:
+            problem = _number_problem(path, line_no, delim, header, idx, exc2, enc,
+                                      skip_empty=True)
+            raise RecordingError(f'{path}: {problem}') from None
     if data.shape[0] == 0:
         raise RecordingError(f'{path}: no samples after the header')
     labels = None
@@ -205,12 +217,17 @@ def _decimal_comma(path, line_no, idx, enc):
     return False
 
 
-def _number_problem(path, line_no, delim, header, idx, exc, enc):
-    """Return which row and column hold what is not a number (for the one-line error)."""
+def _number_problem(path, line_no, delim, header, idx, exc, enc, skip_empty=False):
+    """Return which row and column hold what is not a number (for the one-line error).
+
+    ``skip_empty``: empty cells are missing values, not the problem.
+    """
     try:
         for row_no, row in _rows(path, line_no, delim, enc):
             for i in idx:
                 cell = row[i].strip() if i < len(row) else ''
+                if skip_empty and not cell:
+                    continue
                 try:
                     float(cell.replace(',', '.') if delim == ';' else cell)
                 except ValueError:

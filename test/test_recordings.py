@@ -237,3 +237,25 @@ def test_latin1_export_and_binary_data(tmp_path, capsys):
     code, out, err = _run(capsys, ['calibrate', str(tmp_path / 'bin.csv'), '--method',
                                    'gravity'])
     assert code == 2 and 'not a text file' in err and err.count('\n') == 1, err
+
+
+def test_empty_cells_are_missing_values_like_nan(tmp_path, capsys):
+    """An empty acceleration cell is a missing value (as NaN is), not a broken file."""
+    lines = ['t_s,ax_g,ay_g,az_g'] + [f'{i / 50:.2f},0.01,0.02,1.0' for i in range(300)]
+    holes = list(lines)
+    holes[10] = '0.18,,0.02,1.0'
+    holes[20] = '0.38,nan,0.02,1.0'
+    (tmp_path / 'holes.csv').write_text('\n'.join(holes) + '\n')
+    rec = read_input(tmp_path / 'holes.csv')
+    assert rec.meta['non_finite_raw'] == 2 and len(rec) == 300
+    # text is still an error, found past the empty cell
+    holes[30] = '0.58,abc,0.02,1.0'
+    (tmp_path / 'text.csv').write_text('\n'.join(holes) + '\n')
+    code, out, err = _run(capsys, ['calibrate', str(tmp_path / 'text.csv'), '--method',
+                                   'gravity'])
+    assert code == 2 and "line 31, column 'ax_g': 'abc' is not a number" in err, err
+    # an empty time is not a missing value: the time must be there
+    holes[30] = ',0.01,0.02,1.0'
+    (tmp_path / 'notime.csv').write_text('\n'.join(holes) + '\n')
+    with pytest.raises(RecordingError, match='the time is not finite'):
+        read_input(tmp_path / 'notime.csv')

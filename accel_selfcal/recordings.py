@@ -25,6 +25,7 @@ import csv
 import pathlib
 import re
 import warnings
+import zipfile
 
 import numpy as np
 
@@ -53,6 +54,10 @@ _STEMS = ('a', 'acc', 'accel', 'acceleration', 'linear_acceleration', 'raw', '')
 _UNIT_WORDS = {'g': 'g', 'm/s^2': 'm/s^2', 'm/s2': 'm/s^2', 'ms2': 'm/s^2', 'mps2': 'm/s^2',
                'ms-2': 'm/s^2', 'm_s2': 'm/s^2', 'm_s^2': 'm/s^2', 'counts': 'counts',
                'count': 'counts', 'lsb': 'counts', 'raw': 'counts', 'm/s²': 'm/s^2'}
+
+
+#: What ``np.load`` raises on a file that is not what its suffix says (a bad zip: npz).
+_NUMPY_LOAD_ERRORS = (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError)
 
 
 class RecordingError(ValueError):
@@ -250,10 +255,8 @@ def load_npy(path, units=None, time_unit=None):
     path = pathlib.Path(path)
     try:
         arr = np.load(path, allow_pickle=False)
-    except (OSError, ValueError, EOFError) as exc:
-        raise RecordingError(f'{path}: not a NumPy array file: '
-                             f'{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}'
-                             ) from None
+    except _NUMPY_LOAD_ERRORS as exc:
+        raise RecordingError(f'{path}: not a NumPy array file: {_npy_reason(exc)}') from None
     if arr.ndim != 2 or arr.shape[1] != 4:
         raise RecordingError(f'{path}: need an (N, 4) array [t, x, y, z], got shape '
                              f'{arr.shape}')
@@ -279,10 +282,8 @@ def load_npz(path, units=None, columns=None, time_unit=None):
     try:
         with np.load(path, allow_pickle=False) as npz:
             arrays = {name: npz[name] for name in npz.files}
-    except (OSError, ValueError, EOFError) as exc:
-        raise RecordingError(f'{path}: not a NumPy .npz file: '
-                             f'{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}'
-                             ) from None
+    except _NUMPY_LOAD_ERRORS as exc:
+        raise RecordingError(f'{path}: not a NumPy .npz file: {_npy_reason(exc)}') from None
     if not arrays:
         raise RecordingError(f'{path}: empty .npz (no arrays)')
     if units is None and 'units' in arrays:
@@ -315,6 +316,14 @@ def load_npz(path, units=None, columns=None, time_unit=None):
     return _recording(path, t, np.stack(cols[1:], axis=1).astype(np.float64), scale, units,
                       labels, 'npz', {'time': t_name, 'axes': list(axes)},
                       explicit=bool(time_unit or _time_scale(t_name, None)))
+
+
+def _npy_reason(exc):
+    """Return numpy's reason for an unreadable file, in a command-line user's words."""
+    text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    if 'pickle' in text:  # numpy suggests allow_pickle=, a Python option, not ours
+        return 'it holds Python objects (or is not a NumPy file at all), not numeric arrays'
+    return text
 
 
 # -- shared -----------------------------------------------------------------------------------

@@ -259,3 +259,13 @@ def test_empty_cells_are_missing_values_like_nan(tmp_path, capsys):
     (tmp_path / 'notime.csv').write_text('\n'.join(holes) + '\n')
     with pytest.raises(RecordingError, match='the time is not finite'):
         read_input(tmp_path / 'notime.csv')
+
+
+def test_unreadable_numpy_files_say_so_without_python_advice(tmp_path, capsys):
+    np.save(tmp_path / 'obj.npy', np.array([{'a': 1}], dtype=object), allow_pickle=True)
+    (tmp_path / 'junk.npz').write_bytes(b'PK\x03\x04 not really a zip' * 10)
+    for name in ('obj.npy', 'junk.npz'):
+        code, out, err = _run(capsys, ['calibrate', str(tmp_path / name), '--units', 'g',
+                                       '--method', 'gravity'])
+        assert code == 2 and err.count('\n') == 1, err
+        assert 'allow_pickle' not in err and 'NumPy' in err, err

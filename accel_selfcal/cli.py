@@ -16,6 +16,7 @@ import argparse
 import importlib
 import json
 import sys
+import warnings
 
 from accel_selfcal import __version__
 
@@ -154,6 +155,11 @@ def _report(failure, command, as_json):
     return failure.code
 
 
+def _one_line(exc):
+    """Return an exception's message on one line (a YAML parser's is several)."""
+    return ' '.join(str(exc).split()) or type(exc).__name__
+
+
 def _json_failure(reason, code, command):
     sys.stdout.write(json.dumps({'error': reason, 'exit_code': int(code),
                                  'command': command}) + '\n')
@@ -182,16 +188,20 @@ def main(argv=None):
     stderr = sys.stderr
     tee = sys.stderr = _LastLine(stderr)
     try:
-        code = int(args._run(args) or 0)
+        with warnings.catch_warnings():
+            # numpy's overflow notes on absurd input (1e300 counts): the reason or the
+            # result says what went wrong, in one line
+            warnings.simplefilter('ignore', RuntimeWarning)
+            code = int(args._run(args) or 0)
     except InsufficientDataError as exc:
         code = EXIT_INSUFFICIENT
-        tee.write(f'accel-selfcal {args.command}: {exc}\n')
+        tee.write(f'accel-selfcal {args.command}: {_one_line(exc)}\n')
     except _Failure as failure:
         code = failure.code
         tee.write(failure.reason + '\n')
-    except (FileNotFoundError, IsADirectoryError, PermissionError, ValueError) as exc:
+    except (OSError, ValueError) as exc:   # a file that cannot be used, a bad value
         code = EXIT_USAGE
-        tee.write(f'accel-selfcal {args.command}: {exc}\n')
+        tee.write(f'accel-selfcal {args.command}: {_one_line(exc)}\n')
     except ImportError as exc:
         if not (exc.name and exc.name.split('.')[0] in ROS_MODULES):
             raise

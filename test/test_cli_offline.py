@@ -222,3 +222,33 @@ def test_evaluate_reference_csv_is_read_with_its_own_options(bags, tmp_path, cap
     assert cli.main(argv[:-3] + ['--reference', str(ref), '--reference-columns',
                                  'nope,raw_x,raw_y,raw_z', '--json']) == 2
     assert "no column 'nope'" in capsys.readouterr().err
+
+
+def test_unusable_bag_files_are_one_line_errors(bags, tmp_path, capsys):
+    """A symlink loop, a FIFO (reading would block) and a multi-line reason: exit 2, one line."""
+    import shutil
+    show, _ = bags
+    loop = tmp_path / 'loop'
+    loop.mkdir()
+    shutil.copy(show / 'metadata.yaml', loop / 'metadata.yaml')
+    mcap = next(show.glob('*.mcap')).name
+    (loop / mcap).symlink_to(loop / mcap)   # ELOOP on open: an OSError of its own kind
+    fifo = tmp_path / 'pipe.mcap'
+    os.mkfifo(fifo)
+    for path in (loop, fifo):
+        code = cli.main(['calibrate', str(path), '--method', 'gravity', '--json'])
+        captured = capsys.readouterr()
+        assert code == 2, captured.err
+        assert len(captured.err.strip().splitlines()) == 1, captured.err
+        assert _one_json(captured.out)['exit_code'] == 2
+
+
+def test_rotational_reference_without_finite_samples_exits_3(bags, tmp_path, capsys):
+    show, _ = bags
+    empty = tmp_path / 'nan_rot'
+    n = 400
+    write_recording(empty, Recording(t_ns=np.arange(n, dtype=np.int64) * 50_000_000,
+                                     raw=np.full((n, 3), np.nan)))
+    code = cli.main(['evaluate', str(show), '--reference', str(empty), '--json'])
+    captured = capsys.readouterr()
+    assert code == 3 and len(captured.err.strip().splitlines()) == 1, captured.err

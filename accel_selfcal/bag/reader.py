@@ -60,6 +60,10 @@ def read_recording(path, progress=False, fast=True):
     path = Path(path)
     if not path.exists():
         raise BagError(f'no bag at {path}')
+    for file in ([path] if not path.is_dir() else sorted(path.glob('*.mcap'))
+                 + sorted(path.glob('*.db3'))):
+        if file.exists() and not file.is_file():   # a FIFO or a device: reading would block
+            raise BagError(f'{file} is not a regular file')
     records = read_metadata_records(path)
     data = None
     source = None

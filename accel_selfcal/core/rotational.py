@@ -68,6 +68,9 @@ def find_poses(raw, fs=None, min_still_s=1.0):
     x = np.asarray(raw, dtype=float)
     fs = 20.0 if fs is None else float(fs)
     half = max(2, int(round(0.25 * fs)))
+    if x.ndim != 2 or np.count_nonzero(np.all(np.isfinite(x), axis=1)) <= 2 * half:
+        raise InsufficientDataError('six-position recording has too few finite samples to '
+                                    'find its poses')
     spread = _moving_std(x, half)
     floor = np.percentile(spread, 25)
     still = spread <= 3.0 * floor + 1e-12

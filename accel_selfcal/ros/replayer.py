@@ -377,6 +377,14 @@ class _Replay:
             self.result.active_out += 1
 
     # the loop
+    def _messages(self, path):
+        """Yield the input bag's messages; a damaged chunk is a ReplayError (exit 2)."""
+        try:
+            yield from self.reader.messages()
+        except Exception as exc:  # rosbags' ReaderError, zstd/lz4 errors: no common base
+            raise ReplayError(f'{path}: damaged bag, stopped reading: '
+                              f'{type(exc).__name__}: {exc}') from None
+
     def run(self, progress):
         res = self.result
         cal = self.cal
@@ -389,7 +397,7 @@ class _Replay:
         base = counters()['received']  # answers counted from here (0 for a fresh node)
         t0 = time.monotonic()
         with Progress(self.total_raw, f'replay {res.in_path.name}', enabled=progress) as bar:
-            for conn, bag_time, data in self.reader.messages():
+            for conn, bag_time, data in self._messages(res.in_path):
                 out = self.out_conns.get(conn.id)
                 if out is None:
                     continue
@@ -541,8 +549,13 @@ def replay_bag(in_path, out_path, overrides=None, progress=False, window=DEFAULT
     in_path, out_path = Path(in_path), Path(out_path)
     if not in_path.exists():
         raise ReplayError(f'no bag at {in_path}')
-    if out_path.exists():
+    if out_path.exists() or out_path.is_symlink():
         raise ReplayError(f'{out_path} exists already; not overwriting')
+    parent = out_path.absolute().parent
+    if not parent.is_dir():
+        raise ReplayError(f'cannot write {out_path}: {parent} is not a folder')
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ReplayError(f'cannot write {out_path}: {parent} is not writable')
     if not 1 <= int(window) < int(SENSOR_SUB_QOS.depth):
         raise ReplayError(f'window must be in 1..{SENSOR_SUB_QOS.depth - 1}, got {window}')
     parameters = calibrator_parameters(overrides)

@@ -44,11 +44,13 @@ PLAUSIBLE_RATE_HZ = (0.5, 100_000.0)
 TYPICAL_RATE_HZ = (5.0, 5_000.0)
 #: Nanoseconds per unit of ``--time-unit``.
 TIME_UNITS = {'s': 1_000_000_000, 'ms': 1_000_000, 'us': 1_000, 'ns': 1}
+#: Words a time column's name may end in (``t_ms``, ``time [s]``): nanoseconds per unit.
+_TIME_WORDS = dict(TIME_UNITS, sec=TIME_UNITS['s'])
+_UNIT_OF_SCALE = {ns: unit for unit, ns in TIME_UNITS.items()}
 
 _TIME_NAMES = ('t', 't_s', 'time', 'time_s', 'timestamp', 'stamp', 'seconds', 'sec', 'ts',
                't_ms', 'time_ms', 'timestamp_ms', 't_us', 'time_us', 'timestamp_us',
                't_ns', 'time_ns', 'timestamp_ns', 'stamp_ns')
-_TIME_SCALE = {'ns': 1, 'us': 1_000, 'ms': 1_000_000}
 #: Axis-name stems: the name with the axis letter and any unit removed.
 _STEMS = ('a', 'acc', 'accel', 'acceleration', 'linear_acceleration', 'raw', '')
 _UNIT_WORDS = {'g': 'g', 'm/s^2': 'm/s^2', 'm/s2': 'm/s^2', 'ms2': 'm/s^2', 'mps2': 'm/s^2',
@@ -168,10 +170,9 @@ def _load_csv(path, units, columns, time_unit, enc):
     labels = None
     if 'label' in header:
         labels = _labels(path, line_no, delim, header.index('label'), data.shape[0], enc)
-    scale = TIME_UNITS[time_unit] if time_unit else _time_scale(t_name)
+    scale, named = _time_scale(t_name, time_unit)
     return _recording(path, data[:, 0], data[:, 1:4], scale, units, labels, 'csv',
-                      {'time': t_name, 'axes': list(axes)}, explicit=bool(
-                          time_unit or _time_scale(t_name, None)))
+                      {'time': t_name, 'axes': list(axes)}, explicit=named)
 
 
 def _rows(path, start, delim, enc):
@@ -267,13 +268,12 @@ def load_npy(path, units=None, time_unit=None):
     if units is None:
         raise RecordingError(f'{path}: a .npy file carries no unit: give --units '
                              f'({" | ".join(INPUT_UNITS)})')
-    scale = TIME_UNITS[time_unit] if time_unit else (
-        1 if arr.dtype.kind in 'iu' else 1_000_000_000)
-    unit = {v: k for k, v in TIME_UNITS.items()}[scale]
+    default = TIME_UNITS['ns'] if arr.dtype.kind in 'iu' else TIME_UNITS['s']
+    scale, named = _time_scale('', time_unit, default)
     return _recording(path, arr[:, 0], arr[:, 1:4].astype(np.float64), scale, units, None,
-                      'npy', {'time': f'column 0 ({unit})',
+                      'npy', {'time': f'column 0 ({_UNIT_OF_SCALE[scale]})',
                               'axes': ['column 1', 'column 2', 'column 3']},
-                      explicit=time_unit is not None)
+                      explicit=named)
 
 
 def load_npz(path, units=None, columns=None, time_unit=None):
@@ -307,15 +307,14 @@ def load_npz(path, units=None, columns=None, time_unit=None):
             raise RecordingError(f'{path}: {name!r} is not numeric (dtype {col.dtype})')
     if cols[0].shape[0] == 0:
         raise RecordingError(f'{path}: no samples')
-    scale = TIME_UNITS[time_unit] if time_unit else _time_scale(t_name)
+    scale, named = _time_scale(t_name, time_unit)
     t = cols[0]
     if labels is not None:
         labels = np.asarray(labels).astype(str).astype(object).reshape(-1)
         if labels.shape[0] != cols[0].shape[0]:
             labels = None
     return _recording(path, t, np.stack(cols[1:], axis=1).astype(np.float64), scale, units,
-                      labels, 'npz', {'time': t_name, 'axes': list(axes)},
-                      explicit=bool(time_unit or _time_scale(t_name, None)))
+                      labels, 'npz', {'time': t_name, 'axes': list(axes)}, explicit=named)
 
 
 def _npy_reason(exc):
@@ -327,17 +326,19 @@ def _npy_reason(exc):
 
 
 # -- shared -----------------------------------------------------------------------------------
-def _time_scale(name, default=1_000_000_000):
-    """Return nanoseconds per unit of a time column from its name (``default`` if none)."""
+def _time_scale(name, time_unit=None, default=TIME_UNITS['s']):
+    """Return ``(nanoseconds per unit, named)`` of a time column.
+
+    ``time_unit`` (``--time-unit``) if given, else the unit its name ends in (``t_ms``,
+    ``time [s]``), else ``default`` (``named`` False: the unit was assumed).
+    """
+    if time_unit:
+        return TIME_UNITS[time_unit], True
     low = name.lower().replace(' ', '')
-    for suffix, scale in _TIME_SCALE.items():
-        if low.endswith('_' + suffix) or low.endswith(f'[{suffix}]') or low.endswith(
-                f'({suffix})'):
-            return scale
-    for word in ('s', 'sec'):
-        if low.endswith('_' + word) or low.endswith(f'[{word}]') or low.endswith(f'({word})'):
-            return 1_000_000_000
-    return default
+    for word, scale in _TIME_WORDS.items():
+        if low.endswith((f'_{word}', f'[{word}]', f'({word})')):
+            return scale, True
+    return default, False
 
 
 def _split_unit(name):
@@ -453,7 +454,7 @@ def _recording(path, t, xyz, scale, units, labels, reader, columns, explicit=Fal
         raw = raw.astype(np.uint8)
     rate = float(1e9 / np.median(steps)) if steps.size else 20.0
     if columns is not None:
-        columns = dict(columns, time_unit={v: k for k, v in TIME_UNITS.items()}.get(scale))
+        columns = dict(columns, time_unit=_UNIT_OF_SCALE.get(scale))
     meta = {'source': str(path), 'reader': reader, 'input_units': units,
             'columns': columns, 'non_finite_raw': int(np.count_nonzero(
                 ~np.isfinite(np.asarray(xyz, dtype=float)).all(axis=1)))}
@@ -473,7 +474,7 @@ def _check_rate(path, name, step, scale, explicit):
     hint = (f'; as {fits[0]} they give {1e9 / (step * TIME_UNITS[fits[0]]):.4g} Hz: give '
             f'--time-unit {fits[0]}' if len(fits) == 1 else
             f'; give --time-unit ({" | ".join(TIME_UNITS)})')
-    read_as = {v: k for k, v in TIME_UNITS.items()}.get(scale, f'{scale} ns')
+    read_as = _UNIT_OF_SCALE.get(scale, f'{scale} ns')
     raise RecordingError(f'{path}: times in {name!r} {"named" if explicit else "read"} as '
                          f'{read_as} give a sample rate of {rate:.4g} Hz, outside {lo:g} Hz '
                          f'to {hi:g} Hz{hint}')

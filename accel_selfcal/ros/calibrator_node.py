@@ -233,18 +233,16 @@ class _Layout:
     ``fields`` unpacks stamp and linear_acceleration from byte 4 in one call.
     """
 
-    __slots__ = ('n', 'order', 'head', 'acc', 'cdr', 'fields', 'vec3')
+    __slots__ = ('n', 'order', 'head', 'acc', 'cdr', 'fields')
 
-    def __init__(self, data, cdr):
+    def __init__(self, data, cdr, flen):
         n = len(data)
-        flen = cdr.u32.unpack_from(data, 12)[0]
         self.n = n
         self.order = data[1]
         self.head = bytes(data[12:16 + flen])
         self.acc = n - _ACC_FROM_END
         self.cdr = cdr
         self.fields = struct.Struct(cdr.u32.format[0] + f'iI{self.acc - 12}x3d')
-        self.vec3 = cdr.vec3
 
 
 _TRUE_CDR = serialize_message(Bool(data=True))
@@ -370,7 +368,7 @@ class CalibratorNode(Node):
 
         # Per-message cache of the output covariance's bytes (the input's layout is
         # cached by _set_frame's reset and _learn_layout).
-        self._cov_cache = (None, None, None, {})
+        self._cov_cache = (None, None, None, None, {})
 
         self._pub_cal = self.create_publisher(Imu, 'accel/calibrated', calibrated_qos())
         self._pub_active = self.create_publisher(Bool, 'accel/active', calibrated_qos())
@@ -525,7 +523,7 @@ class CalibratorNode(Node):
         if not (math.isfinite(gx) and math.isfinite(gy) and math.isfinite(gz)):
             return self._drop('non_finite_output', f'calibrated ({gx}, {gy}, {gz})')
         self._last_t = t
-        self._pub_cal.publish(b''.join((data[:lay.acc], lay.vec3.pack(gx, gy, gz),
+        self._pub_cal.publish(b''.join((data[:lay.acc], lay.cdr.vec3.pack(gx, gy, gz),
                                         self._cov_blob(lay, data))))
         self._pub_active.publish(_TRUE_CDR if active else _FALSE_CDR)
         self._published += 1
@@ -557,7 +555,7 @@ class CalibratorNode(Node):
         if self._frame_cdr is not None and frame != self._frame_cdr:
             got = frame[:-1].decode('utf-8', 'replace')
             return self._drop('frame_id', f'{got!r}, expected {self._frame!r}')
-        return _Layout(data, cdr)
+        return _Layout(data, cdr, flen)
 
     def _adopt(self, lay):
         """Keep ``lay`` for the next messages; lock its frame_id if none is locked yet.
@@ -596,28 +594,33 @@ class CalibratorNode(Node):
     def _cov_blob(self, lay, data):
         """Return the output's linear_acceleration_covariance as 72 bytes in ``lay``'s order.
 
-        The calibration's own covariance (:meth:`_posterior_cov`), plus the input's
-        covariance (input units^2) carried into the output unit where the input has one;
-        cached per pipeline, map and input covariance, so a steady stream computes it once
-        (a reset's new pipeline starts from the same prior object, hence the pipeline).
+        The calibration's own covariance (the parameters' posterior plus the still-window
+        sample noise, ``StreamingPipeline.output_covariance``, in the output unit), plus
+        the input's covariance (input units^2) carried into the output unit where the
+        input has one. Cached per pipeline and map (a reset's new pipeline starts from the
+        same prior object, hence the pipeline) and per input covariance, so a steady
+        stream computes it once.
         """
         pipe = self._pipeline
         cal = pipe.calibration
         cache = self._cov_cache
-        if (cache[0] is not pipe or cache[1] is not cal or cache[2] != self._scale
-                or len(cache[3]) > 64):
-            cache = self._cov_cache = (pipe, cal, self._scale, {})
+        if cache[0] is not pipe or cache[1] is not cal or cache[2] != self._scale:
+            own = pipe.output_covariance() * self._scale ** 2
+            cache = self._cov_cache = (pipe, cal, self._scale, own, {})
+        blobs = cache[4]
+        if len(blobs) > 64:   # an input whose covariance changes with every message
+            blobs.clear()
         key = (lay.order, data[-_COV_FROM_END:])
-        blob = cache[3].get(key)
+        blob = blobs.get(key)
         if blob is None:
-            cov = self._posterior_cov()
+            cov = cache[3]
             if key[1] != _ZERO_COV:
                 given = np.array(lay.cdr.cov.unpack(key[1])).reshape(3, 3)
                 inv = self._scale / cal.sensitivity
                 total = given * np.outer(inv, inv) + cov
                 if np.all(np.isfinite(total)):  # else the calibration's part, not a wrong sum
                     cov = total
-            blob = cache[3][key] = lay.cdr.cov.pack(*cov.reshape(-1).tolist())
+            blob = blobs[key] = lay.cdr.cov.pack(*cov.reshape(-1).tolist())
         return blob
 
     def _probe_rate(self, t):
@@ -674,22 +677,6 @@ class CalibratorNode(Node):
         if self._throttle.ready(kind):
             self.get_logger().warning(f'{detail}: window in progress reset, calibration '
                                       f'kept [{kind} {self._counts[kind]} so far]')
-
-    # -- issue 10: posterior covariance of the output (precomputed once per map) ---------
-    def _posterior_cov(self):
-        """Return the output covariance (3x3, output unit^2) of the map in force.
-
-        The parameters' posterior covariance plus the still-window sample noise
-        (``StreamingPipeline.output_covariance``, cached per map), in the output unit.
-        """
-        pipe = self._pipeline
-        cal = pipe.calibration
-        cached = getattr(self, '_post_cov_cache', None)
-        if (cached is None or cached[0] is not pipe or cached[1] is not cal
-                or cached[2] != self._scale):
-            cov = pipe.output_covariance() * self._scale ** 2
-            cached = self._post_cov_cache = (pipe, cal, self._scale, cov)
-        return cached[3]
 
     # -- factory calibration -------------------------------------------------------------
     def _on_factory(self, msg):

@@ -31,7 +31,7 @@ from pathlib import Path
 #: Version of the row and summary schema (docs/cohort.md).
 SCHEMA_VERSION = 1
 #: File suffixes taken as recordings when a directory is scanned.
-RECORDING_SUFFIXES = ('.mcap', '.db3', '.csv', '.tsv', '.npy', '.npz')
+RECORDING_SUFFIXES = ('.mcap', '.db3', '.csv', '.tsv', '.csv.gz', '.tsv.gz', '.npy', '.npz')
 #: Suffixes of a list file (one recording per line, ``#`` comments); ``@FILE`` names a
 #: list file of any name (``.txt`` alone is a CSV recording to the loaders).
 LIST_SUFFIXES = ('.list', '.lst')

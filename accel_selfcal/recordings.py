@@ -11,21 +11,26 @@ Column names and the unit are found in the header (``t_s``/``time``/``timestamp`
 ``ax ay az``/``acc_x``/``x``...; a unit in the names such as ``ax_g``, ``acc_x[m/s^2]``,
 ``raw_x``) or given (``--columns T,X,Y,Z``, ``--units``); when the header allows more than
 one reading, or says no unit, the error says what to give. Time is in seconds unless the
-column's name says ``_ms``, ``_us`` or ``_ns`` (or ``--time-unit``). The header may follow
+column's name says ``_ms``, ``_us`` or ``_ns`` (or ``--time-unit``), or the column holds
+ISO-8601 date-times (``2024-03-01 10:00:00.125``, a zone if any). The header may follow
 blank lines, ``#`` comments or a preamble; the delimiter is a comma, a semicolon (a decimal
 comma then read too) or a tab. A ``label`` column, if present, becomes the labels. A
 median sample rate outside :data:`PLAUSIBLE_RATE_HZ`, or values whose magnitude says the
-other of g and m/s^2, is refused with the fix in the reason.
+other of g and m/s^2, is refused with the fix in the reason. A name ending in ``.gz``
+(``walk.csv.gz``) is read through gzip.
 
 ``.npy``: an (N, 4) array ``[t, x, y, z]`` (t in s, or integer ns), unit given.
 ``.npz``: arrays named as the CSV columns (or ``t``/``t_s``/``t_ns`` and ``acc`` (N, 3)),
 optionally ``units`` and ``labels``. Times must increase strictly.
 """
 import csv
+import datetime
+import gzip
 import pathlib
 import re
 import warnings
 import zipfile
+import zlib
 
 import numpy as np
 
@@ -34,6 +39,8 @@ from accel_selfcal.core.units import INPUT_UNITS
 
 #: Suffixes read by the loaders here; anything else is handed to the bag reader.
 SUFFIXES = ('.csv', '.txt', '.tsv', '.npy', '.npz')
+#: Text suffixes that may also come gzip-compressed (``walk.csv.gz``).
+_TEXT_SUFFIXES = ('.csv', '.txt', '.tsv')
 #: Delimiters a CSV header is tried with (the one giving the most fields wins).
 _DELIMITERS = (',', ';', '\t')
 #: How many lines from the top are searched for the header (preambles, comments, blanks).
@@ -56,6 +63,17 @@ _STEMS = ('a', 'acc', 'accel', 'acceleration', 'linear_acceleration', 'raw', '')
 _UNIT_WORDS = {'g': 'g', 'm/s^2': 'm/s^2', 'm/s2': 'm/s^2', 'ms2': 'm/s^2', 'mps2': 'm/s^2',
                'ms-2': 'm/s^2', 'm_s2': 'm/s^2', 'm_s^2': 'm/s^2', 'counts': 'counts',
                'count': 'counts', 'lsb': 'counts', 'raw': 'counts', 'm/s²': 'm/s^2'}
+
+
+#: A date-time time cell: ISO 8601 (``2024-03-01T10:00:00.125``, a space for the ``T``, a
+#: zone ``Z`` or ``+01:00``), and GENEActiv's ``2013-05-13 10:51:35:500`` (milliseconds after
+#: a colon). Groups: date and time, fraction, zone.
+_DATETIME = re.compile(r'^\s*(\d{4}-\d{2}-\d{2})[T ](\d{2}:\d{2}:\d{2})(?:[.,:](\d{1,9}))?'
+                       r'\s*(Z|[+-]\d{2}(?::?\d{2})?)?\s*$')
+#: What a time column that is neither numbers nor such date-times is told.
+_EPOCH = datetime.datetime(1970, 1, 1)
+_DATETIME_HELP = ('a number or an ISO-8601 date-time (YYYY-MM-DD hh:mm:ss[.fff][Z|+hh:mm]); '
+                  'convert the column, or name a numeric one with --columns T,X,Y,Z')
 
 
 #: What ``np.load`` raises on a file that is not what its suffix says (a bad zip: npz).
@@ -95,6 +113,8 @@ def read_input(path, args=None, progress=None):
     time_unit = getattr(args, 'time_unit', None)
     path = pathlib.Path(path)
     suffix = path.suffix.lower()
+    if suffix == '.gz' and path.with_suffix('').suffix.lower() in _TEXT_SUFFIXES:
+        suffix = '.csv'   # a compressed CSV: read through gzip (_open_text)
     if suffix not in SUFFIXES or path.is_dir():
         from accel_selfcal.bag import read_recording
         rec = read_recording(path, progress=progress)
@@ -122,18 +142,21 @@ def load_csv(path, units=None, columns=None, time_unit=None):
     """
     path = pathlib.Path(path)
     try:
-        with path.open('rb') as handle:
+        with _open_binary(path) as handle:
             head = handle.read(4096)
-    except OSError as exc:
+    except (OSError, EOFError, zlib.error) as exc:   # gzip.BadGzipFile is an OSError
         raise RecordingError(f'{path}: cannot read: {exc}') from None
     control = sum(b < 9 or 13 < b < 32 for b in head)
     if b'\x00' in head or control > 0.05 * max(len(head), 1):
         raise RecordingError(f'{path}: not a text file (binary data); a CSV needs a header '
                              'row and one row per sample')
     try:
-        return _load_csv(path, units, columns, time_unit, 'utf-8-sig')
-    except UnicodeDecodeError:   # not UTF-8: a Windows export (Latin-1 decodes any byte)
-        return _load_csv(path, units, columns, time_unit, 'latin-1')
+        try:
+            return _load_csv(path, units, columns, time_unit, 'utf-8-sig')
+        except UnicodeDecodeError:   # not UTF-8: a Windows export (Latin-1 decodes any byte)
+            return _load_csv(path, units, columns, time_unit, 'latin-1')
+    except (EOFError, zlib.error, gzip.BadGzipFile) as exc:   # a damaged .gz, past its head
+        raise RecordingError(f'{path}: damaged gzip data ({exc})') from None
 
 
 def _load_csv(path, units, columns, time_unit, enc):
@@ -141,28 +164,39 @@ def _load_csv(path, units, columns, time_unit, enc):
     units = _resolve_units(units, found_units, axes, str(path))
     idx = [header.index(name) for name in (t_name, *axes)]
     decimal_comma = delim == ';' and _decimal_comma(path, line_no, idx, enc)
+    dated = _dated(path, line_no, delim, idx[0], enc)
+    if dated and time_unit:
+        raise RecordingError(f'{path}: {t_name!r} holds date-times, which carry their unit; '
+                             '--time-unit is for numeric times')
+    num_idx = idx[1:] if dated else idx   # date-times are read apart (_read_datetimes)
 
-    def read(fill_empty):
-        with warnings.catch_warnings(), path.open(encoding=enc, newline='') as handle:
+    def lines(handle, fill_empty):
+        out = (ln.replace(',', '.') for ln in handle) if decimal_comma else handle
+        if fill_empty:  # a sensor that did not report: a missing value, not an error
+            out = (delim.join(f if f.strip() else 'nan'
+                              for f in ln.rstrip('\r\n').split(delim)) for ln in out)
+        return out
+
+    def read(fill_empty, cols=num_idx, dtype=np.float64):
+        with warnings.catch_warnings(), _open_text(path, enc) as handle:
             warnings.simplefilter('ignore', UserWarning)  # an empty body: answered below
-            lines = (ln.replace(',', '.') for ln in handle) if decimal_comma else handle
-            if fill_empty:  # a sensor that did not report: a missing value, not an error
-                lines = (delim.join(f if f.strip() else 'nan'
-                                    for f in ln.rstrip('\r\n').split(delim)) for ln in lines)
-            return np.loadtxt(lines, delimiter=delim, skiprows=line_no + 1, usecols=idx,
-                              ndmin=2, dtype=np.float64, quotechar='"', comments='#')
+            return np.loadtxt(lines(handle, fill_empty), delimiter=delim,
+                              skiprows=line_no + 1, usecols=cols, ndmin=2, dtype=dtype,
+                              quotechar='"', comments='#')
     try:
         data = read(False)
     except UnicodeDecodeError:
         raise
     except ValueError as exc:
-        problem = _number_problem(path, line_no, delim, header, idx, exc, enc)
+        problem = _number_problem(path, line_no, delim, header, num_idx, exc, enc)
+        if f'column {t_name!r}: ' in problem and problem.endswith(' is not a number'):
+            problem = problem[:-len('a number')] + _DATETIME_HELP   # a US date, say
         if not problem.endswith('nothing is not a number'):
             raise RecordingError(f'{path}: {problem}') from None
         try:
             data = read(True)   # empty cells read as NaN: counted and dropped like NaN
         except ValueError as exc2:
-            problem = _number_problem(path, line_no, delim, header, idx, exc2, enc,
+            problem = _number_problem(path, line_no, delim, header, num_idx, exc2, enc,
                                       skip_empty=True)
             raise RecordingError(f'{path}: {problem}') from None
     if data.shape[0] == 0:
@@ -170,14 +204,119 @@ def _load_csv(path, units, columns, time_unit, enc):
     labels = None
     if 'label' in header:
         labels = _labels(path, line_no, delim, header.index('label'), data.shape[0], enc)
+    meta = {'time': t_name, 'axes': list(axes)}
+    if dated:
+        cells = read(False, [idx[0]], str)[:, 0]
+        t, bad = _datetimes_ns(cells)
+        if bad is not None:
+            where = _data_line(path, line_no, delim, enc, bad)
+            raise RecordingError(f'{path}: line {where}, column {t_name!r}: '
+                                 f'{str(cells[bad])!r} is not {_DATETIME_HELP}')
+        meta['time_format'] = 'date-time'
+        return _recording(path, t, data, TIME_UNITS['ns'], units, labels, 'csv', meta,
+                          explicit=True)
     scale, named = _time_scale(t_name, time_unit)
-    return _recording(path, data[:, 0], data[:, 1:4], scale, units, labels, 'csv',
-                      {'time': t_name, 'axes': list(axes)}, explicit=named)
+    t = data[:, 0]
+    if t.size and np.all(np.isfinite(t)) and np.max(np.abs(t)) >= 2.0 ** 53:
+        try:   # integers past float64's 53 bits (epoch nanoseconds): read them exactly
+            t = read(False, [idx[0]], np.int64)[:, 0]
+        except ValueError:
+            pass   # not integers: float64 it is
+    return _recording(path, t, data[:, 1:4], scale, units, labels, 'csv', meta,
+                      explicit=named)
+
+
+def _open_binary(path):
+    """Open a CSV for reading bytes; a ``.gz`` name is read through gzip."""
+    return gzip.open(path, 'rb') if path.suffix.lower() == '.gz' else path.open('rb')
+
+
+def _open_text(path, enc):
+    """Open a CSV as text in ``enc`` (rows as the csv module wants them); ``.gz`` too."""
+    if path.suffix.lower() == '.gz':
+        return gzip.open(path, 'rt', encoding=enc, newline='')
+    return path.open(encoding=enc, newline='')
+
+
+def _dated(path, line_no, delim, col, enc):
+    """Return whether the time column's first data cell is a date-time, not a number."""
+    for _, row in _rows(path, line_no, delim, enc):
+        cell = row[col].strip() if col < len(row) else ''
+        try:
+            float(cell.replace(',', '.'))
+            return False
+        except ValueError:
+            return _DATETIME.match(cell) is not None
+    return False
+
+
+def _datetimes_ns(cells):
+    """Return ``(int64 ns, index of the first cell that is not a date-time or None)``.
+
+    Nanoseconds since 1970-01-01, in UTC where a cell names its zone, else as written (a
+    calibration needs only the steps between samples). Cells of one length without a zone
+    are parsed by numpy in one pass; any other column row by row (:data:`_DATETIME`).
+    """
+    cells = np.asarray(cells, dtype=str)
+    n = cells.shape[0]
+    if n == 0:
+        return np.zeros(0, dtype=np.int64), None
+    first = _DATETIME.match(cells[0])
+    width = len(cells[0])
+    if first is not None and first.group(4) in (None, 'Z') and ':' not in cells[0][19:20] \
+            and np.all(np.char.str_len(cells) == width):
+        try:
+            if first.group(4) == 'Z':   # UTC throughout: cut the Z off (same width)
+                if not np.all(np.char.endswith(cells, 'Z')):
+                    raise ValueError('zones differ')
+                cells = cells.astype(f'U{width - 1}')
+            with warnings.catch_warnings():
+                warnings.simplefilter('error')
+                out = cells.astype('datetime64[ns]')
+            if not np.any(np.isnat(out)):
+                return out.astype(np.int64), None
+        except (ValueError, Warning):
+            pass   # a cell numpy does not read: the row-by-row pass says which
+    out = np.empty(n, dtype=np.int64)
+    hours = {}
+    for i, cell in enumerate(cells.tolist()):
+        m = _DATETIME.match(cell)
+        if m is None:
+            return out, i
+        day, hms, frac, zone = m.groups()
+        base = hours.get((day, hms[:2]))
+        if base is None:
+            try:
+                when = datetime.datetime.strptime(f'{day} {hms[:2]}', '%Y-%m-%d %H')
+            except ValueError:   # month 13, hour 25
+                return out, i
+            base = (when - _EPOCH) // datetime.timedelta(microseconds=1) * 1000
+            hours[(day, hms[:2])] = base
+        minute, second = int(hms[3:5]), int(hms[6:8])
+        if minute > 59 or second > 60:
+            return out, i
+        ns = base + (minute * 60 + second) * 1_000_000_000
+        if frac:
+            ns += int(frac.ljust(9, '0'))
+        if zone and zone != 'Z':
+            digits = zone[1:].replace(':', '')
+            shift = int(digits[:2]) * 3600 + (int(digits[2:4]) * 60 if len(digits) > 2 else 0)
+            ns -= (shift if zone[0] == '+' else -shift) * 1_000_000_000
+        out[i] = ns
+    return out, None
+
+
+def _data_line(path, line_no, delim, enc, k):
+    """Return the line number of data row ``k`` (0-based) after the header."""
+    for j, (row_no, _) in enumerate(_rows(path, line_no, delim, enc)):
+        if j == k:
+            return row_no
+    return '?'
 
 
 def _rows(path, start, delim, enc):
     """Yield ``(line number, fields)`` of the data rows after line ``start`` (no comments)."""
-    with path.open(encoding=enc, newline='') as handle:
+    with _open_text(path, enc) as handle:
         for row_no, row in enumerate(csv.reader(handle, delimiter=delim), start=1):
             if row_no <= start + 1 or not ''.join(row).strip():
                 continue
@@ -190,7 +329,7 @@ def _find_header(path, columns, enc):
     """Return ``(line index, delimiter, names, time, axes, unit)`` of the header line."""
     first_error = None
     try:
-        with path.open(encoding=enc, newline='') as handle:
+        with _open_text(path, enc) as handle:
             lines = [handle.readline() for _ in range(_HEADER_SEARCH_LINES)]
     except OSError as exc:
         raise RecordingError(f'{path}: cannot read: {exc}') from None

@@ -217,6 +217,35 @@ def test_namespaced_topics_and_other_recorders_mcap(tmp_path, compression):
     np.testing.assert_array_equal(slow.t_ns, got.t_ns)
 
 
+def test_a_chunk_failing_its_crc_is_a_bag_error(tmp_path):
+    """A flipped byte in a stored value is refused by the fast reader, not read as data."""
+    import struct
+    from mcap.writer import CompressionType, Writer as McapWriter
+    path = tmp_path / 'flipped.mcap'
+    msgdef, _ = TS.generate_msgdef(schema.IMU_TYPE, ros_version=2)
+    with open(path, 'wb') as handle:
+        writer = McapWriter(handle, compression=CompressionType.NONE, chunk_size=4096)
+        writer.start(profile='ros2', library='test')
+        sid = writer.register_schema(schema.IMU_TYPE, 'ros2msg', msgdef.encode())
+        cid = writer.register_channel('/accel/raw', 'cdr', sid)
+        for k in range(50):
+            x = 12345.678 if k == 25 else float(k)
+            data = bytes(TS.serialize_cdr(_imu_msg(k * 10**7, 'imu', (x, 2 * k, 3)),
+                                          schema.IMU_TYPE))
+            writer.add_message(cid, k * 10**7, data, k * 10**7)
+        writer.finish()
+    assert read_recording(path).raw[25, 0] == 12345.678
+    blob = bytearray(path.read_bytes())
+    at = blob.find(struct.pack('<d', 12345.678))
+    assert at > 0 and blob.find(struct.pack('<d', 12345.678), at + 1) < 0
+    blob[at] ^= 0x01   # the value changes in its last bit; every record still parses
+    path.write_bytes(bytes(blob))
+    with pytest.raises(BagError, match='fails its CRC check'):
+        read_recording(path)
+    with pytest.raises(BagError):   # the iterating path (rosbags) refuses it as well
+        read_recording(path, fast=False)
+
+
 def test_fast_and_iterating_paths_agree(full_bag):
     path = full_bag[0]
     fast, slow = read_recording(path), read_recording(path, fast=False)

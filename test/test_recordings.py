@@ -269,3 +269,85 @@ def test_unreadable_numpy_files_say_so_without_python_advice(tmp_path, capsys):
                                        '--method', 'gravity'])
         assert code == 2 and err.count('\n') == 1, err
         assert 'allow_pickle' not in err and 'NumPy' in err, err
+
+
+def _stamp(t_ns, sep=' ', digits=3, zone=''):
+    """Return t_ns as an ISO-8601 date-time with ``digits`` of fraction (0: none)."""
+    import datetime
+    whole, part = divmod(int(t_ns), 1_000_000_000)
+    text = datetime.datetime(1970, 1, 1) + datetime.timedelta(seconds=whole)
+    out = text.strftime(f'%Y-%m-%d{sep}%H:%M:%S')
+    return out + (f'.{part:09d}'[:digits + 1] if digits else '') + zone
+
+
+def test_date_time_columns_read_as_the_same_samples(si_rec, tmp_path):
+    """ISO-8601 times (T or space, a zone, GENEActiv's ':ms'), and .csv.gz, read the samples."""
+    import gzip
+    n = 3000
+    t_ns = 1_714_000_000_000_000_000 + (si_rec.t_ns[:n] - si_rec.t_ns[0])   # 2024, 100 Hz
+    g = si_rec.raw[:n]
+    plain = read_input(_write_csv(tmp_path / 'plain.csv', 'timestamp_ns,ax_mps2,ay_mps2,az_mps2',
+                                  [[t, *v] for t, v in zip(t_ns, g.tolist())]))
+    np.testing.assert_array_equal(plain.t_ns, t_ns)
+    forms = {'iso_T': dict(sep='T'), 'iso_space_us': dict(digits=6),
+             'zone_z': dict(sep='T', zone='Z')}
+    for name, form in forms.items():
+        rows = [[_stamp(t, **form), *v] for t, v in zip(t_ns, g.tolist())]
+        rec = read_input(_write_csv(tmp_path / f'{name}.csv', 'Timestamp,ax_mps2,ay_mps2,az_mps2',
+                                    rows))
+        np.testing.assert_array_equal(rec.t_ns, t_ns, err_msg=name)
+        np.testing.assert_array_equal(rec.raw, plain.raw, err_msg=name)
+        assert rec.meta['columns']['time_format'] == 'date-time'
+    # a zone moves every sample alike; GENEActiv writes milliseconds after a colon
+    rows = [[_stamp(t - 3_600_000_000_000, zone='-01:00'), *v] for t, v in zip(t_ns, g.tolist())]
+    rec = read_input(_write_csv(tmp_path / 'zone.csv', 'time,ax_mps2,ay_mps2,az_mps2', rows))
+    np.testing.assert_array_equal(rec.t_ns, t_ns)
+    rows = [[_stamp(t)[:19] + ':' + _stamp(t)[20:], *v] for t, v in zip(t_ns, g.tolist())]
+    rec = read_input(_write_csv(tmp_path / 'geneactiv.csv', 'time,ax_mps2,ay_mps2,az_mps2', rows))
+    np.testing.assert_array_equal(rec.t_ns, t_ns)
+    # fractions of varying length (an exporter that trims zeros): the row-by-row path
+    rows = [[_stamp(t).rstrip('0').rstrip('.'), *v] for t, v in zip(t_ns, g.tolist())]
+    rec = read_input(_write_csv(tmp_path / 'trimmed.csv', 'time,ax_mps2,ay_mps2,az_mps2', rows))
+    np.testing.assert_array_equal(rec.t_ns, t_ns)
+    # the same file gzip-compressed
+    gz = tmp_path / 'iso_T.csv.gz'
+    gz.write_bytes(gzip.compress((tmp_path / 'iso_T.csv').read_bytes()))
+    rec = read_input(gz)
+    np.testing.assert_array_equal(rec.t_ns, t_ns)
+    np.testing.assert_array_equal(rec.raw, plain.raw)
+
+
+@pytest.mark.parametrize('cell,reason', [
+    ('5/1/2024 10:00:00.000', "line 4, column 'time': '5/1/2024 10:00:00.000' is not a number "
+                              'or an ISO-8601 date-time'),
+    ('2024-13-01 10:00:00.000', "'2024-13-01 10:00:00.000' is not a number or an ISO-8601"),
+    ('2024-05-01 10:61:00.000', "'2024-05-01 10:61:00.000' is not a number or an ISO-8601")])
+def test_bad_date_times_exit_2_naming_the_line(cell, reason, tmp_path, capsys):
+    rows = [[_stamp(1_714_000_000_000_000_000 + 10_000_000 * i), 0.0, 0.0, 1.0]
+            for i in range(200)]
+    rows[2][0] = cell
+    path = _write_csv(tmp_path / 'bad_time.csv', 'time,ax_g,ay_g,az_g', rows)
+    code, out, err = _run(capsys, ['calibrate', str(path), '--method', 'gravity'])
+    assert code == 2 and err.count('\n') == 1 and reason in err, err
+    rows[2][0] = rows[1][0]   # a repeated date-time is a repeated time
+    path = _write_csv(tmp_path / 'repeated.csv', 'time,ax_g,ay_g,az_g', rows)
+    code, out, err = _run(capsys, ['calibrate', str(path), '--method', 'gravity'])
+    assert code == 2 and 'sample 3 repeated' in err, err
+    code, out, err = _run(capsys, ['calibrate', str(path), '--method', 'gravity',
+                                   '--time-unit', 'ms'])
+    assert code == 2 and 'holds date-times' in err, err
+    rows[0][0] = cell   # the first cell not a date-time: the same help
+    path = _write_csv(tmp_path / 'first.csv', 'time,ax_g,ay_g,az_g', rows)
+    code, out, err = _run(capsys, ['calibrate', str(path), '--method', 'gravity'])
+    assert code == 2 and err.count('\n') == 1, err
+    assert f"line 2, column 'time': {cell!r} is not a number or an ISO-8601" in err, err
+
+
+def test_damaged_gzip_exits_2(tmp_path, capsys):
+    import gzip
+    rows = [[0.01 * i, 0.0, 0.0, 1.0] for i in range(20000)]
+    body = gzip.compress(_write_csv(tmp_path / 'a.csv', 't,ax_g,ay_g,az_g', rows).read_bytes())
+    for name, data in (('cut.csv.gz', body[:len(body) // 2]), ('junk.csv.gz', b'not gzip')):
+        (tmp_path / name).write_bytes(data)
+        code, out, err = _run(capsys, ['calibrate', str(tmp_path / name), '--method', 'gravity'])
+        assert code == 2 and err.count('\n') == 1, err

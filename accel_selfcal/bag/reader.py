@@ -9,6 +9,7 @@ file) is read with the mcap library, which also reads the MCAP metadata records.
 import json
 from pathlib import Path
 import struct
+import zlib
 
 import numpy as np
 
@@ -224,7 +225,8 @@ class IndexedMcap:
     every message of the wanted channels, so the messages of one size are gathered into
     rows of bytes by one numpy fancy index: no per-message Python at all. Anything
     unexpected (no summary, no index, counts that do not add up) raises _NotIndexed and
-    the caller reads the file another way.
+    the caller reads the file another way. A chunk whose records fail the CRC the writer
+    stored is a damaged file: BagError (as rosbags' reader answers it).
     """
 
     _MESSAGE = 0x05
@@ -233,6 +235,7 @@ class IndexedMcap:
 
     def __init__(self, path):
         from mcap.reader import make_reader
+        self.path = path
         self.handle = open(path, 'rb')
         try:
             summary = make_reader(self.handle).get_summary()
@@ -292,6 +295,7 @@ class IndexedMcap:
         blob = self.handle.read(index.chunk_length + index.message_index_length)
         if len(blob) != index.chunk_length + index.message_index_length or blob[0] != 0x06:
             raise _NotIndexed('chunk index points at no chunk')
+        (crc,) = struct.unpack_from('<I', blob, 9 + 8 + 8 + 8)
         pos = 9 + 8 + 8 + 8 + 4  # opcode, length, start, end, uncompressed size, crc
         (name_len,) = struct.unpack_from('<I', blob, pos)
         compression = blob[pos + 4:pos + 4 + name_len].decode()
@@ -309,6 +313,9 @@ class IndexedMcap:
             raise _NotIndexed(f'chunk compression {compression!r}')
         if len(data) != index.uncompressed_size:
             raise _NotIndexed('chunk size mismatch')
+        if crc and zlib.crc32(data) != crc:   # 0: the writer computed none
+            raise BagError(f'{self.path}: the chunk at byte {index.chunk_start_offset} fails '
+                           'its CRC check (the file is damaged)')
         return np.frombuffer(data, dtype=np.uint8), blob
 
     def _message_index(self, blob, index, cid):

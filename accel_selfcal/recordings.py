@@ -17,7 +17,8 @@ blank lines, ``#`` comments or a preamble; the delimiter is a comma, a semicolon
 comma then read too) or a tab. A ``label`` column, if present, becomes the labels. A
 median sample rate outside :data:`PLAUSIBLE_RATE_HZ`, or values whose magnitude says the
 other of g and m/s^2, is refused with the fix in the reason. A name ending in ``.gz``
-(``walk.csv.gz``) is read through gzip.
+(``walk.csv.gz``) is read through gzip. An ActiGraph (ActiLife) raw-data export is read as
+it is: its preamble gives the clock, the rate and the unit (:func:`_actigraph`).
 
 ``.npy``: an (N, 4) array ``[t, x, y, z]`` (t in s, or integer ns), unit given.
 ``.npz``: arrays named as the CSV columns (or ``t``/``t_s``/``t_ns`` and ``acc`` (N, 3)),
@@ -160,15 +161,22 @@ def load_csv(path, units=None, columns=None, time_unit=None):
 
 
 def _load_csv(path, units, columns, time_unit, enc):
-    line_no, delim, header, t_name, axes, found_units = _find_header(path, columns, enc)
+    clock = _actigraph(path, _head_lines(path, enc))
+    line_no, delim, header, t_name, axes, found_units = _find_header(path, columns, enc, clock)
+    if clock is not None:
+        found_units = found_units or 'g'   # ActiLife writes g
+        if time_unit:
+            raise RecordingError(f'{path}: the ActiGraph preamble gives the times; '
+                                 '--time-unit is for a numeric time column')
     units = _resolve_units(units, found_units, axes, str(path))
-    idx = [header.index(name) for name in (t_name, *axes)]
+    idx = [header.index(name) for name in (t_name or axes[0], *axes)]
     decimal_comma = delim == ';' and _decimal_comma(path, line_no, idx, enc)
-    dated = _dated(path, line_no, delim, idx[0], enc)
+    dated = clock is None and _dated(path, line_no, delim, idx[0], enc)
     if dated and time_unit:
         raise RecordingError(f'{path}: {t_name!r} holds date-times, which carry their unit; '
                              '--time-unit is for numeric times')
-    num_idx = idx[1:] if dated else idx   # date-times are read apart (_read_datetimes)
+    # date-times are read apart (_datetimes_ns); a preamble's clock needs no time column
+    num_idx = idx[1:] if dated or clock is not None else idx
 
     def lines(handle, fill_empty):
         out = (ln.replace(',', '.') for ln in handle) if decimal_comma else handle
@@ -205,6 +213,12 @@ def _load_csv(path, units, columns, time_unit, enc):
     if 'label' in header:
         labels = _labels(path, line_no, delim, header.index('label'), data.shape[0], enc)
     meta = {'time': t_name, 'axes': list(axes)}
+    if clock is not None:
+        t = _actigraph_times(path, clock, data.shape[0], line_no, delim, enc,
+                             None if t_name is None else header.index(t_name))
+        meta.update(time_format='actigraph preamble', rate_hz=clock['rate_hz'])
+        return _recording(path, t, data, TIME_UNITS['ns'], units, labels, 'csv', meta,
+                          explicit=True)
     if dated:
         cells = read(False, [idx[0]], str)[:, 0]
         t, bad = _datetimes_ns(cells)
@@ -224,6 +238,48 @@ def _load_csv(path, units, columns, time_unit, enc):
             pass   # not integers: float64 it is
     return _recording(path, t, data[:, 1:4], scale, units, labels, 'csv', meta,
                       explicit=named)
+
+
+def _actigraph_times(path, clock, n, line_no, delim, enc, col):
+    """Return the times of ``n`` ActiLife rows: the preamble's start plus k / rate.
+
+    ActiLife writes the rows contiguously from its start; a ``Timestamp`` column (``col``)
+    is checked against that clock at its first row and (for a file not compressed) its
+    last, so missing rows or a wrong rate are an error, not a silent shift.
+    """
+    period = 1e9 / clock['rate_hz']
+    t = clock['start_ns'] + np.round(np.arange(n) * period).astype(np.int64)
+    if col is None or n == 0:
+        return t
+    first = next(_rows(path, line_no, delim, enc), (None, []))[1]
+    ends = [(0, first)]
+    if path.suffix.lower() != '.gz':
+        ends.append((n - 1, _last_row(path, delim, enc)))
+    for k, row in ends:
+        cell = row[col].strip() if col < len(row) else ''
+        got = _actigraph_time(cell, clock['date_format'])
+        if got is None:
+            raise RecordingError(f'{path}: Timestamp {cell!r} is not in the preamble\'s date '
+                                 f'format {clock["date_format"]} hh:mm:ss.fff')
+        if abs(got - int(t[k])) > 0.5 * period + 1e6:
+            raise RecordingError(
+                f'{path}: row {k + 1} is stamped {cell} but the preamble\'s start and '
+                f'{clock["rate_hz"]:g} Hz put it {(got - int(t[k])) / 1e9:+.3f} s away: rows '
+                'are missing or the rate is wrong')
+    return t
+
+
+def _last_row(path, delim, enc):
+    """Return the fields of a plain file's last data row (read from its end)."""
+    with path.open('rb') as handle:
+        handle.seek(0, 2)
+        size = handle.tell()
+        handle.seek(max(0, size - 65536))
+        tail = handle.read().decode(enc, errors='replace')
+    for line in reversed(tail.splitlines()):
+        if line.strip() and not line.lstrip().startswith('#'):
+            return next(csv.reader([line], delimiter=delim))
+    return []
 
 
 def _open_binary(path):
@@ -325,14 +381,14 @@ def _rows(path, start, delim, enc):
             yield row_no, row
 
 
-def _find_header(path, columns, enc):
-    """Return ``(line index, delimiter, names, time, axes, unit)`` of the header line."""
+def _find_header(path, columns, enc, clock=None):
+    """Return ``(line index, delimiter, names, time, axes, unit)`` of the header line.
+
+    ``clock``: the preamble gives the sample times (:func:`_actigraph`), so a header of
+    three acceleration columns and no time column will do (time None).
+    """
     first_error = None
-    try:
-        with _open_text(path, enc) as handle:
-            lines = [handle.readline() for _ in range(_HEADER_SEARCH_LINES)]
-    except OSError as exc:
-        raise RecordingError(f'{path}: cannot read: {exc}') from None
+    lines = _head_lines(path, enc)
     seen = False
     for line_no, line in enumerate(lines):
         text = line.strip()
@@ -342,7 +398,8 @@ def _find_header(path, columns, enc):
         delim = max(_DELIMITERS, key=lambda d: len(next(csv.reader([text], delimiter=d))))
         names = [h.strip() for h in next(csv.reader([text], delimiter=delim))]
         try:
-            t_name, axes, unit = _pick_columns(names, columns, str(path))
+            t_name, axes, unit = _pick_columns(names, columns, str(path),
+                                               need_time=clock is None)
         except RecordingError as exc:
             if 'ambiguous' in str(exc):
                 raise
@@ -352,6 +409,82 @@ def _find_header(path, columns, enc):
     if not seen:
         raise RecordingError(f'{path}: empty file (need a header row and samples)')
     raise first_error
+
+
+def _head_lines(path, enc):
+    """Return the first ``_HEADER_SEARCH_LINES`` lines (where header and preamble are)."""
+    try:
+        with _open_text(path, enc) as handle:
+            return [handle.readline() for _ in range(_HEADER_SEARCH_LINES)]
+    except OSError as exc:
+        raise RecordingError(f'{path}: cannot read: {exc}') from None
+
+
+def _actigraph(path, lines):
+    """Return the clock an ActiLife raw-data CSV's preamble gives, or None for other files.
+
+    ActiLife writes ten lines above the header: the first names the software, the date
+    format and the rate (``... ActiGraph GT3X+ ActiLife v6.13.4 Firmware v3.2.1 date
+    format M/d/yyyy at 80 Hz  Filter Normal ---``), then ``Start Time 09:06:00``, ``Start
+    Date 8/18/2023`` and ``Epoch Period (hh:mm:ss) 00:00:00`` (raw data; any other epoch
+    is activity counts, refused). Returns ``{'rate_hz', 'start_ns', 'date_format'}``;
+    the data are in g.
+    """
+    text = ''.join(lines[:12])
+    if not re.search(r'data file created by actigraph', text, re.IGNORECASE):
+        return None
+    rate = re.search(r'\bat\s+(\d+(?:\.\d+)?)\s*Hz', text)
+    fmt = re.search(r'date format\s+(\S+)', text)
+    start_time = re.search(r'^Start Time\s+(\d{1,2}:\d{2}:\d{2})', text, re.MULTILINE)
+    start_date = re.search(r'^Start Date\s+(\S+)', text, re.MULTILINE)
+    epoch = re.search(r'^Epoch Period \(hh:mm:ss\)\s+(\d{2}:\d{2}:\d{2})', text, re.MULTILINE)
+    if epoch and epoch.group(1) != '00:00:00':
+        raise RecordingError(f'{path}: an ActiGraph epoch file (activity counts per '
+                             f'{epoch.group(1)}), not raw acceleration: export the raw data')
+    missing = [what for what, m in (('the rate (at N Hz)', rate), ('the date format', fmt),
+                                    ('Start Time', start_time), ('Start Date', start_date))
+               if m is None]
+    if missing:
+        raise RecordingError(f'{path}: an ActiGraph preamble without {", ".join(missing)}')
+    rate_hz = float(rate.group(1))
+    if not rate_hz > 0:
+        raise RecordingError(f'{path}: the ActiGraph preamble gives a rate of {rate_hz:g} Hz')
+    start = _actigraph_time(f'{start_date.group(1)} {start_time.group(1)}', fmt.group(1))
+    if start is None:
+        raise RecordingError(f'{path}: Start Date {start_date.group(1)!r} is not in the '
+                             f'preamble\'s date format {fmt.group(1)}')
+    return {'rate_hz': rate_hz, 'start_ns': start, 'date_format': fmt.group(1)}
+
+
+def _actigraph_pattern(fmt):
+    """Return the regex of an ActiLife date format (``M/d/yyyy``, ``dd/MM/yyyy``) + time."""
+    parts = []
+    for token in re.split(r'([^A-Za-z]+)', fmt):
+        if re.fullmatch(r'M{1,2}', token):
+            parts.append(r'(?P<month>\d{1,2})')
+        elif re.fullmatch(r'd{1,2}', token):
+            parts.append(r'(?P<day>\d{1,2})')
+        elif token == 'yyyy':
+            parts.append(r'(?P<year>\d{4})')
+        elif token and token.isalpha():
+            return None
+        else:
+            parts.append(re.escape(token))
+    return re.compile(r'^\s*' + ''.join(parts)
+                      + r'\s+(?P<hms>\d{1,2}:\d{2}:\d{2})(?:\.(?P<frac>\d{1,9}))?\s*$')
+
+
+def _actigraph_time(text, fmt):
+    """Return nanoseconds (as written, no zone) of ``text`` in ActiLife's ``fmt``, or None."""
+    pattern = _actigraph_pattern(fmt)
+    m = pattern.match(text) if pattern is not None else None
+    if m is None:
+        return None
+    hms = m.group('hms').zfill(8)
+    iso = (f"{m.group('year')}-{int(m.group('month')):02d}-{int(m.group('day')):02d} {hms}"
+           + (f".{m.group('frac')}" if m.group('frac') else ''))
+    out, bad = _datetimes_ns([iso])
+    return None if bad is not None else int(out[0])
 
 
 def _decimal_comma(path, line_no, idx, enc):
@@ -511,8 +644,11 @@ def _axis_triples(names):
             yield stem, (found['x'], found['y'], found['z']), unit
 
 
-def _pick_columns(names, columns, where):
-    """Return ``(time name, (x, y, z) names, unit from the names or None)``."""
+def _pick_columns(names, columns, where, need_time=True):
+    """Return ``(time name, (x, y, z) names, unit from the names or None)``.
+
+    ``need_time`` False: a header without a time column is fine (time None).
+    """
     if columns is not None:
         chosen = [c.strip() for c in str(columns).split(',')]
         if len(chosen) != 4:
@@ -529,8 +665,10 @@ def _pick_columns(names, columns, where):
     if len(triples) > 1:  # prefer the plain acceleration names over e.g. a reference
         plain = [t for t in triples if t[0] in _STEMS]
         triples = plain if len(plain) == 1 else triples
+    if not times and not need_time and len(triples) == 1:
+        return None, triples[0][1], triples[0][2]
     if not times or not triples:
-        lacks = ' and '.join(w for w, ok in (('time column', times),
+        lacks = ' and '.join(w for w, ok in (('time column', times or not need_time),
                                              ('three acceleration columns', triples)) if not ok)
         raise RecordingError(f'{where}: missing columns: no {lacks} found in '
                              f'{", ".join(names) or "an empty header"}; give --columns '

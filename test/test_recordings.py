@@ -351,3 +351,63 @@ def test_damaged_gzip_exits_2(tmp_path, capsys):
         (tmp_path / name).write_bytes(data)
         code, out, err = _run(capsys, ['calibrate', str(tmp_path / name), '--method', 'gravity'])
         assert code == 2 and err.count('\n') == 1, err
+
+
+def _actigraph_file(path, g, rate=100, date_format='M/d/yyyy', timestamps=False,
+                    epoch='00:00:00', drop=None):
+    """Write ``g`` as ActiLife writes a raw-data CSV: its ten-line preamble, g to 3 decimals."""
+    import datetime
+    start = datetime.datetime(2023, 8, 18, 9, 6, 0)
+
+    def day(when):
+        if date_format == 'M/d/yyyy':
+            return f'{when.month}/{when.day}/{when.year}'
+        return f'{when.day:02d}/{when.month:02d}/{when.year}'
+    lines = [f'------------ Data File Created By ActiGraph GT3X+ ActiLife v6.13.5 Firmware '
+             f'v1.7.2 date format {date_format} at {rate} Hz  Filter Normal -----------',
+             'Serial Number: TAS1H45190074', f'Start Time {start:%H:%M:%S}',
+             f'Start Date {day(start)}', f'Epoch Period (hh:mm:ss) {epoch}',
+             'Download Time 15:16:26', 'Download Date 8/30/2023', 'Current Memory Address: 0',
+             'Current Battery Voltage: 3.75     Mode = 12',
+             '--------------------------------------------------',
+             ('Timestamp,' if timestamps else '')
+             + 'Accelerometer X,Accelerometer Y,Accelerometer Z']
+    for k, row in enumerate(g):
+        if drop is not None and k in drop:
+            continue
+        cells = [f'{v:.3f}' for v in row]
+        if timestamps:
+            when = start + datetime.timedelta(microseconds=round(k * 1e6 / rate))
+            cells.insert(0, f'{day(when)} {when:%H:%M:%S}.{when.microsecond // 1000:03d}')
+        lines.append(','.join(cells))
+    path.write_text('\r\n'.join(lines) + '\r\n')
+    return path
+
+
+def test_actigraph_raw_csv_reads_as_it_is(si_rec, tmp_path, capsys):
+    """ActiLife's raw export: clock and rate from the preamble, g, a Timestamp column checked."""
+    import gzip
+    g = np.round(si_rec.raw[:6000] / 9.80665, 3)
+    start_ns = 1_692_349_560_000_000_000   # 2023-08-18 09:06:00
+    want_t = start_ns + 10_000_000 * np.arange(g.shape[0])
+    for name, kwargs in (('plain', {}), ('stamped', dict(timestamps=True)),
+                         ('dmy', dict(timestamps=True, date_format='dd/MM/yyyy'))):
+        rec = read_input(_actigraph_file(tmp_path / f'{name}.csv', g, **kwargs))
+        np.testing.assert_array_equal(rec.t_ns, want_t, err_msg=name)
+        np.testing.assert_array_equal(rec.raw, g, err_msg=name)
+        assert rec.meta['input_units'] == 'g' and rec.rate_hz == pytest.approx(100.0)
+        assert rec.meta['columns']['time_format'] == 'actigraph preamble'
+    gz = tmp_path / 'stamped.csv.gz'
+    gz.write_bytes(gzip.compress((tmp_path / 'stamped.csv').read_bytes()))
+    code, out, err = _run(capsys, ['calibrate', str(gz), '--method', 'gravity', '--json'])
+    assert code == 0, err
+    assert json.loads(out)['method'] == 'gravity'
+    # rows missing from a stamped file: the last Timestamp disagrees with the clock
+    path = _actigraph_file(tmp_path / 'gap.csv', g, timestamps=True, drop=set(range(100, 150)))
+    code, out, err = _run(capsys, ['calibrate', str(path), '--method', 'gravity'])
+    assert code == 2 and err.count('\n') == 1 and 'rows are missing' in err, err
+    assert 'row 5950 is stamped 8/18/2023 09:06:59.990' in err, err
+    # an epoch file holds activity counts, not acceleration
+    path = _actigraph_file(tmp_path / 'epoch.csv', g[:100], epoch='00:01:00')
+    code, out, err = _run(capsys, ['calibrate', str(path), '--method', 'gravity'])
+    assert code == 2 and 'epoch file' in err and 'export the raw data' in err, err

@@ -69,8 +69,10 @@ _UNIT_WORDS = {'g': 'g', 'm/s^2': 'm/s^2', 'm/s2': 'm/s^2', 'ms2': 'm/s^2', 'mps
 #: A date-time time cell: ISO 8601 (``2024-03-01T10:00:00.125``, a space for the ``T``, a
 #: zone ``Z`` or ``+01:00``), and GENEActiv's ``2013-05-13 10:51:35:500`` (milliseconds after
 #: a colon). Groups: date and time, fraction, zone.
-_DATETIME = re.compile(r'^\s*(\d{4}-\d{2}-\d{2})[T ](\d{2}:\d{2}:\d{2})(?:[.,:](\d{1,9}))?'
+_DATETIME = re.compile(r'^\s*(\d{4}-\d{2}-\d{2})[T ](\d{2}:\d{2}:\d{2})(?:[.,:](\d+))?'
                        r'\s*(Z|[+-]\d{2}(?::?\d{2})?)?\s*$')
+#: Years whose every instant fits int64 nanoseconds since 1970 (1677-09-21 to 2262-04-11).
+_DATETIME_YEARS = (1678, 2261)
 #: What a time column that is neither numbers nor such date-times is told.
 _EPOCH = datetime.datetime(1970, 1, 1)
 _DATETIME_HELP = ('a number or an ISO-8601 date-time (YYYY-MM-DD hh:mm:ss[.fff][Z|+hh:mm]); '
@@ -178,34 +180,30 @@ def _load_csv(path, units, columns, time_unit, enc):
     # date-times are read apart (_datetimes_ns); a preamble's clock needs no time column
     num_idx = idx[1:] if dated or clock is not None else idx
 
-    def lines(handle, fill_empty):
-        out = (ln.replace(',', '.') for ln in handle) if decimal_comma else handle
-        if fill_empty:  # a sensor that did not report: a missing value, not an error
-            out = (delim.join(f if f.strip() else 'nan'
-                              for f in ln.rstrip('\r\n').split(delim)) for ln in out)
-        return out
+    mended = False   # blank lines dropped (and, for numbers, empty cells NaN): _mended
 
     def read(fill_empty, cols=num_idx, dtype=np.float64):
         with warnings.catch_warnings(), _open_text(path, enc) as handle:
             warnings.simplefilter('ignore', UserWarning)  # an empty body: answered below
-            return np.loadtxt(lines(handle, fill_empty), delimiter=delim,
-                              skiprows=line_no + 1, usecols=cols, ndmin=2, dtype=dtype,
-                              quotechar='"', comments='#')
+            lines = handle if not (decimal_comma or mended) else _mended(
+                handle, line_no, delim, decimal_comma, mended, fill_empty)
+            return np.loadtxt(lines, delimiter=delim, skiprows=line_no + 1, usecols=cols,
+                              ndmin=2, dtype=dtype, quotechar='"', comments='#')
     try:
         data = read(False)
     except UnicodeDecodeError:
         raise
     except ValueError as exc:
-        problem = _number_problem(path, line_no, delim, header, num_idx, exc, enc)
-        if f'column {t_name!r}: ' in problem and problem.endswith(' is not a number'):
-            problem = problem[:-len('a number')] + _DATETIME_HELP   # a US date, say
-        if not problem.endswith('nothing is not a number'):
-            raise RecordingError(f'{path}: {problem}') from None
-        try:
-            data = read(True)   # empty cells read as NaN: counted and dropped like NaN
-        except ValueError as exc2:
-            problem = _number_problem(path, line_no, delim, header, num_idx, exc2, enc,
-                                      skip_empty=True)
+        problem = _number_problem(path, line_no, delim, header, num_idx, enc)
+        if problem is None:   # empty cells or blank lines: missing values, read again
+            mended = True
+            try:
+                data = read(True)   # empty cells NaN: counted and dropped like NaN
+            except ValueError as exc2:
+                problem = str(exc2).splitlines()[0] or str(exc).splitlines()[0]
+        if problem is not None:
+            if f'column {t_name!r}: ' in problem and problem.endswith(' is not a number'):
+                problem = problem[:-len('a number')] + _DATETIME_HELP   # a US date, say
             raise RecordingError(f'{path}: {problem}') from None
     if data.shape[0] == 0:
         raise RecordingError(f'{path}: no samples after the header')
@@ -221,10 +219,12 @@ def _load_csv(path, units, columns, time_unit, enc):
                           explicit=True)
     if dated:
         cells = read(False, [idx[0]], str)[:, 0]
-        t, bad = _datetimes_ns(cells)
+        t, bad, why = _datetimes_ns(cells)
         if bad is not None:
             where = _data_line(path, line_no, delim, enc, bad)
             raise RecordingError(f'{path}: line {where}, column {t_name!r}: '
+                                 f'{str(cells[bad])!r}: {why}' if why else
+                                 f'{path}: line {where}, column {t_name!r}: '
                                  f'{str(cells[bad])!r} is not {_DATETIME_HELP}')
         meta['time_format'] = 'date-time'
         return _recording(path, t, data, TIME_UNITS['ns'], units, labels, 'csv', meta,
@@ -307,59 +307,76 @@ def _dated(path, line_no, delim, col, enc):
 
 
 def _datetimes_ns(cells):
-    """Return ``(int64 ns, index of the first cell that is not a date-time or None)``.
+    """Return ``(int64 ns, index of the first cell that is not a usable date-time, why)``.
 
-    Nanoseconds since 1970-01-01, in UTC where a cell names its zone, else as written (a
-    calibration needs only the steps between samples). Cells of one length without a zone
-    are parsed by numpy in one pass; any other column row by row (:data:`_DATETIME`).
+    Nanoseconds since 1970-01-01, in UTC where the cells name their zone, else as written
+    (a calibration needs only the steps between samples). Either every cell names a zone
+    or none does; the years are those int64 nanoseconds hold (:data:`_DATETIME_YEARS`);
+    a fraction past nanoseconds is cut. Cells of one width, with no zone or ``Z`` on every
+    one, are parsed by numpy in one pass; any other column row by row (:data:`_DATETIME`).
+    The index and ``why`` are None when every cell is read.
     """
     cells = np.asarray(cells, dtype=str)
     n = cells.shape[0]
     if n == 0:
-        return np.zeros(0, dtype=np.int64), None
+        return np.zeros(0, dtype=np.int64), None, None
     first = _DATETIME.match(cells[0])
     width = len(cells[0])
+    lo, hi = _DATETIME_YEARS
     if first is not None and first.group(4) in (None, 'Z') and ':' not in cells[0][19:20] \
             and np.all(np.char.str_len(cells) == width):
         try:
+            fast = cells
             if first.group(4) == 'Z':   # UTC throughout: cut the Z off (same width)
                 if not np.all(np.char.endswith(cells, 'Z')):
                     raise ValueError('zones differ')
-                cells = cells.astype(f'U{width - 1}')
-            with warnings.catch_warnings():
-                warnings.simplefilter('error')
-                out = cells.astype('datetime64[ns]')
-            if not np.any(np.isnat(out)):
-                return out.astype(np.int64), None
+                fast = cells.astype(f'U{width - 1}')
+            years = np.char.strip(fast).astype('U4').astype(np.int64)
+            if years.min() >= lo and years.max() <= hi:
+                with warnings.catch_warnings():
+                    warnings.simplefilter('error')
+                    out = fast.astype('datetime64[ns]')
+                if not np.any(np.isnat(out)):
+                    return out.astype(np.int64), None, None
         except (ValueError, Warning):
             pass   # a cell numpy does not read: the row-by-row pass says which
     out = np.empty(n, dtype=np.int64)
     hours = {}
+    zoned = first is not None and first.group(4) is not None
     for i, cell in enumerate(cells.tolist()):
         m = _DATETIME.match(cell)
         if m is None:
-            return out, i
+            return out, i, None
         day, hms, frac, zone = m.groups()
+        if (zone is not None) != zoned:
+            return out, i, ('the column mixes cells with and without a zone; give every '
+                            'cell its zone, or none')
+        if not lo <= int(day[:4]) <= hi:
+            return out, i, (f'the year is outside {lo}-{hi}, the span 64-bit nanoseconds '
+                            'since 1970 hold')
         base = hours.get((day, hms[:2]))
         if base is None:
             try:
                 when = datetime.datetime.strptime(f'{day} {hms[:2]}', '%Y-%m-%d %H')
             except ValueError:   # month 13, hour 25
-                return out, i
+                return out, i, None
             base = (when - _EPOCH) // datetime.timedelta(microseconds=1) * 1000
             hours[(day, hms[:2])] = base
         minute, second = int(hms[3:5]), int(hms[6:8])
-        if minute > 59 or second > 60:
-            return out, i
+        if minute > 59 or second > 59:   # a leap second (23:59:60) too: times must increase
+            return out, i, None
         ns = base + (minute * 60 + second) * 1_000_000_000
         if frac:
-            ns += int(frac.ljust(9, '0'))
+            ns += int(frac[:9].ljust(9, '0'))
         if zone and zone != 'Z':
             digits = zone[1:].replace(':', '')
-            shift = int(digits[:2]) * 3600 + (int(digits[2:4]) * 60 if len(digits) > 2 else 0)
+            hours_off, minutes_off = int(digits[:2]), int(digits[2:4] or 0)
+            if hours_off > 14 or minutes_off > 59:
+                return out, i, f'{zone} is not a zone (UTC-14:00 to UTC+14:00)'
+            shift = hours_off * 3600 + minutes_off * 60
             ns -= (shift if zone[0] == '+' else -shift) * 1_000_000_000
         out[i] = ns
-    return out, None
+    return out, None, None
 
 
 def _data_line(path, line_no, delim, enc, k):
@@ -374,8 +391,8 @@ def _rows(path, start, delim, enc):
     """Yield ``(line number, fields)`` of the data rows after line ``start`` (no comments)."""
     with _open_text(path, enc) as handle:
         for row_no, row in enumerate(csv.reader(handle, delimiter=delim), start=1):
-            if row_no <= start + 1 or not ''.join(row).strip():
-                continue
+            if row_no <= start + 1 or (len(row) <= 1 and not ''.join(row).strip()):
+                continue   # a blank or whitespace-only line (',,,' is a row of empty cells)
             if row[0].lstrip().startswith('#'):
                 continue
             yield row_no, row
@@ -483,7 +500,7 @@ def _actigraph_time(text, fmt):
     hms = m.group('hms').zfill(8)
     iso = (f"{m.group('year')}-{int(m.group('month')):02d}-{int(m.group('day')):02d} {hms}"
            + (f".{m.group('frac')}" if m.group('frac') else ''))
-    out, bad = _datetimes_ns([iso])
+    out, bad, _ = _datetimes_ns([iso])
     return None if bad is not None else int(out[0])
 
 
@@ -495,25 +512,49 @@ def _decimal_comma(path, line_no, idx, enc):
     return False
 
 
-def _number_problem(path, line_no, delim, header, idx, exc, enc, skip_empty=False):
-    """Return which row and column hold what is not a number (for the one-line error).
+def _number_problem(path, line_no, delim, header, idx, enc):
+    """Return which line and column hold what is not a number, or None (one-line error).
 
-    ``skip_empty``: empty cells are missing values, not the problem.
+    Empty cells are missing values, not the problem; a row too short for the columns
+    read is named as such.
     """
+    need = max(idx) + 1
     try:
         for row_no, row in _rows(path, line_no, delim, enc):
+            if len(row) < need and any(f.strip() for f in row):
+                return (f'line {row_no}: {len(row)} fields, where the columns read need '
+                        f'{need} (the header has {len(header)})')
             for i in idx:
                 cell = row[i].strip() if i < len(row) else ''
-                if skip_empty and not cell:
+                if not cell:
                     continue
                 try:
                     float(cell.replace(',', '.') if delim == ';' else cell)
                 except ValueError:
-                    what = f'{cell!r}' if cell else 'nothing'
-                    return f'line {row_no}, column {header[i]!r}: {what} is not a number'
+                    return f'line {row_no}, column {header[i]!r}: {cell!r} is not a number'
     except UnicodeDecodeError as err:
         return f'not UTF-8 text ({err.reason} at byte {err.start})'
-    return str(exc).splitlines()[0]
+    return None
+
+
+def _mended(handle, line_no, delim, decimal_comma, drop_blank, fill_empty):
+    """Yield the lines of ``handle`` as loadtxt reads them when a plain read failed.
+
+    Past the header (line ``line_no``): a decimal comma becomes a point; with
+    ``drop_blank``, whitespace-only and ``#`` lines are left out (as :func:`_rows` leaves
+    them); with ``fill_empty`` an empty cell reads ``nan`` (a sensor that did not report).
+    Every column of one file is read with the same ``drop_blank``, so rows stay aligned.
+    """
+    for k, line in enumerate(handle):
+        if k > line_no:
+            if drop_blank and (not line.strip() or line.lstrip().startswith('#')):
+                continue
+            if decimal_comma:
+                line = line.replace(',', '.')
+            if fill_empty:
+                line = delim.join(f if f.strip() else 'nan'
+                                  for f in line.rstrip('\r\n').split(delim))
+        yield line
 
 
 def _labels(path, line_no, delim, col, n, enc):

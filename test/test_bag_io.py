@@ -246,6 +246,54 @@ def test_a_chunk_failing_its_crc_is_a_bag_error(tmp_path):
         read_recording(path, fast=False)
 
 
+def _records(blob, start, end):
+    """Yield ``(position, opcode)`` of the MCAP records in ``blob[start:end]``."""
+    import struct
+    pos = start
+    while pos < end:
+        yield pos, blob[pos]
+        pos += 9 + struct.unpack_from('<Q', blob, pos + 1)[0]
+
+
+def test_damaged_indexes_are_never_read_as_data(tmp_path):
+    """Indexes lie outside the chunks' CRCs: a flipped index byte must not move or hide data."""
+    import struct
+    from mcap.writer import CompressionType, Writer as McapWriter
+    msgdef, _ = TS.generate_msgdef(schema.IMU_TYPE, ros_version=2)
+    path = tmp_path / 'indexed.mcap'
+    with open(path, 'wb') as handle:
+        writer = McapWriter(handle, compression=CompressionType.ZSTD, chunk_size=2048)
+        writer.start(profile='ros2', library='test')
+        sid = writer.register_schema(schema.IMU_TYPE, 'ros2msg', msgdef.encode())
+        cid = writer.register_channel('/accel/raw', 'cdr', sid)
+        for k in range(200):
+            data = bytes(TS.serialize_cdr(_imu_msg(k * 10**7, 'imu', (k, 2 * k, 3)),
+                                          schema.IMU_TYPE))
+            writer.add_message(cid, k * 10**7, data, k * 10**7)
+        writer.finish()
+    good = read_recording(path)
+    assert good.meta['reader'] == 'numpy-mcap' and len(good) == 200
+    blob = path.read_bytes()
+    summary_start = struct.unpack_from('<Q', blob, len(blob) - 8 - 20)[0]
+    # a log time in a Message Index record (after its chunk): read the messages' own
+    first_index = next(p for p, op in _records(blob, 8, summary_start) if op == 0x07)
+    moved = bytearray(blob)
+    moved[first_index + 15 + 16 * 2 + 5] ^= 0x40   # entry 2's log time, by about 70 s
+    (tmp_path / 'moved.mcap').write_bytes(bytes(moved))
+    got = read_recording(tmp_path / 'moved.mcap')
+    assert got.meta['reader'] == 'iterating'
+    np.testing.assert_array_equal(got.t_ns, good.t_ns)
+    np.testing.assert_array_equal(got.raw, good.raw)
+    # a Chunk Index record of the summary made unknown: its chunk would vanish unread
+    chunk_index = next(p for p, op in _records(blob, summary_start, len(blob) - 8 - 29)
+                       if op == 0x08)
+    hidden = bytearray(blob)
+    hidden[chunk_index] = 0xF7
+    (tmp_path / 'hidden.mcap').write_bytes(bytes(hidden))
+    with pytest.raises(BagError, match='messages could be read of the 200 the bag counts'):
+        read_recording(tmp_path / 'hidden.mcap')
+
+
 def test_fast_and_iterating_paths_agree(full_bag):
     path = full_bag[0]
     fast, slow = read_recording(path), read_recording(path, fast=False)

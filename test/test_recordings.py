@@ -411,3 +411,55 @@ def test_actigraph_raw_csv_reads_as_it_is(si_rec, tmp_path, capsys):
     path = _actigraph_file(tmp_path / 'epoch.csv', g[:100], epoch='00:01:00')
     code, out, err = _run(capsys, ['calibrate', str(path), '--method', 'gravity'])
     assert code == 2 and 'epoch file' in err and 'export the raw data' in err, err
+
+
+@pytest.mark.parametrize('cells,reason', [
+    (['2300-01-01 00:00:00.000'] * 2, 'the year is outside 1678-2261'),   # numpy would wrap
+    (['1600-01-01 00:00:00.0+01:00'] * 2, 'the year is outside 1678-2261'),
+    (['2024-05-01 10:00:00.000', '2024-05-01 10:00:00.010-05:00'],
+     'mixes cells with and without a zone'),
+    (['2024-05-01 10:00:00.000+99:99'] * 2, '+99:99 is not a zone'),
+    (['2016-12-31 23:59:60.000'] * 2, 'is not a number or an ISO-8601')])   # a leap second
+def test_date_times_that_cannot_be_read_exactly_are_refused(cells, reason, tmp_path, capsys):
+    rows = [[_stamp(1_714_000_000_000_000_000 + 10_000_000 * i), 0.0, 0.0, 1.0]
+            for i in range(200)]
+    rows[3][0], rows[4][0] = cells
+    if 'mixes' not in reason:
+        for row in rows:   # the whole column in that form
+            row[0] = cells[0]
+    path = _write_csv(tmp_path / 'times.csv', 'time,ax_g,ay_g,az_g', rows)
+    code, out, err = _run(capsys, ['calibrate', str(path), '--method', 'gravity'])
+    assert code == 2 and err.count('\n') == 1 and reason in err, err
+    assert "line 6, column 'time'" in err if 'mixes' in reason else 'line 2' in err, err
+
+
+def test_blank_and_empty_rows_keep_line_numbers_and_samples(tmp_path, capsys):
+    """Whitespace-only and indented comment lines hold no sample; ',,,' is a row of empties."""
+    rows = [[round(0.01 * i, 2), 0.0, 0.0, 1.0] for i in range(300)]
+    text = 't,ax_g,ay_g,az_g\n' + '\n'.join(','.join(map(str, r)) for r in rows) + '\n'
+    lines = text.splitlines()
+    lines.insert(5, '   ')
+    lines.insert(9, '  # a note')
+    plain = read_input(_write_csv(tmp_path / 'plain.csv', 't,ax_g,ay_g,az_g', rows))
+    (tmp_path / 'blank.csv').write_text('\n'.join(lines) + '\n')
+    rec = read_input(tmp_path / 'blank.csv')
+    np.testing.assert_array_equal(rec.t_ns, plain.t_ns)
+    # an empty time past such lines is named on its own line
+    lines.insert(12, ',,,')
+    (tmp_path / 'empty_time.csv').write_text('\n'.join(lines).replace('\n0.3,', '\n0.3,,', 1))
+    stamped = ['2024-05-01 10:00:00.' + f'{i:03d}'[-3:] for i in range(300)]
+    dated = [ln if k == 0 or not ln.strip() or ln.strip().startswith('#') or ln == ',,,'
+             else stamped[k - 1] + ln[ln.index(','):] for k, ln in enumerate(text.splitlines())]
+    dated.insert(5, '   ')
+    dated.insert(9, ',,,')
+    (tmp_path / 'dated.csv').write_text('\n'.join(dated) + '\n')
+    code, out, err = _run(capsys, ['calibrate', str(tmp_path / 'dated.csv'), '--method',
+                                   'gravity'])
+    assert code == 2 and "line 10, column 't': ''" in err, err
+    # a row too short for the columns read is named as such
+    short = text.splitlines()
+    short[7] = '0.06,0.0'
+    (tmp_path / 'short.csv').write_text('\n'.join(short) + '\n')
+    code, out, err = _run(capsys, ['calibrate', str(tmp_path / 'short.csv'), '--method',
+                                   'gravity'])
+    assert code == 2 and err.count('\n') == 1 and 'line 8: 2 fields' in err, err

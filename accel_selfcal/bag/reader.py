@@ -96,14 +96,20 @@ def _read_topics(source, topics, path, progress):
     """Return {key: decoded topic}, decoding batch by batch (memory stays bounded)."""
     total = sum(source.counts.get(t, 0) for t in topics.values())
     collectors = {topic: _collector(source.types.get(topic)) for topic in topics.values()}
+    read = dict.fromkeys(topics.values(), 0)
     try:
         with Progress(total, f'reading {path.name}', enabled=progress) as bar:
             for topic, batch in source.batches(list(topics.values()), bar):
                 collectors[topic].add(batch)
+                read[topic] += len(batch)
     except (BagError, _NotIndexed):
         raise
     except Exception as exc:  # the storage layer's own errors: corrupt chunks and the like
         raise BagError(f'{path}: unreadable bag ({type(exc).__name__}: {exc})') from None
+    for topic, n in read.items():   # a damaged index can hide whole chunks from a reader
+        if n < source.counts.get(topic, 0):
+            raise BagError(f'{path}: {topic}: {n} messages could be read of the '
+                           f'{source.counts[topic]} the bag counts (the file is damaged)')
     return {key: collectors[topic].result() for key, topic in topics.items()}
 
 
@@ -271,7 +277,8 @@ class IndexedMcap:
                 chunks.append(chunk)
                 for cid in cids:
                     times, offsets = self._message_index(blob, index, cid)
-                    parts[wanted[cid]].append((times, offsets + base, base, base + chunk.size))
+                    parts[wanted[cid]].append((times, offsets + base, base, base + chunk.size,
+                                               cid))
                     got[wanted[cid]] += times.shape[0]
                     bar.update(times.shape[0])
                 base += chunk.size
@@ -333,6 +340,7 @@ class IndexedMcap:
         offsets = np.concatenate([p[1] for p in parts])
         low = np.concatenate([np.full(p[0].shape[0], p[2], np.int64) for p in parts])
         high = np.concatenate([np.full(p[0].shape[0], p[3], np.int64) for p in parts])
+        cids = np.concatenate([np.full(p[0].shape[0], p[4], np.int64) for p in parts])
         k = times.shape[0]
         rank = np.empty(k, dtype=np.int64)
         order = np.argsort(times, kind='stable')
@@ -342,6 +350,11 @@ class IndexedMcap:
         if (np.any(offsets < low) or np.any(offsets + self._HEADER > high)
                 or np.any(buf[offsets] != self._MESSAGE)):
             raise _NotIndexed('message index points at no message')
+        # the index is outside the chunk's CRC: each message must be what it says
+        channel = schema._take(buf, offsets, 9, 2).view('<u2').reshape(k)
+        log_time = schema._take(buf, offsets, 15, 8).view('<u8').reshape(k)
+        if np.any(channel != cids) or np.any(log_time.astype(np.int64) != times):
+            raise _NotIndexed('message index disagrees with its messages')
         lengths = schema._take(buf, offsets, 1, 8).view('<u8').reshape(k)
         sizes = lengths.astype(np.int64) - (self._HEADER - 9)
         if np.any(sizes < 0) or np.any(offsets + self._HEADER + sizes > high):

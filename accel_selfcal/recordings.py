@@ -68,13 +68,13 @@ _UNIT_WORDS = {'g': 'g', 'm/s^2': 'm/s^2', 'm/s2': 'm/s^2', 'ms2': 'm/s^2', 'mps
 
 #: A date-time time cell: ISO 8601 (``2024-03-01T10:00:00.125``, a space for the ``T``, a
 #: zone ``Z`` or ``+01:00``), and GENEActiv's ``2013-05-13 10:51:35:500`` (milliseconds after
-#: a colon). Groups: date and time, fraction, zone.
+#: a colon). Groups: date, time, fraction, zone.
 _DATETIME = re.compile(r'^\s*(\d{4}-\d{2}-\d{2})[T ](\d{2}:\d{2}:\d{2})(?:[.,:](\d+))?'
                        r'\s*(Z|[+-]\d{2}(?::?\d{2})?)?\s*$')
 #: Years whose every instant fits int64 nanoseconds since 1970 (1677-09-21 to 2262-04-11).
 _DATETIME_YEARS = (1678, 2261)
-#: What a time column that is neither numbers nor such date-times is told.
 _EPOCH = datetime.datetime(1970, 1, 1)
+#: What a time column that is neither numbers nor such date-times is told.
 _DATETIME_HELP = ('a number or an ISO-8601 date-time (YYYY-MM-DD hh:mm:ss[.fff][Z|+hh:mm]); '
                   'convert the column, or name a numeric one with --columns T,X,Y,Z')
 
@@ -116,7 +116,7 @@ def read_input(path, args=None, progress=None):
     time_unit = getattr(args, 'time_unit', None)
     path = pathlib.Path(path)
     suffix = path.suffix.lower()
-    if suffix == '.gz' and path.with_suffix('').suffix.lower() in _TEXT_SUFFIXES:
+    if _gzipped(path) and path.with_suffix('').suffix.lower() in _TEXT_SUFFIXES:
         suffix = '.csv'   # a compressed CSV: read through gzip (_open_text)
     if suffix not in SUFFIXES or path.is_dir():
         from accel_selfcal.bag import read_recording
@@ -163,8 +163,10 @@ def load_csv(path, units=None, columns=None, time_unit=None):
 
 
 def _load_csv(path, units, columns, time_unit, enc):
-    clock = _actigraph(path, _head_lines(path, enc))
-    line_no, delim, header, t_name, axes, found_units = _find_header(path, columns, enc, clock)
+    head = _head_lines(path, enc)
+    clock = _actigraph(path, head)
+    line_no, delim, header, t_name, axes, found_units = _find_header(path, head, columns,
+                                                                     clock)
     if clock is not None:
         found_units = found_units or 'g'   # ActiLife writes g
         if time_unit:
@@ -251,11 +253,17 @@ def _actigraph_times(path, clock, n, line_no, delim, enc, col):
     t = clock['start_ns'] + np.round(np.arange(n) * period).astype(np.int64)
     if col is None or n == 0:
         return t
-    first = next(_rows(path, line_no, delim, enc), (None, []))[1]
-    ends = [(0, first)]
-    if path.suffix.lower() != '.gz':
-        ends.append((n - 1, _last_row(path, delim, enc)))
+    ends = []
+    for k, (_, row) in enumerate(_rows(path, line_no, delim, enc)):
+        if col < len(row) and row[col].strip():   # the first row with a Timestamp
+            ends.append((k, row))
+            break
+    if not _gzipped(path):
+        back, row = _last_row(path, delim, enc, col)
+        ends.append((n - 1 - back, row))
     for k, row in ends:
+        if not row or not 0 <= k < n:
+            continue   # no row with a Timestamp at that end
         cell = row[col].strip() if col < len(row) else ''
         got = _actigraph_time(cell, clock['date_format'])
         if got is None:
@@ -269,35 +277,49 @@ def _actigraph_times(path, clock, n, line_no, delim, enc, col):
     return t
 
 
-def _last_row(path, delim, enc):
-    """Return the fields of a plain file's last data row (read from its end)."""
+def _last_row(path, delim, enc, col):
+    """Return ``(rows after it, fields)`` of a plain file's last row with a cell ``col``.
+
+    Read from the file's end; rows of empty cells after it (``,,,``) are counted.
+    """
     with path.open('rb') as handle:
         handle.seek(0, 2)
         size = handle.tell()
         handle.seek(max(0, size - 65536))
         tail = handle.read().decode(enc, errors='replace')
+    back = 0
     for line in reversed(tail.splitlines()):
         if line.strip() and not line.lstrip().startswith('#'):
-            return next(csv.reader([line], delimiter=delim))
-    return []
+            row = next(csv.reader([line], delimiter=delim))
+            if col < len(row) and row[col].strip():
+                return back, row
+            back += 1
+    return back, []
+
+
+def _gzipped(path):
+    """Return whether ``path`` names a gzip-compressed file (``walk.csv.gz``)."""
+    return path.suffix.lower() == '.gz'
 
 
 def _open_binary(path):
     """Open a CSV for reading bytes; a ``.gz`` name is read through gzip."""
-    return gzip.open(path, 'rb') if path.suffix.lower() == '.gz' else path.open('rb')
+    return gzip.open(path, 'rb') if _gzipped(path) else path.open('rb')
 
 
 def _open_text(path, enc):
     """Open a CSV as text in ``enc`` (rows as the csv module wants them); ``.gz`` too."""
-    if path.suffix.lower() == '.gz':
+    if _gzipped(path):
         return gzip.open(path, 'rt', encoding=enc, newline='')
     return path.open(encoding=enc, newline='')
 
 
 def _dated(path, line_no, delim, col, enc):
-    """Return whether the time column's first data cell is a date-time, not a number."""
+    """Return whether the time column's first non-empty cell is a date-time, not a number."""
     for _, row in _rows(path, line_no, delim, enc):
         cell = row[col].strip() if col < len(row) else ''
+        if not cell:
+            continue
         try:
             float(cell.replace(',', '.'))
             return False
@@ -323,14 +345,20 @@ def _datetimes_ns(cells):
     first = _DATETIME.match(cells[0])
     width = len(cells[0])
     lo, hi = _DATETIME_YEARS
-    if first is not None and first.group(4) in (None, 'Z') and ':' not in cells[0][19:20] \
+    if first is not None and first.group(4) in (None, 'Z') \
             and np.all(np.char.str_len(cells) == width):
         try:
             fast = cells
+            if cells[0][19:20] == ':':   # GENEActiv's milliseconds after a colon
+                codes = cells.copy().view(np.uint32).reshape(n, width)
+                if not np.all(codes[:, 19] == ord(':')):
+                    raise ValueError('separators differ')
+                codes[:, 19] = ord('.')
+                fast = codes.reshape(-1).view(cells.dtype)
             if first.group(4) == 'Z':   # UTC throughout: cut the Z off (same width)
                 if not np.all(np.char.endswith(cells, 'Z')):
                     raise ValueError('zones differ')
-                fast = cells.astype(f'U{width - 1}')
+                fast = fast.astype(f'U{width - 1}')
             years = np.char.strip(fast).astype('U4').astype(np.int64)
             if years.min() >= lo and years.max() <= hi:
                 with warnings.catch_warnings():
@@ -398,14 +426,14 @@ def _rows(path, start, delim, enc):
             yield row_no, row
 
 
-def _find_header(path, columns, enc, clock=None):
+def _find_header(path, lines, columns, clock=None):
     """Return ``(line index, delimiter, names, time, axes, unit)`` of the header line.
 
-    ``clock``: the preamble gives the sample times (:func:`_actigraph`), so a header of
-    three acceleration columns and no time column will do (time None).
+    ``lines``: the top of the file (:func:`_head_lines`). ``clock``: the preamble gives the
+    sample times (:func:`_actigraph`), so a header of three acceleration columns and no
+    time column will do (time None).
     """
     first_error = None
-    lines = _head_lines(path, enc)
     seen = False
     for line_no, line in enumerate(lines):
         text = line.strip()
@@ -447,9 +475,10 @@ def _actigraph(path, lines):
     is activity counts, refused). Returns ``{'rate_hz', 'start_ns', 'date_format'}``;
     the data are in g.
     """
+    first = next((line for line in lines if line.strip()), '')
+    if not re.match(r'^\ufeff?-+\s*Data File Created By ActiGraph', first, re.IGNORECASE):
+        return None   # ActiLife's first line; a mention of ActiGraph elsewhere is not one
     text = ''.join(lines[:12])
-    if not re.search(r'data file created by actigraph', text, re.IGNORECASE):
-        return None
     rate = re.search(r'\bat\s+(\d+(?:\.\d+)?)\s*Hz', text)
     fmt = re.search(r'date format\s+(\S+)', text)
     start_time = re.search(r'^Start Time\s+(\d{1,2}:\d{2}:\d{2})', text, re.MULTILINE)
@@ -519,21 +548,18 @@ def _number_problem(path, line_no, delim, header, idx, enc):
     read is named as such.
     """
     need = max(idx) + 1
-    try:
-        for row_no, row in _rows(path, line_no, delim, enc):
-            if len(row) < need and any(f.strip() for f in row):
-                return (f'line {row_no}: {len(row)} fields, where the columns read need '
-                        f'{need} (the header has {len(header)})')
-            for i in idx:
-                cell = row[i].strip() if i < len(row) else ''
-                if not cell:
-                    continue
-                try:
-                    float(cell.replace(',', '.') if delim == ';' else cell)
-                except ValueError:
-                    return f'line {row_no}, column {header[i]!r}: {cell!r} is not a number'
-    except UnicodeDecodeError as err:
-        return f'not UTF-8 text ({err.reason} at byte {err.start})'
+    for row_no, row in _rows(path, line_no, delim, enc):   # not UTF-8: load_csv retries
+        if len(row) < need:
+            return (f'line {row_no}: {len(row)} fields, where the columns read need '
+                    f'{need} (the header has {len(header)})')
+        for i in idx:
+            cell = row[i].strip()
+            if not cell:
+                continue
+            try:
+                float(cell.replace(',', '.') if delim == ';' else cell)
+            except ValueError:
+                return f'line {row_no}, column {header[i]!r}: {cell!r} is not a number'
     return None
 
 

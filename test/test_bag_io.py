@@ -294,6 +294,20 @@ def test_damaged_indexes_are_never_read_as_data(tmp_path):
         read_recording(tmp_path / 'hidden.mcap')
 
 
+def test_a_stale_metadata_count_is_not_damage(tmp_path):
+    """metadata.yaml is written apart from the data: a count off by one still reads."""
+    import re
+    n = 300
+    write_recording(tmp_path / 'bag', Recording(t_ns=np.arange(n, dtype=np.int64) * 50_000_000,
+                                                raw=np.full((n, 3), 128, dtype=np.uint8)))
+    meta = tmp_path / 'bag' / 'metadata.yaml'
+    text = meta.read_text()
+    assert f'message_count: {n}' in text
+    meta.write_text(re.sub(f'message_count: {n}\\b', f'message_count: {n + 1}', text))
+    for fast in (True, False):
+        assert len(read_recording(tmp_path / 'bag', fast=fast)) == n
+
+
 def test_fast_and_iterating_paths_agree(full_bag):
     path = full_bag[0]
     fast, slow = read_recording(path), read_recording(path, fast=False)

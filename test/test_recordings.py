@@ -399,9 +399,19 @@ def test_actigraph_raw_csv_reads_as_it_is(si_rec, tmp_path, capsys):
         assert rec.meta['columns']['time_format'] == 'actigraph preamble'
     gz = tmp_path / 'stamped.csv.gz'
     gz.write_bytes(gzip.compress((tmp_path / 'stamped.csv').read_bytes()))
+    np.testing.assert_array_equal(read_input(gz).t_ns, want_t)
     code, out, err = _run(capsys, ['calibrate', str(gz), '--method', 'gravity', '--json'])
     assert code == 0, err
     assert json.loads(out)['method'] == 'gravity'
+    code, out, err = _run(capsys, ['calibrate', str(gz), '--method', 'gravity',
+                                   '--time-unit', 'ms'])
+    assert code == 2 and 'the ActiGraph preamble gives the times' in err, err
+    # a file that only mentions ActiGraph (not ActiLife's first line) is an ordinary CSV
+    text = '# resampled from a data file created by ActiGraph GT3X+\n' + '\n'.join(
+        ['t,ax_g,ay_g,az_g'] + [f'{0.01 * k:.2f},{x},{y},{z}' for k, (x, y, z)
+                                in enumerate(g[:300].tolist())]) + '\n'
+    (tmp_path / 'mention.csv').write_text(text)
+    assert len(read_input(tmp_path / 'mention.csv')) == 300
     # rows missing from a stamped file: the last Timestamp disagrees with the clock
     path = _actigraph_file(tmp_path / 'gap.csv', g, timestamps=True, drop=set(range(100, 150)))
     code, out, err = _run(capsys, ['calibrate', str(path), '--method', 'gravity'])
@@ -434,32 +444,41 @@ def test_date_times_that_cannot_be_read_exactly_are_refused(cells, reason, tmp_p
 
 
 def test_blank_and_empty_rows_keep_line_numbers_and_samples(tmp_path, capsys):
-    """Whitespace-only and indented comment lines hold no sample; ',,,' is a row of empties."""
-    rows = [[round(0.01 * i, 2), 0.0, 0.0, 1.0] for i in range(300)]
-    text = 't,ax_g,ay_g,az_g\n' + '\n'.join(','.join(map(str, r)) for r in rows) + '\n'
-    lines = text.splitlines()
-    lines.insert(5, '   ')
-    lines.insert(9, '  # a note')
-    plain = read_input(_write_csv(tmp_path / 'plain.csv', 't,ax_g,ay_g,az_g', rows))
-    (tmp_path / 'blank.csv').write_text('\n'.join(lines) + '\n')
-    rec = read_input(tmp_path / 'blank.csv')
-    np.testing.assert_array_equal(rec.t_ns, plain.t_ns)
-    # an empty time past such lines is named on its own line
-    lines.insert(12, ',,,')
-    (tmp_path / 'empty_time.csv').write_text('\n'.join(lines).replace('\n0.3,', '\n0.3,,', 1))
-    stamped = ['2024-05-01 10:00:00.' + f'{i:03d}'[-3:] for i in range(300)]
-    dated = [ln if k == 0 or not ln.strip() or ln.strip().startswith('#') or ln == ',,,'
-             else stamped[k - 1] + ln[ln.index(','):] for k, ln in enumerate(text.splitlines())]
-    dated.insert(5, '   ')
-    dated.insert(9, ',,,')
-    (tmp_path / 'dated.csv').write_text('\n'.join(dated) + '\n')
-    code, out, err = _run(capsys, ['calibrate', str(tmp_path / 'dated.csv'), '--method',
-                                   'gravity'])
-    assert code == 2 and "line 10, column 't': ''" in err, err
-    # a row too short for the columns read is named as such
-    short = text.splitlines()
-    short[7] = '0.06,0.0'
-    (tmp_path / 'short.csv').write_text('\n'.join(short) + '\n')
-    code, out, err = _run(capsys, ['calibrate', str(tmp_path / 'short.csv'), '--method',
-                                   'gravity'])
-    assert code == 2 and err.count('\n') == 1 and 'line 8: 2 fields' in err, err
+    """Whitespace-only and indented comment lines hold no sample; ',,,' is a row of empties.
+
+    Every value differs, so a time read apart from its values (date-times) that shifted
+    by a row would show.
+    """
+    n = 300
+    values = [[0.001 * i, -0.002 * i, 1.0 + 0.0005 * i] for i in range(n)]
+    stamps = [f'2024-05-01 10:00:{i // 100:02d}.{i % 100:02d}0' for i in range(n)]
+
+    def write(name, times, extra):
+        body = [f'{t},' + ','.join(f'{v:.4f}' for v in row) for t, row in zip(times, values)]
+        lines = ['t,ax_g,ay_g,az_g'] + body
+        for at, line in extra:   # (index in the list, line) from the top down
+            lines.insert(at, line)
+        (tmp_path / name).write_text('\n'.join(lines) + '\n')
+        return tmp_path / name
+    blanks = [(5, '   '), (9, '  # a note')]
+    numeric = [f'{0.01 * i:.2f}' for i in range(n)]
+    want_t = 1_714_557_600_000_000_000 + 10_000_000 * np.arange(n)   # 2024-05-01 10:00
+    for name, times in (('numeric.csv', numeric), ('dated.csv', stamps)):
+        rec = read_input(write(name, times, blanks))
+        np.testing.assert_array_equal(rec.raw, np.round(values, 4), err_msg=name)
+        np.testing.assert_array_equal(rec.t_ns - rec.t_ns[0], want_t - want_t[0],
+                                      err_msg=name)
+    assert rec.t_ns[0] == want_t[0]
+    # a ',,,' row (file line 13, sample 10) has no time: named on its own line
+    extra = blanks + [(12, ',,,')]
+    for name, times, reason in (('numeric_gap.csv', numeric, 'sample 10: the time is not '
+                                 'finite'), ('dated_gap.csv', stamps, "line 13, column 't': ''")):
+        code, out, err = _run(capsys, ['calibrate', str(write(name, times, extra)),
+                                       '--method', 'gravity'])
+        assert code == 2 and err.count('\n') == 1 and reason in err, err
+    # a row too short for the columns read is named as such, empty or not
+    for short in ('0.06,0.0', ',,'):
+        path = write('short.csv', stamps, [(8, short)])
+        code, out, err = _run(capsys, ['calibrate', str(path), '--method', 'gravity'])
+        assert code == 2 and err.count('\n') == 1 and f'line 9: {short.count(",") + 1} fields' \
+            in err, err

@@ -69,31 +69,40 @@ def read_recording(path, progress=False, fast=True):
     data = None
     source = None
     mcap_file = _indexed_mcap_file(path) if fast else None
+    counted = None   # messages per topic by the MCAP summary's statistics, where read
     if mcap_file is not None:
         try:
             source = IndexedMcap(mcap_file)
         except _NotIndexed:
             source = None
     if source is not None:
+        counted = dict(source.counts)
         try:
             topics = _find_topics(source, path)
-            data = _read_topics(source, topics, path, progress)
+            data = _read_topics(source, topics, path, progress, counted)
         except _NotIndexed:
             data = None
         finally:
             source.close()
     if data is None:
         source = _open_source(path)
+        if counted is None and isinstance(source, _McapSource):
+            counted = dict(source.counts)
         try:
             topics = _find_topics(source, path)
-            data = _read_topics(source, topics, path, progress)
+            data = _read_topics(source, topics, path, progress, counted)
         finally:
             source.close()
     return _assemble(path, topics, data, records, source)
 
 
-def _read_topics(source, topics, path, progress):
-    """Return {key: decoded topic}, decoding batch by batch (memory stays bounded)."""
+def _read_topics(source, topics, path, progress, counted=None):
+    """Return {key: decoded topic}, decoding batch by batch (memory stays bounded).
+
+    ``counted``: messages per topic by the file's own statistics (an MCAP summary); a
+    reader that yields fewer (a damaged index hid a chunk) is a BagError. A rosbag2
+    directory's metadata.yaml is not such a count: it is written apart from the data.
+    """
     total = sum(source.counts.get(t, 0) for t in topics.values())
     collectors = {topic: _collector(source.types.get(topic)) for topic in topics.values()}
     read = dict.fromkeys(topics.values(), 0)
@@ -107,9 +116,9 @@ def _read_topics(source, topics, path, progress):
     except Exception as exc:  # the storage layer's own errors: corrupt chunks and the like
         raise BagError(f'{path}: unreadable bag ({type(exc).__name__}: {exc})') from None
     for topic, n in read.items():   # a damaged index can hide whole chunks from a reader
-        if n < source.counts.get(topic, 0):
+        if counted is not None and n < counted.get(topic, 0):
             raise BagError(f'{path}: {topic}: {n} messages could be read of the '
-                           f'{source.counts[topic]} the bag counts (the file is damaged)')
+                           f'{counted[topic]} the bag counts (the file is damaged)')
     return {key: collectors[topic].result() for key, topic in topics.items()}
 
 
@@ -427,7 +436,7 @@ class _McapSource(_Iterating):
         from mcap.reader import make_reader
         self.handle = open(path, 'rb')
         try:
-            self.reader = make_reader(self.handle)
+            self.reader = make_reader(self.handle, validate_crcs=True)
             summary = self.reader.get_summary()
             self.types = {}
             self.counts = {}

@@ -348,18 +348,20 @@ def _datetimes_ns(cells):
     if first is not None and first.group(4) in (None, 'Z') \
             and np.all(np.char.str_len(cells) == width):
         try:
-            fast = cells
+            codes = cells.copy().view(np.uint32).reshape(n, -1)   # UCS-4 code points
+            digits = codes[:, :4].astype(np.int64) - ord('0')
+            if np.any((digits < 0) | (digits > 9)):
+                raise ValueError('not a year first')   # a leading space: the row path
+            years = digits @ np.array([1000, 100, 10, 1])
             if cells[0][19:20] == ':':   # GENEActiv's milliseconds after a colon
-                codes = cells.copy().view(np.uint32).reshape(n, width)
                 if not np.all(codes[:, 19] == ord(':')):
                     raise ValueError('separators differ')
                 codes[:, 19] = ord('.')
-                fast = codes.reshape(-1).view(cells.dtype)
+            fast = codes.reshape(-1).view(cells.dtype)
             if first.group(4) == 'Z':   # UTC throughout: cut the Z off (same width)
                 if not np.all(np.char.endswith(cells, 'Z')):
                     raise ValueError('zones differ')
                 fast = fast.astype(f'U{width - 1}')
-            years = np.char.strip(fast).astype('U4').astype(np.int64)
             if years.min() >= lo and years.max() <= hi:
                 with warnings.catch_warnings():
                     warnings.simplefilter('error')

@@ -188,26 +188,32 @@ def test_float_raw_and_unpaired_streams(tmp_path):
     assert got.active is None
 
 
-@pytest.mark.parametrize('compression', ['ZSTD', 'LZ4', 'NONE', 'UNCHUNKED'])
-def test_namespaced_topics_and_other_recorders_mcap(tmp_path, compression):
-    """A bare .mcap written by another tool (mcap library, a namespace) is read too."""
+def _other_mcap(path, n, compression='ZSTD', chunk_size=4096, topic='/accel/raw',
+                x=lambda k: k):
+    """Write ``n`` Imu messages at 100 Hz as another tool does (the mcap library)."""
     from mcap.writer import CompressionType, Writer as McapWriter
-    path = tmp_path / 'other.mcap'
     msgdef, _ = TS.generate_msgdef(schema.IMU_TYPE, ros_version=2)
     with open(path, 'wb') as handle:
         if compression == 'UNCHUNKED':  # no chunk index: the fast path gives way
             writer = McapWriter(handle, use_chunking=False)
         else:
             writer = McapWriter(handle, compression=getattr(CompressionType, compression),
-                                chunk_size=4096)
+                                chunk_size=chunk_size)
         writer.start(profile='ros2', library='someone else')
         sid = writer.register_schema(schema.IMU_TYPE, 'ros2msg', msgdef.encode())
-        cid = writer.register_channel('/robot/accel/raw', 'cdr', sid)
-        for k in range(50):
-            data = bytes(TS.serialize_cdr(_imu_msg(k * 10**7, 'imu', (k, 2 * k, 3)),
+        cid = writer.register_channel(topic, 'cdr', sid)
+        for k in range(n):
+            data = bytes(TS.serialize_cdr(_imu_msg(k * 10**7, 'imu', (x(k), 2 * k, 3)),
                                           schema.IMU_TYPE))
             writer.add_message(cid, k * 10**7, data, k * 10**7)
         writer.finish()
+    return path
+
+
+@pytest.mark.parametrize('compression', ['ZSTD', 'LZ4', 'NONE', 'UNCHUNKED'])
+def test_namespaced_topics_and_other_recorders_mcap(tmp_path, compression):
+    """A bare .mcap written by another tool (mcap library, a namespace) is read too."""
+    path = _other_mcap(tmp_path / 'other.mcap', 50, compression, topic='/robot/accel/raw')
     got = read_recording(path)
     assert got.meta['reader'] == ('iterating' if compression == 'UNCHUNKED' else 'numpy-mcap')
     assert len(got) == 50 and got.raw[:, 0].tolist() == list(range(50))
@@ -220,20 +226,8 @@ def test_namespaced_topics_and_other_recorders_mcap(tmp_path, compression):
 def test_a_chunk_failing_its_crc_is_a_bag_error(tmp_path):
     """A flipped byte in a stored value is refused by the fast reader, not read as data."""
     import struct
-    from mcap.writer import CompressionType, Writer as McapWriter
-    path = tmp_path / 'flipped.mcap'
-    msgdef, _ = TS.generate_msgdef(schema.IMU_TYPE, ros_version=2)
-    with open(path, 'wb') as handle:
-        writer = McapWriter(handle, compression=CompressionType.NONE, chunk_size=4096)
-        writer.start(profile='ros2', library='test')
-        sid = writer.register_schema(schema.IMU_TYPE, 'ros2msg', msgdef.encode())
-        cid = writer.register_channel('/accel/raw', 'cdr', sid)
-        for k in range(50):
-            x = 12345.678 if k == 25 else float(k)
-            data = bytes(TS.serialize_cdr(_imu_msg(k * 10**7, 'imu', (x, 2 * k, 3)),
-                                          schema.IMU_TYPE))
-            writer.add_message(cid, k * 10**7, data, k * 10**7)
-        writer.finish()
+    path = _other_mcap(tmp_path / 'flipped.mcap', 50, 'NONE',
+                       x=lambda k: 12345.678 if k == 25 else float(k))
     assert read_recording(path).raw[25, 0] == 12345.678
     blob = bytearray(path.read_bytes())
     at = blob.find(struct.pack('<d', 12345.678))
@@ -258,19 +252,7 @@ def _records(blob, start, end):
 def test_damaged_indexes_are_never_read_as_data(tmp_path):
     """Indexes lie outside the chunks' CRCs: a flipped index byte must not move or hide data."""
     import struct
-    from mcap.writer import CompressionType, Writer as McapWriter
-    msgdef, _ = TS.generate_msgdef(schema.IMU_TYPE, ros_version=2)
-    path = tmp_path / 'indexed.mcap'
-    with open(path, 'wb') as handle:
-        writer = McapWriter(handle, compression=CompressionType.ZSTD, chunk_size=2048)
-        writer.start(profile='ros2', library='test')
-        sid = writer.register_schema(schema.IMU_TYPE, 'ros2msg', msgdef.encode())
-        cid = writer.register_channel('/accel/raw', 'cdr', sid)
-        for k in range(200):
-            data = bytes(TS.serialize_cdr(_imu_msg(k * 10**7, 'imu', (k, 2 * k, 3)),
-                                          schema.IMU_TYPE))
-            writer.add_message(cid, k * 10**7, data, k * 10**7)
-        writer.finish()
+    path = _other_mcap(tmp_path / 'indexed.mcap', 200, chunk_size=2048)
     good = read_recording(path)
     assert good.meta['reader'] == 'numpy-mcap' and len(good) == 200
     blob = path.read_bytes()

@@ -220,14 +220,17 @@ def _load_csv(path, units, columns, time_unit, enc):
         return _recording(path, t, data, TIME_UNITS['ns'], units, labels, 'csv', meta,
                           explicit=True)
     if dated:
-        cells = read(False, [idx[0]], str)[:, 0]
+        try:   # bytes: a quarter of the memory of str (date-times are ASCII)
+            cells = read(False, [idx[0]], 'S')[:, 0]
+        except (UnicodeError, ValueError):   # a cell that is not ASCII: named below
+            cells = read(False, [idx[0]], str)[:, 0]
         t, bad, why = _datetimes_ns(cells)
         if bad is not None:
             where = _data_line(path, line_no, delim, enc, bad)
-            raise RecordingError(f'{path}: line {where}, column {t_name!r}: '
-                                 f'{str(cells[bad])!r}: {why}' if why else
-                                 f'{path}: line {where}, column {t_name!r}: '
-                                 f'{str(cells[bad])!r} is not {_DATETIME_HELP}')
+            cell = _text(cells[bad])
+            raise RecordingError(f'{path}: line {where}, column {t_name!r}: {cell!r}: {why}'
+                                 if why else f'{path}: line {where}, column {t_name!r}: '
+                                 f'{cell!r} is not {_DATETIME_HELP}')
         meta['time_format'] = 'date-time'
         return _recording(path, t, data, TIME_UNITS['ns'], units, labels, 'csv', meta,
                           explicit=True)
@@ -338,30 +341,33 @@ def _datetimes_ns(cells):
     one, are parsed by numpy in one pass; any other column row by row (:data:`_DATETIME`).
     The index and ``why`` are None when every cell is read.
     """
-    cells = np.asarray(cells, dtype=str)
+    cells = np.asarray(cells)
+    if cells.dtype.kind not in 'SU':
+        cells = cells.astype(str)
     n = cells.shape[0]
     if n == 0:
         return np.zeros(0, dtype=np.int64), None, None
-    first = _DATETIME.match(cells[0])
+    first = _DATETIME.match(_text(cells[0]))
     width = len(cells[0])
+    kind = cells.dtype.kind
     lo, hi = _DATETIME_YEARS
     if first is not None and first.group(4) in (None, 'Z') \
             and np.all(np.char.str_len(cells) == width):
         try:
-            codes = cells.copy().view(np.uint32).reshape(n, -1)   # UCS-4 code points
+            codes = cells.copy().view(np.uint8 if kind == 'S' else np.uint32).reshape(n, -1)
             digits = codes[:, :4].astype(np.int64) - ord('0')
             if np.any((digits < 0) | (digits > 9)):
                 raise ValueError('not a year first')   # a leading space: the row path
             years = digits @ np.array([1000, 100, 10, 1])
-            if cells[0][19:20] == ':':   # GENEActiv's milliseconds after a colon
+            if width > 19 and codes[0, 19] == ord(':'):   # GENEActiv's ms after a colon
                 if not np.all(codes[:, 19] == ord(':')):
                     raise ValueError('separators differ')
                 codes[:, 19] = ord('.')
             fast = codes.reshape(-1).view(cells.dtype)
             if first.group(4) == 'Z':   # UTC throughout: cut the Z off (same width)
-                if not np.all(np.char.endswith(cells, 'Z')):
+                if not np.all(np.char.endswith(cells, b'Z' if kind == 'S' else 'Z')):
                     raise ValueError('zones differ')
-                fast = fast.astype(f'U{width - 1}')
+                fast = fast.astype(f'{kind}{width - 1}')
             if years.min() >= lo and years.max() <= hi:
                 with warnings.catch_warnings():
                     warnings.simplefilter('error')
@@ -374,7 +380,7 @@ def _datetimes_ns(cells):
     hours = {}
     zoned = first is not None and first.group(4) is not None
     for i, cell in enumerate(cells.tolist()):
-        m = _DATETIME.match(cell)
+        m = _DATETIME.match(_text(cell))
         if m is None:
             return out, i, None
         day, hms, frac, zone = m.groups()
@@ -407,6 +413,11 @@ def _datetimes_ns(cells):
             ns -= (shift if zone[0] == '+' else -shift) * 1_000_000_000
         out[i] = ns
     return out, None, None
+
+
+def _text(cell):
+    """Return a cell as str (the date-time reader holds ASCII cells as bytes)."""
+    return cell.decode('latin-1') if isinstance(cell, (bytes, np.bytes_)) else str(cell)
 
 
 def _data_line(path, line_no, delim, enc, k):

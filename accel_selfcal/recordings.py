@@ -196,7 +196,8 @@ def _load_csv(path, units, columns, time_unit, enc):
     except UnicodeDecodeError:
         raise
     except ValueError as exc:
-        problem = _number_problem(path, line_no, delim, header, num_idx, enc)
+        time_col = idx[0] if t_name is not None and not dated else None
+        problem = _number_problem(path, line_no, delim, header, num_idx, enc, time_col)
         if problem is None:   # empty cells or blank lines: missing values, read again
             mended = True
             try:
@@ -204,8 +205,6 @@ def _load_csv(path, units, columns, time_unit, enc):
             except ValueError as exc2:
                 problem = str(exc2).splitlines()[0] or str(exc).splitlines()[0]
         if problem is not None:
-            if f'column {t_name!r}: ' in problem and problem.endswith(' is not a number'):
-                problem = problem[:-len('a number')] + _DATETIME_HELP   # a US date, say
             raise RecordingError(f'{path}: {problem}') from None
     if data.shape[0] == 0:
         raise RecordingError(f'{path}: no samples after the header')
@@ -227,10 +226,9 @@ def _load_csv(path, units, columns, time_unit, enc):
         t, bad, why = _datetimes_ns(cells)
         if bad is not None:
             where = _data_line(path, line_no, delim, enc, bad)
-            cell = _text(cells[bad])
-            raise RecordingError(f'{path}: line {where}, column {t_name!r}: {cell!r}: {why}'
-                                 if why else f'{path}: line {where}, column {t_name!r}: '
-                                 f'{cell!r} is not {_DATETIME_HELP}')
+            reason = f': {why}' if why else f' is not {_DATETIME_HELP}'
+            raise RecordingError(f'{path}: line {where}, column {t_name!r}: '
+                                 f'{_text(cells[bad])!r}{reason}')
         meta['time_format'] = 'date-time'
         return _recording(path, t, data, TIME_UNITS['ns'], units, labels, 'csv', meta,
                           explicit=True)
@@ -554,11 +552,12 @@ def _decimal_comma(path, line_no, idx, enc):
     return False
 
 
-def _number_problem(path, line_no, delim, header, idx, enc):
+def _number_problem(path, line_no, delim, header, idx, enc, time_col=None):
     """Return which line and column hold what is not a number, or None (one-line error).
 
     Empty cells are missing values, not the problem; a row too short for the columns
-    read is named as such.
+    read is named as such. Text in the time column (``time_col``; a US date, say) is
+    told what that column may hold (:data:`_DATETIME_HELP`).
     """
     need = max(idx) + 1
     for row_no, row in _rows(path, line_no, delim, enc):   # not UTF-8: load_csv retries
@@ -572,7 +571,8 @@ def _number_problem(path, line_no, delim, header, idx, enc):
             try:
                 float(cell.replace(',', '.') if delim == ';' else cell)
             except ValueError:
-                return f'line {row_no}, column {header[i]!r}: {cell!r} is not a number'
+                wanted = _DATETIME_HELP if i == time_col else 'a number'
+                return f'line {row_no}, column {header[i]!r}: {cell!r} is not {wanted}'
     return None
 
 
@@ -806,15 +806,15 @@ def _recording(path, t, xyz, scale, units, labels, reader, columns, explicit=Fal
     steps = np.diff(t_ns)
     raw = np.asarray(xyz, dtype=np.float64)
     _check_unit(path, raw, units)
-    if units == 'counts' and np.all(np.isfinite(raw)) and np.all(
+    non_finite = int(np.count_nonzero(~np.isfinite(raw).all(axis=1)))
+    if units == 'counts' and non_finite == 0 and np.all(
             (raw >= 0) & (raw <= 255) & (raw == np.round(raw))):
         raw = raw.astype(np.uint8)
     rate = float(1e9 / np.median(steps)) if steps.size else 20.0
     if columns is not None:
         columns = dict(columns, time_unit=_UNIT_OF_SCALE.get(scale))
     meta = {'source': str(path), 'reader': reader, 'input_units': units,
-            'columns': columns, 'non_finite_raw': int(np.count_nonzero(
-                ~np.isfinite(np.asarray(xyz, dtype=float)).all(axis=1)))}
+            'columns': columns, 'non_finite_raw': non_finite}
     return Recording(t_ns=t_ns, raw=raw, labels=labels, rate_hz=rate, meta=meta)
 
 

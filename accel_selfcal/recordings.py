@@ -79,6 +79,9 @@ _DATETIME_HELP = ('a number or an ISO-8601 date-time (YYYY-MM-DD hh:mm:ss[.fff][
                   'convert the column, or name a numeric one with --columns T,X,Y,Z')
 
 
+#: Compressions of a text file that are not read (gzip is), by suffix: named in the error.
+_OTHER_COMPRESSION = {'.bz2': 'bzip2', '.xz': 'xz', '.zip': 'zip', '.7z': '7-Zip',
+                      '.zst': 'zstd', '.lz4': 'lz4'}
 #: What ``np.load`` raises on a file that is not what its suffix says (a bad zip: npz).
 _NUMPY_LOAD_ERRORS = (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError)
 
@@ -118,6 +121,9 @@ def read_input(path, args=None, progress=None):
     suffix = path.suffix.lower()
     if _gzipped(path) and path.with_suffix('').suffix.lower() in _TEXT_SUFFIXES:
         suffix = '.csv'   # a compressed CSV: read through gzip (_open_text)
+    if suffix in _OTHER_COMPRESSION and path.with_suffix('').suffix.lower() in _TEXT_SUFFIXES:
+        raise RecordingError(f'{path}: {_OTHER_COMPRESSION[suffix]}-compressed text is not '
+                             'read; decompress it, or gzip it (.csv.gz)')
     if suffix not in SUFFIXES or path.is_dir():
         from accel_selfcal.bag import read_recording
         rec = read_recording(path, progress=progress)
@@ -159,6 +165,20 @@ def load_csv(path, units=None, columns=None, time_unit=None):
         except UnicodeDecodeError:   # not UTF-8: a Windows export (Latin-1 decodes any byte)
             return _load_csv(path, units, columns, time_unit, 'latin-1')
     except (EOFError, zlib.error, gzip.BadGzipFile) as exc:   # a damaged .gz, past its head
+        raise RecordingError(f'{path}: damaged gzip data ({exc})') from None
+    except RecordingError:
+        if _gzipped(path):
+            _check_gzip(path)   # damage inside the stream reads as a bad row: name the damage
+        raise
+
+
+def _check_gzip(path):
+    """Raise RecordingError when the gzip stream at ``path`` is damaged (read to its end)."""
+    try:
+        with gzip.open(path, 'rb') as handle:
+            while handle.read(1 << 20):
+                pass
+    except (OSError, EOFError, zlib.error) as exc:   # gzip.BadGzipFile is an OSError
         raise RecordingError(f'{path}: damaged gzip data ({exc})') from None
 
 
@@ -493,7 +513,8 @@ def _actigraph(path, lines):
     rate = re.search(r'\bat\s+(\d+(?:\.\d+)?)\s*Hz', text)
     fmt = re.search(r'date format\s+(\S+)', text)
     start_time = re.search(r'^Start Time\s+(\d{1,2}:\d{2}:\d{2})', text, re.MULTILINE)
-    start_date = re.search(r'^Start Date\s+(\S+)', text, re.MULTILINE)
+    # (a cell ends at a delimiter: Excel pads every preamble line to the widest row)
+    start_date = re.search(r'^Start Date\s+([^\s,;\t]+)', text, re.MULTILINE)
     epoch = re.search(r'^Epoch Period \(hh:mm:ss\)\s+(\d{2}:\d{2}:\d{2})', text, re.MULTILINE)
     if epoch and epoch.group(1) != '00:00:00':
         raise RecordingError(f'{path}: an ActiGraph epoch file (activity counts per '
@@ -544,11 +565,23 @@ def _actigraph_time(text, fmt):
     return None if bad is not None else int(out[0])
 
 
+#: Rows :func:`_decimal_comma` looks through for one that writes a fraction.
+_DECIMAL_SEARCH_ROWS = 100000
+
+
 def _decimal_comma(path, line_no, idx, enc):
-    """Return whether a semicolon-separated file writes its numbers with a decimal comma."""
-    for _, row in _rows(path, line_no, ';', enc):
+    """Return whether a semicolon-separated file writes its numbers with a decimal comma.
+
+    The first row that writes a fraction (a comma or a point in a column read) decides,
+    as a cell with a comma and no point; rows of whole numbers (counts, a time starting at
+    0) say nothing either way.
+    """
+    for k, (_, row) in enumerate(_rows(path, line_no, ';', enc)):
         cells = [row[i] for i in idx if i < len(row)]
-        return any(',' in c and '.' not in c for c in cells)
+        if any(',' in c or '.' in c for c in cells):
+            return any(',' in c and '.' not in c for c in cells)
+        if k >= _DECIMAL_SEARCH_ROWS:
+            return False
     return False
 
 

@@ -347,10 +347,30 @@ def test_damaged_gzip_exits_2(tmp_path, capsys):
     import gzip
     rows = [[0.01 * i, 0.0, 0.0, 1.0] for i in range(20000)]
     body = gzip.compress(_write_csv(tmp_path / 'a.csv', 't,ax_g,ay_g,az_g', rows).read_bytes())
-    for name, data in (('cut.csv.gz', body[:len(body) // 2]), ('junk.csv.gz', b'not gzip')):
+    flipped = bytearray(body)
+    flipped[len(body) // 2] ^= 0xFF   # damage inside the stream: garbage rows, then a bad CRC
+    for name, data in (('cut.csv.gz', body[:len(body) // 2]), ('junk.csv.gz', b'not gzip'),
+                       ('flip.csv.gz', bytes(flipped))):
         (tmp_path / name).write_bytes(data)
         code, out, err = _run(capsys, ['calibrate', str(tmp_path / name), '--method', 'gravity'])
         assert code == 2 and err.count('\n') == 1, err
+        if name != 'junk.csv.gz':
+            assert 'damaged gzip data' in err, err
+    # other compressions are named, not handed to the bag reader
+    (tmp_path / 'a.csv.bz2').write_bytes(b'BZh91AY&SY')
+    code, out, err = _run(capsys, ['calibrate', str(tmp_path / 'a.csv.bz2'), '--method',
+                                   'gravity'])
+    assert code == 2 and 'bzip2-compressed text is not read' in err, err
+
+
+def test_semicolons_with_whole_numbers_first_read_the_decimal_comma_later(tmp_path):
+    """European Excel: counts and a time that starts at a whole 0, fractions from row 2."""
+    path = tmp_path / 'de.csv'
+    path.write_text('t_s;raw_x;raw_y;raw_z\n0;512;498;530\n'
+                    + ''.join(f'0,{k:02d};51{k % 3};497;531\n' for k in range(1, 60)))
+    rec = read_input(path)
+    np.testing.assert_array_equal(rec.t_ns, 10_000_000 * np.arange(60))
+    assert rec.raw[1].tolist() == [511.0, 497.0, 531.0]
 
 
 def _actigraph_file(path, g, rate=100, date_format='M/d/yyyy', timestamps=False,
@@ -417,6 +437,11 @@ def test_actigraph_raw_csv_reads_as_it_is(si_rec, tmp_path, capsys):
     code, out, err = _run(capsys, ['calibrate', str(path), '--method', 'gravity'])
     assert code == 2 and err.count('\n') == 1 and 'rows are missing' in err, err
     assert 'row 5950 is stamped 8/18/2023 09:06:59.990' in err, err
+    # saved again by Excel: every preamble line padded with delimiters to the widest row
+    text = (tmp_path / 'plain.csv').read_text().split('\n')
+    (tmp_path / 'excel.csv').write_text('\n'.join(
+        line.rstrip('\r') + ',,\r' if k < 10 else line for k, line in enumerate(text)))
+    np.testing.assert_array_equal(read_input(tmp_path / 'excel.csv').t_ns, want_t)
     # an epoch file holds activity counts, not acceleration
     path = _actigraph_file(tmp_path / 'epoch.csv', g[:100], epoch='00:01:00')
     code, out, err = _run(capsys, ['calibrate', str(path), '--method', 'gravity'])

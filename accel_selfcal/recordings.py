@@ -9,7 +9,10 @@ used raises :class:`RecordingError` (a ValueError: exit 2 with a one-line reason
 CSV: a header row, then one row per sample; a time column and three acceleration columns.
 Column names and the unit are found in the header (``t_s``/``time``/``timestamp``...,
 ``ax ay az``/``acc_x``/``x``...; a unit in the names such as ``ax_g``, ``acc_x[m/s^2]``,
-``raw_x``) or given (``--columns T,X,Y,Z``, ``--units``); when the header allows more than
+``raw_x``) or given (``--columns T,X,Y,Z``, ``--units``; for a file without a header,
+as GENEActiv and Axivity exports are, 1-based field positions ``--columns 1,2,3,4``: the
+data start at the first line whose fields there read as a time and three numbers, past
+any preamble); when the header allows more than
 one reading, or says no unit, the error says what to give. Time is in seconds unless the
 column's name says ``_ms``, ``_us`` or ``_ns`` (or ``--time-unit``), or the column holds
 ISO-8601 date-times (``2024-03-01 10:00:00.125``, a zone if any). The header may follow
@@ -46,6 +49,9 @@ _TEXT_SUFFIXES = ('.csv', '.txt', '.tsv')
 _DELIMITERS = (',', ';', '\t')
 #: How many lines from the top are searched for the header (preambles, comments, blanks).
 _HEADER_SEARCH_LINES = 60
+#: How many lines from the top are searched for the first data row of a file without a
+#: header (``--columns`` as positions; a GENEActiv export has a 100-line preamble).
+_DATA_SEARCH_LINES = 1000
 #: A median sample rate outside this (Hz) means the time unit was misread.
 PLAUSIBLE_RATE_HZ = (0.5, 100_000.0)
 #: Where body-worn accelerometers' rates are (Hz): the unit suggested when two would do.
@@ -97,7 +103,8 @@ def add_input_arguments(parser):
                              'from the header; bags: counts)')
     parser.add_argument('--columns', default=None, metavar='T,X,Y,Z',
                         help='CSV/npz column names of time and the three axes (default: '
-                             'found in the header)')
+                             'found in the header); for a CSV without a header, their '
+                             '1-based field positions (1,2,3,4), with --units')
     parser.add_argument('--time-unit', choices=sorted(TIME_UNITS), default=None,
                         help='unit of the time column of a CSV or NumPy input (default: '
                              'from its name, e.g. t_ms; else s, or ns for integer .npy '
@@ -183,10 +190,18 @@ def _check_gzip(path):
 
 
 def _load_csv(path, units, columns, time_unit, enc):
-    head = _head_lines(path, enc)
-    clock = _actigraph(path, head)
-    line_no, delim, header, t_name, axes, found_units = _find_header(path, head, columns,
-                                                                     clock)
+    positions = _positions(columns)
+    if positions is not None:   # no header: the fields are named by where they are
+        clock = None
+        line_no, delim, header, t_name, axes, found_units = _find_data(path, enc, positions)
+        if units is None:
+            raise RecordingError(f'{path}: columns given by position carry no unit: give '
+                                 f'--units ({" | ".join(INPUT_UNITS)})')
+    else:
+        head = _head_lines(path, enc)
+        clock = _actigraph(path, head)
+        line_no, delim, header, t_name, axes, found_units = _find_header(path, head, columns,
+                                                                         clock)
     if clock is not None:
         found_units = found_units or 'g'   # ActiLife writes g
         if time_unit:
@@ -487,6 +502,67 @@ def _find_header(path, lines, columns, clock=None):
     raise first_error
 
 
+def _positions(columns):
+    """Return ``--columns`` as four 0-based field positions when it gives numbers, else None."""
+    if columns is None:
+        return None
+    chosen = [c.strip() for c in str(columns).split(',')]
+    if len(chosen) != 4 or not all(c.isdigit() for c in chosen):
+        return None
+    if min(int(c) for c in chosen) < 1 or len(set(chosen)) != 4:
+        raise RecordingError(f'--columns positions count from 1 and name four different '
+                             f'fields, got {columns!r}')
+    return tuple(int(c) - 1 for c in chosen)
+
+
+def _find_data(path, enc, positions):
+    """Return :func:`_find_header`'s tuple for a file without a header (fields by position).
+
+    The data start at the first line (of :data:`_DATA_SEARCH_LINES`) that has the fields
+    ``positions`` and where they read as a time (a number or a date-time) and three numbers;
+    the lines above (a device's preamble) are skipped. The fields are named ``field N``.
+    """
+    need = max(positions) + 1
+    try:
+        with _open_text(path, enc) as handle:
+            for line_no in range(_DATA_SEARCH_LINES):
+                text = handle.readline()
+                if not text:
+                    break
+                text = text.strip()
+                if not text or text.startswith('#'):
+                    continue
+                delim = max(_DELIMITERS,
+                            key=lambda d: len(next(csv.reader([text], delimiter=d))))
+                fields = [f.strip() for f in next(csv.reader([text], delimiter=delim))]
+                if len(fields) < need or not _is_time(fields[positions[0]]):
+                    continue
+                try:
+                    for i in positions[1:]:
+                        float(fields[i].replace(',', '.') if delim == ';' else fields[i])
+                except ValueError:
+                    continue
+                names = [f'field {k + 1}' for k in range(len(fields))]
+                return (line_no - 1, delim, names, names[positions[0]],
+                        tuple(names[i] for i in positions[1:]), None)
+    except OSError as exc:
+        raise RecordingError(f'{path}: cannot read: {exc}') from None
+    raise RecordingError(f'{path}: no line among the first {_DATA_SEARCH_LINES} has fields '
+                         f'{", ".join(str(i + 1) for i in positions)} reading as a time and '
+                         'three numbers (--columns counts fields from 1)')
+
+
+def _is_time(cell):
+    """Return whether a cell reads as a time: a number or an ISO-8601 date-time."""
+    if _DATETIME.match(cell):
+        return True
+    try:
+        float(cell.replace(',', '.'))
+    except ValueError:
+        return False
+    return True
+
+
 def _head_lines(path, enc):
     """Return the first ``_HEADER_SEARCH_LINES`` lines (where header and preamble are)."""
     try:
@@ -785,7 +861,8 @@ def _pick_columns(names, columns, where, need_time=True):
                                              ('three acceleration columns', triples)) if not ok)
         raise RecordingError(f'{where}: missing columns: no {lacks} found in '
                              f'{", ".join(names) or "an empty header"}; give --columns '
-                             'T,X,Y,Z')
+                             'T,X,Y,Z (names, or field positions 1,2,3,4 and --units for a '
+                             'file without a header)')
     if len(times) > 1 or len(triples) > 1:
         opts = ', '.join('+'.join(t[1]) for t in triples)
         raise RecordingError(f'{where}: ambiguous columns (time: {", ".join(times)}; axes: '

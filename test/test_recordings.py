@@ -507,3 +507,53 @@ def test_blank_and_empty_rows_keep_line_numbers_and_samples(tmp_path, capsys):
         code, out, err = _run(capsys, ['calibrate', str(path), '--method', 'gravity'])
         assert code == 2 and err.count('\n') == 1 and f'line 9: {short.count(",") + 1} fields' \
             in err, err
+
+
+def _geneactiv_csv(path, g, rate=100):
+    """Write ``g`` as GENEActiv's CSV export: a 100-line preamble, no header, :ms times."""
+    import datetime
+    start = datetime.datetime(2016, 10, 17, 11, 0, 0)
+    pre = ['Device Identity', 'Device Type,GENEActiv', 'Device Model,1.1',
+           'Device Unique Serial Code,034403', f'Measurement Frequency,{rate} Hz',
+           'Calibration Date,2015-07-20 13:58:36:000', 'Subject Code,P01']
+    pre += [f'Extra Field {k},' for k in range(100 - len(pre))]
+    rows = []
+    for k, (x, y, z) in enumerate(g.tolist()):
+        when = start + datetime.timedelta(microseconds=round(k * 1e6 / rate))
+        rows.append(f'{when:%Y-%m-%d %H:%M:%S}:{when.microsecond // 1000:03d},'
+                    f'{x:.4f},{y:.4f},{z:.4f},0,0,22.7')
+    path.write_text('\r\n'.join(pre + rows) + '\r\n')
+    return path
+
+
+def test_files_without_a_header_read_by_field_position(si_rec, tmp_path, capsys):
+    """GENEActiv (100-line preamble, :ms) and Axivity OmGui (bare rows) exports."""
+    g = np.round(si_rec.raw[:3000] / 9.80665, 4)
+    want_t = 1_476_702_000_000_000_000 + 10_000_000 * np.arange(g.shape[0])
+    path = _geneactiv_csv(tmp_path / 'gene.csv', g)
+
+    class Args:
+        units, columns, time_unit = 'g', '1,2,3,4', None
+    rec = read_input(path, Args())
+    np.testing.assert_array_equal(rec.t_ns, want_t)
+    np.testing.assert_array_equal(rec.raw, g)
+    assert rec.meta['input_units'] == 'g'
+    omgui = tmp_path / 'omgui.csv'
+    omgui.write_text(''.join(f'2016-10-17 11:00:{k / 100:06.3f},{x},{y},{z}\n'
+                             for k, (x, y, z) in enumerate(g[:2000].tolist())))
+    rec = read_input(omgui, Args())
+    np.testing.assert_array_equal(rec.t_ns, want_t[:2000])
+    np.testing.assert_array_equal(rec.raw, g[:2000])
+    code, out, err = _run(capsys, ['calibrate', str(path), '--method', 'gravity', '--columns',
+                                   '1,2,3,4', '--units', 'g', '--json'])
+    assert code == 0, err
+    assert json.loads(out)['method'] == 'gravity'
+    # without positions the header search says what to give
+    code, out, err = _run(capsys, ['calibrate', str(path), '--method', 'gravity'])
+    assert code == 2 and 'field positions 1,2,3,4' in err, err
+    for extra, said in ((['--columns', '1,2,3,4'], 'give --units'),
+                        (['--columns', '1,2,3,9', '--units', 'g'], 'no line among the first'),
+                        (['--columns', '0,1,2,3', '--units', 'g'], 'count from 1'),
+                        (['--columns', '1,2,2,3', '--units', 'g'], 'four different')):
+        code, out, err = _run(capsys, ['calibrate', str(path), '--method', 'gravity'] + extra)
+        assert code == 2 and said in err and err.count('\n') == 1, (extra, err)

@@ -522,7 +522,6 @@ def _find_data(path, enc, positions):
     ``positions`` and where they read as a time (a number or a date-time) and three numbers;
     the lines above (a device's preamble) are skipped. The fields are named ``field N``.
     """
-    need = max(positions) + 1
     try:
         with _open_text(path, enc) as handle:
             for line_no in range(_DATA_SEARCH_LINES):
@@ -532,24 +531,33 @@ def _find_data(path, enc, positions):
                 text = text.strip()
                 if not text or text.startswith('#'):
                     continue
-                delim = max(_DELIMITERS,
-                            key=lambda d: len(next(csv.reader([text], delimiter=d))))
-                fields = [f.strip() for f in next(csv.reader([text], delimiter=delim))]
-                if len(fields) < need or not _is_time(fields[positions[0]]):
-                    continue
-                try:
-                    for i in positions[1:]:
-                        float(fields[i].replace(',', '.') if delim == ';' else fields[i])
-                except ValueError:
-                    continue
-                names = [f'field {k + 1}' for k in range(len(fields))]
-                return (line_no - 1, delim, names, names[positions[0]],
-                        tuple(names[i] for i in positions[1:]), None)
+                # the delimiter that splits the most fields first, but the one whose
+                # fields read (a decimal comma splits more fields by ',' than by ';')
+                splits = sorted(((d, [f.strip() for f in next(csv.reader([text],
+                                                                         delimiter=d))])
+                                 for d in _DELIMITERS), key=lambda pair: -len(pair[1]))
+                for delim, fields in splits:
+                    if _reads_as_data(fields, positions, delim):
+                        names = [f'field {k + 1}' for k in range(len(fields))]
+                        return (line_no - 1, delim, names, names[positions[0]],
+                                tuple(names[i] for i in positions[1:]), None)
     except OSError as exc:
         raise RecordingError(f'{path}: cannot read: {exc}') from None
     raise RecordingError(f'{path}: no line among the first {_DATA_SEARCH_LINES} has fields '
                          f'{", ".join(str(i + 1) for i in positions)} reading as a time and '
                          'three numbers (--columns counts fields from 1)')
+
+
+def _reads_as_data(fields, positions, delim):
+    """Return whether ``fields`` hold a time and three numbers at ``positions``."""
+    if len(fields) <= max(positions) or not _is_time(fields[positions[0]]):
+        return False
+    try:
+        for i in positions[1:]:
+            float(fields[i].replace(',', '.') if delim == ';' else fields[i])
+    except ValueError:
+        return False
+    return True
 
 
 def _is_time(cell):

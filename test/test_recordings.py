@@ -544,6 +544,13 @@ def test_files_without_a_header_read_by_field_position(si_rec, tmp_path, capsys)
     rec = read_input(omgui, Args())
     np.testing.assert_array_equal(rec.t_ns, want_t[:2000])
     np.testing.assert_array_equal(rec.raw, g[:2000])
+    # European Excel without a header: semicolons and decimal commas
+    euro = tmp_path / 'euro.csv'
+    euro.write_text(''.join(f'{k / 100:.2f};{x};{y};{z}\n'.replace('.', ',')
+                            for k, (x, y, z) in enumerate(g[:2000].tolist())))
+    rec = read_input(euro, Args())
+    np.testing.assert_array_equal(rec.raw, g[:2000])
+    assert rec.rate_hz == pytest.approx(100.0)
     code, out, err = _run(capsys, ['calibrate', str(path), '--method', 'gravity', '--columns',
                                    '1,2,3,4', '--units', 'g', '--json'])
     assert code == 0, err

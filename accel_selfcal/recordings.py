@@ -507,54 +507,99 @@ def _positions(columns):
     if columns is None:
         return None
     chosen = [c.strip() for c in str(columns).split(',')]
-    if len(chosen) != 4 or not all(c.isdigit() for c in chosen):
+    if len(chosen) != 4 or not all(re.fullmatch(r'[0-9]+', c) for c in chosen):
         return None
-    if min(int(c) for c in chosen) < 1 or len(set(chosen)) != 4:
+    numbers = [int(c) for c in chosen]
+    if min(numbers) < 1 or len(set(numbers)) != 4:
         raise RecordingError(f'--columns positions count from 1 and name four different '
                              f'fields, got {columns!r}')
-    return tuple(int(c) - 1 for c in chosen)
+    return tuple(n - 1 for n in numbers)
+
+
+class _FieldNames(list):
+    """The column names of a file without a header: ``field 1``, ``field 2``..."""
+
+
+#: Rows below a first data row that must read alike before the data are taken to start
+#: there (a preamble line of four numbers is not a sample).
+_DATA_RUN = 3
 
 
 def _find_data(path, enc, positions):
     """Return :func:`_find_header`'s tuple for a file without a header (fields by position).
 
     The data start at the first line (of :data:`_DATA_SEARCH_LINES`) that has the fields
-    ``positions`` and where they read as a time (a number or a date-time) and three numbers;
-    the lines above (a device's preamble) are skipped. The fields are named ``field N``.
+    ``positions`` reading as a time (a number or a date-time) and three numbers (an empty
+    cell is a missing value), when the next rows (up to :data:`_DATA_RUN` in all) read so
+    too, with the same delimiter, number of fields and kind of time, and increasing times
+    whose steps agree within a factor of 4 (a line of calibration numbers above the samples
+    is preamble). The lines above are skipped. The fields are named ``field N``.
     """
+    lines = []
     try:
         with _open_text(path, enc) as handle:
-            for line_no in range(_DATA_SEARCH_LINES):
+            for line_no in range(_DATA_SEARCH_LINES + 4 * _DATA_RUN):
                 text = handle.readline()
                 if not text:
                     break
-                text = text.strip()
-                if not text or text.startswith('#'):
-                    continue
-                # the delimiter that splits the most fields first, but the one whose
-                # fields read (a decimal comma splits more fields by ',' than by ';')
-                splits = sorted(((d, [f.strip() for f in next(csv.reader([text],
-                                                                         delimiter=d))])
-                                 for d in _DELIMITERS), key=lambda pair: -len(pair[1]))
-                for delim, fields in splits:
-                    if _reads_as_data(fields, positions, delim):
-                        names = [f'field {k + 1}' for k in range(len(fields))]
-                        return (line_no - 1, delim, names, names[positions[0]],
-                                tuple(names[i] for i in positions[1:]), None)
+                text = text.rstrip('\r\n')   # leading tabs are empty fields: kept
+                if text.strip() and not text.lstrip().startswith('#'):
+                    lines.append((line_no, text))
     except OSError as exc:
         raise RecordingError(f'{path}: cannot read: {exc}') from None
+    for j, (line_no, text) in enumerate(lines):
+        if line_no >= _DATA_SEARCH_LINES:
+            break
+        # the delimiter that splits the most fields first, but the one whose fields read
+        # (a decimal comma splits more fields by ',' than by ';')
+        for delim in sorted(_DELIMITERS, key=lambda d: -len(_split(text, d))):
+            fields = _split(text, delim)
+            if not _reads_as_data(fields, positions, delim):
+                continue
+            run = [_split(t, delim) for _, t in lines[j:j + _DATA_RUN]]
+            if _a_run(run, positions, delim):
+                names = _FieldNames(f'field {k + 1}' for k in range(len(fields)))
+                return (line_no - 1, delim, names, names[positions[0]],
+                        tuple(names[i] for i in positions[1:]), None)
     raise RecordingError(f'{path}: no line among the first {_DATA_SEARCH_LINES} has fields '
                          f'{", ".join(str(i + 1) for i in positions)} reading as a time and '
-                         'three numbers (--columns counts fields from 1)')
+                         'three numbers, with rows below it alike (--columns counts fields '
+                         'from 1)')
+
+
+def _split(text, delim):
+    return [f.strip() for f in next(csv.reader([text], delimiter=delim))]
+
+
+def _a_run(rows, positions, delim):
+    """Return whether ``rows`` (the first a candidate data row) read as samples alike."""
+    if not all(len(r) == len(rows[0]) and _reads_as_data(r, positions, delim) for r in rows):
+        return False
+    cells = [r[positions[0]] for r in rows]
+    dated = [bool(_DATETIME.match(c)) for c in cells]
+    if len(set(dated)) > 1:
+        return False
+    if dated[0]:
+        t, bad, _ = _datetimes_ns(cells)
+        if bad is not None:
+            return False
+        t = np.asarray(t, dtype=float)
+    else:
+        t = np.array([float(c.replace(',', '.')) for c in cells])
+    steps = np.diff(t)
+    if np.any(steps <= 0):
+        return False
+    return steps.size < 2 or steps.max() <= 4.0 * steps.min()
 
 
 def _reads_as_data(fields, positions, delim):
-    """Return whether ``fields`` hold a time and three numbers at ``positions``."""
+    """Return whether ``fields`` hold a time and three numbers (or empties) at ``positions``."""
     if len(fields) <= max(positions) or not _is_time(fields[positions[0]]):
         return False
     try:
         for i in positions[1:]:
-            float(fields[i].replace(',', '.') if delim == ';' else fields[i])
+            if fields[i]:
+                float(fields[i].replace(',', '.') if delim == ';' else fields[i])
     except ValueError:
         return False
     return True
@@ -679,8 +724,10 @@ def _number_problem(path, line_no, delim, header, idx, enc, time_col=None):
     need = max(idx) + 1
     for row_no, row in _rows(path, line_no, delim, enc):   # not UTF-8: load_csv retries
         if len(row) < need:
+            has = (f'the first data row has {len(header)}' if isinstance(header, _FieldNames)
+                   else f'the header has {len(header)}')
             return (f'line {row_no}: {len(row)} fields, where the columns read need '
-                    f'{need} (the header has {len(header)})')
+                    f'{need} ({has})')
         for i in idx:
             cell = row[i].strip()
             if not cell:

@@ -558,7 +558,29 @@ def test_files_without_a_header_read_by_field_position(si_rec, tmp_path, capsys)
     # without positions the header search says what to give
     code, out, err = _run(capsys, ['calibrate', str(path), '--method', 'gravity'])
     assert code == 2 and 'field positions 1,2,3,4' in err, err
+    # where the data start: rows with empty cells are samples (counted), a line of four
+    # numbers above them is not, nor is one of another kind of time; tabs keep empty fields
+    body = [f'{k / 100:.2f},{x},{y},{z}' for k, (x, y, z) in enumerate(g[:50].tolist())]
+    for name, lines, n, missing in (
+            ('empty', ['0.00,,,', '0.01,,,'] + body[2:], 50, 2),
+            ('calib', ['Logger v2', '0.98,1.01,0.99,1.00'] + [
+                f'{1.7e9 + k / 100:.2f},{x},{y},{z}' for k, (x, y, z)
+                in enumerate(g[:50].tolist())], 50, 0),
+            ('zeros', ['0,0,0,0'] + [
+                f'2016-10-17 11:00:{k / 100:06.3f},{x},{y},{z}' for k, (x, y, z)
+                in enumerate(g[:50].tolist())], 50, 0),
+            ('tabs', ['\t' + b.replace(',', '\t') for b in body], 50, 0)):
+        (tmp_path / f'{name}.csv').write_text('\n'.join(lines) + '\n')
+
+        class Pos(Args):
+            columns = '2,3,4,5' if name == 'tabs' else '1,2,3,4'
+        rec = read_input(tmp_path / f'{name}.csv', Pos())
+        assert len(rec.t_ns) == n, name
+        assert rec.meta['non_finite_raw'] == missing, name
+        np.testing.assert_array_equal(rec.raw[-1], g[49], err_msg=name)
     for extra, said in ((['--columns', '1,2,3,4'], 'give --units'),
+                        (['--columns', '1,01,2,3', '--units', 'g'], 'four different'),
+                        (['--columns', '\u00b2,2,3,4', '--units', 'g'], 'no column'),
                         (['--columns', '1,2,3,9', '--units', 'g'], 'no line among the first'),
                         (['--columns', '0,1,2,3', '--units', 'g'], 'count from 1'),
                         (['--columns', '1,2,2,3', '--units', 'g'], 'four different')):

@@ -247,6 +247,8 @@ def _load_csv(path, units, columns, time_unit, enc):
     if 'label' in header:
         labels = _labels(path, line_no, delim, header.index('label'), data.shape[0], enc)
     meta = {'time': t_name, 'axes': list(axes)}
+    if isinstance(header, _FieldNames):   # no header: say where the data were taken to start
+        meta['first_data_line'] = header.first_line
     if clock is not None:
         t = _actigraph_times(path, clock, data.shape[0], line_no, delim, enc,
                              None if t_name is None else header.index(t_name))
@@ -517,28 +519,37 @@ def _positions(columns):
 
 
 class _FieldNames(list):
-    """The column names of a file without a header: ``field 1``, ``field 2``..."""
+    """The column names of a file without a header (``field 1``...) and its first data line."""
+
+    first_line = None
 
 
-#: Rows below a first data row that must read alike before the data are taken to start
-#: there (a preamble line of four numbers is not a sample).
+#: Rows, the first data row included, that must have the shape of a sample before the data
+#: are taken to start there (a preamble line that happens to have it is not followed by
+#: more such lines).
 _DATA_RUN = 3
+#: A first row whose step to the next exceeds this many times the median step of the rows
+#: below is a preamble line of numbers (calibration values above epoch times), not a sample.
+_LEAD_JUMP = 1000.0
 
 
 def _find_data(path, enc, positions):
     """Return :func:`_find_header`'s tuple for a file without a header (fields by position).
 
-    The data start at the first line (of :data:`_DATA_SEARCH_LINES`) that has the fields
-    ``positions`` reading as a time (a number or a date-time) and three numbers (an empty
-    cell is a missing value), when the next rows (up to :data:`_DATA_RUN` in all) read so
-    too, with the same delimiter, number of fields and kind of time, and increasing times
-    whose steps agree within a factor of 4 (a line of calibration numbers above the samples
-    is preamble). The lines above are skipped. The fields are named ``field N``.
+    A row has the shape of a sample when it has the fields ``positions`` and the first of
+    them reads as a time (a number or a date-time). The data start at the first line (of
+    :data:`_DATA_SEARCH_LINES`) with that shape whose next rows have it too (up to
+    :data:`_DATA_RUN` in all, fewer at the end of the file), split by the delimiter whose
+    fields read as numbers there (else the one splitting the most fields). A first row
+    with another kind of time than the rows below, or a time step past :data:`_LEAD_JUMP`
+    times theirs, is preamble too. Whatever follows is read and checked as any CSV's data
+    (a bad cell, repeated or backward times: exit 2 naming the line). The fields are named
+    ``field N``; the names carry the first data line (1-based, ``first_line``).
     """
     lines = []
     try:
         with _open_text(path, enc) as handle:
-            for line_no in range(_DATA_SEARCH_LINES + 4 * _DATA_RUN):
+            for line_no in range(_DATA_SEARCH_LINES + 4 * _DATA_RUN + 12):
                 text = handle.readline()
                 if not text:
                     break
@@ -547,49 +558,60 @@ def _find_data(path, enc, positions):
                     lines.append((line_no, text))
     except OSError as exc:
         raise RecordingError(f'{path}: cannot read: {exc}') from None
+
+    def shaped(text, delim):
+        fields = _split(text, delim)
+        return len(fields) > max(positions) and _is_time(fields[positions[0]])
     for j, (line_no, text) in enumerate(lines):
         if line_no >= _DATA_SEARCH_LINES:
             break
-        # the delimiter that splits the most fields first, but the one whose fields read
-        # (a decimal comma splits more fields by ',' than by ';')
-        for delim in sorted(_DELIMITERS, key=lambda d: -len(_split(text, d))):
-            fields = _split(text, delim)
-            if not _reads_as_data(fields, positions, delim):
-                continue
-            run = [_split(t, delim) for _, t in lines[j:j + _DATA_RUN]]
-            if _a_run(run, positions, delim):
-                names = _FieldNames(f'field {k + 1}' for k in range(len(fields)))
-                return (line_no - 1, delim, names, names[positions[0]],
-                        tuple(names[i] for i in positions[1:]), None)
+        order = sorted(_DELIMITERS, key=lambda d: -len(_split(text, d)))
+        delim = next((d for d in order if _reads_as_data(_split(text, d), positions, d)),
+                     None) or next((d for d in order if shaped(text, d)), None)
+        if delim is None or not all(shaped(t, delim) for _, t in lines[j + 1:j + _DATA_RUN]):
+            continue
+        while j + 1 < len(lines) and _lead_is_preamble(
+                [_split(t, delim)[positions[0]] for _, t in lines[j:j + 12]
+                 if shaped(t, delim)]):
+            j += 1
+        line_no, text = lines[j]
+        names = _FieldNames(f'field {k + 1}' for k in range(len(_split(text, delim))))
+        names.first_line = line_no + 1
+        return (line_no - 1, delim, names, names[positions[0]],
+                tuple(names[i] for i in positions[1:]), None)
     raise RecordingError(f'{path}: no line among the first {_DATA_SEARCH_LINES} has fields '
                          f'{", ".join(str(i + 1) for i in positions)} reading as a time and '
                          'three numbers, with rows below it alike (--columns counts fields '
                          'from 1)')
 
 
-def _split(text, delim):
-    return [f.strip() for f in next(csv.reader([text], delimiter=delim))]
+def _lead_is_preamble(cells):
+    """Return whether the first of these time cells is a preamble line, not a sample.
 
-
-def _a_run(rows, positions, delim):
-    """Return whether ``rows`` (the first a candidate data row) read as samples alike."""
-    if not all(len(r) == len(rows[0]) and _reads_as_data(r, positions, delim) for r in rows):
+    It is when its kind of time (number or date-time) is not the next row's, or when its
+    step to the next exceeds :data:`_LEAD_JUMP` times the median step of the rest (at least
+    two steps of them needed to judge).
+    """
+    if len(cells) < 2:
         return False
-    cells = [r[positions[0]] for r in rows]
     dated = [bool(_DATETIME.match(c)) for c in cells]
-    if len(set(dated)) > 1:
-        return False
+    if dated[0] != dated[1]:
+        return True
+    same = [c for c, d in zip(cells, dated) if d == dated[0]]
     if dated[0]:
-        t, bad, _ = _datetimes_ns(cells)
+        t, bad, _ = _datetimes_ns(same)
         if bad is not None:
             return False
         t = np.asarray(t, dtype=float)
     else:
-        t = np.array([float(c.replace(',', '.')) for c in cells])
-    steps = np.diff(t)
-    if np.any(steps <= 0):
-        return False
-    return steps.size < 2 or steps.max() <= 4.0 * steps.min()
+        t = np.array([float(c.replace(',', '.')) for c in same])
+    steps = np.abs(np.diff(t))
+    rest = steps[1:][steps[1:] > 0]
+    return rest.size >= 2 and steps[0] > _LEAD_JUMP * float(np.median(rest))
+
+
+def _split(text, delim):
+    return [f.strip() for f in next(csv.reader([text], delimiter=delim))]
 
 
 def _reads_as_data(fields, positions, delim):

@@ -555,6 +555,7 @@ def test_files_without_a_header_read_by_field_position(si_rec, tmp_path, capsys)
                                    '1,2,3,4', '--units', 'g', '--json'])
     assert code == 0, err
     assert json.loads(out)['method'] == 'gravity'
+    assert json.loads(out)['columns']['first_data_line'] == 101   # past the preamble
     # without positions the header search says what to give
     code, out, err = _run(capsys, ['calibrate', str(path), '--method', 'gravity'])
     assert code == 2 and 'field positions 1,2,3,4' in err, err
@@ -578,6 +579,24 @@ def test_files_without_a_header_read_by_field_position(si_rec, tmp_path, capsys)
         assert len(rec.t_ns) == n, name
         assert rec.meta['non_finite_raw'] == missing, name
         np.testing.assert_array_equal(rec.raw[-1], g[49], err_msg=name)
+    assert rec.meta['columns']['first_data_line'] == 1
+    # what follows the start is checked as any CSV's data: nothing dropped in silence
+
+    def times(name, ts, extra=()):
+        lines = [f'{t},0.01,0.02,1.0' + (',press' if k in extra else '')
+                 for k, t in enumerate(ts)]
+        (tmp_path / f'{name}.csv').write_text('\n'.join(lines) + '\n')
+        return tmp_path / f'{name}.csv'
+    jitter = np.round(np.cumsum(np.tile([0.001, 0.009], 500)), 6)   # batched phone stamps
+    for name, ts, extra, n in (('pause', [0.0] + list(0.2 + np.arange(200) / 100), (), 201),
+                               ('event', np.arange(100) / 100, range(1, 100, 2), 100),
+                               ('jitter', jitter, (), 1000)):
+        assert len(read_input(times(name, ts, extra), Args()).t_ns) == n, name
+    for name, ts in (('backward', np.arange(50)[::-1] / 100),
+                     ('repeat', [0.0, 0.0] + list(np.arange(1, 50) / 100))):
+        code, out, err = _run(capsys, ['calibrate', str(times(name, ts)), '--method', 'gravity',
+                                       '--columns', '1,2,3,4', '--units', 'g'])
+        assert code == 2 and 'increase' in err and err.count('\n') == 1, (name, err)
     for extra, said in ((['--columns', '1,2,3,4'], 'give --units'),
                         (['--columns', '1,01,2,3', '--units', 'g'], 'four different'),
                         (['--columns', '\u00b2,2,3,4', '--units', 'g'], 'no column'),

@@ -74,6 +74,8 @@ def run(args):
                       offset_sd_g=info['offset_sd_g'], gain_sd=info['gain_sd'],
                       prior_source=info['prior_source'])
     result.update(bag=str(args.bag), samples=int(len(recording)), used_samples=used)
+    if recording.meta.get('columns'):   # a CSV or NumPy input: which columns were read
+        result['columns'] = recording.meta['columns']
     if args.method != 'rotational':
         result.update(window_size=int(window_size), threshold=float(threshold))
     if args.method == 'gietzelt2008':

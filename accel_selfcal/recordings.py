@@ -11,8 +11,8 @@ Column names and the unit are found in the header (``t_s``/``time``/``timestamp`
 ``ax ay az``/``acc_x``/``x``...; a unit in the names such as ``ax_g``, ``acc_x[m/s^2]``,
 ``raw_x``) or given (``--columns T,X,Y,Z``, ``--units``; for a file without a header,
 as GENEActiv and Axivity exports are, 1-based field positions ``--columns 1,2,3,4``: the
-data start at the first line whose fields there read as a time and three numbers, past
-any preamble); when the header allows more than
+data start at the first line that has those fields with a time in the first of them,
+past any preamble); when the header allows more than
 one reading, or says no unit, the error says what to give. Time is in seconds unless the
 column's name says ``_ms``, ``_us`` or ``_ns`` (or ``--time-unit``), or the column holds
 ISO-8601 date-times (``2024-03-01 10:00:00.125``, a zone if any). The header may follow
@@ -129,6 +129,8 @@ def read_input(path, args=None, progress=None):
     if _gzipped(path) and path.with_suffix('').suffix.lower() in _TEXT_SUFFIXES:
         suffix = '.csv'   # a compressed CSV: read through gzip (_open_text)
     if suffix in _OTHER_COMPRESSION and path.with_suffix('').suffix.lower() in _TEXT_SUFFIXES:
+        if not path.is_file():
+            raise RecordingError(f'no file at {path}')
         raise RecordingError(f'{path}: {_OTHER_COMPRESSION[suffix]}-compressed text is not '
                              'read; decompress it, or gzip it (.csv.gz)')
     if suffix not in SUFFIXES or path.is_dir():
@@ -191,6 +193,8 @@ def _check_gzip(path):
 
 def _load_csv(path, units, columns, time_unit, enc):
     positions = _positions(columns)
+    if positions is not None and _header_names(path, enc, columns):
+        positions = None   # a header that names its columns 1, 2...: read by name
     if positions is not None:   # no header: the fields are named by where they are
         clock = None
         line_no, delim, header, t_name, axes, found_units = _find_data(path, enc, positions)
@@ -518,6 +522,15 @@ def _positions(columns):
     return tuple(n - 1 for n in numbers)
 
 
+def _header_names(path, enc, columns):
+    """Return whether a header line (of the first 60) names the ``--columns`` given."""
+    try:
+        _find_header(path, _head_lines(path, enc), columns)
+    except RecordingError:
+        return False
+    return True
+
+
 class _FieldNames(list):
     """The column names of a file without a header (``field 1``...) and its first data line."""
 
@@ -570,19 +583,20 @@ def _find_data(path, enc, positions):
                      None) or next((d for d in order if shaped(text, d)), None)
         if delim is None or not all(shaped(t, delim) for _, t in lines[j + 1:j + _DATA_RUN]):
             continue
-        while j + 1 < len(lines) and _lead_is_preamble(
-                [_split(t, delim)[positions[0]] for _, t in lines[j:j + 12]
-                 if shaped(t, delim)]):
-            j += 1
-        line_no, text = lines[j]
+        run = [k for k in range(j, min(len(lines), j + 4 * _DATA_RUN + 12))
+               if shaped(lines[k][1], delim)]   # lead rows judged and moved over: shaped
+        while len(run) > 1 and _lead_is_preamble(
+                [_split(lines[k][1], delim)[positions[0]] for k in run[:12]]):
+            run = run[1:]
+        line_no, text = lines[run[0]]
         names = _FieldNames(f'field {k + 1}' for k in range(len(_split(text, delim))))
         names.first_line = line_no + 1
         return (line_no - 1, delim, names, names[positions[0]],
                 tuple(names[i] for i in positions[1:]), None)
     raise RecordingError(f'{path}: no line among the first {_DATA_SEARCH_LINES} has fields '
-                         f'{", ".join(str(i + 1) for i in positions)} reading as a time and '
-                         'three numbers, with rows below it alike (--columns counts fields '
-                         'from 1)')
+                         f'{", ".join(str(i + 1) for i in positions)} with a time in field '
+                         f'{positions[0] + 1}, and rows below it alike (--columns counts '
+                         'fields from 1)')
 
 
 def _lead_is_preamble(cells):
@@ -725,10 +739,10 @@ def _decimal_comma(path, line_no, idx, enc):
 
     The first row that writes a fraction (a comma or a point in a column read) decides,
     as a cell with a comma and no point; rows of whole numbers (counts, a time starting at
-    0) say nothing either way.
+    0) say nothing either way, nor do date-times (their fraction is the time's).
     """
     for k, (_, row) in enumerate(_rows(path, line_no, ';', enc)):
-        cells = [row[i] for i in idx if i < len(row)]
+        cells = [row[i] for i in idx if i < len(row) and not _DATETIME.match(row[i])]
         if any(',' in c or '.' in c for c in cells):
             return any(',' in c and '.' not in c for c in cells)
         if k >= _DECIMAL_SEARCH_ROWS:

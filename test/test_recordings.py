@@ -597,6 +597,26 @@ def test_files_without_a_header_read_by_field_position(si_rec, tmp_path, capsys)
         code, out, err = _run(capsys, ['calibrate', str(times(name, ts)), '--method', 'gravity',
                                        '--columns', '1,2,3,4', '--units', 'g'])
         assert code == 2 and 'increase' in err and err.count('\n') == 1, (name, err)
+    # a header that names its columns with numbers is read by those names, as before
+    (tmp_path / 'numbered.csv').write_text('1,2,3,4\n' + '\n'.join(body) + '\n')
+
+    rec = read_input(tmp_path / 'numbered.csv', Args())
+    assert len(rec.t_ns) == 50 and rec.meta['columns']['time'] == '1'
+    # a run of rows judged preamble ends on a row that has the fields
+    lines = (['0,0,0,1', '2024-01-01 10:00:00.00,0,0,1', '1,0,0,1', 'Marker']
+             + [f'2024-01-01 10:00:{k / 100:05.2f},0,0,1' for k in range(1, 41)])
+    (tmp_path / 'marker.csv').write_text('\n'.join(lines) + '\n')
+    code, out, err = _run(capsys, ['calibrate', str(tmp_path / 'marker.csv'), '--method',
+                                   'gravity', '--columns', '1,2,3,4', '--units', 'g'])
+    assert code in (2, 3) and err.count('\n') == 1, err
+    # date-times do not decide the decimal comma (their fraction is the time's)
+    rows = [f'2024-01-01 10:00:{k / 100:06.3f};'
+            + ';'.join(str(v).replace('.', ',') for v in xyz)
+            for k, xyz in enumerate(g[1:50].tolist(), start=1)]
+    (tmp_path / 'semidt.csv').write_text(
+        'time;ax_g;ay_g;az_g\n2024-01-01 10:00:00.000;0;0;1\n' + '\n'.join(rows) + '\n')
+    rec = read_input(tmp_path / 'semidt.csv')
+    np.testing.assert_array_equal(rec.raw[1:], g[1:50])
     for extra, said in ((['--columns', '1,2,3,4'], 'give --units'),
                         (['--columns', '1,01,2,3', '--units', 'g'], 'four different'),
                         (['--columns', '\u00b2,2,3,4', '--units', 'g'], 'no column'),

@@ -3,7 +3,8 @@
 ``--json`` prints one object, ``CalibrationMap.to_dict()`` (``method``, ``offset``,
 ``sensitivity``; for gravity ``identified`` and the posterior standard deviations
 ``offset_sd`` / ``sensitivity_sd`` (input units), ``offset_sd_g`` / ``gain_sd`` and
-``prior_source``) plus ``bag``, ``samples`` and the settings;
+``prior_source``) plus ``bag``, ``samples``, the settings and, for a CSV or NumPy input,
+``columns`` (the columns read; ``first_data_line`` for a CSV without a header);
 ``--out FILE.yaml`` writes a params file giving the result as the calibrator's prior.
 Exit 3 with a reason when the data cannot support the method.
 """

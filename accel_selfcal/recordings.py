@@ -192,20 +192,21 @@ def _check_gzip(path):
 
 
 def _load_csv(path, units, columns, time_unit, enc):
+    head = _head_lines(path, enc)
     positions = _positions(columns)
-    if positions is not None and _header_names(path, enc, columns):
-        positions = None   # a header that names its columns 1, 2...: read by name
-    if positions is not None:   # no header: the fields are named by where they are
-        clock = None
-        line_no, delim, header, t_name, axes, found_units = _find_data(path, enc, positions)
+    clock = _actigraph(path, head) if positions is None else None
+    try:
+        found = _find_header(path, head, columns, clock)
+        positions = None   # (numbers that a header names, 1, 2...: read by name)
+    except RecordingError:
+        if positions is None:
+            raise
+        # no header: the fields are named by where they are
+        found = _find_data(path, enc, positions)
         if units is None:
             raise RecordingError(f'{path}: columns given by position carry no unit: give '
-                                 f'--units ({" | ".join(INPUT_UNITS)})')
-    else:
-        head = _head_lines(path, enc)
-        clock = _actigraph(path, head)
-        line_no, delim, header, t_name, axes, found_units = _find_header(path, head, columns,
-                                                                         clock)
+                                 f'--units ({" | ".join(INPUT_UNITS)})') from None
+    line_no, delim, header, t_name, axes, found_units = found
     if clock is not None:
         found_units = found_units or 'g'   # ActiLife writes g
         if time_unit:
@@ -492,8 +493,8 @@ def _find_header(path, lines, columns, clock=None):
         if not text or text.startswith('#'):
             continue
         seen = True
-        delim = max(_DELIMITERS, key=lambda d: len(next(csv.reader([text], delimiter=d))))
-        names = [h.strip() for h in next(csv.reader([text], delimiter=delim))]
+        delim = max(_DELIMITERS, key=lambda d: len(_split(text, d)))
+        names = _split(text, delim)
         try:
             t_name, axes, unit = _pick_columns(names, columns, str(path),
                                                need_time=clock is None)
@@ -522,15 +523,6 @@ def _positions(columns):
     return tuple(n - 1 for n in numbers)
 
 
-def _header_names(path, enc, columns):
-    """Return whether a header line (of the first 60) names the ``--columns`` given."""
-    try:
-        _find_header(path, _head_lines(path, enc), columns)
-    except RecordingError:
-        return False
-    return True
-
-
 class _FieldNames(list):
     """The column names of a file without a header (``field 1``...) and its first data line."""
 
@@ -544,6 +536,9 @@ _DATA_RUN = 3
 #: A first row whose step to the next exceeds this many times the median step of the rows
 #: below is a preamble line of numbers (calibration values above epoch times), not a sample.
 _LEAD_JUMP = 1000.0
+#: Rows (that have the fields) :func:`_lead_is_preamble` judges a first row among; the
+#: search reads twice as many past a candidate, so the window slides as rows are dropped.
+_LEAD_ROWS = 12
 
 
 def _find_data(path, enc, positions):
@@ -559,37 +554,37 @@ def _find_data(path, enc, positions):
     (a bad cell, repeated or backward times: exit 2 naming the line). The fields are named
     ``field N``; the names carry the first data line (1-based, ``first_line``).
     """
-    lines = []
+    lines = []   # (line index, {delimiter: fields}) of the lines that are not blank or #
     try:
         with _open_text(path, enc) as handle:
-            for line_no in range(_DATA_SEARCH_LINES + 4 * _DATA_RUN + 12):
+            for line_no in range(_DATA_SEARCH_LINES + 2 * _LEAD_ROWS):
                 text = handle.readline()
                 if not text:
                     break
                 text = text.rstrip('\r\n')   # leading tabs are empty fields: kept
                 if text.strip() and not text.lstrip().startswith('#'):
-                    lines.append((line_no, text))
+                    lines.append((line_no, {d: _split(text, d) for d in _DELIMITERS}))
     except OSError as exc:
         raise RecordingError(f'{path}: cannot read: {exc}') from None
 
-    def shaped(text, delim):
-        fields = _split(text, delim)
+    def shaped(fields):
         return len(fields) > max(positions) and _is_time(fields[positions[0]])
-    for j, (line_no, text) in enumerate(lines):
+    for j, (line_no, split) in enumerate(lines):
         if line_no >= _DATA_SEARCH_LINES:
             break
-        order = sorted(_DELIMITERS, key=lambda d: -len(_split(text, d)))
-        delim = next((d for d in order if _reads_as_data(_split(text, d), positions, d)),
-                     None) or next((d for d in order if shaped(text, d)), None)
-        if delim is None or not all(shaped(t, delim) for _, t in lines[j + 1:j + _DATA_RUN]):
+        order = sorted(_DELIMITERS, key=lambda d: -len(split[d]))
+        delim = next((d for d in order if _reads_as_data(split[d], positions, d)),
+                     None) or next((d for d in order if shaped(split[d])), None)
+        if delim is None or not all(shaped(f[delim]) for _, f in lines[j + 1:j + _DATA_RUN]):
             continue
-        run = [k for k in range(j, min(len(lines), j + 4 * _DATA_RUN + 12))
-               if shaped(lines[k][1], delim)]   # lead rows judged and moved over: shaped
+        # the lead rows judged and moved over are rows that have the fields
+        run = [k for k in range(j, min(len(lines), j + 2 * _LEAD_ROWS))
+               if shaped(lines[k][1][delim])]
         while len(run) > 1 and _lead_is_preamble(
-                [_split(lines[k][1], delim)[positions[0]] for k in run[:12]]):
+                [lines[k][1][delim][positions[0]] for k in run[:_LEAD_ROWS]]):
             run = run[1:]
-        line_no, text = lines[run[0]]
-        names = _FieldNames(f'field {k + 1}' for k in range(len(_split(text, delim))))
+        line_no, split = lines[run[0]]
+        names = _FieldNames(f'field {k + 1}' for k in range(len(split[delim])))
         names.first_line = line_no + 1
         return (line_no - 1, delim, names, names[positions[0]],
                 tuple(names[i] for i in positions[1:]), None)
@@ -632,10 +627,13 @@ def _reads_as_data(fields, positions, delim):
     """Return whether ``fields`` hold a time and three numbers (or empties) at ``positions``."""
     if len(fields) <= max(positions) or not _is_time(fields[positions[0]]):
         return False
+    return all(not fields[i] or _reads_number(fields[i], delim) for i in positions[1:])
+
+
+def _reads_number(cell, delim):
+    """Return whether a cell reads as a number (with ``;`` a decimal comma too)."""
     try:
-        for i in positions[1:]:
-            if fields[i]:
-                float(fields[i].replace(',', '.') if delim == ';' else fields[i])
+        float(cell.replace(',', '.') if delim == ';' else cell)
     except ValueError:
         return False
     return True
@@ -766,11 +764,7 @@ def _number_problem(path, line_no, delim, header, idx, enc, time_col=None):
                     f'{need} ({has})')
         for i in idx:
             cell = row[i].strip()
-            if not cell:
-                continue
-            try:
-                float(cell.replace(',', '.') if delim == ';' else cell)
-            except ValueError:
+            if cell and not _reads_number(cell, delim):
                 wanted = _DATETIME_HELP if i == time_col else 'a number'
                 return f'line {row_no}, column {header[i]!r}: {cell!r} is not {wanted}'
     return None

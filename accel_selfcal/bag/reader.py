@@ -311,8 +311,9 @@ class IndexedMcap:
         blob = self.handle.read(index.chunk_length + index.message_index_length)
         if len(blob) != index.chunk_length + index.message_index_length or blob[0] != 0x06:
             raise _NotIndexed('chunk index points at no chunk')
-        (crc,) = struct.unpack_from('<I', blob, 9 + 8 + 8 + 8)
-        pos = 9 + 8 + 8 + 8 + 4  # opcode, length, start, end, uncompressed size, crc
+        pos = 9 + 8 + 8 + 8  # opcode, length, start, end, uncompressed size; then the crc
+        (crc,) = struct.unpack_from('<I', blob, pos)
+        pos += 4
         (name_len,) = struct.unpack_from('<I', blob, pos)
         compression = blob[pos + 4:pos + 4 + name_len].decode()
         pos += 4 + name_len
@@ -347,9 +348,10 @@ class IndexedMcap:
             return Serialized.empty()
         times = np.concatenate([p[0] for p in parts])
         offsets = np.concatenate([p[1] for p in parts])
-        low = np.concatenate([np.full(p[0].shape[0], p[2], np.int64) for p in parts])
-        high = np.concatenate([np.full(p[0].shape[0], p[3], np.int64) for p in parts])
-        cids = np.concatenate([np.full(p[0].shape[0], p[4], np.int64) for p in parts])
+        # each message's chunk bounds and channel, from its part's (one per chunk)
+        sizes = [p[0].shape[0] for p in parts]
+        low, high, cids = (np.repeat(np.array(col, dtype=np.int64), sizes)
+                           for col in zip(*(p[2:5] for p in parts)))
         k = times.shape[0]
         rank = np.empty(k, dtype=np.int64)
         order = np.argsort(times, kind='stable')

@@ -16,7 +16,7 @@ export PYTHONUNBUFFERED := 1
 # numpy on (N, 3) arrays: BLAS threads only contend on 2 cores
 export OPENBLAS_NUM_THREADS ?= 1
 
-.PHONY: demo test lint bench mutations soak venv clean
+.PHONY: demo test lint bench mutations soak venv clean peers-venv
 
 venv: $(STAMP)
 
@@ -43,6 +43,11 @@ BENCHES ?= bench_core bench_bags bench_driver bench_node bench_units bench_gravi
 bench: $(STAMP)
 	for b in $(BENCHES); do echo "== bench/$$b.py"; $(VPY) bench/$$b.py || exit 1; done
 	$(VPY) bench/update_docs.py
+
+# The field's calibrators (skdh, actipy, wristpy; scipy with them) in a venv of their own
+# (bench/anchors.py, bench/peers.py; benches make it on first use too).
+peers-venv: $(STAMP)
+	$(VPY) bench/peers.py
 
 # The suite's strength (hand mutations, each on a temporary copy) and the 10-minute soak.
 mutations: $(STAMP)

@@ -3,7 +3,7 @@
 Run from the repository root (about 6 minutes on 2 shared cores with the defaults)::
 
     .venv/bin/python bench/bench_gravity.py [--seeds 20] [--sensors 200] [--quick]
-        [--no-results]
+        [--no-results] [--no-peers] [--no-7day] [--no-throughput] [--no-coverage]
 
 1. Accuracy (simulator; scenarios showcase, freeliving 6 h, drift 4 h and shortwaist; seeds
    1..N, each a sensor of ``draw_sensor``; factory ``K`` prior and datasheet nominal prior):
@@ -29,10 +29,23 @@ Run from the repository root (about 6 minutes on 2 shared cores with the default
    windows read 1 g), beside the floor (the injected map itself). Skipped, and said so,
    when the real recordings are absent.
 
+5. Side by side (issue 27): on identical input, every scenario x prior x form above and
+   the real recordings (mobgap lower back, imucal's six-position session, each as 8-bit
+   counts under the same injected miscalibrations as 4, nominal prior): ours through
+   ``calibrate_recording(..., 'gravity', ...)`` (the function ``calibrate --method
+   gravity`` runs) and the streaming pipeline, beside gietzelt2008 and the field's
+   calibrators in their own venv (bench/peers.py: the prior-free 6- and 9-parameter
+   sphere fits on the same still-window vectors, skdh, actipy and a port of GGIR's
+   g.calibrate, as shipped and forced): error / floor over all values, median and worst
+   seed, refusals counted as the prior kept; who wins each row and, where a peer does,
+   why (the axis and how much of it ours learned). ``--no-peers`` leaves it out; the peers'
+   venv is made on first use (``make peers-venv`` makes it ahead).
+
 Prints tables; the result files are docs/results/bench_gravity.txt and .json.
 """
 import argparse
 import pathlib
+import subprocess
 import sys
 import time
 
@@ -48,6 +61,8 @@ from accel_selfcal.core.pipeline import PipelineConfig, StreamingPipeline  # noq
 from accel_selfcal.core.priors import datasheet_prior, Prior, prior_for  # noqa: E402
 from accel_selfcal.realdata import shared_data_dir  # noqa: E402
 from accel_selfcal.core.selfcal import calibrate_gietzelt  # noqa: E402
+from accel_selfcal.core.types import Recording  # noqa: E402
+from accel_selfcal.tools.calibrate import calibrate_recording  # noqa: E402
 from accel_selfcal.sim.scenarios import (oracle_g, sensor_params, simulate,  # noqa: E402
                                          temperature_c)
 
@@ -83,8 +98,11 @@ def priors_of(rec):
     return {'factory': rec.factory, 'nominal': CalibrationMap.nominal(4.0)}
 
 
-def accuracy(seeds, quick):
-    """Return {scenario: {prior: {...ratios per seed...}}} and print the table."""
+def accuracy(seeds, quick, sbs=None):
+    """Return {scenario: {prior: {...ratios per seed...}}} and print the table.
+
+    ``sbs`` (a :class:`SideBySide`) receives every seed, prior and form for the peers.
+    """
     out = {}
     for scenario, duration in SCENARIOS.items():
         if quick and duration:
@@ -100,6 +118,11 @@ def accuracy(seeds, quick):
             half = len(rec) // 2
             floor2 = mae(oracle_g(rec)[half:], truth[half:])
             paper = mae(calibrate_gietzelt(rec.raw, W, S, 'median').apply(rec.raw), truth)
+            try:  # the paper's method fitted on the first half (the peers' streaming form)
+                paper2 = mae(calibrate_gietzelt(rec.raw[:half], W, S, 'median').apply(
+                    rec.raw[half:]), truth[half:])
+            except InsufficientDataError:
+                paper2 = None
             hb = horizontal_bound(rec, floor)
             if hb is not None:
                 bound.setdefault(hb[0], []).append(hb[1])
@@ -109,14 +132,24 @@ def accuracy(seeds, quick):
                 c['prior'].append(mae(prior.apply(rec.raw), truth) / floor)
                 c['prior_2nd'].append(mae(prior.apply(rec.raw[half:]), truth[half:]) / floor2)
                 c['paper'].append(paper / floor)
-                try:
-                    cal = calibrate_gravity(rec.raw, W, S, prior)
+                cal, _ = ours_batch(rec, pname, W)  # calibrate --method gravity's function
+                if cal is not None:
                     c['batch'].append(mae(cal.apply(rec.raw), truth) / floor)
-                except InsufficientDataError:
+                else:
                     c['refused'] += 1
                     c['batch'].append(c['prior'][-1])
                 g, _ = stream(rec.raw, prior)
                 c['stream'].append(mae(g[half:], truth[half:]) / floor2)
+                if sbs is not None:
+                    learned = None if cal is None else cal.info.get('learned')
+                    sbs.add((scenario, pname, 'batch'), rec.raw, prior, rec.rate_hz, W,
+                            truth, floor, ours=None if cal is None else c['batch'][-1] * floor,
+                            paper=paper, prior_err=c['prior'][-1] * floor, learned=learned)
+                    sbs.add((scenario, pname, 'streaming 2nd half'), rec.raw, prior,
+                            rec.rate_hz, W, truth[half:], floor2, stop=half,
+                            score=slice(half, None), ours=c['stream'][-1] * floor2,
+                            paper=paper2, prior_err=c['prior_2nd'][-1] * floor2,
+                            learned=learned)
         for pname, c in cells.items():
             row = {k: np.asarray(v) for k, v in c.items() if k != 'refused'}
             summary = {k: {'median': np.median(v, axis=0).tolist(),
@@ -360,6 +393,289 @@ def mobgap(res, draws, quick):
     return summary
 
 
+# -- side by side with the field's calibrators (issue 27) ---------------------------------
+#: The columns of the side-by-side table: ours, then every peer (bench/peers.py); a peer's
+#: refusal keeps the prior (its error is the prior's, and it is counted).
+PEER_COLUMNS = ('gietzelt2008', 'sphere6', 'sphere9', 'skdh shipped', 'skdh forced',
+                'actipy shipped', 'actipy forced', 'ggir shipped', 'ggir forced')
+#: The peers a row's winner is chosen among (forced or with no checks to relax).
+FORCED_PEERS = ('gietzelt2008', 'sphere6', 'sphere9', 'skdh forced', 'actipy forced',
+                'ggir forced')
+#: Why a peer of each kind can beat ours, said in the row (with the axis it wins on).
+PEER_WHY = {
+    'sphere6': 'no prior: it moves every parameter as far as the windows say, where ours '
+               'shrinks a weakly seen one toward the prior',
+    'sphere9': 'no prior, and its cross-axis terms are applied to the output; ours '
+               'estimates them as nuisance and applies a per-axis map (the floor\'s form)',
+    'gietzelt2008': "the paper's per-axis extremes",
+    'skdh forced': 'no prior (van Hees closest-point fit on its own 10 s windows)',
+    'actipy forced': 'no prior (van Hees closest-point fit on its own 10 s windows)',
+    'ggir forced': 'no prior (van Hees closest-point fit on its own 10 s windows)',
+}
+PEER_NOTE = ('ggir: a Python port of GGIR g.calibrate (bench/peers.py; R is installable '
+             'from Debian but GGIR is not a Debian package); skdh 0.17.18 and actipy 3.8.3 '
+             'in their own venv (bench/anchors.py); sphere6 / sphere9: scipy least squares '
+             'on the still-window vectors ours is given. "shipped": defaults, a refusal '
+             'keeps the prior; "forced": coverage, length and acceptance checks off, then '
+             'fewer windows, then the still SD limit x2, x4, x8, until it answers. Streaming '
+             'form: ours is the streaming pipeline over the second half; every peer (and '
+             'gietzelt2008) is fitted on the first half and applied to the second.')
+
+
+def ours_batch(rec, prior_name, window_size):
+    """Ours through the public calibrate API (``calibrate --method gravity``'s function).
+
+    Returns ``(map or None, reason)``: None when it refuses (the prior is kept), as the CLI
+    does for a refused fit.
+    """
+    use = rec if prior_name == 'factory' else Recording(
+        t_ns=rec.t_ns, raw=rec.raw, rate_hz=rec.rate_hz, meta=dict(rec.meta))
+    try:
+        cal, _ = calibrate_recording(use, 'gravity', window_size, S)
+    except InsufficientDataError as exc:
+        return None, str(exc)
+    if cal.info.get('accepted') is False:
+        return None, str(cal.info.get('reason', 'refused'))
+    return cal, ''
+
+
+def _err(g, truth):
+    """Per-axis mean absolute error (g)."""
+    return np.abs(np.asarray(g, dtype=float) - truth).mean(axis=0)
+
+
+class SideBySide:
+    """Collects per-seed errors of ours and the peers for the rows of one scenario."""
+
+    def __init__(self):
+        self.jobs, self.pending, self.rows = [], [], {}
+
+    def add(self, key, raw, prior_map, rate, window_size, truth, floor_axes, stop=None,
+            score=slice(None), ours=None, paper=None, prior_err=None, learned=None):
+        """Queue one seed of row ``key``: the peers' job and the errors already known.
+
+        ``stop``: the peers fit on ``raw[:stop]``; ``score``: the samples scored (g vs
+        ``truth``, which covers ``raw[score]``); ``ours`` / ``paper`` / ``prior_err``:
+        per-axis errors (g) of ours, gietzelt2008 and the prior on the scored samples.
+        """
+        fit = raw if stop is None else raw[:stop]
+        win = still_vectors_plain(fit, window_size, prior_map)
+        self.jobs.append({'raw': raw, 'offset': prior_map.offset,
+                          'sensitivity': prior_map.sensitivity, 'rate': rate,
+                          'windows': win, 'stop': stop})
+        self.pending.append((key, prior_map, raw, score, truth, floor_axes,
+                             {'ours': ours, 'gietzelt2008': paper, 'prior': prior_err},
+                             learned))
+
+    def run(self, res=None):
+        """Run the peers on every queued job; fill :attr:`rows` with per-seed errors."""
+        import peers
+        try:
+            answers = peers.run_peers(self.jobs) if self.jobs else []
+        except (OSError, RuntimeError, subprocess.SubprocessError) as exc:
+            if res is not None:
+                res.skip('peers', f'their venv could not be made or run: {exc}')
+            answers = [{} for _ in self.jobs]
+        for (key, prior_map, raw, score, truth, floor_axes, known, learned), ans in zip(
+                self.pending, answers):
+            row = self.rows.setdefault(key, {'floor': [], 'cells': {}, 'learned': []})
+            row['floor'].append(floor_axes)
+            row['learned'].append(learned)
+            g = prior_map.apply(raw[score])
+            for name, e in known.items():
+                row['cells'].setdefault(name, {'err': [], 'refused': 0, 'steps': []})
+                cell = row['cells'][name]
+                if e is None:  # refused: the prior kept
+                    cell['refused'] += 1
+                    e = known['prior']
+                cell['err'].append(np.asarray(e, dtype=float))
+            for peer, modes in ans.items():
+                for mode, answer in modes.items():
+                    name = peer if peer in peers.TEXTBOOK else f'{peer} {mode}'
+                    cell = row['cells'].setdefault(name, {'err': [], 'refused': 0,
+                                                          'steps': [], 'reasons': []})
+                    out = peers.apply_answer(answer, g)
+                    if out is None:
+                        cell['refused'] += 1
+                        cell.setdefault('reasons', []).append(answer.get('reason', ''))
+                        cell['err'].append(np.asarray(known['prior'], dtype=float))
+                    else:
+                        cell['err'].append(_err(out, truth))
+                    cell['steps'].append(answer.get('step'))
+        self.jobs, self.pending = [], []
+
+
+def still_vectors_plain(raw, window_size, prior_map):
+    """Return the still-window vectors ours starts from (detector-passive, no norm test)."""
+    from accel_selfcal.core.windows import still_vectors as sv
+    return sv(raw, window_size, S, prior_map, norm_band=None)
+
+
+def summarise_rows(rows, meta_of):
+    """Return the side-by-side rows: per cell median and worst seed of error / floor."""
+    out = []
+    for key, row in rows.items():
+        floor = np.asarray(row['floor'])                  # (seeds, 3)
+        cells = {}
+        for name, cell in row['cells'].items():
+            err = np.asarray(cell['err'])                 # (seeds, 3)
+            ratio = err.mean(axis=1) / floor.mean(axis=1)  # all values: error / floor
+            cells[name] = {'median': float(np.median(ratio)), 'worst': float(np.max(ratio)),
+                           'refused': int(cell['refused']), 'seeds': int(ratio.size),
+                           'per_seed': ratio.tolist(),
+                           'axes_median': np.median(err / floor, axis=0).tolist()}
+            steps = [s for s in cell.get('steps', []) if s is not None]
+            if cell.get('steps'):
+                cells[name]['forced_steps'] = sorted(set(steps))
+            if cell.get('reasons'):
+                cells[name]['refusal'] = sorted(set(r[:120] for r in cell['reasons']))[0]
+        entry = dict(meta_of(key), cells=cells)
+        entry.update(verdict(cells, row['learned']))
+        out.append(entry)
+    return out
+
+
+def verdict(cells, learned):
+    """Return who wins a row and, when a peer does, why (the axis, what ours kept)."""
+    ours = cells['ours']
+    peers_here = [p for p in FORCED_PEERS if p in cells]
+    if not peers_here:
+        return {'winner': 'ours', 'why': 'no peer ran', 'best_peer': None}
+    best = min(peers_here, key=lambda p: cells[p]['median'])
+    worst_best = min(peers_here, key=lambda p: cells[p]['worst'])
+    med_ok = ours['median'] <= cells[best]['median'] + 1e-9
+    worst_ok = ours['worst'] <= cells[best]['worst'] + 1e-9
+    if med_ok and worst_ok:
+        return {'winner': 'ours', 'why': '', 'best_peer': best,
+                'best_worst_peer': worst_best}
+    if np.allclose(ours['per_seed'], cells['prior']['per_seed']):
+        return {'winner': best, 'best_peer': best, 'best_worst_peer': worst_best,
+                'why': f"{best} {cells[best]['median']:.2f} < ours {ours['median']:.2f}: "
+                       'ours kept the prior on every seed (the streaming pipeline applies '
+                       'its map after PipelineConfig.warmup_windows used windows, '
+                       f'{CFG.warmup_windows} by default, and this run is shorter)'}
+    axes = np.asarray(ours['axes_median']) - np.asarray(cells[best]['axes_median'])
+    axis = int(np.argmax(axes))
+    what = 'median' if not med_ok else 'worst seed'
+    why = (f"{best} {what} {cells[best]['median' if not med_ok else 'worst']:.2f} < ours "
+           f"{ours['median' if not med_ok else 'worst']:.2f}; axis {'xyz'[axis]} "
+           f"(ours {ours['axes_median'][axis]:.2f}, {best} "
+           f"{cells[best]['axes_median'][axis]:.2f} x floor)")
+    known = [np.asarray(v) for v in learned if v is not None]
+    if known:
+        lr = np.median(np.asarray(known), axis=0)
+        why += (f"; ours learned {100 * lr[axis]:.0f} % of {'xyz'[axis]}'s offset and "
+                f"{100 * lr[axis + 3]:.0f} % of its gain prior variance")
+    why += f': {PEER_WHY.get(best, "")}'
+    return {'winner': best, 'why': why, 'best_peer': best, 'best_worst_peer': worst_best}
+
+
+def _short(v):
+    """Return a ratio in at most 5 characters."""
+    return f'{v:.2f}' if v < 100 else (f'{v:.0f}' if v < 1e4 else '>1e4')
+
+
+def print_side_by_side(rows):
+    """Print the side-by-side table (median | worst seed of error / floor)."""
+    cols = ('prior', 'ours') + PEER_COLUMNS
+    print('\nside by side (issue 27): error / floor over all values, median | worst seed; '
+          '(k) = refusals (prior kept)')
+    print('  ' + f'{"row":34s}' + ''.join(f'{c:>16s}' for c in cols) + '  winner')
+    for r in rows:
+        label = f"{r['where']} {r.get('prior', '')} {r['form']}"
+        parts = []
+        for c in cols:
+            cell = r['cells'].get(c)
+            if cell is None:
+                parts.append(f'{"-":>16s}')
+                continue
+            txt = f"{_short(cell['median'])}|{_short(cell['worst'])}"
+            if cell['refused']:
+                txt += f"({cell['refused']})"
+            parts.append(f'{txt:>16s}')
+        print(f'  {label:34s}' + ''.join(parts) + f"  {r['winner']}")
+        if r['why']:
+            print(f"      why: {r['why']}")
+    print('  ' + PEER_NOTE)
+
+
+def real_recordings(res, draws, quick):
+    """Return ``{name: (reference g, rate, what it is)}`` of the real recordings present.
+
+    mobgap lower back (the nine recordings in a row, made gravity-consistent as in
+    :func:`mobgap`) and imucal's six-position session (its own reference calibration
+    applied, every face 1.000 g): each turned into 8-bit counts by injected
+    miscalibrations as :func:`mobgap` does.
+    """
+    from accel_selfcal.realdata import load_imucal_session, load_mobgap
+    out = {}
+    folder = DATA / 'mobgap_lower_back'
+    if folder.exists():
+        recs = load_mobgap(folder)[:3 if quick else None]
+        acc = np.vstack([r['acc_g'] for r in recs])
+        rate = recs[0]['rate_hz']
+        w = int(round(W / 20.0 * rate))
+        vec = still_vectors_plain(acc, w, CalibrationMap.identity())
+        vec = vec[(np.linalg.norm(vec, axis=1) > 0.5) & (np.linalg.norm(vec, axis=1) < 1.5)]
+        out['mobgap_lower_back'] = (acc / float(np.median(np.linalg.norm(vec, axis=1))),
+                                    rate, f'{len(recs)} recordings in a row')
+    else:
+        res.skip('side by side: mobgap', f'{folder} is absent')
+    folder = DATA / 'imucal_six_position'
+    if folder.exists():
+        data = load_imucal_session(folder)
+        rate = float(1.0 / np.median(np.diff(data['t_s'])))
+        out['imucal_six_position'] = (data['ref_g'], rate, 'six poses and three turns')
+    else:
+        res.skip('side by side: imucal', f'{folder} is absent')
+    return out
+
+
+def real_side_by_side(sbs, res, draws, quick):
+    """Queue every real recording x injection (batch and streaming forms) for the peers."""
+    nominal = CalibrationMap.nominal(4.0)
+    sheet = datasheet_prior(4.0)
+    found = real_recordings(res, draws, quick)
+    for name, (ref, rate, _) in found.items():
+        w = int(round(W / 20.0 * rate))
+        config = PipelineConfig(window_size=w, rate_hz=float(rate))
+        rng = np.random.default_rng(2024)  # the injections of mobgap()
+        injections = [(INJECT_OFFSET_G, INJECT_GAIN)]
+        for _ in range(draws):
+            injections.append((rng.standard_normal(3) * sheet.offset_std_g,
+                               1.0 + rng.standard_normal(3) * sheet.gain_std))
+        half = ref.shape[0] // 2
+        for off, gain in injections:
+            inj = CalibrationMap(nominal.offset + off * nominal.sensitivity,
+                                 nominal.sensitivity * gain, method='injected')
+            counts = np.clip(np.round(inj.inverse(ref)), 0, 255).astype(np.uint8)
+            t_ns = np.round(np.arange(counts.shape[0]) * 1e9 / rate).astype(np.int64)
+            rec = Recording(t_ns=t_ns, raw=counts, rate_hz=float(rate))
+            cal, _ = ours_batch(rec, 'nominal', w)
+            try:
+                paper = _err(calibrate_gietzelt(counts, w, S, 'median').apply(counts), ref)
+            except InsufficientDataError:
+                paper = None
+            try:
+                paper2 = _err(calibrate_gietzelt(counts[:half], w, S, 'median').apply(
+                    counts[half:]), ref[half:])
+            except InsufficientDataError:
+                paper2 = None
+            g, _ = stream(counts, nominal, config)
+            learned = None if cal is None else cal.info.get('learned')
+            sbs.add((name, 'nominal', 'batch'), counts, nominal, rate, w, ref,
+                    _err(inj.apply(counts), ref),
+                    ours=None if cal is None else _err(cal.apply(counts), ref), paper=paper,
+                    prior_err=_err(nominal.apply(counts), ref), learned=learned)
+            sbs.add((name, 'nominal', 'streaming 2nd half'), counts, nominal, rate, w,
+                    ref[half:], _err(inj.apply(counts[half:]), ref[half:]), stop=half,
+                    score=slice(half, None), ours=_err(g[half:], ref[half:]), paper=paper2,
+                    prior_err=_err(nominal.apply(counts[half:]), ref[half:]),
+                    learned=learned)
+    return {k: {'rate_hz': v[1], 'what': v[2], 'samples': int(v[0].shape[0])}
+            for k, v in found.items()}
+
+
 def main(argv=None):
     """Run the bench; print tables and write the result files."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -370,15 +686,43 @@ def main(argv=None):
     parser.add_argument('--quick', action='store_true',
                         help='1 h / 30 min sims and 3 mobgap files (development)')
     parser.add_argument('--no-results', action='store_true', help='write no result files')
+    parser.add_argument('--no-7day', action='store_true',
+                        help="leave out throughput's 7-day memory run (bench/throughput.py "
+                             'alone writes it into bench_throughput.json)')
+    parser.add_argument('--no-peers', action='store_true',
+                        help='leave out the side-by-side with the field (bench/peers.py)')
+    parser.add_argument('--no-coverage', action='store_true',
+                        help='leave out the coverage section (development)')
     parser.add_argument('--no-throughput', action='store_true',
                         help='leave out the speed comparison (bench/throughput.py)')
     args = parser.parse_args(argv)
+    # the bench-local modules imported now: a long run uses the code it started with
+    import peers  # noqa: F401
+    import throughput
     with Results('bench_gravity', enabled=not args.no_results) as res:
         print(f'detector: window_size={W} threshold={S} (PipelineConfig defaults); '
               f'seeds 1..{args.seeds}')
-        res.figures['accuracy'] = accuracy(list(range(1, args.seeds + 1)), args.quick)
+        sbs = SideBySide() if not args.no_peers else None
+        res.figures['accuracy'] = accuracy(list(range(1, args.seeds + 1)), args.quick, sbs)
+        if sbs is not None:
+            real = real_side_by_side(sbs, res, args.mobgap_draws, args.quick)
+            t0 = time.perf_counter()
+            sbs.run(res)
+            rows = summarise_rows(sbs.rows,
+                                  lambda k: {'where': k[0], 'prior': k[1], 'form': k[2]})
+            print_side_by_side(rows)
+            print(f'  (peers: {time.perf_counter() - t0:.0f} s)')
+            res.figures['side_by_side'] = {
+                'rows': rows, 'columns': ['prior', 'ours', *PEER_COLUMNS],
+                'forced_peers': list(FORCED_PEERS), 'note': PEER_NOTE, 'real': real,
+                'ours_wins_every_row': all(r['winner'] == 'ours' for r in rows)}
+        else:
+            res.skip('side by side', '--no-peers')
         res.figures['horizontal_bound'] = BOUND
-        res.figures['coverage'] = coverage(args.sensors, args.quick)
+        if args.no_coverage:
+            res.skip('coverage', '--no-coverage')
+        else:
+            res.figures['coverage'] = coverage(args.sensors, args.quick)
         res.figures['drift_bag'] = drift_bag(res)
         res.figures['mobgap'] = mobgap(res, args.mobgap_draws, args.quick)
         res.figures['settings'] = {'seeds': args.seeds, 'sensors': args.sensors,
@@ -389,8 +733,7 @@ def main(argv=None):
             # the fair side-by-side speed comparison (bench/throughput.py; alone it writes
             # docs/results/bench_throughput.*): samples_per_s, skdh_samples_per_s,
             # actipy_samples_per_s, peak_rss_ratio in this file's closing JSON too
-            import throughput
-            throughput.run(res, quick=args.quick)
+            throughput.run(res, quick=args.quick, long_run=not args.no_7day)
 
 
 if __name__ == '__main__':

@@ -208,6 +208,34 @@ def gen_gravity(results=RESULTS):
             + _source('bench_gravity', record))
 
 
+def gen_gravity_peers(results=RESULTS):
+    """Return the side-by-side table of ours and the field's calibrators (bench_gravity)."""
+    record = load('bench_gravity', results)
+    fig = record['figures'].get('side_by_side')
+    if not fig:
+        raise FigureError('bench_gravity.json has no side_by_side (run without --no-peers)')
+    cols = fig['columns']
+
+    def cell(c):
+        if c is None:
+            return '-'
+
+        def short(v):
+            return f'{v:.2f}' if v < 100 else (f'{v:.0f}' if v < 1e4 else '>1e4')
+        text = f"{short(c['median'])} / {short(c['worst'])}"
+        return text + (f" ({c['refused']} refused)" if c['refused'] else '')
+    rows = []
+    for r in fig['rows']:
+        rows.append([r['where'], r.get('prior', ''), r['form'],
+                     str(r['cells']['ours']['seeds'])]
+                    + [cell(r['cells'].get(c)) for c in cols]
+                    + [r['winner'] + (f": {r['why']}" if r.get('why') else '')])
+    return (_table(['recording', 'prior', 'form', 'seeds'] + cols + ['who wins (why)'], rows)
+            + '\n\nError / floor over all values (median / worst seed); a refusal keeps the '
+            'prior (its error is counted). ' + fig['note'] + ' '
+            + _source('bench_gravity', record))
+
+
 def gen_convergence(results=RESULTS):
     """Return the final error of each convergence run (convergence), in mg."""
     record = load('convergence', results)
@@ -223,7 +251,8 @@ def gen_convergence(results=RESULTS):
 
 
 GENERATORS = {'paper_table': gen_paper_table, 'bags': gen_bags, 'mutations': gen_mutations,
-              'gravity': gen_gravity, 'convergence': gen_convergence,
+              'gravity': gen_gravity, 'gravity_peers': gen_gravity_peers,
+              'convergence': gen_convergence,
               'results_index': gen_results_index}
 
 

@@ -132,6 +132,7 @@ def _run_skdh(prep):
     hours = acc.shape[0] / rate / 3600.0
     min_hours = max(min(72.0, hours * 0.999), 1e-3)
     proc = CalibrateAccelerometer(min_hours=min_hours)
+    proc.min_hours = min_hours  # its constructor rounds up to a multiple of 12 h
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter('always')
         res = proc.predict(time=t, accel=acc, fs=rate)  # its result holds the applied 'accel'

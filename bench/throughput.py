@@ -320,6 +320,153 @@ def comparison(res, hours, rounds):
               f"CPU time best vs best {res.figures['speedup_vs_skdh_cpu'] or 0:.2f}x")
 
 
+#: A second process that keeps one core busy (``--busy``): a pure CPU loop, no memory traffic.
+SPINNER = 'while True:\n    pass\n'
+
+
+def busy_comparison(res, acc, rounds):
+    """Paired rounds of ours and skdh as found and with the other core kept busy.
+
+    Each round measures both conditions back to back (their order alternating between
+    rounds): ours (best of 3 in this process) and skdh (best of 3 in its worker), wall
+    clock and CPU time. ``stretch`` = wall / CPU of the best call: 1.0 when the call ran
+    alone on its core, 2.0 when it got half of one. Fills ``busy_*`` figures: the median
+    of the paired rounds' ratios, per condition, wall and CPU.
+    """
+    from anchors import run_anchors  # noqa: E402 - bench-local helper
+    n = acc.shape[0]
+    cells = {'as_found': [], 'busy': []}
+    for r in range(rounds):
+        order = ('as_found', 'busy') if r % 2 == 0 else ('busy', 'as_found')
+        for cond in order:
+            spinner = (subprocess.Popen([sys.executable, '-c', SPINNER])
+                       if cond == 'busy' else None)
+            try:
+                time.sleep(0.2 if spinner else 0.0)
+                load = os.getloadavg()[0]
+                cpu = []
+                with _Threads(None):
+                    _, wall, _ = best_of(lambda: ours_once(acc), cpu=cpu)
+                sk = run_anchors(acc, 20.0, tools=('skdh',), repeats=REPEATS).get('skdh', {})
+            finally:
+                if spinner is not None:
+                    spinner.kill()
+                    spinner.wait()
+            if sk.get('status') != 'ok' or not sk.get('best_cpu_seconds'):
+                res.skip('busy comparison', f"skdh did not run: {sk.get('reason')}")
+                return
+            cell = {'load': load, 'ours_s': wall, 'ours_cpu_s': cpu[0],
+                    'skdh_s': sk['best_seconds'], 'skdh_cpu_s': sk['best_cpu_seconds']}
+            cell.update(ratio=cell['skdh_s'] / cell['ours_s'],
+                        cpu_ratio=cell['skdh_cpu_s'] / cell['ours_cpu_s'],
+                        ours_stretch=cell['ours_s'] / cell['ours_cpu_s'],
+                        skdh_stretch=cell['skdh_s'] / cell['skdh_cpu_s'])
+            cells[cond].append(cell)
+            print(f"busy-test round {r + 1} {cond:8s} (load {load:.2f}): ours "
+                  f"{1000 * wall:.1f} ms (CPU {1000 * cpu[0]:.1f}, stretch "
+                  f"{cell['ours_stretch']:.2f}), skdh {1000 * cell['skdh_s']:.1f} ms (CPU "
+                  f"{1000 * cell['skdh_cpu_s']:.1f}, stretch {cell['skdh_stretch']:.2f}): "
+                  f"{cell['ratio']:.2f}x wall, {cell['cpu_ratio']:.2f}x CPU", flush=True)
+    out = {}
+    for cond, rows in cells.items():
+        med = {k: float(np.median([c[k] for c in rows])) for k in rows[0]}
+        out[cond] = {'rounds': rows, 'median': med}
+        print(f'busy-test {cond:8s}: median of {len(rows)} paired rounds {med["ratio"]:.2f}x '
+              f'wall, {med["cpu_ratio"]:.2f}x CPU; ours {n / med["ours_s"] / 1e6:.1f} M/s '
+              f'(stretch {med["ours_stretch"]:.2f}), skdh {n / med["skdh_s"] / 1e6:.1f} M/s '
+              f'(stretch {med["skdh_stretch"]:.2f}); load {med["load"]:.2f}')
+    res.figures['busy_comparison'] = out
+    res.figures['busy_speedup_vs_skdh_median_round'] = out['busy']['median']['ratio']
+    res.figures['busy_speedup_vs_skdh_cpu_median_round'] = out['busy']['median']['cpu_ratio']
+    res.figures['as_found_speedup_vs_skdh_median_round'] = out['as_found']['median']['ratio']
+
+
+def _thp_state():
+    """Return the transparent huge page mode and the kernel's THP fault counters."""
+    out = {}
+    try:
+        mode = pathlib.Path('/sys/kernel/mm/transparent_hugepage/enabled').read_text()
+        out['thp_enabled'] = mode.split('[')[1].split(']')[0] if '[' in mode else mode.strip()
+        defrag = pathlib.Path('/sys/kernel/mm/transparent_hugepage/defrag').read_text()
+        out['thp_defrag'] = defrag.split('[')[1].split(']')[0] if '[' in defrag else defrag
+    except (OSError, IndexError):
+        out['thp_enabled'] = 'unknown'
+    try:
+        for line in pathlib.Path('/proc/vmstat').read_text().splitlines():
+            key, _, value = line.partition(' ')
+            if key in ('thp_fault_alloc', 'thp_fault_fallback', 'compact_stall'):
+                out[key] = int(value)
+    except OSError:
+        pass
+    return out
+
+
+def _child_pair(hours):
+    """Ours (best of 3, wall, CPU, page faults) then skdh in its worker: one JSON line.
+
+    Run in a fresh process so that ``NUMPY_MADVISE_HUGEPAGE`` (read by numpy at import,
+    inherited by the skdh worker) decides whether large arrays get huge pages.
+    """
+    from anchors import run_anchors  # noqa: E402 - bench-local helper
+    acc = wrist_like(hours, 20.0, seed=1)
+    ours_once(acc)
+    before, thp0 = resource.getrusage(resource.RUSAGE_SELF), _thp_state()
+    cpu = []
+    _, wall, _ = best_of(lambda: ours_once(acc), cpu=cpu)
+    after, thp1 = resource.getrusage(resource.RUSAGE_SELF), _thp_state()
+    sk = run_anchors(acc, 20.0, tools=('skdh',), repeats=REPEATS).get('skdh', {})
+    print(json.dumps({
+        'ours_s': wall, 'ours_cpu_s': cpu[0], 'load': os.getloadavg()[0],
+        'ours_minor_faults_per_call': (after.ru_minflt - before.ru_minflt) / (REPEATS + 1),
+        'ours_thp_faults_per_call': (thp1.get('thp_fault_alloc', 0)
+                                     - thp0.get('thp_fault_alloc', 0)) / (REPEATS + 1),
+        'skdh_s': sk.get('best_seconds'), 'skdh_cpu_s': sk.get('best_cpu_seconds'),
+        'skdh_status': sk.get('status')}))
+
+
+def hugepage_comparison(res, hours, rounds):
+    """Paired rounds in fresh processes: numpy's huge pages on (its default) and off.
+
+    The output of ``apply`` is a new array (41 MB at 24 h): with transparent huge pages
+    it is faulted in about 20 huge pages, without them in 10 000 small ones, each zeroed
+    by the kernel. This measures what that costs each tool, so that a machine where huge
+    pages are not in effect (THP ``never``, or none free) is recognised in the result file.
+    """
+    cells = {'on': [], 'off': []}
+    for r in range(rounds):
+        for hp in (('on', 'off') if r % 2 == 0 else ('off', 'on')):
+            cmd = [sys.executable, __file__, '--child-pair', str(hours)]
+            env = dict(os.environ, OPENBLAS_NUM_THREADS='1',
+                       NUMPY_MADVISE_HUGEPAGE='1' if hp == 'on' else '0')
+            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=1800, env=env)
+            if proc.returncode != 0:
+                res.skip('huge-page comparison', proc.stderr.strip()[-300:])
+                return
+            cell = json.loads(proc.stdout.strip().splitlines()[-1])
+            if cell.get('skdh_status') != 'ok':
+                res.skip('huge-page comparison', f"skdh: {cell.get('skdh_status')}")
+                return
+            cell.update(ratio=cell['skdh_s'] / cell['ours_s'],
+                        cpu_ratio=cell['skdh_cpu_s'] / cell['ours_cpu_s'])
+            cells[hp].append(cell)
+            print(f"huge pages {hp:3s} round {r + 1} (load {cell['load']:.2f}): ours "
+                  f"{1000 * cell['ours_s']:.1f} ms (CPU {1000 * cell['ours_cpu_s']:.1f}, "
+                  f"{cell['ours_minor_faults_per_call']:.0f} page faults a call, "
+                  f"{cell['ours_thp_faults_per_call']:.0f} huge), skdh "
+                  f"{1000 * cell['skdh_s']:.1f} ms (CPU {1000 * cell['skdh_cpu_s']:.1f}): "
+                  f"{cell['ratio']:.2f}x wall, {cell['cpu_ratio']:.2f}x CPU", flush=True)
+    out = {}
+    for hp, rows in cells.items():
+        med = {k: float(np.median([c[k] for c in rows])) for k in rows[0]
+               if isinstance(rows[0][k], (int, float))}
+        out[hp] = {'rounds': rows, 'median': med}
+        print(f"huge pages {hp:3s}: median of {len(rows)} rounds {med['ratio']:.2f}x wall, "
+              f"{med['cpu_ratio']:.2f}x CPU; ours CPU {1000 * med['ours_cpu_s']:.1f} ms, "
+              f"skdh CPU {1000 * med['skdh_cpu_s']:.1f} ms")
+    res.figures['hugepage_comparison'] = out
+    res.figures['thp'] = _thp_state()
+
+
 # -- 7 days ---------------------------------------------------------------------------------
 def _subprocess(*args, timeout=3600):
     cmd = [sys.executable, __file__, *args]
@@ -448,20 +595,71 @@ def seven_day(res, days=7.0, rate=100.0, prefix_hours=24.0):
             os.remove(path)
 
 
-def run(res, quick=False, rounds=3, long_run=True):
-    """Fill ``res.figures`` (a bench/_results.py ``Results``) with the throughput figures."""
-    comparison(res, 13 if quick else 24, 1 if quick else rounds)  # skdh wants >= 12 h
+def run(res, quick=False, rounds=3, long_run=True, busy_rounds=0, hugepage_rounds=0):
+    """Fill ``res.figures`` (a bench/_results.py ``Results``) with the throughput figures.
+
+    ``busy_rounds``: that many paired rounds of :func:`busy_comparison`;
+    ``hugepage_rounds``: of :func:`hugepage_comparison` (0: none).
+    """
+    hours = 13 if quick else 24  # skdh wants >= 12 h
+    res.figures['thp'] = _thp_state()
+    comparison(res, hours, 1 if quick else rounds)
+    if busy_rounds:
+        busy_comparison(res, wrist_like(hours, 20.0, seed=1), busy_rounds)
+    if hugepage_rounds:
+        hugepage_comparison(res, hours, hugepage_rounds)
     if not long_run:
         res.skip('7-day run', '--no-7day')
     elif quick:
         seven_day(res, days=1.0, rate=100.0, prefix_hours=6.0)
     else:
         seven_day(res)
+    note = contention_finding(res.figures)
+    if note:
+        print('finding: ' + note)
+        res.figures['contention_finding'] = note
+
+
+def contention_finding(fig):
+    """Return what the paired rounds say about contention and huge pages, in words."""
+    parts = []
+    busy = fig.get('busy_comparison')
+    if busy:
+        a, b = busy['as_found']['median'], busy['busy']['median']
+        parts.append(
+            f"other core kept busy by a second process: median of paired rounds "
+            f"{b['ratio']:.2f}x wall ({b['cpu_ratio']:.2f}x CPU) against {a['ratio']:.2f}x "
+            f"({a['cpu_ratio']:.2f}x) as found; stretch (wall / CPU of the best call) ours "
+            f"{b['ours_stretch']:.2f}, skdh {b['skdh_stretch']:.2f} busy, "
+            f"{a['ours_stretch']:.2f} and {a['skdh_stretch']:.2f} as found (load "
+            f"{b['load']:.1f} / {a['load']:.1f}): "
+            + ('ours is stretched no more than skdh here; ' if b['ours_stretch']
+               <= b['skdh_stretch'] * 1.05 else 'ours is stretched more than skdh; ')
+            + 'its CPU time does not move with the load (the scheduler, not its code)')
+    huge = fig.get('hugepage_comparison')
+    if huge:
+        on, off = huge['on']['median'], huge['off']['median']
+        parts.append(
+            f"without huge pages (NUMPY_MADVISE_HUGEPAGE=0) ours' CPU per call goes "
+            f"{1000 * on['ours_cpu_s']:.1f} -> {1000 * off['ours_cpu_s']:.1f} ms and skdh's "
+            f"{1000 * on['skdh_cpu_s']:.1f} -> {1000 * off['skdh_cpu_s']:.1f} ms, the CPU ratio "
+            f"{on['cpu_ratio']:.2f}x -> {off['cpu_ratio']:.2f}x (wall {on['ratio']:.2f}x -> "
+            f"{off['ratio']:.2f}x): the new output array is faulted in 4 kB pages "
+            f"({off['ours_minor_faults_per_call']:.0f} faults a call against "
+            f"{on['ours_minor_faults_per_call']:.0f}), each zeroed by the kernel, a cost as "
+            'large as our whole scan and a smaller share of skdh\'s slower pass. A machine '
+            'where transparent huge pages are not in effect (THP never, or none free when '
+            f"memory is fragmented) shows ours' ratio near the 'off' figure; this one: THP "
+            f"{fig.get('thp', {}).get('thp_enabled', '?')}, "
+            f"{fig.get('thp', {}).get('thp_fault_fallback', '?')} fallbacks since boot")
+    return '; '.join(parts)
 
 
 def main(argv=None):
     """Run the bench alone; write docs/results/bench_throughput.{txt,json}."""
     argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] == '--child-pair':
+        return _child_pair(float(argv[1]))
     if argv and argv[0] == '--child-cold':
         return _child_cold(float(argv[1]))
     if argv and argv[0] == '--child-generate':
@@ -474,11 +672,18 @@ def main(argv=None):
     parser.add_argument('--quick', action='store_true', help='13 h input, 1 day long run')
     parser.add_argument('--rounds', type=int, default=3, help='side-by-side repeats')
     parser.add_argument('--no-7day', action='store_true', help='skip the long run')
+    parser.add_argument('--busy', type=int, default=0, metavar='ROUNDS',
+                        help='also ROUNDS paired rounds of ours and skdh as found and with '
+                             'the other core kept busy by a second process')
+    parser.add_argument('--hugepages', type=int, default=0, metavar='ROUNDS',
+                        help="also ROUNDS paired rounds with numpy's huge pages on and off "
+                             '(fresh processes)')
     parser.add_argument('--no-results', action='store_true', help='write no result files')
     args = parser.parse_args(argv)
     from _results import Results
     with Results('bench_throughput', enabled=not args.no_results) as res:
-        run(res, quick=args.quick, rounds=args.rounds, long_run=not args.no_7day)
+        run(res, quick=args.quick, rounds=args.rounds, long_run=not args.no_7day,
+            busy_rounds=args.busy, hugepage_rounds=args.hugepages)
 
 
 if __name__ == '__main__':

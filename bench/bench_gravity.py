@@ -570,6 +570,18 @@ def verdict(cells, learned):
     return {'winner': best, 'why': why, 'best_peer': best, 'best_worst_peer': worst_best}
 
 
+def closing_note(rows):
+    """Return the closing note: how many rows ours wins, and each row a peer wins, why."""
+    lost = [r for r in rows if r['winner'] != 'ours']
+    text = (f'ours at or below the best forced peer (median and worst seed) in '
+            f'{len(rows) - len(lost)} of {len(rows)} rows')
+    if lost:
+        text += '; a peer wins: ' + '; '.join(
+            f"{r['where']} {r.get('prior', '')} {r['form']}: {r['winner']} ({r['why']})"
+            for r in lost)
+    return text
+
+
 def _short(v):
     """Return a ratio in at most 5 characters."""
     return f'{v:.2f}' if v < 100 else (f'{v:.0f}' if v < 1e4 else '>1e4')
@@ -711,10 +723,12 @@ def main(argv=None):
             rows = summarise_rows(sbs.rows,
                                   lambda k: {'where': k[0], 'prior': k[1], 'form': k[2]})
             print_side_by_side(rows)
-            print(f'  (peers: {time.perf_counter() - t0:.0f} s)')
+            closing = closing_note(rows)
+            print(f'  {closing}\n  (peers: {time.perf_counter() - t0:.0f} s)')
             res.figures['side_by_side'] = {
                 'rows': rows, 'columns': ['prior', 'ours', *PEER_COLUMNS],
                 'forced_peers': list(FORCED_PEERS), 'note': PEER_NOTE, 'real': real,
+                'closing': closing,
                 'ours_wins_every_row': all(r['winner'] == 'ours' for r in rows)}
         else:
             res.skip('side by side', '--no-peers')

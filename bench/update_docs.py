@@ -233,6 +233,8 @@ def gen_gravity_peers(results=RESULTS):
     return (_table(['recording', 'prior', 'form', 'seeds'] + cols + ['who wins (why)'], rows)
             + '\n\nError / floor over all values (median / worst seed); a refusal keeps the '
             'prior (its error is counted). ' + fig['note'] + ' '
+            + (fig['closing'][:1].upper() + fig['closing'][1:] + '. ' if fig.get('closing')
+               else '')
             + _source('bench_gravity', record))
 
 

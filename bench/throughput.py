@@ -635,7 +635,9 @@ def contention_finding(fig):
             f"{b['load']:.1f} / {a['load']:.1f}): "
             + ('ours is stretched no more than skdh here; ' if b['ours_stretch']
                <= b['skdh_stretch'] * 1.05 else 'ours is stretched more than skdh; ')
-            + 'its CPU time does not move with the load (the scheduler, not its code)')
+            + f"CPU per call ours {1000 * a['ours_cpu_s']:.1f} -> {1000 * b['ours_cpu_s']:.1f} "
+            f"ms, skdh {1000 * a['skdh_cpu_s']:.1f} -> {1000 * b['skdh_cpu_s']:.1f} ms (the "
+            'wall-clock loss is waiting for a core, not more work)')
     huge = fig.get('hugepage_comparison')
     if huge:
         on, off = huge['on']['median'], huge['off']['median']

@@ -1,4 +1,4 @@
-"""A small progress bar on standard error, shown only on a terminal (or when forced).
+"""Progress bars on standard error (tqdm), shown only on a terminal (or when forced).
 
 Standard output stays clean for ``--json``; a bar that is not shown costs one integer
 comparison per update.
@@ -15,7 +15,6 @@ True
 """
 import os
 import sys
-import time
 
 #: Set to 1 to show the bar even when standard error is not a terminal, 0 to hide it.
 ENV_FORCE = 'ACCEL_SELFCAL_PROGRESS'
@@ -40,61 +39,51 @@ def progress_enabled(stream=None, enabled=None):
 
 
 class Progress:
-    """A one-line progress bar: ``label [#####.....]  52%  31000/59000``.
+    """A progress bar with a rate and the time left, drawn by tqdm on standard error.
 
     Parameters
     ----------
     total : int
-        The count at completion (0 or less: only the count is shown).
+        The count at completion (0 or less: only the count and the rate are shown).
     label : str
         What is being done.
     stream : file, optional
         Where to draw; standard error by default.
     enabled : bool, optional
-        Force the bar on or off; None decides by :func:`progress_enabled`.
+        Force the bar on or off; None decides by :func:`progress_enabled` (so ``--json``
+        runs, whose standard error is rarely a terminal, and pipes draw nothing).
     min_interval : float
         Seconds between redraws.
+    unit : str
+        What is counted (``it``, ``B`` for bytes, shown scaled: kB, MB).
     """
 
-    WIDTH = 30
-
-    def __init__(self, total, label='', stream=None, enabled=None, min_interval=0.1):
+    def __init__(self, total, label='', stream=None, enabled=None, min_interval=0.1,
+                 unit='it'):
         self.total = int(total)
         self.label = str(label)
         self.stream = sys.stderr if stream is None else stream
         self.enabled = progress_enabled(self.stream, enabled)
         self.count = 0
-        self._min_interval = float(min_interval)
-        self._last = 0.0
+        self._bar = None
+        if self.enabled:
+            from tqdm import tqdm
+            self._bar = tqdm(total=self.total if self.total > 0 else None, desc=self.label,
+                             file=self.stream, mininterval=float(min_interval), unit=unit,
+                             unit_scale=unit == 'B', dynamic_ncols=True, leave=True)
 
     def update(self, n=1):
-        """Advance by ``n`` and redraw if enough time has passed."""
+        """Advance by ``n`` (the bar redraws at most every ``min_interval`` seconds)."""
         self.count += int(n)
-        if not self.enabled:
-            return
-        now = time.monotonic()
-        if now - self._last >= self._min_interval:
-            self._last = now
-            self._draw()
+        if self._bar is not None:
+            self._bar.update(int(n))
 
     def close(self):
         """Draw the final state and end the line (once)."""
-        if self.enabled:
-            self._draw()
-            self.stream.write('\n')
-            self.stream.flush()
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
         self.enabled = False
-
-    def _draw(self):
-        if self.total > 0:
-            frac = min(1.0, self.count / self.total)
-            filled = int(round(frac * self.WIDTH))
-            bar = '#' * filled + '.' * (self.WIDTH - filled)
-            text = f'\r{self.label} [{bar}] {frac:4.0%}  {self.count}/{self.total}'
-        else:
-            text = f'\r{self.label} {self.count}'
-        self.stream.write(text)
-        self.stream.flush()
 
     def __enter__(self):
         """Return the bar."""

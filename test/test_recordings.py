@@ -356,11 +356,16 @@ def test_damaged_gzip_exits_2(tmp_path, capsys):
         assert code == 2 and err.count('\n') == 1, err
         if name != 'junk.csv.gz':
             assert 'damaged gzip data' in err, err
-    # other compressions are named, not handed to the bag reader
+    # bzip2 is read now (issue 28): a cut stream is named as damage; zip is named, not
+    # handed to the bag reader
     (tmp_path / 'a.csv.bz2').write_bytes(b'BZh91AY&SY')
     code, out, err = _run(capsys, ['calibrate', str(tmp_path / 'a.csv.bz2'), '--method',
                                    'gravity'])
-    assert code == 2 and 'bzip2-compressed text is not read' in err, err
+    assert code == 2 and 'damaged bzip2 data' in err, err
+    (tmp_path / 'a.csv.zip').write_bytes(b'PK\x03\x04')
+    code, out, err = _run(capsys, ['calibrate', str(tmp_path / 'a.csv.zip'), '--method',
+                                   'gravity'])
+    assert code == 2 and 'zip-compressed text is not read' in err, err
 
 
 def test_semicolons_with_whole_numbers_first_read_the_decimal_comma_later(tmp_path):

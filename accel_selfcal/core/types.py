@@ -31,6 +31,9 @@ class Recording:
         ``/accel/active`` as found in a replayed bag.
     rate_hz : float
         Nominal sample rate.
+    temperature : ndarray of float64, shape (N,), optional
+        The sensor's temperature in degC at each sample, where the input carries one
+        (device files, a CSV ``temperature`` column); None otherwise.
     meta : dict
         Scenario, seed, source path, anything else worth keeping.
     """
@@ -45,6 +48,7 @@ class Recording:
     active: Optional[np.ndarray] = None
     rate_hz: float = 20.0
     meta: dict = field(default_factory=dict)
+    temperature: Optional[np.ndarray] = None
 
     def __len__(self):
         """Return the number of samples."""

@@ -1,0 +1,251 @@
+"""What every recording format shares: column names, units, and the checks on times and values.
+
+:func:`_recording` is where each reader ends: the times must increase strictly, their
+median step must give a plausible rate in the unit they are read in, values must be in
+the unit said (a body at rest reads 1 g or 9.81 m/s^2), and the result is the package's
+:class:`~accel_selfcal.core.types.Recording` (with ``temperature`` in degC where the input
+carries one).
+"""
+import re
+
+import numpy as np
+
+from accel_selfcal.core.types import Recording
+from accel_selfcal.core.units import INPUT_UNITS
+
+#: A median sample rate outside this (Hz) means the time unit was misread.
+PLAUSIBLE_RATE_HZ = (0.5, 100_000.0)
+
+
+#: Where body-worn accelerometers' rates are (Hz): the unit suggested when two would do.
+TYPICAL_RATE_HZ = (5.0, 5_000.0)
+
+
+#: Nanoseconds per unit of ``--time-unit``.
+TIME_UNITS = {'s': 1_000_000_000, 'ms': 1_000_000, 'us': 1_000, 'ns': 1}
+
+
+#: Words a time column's name may end in (``t_ms``, ``time [s]``): nanoseconds per unit.
+_TIME_WORDS = dict(TIME_UNITS, sec=TIME_UNITS['s'])
+
+
+_UNIT_OF_SCALE = {ns: unit for unit, ns in TIME_UNITS.items()}
+
+
+_TIME_NAMES = ('t', 't_s', 'time', 'time_s', 'timestamp', 'stamp', 'seconds', 'sec', 'ts',
+               't_ms', 'time_ms', 'timestamp_ms', 't_us', 'time_us', 'timestamp_us',
+               't_ns', 'time_ns', 'timestamp_ns', 'stamp_ns')
+
+
+#: Axis-name stems: the name with the axis letter and any unit removed.
+_STEMS = ('a', 'acc', 'accel', 'acceleration', 'linear_acceleration', 'raw', '')
+
+
+_UNIT_WORDS = {'g': 'g', 'm/s^2': 'm/s^2', 'm/s2': 'm/s^2', 'ms2': 'm/s^2', 'mps2': 'm/s^2',
+               'ms-2': 'm/s^2', 'm_s2': 'm/s^2', 'm_s^2': 'm/s^2', 'counts': 'counts',
+               'count': 'counts', 'lsb': 'counts', 'raw': 'counts', 'm/s²': 'm/s^2'}
+
+
+class RecordingError(ValueError):
+    """An input file that cannot be read as a recording (one-line reason; exit 2)."""
+
+
+def _time_scale(name, time_unit=None, default=TIME_UNITS['s']):
+    """Return ``(nanoseconds per unit, named)`` of a time column.
+
+    ``time_unit`` (``--time-unit``) if given, else the unit its name ends in (``t_ms``,
+    ``time [s]``), else ``default`` (``named`` False: the unit was assumed).
+    """
+    if time_unit:
+        return TIME_UNITS[time_unit], True
+    low = name.lower().replace(' ', '')
+    for word, scale in _TIME_WORDS.items():
+        if low.endswith((f'_{word}', f'[{word}]', f'({word})')):
+            return scale, True
+    return default, False
+
+
+def _split_unit(name):
+    """Return ``(name without unit, unit or None)`` for a column name."""
+    low = name.strip().lower()
+    m = re.match(r'^(.*?)\s*[\[(]\s*([^\])]+?)\s*[\])]\s*$', low)
+    if m:
+        return m.group(1), _UNIT_WORDS.get(m.group(2).replace(' ', ''), m.group(2))
+    for word in sorted(_UNIT_WORDS, key=len, reverse=True):
+        for sep in ('_', ' '):
+            if low.endswith(sep + word):
+                return low[:-len(word) - 1], _UNIT_WORDS[word]
+    if low.startswith('raw_') or low.startswith('raw '):
+        return 'raw' + low[3:], 'counts'
+    return low, None
+
+
+def _axis_triples(names):
+    """Yield ``(stem, (x, y, z) names, unit)`` for every x/y/z acceleration triple."""
+    parsed = {}
+    for name in names:
+        base, unit = _split_unit(name)
+        m = re.match(r'^(.*?)[_ .\-]?([xyz])$', base)
+        if not m:
+            continue
+        stem = m.group(1).strip('_ .-')
+        if stem in _STEMS or 'acc' in stem:
+            parsed.setdefault((stem, unit), {})[m.group(2)] = name
+    for (stem, unit), found in parsed.items():
+        if len(found) == 3:
+            yield stem, (found['x'], found['y'], found['z']), unit
+
+
+def _pick_columns(names, columns, where, need_time=True):
+    """Return ``(time name, (x, y, z) names, unit from the names or None)``.
+
+    ``need_time`` False: a header without a time column is fine (time None).
+    """
+    if columns is not None:
+        chosen = [c.strip() for c in str(columns).split(',')]
+        if len(chosen) != 4:
+            raise RecordingError(f'--columns needs four names T,X,Y,Z, got {columns!r}')
+        missing = [c for c in chosen if c not in names]
+        if missing:
+            raise RecordingError(f'{where}: no column {", ".join(map(repr, missing))}; '
+                                 f'the header has {", ".join(names)}')
+        units = {_split_unit(c)[1] for c in chosen[1:]}
+        return chosen[0], tuple(chosen[1:]), units.pop() if len(units) == 1 else None
+    times = [n for n in names if n.strip().lower() in _TIME_NAMES
+             or _split_unit(n)[0] in ('t', 'time', 'timestamp')]
+    triples = list(_axis_triples([n for n in names if n not in times]))
+    if len(triples) > 1:  # prefer the plain acceleration names over e.g. a reference
+        plain = [t for t in triples if t[0] in _STEMS]
+        triples = plain if len(plain) == 1 else triples
+    if not times and not need_time and len(triples) == 1:
+        return None, triples[0][1], triples[0][2]
+    if not times or not triples:
+        lacks = ' and '.join(w for w, ok in (('time column', times or not need_time),
+                                             ('three acceleration columns', triples)) if not ok)
+        raise RecordingError(f'{where}: missing columns: no {lacks} found in '
+                             f'{", ".join(names) or "an empty header"}; give --columns '
+                             'T,X,Y,Z (names, or field positions 1,2,3,4 and --units for a '
+                             'file without a header)')
+    if len(times) > 1 or len(triples) > 1:
+        opts = ', '.join('+'.join(t[1]) for t in triples)
+        raise RecordingError(f'{where}: ambiguous columns (time: {", ".join(times)}; axes: '
+                             f'{opts}); give --columns T,X,Y,Z')
+    return times[0], triples[0][1], triples[0][2]
+
+
+def _resolve_units(given, found, axes, where):
+    if given is not None:
+        if given not in INPUT_UNITS:
+            raise RecordingError(f'units must be one of {", ".join(INPUT_UNITS)}, '
+                                 f'got {given!r}')
+        return given
+    if found in INPUT_UNITS:
+        return found
+    raise RecordingError(f'{where}: the unit of {", ".join(axes)} is not in the header: '
+                         f'give --units ({" | ".join(INPUT_UNITS)})')
+
+
+def _recording(path, t, xyz, scale, units, labels, reader, columns, explicit=False,
+               temperature=None):
+    """Check times and values; return the Recording.
+
+    The times must increase strictly, and their median step must give a rate within
+    :data:`PLAUSIBLE_RATE_HZ` in the unit they are read in (``scale`` ns per unit): else
+    the error says which unit would (``--time-unit``). ``explicit``: the unit was named
+    (column suffix or ``--time-unit``), so the error says so rather than guessing.
+    """
+    t = np.asarray(t)
+    if t.dtype.kind == 'f' and not np.all(np.isfinite(t)):
+        bad = int(np.flatnonzero(~np.isfinite(t))[0])
+        raise RecordingError(f'{path}: sample {bad + 1}: the time is not finite')
+    # in the column's own unit (integers as int64: no wrap-around of a small or unsigned type)
+    dt = np.diff(t.astype(np.int64) if t.dtype.kind in 'iu' else t)
+    if dt.size and not np.all(dt > 0):
+        bad = int(np.flatnonzero(dt <= 0)[0])
+        what = 'repeated' if dt[bad] == 0 else 'goes back'
+        raise RecordingError(f'{path}: times must increase: sample {bad + 2} {what} '
+                             f'({t[bad + 1]} after {t[bad]})')
+    name = columns['time']
+    if dt.size:
+        _check_rate(path, name, float(np.median(dt)), scale, explicit)
+        span_ns = max(abs(float(t[0])), abs(float(t[-1]))) * scale  # increasing: the ends
+        if span_ns >= 2.0 ** 63:
+            raise RecordingError(f'{path}: times in {name!r} overflow 64-bit nanoseconds; '
+                                 'give --time-unit')
+    del dt
+    if t.dtype.kind == 'f':
+        t_ns = np.round(t * scale).astype(np.int64)
+    else:
+        t_ns = t.astype(np.int64) * scale
+    steps = np.diff(t_ns)
+    raw = np.asarray(xyz, dtype=np.float64)
+    _check_unit(path, raw, units)
+    non_finite = int(np.count_nonzero(~np.isfinite(raw).all(axis=1)))
+    if units == 'counts' and non_finite == 0 and np.all(
+            (raw >= 0) & (raw <= 255) & (raw == np.round(raw))):
+        raw = raw.astype(np.uint8)
+    rate = float(1e9 / np.median(steps)) if steps.size else 20.0
+    if columns is not None:
+        columns = dict(columns, time_unit=_UNIT_OF_SCALE.get(scale))
+    meta = {'source': str(path), 'reader': reader, 'input_units': units,
+            'columns': columns, 'non_finite_raw': non_finite}
+    if temperature is not None:
+        temperature = np.asarray(temperature, dtype=np.float64).reshape(-1)
+        if temperature.shape[0] != raw.shape[0]:
+            raise RecordingError(f'{path}: {temperature.shape[0]} temperatures for '
+                                 f'{raw.shape[0]} samples')
+    return Recording(t_ns=t_ns, raw=raw, labels=labels, rate_hz=rate, meta=meta,
+                     temperature=temperature)
+
+
+def _check_rate(path, name, step, scale, explicit):
+    """Refuse a median time step ``step`` (column units) whose rate is not plausible."""
+    lo, hi = PLAUSIBLE_RATE_HZ
+    rate = 1e9 / (step * scale)
+    if lo <= rate <= hi:
+        return
+    fits = [u for u, ns_per in TIME_UNITS.items() if lo <= 1e9 / (step * ns_per) <= hi]
+    typical = [u for u in fits if TYPICAL_RATE_HZ[0] <= 1e9 / (step * TIME_UNITS[u])
+               <= TYPICAL_RATE_HZ[1]]
+    fits = typical if len(typical) == 1 else fits
+    hint = (f'; as {fits[0]} they give {1e9 / (step * TIME_UNITS[fits[0]]):.4g} Hz: give '
+            f'--time-unit {fits[0]}' if len(fits) == 1 else
+            f'; give --time-unit ({" | ".join(TIME_UNITS)})')
+    read_as = _UNIT_OF_SCALE.get(scale, f'{scale} ns')
+    raise RecordingError(f'{path}: times in {name!r} {"named" if explicit else "read"} as '
+                         f'{read_as} give a sample rate of {rate:.4g} Hz, outside {lo:g} Hz '
+                         f'to {hi:g} Hz{hint}')
+
+
+def _check_unit(path, raw, units):
+    """Refuse values that cannot be in ``units``: a body at rest reads 1 g, 9.81 m/s^2."""
+    if units not in ('g', 'm/s^2') or raw.shape[0] < 10:
+        return
+    sub = raw[::max(1, raw.shape[0] // 100_000)]   # a long recording: every k-th row
+    ok = np.all(np.isfinite(sub), axis=1)
+    if not np.any(ok):
+        return
+    norm = float(np.median(np.linalg.norm(sub[ok], axis=1)))
+    if units == 'g' and 5.0 <= norm <= 20.0:
+        other = 'm/s^2'
+    elif units == 'm/s^2' and 0.5 <= norm <= 2.0:
+        other = 'g'
+    else:
+        return
+    raise RecordingError(f'{path}: the median |a| is {norm:.3g}, which is {other}, not '
+                         f'{units}: give --units {other} (or fix the header)')
+
+
+#: A temperature column's name: ``temp``/``temperature``, a unit of degrees Celsius if any.
+_TEMPERATURE = re.compile(r'^(temp|temperature)(?:[\s_]*[\[(]?\s*(c|degc|deg_c|deg c|°c|'
+                          r'celsius)\s*[\])]?)?$')
+
+
+def temperature_column(names):
+    """Return the one name among ``names`` that is a temperature in degC, or None.
+
+    ``temperature``, ``temp``, ``temperature_c``, ``temp [degC]``, ``Temperature (°C)``;
+    none when two columns would do (the reader does not guess).
+    """
+    found = [n for n in names if _TEMPERATURE.match(n.strip().lower())]
+    return found[0] if len(found) == 1 else None

@@ -1,0 +1,675 @@
+"""CSV recordings: the package's own rules (header and preamble search, units, clock
+checks, clear errors) above pyarrow's CSV parser for the body.
+
+A header row, then one row per sample; a time column and three acceleration columns.
+Column names and the unit are found in the header (``t_s``/``time``/``timestamp``...,
+``ax ay az``/``acc_x``/``x``...; a unit in the names such as ``ax_g``, ``acc_x[m/s^2]``,
+``raw_x``) or given (``--columns T,X,Y,Z``, ``--units``; for a file without a header,
+as GENEActiv and Axivity exports are, 1-based field positions ``--columns 1,2,3,4``: the
+data start at the first line that has those fields with a time in the first of them,
+past any preamble); when the header allows more than one reading, or says no unit, the
+error says what to give. Time is in seconds unless the column's name says ``_ms``,
+``_us`` or ``_ns`` (or ``--time-unit``), or the column holds ISO-8601 date-times
+(``2024-03-01 10:00:00.125``, a zone if any). The header may follow blank lines, ``#``
+comments or a preamble; the delimiter is a comma, a semicolon (a decimal comma then read
+too) or a tab. A ``label`` column, if present, becomes the labels; a ``temperature``
+column (``temp``, ``temperature_c``, ``temperature [degC]``...) the per-sample
+temperature in degC. A median sample rate outside ``PLAUSIBLE_RATE_HZ``, or values whose
+magnitude says the other of g and m/s^2, is refused with the fix in the reason. A name
+ending in ``.gz``, ``.xz``, ``.bz2`` or ``.zst`` is read through its decompressor. An
+ActiGraph (ActiLife) raw-data export is read as it is: its preamble gives the clock,
+the rate and the unit (:mod:`accel_selfcal.recordings.actigraph`).
+
+The body is parsed by ``pyarrow.csv`` (:func:`_arrow_body`) with strict options: every
+cell read a number (or a date-time, a label, a temperature) and every row as long as the
+first. Whatever that strict read does not take (comment lines inside the body, cells
+padded with spaces, empty cells, rows of another length, text where a number should be)
+is read by the numpy reference path below it (``np.loadtxt`` and the row-by-row checks),
+which gives the answer or the one-line reason as before; the two agree bit for bit on
+every file both read (bench/bench_devices.py checks a 4.32 M-row file).
+"""
+import csv
+import pathlib
+import re
+import warnings
+
+import numpy as np
+
+from accel_selfcal.core.units import INPUT_UNITS
+from accel_selfcal.recordings import actigraph
+from accel_selfcal.recordings.common import (RecordingError, TIME_UNITS, _pick_columns,
+                                             _recording, _resolve_units, _time_scale,
+                                             temperature_column)
+from accel_selfcal.recordings.compression import (STREAM_ERRORS, check_stream,
+                                                  compression_of, open_binary, open_text)
+from accel_selfcal.recordings.csvrows import rows, split, too_long
+from accel_selfcal.recordings.datetimes import (_DATETIME, _DATETIME_HELP, _datetimes_ns,
+                                                _text)
+
+
+#: Delimiters a CSV header is tried with (the one giving the most fields wins).
+_DELIMITERS = (',', ';', '\t')
+
+
+#: How many lines from the top are searched for the header (preambles, comments, blanks).
+_HEADER_SEARCH_LINES = 60
+
+
+#: How many lines from the top are searched for the first data row of a file without a
+#: header (``--columns`` as positions; a GENEActiv export has a 100-line preamble).
+_DATA_SEARCH_LINES = 1000
+
+
+def load_csv(path, units=None, columns=None, time_unit=None, progress=None):
+    """Return the Recording of a CSV file (see the module's docstring for the format).
+
+    The header is the first line (of the first ``_HEADER_SEARCH_LINES``, past blank lines,
+    ``#`` comments and a preamble) whose names hold a time and three acceleration columns
+    (or ``columns``); its delimiter is a comma, a semicolon or a tab, whichever splits it
+    into the most fields. Quoted fields, a UTF-8 byte-order mark and, with semicolons, a
+    decimal comma are read. ``progress``: draw a bar of the bytes read (None: on a
+    terminal only).
+    """
+    path = pathlib.Path(path)
+    try:
+        with open_binary(path) as handle:
+            head = handle.read(4096)
+    except STREAM_ERRORS as exc:   # gzip.BadGzipFile is an OSError
+        if compression_of(path) is None:
+            raise RecordingError(f'{path}: cannot read: {exc}') from None
+        raise RecordingError(f'{path}: damaged {compression_of(path)} data ({exc})') from None
+    control = sum(b < 9 or 13 < b < 32 for b in head)
+    if b'\x00' in head or control > 0.05 * max(len(head), 1):
+        raise RecordingError(f'{path}: not a text file (binary data); a CSV needs a header '
+                             'row and one row per sample')
+    try:
+        try:
+            return _load_csv(path, units, columns, time_unit, 'utf-8-sig', progress)
+        except UnicodeDecodeError:   # not UTF-8: a Windows export (Latin-1 decodes any byte)
+            return _load_csv(path, units, columns, time_unit, 'latin-1', progress)
+    except csv.Error as exc:   # the field limit where no line number was at hand
+        if 'field limit' in str(exc):
+            raise too_long(path) from None
+        raise RecordingError(f'{path}: {exc}') from None
+    except STREAM_ERRORS as exc:   # a damaged stream, past its head
+        if compression_of(path) is None:
+            raise RecordingError(f'{path}: cannot read: {exc}') from None
+        raise RecordingError(f'{path}: damaged {compression_of(path)} data ({exc})') from None
+    except RecordingError:
+        if compression_of(path) is not None:
+            check_stream(path)   # damage inside the stream reads as a bad row: name the damage
+        raise
+
+
+def _load_csv(path, units, columns, time_unit, enc, progress=None):
+    head = _head_lines(path, enc)
+    positions = _positions(columns)
+    clock = actigraph.clock(path, head) if positions is None else None
+    try:
+        found = _find_header(path, head, columns, clock)
+        positions = None   # (numbers that a header names, 1, 2...: read by name)
+    except RecordingError:
+        if positions is None:
+            raise
+        # no header: the fields are named by where they are
+        found = _find_data(path, enc, positions)
+        if units is None:
+            raise RecordingError(f'{path}: columns given by position carry no unit: give '
+                                 f'--units ({" | ".join(INPUT_UNITS)})') from None
+    line_no, delim, header, t_name, axes, found_units = found
+    if clock is not None:
+        found_units = found_units or 'g'   # ActiLife writes g
+        if time_unit:
+            raise RecordingError(f'{path}: the ActiGraph preamble gives the times; '
+                                 '--time-unit is for a numeric time column')
+    units = _resolve_units(units, found_units, axes, str(path))
+    idx = [header.index(name) for name in (t_name or axes[0], *axes)]
+    decimal_comma = delim == ';' and _decimal_comma(path, line_no, idx, enc)
+    dated = clock is None and _dated(path, line_no, delim, idx[0], enc)
+    if dated and time_unit:
+        raise RecordingError(f'{path}: {t_name!r} holds date-times, which carry their unit; '
+                             '--time-unit is for numeric times')
+    # date-times are read apart (_datetimes_ns); a preamble's clock needs no time column
+    num_idx = idx[1:] if dated or clock is not None else idx
+    label_col = header.index('label') if 'label' in header else None
+    temp_name = temperature_column([h for h in header if h not in (t_name, *axes)])
+    temp_col = None if temp_name is None else header.index(temp_name)
+
+    body = _arrow_body(path, enc, line_no, delim, decimal_comma, num_idx,
+                       idx[0] if dated else None, label_col, temp_col, progress)
+    mended = False
+    if body is not None:
+        data, cells, labels, temperature = body
+    else:
+        data, cells, labels, temperature, mended = _numpy_body(
+            path, enc, line_no, delim, decimal_comma, header, t_name, idx, num_idx, dated,
+            label_col, temp_col)
+    if data.shape[0] == 0:
+        raise RecordingError(f'{path}: no samples after the header')
+    meta = {'time': t_name, 'axes': list(axes)}
+    if temp_name is not None:
+        meta['temperature'] = temp_name
+    if isinstance(header, _FieldNames):   # no header: say where the data were taken to start
+        meta['first_data_line'] = header.first_line
+    if clock is not None:
+        t = actigraph.row_times(path, clock, data.shape[0], line_no, delim, enc,
+                                None if t_name is None else header.index(t_name))
+        meta.update(time_format='actigraph preamble', rate_hz=clock['rate_hz'])
+        return _recording(path, t, data, TIME_UNITS['ns'], units, labels, 'csv', meta,
+                          explicit=True, temperature=temperature)
+    if dated:
+        t, bad, why = _datetimes_ns(cells)
+        if bad is not None:
+            where = _data_line(path, line_no, delim, enc, bad)
+            reason = f': {why}' if why else f' is not {_DATETIME_HELP}'
+            raise RecordingError(f'{path}: line {where}, column {t_name!r}: '
+                                 f'{_text(cells[bad])!r}{reason}')
+        meta['time_format'] = 'date-time'
+        return _recording(path, t, data, TIME_UNITS['ns'], units, labels, 'csv', meta,
+                          explicit=True, temperature=temperature)
+    scale, named = _time_scale(t_name, time_unit)
+    t = data[:, 0]
+    if t.size and np.all(np.isfinite(t)) and np.max(np.abs(t)) >= 2.0 ** 53:
+        # integers past float64's 53 bits (epoch nanoseconds): read them exactly
+        exact = _arrow_int_column(path, enc, line_no, delim, idx[0])
+        if exact is None:
+            try:
+                exact = _loadtxt(path, enc, line_no, delim, decimal_comma, mended,
+                                 [idx[0]], np.int64)[:, 0]
+            except ValueError:
+                pass   # not integers: float64 it is
+        t = t if exact is None else exact
+    return _recording(path, t, data[:, 1:4], scale, units, labels, 'csv', meta,
+                      explicit=named, temperature=temperature)
+
+
+# -- the body: pyarrow, strict ----------------------------------------------------------------
+#: Bytes per block pyarrow parses at a time (and between progress updates).
+_BLOCK_BYTES = 1 << 22
+
+
+def _arrow_body(path, enc, line_no, delim, decimal_comma, num_idx, time_col, label_col,
+                temp_col, progress=None):
+    """Return ``(numbers (N, k) float64, time cells or None, labels, temperature)``.
+
+    Read by pyarrow from the line after the header: ``num_idx`` as float64, the date-time
+    column ``time_col`` (if any) as bytes, the label and temperature columns if any. None
+    when pyarrow's strict read does not take the body (any error or empty cell): the numpy
+    path decides then, with its own answer or reason.
+    """
+    try:
+        import pyarrow as pa
+        import pyarrow.csv as pacsv
+    except ImportError:   # the numpy path reads every file, only slower
+        return None
+    wanted = {i: pa.float64() for i in num_idx}
+    if time_col is not None:
+        wanted[time_col] = pa.binary()
+    if label_col is not None:
+        wanted[label_col] = pa.string()
+    if temp_col is not None:
+        wanted.setdefault(temp_col, pa.float64())
+    names = {i: f'f{i}' for i in wanted}
+    read_opts = pacsv.ReadOptions(autogenerate_column_names=True, block_size=_BLOCK_BYTES,
+                                  encoding='utf8' if enc == 'utf-8-sig' else enc)
+    parse_opts = pacsv.ParseOptions(delimiter=delim, quote_char='"', double_quote=True,
+                                    newlines_in_values=False, ignore_empty_lines=True)
+    conv_opts = pacsv.ConvertOptions(
+        column_types={names[i]: kind for i, kind in wanted.items()},
+        include_columns=[names[i] for i in sorted(wanted)],
+        decimal_point=',' if decimal_comma else '.', null_values=[''],
+        strings_can_be_null=False, quoted_strings_can_be_null=False)
+    from accel_selfcal.progress import Progress
+    try:
+        with open_binary(path) as raw, Progress(_size(path), f'reading {path.name}',
+                                                enabled=progress, unit='B') as bar:
+            for _ in range(line_no + 1):
+                raw.readline()
+            reader = pacsv.open_csv(_Counted(raw, bar), read_options=read_opts,
+                                    parse_options=parse_opts, convert_options=conv_opts)
+            table = reader.read_all()
+    except (pa.ArrowException, ValueError, OSError, EOFError):
+        return None
+    for i in wanted:
+        column = table.column(names[i])
+        if column.null_count and i != temp_col:
+            return None   # an empty cell: the numpy path's missing values
+    data = np.empty((table.num_rows, len(num_idx)))
+    for k, i in enumerate(num_idx):
+        data[:, k] = table.column(names[i]).to_numpy()
+    cells = None
+    if time_col is not None:
+        cells = _fixed_width(table.column(names[time_col]))
+        if cells is None:
+            return None
+    labels = None
+    if label_col is not None:
+        import pyarrow.compute as pc
+        labels = np.asarray(pc.utf8_trim_whitespace(table.column(names[label_col]))
+                            .to_pylist(), dtype=object)
+    temperature = None
+    if temp_col is not None:
+        temperature = table.column(names[temp_col]).to_numpy().astype(np.float64)
+    return data, cells, labels, temperature
+
+
+def _size(path):
+    """Return the bytes on disk of ``path`` (what the progress bar counts; compressed too)."""
+    try:
+        return path.stat().st_size
+    except OSError:
+        return 0
+
+
+class _Counted:
+    """A binary reader that advances a progress bar by the bytes read from the disk."""
+
+    def __init__(self, handle, bar):
+        self._handle = handle
+        self._bar = bar
+        self._disk = getattr(handle, 'fileobj', None) or getattr(handle, '_fp', None)
+        self._last = 0
+        self.closed = False
+
+    def read(self, n=-1):
+        """Return up to ``n`` bytes; advance the bar."""
+        chunk = self._handle.read(n)
+        where = self._where()
+        if where is not None:
+            self._bar.update(where - self._last)
+            self._last = where
+        return chunk
+
+    def _where(self):
+        for handle in (self._disk, self._handle):
+            try:
+                return handle.tell() if handle is not None else None
+            except (OSError, AttributeError, ValueError):
+                continue
+        return None
+
+    def readable(self):
+        """Return True (a reader)."""
+        return True
+
+    def close(self):
+        """Do nothing: the caller closes the file."""
+        self.closed = True
+
+
+def _fixed_width(column):
+    """Return a column of ASCII cells of one width as an ``S`` array, or None."""
+    import pyarrow as pa
+    arr = column.combine_chunks() if isinstance(column, pa.ChunkedArray) else column
+    n = len(arr)
+    if n == 0:
+        return np.zeros(0, dtype='S1')
+    offsets = np.frombuffer(arr.buffers()[1], dtype=np.int32, count=n + 1,
+                            offset=arr.offset * 4)
+    widths = np.diff(offsets)
+    width = int(widths[0])
+    if width == 0 or np.any(widths != width):
+        return None
+    data = np.frombuffer(arr.buffers()[2], dtype=np.uint8, count=n * width,
+                         offset=int(offsets[0]))
+    if np.any(data > 127):
+        return None
+    return data.view(f'S{width}').copy()
+
+
+def _arrow_int_column(path, enc, line_no, delim, col):
+    """Return column ``col`` read as int64 by pyarrow, or None."""
+    try:
+        import pyarrow as pa
+        import pyarrow.csv as pacsv
+        with open_binary(path) as raw:
+            for _ in range(line_no + 1):
+                raw.readline()
+            table = pacsv.read_csv(
+                raw, read_options=pacsv.ReadOptions(autogenerate_column_names=True),
+                parse_options=pacsv.ParseOptions(delimiter=delim),
+                convert_options=pacsv.ConvertOptions(column_types={f'f{col}': pa.int64()},
+                                                     include_columns=[f'f{col}']))
+    except (ImportError, ValueError, OSError, EOFError) as exc:
+        del exc
+        return None
+    except Exception as exc:   # pyarrow.ArrowException subclasses
+        if type(exc).__module__.startswith('pyarrow'):
+            return None
+        raise
+    column = table.column(0)
+    return None if column.null_count else column.to_numpy()
+
+
+# -- the body: numpy, the reference path -------------------------------------------------------
+def _loadtxt(path, enc, line_no, delim, decimal_comma, mended, cols, dtype=np.float64,
+             fill_empty=False):
+    """Return ``np.loadtxt`` of columns ``cols`` of the body (after line ``line_no``)."""
+    with warnings.catch_warnings(), open_text(path, enc) as handle:
+        warnings.simplefilter('ignore', UserWarning)  # an empty body: answered by the caller
+        lines = handle if not (decimal_comma or mended) else _mended(
+            handle, line_no, delim, decimal_comma, mended, fill_empty)
+        return np.loadtxt(lines, delimiter=delim, skiprows=line_no + 1, usecols=cols,
+                          ndmin=2, dtype=dtype, quotechar='"', comments='#')
+
+
+def _numpy_body(path, enc, line_no, delim, decimal_comma, header, t_name, idx, num_idx,
+                dated, label_col, temp_col):
+    """Return :func:`_arrow_body`'s tuple by ``np.loadtxt`` and the row-by-row checks.
+
+    Empty cells and blank lines are missing values (NaN, counted and dropped downstream);
+    anything else that is not a number is the one-line reason (:func:`_number_problem`).
+    """
+    mended = False   # blank lines dropped (and, for numbers, empty cells NaN): _mended
+    try:
+        data = _loadtxt(path, enc, line_no, delim, decimal_comma, False, num_idx)
+    except UnicodeDecodeError:
+        raise
+    except ValueError as exc:
+        time_col = idx[0] if t_name is not None and not dated else None
+        problem = _number_problem(path, line_no, delim, header, num_idx, enc, time_col)
+        if problem is None:   # empty cells or blank lines: missing values, read again
+            mended = True
+            try:   # empty cells NaN: counted and dropped like NaN
+                data = _loadtxt(path, enc, line_no, delim, decimal_comma, True, num_idx,
+                                fill_empty=True)
+            except ValueError as exc2:
+                problem = str(exc2).splitlines()[0] or str(exc).splitlines()[0]
+        if problem is not None:
+            raise RecordingError(f'{path}: {problem}') from None
+    labels = None
+    if label_col is not None and data.shape[0]:
+        labels = _labels(path, line_no, delim, label_col, data.shape[0], enc)
+    temperature = None
+    if temp_col is not None and data.shape[0]:
+        try:
+            temperature = _loadtxt(path, enc, line_no, delim, decimal_comma, True,
+                                   [temp_col], fill_empty=True)[:, 0]
+        except ValueError:
+            temperature = None   # a temperature column that is not numbers: left out
+        if temperature is not None and temperature.shape[0] != data.shape[0]:
+            temperature = None
+    cells = None
+    if dated and data.shape[0]:   # rows as the numbers were read (blank lines dropped too)
+        cells = _read_cells(path, enc, line_no, delim, idx[0], decimal_comma, mended)
+    return data, cells, labels, temperature, mended
+
+
+def _read_cells(path, enc, line_no, delim, col, decimal_comma, mended):
+    """Return the date-time cells of column ``col`` (bytes where ASCII, else str)."""
+    try:   # bytes: a quarter of the memory of str (date-times are ASCII)
+        return _loadtxt(path, enc, line_no, delim, decimal_comma, mended, [col], 'S')[:, 0]
+    except (UnicodeError, ValueError):   # a cell that is not ASCII: named by the caller
+        return _loadtxt(path, enc, line_no, delim, decimal_comma, mended, [col], str)[:, 0]
+
+
+def _dated(path, line_no, delim, col, enc):
+    """Return whether the time column's first non-empty cell is a date-time, not a number."""
+    for _, row in rows(path, line_no, delim, enc):
+        cell = row[col].strip() if col < len(row) else ''
+        if not cell:
+            continue
+        try:
+            float(cell.replace(',', '.'))
+            return False
+        except ValueError:
+            return _DATETIME.match(cell) is not None
+    return False
+
+
+def _data_line(path, line_no, delim, enc, k):
+    """Return the line number of data row ``k`` (0-based) after the header."""
+    for j, (row_no, _) in enumerate(rows(path, line_no, delim, enc)):
+        if j == k:
+            return row_no
+    return '?'
+
+
+
+def _find_header(path, lines, columns, clock=None):
+    """Return ``(line index, delimiter, names, time, axes, unit)`` of the header line.
+
+    ``lines``: the top of the file (:func:`_head_lines`). ``clock``: the preamble gives the
+    sample times (:func:`_actigraph`), so a header of three acceleration columns and no
+    time column will do (time None).
+    """
+    first_error = None
+    seen = False
+    for line_no, line in enumerate(lines):
+        text = line.strip()
+        if not text or text.startswith('#'):
+            continue
+        seen = True
+        delim = max(_DELIMITERS, key=lambda d: len(split(text, d)))
+        names = split(text, delim)
+        try:
+            t_name, axes, unit = _pick_columns(names, columns, str(path),
+                                               need_time=clock is None)
+        except RecordingError as exc:
+            if 'ambiguous' in str(exc):
+                raise
+            first_error = first_error or exc
+            continue
+        return line_no, delim, names, t_name, axes, unit
+    if not seen:
+        raise RecordingError(f'{path}: empty file (need a header row and samples)')
+    raise first_error
+
+
+def _positions(columns):
+    """Return ``--columns`` as four 0-based field positions when it gives numbers, else None."""
+    if columns is None:
+        return None
+    chosen = [c.strip() for c in str(columns).split(',')]
+    if len(chosen) != 4 or not all(re.fullmatch(r'[0-9]+', c) for c in chosen):
+        return None
+    numbers = [int(c) for c in chosen]
+    if min(numbers) < 1 or len(set(numbers)) != 4:
+        raise RecordingError(f'--columns positions count from 1 and name four different '
+                             f'fields, got {columns!r}')
+    return tuple(n - 1 for n in numbers)
+
+
+class _FieldNames(list):
+    """The column names of a file without a header (``field 1``...) and its first data line."""
+
+    first_line = None
+
+
+#: Rows, the first data row included, that must have the shape of a sample before the data
+#: are taken to start there (a preamble line that happens to have it is not followed by
+#: more such lines).
+_DATA_RUN = 3
+
+
+#: A first row whose step to the next exceeds this many times the median step of the rows
+#: below is a preamble line of numbers (calibration values above epoch times), not a sample.
+_LEAD_JUMP = 1000.0
+
+
+#: Rows (that have the fields) :func:`_lead_is_preamble` judges a first row among; the
+#: search reads twice as many past a candidate, so the window slides as rows are dropped.
+_LEAD_ROWS = 12
+
+
+def _find_data(path, enc, positions):
+    """Return :func:`_find_header`'s tuple for a file without a header (fields by position).
+
+    A row has the shape of a sample when it has the fields ``positions`` and the first of
+    them reads as a time (a number or a date-time). The data start at the first line (of
+    :data:`_DATA_SEARCH_LINES`) with that shape whose next rows have it too (up to
+    :data:`_DATA_RUN` in all, fewer at the end of the file), split by the delimiter whose
+    fields read as numbers there (else the one splitting the most fields). A first row
+    with another kind of time than the rows below, or a time step past :data:`_LEAD_JUMP`
+    times theirs, is preamble too. Whatever follows is read and checked as any CSV's data
+    (a bad cell, repeated or backward times: exit 2 naming the line). The fields are named
+    ``field N``; the names carry the first data line (1-based, ``first_line``).
+    """
+    lines = []   # (line index, {delimiter: fields}) of the lines that are not blank or #
+    try:
+        with open_text(path, enc) as handle:
+            for line_no in range(_DATA_SEARCH_LINES + 2 * _LEAD_ROWS):
+                text = handle.readline()
+                if not text:
+                    break
+                text = text.rstrip('\r\n')   # leading tabs are empty fields: kept
+                if text.strip() and not text.lstrip().startswith('#'):
+                    lines.append((line_no, {d: split(text, d) for d in _DELIMITERS}))
+    except OSError as exc:
+        raise RecordingError(f'{path}: cannot read: {exc}') from None
+
+    def shaped(fields):
+        return len(fields) > max(positions) and _is_time(fields[positions[0]])
+    for j, (line_no, by_delim) in enumerate(lines):
+        if line_no >= _DATA_SEARCH_LINES:
+            break
+        order = sorted(_DELIMITERS, key=lambda d: -len(by_delim[d]))
+        delim = next((d for d in order if _reads_as_data(by_delim[d], positions, d)),
+                     None) or next((d for d in order if shaped(by_delim[d])), None)
+        if delim is None or not all(shaped(f[delim]) for _, f in lines[j + 1:j + _DATA_RUN]):
+            continue
+        # the lead rows judged and moved over are rows that have the fields
+        run = [k for k in range(j, min(len(lines), j + 2 * _LEAD_ROWS))
+               if shaped(lines[k][1][delim])]
+        while len(run) > 1 and _lead_is_preamble(
+                [lines[k][1][delim][positions[0]] for k in run[:_LEAD_ROWS]]):
+            run = run[1:]
+        line_no, by_delim = lines[run[0]]
+        names = _FieldNames(f'field {k + 1}' for k in range(len(by_delim[delim])))
+        names.first_line = line_no + 1
+        return (line_no - 1, delim, names, names[positions[0]],
+                tuple(names[i] for i in positions[1:]), None)
+    raise RecordingError(f'{path}: no line among the first {_DATA_SEARCH_LINES} has fields '
+                         f'{", ".join(str(i + 1) for i in positions)} with a time in field '
+                         f'{positions[0] + 1}, and rows below it alike (--columns counts '
+                         'fields from 1)')
+
+
+def _lead_is_preamble(cells):
+    """Return whether the first of these time cells is a preamble line, not a sample.
+
+    It is when its kind of time (number or date-time) is not the next row's, or when its
+    step to the next exceeds :data:`_LEAD_JUMP` times the median step of the rest (at least
+    two steps of them needed to judge).
+    """
+    if len(cells) < 2:
+        return False
+    dated = [bool(_DATETIME.match(c)) for c in cells]
+    if dated[0] != dated[1]:
+        return True
+    same = [c for c, d in zip(cells, dated) if d == dated[0]]
+    if dated[0]:
+        t, bad, _ = _datetimes_ns(same)
+        if bad is not None:
+            return False
+        t = np.asarray(t, dtype=float)
+    else:
+        t = np.array([float(c.replace(',', '.')) for c in same])
+    steps = np.abs(np.diff(t))
+    rest = steps[1:][steps[1:] > 0]
+    return rest.size >= 2 and steps[0] > _LEAD_JUMP * float(np.median(rest))
+
+
+
+def _reads_as_data(fields, positions, delim):
+    """Return whether ``fields`` hold a time and three numbers (or empties) at ``positions``."""
+    if len(fields) <= max(positions) or not _is_time(fields[positions[0]]):
+        return False
+    return all(not fields[i] or _reads_number(fields[i], delim) for i in positions[1:])
+
+
+def _reads_number(cell, delim):
+    """Return whether a cell reads as a number (with ``;`` a decimal comma too)."""
+    try:
+        float(cell.replace(',', '.') if delim == ';' else cell)
+    except ValueError:
+        return False
+    return True
+
+
+def _is_time(cell):
+    """Return whether a cell reads as a time: a number or an ISO-8601 date-time."""
+    if _DATETIME.match(cell):
+        return True
+    try:
+        float(cell.replace(',', '.'))
+    except ValueError:
+        return False
+    return True
+
+
+def _head_lines(path, enc):
+    """Return the first ``_HEADER_SEARCH_LINES`` lines (where header and preamble are)."""
+    try:
+        with open_text(path, enc) as handle:
+            return [handle.readline() for _ in range(_HEADER_SEARCH_LINES)]
+    except OSError as exc:
+        raise RecordingError(f'{path}: cannot read: {exc}') from None
+
+
+#: Rows :func:`_decimal_comma` looks through for one that writes a fraction.
+_DECIMAL_SEARCH_ROWS = 100000
+
+
+def _decimal_comma(path, line_no, idx, enc):
+    """Return whether a semicolon-separated file writes its numbers with a decimal comma.
+
+    The first row that writes a fraction (a comma or a point in a column read) decides,
+    as a cell with a comma and no point; rows of whole numbers (counts, a time starting at
+    0) say nothing either way, nor do date-times (their fraction is the time's).
+    """
+    for k, (_, row) in enumerate(rows(path, line_no, ';', enc)):
+        cells = [row[i] for i in idx if i < len(row) and not _DATETIME.match(row[i])]
+        if any(',' in c or '.' in c for c in cells):
+            return any(',' in c and '.' not in c for c in cells)
+        if k >= _DECIMAL_SEARCH_ROWS:
+            return False
+    return False
+
+
+def _number_problem(path, line_no, delim, header, idx, enc, time_col=None):
+    """Return which line and column hold what is not a number, or None (one-line error).
+
+    Empty cells are missing values, not the problem; a row too short for the columns
+    read is named as such. Text in the time column (``time_col``; a US date, say) is
+    told what that column may hold (:data:`_DATETIME_HELP`).
+    """
+    need = max(idx) + 1
+    for row_no, row in rows(path, line_no, delim, enc):   # not UTF-8: load_csv retries
+        if len(row) < need:
+            has = (f'the first data row has {len(header)}' if isinstance(header, _FieldNames)
+                   else f'the header has {len(header)}')
+            return (f'line {row_no}: {len(row)} fields, where the columns read need '
+                    f'{need} ({has})')
+        for i in idx:
+            cell = row[i].strip()
+            if cell and not _reads_number(cell, delim):
+                wanted = _DATETIME_HELP if i == time_col else 'a number'
+                return f'line {row_no}, column {header[i]!r}: {cell!r} is not {wanted}'
+    return None
+
+
+def _mended(handle, line_no, delim, decimal_comma, drop_blank, fill_empty):
+    """Yield the lines of ``handle`` as loadtxt reads them when a plain read failed.
+
+    Past the header (line ``line_no``): a decimal comma becomes a point; with
+    ``drop_blank``, whitespace-only and ``#`` lines are left out (as :func:`_rows` leaves
+    them); with ``fill_empty`` an empty cell reads ``nan`` (a sensor that did not report).
+    Every column of one file is read with the same ``drop_blank``, so rows stay aligned.
+    """
+    for k, line in enumerate(handle):
+        if k > line_no:
+            if drop_blank and (not line.strip() or line.lstrip().startswith('#')):
+                continue
+            if decimal_comma:
+                line = line.replace(',', '.')
+            if fill_empty:
+                line = delim.join(f if f.strip() else 'nan'
+                                  for f in line.rstrip('\r\n').split(delim))
+        yield line
+
+
+def _labels(path, line_no, delim, col, n, enc):
+    values = [row[col].strip() if col < len(row) else ''
+              for _, row in rows(path, line_no, delim, enc)]
+    return np.asarray(values[:n], dtype=object) if len(values) >= n else None

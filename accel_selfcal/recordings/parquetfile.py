@@ -1,0 +1,74 @@
+"""Parquet recordings: columns named as a CSV's (``t_ns``/``t_s``..., ``ax_g``... or given).
+
+Read with pyarrow, only the columns used; the time column may be numbers (its unit from
+its name, ``--time-unit``, else seconds) or an Arrow timestamp. A ``label`` and a
+``temperature`` column are read if present, as in a CSV. This is also the form
+``calibrate --apply OUT.parquet`` writes (:mod:`accel_selfcal.signal_out`).
+"""
+import pathlib
+
+import numpy as np
+
+from accel_selfcal.recordings.common import (RecordingError, TIME_UNITS, _pick_columns,
+                                             _recording, _resolve_units, _time_scale,
+                                             temperature_column)
+
+
+def load_parquet(path, units=None, columns=None, time_unit=None):
+    """Return the Recording of a Parquet file."""
+    path = pathlib.Path(path)
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        raise RecordingError(f'{path}: Parquet files are read by pyarrow: pip install '
+                             'pyarrow') from None
+    try:
+        schema = pq.read_schema(path)
+    except (pa.ArrowException, OSError, ValueError) as exc:
+        raise RecordingError(f'{path}: not a Parquet file: {exc}') from None
+    names = list(schema.names)
+    t_name, axes, found_units = _pick_columns(names, columns, str(path))
+    units = _resolve_units(units, found_units, axes, str(path))
+    extra = [n for n in ('label',) if n in names]
+    temp_name = temperature_column([n for n in names if n not in (t_name, *axes)])
+    wanted = [t_name, *axes, *extra] + ([temp_name] if temp_name else [])
+    try:
+        table = pq.read_table(path, columns=wanted)
+    except (pa.ArrowException, OSError, ValueError) as exc:
+        raise RecordingError(f'{path}: cannot read: {exc}') from None
+    if table.num_rows == 0:
+        raise RecordingError(f'{path}: no samples')
+    time_col = table.column(t_name)
+    if pa.types.is_timestamp(time_col.type):
+        t = time_col.cast(pa.timestamp('ns')).cast(pa.int64()).to_numpy()
+        scale, named = TIME_UNITS['ns'], True
+    elif pa.types.is_integer(time_col.type) or pa.types.is_floating(time_col.type):
+        if time_col.null_count:
+            raise RecordingError(f'{path}: {t_name!r} has empty times')
+        t = time_col.to_numpy()
+        default = TIME_UNITS['ns'] if pa.types.is_integer(time_col.type) else TIME_UNITS['s']
+        scale, named = _time_scale(t_name, time_unit, default)
+    else:
+        raise RecordingError(f'{path}: {t_name!r} is {time_col.type}, not numbers or '
+                             'timestamps')
+    xyz = np.empty((table.num_rows, 3))
+    for k, name in enumerate(axes):
+        col = table.column(name)
+        if not (pa.types.is_integer(col.type) or pa.types.is_floating(col.type)):
+            raise RecordingError(f'{path}: {name!r} is {col.type}, not numbers')
+        xyz[:, k] = col.to_numpy(zero_copy_only=False) if col.null_count == 0 else \
+            col.cast(pa.float64()).fill_null(float('nan')).to_numpy()
+    labels = None
+    if 'label' in extra:
+        labels = np.asarray(table.column('label').cast(pa.string()).to_pylist(), dtype=object)
+    temperature = None
+    if temp_name is not None:
+        col = table.column(temp_name)
+        if pa.types.is_integer(col.type) or pa.types.is_floating(col.type):
+            temperature = col.cast(pa.float64()).fill_null(float('nan')).to_numpy()
+    meta = {'time': t_name, 'axes': list(axes)}
+    if temp_name is not None:
+        meta['temperature'] = temp_name
+    return _recording(path, t, xyz, scale, units, labels, 'parquet', meta, explicit=named,
+                      temperature=temperature)

@@ -166,8 +166,8 @@ def _recording(path, t, xyz, scale, units, labels, reader, columns, explicit=Fal
         raise RecordingError(f'{path}: times must increase: sample {bad + 2} {what} '
                              f'({t[bad + 1]} after {t[bad]})')
     name = columns['time']
-    if dt.size:
-        _check_rate(path, name, float(np.median(dt)), scale, explicit)
+    if dt.size:   # (dt is not needed past its median: sorted in place, no copy)
+        _check_rate(path, name, float(np.median(dt, overwrite_input=True)), scale, explicit)
         span_ns = max(abs(float(t[0])), abs(float(t[-1]))) * scale  # increasing: the ends
         if span_ns >= 2.0 ** 63:
             raise RecordingError(f'{path}: times in {name!r} overflow 64-bit nanoseconds; '
@@ -184,7 +184,8 @@ def _recording(path, t, xyz, scale, units, labels, reader, columns, explicit=Fal
     if units == 'counts' and non_finite == 0 and np.all(
             (raw >= 0) & (raw <= 255) & (raw == np.round(raw))):
         raw = raw.astype(np.uint8)
-    rate = float(1e9 / np.median(steps)) if steps.size else 20.0
+    rate = float(1e9 / np.median(steps, overwrite_input=True)) if steps.size else 20.0
+    del steps
     if columns is not None:
         columns = dict(columns, time_unit=_UNIT_OF_SCALE.get(scale))
     meta = {'source': str(path), 'reader': reader, 'input_units': units,

@@ -158,7 +158,10 @@ def _load_csv(path, units, columns, time_unit, enc, progress=None):
         return _recording(path, t, data, TIME_UNITS['ns'], units, labels, 'csv', meta,
                           explicit=True, temperature=temperature)
     if dated:
-        t, bad, why = _datetimes_ns(cells)
+        if cells.dtype == np.int64:   # parsed by pyarrow (_arrow_datetimes)
+            t, bad, why = cells, None, None
+        else:
+            t, bad, why = _datetimes_ns(cells)
         if bad is not None:
             where = _data_line(path, line_no, delim, enc, bad)
             reason = f': {why}' if why else f' is not {_DATETIME_HELP}'
@@ -204,7 +207,7 @@ def _arrow_body(path, enc, line_no, delim, decimal_comma, num_idx, time_col, lab
         return None
     wanted = {i: pa.float64() for i in num_idx}
     if time_col is not None:
-        wanted[time_col] = pa.binary()
+        wanted[time_col] = pa.string()
     if label_col is not None:
         wanted[label_col] = pa.string()
     if temp_col is not None:
@@ -239,7 +242,7 @@ def _arrow_body(path, enc, line_no, delim, decimal_comma, num_idx, time_col, lab
         data[:, k] = table.column(names[i]).to_numpy()
     cells = None
     if time_col is not None:
-        cells = _fixed_width(table.column(names[time_col]))
+        cells = _arrow_datetimes(table.column(names[time_col]))
         if cells is None:
             return None
     labels = None
@@ -297,24 +300,41 @@ class _Counted:
         self.closed = True
 
 
-def _fixed_width(column):
-    """Return a column of ASCII cells of one width as an ``S`` array, or None."""
+def _arrow_datetimes(column):
+    """Return int64 ns of a date-time column parsed by pyarrow, or None.
+
+    pyarrow's ISO-8601 parser takes more forms than the package's (a time without seconds,
+    a date alone) and reads a fraction after a comma as none, so it is used only where the
+    two must agree: every cell of one width, with a ``.`` fraction or none, and no zone in
+    the first cell; a cell it cannot parse (an impossible date, a zone, a GENEActiv
+    ``:`` fraction, past nanoseconds or 2262) gives None, and the package's own parser
+    (:func:`~accel_selfcal.recordings.datetimes._datetimes_ns`) reads or names it.
+    """
     import pyarrow as pa
     arr = column.combine_chunks() if isinstance(column, pa.ChunkedArray) else column
     n = len(arr)
     if n == 0:
-        return np.zeros(0, dtype='S1')
+        return np.zeros(0, dtype=np.int64)
+    first = _DATETIME.match(arr[0].as_py())
+    if first is None or first.group(4) is not None or first.group(0) != arr[0].as_py():
+        return None
     offsets = np.frombuffer(arr.buffers()[1], dtype=np.int32, count=n + 1,
                             offset=arr.offset * 4)
-    widths = np.diff(offsets)
-    width = int(widths[0])
-    if width == 0 or np.any(widths != width):
+    width = int(offsets[1] - offsets[0])
+    if np.any(np.diff(offsets) != width):
         return None
-    data = np.frombuffer(arr.buffers()[2], dtype=np.uint8, count=n * width,
-                         offset=int(offsets[0]))
-    if np.any(data > 127):
+    if width > 19:
+        data = np.frombuffer(arr.buffers()[2], dtype=np.uint8, count=n * width,
+                             offset=int(offsets[0]))
+        if not np.all(data.reshape(n, width)[:, 19] == ord('.')):
+            return None
+    try:
+        stamps = arr.cast(pa.timestamp('ns'))
+    except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
         return None
-    return data.view(f'S{width}').copy()
+    if stamps.null_count:
+        return None
+    return stamps.cast(pa.int64()).to_numpy()
 
 
 def _arrow_int_column(path, enc, line_no, delim, col):

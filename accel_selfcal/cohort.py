@@ -31,7 +31,8 @@ from pathlib import Path
 #: Version of the row and summary schema (docs/cohort.md).
 SCHEMA_VERSION = 1
 #: File suffixes taken as recordings when a directory is scanned.
-RECORDING_SUFFIXES = ('.mcap', '.db3', '.csv', '.tsv', '.csv.gz', '.tsv.gz', '.npy', '.npz')
+RECORDING_SUFFIXES = ('.mcap', '.db3', '.npy', '.npz', '.parquet', '.cwa', '.gt3x', '.bin') + tuple(
+    text + packed for text in ('.csv', '.tsv') for packed in ('', '.gz', '.xz', '.bz2', '.zst'))
 #: Suffixes of a list file (one recording per line, ``#`` comments); ``@FILE`` names a
 #: list file of any name (``.txt`` alone is a CSV recording to the loaders).
 LIST_SUFFIXES = ('.list', '.lst')
@@ -304,6 +305,9 @@ def _call_tool(command, path, settings):
         args.plot = None
     if hasattr(args, 'out'):
         args.out = None
+    if getattr(args, 'apply', None):   # a folder (or a {name} pattern): one file each
+        from accel_selfcal.signal_out import cohort_target
+        args.apply = cohort_target(args.apply, path)
     buffer = io.StringIO()
     with contextlib.redirect_stdout(buffer):
         status = module.run(args)

@@ -6,7 +6,13 @@
 ``prior_source``) plus ``bag``, ``samples``, the settings and, for a CSV or NumPy input,
 ``columns`` (the columns read; ``first_data_line`` for a CSV without a header);
 ``--out FILE.yaml`` writes a params file giving the result as the calibrator's prior.
-Exit 3 with a reason when the data cannot support the method.
+``--apply OUT`` writes the calibrated signal (:mod:`accel_selfcal.signal_out`: CSV,
+compressed CSV, Parquet, or an MCAP bag with ``/accel/calibrated``) and adds ``apply``
+(where, what) and actipy's ``error_before_mg`` / ``error_after_mg`` / ``still_windows``.
+Every input also reports ``input_units``, ``rate_hz`` and ``start`` (the first sample's
+time); a device file ``device`` (format, model, configured rate, range, the device's own
+calibration, damage read around); a recording with a temperature ``temperature_c``
+(min, median, max). Exit 3 with a reason when the data cannot support the method.
 """
 import json
 import sys
@@ -40,6 +46,11 @@ def add_arguments(parser):
     parser.add_argument('--out', metavar='FILE.yaml',
                         help='write a ROS 2 params file (input_units, prior_offset, '
                              'prior_sensitivity: the result as the calibrator\'s prior)')
+    parser.add_argument('--apply', metavar='OUT',
+                        help='write the calibrated signal: t_ns, ax_g, ay_g, az_g (and '
+                             'temperature_c) to OUT.csv[.gz|.xz|.bz2|.zst], OUT.parquet, or '
+                             'OUT.mcap (/accel/raw and /accel/calibrated); in a cohort run a '
+                             'folder, one file per recording (docs/calibrator.md)')
     parser.add_argument('--window-size', type=int_at_least(2), default=None, metavar='N',
                         help="detector window in samples (default: the calibrator's)")
     parser.add_argument('--threshold', type=positive_float, default=None, metavar='S',
@@ -56,7 +67,11 @@ def run(args):
         return cohort.run_cli('calibrate', args)
     from accel_selfcal.evaluation import default_settings
 
-    recording = read_input(args.bag, args)
+    progress = False if args.json else None   # bars on a terminal's stderr only
+    if getattr(args, 'apply', None):
+        from accel_selfcal.signal_out import output_format
+        output_format(args.apply)   # a bad name is exit 2 before a long read
+    recording = read_input(args.bag, args, progress=progress)
     window_size, threshold = default_settings(recording.rate_hz)
     window_size = window_size if args.window_size is None else args.window_size
     threshold = threshold if args.threshold is None else args.threshold
@@ -83,6 +98,9 @@ def run(args):
         result['statistic'] = args.statistic
     if recording.true_calibration is not None:
         result['true_calibration'] = recording.true_calibration.to_dict()
+    result.update(describe_input(recording))
+    if getattr(args, 'apply', None):
+        result.update(apply_calibration(recording, cal, args.apply, progress))
     if args.out:
         _write_text(args.out, cal.to_params_yaml(
             input_units=recording.meta.get('input_units') or 'counts'))
@@ -91,6 +109,35 @@ def run(args):
     else:
         sys.stdout.write(summary(result, args.out))
     return 0
+
+
+def describe_input(recording):
+    """Return what the JSON says about the input: units, rate, start, device, temperature."""
+    out = {'input_units': recording.meta.get('input_units') or 'counts',
+           'rate_hz': float(recording.rate_hz)}
+    if len(recording):
+        from accel_selfcal.recordings.devices import _iso
+        out['start'] = _iso(int(recording.t_ns[0]))
+    if recording.meta.get('device'):
+        out['device'] = recording.meta['device']
+    temp = recording.temperature
+    if temp is not None and np.any(np.isfinite(temp)):
+        ok = np.asarray(temp)[np.isfinite(temp)]
+        out['temperature_c'] = {'min': float(ok.min()), 'median': float(np.median(ok)),
+                                'max': float(ok.max()), 'samples': int(ok.size)}
+    return out
+
+
+def apply_calibration(recording, cal, out_path, progress=None):
+    """Write the calibrated signal; return ``apply`` and actipy's errors for the JSON."""
+    from accel_selfcal.evaluation import prior_of
+    from accel_selfcal.signal_out import calibration_error_mg, write_calibrated
+    raw = np.asarray(recording.raw)
+    keep = np.isfinite(raw).all(axis=1) if raw.dtype.kind == 'f' else None
+    before, after, windows = calibration_error_mg(recording, prior_of(recording), cal, keep)
+    written = write_calibrated(out_path, recording, cal, progress=progress)
+    return {'apply': written, 'error_before_mg': before, 'error_after_mg': after,
+            'still_windows': windows}
 
 
 def calibrate_recording(recording, method, window_size, threshold, statistic='mean',

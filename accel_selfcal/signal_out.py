@@ -1,0 +1,250 @@
+"""The calibrated signal written out: ``calibrate INPUT --apply OUT``.
+
+One row per sample: the time ``t_ns`` (int64 nanoseconds, as read) and the calibrated
+acceleration ``ax_g, ay_g, az_g`` in g (float64), plus ``temperature_c`` where the
+recording has one. The format follows OUT's name:
+
+- ``.csv`` (optionally ``.gz``, ``.xz``, ``.bz2``, ``.zst``): pyarrow's CSV writer, through
+  the compressor the suffix names; ``.tsv`` with tabs;
+- ``.parquet``: pyarrow's Parquet writer (zstd-compressed row groups);
+- ``.mcap`` or a directory name (a rosbag2 bag; for a bag input): ``/accel/raw`` as read
+  and ``/accel/calibrated`` (sensor_msgs/Imu in g, the same stamps).
+
+Written in chunks of :data:`CHUNK` samples (only one chunk's calibrated copy exists at a
+time), to a temporary name beside OUT that is renamed when complete: a failed write
+leaves no partial file. Both files read back with ``calibrate``/``read_input``.
+
+:func:`calibration_error_mg` is the error before and after as actipy reports it
+(``CalibErrorBefore(mg)``/``CalibErrorAfter(mg)``): the mean of ``| |m| - 1 g |`` over
+the still 10 s windows (every axis' sd below 13 mg), in mg, where ``m`` is a window's mean
+acceleration; before = the input as the calibration found it (in g by the prior's
+nominal map for counts), after = calibrated.
+"""
+import os
+import pathlib
+
+import numpy as np
+
+#: Samples calibrated and written at a time (24 MiB of float64 calibrated values).
+CHUNK = 1 << 20
+#: Still windows as actipy and GGIR take them: 10 s, every axis' sd below 13 mg.
+STILL_WINDOW_S = 10.0
+STILL_SD_G = 0.013
+#: Output suffixes -> format.
+FORMATS = {'.csv': 'csv', '.tsv': 'csv', '.parquet': 'parquet', '.mcap': 'mcap'}
+_COMPRESSED = {'.gz': 'gzip', '.bz2': 'bz2', '.zst': 'zstd', '.xz': 'xz'}
+
+
+class OutputError(ValueError):
+    """An ``--apply`` target that cannot be written (one-line reason; exit 2)."""
+
+
+def output_format(path):
+    """Return ``(format, compression or None)`` of an output path, or raise OutputError."""
+    path = pathlib.Path(path)
+    suffix = path.suffix.lower()
+    compression = _COMPRESSED.get(suffix)
+    if compression is not None:
+        suffix = path.with_suffix('').suffix.lower()
+    fmt = FORMATS.get(suffix)
+    if fmt is None and compression is None and suffix == '':
+        fmt = 'mcap'   # a directory name: a rosbag2 bag
+    if fmt is None or (compression is not None and fmt != 'csv'):
+        raise OutputError(f'--apply {path}: name a .csv (.csv.gz, .csv.xz, .csv.bz2, '
+                          '.csv.zst), .tsv, .parquet or .mcap file (or a bag directory)')
+    return fmt, compression
+
+
+def cohort_target(target, recording_path):
+    """Return where a cohort run writes one recording's calibrated signal.
+
+    ``target`` is a folder (each recording ``NAME.calibrated.parquet`` in it) or a pattern
+    with ``{name}`` (``out/{name}.csv.gz``); NAME is the recording's file name without its
+    suffixes. The folder is made if missing.
+    """
+    path = pathlib.Path(recording_path)
+    name = path.name
+    while pathlib.Path(name).suffix and name != pathlib.Path(name).stem:
+        name = pathlib.Path(name).stem
+    if '{name}' in str(target):
+        out = pathlib.Path(str(target).replace('{name}', name))
+    else:
+        out = pathlib.Path(target) / f'{name}.calibrated.parquet'
+    out.parent.mkdir(parents=True, exist_ok=True)
+    return str(out)
+
+
+def write_calibrated(path, recording, calibration, progress=None):
+    """Write ``recording``'s samples calibrated by ``calibration`` to ``path``.
+
+    Returns the dict the JSON reports: ``path``, ``format``, ``samples``, ``columns``.
+    """
+    from accel_selfcal.progress import Progress
+    path = pathlib.Path(path)
+    fmt, compression = output_format(path)
+    if path.exists() and (path.is_dir() or fmt == 'mcap'):
+        raise OutputError(f'--apply {path} exists already; not overwriting')
+    if not path.parent.is_dir():
+        raise OutputError(f'--apply {path}: no folder {path.parent}')
+    n = len(recording)
+    tmp = path.with_name(f'.{path.name}.{os.getpid()}.part')
+    writer = {'csv': _write_csv, 'parquet': _write_parquet, 'mcap': _write_mcap}[fmt]
+    try:
+        with Progress(n, f'writing {path.name}', enabled=progress) as bar:
+            if fmt == 'mcap':   # a bag directory made in a folder of its own, then moved
+                tmp.mkdir()
+                bag = tmp / path.stem
+                columns = writer(bag, recording, calibration, bar)
+                if path.suffix.lower() == '.mcap':   # one .mcap file, as recorders write
+                    os.replace(bag / f'{path.stem}.mcap', path)
+                else:
+                    os.replace(bag, path)
+                _remove(tmp)
+            else:
+                columns = writer(tmp, recording, calibration, bar, compression,
+                                 delimiter='\t' if '.tsv' in path.name.lower() else ',')
+                os.replace(tmp, path)
+    except BaseException:
+        _remove(tmp)
+        raise
+    return {'path': str(path), 'format': fmt + (f'+{compression}' if compression else ''),
+            'samples': n, 'columns': columns}
+
+
+def _remove(path):
+    try:
+        if path.is_dir():
+            import shutil
+            shutil.rmtree(path)
+        else:
+            path.unlink()
+    except FileNotFoundError:
+        pass
+
+
+def _chunks(recording, calibration, bar):
+    """Yield ``(t_ns, calibrated g (k, 3), temperature or None)`` chunk by chunk."""
+    t_ns = np.asarray(recording.t_ns, dtype=np.int64)
+    raw = recording.raw
+    temp = recording.temperature
+    for lo in range(0, t_ns.shape[0], CHUNK):
+        hi = min(lo + CHUNK, t_ns.shape[0])
+        g = calibration.apply(np.asarray(raw[lo:hi]))
+        yield t_ns[lo:hi], g, None if temp is None else np.asarray(temp[lo:hi], np.float64)
+        bar.update(hi - lo)
+
+
+def _names(recording):
+    names = ['t_ns', 'ax_g', 'ay_g', 'az_g']
+    return names + (['temperature_c'] if recording.temperature is not None else [])
+
+
+def _table(names, t, g, temp):
+    import pyarrow as pa
+    arrays = [pa.array(t, pa.int64()), pa.array(g[:, 0]), pa.array(g[:, 1]),
+              pa.array(g[:, 2])]
+    if temp is not None:
+        arrays.append(pa.array(temp))
+    return pa.table(arrays, names=names)
+
+
+def _write_csv(tmp, recording, calibration, bar, compression, delimiter=','):
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+    names = _names(recording)
+    if compression in ('gzip', 'bz2', 'zstd'):
+        sink = pa.CompressedOutputStream(str(tmp), compression)
+    elif compression == 'xz':
+        import lzma
+        sink = lzma.open(tmp, 'wb', preset=1)
+    else:
+        sink = pa.OSFile(str(tmp), 'wb')
+    options = pacsv.WriteOptions(include_header=True, delimiter=delimiter,
+                                 quoting_style='none')
+    schema = _table(names, np.zeros(0, np.int64), np.zeros((0, 3)),
+                    None if recording.temperature is None else np.zeros(0)).schema
+    with sink, pacsv.CSVWriter(sink, schema, write_options=options) as writer:
+        for t, g, temp in _chunks(recording, calibration, bar):
+            writer.write_table(_table(names, t, g, temp))
+    return names
+
+
+def _write_parquet(tmp, recording, calibration, bar, compression=None, delimiter=None):
+    import pyarrow.parquet as pq
+    names = _names(recording)
+    writer = None
+    try:
+        for t, g, temp in _chunks(recording, calibration, bar):
+            table = _table(names, t, g, temp)
+            if writer is None:
+                writer = pq.ParquetWriter(str(tmp), table.schema, compression='zstd')
+            writer.write_table(table)
+        if writer is None:   # no samples: an empty file with the schema
+            table = _table(names, np.zeros(0, np.int64), np.zeros((0, 3)), None)
+            writer = pq.ParquetWriter(str(tmp), table.schema)
+    finally:
+        if writer is not None:
+            writer.close()
+    return names
+
+
+def _write_mcap(tmp, recording, calibration, bar, compression=None, delimiter=None):
+    from accel_selfcal.bag import schema
+    from accel_selfcal.bag.writer import BagWriter, _recording_record
+    frame = recording.meta.get('frame_id') or schema.DEFAULT_FRAME_ID
+    records = {schema.RECORDING_RECORD: _recording_record(recording, frame),
+               'accel_selfcal.calibration': {'calibration': _json(calibration.to_dict())}}
+    raw_rows = np.asarray(recording.raw)
+    with BagWriter(tmp, records) as writer:
+        writer.add_topic(schema.RAW_TOPIC, schema.IMU_TYPE)
+        writer.add_topic(schema.CALIBRATED_TOPIC, schema.IMU_TYPE)
+        lo = 0
+        for t, g, _ in _chunks(recording, calibration, bar):
+            raw = schema.encode_imu_block(t, np.asarray(raw_rows[lo:lo + t.shape[0]],
+                                                        dtype=np.float64), frame)
+            cal = schema.encode_imu_block(t, g, frame)
+            for i, stamp in enumerate(t.tolist()):
+                writer.write(schema.RAW_TOPIC, stamp, raw[i].tobytes())
+                writer.write(schema.CALIBRATED_TOPIC, stamp, cal[i].tobytes())
+            lo += t.shape[0]
+    return [schema.RAW_TOPIC, schema.CALIBRATED_TOPIC]
+
+
+def _json(value):
+    import json
+    return json.dumps(value, allow_nan=False, default=float)
+
+
+def calibration_error_mg(recording, before, after, keep=None):
+    """Return ``(before mg, after mg, still windows)`` as actipy reports them (None: none).
+
+    ``before`` and ``after`` are CalibrationMaps to g (the input as found, the fit). The
+    still windows (:data:`STILL_WINDOW_S` s of the finite samples ``keep``, every axis' sd
+    below :data:`STILL_SD_G` g, as actipy) are chosen on the calibrated signal and the
+    same windows measured before; chunk by chunk, so the recording is never all in g.
+    """
+    rate = float(recording.rate_hz) if recording.rate_hz else 20.0
+    w = max(2, int(round(STILL_WINDOW_S * rate)))
+    step = max(w, (CHUNK // w) * w)
+    found_before, found_after = [], []
+    for lo in range(0, len(recording), step):
+        block = np.asarray(recording.raw[lo:lo + step])
+        if keep is not None:
+            block = block[keep[lo:lo + step]]
+        k = block.shape[0] // w
+        if k == 0:
+            continue
+        win = after.apply(block[:k * w]).reshape(k, w, 3)
+        mean = win.mean(axis=1)
+        still = np.all(win.std(axis=1) < STILL_SD_G, axis=1) & np.all(np.abs(mean) < 2.0,
+                                                                       axis=1)
+        found_after.append(mean[still])
+        found_before.append(before.apply(block[:k * w]).reshape(k, w, 3).mean(axis=1)[still])
+    count = sum(m.shape[0] for m in found_after)
+    if count == 0:
+        return None, None, 0
+
+    def error(means):
+        means = np.concatenate(means)
+        return float(np.mean(np.abs(np.linalg.norm(means, axis=1) - 1.0)) * 1000.0)
+    return error(found_before), error(found_after), int(count)

@@ -60,8 +60,10 @@ def test_device_file_is_read(name):
     assert device['format'] == fmt and device['configured_rate_hz'] == pytest.approx(rate)
     assert rec.rate_hz == pytest.approx(rate, rel=0.02)
     assert np.all(np.diff(rec.t_ns) > 0)
-    # a body-worn device at rest or moving gently: |a| near 1 g
-    assert 0.8 < np.median(np.linalg.norm(rec.raw, axis=1)) < 1.2
+    # in g: a good share of the samples read |a| near 1 g (the AX6 test files also hold
+    # a start-up near 0 g and shaking past 10 g)
+    norm = np.linalg.norm(rec.raw, axis=1)
+    assert np.mean((norm > 0.8) & (norm < 1.2)) > 0.1
     if has_temp:
         assert rec.temperature is not None and rec.temperature.shape == (samples,)
         assert np.all(np.isfinite(rec.temperature))
@@ -79,12 +81,12 @@ def test_device_file_is_read(name):
 def test_device_json_reports_units_rate_start_temperature(name):
     code, body, err = _calibrate(_devices() / name)
     assert 'Traceback' not in err
-    assert code in (0, 3), err   # minutes of a desk recording may not support the fit
-    if code == 0:
-        device = body['device']
-        assert body['input_units'] == 'g' and body['rate_hz'] > 0
-        assert device['temperature'] is True and body['temperature_c']['median'] > 0
-        assert device['start']
+    assert code == 0, err
+    device = body['device']
+    assert body['input_units'] == 'g' and body['rate_hz'] > 0
+    assert device['temperature'] is True and 10 < body['temperature_c']['median'] < 45
+    assert device['start'] and body['start'] == device['start']
+    assert device['calibration'] is None or device['calibration']['applied_by'] == 'actfast'
 
 
 def test_damaged_cwa_is_read_around_its_damage():

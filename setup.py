@@ -81,6 +81,8 @@ INSTALL_REQUIRES = [
     'rosbags>=0.10',
     'mcap>=1.1',
     'matplotlib>=3.6',
+    'pyarrow>=15',   # CSV bodies, Parquet, the calibrated signal written (docs/sensors.md)
+    'tqdm>=4.60',    # progress bars on standard error
 ]
 EXTRAS_REQUIRE = {
     # The ROS 2 Jazzy Python wheels: Linux x86_64 (manylinux_2_28) only. Not for a
@@ -94,6 +96,9 @@ EXTRAS_REQUIRE = {
              'pydocstyle>=6.3'],
     # Optional: the batch passes compiled (accel_selfcal/core/kernels.py); numpy without it.
     'fast': ['numba>=0.60'],
+    # Device files (.cwa, .gt3x, .bin) through actfast (Rust, MIT); refused with this fix
+    # without it (accel_selfcal/recordings/devices.py).
+    'devices': ['actfast>=1.3'],
 }
 
 DESCRIPTION = ('Automatic self-calibration of body-worn triaxial accelerometers '

@@ -1,0 +1,171 @@
+"""Issue 28: compressed and Parquet inputs, CSV temperature, and ``calibrate --apply OUT``."""
+import bz2
+import gzip
+import json
+import lzma
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from accel_selfcal.core.calibration import CalibrationMap
+from accel_selfcal.recordings import read_input
+from accel_selfcal.recordings import csvfile
+
+N = 6000   # 60 s at 100 Hz: six still poses, so a gravity fit has the sphere to go on
+POSES = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
+TRUE = CalibrationMap(offset=[0.03, -0.02, 0.05], sensitivity=[1.04, 0.97, 1.02])
+
+
+def _csv_text(temperature=True):
+    rng = np.random.default_rng(7)
+    g = np.repeat(POSES, N // 6, axis=0) + rng.normal(0, 0.003, (N, 3))
+    raw = TRUE.inverse(g)
+    t = np.arange(N) * 0.01
+    temp = 20.0 + 5.0 * np.arange(N) / N
+    head = 't_s,ax_g,ay_g,az_g' + (',temperature_c' if temperature else '') + '\n'
+    rows = [f'{a:.2f},{x:.6f},{y:.6f},{z:.6f}' + (f',{c:.3f}' if temperature else '')
+            for a, (x, y, z), c in zip(t, raw, temp)]
+    return head + '\n'.join(rows) + '\n', raw, temp
+
+
+@pytest.fixture
+def plain(tmp_path):
+    text, raw, temp = _csv_text()
+    path = tmp_path / 'rec.csv'
+    path.write_text(text)
+    return path, raw, temp
+
+
+@pytest.mark.parametrize('suffix, pack', [('.gz', gzip.compress), ('.xz', lzma.compress),
+                                          ('.bz2', bz2.compress), ('.zst', None)])
+def test_compressed_csv_reads_as_the_plain_file(plain, suffix, pack):
+    path, raw, _ = plain
+    if pack is None:
+        zstandard = pytest.importorskip('zstandard')
+        pack = zstandard.ZstdCompressor().compress
+    packed = path.with_name(path.name + suffix)
+    packed.write_bytes(pack(path.read_bytes()))
+    a, b = read_input(path), read_input(packed)
+    np.testing.assert_array_equal(a.raw, b.raw)
+    np.testing.assert_array_equal(a.t_ns, b.t_ns)
+    np.testing.assert_array_equal(a.temperature, b.temperature)
+
+
+def test_damaged_xz_is_named(plain, tmp_path):
+    path, _, _ = plain
+    body = lzma.compress(path.read_bytes())
+    (tmp_path / 'cut.csv.xz').write_bytes(body[:len(body) // 2])
+    proc = subprocess.run([sys.executable, '-m', 'accel_selfcal', 'calibrate',
+                           str(tmp_path / 'cut.csv.xz'), '--method', 'gravity', '--json'],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and 'damaged xz data' in json.loads(proc.stdout)['error']
+
+
+def test_csv_temperature_column_is_read_per_sample(plain):
+    path, _, temp = plain
+    rec = read_input(path)
+    assert rec.meta['columns']['temperature'] == 'temperature_c'
+    np.testing.assert_array_equal(rec.temperature, [float(f'{c:.3f}') for c in temp])
+    text, _, _ = _csv_text(temperature=False)
+    path.write_text(text)
+    assert read_input(path).temperature is None
+
+
+def test_pyarrow_body_and_numpy_reference_agree_bit_for_bit(plain, monkeypatch):
+    path, _, _ = plain
+    fast = read_input(path)
+    monkeypatch.setattr(csvfile, '_arrow_body', lambda *a, **k: None)
+    slow = read_input(path)
+    for name in ('raw', 't_ns', 'temperature'):
+        assert np.array_equal(getattr(fast, name), getattr(slow, name)), name
+
+
+def test_parquet_input_reads_as_the_csv(plain, tmp_path):
+    pa = pytest.importorskip('pyarrow')
+    import pyarrow.parquet as pq
+    path, raw, temp = plain
+    rec = read_input(path)
+    table = pa.table({'t_ns': rec.t_ns, 'ax_g': rec.raw[:, 0], 'ay_g': rec.raw[:, 1],
+                      'az_g': rec.raw[:, 2], 'temperature': rec.temperature})
+    pq.write_table(table, tmp_path / 'rec.parquet')
+    back = read_input(tmp_path / 'rec.parquet')
+    np.testing.assert_array_equal(back.raw, rec.raw)
+    np.testing.assert_array_equal(back.t_ns, rec.t_ns)
+    np.testing.assert_array_equal(back.temperature, rec.temperature)
+
+
+def _calibrate(*argv):
+    proc = subprocess.run([sys.executable, '-m', 'accel_selfcal', 'calibrate', *map(str, argv),
+                           '--json'], capture_output=True, text=True, timeout=300)
+    return proc.returncode, json.loads(proc.stdout), proc.stderr
+
+
+@pytest.mark.parametrize('out_name', ['cal.csv.gz', 'cal.parquet', 'cal.csv'])
+def test_apply_writes_the_calibrated_signal_that_reads_back(plain, tmp_path, out_name):
+    path, raw, temp = plain
+    out = tmp_path / out_name
+    code, body, err = _calibrate(path, '--method', 'gravity', '--apply', out)
+    assert code == 0, err
+    assert err == ''   # --json: no progress bar on stderr
+    assert body['apply']['samples'] == N and body['apply']['path'] == str(out)
+    assert body['apply']['columns'] == ['t_ns', 'ax_g', 'ay_g', 'az_g', 'temperature_c']
+    # actipy's error before and after: the miscalibration seen, then mostly removed
+    assert body['error_before_mg'] > 20 and body['error_after_mg'] < body['error_before_mg'] / 4
+    assert body['still_windows'] >= 5
+    back = read_input(out)
+    cal = CalibrationMap(offset=body['offset'], sensitivity=body['sensitivity'])
+    rec = read_input(path)
+    np.testing.assert_array_equal(back.t_ns, rec.t_ns)
+    np.testing.assert_allclose(back.raw, cal.apply(rec.raw), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(back.temperature, rec.temperature, atol=1e-12)
+    assert not any(p.name.endswith('.part') for p in tmp_path.iterdir())
+
+
+def test_apply_writes_an_mcap_with_accel_calibrated_for_a_bag(tmp_path):
+    from accel_selfcal.bag import read_recording
+    from conftest import BAGS
+    out = tmp_path / 'cal.mcap'
+    code, body, err = _calibrate(BAGS / 'showcase', '--method', 'gravity', '--apply', out)
+    assert code == 0, err
+    got = read_recording(out)
+    src = read_recording(BAGS / 'showcase')
+    cal = CalibrationMap(offset=body['offset'], sensitivity=body['sensitivity'])
+    np.testing.assert_array_equal(got.t_ns, src.t_ns)
+    np.testing.assert_allclose(got.calibrated, cal.apply(src.raw), atol=1e-12)
+
+
+def test_apply_refuses_a_bad_name_before_reading(plain, tmp_path):
+    path, _, _ = plain
+    code, body, _ = _calibrate(path, '--method', 'gravity', '--apply', tmp_path / 'x.xlsx')
+    assert code == 2 and '--apply' in body['error']
+    code, body, _ = _calibrate(path, '--method', 'gravity', '--apply',
+                               tmp_path / 'nofolder' / 'x.csv')
+    assert code == 2 and 'no folder' in body['error']
+
+
+def test_cohort_apply_writes_one_file_per_recording(plain, tmp_path):
+    path, _, _ = plain
+    folder = tmp_path / 'cohort'
+    folder.mkdir()
+    for name in ('a', 'b'):
+        (folder / f'{name}.csv').write_text(path.read_text())
+    out = tmp_path / 'signals'
+    proc = subprocess.run([sys.executable, '-m', 'accel_selfcal', 'calibrate', str(folder),
+                           '--method', 'gravity', '--apply', str(out),
+                           '--json'],
+                          capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    written = sorted(p.name for p in out.iterdir())
+    assert written == ['a.calibrated.parquet', 'b.calibrated.parquet']
+    assert len(read_input(out / 'a.calibrated.parquet')) == N
+
+
+def test_progress_bar_draws_rate_and_eta_when_enabled(plain, capsys):
+    path, _, _ = plain
+    csvfile.load_csv(path, progress=True)
+    err = capsys.readouterr().err
+    assert f'reading {path.name}' in err and 'B/s' in err
+    csvfile.load_csv(path, progress=False)
+    assert capsys.readouterr().err == ''

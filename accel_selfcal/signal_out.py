@@ -30,6 +30,8 @@ CHUNK = 1 << 20
 #: Still windows as actipy and GGIR take them: 10 s, every axis' sd below 13 mg.
 STILL_WINDOW_S = 10.0
 STILL_SD_G = 0.013
+#: gzip level of a ``.csv.gz`` written (1: zlib's fastest; the file is ~9 % larger than at 9).
+GZIP_LEVEL = 1
 #: Output suffixes -> format.
 FORMATS = {'.csv': 'csv', '.tsv': 'csv', '.parquet': 'parquet', '.mcap': 'mcap'}
 _COMPRESSED = {'.gz': 'gzip', '.bz2': 'bz2', '.zst': 'zstd', '.xz': 'xz'}
@@ -152,7 +154,10 @@ def _write_csv(tmp, recording, calibration, bar, compression, delimiter=','):
     import pyarrow as pa
     import pyarrow.csv as pacsv
     names = _names(recording)
-    if compression in ('gzip', 'bz2', 'zstd'):
+    if compression == 'gzip':   # zlib level 1: 13x the speed of Arrow's level 9, 9 % larger
+        import gzip
+        sink = gzip.open(tmp, 'wb', compresslevel=GZIP_LEVEL)
+    elif compression in ('bz2', 'zstd'):
         sink = pa.CompressedOutputStream(str(tmp), compression)
     elif compression == 'xz':
         import lzma

@@ -159,15 +159,17 @@ def _recording(path, t, xyz, scale, units, labels, reader, columns, explicit=Fal
         bad = int(np.flatnonzero(~np.isfinite(t))[0])
         raise RecordingError(f'{path}: sample {bad + 1}: the time is not finite')
     # in the column's own unit (integers as int64: no wrap-around of a small or unsigned type)
-    dt = np.diff(t.astype(np.int64) if t.dtype.kind in 'iu' else t)
+    dt = np.diff(t.astype(np.int64, copy=False) if t.dtype.kind in 'iu' else t)
     if dt.size and not np.all(dt > 0):
         bad = int(np.flatnonzero(dt <= 0)[0])
         what = 'repeated' if dt[bad] == 0 else 'goes back'
         raise RecordingError(f'{path}: times must increase: sample {bad + 2} {what} '
                              f'({t[bad + 1]} after {t[bad]})')
     name = columns['time']
+    step = None
     if dt.size:   # (dt is not needed past its median: sorted in place, no copy)
-        _check_rate(path, name, float(np.median(dt, overwrite_input=True)), scale, explicit)
+        step = np.median(dt, overwrite_input=True)
+        _check_rate(path, name, float(step), scale, explicit)
         span_ns = max(abs(float(t[0])), abs(float(t[-1]))) * scale  # increasing: the ends
         if span_ns >= 2.0 ** 63:
             raise RecordingError(f'{path}: times in {name!r} overflow 64-bit nanoseconds; '
@@ -176,8 +178,10 @@ def _recording(path, t, xyz, scale, units, labels, reader, columns, explicit=Fal
     if t.dtype.kind == 'f':
         t_ns = np.round(t * scale).astype(np.int64)
     else:
-        t_ns = t.astype(np.int64) * scale
-    steps = np.diff(t_ns)
+        t_ns = t.astype(np.int64) * scale if scale != 1 else t.astype(np.int64, copy=False)
+    # integer nanoseconds already: the steps are dt, their median is known
+    same = t.dtype == np.int64 and scale == 1 and step is not None
+    steps = np.diff(t_ns) if not same else np.array([step])
     raw = np.asarray(xyz, dtype=np.float64)
     _check_unit(path, raw, units)
     non_finite = int(np.count_nonzero(~np.isfinite(raw).all(axis=1)))

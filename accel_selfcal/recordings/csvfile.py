@@ -311,30 +311,35 @@ def _arrow_datetimes(column):
     (:func:`~accel_selfcal.recordings.datetimes._datetimes_ns`) reads or names it.
     """
     import pyarrow as pa
-    arr = column.combine_chunks() if isinstance(column, pa.ChunkedArray) else column
-    n = len(arr)
-    if n == 0:
+    chunks = column.chunks if isinstance(column, pa.ChunkedArray) else [column]
+    chunks = [c for c in chunks if len(c)]
+    if not chunks:
         return np.zeros(0, dtype=np.int64)
-    first = _DATETIME.match(arr[0].as_py())
-    if first is None or first.group(4) is not None or first.group(0) != arr[0].as_py():
+    cell = chunks[0][0].as_py()
+    first = _DATETIME.match(cell)
+    if first is None or first.group(4) is not None or cell != cell.strip():
         return None
-    offsets = np.frombuffer(arr.buffers()[1], dtype=np.int32, count=n + 1,
-                            offset=arr.offset * 4)
-    width = int(offsets[1] - offsets[0])
-    if np.any(np.diff(offsets) != width):
-        return None
-    if width > 19:
-        data = np.frombuffer(arr.buffers()[2], dtype=np.uint8, count=n * width,
-                             offset=int(offsets[0]))
-        if not np.all(data.reshape(n, width)[:, 19] == ord('.')):
+    width = len(cell.encode())
+    out = []
+    for arr in chunks:   # chunk by chunk: no copy of the whole column
+        n = len(arr)
+        offsets = np.frombuffer(arr.buffers()[1], dtype=np.int32, count=n + 1,
+                                offset=arr.offset * 4)
+        if offsets[-1] - offsets[0] != n * width or np.any(np.diff(offsets) != width):
             return None
-    try:
-        stamps = arr.cast(pa.timestamp('ns'))
-    except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
-        return None
-    if stamps.null_count:
-        return None
-    return stamps.cast(pa.int64()).to_numpy()
+        if width > 19:
+            data = np.frombuffer(arr.buffers()[2], dtype=np.uint8, count=n * width,
+                                 offset=int(offsets[0]))
+            if not np.all(data[19::width] == ord('.')):
+                return None
+        try:
+            stamps = arr.cast(pa.timestamp('ns'))
+        except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
+            return None
+        if stamps.null_count:
+            return None
+        out.append(stamps.cast(pa.int64()).to_numpy())
+    return out[0] if len(out) == 1 else np.concatenate(out)
 
 
 def _arrow_int_column(path, enc, line_no, delim, col):

@@ -1,0 +1,391 @@
+"""The recording readers and the calibrated signal written out (issue 28): speed and memory.
+
+Run from the repository root::
+
+    .venv/bin/python bench/bench_devices.py [--rows 4320000] [--days 7] [--rounds 3]
+                                            [--no-peers] [--no-e2e] [--no-results]
+
+1. **CSV read.** A generated CSV of ``--rows`` rows (4.32 M: 12 h at 100 Hz; an ISO
+   date-time, three axes with four decimals: the 160 MB file of the issue), read by
+   main's reader before this change (``git show MAIN_READER:accel_selfcal/recordings.py``,
+   run as it was) and by ``read_input`` now, each in a fresh process (``ru_maxrss`` its
+   peak memory), best of ``--rounds``; the two must give the same times and values bit for
+   bit (sha256 of the arrays). The same for a file with a numeric ``t_s`` time column.
+2. **End to end** on a simulated ``--days`` recording at 100 Hz (still poses and movement,
+   a known miscalibration), written as CSV.gz (``time`` ISO date-time, ``x, y, z`` in g) and
+   as Parquet: read, calibrate, write the calibrated signal in the input's format.
+   Ours: ``accel-selfcal calibrate IN --method gravity --json --apply OUT``. actipy 3.8.3:
+   its CSV route as its docs give it (``pandas.read_csv(parse_dates=['time'],
+   index_col='time')``, ``actipy.process(..., calibrate_gravity=True)`` with no filter,
+   resampling or non-wear pass) and the frame written by pandas; scikit-digital-health
+   0.17.18: ``skdh.io.ReadCSV`` then ``CalibrateAccelerometer`` (``min_hours`` lowered to the
+   data's length) and pandas to write. Neither reads Parquet itself: ``pandas.read_parquet``
+   is their route there. Peers run in their own venv (bench/anchors.py); every run is a
+   fresh process timed by wall clock and ``ru_maxrss`` (``os.wait4``), best of ``--rounds``.
+
+Closing JSON (figures): ``csv_read_speedup`` (main's reader / ours, date-time file),
+``csv_read_speedup_numeric``, ``csv_read_identical``, ``csv_read_peak_rss_bytes``,
+``e2e_<fmt>_<tool>_s`` and ``..._rss_bytes``, ``e2e_<fmt>_speedup_vs_best_peer``,
+``e2e_<fmt>_rss_ratio_vs_best_peer`` (ours / the faster peer's), ``e2e_days``.
+"""
+import argparse
+import json
+import os
+import pathlib
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+from _results import Results  # noqa: E402
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+#: main's commit before the reader was replaced: "today's reader" of the issue.
+MAIN_READER = 'aef889b'
+RATE = 100.0
+TRUE_OFFSET = (0.03, -0.02, 0.05)      # g: the simulated miscalibration
+TRUE_GAIN = (1.04, 0.97, 1.02)
+
+# -- measuring a process -----------------------------------------------------------------------
+
+
+#: Runs a command in this interpreter and, at exit, writes its own peak RSS (VmHWM) to the
+#: file named by $BENCH_HWM. (A forked child's ru_maxrss starts at its parent's RSS, so
+#: os.wait4 would report the bench's own size; VmHWM belongs to the exec'd image alone.)
+_HWM = (
+    "import atexit, os, runpy, sys\n"
+    "def _hwm():\n"
+    "    for line in open('/proc/self/status'):\n"
+    "        if line.startswith('VmHWM:'):\n"
+    "            open(os.environ['BENCH_HWM'], 'w').write(str(int(line.split()[1]) * 1024))\n"
+    "atexit.register(_hwm)\n"
+    "kind, target = sys.argv[1], sys.argv[2]\n"
+    "sys.argv = [target] + sys.argv[3:]\n"
+    "runpy.run_module(target, run_name='__main__', alter_sys=True) if kind == 'module' "
+    "else runpy.run_path(target, run_name='__main__')\n")
+
+
+def timed(cmd, env=None):
+    """Run ``[python, ('module'|'path'), target, args...]``; return ``(wall s, peak RSS
+    bytes, stdout, returncode)``; the peak is the child's own VmHWM (:data:`_HWM`)."""
+    env = dict(os.environ if env is None else env)
+    with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err, \
+            tempfile.NamedTemporaryFile(prefix='hwm_') as hwm:
+        env['BENCH_HWM'] = hwm.name
+        t0 = time.perf_counter()
+        proc = subprocess.run([cmd[0], '-c', _HWM, *cmd[1:]], stdout=out, stderr=err,
+                              env=env, cwd=REPO)
+        wall = time.perf_counter() - t0
+        out.seek(0)
+        err.seek(0)
+        text, problem = out.read().decode(), err.read().decode(errors='replace')
+        try:
+            rss = int(pathlib.Path(hwm.name).read_text() or 0)
+        except (OSError, ValueError):
+            rss = 0
+    if proc.returncode != 0:
+        sys.stderr.write(problem[-2000:])
+    return wall, rss, text, proc.returncode
+
+
+def best(runs):
+    """Return the run with the least wall time (``(wall, rss, out, code)``)."""
+    ok = [r for r in runs if r[3] == 0]
+    return min(ok, key=lambda r: r[0]) if ok else None
+
+
+# -- part 1: the CSV read ----------------------------------------------------------------------
+_READ_CHILD = r'''
+import hashlib, importlib.util, json, sys, time
+path, which = sys.argv[1], sys.argv[2]
+if which == 'main':
+    spec = importlib.util.spec_from_file_location('main_recordings', sys.argv[3])
+    mod = importlib.util.module_from_spec(spec); spec.loader.exec_module(mod)
+    read = mod.read_input
+else:
+    from accel_selfcal.recordings import read_input as read
+class Args: units = 'g'; columns = None; time_unit = None
+t0 = time.perf_counter()
+rec = read(path, Args) if which == 'main' else read(path, Args, progress=False)
+seconds = time.perf_counter() - t0
+print(json.dumps({'seconds': seconds, 'samples': len(rec),
+                  't': hashlib.sha256(rec.t_ns.tobytes()).hexdigest(),
+                  'raw': hashlib.sha256(rec.raw.tobytes()).hexdigest()}))
+'''
+
+
+def write_csv_file(path, rows, dated):
+    """Write the CSV-read bench's file: ISO date-time (or t_s), x, y, z (4 decimals)."""
+    rng = np.random.default_rng(28)
+    base = np.datetime64('2024-03-01T00:00:00.000', 'ms')
+    with open(path, 'w') as out:
+        out.write('timestamp,x,y,z\n' if dated else 't_s,x,y,z\n')
+        for lo in range(0, rows, 500_000):
+            k = min(500_000, rows - lo)
+            acc = rng.normal(0.0, 0.3, (k, 3)) + (0.0, 0.0, 1.0)
+            if dated:
+                t = np.char.replace((base + np.arange(lo, lo + k) * np.timedelta64(10, 'ms'))
+                                    .astype(str), 'T', ' ')
+            else:
+                t = np.char.mod('%.2f', np.arange(lo, lo + k) * 0.01)
+            cols = [t] + [np.char.mod('%.4f', acc[:, i]) for i in range(3)]
+            lines = cols[0]
+            for col in cols[1:]:
+                lines = np.char.add(np.char.add(lines, ','), col)
+            out.write('\n'.join(lines.tolist()))
+            out.write('\n')
+
+
+def csv_read(res, tmp, rows, rounds):
+    """Part 1; fills ``res.figures``."""
+    main_src = tmp / 'main_recordings.py'
+    got = subprocess.run(['git', '-C', str(REPO), 'show',
+                          f'{MAIN_READER}:accel_selfcal/recordings.py'],
+                         capture_output=True, text=True)
+    if got.returncode != 0:
+        res.skip('csv read', f'main\'s reader ({MAIN_READER}) not in this clone\'s history')
+        return
+    main_src.write_text(got.stdout)
+    child = tmp / 'read_child.py'
+    child.write_text(_READ_CHILD)
+    for dated, key in ((True, ''), (False, '_numeric')):
+        path = tmp / ('dated.csv' if dated else 'numeric.csv')
+        t0 = time.perf_counter()
+        write_csv_file(path, rows, dated)
+        print(f'{path.name}: {rows} rows, {path.stat().st_size / 1e6:.1f} MB '
+              f'(written in {time.perf_counter() - t0:.1f} s)', flush=True)
+        runs = {'main': [], 'ours': []}
+        for _ in range(rounds):   # alternating, so both see the same load
+            for which in ('main', 'ours'):
+                runs[which].append(timed([sys.executable, 'path', str(child), str(path),
+                                          which, str(main_src)]))
+        out = {}
+        for which, rs in runs.items():
+            b = best(rs)
+            if b is None:
+                res.skip(f'csv read {which}', 'the reader failed')
+                return
+            body = json.loads(b[2].strip().splitlines()[-1])
+            out[which] = dict(body, rss=b[1],
+                              all_seconds=[json.loads(r[2].strip().splitlines()[-1])['seconds']
+                                           for r in rs if r[3] == 0])
+        out['main']['seconds'] = min(out['main']['all_seconds'])
+        out['ours']['seconds'] = min(out['ours']['all_seconds'])
+        same = out['main']['t'] == out['ours']['t'] and out['main']['raw'] == out['ours']['raw']
+        ratio = out['main']['seconds'] / out['ours']['seconds']
+        print(f'  main\'s reader: {out["main"]["seconds"]:.3f} s (runs '
+              f'{", ".join(f"{s:.2f}" for s in out["main"]["all_seconds"])}), peak RSS '
+              f'{out["main"]["rss"] / 1e6:.0f} MB')
+        print(f'  ours (pyarrow): {out["ours"]["seconds"]:.3f} s (runs '
+              f'{", ".join(f"{s:.2f}" for s in out["ours"]["all_seconds"])}), peak RSS '
+              f'{out["ours"]["rss"] / 1e6:.0f} MB')
+        print(f'  speedup {ratio:.2f}x; same times and values bit for bit: {same}', flush=True)
+        res.figures.update({
+            f'csv_read_speedup{key}': ratio, f'csv_read_identical{key}': same,
+            f'csv_read_main_s{key}': out['main']['seconds'],
+            f'csv_read_ours_s{key}': out['ours']['seconds'],
+            f'csv_read_peak_rss_bytes{key}': out['ours']['rss'],
+            f'csv_read_main_peak_rss_bytes{key}': out['main']['rss'],
+            f'csv_read_file_bytes{key}': path.stat().st_size, 'csv_read_rows': rows})
+        path.unlink()
+
+
+# -- part 2: end to end ------------------------------------------------------------------------
+def simulate(days, seed=28):
+    """Yield ``(t ns, acc g (k, 3))`` chunks of a ``days`` recording at 100 Hz, miscalibrated.
+
+    Still poses (30-300 s, one of 26 orientations, 2 mg noise) alternate with movement
+    (0.3 g noise about the last pose); the raw signal is ``g * gain + offset``.
+    """
+    rng = np.random.default_rng(seed)
+    n = int(round(days * 86400 * RATE))
+    t0 = np.datetime64('2024-01-01T00:00:00', 'ns').astype(np.int64)
+    dirs = np.array([(x, y, z) for x in (-1, 0, 1) for y in (-1, 0, 1) for z in (-1, 0, 1)
+                     if (x, y, z) != (0, 0, 0)], dtype=float)
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    gain, offset = np.asarray(TRUE_GAIN), np.asarray(TRUE_OFFSET)
+    chunk = 1 << 20
+    pos = 0
+    segment_left, pose, moving = 0, dirs[0], False
+    while pos < n:
+        k = min(chunk, n - pos)
+        acc = np.empty((k, 3))
+        i = 0
+        while i < k:
+            if segment_left == 0:
+                moving = not moving and rng.random() < 0.4
+                pose = dirs[rng.integers(len(dirs))]
+                segment_left = int(rng.integers(30, 300) * RATE)
+            m = min(segment_left, k - i)
+            acc[i:i + m] = pose + rng.normal(0.0, 0.3 if moving else 0.002, (m, 3))
+            i += m
+            segment_left -= m
+        t = t0 + (np.arange(pos, pos + k) * (1e9 / RATE)).astype(np.int64)
+        yield t, acc * gain + offset
+        pos += k
+
+
+def write_inputs(tmp, days):
+    """Write the simulated recording as CSV.gz and Parquet; return their paths."""
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+    import pyarrow.parquet as pq
+    csv_path, pq_path = tmp / 'week.csv.gz', tmp / 'week.parquet'
+    schema = pa.schema([('time', pa.timestamp('ns')), ('x', pa.float64()),
+                        ('y', pa.float64()), ('z', pa.float64())])
+    import gzip
+    sink = gzip.open(csv_path, 'wb', compresslevel=6)
+    with sink, pacsv.CSVWriter(sink, schema, write_options=pacsv.WriteOptions(
+            quoting_style='none')) as cw, pq.ParquetWriter(str(pq_path), schema,
+                                                         compression='zstd') as pw:
+        for t, acc in simulate(days):
+            table = pa.table([pa.array(t.view('datetime64[ns]')), acc[:, 0], acc[:, 1],
+                              acc[:, 2]], schema=schema)
+            cw.write_table(table)
+            pw.write_table(table)
+    return csv_path, pq_path
+
+
+_PEER_CHILD = r'''
+import json, sys, time, warnings
+tool, fmt, src, dst = sys.argv[1:5]
+import numpy as np, pandas as pd
+t0 = time.perf_counter()
+warnings.simplefilter('ignore')
+if tool == 'actipy':
+    import actipy
+    if fmt == 'csv':
+        data = pd.read_csv(src, parse_dates=['time'], index_col='time')
+    else:
+        data = pd.read_parquet(src).set_index('time')
+    data, info = actipy.process(data, 100, lowpass_hz=None, calibrate_gravity=True,
+                                detect_nonwear=False, resample_hz=None, verbose=False)
+    extra = {'error_before_mg': info.get('CalibErrorBefore(mg)'),
+             'error_after_mg': info.get('CalibErrorAfter(mg)'),
+             'ok': int(info.get('CalibOK', 0))}
+    frame = data
+else:
+    from skdh.preprocessing import CalibrateAccelerometer
+    if fmt == 'csv':
+        from skdh.io import ReadCSV
+        got = ReadCSV(time_col_name='time', column_names={'accel': ['x', 'y', 'z']}).predict(
+            file=src)
+        time_s, accel, fs = got['time'], got['accel'], got.get('fs', 100.0)
+    else:
+        frame = pd.read_parquet(src)
+        time_s = frame['time'].to_numpy().astype('datetime64[ns]').astype(np.int64) / 1e9
+        accel, fs = frame[['x', 'y', 'z']].to_numpy(), 100.0
+    hours = accel.shape[0] / fs / 3600.0
+    cal = CalibrateAccelerometer(min_hours=max(min(72.0, hours * 0.999), 1e-3))
+    out = cal.predict(time=time_s, accel=accel, fs=fs)
+    extra = {'ok': int('offset' in out)}
+    frame = pd.DataFrame(out.get('accel', accel), columns=['x', 'y', 'z'])
+    frame.insert(0, 'time', pd.to_datetime(np.asarray(time_s) * 1e9))
+if fmt == 'csv':
+    frame.to_csv(dst, compression='gzip')
+else:
+    frame.to_parquet(dst)
+print(json.dumps(dict(extra, seconds=time.perf_counter() - t0)))
+'''
+
+
+def end_to_end(res, tmp, days, rounds, peers):
+    """Part 2; fills ``res.figures``."""
+    t0 = time.perf_counter()
+    paths = dict(zip(('csv', 'parquet'), write_inputs(tmp, days)))
+    n = int(round(days * 86400 * RATE))
+    print(f'\nend to end: {days:g} days at 100 Hz ({n} samples); CSV.gz '
+          f'{paths["csv"].stat().st_size / 1e6:.0f} MB, Parquet '
+          f'{paths["parquet"].stat().st_size / 1e6:.0f} MB (written in '
+          f'{time.perf_counter() - t0:.0f} s)', flush=True)
+    res.figures['e2e_days'] = days
+    res.figures['e2e_samples'] = n
+    python = None
+    if peers:
+        try:
+            from anchors import ensure_venv
+            python = ensure_venv()
+        except (OSError, subprocess.SubprocessError) as exc:
+            res.skip('peers', f'their venv could not be made: {exc}')
+    peer_child = tmp / 'peer_child.py'
+    peer_child.write_text(_PEER_CHILD)
+    env = dict(os.environ, ACCEL_SELFCAL_PROGRESS='0', OPENBLAS_NUM_THREADS='1')
+    for fmt, src in paths.items():
+        ext = '.csv.gz' if fmt == 'csv' else '.parquet'
+        cmds = {'ours': [sys.executable, 'module', 'accel_selfcal', 'calibrate', str(src),
+                         '--method', 'gravity', '--units', 'g', '--json', '--apply', None]}
+        if python:
+            cmds['actipy'] = [python, 'path', str(peer_child), 'actipy', fmt, str(src), None]
+            cmds['skdh'] = [python, 'path', str(peer_child), 'skdh', fmt, str(src), None]
+        runs = {tool: [] for tool in cmds}
+        notes = {}
+        for r in range(rounds):
+            for tool, cmd in cmds.items():
+                dst = tmp / f'out_{tool}{ext}'
+                if dst.exists():
+                    dst.unlink()
+                got = timed(cmd[:-1] + [str(dst)], env=env)
+                runs[tool].append(got)
+                if got[3] == 0:
+                    note = json.loads(got[2].strip().splitlines()[-1])
+                    notes[tool] = {k: note.get(k) for k in ('error_before_mg',
+                                                            'error_after_mg')}
+                print(f'  {fmt} round {r + 1} {tool}: {got[0]:.1f} s, peak RSS '
+                      f'{(got[1] or 0) / 1e9:.2f} GB' + ('' if got[3] == 0 else
+                                                        f' (exit {got[3]})'), flush=True)
+        line = []
+        for tool, rs in runs.items():
+            b = best(rs)
+            if b is None:
+                res.skip(f'e2e {fmt} {tool}', 'every run failed')
+                continue
+            res.figures[f'e2e_{fmt}_{tool}_s'] = b[0]
+            res.figures[f'e2e_{fmt}_{tool}_rss_bytes'] = b[1]
+            line.append(f'{tool} {b[0]:.1f} s / {b[1] / 1e9:.2f} GB')
+        ours = res.figures.get(f'e2e_{fmt}_ours_s')
+        peer_times = {t: res.figures[f'e2e_{fmt}_{t}_s'] for t in ('actipy', 'skdh')
+                      if f'e2e_{fmt}_{t}_s' in res.figures}
+        if ours and peer_times:
+            fastest = min(peer_times, key=peer_times.get)
+            res.figures[f'e2e_{fmt}_fastest_peer'] = fastest
+            res.figures[f'e2e_{fmt}_speedup_vs_best_peer'] = peer_times[fastest] / ours
+            res.figures[f'e2e_{fmt}_rss_ratio_vs_best_peer'] = (
+                res.figures[f'e2e_{fmt}_ours_rss_bytes']
+                / res.figures[f'e2e_{fmt}_{fastest}_rss_bytes'])
+            line.append(f'speedup vs {fastest} {peer_times[fastest] / ours:.2f}x, RSS ratio '
+                        f'{res.figures[f"e2e_{fmt}_rss_ratio_vs_best_peer"]:.2f}')
+        for tool, note in notes.items():
+            for k in ('error_before_mg', 'error_after_mg'):
+                if note.get(k) is not None:
+                    res.figures[f'e2e_{fmt}_{tool}_{k}'] = note[k]
+        print(f'  {fmt} best of {rounds}: ' + '; '.join(line), flush=True)
+
+
+def main(argv=None):
+    """Run the bench; return the exit status."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--rows', type=int, default=4_320_000)
+    ap.add_argument('--days', type=float, default=7.0)
+    ap.add_argument('--rounds', type=int, default=3)
+    ap.add_argument('--no-peers', action='store_true')
+    ap.add_argument('--no-e2e', action='store_true')
+    ap.add_argument('--no-csv', action='store_true')
+    ap.add_argument('--no-results', action='store_true')
+    args = ap.parse_args(argv)
+    if args.no_results:
+        os.environ['ACCEL_SELFCAL_RESULTS_DIR'] = '-'
+    with Results('bench_devices') as res, tempfile.TemporaryDirectory(
+            prefix='accel_selfcal_bench_devices_') as tmp:
+        tmp = pathlib.Path(tmp)
+        if not args.no_csv:
+            csv_read(res, tmp, args.rows, args.rounds)
+        if not args.no_e2e:
+            end_to_end(res, tmp, args.days, args.rounds, not args.no_peers)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

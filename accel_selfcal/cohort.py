@@ -31,7 +31,8 @@ from pathlib import Path
 #: Version of the row and summary schema (docs/cohort.md).
 SCHEMA_VERSION = 1
 #: File suffixes taken as recordings when a directory is scanned.
-RECORDING_SUFFIXES = ('.mcap', '.db3', '.npy', '.npz', '.parquet', '.cwa', '.gt3x', '.bin') + tuple(
+RECORDING_SUFFIXES = ('.mcap', '.db3', '.npy', '.npz', '.parquet', '.cwa', '.gt3x',
+                      '.bin') + tuple(
     text + packed for text in ('.csv', '.tsv') for packed in ('', '.gz', '.xz', '.bz2', '.zst'))
 #: Suffixes of a list file (one recording per line, ``#`` comments); ``@FILE`` names a
 #: list file of any name (``.txt`` alone is a CSV recording to the loaders).

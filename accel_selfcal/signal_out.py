@@ -241,8 +241,8 @@ def calibration_error_mg(recording, before, after, keep=None):
             continue
         win = after.apply(block[:k * w]).reshape(k, w, 3)
         mean = win.mean(axis=1)
-        still = np.all(win.std(axis=1) < STILL_SD_G, axis=1) & np.all(np.abs(mean) < 2.0,
-                                                                       axis=1)
+        still = (np.all(win.std(axis=1) < STILL_SD_G, axis=1)
+                 & np.all(np.abs(mean) < 2.0, axis=1))
         found_after.append(mean[still])
         found_before.append(before.apply(block[:k * w]).reshape(k, w, 3).mean(axis=1)[still])
     count = sum(m.shape[0] for m in found_after)

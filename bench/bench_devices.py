@@ -238,9 +238,9 @@ def write_inputs(tmp, days):
                         ('y', pa.float64()), ('z', pa.float64())])
     import gzip
     sink = gzip.open(csv_path, 'wb', compresslevel=6)
-    with sink, pacsv.CSVWriter(sink, schema, write_options=pacsv.WriteOptions(
-            quoting_style='none')) as cw, pq.ParquetWriter(str(pq_path), schema,
-                                                         compression='zstd') as pw:
+    options = pacsv.WriteOptions(quoting_style='none')
+    with sink, pacsv.CSVWriter(sink, schema, write_options=options) as cw, \
+            pq.ParquetWriter(str(pq_path), schema, compression='zstd') as pw:
         for t, acc in simulate(days):
             table = pa.table([pa.array(t.view('datetime64[ns]')), acc[:, 0], acc[:, 1],
                               acc[:, 2]], schema=schema)
@@ -333,9 +333,9 @@ def end_to_end(res, tmp, days, rounds, peers):
                     note = json.loads(got[2].strip().splitlines()[-1])
                     notes[tool] = {k: note.get(k) for k in ('error_before_mg',
                                                             'error_after_mg')}
+                failed = '' if got[3] == 0 else f' (exit {got[3]})'
                 print(f'  {fmt} round {r + 1} {tool}: {got[0]:.1f} s, peak RSS '
-                      f'{(got[1] or 0) / 1e9:.2f} GB' + ('' if got[3] == 0 else
-                                                        f' (exit {got[3]})'), flush=True)
+                      f'{(got[1] or 0) / 1e9:.2f} GB{failed}', flush=True)
         line = []
         for tool, rs in runs.items():
             b = best(rs)

@@ -54,8 +54,11 @@ def add_input_arguments(parser):
 
 
 def input_kind(path):
-    """Return the loader's name for ``path`` (``csv``, ``npy``, ``npz``, ``parquet``,
-    ``device``) or ``bag``; a compressed text file is ``csv``."""
+    """Return the loader of ``path``: csv, npy, npz, parquet, device, not-read or bag.
+
+    A compressed text file (``walk.csv.xz``) is ``csv``; ``not-read`` a text file in a
+    compression or archive that is not read (``.zip``, ``.7z``, ``.lz4``).
+    """
     path = pathlib.Path(path)
     suffix = path.suffix.lower()
     inner = path.with_suffix('').suffix.lower()

@@ -14,6 +14,7 @@ from accel_selfcal.recordings.compression import compression_of
 from accel_selfcal.recordings.csvrows import rows
 from accel_selfcal.recordings.datetimes import _datetimes_ns
 
+
 def clock(path, lines):
     """Return the clock an ActiLife raw-data CSV's preamble gives, or None for other files.
 

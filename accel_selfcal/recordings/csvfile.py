@@ -1,5 +1,6 @@
-"""CSV recordings: the package's own rules (header and preamble search, units, clock
-checks, clear errors) above pyarrow's CSV parser for the body.
+"""CSV recordings: the package's own rules above pyarrow's parser for the body.
+
+The rules: the header and preamble search, units, ActiGraph's clock checks, clear errors.
 
 A header row, then one row per sample; a time column and three acceleration columns.
 Column names and the unit are found in the header (``t_s``/``time``/``timestamp``...,
@@ -450,7 +451,6 @@ def _data_line(path, line_no, delim, enc, k):
     return '?'
 
 
-
 def _find_header(path, lines, columns, clock=None):
     """Return ``(line index, delimiter, names, time, axes, unit)`` of the header line.
 
@@ -593,7 +593,6 @@ def _lead_is_preamble(cells):
     steps = np.abs(np.diff(t))
     rest = steps[1:][steps[1:] > 0]
     return rest.size >= 2 and steps[0] > _LEAD_JUMP * float(np.median(rest))
-
 
 
 def _reads_as_data(fields, positions, delim):

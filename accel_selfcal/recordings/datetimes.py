@@ -52,7 +52,8 @@ def _datetimes_ns(cells):
     lo, hi = _DATETIME_YEARS
     if first is not None and first.group(4) in (None, 'Z') \
             and np.all(np.char.str_len(cells) == width):
-        codes = np.ascontiguousarray(cells).view(np.uint8 if kind == 'S' else np.uint32).reshape(n, -1)
+        codes = np.ascontiguousarray(cells).view(np.uint8 if kind == 'S' else np.uint32)
+        codes = codes.reshape(n, -1)
         fast = _fixed_width_ns(codes, first.group(4) == 'Z')
         if fast is not None:
             return fast, None, None

@@ -111,7 +111,8 @@ def _check_header(handle, size, where):
     except (ValueError, EOFError, OSError, SyntaxError, TypeError) as exc:
         raise RecordingError(f'{where}: not a NumPy array file: {_npy_reason(exc)}') from None
     if dtype.hasobject:
-        raise RecordingError(f'{where}: not a NumPy array file: {_npy_reason(ValueError("pickle"))}')
+        raise RecordingError(f'{where}: not a NumPy array file: '
+                             f'{_npy_reason(ValueError("pickle"))}')
     need = int(np.prod(shape, dtype=object)) * dtype.itemsize
     have = size - handle.tell()
     if need > have:

@@ -25,8 +25,8 @@ import pathlib
 
 import numpy as np
 
-#: Samples calibrated and written at a time (24 MiB of float64 calibrated values).
-CHUNK = 1 << 20
+#: Samples calibrated and written at a time (6 MiB of float64 calibrated values).
+CHUNK = 1 << 18
 #: Still windows as actipy and GGIR take them: 10 s, every axis' sd below 13 mg.
 STILL_WINDOW_S = 10.0
 STILL_SD_G = 0.013

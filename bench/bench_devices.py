@@ -69,8 +69,11 @@ _HWM = (
 
 
 def timed(cmd, env=None):
-    """Run ``[python, ('module'|'path'), target, args...]``; return ``(wall s, peak RSS
-    bytes, stdout, returncode)``; the peak is the child's own VmHWM (:data:`_HWM`)."""
+    """Run ``[python, ('module'|'path'), target, args...]``; return its measures.
+
+    ``(wall s, peak RSS bytes, stdout, returncode)``; the peak is the child's own VmHWM
+    (:data:`_HWM`).
+    """
     env = dict(os.environ if env is None else env)
     with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err, \
             tempfile.NamedTemporaryFile(prefix='hwm_') as hwm:
@@ -108,10 +111,10 @@ if which == 'main':
 else:
     from accel_selfcal.recordings import read_input as read
 class Args: units = 'g'; columns = None; time_unit = None
-t0 = time.perf_counter()
+t0, c0 = time.perf_counter(), time.process_time()
 rec = read(path, Args) if which == 'main' else read(path, Args, progress=False)
-seconds = time.perf_counter() - t0
-print(json.dumps({'seconds': seconds, 'samples': len(rec),
+seconds, cpu = time.perf_counter() - t0, time.process_time() - c0   # cpu: every thread
+print(json.dumps({'seconds': seconds, 'cpu_seconds': cpu, 'samples': len(rec),
                   't': hashlib.sha256(rec.t_ns.tobytes()).hexdigest(),
                   'raw': hashlib.sha256(rec.raw.tobytes()).hexdigest()}))
 '''
@@ -169,11 +172,12 @@ def csv_read(res, tmp, rows, rounds):
                 res.skip(f'csv read {which}', 'the reader failed')
                 return
             body = json.loads(b[2].strip().splitlines()[-1])
-            out[which] = dict(body, rss=b[1],
-                              all_seconds=[json.loads(r[2].strip().splitlines()[-1])['seconds']
-                                           for r in rs if r[3] == 0])
+            bodies = [json.loads(r[2].strip().splitlines()[-1]) for r in rs if r[3] == 0]
+            out[which] = dict(body, rss=b[1], all_seconds=[x['seconds'] for x in bodies],
+                              cpu_seconds=min(x['cpu_seconds'] for x in bodies))
         out['main']['seconds'] = min(out['main']['all_seconds'])
         out['ours']['seconds'] = min(out['ours']['all_seconds'])
+        cpu_ratio = out['main']['cpu_seconds'] / out['ours']['cpu_seconds']
         same = out['main']['t'] == out['ours']['t'] and out['main']['raw'] == out['ours']['raw']
         ratio = out['main']['seconds'] / out['ours']['seconds']
         print(f'  main\'s reader: {out["main"]["seconds"]:.3f} s (runs '
@@ -182,9 +186,14 @@ def csv_read(res, tmp, rows, rounds):
         print(f'  ours (pyarrow): {out["ours"]["seconds"]:.3f} s (runs '
               f'{", ".join(f"{s:.2f}" for s in out["ours"]["all_seconds"])}), peak RSS '
               f'{out["ours"]["rss"] / 1e6:.0f} MB')
-        print(f'  speedup {ratio:.2f}x; same times and values bit for bit: {same}', flush=True)
+        print(f'  speedup {ratio:.2f}x wall, {cpu_ratio:.2f}x CPU time (main '
+              f'{out["main"]["cpu_seconds"]:.2f} s, ours {out["ours"]["cpu_seconds"]:.2f} s, '
+              f'every thread); same times and values bit for bit: {same}', flush=True)
         res.figures.update({
             f'csv_read_speedup{key}': ratio, f'csv_read_identical{key}': same,
+            f'csv_read_cpu_speedup{key}': cpu_ratio,
+            f'csv_read_main_cpu_s{key}': out['main']['cpu_seconds'],
+            f'csv_read_ours_cpu_s{key}': out['ours']['cpu_seconds'],
             f'csv_read_main_s{key}': out['main']['seconds'],
             f'csv_read_ours_s{key}': out['ours']['seconds'],
             f'csv_read_peak_rss_bytes{key}': out['ours']['rss'],
@@ -377,7 +386,10 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.no_results:
         os.environ['ACCEL_SELFCAL_RESULTS_DIR'] = '-'
-    with Results('bench_devices') as res, tempfile.TemporaryDirectory(
+    # one result file per part run alone (a full run: bench_devices)
+    name = ('bench_devices_csv' if args.no_e2e else 'bench_devices_e2e' if args.no_csv
+            else 'bench_devices')
+    with Results(name) as res, tempfile.TemporaryDirectory(
             prefix='accel_selfcal_bench_devices_') as tmp:
         tmp = pathlib.Path(tmp)
         if not args.no_csv:

@@ -224,37 +224,85 @@ def _arrow_body(path, enc, line_no, delim, decimal_comma, num_idx, time_col, lab
         decimal_point=',' if decimal_comma else '.', null_values=[''],
         strings_can_be_null=False, quoted_strings_can_be_null=False)
     from accel_selfcal.progress import Progress
+    # batch by batch into numpy: a batch's text (date-times, labels) is dropped as soon as
+    # it is converted; the system allocator gives freed batches back (Arrow's own pools
+    # keep them, which raised the peak RSS by the whole table)
+    parts = {'data': _Growing((len(num_idx),)), 'time': _Growing((), np.int64),
+             'label': [], 'temp': _Growing(())}
     try:
         with open_binary(path) as raw, Progress(_size(path), f'reading {path.name}',
                                                 enabled=progress, unit='B') as bar:
             for _ in range(line_no + 1):
                 raw.readline()
             reader = pacsv.open_csv(_Counted(raw, bar), read_options=read_opts,
-                                    parse_options=parse_opts, convert_options=conv_opts)
-            table = reader.read_all()
+                                    parse_options=parse_opts, convert_options=conv_opts,
+                                    memory_pool=pa.system_memory_pool())
+            for batch in reader:
+                if not _take_batch(batch, names, num_idx, time_col, label_col, temp_col,
+                                   parts):
+                    return None
     except (pa.ArrowException, ValueError, OSError, EOFError):
         return None
-    for i in wanted:
-        column = table.column(names[i])
-        if column.null_count and i != temp_col:
-            return None   # an empty cell: the numpy path's missing values
-    data = np.empty((table.num_rows, len(num_idx)))
-    for k, i in enumerate(num_idx):
-        data[:, k] = table.column(names[i]).to_numpy()
-    cells = None
-    if time_col is not None:
-        cells = _arrow_datetimes(table.column(names[time_col]))
-        if cells is None:
-            return None
+    data = parts['data'].array()
+    cells = parts['time'].array() if time_col is not None else None
     labels = None
     if label_col is not None:
-        import pyarrow.compute as pc
-        labels = np.asarray(pc.utf8_trim_whitespace(table.column(names[label_col]))
-                            .to_pylist(), dtype=object)
-    temperature = None
-    if temp_col is not None:
-        temperature = table.column(names[temp_col]).to_numpy().astype(np.float64)
+        labels = (np.concatenate(parts['label']) if parts['label']
+                  else np.zeros(0, dtype=object))
+    temperature = parts['temp'].array() if temp_col is not None else None
     return data, cells, labels, temperature
+
+
+class _Growing:
+    """An array appended to batch by batch, grown in place (``realloc``: on Linux a large
+    block is moved by ``mremap``, not copied), so the peak is the result plus one batch,
+    not twice the result as with a list of parts and ``np.concatenate``."""
+
+    def __init__(self, row_shape, dtype=np.float64):
+        self._a = np.empty((1 << 16,) + tuple(row_shape), dtype=dtype)
+        self._n = 0
+
+    def append(self, block):
+        """Append the rows of ``block``."""
+        k = block.shape[0]
+        if self._n + k > self._a.shape[0]:
+            # (numpy zero-fills what resize adds: grown by a quarter, not doubled, so
+            # the untouched spare is never more than a quarter of the result)
+            rows = max(self._a.shape[0] + self._a.shape[0] // 4, self._n + k)
+            self._a.resize((rows,) + self._a.shape[1:], refcheck=False)
+        self._a[self._n:self._n + k] = block
+        self._n += k
+
+    def array(self):
+        """Return the rows appended (the spare capacity given back)."""
+        self._a.resize((self._n,) + self._a.shape[1:], refcheck=False)
+        return self._a
+
+
+def _take_batch(batch, names, num_idx, time_col, label_col, temp_col, parts):
+    """Convert one record batch into ``parts``; False when the strict read must give way."""
+    columns = dict(zip(batch.schema.names, batch.columns))
+    for i, name in names.items():
+        if columns[name].null_count and i != temp_col:
+            return False   # an empty cell: the numpy path's missing values
+    block = np.empty((batch.num_rows, len(num_idx)))
+    for k, i in enumerate(num_idx):
+        block[:, k] = columns[names[i]].to_numpy()
+    parts['data'].append(block)
+    del block
+    if time_col is not None:
+        stamps = _arrow_datetimes(columns[names[time_col]])
+        if stamps is None:
+            return False
+        parts['time'].append(stamps)
+    if label_col is not None:
+        import pyarrow.compute as pc
+        parts['label'].append(np.asarray(
+            pc.utf8_trim_whitespace(columns[names[label_col]]).to_pylist(), dtype=object))
+    if temp_col is not None:
+        parts['temp'].append(columns[names[temp_col]].to_numpy(zero_copy_only=False)
+                             .astype(np.float64))
+    return True
 
 
 def _size(path):

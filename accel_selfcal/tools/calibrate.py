@@ -156,7 +156,8 @@ def calibrate_recording(recording, method, window_size, threshold, statistic='me
 
     raw = np.asarray(recording.raw)
     keep = np.isfinite(raw).all(axis=1) if raw.dtype.kind == 'f' else np.ones(len(raw), bool)
-    raw = raw[keep]
+    if not keep.all():   # (all finite: no copy of a long recording)
+        raw = raw[keep]
     if raw.shape[0] == 0:
         raise InsufficientDataError('the bag has no finite raw sample')
     if method == 'gietzelt2008':

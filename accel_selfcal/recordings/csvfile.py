@@ -254,9 +254,12 @@ def _arrow_body(path, enc, line_no, delim, decimal_comma, num_idx, time_col, lab
 
 
 class _Growing:
-    """An array appended to batch by batch, grown in place (``realloc``: on Linux a large
-    block is moved by ``mremap``, not copied), so the peak is the result plus one batch,
-    not twice the result as with a list of parts and ``np.concatenate``."""
+    """An array appended to batch by batch, grown in place.
+
+    ``ndarray.resize`` reallocates (on Linux a large block is moved by ``mremap``, not
+    copied), so the peak is the result plus one batch, not twice the result as with a
+    list of parts and ``np.concatenate``.
+    """
 
     def __init__(self, row_shape, dtype=np.float64):
         self._a = np.empty((1 << 16,) + tuple(row_shape), dtype=dtype)

@@ -60,12 +60,13 @@ def run(args):
     from accel_selfcal.evaluation import evaluate_recording
     from accel_selfcal.progress import Progress
 
-    recording = read_input(args.bag, args)
+    reading = False if args.json else None   # a read's bar: a terminal's stderr, not --json
+    recording = read_input(args.bag, args, progress=reading)
     reference = None
     if args.reference:
         reference = read_input(args.reference, argparse.Namespace(
             units=args.reference_units, columns=args.reference_columns,
-            time_unit=args.reference_time_unit))
+            time_unit=args.reference_time_unit), progress=reading)
     methods = list(dict.fromkeys(args.methods))
     show = 'streaming' in methods and recording.calibrated is None
     with Progress(len(recording) if show else 0, 'streaming pipeline',

@@ -33,6 +33,10 @@
   <exec_depend>python3-serial</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <!-- pyarrow (CSV bodies, Parquet, the calibrated signal written) and actfast (device files) have no
+       rosdep keys: requirements.txt installs them; without pyarrow CSVs are read by the
+       numpy path, and Parquet in or out is refused with the reason. -->
   <!-- rosbags and mcap have no Debian packages: these keys resolve to pip installs
        (rosdep's python.yaml); mcap-ros2-support is the key that brings the mcap package.
        test/test_rosdep_keys.py checks every key here against the rosdep lists. -->

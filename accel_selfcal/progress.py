@@ -67,7 +67,11 @@ class Progress:
         self.count = 0
         self._bar = None
         if self.enabled:
-            from tqdm import tqdm
+            try:
+                from tqdm import tqdm
+            except ImportError:   # (a workspace without tqdm: no bar, the work goes on)
+                self.enabled = False
+                return
             self._bar = tqdm(total=self.total if self.total > 0 else None, desc=self.label,
                              file=self.stream, mininterval=float(min_interval), unit=unit,
                              unit_scale=unit == 'B', dynamic_ncols=True, leave=True)

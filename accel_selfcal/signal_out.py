@@ -88,6 +88,12 @@ def write_calibrated(path, recording, calibration, progress=None):
         raise OutputError(f'--apply {path} exists already; not overwriting')
     if not path.parent.is_dir():
         raise OutputError(f'--apply {path}: no folder {path.parent}')
+    if fmt != 'mcap':
+        try:
+            import pyarrow  # noqa: F401
+        except ImportError:
+            raise OutputError(f'--apply {path}: CSV and Parquet are written by pyarrow: '
+                              'pip install pyarrow') from None
     n = len(recording)
     tmp = path.with_name(f'.{path.name}.{os.getpid()}.part')
     writer = {'csv': _write_csv, 'parquet': _write_parquet, 'mcap': _write_mcap}[fmt]

@@ -38,6 +38,18 @@ def progress_enabled(stream=None, enabled=None):
         return False
 
 
+def cli_progress(json_output):
+    """Return the ``enabled`` of a command's bars: off under ``--json`` unless forced.
+
+    ``ACCEL_SELFCAL_PROGRESS=1`` draws them even then (on standard error; standard output
+    keeps its one JSON object); otherwise None: a terminal's standard error decides.
+    """
+    forced = os.environ.get(ENV_FORCE, '').strip()
+    if forced in ('0', '1'):
+        return forced == '1'
+    return False if json_output else None
+
+
 class Progress:
     """A progress bar with a rate and the time left, drawn by tqdm on standard error.
 

@@ -67,7 +67,8 @@ def run(args):
         return cohort.run_cli('calibrate', args)
     from accel_selfcal.evaluation import default_settings
 
-    progress = False if args.json else None   # bars on a terminal's stderr only
+    from accel_selfcal.progress import cli_progress
+    progress = cli_progress(args.json)   # bars on a terminal's stderr, not under --json
     if getattr(args, 'apply', None):
         from accel_selfcal.signal_out import output_format
         output_format(args.apply)   # a bad name is exit 2 before a long read

@@ -60,7 +60,8 @@ def run(args):
     from accel_selfcal.evaluation import evaluate_recording
     from accel_selfcal.progress import Progress
 
-    reading = False if args.json else None   # a read's bar: a terminal's stderr, not --json
+    from accel_selfcal.progress import cli_progress
+    reading = cli_progress(args.json)   # a read's bar: a terminal's stderr, not --json
     recording = read_input(args.bag, args, progress=reading)
     reference = None
     if args.reference:

@@ -146,7 +146,7 @@ def breakdown(acc):
            'calibrate_gravity': best_of(lambda: calibrate_gravity(acc, W20, S, prior))[1],
            'apply_new_array': best_of(lambda: cal.apply(acc))[1]}
     # the estimator alone: calibrate_gravity with its still-window pass answered at once
-    import accel_selfcal.core.gravity as gravity_module
+    import accel_selfcal.core.gravity.batch as gravity_module   # where calibrate_gravity looks it up
     vec = still_vectors(acc, W20, S, prior)
     real = gravity_module.still_vectors
     gravity_module.still_vectors = lambda *args, **kwargs: vec

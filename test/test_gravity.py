@@ -1,4 +1,4 @@
-"""Tests of the gravity posterior estimator (core/gravity.py, core/priors.py)."""
+"""Tests of the gravity posterior estimator (core/gravity/, core/priors.py)."""
 import json
 
 import numpy as np

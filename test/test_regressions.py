@@ -148,7 +148,7 @@ def test_gravity_residual_corrects_for_spread_inside_a_bin():
     The mean of unit vectors spread over a cap of half-angle 0.35 rad has a norm about
     1 - 0.03 (the bias the second-order term removes); with the term the residual at the
     true map is below 1e-3 g (the neglected term is fourth order in the spread). Written
-    against core/gravity.py's ``_residuals(theta, mean, cov)``.
+    against core/gravity/model.py's ``_residuals(theta, mean, cov)``.
     """
     residuals = getattr(gravity, '_residuals')
     means, covs = [], []

@@ -1,0 +1,675 @@
+"""The streaming learner: refits from fading direction bins, an EKF between (``GravityLearner``).
+
+(docs/algorithm.md section 8, "Streaming".)
+"""
+import math
+
+import numpy as np
+
+from accel_selfcal.core.calibration import CalibrationMap
+from accel_selfcal.core.errors import InsufficientDataError, StateError
+from accel_selfcal.core.gravity.bins import BIN_OUTLIER_G, BinSet, direction_bin_one
+from accel_selfcal.core.gravity.fit import _map_fit, _noise_scale, fit_bins, posterior_covariance
+from accel_selfcal.core.gravity.model import (_AXIS_NAMES, MODEL_NOISE_G, WINDOW_NOISE_G,
+                                              _full)
+from accel_selfcal.core.gravity.posterior import (_as_prior, calibration_error,
+                                                  posterior_info)
+from accel_selfcal.core.priors import Prior
+from accel_selfcal.core.windows import NORM_BAND_G, midmean, robust_vectors
+
+#: Random-walk process noise of the streaming filter: std of the offset (g) and of the
+#: relative gain after one hour. From the MMA7260Q's typical temperature coefficients
+#: (2 mg/degC, 0.03 %/degC) and a body-worn sensor's few degC per hour, times 2 for the
+#: sunny-day drift the paper shows (figure VI).
+DRIFT_OFFSET_G = 0.02
+DRIFT_GAIN = 0.003
+#: An innovation larger than this many of its standard deviations (and 0.1 g) is an
+#: outlier: down-weighted (Huber on the normalised innovation).
+INNOVATION_GATE = 3.0
+
+_STATE_VERSION = 3
+
+
+#: The streaming learner refits from its bins with the batch fit (:func:`fit_bins`,
+#: including the profile over a near-horizontal axis) after this many used still windows at
+#: first, doubling up to :data:`FULL_REFIT_EARLY` ...
+FIRST_REFIT_WINDOWS = 4
+FULL_REFIT_EARLY = 256
+#: ... and then after every this many used still windows (about 70 min of still data).
+FULL_REFIT_WINDOWS = 2048
+#: Between full refits, a conditional MAP refit (the same bins and objective, a
+#: profiled offset held where it is, the filter's covariance kept) every this many used
+#: still windows, and early when an innovation exceeds INNOVATION_GATE standard deviations
+#: (the tracker's linearisation is off), at most once per REFIT_MIN_GAP used windows.
+QUICK_REFIT_WINDOWS = 128
+REFIT_MIN_GAP = 16
+#: Gauss-Newton iterations of a quick refit (warm-started: one or two suffice).
+QUICK_REFIT_ITERATIONS = 2
+
+
+class _FadingBins:
+    """Direction bins whose means forget with a time constant, and when each was last seen.
+
+    Bin ``k`` holds the exponentially weighted mean and scatter of its raw vectors (a
+    window taken at ``t_i`` weighs ``exp(-(t - t_i) / tau)``; ``tau`` infinite: plain
+    sums, the batch fit's bins), its weight as of its last visit ``t_k`` and ``t_k``
+    itself. A bin's weight is brought to the present only when it is visited again, so an
+    update touches one bin. For a fit, the bin's noise gains the random walk since its
+    last visit (:meth:`for_fit`); a bin is never dropped. Times in seconds.
+    """
+
+    def __init__(self, bins_per_face, outlier_scale, tau_s):
+        self.bins = BinSet(bins_per_face, outlier_scale)
+        self.tau_s = float(tau_s)
+        self.last = np.zeros(self.bins.capacity)
+
+    def add(self, index, vec, t):
+        """Add one raw vector (3 floats in a list) taken at ``t`` to bin ``index``."""
+        bins = self.bins
+        old = float(bins.weight[index])
+        mean = bins.mean[index]
+        m0, m1, m2_ = mean.tolist()
+        d0, d1, d2 = vec[0] - m0, vec[1] - m1, vec[2] - m2_
+        if old <= 0:
+            weight, keep = 1.0, 0.0
+        else:
+            age = t - float(self.last[index])
+            keep = 1.0 if math.isinf(self.tau_s) or age <= 0 else math.exp(-age / self.tau_s)
+            old *= keep
+            dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            weight = 1.0 if dist <= bins.outlier_scale else bins.outlier_scale / dist
+        total = old + weight
+        frac = weight / total
+        n0, n1, n2 = m0 + frac * d0, m1 + frac * d1, m2_ + frac * d2
+        mean[0], mean[1], mean[2] = n0, n1, n2
+        e0, e1, e2 = vec[0] - n0, vec[1] - n1, vec[2] - n2
+        w0, w1, w2 = weight * d0, weight * d1, weight * d2
+        m2 = bins.m2[index]
+        if keep != 1.0:
+            m2 *= keep
+        m2 += ((w0 * e0, w0 * e1, w0 * e2), (w1 * e0, w1 * e1, w1 * e2),
+               (w2 * e0, w2 * e1, w2 * e2))
+        bins.weight[index] = total
+        bins.count[index] += 1
+        self.last[index] = t
+
+    def weight_now(self, index, t):
+        """Return bin ``index``'s weight brought to time ``t`` (0 for an empty bin)."""
+        w = float(self.bins.weight[index])
+        if w <= 0 or math.isinf(self.tau_s):
+            return w
+        return w * math.exp(-max(t - float(self.last[index]), 0.0) / self.tau_s)
+
+    def for_fit(self, t, q_g2_per_s):
+        """Return a BinSet for :func:`fit_bins` at time ``t``.
+
+        Each bin's weight is lowered so that its noise variance gains the random walk since
+        the bin was last seen, ``s_w^2 / n' = s_w^2 / n + q (t - t_k)`` (``q`` in g^2 per
+        second); its scatter is scaled alike, so its spread of directions is unchanged.
+        """
+        out = BinSet(self.bins.bins_per_face, self.bins.outlier_scale)
+        out.weight = self.bins.weight.copy()
+        out.count = self.bins.count.copy()
+        out.mean = self.bins.mean.copy()
+        out.m2 = self.bins.m2.copy()
+        if q_g2_per_s > 0:
+            idx = out.occupied
+            n = out.weight[idx]
+            extra = q_g2_per_s * np.maximum(t - self.last[idx], 0.0) / WINDOW_NOISE_G ** 2
+            new = 1.0 / (1.0 / n + extra)
+            out.m2[idx] *= (new / n)[:, None, None]
+            out.weight[idx] = new
+        return out
+
+    def to_dict(self):
+        """Return the bins and their last-visit times as a JSON-ready dict."""
+        out = self.bins.to_dict()
+        out['last'] = self.last[self.bins.occupied].tolist()
+        return out
+
+    def load(self, data):
+        """Restore :meth:`to_dict`'s dict (ValueError or KeyError when malformed)."""
+        bins = BinSet.from_dict(data)
+        if bins.bins_per_face != self.bins.bins_per_face:
+            raise ValueError('bins_per_face differs from this learner')
+        last = np.asarray(data['last'], dtype=float).reshape(-1)
+        if last.size != bins.occupied.size or not np.all(np.isfinite(last)):
+            raise ValueError('bin times must be finite, one per bin')
+        self.bins = bins
+        self.last = np.zeros(bins.capacity)
+        self.last[bins.occupied] = last
+
+
+class GravityLearner:
+    """Streaming posterior calibration: periodic MAP refits from fading bins, a cheap EKF between.
+
+    The learner protocol of docs/architecture.md. Every used still window goes into a
+    bounded set of direction bins (as the batch fit's, but each bin's mean forgets with
+    the time ``memory_s`` so that it follows drift) and into an extended Kalman filter over
+    the 6 parameters (offsets, sensitivities, raw units), whose measurement is the window's
+    calibrated norm, ``h(theta) = |(v - offset) / sensitivity|``, Jacobian ``[-u/s, -u x/s]``,
+    with the window's share of its direction's information as its noise (see
+    :meth:`_measurement_var`) and a random walk of ``drift_offset_g`` (g) and ``drift_gain``
+    (relative) per square-root hour between windows.
+
+    The filter alone linearises wherever it happens to be, which from a wide prior is far
+    from the answer. So the batch MAP fit re-estimates from the bins and the filter's mean
+    and covariance are reset to its posterior: the full fit (:func:`fit_bins`, with the
+    profile over a near-horizontal axis) after 4, 8, 16, ... 256 used windows, then
+    every :data:`FULL_REFIT_WINDOWS`, and soon after a direction bin fills for the first
+    time (at most once per :data:`REFIT_MIN_GAP` windows or a quarter of the windows used
+    so far); in between, every :data:`QUICK_REFIT_WINDOWS` and
+    early when an innovation is an outlier, a quick conditional MAP (a few warm-started
+    Gauss-Newton steps, the profiled offset held, Laplace's covariance). Each fit uses the
+    prior widened by the random walk since the start and each bin's noise widened by the
+    random walk since the bin was last seen. Between refits a window costs one robust
+    vector, one bin update and one 6x6 rank-one update.
+
+    Parameters
+    ----------
+    prior : Prior or CalibrationMap
+        Where the filter starts (a map gets the spread its ``method`` says).
+    statistic : {'midmean', 'median'}
+        The window's robust vector.
+    bins_per_face : int
+        Direction bins per cube face edge.
+    offset_std_g, gain_std : array_like, optional
+        Replace the prior's spreads (g, relative; 3 values or one).
+    max_deviation_g : float or None
+        Passive windows moving more than this (g) are not used.
+    drift_offset_g, drift_gain : float
+        Random-walk process noise: std after one hour (0 for a static sensor).
+    rate_hz : float
+        Sample rate, to turn samples into hours for the process noise.
+    recent_windows : int
+        Still windows kept for the live quality figure.
+    prior_source : str, optional
+        Recorded as the prior's source.
+    memory_s : float, optional
+        Time constant of the bins' means (s). Default: the time in which the random walk
+        moves one window's noise, ``WINDOW_NOISE_G**2 / (drift_offset_g**2 +
+        drift_gain**2)`` hours (2.4 min with the defaults); infinite for a static sensor.
+    """
+
+    def __init__(self, prior, statistic='midmean', bins_per_face=6, offset_std_g=None,
+                 gain_std=None, max_deviation_g=0.06, drift_offset_g=DRIFT_OFFSET_G,
+                 drift_gain=DRIFT_GAIN, rate_hz=20.0, recent_windows=256,
+                 prior_source=None, memory_s=None):
+        self.prior = _as_prior(prior, offset_std_g, gain_std, prior_source)
+        robust_vectors(np.zeros((1, 1, 3)), statistic)  # validates statistic
+        if int(recent_windows) < 1:
+            raise ValueError('recent_windows must be >= 1')
+        for name, value in (('drift_offset_g', drift_offset_g), ('drift_gain', drift_gain)):
+            if not (math.isfinite(float(value)) and float(value) >= 0):
+                raise ValueError(f'{name} must be finite and >= 0, got {value!r}')
+        if not (math.isfinite(float(rate_hz)) and float(rate_hz) > 0):
+            raise ValueError(f'rate_hz must be positive, got {rate_hz!r}')
+        self.statistic = statistic
+        self.bins_per_face = int(bins_per_face)
+        if not 1 <= self.bins_per_face <= 16:
+            raise ValueError(f'bins_per_face must be in 1..16, got {bins_per_face}')
+        self.max_deviation_g = None if max_deviation_g is None else float(max_deviation_g)
+        self.drift_offset_g = float(drift_offset_g)
+        self.drift_gain = float(drift_gain)
+        self.rate_hz = float(rate_hz)
+        self.recent_windows = int(recent_windows)
+        self.prior_source = self.prior.source
+        self._scale = float(np.mean(np.abs(self.prior.mean.sensitivity)))
+        sens = np.abs(self.prior.mean.sensitivity)
+        # random walk: variance per second, g^2 (residual) and raw units^2 (parameters)
+        self._q_res = (self.drift_offset_g ** 2 + self.drift_gain ** 2) / 3600.0
+        per_hour = np.concatenate([np.full(3, self.drift_offset_g), np.full(3, self.drift_gain)])
+        self._q = (per_hour * np.concatenate([sens, sens])) ** 2 / 3600.0
+        self._q_on = bool(np.any(self._q > 0))
+        if memory_s is None:
+            memory_s = (3600.0 * WINDOW_NOISE_G ** 2 / (3600.0 * self._q_res)
+                        if self._q_res > 0 else math.inf)
+        memory_s = float(memory_s)
+        if not memory_s > 0:
+            raise ValueError(f'memory_s must be > 0, got {memory_s!r}')
+        self.memory_s = memory_s
+        self._diag = np.diag_indices(6)
+        self._prior_fast = (tuple(self.prior.mean.offset.tolist()),
+                            tuple(self.prior.mean.sensitivity.tolist()))
+        self._prior_sens = self.prior.mean.sensitivity.copy()
+        self._map_scale = np.concatenate([sens, sens])
+        self._map_scale_list = self._map_scale.tolist()
+        self._h = np.empty(6)
+        self._ph = np.empty(6)
+        self._reset()
+
+    def _reset(self):
+        self._theta = self.prior.theta.copy()
+        self._cov = np.diag(self.prior.std ** 2)
+        self._bins = _FadingBins(self.bins_per_face, BIN_OUTLIER_G * self._scale,
+                                 self.memory_s)
+        self._first_t = None
+        self._last_t = None
+        self._next_refit = FIRST_REFIT_WINDOWS
+        self._next_full = FIRST_REFIT_WINDOWS
+        self._last_refit = 0
+        self._refit_wanted = False
+        self._last_full = 0
+        self._full_wanted = False
+        self._cross = np.zeros(3)
+        self._held = None
+        self._held_var, self._held_t = 0.0, 0.0
+        self._dev_sum = 0.0
+        self._map_theta = self._theta.copy()
+        self._map_theta_list = self._map_theta.tolist()
+        self._recent = np.zeros((self.recent_windows, 3))
+        self._recent_n = 0
+        self._recent_pos = 0
+        self._map = None
+        self._reason = None
+        self.counts = {'windows': 0, 'passive': 0, 'used': 0, 'rejected_motion': 0,
+                       'rejected_norm': 0, 'rejected_bad': 0, 'outliers': 0, 'refits': 0,
+                       'quick_refits': 0, 'refits_refused': 0}
+
+    @classmethod
+    def from_config(cls, config, prior):
+        """Return a learner set up from a ``PipelineConfig``.
+
+        Uses its ``offset_std_g`` and ``gain_std`` (a sensor profile's spread, one value or
+        three; None: the spread the prior's source gives), ``drift_offset_g``,
+        ``drift_gain`` and ``rate_hz`` when it has them.
+        """
+        def get(name, default):
+            value = getattr(config, name, default)
+            return default if value is None else value
+        return cls(prior, offset_std_g=getattr(config, 'offset_std_g', None),
+                   gain_std=getattr(config, 'gain_std', None),
+                   drift_offset_g=float(get('drift_offset_g', DRIFT_OFFSET_G)),
+                   drift_gain=float(get('drift_gain', DRIFT_GAIN)),
+                   rate_hz=float(get('rate_hz', 20.0)))
+
+    # -- learning ------------------------------------------------------------------------------
+    def on_window(self, window):
+        """Learn from one closed window of the detector (active windows are only counted)."""
+        self.counts['windows'] += 1
+        if getattr(window, 'active', True):
+            return
+        self.counts['passive'] += 1
+        samples = window.samples
+        if not isinstance(samples, np.ndarray) or samples.dtype != np.float64:
+            samples = np.asarray(samples, dtype=float)
+        if samples.ndim != 2 or samples.shape[1] != 3 or samples.shape[0] < 1 \
+                or not np.isfinite(samples).all():
+            self.counts['rejected_bad'] += 1
+            return
+        dev = float(window.deviation)
+        if self.max_deviation_g is not None and not dev / self._scale < self.max_deviation_g:
+            self.counts['rejected_motion'] += 1
+            return
+        if self.statistic == 'midmean':   # robust_vectors' midmean, without its checks
+            vec = midmean(samples).tolist()
+        else:
+            vec = robust_vectors(samples[None], self.statistic)[0].tolist()
+        (o0, o1, o2), (s0, s1, s2) = self._prior_fast
+        g0, g1, g2 = (vec[0] - o0) / s0, (vec[1] - o1) / s1, (vec[2] - o2) / s2
+        # the norm band under the current estimate (as the batch fit judges it again under
+        # its fit: a datasheet-sized offset puts good windows past the band under the
+        # prior); the direction bin under the prior, so a bin stays one direction
+        t0, t1, t2, u0, u1, u2 = self._theta_list
+        c0, c1, c2 = (vec[0] - t0) / u0, (vec[1] - t1) / u1, (vec[2] - t2) / u2
+        norm = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+        if not NORM_BAND_G[0] < norm < NORM_BAND_G[1]:
+            self.counts['rejected_norm'] += 1
+            return
+        self.counts['used'] += 1
+        used = self.counts['used']
+        t = (int(getattr(window, 'start', 0)) + 0.5 * samples.shape[0]) / self.rate_hz
+        if self._first_t is None:
+            self._first_t = t
+        if self._last_t is not None and self._q_on and t > self._last_t:
+            self._cov[self._diag] += self._q * (t - self._last_t)
+        self._last_t = t
+        index = direction_bin_one(g0, g1, g2, self.bins_per_face)
+        # the window's share of its direction's information, from the windows ever seen
+        # there (a bin's model error is shared by all its windows, however old)
+        if self._bins.bins.weight[index] <= 0:
+            self._full_wanted = True   # a new direction: the posterior's shape may change
+        z = self._update(vec, self._measurement_var(self._bins.weight_now(index, t)))
+        self._bins.add(index, vec, t)
+        self._dev_sum += dev
+        self._recent[self._recent_pos] = vec
+        self._recent_pos = (self._recent_pos + 1) % self.recent_windows
+        self._recent_n = min(self._recent_n + 1, self.recent_windows)
+        if z > INNOVATION_GATE and used - self._last_refit >= REFIT_MIN_GAP:
+            self._refit_wanted = True
+        if used >= self._next_full or (self._full_wanted and used - self._last_full
+                                       >= max(REFIT_MIN_GAP, used // 4)):
+            self.refit()
+        elif used >= self._next_refit or self._refit_wanted:
+            self._quick_refit()
+
+    @staticmethod
+    def _measurement_var(count):
+        """Return the noise variance (g^2) of a window that finds ``count`` before it in its bin.
+
+        The window's information is the increase of its bin's information,
+        ``1 / (s_w^2 / (n + 1) + s_m^2) - 1 / (s_w^2 / n + s_m^2)``: summed over a bin's
+        windows it is the batch fit's ``1 / (s_w^2 / n + s_m^2)``.
+        """
+        sw2, sm2 = WINDOW_NOISE_G ** 2, MODEL_NOISE_G ** 2
+        gain = 1.0 / (sw2 / (count + 1.0) + sm2)
+        if count > 0:
+            gain -= 1.0 / (sw2 / count + sm2)
+        return 1.0 / max(gain, 1e-12)
+
+    def _update(self, vec, var):
+        """One EKF update with one window's norm; return its normalised innovation.
+
+        Plain floats for the 6-vectors, one preallocated 6x6 array for the covariance.
+        """
+        cov, h, ph = self._cov, self._h, self._ph
+        t0, t1, t2, s0, s1, s2 = self._theta_list
+        x0, x1, x2 = (vec[0] - t0) / s0, (vec[1] - t1) / s1, (vec[2] - t2) / s2
+        norm = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+        h0, h1, h2 = -x0 / (norm * s0), -x1 / (norm * s1), -x2 / (norm * s2)
+        hs = (h0, h1, h2, h0 * x0, h1 * x1, h2 * x2)
+        h[:] = hs
+        np.dot(cov, h, out=ph)
+        p = ph.tolist()
+        s = var + sum(a * b for a, b in zip(hs, p))
+        innov = 1.0 - norm
+        z = abs(innov) / math.sqrt(s)
+        if z > INNOVATION_GATE and abs(innov) > 0.02:
+            s *= z / INNOVATION_GATE   # Huber on the normalised innovation
+            self.counts['outliers'] += 1
+        k = innov / s
+        held = self._held
+        if held is not None:
+            # a profiled offset is a consider state (Schmidt): its uncertainty enters the
+            # others' gains, but it is moved only by full refits (its posterior is not
+            # Gaussian; a linear update along its second-order measurement misleads)
+            keep = p[held]
+            p[held] = 0.0
+        new = [a + b * k for a, b in zip(self._theta_list, p)]
+        if not all(math.isfinite(v) for v in new) or not (
+                new[3] * s0 > 0 and new[4] * s1 > 0 and new[5] * s2 > 0):
+            self.counts['outliers'] += 1
+            return z
+        self._theta_list = new
+        self._theta[:] = new
+        ph *= 1.0 / math.sqrt(s)
+        cov -= np.multiply.outer(ph, ph)
+        if held is not None:
+            cov[held, held] += keep * keep / s
+        if self.counts['used'] % 64 == 0:
+            cov += cov.T
+            cov *= 0.5
+            self._map = None
+        # the applied map is rebuilt when it moved by 0.1 mg (or every 64 windows)
+        if self._map is not None:
+            ref = self._map_theta_list
+            for a, b, c in zip(new, ref, self._map_scale_list):
+                if abs(a - b) > 1e-4 * c:
+                    self._map = None
+                    break
+        return z
+
+    def _prior_now(self, t):
+        """Return the prior widened by the random walk since the first used window."""
+        if not self._q_on or self._first_t is None or t <= self._first_t:
+            return self.prior
+        hours = (t - self._first_t) / 3600.0
+        off = np.sqrt(self.prior.offset_std_g ** 2 + self.drift_offset_g ** 2 * hours)
+        gain = np.sqrt(self.prior.gain_std ** 2 + self.drift_gain ** 2 * hours)
+        return Prior(self.prior.mean, off, gain, self.prior.source)
+
+    def _schedule(self, full):
+        used = self.counts['used']
+        self._last_refit = used
+        self._refit_wanted = False
+        if full:
+            self._full_wanted = False
+            self._last_full = used
+            self._next_full = (min(2 * used, FULL_REFIT_EARLY) if used < FULL_REFIT_EARLY
+                               else used + FULL_REFIT_WINDOWS)
+            self._next_full = max(self._next_full, used + 1)
+        self._next_refit = min(used + QUICK_REFIT_WINDOWS, self._next_full)
+
+    def refit(self):
+        """Re-estimate from the bins with the batch fit; reset the filter to its posterior.
+
+        Data that contradict the model leave the filter as it is (counted in
+        ``refits_refused``, the reason in :meth:`quality`).
+        """
+        self._schedule(True)
+        if self._last_t is None:
+            return
+        t = self._last_t
+        self.counts['refits'] += 1
+        bins = self._bins.for_fit(t, self._q_res)
+        try:
+            cal = fit_bins(bins, self._prior_now(t), start=self._theta)
+        except InsufficientDataError as exc:
+            self.counts['refits_refused'] += 1
+            self._reason = str(exc)
+            return
+        self._reason = None
+        theta = np.concatenate([cal.offset, cal.sensitivity])
+        cov = np.asarray(cal.info['covariance'], dtype=float)
+        if not (np.all(np.isfinite(theta)) and np.all(np.isfinite(cov))):
+            self.counts['refits_refused'] += 1
+            return
+        self._theta = theta
+        self._cov = 0.5 * (cov + cov.T)
+        self._cross = np.asarray(cal.info.get('cross_axis_xy_xz_yz', np.zeros(3)), dtype=float)
+        axis = cal.info.get('profiled_axis')
+        self._held = None if axis is None else _AXIS_NAMES.index(axis)
+        if self._held is not None:
+            self._held_var, self._held_t = float(self._cov[self._held, self._held]), t
+        self._map = None
+
+    def _quick_refit(self):
+        """Refit from the bins: a few warm-started MAP steps, Laplace's covariance.
+
+        A profiled offset is held where it is (and keeps at least its last full
+        posterior's variance). Corrects the tracker's linearisation and follows the bins'
+        forgetting means at a fraction of a full refit's cost.
+        """
+        self._schedule(False)
+        if self._last_t is None:
+            return
+        t = self._last_t
+        bins = self._bins.for_fit(t, self._q_res)
+        idx, weight, mean, cov = bins.summary()
+        if idx.size == 0:
+            return
+        self.counts['quick_refits'] += 1
+        pt, ps_free = _full(self._prior_now(t))
+        ps = ps_free
+        start = np.concatenate([self._theta, self._cross])
+        if self._held is not None:
+            pt, ps = pt.copy(), ps_free.copy()
+            pt[self._held] = start[self._held]
+            ps[self._held] *= 1e-6
+        theta, info, resid, _ = _map_fit(start, pt, ps, mean, cov, weight,
+                                         max_iter=QUICK_REFIT_ITERATIONS, tol=1e-7)
+        if not (np.all(np.isfinite(theta)) and np.all(theta[3:6] * self._prior_sens > 0)):
+            self.counts['refits_refused'] += 1
+            return
+        # Laplace's covariance at the (conditional) MAP, with the noise scale of fit_bins;
+        # a held (profiled) offset keeps at least its last full posterior's variance, plus
+        # the random walk since, its correlations unchanged
+        post = posterior_covariance(info, ps_free, _noise_scale(resid, weight))[:6, :6]
+        if self._held is not None:
+            a = self._held
+            floor = self._held_var + self._q[a] * max(t - self._held_t, 0.0)
+            if floor > post[a, a] > 0:
+                r = math.sqrt(floor / post[a, a])
+                post[a, :] *= r
+                post[:, a] *= r
+        if not np.all(np.isfinite(post)):
+            self.counts['refits_refused'] += 1
+            return
+        self._theta = theta[:6].copy()
+        self._cross = theta[6:9].copy()
+        self._cov = 0.5 * (post + post.T)
+        self._map = None
+
+    # -- reading ----------------------------------------------------------------------------
+    def noise_g(self):
+        """Return the per-axis sample noise (g rms) seen in the used still windows.
+
+        From the windows' mean absolute deviation (the detector's ``m_i``, input units),
+        times sqrt(pi / 2) for Gaussian noise; one count's quantisation before any window.
+        """
+        sens = np.abs(self._theta[3:])
+        used = self.counts['used']
+        if used == 0 or self._dev_sum <= 0:
+            return (np.sqrt(1.0 / 12.0) / sens).tolist()
+        return (math.sqrt(math.pi / 2.0) * self._dev_sum / used / sens).tolist()
+
+    def calibration(self):
+        """Return the current posterior map, or None before the first used still window.
+
+        (Before any still window the posterior is the prior itself, which the pipeline
+        applies as it is.)
+        """
+        if self.counts['used'] == 0:
+            return None
+        return self._posterior_map()
+
+    @property
+    def _theta(self):
+        return self._theta_arr
+
+    @_theta.setter
+    def _theta(self, value):
+        self._theta_arr = np.array(value, dtype=float).reshape(6)
+        self._theta_list = self._theta_arr.tolist()
+
+    def _posterior_map(self):
+        if self._map is None:
+            self._snapshot = (self._theta.copy(), self._cov.copy(), self.noise_g())
+            self._map = self._build(*self._snapshot)
+            self._map_theta = self._snapshot[0]
+            self._map_theta_list = self._map_theta.tolist()
+        return self._map
+
+    def _build(self, theta, cov, noise):
+        info = posterior_info(self.prior, theta, cov, {'noise_g': list(noise),
+                                                       'accepted': True})
+        learned = np.asarray(info['learned'])
+        identified = tuple(bool(learned[i] > 0.5 and learned[i + 3] > 0.5) for i in range(3))
+        return CalibrationMap(theta[:3], theta[3:], method='gravity', identified=identified,
+                              info=info)
+
+    def _recent_vectors(self):
+        return self._recent[:self._recent_n]
+
+    def quality(self):
+        """Return the live quality figure (JSON-ready dict).
+
+        Keys: ``error_before_g`` (the prior) and ``error_after_g`` (the current map) over
+        the recent still windows; ``offset_sd_g``, ``gain_sd`` and ``learned`` per axis
+        and parameter; ``prior_source``; ``bins``; the window and refit counters;
+        ``accepted``; and ``reason`` when the last refit was refused or most recent
+        windows were outliers (the data contradict the model).
+        """
+        recent = self._recent_vectors()
+        cal = self._posterior_map()
+        out = {'error_before_g': calibration_error(recent, self.prior.mean),
+               'error_after_g': calibration_error(recent, cal),
+               'recent_windows': int(recent.shape[0]), 'prior_source': self.prior_source,
+               'offset_sd_g': cal.info['offset_sd_g'], 'gain_sd': cal.info['gain_sd'],
+               'learned': cal.info['learned'], 'accepted': True,
+               'bins': int(self._bins.bins.occupied.size), 'memory_s': self.memory_s}
+        out.update(self.counts)
+        used = self.counts['used']
+        if self._reason is not None:
+            out['accepted'] = False
+            out['reason'] = self._reason
+        elif used >= 32 and self.counts['outliers'] > 0.5 * used:
+            out['accepted'] = False
+            out['reason'] = ('most still windows are outliers of the model: they are not '
+                             'gravity seen through a per-axis map')
+        return out
+
+    # -- state --------------------------------------------------------------------------------
+    def get_state(self):
+        """Return everything learned as a JSON-ready dict."""
+        return {'version': _STATE_VERSION, 'kind': 'gravity',
+                'prior': self.prior.to_dict(), 'theta': self._theta.tolist(),
+                'covariance': self._cov.tolist(), 'bins': self._bins.to_dict(),
+                'first_t': self._first_t, 'last_t': self._last_t,
+                'schedule': [self._next_refit, self._next_full, self._last_refit,
+                             bool(self._refit_wanted), self._last_full,
+                             bool(self._full_wanted)],
+                'cross': self._cross.tolist(), 'held': self._held,
+                'held_var': [self._held_var, self._held_t],
+                'reason': self._reason, 'deviation_sum': self._dev_sum,
+                'recent': self._recent_vectors().tolist(), 'counts': dict(self.counts),
+                'map': None if self._map is None or self.counts['used'] == 0 else {
+                    'theta': self._snapshot[0].tolist(), 'covariance':
+                    self._snapshot[1].tolist(), 'noise_g': list(self._snapshot[2])}}
+
+    def set_state(self, state):
+        """Restore a state from :meth:`get_state`; raises StateError when it is bad."""
+        try:
+            if state.get('kind') != 'gravity' or state.get('version') != _STATE_VERSION:
+                raise ValueError('not a gravity learner state of version '
+                                 f'{_STATE_VERSION}')
+            theta = np.asarray(state['theta'], dtype=float).reshape(6)
+            cov = np.asarray(state['covariance'], dtype=float).reshape(6, 6)
+            bins = _FadingBins(self.bins_per_face, BIN_OUTLIER_G * self._scale, self.memory_s)
+            bins.load(state['bins'])
+            dev_sum = float(state['deviation_sum'])
+            recent = np.asarray(state['recent'], dtype=float).reshape(-1, 3)
+            counts = {k: int(v) for k, v in dict(state['counts']).items()}
+            next_refit, next_full, last_refit, wanted, last_full, full_wanted = \
+                state['schedule']
+            last_full, full_wanted = int(last_full), bool(full_wanted)
+            next_refit, next_full = int(next_refit), int(next_full)
+            last_refit, wanted = int(last_refit), bool(wanted)
+            cross = np.asarray(state['cross'], dtype=float).reshape(3)
+            held = state.get('held')
+            held = None if held is None else int(held)
+            if held is not None and held not in (0, 1, 2):
+                raise ValueError('held axis out of range')
+            held_var, held_t = (float(v) for v in state['held_var'])
+            reason = state.get('reason')
+            reason = None if reason is None else str(reason)
+            times = [None if state.get(k) is None else float(state[k])
+                     for k in ('first_t', 'last_t')]
+            snap = state.get('map')
+            if snap is not None:
+                snap = (np.asarray(snap['theta'], dtype=float).reshape(6),
+                        np.asarray(snap['covariance'], dtype=float).reshape(6, 6),
+                        [float(v) for v in snap['noise_g']][:3])
+                if not (np.all(np.isfinite(snap[0])) and np.all(np.isfinite(snap[1]))
+                        and len(snap[2]) == 3):
+                    raise ValueError('map snapshot must be finite')
+            arrays = (theta, cov, recent, cross, np.array([dev_sum, held_var, held_t]),
+                      np.array([v for v in times if v is not None]))
+            if not all(np.all(np.isfinite(a)) for a in arrays):
+                raise ValueError('values must be finite')
+            if not np.all(theta[3:] * self.prior.theta[3:] > 0) \
+                    or np.any(np.diag(cov) <= 0) or min(next_refit, next_full) < 1 \
+                    or last_refit < 0:
+                raise ValueError('sensitivity sign, covariance or schedule out of range')
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise StateError(f'bad gravity learner state: {exc}') from None
+        self._reset()
+        self._theta, self._cov, self._bins = theta, 0.5 * (cov + cov.T), bins
+        self._dev_sum = dev_sum
+        self._first_t, self._last_t = times
+        self._next_refit, self._next_full = next_refit, next_full
+        self._last_refit, self._refit_wanted = last_refit, wanted
+        self._last_full, self._full_wanted = last_full, full_wanted
+        self._cross, self._held = cross, held
+        self._held_var, self._held_t = held_var, held_t
+        self._reason = reason
+        recent = recent[-self.recent_windows:]
+        self._recent[:recent.shape[0]] = recent
+        self._recent_n = recent.shape[0]
+        self._recent_pos = recent.shape[0] % self.recent_windows
+        self.counts.update(counts)
+        if snap is not None:
+            self._snapshot = snap
+            self._map = self._build(*snap)
+            self._map_theta = snap[0]
+            self._map_theta_list = snap[0].tolist()

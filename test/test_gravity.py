@@ -375,8 +375,10 @@ def test_random_walk_follows_a_drifting_offset():
     second, _ = make_raw(poses, rng, cal=moved, windows_per_pose=10)
     raw = np.vstack([first, second])
     m = detect_activity(raw, W, S).m
-    static = GravityLearner(NOMINAL, drift_offset_g=0.0, drift_gain=0.0)
-    drifting = GravityLearner(NOMINAL, drift_offset_g=0.2, drift_gain=0.01)
+    # the model held (the 9-parameter one) so that only the random walk differs
+    kw = {'model': 'offset+gain+cross'}
+    static = GravityLearner(NOMINAL, drift_offset_g=0.0, drift_gain=0.0, **kw)
+    drifting = GravityLearner(NOMINAL, drift_offset_g=0.2, drift_gain=0.01, **kw)
     for win in window_stream(raw, m):
         static.on_window(win)
         drifting.on_window(win)

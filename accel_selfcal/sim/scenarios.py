@@ -4,6 +4,7 @@
 the scenario picks what the wearer does (stream ``[seed, crc32(scenario)]``) and the noise
 (``[seed, crc32(scenario), 1]``), so the same seed in two scenarios is the same sensor.
 """
+import dataclasses
 import math
 import zlib
 
@@ -53,7 +54,7 @@ _MAX_SAMPLES = 200_000_000
 SENSORS = ('zstar', 'generic_si')
 
 
-def simulate(scenario, seed=0, duration=None, rate_hz=20.0, sensor='zstar'):
+def simulate(scenario, seed=0, duration=None, rate_hz=20.0, sensor='zstar', cross_axis=1.0):
     """Return a simulated recording of ``scenario`` by the sensor that ``seed`` picks.
 
     Parameters
@@ -80,6 +81,9 @@ def simulate(scenario, seed=0, duration=None, rate_hz=20.0, sensor='zstar'):
         A :class:`~accel_selfcal.sim.sensor.SensorParams` is used as the (ZSTAR) sensor
         instead of the one ``seed`` picks (the seed still picks the wearer and the noise):
         e.g. a sensor drawn from a calibration prior.
+    cross_axis : float
+        Scales the sensor's cross-axis terms (the off-diagonal of its matrix): 1 as drawn,
+        0 a sensor without them, 2 the spread doubled. Finite and >= 0.
 
     Returns
     -------
@@ -111,6 +115,7 @@ def simulate(scenario, seed=0, duration=None, rate_hz=20.0, sensor='zstar'):
                          f'not {sensor!r}')
     else:
         params = draw_sensor(seed) if sensor == 'zstar' else draw_generic_sensor(seed)
+    params = scaled_cross_axis(params, cross_axis)
     code = zlib.crc32(scenario.encode())
     wearer = np.random.default_rng([int(seed), code])
     noise_rng = np.random.default_rng([int(seed), code, 1])
@@ -159,6 +164,17 @@ def simulate(scenario, seed=0, duration=None, rate_hz=20.0, sensor='zstar'):
     return Recording(t_ns=_stamps(n, rate), raw=raw, truth_g=truth, labels=labels,
                      factory=params.factory_calibration(),
                      true_calibration=params.true_calibration(), rate_hz=rate, meta=meta)
+
+
+def scaled_cross_axis(params, factor):
+    """Return ``params`` with its cross-axis terms times ``factor`` (the same if 1)."""
+    factor = float(factor)
+    if not (math.isfinite(factor) and factor >= 0):
+        raise ValueError(f'cross_axis must be finite and >= 0, got {factor!r}')
+    if factor == 1.0:
+        return params
+    eye = np.eye(3)
+    return dataclasses.replace(params, cross_axis=eye + factor * (params.cross_axis - eye))
 
 
 def temperature_c(recording):

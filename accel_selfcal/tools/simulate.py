@@ -29,6 +29,9 @@ def add_arguments(parser):
     parser.add_argument('--sensor', choices=('zstar', 'generic_si'), default='zstar',
                         help='zstar: 8-bit counts (default); generic_si: a consumer MEMS '
                              'accelerometer already in m/s^2 (try --rate 100)')
+    parser.add_argument('--cross-axis', type=float, default=1.0, metavar='K',
+                        help="scale the sensor's cross-axis terms: 1 as drawn (default), "
+                             '0 a sensor without them, 2 their spread doubled')
     parser.add_argument('--force', action='store_true',
                         help='replace an existing bag at --out')
 
@@ -44,7 +47,8 @@ def run(args):
             raise BagError(f'{out} exists; use --force to replace it')
         remove_bag(out)
     recording = simulate(args.scenario, seed=args.seed, duration=args.duration,
-                         rate_hz=args.rate, sensor=args.sensor)
+                         rate_hz=args.rate, sensor=args.sensor,
+                         cross_axis=args.cross_axis)
     write_recording(out, recording)
     sys.stderr.write(f'simulate: wrote {out} ({len(recording)} samples, '
                      f'{len(recording) / recording.rate_hz:.0f} s of {args.scenario}, '

@@ -63,9 +63,18 @@ class BinSet:
     outlier_scale : float
         Distance from a bin's mean (input units) past which a new vector is down-weighted
         (Huber weight ``outlier_scale / distance``).
+    bands : int
+        Temperature bands per direction (1: no temperature). With more, bin ``k`` is
+        direction ``k // bands`` in band ``k % bands``, and :attr:`temperature` holds each
+        bin's mean temperature less :attr:`reference_degc` (set by the caller).
     """
 
-    def __init__(self, bins_per_face=6, outlier_scale=1.0):
+    def __init__(self, bins_per_face=6, outlier_scale=1.0, bands=1):
+        self.bands = int(bands)
+        if self.bands < 1:
+            raise ValueError(f'bands must be >= 1, got {bands}')
+        self.temperature = None
+        self.reference_degc = None
         self.bins_per_face = int(bins_per_face)
         if not 1 <= self.bins_per_face <= 16:
             raise ValueError(f'bins_per_face must be in 1..16, got {bins_per_face}')
@@ -79,7 +88,7 @@ class BinSet:
     @property
     def capacity(self):
         """Return the maximum number of bins."""
-        return 6 * self.bins_per_face ** 2
+        return 6 * self.bins_per_face ** 2 * self.bands
 
     @property
     def occupied(self):
@@ -148,6 +157,23 @@ class BinSet:
         self.count = np.bincount(indices, minlength=size).astype(np.int64)
         self.mean = mean
         self.m2 = m2
+
+    def add_temperatures(self, indices, temperature_degc, reference_degc):
+        """Set each occupied bin's mean temperature (degC less ``reference_degc``).
+
+        ``indices`` and ``temperature_degc`` are those of the vectors of :meth:`add_many`
+        (a plain mean per bin: the band is narrow, and one outlier's degC moves it little).
+        """
+        indices = np.asarray(indices, dtype=np.int64)
+        temp = np.asarray(temperature_degc, dtype=float) - float(reference_degc)
+        count = np.bincount(indices, minlength=self.capacity)
+        total = np.bincount(indices, weights=temp, minlength=self.capacity)
+        self.temperature = total / np.maximum(count, 1)
+        self.reference_degc = float(reference_degc)
+
+    def groups(self, idx):
+        """Return each of bins ``idx``'s direction as a group number 0..G-1."""
+        return np.unique(np.asarray(idx) // self.bands, return_inverse=True)[1].reshape(-1)
 
     def summary(self):
         """Return ``(index, weight, mean, covariance)`` of the occupied bins."""

@@ -23,33 +23,78 @@ CROSS_AXIS_STD = 0.025 / math.sqrt(2.0)
 _AXIS_NAMES = ('x', 'y', 'z')
 
 
-def _full(prior):
-    """Return the prior mean and std of all 9 parameters (6 of the map, 3 cross-axis)."""
-    return (np.concatenate([prior.theta, np.zeros(3)]),
-            np.concatenate([prior.std, np.full(3, CROSS_AXIS_STD)]))
+#: Prior std of each axis's temperature slopes (van Hees et al. 2014's temperature term):
+#: the offset's in g per degC and the sensitivity's, relative, per degC. Twice the MMA7260Q
+#: datasheet's typical coefficients (zero-g 2 mg/degC, sensitivity 0.03 %/degC) as one
+#: sigma: "typical" is no bound, and a prior too narrow pulls a slope the data do determine
+#: (a recording over many degC) toward 0 with false confidence.
+TEMP_OFFSET_STD_G = 0.004
+TEMP_GAIN_STD = 0.0006
+
+#: Own error of a temperature band's bin mean, g: a still sensor's 8-bit reading sits on
+#: one count while the temperature slides its true value across it, so the band means of
+#: one direction follow a staircase, +-1/2 count (43 mg at 4 g) about the truth: 1 count
+#: / sqrt(12) = 12 mg, independent from band to band (measured: the simulator's drift
+#: scenario at the true map shows this sawtooth). For a finer converter it is generous.
+BAND_NOISE_G = 0.012
+
+#: Indices of the parameter vector: offsets, sensitivities (raw units), the symmetric
+#: cross-axis terms (S_xy, S_xz, S_yz), then with a temperature term the offsets' slopes
+#: (raw units per degC) and the sensitivities' relative slopes (per degC).
+OFFSETS, GAINS, CROSS = (0, 1, 2), (3, 4, 5), (6, 7, 8)
+TEMP_OFFSETS, TEMP_GAINS = (9, 10, 11), (12, 13, 14)
 
 
-def _residuals(theta, mean, cov, with_jacobian=True):
-    """Return sphere residuals (g) of the bins and their Jacobian (B, 9).
+def _full(prior, temperature=False):
+    """Return the prior mean and std of all parameters.
+
+    9 values: 6 of the map and the 3 cross-axis terms; with ``temperature`` 15, the 6
+    temperature slopes after them (mean 0; std :data:`TEMP_OFFSET_STD_G` in raw units,
+    :data:`TEMP_GAIN_STD`).
+    """
+    mean = np.concatenate([prior.theta, np.zeros(3)])
+    std = np.concatenate([prior.std, np.full(3, CROSS_AXIS_STD)])
+    if not temperature:
+        return mean, std
+    sens = np.abs(prior.mean.sensitivity)
+    return (np.concatenate([mean, np.zeros(6)]),
+            np.concatenate([std, TEMP_OFFSET_STD_G * sens, np.full(3, TEMP_GAIN_STD)]))
+
+
+def _residuals(theta, mean, cov, with_jacobian=True, dt=None):
+    """Return sphere residuals (g) of the bins and their Jacobian (B, len(theta)).
 
     ``theta`` = offsets, sensitivities (raw units) and the symmetric cross-axis terms
     ``(S_xy, S_xz, S_yz)``: the norm of ``(I + E)^-1 x`` is ``|x| - x^T S x / |x|`` to
     first order in ``E``, with ``S = (E + E^T) / 2`` (the antisymmetric part is a
-    rotation, invisible in norms). ``with_jacobian=False`` returns ``(residuals, None)``
-    (a line search's trial costs need no Jacobian).
+    rotation, invisible in norms). With 15 values and ``dt`` (each bin's temperature less
+    the reference, degC) the map of bin ``b`` is ``offset + a dt_b`` and
+    ``sensitivity (1 + c dt_b)`` (``a`` = theta[9:12], ``c`` = theta[12:15]).
+    ``with_jacobian=False`` returns ``(residuals, None)`` (a line search's trial costs
+    need no Jacobian).
     """
     offset, sens = theta[:3], theta[3:6]
     full = len(theta) >= 9   # 6 values: no cross-axis
-    x = (mean - offset) / sens
+    warm = len(theta) >= 15 and dt is not None
+    if warm:
+        dtc = np.asarray(dt, dtype=float)[:, None]
+        factor = 1.0 + theta[12:15] * dtc
+        sens_b = sens * factor
+        x = (mean - offset - theta[9:12] * dtc) / sens_b
+    else:
+        x = (mean - offset) / sens
     norm = np.sqrt(np.einsum('bi,bi->b', x, x))
     norm = np.maximum(norm, 1e-9)
     u = x / norm[:, None]
     # second-order correction for the spread of directions inside a bin: the mean of
     # norm(x) over the bin is norm(mean x) + tr(P C P) / (2 norm), P = I - u u^T, with
     # C the bin's covariance in calibrated units (cov / (s s^T)): tr C - u^T C u
-    inv = 1.0 / sens
+    inv = 1.0 / sens_b if warm else 1.0 / sens
     v = u * inv
-    trace = np.diagonal(cov, axis1=1, axis2=2) @ (inv * inv)
+    if warm:
+        trace = np.einsum('bi,bi->b', np.diagonal(cov, axis1=1, axis2=2), inv * inv)
+    else:
+        trace = np.diagonal(cov, axis1=1, axis2=2) @ (inv * inv)
     radial = np.einsum('bi,bij,bj->b', v, cov, v)
     pairs = np.stack([x[:, 0] * x[:, 1], x[:, 0] * x[:, 2], x[:, 1] * x[:, 2]], axis=1)
     resid = norm - 1.0 + 0.5 * (trace - radial) / norm
@@ -57,11 +102,16 @@ def _residuals(theta, mean, cov, with_jacobian=True):
         resid -= 2.0 * (pairs @ theta[6:9]) / norm
     if not with_jacobian:
         return resid, None
-    jac = np.empty((mean.shape[0], 9 if full else 6))
+    jac = np.zeros((mean.shape[0], len(theta) if full else 6))
     jac[:, :3] = -v
-    jac[:, 3:6] = -v * x
+    if warm:
+        jac[:, 3:6] = -u * x / sens
+        jac[:, 9:12] = -v * dtc
+        jac[:, 12:15] = -u * x * dtc / factor
+    else:
+        jac[:, 3:6] = -v * x
     if full:
-        jac[:, 6:] = -2.0 * pairs / norm[:, None]
+        jac[:, 6:9] = -2.0 * pairs / norm[:, None]
     return resid, jac
 
 

@@ -40,17 +40,25 @@ def calibration_error(raw_vectors, cal):
     return float(np.mean(np.abs(kernels.row_norms(cal.apply(vec)) - 1.0)))
 
 
-def bins_error(bins, cal):
+def bins_error(bins, cal, theta=None):
     """Return GGIR's calibration error (g) of the windows summarised in ``bins`` under ``cal``.
 
     Each bin counts with its weight; its mean ``abs(norm - 1)`` is taken at the bin's mean
-    with the second-order correction for the spread of directions inside it.
+    with the second-order correction for the spread of directions inside it. ``theta``
+    (15 values, with temperature slopes) evaluates each bin at its own temperature
+    (``bins.temperature``); the cross-axis terms are not applied either way.
     """
     idx, weight, mean, cov = bins.summary()
     if idx.size == 0:
         return 0.0
-    theta = np.concatenate([cal.offset, cal.sensitivity, np.zeros(3)])
-    resid, _ = _residuals(theta, mean, cov, with_jacobian=False)
+    dt = None
+    if theta is not None and len(theta) >= 15 and bins.temperature is not None:
+        theta = np.asarray(theta, dtype=float).copy()
+        theta[6:9] = 0.0
+        dt = bins.temperature[idx]
+    else:
+        theta = np.concatenate([cal.offset, cal.sensitivity, np.zeros(3)])
+    resid, _ = _residuals(theta, mean, cov, with_jacobian=False, dt=dt)
     return float(np.sum(weight * np.abs(resid)) / np.sum(weight))
 
 

@@ -9,9 +9,10 @@ import numpy as np
 from accel_selfcal.core.calibration import CalibrationMap
 from accel_selfcal.core.errors import InsufficientDataError, StateError
 from accel_selfcal.core.gravity.bins import BIN_OUTLIER_G, BinSet, direction_bin_one
-from accel_selfcal.core.gravity.fit import _map_fit, _noise_scale, fit_bins, posterior_covariance
-from accel_selfcal.core.gravity.model import (_AXIS_NAMES, MODEL_NOISE_G, WINDOW_NOISE_G,
-                                              _full)
+from accel_selfcal.core.gravity.choice import MODELS, candidates, reported
+from accel_selfcal.core.gravity.fit import _map_fit, _noise_scale, consider_covariance, fit_bins
+from accel_selfcal.core.gravity.model import (_AXIS_NAMES, GAINS, MODEL_NOISE_G,
+                                              WINDOW_NOISE_G, _full)
 from accel_selfcal.core.gravity.posterior import (_as_prior, calibration_error,
                                                   posterior_info)
 from accel_selfcal.core.priors import Prior
@@ -27,7 +28,9 @@ DRIFT_GAIN = 0.003
 #: outlier: down-weighted (Huber on the normalised innovation).
 INNOVATION_GATE = 3.0
 
-_STATE_VERSION = 3
+_STATE_VERSION = 4
+#: Older states this build still reads (their model: the 9-parameter one of then).
+_STATE_VERSIONS_READ = (3, 4)
 
 
 #: The streaming learner refits from its bins with the batch fit (:func:`fit_bins`,
@@ -45,6 +48,9 @@ QUICK_REFIT_WINDOWS = 128
 REFIT_MIN_GAP = 16
 #: Gauss-Newton iterations of a quick refit (warm-started: one or two suffice).
 QUICK_REFIT_ITERATIONS = 2
+#: Temperature bands (1 degC each, centred on the first temperature seen; the ends take
+#: what lies beyond) of the streaming learner's direction x band bins.
+STREAM_BANDS = 48
 
 
 class _FadingBins:
@@ -189,13 +195,27 @@ class GravityLearner:
         Time constant of the bins' means (s). Default: the time in which the random walk
         moves one window's noise, ``WINDOW_NOISE_G**2 / (drift_offset_g**2 +
         drift_gain**2)`` hours (2.4 min with the defaults); infinite for a static sensor.
+    model : str
+        ``'auto'``: each full refit chooses the model from the data (:mod:`.choice`); the
+        quick refits and the filter keep it (a gain outside it is a consider state: its
+        variance enters the others' gains, it is not moved). Or one of
+        :data:`~accel_selfcal.core.gravity.choice.MODELS`.
+
+    Temperature: :meth:`on_window` takes the window's ``temperature`` (degC, a value or
+    the samples' array) or the last :meth:`set_temperature`. With one, the windows also go
+    into direction-by-temperature-band bins (no forgetting), the full refits fit them with
+    the temperature models among the candidates, and when one is chosen the filter's map
+    follows the temperature between refits by the fitted slopes (a known input in its
+    prediction step), the random walk staying for what the temperature does not explain.
     """
 
     def __init__(self, prior, statistic='midmean', bins_per_face=6, offset_std_g=None,
                  gain_std=None, max_deviation_g=0.06, drift_offset_g=DRIFT_OFFSET_G,
                  drift_gain=DRIFT_GAIN, rate_hz=20.0, recent_windows=256,
-                 prior_source=None, memory_s=None):
+                 prior_source=None, memory_s=None, model='auto'):
         self.prior = _as_prior(prior, offset_std_g, gain_std, prior_source)
+        candidates(model, True)   # validates model
+        self.model = model
         robust_vectors(np.zeros((1, 1, 3)), statistic)  # validates statistic
         if int(recent_windows) < 1:
             raise ValueError('recent_windows must be >= 1')
@@ -254,6 +274,14 @@ class GravityLearner:
         self._cross = np.zeros(3)
         self._held = None
         self._held_var, self._held_t = 0.0, 0.0
+        self._chosen = None            # the model of the last full refit
+        self._fixed = ()               # gains outside the model: consider states
+        self._consider = ()
+        self._temp_now = None          # the last temperature given (set_temperature)
+        self._temp_last = None         # the temperature of the last used window
+        self._temp_bins = None         # direction x band bins, once a temperature came
+        self._temp_sum = [0.0, 0]      # for the reference temperature (their mean)
+        self._slopes = None            # (a raw/degC, c 1/degC, T0) of a temperature model
         self._dev_sum = 0.0
         self._map_theta = self._theta.copy()
         self._map_theta_list = self._map_theta.tolist()
@@ -281,11 +309,29 @@ class GravityLearner:
                    gain_std=getattr(config, 'gain_std', None),
                    drift_offset_g=float(get('drift_offset_g', DRIFT_OFFSET_G)),
                    drift_gain=float(get('drift_gain', DRIFT_GAIN)),
-                   rate_hz=float(get('rate_hz', 20.0)))
+                   rate_hz=float(get('rate_hz', 20.0)),
+                   model=str(get('gravity_model', 'auto')))
+
+    def set_temperature(self, degc):
+        """Set the sensor temperature (degC) for the windows that follow; None: unknown.
+
+        Raises ValueError for a value that is not a finite number.
+        """
+        if degc is None:
+            self._temp_now = None
+            return
+        value = float(degc)
+        if not math.isfinite(value):
+            raise ValueError(f'temperature must be finite, got {degc!r}')
+        self._temp_now = value
 
     # -- learning ------------------------------------------------------------------------------
-    def on_window(self, window):
-        """Learn from one closed window of the detector (active windows are only counted)."""
+    def on_window(self, window, temperature=None):
+        """Learn from one closed window of the detector (active windows are only counted).
+
+        ``temperature``: the window's temperature (degC; a value, or the samples' array,
+        whose mean is taken), else the last :meth:`set_temperature`, else none.
+        """
         self.counts['windows'] += 1
         if getattr(window, 'active', True):
             return
@@ -316,6 +362,10 @@ class GravityLearner:
         if not NORM_BAND_G[0] < norm < NORM_BAND_G[1]:
             self.counts['rejected_norm'] += 1
             return
+        temp = self._temp_now if temperature is None else self._window_temperature(temperature)
+        if temp is not None and self._slopes is not None and self._temp_last is not None \
+                and temp != self._temp_last:
+            self._follow_temperature(temp - self._temp_last)
         self.counts['used'] += 1
         used = self.counts['used']
         t = (int(getattr(window, 'start', 0)) + 0.5 * samples.shape[0]) / self.rate_hz
@@ -331,6 +381,8 @@ class GravityLearner:
             self._full_wanted = True   # a new direction: the posterior's shape may change
         z = self._update(vec, self._measurement_var(self._bins.weight_now(index, t)))
         self._bins.add(index, vec, t)
+        if temp is not None:
+            self._add_temperature(index, vec, temp)
         self._dev_sum += dev
         self._recent[self._recent_pos] = vec
         self._recent_pos = (self._recent_pos + 1) % self.recent_windows
@@ -342,6 +394,41 @@ class GravityLearner:
             self.refit()
         elif used >= self._next_refit or self._refit_wanted:
             self._quick_refit()
+
+    @staticmethod
+    def _window_temperature(temperature):
+        arr = np.asarray(temperature, dtype=float).reshape(-1)
+        if arr.size == 0 or not np.all(np.isfinite(arr)):
+            raise ValueError('temperature must be finite (and not empty)')
+        return float(arr.mean())
+
+    def _add_temperature(self, index, vec, temp):
+        """Add a used window to the direction x temperature band bins (made at the first)."""
+        if self._temp_bins is None:
+            self._temp_bins = BinSet(self.bins_per_face, BIN_OUTLIER_G * self._scale,
+                                     bands=STREAM_BANDS)
+            self._temp_bins.temperature = np.zeros(self._temp_bins.capacity)
+            self._temp_base = math.floor(temp) - STREAM_BANDS // 2
+            self._temp_t = np.zeros(self._temp_bins.capacity)
+        band = int(math.floor(temp)) - self._temp_base
+        band = 0 if band < 0 else (STREAM_BANDS - 1 if band >= STREAM_BANDS else band)
+        k = index * STREAM_BANDS + band
+        bins = self._temp_bins
+        bins.add(k, np.asarray(vec, dtype=float))
+        self._temp_t[k] += (temp - self._temp_t[k]) / bins.count[k]
+        self._temp_sum[0] += temp
+        self._temp_sum[1] += 1
+        self._temp_last = temp
+
+    def _follow_temperature(self, delta):
+        """Move the filter's map by the fitted slopes over a temperature change (degC)."""
+        a, c, _ = self._slopes
+        theta = self._theta.copy()
+        theta[:3] += a * delta
+        theta[3:] *= 1.0 + c * delta
+        if np.all(theta[3:] * self._prior_sens > 0):
+            self._theta = theta
+            self._map = None
 
     @staticmethod
     def _measurement_var(count):
@@ -378,13 +465,15 @@ class GravityLearner:
             s *= z / INNOVATION_GATE   # Huber on the normalised innovation
             self.counts['outliers'] += 1
         k = innov / s
-        held = self._held
-        if held is not None:
+        consider = self._consider
+        if consider:
             # a profiled offset is a consider state (Schmidt): its uncertainty enters the
             # others' gains, but it is moved only by full refits (its posterior is not
-            # Gaussian; a linear update along its second-order measurement misleads)
-            keep = p[held]
-            p[held] = 0.0
+            # Gaussian; a linear update along its second-order measurement misleads);
+            # so is a gain outside the chosen model (offsets only)
+            keep = [p[i] for i in consider]
+            for i in consider:
+                p[i] = 0.0
         new = [a + b * k for a, b in zip(self._theta_list, p)]
         if not all(math.isfinite(v) for v in new) or not (
                 new[3] * s0 > 0 and new[4] * s1 > 0 and new[5] * s2 > 0):
@@ -394,8 +483,9 @@ class GravityLearner:
         self._theta[:] = new
         ph *= 1.0 / math.sqrt(s)
         cov -= np.multiply.outer(ph, ph)
-        if held is not None:
-            cov[held, held] += keep * keep / s
+        if consider:
+            for i, kv in zip(consider, keep):
+                cov[i, i] += kv * kv / s
         if self.counts['used'] % 64 == 0:
             cov += cov.T
             cov *= 0.5
@@ -441,16 +531,22 @@ class GravityLearner:
             return
         t = self._last_t
         self.counts['refits'] += 1
-        bins = self._bins.for_fit(t, self._q_res)
-        try:
-            cal = fit_bins(bins, self._prior_now(t), start=self._theta)
-        except InsufficientDataError as exc:
-            self.counts['refits_refused'] += 1
-            self._reason = str(exc)
-            return
+        warm = self._temperature_refit(t)
+        if warm is not None:
+            cal, theta, cov = warm
+        else:
+            bins = self._bins.for_fit(t, self._q_res)
+            model = 'auto' if 'temperature' in self.model else self.model
+            try:
+                cal = fit_bins(bins, self._prior_now(t), start=self._theta, model=model)
+            except InsufficientDataError as exc:
+                self.counts['refits_refused'] += 1
+                self._reason = str(exc)
+                return
+            theta = np.concatenate([cal.offset, cal.sensitivity])
+            cov = np.asarray(cal.info['covariance'], dtype=float)
+            self._slopes = None
         self._reason = None
-        theta = np.concatenate([cal.offset, cal.sensitivity])
-        cov = np.asarray(cal.info['covariance'], dtype=float)
         if not (np.all(np.isfinite(theta)) and np.all(np.isfinite(cov))):
             self.counts['refits_refused'] += 1
             return
@@ -461,7 +557,59 @@ class GravityLearner:
         self._held = None if axis is None else _AXIS_NAMES.index(axis)
         if self._held is not None:
             self._held_var, self._held_t = float(self._cov[self._held, self._held]), t
+        self._set_model(cal.info.get('model', {}).get('chosen'))
         self._map = None
+
+    def _set_model(self, chosen):
+        """Keep a full refit's model: its gains are consider states if outside it."""
+        self._chosen = chosen if chosen in MODELS else None
+        self._fixed = GAINS if self._chosen == 'offset' else ()
+        held = () if self._held is None else (self._held,)
+        self._consider = tuple(sorted(set(held) | set(self._fixed)))
+
+    def _temperature_refit(self, t):
+        """Return ``(cal, theta now, covariance now)`` of a temperature model, or None.
+
+        The direction x band bins fitted with the temperature models among the candidates
+        (reference: the mean temperature of the used windows); None when there are none,
+        the data contradict the model, or no temperature model is chosen (the fading bins
+        then refit as without a temperature).
+        """
+        tb = self._temp_bins
+        if tb is None or self.model not in ('auto',) and 'temperature' not in self.model:
+            return None
+        ref = self._temp_sum[0] / max(self._temp_sum[1], 1)
+        tb.temperature = self._temp_t - ref
+        tb.reference_degc = ref
+        start = self._theta if self._slopes is None else self._at_reference(ref)
+        try:
+            cal = fit_bins(tb, self._prior_now(t), start=start, model=self.model)
+        except InsufficientDataError:
+            return None
+        temp = cal.info.get('temperature') or {}
+        if not temp.get('used'):
+            return None
+        a = np.asarray(temp['offset_slope_counts_per_degc'], dtype=float)
+        c = np.asarray(temp['gain_slope_per_degc'], dtype=float)
+        full = np.asarray(temp['covariance_map_slopes'], dtype=float)
+        d = (self._temp_last if self._temp_last is not None else ref) - ref
+        theta = np.concatenate([cal.offset + a * d, cal.sensitivity * (1.0 + c * d)])
+        jac = np.zeros((6, 12))
+        jac[:3, :3] = np.eye(3)
+        jac[:3, 6:9] = d * np.eye(3)
+        jac[3:, 3:6] = np.diag(1.0 + c * d)
+        jac[3:, 9:12] = np.diag(cal.sensitivity * d)
+        self._slopes = (a, c, ref)
+        return cal, theta, jac @ full @ jac.T
+
+    def _at_reference(self, ref):
+        """Return the filter's map brought back to ``ref`` degC by the slopes."""
+        a, c, _ = self._slopes
+        d = (self._temp_last if self._temp_last is not None else ref) - ref
+        theta = self._theta.copy()
+        theta[:3] -= a * d
+        theta[3:] /= 1.0 + c * d
+        return np.concatenate([theta, self._cross, a, c])
 
     def _quick_refit(self):
         """Refit from the bins: a few warm-started MAP steps, Laplace's covariance.
@@ -486,15 +634,22 @@ class GravityLearner:
             pt, ps = pt.copy(), ps_free.copy()
             pt[self._held] = start[self._held]
             ps[self._held] *= 1e-6
+        # the model of the last full refit, without its temperature part (the fading bins
+        # see the map at the temperature of late)
+        base = (self._chosen or 'offset+gain+cross').replace('+temperature', '')
+        free = np.asarray(MODELS[base], dtype=np.int64)
+        rep = reported(free)
         theta, info, resid, _ = _map_fit(start, pt, ps, mean, cov, weight,
-                                         max_iter=QUICK_REFIT_ITERATIONS, tol=1e-7)
+                                         max_iter=QUICK_REFIT_ITERATIONS, tol=1e-7,
+                                         free=free)
         if not (np.all(np.isfinite(theta)) and np.all(theta[3:6] * self._prior_sens > 0)):
             self.counts['refits_refused'] += 1
             return
         # Laplace's covariance at the (conditional) MAP, with the noise scale of fit_bins;
         # a held (profiled) offset keeps at least its last full posterior's variance, plus
         # the random walk since, its correlations unchanged
-        post = posterior_covariance(info, ps_free, _noise_scale(resid, weight))[:6, :6]
+        post = consider_covariance(info[np.ix_(rep, rep)], ps_free[rep],
+                                   _noise_scale(resid, weight), np.isin(rep, free))[:6, :6]
         if self._held is not None:
             a = self._held
             floor = self._held_var + self._q[a] * max(t - self._held_t, 0.0)
@@ -605,14 +760,67 @@ class GravityLearner:
                 'recent': self._recent_vectors().tolist(), 'counts': dict(self.counts),
                 'map': None if self._map is None or self.counts['used'] == 0 else {
                     'theta': self._snapshot[0].tolist(), 'covariance':
-                    self._snapshot[1].tolist(), 'noise_g': list(self._snapshot[2])}}
+                    self._snapshot[1].tolist(), 'noise_g': list(self._snapshot[2])},
+                'model': self._chosen, 'temperature': self._temperature_state()}
+
+    def _temperature_state(self):
+        if self._temp_bins is None:
+            return {'now': self._temp_now}
+        tb = self._temp_bins
+        occ = tb.occupied
+        return {'now': self._temp_now, 'last': self._temp_last, 'base': self._temp_base,
+                'sum': list(self._temp_sum), 'bins': tb.to_dict(),
+                'mean_degc': self._temp_t[occ].tolist(),
+                'slopes': None if self._slopes is None else [
+                    self._slopes[0].tolist(), self._slopes[1].tolist(),
+                    float(self._slopes[2])]}
+
+    def _parse_temperature(self, data):
+        """Return :meth:`_temperature_state`'s attributes (ValueError, KeyError if bad)."""
+        now = data.get('now')
+        out = {'_temp_now': None if now is None else float(now)}
+        if out['_temp_now'] is not None and not math.isfinite(out['_temp_now']):
+            raise ValueError('temperature must be finite')
+        if 'bins' not in data:
+            return out
+        tb = BinSet.from_dict(dict(data['bins']))   # the bands are those of this build
+        big = BinSet(tb.bins_per_face, tb.outlier_scale, bands=STREAM_BANDS)
+        if tb.bins_per_face != self.bins_per_face:
+            raise ValueError('temperature bins: bins_per_face differs from this learner')
+        idx = np.asarray(data['bins']['index'], dtype=np.int64)
+        if idx.size and idx.max() >= big.capacity:
+            raise ValueError('temperature bin index out of range')
+        big.weight[idx], big.count[idx] = tb.weight[idx], tb.count[idx]
+        big.mean[idx], big.m2[idx] = tb.mean[idx], tb.m2[idx]
+        temp_t = np.zeros(big.capacity)
+        temp_t[idx] = np.asarray(data['mean_degc'], dtype=float).reshape(idx.size)
+        big.temperature = np.zeros(big.capacity)
+        total, count = (float(v) for v in data['sum'])
+        slopes = data.get('slopes')
+        if slopes is not None:
+            slopes = (np.asarray(slopes[0], dtype=float).reshape(3),
+                      np.asarray(slopes[1], dtype=float).reshape(3), float(slopes[2]))
+        values = [temp_t, np.array([total, float(data['last']), float(data['base'])])]
+        if slopes is not None:
+            values += [slopes[0], slopes[1], np.array([slopes[2]])]
+        if not all(np.all(np.isfinite(v)) for v in values):
+            raise ValueError('temperature values must be finite')
+        out.update(_temp_bins=big, _temp_t=temp_t, _temp_sum=[total, int(count)],
+                   _temp_last=float(data['last']), _temp_base=int(data['base']),
+                   _slopes=slopes)
+        return out
 
     def set_state(self, state):
         """Restore a state from :meth:`get_state`; raises StateError when it is bad."""
         try:
-            if state.get('kind') != 'gravity' or state.get('version') != _STATE_VERSION:
+            if state.get('kind') != 'gravity' or state.get('version') not in \
+                    _STATE_VERSIONS_READ:
                 raise ValueError('not a gravity learner state of version '
-                                 f'{_STATE_VERSION}')
+                                 f'{" or ".join(str(v) for v in _STATE_VERSIONS_READ)}')
+            chosen = state.get('model', 'offset+gain+cross')
+            if chosen is not None and chosen not in MODELS:
+                raise ValueError(f'unknown model {chosen!r}')
+            warm = self._parse_temperature(dict(state.get('temperature') or {}))
             theta = np.asarray(state['theta'], dtype=float).reshape(6)
             cov = np.asarray(state['covariance'], dtype=float).reshape(6, 6)
             bins = _FadingBins(self.bins_per_face, BIN_OUTLIER_G * self._scale, self.memory_s)
@@ -663,6 +871,9 @@ class GravityLearner:
         self._cross, self._held = cross, held
         self._held_var, self._held_t = held_var, held_t
         self._reason = reason
+        for name, value in warm.items():
+            setattr(self, name, value)
+        self._set_model(chosen)
         recent = recent[-self.recent_windows:]
         self._recent[:recent.shape[0]] = recent
         self._recent_n = recent.shape[0]

@@ -1,0 +1,94 @@
+"""The temperature term (van Hees et al. 2014): per-axis offset and gain slopes in degC.
+
+With a temperature input, the map of a sample at ``T`` degC is
+
+    offset(T) = offset + a (T - T0),   sensitivity(T) = sensitivity (1 + c (T - T0)),
+
+``T0`` the recording's mean temperature (``info['temperature']['reference_degc']``), ``a``
+in raw units per degC, ``c`` relative per degC. The published ``offset`` and
+``sensitivity`` are the map at ``T0``; :func:`apply_temperature` applies the map at each
+sample's own temperature. Whether the term is used is chosen from the data
+(:mod:`.choice`).
+"""
+import numpy as np
+
+from accel_selfcal.core.gravity.model import TEMP_GAINS, TEMP_OFFSETS
+
+#: Width (degC) of a temperature band: the still windows of one direction are binned by
+#: band, so that the bins see the slopes (a band's spread, +-0.5 degC at 5 mg/degC, moves
+#: a bin by 2.5 mg, under the 8 mg model error).
+TEMPERATURE_BAND_C = 1.0
+#: At most this many bands (a wider range gets wider bands).
+MAX_BANDS = 48
+
+
+def window_temperatures(temperature, index, window_size, n):
+    """Return the mean temperature (degC) of each window ``index`` of ``window_size`` samples.
+
+    Raises ValueError unless ``temperature`` is finite, one value per sample (``n``).
+    """
+    temp = np.asarray(temperature, dtype=float).reshape(-1)
+    if temp.size != n:
+        raise ValueError(f'temperature must have one value per sample ({n}), got {temp.size}')
+    if not np.all(np.isfinite(temp)):
+        raise ValueError('temperature must be finite (NaN or inf found)')
+    w = int(window_size)
+    whole = (n // w) * w
+    means = temp[:whole].reshape(-1, w).mean(axis=1)
+    return means[np.asarray(index, dtype=np.int64)]
+
+
+def bands_of(temps, reference_degc=None):
+    """Return ``(band per window, bands, reference degC)`` for window temperatures."""
+    temps = np.asarray(temps, dtype=float)
+    lo, hi = float(temps.min()), float(temps.max())
+    width = max(TEMPERATURE_BAND_C, (hi - lo) / MAX_BANDS + 1e-9)
+    bands = int(np.floor((hi - lo) / width)) + 1
+    band = np.clip(np.floor((temps - lo) / width).astype(np.int64), 0, bands - 1)
+    ref = float(np.mean(temps)) if reference_degc is None else float(reference_degc)
+    return band, bands, ref
+
+
+def temperature_info(theta, post, rep, reference_degc):
+    """Return the ``info['temperature']`` dict: the slopes and their sd (or 0 if unused)."""
+    rep = [int(k) for k in rep]
+    on = TEMP_OFFSETS[0] in rep
+    sd = np.sqrt(np.clip(np.diag(post), 0.0, None))
+
+    def get(ix):
+        if not on:
+            return [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
+        return ([float(theta[k]) for k in ix], [float(sd[rep.index(k)]) for k in ix])
+    a, a_sd = get(TEMP_OFFSETS)
+    c, c_sd = get(TEMP_GAINS)
+    sens = np.abs(theta[3:6])
+    return {'used': bool(on), 'reference_degc': float(reference_degc),
+            'offset_slope_counts_per_degc': a, 'offset_slope_sd_counts_per_degc': a_sd,
+            'offset_slope_g_per_degc': (np.asarray(a) / sens).tolist(),
+            'offset_slope_sd_g_per_degc': (np.asarray(a_sd) / sens).tolist(),
+            'gain_slope_per_degc': c, 'gain_slope_sd_per_degc': c_sd,
+            'covariance_map_slopes': _map_slopes_cov(post, rep, on)}
+
+
+def _map_slopes_cov(post, rep, on):
+    """Return the 12x12 covariance of (offsets, sensitivities, a, c) (None if unused)."""
+    if not on:
+        return None
+    at = [rep.index(k) for k in tuple(range(6)) + TEMP_OFFSETS + TEMP_GAINS]
+    return np.asarray(post)[np.ix_(at, at)].tolist()
+
+
+def apply_temperature(cal, raw, temperature_degc):
+    """Return ``raw`` (N, 3) in g under ``cal`` at each sample's temperature.
+
+    A map without a used temperature term (``cal.info['temperature']['used']``) is applied
+    as it is (``cal.apply``).
+    """
+    info = (cal.info or {}).get('temperature') or {}
+    if not info.get('used'):
+        return cal.apply(raw)
+    raw = np.asarray(raw, dtype=float)
+    dt = np.asarray(temperature_degc, dtype=float).reshape(-1, 1) - info['reference_degc']
+    offset = cal.offset + np.asarray(info['offset_slope_counts_per_degc']) * dt
+    sens = cal.sensitivity * (1.0 + np.asarray(info['gain_slope_per_degc']) * dt)
+    return (raw - offset) / sens

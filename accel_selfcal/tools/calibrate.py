@@ -3,8 +3,10 @@
 ``--json`` prints one object, ``CalibrationMap.to_dict()`` (``method``, ``offset``,
 ``sensitivity``; for gravity ``identified`` and the posterior standard deviations
 ``offset_sd`` / ``sensitivity_sd`` (input units), ``offset_sd_g`` / ``gain_sd`` and
-``prior_source``) plus ``bag``, ``samples``, the settings and, for a CSV or NumPy input,
-``columns`` (the columns read; ``first_data_line`` for a CSV without a header);
+``prior_source``; ``model``: the model the data chose and why; ``temperature``: the
+temperature slopes when that term was chosen) plus ``bag``, ``samples``, the settings
+and, for a CSV or NumPy input, ``columns`` (the columns read; ``first_data_line`` for a
+CSV without a header);
 ``--out FILE.yaml`` writes a params file giving the result as the calibrator's prior.
 Exit 3 with a reason when the data cannot support the method.
 """
@@ -74,6 +76,12 @@ def run(args):
                       sensitivity_sd=info['sensitivity_sd_counts'],
                       offset_sd_g=info['offset_sd_g'], gain_sd=info['gain_sd'],
                       prior_source=info['prior_source'])
+        if 'model' in info:   # the model the data chose, and why (issue 27)
+            result['model'] = {k: info['model'][k] for k in ('chosen', 'reason')
+                               if k in info['model']}
+        if (info.get('temperature') or {}).get('used'):   # issue 28's temperature term
+            result['temperature'] = {k: v for k, v in info['temperature'].items()
+                                     if k != 'covariance_map_slopes'}
     result.update(bag=str(args.bag), samples=int(len(recording)), used_samples=used)
     if recording.meta.get('columns'):   # a CSV or NumPy input: which columns were read
         result['columns'] = recording.meta['columns']
@@ -117,7 +125,12 @@ def calibrate_recording(recording, method, window_size, threshold, statistic='me
         cal = calibrate_gietzelt(raw, window_size, threshold, statistic)
     elif method == 'gravity':
         from accel_selfcal.core.gravity import calibrate_gravity
-        cal = calibrate_gravity(raw, window_size, threshold, gravity_prior_of(recording))
+        # the recording's temperature (degC per sample) where it has one: the temperature
+        # term is then a candidate model (docs/gravity.md)
+        temp = getattr(recording, 'temperature', None)
+        temp = None if temp is None else np.asarray(temp, dtype=float)[keep]
+        cal = calibrate_gravity(raw, window_size, threshold, gravity_prior_of(recording),
+                                temperature=temp)
     elif method == 'rotational':
         from accel_selfcal.core.rotational import calibrate_rotational
         labels = None if recording.labels is None else np.asarray(recording.labels)[keep]
@@ -151,6 +164,8 @@ def summary(result, out=None):
                      f'{note}')
     if sd_off is not None:
         lines.append(f'prior: {result["prior_source"]}')
+    if result.get('model'):
+        lines.append(f'model: {result["model"].get("reason", result["model"]["chosen"])}')
     if 'matrix' in result:
         lines.append('matrix (applied after the per-axis map):')
         lines.extend('  ' + '  '.join(f'{v:9.5f}' for v in row) for row in result['matrix'])

@@ -41,7 +41,7 @@ from accel_selfcal.core.gravity.posterior import (  # noqa: F401
     _as_prior, bins_error, calibration_error, posterior_info)
 from accel_selfcal.core.gravity.fit import (  # noqa: F401
     CHI2_MIN_BINS, CONTRADICTION_RMS_G, CONTRADICTION_SIGMAS, HORIZONTAL_G, HUBER_SIGMAS,
-    PROFILE_HALF_WIDTH, PROFILE_POINTS, _contradiction, _horizontal_axis, _map_fit,
+    PROFILE_CUTOFF, PROFILE_HALF_WIDTH, PROFILE_POINTS, _contradiction, _horizontal_axis, _map_fit,
     _noise_scale, _profile, fit_bins, posterior_covariance)
 from accel_selfcal.core.gravity.batch import (  # noqa: F401
     BAND_REFITS, _fit_windows, _in_band, calibrate_gravity)

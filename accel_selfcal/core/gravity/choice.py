@@ -4,17 +4,19 @@ The candidates, nested (Frosio et al. 2009 choose between 2-, 6-, 9- and 12-para
 models the same way): offsets only (the gains held at the prior's mean), offsets and
 gains, offsets, gains and the symmetric cross-axis terms; with a temperature input each of
 the last two with a temperature slope per axis for the offset and the gain (van Hees et
-al. 2014). Each is fitted to the same bins, and the one with the largest log evidence
+al. 2014). The richest candidate is fitted; its log evidence (Laplace's approximation at
+its MAP, over its free parameters)
 
-    log Z = -data_cost / scale - prior_cost + 1/2 log det(posterior / prior covariance)
+    log Z = -data_cost / scale - prior_cost + 1/2 log det(posterior / prior covariance),
 
-(Laplace's approximation at its MAP, over its free parameters, with the noise scale of the
-richest candidate for all: the misfit of a poorer model must count against it, not be
-absorbed into its own scale) decides: the richest candidate stands unless a smaller one
-has positive evidence over it (:data:`MODEL_MARGIN`). The evidence
-carries its own Occam factor: a term the data do not determine costs the prior volume it
-leaves unused, so a sensor without cross-axis terms gets the 6-parameter fit. See
-docs/algorithm.md section 8, "Model choice".
+and each nested candidate's is that plus its Savage-Dickey log Bayes factor (the richest
+posterior's density where the nested model holds its left-out terms, at their prior
+means, over the prior's density there: :func:`savage_dickey`), so one fit serves all, and
+the noise scale is the richest's for every candidate (a poorer model's misfit counts
+against it). The richest stands unless a smaller one has positive evidence over it
+(:data:`MODEL_MARGIN`); only a chosen smaller model is fitted again. The evidence carries
+its own Occam factor: a term the data do not determine costs the prior volume it leaves
+unused. See docs/algorithm.md section 8, "Model choice".
 """
 import math
 
@@ -76,6 +78,28 @@ def log_evidence(data_cost, scale, theta, prior_theta, prior_std, post, free):
 #: earlier releases, whose posterior covers a term that may be there) is kept: a near tie
 #: on a few direction bins otherwise dropped the gains of a sensor whose gains were off.
 MODEL_MARGIN = math.log(3.0)
+
+
+def savage_dickey(theta, post, prior_theta, prior_std, free, restricted):
+    """Return the log Bayes factor of a nested model over the one fitted (Savage-Dickey).
+
+    The nested model holds ``restricted`` (indices among the fitted ``free``) at their
+    prior means; its Bayes factor is the fitted model's posterior density there over its
+    prior density there (Dickey 1971), the posterior Laplace's Gaussian ``N(theta,
+    post)`` (``post`` over ``free``, in its order): no second fit. Exact for a linear
+    Gaussian model; to the same order as Laplace's evidence here.
+    """
+    free = list(int(k) for k in free)
+    at = [free.index(int(k)) for k in restricted]
+    c = np.asarray(restricted, dtype=np.int64)
+    d = prior_theta[c] - theta[c]
+    cov = post[np.ix_(at, at)]
+    sign, logdet = np.linalg.slogdet(cov)
+    if sign <= 0:
+        return -np.inf
+    log_post = -0.5 * float(d @ np.linalg.solve(cov, d)) - 0.5 * logdet
+    log_prior = -float(np.sum(np.log(prior_std[c])))   # at its own mean
+    return float(log_post - log_prior)
 
 
 def choose(evidence):

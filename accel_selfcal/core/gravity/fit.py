@@ -9,7 +9,7 @@ from accel_selfcal.core.errors import InsufficientDataError
 from accel_selfcal.core.gravity.model import (BAND_NOISE_G, MODEL_NOISE_G, _AXIS_NAMES, _full,
                                               _residuals, bin_noise_var)
 from accel_selfcal.core.gravity.choice import (MODELS, candidates, choose, log_evidence,
-                                               reported)
+                                               reported, savage_dickey)
 from accel_selfcal.core.gravity.model import CROSS
 from accel_selfcal.core.gravity.posterior import (_as_prior, bins_error, calibration_error,
                                                   posterior_info)
@@ -83,8 +83,7 @@ def _map_fit(theta0, prior_theta, prior_std, mean, cov, bin_weight, max_iter=40,
         # band's own quantisation staircase (BAND_NOISE_G)
         return np.maximum(noise_var - sm2, 1e-12) + BAND_NOISE_G ** 2
 
-    def objective(th, d=None):
-        r, _ = _residuals(th, mean, cov, with_jacobian=False, dt=dt)
+    def cost_of(th, r, d=None):
         if group is not None:
             return float(0.5 * _grouped_terms(r, None, d, group, groups)[0] + prior_cost(th))
         a = np.abs(r)
@@ -96,20 +95,21 @@ def _map_fit(theta0, prior_theta, prior_std, mean, cov, bin_weight, max_iter=40,
         return np.where(a <= cut, 1.0, cut / np.maximum(a, 1e-300)) / noise_var
 
     damping = 1e-3
-    d = None
-    if group is not None:
-        d = own_var(_residuals(theta, mean, cov, with_jacobian=False, dt=dt)[0])
-    cost = objective(theta, d)
+    prior_diag = np.diag(prior_prec)
+    # the residuals and Jacobian of the point in hand: a trial is evaluated with its
+    # Jacobian, which the next step (or the information at the end) then reuses
+    r, jac = _residuals(theta, mean, cov, dt=dt)
+    d = None if group is None else own_var(r)
+    cost = cost_of(theta, r, d)
     sub = np.ix_(free, free)
     for _ in range(max_iter):
-        r, jac = _residuals(theta, mean, cov, dt=dt)
         if group is None:
             w = weights(r)
-            hess = jac.T @ (jac * w[:, None]) + np.diag(prior_prec)
+            hess = jac.T @ (jac * w[:, None]) + prior_diag
             grad = jac.T @ (w * r) + prior_prec * (theta - prior_theta)
         else:
             _, grad, hess = _grouped_terms(r, jac, d, group, groups)
-            hess = hess + np.diag(prior_prec)
+            hess = hess + prior_diag
             grad = grad + prior_prec * (theta - prior_theta)
         hess, grad = hess[sub], grad[free]
         improved = False
@@ -118,7 +118,8 @@ def _map_fit(theta0, prior_theta, prior_std, mean, cov, bin_weight, max_iter=40,
             trial = theta.copy()
             trial[free] += step
             if np.all(trial[3:6] * prior_theta[3:6] > 0):
-                trial_cost = objective(trial, d)
+                trial_r, trial_jac = _residuals(trial, mean, cov, dt=dt)
+                trial_cost = cost_of(trial, trial_r, d)
                 if trial_cost <= cost:
                     improved = True
                     break
@@ -126,11 +127,10 @@ def _map_fit(theta0, prior_theta, prior_std, mean, cov, bin_weight, max_iter=40,
         if not improved:
             break
         converged = cost - trial_cost <= tol * max(cost, 1.0)
-        theta, cost = trial, trial_cost
+        theta, cost, r, jac = trial, trial_cost, trial_r, trial_jac
         damping = max(damping / 10.0, 1e-9)
         if converged:
             break
-    r, jac = _residuals(theta, mean, cov, dt=dt)
     if group is not None:
         q, _, info = _grouped_terms(r, jac, own_var(r), group, groups)
         return theta, info, r, 0.5 * q
@@ -148,6 +148,10 @@ HORIZONTAL_G = 0.5
 #: The profile grid: points, and its half-width in prior standard deviations.
 PROFILE_POINTS = 17
 PROFILE_HALF_WIDTH = 4.0
+#: A side of the grid is left once a point there weighs less than exp(-this) of the best
+#: so far (the points are visited from the MAP outward and the weight falls off
+#: monotonically beyond; each point skipped weighed less than 1e-9 of the mixture).
+PROFILE_CUTOFF = 20.0
 
 
 def _horizontal_axis(theta, mean, weight):
@@ -182,7 +186,13 @@ def _profile(axis, theta, pt, ps, scale, mean, cov, bin_weight, free=None, rep=N
     held_std = ps.copy()
     held_std[axis] = ps[axis] * 1e-6
     fits = {}
+    centre_k = int(order[0])
+    done = set()   # the sides of the grid whose weight has fallen off
+    best = -np.inf
     for k in order:
+        side = int(np.sign(k - centre_k))
+        if side in done:
+            continue
         near = [j for j in fits if abs(j - k) == 1]
         start = fits[near[0]][0].copy() if near else theta.copy()
         start[axis] = values[k]
@@ -196,7 +206,11 @@ def _profile(axis, theta, pt, ps, scale, mean, cov, bin_weight, free=None, rep=N
         post = consider_covariance(info[sub], held_std[rep], scale, np.isin(rep, free))
         _, logdet = np.linalg.slogdet(post / np.outer(held_std[rep], held_std[rep]))
         prior_cost = 0.5 * float(np.sum(((th[rep] - pt[rep]) / ps[rep]) ** 2))
-        fits[k] = (th, post, -data_cost / scale - prior_cost + 0.5 * logdet)
+        logw = -data_cost / scale - prior_cost + 0.5 * logdet
+        fits[k] = (th, post, logw)
+        best = max(best, logw)
+        if side and logw < best - PROFILE_CUTOFF:
+            done.add(side)   # further out on this side weighs less than e^-CUTOFF
     if not fits:
         return None
     keys = sorted(fits)
@@ -334,27 +348,33 @@ def fit_bins(bins, prior, vectors=None, start=None, offset_std_g=None, gain_std=
     if start is not None:
         start = np.asarray(start, dtype=float).reshape(-1)[:pt.size]
         theta0[:start.size] = start
-    fits = {}
-    scale = None
-    for name in names:   # the richest first: its noise scale serves every candidate
-        free = np.asarray(MODELS[name], dtype=np.int64)
-        first = theta0 if not fits else fits[names[0]][0]
+    # the richest candidate is fitted; a nested one's evidence is the richest's plus its
+    # Savage-Dickey log Bayes factor (no second fit), and it is fitted only when chosen
+    rich = names[0]
+    free = np.asarray(MODELS[rich], dtype=np.int64)
+    start_m = pt.copy()
+    start_m[free] = theta0[free]
+    theta, data_info, resid, data_cost = _map_fit(start_m, pt, ps, mean, cov, weight,
+                                                  free=free, dt=dt, group=group)
+    scale = (_noise_scale(resid, weight) if group is None else
+             _noise_scale_q(2.0 * data_cost, resid.size))
+    rms = float(np.sqrt(np.sum(weight * resid ** 2) / np.sum(weight)))
+    reason = _contradiction(theta, prior, rms)
+    if reason is not None:
+        raise InsufficientDataError(f'gravity: {reason}')
+    post_rich = posterior_covariance(data_info[np.ix_(free, free)], ps[free], scale)
+    evidence = {rich: log_evidence(data_cost, scale, theta, pt, ps, post_rich, free)}
+    for name in names[1:]:
+        restricted = [k for k in MODELS[rich] if k not in MODELS[name]]
+        evidence[name] = evidence[rich] + savage_dickey(theta, post_rich, pt, ps, free,
+                                                        restricted)
+    chosen, why = choose(evidence)
+    if chosen != rich:
+        keep = np.asarray(MODELS[chosen], dtype=np.int64)
         start_m = pt.copy()
-        start_m[free] = first[free]
-        theta, data_info, resid, data_cost = _map_fit(start_m, pt, ps, mean, cov, weight,
-                                                      free=free, dt=dt, group=group)
-        if scale is None:
-            scale = (_noise_scale(resid, weight) if group is None else
-                     _noise_scale_q(2.0 * data_cost, resid.size))
-            rms = float(np.sqrt(np.sum(weight * resid ** 2) / np.sum(weight)))
-            reason = _contradiction(theta, prior, rms)
-            if reason is not None:
-                raise InsufficientDataError(f'gravity: {reason}')
-        post_free = posterior_covariance(data_info[np.ix_(free, free)], ps[free], scale)
-        fits[name] = (theta, data_info, resid, data_cost,
-                      log_evidence(data_cost, scale, theta, pt, ps, post_free, free))
-    chosen, why = choose({m: f[4] for m, f in fits.items()})
-    theta, data_info, resid, _, _ = fits[chosen]
+        start_m[keep] = theta[keep]
+        theta, data_info, resid, _ = _map_fit(start_m, pt, ps, mean, cov, weight, free=keep,
+                                              dt=dt, group=group)
     free = np.asarray(MODELS[chosen], dtype=np.int64)
     rep = reported(free)
     sub = np.ix_(rep, rep)
@@ -378,7 +398,7 @@ def fit_bins(bins, prior, vectors=None, start=None, offset_std_g=None, gain_std=
                                    np.isin(rep, free))
     where = {int(k): i for i, k in enumerate(rep)}
     extra = {'model': {'chosen': chosen, 'reason': why, 'parameters': int(free.size),
-                       'log_evidence': {m: f[4] for m, f in fits.items()}}}
+                       'log_evidence': evidence}}
     if 6 in where:
         at = [where[k] for k in CROSS]
         extra['cross_axis_xy_xz_yz'] = theta[6:9].tolist()

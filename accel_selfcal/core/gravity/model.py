@@ -45,6 +45,9 @@ OFFSETS, GAINS, CROSS = (0, 1, 2), (3, 4, 5), (6, 7, 8)
 TEMP_OFFSETS, TEMP_GAINS = (9, 10, 11), (12, 13, 14)
 
 
+_PAIR_A, _PAIR_B = [0, 0, 1], [1, 2, 2]
+
+
 def _full(prior, temperature=False):
     """Return the prior mean and std of all parameters.
 
@@ -95,8 +98,10 @@ def _residuals(theta, mean, cov, with_jacobian=True, dt=None):
         trace = np.einsum('bi,bi->b', np.diagonal(cov, axis1=1, axis2=2), inv * inv)
     else:
         trace = np.diagonal(cov, axis1=1, axis2=2) @ (inv * inv)
-    radial = np.einsum('bi,bij,bj->b', v, cov, v)
-    pairs = np.stack([x[:, 0] * x[:, 1], x[:, 0] * x[:, 2], x[:, 1] * x[:, 2]], axis=1)
+    # v^T C v per bin (a batched matrix product: the refits' hot spot, cheaper than a
+    # three-operand einsum); the pairs x_a x_b of the cross-axis terms by fancy index
+    radial = np.einsum('bi,bi->b', v, np.matmul(cov, v[:, :, None])[:, :, 0])
+    pairs = x[:, _PAIR_A] * x[:, _PAIR_B]
     resid = norm - 1.0 + 0.5 * (trace - radial) / norm
     if full:
         resid -= 2.0 * (pairs @ theta[6:9]) / norm

@@ -1,0 +1,433 @@
+"""Model choice, cross-axis variants, the temperature term, the worst real recording.
+
+Run from the repository root (niced; about 25 min on 2 shared cores with the defaults)::
+
+    nice .venv/bin/python bench/bench_models.py [--seeds 8] [--sensors 40] [--draws 20]
+        [--quick] [--no-results]
+
+1. Cross-axis variants (issue 27): each simulator scenario (showcase, shortwaist,
+   freeliving 1 h, rotational) with the sensor's cross-axis terms as drawn (x1), absent
+   (x0) and their spread doubled (x2); factory and nominal priors; the batch fit with the
+   model chosen from the data (``model='auto'``) beside the 9-parameter fit of earlier
+   releases (``'offset+gain+cross'``): median and worst seed of the error / oracle floor
+   per axis, and which model the data chose.
+2. Coverage with model choice on: sensors drawn from the prior (as bench_gravity.py
+   section 2: truth = prior mean + prior sd x N(0, 1) at the recording's mean
+   temperature), every scenario, both priors, cross-axis x0 / x1 / x2; the share of the 6
+   parameters within 2 posterior sd (target 0.90-0.98); the streaming learner's final
+   map on shortwaist too.
+3. Temperature (issue 28): the drift scenario (4 h, a 14-20 degC sunny-day cycle) with
+   its temperature channel: the one-map batch against the batch with the temperature
+   term (map applied at each sample's temperature), per axis and seed; the target: at
+   most 1.2x the floor wherever the one-map batch is 1.5x or more. Coverage with the
+   temperature on (drift 1 h, sensors drawn from the prior; the slopes against the
+   sensor's true temperature coefficients too).
+4. The worst real recording (mobgap lower back, 8-bit counts with injected datasheet
+   miscalibrations, nominal prior, as bench_gravity.py section 4): per injection the
+   ratio to the floor, the windows kept against those the injected (true) map keeps,
+   the bins, the band refits, the model chosen, and the near-horizontal axis's offset
+   error in its own posterior sd.
+5. CPU, as ratios in one run: the streaming pipeline per sample against the same pipeline
+   without the gravity learner (bench_core.py's two measurements, interleaved, best of
+   each over 5 rounds); and the estimator's share of the offline pass on a 24 h 20 Hz
+   recording (throughput.py's wrist-like day: calibrate_gravity with its still-window
+   pass answered at once, over the whole calibrate_gravity plus apply), best of 3.
+
+Prints tables; the result files are docs/results/bench_models.txt and .json.
+"""
+import argparse
+import pathlib
+import sys
+import time
+from collections import Counter
+
+import numpy as np
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+
+from _results import Results  # noqa: E402
+from accel_selfcal.core.calibration import CalibrationMap  # noqa: E402
+from accel_selfcal.core.errors import InsufficientDataError  # noqa: E402
+from accel_selfcal.core.gravity import calibrate_gravity, still_vectors  # noqa: E402
+from accel_selfcal.core.gravity.temperature import apply_temperature  # noqa: E402
+from accel_selfcal.core.pipeline import PipelineConfig, StreamingPipeline  # noqa: E402
+from accel_selfcal.core.priors import Prior, datasheet_prior, prior_for  # noqa: E402
+from accel_selfcal.realdata import shared_data_dir  # noqa: E402
+from accel_selfcal.sim.scenarios import (oracle_g, sensor_params, simulate,  # noqa: E402
+                                         temperature_c)
+
+CFG = PipelineConfig()
+W, S = CFG.window_size, CFG.threshold
+VARIANTS = (('showcase', None), ('shortwaist', None), ('freeliving', 3600.0),
+            ('rotational', None))
+COVERAGE = (('showcase', None), ('shortwaist', None), ('freeliving', 3600.0),
+            ('drift', 3600.0))
+CROSS = (0.0, 1.0, 2.0)
+FORCED = 'offset+gain+cross'
+
+
+def mae(g, truth):
+    """Return the per-axis mean absolute error."""
+    return np.abs(np.asarray(g) - truth).mean(axis=0)
+
+
+def priors_of(rec):
+    """Return the factory and nominal priors of a recording."""
+    return {'factory': rec.factory, 'nominal': CalibrationMap.nominal(4.0)}
+
+
+def _fit(raw, prior, **kw):
+    try:
+        return calibrate_gravity(raw, W, S, prior, **kw)
+    except InsufficientDataError:
+        return None
+
+
+def variants(seeds, quick):
+    """Section 1: {scenario: {cross: {prior: {auto, forced, chosen}}}}."""
+    out = {}
+    print('\n1. cross-axis variants: batch error / oracle floor per axis x y z, median | '
+          f'worst of {len(seeds)} seeds; model chosen by the data (auto) beside {FORCED}')
+    for scenario, duration in VARIANTS:
+        if quick and duration:
+            duration = 1800.0
+        out[scenario] = {}
+        for cross in CROSS:
+            t0 = time.perf_counter()
+            cells = {}
+            for seed in seeds:
+                rec = simulate(scenario, seed=seed, duration=duration, cross_axis=cross)
+                floor = mae(oracle_g(rec), rec.truth_g)
+                for pname, prior in priors_of(rec).items():
+                    c = cells.setdefault(pname, {'auto': [], 'forced': [], 'chosen': []})
+                    for key, model in (('auto', 'auto'), ('forced', FORCED)):
+                        cal = _fit(rec.raw, prior, model=model)
+                        use = prior if cal is None else cal
+                        c[key].append(mae(use.apply(rec.raw), rec.truth_g) / floor)
+                        if key == 'auto':
+                            c['chosen'].append('refused' if cal is None else
+                                               cal.info['model']['chosen'])
+            row = {}
+            for pname, c in cells.items():
+                row[pname] = {k: {'median': np.median(c[k], axis=0).tolist(),
+                                  'worst': np.max(c[k], axis=0).tolist()}
+                              for k in ('auto', 'forced')}
+                row[pname]['chosen'] = dict(Counter(c['chosen']))
+                a, f = row[pname]['auto'], row[pname]['forced']
+                print(f'  {scenario:10s} x{cross:g} {pname:8s} auto '
+                      + ' '.join(f'{v:5.2f}' for v in a['median']) + ' | '
+                      + ' '.join(f'{v:5.2f}' for v in a['worst']) + f'   {FORCED} '
+                      + ' '.join(f'{v:5.2f}' for v in f['median']) + ' | '
+                      + ' '.join(f'{v:5.2f}' for v in f['worst'])
+                      + f'   chosen {row[pname]["chosen"]}')
+            out[scenario][f'x{cross:g}'] = row
+            print(f'    [{time.perf_counter() - t0:.0f} s]', flush=True)
+    return out
+
+
+def _drawn(rec, pname, rng):
+    """Return ``(prior, true theta at the mean temperature)``: a prior around the truth."""
+    params = sensor_params(rec)
+    temp = float(temperature_c(rec).mean())
+    true = np.concatenate([params.offset_at([temp])[0], params.sensitivity_at([temp])[0]])
+    base = prior_for(rec.factory if pname == 'factory' else CalibrationMap.nominal(4.0))
+    mean = true - rng.standard_normal(6) * base.std
+    method = 'factory' if pname == 'factory' else 'nominal'
+    prior = Prior(CalibrationMap(mean[:3], mean[3:], method=method), base.offset_std_g,
+                  base.gain_std, base.source)
+    return prior, true
+
+
+def _hits(cal, true):
+    sd = np.asarray(cal.info['offset_sd_counts'] + cal.info['sensitivity_sd_counts'])
+    est = np.concatenate([cal.offset, cal.sensitivity])
+    return np.abs(est - true) <= 2.0 * sd
+
+
+def _stream(raw, prior, temperature=None):
+    pipe = StreamingPipeline(CFG, prior)
+    learner = pipe.learners['gravity']
+    out = np.empty(raw.shape)
+    step = 400   # 20 s blocks: the temperature changes little within one
+    for start in range(0, raw.shape[0], step):
+        if temperature is not None:
+            learner.set_temperature(float(np.mean(temperature[start:start + step])))
+        out[start:start + step], _ = pipe.process(raw[start:start + step])
+    return out, pipe
+
+
+def coverage(sensors, quick):
+    """Section 2: {scenario: {cross: {prior: share}}} with model choice on."""
+    out = {}
+    print(f'\n2. coverage with model choice on: share of the 6 parameters within 2 '
+          f'posterior sd, {sensors} sensors drawn from the prior per cell (target 0.90-0.98)')
+    for scenario, duration in COVERAGE:
+        if quick and duration:
+            duration = 1800.0
+        out[scenario] = {}
+        for cross in CROSS:
+            row, t0 = {}, time.perf_counter()
+            for pname in ('factory', 'nominal'):
+                hits, stream_hits, chosen = [], [], Counter()
+                for k in range(sensors):
+                    seed = 1000 + k
+                    rec = simulate(scenario, seed=seed, duration=duration, cross_axis=cross)
+                    prior, true = _drawn(rec, pname, np.random.default_rng([seed, 7]))
+                    cal = _fit(rec.raw, prior)
+                    hits.append(np.zeros(6, bool) if cal is None else _hits(cal, true))
+                    chosen['refused' if cal is None else cal.info['model']['chosen']] += 1
+                    if scenario == 'shortwaist':
+                        _, pipe = _stream(rec.raw, prior)
+                        end = sensor_params(rec)
+                        t_end = float(temperature_c(rec)[-1])
+                        true_end = np.concatenate([end.offset_at([t_end])[0],
+                                                   end.sensitivity_at([t_end])[0]])
+                        scal = pipe.learners['gravity'].calibration()
+                        stream_hits.append(_hits(scal, true_end) if scal is not None else
+                                           np.abs(prior.theta - true_end) <= 2 * prior.std)
+                cell = {'batch': float(np.mean(hits)), 'sensors': sensors,
+                        'per_parameter': np.mean(hits, axis=0).tolist(),
+                        'chosen': dict(chosen)}
+                if stream_hits:
+                    cell['streaming'] = float(np.mean(stream_hits))
+                row[pname] = cell
+                print(f'  {scenario:10s} x{cross:g} {pname:8s} batch {cell["batch"]:.3f}'
+                      + (f'  streaming {cell["streaming"]:.3f}' if stream_hits else '')
+                      + f'  chosen {dict(chosen)}', flush=True)
+            out[scenario][f'x{cross:g}'] = row
+            print(f'    [{time.perf_counter() - t0:.0f} s]', flush=True)
+    cells = [c[k] for sc in out.values() for row in sc.values() for c in row.values()
+             for k in ('batch', 'streaming') if k in c]
+    out['range'] = [float(min(cells)), float(max(cells))]
+    out['all_within_target'] = bool(0.90 <= min(cells) and max(cells) <= 0.98)
+    print(f'  every cell: {min(cells):.3f} .. {max(cells):.3f}; within 0.90-0.98: '
+          f'{out["all_within_target"]}')
+    return out
+
+
+def temperature(seeds, sensors, quick):
+    """Section 3: the temperature term on the drift scenario; its coverage."""
+    duration = 3600.0 if quick else 4 * 3600.0
+    print(f'\n3. temperature: drift scenario ({duration / 3600:g} h), batch error / floor per '
+          'axis x y z: one map | with the temperature term (the model chosen)')
+    cells = {}
+    for seed in seeds:
+        rec = simulate('drift', seed=seed, duration=duration)
+        temp = temperature_c(rec)
+        floor = mae(oracle_g(rec), rec.truth_g)
+        for pname, prior in priors_of(rec).items():
+            one = _fit(rec.raw, prior)
+            warm = _fit(rec.raw, prior, temperature=temp)
+            r1 = mae((prior if one is None else one).apply(rec.raw), rec.truth_g) / floor
+            r2 = mae(prior.apply(rec.raw) if warm is None else
+                     apply_temperature(warm, rec.raw, temp), rec.truth_g) / floor
+            c = cells.setdefault(pname, {'one': [], 'temperature': [], 'chosen': []})
+            c['one'].append(r1)
+            c['temperature'].append(r2)
+            c['chosen'].append('refused' if warm is None else warm.info['model']['chosen'])
+            print(f'  seed {seed:2d} {pname:8s} ' + ' '.join(f'{v:5.2f}' for v in r1)
+                  + ' | ' + ' '.join(f'{v:5.2f}' for v in r2) + f'  ({c["chosen"][-1]})',
+                  flush=True)
+    out = {'duration_s': duration}
+    for pname, c in cells.items():
+        one, warm = np.asarray(c['one']), np.asarray(c['temperature'])
+        target = one >= 1.5
+        out[pname] = {
+            'one_map': {'median': np.median(one, axis=0).tolist(),
+                        'worst': one.max(axis=0).tolist()},
+            'temperature': {'median': np.median(warm, axis=0).tolist(),
+                            'worst': warm.max(axis=0).tolist()},
+            'chosen': dict(Counter(c['chosen'])),
+            'target_cells': int(target.sum()),
+            'target_met': int(np.sum(warm[target] <= 1.2)),
+            'target_cells_temperature': warm[target].tolist(),
+            'target_cells_axis': np.nonzero(target)[1].tolist()}
+        o = out[pname]
+        one_med = ' '.join(f'{v:5.2f}' for v in o['one_map']['median'])
+        warm_med = ' '.join(f'{v:5.2f}' for v in o['temperature']['median'])
+        print(f'  {pname:8s} median one map {one_med}  with temperature {warm_med}'
+              + f"; cells (seed x axis) where one map >= 1.5: {o['target_cells']}, at "
+              f"<= 1.2 with temperature: {o['target_met']} (axes "
+              f"{Counter('xyz'[a] for a in o['target_cells_axis'])})")
+    # coverage with the temperature term: the map at the reference temperature (the
+    # recording's mean) and the slopes
+    t0 = time.perf_counter()
+    cov = {}
+    for pname in ('factory', 'nominal'):
+        hits, slope_hits = [], []
+        for k in range(sensors):
+            seed = 2000 + k
+            rec = simulate('drift', seed=seed, duration=3600.0)
+            temp = temperature_c(rec)
+            prior, true = _drawn(rec, pname, np.random.default_rng([seed, 7]))
+            cal = _fit(rec.raw, prior, temperature=temp)
+            if cal is None:
+                hits.append(np.zeros(6, bool))
+                continue
+            hits.append(_hits(cal, true))
+            info = cal.info.get('temperature') or {}
+            if info.get('used'):
+                p = sensor_params(rec)
+                ref = info['reference_degc']
+                a = p.offset_tc_g_per_degc * p.sensitivity
+                c_true = p.sensitivity_tc_per_degc * p.sensitivity / p.sensitivity_at([ref])[0]
+                est = np.concatenate([info['offset_slope_counts_per_degc'],
+                                      info['gain_slope_per_degc']])
+                sd = np.concatenate([info['offset_slope_sd_counts_per_degc'],
+                                     info['gain_slope_sd_per_degc']])
+                slope_hits.append(np.abs(est - np.concatenate([a, c_true])) <= 2 * sd)
+        cov[pname] = {'batch': float(np.mean(hits)), 'sensors': sensors,
+                      'slopes': float(np.mean(slope_hits)) if slope_hits else None,
+                      'with_temperature_term': len(slope_hits)}
+        print(f'  coverage with temperature, drift 1 h, {pname:8s}: map '
+              f"{cov[pname]['batch']:.3f}, slopes "
+              + ('-' if not slope_hits else f"{cov[pname]['slopes']:.3f}")
+              + f' ({len(slope_hits)} of {sensors} chose the temperature term)', flush=True)
+    print(f'    [{time.perf_counter() - t0:.0f} s]')
+    out['coverage'] = cov
+    return out
+
+
+def worst_recording(res, draws):
+    """Section 4: what makes a mobgap injection end far above its floor."""
+    folder = shared_data_dir() / 'mobgap_lower_back'
+    if not folder.exists():
+        res.skip('mobgap', f'{folder} is absent (section 4 needs it)')
+        return None
+    from accel_selfcal.realdata import load_mobgap
+    recs = load_mobgap(folder)
+    acc = np.vstack([r['acc_g'] for r in recs])
+    rate = recs[0]['rate_hz']
+    w = int(round(W / 20.0 * rate))
+    vec = still_vectors(acc, w, S, CalibrationMap.identity())
+    norm = float(np.median(np.linalg.norm(vec, axis=1)))
+    consistent = acc / norm
+    nominal = CalibrationMap.nominal(4.0)
+    sheet = datasheet_prior(4.0)
+    rng = np.random.default_rng(2024)   # the draws of bench_gravity.py section 4
+    injections = [('fixed', np.array([0.08, -0.05, 0.12]), np.array([1.07, 0.94, 1.02]))]
+    for k in range(draws):
+        injections.append((f'draw {k + 1}', rng.standard_normal(3) * sheet.offset_std_g,
+                           1.0 + rng.standard_normal(3) * sheet.gain_std))
+    print(f'\n4. the worst real recording: mobgap ({acc.shape[0] / rate / 60:.1f} min), '
+          'injected miscalibration, nominal prior, batch')
+    rows = []
+    for name, off, gain in injections:
+        inj = CalibrationMap(nominal.offset + off * nominal.sensitivity,
+                             nominal.sensitivity * gain, method='injected')
+        counts = np.clip(np.round(inj.inverse(acc)), 0, 255).astype(np.uint8)
+        floor = float(np.abs(inj.apply(counts) - consistent).mean())
+        kept_true = int(still_vectors(counts, w, S, inj).shape[0])
+        row = {'name': name, 'kept_by_true_map': kept_true}
+        for model in ('auto', FORCED):
+            cal = calibrate_gravity(counts, w, S, nominal, model=model)
+            err = np.abs(cal.apply(counts) - consistent).mean(axis=0)
+            key = 'auto' if model == 'auto' else 'forced'
+            row[key] = {'ratio': float(err.mean() / floor),
+                        'axes_mg': (1000 * err).tolist()}
+            if model == 'auto':
+                info = cal.info
+                axis = info.get('profiled_axis')
+                row.update(kept=info['still_windows'], bins=info['bins'],
+                           band_refits=info['band_refits'], chosen=info['model']['chosen'],
+                           profiled_axis=axis)
+                if axis is not None:
+                    a = 'xyz'.index(axis)
+                    # the offset that makes the still windows 1 g in the consistent form
+                    true_off = inj.offset[a]
+                    row['horizontal_offset_error_sd'] = float(
+                        (cal.offset[a] - true_off) / info['offset_sd_counts'][a])
+        rows.append(row)
+        print(f"  {name:8s} {row['auto']['ratio']:5.2f}x (forced {row['forced']['ratio']:5.2f}x)"
+              f"  kept {row['kept']} (true map {kept_true})  bins {row['bins']}  band refits "
+              f"{row['band_refits']}  {row['chosen']}  {row.get('profiled_axis')} offset "
+              f"error {row.get('horizontal_offset_error_sd', float('nan')):+.2f} sd", flush=True)
+    ratios = np.array([r['auto']['ratio'] for r in rows])
+    worst = rows[int(np.argmax(ratios))]
+    z = np.array([abs(r.get('horizontal_offset_error_sd', 0.0)) for r in rows])
+    corr = float(np.corrcoef(ratios, z)[0, 1])
+    out = {'rows': rows, 'ratio_median': float(np.median(ratios)),
+           'ratio_worst': float(ratios.max()), 'worst': worst['name'],
+           'horizontal_error_within_2sd': int(np.sum(z <= 2.0)),
+           'ratio_vs_horizontal_error_corr': corr}
+    print(f"  median {out['ratio_median']:.2f}x, worst {out['ratio_worst']:.2f}x "
+          f"({worst['name']}); near-horizontal offset within 2 posterior sd in "
+          f"{out['horizontal_error_within_2sd']} of {len(rows)}; correlation of the ratio "
+          f"with that error (in sd): {corr:.2f}")
+    return out
+
+
+def cpu(rounds=5):
+    """Section 5: the streaming ratio and the estimator's share of the offline pass."""
+    import bench_core
+    import throughput
+    import accel_selfcal.core.gravity.batch as batch_module
+    raw, source = bench_core.day_of_counts()
+    with_g, without = [], []
+    for _ in range(rounds):
+        with_g.append(bench_core.bench_stream(raw, CFG)[0])
+        without.append(bench_core.bench_stream_without_gravity(raw, CFG))
+    ratio = min(with_g) / min(without)
+    print(f'\n5. CPU: streaming pipeline {min(with_g):.2f} us a sample, without the gravity '
+          f'learner {min(without):.2f} us (best of {rounds} interleaved rounds, {source}): '
+          f'{ratio:.2f}x (target <= 2); rounds {[round(v, 2) for v in with_g]} / '
+          f'{[round(v, 2) for v in without]}')
+    acc = throughput.wrist_like(24.0, 20.0, seed=0)
+    prior = CalibrationMap.identity()
+
+    def best(fn, n=3):
+        fn()
+        times = []
+        for _ in range(n):
+            t0 = time.perf_counter()
+            fn()
+            times.append(time.perf_counter() - t0)
+        return min(times)
+    whole = best(lambda: calibrate_gravity(acc, W, S, prior).apply(acc))
+    vec = still_vectors(acc, W, S, prior)
+    real = batch_module.still_vectors
+    batch_module.still_vectors = lambda *args, **kwargs: vec
+    try:
+        est = best(lambda: calibrate_gravity(acc, W, S, prior))
+    finally:
+        batch_module.still_vectors = real
+    share = est / whole
+    print(f'   offline 24 h at 20 Hz ({acc.shape[0]} samples): calibrate_gravity + apply '
+          f'{whole * 1000:.0f} ms, the estimator (bins, model choice, fit) {est * 1000:.1f} ms: '
+          f'{100 * share:.1f} % (target <= 20 %)')
+    return {'stream_us_per_sample': min(with_g), 'stream_without_gravity_us': min(without),
+            'stream_ratio': ratio, 'rounds_with': with_g, 'rounds_without': without,
+            'offline_s': whole, 'estimator_s': est, 'estimator_share': share,
+            'still_windows': int(vec.shape[0])}
+
+
+def main(argv=None):
+    """Run the bench; print tables and write the result files."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--seeds', type=int, default=8, help='sensors per accuracy cell')
+    parser.add_argument('--sensors', type=int, default=40,
+                        help='sensors drawn from the prior per coverage cell')
+    parser.add_argument('--draws', type=int, default=20, help='mobgap injections')
+    parser.add_argument('--sections', default='12345', help='which sections to run')
+    parser.add_argument('--quick', action='store_true', help='shorter simulations')
+    parser.add_argument('--no-results', action='store_true', help='write no result files')
+    args = parser.parse_args(argv)
+    seeds = list(range(1, args.seeds + 1))
+    with Results('bench_models', enabled=not args.no_results) as res:
+        res.figures['settings'] = {'seeds': args.seeds, 'sensors': args.sensors,
+                                   'draws': args.draws, 'quick': args.quick,
+                                   'sections': args.sections}
+        if '1' in args.sections:
+            res.figures['variants'] = variants(seeds, args.quick)
+        if '2' in args.sections:
+            res.figures['coverage'] = coverage(args.sensors, args.quick)
+        if '3' in args.sections:
+            res.figures['temperature'] = temperature(seeds, args.sensors, args.quick)
+        if '4' in args.sections:
+            res.figures['worst_recording'] = worst_recording(res, args.draws)
+        if '5' in args.sections:
+            res.figures['cpu'] = cpu()
+
+
+if __name__ == '__main__':
+    main()

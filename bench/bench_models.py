@@ -221,9 +221,16 @@ def temperature(seeds, sensors, quick):
             r1 = mae((prior if one is None else one).apply(rec.raw), rec.truth_g) / floor
             r2 = mae(prior.apply(rec.raw) if warm is None else
                      apply_temperature(warm, rec.raw, temp), rec.truth_g) / floor
-            c = cells.setdefault(pname, {'one': [], 'temperature': [], 'chosen': []})
+            c = cells.setdefault(pname, {'one': [], 'temperature': [], 'chosen': [],
+                                         'stream': [], 'stream_temperature': []})
             c['one'].append(r1)
             c['temperature'].append(r2)
+            # the streaming learner, second half, without and with the temperature input
+            half = len(rec) // 2
+            floor2 = mae(oracle_g(rec)[half:], rec.truth_g[half:])
+            for key, t_in in (('stream', None), ('stream_temperature', temp)):
+                g, _ = _stream(rec.raw, prior, t_in)
+                c[key].append(mae(g[half:], rec.truth_g[half:]) / floor2)
             c['chosen'].append('refused' if warm is None else warm.info['model']['chosen'])
             print(f'  seed {seed:2d} {pname:8s} ' + ' '.join(f'{v:5.2f}' for v in r1)
                   + ' | ' + ' '.join(f'{v:5.2f}' for v in r2) + f'  ({c["chosen"][-1]})',
@@ -238,6 +245,9 @@ def temperature(seeds, sensors, quick):
             'temperature': {'median': np.median(warm, axis=0).tolist(),
                             'worst': warm.max(axis=0).tolist()},
             'chosen': dict(Counter(c['chosen'])),
+            'stream': {'median': np.median(c['stream'], axis=0).tolist()},
+            'stream_temperature': {'median': np.median(c['stream_temperature'],
+                                                       axis=0).tolist()},
             'target_cells': int(target.sum()),
             'target_met': int(np.sum(warm[target] <= 1.2)),
             'target_cells_temperature': warm[target].tolist(),
@@ -245,7 +255,10 @@ def temperature(seeds, sensors, quick):
         o = out[pname]
         one_med = ' '.join(f'{v:5.2f}' for v in o['one_map']['median'])
         warm_med = ' '.join(f'{v:5.2f}' for v in o['temperature']['median'])
+        s_med = ' '.join(f'{v:5.2f}' for v in o['stream']['median'])
+        sw_med = ' '.join(f'{v:5.2f}' for v in o['stream_temperature']['median'])
         print(f'  {pname:8s} median one map {one_med}  with temperature {warm_med}'
+              f'; streaming 2nd half {s_med} | with temperature {sw_med}'
               + f"; cells (seed x axis) where one map >= 1.5: {o['target_cells']}, at "
               f"<= 1.2 with temperature: {o['target_met']} (axes "
               f"{Counter('xyz'[a] for a in o['target_cells_axis'])})")

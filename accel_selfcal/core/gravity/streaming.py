@@ -282,6 +282,7 @@ class GravityLearner:
         self._temp_bins = None         # direction x band bins, once a temperature came
         self._temp_sum = [0.0, 0]      # for the reference temperature (their mean)
         self._slopes = None            # (a raw/degC, c 1/degC, T0) of a temperature model
+        self._slope_sd = None          # their posterior sd (a then c)
         self._dev_sum = 0.0
         self._map_theta = self._theta.copy()
         self._map_theta_list = self._map_theta.tolist()
@@ -421,13 +422,21 @@ class GravityLearner:
         self._temp_last = temp
 
     def _follow_temperature(self, delta):
-        """Move the filter's map by the fitted slopes over a temperature change (degC)."""
+        """Move the filter's map by the fitted slopes over a temperature change (degC).
+
+        The slopes' own uncertainty over the change enters the covariance (a known input
+        with an uncertain gain: ``P += diag(sd_a^2, (s sd_c)^2) delta^2``).
+        """
         a, c, _ = self._slopes
         theta = self._theta.copy()
         theta[:3] += a * delta
         theta[3:] *= 1.0 + c * delta
         if np.all(theta[3:] * self._prior_sens > 0):
             self._theta = theta
+            sd = self._slope_sd
+            if sd is not None:
+                var = np.concatenate([sd[:3] ** 2, (theta[3:] * sd[3:]) ** 2]) * delta ** 2
+                self._cov[self._diag] += var
             self._map = None
 
     @staticmethod
@@ -600,6 +609,7 @@ class GravityLearner:
         jac[3:, 3:6] = np.diag(1.0 + c * d)
         jac[3:, 9:12] = np.diag(cal.sensitivity * d)
         self._slopes = (a, c, ref)
+        self._slope_sd = np.sqrt(np.clip(np.diag(full)[6:], 0.0, None))
         return cal, theta, jac @ full @ jac.T
 
     def _at_reference(self, ref):
@@ -773,7 +783,8 @@ class GravityLearner:
                 'mean_degc': self._temp_t[occ].tolist(),
                 'slopes': None if self._slopes is None else [
                     self._slopes[0].tolist(), self._slopes[1].tolist(),
-                    float(self._slopes[2])]}
+                    float(self._slopes[2])],
+                'slope_sd': None if self._slope_sd is None else self._slope_sd.tolist()}
 
     def _parse_temperature(self, data):
         """Return :meth:`_temperature_state`'s attributes (ValueError, KeyError if bad)."""
@@ -800,14 +811,18 @@ class GravityLearner:
         if slopes is not None:
             slopes = (np.asarray(slopes[0], dtype=float).reshape(3),
                       np.asarray(slopes[1], dtype=float).reshape(3), float(slopes[2]))
+        slope_sd = data.get('slope_sd')
+        slope_sd = None if slope_sd is None else np.asarray(slope_sd, dtype=float).reshape(6)
         values = [temp_t, np.array([total, float(data['last']), float(data['base'])])]
         if slopes is not None:
             values += [slopes[0], slopes[1], np.array([slopes[2]])]
+        if slope_sd is not None:
+            values.append(slope_sd)
         if not all(np.all(np.isfinite(v)) for v in values):
             raise ValueError('temperature values must be finite')
         out.update(_temp_bins=big, _temp_t=temp_t, _temp_sum=[total, int(count)],
                    _temp_last=float(data['last']), _temp_base=int(data['base']),
-                   _slopes=slopes)
+                   _slopes=slopes, _slope_sd=slope_sd)
         return out
 
     def set_state(self, state):

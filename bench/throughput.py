@@ -146,7 +146,8 @@ def breakdown(acc):
            'calibrate_gravity': best_of(lambda: calibrate_gravity(acc, W20, S, prior))[1],
            'apply_new_array': best_of(lambda: cal.apply(acc))[1]}
     # the estimator alone: calibrate_gravity with its still-window pass answered at once
-    import accel_selfcal.core.gravity.batch as gravity_module   # where calibrate_gravity looks it up
+    # where calibrate_gravity looks still_vectors up
+    import accel_selfcal.core.gravity.batch as gravity_module
     vec = still_vectors(acc, W20, S, prior)
     real = gravity_module.still_vectors
     gravity_module.still_vectors = lambda *args, **kwargs: vec

@@ -65,6 +65,7 @@ def calibrate_gravity(raw, window_size, threshold, prior, statistic='midmean',
 
     Examples
     --------
+    >>> from accel_selfcal.core.calibration import CalibrationMap
     >>> rng = np.random.default_rng(0)
     >>> u = rng.normal(size=(200, 3)); u /= np.linalg.norm(u, axis=1)[:, None]
     >>> still = np.repeat(u * 1.1 + 0.2, 20, axis=0) + rng.normal(0, 0.005, (4000, 3))

@@ -186,6 +186,7 @@ class BinSet:
         """Return the occupied bins as a JSON-ready dict."""
         idx = self.occupied
         return {'bins_per_face': self.bins_per_face, 'outlier_scale': self.outlier_scale,
+                'bands': self.bands,
                 'index': idx.tolist(), 'weight': self.weight[idx].tolist(),
                 'count': self.count[idx].tolist(), 'mean': self.mean[idx].tolist(),
                 'm2': self.m2[idx].reshape(-1, 9).tolist()}
@@ -193,7 +194,8 @@ class BinSet:
     @classmethod
     def from_dict(cls, data):
         """Inverse of :meth:`to_dict`; raises ValueError or KeyError on bad data."""
-        out = cls(int(data['bins_per_face']), float(data['outlier_scale']))
+        out = cls(int(data['bins_per_face']), float(data['outlier_scale']),
+                  int(data.get('bands', 1)))
         idx = np.asarray(data['index'], dtype=np.int64).reshape(-1)
         k = idx.size
         weight = np.asarray(data['weight'], dtype=float).reshape(k)

@@ -794,15 +794,11 @@ class GravityLearner:
             raise ValueError('temperature must be finite')
         if 'bins' not in data:
             return out
-        tb = BinSet.from_dict(dict(data['bins']))   # the bands are those of this build
-        big = BinSet(tb.bins_per_face, tb.outlier_scale, bands=STREAM_BANDS)
-        if tb.bins_per_face != self.bins_per_face:
-            raise ValueError('temperature bins: bins_per_face differs from this learner')
-        idx = np.asarray(data['bins']['index'], dtype=np.int64)
-        if idx.size and idx.max() >= big.capacity:
-            raise ValueError('temperature bin index out of range')
-        big.weight[idx], big.count[idx] = tb.weight[idx], tb.count[idx]
-        big.mean[idx], big.m2[idx] = tb.mean[idx], tb.m2[idx]
+        big = BinSet.from_dict(dict(data['bins']))
+        if big.bins_per_face != self.bins_per_face or big.bands != STREAM_BANDS:
+            raise ValueError('temperature bins: bins_per_face or bands differ from this '
+                             'learner')
+        idx = big.occupied
         temp_t = np.zeros(big.capacity)
         temp_t[idx] = np.asarray(data['mean_degc'], dtype=float).reshape(idx.size)
         big.temperature = np.zeros(big.capacity)

@@ -445,6 +445,17 @@ class StreamingPipeline:
         return ((x - off[0]) / sens[0], (y - off[1]) / sens[1], (z - off[2]) / sens[2],
                 flag)
 
+    def set_temperature(self, degc):
+        """Give the learners that take one the sensor temperature (degC) from now on.
+
+        None: unknown. The gravity learner then fits a temperature term where the data
+        support one (docs/gravity.md). Raises ValueError for a value that is not finite.
+        """
+        for learner in self._learners.values():
+            setter = getattr(learner, 'set_temperature', None)
+            if setter is not None:
+                setter(degc)
+
     def reset_window(self):
         """Drop the detector's window in progress (after a gap); nothing learned is lost."""
         self._detector.reset_window()

@@ -21,7 +21,7 @@ from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
 from rclpy.signals import SignalHandlerOptions
 from rcl_interfaces.msg import SetParametersResult
-from sensor_msgs.msg import Imu
+from sensor_msgs.msg import Imu, Temperature
 from std_msgs.msg import Bool, Float64MultiArray
 from std_srvs.srv import Trigger
 
@@ -381,6 +381,11 @@ class CalibratorNode(Node):
             raw=True)
         self.create_subscription(Float64MultiArray, 'accel/factory_calibration',
                                  self._on_factory, LATCHED_QOS)
+        # the sensor's temperature, where a driver publishes one: the gravity estimator's
+        # temperature term (issue 28); a bad value is a counted, logged drop
+        self._bad_temperature = 0
+        self.create_subscription(Temperature, 'accel/temperature', self._on_temperature,
+                                 sensor_sub_qos(10))
         self.create_service(Trigger, '~/save_calibration', self._srv_save)
         self.create_service(Trigger, '~/reset_calibration', self._srv_reset)
         # wall-clock timers: saves and diagnostics run whatever the ROS clock does
@@ -677,6 +682,15 @@ class CalibratorNode(Node):
         if self._throttle.ready(kind):
             self.get_logger().warning(f'{detail}: window in progress reset, calibration '
                                       f'kept [{kind} {self._counts[kind]} so far]')
+
+    def _on_temperature(self, msg):
+        try:
+            self._pipeline.set_temperature(float(msg.temperature))
+        except ValueError as exc:
+            self._bad_temperature += 1
+            self.get_logger().warning(f'accel/temperature dropped: {exc} '
+                                      f'[{self._bad_temperature} so far]',
+                                      throttle_duration_sec=10.0)
 
     # -- factory calibration -------------------------------------------------------------
     def _on_factory(self, msg):

@@ -203,7 +203,7 @@ def _profile(axis, theta, pt, ps, scale, mean, cov, bin_weight, free=None, rep=N
                                           group=group)
         if not np.all(np.isfinite(th)) or not np.all(th[3:6] * pt[3:6] > 0):
             continue
-        post = consider_covariance(info[sub], held_std[rep], scale, np.isin(rep, free))
+        post = consider_covariance(info[sub], held_std[rep], scale, _member(rep, free))
         _, logdet = np.linalg.slogdet(post / np.outer(held_std[rep], held_std[rep]))
         prior_cost = 0.5 * float(np.sum(((th[rep] - pt[rep]) / ps[rep]) ** 2))
         logw = -data_cost / scale - prior_cost + 0.5 * logdet
@@ -234,6 +234,12 @@ def posterior_covariance(info, prior_std, scale=1.0):
     inv = np.linalg.inv(white)
     inv = 0.5 * (inv + inv.T)
     return inv * np.outer(prior_std, prior_std)
+
+
+def _member(rep, free):
+    """Return which of ``rep`` are in ``free`` (a mask; ``np.isin`` costs a millisecond)."""
+    keep = set(int(k) for k in free)
+    return np.array([int(k) in keep for k in rep], dtype=bool)
 
 
 def consider_covariance(info, prior_std, scale, fitted):
@@ -395,7 +401,7 @@ def fit_bins(bins, prior, vectors=None, start=None, offset_std_g=None, gain_std=
         theta, post, modes = grid
     else:
         post = consider_covariance(data_info[sub], ps[rep], scale,
-                                   np.isin(rep, free))
+                                   _member(rep, free))
     where = {int(k): i for i, k in enumerate(rep)}
     extra = {'model': {'chosen': chosen, 'reason': why, 'parameters': int(free.size),
                        'log_evidence': evidence}}

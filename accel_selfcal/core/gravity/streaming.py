@@ -10,7 +10,8 @@ from accel_selfcal.core.calibration import CalibrationMap
 from accel_selfcal.core.errors import InsufficientDataError, StateError
 from accel_selfcal.core.gravity.bins import BIN_OUTLIER_G, BinSet, direction_bin_one
 from accel_selfcal.core.gravity.choice import MODELS, candidates, reported
-from accel_selfcal.core.gravity.fit import _map_fit, _noise_scale, consider_covariance, fit_bins
+from accel_selfcal.core.gravity.fit import (_map_fit, _member, _noise_scale, consider_covariance,
+                                            fit_bins)
 from accel_selfcal.core.gravity.model import (_AXIS_NAMES, GAINS, MODEL_NOISE_G,
                                               WINDOW_NOISE_G, _full)
 from accel_selfcal.core.gravity.posterior import (_as_prior, calibration_error,
@@ -659,7 +660,7 @@ class GravityLearner:
         # a held (profiled) offset keeps at least its last full posterior's variance, plus
         # the random walk since, its correlations unchanged
         post = consider_covariance(info[np.ix_(rep, rep)], ps_free[rep],
-                                   _noise_scale(resid, weight), np.isin(rep, free))[:6, :6]
+                                   _noise_scale(resid, weight), _member(rep, free))[:6, :6]
         if self._held is not None:
             a = self._held
             floor = self._held_var + self._q[a] * max(t - self._held_t, 0.0)

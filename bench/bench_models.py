@@ -29,9 +29,10 @@ Run from the repository root (niced; about 25 min on 2 shared cores with the def
    error in its own posterior sd.
 5. CPU, as ratios in one run: the streaming pipeline per sample against the same pipeline
    without the gravity learner (bench_core.py's two measurements, interleaved, best of
-   each over 5 rounds); and the estimator's share of the offline pass on a 24 h 20 Hz
+   each over 9 rounds); and the estimator's share of the offline pass on a 24 h 20 Hz
    recording (throughput.py's wrist-like day: calibrate_gravity with its still-window
-   pass answered at once, over the whole calibrate_gravity plus apply), best of 3.
+   pass answered at once, best of 15, over the whole calibrate_gravity plus apply, best
+   of 5).
 
 Prints tables; the result files are docs/results/bench_models.txt and .json.
 """
@@ -370,7 +371,7 @@ def worst_recording(res, draws):
     return out
 
 
-def cpu(rounds=5):
+def cpu(rounds=9):
     """Section 5: the streaming ratio and the estimator's share of the offline pass."""
     import bench_core
     import throughput
@@ -388,7 +389,7 @@ def cpu(rounds=5):
     acc = throughput.wrist_like(24.0, 20.0, seed=0)
     prior = CalibrationMap.identity()
 
-    def best(fn, n=3):
+    def best(fn, n=5):
         fn()
         times = []
         for _ in range(n):
@@ -401,7 +402,7 @@ def cpu(rounds=5):
     real = batch_module.still_vectors
     batch_module.still_vectors = lambda *args, **kwargs: vec
     try:
-        est = best(lambda: calibrate_gravity(acc, W, S, prior))
+        est = best(lambda: calibrate_gravity(acc, W, S, prior), n=15)
     finally:
         batch_module.still_vectors = real
     share = est / whole

@@ -152,6 +152,9 @@ PROFILE_HALF_WIDTH = 4.0
 #: so far (the points are visited from the MAP outward and the weight falls off
 #: monotonically beyond; each point skipped weighed less than 1e-9 of the mixture).
 PROFILE_CUTOFF = 20.0
+#: Relative cost change at which a profile point's fit stops (its weight is then right to
+#: about 1e-3 of a nat at the costs seen: a few to a few hundred).
+PROFILE_TOL = 1e-5
 
 
 def _horizontal_axis(theta, mean, weight):
@@ -199,7 +202,7 @@ def _profile(axis, theta, pt, ps, scale, mean, cov, bin_weight, free=None, rep=N
         centre = pt.copy()
         centre[axis] = values[k]
         th, info, _, data_cost = _map_fit(start, centre, held_std, mean, cov, bin_weight,
-                                          max_iter=8, tol=1e-7, free=free, dt=dt,
+                                          max_iter=8, tol=PROFILE_TOL, free=free, dt=dt,
                                           group=group)
         if not np.all(np.isfinite(th)) or not np.all(th[3:6] * pt[3:6] > 0):
             continue

@@ -15,7 +15,8 @@ Run from the repository root (niced; about 25 min on 2 shared cores with the def
    section 2: truth = prior mean + prior sd x N(0, 1) at the recording's mean
    temperature), every scenario, both priors, cross-axis x0 / x1 / x2; the share of the 6
    parameters within 2 posterior sd (target 0.90-0.98); the streaming learner's final
-   map on shortwaist too.
+   map on shortwaist too. 2b: the lowest cell again over 100 sensors, with the model
+   chosen and held at 9 parameters.
 3. Temperature (issue 28): the drift scenario (4 h, a 14-20 degC sunny-day cycle) with
    its temperature channel: the one-map batch against the batch with the temperature
    term (map applied at each sample's temperature), per axis and seed; the target: at
@@ -197,12 +198,56 @@ def coverage(sensors, quick):
                       + f'  chosen {dict(chosen)}', flush=True)
             out[scenario][f'x{cross:g}'] = row
             print(f'    [{time.perf_counter() - t0:.0f} s]', flush=True)
-    cells = [c[k] for sc in out.values() for row in sc.values() for c in row.values()
+    cells = [(c[k], sc, cross, pname, k) for sc, rows in out.items()
+             for cross, row in rows.items() for pname, c in row.items()
              for k in ('batch', 'streaming') if k in c]
-    out['range'] = [float(min(cells)), float(max(cells))]
-    out['all_within_target'] = bool(0.90 <= min(cells) and max(cells) <= 0.98)
-    print(f'  every cell: {min(cells):.3f} .. {max(cells):.3f}; within 0.90-0.98: '
+    low = min(cells)
+    out['range'] = [float(low[0]), float(max(cells)[0])]
+    out['all_within_target'] = bool(0.90 <= low[0] and max(cells)[0] <= 0.98)
+    print(f'  every cell: {out["range"][0]:.3f} .. {out["range"][1]:.3f}; within 0.90-0.98: '
           f'{out["all_within_target"]}')
+    out['lowest_again'] = lowest_again(low, 100 if not quick else 4, quick)
+    return out
+
+
+def lowest_again(low, sensors, quick):
+    """Section 2b: the lowest coverage cell again over more sensors, model chosen and held.
+
+    40 sensors give a share to about +-0.02 (one sd); this says whether the lowest cell is
+    below the target or its draw, and whether model choice moves it.
+    """
+    _, scenario, cross, pname, kind = low
+    duration = dict(COVERAGE)[scenario]
+    if quick and duration:
+        duration = 1800.0
+    hits = {'auto': [], FORCED: []}
+    for k in range(sensors):
+        seed = 1000 + k
+        rec = simulate(scenario, seed=seed, duration=duration, cross_axis=float(cross[1:]))
+        prior, true = _drawn(rec, pname, np.random.default_rng([seed, 7]))
+        if kind == 'streaming':
+            end = sensor_params(rec)
+            t_end = float(temperature_c(rec)[-1])
+            true = np.concatenate([end.offset_at([t_end])[0], end.sensitivity_at([t_end])[0]])
+        for model in hits:
+            if kind == 'streaming':
+                pipe = StreamingPipeline(CFG, prior)
+                pipe.learners['gravity'].model = model
+                for start in range(0, rec.raw.shape[0], 400):
+                    pipe.process(rec.raw[start:start + 400])
+                cal = pipe.learners['gravity'].calibration()
+            else:
+                cal = _fit(rec.raw, prior, model=model)
+            if cal is not None:
+                hits[model].append(_hits(cal, true))
+            elif kind == 'streaming':   # no still window yet: the posterior is the prior
+                hits[model].append(np.abs(prior.theta - true) <= 2.0 * prior.std)
+            else:
+                hits[model].append(np.zeros(6, bool))
+    out = {'cell': [scenario, cross, pname, kind], 'sensors': sensors,
+           'auto': float(np.mean(hits['auto'])), 'forced': float(np.mean(hits[FORCED]))}
+    print(f'  2b. the lowest cell ({scenario} {cross} {pname} {kind}) over {sensors} sensors: '
+          f"model chosen {out['auto']:.3f}, held at {FORCED} {out['forced']:.3f}", flush=True)
     return out
 
 

@@ -28,14 +28,17 @@ Run from the repository root (niced; about 25 min on 2 shared cores with the def
    ratio to the floor, the windows kept against those the injected (true) map keeps,
    the bins, the band refits, the model chosen, and the near-horizontal axis's offset
    error in its own posterior sd.
-5. CPU, as ratios in one run: the streaming pipeline per sample against the same pipeline
-   without the gravity learner (bench_core.py's two measurements, interleaved, best of
-   each over 9 rounds); and the estimator's share of the offline pass on a 24 h 20 Hz
+5. CPU (``--sections 5``; its own result file, bench_models_cpu), CPU time, as ratios in
+   one run: the streaming pipeline per sample against the same pipeline
+   without the gravity learner (bench_core.py's span, interleaved, best of each over 9
+   rounds); and the estimator's share of the offline pass on a 24 h 20 Hz
    recording (throughput.py's wrist-like day: calibrate_gravity with its still-window
-   pass answered at once, best of 15, over the whole calibrate_gravity plus apply, best
-   of 5).
+   pass answered at once, over the whole calibrate_gravity plus apply; each the best of
+   its calls in 3 interleaved rounds).
 
-Prints tables; the result files are docs/results/bench_models.txt and .json.
+Prints tables; the result files are docs/results/bench_models.txt and .json, and for
+section 5 (``nice .venv/bin/python bench/bench_models.py --sections 5``)
+docs/results/bench_models_cpu.txt and .json.
 """
 import argparse
 import pathlib
@@ -416,48 +419,72 @@ def worst_recording(res, draws):
     return out
 
 
+def _stream_cpu(raw, cfg, gravity):
+    """Return the CPU time (us) a sample of bench_core.py's streaming span (with or without
+    the gravity learner): 20000 samples of warm-up, then 20000 one at a time."""
+    from dataclasses import replace
+    if gravity:
+        pipe = StreamingPipeline(cfg, CalibrationMap.nominal())
+    else:
+        pipe = StreamingPipeline(replace(cfg, method='gietzelt2008'), CalibrationMap.nominal())
+        pipe._learners.pop('gravity', None)
+    pipe.process(raw[:20000])
+    rows = raw[20000:40000]
+    t0 = time.process_time()
+    for row in rows:
+        pipe.process(row)
+    return (time.process_time() - t0) / len(rows) * 1e6
+
+
 def cpu(rounds=9):
-    """Section 5: the streaming ratio and the estimator's share of the offline pass."""
+    """Section 5: the streaming ratio and the estimator's share of the offline pass.
+
+    CPU time of this process (``time.process_time``), not wall-clock: the machine is
+    shared, and another process's turn is not ours (wall-clock rounds spread 1.2-2.1x
+    under a load of 13 on 2 cores). Best of ``rounds`` interleaved rounds each.
+    """
     import bench_core
     import throughput
     import accel_selfcal.core.gravity.batch as batch_module
     raw, source = bench_core.day_of_counts()
     with_g, without = [], []
     for _ in range(rounds):
-        with_g.append(bench_core.bench_stream(raw, CFG)[0])
-        without.append(bench_core.bench_stream_without_gravity(raw, CFG))
+        with_g.append(_stream_cpu(raw, CFG, True))
+        without.append(_stream_cpu(raw, CFG, False))
     ratio = min(with_g) / min(without)
-    print(f'\n5. CPU: streaming pipeline {min(with_g):.2f} us a sample, without the gravity '
-          f'learner {min(without):.2f} us (best of {rounds} interleaved rounds, {source}): '
-          f'{ratio:.2f}x (target <= 2); rounds {[round(v, 2) for v in with_g]} / '
+    print(f'\n5. CPU time: streaming pipeline {min(with_g):.2f} us a sample, without the '
+          f'gravity learner {min(without):.2f} us (best of {rounds} interleaved rounds, '
+          f'{source}): {ratio:.2f}x (target <= 2); rounds {[round(v, 2) for v in with_g]} / '
           f'{[round(v, 2) for v in without]}')
     acc = throughput.wrist_like(24.0, 20.0, seed=0)
     prior = CalibrationMap.identity()
 
-    def best(fn, n=5):
+    def best(fn, n):
         fn()
         times = []
         for _ in range(n):
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             fn()
-            times.append(time.perf_counter() - t0)
+            times.append(time.process_time() - t0)
         return min(times)
-    whole = best(lambda: calibrate_gravity(acc, W, S, prior).apply(acc))
     vec = still_vectors(acc, W, S, prior)
     real = batch_module.still_vectors
-    batch_module.still_vectors = lambda *args, **kwargs: vec
-    try:
-        est = best(lambda: calibrate_gravity(acc, W, S, prior), n=15)
-    finally:
-        batch_module.still_vectors = real
-    share = est / whole
+    whole, est = [], []
+    for _ in range(3):   # interleaved: each best of its own calls
+        whole.append(best(lambda: calibrate_gravity(acc, W, S, prior).apply(acc), 3))
+        batch_module.still_vectors = lambda *args, **kwargs: vec
+        try:
+            est.append(best(lambda: calibrate_gravity(acc, W, S, prior), 10))
+        finally:
+            batch_module.still_vectors = real
+    share = min(est) / min(whole)
     print(f'   offline 24 h at 20 Hz ({acc.shape[0]} samples): calibrate_gravity + apply '
-          f'{whole * 1000:.0f} ms, the estimator (bins, model choice, fit) {est * 1000:.1f} ms: '
-          f'{100 * share:.1f} % (target <= 20 %)')
+          f'{min(whole) * 1000:.0f} ms, the estimator (bins, model choice, fit) '
+          f'{min(est) * 1000:.1f} ms: {100 * share:.1f} % (target <= 20 %)')
     return {'stream_us_per_sample': min(with_g), 'stream_without_gravity_us': min(without),
             'stream_ratio': ratio, 'rounds_with': with_g, 'rounds_without': without,
-            'offline_s': whole, 'estimator_s': est, 'estimator_share': share,
-            'still_windows': int(vec.shape[0])}
+            'offline_s': min(whole), 'estimator_s': min(est), 'estimator_share': share,
+            'still_windows': int(vec.shape[0]), 'clock': 'process_time'}
 
 
 def main(argv=None):
@@ -467,11 +494,17 @@ def main(argv=None):
     parser.add_argument('--sensors', type=int, default=40,
                         help='sensors drawn from the prior per coverage cell')
     parser.add_argument('--draws', type=int, default=20, help='mobgap injections')
-    parser.add_argument('--sections', default='12345', help='which sections to run')
+    parser.add_argument('--sections', default='1234',
+                        help='which sections to run (5, the CPU times, writes its own result '
+                             'file, bench_models_cpu)')
     parser.add_argument('--quick', action='store_true', help='shorter simulations')
     parser.add_argument('--no-results', action='store_true', help='write no result files')
     args = parser.parse_args(argv)
     seeds = list(range(1, args.seeds + 1))
+    if args.sections == '5':
+        with Results('bench_models_cpu', enabled=not args.no_results) as res:
+            res.figures['cpu'] = cpu()
+        return
     with Results('bench_models', enabled=not args.no_results) as res:
         res.figures['settings'] = {'seeds': args.seeds, 'sensors': args.sensors,
                                    'draws': args.draws, 'quick': args.quick,
@@ -484,8 +517,6 @@ def main(argv=None):
             res.figures['temperature'] = temperature(seeds, args.sensors, args.quick)
         if '4' in args.sections:
             res.figures['worst_recording'] = worst_recording(res, args.draws)
-        if '5' in args.sections:
-            res.figures['cpu'] = cpu()
 
 
 if __name__ == '__main__':

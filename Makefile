@@ -39,9 +39,11 @@ lint: $(STAMP)
 # each writes docs/results/NAME.{txt,json} and says what it skipped (for example without
 # the real recordings). Then the docs are refilled from the result files.
 BENCHES ?= bench_core bench_bags bench_driver bench_node bench_units bench_gravity \
-           convergence paper_table eval_bags sweep_detector sim_realism bench_fleet bench_cohort
+           convergence paper_table eval_bags sweep_detector sim_realism bench_fleet bench_cohort \
+           bench_models
 bench: $(STAMP)
 	for b in $(BENCHES); do echo "== bench/$$b.py"; $(VPY) bench/$$b.py || exit 1; done
+	$(VPY) bench/bench_models.py --sections 5
 	$(VPY) bench/update_docs.py
 
 # The suite's strength (hand mutations, each on a temporary copy) and the 10-minute soak.

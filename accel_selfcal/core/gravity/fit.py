@@ -112,6 +112,11 @@ def _map_fit(theta0, prior_theta, prior_std, mean, cov, bin_weight, max_iter=40,
             hess = hess + prior_diag
             grad = grad + prior_prec * (theta - prior_theta)
         hess, grad = hess[sub], grad[free]
+        # at the optimum already (a warm start): the Gauss-Newton step's predicted gain is
+        # below the tolerance, and a line search would only try twelve dampings in vain
+        full_step = np.linalg.solve(hess, -grad)
+        if -(grad @ full_step + 0.5 * full_step @ hess @ full_step) <= tol * max(cost, 1.0):
+            break
         improved = False
         for _ in range(12):
             step = np.linalg.solve(hess + damping * np.diag(np.diag(hess)), -grad)
@@ -237,6 +242,12 @@ def posterior_covariance(info, prior_std, scale=1.0):
     inv = np.linalg.inv(white)
     inv = 0.5 * (inv + inv.T)
     return inv * np.outer(prior_std, prior_std)
+
+
+#: Gauss-Newton steps of a chosen nested model's fit, from R's conditional posterior mean
+#: (the nested MAP of a linear Gaussian model): its information and residuals at the
+#: polished point are what the posterior needs; more steps moved the values by < 1e-6.
+NESTED_ITERATIONS = 3
 
 
 def _member(rep, free):
@@ -380,10 +391,21 @@ def fit_bins(bins, prior, vectors=None, start=None, offset_std_g=None, gain_std=
     chosen, why = choose(evidence)
     if chosen != rich:
         keep = np.asarray(MODELS[chosen], dtype=np.int64)
+        # start at R's posterior conditioned on the left-out terms at their prior means
+        # (the nested MAP of a linear Gaussian model): a step or two from the answer
+        at = {int(k): i for i, k in enumerate(free)}
+        f_at = [at[int(k)] for k in keep]
+        c_at = [at[int(k)] for k in free if int(k) not in set(keep.tolist())]
+        c_idx = free[c_at]
+        shift = post_rich[np.ix_(f_at, c_at)] @ np.linalg.solve(
+            post_rich[np.ix_(c_at, c_at)], pt[c_idx] - theta[c_idx])
         start_m = pt.copy()
-        start_m[keep] = theta[keep]
+        start_m[keep] = theta[keep] + shift
+        if not np.all(start_m[3:6] * pt[3:6] > 0):
+            start_m[keep] = theta[keep]
         theta, data_info, resid, _ = _map_fit(start_m, pt, ps, mean, cov, weight, free=keep,
-                                              dt=dt, group=group)
+                                              dt=dt, group=group, tol=1e-7,
+                                              max_iter=NESTED_ITERATIONS)
     free = np.asarray(MODELS[chosen], dtype=np.int64)
     rep = reported(free)
     sub = np.ix_(rep, rep)

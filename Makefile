@@ -40,9 +40,10 @@ lint: $(STAMP)
 # the real recordings). Then the docs are refilled from the result files.
 BENCHES ?= bench_core bench_bags bench_driver bench_node bench_units bench_gravity \
            convergence paper_table eval_bags sweep_detector sim_realism bench_fleet bench_cohort \
-           bench_devices
+           bench_devices bench_models
 bench: $(STAMP)
 	for b in $(BENCHES); do echo "== bench/$$b.py"; $(VPY) bench/$$b.py || exit 1; done
+	$(VPY) bench/bench_models.py --sections 5
 	$(VPY) bench/update_docs.py
 
 # The field's calibrators (skdh, actipy, wristpy; scipy with them) in a venv of their own

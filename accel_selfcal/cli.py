@@ -177,7 +177,13 @@ def main(argv=None):
             module = _import(command, NODES[command][0])
         except _Failure as failure:
             return _report(failure, command, False)
-        return int(module.main(rest) or 0)
+        try:
+            return int(module.main(rest) or 0)
+        except ImportError as exc:  # a node that imports ROS late (the fleet's main)
+            if not (exc.name and exc.name.split('.')[0] in ROS_MODULES):
+                raise
+            return _report(_Failure(EXIT_USAGE, f'accel-selfcal {command}: {ROS_HINT} '
+                                    f'(No module named {exc.name!r})'), command, False)
     try:
         args = build_parser(command).parse_args(argv)
     except _Failure as failure:

@@ -60,6 +60,7 @@ def test_offline_subcommands_without_ros(tmp_path):
 
 
 @pytest.mark.parametrize('command, args', [('driver', ['--help']), ('calibrator', []),
+                                           ('fleet', ['--help']), ('fleet', []),
                                            ('record', ['--help']),
                                            ('demo', ['--duration', '5'])])
 def test_ros_subcommands_without_ros_say_what_to_install(command, args):

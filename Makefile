@@ -12,6 +12,9 @@ STAMP  := $(VENV)/.installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export ROS_DOMAIN_ID ?= 42
 export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
+# ... and its sockets bound to 127.0.0.1 only (LOCALHOST limits discovery, not binding):
+# a Fast DDS profile; `make demo FASTRTPS_DEFAULT_PROFILES_FILE=` opens it (README).
+export FASTRTPS_DEFAULT_PROFILES_FILE ?= $(CURDIR)/config/dds/fastdds_loopback.xml
 export PYTHONUNBUFFERED := 1
 # numpy on (N, 3) arrays: BLAS threads only contend on 2 cores
 export OPENBLAS_NUM_THREADS ?= 1

@@ -107,6 +107,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml', 'README.md', 'LICENSE']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/config/dds', glob('config/dds/*.xml')),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
         ('share/' + package_name + '/bags', glob('bags/README.md')),
         *[('share/' + package_name + '/' + d, glob(d + '/*'))

@@ -54,3 +54,31 @@ def bundled_bag(name):
         if (path / 'metadata.yaml').is_file():
             return path
     return None
+
+
+#: The Fast DDS profile that binds DDS to 127.0.0.1 (config/dds/, docs/interfaces.md).
+DDS_PROFILE = Path('config') / 'dds' / 'fastdds_loopback.xml'
+
+
+def dds_profile():
+    """Return the path of the loopback Fast DDS profile (config/dds/), or None."""
+    for root in share_candidates():
+        path = root / DDS_PROFILE
+        if path.is_file():
+            return path
+    return None
+
+
+def use_loopback_profile(environ=None):
+    """Point FASTRTPS_DEFAULT_PROFILES_FILE at :func:`dds_profile` unless it is set.
+
+    Call before the first DDS participant exists (``rclpy.init``). A value already set,
+    the empty string included (no profile: DDS on every interface), is left as it is.
+    Returns the profile in force, or None.
+    """
+    environ = os.environ if environ is None else environ
+    if 'FASTRTPS_DEFAULT_PROFILES_FILE' not in environ:
+        path = dds_profile()
+        if path is not None:
+            environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(path)
+    return environ.get('FASTRTPS_DEFAULT_PROFILES_FILE') or None

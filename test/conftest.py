@@ -10,6 +10,11 @@ os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.pop('ROS_STATIC_PEERS', None)
 os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
 os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
+# ... and its sockets on 127.0.0.1 only (LOCALHOST limits discovery, not binding): the
+# Fast DDS profile the Makefile and the demo use too (test/test_loopback.py checks).
+os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = os.path.join(
+    os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'config', 'dds',
+    'fastdds_loopback.xml')
 
 
 def _claim_domain_id():

@@ -70,7 +70,13 @@ def add_arguments(parser):
 
 
 def run(args):
-    """Run the demo; return the exit status (0 on success, 1 if samples were lost)."""
+    """Run the demo; return the exit status (0 on success, 1 if samples were lost).
+
+    DDS stays on 127.0.0.1: the loopback Fast DDS profile unless
+    FASTRTPS_DEFAULT_PROFILES_FILE is set (``=`` empty: none, every interface).
+    """
+    from accel_selfcal.resources import use_loopback_profile
+    use_loopback_profile()
     recording, source = load_demo_recording(args.bag)
     if args.duration is not None:
         recording = truncate(recording, args.duration)

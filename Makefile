@@ -19,7 +19,7 @@ export PYTHONUNBUFFERED := 1
 # numpy on (N, 3) arrays: BLAS threads only contend on 2 cores
 export OPENBLAS_NUM_THREADS ?= 1
 
-.PHONY: demo test lint bench mutations soak venv clean
+.PHONY: demo test lint bench mutations soak venv clean ros2-tools
 
 venv: $(STAMP)
 
@@ -28,6 +28,21 @@ $(STAMP): requirements.txt requirements.lock setup.py
 	$(VPY) -m pip install -q --disable-pip-version-check -r requirements.txt -c requirements.lock
 	$(VPY) -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation -e .
 	touch $(STAMP)
+
+# The ros2 command line (launch, launch_ros, ros2cli: no pip wheels exist) from the Jazzy
+# sources in vendor/ (vendor/README.md), into the venv beside the Jazzy wheels.
+ROS2_TOOLS_DIR := vendor/ros2-jazzy-python
+ROS2_TOOLS := launch launch_ros rosidl_runtime_py ros2cli ros2launch ros2run ros2param \
+              ros2topic ros2service ros2node ros2pkg
+ROS2_STAMP := $(VENV)/.ros2-tools
+ros2-tools: $(ROS2_STAMP)
+$(ROS2_STAMP): $(STAMP) vendor/requirements.txt
+	$(VPY) -m pip install -q --disable-pip-version-check -r vendor/requirements.txt
+	$(VPY) -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation \
+	    $(addprefix ./$(ROS2_TOOLS_DIR)/,$(ROS2_TOOLS))
+	$(VPY) -c 'import pathlib, sysconfig; pathlib.Path(sysconfig.get_paths()["purelib"], "accel_selfcal_ros2_shims.pth").write_text("$(CURDIR)/$(ROS2_TOOLS_DIR)/shims\n")'
+	$(VENV)/bin/ros2 --help > /dev/null
+	touch $(ROS2_STAMP)
 
 demo: $(STAMP)
 	$(VPY) -m accel_selfcal demo $(DEMO_ARGS)

@@ -32,6 +32,7 @@
     state_file: ''             # '' = $ROS_HOME/accel_selfcal/accel_calibrator_state.json
     save_period_s: 60.0        # 0 = save only at shutdown and on ~/save_calibration
     input_qos_depth: 200       # accel/raw queue depth (best effort); a deeper burst is lost and counted
+    active_per_sample: false   # true: accel/active as before (a Bool per sample, by order); else on change
     # The prior: three doubles each; not given = the driver's accel/factory_calibration,
     # else the datasheet nominal. `accel-selfcal calibrate --out FILE.yaml` writes these.
     # prior_offset: [128.0, 128.0, 128.0]

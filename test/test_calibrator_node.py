@@ -9,6 +9,7 @@ import math
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Vector3Stamped
 import numpy as np
 import pytest
 from rcl_interfaces.msg import Parameter as ParameterMsg
@@ -16,6 +17,7 @@ from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
 import rclpy
 from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Bool, Float64MultiArray
 from std_srvs.srv import Trigger
@@ -52,8 +54,10 @@ def counts_stream(n, seed=0):
 
 
 def base_overrides(tmp_path, **extra):
+    # active_per_sample: most tests compare every sample's flag with the core's (the old
+    # per-sample form); test_activity_on_change_and_per_window checks the default form
     values = {'window_size': W, 'threshold': S, 'warmup_windows': 2, 'save_period_s': 0.0,
-              'state_file': str(tmp_path / 'state.json')}
+              'state_file': str(tmp_path / 'state.json'), 'active_per_sample': True}
     values.update(extra)
     return [Parameter(k, value=v) for k, v in values.items()]
 
@@ -75,11 +79,17 @@ class Harness:
         self.pub = self.peer.create_publisher(Imu, 'accel/raw', RAW_QOS)
         self.factory_pub = self.peer.create_publisher(Float64MultiArray,
                                                       'accel/factory_calibration', LATCHED_QOS)
-        self.cal, self.active, self.diag, self.maps = [], [], [], []
+        self.cal, self.active, self.diag, self.maps, self.windows = [], [], [], [], []
+        self.peer.create_subscription(Vector3Stamped, 'accel/activity_window',
+                                      self.windows.append, 100)
         self.peer.create_subscription(Imu, 'accel/calibrated', self.cal.append,
                                       calibrated_qos())
-        self.peer.create_subscription(Bool, 'accel/active', self.active.append,
-                                      calibrated_qos())
+        # per sample: reliable, volatile; else on change, transient local (the first, the
+        # state at start, was published before this subscriber existed)
+        flag_qos = calibrated_qos() if self.node._per_sample else QoSProfile(
+            depth=200, reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.peer.create_subscription(Bool, 'accel/active', self.active.append, flag_qos)
         self.peer.create_subscription(DiagnosticArray, '/diagnostics', self.diag.append, 10)
         self.peer.create_subscription(Float64MultiArray, 'accel/calibration', self.maps.append,
                                       LATCHED_QOS)
@@ -110,7 +120,8 @@ class Harness:
             self.pub.publish(make_imu(int(t_ns[i]), frame, raw[i]))
             self.wait(lambda: self.node.counters()['received'] > before, what=f'sample {i}')
         published = self.node.counters()['published']
-        self.wait(lambda: len(self.active) >= published and len(self.cal) >= published,
+        flags = published if self.node._per_sample else 0
+        self.wait(lambda: len(self.active) >= flags and len(self.cal) >= published,
                   what='outputs')
 
     def outputs(self):
@@ -189,6 +200,41 @@ def test_published_equals_core_pipeline(harness_factory, tmp_path):
     h.wait(lambda: h.maps and list(h.maps[-1].data) != list(
         CalibrationMap.nominal(4.0).offset) + list(CalibrationMap.nominal(4.0).sensitivity),
         what='latched calibration')
+
+
+def test_activity_on_change_and_per_window(harness_factory, tmp_path):
+    """The default accel/active (on change, latched) and accel/activity_window."""
+    raw = counts_stream(480)
+    t = stamps(len(raw))
+    h = harness_factory(base_overrides(tmp_path, active_per_sample=False))
+    h.feed(raw, t)
+    _, ref_active = StreamingPipeline(reference_config(), CalibrationMap.nominal(4.0)) \
+        .process(raw)
+    h.wait(lambda: len(h.windows) >= len(raw) // W, what='windows')
+    ends = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in h.windows])
+    verdict = np.array([m.vector.x for m in h.windows]) == 1.0
+    assert len(h.windows) == len(raw) // W
+    np.testing.assert_array_equal(ends, t[W - 1::W])          # stamped by its last sample
+    for m in h.windows:                                         # the span of W samples
+        assert m.vector.z == pytest.approx((W - 1) * (t[1] - t[0]) / 1e9)
+        assert (m.vector.y >= S) == (m.vector.x == 1.0)         # score against s
+        assert m.header.frame_id == 'accel_link'
+    # per-sample flags rebuilt from the windows by stamp (what message_filters pairs)
+    k = np.searchsorted(ends, t, side='right') - 1
+    rebuilt = np.where(k >= 0, verdict[np.maximum(k, 0)], False)
+    np.testing.assert_array_equal(rebuilt, ref_active)
+    # accel/active: the state at start, then each change, nothing else
+    changes = [bool(ref_active[0])] + [bool(b) for a, b in zip(ref_active, ref_active[1:])
+                                       if a != b]
+    if changes[0]:
+        changes.insert(0, False)
+    h.wait(lambda: len(h.active) >= len(changes), what='flag changes')
+    assert [m.data for m in h.active] == changes
+    # a late subscriber gets the present state (transient local, depth 1)
+    late = []
+    h.peer.create_subscription(Bool, 'accel/active', late.append, LATCHED_QOS)
+    h.wait(lambda: late, what='latched flag')
+    assert [m.data for m in late] == [bool(ref_active[-1])]
 
 
 def test_output_units_m_s2(harness_factory, tmp_path):

@@ -277,6 +277,7 @@ class ActivityDetector:
         self._n_windows = 0
         self._n_active = 0
         self._last = False
+        self.last_score = 0.0
         self._index = 0
         self._buf = np.empty((self._w, 3))
         self._fill = 0
@@ -362,7 +363,9 @@ class ActivityDetector:
             m = self._m if self._m > self._min_m else self._min_m
         else:
             m = self._fixed_m
-        active = bool(m > 0.0 and not (deviation / m < self._s))
+        #: The last closed window's score m_i / m (what is compared with s; 0 while m is 0).
+        self.last_score = deviation / m if m > 0.0 else 0.0
+        active = bool(m > 0.0 and not (self.last_score < self._s))
         self._n_active += active
         self._last = active
         return active

@@ -257,6 +257,8 @@ class StreamingPipeline:
         self._learners = self._make_learners()
         self._samples = 0
         self._windows = 0
+        self.last_window = None
+        self.last_score = 0.0
         self._active_windows = 0
         self._map = prior
         #: Learned maps refused by :func:`check_plausible` (the previous map stayed).
@@ -403,6 +405,9 @@ class StreamingPipeline:
         """Hand a closed window to every learner, count it and refresh the map in force."""
         for learner in self._learners.values():
             learner.on_window(win)
+        #: The last closed window and its detector score m_i / m (the node publishes them).
+        self.last_window = win
+        self.last_score = self._detector.last_score
         self._windows += 1
         self._active_windows += bool(win.active)
         self._refresh()

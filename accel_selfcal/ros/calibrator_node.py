@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Vector3Stamped
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -32,7 +33,8 @@ from accel_selfcal.core.priors import prior_for
 from accel_selfcal.core.units import INPUT_UNITS, STANDARD_GRAVITY, window_samples
 from accel_selfcal.profiles import get_profile
 from accel_selfcal.ros import params, startup
-from accel_selfcal.ros.conversions import calibrated_qos, LATCHED_QOS, sensor_sub_qos
+from accel_selfcal.ros.conversions import (calibrated_qos, LATCHED_QOS, ns_to_stamp,
+                                           sensor_sub_qos, WINDOW_QOS)
 from accel_selfcal.ros.diagnostics import (DIAGNOSTICS_TOPIC, ERROR, format_value,
                                            frequency_level, input_hardware_id, make_array,
                                            OK, status_message, status_prefix, status_tuple,
@@ -41,6 +43,8 @@ from accel_selfcal.ros.health import KindThrottle, LossCounter
 from accel_selfcal.state_store import default_state_path, StateStore
 
 NODE_NAME = 'accel_calibrator'
+#: The stamped per-window activity (docs/interfaces.md): geometry_msgs/Vector3Stamped.
+WINDOW_TOPIC = 'accel/activity_window'
 
 #: What a dropped or suspicious input sample is counted as (diagnostics keys).
 DROP_KINDS = ('non_finite', 'out_of_range', 'frame_id', 'repeated_stamp', 'backwards_stamp',
@@ -198,6 +202,11 @@ def parameter_specs(profile=None):
                          'period of state saves in seconds (0: only at shutdown and on the '
                          '~/save_calibration service)', min_value=0.0, max_value=86400.0,
                          read_only=True),
+        params.ParamSpec('active_per_sample', False,
+                         'accel/active as before release 3: one Bool after every calibrated '
+                         'sample (reliable, volatile, paired by order) instead of the '
+                         'current verdict on change (reliable, transient local, depth 1); '
+                         'accel/activity_window is published either way', read_only=True),
         params.ParamSpec('input_qos_depth', 200,
                          'queue depth of the best-effort accel/raw subscription (a burst '
                          'deeper than this loses samples; counted in diagnostics lost_estimate)',
@@ -371,7 +380,16 @@ class CalibratorNode(Node):
         self._cov_cache = (None, None, None, None, {})
 
         self._pub_cal = self.create_publisher(Imu, 'accel/calibrated', calibrated_qos())
-        self._pub_active = self.create_publisher(Bool, 'accel/active', calibrated_qos())
+        self._per_sample = bool(p['active_per_sample'])
+        self._pub_active = self.create_publisher(
+            Bool, 'accel/active', calibrated_qos() if self._per_sample else LATCHED_QOS)
+        self._pub_window = self.create_publisher(Vector3Stamped, WINDOW_TOPIC, WINDOW_QOS)
+        self._active = None        # the verdict last published on accel/active
+        self._seen_window = None   # the pipeline's last window already published
+        self._win_first = None     # stamp (ns) of the first sample of the window in progress
+        if not self._per_sample:
+            # the state at start: the restored detector's verdict (passive when fresh)
+            self._publish_active(bool(self._pipeline.detector.active))
         self._pub_map = self.create_publisher(Float64MultiArray, 'accel/calibration',
                                               LATCHED_QOS)
         self._pub_diag = (self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
@@ -512,8 +530,11 @@ class CalibratorNode(Node):
         if (last is None or not 0 < t - last <= self._quiet_ns
                 or self._probe is not None) and not self._stamp_ok(t, last):
             return
+        if self._win_first is None:
+            self._win_first = t
+        pipe = self._pipeline
         try:
-            gx, gy, gz, active = self._pipeline.process_xyz(x, y, z)
+            gx, gy, gz, active = pipe.process_xyz(x, y, z)
         except Exception as exc:  # noqa: BLE001 - one bad sample must never stop the node
             return self._drop('pipeline_error', f'{type(exc).__name__}: {exc}')
         scale = self._scale
@@ -525,8 +546,31 @@ class CalibratorNode(Node):
         self._last_t = t
         self._pub_cal.publish(b''.join((data[:lay.acc], lay.cdr.vec3.pack(gx, gy, gz),
                                         self._cov_blob(lay, data))))
-        self._pub_active.publish(_TRUE_CDR if active else _FALSE_CDR)
+        if self._per_sample:
+            self._pub_active.publish(_TRUE_CDR if active else _FALSE_CDR)
+        elif active is not self._active:
+            self._publish_active(active)
+        if pipe.last_window is not self._seen_window:
+            self._publish_window(pipe, t)
         self._published += 1
+
+    def _publish_active(self, active):
+        self._active = active
+        self._pub_active.publish(_TRUE_CDR if active else _FALSE_CDR)
+
+    def _publish_window(self, pipe, t):
+        """Publish the window that the sample stamped ``t`` closed (accel/activity_window)."""
+        win = self._seen_window = pipe.last_window
+        first, self._win_first = self._win_first, None
+        if win is None:   # a new pipeline (reset, factory prior): nothing closed yet
+            return
+        msg = Vector3Stamped()
+        msg.header.stamp = ns_to_stamp(t)
+        msg.header.frame_id = self._frame or ''
+        msg.vector.x = 1.0 if win.active else 0.0
+        msg.vector.y = float(pipe.last_score)
+        msg.vector.z = (t - (first if first is not None else t)) / 1e9
+        self._pub_window.publish(msg)
 
     def _drop_value(self, x, y, z):
         """Drop a sample whose value is outside [input_min, input_max] or not finite."""
@@ -666,6 +710,7 @@ class CalibratorNode(Node):
         window = window_samples(self._window_seconds, self._rate_hz)
         if window != self._config.window_size:
             self._pipeline.reset_window()
+            self._win_first = None
             self._pipeline.set_window_size(window)
             self._config = dataclasses.replace(self._config, window_size=window)
         self.get_logger().info(f'input rate {self._rate_hz:.3f} Hz from the stamps: window '
@@ -674,6 +719,7 @@ class CalibratorNode(Node):
     def _event(self, kind, detail):
         self._counts[kind] += 1
         self._pipeline.reset_window()
+        self._win_first = None
         if self._throttle.ready(kind):
             self.get_logger().warning(f'{detail}: window in progress reset, calibration '
                                       f'kept [{kind} {self._counts[kind]} so far]')
@@ -788,6 +834,7 @@ class CalibratorNode(Node):
 
     def _srv_reset(self, request, response):
         self._pipeline = StreamingPipeline(self._config, self._prior)
+        self._win_first = None
         self._set_frame(self._want_frame)
         self._last_t = None
         ok, message = self._save_logged()

@@ -7,8 +7,12 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, qos_profile_
                        ReliabilityPolicy)
 from sensor_msgs.msg import Imu
 
-#: ``accel/raw``: sensor-data QoS (best effort, keep last 5).
-RAW_QOS = qos_profile_sensor_data
+#: ``accel/raw`` as the driver publishes it: the system-default reliability and durability
+#: (reliable, volatile; keep last 10), as REP-2003 asks of sensor drivers, so a default
+#: (reliable) subscriber such as ``ros2 topic echo`` connects as well as a sensor-data one.
+RAW_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.VOLATILE)
 
 #: What subscribers of sensor streams use: best effort accepts both best-effort and
 #: reliable publishers, so bag playback and drivers of either kind connect.
@@ -21,6 +25,11 @@ def calibrated_qos(depth=200):
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
 
+
+#: ``accel/activity_window``: reliable, volatile, 100 windows deep (200 s of 2 s windows).
+WINDOW_QOS = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
 
 #: ``accel/factory_calibration``: transient local so a late subscriber still gets it.
 LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,

@@ -78,7 +78,7 @@ CHECKS = [
           [r'linear_acceleration:\s*\n\s*x: ', r'frame_id: imu_link'], timeout_s=15.0,
           stop_after_s=5.0, needs=('imu',)),
     Check(r'^ros2 launch accel_selfcal accel_selfcal\.launch\.py driver:=false '
-          r'input_topic:=imu/data_raw calibrator_params_file:=\S+calibrator_imu\.yaml$',
+          r'input_topic:=imu/data_raw calibrator_params_file:=.+/calibrator_imu\.yaml$',
           [r'calibrating accel/raw in m/s\^2 .*-> accel/calibrated in m/s\^2'],
           background=True, needs=('imu',)),
     # 1 g on z in m/s^2: the calibrator_imu.yaml's output_units stands (no launch default)
@@ -228,7 +228,8 @@ def main():
           f'(fleet lines: the clone), logs in {logs}', flush=True)
     commands = readme_commands(pathlib.Path(args.readme))
     # Non-ros2 lines the ros2 lines depend on: the prior that `calibrate --out` writes.
-    setup = subprocess.run(['accel-selfcal', 'calibrate', str(bag), '--method', 'gravity',
+    setup = subprocess.run([sys.executable, '-m', 'accel_selfcal', 'calibrate', str(bag),
+                            '--method', 'gravity',
                             '--out', 'prior.yaml'], cwd=work, env=env, capture_output=True,
                            text=True, timeout=300)
     if setup.returncode != 0:

@@ -26,18 +26,20 @@ Arguments (``ros2 launch accel_selfcal accel_selfcal.launch.py --show-args``):
 - ``driver_params_file``, ``calibrator_params_file``: a params file per node (defaults:
   the package's ``config/``; a file may set only some parameters, the others keep
   their defaults, and ``/**:`` matches the node in any namespace);
-- ``port``, ``output_units``: the most common parameters, applied over the file;
-- ``use_sim_time``: both nodes on /clock (bag playback with ``--clock``).
+- ``port``, ``output_units``: the most common parameters, applied over the file only
+  when given on the command line (their default, empty, leaves the params file's value:
+  ``calibrator_params_file:=.../calibrator_imu.yaml`` publishes its m/s^2);
+- ``use_sim_time``: both nodes on /clock (bag playback with ``--clock``); empty (the
+  default): as the params files say (false when they say nothing).
 """
 import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
-from launch_ros.parameter_descriptions import ParameterValue
 
 PACKAGE = 'accel_selfcal'
 DRIVER_EXECUTABLE = 'zstar_driver'
@@ -48,6 +50,9 @@ DRIVER_PARAMS = 'zstar_driver.yaml'
 CALIBRATOR_PARAMS = 'calibrator.yaml'
 #: The calibrator's input, relative: the namespace moves it; ``input_topic`` remaps it.
 RAW_TOPIC = 'accel/raw'
+#: Launch arguments that set one node parameter, only when given (empty: the file's).
+DRIVER_OVERRIDES = ('port', 'use_sim_time')
+CALIBRATOR_OVERRIDES = ('output_units', 'use_sim_time')
 
 
 def launch_arguments(config):
@@ -61,14 +66,18 @@ def launch_arguments(config):
         DeclareLaunchArgument('input_topic', default_value=RAW_TOPIC,
                               description='sensor_msgs/Imu topic the calibrator reads '
                                           '(relative names are in the namespace)'),
-        DeclareLaunchArgument('port', default_value='/dev/ttyACM0',
+        DeclareLaunchArgument('port', default_value='',
                               description='ZSTAR USB stick: device path, /dev/serial/by-id '
-                                          'link or pyserial URL'),
-        DeclareLaunchArgument('output_units', default_value='g', choices=['g', 'm/s^2'],
-                              description="calibrated output units: 'g' or 'm/s^2' (REP-145)"),
-        DeclareLaunchArgument('use_sim_time', default_value='false',
-                              choices=['true', 'false'],
-                              description='use /clock (bag playback) for both nodes'),
+                                          "link or pyserial URL (empty: the driver's params "
+                                          'file, /dev/ttyACM0 by default)'),
+        DeclareLaunchArgument('output_units', default_value='', choices=['', 'g', 'm/s^2'],
+                              description="calibrated output units: 'g' or 'm/s^2' (REP-145); "
+                                          "empty: the calibrator's params file (g by "
+                                          'default)'),
+        DeclareLaunchArgument('use_sim_time', default_value='',
+                              choices=['', 'true', 'false'],
+                              description='use /clock (bag playback) for both nodes; empty: '
+                                          'as the params files say (false)'),
         DeclareLaunchArgument('driver_params_file',
                               default_value=os.path.join(config, DRIVER_PARAMS),
                               description='params file of the driver'),
@@ -79,22 +88,41 @@ def launch_arguments(config):
     ]
 
 
-def generate_launch_description():
-    """Return the driver + calibrator launch description."""
-    config = os.path.join(get_package_share_directory(PACKAGE), 'config')
+def overrides(context, names):
+    """Return ``{parameter: value}`` for the launch arguments in ``names`` that were given.
+
+    An argument left at its default (empty) sets nothing, so the params file's value
+    stands; ``use_sim_time`` becomes a bool, the others stay strings.
+    """
+    out = {}
+    for name in names:
+        value = LaunchConfiguration(name).perform(context)
+        if value == '':
+            continue
+        out[name] = (value == 'true') if name == 'use_sim_time' else value
+    return out
+
+
+def _nodes(context):
     namespace = LaunchConfiguration('namespace')
-    sim_time = ParameterValue(LaunchConfiguration('use_sim_time'), value_type=bool)
-    return LaunchDescription([
-        *launch_arguments(config),
+    driver = [LaunchConfiguration('driver_params_file')]
+    calibrator = [LaunchConfiguration('calibrator_params_file')]
+    for params, names in ((driver, DRIVER_OVERRIDES), (calibrator, CALIBRATOR_OVERRIDES)):
+        given = overrides(context, names)
+        if given:
+            params.append(given)
+    return [
         Node(package=PACKAGE, executable=DRIVER_EXECUTABLE, name=DRIVER_NAME,
              namespace=namespace, output='screen',
-             condition=IfCondition(LaunchConfiguration('driver')),
-             parameters=[LaunchConfiguration('driver_params_file'),
-                         {'port': LaunchConfiguration('port'), 'use_sim_time': sim_time}]),
+             condition=IfCondition(LaunchConfiguration('driver')), parameters=driver),
         Node(package=PACKAGE, executable=CALIBRATOR_EXECUTABLE, name=CALIBRATOR_NAME,
              namespace=namespace, output='screen',
              remappings=[(RAW_TOPIC, LaunchConfiguration('input_topic'))],
-             parameters=[LaunchConfiguration('calibrator_params_file'),
-                         {'output_units': LaunchConfiguration('output_units'),
-                          'use_sim_time': sim_time}]),
-    ])
+             parameters=calibrator),
+    ]
+
+
+def generate_launch_description():
+    """Return the driver + calibrator launch description."""
+    config = os.path.join(get_package_share_directory(PACKAGE), 'config')
+    return LaunchDescription([*launch_arguments(config), OpaqueFunction(function=_nodes)])

@@ -85,13 +85,14 @@ ALLOWED_SKIPS = {
     'install); .ci/run runs test_launch_run.py again in the colcon workspace',
     'launch_ros is not installed': 'as launch: ros-jazzy-launch-ros is not on PyPI',
     'accel_selfcal is not in the ament index': 'test_launch_run.py needs the colcon-built, '
-    'sourced package; .ci/run runs it there',
+    'sourced package; .ci/run runs it there with ACCEL_SELFCAL_NO_SKIPS=all (no skip '
+    'allowed), after make ros2-tools installs launch and launch_ros',
 }
 
 
 def _skips_fail():
     return (os.environ.get('CI', '').lower() == 'true'
-            or os.environ.get('ACCEL_SELFCAL_NO_SKIPS') == '1')
+            or os.environ.get('ACCEL_SELFCAL_NO_SKIPS') in ('1', 'all'))
 
 
 def _skip_reason(report):
@@ -105,7 +106,9 @@ def _fail_skip(report):
     if not (report.skipped and _skips_fail()) or hasattr(report, 'wasxfail'):
         return
     reason = _skip_reason(report)
-    if any(reason.startswith(prefix) for prefix in ALLOWED_SKIPS):
+    # ACCEL_SELFCAL_NO_SKIPS=all: none allowed (.ci/run's launch test in the workspace)
+    if os.environ.get('ACCEL_SELFCAL_NO_SKIPS') != 'all' and any(
+            reason.startswith(prefix) for prefix in ALLOWED_SKIPS):
         return
     report.outcome = 'failed'
     report.longrepr = (f'skipped under CI: {reason} (provide what it needs, or add the reason '

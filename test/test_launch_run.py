@@ -76,7 +76,7 @@ def _launched(args, probe):
     return result['value']
 
 
-def _collect(ctx, topics, until, timeout=60.0, publish=None):
+def _collect(ctx, topics, until, timeout=60.0, publish=None, sample=(128.0, 128.0, 151.0)):
     node = rclpy.create_node('launch_test_probe', context=ctx)
     got = {t: [] for t in topics}
     for topic, kind in topics.items():
@@ -93,9 +93,9 @@ def _collect(ctx, topics, until, timeout=60.0, publish=None):
             msg = Imu()
             msg.header.stamp = node.get_clock().now().to_msg()
             msg.header.frame_id = 'imu_link'
-            msg.linear_acceleration.x = 128.0 + (i % 7)
-            msg.linear_acceleration.y = 128.0
-            msg.linear_acceleration.z = 151.0
+            msg.linear_acceleration.x = sample[0] + (i % 7) * 0.01 * sample[2]
+            msg.linear_acceleration.y = sample[1]
+            msg.linear_acceleration.z = sample[2]
             pub.publish(msg)
             i += 1
     node.destroy_node()
@@ -148,3 +148,29 @@ def test_calibrator_only_with_a_remapped_input(ros_context, tmp_path):
     names = _names(got['/diagnostics'])
     assert 'lt2/accel_calibrator: input' in names
     assert not any(n.startswith('lt2/zstar_driver') for n in names)
+
+
+IMU_PARAMS = REPO / 'config' / 'calibrator_imu.yaml'
+
+
+def _calibrated_z(ctx, args, tag):
+    """Launch the calibrator alone on an m/s^2 stream at 1 g; return the mean output z."""
+    topic = f'/{tag}/accel/calibrated'
+    got = _launched({'namespace': tag, 'driver': 'false', 'input_topic': '/imu/data_raw',
+                     **args},
+                    lambda: _collect(ctx, {topic: Imu}, lambda g: len(g[topic]) >= 20,
+                                     publish='/imu/data_raw', sample=(0.0, 0.0, 9.80665)))
+    return sum(m.linear_acceleration.z for m in got[topic]) / len(got[topic])
+
+
+def test_a_params_file_value_stands_unless_the_argument_is_given(ros_context, tmp_path):
+    """calibrator_imu.yaml says output_units: m/s^2; no launch default may undo it."""
+    params = tmp_path / 'imu.yaml'
+    params.write_text(IMU_PARAMS.read_text() + f'    state_file: {tmp_path / "s.json"}\n')
+    z = _calibrated_z(ros_context, {'calibrator_params_file': str(params)}, 'lt3')
+    assert 9.3 < z < 10.3, z                       # m/s^2, as the file says
+    params2 = tmp_path / 'imu2.yaml'
+    params2.write_text(IMU_PARAMS.read_text() + f'    state_file: {tmp_path / "s2.json"}\n')
+    z = _calibrated_z(ros_context, {'calibrator_params_file': str(params2),
+                                    'output_units': 'g'}, 'lt4')
+    assert 0.95 < z < 1.05, z                      # the argument given wins over the file

@@ -16,7 +16,11 @@ subscribes to what comes back) and reads the child's CPU time and resident memor
   republishes them, as the calibrator reads them) and the bytes relay that also publishes
   the Bool flag (the calibrator's true floor: the same two publishes); the message relay
   (deserialises and re-serialises in Python) is kept for comparison;
-- raw -> calibrated latency p50 / p99 at 100 Hz (stamp set right before publishing,
+- the calibrator as it is by default (accel/active on change, accel/activity_window per
+  window: the same publishes as the bytes relay but one per window) and with
+  ``active_per_sample`` (the old Bool per sample: the same publishes as the bytes relay
+  with the flag), each against the bytes relay;
+- raw -> calibrated latency p50 / p99 at 100 Hz and 1 kHz (stamp set right before publishing,
   read in the subscriber callback of this process: two hops and both executors), for the
   calibrator and the relays in the same run, and as a ratio to the bytes relay;
 - resident memory growth of the calibrator over 200 k messages (flow-controlled, as
@@ -49,9 +53,13 @@ CLK_TCK = os.sysconf('SC_CLK_TCK')
 #: The nodes benched: the bare relay (the yardstick), the relay that also publishes a
 #: Bool per message (the cost of the second topic), a relay of serialized bytes (the
 #: floor of the calibrator's bytes path) and the calibrator.
-KINDS = ('relay', 'flag_relay', 'raw_relay', 'raw_flag_relay', 'calibrator', 'calibrator_si')
+KINDS = ('relay', 'raw_relay', 'raw_flag_relay', 'calibrator', 'calibrator_per_sample',
+         'calibrator_si')
 #: Kinds whose latency is measured, and the yardstick of the ratios.
-LATENCY_KINDS = ('relay', 'raw_relay', 'raw_flag_relay', 'calibrator', 'calibrator_si')
+LATENCY_KINDS = ('raw_relay', 'raw_flag_relay', 'calibrator', 'calibrator_per_sample',
+                 'calibrator_si')
+#: The rates latency is measured at (the 1 kHz one is the target's).
+LATENCY_RATES = (100.0, 1000.0)
 BASELINE = 'raw_relay'
 PAGE = os.sysconf('SC_PAGE_SIZE')
 
@@ -114,6 +122,8 @@ def serve(kind, namespace, state_dir):
         node = RelayNode(raw=True, with_flag=True, namespace=namespace)
     else:
         extra = [Parameter('input_units', value='m/s^2')] if kind == 'calibrator_si' else []
+        if kind == 'calibrator_per_sample':   # the old accel/active: a Bool per sample
+            extra = [Parameter('active_per_sample', value=True)]
         node = CalibratorNode(namespace=namespace, parameter_overrides=[
             Parameter('expected_rate_hz', value=1000.0),
             Parameter('state_file', value=os.path.join(state_dir, f'{kind}_state.json'))]
@@ -176,7 +186,9 @@ class Driver:
         from sensor_msgs.msg import Imu
         from std_msgs.msg import Bool
 
-        from accel_selfcal.ros.conversions import calibrated_qos, make_imu, RAW_QOS
+        from geometry_msgs.msg import Vector3Stamped
+
+        from accel_selfcal.ros.conversions import calibrated_qos, make_imu, RAW_QOS, WINDOW_QOS
         self.node = node
         self.make_imu = make_imu
         self.pub = node.create_publisher(Imu, f'{namespace}/accel/raw', RAW_QOS)
@@ -186,7 +198,9 @@ class Driver:
             node.create_subscription(Imu, f'{namespace}/accel/calibrated', self._on_cal,
                                      calibrated_qos()),
             node.create_subscription(Bool, f'{namespace}/accel/active', lambda m: None,
-                                     calibrated_qos())]
+                                     calibrated_qos()),
+            node.create_subscription(Vector3Stamped, f'{namespace}/accel/activity_window',
+                                     lambda m: None, WINDOW_QOS)]
         rng = np.random.default_rng(0)
         self.samples = np.clip(np.round(128 + rng.normal(0, 6, (4096, 3))), 0, 255)
         if si:  # an IMU driver's m/s^2: gravity on z, noise and motion
@@ -373,6 +387,7 @@ def measure(args, res):
 
     cpu = {kind: [] for kind in KINDS}
     latency = {}
+    lat_rounds = {}   # kind -> [1 kHz figures of each round]
     rss = {}
     for rnd in range(rounds):
         # every other round in the reverse order: a load that rises or falls during a
@@ -387,18 +402,26 @@ def measure(args, res):
                 cpu[kind].append(r)
                 _log(f'{kind:14s} round {rnd}: {r["cpu_us_per_msg"]:.1f} us CPU/msg at '
                      f'1 kHz ({r["received"]}/{r["sent"]} came back)')
-                if rnd == 1 and kind in LATENCY_KINDS:
-                    driver.latencies = []
-                    driver.paced(100.0, int(100 * args.latency_seconds))
-                    driver.spin_until(time.perf_counter() + 0.2)
-                    lat = np.array(driver.latencies[50:]) / 1e6
-                    driver.latencies = None
-                    latency[kind] = {'p50_ms': float(np.percentile(lat, 50)),
-                                     'p99_ms': float(np.percentile(lat, 99)),
-                                     'max_ms': float(lat.max()), 'n': int(lat.size)}
-                    _log(f'{kind:14s} latency at 100 Hz: p50 {latency[kind]["p50_ms"]:.3f} '
-                         f'ms, p99 {latency[kind]["p99_ms"]:.3f} ms, max '
-                         f'{latency[kind]["max_ms"]:.3f} ms (n={lat.size})')
+                if kind in LATENCY_KINDS:
+                    # 1 kHz in every round (paired ratios, as the CPU), 100 Hz in round 1
+                    for rate in LATENCY_RATES if rnd == 1 else LATENCY_RATES[1:]:
+                        driver.latencies = []
+                        driver.paced(rate, int(rate * args.latency_seconds))
+                        driver.spin_until(time.perf_counter() + 0.2)
+                        lat = np.array(driver.latencies[int(rate // 2):]) / 1e6
+                        driver.latencies = None
+                        key = kind if rate == 100.0 else f'{kind}@1k'
+                        figs = {'p50_ms': float(np.percentile(lat, 50)),
+                                'p99_ms': float(np.percentile(lat, 99)),
+                                'max_ms': float(lat.max()), 'n': int(lat.size)}
+                        if rate != 100.0:
+                            lat_rounds.setdefault(kind, []).append(figs)
+                        if rate == 100.0 or rnd == 1:
+                            latency[key] = figs
+                        _log(f'{kind:14s} latency at {rate:g} Hz: p50 '
+                             f'{latency[key]["p50_ms"]:.3f} ms, p99 '
+                             f'{latency[key]["p99_ms"]:.3f} ms, max '
+                             f'{latency[key]["max_ms"]:.3f} ms (n={lat.size})')
                 if rnd == 1 and kind == 'calibrator':
                     warm = 20_000
                     driver.lockstep(warm)
@@ -432,8 +455,8 @@ def measure(args, res):
         per = [a['cpu_us_per_msg'] / b['cpu_us_per_msg'] for a, b in zip(cpu[kind], cpu[ref])]
         return float(np.median(per)), per
 
-    for kind in ('calibrator', 'calibrator_si'):
-        tag = '' if kind == 'calibrator' else '_si'
+    for kind in ('calibrator', 'calibrator_per_sample', 'calibrator_si'):
+        tag = {'calibrator': '', 'calibrator_si': '_si'}.get(kind, '_per_sample')
         r_raw, per_raw = paired(kind, BASELINE)
         r_flag, per_flag = paired(kind, 'raw_flag_relay')
         r_msg, _ = paired(kind, 'relay')
@@ -451,22 +474,41 @@ def measure(args, res):
                                                                   for v in per_flag]
         figures[f'cpu_ratio{tag}_vs_relay'] = round(r_msg, 3)
         figures[f'calibrator{tag}_cpu_us_per_msg'] = round(mean[kind], 1)
-    for kind in ('relay', 'flag_relay', 'raw_relay', 'raw_flag_relay'):
+    for kind in ('relay', 'raw_relay', 'raw_flag_relay'):
         figures[f'{kind}_cpu_us_per_msg'] = round(mean[kind], 1)
-    for kind, lat in latency.items():
+    for key, lat in latency.items():
+        kind, _, at = key.partition('@')
+        suffix = '_1khz' if at else ''
         name = {'calibrator': '', 'calibrator_si': 'si_'}.get(kind, kind + '_')
-        figures[f'{name}latency_p50_ms'] = round(lat['p50_ms'], 4)
-        figures[f'{name}latency_p99_ms'] = round(lat['p99_ms'], 4)
+        base_key = BASELINE + ('@1k' if at else '')
+        figures[f'{name}latency{suffix}_p50_ms'] = round(lat['p50_ms'], 4)
+        figures[f'{name}latency{suffix}_p99_ms'] = round(lat['p99_ms'], 4)
         if kind != BASELINE:
             for q in ('p50', 'p99'):
-                figures[f'{name}latency_{q}_ratio_vs_raw_relay'] = round(
-                    lat[f'{q}_ms'] / latency[BASELINE][f'{q}_ms'], 3)
-    for kind in ('calibrator', 'calibrator_si'):
-        lat = latency[kind]
-        ref = latency[BASELINE]
-        _log(f'{kind} latency p50 {lat["p50_ms"]:.3f} ms ({lat["p50_ms"] / ref["p50_ms"]:.2f}x '
-             f'the bytes relay), p99 {lat["p99_ms"]:.3f} ms '
-             f'({lat["p99_ms"] / ref["p99_ms"]:.2f}x; target p99 <= 2 ms)')
+                figures[f'{name}latency{suffix}_{q}_ratio_vs_raw_relay'] = round(
+                    lat[f'{q}_ms'] / latency[base_key][f'{q}_ms'], 3)
+    for kind in ('calibrator', 'calibrator_per_sample', 'calibrator_si'):
+        for key, target in ((kind, ''), (kind + '@1k', '; target at 1 kHz <= 1.5x')):
+            lat, ref = latency[key], latency[BASELINE + key[len(kind):]]
+            _log(f'{key} latency p50 {lat["p50_ms"]:.3f} ms '
+                 f'({lat["p50_ms"] / ref["p50_ms"]:.2f}x the bytes relay), p99 '
+                 f'{lat["p99_ms"]:.3f} ms ({lat["p99_ms"] / ref["p99_ms"]:.2f}x{target})')
+    # p99 at 1 kHz against the bytes relay: the median of the per-round ratios
+    for kind in LATENCY_KINDS:
+        if kind == BASELINE:
+            continue
+        pairs = zip(lat_rounds[kind], lat_rounds[BASELINE])
+        per = [a['p99_ms'] / b['p99_ms'] for a, b in pairs]
+        name = {'calibrator': '', 'calibrator_si': 'si_'}.get(kind, kind + '_')
+        figures[f'{name}latency_1khz_p99_ratio_median'] = round(float(np.median(per)), 3)
+        figures[f'{name}latency_1khz_p99_ratio_per_round'] = [round(v, 3) for v in per]
+        figures[f'{name}latency_1khz_p99_ms_median'] = round(float(np.median(
+            [r['p99_ms'] for r in lat_rounds[kind]])), 3)
+        _log(f'{kind} p99 at 1 kHz, median over {len(per)} rounds of the ratio to the bytes '
+             f'relay: {np.median(per):.2f}x (target <= 1.5; rounds '
+             + ', '.join(f'{v:.2f}' for v in per) + ')')
+    figures['raw_relay_latency_1khz_p99_ms_median'] = round(float(np.median(
+        [r['p99_ms'] for r in lat_rounds[BASELINE]])), 3)
     figures.update({
         'pinned': pins is not None,
         'rss_growth_bytes': int(rss['rss_growth_bytes']),

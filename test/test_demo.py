@@ -47,9 +47,11 @@ def test_demo_json_loses_nothing_and_writes_the_plot(tmp_path):
     s = out['samples']
     assert s['requested'] == SAMPLES
     # every served sample was published by the driver, received by the calibrator and
-    # seen calibrated, with its activity flag
+    # seen calibrated, with its activity flag (from the stamped windows; accel/active
+    # itself comes on change: the state at start, then each change)
     assert s['served'] == s['published_raw'] == s['received'] == s['calibrated'] == SAMPLES
-    assert s['lost'] == 0 and s['active_flags'] == SAMPLES and s['unpaired_stamps'] == 0
+    assert s['lost'] == 0 and s['unpaired_stamps'] == 0
+    assert 1 <= s['active_flags'] < SAMPLES and s['activity_windows'] >= SAMPLES // 100
     assert out['timing']['sim_s'] == pytest.approx(DURATION_S)
     live = out['calibrations']['live calibrator']
     assert _finite_list(live['offset']) and _finite_list(live['sensitivity'])

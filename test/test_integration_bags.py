@@ -111,7 +111,8 @@ def test_replay_answers_every_sample_finite(name, replayed):
     result, out = replayed(name)
     n = len(out)
     assert result.lost == 0 and result.undecodable == 0
-    assert result.messages_in == n == result.calibrated_out == result.active_out
+    assert result.messages_in == n == result.calibrated_out
+    assert result.windows_out >= n // 100 and result.active_out >= 1   # on change
     assert out.calibrated is not None and out.calibrated.shape == (n, 3)
     assert np.all(np.isfinite(out.calibrated))
     assert out.active is not None and out.active.shape == (n,)

@@ -44,7 +44,9 @@ def test_every_source_sample_is_recorded_raw_calibrated_and_active(tmp_path):
     assert result['driver']['published'] == n and result['driver']['stamps_clamped'] == 0
     assert result['calibrator']['published'] == n
     assert result['recorded']['/accel/calibrated'] == n
-    assert result['recorded']['/accel/active'] == n
+    # accel/active on change (the state at start, then changes), every window stamped
+    assert 1 <= result['recorded']['/accel/active'] < n
+    assert result['recorded']['/accel/activity_window'] >= n // 100
 
     rec = read_recording(out)
     assert len(rec) == n

@@ -9,6 +9,7 @@ import json
 import math
 import os
 import signal
+import struct
 import subprocess
 import sys
 import time
@@ -268,7 +269,10 @@ def test_replay_matches_the_core_pipeline_message_by_message(showcase, tmp_path)
     out = tmp_path / 'out'
     result = replay_bag(path, out)
     n = len(rec)
-    assert (result.messages_in, result.calibrated_out, result.active_out) == (n, n, n)
+    g, active, final = _reference(rec)
+    changes = [False] + [bool(b) for a, b in zip(active, active[1:]) if a != b]
+    assert (result.messages_in, result.calibrated_out) == (n, n)
+    assert result.active_out == len(changes) and result.windows_out > n // 100
     assert result.lost == 0 and result.undecodable == 0
     assert result.msgs_per_s > 0
 
@@ -278,19 +282,22 @@ def test_replay_matches_the_core_pipeline_message_by_message(showcase, tmp_path)
         assert got[topic] == read_bag(path)[topic]
     raw_items = got[schema.RAW_TOPIC][1]
     cal_stamps, cal = _decode_imus(got[schema.CALIBRATED_TOPIC][1])
-    active_items = got[schema.ACTIVE_TOPIC][1]
     assert got[schema.ACTIVE_TOPIC][0] == schema.BOOL_TYPE
-    assert len(cal_stamps) == len(active_items) == n
+    assert got[schema.WINDOW_TOPIC][0] == schema.VECTOR3_STAMPED_TYPE
+    assert len(cal_stamps) == n
     assert cal_stamps == rec.t_ns.tolist()  # one each, in order, same stamps
     assert [t for t, _ in got[schema.CALIBRATED_TOPIC][1]] == [t for t, _ in raw_items]
-    assert [t for t, _ in active_items] == [t for t, _ in raw_items]
-    flags = np.array([d[4] for _, d in active_items]).astype(bool)
+    # accel/active: the verdict at start, then each change (on change, latched)
+    assert [bool(d[4]) for _, d in got[schema.ACTIVE_TOPIC][1]] == changes
+    # each window is written at the bag time of the sample that closed it
+    stamp_time = dict(zip(rec.t_ns.tolist(), [t for t, _ in raw_items]))
+    for when, data in got[schema.WINDOW_TOPIC][1]:
+        sec, nsec = struct.unpack_from('<iI', data, 4)
+        assert when == stamp_time[sec * 10**9 + nsec]
 
-    g, active, final = _reference(rec)
     assert np.isfinite(cal).all()
     np.testing.assert_allclose(cal, g, rtol=0, atol=1e-12)
-    np.testing.assert_array_equal(flags, active)
-    assert 0 < flags.sum() < n  # the check could fail: both kinds of flag occur
+    assert 0 < active.sum() < n  # the check could fail: both kinds of flag occur
 
     records = read_metadata_records(out)
     record = records[schema.CALIBRATION_RECORD]
@@ -299,7 +306,26 @@ def test_replay_matches_the_core_pipeline_message_by_message(showcase, tmp_path)
     np.testing.assert_allclose(result.calibration.offset, final.offset)
     back = read_recording(out)
     np.testing.assert_allclose(back.calibrated, g, atol=1e-12)
+    # every sample's flag, rebuilt by the reader from the stamped windows
+    np.testing.assert_array_equal(back.active, active)
     assert back.meta['final_calibration'] is not None
+
+
+def test_replay_with_the_per_sample_flag_keeps_the_old_form(showcase, tmp_path):
+    """active_per_sample: one Bool after each calibrated message, paired by order."""
+    path, rec = showcase
+    out = tmp_path / 'old'
+    result = replay_bag(path, out, overrides=parse_overrides(['active_per_sample:=true']))
+    n = len(rec)
+    assert (result.messages_in, result.calibrated_out, result.active_out) == (n, n, n)
+    got = read_bag(out)
+    raw_items = got[schema.RAW_TOPIC][1]
+    active_items = got[schema.ACTIVE_TOPIC][1]
+    assert [t for t, _ in active_items] == [t for t, _ in raw_items]
+    flags = np.array([d[4] for _, d in active_items]).astype(bool)
+    _, active, _ = _reference(rec)
+    np.testing.assert_array_equal(flags, active)
+    np.testing.assert_array_equal(read_recording(out).active, active)
 
 
 def test_replay_with_another_window_changes_the_flags(showcase, tmp_path):
@@ -339,18 +365,20 @@ def test_replay_survives_bad_input_and_counts_it(tmp_path):
     assert result.counters['non_finite'] == 2
     assert result.counters['out_of_range'] == 1
     assert result.counters['repeated_stamp'] == 1
-    assert result.calibrated_out == result.active_out == n - 4
+    assert result.calibrated_out == n - 4
+    assert result.windows_out == (n - 4) // 10   # every closed window of 10, stamped
     back = read_recording(tmp_path / 'out')
     stream = back.meta['calibrated_stream']
     assert np.isfinite(stream['calibrated']).all()
     assert len(stream['calibrated']) == n - 4
+    assert stream['active'] is not None and len(stream['active']) == n - 4
     assert all(math.isfinite(v) for v in result.calibration.offset)
 
 
 def test_replay_reads_a_bare_mcap(showcase, tmp_path):
     path, rec = showcase
     result = replay_bag(next(path.glob('*.mcap')), tmp_path / 'bare_out')
-    assert result.calibrated_out == result.active_out == len(rec)
+    assert result.calibrated_out == len(rec) and result.windows_out > len(rec) // 100
     _, active, _ = _reference(rec)
     np.testing.assert_array_equal(read_recording(tmp_path / 'bare_out').active, active)
 

@@ -491,7 +491,7 @@ def _find_topics(source, path):
     topics = {'raw': raw_topic}
     for key, name in (('truth', schema.TRUTH_TOPIC), ('label', schema.LABEL_TOPIC),
                       ('factory', schema.FACTORY_TOPIC), ('calibrated', schema.CALIBRATED_TOPIC),
-                      ('active', schema.ACTIVE_TOPIC)):
+                      ('active', schema.ACTIVE_TOPIC), ('window', schema.WINDOW_TOPIC)):
         wanted = schema.TOPIC_TYPES[name]
         for topic in (prefix + name, name):
             if source.types.get(topic) == wanted:
@@ -654,6 +654,27 @@ def _deserialize_all(messages, msgtype):
     return out, bad
 
 
+def window_flags(messages, t_ns):
+    """Return each stamp's activity flag from ``/accel/activity_window`` messages.
+
+    A sample's flag is the verdict of the last window closed at or before its stamp (a
+    window's stamp is its last sample's), False before the first: the per-sample flag
+    of the form before release 3, which the calibrator no longer publishes by default.
+    Returns ``(flags or None, undecodable messages)``; None when no window decoded.
+    """
+    windows, bad = _deserialize_all(messages, schema.VECTOR3_STAMPED_TYPE)
+    good = [w for w in windows if w is not None]
+    if not good:
+        return None, bad
+    ends = np.array([w.header.stamp.sec * 1_000_000_000 + w.header.stamp.nanosec
+                     for w in good], dtype=np.int64)
+    verdict = np.array([w.vector.x == 1.0 for w in good], dtype=bool)
+    order = np.argsort(ends, kind='stable')
+    ends, verdict = ends[order], verdict[order]
+    k = np.searchsorted(ends, np.asarray(t_ns, dtype=np.int64), side='right') - 1
+    return np.where(k >= 0, verdict[np.maximum(k, 0)], False), bad
+
+
 def _pair_by_stamp(t_ref, t_other):
     """Return indices into t_other matching each t_ref exactly, or None if any is missing."""
     if t_other.size == 0:
@@ -709,6 +730,12 @@ def _assemble(path, topics, collected, records, source):
             if flags.shape[0] != tc.shape[0]:
                 meta['active_unpaired'] = True
                 flags = None
+        if flags is None and 'window' in topics:
+            # accel/active on change (release 3): each sample's flag from the windows
+            flags, bad = window_flags(collected['window'], tc)
+            dropped['window'] = bad
+            if flags is not None:
+                meta.pop('active_unpaired', None)
         idx = _pair_by_stamp(t_ns, tc)
         if idx is not None:
             rec.calibrated = cal[idx]

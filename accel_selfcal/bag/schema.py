@@ -32,11 +32,14 @@ LABEL_TOPIC = '/activity/label'
 FACTORY_TOPIC = '/accel/factory_calibration'
 CALIBRATED_TOPIC = '/accel/calibrated'
 ACTIVE_TOPIC = '/accel/active'
+#: The stamped per-window verdict (interfaces.md): in bags written by replay and record.
+WINDOW_TOPIC = '/accel/activity_window'
 
 IMU_TYPE = 'sensor_msgs/msg/Imu'
 STRING_TYPE = 'std_msgs/msg/String'
 FLOAT64_ARRAY_TYPE = 'std_msgs/msg/Float64MultiArray'
 BOOL_TYPE = 'std_msgs/msg/Bool'
+VECTOR3_STAMPED_TYPE = 'geometry_msgs/msg/Vector3Stamped'
 
 #: topic -> message type of every topic this package writes.
 TOPIC_TYPES = {
@@ -46,6 +49,7 @@ TOPIC_TYPES = {
     FACTORY_TOPIC: FLOAT64_ARRAY_TYPE,
     CALIBRATED_TOPIC: IMU_TYPE,
     ACTIVE_TOPIC: BOOL_TYPE,
+    WINDOW_TOPIC: VECTOR3_STAMPED_TYPE,
 }
 
 DEFAULT_FRAME_ID = 'accel_link'
@@ -85,8 +89,12 @@ OFFERED_QOS = {
     LABEL_TOPIC: _qos(QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL, 1),
     FACTORY_TOPIC: _qos(QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL, 1),
     CALIBRATED_TOPIC: _qos(QosReliability.RELIABLE, QosDurability.VOLATILE, 200),
+    # the per-sample form (write_recording's): one Bool after each calibrated message
     ACTIVE_TOPIC: _qos(QosReliability.RELIABLE, QosDurability.VOLATILE, 200),
+    WINDOW_TOPIC: _qos(QosReliability.RELIABLE, QosDurability.VOLATILE, 100),
 }
+#: ``/accel/active`` as the calibrator publishes it by default: on change, latched.
+ACTIVE_ON_CHANGE_QOS = _qos(QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL, 1)
 
 _ENCAPSULATION_LE = bytes((0, 1, 0, 0))
 _N_FLOATS = 37

@@ -387,6 +387,8 @@ class CalibratorNode(Node):
         self._active = None        # the verdict last published on accel/active
         self._seen_window = None   # the pipeline's last window already published
         self._win_first = None     # stamp (ns) of the first sample of the window in progress
+        #: Messages published on accel/activity_window so far.
+        self.windows_published = 0
         if not self._per_sample:
             # the state at start: the restored detector's verdict (passive when fresh)
             self._publish_active(bool(self._pipeline.detector.active))
@@ -571,6 +573,7 @@ class CalibratorNode(Node):
         msg.vector.y = float(pipe.last_score)
         msg.vector.z = (t - (first if first is not None else t)) / 1e9
         self._pub_window.publish(msg)
+        self.windows_published += 1
 
     def _drop_value(self, x, y, z):
         """Drop a sample whose value is outside [input_min, input_max] or not finite."""

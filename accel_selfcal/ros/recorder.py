@@ -43,7 +43,7 @@ from accel_selfcal.bag.writer import typestore
 NODE_NAME = 'accel_recorder'
 
 #: Recorded when no topics are given (relative: resolved in the recorder's namespace).
-DEFAULT_TOPICS = ('accel/raw', 'accel/calibrated', 'accel/active',
+DEFAULT_TOPICS = ('accel/raw', 'accel/calibrated', 'accel/active', 'accel/activity_window',
                   'accel/factory_calibration', 'accel/truth', 'activity/label')
 
 #: Reader history depth: seconds of a 20 Hz stream, and bursts of a fast replay.

@@ -30,6 +30,7 @@ import struct
 import tempfile
 import time
 
+from geometry_msgs.msg import Vector3Stamped
 import numpy as np
 import rclpy
 from rclpy.parameter import Parameter
@@ -58,6 +59,11 @@ DEPTH = 1000
 _RELIABLE = QoSProfile(depth=DEPTH, history=HistoryPolicy.KEEP_LAST,
                        reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
+#: accel/active on change: transient local (the state at start was published before this
+#: subscriber existed), deep enough that no change is overwritten before it is read.
+_LATCHED_DEEP = QoSProfile(depth=DEPTH, history=HistoryPolicy.KEEP_LAST,
+                           reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class ReplayError(BagError):
@@ -105,6 +111,7 @@ class ReplayResult:
     messages_in: int = 0
     calibrated_out: int = 0
     active_out: int = 0
+    windows_out: int = 0
     copied: int = 0
     undecodable: int = 0
     lost: int = 0
@@ -119,7 +126,8 @@ class ReplayResult:
         """Return a JSON-ready dict (what ``replay --json`` prints)."""
         return {'in': str(self.in_path), 'out': str(self.out_path),
                 'messages_in': self.messages_in, 'calibrated_out': self.calibrated_out,
-                'active_out': self.active_out, 'copied': self.copied,
+                'active_out': self.active_out, 'windows_out': self.windows_out,
+                'copied': self.copied,
                 'undecodable': self.undecodable, 'lost': self.lost,
                 'elapsed_s': round(self.elapsed_s, 4), 'msgs_per_s': round(self.msgs_per_s, 1),
                 'counters': dict(self.counters), 'parameters': _jsonable(self.parameters),
@@ -258,6 +266,8 @@ class _Replay:
         self.pending = collections.deque()  # (header stamp, bag time) of raw in flight
         self.cal_times = []  # bag time of each answer on accel/calibrated, in order
         self.actives = collections.deque()  # Bool bytes waiting for their calibrated
+        self.cal_stamps = {}  # header stamp -> bag time of recent answers (windows' times)
+        self.first_time = None  # bag time of the first raw message sent
         self.lost_out = 0
 
     # setup
@@ -267,6 +277,7 @@ class _Replay:
         prefix = self.raw_topic[:-len(schema.RAW_TOPIC)]
         self.cal_topic = prefix + schema.CALIBRATED_TOPIC
         self.active_topic = prefix + schema.ACTIVE_TOPIC
+        self.window_topic = prefix + schema.WINDOW_TOPIC
         factory_topics = (prefix + schema.FACTORY_TOPIC, schema.FACTORY_TOPIC)
         conns = self.reader.connections
         self.factory_topic = next(
@@ -295,10 +306,15 @@ class _Replay:
         self.raw_pub = node.create_publisher(Imu, 'accel/raw', _RELIABLE)
         self.factory_pub = node.create_publisher(Float64MultiArray,
                                                  'accel/factory_calibration', LATCHED_QOS)
+        # accel/active: one Bool per answer (active_per_sample) or the verdict on change
+        self.per_sample = self.cal._per_sample
+        flag_qos = _RELIABLE if self.per_sample else _LATCHED_DEEP
         self.subs = [node.create_subscription(Imu, 'accel/calibrated', self._on_calibrated,
                                               _RELIABLE, raw=True),
                      node.create_subscription(Bool, 'accel/active', self._on_active,
-                                              _RELIABLE, raw=True)]
+                                              flag_qos, raw=True),
+                     node.create_subscription(Vector3Stamped, 'accel/activity_window',
+                                              self._on_window, _RELIABLE, raw=True)]
         self.executor = make_executor(self.ctx)
         for n in self.nodes:
             self.executor.add_node(n)
@@ -309,7 +325,7 @@ class _Replay:
 
         self.writer = open_bag_writer(self.result.out_path, records=True)
         self.out_conns = {}
-        replaced = (self.cal_topic, self.active_topic)
+        replaced = (self.cal_topic, self.active_topic, self.window_topic)
         same = {}  # a topic split over connections (several files) is one connection out
         for conn in conns:
             if conn.topic in replaced:
@@ -336,7 +352,11 @@ class _Replay:
             offered_qos_profiles=[schema.OFFERED_QOS[schema.CALIBRATED_TOPIC]])
         self.active_conn = self.writer.add_connection(
             self.active_topic, schema.BOOL_TYPE, typestore=store,
-            offered_qos_profiles=[schema.OFFERED_QOS[schema.ACTIVE_TOPIC]])
+            offered_qos_profiles=[schema.OFFERED_QOS[schema.ACTIVE_TOPIC] if self.per_sample
+                                  else schema.ACTIVE_ON_CHANGE_QOS])
+        self.window_conn = self.writer.add_connection(
+            self.window_topic, schema.VECTOR3_STAMPED_TYPE, typestore=store,
+            offered_qos_profiles=[schema.OFFERED_QOS[schema.WINDOW_TOPIC]])
 
     def _wait(self, cond, timeout, what, fatal=False):
         deadline = time.monotonic() + timeout
@@ -363,15 +383,37 @@ class _Replay:
                 break
         self.writer.write(self.cal_conn, bag_time, data)
         self.cal_times.append(bag_time)
+        if not self.per_sample:
+            stamps = self.cal_stamps
+            stamps[t] = bag_time
+            if len(stamps) > 4 * MAX_OUTPUT_BACKLOG:   # windows arrive right after theirs
+                for key in list(stamps)[:len(stamps) // 2]:
+                    del stamps[key]
         self._flush_actives()
 
     def _on_active(self, data):
+        if not self.per_sample:
+            # the verdict on change: at the bag time of the latest answer (the sample
+            # that changed it; the state at start: the first raw message's time)
+            when = self.cal_times[-1] if self.cal_times else (self.first_time or 0)
+            self.writer.write(self.active_conn, when, data)
+            self.result.active_out += 1
+            return
         self.actives.append(data)
         self._flush_actives()
 
+    def _on_window(self, data):
+        stamp = header_stamp_ns(data)
+        when = self.cal_stamps.get(stamp)
+        if when is None:
+            when = self.cal_times[-1] if self.cal_times else (self.first_time or 0)
+        self.writer.write(self.window_conn, when, data)
+        self.result.windows_out += 1
+
     def _flush_actives(self):
         # accel/active #k pairs with accel/calibrated #k (order, interfaces.md).
-        while self.actives and self.result.active_out < len(self.cal_times):
+        while self.per_sample and self.actives and \
+                self.result.active_out < len(self.cal_times):
             self.writer.write(self.active_conn, self.cal_times[self.result.active_out],
                               self.actives.popleft())
             self.result.active_out += 1
@@ -417,6 +459,8 @@ class _Replay:
                         spin(timeout_sec=0.05)
                         last, base = self._check_stall(last, sent, base)
                     self.pending.append((header_stamp_ns(data), bag_time))
+                    if self.first_time is None:
+                        self.first_time = bag_time
                     publish(bytes(data))
                     sent += 1
                 elif topic == self.factory_topic:
@@ -455,9 +499,11 @@ class _Replay:
         res = self.result
 
         def done():
+            flags = (res.active_out >= len(self.cal_times) if self.per_sample
+                     else res.windows_out >= self.cal.windows_published)
             return (counters()['received'] - base >= sent
                     and counters()['published'] <= len(self.cal_times) + self.lost_out
-                    and res.active_out >= len(self.cal_times))
+                    and flags)
 
         last = (counters()['received'], len(self.cal_times), time.monotonic())
         while not done():
@@ -466,7 +512,8 @@ class _Replay:
             last, base = self._check_stall(last, sent, base)
             if res.lost + self.lost_out > before:
                 # Nothing moved for stall_s: what is still missing is lost.
-                res.lost += len(self.cal_times) - res.active_out
+                if self.per_sample:
+                    res.lost += len(self.cal_times) - res.active_out
                 break
 
     def _publish_factory(self, data):

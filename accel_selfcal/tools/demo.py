@@ -217,7 +217,8 @@ class _Run:
         self.period_ns = int(round(1e9 / float(recording.rate_hz or 20.0)))
         from accel_selfcal.demo_status import LiveError
         self.live = LiveError(self.n)
-        self.active_log = []            # accel/active values in arrival order
+        self.active_log = []            # accel/active values (on change) in arrival order
+        self.windows = []               # (run index of its last sample, verdict) per window
         self.calibrated_order = []      # run index of each accel/calibrated, in order
         self.unpaired = 0               # calibrated or truth stamps outside the run
         self.labels_seen = []
@@ -314,7 +315,12 @@ class _Run:
         node = rclpy.create_node('accel_selfcal_demo', context=self.ctx)
         node.create_subscription(Imu, 'accel/calibrated', self._on_calibrated,
                                  calibrated_qos())
-        node.create_subscription(Bool, 'accel/active', self._on_active, calibrated_qos())
+        from geometry_msgs.msg import Vector3Stamped
+        node.create_subscription(Bool, 'accel/active', self._on_active, QoSProfile(
+            depth=50, reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        node.create_subscription(Vector3Stamped, 'accel/activity_window', self._on_window,
+                                 QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
         node.create_subscription(Imu, '/accel/truth', self._on_truth, calibrated_qos())
         node.create_subscription(Float64MultiArray, 'accel/calibration',
                                  self._on_calibration, LATCHED_QOS)
@@ -351,6 +357,11 @@ class _Run:
 
     def _on_active(self, msg):
         self.active_log.append(bool(msg.data))
+
+    def _on_window(self, msg):
+        k = self._index(msg.header.stamp)
+        if k is not None:
+            self.windows.append((k, msg.vector.x == 1.0))
 
     def _on_truth(self, msg):
         self._store(msg, self.live.truth, self.live.has_truth)
@@ -467,7 +478,7 @@ class _Run:
         while time.monotonic() < deadline and self._spins and self.ctx.ok():
             published = self.driver.counters['published']
             if self.done() >= min(self.n, published) and (
-                    len(self.active_log) >= len(self.calibrated_order)):
+                    len(self.windows) >= self.calibrator.windows_published):
                 return
             time.sleep(0.01)
 
@@ -492,12 +503,13 @@ def _summarise(run, recording, source, n, plot):
     live = run.live
     live.finish()
     got = live.has_calibrated.copy()
-    order = np.asarray(run.calibrated_order, dtype=int)
-    active = np.zeros(n, dtype=bool)
-    m = min(order.size, len(run.active_log))
-    active[order[:m]] = np.asarray(run.active_log[:m], dtype=bool)
-    has_active = np.zeros(n, dtype=bool)
-    has_active[order[:m]] = True
+    # each sample's flag: the verdict of the last window closed at or before it (the
+    # stamped accel/activity_window; accel/active itself is published on change)
+    ends = np.array(sorted(run.windows), dtype=int).reshape(-1, 2)
+    last = np.searchsorted(ends[:, 0], np.arange(n), side='right') - 1
+    active = np.where(last >= 0, ends[np.maximum(last, 0), 1] == 1, False) if len(ends) \
+        else np.zeros(n, dtype=bool)
+    has_active = got.copy()
     calibrated = int(got.sum())
     real_s = max((run.t_real_end or time.monotonic()) - (run.t_real or time.monotonic()),
                  1e-9)
@@ -512,6 +524,7 @@ def _summarise(run, recording, source, n, plot):
                     'calibrated': calibrated,
                     'lost': int(n - calibrated),
                     'active_flags': int(len(run.active_log)),
+                    'activity_windows': int(len(run.windows)),
                     'dropped_by_calibrator': {k: int(v) for k, v in
                                               run.calibrator_counters.items()
                                               if k not in ('received', 'published') and v},

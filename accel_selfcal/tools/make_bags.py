@@ -120,8 +120,9 @@ def record_pipeline(recording, out, step_timeout_s=10.0, progress=None, calibrat
         ``progress(done, total)``, called every 1000 samples.
     calibrator : dict, optional
         When given, the real :class:`CalibratorNode` runs in the chain too, with these
-        parameter overrides, and its ``/accel/calibrated`` and ``/accel/active`` are
-        recorded (every step then waits for them as well).
+        parameter overrides, and its ``/accel/calibrated``, ``/accel/active`` (on
+        change) and ``/accel/activity_window`` are recorded (every step then waits for
+        the calibrated sample and the windows published so far as well).
 
     Returns
     -------
@@ -147,7 +148,7 @@ def record_pipeline(recording, out, step_timeout_s=10.0, progress=None, calibrat
     sim = [Parameter('use_sim_time', value=True)]
     topics = ['accel/raw', 'accel/factory_calibration', 'accel/truth', 'activity/label']
     if calibrator is not None:
-        topics += ['accel/calibrated', 'accel/active']
+        topics += ['accel/calibrated', 'accel/active', 'accel/activity_window']
     from accel_selfcal.ros.context import private_context
     ctx = private_context()
     emulator = ZstarEmulator(recording).start()
@@ -161,6 +162,8 @@ def record_pipeline(recording, out, step_timeout_s=10.0, progress=None, calibrat
             cal_node = chain.add(CalibratorNode(context=ctx, parameter_overrides=[
                 Parameter(k, value=v) for k, v in calibrator.items()]))
         watch = _StepWatch(recording, recorder, step_timeout_s, progress)
+        if calibrator is not None:
+            watch.calibrator = cal_node
         bridge = chain.add(EmulatorBridge(emulator, start_ns=START_NS,
                                           step_timeout_s=step_timeout_s,
                                           on_sample=watch.on_sample, max_samples=total,
@@ -273,7 +276,7 @@ class _StepWatch:
         self.progress = progress
         self.label_changes = 0
         self.failure = []
-        self.bridge = self.driver = None
+        self.bridge = self.driver = self.calibrator = None
 
     def on_sample(self, t_ns, index):
         k = len(self.bridge.stamps)
@@ -281,7 +284,9 @@ class _StepWatch:
         if labels is not None and (index == 0 or labels[index] != labels[index - 1]):
             self.label_changes += 1
         want = {'/accel/raw': k, '/accel/truth': k, '/activity/label': self.label_changes,
-                '/accel/calibrated': k, '/accel/active': k}
+                '/accel/calibrated': k}
+        if self.calibrator is not None:   # accel/active is on change: no count to wait for
+            want['/accel/activity_window'] = self.calibrator.windows_published
         counts = self.recorder.counts
 
         def done():

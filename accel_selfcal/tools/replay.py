@@ -39,7 +39,8 @@ def run(args):
     cal = result.calibration
     sys.stderr.write(
         f'replay: {result.messages_in} raw -> {result.calibrated_out} calibrated, '
-        f'{result.active_out} active in {result.elapsed_s:.2f} s '
+        f'{result.active_out} active, {result.windows_out} windows in '
+        f'{result.elapsed_s:.2f} s '
         f'({result.msgs_per_s:.0f} msgs/s); lost {result.lost}, undecodable '
         f'{result.undecodable}; wrote {result.out_path}\n'
         f'replay: final {cal.method} offset {_fmt(cal.offset)} sensitivity '

@@ -419,9 +419,8 @@ def measure(args, res):
                         if rate == 100.0 or rnd == 1:
                             latency[key] = figs
                         _log(f'{kind:14s} latency at {rate:g} Hz: p50 '
-                             f'{latency[key]["p50_ms"]:.3f} ms, p99 '
-                             f'{latency[key]["p99_ms"]:.3f} ms, max '
-                             f'{latency[key]["max_ms"]:.3f} ms (n={lat.size})')
+                             f'{figs["p50_ms"]:.3f} ms, p99 {figs["p99_ms"]:.3f} ms, max '
+                             f'{figs["max_ms"]:.3f} ms (n={lat.size})')
                 if rnd == 1 and kind == 'calibrator':
                     warm = 20_000
                     driver.lockstep(warm)

@@ -10,3 +10,4 @@
     reconnect_backoff_s: 0.1    # first retry delay; doubles up to 1.0 s
     poll_command: V             # read-only: V (6-byte samples) or v (8 bytes, buttons)
     answer_horizon_s: 0.3       # read-only: after an unclean answer, no poll until quiet this long
+    frozen_warn_s: 600.0        # identical samples on every axis this long: WARN "samples frozen" (a stuck stick)

@@ -228,8 +228,12 @@ def test_activity_on_change_and_per_window(harness_factory, tmp_path):
                                        if a != b]
     if changes[0]:
         changes.insert(0, False)
-    h.wait(lambda: len(h.active) >= len(changes), what='flag changes')
-    assert [m.data for m in h.active] == changes
+    assert list(h.node.active_changes) == changes
+    # what a subscriber gets: changes only (depth 1: a busy reader may miss one between
+    # two, never the present state), ending with the present state
+    h.wait(lambda: h.active and h.active[-1].data == changes[-1], what='flag changes')
+    got = [m.data for m in h.active]
+    assert all(a != b for a, b in zip(got, got[1:])) and len(got) <= len(changes)
     # a late subscriber gets the present state (transient local, depth 1)
     late = []
     h.peer.create_subscription(Bool, 'accel/active', late.append, LATCHED_QOS)

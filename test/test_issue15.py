@@ -338,6 +338,7 @@ def test_7_driver_counts_resyncs_per_event_and_warns_under_garbage(ros_context):
 def test_7_frozen_and_silence_lower_the_link_level():
     from accel_selfcal.ros import diagnostics as diag
     from accel_selfcal.ros.driver_node import ZstarDriverNode
+    from accel_selfcal.ros.health import FrozenRule
 
     class Clock:
         ros_time_is_active = False
@@ -347,12 +348,13 @@ def test_7_frozen_and_silence_lower_the_link_level():
         _diag_mark = {}
         connected = True
         _problem = ''
-        _identical = 100
         _rate_hz = 20.0
+        _frozen = FrozenRule(2.0, 20.0)   # frozen_warn_s:=2.0 (the default is 600 s)
 
         def get_clock(self):
             return Clock()
     fake = Fake()
+    fake._frozen.identical = 100
     fake._last_rx = time.monotonic()
     level, message = ZstarDriverNode._link_level(fake)
     assert level == diag.WARN and 'frozen' in message

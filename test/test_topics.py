@@ -213,3 +213,27 @@ def test_a_best_effort_publisher_is_what_a_default_subscriber_misses(running_nod
     assert sub.get_publisher_count() == 0
     node.destroy_subscription(sub)
     node.destroy_publisher(pub)
+
+
+def test_no_warn_at_start_at_rest_or_in_warm_up(running_nodes):
+    """A normal start: the stick connects, the calibrator warms up; every status OK.
+
+    The emulated stick serves the showcase recording, which starts with the wearer
+    standing still (8-bit counts repeating for seconds), and the calibrator is in its
+    warm-up (publishing the prior) for the whole test.
+    """
+    from diagnostic_msgs.msg import DiagnosticArray
+    node, executor = running_nodes
+    got = []
+    sub = node.create_subscription(DiagnosticArray, '/diagnostics', got.append, 50)
+    _spin_until(executor, lambda: False, 8.0)
+    node.destroy_subscription(sub)
+    statuses = [s for a in got for s in a.status if s.name.startswith(NS.strip('/'))]
+    names = {s.name for s in statuses}
+    assert {f'{NS[1:]}/zstar_driver: connection', f'{NS[1:]}/zstar_driver: sample rate',
+            f'{NS[1:]}/accel_calibrator: calibration',
+            f'{NS[1:]}/accel_calibrator: input'} <= names, names
+    bad = [(s.name, s.level, s.message) for s in statuses if s.level != b'\x00']
+    assert bad == []
+    warm = [s for s in statuses if s.name.endswith('accel_calibrator: calibration')]
+    assert all('warm-up' in s.message for s in warm)   # it is in warm-up, and says so

@@ -192,16 +192,29 @@ class CalibrationMap:
         """Return a ROS 2 params file giving this map as the calibrator's prior.
 
         ``input_units`` (the unit the map was fitted in: counts, g or m/s^2) is written
-        too when given, so the calibrator reads its input in the unit of the prior.
+        too when given, so the calibrator reads its input in the unit of the prior; so are
+        the model (``prior_method``) and, for a fit with a posterior (gravity), its
+        standard deviations (``prior_offset_sd``, ``prior_sensitivity_sd``, input units),
+        which the calibrator starts its learners from.
         """
         def fmt(values):
             return '[' + ', '.join(repr(float(v)) for v in values) + ']'
         unit = '' if input_units is None else f"    input_units: '{input_units}'\n"
+        info = self.info or {}
+        sd = ''
+        if 'offset_sd_counts' in info:   # the posterior sd of a fit (gravity), input units
+            sd = (f"    prior_offset_sd: {fmt(info['offset_sd_counts'])}\n"
+                  f"    prior_sensitivity_sd: {fmt(info['sensitivity_sd_counts'])}\n")
+        note = ('' if self.matrix is None else
+                '    # the fit also has a 3x3 matrix (calibrate --json "matrix"): the\n'
+                '    # calibrator\'s prior is per axis, so it starts without it\n')
         return (f'{node_pattern}:\n'
                 f'  ros__parameters:\n'
                 f'{unit}'
+                f"    prior_method: '{self.method}'\n"
                 f'    prior_offset: {fmt(self.offset)}\n'
-                f'    prior_sensitivity: {fmt(self.sensitivity)}\n')
+                f'    prior_sensitivity: {fmt(self.sensitivity)}\n'
+                f'{sd}{note}')
 
 
 def _matvec(matrix, rows):

@@ -5,6 +5,7 @@ calibration is the core pipeline's; this node checks the input, feeds the pipeli
 sample per message, publishes, reports diagnostics, serves runtime tuning and keeps the
 pipeline's state on disk. See docs/calibrator.md.
 """
+import collections
 import dataclasses
 import math
 import struct
@@ -159,6 +160,19 @@ def parameter_specs(profile=None):
         params.ParamSpec('prior_sensitivity', None,
                          'prior sensitivity per axis in input units per g (empty: as '
                          'prior_offset)', type=da, length=3, nonzero=True, read_only=True),
+        params.ParamSpec('prior_offset_sd', None,
+                         'standard deviation of prior_offset per axis in input units (the '
+                         'posterior sd that `calibrate --out` writes); empty: the spread of '
+                         'prior_offset_std_g or the profile', type=da, length=3,
+                         min_value=0.0, max_value=1e9, read_only=True),
+        params.ParamSpec('prior_sensitivity_sd', None,
+                         'standard deviation of prior_sensitivity per axis in input units '
+                         'per g (as prior_offset_sd)', type=da, length=3, min_value=0.0,
+                         max_value=1e9, read_only=True),
+        params.ParamSpec('prior_method', '',
+                         'the model the prior comes from, as `calibrate --out` writes it '
+                         '(gietzelt2008, gravity, rotational); shown in the log and '
+                         'diagnostics', read_only=True),
         params.ParamSpec('prior_offset_std_g', 0.0,
                          'spread of the prior offsets in g (0: the sensor profile\'s)',
                          min_value=0.0, max_value=10.0, read_only=True),
@@ -329,8 +343,9 @@ class CalibratorNode(Node):
         self._probe_medians = []  # the median step of each rate probe so far (ns)
         window = p['window_size'] or window_samples(self._window_seconds, self._expected_hz)
         self._prior, self._prior_source = self._params_prior(p)
-        spread = self._profile.with_prior(self._prior, p['prior_offset_std_g'] or None,
-                                          p['prior_gain_std'] or None).pipeline_fields()
+        offset_std_g, gain_std = self._prior_spread(p)
+        spread = self._profile.with_prior(self._prior, offset_std_g,
+                                          gain_std).pipeline_fields()
         self._config = PipelineConfig(
             window_size=window, threshold=p['threshold'], method=p['method'],
             statistic=p['statistic'], horizon_windows=p['horizon_windows'],
@@ -385,6 +400,8 @@ class CalibratorNode(Node):
             Bool, 'accel/active', calibrated_qos() if self._per_sample else LATCHED_QOS)
         self._pub_window = self.create_publisher(Vector3Stamped, WINDOW_TOPIC, WINDOW_QOS)
         self._active = None        # the verdict last published on accel/active
+        #: Every verdict published on accel/active (on change), the last 100.
+        self.active_changes = collections.deque(maxlen=100)
         self._seen_window = None   # the pipeline's last window already published
         self._win_first = None     # stamp (ns) of the first sample of the window in progress
         #: Messages published on accel/activity_window so far.
@@ -416,6 +433,7 @@ class CalibratorNode(Node):
             f'(method {self._config.method}, window {self._window_text()}, threshold '
             f'{self._config.threshold}, prior from {self._prior_source}, state '
             f'{self._store.path})')
+        self.get_logger().info(self._prior_text())
         if self._scale == 1.0:
             self.get_logger().warning(
                 'accel/calibrated is in g, not REP-145 m/s^2: set output_units:=m/s^2 for '
@@ -439,12 +457,62 @@ class CalibratorNode(Node):
 
     def _params_prior(self, p):
         offset, sens = p['prior_offset'], p['prior_sensitivity']
+        off_sd, sens_sd = p['prior_offset_sd'], p['prior_sensitivity_sd']
         if offset is None and sens is None:
+            if off_sd is not None or sens_sd is not None:
+                raise ValueError('prior_offset_sd and prior_sensitivity_sd need '
+                                 'prior_offset and prior_sensitivity')
             prior = self._profile.prior
             return prior, ('nominal' if prior.method == 'nominal' else 'profile')
         if offset is None or sens is None:
             raise ValueError('give both prior_offset and prior_sensitivity, or neither')
-        return CalibrationMap(offset, sens, method='prior'), 'params'
+        if (off_sd is None) != (sens_sd is None):
+            raise ValueError('give both prior_offset_sd and prior_sensitivity_sd, or neither')
+        method = p['prior_method'] or 'prior'
+        info = {}
+        if off_sd is not None:
+            # the file's posterior sd: what diagnostics report (sd_source posterior)
+            scale = np.abs(np.asarray(sens, dtype=float))
+            info = {'offset_sd_counts': [float(v) for v in off_sd],
+                    'sensitivity_sd_counts': [float(v) for v in sens_sd],
+                    'offset_sd_g': (np.asarray(off_sd) / scale).tolist(),
+                    'gain_sd': (np.asarray(sens_sd) / scale).tolist(),
+                    'prior_source': 'params file'}
+        return CalibrationMap(offset, sens, method=method, info=info), 'params'
+
+    def _prior_spread(self, p):
+        """Return ``(offset_std_g, gain_std)`` of the prior: given, from its sd, or None.
+
+        ``prior_offset_std_g`` / ``prior_gain_std`` win where set; else a prior given with
+        its standard deviations (``prior_offset_sd``, ``prior_sensitivity_sd``, what
+        ``calibrate --out`` writes) starts the learners with exactly that spread (floored
+        at 0.1 mg and 0.001 %, as core/priors.py floors a saved calibration's); else None
+        (the sensor profile's).
+        """
+        info = self._prior.info or {}
+        offset = p['prior_offset_std_g'] or None
+        gain = p['prior_gain_std'] or None
+        if offset is None and 'offset_sd_g' in info:
+            offset = np.maximum(np.asarray(info['offset_sd_g'], dtype=float), 1e-4).tolist()
+        if gain is None and 'gain_sd' in info:
+            gain = np.maximum(np.asarray(info['gain_sd'], dtype=float), 1e-5).tolist()
+        return offset, gain
+
+    def _prior_text(self):
+        """Return the log line that says which prior and which spread the node starts from."""
+        prior = self._prior
+        sd = _posterior_sd_values(prior)
+        cfg = self._config
+        spread = (f'learners start with offset sd {format_value(cfg.offset_std_g)} g, gain '
+                  f'sd {format_value(cfg.gain_std)}')
+        what = (f'prior from {self._prior_source} ({prior.method}): offset '
+                f'{format_value(prior.offset.tolist())}, sensitivity '
+                f'{format_value(prior.sensitivity.tolist())}')
+        if sd['sd_source'] == 'posterior':
+            return (f'{what}; its posterior sd from the params file: offset '
+                    f'{format_value(sd["offset_sd_g"])} g, gain '
+                    f'{format_value(sd["gain_sd"])}; {spread}')
+        return f'{what}; {spread}'
 
     def _lock_state(self):
         """Lock the state file (StateLocked: another calibrator uses it; start-up error)."""
@@ -558,6 +626,7 @@ class CalibratorNode(Node):
 
     def _publish_active(self, active):
         self._active = active
+        self.active_changes.append(active)
         self._pub_active.publish(_TRUE_CDR if active else _FALSE_CDR)
 
     def _publish_window(self, pipe, t):
@@ -932,7 +1001,11 @@ class CalibratorNode(Node):
         if past_warmup:
             level, message = OK, f'{cal.method} calibration in force'
         else:
-            level, message = WARN, 'warm-up: publishing the prior'
+            # a normal phase, not a fault: OK, and the message says how far it is
+            learned = (stats.get('windows_learned') or {}).get(self._config.method)
+            level, message = OK, (f'warm-up: publishing the prior ({self._prior_source}); '
+                                  f'{learned if learned is not None else 0} of '
+                                  f'{self._config.warmup_windows} windows learned')
         if self._save_error is not None:
             level, message = max(level, WARN), f'{message}; saves fail: {self._save_error}'
         hw = input_hardware_id(self._raw_sub.topic_name, self._frame)

@@ -22,6 +22,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from accel_selfcal.core.units import g_range_code
 from accel_selfcal.ros import diagnostics as diag, startup
 from accel_selfcal.ros.conversions import LATCHED_QOS, make_imu, RAW_QOS
+from accel_selfcal.ros.health import FrozenRule
 from accel_selfcal.zstar import protocol as proto
 from accel_selfcal.zstar.transport import SerialTransport, TransportError
 
@@ -33,8 +34,9 @@ MAX_BACKOFF_S = 1.0
 HANDSHAKE_TIMEOUT_S = 0.5
 #: Seconds without a byte from the stick (while connected) after which the port is reopened.
 SILENCE_RECONNECT_S = 2.0
-#: Frozen: this many seconds of identical samples in a row makes the connection WARN.
-FROZEN_WARN_S = 2.0
+#: Frozen: this many seconds of identical samples in a row makes the connection WARN
+#: (parameter frozen_warn_s; far longer than any rest of an 8-bit sensor: health.FrozenRule).
+FROZEN_WARN_S = FrozenRule.DEFAULT_S
 
 _DEFAULTS = {
     'port': '/dev/ttyACM0',
@@ -46,6 +48,7 @@ _DEFAULTS = {
     'reconnect_backoff_s': 0.1,
     'poll_command': 'V',
     'answer_horizon_s': 0.3,
+    'frozen_warn_s': FROZEN_WARN_S,
 }
 
 
@@ -89,6 +92,11 @@ def _descriptors():
         'poll_command': ParameterDescriptor(
             type=d.PARAMETER_STRING, read_only=True,
             description="'V' (6-byte samples) or 'v' (8 bytes, with the buttons)"),
+        'frozen_warn_s': ParameterDescriptor(
+            type=d.PARAMETER_DOUBLE, floating_point_range=fr(1.0, 86400.0),
+            description='seconds of identical samples on every axis after which the '
+                        'connection WARNs "samples frozen" (a stuck stick); far above the '
+                        'minutes an 8-bit sensor at rest repeats its counts; runtime'),
         'answer_horizon_s': ParameterDescriptor(
             type=d.PARAMETER_DOUBLE, read_only=True, floating_point_range=fr(0.01, 5.0),
             description='longest a late answer is assumed to take: after a poll without a '
@@ -156,7 +164,7 @@ class ZstarDriverNode(Node):
         self._last_stamp = -1
         self._last_poll_stamp = -1
         self._last_counts = None
-        self._identical = 0
+        self._frozen = FrozenRule(p['frozen_warn_s'], self._rate_hz)
         self._silent = 0
         # pairing rule (docs/zstar.md): None = synchronised; else the monotonic time of
         # the last byte since sync was lost, and whether a poll's answer is still owed
@@ -192,7 +200,10 @@ class ZstarDriverNode(Node):
         for param in params:
             if param.name == 'rate_hz':
                 self._rate_hz = float(param.value)
+                self._frozen.rate_hz = self._rate_hz
                 self._poll_timer.timer_period_ns = int(round(1e9 / self._rate_hz))
+            elif param.name == 'frozen_warn_s':
+                self._frozen.seconds = float(param.value)
             elif param.name == 'read_timeout_s':
                 self._read_timeout_s = float(param.value)
             elif param.name == 'reconnect_backoff_s':
@@ -496,8 +507,10 @@ class ZstarDriverNode(Node):
             self.counters['stamps_clamped'] += 1
         self._last_stamp = stamp
         counts = sample.counts
-        self._identical = self._identical + 1 if counts == self._last_counts else 0
-        if self._identical == max(2, int(FROZEN_WARN_S * self._rate_hz)):
+        frozen = self._frozen
+        before = frozen.runs
+        frozen.update(counts)
+        if frozen.runs != before:
             self.counters['frozen_runs'] += 1
         self._last_counts = counts
         self._publish(self._raw_pub, make_imu(stamp, self._frame_id, counts))
@@ -553,7 +566,8 @@ class ZstarDriverNode(Node):
             **stats,
             'bytes_discarded': stats['bytes_discarded'] + self.counters['flushed_bytes'],
             **{k: v for k, v in self.counters.items() if k != 'flushed_bytes'},
-            'identical_samples_in_a_row': self._identical,
+            'identical_samples_in_a_row': self._frozen.identical,
+            'frozen_warn_s': self._frozen.seconds,
         }
         level, message = self._link_level()
         if message.startswith('use_sim_time'):
@@ -583,8 +597,9 @@ class ZstarDriverNode(Node):
         if faults:
             problems.append(f'faulty answers in the last second: {faults}, '
                             f'{delta["published"]} of {polls} polls published')
-        if self._identical >= max(2, int(FROZEN_WARN_S * self._rate_hz)):
-            problems.append(f'samples frozen: {self._identical + 1} identical in a row')
+        if self._frozen.frozen:
+            problems.append(f'samples frozen: {self._frozen.identical + 1} identical in a row '
+                            f'(over frozen_warn_s {self._frozen.seconds:g} s: a stuck stick?)')
         if problems:
             return diag.WARN, '; '.join(problems)
         return diag.OK, 'connected'

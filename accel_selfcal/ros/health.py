@@ -58,3 +58,48 @@ class LossCounter:
         missing = int(round(dt_ns / self.period_ns)) - 1
         self.lost += missing
         return missing
+
+
+class FrozenRule:
+    """A stream is frozen when every axis repeated the same value for ``seconds``.
+
+    An 8-bit sensor at rest repeats its counts for minutes (its noise is below one count:
+    the bundled bags hold runs of up to 179 s), so only a run far longer than any rest
+    is called frozen: a stuck stick repeats its last answer for ever. The default, 600 s,
+    is 3.4 times the longest run of identical samples in the bundled bags; a wearer who
+    keeps that still for ten minutes is worth a look as well. ``seconds`` is the driver's
+    ``frozen_warn_s`` and the rate its ``rate_hz`` (in samples: at least 2).
+
+    >>> rule = FrozenRule(1.0, rate_hz=4.0)
+    >>> [rule.update((1, 2, 3)) for _ in range(6)]
+    [False, False, False, False, True, True]
+    >>> rule.update((1, 2, 4)), rule.runs
+    (False, 1)
+    """
+
+    DEFAULT_S = 600.0
+
+    def __init__(self, seconds=DEFAULT_S, rate_hz=20.0):
+        self.seconds = float(seconds)
+        self.rate_hz = float(rate_hz)
+        self.identical = 0   # samples equal to the one before, in a row
+        self.runs = 0        # runs that reached the threshold
+        self._last = None
+
+    @property
+    def limit(self):
+        """Return the repeats in a row that make the stream frozen (at least 2)."""
+        return max(2, int(self.seconds * self.rate_hz))
+
+    @property
+    def frozen(self):
+        """Return whether the current run is long enough to call the stream frozen."""
+        return self.identical >= self.limit
+
+    def update(self, values):
+        """Take one sample's values; return whether the stream is frozen now."""
+        self.identical = self.identical + 1 if values == self._last else 0
+        self._last = values
+        if self.identical == self.limit:
+            self.runs += 1
+        return self.identical >= self.limit

@@ -125,7 +125,26 @@ def calibrate_recording(recording, method, window_size, threshold, statistic='me
                                    least_squares=least_squares)
     else:
         raise ValueError(f'unknown method {method!r}; choose from {", ".join(METHODS)}')
+    check_result(cal, recording.meta.get('input_units') or 'counts')
     return cal, int(raw.shape[0])
+
+
+def check_result(cal, input_units):
+    """Refuse a result the calibrator would refuse to start from (exit 3, never written).
+
+    The calibrator checks every map against its sensor profile's prior (the ZSTAR's
+    datasheet nominal for counts: ``check_plausible``); a result outside that rule, such
+    as the paper's method on too short a recording (a sensitivity of 0.7 counts/g), is
+    InsufficientDataError with the rule's reason.
+    """
+    from accel_selfcal.core.calibration import check_plausible, ImplausibleCalibration
+    from accel_selfcal.core.errors import InsufficientDataError
+    from accel_selfcal.profiles import get_profile
+    try:
+        check_plausible(cal, get_profile('', input_units).prior, f'{cal.method} result')
+    except ImplausibleCalibration as exc:
+        raise InsufficientDataError(f'{exc}; not written (the calibrator would refuse it '
+                                    'as its prior)') from None
 
 
 def summary(result, out=None):

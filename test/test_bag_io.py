@@ -90,7 +90,9 @@ def test_bag_matches_rosbags_deserialize(full_bag):
     path, rec, calibrated, active, _ = full_bag
     seen = {}
     with AnyReader([path], default_typestore=TS) as reader:
-        assert {c.topic for c in reader.connections} == set(schema.TOPIC_TYPES)
+        # every topic but the per-window activity, which only replay and record write
+        assert {c.topic for c in reader.connections} == set(schema.TOPIC_TYPES) - {
+            schema.WINDOW_TOPIC}
         for conn, stamp, data in reader.messages():
             k = seen.get(conn.topic, 0)
             seen[conn.topic] = k + 1

@@ -91,8 +91,9 @@ def test_two_sensors_own_namespaces_params_state_and_diagnostics(ros_context, tm
         assert b.get_parameter('save_period_s').value == 0.0
         peer.feed(fleet, 'ward/a', 120, seed=1)
         peer.feed(fleet, 'ward/b', 70, seed=2)
+        # accel/active is on change (release 3); every closed window is stamped
         peer.wait(lambda: len(peer.cal['ward/a']) == 120 and len(peer.cal['ward/b']) == 70
-                  and len(peer.active['ward/b']) == 70, what='outputs')
+                  and b.windows_published == 70 // 30, what='outputs')
         assert a.counters()['published'] == 120 and b.counters()['published'] == 70
 
         def statuses():

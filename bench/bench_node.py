@@ -14,7 +14,8 @@ subscribes to what comes back) and reads the child's CPU time and resident memor
   run pinned to a core each (the same two for every kind; ``--no-pin`` leaves them to the
   scheduler). The fair baselines: the bytes relay (subscribes the serialized bytes and
   republishes them, as the calibrator reads them) and the bytes relay that also publishes
-  the Bool flag (the calibrator's true floor: the same two publishes); the message relay
+  the Bool flag (the per-sample calibrator's floor: the same two publishes; every relay
+  subscribes with the calibrator's input QoS, sensor data, input_qos_depth deep); the message relay
   (deserialises and re-serialises in Python) is kept for comparison;
 - the calibrator as it is by default (accel/active on change, accel/activity_window per
   window: the same publishes as the bytes relay but one per window) and with
@@ -77,7 +78,13 @@ def serve(kind, namespace, state_dir):
     from sensor_msgs.msg import Imu
 
     from accel_selfcal.ros.calibrator_node import CalibratorNode, make_executor, spin
-    from accel_selfcal.ros.conversions import calibrated_qos, SENSOR_SUB_QOS
+    from accel_selfcal.ros.calibrator_node import parameter_specs
+    from accel_selfcal.ros.conversions import calibrated_qos, sensor_sub_qos
+
+    # the relays subscribe as the calibrator does (sensor data, its input_qos_depth), so
+    # a loaded machine drops no more of their input than of the calibrator's
+    depth = next(p.default for p in parameter_specs() if p.name == 'input_qos_depth')
+    SENSOR_SUB_QOS = sensor_sub_qos(depth)
 
     from std_msgs.msg import Bool
 

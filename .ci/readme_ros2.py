@@ -33,6 +33,12 @@ import time
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 NOT_RUN = re.compile(r'#\s*not run by CI:\s*(.+)$')
+#: What a ros2 verb prints when the graph has not caught up yet (discovery on a loaded
+#: machine): such a command is run again, up to RETRIES times, RETRY_S apart.
+NOT_YET = re.compile(r'Node not found|Waiting for service|service not available|'
+                     r'Could not determine the type', re.I)
+RETRIES = 5
+RETRY_S = 3.0
 
 
 class Check:
@@ -279,7 +285,13 @@ def main():
                     time.sleep(0.5)
                 out = r.output()
             else:
-                out = run_foreground(text, env, cwd, check)
+                for attempt in range(RETRIES):
+                    out = run_foreground(text, env, cwd, check)
+                    if all(e.search(out) for e in check.expect) or not NOT_YET.search(out):
+                        break
+                    print(f'[{k}] README:{line} not discovered yet ({attempt + 1}), again '
+                          f'in {RETRY_S:g} s', flush=True)
+                    time.sleep(RETRY_S)
                 (logs / f'{k:02d}.log').write_text(out)
             missing = [e.pattern for e in check.expect if not e.search(out)]
             took = time.monotonic() - t0

@@ -365,7 +365,7 @@ class ActivityDetector:
             m = self._fixed_m
         #: The last closed window's score m_i / m (what is compared with s; 0 while m is 0).
         self.last_score = deviation / m if m > 0.0 else 0.0
-        active = bool(m > 0.0 and not (self.last_score < self._s))
+        active = bool(m > 0.0 and not (deviation / m < self._s))
         self._n_active += active
         self._last = active
         return active

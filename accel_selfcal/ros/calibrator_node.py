@@ -906,8 +906,8 @@ class CalibratorNode(Node):
 
     def _srv_reset(self, request, response):
         self._pipeline = StreamingPipeline(self._config, self._prior)
-        self._win_first = None
         self._set_frame(self._want_frame)
+        self._win_first = None
         self._last_t = None
         ok, message = self._save_logged()
         self.get_logger().info('calibration reset to the prior')

@@ -51,9 +51,13 @@ def test_offline_subcommands_without_ros(tmp_path):
     proc = _no_ros('simulate', 'showcase', '--out', str(bag), '--duration', '120',
                    cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
-    proc = _no_ros('calibrate', str(bag), '--method', 'gietzelt2008', '--json', cwd=tmp_path)
+    proc = _no_ros('calibrate', str(bag), '--method', 'gravity', '--json', cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
-    assert json.loads(proc.stdout)['method'] == 'gietzelt2008'
+    assert json.loads(proc.stdout)['method'] == 'gravity'
+    # the paper's method on 2 minutes: an implausible map (exit 3, the reason), not a crash
+    proc = _no_ros('calibrate', str(bag), '--method', 'gietzelt2008', '--json', cwd=tmp_path)
+    assert proc.returncode == 3, proc.stderr
+    assert json.loads(proc.stdout)['exit_code'] == 3 and 'implausible' in proc.stderr
     proc = _no_ros('evaluate', str(bag), '--methods', 'gravity', '--json', cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)['samples'] > 0

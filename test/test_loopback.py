@@ -155,6 +155,9 @@ def test_driver_and_calibrator_bind_nothing_but_loopback(tmp_path):
             assert any(addr == '127.0.0.1' for _, addr, _, _, _ in held), held
             assert exposed(proc.pid) == [], held
             assert proc.poll() is None
+            # the shared-memory transport: segments in /dev/shm, of this machine only
+            with open(f'/proc/{proc.pid}/maps') as handle:
+                assert '/dev/shm/fastrtps_' in handle.read()
     finally:
         for proc in procs:
             _stop(proc)

@@ -5,6 +5,7 @@ calibration is the core pipeline's; this node checks the input, feeds the pipeli
 sample per message, publishes, reports diagnostics, serves runtime tuning and keeps the
 pipeline's state on disk. See docs/calibrator.md.
 """
+import collections
 import dataclasses
 import math
 import struct
@@ -14,6 +15,7 @@ import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Vector3Stamped
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -32,7 +34,8 @@ from accel_selfcal.core.priors import prior_for
 from accel_selfcal.core.units import INPUT_UNITS, STANDARD_GRAVITY, window_samples
 from accel_selfcal.profiles import get_profile
 from accel_selfcal.ros import params, startup
-from accel_selfcal.ros.conversions import calibrated_qos, LATCHED_QOS, sensor_sub_qos
+from accel_selfcal.ros.conversions import (calibrated_qos, LATCHED_QOS, ns_to_stamp,
+                                           sensor_sub_qos, WINDOW_QOS)
 from accel_selfcal.ros.diagnostics import (DIAGNOSTICS_TOPIC, ERROR, format_value,
                                            frequency_level, input_hardware_id, make_array,
                                            OK, status_message, status_prefix, status_tuple,
@@ -41,6 +44,8 @@ from accel_selfcal.ros.health import KindThrottle, LossCounter
 from accel_selfcal.state_store import default_state_path, StateStore
 
 NODE_NAME = 'accel_calibrator'
+#: The stamped per-window activity (docs/interfaces.md): geometry_msgs/Vector3Stamped.
+WINDOW_TOPIC = 'accel/activity_window'
 
 #: What a dropped or suspicious input sample is counted as (diagnostics keys).
 DROP_KINDS = ('non_finite', 'out_of_range', 'frame_id', 'repeated_stamp', 'backwards_stamp',
@@ -155,6 +160,19 @@ def parameter_specs(profile=None):
         params.ParamSpec('prior_sensitivity', None,
                          'prior sensitivity per axis in input units per g (empty: as '
                          'prior_offset)', type=da, length=3, nonzero=True, read_only=True),
+        params.ParamSpec('prior_offset_sd', None,
+                         'standard deviation of prior_offset per axis in input units (the '
+                         'posterior sd that `calibrate --out` writes); empty: the spread of '
+                         'prior_offset_std_g or the profile', type=da, length=3,
+                         min_value=0.0, max_value=1e9, read_only=True),
+        params.ParamSpec('prior_sensitivity_sd', None,
+                         'standard deviation of prior_sensitivity per axis in input units '
+                         'per g (as prior_offset_sd)', type=da, length=3, min_value=0.0,
+                         max_value=1e9, read_only=True),
+        params.ParamSpec('prior_method', '',
+                         'the model the prior comes from, as `calibrate --out` writes it '
+                         '(gietzelt2008, gravity, rotational); shown in the log and '
+                         'diagnostics', read_only=True),
         params.ParamSpec('prior_offset_std_g', 0.0,
                          'spread of the prior offsets in g (0: the sensor profile\'s)',
                          min_value=0.0, max_value=10.0, read_only=True),
@@ -198,6 +216,11 @@ def parameter_specs(profile=None):
                          'period of state saves in seconds (0: only at shutdown and on the '
                          '~/save_calibration service)', min_value=0.0, max_value=86400.0,
                          read_only=True),
+        params.ParamSpec('active_per_sample', False,
+                         'accel/active as before release 3: one Bool after every calibrated '
+                         'sample (reliable, volatile, paired by order) instead of the '
+                         'current verdict on change (reliable, transient local, depth 1); '
+                         'accel/activity_window is published either way', read_only=True),
         params.ParamSpec('input_qos_depth', 200,
                          'queue depth of the best-effort accel/raw subscription (a burst '
                          'deeper than this loses samples; counted in diagnostics lost_estimate)',
@@ -320,8 +343,9 @@ class CalibratorNode(Node):
         self._probe_medians = []  # the median step of each rate probe so far (ns)
         window = p['window_size'] or window_samples(self._window_seconds, self._expected_hz)
         self._prior, self._prior_source = self._params_prior(p)
-        spread = self._profile.with_prior(self._prior, p['prior_offset_std_g'] or None,
-                                          p['prior_gain_std'] or None).pipeline_fields()
+        offset_std_g, gain_std = self._prior_spread(p)
+        spread = self._profile.with_prior(self._prior, offset_std_g,
+                                          gain_std).pipeline_fields()
         self._config = PipelineConfig(
             window_size=window, threshold=p['threshold'], method=p['method'],
             statistic=p['statistic'], horizon_windows=p['horizon_windows'],
@@ -371,7 +395,20 @@ class CalibratorNode(Node):
         self._cov_cache = (None, None, None, None, {})
 
         self._pub_cal = self.create_publisher(Imu, 'accel/calibrated', calibrated_qos())
-        self._pub_active = self.create_publisher(Bool, 'accel/active', calibrated_qos())
+        self._per_sample = bool(p['active_per_sample'])
+        self._pub_active = self.create_publisher(
+            Bool, 'accel/active', calibrated_qos() if self._per_sample else LATCHED_QOS)
+        self._pub_window = self.create_publisher(Vector3Stamped, WINDOW_TOPIC, WINDOW_QOS)
+        self._active = None        # the verdict last published on accel/active
+        #: Every verdict published on accel/active (on change), the last 100.
+        self.active_changes = collections.deque(maxlen=100)
+        self._seen_window = None   # the pipeline's last window already published
+        self._win_first = None     # stamp (ns) of the first sample of the window in progress
+        #: Messages published on accel/activity_window so far.
+        self.windows_published = 0
+        if not self._per_sample:
+            # the state at start: the restored detector's verdict (passive when fresh)
+            self._publish_active(bool(self._pipeline.detector.active))
         self._pub_map = self.create_publisher(Float64MultiArray, 'accel/calibration',
                                               LATCHED_QOS)
         self._pub_diag = (self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
@@ -401,6 +438,7 @@ class CalibratorNode(Node):
             f'(method {self._config.method}, window {self._window_text()}, threshold '
             f'{self._config.threshold}, prior from {self._prior_source}, state '
             f'{self._store.path})')
+        self.get_logger().info(self._prior_text())
         if self._scale == 1.0:
             self.get_logger().warning(
                 'accel/calibrated is in g, not REP-145 m/s^2: set output_units:=m/s^2 for '
@@ -424,12 +462,62 @@ class CalibratorNode(Node):
 
     def _params_prior(self, p):
         offset, sens = p['prior_offset'], p['prior_sensitivity']
+        off_sd, sens_sd = p['prior_offset_sd'], p['prior_sensitivity_sd']
         if offset is None and sens is None:
+            if off_sd is not None or sens_sd is not None:
+                raise ValueError('prior_offset_sd and prior_sensitivity_sd need '
+                                 'prior_offset and prior_sensitivity')
             prior = self._profile.prior
             return prior, ('nominal' if prior.method == 'nominal' else 'profile')
         if offset is None or sens is None:
             raise ValueError('give both prior_offset and prior_sensitivity, or neither')
-        return CalibrationMap(offset, sens, method='prior'), 'params'
+        if (off_sd is None) != (sens_sd is None):
+            raise ValueError('give both prior_offset_sd and prior_sensitivity_sd, or neither')
+        method = p['prior_method'] or 'prior'
+        info = {}
+        if off_sd is not None:
+            # the file's posterior sd: what diagnostics report (sd_source posterior)
+            scale = np.abs(np.asarray(sens, dtype=float))
+            info = {'offset_sd_counts': [float(v) for v in off_sd],
+                    'sensitivity_sd_counts': [float(v) for v in sens_sd],
+                    'offset_sd_g': (np.asarray(off_sd) / scale).tolist(),
+                    'gain_sd': (np.asarray(sens_sd) / scale).tolist(),
+                    'prior_source': 'params file'}
+        return CalibrationMap(offset, sens, method=method, info=info), 'params'
+
+    def _prior_spread(self, p):
+        """Return ``(offset_std_g, gain_std)`` of the prior: given, from its sd, or None.
+
+        ``prior_offset_std_g`` / ``prior_gain_std`` win where set; else a prior given with
+        its standard deviations (``prior_offset_sd``, ``prior_sensitivity_sd``, what
+        ``calibrate --out`` writes) starts the learners with exactly that spread (floored
+        at 0.1 mg and 0.001 %, as core/priors.py floors a saved calibration's); else None
+        (the sensor profile's).
+        """
+        info = self._prior.info or {}
+        offset = p['prior_offset_std_g'] or None
+        gain = p['prior_gain_std'] or None
+        if offset is None and 'offset_sd_g' in info:
+            offset = np.maximum(np.asarray(info['offset_sd_g'], dtype=float), 1e-4).tolist()
+        if gain is None and 'gain_sd' in info:
+            gain = np.maximum(np.asarray(info['gain_sd'], dtype=float), 1e-5).tolist()
+        return offset, gain
+
+    def _prior_text(self):
+        """Return the log line that says which prior and which spread the node starts from."""
+        prior = self._prior
+        sd = _posterior_sd_values(prior)
+        cfg = self._config
+        spread = (f'learners start with offset sd {format_value(cfg.offset_std_g)} g, gain '
+                  f'sd {format_value(cfg.gain_std)}')
+        what = (f'prior from {self._prior_source} ({prior.method}): offset '
+                f'{format_value(prior.offset.tolist())}, sensitivity '
+                f'{format_value(prior.sensitivity.tolist())}')
+        if sd['sd_source'] == 'posterior':
+            return (f'{what}; its posterior sd from the params file: offset '
+                    f'{format_value(sd["offset_sd_g"])} g, gain '
+                    f'{format_value(sd["gain_sd"])}; {spread}')
+        return f'{what}; {spread}'
 
     def _lock_state(self):
         """Lock the state file (StateLocked: another calibrator uses it; start-up error)."""
@@ -517,8 +605,11 @@ class CalibratorNode(Node):
         if (last is None or not 0 < t - last <= self._quiet_ns
                 or self._probe is not None) and not self._stamp_ok(t, last):
             return
+        if self._win_first is None:
+            self._win_first = t
+        pipe = self._pipeline
         try:
-            gx, gy, gz, active = self._pipeline.process_xyz(x, y, z)
+            gx, gy, gz, active = pipe.process_xyz(x, y, z)
         except Exception as exc:  # noqa: BLE001 - one bad sample must never stop the node
             return self._drop('pipeline_error', f'{type(exc).__name__}: {exc}')
         scale = self._scale
@@ -530,8 +621,33 @@ class CalibratorNode(Node):
         self._last_t = t
         self._pub_cal.publish(b''.join((data[:lay.acc], lay.cdr.vec3.pack(gx, gy, gz),
                                         self._cov_blob(lay, data))))
-        self._pub_active.publish(_TRUE_CDR if active else _FALSE_CDR)
+        if self._per_sample:
+            self._pub_active.publish(_TRUE_CDR if active else _FALSE_CDR)
+        elif active is not self._active:
+            self._publish_active(active)
+        if pipe.last_window is not self._seen_window:
+            self._publish_window(pipe, t)
         self._published += 1
+
+    def _publish_active(self, active):
+        self._active = active
+        self.active_changes.append(active)
+        self._pub_active.publish(_TRUE_CDR if active else _FALSE_CDR)
+
+    def _publish_window(self, pipe, t):
+        """Publish the window that the sample stamped ``t`` closed (accel/activity_window)."""
+        win = self._seen_window = pipe.last_window
+        first, self._win_first = self._win_first, None
+        if win is None:   # a new pipeline (reset, factory prior): nothing closed yet
+            return
+        msg = Vector3Stamped()
+        msg.header.stamp = ns_to_stamp(t)
+        msg.header.frame_id = self._frame or ''
+        msg.vector.x = 1.0 if win.active else 0.0
+        msg.vector.y = float(pipe.last_score)
+        msg.vector.z = (t - (first if first is not None else t)) / 1e9
+        self._pub_window.publish(msg)
+        self.windows_published += 1
 
     def _drop_value(self, x, y, z):
         """Drop a sample whose value is outside [input_min, input_max] or not finite."""
@@ -671,6 +787,7 @@ class CalibratorNode(Node):
         window = window_samples(self._window_seconds, self._rate_hz)
         if window != self._config.window_size:
             self._pipeline.reset_window()
+            self._win_first = None
             self._pipeline.set_window_size(window)
             self._config = dataclasses.replace(self._config, window_size=window)
         self.get_logger().info(f'input rate {self._rate_hz:.3f} Hz from the stamps: window '
@@ -679,6 +796,7 @@ class CalibratorNode(Node):
     def _event(self, kind, detail):
         self._counts[kind] += 1
         self._pipeline.reset_window()
+        self._win_first = None
         if self._throttle.ready(kind):
             self.get_logger().warning(f'{detail}: window in progress reset, calibration '
                                       f'kept [{kind} {self._counts[kind]} so far]')
@@ -803,6 +921,7 @@ class CalibratorNode(Node):
     def _srv_reset(self, request, response):
         self._pipeline = StreamingPipeline(self._config, self._prior)
         self._set_frame(self._want_frame)
+        self._win_first = None
         self._last_t = None
         ok, message = self._save_logged()
         self.get_logger().info('calibration reset to the prior')
@@ -896,7 +1015,11 @@ class CalibratorNode(Node):
         if past_warmup:
             level, message = OK, f'{cal.method} calibration in force'
         else:
-            level, message = WARN, 'warm-up: publishing the prior'
+            # a normal phase, not a fault: OK, and the message says how far it is
+            learned = (stats.get('windows_learned') or {}).get(self._config.method)
+            level, message = OK, (f'warm-up: publishing the prior ({self._prior_source}); '
+                                  f'{learned if learned is not None else 0} of '
+                                  f'{self._config.warmup_windows} windows learned')
         if self._save_error is not None:
             level, message = max(level, WARN), f'{message}; saves fail: {self._save_error}'
         hw = input_hardware_id(self._raw_sub.topic_name, self._frame)

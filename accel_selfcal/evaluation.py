@@ -286,8 +286,12 @@ def _run_method(method, recording, raw, keep, window_size, threshold, statistic,
         return cal, cal.apply(raw), None
     if method == 'gravity':
         from accel_selfcal.core.gravity import calibrate_gravity
-        cal = calibrate_gravity(raw, window_size, threshold, gravity_prior_of(recording))
-        return cal, cal.apply(raw), None
+        from accel_selfcal.core.gravity.temperature import apply_temperature
+        temp = getattr(recording, 'temperature', None)
+        temp = None if temp is None else np.asarray(temp, dtype=float)[keep]
+        cal = calibrate_gravity(raw, window_size, threshold, gravity_prior_of(recording),
+                                temperature=temp)
+        return cal, (cal.apply(raw) if temp is None else apply_temperature(cal, raw, temp)), None
     if method == 'streaming':
         return _streaming(recording, raw, keep, window_size, threshold, progress)
     if method == 'rotational':

@@ -137,9 +137,18 @@ def _chunks(recording, calibration, bar):
     temp = recording.temperature
     for lo in range(0, t_ns.shape[0], CHUNK):
         hi = min(lo + CHUNK, t_ns.shape[0])
-        g = calibration.apply(np.asarray(raw[lo:hi]))
-        yield t_ns[lo:hi], g, None if temp is None else np.asarray(temp[lo:hi], np.float64)
+        chunk_temp = None if temp is None else np.asarray(temp[lo:hi], np.float64)
+        yield t_ns[lo:hi], _apply(calibration, raw[lo:hi], chunk_temp), chunk_temp
         bar.update(hi - lo)
+
+
+def _apply(calibration, raw, temperature):
+    """Return ``raw`` in g under ``calibration``, at each sample's temperature if given."""
+    raw = np.asarray(raw)
+    if temperature is None:
+        return calibration.apply(raw)
+    from accel_selfcal.core.gravity.temperature import apply_temperature
+    return apply_temperature(calibration, raw, temperature)
 
 
 def _names(recording):
@@ -240,12 +249,16 @@ def calibration_error_mg(recording, before, after, keep=None):
     found_before, found_after = [], []
     for lo in range(0, len(recording), step):
         block = np.asarray(recording.raw[lo:lo + step])
+        temp = recording.temperature
+        temp = None if temp is None else np.asarray(temp[lo:lo + step], np.float64)
         if keep is not None:
             block = block[keep[lo:lo + step]]
+            temp = None if temp is None else temp[keep[lo:lo + step]]
         k = block.shape[0] // w
         if k == 0:
             continue
-        win = after.apply(block[:k * w]).reshape(k, w, 3)
+        win = _apply(after, block[:k * w],
+                     None if temp is None else temp[:k * w]).reshape(k, w, 3)
         mean = win.mean(axis=1)
         still = (np.all(win.std(axis=1) < STILL_SD_G, axis=1)
                  & np.all(np.abs(mean) < 2.0, axis=1))

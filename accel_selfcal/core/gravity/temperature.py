@@ -89,6 +89,9 @@ def apply_temperature(cal, raw, temperature_degc):
         return cal.apply(raw)
     raw = np.asarray(raw, dtype=float)
     dt = np.asarray(temperature_degc, dtype=float).reshape(-1, 1) - info['reference_degc']
+    # a sample without a temperature reading gets the map at the reference temperature
+    # (the published one), never a NaN
+    dt = np.where(np.isfinite(dt), dt, 0.0)
     offset = cal.offset + np.asarray(info['offset_slope_counts_per_degc']) * dt
     sens = cal.sensitivity * (1.0 + np.asarray(info['gain_slope_per_degc']) * dt)
     return (raw - offset) / sens

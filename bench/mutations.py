@@ -51,6 +51,7 @@ def _m(name, what, path, original, replacement, tests, from_issue=False):
 
 
 DET = 'accel_selfcal/core/detector.py'
+DEV = 'accel_selfcal/core/deviation.py'
 MED = 'accel_selfcal/core/median.py'
 CAL = 'accel_selfcal/core/calibration.py'
 GRAV = 'accel_selfcal/core/gravity.py'
@@ -74,7 +75,7 @@ MUTATIONS = [
        DET, 'active = bool(m > 0.0 and not (deviation / m < self._s))',
        'active = bool(m > 0.0 and deviation / m > self._s)', T_DET, True),
     _m('detector_threshold_tie_batch', 'batch: a window at m_i / m == s judged passive',
-       DET, 'return ~(deviation / m < threshold)', 'return deviation / m > threshold',
+       DEV, 'return ~(deviation / m < threshold)', 'return deviation / m > threshold',
        T_DET, True),
     _m('median_out_of_range_check', 'values above the last bin are not clipped', MED,
        'bad = (idx < 0) | (idx >= self.n_bins)', 'bad = (idx < 0)', T_MED, True),

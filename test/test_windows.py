@@ -7,7 +7,7 @@ from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
 
-from accel_selfcal.core import kernels
+from accel_selfcal.core import kernels, networks
 from accel_selfcal.core.calibration import CalibrationMap
 from accel_selfcal.core.detector import detect_activity, window_stats
 from accel_selfcal.core.gravity import calibrate_gravity
@@ -226,7 +226,7 @@ def test_kernel_apply_is_bit_identical_to_numpy(monkeypatch, matrix, dtype):
 def test_midmean_network_partitions_and_sorts_the_middle():
     rng = np.random.default_rng(2)
     for w in (2, 3, 5, 8, 13, 40, 64, 100, 128):
-        pairs = kernels.midmean_network(w)
+        pairs = networks.midmean_network(w)
         assert all(0 <= i < j < w for i, j in pairs)
         cut = w // 4
         for _ in range(200):

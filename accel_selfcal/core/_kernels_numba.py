@@ -10,7 +10,7 @@ from numba import types
 from numba.extending import intrinsic
 import numpy as np
 
-from accel_selfcal.core.kernels import lanes_for, MAX_NETWORK_WINDOW, midmean_network
+from accel_selfcal.core.networks import lanes_for, MAX_NETWORK_WINDOW, midmean_network
 
 jit = numba.njit(cache=True, nogil=True, error_model='numpy')
 pjit = numba.njit(cache=True, nogil=True, error_model='numpy', parallel=True)

@@ -23,7 +23,11 @@ from typing import NamedTuple
 
 import numpy as np
 
+from accel_selfcal.core.deviation import (check_threshold as _check_threshold,
+                                          check_window_size as _check_window_size,
+                                          verdicts as _verdicts, window_stats)
 from accel_selfcal.core.errors import StateError
+from accel_selfcal.core.windows import scan_windows
 
 _STATE_FORMAT = 'accel_selfcal.detector'
 _STATE_VERSION = 1
@@ -31,24 +35,6 @@ _STATE_VERSION = 1
 
 #: The largest window a saved state may hold (PipelineConfig allows 100 000).
 _MAX_STATE_WINDOW = 1_000_000
-
-
-def _check_window_size(window_size):
-    if isinstance(window_size, bool) or not isinstance(window_size, (int, np.integer)):
-        raise ValueError(f'window_size must be an integer, got {window_size!r}')
-    if window_size < 2:
-        raise ValueError(f'window_size must be at least 2 samples, got {window_size}')
-    return int(window_size)
-
-
-def _check_threshold(threshold):
-    try:
-        value = float(threshold)
-    except (TypeError, ValueError):
-        raise ValueError(f'threshold must be a number, got {threshold!r}') from None
-    if not np.isfinite(value) or value <= 0.0:
-        raise ValueError(f'threshold must be finite and > 0, got {threshold!r}')
-    return value
 
 
 def _as_block(raw):
@@ -60,49 +46,6 @@ def _as_block(raw):
     if arr.dtype.kind == 'f' and not np.all(np.isfinite(arr)):
         raise ValueError('raw contains NaN or infinite values')
     return arr
-
-
-def window_stats(windows):
-    """Return the per-window means and deviations of a stack of windows.
-
-    Parameters
-    ----------
-    windows : ndarray, shape (K, W, 3)
-        ``K`` windows of ``W`` samples (any numeric dtype).
-
-    Returns
-    -------
-    mean : ndarray of float64, shape (K, 3)
-        Window means per axis.
-    deviation : ndarray of float64, shape (K,)
-        ``m_i``: the mean over axes of the mean absolute deviation from the window mean.
-    """
-    k, w, _ = windows.shape
-    if windows.dtype.kind in 'iu' and windows.dtype.itemsize <= 2:
-        # Exact integer arithmetic on an axis-major copy (contiguous reductions are fast):
-        # |W a - S| fits int16 for 8-bit input and W <= 128, else int32 / int64.
-        span = 255 if windows.dtype.itemsize == 1 and windows.dtype.kind == 'u' else 65535
-        if w * span < 1 << 15 and windows.dtype.kind == 'u':
-            work = np.int16
-        elif w * span * 2 < 1 << 31:
-            work = np.int32
-        else:
-            work = np.int64
-        axis_major = np.ascontiguousarray(windows.transpose(2, 0, 1)).astype(work)
-        sums_t = axis_major.sum(axis=2, dtype=work)
-        axis_major *= work(w)
-        axis_major -= sums_t[:, :, None]
-        np.abs(axis_major, out=axis_major)
-        dev_sum = axis_major.sum(axis=2, dtype=np.int64).T.astype(np.float64)
-        sums = sums_t.T.astype(np.float64)
-    else:
-        wide = windows.astype(np.float64, copy=False)
-        sums = wide.sum(axis=1)
-        dev_sum = np.abs(w * wide - sums[:, None, :]).sum(axis=1)
-    ww = float(w) * float(w)
-    dev_axis = dev_sum / ww
-    deviation = (dev_axis[:, 0] + dev_axis[:, 1] + dev_axis[:, 2]) / 3.0
-    return sums / float(w), deviation
 
 
 @dataclass(frozen=True)
@@ -139,13 +82,6 @@ class ActivityResult:
         return int(self.deviation.shape[0])
 
 
-def _verdicts(deviation, m, threshold):
-    if m > 0.0:
-        return ~(deviation / m < threshold)
-    # A perfectly constant recording: nothing moves, every window passive.
-    return np.zeros(deviation.shape, dtype=bool)
-
-
 def detect_activity(raw, window_size, threshold, m=None):
     """Flag the active windows of a recording (paper section III.B, batch form).
 
@@ -177,7 +113,6 @@ def detect_activity(raw, window_size, threshold, m=None):
     >>> res.window_active.tolist()
     [False, False, True, True]
     """
-    from accel_selfcal.core.windows import scan_windows  # windows builds on this module
     w = _check_window_size(window_size)
     s = _check_threshold(threshold)
     # One chunked pass (compiled where numba is installed; bit-identical to window_stats).

@@ -19,8 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from accel_selfcal.core import kernels
-from accel_selfcal.core.detector import (_check_threshold, _check_window_size, _verdicts,
-                                         window_stats)
+from accel_selfcal.core.deviation import (check_threshold as _check_threshold,
+                                          check_window_size as _check_window_size,
+                                          verdicts as _verdicts, window_stats)
 
 #: Windows whose norm under the prior is outside this band are not gravity (g).
 NORM_BAND_G = (0.5, 1.5)

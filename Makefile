@@ -1,6 +1,7 @@
 # accel_selfcal: two commands on a fresh machine.
 #   make demo   the main job on the embedded default (emulated ZSTAR -> driver -> calibrator)
-#   make test   the test suite
+#   make test   the test suite less what is slow by nature (about 2 minutes on 2 cores)
+#   make test-all  everything, as CI runs it
 # Both create .venv with the pinned requirements and the package (editable) on first use.
 
 PYTHON ?= python3
@@ -16,7 +17,7 @@ export PYTHONUNBUFFERED := 1
 # numpy on (N, 3) arrays: BLAS threads only contend on 2 cores
 export OPENBLAS_NUM_THREADS ?= 1
 
-.PHONY: demo test lint bench mutations soak venv clean
+.PHONY: demo test test-all lint bench mutations soak venv clean
 
 venv: $(STAMP)
 
@@ -29,8 +30,17 @@ $(STAMP): requirements.txt requirements.lock setup.py
 demo: $(STAMP)
 	$(VPY) -m accel_selfcal demo $(DEMO_ARGS)
 
+# Both on PYTEST_JOBS workers (pytest-xdist; 0 runs in this process), each test file whole on
+# one worker (its module fixtures run once; the ROS domain id is each worker's own, see
+# test/conftest.py), then the slowest ten. make test leaves out the tests marked `slow`
+# (pytest.ini: slow by nature, such as firmware simulator runs and wheel installs).
+PYTEST_JOBS ?= 2
+PYTEST_RUN = $(VPY) -m pytest test -n $(PYTEST_JOBS) --dist loadfile --durations=10
 test: $(STAMP)
-	$(VPY) -m pytest test $(PYTEST_ARGS)
+	$(PYTEST_RUN) -m 'not slow' $(PYTEST_ARGS)
+
+test-all: $(STAMP)
+	$(PYTEST_RUN) $(PYTEST_ARGS)
 
 lint: $(STAMP)
 	$(VPY) -m pytest test -m linter $(PYTEST_ARGS)

@@ -584,8 +584,8 @@ class Cohort:
         _atomic_write(self.summary_dir / 'summary.txt', format_table(summary))
         _atomic_write(self.summary_dir / 'cohort.json',
                       json.dumps(summary, allow_nan=False, indent=1) + '\n')
-        from accel_selfcal.plots import plot_cohort_errors
-        plot_cohort_errors(summary, self.summary_dir / 'errors.png')
+        from accel_selfcal.cohort_plots import plot_cohort
+        plot_cohort(summary, self.summary_dir / 'errors.png')
 
 
 def local_cluster(workers=2):

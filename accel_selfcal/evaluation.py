@@ -30,7 +30,9 @@ METHODS = DEFAULT_METHODS + ('rotational', 'nominal', 'factory', 'oracle')
 STILL_WINDOW_S = 10.0
 #: Labels of the six-position poses (the turns between them are not judged).
 _TURN_LABELS = ('turn', 'transition')
-_STREAM_BLOCK = 4096
+#: Samples per block of the in-process stream (the output is the same for any split); the
+#: posterior's spread is read once per block.
+_STREAM_BLOCK = 2048
 
 
 @dataclass
@@ -57,6 +59,15 @@ class Evaluation:
         The rotational reference applied to the evaluated samples.
     calibrations : dict
         Method name -> CalibrationMap (the final one for ``streaming``).
+    output_sd_g : dict
+        Method name -> (K,) the spread (g) of one calibrated sample the method stated while
+        it ran: for ``streaming``, the square root of the trace of
+        :meth:`StreamingPipeline.output_covariance` (the posterior of the map in force plus
+        the still-window noise; the prior's spread before anything is learned), read at
+        the start of each block. Filled where known (see ``posterior``).
+    floor_g : ndarray or None
+        The floor: the simulator's true map at each sample's temperature applied to the raw
+        samples (:func:`accel_selfcal.sim.scenarios.oracle_g`), for simulated recordings.
     """
 
     report: dict
@@ -68,6 +79,8 @@ class Evaluation:
     truth_g: object = None
     reference_g: object = None
     calibrations: dict = field(default_factory=dict)
+    output_sd_g: dict = field(default_factory=dict)
+    floor_g: object = None
 
 
 def default_settings(rate_hz=None):
@@ -151,7 +164,7 @@ def reference_calibration(reference):
 
 def evaluate_recording(recording, reference=None, methods=DEFAULT_METHODS, window_size=None,
                        threshold=None, statistic='mean', mode='norm', name=None,
-                       progress=None):
+                       progress=None, posterior=False):
     """Evaluate the calibration methods on a recording.
 
     Parameters
@@ -174,6 +187,9 @@ def evaluate_recording(recording, reference=None, methods=DEFAULT_METHODS, windo
         What to call the recording in the report (``bag``); default its source.
     progress : Progress, optional
         Advanced once per streamed sample (when ``streaming`` runs the pipeline).
+    posterior : bool
+        Also give ``output_sd_g['streaming']`` when the stream is the bag's own (the core
+        pipeline run over the raw samples for its posterior: one more pass, for a plot).
 
     Returns
     -------
@@ -210,18 +226,21 @@ def evaluate_recording(recording, reference=None, methods=DEFAULT_METHODS, windo
     detection = detect_activity(raw, window_size, threshold)
     evaluation = Evaluation(report={}, t_s=(t_ns - t_ns[0]) / 1e9, raw=raw, labels=labels,
                             detector_active=detection.sample_active, truth_g=truth,
-                            reference_g=ref_g)
+                            reference_g=ref_g, floor_g=_floor(recording, keep))
     entries = {}
     streaming_active = None
     for method in methods:
         try:
-            cal, g, active = _run_method(method, recording, raw, keep, window_size, threshold,
-                                         statistic, ref_cal, progress)
+            cal, g, active, sd = _run_method(method, recording, raw, keep, window_size,
+                                             threshold, statistic, ref_cal, progress,
+                                             posterior)
         except InsufficientDataError as exc:
             entries[method] = _empty_entry(str(exc))
             continue
         if method == 'streaming':
             streaming_active = active
+        if sd is not None:
+            evaluation.output_sd_g[method] = sd
         evaluation.outputs[method] = g
         if cal is not None:
             evaluation.calibrations[method] = cal
@@ -278,8 +297,16 @@ def method_label(method, statistic='mean', streaming_from_bag=False):
 
 
 def _run_method(method, recording, raw, keep, window_size, threshold, statistic, ref_cal,
-                progress):
-    """Return ``(calibration or None, output g (K, 3), active flags or None)``."""
+                progress, posterior=False):
+    """Return ``(calibration or None, output g (K, 3), active flags or None, sd or None)``."""
+    if method == 'streaming':
+        return _streaming(recording, raw, keep, window_size, threshold, progress, posterior)
+    return (*_run_batch(method, recording, raw, window_size, threshold, statistic, ref_cal),
+            None)
+
+
+def _run_batch(method, recording, raw, window_size, threshold, statistic, ref_cal):
+    """Return ``(calibration, output g, None)`` of a method that is not ``streaming``."""
     if method == 'gietzelt2008':
         from accel_selfcal.core.selfcal import calibrate_gietzelt
         cal = calibrate_gietzelt(raw, window_size, threshold, statistic)
@@ -288,8 +315,6 @@ def _run_method(method, recording, raw, keep, window_size, threshold, statistic,
         from accel_selfcal.core.gravity import calibrate_gravity
         cal = calibrate_gravity(raw, window_size, threshold, gravity_prior_of(recording))
         return cal, cal.apply(raw), None
-    if method == 'streaming':
-        return _streaming(recording, raw, keep, window_size, threshold, progress)
     if method == 'rotational':
         if ref_cal is None:
             raise InsufficientDataError('rotational needs a reference recording')
@@ -340,27 +365,46 @@ def gravity_prior_of(recording):
     return Prior(cal, prof.offset_std_g, prof.gain_std, f'profile {prof.name}')
 
 
-def _streaming(recording, raw, keep, window_size, threshold, progress):
+def _streaming(recording, raw, keep, window_size, threshold, progress, posterior=False):
     if recording.calibrated is not None:
         g = np.asarray(recording.calibrated, dtype=float)[keep]
         if not np.all(np.isfinite(g)):
             raise InsufficientDataError("the bag's /accel/calibrated has non-finite values")
         g = _to_g(g)
         active = None if recording.active is None else np.asarray(recording.active)[keep]
-        return recording.meta.get('final_calibration'), g, active
+        sd = _stream(recording, raw, window_size, threshold)[3] if posterior else None
+        return recording.meta.get('final_calibration'), g, active, sd
+    pipeline, out, active, sd = _stream(recording, raw, window_size, threshold, progress)
+    return pipeline.calibration, out, active, sd
+
+
+def _stream(recording, raw, window_size, threshold, progress=None):
+    """Run the core pipeline over ``raw``; return ``(pipeline, g, active, sd per sample)``."""
     from accel_selfcal.core.pipeline import StreamingPipeline
     config = _with_settings(pipeline_config(recording), window_size, threshold)
     pipeline = StreamingPipeline(config, gravity_prior_of(recording))
     out = np.empty((raw.shape[0], 3))
     active = np.empty(raw.shape[0], dtype=bool)
+    sd = np.empty(raw.shape[0])
     for start in range(0, raw.shape[0], _STREAM_BLOCK):
         block = raw[start:start + _STREAM_BLOCK]
-        g, act = pipeline.process(block)
-        out[start:start + block.shape[0]] = g
-        active[start:start + block.shape[0]] = act
+        stop = start + block.shape[0]
+        sd[start:stop] = np.sqrt(max(float(np.trace(pipeline.output_covariance())), 0.0))
+        out[start:stop], active[start:stop] = pipeline.process(block)
         if progress is not None:
             progress.update(block.shape[0])
-    return pipeline.calibration, out, active
+    return pipeline, out, active, sd
+
+
+def _floor(recording, keep):
+    """Return the simulator's oracle output (the floor) for the kept samples, else None."""
+    if recording.truth_g is None:
+        return None
+    try:
+        from accel_selfcal.sim.scenarios import oracle_g
+        return np.asarray(oracle_g(recording), dtype=float)[keep]
+    except (ValueError, KeyError, TypeError, AttributeError):
+        return None
 
 
 def _with_settings(config, window_size, threshold):

@@ -36,7 +36,6 @@ def _finite_list(values, length=3):
 # -- end to end --------------------------------------------------------------------------
 @pytest.mark.ros
 @pytest.mark.pty
-@pytest.mark.slow
 def test_demo_json_loses_nothing_and_writes_the_plot(tmp_path):
     plot = tmp_path / 'demo.png'
     res = _demo('--duration', str(DURATION_S), '--json', '--plot', str(plot))
@@ -66,7 +65,6 @@ def test_demo_json_loses_nothing_and_writes_the_plot(tmp_path):
 
 @pytest.mark.ros
 @pytest.mark.pty
-@pytest.mark.slow
 def test_run_demo_in_process_prints_a_summary_and_leaves_no_thread(tmp_path):
     from accel_selfcal.tools.demo import load_demo_recording, run_demo, truncate
 

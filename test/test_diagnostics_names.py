@@ -58,7 +58,6 @@ def test_port_hardware_id_prefers_by_id_then_identity(tmp_path):
     assert diag.port_hardware_id('loop://', '', None, by_id) == 'loop://'
 
 
-@pytest.mark.slow
 def test_two_namespaced_pairs_have_distinct_names_and_hardware_ids(tmp_path, monkeypatch):
     by_id = tmp_path / 'serial_by_id'
     by_id.mkdir()

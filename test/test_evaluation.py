@@ -175,11 +175,62 @@ def test_base_labels():
         'lie', 'walk', 'lie']
 
 
-def test_plot_writes_a_png(evaluated, tmp_path):
-    from accel_selfcal.plots import plot_evaluation
+def test_streaming_gives_its_posterior_spread_and_the_floor(evaluated, showcase):
+    from accel_selfcal.sim.scenarios import oracle_g
+    sd = evaluated.output_sd_g['streaming']
+    n = evaluated.raw.shape[0]
+    assert sd.shape == (n,) and np.all(np.isfinite(sd)) and np.all(sd > 0)
+    # from the prior's spread at the start to a smaller one once gravity was learned
+    assert sd[-1] < sd[0]
+    assert np.array_equal(evaluated.floor_g, oracle_g(showcase[0]))
+    assert 'gravity' not in evaluated.output_sd_g  # only what a method stated
+
+
+def test_plot_draws_every_panel_on_log_axes(evaluated, tmp_path):
+    from figcheck import assert_png_shows_the_panels, assert_texts_apart, legend_texts
+    from accel_selfcal.plots import evaluation_figure, PANELS, plot_evaluation
+    fig = evaluation_figure(evaluated, title='showcase')
+    raw, error, live, per_method, per_label = fig.axes
+    assert len(fig.axes) == len(PANELS) == 5
+    assert raw.get_yscale() == 'linear' and raw.get_ylabel() == 'raw (input units)'
+    for ax in (error, live, per_label):
+        assert ax.get_yscale() == 'log' and ax.get_ylabel() == '|error| vs truth (g)' or (
+            ax is per_label and ax.get_ylabel() == 'mean |error| vs truth (g)')
+    assert per_method.get_xscale() == 'log'
+    names = [t.split(':')[0] for t in legend_texts(error)]
+    assert names == ['floor', 'gietzelt2008', 'gravity', 'streaming', 'nominal']
+    # the live panel: the posterior's band, the live error, the floor (and no factory here)
+    assert [t.split(':')[0] for t in legend_texts(live)] == [
+        'posterior', 'streaming', 'floor']
+    band = [c for c in live.collections if c.get_label().startswith('posterior')]
+    assert len(band) == 1
+    # the band starts at the prior's 2 sd and ends at the learned map's
+    top = band[0].get_paths()[0].vertices[:, 1].max()
+    sd = evaluated.output_sd_g['streaming']
+    assert top == pytest.approx(2 * sd[:sd.size // 240].mean(), rel=0.05)
+    # floor, live and paper's method apart: each legend's mean is the method's own
+    means = {t.split(':')[0]: float(t.split(':')[1].split()[0]) for t in legend_texts(error)}
+    assert means['floor'] < means['streaming'] < means['nominal']
+    assert means['gietzelt2008'] > 5 * means['streaming']
+    assert [t.get_text() for t in per_method.get_yticklabels()] == [
+        'floor', 'gietzelt2008', 'gravity', 'streaming', 'nominal']
+    assert [t.get_text() for t in per_label.get_xticklabels()] == [
+        'stand', 'sit', 'walk', 'lie', 'transition']
+    assert_texts_apart(fig)
     path = plot_evaluation(evaluated, tmp_path / 'ev.png')
-    with open(path, 'rb') as handle:
-        assert handle.read(8) == b'\x89PNG\r\n\x1a\n'
+    assert_png_shows_the_panels(path, fig)
+
+
+def test_plot_without_truth_or_reference_says_so(showcase, tmp_path):
+    from figcheck import assert_png_shows_the_panels
+    from accel_selfcal.plots import evaluation_figure, plot_evaluation
+    show, _ = showcase
+    rec = Recording(t_ns=show.t_ns[:6000], raw=show.raw[:6000], rate_hz=show.rate_hz)
+    ev = evaluate_recording(rec, methods=('gravity', 'streaming'))
+    fig = evaluation_figure(ev)
+    assert len(fig.axes) == 5 and [ax.axison for ax in fig.axes] == [True] + [False] * 4
+    assert 'no truth and no reference' in fig.axes[1].texts[0].get_text()
+    assert_png_shows_the_panels(plot_evaluation(ev, tmp_path / 'none.png'), fig)
 
 
 def test_progress_bar_only_when_enabled(monkeypatch):

@@ -39,6 +39,18 @@ pytestmark = [pytest.mark.ros]
 
 BAGS = Path(__file__).resolve().parents[1] / 'bags'
 RECORDED = tuple(make_bags.RECORDED)
+#: Bags whose whole replay through the node is slow by nature (tens of thousands of
+#: messages): their replay tests run in `make test-all`; the rotational bag's in `make test`.
+LONG = ('showcase', 'drift')
+
+
+def _bags(names, marks=None):
+    """Return pytest params of ``names``, the long bags marked slow (and ``marks[name]``)."""
+    marks = marks or {}
+    return [pytest.param(n, marks=[*((pytest.mark.slow,) if n in LONG else ()),
+                                   *marks.get(n, ())]) for n in names]
+
+
 PERIOD_NS = make_bags.PERIOD_NS
 
 #: The figures compared between the replayed bag and the bag itself.
@@ -105,8 +117,7 @@ def test_recorded_bags_have_exact_stamps_and_paired_truth(name):
 
 # -- replay and evaluate ------------------------------------------------------------------
 
-@pytest.mark.slow
-@pytest.mark.parametrize('name', RECORDED)
+@pytest.mark.parametrize('name', _bags(RECORDED))
 def test_replay_answers_every_sample_finite(name, replayed):
     result, out = replayed(name)
     n = len(out)
@@ -125,9 +136,7 @@ _DRIFT_XFAIL = pytest.mark.xfail(
     strict=False)
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize('name', [pytest.param(n, marks=_DRIFT_XFAIL) if n == 'drift' else n
-                                  for n in RECORDED])
+@pytest.mark.parametrize('name', _bags(RECORDED, {'drift': (_DRIFT_XFAIL,)}))
 def test_evaluate_figures_within_bounds(name, replayed):
     """Bounds derived from what the node and the methods promise, not from one run.
 
@@ -185,8 +194,7 @@ def test_evaluate_figures_within_bounds(name, replayed):
 ACTIVE_SHARE = {'showcase': (1.0, 0.010, 0.070), 'drift': (0.999, 0.239, 0.065)}
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize('name', tuple(ACTIVE_SHARE))
+@pytest.mark.parametrize('name', _bags(ACTIVE_SHARE))
 def test_detector_walking_active_lying_passive(name, replayed):
     _, out = replayed(name)
     labels = np.asarray([str(v).split(':', 1)[0] for v in out.labels])
@@ -279,7 +287,6 @@ def _calibrator(context, tmp_path, prior=None):
     return CalibratorNode(context=context, parameter_overrides=overrides)
 
 
-@pytest.mark.slow
 def test_retuning_window_and_threshold_mid_bag(ros_context, tmp_path):
     rec = read_recording(bag('showcase'))
     # sitting, walking (500-600 s) and sitting again: 440 s to 640 s of the bag
@@ -343,7 +350,6 @@ def _expected_counts():
     return expected
 
 
-@pytest.mark.slow
 def test_faults_bag_replayed_without_crash_every_drop_counted(replayed):
     result, out = replayed('faults')
     expected = _expected_counts()

@@ -31,10 +31,10 @@ PERIOD_NS = make_bags.PERIOD_NS
 T0_NS = make_bags.START_NS
 
 
-@pytest.mark.slow
 def test_every_source_sample_is_recorded_raw_calibrated_and_active(tmp_path):
-    # 40 s of the showcase: standing, then the first transition into sitting
-    source = simulate('showcase', seed=make_bags.SEED, duration=40.0)
+    # 15 s of the showcase (300 samples: the lockstep's cost is per sample; the first
+    # windows close, the detector judges them and the pipeline applies its map)
+    source = simulate('showcase', seed=make_bags.SEED, duration=15.0)
     out = tmp_path / 'chain'
     result = make_bags.record_pipeline(
         source, out, step_timeout_s=5.0,

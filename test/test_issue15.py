@@ -124,11 +124,12 @@ def _indexed_recording(n=3000):
 
 
 @pytest.mark.ros
-@pytest.mark.parametrize('rate, faults', [
-    (20.0, dict(late=0.2, late_s=0.2, seed=3)),
-    (100.0, dict(late=0.1, late_s=0.05, garbage=0.1, lost=0.1, missing=0.05, seed=4)),
+@pytest.mark.parametrize('rate, faults, wanted', [
+    # (a sample costs a poll period of real time: 60 at 20 Hz, 3 s, meet ~12 late answers)
+    (20.0, dict(late=0.2, late_s=0.2, seed=3), 60),
+    (100.0, dict(late=0.1, late_s=0.05, garbage=0.1, lost=0.1, missing=0.05, seed=4), 150),
 ])
-def test_4_no_late_answer_published_for_a_later_poll(ros_context, rate, faults):
+def test_4_no_late_answer_published_for_a_later_poll(ros_context, rate, faults, wanted):
     from rclpy.parameter import Parameter
     from accel_selfcal.ros.driver_node import ZstarDriverNode
     from accel_selfcal.zstar.emulator import FaultRates, ZstarEmulator
@@ -147,13 +148,13 @@ def test_4_no_late_answer_published_for_a_later_poll(ros_context, rate, faults):
         ex.add_node(node)
         deadline = time.monotonic() + 25.0
         try:
-            while len(published) < 150 and time.monotonic() < deadline:
+            while len(published) < wanted and time.monotonic() < deadline:
                 ex.spin_once(timeout_sec=0.05)
         finally:
             node.destroy_node()
             ex.shutdown(timeout_sec=1.0)
         answers = dict(emu.poll_answers)
-    assert len(published) >= 150
+    assert len(published) >= wanted
     stale = [(poll, counts) for poll, counts in published
              if answers.get(poll) != (tuple(int(v) for v in counts), True)]
     assert stale == []

@@ -202,7 +202,6 @@ def test_recorder_refuses_an_existing_bag(ros_context, tmp_path):
     assert not (tmp_path / 'new').exists()
 
 
-@pytest.mark.slow
 def test_record_command_stops_cleanly_on_sigint(ros_context, tmp_path):
     bag = tmp_path / 'cli_rec'
     proc = subprocess.Popen([sys.executable, '-m', 'accel_selfcal', 'record', '--out', str(bag),

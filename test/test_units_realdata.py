@@ -80,6 +80,7 @@ def mobgap_runs(tmp_path_factory):
     return ref, runs
 
 
+@pytest.mark.slow  # two whole replays of nine real recordings through the node (12 s)
 @pytest.mark.parametrize('units', ['g', 'm/s^2'])
 def test_mobgap_in_its_units_through_the_node_reaches_the_floor(mobgap_runs, units):
     ref, runs = mobgap_runs
@@ -104,6 +105,7 @@ def test_mobgap_in_its_units_through_the_node_reaches_the_floor(mobgap_runs, uni
             assert abs(cal.offset[i] / per_g - truth[i]) < 0.5 * abs(truth[i]), (i, cal.offset)
 
 
+@pytest.mark.slow
 def test_mobgap_g_and_si_give_the_same_calibrated_output(mobgap_runs):
     _, runs = mobgap_runs
     (_, res_g, out_g), (_, res_si, out_si) = runs['g'], runs['m/s^2']

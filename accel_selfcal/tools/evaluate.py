@@ -37,7 +37,9 @@ def add_arguments(parser):
                         help='print exactly one JSON object on standard output')
     cohort.add_arguments(parser)  # a directory, glob or list file: accel_selfcal/cohort.py
     parser.add_argument('--plot', metavar='FILE.png',
-                        help="draw the paper's figures II and III and calibrated vs truth")
+                        help='draw the raw data and flags, every method\'s error against time '
+                             '(log axis), the streaming error with its posterior\'s 2 sd, and '
+                             'the error per method and per activity')
     parser.add_argument('--methods', nargs='+', choices=METHODS, default=list(DEFAULT_METHODS),
                         metavar='METHOD',
                         help=f'methods to evaluate (default: {" ".join(DEFAULT_METHODS)}; '
@@ -73,7 +75,8 @@ def run(args):
         evaluation = evaluate_recording(recording, reference=reference, methods=methods,
                                         window_size=args.window_size,
                                         threshold=args.threshold, statistic=args.statistic,
-                                        mode=args.mode, name=args.bag, progress=bar)
+                                        mode=args.mode, name=args.bag, progress=bar,
+                                        posterior=bool(args.plot))
     report = evaluation.report
     if args.reference:
         report['reference_bag'] = str(args.reference)

@@ -11,7 +11,8 @@ through the package's ``StreamingPipeline`` (both learners at once: the paper's
 calibration and once from the datasheet nominal. At each checkpoint the map in force is
 scored on the whole recording (mean absolute error per value against truth, g), so the
 figure says how good the calibration known at that time is; beside it the gravity
-posterior's mean offset sd (g). With ``--anchors`` actipy's ``calibrate_gravity`` and
+posterior's mean offset sd (g), and in the figure its band: 2 sd of one calibrated value
+(the pipeline's output covariance). With ``--anchors`` actipy's ``calibrate_gravity`` and
 wristpy's calibrator get the same cumulative data (in g under the prior) at the same
 checkpoints (their venv is made on first use: minutes of pip); a refusal scores as the
 prior and is marked. Prints a table per scenario; result files
@@ -66,6 +67,11 @@ def run(scenario, seed, duration, checkpoints_min, prior_name='factory', anchors
         row['gravity_still_error_after_g'] = quality.get('error_after_g')
         row['gravity_offset_sd_g'] = float(np.mean(quality.get('offset_sd_g', [np.nan])))
         row['gravity_gain_sd'] = float(np.mean(quality.get('gain_sd', [np.nan])))
+        # the learner's posterior spread of one calibrated value (g): per axis the offset
+        # sd and the gain sd at a 1 g component (E[g_a^2] = 1/3 over directions), rms
+        off = np.asarray(quality.get('offset_sd_g', [np.nan] * 3), dtype=float)
+        gain = np.asarray(quality.get('gain_sd', [np.nan] * 3), dtype=float)
+        row['gravity_value_sd_g'] = float(np.sqrt(np.mean(off ** 2 + gain ** 2 / 3.0)))
         acc = prior.apply(raw[:end])
         results = {}
         if anchors:
@@ -91,38 +97,69 @@ def run(scenario, seed, duration, checkpoints_min, prior_name='factory', anchors
     return rows
 
 
-def plot(results, path):
-    """Write the convergence figure (one panel per scenario)."""
+#: Line style per series of the convergence figure (the live learner first).
+SERIES = (('gravity', dict(color='#1f77b4', marker='o', lw=1.8, label='gravity (live)')),
+          ('gietzelt2008', dict(color='#d62728', marker='s', lw=0.9, label='gietzelt2008')),
+          ('actipy', dict(color='#2ca02c', marker='^', ls='--', lw=1.0, label='actipy')),
+          ('wristpy', dict(color='#9467bd', marker='v', ls='--', lw=1.0, label='wristpy')),
+          ('prior', dict(color='#bcbd22', ls=':', lw=1.4, label='prior')),
+          ('factory', dict(color='#7f7f7f', lw=1.4, label='factory')),
+          ('oracle', dict(color='k', ls='--', lw=1.2, label='floor (oracle)')))
+
+
+def figure(results):
+    """Return the convergence Figure: one panel per scenario and prior, log axes.
+
+    Each panel: the error of the map known at each time (the live gravity learner, the
+    paper's method, the anchors when run), the prior, the factory map and the floor, and
+    the live posterior's band: from the floor to the floor plus 2 sd of one calibrated
+    value (g), where the posterior expects the map's error.
+    """
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
+    from accel_selfcal.plots import log_axis
     nrows = (len(results) + 1) // 2
-    fig, axes = plt.subplots(nrows, 2, figsize=(13, 4.2 * nrows), squeeze=False)
+    height = 4.2 * nrows
+    fig, axes = plt.subplots(nrows, 2, figsize=(13, height), squeeze=False)
+    fig.subplots_adjust(left=0.07, right=0.98, top=1 - 0.35 / height, bottom=0.55 / height,
+                        hspace=0.42, wspace=0.2)
     for ax, (scenario, rows) in zip(axes.flat, results.items()):
         t = [r['minutes'] for r in rows]
-        for key, style in (('gravity', 'o-'), ('gietzelt2008', 's-'), ('actipy', '^--'),
-                           ('wristpy', 'v--'), ('prior', 'k:'), ('factory', 'g:'),
-                           ('oracle', 'k-.')):
+        if 'gravity_value_sd_g' in rows[0]:
+            floor = [r['oracle'] for r in rows]
+            band = [f + 2 * r['gravity_value_sd_g'] for f, r in zip(floor, rows)]
+            ax.fill_between(t, floor, band, color='#1f77b4', alpha=0.15, lw=0,
+                            label='live posterior: floor + 2 sd')
+        for key, style in SERIES:
             if key in rows[0]:
-                ax.plot(t, [1000 * r[key] for r in rows], style, label=key, markersize=4)
+                ax.plot(t, [r[key] for r in rows], markersize=4, **style)
         for tool, marker in (('actipy', '^'), ('wristpy', 'v')):
             if tool not in rows[0]:
                 continue
-            refused = [(r['minutes'], 1000 * r[tool]) for r in rows
-                       if r[tool + '_status'] != 'ok']
+            refused = [(r['minutes'], r[tool]) for r in rows if r[tool + '_status'] != 'ok']
             if refused:
                 ax.plot(*zip(*refused), marker, mfc='none', mec='red', markersize=9)
         ax.set_xscale('log')
-        ax.set_yscale('log')
+        log_axis(ax)
         ax.set_xlabel('elapsed time (min)')
-        ax.set_ylabel('mean abs error vs truth (mg)')
+        ax.set_ylabel('mean abs error vs truth (g)')
         ax.set_title(scenario + (' (red rings: tool refused, data left as prior)'
-                                 if 'actipy' in rows[0] else ''))
+                                 if 'actipy' in rows[0] else ''), fontsize=10)
         ax.grid(True, which='both', alpha=0.3)
-        ax.legend(fontsize=8)
-    fig.tight_layout()
+        ax.legend(fontsize=7, ncols=2, loc='best')
+    for ax in axes.flat[len(results):]:
+        ax.set_visible(False)
+    return fig
+
+
+def plot(results, path):
+    """Write the convergence figure (one panel per scenario and prior)."""
+    import matplotlib.pyplot as plt
+    fig = figure(results)
     pathlib.Path(path).parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
 
 
 def main(argv=None):
@@ -136,10 +173,11 @@ def main(argv=None):
     parser.add_argument('--no-results', action='store_true', help='write no result files')
     args = parser.parse_args(argv)
     anchors = ANCHORS if args.anchors else ()
-    plans = {'showcase': (None, [1, 2, 5, 10, 20, 30, 49.2]),
-             'shortwaist': (None, [1, 2, 3, 5, 8, 10, 12.5]),
+    # (the first checkpoint, 1.2 s in, is the prior: the first 2 s window has not closed)
+    plans = {'showcase': (None, [0.02, 1, 2, 5, 10, 20, 30, 49.2]),
+             'shortwaist': (None, [0.02, 1, 2, 3, 5, 8, 10, 12.5]),
              'freeliving': (args.hours * 3600.0,
-                            [m for m in (5, 10, 20, 30, 60, 120, 240, 360, 720, 1440)
+                            [m for m in (0.02, 5, 10, 20, 30, 60, 120, 240, 360, 720, 1440)
                              if m < args.hours * 60] + [args.hours * 60])}
     with Results('convergence', enabled=not args.no_results) as res:
         if not anchors:

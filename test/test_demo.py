@@ -58,6 +58,8 @@ def test_demo_json_loses_nothing_and_writes_the_plot(tmp_path):
     assert err is not None and 0.0 <= err < methods['nominal']['error_vs_truth_g']
     assert out['plot'] == str(plot)
     assert plot.stat().st_size > 10_000 and plot.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    import matplotlib.image as mpimg
+    assert mpimg.imread(plot).shape[:2] == (1500, 1300)  # the five-panel figure
     low = res.stderr.lower()
     assert 'traceback' not in low and 'rclerror' not in low and 'exception' not in low
     assert 'sim ' in res.stderr                 # the status line went to stderr
@@ -65,8 +67,14 @@ def test_demo_json_loses_nothing_and_writes_the_plot(tmp_path):
 
 @pytest.mark.ros
 @pytest.mark.pty
-def test_run_demo_in_process_prints_a_summary_and_leaves_no_thread(tmp_path):
+def test_run_demo_in_process_prints_a_summary_and_leaves_no_thread(tmp_path, monkeypatch):
+    from figcheck import assert_png_shows_the_panels, legend_texts
+    from accel_selfcal.plots import evaluation_figure
+    from accel_selfcal.tools import demo
     from accel_selfcal.tools.demo import load_demo_recording, run_demo, truncate
+    drawn = []
+    view = demo.demo_view
+    monkeypatch.setattr(demo, 'demo_view', lambda *a: drawn.append(view(*a)) or drawn[-1])
 
     before = set(threading.enumerate())
     recording, source = load_demo_recording()
@@ -82,6 +90,19 @@ def test_run_demo_in_process_prints_a_summary_and_leaves_no_thread(tmp_path):
     text = format_summary(summary)
     assert 'live calibrator' in text and 'lost' in text and str(tmp_path / 'p.png') in text
     json.dumps(summary, allow_nan=False)        # JSON-ready, no NaN
+    # the plot: the live output with the spread its messages stated, the floor, the factory
+    (ev,) = drawn
+    sd = ev.output_sd_g['live calibrator']
+    assert sd.shape == (400,) and np.all(np.isfinite(sd)) and np.all(sd > 0)
+    assert ev.floor_g is not None and ev.floor_g.shape == (400, 3)
+    fig = evaluation_figure(ev)
+    live = fig.axes[2]
+    assert live.get_yscale() == 'log'
+    assert [t.split(':')[0] for t in legend_texts(live)] == [
+        'posterior', 'live calibrator', 'floor', 'factory']
+    assert [t.split(':')[0] for t in legend_texts(fig.axes[1])] == [
+        'floor', 'factory', 'live calibrator', 'gietzelt2008', 'gravity']
+    assert_png_shows_the_panels(tmp_path / 'p.png', fig)
 
 
 @pytest.mark.ros

@@ -211,6 +211,9 @@ class _Run:
         self.period_ns = int(round(1e9 / float(recording.rate_hz or 20.0)))
         from accel_selfcal.demo_status import LiveError
         self.live = LiveError(self.n)
+        # the trace of each accel/calibrated message's linear_acceleration_covariance (the
+        # calibrator's posterior for that sample, in the output unit squared); NaN: unknown
+        self.variance = np.full(self.n, np.nan)
         self.active_log = []            # accel/active values in arrival order
         self.calibrated_order = []      # run index of each accel/calibrated, in order
         self.unpaired = 0               # calibrated or truth stamps outside the run
@@ -339,6 +342,8 @@ class _Run:
         k = self._store(msg, self.live.calibrated, self.live.has_calibrated)
         if k is None:
             return
+        cov = msg.linear_acceleration_covariance
+        self.variance[k] = float(cov[0]) + float(cov[4]) + float(cov[8])
         with self._progress:
             self.calibrated_order.append(k)
             self._progress.notify_all()
@@ -529,6 +534,8 @@ def _summarise(run, recording, source, n, plot):
             factory=recording.factory, calibrated=live.calibrated[idx], active=active[idx],
             rate_hz=recording.rate_hz, meta={'source': source, 'final_calibration': final})
         evaluation = evaluate_recording(rec, methods=EVAL_METHODS, name=source)
+        _add_live_posterior(evaluation, run.variance[idx], rec.calibrated)
+        _add_floor(evaluation, recording, idx)
         summary['evaluation'] = evaluation.report
         if rec.truth_g is not None:
             summary['error_over_time'] = _error_over_time(recording, rec, idx)
@@ -538,6 +545,32 @@ def _summarise(run, recording, source, n, plot):
         if plot:
             summary['plot'] = _plot(evaluation, plot, source, active[idx])
     return summary
+
+
+def _add_live_posterior(evaluation, variance, calibrated):
+    """Give the live output the spread its messages stated (sqrt of the covariance trace).
+
+    In g whatever the output unit (as ``evaluate`` reads the stream); left out when a
+    message stated none (an all-zero covariance: unknown, REP-145).
+    """
+    from accel_selfcal.core.units import STANDARD_GRAVITY
+    variance = np.asarray(variance, dtype=float)
+    if variance.size == 0 or not np.all(np.isfinite(variance)) or np.any(variance <= 0.0):
+        return
+    norm = float(np.median(np.linalg.norm(np.asarray(calibrated, dtype=float), axis=1)))
+    scale = STANDARD_GRAVITY if norm > 0.5 * STANDARD_GRAVITY else 1.0
+    evaluation.output_sd_g['streaming'] = np.sqrt(variance) / scale
+
+
+def _add_floor(evaluation, recording, idx):
+    """Give the plot its floor: the simulator's oracle on the samples evaluated."""
+    if evaluation.floor_g is not None or evaluation.truth_g is None:
+        return
+    try:
+        from accel_selfcal.sim.scenarios import oracle_g
+        evaluation.floor_g = oracle_g(recording)[idx]
+    except (ValueError, KeyError, TypeError, AttributeError):
+        pass
 
 
 def _error_over_time(recording, rec, idx):
@@ -569,12 +602,24 @@ def _cal_dict(cal):
 
 def _plot(evaluation, path, source, live_active):
     """Draw the run: the live accel/active flags as the detector bar, a few methods."""
-    from dataclasses import replace
     from accel_selfcal.plots import plot_evaluation
-    outputs = {('live calibrator' if k == 'streaming' else k): v
-               for k, v in evaluation.outputs.items() if k in PLOT_METHODS}
-    ev = replace(evaluation, outputs=outputs, detector_active=live_active)
-    return plot_evaluation(ev, path, title=f'accel-selfcal demo: {source}')
+    return plot_evaluation(demo_view(evaluation, live_active), path,
+                           title=f'accel-selfcal demo: {source}')
+
+
+def demo_view(evaluation, live_active):
+    """Return the Evaluation the demo draws: :data:`PLOT_METHODS`, the live output renamed.
+
+    ``streaming`` (the calibrator's accel/calibrated, with the spread its messages stated)
+    becomes ``live calibrator``; the detector bar shows the live accel/active flags.
+    """
+    from dataclasses import replace
+
+    def live(name):
+        return 'live calibrator' if name == 'streaming' else name
+    outputs = {live(k): v for k, v in evaluation.outputs.items() if k in PLOT_METHODS}
+    sd = {live(k): v for k, v in evaluation.output_sd_g.items()}
+    return replace(evaluation, outputs=outputs, detector_active=live_active, output_sd_g=sd)
 
 
 # -- signals and small helpers --------------------------------------------------------------

@@ -103,6 +103,8 @@ setup(
     name=package_name,
     version=VERSION,
     packages=find_packages(exclude=['test', 'test.*', 'bench', 'bench.*']),
+    # the package is typed (PEP 561): annotations for mypy and IDEs of the users
+    package_data={package_name: ['py.typed']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml', 'README.md', 'LICENSE']),

@@ -305,9 +305,3 @@ def _mark_active(ax, t, active):
     ax.fill_between(t, lo, lo + height, where=np.asarray(active, dtype=bool), step='post',
                     color='k', lw=0, label='detector: active')
     ax.set_ylim(lo, hi)
-
-
-def plot_cohort_errors(summary, path):
-    """Draw the cohort summary figure (moved: :func:`accel_selfcal.cohort_plots.plot_cohort`)."""
-    from accel_selfcal.cohort_plots import plot_cohort
-    return plot_cohort(summary, path)

@@ -73,6 +73,7 @@ def test_wheel_metadata_and_contents(wheel):
               'share/accel_selfcal/LICENSE', 'share/accel_selfcal/launch/'
               'accel_selfcal.launch.py', 'share/accel_selfcal/config/calibrator.yaml'):
         assert any(n.endswith('.data/data/' + f) for n in names), f
+    assert 'accel_selfcal/py.typed' in names  # the typed API (PEP 561)
     assert any(n.endswith('.dist-info/licenses/LICENSE') or n.endswith('.dist-info/LICENSE')
                for n in names)
 

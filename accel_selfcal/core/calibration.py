@@ -7,10 +7,12 @@ model may ride beside it: ``matrix`` (3x3) is applied after the per-axis map,
 """
 from dataclasses import dataclass, field
 import math
+from typing import Any, Optional
 
 import numpy as np
 
 from accel_selfcal.core import kernels
+from accel_selfcal.core.arrays import ArrayLike, FloatArray
 from accel_selfcal.core.units import nominal_counts_per_g, NOMINAL_ZERO_COUNTS
 
 _AXES = 3
@@ -53,14 +55,14 @@ class CalibrationMap:
     [[1.0, 0.0, -1.0]]
     """
 
-    offset: np.ndarray
-    sensitivity: np.ndarray
+    offset: FloatArray
+    sensitivity: FloatArray
     method: str = 'unknown'
-    matrix: np.ndarray = None
-    identified: tuple = None
-    info: dict = field(default_factory=dict, compare=False)
+    matrix: Optional[FloatArray] = None
+    identified: Optional[tuple[bool, ...]] = None
+    info: dict[str, Any] = field(default_factory=dict, compare=False)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         """Validate and freeze the arrays."""
         offset = _vec3(self.offset, 'offset')
         sens = _vec3(self.sensitivity, 'sensitivity')
@@ -79,7 +81,7 @@ class CalibrationMap:
         if self.identified is not None:
             object.__setattr__(self, 'identified', tuple(bool(v) for v in self.identified))
 
-    def __eq__(self, other):
+    def __eq__(self, other: object) -> bool:
         """Compare maps by value (arrays element-wise; ``info`` is not compared)."""
         if not isinstance(other, CalibrationMap):
             return NotImplemented
@@ -87,31 +89,33 @@ class CalibrationMap:
                 and np.array_equal(self.offset, other.offset)
                 and np.array_equal(self.sensitivity, other.sensitivity)
                 and (self.matrix is None) == (other.matrix is None)
-                and (self.matrix is None or np.array_equal(self.matrix, other.matrix)))
+                and (self.matrix is None or other.matrix is None
+                     or np.array_equal(self.matrix, other.matrix)))
 
-    __hash__ = None
+    __hash__ = None  # type: ignore[assignment]
 
     # -- construction -------------------------------------------------------------
     @classmethod
-    def identity(cls):
+    def identity(cls) -> 'CalibrationMap':
         """Return the map that leaves data unchanged (input already in g)."""
         return cls(np.zeros(3), np.ones(3), method='identity')
 
     @classmethod
-    def nominal(cls, g_range=4.0):
+    def nominal(cls, g_range: float = 4.0) -> 'CalibrationMap':
         """Return the MMA7260Q datasheet nominal for 8-bit counts at ``g_range``."""
         return cls(np.full(3, NOMINAL_ZERO_COUNTS), np.full(3, nominal_counts_per_g(g_range)),
                    method='nominal')
 
     @classmethod
-    def from_factory(cls, zero_counts, one_g_counts):
+    def from_factory(cls, zero_counts: ArrayLike, one_g_counts: ArrayLike) -> 'CalibrationMap':
         """Return the map of a ZSTAR ``K`` answer: counts at 0 g and at 1 g per axis."""
         zero = _vec3(zero_counts, 'zero_counts')
         one = _vec3(one_g_counts, 'one_g_counts')
         return cls(zero, one - zero, method='factory')
 
     @classmethod
-    def from_paper(cls, means, half_length, rel_offset, method='gietzelt2008', **kw):
+    def from_paper(cls, means: ArrayLike, half_length: float, rel_offset: ArrayLike,
+                   method: str = 'gietzelt2008', **kw: Any) -> 'CalibrationMap':
         """Express the paper's ``a''' = (a - m) / (2 L) + off`` as an affine map.
 
         ``offset = m - 2 L off`` and ``sensitivity = 2 L`` on every axis.
@@ -122,7 +126,7 @@ class CalibrationMap:
         return cls(means - two_l * rel, np.full(3, two_l), method=method, **kw)
 
     # -- use ------------------------------------------------------------------------
-    def apply(self, raw, out=None):
+    def apply(self, raw: ArrayLike, out: Optional[FloatArray] = None) -> FloatArray:
         """Map raw input (shape (3,) or (N, 3)) to g; returns float64 of the same shape.
 
         ``out`` (float64, ``raw``'s shape; ``raw`` itself for float64 input) receives the
@@ -149,22 +153,23 @@ class CalibrationMap:
             return out
         return res
 
-    def inverse(self, g):
+    def inverse(self, g: ArrayLike) -> FloatArray:
         """Map acceleration in g back to input units (the inverse of :meth:`apply`)."""
-        g = np.asarray(g, dtype=float)
+        arr = np.asarray(g, dtype=float)
         if self.matrix is not None:
-            g = _matvec(np.linalg.inv(self.matrix), g)
-        return g * self.sensitivity + self.offset
+            arr = _matvec(np.linalg.inv(self.matrix), arr)
+        return arr * self.sensitivity + self.offset
 
-    def replace(self, **changes):
+    def replace(self, **changes: Any) -> 'CalibrationMap':
         """Return a copy with some fields changed."""
-        fields = dict(offset=self.offset, sensitivity=self.sensitivity, method=self.method,
-                      matrix=self.matrix, identified=self.identified, info=dict(self.info))
+        fields: dict[str, Any] = dict(offset=self.offset, sensitivity=self.sensitivity,
+                                      method=self.method, matrix=self.matrix,
+                                      identified=self.identified, info=dict(self.info))
         fields.update(changes)
         return CalibrationMap(**fields)
 
     # -- persistence ------------------------------------------------------------------
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """Return a JSON-ready dict (the ``calibrate --json`` keys)."""
         out = {'method': self.method,
                'offset': [float(v) for v in self.offset],
@@ -178,7 +183,7 @@ class CalibrationMap:
         return out
 
     @classmethod
-    def from_dict(cls, data):
+    def from_dict(cls, data: dict[str, Any]) -> 'CalibrationMap':
         """Inverse of :meth:`to_dict`; raises ValueError on a malformed dict."""
         try:
             return cls(offset=data['offset'], sensitivity=data['sensitivity'],
@@ -188,7 +193,8 @@ class CalibrationMap:
         except (KeyError, TypeError) as exc:
             raise ValueError(f'not a calibration map: {exc}') from None
 
-    def to_params_yaml(self, node_pattern='/**', input_units=None):
+    def to_params_yaml(self, node_pattern: str = '/**',
+                       input_units: Optional[str] = None) -> str:
         """Return a ROS 2 params file giving this map as the calibrator's prior.
 
         ``input_units`` (the unit the map was fitted in: counts, g or m/s^2) is written
@@ -236,8 +242,9 @@ MAX_OFFSET_G = 6.0
 MATRIX_SINGULAR_RANGE = (0.5, 2.0)
 
 
-def check_plausible(cal, reference, what='calibration', max_gain_ratio=MAX_GAIN_RATIO,
-                    max_offset_g=MAX_OFFSET_G):
+def check_plausible(cal: CalibrationMap, reference: CalibrationMap, what: str = 'calibration',
+                    max_gain_ratio: float = MAX_GAIN_RATIO,
+                    max_offset_g: float = MAX_OFFSET_G) -> CalibrationMap:
     """Return ``cal`` when it is a plausible calibration, else raise ImplausibleCalibration.
 
     The one sanity rule for every map, whatever its source (a factory answer, a state

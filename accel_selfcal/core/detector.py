@@ -19,10 +19,11 @@ triaxial-accelerometers for application in healthcare", Pervasive Health 2008.
 """
 from dataclasses import dataclass
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple, Optional
 
 import numpy as np
 
+from accel_selfcal.core.arrays import ArrayLike, BoolArray, FloatArray
 from accel_selfcal.core.deviation import (check_threshold as _check_threshold,
                                           check_window_size as _check_window_size,
                                           verdicts as _verdicts, window_stats)
@@ -69,20 +70,21 @@ class ActivityResult:
         ``s``.
     """
 
-    deviation: np.ndarray
+    deviation: FloatArray
     m: float
-    window_active: np.ndarray
-    sample_active: np.ndarray
+    window_active: BoolArray
+    sample_active: BoolArray
     window_size: int
     threshold: float
 
     @property
-    def n_windows(self):
+    def n_windows(self) -> int:
         """Return the number of full windows judged."""
         return int(self.deviation.shape[0])
 
 
-def detect_activity(raw, window_size, threshold, m=None):
+def detect_activity(raw: ArrayLike, window_size: int, threshold: float,
+                    m: Optional[float] = None) -> ActivityResult:
     """Flag the active windows of a recording (paper section III.B, batch form).
 
     Parameters
@@ -150,8 +152,8 @@ class Window(NamedTuple):
     """
 
     start: int
-    samples: np.ndarray
-    mean: np.ndarray
+    samples: FloatArray
+    mean: FloatArray
     deviation: float
     active: bool
 
@@ -192,12 +194,13 @@ class ActivityDetector:
     (2, False)
     """
 
-    def __init__(self, window_size, threshold, horizon_windows=0, fixed_m=None, min_m=0.0):
+    def __init__(self, window_size: int, threshold: float, horizon_windows: int = 0,
+                 fixed_m: Optional[float] = None, min_m: float = 0.0) -> None:
         """Validate the settings and start empty."""
         self._w = _check_window_size(window_size)
-        self._pending_w = None
+        self._pending_w: Optional[int] = None
         self._s = _check_threshold(threshold)
-        self._pending_s = None
+        self._pending_s: Optional[float] = None
         if isinstance(horizon_windows, bool) or int(horizon_windows) != horizon_windows \
                 or horizon_windows < 0:
             raise ValueError(f'horizon_windows must be an integer >= 0, got {horizon_windows!r}')
@@ -218,41 +221,41 @@ class ActivityDetector:
 
     # -- settings ---------------------------------------------------------------------
     @property
-    def window_size(self):
+    def window_size(self) -> int:
         """Return the window size that applies to the next window to start."""
         return self._w if self._pending_w is None else self._pending_w
 
     @property
-    def threshold(self):
+    def threshold(self) -> float:
         """Return the threshold that judges the next window to close."""
         return self._s if self._pending_s is None else self._pending_s
 
     @property
-    def m(self):
+    def m(self) -> float:
         """Return the current reference deviation ``m`` (0 before the first window)."""
         return self._m if self._fixed_m is None else self._fixed_m
 
     @property
-    def n_windows(self):
+    def n_windows(self) -> int:
         """Return how many windows have closed."""
         return self._n_windows
 
     @property
-    def n_active(self):
+    def n_active(self) -> int:
         """Return how many of them were active."""
         return self._n_active
 
     @property
-    def samples_seen(self):
+    def samples_seen(self) -> int:
         """Return how many samples have been taken in (dropped ones included)."""
         return self._index + self._fill
 
     @property
-    def active(self):
+    def active(self) -> bool:
         """Return the current causal flag (verdict of the last closed window)."""
         return self._last
 
-    def set_window_size(self, window_size):
+    def set_window_size(self, window_size: int) -> None:
         """Use ``window_size`` from the next window on (the current one closes as begun)."""
         w = _check_window_size(window_size)
         if self._fill == 0:
@@ -260,7 +263,7 @@ class ActivityDetector:
         else:
             self._pending_w = w
 
-    def set_threshold(self, threshold):
+    def set_threshold(self, threshold: float) -> None:
         """Use ``threshold`` from the next window on; ``m`` is kept."""
         s = _check_threshold(threshold)
         if self._fill == 0:
@@ -273,7 +276,7 @@ class ActivityDetector:
         self._pending_w = None
         self._buf = np.empty((w, 3))
 
-    def reset_window(self):
+    def reset_window(self) -> None:
         """Drop the samples of the window in progress (after a gap); ``m`` is kept."""
         self._index += self._fill
         self._fill = 0
@@ -302,11 +305,11 @@ class ActivityDetector:
         self._last = active
         return active
 
-    def update(self, sample):
+    def update(self, sample: ArrayLike) -> bool:
         """Take in one sample (shape (3,)) and return its causal activity flag."""
         return self.update_window(sample)[0]
 
-    def update_window(self, sample):
+    def update_window(self, sample: ArrayLike) -> tuple[bool, Optional['Window']]:
         """Take in one finite sample; return ``(flag, closed Window or None)``.
 
         Raises ValueError on a non-finite sample (nothing is taken in).
@@ -322,7 +325,7 @@ class ActivityDetector:
             return self._last, win
         return self._last, None
 
-    def update_xyz(self, x, y, z):
+    def update_xyz(self, x: float, y: float, z: float) -> tuple[bool, Optional['Window']]:
         """Take in one finite sample given as three floats: :meth:`update_window`'s result.
 
         The per-message path of the calibrator node (no array is built for the sample).
@@ -351,7 +354,7 @@ class ActivityDetector:
         self._apply_pending()
         return win
 
-    def update_many(self, block):
+    def update_many(self, block: ArrayLike) -> tuple[BoolArray, list['Window']]:
         """Take in a block of samples.
 
         Parameters
@@ -417,7 +420,7 @@ class ActivityDetector:
         return flags, closed
 
     # -- state ------------------------------------------------------------------------
-    def get_state(self):
+    def get_state(self) -> dict[str, Any]:
         """Return the detector's full state as a JSON-ready dict."""
         return {
             'format': _STATE_FORMAT, 'version': _STATE_VERSION,
@@ -429,7 +432,7 @@ class ActivityDetector:
             'partial': self._buf[:self._fill].tolist(),
         }
 
-    def set_state(self, state):
+    def set_state(self, state: dict[str, Any]) -> None:
         """Restore a state from :meth:`get_state`; raise StateError if it is unusable."""
         try:
             if state.get('format') != _STATE_FORMAT or state.get('version') != _STATE_VERSION:

@@ -4,10 +4,14 @@ Shared by the streaming detector (:mod:`accel_selfcal.core.detector`) and the ba
 (:mod:`accel_selfcal.core.windows`); the formulas and why the arithmetic is exact are in
 detector.py's docstring and docs/algorithm.md.
 """
+from typing import Any
+
 import numpy as np
 
+from accel_selfcal.core.arrays import AnyArray, BoolArray, FloatArray
 
-def check_window_size(window_size):
+
+def check_window_size(window_size: Any) -> int:
     """Return ``window_size`` as an int; ValueError unless an integer >= 2."""
     if isinstance(window_size, bool) or not isinstance(window_size, (int, np.integer)):
         raise ValueError(f'window_size must be an integer, got {window_size!r}')
@@ -16,7 +20,7 @@ def check_window_size(window_size):
     return int(window_size)
 
 
-def check_threshold(threshold):
+def check_threshold(threshold: Any) -> float:
     """Return ``threshold`` as a float; ValueError unless finite and > 0."""
     try:
         value = float(threshold)
@@ -27,7 +31,7 @@ def check_threshold(threshold):
     return value
 
 
-def window_stats(windows):
+def window_stats(windows: AnyArray) -> tuple[FloatArray, FloatArray]:
     """Return the per-window means and deviations of a stack of windows.
 
     Parameters
@@ -47,13 +51,14 @@ def window_stats(windows):
         # Exact integer arithmetic on an axis-major copy (contiguous reductions are fast):
         # |W a - S| fits int16 for 8-bit input and W <= 128, else int32 / int64.
         span = 255 if windows.dtype.itemsize == 1 and windows.dtype.kind == 'u' else 65535
+        work: type[np.signedinteger[Any]]
         if w * span < 1 << 15 and windows.dtype.kind == 'u':
             work = np.int16
         elif w * span * 2 < 1 << 31:
             work = np.int32
         else:
             work = np.int64
-        axis_major = np.ascontiguousarray(windows.transpose(2, 0, 1)).astype(work)
+        axis_major: AnyArray = np.ascontiguousarray(windows.transpose(2, 0, 1)).astype(work)
         sums_t = axis_major.sum(axis=2, dtype=work)
         axis_major *= work(w)
         axis_major -= sums_t[:, :, None]
@@ -70,7 +75,7 @@ def window_stats(windows):
     return sums / float(w), deviation
 
 
-def verdicts(deviation, m, threshold):
+def verdicts(deviation: FloatArray, m: float, threshold: float) -> BoolArray:
     """Return the active verdict per window: ``m_i / m >= s`` (none active when ``m`` is 0)."""
     if m > 0.0:
         return ~(deviation / m < threshold)

@@ -12,7 +12,7 @@ compiled code) both import it, so neither imports the other's module at import t
 MAX_NETWORK_WINDOW = 1024
 
 
-def lanes_for(w):
+def lanes_for(w: int) -> int:
     """Return how many window-axes the kernel lays side by side for windows of ``w``.
 
     A multiple of 3 (whole windows): 32 to 64 windows, the block (``w x lanes`` float64)
@@ -23,7 +23,7 @@ def lanes_for(w):
     return 3 * max(32, min(64, 1280 // max(int(w), 1)))
 
 
-def midmean_network(w):
+def midmean_network(w: int) -> list[tuple[int, int]]:
     """Return comparators ``(i, j)``, i < j, that split ``w`` values into the midmean's groups.
 
     Applied in order (``x[i], x[j] = min, max``), positions ``0 .. w//4 - 1`` end up holding
@@ -58,7 +58,7 @@ def _odd_even_merge(w):
 
 def _merge_exchange(w):
     t = max(1, (w - 1).bit_length())
-    net = []
+    net: list[tuple[int, int]] = []
     p = 1 << (t - 1)
     while p > 0:
         q, r, d = 1 << (t - 1), 0, p
@@ -77,7 +77,8 @@ def _pruned(net, w):
     def group(t):
         return 0 if t < cut else (1 if t < w - cut else 2)
 
-    kept, touched = [], set()
+    kept: list[tuple[int, int]] = []
+    touched: set[int] = set()
     for i, j in reversed(net):
         if group(i) == group(j) != 1 and i not in touched and j not in touched:
             continue

@@ -1,9 +1,10 @@
 """Plain records shared across the package (numpy only)."""
 from dataclasses import dataclass, field
-from typing import Optional
+from typing import Any, Optional
 
 import numpy as np
 
+from accel_selfcal.core.arrays import AnyArray, BoolArray, FloatArray, IntArray
 from accel_selfcal.core.calibration import CalibrationMap
 
 
@@ -35,22 +36,22 @@ class Recording:
         Scenario, seed, source path, anything else worth keeping.
     """
 
-    t_ns: np.ndarray
-    raw: np.ndarray
-    truth_g: Optional[np.ndarray] = None
-    labels: Optional[np.ndarray] = None
+    t_ns: IntArray
+    raw: AnyArray
+    truth_g: Optional[FloatArray] = None
+    labels: Optional[AnyArray] = None
     factory: Optional[CalibrationMap] = None
     true_calibration: Optional[CalibrationMap] = None
-    calibrated: Optional[np.ndarray] = None
-    active: Optional[np.ndarray] = None
+    calibrated: Optional[FloatArray] = None
+    active: Optional[BoolArray] = None
     rate_hz: float = 20.0
-    meta: dict = field(default_factory=dict)
+    meta: dict[str, Any] = field(default_factory=dict)
 
-    def __len__(self):
+    def __len__(self) -> int:
         """Return the number of samples."""
         return int(self.raw.shape[0])
 
-    def label_changes(self):
+    def label_changes(self) -> list[tuple[int, str]]:
         """Return ``[(t_ns, label), ...]`` at every change of label (the bag form)."""
         if self.labels is None or len(self.labels) == 0:
             return []

@@ -22,7 +22,7 @@ G_RANGES = {
 DEFAULT_G_RANGE = 4.0
 
 
-def g_range_code(g_range):
+def g_range_code(g_range: float) -> int:
     """Return the g-select code (0..3) for a range in g (1.5, 2, 4 or 6).
 
     >>> g_range_code(4.0)
@@ -34,7 +34,7 @@ def g_range_code(g_range):
     raise ValueError(f'g_range must be one of 1.5, 2, 4, 6, not {g_range!r}')
 
 
-def nominal_counts_per_g(g_range=DEFAULT_G_RANGE):
+def nominal_counts_per_g(g_range: float = DEFAULT_G_RANGE) -> float:
     """Datasheet sensitivity in 8-bit counts per g for a range in g.
 
     >>> round(nominal_counts_per_g(4.0), 2)
@@ -49,7 +49,7 @@ def nominal_counts_per_g(g_range=DEFAULT_G_RANGE):
 INPUT_UNITS = ('counts', 'g', 'm/s^2')
 
 
-def units_per_g(units):
+def units_per_g(units: str) -> float:
     """Return how many input units one g is for a physical unit (``g`` 1, ``m/s^2`` 9.80665).
 
     >>> units_per_g('m/s^2')
@@ -68,7 +68,7 @@ def units_per_g(units):
     raise ValueError(f"units_per_g needs 'g' or 'm/s^2', got {units!r}")
 
 
-def window_samples(window_seconds, rate_hz):
+def window_samples(window_seconds: float, rate_hz: float) -> int:
     """Return the detector window in samples that spans ``window_seconds`` at ``rate_hz``.
 
     At least 2 samples (the detector's minimum), at most 100000.

@@ -15,13 +15,19 @@ may straddle chunk boundaries). A compiled kernel (:mod:`accel_selfcal.core.kern
 does the pass when numba is installed; the numpy form here is the reference.
 """
 from dataclasses import dataclass
+from typing import Any, Iterable, Iterator, Optional, Union
 
 import numpy as np
 
 from accel_selfcal.core import kernels
+from accel_selfcal.core.arrays import AnyArray, ArrayLike, BoolArray, FloatArray, IntArray
+from accel_selfcal.core.calibration import CalibrationMap
 from accel_selfcal.core.deviation import (check_threshold as _check_threshold,
                                           check_window_size as _check_window_size,
                                           verdicts as _verdicts, window_stats)
+
+#: What the batch pass takes: an (N, 3) array_like or memmap, or an iterable of chunks.
+Source = Union[ArrayLike, Iterable[ArrayLike]]
 
 #: Windows whose norm under the prior is outside this band are not gravity (g).
 NORM_BAND_G = (0.5, 1.5)
@@ -30,7 +36,7 @@ NORM_BAND_G = (0.5, 1.5)
 CHUNK_SAMPLES = 1 << 18
 
 
-def robust_vectors(blocks, statistic='midmean'):
+def robust_vectors(blocks: ArrayLike, statistic: str = 'midmean') -> FloatArray:
     """Return one robust vector per window of ``blocks`` (shape (K, W, 3)).
 
     Parameters
@@ -55,7 +61,7 @@ def robust_vectors(blocks, statistic='midmean'):
     return midmean(blocks, axis=1)
 
 
-def midmean(samples, axis=0):
+def midmean(samples: FloatArray, axis: int = 0) -> FloatArray:
     """Return the mean of the central half of ``samples`` sorted along ``axis``, unchecked.
 
     :func:`robust_vectors`' midmean, for a caller that has checked its float array (the
@@ -90,14 +96,14 @@ class WindowScan:
         ``W``.
     """
 
-    deviation: np.ndarray
-    index: np.ndarray
-    vectors: np.ndarray
+    deviation: FloatArray
+    index: IntArray
+    vectors: FloatArray
     n_samples: int
     window_size: int
 
     @property
-    def m(self):
+    def m(self) -> float:
         """Return the paper's batch reference ``m``: the mean ``m_i`` (0 without windows)."""
         return float(self.deviation.mean()) if self.deviation.size else 0.0
 
@@ -116,7 +122,7 @@ def _check_finite(block):
         raise ValueError('raw contains NaN or infinite values')
 
 
-def is_chunk_stream(source):
+def is_chunk_stream(source: Any) -> bool:
     """Return True if ``source`` is an iterable of chunks, False if it is one array_like.
 
     Arrays, memmaps, lists and tuples (nested rows) are one array; generators, iterators
@@ -126,7 +132,7 @@ def is_chunk_stream(source):
                 or not hasattr(source, '__iter__'))
 
 
-def iter_chunks(raw, chunk_samples=None):
+def iter_chunks(raw: ArrayLike, chunk_samples: Optional[int] = None) -> Iterator[AnyArray]:
     """Yield ``raw`` (an (N, 3) array or memmap) as views of ``chunk_samples`` rows each."""
     arr = _check_chunk(raw)
     step = max(1, int(chunk_samples or CHUNK_SAMPLES))
@@ -165,8 +171,9 @@ def _whole_window_blocks(source, w, chunk_samples):
     return carry if carry is not None else np.zeros((0, 3))
 
 
-def scan_windows(source, window_size, statistic='midmean', scale=1.0, limit=np.inf,
-                 chunk_samples=None, kernel=None):
+def scan_windows(source: Source, window_size: int, statistic: str = 'midmean',
+                 scale: float = 1.0, limit: float = np.inf, chunk_samples: Optional[int] = None,
+                 kernel: Optional[bool] = None) -> WindowScan:
     """One pass over a recording: ``m_i`` of every window, vectors of the still candidates.
 
     Parameters
@@ -204,7 +211,8 @@ def scan_windows(source, window_size, statistic='midmean', scale=1.0, limit=np.i
     if kernel and fast is None and statistic == 'midmean':
         raise RuntimeError(f'kernel requested but unavailable: {kernels.status()}')
     # Outputs sized once for an array (K known), grown by doubling for a stream of chunks.
-    cap = 0 if is_chunk_stream(source) else np.shape(source)[0] // w
+    cap = 0 if is_chunk_stream(source) else (
+        np.shape(source)[0] // w)  # type: ignore[arg-type, misc]
     dev_all, vec_all, idx_all = np.empty(cap), np.empty((cap, 3)), np.empty(cap, np.int64)
     first = n_cand = 0
     blocks = _whole_window_blocks(source, w, chunk_samples)
@@ -248,7 +256,8 @@ def _grown(arr, size, keep):
     return out
 
 
-def passive_windows(raw, window_size, threshold):
+def passive_windows(raw: Source, window_size: int,
+                    threshold: float) -> tuple[BoolArray, FloatArray]:
     """Return the paper's detector verdicts on the tumbling windows of ``raw``.
 
     The verdicts of :func:`accel_selfcal.core.detector.detect_activity` (the trailing
@@ -265,9 +274,10 @@ def passive_windows(raw, window_size, threshold):
     return ~_verdicts(scan.deviation, scan.m, s), scan.deviation
 
 
-def still_vectors(raw, window_size, threshold, prior, statistic='midmean',
-                  max_deviation_g=0.06, chunk_samples=None, kernel=None,
-                  norm_band=NORM_BAND_G):
+def still_vectors(raw: Source, window_size: int, threshold: float, prior: CalibrationMap,
+                  statistic: str = 'midmean', max_deviation_g: float = 0.06,
+                  chunk_samples: Optional[int] = None, kernel: Optional[bool] = None,
+                  norm_band: tuple[float, float] = NORM_BAND_G) -> FloatArray:
     """Return the robust vectors (raw units) of the usable still windows of ``raw``.
 
     A window is used when the paper's detector calls it passive, its mean absolute
@@ -304,13 +314,17 @@ def still_vectors(raw, window_size, threshold, prior, statistic='midmean',
     return vec[(norm > norm_band[0]) & (norm < norm_band[1])]
 
 
-def apply_chunks(cal, source, chunk_samples=None):
+def apply_chunks(cal: CalibrationMap, source: Source,
+                 chunk_samples: Optional[int] = None) -> Iterator[FloatArray]:
     """Yield ``cal.apply`` of ``source`` (array, memmap or iterable of chunks) chunk by chunk.
 
     Write each into a memory-mapped output, or reduce it, to apply a recording larger than
     memory; the chunks concatenated equal ``cal.apply(whole array)`` bit for bit.
     """
-    if not is_chunk_stream(source):
-        source = iter_chunks(source, chunk_samples)
-    for chunk in source:
+    chunks: Iterable[ArrayLike]
+    if is_chunk_stream(source):
+        chunks = source  # type: ignore[assignment]
+    else:
+        chunks = iter_chunks(source, chunk_samples)  # type: ignore[arg-type]
+    for chunk in chunks:
         yield cal.apply(_check_chunk(chunk))

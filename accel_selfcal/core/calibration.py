@@ -135,14 +135,15 @@ class CalibrationMap:
         """
         arr = np.asarray(raw)
         if (arr.ndim == 2 and arr.shape[0] >= kernels.MIN_APPLY_SAMPLES and arr.shape[1] == 3
-                and kernels.supports(arr.dtype) and kernels.apply_kernel() is not None):
+                and kernels.supports(arr.dtype)
+                and (compiled := kernels.apply_kernel()) is not None):
             if out is None:
                 out = np.empty(arr.shape)
             elif out.shape != arr.shape or out.dtype != np.float64:
                 raise ValueError(f'out must be float64 of shape {arr.shape}')
             has_matrix = self.matrix is not None
-            kernels.apply_kernel()(arr, self.offset, self.sensitivity,
-                                   self.matrix if has_matrix else _EYE, has_matrix, out)
+            compiled(arr, self.offset, self.sensitivity,
+                     self.matrix if has_matrix else _EYE, has_matrix, out)
             return out
         res = np.subtract(arr, self.offset, dtype=float)
         res /= self.sensitivity

@@ -29,10 +29,13 @@ worker).
 import os
 import threading
 
-import numpy as np
+from typing import Any, Callable, Optional
 
-_STATE = {'tried': False, 'scan': None, 'apply': None, 'error': None, 'pid': None,
-          'module': None}
+import numpy as np
+import numpy.typing as npt
+
+_STATE: dict[str, Any] = {'tried': False, 'scan': None, 'apply': None, 'error': None,
+                          'pid': None, 'module': None}
 _THREAD_LOCK = threading.Lock()
 
 #: Below this many rows a kernel runs on one thread (starting threads costs more).
@@ -45,19 +48,19 @@ MIN_VECTOR_ROWS = 256
 MIN_APPLY_SAMPLES = 4096
 
 
-def supports(dtype):
+def supports(dtype: npt.DTypeLike) -> bool:
     """Return True if the kernels take arrays of ``dtype`` (native ints and float32/64)."""
     dtype = np.dtype(dtype)
     return dtype.isnative and (dtype.kind in 'iu' or dtype in (np.float32, np.float64))
 
 
-def wanted():
+def wanted() -> bool:
     """Return True unless ``ACCEL_SELFCAL_KERNEL`` asks for the numpy reference."""
     return os.environ.get('ACCEL_SELFCAL_KERNEL', 'auto').strip().lower() not in (
         'numpy', 'off', '0', 'none')
 
 
-def threads():
+def threads() -> int:
     """Return the number of threads a large kernel call uses now (1 without numba)."""
     if not wanted():
         return 1
@@ -111,7 +114,7 @@ def _load():
     _STATE['scan'], _STATE['apply'], _STATE['module'] = scan, apply, nk
 
 
-def compiled(rows=None):
+def compiled(rows: Optional[int] = None) -> Any:
     """Return the numba kernel module (for ``rows`` >= ``MIN_VECTOR_ROWS``), else None.
 
     The estimator's per-vector steps (``gravity.direction_bin``, ``BinSet.add_many``,
@@ -124,7 +127,7 @@ def compiled(rows=None):
     return _STATE['module']
 
 
-def row_norms(g):
+def row_norms(g: npt.ArrayLike) -> npt.NDArray[np.float64]:
     """Return ``np.linalg.norm(g, axis=1)`` of an (N, 3) array (compiled when long)."""
     g = np.asarray(g)
     nk = compiled(g.shape[0]) if (g.ndim == 2 and g.shape[1] == 3 and g.dtype.isnative
@@ -136,7 +139,7 @@ def row_norms(g):
     return out
 
 
-def scan_kernel():
+def scan_kernel() -> Optional[Callable[..., Any]]:
     """Return the compiled window scan, or None (numba absent or not wanted)."""
     if not wanted():
         return None
@@ -144,7 +147,7 @@ def scan_kernel():
     return _STATE['scan']
 
 
-def apply_kernel():
+def apply_kernel() -> Optional[Callable[..., Any]]:
     """Return the compiled affine apply, or None (numba absent or not wanted)."""
     if not wanted():
         return None
@@ -152,7 +155,7 @@ def apply_kernel():
     return _STATE['apply']
 
 
-def status():
+def status() -> str:
     """Return ``'numba <version>'`` when the kernels are in use, else why not."""
     if not wanted():
         return 'numpy (ACCEL_SELFCAL_KERNEL)'

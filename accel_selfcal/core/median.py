@@ -17,8 +17,12 @@ each time :meth:`decay_step` is called (the learners call it once per learned wi
 old data fades with a horizon of about ``1 / (1 - decay)`` steps; the median then becomes
 the weighted median (same tie rule with the weights).
 """
-import numpy as np
+from typing import Any, Optional
 
+import numpy as np
+import numpy.typing as npt
+
+from accel_selfcal.core.arrays import ArrayLike, FloatArray
 from accel_selfcal.core.errors import StateError
 
 _STATE_FORMAT = 'accel_selfcal.median'
@@ -51,7 +55,8 @@ class HistogramMedian:
     [2.5, 3.5, 4.5]
     """
 
-    def __init__(self, lo=0, hi=255, integer=True, n_bins=4096, axes=3, decay=1.0):
+    def __init__(self, lo: float = 0, hi: float = 255, integer: bool = True,
+                 n_bins: int = 4096, axes: int = 3, decay: float = 1.0) -> None:
         """Validate the range and allocate the histograms."""
         lo, hi = float(lo), float(hi)
         if not (np.isfinite(lo) and np.isfinite(hi) and hi > lo):
@@ -78,7 +83,7 @@ class HistogramMedian:
         self.total = 0.0
         self.out_of_range = 0
 
-    def bin_index(self, values):
+    def bin_index(self, values: ArrayLike) -> npt.NDArray[np.intp]:
         """Return the bin index of each value (clipped into range), shape as ``values``."""
         vals = np.asarray(values, dtype=np.float64)
         if self.integer:
@@ -91,7 +96,7 @@ class HistogramMedian:
             idx = np.clip(idx, 0, self.n_bins - 1)
         return idx.astype(np.intp)
 
-    def update(self, values, weight=1.0):
+    def update(self, values: ArrayLike, weight: float = 1.0) -> None:
         """Add samples of shape (N, axes) (or (axes,)), each with ``weight``."""
         idx = self.bin_index(values).reshape(-1, self.axes)
         if idx.shape[0] == 0:
@@ -101,20 +106,20 @@ class HistogramMedian:
         self.counts += weight * np.bincount(flat, minlength=self.axes * n).reshape(self.axes, n)
         self.total += weight * idx.shape[0]
 
-    def update_bins(self, idx, weight=1.0):
+    def update_bins(self, idx: npt.NDArray[np.intp], weight: float = 1.0) -> None:
         """Add samples already turned into bin indices with :meth:`bin_index`."""
         n = self.n_bins
         flat = (idx + np.arange(self.axes) * n).ravel()
         self.counts += weight * np.bincount(flat, minlength=self.axes * n).reshape(self.axes, n)
         self.total += weight * idx.shape[0]
 
-    def decay_step(self):
+    def decay_step(self) -> None:
         """Multiply every count by ``decay`` (one step of forgetting)."""
         if self.decay < 1.0:
             self.counts *= self.decay
             self.total *= self.decay
 
-    def median(self):
+    def median(self) -> Optional[FloatArray]:
         """Return the per-axis medians as an array of shape (axes,), or None when empty."""
         if self.total <= 0.0:
             return None
@@ -140,7 +145,7 @@ class HistogramMedian:
         return self.lo + (first + np.clip(frac, 0.0, 1.0)) * self.width
 
     # -- state ------------------------------------------------------------------------
-    def get_state(self):
+    def get_state(self) -> dict[str, Any]:
         """Return a JSON-ready dict of the histograms (sparse)."""
         nz = [np.flatnonzero(row).tolist() for row in self.counts]
         return {'format': _STATE_FORMAT, 'version': _STATE_VERSION,
@@ -150,7 +155,7 @@ class HistogramMedian:
                 'bins': nz, 'counts': [row[i].tolist() for row, i in zip(self.counts, nz)]}
 
     @classmethod
-    def from_state(cls, state):
+    def from_state(cls, state: dict[str, Any]) -> 'HistogramMedian':
         """Rebuild from :meth:`get_state`; raise StateError if it is unusable."""
         try:
             if state.get('format') != _STATE_FORMAT or state.get('version') != _STATE_VERSION:

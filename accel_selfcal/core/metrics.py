@@ -7,7 +7,12 @@ the error of the acceleration as a vector, independent of the sensor's axis dire
 and it is what a user of the calibrated vector sees. ``mode='sum'`` (the sum of the three
 absolute component errors) is up to sqrt(3) times larger.
 """
+from typing import Any, Optional
+
 import numpy as np
+
+from accel_selfcal.core.arrays import ArrayLike, AnyArray, FloatArray
+from accel_selfcal.core.calibration import CalibrationMap
 
 MODES = ('norm', 'sum')
 ACTIVE_LABELS = ('walk',)
@@ -31,7 +36,8 @@ def _select(n, mask):
     return mask
 
 
-def mean_abs_error(g, ref, mode='norm', mask=None):
+def mean_abs_error(g: ArrayLike, ref: ArrayLike, mode: str = 'norm',
+                   mask: Optional[ArrayLike] = None) -> float:
     """Return the paper's mean absolute error per triaxial value, in the unit of the input.
 
     Parameters
@@ -66,7 +72,7 @@ def mean_abs_error(g, ref, mode='norm', mask=None):
     return float(np.abs(diff).sum(axis=1).mean())
 
 
-def per_axis_mae(g, ref, mask=None):
+def per_axis_mae(g: ArrayLike, ref: ArrayLike, mask: Optional[ArrayLike] = None) -> FloatArray:
     """Return the mean absolute error per axis, shape (3,)."""
     a, b = _pair(g, ref)
     diff = (a - b)[_select(a.shape[0], mask)]
@@ -75,12 +81,14 @@ def per_axis_mae(g, ref, mask=None):
     return np.abs(diff).mean(axis=0)
 
 
-def calibration_distance(cal_a, cal_b, raw, mode='norm', mask=None):
+def calibration_distance(cal_a: CalibrationMap, cal_b: CalibrationMap, raw: ArrayLike,
+                         mode: str = 'norm', mask: Optional[ArrayLike] = None) -> float:
     """Return the mean absolute error between two calibrations applied to the same ``raw``."""
     return mean_abs_error(cal_a.apply(raw), cal_b.apply(raw), mode=mode, mask=mask)
 
 
-def still_window_means(g, window_size, sd_threshold=0.013):
+def still_window_means(g: ArrayLike, window_size: int,
+                       sd_threshold: float = 0.013) -> FloatArray:
     """Return the means (K, 3) of the still windows of calibrated data ``g`` (in g).
 
     A window (tumbling, ``window_size`` samples; GGIR uses 10 s) is still when the standard
@@ -101,7 +109,9 @@ def still_window_means(g, window_size, sd_threshold=0.013):
     return mean[still]
 
 
-def ggir_calibration_error(g=None, window_size=200, sd_threshold=0.013, window_means=None):
+def ggir_calibration_error(g: Optional[ArrayLike] = None, window_size: int = 200,
+                           sd_threshold: float = 0.013,
+                           window_means: Optional[ArrayLike] = None) -> Optional[float]:
     """Return GGIR's calibration error: mean ``|norm(window mean) - 1|`` over still windows.
 
     Give either calibrated data ``g`` (in g; still windows found by
@@ -113,6 +123,8 @@ def ggir_calibration_error(g=None, window_size=200, sd_threshold=0.013, window_m
         None when there is no still window.
     """
     if window_means is None:
+        if g is None:
+            raise ValueError('give g or window_means')
         window_means = still_window_means(g, window_size, sd_threshold)
     means = np.asarray(window_means, dtype=float).reshape(-1, 3)
     if means.shape[0] == 0:
@@ -120,7 +132,7 @@ def ggir_calibration_error(g=None, window_size=200, sd_threshold=0.013, window_m
     return float(np.abs(np.linalg.norm(means, axis=1) - 1.0).mean())
 
 
-def detector_agreement(active, labels):
+def detector_agreement(active: ArrayLike, labels: ArrayLike) -> dict[str, Any]:
     """Score activity flags against labels: walking active, lying/sitting/standing passive.
 
     ``transition`` and any other label is ignored; a label detail after a colon is ignored.
@@ -141,7 +153,7 @@ def detector_agreement(active, labels):
     return agreement_from_masks(act, pos, neg)
 
 
-def base_labels(labels):
+def base_labels(labels: ArrayLike) -> AnyArray:
     """Return the labels without their detail (``lie:left`` -> ``lie``), as an object array.
 
     Labels come in runs (a label holds for a whole activity), so each run is split once.
@@ -157,7 +169,8 @@ def base_labels(labels):
     return np.repeat(heads, np.diff(np.append(starts, lab.size)))
 
 
-def agreement_from_masks(active, positive, negative):
+def agreement_from_masks(active: ArrayLike, positive: ArrayLike,
+                         negative: ArrayLike) -> dict[str, Any]:
     """Score flags against boolean truth masks (``positive`` should be active)."""
     act = np.asarray(active, dtype=bool)
     pos = np.asarray(positive, dtype=bool)

@@ -8,13 +8,16 @@ calls therefore give identical outputs on any split of the stream.
 """
 from dataclasses import asdict, dataclass, fields, replace
 import math
+from typing import Any, Optional, Union
 
 import numpy as np
 
+from accel_selfcal.core.arrays import ArrayLike, BoolArray, FloatArray
 from accel_selfcal.core.calibration import (CalibrationMap, check_plausible,
                                             ImplausibleCalibration)
 from accel_selfcal.core.detector import ActivityDetector
 from accel_selfcal.core.errors import StateError
+from accel_selfcal.core.priors import Prior
 from accel_selfcal.core.selfcal import OnlineSelfCalibrator
 
 METHODS = ('gietzelt2008', 'gravity')
@@ -90,7 +93,7 @@ class PipelineConfig:
     drift_gain: float = 0.003
     rate_hz: float = 20.0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         """Raise ValueError with a reason when a field is invalid."""
         if not _is_int(self.window_size) or not 2 <= self.window_size <= 100000:
             raise ValueError(f'window_size must be an integer in [2, 100000], '
@@ -149,12 +152,12 @@ class PipelineConfig:
             raise ValueError(f'integer_input needs a range of at most 65536 values, '
                              f'got [{lo}, {hi}]')
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """Return a JSON-ready dict (tuples as lists, as JSON gives them back)."""
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
 
     @classmethod
-    def from_dict(cls, data):
+    def from_dict(cls, data: dict[str, Any]) -> 'PipelineConfig':
         """Build from :meth:`to_dict` (unknown keys are ignored; ValueError when invalid)."""
         names = {f.name for f in fields(cls)}
         return cls(**{k: v for k, v in dict(data).items() if k in names})
@@ -166,7 +169,7 @@ def _make_detector(config, prior):
                             min_m=min_m)
 
 
-def apply_map(cal, raw):
+def apply_map(cal: CalibrationMap, raw: ArrayLike) -> FloatArray:
     """Return ``cal.apply(raw)`` for an (N, 3) block, computed in place (same bits, faster).
 
     Converts once into a fresh float64 output and divides in place, avoiding the
@@ -240,7 +243,7 @@ class StreamingPipeline:
     ((5, 3), False, 'prior')
     """
 
-    def __init__(self, config, prior):
+    def __init__(self, config: PipelineConfig, prior: Union[CalibrationMap, Prior]) -> None:
         """Build the detector and the learners."""
         if not isinstance(config, PipelineConfig):
             raise ValueError('config must be a PipelineConfig')
@@ -261,8 +264,8 @@ class StreamingPipeline:
         self._map = prior
         #: Learned maps refused by :func:`check_plausible` (the previous map stayed).
         self.implausible_learned = 0
-        self.last_implausible = None
-        self._cov_g2 = None
+        self.last_implausible: Optional[str] = None
+        self._cov_g2: Optional[FloatArray] = None
         self._refresh()
 
     def _make_learners(self):
@@ -274,17 +277,17 @@ class StreamingPipeline:
 
     # -- reading ----------------------------------------------------------------------
     @property
-    def calibration(self):
+    def calibration(self) -> CalibrationMap:
         """Return the map in force now (the prior during warm-up)."""
         return self._map
 
     @property
-    def detector(self):
+    def detector(self) -> ActivityDetector:
         """Return the ActivityDetector, for reading only (never feed it directly)."""
         return self._detector
 
     @property
-    def learners(self):
+    def learners(self) -> dict[str, Any]:
         """Return the learners by method name (read-only use)."""
         return dict(self._learners)
 
@@ -326,7 +329,7 @@ class StreamingPipeline:
         self._fast = (tuple(float(v) for v in self._map.offset),
                       tuple(float(v) for v in self._map.sensitivity))
 
-    def output_covariance(self):
+    def output_covariance(self) -> FloatArray:
         """Return the covariance (3x3, g^2) of one calibrated sample under the map in force.
 
         The parameters' posterior covariance carried to the output, averaged over the
@@ -339,7 +342,7 @@ class StreamingPipeline:
             self._cov_g2 = _output_covariance(self._map, self._learners.get('gravity'))
         return self._cov_g2
 
-    def stats(self):
+    def stats(self) -> dict[str, Any]:
         """Return counters for diagnostics (JSON-ready)."""
         warm, _ = self._warm(self.config.method)
         learned = {name: self._learned(name) for name in self._learners}
@@ -365,7 +368,7 @@ class StreamingPipeline:
     def _apply(self, raw):
         return apply_map(self._map, raw)
 
-    def process(self, block):
+    def process(self, block: ArrayLike) -> tuple[FloatArray, BoolArray]:
         """Calibrate a block and flag its activity.
 
         Parameters
@@ -426,7 +429,7 @@ class StreamingPipeline:
                        (x2 - off[2]) / sens[2]]])
         return g, np.array([flag])
 
-    def process_xyz(self, x, y, z):
+    def process_xyz(self, x: float, y: float, z: float) -> tuple[float, float, float, bool]:
         """Calibrate one sample given as three floats: return ``(gx, gy, gz, active)``.
 
         The same numbers as :meth:`process` on that one sample (bit for bit), without
@@ -445,24 +448,24 @@ class StreamingPipeline:
         return ((x - off[0]) / sens[0], (y - off[1]) / sens[1], (z - off[2]) / sens[2],
                 flag)
 
-    def reset_window(self):
+    def reset_window(self) -> None:
         """Drop the detector's window in progress (after a gap); nothing learned is lost."""
         self._detector.reset_window()
 
     # -- tuning -----------------------------------------------------------------------
-    def set_window_size(self, window_size):
+    def set_window_size(self, window_size: int) -> None:
         """Change the window size from the next window on (ValueError with a reason)."""
         config = replace(self.config, window_size=window_size)
         self._detector.set_window_size(window_size)
         self.config = config
 
-    def set_threshold(self, threshold):
+    def set_threshold(self, threshold: float) -> None:
         """Change the threshold from the next window on (ValueError with a reason)."""
         config = replace(self.config, threshold=threshold)
         self._detector.set_threshold(threshold)
         self.config = config
 
-    def set_method(self, method):
+    def set_method(self, method: str) -> None:
         """Switch the applied method now; every learner keeps what it learned."""
         if method == 'gravity' and 'gravity' not in self._learners:
             raise ValueError('gravity method unavailable')
@@ -470,7 +473,7 @@ class StreamingPipeline:
         self._refresh()
 
     # -- state ------------------------------------------------------------------------
-    def get_state(self):
+    def get_state(self) -> dict[str, Any]:
         """Return the whole state (config, detector, every learner) as a JSON-ready dict."""
         return {'format': _STATE_FORMAT, 'version': _STATE_VERSION,
                 'config': self.config.to_dict(), 'prior': self.prior.to_dict(),
@@ -479,7 +482,7 @@ class StreamingPipeline:
                 'detector': self._detector.get_state(),
                 'learners': {name: lr.get_state() for name, lr in self._learners.items()}}
 
-    def set_state(self, state):
+    def set_state(self, state: dict[str, Any]) -> None:
         """Restore :meth:`get_state`'s dict; raise StateError and change nothing when bad.
 
         The saved config (including window size, threshold and method) replaces the

@@ -7,9 +7,11 @@ wrong value, as the old 0.1 g guard did; one that is too wide only costs a littl
 shrinkage). Every number's source is in docs/gravity.md, section "Priors".
 """
 from dataclasses import dataclass
+from typing import Any, Optional
 
 import numpy as np
 
+from accel_selfcal.core.arrays import ArrayLike, FloatArray
 from accel_selfcal.core.calibration import CalibrationMap
 from accel_selfcal.core.units import ADC_VOLTS_PER_COUNT, G_RANGES, nominal_counts_per_g
 
@@ -48,11 +50,11 @@ class Prior:
     """
 
     mean: CalibrationMap
-    offset_std_g: np.ndarray
-    gain_std: np.ndarray
+    offset_std_g: FloatArray
+    gain_std: FloatArray
     source: str = 'datasheet'
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         """Validate: three positive finite values each."""
         if not isinstance(self.mean, CalibrationMap):
             raise ValueError('Prior.mean must be a CalibrationMap')
@@ -65,23 +67,23 @@ class Prior:
             object.__setattr__(self, name, arr)
 
     @property
-    def theta(self):
+    def theta(self) -> FloatArray:
         """Return the prior mean as ``[offset x3, sensitivity x3]`` (raw units)."""
         return np.concatenate([self.mean.offset, self.mean.sensitivity])
 
     @property
-    def std(self):
+    def std(self) -> FloatArray:
         """Return the prior std of ``theta`` in raw units (counts, counts per g)."""
         scale = np.abs(self.mean.sensitivity)
         return np.concatenate([self.offset_std_g * scale, self.gain_std * scale])
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """Return a JSON-ready dict."""
         return {'mean': self.mean.to_dict(), 'offset_std_g': self.offset_std_g.tolist(),
                 'gain_std': self.gain_std.tolist(), 'source': self.source}
 
     @classmethod
-    def from_dict(cls, data):
+    def from_dict(cls, data: dict[str, Any]) -> 'Prior':
         """Inverse of :meth:`to_dict` (ValueError when malformed)."""
         try:
             return cls(CalibrationMap.from_dict(data['mean']), data['offset_std_g'],
@@ -89,16 +91,17 @@ class Prior:
         except (KeyError, TypeError) as exc:
             raise ValueError(f'not a prior: {exc}') from None
 
-    def with_std(self, offset_std_g=None, gain_std=None, source=None):
+    def with_std(self, offset_std_g: Optional[ArrayLike] = None,
+                 gain_std: Optional[ArrayLike] = None, source: Optional[str] = None) -> 'Prior':
         """Return a copy with some spreads replaced (None or empty keeps them)."""
         off = self.offset_std_g if offset_std_g is None or len(np.atleast_1d(
-            offset_std_g)) == 0 else offset_std_g
+            offset_std_g)) == 0 else np.asarray(offset_std_g, dtype=float)
         gain = self.gain_std if gain_std is None or len(np.atleast_1d(gain_std)) == 0 \
-            else gain_std
+            else np.asarray(gain_std, dtype=float)
         return Prior(self.mean, off, gain, source or self.source)
 
 
-def datasheet_spread(g_range=4.0):
+def datasheet_spread(g_range: float = 4.0) -> tuple[float, float]:
     """Return ``(offset std g, gain std)`` of the MMA7260Q datasheet at ``g_range``.
 
     The zero-g spread is the same in volts at every range (0.165 V half-width), so in
@@ -115,14 +118,14 @@ def datasheet_spread(g_range=4.0):
     return offset_g, gain
 
 
-def datasheet_prior(g_range=4.0, mean=None):
+def datasheet_prior(g_range: float = 4.0, mean: Optional[CalibrationMap] = None) -> 'Prior':
     """Return the datasheet prior: the nominal map (or ``mean``) with the datasheet spread."""
     off, gain = datasheet_spread(g_range)
     mean = CalibrationMap.nominal(g_range) if mean is None else mean
     return Prior(mean, np.full(3, off), np.full(3, gain), 'datasheet')
 
 
-def factory_spread(sensitivity):
+def factory_spread(sensitivity: ArrayLike) -> tuple[FloatArray, FloatArray]:
     """Return ``(offset std g, gain std)`` per axis of a ZSTAR factory ``K`` answer.
 
     In quadrature: the integer storage of the zero count (uniform +-0.5 count) and of the
@@ -145,14 +148,15 @@ def _counts_like(sensitivity):
     return any(abs(mean / nominal_counts_per_g(G_RANGES[c][0]) - 1.0) < 0.25 for c in G_RANGES)
 
 
-def guess_g_range(sensitivity):
+def guess_g_range(sensitivity: ArrayLike) -> float:
     """Return the g-range whose nominal counts per g is nearest the mean ``sensitivity``."""
     mean = float(np.mean(np.abs(sensitivity)))
     ranges = [G_RANGES[c][0] for c in sorted(G_RANGES)]
     return min(ranges, key=lambda r: abs(np.log(mean / nominal_counts_per_g(r))))
 
 
-def prior_for(cal, offset_std_g=None, gain_std=None, source=None):
+def prior_for(cal: CalibrationMap, offset_std_g: Optional[ArrayLike] = None,
+              gain_std: Optional[ArrayLike] = None, source: Optional[str] = None) -> 'Prior':
     """Return the honest prior of a map, by where it came from (``cal.method``).
 
     ``factory`` (in 8-bit counts) gets :func:`factory_spread`; ``gravity`` (a saved
@@ -195,6 +199,6 @@ def prior_for(cal, offset_std_g=None, gain_std=None, source=None):
     return prior
 
 
-def volts_to_counts(volts):
+def volts_to_counts(volts: float) -> float:
     """Return a voltage as 8-bit counts of the ZSTAR ADC (3.3 V over 256 counts)."""
     return float(volts) / ADC_VOLTS_PER_COUNT

@@ -11,8 +11,11 @@ the turn does not pull it. Optionally the 12-parameter model of imu_calib
 (``g = A raw + c``, a 3x3 matrix and a bias, least squares over every still sample of the
 six poses) rides in :attr:`CalibrationMap.matrix`.
 """
+from typing import Any, Iterable, Optional
+
 import numpy as np
 
+from accel_selfcal.core.arrays import AnyArray, ArrayLike
 from accel_selfcal.core.calibration import CalibrationMap
 from accel_selfcal.core.errors import InsufficientDataError
 
@@ -47,7 +50,8 @@ def _segments(mask):
     return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)))
 
 
-def find_poses(raw, fs=None, min_still_s=1.0):
+def find_poses(raw: ArrayLike, fs: Optional[float] = None,
+               min_still_s: float = 1.0) -> AnyArray:
     """Label the six poses of an unlabelled six-position recording.
 
     Still runs (local spread near the recording's noise floor, at least ``min_still_s``
@@ -79,7 +83,7 @@ def find_poses(raw, fs=None, min_still_s=1.0):
         raise InsufficientDataError('no still segment found: not a six-position recording')
     meds = np.array([np.median(x[a:b], axis=0) for a, b in runs])
     centre = 0.5 * (meds.max(axis=0) + meds.min(axis=0))
-    best = {}
+    best: dict[Any, Any] = {}
     for (a, b), med in zip(runs, meds):
         dev = med - centre
         axis = int(np.argmax(np.abs(dev)))
@@ -95,7 +99,9 @@ def find_poses(raw, fs=None, min_still_s=1.0):
     return labels
 
 
-def calibrate_rotational(raw, labels=None, fs=None, least_squares=False):
+def calibrate_rotational(raw: ArrayLike, labels: Optional[Iterable[Any]] = None,
+                         fs: Optional[float] = None,
+                         least_squares: bool = False) -> CalibrationMap:
     """Calibrate from a six-position recording (the paper's rotational measurement).
 
     Parameters

@@ -11,10 +11,13 @@ The three steps, over the active samples only (the detector's verdict):
 As an affine map (interfaces.md): ``offset = m - 2 L off``, ``sensitivity = 2 L`` on every
 axis (:meth:`CalibrationMap.from_paper`).
 """
+from typing import Any, Callable, Optional
+
 import numpy as np
 
+from accel_selfcal.core.arrays import ArrayLike, FloatArray, IntArray
 from accel_selfcal.core.calibration import CalibrationMap
-from accel_selfcal.core.detector import detect_activity
+from accel_selfcal.core.detector import detect_activity, Window
 from accel_selfcal.core.errors import InsufficientDataError, StateError
 from accel_selfcal.core.median import HistogramMedian
 
@@ -25,7 +28,7 @@ _STATE_FORMAT = 'accel_selfcal.selfcal'
 _STATE_VERSION = 1
 
 
-def relative_offset(means):
+def relative_offset(means: ArrayLike) -> FloatArray:
     """Return the paper's relative-location offset vector for per-axis ``means``.
 
     The middle-ranked axis gets 0, the largest ``(m_x - m_y) / (m_x - m_z)`` and the
@@ -91,7 +94,8 @@ def _mean_length(sel, means):
     return float(sq.mean())
 
 
-def paper_map(means, half_length, method=METHOD, **info):
+def paper_map(means: ArrayLike, half_length: float, method: str = METHOD,
+              **info: Any) -> CalibrationMap:
     """Return the map of the paper's steps 2-3 for ``means`` and mean length ``L``.
 
     Raises
@@ -105,8 +109,9 @@ def paper_map(means, half_length, method=METHOD, **info):
                                      info=info)
 
 
-def calibrate_gietzelt(raw, window_size, threshold, statistic='mean', active=None,
-                       prescale='active'):
+def calibrate_gietzelt(raw: ArrayLike, window_size: int, threshold: float,
+                       statistic: str = 'mean', active: Optional[ArrayLike] = None,
+                       prescale: str = 'active') -> CalibrationMap:
     """Self-calibrate a whole recording by the paper's method (batch form).
 
     Parameters
@@ -178,28 +183,28 @@ class JointCounts:
 
     _MERGE_AT = 8192
 
-    def __init__(self, n_bins):
+    def __init__(self, n_bins: int) -> None:
         """Start empty on a grid of ``n_bins`` per axis."""
         self.n_bins = int(n_bins)
         self.codes = np.zeros(0, dtype=np.int64)
         self.weights = np.zeros(0)
-        self._pend_codes = []
-        self._pend_weights = []
+        self._pend_codes: list[IntArray] = []
+        self._pend_weights: list[float] = []
         self._pend_n = 0
         self.scale = 1.0
 
-    def encode(self, idx):
+    def encode(self, idx: IntArray) -> IntArray:
         """Pack bin indices of shape (N, 3) into codes (N,)."""
         n = self.n_bins
         idx = idx.astype(np.int64, copy=False)
         return (idx[:, 0] * n + idx[:, 1]) * n + idx[:, 2]
 
-    def decode(self, codes):
+    def decode(self, codes: IntArray) -> IntArray:
         """Unpack codes into bin indices of shape (N, 3)."""
         n = self.n_bins
         return np.stack([codes // (n * n), (codes // n) % n, codes % n], axis=1)
 
-    def add(self, codes):
+    def add(self, codes: IntArray) -> None:
         """Add one sample (weight 1 now) per code."""
         self._pend_codes.append(codes)
         self._pend_weights.append(1.0 / self.scale)
@@ -207,7 +212,7 @@ class JointCounts:
         if self._pend_n >= self._MERGE_AT:
             self.merge()
 
-    def decay(self, factor):
+    def decay(self, factor: float) -> None:
         """Multiply every weight by ``factor`` (lazily, through the global scale)."""
         self.scale *= factor
         if self.scale < 1e-100:
@@ -217,7 +222,7 @@ class JointCounts:
             keep = self.weights > 1e-12
             self.codes, self.weights = self.codes[keep], self.weights[keep]
 
-    def merge(self):
+    def merge(self) -> None:
         """Fold the pending samples into the sorted arrays."""
         if not self._pend_codes:
             return
@@ -228,15 +233,17 @@ class JointCounts:
         weights = np.concatenate([self.weights, neww])
         uniq, inv = np.unique(codes, return_inverse=True)
         self.codes = uniq
-        self.weights = np.bincount(inv, weights=weights, minlength=len(uniq))
+        self.weights = np.asarray(np.bincount(inv, weights=weights, minlength=len(uniq)),
+                                  dtype=np.float64)
         self._pend_codes, self._pend_weights, self._pend_n = [], [], 0
 
-    def __len__(self):
+    def __len__(self) -> int:
         """Return the number of distinct cells held (after merging)."""
         self.merge()
         return int(self.codes.size)
 
-    def weighted_length_sum(self, centres, m):
+    def weighted_length_sum(self, centres: Callable[[IntArray], FloatArray],
+                            m: FloatArray) -> float:
         """Return ``sum_w ||c - m||`` over the held cells, ``centres`` mapping bin -> value."""
         self.merge()
         if self.codes.size == 0:
@@ -245,14 +252,14 @@ class JointCounts:
         norms = np.sqrt(np.einsum('ij,ij->i', vals, vals))
         return float(norms @ self.weights) * self.scale
 
-    def get_state(self):
+    def get_state(self) -> dict[str, Any]:
         """Return a JSON-ready dict."""
         self.merge()
         return {'n_bins': self.n_bins, 'scale': self.scale, 'codes': self.codes.tolist(),
                 'weights': self.weights.tolist()}
 
     @classmethod
-    def from_state(cls, state):
+    def from_state(cls, state: dict[str, Any]) -> 'JointCounts':
         """Rebuild from :meth:`get_state` (raise ValueError/KeyError/TypeError if bad)."""
         joint = cls(int(state['n_bins']))
         joint.scale = float(state['scale'])
@@ -304,9 +311,10 @@ class OnlineSelfCalibrator:
         Samples whose mean length is step 2's ``L`` (see :func:`calibrate_gietzelt`).
     """
 
-    def __init__(self, statistic='median', integer_input=True, input_min=0.0, input_max=255.0,
-                 horizon_windows=0, warmup_windows=1, length_tol=None, n_bins=4096,
-                 joint_bins=1024, prescale='active'):
+    def __init__(self, statistic: str = 'median', integer_input: bool = True,
+                 input_min: float = 0.0, input_max: float = 255.0, horizon_windows: int = 0,
+                 warmup_windows: int = 1, length_tol: Optional[float] = None,
+                 n_bins: int = 4096, joint_bins: int = 1024, prescale: str = 'active') -> None:
         """Validate the settings and start empty."""
         self.statistic = _check_statistic(statistic)
         self.prescale = _check_prescale(prescale)
@@ -334,7 +342,7 @@ class OnlineSelfCalibrator:
         self._reset_sums()
 
     @classmethod
-    def from_config(cls, config, prior=None):
+    def from_config(cls, config: Any, prior: Any = None) -> 'OnlineSelfCalibrator':
         """Build from a :class:`~accel_selfcal.core.pipeline.PipelineConfig` (prior unused)."""
         return cls(statistic=config.statistic, integer_input=config.integer_input,
                    input_min=config.input_min, input_max=config.input_max,
@@ -371,7 +379,7 @@ class OnlineSelfCalibrator:
         return self.input_min + (idx + 0.5) * step
 
     # -- learning ---------------------------------------------------------------------
-    def on_window(self, window):
+    def on_window(self, window: Window) -> None:
         """Learn from one closed detector window.
 
         Passive windows are only counted, except with ``prescale='all'`` where they enter
@@ -414,11 +422,11 @@ class OnlineSelfCalibrator:
         self._dirty = True
 
     @property
-    def windows_learned(self):
+    def windows_learned(self) -> int:
         """Return the number of active windows learned from."""
         return self.active_windows
 
-    def current_statistic(self):
+    def current_statistic(self) -> Optional[FloatArray]:
         """Return step 1's per-axis statistic now (None before any active sample)."""
         if self.weight <= 0.0:
             return None
@@ -426,13 +434,13 @@ class OnlineSelfCalibrator:
             return self._median.median()
         return self.sum / self.weight
 
-    def mean_length(self):
+    def mean_length(self) -> Optional[float]:
         """Return step 2's mean length ``L`` (None before any active sample)."""
         if self.weight <= 0.0 or self.len_weight <= 0.0:
             return None
         return self.length_sum / self.len_weight
 
-    def calibration(self):
+    def calibration(self) -> Optional[CalibrationMap]:
         """Return the current map, or None during warm-up or without motion."""
         if self.active_windows < self.warmup_windows or self.weight <= 0.0:
             return None
@@ -440,7 +448,7 @@ class OnlineSelfCalibrator:
             self._dirty = False
             stat = self._stat if self._stat is not None else self.current_statistic()
             length = self.mean_length()
-            if length is None or not length > 0.0:
+            if stat is None or length is None or not length > 0.0:
                 self._map = None
             else:
                 self._map = CalibrationMap.from_paper(
@@ -449,14 +457,14 @@ class OnlineSelfCalibrator:
                           'statistic': self.statistic, 'mean_length': length})
         return self._map
 
-    def stats(self):
+    def stats(self) -> dict[str, Any]:
         """Return counters for diagnostics."""
         return {'active_windows': self.active_windows, 'passive_windows': self.passive_windows,
                 'warmup_done': self.active_windows >= self.warmup_windows,
                 'joint_cells': len(self._joint), 'length_recomputes': self.recomputes}
 
     # -- state ------------------------------------------------------------------------
-    def get_state(self):
+    def get_state(self) -> dict[str, Any]:
         """Return the learner's accumulators as a JSON-ready dict."""
         return {
             'format': _STATE_FORMAT, 'version': _STATE_VERSION,
@@ -471,7 +479,7 @@ class OnlineSelfCalibrator:
             'median': self._median.get_state(), 'joint': self._joint.get_state(),
         }
 
-    def set_state(self, state):
+    def set_state(self, state: dict[str, Any]) -> None:
         """Restore :meth:`get_state`'s dict; raise StateError when it is unusable."""
         try:
             if state.get('format') != _STATE_FORMAT or state.get('version') != _STATE_VERSION:

@@ -82,7 +82,7 @@ def evaluation_figure(evaluation, title=None):
     # their axes (so they line up and cannot reach the next panel), the bottom row moved
     # right for the method names.
     fig = plt.figure(figsize=(13.0, 15.0))
-    top = fig.add_gridspec(3, 1, left=0.075, right=0.80, top=0.955, bottom=0.31, hspace=0.42)
+    top = fig.add_gridspec(3, 1, left=0.075, right=0.80, top=0.945, bottom=0.31, hspace=0.42)
     low = fig.add_gridspec(1, 2, left=0.135, right=0.97, top=0.245, bottom=0.045,
                            wspace=0.28)
     axes = [fig.add_subplot(top[0]), fig.add_subplot(top[1]), fig.add_subplot(top[2]),
@@ -181,7 +181,13 @@ def _live_panel(ax, ev, minutes, errors, target_name):
         ax.set_axis_off()
         return
     t, y = _bin_mean(minutes, errors[live], ERROR_BINS)
-    lows = [float(np.min(y[y > 0]))] if np.any(y > 0) else [1e-3]
+    drawn = [live] + [name for name in (FLOOR, 'factory') if name in errors]
+    lows = [1e-3]
+    for name in drawn:
+        values = _bin_mean(minutes, errors[name], ERROR_BINS)[1]
+        if np.any(values > 0):
+            lows.append(float(np.min(values[values > 0])))
+    lows = lows[1:] or lows
     sd = ev.output_sd_g.get('streaming', ev.output_sd_g.get(live))
     if sd is not None:
         ts, band = _bin_mean(minutes, 2.0 * np.asarray(sd, dtype=float), ERROR_BINS)

@@ -156,10 +156,10 @@ class CalibrationMap:
 
     def inverse(self, g: ArrayLike) -> FloatArray:
         """Map acceleration in g back to input units (the inverse of :meth:`apply`)."""
-        arr = np.asarray(g, dtype=float)
+        g = np.asarray(g, dtype=float)
         if self.matrix is not None:
-            arr = _matvec(np.linalg.inv(self.matrix), arr)
-        return arr * self.sensitivity + self.offset
+            g = _matvec(np.linalg.inv(self.matrix), g)
+        return np.asarray(g) * self.sensitivity + self.offset
 
     def replace(self, **changes: Any) -> 'CalibrationMap':
         """Return a copy with some fields changed."""

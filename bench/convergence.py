@@ -122,7 +122,7 @@ def figure(results):
     nrows = (len(results) + 1) // 2
     height = 4.2 * nrows
     fig, axes = plt.subplots(nrows, 2, figsize=(13, height), squeeze=False)
-    fig.subplots_adjust(left=0.07, right=0.98, top=1 - 0.35 / height, bottom=0.55 / height,
+    fig.subplots_adjust(left=0.07, right=0.98, top=1 - 0.75 / height, bottom=0.55 / height,
                         hspace=0.42, wspace=0.2)
     for ax, (scenario, rows) in zip(axes.flat, results.items()):
         t = [r['minutes'] for r in rows]
@@ -147,9 +147,12 @@ def figure(results):
         ax.set_title(scenario + (' (red rings: tool refused, data left as prior)'
                                  if 'actipy' in rows[0] else ''), fontsize=10)
         ax.grid(True, which='both', alpha=0.3)
-        ax.legend(fontsize=7, ncols=2, loc='best')
     for ax in axes.flat[len(results):]:
         ax.set_visible(False)
+    # one legend for every panel, above them (inside a panel it hid the data of another)
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc='upper center', ncols=len(labels), fontsize=9,
+               frameon=False, bbox_to_anchor=(0.5, 1.0))
     return fig
 
 

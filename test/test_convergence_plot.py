@@ -38,12 +38,15 @@ def test_figure_panels_log_axes_band_and_floor(results, tmp_path):
         assert ax.get_title() == key
         assert ax.get_xscale() == 'log' and ax.get_yscale() == 'log'
         assert ax.get_ylabel() == 'mean abs error vs truth (g)'
-        assert legend_texts(ax) == ['live posterior: floor + 2 sd', 'gravity (live)',
-                                    'gietzelt2008', 'prior', 'factory', 'floor (oracle)']
+        assert legend_texts(ax) == []  # one legend for all, above the panels
         (band,) = [c for c in ax.collections if c.get_label().startswith('live posterior')]
         top = band.get_paths()[0].vertices[:, 1].max()
         assert top == pytest.approx(max(r['oracle'] + 2 * r['gravity_value_sd_g']
                                         for r in results[key]))
+    (legend,) = fig.legends
+    assert [t.get_text() for t in legend.get_texts()] == [
+        'live posterior: floor + 2 sd', 'gravity (live)', 'gietzelt2008', 'prior', 'factory',
+        'floor (oracle)']
     assert_texts_apart(fig)
     path = tmp_path / 'conv.png'
     convergence.plot(results, path)

@@ -11,11 +11,15 @@ REPO = pathlib.Path(__file__).resolve().parents[1]
 
 
 def typed_modules():
-    """Return the paths of the modules setup.cfg's ``[mypy] files`` lists."""
+    """Return the paths of the modules setup.cfg's ``[mypy] files`` lists (a package: its own)."""
     cfg = configparser.ConfigParser()
     cfg.read(REPO / 'setup.cfg')
-    return [REPO / p.strip() for p in cfg['mypy']['files'].replace('\n', ' ').split(',')
-            if p.strip()]
+    out = []
+    for entry in cfg['mypy']['files'].replace('\n', ' ').split(','):
+        path = REPO / entry.strip()
+        if entry.strip():
+            out.extend(sorted(path.rglob('*.py')) if path.is_dir() else [path])
+    return out
 
 
 def unannotated(path):

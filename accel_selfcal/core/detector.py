@@ -19,11 +19,16 @@ triaxial-accelerometers for application in healthcare", Pervasive Health 2008.
 """
 from dataclasses import dataclass
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple, Optional
 
 import numpy as np
 
+from accel_selfcal.core.arrays import ArrayLike, BoolArray, FloatArray
+from accel_selfcal.core.deviation import (check_threshold as _check_threshold,
+                                          check_window_size as _check_window_size,
+                                          verdicts as _verdicts, window_stats)
 from accel_selfcal.core.errors import StateError
+from accel_selfcal.core.windows import scan_windows
 
 _STATE_FORMAT = 'accel_selfcal.detector'
 _STATE_VERSION = 1
@@ -31,24 +36,6 @@ _STATE_VERSION = 1
 
 #: The largest window a saved state may hold (PipelineConfig allows 100 000).
 _MAX_STATE_WINDOW = 1_000_000
-
-
-def _check_window_size(window_size):
-    if isinstance(window_size, bool) or not isinstance(window_size, (int, np.integer)):
-        raise ValueError(f'window_size must be an integer, got {window_size!r}')
-    if window_size < 2:
-        raise ValueError(f'window_size must be at least 2 samples, got {window_size}')
-    return int(window_size)
-
-
-def _check_threshold(threshold):
-    try:
-        value = float(threshold)
-    except (TypeError, ValueError):
-        raise ValueError(f'threshold must be a number, got {threshold!r}') from None
-    if not np.isfinite(value) or value <= 0.0:
-        raise ValueError(f'threshold must be finite and > 0, got {threshold!r}')
-    return value
 
 
 def _as_block(raw):
@@ -60,49 +47,6 @@ def _as_block(raw):
     if arr.dtype.kind == 'f' and not np.all(np.isfinite(arr)):
         raise ValueError('raw contains NaN or infinite values')
     return arr
-
-
-def window_stats(windows):
-    """Return the per-window means and deviations of a stack of windows.
-
-    Parameters
-    ----------
-    windows : ndarray, shape (K, W, 3)
-        ``K`` windows of ``W`` samples (any numeric dtype).
-
-    Returns
-    -------
-    mean : ndarray of float64, shape (K, 3)
-        Window means per axis.
-    deviation : ndarray of float64, shape (K,)
-        ``m_i``: the mean over axes of the mean absolute deviation from the window mean.
-    """
-    k, w, _ = windows.shape
-    if windows.dtype.kind in 'iu' and windows.dtype.itemsize <= 2:
-        # Exact integer arithmetic on an axis-major copy (contiguous reductions are fast):
-        # |W a - S| fits int16 for 8-bit input and W <= 128, else int32 / int64.
-        span = 255 if windows.dtype.itemsize == 1 and windows.dtype.kind == 'u' else 65535
-        if w * span < 1 << 15 and windows.dtype.kind == 'u':
-            work = np.int16
-        elif w * span * 2 < 1 << 31:
-            work = np.int32
-        else:
-            work = np.int64
-        axis_major = np.ascontiguousarray(windows.transpose(2, 0, 1)).astype(work)
-        sums_t = axis_major.sum(axis=2, dtype=work)
-        axis_major *= work(w)
-        axis_major -= sums_t[:, :, None]
-        np.abs(axis_major, out=axis_major)
-        dev_sum = axis_major.sum(axis=2, dtype=np.int64).T.astype(np.float64)
-        sums = sums_t.T.astype(np.float64)
-    else:
-        wide = windows.astype(np.float64, copy=False)
-        sums = wide.sum(axis=1)
-        dev_sum = np.abs(w * wide - sums[:, None, :]).sum(axis=1)
-    ww = float(w) * float(w)
-    dev_axis = dev_sum / ww
-    deviation = (dev_axis[:, 0] + dev_axis[:, 1] + dev_axis[:, 2]) / 3.0
-    return sums / float(w), deviation
 
 
 @dataclass(frozen=True)
@@ -126,27 +70,21 @@ class ActivityResult:
         ``s``.
     """
 
-    deviation: np.ndarray
+    deviation: FloatArray
     m: float
-    window_active: np.ndarray
-    sample_active: np.ndarray
+    window_active: BoolArray
+    sample_active: BoolArray
     window_size: int
     threshold: float
 
     @property
-    def n_windows(self):
+    def n_windows(self) -> int:
         """Return the number of full windows judged."""
         return int(self.deviation.shape[0])
 
 
-def _verdicts(deviation, m, threshold):
-    if m > 0.0:
-        return ~(deviation / m < threshold)
-    # A perfectly constant recording: nothing moves, every window passive.
-    return np.zeros(deviation.shape, dtype=bool)
-
-
-def detect_activity(raw, window_size, threshold, m=None):
+def detect_activity(raw: ArrayLike, window_size: int, threshold: float,
+                    m: Optional[float] = None) -> ActivityResult:
     """Flag the active windows of a recording (paper section III.B, batch form).
 
     Parameters
@@ -177,7 +115,6 @@ def detect_activity(raw, window_size, threshold, m=None):
     >>> res.window_active.tolist()
     [False, False, True, True]
     """
-    from accel_selfcal.core.windows import scan_windows  # windows builds on this module
     w = _check_window_size(window_size)
     s = _check_threshold(threshold)
     # One chunked pass (compiled where numba is installed; bit-identical to window_stats).
@@ -215,8 +152,8 @@ class Window(NamedTuple):
     """
 
     start: int
-    samples: np.ndarray
-    mean: np.ndarray
+    samples: FloatArray
+    mean: FloatArray
     deviation: float
     active: bool
 
@@ -257,12 +194,13 @@ class ActivityDetector:
     (2, False)
     """
 
-    def __init__(self, window_size, threshold, horizon_windows=0, fixed_m=None, min_m=0.0):
+    def __init__(self, window_size: int, threshold: float, horizon_windows: int = 0,
+                 fixed_m: Optional[float] = None, min_m: float = 0.0) -> None:
         """Validate the settings and start empty."""
         self._w = _check_window_size(window_size)
-        self._pending_w = None
+        self._pending_w: Optional[int] = None
         self._s = _check_threshold(threshold)
-        self._pending_s = None
+        self._pending_s: Optional[float] = None
         if isinstance(horizon_windows, bool) or int(horizon_windows) != horizon_windows \
                 or horizon_windows < 0:
             raise ValueError(f'horizon_windows must be an integer >= 0, got {horizon_windows!r}')
@@ -284,41 +222,41 @@ class ActivityDetector:
 
     # -- settings ---------------------------------------------------------------------
     @property
-    def window_size(self):
+    def window_size(self) -> int:
         """Return the window size that applies to the next window to start."""
         return self._w if self._pending_w is None else self._pending_w
 
     @property
-    def threshold(self):
+    def threshold(self) -> float:
         """Return the threshold that judges the next window to close."""
         return self._s if self._pending_s is None else self._pending_s
 
     @property
-    def m(self):
+    def m(self) -> float:
         """Return the current reference deviation ``m`` (0 before the first window)."""
         return self._m if self._fixed_m is None else self._fixed_m
 
     @property
-    def n_windows(self):
+    def n_windows(self) -> int:
         """Return how many windows have closed."""
         return self._n_windows
 
     @property
-    def n_active(self):
+    def n_active(self) -> int:
         """Return how many of them were active."""
         return self._n_active
 
     @property
-    def samples_seen(self):
+    def samples_seen(self) -> int:
         """Return how many samples have been taken in (dropped ones included)."""
         return self._index + self._fill
 
     @property
-    def active(self):
+    def active(self) -> bool:
         """Return the current causal flag (verdict of the last closed window)."""
         return self._last
 
-    def set_window_size(self, window_size):
+    def set_window_size(self, window_size: int) -> None:
         """Use ``window_size`` from the next window on (the current one closes as begun)."""
         w = _check_window_size(window_size)
         if self._fill == 0:
@@ -326,7 +264,7 @@ class ActivityDetector:
         else:
             self._pending_w = w
 
-    def set_threshold(self, threshold):
+    def set_threshold(self, threshold: float) -> None:
         """Use ``threshold`` from the next window on; ``m`` is kept."""
         s = _check_threshold(threshold)
         if self._fill == 0:
@@ -339,7 +277,7 @@ class ActivityDetector:
         self._pending_w = None
         self._buf = np.empty((w, 3))
 
-    def reset_window(self):
+    def reset_window(self) -> None:
         """Drop the samples of the window in progress (after a gap); ``m`` is kept."""
         self._index += self._fill
         self._fill = 0
@@ -370,11 +308,11 @@ class ActivityDetector:
         self._last = active
         return active
 
-    def update(self, sample):
+    def update(self, sample: ArrayLike) -> bool:
         """Take in one sample (shape (3,)) and return its causal activity flag."""
         return self.update_window(sample)[0]
 
-    def update_window(self, sample):
+    def update_window(self, sample: ArrayLike) -> tuple[bool, Optional['Window']]:
         """Take in one finite sample; return ``(flag, closed Window or None)``.
 
         Raises ValueError on a non-finite sample (nothing is taken in).
@@ -390,7 +328,7 @@ class ActivityDetector:
             return self._last, win
         return self._last, None
 
-    def update_xyz(self, x, y, z):
+    def update_xyz(self, x: float, y: float, z: float) -> tuple[bool, Optional['Window']]:
         """Take in one finite sample given as three floats: :meth:`update_window`'s result.
 
         The per-message path of the calibrator node (no array is built for the sample).
@@ -419,7 +357,7 @@ class ActivityDetector:
         self._apply_pending()
         return win
 
-    def update_many(self, block):
+    def update_many(self, block: ArrayLike) -> tuple[BoolArray, list['Window']]:
         """Take in a block of samples.
 
         Parameters
@@ -485,7 +423,7 @@ class ActivityDetector:
         return flags, closed
 
     # -- state ------------------------------------------------------------------------
-    def get_state(self):
+    def get_state(self) -> dict[str, Any]:
         """Return the detector's full state as a JSON-ready dict."""
         return {
             'format': _STATE_FORMAT, 'version': _STATE_VERSION,
@@ -497,7 +435,7 @@ class ActivityDetector:
             'partial': self._buf[:self._fill].tolist(),
         }
 
-    def set_state(self, state):
+    def set_state(self, state: dict[str, Any]) -> None:
         """Restore a state from :meth:`get_state`; raise StateError if it is unusable."""
         try:
             if state.get('format') != _STATE_FORMAT or state.get('version') != _STATE_VERSION:

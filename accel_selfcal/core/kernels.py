@@ -29,10 +29,13 @@ worker).
 import os
 import threading
 
-import numpy as np
+from typing import Any, Callable, Optional
 
-_STATE = {'tried': False, 'scan': None, 'apply': None, 'error': None, 'pid': None,
-          'module': None}
+import numpy as np
+import numpy.typing as npt
+
+_STATE: dict[str, Any] = {'tried': False, 'scan': None, 'apply': None, 'error': None,
+                          'pid': None, 'module': None}
 _THREAD_LOCK = threading.Lock()
 
 #: Below this many rows a kernel runs on one thread (starting threads costs more).
@@ -45,98 +48,19 @@ MIN_VECTOR_ROWS = 256
 MIN_APPLY_SAMPLES = 4096
 
 
-#: Windows up to this length get their midmeans from a comparator network, longer ones
-#: from a quickselect (a network grows as W log^2 W).
-MAX_NETWORK_WINDOW = 1024
-
-
-def lanes_for(w):
-    """Return how many window-axes the kernel lays side by side for windows of ``w``.
-
-    A multiple of 3 (whole windows): 32 to 64 windows, the block (``w x lanes`` float64)
-    about 30 kB at ``W = 40``, in the first-level data cache (48 kB here) for the sums and
-    the comparator network; longer windows keep 32 (fewer lanes made each comparator's
-    loop too short to pay for itself: measured at ``W = 200``).
-    """
-    return 3 * max(32, min(64, 1280 // max(int(w), 1)))
-
-
-def midmean_network(w):
-    """Return comparators ``(i, j)``, i < j, that split ``w`` values into the midmean's groups.
-
-    Applied in order (``x[i], x[j] = min, max``), positions ``0 .. w//4 - 1`` end up holding
-    the ``w//4`` smallest values, ``w - w//4 ..`` the largest (in no particular order) and
-    the middle the central half, sorted (so that its sum, in order, is the numpy
-    reference's bit for bit). The shorter of two of Batcher's sorting networks (the
-    odd-even merge sort for the next power of two, less the comparators that touch padding:
-    +inf beyond ``w`` never moves; and the merge exchange for ``w`` itself, Knuth's
-    algorithm 5.2.2M), less, from the end backwards, the comparators within the lowest or
-    the highest group whose outputs are not read again.
-    """
-    return min((_pruned(net, w) for net in (_odd_even_merge(w), _merge_exchange(w))), key=len)
-
-
-def _odd_even_merge(w):
-    n = 1
-    while n < w:
-        n *= 2
-    net = []
-    p = 1
-    while p < n:
-        k = p
-        while k >= 1:
-            for j in range(k % p, n - k, 2 * k):
-                for i in range(min(k, n - j - k)):
-                    if (i + j) // (p * 2) == (i + j + k) // (p * 2) and i + j + k < w:
-                        net.append((i + j, i + j + k))
-            k //= 2
-        p *= 2
-    return net
-
-
-def _merge_exchange(w):
-    t = max(1, (w - 1).bit_length())
-    net = []
-    p = 1 << (t - 1)
-    while p > 0:
-        q, r, d = 1 << (t - 1), 0, p
-        while True:
-            net.extend((i, i + d) for i in range(w - d) if i & p == r)
-            if q == p:
-                break
-            d, q, r = q - p, q >> 1, p
-        p >>= 1
-    return net
-
-
-def _pruned(net, w):
-    cut = w // 4
-
-    def group(t):
-        return 0 if t < cut else (1 if t < w - cut else 2)
-
-    kept, touched = [], set()
-    for i, j in reversed(net):
-        if group(i) == group(j) != 1 and i not in touched and j not in touched:
-            continue
-        kept.append((i, j))
-        touched.update((i, j))
-    return kept[::-1]
-
-
-def supports(dtype):
+def supports(dtype: npt.DTypeLike) -> bool:
     """Return True if the kernels take arrays of ``dtype`` (native ints and float32/64)."""
     dtype = np.dtype(dtype)
     return dtype.isnative and (dtype.kind in 'iu' or dtype in (np.float32, np.float64))
 
 
-def wanted():
+def wanted() -> bool:
     """Return True unless ``ACCEL_SELFCAL_KERNEL`` asks for the numpy reference."""
     return os.environ.get('ACCEL_SELFCAL_KERNEL', 'auto').strip().lower() not in (
         'numpy', 'off', '0', 'none')
 
 
-def threads():
+def threads() -> int:
     """Return the number of threads a large kernel call uses now (1 without numba)."""
     if not wanted():
         return 1
@@ -190,7 +114,7 @@ def _load():
     _STATE['scan'], _STATE['apply'], _STATE['module'] = scan, apply, nk
 
 
-def compiled(rows=None):
+def compiled(rows: Optional[int] = None) -> Any:
     """Return the numba kernel module (for ``rows`` >= ``MIN_VECTOR_ROWS``), else None.
 
     The estimator's per-vector steps (``gravity.direction_bin``, ``BinSet.add_many``,
@@ -203,7 +127,7 @@ def compiled(rows=None):
     return _STATE['module']
 
 
-def row_norms(g):
+def row_norms(g: npt.ArrayLike) -> npt.NDArray[np.float64]:
     """Return ``np.linalg.norm(g, axis=1)`` of an (N, 3) array (compiled when long)."""
     g = np.asarray(g)
     nk = compiled(g.shape[0]) if (g.ndim == 2 and g.shape[1] == 3 and g.dtype.isnative
@@ -215,7 +139,7 @@ def row_norms(g):
     return out
 
 
-def scan_kernel():
+def scan_kernel() -> Optional[Callable[..., Any]]:
     """Return the compiled window scan, or None (numba absent or not wanted)."""
     if not wanted():
         return None
@@ -223,7 +147,7 @@ def scan_kernel():
     return _STATE['scan']
 
 
-def apply_kernel():
+def apply_kernel() -> Optional[Callable[..., Any]]:
     """Return the compiled affine apply, or None (numba absent or not wanted)."""
     if not wanted():
         return None
@@ -231,7 +155,7 @@ def apply_kernel():
     return _STATE['apply']
 
 
-def status():
+def status() -> str:
     """Return ``'numba <version>'`` when the kernels are in use, else why not."""
     if not wanted():
         return 'numpy (ACCEL_SELFCAL_KERNEL)'

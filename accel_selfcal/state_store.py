@@ -20,8 +20,15 @@ Sharing and odd paths (docs/faults.md):
   the process, so a second calibrator given the same file refuses to start
   (:class:`StateLocked`) instead of overwriting the first one's state; under the lock,
   temporary files a killed save left (``.<file>.*.tmp``) are removed.
-- A symlinked state file is written through: the link's target is replaced, the link
-  stays.
+- A symlinked state file is written through (the link's target is replaced, the link
+  stays) only when the link is this user's (or root's); the lock file is opened with
+  ``O_NOFOLLOW`` and must be this user's regular file; a state file, its lock or a
+  symlink owned by another user is refused (:class:`StateUnusable`), never read as this
+  node's state nor written through; temporary files are made with ``O_EXCL``
+  (``mkstemp``), so nothing planted in a shared folder can redirect a write. The default
+  folder is created private (0700).
+- The payload names the node it belongs to; :meth:`StateStore.check_owner` refuses a
+  file saved by another node (two nodes given one ``state_file``).
 - A path that exists but is not a regular file (a device node, a folder, a FIFO) is
   refused and left alone, never renamed; so is a state file that cannot be used and
   cannot be moved aside (:class:`StateUnusable`, the caller's start-up error).
@@ -55,10 +62,12 @@ STATE_VERSION = 1
 
 
 def default_state_path(node_name, environ=None):
-    """Return the default state file: ``$ROS_HOME/accel_selfcal/<node>_state.json``.
+    """Return the default state file: ``$ROS_HOME/accel_selfcal/<ns>/<node>_state.json``.
 
-    ``ROS_HOME`` defaults to ``~/.ros`` as in ROS 2. A namespaced node name
-    (``/robot/accel_calibrator``) is flattened to ``robot_accel_calibrator``.
+    ``ROS_HOME`` defaults to ``~/.ros`` as in ROS 2. Each namespace level of a namespaced
+    node name is a folder: ``/robot/accel_calibrator`` is
+    ``robot/accel_calibrator_state.json``, so two names never share a file (``/a/b`` and
+    ``/a_b`` did when the levels were joined by ``_``; :func:`adopt_legacy`).
 
     Parameters
     ----------
@@ -72,11 +81,74 @@ def default_state_path(node_name, environ=None):
     pathlib.Path
         The path (not created).
     """
+    parts = [part for part in str(node_name).split('/') if part] or ['calibrator']
+    # One folder per namespace level, so the mapping is one to one (/a/b and /a_b differ)
+    return _state_root(environ).joinpath(*parts[:-1], f'{parts[-1]}_state.json')
+
+
+def _state_root(environ):
     env = os.environ if environ is None else environ
     ros_home = env.get('ROS_HOME') or os.path.join(
         env.get('HOME') or os.path.expanduser('~'), '.ros')
+    return pathlib.Path(ros_home) / 'accel_selfcal'
+
+
+def legacy_state_path(node_name, environ=None):
+    """Return the default state file of earlier versions: the namespace flattened.
+
+    ``/robot/accel_calibrator`` was ``robot_accel_calibrator_state.json`` (so ``/a/b`` and
+    ``/a_b`` shared one file). :func:`adopt_legacy` moves such a file to
+    :func:`default_state_path` when its payload names the node.
+    """
     stem = '_'.join(part for part in str(node_name).split('/') if part) or 'calibrator'
-    return pathlib.Path(ros_home) / 'accel_selfcal' / f'{stem}_state.json'
+    return _state_root(environ) / f'{stem}_state.json'
+
+
+def adopt_legacy(node_name, environ=None):
+    """Move the node's pre-0.x default state file to the new default path; return it or None.
+
+    Only when the new file does not exist, the old one differs from it and the old
+    payload's ``node`` is ``node_name`` (a flattened name two namespaces shared is moved
+    for the one that saved it, never for the other).
+    """
+    new, old = default_state_path(node_name, environ), legacy_state_path(node_name, environ)
+    if new == old or new.exists() or not old.is_file():
+        return None
+    try:
+        payload = StateStore(old).read()
+    except StateError:
+        return None
+    if not payload or payload.get('node') != str(node_name):
+        return None
+    _private_mkdir(new.parent)
+    os.replace(old, new)
+    return new
+
+
+def _private_mkdir(folder):
+    """Create ``folder`` (and its parents) with the last levels private (0700)."""
+    folder = pathlib.Path(folder)
+    missing = []
+    while not folder.exists() and folder != folder.parent:
+        missing.append(folder)
+        folder = folder.parent
+    for level in reversed(missing):
+        try:
+            os.mkdir(level, 0o700)
+        except FileExistsError:
+            pass
+
+
+def _trusted_uid(uid):
+    return uid in (os.geteuid(), 0)
+
+
+def _refuse_foreign(path, info, what):
+    """Raise StateUnusable when ``info`` (a stat) is not this user's."""
+    if info.st_uid != os.geteuid():
+        raise StateUnusable(f'{path}: the {what} belongs to uid {info.st_uid}, not this user '
+                            f'({os.geteuid()}); it is never read or written through (remove '
+                            f'it, or give state_file a folder of your own)')
 
 
 def _check_finite(value, where='payload'):
@@ -121,10 +193,28 @@ class StateStore:
 
     @property
     def target(self):
-        """Return the file actually written: the path, or a symlink's final target."""
-        if self.path.is_symlink():
-            return pathlib.Path(os.path.realpath(self.path))
-        return self.path
+        """Return the file actually written: the path, or a symlink's final target.
+
+        Raises
+        ------
+        StateUnusable
+            When a link on the way belongs to another user (it could point anywhere).
+        """
+        path, hops = self.path, 0
+        while True:
+            try:
+                info = os.lstat(path)
+            except OSError:
+                return path
+            if not stat.S_ISLNK(info.st_mode):
+                return path
+            if not _trusted_uid(info.st_uid):
+                raise StateUnusable(f'{path} is a symlink of uid {info.st_uid}, not this '
+                                    f'user\'s: never followed (remove it)')
+            hops += 1
+            if hops > 16:
+                raise StateUnusable(f'{self.path}: too many levels of symlinks')
+            path = pathlib.Path(os.path.join(path.parent, os.readlink(path)))
 
     def check_kind(self):
         """Raise StateUnusable when the path exists but is not a regular file.
@@ -132,8 +222,9 @@ class StateStore:
         A device node, a folder or a FIFO is never read, written or moved aside; a path
         under a regular file (``file.txt/state.json``) cannot be created.
         """
+        target = self.target
         try:
-            info = os.stat(self.path)
+            info = os.stat(target)
         except FileNotFoundError:
             return
         except NotADirectoryError:
@@ -145,6 +236,7 @@ class StateStore:
             kind = 'a folder' if stat.S_ISDIR(info.st_mode) else 'not a regular file'
             raise StateUnusable(f'{self.path} is {kind} (a device node, folder or FIFO is '
                                 f'never used or moved aside); give state_file a file path')
+        _refuse_foreign(target, info, 'state file')
 
     # -- the lock ------------------------------------------------------------------------
     def lock(self):
@@ -170,7 +262,9 @@ class StateStore:
         self.check_kind()
         target = self.target
         try:
-            target.parent.mkdir(parents=True, exist_ok=True)
+            _private_mkdir(target.parent)
+            if not target.parent.is_dir():
+                raise FileExistsError(target.parent)
         except FileExistsError:
             raise StateUnusable(f'{target.parent} exists and is not a folder') from None
         except NotADirectoryError:
@@ -182,9 +276,23 @@ class StateStore:
             raise StateUnusable(f'cannot create {target.parent}: {exc}') from None
         lock_path = target.with_name(target.name + '.lock')
         try:
-            fd = os.open(lock_path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
-        except OSError:
+            # never through a symlink (one planted in a shared folder would have its
+            # target truncated), and only this user's file
+            fd = os.open(lock_path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC | os.O_NOFOLLOW,
+                         0o600)
+        except OSError as exc:
+            if exc.errno == errno.ELOOP:
+                raise StateUnusable(f'{lock_path} is a symlink: a lock file is never '
+                                    f'followed (remove it)') from None
             return False
+        info = os.fstat(fd)
+        try:
+            if not stat.S_ISREG(info.st_mode):
+                raise StateUnusable(f'{lock_path} is not a regular file (remove it)')
+            _refuse_foreign(lock_path, info, 'lock file')
+        except StateUnusable:
+            os.close(fd)
+            raise
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError as exc:
@@ -257,9 +365,9 @@ class StateStore:
             text = json.dumps(envelope, allow_nan=False, sort_keys=True)
         except (TypeError, ValueError) as exc:
             raise StateError(f'payload is not JSON-ready: {exc}') from None
-        target = self.target   # a symlink is written through, never replaced
+        target = self.target   # this user's symlink is written through, never replaced
         directory = target.parent
-        directory.mkdir(parents=True, exist_ok=True)
+        _private_mkdir(directory)
         fd, tmp_name = tempfile.mkstemp(prefix=f'.{target.name}.', suffix='.tmp',
                                         dir=directory)
         try:
@@ -287,12 +395,26 @@ class StateStore:
             If the path is not a regular file (nothing is read from a device node).
         """
         self.check_kind()
+        target = self.target
         try:
-            text = self.path.read_text(encoding='utf-8')
+            fd = os.open(target, os.O_RDONLY | os.O_CLOEXEC | os.O_NOFOLLOW)
         except FileNotFoundError:
             return None
+        except OSError as exc:
+            if exc.errno == errno.ELOOP:   # replaced by a link since check_kind
+                raise StateUnusable(f'{target} became a symlink: not read') from None
+            raise StateError(f'cannot read {self.path}: {exc}') from None
+        try:
+            info = os.fstat(fd)
+            if not stat.S_ISREG(info.st_mode):
+                raise StateUnusable(f'{self.path} is not a regular file')
+            _refuse_foreign(target, info, 'state file')
+            with os.fdopen(os.dup(fd), 'rb') as handle:
+                text = handle.read().decode('utf-8')
         except (OSError, UnicodeDecodeError) as exc:
             raise StateError(f'cannot read {self.path}: {exc}') from None
+        finally:
+            os.close(fd)
         try:
             envelope = json.loads(text)
         except ValueError as exc:
@@ -306,6 +428,18 @@ class StateStore:
         if not isinstance(payload, dict):
             raise StateError(f'{self.path} has no payload')
         return payload
+
+    def check_owner(self, payload, node):
+        """Raise StateUnusable when ``payload`` was saved by a node other than ``node``.
+
+        The file is left alone (it is the other node's calibration; starting fresh here
+        would overwrite it at the first save). A payload without ``node`` passes.
+        """
+        saved = payload.get('node') if isinstance(payload, dict) else None
+        if saved is not None and saved != node:
+            self.unlock()
+            raise StateUnusable(f'{self.path} holds the calibration of {saved}, not {node}: '
+                                f'give each calibrator its own state_file')
 
     def load(self):
         """Return the stored payload; None when absent or (after quarantine) unreadable.
@@ -365,14 +499,38 @@ def write_text_atomic(path, text):
 
     A reader sees the old file or the new one, never a part (result rows, summaries,
     params files; the state file itself goes through :class:`StateStore`).
+
+    The temporary file is created with ``O_EXCL`` (``mkstemp``, mode 0600 then the
+    umask's): nothing planted in a shared folder (a symlink at a guessed name) can
+    redirect the write; ``path`` itself is replaced, never written through.
     """
     path = pathlib.Path(path)
-    tmp = path.with_name(f'.{path.name}.tmp{os.getpid()}')
-    with open(tmp, 'w') as handle:
-        handle.write(text)
-        handle.flush()
-        os.fsync(handle.fileno())
-    os.replace(tmp, path)
+    fd, tmp = tempfile.mkstemp(prefix=f'.{path.name}.', suffix='.tmp', dir=path.parent)
+    try:
+        os.fchmod(fd, 0o666 & ~_umask())
+        with os.fdopen(fd, 'w') as handle:
+            handle.write(text)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+def _umask():
+    """Return the process's umask without changing it (Linux /proc; else 0o022)."""
+    try:
+        with open('/proc/self/status') as handle:
+            for line in handle:
+                if line.startswith('Umask:'):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    return 0o022
 
 
 def _fsync_dir(directory):

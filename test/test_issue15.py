@@ -63,7 +63,9 @@ def test_2_second_calibrator_on_the_same_state_file_refuses(ros_context, tmp_pat
             CalibratorNode(context=ros_context, parameter_overrides=over, namespace='b')
     finally:
         first.destroy_node()
-    again = CalibratorNode(context=ros_context, parameter_overrides=over, namespace='b')
+    # the lock is freed with the node (the file is /a's: another node may not take it,
+    # test_issue26.py test_4_state_of_another_node_is_refused_and_left_alone)
+    again = CalibratorNode(context=ros_context, parameter_overrides=over, namespace='a')
     again.destroy_node()
 
 

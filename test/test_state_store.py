@@ -96,4 +96,4 @@ def test_default_state_path():
     assert default_state_path('accel_calibrator', env) == \
         pathlib.Path('/r/accel_selfcal/accel_calibrator_state.json')
     assert default_state_path('/robot/accel_calibrator', {'HOME': '/h'}) == \
-        pathlib.Path('/h/.ros/accel_selfcal/robot_accel_calibrator_state.json')
+        pathlib.Path('/h/.ros/accel_selfcal/robot/accel_calibrator_state.json')

@@ -38,15 +38,19 @@ from accel_selfcal.ros.diagnostics import (DIAGNOSTICS_TOPIC, ERROR, format_valu
                                            OK, status_message, status_prefix, status_tuple,
                                            WARN)
 from accel_selfcal.ros.health import KindThrottle, LossCounter
-from accel_selfcal.state_store import default_state_path, StateStore
+from accel_selfcal.ros.name_claim import claim_name
+from accel_selfcal.state_store import adopt_legacy, default_state_path, StateStore
 
 NODE_NAME = 'accel_calibrator'
 
 #: What a dropped or suspicious input sample is counted as (diagnostics keys).
 DROP_KINDS = ('non_finite', 'out_of_range', 'frame_id', 'repeated_stamp', 'backwards_stamp',
-              'malformed', 'pipeline_error', 'non_finite_output')
+              'malformed', 'pipeline_error', 'non_finite_output', 'future_stamp')
 #: Events that are counted but do not drop the sample.
-EVENT_KINDS = ('gap', 'clock_reset')
+EVENT_KINDS = ('gap', 'clock_reset', 'clock_jump')
+#: A stamp further ahead of this node's clock is from the far future: dropped, never
+#: published (clocks of two hosts may differ; by a minute they are not synchronised).
+FUTURE_STAMP_S = 60.0
 
 #: Runtime-tunable parameters and the pipeline setter each one goes to.
 _TUNABLE = {'window_size': 'set_window_size', 'threshold': 'set_threshold',
@@ -342,13 +346,17 @@ class CalibratorNode(Node):
         self._sanity_ref = self._profile.prior
         check_plausible(self._prior, self._sanity_ref, 'prior from parameters')
         self._fq_name = self.get_fully_qualified_name()
+        if not p['state_file']:
+            adopt_legacy(self._fq_name)
         self._store = StateStore(p['state_file'] or default_state_path(self._fq_name))
         self._lock_state()
+        self._claim = self._claim_name()
         self._loss = LossCounter(self._expected_hz)
         #: A stamp step in (0, _quiet_ns] is on time: no loss, no gap, nothing to check.
         self._quiet_ns = min(self._loss.quiet_ns, self._gap_ns)
         self._throttle = KindThrottle(5.0)
         self._lost_mark = 0
+        self._last_arrival = time.monotonic()
         self._save_error = None
         self._saves = 0
         self._save_failures = 0
@@ -435,8 +443,24 @@ class CalibratorNode(Node):
             self.get_logger().info(f'removed {len(self._store.removed_tmp)} temporary '
                                    f'file(s) of interrupted saves')
 
+    def _claim_name(self):
+        """Claim this node's name on the host (NameInUse: another process runs it)."""
+        if getattr(self.context, 'accel_selfcal_isolated', False):
+            return None   # nothing outside this process reaches its nodes
+        try:
+            return claim_name('calibrator', self._fq_name, self.context.get_domain_id())
+        except StateError:
+            self._store.unlock()
+            raise
+
     def _restore(self):
         payload = self._store.load()
+        try:
+            self._store.check_owner(payload, self._fq_name)   # never another node's state
+        except StateError:
+            if self._claim is not None:
+                self._claim.close()
+            raise
         if self._store.last_problem:
             self.get_logger().warning(f'state file unusable, starting fresh: '
                                       f'{self._store.last_problem}')
@@ -510,7 +534,8 @@ class CalibratorNode(Node):
         t = sec * 1_000_000_000 + nanosec
         last = self._last_t
         if (last is None or not 0 < t - last <= self._quiet_ns
-                or self._probe is not None) and not self._stamp_ok(t, last):
+                or self._probe is not None or self._loss.learning) \
+                and not self._stamp_ok(t, last):
             return
         try:
             gx, gy, gz, active = self._pipeline.process_xyz(x, y, z)
@@ -523,6 +548,7 @@ class CalibratorNode(Node):
         if not (math.isfinite(gx) and math.isfinite(gy) and math.isfinite(gz)):
             return self._drop('non_finite_output', f'calibrated ({gx}, {gy}, {gz})')
         self._last_t = t
+        self._last_arrival = time.monotonic()
         self._pub_cal.publish(b''.join((data[:lay.acc], lay.cdr.vec3.pack(gx, gy, gz),
                                         self._cov_blob(lay, data))))
         self._pub_active.publish(_TRUE_CDR if active else _FALSE_CDR)
@@ -570,10 +596,19 @@ class CalibratorNode(Node):
     def _stamp_ok(self, t, last):
         """Check a stamp beyond an on-time step: drops, gaps, losses, the rate probe.
 
-        Returns False when the sample was dropped (repeated or backwards stamp).
+        Returns False when the sample was dropped (repeated, backwards or future stamp).
+        The loss counter measures the rate from these steps while it learns (it learns
+        again once a diagnostics period), so losses count at the rate of the stamps.
         """
+        now = self.get_clock().now().nanoseconds
+        if now > 0 and t > now + FUTURE_STAMP_S * 1e9:
+            self._drop('future_stamp', f'stamp {t} ns is {(t - now) / 1e9:.3g} s ahead of '
+                                       f'the clock')
+            return False
         if last is not None:
             dt = t - last
+            if self._loss.learning and self._loss.learn(dt):
+                self._quiet_ns = min(self._loss.quiet_ns, self._gap_ns)
             if dt <= 0:
                 if dt == 0:
                     self._drop('repeated_stamp', f'stamp {t} ns seen before')
@@ -582,11 +617,13 @@ class CalibratorNode(Node):
                     self._drop('backwards_stamp', f'stamp {t} ns, {-dt} ns back')
                     return False
                 self._event('clock_reset', f'stamps jumped back by {-dt / 1e9:.3f} s')
-            elif dt > self._gap_ns:
-                self._loss.step(dt)
-                self._event('gap', f'{dt / 1e9:.3f} s without samples')
             else:
-                self._loss.step(dt)
+                jumps = self._loss.jumps
+                self._loss.step(dt, time.monotonic() - self._last_arrival)
+                if self._loss.jumps > jumps:
+                    self._event('clock_jump', f'stamps jumped ahead by {dt / 1e9:.3f} s')
+                elif dt > self._gap_ns:
+                    self._event('gap', f'{dt / 1e9:.3f} s without samples')
         if self._probe is not None:
             self._probe_rate(t)
         return True
@@ -800,6 +837,8 @@ class CalibratorNode(Node):
         """Save the state, release its lock, then destroy the node."""
         self._save_logged()
         self._store.unlock()
+        if self._claim is not None:
+            self._claim.close()
         return super().destroy_node()
 
     # -- diagnostics ---------------------------------------------------------------------
@@ -850,6 +889,7 @@ class CalibratorNode(Node):
         changed. ``messages`` False: as ``diagnostics.status_tuple`` tuples (what
         ``diagnostics.encode_array`` serializes), no DiagnosticStatus built.
         """
+        self._loss.relearn()   # the loss counter measures the stamps' rate again
         now = time.monotonic()
         t0, received0, dropped0 = self._diag_mark
         dropped = sum(self._counts[k] for k in DROP_KINDS)

@@ -29,6 +29,7 @@ def private_context(isolated=True, signal_handlers=True):
         ctx = rclpy.Context()
         options = SignalHandlerOptions.ALL if signal_handlers else SignalHandlerOptions.NO
         rclpy.init(context=ctx, signal_handler_options=options)
+        ctx.accel_selfcal_isolated = bool(isolated)   # nodes on it claim no host-wide name
     finally:
         if before is None:
             os.environ.pop(_DISCOVERY, None)

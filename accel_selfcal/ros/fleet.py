@@ -329,8 +329,11 @@ class Fleet:
         self.drivers = {}
         self.failed = {}
         log = rclpy.logging.get_logger('fleet')
+        from accel_selfcal.core.errors import StateError
+        # StateError: the sensor's state is locked, foreign or unusable, or its name runs
+        # elsewhere: that sensor is left out, the others start
         bad = (ValueError, TypeError, InvalidParameterTypeException,
-               InvalidParameterValueException)
+               InvalidParameterValueException, StateError)
         for spec in sensors:
             try:
                 if spec.driver is not None:
@@ -350,7 +353,8 @@ class Fleet:
                     self.destroy()
                     raise
                 self.failed[spec.namespace] = str(exc)
-                log.error(f'sensor {spec.namespace} not started: bad parameters: {exc}')
+                why = 'state' if isinstance(exc, StateError) else 'bad parameters'
+                log.error(f'sensor {spec.namespace} not started: {why}: {exc}')
         self._log = log
         #: CPU seconds (this thread's) spent in :meth:`publish_diagnostics`, and its calls.
         self.diagnostics_cpu_s = 0.0

@@ -31,30 +31,92 @@ class KindThrottle:
         return True
 
 
-class LossCounter:
-    """Samples lost upstream, estimated from the stamps and the expected rate.
+#: Stamp steps per rate measurement of :class:`LossCounter` (the median of them).
+LEARN_STEPS = 16
+#: Measurements whose median is the period in force (a burst of one second is outvoted).
+LEARN_MEMORY = 5
+#: A forward stamp step longer than the time since the previous sample arrived plus this
+#: is a jump of the sender's clock, not samples lost (no queue holds a sample this long).
+MAX_LATENCY_S = 10.0
 
-    Each stamp step ``dt`` longer than 1.5 nominal periods counts ``round(dt / period) -
-    1`` samples lost (a gap's samples included: they never arrived either). Steps back
-    (a clock reset) count nothing. Stamp jitter above half a period can over-count by one.
+
+class LossCounter:
+    """Samples lost upstream, estimated from the stamps and the rate measured from them.
+
+    Each stamp step ``dt`` longer than 1.5 periods counts ``round(dt / period) - 1``
+    samples lost (a gap's samples included: they never arrived either). The period is
+    the median step of the last :data:`LEARN_MEMORY` measurements of
+    :data:`LEARN_STEPS` steps each (the expected rate until the first): a stream at 2 kHz
+    under a 20 Hz profile is counted at 2 kHz. The owner feeds steps to :meth:`learn`
+    while :attr:`learning` and calls :meth:`relearn` now and then (the calibrator: once
+    a diagnostics period). Steps back (a clock reset) count nothing, and a step forward
+    longer than the wall time since the previous arrival plus :data:`MAX_LATENCY_S` (a
+    clock jump, or one stamp from the far future) counts only what the wall time allows.
+    Stamp jitter above half a period can over-count by one.
 
     >>> loss = LossCounter(20.0)
     >>> [loss.step(int(dt * 1e9)) for dt in (0.05, 0.06, 0.1, 0.5)]
     [0, 0, 1, 9]
     >>> loss.lost
     10
+    >>> loss.step(2**31 * 10**9, wall_dt_s=0.05)   # 68 years ahead, 50 ms after the last
+    0
     """
 
     def __init__(self, expected_hz):
-        self.period_ns = 1e9 / float(expected_hz)
+        self._set_period(1e9 / float(expected_hz))
+        self.lost = 0
+        #: Forward steps taken for clock jumps (not counted as losses).
+        self.jumps = 0
+        #: True while steps are collected for a rate measurement.
+        self.learning = True
+        self._steps = []
+        self._medians = []
+
+    def _set_period(self, period_ns):
+        self.period_ns = float(period_ns)
         #: The longest step that loses nothing (1.5 periods).
         self.quiet_ns = 1.5 * self.period_ns
-        self.lost = 0
 
-    def step(self, dt_ns):
-        """Return how many samples a stamp difference of dt_ns says were lost; add them up."""
+    @property
+    def rate_hz(self):
+        """Return the rate in force (measured, or the expected one before)."""
+        return 1e9 / self.period_ns
+
+    def learn(self, dt_ns):
+        """Take one stamp step into the measurement; return True when the period changed."""
+        if dt_ns > 0:
+            self._steps.append(dt_ns)
+        if len(self._steps) < LEARN_STEPS:
+            return False
+        self._steps.sort()
+        self._medians = (self._medians + [self._steps[LEARN_STEPS // 2]])[-LEARN_MEMORY:]
+        self._steps = []
+        self.learning = False
+        period = sorted(self._medians)[len(self._medians) // 2]
+        if period == self.period_ns:
+            return False
+        self._set_period(period)
+        return True
+
+    def relearn(self):
+        """Start the next rate measurement (with the next stamp steps)."""
+        self.learning = True
+
+    def step(self, dt_ns, wall_dt_s=None):
+        """Return how many samples a stamp difference of dt_ns says were lost; add them up.
+
+        ``wall_dt_s``: the wall time since the previous sample arrived (None: unknown);
+        a step beyond it plus :data:`MAX_LATENCY_S` is a clock jump, counted by
+        :attr:`jumps`, and only the samples the wall time could have held count.
+        """
         if dt_ns <= self.quiet_ns:
             return 0
+        if wall_dt_s is not None and dt_ns > (wall_dt_s + MAX_LATENCY_S) * 1e9:
+            self.jumps += 1
+            dt_ns = wall_dt_s * 1e9
+            if dt_ns <= self.quiet_ns:
+                return 0
         missing = int(round(dt_ns / self.period_ns)) - 1
         self.lost += missing
         return missing

@@ -11,12 +11,20 @@ already written and computes only the rest. A recording that cannot be read or
 calibrated gives a row with its reason; the run fails (exit 3) only when every recording
 does.
 
+Isolation (docs/faults.md): each local worker is a process of its own that takes one task
+at a time, so a worker killed by a signal (a crash in a library, the OOM killer) fails
+only the recording it was running (``error_kind: worker``, the signal named), never the
+others, whatever ``--jobs`` (1 included: the parent never runs a recording itself). Workers
+die with the parent (``PR_SET_PDEATHSIG``, and they stop at the end of their pipe), so a
+``kill -9`` of the parent leaves no orphans. A cached row is used only when it is a
+well-formed row of this key, in this user's file, read without following a symlink;
+anything else is computed again.
+
 The summary (docs/cohort.md): ``summary.txt`` (the table also printed), ``cohort.json``
 (one object, ``rows`` one per recording) and ``errors.png`` (the error distribution per
 method). No rclpy here; Dask is imported only for ``--scheduler``.
 """
 import argparse
-import concurrent.futures
 import contextlib
 import glob
 import hashlib
@@ -24,6 +32,8 @@ import io
 import json
 import math
 import os
+import signal
+import stat
 import sys
 import time
 from pathlib import Path
@@ -406,6 +416,8 @@ class Cohort:
         self.settings_key = settings_hash(command, self.settings)
         self.computed = 0
         self.reused = 0
+        #: Cached rows found damaged (not a row of their key): computed again.
+        self.rejected = 0
 
     # -- tasks and rows ---------------------------------------------------------------------
     def tasks(self):
@@ -444,12 +456,16 @@ class Cohort:
         return self.rows_dir / f'{key}.json'
 
     def _load_row(self, key):
-        path = self._row_path(key)
-        try:
-            row = json.loads(path.read_text())
-        except (OSError, ValueError):
+        """Return the cached row of ``key``, or None (absent, or not to be trusted)."""
+        text = _read_own_file(self._row_path(key))
+        if text is None:
             return None
-        if not isinstance(row, dict) or row.get('key') != key:
+        try:
+            row = json.loads(text, parse_constant=_refuse_constant)
+        except (ValueError, RecursionError):
+            row = None
+        if not valid_row(row, key, self.command):
+            self.rejected += 1
             return None
         return row
 
@@ -470,6 +486,9 @@ class Cohort:
         t0 = time.perf_counter()
         known, todo = self.tasks()
         self.reused = sum(1 for r in known.values() if r.get('cached'))
+        if self.rejected:
+            self.stream.write(f'{self.command} cohort: {self.rejected} cached row(s) in '
+                              f'{self.rows_dir} damaged: computed again\n')
         rows = dict(known)
         label = f'{self.command} cohort'
         with Progress(len(self.paths), label, stream=self.stream,
@@ -497,32 +516,8 @@ class Cohort:
             return
         if self.scheduler:
             yield from self._compute_dask(todo)
-        elif self.jobs == 1:
-            for index, task in todo:
-                yield index, run_one(task)
         else:
-            yield from self._compute_pool(todo)
-
-    def _compute_pool(self, todo):
-        """Yield ``(index, row)`` from local processes (a dead worker: one retry per task)."""
-        attempts = {index: 0 for index, _ in todo}
-        pending = list(todo)
-        while pending:
-            workers = min(self.jobs, len(pending))
-            with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
-                futures = {pool.submit(run_one, task): (index, task)
-                           for index, task in pending}
-                pending = []
-                for future in concurrent.futures.as_completed(futures):
-                    index, task = futures[future]
-                    try:
-                        yield index, future.result()
-                    except concurrent.futures.process.BrokenProcessPool as exc:
-                        attempts[index] += 1
-                        if attempts[index] >= 2:
-                            yield index, _worker_row(task, exc)
-                        else:
-                            pending.append((index, task))
+            yield from compute_isolated(todo, self.jobs)
 
     def _compute_dask(self, todo):
         """Yield ``(index, row)`` from a Dask distributed cluster (``run_one`` on its workers)."""
@@ -603,13 +598,133 @@ def local_cluster(workers=2):
 
 
 def _worker_row(task, exc):
+    return _dead_worker_row(task, f'the worker process died: {type(exc).__name__}: {exc}')
+
+
+def _dead_worker_row(task, reason):
     row = {'recording': task['path'], 'name': _name(task['path']),
            'content_sha256': task['content_sha256'], 'key': task['key'],
-           'command': task['command'], 'status': 'failed',
-           'error': f'the worker process died: {type(exc).__name__}: {exc}',
+           'command': task['command'], 'status': 'failed', 'error': reason,
            'error_kind': 'worker', 'exit': 1, 'result': None, 'seconds': None}
     row.update(_figures(task['command'], None))
     return row
+
+
+# -- isolated local workers ---------------------------------------------------------------
+def compute_isolated(todo, jobs):
+    """Yield ``(index, row)`` for ``todo`` from ``jobs`` worker processes, one task each.
+
+    A worker that dies (a signal, ``os._exit``) fails only the task it held, with the
+    signal or status in the row's error; a new worker takes the next task. The workers
+    are forked (the modules already imported are shared), ignore SIGINT (the parent
+    stops them), and are killed when the parent dies or this generator is closed.
+    """
+    import multiprocessing
+    from multiprocessing.connection import wait
+
+    try:
+        mp = multiprocessing.get_context('fork')
+    except ValueError:   # no fork (not POSIX): each worker starts its own interpreter
+        mp = multiprocessing.get_context('spawn')
+    pending = list(reversed(todo))
+    busy = {}      # connection -> (process, index, task)
+    idle = []      # (process, connection)
+    try:
+        while pending or busy:
+            while pending and len(busy) < max(1, int(jobs)):
+                if idle:
+                    proc, conn = idle.pop()
+                else:
+                    conn, child = mp.Pipe()
+                    proc = mp.Process(target=_worker_main, args=(child, os.getpid()),
+                                      daemon=True)
+                    proc.start()
+                    child.close()
+                index, task = pending.pop()
+                try:
+                    conn.send(task)
+                except OSError:   # died before it took the task: another one takes it
+                    pending.append((index, task))
+                    _reap(proc, conn)
+                    continue
+                busy[conn] = (proc, index, task)
+            ready = wait(list(busy) + [p.sentinel for p, _, _ in busy.values()])
+            for conn in [c for c in busy if c in ready
+                         or busy[c][0].sentinel in ready]:
+                proc, index, task = busy.pop(conn)
+                row = None
+                try:
+                    if conn.poll():
+                        row = conn.recv()
+                except (EOFError, OSError):
+                    row = None
+                if row is None:
+                    proc.join(5.0)
+                    yield index, _dead_worker_row(task, _death_reason(proc))
+                    _reap(proc, conn)
+                    continue
+                idle.append((proc, conn))
+                yield index, row
+    finally:
+        for proc, conn in idle + [(p, c) for c, (p, _, _) in busy.items()]:
+            _reap(proc, conn)
+
+
+def _worker_main(conn, parent):
+    """A worker: run tasks from ``conn`` until it closes; die with the parent."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _die_with_parent(parent)
+    try:
+        sys.stdout.flush()
+        os.dup2(2, 1)   # whatever a library prints never lands in the parent's --json
+    except OSError:
+        pass
+    while True:
+        try:
+            task = conn.recv()
+        except (EOFError, OSError):
+            os._exit(0)
+        row = run_one(task)
+        try:
+            conn.send(row)
+        except (OSError, ValueError):
+            os._exit(0)
+
+
+def _die_with_parent(parent):
+    """Ask the kernel for SIGKILL when the parent dies (Linux); exit if it already has."""
+    if sys.platform.startswith('linux'):
+        import ctypes
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)    # PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != parent:
+        os._exit(0)
+
+
+def _death_reason(proc):
+    code = proc.exitcode
+    if code is not None and code < 0:
+        try:
+            name = signal.Signals(-code).name
+        except ValueError:
+            name = f'signal {-code}'
+        return (f'the worker process running this recording was killed by {name} '
+                f'(the recording was not read; the other recordings are not affected)')
+    return (f'the worker process running this recording exited with status {code} '
+            f'before it gave a row')
+
+
+def _reap(proc, conn):
+    try:
+        conn.close()
+    except OSError:
+        pass
+    if proc.is_alive():
+        proc.kill()
+    proc.join(5.0)
 
 
 def _stats(values):
@@ -620,6 +735,66 @@ def _stats(values):
         return {'n': 0, 'mean': None, 'median': None, 'p90': None, 'max': None}
     return {'n': int(arr.size), 'mean': float(arr.mean()), 'median': float(np.median(arr)),
             'p90': float(np.percentile(arr, 90)), 'max': float(arr.max())}
+
+
+def _refuse_constant(name):
+    raise ValueError(f'{name} in a cached row')
+
+
+def _finite_or_none(value):
+    return value is None or (isinstance(value, (int, float)) and not isinstance(value, bool)
+                             and math.isfinite(value))
+
+
+def valid_row(row, key, command):
+    """Return whether ``row`` is a well-formed row of ``key`` (a cached row is checked).
+
+    Every field the summary and the table read has its type: ``status`` ok or failed,
+    ``errors_g`` a dict of finite numbers (or None), ``samples`` an integer or None,
+    ``duration_s`` finite or None, ``error`` and ``error_kind`` text or None, an ok
+    row's ``result`` an object; no NaN or infinity anywhere (the reader refused those).
+    """
+    if not isinstance(row, dict) or row.get('key') != key:
+        return False
+    if row.get('command', command) != command or row.get('status') not in ('ok', 'failed'):
+        return False
+    errors = row.get('errors_g')
+    if not isinstance(errors, dict) or not all(
+            isinstance(m, str) and _finite_or_none(v) for m, v in errors.items()):
+        return False
+    samples = row.get('samples')
+    if samples is not None and (not isinstance(samples, int) or isinstance(samples, bool)):
+        return False
+    if not _finite_or_none(row.get('duration_s')) or not _finite_or_none(row.get('seconds')):
+        return False
+    for field in ('error', 'error_kind'):
+        if row.get(field) is not None and not isinstance(row[field], str):
+            return False
+    if row['status'] == 'ok' and not isinstance(row.get('result'), dict):
+        return False
+    if row['status'] == 'failed' and not isinstance(row.get('error_kind'), str):
+        return False
+    method_errors = row.get('method_errors')
+    return method_errors is None or isinstance(method_errors, dict)
+
+
+def _read_own_file(path):
+    """Return a file's text when it is this user's regular file (no symlink), else None."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC | os.O_NOFOLLOW)
+    except OSError:
+        return None
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode) or info.st_uid != os.geteuid() \
+                or info.st_size > 64 << 20:
+            return None
+        with os.fdopen(os.dup(fd), 'rb') as handle:
+            return handle.read().decode('utf-8')
+    except (OSError, UnicodeDecodeError):
+        return None
+    finally:
+        os.close(fd)
 
 
 def _jsonable(value):

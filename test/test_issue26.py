@@ -280,3 +280,79 @@ def test_13_isolated_contexts_claim_nothing(tmp_path):
     finally:
         for c in ctxs:
             c.try_shutdown()
+
+
+# -- item 14: a bag's metadata records are covered by a CRC -------------------------------
+@pytest.fixture(scope='module')
+def small_bag(tmp_path_factory):
+    from accel_selfcal.bag import write_recording
+    from accel_selfcal.sim.scenarios import simulate
+    root = tmp_path_factory.mktemp('bag14')
+    write_recording(root / 'b', simulate('showcase', seed=1, duration=30.0))
+    return root / 'b'
+
+
+def test_14_one_byte_of_true_calibration_changed_is_an_error(small_bag, tmp_path):
+    import shutil
+    from accel_selfcal.bag.reader import read_recording
+    from accel_selfcal.bag.schema import BagError
+    bag = tmp_path / 'b'
+    shutil.copytree(small_bag, bag)
+    mcap = bag / 'b.mcap'
+    data = bytearray(mcap.read_bytes())
+    truth = read_recording(bag).true_calibration
+    text = f'{truth.offset[0]:.2f}'[:5].encode()
+    at = data.find(text, data.find(b'true_calibration'))
+    assert at > 0
+    data[at + 1] = ord('5') if data[at + 1] != ord('5') else ord('6')
+    mcap.write_bytes(bytes(data))
+    with pytest.raises(BagError, match='CRC'):
+        read_recording(bag)
+    proc = subprocess.run([sys.executable, '-m', 'accel_selfcal', 'evaluate', str(bag),
+                           '--json'], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2 and 'CRC' in json.loads(proc.stdout)['error']
+    assert len(proc.stderr.strip().splitlines()) == 1 and 'CRC' in proc.stderr
+
+
+def test_14_random_flips_in_the_metadata_never_drop_the_truth_silently(small_bag, tmp_path):
+    import shutil
+    from accel_selfcal.bag.reader import read_recording
+    from accel_selfcal.bag.schema import BagError
+    truth = read_recording(small_bag).true_calibration
+    data = (small_bag / 'b.mcap').read_bytes()
+    lo = data.find(b'accel_selfcal.recording') - 64
+    hi = data.find(b'true_calibration') + 400
+    rng = np.random.default_rng(14)
+    outcomes = {'error': 0, 'same': 0}
+    for k in range(100):
+        bag = tmp_path / f'b{k}'
+        shutil.copytree(small_bag, bag)
+        flipped = bytearray(data)
+        flipped[int(rng.integers(lo, hi))] ^= 1 << int(rng.integers(8))
+        (bag / 'b.mcap').write_bytes(bytes(flipped))
+        try:
+            got = read_recording(bag).true_calibration
+        except BagError:
+            outcomes['error'] += 1
+        else:
+            assert got is not None and np.array_equal(got.offset, truth.offset)
+            outcomes['same'] += 1
+        shutil.rmtree(bag)
+    assert outcomes['error'] >= 95
+
+
+def test_14_unreadable_true_calibration_without_crc_is_an_error(small_bag, tmp_path):
+    from accel_selfcal.bag.reader import _assemble  # noqa: F401 - the path under test
+    from accel_selfcal.bag import reader
+    from accel_selfcal.bag.schema import BagError, RECORDING_RECORD
+    records = reader.read_metadata_records(small_bag)
+    records[RECORDING_RECORD]['true_calibration'] = '{"offset": [1, 2'
+    real = reader.read_metadata_records
+    try:
+        reader.read_metadata_records = lambda path: records
+        reader.check_mcap_crcs, saved = (lambda file: None), reader.check_mcap_crcs
+        with pytest.raises(BagError, match='true_calibration'):
+            reader.read_recording(small_bag)
+    finally:
+        reader.read_metadata_records = real
+        reader.check_mcap_crcs = saved

@@ -7,6 +7,7 @@ through rosbags' deserializer. A bare .mcap that rosbags cannot open (another re
 file) is read with the mcap library, which also reads the MCAP metadata records.
 """
 import json
+import os
 from pathlib import Path
 import struct
 import zlib
@@ -65,6 +66,8 @@ def read_recording(path, progress=False, fast=True):
                  + sorted(path.glob('*.db3'))):
         if file.exists() and not file.is_file():   # a FIFO or a device: reading would block
             raise BagError(f'{file} is not a regular file')
+        if file.suffix == '.mcap':
+            check_mcap_crcs(file)
     records = read_metadata_records(path)
     data = None
     source = None
@@ -192,6 +195,68 @@ class Serialized:
             for j, i in enumerate(group.idx.tolist()):
                 out[i] = group.row(j)
         return out
+
+
+_MCAP_MAGIC = b'\x89MCAP0\r\n'
+_FOOTER = 1 + 8 + 8 + 8 + 4     # opcode, length, summary start, summary offset start, crc
+_DATA_END = 1 + 8 + 4           # opcode, length, data section crc
+
+
+def check_mcap_crcs(file):
+    """Check an MCAP file's data-section and summary CRCs where the writer stored them.
+
+    The data section holds the metadata records (``true_calibration``, the recording's
+    rate...), which no chunk CRC covers: one changed byte there would change the numbers
+    an evaluation is judged by. A file written with the CRCs (accel_selfcal writes them)
+    is checked whole; a CRC of 0 (the writer computed none) checks nothing, and a file
+    without a footer is left to the readers (which say what they find).
+
+    Raises
+    ------
+    BagError
+        When a stored CRC does not match, or the footer points at no data end.
+    """
+    size = os.path.getsize(file)
+    if size < 2 * len(_MCAP_MAGIC) + _DATA_END + _FOOTER:
+        return
+    with open(file, 'rb') as handle:
+        handle.seek(size - len(_MCAP_MAGIC) - _FOOTER)
+        tail = handle.read(_FOOTER + len(_MCAP_MAGIC))
+        if tail[_FOOTER:] != _MCAP_MAGIC or tail[0] != 0x02 or \
+                struct.unpack_from('<Q', tail, 1)[0] != _FOOTER - 9:
+            return   # no footer: a truncated file, for the readers to refuse or read
+        summary_start, _, summary_crc = struct.unpack_from('<QQI', tail, 9)
+        footer = size - len(_MCAP_MAGIC) - _FOOTER
+        if not 0 <= summary_start <= footer:
+            raise BagError(f'{file}: the MCAP footer points outside the file (damaged)')
+        if summary_crc and summary_start and \
+                _crc_of(handle, summary_start, footer + _FOOTER - 4) != summary_crc:
+            raise BagError(f'{file}: the MCAP summary fails its CRC check (the file is '
+                           'damaged)')
+        end = (summary_start or footer) - _DATA_END
+        if end < len(_MCAP_MAGIC):
+            raise BagError(f'{file}: no MCAP data end record (the file is damaged)')
+        handle.seek(end)
+        record = handle.read(_DATA_END)
+        if record[0] != 0x0F or struct.unpack_from('<Q', record, 1)[0] != 4:
+            raise BagError(f'{file}: no MCAP data end record where the footer says (the '
+                           'file is damaged)')
+        (data_crc,) = struct.unpack_from('<I', record, 9)
+        if data_crc and _crc_of(handle, 0, end) != data_crc:
+            raise BagError(f'{file}: the MCAP data section (messages and metadata records) '
+                           'fails its CRC check (the file is damaged)')
+
+
+def _crc_of(handle, start, stop):
+    handle.seek(start)
+    crc, left = 0, stop - start
+    while left > 0:
+        block = handle.read(min(left, 1 << 22))
+        if not block:
+            break
+        crc = zlib.crc32(block, crc)
+        left -= len(block)
+    return crc
 
 
 def read_metadata_records(path):
@@ -686,6 +751,11 @@ def _assemble(path, topics, collected, records, source):
     meta['mcap_metadata'] = records
     rec = Recording(t_ns=t_ns, raw=raw, meta=meta)
     rec.true_calibration = _calibration(_json(rec_record.get('true_calibration'), None))
+    if rec.true_calibration is None and rec_record.get('true_calibration') not in (None,
+                                                                                 'null'):
+        # the evaluation's errors come from it: a record that does not read is an error
+        raise BagError(f'{path}: the recording record\'s true_calibration does not read '
+                       '(the bag is damaged)')
     rec.rate_hz = _rate(rec_record.get('rate_hz'), t_ns)
 
     if 'truth' in topics:

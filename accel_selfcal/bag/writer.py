@@ -238,9 +238,11 @@ class _McapStorage:
         self.path = path / f'{path.name}.mcap'
         self.stream = self.path.open('xb')
         zstd = compression == CompressionMode.STORAGE
+        # data-section CRC too: it is the only check over the metadata records
+        # (true_calibration...), which no chunk CRC covers (bag/reader.py check_mcap_crcs)
         self.writer = McapWriter(self.stream, chunk_size=1024 * 1024,
                                  compression=CompressionType.ZSTD if zstd
-                                 else CompressionType.NONE)
+                                 else CompressionType.NONE, enable_data_crcs=True)
         self.writer.start(profile='ros2', library='accel_selfcal (mcap, rosbags)')
         self.records = records if records is not None else {}  # read at close
         self.schema_ids = {}
@@ -292,7 +294,7 @@ def add_metadata_records(mcap_path, records):
         reader = make_reader(src)
         header = reader.get_header()
         summary = reader.get_summary()
-        out = McapWriter(dst, compression=CompressionType.ZSTD)
+        out = McapWriter(dst, compression=CompressionType.ZSTD, enable_data_crcs=True)
         out.start(profile=header.profile, library=header.library)
         schema_ids = {}
         channel_ids = {}

@@ -16,7 +16,7 @@ export PYTHONUNBUFFERED := 1
 # numpy on (N, 3) arrays: BLAS threads only contend on 2 cores
 export OPENBLAS_NUM_THREADS ?= 1
 
-.PHONY: demo test lint bench mutations soak venv clean
+.PHONY: demo test lint bench mutations soak fuzz venv clean
 
 venv: $(STAMP)
 
@@ -49,6 +49,12 @@ mutations: $(STAMP)
 	$(VPY) bench/mutations.py
 soak: $(STAMP)
 	$(VPY) bench/soak.py
+
+# The offline fuzz harness's long run (issue 26): FUZZ_CASES damaged inputs of every form,
+# each in a process of its own; counts per form and outcome in docs/results/fuzz.txt.
+FUZZ_CASES ?= 12000
+fuzz: $(STAMP)
+	$(VPY) test/fuzz_harness.py --cases $(FUZZ_CASES) --progress 1000
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache

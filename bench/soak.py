@@ -180,6 +180,10 @@ def check(chain):
         'lost_counted': int(lost_counted),
         'lost_uncounted': int(driver_uncounted + transport_uncounted + cal_uncounted
                               + checker_uncounted),
+        'uncounted_by_stage': {'driver': int(driver_uncounted),
+                               'transport': int(transport_uncounted),
+                               'calibrator': int(cal_uncounted),
+                               'checker': int(checker_uncounted)},
         'saves': tot['saves'], 'save_failures': tot['save_failures'],
         'restores': chain.restores, 'wrong_examples': examples,
         'driver': {k: d[k] for k in ('polls', 'timeouts', 'unpaired', 'late_frames',
@@ -197,12 +201,17 @@ def main(argv=None):
     parser.add_argument('--rate', type=float, default=20.0, help='poll rate in Hz (20)')
     parser.add_argument('--fault', type=float, default=0.1, help='each fault rate (0.1)')
     parser.add_argument('--unplug-every', type=float, default=30.0, help='seconds (30)')
+    parser.add_argument('--name', default=None,
+                        help='result file name (default: soak, or soak_heavy when a fault '
+                             'or unplug option differs from its default)')
     args = parser.parse_args(argv)
+    name = args.name or ('soak' if (args.fault, args.unplug_every) == (0.1, 30.0)
+                         else 'soak_heavy')
     from accel_selfcal.ros.context import private_context
     from accel_selfcal.zstar.emulator import FaultRates
     faults = FaultRates(garbage=args.fault, lost=args.fault, late=args.fault,
                         missing=args.fault, freeze=args.fault, seed=15)
-    with Results('soak') as res:
+    with Results(name) as res:
         ctx = private_context(signal_handlers=False)
         state = str(pathlib.Path(tempfile.mkdtemp(prefix='soak_')) / 'state.json')
         chain = Chain(ctx, args.rate, state, faults)

@@ -6,7 +6,9 @@ sample and every calibrated sample with what the stick served for that poll. All
 process on a private (discovery-off) context. The state is saved every 5 s and restored
 by a calibrator restarted half-way. Ends with one JSON line (bench/_results.py) holding
 ``served``, ``published``, ``calibrated``, ``misframed``, ``stale``, ``lost_counted``,
-``lost_uncounted`` (must be 0), ``saves``, ``restores``, ``rss_start_bytes``,
+``lost_uncounted`` (must be 0: every served answer's poll published or counted by the
+driver, every published sample received or counted by the calibrator's stamps, every
+received one published or dropped and counted), ``saves``, ``restores``, ``rss_start_bytes``,
 ``rss_end_bytes``. 10 minutes by default::
 
     ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=15 \\
@@ -41,6 +43,10 @@ def indexed_recording(n=20000):
     return rec
 
 
+#: Driver counters that account for a poll whose answer was not published (and published).
+_POLL_OUTCOMES = ('published', 'timeouts', 'unpaired')
+
+
 class Chain:
     """Emulator, driver, calibrator and checker on one executor."""
 
@@ -73,6 +79,26 @@ class Chain:
                 self.driver.counters['connects'],
                 self.driver.counters['polls'] - self._poll0, tuple(sample.counts))
         self.driver._connect, self.driver._emit = on_connect, on_emit
+        # Each poll's outcome, by the driver's own counters: published, or a counted
+        # timeout, unpaired answer or disconnect (None: a poll no counter accounts for).
+        self.poll_outcome = {}
+        poll_once = self.driver._poll_once
+
+        def on_poll():
+            c = self.driver.counters
+            before = {k: c[k] for k in _POLL_OUTCOMES + ('polls',)}
+            failed = False
+            try:
+                poll_once()
+            except BaseException:
+                failed = True       # the driver's worker counts it as a disconnect
+                raise
+            finally:
+                if c['polls'] > before['polls']:
+                    moved = [k for k in _POLL_OUTCOMES if c[k] > before[k]]
+                    self.poll_outcome[(c['connects'], c['polls'] - self._poll0)] = (
+                        moved[0] if moved else 'disconnects' if failed else None)
+        self.driver._poll_once = on_poll
         self.checker = rclpy.create_node('soak_checker', context=ctx)
         self.raw, self.cal = {}, {}
         self.checker.create_subscription(
@@ -162,17 +188,22 @@ def check(chain):
     served = len(chain.emu.served)
     published = d['published']
     tot = chain.cal_totals
-    # stick -> driver: every served answer not published is a counted late/unpaired frame,
-    # a cut answer (timeout), or was in the pty when it was unplugged (a disconnect)
-    driver_counted = d['late_frames'] + d['cut_answers'] + d['ambiguous']
-    in_unplug = 3 * d['disconnects']
-    driver_uncounted = max(0, served - published - driver_counted - in_unplug)
+    # stick -> driver, poll by poll: every served answer belongs to a poll the driver
+    # published, or counted as a timeout (a cut, lost or late answer), an unpaired or
+    # ambiguous answer, or a disconnect. (Counting frames instead, late + cut + ambiguous
+    # + a guess per unplug, missed answers garbled past recognition under heavy faults:
+    # their polls were counted as timeouts all along.)
+    outcomes = chain.poll_outcome
+    driver_uncounted = sum(1 for key, _ in chain.emu.poll_answers
+                           if outcomes.get(key, None) is None)
+    polls_uncounted = sum(1 for v in outcomes.values() if v is None)
     # driver -> calibrator -> checker
     transport_lost = max(0, published - tot['received'])
     transport_uncounted = max(0, transport_lost - tot['lost_estimate'])
     cal_uncounted = max(0, tot['received'] - tot['published'] - tot['dropped'])
     checker_uncounted = max(0, tot['published'] - len(chain.cal))
-    lost_counted = ((served - published - driver_uncounted)
+    lost_counted = (sum(1 for key, _ in chain.emu.poll_answers
+                        if outcomes.get(key) not in (None, 'published'))
                     + (transport_lost - transport_uncounted) + tot['dropped'])
     return {
         'served': served, 'published': published, 'calibrated': len(chain.cal),
@@ -180,6 +211,7 @@ def check(chain):
         'lost_counted': int(lost_counted),
         'lost_uncounted': int(driver_uncounted + transport_uncounted + cal_uncounted
                               + checker_uncounted),
+        'polls_uncounted': int(polls_uncounted),
         'uncounted_by_stage': {'driver': int(driver_uncounted),
                                'transport': int(transport_uncounted),
                                'calibrator': int(cal_uncounted),

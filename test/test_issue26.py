@@ -14,9 +14,8 @@ import time
 import numpy as np
 import pytest
 
-from accel_selfcal.core.errors import StateError
-from accel_selfcal.state_store import (adopt_legacy, default_state_path, legacy_state_path,
-                                       StateStore, StateUnusable, write_text_atomic)
+from accel_selfcal import state_store as ss
+from accel_selfcal.state_store import StateStore
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 
@@ -71,9 +70,9 @@ def test_4_default_state_paths_are_one_to_one():
     env = {'ROS_HOME': '/r'}
     names = ['/a/b/accel_calibrator', '/a_b/accel_calibrator', '/a/b_accel_calibrator',
              '/accel_calibrator', '/a/accel_calibrator']
-    paths = {default_state_path(n, env) for n in names}
+    paths = {ss.default_state_path(n, env) for n in names}
     assert len(paths) == len(names)
-    assert default_state_path('/accel_calibrator', env) == \
+    assert ss.default_state_path('/accel_calibrator', env) == \
         pathlib.Path('/r/accel_selfcal/accel_calibrator_state.json')
 
 
@@ -83,7 +82,7 @@ def test_4_state_of_another_node_is_refused_and_left_alone(ros_context, tmp_path
     first.destroy_node()       # saves, naming /a/b/accel_calibrator
     before = (tmp_path / 's.json').read_bytes()
     assert json.loads(before)['payload']['node'] == '/a/b/accel_calibrator'
-    with pytest.raises(StateUnusable, match='/a/b/accel_calibrator'):
+    with pytest.raises(ss.StateUnusable, match='/a/b/accel_calibrator'):
         _calibrator(ros_context, tmp_path, namespace='/a_b')
     assert (tmp_path / 's.json').read_bytes() == before
     assert not list(tmp_path.glob('s.json.corrupt-*'))
@@ -93,13 +92,13 @@ def test_4_state_of_another_node_is_refused_and_left_alone(ros_context, tmp_path
 
 def test_4_legacy_default_file_moves_only_for_the_node_that_saved_it(tmp_path):
     env = {'ROS_HOME': str(tmp_path)}
-    old = legacy_state_path('/a/b/accel_calibrator', env)
-    assert old == legacy_state_path('/a_b/accel_calibrator', env)   # the old collision
+    old = ss.legacy_state_path('/a/b/accel_calibrator', env)
+    assert old == ss.legacy_state_path('/a_b/accel_calibrator', env)   # the old collision
     old.parent.mkdir(parents=True)
     StateStore(old).save({'node': '/a/b/accel_calibrator', 'x': 1})
-    assert adopt_legacy('/a_b/accel_calibrator', env) is None and old.exists()
-    new = adopt_legacy('/a/b/accel_calibrator', env)
-    assert new == default_state_path('/a/b/accel_calibrator', env)
+    assert ss.adopt_legacy('/a_b/accel_calibrator', env) is None and old.exists()
+    new = ss.adopt_legacy('/a/b/accel_calibrator', env)
+    assert new == ss.default_state_path('/a/b/accel_calibrator', env)
     assert StateStore(new).load() == {'node': '/a/b/accel_calibrator', 'x': 1}
     assert not old.exists()
 
@@ -109,7 +108,7 @@ def test_5_lock_file_symlink_is_never_followed(tmp_path):
     victim = tmp_path / 'victim'
     victim.write_text('precious\n')
     (tmp_path / 's.json.lock').symlink_to(victim)
-    with pytest.raises(StateUnusable, match='symlink'):
+    with pytest.raises(ss.StateUnusable, match='symlink'):
         StateStore(tmp_path / 's.json').lock()
     assert victim.read_text() == 'precious\n'
 
@@ -119,7 +118,7 @@ def test_5_atomic_writes_never_follow_a_planted_temporary_name(tmp_path):
     victim.write_text('precious\n')
     for pid in range(os.getpid() - 5, os.getpid() + 5):   # the old predictable names
         (tmp_path / f'.cohort.json.tmp{pid}').symlink_to(victim)
-    write_text_atomic(tmp_path / 'cohort.json', '{}\n')
+    ss.write_text_atomic(tmp_path / 'cohort.json', '{}\n')
     assert victim.read_text() == 'precious\n'
     assert (tmp_path / 'cohort.json').read_text() == '{}\n'
 
@@ -133,7 +132,7 @@ def test_5_files_and_links_of_another_user_are_refused(tmp_path):
     lock = tmp_path / 's.json.lock'
     lock.write_text('theirs\n')
     os.chown(lock, other, other)
-    with pytest.raises(StateUnusable, match='uid 54321'):
+    with pytest.raises(ss.StateUnusable, match='uid 54321'):
         StateStore(tmp_path / 's.json').lock()
     assert lock.read_text() == 'theirs\n'
     # another user's symlink as the state file: never followed for a write or a read
@@ -142,19 +141,19 @@ def test_5_files_and_links_of_another_user_are_refused(tmp_path):
     os.lchown(link, other, other)
     store = StateStore(link)
     for call in (store.lock, lambda: store.save({'n': 1}), store.load):
-        with pytest.raises(StateUnusable, match='symlink of uid'):
+        with pytest.raises(ss.StateUnusable, match='symlink of uid'):
             call()
     assert victim.read_text() == 'precious\n'
     # another user's state file: never taken as this node's state
     theirs = tmp_path / 't.json'
     StateStore(theirs).save({'node': '/x', 'n': 1})
     os.chown(theirs, other, other)
-    with pytest.raises(StateUnusable, match='belongs to uid'):
+    with pytest.raises(ss.StateUnusable, match='belongs to uid'):
         StateStore(theirs).load()
 
 
 def test_5_default_state_folder_is_private(tmp_path):
-    path = default_state_path('/r/accel_calibrator', {'ROS_HOME': str(tmp_path / 'h')})
+    path = ss.default_state_path('/r/accel_calibrator', {'ROS_HOME': str(tmp_path / 'h')})
     store = StateStore(path)
     assert store.lock()
     store.unlock()

@@ -72,8 +72,8 @@ def test_2_a_worker_killed_by_a_signal_fails_only_its_recording(tmp_path, jobs):
 def test_2_two_crashes_and_an_exit_each_fail_alone(tmp_path):
     names = ['a.csv', 'segv1.csv', 'b.csv', 'exit.csv', 'segv2.csv', 'c.csv']
     rows = _cohort(tmp_path, names, 2)
-    assert [n for n in names if rows[n][0] == 'failed'] == ['segv1.csv', 'exit.csv',
-                                                             'segv2.csv']
+    failed = [n for n in names if rows[n][0] == 'failed']
+    assert failed == ['segv1.csv', 'exit.csv', 'segv2.csv']
     assert 'status 7' in rows['exit.csv'][2]
 
 

@@ -751,8 +751,8 @@ def _assemble(path, topics, collected, records, source):
     meta['mcap_metadata'] = records
     rec = Recording(t_ns=t_ns, raw=raw, meta=meta)
     rec.true_calibration = _calibration(_json(rec_record.get('true_calibration'), None))
-    if rec.true_calibration is None and rec_record.get('true_calibration') not in (None,
-                                                                                 'null'):
+    stored_truth = rec_record.get('true_calibration')
+    if rec.true_calibration is None and stored_truth not in (None, 'null'):
         # the evaluation's errors come from it: a record that does not read is an error
         raise BagError(f'{path}: the recording record\'s true_calibration does not read '
                        '(the bag is damaged)')

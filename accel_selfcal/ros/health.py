@@ -31,7 +31,8 @@ class KindThrottle:
         return True
 
 
-#: Stamp steps per rate measurement of :class:`LossCounter` (the median of them).
+#: Stamp steps per rate measurement of :class:`LossCounter` (their lower quartile: with
+#: up to three samples in four lost, a quarter of the steps are still one period).
 LEARN_STEPS = 16
 #: Measurements whose median is the period in force (a burst of one second is outvoted).
 LEARN_MEMORY = 5
@@ -45,9 +46,9 @@ class LossCounter:
 
     Each stamp step ``dt`` longer than 1.5 periods counts ``round(dt / period) - 1``
     samples lost (a gap's samples included: they never arrived either). The period is
-    the median step of the last :data:`LEARN_MEMORY` measurements of
-    :data:`LEARN_STEPS` steps each (the expected rate until the first): a stream at 2 kHz
-    under a 20 Hz profile is counted at 2 kHz. The owner feeds steps to :meth:`learn`
+    the median of the last :data:`LEARN_MEMORY` measurements, each the lower quartile of
+    :data:`LEARN_STEPS` steps (the expected rate until the first): a stream at 2 kHz
+    under a 20 Hz profile is counted at 2 kHz, and a burst is outvoted. The owner feeds steps to :meth:`learn`
     while :attr:`learning` and calls :meth:`relearn` now and then (the calibrator: once
     a diagnostics period). Steps back (a clock reset) count nothing, and a step forward
     longer than the wall time since the previous arrival plus :data:`MAX_LATENCY_S` (a
@@ -90,7 +91,7 @@ class LossCounter:
         if len(self._steps) < LEARN_STEPS:
             return False
         self._steps.sort()
-        self._medians = (self._medians + [self._steps[LEARN_STEPS // 2]])[-LEARN_MEMORY:]
+        self._medians = (self._medians + [self._steps[LEARN_STEPS // 4]])[-LEARN_MEMORY:]
         self._steps = []
         self.learning = False
         period = sorted(self._medians)[len(self._medians) // 2]

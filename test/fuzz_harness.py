@@ -31,6 +31,7 @@ import math
 import os
 import pathlib
 import random
+import re
 import resource
 import shutil
 import signal
@@ -47,8 +48,8 @@ METHOD = ['--method', 'gietzelt2008']
 #: issue 28's new reader replaces (issue 26 items 1, 7, 9 and what this harness found
 #: there): counted apart as ``known_issue28`` and listed, never hidden; they do not fail
 #: the run while this is True. TODO(merge): set it False once the issue-28 reader is
-#: merged, so they fail like any other traceback. (A signal, such as item 1's
-#: segmentation fault, always fails the run.)
+#: merged, so they fail like any other traceback. Of signals only item 1's is counted so:
+#: a segmentation fault on a text input whose time column holds date-times.
 KNOWN_ISSUE28 = True
 
 JUNK_FIELDS = ['', ' ', 'nan', 'NaN', 'inf', '-inf', 'Infinity', '1e309', '-1e309',
@@ -133,6 +134,13 @@ def make_forms(seed=7):
     forms.append(Form('csv_headerless', {'rec.csv': bare},
                       ['rec.csv', '--columns', '1,2,3,4', '--units', 'counts'], 'text',
                       False, 'rec.csv'))
+    start = np.datetime64('2024-03-01T10:00:00.000', 'ms')
+    stamps = [str(start + np.timedelta64(int(round(v * 1000)), 'ms')).replace('T', ' ')
+              for v in t_s]
+    dated = ('timestamp,x,y,z\n' + ''.join(
+        f'{s},{int(a)},{int(b)},{int(c)}\n' for s, a, b, c in zip(stamps, x, y, z))).encode()
+    forms.append(Form('csv_datetime', {'rec.csv': dated}, ['rec.csv', '--units', 'counts'],
+                      'text', False, 'rec.csv'))
     forms.append(Form('actigraph', {'rec.csv': _actigraph_text(g, 20).encode()},
                       ['rec.csv'], 'text', False, 'rec.csv'))
     forms.append(Form('csv_gz', {'rec.csv.gz': gzip.compress(csv, mtime=0)},
@@ -151,7 +159,8 @@ def make_forms(seed=7):
     forms.append(Form('rosbag2_dir', bag, ['bag'], 'bag', True, 'bag/bag.mcap'))
     forms.append(Form('mcap', {'rec.mcap': bag['bag/bag.mcap']}, ['rec.mcap'], 'mcap', True,
                       'rec.mcap'))
-    cohort = {'cohort/a.csv': csv, 'cohort/b.npy': forms[6].files['rec.npy'],
+    npy = next(f for f in forms if f.name == 'npy').files['rec.npy']
+    cohort = {'cohort/a.csv': csv, 'cohort/b.npy': npy,
               'cohort/c.csv.gz': gzip.compress(csv, mtime=0)}
     cohort.update({f'cohort/{k}': v for k, v in bag.items()})
     args = ['cohort', '--units', 'counts', '--summary', 'summary', '--jobs', '2']
@@ -193,7 +202,7 @@ def _text_mutation(data, rng):
     lines = text.split('\n')
     op = rng.choice(['field', 'field', 'field', 'line_delete', 'line_dup', 'line_swap',
                      'line_junk', 'header', 'bytes', 'crlf', 'bom', 'long_field', 'columns',
-                     'empty', 'only_header', 'blank_lines'])
+                     'empty', 'only_header', 'blank_lines', 'date'])
     body = [i for i, line in enumerate(lines) if line.strip()]
     pick = rng.choice(body) if body else 0
     preserving = False
@@ -210,6 +219,13 @@ def _text_mutation(data, rng):
         cells[j] = junk
         lines[i] = delim.join(cells)
         op = f'{op}={junk[:24]!r}'
+    elif op == 'date':   # a date-time cell made impossible, or out of order (item 1)
+        i = pick
+        cell = re.match(r'^(\d{4})-(\d\d)-(\d\d)', lines[i])
+        if cell:
+            day = rng.choice(['02-30', '02-31', '04-31', '13-01', '00-10', '06-00'])
+            lines[i] = f'{cell.group(1)}-{day}' + lines[i][10:]
+            op = f'date={day}'
     elif op == 'line_delete':
         del lines[pick]
     elif op == 'line_dup':
@@ -480,12 +496,14 @@ def _finite(value):
     return not isinstance(value, float) or math.isfinite(value)
 
 
-def judge(outcome, baseline, strict, cohort, damaged=()):
+def judge(outcome, baseline, strict, cohort, damaged=(), impossible_date=False):
     """Return the case's outcome: ok_same, ok_changed, exit2, exit3, or a failure kind."""
     err_lines = [line for line in outcome.err.splitlines() if line.strip()]
     if outcome.timed_out:
         return 'timeout'
     if outcome.signal is not None:
+        if KNOWN_ISSUE28 and outcome.signal == signal.SIGSEGV and impossible_date:
+            return 'known_issue28'   # item 1: numpy's datetime64 cast of an impossible date
         return f'signal_{signal.Signals(outcome.signal).name}'
     if 'Traceback (most recent call last)' in outcome.err:
         known = KNOWN_ISSUE28 and 'accel_selfcal/recordings.py' in outcome.err
@@ -540,6 +558,22 @@ def is_failure(outcome, known_allowed=True):
     if outcome == 'known_issue28':
         return not known_allowed
     return outcome in FAILURES or outcome.startswith(('signal_', 'exit_'))
+
+
+def _impossible_date(folder, form):
+    """Return whether the case is a damaged text input whose times are date-times.
+
+    numpy 2.4 crashes (SIGSEGV) casting a malformed date-time (item 1): while
+    KNOWN_ISSUE28 such a crash is counted apart; the harness's own check that the date
+    was at fault is the case kept for reproduction.
+    """
+    if form.kind != 'text':
+        return False
+    try:
+        head = (folder / form.target).read_bytes()[:4096]
+    except OSError:
+        return False
+    return bool(re.search(rb'\n\d{4}-\d\d-\d\d[ T]\d\d:', head))
 
 
 # -- the run ------------------------------------------------------------------------------
@@ -621,7 +655,7 @@ def run(cases, seed, timeout=60.0, keep=None, forms_only=None, progress=None,
                 what = damage_rows(folder / 'summary' / 'rows', case_rng)
             res = run_forked(argv, folder, timeout)
             verdict = judge(res, base[form.name], strict, form.kind in ('cohort', 'resume'),
-                            damaged)
+                            damaged, _impossible_date(folder, form))
             counts[form.name][verdict] = counts[form.name].get(verdict, 0) + 1
             ops.setdefault(form.name, set()).add(str(what).split('=')[0].split(':')[0])
             if is_failure(verdict, known_allowed) or verdict == 'known_issue28':

@@ -272,7 +272,9 @@ def test_damaged_indexes_are_never_read_as_data(tmp_path):
     hidden = bytearray(blob)
     hidden[chunk_index] = 0xF7
     (tmp_path / 'hidden.mcap').write_bytes(bytes(hidden))
-    with pytest.raises(BagError, match='messages could be read of the 200 the bag counts'):
+    # the summary's CRC catches it first (issue 26); without one, the counts do
+    with pytest.raises(BagError, match='summary fails its CRC|messages could be read of '
+                                       'the 200 the bag counts'):
         read_recording(tmp_path / 'hidden.mcap')
 
 

@@ -198,7 +198,7 @@ def test_resume_after_a_kill_recomputes_nothing_written(tmp_path):
     summary = json.loads(result.stdout)
     assert summary['reused'] == len(written)
     assert summary['computed'] == n - len(written)
-    assert summary['ok'] == n
+    assert summary["ok"] == n, [r["error"] for r in summary["rows"] if r["error"]]
     for name, (mtime, data) in written.items():
         path = rows_dir / name
         assert path.stat().st_mtime_ns == mtime and path.read_bytes() == data

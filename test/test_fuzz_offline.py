@@ -14,13 +14,13 @@ HARNESS = pathlib.Path(__file__).resolve().parent / 'fuzz_harness.py'
 
 
 def test_fuzz_short_seeded_run_every_form_keeps_the_contract(tmp_path):
-    proc = subprocess.run([sys.executable, str(HARNESS), '--cases', '84', '--seed', '26',
+    proc = subprocess.run([sys.executable, str(HARNESS), '--cases', '91', '--seed', '26',
                            '--cycle', '--json', '--timeout', '60', '--keep',
                            str(tmp_path / 'failed')],
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     out = json.loads(proc.stdout)
-    assert len(out['per_form']) == 12 and all(sum(v.values()) >= 7
+    assert len(out['per_form']) == 13 and all(sum(v.values()) >= 7
                                               for v in out['per_form'].values())
     bad = [c for c in out['failure_cases'] if c['outcome'] != 'known_issue28']
     assert out['failures'] == 0 and not bad, json.dumps(bad, indent=1)[:4000]

@@ -37,8 +37,9 @@ LEARN_STEPS = 16
 #: Measurements whose median is the period in force (a burst of one second is outvoted).
 LEARN_MEMORY = 5
 #: A forward stamp step longer than the time since the previous sample arrived plus this
-#: is a jump of the sender's clock, not samples lost (no queue holds a sample this long).
-MAX_LATENCY_S = 10.0
+#: is a jump of the sender's clock, not samples lost: no queue holds a sample for an hour,
+#: and a bag replayed faster than real time keeps its gaps shorter than that.
+MAX_LATENCY_S = 3600.0
 
 
 class LossCounter:

@@ -49,11 +49,12 @@ class LossCounter:
     samples lost (a gap's samples included: they never arrived either). The period is
     the median of the last :data:`LEARN_MEMORY` measurements, each the lower quartile of
     :data:`LEARN_STEPS` steps (the expected rate until the first): a stream at 2 kHz
-    under a 20 Hz profile is counted at 2 kHz, and a burst is outvoted. The owner feeds steps to :meth:`learn`
-    while :attr:`learning` and calls :meth:`relearn` now and then (the calibrator: once
-    a diagnostics period). Steps back (a clock reset) count nothing, and a step forward
-    longer than the wall time since the previous arrival plus :data:`MAX_LATENCY_S` (a
-    clock jump, or one stamp from the far future) counts only what the wall time allows.
+    under a 20 Hz profile is counted at 2 kHz, and a burst is outvoted. The owner feeds
+    steps to :meth:`learn` while :attr:`learning` and calls :meth:`relearn` now and then
+    (the calibrator: once a diagnostics period). Steps back (a clock reset) count
+    nothing, and a step forward longer than the wall time since the previous arrival
+    plus :data:`MAX_LATENCY_S` (a clock jump, or one stamp from the far future) counts
+    only what the wall time allows.
     Stamp jitter above half a period can over-count by one.
 
     >>> loss = LossCounter(20.0)

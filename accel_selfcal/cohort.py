@@ -484,6 +484,8 @@ class Cohort:
         from accel_selfcal.progress import Progress
 
         t0 = time.perf_counter()
+        for folder in (self.summary_dir, self.rows_dir):
+            _check_own_folder(folder)
         known, todo = self.tasks()
         self.reused = sum(1 for r in known.values() if r.get('cached'))
         if self.rejected:
@@ -776,6 +778,32 @@ def valid_row(row, key, command):
         return False
     method_errors = row.get('method_errors')
     return method_errors is None or isinstance(method_errors, dict)
+
+
+def _check_own_folder(folder):
+    """Raise CohortError when ``folder`` (or a link to it) is another user's.
+
+    The summary's files are renamed into it: another user's folder, or their symlink at
+    its name, would redirect them (over this user's files wherever it points).
+    """
+    try:
+        info = os.lstat(folder)
+    except FileNotFoundError:
+        return
+    except OSError as exc:
+        raise CohortError(f'cannot use {folder}: {exc.strerror or exc}') from None
+    if stat.S_ISLNK(info.st_mode) and info.st_uid not in (os.geteuid(), 0):
+        raise CohortError(f'{folder} is a symlink of uid {info.st_uid}: never followed for '
+                          f'the summary (give --summary a folder of your own)')
+    try:
+        target = os.stat(folder)
+    except OSError as exc:
+        raise CohortError(f'cannot use {folder}: {exc.strerror or exc}') from None
+    if not stat.S_ISDIR(target.st_mode):
+        raise CohortError(f'{folder} exists and is not a folder')
+    if target.st_uid not in (os.geteuid(), 0):
+        raise CohortError(f'{folder} belongs to uid {target.st_uid}: give --summary a folder '
+                          f'of your own')
 
 
 def _read_own_file(path):

@@ -168,6 +168,7 @@ def _calibrate_cli(*argv):
                           capture_output=True, text=True, timeout=300)
 
 
+@pytest.mark.slow
 def test_8_resume_over_damaged_rows_gives_the_fresh_numbers(tmp_path):
     path = _one_recording(tmp_path)
     summary = tmp_path / 's'
@@ -199,3 +200,20 @@ def test_8_a_symlinked_or_foreign_row_is_not_read(tmp_path):
     if os.geteuid() == 0:
         os.chown(row, 54321, 54321)
         assert cohort._read_own_file(row) is None
+
+
+def test_8_summary_folder_of_another_user_is_refused(tmp_path):
+    target = tmp_path / 'mine'
+    target.mkdir()
+    (tmp_path / 'link').symlink_to(target)
+    cohort._check_own_folder(tmp_path / 'link')     # this user's link: followed
+    (tmp_path / 'file').write_text('x')
+    with pytest.raises(cohort.CohortError, match='not a folder'):
+        cohort._check_own_folder(tmp_path / 'file')
+    if os.geteuid() == 0:
+        os.lchown(tmp_path / 'link', 54321, 54321)
+        with pytest.raises(cohort.CohortError, match='symlink of uid 54321'):
+            cohort._check_own_folder(tmp_path / 'link')
+        os.chown(target, 54321, 54321)
+        with pytest.raises(cohort.CohortError, match='belongs to uid 54321'):
+            cohort._check_own_folder(target)

@@ -673,7 +673,7 @@ def compute_isolated(todo, jobs):
 
 
 def _worker_main(conn, parent):
-    """A worker: run tasks from ``conn`` until it closes; die with the parent."""
+    """Run tasks from ``conn`` until it closes (a worker); die with the parent."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _die_with_parent(parent)
     try:

@@ -67,17 +67,23 @@ class Chain:
             Parameter('port', value=self.emu.port_path), Parameter('rate_hz', value=rate)])
         self.poll_of_stamp = {}        # driver stamp -> (connection, poll in connection)
         self._poll0 = 0
+        # The stick's side of a poll: (its plug, its poll count in that plug). The driver
+        # may connect twice in one plug (2 s of silence reconnects), so its own connect
+        # count is not the stick's; at a connect no poll is in flight, so the stick's
+        # count then is where this connection's polls start.
+        # (the first connect may run before _connect is wrapped: the stick's first plug)
+        self._plug, self._stick_polls0 = self.emu._plugs, 0
         connect, emit = self.driver._connect, self.driver._emit
 
         def on_connect():
             connect()
             self._poll0 = self.driver.counters['polls']
+            self._plug, self._stick_polls0 = self.emu._plugs, self.emu._polls
 
         def on_emit(stamp, sample):
             emit(stamp, sample)
             self.poll_of_stamp[self.driver._last_stamp] = (
-                self.driver.counters['connects'],
-                self.driver.counters['polls'] - self._poll0, tuple(sample.counts))
+                *self.poll_key(), tuple(sample.counts))
         self.driver._connect, self.driver._emit = on_connect, on_emit
         # Each poll's outcome, by the driver's own counters: published, or a counted
         # timeout, unpaired answer or disconnect (None: a poll no counter accounts for).
@@ -96,7 +102,7 @@ class Chain:
             finally:
                 if c['polls'] > before['polls']:
                     moved = [k for k in _POLL_OUTCOMES if c[k] > before[k]]
-                    self.poll_outcome[(c['connects'], c['polls'] - self._poll0)] = (
+                    self.poll_outcome[self.poll_key()] = (
                         moved[0] if moved else 'disconnects' if failed else None)
         self.driver._poll_once = on_poll
         self.checker = rclpy.create_node('soak_checker', context=ctx)
@@ -121,6 +127,11 @@ class Chain:
                            'saves': 0, 'save_failures': 0}
         self.restores = 0
         self.start_calibrator()
+
+    def poll_key(self):
+        """Return the stick's (plug, poll) of the driver's latest poll."""
+        return (self._plug,
+                self._stick_polls0 + self.driver.counters['polls'] - self._poll0)
 
     def start_calibrator(self):
         from rclpy.parameter import Parameter

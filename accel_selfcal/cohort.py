@@ -17,8 +17,8 @@ only the recording it was running (``error_kind: worker``, the signal named), ne
 others, whatever ``--jobs`` (1 included: the parent never runs a recording itself). Workers
 die with the parent (``PR_SET_PDEATHSIG``, and they stop at the end of their pipe), so a
 ``kill -9`` of the parent leaves no orphans. A cached row is used only when it is a
-well-formed row of this key, in this user's file, read without following a symlink;
-anything else is computed again.
+well-formed row of this key whose ``row_sha256`` matches its content, in this user's
+file, read without following a symlink; anything else is computed again.
 
 The summary (docs/cohort.md): ``summary.txt`` (the table also printed), ``cohort.json``
 (one object, ``rows`` one per recording) and ``errors.png`` (the error distribution per
@@ -464,7 +464,8 @@ class Cohort:
             row = json.loads(text, parse_constant=_refuse_constant)
         except (ValueError, RecursionError):
             row = None
-        if not valid_row(row, key, self.command):
+        if not valid_row(row, key, self.command) or row.pop('row_sha256', None) != \
+                _row_digest(row):
             self.rejected += 1
             return None
         return row
@@ -474,7 +475,8 @@ class Cohort:
         if not row.get('key') or row.get('error_kind') == 'worker':
             return  # not a result of the recording: computed again next time
         self.rows_dir.mkdir(parents=True, exist_ok=True)
-        stored = {k: v for k, v in row.items() if k != 'cached'}
+        stored = {k: v for k, v in row.items() if k not in ('cached', 'row_sha256')}
+        stored['row_sha256'] = _row_digest(stored)   # a changed byte is never reused
         _atomic_write(self._row_path(row['key']),
                       json.dumps(stored, allow_nan=False, sort_keys=True))
 
@@ -737,6 +739,13 @@ def _stats(values):
         return {'n': 0, 'mean': None, 'median': None, 'p90': None, 'max': None}
     return {'n': int(arr.size), 'mean': float(arr.mean()), 'median': float(np.median(arr)),
             'p90': float(np.percentile(arr, 90)), 'max': float(arr.max())}
+
+
+def _row_digest(row):
+    """Return the SHA-256 of a row's canonical JSON (``row_sha256`` itself left out)."""
+    body = {k: v for k, v in row.items() if k != 'row_sha256'}
+    return hashlib.sha256(json.dumps(body, allow_nan=False, sort_keys=True)
+                          .encode()).hexdigest()
 
 
 def _refuse_constant(name):

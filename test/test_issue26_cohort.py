@@ -177,7 +177,8 @@ def test_8_resume_over_damaged_rows_gives_the_fresh_numbers(tmp_path):
     fresh = json.loads(first.stdout)['rows'][0]['result']
     (row_file,) = (summary / 'rows').iterdir()
     stored = json.loads(row_file.read_text())
-    for damage in ({'status': None}, {'errors_g': 'x'}, {'samples': float('nan')}):
+    for damage in ({'status': None}, {'errors_g': 'x'}, {'samples': float('nan')},
+                   {'result': dict(fresh, offset=[0.0, 0.0, 0.0])}):
         bad = {k: v for k, v in stored.items() if k != 'status'} if 'status' in damage \
             else dict(stored, **damage)
         row_file.write_text(json.dumps(bad))    # NaN written as the bare constant
@@ -217,3 +218,18 @@ def test_8_summary_folder_of_another_user_is_refused(tmp_path):
         os.chown(target, 54321, 54321)
         with pytest.raises(cohort.CohortError, match='belongs to uid 54321'):
             cohort._check_own_folder(target)
+
+
+def test_8_a_changed_byte_in_a_cached_row_is_never_reused(tmp_path):
+    c = cohort.Cohort('calibrate', [], {'method': 'gietzelt2008'}, tmp_path / 's',
+                      jobs=1, progress=False)
+    row = {'key': 'K', 'status': 'ok', 'command': 'calibrate', 'errors_g': {},
+           'samples': 10, 'duration_s': 1.0, 'seconds': 0.1, 'error': None,
+           'error_kind': None, 'result': {'offset': [134.25, 2.0, 3.0]}}
+    c._store_row(row)
+    assert c._load_row('K') == row and c.rejected == 0
+    path = c._row_path('K')
+    path.write_text(path.read_text().replace('134.25', '154.25'))   # still a valid row
+    assert c._load_row('K') is None and c.rejected == 1
+    path.write_text(path.read_text().replace('"offset"', '"offzet"'))
+    assert c._load_row('K') is None

@@ -6,7 +6,9 @@ sample and every calibrated sample with what the stick served for that poll. All
 process on a private (discovery-off) context. The state is saved every 5 s and restored
 by a calibrator restarted half-way. Ends with one JSON line (bench/_results.py) holding
 ``served``, ``published``, ``calibrated``, ``misframed``, ``stale``, ``lost_counted``,
-``lost_uncounted`` (must be 0), ``saves``, ``restores``, ``rss_start_bytes``,
+``lost_uncounted`` (must be 0: every served answer's poll published or counted by the
+driver, every published sample received or counted by the calibrator's stamps, every
+received one published or dropped and counted), ``saves``, ``restores``, ``rss_start_bytes``,
 ``rss_end_bytes``. 10 minutes by default::
 
     ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=15 \\
@@ -41,6 +43,10 @@ def indexed_recording(n=20000):
     return rec
 
 
+#: Driver counters that account for a poll whose answer was not published (and published).
+_POLL_OUTCOMES = ('published', 'timeouts', 'unpaired')
+
+
 class Chain:
     """Emulator, driver, calibrator and checker on one executor."""
 
@@ -61,18 +67,44 @@ class Chain:
             Parameter('port', value=self.emu.port_path), Parameter('rate_hz', value=rate)])
         self.poll_of_stamp = {}        # driver stamp -> (connection, poll in connection)
         self._poll0 = 0
+        # The stick's side of a poll: (its plug, its poll count in that plug). The driver
+        # may connect twice in one plug (2 s of silence reconnects), so its own connect
+        # count is not the stick's; at a connect no poll is in flight, so the stick's
+        # count then is where this connection's polls start.
+        # (the first connect may run before _connect is wrapped: the stick's first plug)
+        self._plug, self._stick_polls0 = self.emu._plugs, 0
         connect, emit = self.driver._connect, self.driver._emit
 
         def on_connect():
             connect()
             self._poll0 = self.driver.counters['polls']
+            self._plug, self._stick_polls0 = self.emu._plugs, self.emu._polls
 
         def on_emit(stamp, sample):
             emit(stamp, sample)
             self.poll_of_stamp[self.driver._last_stamp] = (
-                self.driver.counters['connects'],
-                self.driver.counters['polls'] - self._poll0, tuple(sample.counts))
+                *self.poll_key(), tuple(sample.counts))
         self.driver._connect, self.driver._emit = on_connect, on_emit
+        # Each poll's outcome, by the driver's own counters: published, or a counted
+        # timeout, unpaired answer or disconnect (None: a poll no counter accounts for).
+        self.poll_outcome = {}
+        poll_once = self.driver._poll_once
+
+        def on_poll():
+            c = self.driver.counters
+            before = {k: c[k] for k in _POLL_OUTCOMES + ('polls',)}
+            failed = False
+            try:
+                poll_once()
+            except BaseException:
+                failed = True       # the driver's worker counts it as a disconnect
+                raise
+            finally:
+                if c['polls'] > before['polls']:
+                    moved = [k for k in _POLL_OUTCOMES if c[k] > before[k]]
+                    self.poll_outcome[self.poll_key()] = (
+                        moved[0] if moved else 'disconnects' if failed else None)
+        self.driver._poll_once = on_poll
         self.checker = rclpy.create_node('soak_checker', context=ctx)
         self.raw, self.cal = {}, {}
         self.checker.create_subscription(
@@ -95,6 +127,11 @@ class Chain:
                            'saves': 0, 'save_failures': 0}
         self.restores = 0
         self.start_calibrator()
+
+    def poll_key(self):
+        """Return the stick's (plug, poll) of the driver's latest poll."""
+        return (self._plug,
+                self._stick_polls0 + self.driver.counters['polls'] - self._poll0)
 
     def start_calibrator(self):
         from rclpy.parameter import Parameter
@@ -162,17 +199,22 @@ def check(chain):
     served = len(chain.emu.served)
     published = d['published']
     tot = chain.cal_totals
-    # stick -> driver: every served answer not published is a counted late/unpaired frame,
-    # a cut answer (timeout), or was in the pty when it was unplugged (a disconnect)
-    driver_counted = d['late_frames'] + d['cut_answers'] + d['ambiguous']
-    in_unplug = 3 * d['disconnects']
-    driver_uncounted = max(0, served - published - driver_counted - in_unplug)
+    # stick -> driver, poll by poll: every served answer belongs to a poll the driver
+    # published, or counted as a timeout (a cut, lost or late answer), an unpaired or
+    # ambiguous answer, or a disconnect. (Counting frames instead, late + cut + ambiguous
+    # + a guess per unplug, missed answers garbled past recognition under heavy faults:
+    # their polls were counted as timeouts all along.)
+    outcomes = chain.poll_outcome
+    driver_uncounted = sum(1 for key, _ in chain.emu.poll_answers
+                           if outcomes.get(key, None) is None)
+    polls_uncounted = sum(1 for v in outcomes.values() if v is None)
     # driver -> calibrator -> checker
     transport_lost = max(0, published - tot['received'])
     transport_uncounted = max(0, transport_lost - tot['lost_estimate'])
     cal_uncounted = max(0, tot['received'] - tot['published'] - tot['dropped'])
     checker_uncounted = max(0, tot['published'] - len(chain.cal))
-    lost_counted = ((served - published - driver_uncounted)
+    lost_counted = (sum(1 for key, _ in chain.emu.poll_answers
+                        if outcomes.get(key) not in (None, 'published'))
                     + (transport_lost - transport_uncounted) + tot['dropped'])
     return {
         'served': served, 'published': published, 'calibrated': len(chain.cal),
@@ -180,6 +222,11 @@ def check(chain):
         'lost_counted': int(lost_counted),
         'lost_uncounted': int(driver_uncounted + transport_uncounted + cal_uncounted
                               + checker_uncounted),
+        'polls_uncounted': int(polls_uncounted),
+        'uncounted_by_stage': {'driver': int(driver_uncounted),
+                               'transport': int(transport_uncounted),
+                               'calibrator': int(cal_uncounted),
+                               'checker': int(checker_uncounted)},
         'saves': tot['saves'], 'save_failures': tot['save_failures'],
         'restores': chain.restores, 'wrong_examples': examples,
         'driver': {k: d[k] for k in ('polls', 'timeouts', 'unpaired', 'late_frames',
@@ -197,12 +244,17 @@ def main(argv=None):
     parser.add_argument('--rate', type=float, default=20.0, help='poll rate in Hz (20)')
     parser.add_argument('--fault', type=float, default=0.1, help='each fault rate (0.1)')
     parser.add_argument('--unplug-every', type=float, default=30.0, help='seconds (30)')
+    parser.add_argument('--name', default=None,
+                        help='result file name (default: soak, or soak_heavy when a fault '
+                             'or unplug option differs from its default)')
     args = parser.parse_args(argv)
+    name = args.name or ('soak' if (args.fault, args.unplug_every) == (0.1, 30.0)
+                         else 'soak_heavy')
     from accel_selfcal.ros.context import private_context
     from accel_selfcal.zstar.emulator import FaultRates
     faults = FaultRates(garbage=args.fault, lost=args.fault, late=args.fault,
                         missing=args.fault, freeze=args.fault, seed=15)
-    with Results('soak') as res:
+    with Results(name) as res:
         ctx = private_context(signal_handlers=False)
         state = str(pathlib.Path(tempfile.mkdtemp(prefix='soak_')) / 'state.json')
         chain = Chain(ctx, args.rate, state, faults)

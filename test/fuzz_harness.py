@@ -47,10 +47,10 @@ METHOD = ['--method', 'gietzelt2008']
 #: Tracebacks raised inside the CSV/.npy reader (accel_selfcal/recordings.py), which
 #: issue 28's new reader replaces (issue 26 items 1, 7, 9 and what this harness found
 #: there): counted apart as ``known_issue28`` and listed, never hidden; they do not fail
-#: the run while this is True. TODO(merge): set it False once the issue-28 reader is
-#: merged, so they fail like any other traceback. Of signals only item 1's is counted so:
+#: the run while this is True. The issue-28 reader (accel_selfcal/recordings/) is merged,
+#: so it is False: they fail like any other traceback. Of signals only item 1's is counted so:
 #: a segmentation fault on a text input whose time column holds date-times.
-KNOWN_ISSUE28 = True
+KNOWN_ISSUE28 = False
 
 JUNK_FIELDS = ['', ' ', 'nan', 'NaN', 'inf', '-inf', 'Infinity', '1e309', '-1e309',
                '1e-320', '99999999999999999999999', '-0', '0x1F', '"', '""', '"1"', 'a',

@@ -121,3 +121,24 @@ def test_a_good_npy_still_reads_memory_mapped(tmp_path):
 class _Args:
     def __init__(self, units=None, columns=None, time_unit=None):
         self.units, self.columns, self.time_unit = units, columns, time_unit
+
+
+def test_npy_header_cut_short_is_exit_2_with_one_reason(tmp_path):
+    """A .npy whose header dict lost its closing brace (numpy: tokenize.TokenError).
+
+    Found by the fuzz harness (issue 26): it was a traceback, exit 1.
+    """
+    good = tmp_path / 'good.npy'
+    np.save(good, np.zeros((10, 4)))
+    data = bytearray(good.read_bytes())
+    end = data.index(b'}')
+    data[end] = ord(' ')
+    bad = tmp_path / 'bad.npy'
+    bad.write_bytes(bytes(data))
+    proc = subprocess.run([sys.executable, '-m', 'accel_selfcal', 'calibrate', str(bad),
+                           '--units', 'counts', '--method', 'gietzelt2008'],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and 'not a NumPy array file' in lines[0]
+    assert lines[0].count('not a NumPy array file') == 1

@@ -5,6 +5,7 @@ allocated (a crafted header claiming 10^11 rows is a refusal, not a 3 TiB alloca
 issue 26 item 9); a ``.npy`` is then memory-mapped, not read whole.
 """
 import pathlib
+import tokenize
 import zipfile
 
 import numpy as np
@@ -14,8 +15,10 @@ from accel_selfcal.recordings.common import (RecordingError, TIME_UNITS, _UNIT_O
                                              _pick_columns, _recording, _resolve_units,
                                              _time_scale)
 
-#: What ``np.load`` raises on a file that is not what its suffix says (a bad zip: npz).
-_NUMPY_LOAD_ERRORS = (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError)
+#: What ``np.load`` raises on a file that is not what its suffix says (a bad zip: npz; a
+#: header dict cut short is a tokenize.TokenError from numpy's header filter).
+_NUMPY_LOAD_ERRORS = (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError,
+                      SyntaxError, tokenize.TokenError)
 
 
 def load_npy(path, units=None, time_unit=None):
@@ -25,6 +28,8 @@ def load_npy(path, units=None, time_unit=None):
         with path.open('rb') as handle:
             _check_header(handle, path.stat().st_size, path)
         arr = np.load(path, allow_pickle=False, mmap_mode='r')
+    except RecordingError:
+        raise
     except _NUMPY_LOAD_ERRORS as exc:
         raise RecordingError(f'{path}: not a NumPy array file: {_npy_reason(exc)}') from None
     if arr.ndim != 2 or arr.shape[1] != 4:
@@ -53,6 +58,8 @@ def load_npz(path, units=None, columns=None, time_unit=None):
         _check_members(path)
         with np.load(path, allow_pickle=False) as npz:
             arrays = {name: npz[name] for name in npz.files}
+    except RecordingError:
+        raise
     except _NUMPY_LOAD_ERRORS as exc:
         raise RecordingError(f'{path}: not a NumPy .npz file: {_npy_reason(exc)}') from None
     if not arrays:
@@ -108,7 +115,7 @@ def _check_header(handle, size, where):
             shape, _, dtype = np.lib.format.read_array_header_1_0(handle)
         else:
             shape, _, dtype = np.lib.format.read_array_header_2_0(handle)
-    except (ValueError, EOFError, OSError, SyntaxError, TypeError) as exc:
+    except (ValueError, EOFError, OSError, SyntaxError, TypeError, tokenize.TokenError) as exc:
         raise RecordingError(f'{where}: not a NumPy array file: {_npy_reason(exc)}') from None
     if dtype.hasobject:
         raise RecordingError(f'{where}: not a NumPy array file: '

@@ -43,7 +43,9 @@ import traceback
 import numpy as np
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
-METHOD = ['--method', 'gietzelt2008']
+#: gravity: the paper's method on the one-minute inputs is implausible (exit 3, issue 25's
+#: plausibility rule), and a fuzz baseline must calibrate.
+METHOD = ['--method', 'gravity']
 #: Tracebacks raised inside the CSV/.npy reader (accel_selfcal/recordings.py), which
 #: issue 28's new reader replaces (issue 26 items 1, 7, 9 and what this harness found
 #: there): counted apart as ``known_issue28`` and listed, never hidden; they do not fail

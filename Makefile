@@ -16,7 +16,7 @@ export PYTHONUNBUFFERED := 1
 # numpy on (N, 3) arrays: BLAS threads only contend on 2 cores
 export OPENBLAS_NUM_THREADS ?= 1
 
-.PHONY: demo test lint bench mutations soak venv clean
+.PHONY: demo test lint bench mutations mutate soak venv clean
 
 venv: $(STAMP)
 
@@ -47,6 +47,11 @@ bench: $(STAMP)
 # The suite's strength (hand mutations, each on a temporary copy) and the 10-minute soak.
 mutations: $(STAMP)
 	$(VPY) bench/mutations.py
+# Mutation testing by a tool (mutmut, module by module against each one's tests, about an
+# hour on 2 cores): docs/results/mutate.{txt,json}. MUTATE_ARGS='--only median' for some.
+mutate: $(STAMP)
+	$(VPY) -m pip install -q --disable-pip-version-check -r requirements-mutate.txt
+	nice -n 10 $(VPY) bench/mutate.py $(MUTATE_ARGS)
 soak: $(STAMP)
 	$(VPY) bench/soak.py
 

@@ -1,0 +1,287 @@
+"""Mutation testing by a tool (mutmut 3), module by module, each against the tests that cover it.
+
+Run: ``make mutate`` (installs mutmut from requirements-mutate.txt, then runs this), or
+``.venv/bin/python bench/mutate.py [--only MODULE ...] [--list] [--budget SECONDS]``.
+
+Why mutmut (3.10): of the three maintained tools on the index (mutmut 3.10, cosmic-ray 8.9,
+pytest-gremlins 1.12) it is the one whose run fits the hour: it mutates through
+trampolines in a copy of the source, records once which tests reach each function, and runs
+only those tests per mutant in a forked, already-imported pytest (numpy, rclpy and the test
+modules are imported once, not once per mutant as cosmic-ray's per-mutant test command
+does). core/median.py's 371 mutants take about 70 s on one shared core. pytest-gremlins is
+young (1.0 in 2025) and less used; cosmic-ray would spend about 1.5 s per mutant in start-up
+alone.
+
+How: for each module in ``MODULES`` the tracked files are copied to a temporary folder, a
+``[mutmut]`` section naming that one module and its test files is added to the copy's
+setup.cfg, and ``mutmut run`` runs there (niced, one child: the machine is shared), so the
+worktree never gets a ``mutants/`` folder and runs of different modules do not share state.
+Lines that only build an error or log message are not mutated (``do_not_mutate_patterns``):
+the text of a message is not behaviour the suite pins. Every other mutant is killed,
+survived, no tests (no mapped test reaches its function: counted as not killed), timeout
+(counted as killed: the mutant hangs, which a user notices) or equivalent, when its diff is
+in ``EQUIVALENT`` with the reason it cannot change behaviour.
+
+The result goes to docs/results/mutate.json/.txt, merged module by module, so a run cut
+short keeps the modules it finished (each says when and with which commit it ran).
+"""
+import argparse
+import json
+import os
+import pathlib
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+from _results import REPO, DEFAULT_DIR, _clean, run_meta  # noqa: E402
+from mutations import make_copy, shared_data_default  # noqa: E402
+
+#: Module -> the test files that cover it (a mutant runs only the ones of these that reach
+#: its function, as mutmut's stats run finds). Files that do not exist are left out.
+REG = 'test/test_regressions.py'
+MODULES = {
+    'accel_selfcal/core/median.py': ('test/test_median.py', REG, 'test/test_firmware_exact.py',
+                                     'test/test_time_in_estimators.py'),
+    'accel_selfcal/core/detector.py': ('test/test_detector.py', REG,
+                                       'test/test_firmware_exact.py'),
+    'accel_selfcal/core/calibration.py': ('test/test_selfcal.py', 'test/test_rotational.py',
+                                          REG),
+    'accel_selfcal/core/priors.py': ('test/test_gravity.py', 'test/test_reported_units.py'),
+    'accel_selfcal/core/metrics.py': ('test/test_metrics.py',),
+    'accel_selfcal/core/units.py': ('test/test_profiles.py', 'test/test_reported_units.py'),
+    'accel_selfcal/core/selfcal.py': ('test/test_selfcal.py', 'test/test_pipeline.py',
+                                      'test/test_time_in_estimators.py'),
+    'accel_selfcal/core/rotational.py': ('test/test_rotational.py',),
+    'accel_selfcal/core/windows.py': ('test/test_windows.py',),
+    'accel_selfcal/core/kernels.py': ('test/test_windows.py', 'test/test_detector.py'),
+    'accel_selfcal/core/pipeline.py': ('test/test_pipeline.py', REG,
+                                       'test/test_time_in_estimators.py'),
+    'accel_selfcal/core/gravity.py': ('test/test_gravity.py', 'test/test_gravity_contract.py',
+                                      REG, 'test/test_time_in_estimators.py',
+                                      'test/test_reported_units.py'),
+    'accel_selfcal/profiles.py': ('test/test_profiles.py', 'test/test_config_precedence.py'),
+    'accel_selfcal/state_store.py': ('test/test_state_store.py', 'test/test_state_files.py',
+                                     'test/test_safety_negative.py'),
+    'accel_selfcal/ros/fleet.py': ('test/test_fleet.py', 'test/test_config_precedence.py'),
+    'accel_selfcal/cohort.py': ('test/test_cohort.py', 'test/test_reported_units.py',
+                                'test/test_safety_negative.py'),
+    'accel_selfcal/recordings.py': ('test/test_recordings.py', 'test/test_safety_negative.py'),
+    'accel_selfcal/ros/driver_node.py': ('test/test_driver_node.py',),
+    'accel_selfcal/ros/calibrator_node.py': ('test/test_calibrator_node.py',
+                                             'test/test_regressions_node.py',
+                                             'test/test_reported_units.py'),
+}
+#: Out of scope, with the reason.
+NOT_MUTATED = {
+    'accel_selfcal/core/_kernels_numba.py': 'compiled by numba (a trampoline cannot be '
+    'jitted); test/test_windows.py pins it to the numpy reference in kernels.py, which is '
+    'mutated',
+    'accel_selfcal/core/types.py, errors.py, __init__.py': 'declarations (dataclasses, '
+    'exception classes, re-exports): no logic to mutate',
+}
+
+#: Lines whose mutants only change a message (error text, log lines).
+MESSAGE_LINES = [
+    r'^\s*raise \w+\(',
+    r'^\s*(self\.)?(_?log(ger)?|get_logger\(\))\.(debug|info|warning|warn|error)\(',
+]
+
+#: Equivalent mutants: (module, removed line, added line) of the diff (stripped), reason.
+EQUIVALENT = [
+]
+
+
+def _equivalent(module, diff):
+    """Return the reason ``diff`` is an equivalent mutant of ``module``, or None."""
+    minus = [ln[1:].strip() for ln in diff.splitlines()
+             if ln.startswith('-') and not ln.startswith('---')]
+    plus = [ln[1:].strip() for ln in diff.splitlines()
+            if ln.startswith('+') and not ln.startswith('+++')]
+    for mod, old, new, why in EQUIVALENT:
+        if mod == module and old in minus and new in plus:
+            return why
+    return None
+
+
+def _changed(diff):
+    minus = [ln[1:].strip() for ln in diff.splitlines()
+             if ln.startswith('-') and not ln.startswith('---')]
+    plus = [ln[1:].strip() for ln in diff.splitlines()
+            if ln.startswith('+') and not ln.startswith('+++')]
+    return ' | '.join(minus), ' | '.join(plus)
+
+
+DUMP = r'''
+import json, sys
+from mutmut.__main__ import (walk_mutatable_files, SourceFileMutationData,
+                             status_by_exit_code, get_diff_for_mutant)
+out = []
+for path in walk_mutatable_files():
+    m = SourceFileMutationData(path=path)
+    m.load()
+    for k, v in m.exit_code_by_key.items():
+        st = status_by_exit_code[v]
+        out.append([k, st, get_diff_for_mutant(k, path=m.path) if st != 'killed' else ''])
+json.dump(out, sys.stdout)
+'''
+
+
+def mutmut_cfg(module, tests, also):
+    """Return the ``[mutmut]`` section for one module and its test files."""
+    lines = ['', '[mutmut]', 'source_paths = accel_selfcal', f'only_mutate = {module}',
+             'pytest_add_cli_args_test_selection =']
+    lines += [f'    {t}' for t in tests]
+    # the tests read files beside the package (config/, bags/, docs/, bench/, ...)
+    lines += ['also_copy ='] + [f'    {p}' for p in also]
+    lines += ['pytest_add_cli_args =', '    -p', '    no:cacheprovider', '    -m',
+              '    not linter', '    -q', '    -x', 'do_not_mutate_patterns =']
+    lines += [f'    {p}' for p in MESSAGE_LINES]
+    return '\n'.join(lines) + '\n'
+
+
+def run_module(module, tests, budget, keep=False):
+    """Run mutmut on one module; return its result row."""
+    t0 = time.monotonic()
+    with tempfile.TemporaryDirectory(prefix='accel_selfcal_mutmut_') as tmp:
+        copy = pathlib.Path(tmp) / 'repo'
+        make_copy(copy)
+        tests = [t for t in tests if (copy / t).exists()]
+        with open(copy / 'setup.cfg', 'a') as f:
+            also = sorted(p.name for p in copy.iterdir()
+                          if p.name not in ('accel_selfcal', 'test', 'setup.cfg'))
+            f.write(mutmut_cfg(module, tests, also))
+        mutmut = pathlib.Path(sys.executable).with_name('mutmut')
+        env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+                   OPENBLAS_NUM_THREADS='1', PYTHONDONTWRITEBYTECODE='1')
+        env.setdefault('ACCEL_SELFCAL_SHARED_DATA', str(shared_data_default()))
+        env.pop('PYTHONPATH', None)
+        log = copy / 'mutmut.log'
+        with open(log, 'w') as f:
+            try:
+                proc = subprocess.run(['nice', '-n', '10', str(mutmut), 'run',
+                                       '--max-children', '1'], cwd=copy, env=env,
+                                      stdout=f, stderr=subprocess.STDOUT, timeout=budget)
+                rc = proc.returncode
+            except subprocess.TimeoutExpired:
+                rc = 'budget'
+        dump = subprocess.run([sys.executable, '-c', DUMP], cwd=copy, env=env,
+                              capture_output=True, text=True)
+        try:
+            mutants = json.loads(dump.stdout)
+        except json.JSONDecodeError:
+            mutants = []
+        tail = log.read_text(errors='replace')[-2000:].split('\r')[-1]
+        if keep:
+            shutil.copytree(copy / 'mutants', REPO / 'build' / 'mutants' / module,
+                            dirs_exist_ok=True)
+    secs = time.monotonic() - t0
+    counts = dict.fromkeys(('killed', 'survived', 'no tests', 'timeout', 'equivalent',
+                            'other', 'not checked'), 0)
+    rows = []
+    for name, status, diff in mutants:
+        why = _equivalent(module, diff) if status in ('survived', 'no tests') else None
+        if why:
+            status = 'equivalent'
+        key = status if status in counts else (
+            'not checked' if status in ('not checked', 'skipped') else 'other')
+        counts[key] += 1
+        if status != 'killed':
+            old, new = _changed(diff)
+            rows.append({'mutant': name.split('.')[-1], 'status': status, 'old': old,
+                         'new': new, **({'reason': why} if why else {})})
+    checked = sum(counts[k] for k in ('killed', 'survived', 'no tests', 'timeout', 'other'))
+    killed = counts['killed'] + counts['timeout']
+    return {'module': module, 'tests': tests, 'mutmut_rc': rc, 'seconds': round(secs),
+            'complete': rc == 0 and counts['not checked'] == 0, 'mutants': len(mutants),
+            **{k.replace(' ', '_'): v for k, v in counts.items()},
+            'killed_share_non_equivalent': round(killed / checked, 4) if checked else None,
+            'not_killed': rows, 'log_tail': tail.strip()[-300:], **run_meta()}
+
+
+def write_results(rows):
+    """Merge ``rows`` into docs/results/mutate.json and rewrite mutate.txt."""
+    out = pathlib.Path(os.environ.get('ACCEL_SELFCAL_RESULTS_DIR', DEFAULT_DIR))
+    if str(out) == '-':
+        return
+    path = out / 'mutate.json'
+    data = json.loads(path.read_text()) if path.exists() else {'modules': {}}
+    for row in rows:
+        data['modules'][row['module']] = row
+    data['not_mutated'] = NOT_MUTATED
+    data['tool'] = 'mutmut ' + _mutmut_version()
+    data['meta'] = run_meta()
+    path.write_text(json.dumps(_clean(data), indent=1) + '\n')
+    lines = [f"# bench/mutate.py ({data['tool']}) | per module: command, commit, date below",
+             f"{'module':<38} {'mutants':>7} {'killed':>6} {'surv':>5} {'notest':>6} "
+             f"{'equiv':>5} {'kill%':>6} {'s':>6}  complete  commit        date"]
+    for mod in MODULES:
+        r = data['modules'].get(mod)
+        if r is None:
+            lines.append(f'{mod:<38} not run yet')
+            continue
+        share = r['killed_share_non_equivalent']
+        lines.append(f"{mod:<38} {r['mutants']:>7} {r['killed'] + r['timeout']:>6} "
+                     f"{r['survived']:>5} {r['no_tests']:>6} {r['equivalent']:>5} "
+                     f"{'-' if share is None else f'{100 * share:.1f}':>6} {r['seconds']:>6}"
+                     f"  {'yes' if r['complete'] else 'NO':<8}  {r['commit']:<13} "
+                     f"{r['date_utc']}")
+    for mod, why in NOT_MUTATED.items():
+        lines.append(f'not mutated: {mod}: {why}')
+    for mod in MODULES:
+        r = data['modules'].get(mod)
+        if not r:
+            continue
+        lines.append(f"\n## {mod}: not killed ({len(r['not_killed'])}); tests: "
+                     f"{' '.join(r['tests'])}")
+        for m in r['not_killed']:
+            extra = f"  [equivalent: {m['reason']}]" if m.get('reason') else ''
+            lines.append(f"{m['status']:<10} {m['mutant']}: {m['old']}  ->  {m['new']}{extra}")
+    (out / 'mutate.txt').write_text('\n'.join(lines) + '\n')
+
+
+def _mutmut_version():
+    try:
+        from importlib.metadata import version
+        return version('mutmut')
+    except Exception:   # noqa: BLE001 - only a label
+        return 'unknown'
+
+
+def main(argv=None):
+    """Run mutmut module by module; merge each module's figures into the result file."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--only', nargs='+', metavar='MODULE', help='only these modules '
+                        '(paths or names: median, ros/fleet.py, ...)')
+    parser.add_argument('--list', action='store_true', help='list modules and their tests')
+    parser.add_argument('--budget', type=float, default=3600.0,
+                        help='seconds per module before its run is cut short')
+    parser.add_argument('--keep', action='store_true', help='keep mutants/ in build/')
+    args = parser.parse_args(argv)
+    chosen = [m for m in MODULES if not args.only or any(
+        m == o or m.endswith('/' + o) or pathlib.Path(m).stem == o for o in args.only)]
+    if args.list:
+        for m in chosen:
+            print(f'{m:<40} {" ".join(MODULES[m])}')
+        return 0
+    if shutil.which('mutmut', path=str(pathlib.Path(sys.executable).parent)) is None:
+        print('mutmut is not installed: make mutate installs it (requirements-mutate.txt)',
+              file=sys.stderr)
+        return 2
+    for mod in chosen:
+        print(f'== {mod}: {" ".join(MODULES[mod])}', flush=True)
+        row = run_module(mod, MODULES[mod], args.budget, args.keep)
+        write_results([row])
+        share = row['killed_share_non_equivalent']
+        print(f"   {row['mutants']} mutants: killed {row['killed'] + row['timeout']}, survived "
+              f"{row['survived']}, no tests {row['no_tests']}, equivalent {row['equivalent']}"
+              f", not checked {row['not_checked']}; "
+              f"{'-' if share is None else f'{100 * share:.1f} %'} killed; "
+              f"{row['seconds']} s; mutmut rc {row['mutmut_rc']}", flush=True)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

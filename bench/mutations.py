@@ -63,6 +63,17 @@ T_CAL = ('test/test_selfcal.py', 'test/test_rotational.py')
 T_NODE = ('test/test_calibrator_node.py', 'test/test_regressions_node.py')
 T_PIPE = ('test/test_pipeline.py',)
 T_MET = ('test/test_metrics.py',)
+PRI = 'accel_selfcal/core/priors.py'
+REC = 'accel_selfcal/recordings.py'
+COH = 'accel_selfcal/cohort.py'
+FLEET = 'accel_selfcal/ros/fleet.py'
+STORE = 'accel_selfcal/state_store.py'
+FW = 'firmware/src/accel_fw.c'
+T_TIME = ('test/test_time_in_estimators.py',)
+T_UNITS = ('test/test_reported_units.py',)
+T_SAFE = ('test/test_safety_negative.py',)
+T_PREC = ('test/test_config_precedence.py',)
+T_FW = ('test/test_firmware_exact.py',)
 
 MUTATIONS = [
     # -- the ones the audit (issue 17) found surviving ---------------------------------
@@ -145,6 +156,62 @@ MUTATIONS = [
        '        self._pipeline = StreamingPipeline(self._config, self._prior)\n'
        '        self._set_frame(self._want_frame)\n',
        '        self._set_frame(self._want_frame)\n', T_NODE),
+    # -- issue 30's survivors (each caught by the named test in docs/testing.md) ------------
+    _m('gravity_process_noise_per_window', 'the random walk added per window, not per '
+       'second (no * dt)', GRAV, 'self._cov[self._diag] += self._q * (t - self._last_t)',
+       'self._cov[self._diag] += self._q', T_TIME, True),
+    _m('gravity_bins_never_fade', "the direction bins' means never fade", GRAV,
+       'keep = 1.0 if math.isinf(self.tau_s) or age <= 0 else math.exp(-age / self.tau_s)',
+       'keep = 1.0', T_TIME, True),
+    _m('priors_saved_prior_not_aged', "the saved-calibration prior's ageing term dropped",
+       PRI, 'off = np.sqrt(off ** 2 + (ZERO_G_TC_G * FACTORY_DELTA_T_C / 2) ** 2)',
+       'off = off', T_UNITS, True),
+    _m('recordings_actilife_first_row_unchecked', "an ActiLife file's first-row Timestamp "
+       'not checked (a .csv.gz has no end check)', REC,
+       '            ends.append((k, row))\n            break\n', '            break\n',
+       T_SAFE, True),
+    _m('cohort_errors_g_in_counts', "a calibrate row's errors_g in counts, not g", COH,
+       "o / abs(s) + g for o, s, g in zip(off, true['sensitivity'], gain))",
+       "o + g for o, s, g in zip(off, true['sensitivity'], gain))", T_UNITS, True),
+    _m('cohort_worker_death_cached', "a worker-death row written to the resume cache", COH,
+       "if not row.get('key') or row.get('error_kind') == 'worker':",
+       "if not row.get('key'):", T_SAFE, True),
+    _m('fleet_state_dir_over_state_file', "a sensor's explicit state_file replaced by the "
+       'state_dir default', FLEET, "if not cal.get('state_file') and state_dir is not None:",
+       'if state_dir is not None:', T_PREC, True),
+    _m('node_loss_not_counted_on_short_steps', 'lost_estimate misses steps shorter than a '
+       'gap (every other sample missing reads 0)', NODE,
+       '            else:\n                self._loss.step(dt)\n',
+       '            else:\n                pass\n', T_UNITS, True),
+    _m('node_offset_sd_g_in_counts', "diagnostics' offset_sd_g in counts, not g", NODE,
+       "'offset_sd_g': (np.asarray(off) / scale).tolist(),",
+       "'offset_sd_g': np.asarray(off).tolist(),", T_UNITS, True),
+    _m('state_refused_locker_removes_tmp', "a second calibrator refused with StateLocked "
+       "first deletes the holder's .tmp", STORE,
+       '        try:\n            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)\n',
+       '        self._remove_stale_tmp(target)\n'
+       '        try:\n            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)\n',
+       T_SAFE, True),
+    _m('firmware_threshold_tie_passive', 'firmware: a window at m_i / m == s judged passive',
+       FW, 'active = (uint8_t)(fw.t_sum > 0 && ge_products(dev_s, fw.n_windows,\n'
+       '                                                        fw.t_sum, fw_cfg.s_num));',
+       'active = (uint8_t)(fw.t_sum > 0 && !ge_products(fw.t_sum, fw_cfg.s_num,\n'
+       '                                                        dev_s, fw.n_windows));',
+       T_FW, True),
+    _m('firmware_split_median_next_bin_edge', 'firmware: a median split across a coarse '
+       "bin takes the next bin's lower edge, not the next value", FW,
+       '            v2 = fw.above_min[ax];\n',
+       '            v2 = VALUE_OF((uint8_t)(cm + 1u), 0, g);\n', T_FW, True),
+    # -- issue 30's classes: our own ------------------------------------------------------
+    _m('state_older_version_read', 'a state file one version older is read as this one',
+       STORE, "if envelope.get('version') != STATE_VERSION:",
+       "if envelope.get('version') not in (STATE_VERSION, STATE_VERSION - 1):", T_SAFE),
+    _m('fleet_sensor_params_under_fleet_params', "the fleet's parameters win over the "
+       "sensor's own", FLEET,
+       "        cal.update(_node_params(entry.get('calibrator'), f'{where}: calibrator', "
+       'base_dir,\n                                spec.calibrator_fqn))\n',
+       "        cal = {**_node_params(entry.get('calibrator'), f'{where}: calibrator', "
+       "base_dir,\n                              spec.calibrator_fqn), **cal}\n", T_PREC),
 ]
 
 

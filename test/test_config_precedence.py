@@ -1,0 +1,120 @@
+"""Which configuration source wins, for every pair of them (issue 30).
+
+For one calibrator of a fleet, later wins: the fleet's params file, the fleet's
+``parameters``, the sensor's params file, the sensor's ``parameters``, then the command
+line (docs/fleet.md); a sensor's explicit ``state_file`` beats the fleet's ``state_dir``
+default, which beats the calibrator's own default. Every level below sets the same
+parameter to its own value, so each assertion names the one level that must win.
+"""
+from pathlib import Path
+
+import pytest
+
+from accel_selfcal.ros.fleet import (apply_command_line, FleetConfigError, load_fleet)
+
+
+def _write(path, text):
+    path.write_text(text)
+    return path
+
+
+def _params(path, **values):
+    body = ''.join(f'    {k}: {v}\n' for k, v in values.items())
+    return _write(path, f'/**:\n  ros__parameters:\n{body}')
+
+
+LEVELS = ('fleet_file', 'fleet_params', 'sensor_file', 'sensor_params')
+
+
+def _fleet(tmp_path, present):
+    """A fleet file whose levels in ``present`` each set window_size to their own value."""
+    value = {name: 10 + k for k, name in enumerate(LEVELS)}
+    _params(tmp_path / 'fleet_p.yaml', window_size=value['fleet_file'], threshold=1.1)
+    _params(tmp_path / 'sensor_p.yaml', window_size=value['sensor_file'])
+
+    def section(file_level, params_level, params_file):
+        parts = []
+        if file_level in present:
+            parts.append(f'params_file: {params_file}')
+        if params_level in present:
+            parts.append(f'parameters: {{window_size: {value[params_level]}}}')
+        return '{' + ', '.join(parts) + '}'
+    text = ('fleet:\n  calibrator: ' + section('fleet_file', 'fleet_params', 'fleet_p.yaml')
+            + '\nsensors:\n  - namespace: w/a\n    calibrator: '
+            + section('sensor_file', 'sensor_params', 'sensor_p.yaml') + '\n')
+    return _write(tmp_path / 'fleet.yaml', text), value
+
+
+@pytest.mark.parametrize('present', [LEVELS[:k] for k in range(1, 5)]
+                         + [('fleet_file', 'sensor_file'), ('fleet_params', 'sensor_file'),
+                            ('fleet_file', 'sensor_params'), ('fleet_params',
+                                                              'sensor_params')])
+def test_the_latest_level_of_a_fleet_file_wins(tmp_path, present):
+    path, value = _fleet(tmp_path, present)
+    _, (spec,) = load_fleet(path)
+    last = max(present, key=LEVELS.index)
+    assert spec.calibrator['window_size'] == value[last], (present, spec.calibrator)
+    if 'fleet_file' in present:   # a key only the fleet's file sets survives the others
+        assert spec.calibrator['threshold'] == 1.1
+
+
+def test_the_command_line_beats_every_level_of_the_file(tmp_path):
+    path, _ = _fleet(tmp_path, LEVELS)
+    _, sensors = load_fleet(path)
+    (spec,) = apply_command_line(sensors, ['fleet', '--ros-args', '-p', 'window_size:=99'])
+    assert spec.calibrator['window_size'] == 99
+    (spec,) = apply_command_line(load_fleet(path)[1], [
+        'fleet', '--ros-args', '-p', '/w/a/accel_calibrator:window_size:=77',
+        '-p', '/w/other/accel_calibrator:window_size:=55'])
+    assert spec.calibrator['window_size'] == 77
+
+
+def test_a_sensors_own_state_file_beats_the_fleets_state_dir(tmp_path):
+    text = ('fleet:\n  state_dir: states\nsensors:\n'
+            '  - namespace: w/own\n    calibrator: {parameters: {state_file: /tmp/x/own.json}}\n'
+            '  - namespace: w/dflt\n')
+    state_dir, (own, dflt) = load_fleet(_write(tmp_path / 'f.yaml', text))
+    assert state_dir == tmp_path / 'states'
+    assert own.calibrator['state_file'] == '/tmp/x/own.json'
+    assert Path(dflt.calibrator['state_file']) == tmp_path / 'states' / \
+        'w_dflt_accel_calibrator_state.json'
+
+
+def test_a_state_file_from_the_sensors_params_file_beats_the_state_dir(tmp_path):
+    _params(tmp_path / 'p.yaml', state_file='/tmp/y/from_file.json')
+    text = ('fleet:\n  state_dir: /tmp/dir\nsensors:\n'
+            '  - namespace: w/a\n    calibrator: {params_file: p.yaml}\n')
+    _, (spec,) = load_fleet(_write(tmp_path / 'f.yaml', text))
+    assert spec.calibrator['state_file'] == '/tmp/y/from_file.json'
+
+
+def test_without_state_dir_or_state_file_the_calibrator_keeps_its_own_default(tmp_path):
+    _, (spec,) = load_fleet(_write(tmp_path / 'f.yaml', 'sensors:\n  - namespace: w/a\n'))
+    assert 'state_file' not in spec.calibrator   # the node's default_state_path applies
+
+
+def test_two_sensors_given_one_state_file_are_refused(tmp_path):
+    text = ('sensors:\n'
+            '  - namespace: w/a\n    calibrator: {parameters: {state_file: /tmp/s.json}}\n'
+            '  - namespace: w/b\n    calibrator: {parameters: {state_file: /tmp/s.json}}\n')
+    with pytest.raises(FleetConfigError, match='also /w/a'):
+        load_fleet(_write(tmp_path / 'f.yaml', text))
+
+
+@pytest.mark.ros
+def test_node_command_line_beats_params_file_beats_defaults(ros_context, tmp_path):
+    """For a calibrator alone: ``-p`` over ``--params-file`` over the declared default."""
+    from accel_selfcal.ros.calibrator_node import CalibratorNode
+    params = _params(tmp_path / 'p.yaml', window_size=33, threshold=1.7,
+                     state_file=f"'{tmp_path / 's.json'}'")
+    node = CalibratorNode(context=ros_context, diagnostics_timer=False, cli_args=[
+        '--ros-args', '--params-file', str(params), '-p', 'window_size:=44'])
+    try:
+        from accel_selfcal.ros.calibrator_node import parameter_specs
+        default = {spec.name: spec.default for spec in parameter_specs()}['warmup_windows']
+        got = {n: node.get_parameter(n).value
+               for n in ('window_size', 'threshold', 'warmup_windows', 'state_file')}
+        assert got == {'window_size': 44, 'threshold': 1.7, 'warmup_windows': default,
+                       'state_file': str(tmp_path / 's.json')}, got
+    finally:
+        node.destroy_node()

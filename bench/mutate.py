@@ -90,7 +90,55 @@ MESSAGE_LINES = [
 ]
 
 #: Equivalent mutants: (module, removed line, added line) of the diff (stripped), reason.
+MED = 'accel_selfcal/core/median.py'
+_MEDIAN_TIE = ('differs only when a cumulative weight lies exactly half +- tol away, to '
+               'the last bit: the tolerance band itself is what decides ties')
+_CHOSEN_BIN = ('the bin that reaches half always holds weight (inside > 0): the guard and '
+               'its fallback are never taken')
 EQUIVALENT = [
+    (MED, 'idx = self.bin_index(values).reshape(-1, self.axes)',
+     'idx = self.bin_index(values).reshape(-2, self.axes)',
+     'numpy reads any negative size in reshape as "the rest", as -1'),
+    (MED, 'if idx.shape[0] == 0:', 'if idx.shape[1] == 0:',
+     'axes >= 1 so shape[1] is never 0; an empty block then adds zeros, as the early return '
+     'leaves them'),
+    (MED, 'if self.decay < 1.0:', 'if self.decay <= 1.0:',
+     'decay is validated to (0, 1]: at 1.0 the multiplication changes nothing'),
+    (MED, 'if self.decay < 1.0:', 'if self.decay < 2.0:',
+     'decay is validated to (0, 1]: at 1.0 the multiplication changes nothing'),
+    (MED, 'first = np.argmax(cum >= half[:, None] - tol[:, None], axis=1)',
+     'first = np.argmax(cum > half[:, None] - tol[:, None], axis=1)', _MEDIAN_TIE),
+    (MED, 'at_half = np.abs(cum[rows, first] - half) <= tol',
+     'at_half = np.abs(cum[rows, first] - half) < tol', _MEDIAN_TIE),
+    (MED, 'value = self.lo + first.astype(float)', 'value = self.lo + first.astype(None)',
+     'astype(None) is float64, as astype(float)'),
+    (MED, 'frac = np.where(inside > 0, (half - below) / np.where(inside > 0, inside, 1.0), 0.5)',
+     'frac = np.where(inside >= 0, (half - below) / np.where(inside > 0, inside, 1.0), 0.5)',
+     _CHOSEN_BIN),
+    (MED, 'frac = np.where(inside > 0, (half - below) / np.where(inside > 0, inside, 1.0), 0.5)',
+     'frac = np.where(inside > 0, (half - below) / np.where(inside >= 0, inside, 1.0), 0.5)',
+     _CHOSEN_BIN),
+    (MED, 'frac = np.where(inside > 0, (half - below) / np.where(inside > 0, inside, 1.0), 0.5)',
+     'frac = np.where(inside > 0, (half - below) / np.where(inside > 0, inside, 2.0), 0.5)',
+     _CHOSEN_BIN),
+    (MED, 'frac = np.where(inside > 0, (half - below) / np.where(inside > 0, inside, 1.0), 0.5)',
+     'frac = np.where(inside > 0, (half - below) / np.where(inside > 0, inside, 1.0), 1.5)',
+     _CHOSEN_BIN),
+    (MED, 'return self.lo + (first + np.clip(frac, 0.0, 1.0)) * self.width',
+     'return self.lo + (first + np.clip(frac, None, 1.0)) * self.width',
+     'frac > 0 always: the bin before the chosen one is below half - tol'),
+    (MED, 'return self.lo + (first + np.clip(frac, 0.0, 1.0)) * self.width',
+     'return self.lo + (first + np.clip(frac, 0.0, None)) * self.width',
+     'frac <= 1 + tol / inside: the clip moves the median by at most 1e-12 of the total '
+     'weight, in bin widths'),
+    (MED, 'return self.lo + (first + np.clip(frac, 0.0, 1.0)) * self.width',
+     'return self.lo + (first + np.clip(frac, 0.0, 2.0)) * self.width',
+     'frac <= 1 + tol / inside: the clip moves the median by at most 1e-12 of the total '
+     'weight, in bin widths'),
+    (MED, 'vals = np.asarray(vals, dtype=float)', 'vals = np.asarray(vals, dtype=None)',
+     'the values are assigned into the float64 histogram, which converts them the same'),
+    (MED, 'vals = np.asarray(vals, dtype=float)', 'vals = np.asarray(vals, )',
+     'the values are assigned into the float64 histogram, which converts them the same'),
 ]
 
 

@@ -26,6 +26,8 @@ The result goes to docs/results/mutate.json/.txt, merged module by module, so a 
 short keeps the modules it finished (each says when and with which commit it ran).
 """
 import argparse
+import concurrent.futures
+import fcntl
 import json
 import os
 import pathlib
@@ -39,40 +41,35 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 from _results import REPO, DEFAULT_DIR, _clean, run_meta  # noqa: E402
 from mutations import make_copy, shared_data_default  # noqa: E402
 
+
+def _t(*names):
+    return tuple(f'test/test_{n}.py' for n in names)
+
+
 #: Module -> the test files that cover it (a mutant runs only the ones of these that reach
 #: its function, as mutmut's stats run finds). Files that do not exist are left out.
-REG = 'test/test_regressions.py'
 MODULES = {
-    'accel_selfcal/core/median.py': ('test/test_median.py', REG, 'test/test_firmware_exact.py',
-                                     'test/test_time_in_estimators.py'),
-    'accel_selfcal/core/detector.py': ('test/test_detector.py', REG,
-                                       'test/test_firmware_exact.py'),
-    'accel_selfcal/core/calibration.py': ('test/test_selfcal.py', 'test/test_rotational.py',
-                                          REG),
-    'accel_selfcal/core/priors.py': ('test/test_gravity.py', 'test/test_reported_units.py'),
-    'accel_selfcal/core/metrics.py': ('test/test_metrics.py',),
-    'accel_selfcal/core/units.py': ('test/test_profiles.py', 'test/test_reported_units.py'),
-    'accel_selfcal/core/selfcal.py': ('test/test_selfcal.py', 'test/test_pipeline.py',
-                                      'test/test_time_in_estimators.py'),
-    'accel_selfcal/core/rotational.py': ('test/test_rotational.py',),
-    'accel_selfcal/core/windows.py': ('test/test_windows.py',),
-    'accel_selfcal/core/kernels.py': ('test/test_windows.py', 'test/test_detector.py'),
-    'accel_selfcal/core/pipeline.py': ('test/test_pipeline.py', REG,
-                                       'test/test_time_in_estimators.py'),
-    'accel_selfcal/core/gravity.py': ('test/test_gravity.py', 'test/test_gravity_contract.py',
-                                      REG, 'test/test_time_in_estimators.py',
-                                      'test/test_reported_units.py'),
-    'accel_selfcal/profiles.py': ('test/test_profiles.py', 'test/test_config_precedence.py'),
-    'accel_selfcal/state_store.py': ('test/test_state_store.py', 'test/test_state_files.py',
-                                     'test/test_safety_negative.py'),
-    'accel_selfcal/ros/fleet.py': ('test/test_fleet.py', 'test/test_config_precedence.py'),
-    'accel_selfcal/cohort.py': ('test/test_cohort.py', 'test/test_reported_units.py',
-                                'test/test_safety_negative.py'),
-    'accel_selfcal/recordings.py': ('test/test_recordings.py', 'test/test_safety_negative.py'),
-    'accel_selfcal/ros/driver_node.py': ('test/test_driver_node.py',),
-    'accel_selfcal/ros/calibrator_node.py': ('test/test_calibrator_node.py',
-                                             'test/test_regressions_node.py',
-                                             'test/test_reported_units.py'),
+    'accel_selfcal/core/median.py': _t('median', 'median_exact', 'regressions'),
+    'accel_selfcal/core/priors.py': _t('gravity', 'reported_units'),
+    'accel_selfcal/core/metrics.py': _t('metrics'),
+    'accel_selfcal/core/units.py': _t('profiles', 'reported_units'),
+    'accel_selfcal/core/calibration.py': _t('selfcal', 'rotational', 'regressions'),
+    'accel_selfcal/state_store.py': _t('state_store', 'state_files', 'safety_negative'),
+    'accel_selfcal/profiles.py': _t('profiles', 'config_precedence'),
+    'accel_selfcal/ros/fleet.py': _t('fleet', 'config_precedence'),
+    'accel_selfcal/core/selfcal.py': _t('selfcal', 'pipeline', 'time_in_estimators'),
+    'accel_selfcal/core/rotational.py': _t('rotational'),
+    'accel_selfcal/core/windows.py': _t('windows'),
+    'accel_selfcal/core/kernels.py': _t('windows', 'detector'),
+    'accel_selfcal/core/detector.py': _t('detector', 'regressions', 'firmware_exact'),
+    'accel_selfcal/core/pipeline.py': _t('pipeline', 'regressions', 'time_in_estimators'),
+    'accel_selfcal/cohort.py': _t('cohort', 'reported_units', 'safety_negative'),
+    'accel_selfcal/recordings.py': _t('recordings', 'safety_negative'),
+    'accel_selfcal/ros/driver_node.py': _t('driver_node'),
+    'accel_selfcal/ros/calibrator_node.py': _t('calibrator_node', 'regressions_node',
+                                               'reported_units'),
+    'accel_selfcal/core/gravity.py': _t('gravity', 'gravity_contract', 'regressions',
+                                        'time_in_estimators', 'reported_units'),
 }
 #: Out of scope, with the reason.
 NOT_MUTATED = {
@@ -250,18 +247,31 @@ def run_module(module, tests, budget, keep=False):
 
 
 def write_results(rows):
-    """Merge ``rows`` into docs/results/mutate.json and rewrite mutate.txt."""
+    """Merge ``rows`` into docs/results/mutate.json and rewrite mutate.txt (under a lock:
+    ``--jobs 2`` runs two modules at once)."""
     out = pathlib.Path(os.environ.get('ACCEL_SELFCAL_RESULTS_DIR', DEFAULT_DIR))
     if str(out) == '-':
         return
+    with open(out / '.mutate.lock', 'w') as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        _merge(out, rows)
+
+
+def _merge(out, rows):
     path = out / 'mutate.json'
-    data = json.loads(path.read_text()) if path.exists() else {'modules': {}}
+    record = json.loads(path.read_text()) if path.exists() else {}
+    data = record.get('figures') or {'modules': {}}
     for row in rows:
         data['modules'][row['module']] = row
     data['not_mutated'] = NOT_MUTATED
     data['tool'] = 'mutmut ' + _mutmut_version()
-    data['meta'] = run_meta()
-    path.write_text(json.dumps(_clean(data), indent=1) + '\n')
+    done = [r for r in data['modules'].values() if r['complete']]
+    data['modules_complete'] = len(done)
+    data['modules_listed'] = len(MODULES)
+    data['modules_at_90'] = sum(1 for r in done if (r['killed_share_non_equivalent'] or 0)
+                                >= 0.9)
+    record = {'figures': data, 'meta': run_meta()}
+    path.write_text(json.dumps(_clean(record), indent=1) + '\n')
     lines = [f"# bench/mutate.py ({data['tool']}) | per module: command, commit, date below",
              f"{'module':<38} {'mutants':>7} {'killed':>6} {'surv':>5} {'notest':>6} "
              f"{'equiv':>5} {'kill%':>6} {'s':>6}  complete  commit        date"]
@@ -306,6 +316,8 @@ def main(argv=None):
     parser.add_argument('--list', action='store_true', help='list modules and their tests')
     parser.add_argument('--budget', type=float, default=3600.0,
                         help='seconds per module before its run is cut short')
+    parser.add_argument('--jobs', type=int, default=1, help='modules run at once (each '
+                        'mutmut runs one child)')
     parser.add_argument('--keep', action='store_true', help='keep mutants/ in build/')
     args = parser.parse_args(argv)
     chosen = [m for m in MODULES if not args.only or any(
@@ -318,16 +330,23 @@ def main(argv=None):
         print('mutmut is not installed: make mutate installs it (requirements-mutate.txt)',
               file=sys.stderr)
         return 2
-    for mod in chosen:
+
+    def one(mod):
         print(f'== {mod}: {" ".join(MODULES[mod])}', flush=True)
         row = run_module(mod, MODULES[mod], args.budget, args.keep)
         write_results([row])
-        share = row['killed_share_non_equivalent']
-        print(f"   {row['mutants']} mutants: killed {row['killed'] + row['timeout']}, survived "
-              f"{row['survived']}, no tests {row['no_tests']}, equivalent {row['equivalent']}"
-              f", not checked {row['not_checked']}; "
-              f"{'-' if share is None else f'{100 * share:.1f} %'} killed; "
-              f"{row['seconds']} s; mutmut rc {row['mutmut_rc']}", flush=True)
+        return row
+
+    with concurrent.futures.ThreadPoolExecutor(max_workers=args.jobs) as pool:
+        for row in pool.map(one, chosen):
+            mod = row['module']
+            share = row['killed_share_non_equivalent']
+            print(f"   {mod}: {row['mutants']} mutants: killed "
+                  f"{row['killed'] + row['timeout']}, survived {row['survived']}, no tests "
+                  f"{row['no_tests']}, equivalent {row['equivalent']}"
+                  f", not checked {row['not_checked']}; "
+                  f"{'-' if share is None else f'{100 * share:.1f} %'} killed; "
+                  f"{row['seconds']} s; mutmut rc {row['mutmut_rc']}", flush=True)
     return 0
 
 

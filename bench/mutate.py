@@ -50,7 +50,7 @@ def _t(*names):
 #: its function, as mutmut's stats run finds). Files that do not exist are left out.
 MODULES = {
     'accel_selfcal/core/median.py': _t('median', 'median_exact', 'regressions'),
-    'accel_selfcal/core/priors.py': _t('gravity', 'reported_units'),
+    'accel_selfcal/core/priors.py': _t('priors_exact', 'reported_units', 'gravity'),
     'accel_selfcal/core/metrics.py': _t('metrics'),
     'accel_selfcal/core/units.py': _t('profiles', 'reported_units'),
     'accel_selfcal/core/calibration.py': _t('selfcal', 'rotational', 'regressions'),
@@ -132,6 +132,10 @@ EQUIVALENT = [
      'return self.lo + (first + np.clip(frac, 0.0, 2.0)) * self.width',
      'frac <= 1 + tol / inside: the clip moves the median by at most 1e-12 of the total '
      'weight, in bin widths'),
+    (MED, 'bins.min() < 0 or bins.max() >= med.n_bins)):',
+     'bins.min() < 0 or bins.max() > med.n_bins)):',
+     'a bin index equal to n_bins fails the assignment below with IndexError, which is '
+     'refused as StateError too'),
     (MED, 'vals = np.asarray(vals, dtype=float)', 'vals = np.asarray(vals, dtype=None)',
      'the values are assigned into the float64 histogram, which converts them the same'),
     (MED, 'vals = np.asarray(vals, dtype=float)', 'vals = np.asarray(vals, )',

@@ -161,6 +161,25 @@ def gen_mutations(results=RESULTS):
             f'{fig["not_applicable"]}. ' + _source('mutations', record))
 
 
+def gen_mutate(results=RESULTS):
+    """Return the per-module table of the tool's mutation run (bench/mutate.py)."""
+    record = load('mutate', results)
+    fig = record['figures']
+    rows = []
+    for mod, r in fig['modules'].items():
+        share = r['killed_share_non_equivalent']
+        rows.append([f'`{mod}`', r['mutants'], r['killed'] + r['timeout'], r['survived'],
+                     r['no_tests'], r['equivalent'],
+                     '-' if share is None else f'{100 * share:.1f} %',
+                     'yes' if r['complete'] else f'no ({r["not_checked"]} not run)',
+                     r['seconds'], r['commit']])
+    return (_table(['module', 'mutants', 'killed', 'survived', 'no tests', 'equivalent',
+                    'killed of non-equivalent', 'complete', 's', 'commit'], rows)
+            + f'\n\n{fig["tool"]}; {fig["modules_complete"]} of {fig["modules_listed"]} '
+            f'listed modules complete, {fig["modules_at_90"]} of them at 90 % or more. '
+            + _source('mutate', record))
+
+
 def gen_results_index(results=RESULTS):
     """Return the table of every result file: its command, commit, date, load, skips."""
     rows = []
@@ -223,6 +242,7 @@ def gen_convergence(results=RESULTS):
 
 
 GENERATORS = {'paper_table': gen_paper_table, 'bags': gen_bags, 'mutations': gen_mutations,
+              'mutate': gen_mutate,
               'gravity': gen_gravity, 'convergence': gen_convergence,
               'results_index': gen_results_index}
 

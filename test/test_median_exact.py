@@ -48,6 +48,15 @@ def test_range_ends_are_in_range_and_one_beyond_is_clipped_and_counted():
     assert f.bin_index(np.array([1.0, -1e-9])).tolist() == [3, 0] and f.out_of_range == 2
 
 
+def test_float32_input_is_binned_in_float64():
+    """float32 samples (a .npy recording) are binned as their float64 values: -3.902344
+    is in bin 1048 of [-8, 8) in 4096 bins; float32 arithmetic would put it in 1049."""
+    med = HistogramMedian(-8.0, 8.0, integer=False, axes=1)
+    v = np.float32(-3.902344)
+    assert np.floor((np.float64(v) + 8.0) / (16 / 4096)) == 1048
+    assert med.bin_index(np.array([v])).tolist() == [1048]
+
+
 def test_weights_and_totals_of_update_and_update_bins():
     a = HistogramMedian(0, 9)
     b = HistogramMedian(0, 9)
@@ -81,15 +90,16 @@ def test_decay_step_scales_counts_and_total():
 
 
 def test_weighted_half_within_rounding_is_the_even_split():
-    """Weights that should tie at half but differ by rounding (decayed by 0.9 three times
-    against 0.9**3 computed once, 1e6 each): the tolerance is relative to the total, so it
-    is still the even-split rule, the mean of the two values."""
+    """Weights that should tie at half but differ by rounding (1000 decayed by 0.9 fourteen
+    times against 1000 * 0.9**14 computed once): the tolerance is relative to the total,
+    so it is still the even-split rule, the mean of the two values."""
     med = HistogramMedian(0, 9, axes=1, decay=0.9)
-    med.update(np.array([[1]]), 1e6)
-    for _ in range(3):
+    med.update(np.array([[1]]), 1000.0)
+    for _ in range(14):
         med.decay_step()
-    med.update(np.array([[2]]), 1e6 * 0.9 ** 3)
-    assert med.counts[0, 1] != med.counts[0, 2]   # the constructed rounding difference
+    med.update(np.array([[2]]), 1000.0 * 0.9 ** 14)
+    cum = np.cumsum(med.counts[0])
+    assert cum[1] != 0.5 * cum[-1]   # the constructed rounding difference
     assert med.median().tolist() == [1.5]
 
 
@@ -108,6 +118,7 @@ def _float_med(counts_by_bin, n_bins=4, lo=0.0, hi=4.0):
     ({1: 0.3, 3: 0.1}, 1 + 0.2 / 0.3),
     ({0: 1.0, 2: 0.5, 3: 0.5}, 1.0),
     ({0: 0.5, 1: 0.25, 2: 0.75}, 2 + 0.0 / 0.75),
+    ({0: 1.0, 1: 1.0, 2: 4.0}, 2.25),  # two bins below the one holding half
 ])
 def test_float_median_interpolates_linearly_inside_its_bin(bins, want):
     assert _float_med(bins) == pytest.approx(want, abs=1e-12)

@@ -1,0 +1,139 @@
+"""core/priors.py pinned by value: every spread from the datasheet numbers, every branch of
+prior_for, the Prior's checks and its round trip (from make mutate's survivors)."""
+import math
+
+import numpy as np
+import pytest
+
+from accel_selfcal.core.calibration import CalibrationMap
+from accel_selfcal.core.priors import (datasheet_prior, datasheet_spread, factory_spread,
+                                       guess_g_range, Prior, prior_for, volts_to_counts)
+from accel_selfcal.core.units import nominal_counts_per_g
+
+NOMINAL = CalibrationMap.nominal(4.0)
+
+
+@pytest.mark.parametrize('g_range,volts', [(1.5, (0.740, 0.800, 0.860)),
+                                           (2.0, (0.555, 0.600, 0.645)),
+                                           (4.0, (0.276, 0.300, 0.324)),
+                                           (6.0, (0.185, 0.200, 0.215))])
+def test_datasheet_spread_from_the_datasheet_table_at_two_sigma(g_range, volts):
+    off, gain = datasheet_spread(g_range)
+    assert off == pytest.approx((1.815 - 1.485) / 2 / volts[1] / 2, rel=1e-12)
+    assert gain == pytest.approx((volts[2] - volts[0]) / 2 / volts[1] / 2, rel=1e-12)
+    prior = datasheet_prior(g_range)
+    assert prior.source == 'datasheet'
+    np.testing.assert_array_equal(prior.offset_std_g, [off] * 3)
+    np.testing.assert_array_equal(prior.gain_std, [gain] * 3)
+    np.testing.assert_allclose(prior.mean.sensitivity, nominal_counts_per_g(g_range))
+    np.testing.assert_allclose(prior.mean.offset, 128.0)
+    assert datasheet_prior(g_range, mean=NOMINAL).mean is NOMINAL
+
+
+def test_factory_spread_in_quadrature():
+    sens = np.array([23.0, -25.0, 21.5])
+    off, gain = factory_spread(sens)
+    quant = math.sqrt(1 / 12) / np.abs(sens)
+    np.testing.assert_allclose(off, np.sqrt(quant ** 2 + 0.01 ** 2 + 0.01 ** 2), rtol=1e-12)
+    np.testing.assert_allclose(gain, np.sqrt(2 * quant ** 2 + 0.005 ** 2 + 0.0015 ** 2),
+                               rtol=1e-12)
+
+
+def test_prior_for_each_source():
+    factory = CalibrationMap.from_factory([128, 127, 129], [151, 150, 153])
+    p = prior_for(factory)
+    assert p.source == 'factory K answer' and p.mean is factory
+    want_off, want_gain = factory_spread(factory.sensitivity)
+    np.testing.assert_allclose(p.offset_std_g, want_off)
+    np.testing.assert_allclose(p.gain_std, want_gain)
+    # a factory map not in counts (in g): the datasheet at 4 g
+    in_g = CalibrationMap([0.0, 0.0, 0.0], [1.0, 1.0, 1.0], method='factory')
+    p = prior_for(in_g)
+    assert p.source == 'MMA7260Q datasheet at 4 g'
+    np.testing.assert_allclose(p.offset_std_g, datasheet_spread(4.0)[0])
+    # counts at another range: the nearest range's datasheet spread
+    at2 = CalibrationMap.nominal(2.0)
+    p = prior_for(at2)
+    assert p.source == 'MMA7260Q datasheet at 2 g'
+    np.testing.assert_allclose(p.offset_std_g, datasheet_spread(2.0)[0])
+    np.testing.assert_allclose(p.gain_std, datasheet_spread(2.0)[1])
+    # a gravity map without a posterior: the datasheet too
+    bare = CalibrationMap(NOMINAL.offset, NOMINAL.sensitivity, method='gravity')
+    assert prior_for(bare).source == 'MMA7260Q datasheet at 4 g'
+
+
+def test_explicit_spreads_replace_and_say_where_they_came_from():
+    p = prior_for(NOMINAL, offset_std_g=0.05)
+    assert p.source == 'config'
+    np.testing.assert_array_equal(p.offset_std_g, [0.05] * 3)
+    np.testing.assert_allclose(p.gain_std, datasheet_spread(4.0)[1])
+    p = prior_for(NOMINAL, gain_std=[0.01, 0.02, 0.03], source='profile zstar')
+    assert p.source == 'profile zstar'
+    np.testing.assert_array_equal(p.gain_std, [0.01, 0.02, 0.03])
+    np.testing.assert_allclose(p.offset_std_g, datasheet_spread(4.0)[0])
+    p = prior_for(NOMINAL, offset_std_g=[], gain_std=[])   # empty: nothing given
+    assert p.source == 'MMA7260Q datasheet at 4 g'
+    p = prior_for(NOMINAL, source='renamed')
+    assert p.source == 'renamed'
+    np.testing.assert_allclose(p.offset_std_g, datasheet_spread(4.0)[0])
+    given = Prior(NOMINAL, 0.1, 0.2, 'mine')
+    assert prior_for(given) is given
+
+
+def test_with_std_keeps_what_is_not_given():
+    base = Prior(NOMINAL, [0.1, 0.2, 0.3], [0.01, 0.02, 0.03], 'base')
+    same = base.with_std()
+    np.testing.assert_array_equal(same.offset_std_g, base.offset_std_g)
+    np.testing.assert_array_equal(same.gain_std, base.gain_std)
+    assert same.source == 'base'
+    p = base.with_std([], 0.5, 'x')
+    np.testing.assert_array_equal(p.offset_std_g, base.offset_std_g)
+    np.testing.assert_array_equal(p.gain_std, [0.5] * 3)
+    assert p.source == 'x'
+    p = base.with_std(0.4, [])
+    np.testing.assert_array_equal(p.offset_std_g, [0.4] * 3)
+    np.testing.assert_array_equal(p.gain_std, base.gain_std)
+
+
+def test_prior_checks_and_round_trip():
+    p = Prior(NOMINAL, 0.1, [0.01, 0.02, 0.03], 'here')
+    assert p.offset_std_g.tolist() == [0.1] * 3 and not p.offset_std_g.flags.writeable
+    assert not p.gain_std.flags.writeable
+    np.testing.assert_allclose(p.theta, [128.0] * 3 + [nominal_counts_per_g(4.0)] * 3)
+    np.testing.assert_allclose(p.std, np.r_[[0.1] * 3, [0.01, 0.02, 0.03]]
+                               * nominal_counts_per_g(4.0))
+    back = Prior.from_dict(p.to_dict())
+    assert back.source == 'here'
+    np.testing.assert_array_equal(back.offset_std_g, p.offset_std_g)
+    np.testing.assert_array_equal(back.gain_std, p.gain_std)
+    np.testing.assert_array_equal(back.mean.offset, p.mean.offset)
+    d = p.to_dict()
+    del d['source']
+    assert Prior.from_dict(d).source == 'unknown'
+    for bad in ({}, {'mean': d['mean']}, None):
+        with pytest.raises(ValueError, match='not a prior'):
+            Prior.from_dict(bad)
+    for bad in (0.0, -0.1, float('nan'), float('inf'), [0.1, 0.1, 0.0]):
+        with pytest.raises(ValueError, match='positive finite'):
+            Prior(NOMINAL, bad, 0.01)
+        with pytest.raises(ValueError, match='positive finite'):
+            Prior(NOMINAL, 0.1, bad)
+    with pytest.raises(ValueError, match='CalibrationMap'):
+        Prior('nominal', 0.1, 0.01)
+
+
+def test_g_range_guess_and_counts():
+    for g_range in (1.5, 2.0, 4.0, 6.0):
+        assert guess_g_range(np.full(3, nominal_counts_per_g(g_range))) == g_range
+        assert guess_g_range(-np.full(3, nominal_counts_per_g(g_range)) * 1.1) == g_range
+    assert volts_to_counts(3.3) == pytest.approx(256.0)
+    assert volts_to_counts(1.65) == pytest.approx(128.0)
+
+
+def test_counts_like_is_within_a_quarter_of_a_nominal():
+    six = nominal_counts_per_g(6.0)
+    near = CalibrationMap([128.0] * 3, [0.76 * six] * 3, method='factory')
+    assert prior_for(near).source == 'factory K answer'
+    far = CalibrationMap([128.0] * 3, [0.74 * six] * 3, method='factory')
+    assert prior_for(far).source == 'MMA7260Q datasheet at 4 g'
+    np.testing.assert_allclose(prior_for(far).offset_std_g, datasheet_spread(4.0)[0])

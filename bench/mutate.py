@@ -51,7 +51,7 @@ def _t(*names):
 MODULES = {
     'accel_selfcal/core/median.py': _t('median', 'median_exact', 'regressions'),
     'accel_selfcal/core/priors.py': _t('priors_exact', 'reported_units', 'gravity'),
-    'accel_selfcal/core/metrics.py': _t('metrics'),
+    'accel_selfcal/core/metrics.py': _t('metrics', 'metrics_exact'),
     'accel_selfcal/core/units.py': _t('profiles', 'reported_units'),
     'accel_selfcal/core/calibration.py': _t('selfcal', 'rotational', 'regressions'),
     'accel_selfcal/state_store.py': _t('state_store', 'state_files', 'safety_negative'),
@@ -88,6 +88,9 @@ MESSAGE_LINES = [
 
 #: Equivalent mutants: (module, removed line, added line) of the diff (stripped), reason.
 MED = 'accel_selfcal/core/median.py'
+MET = 'accel_selfcal/core/metrics.py'
+_RESHAPE = 'numpy reads any negative size in reshape as "the rest", as -1'
+_FIRST_FIELD = "the part before the first ':' is the same however many splits are made"
 _MEDIAN_TIE = ('differs only when a cumulative weight lies exactly half +- tol away, to '
                'the last bit: the tolerance band itself is what decides ties')
 _CHOSEN_BIN = ('the bin that reaches half always holds weight (inside > 0): the guard and '
@@ -95,7 +98,7 @@ _CHOSEN_BIN = ('the bin that reaches half always holds weight (inside > 0): the 
 EQUIVALENT = [
     (MED, 'idx = self.bin_index(values).reshape(-1, self.axes)',
      'idx = self.bin_index(values).reshape(-2, self.axes)',
-     'numpy reads any negative size in reshape as "the rest", as -1'),
+     _RESHAPE),
     (MED, 'if idx.shape[0] == 0:', 'if idx.shape[1] == 0:',
      'axes >= 1 so shape[1] is never 0; an empty block then adds zeros, as the early return '
      'leaves them'),
@@ -140,6 +143,19 @@ EQUIVALENT = [
      'the values are assigned into the float64 histogram, which converts them the same'),
     (MED, 'vals = np.asarray(vals, dtype=float)', 'vals = np.asarray(vals, )',
      'the values are assigned into the float64 histogram, which converts them the same'),
+    (MET, "return float(np.sqrt(np.einsum('ij,ij->i', diff, diff)).mean())",
+     "return float(np.sqrt(np.einsum('IJ,IJ->I', diff, diff)).mean())",
+     "einsum's letters are only names: 'IJ,IJ->I' is the same contraction"),
+    (MET, 'means = np.asarray(window_means, dtype=float).reshape(-1, 3)',
+     'means = np.asarray(window_means, dtype=float).reshape(-2, 3)', _RESHAPE),
+    (MET, 'lab = np.asarray(labels, dtype=object).reshape(-1)',
+     'lab = np.asarray(labels, dtype=object).reshape(-2)', _RESHAPE),
+    (MET, "heads = np.array([str(v).split(':', 1)[0] for v in lab[starts]], dtype=object)",
+     "heads = np.array([str(v).split(':', )[0] for v in lab[starts]], dtype=object)",
+     _FIRST_FIELD),
+    (MET, "heads = np.array([str(v).split(':', 1)[0] for v in lab[starts]], dtype=object)",
+     "heads = np.array([str(v).split(':', 2)[0] for v in lab[starts]], dtype=object)",
+     _FIRST_FIELD),
 ]
 
 

@@ -1,0 +1,124 @@
+"""state_store.py by value: the default path, the envelope written, the payload checks, the
+quarantine names and the atomic text writer (from make mutate's survivors)."""
+import json
+import os
+import pathlib
+import time
+
+import pytest
+
+from accel_selfcal.core.errors import StateError
+from accel_selfcal.state_store import (default_state_path, STATE_FORMAT, STATE_VERSION,
+                                       StateStore, StateUnusable, write_text_atomic)
+
+
+def test_default_state_path_from_ros_home_or_home():
+    assert default_state_path('/robot/accel_calibrator', {'ROS_HOME': '/r'}) == \
+        pathlib.Path('/r/accel_selfcal/robot_accel_calibrator_state.json')
+    assert default_state_path('accel_calibrator', {'HOME': '/h'}) == \
+        pathlib.Path('/h/.ros/accel_selfcal/accel_calibrator_state.json')
+    assert default_state_path('//a//b/', {'ROS_HOME': '', 'HOME': '/h'}) == \
+        pathlib.Path('/h/.ros/accel_selfcal/a_b_state.json')
+    assert default_state_path('/', {'ROS_HOME': '/r'}).name == 'calibrator_state.json'
+    assert default_state_path('x', {}).parent == pathlib.Path(
+        os.path.expanduser('~'), '.ros', 'accel_selfcal')
+
+
+def test_the_envelope_on_disk(tmp_path):
+    store = StateStore(tmp_path / 'sub' / 'state.json')
+    t0 = time.time()
+    store.save({'n': 1, 'v': [1.5, {'x': 2}]})
+    env = json.loads((tmp_path / 'sub' / 'state.json').read_text())
+    assert set(env) == {'format', 'version', 'saved_unix_s', 'payload'}
+    assert env['format'] == STATE_FORMAT == 'accel_selfcal/calibrator_state'
+    assert env['version'] == STATE_VERSION == 1
+    assert t0 - 1 <= env['saved_unix_s'] <= time.time() + 1
+    assert env['payload'] == {'n': 1, 'v': [1.5, {'x': 2}]}
+    assert list(json.loads(json.dumps(env, sort_keys=True))) == sorted(env)
+    assert not list((tmp_path / 'sub').glob('.state.json.*.tmp'))
+    assert store.read() == {'n': 1, 'v': [1.5, {'x': 2}]}
+
+
+@pytest.mark.parametrize('payload,match', [
+    ({'a': float('nan')}, 'payload.a holds a non-finite'),
+    ({'a': {'b': [1.0, float('inf')]}}, 'payload.a.b holds a non-finite'),
+    ({'a': (1.0, -float('inf'))}, 'payload.a holds a non-finite'),
+    ({'a': [{'c': float('nan')}]}, 'payload.a.c holds a non-finite'),
+    ([1, 2], 'payload must be a dict, not list'),
+    ({'a': object()}, 'not JSON-ready'),
+    ({'a': {1, 2}}, 'not JSON-ready'),
+])
+def test_bad_payloads_are_refused_and_nothing_is_written(tmp_path, payload, match):
+    store = StateStore(tmp_path / 'state.json')
+    with pytest.raises(StateError, match=match):
+        store.save(payload)
+    assert not (tmp_path / 'state.json').exists()
+    assert not list(tmp_path.glob('.state.json.*'))
+
+
+@pytest.mark.parametrize('text,match', [
+    ('not json', 'not valid JSON'), ('[1, 2]', 'not an accel_selfcal calibrator state'),
+    (json.dumps({'format': 'other', 'version': 1, 'payload': {}}), 'not an accel_selfcal'),
+    (json.dumps({'format': STATE_FORMAT, 'version': 1, 'payload': [1]}), 'has no payload'),
+    (json.dumps({'format': STATE_FORMAT, 'version': 1}), 'has no payload'),
+])
+def test_unreadable_envelopes(tmp_path, text, match):
+    path = tmp_path / 'state.json'
+    path.write_text(text)
+    with pytest.raises(StateError, match=match):
+        StateStore(path).read()
+    store = StateStore(path)
+    assert store.load() is None and match.split()[0] in store.last_problem
+    assert 'moved aside to' in store.last_problem and not path.exists()
+
+
+def test_bytes_that_are_not_utf8_are_a_state_error(tmp_path):
+    path = tmp_path / 'state.json'
+    path.write_bytes(b'\xff\xfe{')
+    with pytest.raises(StateError, match='cannot read'):
+        StateStore(path).read()
+
+
+def test_quarantine_names_never_collide(tmp_path):
+    path = tmp_path / 'state.json'
+    moved = []
+    for k in range(3):
+        path.write_text(str(k))
+        moved.append(StateStore(path).quarantine('test'))
+    assert len(set(moved)) == 3 and all(m.parent == tmp_path for m in moved)
+    assert moved[0].name.startswith('state.json.corrupt-')
+    stamp = moved[0].name[len('state.json.corrupt-'):]
+    assert len(stamp) == 16 and stamp.endswith('Z') and stamp[8] == 'T'
+    assert sorted(m.read_text() for m in moved) == ['0', '1', '2']
+    assert StateStore(tmp_path / 'absent.json').quarantine() is None
+
+
+def test_quarantine_suffixes_count_up_within_one_second(tmp_path, monkeypatch):
+    import accel_selfcal.state_store as ss
+    monkeypatch.setattr(ss.time, 'gmtime', lambda *a: time.struct_time(
+        (2026, 1, 2, 3, 4, 5, 4, 2, 0)))
+    path = tmp_path / 'state.json'
+    names = []
+    for k in range(3):
+        path.write_text(str(k))
+        names.append(StateStore(path).quarantine().name)
+    assert names == ['state.json.corrupt-20260102T030405Z',
+                     'state.json.corrupt-20260102T030405Z-1',
+                     'state.json.corrupt-20260102T030405Z-2']
+
+
+def test_a_folder_as_state_file_is_unusable(tmp_path):
+    (tmp_path / 'dir.json').mkdir()
+    store = StateStore(tmp_path / 'dir.json')
+    for call in (store.read, store.load, lambda: store.save({}), store.quarantine):
+        with pytest.raises(StateUnusable, match='is a folder'):
+            call()
+    assert (tmp_path / 'dir.json').is_dir()
+
+
+def test_write_text_atomic_replaces_whole_files(tmp_path):
+    path = tmp_path / 'rows.json'
+    write_text_atomic(path, 'first')
+    write_text_atomic(str(path), 'second')
+    assert path.read_text() == 'second'
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['rows.json']

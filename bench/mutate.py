@@ -55,7 +55,7 @@ MODULES = {
     'accel_selfcal/core/units.py': _t('profiles', 'reported_units'),
     'accel_selfcal/core/calibration.py': _t('selfcal', 'rotational', 'regressions'),
     'accel_selfcal/state_store.py': _t('state_store_exact', 'state_store', 'state_files',
-                                                 'safety_negative'),
+                                       'safety_negative'),
     'accel_selfcal/profiles.py': _t('profiles', 'config_precedence'),
     'accel_selfcal/ros/fleet.py': _t('fleet', 'config_precedence'),
     'accel_selfcal/core/selfcal.py': _t('selfcal', 'pipeline', 'time_in_estimators'),

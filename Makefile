@@ -51,7 +51,7 @@ mutations: $(STAMP)
 # hour on 2 cores): docs/results/mutate.{txt,json}. MUTATE_ARGS='--only median' for some.
 mutate: $(STAMP)
 	$(VPY) -m pip install -q --disable-pip-version-check -r requirements-mutate.txt
-	nice -n 10 $(VPY) bench/mutate.py $(MUTATE_ARGS)
+	$(VPY) bench/mutate.py $(MUTATE_ARGS)
 soak: $(STAMP)
 	$(VPY) bench/soak.py
 

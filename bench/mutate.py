@@ -64,7 +64,7 @@ MODULES = {
     'accel_selfcal/core/kernels.py': _t('windows', 'detector'),
     'accel_selfcal/core/detector.py': _t('detector', 'regressions', 'firmware_exact'),
     'accel_selfcal/core/pipeline.py': _t('pipeline', 'regressions', 'time_in_estimators'),
-    'accel_selfcal/cohort.py': _t('cohort', 'reported_units', 'safety_negative'),
+    'accel_selfcal/cohort.py': _t('cohort_exact', 'cohort', 'reported_units', 'safety_negative'),
     'accel_selfcal/recordings.py': _t('recordings', 'safety_negative'),
     'accel_selfcal/ros/driver_node.py': _t('driver_node'),
     'accel_selfcal/ros/calibrator_node.py': _t('calibrator_node', 'regressions_node',

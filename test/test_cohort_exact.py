@@ -1,0 +1,180 @@
+"""The cohort's pure parts by value: what a folder, glob or list expands to, the content hash,
+the settings and their hash, the figures of a row, the statistics and the table (from
+make mutate's survivors; the runs themselves are in test/test_cohort.py)."""
+import argparse
+import hashlib
+import math
+
+import pytest
+
+from accel_selfcal import cohort
+
+
+def _touch(path, data=b'x'):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(data)
+    return path
+
+
+def test_expand_a_folder_scans_recordings_in_order(tmp_path):
+    root = tmp_path / 'data'
+    for name in ('b.csv', 'a.mcap', 'c.npy', 'notes.txt', '.hidden.csv', 'd.CSV.GZ',
+                 'sub/e.tsv', 'sub/.dot/f.csv', 'bag1/metadata.yaml', 'bag1/x.db3',
+                 'old/rows/r.json', 'old/cohort.json', 'keep/rows/r.csv'):
+        _touch(root / name)
+    got = cohort.expand([root])
+    rel = [str(p)[len(str(root)) + 1:] for p in got]
+    # a folder's bags and files, then its subfolders (sorted); hidden entries and cohort
+    # summary folders (rows/ beside cohort.json) skipped
+    assert rel == ['bag1', 'a.mcap', 'b.csv', 'c.npy', 'd.CSV.GZ', 'keep/rows/r.csv',
+                   'sub/e.tsv'], rel
+    assert cohort.expand([root / 'bag1']) == [str(root / 'bag1')]
+
+
+def test_expand_lists_globs_duplicates_and_missing(tmp_path):
+    a = _touch(tmp_path / 'a.csv')
+    b = _touch(tmp_path / 'x' / 'b.csv')
+    listing = tmp_path / 'my.list'
+    listing.write_text(f'# a comment\n a.csv  # trailing\n\n{b}\nx/b.csv\n')
+    assert cohort.expand([listing]) == [str(a), str(b)]          # once each
+    other = tmp_path / 'names.txt'
+    other.write_text('a.csv\n')
+    assert cohort.expand([f'@{other}', a]) == [str(a)]
+    assert cohort.expand([tmp_path / '*.csv']) == [str(a)]
+    assert cohort.expand([str(tmp_path / '?')]) == [str(b)]       # a glob hit that is a folder
+    assert cohort.expand([tmp_path / 'gone.csv']) == [str(tmp_path / 'gone.csv')]
+    with pytest.raises(cohort.CohortError, match='matches nothing'):
+        cohort.expand([tmp_path / 'z*.csv'])
+    with pytest.raises(cohort.CohortError, match='no list file'):
+        cohort.expand(['@' + str(tmp_path / 'absent.list')])
+    (tmp_path / 'empty').mkdir()
+    with pytest.raises(cohort.CohortError, match='no recording found in'):
+        cohort.expand([tmp_path / 'empty'])
+
+
+def test_what_counts_as_a_cohort(tmp_path):
+    def args(bag, **kw):
+        base = dict(bag=str(bag), more_bags=[], jobs=None, scheduler=None, summary=None)
+        base.update(kw)
+        return argparse.Namespace(**base)
+    one = _touch(tmp_path / 'one.csv')
+    assert not cohort.wanted(args(one))
+    assert cohort.wanted(args(one, more_bags=['x']))
+    assert cohort.wanted(args(one, jobs=1))
+    assert cohort.wanted(args(one, scheduler='tcp://x'))
+    assert cohort.wanted(args(one, summary='s'))
+    assert not cohort.wanted(args(one, summary='s', cohort_item=True))
+    assert cohort.wanted(args(tmp_path))
+    _touch(tmp_path / 'bag' / 'metadata.yaml')
+    assert not cohort.wanted(args(tmp_path / 'bag'))
+    assert cohort.wanted(args(tmp_path / '*.csv'))
+    assert not cohort.wanted(args(tmp_path / 'missing.csv'))
+    lst = _touch(tmp_path / 'r.LIST', b'one.csv\n')
+    assert cohort.wanted(args(lst))
+    assert cohort.wanted(args('@whatever'))
+    assert not cohort.wanted(args('@'))
+
+
+def test_positive_int_option():
+    assert cohort._positive_int('3') == 3   # noqa: SLF001 - the --jobs type
+    for bad, match in (('0', 'must be >= 1'), ('-2', 'must be >= 1'), ('x', 'not an integer')):
+        with pytest.raises(argparse.ArgumentTypeError, match=match):
+            cohort._positive_int(bad)   # noqa: SLF001
+
+
+def test_content_hash_of_files_and_folders(tmp_path):
+    data = bytes(range(256)) * 5000     # more than one read block
+    f = _touch(tmp_path / 'f.bin', data)
+    assert cohort.content_hash(f) == hashlib.sha256(data).hexdigest()
+    bag = tmp_path / 'bag'
+    _touch(bag / 'metadata.yaml', b'm')
+    _touch(bag / 'd' / 'x.db3', b'dd')
+    want = hashlib.sha256()
+    for rel, content in (('d/x.db3', b'dd'), ('metadata.yaml', b'm')):
+        want.update(rel.encode() + b'\0')
+        want.update(content)
+    assert cohort.content_hash(bag) == want.hexdigest()
+    moved = tmp_path / 'elsewhere'
+    bag.rename(moved)
+    assert cohort.content_hash(moved) == want.hexdigest()
+    with pytest.raises(OSError):
+        cohort.content_hash(tmp_path / 'absent')
+
+
+def test_settings_exclude_the_cohorts_own_options():
+    ns = argparse.Namespace(jobs=2, summary='s', scheduler=None, force=True, more_bags=[],
+                            json=True, plot=None, bag='b', out=None, _run=print,
+                            command='calibrate', cohort_item=False, method='gravity',
+                            window_size=40, _private=1, func=len)
+    assert cohort.settings_of(ns) == {'method': 'gravity', 'window_size': 40}
+    a = cohort.settings_hash('calibrate', {'method': 'gravity', 'window_size': 40})
+    assert len(a) == 16 and int(a, 16) >= 0
+    assert a == cohort.settings_hash('calibrate', {'window_size': 40, 'method': 'gravity'})
+    assert a != cohort.settings_hash('evaluate', {'method': 'gravity', 'window_size': 40})
+    assert a != cohort.settings_hash('calibrate', {'method': 'gravity', 'window_size': 41})
+
+
+def test_figures_of_an_evaluate_result():
+    result = {'samples': 100, 'duration_s': 5.0, 'methods': {
+        'gravity': {'error_vs_truth_g': 0.01, 'error_vs_reference_g': 0.5},
+        'gietzelt2008': {'error_vs_reference_g': 0.02},
+        'nominal': {'still_window_error_g': 0.03},
+        'broken': {'error': 'could not', 'error_vs_truth_g': 9.0},
+        'empty': {}}}
+    out = cohort._figures('evaluate', result)   # noqa: SLF001
+    assert out['samples'] == 100 and out['duration_s'] == 5.0
+    assert out['errors_g'] == {'gravity': 0.01, 'gietzelt2008': 0.02, 'nominal': 0.03,
+                               'broken': None, 'empty': None}
+    assert out['error_against'] == 'truth'
+    assert out['method_errors'] == {'broken': 'could not'}
+    out = cohort._figures('evaluate', {'methods': {'g': {'error_vs_reference_g': 0.2}}})
+    assert out['error_against'] == 'reference'
+    assert cohort._figures('calibrate', None) == {'samples': None, 'duration_s': None,
+                                                  'errors_g': {}}
+
+
+def test_figures_of_a_calibrate_result_in_g():
+    result = {'samples': 10, 'method': 'gravity', 'offset': [129.0, 127.0, 128.0],
+              'sensitivity': [23.0, 24.2, 22.0],
+              'true_calibration': {'offset': [128.0, 128.0, 128.0],
+                                   'sensitivity': [23.0, 22.0, 22.0]}}
+    out = cohort._figures('calibrate', result)   # noqa: SLF001
+    assert out['offset_error_counts'] == 1.0
+    assert out['sensitivity_error'] == pytest.approx(0.1)
+    # worst axis: y, 1/22 g + 10 %
+    assert out['errors_g'] == {'gravity': pytest.approx(1 / 22 + 0.1)}
+    assert (out['method'], out['offset'], out['sensitivity']) == (
+        'gravity', result['offset'], result['sensitivity'])
+    bare = cohort._figures('calibrate', {'samples': 3, 'method': 'gravity', 'offset': [0] * 3,
+                                         'sensitivity': [1] * 3})
+    assert bare['errors_g'] == {} and 'offset_error_counts' not in bare
+
+
+def test_statistics_skip_missing_and_non_finite():
+    st = cohort._stats([0.1, None, float('nan'), 0.3, float('inf'), 0.2, 0.4])   # noqa: SLF001
+    assert st['n'] == 4
+    assert st['mean'] == pytest.approx(0.25) and st['median'] == pytest.approx(0.25)
+    assert st['p90'] == pytest.approx(0.37) and st['max'] == pytest.approx(0.4)
+    assert cohort._stats([None]) == {'n': 0, 'mean': None, 'median': None, 'p90': None,
+                                     'max': None}
+
+
+def test_table_of_a_summary():
+    summary = {'command': 'evaluate', 'recordings': 2, 'ok': 1, 'failed': 1, 'computed': 1,
+               'reused': 1, 'hours_of_data': 1.5, 'wall_s': 2.25, 'engine': 'processes',
+               'methods': {'gravity': cohort._stats([0.0123])},   # noqa: SLF001
+               'rows': [{'name': 'a', 'status': 'ok', 'cached': True, 'samples': 7200,
+                         'duration_s': 5400.0, 'errors_g': {'gravity': 0.0123}},
+                        {'name': 'bb', 'status': 'failed', 'samples': None,
+                         'duration_s': None, 'error': 'no data', 'error_kind': 'unreadable',
+                         'errors_g': {}}]}
+    text = cohort.format_table(summary)
+    lines = text.splitlines()
+    assert lines[0] == ('evaluate cohort: 2 recordings, 1 ok, 1 failed (1 computed, 1 reused;'
+                        ' 1.5 h of data; 2.2 s on processes)')
+    row = [ln for ln in lines if ln.startswith('a ')][0].split()
+    assert row == ['a', 'ok', '(reused)', '7200', '1.50', '0.012']
+    row = [ln for ln in lines if ln.startswith('bb ')][0].split()
+    assert row[:5] == ['bb', 'failed', '-', '-', '-']
+    assert '  bb: [unreadable] no data' in lines
+    assert not math.isnan(summary['methods']['gravity']['mean'])

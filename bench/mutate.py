@@ -202,6 +202,10 @@ def mutmut_cfg(module, tests, also):
     lines += [f'    {t}' for t in tests]
     # the tests read files beside the package (config/, bags/, docs/, bench/, ...)
     lines += ['also_copy ='] + [f'    {p}' for p in also]
+    # a mutant's tests may use 3x the CPU time they took unmutated (mutmut's limit is CPU
+    # time, so a loaded machine does not make timeouts; its default of 15x spent most of a
+    # run on mutants that make a test loop)
+    lines += ['timeout_multiplier = 3.0', 'timeout_constant = 2.0']
     lines += ['pytest_add_cli_args =', '    -p', '    no:cacheprovider', '    -m',
               '    not linter', '    -q', '    -x', 'do_not_mutate_patterns =']
     lines += [f'    {p}' for p in MESSAGE_LINES]

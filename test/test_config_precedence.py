@@ -118,3 +118,99 @@ def test_node_command_line_beats_params_file_beats_defaults(ros_context, tmp_pat
                        'state_file': str(tmp_path / 's.json')}, got
     finally:
         node.destroy_node()
+
+
+# -- the pieces the precedence is made of -----------------------------------------------------
+def test_namespaces_are_normalised_or_refused():
+    from accel_selfcal.ros.fleet import normalize_namespace
+    assert normalize_namespace('ward3/bed1') == '/ward3/bed1'
+    assert normalize_namespace(' //ward3//bed_1/ ') == '/ward3/bed_1'
+    assert normalize_namespace('a') == '/a'
+    for bad, match in (('', 'needs a namespace'), (None, 'needs a namespace'),
+                       ('/', 'needs a namespace'), ('ward/3bed', "'3bed' is not a valid"),
+                       ('ward/be-d', "'be-d' is not a valid"), ('_x', "'_x' is not")):
+        with pytest.raises(FleetConfigError, match=match):
+            normalize_namespace(bad)
+
+
+def test_params_file_sections_in_order_and_nested_names(tmp_path):
+    from accel_selfcal.ros.fleet import params_from_file
+    path = _write(tmp_path / 'p.yaml', '\n'.join([
+        '/**:', '  ros__parameters: {a: 1, b: 1, c: 1, d: 1, e: 1, f: 1, n: {x: 1, y: {z: 2}}}',
+        '/**/accel_calibrator:', '  ros__parameters: {b: 2, c: 2, d: 2, e: 2, f: 2}',
+        'accel_calibrator:', '  ros__parameters: {c: 3, d: 3, e: 3, f: 3}',
+        '/accel_calibrator:', '  ros__parameters: {d: 4, e: 4, f: 4}',
+        'w/a/accel_calibrator:', '  ros__parameters: {e: 5, f: 5}',
+        '/w/a/accel_calibrator:', '  ros__parameters: {f: 6}',
+        '/w/b/accel_calibrator:', '  ros__parameters: {a: 99}', '']))
+    got = params_from_file(path, '/w/a/accel_calibrator')
+    assert got == {'a': 1, 'b': 2, 'c': 3, 'd': 4, 'e': 5, 'f': 6, 'n.x': 1, 'n.y.z': 2}
+    assert params_from_file(path, '/w/b/accel_calibrator')['a'] == 99
+    for text, match in (('- 1\n', 'not a ROS 2 params file'), ('/**: 3\n', 'no ros__parameters'),
+                        ('/**:\n  other: {}\n', 'no ros__parameters'), (': :\n', 'params file')):
+        with pytest.raises(FleetConfigError, match=match):
+            params_from_file(_write(tmp_path / 'bad.yaml', text), '/w/a/accel_calibrator')
+    with pytest.raises(FleetConfigError, match='params file'):
+        params_from_file(tmp_path / 'absent.yaml', '/w/a/accel_calibrator')
+
+
+def test_command_line_rules_parsed_in_order(tmp_path):
+    from accel_selfcal.ros.fleet import command_line_params
+    argv = ['fleet', '-p', 'outside:=1', '--ros-args', '-p', 'a:=2', '--param', 'b:=[1, 2]',
+            '-p', 'noassign', '--params-file', 'f.yaml', '-p', '/w/x/accel_calibrator:c:=x',
+            '-p', 'd:=: bad', '--', '-p', 'after:=3', '--ros-args', '-p', 'e:=true', '-p']
+    assert command_line_params(argv) == [
+        ('param', None, 'a', 2), ('param', None, 'b', [1, 2]), ('file', 'f.yaml'),
+        ('param', '/w/x/accel_calibrator', 'c', 'x'), ('param', None, 'd', ': bad'),
+        ('param', None, 'e', True)]
+
+
+def test_command_line_reaches_drivers_and_files_by_node_name(tmp_path):
+    from accel_selfcal.ros.fleet import SensorSpec
+    _params(tmp_path / 'cl.yaml', threshold=2.5)
+    spec = SensorSpec('/w/a', {'threshold': 1.0}, {'port': '/dev/a'})
+    other = SensorSpec('/w/b', {'threshold': 1.0})
+    apply_command_line([spec, other], [
+        'fleet', '--ros-args', '--params-file', str(tmp_path / 'cl.yaml'),
+        '-p', 'zstar_driver:port:=/dev/z', '-p', 'w/b/accel_calibrator:window_size:=9'])
+    assert spec.calibrator == {'threshold': 2.5}
+    assert spec.driver == {'port': '/dev/z', 'threshold': 2.5}
+    assert other.calibrator == {'threshold': 2.5, 'window_size': 9} and other.driver is None
+    assert (spec.calibrator_fqn, spec.driver_fqn) == ('/w/a/accel_calibrator',
+                                                      '/w/a/zstar_driver')
+
+
+@pytest.mark.parametrize('text,match', [
+    ('sensors: []\n', 'no sensor enabled'),
+    ('sensors:\n  - {namespace: a, enabled: false}\n', 'no sensor enabled'),
+    ('sensors: 3\n', 'needs a "sensors:" list'),
+    ('other: 1\nsensors:\n  - namespace: a\n', 'unknown key'),
+    ('fleet: {bad: 1}\nsensors:\n  - namespace: a\n', 'fleet: allowed keys'),
+    ('fleet: 3\nsensors:\n  - namespace: a\n', 'fleet: allowed keys'),
+    ('sensors:\n  - 3\n', r'sensors\[0\]: expected a mapping'),
+    ('sensors:\n  - {namespace: a, speed: 1}\n', r'sensors\[0\]: unknown key\(s\) speed'),
+    ('sensors:\n  - {namespace: a}\n  - {namespace: /a/}\n', 'listed twice'),
+    ('sensors:\n  - {namespace: a, calibrator: 3}\n', 'expected a mapping with params_file'),
+    ('sensors:\n  - {namespace: a, calibrator: {x: 1}}\n', r'unknown key\(s\) x'),
+    ('sensors:\n  - {namespace: a, calibrator: {parameters: 3}}\n', 'expected a mapping of'),
+])
+def test_fleet_files_refused_with_the_key_named(tmp_path, text, match):
+    with pytest.raises(FleetConfigError, match=match):
+        load_fleet(_write(tmp_path / 'f.yaml', text))
+
+
+def test_enabled_false_leaves_a_sensor_out_and_state_dir_is_expanded(tmp_path, monkeypatch):
+    monkeypatch.setenv('HOME', str(tmp_path / 'home'))
+    text = ('fleet: {state_dir: ~/states}\nsensors:\n  - {namespace: a, enabled: false}\n'
+            '  - {namespace: b, enabled: true}\n  - {namespace: c/d}\n')
+    state_dir, sensors = load_fleet(_write(tmp_path / 'f.yaml', text))
+    assert state_dir == tmp_path / 'home' / 'states'
+    assert [s.namespace for s in sensors] == ['/b', '/c/d']
+    assert Path(sensors[1].calibrator['state_file']).name == 'c_d_accel_calibrator_state.json'
+    text = 'fleet: {state_dir: /abs/dir}\nsensors:\n  - {namespace: a}\n'
+    state_dir, _ = load_fleet(_write(tmp_path / 'g.yaml', text))
+    assert state_dir == Path('/abs/dir')
+    text = ('fleet: {driver: {parameters: {port: /dev/a, g: 1}}}\nsensors:\n'
+            '  - {namespace: a, driver: {parameters: {g: 2}}}\n  - {namespace: b}\n')
+    _, (a, b) = load_fleet(_write(tmp_path / 'h.yaml', text))
+    assert a.driver == {'port': '/dev/a', 'g': 2} and b.driver is None

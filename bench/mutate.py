@@ -56,7 +56,7 @@ MODULES = {
     'accel_selfcal/core/calibration.py': _t('selfcal', 'rotational', 'regressions'),
     'accel_selfcal/state_store.py': _t('state_store_exact', 'state_store', 'state_files',
                                        'safety_negative'),
-    'accel_selfcal/profiles.py': _t('profiles', 'config_precedence'),
+    'accel_selfcal/profiles.py': _t('profiles_exact', 'profiles', 'config_precedence'),
     'accel_selfcal/ros/fleet.py': _t('fleet', 'config_precedence'),
     'accel_selfcal/core/selfcal.py': _t('selfcal', 'pipeline', 'time_in_estimators'),
     'accel_selfcal/core/rotational.py': _t('rotational'),

@@ -92,6 +92,9 @@ MESSAGE_LINES = [
 MED = 'accel_selfcal/core/median.py'
 MET = 'accel_selfcal/core/metrics.py'
 _RESHAPE = 'numpy reads any negative size in reshape as "the rest", as -1'
+_OTHER_FLOAT = 'the other operand is converted to float64, so a - b is float64 either way'
+_LABELS = ('the labels are only compared and turned into str: numpy\'s own str or int array '
+           'compares and prints the same, and isin/tolist read it as the object array')
 _FIRST_FIELD = "the part before the first ':' is the same however many splits are made"
 _MEDIAN_TIE = ('differs only when a cumulative weight lies exactly half +- tol away, to '
                'the last bit: the tolerance band itself is what decides ties')
@@ -150,6 +153,28 @@ EQUIVALENT = [
      "einsum's letters are only names: 'IJ,IJ->I' is the same contraction"),
     (MET, 'means = np.asarray(window_means, dtype=float).reshape(-1, 3)',
      'means = np.asarray(window_means, dtype=float).reshape(-2, 3)', _RESHAPE),
+    (MET, 'a = np.asarray(a, dtype=float)', 'a = np.asarray(a, dtype=None)', _OTHER_FLOAT),
+    (MET, 'a = np.asarray(a, dtype=float)', 'a = np.asarray(a, )', _OTHER_FLOAT),
+    (MET, 'b = np.asarray(b, dtype=float)', 'b = np.asarray(b, dtype=None)', _OTHER_FLOAT),
+    (MET, 'b = np.asarray(b, dtype=float)', 'b = np.asarray(b, )', _OTHER_FLOAT),
+    (MET, 'means = np.asarray(window_means, dtype=float).reshape(-1, 3)',
+     'means = np.asarray(window_means, dtype=None).reshape(-1, 3)',
+     'np.linalg.norm returns float64 for integer or float64 means alike'),
+    (MET, 'means = np.asarray(window_means, dtype=float).reshape(-1, 3)',
+     'means = np.asarray(window_means, ).reshape(-1, 3)',
+     'np.linalg.norm returns float64 for integer or float64 means alike'),
+    (MET, 'act = np.asarray(active, dtype=bool)', 'act = np.asarray(active, dtype=None)',
+     'detector_agreement hands act to agreement_from_masks, which makes it bool'),
+    (MET, 'act = np.asarray(active, dtype=bool)', 'act = np.asarray(active, )',
+     'detector_agreement hands act to agreement_from_masks, which makes it bool'),
+    (MET, 'lab = np.asarray(labels, dtype=object).reshape(-1)',
+     'lab = np.asarray(labels, dtype=None).reshape(-1)', _LABELS),
+    (MET, 'lab = np.asarray(labels, dtype=object).reshape(-1)',
+     'lab = np.asarray(labels, ).reshape(-1)', _LABELS),
+    (MET, "heads = np.array([str(v).split(':', 1)[0] for v in lab[starts]], dtype=object)",
+     "heads = np.array([str(v).split(':', 1)[0] for v in lab[starts]], dtype=None)", _LABELS),
+    (MET, "heads = np.array([str(v).split(':', 1)[0] for v in lab[starts]], dtype=object)",
+     "heads = np.array([str(v).split(':', 1)[0] for v in lab[starts]], )", _LABELS),
     (MET, 'lab = np.asarray(labels, dtype=object).reshape(-1)',
      'lab = np.asarray(labels, dtype=object).reshape(-2)', _RESHAPE),
     (MET, "heads = np.array([str(v).split(':', 1)[0] for v in lab[starts]], dtype=object)",
@@ -161,24 +186,52 @@ EQUIVALENT = [
 ]
 
 
-def _equivalent(module, diff):
-    """Return the reason ``diff`` is an equivalent mutant of ``module``, or None."""
+def _lines(diff):
+    """Return the removed and the added lines of a mutant's diff (stripped)."""
     minus = [ln[1:].strip() for ln in diff.splitlines()
              if ln.startswith('-') and not ln.startswith('---')]
     plus = [ln[1:].strip() for ln in diff.splitlines()
             if ln.startswith('+') and not ln.startswith('+++')]
+    return minus, plus
+
+
+def _match(module, minus, plus):
+    """Return the reason the change ``minus -> plus`` is an equivalent mutant, or None."""
     for mod, old, new, why in EQUIVALENT:
         if mod == module and old in minus and new in plus:
             return why
     return None
 
 
-def _changed(diff):
-    minus = [ln[1:].strip() for ln in diff.splitlines()
-             if ln.startswith('-') and not ln.startswith('---')]
-    plus = [ln[1:].strip() for ln in diff.splitlines()
-            if ln.startswith('+') and not ln.startswith('+++')]
-    return ' | '.join(minus), ' | '.join(plus)
+def _equivalent(module, diff):
+    """Return the reason ``diff`` is an equivalent mutant of ``module``, or None."""
+    return _match(module, *_lines(diff))
+
+
+def reclassify(row):
+    """Apply today's EQUIVALENT to a stored module row (no mutant is run again)."""
+    counts = {k: row[k] for k in ('survived', 'no_tests', 'equivalent')}
+    for m in row['not_killed']:
+        if m['status'] not in ('survived', 'no tests', 'equivalent'):
+            continue
+        minus = m.get('old_lines') or [m['old']]
+        plus = m.get('new_lines') or [m['new']]
+        why = _match(row['module'], minus, plus)
+        was = m.get('was', m['status'])
+        status = 'equivalent' if why else was
+        if status != m['status']:
+            counts[m['status'].replace(' ', '_')] -= 1
+            counts[status.replace(' ', '_')] += 1
+            m['status'] = status
+        if why:
+            m['reason'], m['was'] = why, was
+        else:
+            m.pop('reason', None)
+    row.update(counts)
+    checked = row['killed'] + row['timeout'] + row['survived'] + row['no_tests'] + row['other']
+    row['killed_share_non_equivalent'] = (round((row['killed'] + row['timeout']) / checked, 4)
+                                          if checked else None)
+    return row
 
 
 DUMP = r'''
@@ -254,15 +307,18 @@ def run_module(module, tests, budget, keep=False):
     rows = []
     for name, status, diff in mutants:
         why = _equivalent(module, diff) if status in ('survived', 'no tests') else None
+        was = status
         if why:
             status = 'equivalent'
         key = status if status in counts else (
             'not checked' if status in ('not checked', 'skipped') else 'other')
         counts[key] += 1
         if status != 'killed':
-            old, new = _changed(diff)
-            rows.append({'mutant': name.split('.')[-1], 'status': status, 'old': old,
-                         'new': new, **({'reason': why} if why else {})})
+            minus, plus = _lines(diff)
+            rows.append({'mutant': name.split('.')[-1], 'status': status,
+                         'old': ' | '.join(minus), 'new': ' | '.join(plus),
+                         'old_lines': minus, 'new_lines': plus,
+                         **({'reason': why, 'was': was} if why else {})})
     checked = sum(counts[k] for k in ('killed', 'survived', 'no tests', 'timeout', 'other'))
     killed = counts['killed'] + counts['timeout']
     return {'module': module, 'tests': tests, 'mutmut_rc': rc, 'seconds': round(secs),
@@ -344,6 +400,8 @@ def main(argv=None):
                         help='seconds per module before its run is cut short')
     parser.add_argument('--jobs', type=int, default=1, help='modules run at once (each '
                         'mutmut runs one child)')
+    parser.add_argument('--reclassify', action='store_true', help='apply EQUIVALENT to the '
+                        'stored result (runs no mutant) and rewrite the result files')
     parser.add_argument('--keep', action='store_true', help='keep mutants/ in build/')
     args = parser.parse_args(argv)
     chosen = [m for m in MODULES if not args.only or any(
@@ -351,6 +409,11 @@ def main(argv=None):
     if args.list:
         for m in chosen:
             print(f'{m:<40} {" ".join(MODULES[m])}')
+        return 0
+    if args.reclassify:
+        path = pathlib.Path(os.environ.get('ACCEL_SELFCAL_RESULTS_DIR', DEFAULT_DIR))
+        stored = json.loads((path / 'mutate.json').read_text())['figures']['modules']
+        write_results([reclassify(stored[m]) for m in chosen if m in stored])
         return 0
     if shutil.which('mutmut', path=str(pathlib.Path(sys.executable).parent)) is None:
         print('mutmut is not installed: make mutate installs it (requirements-mutate.txt)',

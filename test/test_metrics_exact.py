@@ -38,14 +38,17 @@ def test_masks_given_as_0_and_1_select_samples():
     np.testing.assert_array_equal(per_axis_mae(g[:1], ref[:1]), [0, 0, 1])
     with pytest.raises(ValueError, match='mask must have shape'):
         per_axis_mae(g, ref, mask=[1, 1])
+    four = np.vstack([g, [[1.0, 0.0, 0.0]]])
+    np.testing.assert_array_equal(per_axis_mae(four, np.zeros((4, 3)), mask=[0, 0, 1, 1]),
+                                  [0.5, 0, 2])
+    # two maps differing in gain: the distance grows with the raw value, so the mask counts
     raw = np.array([[128.0, 128.0, 151.0], [128.0, 128.0, 174.0], [128.0, 128.0, 105.0]])
     a = CalibrationMap([128.0] * 3, [23.0] * 3)
-    b = CalibrationMap([128.0, 128.0, 127.0], [23.0] * 3)
-    assert calibration_distance(a, b, raw, mask=[1, 0, 0]) == pytest.approx(1 / 23)
-    d = calibration_distance(CalibrationMap([128.0] * 3, [23.0] * 3),
-                             CalibrationMap([127.0] * 3, [23.0] * 3), raw, mode='sum',
-                             mask=[0, 1, 1])
-    assert d == pytest.approx(3 / 23)
+    b = CalibrationMap([128.0] * 3, [23.0, 23.0, 46.0])
+    assert calibration_distance(a, b, raw, mask=[1, 0, 0]) == pytest.approx(0.5)
+    assert calibration_distance(a, b, raw, mask=[0, 1, 0]) == pytest.approx(1.0)
+    assert calibration_distance(a, b, raw) == pytest.approx(2 / 3)
+    assert calibration_distance(a, b, raw, mode='sum', mask=[0, 1, 1]) == pytest.approx(0.75)
 
 
 def test_still_windows_edges():

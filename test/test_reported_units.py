@@ -158,3 +158,41 @@ def test_cohort_calibrate_errors_g_are_in_g(simulated, tmp_path):
     assert row['offset_error_counts'] == pytest.approx(float(off.max()), rel=1e-9)
     stats = summary['methods']['gravity']
     assert stats['n'] == 1 and stats['mean'] == pytest.approx(want, rel=1e-9)
+
+
+# -- core/units.py: the numbers every unit conversion is made of -------------------------------
+def test_unit_constants_and_conversions_by_value():
+    from accel_selfcal.core import units
+    assert units.STANDARD_GRAVITY == 9.80665 and units.NOMINAL_ZERO_COUNTS == 128.0
+    assert units.ADC_VOLTS_PER_COUNT == pytest.approx(3.3 / 256)
+    for code, (g_range, volts) in units.G_RANGES.items():
+        assert units.g_range_code(g_range) == code
+        assert units.g_range_code(str(g_range)) == code
+        assert units.nominal_counts_per_g(g_range) == pytest.approx(volts * 256 / 3.3)
+    assert units.g_range_code(4.0 + 1e-12) == 2
+    for bad in (3.0, 4.001, 0.0):
+        with pytest.raises(ValueError, match='g_range must be one of'):
+            units.g_range_code(bad)
+    assert units.nominal_counts_per_g() == pytest.approx(0.3 * 256 / 3.3)
+    assert units.units_per_g('g') == 1.0 and units.units_per_g('m/s^2') == 9.80665
+    for bad in ('counts', 'G', ''):
+        with pytest.raises(ValueError, match="needs 'g' or 'm/s\\^2'"):
+            units.units_per_g(bad)
+
+
+@pytest.mark.parametrize('seconds,rate,want', [
+    (2.0, 20.0, 40), (2.0, 100.0, 200), (0.05, 20.0, 2), (0.01, 20.0, 2), (0.075, 20.0, 2),
+    (0.125, 20.0, 2), (0.175, 20.0, 4), (1000.0, 200.0, 100000), (1000.0, 99.0, 99000),
+    (5000.0, 20.0, 100000), (1e-3, 1e3, 2), (2.0, 0.5, 2)])
+def test_window_samples_rounds_and_clamps(seconds, rate, want):
+    from accel_selfcal.core.units import window_samples
+    assert window_samples(seconds, rate) == want
+
+
+@pytest.mark.parametrize('seconds,rate', [(0.0, 20.0), (-1.0, 20.0), (2.0, 0.0), (2.0, -5.0),
+                                          (1e7, 1e5), (float('nan'), 20.0),
+                                          (float('inf'), 20.0)])
+def test_window_samples_refuses_what_is_not_a_window(seconds, rate):
+    from accel_selfcal.core.units import window_samples
+    with pytest.raises(ValueError, match='need window_seconds > 0'):
+        window_samples(seconds, rate)

@@ -59,7 +59,7 @@ MODULES = {
                                        'safety_negative'),
     'accel_selfcal/profiles.py': _t('profiles_exact', 'profiles', 'config_precedence'),
     'accel_selfcal/ros/fleet.py': _t('fleet', 'config_precedence'),
-    'accel_selfcal/core/selfcal.py': _t('selfcal', 'pipeline', 'time_in_estimators'),
+    'accel_selfcal/core/selfcal.py': _t('selfcal_exact', 'selfcal', 'pipeline', 'firmware_exact'),
     'accel_selfcal/core/rotational.py': _t('rotational'),
     'accel_selfcal/core/windows.py': _t('windows'),
     'accel_selfcal/core/kernels.py': _t('windows', 'detector'),

@@ -1,0 +1,108 @@
+"""The paper's method (core/selfcal.py) on constructed data, computed here by hand: the
+relative offset's ranks and ties, the means, medians and mean length over the active
+samples, both prescale readings, and the errors (from make mutate's survivors)."""
+import numpy as np
+import pytest
+
+from accel_selfcal.core.errors import InsufficientDataError
+from accel_selfcal.core.selfcal import (calibrate_gietzelt, paper_map, relative_offset)
+
+
+@pytest.mark.parametrize('means,want', [
+    ([151.0, 128.0, 127.0], [23 / 24, 0.0, -1 / 24]),
+    ([127.0, 151.0, 128.0], [-1 / 24, 23 / 24, 0.0]),
+    ([128.0, 127.0, 151.0], [0.0, -1 / 24, 23 / 24]),
+    ([10.0, 10.0, 4.0], [0.0, 0.0, -1.0]),        # a tie ranks in axis order: x first
+    ([4.0, 10.0, 10.0], [-1.0, 0.0, 0.0]),
+    ([10.0, 4.0, 10.0], [0.0, -1.0, 0.0]),
+    ([5.0, 5.0, 5.0], [0.0, 0.0, 0.0]),
+    ([-1.0, 2.0, 0.5], [-0.5, 0.5, 0.0]),
+])
+def test_relative_offset_by_rank(means, want):
+    np.testing.assert_allclose(relative_offset(means), want, atol=1e-15)
+    np.testing.assert_allclose(relative_offset(np.array(means)[None]), want, atol=1e-15)
+
+
+def _raw(active_rows, still_rows):
+    return np.vstack([active_rows, still_rows]).astype(np.uint8)
+
+
+ACTIVE = np.array([[140, 120, 100], [150, 130, 104], [160, 126, 101], [141, 122, 99]])
+STILL = np.array([[128, 128, 151]] * 4)
+
+
+@pytest.mark.parametrize('dtype', [np.uint8, np.int32, np.float64])
+def test_batch_mean_and_length_over_the_active_samples_by_hand(dtype):
+    raw = np.vstack([ACTIVE, STILL]).astype(dtype)
+    active = np.array([1, 1, 1, 1, 0, 0, 0, 0], dtype=bool)
+    cal = calibrate_gietzelt(raw, 4, 1.0, active=active)
+    m = ACTIVE.mean(axis=0)
+    length = np.linalg.norm(ACTIVE - m, axis=1).mean()
+    off = relative_offset(m)
+    np.testing.assert_allclose(cal.offset, m - 2 * length * off, rtol=1e-12)
+    np.testing.assert_allclose(cal.sensitivity, 2 * length, rtol=1e-12)
+    assert cal.info['active_samples'] == 4 and cal.info['statistic'] == 'mean'
+    np.testing.assert_allclose(cal.info['stat_means'], m)
+    assert cal.info['mean_length'] == pytest.approx(length, rel=1e-12)
+    assert cal.info['prescale'] == 'active' and cal.method == 'gietzelt2008'
+    # prescale over all samples: the still ones count in L
+    every = calibrate_gietzelt(raw, 4, 1.0, active=active, prescale='all')
+    full = np.linalg.norm(np.vstack([ACTIVE, STILL]) - m, axis=1).mean()
+    assert every.info['mean_length'] == pytest.approx(full, rel=1e-12)
+    np.testing.assert_allclose(every.sensitivity, 2 * full, rtol=1e-12)
+
+
+@pytest.mark.parametrize('dtype', [np.uint8, np.int16, np.float64])
+def test_batch_median_is_numpys_median_of_the_active_samples(dtype):
+    rng = np.random.default_rng(3)
+    act = rng.integers(90, 170, size=(10, 3))        # an even count: the mean of two
+    raw = np.vstack([act, STILL]).astype(dtype)
+    active = np.r_[np.ones(10, bool), np.zeros(4, bool)]
+    cal = calibrate_gietzelt(raw, 4, 1.0, statistic='median', active=active)
+    med = np.median(act, axis=0)
+    np.testing.assert_array_equal(cal.info['stat_means'], med)
+    length = np.linalg.norm(act - med, axis=1).mean()
+    assert cal.info['mean_length'] == pytest.approx(length, rel=1e-12)
+    np.testing.assert_allclose(cal.sensitivity, 2 * length, rtol=1e-12)
+    low = np.vstack([act - 80, STILL - 80]).astype(np.int64)   # values from 10 up
+    cal = calibrate_gietzelt(low, 4, 1.0, statistic='median', active=active)
+    np.testing.assert_array_equal(cal.info['stat_means'], med - 80)
+    wide = np.vstack([act * 1000, STILL]).astype(np.int64)      # a span over 2^16
+    cal = calibrate_gietzelt(wide, 4, 1.0, statistic='median', active=active)
+    np.testing.assert_array_equal(cal.info['stat_means'], np.median(act * 1000, axis=0))
+
+
+def test_batch_with_the_detector_selects_its_active_windows():
+    rng = np.random.default_rng(5)
+    still = np.clip(np.round(np.array([128, 128, 151]) + rng.normal(0, 0.3, (40, 3))), 0, 255)
+    moving = np.clip(np.round(np.array([128, 128, 151]) + rng.normal(0, 12, (40, 3))), 0, 255)
+    raw = np.vstack([still, moving, still, moving]).astype(np.uint8)
+    cal = calibrate_gietzelt(raw, 20, 1.0)
+    mv = np.vstack([moving, moving]).astype(float)
+    assert cal.info['active_samples'] == 80
+    np.testing.assert_allclose(cal.info['stat_means'], mv.mean(axis=0), rtol=1e-12)
+
+
+def test_refusals():
+    raw = np.vstack([ACTIVE, STILL]).astype(np.uint8)
+    with pytest.raises(InsufficientDataError, match='1 active samples'):
+        calibrate_gietzelt(raw, 4, 1.0, active=np.eye(1, 8, dtype=bool)[0])
+    with pytest.raises(InsufficientDataError, match='do not move'):
+        calibrate_gietzelt(raw, 4, 1.0, active=np.r_[np.zeros(4, bool), np.ones(4, bool)])
+    two = np.zeros(8, bool)
+    two[[0, 7]] = True     # two samples are enough
+    assert calibrate_gietzelt(raw, 4, 1.0, active=two).info['active_samples'] == 2
+    for kw, match in ((dict(statistic='mode'), "statistic must be 'mean' or 'median'"),
+                      (dict(prescale='some'), "prescale must be 'active' or 'all'"),
+                      (dict(active=np.ones(7, bool)), r'active must have shape \(8,\)')):
+        with pytest.raises(ValueError, match=match):
+            calibrate_gietzelt(raw, 4, 1.0, **kw)
+    with pytest.raises(ValueError, match=r'raw must have shape \(N, 3\)'):
+        calibrate_gietzelt(raw[:, :2], 4, 1.0)
+    for bad in (0.0, -1.0, float('nan'), float('inf')):
+        with pytest.raises(InsufficientDataError, match='do not move'):
+            paper_map([1.0, 2.0, 3.0], bad)
+    cal = paper_map([151.0, 128.0, 127.0], 11.5, method='x', source='t')
+    assert cal.method == 'x' and cal.info == {'source': 't'}
+    np.testing.assert_allclose(cal.offset, np.array([151.0, 128.0, 127.0])
+                               - 23.0 * relative_offset([151.0, 128.0, 127.0]))

@@ -50,7 +50,7 @@ def _t(*names):
 #: its function, as mutmut's stats run finds). Files that do not exist are left out.
 MODULES = {
     'accel_selfcal/core/median.py': _t('median', 'median_exact', 'regressions'),
-    'accel_selfcal/core/priors.py': _t('priors_exact', 'reported_units', 'gravity'),
+    'accel_selfcal/core/priors.py': _t('priors_exact', 'reported_units'),
     'accel_selfcal/core/metrics.py': _t('metrics', 'metrics_exact'),
     'accel_selfcal/core/units.py': _t('profiles', 'reported_units'),
     'accel_selfcal/core/calibration.py': _t('calibration_exact', 'selfcal', 'rotational',

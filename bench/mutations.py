@@ -43,7 +43,7 @@ class Mutation:
     what: str
     edits: list
     tests: tuple
-    from_issue: bool = False
+    from_issue: object = False   # True: issue 17's audit; an int: that issue
 
 
 def _m(name, what, path, original, replacement, tests, from_issue=False):
@@ -159,50 +159,57 @@ MUTATIONS = [
     # -- issue 30's survivors (each caught by the named test in docs/testing.md) ------------
     _m('gravity_process_noise_per_window', 'the random walk added per window, not per '
        'second (no * dt)', GRAV, 'self._cov[self._diag] += self._q * (t - self._last_t)',
-       'self._cov[self._diag] += self._q', T_TIME, True),
+       'self._cov[self._diag] += self._q', T_TIME, 30),
     _m('gravity_bins_never_fade', "the direction bins' means never fade", GRAV,
        'keep = 1.0 if math.isinf(self.tau_s) or age <= 0 else math.exp(-age / self.tau_s)',
-       'keep = 1.0', T_TIME, True),
+       'keep = 1.0', T_TIME, 30),
     _m('priors_saved_prior_not_aged', "the saved-calibration prior's ageing term dropped",
        PRI, 'off = np.sqrt(off ** 2 + (ZERO_G_TC_G * FACTORY_DELTA_T_C / 2) ** 2)',
-       'off = off', T_UNITS, True),
+       'off = off', T_UNITS, 30),
     _m('recordings_actilife_first_row_unchecked', "an ActiLife file's first-row Timestamp "
        'not checked (a .csv.gz has no end check)', REC,
        '            ends.append((k, row))\n            break\n', '            break\n',
-       T_SAFE, True),
+       T_SAFE, 30),
     _m('cohort_errors_g_in_counts', "a calibrate row's errors_g in counts, not g", COH,
        "o / abs(s) + g for o, s, g in zip(off, true['sensitivity'], gain))",
-       "o + g for o, s, g in zip(off, true['sensitivity'], gain))", T_UNITS, True),
+       "o + g for o, s, g in zip(off, true['sensitivity'], gain))", T_UNITS, 30),
     _m('cohort_worker_death_cached', "a worker-death row written to the resume cache", COH,
        "if not row.get('key') or row.get('error_kind') == 'worker':",
-       "if not row.get('key'):", T_SAFE, True),
+       "if not row.get('key'):", T_SAFE, 30),
     _m('fleet_state_dir_over_state_file', "a sensor's explicit state_file replaced by the "
        'state_dir default', FLEET, "if not cal.get('state_file') and state_dir is not None:",
-       'if state_dir is not None:', T_PREC, True),
+       'if state_dir is not None:', T_PREC, 30),
     _m('node_loss_not_counted_on_short_steps', 'lost_estimate misses steps shorter than a '
        'gap (every other sample missing reads 0)', NODE,
        '            else:\n                self._loss.step(dt)\n',
-       '            else:\n                pass\n', T_UNITS, True),
+       '            else:\n                pass\n', T_UNITS, 30),
     _m('node_offset_sd_g_in_counts', "diagnostics' offset_sd_g in counts, not g", NODE,
        "'offset_sd_g': (np.asarray(off) / scale).tolist(),",
-       "'offset_sd_g': np.asarray(off).tolist(),", T_UNITS, True),
+       "'offset_sd_g': np.asarray(off).tolist(),", T_UNITS, 30),
     _m('state_refused_locker_removes_tmp', "a second calibrator refused with StateLocked "
        "first deletes the holder's .tmp", STORE,
        '        try:\n            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)\n',
        '        self._remove_stale_tmp(target)\n'
        '        try:\n            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)\n',
-       T_SAFE, True),
+       T_SAFE, 30),
     _m('firmware_threshold_tie_passive', 'firmware: a window at m_i / m == s judged passive',
        FW, 'active = (uint8_t)(fw.t_sum > 0 && ge_products(dev_s, fw.n_windows,\n'
        '                                                        fw.t_sum, fw_cfg.s_num));',
        'active = (uint8_t)(fw.t_sum > 0 && !ge_products(fw.t_sum, fw_cfg.s_num,\n'
        '                                                        dev_s, fw.n_windows));',
-       T_FW, True),
+       T_FW, 30),
     _m('firmware_split_median_next_bin_edge', 'firmware: a median split across a coarse '
        "bin takes the next bin's lower edge, not the next value", FW,
        '            v2 = fw.above_min[ax];\n',
-       '            v2 = VALUE_OF((uint8_t)(cm + 1u), 0, g);\n', T_FW, True),
+       '            v2 = VALUE_OF((uint8_t)(cm + 1u), 0, g);\n', T_FW, 30),
     # -- issue 30's classes: our own ------------------------------------------------------
+    _m('detector_gap_samples_ignored', "a gap's lost samples do not advance the detector's "
+       'sample clock', DET, 'self._index += self._fill + max(int(skipped), 0)',
+       'self._index += self._fill', T_TIME),
+    _m('node_gap_not_time', "the calibrator does not hand a gap's lost samples to the "
+       'pipeline (an hour unplugged is no time for the learners)', NODE,
+       '        self._pipeline.reset_window(skipped)\n', '        self._pipeline.reset_window()\n',
+       T_TIME),
     _m('state_older_version_read', 'a state file one version older is read as this one',
        STORE, "if envelope.get('version') != STATE_VERSION:",
        "if envelope.get('version') not in (STATE_VERSION, STATE_VERSION - 1):", T_SAFE),

@@ -153,7 +153,10 @@ def gen_mutations(results=RESULTS):
     """Return the table of the mutation suite's verdicts (bench/mutations.py)."""
     record = load('mutations', results)
     fig = record['figures']
-    rows = [[r['name'], 'issue 17' if r.get('from_issue') else 'own', r.get('what', ''),
+
+    def source(flag):
+        return 'own' if not flag else f'issue {17 if flag is True else flag}'
+    rows = [[r['name'], source(r.get('from_issue')), r.get('what', ''),
              r['verdict']] for r in fig['results']]
     return (_table(['mutation', 'from', 'what it breaks', 'verdict'], rows)
             + f'\n\nCaught {fig["caught"]} of {fig["mutations"]} ({fig["scope"]}, '

@@ -109,3 +109,72 @@ def test_revisit_after_drift_during_a_gap_follows_the_new_offset():
     off = learner.calibration().offset
     assert off[0] == pytest.approx(134.0, abs=0.4), off
     np.testing.assert_allclose(off[1:], [124.5, 133.0], atol=0.2)
+
+
+# -- the live path: a gap in the stamps is time for the learners -----------------------------
+def _sphere_samples(seed, poses=60, per_pose=60, noise_g=0.01):
+    rng = np.random.default_rng(seed)
+    g = np.repeat(_sphere(rng, poses), per_pose, axis=0)
+    return np.clip(np.round(TRUE.inverse(g + rng.normal(0.0, noise_g, g.shape))), 0, 255)
+
+
+def _pipeline_sd_after(skipped):
+    from accel_selfcal.core.pipeline import PipelineConfig, StreamingPipeline
+    pipe = StreamingPipeline(PipelineConfig(window_size=W, method='gravity'), NOMINAL)
+    pipe.process(_sphere_samples(7))
+    before = np.array(pipe.stats()['gravity_quality']['offset_sd_g'])
+    pipe.reset_window(skipped)
+    up = np.clip(np.round(TRUE.inverse(np.tile([0.0, 0.0, 1.0], (W, 1)))), 0, 255)
+    pipe.process(up)
+    return before, np.array(pipe.stats()['gravity_quality']['offset_sd_g'])
+
+
+def test_a_gap_given_to_the_pipeline_widens_the_offset_sd():
+    """StreamingPipeline.reset_window(skipped): the gap's samples run the learners' clock,
+    so an hour's gap (72000 samples at 20 Hz) adds an hour of random walk; a gap of no
+    samples adds none."""
+    before, none = _pipeline_sd_after(0)
+    _, hour = _pipeline_sd_after(HOUR)
+    assert np.all(none[:2] < 1.5 * before[:2]), (before, none)
+    for ax in (0, 1):
+        assert hour[ax] ** 2 - before[ax] ** 2 == pytest.approx(DRIFT ** 2, rel=0.3), hour
+
+
+@pytest.mark.ros
+def test_the_calibrator_turns_a_gap_in_the_stamps_into_time(ros_context, tmp_path):
+    """The node counts the samples a gap lost (lost_estimate) and hands them to the
+    pipeline: after an hour without samples the published offset sd has grown by an
+    hour's random walk, after a 2 s gap it has not."""
+    from rclpy.parameter import Parameter
+    from rclpy.serialization import serialize_message
+    from accel_selfcal.ros.calibrator_node import CalibratorNode
+    from accel_selfcal.ros.conversions import make_imu
+    import ast
+
+    raw = _sphere_samples(7)
+    up = np.clip(np.round(TRUE.inverse(np.tile([0.0, 0.0, 1.0], (2 * W, 1)))), 0, 255)
+    out = {}
+    for name, gap_s in (('short', 2.0), ('hour', 3600.0)):
+        node = CalibratorNode(context=ros_context, diagnostics_timer=False,
+                              parameter_overrides=[
+                                  Parameter('state_file', value=str(tmp_path / f'{name}.json')),
+                                  Parameter('save_period_s', value=0.0),
+                                  Parameter('window_size', value=W)])
+        try:
+            t = 1_000_000_000 + 50_000_000 * np.arange(raw.shape[0])
+            for k in range(raw.shape[0]):
+                node._on_raw(serialize_message(make_imu(int(t[k]), 'a', raw[k])))  # noqa
+            t_after = int(t[-1] + gap_s * 1e9) + 50_000_000 * np.arange(up.shape[0])
+            for k in range(up.shape[0]):
+                node._on_raw(serialize_message(make_imu(int(t_after[k]), 'a', up[k])))  # noqa
+            status = [s for s in node.diagnostic_statuses(messages=False)
+                      if s[1].endswith(': calibration')][0]
+            values = dict(status[4])
+            out[name] = np.array(ast.literal_eval(values['gravity_quality.offset_sd_g']))
+            assert node.counters()['gap'] == 1
+            assert node.counters()['lost_estimate'] == round(gap_s * 20) - 1
+        finally:
+            node.destroy_node()
+    for ax in (0, 1):
+        gained = out['hour'][ax] ** 2 - out['short'][ax] ** 2
+        assert gained == pytest.approx(DRIFT ** 2, rel=0.3), out

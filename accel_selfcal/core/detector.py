@@ -338,9 +338,13 @@ class ActivityDetector:
         self._pending_w = None
         self._buf = np.empty((w, 3))
 
-    def reset_window(self):
-        """Drop the samples of the window in progress (after a gap); ``m`` is kept."""
-        self._index += self._fill
+    def reset_window(self, skipped=0):
+        """Drop the samples of the window in progress (after a gap); ``m`` is kept.
+
+        ``skipped``: samples the gap lost (counted as seen), so that the next window's
+        ``start`` keeps counting time and a learner that turns it into seconds sees the gap.
+        """
+        self._index += self._fill + max(int(skipped), 0)
         self._fill = 0
         self._apply_pending()
 

@@ -445,9 +445,14 @@ class StreamingPipeline:
         return ((x - off[0]) / sens[0], (y - off[1]) / sens[1], (z - off[2]) / sens[2],
                 flag)
 
-    def reset_window(self):
-        """Drop the detector's window in progress (after a gap); nothing learned is lost."""
-        self._detector.reset_window()
+    def reset_window(self, skipped=0):
+        """Drop the detector's window in progress (after a gap); nothing learned is lost.
+
+        ``skipped``: the samples the gap lost at the nominal rate, so the learners' clock
+        (window starts over the rate) runs through the gap: the gravity learner's random
+        walk grows by the gap's duration, not by nothing.
+        """
+        self._detector.reset_window(skipped)
 
     # -- tuning -----------------------------------------------------------------------
     def set_window_size(self, window_size):

@@ -583,8 +583,8 @@ class CalibratorNode(Node):
                     return False
                 self._event('clock_reset', f'stamps jumped back by {-dt / 1e9:.3f} s')
             elif dt > self._gap_ns:
-                self._loss.step(dt)
-                self._event('gap', f'{dt / 1e9:.3f} s without samples')
+                # the gap's samples count as time for the learners (issue 30)
+                self._event('gap', f'{dt / 1e9:.3f} s without samples', self._loss.step(dt))
             else:
                 self._loss.step(dt)
         if self._probe is not None:
@@ -671,9 +671,9 @@ class CalibratorNode(Node):
         self.get_logger().info(f'input rate {self._rate_hz:.3f} Hz from the stamps: window '
                                f'{self._window_text()}')
 
-    def _event(self, kind, detail):
+    def _event(self, kind, detail, skipped=0):
         self._counts[kind] += 1
-        self._pipeline.reset_window()
+        self._pipeline.reset_window(skipped)
         if self._throttle.ready(kind):
             self.get_logger().warning(f'{detail}: window in progress reset, calibration '
                                       f'kept [{kind} {self._counts[kind]} so far]')

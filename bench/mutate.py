@@ -104,6 +104,9 @@ EQUIVALENT = [
     (MED, 'idx = self.bin_index(values).reshape(-1, self.axes)',
      'idx = self.bin_index(values).reshape(-2, self.axes)',
      _RESHAPE),
+    ('accel_selfcal/core/units.py', 'if abs(rng - float(g_range)) < 1e-9:',
+     'if abs(rng - float(g_range)) <= 1e-9:',
+     'differs only for a range exactly 1e-9 g from a datasheet range'),
     (MED, 'if idx.shape[0] == 0:', 'if idx.shape[1] == 0:',
      'axes >= 1 so shape[1] is never 0; an empty block then adds zeros, as the early return '
      'leaves them'),
@@ -210,9 +213,9 @@ def _equivalent(module, diff):
 
 def reclassify(row):
     """Apply today's EQUIVALENT to a stored module row (no mutant is run again)."""
-    counts = {k: row[k] for k in ('survived', 'no_tests', 'equivalent')}
+    counts = {k: row[k] for k in ('survived', 'no_tests', 'timeout', 'equivalent')}
     for m in row['not_killed']:
-        if m['status'] not in ('survived', 'no tests', 'equivalent'):
+        if m['status'] not in ('survived', 'no tests', 'timeout', 'equivalent'):
             continue
         minus = m.get('old_lines') or [m['old']]
         plus = m.get('new_lines') or [m['new']]
@@ -306,7 +309,8 @@ def run_module(module, tests, budget, keep=False):
                             'other', 'not checked'), 0)
     rows = []
     for name, status, diff in mutants:
-        why = _equivalent(module, diff) if status in ('survived', 'no tests') else None
+        why = (_equivalent(module, diff) if status in ('survived', 'no tests', 'timeout')
+               else None)
         was = status
         if why:
             status = 'equivalent'
@@ -355,15 +359,15 @@ def _merge(out, rows):
     record = {'figures': data, 'meta': run_meta()}
     path.write_text(json.dumps(_clean(record), indent=1) + '\n')
     lines = [f"# bench/mutate.py ({data['tool']}) | per module: command, commit, date below",
-             f"{'module':<38} {'mutants':>7} {'killed':>6} {'surv':>5} {'notest':>6} "
-             f"{'equiv':>5} {'kill%':>6} {'s':>6}  complete  commit        date"]
+             f"{'module':<38} {'mutants':>7} {'killed':>6} {'tmout':>5} {'surv':>5} "
+             f"{'notest':>6} {'equiv':>5} {'kill%':>6} {'s':>6}  complete  commit        date"]
     for mod in MODULES:
         r = data['modules'].get(mod)
         if r is None:
             lines.append(f'{mod:<38} not run yet')
             continue
         share = r['killed_share_non_equivalent']
-        lines.append(f"{mod:<38} {r['mutants']:>7} {r['killed'] + r['timeout']:>6} "
+        lines.append(f"{mod:<38} {r['mutants']:>7} {r['killed']:>6} {r['timeout']:>5} "
                      f"{r['survived']:>5} {r['no_tests']:>6} {r['equivalent']:>5} "
                      f"{'-' if share is None else f'{100 * share:.1f}':>6} {r['seconds']:>6}"
                      f"  {'yes' if r['complete'] else 'NO':<8}  {r['commit']:<13} "

@@ -171,13 +171,13 @@ def gen_mutate(results=RESULTS):
     rows = []
     for mod, r in fig['modules'].items():
         share = r['killed_share_non_equivalent']
-        rows.append([f'`{mod}`', r['mutants'], r['killed'] + r['timeout'], r['survived'],
+        rows.append([f'`{mod}`', r['mutants'], r['killed'], r['timeout'], r['survived'],
                      r['no_tests'], r['equivalent'],
                      '-' if share is None else f'{100 * share:.1f} %',
                      'yes' if r['complete'] else f'no ({r["not_checked"]} not run)',
                      r['seconds'], r['commit']])
-    return (_table(['module', 'mutants', 'killed', 'survived', 'no tests', 'equivalent',
-                    'killed of non-equivalent', 'complete', 's', 'commit'], rows)
+    return (_table(['module', 'mutants', 'killed', 'timeout', 'survived', 'no tests',
+                    'equivalent', 'killed of non-equivalent', 'complete', 's', 'commit'], rows)
             + f'\n\n{fig["tool"]}; {fig["modules_complete"]} of {fig["modules_listed"]} '
             f'listed modules complete, {fig["modules_at_90"]} of them at 90 % or more. '
             + _source('mutate', record))

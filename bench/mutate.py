@@ -110,6 +110,10 @@ EQUIVALENT = [
     ('accel_selfcal/core/priors.py', 'sens = np.abs(np.asarray(sensitivity, dtype=float))',
      'sens = np.abs(np.asarray(sensitivity, ))',
      'sens is only divided into: integer or float sensitivities give the same float64'),
+    ('accel_selfcal/cohort.py', 'return path.suffix.lower() in LIST_SUFFIXES',
+     'return path.suffix.upper() in LIST_SUFFIXES',
+     "reached only for a file _list_path did not take: its suffix is no list suffix in "
+     "any case, so both answer False"),
     ('accel_selfcal/core/units.py', 'if abs(rng - float(g_range)) < 1e-9:',
      'if abs(rng - float(g_range)) <= 1e-9:',
      'differs only for a range exactly 1e-9 g from a datasheet range'),

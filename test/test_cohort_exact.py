@@ -178,3 +178,21 @@ def test_table_of_a_summary():
     assert row[:5] == ['bb', 'failed', '-', '-', '-']
     assert '  bb: [unreadable] no data' in lines
     assert not math.isnan(summary['methods']['gravity']['mean'])
+
+
+def test_a_recording_that_cannot_be_read_is_a_row_that_says_so(tmp_path):
+    run = cohort.Cohort('calibrate', [tmp_path / 'gone.csv'], {'method': 'gravity'},
+                        tmp_path / 's', jobs=1, progress=False)
+    known, todo = run.tasks()
+    assert todo == [] and list(known) == [0]
+    row = known[0]
+    assert row == {'recording': str(tmp_path / 'gone.csv'), 'name': 'gone.csv',
+                   'content_sha256': None, 'key': None, 'command': 'calibrate',
+                   'status': 'failed',
+                   'error': f'cannot read {tmp_path / "gone.csv"}: No such file or directory',
+                   'error_kind': 'unreadable', 'exit': 2, 'result': None, 'seconds': 0.0,
+                   'cached': False, 'samples': None, 'duration_s': None, 'errors_g': {}}
+    other = run._unreadable_row('x.csv', ValueError('bad bytes'))   # noqa: SLF001
+    assert other['error'] == 'cannot read x.csv: bad bytes'
+    bare = run._unreadable_row('y.csv', OSError())   # noqa: SLF001 - no strerror
+    assert bare['error'] == 'cannot read y.csv: '

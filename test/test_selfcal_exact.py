@@ -106,3 +106,63 @@ def test_refusals():
     assert cal.method == 'x' and cal.info == {'source': 't'}
     np.testing.assert_allclose(cal.offset, np.array([151.0, 128.0, 127.0])
                                - 23.0 * relative_offset([151.0, 128.0, 127.0]))
+
+
+# -- the streaming learner against the batch method, window by window ------------------------
+def _windows(seed=8, n=12, w=6):
+    from accel_selfcal.core.detector import Window
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n):
+        active = bool(k % 3)
+        spread = 20 if active else 1
+        s = np.clip(np.round(np.array([130, 126, 150]) + rng.normal(0, spread, (w, 3))),
+                    0, 255)
+        out.append(Window(k * w, s, s.mean(axis=0), float(spread), active))
+    return out
+
+
+@pytest.mark.parametrize('statistic', ['median', 'mean'])
+@pytest.mark.parametrize('prescale', ['active', 'all'])
+def test_online_learner_equals_the_batch_method_on_the_same_windows(statistic, prescale):
+    from accel_selfcal.core.selfcal import OnlineSelfCalibrator
+    wins = _windows()
+    learner = OnlineSelfCalibrator(statistic=statistic, prescale=prescale, warmup_windows=3)
+    seen = []
+    for k, win in enumerate(wins):
+        learner.on_window(win)
+        seen.append(win)
+        n_active = sum(w.active for w in seen)
+        cal = learner.calibration()
+        if n_active < 3:
+            assert cal is None, k
+            continue
+        raw = np.vstack([w.samples for w in seen]).astype(np.uint8)
+        active = np.concatenate([np.full(len(w.samples), w.active) for w in seen])
+        batch = calibrate_gietzelt(raw, 6, 1.0, statistic=statistic, active=active,
+                                   prescale=prescale)
+        np.testing.assert_allclose(learner.current_statistic(), batch.info['stat_means'],
+                                   rtol=1e-12)
+        assert learner.mean_length() == pytest.approx(batch.info['mean_length'], abs=0.06)
+        np.testing.assert_allclose(cal.offset, batch.offset, atol=0.2)
+        np.testing.assert_allclose(cal.sensitivity, batch.sensitivity, atol=0.12)
+        assert cal.info['active_windows'] == n_active and cal.method == 'gietzelt2008'
+    st = learner.stats()
+    assert (st['active_windows'], st['passive_windows']) == (8, 4) and st['warmup_done']
+
+
+def test_online_learner_checks_its_settings():
+    from accel_selfcal.core.selfcal import OnlineSelfCalibrator
+    for kw, match in ((dict(input_min=5, input_max=5), 'need finite input_min < input_max'),
+                      (dict(horizon_windows=-1), 'horizon_windows must be an integer >= 0'),
+                      (dict(horizon_windows=2.5), 'horizon_windows must be an integer'),
+                      (dict(warmup_windows=0), 'warmup_windows must be an integer >= 1'),
+                      (dict(statistic='mode'), 'statistic must be'),
+                      (dict(prescale='x'), 'prescale must be')):
+        with pytest.raises(ValueError, match=match):
+            OnlineSelfCalibrator(**kw)
+    learner = OnlineSelfCalibrator(horizon_windows=4)
+    assert learner.decay == 0.75 and OnlineSelfCalibrator().decay == 1.0
+    assert learner.length_tol == pytest.approx(2e-4 * 255)
+    assert learner.current_statistic() is None and learner.mean_length() is None
+    assert learner.calibration() is None

@@ -242,8 +242,8 @@ def reclassify(row):
             m.pop('reason', None)
     row.update(counts)
     checked = row['killed'] + row['timeout'] + row['survived'] + row['no_tests'] + row['other']
-    row['killed_share_non_equivalent'] = (round((row['killed'] + row['timeout']) / checked, 4)
-                                          if checked else None)
+    # a timeout counts as not killed: at a shared machine's load most are the load's
+    row['killed_share_non_equivalent'] = round(row['killed'] / checked, 4) if checked else None
     return row
 
 
@@ -334,7 +334,7 @@ def run_module(module, tests, budget, keep=False):
                          'old_lines': minus, 'new_lines': plus,
                          **({'reason': why, 'was': was} if why else {})})
     checked = sum(counts[k] for k in ('killed', 'survived', 'no tests', 'timeout', 'other'))
-    killed = counts['killed'] + counts['timeout']
+    killed = counts['killed']   # a timeout is not counted as killed (see reclassify)
     return {'module': module, 'tests': tests, 'mutmut_rc': rc, 'seconds': round(secs),
             'complete': rc == 0 and counts['not checked'] == 0, 'mutants': len(mutants),
             **{k.replace(' ', '_'): v for k, v in counts.items()},

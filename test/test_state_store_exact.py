@@ -122,3 +122,43 @@ def test_write_text_atomic_replaces_whole_files(tmp_path):
     write_text_atomic(str(path), 'second')
     assert path.read_text() == 'second'
     assert sorted(p.name for p in tmp_path.iterdir()) == ['rows.json']
+
+
+def test_default_state_path_reads_the_process_environment(monkeypatch):
+    monkeypatch.setenv('ROS_HOME', '/from/env')
+    assert default_state_path('/n/c') == pathlib.Path('/from/env/accel_selfcal/n_c_state.json')
+
+
+def test_the_file_is_written_with_sorted_keys_through_nested_new_folders(tmp_path):
+    store = StateStore(tmp_path / 'a' / 'b' / 'state.json')
+    store.save({'z': 1, 'a': {'y': 2, 'b': 3}})
+    text = (tmp_path / 'a' / 'b' / 'state.json').read_text()
+    assert text.index('"format"') < text.index('"payload"') < text.index('"saved_unix_s"') \
+        < text.index('"version"')
+    assert text.index('"a"') < text.index('"z"') and text.index('"b"') < text.index('"y"')
+
+
+def test_a_failed_rename_leaves_no_temporary_file(tmp_path, monkeypatch):
+    """The temporary file is ``.<name>.<random>.tmp`` in the state file's own folder (so
+    the next locker recognises it) and is removed when the rename fails."""
+    import accel_selfcal.state_store as ss
+    seen = []
+
+    def failing(src, dst):
+        seen.append(pathlib.Path(src))
+        assert pathlib.Path(src).read_text().startswith('{')
+        raise OSError(28, 'No space left on device')
+    monkeypatch.setattr(ss.os, 'replace', failing)
+    store = StateStore(tmp_path / 'state.json')
+    with pytest.raises(OSError, match='No space left'):
+        store.save({'n': 1})
+    (tmp,) = seen
+    assert tmp.parent == tmp_path
+    assert tmp.name.startswith('.state.json.') and tmp.name.endswith('.tmp')
+    assert not tmp.exists() and not (tmp_path / 'state.json').exists()
+    (tmp_path / 'state.json').write_text('{}')
+    with pytest.raises(StateUnusable, match=r'is unusable \(unusable\) and cannot be moved '
+                                            r'aside: No space left'):
+        store.quarantine()
+    with pytest.raises(StateUnusable, match=r'\(bad version\)'):
+        store.quarantine('bad version')

@@ -180,3 +180,17 @@ def test_plausible_matrix_singular_values():
                                                          r'\[0.5, 2\]'):
             check_plausible(base.replace(matrix=mat), REF)
     assert math.isclose(float(np.linalg.svd(MAT, compute_uv=False).max()), 1.02, abs_tol=0.05)
+
+
+def test_replace_and_factory_and_default_reason():
+    cal = CalibrationMap([1, 2, 3], [4, 5, 6], method='m', matrix=MAT, identified=(1, 0, 1))
+    new = cal.replace(offset=[0, 0, 0])
+    assert new.method == 'm' and new.identified == (True, False, True)
+    np.testing.assert_array_equal(new.matrix, MAT)
+    assert cal.replace(sensitivity=[1, 1, 1]).matrix is not None
+    for zero, one, match in (([1, 2], [1, 2, 3], 'zero_counts must have 3 values'),
+                             ([1, 2, 3], [1, 2], 'one_g_counts must have 3 values')):
+        with pytest.raises(ValueError, match=match):
+            CalibrationMap.from_factory(zero, one)
+    with pytest.raises(ImplausibleCalibration, match='^implausible calibration: x sens'):
+        check_plausible(CalibrationMap([128.0] * 3, [1e-3] * 3), REF)

@@ -385,8 +385,10 @@ def run_module(module, tests, budget, keep=False):
 
 
 def write_results(rows):
-    """Merge ``rows`` into docs/results/mutate.json and rewrite mutate.txt (under a lock:
-    ``--jobs 2`` runs two modules at once)."""
+    """Merge ``rows`` into docs/results/mutate.json and rewrite mutate.txt.
+
+    Under a lock: ``--jobs 2`` (or two runs) finish modules at the same time.
+    """
     out = pathlib.Path(os.environ.get('ACCEL_SELFCAL_RESULTS_DIR', DEFAULT_DIR))
     if str(out) == '-':
         return

@@ -73,6 +73,15 @@ MODULES = {
     'accel_selfcal/core/gravity.py': _t('gravity', 'gravity_contract', 'regressions',
                                         'time_in_estimators', 'reported_units'),
 }
+#: Tests left out of a module's run, with the reason: each starts the package in a
+#: subprocess, where mutmut's trampolines do not run (the copy's mutants are not what the
+#: subprocess imports), so the test can only fail for reasons of its own.
+DESELECT = {
+    'accel_selfcal/ros/fleet.py': ['test/test_fleet.py::test_fleet_executable_saves_every_'
+                                   'state_on_sigint'],
+    'accel_selfcal/ros/calibrator_node.py': ['test/test_calibrator_node.py::test_main_loads_'
+                                             'params_file_and_saves_at_sigint'],
+}
 #: Out of scope, with the reason.
 NOT_MUTATED = {
     'accel_selfcal/core/_kernels_numba.py': 'compiled by numba (a trampoline cannot be '
@@ -311,12 +320,16 @@ def mutmut_cfg(module, tests, also):
     lines += [f'    {t}' for t in tests]
     # the tests read files beside the package (config/, bags/, docs/, bench/, ...)
     lines += ['also_copy ='] + [f'    {p}' for p in also]
-    # a mutant's tests may use 3x the CPU time they took unmutated (mutmut's limit is CPU
-    # time, so a loaded machine does not make timeouts; its default of 15x spent most of a
-    # run on mutants that make a test loop)
+    # a mutant's tests may use 3x the CPU time they took unmutated, and as many wall
+    # seconds (mutmut's default of 15x spent most of a run on mutants that make a test
+    # loop; at a high load the wall bound makes some timeouts the load's: they count as
+    # not killed)
     lines += ['timeout_multiplier = 3.0', 'timeout_constant = 2.0']
-    lines += ['pytest_add_cli_args =', '    -p', '    no:cacheprovider', '    -m',
-              '    not linter', '    -q', '    -x', 'do_not_mutate_patterns =']
+    lines += ['pytest_add_cli_args =']
+    for test in DESELECT.get(module, ()):
+        lines += ['    --deselect', f'    {test}']
+    lines += ['    -p', '    no:cacheprovider', '    -m', '    not linter', '    -q', '    -x',
+              'do_not_mutate_patterns =']
     lines += [f'    {p}' for p in MESSAGE_LINES]
     return '\n'.join(lines) + '\n'
 

@@ -214,3 +214,17 @@ def test_enabled_false_leaves_a_sensor_out_and_state_dir_is_expanded(tmp_path, m
             '  - {namespace: a, driver: {parameters: {g: 2}}}\n  - {namespace: b}\n')
     _, (a, b) = load_fleet(_write(tmp_path / 'h.yaml', text))
     assert a.driver == {'port': '/dev/a', 'g': 2} and b.driver is None
+
+
+def test_command_line_edges():
+    from accel_selfcal.ros.fleet import command_line_params, SensorSpec
+    assert command_line_params(['--ros-args', '-p', 'a:=1']) == [('param', None, 'a', 1)]
+    assert command_line_params(['x', '--ros-args', '--params-file']) == []
+    assert command_line_params(['x', '--ros-args', '--params-file', 'f.yaml']) == [
+        ('file', 'f.yaml')]
+    assert command_line_params(['x', '--ros-args', '-p']) == []
+    assert command_line_params(['x', '--ros-args', '-p', 'b:=2', '--', '--params-file',
+                                'g.yaml']) == [('param', None, 'b', 2)]
+    spec = SensorSpec('/Xray/a', {})
+    apply_command_line([spec], ['x', '--ros-args', '-p', 'Xray/a/accel_calibrator:k:=1'])
+    assert spec.calibrator == {'k': 1}

@@ -166,3 +166,89 @@ def test_online_learner_checks_its_settings():
     assert learner.length_tol == pytest.approx(2e-4 * 255)
     assert learner.current_statistic() is None and learner.mean_length() is None
     assert learner.calibration() is None
+
+
+# -- the learner's state ----------------------------------------------------------------------
+def _learned(**kw):
+    from accel_selfcal.core.selfcal import OnlineSelfCalibrator
+    learner = OnlineSelfCalibrator(warmup_windows=2, **kw)
+    for win in _windows():
+        learner.on_window(win)
+    return learner
+
+
+@pytest.mark.parametrize('kw', [{}, dict(integer_input=False, input_min=-8.0, input_max=300.0,
+                                         n_bins=512, joint_bins=256, length_tol=0.5,
+                                         statistic='mean', horizon_windows=5)])
+def test_state_round_trip_continues_exactly(kw):
+    from accel_selfcal.core.selfcal import OnlineSelfCalibrator
+    a = _learned(**kw)
+    b = OnlineSelfCalibrator()
+    b.set_state(a.get_state())
+    assert (b.length_tol, b.horizon_windows, b.integer_input) == (a.length_tol,
+                                                                  a.horizon_windows,
+                                                                  a.integer_input)
+    assert b._median.n_bins == a._median.n_bins and b._joint.n_bins == a._joint.n_bins
+    assert b.calibration() == a.calibration()
+    for win in _windows(seed=9, n=4):
+        a.on_window(win)
+        b.on_window(win)
+    np.testing.assert_array_equal(b.calibration().offset, a.calibration().offset)
+    np.testing.assert_array_equal(b.calibration().sensitivity, a.calibration().sensitivity)
+    st = a.stats()
+    assert set(st) == {'active_windows', 'passive_windows', 'warmup_done', 'joint_cells',
+                       'length_recomputes'}
+    assert st['joint_cells'] == len(a._joint) > 0 and st['length_recomputes'] >= 1
+    fresh = OnlineSelfCalibrator(warmup_windows=2)
+    assert not fresh.stats()['warmup_done']
+    fresh.on_window(_windows()[1])
+    assert not fresh.stats()['warmup_done']
+    fresh.on_window(_windows()[2])
+    assert fresh.stats()['warmup_done']   # exactly warmup_windows active windows
+
+
+def _bad(change):
+    state = _learned().get_state()
+    change(state)
+    return state
+
+
+@pytest.mark.parametrize('change', [
+    lambda s: s.update(version=2), lambda s: s.update(format='x'),
+    lambda s: s.update(weight=-1.0), lambda s: s.update(len_weight=float('nan')),
+    lambda s: s.update(length_sum=-0.5), lambda s: s.update(active_windows=-1),
+    lambda s: s.update(passive_windows=-2), lambda s: s.update(sum=[1.0, 2.0]),
+    lambda s: s.update(m_cached=[1.0, float('inf'), 2.0]),
+    lambda s: s['joint'].update(scale=0.0), lambda s: s['joint'].update(scale=float('nan')),
+    lambda s: s['joint'].update(weights=[-1.0] + s['joint']['weights'][1:]),
+    lambda s: s['joint'].update(weights=[float('nan')] + s['joint']['weights'][1:]),
+    lambda s: s['joint'].update(codes=[-1] + s['joint']['codes'][1:]),
+    lambda s: s['joint'].update(codes=s['joint']['codes'][:-1] + [256 ** 3]),
+    lambda s: s['joint'].update(codes=s['joint']['codes'][:1] * 2 + s['joint']['codes'][2:]),
+    lambda s: s['joint'].update(weights=s['joint']['weights'][:-1]),
+    lambda s: s['joint'].update(n_bins=128),
+    lambda s: s['median'].update(integer=False),
+])
+def test_bad_learner_states_are_refused(change):
+    from accel_selfcal.core.errors import StateError
+    from accel_selfcal.core.selfcal import OnlineSelfCalibrator
+    with pytest.raises(StateError):
+        OnlineSelfCalibrator().set_state(_bad(change))
+
+
+def test_joint_counts_state_edges():
+    from accel_selfcal.core.selfcal import JointCounts
+    j = JointCounts(4)
+    j.add(j.encode(np.array([[0, 0, 0], [3, 3, 3], [1, 2, 3]])))
+    back = JointCounts.from_state(j.get_state())
+    np.testing.assert_array_equal(back.codes, [0, 27, 63])
+    np.testing.assert_array_equal(back.decode(back.codes), [[0, 0, 0], [1, 2, 3], [3, 3, 3]])
+    state = j.get_state()
+    state['weights'] = [0.0, 1.0, 1.0]          # a faded cell of weight 0 is allowed
+    assert JointCounts.from_state(state).weights.tolist() == [0.0, 1.0, 1.0]
+    state['codes'] = [0, 27, 64]                # one past the last cell
+    with pytest.raises(ValueError):
+        JointCounts.from_state(state)
+    state['codes'] = [[0, 27, 63]]              # any shape, read flat
+    assert JointCounts.from_state(state).codes.tolist() == [0, 27, 63]
+    assert JointCounts.from_state(dict(state, codes=[0.0, 27.0, 63.0])).codes.dtype == np.int64

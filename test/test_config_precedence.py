@@ -228,3 +228,16 @@ def test_command_line_edges():
     spec = SensorSpec('/Xray/a', {})
     apply_command_line([spec], ['x', '--ros-args', '-p', 'Xray/a/accel_calibrator:k:=1'])
     assert spec.calibrator == {'k': 1}
+
+
+def test_fleet_check_prints_each_nodes_final_parameters(tmp_path, capsys):
+    import json
+    from accel_selfcal.ros.fleet import main
+    path, value = _fleet(tmp_path, LEVELS)
+    assert main(['--sensors', str(path), '--check', '--ros-args', '-p', 'threshold:=2.5']) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out == {'/w/a': {'calibrator': {'window_size': value['sensor_params'],
+                                           'threshold': 2.5}, 'driver': None}}
+    assert main(['--sensors', str(tmp_path / 'absent.yaml'), '--check']) == 2
+    err = capsys.readouterr().err
+    assert err.startswith('fleet: fleet file ') and err.count('\n') == 1

@@ -284,6 +284,8 @@ def _equivalent(module, diff):
 def reclassify(row):
     """Apply today's EQUIVALENT to a stored module row (no mutant is run again)."""
     counts = {k: row[k] for k in ('survived', 'no_tests', 'timeout', 'equivalent')}
+    row['not_killed'] = [m for m in row['not_killed']
+                         if m['status'] not in ('not checked', 'skipped')]   # only counted
     for m in row['not_killed']:
         if m['status'] not in ('survived', 'no tests', 'timeout', 'equivalent'):
             continue
@@ -391,7 +393,7 @@ def run_module(module, tests, budget, keep=False):
         key = status if status in counts else (
             'not checked' if status in ('not checked', 'skipped') else 'other')
         counts[key] += 1
-        if status != 'killed':
+        if status not in ('killed', 'not checked', 'skipped'):   # those are only counted
             minus, plus = _lines(diff)
             rows.append({'mutant': name.split('.')[-1], 'status': status,
                          'old': ' | '.join(minus), 'new': ' | '.join(plus),
@@ -414,7 +416,7 @@ def write_results(rows):
     out = pathlib.Path(os.environ.get('ACCEL_SELFCAL_RESULTS_DIR', DEFAULT_DIR))
     if str(out) == '-':
         return
-    with open(out / '.mutate.lock', 'w') as lock:
+    with open(pathlib.Path(tempfile.gettempdir()) / 'accel_selfcal_mutate.lock', 'w') as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         _merge(out, rows)
 

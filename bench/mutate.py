@@ -101,6 +101,7 @@ MESSAGE_LINES = [
 MED = 'accel_selfcal/core/median.py'
 MET = 'accel_selfcal/core/metrics.py'
 _RESHAPE = 'numpy reads any negative size in reshape as "the rest", as -1'
+_HOLDER = "holder = os.pread(fd, 64, 0).decode('ascii', 'replace').strip()"
 _OTHER_FLOAT = 'the other operand is converted to float64, so a - b is float64 either way'
 _LABELS = ('the labels are only compared and turned into str: numpy\'s own str or int array '
            'compares and prints the same, and isin/tolist read it as the object array')
@@ -170,6 +171,23 @@ EQUIVALENT = [
     ('accel_selfcal/ros/fleet.py', "name = fqn.rsplit('/', 1)[-1]",
      "name = fqn.rsplit('/', 1)[+1]",
      "a full name always has a '/': one split gives two parts, and [1] is [-1]"),
+    ('accel_selfcal/state_store.py', "text = self.path.read_text(encoding='utf-8')",
+     "text = self.path.read_text(encoding='UTF-8')", 'the same codec'),
+    ('accel_selfcal/state_store.py', "text = self.path.read_text(encoding='utf-8')",
+     "text = self.path.read_text(encoding=None)",
+     'the file is ASCII (json.dumps ensure_ascii): any ASCII-compatible codec reads it alike'),
+    ('accel_selfcal/state_store.py', _HOLDER, _HOLDER.replace("'ascii'", "'ASCII'"),
+     'the same codec'),
+    ('accel_selfcal/state_store.py', _HOLDER, _HOLDER.replace(", 'replace'", ', '),
+     'the lock file holds a pid in ASCII digits: no byte needs replacing'),
+    ('accel_selfcal/state_store.py', _HOLDER, _HOLDER.replace("'replace'", "'XXreplaceXX'"),
+     'the lock file holds a pid in ASCII digits: the error handler is never called'),
+    ('accel_selfcal/state_store.py', _HOLDER, _HOLDER.replace("'replace'", "'REPLACE'"),
+     'the lock file holds a pid in ASCII digits: the error handler is never called'),
+    ('accel_selfcal/state_store.py', _HOLDER, _HOLDER.replace('64', '65'),
+     'a pid and its newline are far shorter than 64 bytes'),
+    ('accel_selfcal/state_store.py', "os.pwrite(fd, f'{os.getpid()}\\n'.encode('ascii'), 0)",
+     "os.pwrite(fd, f'{os.getpid()}\\n'.encode('ASCII'), 0)", 'the same codec'),
     ('accel_selfcal/cohort.py', 'return path.suffix.lower() in LIST_SUFFIXES',
      'return path.suffix.upper() in LIST_SUFFIXES',
      "reached only for a file _list_path did not take: its suffix is no list suffix in "

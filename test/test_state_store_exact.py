@@ -162,3 +162,45 @@ def test_a_failed_rename_leaves_no_temporary_file(tmp_path, monkeypatch):
         store.quarantine()
     with pytest.raises(StateUnusable, match=r'\(bad version\)'):
         store.quarantine('bad version')
+
+
+def test_the_lock_file_and_when_no_lock_can_be_made(tmp_path, monkeypatch):
+    import errno
+    import accel_selfcal.state_store as ss
+    store = StateStore(tmp_path / 'n1' / 'n2' / 'state.json')
+    assert store.lock()                            # folders made on the way
+    lock = tmp_path / 'n1' / 'n2' / 'state.json.lock'
+    umask = os.umask(0)
+    os.umask(umask)
+    assert os.stat(lock).st_mode & 0o777 == 0o644 & ~umask
+    assert lock.read_text() == f'{os.getpid()}\n'
+    store.unlock()
+
+    def no_open(*a, **k):
+        raise PermissionError(errno.EACCES, 'denied')
+    monkeypatch.setattr(ss.os, 'open', no_open)
+    assert StateStore(tmp_path / 'x' / 's.json').lock() is False
+    monkeypatch.undo()
+
+    def read_only(self, *a, **k):
+        raise OSError(errno.EROFS, 'read-only file system')
+    monkeypatch.setattr(pathlib.Path, 'mkdir', read_only)
+    assert StateStore(tmp_path / 'ro' / 's.json').lock() is False
+    monkeypatch.undo()
+
+    def other(self, *a, **k):
+        raise OSError(errno.EIO, 'i/o error')
+    monkeypatch.setattr(pathlib.Path, 'mkdir', other)
+    with pytest.raises(StateUnusable, match='cannot create'):
+        StateStore(tmp_path / 'io' / 's.json').lock()
+
+
+def test_a_bad_file_that_cannot_be_moved_names_why_it_is_bad(tmp_path, monkeypatch):
+    import accel_selfcal.state_store as ss
+    path = tmp_path / 'state.json'
+    path.write_text('not json')
+    monkeypatch.setattr(ss.os, 'replace', lambda a, b: (_ for _ in ()).throw(
+        PermissionError(13, 'Permission denied')))
+    with pytest.raises(StateUnusable, match=r'is unusable \(.*is not valid JSON.*\) and '
+                                            r'cannot be moved aside'):
+        StateStore(path).load()

@@ -464,9 +464,14 @@ class StreamingPipeline:
             if setter is not None:
                 setter(degc)
 
-    def reset_window(self) -> None:
-        """Drop the detector's window in progress (after a gap); nothing learned is lost."""
-        self._detector.reset_window()
+    def reset_window(self, skipped: int = 0) -> None:
+        """Drop the detector's window in progress (after a gap); nothing learned is lost.
+
+        ``skipped``: the samples the gap lost at the nominal rate, so the learners' clock
+        (window starts over the rate) runs through the gap: the gravity learner's random
+        walk grows by the gap's duration, not by nothing.
+        """
+        self._detector.reset_window(skipped)
 
     # -- tuning -----------------------------------------------------------------------
     def set_window_size(self, window_size: int) -> None:

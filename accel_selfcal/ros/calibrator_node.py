@@ -740,11 +740,14 @@ class CalibratorNode(Node):
                 self._event('clock_reset', f'stamps jumped back by {-dt / 1e9:.3f} s')
             else:
                 jumps = self._loss.jumps
-                self._loss.step(dt, time.monotonic() - self._last_arrival)
+                # the samples a gap lost count as time for the learners (issue 30): their
+                # random walk grows by the gap's duration (a clock jump: by the wall time)
+                skipped = self._loss.step(dt, time.monotonic() - self._last_arrival)
                 if self._loss.jumps > jumps:
-                    self._event('clock_jump', f'stamps jumped ahead by {dt / 1e9:.3f} s')
+                    self._event('clock_jump', f'stamps jumped ahead by {dt / 1e9:.3f} s',
+                                skipped)
                 elif dt > self._gap_ns:
-                    self._event('gap', f'{dt / 1e9:.3f} s without samples')
+                    self._event('gap', f'{dt / 1e9:.3f} s without samples', skipped)
         if self._probe is not None:
             self._probe_rate(t)
         return True
@@ -830,9 +833,9 @@ class CalibratorNode(Node):
         self.get_logger().info(f'input rate {self._rate_hz:.3f} Hz from the stamps: window '
                                f'{self._window_text()}')
 
-    def _event(self, kind, detail):
+    def _event(self, kind, detail, skipped=0):
         self._counts[kind] += 1
-        self._pipeline.reset_window()
+        self._pipeline.reset_window(skipped)
         self._win_first = None
         if self._throttle.ready(kind):
             self.get_logger().warning(f'{detail}: window in progress reset, calibration '

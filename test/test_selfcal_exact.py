@@ -1,0 +1,254 @@
+"""The paper's method (core/selfcal.py) on constructed data, computed here by hand: the
+relative offset's ranks and ties, the means, medians and mean length over the active
+samples, both prescale readings, and the errors (from make mutate's survivors)."""
+import numpy as np
+import pytest
+
+from accel_selfcal.core.errors import InsufficientDataError
+from accel_selfcal.core.selfcal import (calibrate_gietzelt, paper_map, relative_offset)
+
+
+@pytest.mark.parametrize('means,want', [
+    ([151.0, 128.0, 127.0], [23 / 24, 0.0, -1 / 24]),
+    ([127.0, 151.0, 128.0], [-1 / 24, 23 / 24, 0.0]),
+    ([128.0, 127.0, 151.0], [0.0, -1 / 24, 23 / 24]),
+    ([10.0, 10.0, 4.0], [0.0, 0.0, -1.0]),        # a tie ranks in axis order: x first
+    ([4.0, 10.0, 10.0], [-1.0, 0.0, 0.0]),
+    ([10.0, 4.0, 10.0], [0.0, -1.0, 0.0]),
+    ([5.0, 5.0, 5.0], [0.0, 0.0, 0.0]),
+    ([-1.0, 2.0, 0.5], [-0.5, 0.5, 0.0]),
+])
+def test_relative_offset_by_rank(means, want):
+    np.testing.assert_allclose(relative_offset(means), want, atol=1e-15)
+    np.testing.assert_allclose(relative_offset(np.array(means)[None]), want, atol=1e-15)
+
+
+def _raw(active_rows, still_rows):
+    return np.vstack([active_rows, still_rows]).astype(np.uint8)
+
+
+ACTIVE = np.array([[140, 120, 100], [150, 130, 104], [160, 126, 101], [141, 122, 99]])
+STILL = np.array([[128, 128, 151]] * 4)
+
+
+@pytest.mark.parametrize('dtype', [np.uint8, np.int32, np.float64])
+def test_batch_mean_and_length_over_the_active_samples_by_hand(dtype):
+    raw = np.vstack([ACTIVE, STILL]).astype(dtype)
+    active = np.array([1, 1, 1, 1, 0, 0, 0, 0], dtype=bool)
+    cal = calibrate_gietzelt(raw, 4, 1.0, active=active)
+    m = ACTIVE.mean(axis=0)
+    length = np.linalg.norm(ACTIVE - m, axis=1).mean()
+    off = relative_offset(m)
+    np.testing.assert_allclose(cal.offset, m - 2 * length * off, rtol=1e-12)
+    np.testing.assert_allclose(cal.sensitivity, 2 * length, rtol=1e-12)
+    assert cal.info['active_samples'] == 4 and cal.info['statistic'] == 'mean'
+    np.testing.assert_allclose(cal.info['stat_means'], m)
+    assert cal.info['mean_length'] == pytest.approx(length, rel=1e-12)
+    assert cal.info['prescale'] == 'active' and cal.method == 'gietzelt2008'
+    # prescale over all samples: the still ones count in L
+    every = calibrate_gietzelt(raw, 4, 1.0, active=active, prescale='all')
+    full = np.linalg.norm(np.vstack([ACTIVE, STILL]) - m, axis=1).mean()
+    assert every.info['mean_length'] == pytest.approx(full, rel=1e-12)
+    np.testing.assert_allclose(every.sensitivity, 2 * full, rtol=1e-12)
+
+
+@pytest.mark.parametrize('dtype', [np.uint8, np.int16, np.float64])
+def test_batch_median_is_numpys_median_of_the_active_samples(dtype):
+    rng = np.random.default_rng(3)
+    act = rng.integers(90, 170, size=(10, 3))        # an even count: the mean of two
+    raw = np.vstack([act, STILL]).astype(dtype)
+    active = np.r_[np.ones(10, bool), np.zeros(4, bool)]
+    cal = calibrate_gietzelt(raw, 4, 1.0, statistic='median', active=active)
+    med = np.median(act, axis=0)
+    np.testing.assert_array_equal(cal.info['stat_means'], med)
+    length = np.linalg.norm(act - med, axis=1).mean()
+    assert cal.info['mean_length'] == pytest.approx(length, rel=1e-12)
+    np.testing.assert_allclose(cal.sensitivity, 2 * length, rtol=1e-12)
+    low = np.vstack([act - 80, STILL - 80]).astype(np.int64)   # values from 10 up
+    cal = calibrate_gietzelt(low, 4, 1.0, statistic='median', active=active)
+    np.testing.assert_array_equal(cal.info['stat_means'], med - 80)
+    wide = np.vstack([act * 1000, STILL]).astype(np.int64)      # a span over 2^16
+    cal = calibrate_gietzelt(wide, 4, 1.0, statistic='median', active=active)
+    np.testing.assert_array_equal(cal.info['stat_means'], np.median(act * 1000, axis=0))
+
+
+def test_batch_with_the_detector_selects_its_active_windows():
+    rng = np.random.default_rng(5)
+    still = np.clip(np.round(np.array([128, 128, 151]) + rng.normal(0, 0.3, (40, 3))), 0, 255)
+    moving = np.clip(np.round(np.array([128, 128, 151]) + rng.normal(0, 12, (40, 3))), 0, 255)
+    raw = np.vstack([still, moving, still, moving]).astype(np.uint8)
+    cal = calibrate_gietzelt(raw, 20, 1.0)
+    mv = np.vstack([moving, moving]).astype(float)
+    assert cal.info['active_samples'] == 80
+    np.testing.assert_allclose(cal.info['stat_means'], mv.mean(axis=0), rtol=1e-12)
+
+
+def test_refusals():
+    raw = np.vstack([ACTIVE, STILL]).astype(np.uint8)
+    with pytest.raises(InsufficientDataError, match='1 active samples'):
+        calibrate_gietzelt(raw, 4, 1.0, active=np.eye(1, 8, dtype=bool)[0])
+    with pytest.raises(InsufficientDataError, match='do not move'):
+        calibrate_gietzelt(raw, 4, 1.0, active=np.r_[np.zeros(4, bool), np.ones(4, bool)])
+    two = np.zeros(8, bool)
+    two[[0, 7]] = True     # two samples are enough
+    assert calibrate_gietzelt(raw, 4, 1.0, active=two).info['active_samples'] == 2
+    for kw, match in ((dict(statistic='mode'), "statistic must be 'mean' or 'median'"),
+                      (dict(prescale='some'), "prescale must be 'active' or 'all'"),
+                      (dict(active=np.ones(7, bool)), r'active must have shape \(8,\)')):
+        with pytest.raises(ValueError, match=match):
+            calibrate_gietzelt(raw, 4, 1.0, **kw)
+    with pytest.raises(ValueError, match=r'raw must have shape \(N, 3\)'):
+        calibrate_gietzelt(raw[:, :2], 4, 1.0)
+    for bad in (0.0, -1.0, float('nan'), float('inf')):
+        with pytest.raises(InsufficientDataError, match='do not move'):
+            paper_map([1.0, 2.0, 3.0], bad)
+    cal = paper_map([151.0, 128.0, 127.0], 11.5, method='x', source='t')
+    assert cal.method == 'x' and cal.info == {'source': 't'}
+    np.testing.assert_allclose(cal.offset, np.array([151.0, 128.0, 127.0])
+                               - 23.0 * relative_offset([151.0, 128.0, 127.0]))
+
+
+# -- the streaming learner against the batch method, window by window ------------------------
+def _windows(seed=8, n=12, w=6):
+    from accel_selfcal.core.detector import Window
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n):
+        active = bool(k % 3)
+        spread = 20 if active else 1
+        s = np.clip(np.round(np.array([130, 126, 150]) + rng.normal(0, spread, (w, 3))),
+                    0, 255)
+        out.append(Window(k * w, s, s.mean(axis=0), float(spread), active))
+    return out
+
+
+@pytest.mark.parametrize('statistic', ['median', 'mean'])
+@pytest.mark.parametrize('prescale', ['active', 'all'])
+def test_online_learner_equals_the_batch_method_on_the_same_windows(statistic, prescale):
+    from accel_selfcal.core.selfcal import OnlineSelfCalibrator
+    wins = _windows()
+    learner = OnlineSelfCalibrator(statistic=statistic, prescale=prescale, warmup_windows=3)
+    seen = []
+    for k, win in enumerate(wins):
+        learner.on_window(win)
+        seen.append(win)
+        n_active = sum(w.active for w in seen)
+        cal = learner.calibration()
+        if n_active < 3:
+            assert cal is None, k
+            continue
+        raw = np.vstack([w.samples for w in seen]).astype(np.uint8)
+        active = np.concatenate([np.full(len(w.samples), w.active) for w in seen])
+        batch = calibrate_gietzelt(raw, 6, 1.0, statistic=statistic, active=active,
+                                   prescale=prescale)
+        np.testing.assert_allclose(learner.current_statistic(), batch.info['stat_means'],
+                                   rtol=1e-12)
+        assert learner.mean_length() == pytest.approx(batch.info['mean_length'], abs=0.06)
+        np.testing.assert_allclose(cal.offset, batch.offset, atol=0.2)
+        np.testing.assert_allclose(cal.sensitivity, batch.sensitivity, atol=0.12)
+        assert cal.info['active_windows'] == n_active and cal.method == 'gietzelt2008'
+    st = learner.stats()
+    assert (st['active_windows'], st['passive_windows']) == (8, 4) and st['warmup_done']
+
+
+def test_online_learner_checks_its_settings():
+    from accel_selfcal.core.selfcal import OnlineSelfCalibrator
+    for kw, match in ((dict(input_min=5, input_max=5), 'need finite input_min < input_max'),
+                      (dict(horizon_windows=-1), 'horizon_windows must be an integer >= 0'),
+                      (dict(horizon_windows=2.5), 'horizon_windows must be an integer'),
+                      (dict(warmup_windows=0), 'warmup_windows must be an integer >= 1'),
+                      (dict(statistic='mode'), 'statistic must be'),
+                      (dict(prescale='x'), 'prescale must be')):
+        with pytest.raises(ValueError, match=match):
+            OnlineSelfCalibrator(**kw)
+    learner = OnlineSelfCalibrator(horizon_windows=4)
+    assert learner.decay == 0.75 and OnlineSelfCalibrator().decay == 1.0
+    assert learner.length_tol == pytest.approx(2e-4 * 255)
+    assert learner.current_statistic() is None and learner.mean_length() is None
+    assert learner.calibration() is None
+
+
+# -- the learner's state ----------------------------------------------------------------------
+def _learned(**kw):
+    from accel_selfcal.core.selfcal import OnlineSelfCalibrator
+    learner = OnlineSelfCalibrator(warmup_windows=2, **kw)
+    for win in _windows():
+        learner.on_window(win)
+    return learner
+
+
+@pytest.mark.parametrize('kw', [{}, dict(integer_input=False, input_min=-8.0, input_max=300.0,
+                                         n_bins=512, joint_bins=256, length_tol=0.5,
+                                         statistic='mean', horizon_windows=5)])
+def test_state_round_trip_continues_exactly(kw):
+    from accel_selfcal.core.selfcal import OnlineSelfCalibrator
+    a = _learned(**kw)
+    b = OnlineSelfCalibrator()
+    b.set_state(a.get_state())
+    assert (b.length_tol, b.horizon_windows, b.integer_input) == (a.length_tol,
+                                                                  a.horizon_windows,
+                                                                  a.integer_input)
+    assert b._median.n_bins == a._median.n_bins and b._joint.n_bins == a._joint.n_bins
+    assert b.calibration() == a.calibration()
+    for win in _windows(seed=9, n=4):
+        a.on_window(win)
+        b.on_window(win)
+    np.testing.assert_array_equal(b.calibration().offset, a.calibration().offset)
+    np.testing.assert_array_equal(b.calibration().sensitivity, a.calibration().sensitivity)
+    st = a.stats()
+    assert set(st) == {'active_windows', 'passive_windows', 'warmup_done', 'joint_cells',
+                       'length_recomputes'}
+    assert st['joint_cells'] == len(a._joint) > 0 and st['length_recomputes'] >= 1
+    fresh = OnlineSelfCalibrator(warmup_windows=2)
+    assert not fresh.stats()['warmup_done']
+    fresh.on_window(_windows()[1])
+    assert not fresh.stats()['warmup_done']
+    fresh.on_window(_windows()[2])
+    assert fresh.stats()['warmup_done']   # exactly warmup_windows active windows
+
+
+def _bad(change):
+    state = _learned().get_state()
+    change(state)
+    return state
+
+
+@pytest.mark.parametrize('change', [
+    lambda s: s.update(version=2), lambda s: s.update(format='x'),
+    lambda s: s.update(weight=-1.0), lambda s: s.update(len_weight=float('nan')),
+    lambda s: s.update(length_sum=-0.5), lambda s: s.update(active_windows=-1),
+    lambda s: s.update(passive_windows=-2), lambda s: s.update(sum=[1.0, 2.0]),
+    lambda s: s.update(m_cached=[1.0, float('inf'), 2.0]),
+    lambda s: s['joint'].update(scale=0.0), lambda s: s['joint'].update(scale=float('nan')),
+    lambda s: s['joint'].update(weights=[-1.0] + s['joint']['weights'][1:]),
+    lambda s: s['joint'].update(weights=[float('nan')] + s['joint']['weights'][1:]),
+    lambda s: s['joint'].update(codes=[-1] + s['joint']['codes'][1:]),
+    lambda s: s['joint'].update(codes=s['joint']['codes'][:-1] + [256 ** 3]),
+    lambda s: s['joint'].update(codes=s['joint']['codes'][:1] * 2 + s['joint']['codes'][2:]),
+    lambda s: s['joint'].update(weights=s['joint']['weights'][:-1]),
+    lambda s: s['joint'].update(n_bins=128),
+    lambda s: s['median'].update(integer=False),
+])
+def test_bad_learner_states_are_refused(change):
+    from accel_selfcal.core.errors import StateError
+    from accel_selfcal.core.selfcal import OnlineSelfCalibrator
+    with pytest.raises(StateError):
+        OnlineSelfCalibrator().set_state(_bad(change))
+
+
+def test_joint_counts_state_edges():
+    from accel_selfcal.core.selfcal import JointCounts
+    j = JointCounts(4)
+    j.add(j.encode(np.array([[0, 0, 0], [3, 3, 3], [1, 2, 3]])))
+    back = JointCounts.from_state(j.get_state())
+    np.testing.assert_array_equal(back.codes, [0, 27, 63])
+    np.testing.assert_array_equal(back.decode(back.codes), [[0, 0, 0], [1, 2, 3], [3, 3, 3]])
+    state = j.get_state()
+    state['weights'] = [0.0, 1.0, 1.0]          # a faded cell of weight 0 is allowed
+    assert JointCounts.from_state(state).weights.tolist() == [0.0, 1.0, 1.0]
+    state['codes'] = [0, 27, 64]                # one past the last cell
+    with pytest.raises(ValueError):
+        JointCounts.from_state(state)
+    state['codes'] = [[0, 27, 63]]              # any shape, read flat
+    assert JointCounts.from_state(state).codes.tolist() == [0, 27, 63]
+    assert JointCounts.from_state(dict(state, codes=[0.0, 27.0, 63.0])).codes.dtype == np.int64

@@ -39,3 +39,4 @@
     # prior_sensitivity: [23.27, 23.27, 23.27]
     prior_offset_std_g: 0.0    # spread of the prior offsets in g; 0 = the profile's
     prior_gain_std: 0.0        # relative spread of the prior gains; 0 = the profile's
+    prior_method: ''           # what made the prior (calibrate --out writes it); '' = prior

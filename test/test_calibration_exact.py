@@ -133,8 +133,11 @@ def test_replace_keeps_the_rest():
 def test_params_yaml_gives_the_prior():
     cal = CalibrationMap([128.5, 127.0, 129.25], [23.0, 22.5, 24.0])
     doc = yaml.safe_load(cal.to_params_yaml())
+    # the model it came from is written beside the prior (issue 25); no posterior sd
+    # without a posterior
     assert doc == {'/**': {'ros__parameters': {'prior_offset': [128.5, 127.0, 129.25],
-                                               'prior_sensitivity': [23.0, 22.5, 24.0]}}}
+                                               'prior_sensitivity': [23.0, 22.5, 24.0],
+                                               'prior_method': cal.method}}}
     doc = yaml.safe_load(cal.to_params_yaml('/w/a/accel_calibrator', input_units='g'))
     assert doc['/w/a/accel_calibrator']['ros__parameters']['input_units'] == 'g'
 

@@ -6,7 +6,8 @@ recording has one. The format follows OUT's name:
 
 - ``.csv`` (optionally ``.gz``, ``.xz``, ``.bz2``, ``.zst``): pyarrow's CSV writer, through
   the compressor the suffix names; ``.tsv`` with tabs;
-- ``.parquet``: pyarrow's Parquet writer (zstd-compressed row groups);
+- ``.parquet``: pyarrow's Parquet writer (zstd-compressed row groups, no dictionary
+  pages, the times delta-coded: :data:`PARQUET_OPTIONS`);
 - ``.mcap`` or a directory name (a rosbag2 bag; for a bag input): ``/accel/raw`` as read
   and ``/accel/calibrated`` (sensor_msgs/Imu in g, the same stamps).
 
@@ -180,22 +181,21 @@ def _write_csv(tmp, recording, calibration, bar, compression, delimiter=','):
     return names
 
 
+#: How the Parquet columns are written: no dictionary pages (float samples barely repeat, and
+#: trying a dictionary first made the write 6x slower), the increasing times delta-coded,
+#: zstd over every column (bench/bench_devices.py measures the end-to-end run).
+PARQUET_OPTIONS = {'compression': 'zstd', 'use_dictionary': False,
+                   'column_encoding': {'t_ns': 'DELTA_BINARY_PACKED'}}
+
+
 def _write_parquet(tmp, recording, calibration, bar, compression=None, delimiter=None):
     import pyarrow.parquet as pq
     names = _names(recording)
-    writer = None
-    try:
-        for t, g, temp in _chunks(recording, calibration, bar):
-            table = _table(names, t, g, temp)
-            if writer is None:
-                writer = pq.ParquetWriter(str(tmp), table.schema, compression='zstd')
-            writer.write_table(table)
-        if writer is None:   # no samples: an empty file with the schema
-            table = _table(names, np.zeros(0, np.int64), np.zeros((0, 3)), None)
-            writer = pq.ParquetWriter(str(tmp), table.schema)
-    finally:
-        if writer is not None:
-            writer.close()
+    schema = _table(names, np.zeros(0, np.int64), np.zeros((0, 3)),
+                    None if recording.temperature is None else np.zeros(0)).schema
+    with pq.ParquetWriter(str(tmp), schema, **PARQUET_OPTIONS) as writer:
+        for t, g, temp in _chunks(recording, calibration, bar):   # a row group per chunk
+            writer.write_table(_table(names, t, g, temp), row_group_size=CHUNK)
     return names
 
 

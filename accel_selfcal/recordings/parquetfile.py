@@ -24,47 +24,69 @@ def load_parquet(path, units=None, columns=None, time_unit=None):
         raise RecordingError(f'{path}: Parquet files are read by pyarrow: pip install '
                              'pyarrow') from None
     try:
-        schema = pq.read_schema(path)
+        handle = pq.ParquetFile(path)
     except (pa.ArrowException, OSError, ValueError) as exc:
         raise RecordingError(f'{path}: not a Parquet file: {exc}') from None
+    schema = handle.schema_arrow
     names = list(schema.names)
     t_name, axes, found_units = _pick_columns(names, columns, str(path))
     units = _resolve_units(units, found_units, axes, str(path))
     extra = [n for n in ('label',) if n in names]
     temp_name = temperature_column([n for n in names if n not in (t_name, *axes)])
     wanted = [t_name, *axes, *extra] + ([temp_name] if temp_name else [])
+    n = handle.metadata.num_rows
+    if n == 0:
+        raise RecordingError(f'{path}: no samples')
+    time_type = schema.field(t_name).type
+    if pa.types.is_timestamp(time_type):
+        scale, named = TIME_UNITS['ns'], True
+    elif pa.types.is_integer(time_type) or pa.types.is_floating(time_type):
+        default = TIME_UNITS['ns'] if pa.types.is_integer(time_type) else TIME_UNITS['s']
+        scale, named = _time_scale(t_name, time_unit, default)
+    else:
+        raise RecordingError(f'{path}: {t_name!r} is {time_type}, not numbers or '
+                             'timestamps')
+    for name in axes:
+        kind = schema.field(name).type
+        if not (pa.types.is_integer(kind) or pa.types.is_floating(kind)):
+            raise RecordingError(f'{path}: {name!r} is {kind}, not numbers')
+    # row group by row group into an array made once: no whole table beside the array
+    # (one thread: on a shared machine Arrow's threads made the read 2x slower)
+    xyz = np.empty((n, 3))
+    parts = {name: [] for name in (t_name, *wanted[4:])}
+    lo = 0
     try:
-        table = pq.read_table(path, columns=wanted)
+        for i in range(handle.num_row_groups):
+            group = handle.read_row_group(i, columns=wanted, use_threads=False)
+            hi = lo + group.num_rows
+            if hi > n:
+                raise ValueError('more rows than the footer says')
+            for k, name in enumerate(axes):
+                col = group.column(name)
+                xyz[lo:hi, k] = col.to_numpy() if col.null_count == 0 else \
+                    col.cast(pa.float64()).fill_null(float('nan')).to_numpy()
+            for name, got in parts.items():
+                got.extend(group.column(name).chunks)
+            lo = hi
     except (pa.ArrowException, OSError, ValueError) as exc:
         raise RecordingError(f'{path}: cannot read: {exc}') from None
-    if table.num_rows == 0:
-        raise RecordingError(f'{path}: no samples')
-    time_col = table.column(t_name)
-    if pa.types.is_timestamp(time_col.type):
+    if lo != n:
+        raise RecordingError(f'{path}: cannot read: {lo} rows where the footer says {n}')
+    rest = {name: pa.chunked_array(got, schema.field(name).type)
+            for name, got in parts.items()}
+    time_col = rest[t_name]
+    if pa.types.is_timestamp(time_type):
         t = time_col.cast(pa.timestamp('ns')).cast(pa.int64()).to_numpy()
-        scale, named = TIME_UNITS['ns'], True
-    elif pa.types.is_integer(time_col.type) or pa.types.is_floating(time_col.type):
+    else:
         if time_col.null_count:
             raise RecordingError(f'{path}: {t_name!r} has empty times')
         t = time_col.to_numpy()
-        default = TIME_UNITS['ns'] if pa.types.is_integer(time_col.type) else TIME_UNITS['s']
-        scale, named = _time_scale(t_name, time_unit, default)
-    else:
-        raise RecordingError(f'{path}: {t_name!r} is {time_col.type}, not numbers or '
-                             'timestamps')
-    xyz = np.empty((table.num_rows, 3))
-    for k, name in enumerate(axes):
-        col = table.column(name)
-        if not (pa.types.is_integer(col.type) or pa.types.is_floating(col.type)):
-            raise RecordingError(f'{path}: {name!r} is {col.type}, not numbers')
-        xyz[:, k] = col.to_numpy(zero_copy_only=False) if col.null_count == 0 else \
-            col.cast(pa.float64()).fill_null(float('nan')).to_numpy()
     labels = None
     if 'label' in extra:
-        labels = np.asarray(table.column('label').cast(pa.string()).to_pylist(), dtype=object)
+        labels = np.asarray(rest['label'].cast(pa.string()).to_pylist(), dtype=object)
     temperature = None
     if temp_name is not None:
-        col = table.column(temp_name)
+        col = rest[temp_name]
         if pa.types.is_integer(col.type) or pa.types.is_floating(col.type):
             temperature = col.cast(pa.float64()).fill_null(float('nan')).to_numpy()
     meta = {'time': t_name, 'axes': list(axes)}

@@ -247,10 +247,15 @@ def calibration_error_mg(recording, before, after, keep=None):
             continue
         win = after.apply(block[:k * w]).reshape(k, w, 3)
         mean = win.mean(axis=1)
-        still = (np.all(win.std(axis=1) < STILL_SD_G, axis=1)
-                 & np.all(np.abs(mean) < 2.0, axis=1))
+        # the sd as np.std takes it (the same sum, mean, squares), the mean taken once
+        dev = win - mean[:, None, :]
+        np.multiply(dev, dev, out=dev)
+        sd = np.sqrt(np.add.reduce(dev, axis=1) / w)
+        del dev
+        still = np.all(sd < STILL_SD_G, axis=1) & np.all(np.abs(mean) < 2.0, axis=1)
         found_after.append(mean[still])
-        found_before.append(before.apply(block[:k * w]).reshape(k, w, 3).mean(axis=1)[still])
+        found_before.append(before.apply(block[:k * w].reshape(k, w, 3)[still]
+                                         .reshape(-1, 3)).reshape(-1, w, 3).mean(axis=1))
     count = sum(m.shape[0] for m in found_after)
     if count == 0:
         return None, None, 0

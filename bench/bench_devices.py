@@ -108,12 +108,30 @@ if which == 'main':
     spec = importlib.util.spec_from_file_location('main_recordings', sys.argv[3])
     mod = importlib.util.module_from_spec(spec); spec.loader.exec_module(mod)
     read = mod.read_input
-else:
+elif which == 'ours':
     from accel_selfcal.recordings import read_input as read
+else:   # pyarrow alone: its read_csv given the types, the columns to numpy (no checks)
+    import numpy as np, pyarrow as pa, pyarrow.csv as pacsv
 class Args: units = 'g'; columns = None; time_unit = None
 t0, c0 = time.perf_counter(), time.process_time()
-rec = read(path, Args) if which == 'main' else read(path, Args, progress=False)
+if which == 'arrow':
+    with open(path) as head:
+        names = head.readline().strip().split(',')
+    kinds = {n: pa.float64() for n in names}
+    kinds[names[0]] = pa.timestamp('ns') if names[0] == 'timestamp' else pa.float64()
+    table = pacsv.read_csv(path, convert_options=pacsv.ConvertOptions(column_types=kinds))
+    cols = [c.cast(pa.int64()) if pa.types.is_timestamp(c.type) else c for c in table.columns]
+    t = cols[0].to_numpy()
+    class rec:
+        t_ns = t
+        raw = np.column_stack([c.to_numpy() for c in cols[1:]])
+else:
+    rec = read(path, Args) if which == 'main' else read(path, Args, progress=False)
 seconds, cpu = time.perf_counter() - t0, time.process_time() - c0   # cpu: every thread
+if which == 'arrow':
+    print(json.dumps({'seconds': seconds, 'cpu_seconds': cpu, 'samples': len(t), 't': '',
+                      'raw': ''}))
+    sys.exit(0)
 print(json.dumps({'seconds': seconds, 'cpu_seconds': cpu, 'samples': len(rec),
                   't': hashlib.sha256(rec.t_ns.tobytes()).hexdigest(),
                   'raw': hashlib.sha256(rec.raw.tobytes()).hexdigest()}))
@@ -160,9 +178,9 @@ def csv_read(res, tmp, rows, rounds):
         write_csv_file(path, rows, dated)
         print(f'{path.name}: {rows} rows, {path.stat().st_size / 1e6:.1f} MB '
               f'(written in {time.perf_counter() - t0:.1f} s)', flush=True)
-        runs = {'main': [], 'ours': []}
-        for _ in range(rounds):   # alternating, so both see the same load
-            for which in ('main', 'ours'):
+        runs = {'main': [], 'ours': [], 'arrow': []}
+        for _ in range(rounds):   # alternating, so all see the same load
+            for which in ('main', 'ours', 'arrow'):
                 runs[which].append(timed([sys.executable, 'path', str(child), str(path),
                                           which, str(main_src)]))
         out = {}
@@ -175,8 +193,9 @@ def csv_read(res, tmp, rows, rounds):
             bodies = [json.loads(r[2].strip().splitlines()[-1]) for r in rs if r[3] == 0]
             out[which] = dict(body, rss=b[1], all_seconds=[x['seconds'] for x in bodies],
                               cpu_seconds=min(x['cpu_seconds'] for x in bodies))
-        out['main']['seconds'] = min(out['main']['all_seconds'])
-        out['ours']['seconds'] = min(out['ours']['all_seconds'])
+        for which in out:
+            out[which]['seconds'] = min(out[which]['all_seconds'])
+        ceiling = out['main']['seconds'] / out['arrow']['seconds']
         cpu_ratio = out['main']['cpu_seconds'] / out['ours']['cpu_seconds']
         same = out['main']['t'] == out['ours']['t'] and out['main']['raw'] == out['ours']['raw']
         ratio = out['main']['seconds'] / out['ours']['seconds']
@@ -188,7 +207,13 @@ def csv_read(res, tmp, rows, rounds):
               f'{out["ours"]["rss"] / 1e6:.0f} MB')
         print(f'  speedup {ratio:.2f}x wall, {cpu_ratio:.2f}x CPU time (main '
               f'{out["main"]["cpu_seconds"]:.2f} s, ours {out["ours"]["cpu_seconds"]:.2f} s, '
-              f'every thread); same times and values bit for bit: {same}', flush=True)
+              f'every thread); same times and values bit for bit: {same}')
+        print(f'  pyarrow alone (read_csv given the types, columns to numpy, no checks): '
+              f'{out["arrow"]["seconds"]:.3f} s (runs '
+              f'{", ".join(f"{s:.2f}" for s in out["arrow"]["all_seconds"])}), peak RSS '
+              f'{out["arrow"]["rss"] / 1e6:.0f} MB: main\'s reader / it = {ceiling:.2f}x, the '
+              f'most a reader above pyarrow reaches here; ours at '
+              f'{out["ours"]["seconds"] / out["arrow"]["seconds"]:.2f}x its time', flush=True)
         res.figures.update({
             f'csv_read_speedup{key}': ratio, f'csv_read_identical{key}': same,
             f'csv_read_cpu_speedup{key}': cpu_ratio,
@@ -198,6 +223,9 @@ def csv_read(res, tmp, rows, rounds):
             f'csv_read_ours_s{key}': out['ours']['seconds'],
             f'csv_read_peak_rss_bytes{key}': out['ours']['rss'],
             f'csv_read_main_peak_rss_bytes{key}': out['main']['rss'],
+            f'csv_read_arrow_s{key}': out['arrow']['seconds'],
+            f'csv_read_arrow_peak_rss_bytes{key}': out['arrow']['rss'],
+            f'csv_read_ceiling{key}': ceiling,
             f'csv_read_file_bytes{key}': path.stat().st_size, 'csv_read_rows': rows})
         path.unlink()
 

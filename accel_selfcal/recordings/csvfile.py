@@ -29,6 +29,7 @@ is read by the numpy reference path below it (``np.loadtxt`` and the row-by-row 
 which gives the answer or the one-line reason as before; the two agree bit for bit on
 every file both read (bench/bench_devices.py checks a 4.32 M-row file).
 """
+import contextlib
 import csv
 import pathlib
 import re
@@ -139,8 +140,11 @@ def _load_csv(path, units, columns, time_unit, enc, progress=None):
     body = _arrow_body(path, enc, line_no, delim, decimal_comma, num_idx,
                        idx[0] if dated else None, label_col, temp_col, progress)
     mended = False
+    times = None   # a numeric time column pyarrow read apart from the axes
     if body is not None:
         data, cells, labels, temperature = body
+        if not dated and clock is None:
+            times, cells = cells, None
     else:
         data, cells, labels, temperature, mended = _numpy_body(
             path, enc, line_no, delim, decimal_comma, header, t_name, idx, num_idx, dated,
@@ -172,7 +176,9 @@ def _load_csv(path, units, columns, time_unit, enc, progress=None):
         return _recording(path, t, data, TIME_UNITS['ns'], units, labels, 'csv', meta,
                           explicit=True, temperature=temperature)
     scale, named = _time_scale(t_name, time_unit)
-    t = data[:, 0]
+    if times is None:   # (the numpy path: the time is the first column read)
+        times, data = data[:, 0], data[:, 1:4]
+    t = times
     if t.size and np.all(np.isfinite(t)) and np.max(np.abs(t)) >= 2.0 ** 53:
         # integers past float64's 53 bits (epoch nanoseconds): read them exactly
         exact = _arrow_int_column(path, enc, line_no, delim, idx[0])
@@ -183,7 +189,7 @@ def _load_csv(path, units, columns, time_unit, enc, progress=None):
             except ValueError:
                 pass   # not integers: float64 it is
         t = t if exact is None else exact
-    return _recording(path, t, data[:, 1:4], scale, units, labels, 'csv', meta,
+    return _recording(path, t, data, scale, units, labels, 'csv', meta,
                       explicit=named, temperature=temperature)
 
 
@@ -197,9 +203,11 @@ def _arrow_body(path, enc, line_no, delim, decimal_comma, num_idx, time_col, lab
     """Return ``(numbers (N, k) float64, time cells or None, labels, temperature)``.
 
     Read by pyarrow from the line after the header: ``num_idx`` as float64, the date-time
-    column ``time_col`` (if any) as bytes, the label and temperature columns if any. None
-    when pyarrow's strict read does not take the body (any error or empty cell): the numpy
-    path decides then, with its own answer or reason.
+    column ``time_col`` (if any) parsed to int64 ns (:func:`_arrow_datetimes`), the label
+    and temperature columns if any. None when pyarrow's strict read does not take the body
+    (any error or empty cell): the numpy path decides then, with its own answer or reason.
+    A numeric time column (the first of four ``num_idx``) comes back apart, as the time
+    cells (float64), the numbers then being the three axes: two arrays, each contiguous.
     """
     try:
         import pyarrow as pa
@@ -224,27 +232,51 @@ def _arrow_body(path, enc, line_no, delim, decimal_comma, num_idx, time_col, lab
         decimal_point=',' if decimal_comma else '.', null_values=[''],
         strings_can_be_null=False, quoted_strings_can_be_null=False)
     from accel_selfcal.progress import Progress
-    # batch by batch into numpy: a batch's text (date-times, labels) is dropped as soon as
-    # it is converted; the system allocator gives freed batches back (Arrow's own pools
-    # keep them, which raised the peak RSS by the whole table)
-    parts = {'data': _Growing((len(num_idx),)), 'time': _Growing((), np.int64),
-             'label': [], 'temp': _Growing(())}
+    size = _size(path)
+    plain = compression_of(path) is None
+    # batch by batch into arrays made once: a batch's text (date-times, labels) is dropped
+    # as soon as it is converted; the system allocator gives freed batches back (Arrow's
+    # own pools keep them, which raised the peak RSS by the whole table). A plain file's
+    # rows are at most its bytes over two per field read (a digit and a delimiter), so its
+    # arrays are reserved at that size: pages never written are never memory, and the
+    # arrays are never moved or zero-filled while they grow.
+    cap = size // (2 * (max(wanted) + 1)) + 1 if plain else None
+    numeric_time = time_col is None and len(num_idx) == 4
+    parts = {'data': _Growing((3 if numeric_time else len(num_idx),), capacity=cap),
+             'time': _Growing((), np.float64 if numeric_time else np.int64,
+                              capacity=cap if (numeric_time or time_col is not None) else 0),
+             'label': [], 'temp': _Growing((), capacity=cap if temp_col is not None else 0)}
     try:
-        with open_binary(path) as raw, Progress(_size(path), f'reading {path.name}',
-                                                enabled=progress, unit='B') as bar:
-            for _ in range(line_no + 1):
-                raw.readline()
-            reader = pacsv.open_csv(_Counted(raw, bar), read_options=read_opts,
-                                    parse_options=parse_opts, convert_options=conv_opts,
+        with Progress(size, f'reading {path.name}', enabled=progress, unit='B') as bar, \
+                contextlib.ExitStack() as stack:
+            if plain:   # read by Arrow itself from the body's first byte
+                with open(path, 'rb') as raw:
+                    for _ in range(line_no + 1):
+                        raw.readline()
+                    start = raw.tell()
+                source = stack.enter_context(pa.OSFile(str(path)))
+                source.seek(start)
+            else:   # through Python's decompressor, the bar advanced as it reads the disk
+                raw = stack.enter_context(open_binary(path))
+                for _ in range(line_no + 1):
+                    raw.readline()
+                source = _Counted(raw, bar)
+            reader = pacsv.open_csv(source, read_options=read_opts, parse_options=parse_opts,
+                                    convert_options=conv_opts,
                                     memory_pool=pa.system_memory_pool())
+            last = 0
             for batch in reader:
                 if not _take_batch(batch, names, num_idx, time_col, label_col, temp_col,
-                                   parts):
+                                   parts, numeric_time):
                     return None
+                if plain:
+                    where = source.tell()
+                    bar.update(where - last)
+                    last = where
     except (pa.ArrowException, ValueError, OSError, EOFError):
         return None
     data = parts['data'].array()
-    cells = parts['time'].array() if time_col is not None else None
+    cells = parts['time'].array() if (time_col is not None or numeric_time) else None
     labels = None
     if label_col is not None:
         labels = (np.concatenate(parts['label']) if parts['label']
@@ -258,23 +290,29 @@ class _Growing:
 
     ``ndarray.resize`` reallocates (on Linux a large block is moved by ``mremap``, not
     copied), so the peak is the result plus one batch, not twice the result as with a
-    list of parts and ``np.concatenate``.
+    list of parts and ``np.concatenate``. ``capacity``: the rows reserved at the start
+    (an upper bound where one is known: the array is then never moved).
     """
 
-    def __init__(self, row_shape, dtype=np.float64):
-        self._a = np.empty((1 << 16,) + tuple(row_shape), dtype=dtype)
+    def __init__(self, row_shape, dtype=np.float64, capacity=None):
+        rows = 1 << 16 if capacity is None else max(int(capacity), 1)
+        self._a = np.empty((rows,) + tuple(row_shape), dtype=dtype)
         self._n = 0
 
-    def append(self, block):
-        """Append the rows of ``block``."""
-        k = block.shape[0]
+    def reserve(self, k):
+        """Return the next ``k`` rows to be written (a view), counted as appended."""
         if self._n + k > self._a.shape[0]:
             # (numpy zero-fills what resize adds: grown by a quarter, not doubled, so
             # the untouched spare is never more than a quarter of the result)
             rows = max(self._a.shape[0] + self._a.shape[0] // 4, self._n + k)
             self._a.resize((rows,) + self._a.shape[1:], refcheck=False)
-        self._a[self._n:self._n + k] = block
+        view = self._a[self._n:self._n + k]
         self._n += k
+        return view
+
+    def append(self, block):
+        """Append the rows of ``block``."""
+        self.reserve(block.shape[0])[...] = block
 
     def array(self):
         """Return the rows appended (the spare capacity given back)."""
@@ -282,26 +320,32 @@ class _Growing:
         return self._a
 
 
-def _take_batch(batch, names, num_idx, time_col, label_col, temp_col, parts):
-    """Convert one record batch into ``parts``; False when the strict read must give way."""
+def _take_batch(batch, names, num_idx, time_col, label_col, temp_col, parts,
+                numeric_time=False):
+    """Convert one record batch into ``parts``; False when the strict read must give way.
+
+    ``numeric_time``: the first of ``num_idx`` is the time, kept apart from the axes.
+    """
     columns = dict(zip(batch.schema.names, batch.columns))
     for i, name in names.items():
         if columns[name].null_count and i != temp_col:
             return False   # an empty cell: the numpy path's missing values
-    block = np.empty((batch.num_rows, len(num_idx)))
-    for k, i in enumerate(num_idx):
-        block[:, k] = columns[names[i]].to_numpy()
-    parts['data'].append(block)
-    del block
-    if time_col is not None:
+    if time_col is not None:   # checked first: a refused batch writes nothing
         stamps = _arrow_datetimes(columns[names[time_col]])
         if stamps is None:
             return False
         parts['time'].append(stamps)
+    axes = num_idx
+    if numeric_time:
+        parts['time'].append(columns[names[num_idx[0]]].to_numpy())
+        axes = num_idx[1:]
+    block = parts['data'].reserve(batch.num_rows)
+    for k, i in enumerate(axes):
+        block[:, k] = columns[names[i]].to_numpy()
     if label_col is not None:
         import pyarrow.compute as pc
-        parts['label'].append(np.asarray(
-            pc.utf8_trim_whitespace(columns[names[label_col]]).to_pylist(), dtype=object))
+        parts['label'].append(pc.utf8_trim_whitespace(columns[names[label_col]])
+                              .to_numpy(zero_copy_only=False))
     if temp_col is not None:
         parts['temp'].append(columns[names[temp_col]].to_numpy(zero_copy_only=False)
                              .astype(np.float64))

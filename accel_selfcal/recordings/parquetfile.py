@@ -75,7 +75,9 @@ def load_parquet(path, units=None, columns=None, time_unit=None):
     rest = {name: pa.chunked_array(got, schema.field(name).type)
             for name, got in parts.items()}
     time_col = rest[t_name]
-    if pa.types.is_timestamp(time_type):
+    if time_type == pa.timestamp('ns') and time_col.null_count == 0:
+        t = time_col.to_numpy().view(np.int64)   # (no cast: pyarrow.compute not imported)
+    elif pa.types.is_timestamp(time_type):
         t = time_col.cast(pa.timestamp('ns')).cast(pa.int64()).to_numpy()
     else:
         if time_col.null_count:

@@ -630,3 +630,27 @@ def test_files_without_a_header_read_by_field_position(si_rec, tmp_path, capsys)
                         (['--columns', '1,2,2,3', '--units', 'g'], 'four different')):
         code, out, err = _run(capsys, ['calibrate', str(path), '--method', 'gravity'] + extra)
         assert code == 2 and said in err and err.count('\n') == 1, (extra, err)
+
+
+def test_rows_shorter_than_the_top_of_the_file_all_read(tmp_path):
+    """A plain CSV's arrays are reserved from its first MB; shorter rows below still fit."""
+    from accel_selfcal.recordings import csvfile
+    n_long, n_short = 20000, 400000
+    path = tmp_path / 'short_below.csv'
+    with open(path, 'w') as out:
+        out.write('t_s,ax_g,ay_g,az_g,temperature\n')
+        for i in range(n_long):
+            out.write(f'{i * 0.01:.2f},0.0001234567890123,0.0009876543210987,'
+                      f'1.0001234567890123,25.125\n')
+        out.write(''.join(f'{(n_long + i) * 0.01:.2f},0,0,1,25\n' for i in range(n_short)))
+    long_row = len('199.99,0.0001234567890123,0.0009876543210987,1.0001234567890123,25.125\n')
+    reserved = path.stat().st_size / (csvfile._SHORTER * long_row)
+    assert reserved < n_long + n_short   # the reservation is too small: the arrays grow
+    rec = read_input(path, progress=False)
+    assert len(rec) == n_long + n_short
+    assert rec.raw.flags['C_CONTIGUOUS'] and rec.raw.shape == (n_long + n_short, 3)
+    np.testing.assert_array_equal(rec.raw[-1], [0.0, 0.0, 1.0])
+    np.testing.assert_array_equal(rec.raw[0], [0.0001234567890123, 0.0009876543210987,
+                                               1.0001234567890123])
+    assert rec.temperature[0] == 25.125 and rec.temperature[-1] == 25.0
+    np.testing.assert_array_equal(np.diff(rec.t_ns[-3:]), [10_000_000, 10_000_000])

@@ -198,6 +198,14 @@ def _load_csv(path, units, columns, time_unit, enc, progress=None):
 _BLOCK_BYTES = 1 << 22
 
 
+#: A plain file's arrays are reserved for its rows as estimated from this many bytes at
+#: the top of its body, taking the rows below :data:`_SHORTER` times as long: pages never
+#: written are never memory, and arrays this size are never moved or zero-filled while
+#: they fill (rows shorter still: the arrays grow as for a compressed file).
+_SAMPLE_BYTES = 1 << 20
+_SHORTER = 0.75
+
+
 def _arrow_body(path, enc, line_no, delim, decimal_comma, num_idx, time_col, label_col,
                 temp_col, progress=None):
     """Return ``(numbers (N, k) float64, time cells or None, labels, temperature)``.
@@ -236,12 +244,22 @@ def _arrow_body(path, enc, line_no, delim, decimal_comma, num_idx, time_col, lab
     plain = compression_of(path) is None
     # batch by batch into arrays made once: a batch's text (date-times, labels) is dropped
     # as soon as it is converted; the system allocator gives freed batches back (Arrow's
-    # own pools keep them, which raised the peak RSS by the whole table). A plain file's
-    # rows are at most its bytes over two per field read (a digit and a delimiter), so its
-    # arrays are reserved at that size: pages never written are never memory, and the
-    # arrays are never moved or zero-filled while they grow.
-    cap = size // (2 * (max(wanted) + 1)) + 1 if plain else None
+    # own pools keep them, which raised the peak RSS by the whole table)
     numeric_time = time_col is None and len(num_idx) == 4
+    start = 0
+    if plain:
+        try:
+            with open(path, 'rb') as raw:
+                for _ in range(line_no + 1):
+                    raw.readline()
+                start = raw.tell()
+                sample = raw.read(_SAMPLE_BYTES)
+        except OSError:
+            return None
+        lines = sample.count(b'\n')
+        cap = None if lines < 16 else int((size - start) / (_SHORTER * len(sample) / lines))
+    else:
+        cap = None
     parts = {'data': _Growing((3 if numeric_time else len(num_idx),), capacity=cap),
              'time': _Growing((), np.float64 if numeric_time else np.int64,
                               capacity=cap if (numeric_time or time_col is not None) else 0),
@@ -250,10 +268,6 @@ def _arrow_body(path, enc, line_no, delim, decimal_comma, num_idx, time_col, lab
         with Progress(size, f'reading {path.name}', enabled=progress, unit='B') as bar, \
                 contextlib.ExitStack() as stack:
             if plain:   # read by Arrow itself from the body's first byte
-                with open(path, 'rb') as raw:
-                    for _ in range(line_no + 1):
-                        raw.readline()
-                    start = raw.tell()
                 source = stack.enter_context(pa.OSFile(str(path)))
                 source.seek(start)
             else:   # through Python's decompressor, the bar advanced as it reads the disk
@@ -296,7 +310,10 @@ class _Growing:
 
     def __init__(self, row_shape, dtype=np.float64, capacity=None):
         rows = 1 << 16 if capacity is None else max(int(capacity), 1)
-        self._a = np.empty((rows,) + tuple(row_shape), dtype=dtype)
+        try:
+            self._a = np.empty((rows,) + tuple(row_shape), dtype=dtype)
+        except MemoryError:   # a reservation the system refuses: grown as needed
+            self._a = np.empty((1 << 16,) + tuple(row_shape), dtype=dtype)
         self._n = 0
 
     def reserve(self, k):

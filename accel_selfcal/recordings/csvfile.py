@@ -194,8 +194,10 @@ def _load_csv(path, units, columns, time_unit, enc, progress=None):
 
 
 # -- the body: pyarrow, strict ----------------------------------------------------------------
-#: Bytes per block pyarrow parses at a time (and between progress updates).
-_BLOCK_BYTES = 1 << 22
+#: Bytes per block pyarrow parses at a time (and between progress updates). 1 MiB: at
+#: 4 MiB the same CPU time, but the peak RSS of a 4.32 M-row read was 474 MB, not 336 MB
+#: (glibc keeps freed blocks of that size in its heap rather than giving them back).
+_BLOCK_BYTES = 1 << 20
 
 
 #: A plain file's arrays are reserved for its rows as estimated from this many bytes at

@@ -55,6 +55,7 @@ DEV = 'accel_selfcal/core/deviation.py'
 MED = 'accel_selfcal/core/median.py'
 CAL = 'accel_selfcal/core/calibration.py'
 GRAV = 'accel_selfcal/core/gravity/model.py'
+GRAV_S = 'accel_selfcal/core/gravity/streaming.py'
 PIPE = 'accel_selfcal/core/pipeline.py'
 NODE = 'accel_selfcal/ros/calibrator_node.py'
 MET = 'accel_selfcal/core/metrics.py'
@@ -65,7 +66,7 @@ T_NODE = ('test/test_calibrator_node.py', 'test/test_regressions_node.py')
 T_PIPE = ('test/test_pipeline.py',)
 T_MET = ('test/test_metrics.py',)
 PRI = 'accel_selfcal/core/priors.py'
-REC = 'accel_selfcal/recordings.py'
+REC = 'accel_selfcal/recordings/actigraph.py'
 COH = 'accel_selfcal/cohort.py'
 FLEET = 'accel_selfcal/ros/fleet.py'
 STORE = 'accel_selfcal/state_store.py'
@@ -159,9 +160,9 @@ MUTATIONS = [
        '        self._set_frame(self._want_frame)\n', T_NODE),
     # -- issue 30's survivors (each caught by the named test in docs/testing.md) ------------
     _m('gravity_process_noise_per_window', 'the random walk added per window, not per '
-       'second (no * dt)', GRAV, 'self._cov[self._diag] += self._q * (t - self._last_t)',
+       'second (no * dt)', GRAV_S, 'self._cov[self._diag] += self._q * (t - self._last_t)',
        'self._cov[self._diag] += self._q', T_TIME, 30),
-    _m('gravity_bins_never_fade', "the direction bins' means never fade", GRAV,
+    _m('gravity_bins_never_fade', "the direction bins' means never fade", GRAV_S,
        'keep = 1.0 if math.isinf(self.tau_s) or age <= 0 else math.exp(-age / self.tau_s)',
        'keep = 1.0', T_TIME, 30),
     _m('priors_saved_prior_not_aged', "the saved-calibration prior's ageing term dropped",
@@ -182,8 +183,8 @@ MUTATIONS = [
        'if state_dir is not None:', T_PREC, 30),
     _m('node_loss_not_counted_on_short_steps', 'lost_estimate misses steps shorter than a '
        'gap (every other sample missing reads 0)', NODE,
-       '            else:\n                self._loss.step(dt)\n',
-       '            else:\n                pass\n', T_UNITS, 30),
+       'skipped = self._loss.step(dt, time.monotonic() - self._last_arrival)',
+       'skipped = 0', T_UNITS, 30),
     _m('node_offset_sd_g_in_counts', "diagnostics' offset_sd_g in counts, not g", NODE,
        "'offset_sd_g': (np.asarray(off) / scale).tolist(),",
        "'offset_sd_g': np.asarray(off).tolist(),", T_UNITS, 30),

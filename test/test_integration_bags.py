@@ -280,7 +280,10 @@ class Streamer:
 
 
 def _calibrator(context, tmp_path, prior=None):
-    overrides = [Parameter('state_file', value=str(tmp_path / 'state.json'))]
+    # the per-sample flag (active_per_sample, the form before release 3): these tests
+    # pair every calibrated message with its flag by order and compare with the core
+    overrides = [Parameter('state_file', value=str(tmp_path / 'state.json')),
+                 Parameter('active_per_sample', value=True)]
     if prior is not None:
         overrides += [Parameter('prior_offset', value=[float(v) for v in prior.offset]),
                       Parameter('prior_sensitivity',

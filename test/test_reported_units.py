@@ -102,12 +102,17 @@ def _values(node, which):
 
 @pytest.mark.ros
 def test_node_lost_estimate_with_every_other_sample_missing(node):
-    """The calibrator's own count, through its input path and its diagnostics."""
-    _feed(node, 1_000_000_000 + 100_000_000 * np.arange(200))
-    assert node.counters()['received'] == 200
-    assert node.counters()['lost_estimate'] == 199
+    """The calibrator's own count, through its input path and its diagnostics.
+
+    The loss counter measures the rate from the stamps (issue 26 item 11): 40 samples at
+    20 Hz show it, then 200 arrive with every other one missing (200 steps of 100 ms).
+    """
+    steady = 1_000_000_000 + 50_000_000 * np.arange(40)
+    _feed(node, np.concatenate([steady, steady[-1] + 100_000_000 * np.arange(1, 201)]))
+    assert node.counters()['received'] == 240
+    assert node.counters()['lost_estimate'] == 200
     values = _values(node, 'input')
-    assert int(values['lost_estimate']) == 199 and int(values['received']) == 200
+    assert int(values['lost_estimate']) == 200 and int(values['received']) == 240
 
 
 @pytest.mark.ros

@@ -144,7 +144,7 @@ def _die_on_dead(task):
 
 
 def test_a_worker_death_is_never_written_to_the_resume_cache(tmp_path, monkeypatch):
-    """Twice dead (the pool retries once): the row says the worker died, and nothing is
+    """A worker that dies: the row says so (with its exit status), and nothing is
     stored for it, so the next run computes the recording instead of reusing the crash."""
     from accel_selfcal import cohort
     rec = tmp_path / 'dead.csv'
@@ -156,7 +156,8 @@ def test_a_worker_death_is_never_written_to_the_resume_cache(tmp_path, monkeypat
     run = cohort.Cohort('calibrate', [rec], settings, tmp_path / 's', jobs=2, progress=False)
     (row,) = run.run()['rows']
     assert row['status'] == 'failed' and row['error_kind'] == 'worker'
-    assert 'the worker process died' in row['error']
+    # the worker is a process of its own (issue 26 item 2): its exit is named
+    assert 'the worker process running this recording exited with status 7' in row['error']
     assert not list((tmp_path / 's').glob('rows/*.json'))
     monkeypatch.setattr(cohort, 'run_one', cohort._ORIGINAL_RUN_ONE)   # noqa: SLF001
     again = cohort.Cohort('calibrate', [rec], settings, tmp_path / 's', jobs=1,

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from accel_selfcal.core.calibration import CalibrationMap
+from accel_selfcal.core.gravity.temperature import apply_temperature
 from accel_selfcal.recordings import read_input
 from accel_selfcal.recordings import csvfile
 
@@ -115,10 +116,14 @@ def test_apply_writes_the_calibrated_signal_that_reads_back(plain, tmp_path, out
     assert body['error_before_mg'] > 20 and body['error_after_mg'] < body['error_before_mg'] / 4
     assert body['still_windows'] >= 5
     back = read_input(out)
-    cal = CalibrationMap(offset=body['offset'], sensitivity=body['sensitivity'])
+    # the map at each sample's temperature where the data chose the temperature term
+    # (issue 28; the JSON's 'temperature' gives its slopes), else the one map
+    cal = CalibrationMap(offset=body['offset'], sensitivity=body['sensitivity'],
+                         info={'temperature': body.get('temperature') or {'used': False}})
     rec = read_input(path)
     np.testing.assert_array_equal(back.t_ns, rec.t_ns)
-    np.testing.assert_allclose(back.raw, cal.apply(rec.raw), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(back.raw, apply_temperature(cal, rec.raw, rec.temperature),
+                               rtol=0, atol=1e-15)
     np.testing.assert_allclose(back.temperature, rec.temperature, atol=1e-12)
     assert not any(p.name.endswith('.part') for p in tmp_path.iterdir())
 

@@ -13,12 +13,13 @@ from accel_selfcal.state_store import (default_state_path, STATE_FORMAT, STATE_V
 
 
 def test_default_state_path_from_ros_home_or_home():
+    # one folder per namespace level, so /a/b and /a_b never share a file (issue 26 item 4)
     assert default_state_path('/robot/accel_calibrator', {'ROS_HOME': '/r'}) == \
-        pathlib.Path('/r/accel_selfcal/robot_accel_calibrator_state.json')
+        pathlib.Path('/r/accel_selfcal/robot/accel_calibrator_state.json')
     assert default_state_path('accel_calibrator', {'HOME': '/h'}) == \
         pathlib.Path('/h/.ros/accel_selfcal/accel_calibrator_state.json')
     assert default_state_path('//a//b/', {'ROS_HOME': '', 'HOME': '/h'}) == \
-        pathlib.Path('/h/.ros/accel_selfcal/a_b_state.json')
+        pathlib.Path('/h/.ros/accel_selfcal/a/b_state.json')
     assert default_state_path('/', {'ROS_HOME': '/r'}).name == 'calibrator_state.json'
     assert default_state_path('x', {}).parent == pathlib.Path(
         os.path.expanduser('~'), '.ros', 'accel_selfcal')
@@ -126,7 +127,7 @@ def test_write_text_atomic_replaces_whole_files(tmp_path):
 
 def test_default_state_path_reads_the_process_environment(monkeypatch):
     monkeypatch.setenv('ROS_HOME', '/from/env')
-    assert default_state_path('/n/c') == pathlib.Path('/from/env/accel_selfcal/n_c_state.json')
+    assert default_state_path('/n/c') == pathlib.Path('/from/env/accel_selfcal/n/c_state.json')
 
 
 def test_the_file_is_written_with_sorted_keys_through_nested_new_folders(tmp_path):
@@ -172,7 +173,8 @@ def test_the_lock_file_and_when_no_lock_can_be_made(tmp_path, monkeypatch):
     lock = tmp_path / 'n1' / 'n2' / 'state.json.lock'
     umask = os.umask(0)
     os.umask(umask)
-    assert os.stat(lock).st_mode & 0o777 == 0o644 & ~umask
+    # only its owner may read or write it (issue 26 item 5: O_NOFOLLOW, mode 0600)
+    assert os.stat(lock).st_mode & 0o777 == 0o600 & ~umask
     assert lock.read_text() == f'{os.getpid()}\n'
     store.unlock()
 
@@ -182,15 +184,16 @@ def test_the_lock_file_and_when_no_lock_can_be_made(tmp_path, monkeypatch):
     assert StateStore(tmp_path / 'x' / 's.json').lock() is False
     monkeypatch.undo()
 
-    def read_only(self, *a, **k):
+    # folders are made level by level with os.mkdir, private (0700: issue 26 item 5)
+    def read_only(*a, **k):
         raise OSError(errno.EROFS, 'read-only file system')
-    monkeypatch.setattr(pathlib.Path, 'mkdir', read_only)
+    monkeypatch.setattr(ss.os, 'mkdir', read_only)
     assert StateStore(tmp_path / 'ro' / 's.json').lock() is False
     monkeypatch.undo()
 
-    def other(self, *a, **k):
+    def other(*a, **k):
         raise OSError(errno.EIO, 'i/o error')
-    monkeypatch.setattr(pathlib.Path, 'mkdir', other)
+    monkeypatch.setattr(ss.os, 'mkdir', other)
     with pytest.raises(StateUnusable, match='cannot create'):
         StateStore(tmp_path / 'io' / 's.json').lock()
 

@@ -163,8 +163,9 @@ def _one_recording(tmp_path):
 
 
 def _calibrate_cli(*argv):
+    # gravity: the paper's method on one minute is implausible, exit 3 (issue 25's rule)
     return subprocess.run([sys.executable, '-m', 'accel_selfcal', 'calibrate', *map(str, argv),
-                           '--units', 'counts', '--method', 'gietzelt2008', '--json'],
+                           '--units', 'counts', '--method', 'gravity', '--json'],
                           capture_output=True, text=True, timeout=300)
 
 

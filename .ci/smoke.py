@@ -2,7 +2,9 @@
 
 Executes ``zstar_emulator``, ``zstar_driver`` and ``calibrator`` from the install tree
 directly, as ``ros2 run`` does (their ``#!/usr/bin/env python3`` shebang picks the python3
-on PATH), and waits (bounded) until ``accel/calibrated`` and ``accel/active`` arrive. Run
+on PATH), and waits (bounded) until ``accel/calibrated``, the current verdict on
+``accel/active`` (transient local: a late subscriber gets it) and a closed window on
+``accel/activity_window`` arrive. Run
 in a sourced workspace (``. install/setup.sh``) with the ROS Python first on PATH.
 """
 import argparse
@@ -50,27 +52,35 @@ def main():
 def _wait_for_output(count, timeout):
     import rclpy
     from sensor_msgs.msg import Imu
+    from geometry_msgs.msg import Vector3Stamped
     from std_msgs.msg import Bool
 
-    from accel_selfcal.ros.conversions import calibrated_qos
+    from accel_selfcal.ros.conversions import calibrated_qos, LATCHED_QOS
 
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     node = rclpy.create_node('ci_smoke', context=ctx)
-    got = {'cal': [], 'active': 0}
+    got = {'cal': [], 'active': [], 'windows': 0}
     node.create_subscription(Imu, 'accel/calibrated',
                              lambda m: got['cal'].append(m.linear_acceleration), calibrated_qos())
-    node.create_subscription(Bool, 'accel/active',
-                             lambda m: got.__setitem__('active', got['active'] + 1),
+    # the current verdict: published at start and on change, transient local (depth 1)
+    node.create_subscription(Bool, 'accel/active', lambda m: got['active'].append(m.data),
+                             LATCHED_QOS)
+    node.create_subscription(Vector3Stamped, 'accel/activity_window',
+                             lambda m: got.__setitem__('windows', got['windows'] + 1),
                              calibrated_qos())
     executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
     deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline and (len(got['cal']) < count or got['active'] < count):
+
+    def done():
+        return len(got['cal']) >= count and got['active'] and got['windows'] >= 1
+    while time.monotonic() < deadline and not done():
         executor.spin_once(timeout_sec=0.1)
-    ok = len(got['cal']) >= count and got['active'] >= count
+    ok = bool(done())
     last = got['cal'][-1] if got['cal'] else None
-    print(f"smoke: {len(got['cal'])} calibrated, {got['active']} activity flags"
+    print(f"smoke: {len(got['cal'])} calibrated, verdicts {got['active']}, "
+          f"{got['windows']} closed windows"
           + (f', last ({last.x:.3f}, {last.y:.3f}, {last.z:.3f})' if last else ''))
     node.destroy_node()
     ctx.try_shutdown()

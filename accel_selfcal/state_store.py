@@ -368,20 +368,7 @@ class StateStore:
         target = self.target   # this user's symlink is written through, never replaced
         directory = target.parent
         _private_mkdir(directory)
-        fd, tmp_name = tempfile.mkstemp(prefix=f'.{target.name}.', suffix='.tmp',
-                                        dir=directory)
-        try:
-            with os.fdopen(fd, 'w', encoding='utf-8') as handle:
-                handle.write(text)
-                handle.flush()
-                os.fsync(handle.fileno())
-            os.replace(tmp_name, target)
-        except BaseException:
-            try:
-                os.unlink(tmp_name)
-            except OSError:
-                pass
-            raise
+        write_text_atomic(target, text, mode=None)   # the state file stays 0600
         _fsync_dir(directory)
 
     def read(self):
@@ -494,21 +481,23 @@ class StateStore:
         return moved
 
 
-def write_text_atomic(path, text):
+def write_text_atomic(path, text, mode=0o666):
     """Write ``text`` to ``path`` atomically: a temp file in the same folder, fsync, rename.
 
     A reader sees the old file or the new one, never a part (result rows, summaries,
-    params files; the state file itself goes through :class:`StateStore`).
+    params files; :meth:`StateStore.save` writes the state file through it too).
 
-    The temporary file is created with ``O_EXCL`` (``mkstemp``, mode 0600 then the
-    umask's): nothing planted in a shared folder (a symlink at a guessed name) can
-    redirect the write; ``path`` itself is replaced, never written through.
+    The temporary file is created with ``O_EXCL`` (``mkstemp``, mode 0600, then ``mode``
+    less the umask; ``mode=None`` keeps 0600, as the state file does): nothing planted in
+    a shared folder (a symlink at a guessed name) can redirect the write; ``path``
+    itself is replaced, never written through.
     """
     path = pathlib.Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f'.{path.name}.', suffix='.tmp', dir=path.parent)
     try:
-        os.fchmod(fd, 0o666 & ~_umask())
-        with os.fdopen(fd, 'w') as handle:
+        if mode is not None:
+            os.fchmod(fd, mode & ~_umask())
+        with os.fdopen(fd, 'w', encoding='utf-8') as handle:
             handle.write(text)
             handle.flush()
             os.fsync(handle.fileno())

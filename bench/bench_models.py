@@ -51,12 +51,14 @@ import numpy as np
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 
 from _results import Results  # noqa: E402
+# the prior drawn around the truth and the 2-sd hits: the same as bench_gravity's coverage
+from bench_gravity import _drawn_prior as _drawn, _hits  # noqa: E402
 from accel_selfcal.core.calibration import CalibrationMap  # noqa: E402
 from accel_selfcal.core.errors import InsufficientDataError  # noqa: E402
 from accel_selfcal.core.gravity import calibrate_gravity, still_vectors  # noqa: E402
 from accel_selfcal.core.gravity.temperature import apply_temperature  # noqa: E402
 from accel_selfcal.core.pipeline import PipelineConfig, StreamingPipeline  # noqa: E402
-from accel_selfcal.core.priors import Prior, datasheet_prior, prior_for  # noqa: E402
+from accel_selfcal.core.priors import datasheet_prior  # noqa: E402
 from accel_selfcal.realdata import shared_data_dir  # noqa: E402
 from accel_selfcal.sim.scenarios import (oracle_g, sensor_params, simulate,  # noqa: E402
                                          temperature_c)
@@ -128,25 +130,6 @@ def variants(seeds, quick):
             out[scenario][f'x{cross:g}'] = row
             print(f'    [{time.perf_counter() - t0:.0f} s]', flush=True)
     return out
-
-
-def _drawn(rec, pname, rng):
-    """Return ``(prior, true theta at the mean temperature)``: a prior around the truth."""
-    params = sensor_params(rec)
-    temp = float(temperature_c(rec).mean())
-    true = np.concatenate([params.offset_at([temp])[0], params.sensitivity_at([temp])[0]])
-    base = prior_for(rec.factory if pname == 'factory' else CalibrationMap.nominal(4.0))
-    mean = true - rng.standard_normal(6) * base.std
-    method = 'factory' if pname == 'factory' else 'nominal'
-    prior = Prior(CalibrationMap(mean[:3], mean[3:], method=method), base.offset_std_g,
-                  base.gain_std, base.source)
-    return prior, true
-
-
-def _hits(cal, true):
-    sd = np.asarray(cal.info['offset_sd_counts'] + cal.info['sensitivity_sd_counts'])
-    est = np.concatenate([cal.offset, cal.sensitivity])
-    return np.abs(est - true) <= 2.0 * sd
 
 
 def _stream(raw, prior, temperature=None):

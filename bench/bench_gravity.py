@@ -552,8 +552,8 @@ def verdict(cells, learned):
         return {'winner': best, 'best_peer': best, 'best_worst_peer': worst_best,
                 'why': f"{best} {cells[best]['median']:.2f} < ours {ours['median']:.2f}: "
                        'ours kept the prior on every seed (the streaming pipeline applies '
-                       'its map after PipelineConfig.warmup_windows used windows, '
-                       f'{CFG.warmup_windows} by default, and this run is shorter)'}
+                       'the gravity map after PipelineConfig.gravity_warmup_windows used '
+                       f'still windows, {CFG.gravity_warmup_windows} here: none was used)'}
     axes = np.asarray(ours['axes_median']) - np.asarray(cells[best]['axes_median'])
     axis = int(np.argmax(axes))
     what = 'median' if not med_ok else 'worst seed'

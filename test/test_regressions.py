@@ -202,16 +202,59 @@ def test_method_switch_carries_the_learned_state():
     assert pipe.calibration == grav
 
 
-def test_warmup_keeps_the_prior_until_enough_windows():
-    """Before warmup_windows windows are learned the prior is in force."""
+@pytest.mark.parametrize('method, knob', [
+    ('gietzelt2008', 'warmup_windows'), ('gravity', 'gravity_warmup_windows')])
+def test_warmup_keeps_the_prior_until_enough_windows(method, knob):
+    """Before a learner's warm-up windows are learned the prior is in force."""
     prior = CalibrationMap.nominal(4.0)
     raw = _stream(1500)
-    config = PipelineConfig(window_size=10, threshold=0.6, warmup_windows=10 ** 6)
+    config = PipelineConfig(window_size=10, threshold=0.6, method=method, **{knob: 10 ** 6})
     pipe = StreamingPipeline(config, prior)
     g, _ = pipe.process(raw)
-    assert pipe.learners[config.method].calibration() is not None
+    assert pipe.stats()['windows_learned'][method] > 0    # learning, only not in force
     assert pipe.calibration == prior and not pipe.stats()['warmup_done']
     np.testing.assert_allclose(g, prior.apply(raw), rtol=0, atol=1e-12)
+
+
+def test_the_gravity_posterior_replaces_the_prior_at_its_first_still_window():
+    """The gravity map carries its prior, so (by default) no warm-up holds it back.
+
+    The paper's warm-up (30 active windows) does not gate it: a six-position session
+    shorter than 30 still windows is calibrated, from the first still window's end on,
+    and each later sample uses a map at least as close to the truth as the prior's.
+    """
+    prior = CalibrationMap.nominal(4.0)
+    truth = CalibrationMap([131.0, 126.0, 129.5], [24.1, 22.4, 23.9])   # within the datasheet
+    rng = np.random.default_rng(3)
+    poses = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0],
+                      [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+    g = np.repeat(poses, 100, axis=0)                       # 6 poses x 5 s at 20 Hz
+    raw = np.round(truth.inverse(g + rng.normal(0, 0.01, g.shape)))
+    config = PipelineConfig(window_size=20, threshold=0.6, warmup_windows=30)
+    assert config.gravity_warmup_windows == 0
+    pipe = StreamingPipeline(config, prior)
+    out, _ = pipe.process(raw)
+    used = pipe.learners['gravity'].counts['used']
+    assert 0 < used < config.warmup_windows      # fewer still windows than the paper's warm-up
+    assert pipe.calibration != prior and pipe.stats()['warmup_done']
+    first = pipe.calibration
+    # the first 20 samples (one window) are the prior's; the learned map is closer after
+    np.testing.assert_allclose(out[:19], prior.apply(raw[:19]), rtol=0, atol=1e-12)
+
+    def err(cal):
+        return np.abs(cal.apply(raw) - g).mean()
+    assert err(first) < 0.5 * err(prior)
+    held = StreamingPipeline(PipelineConfig(window_size=20, threshold=0.6,
+                                            gravity_warmup_windows=used + 1), prior)
+    held.process(raw)
+    assert held.calibration == prior and not held.stats()['warmup_done']
+
+
+@pytest.mark.parametrize('knob', ['warmup_windows', 'gravity_warmup_windows'])
+@pytest.mark.parametrize('value', [-1, 1.5, True, '3'])
+def test_warmup_counts_must_be_integers_at_least_zero(knob, value):
+    with pytest.raises(ValueError, match=f'{knob} must be an integer >= 0'):
+        PipelineConfig(**{knob: value})
 
 
 def test_ggir_error_is_the_mean_absolute_norm_error():

@@ -52,7 +52,13 @@ class PipelineConfig:
     horizon_windows : int
         Forgetting horizon in windows (0: none).
     warmup_windows : int
-        Windows a learner must have learned from before its map replaces the prior.
+        Active windows the paper's learner must have learned from before its map replaces
+        the prior (its median of a few windows is noise).
+    gravity_warmup_windows : int
+        Still windows the gravity learner must have used before its map replaces the prior
+        (default 0: its map is a posterior that carries the prior, with the sd saying how
+        sure it is, so it is applied from the first still window on; a short session, such
+        as a 46 s six-position recording, is then calibrated too).
     integer_input : bool
         Inputs are integer counts (exact histogram medians).
     input_min, input_max : float
@@ -82,6 +88,7 @@ class PipelineConfig:
     statistic: str = 'median'
     horizon_windows: int = 0
     warmup_windows: int = 30
+    gravity_warmup_windows: int = 0
     integer_input: bool = True
     input_min: float = 0.0
     input_max: float = 255.0
@@ -109,9 +116,10 @@ class PipelineConfig:
         if not _is_int(self.horizon_windows) or self.horizon_windows < 0:
             raise ValueError(f'horizon_windows must be an integer >= 0 (0: no forgetting), '
                              f'got {self.horizon_windows!r}')
-        if not _is_int(self.warmup_windows) or self.warmup_windows < 0:
-            raise ValueError(f'warmup_windows must be an integer >= 0, '
-                             f'got {self.warmup_windows!r}')
+        for name in ('warmup_windows', 'gravity_warmup_windows'):
+            if not _is_int(getattr(self, name)) or getattr(self, name) < 0:
+                raise ValueError(f'{name} must be an integer >= 0, '
+                                 f'got {getattr(self, name)!r}')
         if not isinstance(self.integer_input, (bool, np.bool_)):
             raise ValueError(f'integer_input must be a bool, got {self.integer_input!r}')
         lo, hi = self.input_min, self.input_max
@@ -310,7 +318,9 @@ class StreamingPipeline:
         if cal is None:
             return False, None
         count = self._learned(name)
-        if count is not None and count < self.config.warmup_windows:
+        need = (self.config.gravity_warmup_windows if name == 'gravity'
+                else self.config.warmup_windows)
+        if count is not None and count < need:
             return False, None
         return True, cal
 

@@ -140,7 +140,7 @@ MUTATIONS = [
        'return float(np.abs(np.linalg.norm(means, axis=1) - 1.0).mean())',
        'return float((np.linalg.norm(means, axis=1) - 1.0).mean())', T_MET),
     _m('pipeline_warmup_ignored', 'a learned map replaces the prior before warm-up ends',
-       PIPE, 'if count is not None and count < self.config.warmup_windows:',
+       PIPE, 'if count is not None and count < need:',
        'if False:', T_PIPE),
     _m('node_output_units_ignored', "output_units m/s^2 publishes g", NODE,
        "self._scale = STANDARD_GRAVITY if p['output_units'] == 'm/s^2' else 1.0",

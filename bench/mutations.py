@@ -58,6 +58,9 @@ GRAV = 'accel_selfcal/core/gravity/model.py'
 GRAV_S = 'accel_selfcal/core/gravity/streaming.py'
 PIPE = 'accel_selfcal/core/pipeline.py'
 NODE = 'accel_selfcal/ros/calibrator_node.py'
+NODE_IN = 'accel_selfcal/ros/calibrator_input.py'
+NODE_STATE = 'accel_selfcal/ros/calibrator_state.py'
+NODE_DIAG = 'accel_selfcal/ros/calibrator_diagnostics.py'
 MET = 'accel_selfcal/core/metrics.py'
 T_DET = ('test/test_detector.py',)
 T_MED = ('test/test_median.py',)
@@ -104,13 +107,13 @@ MUTATIONS = [
        'dropped', GRAV, 'resid = norm - 1.0 + 0.5 * (trace - radial) / norm',
        'resid = norm - 1.0', ('test/test_gravity.py',), True),
     _m('node_startup_params_over_restore', 'start-up tunables no longer applied over a '
-       'restored state', NODE,
-       'getattr(pipeline, setter)(getattr(self._config, name))', 'pass', T_NODE, True),
+       'restored state', NODE_STATE,
+       'getattr(pipeline, setter)(getattr(config, name))', 'pass', T_NODE, True),
     _m('node_structural_check_skipped', 'the structural-config check on restore skipped',
-       NODE, 'if key in saved and saved[key] != getattr(self._config, key):',
+       NODE_STATE, 'if key in saved and saved[key] != getattr(config, key):',
        'if False:', T_NODE, True),
-    _m('node_backwards_always_small', 'a stamp far back is dropped, not a clock reset', NODE,
-       'if -dt <= self._gap_ns:', 'if True:', T_NODE, True),
+    _m('node_backwards_always_small', 'a stamp far back is dropped, not a clock reset',
+       NODE_IN, 'if -dt <= self.gap_ns:', 'if True:', T_NODE, True),
     _m('node_save_timer_removed', 'the periodic save timer removed', NODE,
        "startup.wall_timer(self, p['save_period_s'], self._save_logged)", 'pass', T_NODE, True),
     _m('pipeline_method_switch_resets', 'a method switch starts over (learned state lost)',
@@ -145,15 +148,13 @@ MUTATIONS = [
     _m('node_output_units_ignored', "output_units m/s^2 publishes g", NODE,
        "self._scale = STANDARD_GRAVITY if p['output_units'] == 'm/s^2' else 1.0",
        'self._scale = 1.0', T_NODE),
-    _m('node_frame_check_removed', 'a sample of another frame_id is published', NODE,
-       '        if self._frame_cdr is not None and frame != self._frame_cdr:\n',
-       '        if False:\n', T_NODE),
+    _m('node_frame_check_removed', 'a sample of another frame_id is published', NODE_IN,
+       '    if frame_cdr is not None and got != frame_cdr:\n', '    if False:\n', T_NODE),
     _m('node_range_check_z', 'z outside [input_min, input_max] is not dropped', NODE,
        'if not (lo <= x <= hi and lo <= y <= hi and lo <= z <= hi):',
        'if not (lo <= x <= hi and lo <= y <= hi):', T_NODE),
-    _m('node_repeated_stamp_published', 'a repeated stamp is published twice', NODE,
-       "self._drop('repeated_stamp', f'stamp {t} ns seen before')\n"
-       '                    return False\n', 'pass\n', T_NODE),
+    _m('node_repeated_stamp_published', 'a repeated stamp is published twice', NODE_IN,
+       "return Drop('repeated_stamp', f'stamp {t} ns seen before')", 'return None', T_NODE),
     _m('node_reset_keeps_learning', '~/reset_calibration keeps the learned state', NODE,
        '        self._pipeline = StreamingPipeline(self._config, self._prior)\n'
        '        self._set_frame(self._want_frame)\n',
@@ -182,10 +183,10 @@ MUTATIONS = [
        'state_dir default', FLEET, "if not cal.get('state_file') and state_dir is not None:",
        'if state_dir is not None:', T_PREC, 30),
     _m('node_loss_not_counted_on_short_steps', 'lost_estimate misses steps shorter than a '
-       'gap (every other sample missing reads 0)', NODE,
-       'skipped = self._loss.step(dt, time.monotonic() - self._last_arrival)',
+       'gap (every other sample missing reads 0)', NODE_IN,
+       'skipped = self.loss.step(dt, wall_dt_s)',
        'skipped = 0', T_UNITS, 30),
-    _m('node_offset_sd_g_in_counts', "diagnostics' offset_sd_g in counts, not g", NODE,
+    _m('node_offset_sd_g_in_counts', "diagnostics' offset_sd_g in counts, not g", NODE_DIAG,
        "'offset_sd_g': (np.asarray(off) / scale).tolist(),",
        "'offset_sd_g': np.asarray(off).tolist(),", T_UNITS, 30),
     _m('state_refused_locker_removes_tmp', "a second calibrator refused with StateLocked "

@@ -1,0 +1,137 @@
+"""The calibrator's two statuses, ``<node>: calibration`` and ``<node>: input``, as values.
+
+Plain functions of what the node knows (the map in force, the pipeline's stats, the
+counters, the rates of this period): the values in the units the topics use (the map and
+its sd in input units, ``offset_sd_g`` in g, ``gain_sd`` relative), the level and the
+message. ros/diagnostics.py names and serializes statuses as diagnostic_updater does.
+"""
+import numpy as np
+
+from accel_selfcal.core.priors import prior_for
+from accel_selfcal.ros.diagnostics import format_value, frequency_level, OK, WARN
+
+
+def flatten(mapping, prefix=''):
+    """Yield ``(dotted.key, value)`` for a nested dict (diagnostics key/value pairs).
+
+    >>> list(flatten({'a': 1, 'b': {'c': 2}}))
+    [('a', 1), ('b.c', 2)]
+    """
+    for key, value in mapping.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, dict):
+            yield from flatten(value, name + '.')
+        else:
+            yield name, value
+
+
+def posterior_sd_values(cal):
+    """Return the diagnostics keys of the map's posterior standard deviations (issue 10).
+
+    ``offset_sd`` / ``sensitivity_sd`` in input units (like ``offset``/``sensitivity``),
+    ``offset_sd_g`` and ``gain_sd`` (relative); for a map without a posterior (the
+    paper's method, the prior in warm-up) the spread its source gives (core/priors.py).
+    """
+    info = cal.info or {}
+    if 'offset_sd_counts' in info:
+        off, sens = info['offset_sd_counts'], info['sensitivity_sd_counts']
+    else:
+        std = prior_for(cal).std
+        off, sens = std[:3].tolist(), std[3:].tolist()
+    scale = np.abs(cal.sensitivity)
+    return {'offset_sd': [float(v) for v in off], 'sensitivity_sd': [float(v) for v in sens],
+            'offset_sd_g': (np.asarray(off) / scale).tolist(),
+            'gain_sd': (np.asarray(sens) / scale).tolist(),
+            'sd_source': 'posterior' if 'offset_sd_counts' in info else 'prior'}
+
+
+def map_diagnostics(cal):
+    """Return a map's diagnostics values, formatted (once per map, not per period)."""
+    values = {'offset': cal.offset.tolist(), 'sensitivity': cal.sensitivity.tolist()}
+    if cal.identified is not None:
+        values['identified_axes'] = list(cal.identified)
+    values.update(posterior_sd_values(cal))
+    return {key: format_value(value) for key, value in values.items()}
+
+
+def calibration_values(config, stats, cal, by_map, state_values, *, prior_source,
+                       window_seconds, rate_hz, input_units, sensor_profile):
+    """Return the ``calibration`` status's values, in the order they are shown.
+
+    ``config`` is the PipelineConfig in force, ``stats`` the pipeline's ``stats()``,
+    ``cal`` the map in force and ``by_map`` its :func:`map_diagnostics`; ``state_values``
+    the state file's (CalibratorState.values); ``rate_hz`` the rate measured from the
+    stamps (None: not measured).
+    """
+    values = {'method': config.method, 'applied': stats.get('applied', cal.method),
+              'offset': by_map['offset'], 'sensitivity': by_map['sensitivity'],
+              'prior_source': prior_source,
+              'past_warmup': bool(stats.get('warmup_done', False)),
+              'warmup_windows': config.warmup_windows,
+              'window_size': config.window_size,
+              'window_seconds': window_seconds,
+              'rate_from_stamps_hz': rate_hz or 'not measured',
+              'threshold': config.threshold,
+              'input_units': input_units, 'sensor_profile': sensor_profile}
+    values.update(by_map)  # identified_axes, issue 10's posterior sd keys
+    for key, value in flatten(stats):
+        values.setdefault(key, value)
+    values.update(state_values)
+    return values
+
+
+def calibration_level(config, stats, cal, prior_source, save_error=None):
+    """Return ``(level, message)`` of the ``calibration`` status.
+
+    Warm-up is a normal phase, not a fault: OK, and the message says how far it is. A
+    failing save (``save_error``, its reason) raises the level to WARN.
+    """
+    if stats.get('warmup_done', False):
+        level, message = OK, f'{cal.method} calibration in force'
+    else:
+        learned = (stats.get('windows_learned') or {}).get(config.method)
+        level, message = OK, (f'warm-up: publishing the prior ({prior_source}); '
+                              f'{learned if learned is not None else 0} of '
+                              f'{config.warmup_windows} windows learned')
+    if save_error is not None:
+        level, message = max(level, WARN), f'{message}; saves fail: {save_error}'
+    return level, message
+
+
+def input_level(rate_hz, expected_hz, dropped=0, lost=0):
+    """Return ``(level, message)`` of the ``input`` status for this period.
+
+    The rate checked as diagnostic_updater's FrequencyStatus does; an OK period in which
+    ``dropped`` samples were dropped, or about ``lost`` were lost upstream (stamps), is
+    a WARN that says so (the first reason found).
+    """
+    level, message = frequency_level(rate_hz, expected_hz)
+    if dropped > 0 and level == OK:
+        level, message = WARN, f'{message}; {dropped} samples dropped'
+    if lost > 0 and level == OK:
+        level, message = WARN, f'{message}; about {lost} samples lost upstream (stamps)'
+    return level, message
+
+
+class PeriodMarks:
+    """What the counters were at the previous diagnostics period: the rates over one.
+
+    >>> marks = PeriodMarks(now=0.0)
+    >>> marks.advance(2.0, received=40, dropped=1, lost=0)
+    (20.0, 1, 0)
+    >>> marks.advance(3.0, received=40, dropped=1, lost=3)
+    (0.0, 0, 3)
+    """
+
+    def __init__(self, now):
+        self.time = now
+        self.received = 0
+        self.dropped = 0
+        self.lost = 0
+
+    def advance(self, now, received, dropped, lost):
+        """Return ``(rate Hz, new drops, new losses)`` since the last call; move the marks."""
+        rate = (received - self.received) / max(now - self.time, 1e-9)
+        new = (rate, dropped - self.dropped, lost - self.lost)
+        self.time, self.received, self.dropped, self.lost = now, received, dropped, lost
+        return new

@@ -181,7 +181,8 @@ def pipeline_config(p, spread):
     Raises
     ------
     ValueError
-        If the values do not make a valid configuration (input_min not below input_max).
+        If the values do not make a valid configuration (PipelineConfig's reason: an
+        input_min not below input_max, say).
     """
     window = p['window_size'] or window_samples(p['window_seconds'], p['expected_rate_hz'])
     config = PipelineConfig(
@@ -191,9 +192,6 @@ def pipeline_config(p, spread):
         input_min=p['input_min'], input_max=p['input_max'], prescale=p['prescale'],
         min_reference_g=p['min_reference_g'], offset_std_g=spread['offset_std_g'],
         gain_std=spread['gain_std'], rate_hz=float(p['expected_rate_hz']))
-    if not p['input_min'] < p['input_max']:
-        raise ValueError(f'input_min ({p["input_min"]}) must be below input_max '
-                         f'({p["input_max"]})')
     return config
 
 

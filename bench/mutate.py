@@ -68,6 +68,17 @@ MODULES = {
     'accel_selfcal/cohort.py': _t('cohort_exact', 'cohort', 'reported_units', 'safety_negative'),
     'accel_selfcal/recordings.py': _t('recordings', 'safety_negative'),
     'accel_selfcal/ros/driver_node.py': _t('driver_node'),
+    # the calibrator: its logic by value (test_calibrator_logic, no node, seconds), then the
+    # in-process node tests that reach the same functions through the callbacks
+    'accel_selfcal/ros/calibrator_input.py': _t('calibrator_logic', 'reported_units',
+                                                'time_in_estimators'),
+    'accel_selfcal/ros/calibrator_params.py': _t('calibrator_logic', 'profiles'),
+    'accel_selfcal/ros/calibrator_prior.py': _t('calibrator_logic', 'handoffs',
+                                                'reported_units'),
+    'accel_selfcal/ros/calibrator_state.py': _t('calibrator_logic', 'regressions_node'),
+    'accel_selfcal/ros/calibrator_output.py': _t('calibrator_logic', 'calibrator_node'),
+    'accel_selfcal/ros/calibrator_diagnostics.py': _t('calibrator_logic', 'reported_units'),
+    'accel_selfcal/ros/imu_cdr.py': _t('calibrator_logic'),
     'accel_selfcal/ros/calibrator_node.py': _t('calibrator_node', 'regressions_node',
                                                'reported_units'),
     'accel_selfcal/core/gravity.py': _t('gravity', 'gravity_contract', 'regressions',
@@ -274,6 +285,9 @@ EQUIVALENT = [
     (MET, "heads = np.array([str(v).split(':', 1)[0] for v in lab[starts]], dtype=object)",
      "heads = np.array([str(v).split(':', 2)[0] for v in lab[starts]], dtype=object)",
      _FIRST_FIELD),
+    ('accel_selfcal/ros/imu_cdr.py', 'return flen, pos + (-(pos - 4) % 8) + IMU_TAIL',
+     'return flen, pos + (-(pos + 4) % 8) + IMU_TAIL',
+     'pos - 4 and pos + 4 differ by 8: the same padding modulo 8'),
 ]
 
 

@@ -42,7 +42,8 @@ from accel_selfcal.ros.calibrator_state import (CalibratorState, restored_pipeli
                                                 state_payload, STRUCTURAL)
 from accel_selfcal.ros.conversions import make_imu
 from accel_selfcal.ros.diagnostics import ERROR, OK, WARN
-from accel_selfcal.ros.imu_cdr import CDR_BE, CDR_LE, Layout, MIN_IMU_CDR, with_acceleration
+from accel_selfcal.ros.imu_cdr import (Cdr, CDR_BE, CDR_LE, Layout, MIN_IMU_CDR,
+                                       with_acceleration)
 
 MS = 1_000_000          # ns
 PERIOD = 50 * MS        # 20 Hz, the ZSTAR profile's rate
@@ -89,6 +90,15 @@ def test_hand_built_imu_is_what_rclpy_serializes():
     theirs = serialize_message(msg)
     assert len(mine) == len(theirs) and mine[28:] == theirs[28:]   # byte 27: padding
     assert deserialize_message(mine, Imu) == msg
+
+
+@pytest.mark.parametrize('order', ['<', '>'])
+def test_cdr_structs_read_the_imu_fields_in_their_byte_order(order):
+    cdr = Cdr(order)
+    assert (cdr.u32.format, cdr.vec3.format, cdr.cov.format) == (order + 'I', order + '3d',
+                                                                 order + '9d')
+    assert (cdr.u32.size, cdr.vec3.size, cdr.cov.size) == (4, 24, 72)
+    assert cdr.u32.unpack(struct.pack(order + 'I', 2**32 - 1)) == (2**32 - 1,)
 
 
 @pytest.mark.parametrize('order', ['<', '>'])

@@ -7,6 +7,8 @@ counts), parameter checks and their reasons, the prior and its spreads, the stat
 Fast, so a mutation tool (bench/mutate.py) sees every function here in a few seconds.
 """
 import math
+import pathlib
+import re
 import struct
 
 import numpy as np
@@ -741,6 +743,37 @@ def test_calibrator_state_saves_counts_failures_and_restores(tmp_path):
     state.unlock()
 
 
+def test_calibrator_state_lock_cleans_up_refuses_a_second_and_warns_when_it_cannot(tmp_path):
+    from accel_selfcal.state_store import StateLocked
+    (tmp_path / '.s.json.4242.tmp').write_text('{')
+    log = Log()
+    first = CalibratorState('/a', str(tmp_path / 's.json'), log)
+    first.lock()
+    assert log.lines == [('info', 'removed 1 temporary file(s) of interrupted saves')]
+    assert not (tmp_path / '.s.json.4242.tmp').exists()
+    with pytest.raises(StateLocked):
+        CalibratorState('/a', str(tmp_path / 's.json'), Log()).lock()
+    first.unlock()
+    CalibratorState('/a', str(tmp_path / 's.json'), Log()).lock()   # free again
+    (tmp_path / 't.json.lock').mkdir()                               # no lock file possible
+    log = Log()
+    CalibratorState('/a', str(tmp_path / 't.json'), log).lock()
+    assert log.lines == [('warning', f'cannot lock {tmp_path / "t.json"} (folder not '
+                                     f'writable?): saves will fail, nothing is shared')]
+
+
+def test_restored_pipeline_takes_todays_floor_and_prior_spread():
+    prior = CalibrationMap.nominal(4.0)
+    cfg = _config(integer_input=True, offset_std_g=0.05, gain_std=0.02)
+    payload = state_payload('/a', cfg, prior, 'nominal', _learned(cfg, prior, n=100))
+    today = _config(integer_input=True, min_reference_g=0.05, offset_std_g=(0.01, 0.02, 0.03),
+                    gain_std=(0.001, 0.002, 0.003))
+    restored = restored_pipeline(payload, today, prior, prior)
+    assert restored.config.min_reference_g == 0.05
+    assert tuple(restored.config.offset_std_g) == (0.01, 0.02, 0.03)
+    assert tuple(restored.config.gain_std) == (0.001, 0.002, 0.003)
+
+
 def test_calibrator_state_never_restores_another_nodes_file(tmp_path):
     prior = CalibrationMap.nominal(4.0)
     cfg = _config(integer_input=True)
@@ -771,3 +804,59 @@ def test_calibrator_node_reexports_what_its_importers_use():
     assert calibrator_node.DROP_KINDS is ci.DROP_KINDS
     assert calibrator_node.RATE_PROBE == ci.RATE_PROBE
     assert calibrator_node.parameter_specs is parameter_specs
+
+
+# -- the parameter table of docs/calibrator.md is the specs' -------------------------------
+DOC = pathlib.Path(__file__).resolve().parents[1] / 'docs' / 'calibrator.md'
+
+
+def _number(text):
+    text = text.strip()
+    if text.startswith('10^'):
+        return 10.0 ** int(text[3:])
+    return float(text)
+
+
+def _doc_rows():
+    lines = DOC.read_text(encoding='utf-8').splitlines()
+    start = lines.index('| name | type | default | constraints | description |') + 2
+    rows = []
+    for line in lines[start:]:
+        if not line.startswith('|'):
+            break
+        rows.append([cell.strip() for cell in line.strip('|').split('|')])
+    return rows
+
+
+def test_docs_parameter_table_states_each_specs_type_default_range_and_choices():
+    specs = {s.name: s for s in parameter_specs()}
+    rows = _doc_rows()
+    assert len(rows) >= 15
+    checked = {'range': 0, 'default': 0, 'choices': 0}
+    for names, kind, default, constraints, _ in rows:
+        for name in re.findall(r'`(\w+)`', names):
+            spec = specs[name]
+            assert spec.type_name == kind, name
+            assert ('**runtime**' in constraints) == (not spec.read_only), name
+            rng = re.search(r'\[([-\d.^]+), ([-\d.^]+)\]', constraints)
+            if rng and name != 'window_size':
+                assert (spec.min_value, spec.max_value) == tuple(map(_number, rng.groups()))
+                checked['range'] += 1
+            listed = re.findall(r'`([\w/^]+)`', constraints.split(';')[0])
+            if kind == 'string' and listed:
+                assert set(listed) == set(spec.choices), name
+                checked['choices'] += 1
+            given = re.fullmatch(r"(?:PipelineConfig |the profile's )?\(?`?([\w.']*)`?\)?",
+                                 default)
+            if default == 'not given':
+                assert spec.default is None, name
+            elif given and ',' not in default:
+                value = given.group(1)
+                expect = {"''": '', 'true': True, 'false': False}.get(value, value)
+                if isinstance(spec.default, (int, float)) and not isinstance(expect, bool):
+                    expect = type(spec.default)(float(expect))
+                assert spec.default == expect, name
+                checked['default'] += 1
+    assert checked['range'] >= 7 and checked['choices'] >= 4 and checked['default'] >= 12
+    lo, hi = specs['window_size'].min_value, specs['window_size'].max_value
+    assert (lo, hi) == (0, 100000)    # "0 or [2, 100000]": 1 is refused by tunable_changes

@@ -256,8 +256,8 @@ class CalibratorNode(Node):
         """
         self._received += 1
         lay = self._layout
-        if (lay is None or len(data) != lay.n or data[1] != lay.order
-                or not data.startswith(lay.head, 12)):
+        if (lay is None or len(data) != lay.n or data[1] != lay.order   # Layout.matches,
+                or not data.startswith(lay.head, 12)):                  # inlined
             lay = self._learn_layout(data)
             if lay is None:
                 return

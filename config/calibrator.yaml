@@ -20,7 +20,8 @@
     statistic: median          # median | mean
     output_units: g            # g (default, NOT REP-145) | m/s^2 (REP-145)
     horizon_windows: 0         # forgetting horizon in windows, 0 = remember everything
-    warmup_windows: 30         # windows before the learned map replaces the prior
+    warmup_windows: 30         # active windows before the paper's learned map replaces the prior
+    gravity_warmup_windows: 0  # still windows before the gravity posterior replaces the prior
     prescale: active           # active | all: samples of the paper's equation (1)
     min_reference_g: 0.02      # floor under the detector's m in g (0 = the paper's)
     integer_input: true        # 8-bit counts: exact histogram medians (profile's)

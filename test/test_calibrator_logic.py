@@ -452,7 +452,8 @@ def test_flatten_dots_nested_keys():
 
 
 def _config(**kw):
-    return PipelineConfig(**dict(dict(window_size=40, threshold=0.6, warmup_windows=10), **kw))
+    return PipelineConfig(**dict(dict(window_size=40, threshold=0.6, warmup_windows=10,
+                                          gravity_warmup_windows=4), **kw))
 
 
 def test_calibration_values_in_order_and_from_their_sources():
@@ -465,9 +466,11 @@ def test_calibration_values_in_order_and_from_their_sources():
                                 window_seconds=2.0, rate_hz=None, input_units='counts',
                                 sensor_profile='mma7260q_4g')
     keys = list(values)
-    assert keys[:13] == ['method', 'applied', 'offset', 'sensitivity', 'prior_source',
-                         'past_warmup', 'warmup_windows', 'window_size', 'window_seconds',
-                         'rate_from_stamps_hz', 'threshold', 'input_units', 'sensor_profile']
+    assert keys[:14] == ['method', 'applied', 'offset', 'sensitivity', 'prior_source',
+                         'past_warmup', 'warmup_windows', 'gravity_warmup_windows',
+                         'window_size', 'window_seconds', 'rate_from_stamps_hz', 'threshold',
+                         'input_units', 'sensor_profile']
+    assert (values['warmup_windows'], values['gravity_warmup_windows']) == (10, 4)
     assert keys[-2:] == ['state_file', 'saves']
     assert values['offset'] == by_map['offset'] and values['applied'] == 'prior'
     assert values['rate_from_stamps_hz'] == 'not measured' and values['past_warmup'] is False
@@ -484,9 +487,10 @@ def test_calibration_level_says_how_far_warm_up_is_and_warns_when_saves_fail():
     stats = {'warmup_done': False, 'windows_learned': {'gietzelt2008': 3, 'gravity': 1}}
     assert calibration_level(_config(method='gietzelt2008'), stats, cal, 'nominal') == (
         OK, 'warm-up: publishing the prior (nominal); 3 of 10 windows learned')
+    # each method counts against its own warm-up (gravity: gravity_warmup_windows)
     assert calibration_level(_config(method='gravity'), stats, cal, 'factory')[1].endswith(
-        '1 of 10 windows learned')
-    assert calibration_level(_config(), {}, cal, 'nominal')[1].endswith('0 of 10 windows '
+        '1 of 4 windows learned')
+    assert calibration_level(_config(), {}, cal, 'nominal')[1].endswith('0 of 4 windows '
                                                                         'learned')
     learned = CalibrationMap([128.0] * 3, [23.0] * 3, method='gravity')
     assert calibration_level(_config(), {'warmup_done': True}, learned, 'nominal') == (

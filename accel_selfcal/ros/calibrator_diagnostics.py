@@ -68,6 +68,7 @@ def calibration_values(config, stats, cal, by_map, state_values, *, prior_source
               'prior_source': prior_source,
               'past_warmup': bool(stats.get('warmup_done', False)),
               'warmup_windows': config.warmup_windows,
+              'gravity_warmup_windows': config.gravity_warmup_windows,
               'window_size': config.window_size,
               'window_seconds': window_seconds,
               'rate_from_stamps_hz': rate_hz or 'not measured',
@@ -90,9 +91,11 @@ def calibration_level(config, stats, cal, prior_source, save_error=None):
         level, message = OK, f'{cal.method} calibration in force'
     else:
         learned = (stats.get('windows_learned') or {}).get(config.method)
+        need = (config.gravity_warmup_windows if config.method == 'gravity'
+                else config.warmup_windows)
         level, message = OK, (f'warm-up: publishing the prior ({prior_source}); '
                               f'{learned if learned is not None else 0} of '
-                              f'{config.warmup_windows} windows learned')
+                              f'{need} windows learned')
     if save_error is not None:
         level, message = max(level, WARN), f'{message}; saves fail: {save_error}'
     return level, message

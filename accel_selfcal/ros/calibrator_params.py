@@ -93,8 +93,14 @@ def parameter_specs(profile=None):
                          'forgetting horizon in windows (0 = remember everything)',
                          min_value=0, max_value=10_000_000, read_only=True),
         params.ParamSpec('warmup_windows', int(d.get('warmup_windows', 0)),
-                         'windows to learn from before the learned calibration replaces the '
-                         'prior (until then the prior is published, flagged in diagnostics)',
+                         'active windows the paper\'s method learns from before its map '
+                         'replaces the prior (until then the prior is published, flagged in '
+                         'diagnostics)',
+                         min_value=0, max_value=10_000_000, read_only=True),
+        params.ParamSpec('gravity_warmup_windows', int(d.get('gravity_warmup_windows', 0)),
+                         'still windows the gravity learner uses before its map replaces the '
+                         'prior (0: from the first; its posterior carries the prior and its '
+                         'sd says how sure it is)',
                          min_value=0, max_value=10_000_000, read_only=True),
         params.ParamSpec('prior_offset', None,
                          'prior offset per axis in input units (empty: the driver\'s '
@@ -188,7 +194,8 @@ def pipeline_config(p, spread):
     config = PipelineConfig(
         window_size=window, threshold=p['threshold'], method=p['method'],
         statistic=p['statistic'], horizon_windows=p['horizon_windows'],
-        warmup_windows=p['warmup_windows'], integer_input=p['integer_input'],
+        warmup_windows=p['warmup_windows'],
+        gravity_warmup_windows=p['gravity_warmup_windows'], integer_input=p['integer_input'],
         input_min=p['input_min'], input_max=p['input_max'], prescale=p['prescale'],
         min_reference_g=p['min_reference_g'], offset_std_g=spread['offset_std_g'],
         gain_std=spread['gain_std'], rate_hz=float(p['expected_rate_hz']))

@@ -49,6 +49,7 @@ def restored_pipeline(payload, config, prior, sanity_ref):
                              f'{getattr(config, key)!r}')
     # Warm-up is a publishing policy, not part of the accumulators: today's wins.
     saved['warmup_windows'] = config.warmup_windows
+    saved['gravity_warmup_windows'] = config.gravity_warmup_windows
     saved['min_reference_g'] = config.min_reference_g
     # So is the prior's spread (the profile, prior_offset_std_g, prior_gain_std): the
     # filter keeps its restored posterior, and its refits use today's prior.

@@ -275,9 +275,9 @@ def passive_windows(raw: Source, window_size: int,
 
 
 def still_vectors(raw: Source, window_size: int, threshold: float, prior: CalibrationMap,
-                  statistic: str = 'midmean', max_deviation_g: float = 0.06,
+                  statistic: str = 'midmean', max_deviation_g: Optional[float] = 0.06,
                   chunk_samples: Optional[int] = None, kernel: Optional[bool] = None,
-                  norm_band: tuple[float, float] = NORM_BAND_G) -> FloatArray:
+                  norm_band: Optional[tuple[float, float]] = NORM_BAND_G) -> FloatArray:
     """Return the robust vectors (raw units) of the usable still windows of ``raw``.
 
     A window is used when the paper's detector calls it passive, its mean absolute

@@ -1,21 +1,31 @@
 """Batch calibration of a whole recording from its still windows (``calibrate_gravity``)."""
+from typing import Optional, Union
+
 import numpy as np
 
 from accel_selfcal.core import kernels
+from accel_selfcal.core.arrays import ArrayLike
+from accel_selfcal.core.calibration import CalibrationMap
 from accel_selfcal.core.errors import InsufficientDataError
 from accel_selfcal.core.gravity.bins import BIN_OUTLIER_G, BinSet, direction_bin
 from accel_selfcal.core.detector import _check_threshold, _verdicts
 from accel_selfcal.core.gravity.choice import candidates
 from accel_selfcal.core.gravity.fit import fit_bins
 from accel_selfcal.core.gravity.posterior import _as_prior
+from accel_selfcal.core.priors import Prior
 from accel_selfcal.core.gravity.temperature import (apply_temperature, bands_of,
                                                     window_temperatures)
 from accel_selfcal.core.windows import NORM_BAND_G, scan_windows, still_vectors
 
 
-def calibrate_gravity(raw, window_size, threshold, prior, statistic='midmean',
-                      bins_per_face=6, offset_std_g=None, gain_std=None, max_deviation_g=0.06,
-                      prior_source=None, temperature=None, model='auto'):
+def calibrate_gravity(raw: ArrayLike, window_size: int, threshold: float,
+                      prior: Union[Prior, CalibrationMap], statistic: str = 'midmean',
+                      bins_per_face: int = 6, offset_std_g: Optional[ArrayLike] = None,
+                      gain_std: Optional[ArrayLike] = None,
+                      max_deviation_g: Optional[float] = 0.06,
+                      prior_source: Optional[str] = None,
+                      temperature: Optional[ArrayLike] = None,
+                      model: str = 'auto') -> CalibrationMap:
     """Calibrate a whole recording on the 1 g sphere from its still windows.
 
     Parameters

@@ -3,15 +3,18 @@
 The batch fit and the streaming learner summarise their still windows here, so the fit's
 cost is bounded by the bins, not the windows (docs/algorithm.md section 8, item 3).
 """
+from typing import Any, Optional, cast
+
 import numpy as np
 
 from accel_selfcal.core import kernels
+from accel_selfcal.core.arrays import ArrayLike, FloatArray, IntArray
 
 #: A window further than this from its bin's mean (g) is down-weighted (Huber).
 BIN_OUTLIER_G = 0.05
 
 
-def direction_bin(g, bins_per_face):
+def direction_bin(g: ArrayLike, bins_per_face: int) -> IntArray:
     """Return the cube-map bin index (0 .. 6 n^2 - 1) of each vector of ``g`` (N, 3)."""
     g = np.atleast_2d(np.asarray(g, dtype=float))
     n = int(bins_per_face)
@@ -33,7 +36,7 @@ def direction_bin(g, bins_per_face):
     return (face * n + cell1) * n + cell2
 
 
-def direction_bin_one(gx, gy, gz, bins_per_face):
+def direction_bin_one(gx: float, gy: float, gz: float, bins_per_face: int) -> int:
     """Return :func:`direction_bin` of one vector, in plain Python (same index, ~10x faster).
 
     >>> direction_bin_one(0.1, -0.2, 0.97, 6) == int(direction_bin([[0.1, -0.2, 0.97]], 6)[0])
@@ -53,6 +56,11 @@ def direction_bin_one(gx, gy, gz, bins_per_face):
     return (face * n + cells[0]) * n + cells[1]
 
 
+def _weighted_bincount(indices: IntArray, weights: FloatArray, size: int) -> FloatArray:
+    """Return ``np.bincount`` of ``indices`` with ``weights``: float64 (numpy's stub says intp)."""
+    return cast(FloatArray, np.bincount(indices, weights=weights, minlength=size))
+
+
 class BinSet:
     """Bounded direction bins, each a weighted running mean and scatter of raw vectors.
 
@@ -69,33 +77,34 @@ class BinSet:
         bin's mean temperature less :attr:`reference_degc` (set by the caller).
     """
 
-    def __init__(self, bins_per_face=6, outlier_scale=1.0, bands=1):
+    def __init__(self, bins_per_face: int = 6, outlier_scale: float = 1.0,
+                 bands: int = 1) -> None:
         self.bands = int(bands)
         if self.bands < 1:
             raise ValueError(f'bands must be >= 1, got {bands}')
-        self.temperature = None
-        self.reference_degc = None
+        self.temperature: Optional[FloatArray] = None
+        self.reference_degc: Optional[float] = None
         self.bins_per_face = int(bins_per_face)
         if not 1 <= self.bins_per_face <= 16:
             raise ValueError(f'bins_per_face must be in 1..16, got {bins_per_face}')
         self.outlier_scale = float(outlier_scale)
         size = self.capacity
-        self.weight = np.zeros(size)
-        self.count = np.zeros(size, dtype=np.int64)
-        self.mean = np.zeros((size, 3))
-        self.m2 = np.zeros((size, 3, 3))
+        self.weight: FloatArray = np.zeros(size)
+        self.count: IntArray = np.zeros(size, dtype=np.int64)
+        self.mean: FloatArray = np.zeros((size, 3))
+        self.m2: FloatArray = np.zeros((size, 3, 3))
 
     @property
-    def capacity(self):
+    def capacity(self) -> int:
         """Return the maximum number of bins."""
         return 6 * self.bins_per_face ** 2 * self.bands
 
     @property
-    def occupied(self):
+    def occupied(self) -> IntArray:
         """Return the indices of the bins that hold data."""
         return np.flatnonzero(self.weight > 0)
 
-    def decay(self, factor):
+    def decay(self, factor: float) -> None:
         """Multiply every bin's weight (and scatter) by ``factor`` (forgetting)."""
         self.weight *= factor
         self.m2 *= factor
@@ -105,7 +114,7 @@ class BinSet:
             self.count[tiny] = 0
             self.m2[tiny] = 0.0
 
-    def add(self, index, vector):
+    def add(self, index: int, vector: FloatArray) -> bool:
         """Add one raw vector to bin ``index`` (weighted Welford update); return True if new."""
         new = self.weight[index] <= 0
         if new:
@@ -121,7 +130,7 @@ class BinSet:
         self.count[index] += 1
         return bool(new)
 
-    def add_many(self, indices, vectors):
+    def add_many(self, indices: ArrayLike, vectors: ArrayLike) -> None:
         """Add many vectors at once (batch form: two passes, robust to outliers per bin)."""
         indices = np.asarray(indices, dtype=np.int64)
         vectors = np.asarray(vectors, dtype=float)
@@ -138,9 +147,9 @@ class BinSet:
             return
         ones = np.ones(indices.size)
         for _ in range(2):
-            wsum = np.bincount(indices, weights=ones, minlength=size)
-            mean = np.stack([np.bincount(indices, weights=ones * vectors[:, k],
-                                         minlength=size) for k in range(3)], axis=1)
+            wsum = _weighted_bincount(indices, ones, size)
+            mean = np.stack([_weighted_bincount(indices, ones * vectors[:, k], size)
+                             for k in range(3)], axis=1)
             mean /= np.where(wsum > 0, wsum, 1.0)[:, None]
             dist = np.linalg.norm(vectors - mean[indices], axis=1)
             ones = np.where(dist <= self.outlier_scale, 1.0,
@@ -149,8 +158,7 @@ class BinSet:
         m2 = np.zeros((size, 3, 3))
         for a in range(3):
             for b in range(a, 3):
-                vals = np.bincount(indices, weights=ones * centred[:, a] * centred[:, b],
-                                   minlength=size)
+                vals = _weighted_bincount(indices, ones * centred[:, a] * centred[:, b], size)
                 m2[:, a, b] = vals
                 m2[:, b, a] = vals
         self.weight = wsum
@@ -158,7 +166,8 @@ class BinSet:
         self.mean = mean
         self.m2 = m2
 
-    def add_temperatures(self, indices, temperature_degc, reference_degc):
+    def add_temperatures(self, indices: ArrayLike, temperature_degc: ArrayLike,
+                         reference_degc: float) -> None:
         """Set each occupied bin's mean temperature (degC less ``reference_degc``).
 
         ``indices`` and ``temperature_degc`` are those of the vectors of :meth:`add_many`
@@ -171,18 +180,18 @@ class BinSet:
         self.temperature = total / np.maximum(count, 1)
         self.reference_degc = float(reference_degc)
 
-    def groups(self, idx):
+    def groups(self, idx: ArrayLike) -> IntArray:
         """Return each of bins ``idx``'s direction as a group number 0..G-1."""
         return np.unique(np.asarray(idx) // self.bands, return_inverse=True)[1].reshape(-1)
 
-    def summary(self):
+    def summary(self) -> tuple[IntArray, FloatArray, FloatArray, FloatArray]:
         """Return ``(index, weight, mean, covariance)`` of the occupied bins."""
         idx = self.occupied
         w = self.weight[idx]
         cov = self.m2[idx] / w[:, None, None]
         return idx, w, self.mean[idx].copy(), cov
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """Return the occupied bins as a JSON-ready dict."""
         idx = self.occupied
         return {'bins_per_face': self.bins_per_face, 'outlier_scale': self.outlier_scale,
@@ -192,7 +201,7 @@ class BinSet:
                 'm2': self.m2[idx].reshape(-1, 9).tolist()}
 
     @classmethod
-    def from_dict(cls, data):
+    def from_dict(cls, data: dict[str, Any]) -> 'BinSet':
         """Inverse of :meth:`to_dict`; raises ValueError or KeyError on bad data."""
         out = cls(int(data['bins_per_face']), float(data['outlier_scale']),
                   int(data.get('bands', 1)))

@@ -19,9 +19,11 @@ its own Occam factor: a term the data do not determine costs the prior volume it
 unused. See docs/algorithm.md section 8, "Model choice".
 """
 import math
+from typing import Iterable, Sequence
 
 import numpy as np
 
+from accel_selfcal.core.arrays import ArrayLike, FloatArray, IntArray
 from accel_selfcal.core.gravity.model import CROSS, GAINS, OFFSETS, TEMP_GAINS, TEMP_OFFSETS
 
 #: The candidate models: name -> indices of the free parameters (order of size).
@@ -36,7 +38,7 @@ MODELS = {
 MODEL_CHOICES = ('auto',) + tuple(MODELS)
 
 
-def candidates(model, temperature):
+def candidates(model: str, temperature: bool) -> list[str]:
     """Return the candidate model names for ``model`` ('auto' or one name), richest first.
 
     Without a temperature input the temperature models are not candidates (and naming
@@ -52,7 +54,7 @@ def candidates(model, temperature):
     return sorted(names, key=lambda m: -len(MODELS[m]))
 
 
-def reported(free):
+def reported(free: Iterable[int]) -> IntArray:
     """Return the parameters reported for a model: its free ones and always the 6 of the map.
 
     A gain outside the model (offsets only) stays at the prior's mean, its uncertainty in
@@ -61,7 +63,8 @@ def reported(free):
     return np.array(sorted(set(free) | set(OFFSETS + GAINS)), dtype=np.int64)
 
 
-def log_evidence(data_cost, scale, theta, prior_theta, prior_std, post, free):
+def log_evidence(data_cost: float, scale: float, theta: FloatArray, prior_theta: FloatArray,
+                 prior_std: FloatArray, post: FloatArray, free: ArrayLike) -> float:
     """Return Laplace's log evidence of a model at its MAP ``theta`` (free parameters only).
 
     ``post`` is the posterior covariance of the free parameters (in their order).
@@ -80,7 +83,9 @@ def log_evidence(data_cost, scale, theta, prior_theta, prior_std, post, free):
 MODEL_MARGIN = math.log(3.0)
 
 
-def savage_dickey(theta, post, prior_theta, prior_std, free, restricted):
+def savage_dickey(theta: FloatArray, post: FloatArray, prior_theta: FloatArray,
+                  prior_std: FloatArray, free: Iterable[int],
+                  restricted: Sequence[int]) -> float:
     """Return the log Bayes factor of a nested model over the one fitted (Savage-Dickey).
 
     The nested model holds ``restricted`` (indices among the fitted ``free``) at their
@@ -102,7 +107,7 @@ def savage_dickey(theta, post, prior_theta, prior_std, free, restricted):
     return float(log_post - log_prior)
 
 
-def choose(evidence):
+def choose(evidence: dict[str, float]) -> tuple[str, str]:
     """Return ``(name, reason)``: the chosen model and why.
 
     ``evidence``: {name: log evidence}. The richest candidate stands unless a smaller one

@@ -2,10 +2,14 @@
 
 (docs/algorithm.md section 8, "Batch: MAP and posterior".)
 """
+from typing import Any, Optional, Union
+
 import numpy as np
 
+from accel_selfcal.core.arrays import ArrayLike, BoolArray, FloatArray
 from accel_selfcal.core.calibration import CalibrationMap
 from accel_selfcal.core.errors import InsufficientDataError
+from accel_selfcal.core.gravity.bins import BinSet
 from accel_selfcal.core.gravity.model import (BAND_NOISE_G, MODEL_NOISE_G, _AXIS_NAMES, _full,
                                               _residuals, bin_noise_var)
 from accel_selfcal.core.gravity.choice import (MODELS, candidates, choose, log_evidence,
@@ -14,6 +18,7 @@ from accel_selfcal.core.gravity.model import CROSS
 from accel_selfcal.core.gravity.posterior import (_as_prior, bins_error, calibration_error,
                                                   posterior_info)
 from accel_selfcal.core.gravity.temperature import temperature_info
+from accel_selfcal.core.priors import Prior
 
 #: The bins' reduced chi-square scales the noise model (up only) with more bins than this:
 #: from 3 bins on its degrees of freedom ``B - 6B/(B+6)`` are at least one. (It was 6;
@@ -193,7 +198,7 @@ def _profile(axis, theta, pt, ps, scale, mean, cov, bin_weight, free=None, rep=N
     order = np.argsort(np.abs(values - theta[axis]))
     held_std = ps.copy()
     held_std[axis] = ps[axis] * 1e-6
-    fits = {}
+    fits: dict[int, tuple[FloatArray, FloatArray, float]] = {}
     centre_k = int(order[0])
     done = set()   # the sides of the grid whose weight has fallen off
     best = -np.inf
@@ -236,7 +241,8 @@ def _profile(axis, theta, pt, ps, scale, mean, cov, bin_weight, free=None, rep=N
     return mu, 0.5 * (out + out.T), len(keys)
 
 
-def posterior_covariance(info, prior_std, scale=1.0):
+def posterior_covariance(info: FloatArray, prior_std: FloatArray,
+                         scale: float = 1.0) -> FloatArray:
     """Return Laplace's posterior covariance ``inv(info / scale + diag(prior_std)^-2)``."""
     white = info * np.outer(prior_std, prior_std) / scale + np.eye(prior_std.size)
     inv = np.linalg.inv(white)
@@ -256,7 +262,8 @@ def _member(rep, free):
     return np.array([int(k) in keep for k in rep], dtype=bool)
 
 
-def consider_covariance(info, prior_std, scale, fitted):
+def consider_covariance(info: FloatArray, prior_std: FloatArray, scale: float,
+                        fitted: Union[BoolArray, ArrayLike]) -> FloatArray:
     """Return the posterior covariance when only ``fitted`` (a mask) of the values were fitted.
 
     The others (a gain outside the chosen model) stay at their prior's mean and keep its
@@ -310,8 +317,10 @@ def _noise_scale(resid, weight):
     return max(1.0, float(np.sum(resid ** 2 / bin_noise_var(weight)) / dof))
 
 
-def fit_bins(bins, prior, vectors=None, start=None, offset_std_g=None, gain_std=None,
-             prior_source=None, model='auto'):
+def fit_bins(bins: BinSet, prior: Union[Prior, CalibrationMap],
+             vectors: Optional[ArrayLike] = None, start: Optional[ArrayLike] = None,
+             offset_std_g: Optional[ArrayLike] = None, gain_std: Optional[ArrayLike] = None,
+             prior_source: Optional[str] = None, model: str = 'auto') -> CalibrationMap:
     """Return the posterior calibration of the bins: MAP estimate and Laplace covariance.
 
     Parameters
@@ -361,7 +370,7 @@ def fit_bins(bins, prior, vectors=None, start=None, offset_std_g=None, gain_std=
             'model': {'chosen': 'prior', 'reason': 'no still window in the bins'}})
         return CalibrationMap(prior.mean.offset, prior.mean.sensitivity, method='gravity',
                               identified=(False, False, False), info=info)
-    dt = bins.temperature[idx] if warm else None
+    dt = bins.temperature[idx] if warm else None   # type: ignore[index]  # warm: not None
     group = bins.groups(idx) if warm else None
     pt, ps = _full(prior, temperature=warm)
     theta0 = pt.copy()
@@ -428,17 +437,18 @@ def fit_bins(bins, prior, vectors=None, start=None, offset_std_g=None, gain_std=
         post = consider_covariance(data_info[sub], ps[rep], scale,
                                    _member(rep, free))
     where = {int(k): i for i, k in enumerate(rep)}
-    extra = {'model': {'chosen': chosen, 'reason': why, 'parameters': int(free.size),
-                       'log_evidence': evidence}}
+    extra: dict[str, Any] = {'model': {'chosen': chosen, 'reason': why,
+                                       'parameters': int(free.size), 'log_evidence': evidence}}
     if 6 in where:
-        at = [where[k] for k in CROSS]
+        cross_at = [where[k] for k in CROSS]
         extra['cross_axis_xy_xz_yz'] = theta[6:9].tolist()
-        extra['cross_axis_sd'] = np.sqrt(np.clip(np.diag(post)[at], 0.0, None)).tolist()
+        extra['cross_axis_sd'] = np.sqrt(np.clip(np.diag(post)[cross_at], 0.0, None)).tolist()
     else:
         extra['cross_axis_xy_xz_yz'] = [0.0, 0.0, 0.0]
         extra['cross_axis_sd'] = [0.0, 0.0, 0.0]
     if warm:
-        extra['temperature'] = temperature_info(theta, post, rep, bins.reference_degc)
+        extra['temperature'] = temperature_info(  # (set with bins.temperature)
+            theta, post, rep, bins.reference_degc)  # type: ignore[arg-type]
     theta_all, post = theta, post[:6, :6]
     theta = theta_all[:6]
     cal = CalibrationMap(theta[:3], theta[3:])

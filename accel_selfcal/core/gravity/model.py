@@ -4,8 +4,11 @@
 ``x_b = (mean_b - offset) / sensitivity`` (docs/algorithm.md section 8, items 4-6).
 """
 import math
+from typing import Optional
 
 import numpy as np
+
+from accel_selfcal.core.arrays import ArrayLike, FloatArray
 
 #: Noise of one still window's norm, g (8-bit quantisation and sensor noise after the
 #: robust mean of a window, measured on the simulator's still windows: about 3 mg).
@@ -120,7 +123,8 @@ def _residuals(theta, mean, cov, with_jacobian=True, dt=None):
     return resid, jac
 
 
-def bin_noise_var(weight, window_noise_g=None, model_noise_g=None):
+def bin_noise_var(weight: ArrayLike, window_noise_g: Optional[float] = None,
+                  model_noise_g: Optional[float] = None) -> FloatArray:
     """Return the variance (g^2) of a bin's mean residual: ``s_w^2 / n + s_m^2``.
 
     The noise defaults are the module's :data:`WINDOW_NOISE_G` and :data:`MODEL_NOISE_G`.

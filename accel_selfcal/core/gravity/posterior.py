@@ -1,13 +1,18 @@
 """The published posterior: its ``info`` dict, the priors it starts from, GGIR's error."""
+from typing import Any, Optional, Union
+
 import numpy as np
 
 from accel_selfcal.core import kernels
+from accel_selfcal.core.arrays import ArrayLike, FloatArray
 from accel_selfcal.core.calibration import CalibrationMap
+from accel_selfcal.core.gravity.bins import BinSet
 from accel_selfcal.core.gravity.model import _AXIS_NAMES, _residuals
 from accel_selfcal.core.priors import Prior, prior_for
 
 
-def _as_prior(prior, offset_std_g=None, gain_std=None, prior_source=None):
+def _as_prior(prior: Union[Prior, CalibrationMap], offset_std_g: Optional[ArrayLike] = None,
+              gain_std: Optional[ArrayLike] = None, prior_source: Optional[str] = None) -> Prior:
     if isinstance(prior, Prior):
         out = prior
         if offset_std_g is not None or gain_std is not None:
@@ -20,7 +25,7 @@ def _as_prior(prior, offset_std_g=None, gain_std=None, prior_source=None):
     return prior_for(prior, offset_std_g, gain_std, prior_source)
 
 
-def calibration_error(raw_vectors, cal):
+def calibration_error(raw_vectors: ArrayLike, cal: CalibrationMap) -> float:
     """Return GGIR's calibration error: mean ``abs(norm(g) - 1)`` of vectors under ``cal``.
 
     Parameters
@@ -40,7 +45,7 @@ def calibration_error(raw_vectors, cal):
     return float(np.mean(np.abs(kernels.row_norms(cal.apply(vec)) - 1.0)))
 
 
-def bins_error(bins, cal, theta=None):
+def bins_error(bins: BinSet, cal: CalibrationMap, theta: Optional[FloatArray] = None) -> float:
     """Return GGIR's calibration error (g) of the windows summarised in ``bins`` under ``cal``.
 
     Each bin counts with its weight; its mean ``abs(norm - 1)`` is taken at the bin's mean
@@ -62,7 +67,8 @@ def bins_error(bins, cal, theta=None):
     return float(np.sum(weight * np.abs(resid)) / np.sum(weight))
 
 
-def posterior_info(prior, theta, cov, extra=None):
+def posterior_info(prior: Prior, theta: FloatArray, cov: FloatArray,
+                   extra: Optional[dict[str, Any]] = None) -> dict[str, Any]:
     """Return the ``info`` dict of a posterior map: its standard deviations and covariance.
 
     Keys: ``offset_sd_counts`` / ``sensitivity_sd_counts`` (raw units, like ``offset`` and

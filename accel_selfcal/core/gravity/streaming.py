@@ -3,10 +3,13 @@
 (docs/algorithm.md section 8, "Streaming".)
 """
 import math
+from typing import Any, Optional, Union
 
 import numpy as np
 
+from accel_selfcal.core.arrays import ArrayLike, FloatArray
 from accel_selfcal.core.calibration import CalibrationMap
+from accel_selfcal.core.detector import Window
 from accel_selfcal.core.errors import InsufficientDataError, StateError
 from accel_selfcal.core.gravity.bins import BIN_OUTLIER_G, BinSet, direction_bin_one
 from accel_selfcal.core.gravity.choice import MODELS, candidates, reported
@@ -65,12 +68,12 @@ class _FadingBins:
     last visit (:meth:`for_fit`); a bin is never dropped. Times in seconds.
     """
 
-    def __init__(self, bins_per_face, outlier_scale, tau_s):
+    def __init__(self, bins_per_face: int, outlier_scale: float, tau_s: float) -> None:
         self.bins = BinSet(bins_per_face, outlier_scale)
         self.tau_s = float(tau_s)
         self.last = np.zeros(self.bins.capacity)
 
-    def add(self, index, vec, t):
+    def add(self, index: int, vec: list[float], t: float) -> None:
         """Add one raw vector (3 floats in a list) taken at ``t`` to bin ``index``."""
         bins = self.bins
         old = float(bins.weight[index])
@@ -100,14 +103,14 @@ class _FadingBins:
         bins.count[index] += 1
         self.last[index] = t
 
-    def weight_now(self, index, t):
+    def weight_now(self, index: int, t: float) -> float:
         """Return bin ``index``'s weight brought to time ``t`` (0 for an empty bin)."""
         w = float(self.bins.weight[index])
         if w <= 0 or math.isinf(self.tau_s):
             return w
         return w * math.exp(-max(t - float(self.last[index]), 0.0) / self.tau_s)
 
-    def for_fit(self, t, q_g2_per_s):
+    def for_fit(self, t: float, q_g2_per_s: float) -> BinSet:
         """Return a BinSet for :func:`fit_bins` at time ``t``.
 
         Each bin's weight is lowered so that its noise variance gains the random walk since
@@ -128,13 +131,13 @@ class _FadingBins:
             out.weight[idx] = new
         return out
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """Return the bins and their last-visit times as a JSON-ready dict."""
         out = self.bins.to_dict()
         out['last'] = self.last[self.bins.occupied].tolist()
         return out
 
-    def load(self, data):
+    def load(self, data: dict[str, Any]) -> None:
         """Restore :meth:`to_dict`'s dict (ValueError or KeyError when malformed)."""
         bins = BinSet.from_dict(data)
         if bins.bins_per_face != self.bins.bins_per_face:
@@ -210,10 +213,17 @@ class GravityLearner:
     prediction step), the random walk staying for what the temperature does not explain.
     """
 
-    def __init__(self, prior, statistic='midmean', bins_per_face=6, offset_std_g=None,
-                 gain_std=None, max_deviation_g=0.06, drift_offset_g=DRIFT_OFFSET_G,
-                 drift_gain=DRIFT_GAIN, rate_hz=20.0, recent_windows=256,
-                 prior_source=None, memory_s=None, model='auto'):
+    # the filter's mean, as an array and as plain floats (set together by ``_theta``)
+    _theta_arr: FloatArray
+    _theta_list: list[float]
+
+    def __init__(self, prior: Union[Prior, CalibrationMap], statistic: str = 'midmean',
+                 bins_per_face: int = 6, offset_std_g: Optional[ArrayLike] = None,
+                 gain_std: Optional[ArrayLike] = None, max_deviation_g: Optional[float] = 0.06,
+                 drift_offset_g: float = DRIFT_OFFSET_G, drift_gain: float = DRIFT_GAIN,
+                 rate_hz: float = 20.0, recent_windows: int = 256,
+                 prior_source: Optional[str] = None, memory_s: Optional[float] = None,
+                 model: str = 'auto') -> None:
         self.prior = _as_prior(prior, offset_std_g, gain_std, prior_source)
         candidates(model, True)   # validates model
         self.model = model
@@ -259,45 +269,48 @@ class GravityLearner:
         self._ph = np.empty(6)
         self._reset()
 
-    def _reset(self):
+    def _reset(self) -> None:
         self._theta = self.prior.theta.copy()
-        self._cov = np.diag(self.prior.std ** 2)
+        self._cov: FloatArray = np.diag(self.prior.std ** 2)
         self._bins = _FadingBins(self.bins_per_face, BIN_OUTLIER_G * self._scale,
                                  self.memory_s)
-        self._first_t = None
-        self._last_t = None
+        self._first_t: Optional[float] = None
+        self._last_t: Optional[float] = None
         self._next_refit = FIRST_REFIT_WINDOWS
         self._next_full = FIRST_REFIT_WINDOWS
         self._last_refit = 0
         self._refit_wanted = False
         self._last_full = 0
         self._full_wanted = False
-        self._cross = np.zeros(3)
-        self._held = None
+        self._cross: FloatArray = np.zeros(3)
+        self._held: Optional[int] = None
         self._held_var, self._held_t = 0.0, 0.0
-        self._chosen = None            # the model of the last full refit
-        self._fixed = ()               # gains outside the model: consider states
-        self._consider = ()
-        self._temp_now = None          # the last temperature given (set_temperature)
-        self._temp_last = None         # the temperature of the last used window
-        self._temp_bins = None         # direction x band bins, once a temperature came
-        self._temp_sum = [0.0, 0]      # for the reference temperature (their mean)
-        self._slopes = None            # (a raw/degC, c 1/degC, T0) of a temperature model
-        self._slope_sd = None          # their posterior sd (a then c)
+        self._chosen: Optional[str] = None   # the model of the last full refit
+        self._fixed: tuple[int, ...] = ()    # gains outside the model: consider states
+        self._consider: tuple[int, ...] = ()
+        self._temp_now: Optional[float] = None    # the last temperature given (set_temperature)
+        self._temp_last: Optional[float] = None   # the temperature of the last used window
+        self._temp_bins: Optional[BinSet] = None  # direction x band bins, once a temperature came
+        self._temp_sum: list[float] = [0.0, 0]    # for the reference temperature (their mean)
+        # (a raw/degC, c 1/degC, T0) of a temperature model, and their posterior sd (a then c)
+        self._slopes: Optional[tuple[FloatArray, FloatArray, float]] = None
+        self._slope_sd: Optional[FloatArray] = None
         self._dev_sum = 0.0
         self._map_theta = self._theta.copy()
-        self._map_theta_list = self._map_theta.tolist()
-        self._recent = np.zeros((self.recent_windows, 3))
+        self._map_theta_list: list[float] = self._map_theta.tolist()
+        self._recent: FloatArray = np.zeros((self.recent_windows, 3))
         self._recent_n = 0
         self._recent_pos = 0
-        self._map = None
-        self._reason = None
-        self.counts = {'windows': 0, 'passive': 0, 'used': 0, 'rejected_motion': 0,
-                       'rejected_norm': 0, 'rejected_bad': 0, 'outliers': 0, 'refits': 0,
-                       'quick_refits': 0, 'refits_refused': 0}
+        self._map: Optional[CalibrationMap] = None
+        self._reason: Optional[str] = None
+        self.counts: dict[str, int] = {
+            'windows': 0, 'passive': 0, 'used': 0, 'rejected_motion': 0, 'rejected_norm': 0,
+            'rejected_bad': 0, 'outliers': 0, 'refits': 0, 'quick_refits': 0,
+            'refits_refused': 0}
 
     @classmethod
-    def from_config(cls, config, prior):
+    def from_config(cls, config: Any,
+                    prior: Union[Prior, CalibrationMap]) -> 'GravityLearner':
         """Return a learner set up from a ``PipelineConfig``.
 
         Uses its ``offset_std_g`` and ``gain_std`` (a sensor profile's spread, one value or
@@ -314,7 +327,7 @@ class GravityLearner:
                    rate_hz=float(get('rate_hz', 20.0)),
                    model=str(get('gravity_model', 'auto')))
 
-    def set_temperature(self, degc):
+    def set_temperature(self, degc: Optional[float]) -> None:
         """Set the sensor temperature (degC) for the windows that follow; None: unknown.
 
         Raises ValueError for a value that is not a finite number.
@@ -328,7 +341,7 @@ class GravityLearner:
         self._temp_now = value
 
     # -- learning ------------------------------------------------------------------------------
-    def on_window(self, window, temperature=None):
+    def on_window(self, window: Window, temperature: Optional[ArrayLike] = None) -> None:
         """Learn from one closed window of the detector (active windows are only counted).
 
         ``temperature``: the window's temperature (degC; a value, or the samples' array,
@@ -398,13 +411,13 @@ class GravityLearner:
             self._quick_refit()
 
     @staticmethod
-    def _window_temperature(temperature):
+    def _window_temperature(temperature: ArrayLike) -> float:
         arr = np.asarray(temperature, dtype=float).reshape(-1)
         if arr.size == 0 or not np.all(np.isfinite(arr)):
             raise ValueError('temperature must be finite (and not empty)')
         return float(arr.mean())
 
-    def _add_temperature(self, index, vec, temp):
+    def _add_temperature(self, index: int, vec: list[float], temp: float) -> None:
         """Add a used window to the direction x temperature band bins (made at the first)."""
         if self._temp_bins is None:
             self._temp_bins = BinSet(self.bins_per_face, BIN_OUTLIER_G * self._scale,
@@ -422,13 +435,13 @@ class GravityLearner:
         self._temp_sum[1] += 1
         self._temp_last = temp
 
-    def _follow_temperature(self, delta):
+    def _follow_temperature(self, delta: float) -> None:
         """Move the filter's map by the fitted slopes over a temperature change (degC).
 
         The slopes' own uncertainty over the change enters the covariance (a known input
         with an uncertain gain: ``P += diag(sd_a^2, (s sd_c)^2) delta^2``).
         """
-        a, c, _ = self._slopes
+        a, c, _ = self._slopes  # type: ignore[misc]  # (called with slopes set)
         theta = self._theta.copy()
         theta[:3] += a * delta
         theta[3:] *= 1.0 + c * delta
@@ -441,7 +454,7 @@ class GravityLearner:
             self._map = None
 
     @staticmethod
-    def _measurement_var(count):
+    def _measurement_var(count: float) -> float:
         """Return the noise variance (g^2) of a window that finds ``count`` before it in its bin.
 
         The window's information is the increase of its bin's information,
@@ -454,7 +467,7 @@ class GravityLearner:
             gain -= 1.0 / (sw2 / count + sm2)
         return 1.0 / max(gain, 1e-12)
 
-    def _update(self, vec, var):
+    def _update(self, vec: list[float], var: float) -> float:
         """One EKF update with one window's norm; return its normalised innovation.
 
         Plain floats for the 6-vectors, one preallocated 6x6 array for the covariance.
@@ -509,7 +522,7 @@ class GravityLearner:
                     break
         return z
 
-    def _prior_now(self, t):
+    def _prior_now(self, t: float) -> Prior:
         """Return the prior widened by the random walk since the first used window."""
         if not self._q_on or self._first_t is None or t <= self._first_t:
             return self.prior
@@ -518,7 +531,7 @@ class GravityLearner:
         gain = np.sqrt(self.prior.gain_std ** 2 + self.drift_gain ** 2 * hours)
         return Prior(self.prior.mean, off, gain, self.prior.source)
 
-    def _schedule(self, full):
+    def _schedule(self, full: bool) -> None:
         used = self.counts['used']
         self._last_refit = used
         self._refit_wanted = False
@@ -530,7 +543,7 @@ class GravityLearner:
             self._next_full = max(self._next_full, used + 1)
         self._next_refit = min(used + QUICK_REFIT_WINDOWS, self._next_full)
 
-    def refit(self):
+    def refit(self) -> None:
         """Re-estimate from the bins with the batch fit; reset the filter to its posterior.
 
         Data that contradict the model leave the filter as it is (counted in
@@ -570,14 +583,15 @@ class GravityLearner:
         self._set_model(cal.info.get('model', {}).get('chosen'))
         self._map = None
 
-    def _set_model(self, chosen):
+    def _set_model(self, chosen: Optional[str]) -> None:
         """Keep a full refit's model: its gains are consider states if outside it."""
         self._chosen = chosen if chosen in MODELS else None
         self._fixed = GAINS if self._chosen == 'offset' else ()
         held = () if self._held is None else (self._held,)
         self._consider = tuple(sorted(set(held) | set(self._fixed)))
 
-    def _temperature_refit(self, t):
+    def _temperature_refit(
+            self, t: float) -> Optional[tuple[CalibrationMap, FloatArray, FloatArray]]:
         """Return ``(cal, theta now, covariance now)`` of a temperature model, or None.
 
         The direction x band bins fitted with the temperature models among the candidates
@@ -613,16 +627,16 @@ class GravityLearner:
         self._slope_sd = np.sqrt(np.clip(np.diag(full)[6:], 0.0, None))
         return cal, theta, jac @ full @ jac.T
 
-    def _at_reference(self, ref):
+    def _at_reference(self, ref: float) -> FloatArray:
         """Return the filter's map brought back to ``ref`` degC by the slopes."""
-        a, c, _ = self._slopes
+        a, c, _ = self._slopes  # type: ignore[misc]  # (called with slopes set)
         d = (self._temp_last if self._temp_last is not None else ref) - ref
         theta = self._theta.copy()
         theta[:3] -= a * d
         theta[3:] /= 1.0 + c * d
         return np.concatenate([theta, self._cross, a, c])
 
-    def _quick_refit(self):
+    def _quick_refit(self) -> None:
         """Refit from the bins: a few warm-started MAP steps, Laplace's covariance.
 
         A profiled offset is held where it is (and keeps at least its last full
@@ -677,7 +691,7 @@ class GravityLearner:
         self._map = None
 
     # -- reading ----------------------------------------------------------------------------
-    def noise_g(self):
+    def noise_g(self) -> list[float]:
         """Return the per-axis sample noise (g rms) seen in the used still windows.
 
         From the windows' mean absolute deviation (the detector's ``m_i``, input units),
@@ -689,7 +703,7 @@ class GravityLearner:
             return (np.sqrt(1.0 / 12.0) / sens).tolist()
         return (math.sqrt(math.pi / 2.0) * self._dev_sum / used / sens).tolist()
 
-    def calibration(self):
+    def calibration(self) -> Optional[CalibrationMap]:
         """Return the current posterior map, or None before the first used still window.
 
         (Before any still window the posterior is the prior itself, which the pipeline
@@ -700,15 +714,15 @@ class GravityLearner:
         return self._posterior_map()
 
     @property
-    def _theta(self):
+    def _theta(self) -> FloatArray:
         return self._theta_arr
 
     @_theta.setter
-    def _theta(self, value):
+    def _theta(self, value: ArrayLike) -> None:
         self._theta_arr = np.array(value, dtype=float).reshape(6)
         self._theta_list = self._theta_arr.tolist()
 
-    def _posterior_map(self):
+    def _posterior_map(self) -> CalibrationMap:
         if self._map is None:
             self._snapshot = (self._theta.copy(), self._cov.copy(), self.noise_g())
             self._map = self._build(*self._snapshot)
@@ -716,7 +730,7 @@ class GravityLearner:
             self._map_theta_list = self._map_theta.tolist()
         return self._map
 
-    def _build(self, theta, cov, noise):
+    def _build(self, theta: FloatArray, cov: FloatArray, noise: list[float]) -> CalibrationMap:
         info = posterior_info(self.prior, theta, cov, {'noise_g': list(noise),
                                                        'accepted': True})
         learned = np.asarray(info['learned'])
@@ -724,10 +738,10 @@ class GravityLearner:
         return CalibrationMap(theta[:3], theta[3:], method='gravity', identified=identified,
                               info=info)
 
-    def _recent_vectors(self):
+    def _recent_vectors(self) -> FloatArray:
         return self._recent[:self._recent_n]
 
-    def quality(self):
+    def quality(self) -> dict[str, Any]:
         """Return the live quality figure (JSON-ready dict).
 
         Keys: ``error_before_g`` (the prior) and ``error_after_g`` (the current map) over
@@ -756,7 +770,7 @@ class GravityLearner:
         return out
 
     # -- state --------------------------------------------------------------------------------
-    def get_state(self):
+    def get_state(self) -> dict[str, Any]:
         """Return everything learned as a JSON-ready dict."""
         return {'version': _STATE_VERSION, 'kind': 'gravity',
                 'prior': self.prior.to_dict(), 'theta': self._theta.tolist(),
@@ -774,7 +788,7 @@ class GravityLearner:
                     self._snapshot[1].tolist(), 'noise_g': list(self._snapshot[2])},
                 'model': self._chosen, 'temperature': self._temperature_state()}
 
-    def _temperature_state(self):
+    def _temperature_state(self) -> dict[str, Any]:
         if self._temp_bins is None:
             return {'now': self._temp_now}
         tb = self._temp_bins
@@ -787,10 +801,10 @@ class GravityLearner:
                     float(self._slopes[2])],
                 'slope_sd': None if self._slope_sd is None else self._slope_sd.tolist()}
 
-    def _parse_temperature(self, data):
+    def _parse_temperature(self, data: dict[str, Any]) -> dict[str, Any]:
         """Return :meth:`_temperature_state`'s attributes (ValueError, KeyError if bad)."""
         now = data.get('now')
-        out = {'_temp_now': None if now is None else float(now)}
+        out: dict[str, Any] = {'_temp_now': None if now is None else float(now)}
         if out['_temp_now'] is not None and not math.isfinite(out['_temp_now']):
             raise ValueError('temperature must be finite')
         if 'bins' not in data:
@@ -822,7 +836,7 @@ class GravityLearner:
                    _slopes=slopes, _slope_sd=slope_sd)
         return out
 
-    def set_state(self, state):
+    def set_state(self, state: dict[str, Any]) -> None:
         """Restore a state from :meth:`get_state`; raises StateError when it is bad."""
         try:
             if state.get('kind') != 'gravity' or state.get('version') not in \

@@ -10,8 +10,12 @@ in raw units per degC, ``c`` relative per degC. The published ``offset`` and
 sample's own temperature. Whether the term is used is chosen from the data
 (:mod:`.choice`).
 """
+from typing import Any, Iterable, Optional
+
 import numpy as np
 
+from accel_selfcal.core.arrays import ArrayLike, FloatArray, IntArray
+from accel_selfcal.core.calibration import CalibrationMap
 from accel_selfcal.core.gravity.model import TEMP_GAINS, TEMP_OFFSETS
 
 #: Width (degC) of a temperature band: the still windows of one direction are binned by
@@ -22,7 +26,8 @@ TEMPERATURE_BAND_C = 1.0
 MAX_BANDS = 48
 
 
-def window_temperatures(temperature, index, window_size, n):
+def window_temperatures(temperature: ArrayLike, index: ArrayLike, window_size: int,
+                        n: int) -> FloatArray:
     """Return the mean temperature (degC) of each window ``index`` of ``window_size`` samples.
 
     Raises ValueError unless ``temperature`` is finite, one value per sample (``n``).
@@ -38,7 +43,8 @@ def window_temperatures(temperature, index, window_size, n):
     return means[np.asarray(index, dtype=np.int64)]
 
 
-def bands_of(temps, reference_degc=None):
+def bands_of(temps: ArrayLike,
+             reference_degc: Optional[float] = None) -> tuple[IntArray, int, float]:
     """Return ``(band per window, bands, reference degC)`` for window temperatures."""
     temps = np.asarray(temps, dtype=float)
     lo, hi = float(temps.min()), float(temps.max())
@@ -49,7 +55,8 @@ def bands_of(temps, reference_degc=None):
     return band, bands, ref
 
 
-def temperature_info(theta, post, rep, reference_degc):
+def temperature_info(theta: FloatArray, post: FloatArray, rep: Iterable[int],
+                     reference_degc: float) -> dict[str, Any]:
     """Return the ``info['temperature']`` dict: the slopes and their sd (or 0 if unused)."""
     rep = [int(k) for k in rep]
     on = TEMP_OFFSETS[0] in rep
@@ -78,7 +85,8 @@ def _map_slopes_cov(post, rep, on):
     return np.asarray(post)[np.ix_(at, at)].tolist()
 
 
-def apply_temperature(cal, raw, temperature_degc):
+def apply_temperature(cal: CalibrationMap, raw: ArrayLike,
+                      temperature_degc: ArrayLike) -> FloatArray:
     """Return ``raw`` (N, 3) in g under ``cal`` at each sample's temperature.
 
     A map without a used temperature term (``cal.info['temperature']['used']``) is applied

@@ -37,6 +37,7 @@ import stat
 import sys
 import time
 from pathlib import Path
+from typing import Any, Iterable, Iterator, Optional, Sequence, TextIO, Union
 
 #: Version of the row and summary schema (docs/cohort.md).
 SCHEMA_VERSION = 1
@@ -52,12 +53,18 @@ _COHORT_ARGS = ('jobs', 'summary', 'scheduler', 'force', 'more_bags', 'json', 'p
                 'out', '_run', 'command', 'cohort_item')
 _HASH_BLOCK = 1 << 20
 
+#: A path as the cohort takes it (``str`` or ``pathlib.Path``).
+StrPath = Union[str, 'os.PathLike[str]']
+#: A row (``ROWS/<key>.json``, one of ``cohort.json``'s ``rows``) and a task of one recording.
+Row = dict[str, Any]
+Task = dict[str, Any]
+
 
 class CohortError(ValueError):
     """A cohort that cannot be run (no recording found, a bad option): exit 2."""
 
 
-def add_arguments(parser):
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the cohort options on a ``evaluate``/``calibrate`` parser."""
     parser.add_argument('more_bags', nargs='*', metavar='MORE',
                         help='more recordings, directories, globs or list files: a cohort')
@@ -87,7 +94,7 @@ def _positive_int(text):
     return value
 
 
-def wanted(args):
+def wanted(args: argparse.Namespace) -> bool:
     """Return whether ``args`` ask for a cohort rather than one recording."""
     if getattr(args, 'cohort_item', False):
         return False
@@ -116,12 +123,12 @@ def _is_collection(item):
     return glob.has_magic(str(item))
 
 
-def is_recording_dir(path):
+def is_recording_dir(path: StrPath) -> bool:
     """Return whether a directory is one recording (a rosbag2 bag: it has metadata.yaml)."""
     return (Path(path) / 'metadata.yaml').is_file()
 
 
-def expand(items):
+def expand(items: Sequence[StrPath]) -> list[str]:
     """Return the recordings named by ``items`` (paths, directories, globs, list files).
 
     A directory that is a bag is one recording; any other directory is scanned (recursively)
@@ -139,14 +146,13 @@ def expand(items):
     out = []
     for item in items:
         out.extend(_expand_one(str(item)))
-    seen = set()
-    unique = [p for p in out if not (p in seen or seen.add(p))]
+    unique = list(dict.fromkeys(out))   # the first of each, in order
     if not unique:
         raise CohortError(f'no recording found in {", ".join(map(str, items))}')
     return unique
 
 
-def _expand_one(item):
+def _expand_one(item: str) -> list[str]:
     listing = _list_path(item)
     if listing is not None:
         if not listing.is_file():
@@ -158,7 +164,7 @@ def _expand_one(item):
     if path.is_file():
         return [str(path)]
     if glob.has_magic(item):
-        found = []
+        found: list[str] = []
         for hit in sorted(glob.glob(item)):
             hit_path = Path(hit)
             found.extend([hit] if hit_path.is_file() or is_recording_dir(hit_path)
@@ -202,7 +208,7 @@ def _read_list(path):
     return out
 
 
-def content_hash(path):
+def content_hash(path: StrPath) -> str:
     """Return the SHA-256 (hex) of a recording's content: a file's bytes, or a folder's files.
 
     A folder hashes each file's relative path and bytes in sorted order, so renaming or
@@ -233,7 +239,7 @@ def _hash_file(digest, path):
             digest.update(block)
 
 
-def settings_of(args):
+def settings_of(args: argparse.Namespace) -> dict[str, Any]:
     """Return the settings that decide a row's result (every option but the cohort's own)."""
     out = {}
     for key, value in sorted(vars(args).items()):
@@ -243,7 +249,7 @@ def settings_of(args):
     return out
 
 
-def command_settings(command, argv=()):
+def command_settings(command: str, argv: Sequence[str] = ()) -> dict[str, Any]:
     """Return the settings of ``command`` run with ``argv`` (its defaults without).
 
     What ``accel-selfcal COMMAND DIR ARGV...`` would use for each recording; for callers
@@ -256,7 +262,7 @@ def command_settings(command, argv=()):
     return settings_of(parser.parse_args(['-'] + list(argv)))
 
 
-def settings_hash(command, settings):
+def settings_hash(command: str, settings: dict[str, Any]) -> str:
     """Return a short hash of the command, the settings and the package version."""
     from accel_selfcal import __version__
     text = json.dumps({'command': command, 'settings': settings, 'version': __version__,
@@ -265,7 +271,7 @@ def settings_hash(command, settings):
 
 
 # -- one recording (runs in a worker process) --------------------------------------------
-def run_one(task):
+def run_one(task: Task) -> Row:
     """Run one recording through the command's own code path; return its row (a dict).
 
     ``task`` is ``{'command', 'path', 'settings', 'content_sha256', 'key'}``. Never raises:
@@ -336,7 +342,7 @@ def _name(path):
 
 def _figures(command, result):
     """Return the row's flat figures taken from the one-recording JSON."""
-    out = {'samples': None, 'duration_s': None, 'errors_g': {}}
+    out: dict[str, Any] = {'samples': None, 'duration_s': None, 'errors_g': {}}
     if not result:
         return out
     out['samples'] = result.get('samples')
@@ -404,8 +410,10 @@ class Cohort:
         Draw a bar on standard error (None: when it is a terminal).
     """
 
-    def __init__(self, command, paths, settings, summary_dir, jobs=None, scheduler=None,
-                 force=False, progress=None, stream=None):
+    def __init__(self, command: str, paths: Iterable[StrPath], settings: dict[str, Any],
+                 summary_dir: StrPath, jobs: Optional[int] = None,
+                 scheduler: Optional[str] = None, force: bool = False,
+                 progress: Optional[bool] = None, stream: Optional[TextIO] = None) -> None:
         if command not in ('evaluate', 'calibrate'):
             raise CohortError(f'no cohort run for {command!r}')
         self.command = command
@@ -425,12 +433,13 @@ class Cohort:
         self.rejected = 0
 
     # -- tasks and rows ---------------------------------------------------------------------
-    def tasks(self):
+    def tasks(self) -> tuple[dict[int, Row], list[tuple[int, Task]]]:
         """Return ``(rows known without computing, tasks to compute)`` in input order.
 
         A recording that cannot be hashed (missing, unreadable) gets its failed row here.
         """
-        known, todo = {}, []
+        known: dict[int, Row] = {}
+        todo: list[tuple[int, Task]] = []
         for index, path in enumerate(self.paths):
             try:
                 digest = content_hash(path)
@@ -486,7 +495,7 @@ class Cohort:
                       json.dumps(stored, allow_nan=False, sort_keys=True))
 
     # -- running ---------------------------------------------------------------------------
-    def run(self):
+    def run(self) -> dict[str, Any]:
         """Compute what is missing, write the summary, and return it (a dict)."""
         from accel_selfcal.progress import Progress
 
@@ -556,10 +565,10 @@ class Cohort:
             client.close()
 
     # -- the summary -----------------------------------------------------------------------
-    def summarise(self, rows, wall_s):
+    def summarise(self, rows: list[Row], wall_s: float) -> dict[str, Any]:
         """Return the summary object (``cohort.json``) of the rows."""
         ok = [r for r in rows if r['status'] == 'ok']
-        methods = {}
+        methods: dict[str, list[Optional[float]]] = {}
         for row in ok:
             for method, value in (row.get('errors_g') or {}).items():
                 methods.setdefault(method, []).append(value)
@@ -582,7 +591,7 @@ class Cohort:
             'rows': rows,
         }
 
-    def write_summary(self, summary):
+    def write_summary(self, summary: dict[str, Any]) -> None:
         """Write summary.txt, cohort.json and errors.png into the summary folder."""
         self.summary_dir.mkdir(parents=True, exist_ok=True)
         _atomic_write(self.summary_dir / 'summary.txt', format_table(summary))
@@ -592,7 +601,7 @@ class Cohort:
         plot_cohort(summary, self.summary_dir / 'errors.png')
 
 
-def local_cluster(workers=2):
+def local_cluster(workers: int = 2) -> Any:
     """Return a Dask LocalCluster of ``workers`` processes that listens on loopback only.
 
     One thread per worker (a recording's run redirects that process's standard output),
@@ -620,7 +629,8 @@ def _dead_worker_row(task, reason):
 
 
 # -- isolated local workers ---------------------------------------------------------------
-def compute_isolated(todo, jobs):
+def compute_isolated(todo: Sequence[tuple[int, Task]],
+                     jobs: int) -> Iterator[tuple[int, Row]]:
     """Yield ``(index, row)`` for ``todo`` from ``jobs`` worker processes, one task each.
 
     A worker that dies (a signal, ``os._exit``) fails only the task it held, with the
@@ -629,15 +639,18 @@ def compute_isolated(todo, jobs):
     stops them), and are killed when the parent dies or this generator is closed.
     """
     import multiprocessing
-    from multiprocessing.connection import wait
+    from multiprocessing.connection import Connection, wait
+    from multiprocessing.context import BaseContext
+    from multiprocessing.process import BaseProcess
 
+    mp: BaseContext
     try:
         mp = multiprocessing.get_context('fork')
     except ValueError:   # no fork (not POSIX): each worker starts its own interpreter
         mp = multiprocessing.get_context('spawn')
     pending = list(reversed(todo))
-    busy = {}      # connection -> (process, index, task)
-    idle = []      # (process, connection)
+    busy: dict[Connection, tuple[BaseProcess, int, Task]] = {}   # -> (process, index, task)
+    idle: list[tuple[BaseProcess, Connection]] = []              # (process, connection)
     try:
         while pending or busy:
             while pending and len(busy) < max(1, int(jobs)):
@@ -762,7 +775,7 @@ def _finite_or_none(value):
                              and math.isfinite(value))
 
 
-def valid_row(row, key, command):
+def valid_row(row: object, key: str, command: str) -> bool:
     """Return whether ``row`` is a well-formed row of ``key`` (a cached row is checked).
 
     Every field the summary and the table read has its type: ``status`` ok or failed,
@@ -848,7 +861,7 @@ def _atomic_write(path, text):
     write_text_atomic(path, text)
 
 
-def default_jobs():
+def default_jobs() -> int:
     """Return the cores this process may use."""
     try:
         return max(1, len(os.sched_getaffinity(0)))
@@ -856,7 +869,7 @@ def default_jobs():
         return max(1, os.cpu_count() or 1)
 
 
-def format_table(summary):
+def format_table(summary: dict[str, Any]) -> str:
     """Return the readable table: one line per recording, then the per-method figures."""
     methods = list(summary['methods'])
     head = ['recording', 'status', 'samples', 'hours'] + methods
@@ -897,7 +910,7 @@ def _g(value):
 
 
 # -- the command line ---------------------------------------------------------------------
-def run_cli(command, args):
+def run_cli(command: str, args: argparse.Namespace) -> int:
     """Run ``evaluate``/``calibrate`` as a cohort from parsed arguments; return the exit code.
 
     Prints the table (or, with ``--json``, the summary object) on standard output and

@@ -12,7 +12,13 @@ object (:meth:`accel_selfcal.cohort.Cohort.summarise`, the ``cohort.json`` schem
    after calibration over the methods: no method did better on that recording), with
    what the error was measured against and any method that could not run on it.
 """
+import os
+from typing import TYPE_CHECKING, Any, Union
+
 import numpy as np
+
+if TYPE_CHECKING:   # (matplotlib is imported when a figure is drawn)
+    from matplotlib.figure import Figure
 
 #: Methods whose error is the recording's before calibration.
 BEFORE = ('nominal', 'factory')
@@ -21,7 +27,7 @@ WORST_ROWS = 8
 _REASON_CHARS = 70
 
 
-def plot_cohort(summary, path):
+def plot_cohort(summary: dict[str, Any], path: Union[str, 'os.PathLike[str]']) -> str:
     """Draw the cohort figure into a PNG.
 
     Parameters
@@ -43,13 +49,15 @@ def plot_cohort(summary, path):
     return str(path)
 
 
-def errors_by_model(summary):
+def errors_by_model(
+        summary: dict[str, Any]) -> tuple[dict[str, list[float]], dict[str, list[float]]]:
     """Return ``(before, after)``: ``{method: [error per ok recording (g)]}`` each.
 
     Only finite positive errors are kept (a log axis cannot show 0; a recording whose
     error is exactly 0 is counted in :func:`worst_recordings`' table all the same).
     """
-    before, after = {}, {}
+    before: dict[str, list[float]] = {}
+    after: dict[str, list[float]] = {}
     for row in summary.get('rows') or ():
         if row.get('status') != 'ok':
             continue
@@ -62,7 +70,8 @@ def errors_by_model(summary):
     return before, after
 
 
-def worst_recordings(summary, rows=WORST_ROWS):
+def worst_recordings(summary: dict[str, Any],
+                     rows: int = WORST_ROWS) -> list[tuple[str, str, str, str]]:
     """Return ``[(recording, status, error text, reason), ...]``, worst first.
 
     The failed recordings first (their error kind and message), then the ok ones by their
@@ -93,7 +102,7 @@ def worst_recordings(summary, rows=WORST_ROWS):
             for n, s, e, r in out[:rows]]
 
 
-def cohort_figure(summary):
+def cohort_figure(summary: dict[str, Any]) -> 'Figure':
     """Return the cohort's matplotlib Figure (two axes: distribution, table; not saved)."""
     import matplotlib
     matplotlib.use('Agg', force=True)

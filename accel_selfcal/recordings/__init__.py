@@ -17,11 +17,14 @@ exit 2 with a one-line reason). Where the input carries a temperature (device fi
 CSV or Parquet ``temperature`` column) ``Recording.temperature`` holds it per sample in
 degC. Times must increase strictly; shared checks in :mod:`~accel_selfcal.recordings.common`.
 """
+import argparse
 import pathlib
+from typing import Any, Optional
 
+from accel_selfcal.core.types import Recording
 from accel_selfcal.core.units import INPUT_UNITS
-from accel_selfcal.recordings.common import (PLAUSIBLE_RATE_HZ, RecordingError, TIME_UNITS,
-                                             TYPICAL_RATE_HZ)
+from accel_selfcal.recordings.common import (PLAUSIBLE_RATE_HZ, RecordingError, StrPath,
+                                             TIME_UNITS, TYPICAL_RATE_HZ)
 from accel_selfcal.recordings.compression import COMPRESSIONS, NOT_READ
 from accel_selfcal.recordings.csvfile import load_csv
 from accel_selfcal.recordings.devices import DEVICE_SUFFIXES, load_device
@@ -38,7 +41,7 @@ TEXT_SUFFIXES = ('.csv', '.txt', '.tsv')
 SUFFIXES = TEXT_SUFFIXES + ('.npy', '.npz', '.parquet') + DEVICE_SUFFIXES
 
 
-def add_input_arguments(parser):
+def add_input_arguments(parser: argparse.ArgumentParser) -> None:
     """Register ``--units`` and ``--columns`` (used for CSV and NumPy inputs)."""
     parser.add_argument('--units', choices=INPUT_UNITS, default=None,
                         help='unit of the acceleration in a CSV or NumPy input (default: '
@@ -53,7 +56,7 @@ def add_input_arguments(parser):
                              'times)')
 
 
-def input_kind(path):
+def input_kind(path: StrPath) -> str:
     """Return the loader of ``path``: csv, npy, npz, parquet, device, not-read or bag.
 
     A compressed text file (``walk.csv.xz``) is ``csv``; ``not-read`` a text file in a
@@ -75,7 +78,7 @@ def input_kind(path):
     return 'bag'
 
 
-def read_input(path, args=None, progress=None):
+def read_input(path: StrPath, args: Any = None, progress: Optional[bool] = None) -> Recording:
     """Return the Recording at ``path`` (see the module's docstring for the formats).
 
     ``args`` may carry ``units``, ``columns`` and ``time_unit`` (:func:`add_input_arguments`).

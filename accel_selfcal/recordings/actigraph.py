@@ -6,16 +6,19 @@ wrong rate are an error, not a silent shift.
 """
 import csv
 import re
+from pathlib import Path
+from typing import Any, Optional, Sequence
 
 import numpy as np
 
+from accel_selfcal.core.arrays import IntArray
 from accel_selfcal.recordings.common import RecordingError
 from accel_selfcal.recordings.compression import compression_of
 from accel_selfcal.recordings.csvrows import rows
 from accel_selfcal.recordings.datetimes import _datetimes_ns
 
 
-def clock(path, lines):
+def clock(path: Path, lines: Sequence[str]) -> Optional[dict[str, Any]]:
     """Return the clock an ActiLife raw-data CSV's preamble gives, or None for other files.
 
     ActiLife writes ten lines above the header: the first names the software, the date
@@ -41,7 +44,7 @@ def clock(path, lines):
     missing = [what for what, m in (('the rate (at N Hz)', rate), ('the date format', fmt),
                                     ('Start Time', start_time), ('Start Date', start_date))
                if m is None]
-    if missing:
+    if rate is None or fmt is None or start_time is None or start_date is None:   # missing
         raise RecordingError(f'{path}: an ActiGraph preamble without {", ".join(missing)}')
     rate_hz = float(rate.group(1))
     if not rate_hz > 0:
@@ -84,7 +87,8 @@ def _actigraph_time(text, fmt):
     return None if bad is not None else int(out[0])
 
 
-def row_times(path, clock, n, line_no, delim, enc, col):
+def row_times(path: Path, clock: dict[str, Any], n: int, line_no: int, delim: str, enc: str,
+              col: Optional[int]) -> IntArray:
     """Return the times of ``n`` ActiLife rows: the preamble's start plus k / rate.
 
     ActiLife writes the rows contiguously from its start; a ``Timestamp`` column (``col``)

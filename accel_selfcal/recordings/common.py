@@ -6,12 +6,17 @@ the unit said (a body at rest reads 1 g or 9.81 m/s^2), and the result is the pa
 :class:`~accel_selfcal.core.types.Recording` (with ``temperature`` in degC where the input
 carries one).
 """
+import os
 import re
+from typing import Iterable, Optional, Union
 
 import numpy as np
 
 from accel_selfcal.core.types import Recording
 from accel_selfcal.core.units import INPUT_UNITS
+
+#: A path as the readers take it (``str`` or ``pathlib.Path``).
+StrPath = Union[str, 'os.PathLike[str]']
 
 #: A median sample rate outside this (Hz) means the time unit was misread.
 PLAUSIBLE_RATE_HZ = (0.5, 100_000.0)
@@ -82,7 +87,7 @@ def _split_unit(name):
 
 def _axis_triples(names):
     """Yield ``(stem, (x, y, z) names, unit)`` for every x/y/z acceleration triple."""
-    parsed = {}
+    parsed: dict[tuple[str, Optional[str]], dict[str, str]] = {}
     for name in names:
         base, unit = _split_unit(name)
         m = re.match(r'^(.*?)[_ .\-]?([xyz])$', base)
@@ -246,7 +251,7 @@ _TEMPERATURE = re.compile(r'^(temp|temperature)(?:[\s_]*[\[(]?\s*(c|degc|deg_c|d
                           r'celsius)\s*[\])]?)?$')
 
 
-def temperature_column(names):
+def temperature_column(names: Iterable[str]) -> Optional[str]:
     """Return the one name among ``names`` that is a temperature in degC, or None.
 
     ``temperature``, ``temp``, ``temperature_c``, ``temp [degC]``, ``Temperature (°C)``;

@@ -10,6 +10,8 @@ import gzip
 import io
 import lzma
 import zlib
+from pathlib import Path
+from typing import Optional, TextIO, Union
 
 from accel_selfcal.recordings.common import RecordingError
 
@@ -17,9 +19,11 @@ from accel_selfcal.recordings.common import RecordingError
 COMPRESSIONS = {'.gz': 'gzip', '.xz': 'xz', '.bz2': 'bzip2', '.zst': 'zstd'}
 #: Archive or compression suffixes that are not read, named in the error.
 NOT_READ = {'.zip': 'zip', '.7z': '7-Zip', '.lz4': 'lz4'}
+#: What :func:`open_binary` returns: a file, or a decompressor reading one.
+BinaryStream = Union[io.BufferedReader, gzip.GzipFile, lzma.LZMAFile, bz2.BZ2File]
 
 
-def _zstd_errors():
+def _zstd_errors() -> tuple[type[Exception], ...]:
     try:
         import zstandard
     except ImportError:
@@ -31,12 +35,12 @@ def _zstd_errors():
 STREAM_ERRORS = (OSError, EOFError, zlib.error, lzma.LZMAError) + _zstd_errors()
 
 
-def compression_of(path):
+def compression_of(path: Path) -> Optional[str]:
     """Return the compression of ``path`` by its suffix (``'gzip'``...) or None."""
     return COMPRESSIONS.get(path.suffix.lower())
 
 
-def open_binary(path):
+def open_binary(path: Path) -> BinaryStream:
     """Open ``path`` for reading bytes, through its decompressor if its suffix names one."""
     kind = compression_of(path)
     if kind is None:
@@ -56,14 +60,14 @@ def open_binary(path):
                                                                         closefd=True))
 
 
-def open_text(path, enc):
+def open_text(path: Path, enc: str) -> TextIO:
     """Open ``path`` as text in ``enc`` (rows as the csv module wants them)."""
     if compression_of(path) is None:
         return path.open(encoding=enc, newline='')
     return io.TextIOWrapper(open_binary(path), encoding=enc, newline='')
 
 
-def check_stream(path):
+def check_stream(path: Path) -> None:
     """Raise RecordingError when the compressed stream at ``path`` is damaged."""
     try:
         with open_binary(path) as handle:

@@ -34,14 +34,16 @@ import csv
 import pathlib
 import re
 import warnings
+from typing import Any, Optional
 
 import numpy as np
 
+from accel_selfcal.core.types import Recording
 from accel_selfcal.core.units import INPUT_UNITS
 from accel_selfcal.recordings import actigraph
-from accel_selfcal.recordings.common import (RecordingError, TIME_UNITS, _pick_columns,
-                                             _recording, _resolve_units, _time_scale,
-                                             temperature_column)
+from accel_selfcal.recordings.common import (RecordingError, StrPath, TIME_UNITS,
+                                             _pick_columns, _recording, _resolve_units,
+                                             _time_scale, temperature_column)
 from accel_selfcal.recordings.compression import (STREAM_ERRORS, check_stream,
                                                   compression_of, open_binary, open_text)
 from accel_selfcal.recordings.csvrows import rows, split, too_long
@@ -62,7 +64,8 @@ _HEADER_SEARCH_LINES = 60
 _DATA_SEARCH_LINES = 1000
 
 
-def load_csv(path, units=None, columns=None, time_unit=None, progress=None):
+def load_csv(path: StrPath, units: Optional[str] = None, columns: Optional[str] = None,
+             time_unit: Optional[str] = None, progress: Optional[bool] = None) -> Recording:
     """Return the Recording of a CSV file (see the module's docstring for the format).
 
     The header is the first line (of the first ``_HEADER_SEARCH_LINES``, past blank lines,
@@ -262,10 +265,11 @@ def _arrow_body(path, enc, line_no, delim, decimal_comma, num_idx, time_col, lab
         cap = None if lines < 16 else int((size - start) / (_SHORTER * len(sample) / lines))
     else:
         cap = None
-    parts = {'data': _Growing((3 if numeric_time else len(num_idx),), capacity=cap),
-             'time': _Growing((), np.float64 if numeric_time else np.int64,
-                              capacity=cap if (numeric_time or time_col is not None) else 0),
-             'label': [], 'temp': _Growing((), capacity=cap if temp_col is not None else 0)}
+    parts: dict[str, Any] = {
+        'data': _Growing((3 if numeric_time else len(num_idx),), capacity=cap),
+        'time': _Growing((), np.float64 if numeric_time else np.int64,
+                         capacity=cap if (numeric_time or time_col is not None) else 0),
+        'label': [], 'temp': _Growing((), capacity=cap if temp_col is not None else 0)}
     try:
         with Progress(size, f'reading {path.name}', enabled=progress, unit='B') as bar, \
                 contextlib.ExitStack() as stack:
@@ -273,10 +277,10 @@ def _arrow_body(path, enc, line_no, delim, decimal_comma, num_idx, time_col, lab
                 source = stack.enter_context(pa.OSFile(str(path)))
                 source.seek(start)
             else:   # through Python's decompressor, the bar advanced as it reads the disk
-                raw = stack.enter_context(open_binary(path))
+                stream = stack.enter_context(open_binary(path))
                 for _ in range(line_no + 1):
-                    raw.readline()
-                source = _Counted(raw, bar)
+                    stream.readline()
+                source = _Counted(stream, bar)
             reader = pacsv.open_csv(source, read_options=read_opts, parse_options=parse_opts,
                                     convert_options=conv_opts,
                                     memory_pool=pa.system_memory_pool())
@@ -592,7 +596,7 @@ def _find_header(path, lines, columns, clock=None):
         return line_no, delim, names, t_name, axes, unit
     if not seen:
         raise RecordingError(f'{path}: empty file (need a header row and samples)')
-    raise first_error
+    raise first_error  # type: ignore[misc]  # (seen: a line was tried, and it failed)
 
 
 def _positions(columns):
@@ -612,7 +616,7 @@ def _positions(columns):
 class _FieldNames(list):
     """The column names of a file without a header (``field 1``...) and its first data line."""
 
-    first_line = None
+    first_line: Optional[int] = None
 
 
 #: Rows, the first data row included, that must have the shape of a sample before the data

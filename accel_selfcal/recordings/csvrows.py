@@ -5,19 +5,21 @@ with ``_csv.Error``; here that is a :class:`RecordingError` naming the line (a r
 cells are numbers and short labels: such a field is not one of its rows; issue 26 item 7).
 """
 import csv
+from pathlib import Path
+from typing import Iterator
 
-from accel_selfcal.recordings.common import RecordingError
+from accel_selfcal.recordings.common import RecordingError, StrPath
 from accel_selfcal.recordings.compression import open_text
 
 
-def too_long(path, where=''):
+def too_long(path: StrPath, where: str = '') -> RecordingError:
     """Return the RecordingError of a field over the csv module's limit."""
     return RecordingError(f'{path}: {where}a field longer than {csv.field_size_limit()} '
                           'characters: not a row of a recording (cells are numbers or short '
                           'labels)')
 
 
-def rows(path, start, delim, enc):
+def rows(path: Path, start: int, delim: str, enc: str) -> Iterator[tuple[int, list[str]]]:
     """Yield ``(line number, fields)`` of the data rows after line ``start`` (no comments)."""
     with open_text(path, enc) as handle:
         reader = csv.reader(handle, delimiter=delim)
@@ -39,6 +41,6 @@ def rows(path, start, delim, enc):
             yield row_no, row
 
 
-def split(text, delim):
+def split(text: str, delim: str) -> list[str]:
     """Return the stripped fields of one line (``csv.Error`` past the field limit)."""
     return [f.strip() for f in next(csv.reader([text], delimiter=delim))]

@@ -59,7 +59,7 @@ def _datetimes_ns(cells):
             return fast, None, None
         # a cell the one-pass parse does not take: the row-by-row pass says which
     out = np.empty(n, dtype=np.int64)
-    hours = {}
+    hours: dict[tuple[str, str], int] = {}
     zoned = first is not None and first.group(4) is not None
     for i, cell in enumerate(cells.tolist()):
         m = _DATETIME.match(_text(cell))

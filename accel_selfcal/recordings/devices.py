@@ -19,17 +19,20 @@ device file is refused with that fix.
 """
 import datetime
 import pathlib
+from typing import Any, Optional
 
 import numpy as np
 
-from accel_selfcal.recordings.common import RecordingError, TIME_UNITS, _recording
+from accel_selfcal.core.types import Recording
+from accel_selfcal.recordings.common import RecordingError, StrPath, TIME_UNITS, _recording
 
 #: Device file suffixes -> the format's name.
 DEVICES = {'.cwa': 'Axivity CWA', '.gt3x': 'ActiGraph GT3X', '.bin': 'GENEActiv BIN'}
 DEVICE_SUFFIXES = tuple(DEVICES)
 
 
-def load_device(path, units=None, progress=None):
+def load_device(path: StrPath, units: Optional[str] = None,
+                progress: Optional[bool] = None) -> Recording:
     """Return the Recording of a device file (acceleration in g, temperature in degC)."""
     path = pathlib.Path(path)
     name = DEVICES.get(path.suffix.lower(), 'device')
@@ -105,17 +108,20 @@ def _temperature(data, t_ns):
 def _describe(data, name, t_ns, has_temperature):
     """Return what the file says about itself, in a form the JSON can carry."""
     meta = data.get('metadata') or {}
-    flat = {}
+    flat: dict[str, Any] = {}
     for section in meta.values():
         if isinstance(section, dict):
             for key, value in section.items():
                 flat.setdefault(str(key).lower(), value)
-    out = {'format': name, 'reader': 'actfast', 'model': None, 'serial': None,
-           'configured_rate_hz': None, 'range_g': None, 'calibration': None,
-           'temperature': bool(has_temperature),
-           'start': _iso(int(t_ns[0])) if t_ns.size else None,
-           'end': _iso(int(t_ns[-1])) if t_ns.size else None}
-    info = meta.get('info') if isinstance(meta.get('info'), dict) else {}
+    out: dict[str, Any] = {
+        'format': name, 'reader': 'actfast', 'model': None, 'serial': None,
+        'configured_rate_hz': None, 'range_g': None, 'calibration': None,
+        'temperature': bool(has_temperature),
+        'start': _iso(int(t_ns[0])) if t_ns.size else None,
+        'end': _iso(int(t_ns[-1])) if t_ns.size else None}
+    info = meta.get('info')
+    if not isinstance(info, dict):
+        info = {}
     if name == 'Axivity CWA':
         out.update(model=flat.get('hardware_type'), serial=flat.get('device_id'),
                    configured_rate_hz=_number(flat.get('sample_rate_hz')),

@@ -7,13 +7,15 @@ issue 26 item 9); a ``.npy`` is then memory-mapped, not read whole.
 import pathlib
 import tokenize
 import zipfile
+from typing import Optional
 
 import numpy as np
 
+from accel_selfcal.core.types import Recording
 from accel_selfcal.core.units import INPUT_UNITS
-from accel_selfcal.recordings.common import (RecordingError, TIME_UNITS, _UNIT_OF_SCALE,
-                                             _pick_columns, _recording, _resolve_units,
-                                             _time_scale)
+from accel_selfcal.recordings.common import (RecordingError, StrPath, TIME_UNITS,
+                                             _UNIT_OF_SCALE, _pick_columns, _recording,
+                                             _resolve_units, _time_scale)
 
 #: What ``np.load`` raises on a file that is not what its suffix says (a bad zip: npz; a
 #: header dict cut short is a tokenize.TokenError from numpy's header filter).
@@ -21,7 +23,8 @@ _NUMPY_LOAD_ERRORS = (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyErro
                       SyntaxError, tokenize.TokenError)
 
 
-def load_npy(path, units=None, time_unit=None):
+def load_npy(path: StrPath, units: Optional[str] = None,
+             time_unit: Optional[str] = None) -> Recording:
     """Return the Recording of an (N, 4) ``[t, x, y, z]`` ``.npy`` array (unit given)."""
     path = pathlib.Path(path)
     try:
@@ -51,7 +54,8 @@ def load_npy(path, units=None, time_unit=None):
                       explicit=named)
 
 
-def load_npz(path, units=None, columns=None, time_unit=None):
+def load_npz(path: StrPath, units: Optional[str] = None, columns: Optional[str] = None,
+             time_unit: Optional[str] = None) -> Recording:
     """Return the Recording of a ``.npz`` file (arrays named like CSV columns)."""
     path = pathlib.Path(path)
     try:

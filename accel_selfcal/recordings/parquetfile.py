@@ -6,15 +6,18 @@ its name, ``--time-unit``, else seconds) or an Arrow timestamp. A ``label`` and 
 ``calibrate --apply OUT.parquet`` writes (:mod:`accel_selfcal.signal_out`).
 """
 import pathlib
+from typing import Any, Optional
 
 import numpy as np
 
-from accel_selfcal.recordings.common import (RecordingError, TIME_UNITS, _pick_columns,
-                                             _recording, _resolve_units, _time_scale,
-                                             temperature_column)
+from accel_selfcal.core.types import Recording
+from accel_selfcal.recordings.common import (RecordingError, StrPath, TIME_UNITS,
+                                             _pick_columns, _recording, _resolve_units,
+                                             _time_scale, temperature_column)
 
 
-def load_parquet(path, units=None, columns=None, time_unit=None):
+def load_parquet(path: StrPath, units: Optional[str] = None, columns: Optional[str] = None,
+                 time_unit: Optional[str] = None) -> Recording:
     """Return the Recording of a Parquet file."""
     path = pathlib.Path(path)
     try:
@@ -53,7 +56,7 @@ def load_parquet(path, units=None, columns=None, time_unit=None):
     # row group by row group into an array made once: no whole table beside the array
     # (one thread: on a shared machine Arrow's threads made the read 2x slower)
     xyz = np.empty((n, 3))
-    parts = {name: [] for name in (t_name, *wanted[4:])}
+    parts: dict[str, list[Any]] = {name: [] for name in (t_name, *wanted[4:])}
     lo = 0
     try:
         for i in range(handle.num_row_groups):

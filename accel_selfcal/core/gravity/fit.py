@@ -6,7 +6,7 @@ from typing import Any, Optional, Union
 
 import numpy as np
 
-from accel_selfcal.core.arrays import ArrayLike, BoolArray, FloatArray
+from accel_selfcal.core.arrays import ArrayLike, FloatArray
 from accel_selfcal.core.calibration import CalibrationMap
 from accel_selfcal.core.errors import InsufficientDataError
 from accel_selfcal.core.gravity.bins import BinSet
@@ -263,7 +263,7 @@ def _member(rep, free):
 
 
 def consider_covariance(info: FloatArray, prior_std: FloatArray, scale: float,
-                        fitted: Union[BoolArray, ArrayLike]) -> FloatArray:
+                        fitted: ArrayLike) -> FloatArray:
     """Return the posterior covariance when only ``fitted`` (a mask) of the values were fitted.
 
     The others (a gain outside the chosen model) stay at their prior's mean and keep its

@@ -452,8 +452,8 @@ def test_flatten_dots_nested_keys():
 
 
 def _config(**kw):
-    return PipelineConfig(**dict(dict(window_size=40, threshold=0.6, warmup_windows=10,
-                                          gravity_warmup_windows=4), **kw))
+    base = dict(window_size=40, threshold=0.6, warmup_windows=10, gravity_warmup_windows=4)
+    return PipelineConfig(**dict(base, **kw))
 
 
 def test_calibration_values_in_order_and_from_their_sources():

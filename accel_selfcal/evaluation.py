@@ -376,28 +376,58 @@ def _streaming(recording, raw, keep, window_size, threshold, progress, posterior
             raise InsufficientDataError("the bag's /accel/calibrated has non-finite values")
         g = _to_g(g)
         active = None if recording.active is None else np.asarray(recording.active)[keep]
-        sd = _stream(recording, raw, window_size, threshold)[3] if posterior else None
+        sd = _stream(recording, raw, window_size, threshold, keep=keep)[3] if posterior \
+            else None
         return recording.meta.get('final_calibration'), g, active, sd
-    pipeline, out, active, sd = _stream(recording, raw, window_size, threshold, progress)
+    pipeline, out, active, sd = _stream(recording, raw, window_size, threshold, progress,
+                                        keep=keep)
     return pipeline.calibration, out, active, sd
 
 
-def _stream(recording, raw, window_size, threshold, progress=None):
-    """Run the core pipeline over ``raw``; return ``(pipeline, g, active, sd per sample)``."""
+def _stream(recording, raw, window_size, threshold, progress=None, keep=None):
+    """Run the core pipeline over ``raw``; return ``(pipeline, g, active, sd per sample)``.
+
+    A bag's ``/accel/temperature`` messages are given to the pipeline where the replay
+    gives them to the calibrator node (:func:`temperature_steps`), so the two agree.
+    """
     from accel_selfcal.core.pipeline import StreamingPipeline
     config = _with_settings(pipeline_config(recording), window_size, threshold)
     pipeline = StreamingPipeline(config, gravity_prior_of(recording))
     out = np.empty((raw.shape[0], 3))
     active = np.empty(raw.shape[0], dtype=bool)
     sd = np.empty(raw.shape[0])
+    steps = temperature_steps(recording, keep)
     for start in range(0, raw.shape[0], _STREAM_BLOCK):
-        block = raw[start:start + _STREAM_BLOCK]
-        stop = start + block.shape[0]
-        sd[start:stop] = np.sqrt(max(float(np.trace(pipeline.output_covariance())), 0.0))
-        out[start:stop], active[start:stop] = pipeline.process(block)
+        end = min(start + _STREAM_BLOCK, raw.shape[0])
+        sd[start:end] = np.sqrt(max(float(np.trace(pipeline.output_covariance())), 0.0))
+        lo = start
+        while lo < end:
+            while steps and steps[0][0] <= lo:
+                pipeline.set_temperature(steps.pop(0)[1])
+            hi = min(end, steps[0][0]) if steps else end
+            out[lo:hi], active[lo:hi] = pipeline.process(raw[lo:hi])
+            lo = hi
         if progress is not None:
-            progress.update(block.shape[0])
+            progress.update(end - start)
     return pipeline, out, active, sd
+
+
+def temperature_steps(recording, keep=None):
+    """Return ``[(sample, degC)]``: where a bag's temperature messages reach the pipeline.
+
+    A message at bag time T applies from the first raw sample after T in bag order, as
+    the replay publishes it (:mod:`accel_selfcal.ros.replayer`); ``sample`` counts the
+    samples ``keep`` keeps. [] when the recording has no ``temperature_messages``
+    (``read_recording`` of a bag with ``/accel/temperature``).
+    """
+    msgs = (recording.meta or {}).get('temperature_messages')
+    if not msgs or msgs.get('sample_index') is None:
+        return []
+    index = np.asarray(msgs['sample_index'], dtype=np.int64)
+    kept = np.ones(len(recording), dtype=bool) if keep is None else np.asarray(keep, bool)
+    before = np.concatenate([[0], np.cumsum(kept)])   # kept samples before each index
+    pos = before[np.clip(index, 0, kept.shape[0])]
+    return list(zip(pos.tolist(), np.asarray(msgs['degc'], dtype=float).tolist()))
 
 
 def _floor(recording, keep):

@@ -133,7 +133,9 @@ def test_offered_qos_and_metadata_records(full_bag):
     with AnyReader([path], default_typestore=TS) as reader:
         qos = {c.topic: c.ext.offered_qos_profiles[0] for c in reader.connections}
     assert qos[schema.FACTORY_TOPIC].durability.name == 'TRANSIENT_LOCAL'
-    assert qos[schema.RAW_TOPIC].reliability.name == 'BEST_EFFORT'
+    # as the driver offers it since release 2 (interfaces.md): reliable, keep last 10
+    assert qos[schema.RAW_TOPIC].reliability.name == 'RELIABLE'
+    assert qos[schema.RAW_TOPIC].depth == 10
 
 
 def test_numpy_decode_equals_rosbags_on_varied_frame_ids():

@@ -556,7 +556,8 @@ def _find_topics(source, path):
     topics = {'raw': raw_topic}
     for key, name in (('truth', schema.TRUTH_TOPIC), ('label', schema.LABEL_TOPIC),
                       ('factory', schema.FACTORY_TOPIC), ('calibrated', schema.CALIBRATED_TOPIC),
-                      ('active', schema.ACTIVE_TOPIC), ('window', schema.WINDOW_TOPIC)):
+                      ('active', schema.ACTIVE_TOPIC), ('window', schema.WINDOW_TOPIC),
+                      ('temperature', schema.TEMPERATURE_TOPIC)):
         wanted = schema.TOPIC_TYPES[name]
         for topic in (prefix + name, name):
             if source.types.get(topic) == wanted:
@@ -672,9 +673,73 @@ class _BytesCollector:
         return Serialized.from_bytes([self.datas[i] for i in order], stamps[order])
 
 
+class TemperatureData:
+    """A decoded Temperature topic: header stamps, bag times, degC, undecodable count."""
+
+    def __init__(self, t_ns, log_ns, degc, bad):
+        self.t_ns, self.log_ns, self.degc, self.bad = t_ns, log_ns, degc, bad
+
+
+class _TemperatureCollector:
+    """Decode sensor_msgs/Temperature batches with numpy (the rest with rosbags)."""
+
+    def __init__(self):
+        self.parts = []
+
+    def add(self, batch):
+        n = len(batch)
+        t_ns = np.zeros(n, dtype=np.int64)
+        degc = np.zeros(n, dtype=np.float64)
+        ok = np.zeros(n, dtype=bool)
+        for group in batch.groups:
+            idx = group.idx
+            bt, bd, _, bok = schema.decode_temperature_at(group.buf, group.starts, group.size)
+            t_ns[idx], degc[idx], ok[idx] = bt, bd, bok
+            for j in np.flatnonzero(~bok):  # another layout, or malformed: the deserializer
+                try:
+                    msg = typestore().deserialize_cdr(group.row(j), schema.TEMPERATURE_TYPE)
+                except Exception:  # a malformed message is counted, never fatal
+                    continue
+                stamp = msg.header.stamp
+                t_ns[idx[j]] = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+                degc[idx[j]] = float(msg.temperature)
+                ok[idx[j]] = True
+        self.parts.append((batch.stamps, t_ns, degc, ok))
+
+    def result(self):
+        if not self.parts:
+            return TemperatureData(np.zeros(0, np.int64), np.zeros(0, np.int64),
+                                   np.zeros(0), 0)
+        stamps, t_ns, degc, ok = (np.concatenate(p) for p in zip(*self.parts))
+        order = np.argsort(stamps, kind='stable')
+        stamps, t_ns, degc, ok = stamps[order], t_ns[order], degc[order], ok[order]
+        # a value that is not finite is no temperature: counted with the undecodable
+        ok &= np.isfinite(degc)
+        bad = int(ok.size - np.count_nonzero(ok))
+        return TemperatureData(t_ns[ok], stamps[ok], degc[ok], bad)
+
+
+def temperature_at(t_ns, stamps, degc):
+    """Return the temperature at each of ``t_ns`` from messages at ``stamps`` (ns).
+
+    Linear interpolation between the messages (ordered by stamp), the first and last
+    value held before and after them; a long gap between two messages is bridged the
+    same way (the reader reports the longest, ``meta['temperature_messages']
+    ['max_gap_s']``). Offsets from the first sample keep float64 exact to well under a
+    microsecond for any recording length.
+    """
+    t_ns = np.asarray(t_ns, dtype=np.int64)
+    order = np.argsort(stamps, kind='stable')
+    stamps, degc = np.asarray(stamps, np.int64)[order], np.asarray(degc, float)[order]
+    t0 = int(t_ns[0]) if t_ns.size else 0
+    return np.interp((t_ns - t0).astype(np.float64), (stamps - t0).astype(np.float64), degc)
+
+
 def _collector(msgtype):
     if msgtype == schema.IMU_TYPE:
         return _ImuCollector()
+    if msgtype == schema.TEMPERATURE_TYPE:
+        return _TemperatureCollector()
     if msgtype == schema.BOOL_TYPE:
         return _BoolCollector()
     return _BytesCollector()
@@ -844,6 +909,21 @@ def _assemble(path, topics, collected, records, source):
                     pass
             bad += 1
         dropped['factory'] = bad
+    if 'temperature' in topics:
+        data = collected['temperature']
+        dropped['temperature'] = data.bad
+        if data.degc.size and t_ns.size:
+            rec.temperature = temperature_at(t_ns, data.t_ns, data.degc)
+            span = np.sort(data.t_ns)
+            gaps = np.diff(np.concatenate([[min(int(t_ns[0]), int(span[0]))], span,
+                                           [max(int(t_ns[-1]), int(span[-1]))]]))
+            meta['temperature'] = topics['temperature']
+            # where a replay hands each message to the calibrator: before the first raw
+            # message (bag order) later than it (evaluation.temperature_steps)
+            index = np.searchsorted(raw_data.log_ns, data.log_ns, side='right')
+            meta['temperature_messages'] = {
+                't_ns': data.t_ns, 'log_ns': data.log_ns, 'degc': data.degc,
+                'sample_index': index, 'max_gap_s': float(gaps.max()) * 1e-9}
     meta['dropped'] = dropped
     final = records.get(schema.CALIBRATION_RECORD)
     if final is not None:

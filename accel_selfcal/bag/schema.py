@@ -1,5 +1,8 @@
 """Bag topics, message types, offered QoS and the wire layout of sensor_msgs/msg/Imu.
 
+(sensor_msgs/msg/Temperature has the same header, then two float64:
+:func:`decode_temperature_at`.)
+
 The topics are those of ``interfaces.md`` (absolute names, as in evaluation bags). The
 Imu layout is what makes reading fast: an Imu in little-endian CDR is
 
@@ -34,12 +37,15 @@ CALIBRATED_TOPIC = '/accel/calibrated'
 ACTIVE_TOPIC = '/accel/active'
 #: The stamped per-window verdict (interfaces.md): in bags written by replay and record.
 WINDOW_TOPIC = '/accel/activity_window'
+#: The body temperature beside the sensor (degC), where a recording has one (issue 28).
+TEMPERATURE_TOPIC = '/accel/temperature'
 
 IMU_TYPE = 'sensor_msgs/msg/Imu'
 STRING_TYPE = 'std_msgs/msg/String'
 FLOAT64_ARRAY_TYPE = 'std_msgs/msg/Float64MultiArray'
 BOOL_TYPE = 'std_msgs/msg/Bool'
 VECTOR3_STAMPED_TYPE = 'geometry_msgs/msg/Vector3Stamped'
+TEMPERATURE_TYPE = 'sensor_msgs/msg/Temperature'
 
 #: topic -> message type of every topic this package writes.
 TOPIC_TYPES = {
@@ -50,6 +56,7 @@ TOPIC_TYPES = {
     CALIBRATED_TOPIC: IMU_TYPE,
     ACTIVE_TOPIC: BOOL_TYPE,
     WINDOW_TOPIC: VECTOR3_STAMPED_TYPE,
+    TEMPERATURE_TOPIC: TEMPERATURE_TYPE,
 }
 
 DEFAULT_FRAME_ID = 'accel_link'
@@ -82,9 +89,11 @@ def _qos(reliability, durability, depth):
                avoid_ros_namespace_conventions=False)
 
 
-#: Offered QoS written in the bag's metadata (what ``ros2 bag play`` publishes with).
+#: Offered QoS written in the bag's metadata (what ``ros2 bag play`` publishes with):
+#: ``/accel/raw`` as the driver offers it since release 2 (reliable, volatile, keep last
+#: 10; interfaces.md), ``/accel/temperature`` the same.
 OFFERED_QOS = {
-    RAW_TOPIC: _qos(QosReliability.BEST_EFFORT, QosDurability.VOLATILE, 5),
+    RAW_TOPIC: _qos(QosReliability.RELIABLE, QosDurability.VOLATILE, 10),
     TRUTH_TOPIC: _qos(QosReliability.RELIABLE, QosDurability.VOLATILE, 200),
     LABEL_TOPIC: _qos(QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL, 1),
     FACTORY_TOPIC: _qos(QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL, 1),
@@ -92,6 +101,7 @@ OFFERED_QOS = {
     # the per-sample form (write_recording's): one Bool after each calibrated message
     ACTIVE_TOPIC: _qos(QosReliability.RELIABLE, QosDurability.VOLATILE, 200),
     WINDOW_TOPIC: _qos(QosReliability.RELIABLE, QosDurability.VOLATILE, 100),
+    TEMPERATURE_TOPIC: _qos(QosReliability.RELIABLE, QosDurability.VOLATILE, 10),
 }
 #: ``/accel/active`` as the calibrator publishes it by default: on change, latched.
 ACTIVE_ON_CHANGE_QOS = _qos(QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL, 1)
@@ -244,3 +254,44 @@ def decode_imu_at(buf, starts, size):
         xyz[sel] = vals
         ok[sel] = nsec < _NS
     return t_ns, xyz, ok
+
+
+def temperature_message_size(frame_id_length):
+    """Return the size in bytes of a sensor_msgs/Temperature with that frame_id length.
+
+    The header is laid out as an Imu's; then two float64, ``temperature`` and ``variance``.
+    """
+    return imu_payload_offset(frame_id_length) + 16
+
+
+def decode_temperature_at(buf, starts, size):
+    """Decode sensor_msgs/Temperature messages of ``size`` bytes starting at ``starts``.
+
+    Returns ``(t_ns, degc, variance, ok)``: header stamps (int64 ns), the two float64
+    fields, and False where a message is not a little-endian Temperature of that layout
+    (decode those with rosbags' deserializer). rosbags takes about 4.6 us a message, so
+    a week of a 1 Hz thermometer (605 k messages) would add 2.8 s to a read; this takes
+    the bytes of all of them in one gather.
+    """
+    buf = np.asarray(buf, dtype=np.uint8).reshape(-1)
+    starts = np.asarray(starts, dtype=np.int64).reshape(-1)
+    n = starts.shape[0]
+    t_ns = np.zeros(n, dtype=np.int64)
+    values = np.zeros((n, 2), dtype=np.float64)
+    ok = np.zeros(n, dtype=bool)
+    if n == 0 or size < 16:
+        return t_ns, values[:, 0], values[:, 1], ok
+    head = _take(buf, starts, 0, 16)
+    header_ok = np.all(head[:, 0:4] == np.frombuffer(_ENCAPSULATION_LE, np.uint8), axis=1)
+    str_len = head[:, 12:16].copy().view('<u4').reshape(n).astype(np.int64)
+    for length in np.unique(str_len[header_ok]):
+        if temperature_message_size(length) != size:
+            continue
+        sel = np.flatnonzero(header_ok & (str_len == length))
+        sec = head[sel, 4:8].copy().view('<i4').reshape(-1).astype(np.int64)
+        nsec = head[sel, 8:12].copy().view('<u4').reshape(-1).astype(np.int64)
+        vals = _take(buf, starts[sel], imu_payload_offset(length), 16).view('<f8')
+        t_ns[sel] = sec * _NS + nsec
+        values[sel] = vals.reshape(-1, 2)
+        ok[sel] = nsec < _NS
+    return t_ns, values[:, 0], values[:, 1], ok

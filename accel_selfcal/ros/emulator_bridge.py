@@ -1,8 +1,17 @@
-"""Publish what the emulator knows: ``/clock``, ``/accel/truth`` and ``/activity/label``.
+"""Publish what the emulator knows: ``/clock``, ``/accel/truth``, ``/activity/label`` and
+``/accel/temperature``.
 
 Lockstep simulated time (docs/zstar.md): publish ``/clock`` = t_k, wait until the
 emulator has served sample k (its answer to a ``V``) or a timeout, publish that sample's
-truth stamped t_k (and its label when it changed), then advance to t_{k+1}. A driver with
+truth stamped t_k (its label when it changed, and once a ``temperature_period_s`` its
+temperature), then advance to t_{k+1}.
+
+The temperature is not the ZSTAR's (the stick has no thermometer): it is the simulated
+world's body-temperature channel, as a separate thermistor on the wearer beside the
+sensor would give it (``sensor_msgs/Temperature``, degC, frame ``accel_link``). It is
+the simulator's own sensor temperature (:func:`accel_selfcal.sim.scenarios.temperature_c`,
+or ``Recording.temperature`` of another recording), with ``variance`` 0 (unknown, the
+message's convention): the simulator models no thermistor noise. A driver with
 ``use_sim_time`` polls from a timer on its node clock and stamps each sample with the
 clock at the poll, which is exactly t_k; so recordings run as fast as the driver answers
 (or at ``speed`` simulated seconds per real second), with exact sample times.
@@ -16,13 +25,19 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import Imu
+from sensor_msgs.msg import Imu, Temperature
 from std_msgs.msg import String
 
-from accel_selfcal.ros.conversions import calibrated_qos, make_imu, ns_to_stamp
+from accel_selfcal.ros.conversions import calibrated_qos, make_imu, ns_to_stamp, RAW_QOS
 
 #: Where simulated time starts (1 s, so that 0 still means "no clock yet").
 DEFAULT_START_NS = 1_000_000_000
+
+#: Period of ``/accel/temperature`` (s of simulated time): 1 Hz, what a wearable's
+#: thermometer gives (or slower), and enough for a temperature that changes over minutes.
+#: The simulator's temperature is linear between knots every 10 s, so linear
+#: interpolation of the 1 Hz messages gives back its value at every sample.
+DEFAULT_TEMPERATURE_PERIOD_S = 1.0
 
 _LABEL_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -50,6 +65,11 @@ class EmulatorBridge(Node):
         Returning False ends the loop.
     max_samples : int, optional
         Stop after this many served samples (the loop's end is :attr:`done`).
+    temperature_period_s : float or None
+        Publish ``/accel/temperature`` at the first step and then every this many
+        simulated seconds (at the steps whose t_k reaches the next due time), when the
+        recording has a temperature; None (default): never. ``make_bags`` records with
+        :data:`DEFAULT_TEMPERATURE_PERIOD_S`.
     **kwargs
         Passed to :class:`rclpy.node.Node` (``context``...).
 
@@ -57,12 +77,15 @@ class EmulatorBridge(Node):
     ----------
     steps, timeouts : int
         Clock steps published, and those the driver did not answer in time.
+    temperatures : int
+        ``/accel/temperature`` messages published.
     done : threading.Event
         Set when the loop has ended (stopped, ``max_samples`` reached, context gone).
     """
 
     def __init__(self, emulator, start_ns=DEFAULT_START_NS, speed=0.0, step_timeout_s=0.5,
-                 frame_id='accel_link', on_sample=None, max_samples=None, **kwargs):
+                 frame_id='accel_link', on_sample=None, max_samples=None,
+                 temperature_period_s=None, **kwargs):
         super().__init__('zstar_emulator_bridge', **kwargs)
         if speed < 0:
             raise ValueError(f'speed must be >= 0, got {speed}')
@@ -80,10 +103,21 @@ class EmulatorBridge(Node):
         self.done = threading.Event()
         self._truth = None if rec.truth_g is None else np.asarray(rec.truth_g, dtype=float)
         self._labels = None if rec.labels is None else np.asarray(rec.labels, dtype=object)
+        self._temperature = None
+        if temperature_period_s is not None:
+            period = float(temperature_period_s)
+            if not (np.isfinite(period) and period > 0):
+                raise ValueError(f'temperature_period_s must be > 0, got {temperature_period_s}')
+            self._temperature = recording_temperature(rec)
+            self._temp_period_ns = int(round(period * 1e9))
+        self._temp_due = None
+        self.temperatures = 0
         self._clock_pub = self.create_publisher(
             Clock, '/clock', QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
         self._truth_pub = self.create_publisher(Imu, '/accel/truth', calibrated_qos())
         self._label_pub = self.create_publisher(String, '/activity/label', _LABEL_QOS)
+        self._temp_pub = (None if self._temperature is None else
+                          self.create_publisher(Temperature, '/accel/temperature', RAW_QOS))
         self._last_label = None
         self.steps = 0
         self.timeouts = 0
@@ -152,6 +186,36 @@ class EmulatorBridge(Node):
                 msg = String()
                 msg.data = label
                 self._label_pub.publish(msg)
+        if self._temperature is not None and (self._temp_due is None
+                                              or t_ns >= self._temp_due):
+            self._temp_due = t_ns + self._temp_period_ns
+            msg = Temperature()
+            msg.header.stamp = ns_to_stamp(t_ns)
+            msg.header.frame_id = self.frame_id
+            msg.temperature = float(self._temperature[index % len(self._temperature)])
+            msg.variance = 0.0     # unknown: the simulator models no thermistor noise
+            self._temp_pub.publish(msg)
+            self.temperatures += 1
+
+
+def recording_temperature(recording):
+    """Return the temperature (degC per sample) to publish for a recording, or None.
+
+    ``Recording.temperature`` when it has one, else the simulator's sensor temperature
+    (:func:`accel_selfcal.sim.scenarios.temperature_c`) for a simulated recording, else
+    None (nothing is published). Non-finite values are not published as such: None.
+    """
+    temp = getattr(recording, 'temperature', None)
+    if temp is None:
+        from accel_selfcal.sim.scenarios import temperature_c
+        try:
+            temp = temperature_c(recording)
+        except (ValueError, KeyError):
+            return None
+    temp = np.asarray(temp, dtype=float).reshape(-1)
+    if temp.size == 0 or not np.all(np.isfinite(temp)):
+        return None
+    return temp
 
 
 class _BridgeRunner:

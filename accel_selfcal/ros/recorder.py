@@ -19,9 +19,12 @@ Choices:
   that joins later with an incompatible QoS (best effort on a topic subscribed reliable)
   is not recorded; rclpy logs the incompatibility.
 - **Record time**: the node clock at receipt (sim time with ``use_sim_time``); for
-  ``sensor_msgs/msg/Imu`` the header stamp by default (``header_stamps=True``), which is
-  what the sample means and, under sim time from the driver, exactly 20 Hz (a zero stamp
-  falls back to receipt time).
+  ``sensor_msgs/msg/Imu`` and ``sensor_msgs/msg/Temperature`` the header stamp by default
+  (``header_stamps=True``), which is what the sample means and, under sim time from the
+  driver, exactly 20 Hz (a zero stamp falls back to receipt time).
+- **Offered QoS** stored in the bag's metadata: what the graph says each publisher
+  offers (reliability, durability; the graph gives no depth, so it is stored as 0 with
+  history unknown, as rosbag2 stores it).
 """
 import functools
 import importlib
@@ -44,7 +47,11 @@ NODE_NAME = 'accel_recorder'
 
 #: Recorded when no topics are given (relative: resolved in the recorder's namespace).
 DEFAULT_TOPICS = ('accel/raw', 'accel/calibrated', 'accel/active', 'accel/activity_window',
-                  'accel/factory_calibration', 'accel/truth', 'activity/label')
+                  'accel/factory_calibration', 'accel/truth', 'activity/label',
+                  'accel/temperature')
+
+#: Types recorded at their header stamp (``header_stamps=True``): the sensor streams.
+HEADER_STAMPED_TYPES = (schema.IMU_TYPE, schema.TEMPERATURE_TYPE)
 
 #: Reader history depth: seconds of a 20 Hz stream, and bursts of a fast replay.
 SUB_DEPTH = 1000
@@ -188,8 +195,8 @@ class Recorder(Node):
         Topics to record, relative (resolved in the node's namespace, with remaps) or
         absolute; :data:`DEFAULT_TOPICS` when None. Stored with a leading slash.
     header_stamps : bool
-        Record sensor_msgs/msg/Imu at their header stamp (True) or, like every other
-        type, at the node clock's time of receipt (False).
+        Record sensor_msgs/msg/Imu and Temperature at their header stamp (True) or, like
+        every other type, at the node clock's time of receipt (False).
     graph_period_s : float
         Wall-clock period of the look at the graph for topics still to subscribe.
     node_name : str
@@ -274,7 +281,7 @@ class Recorder(Node):
         except Exception as exc:  # rosbags: a type its store does not know, and the like
             self._skip(info, f'cannot store {info.msgtype}: {exc}')
             return
-        by_header = self._header_stamps and info.msgtype == schema.IMU_TYPE
+        by_header = self._header_stamps and info.msgtype in HEADER_STAMPED_TYPES
         info.subscription = self.create_subscription(
             cls, info.name, self._callback(info, by_header), qos, raw=True)
         kind = ('reliable' if qos.reliability == ReliabilityPolicy.RELIABLE

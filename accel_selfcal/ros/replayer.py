@@ -15,6 +15,15 @@ replay publisher is reliable and deep (a best-effort subscriber accepts it). The
 unread one. A message that is still missing after ``stall_s`` is counted in
 ``lost`` (none is, in practice) and the replay goes on.
 
+Temperature (issue 28): a bag's ``/accel/temperature`` (sensor_msgs/Temperature) is
+published on the calibrator's ``accel/temperature`` too, in bag order with the raw
+messages: a temperature message at bag time T reaches the calibrator after every raw
+message at or before T has been taken and before the first one after T (the replay
+waits for the raw in flight, publishes it, and waits until the calibrator holds the
+value), so a replay is deterministic and the core pipeline given the same temperatures
+at the same samples (:func:`accel_selfcal.evaluation.evaluate_recording`'s
+``streaming``) gives the same numbers.
+
 The output bag holds every input topic (``/accel/calibrated`` and ``/accel/active``
 of the input are replaced), the calibrator's answers at the bag time of the raw message
 they answer, and the MCAP metadata record ``accel_selfcal.calibration`` with the
@@ -35,7 +44,7 @@ import numpy as np
 import rclpy
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import Imu
+from sensor_msgs.msg import Imu, Temperature
 from std_msgs.msg import Bool, Float64MultiArray
 import yaml
 
@@ -84,6 +93,13 @@ class ReplayResult:
         Raw messages published to the calibrator.
     calibrated_out, active_out : int
         Messages the calibrator answered with (written to the output bag).
+    temperatures_in : int
+        ``/accel/temperature`` messages published to the calibrator (one that does not
+        decode, or is not finite, is copied but not published).
+    temperatures_held : int
+        Of those, the ones the calibrator was seen to hold before the next raw message
+        (its gravity learner's temperature); fewer when it has no such learner or did
+        not take one within 2 s.
     copied : int
         Input messages copied to the output (every topic, raw included).
     undecodable : int
@@ -112,6 +128,8 @@ class ReplayResult:
     calibrated_out: int = 0
     active_out: int = 0
     windows_out: int = 0
+    temperatures_in: int = 0
+    temperatures_held: int = 0
     copied: int = 0
     undecodable: int = 0
     lost: int = 0
@@ -127,7 +145,8 @@ class ReplayResult:
         return {'in': str(self.in_path), 'out': str(self.out_path),
                 'messages_in': self.messages_in, 'calibrated_out': self.calibrated_out,
                 'active_out': self.active_out, 'windows_out': self.windows_out,
-                'copied': self.copied,
+                'temperatures_in': self.temperatures_in,
+                'temperatures_held': self.temperatures_held, 'copied': self.copied,
                 'undecodable': self.undecodable, 'lost': self.lost,
                 'elapsed_s': round(self.elapsed_s, 4), 'msgs_per_s': round(self.msgs_per_s, 1),
                 'counters': dict(self.counters), 'parameters': _jsonable(self.parameters),
@@ -236,6 +255,32 @@ def _imu_ok(data):
     return True
 
 
+def _temperature_value(data):
+    """Return the degC of a serialized sensor_msgs/Temperature, or None (bad, not finite)."""
+    try:
+        value = float(typestore().deserialize_cdr(bytes(data),
+                                                  schema.TEMPERATURE_TYPE).temperature)
+    except Exception:  # malformed: copied, never published
+        return None
+    return value if math.isfinite(value) else None
+
+
+def node_temperature(node):
+    """Return ``(observable, degC)``: the temperature a CalibratorNode's learners hold.
+
+    ``observable`` is False when the node shows none (no learner that takes a
+    temperature); the replay then does not wait for one. Reads the node's
+    ``temperature`` attribute where it has one, else its gravity learner's.
+    """
+    if hasattr(node, 'temperature') and not callable(node.temperature):
+        return True, node.temperature
+    learners = getattr(getattr(node, '_pipeline', None), 'learners', None) or {}
+    learner = learners.get('gravity') if isinstance(learners, dict) else None
+    if learner is None or not hasattr(learner, '_temp_now'):
+        return False, None
+    return True, learner._temp_now
+
+
 def _factory_map(data):
     """Return the CalibrationMap a factory message carries, or None if the node rejects it."""
     try:
@@ -269,6 +314,8 @@ class _Replay:
         self.cal_stamps = {}  # header stamp -> bag time of recent answers (windows' times)
         self.first_time = None  # bag time of the first raw message sent
         self.lost_out = 0
+        self.temperatures = collections.deque()  # (bag time, CDR) not yet published
+        self.temp_pub = None
 
     # setup
     def open(self, parameters):
@@ -283,6 +330,10 @@ class _Replay:
         self.factory_topic = next(
             (t for t in factory_topics if any(c.topic == t and c.msgtype ==
                                               schema.FLOAT64_ARRAY_TYPE for c in conns)), None)
+        temp_topics = (prefix + schema.TEMPERATURE_TOPIC, schema.TEMPERATURE_TOPIC)
+        self.temperature_topic = next(
+            (t for t in temp_topics if any(c.topic == t and c.msgtype ==
+                                           schema.TEMPERATURE_TYPE for c in conns)), None)
         self.total_raw = sum(c.msgcount for c in conns if c.topic == self.raw_topic)
         if self.total_raw == 0:
             raise ReplayError(f'{self.result.in_path}: {self.raw_topic} has no messages')
@@ -306,6 +357,8 @@ class _Replay:
         self.raw_pub = node.create_publisher(Imu, 'accel/raw', _RELIABLE)
         self.factory_pub = node.create_publisher(Float64MultiArray,
                                                  'accel/factory_calibration', LATCHED_QOS)
+        if self.temperature_topic is not None:
+            self.temp_pub = node.create_publisher(Temperature, 'accel/temperature', _RELIABLE)
         # accel/active: one Bool per answer (active_per_sample) or the verdict on change
         self.per_sample = self.cal._per_sample
         flag_qos = _RELIABLE if self.per_sample else _LATCHED_DEEP
@@ -320,6 +373,8 @@ class _Replay:
             self.executor.add_node(n)
         self._wait(lambda: (self.raw_pub.get_subscription_count() > 0
                             and self.factory_pub.get_subscription_count() > 0
+                            and (self.temp_pub is None
+                                 or self.temp_pub.get_subscription_count() > 0)
                             and all(s.get_publisher_count() > 0 for s in self.subs)),
                    10.0, 'the calibrator to connect', fatal=True)
 
@@ -451,6 +506,8 @@ class _Replay:
                     if not _imu_ok(data):
                         res.undecodable += 1
                         continue
+                    if self.temperatures and self.temperatures[0][0] < bag_time:
+                        base = self._publish_temperatures(bag_time, sent, base)
                     # Flow control: a window of raw messages, a bounded answer backlog.
                     last = (counters()['received'], len(self.cal_times), time.monotonic())
                     while (sent - (counters()['received'] - base) >= window
@@ -465,6 +522,10 @@ class _Replay:
                     sent += 1
                 elif topic == self.factory_topic:
                     self._publish_factory(data)
+                elif topic == self.temperature_topic:
+                    self.temperatures.append((bag_time, data))
+            if self.temperatures:
+                base = self._publish_temperatures(None, sent, base)
             self._drain(sent, base)
         res.elapsed_s = time.monotonic() - t0
         res.messages_in = sent
@@ -515,6 +576,36 @@ class _Replay:
                 if self.per_sample:
                     res.lost += len(self.cal_times) - res.active_out
                 break
+
+    def _publish_temperatures(self, before, sent, base):
+        """Publish the held temperatures older than bag time ``before`` (all if None).
+
+        First every raw message sent is taken by the calibrator, then each temperature
+        goes out and the replay waits (2 s at most) until the calibrator holds its value,
+        so it applies from the next raw message on. Returns the flow control's ``base``.
+        """
+        counters = self.cal.counters
+        last = (counters()['received'], len(self.cal_times), time.monotonic())
+        while counters()['received'] - base < sent:
+            self.executor.spin_once(timeout_sec=0.05)
+            before_lost = self.result.lost
+            last, base = self._check_stall(last, sent, base)
+            if self.result.lost > before_lost:
+                break
+        while self.temperatures and (before is None or self.temperatures[0][0] < before):
+            _, data = self.temperatures.popleft()
+            value = _temperature_value(data)
+            if value is None:
+                continue
+            seen, now = node_temperature(self.cal)
+            self.temp_pub.publish(bytes(data))
+            self.result.temperatures_in += 1
+            if seen and now != value:
+                cal = self.cal
+                seen = self._wait(lambda: node_temperature(cal)[1] == value, 2.0,
+                                  'the temperature')
+            self.result.temperatures_held += int(seen)
+        return base
 
     def _publish_factory(self, data):
         factory = _factory_map(data)
@@ -569,7 +660,8 @@ def replay_bag(in_path, out_path, overrides=None, progress=False, window=DEFAULT
     out_path : str or Path
         Bag directory to write (must not exist): every input topic, plus
         ``/accel/calibrated`` and ``/accel/active`` (replacing the input's) and the
-        ``accel_selfcal.calibration`` MCAP metadata record.
+        ``accel_selfcal.calibration`` MCAP metadata record. The input's
+        ``/accel/temperature``, if any, is published to the calibrator as well.
     overrides : dict, optional
         Calibrator parameters {name: value} (see :func:`parse_overrides`). ``state_file``
         defaults to a temporary directory removed afterwards (never ``~/.ros``).

@@ -5,12 +5,14 @@ process and one private context (discovery off): the simulator's recording is se
 a :class:`ZstarEmulator` on a pty, read by the real :class:`ZstarDriverNode` with
 ``use_sim_time``, and stored by the real :class:`Recorder`, while an
 :class:`EmulatorBridge` steps ``/clock`` in lockstep (faster than real time, stamps
-exactly t_0 + k * 50 ms) and publishes ``/accel/truth`` and ``/activity/label``. The bridge
-waits at each step until the recorder has the sample's raw, truth and label messages,
-so what the recorder stamps at receipt on the sim clock (labels, the factory calibration)
-lands on the sample it belongs to. Every bag is read back and checked against its source
-(samples, stamps, counts, truth, labels, factory); a mismatch raises
-:class:`BagCheckError` and the bag is removed.
+exactly t_0 + k * 50 ms) and publishes ``/accel/truth``, ``/activity/label`` and, once a
+simulated second, ``/accel/temperature`` (the simulated world's body thermistor: the
+ZSTAR has no thermometer). The bridge waits at each step until the recorder has the
+sample's raw, truth, label and temperature messages, so what the recorder stamps at
+receipt on the sim clock (labels, the factory calibration) lands on the sample it
+belongs to. Every bag is read back and checked against its source (samples, stamps,
+counts, truth, labels, temperature, factory); a mismatch raises :class:`BagCheckError`
+and the bag is removed.
 
 ``faults`` is written directly with :class:`accel_selfcal.bag.BagWriter`: good samples
 with the bad input no driver would produce placed at the indices of :data:`FAULTS`.
@@ -53,6 +55,11 @@ RECORDED = {
 #: Where simulated time starts in recorded bags (the bridge's t_0).
 START_NS = 1_000_000_000
 PERIOD_NS = 50_000_000
+
+#: Period of the recorded ``/accel/temperature`` (ns): 1 Hz, a wearable thermometer's
+#: rate; the simulator's temperature is linear between knots 10 s apart, so the 1 Hz
+#: messages interpolated linearly give back its value at every sample.
+TEMPERATURE_PERIOD_NS = 1_000_000_000
 
 #: The driver's answer timeout (s of wall time) while recording: under sim time the
 #: clock waits for the answer, so a loaded host only slows the recording down.
@@ -146,7 +153,8 @@ def record_pipeline(recording, out, step_timeout_s=10.0, progress=None, calibrat
 
     total = len(recording)
     sim = [Parameter('use_sim_time', value=True)]
-    topics = ['accel/raw', 'accel/factory_calibration', 'accel/truth', 'activity/label']
+    topics = ['accel/raw', 'accel/factory_calibration', 'accel/truth', 'activity/label',
+              'accel/temperature']
     if calibrator is not None:
         topics += ['accel/calibrated', 'accel/active', 'accel/activity_window']
     from accel_selfcal.ros.context import private_context
@@ -167,6 +175,7 @@ def record_pipeline(recording, out, step_timeout_s=10.0, progress=None, calibrat
         bridge = chain.add(EmulatorBridge(emulator, start_ns=START_NS,
                                           step_timeout_s=step_timeout_s,
                                           on_sample=watch.on_sample, max_samples=total,
+                                          temperature_period_s=TEMPERATURE_PERIOD_NS * 1e-9,
                                           context=ctx))
         watch.bridge = bridge
         chain.start()
@@ -197,7 +206,7 @@ def record_pipeline(recording, out, step_timeout_s=10.0, progress=None, calibrat
         result = {'samples': total, 'elapsed_s': round(elapsed, 2),
                   'samples_per_s': round(total / elapsed, 1),
                   'driver': dict(driver.counters), 'bridge_timeouts': bridge.timeouts,
-                  'recorded': recorder.counts()}
+                  'temperatures': bridge.temperatures, 'recorded': recorder.counts()}
         if calibrator is not None:
             result['calibrator'] = cal_node.counters()
     finally:
@@ -284,7 +293,7 @@ class _StepWatch:
         if labels is not None and (index == 0 or labels[index] != labels[index - 1]):
             self.label_changes += 1
         want = {'/accel/raw': k, '/accel/truth': k, '/activity/label': self.label_changes,
-                '/accel/calibrated': k}
+                '/accel/calibrated': k, '/accel/temperature': self.bridge.temperatures}
         if self.calibrator is not None:   # accel/active is on change: no count to wait for
             want['/accel/activity_window'] = self.calibrator.windows_published
         counts = self.recorder.counts
@@ -327,7 +336,8 @@ def check_recorded(path, source, start_ns=START_NS):
     ------
     BagCheckError
         With every mismatch found: sample count, stamps not exactly t_0 + k * 50 ms,
-        counts, truth not paired 1:1 or not equal, labels, factory calibration.
+        counts, truth not paired 1:1 or not equal, labels, temperature messages (count,
+        stamps, values), factory calibration.
     """
     rec = read_recording(path)
     n = len(source)
@@ -355,6 +365,7 @@ def check_recorded(path, source, start_ns=START_NS):
                 wrong = np.flatnonzero(np.asarray(rec.labels) != np.asarray(source.labels))
                 if wrong.size:
                     problems.append(f'{wrong.size} labels differ, first at {wrong[0]}')
+    problems += _check_temperature(rec, source, start_ns)
     topics = rec.meta.get('topics', {})
     if topics.get(schema.FACTORY_TOPIC) != 1:
         problems.append(f'{topics.get(schema.FACTORY_TOPIC)} factory messages, expected 1')
@@ -368,6 +379,39 @@ def check_recorded(path, source, start_ns=START_NS):
     if problems:
         raise BagCheckError(f'{path}: ' + '; '.join(problems))
     return rec
+
+
+def _check_temperature(rec, source, start_ns):
+    """Return the problems of a recorded bag's ``/accel/temperature`` (a list, [] if none).
+
+    One message a :data:`TEMPERATURE_PERIOD_NS` from t_0, stamped on the sample grid,
+    each value the simulator's temperature at its sample (exactly: both are float64),
+    and the per-sample temperature read back within 1e-9 degC of the simulator's up to
+    the last message (the simulator's is linear between knots 10 s apart, which the
+    1 Hz messages include), the last value after it.
+    """
+    from accel_selfcal.ros.emulator_bridge import recording_temperature
+    want = recording_temperature(source)
+    if want is None:
+        return []
+    problems = []
+    every = TEMPERATURE_PERIOD_NS // PERIOD_NS
+    index = np.arange(0, len(source), every)
+    got = rec.meta.get('temperature_messages')
+    if got is None:
+        return ['no /accel/temperature']
+    if len(got['t_ns']) != index.size:
+        return [f'{len(got["t_ns"])} temperature messages, expected {index.size}']
+    if not np.array_equal(got['t_ns'], start_ns + index * PERIOD_NS):
+        problems.append('temperature stamps off the 1 Hz grid')
+    if not np.array_equal(got['degc'], want[index]):
+        problems.append('temperature values differ from the simulator\'s')
+    inside = slice(0, index[-1] + 1)   # after the last message the reader holds its value
+    if rec.temperature is None or not (
+            np.allclose(rec.temperature[inside], want[inside], rtol=0, atol=1e-9)
+            and np.all(rec.temperature[inside.stop:] == want[index[-1]])):
+        problems.append('the per-sample temperature read back differs from the simulator\'s')
+    return problems
 
 
 def make_recorded(name, out_dir, progress=None):

@@ -30,7 +30,8 @@ def add_arguments(parser):
     parser.add_argument('-p', '--param', action='append', default=[], dest='params',
                         metavar='NAME:=VALUE', help='recorder node parameter (use_sim_time)')
     parser.add_argument('--receipt-stamps', action='store_true',
-                        help='store Imu messages at the time of receipt, not their header stamp')
+                        help='store Imu and Temperature messages at the time of receipt, '
+                             'not their header stamp')
     parser.add_argument('--json', action='store_true',
                         help='print one JSON object (counts per topic, path)')
 

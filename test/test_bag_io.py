@@ -90,9 +90,10 @@ def test_bag_matches_rosbags_deserialize(full_bag):
     path, rec, calibrated, active, _ = full_bag
     seen = {}
     with AnyReader([path], default_typestore=TS) as reader:
-        # every topic but the per-window activity, which only replay and record write
+        # every topic but the per-window activity, which only replay and record write,
+        # and the temperature, which only recorded bags carry (test_bag_temperature.py)
         assert {c.topic for c in reader.connections} == set(schema.TOPIC_TYPES) - {
-            schema.WINDOW_TOPIC}
+            schema.WINDOW_TOPIC, schema.TEMPERATURE_TOPIC}
         for conn, stamp, data in reader.messages():
             k = seen.get(conn.topic, 0)
             seen[conn.topic] = k + 1

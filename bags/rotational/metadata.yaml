@@ -7,11 +7,11 @@ rosbag2_bagfile_information:
   files:
   - duration:
       nanoseconds: 635550000000
-    message_count: 25436
+    message_count: 26072
     path: rotational.mcap
     starting_time:
       nanoseconds_since_epoch: 1000000000
-  message_count: 25436
+  message_count: 26072
   relative_file_paths:
   - rotational.mcap
   ros_distro: rosbags
@@ -37,7 +37,7 @@ rosbag2_bagfile_information:
         liveliness_lease_duration:
           nsec: 0
           sec: 0
-        reliability: best_effort
+        reliability: reliable
       serialization_format: cdr
       type: sensor_msgs/msg/Imu
       type_description_hash: 
@@ -111,4 +111,27 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/String
       type_description_hash: 
         RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
+  - message_count: 636
+    topic_metadata:
+      name: /accel/temperature
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 0
+          sec: 0
+        depth: 0
+        durability: volatile
+        history: unknown
+        lifespan:
+          nsec: 0
+          sec: 0
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 0
+          sec: 0
+        reliability: reliable
+      serialization_format: cdr
+      type: sensor_msgs/msg/Temperature
+      type_description_hash: 
+        RIHS01_72514a14126ab9f8a9abec974c78e5610a367b59db5da355ff1fb982d5bad4b8
   version: 9

@@ -73,7 +73,7 @@ rosbag2_bagfile_information:
         deadline:
           nsec: 0
           sec: 0
-        depth: 5
+        depth: 10
         durability: volatile
         history: keep_last
         lifespan:
@@ -83,7 +83,7 @@ rosbag2_bagfile_information:
         liveliness_lease_duration:
           nsec: 0
           sec: 0
-        reliability: best_effort
+        reliability: reliable
       serialization_format: cdr
       type: sensor_msgs/msg/Imu
       type_description_hash: 

@@ -150,12 +150,17 @@ def test_calibrate_the_drift_bag_reports_and_weighs_the_temperature(capsys):
     assert temp['min'] == pytest.approx(sim.min(), abs=0.05)
     assert temp['max'] == pytest.approx(sim.max(), abs=0.05)
     assert temp['median'] == pytest.approx(np.median(sim), abs=0.05)
-    # the temperature models were candidates, weighed by their evidence
+    # the temperature models were candidates, weighed by their evidence; over a 15 degC
+    # cycle the data choose one, and its offset slopes hold the simulated sensor's
     evidence = out['info']['model']['log_evidence']
-    assert 'offset+gain+temperature' in evidence
-    assert out['model']['chosen'] in evidence
-    if 'temperature' in out['model']['chosen']:
-        assert out['temperature']['used'] is True
+    assert {'offset+gain+temperature', 'offset+gain+cross+temperature'} <= set(evidence)
+    assert out['model']['chosen'] in evidence and 'temperature' in out['model']['chosen']
+    slopes = out['temperature']
+    assert slopes['used'] is True
+    true_tc = np.asarray(rec.meta['sensor']['offset_tc_g_per_degc'])
+    z = (np.asarray(slopes['offset_slope_g_per_degc']) - true_tc) \
+        / np.asarray(slopes['offset_slope_sd_g_per_degc'])
+    assert np.all(np.abs(z) < 3.0), z
 
 
 def _pipeline_output(rec, steps):

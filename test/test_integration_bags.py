@@ -128,16 +128,14 @@ def test_replay_answers_every_sample_finite(name, replayed):
     assert np.all(np.isfinite(out.calibrated))
     assert out.active is not None and out.active.shape == (n,)
     assert out.meta['final_calibration'] is not None
+    # the bag's temperature reached the calibrator, each value before the next sample
+    sent = out.meta['topics'][schema.TEMPERATURE_TOPIC]
+    assert sent == (n + 19) // 20 and result.temperatures_in == result.temperatures_held == sent
 
 
-_DRIFT_XFAIL = pytest.mark.xfail(
-    reason='issue 10: the batch posterior fit on the drift bag (one map for a temperature '
-           'cycle) ends 0.3 mg above the factory prior against the truth and 6.5 mg above '
-           'it in the still-window error (a known regression, see the issue-10 note)',
-    strict=False)
-
-
-@pytest.mark.parametrize('name', _bags(RECORDED, {'drift': (_DRIFT_XFAIL,)}))
+# drift: an xfail until issue 28 (one map for a temperature cycle); with the bag's
+# temperature the fit's temperature model takes the cycle and it passes
+@pytest.mark.parametrize('name', _bags(RECORDED))
 def test_evaluate_figures_within_bounds(name, replayed):
     """Bounds derived from what the node and the methods promise, not from one run.
 

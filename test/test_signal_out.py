@@ -136,9 +136,13 @@ def test_apply_writes_an_mcap_with_accel_calibrated_for_a_bag(tmp_path):
     assert code == 0, err
     got = read_recording(out)
     src = read_recording(BAGS / 'showcase')
-    cal = CalibrationMap(offset=body['offset'], sensitivity=body['sensitivity'])
     np.testing.assert_array_equal(got.t_ns, src.t_ns)
-    np.testing.assert_allclose(got.calibrated, cal.apply(src.raw), atol=1e-12)
+    # the bag carries /accel/temperature (issue 28): the map at each sample's temperature
+    from accel_selfcal.core.gravity.temperature import apply_temperature
+    assert src.temperature is not None
+    cal = CalibrationMap.from_dict(body)
+    np.testing.assert_allclose(got.calibrated, apply_temperature(cal, src.raw, src.temperature),
+                               atol=1e-12)
 
 
 def test_apply_refuses_a_bad_name_before_reading(plain, tmp_path):

@@ -90,8 +90,8 @@ def _qos(reliability, durability, depth):
 
 
 #: Offered QoS written in the bag's metadata (what ``ros2 bag play`` publishes with):
-#: ``/accel/raw`` as the driver offers it since release 2 (reliable, volatile, keep last
-#: 10; interfaces.md), ``/accel/temperature`` the same.
+#: ``/accel/raw`` as the driver offers it now (reliable, volatile, keep last 10;
+#: interfaces.md; it was best effort before), ``/accel/temperature`` the same.
 OFFERED_QOS = {
     RAW_TOPIC: _qos(QosReliability.RELIABLE, QosDurability.VOLATILE, 10),
     TRUTH_TOPIC: _qos(QosReliability.RELIABLE, QosDurability.VOLATILE, 200),

@@ -90,9 +90,10 @@ def test_bag_matches_rosbags_deserialize(full_bag):
     path, rec, calibrated, active, _ = full_bag
     seen = {}
     with AnyReader([path], default_typestore=TS) as reader:
-        # every topic but the per-window activity, which only replay and record write
+        # every topic but the per-window activity, which only replay and record write,
+        # and the temperature, which only recorded bags carry (test_bag_temperature.py)
         assert {c.topic for c in reader.connections} == set(schema.TOPIC_TYPES) - {
-            schema.WINDOW_TOPIC}
+            schema.WINDOW_TOPIC, schema.TEMPERATURE_TOPIC}
         for conn, stamp, data in reader.messages():
             k = seen.get(conn.topic, 0)
             seen[conn.topic] = k + 1
@@ -133,7 +134,9 @@ def test_offered_qos_and_metadata_records(full_bag):
     with AnyReader([path], default_typestore=TS) as reader:
         qos = {c.topic: c.ext.offered_qos_profiles[0] for c in reader.connections}
     assert qos[schema.FACTORY_TOPIC].durability.name == 'TRANSIENT_LOCAL'
-    assert qos[schema.RAW_TOPIC].reliability.name == 'BEST_EFFORT'
+    # as the driver offers it since release 2 (interfaces.md): reliable, keep last 10
+    assert qos[schema.RAW_TOPIC].reliability.name == 'RELIABLE'
+    assert qos[schema.RAW_TOPIC].depth == 10
 
 
 def test_numpy_decode_equals_rosbags_on_varied_frame_ids():

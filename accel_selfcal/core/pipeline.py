@@ -292,6 +292,18 @@ class StreamingPipeline:
         return self._map
 
     @property
+    def temperature(self) -> Optional[float]:
+        """Return the degC the learners hold (:meth:`set_temperature`).
+
+        None: unknown, or no learner takes one.
+        """
+        for learner in self._learners.values():
+            value = getattr(learner, 'temperature', None)
+            if value is not None:
+                return float(value)
+        return None
+
+    @property
     def detector(self) -> ActivityDetector:
         """Return the ActivityDetector, for reading only (never feed it directly)."""
         return self._detector

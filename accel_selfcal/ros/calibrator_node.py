@@ -503,6 +503,11 @@ class CalibratorNode(Node):
         return self._pipeline.calibration
 
     @property
+    def temperature(self):
+        """Return the sensor's last degC accepted on accel/temperature, or None."""
+        return self._pipeline.temperature
+
+    @property
     def prior(self):
         """Return ``(prior CalibrationMap, source)``; source is params, factory or nominal."""
         return self._prior, self._prior_source

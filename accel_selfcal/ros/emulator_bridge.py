@@ -1,5 +1,6 @@
-"""Publish what the emulator knows: ``/clock``, ``/accel/truth``, ``/activity/label`` and
-``/accel/temperature``.
+"""Publish what the emulator knows: /clock, truth, labels and temperature (sim time).
+
+Topics: ``/clock``, ``/accel/truth``, ``/activity/label`` and ``/accel/temperature``.
 
 Lockstep simulated time (docs/zstar.md): publish ``/clock`` = t_k, wait until the
 emulator has served sample k (its answer to a ``V``) or a timeout, publish that sample's

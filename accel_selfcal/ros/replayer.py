@@ -268,17 +268,12 @@ def _temperature_value(data):
 def node_temperature(node):
     """Return ``(observable, degC)``: the temperature a CalibratorNode's learners hold.
 
-    ``observable`` is False when the node shows none (no learner that takes a
-    temperature); the replay then does not wait for one. Reads the node's
-    ``temperature`` attribute where it has one, else its gravity learner's.
+    ``observable`` is False when the node shows none (a node without the public
+    ``temperature`` property); the replay then does not wait for one.
     """
-    if hasattr(node, 'temperature') and not callable(node.temperature):
-        return True, node.temperature
-    learners = getattr(getattr(node, '_pipeline', None), 'learners', None) or {}
-    learner = learners.get('gravity') if isinstance(learners, dict) else None
-    if learner is None or not hasattr(learner, '_temp_now'):
+    if not hasattr(type(node), 'temperature'):
         return False, None
-    return True, learner._temp_now
+    return True, node.temperature
 
 
 def _factory_map(data):

@@ -340,6 +340,11 @@ class GravityLearner:
             raise ValueError(f'temperature must be finite, got {degc!r}')
         self._temp_now = value
 
+    @property
+    def temperature(self) -> Optional[float]:
+        """Return the degC last given by :meth:`set_temperature`; None: unknown."""
+        return self._temp_now
+
     # -- learning ------------------------------------------------------------------------------
     def on_window(self, window: Window, temperature: Optional[ArrayLike] = None) -> None:
         """Learn from one closed window of the detector (active windows are only counted).

@@ -56,7 +56,7 @@ def test_a_stuck_stick_warns_and_a_moving_one_does_not(ros_context):
     from accel_selfcal.zstar.emulator import synthetic_recording, ZstarEmulator
     stick = ZstarEmulator(synthetic_recording(n=4000)).start()   # noisy: never repeats long
     node = ZstarDriverNode(context=ros_context, parameter_overrides=[
-        Parameter('port', value=stick.port_path), Parameter('frozen_warn_s', value=2.0)])
+        Parameter('port', value=stick.port_path), Parameter('frozen_warn_s', value=1.0)])
     peer = rclpy.create_node('frozen_probe', context=ros_context)
     got = []
     peer.create_subscription(DiagnosticArray, '/diagnostics', got.append, 50)
@@ -64,23 +64,31 @@ def test_a_stuck_stick_warns_and_a_moving_one_does_not(ros_context):
     executor.add_node(node)
     executor.add_node(peer)
 
-    def connection_messages(seconds):
+    def connection_messages(seconds, until=None):
+        # spin ``seconds`` (or until a message ``until`` accepts has come: then no longer)
         del got[:]
-        deadline = time.monotonic() + seconds
+        deadline, out = time.monotonic() + seconds, []
         while time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
-        return [(s.level, s.message) for a in got for s in a.status
-                if s.name.endswith('zstar_driver: connection')]
+            out = [(s.level, s.message) for a in got for s in a.status
+                   if s.name.endswith('zstar_driver: connection')]
+            if until is not None and any(until(*m) for m in out):
+                break
+        return out
     try:
         deadline = time.monotonic() + 10
         while not node.connected and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
         assert node.connected
-        moving = connection_messages(4.0)
+        # 2.5 s moving: over twice frozen_warn_s, two diagnostics periods
+        moving = connection_messages(2.5)
         assert moving and not any('frozen' in m for _, m in moving), moving
         stick.freeze(10 ** 6)            # the stick repeats its last answer from now on
-        stuck = connection_messages(5.0)
-        assert any(level == b'\x01' and 'samples frozen' in m for level, m in stuck), stuck
+
+        def warned(level, message):
+            return level == b'\x01' and 'samples frozen' in message
+        stuck = connection_messages(6.0, until=warned)
+        assert any(warned(*m) for m in stuck), stuck
         assert node.counters['frozen_runs'] >= 1
     finally:
         executor.shutdown(timeout_sec=1.0)

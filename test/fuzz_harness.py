@@ -33,6 +33,7 @@ import pathlib
 import random
 import re
 import resource
+import select
 import shutil
 import signal
 import sys
@@ -448,21 +449,11 @@ def run_forked(argv, cwd, timeout, memory_bytes=6 << 30):
                 sys.stderr.flush()
             finally:
                 os._exit(code if isinstance(code, int) and 0 <= code < 256 else 1)
-    deadline = t0 + timeout
-    status, timed_out, pause = None, False, 0.002
-    while status is None:
-        done, status_word = os.waitpid(pid, os.WNOHANG)
-        if done:
-            status = status_word
-            break
-        if time.monotonic() > deadline:
-            timed_out = True
-            with contextlib.suppress(ProcessLookupError):
-                os.killpg(pid, signal.SIGKILL)
-            _, status = os.waitpid(pid, 0)
-            break
-        time.sleep(pause)
-        pause = min(pause * 1.5, 0.05)
+    status, timed_out = _wait(pid, t0 + timeout)
+    if timed_out:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(pid, signal.SIGKILL)
+        _, status = os.waitpid(pid, 0)
     with contextlib.suppress(ProcessLookupError):
         os.killpg(pid, signal.SIGKILL)    # a cohort's workers, if any were left
     code = os.WEXITSTATUS(status) if os.WIFEXITED(status) else None
@@ -470,6 +461,34 @@ def run_forked(argv, cwd, timeout, memory_bytes=6 << 30):
     read = (lambda p: p.read_text(errors='replace') if p.exists() else '')
     return Outcome(code, sig, read(out_path), read(err_path), time.monotonic() - t0,
                    timed_out)
+
+
+def _wait(pid, deadline):
+    """Wait for child ``pid`` until ``deadline``; return (its status, timed out?).
+
+    Woken the moment the child ends (a pidfd, Linux 5.3), else polled with a growing pause.
+    """
+    try:
+        fd = os.pidfd_open(pid)
+    except (AttributeError, OSError):
+        fd = None
+    pause = 0.002
+    try:
+        while True:
+            done, status = os.waitpid(pid, os.WNOHANG)
+            if done:
+                return status, False
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return None, True
+            if fd is not None:
+                select.select([fd], [], [], left)
+            else:
+                time.sleep(min(pause, left))
+                pause = min(pause * 1.5, 0.05)
+    finally:
+        if fd is not None:
+            os.close(fd)
 
 
 # -- the contract ---------------------------------------------------------------------------
@@ -619,8 +638,16 @@ def baselines(forms, work, timeout):
         if res.code != 0:
             raise RuntimeError(f'the undamaged {form.name} input fails: {res.err[-2000:]}')
         out[form.name] = _numbers(json.loads(res.out))
+        if form.kind == 'cohort':   # the clean summary every resume case starts from
+            shutil.copytree(folder / 'summary', work / CLEAN_SUMMARY, symlinks=True)
         shutil.rmtree(folder, ignore_errors=True)
     return out
+
+
+#: The clean cohort's summary folder (under the run's work folder), kept from its baseline:
+#: a resume case copies it instead of running the same clean cohort again (its rows name
+#: the recordings by relative path, so a copy is what a clean run beside them writes).
+CLEAN_SUMMARY = 'clean_cohort_summary'
 
 
 def run(cases, seed, timeout=60.0, keep=None, forms_only=None, progress=None,
@@ -651,9 +678,7 @@ def run(cases, seed, timeout=60.0, keep=None, forms_only=None, progress=None,
             what, strict, damaged = mutate(form, case_rng, folder)
             argv = ['calibrate'] + form.args + METHOD + ['--json']
             if form.kind == 'resume':
-                clean = run_forked(argv, folder, timeout)
-                if clean.code != 0:
-                    raise RuntimeError(f'the clean cohort fails: {clean.err[-2000:]}')
+                shutil.copytree(work / CLEAN_SUMMARY, folder / 'summary', symlinks=True)
                 what = damage_rows(folder / 'summary' / 'rows', case_rng)
             res = run_forked(argv, folder, timeout)
             verdict = judge(res, base[form.name], strict, form.kind in ('cohort', 'resume'),

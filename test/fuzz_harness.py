@@ -658,14 +658,15 @@ def run(cases, seed, timeout=60.0, keep=None, forms_only=None, progress=None,
     (cohort forms at 0.4 the weight: a case costs several recordings).
     """
     rng = random.Random(seed)
-    forms = make_forms()
-    if forms_only:
-        forms = [f for f in forms if f.name in forms_only]
+    every = make_forms()
+    forms = [f for f in every if f.name in forms_only] if forms_only else every
     weights = [0.4 if f.kind in ('cohort', 'resume') else 1.0 for f in forms]
     work = pathlib.Path(tempfile.mkdtemp(prefix='accel_fuzz_'))
     t0 = time.monotonic()
     try:
-        warm_up(forms, work)
+        # every form, whichever are run: a cohort's workers fork from this process and
+        # find the readers and kernels a single recording loads already here
+        warm_up(every, work)
         base = baselines(forms, work, timeout)
         counts = {f.name: {} for f in forms}
         failures = []

@@ -127,3 +127,23 @@ def pytest_make_collect_report(collector):
     """The same for a module skipped at collection (``pytest.importorskip``)."""
     outcome = yield
     _fail_skip(outcome.get_result())
+
+
+# -- the longest files first ------------------------------------------------------------------
+#: The test files that take longest (seconds summed over their tests in `make test
+#: --durations=0`: 35 s for test_windows on a fresh clone, where it compiles every numba
+#: kernel; then 20 s down to 5 s), run first: the Makefile's `--dist loadfile
+#: --no-loadscope-reorder` hands the files to the workers in collection order, so no long
+#: file starts last and runs alone at the end (xdist's own order, most tests first, put the
+#: one-test flake8 and fuzz files last). The other files follow in their usual order.
+LONG_FIRST = ('test_windows.py', 'test_driver_node.py', 'test_issue15.py', 'test_cohort.py',
+              'test_fuzz_offline.py', 'test_flake8.py', 'test_record_replay.py',
+              'test_signal_out.py', 'test_demo.py', 'test_calibrator_node.py',
+              'test_fleet.py', 'test_frozen.py', 'test_zstar_emulator.py',
+              'test_recordings.py', 'test_pep257.py', 'test_reader_faults.py')
+
+
+def pytest_collection_modifyitems(config, items):
+    """Put the tests of LONG_FIRST's files first, in its order (a stable sort)."""
+    rank = {name: k for k, name in enumerate(LONG_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))

@@ -24,6 +24,9 @@ import pathlib
 import subprocess
 import sys
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _proc import loadavg  # noqa: E402
+
 REPO = pathlib.Path(__file__).resolve().parents[1]
 DEFAULT_DIR = REPO / 'docs' / 'results'
 
@@ -44,11 +47,7 @@ def _commit():
 
 def run_meta():
     """Return the metadata every result file carries (command, commit, date, load, cores)."""
-    try:
-        with open('/proc/loadavg') as f:
-            load = [float(v) for v in f.read().split()[:3]]
-    except OSError:
-        load = list(os.getloadavg())
+    load = loadavg()
     return {
         'command': ' '.join([os.path.relpath(sys.argv[0], os.getcwd())] + sys.argv[1:]),
         'commit': _commit(),

@@ -31,17 +31,9 @@ import time
 REPO = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / 'bench'))
+from _proc import loadavg as _loadavg, log as _log  # noqa: E402
 
 SCENARIOS = ('showcase', 'freeliving', 'drift')
-
-
-def _log(*args):
-    print(*args, flush=True)
-
-
-def _loadavg():
-    with open('/proc/loadavg') as handle:
-        return [float(v) for v in handle.read().split()[:3]]
 
 
 def make_cohort(folder, n):

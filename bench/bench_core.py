@@ -23,7 +23,6 @@ and .json (``bench/_results.py``; ``--no-results`` writes none):
 """
 import argparse
 from dataclasses import replace
-import os
 import pathlib
 import sys
 import time
@@ -38,6 +37,7 @@ from accel_selfcal.core.rotational import calibrate_rotational
 from accel_selfcal.core.selfcal import calibrate_gietzelt
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+from _proc import rss_bytes  # noqa: E402
 from _results import Results  # noqa: E402
 
 N_DAY = 24 * 3600 * 20
@@ -61,12 +61,6 @@ def day_of_counts():
             2 * np.pi * 1.8 * t[:, None] + [0.0, 1.0, 2.0])
         raw = np.clip(np.rint(sig + rng.normal(0, 0.8, sig.shape)), 0, 255)
         return raw.astype(np.uint8), 'inline'
-
-
-def rss_bytes():
-    """Return the current resident set size of this process."""
-    with open('/proc/self/statm') as handle:
-        return int(handle.read().split()[1]) * os.sysconf('SC_PAGE_SIZE')
 
 
 def bench_batch(raw, cfg):

@@ -58,6 +58,7 @@ import numpy as np
 REPO = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / 'bench'))
+from _proc import loadavg as _loadavg, log as _log  # noqa: E402
 
 CLK_TCK = os.sysconf('SC_CLK_TCK')
 #: (rate Hz, target sensors, start of the doubling, cap)
@@ -76,10 +77,6 @@ COMPARE_WINDOW = 40
 #: Alternating single/fleet pairs of the CPU-per-message comparison (the median is quoted).
 COMPARE_PAIRS = 3
 _STAMP = struct.Struct('<iI')
-
-
-def _log(*args):
-    print(*args, flush=True)
 
 
 def _namespaces(n):
@@ -240,11 +237,6 @@ def _cpu_s(pid):
     with open(f'/proc/{pid}/stat') as handle:
         fields = handle.read().rsplit(')', 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / CLK_TCK
-
-
-def _loadavg():
-    with open('/proc/loadavg') as handle:
-        return [float(v) for v in handle.read().split()[:3]]
 
 
 def _spawn(args, stdin=True):

@@ -49,6 +49,7 @@ import numpy as np
 REPO = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / 'bench'))
+from _proc import log as _log  # noqa: E402
 
 CLK_TCK = os.sysconf('SC_CLK_TCK')
 #: The nodes benched: the bare relay (the yardstick), the relay that also publishes a
@@ -63,10 +64,6 @@ LATENCY_KINDS = ('raw_relay', 'raw_flag_relay', 'calibrator', 'calibrator_per_sa
 LATENCY_RATES = (100.0, 1000.0)
 BASELINE = 'raw_relay'
 PAGE = os.sysconf('SC_PAGE_SIZE')
-
-
-def _log(*args):
-    print(*args, flush=True)
 
 
 # -- the child: one node under test ----------------------------------------------------------

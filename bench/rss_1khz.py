@@ -10,7 +10,6 @@ did not arrive. Run (about 4-6 minutes)::
         nice .venv/bin/python bench/rss_1khz.py [--messages 190000]
 """
 import argparse
-import os
 import pathlib
 import sys
 import tempfile
@@ -18,13 +17,8 @@ import time
 import tracemalloc
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+from _proc import rss_bytes  # noqa: E402
 from _results import Results  # noqa: E402
-
-
-def rss_bytes():
-    """Return this process's resident set size in bytes."""
-    with open('/proc/self/statm') as handle:
-        return int(handle.read().split()[1]) * os.sysconf('SC_PAGE_SIZE')
 
 
 def main(argv=None):

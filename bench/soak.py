@@ -15,7 +15,6 @@ received one published or dropped and counted), ``saves``, ``restores``, ``rss_s
         nice .venv/bin/python bench/soak.py [--duration SECONDS] [--rate HZ]
 """
 import argparse
-import os
 import pathlib
 import sys
 import tempfile
@@ -24,13 +23,8 @@ import time
 import numpy as np
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+from _proc import rss_bytes  # noqa: E402
 from _results import Results  # noqa: E402
-
-
-def rss_bytes():
-    """Return this process's resident set size in bytes."""
-    with open('/proc/self/statm') as handle:
-        return int(handle.read().split()[1]) * os.sysconf('SC_PAGE_SIZE')
 
 
 def indexed_recording(n=20000):

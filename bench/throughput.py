@@ -46,6 +46,7 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 
+from _timing import best_of as _best_of, paired_rounds, round_medians  # noqa: E402
 from accel_selfcal.core import kernels, windows  # noqa: E402
 from accel_selfcal.core.calibration import CalibrationMap  # noqa: E402
 from accel_selfcal.core.gravity import calibrate_gravity  # noqa: E402
@@ -120,22 +121,15 @@ def ours_once(acc, w=W20):
 
 
 def best_of(fn, repeats=REPEATS, cpu=None):
-    """Return (first call s, best of ``repeats`` further calls s, all calls).
+    """bench/_timing.py's ``best_of`` with this bench's repeats."""
+    return _best_of(fn, repeats, cpu)
 
-    ``cpu`` (a list) receives the best CPU time of the calls (``time.process_time``).
-    """
-    t0 = time.perf_counter()
-    fn()
-    first = time.perf_counter() - t0
-    runs, cpus = [], []
-    for _ in range(repeats):
-        t0, c0 = time.perf_counter(), time.process_time()
-        fn()
-        runs.append(time.perf_counter() - t0)
-        cpus.append(time.process_time() - c0)
-    if cpu is not None:
-        cpu.append(min(cpus))
-    return first, min(runs), runs
+
+def _with_ratios(cell):
+    """Add skdh's time over ours (``ratio``, wall; ``cpu_ratio``) to ``cell``; return it."""
+    cell.update(ratio=cell['skdh_s'] / cell['ours_s'],
+                cpu_ratio=cell['skdh_cpu_s'] / cell['ours_cpu_s'])
+    return cell
 
 
 def breakdown(acc):
@@ -336,46 +330,45 @@ def busy_comparison(res, acc, rounds):
     """
     from anchors import run_anchors  # noqa: E402 - bench-local helper
     n = acc.shape[0]
-    cells = {'as_found': [], 'busy': []}
-    for r in range(rounds):
-        order = ('as_found', 'busy') if r % 2 == 0 else ('busy', 'as_found')
-        for cond in order:
-            spinner = (subprocess.Popen([sys.executable, '-c', SPINNER])
-                       if cond == 'busy' else None)
-            try:
-                time.sleep(0.2 if spinner else 0.0)
-                load = os.getloadavg()[0]
-                cpu = []
-                with _Threads(None):
-                    _, wall, _ = best_of(lambda: ours_once(acc), cpu=cpu)
-                sk = run_anchors(acc, 20.0, tools=('skdh',), repeats=REPEATS).get('skdh', {})
-            finally:
-                if spinner is not None:
-                    spinner.kill()
-                    spinner.wait()
-            if sk.get('status') != 'ok' or not sk.get('best_cpu_seconds'):
-                res.skip('busy comparison', f"skdh did not run: {sk.get('reason')}")
-                return
-            cell = {'load': load, 'ours_s': wall, 'ours_cpu_s': cpu[0],
-                    'skdh_s': sk['best_seconds'], 'skdh_cpu_s': sk['best_cpu_seconds']}
-            cell.update(ratio=cell['skdh_s'] / cell['ours_s'],
-                        cpu_ratio=cell['skdh_cpu_s'] / cell['ours_cpu_s'],
-                        ours_stretch=cell['ours_s'] / cell['ours_cpu_s'],
-                        skdh_stretch=cell['skdh_s'] / cell['skdh_cpu_s'])
-            cells[cond].append(cell)
-            print(f"busy-test round {r + 1} {cond:8s} (load {load:.2f}): ours "
-                  f"{1000 * wall:.1f} ms (CPU {1000 * cpu[0]:.1f}, stretch "
-                  f"{cell['ours_stretch']:.2f}), skdh {1000 * cell['skdh_s']:.1f} ms (CPU "
-                  f"{1000 * cell['skdh_cpu_s']:.1f}, stretch {cell['skdh_stretch']:.2f}): "
-                  f"{cell['ratio']:.2f}x wall, {cell['cpu_ratio']:.2f}x CPU", flush=True)
-    out = {}
-    for cond, rows in cells.items():
-        med = {k: float(np.median([c[k] for c in rows])) for k in rows[0]}
-        out[cond] = {'rounds': rows, 'median': med}
-        print(f'busy-test {cond:8s}: median of {len(rows)} paired rounds {med["ratio"]:.2f}x '
-              f'wall, {med["cpu_ratio"]:.2f}x CPU; ours {n / med["ours_s"] / 1e6:.1f} M/s '
-              f'(stretch {med["ours_stretch"]:.2f}), skdh {n / med["skdh_s"] / 1e6:.1f} M/s '
-              f'(stretch {med["skdh_stretch"]:.2f}); load {med["load"]:.2f}')
+
+    def measure(cond, r):
+        spinner = (subprocess.Popen([sys.executable, '-c', SPINNER])
+                   if cond == 'busy' else None)
+        try:
+            time.sleep(0.2 if spinner else 0.0)
+            load = os.getloadavg()[0]
+            cpu = []
+            with _Threads(None):
+                _, wall, _ = best_of(lambda: ours_once(acc), cpu=cpu)
+            sk = run_anchors(acc, 20.0, tools=('skdh',), repeats=REPEATS).get('skdh', {})
+        finally:
+            if spinner is not None:
+                spinner.kill()
+                spinner.wait()
+        if sk.get('status') != 'ok' or not sk.get('best_cpu_seconds'):
+            res.skip('busy comparison', f"skdh did not run: {sk.get('reason')}")
+            return None
+        cell = _with_ratios({'load': load, 'ours_s': wall, 'ours_cpu_s': cpu[0],
+                             'skdh_s': sk['best_seconds'], 'skdh_cpu_s': sk['best_cpu_seconds']})
+        cell.update(ours_stretch=cell['ours_s'] / cell['ours_cpu_s'],
+                    skdh_stretch=cell['skdh_s'] / cell['skdh_cpu_s'])
+        print(f"busy-test round {r + 1} {cond:8s} (load {load:.2f}): ours "
+              f"{1000 * wall:.1f} ms (CPU {1000 * cpu[0]:.1f}, stretch "
+              f"{cell['ours_stretch']:.2f}), skdh {1000 * cell['skdh_s']:.1f} ms (CPU "
+              f"{1000 * cell['skdh_cpu_s']:.1f}, stretch {cell['skdh_stretch']:.2f}): "
+              f"{cell['ratio']:.2f}x wall, {cell['cpu_ratio']:.2f}x CPU", flush=True)
+        return cell
+    cells = paired_rounds(('as_found', 'busy'), rounds, measure)
+    if cells is None:
+        return
+    out = round_medians(cells)
+    for cond, cut in out.items():
+        med = cut['median']
+        print(f'busy-test {cond:8s}: median of {len(cut["rounds"])} paired rounds '
+              f'{med["ratio"]:.2f}x wall, {med["cpu_ratio"]:.2f}x CPU; ours '
+              f'{n / med["ours_s"] / 1e6:.1f} M/s (stretch {med["ours_stretch"]:.2f}), skdh '
+              f'{n / med["skdh_s"] / 1e6:.1f} M/s (stretch {med["skdh_stretch"]:.2f}); load '
+              f'{med["load"]:.2f}')
     res.figures['busy_comparison'] = out
     res.figures['busy_speedup_vs_skdh_median_round'] = out['busy']['median']['ratio']
     res.figures['busy_speedup_vs_skdh_cpu_median_round'] = out['busy']['median']['cpu_ratio']
@@ -433,36 +426,34 @@ def hugepage_comparison(res, hours, rounds):
     by the kernel. This measures what that costs each tool, so that a machine where huge
     pages are not in effect (THP ``never``, or none free) is recognised in the result file.
     """
-    cells = {'on': [], 'off': []}
-    for r in range(rounds):
-        for hp in (('on', 'off') if r % 2 == 0 else ('off', 'on')):
-            cmd = [sys.executable, __file__, '--child-pair', str(hours)]
-            env = dict(os.environ, OPENBLAS_NUM_THREADS='1',
-                       NUMPY_MADVISE_HUGEPAGE='1' if hp == 'on' else '0')
-            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=1800, env=env)
-            if proc.returncode != 0:
-                res.skip('huge-page comparison', proc.stderr.strip()[-300:])
-                return
-            cell = json.loads(proc.stdout.strip().splitlines()[-1])
-            if cell.get('skdh_status') != 'ok':
-                res.skip('huge-page comparison', f"skdh: {cell.get('skdh_status')}")
-                return
-            cell.update(ratio=cell['skdh_s'] / cell['ours_s'],
-                        cpu_ratio=cell['skdh_cpu_s'] / cell['ours_cpu_s'])
-            cells[hp].append(cell)
-            print(f"huge pages {hp:3s} round {r + 1} (load {cell['load']:.2f}): ours "
-                  f"{1000 * cell['ours_s']:.1f} ms (CPU {1000 * cell['ours_cpu_s']:.1f}, "
-                  f"{cell['ours_minor_faults_per_call']:.0f} page faults a call, "
-                  f"{cell['ours_thp_faults_per_call']:.0f} huge), skdh "
-                  f"{1000 * cell['skdh_s']:.1f} ms (CPU {1000 * cell['skdh_cpu_s']:.1f}): "
-                  f"{cell['ratio']:.2f}x wall, {cell['cpu_ratio']:.2f}x CPU", flush=True)
-    out = {}
-    for hp, rows in cells.items():
-        med = {k: float(np.median([c[k] for c in rows])) for k in rows[0]
-               if isinstance(rows[0][k], (int, float))}
-        out[hp] = {'rounds': rows, 'median': med}
-        print(f"huge pages {hp:3s}: median of {len(rows)} rounds {med['ratio']:.2f}x wall, "
-              f"{med['cpu_ratio']:.2f}x CPU; ours CPU {1000 * med['ours_cpu_s']:.1f} ms, "
+    def measure(hp, r):
+        cmd = [sys.executable, __file__, '--child-pair', str(hours)]
+        env = dict(os.environ, OPENBLAS_NUM_THREADS='1',
+                   NUMPY_MADVISE_HUGEPAGE='1' if hp == 'on' else '0')
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=1800, env=env)
+        if proc.returncode != 0:
+            res.skip('huge-page comparison', proc.stderr.strip()[-300:])
+            return None
+        cell = json.loads(proc.stdout.strip().splitlines()[-1])
+        if cell.get('skdh_status') != 'ok':
+            res.skip('huge-page comparison', f"skdh: {cell.get('skdh_status')}")
+            return None
+        _with_ratios(cell)
+        print(f"huge pages {hp:3s} round {r + 1} (load {cell['load']:.2f}): ours "
+              f"{1000 * cell['ours_s']:.1f} ms (CPU {1000 * cell['ours_cpu_s']:.1f}, "
+              f"{cell['ours_minor_faults_per_call']:.0f} page faults a call, "
+              f"{cell['ours_thp_faults_per_call']:.0f} huge), skdh "
+              f"{1000 * cell['skdh_s']:.1f} ms (CPU {1000 * cell['skdh_cpu_s']:.1f}): "
+              f"{cell['ratio']:.2f}x wall, {cell['cpu_ratio']:.2f}x CPU", flush=True)
+        return cell
+    cells = paired_rounds(('on', 'off'), rounds, measure)
+    if cells is None:
+        return
+    out = round_medians(cells)
+    for hp, cut in out.items():
+        med = cut['median']
+        print(f"huge pages {hp:3s}: median of {len(cut['rounds'])} rounds {med['ratio']:.2f}x "
+              f"wall, {med['cpu_ratio']:.2f}x CPU; ours CPU {1000 * med['ours_cpu_s']:.1f} ms, "
               f"skdh CPU {1000 * med['skdh_cpu_s']:.1f} ms")
     res.figures['hugepage_comparison'] = out
     res.figures['thp'] = _thp_state()

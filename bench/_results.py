@@ -110,6 +110,12 @@ class Results:
         self.skipped.append({'what': what, 'why': why})
         print(f'skipped: {what}: {why}')
 
+    def report(self, figures):
+        """Print each of ``figures`` as a line ``key: value`` and add them to ``figures``."""
+        for key, value in figures.items():
+            print(f'{key}: {value}')
+        self.figures.update(figures)
+
     def __enter__(self):
         self._stdout = sys.stdout
         sys.stdout = _Tee(self._stdout, self._buffer)
@@ -132,3 +138,18 @@ class Results:
             (self.directory / f'{self.name}.json').write_text(
                 json.dumps(record, indent=1, sort_keys=True) + '\n')
         return False
+
+
+def bench_main(name, doc, fill, argv=None):
+    """The command line of a bench whose one option is ``--no-results``; return 0.
+
+    Parses ``argv`` (the description: the first line of ``doc``), then runs ``fill(res)``
+    inside ``Results(name)``.
+    """
+    import argparse
+    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
+    parser.add_argument('--no-results', action='store_true', help='write no result file')
+    args = parser.parse_args(argv)
+    with Results(name, enabled=not args.no_results) as res:
+        fill(res)
+    return 0

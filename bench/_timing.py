@@ -58,3 +58,9 @@ def round_medians(cells):
                if isinstance(rows[0][k], (int, float))}
         out[cond] = {'rounds': rows, 'median': med}
     return out
+
+
+def paired_medians(conditions, rounds, measure):
+    """Return :func:`round_medians` of :func:`paired_rounds` (None if ``measure`` stopped)."""
+    cells = paired_rounds(conditions, rounds, measure)
+    return None if cells is None else round_medians(cells)

@@ -21,7 +21,6 @@ and .json (``bench/_results.py``; ``--no-results`` writes none):
 - ``real_mobgap``: errors on the real mobgap recordings made into miscalibrated counts
   (skipped, and said so, where the recordings are absent: ``ACCEL_SELFCAL_SHARED_DATA``).
 """
-import argparse
 from dataclasses import replace
 import pathlib
 import sys
@@ -38,7 +37,7 @@ from accel_selfcal.core.selfcal import calibrate_gietzelt
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 from _proc import rss_bytes  # noqa: E402
-from _results import Results  # noqa: E402
+from _results import bench_main  # noqa: E402
 
 N_DAY = 24 * 3600 * 20
 
@@ -74,15 +73,30 @@ def bench_batch(raw, cfg):
     return raw.shape[0] / best
 
 
-def bench_stream(raw, cfg):
-    prior = CalibrationMap.nominal()
-    pipe = StreamingPipeline(cfg, prior)
-    pipe.process(raw[:20000])          # past warm-up, every learner running
+def stream_span(raw, cfg, gravity=True, clock=time.perf_counter):
+    """Return the cost (us of ``clock``) a sample of the streaming pipeline over ``raw``.
+
+    20000 samples in one block first (past warm-up, every learner running), then the next
+    20000 one at a time, timed. ``gravity=False``: the paper's method alone, the gravity
+    learner left out.
+    """
+    if gravity:
+        pipe = StreamingPipeline(cfg, CalibrationMap.nominal())
+    else:
+        pipe = StreamingPipeline(replace(cfg, method='gietzelt2008'), CalibrationMap.nominal())
+        pipe._learners.pop('gravity', None)
+    pipe.process(raw[:20000])
     rows = raw[20000:40000]
-    t0 = time.perf_counter()
+    t0 = clock()
     for row in rows:
         pipe.process(row)
-    per_sample = (time.perf_counter() - t0) / len(rows) * 1e6
+    return (clock() - t0) / len(rows) * 1e6
+
+
+def bench_stream(raw, cfg):
+    """Return the pipeline's and the activity detector's cost a sample (us), one at a time."""
+    per_sample = stream_span(raw, cfg)
+    rows = raw[20000:40000]
     det = ActivityDetector(cfg.window_size, cfg.threshold)
     rowsf = rows.astype(float)
     t0 = time.perf_counter()
@@ -94,14 +108,7 @@ def bench_stream(raw, cfg):
 
 def bench_stream_without_gravity(raw, cfg):
     """Return :func:`bench_stream`'s pipeline figure with the gravity learner left out."""
-    pipe = StreamingPipeline(replace(cfg, method='gietzelt2008'), CalibrationMap.nominal())
-    pipe._learners.pop('gravity', None)
-    pipe.process(raw[:20000])
-    rows = raw[20000:40000]
-    t0 = time.perf_counter()
-    for row in rows:
-        pipe.process(row)
-    return (time.perf_counter() - t0) / len(rows) * 1e6
+    return stream_span(raw, cfg, gravity=False)
 
 
 def bench_gravity_windows(raw, cfg, n=6 * 3600 * 20):
@@ -246,11 +253,7 @@ def real_figures(cfg):
 
 def main(argv=None):
     """Run every benchmark; print the figures and the JSON line, write the result file."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--no-results', action='store_true', help='write no result file')
-    args = parser.parse_args(argv)
-    with Results('bench_core', enabled=not args.no_results) as res:
-        run(res)
+    return bench_main('bench_core', __doc__, run, argv)
 
 
 def run(res):

@@ -249,6 +249,20 @@ def _hits(cal, true):
     return np.abs(est - true) <= 2.0 * sd
 
 
+def _end_hits(rec, prior, pipe):
+    """Return which of the 6 parameters ``pipe``'s streaming map holds within 2 sd at the end.
+
+    The truth is the sensor's at the last sample's temperature; before its first used still
+    window the learner has no map and its posterior is the prior.
+    """
+    end = sensor_params(rec)
+    t_end = float(temperature_c(rec)[-1])
+    true_end = np.concatenate([end.offset_at([t_end])[0], end.sensitivity_at([t_end])[0]])
+    cal = pipe.learners['gravity'].calibration()
+    return (_hits(cal, true_end) if cal is not None else
+            np.abs(prior.theta - true_end) <= 2.0 * prior.std)
+
+
 def coverage(sensors, quick):
     """Return {scenario: {prior: share within 2 sd}} over sensors drawn from the prior."""
     out = {}
@@ -270,14 +284,7 @@ def coverage(sensors, quick):
                     hits.append(np.zeros(6, bool))
                 if scenario in STREAM_COVERAGE:
                     _, pipe = stream(rec.raw, prior)
-                    end = sensor_params(rec)
-                    t_end = float(temperature_c(rec)[-1])
-                    true_end = np.concatenate([end.offset_at([t_end])[0],
-                                               end.sensitivity_at([t_end])[0]])
-                    cal = pipe.learners['gravity'].calibration()
-                    # no map before its first used still window: the posterior is the prior
-                    stream_hits.append(_hits(cal, true_end) if cal is not None else
-                                       np.abs(prior.theta - true_end) <= 2.0 * prior.std)
+                    stream_hits.append(_end_hits(rec, prior, pipe))
             hits = np.asarray(hits)
             cell = {'batch': float(hits.mean()), 'batch_per_parameter':
                     hits.mean(axis=0).tolist(), 'sensors': sensors}

@@ -52,7 +52,8 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 
 from _results import Results  # noqa: E402
 # the prior drawn around the truth and the 2-sd hits: the same as bench_gravity's coverage
-from bench_gravity import _drawn_prior as _drawn, _hits  # noqa: E402
+from bench_gravity import (_drawn_prior as _drawn, _end_hits, _hits, mae,  # noqa: E402
+                           priors_of)
 from accel_selfcal.core.calibration import CalibrationMap  # noqa: E402
 from accel_selfcal.core.errors import InsufficientDataError  # noqa: E402
 from accel_selfcal.core.gravity import calibrate_gravity, still_vectors  # noqa: E402
@@ -73,16 +74,6 @@ CROSS = (0.0, 1.0, 2.0)
 FORCED = 'offset+gain+cross'
 
 
-def mae(g, truth):
-    """Return the per-axis mean absolute error."""
-    return np.abs(np.asarray(g) - truth).mean(axis=0)
-
-
-def priors_of(rec):
-    """Return the factory and nominal priors of a recording."""
-    return {'factory': rec.factory, 'nominal': CalibrationMap.nominal(4.0)}
-
-
 def _fit(raw, prior, **kw):
     try:
         return calibrate_gravity(raw, W, S, prior, **kw)
@@ -90,46 +81,58 @@ def _fit(raw, prior, **kw):
         return None
 
 
-def variants(seeds, quick):
-    """Section 1: {scenario: {cross: {prior: {auto, forced, chosen}}}}."""
+def _per_cell(table, quick, fill):
+    """Return {scenario: {'x<cross>': fill(scenario, duration, cross)}} over ``table`` x CROSS.
+
+    ``quick``: every scenario with a duration runs 30 min. Each cell's seconds are printed
+    after it.
+    """
     out = {}
-    print('\n1. cross-axis variants: batch error / oracle floor per axis x y z, median | '
-          f'worst of {len(seeds)} seeds; model chosen by the data (auto) beside {FORCED}')
-    for scenario, duration in VARIANTS:
+    for scenario, duration in table:
         if quick and duration:
             duration = 1800.0
         out[scenario] = {}
         for cross in CROSS:
             t0 = time.perf_counter()
-            cells = {}
-            for seed in seeds:
-                rec = simulate(scenario, seed=seed, duration=duration, cross_axis=cross)
-                floor = mae(oracle_g(rec), rec.truth_g)
-                for pname, prior in priors_of(rec).items():
-                    c = cells.setdefault(pname, {'auto': [], 'forced': [], 'chosen': []})
-                    for key, model in (('auto', 'auto'), ('forced', FORCED)):
-                        cal = _fit(rec.raw, prior, model=model)
-                        use = prior if cal is None else cal
-                        c[key].append(mae(use.apply(rec.raw), rec.truth_g) / floor)
-                        if key == 'auto':
-                            c['chosen'].append('refused' if cal is None else
-                                               cal.info['model']['chosen'])
-            row = {}
-            for pname, c in cells.items():
-                row[pname] = {k: {'median': np.median(c[k], axis=0).tolist(),
-                                  'worst': np.max(c[k], axis=0).tolist()}
-                              for k in ('auto', 'forced')}
-                row[pname]['chosen'] = dict(Counter(c['chosen']))
-                a, f = row[pname]['auto'], row[pname]['forced']
-                print(f'  {scenario:10s} x{cross:g} {pname:8s} auto '
-                      + ' '.join(f'{v:5.2f}' for v in a['median']) + ' | '
-                      + ' '.join(f'{v:5.2f}' for v in a['worst']) + f'   {FORCED} '
-                      + ' '.join(f'{v:5.2f}' for v in f['median']) + ' | '
-                      + ' '.join(f'{v:5.2f}' for v in f['worst'])
-                      + f'   chosen {row[pname]["chosen"]}')
-            out[scenario][f'x{cross:g}'] = row
+            out[scenario][f'x{cross:g}'] = fill(scenario, duration, cross)
             print(f'    [{time.perf_counter() - t0:.0f} s]', flush=True)
     return out
+
+
+def variants(seeds, quick):
+    """Section 1: {scenario: {cross: {prior: {auto, forced, chosen}}}}."""
+    print('\n1. cross-axis variants: batch error / oracle floor per axis x y z, median | '
+          f'worst of {len(seeds)} seeds; model chosen by the data (auto) beside {FORCED}')
+
+    def fill(scenario, duration, cross):
+        cells = {}
+        for seed in seeds:
+            rec = simulate(scenario, seed=seed, duration=duration, cross_axis=cross)
+            floor = mae(oracle_g(rec), rec.truth_g)
+            for pname, prior in priors_of(rec).items():
+                c = cells.setdefault(pname, {'auto': [], 'forced': [], 'chosen': []})
+                for key, model in (('auto', 'auto'), ('forced', FORCED)):
+                    cal = _fit(rec.raw, prior, model=model)
+                    use = prior if cal is None else cal
+                    c[key].append(mae(use.apply(rec.raw), rec.truth_g) / floor)
+                    if key == 'auto':
+                        c['chosen'].append('refused' if cal is None else
+                                           cal.info['model']['chosen'])
+        row = {}
+        for pname, c in cells.items():
+            row[pname] = {k: {'median': np.median(c[k], axis=0).tolist(),
+                              'worst': np.max(c[k], axis=0).tolist()}
+                          for k in ('auto', 'forced')}
+            row[pname]['chosen'] = dict(Counter(c['chosen']))
+            a, f = row[pname]['auto'], row[pname]['forced']
+            print(f'  {scenario:10s} x{cross:g} {pname:8s} auto '
+                  + ' '.join(f'{v:5.2f}' for v in a['median']) + ' | '
+                  + ' '.join(f'{v:5.2f}' for v in a['worst']) + f'   {FORCED} '
+                  + ' '.join(f'{v:5.2f}' for v in f['median']) + ' | '
+                  + ' '.join(f'{v:5.2f}' for v in f['worst'])
+                  + f'   chosen {row[pname]["chosen"]}')
+        return row
+    return _per_cell(VARIANTS, quick, fill)
 
 
 def _stream(raw, prior, temperature=None):
@@ -146,44 +149,34 @@ def _stream(raw, prior, temperature=None):
 
 def coverage(sensors, quick):
     """Section 2: {scenario: {cross: {prior: share}}} with model choice on."""
-    out = {}
     print(f'\n2. coverage with model choice on: share of the 6 parameters within 2 '
           f'posterior sd, {sensors} sensors drawn from the prior per cell (target 0.90-0.98)')
-    for scenario, duration in COVERAGE:
-        if quick and duration:
-            duration = 1800.0
-        out[scenario] = {}
-        for cross in CROSS:
-            row, t0 = {}, time.perf_counter()
-            for pname in ('factory', 'nominal'):
-                hits, stream_hits, chosen = [], [], Counter()
-                for k in range(sensors):
-                    seed = 1000 + k
-                    rec = simulate(scenario, seed=seed, duration=duration, cross_axis=cross)
-                    prior, true = _drawn(rec, pname, np.random.default_rng([seed, 7]))
-                    cal = _fit(rec.raw, prior)
-                    hits.append(np.zeros(6, bool) if cal is None else _hits(cal, true))
-                    chosen['refused' if cal is None else cal.info['model']['chosen']] += 1
-                    if scenario == 'shortwaist':
-                        _, pipe = _stream(rec.raw, prior)
-                        end = sensor_params(rec)
-                        t_end = float(temperature_c(rec)[-1])
-                        true_end = np.concatenate([end.offset_at([t_end])[0],
-                                                   end.sensitivity_at([t_end])[0]])
-                        scal = pipe.learners['gravity'].calibration()
-                        stream_hits.append(_hits(scal, true_end) if scal is not None else
-                                           np.abs(prior.theta - true_end) <= 2 * prior.std)
-                cell = {'batch': float(np.mean(hits)), 'sensors': sensors,
-                        'per_parameter': np.mean(hits, axis=0).tolist(),
-                        'chosen': dict(chosen)}
-                if stream_hits:
-                    cell['streaming'] = float(np.mean(stream_hits))
-                row[pname] = cell
-                print(f'  {scenario:10s} x{cross:g} {pname:8s} batch {cell["batch"]:.3f}'
-                      + (f'  streaming {cell["streaming"]:.3f}' if stream_hits else '')
-                      + f'  chosen {dict(chosen)}', flush=True)
-            out[scenario][f'x{cross:g}'] = row
-            print(f'    [{time.perf_counter() - t0:.0f} s]', flush=True)
+
+    def fill(scenario, duration, cross):
+        row = {}
+        for pname in ('factory', 'nominal'):
+            hits, stream_hits, chosen = [], [], Counter()
+            for k in range(sensors):
+                seed = 1000 + k
+                rec = simulate(scenario, seed=seed, duration=duration, cross_axis=cross)
+                prior, true = _drawn(rec, pname, np.random.default_rng([seed, 7]))
+                cal = _fit(rec.raw, prior)
+                hits.append(np.zeros(6, bool) if cal is None else _hits(cal, true))
+                chosen['refused' if cal is None else cal.info['model']['chosen']] += 1
+                if scenario == 'shortwaist':
+                    _, pipe = _stream(rec.raw, prior)
+                    stream_hits.append(_end_hits(rec, prior, pipe))
+            cell = {'batch': float(np.mean(hits)), 'sensors': sensors,
+                    'per_parameter': np.mean(hits, axis=0).tolist(),
+                    'chosen': dict(chosen)}
+            if stream_hits:
+                cell['streaming'] = float(np.mean(stream_hits))
+            row[pname] = cell
+            print(f'  {scenario:10s} x{cross:g} {pname:8s} batch {cell["batch"]:.3f}'
+                  + (f'  streaming {cell["streaming"]:.3f}' if stream_hits else '')
+                  + f'  chosen {dict(chosen)}', flush=True)
+        return row
+    out = _per_cell(COVERAGE, quick, fill)
     cells = [(c[k], sc, cross, pname, k) for sc, rows in out.items()
              for cross, row in rows.items() for pname, c in row.items()
              for k in ('batch', 'streaming') if k in c]
@@ -402,23 +395,6 @@ def worst_recording(res, draws):
     return out
 
 
-def _stream_cpu(raw, cfg, gravity):
-    """Return the CPU time (us) a sample of bench_core.py's streaming span (with or without
-    the gravity learner): 20000 samples of warm-up, then 20000 one at a time."""
-    from dataclasses import replace
-    if gravity:
-        pipe = StreamingPipeline(cfg, CalibrationMap.nominal())
-    else:
-        pipe = StreamingPipeline(replace(cfg, method='gietzelt2008'), CalibrationMap.nominal())
-        pipe._learners.pop('gravity', None)
-    pipe.process(raw[:20000])
-    rows = raw[20000:40000]
-    t0 = time.process_time()
-    for row in rows:
-        pipe.process(row)
-    return (time.process_time() - t0) / len(rows) * 1e6
-
-
 def cpu(rounds=9):
     """Section 5: the streaming ratio and the estimator's share of the offline pass.
 
@@ -432,8 +408,8 @@ def cpu(rounds=9):
     raw, source = bench_core.day_of_counts()
     with_g, without = [], []
     for _ in range(rounds):
-        with_g.append(_stream_cpu(raw, CFG, True))
-        without.append(_stream_cpu(raw, CFG, False))
+        with_g.append(bench_core.stream_span(raw, CFG, True, time.process_time))
+        without.append(bench_core.stream_span(raw, CFG, False, time.process_time))
     ratio = min(with_g) / min(without)
     print(f'\n5. CPU time: streaming pipeline {min(with_g):.2f} us a sample, without the '
           f'gravity learner {min(without):.2f} us (best of {rounds} interleaved rounds, '

@@ -71,9 +71,7 @@ def main(argv=None):
             'lost': args.messages - c['received'], 'lost_estimate': c['lost_estimate'],
             'rss_growth_bytes': rss1 - rss0, 'python_heap_growth_bytes': traced1 - traced0,
             'native_growth_bytes': (rss1 - rss0) - (traced1 - traced0)}
-        for key, value in figures.items():
-            print(f'{key}: {value}')
-        res.figures.update(figures)
+        res.report(figures)
     return 0
 
 

@@ -41,6 +41,16 @@ def indexed_recording(n=20000):
 _POLL_OUTCOMES = ('published', 'timeouts', 'unpaired')
 
 
+def _keep_by_stamp(store):
+    """Return an Imu callback that keeps the message's acceleration in ``store`` by stamp."""
+    from accel_selfcal.ros.conversions import stamp_to_ns
+
+    def keep(msg):
+        a = msg.linear_acceleration
+        store[stamp_to_ns(msg.header.stamp)] = (a.x, a.y, a.z)
+    return keep
+
+
 class Chain:
     """Emulator, driver, calibrator and checker on one executor."""
 
@@ -49,7 +59,7 @@ class Chain:
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.parameter import Parameter
         from sensor_msgs.msg import Imu
-        from accel_selfcal.ros.conversions import calibrated_qos, sensor_sub_qos, stamp_to_ns
+        from accel_selfcal.ros.conversions import calibrated_qos, sensor_sub_qos
         from accel_selfcal.ros.driver_node import ZstarDriverNode
         from accel_selfcal.zstar.emulator import ZstarEmulator
         self.ctx, self.state_file = ctx, state_file
@@ -101,18 +111,10 @@ class Chain:
         self.driver._poll_once = on_poll
         self.checker = rclpy.create_node('soak_checker', context=ctx)
         self.raw, self.cal = {}, {}
-        self.checker.create_subscription(
-            Imu, 'accel/raw', lambda m: self.raw.__setitem__(
-                stamp_to_ns(m.header.stamp), (m.linear_acceleration.x,
-                                              m.linear_acceleration.y,
-                                              m.linear_acceleration.z)),
-            sensor_sub_qos(5000))
-        self.checker.create_subscription(
-            Imu, 'accel/calibrated', lambda m: self.cal.__setitem__(
-                stamp_to_ns(m.header.stamp), (m.linear_acceleration.x,
-                                              m.linear_acceleration.y,
-                                              m.linear_acceleration.z)),
-            calibrated_qos(5000))
+        self.checker.create_subscription(Imu, 'accel/raw', _keep_by_stamp(self.raw),
+                                         sensor_sub_qos(5000))
+        self.checker.create_subscription(Imu, 'accel/calibrated', _keep_by_stamp(self.cal),
+                                         calibrated_qos(5000))
         self.executor = SingleThreadedExecutor(context=ctx)
         self.executor.add_node(self.driver)
         self.executor.add_node(self.checker)
@@ -276,9 +278,7 @@ def main(argv=None):
         figures = check(chain)
         figures.update(rss_start_bytes=rss_start or rss_end, rss_end_bytes=rss_end,
                        duration_s=args.duration, rate_hz=args.rate, fault_rate=args.fault)
-        for key, value in figures.items():
-            print(f'{key}: {value}')
-        res.figures.update(figures)
+        res.report(figures)
     return 0
 
 

@@ -15,7 +15,6 @@ Run: ``.venv/bin/python bench/sweep_detector.py`` (a few seconds). Ends with one
 the table and the figures go to docs/results/sweep_detector.txt and .json
 (``bench/_results.py``; ``--no-results``: none).
 """
-import argparse
 import math
 import pathlib
 import sys
@@ -30,7 +29,7 @@ from accel_selfcal.realdata import load_mobgap, shared_data_dir
 from accel_selfcal.sim.scenarios import simulate
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-from _results import Results  # noqa: E402
+from _results import bench_main  # noqa: E402
 
 WINDOWS = (10, 20, 40, 60)
 THRESHOLDS = (0.3, 0.5, 0.8, 1.0, 1.2, 1.5, 2.0)
@@ -51,11 +50,7 @@ def mobgap_counts():
 
 def main(argv=None):
     """Run the sweep, print the table, write the result file."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--no-results', action='store_true', help='write no result file')
-    args = parser.parse_args(argv)
-    with Results('sweep_detector', enabled=not args.no_results) as res:
-        sweep(res)
+    return bench_main('sweep_detector', __doc__, sweep, argv)
 
 
 def sweep(res):

@@ -46,7 +46,7 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 
-from _timing import best_of as _best_of, paired_rounds, round_medians  # noqa: E402
+from _timing import best_of as _best_of, paired_medians  # noqa: E402
 from accel_selfcal.core import kernels, windows  # noqa: E402
 from accel_selfcal.core.calibration import CalibrationMap  # noqa: E402
 from accel_selfcal.core.gravity import calibrate_gravity  # noqa: E402
@@ -358,10 +358,9 @@ def busy_comparison(res, acc, rounds):
               f"{1000 * cell['skdh_cpu_s']:.1f}, stretch {cell['skdh_stretch']:.2f}): "
               f"{cell['ratio']:.2f}x wall, {cell['cpu_ratio']:.2f}x CPU", flush=True)
         return cell
-    cells = paired_rounds(('as_found', 'busy'), rounds, measure)
-    if cells is None:
+    out = paired_medians(('as_found', 'busy'), rounds, measure)
+    if out is None:
         return
-    out = round_medians(cells)
     for cond, cut in out.items():
         med = cut['median']
         print(f'busy-test {cond:8s}: median of {len(cut["rounds"])} paired rounds '
@@ -446,10 +445,9 @@ def hugepage_comparison(res, hours, rounds):
               f"{1000 * cell['skdh_s']:.1f} ms (CPU {1000 * cell['skdh_cpu_s']:.1f}): "
               f"{cell['ratio']:.2f}x wall, {cell['cpu_ratio']:.2f}x CPU", flush=True)
         return cell
-    cells = paired_rounds(('on', 'off'), rounds, measure)
-    if cells is None:
+    out = paired_medians(('on', 'off'), rounds, measure)
+    if out is None:
         return
-    out = round_medians(cells)
     for hp, cut in out.items():
         med = cut['median']
         print(f"huge pages {hp:3s}: median of {len(cut['rounds'])} rounds {med['ratio']:.2f}x "

@@ -26,8 +26,10 @@ def _keys():
 
 @functools.lru_cache(maxsize=None)
 def _load(name):
+    # libyaml's safe loader where PyYAML has it: the same objects, 4-12x faster on these
+    # 200-400 kB lists (about 4 s in pure Python for the three)
     with open(ROSDEP / name, encoding='utf-8') as fh:
-        return yaml.safe_load(fh)
+        return yaml.load(fh, Loader=getattr(yaml, 'CSafeLoader', yaml.SafeLoader))
 
 
 @functools.lru_cache(maxsize=None)

@@ -627,10 +627,10 @@ def mutate_clean(form, folder):
 
 def baselines(forms, work, timeout):
     """Return each form's undamaged numbers (and the clean cohort's rows to resume)."""
-    out = {}
+    out, clean_cohort = {}, None
     for form in forms:
-        if form.kind == 'resume':
-            out[form.name] = out['cohort_dir']
+        if form.kind == 'resume' and clean_cohort is not None:
+            out[form.name] = clean_cohort   # the same recordings and arguments
             continue
         folder = work / f'base_{form.name}'
         mutate_clean(form, folder)
@@ -638,7 +638,8 @@ def baselines(forms, work, timeout):
         if res.code != 0:
             raise RuntimeError(f'the undamaged {form.name} input fails: {res.err[-2000:]}')
         out[form.name] = _numbers(json.loads(res.out))
-        if form.kind == 'cohort':   # the clean summary every resume case starts from
+        if form.kind in ('cohort', 'resume'):   # the summary every resume case starts from
+            clean_cohort = out[form.name]
             shutil.copytree(folder / 'summary', work / CLEAN_SUMMARY, symlinks=True)
         shutil.rmtree(folder, ignore_errors=True)
     return out

@@ -19,6 +19,7 @@ from sensor_msgs.msg import Imu  # noqa: E402
 
 from accel_selfcal.bag import read_recording  # noqa: E402
 from accel_selfcal.core.pipeline import PipelineConfig, StreamingPipeline  # noqa: E402
+from accel_selfcal.evaluation import temperature_steps  # noqa: E402
 from accel_selfcal.ros.conversions import ns_to_stamp, SENSOR_SUB_QOS, stamp_to_ns  # noqa
 from accel_selfcal.ros.driver_node import ZstarDriverNode  # noqa: E402
 from accel_selfcal.sim.scenarios import simulate  # noqa: E402
@@ -59,9 +60,19 @@ def test_every_source_sample_is_recorded_raw_calibrated_and_active(tmp_path):
     assert rec.calibrated is not None and rec.calibrated.shape == (n, 3)
     assert rec.active is not None and rec.active.shape == (n,)
     assert np.all(np.isfinite(rec.calibrated))
-    # ... and exactly what the core pipeline gives on the same input and factory prior
+    # ... and exactly what the core pipeline gives on the same input, factory prior and
+    # temperatures (the bridge's accel/temperature, 1 Hz, reaches the calibrator live)
+    steps = temperature_steps(rec)
+    assert len(steps) == 15
     pipeline = StreamingPipeline(PipelineConfig(), rec.factory)
-    g, active = pipeline.process(np.asarray(source.raw, dtype=float))
+    raw = np.asarray(source.raw, dtype=float)
+    g, active = np.empty(raw.shape), np.empty(n, dtype=bool)
+    bounds = [k for k, _ in steps] + [n]
+    g[:bounds[0]], active[:bounds[0]] = pipeline.process(raw[:bounds[0]])
+    for (k, degc), end in zip(steps, bounds[1:]):
+        pipeline.set_temperature(degc)
+        g[k:end], active[k:end] = pipeline.process(raw[k:end])
+    assert pipeline.temperature == steps[-1][1]
     assert np.allclose(rec.calibrated, g, rtol=0, atol=1e-9)
     assert np.array_equal(rec.active, active)
     # the factory calibration the driver read with K was recorded at t_0

@@ -28,6 +28,9 @@ $(STAMP): requirements.txt requirements.lock setup.py
 	test -x $(VPY) || $(PYTHON) -m venv $(VENV)
 	$(VPY) -m pip install -q --disable-pip-version-check -r requirements.txt -c requirements.lock
 	$(VPY) -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation -e .
+	# numba compiles its kernels once per clone (its cache sits beside the source): here,
+	# not in the first run (about a minute; accel_selfcal/core/warmup.py)
+	$(VPY) -m accel_selfcal.core.warmup
 	touch $(STAMP)
 
 # The ros2 command line (launch, launch_ros, ros2cli: no pip wheels exist) from the Jazzy

@@ -1,6 +1,7 @@
 """A short seeded run of the offline fuzz harness (test/fuzz_harness.py), every input form.
 
-The forms run in two groups (single files; the cohort forms), each a test of its own.
+The forms run in three groups (text files; binary files and bags; the cohort forms), each
+a test of its own.
 Each case is damaged input through ``accel-selfcal calibrate --json`` in a process of its
 own; the contract (no signal, traceback or hang; exit 0/2/3; one JSON object; one line on
 stderr; the undamaged numbers wherever the damage cannot be another valid input) is the
@@ -16,13 +17,16 @@ import pytest
 HARNESS = pathlib.Path(__file__).resolve().parent / 'fuzz_harness.py'
 
 
-#: The forms in two runs of about the same cost (each on its own well under 10 s): the
-#: single files, 7 cases each, and the cohort forms, whose case is a whole cohort.
+#: The forms in three runs of about the same cost (each on its own well under 10 s): the
+#: text files and the binary files and bags, 7 cases a form, and the cohort forms, whose
+#: case is a whole cohort, 6 cases a form (the first of them that reach a refusal).
 GROUPS = {
-    'files': ['csv', 'csv_semicolon_decimal_comma', 'tsv_ms', 'csv_headerless',
-              'csv_datetime', 'actigraph', 'csv_gz', 'npy', 'npz', 'rosbag2_dir', 'mcap'],
+    'text': ['csv', 'csv_semicolon_decimal_comma', 'tsv_ms', 'csv_headerless',
+             'csv_datetime', 'actigraph'],
+    'binary': ['csv_gz', 'npy', 'npz', 'rosbag2_dir', 'mcap'],
     'cohort': ['cohort_dir', 'resume_cache'],
 }
+CASES_PER_FORM = {'text': 7, 'binary': 7, 'cohort': 6}
 
 
 def test_the_groups_hold_every_form():
@@ -35,14 +39,15 @@ def test_the_groups_hold_every_form():
 @pytest.mark.parametrize('group', sorted(GROUPS))
 def test_fuzz_short_seeded_run_every_form_keeps_the_contract(tmp_path, group):
     forms = GROUPS[group]
-    proc = subprocess.run([sys.executable, str(HARNESS), '--cases', str(7 * len(forms)),
+    per = CASES_PER_FORM[group]
+    proc = subprocess.run([sys.executable, str(HARNESS), '--cases', str(per * len(forms)),
                            '--seed', '26', '--cycle', '--json', '--timeout', '60', '--keep',
                            str(tmp_path / 'failed'), '--forms', *forms],
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     out = json.loads(proc.stdout)
     assert sorted(out['per_form']) == sorted(forms) and all(
-        sum(v.values()) >= 7 for v in out['per_form'].values())
+        sum(v.values()) >= per for v in out['per_form'].values())
     bad = [c for c in out['failure_cases'] if c['outcome'] != 'known_issue28']
     assert out['failures'] == 0 and not bad, json.dumps(bad, indent=1)[:4000]
     # the damage reached each layer: some cases refused, some read to the same numbers

@@ -61,18 +61,32 @@ MODULES = {
     'accel_selfcal/ros/fleet.py': _t('fleet', 'config_precedence'),
     'accel_selfcal/core/selfcal.py': _t('selfcal_exact', 'selfcal', 'pipeline', 'firmware_exact'),
     'accel_selfcal/core/rotational.py': _t('rotational'),
-    'accel_selfcal/core/windows.py': _t('windows'),
-    'accel_selfcal/core/kernels.py': _t('windows', 'detector'),
+    'accel_selfcal/core/windows.py': _t('windows_exact', 'windows'),
+    'accel_selfcal/core/kernels.py': _t('windows_exact', 'windows', 'detector'),
     'accel_selfcal/core/detector.py': _t('detector', 'regressions', 'firmware_exact'),
+    'accel_selfcal/core/deviation.py': _t('windows_exact', 'detector', 'windows'),
+    'accel_selfcal/core/networks.py': _t('windows'),
     'accel_selfcal/core/pipeline.py': _t('pipeline', 'regressions', 'time_in_estimators'),
     'accel_selfcal/cohort.py': _t('cohort_exact', 'cohort', 'reported_units', 'safety_negative'),
-    'accel_selfcal/recordings.py': _t('recordings', 'safety_negative'),
     'accel_selfcal/ros/driver_node.py': _t('driver_node'),
     'accel_selfcal/ros/calibrator_node.py': _t('calibrator_node', 'regressions_node',
                                                'reported_units'),
-    'accel_selfcal/core/gravity.py': _t('gravity', 'gravity_contract', 'regressions',
-                                        'time_in_estimators', 'reported_units'),
 }
+#: The packages: one entry per file, each with the package's tests (mutmut's stats run finds
+#: which of them reach each function; a mutant runs only those).
+_PACKAGES = {
+    'accel_selfcal/core/gravity': (('__init__', 'batch', 'bins', 'choice', 'fit', 'model',
+                                    'posterior', 'streaming', 'temperature'),
+                                   _t('gravity', 'gravity_contract', 'gravity_models',
+                                      'regressions', 'time_in_estimators', 'reported_units')),
+    'accel_selfcal/recordings': (('__init__', 'actigraph', 'common', 'compression', 'csvfile',
+                                  'csvrows', 'datetimes', 'devices', 'numpyfile',
+                                  'parquetfile'),
+                                 _t('recordings', 'reader_faults', 'devices',
+                                    'safety_negative', 'units_realdata')),
+}
+for _pkg, (_files, _tests) in _PACKAGES.items():
+    MODULES.update({f'{_pkg}/{f}.py': _tests for f in _files})
 #: Tests left out of a module's run, with the reason: each starts the package in a
 #: subprocess, where mutmut's trampolines do not run (the copy's mutants are not what the
 #: subprocess imports), so the test can only fail for reasons of its own.
@@ -110,6 +124,8 @@ _MEDIAN_TIE = ('differs only when a cumulative weight lies exactly half +- tol a
                'the last bit: the tolerance band itself is what decides ties')
 _CHOSEN_BIN = ('the bin that reaches half always holds weight (inside > 0): the guard and '
                'its fallback are never taken')
+_PRIOR_FLOAT = ('Prior.__post_init__ makes each spread float64 itself (np.asarray(..., '
+                'dtype=float)) before keeping it')
 EQUIVALENT = [
     (MED, 'idx = self.bin_index(values).reshape(-1, self.axes)',
      'idx = self.bin_index(values).reshape(-2, self.axes)',
@@ -120,6 +136,16 @@ EQUIVALENT = [
     ('accel_selfcal/core/priors.py', 'sens = np.abs(np.asarray(sensitivity, dtype=float))',
      'sens = np.abs(np.asarray(sensitivity, ))',
      'sens is only divided into: integer or float sensitivities give the same float64'),
+    ('accel_selfcal/core/priors.py',
+     'offset_std_g)) == 0 else np.asarray(offset_std_g, dtype=float)',
+     'offset_std_g)) == 0 else np.asarray(offset_std_g, dtype=None)', _PRIOR_FLOAT),
+    ('accel_selfcal/core/priors.py',
+     'offset_std_g)) == 0 else np.asarray(offset_std_g, dtype=float)',
+     'offset_std_g)) == 0 else np.asarray(offset_std_g, )', _PRIOR_FLOAT),
+    ('accel_selfcal/core/priors.py', 'else np.asarray(gain_std, dtype=float)',
+     'else np.asarray(gain_std, dtype=None)', _PRIOR_FLOAT),
+    ('accel_selfcal/core/priors.py', 'else np.asarray(gain_std, dtype=float)',
+     'else np.asarray(gain_std, )', _PRIOR_FLOAT),
     ('accel_selfcal/state_store.py',
      'text = json.dumps(envelope, allow_nan=False, sort_keys=True)',
      'text = json.dumps(envelope, allow_nan=True, sort_keys=True)',
@@ -445,6 +471,8 @@ def _merge(out, rows):
     data = record.get('figures') or {'modules': {}}
     for row in rows:
         data['modules'][row['module']] = row
+    # a module that left MODULES (gravity.py and recordings.py became packages) leaves too
+    data['modules'] = {k: v for k, v in data['modules'].items() if k in MODULES}
     data['not_mutated'] = NOT_MUTATED
     data['tool'] = 'mutmut ' + _mutmut_version()
     done = [r for r in data['modules'].values() if r['complete']]

@@ -197,3 +197,21 @@ def test_replace_and_factory_and_default_reason():
             CalibrationMap.from_factory(zero, one)
     with pytest.raises(ImplausibleCalibration, match='^implausible calibration: x sens'):
         check_plausible(CalibrationMap([128.0] * 3, [1e-3] * 3), REF)
+
+
+@pytest.mark.parametrize('dtype', ['>f8', '>i2', np.float16, bool, np.uint8, np.int32,
+                                   np.float32])
+def test_long_apply_takes_every_dtype_the_numpy_form_takes(dtype):
+    # a long (N, 3) block goes to the compiled pass only in a dtype the kernel takes
+    # (kernels.supports); any other dtype (non-native byte order, float16, bool) is mapped
+    # by the numpy form, to the same numbers as its float64 copy
+    n = kernels.MIN_APPLY_SAMPLES + 1
+    raw = np.random.default_rng(3).uniform(0, 250, (n, 3))
+    arr = (raw > 125) if dtype is bool else raw.astype(dtype)
+    cal = CalibrationMap([128.0, 126.5, 131.0], [23.0, -21.5, 24.5], matrix=MAT)
+    want = ((arr.astype(np.float64) - cal.offset) / cal.sensitivity) @ MAT.T
+    got = cal.apply(arr)
+    assert got.dtype == np.float64 and got.shape == (n, 3)
+    np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-13)
+    assert kernels.supports(dtype) is (np.dtype(dtype).isnative and np.dtype(dtype).kind in 'iu'
+                                       or np.dtype(dtype) in (np.float32, np.float64))

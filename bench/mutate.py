@@ -60,7 +60,7 @@ MODULES = {
     'accel_selfcal/profiles.py': _t('profiles_exact', 'profiles', 'config_precedence'),
     'accel_selfcal/ros/fleet.py': _t('fleet', 'config_precedence'),
     'accel_selfcal/core/selfcal.py': _t('selfcal_exact', 'selfcal', 'pipeline', 'firmware_exact'),
-    'accel_selfcal/core/rotational.py': _t('rotational'),
+    'accel_selfcal/core/rotational.py': _t('rotational_exact', 'rotational'),
     'accel_selfcal/core/windows.py': _t('windows_exact', 'windows'),
     'accel_selfcal/core/kernels.py': _t('windows_exact', 'windows', 'detector'),
     'accel_selfcal/core/detector.py': _t('detector', 'regressions', 'firmware_exact'),
@@ -126,6 +126,8 @@ _CHOSEN_BIN = ('the bin that reaches half always holds weight (inside > 0): the 
                'its fallback are never taken')
 _PRIOR_FLOAT = ('Prior.__post_init__ makes each spread float64 itself (np.asarray(..., '
                 'dtype=float)) before keeping it')
+_OFFSET_FLOAT = ('offset is float64: raw - offset is float64 for raw of any bool, integer '
+                 'or float dtype (numpy promotes to float64), as dtype=float makes it')
 EQUIVALENT = [
     (MED, 'idx = self.bin_index(values).reshape(-1, self.axes)',
      'idx = self.bin_index(values).reshape(-2, self.axes)',
@@ -146,6 +148,16 @@ EQUIVALENT = [
      'else np.asarray(gain_std, dtype=None)', _PRIOR_FLOAT),
     ('accel_selfcal/core/priors.py', 'else np.asarray(gain_std, dtype=float)',
      'else np.asarray(gain_std, )', _PRIOR_FLOAT),
+    ('accel_selfcal/core/calibration.py', 'arr = np.array(values, dtype=float).reshape(-1)',
+     'arr = np.array(values, dtype=float).reshape(-2)', _RESHAPE),
+    ('accel_selfcal/core/calibration.py', 'and (self.matrix is None or other.matrix is None',
+     'and (self.matrix is None and other.matrix is None',
+     'reached only when both maps or neither have a matrix (the clause before): with '
+     'neither, both forms are True; with both, both forms compare the arrays'),
+    ('accel_selfcal/core/calibration.py', 'res = np.subtract(arr, self.offset, dtype=float)',
+     'res = np.subtract(arr, self.offset, dtype=None)', _OFFSET_FLOAT),
+    ('accel_selfcal/core/calibration.py', 'res = np.subtract(arr, self.offset, dtype=float)',
+     'res = np.subtract(arr, self.offset, )', _OFFSET_FLOAT),
     ('accel_selfcal/state_store.py',
      'text = json.dumps(envelope, allow_nan=False, sort_keys=True)',
      'text = json.dumps(envelope, allow_nan=True, sort_keys=True)',

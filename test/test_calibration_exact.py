@@ -215,3 +215,63 @@ def test_long_apply_takes_every_dtype_the_numpy_form_takes(dtype):
     np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-13)
     assert kernels.supports(dtype) is (np.dtype(dtype).isnative and np.dtype(dtype).kind in 'iu'
                                        or np.dtype(dtype) in (np.float32, np.float64))
+
+
+def test_a_map_shares_no_memory_with_its_inputs():
+    # the map is frozen: changing the caller's arrays afterwards must not change it, and
+    # building it must not freeze the caller's arrays
+    off, sens, mat = np.array([128.0, 127.0, 129.0]), np.array([23.0, 22.0, 24.0]), np.eye(3)
+    cal = CalibrationMap(off, sens, matrix=mat)
+    off[0], sens[1], mat[0, 1] = 999.0, 1.0, 0.5
+    assert cal.offset.tolist() == [128.0, 127.0, 129.0]
+    assert cal.sensitivity.tolist() == [23.0, 22.0, 24.0]
+    assert cal.matrix.tolist() == np.eye(3).tolist()
+    assert off.flags.writeable and sens.flags.writeable and mat.flags.writeable
+    assert not cal.matrix.flags.writeable and not cal.offset.flags.writeable
+    f = CalibrationMap.from_factory(off, off + 23.0)
+    off[1] = 0.0
+    assert f.offset[1] == 127.0
+
+
+def test_inputs_of_any_shape_and_type_become_float_vectors():
+    cal = CalibrationMap([[1, 2, 3]], [[4], [5], [6]], matrix=[[1, 0, 0], [0, 1, 0], [0, 0, 1]])
+    assert cal.offset.shape == (3,) and cal.sensitivity.tolist() == [4.0, 5.0, 6.0]
+    assert isinstance(cal.matrix, np.ndarray) and cal.matrix.dtype == np.float64
+    assert cal.matrix.tolist() == np.eye(3).tolist() and not cal.matrix.flags.writeable
+    for means, rel, match in (([1, 2], [0, 0, 0], 'means must have 3 values'),
+                              ([1, 2, 3], [0, 0], 'rel_offset must have 3 values'),
+                              ([1, 2, np.inf], [0, 0, 0], 'means must be finite'),
+                              ([1, 2, 3], [0, np.nan, 0], 'rel_offset must be finite')):
+        with pytest.raises(ValueError, match=f'^{match}'):
+            CalibrationMap.from_paper(means, 11.5, rel)
+
+
+def test_params_yaml_carries_the_posterior_sd_and_says_the_matrix_is_left_out():
+    info = {'offset_sd_counts': [0.5, 0.25, 1.0], 'sensitivity_sd_counts': [0.125, 0.2, 0.3]}
+    cal = CalibrationMap([128.0, 127.0, 129.0], [23.0, 22.0, 24.0], method='gravity',
+                         info=info)
+    text = cal.to_params_yaml()
+    params = yaml.safe_load(text)['/**']['ros__parameters']
+    assert params['prior_offset_sd'] == [0.5, 0.25, 1.0]
+    assert params['prior_sensitivity_sd'] == [0.125, 0.2, 0.3]
+    assert params['prior_method'] == 'gravity' and '#' not in text
+    with_mat = cal.replace(matrix=MAT).to_params_yaml()
+    assert yaml.safe_load(with_mat) == yaml.safe_load(text)
+    assert ('    # the fit also has a 3x3 matrix (calibrate --json "matrix"): the\n'
+            "    # calibrator's prior is per axis, so it starts without it\n") in with_mat
+    plain = CalibrationMap([128.0] * 3, [23.0] * 3, info={'other': 1}).to_params_yaml()
+    assert 'prior_offset_sd' not in plain and 'prior_sensitivity_sd' not in plain
+
+
+@pytest.mark.parametrize('layout', ['F', 'strided', 'C'])
+@pytest.mark.parametrize('matrix', [None, MAT])
+def test_long_apply_of_any_layout_with_and_without_a_matrix(layout, matrix):
+    n = kernels.MIN_APPLY_SAMPLES + 7
+    raw = np.random.default_rng(5).uniform(0, 250, (n, 4))
+    arr = {'F': np.asfortranarray(raw[:, :3]), 'strided': raw[:, 1:],
+           'C': np.ascontiguousarray(raw[:, :3])}[layout]
+    cal = CalibrationMap([128.0, 126.5, 131.0], [23.0, -21.5, 24.5], matrix=matrix)
+    want = (np.asarray(arr, dtype=np.float64) - cal.offset) / cal.sensitivity
+    if matrix is not None:
+        want = want @ MAT.T
+    np.testing.assert_allclose(cal.apply(arr), want, rtol=1e-13, atol=1e-13)

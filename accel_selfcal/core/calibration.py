@@ -20,7 +20,8 @@ _EYE = np.eye(3)
 
 
 def _vec3(values, name):
-    arr = np.asarray(values, dtype=float).reshape(-1)
+    # a copy: the map is frozen, so it must not share memory with the caller's array
+    arr = np.array(values, dtype=float).reshape(-1)
     if arr.shape != (_AXES,):
         raise ValueError(f'{name} must have 3 values, got {arr.size}')
     if not np.all(np.isfinite(arr)):
@@ -73,7 +74,7 @@ class CalibrationMap:
         object.__setattr__(self, 'offset', offset)
         object.__setattr__(self, 'sensitivity', sens)
         if self.matrix is not None:
-            mat = np.asarray(self.matrix, dtype=float)
+            mat = np.array(self.matrix, dtype=float)   # a copy, frozen below
             if mat.shape != (3, 3) or not np.all(np.isfinite(mat)):
                 raise ValueError('matrix must be a finite 3x3 array')
             mat.setflags(write=False)

@@ -62,7 +62,7 @@ MODULES = {
     'accel_selfcal/core/selfcal.py': _t('selfcal_exact', 'selfcal', 'pipeline', 'firmware_exact'),
     'accel_selfcal/core/rotational.py': _t('rotational_exact', 'rotational'),
     'accel_selfcal/core/windows.py': _t('windows_exact', 'windows'),
-    'accel_selfcal/core/kernels.py': _t('windows_exact', 'windows', 'detector'),
+    'accel_selfcal/core/kernels.py': _t('kernels_exact', 'windows_exact', 'windows', 'detector'),
     'accel_selfcal/core/detector.py': _t('detector', 'regressions', 'firmware_exact'),
     'accel_selfcal/core/deviation.py': _t('windows_exact', 'detector', 'windows'),
     'accel_selfcal/core/networks.py': _t('windows'),

@@ -1,0 +1,117 @@
+"""core/kernels.py's choices by value: which dtypes, which env values, how many threads, which
+path a call takes and what status() says (from make mutate's survivors)."""
+import os
+
+import numpy as np
+import pytest
+
+from accel_selfcal.core import kernels
+
+
+@pytest.fixture
+def numba_loaded():
+    pytest.importorskip('numba')
+    assert kernels.scan_kernel() is not None, kernels.status()
+
+
+@pytest.mark.parametrize('dtype, ok', [
+    (np.uint8, True), (np.int8, True), (np.int16, True), (np.uint16, True), (np.int32, True),
+    (np.int64, True), (np.uint64, True), (np.float32, True), (np.float64, True),
+    (np.float16, False), (bool, False), ('>f8', False), ('>i2', False), (np.complex128, False),
+    (object, False), ('<f8', True)])
+def test_supports(dtype, ok):
+    assert kernels.supports(dtype) is ok
+
+
+@pytest.mark.parametrize('value, want', [
+    (None, True), ('auto', True), ('numba', True), ('1', True), ('numpy', False),
+    (' NumPy ', False), ('off', False), ('OFF', False), ('0', False), ('none', False)])
+def test_wanted_reads_the_environment(monkeypatch, value, want):
+    if value is None:
+        monkeypatch.delenv('ACCEL_SELFCAL_KERNEL', raising=False)
+    else:
+        monkeypatch.setenv('ACCEL_SELFCAL_KERNEL', value)
+    assert kernels.wanted() is want
+    if not want:
+        assert kernels.scan_kernel() is None and kernels.apply_kernel() is None
+        assert kernels.compiled() is None and kernels.compiled(10 ** 6) is None
+        assert kernels.threads() == 1
+        assert kernels.status() == 'numpy (ACCEL_SELFCAL_KERNEL)'
+
+
+def test_status_and_threads_without_numba(monkeypatch):
+    monkeypatch.delenv('ACCEL_SELFCAL_KERNEL', raising=False)
+    monkeypatch.setitem(kernels._STATE, 'tried', True)
+    monkeypatch.setitem(kernels._STATE, 'scan', None)
+    monkeypatch.setitem(kernels._STATE, 'error', 'numba not importable: gone')
+    monkeypatch.setenv('ACCEL_SELFCAL_THREADS', '2')
+    assert kernels.status() == 'numpy (numba not importable: gone)'
+    assert kernels.threads() == 1
+
+
+def test_threads_by_setting_and_process(monkeypatch, numba_loaded):
+    import numba
+    have = numba.get_num_threads()
+    monkeypatch.delenv('ACCEL_SELFCAL_KERNEL', raising=False)
+    monkeypatch.setitem(kernels._STATE, 'pid', None)
+    for value, want in ((None, 1), ('1', 1), ('x', 1), ('2', min(2, have)), ('0', have),
+                        ('-3', have), (str(have + 5), have)):
+        if value is None:
+            monkeypatch.delenv('ACCEL_SELFCAL_THREADS', raising=False)
+        else:
+            monkeypatch.setenv('ACCEL_SELFCAL_THREADS', value)
+        assert kernels.threads() == want, value
+    # in this process (the pool's): as asked; in a process forked after it started: one
+    monkeypatch.setenv('ACCEL_SELFCAL_THREADS', '0')
+    monkeypatch.setitem(kernels._STATE, 'pid', os.getpid())
+    assert kernels.threads() == have
+    monkeypatch.setitem(kernels._STATE, 'pid', os.getpid() + 1)
+    assert kernels.threads() == 1
+    assert kernels.status() == f'numba {numba.__version__}, 1 thread(s)'
+    monkeypatch.setitem(kernels._STATE, 'pid', os.getpid())
+    assert kernels.status() == f'numba {numba.__version__}, {have} thread(s)'
+
+
+def test_threaded_splits_only_long_inputs_and_one_caller_at_a_time(monkeypatch, numba_loaded):
+    import numba
+    if numba.get_num_threads() < 2:
+        pytest.skip('numba has one thread here')
+    monkeypatch.setitem(kernels._STATE, 'pid', os.getpid())
+    monkeypatch.setenv('ACCEL_SELFCAL_THREADS', '2')
+    seen = []
+
+    def fn(parts):
+        seen.append(parts)
+        return parts
+    assert kernels._threaded(fn, kernels.MIN_PARALLEL_SAMPLES - 1) == 1
+    assert kernels._threaded(fn, kernels.MIN_PARALLEL_SAMPLES) == 2
+    assert not kernels._THREAD_LOCK.locked()
+    with kernels._THREAD_LOCK:   # another thread is in a threaded kernel
+        assert kernels._threaded(fn, kernels.MIN_PARALLEL_SAMPLES) == 1
+    monkeypatch.setenv('ACCEL_SELFCAL_THREADS', '1')
+    assert kernels._threaded(fn, 10 * kernels.MIN_PARALLEL_SAMPLES) == 1
+    assert seen == [1, 2, 1, 1]
+
+
+def test_compiled_only_for_enough_rows(monkeypatch, numba_loaded):
+    monkeypatch.delenv('ACCEL_SELFCAL_KERNEL', raising=False)
+    assert kernels.compiled(kernels.MIN_VECTOR_ROWS - 1) is None
+    nk = kernels.compiled(kernels.MIN_VECTOR_ROWS)
+    assert nk is not None and kernels.compiled() is nk and hasattr(nk, 'row_norms')
+
+
+def test_row_norms_compiled_and_not(monkeypatch, numba_loaded):
+    rng = np.random.default_rng(2)
+    for n in (kernels.MIN_VECTOR_ROWS - 1, kernels.MIN_VECTOR_ROWS, 1000):
+        g = rng.normal(size=(n, 3))
+        got = kernels.row_norms(g)
+        assert got.shape == (n,) and got.dtype == np.float64
+        assert np.array_equal(got, np.linalg.norm(g, axis=1))
+        for other in (g.astype(np.float32), g.astype('>f8'), np.asfortranarray(g),
+                      g.tolist()):
+            np.testing.assert_array_equal(kernels.row_norms(other),
+                                          np.linalg.norm(np.asarray(other), axis=1))
+    g4 = rng.normal(size=(300, 4))
+    assert np.array_equal(kernels.row_norms(g4), np.linalg.norm(g4, axis=1))
+    with pytest.raises(np.exceptions.AxisError):
+        kernels.row_norms(rng.normal(size=3))   # one vector: numpy's own refusal

@@ -128,6 +128,10 @@ _PRIOR_FLOAT = ('Prior.__post_init__ makes each spread float64 itself (np.asarra
                 'dtype=float)) before keeping it')
 _OFFSET_FLOAT = ('offset is float64: raw - offset is float64 for raw of any bool, integer '
                  'or float dtype (numpy promotes to float64), as dtype=float makes it')
+ROT = 'accel_selfcal/core/rotational.py'
+_ROT_LABELS = "labels = np.asarray([str(v).split(':', 1)[0] for v in labels], dtype=object)"
+_ROT_LABEL_WHY = ('the labels are only compared with == to pose names and listed for a set: a '
+                  'numpy str array answers both as the object array does')
 EQUIVALENT = [
     (MED, 'idx = self.bin_index(values).reshape(-1, self.axes)',
      'idx = self.bin_index(values).reshape(-2, self.axes)',
@@ -158,6 +162,42 @@ EQUIVALENT = [
      'res = np.subtract(arr, self.offset, dtype=None)', _OFFSET_FLOAT),
     ('accel_selfcal/core/calibration.py', 'res = np.subtract(arr, self.offset, dtype=float)',
      'res = np.subtract(arr, self.offset, )', _OFFSET_FLOAT),
+    (ROT, 'lo = np.clip(np.arange(n) - half, 0, n)',
+     'lo = np.clip(np.arange(n) - half, 0, None)',
+     'arange(n) - half <= n - 1 - half < n: the upper bound never binds'),
+    (ROT, 'hi = np.clip(np.arange(n) + half + 1, 0, n)',
+     'hi = np.clip(np.arange(n) + half + 1, None, n)',
+     'arange(n) + half + 1 >= half + 1 >= 3 (half >= 2): the lower bound never binds'),
+    (ROT, 'hi = np.clip(np.arange(n) + half + 1, 0, n)',
+     'hi = np.clip(np.arange(n) + half + 1, 1, n)',
+     'arange(n) + half + 1 >= half + 1 >= 3 (half >= 2): a lower bound of 1 never binds'),
+    (ROT, 'edges = np.diff(np.concatenate(([0], mask.astype(np.int8), [0])))',
+     'edges = np.diff(np.concatenate(([0], mask.astype(None), [0])))',
+     'the bool mask as float64 0.0/1.0: its differences equal 1 and -1 where the int8 '
+     "ones do"),
+    (ROT, _ROT_LABELS, _ROT_LABELS.replace('dtype=object)', 'dtype=None)'), _ROT_LABEL_WHY),
+    (ROT, _ROT_LABELS, _ROT_LABELS.replace('dtype=object)', ')'), _ROT_LABEL_WHY),
+    (ROT, _ROT_LABELS, _ROT_LABELS.replace("split(':', 1)", "split(':', )"), _FIRST_FIELD),
+    (ROT, _ROT_LABELS, _ROT_LABELS.replace("split(':', 1)", "split(':', 2)"), _FIRST_FIELD),
+    (ROT, 'labels = np.asarray(find_poses(x, fs), dtype=object)',
+     'labels = np.asarray(find_poses(x, fs), dtype=None)',
+     'find_poses returns an object array already: asarray keeps it as it is'),
+    (ROT, 'labels = np.asarray(find_poses(x, fs), dtype=object)',
+     'labels = np.asarray(find_poses(x, fs), )',
+     'find_poses returns an object array already: asarray keeps it as it is'),
+    (ROT, 'fs = 20.0 if fs is None else float(fs)', 'fs = 21.0 if fs is None else float(fs)',
+     "in calibrate_rotational fs is read after find_poses only for half = max(2, "
+     "round(0.25 fs)): 5 at 20 Hz and at 21 Hz"),
+    (ROT, 'w = 1.0 / np.sqrt(part.shape[0])', 'w = 2.0 / np.sqrt(part.shape[0])',
+     'every row and every target scaled by the same 2: the least-squares solution is '
+     'the same'),
+    (ROT, 'sol, *_ = np.linalg.lstsq(np.vstack(rows), np.vstack(targets), rcond=None)',
+     'sol, *_ = np.linalg.lstsq(np.vstack(rows), np.vstack(targets), )',
+     "rcond=None is numpy 2's default (numpy==2.4.6 in requirements.txt)"),
+    (ROT, 'if abs(np.linalg.det(mat_a)) < 1e-12 * np.prod(1.0 / sens):',
+     'if abs(np.linalg.det(mat_a)) <= 1e-12 * np.prod(1.0 / sens):',
+     'differs only when |det A| equals the bound to the last bit: the bound itself is '
+     'what decides'),
     ('accel_selfcal/state_store.py',
      'text = json.dumps(envelope, allow_nan=False, sort_keys=True)',
      'text = json.dumps(envelope, allow_nan=True, sort_keys=True)',

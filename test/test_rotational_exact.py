@@ -303,3 +303,17 @@ def test_least_squares_weighs_each_pose_equally_whatever_its_length():
     np.testing.assert_allclose(long.matrix, short.matrix, rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(long.offset, short.offset, rtol=1e-10)
     assert np.abs(short.matrix - np.eye(3)).max() > 1e-3   # the bend shows
+
+
+def test_find_poses_reads_integers_as_floats_and_a_centre_run_is_down():
+    raw, bounds = build(six(40))
+    kept = {p: i for i, p in enumerate(POSES)}
+    want = expected_labels(raw.shape[0], bounds, kept, 5).tolist()
+    for dtype in (np.uint8, np.int16):   # x * x of uint8 would wrap
+        assert find_poses(raw.astype(dtype)).tolist() == want
+    # a still run at the mid-range of every axis (deviation 0 everywhere): axis x, and
+    # not above it, so down; the longest run of a pose wins, so it is x_down
+    raw, bounds = build(six(40) + [(OFF, 60)])
+    kept['x_down'] = 6
+    assert find_poses(raw).tolist() == expected_labels(raw.shape[0], bounds, kept,
+                                                       5).tolist()

@@ -322,3 +322,44 @@ def test_state_bounds_refused(changes):
     with pytest.raises(StateError):
         det.set_state(state)
     assert det.get_state() == before
+
+
+def exact_stats(block):
+    """Window mean and m_i of one (W, 3) integer block, in exact rational arithmetic."""
+    from fractions import Fraction
+    w = block.shape[0]
+    means, devs = [], []
+    for axis in range(3):
+        col = [int(v) for v in block[:, axis]]
+        mean = Fraction(sum(col), w)
+        means.append(mean)
+        devs.append(sum(abs(v - mean) for v in col) / w)
+    return [float(v) for v in means], float(sum(devs) / 3)
+
+
+@pytest.mark.parametrize('dtype, lo, hi', [
+    (np.uint8, 0, 255), (np.int8, -128, 127), (np.uint16, 0, 65535),
+    (np.int16, -32768, 32767), (np.int32, -2 ** 31, 2 ** 31 - 1), (np.int64, -2 ** 40, 2 ** 40),
+    (np.float32, -1000, 1000), (np.float64, -2 ** 20, 2 ** 20)])
+@pytest.mark.parametrize('w', [2, 3, 127, 128, 129, 257, 33000])
+def test_window_stats_exact_at_the_extremes_of_every_dtype(dtype, lo, hi, w):
+    # the integer paths choose an int16, int32 or int64 work array by W and the span:
+    # the extremes (lo, hi alternating, and one lone extreme) show any overflow
+    from accel_selfcal.core.deviation import window_stats
+    alt = np.where(np.arange(w) % 2 == 0, lo, hi)
+    lone = np.full(w, lo)
+    lone[w // 2] = hi
+    ramp = np.linspace(lo, hi, w).round()
+    block = np.stack([alt, lone, ramp], axis=1).astype(dtype)
+    two = np.stack([block, block[::-1]])
+    means, devs = window_stats(two)
+    assert means.dtype == np.float64 and devs.dtype == np.float64
+    assert means.shape == (2, 3) and devs.shape == (2,)
+    want_mean, want_dev = exact_stats(block)
+    # 8- and 16-bit integers: exact (integer arithmetic); the rest in float64, to the
+    # rounding of a sum of W values
+    exact = np.dtype(dtype).kind in 'iu' and np.dtype(dtype).itemsize <= 2
+    atol = 0 if exact else 1e-12 * hi * w
+    np.testing.assert_allclose(means[0], want_mean, rtol=1e-15, atol=atol)
+    np.testing.assert_allclose(means[1], want_mean, rtol=1e-15, atol=atol)
+    np.testing.assert_allclose(devs, [want_dev, want_dev], rtol=1e-12, atol=atol)

@@ -134,6 +134,10 @@ ROT = 'accel_selfcal/core/rotational.py'
 _ROT_LABELS = "labels = np.asarray([str(v).split(':', 1)[0] for v in labels], dtype=object)"
 _ROT_LABEL_WHY = ('the labels are only compared with == to pose names and listed for a set: a '
                   'numpy str array answers both as the object array does')
+SEL = 'accel_selfcal/core/selfcal.py'
+_BOTH_MEDIANS = ('both branches return the exact per-axis median (the histogram one equals '
+                 'numpy.median over any integer range: test_selfcal_exact); the bound only '
+                 'picks which of the two computes it')
 EQUIVALENT = [
     (MED, 'idx = self.bin_index(values).reshape(-1, self.axes)',
      'idx = self.bin_index(values).reshape(-2, self.axes)',
@@ -200,6 +204,11 @@ EQUIVALENT = [
      'if abs(np.linalg.det(mat_a)) <= 1e-12 * np.prod(1.0 / sens):',
      'differs only when |det A| equals the bound to the last bit: the bound itself is '
      'what decides'),
+    (SEL, 'if hi - lo > 1 << 16:', 'if hi + lo > 1 << 16:', _BOTH_MEDIANS),
+    (SEL, 'if hi - lo > 1 << 16:', 'if hi - lo >= 1 << 16:', _BOTH_MEDIANS),
+    (SEL, 'if hi - lo > 1 << 16:', 'if hi - lo > 1 >> 16:', _BOTH_MEDIANS),
+    (SEL, 'if hi - lo > 1 << 16:', 'if hi - lo > 2 << 16:', _BOTH_MEDIANS),
+    (SEL, 'if hi - lo > 1 << 16:', 'if hi - lo > 1 << 17:', _BOTH_MEDIANS),
     ('accel_selfcal/state_store.py',
      'text = json.dumps(envelope, allow_nan=False, sort_keys=True)',
      'text = json.dumps(envelope, allow_nan=True, sort_keys=True)',

@@ -252,3 +252,42 @@ def test_joint_counts_state_edges():
     state['codes'] = [[0, 27, 63]]              # any shape, read flat
     assert JointCounts.from_state(state).codes.tolist() == [0, 27, 63]
     assert JointCounts.from_state(dict(state, codes=[0.0, 27.0, 63.0])).codes.dtype == np.int64
+
+
+@pytest.mark.parametrize('lo, hi', [(0, 1000), (300, 900), (-500, 20), (7, 7), (0, 1 << 16),
+                                    (0, (1 << 16) + 1), (-70000, 70000)])
+def test_integer_median_equals_numpys_over_any_integer_range(lo, hi):
+    from accel_selfcal.core.selfcal import _integer_median
+    rng = np.random.default_rng(lo & 0xFFFF)
+    for n in (1, 2, 5, 6):
+        values = rng.integers(lo, hi + 1, (n, 3))
+        values[0] = lo
+        values[-1] = hi
+        got = _integer_median(values)
+        np.testing.assert_array_equal(got, np.median(values, axis=0))
+
+
+def test_joint_counts_decay_is_lazy_then_folded_and_pruned():
+    from accel_selfcal.core.selfcal import JointCounts
+    j = JointCounts(4)
+    j.add(j.encode(np.array([[0, 0, 0], [1, 2, 3], [1, 2, 3]])))
+    j.decay(0.5)
+    assert j.scale == 0.5 and len(j) == 2 and j.weights.tolist() == [1.0, 2.0]
+    j.decay(0.5)
+    assert j.scale == 0.25 and j.weights.tolist() == [1.0, 2.0]
+    j.add(j.encode(np.array([[3, 3, 3]])))   # weight 1 now: 1 / scale held
+    assert len(j) == 3 and j.weights.tolist() == [1.0, 2.0, 4.0]
+    # the scale folds into the weights when it would underflow (under 1e-100), and the
+    # cells whose weight is then under 1e-12 are dropped
+    j.decay(1e-100)
+    assert j.scale == 1.0 and j.codes.size == 0 and j.weights.size == 0 and len(j) == 0
+    k = JointCounts(4)
+    k.add(k.encode(np.array([[1, 1, 1], [2, 2, 2], [3, 3, 3]])))
+    k.merge()
+    k.weights = np.array([2e89, 0.5e89, 3e100])   # after a fold by 1e-101: 2e-12, 5e-13, 3e-1
+    k.decay(1e-101)
+    assert k.scale == 1.0
+    assert k.codes.tolist() == k.encode(np.array([[1, 1, 1], [3, 3, 3]])).tolist()
+    np.testing.assert_allclose(k.weights, [2e-12, 0.3], rtol=1e-12)
+    assert k.weighted_length_sum(lambda idx: idx.astype(float), np.zeros(3)) == \
+        pytest.approx(2e-12 * np.sqrt(3) + 0.3 * np.sqrt(27), rel=1e-12)

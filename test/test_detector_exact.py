@@ -325,23 +325,23 @@ def test_state_bounds_refused(changes):
 
 
 def exact_stats(block):
-    """Window mean and m_i of one (W, 3) integer block, in exact rational arithmetic."""
+    """Window mean and m_i of one (W, 3) block of integer values, exactly.
+
+    ``m_i(axis) = sum |W a - S| / W^2`` in integers, one division at the end.
+    """
     from fractions import Fraction
-    w = block.shape[0]
-    means, devs = [], []
-    for axis in range(3):
-        col = [int(v) for v in block[:, axis]]
-        mean = Fraction(sum(col), w)
-        means.append(mean)
-        devs.append(sum(abs(v - mean) for v in col) / w)
-    return [float(v) for v in means], float(sum(devs) / 3)
+    a = np.asarray(block).astype(np.int64)
+    w = a.shape[0]
+    sums = a.sum(axis=0)
+    dev = sum(int(v) for v in np.abs(w * a - sums).ravel())   # Python ints: no overflow
+    return ([float(Fraction(int(v), w)) for v in sums], float(Fraction(dev, 3 * w * w)))
 
 
 @pytest.mark.parametrize('dtype, lo, hi', [
     (np.uint8, 0, 255), (np.int8, -128, 127), (np.uint16, 0, 65535),
     (np.int16, -32768, 32767), (np.int32, -2 ** 31, 2 ** 31 - 1), (np.int64, -2 ** 40, 2 ** 40),
     (np.float32, -1000, 1000), (np.float64, -2 ** 20, 2 ** 20)])
-@pytest.mark.parametrize('w', [2, 3, 127, 128, 129, 257, 33000])
+@pytest.mark.parametrize('w', [2, 3, 127, 128, 129, 257, 16384, 16385])
 def test_window_stats_exact_at_the_extremes_of_every_dtype(dtype, lo, hi, w):
     # the integer paths choose an int16, int32 or int64 work array by W and the span:
     # the extremes (lo, hi alternating, and one lone extreme) show any overflow

@@ -138,6 +138,9 @@ SEL = 'accel_selfcal/core/selfcal.py'
 _BOTH_MEDIANS = ('both branches return the exact per-axis median (the histogram one equals '
                  'numpy.median over any integer range: test_selfcal_exact); the bound only '
                  'picks which of the two computes it')
+_LIMIT_ONLY_VECTORS = ('only the deviations (and their mean) are read from this scan; the '
+                       'limit decides only which windows\' vectors it keeps (-inf: none, the '
+                       'cheap way)')
 EQUIVALENT = [
     (MED, 'idx = self.bin_index(values).reshape(-1, self.axes)',
      'idx = self.bin_index(values).reshape(-2, self.axes)',
@@ -209,6 +212,14 @@ EQUIVALENT = [
     (SEL, 'if hi - lo > 1 << 16:', 'if hi - lo > 1 >> 16:', _BOTH_MEDIANS),
     (SEL, 'if hi - lo > 1 << 16:', 'if hi - lo > 2 << 16:', _BOTH_MEDIANS),
     (SEL, 'if hi - lo > 1 << 16:', 'if hi - lo > 1 << 17:', _BOTH_MEDIANS),
+    ('accel_selfcal/core/windows.py', 'scan = scan_windows(raw, window_size, limit=-np.inf)',
+     'scan = scan_windows(raw, window_size, )', _LIMIT_ONLY_VECTORS),
+    ('accel_selfcal/core/windows.py', 'scan = scan_windows(raw, window_size, limit=-np.inf)',
+     'scan = scan_windows(raw, window_size, limit=+np.inf)', _LIMIT_ONLY_VECTORS),
+    ('accel_selfcal/core/detector.py', 'deviation = scan_windows(arr, w, limit=-np.inf).deviation',
+     'deviation = scan_windows(arr, w, ).deviation', _LIMIT_ONLY_VECTORS),
+    ('accel_selfcal/core/detector.py', 'deviation = scan_windows(arr, w, limit=-np.inf).deviation',
+     'deviation = scan_windows(arr, w, limit=+np.inf).deviation', _LIMIT_ONLY_VECTORS),
     ('accel_selfcal/state_store.py',
      'text = json.dumps(envelope, allow_nan=False, sort_keys=True)',
      'text = json.dumps(envelope, allow_nan=True, sort_keys=True)',

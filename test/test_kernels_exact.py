@@ -86,8 +86,18 @@ def test_threaded_splits_only_long_inputs_and_one_caller_at_a_time(monkeypatch, 
     assert kernels._threaded(fn, kernels.MIN_PARALLEL_SAMPLES - 1) == 1
     assert kernels._threaded(fn, kernels.MIN_PARALLEL_SAMPLES) == 2
     assert not kernels._THREAD_LOCK.locked()
-    with kernels._THREAD_LOCK:   # another thread is in a threaded kernel
-        assert kernels._threaded(fn, kernels.MIN_PARALLEL_SAMPLES) == 1
+    # another thread is in a threaded kernel: this call runs on one thread at once (it
+    # must not wait for the lock)
+    import threading
+    got = []
+    with kernels._THREAD_LOCK:
+        caller = threading.Thread(
+            target=lambda: got.append(kernels._threaded(fn, kernels.MIN_PARALLEL_SAMPLES)))
+        caller.start()
+        caller.join(timeout=5.0)
+        waited = caller.is_alive()
+    caller.join()
+    assert not waited and got == [1]
     monkeypatch.setenv('ACCEL_SELFCAL_THREADS', '1')
     assert kernels._threaded(fn, 10 * kernels.MIN_PARALLEL_SAMPLES) == 1
     assert seen == [1, 2, 1, 1]

@@ -167,6 +167,13 @@ def test_median_statistic_is_the_per_axis_median(kernel):
     raw8[7] = 7.0
     raw8[0] = -93.0
     assert scan_windows(raw8, 8, kernel=kernel).vectors.tolist() == [[3.5] * 3]
+    # where they differ: sorted 0 0 0 1 2 9 9 9: median 1.5, midmean (0 + 1 + 2 + 9) / 4
+    skew = np.tile(np.array([0.0, 9.0, 0.0, 1.0, 9.0, 2.0, 0.0, 9.0])[:, None], (1, 3))
+    assert scan_windows(skew, 8, statistic='median', kernel=kernel).vectors.tolist() == \
+        [[1.5] * 3]
+    assert scan_windows(skew, 8, kernel=kernel).vectors.tolist() == [[3.0] * 3]
+    assert scan_windows(skew, 8, statistic='midmean', kernel=kernel).vectors.tolist() == \
+        [[3.0] * 3]
 
 
 def test_robust_vectors_shapes_statistics_and_default():
@@ -174,6 +181,9 @@ def test_robust_vectors_shapes_statistics_and_default():
                       dtype=np.float64)
     assert robust_vectors(blocks).tolist() == [[3.0, 20.0, 5.0]]   # midmean: cut 1 a side
     assert robust_vectors(blocks, 'median').tolist() == [[3.0, 20.0, 5.0]]
+    skew = np.array([[[1.0] * 3, [2.0] * 3, [9.0] * 3, [5.0] * 3, [3.0] * 3]])
+    assert robust_vectors(skew, 'median').tolist() == [[3.0] * 3]
+    np.testing.assert_allclose(robust_vectors(skew), [[10 / 3] * 3], rtol=1e-15)
     even = blocks[:, :4]
     assert robust_vectors(even, 'median').tolist() == [[3.0, 25.0, 5.0]]
     one = np.array([[[7, 8, 9]], [[1, 2, 3]]])

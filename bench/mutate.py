@@ -141,6 +141,18 @@ _BOTH_MEDIANS = ('both branches return the exact per-axis median (the histogram 
 _LIMIT_ONLY_VECTORS = ('only the deviations (and their mean) are read from this scan; the '
                        'limit decides only which windows\' vectors it keeps (-inf: none, the '
                        'cheap way)')
+DET = 'accel_selfcal/core/detector.py'
+_KINDS = ("numpy's dtype kinds are the lower-case letters b i u f c m M O S U V: none is X, so "
+          "'XXiufXX' admits exactly the kinds 'iuf' does")
+_FINITE_SUM = ('a NaN or an infinity among the three makes the sum NaN or infinite with either '
+               'sign; the forms differ only when finite values sum past 1.8e308')
+_FILL_AT_START = ('the branch that completes a window in progress runs only at pos 0 (it is '
+                  'entered once, first): pos = take, and n + pos, are pos += take and n - pos')
+_SLOW_PATH = ('only admits the block path; without it every window goes through the '
+              'one-window branch, which gives the same flags and windows '
+              '(test_detector_exact: every entry and every cut give the same stream)')
+_VERDICTS_BOOL = ('the verdicts are only written into the bool flags array, which reads 0.0 '
+                  'and 1.0 as False and True')
 EQUIVALENT = [
     (MED, 'idx = self.bin_index(values).reshape(-1, self.axes)',
      'idx = self.bin_index(values).reshape(-2, self.axes)',
@@ -220,6 +232,35 @@ EQUIVALENT = [
      'deviation = scan_windows(arr, w, ).deviation', _LIMIT_ONLY_VECTORS),
     ('accel_selfcal/core/detector.py', 'deviation = scan_windows(arr, w, limit=-np.inf).deviation',
      'deviation = scan_windows(arr, w, limit=+np.inf).deviation', _LIMIT_ONLY_VECTORS),
+    (DET, "if arr.dtype.kind not in 'iuf':",
+     "if arr.dtype.kind not in 'XXiufXX':", _KINDS),
+    (DET, 'if not math.isfinite(row[0] + row[1] + row[2]):',
+     'if not math.isfinite(row[0] + row[1] - row[2]):', _FINITE_SUM),
+    (DET, 'if not math.isfinite(row[0] + row[1] + row[2]):',
+     'if not math.isfinite(row[0] - row[1] + row[2]):', _FINITE_SUM),
+    (DET, 'if not math.isfinite(x + y + z):',
+     'if not math.isfinite(x + y - z):', _FINITE_SUM),
+    (DET, 'if not math.isfinite(x + y + z):',
+     'if not math.isfinite(x - y + z):', _FINITE_SUM),
+    (DET, 'take = min(w - self._fill, n - pos)',
+     'take = min(w - self._fill, n + pos)', _FILL_AT_START),
+    (DET, 'k = (n - pos) // w',
+     'k = None', 'k' + ' ' + _SLOW_PATH),
+    (DET, 'verdicts = np.empty(k, dtype=bool)',
+     'verdicts = np.empty(k, dtype=None)', _VERDICTS_BOOL),
+    (DET, 'verdicts = np.empty(k, dtype=bool)',
+     'verdicts = np.empty(k, )', _VERDICTS_BOOL),
+    (DET, 'fl[:, :w - 1] = np.concatenate(([prev], verdicts[:-1]))[:, None]',
+     'fl[:, :w + 1] = np.concatenate(([prev], verdicts[:-1]))[:, None]',
+     'fl has w columns, so :w + 1 is :w, and column w - 1 is written again on the next line'),
+    (DET, "partial = np.asarray(state['partial'], dtype=float).reshape(-1, 3)",
+     "partial = np.asarray(state['partial'], dtype=float).reshape(-2, 3)", _RESHAPE),
+    (DET, 'if self._horizon and self._n_windows > self._horizon:',
+     'if self._horizon and self._n_windows >= self._horizon:',
+     'at n_windows == horizon both branches divide by the same number'),
+    (DET, 'm = self._m if self._m > self._min_m else self._min_m',
+     'm = self._m if self._m >= self._min_m else self._min_m',
+     'at m == min_m both branches give the same m'),
     ('accel_selfcal/state_store.py',
      'text = json.dumps(envelope, allow_nan=False, sort_keys=True)',
      'text = json.dumps(envelope, allow_nan=True, sort_keys=True)',

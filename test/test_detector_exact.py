@@ -83,6 +83,7 @@ def expected_flags(verdicts, w=4):
 
 
 @pytest.mark.parametrize('s', [1.0, 2.0, 0.5, 3.0])
+@pytest.mark.timeout(10)   # a stream that never ends fails here, in seconds (ms when well)
 def test_streaming_flags_and_windows_pinned(s):
     det = ActivityDetector(4, s)
     flags, closed = det.update_many(RAW)
@@ -101,6 +102,7 @@ def test_streaming_flags_and_windows_pinned(s):
 
 @pytest.mark.parametrize('sizes', [(1,), (3,), (4,), (5,), (7, 1, 2), (40,), (2, 9, 4, 11),
                                    (6, 3)])
+@pytest.mark.timeout(10)
 def test_every_entry_and_every_cut_gives_the_same_stream(sizes):
     ref_flags, ref_closed = ActivityDetector(4, 1.0).update_many(RAW)
     for how in ('xyz', 'window'):
@@ -152,6 +154,7 @@ def test_settings_and_their_bounds():
     assert ActivityDetector(4, 1.0, fixed_m=0.0).m == 0.0
 
 
+@pytest.mark.timeout(10)
 def test_settings_change_at_a_window_boundary():
     # at rest (no window in progress) a new size or threshold applies at once
     det = ActivityDetector(4, 1.0)
@@ -363,3 +366,48 @@ def test_window_stats_exact_at_the_extremes_of_every_dtype(dtype, lo, hi, w):
     np.testing.assert_allclose(means[0], want_mean, rtol=1e-15, atol=atol)
     np.testing.assert_allclose(means[1], want_mean, rtol=1e-15, atol=atol)
     np.testing.assert_allclose(devs, [want_dev, want_dev], rtol=1e-12, atol=atol)
+
+
+@pytest.mark.timeout(10)
+def test_pending_settings_of_a_restored_state_apply_after_its_first_window():
+    # a saved state may hold a pending size and threshold with no sample in progress:
+    # the first window still closes at the old size, the next ones at the new
+    det = ActivityDetector(4, 1.0)
+    det.update_many(RAW[:8])
+    state = det.get_state()
+    state.update(pending_window_size=8, pending_threshold=0.5)
+    ref_flags, ref_closed = [], []
+    for entry in ('many', 'xyz'):
+        back = ActivityDetector(4, 1.0)
+        back.set_state(state)
+        if entry == 'many':
+            flags, closed = back.update_many(RAW[8:])
+        else:
+            flags, closed = per_sample(back, RAW[8:], 'xyz')
+        assert [len(w.samples) for w in closed] == [4, 8, 8, 8]
+        assert [w.start for w in closed] == [8, 12, 20, 28]
+        assert back.threshold == 0.5 and back.window_size == 8
+        if entry == 'many':
+            ref_flags, ref_closed = flags, closed
+        else:
+            assert flags.tolist() == ref_flags.tolist()
+            same_windows(closed, ref_closed)
+    for pending in ({'pending_window_size': 8}, {'pending_threshold': 0.5}):
+        state2 = dict(state, pending_window_size=None, pending_threshold=None)
+        state2.update(pending)
+        a, b = ActivityDetector(4, 1.0), ActivityDetector(4, 1.0)
+        a.set_state(state2)
+        b.set_state(state2)
+        fa, ca = a.update_many(RAW[8:])
+        fb, cb = per_sample(b, RAW[8:], 'window')
+        assert fa.tolist() == fb.tolist()
+        same_windows(ca, cb)
+
+
+def test_last_score_is_the_last_windows_m_i_over_m():
+    det = ActivityDetector(4, 1.0)
+    assert det.last_score == 0.0
+    det.update_many(np.full((4, 3), 128.0))     # m_i = 0, m = 0: no score
+    assert det.last_score == 0.0 and det.m == 0.0
+    det.update_many(RAW[4:8])                   # m_i = 1/3, m = 1/6
+    assert det.last_score == pytest.approx(2.0, rel=1e-15)

@@ -125,3 +125,53 @@ def test_row_norms_compiled_and_not(monkeypatch, numba_loaded):
     assert np.array_equal(kernels.row_norms(g4), np.linalg.norm(g4, axis=1))
     with pytest.raises(np.exceptions.AxisError):
         kernels.row_norms(rng.normal(size=3))   # one vector: numpy's own refusal
+
+
+def _fresh_state(monkeypatch):
+    for key, value in (('tried', False), ('scan', None), ('apply', None), ('error', None),
+                       ('module', None)):
+        monkeypatch.setitem(kernels._STATE, key, value)
+
+
+def test_load_once_and_its_wrappers_give_the_numpy_numbers(monkeypatch, numba_loaded):
+    # the kernels are loaded on first use in a process (here made the first again)
+    from accel_selfcal.core import _kernels_numba
+    from accel_selfcal.core.calibration import CalibrationMap
+    from accel_selfcal.core.windows import scan_windows
+    monkeypatch.delenv('ACCEL_SELFCAL_KERNEL', raising=False)
+    _fresh_state(monkeypatch)
+    scan = kernels.scan_kernel()
+    assert scan is not None and kernels._STATE['tried'] is True
+    assert kernels.apply_kernel() is kernels._STATE['apply'] is not None
+    assert kernels._STATE['module'] is _kernels_numba and kernels.compiled() is _kernels_numba
+    assert kernels._STATE['error'] is None
+    kernels._load()
+    assert kernels.scan_kernel() is scan                  # loaded once, not again
+    rng = np.random.default_rng(4)
+    raw = 128 + rng.normal(0, 1, (4000, 3)) * np.repeat(rng.uniform(0.1, 5, 100), 40)[:, None]
+    for block in (raw, np.clip(np.round(raw), 0, 255).astype(np.uint8)):
+        fast = scan_windows(block, 40, scale=23.0, limit=0.05, kernel=True)
+        ref = scan_windows(block, 40, scale=23.0, limit=0.05, kernel=False)
+        assert 0 < ref.index.size < 100
+        assert np.array_equal(fast.index, ref.index)
+        np.testing.assert_allclose(fast.deviation, ref.deviation, rtol=1e-12)
+        np.testing.assert_allclose(fast.vectors, ref.vectors, rtol=1e-12)
+    cal = CalibrationMap([128.0, 127.0, 129.0], [23.0, -22.0, 24.0],
+                         matrix=[[1.0, 0.02, 0.0], [0.0, 1.0, -0.01], [0.01, 0.0, 0.99]])
+    long = np.asfortranarray(raw)
+    want = ((raw - cal.offset) / cal.sensitivity) @ cal.matrix.T
+    np.testing.assert_allclose(cal.apply(long), want, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(cal.replace(matrix=None).apply(long),
+                               (raw - cal.offset) / cal.sensitivity, rtol=1e-13, atol=1e-13)
+
+
+def test_without_numba_the_reason_is_kept(monkeypatch):
+    import sys
+    monkeypatch.delenv('ACCEL_SELFCAL_KERNEL', raising=False)
+    _fresh_state(monkeypatch)
+    monkeypatch.setitem(sys.modules, 'numba', None)       # import numba fails
+    assert kernels.scan_kernel() is None and kernels.apply_kernel() is None
+    assert kernels.compiled() is None and kernels.threads() == 1
+    assert kernels._STATE['tried'] is True
+    assert kernels._STATE['error'].startswith('numba not importable: ')
+    assert kernels.status() == f"numpy ({kernels._STATE['error']})"

@@ -50,8 +50,11 @@ def test_status_and_threads_without_numba(monkeypatch):
 
 
 def test_threads_by_setting_and_process(monkeypatch, numba_loaded):
+    # numba's own count faked: asking numba starts its thread pool, which a process forked
+    # from a pool-holding parent (mutmut's workers) cannot
     import numba
-    have = numba.get_num_threads()
+    have = 4
+    monkeypatch.setattr(numba, 'get_num_threads', lambda: have)
     monkeypatch.delenv('ACCEL_SELFCAL_KERNEL', raising=False)
     monkeypatch.setitem(kernels._STATE, 'pid', None)
     for value, want in ((None, 1), ('1', 1), ('x', 1), ('2', min(2, have)), ('0', have),
@@ -74,8 +77,7 @@ def test_threads_by_setting_and_process(monkeypatch, numba_loaded):
 
 def test_threaded_splits_only_long_inputs_and_one_caller_at_a_time(monkeypatch, numba_loaded):
     import numba
-    if numba.get_num_threads() < 2:
-        pytest.skip('numba has one thread here')
+    monkeypatch.setattr(numba, 'get_num_threads', lambda: 2)
     monkeypatch.setitem(kernels._STATE, 'pid', os.getpid())
     monkeypatch.setenv('ACCEL_SELFCAL_THREADS', '2')
     seen = []

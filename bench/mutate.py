@@ -153,6 +153,8 @@ _SLOW_PATH = ('only admits the block path; without it every window goes through 
               '(test_detector_exact: every entry and every cut give the same stream)')
 _VERDICTS_BOOL = ('the verdicts are only written into the bool flags array, which reads 0.0 '
                   'and 1.0 as False and True')
+_FLAG_REWRITTEN = ('the one extra flag (at pos + take) is written again by the step that handles '
+                   'the samples from pos + take, or lies past the block\'s end')
 EQUIVALENT = [
     (MED, 'idx = self.bin_index(values).reshape(-1, self.axes)',
      'idx = self.bin_index(values).reshape(-2, self.axes)',
@@ -261,6 +263,8 @@ EQUIVALENT = [
     (DET, 'm = self._m if self._m > self._min_m else self._min_m',
      'm = self._m if self._m >= self._min_m else self._min_m',
      'at m == min_m both branches give the same m'),
+    (DET, 'flags[pos:pos + take - 1] = self._last',
+     'flags[pos:pos + take + 1] = self._last', _FLAG_REWRITTEN),
     ('accel_selfcal/state_store.py',
      'text = json.dumps(envelope, allow_nan=False, sort_keys=True)',
      'text = json.dumps(envelope, allow_nan=True, sort_keys=True)',

@@ -411,3 +411,18 @@ def test_last_score_is_the_last_windows_m_i_over_m():
     assert det.last_score == 0.0 and det.m == 0.0
     det.update_many(RAW[4:8])                   # m_i = 1/3, m = 1/6
     assert det.last_score == pytest.approx(2.0, rel=1e-15)
+
+
+@pytest.mark.timeout(10)
+def test_flags_of_blocks_inside_a_window_carry_the_last_verdict():
+    det = ActivityDetector(4, 0.1)
+    det.update_many(RAW[:8])
+    assert det.active is True
+    for a, b in ((8, 9), (9, 11)):          # the window in progress is not completed
+        assert det.update_many(RAW[a:b])[0].tolist() == [True] * (b - a)
+    state = det.get_state()
+    state.update(partial=[], pending_window_size=8)
+    back = ActivityDetector(4, 0.1)
+    back.set_state(state)
+    flags, closed = back.update_many(RAW[8:12])   # exactly one window, a size pending
+    assert flags[:3].tolist() == [True] * 3 and len(closed) == 1

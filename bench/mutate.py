@@ -21,6 +21,9 @@ the text of a message is not behaviour the suite pins. Every other mutant is kil
 survived, no tests (no mapped test reaches its function: counted as not killed), timeout
 (counted as killed: the mutant hangs, which a user notices) or equivalent, when its diff is
 in ``EQUIVALENT`` with the reason it cannot change behaviour.
+A mutant mutmut's worker calls "suspicious" (it died of a signal) is run again in a plain
+fork with the same tests (``RECHECK``): exit 1 counts as killed, 0 as survived (the row's
+``rechecked_in_plain_fork`` says how many).
 
 The result goes to docs/results/mutate.json/.txt, merged module by module, so a run cut
 short keeps the modules it finished (each says when and with which commit it ran).
@@ -265,6 +268,13 @@ EQUIVALENT = [
      'at m == min_m both branches give the same m'),
     (DET, 'flags[pos:pos + take - 1] = self._last',
      'flags[pos:pos + take + 1] = self._last', _FLAG_REWRITTEN),
+    ('accel_selfcal/core/kernels.py', "return os.environ.get('ACCEL_SELFCAL_KERNEL', 'auto').strip().lower() not in (",
+     "return os.environ.get('ACCEL_SELFCAL_KERNEL', 'XXautoXX').strip().lower() not in (",
+     'the default is only compared with the off values (numpy, off, 0, none): any other '
+     'word means auto'),
+    ('accel_selfcal/core/kernels.py', "return os.environ.get('ACCEL_SELFCAL_KERNEL', 'auto').strip().lower() not in (",
+     "return os.environ.get('ACCEL_SELFCAL_KERNEL', 'AUTO').strip().lower() not in (",
+     'the value is lower-cased before it is compared: AUTO is auto'),
     ('accel_selfcal/state_store.py',
      'text = json.dumps(envelope, allow_nan=False, sort_keys=True)',
      'text = json.dumps(envelope, allow_nan=True, sort_keys=True)',
@@ -487,6 +497,63 @@ json.dump(out, sys.stdout)
 '''
 
 
+#: A mutant mutmut's worker reports "suspicious" (it died of a signal, SIGTERM within a
+#: fraction of a second for some of kernels.py's and windows.py's: cause not found) is run
+#: again here, in a plain fork of a process that imported the package, with the same tests
+#: in the same order and the same pytest arguments: exit 1 is killed, 0 survived, anything
+#: else stays suspicious (not killed).
+RECHECK = r"""
+import json, os, sys, time
+sys.path.insert(0, os.getcwd())
+import pytest
+from mutmut.mutation.trampoline import set_mutant_under_test
+from mutmut.utils.format_utils import mangled_name_from_mutant_name
+names, args, limit = json.loads(sys.argv[1]), json.loads(sys.argv[2]), float(sys.argv[3])
+stats = json.load(open('mutmut-stats.json'))
+by_fn, took = stats['tests_by_mangled_function_name'], stats['duration_by_test']
+out = {}
+for name in names:
+    tests = sorted(by_fn.get(mangled_name_from_mutant_name(name), []),
+                   key=lambda t: took.get(t, 0.0))
+    if not tests:
+        continue
+    pid = os.fork()
+    if pid == 0:
+        sys.stdout = sys.stderr = open(os.devnull, 'w')
+        set_mutant_under_test(name)
+        os._exit(int(pytest.main(['--rootdir=.', '--tb=native', '-x', '-q'] + args + tests)))
+    end = time.monotonic() + limit
+    while True:
+        done, status = os.waitpid(pid, os.WNOHANG)
+        if done:
+            out[name] = os.waitstatus_to_exitcode(status)
+            break
+        if time.monotonic() > end:
+            os.kill(pid, 9)
+            os.waitpid(pid, 0)
+            out[name] = 'timeout'
+            break
+        time.sleep(0.05)
+print(json.dumps(out))
+"""
+
+
+def recheck(workdir, names, module, env, limit=120.0):
+    """Return ``{mutant: exit code}`` of ``names`` run again in plain forks (see RECHECK)."""
+    if not names:
+        return {}
+    args = ['-p', 'no:cacheprovider', '-m', 'not linter']
+    for test in DESELECT.get(module, ()):
+        args += ['--deselect', test]
+    proc = subprocess.run(['nice', '-n', '10', sys.executable, '-c', RECHECK, json.dumps(names),
+                           json.dumps(args), str(limit)], cwd=workdir, env=env,
+                          capture_output=True, text=True)
+    try:
+        return json.loads(proc.stdout.strip().splitlines()[-1])
+    except (json.JSONDecodeError, IndexError):
+        return {}
+
+
 def mutmut_cfg(module, tests, also):
     """Return the ``[mutmut]`` section for one module and its test files."""
     lines = ['', '[mutmut]', 'source_paths = accel_selfcal', f'only_mutate = {module}',
@@ -540,6 +607,15 @@ def run_module(module, tests, budget, keep=False):
         except json.JSONDecodeError:
             mutants = []
         tail = log.read_text(errors='replace')[-2000:].split('\r')[-1]
+        again = recheck(copy / 'mutants', [n for n, st, _ in mutants if st == 'suspicious'],
+                        module, env)
+        verdict = {1: 'killed', 0: 'survived'}
+        rechecked = {'suspicious': len(again)}
+        for v in verdict.values():
+            rechecked[v] = sum(1 for c in again.values() if verdict.get(c) == v)
+        mutants = [(n, verdict.get(again.get(n), st) if st == 'suspicious' else st,
+                    d if verdict.get(again.get(n), st) != 'killed' else '')
+                   for n, st, d in mutants]
         if keep:
             shutil.copytree(copy / 'mutants', REPO / 'build' / 'mutants' / module,
                             dirs_exist_ok=True)
@@ -568,6 +644,7 @@ def run_module(module, tests, budget, keep=False):
             'complete': rc == 0 and counts['not checked'] == 0, 'mutants': len(mutants),
             **{k.replace(' ', '_'): v for k, v in counts.items()},
             'killed_share_non_equivalent': round(killed / checked, 4) if checked else None,
+            'rechecked_in_plain_fork': rechecked,
             'not_killed': rows, 'log_tail': tail.strip()[-300:], **run_meta()}
 
 

@@ -158,6 +158,8 @@ _VERDICTS_BOOL = ('the verdicts are only written into the bool flags array, whic
                   'and 1.0 as False and True')
 _FLAG_REWRITTEN = ('the one extra flag (at pos + take) is written again by the step that handles '
                    'the samples from pos + take, or lies past the block\'s end')
+_WANTED = ("return os.environ.get('ACCEL_SELFCAL_KERNEL', 'auto').strip().lower() "
+           "not in (")
 EQUIVALENT = [
     (MED, 'idx = self.bin_index(values).reshape(-1, self.axes)',
      'idx = self.bin_index(values).reshape(-2, self.axes)',
@@ -268,12 +270,10 @@ EQUIVALENT = [
      'at m == min_m both branches give the same m'),
     (DET, 'flags[pos:pos + take - 1] = self._last',
      'flags[pos:pos + take + 1] = self._last', _FLAG_REWRITTEN),
-    ('accel_selfcal/core/kernels.py', "return os.environ.get('ACCEL_SELFCAL_KERNEL', 'auto').strip().lower() not in (",
-     "return os.environ.get('ACCEL_SELFCAL_KERNEL', 'XXautoXX').strip().lower() not in (",
+    ('accel_selfcal/core/kernels.py', _WANTED, _WANTED.replace("'auto'", "'XXautoXX'"),
      'the default is only compared with the off values (numpy, off, 0, none): any other '
      'word means auto'),
-    ('accel_selfcal/core/kernels.py', "return os.environ.get('ACCEL_SELFCAL_KERNEL', 'auto').strip().lower() not in (",
-     "return os.environ.get('ACCEL_SELFCAL_KERNEL', 'AUTO').strip().lower() not in (",
+    ('accel_selfcal/core/kernels.py', _WANTED, _WANTED.replace("'auto'", "'AUTO'"),
      'the value is lower-cased before it is compared: AUTO is auto'),
     ('accel_selfcal/state_store.py',
      'text = json.dumps(envelope, allow_nan=False, sort_keys=True)',

@@ -291,3 +291,101 @@ def test_joint_counts_decay_is_lazy_then_folded_and_pruned():
     np.testing.assert_allclose(k.weights, [2e-12, 0.3], rtol=1e-12)
     assert k.weighted_length_sum(lambda idx: idx.astype(float), np.zeros(3)) == \
         pytest.approx(2e-12 * np.sqrt(3) + 0.3 * np.sqrt(27), rel=1e-12)
+
+
+def _win(samples, active=True):
+    from accel_selfcal.core.detector import Window
+    arr = np.asarray(samples, dtype=float)
+    return Window(0, arr, arr.mean(axis=0), 1.0, active)
+
+
+def test_online_grid_indices_and_centres_with_clipping():
+    from accel_selfcal.core.selfcal import OnlineSelfCalibrator
+    ints = OnlineSelfCalibrator(input_min=10.0, input_max=20.0)
+    samples = np.array([[5.0, 10.0, 10.4], [10.6, 15.0, 20.0], [25.0, 19.5, 19.4]])
+    idx = ints._joint_idx(samples)
+    assert idx.dtype == np.int64
+    assert idx.tolist() == [[0, 0, 0], [1, 5, 10], [10, 10, 9]]
+    assert ints._centres(idx).tolist() == [[10.0, 10.0, 10.0], [11.0, 15.0, 20.0],
+                                           [20.0, 20.0, 19.0]]
+    floats = OnlineSelfCalibrator(integer_input=False, input_min=-2.0, input_max=2.0,
+                                  joint_bins=8)           # step 0.5
+    samples = np.array([[-3.0, -2.0, -1.9], [0.0, 0.26, 1.99], [2.0, 5.0, -0.01]])
+    idx = floats._joint_idx(samples)
+    assert idx.dtype == np.int64
+    assert idx.tolist() == [[0, 0, 0], [4, 4, 7], [7, 7, 3]]
+    assert floats._centres(idx).tolist() == [[-1.75, -1.75, -1.75], [0.25, 0.25, 1.75],
+                                             [1.75, 1.75, -0.25]]
+
+
+def test_online_forgetting_scales_every_sum_by_the_decay():
+    from accel_selfcal.core.selfcal import OnlineSelfCalibrator
+    learner = OnlineSelfCalibrator(statistic='mean', horizon_windows=4)   # decay 0.75
+    a = np.array([[100.0, 120.0, 140.0]] * 2 + [[110.0, 130.0, 150.0]] * 2)
+    learner.on_window(_win(a))
+    assert learner.weight == 4.0 and learner.len_weight == 4.0
+    learner.on_window(_win(a + 10.0))
+    assert learner.weight == 0.75 * 4 + 4 and learner.len_weight == 0.75 * 4 + 4
+    np.testing.assert_allclose(learner.sum, 0.75 * a.sum(axis=0) + (a + 10).sum(axis=0),
+                               rtol=1e-15)
+    np.testing.assert_allclose(learner.current_statistic(), learner.sum / 7.0, rtol=1e-15)
+    keep = OnlineSelfCalibrator(statistic='mean')
+    keep.on_window(_win(a))
+    keep.on_window(_win(a + 10.0))
+    assert keep.weight == 8.0 and keep.sum.tolist() == (2 * a.sum(axis=0) + 40).tolist()
+
+
+def test_online_calibration_info_and_warmup():
+    from accel_selfcal.core.selfcal import OnlineSelfCalibrator
+    learner = OnlineSelfCalibrator(warmup_windows=2)
+    assert learner.calibration() is None and learner.mean_length() is None
+    assert learner.get_state()['m_cached'] is None       # a fresh learner's state
+    a = np.array([[100, 120, 140], [104, 120, 140], [100, 126, 140], [100, 120, 148]])
+    learner.on_window(_win(a))
+    assert learner.calibration() is None                 # one window of two
+    learner.on_window(_win(a, active=False))
+    assert learner.calibration() is None                 # passive: not counted
+    learner.on_window(_win(a))
+    cal = learner.calibration()
+    stat = np.median(np.vstack([a, a]), axis=0)
+    length = float(np.linalg.norm(np.vstack([a, a]) - stat, axis=1).mean())
+    assert cal.method == 'gietzelt2008'
+    assert cal.info == {'active_windows': 2, 'statistic': 'median',
+                        'mean_length': pytest.approx(length, rel=1e-12)}
+    np.testing.assert_allclose(cal.sensitivity, [2 * length] * 3, rtol=1e-12)
+    assert learner.calibration() is cal                  # not rebuilt while unchanged
+    learner.on_window(_win(a + 1))
+    assert learner.calibration() is not cal
+    still = OnlineSelfCalibrator()
+    still.on_window(_win(np.full((4, 3), 128.0)))
+    assert still.calibration() is None                   # no motion: length 0
+
+
+def test_online_from_config_and_zero_state_bounds():
+    from types import SimpleNamespace
+    from accel_selfcal.core.selfcal import OnlineSelfCalibrator
+    cfg = SimpleNamespace(statistic='mean', integer_input=False, input_min=-4.0,
+                          input_max=4.0, horizon_windows=7, warmup_windows=0)
+    learner = OnlineSelfCalibrator.from_config(cfg)
+    assert (learner.statistic, learner.integer_input, learner.input_min, learner.input_max,
+            learner.horizon_windows, learner.warmup_windows, learner.prescale) == \
+        ('mean', False, -4.0, 4.0, 7, 1, 'active')
+    cfg.prescale, cfg.warmup_windows = 'all', 3
+    learner = OnlineSelfCalibrator.from_config(cfg)
+    assert learner.prescale == 'all' and learner.warmup_windows == 3
+    # zero sums and counts are a valid state (a fresh learner's)
+    fresh = OnlineSelfCalibrator()
+    state = fresh.get_state()
+    assert (state['weight'], state['len_weight'], state['length_sum'],
+            state['active_windows'], state['passive_windows']) == (0.0, 0.0, 0.0, 0, 0)
+    back = OnlineSelfCalibrator(statistic='mean')
+    back.set_state(state)
+    assert back.get_state() == state and back.calibration() is None
+    from accel_selfcal.core.errors import StateError
+    for change in (dict(len_weight=-1.0), dict(weight=float('nan')),
+                   dict(length_sum=float('inf'))):
+        with pytest.raises(StateError):
+            OnlineSelfCalibrator().set_state(dict(state, **change))
+    other = dict(state, joint=dict(state['joint'], n_bins=2048))
+    with pytest.raises(StateError):
+        OnlineSelfCalibrator().set_state(other)

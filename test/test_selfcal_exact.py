@@ -389,3 +389,47 @@ def test_online_from_config_and_zero_state_bounds():
     other = dict(state, joint=dict(state['joint'], n_bins=2048))
     with pytest.raises(StateError):
         OnlineSelfCalibrator().set_state(other)
+
+
+def test_joint_counts_merge_at_the_bound_and_one_cell():
+    from accel_selfcal.core.selfcal import JointCounts
+    j = JointCounts(4)
+    assert j._pend_n == 0 and j.codes.dtype == np.int64
+    assert j.weighted_length_sum(lambda idx: idx.astype(float), np.zeros(3)) == 0.0
+    j.add(np.zeros(JointCounts._MERGE_AT - 1, dtype=np.int64))
+    assert j._pend_n == JointCounts._MERGE_AT - 1 and j.codes.size == 0   # still pending
+    j.add(np.array([63], dtype=np.int64))                                  # at the bound
+    assert j._pend_n == 0 and j._pend_codes == [] and j.codes.tolist() == [0, 63]
+    assert j.weights.tolist() == [JointCounts._MERGE_AT - 1.0, 1.0]
+    j.add(np.array([63, 21], dtype=np.int64))
+    assert j._pend_n == 2 and len(j) == 3 and j._pend_n == 0
+    one = JointCounts(4)
+    one.add(one.encode(np.array([[1, 2, 2]])))
+    assert one.weighted_length_sum(lambda idx: idx.astype(float), np.zeros(3)) == 3.0
+
+
+def test_online_defaults_and_ranges():
+    from accel_selfcal.core.selfcal import OnlineSelfCalibrator
+    d = OnlineSelfCalibrator()
+    assert d.warmup_windows == 1 and d.stats()['length_recomputes'] == 0
+    assert d.current_statistic() is None and d.mean_length() is None
+    m = OnlineSelfCalibrator(statistic='mean')
+    assert m.current_statistic() is None
+    f = OnlineSelfCalibrator(integer_input=False, input_min=-8.0, input_max=300.0)
+    assert f._median.n_bins == 4096 and f._joint.n_bins == 1024 and not f._median.integer
+    assert f.length_tol == pytest.approx(2e-4 * 308.0, rel=1e-15)
+    wide = OnlineSelfCalibrator(input_min=0.0, input_max=1000.0)
+    assert wide._median.integer and wide._median.n_bins == 1001 and wide._joint.n_bins == 1001
+    a = np.array([[900.0, 10.0, 500.0], [950.0, 12.0, 510.0], [990.0, 14.0, 505.0],
+                  [920.0, 16.0, 515.0]])
+    wide.on_window(_win(a))
+    assert wide.current_statistic().tolist() == np.median(a, axis=0).tolist()
+    h = OnlineSelfCalibrator(horizon_windows=2)            # the median forgets too
+    assert h._median.decay == 0.5
+
+
+def test_batch_refuses_a_bad_shape():
+    with pytest.raises(ValueError, match=r'\(N, 3\)'):
+        calibrate_gietzelt(np.zeros((40, 4)), 4, 1.0)
+    with pytest.raises(ValueError, match=r'\(N, 3\)'):
+        calibrate_gietzelt(np.zeros(40), 4, 1.0)

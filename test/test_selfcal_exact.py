@@ -433,3 +433,24 @@ def test_batch_refuses_a_bad_shape():
         calibrate_gietzelt(np.zeros((40, 4)), 4, 1.0)
     with pytest.raises(ValueError, match=r'\(N, 3\)'):
         calibrate_gietzelt(np.zeros(40), 4, 1.0)
+
+
+def test_relative_offset_in_g_and_of_unsigned_means():
+    np.testing.assert_allclose(relative_offset([0.5, 0.2, 0.0]), [0.6, 0.0, -0.4], atol=1e-15)
+    np.testing.assert_allclose(relative_offset([0.01, 0.03, 0.02]), [-0.5, 0.5, 0.0],
+                               atol=1e-12)
+    u8 = np.array([151, 128, 127], dtype=np.uint8)      # -m of uint8 would wrap
+    np.testing.assert_allclose(relative_offset(u8), [23 / 24, 0.0, -1 / 24], atol=1e-15)
+
+
+def test_batch_active_as_ints_and_float32_means():
+    raw = np.vstack([ACTIVE, STILL]).astype(np.float64)
+    as_bool = calibrate_gietzelt(raw, 4, 1.0, active=np.array([1] * 4 + [0] * 4, bool))
+    as_int = calibrate_gietzelt(raw, 4, 1.0, active=[1, 1, 1, 1, 0, 0, 0, 0])
+    assert as_int == as_bool and as_int.info['active_samples'] == 4
+    rng = np.random.default_rng(8)
+    r32 = (128 + rng.normal(0, 20, (4000, 3))).astype(np.float32)
+    act = np.ones(4000, bool)
+    got = calibrate_gietzelt(r32, 4, 1.0, statistic='mean', active=act)
+    want = r32.astype(np.float64).sum(axis=0) / 4000
+    np.testing.assert_array_equal(got.info['stat_means'], want)

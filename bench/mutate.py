@@ -160,6 +160,8 @@ _FLAG_REWRITTEN = ('the one extra flag (at pos + take) is written again by the s
                    'the samples from pos + take, or lies past the block\'s end')
 _WANTED = ("return os.environ.get('ACCEL_SELFCAL_KERNEL', 'auto').strip().lower() "
            "not in (")
+_SEL_WINDOWS = ('sel = arr[:res.n_windows * w].reshape(-1, w, 3)[res.window_active]'
+                '.reshape(-1, 3)')
 EQUIVALENT = [
     (MED, 'idx = self.bin_index(values).reshape(-1, self.axes)',
      'idx = self.bin_index(values).reshape(-2, self.axes)',
@@ -323,12 +325,12 @@ EQUIVALENT = [
      "dtype kinds are single lower-case letters: 'XXiuXX' admits i and u as 'iu' does"),
     (SEL, "elif sel.dtype.kind in 'iu':",
      "elif sel.dtype.kind in 'IU':",
-     'integers then take numpy.median, the same exact median as _integer_median (test_selfcal_exact)'),
+     'integers then take numpy.median, the same exact median as _integer_median '
+     '(test_selfcal_exact)'),
     (SEL, "order = np.argsort(-m, kind='stable')",
      "order = np.argsort(-m, kind='STABLE')",
      'numpy reads the sort kind case-insensitively'),
-    (SEL, 'sel = arr[:res.n_windows * w].reshape(-1, w, 3)[res.window_active].reshape(-1, 3)',
-     'sel = arr[:res.n_windows * w].reshape(-2, w, 3)[res.window_active].reshape(-1, 3)',
+    (SEL, _SEL_WINDOWS, _SEL_WINDOWS.replace('reshape(-1, w', 'reshape(-2, w'),
      _RESHAPE),
     ('accel_selfcal/state_store.py',
      'text = json.dumps(envelope, allow_nan=False, sort_keys=True)',

@@ -162,6 +162,8 @@ _WANTED = ("return os.environ.get('ACCEL_SELFCAL_KERNEL', 'auto').strip().lower(
            "not in (")
 _SEL_WINDOWS = ('sel = arr[:res.n_windows * w].reshape(-1, w, 3)[res.window_active]'
                 '.reshape(-1, 3)')
+_CAPACITY = ('only the outputs\' starting or grown capacity: they are cut to the windows '
+             'seen and _grown copies what is kept, so no value changes')
 EQUIVALENT = [
     (MED, 'idx = self.bin_index(values).reshape(-1, self.axes)',
      'idx = self.bin_index(values).reshape(-2, self.axes)',
@@ -332,6 +334,16 @@ EQUIVALENT = [
      'numpy reads the sort kind case-insensitively'),
     (SEL, _SEL_WINDOWS, _SEL_WINDOWS.replace('reshape(-1, w', 'reshape(-2, w'),
      _RESHAPE),
+    ('accel_selfcal/core/windows.py', "if arr.dtype.kind not in 'iuf':",
+     "if arr.dtype.kind not in 'XXiufXX':", _KINDS),
+    ('accel_selfcal/core/windows.py', 'cap = 0 if is_chunk_stream(source) else (',
+     'cap = 1 if is_chunk_stream(source) else (', _CAPACITY),
+    ('accel_selfcal/core/windows.py', 'grow = max(2 * dev_all.shape[0], first + k)',
+     'grow = max(3 * dev_all.shape[0], first + k)', _CAPACITY),
+    ('accel_selfcal/core/windows.py', 'if not np.all(np.isfinite(dev)):',
+     'if not np.all(None):',
+     '_check_finite raises only for NaN or infinite samples, which make dev non-finite too: '
+     'checking every block changes only the time'),
     ('accel_selfcal/state_store.py',
      'text = json.dumps(envelope, allow_nan=False, sort_keys=True)',
      'text = json.dumps(envelope, allow_nan=True, sort_keys=True)',

@@ -177,3 +177,21 @@ def test_without_numba_the_reason_is_kept(monkeypatch):
     assert kernels._STATE['tried'] is True
     assert kernels._STATE['error'].startswith('numba not importable: ')
     assert kernels.status() == f"numpy ({kernels._STATE['error']})"
+
+
+def test_the_wrappers_pass_the_thread_split_on(monkeypatch, numba_loaded):
+    import numba
+    from accel_selfcal.core import _kernels_numba as nk
+    monkeypatch.setattr(numba, 'get_num_threads', lambda: 2)
+    monkeypatch.setenv('ACCEL_SELFCAL_THREADS', '2')
+    monkeypatch.setitem(kernels._STATE, 'pid', os.getpid())
+    _fresh_state(monkeypatch)
+    seen = []
+    monkeypatch.setattr(nk, 'scan_windows', lambda *a, **k: seen.append(('scan', a[-1])))
+    monkeypatch.setattr(nk, 'apply_rows', lambda *a, **k: seen.append(('apply', a[-1])))
+    n = kernels.MIN_PARALLEL_SAMPLES
+    x = np.zeros((n, 3))
+    kernels.scan_kernel()(x, 4, 1.0, 1.0, None, None, None, 0)
+    kernels.apply_kernel()(x, None, None, None, False, None)
+    kernels.scan_kernel()(x[:n - 1], 4, 1.0, 1.0, None, None, None, 0)
+    assert seen == [('scan', 2), ('apply', 2), ('scan', 1)]

@@ -262,3 +262,9 @@ def test_iter_chunks_and_apply_chunks_cut_where_asked():
         list(apply_chunks(cal, np.zeros((4, 2))))
     with pytest.raises(ValueError, match='numeric'):
         list(iter_chunks(np.zeros((4, 3), dtype=bool)))
+
+
+def test_scan_says_its_window_size():
+    for w in (2, 4, 7):
+        assert scan_windows(np.zeros((20, 3)), w).window_size == w
+        assert scan_windows(iter([np.zeros((20, 3))]), w, kernel=False).window_size == w

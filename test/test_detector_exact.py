@@ -426,3 +426,14 @@ def test_flags_of_blocks_inside_a_window_carry_the_last_verdict():
     back.set_state(state)
     flags, closed = back.update_many(RAW[8:12])   # exactly one window, a size pending
     assert flags[:3].tolist() == [True] * 3 and len(closed) == 1
+
+
+@pytest.mark.parametrize('dtype', [np.float32, np.float64])
+def test_window_stats_of_fractional_floats(dtype):
+    # floats never take the integer path: a fraction would be cut off there
+    from accel_selfcal.core.deviation import window_stats
+    block = np.array([[0.25, 1.5, -2.75], [0.75, 1.0, -2.25], [0.5, 2.0, -2.5],
+                      [0.5, 1.5, -2.5]], dtype=dtype)
+    means, devs = window_stats(block[None])
+    assert means.tolist() == [[0.5, 1.5, -2.5]]
+    assert devs.tolist() == [(0.125 + 0.25 + 0.125) / 3]

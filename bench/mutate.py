@@ -21,6 +21,9 @@ the text of a message is not behaviour the suite pins. Every other mutant is kil
 survived, no tests (no mapped test reaches its function: counted as not killed), timeout
 (counted as killed: the mutant hangs, which a user notices) or equivalent, when its diff is
 in ``EQUIVALENT`` with the reason it cannot change behaviour.
+A mutant mutmut's worker calls "suspicious" (it died of a signal) is run again in a plain
+fork with the same tests (``RECHECK``): exit 1 counts as killed, 0 as survived (the row's
+``rechecked_in_plain_fork`` says how many).
 
 The result goes to docs/results/mutate.json/.txt, merged module by module, so a run cut
 short keeps the modules it finished (each says when and with which commit it ran).
@@ -60,13 +63,16 @@ MODULES = {
     'accel_selfcal/profiles.py': _t('profiles_exact', 'profiles', 'config_precedence'),
     'accel_selfcal/ros/fleet.py': _t('fleet', 'config_precedence'),
     'accel_selfcal/core/selfcal.py': _t('selfcal_exact', 'selfcal', 'pipeline', 'firmware_exact'),
-    'accel_selfcal/core/rotational.py': _t('rotational'),
-    'accel_selfcal/core/windows.py': _t('windows'),
-    'accel_selfcal/core/kernels.py': _t('windows', 'detector'),
-    'accel_selfcal/core/detector.py': _t('detector', 'regressions', 'firmware_exact'),
+    'accel_selfcal/core/rotational.py': _t('rotational_exact', 'rotational'),
+    'accel_selfcal/core/windows.py': _t('windows_exact', 'windows'),
+    'accel_selfcal/core/kernels.py': _t('kernels_exact', 'windows_exact', 'windows', 'detector'),
+    'accel_selfcal/core/detector.py': _t('detector_exact', 'detector', 'regressions',
+                                         'firmware_exact'),
+    'accel_selfcal/core/deviation.py': _t('detector_exact', 'windows_exact', 'detector',
+                                          'windows'),
+    'accel_selfcal/core/networks.py': _t('windows'),
     'accel_selfcal/core/pipeline.py': _t('pipeline', 'regressions', 'time_in_estimators'),
     'accel_selfcal/cohort.py': _t('cohort_exact', 'cohort', 'reported_units', 'safety_negative'),
-    'accel_selfcal/recordings.py': _t('recordings', 'safety_negative'),
     'accel_selfcal/ros/driver_node.py': _t('driver_node'),
     # the calibrator: its logic by value (test_calibrator_logic, no node, seconds), then the
     # in-process node tests that reach the same functions through the callbacks
@@ -81,9 +87,22 @@ MODULES = {
     'accel_selfcal/ros/imu_cdr.py': _t('calibrator_logic'),
     'accel_selfcal/ros/calibrator_node.py': _t('calibrator_node', 'regressions_node',
                                                'reported_units'),
-    'accel_selfcal/core/gravity.py': _t('gravity', 'gravity_contract', 'regressions',
-                                        'time_in_estimators', 'reported_units'),
 }
+#: The packages: one entry per file, each with the package's tests (mutmut's stats run finds
+#: which of them reach each function; a mutant runs only those).
+_PACKAGES = {
+    'accel_selfcal/core/gravity': (('__init__', 'batch', 'bins', 'choice', 'fit', 'model',
+                                    'posterior', 'streaming', 'temperature'),
+                                   _t('gravity', 'gravity_contract', 'gravity_models',
+                                      'regressions', 'time_in_estimators', 'reported_units')),
+    'accel_selfcal/recordings': (('__init__', 'actigraph', 'common', 'compression', 'csvfile',
+                                  'csvrows', 'datetimes', 'devices', 'numpyfile',
+                                  'parquetfile'),
+                                 _t('recordings', 'reader_faults', 'devices',
+                                    'safety_negative', 'units_realdata')),
+}
+for _pkg, (_files, _tests) in _PACKAGES.items():
+    MODULES.update({f'{_pkg}/{f}.py': _tests for f in _files})
 #: Tests left out of a module's run, with the reason: each starts the package in a
 #: subprocess, where mutmut's trampolines do not run (the copy's mutants are not what the
 #: subprocess imports), so the test can only fail for reasons of its own.
@@ -121,6 +140,41 @@ _MEDIAN_TIE = ('differs only when a cumulative weight lies exactly half +- tol a
                'the last bit: the tolerance band itself is what decides ties')
 _CHOSEN_BIN = ('the bin that reaches half always holds weight (inside > 0): the guard and '
                'its fallback are never taken')
+_PRIOR_FLOAT = ('Prior.__post_init__ makes each spread float64 itself (np.asarray(..., '
+                'dtype=float)) before keeping it')
+_OFFSET_FLOAT = ('offset is float64: raw - offset is float64 for raw of any bool, integer '
+                 'or float dtype (numpy promotes to float64), as dtype=float makes it')
+ROT = 'accel_selfcal/core/rotational.py'
+_ROT_LABELS = "labels = np.asarray([str(v).split(':', 1)[0] for v in labels], dtype=object)"
+_ROT_LABEL_WHY = ('the labels are only compared with == to pose names and listed for a set: a '
+                  'numpy str array answers both as the object array does')
+SEL = 'accel_selfcal/core/selfcal.py'
+_BOTH_MEDIANS = ('both branches return the exact per-axis median (the histogram one equals '
+                 'numpy.median over any integer range: test_selfcal_exact); the bound only '
+                 'picks which of the two computes it')
+_LIMIT_ONLY_VECTORS = ('only the deviations (and their mean) are read from this scan; the '
+                       'limit decides only which windows\' vectors it keeps (-inf: none, the '
+                       'cheap way)')
+DET = 'accel_selfcal/core/detector.py'
+_KINDS = ("numpy's dtype kinds are the lower-case letters b i u f c m M O S U V: none is X, so "
+          "'XXiufXX' admits exactly the kinds 'iuf' does")
+_FINITE_SUM = ('a NaN or an infinity among the three makes the sum NaN or infinite with either '
+               'sign; the forms differ only when finite values sum past 1.8e308')
+_FILL_AT_START = ('the branch that completes a window in progress runs only at pos 0 (it is '
+                  'entered once, first): pos = take, and n + pos, are pos += take and n - pos')
+_SLOW_PATH = ('only admits the block path; without it every window goes through the '
+              'one-window branch, which gives the same flags and windows '
+              '(test_detector_exact: every entry and every cut give the same stream)')
+_VERDICTS_BOOL = ('the verdicts are only written into the bool flags array, which reads 0.0 '
+                  'and 1.0 as False and True')
+_FLAG_REWRITTEN = ('the one extra flag (at pos + take) is written again by the step that handles '
+                   'the samples from pos + take, or lies past the block\'s end')
+_WANTED = ("return os.environ.get('ACCEL_SELFCAL_KERNEL', 'auto').strip().lower() "
+           "not in (")
+_SEL_WINDOWS = ('sel = arr[:res.n_windows * w].reshape(-1, w, 3)[res.window_active]'
+                '.reshape(-1, 3)')
+_CAPACITY = ('only the outputs\' starting or grown capacity: they are cut to the windows '
+             'seen and _grown copies what is kept, so no value changes')
 EQUIVALENT = [
     (MED, 'idx = self.bin_index(values).reshape(-1, self.axes)',
      'idx = self.bin_index(values).reshape(-2, self.axes)',
@@ -131,6 +185,176 @@ EQUIVALENT = [
     ('accel_selfcal/core/priors.py', 'sens = np.abs(np.asarray(sensitivity, dtype=float))',
      'sens = np.abs(np.asarray(sensitivity, ))',
      'sens is only divided into: integer or float sensitivities give the same float64'),
+    ('accel_selfcal/core/priors.py',
+     'offset_std_g)) == 0 else np.asarray(offset_std_g, dtype=float)',
+     'offset_std_g)) == 0 else np.asarray(offset_std_g, dtype=None)', _PRIOR_FLOAT),
+    ('accel_selfcal/core/priors.py',
+     'offset_std_g)) == 0 else np.asarray(offset_std_g, dtype=float)',
+     'offset_std_g)) == 0 else np.asarray(offset_std_g, )', _PRIOR_FLOAT),
+    ('accel_selfcal/core/priors.py', 'else np.asarray(gain_std, dtype=float)',
+     'else np.asarray(gain_std, dtype=None)', _PRIOR_FLOAT),
+    ('accel_selfcal/core/priors.py', 'else np.asarray(gain_std, dtype=float)',
+     'else np.asarray(gain_std, )', _PRIOR_FLOAT),
+    ('accel_selfcal/core/calibration.py', 'arr = np.array(values, dtype=float).reshape(-1)',
+     'arr = np.array(values, dtype=float).reshape(-2)', _RESHAPE),
+    ('accel_selfcal/core/calibration.py', 'and (self.matrix is None or other.matrix is None',
+     'and (self.matrix is None and other.matrix is None',
+     'reached only when both maps or neither have a matrix (the clause before): with '
+     'neither, both forms are True; with both, both forms compare the arrays'),
+    ('accel_selfcal/core/calibration.py', 'res = np.subtract(arr, self.offset, dtype=float)',
+     'res = np.subtract(arr, self.offset, dtype=None)', _OFFSET_FLOAT),
+    ('accel_selfcal/core/calibration.py', 'res = np.subtract(arr, self.offset, dtype=float)',
+     'res = np.subtract(arr, self.offset, )', _OFFSET_FLOAT),
+    (ROT, 'lo = np.clip(np.arange(n) - half, 0, n)',
+     'lo = np.clip(np.arange(n) - half, 0, None)',
+     'arange(n) - half <= n - 1 - half < n: the upper bound never binds'),
+    (ROT, 'hi = np.clip(np.arange(n) + half + 1, 0, n)',
+     'hi = np.clip(np.arange(n) + half + 1, None, n)',
+     'arange(n) + half + 1 >= half + 1 >= 3 (half >= 2): the lower bound never binds'),
+    (ROT, 'hi = np.clip(np.arange(n) + half + 1, 0, n)',
+     'hi = np.clip(np.arange(n) + half + 1, 1, n)',
+     'arange(n) + half + 1 >= half + 1 >= 3 (half >= 2): a lower bound of 1 never binds'),
+    (ROT, 'edges = np.diff(np.concatenate(([0], mask.astype(np.int8), [0])))',
+     'edges = np.diff(np.concatenate(([0], mask.astype(None), [0])))',
+     'the bool mask as float64 0.0/1.0: its differences equal 1 and -1 where the int8 '
+     "ones do"),
+    (ROT, _ROT_LABELS, _ROT_LABELS.replace('dtype=object)', 'dtype=None)'), _ROT_LABEL_WHY),
+    (ROT, _ROT_LABELS, _ROT_LABELS.replace('dtype=object)', ')'), _ROT_LABEL_WHY),
+    (ROT, _ROT_LABELS, _ROT_LABELS.replace("split(':', 1)", "split(':', )"), _FIRST_FIELD),
+    (ROT, _ROT_LABELS, _ROT_LABELS.replace("split(':', 1)", "split(':', 2)"), _FIRST_FIELD),
+    (ROT, 'labels = np.asarray(find_poses(x, fs), dtype=object)',
+     'labels = np.asarray(find_poses(x, fs), dtype=None)',
+     'find_poses returns an object array already: asarray keeps it as it is'),
+    (ROT, 'labels = np.asarray(find_poses(x, fs), dtype=object)',
+     'labels = np.asarray(find_poses(x, fs), )',
+     'find_poses returns an object array already: asarray keeps it as it is'),
+    (ROT, 'fs = 20.0 if fs is None else float(fs)', 'fs = 21.0 if fs is None else float(fs)',
+     "in calibrate_rotational fs is read after find_poses only for half = max(2, "
+     "round(0.25 fs)): 5 at 20 Hz and at 21 Hz"),
+    (ROT, 'w = 1.0 / np.sqrt(part.shape[0])', 'w = 2.0 / np.sqrt(part.shape[0])',
+     'every row and every target scaled by the same 2: the least-squares solution is '
+     'the same'),
+    (ROT, 'sol, *_ = np.linalg.lstsq(np.vstack(rows), np.vstack(targets), rcond=None)',
+     'sol, *_ = np.linalg.lstsq(np.vstack(rows), np.vstack(targets), )',
+     "rcond=None is numpy 2's default (numpy==2.4.6 in requirements.txt)"),
+    (ROT, 'if abs(np.linalg.det(mat_a)) < 1e-12 * np.prod(1.0 / sens):',
+     'if abs(np.linalg.det(mat_a)) <= 1e-12 * np.prod(1.0 / sens):',
+     'differs only when |det A| equals the bound to the last bit: the bound itself is '
+     'what decides'),
+    (SEL, 'if hi - lo > 1 << 16:', 'if hi + lo > 1 << 16:', _BOTH_MEDIANS),
+    (SEL, 'if hi - lo > 1 << 16:', 'if hi - lo >= 1 << 16:', _BOTH_MEDIANS),
+    (SEL, 'if hi - lo > 1 << 16:', 'if hi - lo > 1 >> 16:', _BOTH_MEDIANS),
+    (SEL, 'if hi - lo > 1 << 16:', 'if hi - lo > 2 << 16:', _BOTH_MEDIANS),
+    (SEL, 'if hi - lo > 1 << 16:', 'if hi - lo > 1 << 17:', _BOTH_MEDIANS),
+    ('accel_selfcal/core/windows.py', 'scan = scan_windows(raw, window_size, limit=-np.inf)',
+     'scan = scan_windows(raw, window_size, )', _LIMIT_ONLY_VECTORS),
+    ('accel_selfcal/core/windows.py', 'scan = scan_windows(raw, window_size, limit=-np.inf)',
+     'scan = scan_windows(raw, window_size, limit=+np.inf)', _LIMIT_ONLY_VECTORS),
+    ('accel_selfcal/core/detector.py', 'deviation = scan_windows(arr, w, limit=-np.inf).deviation',
+     'deviation = scan_windows(arr, w, ).deviation', _LIMIT_ONLY_VECTORS),
+    ('accel_selfcal/core/detector.py', 'deviation = scan_windows(arr, w, limit=-np.inf).deviation',
+     'deviation = scan_windows(arr, w, limit=+np.inf).deviation', _LIMIT_ONLY_VECTORS),
+    (DET, "if arr.dtype.kind not in 'iuf':",
+     "if arr.dtype.kind not in 'XXiufXX':", _KINDS),
+    (DET, 'if not math.isfinite(row[0] + row[1] + row[2]):',
+     'if not math.isfinite(row[0] + row[1] - row[2]):', _FINITE_SUM),
+    (DET, 'if not math.isfinite(row[0] + row[1] + row[2]):',
+     'if not math.isfinite(row[0] - row[1] + row[2]):', _FINITE_SUM),
+    (DET, 'if not math.isfinite(x + y + z):',
+     'if not math.isfinite(x + y - z):', _FINITE_SUM),
+    (DET, 'if not math.isfinite(x + y + z):',
+     'if not math.isfinite(x - y + z):', _FINITE_SUM),
+    (DET, 'take = min(w - self._fill, n - pos)',
+     'take = min(w - self._fill, n + pos)', _FILL_AT_START),
+    (DET, 'k = (n - pos) // w',
+     'k = None', 'k' + ' ' + _SLOW_PATH),
+    (DET, 'verdicts = np.empty(k, dtype=bool)',
+     'verdicts = np.empty(k, dtype=None)', _VERDICTS_BOOL),
+    (DET, 'verdicts = np.empty(k, dtype=bool)',
+     'verdicts = np.empty(k, )', _VERDICTS_BOOL),
+    (DET, 'fl[:, :w - 1] = np.concatenate(([prev], verdicts[:-1]))[:, None]',
+     'fl[:, :w + 1] = np.concatenate(([prev], verdicts[:-1]))[:, None]',
+     'fl has w columns, so :w + 1 is :w, and column w - 1 is written again on the next line'),
+    (DET, "partial = np.asarray(state['partial'], dtype=float).reshape(-1, 3)",
+     "partial = np.asarray(state['partial'], dtype=float).reshape(-2, 3)", _RESHAPE),
+    (DET, 'if self._horizon and self._n_windows > self._horizon:',
+     'if self._horizon and self._n_windows >= self._horizon:',
+     'at n_windows == horizon both branches divide by the same number'),
+    (DET, 'm = self._m if self._m > self._min_m else self._min_m',
+     'm = self._m if self._m >= self._min_m else self._min_m',
+     'at m == min_m both branches give the same m'),
+    (DET, 'flags[pos:pos + take - 1] = self._last',
+     'flags[pos:pos + take + 1] = self._last', _FLAG_REWRITTEN),
+    ('accel_selfcal/core/kernels.py', _WANTED, _WANTED.replace("'auto'", "'XXautoXX'"),
+     'the default is only compared with the off values (numpy, off, 0, none): any other '
+     'word means auto'),
+    ('accel_selfcal/core/kernels.py', _WANTED, _WANTED.replace("'auto'", "'AUTO'"),
+     'the value is lower-cased before it is compared: AUTO is auto'),
+    (SEL, 'med = HistogramMedian(lo, max(hi, lo + 1))',
+     'med = HistogramMedian(lo, max(hi, lo + 2))',
+     'one more empty bin above every value: no cumulative weight up to the median changes'),
+    (SEL, 'med.total = float(values.shape[0])',
+     'med.total = float(values.shape[1])',
+     'median() reads total only to test it is > 0; values has rows (min() ran), so 3 and '
+     'the row count are both > 0'),
+    (SEL, 'if self.decay < 1.0:',
+     'if self.decay <= 1.0:',
+     'decay is 1 - 1/H < 1, or exactly 1.0 without forgetting, where every step multiplies by 1'),
+    (SEL, 'if self.decay < 1.0:',
+     'if self.decay < 2.0:',
+     'decay is 1 - 1/H < 1, or exactly 1.0 without forgetting, where every step multiplies by 1'),
+    (SEL, 'fresh._dirty = True',
+     'fresh._dirty = None',
+     'the fresh learner\'s _map is None, and calibration() rebuilds whenever _map is None'),
+    (SEL, 'fresh._dirty = True',
+     'fresh._dirty = False',
+     'the fresh learner\'s _map is None, and calibration() rebuilds whenever _map is None'),
+    (SEL, 'if self.scale < 1e-100:',
+     'if self.scale <= 1e-100:',
+     'differs only for a scale of exactly 1e-100 to the last bit: the bound itself decides'),
+    (SEL, 'keep = self.weights > 1e-12',
+     'keep = self.weights >= 1e-12',
+     'differs only for a weight of exactly 1e-12 to the last bit: the bound itself decides'),
+    (SEL, "joint.codes = np.asarray(state['codes'], dtype=np.int64).reshape(-1)",
+     "joint.codes = np.asarray(state['codes'], dtype=np.int64).reshape(-2)",
+     _RESHAPE),
+    (SEL, "joint.weights = np.asarray(state['weights'], dtype=float).reshape(-1)",
+     "joint.weights = np.asarray(state['weights'], dtype=float).reshape(-2)",
+     _RESHAPE),
+    (SEL, 'grid = np.arange(256.0)',
+     'grid = np.arange(257.0)',
+     'the table is indexed by uint8 values (0..255) only: entry 256 is never read'),
+    (SEL, 'dev = sel.astype(np.float64) - means',
+     'dev = sel.astype(None) - means',
+     'means is float64: sel - means is float64 for any integer or float sel'),
+    (SEL, "sq = np.einsum('ij,ij->i', dev, dev)",
+     "sq = np.einsum('IJ,IJ->I', dev, dev)",
+     "einsum's letters are only names: 'IJ,IJ->I' is the same contraction"),
+    (SEL, "norms = np.sqrt(np.einsum('ij,ij->i', vals, vals))",
+     "norms = np.sqrt(np.einsum('IJ,IJ->I', vals, vals))",
+     "einsum's letters are only names: 'IJ,IJ->I' is the same contraction"),
+    (SEL, "elif sel.dtype.kind in 'iu':",
+     "elif sel.dtype.kind in 'XXiuXX':",
+     "dtype kinds are single lower-case letters: 'XXiuXX' admits i and u as 'iu' does"),
+    (SEL, "elif sel.dtype.kind in 'iu':",
+     "elif sel.dtype.kind in 'IU':",
+     'integers then take numpy.median, the same exact median as _integer_median '
+     '(test_selfcal_exact)'),
+    (SEL, "order = np.argsort(-m, kind='stable')",
+     "order = np.argsort(-m, kind='STABLE')",
+     'numpy reads the sort kind case-insensitively'),
+    (SEL, _SEL_WINDOWS, _SEL_WINDOWS.replace('reshape(-1, w', 'reshape(-2, w'),
+     _RESHAPE),
+    ('accel_selfcal/core/windows.py', "if arr.dtype.kind not in 'iuf':",
+     "if arr.dtype.kind not in 'XXiufXX':", _KINDS),
+    ('accel_selfcal/core/windows.py', 'cap = 0 if is_chunk_stream(source) else (',
+     'cap = 1 if is_chunk_stream(source) else (', _CAPACITY),
+    ('accel_selfcal/core/windows.py', 'grow = max(2 * dev_all.shape[0], first + k)',
+     'grow = max(3 * dev_all.shape[0], first + k)', _CAPACITY),
+    ('accel_selfcal/core/windows.py', 'if not np.all(np.isfinite(dev)):',
+     'if not np.all(None):',
+     '_check_finite raises only for NaN or infinite samples, which make dev non-finite too: '
+     'checking every block changes only the time'),
     ('accel_selfcal/state_store.py',
      'text = json.dumps(envelope, allow_nan=False, sort_keys=True)',
      'text = json.dumps(envelope, allow_nan=True, sort_keys=True)',
@@ -356,6 +580,63 @@ json.dump(out, sys.stdout)
 '''
 
 
+#: A mutant mutmut's worker reports "suspicious" (it died of a signal, SIGTERM within a
+#: fraction of a second for some of kernels.py's and windows.py's: cause not found) is run
+#: again here, in a plain fork of a process that imported the package, with the same tests
+#: in the same order and the same pytest arguments: exit 1 is killed, 0 survived, anything
+#: else stays suspicious (not killed).
+RECHECK = r"""
+import json, os, sys, time
+sys.path.insert(0, os.getcwd())
+import pytest
+from mutmut.mutation.trampoline import set_mutant_under_test
+from mutmut.utils.format_utils import mangled_name_from_mutant_name
+names, args, limit = json.loads(sys.argv[1]), json.loads(sys.argv[2]), float(sys.argv[3])
+stats = json.load(open('mutmut-stats.json'))
+by_fn, took = stats['tests_by_mangled_function_name'], stats['duration_by_test']
+out = {}
+for name in names:
+    tests = sorted(by_fn.get(mangled_name_from_mutant_name(name), []),
+                   key=lambda t: took.get(t, 0.0))
+    if not tests:
+        continue
+    pid = os.fork()
+    if pid == 0:
+        sys.stdout = sys.stderr = open(os.devnull, 'w')
+        set_mutant_under_test(name)
+        os._exit(int(pytest.main(['--rootdir=.', '--tb=native', '-x', '-q'] + args + tests)))
+    end = time.monotonic() + limit
+    while True:
+        done, status = os.waitpid(pid, os.WNOHANG)
+        if done:
+            out[name] = os.waitstatus_to_exitcode(status)
+            break
+        if time.monotonic() > end:
+            os.kill(pid, 9)
+            os.waitpid(pid, 0)
+            out[name] = 'timeout'
+            break
+        time.sleep(0.05)
+print(json.dumps(out))
+"""
+
+
+def recheck(workdir, names, module, env, limit=120.0):
+    """Return ``{mutant: exit code}`` of ``names`` run again in plain forks (see RECHECK)."""
+    if not names:
+        return {}
+    args = ['-p', 'no:cacheprovider', '-m', 'not linter']
+    for test in DESELECT.get(module, ()):
+        args += ['--deselect', test]
+    proc = subprocess.run(['nice', '-n', '10', sys.executable, '-c', RECHECK, json.dumps(names),
+                           json.dumps(args), str(limit)], cwd=workdir, env=env,
+                          capture_output=True, text=True)
+    try:
+        return json.loads(proc.stdout.strip().splitlines()[-1])
+    except (json.JSONDecodeError, IndexError):
+        return {}
+
+
 def mutmut_cfg(module, tests, also):
     """Return the ``[mutmut]`` section for one module and its test files."""
     lines = ['', '[mutmut]', 'source_paths = accel_selfcal', f'only_mutate = {module}',
@@ -409,6 +690,15 @@ def run_module(module, tests, budget, keep=False):
         except json.JSONDecodeError:
             mutants = []
         tail = log.read_text(errors='replace')[-2000:].split('\r')[-1]
+        again = recheck(copy / 'mutants', [n for n, st, _ in mutants if st == 'suspicious'],
+                        module, env)
+        verdict = {1: 'killed', 0: 'survived'}
+        rechecked = {'suspicious': len(again)}
+        for v in verdict.values():
+            rechecked[v] = sum(1 for c in again.values() if verdict.get(c) == v)
+        mutants = [(n, verdict.get(again.get(n), st) if st == 'suspicious' else st,
+                    d if verdict.get(again.get(n), st) != 'killed' else '')
+                   for n, st, d in mutants]
         if keep:
             shutil.copytree(copy / 'mutants', REPO / 'build' / 'mutants' / module,
                             dirs_exist_ok=True)
@@ -437,6 +727,7 @@ def run_module(module, tests, budget, keep=False):
             'complete': rc == 0 and counts['not checked'] == 0, 'mutants': len(mutants),
             **{k.replace(' ', '_'): v for k, v in counts.items()},
             'killed_share_non_equivalent': round(killed / checked, 4) if checked else None,
+            'rechecked_in_plain_fork': rechecked,
             'not_killed': rows, 'log_tail': tail.strip()[-300:], **run_meta()}
 
 
@@ -459,6 +750,8 @@ def _merge(out, rows):
     data = record.get('figures') or {'modules': {}}
     for row in rows:
         data['modules'][row['module']] = row
+    # a module that left MODULES (gravity.py and recordings.py became packages) leaves too
+    data['modules'] = {k: v for k, v in data['modules'].items() if k in MODULES}
     data['not_mutated'] = NOT_MUTATED
     data['tool'] = 'mutmut ' + _mutmut_version()
     done = [r for r in data['modules'].values() if r['complete']]

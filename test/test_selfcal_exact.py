@@ -252,3 +252,205 @@ def test_joint_counts_state_edges():
     state['codes'] = [[0, 27, 63]]              # any shape, read flat
     assert JointCounts.from_state(state).codes.tolist() == [0, 27, 63]
     assert JointCounts.from_state(dict(state, codes=[0.0, 27.0, 63.0])).codes.dtype == np.int64
+
+
+@pytest.mark.parametrize('lo, hi', [(0, 1000), (300, 900), (-500, 20), (7, 7), (0, 1 << 16),
+                                    (0, (1 << 16) + 1), (-70000, 70000)])
+def test_integer_median_equals_numpys_over_any_integer_range(lo, hi):
+    from accel_selfcal.core.selfcal import _integer_median
+    rng = np.random.default_rng(lo & 0xFFFF)
+    for n in (1, 2, 5, 6):
+        values = rng.integers(lo, hi + 1, (n, 3))
+        values[0] = lo
+        values[-1] = hi
+        got = _integer_median(values)
+        np.testing.assert_array_equal(got, np.median(values, axis=0))
+
+
+def test_joint_counts_decay_is_lazy_then_folded_and_pruned():
+    from accel_selfcal.core.selfcal import JointCounts
+    j = JointCounts(4)
+    j.add(j.encode(np.array([[0, 0, 0], [1, 2, 3], [1, 2, 3]])))
+    j.decay(0.5)
+    assert j.scale == 0.5 and len(j) == 2 and j.weights.tolist() == [1.0, 2.0]
+    j.decay(0.5)
+    assert j.scale == 0.25 and j.weights.tolist() == [1.0, 2.0]
+    j.add(j.encode(np.array([[3, 3, 3]])))   # weight 1 now: 1 / scale held
+    assert len(j) == 3 and j.weights.tolist() == [1.0, 2.0, 4.0]
+    # the scale folds into the weights when it would underflow (under 1e-100), and the
+    # cells whose weight is then under 1e-12 are dropped
+    j.decay(1e-100)
+    assert j.scale == 1.0 and j.codes.size == 0 and j.weights.size == 0 and len(j) == 0
+    k = JointCounts(4)
+    k.add(k.encode(np.array([[1, 1, 1], [2, 2, 2], [3, 3, 3]])))
+    k.merge()
+    k.weights = np.array([2e89, 0.5e89, 3e100])   # after a fold by 1e-101: 2e-12, 5e-13, 3e-1
+    k.decay(1e-101)
+    assert k.scale == 1.0
+    assert k.codes.tolist() == k.encode(np.array([[1, 1, 1], [3, 3, 3]])).tolist()
+    np.testing.assert_allclose(k.weights, [2e-12, 0.3], rtol=1e-12)
+    assert k.weighted_length_sum(lambda idx: idx.astype(float), np.zeros(3)) == \
+        pytest.approx(2e-12 * np.sqrt(3) + 0.3 * np.sqrt(27), rel=1e-12)
+
+
+def _win(samples, active=True):
+    from accel_selfcal.core.detector import Window
+    arr = np.asarray(samples, dtype=float)
+    return Window(0, arr, arr.mean(axis=0), 1.0, active)
+
+
+def test_online_grid_indices_and_centres_with_clipping():
+    from accel_selfcal.core.selfcal import OnlineSelfCalibrator
+    ints = OnlineSelfCalibrator(input_min=10.0, input_max=20.0)
+    samples = np.array([[5.0, 10.0, 10.4], [10.6, 15.0, 20.0], [25.0, 19.5, 19.4]])
+    idx = ints._joint_idx(samples)
+    assert idx.dtype == np.int64
+    assert idx.tolist() == [[0, 0, 0], [1, 5, 10], [10, 10, 9]]
+    assert ints._centres(idx).tolist() == [[10.0, 10.0, 10.0], [11.0, 15.0, 20.0],
+                                           [20.0, 20.0, 19.0]]
+    floats = OnlineSelfCalibrator(integer_input=False, input_min=-2.0, input_max=2.0,
+                                  joint_bins=8)           # step 0.5
+    samples = np.array([[-3.0, -2.0, -1.9], [0.0, 0.26, 1.99], [2.0, 5.0, -0.01]])
+    idx = floats._joint_idx(samples)
+    assert idx.dtype == np.int64
+    assert idx.tolist() == [[0, 0, 0], [4, 4, 7], [7, 7, 3]]
+    assert floats._centres(idx).tolist() == [[-1.75, -1.75, -1.75], [0.25, 0.25, 1.75],
+                                             [1.75, 1.75, -0.25]]
+
+
+def test_online_forgetting_scales_every_sum_by_the_decay():
+    from accel_selfcal.core.selfcal import OnlineSelfCalibrator
+    learner = OnlineSelfCalibrator(statistic='mean', horizon_windows=4)   # decay 0.75
+    a = np.array([[100.0, 120.0, 140.0]] * 2 + [[110.0, 130.0, 150.0]] * 2)
+    learner.on_window(_win(a))
+    assert learner.weight == 4.0 and learner.len_weight == 4.0
+    learner.on_window(_win(a + 10.0))
+    assert learner.weight == 0.75 * 4 + 4 and learner.len_weight == 0.75 * 4 + 4
+    np.testing.assert_allclose(learner.sum, 0.75 * a.sum(axis=0) + (a + 10).sum(axis=0),
+                               rtol=1e-15)
+    np.testing.assert_allclose(learner.current_statistic(), learner.sum / 7.0, rtol=1e-15)
+    keep = OnlineSelfCalibrator(statistic='mean')
+    keep.on_window(_win(a))
+    keep.on_window(_win(a + 10.0))
+    assert keep.weight == 8.0 and keep.sum.tolist() == (2 * a.sum(axis=0) + 40).tolist()
+
+
+def test_online_calibration_info_and_warmup():
+    from accel_selfcal.core.selfcal import OnlineSelfCalibrator
+    learner = OnlineSelfCalibrator(warmup_windows=2)
+    assert learner.calibration() is None and learner.mean_length() is None
+    assert learner.get_state()['m_cached'] is None       # a fresh learner's state
+    a = np.array([[100, 120, 140], [104, 120, 140], [100, 126, 140], [100, 120, 148]])
+    learner.on_window(_win(a))
+    assert learner.calibration() is None                 # one window of two
+    learner.on_window(_win(a, active=False))
+    assert learner.calibration() is None                 # passive: not counted
+    learner.on_window(_win(a))
+    cal = learner.calibration()
+    stat = np.median(np.vstack([a, a]), axis=0)
+    length = float(np.linalg.norm(np.vstack([a, a]) - stat, axis=1).mean())
+    assert cal.method == 'gietzelt2008'
+    assert cal.info == {'active_windows': 2, 'statistic': 'median',
+                        'mean_length': pytest.approx(length, rel=1e-12)}
+    np.testing.assert_allclose(cal.sensitivity, [2 * length] * 3, rtol=1e-12)
+    assert learner.calibration() is cal                  # not rebuilt while unchanged
+    learner.on_window(_win(a + 1))
+    assert learner.calibration() is not cal
+    still = OnlineSelfCalibrator()
+    still.on_window(_win(np.full((4, 3), 128.0)))
+    assert still.calibration() is None                   # no motion: length 0
+
+
+def test_online_from_config_and_zero_state_bounds():
+    from types import SimpleNamespace
+    from accel_selfcal.core.selfcal import OnlineSelfCalibrator
+    cfg = SimpleNamespace(statistic='mean', integer_input=False, input_min=-4.0,
+                          input_max=4.0, horizon_windows=7, warmup_windows=0)
+    learner = OnlineSelfCalibrator.from_config(cfg)
+    assert (learner.statistic, learner.integer_input, learner.input_min, learner.input_max,
+            learner.horizon_windows, learner.warmup_windows, learner.prescale) == \
+        ('mean', False, -4.0, 4.0, 7, 1, 'active')
+    cfg.prescale, cfg.warmup_windows = 'all', 3
+    learner = OnlineSelfCalibrator.from_config(cfg)
+    assert learner.prescale == 'all' and learner.warmup_windows == 3
+    # zero sums and counts are a valid state (a fresh learner's)
+    fresh = OnlineSelfCalibrator()
+    state = fresh.get_state()
+    assert (state['weight'], state['len_weight'], state['length_sum'],
+            state['active_windows'], state['passive_windows']) == (0.0, 0.0, 0.0, 0, 0)
+    back = OnlineSelfCalibrator(statistic='mean')
+    back.set_state(state)
+    assert back.get_state() == state and back.calibration() is None
+    from accel_selfcal.core.errors import StateError
+    for change in (dict(len_weight=-1.0), dict(weight=float('nan')),
+                   dict(length_sum=float('inf'))):
+        with pytest.raises(StateError):
+            OnlineSelfCalibrator().set_state(dict(state, **change))
+    other = dict(state, joint=dict(state['joint'], n_bins=2048))
+    with pytest.raises(StateError):
+        OnlineSelfCalibrator().set_state(other)
+
+
+def test_joint_counts_merge_at_the_bound_and_one_cell():
+    from accel_selfcal.core.selfcal import JointCounts
+    j = JointCounts(4)
+    assert j._pend_n == 0 and j.codes.dtype == np.int64
+    assert j.weighted_length_sum(lambda idx: idx.astype(float), np.zeros(3)) == 0.0
+    j.add(np.zeros(JointCounts._MERGE_AT - 1, dtype=np.int64))
+    assert j._pend_n == JointCounts._MERGE_AT - 1 and j.codes.size == 0   # still pending
+    j.add(np.array([63], dtype=np.int64))                                  # at the bound
+    assert j._pend_n == 0 and j._pend_codes == [] and j.codes.tolist() == [0, 63]
+    assert j.weights.tolist() == [JointCounts._MERGE_AT - 1.0, 1.0]
+    j.add(np.array([63, 21], dtype=np.int64))
+    assert j._pend_n == 2 and len(j) == 3 and j._pend_n == 0
+    one = JointCounts(4)
+    one.add(one.encode(np.array([[1, 2, 2]])))
+    assert one.weighted_length_sum(lambda idx: idx.astype(float), np.zeros(3)) == 3.0
+
+
+def test_online_defaults_and_ranges():
+    from accel_selfcal.core.selfcal import OnlineSelfCalibrator
+    d = OnlineSelfCalibrator()
+    assert d.warmup_windows == 1 and d.stats()['length_recomputes'] == 0
+    assert d.current_statistic() is None and d.mean_length() is None
+    m = OnlineSelfCalibrator(statistic='mean')
+    assert m.current_statistic() is None
+    f = OnlineSelfCalibrator(integer_input=False, input_min=-8.0, input_max=300.0)
+    assert f._median.n_bins == 4096 and f._joint.n_bins == 1024 and not f._median.integer
+    assert f.length_tol == pytest.approx(2e-4 * 308.0, rel=1e-15)
+    wide = OnlineSelfCalibrator(input_min=0.0, input_max=1000.0)
+    assert wide._median.integer and wide._median.n_bins == 1001 and wide._joint.n_bins == 1001
+    a = np.array([[900.0, 10.0, 500.0], [950.0, 12.0, 510.0], [990.0, 14.0, 505.0],
+                  [920.0, 16.0, 515.0]])
+    wide.on_window(_win(a))
+    assert wide.current_statistic().tolist() == np.median(a, axis=0).tolist()
+    h = OnlineSelfCalibrator(horizon_windows=2)            # the median forgets too
+    assert h._median.decay == 0.5
+
+
+def test_batch_refuses_a_bad_shape():
+    with pytest.raises(ValueError, match=r'\(N, 3\)'):
+        calibrate_gietzelt(np.zeros((40, 4)), 4, 1.0)
+    with pytest.raises(ValueError, match=r'\(N, 3\)'):
+        calibrate_gietzelt(np.zeros(40), 4, 1.0)
+
+
+def test_relative_offset_in_g_and_of_unsigned_means():
+    np.testing.assert_allclose(relative_offset([0.5, 0.2, 0.0]), [0.6, 0.0, -0.4], atol=1e-15)
+    np.testing.assert_allclose(relative_offset([0.01, 0.03, 0.02]), [-0.5, 0.5, 0.0],
+                               atol=1e-12)
+    u8 = np.array([151, 128, 127], dtype=np.uint8)      # -m of uint8 would wrap
+    np.testing.assert_allclose(relative_offset(u8), [23 / 24, 0.0, -1 / 24], atol=1e-15)
+
+
+def test_batch_active_as_ints_and_float32_means():
+    raw = np.vstack([ACTIVE, STILL]).astype(np.float64)
+    as_bool = calibrate_gietzelt(raw, 4, 1.0, active=np.array([1] * 4 + [0] * 4, bool))
+    as_int = calibrate_gietzelt(raw, 4, 1.0, active=[1, 1, 1, 1, 0, 0, 0, 0])
+    assert as_int == as_bool and as_int.info['active_samples'] == 4
+    rng = np.random.default_rng(8)
+    r32 = (128 + rng.normal(0, 20, (4000, 3))).astype(np.float32)
+    act = np.ones(4000, bool)
+    got = calibrate_gietzelt(r32, 4, 1.0, statistic='mean', active=act)
+    want = r32.astype(np.float64).sum(axis=0) / 4000
+    np.testing.assert_array_equal(got.info['stat_means'], want)

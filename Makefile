@@ -53,9 +53,10 @@ demo: $(STAMP)
 
 # Both on PYTEST_JOBS workers (pytest-xdist; 0 runs in this process), each test file whole on
 # one worker (its module fixtures run once; the ROS domain id is each worker's own, see
-# test/conftest.py), the longest files first (conftest.py's LONG_FIRST, kept in that order by
-# --no-loadscope-reorder: no long file left to run alone at the end), then the slowest ten. make test leaves out the tests marked `slow`
-# (pytest.ini: slow by nature, such as firmware simulator runs and wheel installs).
+# test/conftest.py), the longest files first (conftest.py's LONG_FIRST, kept in that order
+# by --no-loadscope-reorder: no long file left to run alone at the end), then the slowest
+# ten. make test leaves out the tests marked `slow` (pytest.ini: slow by nature, such as
+# firmware simulator runs and wheel installs).
 PYTEST_JOBS ?= 2
 PYTEST_RUN = $(VPY) -m pytest test -n $(PYTEST_JOBS) --dist loadfile --no-loadscope-reorder --durations=10
 test: $(STAMP)

@@ -131,8 +131,8 @@ def pytest_make_collect_report(collector):
 
 # -- the longest files first ------------------------------------------------------------------
 #: The test files that take longest (seconds summed over their tests in `make test
-#: --durations=0`: 35 s for test_windows on a fresh clone, where it compiles every numba
-#: kernel; then 20 s down to 5 s), run first: the Makefile's `--dist loadfile
+#: --durations=0`: 20 s down to 5 s; test_windows compiles the numba kernel variants that
+#: `make venv`'s warm-up leaves, about 6 s on a fresh clone), run first: the Makefile's `--dist loadfile
 #: --no-loadscope-reorder` hands the files to the workers in collection order, so no long
 #: file starts last and runs alone at the end (xdist's own order, most tests first, put the
 #: one-test flake8 and fuzz files last). The other files follow in their usual order.

@@ -31,7 +31,7 @@ def _installed():
     from ament_index_python.packages import get_package_prefix, PackageNotFoundError
     try:
         prefix = pathlib.Path(get_package_prefix('accel_selfcal'))
-    except (PackageNotFoundError, KeyError, ValueError):
+    except (PackageNotFoundError, KeyError, ValueError, OSError):   # OSError: no AMENT_PREFIX_PATH
         return None
     lib = prefix / 'lib' / 'accel_selfcal'
     return lib if (lib / 'calibrator').is_file() else None

@@ -7,11 +7,18 @@ the ament index); skipped with the reason otherwise. Runs in a sourced workspace
     source /opt/ros/jazzy/setup.bash && source install/setup.sh
     python3 -m pytest src/accel_selfcal/test/test_launch_run.py
 """
+import os
 import pathlib
 import threading
 import time
 
 import pytest
+
+if not os.environ.get('AMENT_PREFIX_PATH'):
+    # no sourced workspace: nothing to launch, and launch, launch_ros and rclpy are not
+    # imported into a plain test run at all
+    pytest.skip('accel_selfcal is not in the ament index: build it with colcon and source '
+                'install/setup.sh (AMENT_PREFIX_PATH is not set)', allow_module_level=True)
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 LAUNCH_FILE = REPO / 'launch' / 'accel_selfcal.launch.py'

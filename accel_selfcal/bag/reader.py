@@ -18,6 +18,7 @@ from accel_selfcal.bag import schema
 from accel_selfcal.bag.schema import BagError
 from accel_selfcal.bag.writer import typestore
 from accel_selfcal.core.calibration import CalibrationMap
+from accel_selfcal.core.gravity.temperature import temperature_at
 from accel_selfcal.core.types import Recording
 from accel_selfcal.progress import Progress
 
@@ -717,22 +718,6 @@ class _TemperatureCollector:
         ok &= np.isfinite(degc)
         bad = int(ok.size - np.count_nonzero(ok))
         return TemperatureData(t_ns[ok], stamps[ok], degc[ok], bad)
-
-
-def temperature_at(t_ns, stamps, degc):
-    """Return the temperature at each of ``t_ns`` from messages at ``stamps`` (ns).
-
-    Linear interpolation between the messages (ordered by stamp), the first and last
-    value held before and after them; a long gap between two messages is bridged the
-    same way (the reader reports the longest, ``meta['temperature_messages']
-    ['max_gap_s']``). Offsets from the first sample keep float64 exact to well under a
-    microsecond for any recording length.
-    """
-    t_ns = np.asarray(t_ns, dtype=np.int64)
-    order = np.argsort(stamps, kind='stable')
-    stamps, degc = np.asarray(stamps, np.int64)[order], np.asarray(degc, float)[order]
-    t0 = int(t_ns[0]) if t_ns.size else 0
-    return np.interp((t_ns - t0).astype(np.float64), (stamps - t0).astype(np.float64), degc)
 
 
 def _collector(msgtype):

@@ -231,29 +231,40 @@ def decode_imu_at(buf, starts, size):
     acceleration): about 40 of the message's 300-odd. Returns what
     :func:`decode_imu_block` returns.
     """
+    return _decode_stamped_at(buf, starts, size, imu_message_size,
+                              lambda length: imu_payload_offset(length) + 8 * _LINEAR, 3)
+
+
+def _decode_stamped_at(buf, starts, size, message_size, values_at, count):
+    """Decode little-endian messages with a header: stamps and ``count`` float64s each.
+
+    ``message_size(frame_id_length)`` is the size a message of the type has, and
+    ``values_at(frame_id_length)`` the offset of its float64s; only messages of ``size``
+    bytes with a little-endian encapsulation and a valid stamp are ``ok``. Returns
+    ``(t_ns, values (N, count), ok)``; only the header and those values are gathered.
+    """
     buf = np.asarray(buf, dtype=np.uint8).reshape(-1)
     starts = np.asarray(starts, dtype=np.int64).reshape(-1)
     n = starts.shape[0]
     t_ns = np.zeros(n, dtype=np.int64)
-    xyz = np.zeros((n, 3), dtype=np.float64)
+    values = np.zeros((n, count), dtype=np.float64)
     ok = np.zeros(n, dtype=bool)
     if n == 0 or size < 16:
-        return t_ns, xyz, ok
+        return t_ns, values, ok
     head = _take(buf, starts, 0, 16)
     header_ok = np.all(head[:, 0:4] == np.frombuffer(_ENCAPSULATION_LE, np.uint8), axis=1)
     str_len = head[:, 12:16].copy().view('<u4').reshape(n).astype(np.int64)
     for length in np.unique(str_len[header_ok]):
-        if imu_message_size(length) != size:
+        if message_size(length) != size:
             continue
         sel = np.flatnonzero(header_ok & (str_len == length))
         sec = head[sel, 4:8].copy().view('<i4').reshape(-1).astype(np.int64)
         nsec = head[sel, 8:12].copy().view('<u4').reshape(-1).astype(np.int64)
-        start = imu_payload_offset(length) + 8 * _LINEAR
-        vals = _take(buf, starts[sel], start, 24).view('<f8')
+        vals = _take(buf, starts[sel], values_at(length), 8 * count).view('<f8')
         t_ns[sel] = sec * _NS + nsec
-        xyz[sel] = vals
+        values[sel] = vals.reshape(-1, count)
         ok[sel] = nsec < _NS
-    return t_ns, xyz, ok
+    return t_ns, values, ok
 
 
 def temperature_message_size(frame_id_length):
@@ -273,25 +284,6 @@ def decode_temperature_at(buf, starts, size):
     a week of a 1 Hz thermometer (605 k messages) would add 2.8 s to a read; this takes
     the bytes of all of them in one gather.
     """
-    buf = np.asarray(buf, dtype=np.uint8).reshape(-1)
-    starts = np.asarray(starts, dtype=np.int64).reshape(-1)
-    n = starts.shape[0]
-    t_ns = np.zeros(n, dtype=np.int64)
-    values = np.zeros((n, 2), dtype=np.float64)
-    ok = np.zeros(n, dtype=bool)
-    if n == 0 or size < 16:
-        return t_ns, values[:, 0], values[:, 1], ok
-    head = _take(buf, starts, 0, 16)
-    header_ok = np.all(head[:, 0:4] == np.frombuffer(_ENCAPSULATION_LE, np.uint8), axis=1)
-    str_len = head[:, 12:16].copy().view('<u4').reshape(n).astype(np.int64)
-    for length in np.unique(str_len[header_ok]):
-        if temperature_message_size(length) != size:
-            continue
-        sel = np.flatnonzero(header_ok & (str_len == length))
-        sec = head[sel, 4:8].copy().view('<i4').reshape(-1).astype(np.int64)
-        nsec = head[sel, 8:12].copy().view('<u4').reshape(-1).astype(np.int64)
-        vals = _take(buf, starts[sel], imu_payload_offset(length), 16).view('<f8')
-        t_ns[sel] = sec * _NS + nsec
-        values[sel] = vals.reshape(-1, 2)
-        ok[sel] = nsec < _NS
+    t_ns, values, ok = _decode_stamped_at(buf, starts, size, temperature_message_size,
+                                          imu_payload_offset, 2)
     return t_ns, values[:, 0], values[:, 1], ok

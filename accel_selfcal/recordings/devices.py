@@ -23,6 +23,7 @@ from typing import Any, Optional
 
 import numpy as np
 
+from accel_selfcal.core.gravity.temperature import temperature_at
 from accel_selfcal.core.types import Recording
 from accel_selfcal.recordings.common import RecordingError, StrPath, TIME_UNITS, _recording
 
@@ -97,11 +98,7 @@ def _temperature(data, t_ns):
             ok = np.isfinite(values)
             if stamps.shape != values.shape or not np.any(ok):
                 continue
-            stamps, values = stamps[ok], values[ok]
-            order = np.argsort(stamps, kind='stable')
-            t0 = int(t_ns[0]) if t_ns.size else 0   # float64 of offsets: exact to < 1 us
-            return np.interp((t_ns - t0).astype(np.float64),
-                             (stamps[order] - t0).astype(np.float64), values[order])
+            return temperature_at(t_ns, stamps[ok], values[ok])
     return None
 
 

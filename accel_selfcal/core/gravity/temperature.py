@@ -26,6 +26,23 @@ TEMPERATURE_BAND_C = 1.0
 MAX_BANDS = 48
 
 
+def temperature_at(t_ns: ArrayLike, stamps: ArrayLike, degc: ArrayLike) -> FloatArray:
+    """Return the temperature at each of ``t_ns`` from readings at ``stamps`` (int64 ns).
+
+    Linear interpolation between the readings (ordered by stamp), the first and last value
+    held before and after them; a long gap between two readings is bridged the same way
+    (a reader says how long its longest is). Offsets from the first sample keep float64
+    exact to well under a microsecond for any recording length. A bag's
+    ``/accel/temperature`` and a device file's temperature series both go through here.
+    """
+    t = np.asarray(t_ns, dtype=np.int64)
+    order = np.argsort(stamps, kind='stable')
+    at = np.asarray(stamps, np.int64)[order]
+    values = np.asarray(degc, np.float64)[order]
+    t0 = int(t[0]) if t.size else 0
+    return np.interp((t - t0).astype(np.float64), (at - t0).astype(np.float64), values)
+
+
 def window_temperatures(temperature: ArrayLike, index: ArrayLike, window_size: int,
                         n: int) -> FloatArray:
     """Return the mean temperature (degC) of each window ``index`` of ``window_size`` samples.

@@ -60,7 +60,10 @@ MODULES = {
                                             'regressions'),
     'accel_selfcal/state_store.py': _t('state_store_exact', 'state_store', 'state_files',
                                        'safety_negative'),
-    'accel_selfcal/profiles.py': _t('profiles_exact', 'profiles', 'config_precedence'),
+    # profiles by value alone: test_profiles.py and test_config_precedence.py reach it only
+    # through spun nodes and the detector (minutes per run, timeouts under load), and
+    # test_profiles_exact pins every field, default and refusal they touch
+    'accel_selfcal/profiles.py': _t('profiles_exact'),
     'accel_selfcal/ros/fleet.py': _t('fleet', 'config_precedence'),
     'accel_selfcal/core/selfcal.py': _t('selfcal_exact', 'selfcal', 'pipeline', 'firmware_exact'),
     'accel_selfcal/core/rotational.py': _t('rotational_exact', 'rotational'),

@@ -159,3 +159,218 @@ def test_with_prior_replaces_only_what_is_given():
     assert isinstance(p, SensorProfile)
     none = parse_profile('t', _entry(offset_std_g='source', gain_std='source')).to_dict()
     assert none['offset_std_g'] is None and none['gain_std'] is None
+
+
+# -- every field by value, every refusal by its whole message (make mutate's survivors) --
+
+def test_to_dict_is_every_field_by_name_and_value():
+    p = parse_profile('t', _entry(integer_input=True))
+    assert p.to_dict() == {
+        'name': 't', 'units': 'g', 'prior': p.prior.to_dict(),
+        'offset_std_g': [0.05, 0.05, 0.05], 'gain_std': [0.01, 0.02, 0.03],
+        'input_min': -8.0, 'input_max': 8.0, 'integer_input': True, 'noise_g': 0.002,
+        'rate_hz': 100.0}
+    assert p.to_dict()['prior']['offset'] == [0.01, -0.02, 0.0]
+
+
+def test_pipeline_fields_are_plain_python_values():
+    p = parse_profile('t', _entry(integer_input=True, offset_std_g=[0.1, 0.2, 0.3],
+                                  gain_std=0.02))
+    got = p.pipeline_fields()
+    assert got == {'integer_input': True, 'input_min': -8.0, 'input_max': 8.0,
+                   'offset_std_g': (0.1, 0.2, 0.3), 'gain_std': 0.02}
+    assert [type(got[k]) for k in ('integer_input', 'input_min', 'input_max', 'gain_std')] \
+        == [bool, float, float, float]
+    assert all(type(v) is float for v in got['offset_std_g'])
+
+
+def test_in_units_keeps_the_priors_method_and_info():
+    p = parse_profile('t', _entry())
+    prior = CalibrationMap([0.1, 0.2, 0.3], [1.0, 1.1, 1.2], method='params',
+                           info={'from': 'test'})
+    si = p.with_prior(prior).in_units('m/s^2')
+    assert si.prior.method == 'params' and si.prior.info == {'from': 'test'}
+    assert si.prior.info is not prior.info
+    np.testing.assert_array_equal(si.prior.offset, np.array([0.1, 0.2, 0.3]) * STANDARD_GRAVITY)
+    np.testing.assert_array_equal(si.prior.sensitivity,
+                                  np.array([1.0, 1.1, 1.2]) * STANDARD_GRAVITY)
+    assert (si.input_min, si.input_max) == (-8 * STANDARD_GRAVITY, 8 * STANDARD_GRAVITY)
+    assert si.noise_g == p.noise_g and si.rate_hz == p.rate_hz and si.name == 't'
+
+
+def test_with_prior_refusals_name_the_field_and_the_profile():
+    p = parse_profile('t', _entry())
+    prior = CalibrationMap([0.0] * 3, [1.0] * 3)
+    with pytest.raises(ProfileError) as exc:
+        p.with_prior(prior, offset_std_g=[0.1, -0.1, 0.1])
+    assert str(exc.value) == "profile 't': offset_std_g must be > 0, got [0.1, -0.1, 0.1]"
+    with pytest.raises(ProfileError) as exc:
+        p.with_prior(prior, offset_std_g=[0.1, 0.1])
+    assert str(exc.value) == ("profile 't': offset_std_g must be one finite number or three, "
+                              "got [0.1, 0.1]")
+    with pytest.raises(ProfileError) as exc:
+        p.with_prior(prior, gain_std=0.0)
+    assert str(exc.value) == "profile 't': gain_std must be > 0, got [0.0, 0.0, 0.0]"
+    with pytest.raises(ProfileError) as exc:
+        p.with_prior(prior, gain_std='x')
+    assert str(exc.value).startswith("profile 't': could not convert string to float")
+    assert p.with_prior(prior, offset_std_g='source').offset_std_g is None
+
+
+def test_default_profile_per_unit_by_name():
+    assert [get_profile('', u).name for u in ('counts', 'g', 'm/s^2')] == \
+        ['mma7260q_4g', 'generic_mems', 'generic_mems']
+    assert get_profile('generic_mems', 'm/s^2').units == 'm/s^2'
+    with pytest.raises(ProfileError) as exc:
+        get_profile('', 'volts')
+    assert str(exc.value) == "input_units must be one of counts, g, m/s^2, got 'volts'"
+    with pytest.raises(ProfileError) as exc:
+        get_profile('generic_mems', 'mg')
+    assert str(exc.value) == "input_units must be one of counts, g, m/s^2, got 'mg'"
+
+
+def test_unknown_profile_lists_the_known_ones(tmp_path):
+    with pytest.raises(ProfileError) as exc:
+        get_profile('nope', 'counts')
+    known = ', '.join(sorted(load_profiles()))
+    assert str(exc.value) == f"no sensor profile 'nope'; known: {known}"
+
+
+@pytest.mark.parametrize('key', ['units', 'prior', 'offset_std_g', 'gain_std', 'input_min',
+                                 'input_max', 'integer_input'])
+def test_each_required_key_is_named_when_missing(key):
+    with pytest.raises(ProfileError) as exc:
+        parse_profile('t', _entry(**{key: KeyError}), 'f.yaml')
+    assert str(exc.value) == f"f.yaml: profile 't' lacks {key}"
+    with pytest.raises(ProfileError) as exc:
+        parse_profile('t', {'units': 'g'}, 'f.yaml')
+    assert str(exc.value) == ("f.yaml: profile 't' lacks prior, offset_std_g, gain_std, "
+                              "input_min, input_max, integer_input")
+
+
+@pytest.mark.parametrize('changes,message', [
+    (dict(units='volts'), "units must be one of counts, g, m/s^2, got 'volts'"),
+    (dict(input_min=-float('inf')), 'need input_min < input_max, got -inf, 8.0'),
+    (dict(input_min=float('nan')), 'need input_min < input_max, got nan, 8.0'),
+    (dict(input_min=9), 'need input_min < input_max, got 9.0, 8.0'),
+    (dict(rate_hz=float('inf')), 'need rate_hz > 0 and noise_g >= 0'),
+    (dict(rate_hz=-1), 'need rate_hz > 0 and noise_g >= 0'),
+    (dict(noise_g=float('inf')), 'need rate_hz > 0 and noise_g >= 0'),
+    (dict(integer_input='yes'), 'integer_input must be true or false'),
+    (dict(noise_g='x'), "could not convert string to float: 'x'"),
+    (dict(rate_hz=None), 'float() argument must be a string or a real number, not '
+                         "'NoneType'"),
+    (dict(prior={'offset': 0}), "'sensitivity'"),
+])
+def test_refusals_of_parse_profile_by_their_whole_message(changes, message):
+    with pytest.raises((ProfileError, KeyError)) as exc:
+        parse_profile('t', _entry(**changes), 'f.yaml')
+    if exc.type is KeyError:     # a prior without sensitivity: named by the key
+        assert str(exc.value) == message
+    else:
+        assert str(exc.value) == f"f.yaml: profile 't': {message}"
+
+
+def test_edges_parse_profile_accepts():
+    p = parse_profile('t', _entry(noise_g=0.0, input_min=-1e-9, input_max=0.0))
+    assert p.noise_g == 0.0 and (p.input_min, p.input_max) == (-1e-9, 0.0)
+    p = parse_profile('t', _entry(rate_hz=1e-6, integer_input=True))
+    assert p.rate_hz == 1e-6 and p.integer_input is True
+    p = parse_profile('t', _entry(prior={'offset': [1, 2, 3], 'sensitivity': [4, 5, 6]},
+                                  offset_std_g=0.5, gain_std=[1e-9, 2, 3]))
+    np.testing.assert_array_equal(p.prior.offset, [1.0, 2.0, 3.0])
+    np.testing.assert_array_equal(p.prior.sensitivity, [4.0, 5.0, 6.0])
+    assert p.offset_std_g == (0.5, 0.5, 0.5) and p.gain_std == (1e-9, 2.0, 3.0)
+    assert all(type(v) is float for v in p.offset_std_g + p.gain_std)
+    assert parse_profile('t', _entry(description=3, source=None)).description == '3'
+    assert parse_profile('t', _entry(source=None)).source == 'None'
+    assert parse_profile(7, _entry()).name == 7
+
+
+def test_the_datasheet_prior_is_the_nominal_zero_and_sensitivity():
+    entry = dict(units='counts', input_min=0, input_max=255, integer_input=True)
+    p = parse_profile('ds', _entry(prior={'datasheet': 'mma7260q'}, **entry))
+    np.testing.assert_array_equal(p.prior.offset, [128.0] * 3)
+    np.testing.assert_array_equal(p.prior.sensitivity, [nominal_counts_per_g(4.0)] * 3)
+    assert p.prior.offset.shape == (3,) and p.prior.method == 'nominal'
+    p = parse_profile('ds', _entry(prior={'datasheet': 'mma7260q', 'g_range': '6'}, **entry))
+    np.testing.assert_array_equal(p.prior.sensitivity, [nominal_counts_per_g(6.0)] * 3)
+    for prior in ({'datasheet': 'other'}, {'datasheet': 'MMA7260Q'}):
+        with pytest.raises(ProfileError) as exc:
+            parse_profile('ds', _entry(prior=prior, **entry))
+        assert str(exc.value) == ("profile: profile 'ds': the only datasheet prior is "
+                                  "'mma7260q', in counts")
+    with pytest.raises(ProfileError) as exc:
+        parse_profile('ds', _entry(prior={'offset': [0, 0], 'sensitivity': 1}))
+    assert str(exc.value) == ("profile: profile 'ds': prior offset must be one finite number "
+                              "or three, got [0, 0]")
+    with pytest.raises(ProfileError) as exc:
+        parse_profile('ds', _entry(prior={'offset': 0, 'sensitivity': [1, float('nan'), 1]}))
+    assert str(exc.value) == ("profile: profile 'ds': prior sensitivity must be one finite "
+                              "number or three, got [1, nan, 1]")
+    with pytest.raises(ProfileError) as exc:
+        parse_profile('ds', _entry(prior='x'))
+    assert str(exc.value) == ("profile: profile 'ds': prior must be a mapping (offset and "
+                              "sensitivity, or datasheet)")
+
+
+def test_spreads_of_two_by_two_and_nested_vectors_are_refused():
+    with pytest.raises(ProfileError) as exc:
+        parse_profile('t', _entry(gain_std=[[0.1, 0.1], [0.1, 0.1]]))
+    assert 'gain_std must be one finite number or three' in str(exc.value)
+    assert parse_profile('t', _entry(gain_std=[[0.1, 0.2, 0.3]])).gain_std == (0.1, 0.2, 0.3)
+    with pytest.raises(ProfileError) as exc:
+        parse_profile('t', _entry(gain_std=[0.1, float('inf'), 0.1]))
+    assert str(exc.value) == ("profile 't': gain_std must be one finite number or three, got "
+                              "[0.1, inf, 0.1]")
+
+
+def test_sensors_file_refusals_by_their_whole_message(tmp_path):
+    import yaml
+    path = tmp_path / 'mine.yaml'
+    with pytest.raises(ProfileError) as exc:
+        load_profiles(tmp_path / 'absent.yaml')
+    assert str(exc.value) == (f"cannot read sensors file {tmp_path / 'absent.yaml'}: "
+                              "No such file or directory")
+    bad = 'profiles:\n  a: [1\n  b: 2\n'
+    path.write_text(bad)
+    try:
+        yaml.safe_load(bad)
+    except yaml.YAMLError as e:
+        first = str(e).splitlines()[0]
+    with pytest.raises(ProfileError) as exc:
+        load_profiles(path)
+    assert str(exc.value) == f'sensors file {path} is not valid YAML: {first}'
+    path.write_text('profiles: {a: 1}\n')
+    with pytest.raises(ProfileError) as exc:
+        load_profiles(path)
+    assert str(exc.value) == f"{path}: profile 'a' must be a mapping"
+    path.write_text('other: 1\n')
+    with pytest.raises(ProfileError) as exc:
+        load_profiles(path)
+    assert str(exc.value) == f'sensors file {path} must have a "profiles:" mapping'
+    path.write_text('profiles:\n  7:\n    units: g\n')
+    with pytest.raises(ProfileError) as exc:
+        load_profiles(path)
+    assert str(exc.value).startswith(f"{path}: profile '7' lacks prior")
+
+
+def test_an_empty_user_file_name_reads_the_bundled_file_only():
+    assert load_profiles('') == load_profiles(None) == load_profiles()
+
+
+def test_the_bundled_file_is_found_in_the_share_dirs_else_in_the_clone(tmp_path, monkeypatch):
+    import pathlib
+    import accel_selfcal.profiles as profiles
+    import accel_selfcal.resources as resources
+    clone = pathlib.Path(profiles.__file__).resolve().parents[1] / 'config' / 'sensors.yaml'
+    empty, share = tmp_path / 'empty', tmp_path / 'share'
+    (share / 'config').mkdir(parents=True)
+    (empty / 'config').mkdir(parents=True)
+    (empty / 'config' / 'other.yaml').write_text('x')
+    (share / 'config' / 'sensors.yaml').write_text(clone.read_text())
+    monkeypatch.setattr(resources, 'share_candidates', lambda: [empty, share])
+    assert profiles.bundled_sensors_file() == share / 'config' / 'sensors.yaml'
+    monkeypatch.setattr(resources, 'share_candidates', lambda: [empty])
+    assert profiles.bundled_sensors_file() == clone
+    assert clone.is_file()

@@ -64,7 +64,10 @@ MODULES = {
     # through spun nodes and the detector (minutes per run, timeouts under load), and
     # test_profiles_exact pins every field, default and refusal they touch
     'accel_selfcal/profiles.py': _t('profiles_exact'),
-    'accel_selfcal/ros/fleet.py': _t('fleet', 'config_precedence'),
+    # the fleet by value (test_fleet_exact: stand-in nodes, main with rclpy stubbed), then
+    # the precedence tests; test_fleet.py's spun fleets are left out (a second per test,
+    # the timeouts of the last run) as test_fleet_exact reaches every function they do
+    'accel_selfcal/ros/fleet.py': _t('fleet_exact', 'config_precedence'),
     'accel_selfcal/core/selfcal.py': _t('selfcal_exact', 'selfcal', 'pipeline', 'firmware_exact'),
     'accel_selfcal/core/rotational.py': _t('rotational_exact', 'rotational'),
     'accel_selfcal/core/windows.py': _t('windows_exact', 'windows'),

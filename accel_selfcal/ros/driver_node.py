@@ -4,7 +4,10 @@ Threads: the executor runs the poll timer (it only hands a request to the worker
 1 Hz diagnostics timer and the parameter services; one worker thread owns the serial
 port, does all serial I/O (connect, handshake, poll, reconnect) and publishes directly
 (rclpy publishers are thread-safe). So parameter services always answer, whatever the
-port does. Stamping, framing and reconnect rules: ``docs/zstar.md``.
+port does. Stamping, framing and reconnect rules: ``docs/zstar.md``. What the node decides
+from numbers (parameter checks, backoff, stamps, the answer accounting and pairing rule,
+the diagnostics' rate, jitter, level and values) is :mod:`accel_selfcal.ros.driver_logic`;
+this file is the wiring: parameters, timers, the worker thread, the port and publishers.
 """
 import collections
 import threading
@@ -19,8 +22,9 @@ from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64MultiArray
 from diagnostic_msgs.msg import DiagnosticArray
 
-from accel_selfcal.core.units import g_range_code
 from accel_selfcal.ros import diagnostics as diag, startup
+from accel_selfcal.ros import driver_logic as logic
+from accel_selfcal.ros.driver_logic import MAX_BACKOFF_S
 from accel_selfcal.ros.conversions import LATCHED_QOS, make_imu, RAW_QOS
 from accel_selfcal.ros.health import FrozenRule
 from accel_selfcal.zstar import protocol as proto
@@ -28,8 +32,6 @@ from accel_selfcal.zstar.transport import SerialTransport, TransportError
 
 NODE_NAME = 'zstar_driver'
 
-#: Upper bound of the reconnect backoff: the device must be back in use within 2 s.
-MAX_BACKOFF_S = 1.0
 #: How long the connect sequence waits for each answer (N, K, G, I).
 HANDSHAKE_TIMEOUT_S = 0.5
 #: Seconds without a byte from the stick (while connected) after which the port is reopened.
@@ -126,21 +128,18 @@ class ZstarDriverNode(Node):
         for name, default in _DEFAULTS.items():
             self.declare_parameter(name, default, descs[name])
         p = {name: self.get_parameter(name).value for name in _DEFAULTS}
-        self._port = str(p['port'])
-        if not self._port:
-            raise ValueError('parameter port must not be empty')
-        self._baud = int(p['baud'])
-        self._g_range = float(p['g_range'])
-        self._g_code = g_range_code(self._g_range)  # ValueError names the valid ranges
-        self._frame_id = str(p['frame_id'])
-        if p['poll_command'] not in ('V', 'v'):
-            raise ValueError(f"parameter poll_command must be 'V' or 'v', "
-                             f"not {p['poll_command']!r}")
-        self._poll_cmd = p['poll_command'].encode('ascii')
-        self._rate_hz = float(p['rate_hz'])
-        self._read_timeout_s = float(p['read_timeout_s'])
-        self._backoff_s = float(p['reconnect_backoff_s'])
-        self._horizon_s = float(p['answer_horizon_s'])
+        settings = logic.DriverSettings.from_parameters(p)   # ValueError: says which
+        self._settings = settings
+        self._port = settings.port
+        self._baud = settings.baud
+        self._g_range = settings.g_range
+        self._g_code = settings.g_code
+        self._frame_id = settings.frame_id
+        self._poll_cmd = settings.poll_cmd
+        self._rate_hz = settings.rate_hz
+        self._read_timeout_s = settings.read_timeout_s
+        self._backoff_s = settings.backoff_s
+        self._horizon_s = settings.horizon_s
 
         self._raw_pub = self.create_publisher(Imu, 'accel/raw', RAW_QOS)
         self._factory_pub = self.create_publisher(Float64MultiArray,
@@ -158,18 +157,15 @@ class ZstarDriverNode(Node):
         self.factory = None
         self.device_g_code = None
         self._problem = 'not connected yet'
-        self._parser = proto.FrameParser(proto.FRAME_SAMPLE_BUTTONS if self._poll_cmd == b'v'
-                                         else proto.FRAME_SAMPLE)
+        self._parser = proto.FrameParser(settings.frame_kind)
         self._transport = None
         self._last_stamp = -1
         self._last_poll_stamp = -1
         self._last_counts = None
-        self._frozen = FrozenRule(p['frozen_warn_s'], self._rate_hz)
+        self._frozen = FrozenRule(settings.frozen_warn_s, self._rate_hz)
         self._silent = 0
-        # pairing rule (docs/zstar.md): None = synchronised; else the monotonic time of
-        # the last byte since sync was lost, and whether a poll's answer is still owed
-        self._doubt_since = None
-        self._owed = False
+        # pairing rule (docs/zstar.md): in sync, or held until the line was quiet
+        self._line = logic.LineSync(self.counters, self._parser)
         self._last_rx = time.monotonic()
         self._diag_mark = dict(self.counters)
         self._window = collections.deque(maxlen=20000)  # stamps (ns) since last diagnostics
@@ -191,9 +187,9 @@ class ZstarDriverNode(Node):
 
     # -- parameters ---------------------------------------------------------------------
     def _on_set_parameters(self, params):
-        for param in params:
-            if param.name == 'rate_hz' and not param.value > 0:
-                return SetParametersResult(successful=False, reason='rate_hz must be > 0')
+        why = logic.rate_refusal((param.name, param.value) for param in params)
+        if why is not None:
+            return SetParametersResult(successful=False, reason=why)
         return SetParametersResult(successful=True)
 
     def _on_parameters_set(self, params):
@@ -201,7 +197,7 @@ class ZstarDriverNode(Node):
             if param.name == 'rate_hz':
                 self._rate_hz = float(param.value)
                 self._frozen.rate_hz = self._rate_hz
-                self._poll_timer.timer_period_ns = int(round(1e9 / self._rate_hz))
+                self._poll_timer.timer_period_ns = logic.poll_period_ns(self._rate_hz)
             elif param.name == 'frozen_warn_s':
                 self._frozen.seconds = float(param.value)
             elif param.name == 'read_timeout_s':
@@ -246,7 +242,7 @@ class ZstarDriverNode(Node):
                             f'{self._port}: {exc}; retrying every <= {MAX_BACKOFF_S} s')
                         self._failing = True
                     self._sleep(backoff)
-                    backoff = min(2.0 * backoff, MAX_BACKOFF_S)
+                    backoff = logic.next_backoff(backoff)
                     continue
                 self._failing = False
                 backoff = self._backoff_s
@@ -311,8 +307,7 @@ class ZstarDriverNode(Node):
         self.device_info = info
         self._parser.reset()
         self._silent = 0
-        self._doubt_since = None
-        self._owed = False
+        self._line.reset()
         self._last_rx = time.monotonic()
         self.counters['connects'] += 1
         problems = []
@@ -392,14 +387,10 @@ class ZstarDriverNode(Node):
         self._last_poll_stamp = stamp
         transport.write(self._poll_cmd)
         self.counters['polls'] += 1
-        # Under simulated time the next tick waits for this answer (lockstep), so the
-        # wall-clock cap at 0.9 of the period does not apply: a loaded host must not
-        # turn a slow answer into a lost sample.
-        timeout = (self._read_timeout_s if sim
-                   else min(self._read_timeout_s, 0.9 / self._rate_hz))
-        deadline = time.monotonic() + timeout
+        # not capped at 0.9 of the period under simulated time (lockstep): driver_logic
+        deadline = time.monotonic() + logic.poll_timeout(self._read_timeout_s, self._rate_hz,
+                                                         sim)
         window = bytearray()
-        length = self._parser.frame_length
         kind = self._parser.kind
         while True:
             left = deadline - time.monotonic()
@@ -412,66 +403,28 @@ class ZstarDriverNode(Node):
                     break
             elif left <= 0:
                 break
-        sample, why = proto.pair_answer(window, kind)
-        if sample is not None:
-            # one poll outstanding, the line in sync, the frame ends the window: its answer
-            if len(window) > length:
-                self.counters['resyncs'] += 1
-                self.counters['late_frames'] += len(self._parser.feed(window[:-length]))
-                self._parser.reset()
+        sample, verdict = logic.account_answer(window, self._parser, self.counters)
+        if verdict == logic.EMIT:
             self._silent = 0
             self._emit(stamp, sample)
-            return
-        self.counters['late_frames'] += len(self._parser.feed(window))
-        self._parser.reset()
-        if why == proto.PAIR_AMBIGUOUS:
-            # an answer came (this poll is accounted) but it may be a cut one completed
-            # by a garbage byte: never published
-            self.counters['unpaired'] += 1
-            self.counters['ambiguous'] += 1
-            self.counters['resyncs'] += 1
-            return
-        if window and proto.frame_at_end(window, kind) is not None:
-            # bytes came after the frame: which poll they and it belong to is not provable
-            self.counters['unpaired'] += 1
+        elif verdict == logic.UNPROVABLE:
             self._lose_sync(owed=False)
-            return
-        self.counters['timeouts'] += 1
-        if window and proto.is_cut_answer(window, kind):
-            # this poll's answer, one byte lost: accounted, the line stays in sync
-            self.counters['cut_answers'] += 1
-            self.counters['resyncs'] += 1
-            return
-        # nothing, or bytes that are no answer: the answer may still come (late)
-        self._silent += 1
-        self._lose_sync(owed=True)
-        self._check_silence()
+        elif verdict == logic.SILENT:
+            # nothing, or bytes that are no answer: the answer may still come (late)
+            self._silent += 1
+            self._lose_sync(owed=True)
+            self._check_silence()
 
     def _lose_sync(self, owed):
         """Stop pairing until the line is provably quiet (``_sync``); count one resync."""
-        if self._doubt_since is None:
-            self.counters['resyncs'] += 1
-        self._doubt_since = time.monotonic()
-        self._owed = owed
+        self._line.lose(time.monotonic(), owed)
 
     def _take_stray(self, data):
         """Account bytes that arrived outside a poll's window."""
         if not data:
             return
-        self._last_rx = time.monotonic()
-        self.counters['stray_bytes'] += len(data)
-        frames = self._parser.feed(data)
-        self.counters['late_frames'] += len(frames)
-        if self._doubt_since is None:
-            # nothing was owed: whatever these are, the last pairing is not proven
-            self._lose_sync(owed=False)
-        elif frames and self._owed and self._parser.pending == 0:
-            # the owed (late) answer came whole: nothing else can still be on its way
-            self._owed = False
-            self._doubt_since = None
-            self._parser.reset()
-            return
-        self._doubt_since = time.monotonic()
+        self._last_rx = now = time.monotonic()
+        self._line.take_stray(data, now)
 
     def _sync(self, transport):
         """Return True when a poll may be sent: no earlier poll's answer can still arrive.
@@ -480,17 +433,14 @@ class ZstarDriverNode(Node):
         owed answer came whole); the pending poll waits, so under simulated time the
         lockstep goes on, and its stamp is taken when it is sent.
         """
-        if self._doubt_since is None:
+        if self._line.in_sync:
             return True
         self.counters['polls_held'] += 1
-        while self._doubt_since is not None:
+        while not self._line.in_sync:
             if self._stopping:
                 return False
-            left = self._doubt_since + self._horizon_s - time.monotonic()
+            left = self._line.quiet_left(time.monotonic(), self._horizon_s)
             if left <= 0:
-                self._doubt_since = None
-                self._owed = False
-                self._parser.reset()
                 break
             self._check_silence()
             self._take_stray(transport.read(timeout=min(left, 0.05)))
@@ -502,8 +452,8 @@ class ZstarDriverNode(Node):
             raise TransportError(f'no byte from the stick for {silent:.1f} s')
 
     def _emit(self, stamp, sample):
-        if stamp <= self._last_stamp:
-            stamp = self._last_stamp + 1
+        stamp, clamped = logic.clamp_stamp(stamp, self._last_stamp)
+        if clamped:
             self.counters['stamps_clamped'] += 1
         self._last_stamp = stamp
         counts = sample.counts
@@ -534,41 +484,18 @@ class ZstarDriverNode(Node):
         with self._window_lock:
             stamps = list(self._window)
             self._window.clear()
-        if 0.0 < elapsed < 5.0:
-            actual = len(stamps) / elapsed
-        elif len(stamps) > 1 and stamps[-1] > stamps[0]:
-            # the clock jumped (first /clock under use_sim_time): rate from the stamps
-            actual = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) * 1e-9)
-        else:
-            actual = 0.0
+        actual = logic.sample_rate(stamps, elapsed)
         level, message = diag.frequency_level(actual, self._rate_hz)
-        period_ms = 1e3 / self._rate_hz
-        jitter = [abs((b - a) * 1e-6 - period_ms) for a, b in zip(stamps, stamps[1:])]
-        jitter_mean = sum(jitter) / len(jitter) if jitter else 0.0
-        jitter_max = max(jitter) if jitter else 0.0
+        jitter_mean, jitter_max = logic.interval_jitter_ms(stamps, self._rate_hz)
         prefix = diag.status_prefix(self)
         hw = diag.port_hardware_id(self._port, self.device_info,
                                    self.factory.as_list() if self.factory else None)
         rate = diag.make_status(prefix, 'sample rate', level, message, hw, {
             'actual_hz': actual, 'expected_hz': self._rate_hz,
             'interval_jitter_mean_ms': jitter_mean, 'interval_jitter_max_ms': jitter_max})
-        stats = self._parser.stats()
-        stats['frames_ok'] = self.counters['published'] + self.counters['late_frames']
-        stats['resyncs'] = self.counters['resyncs']   # one per event (docs/faults.md)
-        values = {
-            'state': 'connected' if self.connected else 'disconnected',
-            'port': self._port,
-            'device_info': self.device_info,
-            'g_range_requested': self._g_range,
-            'g_range_device': (proto.range_code_to_g(self.device_g_code)
-                               if self.device_g_code is not None else 'unknown'),
-            'factory_calibration': self.factory.as_list() if self.factory else 'none',
-            **stats,
-            'bytes_discarded': stats['bytes_discarded'] + self.counters['flushed_bytes'],
-            **{k: v for k, v in self.counters.items() if k != 'flushed_bytes'},
-            'identical_samples_in_a_row': self._frozen.identical,
-            'frozen_warn_s': self._frozen.seconds,
-        }
+        values = logic.connection_values(self.connected, self._settings, self.device_info,
+                                         self.device_g_code, self.factory,
+                                         self._parser.stats(), self.counters, self._frozen)
         level, message = self._link_level()
         if message.startswith('use_sim_time'):
             self.get_logger().warning(message, throttle_duration_sec=10.0)
@@ -578,7 +505,7 @@ class ZstarDriverNode(Node):
     def _link_level(self):
         """Return (level, message) of the connection over the last diagnostics period."""
         now = dict(self.counters)
-        delta = {k: now[k] - self._diag_mark.get(k, 0) for k in now}
+        delta = logic.counter_delta(now, self._diag_mark)
         self._diag_mark = now
         if not self.connected:
             return diag.ERROR, f'disconnected: {self._problem}'
@@ -587,22 +514,9 @@ class ZstarDriverNode(Node):
             return diag.ERROR, ('use_sim_time is true and no /clock has been received: not '
                                 'polling (publish /clock or set use_sim_time:=false)')
         silent = time.monotonic() - self._last_rx
-        if silent >= 1.0:
+        if silent >= logic.SILENT_ERROR_S:
             return diag.ERROR, f'no byte from the stick for {silent:.1f} s'
-        faults = {k: delta[k] for k in ('timeouts', 'unpaired', 'resyncs') if delta[k]}
-        polls = delta['polls']
-        if polls and delta['published'] == 0:
-            return diag.ERROR, f'no usable answer to {polls} polls ({faults})'
-        problems = [self._problem] if self._problem else []
-        if faults:
-            problems.append(f'faulty answers in the last second: {faults}, '
-                            f'{delta["published"]} of {polls} polls published')
-        if self._frozen.frozen:
-            problems.append(f'samples frozen: {self._frozen.identical + 1} identical in a row '
-                            f'(over frozen_warn_s {self._frozen.seconds:g} s: a stuck stick?)')
-        if problems:
-            return diag.WARN, '; '.join(problems)
-        return diag.OK, 'connected'
+        return logic.link_level(delta, self._problem, self._frozen)
 
 
 def main(args=None):

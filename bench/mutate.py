@@ -403,6 +403,12 @@ EQUIVALENT = [
      'singular = np.linalg.svd(cal.matrix, compute_uv=False)',
      'singular = np.linalg.svd(cal.matrix, compute_uv=None)',
      'None is false to svd as False is: the singular values alone'),
+    ('accel_selfcal/profiles.py', 'arr = np.asarray(value, dtype=float).reshape(-1)',
+     'arr = np.asarray(value, dtype=float).reshape(-2)', _RESHAPE),
+    ('accel_selfcal/profiles.py', 'return vals[0] if len(set(vals)) == 1 else vals',
+     'return vals[1] if len(set(vals)) == 1 else vals',
+     'a spread is three values (_spread makes every one): when they are all equal, '
+     'vals[1] is vals[0]'),
     ('accel_selfcal/ros/fleet.py', 'inside = False', 'inside = None',
      'None is false where inside is read, as False is'),
     ('accel_selfcal/ros/fleet.py', "name = fqn.rsplit('/', 1)[-1]",

@@ -374,3 +374,21 @@ def test_the_bundled_file_is_found_in_the_share_dirs_else_in_the_clone(tmp_path,
     monkeypatch.setattr(resources, 'share_candidates', lambda: [empty])
     assert profiles.bundled_sensors_file() == clone
     assert clone.is_file()
+
+
+def test_get_profile_without_arguments_is_the_counts_default():
+    p = get_profile()
+    assert (p.name, p.units) == ('mma7260q_4g', 'counts')
+    assert get_profile(units='g').name == 'generic_mems'
+
+
+def test_spread_refusals_of_a_parsed_entry_name_the_profile():
+    for key in ('offset_std_g', 'gain_std'):
+        with pytest.raises(ProfileError) as exc:
+            parse_profile('t', _entry(**{key: [0.1, 0.0, 0.1]}))
+        assert str(exc.value) == f"profile 't': {key} must be > 0, got [0.1, 0.0, 0.1]"
+
+
+def test_description_and_source_are_folded_to_single_spaces():
+    p = parse_profile('t', _entry(description='one\n  two', source=' a\tb  c '))
+    assert (p.description, p.source) == ('one two', 'a b c')

@@ -79,7 +79,9 @@ MODULES = {
     'accel_selfcal/core/networks.py': _t('windows'),
     'accel_selfcal/core/pipeline.py': _t('pipeline', 'regressions', 'time_in_estimators'),
     'accel_selfcal/cohort.py': _t('cohort_exact', 'cohort', 'reported_units', 'safety_negative'),
-    'accel_selfcal/ros/driver_node.py': _t('driver_node'),
+    # the driver's decisions by value (no node, no port); the node itself is wiring
+    # (NOT_MUTATED)
+    'accel_selfcal/ros/driver_logic.py': _t('driver_logic'),
     # the calibrator: its logic by value (test_calibrator_logic, no node, seconds), then the
     # in-process node tests that reach the same functions through the callbacks
     'accel_selfcal/ros/calibrator_input.py': _t('calibrator_logic', 'reported_units',
@@ -125,6 +127,12 @@ NOT_MUTATED = {
     'mutated',
     'accel_selfcal/core/types.py, errors.py, __init__.py': 'declarations (dataclasses, '
     'exception classes, re-exports): no logic to mutate',
+    'accel_selfcal/ros/driver_node.py': 'the driver\'s wiring: parameter declarations, '
+    'timers, the serial worker thread, the connect sequence\'s I/O, publishers and main; '
+    'every decision it takes from numbers (parameter checks, backoff, poll timeout, stamps, '
+    'answer accounting, pairing rule, rate, jitter, link level, values) is in '
+    'ros/driver_logic.py, which is mutated; test/test_driver_node.py and the integration '
+    'tests drive the node against the emulator',
 }
 
 #: Lines whose mutants only change a message (error text, log lines).

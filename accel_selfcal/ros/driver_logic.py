@@ -124,19 +124,27 @@ UNPROVABLE = 'unprovable'       # bytes after the frame: out of sync, nothing ow
 SILENT = 'silent'               # no answer: out of sync, the answer may still come (late)
 
 
-def account_answer(window, parser, counters):
+def account_answer(window, parser, counters, framed=None):
     """Account the bytes one poll's window received; return ``(sample or None, verdict)``.
 
-    With one poll outstanding and the line in sync, the frame that ends the window is
-    this poll's answer (bytes before it are counted: a resync, and the late frames among
-    them). Otherwise the window's frames are late ones, and: an ambiguous answer is an
-    unpaired, ambiguous resync (:data:`ACCOUNTED`); a frame followed by bytes is
-    unpaired (:data:`UNPROVABLE`); else the poll timed out, and a cut answer (one byte
-    lost) is a cut answer and a resync (:data:`ACCOUNTED`), anything else
+    ``framed`` is the window's length when a frame ended it (the poll stopped reading
+    there and took only what had already arrived behind it), None when it timed out.
+    With one poll outstanding and the line in sync, a frame that ends the window with
+    nothing behind it is this poll's answer (bytes before it are counted: a resync, and
+    the late frames among them). Bytes behind that frame make it unpaired
+    (:data:`UNPROVABLE`: which poll they and it belong to is not provable). Otherwise
+    the window's frames are late ones, and: an ambiguous answer is an unpaired,
+    ambiguous resync (:data:`ACCOUNTED`); else the poll timed out, and a cut answer (one
+    byte lost) is a cut answer and a resync (:data:`ACCOUNTED`), anything else
     :data:`SILENT`. ``parser`` is the node's FrameParser (reset after it read); the
     ``counters`` dict is updated in place.
     """
     kind, length = parser.kind, parser.frame_length
+    if framed is not None and len(window) > framed:
+        counters['late_frames'] += len(parser.feed(window))
+        parser.reset()
+        counters['unpaired'] += 1
+        return None, UNPROVABLE
     sample, why = proto.pair_answer(window, kind)
     if sample is not None:
         if len(window) > length:
@@ -153,10 +161,6 @@ def account_answer(window, parser, counters):
         counters['ambiguous'] += 1
         counters['resyncs'] += 1
         return None, ACCOUNTED
-    if window and proto.frame_at_end(window, kind) is not None:
-        # bytes came after the frame: which poll they and it belong to is not provable
-        counters['unpaired'] += 1
-        return None, UNPROVABLE
     counters['timeouts'] += 1
     if window and proto.is_cut_answer(window, kind):
         # this poll's answer, one byte lost: accounted, the line stays in sync

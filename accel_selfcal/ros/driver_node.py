@@ -392,6 +392,7 @@ class ZstarDriverNode(Node):
                                                          sim)
         window = bytearray()
         kind = self._parser.kind
+        framed = None
         while True:
             left = deadline - time.monotonic()
             data = transport.read(timeout=max(0.0, left))
@@ -399,11 +400,12 @@ class ZstarDriverNode(Node):
                 self._last_rx = time.monotonic()
                 window += data
                 if proto.frame_at_end(window, kind) is not None:
+                    framed = len(window)
                     window += transport.read_available()   # more behind it: not provable
                     break
             elif left <= 0:
                 break
-        sample, verdict = logic.account_answer(window, self._parser, self.counters)
+        sample, verdict = logic.account_answer(window, self._parser, self.counters, framed)
         if verdict == logic.EMIT:
             self._silent = 0
             self._emit(stamp, sample)

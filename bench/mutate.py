@@ -417,6 +417,14 @@ EQUIVALENT = [
      'return vals[1] if len(set(vals)) == 1 else vals',
      'a spread is three values (_spread makes every one): when they are all equal, '
      'vals[1] is vals[0]'),
+    ('accel_selfcal/ros/fleet.py', "if entry.get('enabled', True) is False:",
+     "if entry.get('enabled', None) is False:",
+     'only an explicit false leaves a sensor out (is False): a missing key reads None or '
+     'True, neither of which is False'),
+    ('accel_selfcal/ros/fleet.py', "if entry.get('enabled', True) is False:",
+     "if entry.get('enabled', ) is False:",
+     'only an explicit false leaves a sensor out (is False): a missing key reads None or '
+     'True, neither of which is False'),
     ('accel_selfcal/ros/fleet.py', 'inside = False', 'inside = None',
      'None is false where inside is read, as False is'),
     ('accel_selfcal/ros/fleet.py', "name = fqn.rsplit('/', 1)[-1]",

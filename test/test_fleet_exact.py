@@ -540,3 +540,67 @@ def test_a_full_name_and_its_form_without_the_slash_both_reach_the_node():
                                 '-p', 'w/a/accel_calibrator:b:=2'])
     assert spec.calibrator == {'a': 1, 'b': 2}
     assert Path(spec.calibrator_fqn).name == 'accel_calibrator'
+
+
+# -- make mutate's survivors of the first run -------------------------------------------------
+@pytest.fixture
+def bounded():
+    """Fail (not hang) a call that loops: SIGALRM after half a second of wall time."""
+    def alarm(signum, frame):
+        raise TimeoutError('looped')
+    previous = signal.signal(signal.SIGALRM, alarm)
+    signal.setitimer(signal.ITIMER_REAL, 0.5)
+    yield
+    signal.setitimer(signal.ITIMER_REAL, 0)
+    signal.signal(signal.SIGALRM, previous)
+
+
+def test_command_line_parsing_ends_for_every_rule_kind(bounded):
+    argv = ['f', '--ros-args', '--params-file', 'a.yaml', '-p', 'x:=1', '-p', 'noassign',
+            'stray', '--', 'tail']
+    assert command_line_params(argv) == [('file', 'a.yaml'), ('param', None, 'x', 1)]
+
+
+def test_a_refused_sensor_is_logged_with_its_reason(nodes, capfd):
+    nodes.refuse = {'/s0': {'calibrator': StateError('state locked')},
+                    '/s1': {'calibrator': ValueError('bad window')}}
+    Fleet(_specs(3))
+    err = capfd.readouterr().err
+    assert '[fleet]: sensor /s0 not started: state: state locked' in err
+    assert '[fleet]: sensor /s1 not started: bad parameters: bad window' in err
+    assert '[fleet]: fleet: 1 calibrators, 0 drivers; 2 sensors not started' in err
+
+
+def test_the_diagnostics_stamp_is_the_first_calibrators_clock(nodes, monkeypatch):
+    fleet = Fleet(_specs(2))
+    for k, node in enumerate(fleet.calibrators.values()):
+        node.get_clock = (lambda k: lambda: type('C', (), {'now': lambda self: type(
+            'N', (), {'seconds_nanoseconds': lambda self: (100 + k, 7 + k)})()})())(k)
+    ticks = iter([1.0, 1.5, 10.0, 10.25])
+    monkeypatch.setattr(fleet_mod.time, 'thread_time', lambda: next(ticks, 99.0))
+    fleet.publish_diagnostics()
+    assert fleet.diagnostics_cpu_s == 0.5
+    fleet.publish_diagnostics()
+    assert fleet.diagnostics_cpu_s == 0.75
+    (array, _) = _arrays(fleet.calibrators['/s0'].pubs[0])
+    assert (array.header.stamp.sec, array.header.stamp.nanosec) == (100, 7)
+
+
+def test_names_starting_with_x_keep_their_sections_and_state_files(tmp_path):
+    _write(tmp_path / 'p.yaml', 'Xray/Xb/accel_calibrator:\n  ros__parameters: {k: 1}\n')
+    text = ('fleet: {state_dir: s}\nsensors:\n'
+            '  - {namespace: Xray/Xb, calibrator: {params_file: p.yaml}}\n')
+    _, (a,) = load_fleet(_write(tmp_path / 'f.yaml', text))
+    assert a.calibrator == {'k': 1, 'state_file': str(tmp_path / 's' /
+                                                      'Xray_Xb_accel_calibrator_state.json')}
+
+
+def test_driver_params_files_are_relative_to_the_fleet_file(tmp_path):
+    (tmp_path / 'sub').mkdir()
+    _write(tmp_path / 'sub' / 'fd.yaml', '/**:\n  ros__parameters: {port: /dev/f, a: 1}\n')
+    _write(tmp_path / 'sub' / 'sd.yaml', 'w/zstar_driver:\n  ros__parameters: {port: /dev/s}\n'
+           'w/accel_calibrator:\n  ros__parameters: {port: /dev/wrong}\n')
+    text = ('fleet:\n  driver: {params_file: fd.yaml}\nsensors:\n'
+            '  - {namespace: w, driver: {params_file: sd.yaml}}\n')
+    _, (w,) = load_fleet(_write(tmp_path / 'sub' / 'f.yaml', text))
+    assert w.driver == {'port': '/dev/s', 'a': 1}

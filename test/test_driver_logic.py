@@ -115,8 +115,8 @@ def test_a_clean_answer_is_published_and_counts_nothing():
     frame = encode_sample(1, 2, 3)
     sample, verdict = account_answer(bytearray(frame), parser, c, framed=6)
     assert (sample, verdict) == (proto.Sample(1, 2, 3), logic.EMIT)
-    assert _changed(c) == {} and parser.stats() == {'frames_ok': 0, 'resyncs': 0,
-                                                   'bytes_discarded': 0}
+    assert _changed(c) == {}
+    assert parser.stats() == {'frames_ok': 0, 'resyncs': 0, 'bytes_discarded': 0}
 
 
 def test_garbage_and_a_late_frame_before_the_answer_count_one_resync():
@@ -276,8 +276,8 @@ def test_sample_rate_over_the_period_or_from_the_stamps():
 def test_interval_jitter_in_milliseconds():
     assert interval_jitter_ms([0, 50_000_000, 100_000_000], 20.0) == (0.0, 0.0)
     mean, worst = interval_jitter_ms([0, 60_000_000, 100_000_000, 150_000_000], 20.0)
-    assert mean == pytest.approx(20.0 / 3, abs=1e-9) and worst == pytest.approx(10.0,
-                                                                                 abs=1e-9)
+    assert mean == pytest.approx(20.0 / 3, abs=1e-9)
+    assert worst == pytest.approx(10.0, abs=1e-9)
     assert interval_jitter_ms([0, 12_000_000], 100.0) == pytest.approx((2.0, 2.0), abs=1e-9)
     assert interval_jitter_ms([5], 20.0) == (0.0, 0.0)
     assert interval_jitter_ms([], 20.0) == (0.0, 0.0)

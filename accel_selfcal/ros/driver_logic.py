@@ -171,7 +171,7 @@ def account_answer(window, parser, counters, framed=None):
 
 
 class LineSync:
-    """The pairing rule's state (docs/zstar.md): may a poll be sent, or is one still owed?
+    """The pairing rule's state (docs/zstar.md): may a poll be sent, is an answer owed.
 
     In sync (``doubt_since`` None) a poll's answer is the frame ending its window. Once
     sync is lost, polls are held until the line was quiet for the answer horizon (or the

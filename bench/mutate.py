@@ -159,6 +159,7 @@ _PRIOR_FLOAT = ('Prior.__post_init__ makes each spread float64 itself (np.asarra
 _OFFSET_FLOAT = ('offset is float64: raw - offset is float64 for raw of any bool, integer '
                  'or float dtype (numpy promotes to float64), as dtype=float makes it')
 ROT = 'accel_selfcal/core/rotational.py'
+DRL = 'accel_selfcal/ros/driver_logic.py'
 _ROT_LABELS = "labels = np.asarray([str(v).split(':', 1)[0] for v in labels], dtype=object)"
 _ROT_LABEL_WHY = ('the labels are only compared with == to pose names and listed for a set: a '
                   'numpy str array answers both as the object array does')
@@ -425,6 +426,19 @@ EQUIVALENT = [
      "if entry.get('enabled', ) is False:",
      'only an explicit false leaves a sensor out (is False): a missing key reads None or '
      'True, neither of which is False'),
+    (DRL, "frame_id=str(p['frame_id']), poll_cmd=p['poll_command'].encode('ascii'),",
+     "frame_id=str(p['frame_id']), poll_cmd=p['poll_command'].encode('ASCII'),",
+     'the same codec'),
+    (DRL, 'self.lose(now, owed=False)', 'self.lose(None, owed=False)',
+     'take_stray sets doubt_since = now right after (the branch falls through to it): '
+     'the time lose() was given is overwritten'),
+    (DRL, 'if len(stamps) > 1 and stamps[-1] > stamps[0]:',
+     'if len(stamps) >= 1 and stamps[-1] > stamps[0]:',
+     'with one stamp, stamps[-1] is stamps[0]: not greater, the same 0.0'),
+    (DRL, 'if len(stamps) > 1 and stamps[-1] > stamps[0]:',
+     'if len(stamps) > 1 and stamps[+1] > stamps[0]:',
+     'the stamps are strictly increasing (clamp_stamp makes them so before they are kept): '
+     'stamps[1] > stamps[0] exactly when stamps[-1] > stamps[0]'),
     ('accel_selfcal/ros/fleet.py', 'inside = False', 'inside = None',
      'None is false where inside is read, as False is'),
     ('accel_selfcal/ros/fleet.py', "name = fqn.rsplit('/', 1)[-1]",

@@ -27,12 +27,16 @@ def _params(**changes):
     return {**PARAMS, **changes}
 
 
-def _counters():
-    return dict.fromkeys(COUNTERS, 0)
+#: Counters of a node that has run a while: every count adds to what is there.
+BASE = 10
+
+
+def _counters(base=BASE):
+    return dict.fromkeys(COUNTERS, base)
 
 
 def _changed(counters):
-    return {k: v for k, v in counters.items() if v}
+    return {k: v - BASE for k, v in counters.items() if v != BASE}
 
 
 # -- parameters ------------------------------------------------------------------------------
@@ -198,10 +202,10 @@ def test_losing_sync_counts_one_resync_per_event():
     line = LineSync(c, FrameParser())
     assert line.in_sync and (line.doubt_since, line.owed) == (None, False)
     line.lose(10.0, owed=True)
-    assert (line.doubt_since, line.owed, c['resyncs']) == (10.0, True, 1)
+    assert (line.doubt_since, line.owed, _changed(c)) == (10.0, True, {'resyncs': 1})
     assert not line.in_sync
     line.lose(11.0, owed=False)                 # the same event goes on: no second resync
-    assert (line.doubt_since, line.owed, c['resyncs']) == (11.0, False, 1)
+    assert (line.doubt_since, line.owed, _changed(c)) == (11.0, False, {'resyncs': 1})
     line.reset()
     assert line.in_sync and line.owed is False
 
@@ -260,7 +264,7 @@ def test_the_owed_late_answer_arriving_whole_ends_the_doubt():
 
 # -- diagnostics' numbers ---------------------------------------------------------------------
 def test_sample_rate_over_the_period_or_from_the_stamps():
-    stamps = [k * 50_000_000 for k in range(20)]
+    stamps = [1_798_000_000_000_000_000 + k * 50_000_000 for k in range(20)]
     assert sample_rate(stamps, 1.0) == 20.0
     assert sample_rate(stamps, 0.5) == 40.0
     assert sample_rate(stamps[:10], 4.999) == 10 / 4.999
@@ -268,6 +272,7 @@ def test_sample_rate_over_the_period_or_from_the_stamps():
     for elapsed in (0.0, -1.0, 5.0, 100.0):
         assert sample_rate(stamps, elapsed) == pytest.approx(20.0, rel=1e-12)
     assert sample_rate([0, 2_000_000_000], 0.0) == 0.5
+    assert sample_rate([3_000_000_000, 5_000_000_000, 7_000_000_000], 0.0) == 0.5
     assert sample_rate([7, 7], 0.0) == 0.0
     assert sample_rate([7], 0.0) == 0.0 and sample_rate([], 10.0) == 0.0
     assert sample_rate([], 1.0) == 0.0
@@ -321,7 +326,7 @@ def test_link_level_by_exact_message():
 
 def test_connection_values_by_name_and_value():
     settings = DriverSettings.from_parameters(_params(port='loop://', g_range=2.0))
-    c = _counters()
+    c = _counters(0)
     c.update(published=10, late_frames=2, resyncs=3, flushed_bytes=5, timeouts=1)
     frozen = FrozenRule(7.0, 20.0)
     frozen.identical = 4
@@ -340,10 +345,19 @@ def test_connection_values_by_name_and_value():
                              'bytes_discarded']
     off = connection_values(False, settings, '', None, None,
                             {'frames_ok': 0, 'resyncs': 0, 'bytes_discarded': 0},
-                            _counters(), FrozenRule())
+                            _counters(0), FrozenRule())
     assert (off['state'], off['g_range_device'], off['factory_calibration']) == (
         'disconnected', 'unknown', 'none')
     assert off['frozen_warn_s'] == 600.0
     assert connection_values(True, settings, '', 0, None, {'frames_ok': 0, 'resyncs': 0,
                                                            'bytes_discarded': 0},
-                             _counters(), frozen)['g_range_device'] == 1.5
+                             _counters(0), frozen)['g_range_device'] == 1.5
+
+
+def test_a_cut_answer_of_a_buttons_poll_is_a_cut_answer():
+    frame = encode_sample_buttons(9, 2, 3, 1)
+    for lost in range(1, 8, 2):                 # each data byte (and the buttons) lost once
+        cut = frame[:lost] + frame[lost + 1:]
+        parser, c = FrameParser(proto.FRAME_SAMPLE_BUTTONS), _counters()
+        assert account_answer(bytearray(cut), parser, c) == (None, logic.ACCOUNTED), lost
+        assert _changed(c) == {'timeouts': 1, 'cut_answers': 1, 'resyncs': 1}, lost

@@ -295,7 +295,7 @@ def connection_values(connected, settings, device_info, device_g_code, factory, 
     """
     stats = dict(parser_stats)
     stats['frames_ok'] = counters['published'] + counters['late_frames']
-    stats['resyncs'] = counters['resyncs']
+    # 'resyncs' keeps the parser's place; its value is the counters' (they follow)
     return {
         'state': 'connected' if connected else 'disconnected',
         'port': settings.port,

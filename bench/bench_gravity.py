@@ -160,6 +160,10 @@ def accuracy(seeds, quick, sbs=None):
             summary['stream_never_worse_than_prior'] = bool(np.all(
                 np.median(row['stream'], axis=0) <= np.median(row['prior_2nd'], axis=0)
                 + 1e-9))
+            # paired over the seeds, axis by axis (see vs_prior): a tie is not a loss
+            for form, base in (('batch', 'prior'), ('stream', 'prior_2nd')):
+                summary[f'{form}_vs_prior_paired'] = [
+                    vs_prior(row[form][:, a], row[base][:, a]) for a in range(3)]
             out[scenario][pname] = summary
         print(f'\n{scenario} ({len(seeds)} seeds, {time.perf_counter() - t0:.0f} s): error '
               '/ oracle floor per axis x y z, median | worst seed')
@@ -174,6 +178,14 @@ def accuracy(seeds, quick, sbs=None):
             print(f'  {pname:8s} never worse than the prior (median, every axis): batch '
                   f"{summ['batch_never_worse_than_prior']}, streaming "
                   f"{summ['stream_never_worse_than_prior']}; refused {summ['refused']}")
+            for form in ('batch', 'stream'):
+                pv = summ[f'{form}_vs_prior_paired']
+                print(f'  {pname:8s}   paired over the seeds, {form}: ours / prior per axis '
+                      + '  '.join(f"{'xyz'[a]} {v['paired_gmean']:.3f} ({v['paired_lo']:.3f}-"
+                                  f"{v['paired_hi']:.3f})" for a, v in enumerate(pv))
+                      + ': ' + ('WORSE on ' + ''.join('xyz'[a] for a, v in enumerate(pv)
+                                                     if v['worse'])
+                                if any(v['worse'] for v in pv) else 'worse on no axis'))
         BOUND[scenario] = {}
         for axis, rows in sorted(bound.items()):
             rows = np.asarray(rows)
@@ -538,8 +550,43 @@ def summarise_rows(rows, meta_of):
                 cells[name]['refusal'] = sorted(set(r[:120] for r in cell['reasons']))[0]
         entry = dict(meta_of(key), cells=cells)
         entry.update(verdict(cells, row['learned']))
+        entry['vs_prior'] = vs_prior(cells['ours']['per_seed'], cells['prior']['per_seed'])
         out.append(entry)
     return out
+
+
+def vs_prior(ours, prior):
+    """Return ours against the prior it started from, strictly and paired over the seeds.
+
+    Strict: the row's median and worst seed at or below the prior's (``median_ok``,
+    ``worst_ok``). Paired: the same seed's error ratio ours / prior, as a geometric mean
+    with a 95 % interval of its log (a seeded bootstrap over the seeds, 10 000 resamples
+    of the mean); ``worse`` only when the
+    whole interval lies above 1. On an axis the recording hardly informs, the posterior
+    moves a fraction of its sd either way from the prior, so a strict median over 10-20
+    seeds reads "worse" about half the time on a tie; the paired interval tells a tie from
+    a loss. ``seeds_worse``: how many seeds ours is above the prior on.
+    """
+    ours, prior = np.asarray(ours, dtype=float), np.asarray(prior, dtype=float)
+    log = np.log(ours / prior)
+    n = log.size
+    means = log[np.random.default_rng(27).integers(0, n, size=(10000, n))].mean(axis=1)
+    lo, hi = np.quantile(means, [0.025, 0.975])
+    mean = float(log.mean())
+    return {'median_ok': bool(np.median(ours) <= np.median(prior) + 1e-9),
+            'worst_ok': bool(ours.max() <= prior.max() + 1e-9),
+            'paired_gmean': float(np.exp(mean)), 'paired_lo': float(np.exp(lo)),
+            'paired_hi': float(np.exp(hi)), 'worse': bool(lo > 0),
+            'seeds_worse': int(np.sum(ours > prior + 1e-12)), 'seeds': int(n)}
+
+
+def vs_prior_text(v):
+    """Return one row's comparison with its prior in a line."""
+    return (f"vs prior: median {'<=' if v['median_ok'] else '>'}, worst seed "
+            f"{'<=' if v['worst_ok'] else '>'}; paired ours / prior {v['paired_gmean']:.3f} "
+            f"(95 % {v['paired_lo']:.3f}-{v['paired_hi']:.3f}), above the prior on "
+            f"{v['seeds_worse']} of {v['seeds']} seeds: "
+            + ('WORSE' if v['worse'] else 'not worse'))
 
 
 def verdict(cells, learned):
@@ -586,6 +633,15 @@ def closing_note(rows):
         text += '; a peer wins: ' + '; '.join(
             f"{r['where']} {r.get('prior', '')} {r['form']}: {r['winner']} ({r['why']})"
             for r in lost)
+    vp = [r for r in rows if r.get('vs_prior')]
+    strict = [r for r in vp if r['vs_prior']['median_ok'] and r['vs_prior']['worst_ok']]
+    worse = [r for r in vp if r['vs_prior']['worse']]
+    text += (f'. Against the prior it started from: median and worst seed at or below it in '
+             f'{len(strict)} of {len(vp)} rows; paired over the seeds, worse in {len(worse)}')
+    others = [r for r in vp if r not in strict]
+    if others:
+        text += ' (' + '; '.join(f"{r['where']} {r.get('prior', '')} {r['form']}: "
+                                 f"{vs_prior_text(r['vs_prior'])}" for r in others) + ')'
     return text
 
 
@@ -615,6 +671,9 @@ def print_side_by_side(rows):
         print(f'  {label:34s}' + ''.join(parts) + f"  {r['winner']}")
         if r['why']:
             print(f"      why: {r['why']}")
+        v = r.get('vs_prior')
+        if v and not (v['median_ok'] and v['worst_ok']):
+            print(f'      {vs_prior_text(v)}')
     print('  ' + PEER_NOTE)
 
 

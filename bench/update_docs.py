@@ -214,6 +214,11 @@ def gen_gravity(results=RESULTS):
                 cov_text += f" (streaming {fmt(cov['streaming'], '.0%')})"
             never = ('yes' if cell['batch_never_worse_than_prior'] else 'no') + ' / ' + (
                 'yes' if cell['stream_never_worse_than_prior'] else 'no')
+            if 'batch_vs_prior_paired' in cell:
+                worse = [any(v['worse'] for v in cell[f'{f}_vs_prior_paired'])
+                         for f in ('batch', 'stream')]
+                never += '; paired: ' + ' / '.join('worse' if w else 'not worse'
+                                                   for w in worse)
             rows.append([scenario, prior, _axes(cell['prior']['median']),
                          _axes(cell['batch']['median']), _axes(cell['batch']['worst']),
                          _axes(cell['stream']['median']), _axes(cell['paper']['median']),
@@ -221,12 +226,19 @@ def gen_gravity(results=RESULTS):
     settings = fig.get('settings', {})
     return (_table(['scenario', 'prior', 'prior alone', 'batch, median', 'batch, worst seed',
                     'streaming 2nd half, median', 'gietzelt2008, median',
-                    'never worse than the prior (batch / streaming)',
+                    'never worse than the prior (batch / streaming: median per axis; '
+                    'paired over the seeds)',
                     'within 2 sd (coverage)'], rows)
             + f"\n\nPer-axis error (x y z) as a ratio to the oracle floor (the true map on the "
             f"same counts), over {settings.get('seeds', '?')} simulated sensors per cell; "
             f"coverage: the share of the 6 parameters within 2 posterior sd over "
             f"{settings.get('sensors', '?')} sensors drawn from the prior (target 90-98 %). "
+            "Never worse than the prior: strictly, each axis's median over the seeds at or "
+            "below the prior's; paired, the geometric mean of the same seed's ratio ours / "
+            "prior with its 95 % interval, worse only when the whole interval lies above 1 "
+            "(an axis the recording hardly informs, such as one that stays horizontal, "
+            "moves a fraction of its sd either way, and its strict median reads worse on "
+            "about half of the ties). "
             + _source('bench_gravity', record))
 
 

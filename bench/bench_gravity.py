@@ -180,12 +180,11 @@ def accuracy(seeds, quick, sbs=None):
                   f"{summ['stream_never_worse_than_prior']}; refused {summ['refused']}")
             for form in ('batch', 'stream'):
                 pv = summ[f'{form}_vs_prior_paired']
+                worse = ''.join('xyz'[a] for a, v in enumerate(pv) if v['worse'])
                 print(f'  {pname:8s}   paired over the seeds, {form}: ours / prior per axis '
                       + '  '.join(f"{'xyz'[a]} {v['paired_gmean']:.3f} ({v['paired_lo']:.3f}-"
                                   f"{v['paired_hi']:.3f})" for a, v in enumerate(pv))
-                      + ': ' + ('WORSE on ' + ''.join('xyz'[a] for a, v in enumerate(pv)
-                                                     if v['worse'])
-                                if any(v['worse'] for v in pv) else 'worse on no axis'))
+                      + ': ' + (f'WORSE on {worse}' if worse else 'worse on no axis'))
         BOUND[scenario] = {}
         for axis, rows in sorted(bound.items()):
             rows = np.asarray(rows)

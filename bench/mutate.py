@@ -78,11 +78,15 @@ MODULES = {
     # in-process node tests that reach the same functions through the callbacks
     'accel_selfcal/ros/calibrator_input.py': _t('calibrator_logic', 'reported_units',
                                                 'time_in_estimators'),
-    'accel_selfcal/ros/calibrator_params.py': _t('calibrator_logic', 'profiles'),
-    'accel_selfcal/ros/calibrator_prior.py': _t('calibrator_logic', 'handoffs',
-                                                'reported_units'),
-    'accel_selfcal/ros/calibrator_state.py': _t('calibrator_logic', 'regressions_node'),
-    'accel_selfcal/ros/calibrator_output.py': _t('calibrator_logic', 'calibrator_node'),
+    # params, prior, state and output: their functions called directly (no node, no rclpy
+    # spin, seconds). The node-spinning files that used to follow (profiles, handoffs,
+    # reported_units, regressions_node, calibrator_node) reach the same functions through
+    # the callbacks; in mutmut's forked workers they timed out (counted as not killed), and
+    # the fast files pin what they pinned by value.
+    'accel_selfcal/ros/calibrator_params.py': _t('calibrator_params_exact', 'calibrator_logic'),
+    'accel_selfcal/ros/calibrator_prior.py': _t('calibrator_prior_exact', 'calibrator_logic'),
+    'accel_selfcal/ros/calibrator_state.py': _t('calibrator_state_exact', 'calibrator_logic'),
+    'accel_selfcal/ros/calibrator_output.py': _t('calibrator_output_exact', 'calibrator_logic'),
     'accel_selfcal/ros/calibrator_diagnostics.py': _t('calibrator_logic', 'reported_units'),
     'accel_selfcal/ros/imu_cdr.py': _t('calibrator_logic'),
     'accel_selfcal/ros/calibrator_node.py': _t('calibrator_node', 'regressions_node',

@@ -1,0 +1,171 @@
+"""calibrator_output by value: the covariance bytes, the activity window, the map message.
+
+No node, no rclpy spin: the functions are called on constructed inputs and their
+outputs read back (the covariance in the output unit, g^2 or (m/s^2)^2; the window's span
+in seconds; the map in input units), exactly where the arithmetic is exact.
+"""
+import struct
+
+import numpy as np
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+from geometry_msgs.msg import Vector3Stamped
+from std_msgs.msg import Float64MultiArray
+
+from accel_selfcal.core.calibration import CalibrationMap
+from accel_selfcal.core.units import STANDARD_GRAVITY
+from accel_selfcal.ros.calibrator_input import read_layout
+from accel_selfcal.ros.calibrator_output import (map_message, MAX_INPUT_COVARIANCES,
+                                                 output_covariance, OutputCovariance,
+                                                 window_message)
+from accel_selfcal.ros.imu_cdr import CDR_BE, CDR_LE, COV_FROM_END, ZERO_COV
+
+MS = 1_000_000
+
+
+def imu_cdr(t_ns, frame, xyz, cov=None, order='<'):
+    """Return a serialized Imu built by hand, in either byte order."""
+    head = b'\x00\x01\x00\x00' if order == '<' else b'\x00\x00\x00\x00'
+    name = frame.encode() + b'\x00'
+    out = head + struct.pack(order + 'iI', t_ns // 10**9, t_ns % 10**9)
+    out += struct.pack(order + 'I', len(name)) + name
+    out += bytes(-(len(out) - 4) % 8)
+    doubles = [0.0, 0.0, 0.0, 1.0] + [-1.0] + [0.0] * 8 + [0.0] * 3 + [-1.0] + [0.0] * 8
+    doubles += list(xyz) + list(cov if cov is not None else [0.0] * 9)
+    return out + struct.pack(order + '37d', *doubles)
+
+
+class _Pipe:
+    """What OutputCovariance reads of a pipeline: its map and its covariance in g^2."""
+
+    def __init__(self, cov, sens=(16.0, 16.0, 16.0)):
+        self.calibration = CalibrationMap([128.0] * 3, list(sens))
+        self.cov = np.asarray(cov, dtype=float)
+        self.calls = 0
+
+    def output_covariance(self):
+        self.calls += 1
+        return self.cov
+
+
+def _cov(blob, cdr=CDR_LE):
+    return np.array(cdr.cov.unpack(blob)).reshape(3, 3)
+
+
+# -- output_covariance: the input's covariance carried into the output unit ---------------
+def test_output_covariance_of_integer_inputs_is_the_float_quotient():
+    # integer sensitivity, scale and counts^2: 1 / 4 per axis, not 0 (floor division)
+    cov = output_covariance(np.zeros((3, 3)), [[16, 0, 0], [0, 64, 0], [0, 0, 4]],
+                            [4, 8, -2], 1)
+    assert cov.dtype == np.float64
+    assert np.diag(cov).tolist() == [1.0, 1.0, 1.0]
+    cross = output_covariance(np.zeros((3, 3)), np.ones((3, 3)), [2, 4, 8], 1)
+    assert cross[0, 1] == 1 / 8 and cross[1, 2] == 1 / 32 and cross[0, 2] == 1 / 16
+
+
+def test_output_covariance_scales_by_the_unit_per_g_squared():
+    own = np.eye(3) * 0.5
+    cov = output_covariance(own, np.eye(3) * 256.0, [16.0] * 3, 2.0)   # 2 units per g
+    assert np.diag(cov).tolist() == [4.5, 4.5, 4.5]   # 256 * (2 / 16)^2 + 0.5
+    nan = np.eye(3)
+    nan[2, 0] = np.nan
+    assert output_covariance(own, nan, [16.0] * 3, 1.0) is own
+
+
+# -- the cached blob -------------------------------------------------------------------
+def test_blob_in_m_per_s2_is_the_g_covariance_times_g_squared_exactly():
+    own = np.diag([1e-4, 2e-4, 3e-4])
+    pipe = _Pipe(own)
+    data = imu_cdr(0, 'f', (1, 2, 3))
+    lay = read_layout(data)
+    si = _cov(OutputCovariance().blob(pipe, STANDARD_GRAVITY, lay, data))
+    assert np.diag(si).tolist() == (np.diag(own) * STANDARD_GRAVITY ** 2).tolist()
+    three = _cov(OutputCovariance().blob(pipe, 3.0, lay, data))
+    np.testing.assert_allclose(np.diag(three), np.diag(own) * 9.0, rtol=1e-15)
+
+
+def test_blob_of_the_same_zero_covariance_bytes_follows_each_messages_byte_order():
+    pipe = _Pipe(np.diag([1e-4, 2e-4, 3e-4]))
+    out = OutputCovariance()
+    le = imu_cdr(0, 'f', (1, 2, 3), order='<')
+    be = imu_cdr(0, 'f', (1, 2, 3), order='>')
+    assert le[-COV_FROM_END:] == be[-COV_FROM_END:] == ZERO_COV   # the same 72 bytes
+    a = out.blob(pipe, 1.0, read_layout(le), le)
+    b = out.blob(pipe, 1.0, read_layout(be), be)
+    assert np.diag(_cov(a, CDR_LE)).tolist() == [1e-4, 2e-4, 3e-4]
+    assert np.diag(_cov(b, CDR_BE)).tolist() == [1e-4, 2e-4, 3e-4]
+    assert a != b and pipe.calls == 1
+    assert len(out._cache[4]) == 2
+
+
+def test_blob_keeps_one_entry_per_input_covariance_and_recomputes_nothing_cached():
+    pipe = _Pipe(np.zeros((3, 3)))
+    out = OutputCovariance()
+    first = imu_cdr(0, 'f', (1, 2, 3), cov=[4.0] + [0.0] * 8)
+    second = imu_cdr(5 * MS, 'f', (9, 9, 9), cov=[8.0] + [0.0] * 8)
+    a = out.blob(pipe, 1.0, read_layout(first), first)
+    b = out.blob(pipe, 1.0, read_layout(second), second)
+    assert _cov(a)[0, 0] == 4.0 / 256 and _cov(b)[0, 0] == 8.0 / 256
+    assert out.blob(pipe, 1.0, read_layout(first), first) is a      # cached, same bytes
+    assert pipe.calls == 1 and len(out._cache[4]) == 2
+
+
+def test_blob_cache_holds_at_most_one_more_than_its_bound_then_starts_over():
+    pipe = _Pipe(np.zeros((3, 3)))
+    out = OutputCovariance()
+    sizes = []
+    for k in range(MAX_INPUT_COVARIANCES + 3):
+        data = imu_cdr(0, 'f', (1, 2, 3), cov=[float(k + 1)] + [0.0] * 8)
+        assert _cov(out.blob(pipe, 1.0, read_layout(data), data))[0, 0] == (k + 1) / 256
+        sizes.append(len(out._cache[4]))
+    # filled to MAX + 1 entries; the next new covariance clears it and is the only one
+    assert MAX_INPUT_COVARIANCES == 64
+    assert sizes[MAX_INPUT_COVARIANCES] == MAX_INPUT_COVARIANCES + 1
+    assert sizes[MAX_INPUT_COVARIANCES + 1:] == [1, 2]
+    assert pipe.calls == 1
+
+
+def test_blob_recomputes_for_a_new_scale_pipeline_or_map_only():
+    pipe = _Pipe(np.eye(3))
+    out = OutputCovariance()
+    data = imu_cdr(0, 'f', (1, 2, 3))
+    lay = read_layout(data)
+    out.blob(pipe, 1.0, lay, data)
+    out.blob(pipe, 1.0, lay, data)
+    assert pipe.calls == 1
+    assert _cov(out.blob(pipe, 3.0, lay, data))[1, 1] == 9.0 and pipe.calls == 2
+    assert _cov(out.blob(pipe, 3.0, lay, data))[1, 1] == 9.0 and pipe.calls == 2
+    pipe.calibration = CalibrationMap([128.0] * 3, [32.0] * 3)
+    given = imu_cdr(0, 'f', (1, 2, 3), cov=[1024.0] + [0.0] * 8)
+    assert _cov(out.blob(pipe, 1.0, read_layout(given), given))[0, 0] == 2.0   # 1 + 1024/32^2
+    assert pipe.calls == 3
+
+
+# -- accel/activity_window -------------------------------------------------------------
+def test_window_message_span_is_exact_in_seconds_and_round_trips():
+    msg = window_message(12 * 10**9 + 250 * MS, 'imu', False, 0.5, first_ns=10 * 10**9)
+    assert (msg.vector.x, msg.vector.y, msg.vector.z) == (0.0, 0.5, 2.25)
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (12, 250 * MS)
+    back = deserialize_message(serialize_message(msg), Vector3Stamped)
+    assert back.header.frame_id == 'imu' and back.vector.z == 2.25
+    zero = window_message(3 * 10**9, '', True, 2, first_ns=0)
+    assert zero.vector.z == 3.0 and zero.vector.y == 2.0 and zero.vector.x == 1.0
+    assert isinstance(zero.vector.y, float)
+    same = window_message(3 * 10**9, 'x', True, 1.0, first_ns=3 * 10**9)
+    assert same.vector.z == 0.0
+
+
+@pytest.mark.parametrize('active, x', [(True, 1.0), (False, 0.0), (1, 1.0), (0, 0.0),
+                                       (None, 0.0)])
+def test_window_message_verdict_is_one_or_zero(active, x):
+    assert window_message(10**9, 'f', active, 0.0).vector.x == x
+
+
+# -- accel/calibration -----------------------------------------------------------------
+def test_map_message_holds_six_floats_in_input_units():
+    cal = CalibrationMap([127.5, 128, 126.25], [23, -22.5, 24])
+    msg = map_message(cal)
+    assert list(msg.data) == [127.5, 128.0, 126.25, 23.0, -22.5, 24.0]
+    assert all(type(v) is float for v in msg.data)
+    back = deserialize_message(serialize_message(msg), Float64MultiArray)
+    assert list(back.data) == [127.5, 128.0, 126.25, 23.0, -22.5, 24.0]

@@ -519,6 +519,59 @@ EQUIVALENT = [
 ]
 
 
+# the calibrator's parameters, prior, state and output (issue 30, test_calibrator_*_exact)
+CPA, CPR = 'accel_selfcal/ros/calibrator_params.py', 'accel_selfcal/ros/calibrator_prior.py'
+CST, COU = 'accel_selfcal/ros/calibrator_state.py', 'accel_selfcal/ros/calibrator_output.py'
+_DEFAULT_PROFILE = ("get_profile reads an empty or None name as DEFAULT_PROFILE[units] "
+                    "(name = name or ...) and its units default to 'counts'")
+_TRUE_DIV = ('true division and np.maximum with a float floor give float64 for integer or '
+             'float inputs, with the same values (integers are exact in float64): '
+             'test_calibrator_prior_exact gives integer sds')
+_COV_FLOAT = ('float64 either way: the other operand is float64 (inv, the outer product) and '
+              'numpy promotes int or float32 to it exactly; test_calibrator_output_exact '
+              'gives integer sensitivities and covariances')
+EQUIVALENT += [
+    (CPA, "profile = get_profile('', 'counts')", "profile = get_profile(None, 'counts')",
+     _DEFAULT_PROFILE),
+    (CPA, "profile = get_profile('', 'counts')", "profile = get_profile('', )",
+     _DEFAULT_PROFILE),
+    (CPA, 'return SetParametersResult(successful=False, reason=reason)',
+     'return SetParametersResult(reason=reason)',
+     "SetParametersResult's successful defaults to False (rosidl's bool default)"),
+    (CPR, 'scale = np.abs(np.asarray(sens, dtype=float))',
+     'scale = np.abs(np.asarray(sens, dtype=None))', _TRUE_DIV),
+    (CPR, 'scale = np.abs(np.asarray(sens, dtype=float))',
+     'scale = np.abs(np.asarray(sens, ))', _TRUE_DIV),
+    (CPR, "offset = np.maximum(np.asarray(info['offset_sd_g'], dtype=float),",
+     "offset = np.maximum(np.asarray(info['offset_sd_g'], dtype=None),", _TRUE_DIV),
+    (CPR, "offset = np.maximum(np.asarray(info['offset_sd_g'], dtype=float),",
+     "offset = np.maximum(np.asarray(info['offset_sd_g'], ),", _TRUE_DIV),
+    (CPR, "gain = np.maximum(np.asarray(info['gain_sd'], dtype=float), MIN_GAIN_SD).tolist()",
+     "gain = np.maximum(np.asarray(info['gain_sd'], dtype=None), MIN_GAIN_SD).tolist()",
+     _TRUE_DIV),
+    (CPR, "gain = np.maximum(np.asarray(info['gain_sd'], dtype=float), MIN_GAIN_SD).tolist()",
+     "gain = np.maximum(np.asarray(info['gain_sd'], ), MIN_GAIN_SD).tolist()", _TRUE_DIV),
+    (CST, 'saved[key] = list(value) if isinstance(value, tuple) else value',
+     'saved[key] = list(value) if (isinstance(value, tuple)) and False else value',
+     "set_state rebuilds the config with PipelineConfig.from_dict, whose __post_init__ "
+     "turns a list or a tuple spread into the same tuple of floats"),
+    (COU, 'inv = scale / np.asarray(sensitivity, dtype=float)',
+     'inv = scale / np.asarray(sensitivity, dtype=None)', _COV_FLOAT),
+    (COU, 'inv = scale / np.asarray(sensitivity, dtype=float)',
+     'inv = scale / np.asarray(sensitivity, )', _COV_FLOAT),
+    (COU, 'total = np.asarray(input_cov, dtype=float) * np.outer(inv, inv) + own',
+     'total = np.asarray(input_cov, dtype=None) * np.outer(inv, inv) + own', _COV_FLOAT),
+    (COU, 'total = np.asarray(input_cov, dtype=float) * np.outer(inv, inv) + own',
+     'total = np.asarray(input_cov, ) * np.outer(inv, inv) + own', _COV_FLOAT),
+    (COU, 'given = (None if key[1] == ZERO_COV',
+     'given = (None if (key[1] == ZERO_COV) and False',
+     'an all-zero input covariance unpacked adds exact zeros: own + 0 * inv * inv has own\'s '
+     'values (the sensitivity is non-zero and finite, check_plausible)'),
+    (COU, 'blob = blobs[key] = lay.cdr.cov.pack(*cov.reshape(-1).tolist())',
+     'blob = blobs[key] = lay.cdr.cov.pack(*cov.reshape(-2).tolist())', _RESHAPE),
+]
+
+
 def _lines(diff):
     """Return the removed and the added lines of a mutant's diff (stripped)."""
     minus = [ln[1:].strip() for ln in diff.splitlines()

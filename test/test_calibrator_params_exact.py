@@ -8,6 +8,7 @@ profile's over the core's), every parameter reaching its own PipelineConfig fiel
 each refusal's result (successful False, its reason, nothing changed).
 """
 import dataclasses
+import pathlib
 
 import pytest
 from rcl_interfaces.msg import ParameterDescriptor
@@ -17,7 +18,7 @@ from accel_selfcal.core.pipeline import PipelineConfig, StreamingPipeline
 from accel_selfcal.core.calibration import CalibrationMap
 from accel_selfcal.core.units import STANDARD_GRAVITY
 from accel_selfcal.profiles import get_profile
-from accel_selfcal.ros import calibrator_params as cp
+from accel_selfcal.ros import calibrator_params as cp, params
 from accel_selfcal.ros.calibrator_params import (apply_changes, parameter_specs,
                                                  pipeline_config, profile_specs, TUNABLE,
                                                  tunable_changes)
@@ -101,6 +102,19 @@ def test_every_spec_describes_itself_in_one_line_for_ros2_param_describe():
         assert desc.read_only == spec.read_only and desc.type == spec.type.value
 
 
+DOC = pathlib.Path(__file__).resolve().parents[1] / 'docs' / 'calibrator.md'
+
+
+def test_docs_reference_table_is_the_specs_name_for_name_and_word_for_word():
+    # what `ros2 param describe` and `calibrator --help` show: the docs cannot drift from it
+    table = params.spec_table(parameter_specs())
+    text = DOC.read_text(encoding='utf-8')
+    assert table in text, ('docs/calibrator.md: the reference table differs from the specs; '
+                           'regenerate it with params.spec_table(parameter_specs())')
+    rows = table.splitlines()[2:]
+    assert len(rows) == len(CONTRACT) and all(f'| `{n}` |' in text for n in CONTRACT)
+
+
 def test_only_the_tunables_are_runtime_and_each_has_its_setter():
     assert TUNABLE == {'window_size': 'set_window_size', 'threshold': 'set_threshold',
                        'method': 'set_method'}
@@ -162,6 +176,28 @@ def test_defaults_follow_whatever_the_core_declares(monkeypatch):
     # what the core does not declare: the paper's median, no horizon, no warm-up
     assert (p['statistic'], p['horizon_windows'], p['warmup_windows'],
             p['gravity_warmup_windows']) == ('median', 0, 0, 0)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Tuned:
+    """A core config whose detector defaults differ from the paper's fallbacks."""
+
+    threshold: float = 0.75
+    method: str = 'gietzelt2008'
+    statistic: str = 'mean'
+    horizon_windows: int = 700
+    warmup_windows: int = 5
+    gravity_warmup_windows: int = 3
+    prescale: str = 'all'
+    min_reference_g: float = 0.5
+
+
+def test_detector_defaults_that_the_core_declares_win_over_the_fallbacks(monkeypatch):
+    monkeypatch.setattr(cp, 'PipelineConfig', _Tuned)
+    p = values()
+    assert (p['statistic'], p['horizon_windows'], p['warmup_windows'],
+            p['gravity_warmup_windows']) == ('mean', 700, 5, 3)
+    assert type(p['horizon_windows']) is int
 
 
 # -- the PipelineConfig the values give ---------------------------------------------------

@@ -239,3 +239,21 @@ def test_another_nodes_file_is_refused_and_left_in_place(tmp_path):
     with pytest.raises(StateUnusable, match='holds the calibration of /left, not /right'):
         state.restore(_config(), PRIOR, PRIOR)
     assert path.is_file() and not list(tmp_path.glob('s.json.corrupt-*'))
+
+
+def test_a_second_calibrator_refused_the_lock_leaves_the_holders_save_in_progress(tmp_path):
+    path = tmp_path / 's.json'
+    log = Log()
+    holder = CalibratorState('/a', str(path), log)
+    holder.lock()
+    in_progress = tmp_path / f'.s.json.{os.getpid()}.tmp'   # the holder's save, mid-write
+    in_progress.write_text('{"partial": ')
+    with pytest.raises(state_store.StateLocked):
+        CalibratorState('/a', str(path), Log()).lock()
+    assert in_progress.read_text() == '{"partial": '
+    assert log.lines == []                       # the holder cleaned nothing at its lock
+    holder.unlock()
+    after = Log()
+    CalibratorState('/a', str(path), after).lock()   # the next holder removes what is stale
+    assert not in_progress.exists()
+    assert after.lines == [('info', 'removed 1 temporary file(s) of interrupted saves')]

@@ -86,11 +86,15 @@ MODULES = {
     # in-process node tests that reach the same functions through the callbacks
     'accel_selfcal/ros/calibrator_input.py': _t('calibrator_logic', 'reported_units',
                                                 'time_in_estimators'),
-    'accel_selfcal/ros/calibrator_params.py': _t('calibrator_logic', 'profiles'),
-    'accel_selfcal/ros/calibrator_prior.py': _t('calibrator_logic', 'handoffs',
-                                                'reported_units'),
-    'accel_selfcal/ros/calibrator_state.py': _t('calibrator_logic', 'regressions_node'),
-    'accel_selfcal/ros/calibrator_output.py': _t('calibrator_logic', 'calibrator_node'),
+    # params, prior, state and output: their functions called directly (no node, no rclpy
+    # spin, seconds). The node-spinning files that used to follow (profiles, handoffs,
+    # reported_units, regressions_node, calibrator_node) reach the same functions through
+    # the callbacks; in mutmut's forked workers they timed out (counted as not killed), and
+    # the fast files pin what they pinned by value.
+    'accel_selfcal/ros/calibrator_params.py': _t('calibrator_params_exact', 'calibrator_logic'),
+    'accel_selfcal/ros/calibrator_prior.py': _t('calibrator_prior_exact', 'calibrator_logic'),
+    'accel_selfcal/ros/calibrator_state.py': _t('calibrator_state_exact', 'calibrator_logic'),
+    'accel_selfcal/ros/calibrator_output.py': _t('calibrator_output_exact', 'calibrator_logic'),
     'accel_selfcal/ros/calibrator_diagnostics.py': _t('calibrator_logic', 'reported_units'),
     'accel_selfcal/ros/imu_cdr.py': _t('calibrator_logic'),
     'accel_selfcal/ros/calibrator_node.py': _t('calibrator_node', 'regressions_node',
@@ -554,6 +558,59 @@ EQUIVALENT = [
     ('accel_selfcal/ros/imu_cdr.py', 'return flen, pos + (-(pos - 4) % 8) + IMU_TAIL',
      'return flen, pos + (-(pos + 4) % 8) + IMU_TAIL',
      'pos - 4 and pos + 4 differ by 8: the same padding modulo 8'),
+]
+
+
+# the calibrator's parameters, prior, state and output (issue 30, test_calibrator_*_exact)
+CPA, CPR = 'accel_selfcal/ros/calibrator_params.py', 'accel_selfcal/ros/calibrator_prior.py'
+CST, COU = 'accel_selfcal/ros/calibrator_state.py', 'accel_selfcal/ros/calibrator_output.py'
+_DEFAULT_PROFILE = ("get_profile reads an empty or None name as DEFAULT_PROFILE[units] "
+                    "(name = name or ...) and its units default to 'counts'")
+_TRUE_DIV = ('true division and np.maximum with a float floor give float64 for integer or '
+             'float inputs, with the same values (integers are exact in float64): '
+             'test_calibrator_prior_exact gives integer sds')
+_COV_FLOAT = ('float64 either way: the other operand is float64 (inv, the outer product) and '
+              'numpy promotes int or float32 to it exactly; test_calibrator_output_exact '
+              'gives integer sensitivities and covariances')
+EQUIVALENT += [
+    (CPA, "profile = get_profile('', 'counts')", "profile = get_profile(None, 'counts')",
+     _DEFAULT_PROFILE),
+    (CPA, "profile = get_profile('', 'counts')", "profile = get_profile('', )",
+     _DEFAULT_PROFILE),
+    (CPA, 'return SetParametersResult(successful=False, reason=reason)',
+     'return SetParametersResult(reason=reason)',
+     "SetParametersResult's successful defaults to False (rosidl's bool default)"),
+    (CPR, 'scale = np.abs(np.asarray(sens, dtype=float))',
+     'scale = np.abs(np.asarray(sens, dtype=None))', _TRUE_DIV),
+    (CPR, 'scale = np.abs(np.asarray(sens, dtype=float))',
+     'scale = np.abs(np.asarray(sens, ))', _TRUE_DIV),
+    (CPR, "offset = np.maximum(np.asarray(info['offset_sd_g'], dtype=float),",
+     "offset = np.maximum(np.asarray(info['offset_sd_g'], dtype=None),", _TRUE_DIV),
+    (CPR, "offset = np.maximum(np.asarray(info['offset_sd_g'], dtype=float),",
+     "offset = np.maximum(np.asarray(info['offset_sd_g'], ),", _TRUE_DIV),
+    (CPR, "gain = np.maximum(np.asarray(info['gain_sd'], dtype=float), MIN_GAIN_SD).tolist()",
+     "gain = np.maximum(np.asarray(info['gain_sd'], dtype=None), MIN_GAIN_SD).tolist()",
+     _TRUE_DIV),
+    (CPR, "gain = np.maximum(np.asarray(info['gain_sd'], dtype=float), MIN_GAIN_SD).tolist()",
+     "gain = np.maximum(np.asarray(info['gain_sd'], ), MIN_GAIN_SD).tolist()", _TRUE_DIV),
+    (CST, 'saved[key] = list(value) if isinstance(value, tuple) else value',
+     'saved[key] = list(value) if (isinstance(value, tuple)) and False else value',
+     "set_state rebuilds the config with PipelineConfig.from_dict, whose __post_init__ "
+     "turns a list or a tuple spread into the same tuple of floats"),
+    (COU, 'inv = scale / np.asarray(sensitivity, dtype=float)',
+     'inv = scale / np.asarray(sensitivity, dtype=None)', _COV_FLOAT),
+    (COU, 'inv = scale / np.asarray(sensitivity, dtype=float)',
+     'inv = scale / np.asarray(sensitivity, )', _COV_FLOAT),
+    (COU, 'total = np.asarray(input_cov, dtype=float) * np.outer(inv, inv) + own',
+     'total = np.asarray(input_cov, dtype=None) * np.outer(inv, inv) + own', _COV_FLOAT),
+    (COU, 'total = np.asarray(input_cov, dtype=float) * np.outer(inv, inv) + own',
+     'total = np.asarray(input_cov, ) * np.outer(inv, inv) + own', _COV_FLOAT),
+    (COU, 'given = (None if key[1] == ZERO_COV',
+     'given = (None if (key[1] == ZERO_COV) and False',
+     'an all-zero input covariance unpacked adds exact zeros: own + 0 * inv * inv has own\'s '
+     'values (the sensitivity is non-zero and finite, check_plausible)'),
+    (COU, 'blob = blobs[key] = lay.cdr.cov.pack(*cov.reshape(-1).tolist())',
+     'blob = blobs[key] = lay.cdr.cov.pack(*cov.reshape(-2).tolist())', _RESHAPE),
 ]
 
 

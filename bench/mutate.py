@@ -72,7 +72,13 @@ MODULES = {
                                           'windows'),
     'accel_selfcal/core/networks.py': _t('windows'),
     'accel_selfcal/core/pipeline.py': _t('pipeline', 'regressions', 'time_in_estimators'),
-    'accel_selfcal/cohort.py': _t('cohort_exact', 'cohort', 'reported_units', 'safety_negative'),
+    # the cohort's logic on constructed rows, tasks and a trivial worker task (no real
+    # recording but one tiny CSV, no process pool but the workers' own test): seconds.
+    # test_cohort, test_reported_units' and test_safety_negative's cohort runs fork workers
+    # over real files (minutes per mutant): what they check of cohort.py (errors_g in g, a
+    # dead worker's row never cached, resume, exit 3, --out/--plot refused, the Dask path)
+    # test_cohort_logic checks by value, so they are left out of this module's run
+    'accel_selfcal/cohort.py': _t('cohort_logic', 'cohort_exact'),
     'accel_selfcal/ros/driver_node.py': _t('driver_node'),
     # the calibrator: its logic by value (test_calibrator_logic, no node, seconds), then the
     # in-process node tests that reach the same functions through the callbacks

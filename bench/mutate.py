@@ -433,6 +433,94 @@ EQUIVALENT = [
      'return path.suffix.upper() in LIST_SUFFIXES',
      "reached only for a file _list_path did not take: its suffix is no list suffix in "
      "any case, so both answer False"),
+    *[('accel_selfcal/cohort.py', old, new, why) for old, new, why in [
+        (f"group.add_argument('{opt}', {kw}default=None,{tail}",
+         f"group.add_argument('{opt}', {kw}{rest}",
+         "argparse's default for an option given no default is None")
+        for opt, kw, tail, rest in (
+            ('--jobs', "type=_positive_int, ", " metavar='N',", "metavar='N',"),
+            ('--summary', "metavar='DIR', ", '', "help='summary folder: rows, summary.txt, "
+             "cohort.json, errors.png '"),
+            ('--scheduler', "metavar='ADDRESS', ", '', "help='run on this Dask distributed "
+             "scheduler (tcp://host:port) '"))]],
+    *[('accel_selfcal/cohort.py', old, new, why) for old, new, why in (
+        ("if getattr(args, 'cohort_item', False):", "if getattr(args, 'cohort_item', None):",
+         'the default is only tested for truth: False and None are both false'),
+        ("line = line.split('#', 1)[0].strip()", "line = line.split('#', )[0].strip()",
+         "the part before the first '#' is the same however many splits are made"),
+        ("line = line.split('#', 1)[0].strip()", "line = line.split('#', 2)[0].strip()",
+         "the part before the first '#' is the same however many splits are made"),
+        ('block = handle.read(_HASH_BLOCK)', 'block = handle.read(None)',
+         'read(None) reads the rest in one block: the same bytes are digested (only the '
+         'memory used differs)'),
+        ('parser = argparse.ArgumentParser(add_help=False)',
+         'parser = argparse.ArgumentParser(add_help=None)',
+         'the parser only parses the tool\'s own options (no -h given: a -h of a tool '
+         'would clash at add_argument); the help action\'s default is SUPPRESS, so the '
+         'namespace is the same'),
+        ('parser = argparse.ArgumentParser(add_help=False)',
+         'parser = argparse.ArgumentParser(add_help=True)',
+         'the parser only parses the tool\'s own options (no -h given: a -h of a tool '
+         'would clash at add_argument); the help action\'s default is SUPPRESS, so the '
+         'namespace is the same'),
+        ("return settings_of(parser.parse_args(['-'] + list(argv)))",
+         "return settings_of(parser.parse_args(['XX-XX'] + list(argv)))",
+         'the placeholder fills the recording positional (bag), which settings_of leaves out'),
+        ("args = parser.parse_args([str(path)] + (['--method', settings['method']]",
+         "args = parser.parse_args([str(None)] + (['--method', settings['method']]",
+         'the positional only satisfies the parser: args.bag is set to the path below'),
+        ('row.update(_figures(self.command, None))', 'row.update(_figures(None, None))',
+         '_figures returns its empty figures before it reads the command when there is no '
+         'result'),
+        ("row.update(_figures(task['command'], None))", 'row.update(_figures(None, None))',
+         '_figures returns its empty figures before it reads the command when there is no '
+         'result'),
+        ('row = None', 'row = ""',
+         "_load_row: valid_row refuses any non-dict, '' as None; compute_isolated's first "
+         "one: read only when poll() is False, but wait() gave this worker, so its pipe "
+         "has a row or is at EOF (the worker alone holds its end and its sentinel's); the "
+         "row = None in its except is killed (test_cohort_logic's dead workers)"),
+        ("stored = {k: v for k, v in row.items() if k not in ('cached', 'row_sha256')}",
+         "stored = {k: v for k, v in row.items() if k not in ('cached', 'XXrow_sha256XX')}",
+         "stored['row_sha256'] is set on the next line and _row_digest leaves that key out: "
+         "a row_sha256 kept here is overwritten, the digest the same"),
+        ("stored = {k: v for k, v in row.items() if k not in ('cached', 'row_sha256')}",
+         "stored = {k: v for k, v in row.items() if k not in ('cached', 'ROW_SHA256')}",
+         "stored['row_sha256'] is set on the next line and _row_digest leaves that key out: "
+         "a row_sha256 kept here is overwritten, the digest the same"),
+        *[(f'{head}allow_nan=False, sort_keys=True){end}', f'{head}{new}sort_keys=True){end}',
+           '_store_row dumps the row twice, in _row_digest and to the file, each with '
+           'allow_nan=False: either alone refuses a NaN with the same ValueError in '
+           '_store_row (and a cached row with a NaN is refused at parse_constant)')
+          for head, end in (('json.dumps(stored, ', ')'),
+                            ('return hashlib.sha256(json.dumps(body, ', ''))
+          for new in ('allow_nan=None, ', '', 'allow_nan=True, ')],
+        *[("sys.stdout.write(json.dumps(summary, allow_nan=False) + '\\n')",
+           f"sys.stdout.write(json.dumps(summary, {new}) + '\\n')",
+           'run() has written cohort.json from this summary with allow_nan=False already: a '
+           'NaN raises there first (test_the_summary_never_holds_a_nan)')
+          for new in ('allow_nan=None', '', 'allow_nan=True')],
+        ('proc.join(5.0)', 'proc.join(None)',
+         "reached once the worker's pipe or sentinel said it ended: it has exited or is "
+         "exiting, and join returns when it has; the bound only caps a stuck exit"),
+        ('proc.join(5.0)', 'proc.join(6.0)',
+         "reached once the worker's pipe or sentinel said it ended: it has exited or is "
+         "exiting, and join returns when it has; the bound only caps a stuck exit"),
+        *[('arr = np.asarray([v for v in values if v is not None and math.isfinite(v)], '
+           'dtype=float)',
+           f'arr = np.asarray([v for v in values if v is not None and math.isfinite(v)], '
+           f'{new})',
+           'the values are finite numbers (valid_row and _figures): numpy\'s mean, median '
+           'and percentile of an integer array are the float64 ones of the float array, '
+           'and float() of its max the same value')
+          for new in ('dtype=None', '')],
+        ('fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC | os.O_NOFOLLOW)',
+         'fd = os.open(path, os.O_RDONLY & os.O_CLOEXEC | os.O_NOFOLLOW)',
+         'O_RDONLY is 0, so only O_CLOEXEC is lost: it matters only to an exec in another '
+         'thread while the descriptor is open, and it is closed before the function returns'),
+        ("return handle.read().decode('utf-8')", "return handle.read().decode('UTF-8')",
+         'the same codec'),
+    )],
     ('accel_selfcal/core/units.py', 'if abs(rng - float(g_range)) < 1e-9:',
      'if abs(rng - float(g_range)) <= 1e-9:',
      'differs only for a range exactly 1e-9 g from a datasheet range'),

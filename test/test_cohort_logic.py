@@ -14,6 +14,8 @@ import math
 import os
 import signal
 import sys
+import threading
+import time
 import types
 
 import pytest
@@ -630,8 +632,24 @@ def _trivial(task):
         os.kill(os.getpid(), signal.SIGKILL)
     if what == 'print':
         os.write(1, b'stray output\n')   # at the descriptor, as a library's C code does
+    if what == 'late':        # gives its row, then dies before its next task
+        threading.Timer(0.05, os._exit, args=(3,)).start()
     return {'path': task['path'], 'pid': os.getpid(),
             'sigint': signal.getsignal(signal.SIGINT) == signal.SIG_IGN}
+
+
+def _bounded(fn, limit=3.0):
+    """Return ``fn()`` run in a thread, failing the test when it takes over ``limit`` s.
+
+    The whole use of a pool goes in one ``fn``: a worker asks to die with the thread that
+    started it (PR_SET_PDEATHSIG follows the thread), so the pool lives in that thread."""
+    out = []
+    thread = threading.Thread(target=lambda: out.append(fn()), daemon=True)
+    thread.start()
+    thread.join(limit)
+    if thread.is_alive():
+        pytest.fail(f'the worker pool did not finish in {limit} s')
+    return out[0]
 
 
 def test_local_workers_isolate_a_death_and_take_one_task_each(monkeypatch, capfd):
@@ -639,7 +657,7 @@ def test_local_workers_isolate_a_death_and_take_one_task_each(monkeypatch, capfd
     monkeypatch.setattr(cohort, 'run_one', _trivial)
     names = ['ok0', 'exit7', 'ok2', 'kill', 'print', 'ok5']
     todo = [(i, _task(n)) for i, n in enumerate(names)]
-    got = dict(cohort.compute_isolated(todo, 2))
+    got = _bounded(lambda: dict(cohort.compute_isolated(todo, 2)))
     assert sorted(got) == list(range(6))
     for i in (0, 2, 4, 5):
         assert got[i]['path'] == names[i] and got[i]['sigint'] is True
@@ -652,24 +670,65 @@ def test_local_workers_isolate_a_death_and_take_one_task_each(monkeypatch, capfd
     out, err = capfd.readouterr()
     assert 'stray output' not in out and 'stray output' in err   # never in the --json
     assert not multiprocessing.active_children()
-    assert dict(cohort.compute_isolated([(0, _task('a'))], 0))[0]['path'] == 'a'   # >= 1 job
+    assert _bounded(lambda: dict(cohort.compute_isolated([(0, _task('a'))], 0)))[0][
+        'path'] == 'a'   # at least one job
     assert list(cohort.compute_isolated([], 2)) == []
 
 
 def test_one_job_runs_tasks_one_after_another_in_one_worker(monkeypatch):
     import multiprocessing
     monkeypatch.setattr(cohort, 'run_one', _trivial)
-    gen = cohort.compute_isolated([(i, _task(f'r{i}')) for i in range(3)], 1)
-    got = [next(gen) for _ in range(3)]
-    assert [i for i, _ in got] == [0, 1, 2]
+
+    def one_job():
+        gen = cohort.compute_isolated([(i, _task(f'r{i}')) for i in range(3)], 1)
+        got = [next(gen) for _ in range(3)]
+        gen.close()
+        return got, multiprocessing.active_children()
+    got, left = _bounded(one_job)
+    assert [i for i, _ in got] == [0, 1, 2] and [r['path'] for _, r in got] == [
+        'r0', 'r1', 'r2']
     assert len({r['pid'] for _, r in got}) == 1
-    gen.close()
-    assert not multiprocessing.active_children()
-    # closed early: its workers are stopped
-    gen = cohort.compute_isolated([(i, _task(f'r{i}')) for i in range(4)], 2)
-    next(gen)
-    gen.close()
-    assert not multiprocessing.active_children()
+    assert left == []
+
+    def closed_early():   # its workers are stopped; while they run they are daemons
+        gen = cohort.compute_isolated([(i, _task(f'r{i}')) for i in range(4)], 2)
+        next(gen)
+        workers = multiprocessing.active_children()
+        gen.close()
+        return [w.daemon for w in workers], multiprocessing.active_children()
+    assert _bounded(closed_early) == ([True, True], [])
+
+
+def test_a_worker_that_died_idle_is_replaced_before_its_next_task(monkeypatch):
+    import multiprocessing
+    monkeypatch.setattr(cohort, 'run_one', _trivial)
+
+    def late():
+        gen = cohort.compute_isolated([(0, _task('late')), (1, _task('next'))], 1)
+        first = next(gen)
+        time.sleep(0.3)    # it has died since: the task cannot be sent to it
+        return first, next(gen), list(gen), multiprocessing.active_children()
+    first, second, rest, left = _bounded(late)
+    assert first[0] == 0 and first[1]['path'] == 'late'
+    assert second[0] == 1 and second[1]['path'] == 'next'
+    assert second[1]['pid'] != first[1]['pid']
+    assert rest == [] and left == []
+
+
+def test_without_fork_the_workers_are_spawned(monkeypatch):
+    import multiprocessing
+    asked = []
+    real = multiprocessing.get_context
+
+    def get_context(method=None):
+        asked.append(method)
+        if method == 'fork':
+            raise ValueError('no fork here')
+        return real('fork')       # (spawned workers would not see the stand-in task)
+    monkeypatch.setattr(multiprocessing, 'get_context', get_context)
+    monkeypatch.setattr(cohort, 'run_one', _trivial)
+    got = _bounded(lambda: list(cohort.compute_isolated([(0, _task('a'))], 1)))
+    assert asked == ['fork', 'spawn'] and got[0][1]['path'] == 'a'
 
 
 def test_a_worker_serves_until_its_pipe_closes(monkeypatch):
@@ -957,3 +1016,157 @@ def test_run_cli_prints_one_json_or_the_table_and_exits_3_when_all_fail(tmp_path
             cohort.run_cli('calibrate', _args(tmp_path / 'a.csv', **bad))
     with pytest.raises(cohort.CohortError, match='matches nothing'):
         cohort.run_cli('calibrate', _args(tmp_path / 'missing*'))
+
+
+# -- what make mutate's first run of this file left (issue 30) --------------------------------
+def test_jobs_of_one_is_the_least():
+    assert cohort._positive_int('1') == 1   # noqa: SLF001
+    assert cohort._positive_int(' 2 ') == 2   # noqa: SLF001
+
+
+def test_a_summary_folder_in_a_scanned_folder_is_skipped_whole(tmp_path):
+    for name in ('old/rows/k.json', 'old/cohort.json', 'old/wrist.calibrated.csv',
+                 'rowsonly/rows/k.json', 'rowsonly/a.csv', 'jsononly/cohort.json',
+                 'jsononly/b.csv', 'filerows/rows', 'filerows/cohort.json', 'filerows/c.csv'):
+        path = tmp_path / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text('x')
+    got = [p[len(str(tmp_path)) + 1:] for p in cohort.expand([tmp_path])]
+    assert got == ['filerows/c.csv', 'jsononly/b.csv', 'rowsonly/a.csv']
+
+
+def test_a_rows_seconds_are_its_own_run_time_to_a_tenth_of_a_millisecond(monkeypatch):
+    _fake_tool(monkeypatch)
+    clock = iter([100.0, 100.123456])
+    monkeypatch.setattr(cohort, 'time', types.SimpleNamespace(perf_counter=lambda: next(clock)))
+    row = cohort.run_one(_task())
+    assert row['seconds'] == 0.1235 and isinstance(row['seconds'], float)
+
+
+def test_a_run_draws_its_bar_where_asked_and_times_itself(tmp_path, monkeypatch):
+    for name in 'ab':
+        (tmp_path / f'{name}.csv').write_bytes(name.encode())
+    _in_process(monkeypatch, _ok_row)
+    clock = iter([50.0, 52.5, 53.0])
+    monkeypatch.setattr(cohort, 'time', types.SimpleNamespace(perf_counter=lambda: next(clock)))
+    stream = io.StringIO()
+    paths = [tmp_path / 'a.csv', tmp_path / 'b.csv', tmp_path / 'gone.csv']
+    summary = _cohort(tmp_path, paths, progress=True, stream=stream).run()
+    assert summary['wall_s'] == 2.5
+    text = stream.getvalue()
+    assert 'calibrate cohort: 100%' in text and '| 3/3 [' in text, text
+    assert '4/3' not in text and '5/3' not in text
+    quiet = io.StringIO()
+    clock = iter([0.0, 1.0])
+    _cohort(tmp_path, paths, progress=False, stream=quiet).run()
+    assert '%|' not in quiet.getvalue()
+
+
+def test_a_cached_row_with_a_nan_or_without_its_digest_is_refused(tmp_path):
+    run = _cohort(tmp_path)
+    run._store_row(_ok_row(_task(key='k1')))   # noqa: SLF001
+    path = tmp_path / 's' / 'rows' / 'k1.json'
+    text = path.read_text()
+    assert '"result": {"x": 1}' in text
+    for constant in ('NaN', 'Infinity', '-Infinity'):
+        path.write_text(text.replace('"result": {"x": 1}', f'"result": {{"x": {constant}}}'))
+        assert run._load_row('k1') is None   # noqa: SLF001
+    stored = json.loads(text)
+    del stored['row_sha256']
+    path.write_text(json.dumps(stored))
+    assert run._load_row('k1') is None and run.rejected == 4   # noqa: SLF001
+
+
+def test_the_summary_never_holds_a_nan(tmp_path, monkeypatch):
+    monkeypatch.setattr('accel_selfcal.cohort_plots.plot_cohort', lambda summary, path: None)
+    run = _cohort(tmp_path)
+    summary = run.summarise([_ok_row(_task())], 0.5)
+    with pytest.raises(ValueError):
+        run.write_summary(dict(summary, wall_s=math.nan))
+    assert not (tmp_path / 's' / 'cohort.json').exists()
+
+
+def test_a_local_cluster_has_two_workers_by_default(monkeypatch):
+    seen = _fake_distributed(monkeypatch)
+    cohort.local_cluster()
+    assert seen['cluster']['n_workers'] == 2
+
+
+class _Conn:
+    """A worker's end of the pipe: ``tasks`` to receive, then EOF; ``send`` may fail."""
+
+    def __init__(self, tasks, send_error=None):
+        self.tasks, self.sent, self.send_error = list(tasks), [], send_error
+
+    def recv(self):
+        if not self.tasks:
+            raise EOFError
+        return self.tasks.pop(0)
+
+    def send(self, row):
+        if self.send_error is not None:
+            raise self.send_error
+        self.sent.append(row)
+
+
+def test_a_worker_exits_0_at_the_end_of_its_pipe_or_when_its_row_cannot_go(monkeypatch):
+    exits = []
+
+    class Exit(BaseException):
+        pass
+
+    def fake_exit(code):
+        exits.append(code)
+        raise Exit
+    _fake_os(monkeypatch, _exit=fake_exit, dup2=lambda a, b: None)
+    monkeypatch.setattr(cohort.signal, 'signal', lambda s, h: None)
+    monkeypatch.setattr(cohort, '_die_with_parent', lambda parent: None)
+    monkeypatch.setattr(cohort, 'run_one', lambda task: {'did': task['path']})
+    conn = _Conn([_task('a'), _task('b')])
+    with pytest.raises(Exit):
+        cohort._worker_main(conn, 1)   # noqa: SLF001
+    assert conn.sent == [{'did': 'a'}, {'did': 'b'}] and exits == [0]
+    for error in (OSError('gone'), ValueError('cannot pickle')):
+        exits.clear()
+        conn = _Conn([_task('c'), _task('d')], send_error=error)
+        with pytest.raises(Exit):
+            cohort._worker_main(conn, 1)   # noqa: SLF001
+        assert exits == [0] and conn.tasks == [_task('d')]   # stopped at the first
+
+
+def test_the_table_shows_hours_and_lists_each_failure():
+    summary = {'command': 'evaluate', 'recordings': 2, 'ok': 1, 'failed': 1, 'computed': 2,
+               'reused': 0, 'hours_of_data': 50.0, 'wall_s': 1.0, 'engine': 'processes',
+               'methods': {},
+               'rows': [{'name': 'long', 'status': 'ok', 'samples': 9,
+                         'duration_s': 180000.0, 'errors_g': {}},
+                        {'name': 'bad', 'status': 'failed', 'samples': None,
+                         'duration_s': None, 'errors_g': {}, 'error': 'no file',
+                         'error_kind': 'unreadable'}]}
+    lines = cohort.format_table(summary).split('\n')
+    assert lines[3].split() == ['long', 'ok', '9', '50.00']
+    assert lines[5:] == ['', 'failed:', '  bad: [unreadable] no file', '']
+
+
+def test_run_cli_passes_its_options_to_the_cohort(tmp_path, monkeypatch):
+    _in_process(monkeypatch, lambda task: _ok_row(task, {'gravity': 0.02}))
+    (tmp_path / 'a.csv').write_bytes(b'a')
+    monkeypatch.chdir(tmp_path)
+    bare = argparse.Namespace(bag=str(tmp_path / 'a.csv'), more_bags=None, jobs=2,
+                              scheduler=None, summary=None, force=False, json=True)
+
+    def cli(args):
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out):
+            assert cohort.run_cli('calibrate', args) == 0
+        return json.loads(out.getvalue())
+    summary = cli(bare)    # no --out or --plot options at all: nothing refused
+    assert summary['summary_dir'] == str(tmp_path / 'cohort_calibrate')
+    assert (summary['jobs'], summary['computed'], summary['settings']) == (2, 1, {})
+    assert cli(bare)['reused'] == 1
+    assert cli(argparse.Namespace(**dict(vars(bare), force=True)))['computed'] == 1
+    seen = _fake_distributed(monkeypatch)
+    monkeypatch.setattr(cohort, 'run_one', lambda task: _ok_row(task))
+    remote = cli(argparse.Namespace(**dict(vars(bare), scheduler='tcp://127.0.0.1:7',
+                                           force=True)))
+    assert remote['engine'] == 'dask' and seen['client'][0] == 'tcp://127.0.0.1:7'

@@ -68,9 +68,11 @@ MODULES = {
     'accel_selfcal/core/kernels.py': _t('kernels_exact', 'windows_exact', 'windows', 'detector'),
     'accel_selfcal/core/detector.py': _t('detector_exact', 'detector', 'regressions',
                                          'firmware_exact'),
-    'accel_selfcal/core/deviation.py': _t('detector_exact', 'windows_exact', 'detector',
-                                          'windows'),
-    'accel_selfcal/core/networks.py': _t('windows'),
+    # deviation and networks: their exact files pin every function directly (test_detector
+    # and test_windows, a minute together, reach them only through the detector, the
+    # batch scan and the compiled kernel, whose agreement with them those files pin)
+    'accel_selfcal/core/deviation.py': _t('deviation_exact', 'detector_exact', 'windows_exact'),
+    'accel_selfcal/core/networks.py': _t('networks_exact'),
     'accel_selfcal/core/pipeline.py': _t('pipeline', 'regressions', 'time_in_estimators'),
     'accel_selfcal/cohort.py': _t('cohort_exact', 'cohort', 'reported_units', 'safety_negative'),
     'accel_selfcal/ros/driver_node.py': _t('driver_node'),

@@ -517,6 +517,109 @@ EQUIVALENT = [
 ]
 
 
+# -- core/deviation.py and core/networks.py (issue 30: their exact test files) ----------------
+DEVI = 'accel_selfcal/core/deviation.py'
+_DEV_KIND = "if windows.dtype.kind in 'iu' and windows.dtype.itemsize <= 2:"
+_DEV_SPAN = "span = 255 if windows.dtype.itemsize == 1 and windows.dtype.kind == 'u' else 65535"
+_DEV_I16 = "if w * span < 1 << 15 and windows.dtype.kind == 'u':"
+_DEV_I32 = 'elif w * span * 2 < 1 << 31:'
+_DEV_WORK = ('axis_major: AnyArray = np.ascontiguousarray(windows.transpose(2, 0, 1))'
+             '.astype(work)')
+_DEV_SUMS = 'sums_t = axis_major.sum(axis=2, dtype=work)'
+_DEV_DEV = 'dev_sum = axis_major.sum(axis=2, dtype=np.int64).T.astype(np.float64)'
+_DEV_WIDE = 'wide = windows.astype(np.float64, copy=False)'
+_DEV_FLOAT_PATH = ('8- and 16-bit counts then take the float64 path, which is exact for them: '
+                   'every partial sum is an integer below 2^53 (test_deviation_exact: integer '
+                   'and float inputs of the same counts agree bit for bit)')
+_DEV_WIDER = ('only picks the work dtype, here the same or a wider one: its sums are the '
+              'same integers (test_deviation_exact pins every bound)')
+_DEV_ODD = 'span is 255 or 65535, odd: w * span is never a power of two, so < and <= agree'
+_DEV_WRAP = ('int32 while W * span < 2^31: |W a - S| <= (W - 1) span < 2^31 fits, and the '
+             'in-place products and sums wrap modulo 2^32 to that same value (two\'s '
+             'complement); S itself fits (|S| <= W 65535 < 2^31)')
+_DEV_F64 = ('a float64 work array holds the same integers exactly (|W a - S| < 2^53); the '
+            'int64 reduction reads them exactly')
+_DEV_INT64 = ("numpy reduces int16 and int32 arrays in its 64-bit platform integer by default: "
+              "the same integer sums (S fits the work type, so the in-place subtraction "
+              "casts it back unchanged)")
+_DEV_ASTYPE_NONE = 'astype(None) is float64, as astype(np.float64)'
+_DEV_COPY = 'wide is only read (w * wide is a new array): a copy or a view gives the same'
+EQUIVALENT += [
+    (DEVI, _DEV_KIND, _DEV_KIND.replace("in 'iu'", "in 'XXiuXX'"),
+     "numpy's dtype kinds are single lower-case letters: 'XXiuXX' admits exactly i and u"),
+    (DEVI, _DEV_KIND, _DEV_KIND.replace("in 'iu'", "in 'IU'"), _DEV_FLOAT_PATH),
+    (DEVI, _DEV_KIND, _DEV_KIND.replace('<= 2', '< 2'), _DEV_FLOAT_PATH),
+    (DEVI, _DEV_KIND, _DEV_KIND.replace('<= 2', '<= 3'), 'no numpy integer dtype is 3 bytes'),
+    (DEVI, _DEV_SPAN, _DEV_SPAN.replace("255 if windows.dtype.itemsize == 1 and "
+                                        "windows.dtype.kind == 'u'",
+                                        "255 if (windows.dtype.itemsize == 1 and "
+                                        "windows.dtype.kind == 'u') and False"), _DEV_WIDER),
+    (DEVI, _DEV_SPAN, _DEV_SPAN.replace('span = 255', 'span = 256'), _DEV_WIDER),
+    (DEVI, _DEV_SPAN, _DEV_SPAN.replace("kind == 'u'", "kind != 'u'"),
+     _DEV_WIDER + "; int8 then gets span 255, its true span, so its int32 bound still holds"),
+    (DEVI, _DEV_SPAN, _DEV_SPAN.replace("kind == 'u'", "kind == 'XXuXX'"), _DEV_WIDER),
+    (DEVI, _DEV_SPAN, _DEV_SPAN.replace("kind == 'u'", "kind == 'U'"), _DEV_WIDER),
+    (DEVI, _DEV_SPAN, _DEV_SPAN.replace('else 65535', 'else 65536'), _DEV_WIDER),
+    (DEVI, _DEV_I16, _DEV_I16.replace('< 1 << 15', '<= 1 << 15'), _DEV_ODD),
+    (DEVI, _DEV_I16, _DEV_I16.replace('1 << 15', '1 >> 15'), _DEV_WIDER),
+    (DEVI, _DEV_I16, _DEV_I16.replace("kind == 'u'", "kind != 'u'"),
+     _DEV_WIDER + ' (uint8 never int16; others have span 65535, never below 2^15)'),
+    (DEVI, _DEV_I16, _DEV_I16.replace("kind == 'u'", "kind == 'XXuXX'"), _DEV_WIDER),
+    (DEVI, _DEV_I16, _DEV_I16.replace("kind == 'u'", "kind == 'U'"), _DEV_WIDER),
+    (DEVI, _DEV_I32, _DEV_I32.replace('* 2 <', '* 3 <'), _DEV_WIDER),
+    (DEVI, _DEV_I32, _DEV_I32.replace('< 1 << 31', '<= 1 << 31'), _DEV_ODD),
+    (DEVI, _DEV_I32, _DEV_I32.replace('1 << 31', '1 >> 31'), _DEV_WIDER),
+    (DEVI, _DEV_I32, _DEV_I32.replace('1 << 31', '2 << 31'), _DEV_WRAP),
+    (DEVI, _DEV_I32, _DEV_I32.replace('1 << 31', '1 << 32'), _DEV_WRAP),
+    (DEVI, _DEV_WORK, _DEV_WORK.replace('astype(work)', 'astype(None)'), _DEV_F64),
+    (DEVI, _DEV_SUMS, _DEV_SUMS.replace('dtype=work', 'dtype=None'), _DEV_INT64),
+    (DEVI, _DEV_SUMS, _DEV_SUMS.replace('dtype=work', ''), _DEV_INT64),
+    (DEVI, _DEV_DEV, _DEV_DEV.replace('astype(np.float64)', 'astype(None)'), _DEV_ASTYPE_NONE),
+    (DEVI, _DEV_DEV, _DEV_DEV.replace('dtype=np.int64', 'dtype=None'), _DEV_INT64),
+    (DEVI, _DEV_DEV, _DEV_DEV.replace('dtype=np.int64', ''), _DEV_INT64),
+    (DEVI, 'sums = sums_t.T.astype(np.float64)', 'sums = sums_t.T.astype(None)',
+     _DEV_ASTYPE_NONE),
+    (DEVI, _DEV_WIDE, _DEV_WIDE.replace('astype(np.float64,', 'astype(None,'), _DEV_ASTYPE_NONE),
+    (DEVI, _DEV_WIDE, _DEV_WIDE.replace('copy=False', 'copy=None'), _DEV_COPY),
+    (DEVI, _DEV_WIDE, _DEV_WIDE.replace('copy=False', ''), _DEV_COPY),
+    (DEVI, _DEV_WIDE, _DEV_WIDE.replace('copy=False', 'copy=True'), _DEV_COPY),
+]
+NETS = 'accel_selfcal/core/networks.py'
+_NET_LANES = 'return 3 * max(32, min(64, 1280 // max(int(w), 1)))'
+_NET_OEM_J = 'for j in range(k % p, n - k, 2 * k):'
+_NET_OEM_I = 'for i in range(min(k, n - j - k)):'
+_NET_T = 't = max(1, (w - 1).bit_length())'
+_NET_Q = 'q, r, d = 1 << (t - 1), 0, p'
+_NET_GROUP = 'return 0 if t < cut else (1 if t < w - cut else 2)'
+_NET_EMPTY = ('with T = (w - 1).bit_length() (2^(T-1) < w <= 2^T), the passes added pair i '
+              'with i + d, d = q - p with q >= 2^T, and need i & p == p (i >= p): then '
+              'i + d >= 2^T >= w, so range(w - d) holds none; the same network (checked '
+              'for every w < 1100)')
+EQUIVALENT += [
+    (NETS, _NET_LANES, _NET_LANES.replace('max(int(w), 1)', 'max(int(w), 2)'),
+     'differs only for w <= 1: 1280 // 1 and 1280 // 2 both exceed 64, which min() clamps'),
+    (NETS, 'n = 1', 'n = 2',
+     'for w >= 2 doubling from 1 or from 2 ends at the same power of two; for w <= 1 every '
+     'comparator reaches a position >= w and is dropped: both networks are empty'),
+    (NETS, _NET_OEM_J, _NET_OEM_J.replace('n - k,', 'n + k,'),
+     'the added j >= n - k make range(min(k, n - j - k)) empty'),
+    (NETS, _NET_OEM_I, _NET_OEM_I.replace('n - j - k', 'n - j + k'),
+     'the added i >= n - j - k give i + j + k >= n >= w, which the i + j + k < w test drops'),
+    (NETS, _NET_OEM_I, _NET_OEM_I.replace('n - j - k', 'n + j - k'),
+     'the added i >= n - j - k give i + j + k >= n >= w, which the i + j + k < w test drops'),
+    (NETS, _NET_T, _NET_T.replace('max(1,', 'max(2,'),
+     't changes only at w <= 2 (to 2): ' + _NET_EMPTY),
+    (NETS, _NET_T, _NET_T.replace('(w - 1)', '(w + 1)'),
+     't is one larger only at w = 2^a and 2^a - 1; the first pass (d = 2^T >= w) is then '
+     'empty and ' + _NET_EMPTY),
+    (NETS, _NET_Q, _NET_Q.replace('1 << (t - 1), 0', '2 << (t - 1), 0'), _NET_EMPTY),
+    (NETS, _NET_Q, _NET_Q.replace('1 << (t - 1), 0', '1 << (t + 1), 0'), _NET_EMPTY),
+    (NETS, _NET_GROUP, _NET_GROUP.replace('else 2)', 'else 3)'),
+     'the group labels are only compared with each other and with 1: 2 and 3 both name the '
+     'highest group'),
+]
+
+
 def _lines(diff):
     """Return the removed and the added lines of a mutant's diff (stripped)."""
     minus = [ln[1:].strip() for ln in diff.splitlines()

@@ -33,9 +33,20 @@ def cpu_bound(seconds):
         signal.signal(signal.SIGVTALRM, old)
 
 
+@pytest.fixture(autouse=True)
+def loops_end():
+    """Build small networks under a tight CPU bound before each test: a loop that never
+    ends fails at once (the larger builds below have looser bounds)."""
+    with cpu_bound(0.5):
+        for w in (2, 3, 5, 8, 9):
+            midmean_network(w)
+            networks._odd_even_merge(w)
+            networks._merge_exchange(w)
+
+
 def build(fn, w):
-    # each network of W <= 64 takes well under 10 ms: 2 CPU s bound only a loop
-    with cpu_bound(2.0):
+    # each network of W <= 100 takes well under 10 ms: 1 CPU s bounds only a loop
+    with cpu_bound(1.0):
         return fn(w)
 
 

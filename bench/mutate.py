@@ -73,7 +73,8 @@ MODULES = {
     # batch scan and the compiled kernel, whose agreement with them those files pin)
     'accel_selfcal/core/deviation.py': _t('deviation_exact', 'detector_exact', 'windows_exact'),
     'accel_selfcal/core/networks.py': _t('networks_exact'),
-    'accel_selfcal/core/pipeline.py': _t('pipeline', 'regressions', 'time_in_estimators'),
+    'accel_selfcal/core/pipeline.py': _t('pipeline_exact', 'pipeline', 'regressions',
+                                         'time_in_estimators'),
     'accel_selfcal/cohort.py': _t('cohort_exact', 'cohort', 'reported_units', 'safety_negative'),
     'accel_selfcal/ros/driver_node.py': _t('driver_node'),
     # the calibrator: its logic by value (test_calibrator_logic, no node, seconds), then the

@@ -738,7 +738,11 @@ def test_defaults_by_value():
     {'input_min': -32768, 'input_max': 32767}, {'input_min': np.int16(-3), 'input_max': 4.5},
     {'min_reference_g': 0.0}, {'min_reference_g': 1.0}, {'min_reference_g': 1},
     {'prescale': 'all'}, {'offset_std_g': 10.0}, {'gain_std': [0.1, 0.2, 0.3]},
-    {'drift_offset_g': 0.0}, {'drift_gain': 0}, {'rate_hz': 1e-3}, {'rate_hz': np.float64(50)}])
+    {'drift_offset_g': 0.0}, {'drift_gain': 0}, {'rate_hz': 1e-3}, {'rate_hz': np.float64(50)},
+    {'min_reference_g': np.float32(0.5)}, {'drift_offset_g': np.float32(0.5)},
+    {'drift_gain': np.float32(0.25)}, {'rate_hz': np.float32(8)},
+    {'input_min': np.float32(-1.5), 'input_max': np.int64(300)}, {'offset_std_g': 1},
+    {'gain_std': np.float32(0.5)}])
 def test_config_accepts_each_bound(kwargs):
     cfg = PipelineConfig(**kwargs)
     for k, v in kwargs.items():
@@ -774,6 +778,7 @@ def test_config_accepts_each_bound(kwargs):
     ({'prescale': 'ALL'}, 'prescale'),
     ({'offset_std_g': 0.0}, 'offset_std_g'), ({'offset_std_g': 10.5}, 'offset_std_g'),
     ({'offset_std_g': [0.1, 0.2]}, 'offset_std_g'), ({'offset_std_g': 'x'}, 'offset_std_g'),
+    ({'offset_std_g': [0.1] * 4}, 'offset_std_g'), ({'offset_std_g': []}, 'offset_std_g'),
     ({'offset_std_g': [0.1, float('nan'), 0.1]}, 'offset_std_g'),
     ({'gain_std': True}, 'gain_std'), ({'gain_std': [0.1, -0.1, 0.1]}, 'gain_std'),
     ({'gain_std': 5}, None),

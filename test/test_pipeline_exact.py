@@ -192,6 +192,7 @@ def test_a_gap_runs_the_learners_clock_and_drops_the_window_in_progress(fake):
     g, _ = pipe.process(raw[6:15])        # windows at 1006 and 1010, one sample left
     pipe.reset_window(0)                  # a gap that lost nothing: the partial goes
     pipe.reset_window(-5)                 # a negative count is no time
+    pipe.reset_window()                   # by default: no time either
     pipe.process(raw[15:19])              # one window at 1015
     starts = [w.start for w in paper.made[0].windows]
     assert starts == [0, 1006, 1010, 1015]
@@ -448,6 +449,18 @@ def test_output_covariance_without_a_posterior_takes_the_learners_prior_and_nois
     got2 = pipeline_mod._output_covariance(cal2, Grav(std, [0.0, 0.1, 0.0]))
     np.testing.assert_allclose(got2, want_cov(np.diag(np.square(std)), [0.5] * 3),
                                rtol=1e-15, atol=0)
+
+
+def test_output_covariance_of_a_map_without_info():
+    # info=None is a map's own "no facts": no posterior, no noise of its own
+    cal = CalibrationMap([1.0, 2.0, 3.0], SENS, info=None)
+    std = [1.0, 2.0, 3.0, 1.5, 3.0, 6.0]
+    got = pipeline_mod._output_covariance(cal, Grav(std, [0.0, 0.1, 0.0]))
+    np.testing.assert_allclose(got, want_cov(np.diag(np.square(std)), [0.0, 0.1, 0.0]),
+                               rtol=1e-15, atol=0)
+    got = pipeline_mod._output_covariance(cal, None)
+    np.testing.assert_allclose(got, pipeline_mod._output_covariance(
+        CalibrationMap([1.0, 2.0, 3.0], SENS), None), rtol=1e-15, atol=0)
 
 
 @pytest.mark.parametrize('gravity', [None, Grav(), Grav(noise=None)])
@@ -812,3 +825,25 @@ def test_config_round_trips_through_json_and_ignores_unknown_keys():
     assert back == cfg
     with pytest.raises(ValueError, match='window_size'):
         PipelineConfig.from_dict(dict(data, window_size=1))
+
+
+@pytest.mark.parametrize('script, implausible', [(lambda n: None, 0), (absurd, 1)])
+def test_a_restore_whose_learners_have_no_usable_map_applies_the_prior(fake, script,
+                                                                       implausible):
+    # not warm (no map yet) or an absurd map: the prior is applied, with its covariance
+    fake(paper=learner_class(script))
+    src = StreamingPipeline(config(), PRIOR)
+    src.process(raw_counts(8))
+    state = src.get_state()
+    other = CalibrationMap([120.0] * 3, [22.0] * 3)
+    dst = StreamingPipeline(config(), other)
+    before = dst.implausible_learned
+    dst.output_covariance()
+    dst.set_state(state)
+    assert dst.calibration is other
+    assert dst.implausible_learned == before + implausible
+    cov = dst.output_covariance()
+    np.testing.assert_allclose(cov, pipeline_mod._output_covariance(other, None), rtol=1e-15,
+                               atol=0)
+    x = dst.process_xyz(142.0, 120.0, 98.0)
+    assert x[:3] == (1.0, 0.0, -1.0)

@@ -620,6 +620,45 @@ EQUIVALENT += [
      'highest group'),
 ]
 
+PIPE = 'accel_selfcal/core/pipeline.py'
+_PIPE_SENS = 'sens = np.asarray(cal.sensitivity, dtype=float)'
+_PIPE_OUT = 'out = np.empty(arr.shape, dtype=np.float64)'
+_PIPE_XYZ = 'g = apply_map(cal, np.array([[x, y, z]], dtype=float))[0].tolist()'
+_PIPE_ONE = 'if arr.shape == (3,) or arr.shape == (1, 3):'
+_PIPE_FINITE = 'if not (math.isfinite(x0) and math.isfinite(x1) and math.isfinite(x2)):'
+_PIPE_SENS_WHY = ('CalibrationMap keeps its sensitivity as a float64 array (_vec3): asarray '
+                  'returns it as it is')
+_PIPE_XYZ_WHY = ('apply_map subtracts into a fresh float64 output: the three numbers (floats, '
+                 'or ints) give the same values whatever the dtype of the one-row array')
+_PIPE_DETECTOR = ('the detector\'s update_window refuses the same rows next (ValueError: a NaN '
+                  'or an infinity makes the sum of the three non-finite), before anything is '
+                  'taken in')
+EQUIVALENT += [
+    (PIPE, _PIPE_SENS, _PIPE_SENS.replace('dtype=float', 'dtype=None'), _PIPE_SENS_WHY),
+    (PIPE, _PIPE_SENS, _PIPE_SENS.replace(', dtype=float', ', '), _PIPE_SENS_WHY),
+    (PIPE, _PIPE_OUT, _PIPE_OUT.replace('dtype=np.float64', 'dtype=None'),
+     "np.empty's default dtype is float64"),
+    (PIPE, _PIPE_OUT, _PIPE_OUT.replace('dtype=np.float64', ''),
+     "np.empty's default dtype is float64"),
+    (PIPE, _PIPE_XYZ, _PIPE_XYZ.replace('dtype=float', 'dtype=None'), _PIPE_XYZ_WHY),
+    (PIPE, _PIPE_XYZ, _PIPE_XYZ.replace(', dtype=float', ', '), _PIPE_XYZ_WHY),
+    (PIPE, _PIPE_ONE, _PIPE_ONE.replace('(1, 3)', '(1, 4)'),
+     'a (1, 3) block then takes the block path, which gives the same numbers and flags '
+     '(test_pipeline_exact: the per-sample entries give the block\'s bit for bit)'),
+    (PIPE, 'if end > pos:', 'if end >= pos:',
+     'at end == pos the extra step applies the map to no rows and leaves pos as it is'),
+    (PIPE, 'if pos < n:', 'if pos <= n:',
+     'at pos == n the extra step applies the map to no rows'),
+    (PIPE, "if row.dtype.kind not in 'iuf':", "if row.dtype.kind not in 'XXiufXX':",
+     "numpy's dtype kinds are single lower-case letters: 'XXiufXX' admits exactly i, u, f"),
+    (PIPE, _PIPE_FINITE, _PIPE_FINITE.replace('math.isfinite(x1) and math.isfinite(x2)',
+                                              'math.isfinite(x1) or math.isfinite(x2)'),
+     _PIPE_DETECTOR),
+    (PIPE, _PIPE_FINITE, _PIPE_FINITE.replace('math.isfinite(x0) and math.isfinite(x1)',
+                                              'math.isfinite(x0) or math.isfinite(x1)'),
+     _PIPE_DETECTOR),
+]
+
 
 def _lines(diff):
     """Return the removed and the added lines of a mutant's diff (stripped)."""

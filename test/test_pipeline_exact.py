@@ -430,6 +430,17 @@ def test_output_covariance_of_a_posterior_and_its_noise_by_value():
     np.testing.assert_allclose(got, want_cov(COV6, [0.1, 0.2, 0.3]), rtol=1e-15, atol=0)
 
 
+def test_output_covariance_reads_a_float32_posterior_in_float64():
+    # a posterior or noise held in float32 is widened first: the sums are float64's
+    cov32 = COV6.astype(np.float32) * np.float32(1.1)
+    noise32 = np.array([0.1, 0.2, 0.3], dtype=np.float32)
+    cal = CalibrationMap([1.0, 2.0, 3.0], SENS, info={'covariance': cov32, 'noise_g': noise32})
+    got = pipeline_mod._output_covariance(cal, None)
+    assert got.dtype == np.float64
+    want = want_cov(cov32.astype(np.float64), noise32.astype(np.float64))
+    np.testing.assert_allclose(got, want, rtol=1e-15, atol=0)
+
+
 class Grav:
     def __init__(self, std=None, noise=None):
         if std is not None:
@@ -444,6 +455,10 @@ def test_output_covariance_without_a_posterior_takes_the_learners_prior_and_nois
     got = pipeline_mod._output_covariance(cal, Grav(std, [0.0, 0.1, 0.0]))
     np.testing.assert_allclose(got, want_cov(np.diag(np.square(std)), [0.0, 0.1, 0.0]),
                                rtol=1e-15, atol=0)
+    # a noise given as a column is read as its 3 values
+    cal_col = CalibrationMap([1.0, 2.0, 3.0], SENS, info={'noise_g': [[0.0], [0.1], [0.0]]})
+    got_col = pipeline_mod._output_covariance(cal_col, Grav(std))
+    np.testing.assert_allclose(got_col, got, rtol=1e-15, atol=0)
     # a noise in the map's info wins over the learner's
     cal2 = CalibrationMap([1.0, 2.0, 3.0], SENS, info={'noise_g': [0.5, 0.5, 0.5]})
     got2 = pipeline_mod._output_covariance(cal2, Grav(std, [0.0, 0.1, 0.0]))
@@ -551,13 +566,14 @@ def test_a_matrix_map_calibrates_per_sample_and_xyz_as_the_block(fake):
     fake(paper=learner_class(lambda n: CalibrationMap([128.0 + n] * 3, [23.0] * 3, matrix=mat)
                              if n else None))
     raw = raw_counts(9)
-    g_all, _ = StreamingPipeline(config(), PRIOR).process(raw)
+    g_all, a_all = StreamingPipeline(config(), PRIOR).process(raw)
     pipe = StreamingPipeline(config(), PRIOR)
     pipe2 = StreamingPipeline(config(), PRIOR)
     for i, r in enumerate(raw):
-        g, _ = pipe.process(r)
+        g, a = pipe.process(r)
         gx = pipe2.process_xyz(*map(float, r))
         assert np.array_equal(g[0], g_all[i]) and list(gx[:3]) == g_all[i].tolist()
+        assert a.dtype == bool and a.tolist() == [bool(a_all[i])] == [gx[3]]
     want = apply_map(CalibrationMap([130.0] * 3, [23.0] * 3, matrix=mat), raw[8:9])
     assert np.array_equal(g_all[8:9], want)
 
@@ -755,7 +771,8 @@ def test_defaults_by_value():
     {'min_reference_g': np.float32(0.5)}, {'drift_offset_g': np.float32(0.5)},
     {'drift_gain': np.float32(0.25)}, {'rate_hz': np.float32(8)},
     {'input_min': np.float32(-1.5), 'input_max': np.int64(300)}, {'offset_std_g': 1},
-    {'gain_std': np.float32(0.5)}])
+    {'gain_std': np.float32(0.5)}, {'input_min': 40000, 'input_max': 60000},
+    {'input_min': 65535.0, 'input_max': 131070.0}])
 def test_config_accepts_each_bound(kwargs):
     cfg = PipelineConfig(**kwargs)
     for k, v in kwargs.items():
@@ -783,6 +800,7 @@ def test_config_accepts_each_bound(kwargs):
     ({'input_min': float('-inf')}, 'input_min'), ({'input_max': float('nan')}, 'input_min'),
     ({'input_min': True}, 'input_min'), ({'input_max': '255'}, 'input_min'),
     ({'input_min': 0, 'input_max': 65536}, 'integer_input'),
+    ({'input_min': -40000, 'input_max': 30000}, 'integer_input'),
     ({'min_reference_g': -0.01}, 'min_reference_g'), ({'min_reference_g': 1.01},
                                                       'min_reference_g'),
     ({'min_reference_g': float('nan')}, 'min_reference_g'),

@@ -865,3 +865,25 @@ def test_a_restore_whose_learners_have_no_usable_map_applies_the_prior(fake, scr
                                atol=0)
     x = dst.process_xyz(142.0, 120.0, 98.0)
     assert x[:3] == (1.0, 0.0, -1.0)
+
+
+def test_a_fresh_pipeline_has_refused_nothing(fake):
+    fake()
+    pipe = StreamingPipeline(config(), PRIOR)
+    assert pipe.implausible_learned == 0 and pipe.last_implausible is None
+
+
+def test_the_covariance_is_kept_while_the_map_in_force_stays(fake):
+    # windows that leave the map as it was (warm-up not reached) reuse the cached matrix;
+    # the first window past warm-up changes the map and the matrix with it
+    fake()
+    pipe = StreamingPipeline(config(warmup_windows=3), PRIOR)
+    first = pipe.output_covariance()
+    pipe.process(raw_counts(8))
+    assert pipe.calibration is PRIOR and pipe.output_covariance() is first
+    pipe.process(raw_counts(4))
+    assert pipe.calibration == scripted(3)
+    assert pipe.output_covariance() is not first
+    np.testing.assert_allclose(pipe.output_covariance(),
+                               pipeline_mod._output_covariance(scripted(3), None), rtol=1e-15,
+                               atol=0)

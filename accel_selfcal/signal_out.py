@@ -6,8 +6,8 @@ recording has one. The format follows OUT's name:
 
 - ``.csv`` (optionally ``.gz``, ``.xz``, ``.bz2``, ``.zst``): pyarrow's CSV writer, through
   the compressor the suffix names; ``.tsv`` with tabs;
-- ``.parquet``: pyarrow's Parquet writer (zstd-compressed row groups, no dictionary
-  pages, the times delta-coded: :data:`PARQUET_OPTIONS`);
+- ``.parquet``: pyarrow's Parquet writer (snappy-compressed row groups, the floats
+  byte-stream-split, no dictionary pages, the times delta-coded: :data:`PARQUET_OPTIONS`);
 - ``.mcap`` or a directory name (a rosbag2 bag; for a bag input): ``/accel/raw`` as read
   and ``/accel/calibrated`` (sensor_msgs/Imu in g, the same stamps).
 
@@ -132,24 +132,43 @@ def _remove(path):
 
 
 def _chunks(recording, calibration, bar):
-    """Yield ``(t_ns, calibrated g (k, 3), temperature or None)`` chunk by chunk."""
+    """Yield ``(t_ns, calibrated g (k, 3), temperature or None)`` chunk by chunk.
+
+    The calibrated chunk is column-major (each axis contiguous, handed to Arrow without a
+    copy) and its buffer reused: a chunk is valid until the next one is asked for.
+    """
     t_ns = np.asarray(recording.t_ns, dtype=np.int64)
     raw = recording.raw
     temp = recording.temperature
+    buf = np.empty((3, min(CHUNK, t_ns.shape[0])))
     for lo in range(0, t_ns.shape[0], CHUNK):
         hi = min(lo + CHUNK, t_ns.shape[0])
         chunk_temp = None if temp is None else np.asarray(temp[lo:hi], np.float64)
-        yield t_ns[lo:hi], _apply(calibration, raw[lo:hi], chunk_temp), chunk_temp
+        yield t_ns[lo:hi], _apply(calibration, raw[lo:hi], chunk_temp,
+                                  buf[:, :hi - lo].T), chunk_temp
         bar.update(hi - lo)
 
 
-def _apply(calibration, raw, temperature):
-    """Return ``raw`` in g under ``calibration``, at each sample's temperature if given."""
+def _apply(calibration, raw, temperature, out=None):
+    """Return ``raw`` in g under ``calibration``, at each sample's temperature if given.
+
+    ``out``: a float64 array of ``raw``'s shape that receives the result (any layout).
+    """
     raw = np.asarray(raw)
+    if temperature is None and out is not None and calibration.matrix is None:
+        # axis by axis into out's columns: (raw - offset) / sensitivity as apply computes it
+        for a in range(3):
+            np.subtract(raw[:, a], calibration.offset[a], out=out[:, a], dtype=np.float64)
+            np.divide(out[:, a], calibration.sensitivity[a], out=out[:, a])
+        return out
     if temperature is None:
-        return calibration.apply(raw)
+        return calibration.apply(raw, out=out)
     from accel_selfcal.core.gravity.temperature import apply_temperature
-    return apply_temperature(calibration, raw, temperature)
+    res = apply_temperature(calibration, raw, temperature)
+    if out is None:
+        return res
+    out[...] = res
+    return out
 
 
 def _names(recording):
@@ -190,11 +209,16 @@ def _write_csv(tmp, recording, calibration, bar, compression, delimiter=','):
     return names
 
 
-#: How the Parquet columns are written: no dictionary pages (float samples barely repeat, and
-#: trying a dictionary first made the write 6x slower), the increasing times delta-coded,
-#: zstd over every column (bench/bench_devices.py measures the end-to-end run).
-PARQUET_OPTIONS = {'compression': 'zstd', 'use_dictionary': False,
-                   'column_encoding': {'t_ns': 'DELTA_BINARY_PACKED'}}
+#: How the Parquet columns are written (measured on a day at 100 Hz, bench/bench_devices.py
+#: and docs/results/bench_devices_e2e.txt): the float columns byte-stream-split (their
+#: exponent bytes apart from the noisy mantissas) under snappy, Parquet's default codec that
+#: every reader has: 177 MB in 0.30 s of CPU where plain zstd took 191 MB in 0.45 s, plain
+#: uncompressed 208 MB in 0.26 s; no dictionary pages (float samples barely repeat: trying
+#: one first made the write 6x slower); the increasing times delta-coded.
+PARQUET_OPTIONS = {'compression': 'snappy', 'use_dictionary': False}
+PARQUET_ENCODING = {'t_ns': 'DELTA_BINARY_PACKED', 'ax_g': 'BYTE_STREAM_SPLIT',
+                    'ay_g': 'BYTE_STREAM_SPLIT', 'az_g': 'BYTE_STREAM_SPLIT',
+                    'temperature_c': 'BYTE_STREAM_SPLIT'}
 
 
 def _write_parquet(tmp, recording, calibration, bar, compression=None, delimiter=None):
@@ -202,7 +226,9 @@ def _write_parquet(tmp, recording, calibration, bar, compression=None, delimiter
     names = _names(recording)
     schema = _table(names, np.zeros(0, np.int64), np.zeros((0, 3)),
                     None if recording.temperature is None else np.zeros(0)).schema
-    with pq.ParquetWriter(str(tmp), schema, **PARQUET_OPTIONS) as writer:
+    encoding = {name: PARQUET_ENCODING[name] for name in names}
+    with pq.ParquetWriter(str(tmp), schema, column_encoding=encoding,
+                          **PARQUET_OPTIONS) as writer:
         for t, g, temp in _chunks(recording, calibration, bar):   # a row group per chunk
             writer.write_table(_table(names, t, g, temp), row_group_size=CHUNK)
     return names
@@ -242,11 +268,49 @@ def calibration_error_mg(recording, before, after, keep=None):
     still windows (:data:`STILL_WINDOW_S` s of the finite samples ``keep``, every axis' sd
     below :data:`STILL_SD_G` g, as actipy) are chosen on the calibrated signal and the
     same windows measured before; chunk by chunk, so the recording is never all in g.
+    One compiled pass where numba is installed (``_kernels_numba.still_window_means``, a
+    recording without temperature); :func:`_still_window_means` is its numpy reference.
     """
     rate = float(recording.rate_hz) if recording.rate_hz else 20.0
     w = max(2, int(round(STILL_WINDOW_S * rate)))
     step = max(w, (CHUNK // w) * w)
-    found_before, found_after = [], []
+    raw = np.asarray(recording.raw)
+    from accel_selfcal.core import kernels
+    nk = None
+    if recording.temperature is None and raw.ndim == 2 and kernels.supports(raw.dtype):
+        nk = kernels.compiled(raw.shape[0])
+    if nk is not None:
+        size = raw.shape[0] // w + 1
+        found_after, found_before = np.empty((size, 3)), np.empty((size, 3))
+        has_keep = keep is not None
+        mask = np.asarray(keep, dtype=bool) if has_keep else np.zeros(0, dtype=bool)
+        count = nk.still_window_means(raw, mask, has_keep, w, step, *_map_args(after),
+                                      *_map_args(before), STILL_SD_G, found_after,
+                                      found_before)
+        found_after, found_before = found_after[:count], found_before[:count]
+    else:
+        found_after, found_before = _still_window_means(recording, before, after, keep, w,
+                                                        step)
+    count = found_after.shape[0]
+    if count == 0:
+        return None, None, 0
+
+    def error(means):
+        return float(np.mean(np.abs(np.linalg.norm(means, axis=1) - 1.0)) * 1000.0)
+    return error(found_before), error(found_after), int(count)
+
+
+def _map_args(cal):
+    """Return a CalibrationMap as the compiled apply takes it: offset, sensitivity, matrix."""
+    has_matrix = cal.matrix is not None
+    return (np.asarray(cal.offset, dtype=np.float64),
+            np.asarray(cal.sensitivity, dtype=np.float64),
+            np.asarray(cal.matrix if has_matrix else np.eye(3), dtype=np.float64), has_matrix)
+
+
+def _still_window_means(recording, before, after, keep, w, step):
+    """Return the still windows' means ``(after (k, 3), before (k, 3))``: numpy, by chunk."""
+    found_before, found_after = [np.zeros((0, 3))], [np.zeros((0, 3))]
     for lo in range(0, len(recording), step):
         block = np.asarray(recording.raw[lo:lo + step])
         temp = recording.temperature
@@ -269,11 +333,4 @@ def calibration_error_mg(recording, before, after, keep=None):
         found_after.append(mean[still])
         found_before.append(before.apply(block[:k * w].reshape(k, w, 3)[still]
                                          .reshape(-1, 3)).reshape(-1, w, 3).mean(axis=1))
-    count = sum(m.shape[0] for m in found_after)
-    if count == 0:
-        return None, None, 0
-
-    def error(means):
-        means = np.concatenate(means)
-        return float(np.mean(np.abs(np.linalg.norm(means, axis=1) - 1.0)) * 1000.0)
-    return error(found_before), error(found_after), int(count)
+    return np.concatenate(found_after), np.concatenate(found_before)

@@ -328,6 +328,38 @@ else:
 print(json.dumps(dict(extra, seconds=time.perf_counter() - t0)))
 '''
 
+#: The floor under any reader above pyarrow: the input read by pyarrow, as it is, and the
+#: same table written by pyarrow in the input's format (Parquet uncompressed, without
+#: dictionaries: Arrow's fastest; CSV.gz through zlib level 1), nothing else. And actipy's
+#: own route stopped after its read (``import actipy``, pandas' read, the time index).
+_FLOOR_CHILD = r'''
+import json, sys, time
+which, fmt, src, dst = sys.argv[1:5]
+t0 = time.perf_counter()
+if which == 'arrow':
+    import pyarrow as pa
+    if fmt == 'parquet':
+        import pyarrow.parquet as pq
+        table = pq.read_table(src)
+        pq.write_table(table, dst, compression='none', use_dictionary=False)
+    else:
+        import gzip
+        import pyarrow.csv as pacsv
+        table = pacsv.read_csv(src, convert_options=pacsv.ConvertOptions(
+            column_types={'time': pa.timestamp('ns')}))
+        with gzip.open(dst, 'wb', compresslevel=1) as sink:
+            pacsv.write_csv(table, sink)
+else:
+    import warnings
+    warnings.simplefilter('ignore')
+    import pandas as pd, actipy
+    if fmt == 'parquet':
+        data = pd.read_parquet(src).set_index('time')
+    else:
+        data = pd.read_csv(src, parse_dates=['time'], index_col='time')
+print(json.dumps({'seconds': time.perf_counter() - t0}))
+'''
+
 
 def end_to_end(res, tmp, days, rounds, peers):
     """Part 2; fills ``res.figures``."""
@@ -349,14 +381,24 @@ def end_to_end(res, tmp, days, rounds, peers):
             res.skip('peers', f'their venv could not be made: {exc}')
     peer_child = tmp / 'peer_child.py'
     peer_child.write_text(_PEER_CHILD)
+    floor_child = tmp / 'floor_child.py'
+    floor_child.write_text(_FLOOR_CHILD)
     env = dict(os.environ, ACCEL_SELFCAL_PROGRESS='0', OPENBLAS_NUM_THREADS='1')
+    # warm: every tool's byte code cached, as an installed package has it (this machine
+    # sets PYTHONDONTWRITEBYTECODE, which would compile our editable sources every run)
+    env.pop('PYTHONDONTWRITEBYTECODE', None)
     for fmt, src in paths.items():
         ext = '.csv.gz' if fmt == 'csv' else '.parquet'
         cmds = {'ours': [sys.executable, 'module', 'accel_selfcal', 'calibrate', str(src),
-                         '--method', 'gravity', '--units', 'g', '--json', '--apply', None]}
+                         '--method', 'gravity', '--units', 'g', '--json', '--apply', None],
+                'floor': [sys.executable, 'path', str(floor_child), 'arrow', fmt, str(src),
+                          None]}
         if python:
             cmds['actipy'] = [python, 'path', str(peer_child), 'actipy', fmt, str(src), None]
             cmds['skdh'] = [python, 'path', str(peer_child), 'skdh', fmt, str(src), None]
+            if fmt == 'parquet':   # (its CSV read is most of its CSV run: not needed)
+                cmds['actipy_read'] = [python, 'path', str(floor_child), 'actipy', fmt,
+                                       str(src), None]
         runs = {tool: [] for tool in cmds}
         notes = {}
         for r in range(rounds):
@@ -394,6 +436,20 @@ def end_to_end(res, tmp, days, rounds, peers):
                 / res.figures[f'e2e_{fmt}_{fastest}_rss_bytes'])
             line.append(f'speedup vs {fastest} {peer_times[fastest] / ours:.2f}x, RSS ratio '
                         f'{res.figures[f"e2e_{fmt}_rss_ratio_vs_best_peer"]:.2f}')
+            floor = res.figures.get(f'e2e_{fmt}_floor_s')
+            if floor:
+                res.figures[f'e2e_{fmt}_floor_speedup_vs_best_peer'] = peer_times[fastest] / floor
+                res.figures[f'e2e_{fmt}_ours_over_floor'] = ours / floor
+                print(f'  {fmt} floor: pyarrow\'s read and write alone (a fresh process, '
+                      f'import included) {floor:.2f} s = {peer_times[fastest] / floor:.2f}x '
+                      f'faster than {fastest}: 3x needs ours at most '
+                      f'{peer_times[fastest] / 3:.2f} s, the floor is '
+                      f'{3 * floor / peer_times[fastest]:.2f} of that; ours is '
+                      f'{ours / floor:.2f}x the floor', flush=True)
+            if res.figures.get(f'e2e_{fmt}_actipy_read_s'):
+                print(f'  {fmt} actipy\'s read alone (import actipy, pandas\' read, the time '
+                      f'index): {res.figures[f"e2e_{fmt}_actipy_read_s"]:.2f} s of its '
+                      f'{peer_times.get("actipy", float("nan")):.2f} s', flush=True)
         for tool, note in notes.items():
             for k in ('error_before_mg', 'error_after_mg'):
                 if note.get(k) is not None:

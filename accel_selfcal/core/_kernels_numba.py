@@ -471,3 +471,95 @@ def still_select(vectors, index, passive, offset, sensitivity, matrix, has_matri
             out[c, 2] = vectors[r, 2]
             c += 1
     return out[:c]
+
+
+# -- the signal written out: actipy's error before and after (signal_out.py) --------------
+@jit
+def _map_row(v0, v1, v2, offset, sensitivity, matrix, has_matrix):
+    # one row as _apply_rows maps it (the same operations, the same order)
+    g0 = (v0 - offset[0]) / sensitivity[0]
+    g1 = (v1 - offset[1]) / sensitivity[1]
+    g2 = (v2 - offset[2]) / sensitivity[2]
+    if has_matrix:
+        return (g0 * matrix[0, 0] + g1 * matrix[0, 1] + g2 * matrix[0, 2],
+                g0 * matrix[1, 0] + g1 * matrix[1, 1] + g2 * matrix[1, 2],
+                g0 * matrix[2, 0] + g1 * matrix[2, 1] + g2 * matrix[2, 2])
+    return g0, g1, g2
+
+
+@jit
+def still_window_means(x, keep, has_keep, w, step, off_a, sens_a, mat_a, has_mat_a, off_b,
+                       sens_b, mat_b, has_mat_b, sd_limit, means_after, means_before):
+    """Return how many still windows ``signal_out.calibration_error_mg`` finds; one pass.
+
+    Its numpy reference, row by row: ``x`` cut in blocks of ``step`` rows, each block's
+    kept rows (``keep``, when ``has_keep``) in tumbling windows of ``w`` (a partial window
+    at a block's end dropped); a window is still when every axis' sd under map A (the
+    fit) is below ``sd_limit`` and every axis' mean is within +-2 g. For each, its mean
+    under A and under map B (the input as found) go to ``means_after[c]`` and
+    ``means_before[c]``. Sums are taken in row order, as numpy's ``mean(axis=1)`` of a
+    (k, w, 3) array adds them, and the maps applied as ``apply`` applies them.
+    """
+    n = x.shape[0]
+    g = np.empty((w, 3))
+    rows = np.empty(w, dtype=np.int64)   # the window's rows of x
+    c = 0
+    for lo in range(0, n, step):
+        hi = min(n, lo + step)
+        filled = 0
+        for i in range(lo, hi):
+            if has_keep and not keep[i]:
+                continue
+            g0, g1, g2 = _map_row(float(x[i, 0]), float(x[i, 1]), float(x[i, 2]), off_a,
+                                  sens_a, mat_a, has_mat_a)
+            g[filled, 0] = g0
+            g[filled, 1] = g1
+            g[filled, 2] = g2
+            rows[filled] = i
+            filled += 1
+            if filled < w:
+                continue
+            filled = 0
+            s0 = 0.0
+            s1 = 0.0
+            s2 = 0.0
+            for t in range(w):
+                s0 += g[t, 0]
+                s1 += g[t, 1]
+                s2 += g[t, 2]
+            m0 = s0 / w
+            m1 = s1 / w
+            m2 = s2 / w
+            if not (abs(m0) < 2.0 and abs(m1) < 2.0 and abs(m2) < 2.0):
+                continue
+            q0 = 0.0
+            q1 = 0.0
+            q2 = 0.0
+            for t in range(w):
+                d0 = g[t, 0] - m0
+                d1 = g[t, 1] - m1
+                d2 = g[t, 2] - m2
+                q0 += d0 * d0
+                q1 += d1 * d1
+                q2 += d2 * d2
+            if not (np.sqrt(q0 / w) < sd_limit and np.sqrt(q1 / w) < sd_limit
+                    and np.sqrt(q2 / w) < sd_limit):
+                continue
+            b0 = 0.0
+            b1 = 0.0
+            b2 = 0.0
+            for t in range(w):
+                j = rows[t]
+                v0, v1, v2 = _map_row(float(x[j, 0]), float(x[j, 1]), float(x[j, 2]), off_b,
+                                      sens_b, mat_b, has_mat_b)
+                b0 += v0
+                b1 += v1
+                b2 += v2
+            means_after[c, 0] = m0
+            means_after[c, 1] = m1
+            means_after[c, 2] = m2
+            means_before[c, 0] = b0 / w
+            means_before[c, 1] = b1 / w
+            means_before[c, 2] = b2 / w
+            c += 1
+    return c

@@ -69,6 +69,16 @@ def warm(n: int = kernels.MIN_PARALLEL_SAMPLES) -> tuple[int, float]:
             os.environ.pop('ACCEL_SELFCAL_THREADS', None)
         else:
             os.environ['ACCEL_SELFCAL_THREADS'] = before
+    # the calibrated signal's still-window errors (signal_out.calibration_error_mg)
+    nk = kernels.compiled()
+    for dtype in DTYPES:
+        for raw in _inputs(dtype, n):
+            means = np.empty((n // 40 + 1, 3))
+            nk.still_window_means(raw, np.ones(n, dtype=bool), True, 40, 4000,
+                                  cal.offset, cal.sensitivity, np.eye(3), False,
+                                  cal.offset, cal.sensitivity, np.eye(3), False, 0.013,
+                                  means, means.copy())
+            calls += 1
     # the estimator's per-vector steps (direction bins, bin sums, norms) on float64 vectors
     from accel_selfcal.core.gravity import calibrate_gravity
     try:

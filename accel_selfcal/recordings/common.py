@@ -163,23 +163,18 @@ def _recording(path, t, xyz, scale, units, labels, reader, columns, explicit=Fal
     if t.dtype.kind == 'f' and not np.all(np.isfinite(t)):
         bad = int(np.flatnonzero(~np.isfinite(t))[0])
         raise RecordingError(f'{path}: sample {bad + 1}: the time is not finite')
-    # in the column's own unit (integers as int64: no wrap-around of a small or unsigned type)
-    dt = np.diff(t.astype(np.int64, copy=False) if t.dtype.kind in 'iu' else t)
-    if dt.size and not np.all(dt > 0):
-        bad = int(np.flatnonzero(dt <= 0)[0])
-        what = 'repeated' if dt[bad] == 0 else 'goes back'
+    bad, step = _time_steps(t)
+    if bad is not None:
+        what = 'repeated' if t[bad + 1] == t[bad] else 'goes back'
         raise RecordingError(f'{path}: times must increase: sample {bad + 2} {what} '
                              f'({t[bad + 1]} after {t[bad]})')
     name = columns['time']
-    step = None
-    if dt.size:   # (dt is not needed past its median: sorted in place, no copy)
-        step = np.median(dt, overwrite_input=True)
+    if step is not None:
         _check_rate(path, name, float(step), scale, explicit)
         span_ns = max(abs(float(t[0])), abs(float(t[-1]))) * scale  # increasing: the ends
         if span_ns >= 2.0 ** 63:
             raise RecordingError(f'{path}: times in {name!r} overflow 64-bit nanoseconds; '
                                  'give --time-unit')
-    del dt
     if t.dtype.kind == 'f':
         t_ns = np.round(t * scale).astype(np.int64)
     else:
@@ -189,7 +184,10 @@ def _recording(path, t, xyz, scale, units, labels, reader, columns, explicit=Fal
     steps = np.diff(t_ns) if not same else np.array([step])
     raw = np.asarray(xyz, dtype=np.float64)
     _check_unit(path, raw, units)
-    non_finite = int(np.count_nonzero(~np.isfinite(raw).all(axis=1)))
+    # a finite sum has no NaN or inf in it (one pass; else the rows are counted)
+    with np.errstate(all='ignore'):
+        total = np.add.reduce(raw, axis=None)
+    non_finite = 0 if np.isfinite(total) else int(np.count_nonzero(~np.isfinite(raw).all(axis=1)))
     if units == 'counts' and non_finite == 0 and np.all(
             (raw >= 0) & (raw <= 255) & (raw == np.round(raw))):
         raw = raw.astype(np.uint8)
@@ -206,6 +204,34 @@ def _recording(path, t, xyz, scale, units, labels, reader, columns, explicit=Fal
                                  f'{raw.shape[0]} samples')
     return Recording(t_ns=t_ns, raw=raw, labels=labels, rate_hz=rate, meta=meta,
                      temperature=temperature)
+
+
+#: Time steps checked a block at a time (cache-sized: no array of every step is made).
+_STEP_BLOCK = 1 << 16
+
+
+def _time_steps(t):
+    """Return ``(first bad index or None, median step or None)`` of increasing times ``t``.
+
+    Bad: the first ``i`` with ``t[i + 1] <= t[i]`` (the median is then None). The steps are
+    taken in the column's own unit (integers as int64: no wrap-around of a small or
+    unsigned type), block by block; when every step is the same (a regular clock) that is
+    the median, else the median of all of them (``np.median``).
+    """
+    t = t.astype(np.int64, copy=False) if t.dtype.kind in 'iu' else t
+    if t.shape[0] < 2:
+        return None, None
+    low = high = None
+    for lo in range(0, t.shape[0] - 1, _STEP_BLOCK):
+        dt = np.diff(t[lo:lo + _STEP_BLOCK + 1])
+        if not np.all(dt > 0):
+            return lo + int(np.flatnonzero(dt <= 0)[0]), None
+        a, b = dt.min(), dt.max()
+        low = a if low is None or a < low else low
+        high = b if high is None or b > high else high
+    if low == high:
+        return None, np.float64(low)
+    return None, np.median(np.diff(t), overwrite_input=True)
 
 
 def _check_rate(path, name, step, scale, explicit):

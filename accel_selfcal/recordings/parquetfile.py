@@ -56,7 +56,13 @@ def load_parquet(path: StrPath, units: Optional[str] = None, columns: Optional[s
     # row group by row group into an array made once: no whole table beside the array
     # (one thread: on a shared machine Arrow's threads made the read 2x slower)
     xyz = np.empty((n, 3))
-    parts: dict[str, list[Any]] = {name: [] for name in (t_name, *wanted[4:])}
+    # times of the common types (nanosecond timestamps, int64, float64) also go straight
+    # into their array; any other type, or a null met, is gathered and converted below
+    direct = time_type in (pa.timestamp('ns'), pa.int64(), pa.float64())
+    t = np.empty(n, np.float64 if time_type == pa.float64() else np.int64) if direct else None
+    parts: dict[str, list[Any]] = {name: [] for name in wanted[4:]}
+    if not direct:
+        parts[t_name] = []
     lo = 0
     try:
         for i in range(handle.num_row_groups):
@@ -68,24 +74,31 @@ def load_parquet(path: StrPath, units: Optional[str] = None, columns: Optional[s
                 col = group.column(name)
                 xyz[lo:hi, k] = col.to_numpy() if col.null_count == 0 else \
                     col.cast(pa.float64()).fill_null(float('nan')).to_numpy()
+            if t is not None:
+                col = group.column(t_name)
+                if col.null_count == 0:
+                    t[lo:hi] = col.to_numpy().view(t.dtype)
+                else:
+                    t = None   # the time column is read again, whole, below
             for name, got in parts.items():
                 got.extend(group.column(name).chunks)
             lo = hi
+        if t is None and t_name not in parts:
+            parts[t_name] = handle.read(columns=[t_name], use_threads=False).column(0).chunks
     except (pa.ArrowException, OSError, ValueError) as exc:
         raise RecordingError(f'{path}: cannot read: {exc}') from None
     if lo != n:
         raise RecordingError(f'{path}: cannot read: {lo} rows where the footer says {n}')
     rest = {name: pa.chunked_array(got, schema.field(name).type)
             for name, got in parts.items()}
-    time_col = rest[t_name]
-    if time_type == pa.timestamp('ns') and time_col.null_count == 0:
-        t = time_col.to_numpy().view(np.int64)   # (no cast: pyarrow.compute not imported)
-    elif pa.types.is_timestamp(time_type):
-        t = time_col.cast(pa.timestamp('ns')).cast(pa.int64()).to_numpy()
-    else:
-        if time_col.null_count:
-            raise RecordingError(f'{path}: {t_name!r} has empty times')
-        t = time_col.to_numpy()
+    if t is None:
+        time_col = rest[t_name]
+        if pa.types.is_timestamp(time_type):
+            t = time_col.cast(pa.timestamp('ns')).cast(pa.int64()).to_numpy()
+        else:
+            if time_col.null_count:
+                raise RecordingError(f'{path}: {t_name!r} has empty times')
+            t = time_col.to_numpy()
     labels = None
     if 'label' in extra:
         labels = np.asarray(rest['label'].cast(pa.string()).to_pylist(), dtype=object)

@@ -141,12 +141,24 @@ def apply_calibration(recording, cal, out_path, progress=None):
     """Write the calibrated signal; return ``apply`` and actipy's errors for the JSON."""
     from accel_selfcal.evaluation import prior_of
     from accel_selfcal.signal_out import calibration_error_mg, write_calibrated
-    raw = np.asarray(recording.raw)
-    keep = np.isfinite(raw).all(axis=1) if raw.dtype.kind == 'f' else None
-    before, after, windows = calibration_error_mg(recording, prior_of(recording), cal, keep)
+    before, after, windows = calibration_error_mg(recording, prior_of(recording), cal,
+                                                  finite_rows(recording))
     written = write_calibrated(out_path, recording, cal, progress=progress)
     return {'apply': written, 'error_before_mg': before, 'error_after_mg': after,
             'still_windows': windows}
+
+
+def finite_rows(recording):
+    """Return the mask of the rows with three finite values, or None when all are finite.
+
+    The readers count the rows that are not (``meta['non_finite_raw']``): a count of 0
+    needs no pass over the samples; integer samples are finite.
+    """
+    raw = np.asarray(recording.raw)
+    if raw.dtype.kind != 'f' or recording.meta.get('non_finite_raw') == 0:
+        return None
+    keep = np.isfinite(raw).all(axis=1)
+    return None if keep.all() else keep
 
 
 def calibrate_recording(recording, method, window_size, threshold, statistic='mean',
@@ -164,8 +176,10 @@ def calibrate_recording(recording, method, window_size, threshold, statistic='me
     from accel_selfcal.evaluation import gravity_prior_of
 
     raw = np.asarray(recording.raw)
-    keep = np.isfinite(raw).all(axis=1) if raw.dtype.kind == 'f' else np.ones(len(raw), bool)
-    if not keep.all():   # (all finite: no copy of a long recording)
+    keep = finite_rows(recording)
+    if keep is None:   # all finite: no copy of a long recording
+        keep = np.ones(len(raw), bool)
+    else:
         raw = raw[keep]
     if raw.shape[0] == 0:
         raise InsufficientDataError('the bag has no finite raw sample')

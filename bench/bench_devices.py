@@ -21,12 +21,22 @@ Run from the repository root::
    0.17.18: ``skdh.io.ReadCSV`` then ``CalibrateAccelerometer`` (``min_hours`` lowered to the
    data's length) and pandas to write. Neither reads Parquet itself: ``pandas.read_parquet``
    is their route there. Peers run in their own venv (bench/anchors.py); every run is a
-   fresh process timed by wall clock and ``ru_maxrss`` (``os.wait4``), best of ``--rounds``.
+   fresh process timed by wall clock and ``ru_maxrss`` (``os.wait4``), best of ``--rounds``,
+   byte code cached (warm; this machine's ``PYTHONDONTWRITEBYTECODE`` is dropped for them).
+   Beside them the **floor**: pyarrow alone reading the input and writing the same table
+   in its format (Parquet uncompressed, no dictionary: Arrow's fastest; CSV.gz by zlib
+   level 1), a fresh process like the others: no reader above pyarrow can be faster, so
+   when the faster peer's time over the floor's is under 3 the 3x target cannot be met
+   by any tool that reads and writes through pyarrow. And **actipy's read alone** on the
+   Parquet (``import actipy``, pandas' read, the time index).
 
 Closing JSON (figures): ``csv_read_speedup`` (main's reader / ours, date-time file),
 ``csv_read_speedup_numeric``, ``csv_read_identical``, ``csv_read_peak_rss_bytes``,
 ``e2e_<fmt>_<tool>_s`` and ``..._rss_bytes``, ``e2e_<fmt>_speedup_vs_best_peer``,
-``e2e_<fmt>_rss_ratio_vs_best_peer`` (ours / the faster peer's), ``e2e_days``.
+``e2e_<fmt>_rss_ratio_vs_best_peer`` (ours / the faster peer's), ``e2e_days``,
+``e2e_<fmt>_floor_s``, ``e2e_<fmt>_floor_speedup_vs_best_peer`` (the most any tool
+reading and writing through pyarrow could reach), ``e2e_<fmt>_ours_over_floor``,
+``e2e_parquet_actipy_read_s``.
 """
 import argparse
 import json

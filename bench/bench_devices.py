@@ -23,11 +23,11 @@ Run from the repository root::
    is their route there. Peers run in their own venv (bench/anchors.py); every run is a
    fresh process timed by wall clock and ``ru_maxrss`` (``os.wait4``), best of ``--rounds``,
    byte code cached (warm; this machine's ``PYTHONDONTWRITEBYTECODE`` is dropped for them).
-   Beside them the **floor**: pyarrow alone reading the input and writing the same table
-   in its format (Parquet uncompressed, no dictionary: Arrow's fastest; CSV.gz by zlib
-   level 1), a fresh process like the others: no reader above pyarrow can be faster, so
-   when the faster peer's time over the floor's is under 3 the 3x target cannot be met
-   by any tool that reads and writes through pyarrow. And **actipy's read alone** on the
+   Beside them on the Parquet the **floor**: pyarrow alone reading the input and writing
+   the same table back (uncompressed, no dictionary: Arrow's fastest), a fresh process
+   like the others: no reader above pyarrow can be faster, so when the faster peer's time
+   over the floor's is under 3 the 3x target cannot be met by any tool that reads and
+   writes through pyarrow. And **actipy's read alone** on the
    Parquet (``import actipy``, pandas' read, the time index).
 
 Closing JSON (figures): ``csv_read_speedup`` (main's reader / ours, date-time file),
@@ -275,25 +275,32 @@ def simulate(days, seed=28):
         pos += k
 
 
-def write_inputs(tmp, days):
-    """Write the simulated recording as CSV.gz and Parquet; return their paths."""
+def write_inputs(tmp, days, formats=('csv', 'parquet')):
+    """Write the simulated recording as CSV.gz and Parquet; return ``{format: path}``."""
+    import contextlib
+    import gzip
     import pyarrow as pa
     import pyarrow.csv as pacsv
     import pyarrow.parquet as pq
-    csv_path, pq_path = tmp / 'week.csv.gz', tmp / 'week.parquet'
+    paths = {'csv': tmp / 'week.csv.gz', 'parquet': tmp / 'week.parquet'}
     schema = pa.schema([('time', pa.timestamp('ns')), ('x', pa.float64()),
                         ('y', pa.float64()), ('z', pa.float64())])
-    import gzip
-    sink = gzip.open(csv_path, 'wb', compresslevel=6)
     options = pacsv.WriteOptions(quoting_style='none')
-    with sink, pacsv.CSVWriter(sink, schema, write_options=options) as cw, \
-            pq.ParquetWriter(str(pq_path), schema, compression='zstd') as pw:
+    with contextlib.ExitStack() as stack:
+        writers = []
+        if 'csv' in formats:
+            sink = stack.enter_context(gzip.open(paths['csv'], 'wb', compresslevel=6))
+            writers.append(stack.enter_context(pacsv.CSVWriter(sink, schema,
+                                                               write_options=options)))
+        if 'parquet' in formats:
+            writers.append(stack.enter_context(pq.ParquetWriter(str(paths['parquet']), schema,
+                                                                compression='zstd')))
         for t, acc in simulate(days):
             table = pa.table([pa.array(t.view('datetime64[ns]')), acc[:, 0], acc[:, 1],
                               acc[:, 2]], schema=schema)
-            cw.write_table(table)
-            pw.write_table(table)
-    return csv_path, pq_path
+            for writer in writers:
+                writer.write_table(table)
+    return {fmt: path for fmt, path in paths.items() if fmt in formats}
 
 
 _PEER_CHILD = r'''
@@ -338,10 +345,10 @@ else:
 print(json.dumps(dict(extra, seconds=time.perf_counter() - t0)))
 '''
 
-#: The floor under any reader above pyarrow: the input read by pyarrow, as it is, and the
-#: same table written by pyarrow in the input's format (Parquet uncompressed, without
-#: dictionaries: Arrow's fastest; CSV.gz through zlib level 1), nothing else. And actipy's
-#: own route stopped after its read (``import actipy``, pandas' read, the time index).
+#: The floor under any reader above pyarrow: the Parquet input read by pyarrow, as it is,
+#: and the same table written back uncompressed without dictionaries (Arrow's fastest),
+#: nothing else (the CSV.gz form is kept for reference: there it is no floor). And
+#: actipy's own route stopped after its read (``import actipy``, pandas' read, the index).
 _FLOOR_CHILD = r'''
 import json, sys, time
 which, fmt, src, dst = sys.argv[1:5]
@@ -371,14 +378,14 @@ print(json.dumps({'seconds': time.perf_counter() - t0}))
 '''
 
 
-def end_to_end(res, tmp, days, rounds, peers):
-    """Part 2; fills ``res.figures``."""
+def end_to_end(res, tmp, days, rounds, peers, formats=('csv', 'parquet')):
+    """Part 2 on the ``formats`` asked for; fills ``res.figures``."""
     t0 = time.perf_counter()
-    paths = dict(zip(('csv', 'parquet'), write_inputs(tmp, days)))
+    paths = write_inputs(tmp, days, formats)
     n = int(round(days * 86400 * RATE))
-    print(f'\nend to end: {days:g} days at 100 Hz ({n} samples); CSV.gz '
-          f'{paths["csv"].stat().st_size / 1e6:.0f} MB, Parquet '
-          f'{paths["parquet"].stat().st_size / 1e6:.0f} MB (written in '
+    sizes = ', '.join(f'{"CSV.gz" if fmt == "csv" else "Parquet"} '
+                      f'{path.stat().st_size / 1e6:.0f} MB' for fmt, path in paths.items())
+    print(f'\nend to end: {days:g} days at 100 Hz ({n} samples); {sizes} (written in '
           f'{time.perf_counter() - t0:.0f} s)', flush=True)
     res.figures['e2e_days'] = days
     res.figures['e2e_samples'] = n
@@ -400,9 +407,11 @@ def end_to_end(res, tmp, days, rounds, peers):
     for fmt, src in paths.items():
         ext = '.csv.gz' if fmt == 'csv' else '.parquet'
         cmds = {'ours': [sys.executable, 'module', 'accel_selfcal', 'calibrate', str(src),
-                         '--method', 'gravity', '--units', 'g', '--json', '--apply', None],
-                'floor': [sys.executable, 'path', str(floor_child), 'arrow', fmt, str(src),
-                          None]}
+                         '--method', 'gravity', '--units', 'g', '--json', '--apply', None]}
+        if fmt == 'parquet':   # (a CSV.gz read whole by pyarrow is no floor: ours streams
+            # it and was faster, 42.6 s against 54.2 s at 1.43 GB in the 1-day run)
+            cmds['floor'] = [sys.executable, 'path', str(floor_child), 'arrow', fmt, str(src),
+                             None]
         if python:
             cmds['actipy'] = [python, 'path', str(peer_child), 'actipy', fmt, str(src), None]
             cmds['skdh'] = [python, 'path', str(peer_child), 'skdh', fmt, str(src), None]
@@ -477,6 +486,8 @@ def main(argv=None):
     ap.add_argument('--no-e2e', action='store_true')
     ap.add_argument('--no-csv', action='store_true')
     ap.add_argument('--no-results', action='store_true')
+    ap.add_argument('--formats', default='csv,parquet',
+                    help='end to end on these inputs (csv, parquet; default both)')
     args = ap.parse_args(argv)
     if args.no_results:
         os.environ['ACCEL_SELFCAL_RESULTS_DIR'] = '-'
@@ -489,7 +500,8 @@ def main(argv=None):
         if not args.no_csv:
             csv_read(res, tmp, args.rows, args.rounds)
         if not args.no_e2e:
-            end_to_end(res, tmp, args.days, args.rounds, not args.no_peers)
+            end_to_end(res, tmp, args.days, args.rounds, not args.no_peers,
+                       tuple(f.strip() for f in args.formats.split(',')))
     return 0
 
 

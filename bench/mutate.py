@@ -103,6 +103,21 @@ _PACKAGES = {
 }
 for _pkg, (_files, _tests) in _PACKAGES.items():
     MODULES.update({f'{_pkg}/{f}.py': _tests for f in _files})
+# the gravity package's smaller files (not fit.py, streaming.py): their exact tests alone
+# (constructed bins, vectors and posteriors, exact values: seconds a file). The package's
+# slow files (test_gravity, _contract, _models, ...; minutes each, every survivor ran them
+# all) are left out: what they reached in these files (indices, bin sums, residuals, the
+# noise model, the choice, the bands) the exact tests pin by value.
+_GRAVITY = ()
+MODULES.update({
+    'accel_selfcal/core/gravity/model.py': _t('gravity_model_exact') + _GRAVITY,
+    'accel_selfcal/core/gravity/posterior.py': _t('gravity_model_exact') + _GRAVITY,
+    'accel_selfcal/core/gravity/bins.py': _t('gravity_bins_exact') + _GRAVITY,
+    'accel_selfcal/core/gravity/choice.py': _t('gravity_choice_exact') + _GRAVITY,
+    'accel_selfcal/core/gravity/temperature.py': _t('gravity_temperature_exact') + _GRAVITY,
+    'accel_selfcal/core/gravity/batch.py': _t('gravity_batch_exact') + _GRAVITY,
+    'accel_selfcal/core/gravity/__init__.py': _t('gravity_model_exact') + _GRAVITY,
+})
 #: Tests left out of a module's run, with the reason: each starts the package in a
 #: subprocess, where mutmut's trampolines do not run (the copy's mutants are not what the
 #: subprocess imports), so the test can only fail for reasons of its own.

@@ -190,6 +190,24 @@ _SEL_WINDOWS = ('sel = arr[:res.n_windows * w].reshape(-1, w, 3)[res.window_acti
                 '.reshape(-1, 3)')
 _CAPACITY = ('only the outputs\' starting or grown capacity: they are cut to the windows '
              'seen and _grown copies what is kept, so no value changes')
+GB = 'accel_selfcal/core/gravity/bins.py'
+_ZERO_MAJOR = ('the largest |component| is 0 only for the zero vector, whose other components '
+               'are 0 too: 0 over any safe divisor is 0, the same cell')
+_CELL_LOW = ('other / |major| >= -1 (|major| is the largest |component|), so the cell is '
+             '>= 0: the lower clip never binds')
+_CELL_TOP = 'the forms differ only at cell == n - 1, where both give n - 1'
+_CELLS = 'cells.append(0 if cell < 0 else (n - 1 if cell > n - 1 else cell))'
+_EMPTY_BIN = ('a bin with count 0 has weight 0 and m2 0 (add, add_many and decay set them '
+              'together; from_dict refuses a weight <= 0): resetting it changes nothing')
+_HUBER_EDGE = ('at dist == scale the down-weight is scale / dist = 1.0 exactly, the full '
+               'weight')
+_INT_INDICES = ('np.bincount and fancy indexing read any integer dtype as they read int64; '
+                'every caller passes int64 bin numbers (direction_bin, index * bands + band)')
+_VEC_FLOAT = ('every use of the vectors meets a float64 operand first (the weights, the '
+              'means), so int or float32 vectors give the same float64 sums')
+_ASSIGNED = ("the values are assigned into the set's own float64 (count: int64) arrays, which "
+             "convert any numeric input as asarray(dtype=...) would; isfinite and > 0 read "
+             "int and float alike")
 EQUIVALENT = [
     (MED, 'idx = self.bin_index(values).reshape(-1, self.axes)',
      'idx = self.bin_index(values).reshape(-2, self.axes)',
@@ -527,6 +545,74 @@ EQUIVALENT = [
     ('accel_selfcal/ros/imu_cdr.py', 'return flen, pos + (-(pos - 4) % 8) + IMU_TAIL',
      'return flen, pos + (-(pos + 4) % 8) + IMU_TAIL',
      'pos - 4 and pos + 4 differ by 8: the same padding modulo 8'),
+    # core/gravity/bins.py
+    (GB, 'safe = np.where(np.abs(major) > 0, np.abs(major), 1.0)',
+     'safe = np.where(np.abs(major) > 0, np.abs(major), 2.0)', _ZERO_MAJOR),
+    (GB, 'safe = mags[axis] if mags[axis] > 0 else 1.0',
+     'safe = mags[axis] if mags[axis] > 0 else 2.0', _ZERO_MAJOR),
+    (GB, 'cell1 = np.clip(((other1 + 1.0) * 0.5 * n).astype(int), 0, n - 1)',
+     'cell1 = np.clip(((other1 + 1.0) * 0.5 * n).astype(int), None, n - 1)', _CELL_LOW),
+    (GB, 'cell2 = np.clip(((other2 + 1.0) * 0.5 * n).astype(int), 0, n - 1)',
+     'cell2 = np.clip(((other2 + 1.0) * 0.5 * n).astype(int), None, n - 1)', _CELL_LOW),
+    (GB, _CELLS, 'cells.append(0 if (cell < 0) and False else (n - 1 if cell > n - 1 else cell))',
+     _CELL_LOW),
+    (GB, _CELLS, 'cells.append(1 if cell < 0 else (n - 1 if cell > n - 1 else cell))', _CELL_LOW),
+    (GB, _CELLS, 'cells.append(0 if cell <= 0 else (n - 1 if cell > n - 1 else cell))',
+     _CELL_LOW),
+    (GB, _CELLS, 'cells.append(0 if cell < 1 else (n - 1 if cell > n - 1 else cell))', _CELL_LOW),
+    (GB, _CELLS, 'cells.append(0 if cell < 0 else (n - 1 if cell >= n - 1 else cell))',
+     _CELL_TOP),
+    (GB, _CELLS, 'cells.append(0 if cell < 0 else (n - 1 if cell > n - 2 else cell))',
+     _CELL_TOP),
+    (GB, 'return cast(FloatArray, np.bincount(indices, weights=weights, minlength=size))',
+     'return cast(None, np.bincount(indices, weights=weights, minlength=size))',
+     'typing.cast returns its value whatever the type named'),
+    (GB, 'if np.any(tiny & (self.count > 0)):', 'if np.any(tiny | (self.count > 0)):', _EMPTY_BIN),
+    (GB, 'if np.any(tiny & (self.count > 0)):', 'if np.any(tiny & (self.count >= 0)):',
+     _EMPTY_BIN),
+    (GB, 'weight = 1.0 if dist <= self.outlier_scale else self.outlier_scale / dist',
+     'weight = 1.0 if dist < self.outlier_scale else self.outlier_scale / dist', _HUBER_EDGE),
+    (GB, 'ones = np.where(dist <= self.outlier_scale, 1.0,',
+     'ones = np.where(dist < self.outlier_scale, 1.0,', _HUBER_EDGE),
+    (GB, 'indices = np.asarray(indices, dtype=np.int64)',
+     'indices = np.asarray(indices, dtype=None)', _INT_INDICES),
+    (GB, 'indices = np.asarray(indices, dtype=np.int64)', 'indices = np.asarray(indices, )',
+     _INT_INDICES),
+    (GB, 'vectors = np.asarray(vectors, dtype=float)', 'vectors = np.asarray(vectors, dtype=None)',
+     _VEC_FLOAT),
+    (GB, 'vectors = np.asarray(vectors, dtype=float)', 'vectors = np.asarray(vectors, )',
+     _VEC_FLOAT),
+    (GB, 'mean /= np.where(wsum > 0, wsum, 1.0)[:, None]',
+     'mean /= np.where(wsum > 0, wsum, 2.0)[:, None]',
+     'an empty bin (wsum 0) has a mean of 0, and 0 / 2 is 0 / 1'),
+    (GB, 'for a in range(3):', 'for a in range(4):',
+     'a = 3 makes range(3, 3), empty: nothing more is written'),
+    (GB, 'for b in range(a, 3):', 'for b in range(3):',
+     'the sums are symmetric: b < a writes m2[:, a, b] and m2[:, b, a] with the value the '
+     'pass for (b, a) wrote there already'),
+    (GB, 'return np.unique(np.asarray(idx) // self.bands, return_inverse=True)[1].reshape(-1)',
+     'return np.unique(np.asarray(idx) // self.bands, return_inverse=True)[1].reshape(-2)',
+     _RESHAPE),
+    (GB, "'m2': self.m2[idx].reshape(-1, 9).tolist()}",
+     "'m2': self.m2[idx].reshape(-2, 9).tolist()}", _RESHAPE),
+    (GB, "idx = np.asarray(data['index'], dtype=np.int64).reshape(-1)",
+     "idx = np.asarray(data['index'], dtype=np.int64).reshape(-2)", _RESHAPE),
+    (GB, "count = np.asarray(data['count'], dtype=np.int64).reshape(k)",
+     "count = np.asarray(data['count'], dtype=None).reshape(k)", _ASSIGNED),
+    (GB, "count = np.asarray(data['count'], dtype=np.int64).reshape(k)",
+     "count = np.asarray(data['count'], ).reshape(k)", _ASSIGNED),
+    (GB, "weight = np.asarray(data['weight'], dtype=float).reshape(k)",
+     "weight = np.asarray(data['weight'], dtype=None).reshape(k)", _ASSIGNED),
+    (GB, "weight = np.asarray(data['weight'], dtype=float).reshape(k)",
+     "weight = np.asarray(data['weight'], ).reshape(k)", _ASSIGNED),
+    (GB, "mean = np.asarray(data['mean'], dtype=float).reshape(k, 3)",
+     "mean = np.asarray(data['mean'], dtype=None).reshape(k, 3)", _ASSIGNED),
+    (GB, "mean = np.asarray(data['mean'], dtype=float).reshape(k, 3)",
+     "mean = np.asarray(data['mean'], ).reshape(k, 3)", _ASSIGNED),
+    (GB, "m2 = np.asarray(data['m2'], dtype=float).reshape(k, 3, 3)",
+     "m2 = np.asarray(data['m2'], dtype=None).reshape(k, 3, 3)", _ASSIGNED),
+    (GB, "m2 = np.asarray(data['m2'], dtype=float).reshape(k, 3, 3)",
+     "m2 = np.asarray(data['m2'], ).reshape(k, 3, 3)", _ASSIGNED),
 ]
 
 

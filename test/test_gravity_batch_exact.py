@@ -227,8 +227,8 @@ def test_in_band_is_strict_at_both_edges():
             'gain_slope_per_degc': [0.0, 0.0, 0.0]}
     warm = CalibrationMap([0.0, 0.0, 0.0], [1.0, 1.0, 1.0], info={'temperature': info})
     one = np.array([[1.0, 0, 0]] * 3)
-    assert batch._in_band(one, warm, np.array([20.0, 26.0, 14.0])).tolist() == [True, False,
-                                                                                 False]
+    at = batch._in_band(one, warm, np.array([20.0, 26.0, 14.0]))
+    assert at.tolist() == [True, False, False]
     assert batch._in_band(one, warm).tolist() == [True, True, True]
 
 

@@ -57,7 +57,8 @@ def test_direction_bin_compiled_equals_numpy_on_many_vectors(monkeypatch):
     six = [c[0] for c in CASES if c[1] == 6]
     g[:len(six)] = six
     want = [direction_bin_one(*row, 6) for row in g]
-    assert direction_bin(g, 6).tolist() == want
+    got = direction_bin(g, 6)
+    assert got.tolist() == want and got.dtype == np.int64
     monkeypatch.setenv('ACCEL_SELFCAL_KERNEL', 'numpy')
     assert direction_bin(g, 6).tolist() == want
 
@@ -262,7 +263,8 @@ def test_decay_forgets_and_empties_bins_below_one_millionth():
     b.decay(0.5)
     assert b.weight[1] == 1e-6 and b.count[1] == 1
     assert b.weight[2] == 0.0 and b.count[2] == 0 and not b.m2[2].any()
-    assert b.weight[0] == 0.5 and b.count[0] == 2 and b.m2[0, 0, 0] == pytest.approx(m2[0, 0, 0] / 4)
+    assert b.weight[0] == 0.5 and b.count[0] == 2
+    assert b.m2[0, 0, 0] == pytest.approx(m2[0, 0, 0] / 4)
     np.testing.assert_array_equal(b.occupied, [0, 1])
     c = BinSet(1, 1.0)
     c.add(4, np.ones(3))
@@ -337,3 +339,54 @@ def test_to_dict_from_dict_round_trip_and_refusals():
     ok['index'] = [0, 46]
     assert BinSet.from_dict(ok).occupied.tolist() == [0, 46]
     assert gbins.BIN_OUTLIER_G == 0.05
+
+
+def test_direction_bin_of_float32_is_the_index_of_its_values():
+    # 0.2f / 0.3f lies just under the edge of cell 5 of 6 in float64: computed in float32
+    # it would round onto it
+    g = np.array([[0.3, 0.2, 0.0]], dtype=np.float32)
+    want = direction_bin_one(float(g[0, 0]), float(g[0, 1]), 0.0, 6)
+    assert want == _index(0, 4, 3, 6)
+    assert direction_bin(g, 6).tolist() == [want]
+
+
+def test_add_many_reads_unsigned_indices_and_divides_weights_under_one():
+    vec = np.array([[1.0, 0, 0], [1.02, 0, 0], [0, 1.0, 0]])
+    a, b = BinSet(1, 0.05), BinSet(1, 0.05)
+    a.add_many(np.array([1, 1, 3], dtype=np.uint64), vec)
+    b.add_many([1, 1, 3], vec)
+    for name in ('weight', 'count', 'mean', 'm2'):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    # two vectors 1.0 apart in one bin: both 0.5 from the first mean, weights 0.1 each;
+    # the weighted mean is still their mean (weights summing under 1 are divided by)
+    c = BinSet(1, 0.05)
+    c.add_many([2, 2], [[0.0, 0.0, 1.0], [0.0, 0.0, 2.0]])
+    assert c.weight[2] == pytest.approx(0.2, rel=1e-14)
+    np.testing.assert_allclose(c.mean[2], [0.0, 0.0, 1.5], rtol=1e-15)
+    assert c.m2[2, 2, 2] == pytest.approx(0.1 * 0.25 * 2, rel=1e-14)
+
+
+def test_add_temperatures_of_other_dtypes_and_an_empty_top_bin():
+    b = BinSet(1, 1.0, bands=2)
+    idx = np.array([0, 0, 3], dtype=np.uint64)
+    b.add_many(idx, np.ones((3, 3)))
+    t32 = np.array([20.1, 20.3, 19.7], dtype=np.float32)
+    b.add_temperatures(idx, t32, 0.3)
+    t64 = t32.astype(np.float64) - 0.3
+    assert b.temperature.shape == (12,) and b.temperature.dtype == np.float64
+    assert b.temperature[0] == (t64[0] + t64[1]) / 2 and b.temperature[3] == t64[2]
+    assert not b.temperature[4:].any() and b.reference_degc == 0.3
+
+
+def test_groups_of_any_shape_are_flat():
+    assert BinSet(1, bands=2).groups(np.array([[0, 1], [4, 5]])).tolist() == [0, 0, 1, 1]
+
+
+def test_from_dict_reads_columns_and_integral_floats_as_to_dict_wrote():
+    b = BinSet(2, 0.25)
+    b.add_many([0, 0, 23], [[1.0, 0, 0], [1.1, 0.1, 0], [0, 0, -1.0]])
+    data = b.to_dict()
+    other = dict(data, index=[[0.0], [23.0]], weight=[[2.0], [1.0]], count=[[2], [1]])
+    back = BinSet.from_dict(other)
+    for name in ('weight', 'count', 'mean', 'm2'):
+        np.testing.assert_array_equal(getattr(back, name), getattr(b, name))

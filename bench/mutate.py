@@ -208,6 +208,9 @@ _VEC_FLOAT = ('every use of the vectors meets a float64 operand first (the weigh
 _ASSIGNED = ("the values are assigned into the set's own float64 (count: int64) arrays, which "
              "convert any numeric input as asarray(dtype=...) would; isfinite and > 0 read "
              "int and float alike")
+GBA = 'accel_selfcal/core/gravity/batch.py'
+_REF = 'ref = None if temps is None else float(np.mean(np.asarray(temperature, dtype=float)))'
+_IN_BAND = 'g = cal.apply(vec) if temps is None else apply_temperature(cal, vec, temps)'
 EQUIVALENT = [
     (MED, 'idx = self.bin_index(values).reshape(-1, self.axes)',
      'idx = self.bin_index(values).reshape(-2, self.axes)',
@@ -613,6 +616,20 @@ EQUIVALENT = [
      "m2 = np.asarray(data['m2'], dtype=None).reshape(k, 3, 3)", _ASSIGNED),
     (GB, "m2 = np.asarray(data['m2'], dtype=float).reshape(k, 3, 3)",
      "m2 = np.asarray(data['m2'], ).reshape(k, 3, 3)", _ASSIGNED),
+    # core/gravity/batch.py
+    (GBA, _REF, 'ref = None if (temps is None) and False else float(np.mean(np.asarray('
+     'temperature, dtype=float)))',
+     'without a temperature (temps None) ref reaches only _fit_windows, which reads '
+     'reference_degc only with temps'),
+    (GBA, 'scale = 1.0', 'scale = 2.0',
+     'set only when max_deviation_g is None, where the limit is inf: m_i / scale < inf for '
+     'any positive scale, and the passive verdict is m_i / m, free of the scale'),
+    (GBA, 'if vec.shape[0] == 0:', 'if vec.shape[1] == 0:',
+     'the early return gives what the general path gives for no rows: an empty bool array'),
+    (GBA, _IN_BAND, 'g = cal.apply(vec) if (temps is None) and False else apply_temperature('
+     'cal, vec, temps)',
+     'temps is None only for a recording without temperature, whose maps carry no used '
+     'temperature term: apply_temperature of such a map is cal.apply'),
 ]
 
 

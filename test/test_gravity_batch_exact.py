@@ -266,3 +266,46 @@ def test_a_whole_small_recording_recovers_the_map():
     np.testing.assert_allclose(cal.offset, TRUE.offset, atol=0.15)
     np.testing.assert_allclose(cal.sensitivity, TRUE.sensitivity, rtol=0.005)
     assert cal.info['still_windows'] == 78 and cal.info['band_refits'] == 0
+
+
+def test_with_temperature_the_refit_keeps_the_bands_the_model_and_the_reference(fits):
+    raw = _raw()
+    temperature = np.repeat(np.array([20.0, 40.0] * 6) + np.repeat(np.arange(6.0), 2), W)
+    temperature = temperature.astype(np.float32) + np.float32(0.1)
+    off = TRUE.offset + [0.6 * 24.0, 0.0, 0.0]
+    prior = _prior(CalibrationMap(off, TRUE.sensitivity))
+    f = fits(TRUE)
+    cal = batch.calibrate_gravity(raw, W, S, prior, temperature=temperature,
+                                  model='offset+gain+temperature')
+    assert [c['vectors'].shape[0] for c in f.calls] == [3, 5]
+    assert [c['model'] for c in f.calls] == ['offset+gain+temperature'] * 2
+    ref = float(np.mean(temperature.astype(np.float64)))
+    for call, degc in zip(f.calls, ([21.1, 24.1, 25.1], [20.1, 21.1, 23.1, 24.1, 25.1])):
+        bins = call['bins']
+        assert bins.reference_degc == ref
+        got = sorted(np.round(bins.temperature[bins.occupied] + ref, 5).tolist())
+        assert got == degc
+        assert bins.bands == bands_of(degc, ref)[1]
+    assert cal.info['band_refits'] == 1
+
+
+def test_the_band_under_a_fit_with_a_temperature_term_is_judged_at_each_degc(fits):
+    # the fit's x offset slope moves the +x and -x windows out of the band above 23 degC
+    raw = _raw()
+    temperature = np.repeat(np.array([20.0, 40.0] * 6) + np.repeat(np.arange(6.0), 2), W)
+    info = {'used': True, 'reference_degc': 20.0,
+            'offset_slope_counts_per_degc': [0.7 * 24.0 / 3.0, 0.0, 0.0],
+            'gain_slope_per_degc': [0.0, 0.0, 0.0]}
+    warm = CalibrationMap(TRUE.offset, TRUE.sensitivity, info={'temperature': info})
+    f = fits(warm, warm)
+    cal = batch.calibrate_gravity(raw, W, S, _prior(), temperature=temperature)
+    # the windows at 20, 21, 23, 24, 25 degC; 0.23 g/degC: at 23 degC -x reads 1.70 g (out),
+    # at 24 -y sqrt(0.93^2 + 1) = 1.37 g (in), at 25 -z sqrt(1.17^2 + 1) = 1.54 g (out)
+    assert [c['vectors'].shape[0] for c in f.calls] == [5, 3]
+    assert cal.info['band_refits'] == 1 and cal.info['still_windows'] == 3
+
+
+def test_in_band_of_one_vector():
+    ident = CalibrationMap.identity()
+    assert batch._in_band(np.array([[0.0, 1.0, 0.0]]), ident).tolist() == [True]
+    assert batch._in_band(np.array([[0.0, 0.2, 0.0]]), ident).tolist() == [False]

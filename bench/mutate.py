@@ -211,6 +211,10 @@ _ASSIGNED = ("the values are assigned into the set's own float64 (count: int64) 
 GBA = 'accel_selfcal/core/gravity/batch.py'
 _REF = 'ref = None if temps is None else float(np.mean(np.asarray(temperature, dtype=float)))'
 _IN_BAND = 'g = cal.apply(vec) if temps is None else apply_temperature(cal, vec, temps)'
+GM = 'accel_selfcal/core/gravity/model.py'
+_EINSUM = "einsum's letters are only names: 'BI,BI->B' is the same contraction"
+_LAST_SLOPES = ('theta has 15 values when the slopes are in (TEMP_GAINS, 12..14, are the '
+                'last): [12:16] is [12:15]')
 EQUIVALENT = [
     (MED, 'idx = self.bin_index(values).reshape(-1, self.axes)',
      'idx = self.bin_index(values).reshape(-2, self.axes)',
@@ -630,6 +634,24 @@ EQUIVALENT = [
      'cal, vec, temps)',
      'temps is None only for a recording without temperature, whose maps carry no used '
      'temperature term: apply_temperature of such a map is cal.apply'),
+    # core/gravity/model.py
+    (GM, 'dtc = np.asarray(dt, dtype=float)[:, None]', 'dtc = np.asarray(dt, dtype=None)[:, None]',
+     'dtc meets the float64 theta first in every use (theta[12:15] * dtc, theta[9:12] * dtc, '
+     '-v * dtc): int or float32 dt give the same float64 values'),
+    (GM, 'dtc = np.asarray(dt, dtype=float)[:, None]', 'dtc = np.asarray(dt, )[:, None]',
+     'dtc meets the float64 theta first in every use: int or float32 dt give the same values'),
+    (GM, 'factor = 1.0 + theta[12:15] * dtc', 'factor = 1.0 + theta[12:16] * dtc', _LAST_SLOPES),
+    (GM, 'jac[:, 12:15] = -u * x * dtc / factor', 'jac[:, 12:16] = -u * x * dtc / factor',
+     _LAST_SLOPES),
+    (GM, "norm = np.sqrt(np.einsum('bi,bi->b', x, x))",
+     "norm = np.sqrt(np.einsum('BI,BI->B', x, x))", _EINSUM),
+    (GM, "trace = np.einsum('bi,bi->b', np.diagonal(cov, axis1=1, axis2=2), inv * inv)",
+     "trace = np.einsum('BI,BI->B', np.diagonal(cov, axis1=1, axis2=2), inv * inv)", _EINSUM),
+    (GM, "radial = np.einsum('bi,bi->b', v, np.matmul(cov, v[:, :, None])[:, :, 0])",
+     "radial = np.einsum('BI,BI->B', v, np.matmul(cov, v[:, :, None])[:, :, 0])", _EINSUM),
+    (GM, 'jac = np.zeros((mean.shape[0], len(theta) if full else 6))',
+     'jac = np.zeros((mean.shape[0], len(theta) if (full) or True else 6))',
+     'not full means fewer than 9 values, i.e. the 6 of the map: len(theta) is 6'),
 ]
 
 

@@ -169,6 +169,11 @@ def test_bin_noise_var_is_window_noise_over_weight_plus_model_noise():
     # an empty bin's weight is held at 1e-9 (a huge but finite variance)
     assert bin_noise_var([0.0])[0] == pytest.approx(0.004 ** 2 / 1e-9 + 0.008 ** 2, rel=1e-12)
     assert bin_noise_var(3)[()] == pytest.approx(0.004 ** 2 / 3 + 0.008 ** 2, rel=1e-15)
+    # float32 weights: the variance in float64 all the same
+    w32 = np.array([3.0, 7.0], dtype=np.float32)
+    got = bin_noise_var(w32)
+    assert got.dtype == np.float64
+    np.testing.assert_array_equal(got, 0.004 ** 2 / np.array([3.0, 7.0]) + 0.008 ** 2)
 
 
 def test_constants_are_the_documented_ones():

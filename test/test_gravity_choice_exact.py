@@ -47,6 +47,9 @@ def test_reported_is_the_free_ones_and_always_the_map():
     assert reported([12, 9, 3]).tolist() == [0, 1, 2, 3, 4, 5, 9, 12]
     assert reported(range(15)).tolist() == list(range(15))
     assert reported(()).dtype == np.int64
+    # unsigned indices (numpy's own): still int64 indices, not float64
+    got = reported(np.arange(9, 11, dtype=np.uint64))
+    assert got.dtype == np.int64 and got.tolist() == [0, 1, 2, 3, 4, 5, 9, 10]
 
 
 def _spd(k, seed):
@@ -88,9 +91,9 @@ def _sd_reference(theta, post, prior_theta, prior_std, free, restricted):
 
 
 def test_savage_dickey_is_the_density_ratio_at_the_nested_point():
-    prior_theta = np.zeros(9)
+    prior_theta = np.array([0.5, -0.3, 0.2, 1.0, 1.1, 0.9, 0.001, -0.002, 0.003])
     prior_std = np.array([1.0, 1.0, 1.0, 0.5, 0.5, 0.5, 0.02, 0.03, 0.04])
-    theta = np.array([0.1, -0.2, 0.3, 0.05, 0.0, 0.01, 0.004, -0.006, 0.002])
+    theta = prior_theta + np.array([0.1, -0.2, 0.3, 0.05, 0.0, 0.01, 0.004, -0.006, 0.002])
     free = [0, 1, 2, 3, 4, 5, 6, 7, 8]
     post = _spd(9, 2) * 1e-4
     for restricted in ([6, 7, 8], [8, 6], [3, 4, 5], [7], list(range(3, 9))):
@@ -143,7 +146,7 @@ def test_savage_dickey_is_exact_for_a_linear_gaussian_model():
 def test_choose_keeps_the_richest_below_the_margin():
     assert choose({'offset+gain': -3.0}) == (
         'offset+gain', 'offset+gain: the only candidate (set by the caller)')
-    name, why = choose({'offset': 0.5, RICH: 0.0, 'offset+gain': 1.0})
+    name, why = choose({'offset': 7.5, RICH: 7.0, 'offset+gain': 8.0})
     assert name == RICH
     assert why == (f'{RICH}: no smaller model has positive evidence over it (log Bayes factor '
                    '>= 1.1); theirs: offset+gain +1.0, offset +0.5')
@@ -154,7 +157,7 @@ def test_choose_keeps_the_richest_below_the_margin():
 def test_choose_takes_a_smaller_model_at_the_margin_and_the_best_of_them():
     assert choose({RICH: 0.0, 'offset': math.log(3.0)})[0] == 'offset'
     assert choose({RICH: 0.0, 'offset': math.log(3.0), 'offset+gain': 1.0})[0] == 'offset'
-    name, why = choose({'offset': 3.0, 'offset+gain': 2.0, RICH: 0.0})
+    name, why = choose({'offset': -3.0, 'offset+gain': -4.0, RICH: -6.0})
     assert name == 'offset'
     assert why == (f'offset: log Bayes factor +3.0 over {RICH} (>= 1.1: the data say the terms '
                    f'it leaves out are not there); all against {RICH}: offset+gain +2.0, '
@@ -170,3 +173,13 @@ def test_choose_takes_a_smaller_model_at_the_margin_and_the_best_of_them():
     assert why.endswith('all against offset+gain+cross+temperature: offset+gain+temperature '
                         '+4.0, offset+gain+cross +3.0, offset+gain +0.5, offset -1.0')
     assert choice.choose({RICH: 0.0, 'offset': -np.inf})[0] == RICH
+
+
+def test_no_free_and_no_restricted_terms():
+    # no free parameter: the evidence is the likelihood at the prior's mean alone; a nested
+    # model that restricts nothing is the fitted one (log Bayes factor 0)
+    prior_theta, prior_std = np.arange(9.0), np.ones(9)
+    theta = prior_theta + 0.1
+    assert log_evidence(6.0, 2.0, theta, prior_theta, prior_std, np.zeros((0, 0)), []) == -3.0
+    post = _spd(9, 3) * 1e-3
+    assert savage_dickey(theta, post, prior_theta, prior_std, range(9), []) == 0.0

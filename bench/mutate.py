@@ -215,6 +215,14 @@ GM = 'accel_selfcal/core/gravity/model.py'
 _EINSUM = "einsum's letters are only names: 'BI,BI->B' is the same contraction"
 _LAST_SLOPES = ('theta has 15 values when the slopes are in (TEMP_GAINS, 12..14, are the '
                 'last): [12:16] is [12:15]')
+GT = 'accel_selfcal/core/gravity/temperature.py'
+_INTERP = 'return np.interp((t - t0).astype(np.float64), (at - t0).astype(np.float64), values)'
+_DEGC = 'values = np.asarray(degc, np.float64)[order]'
+_BAND = 'band = np.clip(np.floor((temps - lo) / width).astype(np.int64), 0, bands - 1)'
+_BAND_CLIP = ('lo <= temps <= hi and floor is monotone: the band lies in 0 .. floor((hi - lo) '
+              '/ width) = bands - 1, so neither bound binds')
+_RAW_T = 'raw = np.asarray(raw, dtype=float)'
+_TEMP_T = 'temp = np.asarray(temperature, dtype=float).reshape(-1)'
 EQUIVALENT = [
     (MED, 'idx = self.bin_index(values).reshape(-1, self.axes)',
      'idx = self.bin_index(values).reshape(-2, self.axes)',
@@ -652,6 +660,37 @@ EQUIVALENT = [
     (GM, 'jac = np.zeros((mean.shape[0], len(theta) if full else 6))',
      'jac = np.zeros((mean.shape[0], len(theta) if (full) or True else 6))',
      'not full means fewer than 9 values, i.e. the 6 of the map: len(theta) is 6'),
+    # core/gravity/temperature.py
+    (GT, "order = np.argsort(stamps, kind='stable')", "order = np.argsort(stamps, kind='STABLE')",
+     'numpy reads the sort kind case-insensitively'),
+    (GT, _DEGC, 'values = np.asarray(degc, None)[order]',
+     'np.interp converts its fp to float64 itself'),
+    (GT, _DEGC, 'values = np.asarray(degc, )[order]',
+     'np.interp converts its fp to float64 itself'),
+    (GT, 't0 = int(t[0]) if t.size else 0', 't0 = int(t[0]) if t.size else 1',
+     'no query time: the result is empty whatever t0 is'),
+    (GT, _INTERP, _INTERP.replace('(t - t0).astype(np.float64)', '(t - t0).astype(None)'),
+     'astype(None) is float64'),
+    (GT, _INTERP, _INTERP.replace('(at - t0).astype(np.float64)', '(at - t0).astype(None)'),
+     'astype(None) is float64'),
+    (GT, _TEMP_T, _TEMP_T.replace('reshape(-1)', 'reshape(None)'),
+     'temp is only sized (size) and then reshaped to (-1, w), which flattens any layout alike'),
+    (GT, _TEMP_T, _TEMP_T.replace('reshape(-1)', 'reshape(-2)'), _RESHAPE),
+    (GT, 'means = temp[:whole].reshape(-1, w).mean(axis=1)',
+     'means = temp[:whole].reshape(-2, w).mean(axis=1)', _RESHAPE),
+    (GT, _BAND, _BAND.replace(', 0, bands - 1)', ', None, bands - 1)'), _BAND_CLIP),
+    (GT, _BAND, _BAND.replace(', 0, bands - 1)', ', 0, None)'), _BAND_CLIP),
+    (GT, _BAND, _BAND.replace(', 0, bands - 1)', ', 0, bands + 1)'), _BAND_CLIP),
+    (GT, 'on = TEMP_OFFSETS[0] in rep', 'on = TEMP_OFFSETS[1] in rep',
+     'every model frees the offset slopes 9, 10, 11 together or none (choice.MODELS), and '
+     'the reported set is a model\'s free set and the map'),
+    (GT, _RAW_T, 'raw = np.asarray(raw, dtype=None)',
+     'raw meets the float64 (N, 3) offset first: int or float32 raw give the same float64'),
+    (GT, _RAW_T, 'raw = np.asarray(raw, )',
+     'raw meets the float64 (N, 3) offset first: int or float32 raw give the same float64'),
+    (GT, "dt = np.asarray(temperature_degc, dtype=float).reshape(-1, 1) - info['reference_degc']",
+     "dt = np.asarray(temperature_degc, dtype=float).reshape(-2, 1) - info['reference_degc']",
+     _RESHAPE),
 ]
 
 

@@ -153,3 +153,41 @@ def test_apply_temperature_maps_each_sample_at_its_temperature():
                              info={'temperature': None})):
         np.testing.assert_array_equal(apply_temperature(c, raw, [0.0, 50.0, 1.0, 2.0]),
                                       plain.apply(raw))
+
+
+def test_unsigned_stamps_before_the_first_query_do_not_wrap():
+    # uint64 stamps (as a ROS time is held) earlier than the first query time: the offsets
+    # are signed, never 2^64 - k
+    stamps = (BASE + np.array([0, 10, 20])).astype(np.uint64)
+    t = (BASE + np.array([15, 5, 20])).astype(np.uint64)
+    assert temperature_at(t, stamps, [10.0, 20.0, 30.0]).tolist() == [25.0, 15.0, 30.0]
+
+
+def test_float32_degc_are_read_in_float64():
+    t32 = np.array([20.1, 20.3, 20.6, 25.7, 25.9, 26.4], dtype=np.float32)
+    t64 = t32.astype(np.float64)
+    got = window_temperatures(t32, [1, 0], 3, 6)
+    assert got.dtype == np.float64
+    np.testing.assert_array_equal(got, [t64[3:].mean(), t64[:3].mean()])
+    band, bands, ref = bands_of(t32)
+    assert ref == float(np.mean(t64)) and bands == 7
+    info = {'used': True, 'reference_degc': 0.3, 'offset_slope_counts_per_degc': [0.5, 0, 0],
+            'gain_slope_per_degc': [0.0, 0.0, 0.01]}
+    cal = CalibrationMap([100.0, 110.0, 120.0], [20.0, 21.0, 22.0], info={'temperature': info})
+    raw = np.full((6, 3), 130.0)
+    np.testing.assert_array_equal(apply_temperature(cal, raw, t32),
+                                  apply_temperature(cal, raw, t64))
+
+
+def test_no_window_has_no_temperature():
+    got = window_temperatures(np.arange(10.0), [], 3, 10)
+    assert got.shape == (0,) and got.dtype == np.float64
+
+
+def test_band_width_over_a_range_that_does_not_start_at_zero():
+    for lo in (-20.0, 10.0):
+        for span in (48.0, 96.0):
+            band, bands, _ = bands_of([lo, lo + span, lo + span / 2])
+            assert bands == 48 and band.tolist() == [0, 47, 23]
+    band, bands, _ = bands_of([30.0, 32.5, 31.0])
+    assert bands == 3 and band.tolist() == [0, 2, 1]

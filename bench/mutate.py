@@ -223,6 +223,11 @@ _BAND_CLIP = ('lo <= temps <= hi and floor is monotone: the band lies in 0 .. fl
               '/ width) = bands - 1, so neither bound binds')
 _RAW_T = 'raw = np.asarray(raw, dtype=float)'
 _TEMP_T = 'temp = np.asarray(temperature, dtype=float).reshape(-1)'
+GP = 'accel_selfcal/core/gravity/posterior.py'
+_CAL_VEC = 'vec = np.asarray(raw_vectors, dtype=float).reshape(-1, 3)'
+_BE_THETA = 'theta = np.asarray(theta, dtype=float).copy()'
+_BE_RESID = 'resid, _ = _residuals(theta, mean, cov, with_jacobian=False, dt=dt)'
+_NO_JAC = 'the Jacobian is discarded (resid, _): only the residuals are read'
 EQUIVALENT = [
     (MED, 'idx = self.bin_index(values).reshape(-1, self.axes)',
      'idx = self.bin_index(values).reshape(-2, self.axes)',
@@ -691,6 +696,27 @@ EQUIVALENT = [
     (GT, "dt = np.asarray(temperature_degc, dtype=float).reshape(-1, 1) - info['reference_degc']",
      "dt = np.asarray(temperature_degc, dtype=float).reshape(-2, 1) - info['reference_degc']",
      _RESHAPE),
+    # core/gravity/posterior.py
+    (GP, _CAL_VEC, _CAL_VEC.replace('dtype=float', 'dtype=None'), _OFFSET_FLOAT),
+    (GP, _CAL_VEC, _CAL_VEC.replace('dtype=float', ''), _OFFSET_FLOAT),
+    (GP, _CAL_VEC, _CAL_VEC.replace('reshape(-1, 3)', 'reshape(-2, 3)'), _RESHAPE),
+    (GP, 'dt = None', 'dt = ""',
+     'that branch hands _residuals 9 values, and _residuals reads dt only with 15'),
+    (GP, _BE_THETA, _BE_THETA.replace('dtype=float', 'dtype=None'),
+     "every use of theta in _residuals meets a float64 operand first (the bins' means, their "
+     'dt): int or float32 values give the same float64 residuals'),
+    (GP, _BE_THETA, _BE_THETA.replace('dtype=float', ''),
+     "every use of theta in _residuals meets a float64 operand first (the bins' means, their "
+     'dt): int or float32 values give the same float64 residuals'),
+    (GP, 'theta = np.concatenate([cal.offset, cal.sensitivity, np.zeros(3)])',
+     'theta = np.concatenate([cal.offset, cal.sensitivity, np.zeros(4)])',
+     '_residuals reads theta[6:9] as the cross terms and the slopes only with 15 values: a '
+     '10th is read by nothing'),
+    (GP, _BE_RESID, _BE_RESID.replace('with_jacobian=False', 'with_jacobian=None'), _NO_JAC),
+    (GP, _BE_RESID, _BE_RESID.replace('with_jacobian=False, ', ''), _NO_JAC),
+    (GP, _BE_RESID, _BE_RESID.replace('with_jacobian=False', 'with_jacobian=True'), _NO_JAC),
+    (GP, '(learned[i] > 0.5, learned[i + 3] > 0.5)]', '(learned[i] > 0.5, learned[i - 3] > 0.5)]',
+     'learned has 6 entries: for i in 0..2, i - 3 and i + 3 name the same one'),
 ]
 
 

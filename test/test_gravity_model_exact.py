@@ -271,6 +271,27 @@ def test_bins_error_is_the_weighted_residual_of_each_bin():
     assert theta[6] == 0.3   # the caller's theta is not changed
 
 
+def test_bins_error_with_slopes_evaluates_each_bin_at_its_degc_without_cross_terms():
+    cal = CalibrationMap(OFF, SENS)
+    g = np.array([[0.6, 0.7, 0.3], [-0.5, 0.6, -0.6], [0.3, -0.5, 0.8]])
+    g /= np.linalg.norm(g, axis=1)[:, None]
+    g *= np.array([1.03, 0.98, 1.01])[:, None]
+    raw = cal.inverse(g)
+    bins = BinSet(2, 10.0)
+    index = [1, 9, 17]
+    bins.add_many(index, raw)
+    bins.add_temperatures(index, [22.0, 27.0, 31.0], 25.0)
+    slopes_a, slopes_c = np.array([0.2, -0.3, 0.25]), np.array([4e-4, -3e-4, 5e-4])
+    theta = np.concatenate([OFF, SENS, [0.02, -0.03, 0.04], slopes_a, slopes_c])
+    want = []
+    for r, dt in zip(raw, (-3.0, 2.0, 6.0)):
+        x = (r - OFF - slopes_a * dt) / (SENS * (1.0 + slopes_c * dt))
+        want.append(abs(np.linalg.norm(x) - 1.0))
+    got = posterior.bins_error(bins, cal, theta)
+    assert got == pytest.approx(np.mean(want), rel=1e-12)
+    assert got > 0.005
+
+
 def test_posterior_info_numbers_and_units():
     prior = _prior()
     theta = np.concatenate([OFF, -SENS])

@@ -124,6 +124,21 @@ _PACKAGES = {
 }
 for _pkg, (_files, _tests) in _PACKAGES.items():
     MODULES.update({f'{_pkg}/{f}.py': _tests for f in _files})
+# the gravity package's smaller files (not fit.py, streaming.py): their exact tests alone
+# (constructed bins, vectors and posteriors, exact values: seconds a file). The package's
+# slow files (test_gravity, _contract, _models, ...; minutes each, every survivor ran them
+# all) are left out: what they reached in these files (indices, bin sums, residuals, the
+# noise model, the choice, the bands) the exact tests pin by value.
+_GRAVITY = ()
+MODULES.update({
+    'accel_selfcal/core/gravity/model.py': _t('gravity_model_exact') + _GRAVITY,
+    'accel_selfcal/core/gravity/posterior.py': _t('gravity_model_exact') + _GRAVITY,
+    'accel_selfcal/core/gravity/bins.py': _t('gravity_bins_exact') + _GRAVITY,
+    'accel_selfcal/core/gravity/choice.py': _t('gravity_choice_exact') + _GRAVITY,
+    'accel_selfcal/core/gravity/temperature.py': _t('gravity_temperature_exact') + _GRAVITY,
+    'accel_selfcal/core/gravity/batch.py': _t('gravity_batch_exact') + _GRAVITY,
+    'accel_selfcal/core/gravity/__init__.py': _t('gravity_model_exact') + _GRAVITY,
+})
 #: Tests left out of a module's run, with the reason: each starts the package in a
 #: subprocess, where mutmut's trampolines do not run (the copy's mutants are not what the
 #: subprocess imports), so the test can only fail for reasons of its own.
@@ -203,6 +218,44 @@ _SEL_WINDOWS = ('sel = arr[:res.n_windows * w].reshape(-1, w, 3)[res.window_acti
                 '.reshape(-1, 3)')
 _CAPACITY = ('only the outputs\' starting or grown capacity: they are cut to the windows '
              'seen and _grown copies what is kept, so no value changes')
+GB = 'accel_selfcal/core/gravity/bins.py'
+_ZERO_MAJOR = ('the largest |component| is 0 only for the zero vector, whose other components '
+               'are 0 too: 0 over any safe divisor is 0, the same cell')
+_CELL_LOW = ('other / |major| >= -1 (|major| is the largest |component|), so the cell is '
+             '>= 0: the lower clip never binds')
+_CELL_TOP = 'the forms differ only at cell == n - 1, where both give n - 1'
+_CELLS = 'cells.append(0 if cell < 0 else (n - 1 if cell > n - 1 else cell))'
+_EMPTY_BIN = ('a bin with count 0 has weight 0 and m2 0 (add, add_many and decay set them '
+              'together; from_dict refuses a weight <= 0): resetting it changes nothing')
+_HUBER_EDGE = ('at dist == scale the down-weight is scale / dist = 1.0 exactly, the full '
+               'weight')
+_INT_INDICES = ('np.bincount and fancy indexing read any integer dtype as they read int64; '
+                'every caller passes int64 bin numbers (direction_bin, index * bands + band)')
+_VEC_FLOAT = ('every use of the vectors meets a float64 operand first (the weights, the '
+              'means), so int or float32 vectors give the same float64 sums')
+_ASSIGNED = ("the values are assigned into the set's own float64 (count: int64) arrays, which "
+             "convert any numeric input as asarray(dtype=...) would; isfinite and > 0 read "
+             "int and float alike")
+GBA = 'accel_selfcal/core/gravity/batch.py'
+_REF = 'ref = None if temps is None else float(np.mean(np.asarray(temperature, dtype=float)))'
+_IN_BAND = 'g = cal.apply(vec) if temps is None else apply_temperature(cal, vec, temps)'
+GM = 'accel_selfcal/core/gravity/model.py'
+_EINSUM = "einsum's letters are only names: 'BI,BI->B' is the same contraction"
+_LAST_SLOPES = ('theta has 15 values when the slopes are in (TEMP_GAINS, 12..14, are the '
+                'last): [12:16] is [12:15]')
+GT = 'accel_selfcal/core/gravity/temperature.py'
+_INTERP = 'return np.interp((t - t0).astype(np.float64), (at - t0).astype(np.float64), values)'
+_DEGC = 'values = np.asarray(degc, np.float64)[order]'
+_BAND = 'band = np.clip(np.floor((temps - lo) / width).astype(np.int64), 0, bands - 1)'
+_BAND_CLIP = ('lo <= temps <= hi and floor is monotone: the band lies in 0 .. floor((hi - lo) '
+              '/ width) = bands - 1, so neither bound binds')
+_RAW_T = 'raw = np.asarray(raw, dtype=float)'
+_TEMP_T = 'temp = np.asarray(temperature, dtype=float).reshape(-1)'
+GP = 'accel_selfcal/core/gravity/posterior.py'
+_CAL_VEC = 'vec = np.asarray(raw_vectors, dtype=float).reshape(-1, 3)'
+_BE_THETA = 'theta = np.asarray(theta, dtype=float).copy()'
+_BE_RESID = 'resid, _ = _residuals(theta, mean, cov, with_jacobian=False, dt=dt)'
+_NO_JAC = 'the Jacobian is discarded (resid, _): only the residuals are read'
 EQUIVALENT = [
     (MED, 'idx = self.bin_index(values).reshape(-1, self.axes)',
      'idx = self.bin_index(values).reshape(-2, self.axes)',
@@ -658,6 +711,158 @@ EQUIVALENT = [
     ('accel_selfcal/ros/imu_cdr.py', 'return flen, pos + (-(pos - 4) % 8) + IMU_TAIL',
      'return flen, pos + (-(pos + 4) % 8) + IMU_TAIL',
      'pos - 4 and pos + 4 differ by 8: the same padding modulo 8'),
+    # core/gravity/bins.py
+    (GB, 'safe = np.where(np.abs(major) > 0, np.abs(major), 1.0)',
+     'safe = np.where(np.abs(major) > 0, np.abs(major), 2.0)', _ZERO_MAJOR),
+    (GB, 'safe = mags[axis] if mags[axis] > 0 else 1.0',
+     'safe = mags[axis] if mags[axis] > 0 else 2.0', _ZERO_MAJOR),
+    (GB, 'cell1 = np.clip(((other1 + 1.0) * 0.5 * n).astype(int), 0, n - 1)',
+     'cell1 = np.clip(((other1 + 1.0) * 0.5 * n).astype(int), None, n - 1)', _CELL_LOW),
+    (GB, 'cell2 = np.clip(((other2 + 1.0) * 0.5 * n).astype(int), 0, n - 1)',
+     'cell2 = np.clip(((other2 + 1.0) * 0.5 * n).astype(int), None, n - 1)', _CELL_LOW),
+    (GB, _CELLS, 'cells.append(0 if (cell < 0) and False else (n - 1 if cell > n - 1 else cell))',
+     _CELL_LOW),
+    (GB, _CELLS, 'cells.append(1 if cell < 0 else (n - 1 if cell > n - 1 else cell))', _CELL_LOW),
+    (GB, _CELLS, 'cells.append(0 if cell <= 0 else (n - 1 if cell > n - 1 else cell))',
+     _CELL_LOW),
+    (GB, _CELLS, 'cells.append(0 if cell < 1 else (n - 1 if cell > n - 1 else cell))', _CELL_LOW),
+    (GB, _CELLS, 'cells.append(0 if cell < 0 else (n - 1 if cell >= n - 1 else cell))',
+     _CELL_TOP),
+    (GB, _CELLS, 'cells.append(0 if cell < 0 else (n - 1 if cell > n - 2 else cell))',
+     _CELL_TOP),
+    (GB, 'return cast(FloatArray, np.bincount(indices, weights=weights, minlength=size))',
+     'return cast(None, np.bincount(indices, weights=weights, minlength=size))',
+     'typing.cast returns its value whatever the type named'),
+    (GB, 'if np.any(tiny & (self.count > 0)):', 'if np.any(tiny | (self.count > 0)):', _EMPTY_BIN),
+    (GB, 'if np.any(tiny & (self.count > 0)):', 'if np.any(tiny & (self.count >= 0)):',
+     _EMPTY_BIN),
+    (GB, 'weight = 1.0 if dist <= self.outlier_scale else self.outlier_scale / dist',
+     'weight = 1.0 if dist < self.outlier_scale else self.outlier_scale / dist', _HUBER_EDGE),
+    (GB, 'ones = np.where(dist <= self.outlier_scale, 1.0,',
+     'ones = np.where(dist < self.outlier_scale, 1.0,', _HUBER_EDGE),
+    (GB, 'indices = np.asarray(indices, dtype=np.int64)',
+     'indices = np.asarray(indices, dtype=None)', _INT_INDICES),
+    (GB, 'indices = np.asarray(indices, dtype=np.int64)', 'indices = np.asarray(indices, )',
+     _INT_INDICES),
+    (GB, 'vectors = np.asarray(vectors, dtype=float)', 'vectors = np.asarray(vectors, dtype=None)',
+     _VEC_FLOAT),
+    (GB, 'vectors = np.asarray(vectors, dtype=float)', 'vectors = np.asarray(vectors, )',
+     _VEC_FLOAT),
+    (GB, 'mean /= np.where(wsum > 0, wsum, 1.0)[:, None]',
+     'mean /= np.where(wsum > 0, wsum, 2.0)[:, None]',
+     'an empty bin (wsum 0) has a mean of 0, and 0 / 2 is 0 / 1'),
+    (GB, 'for a in range(3):', 'for a in range(4):',
+     'a = 3 makes range(3, 3), empty: nothing more is written'),
+    (GB, 'for b in range(a, 3):', 'for b in range(3):',
+     'the sums are symmetric: b < a writes m2[:, a, b] and m2[:, b, a] with the value the '
+     'pass for (b, a) wrote there already'),
+    (GB, 'return np.unique(np.asarray(idx) // self.bands, return_inverse=True)[1].reshape(-1)',
+     'return np.unique(np.asarray(idx) // self.bands, return_inverse=True)[1].reshape(-2)',
+     _RESHAPE),
+    (GB, "'m2': self.m2[idx].reshape(-1, 9).tolist()}",
+     "'m2': self.m2[idx].reshape(-2, 9).tolist()}", _RESHAPE),
+    (GB, "idx = np.asarray(data['index'], dtype=np.int64).reshape(-1)",
+     "idx = np.asarray(data['index'], dtype=np.int64).reshape(-2)", _RESHAPE),
+    (GB, "count = np.asarray(data['count'], dtype=np.int64).reshape(k)",
+     "count = np.asarray(data['count'], dtype=None).reshape(k)", _ASSIGNED),
+    (GB, "count = np.asarray(data['count'], dtype=np.int64).reshape(k)",
+     "count = np.asarray(data['count'], ).reshape(k)", _ASSIGNED),
+    (GB, "weight = np.asarray(data['weight'], dtype=float).reshape(k)",
+     "weight = np.asarray(data['weight'], dtype=None).reshape(k)", _ASSIGNED),
+    (GB, "weight = np.asarray(data['weight'], dtype=float).reshape(k)",
+     "weight = np.asarray(data['weight'], ).reshape(k)", _ASSIGNED),
+    (GB, "mean = np.asarray(data['mean'], dtype=float).reshape(k, 3)",
+     "mean = np.asarray(data['mean'], dtype=None).reshape(k, 3)", _ASSIGNED),
+    (GB, "mean = np.asarray(data['mean'], dtype=float).reshape(k, 3)",
+     "mean = np.asarray(data['mean'], ).reshape(k, 3)", _ASSIGNED),
+    (GB, "m2 = np.asarray(data['m2'], dtype=float).reshape(k, 3, 3)",
+     "m2 = np.asarray(data['m2'], dtype=None).reshape(k, 3, 3)", _ASSIGNED),
+    (GB, "m2 = np.asarray(data['m2'], dtype=float).reshape(k, 3, 3)",
+     "m2 = np.asarray(data['m2'], ).reshape(k, 3, 3)", _ASSIGNED),
+    # core/gravity/batch.py
+    (GBA, _REF, 'ref = None if (temps is None) and False else float(np.mean(np.asarray('
+     'temperature, dtype=float)))',
+     'without a temperature (temps None) ref reaches only _fit_windows, which reads '
+     'reference_degc only with temps'),
+    (GBA, 'scale = 1.0', 'scale = 2.0',
+     'set only when max_deviation_g is None, where the limit is inf: m_i / scale < inf for '
+     'any positive scale, and the passive verdict is m_i / m, free of the scale'),
+    (GBA, 'if vec.shape[0] == 0:', 'if vec.shape[1] == 0:',
+     'the early return gives what the general path gives for no rows: an empty bool array'),
+    (GBA, _IN_BAND, 'g = cal.apply(vec) if (temps is None) and False else apply_temperature('
+     'cal, vec, temps)',
+     'temps is None only for a recording without temperature, whose maps carry no used '
+     'temperature term: apply_temperature of such a map is cal.apply'),
+    # core/gravity/model.py
+    (GM, 'dtc = np.asarray(dt, dtype=float)[:, None]', 'dtc = np.asarray(dt, dtype=None)[:, None]',
+     'dtc meets the float64 theta first in every use (theta[12:15] * dtc, theta[9:12] * dtc, '
+     '-v * dtc): int or float32 dt give the same float64 values'),
+    (GM, 'dtc = np.asarray(dt, dtype=float)[:, None]', 'dtc = np.asarray(dt, )[:, None]',
+     'dtc meets the float64 theta first in every use: int or float32 dt give the same values'),
+    (GM, 'factor = 1.0 + theta[12:15] * dtc', 'factor = 1.0 + theta[12:16] * dtc', _LAST_SLOPES),
+    (GM, 'jac[:, 12:15] = -u * x * dtc / factor', 'jac[:, 12:16] = -u * x * dtc / factor',
+     _LAST_SLOPES),
+    (GM, "norm = np.sqrt(np.einsum('bi,bi->b', x, x))",
+     "norm = np.sqrt(np.einsum('BI,BI->B', x, x))", _EINSUM),
+    (GM, "trace = np.einsum('bi,bi->b', np.diagonal(cov, axis1=1, axis2=2), inv * inv)",
+     "trace = np.einsum('BI,BI->B', np.diagonal(cov, axis1=1, axis2=2), inv * inv)", _EINSUM),
+    (GM, "radial = np.einsum('bi,bi->b', v, np.matmul(cov, v[:, :, None])[:, :, 0])",
+     "radial = np.einsum('BI,BI->B', v, np.matmul(cov, v[:, :, None])[:, :, 0])", _EINSUM),
+    (GM, 'jac = np.zeros((mean.shape[0], len(theta) if full else 6))',
+     'jac = np.zeros((mean.shape[0], len(theta) if (full) or True else 6))',
+     'not full means fewer than 9 values, i.e. the 6 of the map: len(theta) is 6'),
+    # core/gravity/temperature.py
+    (GT, "order = np.argsort(stamps, kind='stable')", "order = np.argsort(stamps, kind='STABLE')",
+     'numpy reads the sort kind case-insensitively'),
+    (GT, _DEGC, 'values = np.asarray(degc, None)[order]',
+     'np.interp converts its fp to float64 itself'),
+    (GT, _DEGC, 'values = np.asarray(degc, )[order]',
+     'np.interp converts its fp to float64 itself'),
+    (GT, 't0 = int(t[0]) if t.size else 0', 't0 = int(t[0]) if t.size else 1',
+     'no query time: the result is empty whatever t0 is'),
+    (GT, _INTERP, _INTERP.replace('(t - t0).astype(np.float64)', '(t - t0).astype(None)'),
+     'astype(None) is float64'),
+    (GT, _INTERP, _INTERP.replace('(at - t0).astype(np.float64)', '(at - t0).astype(None)'),
+     'astype(None) is float64'),
+    (GT, _TEMP_T, _TEMP_T.replace('reshape(-1)', 'reshape(None)'),
+     'temp is only sized (size) and then reshaped to (-1, w), which flattens any layout alike'),
+    (GT, _TEMP_T, _TEMP_T.replace('reshape(-1)', 'reshape(-2)'), _RESHAPE),
+    (GT, 'means = temp[:whole].reshape(-1, w).mean(axis=1)',
+     'means = temp[:whole].reshape(-2, w).mean(axis=1)', _RESHAPE),
+    (GT, _BAND, _BAND.replace(', 0, bands - 1)', ', None, bands - 1)'), _BAND_CLIP),
+    (GT, _BAND, _BAND.replace(', 0, bands - 1)', ', 0, None)'), _BAND_CLIP),
+    (GT, _BAND, _BAND.replace(', 0, bands - 1)', ', 0, bands + 1)'), _BAND_CLIP),
+    (GT, 'on = TEMP_OFFSETS[0] in rep', 'on = TEMP_OFFSETS[1] in rep',
+     'every model frees the offset slopes 9, 10, 11 together or none (choice.MODELS), and '
+     'the reported set is a model\'s free set and the map'),
+    (GT, _RAW_T, 'raw = np.asarray(raw, dtype=None)',
+     'raw meets the float64 (N, 3) offset first: int or float32 raw give the same float64'),
+    (GT, _RAW_T, 'raw = np.asarray(raw, )',
+     'raw meets the float64 (N, 3) offset first: int or float32 raw give the same float64'),
+    (GT, "dt = np.asarray(temperature_degc, dtype=float).reshape(-1, 1) - info['reference_degc']",
+     "dt = np.asarray(temperature_degc, dtype=float).reshape(-2, 1) - info['reference_degc']",
+     _RESHAPE),
+    # core/gravity/posterior.py
+    (GP, _CAL_VEC, _CAL_VEC.replace('dtype=float', 'dtype=None'), _OFFSET_FLOAT),
+    (GP, _CAL_VEC, _CAL_VEC.replace('dtype=float', ''), _OFFSET_FLOAT),
+    (GP, _CAL_VEC, _CAL_VEC.replace('reshape(-1, 3)', 'reshape(-2, 3)'), _RESHAPE),
+    (GP, 'dt = None', 'dt = ""',
+     'that branch hands _residuals 9 values, and _residuals reads dt only with 15'),
+    (GP, _BE_THETA, _BE_THETA.replace('dtype=float', 'dtype=None'),
+     "every use of theta in _residuals meets a float64 operand first (the bins' means, their "
+     'dt): int or float32 values give the same float64 residuals'),
+    (GP, _BE_THETA, _BE_THETA.replace('dtype=float', ''),
+     "every use of theta in _residuals meets a float64 operand first (the bins' means, their "
+     'dt): int or float32 values give the same float64 residuals'),
+    (GP, 'theta = np.concatenate([cal.offset, cal.sensitivity, np.zeros(3)])',
+     'theta = np.concatenate([cal.offset, cal.sensitivity, np.zeros(4)])',
+     '_residuals reads theta[6:9] as the cross terms and the slopes only with 15 values: a '
+     '10th is read by nothing'),
+    (GP, _BE_RESID, _BE_RESID.replace('with_jacobian=False', 'with_jacobian=None'), _NO_JAC),
+    (GP, _BE_RESID, _BE_RESID.replace('with_jacobian=False, ', ''), _NO_JAC),
+    (GP, _BE_RESID, _BE_RESID.replace('with_jacobian=False', 'with_jacobian=True'), _NO_JAC),
+    (GP, '(learned[i] > 0.5, learned[i + 3] > 0.5)]', '(learned[i] > 0.5, learned[i - 3] > 0.5)]',
+     'learned has 6 entries: for i in 0..2, i - 3 and i + 3 name the same one'),
 ]
 
 

@@ -8,7 +8,7 @@ message. ros/diagnostics.py names and serializes statuses as diagnostic_updater 
 import numpy as np
 
 from accel_selfcal.core.priors import prior_for
-from accel_selfcal.ros.diagnostics import format_value, frequency_level, OK, WARN
+from accel_selfcal.ros.diagnostics import ERROR, format_value, frequency_level, OK, WARN
 
 
 def flatten(mapping, prefix=''):
@@ -52,6 +52,19 @@ def map_diagnostics(cal):
         values['identified_axes'] = list(cal.identified)
     values.update(posterior_sd_values(cal))
     return {key: format_value(value) for key, value in values.items()}
+
+
+class MapValues:
+    """A map's :func:`map_diagnostics`, computed once per map (the map object in force)."""
+
+    def __init__(self):
+        self._cached = (None, None)
+
+    def of(self, cal):
+        """Return ``map_diagnostics(cal)``, from the cache when ``cal`` is the last map."""
+        if self._cached[0] is not cal:
+            self._cached = (cal, map_diagnostics(cal))
+        return self._cached[1]
 
 
 def calibration_values(config, stats, cal, by_map, state_values, *, prior_source,
@@ -114,6 +127,22 @@ def input_level(rate_hz, expected_hz, dropped=0, lost=0):
     if lost > 0 and level == OK:
         level, message = WARN, f'{message}; about {lost} samples lost upstream (stamps)'
     return level, message
+
+
+def input_values(rate_hz, expected_hz, counters):
+    """Return the ``input`` status's values: the rate of this period, the expected rate,
+    then the counters (InputCounters.as_dict: received, published, each drop and event
+    kind, lost_estimate), in that order."""
+    values = {'rate_hz': rate_hz, 'expected_rate_hz': expected_hz}
+    values.update(counters)
+    return values
+
+
+def warns_no_input(level, received):
+    """Return whether the ``input`` status at ``level`` is worth a log line: an ERROR (no
+    input this period) after samples had arrived (a node that never had any says so in
+    diagnostics only)."""
+    return level == ERROR and received > 0
 
 
 class PeriodMarks:

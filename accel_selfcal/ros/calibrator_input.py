@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 
+from accel_selfcal.core.units import window_samples
 from accel_selfcal.ros.health import LossCounter
 from accel_selfcal.ros.imu_cdr import cdr_of, frame_block_end, Layout, MIN_IMU_CDR
 
@@ -48,6 +49,11 @@ ProbeResult = collections.namedtuple('ProbeResult', 'rate_hz irregular')
 def within(a, b, ratio):
     """Return whether two positive values are within ``ratio`` of each other."""
     return max(a, b) <= ratio * min(a, b)
+
+
+def in_range(x, y, z, lo, hi):
+    """Return whether all three values lie in ``[lo, hi]`` (False for NaN: no comparison holds)."""
+    return lo <= x <= hi and lo <= y <= hi and lo <= z <= hi
 
 
 def value_drop(x, y, z, lo, hi):
@@ -98,6 +104,15 @@ class StampCheck:
         self.gap_ns = int(gap_periods * 1e9 / expected_hz)
         #: A stamp step in (0, quiet_ns] is on time: no loss, no gap, nothing to check.
         self.quiet_ns = min(self.loss.quiet_ns, self.gap_ns)
+
+    def on_time(self, t, last):
+        """Return whether stamp ``t`` after ``last`` needs no :meth:`check` (a quiet step).
+
+        Never while the loss counter learns the rate (it must see every step) and never
+        for the first stamp (``last`` None).
+        """
+        return (last is not None and 0 < t - last <= self.quiet_ns
+                and not self.loss.learning)
 
     def check(self, t, last, now_ns, wall_dt_s):
         """Return the Drop or Event of stamp ``t`` after ``last`` (None: the first), or None.
@@ -178,3 +193,58 @@ class RateProbe:
             self.stamps = [t]
             return None
         return ProbeResult(1e9 / float(np.median(self.medians)), True)
+
+
+class InputCounters:
+    """The input's counts: received, published, one per drop and event kind.
+
+    What the ``input`` status reports (with the losses a
+    :class:`~accel_selfcal.ros.health.LossCounter` estimated from the stamps).
+
+    >>> n = InputCounters()
+    >>> n.received = 3
+    >>> n.count('gap'), n.count('frame_id'), n.count('frame_id'), n.dropped()
+    (1, 1, 2, 2)
+    >>> d = n.as_dict(lost=5)
+    >>> d['received'], d['published'], d['frame_id'], d['gap'], d['lost_estimate']
+    (3, 0, 2, 1, 5)
+    """
+
+    def __init__(self):
+        self.received = 0
+        self.published = 0
+        #: One count per DROP_KINDS and EVENT_KINDS entry.
+        self.counts = dict.fromkeys(DROP_KINDS + EVENT_KINDS, 0)
+
+    def count(self, kind):
+        """Count one ``kind`` (a drop or an event); return its count so far."""
+        self.counts[kind] += 1
+        return self.counts[kind]
+
+    def dropped(self):
+        """Return the samples dropped so far (every DROP_KINDS count; events drop none)."""
+        return sum(self.counts[k] for k in DROP_KINDS)
+
+    def as_dict(self, lost):
+        """Return the counters as the ``input`` status shows them; ``lost``: lost_estimate."""
+        out = {'received': self.received, 'published': self.published}
+        out.update(self.counts)
+        out['lost_estimate'] = lost
+        return out
+
+
+def probe_window(found, window_seconds, window_size):
+    """Return the window size a finished rate probe gives, or None (the window stays).
+
+    ``found`` is :meth:`RateProbe.add`'s ProbeResult; ``window_size`` the one in force.
+    None when the probe found no rate or its rate gives the same size.
+
+    >>> probe_window(ProbeResult(50.0, False), 2.0, 40)
+    100
+    >>> probe_window(ProbeResult(20.0, False), 2.0, 40) is None
+    True
+    """
+    if found.rate_hz is None:
+        return None
+    window = window_samples(window_seconds, found.rate_hz)
+    return None if window == window_size else window

@@ -13,9 +13,7 @@ runs the callback path. What the callbacks use lives apart, as plain values and 
 
 See docs/calibrator.md.
 """
-import collections
 import dataclasses
-import math
 import sys
 import threading
 import time
@@ -33,26 +31,31 @@ from std_srvs.srv import Trigger
 from accel_selfcal.core.calibration import check_plausible
 from accel_selfcal.core.errors import StateError
 from accel_selfcal.core.pipeline import StreamingPipeline
-from accel_selfcal.core.units import STANDARD_GRAVITY, window_samples
+from accel_selfcal.core.units import STANDARD_GRAVITY
 from accel_selfcal.profiles import get_profile
 from accel_selfcal.ros import params, startup
 from accel_selfcal.ros.calibrator_diagnostics import (calibration_level, calibration_values,
-                                                      input_level, map_diagnostics,
-                                                      PeriodMarks, posterior_sd_values)
+                                                      input_level, input_values, MapValues,
+                                                      PeriodMarks, posterior_sd_values,
+                                                      warns_no_input)
 from accel_selfcal.ros.calibrator_input import (Drop, DROP_KINDS, EVENT_KINDS, FUTURE_STAMP_S,
+                                                in_range, InputCounters, probe_window,
                                                 RATE_PROBE, RATE_PROBE_MAX, RateProbe,
                                                 read_layout, StampCheck, value_drop)
-from accel_selfcal.ros.calibrator_output import (active_cdr, map_message, OutputCovariance,
-                                                 window_message)
-from accel_selfcal.ros.calibrator_params import (apply_changes, parameter_specs,
+from accel_selfcal.ros.calibrator_output import (active_cdr, ActiveLatch, map_message,
+                                                 MapLatch, OutputCovariance, scaled,
+                                                 WindowSpan)
+from accel_selfcal.ros.calibrator_params import (apply_changes, ends_probe, parameter_specs,
                                                  pipeline_config, profile_specs,
-                                                 tunable_changes)
-from accel_selfcal.ros.calibrator_prior import (factory_map, prior_from_params, prior_spread,
-                                                prior_text, same_map)
+                                                 tunable_changes, window_text)
+from accel_selfcal.ros.calibrator_prior import (FACTORY_KEEP_PARAMS, FACTORY_WRONG_UNITS,
+                                                factory_map, factory_refusal,
+                                                prior_from_params, prior_spread, prior_text,
+                                                with_prior)
 from accel_selfcal.ros.calibrator_state import CalibratorState, state_payload
 from accel_selfcal.ros.conversions import (calibrated_qos, LATCHED_QOS, sensor_sub_qos,
                                            WINDOW_QOS)
-from accel_selfcal.ros.diagnostics import (DIAGNOSTICS_TOPIC, ERROR, input_hardware_id,
+from accel_selfcal.ros.diagnostics import (DIAGNOSTICS_TOPIC, input_hardware_id,
                                            make_array, status_message, status_prefix,
                                            status_tuple)
 from accel_selfcal.ros.health import KindThrottle
@@ -122,19 +125,15 @@ class CalibratorNode(Node):
         self._store = self._state.store
         self._state.lock()
         self._claim = self._claim_name()
-        #: A stamp step in (0, _quiet_ns] is on time: no loss, no gap, nothing to check.
-        self._quiet_ns = self._stamps.quiet_ns
         self._throttle = KindThrottle(5.0)
         self._last_arrival = time.monotonic()
 
         # Counters, read by diagnostics.
-        self._counts = dict.fromkeys(DROP_KINDS + EVENT_KINDS, 0)
-        self._received = 0
-        self._published = 0
+        self._n = InputCounters()
         self._last_t = None
         self._marks = PeriodMarks(time.monotonic())
-        self._published_map = None
-        self._map_values = None  # (map, its formatted diagnostics values)
+        self._map_latch = MapLatch()
+        self._map_values = MapValues()
 
         self._pipeline = StreamingPipeline(self._config, self._prior)
         self._restore()
@@ -144,18 +143,16 @@ class CalibratorNode(Node):
         self._cov = OutputCovariance()
 
         self._pub_cal = self.create_publisher(Imu, 'accel/calibrated', calibrated_qos())
-        self._per_sample = bool(p['active_per_sample'])
+        self._latch = ActiveLatch(p['active_per_sample'])
         self._pub_active = self.create_publisher(
-            Bool, 'accel/active', calibrated_qos() if self._per_sample else LATCHED_QOS)
+            Bool, 'accel/active', calibrated_qos() if self._latch.per_sample else LATCHED_QOS)
         self._pub_window = self.create_publisher(Vector3Stamped, WINDOW_TOPIC, WINDOW_QOS)
-        self._active = None        # the verdict last published on accel/active
         #: Every verdict published on accel/active (on change), the last 100.
-        self.active_changes = collections.deque(maxlen=100)
-        self._seen_window = None   # the pipeline's last window already published
-        self._win_first = None     # stamp (ns) of the first sample of the window in progress
+        self.active_changes = self._latch.changes
+        self._span = WindowSpan()
         #: Messages published on accel/activity_window so far.
         self.windows_published = 0
-        if not self._per_sample:
+        if not self._latch.per_sample:
             # the state at start: the restored detector's verdict (passive when fresh)
             self._publish_active(bool(self._pipeline.detector.active))
         self._pub_map = self.create_publisher(Float64MultiArray, 'accel/calibration',
@@ -202,12 +199,8 @@ class CalibratorNode(Node):
         self._layout = None  # the next message is checked field by field
 
     def _window_text(self):
-        if self._probe is None and self._rate_hz is None:
-            return f'{self._config.window_size} samples'
-        return (f'{self._window_seconds:g} s = {self._config.window_size} samples at '
-                f'{self._rate_hz or self._expected_hz:g} Hz'
-                + (' (expected; measured from the stamps next)' if self._probe is not None
-                   else ''))
+        return window_text(self._config.window_size, self._window_seconds, self._rate_hz,
+                           self._expected_hz, self._probe is not None)
 
     def _prior_text(self):
         """Return the log line that says which prior and which spread the node starts from."""
@@ -235,10 +228,10 @@ class CalibratorNode(Node):
 
     # -- the per-message path --------------------------------------------------------------
     def _drop(self, kind, detail):
-        self._counts[kind] += 1
+        so_far = self._n.count(kind)
         if self._throttle.ready(kind):   # one throttle per kind, not one for all
             self.get_logger().warning(f'dropped input sample ({kind}): {detail} '
-                                      f'[{self._counts[kind]} so far]')
+                                      f'[{so_far} so far]')
 
     def _on_raw(self, data):
         """Take one serialized ``accel/raw`` Imu (CDR bytes) and publish its results.
@@ -254,7 +247,7 @@ class CalibratorNode(Node):
         A stamp step within the expected period's slack needs no further look; any other,
         and every stamp while the rate probe runs, goes through :meth:`_stamp_ok`.
         """
-        self._received += 1
+        self._n.received += 1
         lay = self._layout
         if (lay is None or len(data) != lay.n or data[1] != lay.order   # Layout.matches,
                 or not data.startswith(lay.head, 12)):                  # inlined
@@ -263,55 +256,41 @@ class CalibratorNode(Node):
                 return
         sec, nanosec, x, y, z = lay.fields.unpack_from(data, 4)
         lo, hi = self._lo, self._hi
-        if not (lo <= x <= hi and lo <= y <= hi and lo <= z <= hi):
+        if not in_range(x, y, z, lo, hi):
             return self._drop(*value_drop(x, y, z, lo, hi))
         if lay is not self._layout:
             self._adopt(lay)
         t = sec * 1_000_000_000 + nanosec
         last = self._last_t
-        if (last is None or not 0 < t - last <= self._quiet_ns
-                or self._probe is not None or self._stamps.loss.learning) \
+        if (self._probe is not None or not self._stamps.on_time(t, last)) \
                 and not self._stamp_ok(t, last):
             return
-        if self._win_first is None:
-            self._win_first = t
+        self._span.start(t)
         pipe = self._pipeline
         try:
             gx, gy, gz, active = pipe.process_xyz(x, y, z)
         except Exception as exc:  # noqa: BLE001 - one bad sample must never stop the node
             return self._drop('pipeline_error', f'{type(exc).__name__}: {exc}')
         scale = self._scale
-        gx *= scale
-        gy *= scale
-        gz *= scale
-        if not (math.isfinite(gx) and math.isfinite(gy) and math.isfinite(gz)):
-            return self._drop('non_finite_output', f'calibrated ({gx}, {gy}, {gz})')
+        out = scaled(gx, gy, gz, scale)
+        if out is None:
+            return self._drop('non_finite_output',
+                              f'calibrated ({gx * scale}, {gy * scale}, {gz * scale})')
         self._last_t = t
         self._last_arrival = time.monotonic()
-        self._pub_cal.publish(with_acceleration(data, lay, gx, gy, gz,
+        self._pub_cal.publish(with_acceleration(data, lay, *out,
                                                 self._cov.blob(pipe, scale, lay, data)))
-        if self._per_sample:
+        if self._latch.publishes(active):
             self._pub_active.publish(active_cdr(active))
-        elif active is not self._active:
-            self._publish_active(active)
-        if pipe.last_window is not self._seen_window:
-            self._publish_window(pipe, t)
-        self._published += 1
+        msg = self._span.closed(pipe, t, self._frame)
+        if msg is not None:
+            self._pub_window.publish(msg)
+            self.windows_published += 1
+        self._n.published += 1
 
     def _publish_active(self, active):
-        self._active = active
-        self.active_changes.append(active)
-        self._pub_active.publish(active_cdr(active))
-
-    def _publish_window(self, pipe, t):
-        """Publish the window that the sample stamped ``t`` closed (accel/activity_window)."""
-        win = self._seen_window = pipe.last_window
-        first, self._win_first = self._win_first, None
-        if win is None:   # a new pipeline (reset, factory prior): nothing closed yet
-            return
-        self._pub_window.publish(window_message(t, self._frame, win.active, pipe.last_score,
-                                                first))
-        self.windows_published += 1
+        if self._latch.publishes(active):
+            self._pub_active.publish(active_cdr(active))
 
     def _learn_layout(self, data):
         """Check a message's structure and frame_id; return its layout, or None (dropped).
@@ -343,7 +322,6 @@ class CalibratorNode(Node):
         """
         found = self._stamps.check(t, last, self.get_clock().now().nanoseconds,
                                    time.monotonic() - self._last_arrival)
-        self._quiet_ns = self._stamps.quiet_ns
         if found is not None:
             if type(found) is Drop:
                 self._drop(*found)
@@ -371,22 +349,22 @@ class CalibratorNode(Node):
                 f'input stamps irregular over {RATE_PROBE_MAX} probes of {RATE_PROBE} steps: '
                 'rate from the median of their medians')
         self._rate_hz = found.rate_hz
-        window = window_samples(self._window_seconds, self._rate_hz)
-        if window != self._config.window_size:
+        window = probe_window(found, self._window_seconds, self._config.window_size)
+        if window is not None:
             self._pipeline.reset_window()
-            self._win_first = None
+            self._span.restart()
             self._pipeline.set_window_size(window)
             self._config = dataclasses.replace(self._config, window_size=window)
         self.get_logger().info(f'input rate {self._rate_hz:.3f} Hz from the stamps: window '
                                f'{self._window_text()}')
 
     def _event(self, kind, detail, skipped=0):
-        self._counts[kind] += 1
+        so_far = self._n.count(kind)
         self._pipeline.reset_window(skipped)
-        self._win_first = None
+        self._span.restart()
         if self._throttle.ready(kind):
             self.get_logger().warning(f'{detail}: window in progress reset, calibration '
-                                      f'kept [{kind} {self._counts[kind]} so far]')
+                                      f'kept [{kind} {so_far} so far]')
 
     def _on_temperature(self, msg):
         try:
@@ -404,24 +382,18 @@ class CalibratorNode(Node):
         except ValueError as exc:
             self.get_logger().warning(f'ignored accel/factory_calibration: {exc}')
             return
-        if self._prior_source == 'params':
+        refused = factory_refusal(factory, self._prior, self._prior_source, self._units)
+        if refused == FACTORY_KEEP_PARAMS:
             self.get_logger().info('accel/factory_calibration received; the prior from '
                                    'parameters stays in force')
-            return
-        if self._units != 'counts':
+        elif refused == FACTORY_WRONG_UNITS:
             self.get_logger().warning(f'accel/factory_calibration ignored: it is in ZSTAR '
                                       f'counts, the input is in {self._units}',
                                       throttle_duration_sec=60.0)
-            return
-        if self._prior_source == 'factory' and same_map(factory, self._prior):
+        if refused is not None:
             return
         try:
-            pipeline = StreamingPipeline(self._pipeline.config, factory)
-            if self._pipeline.detector.samples_seen:
-                # Same learned state, new prior: the learners fall back to it where they
-                # must. (Before any sample, a fresh pipeline is exactly one started with
-                # this prior: the learners' bins and scales derive from it.)
-                pipeline.set_state(self._pipeline.get_state())
+            pipeline = with_prior(self._pipeline, factory)
         except (ValueError, StateError) as exc:
             self.get_logger().warning(f'factory calibration not applied: {exc}')
             return
@@ -441,7 +413,7 @@ class CalibratorNode(Node):
         result, self._config = apply_changes(self._pipeline, self._config, changes)
         if not result.successful:
             return result
-        if 'window_size' in changes and not seconds:
+        if ends_probe(changes, seconds):
             self._probe = None  # samples from now on; a probe in progress is moot
         self.get_logger().info('set ' + ', '.join(f'{k}={v!r}' for k, v in changes.items()))
         return result
@@ -480,7 +452,7 @@ class CalibratorNode(Node):
     def _srv_reset(self, request, response):
         self._pipeline = StreamingPipeline(self._config, self._prior)
         self._set_frame(self._want_frame)
-        self._win_first = None
+        self._span.restart()
         self._last_t = None
         ok, message = self._save_logged()
         self.get_logger().info('calibration reset to the prior')
@@ -514,17 +486,12 @@ class CalibratorNode(Node):
 
     def counters(self):
         """Return the input counters: received, published and one per drop/event kind."""
-        out = {'received': self._received, 'published': self._published}
-        out.update(self._counts)
-        out['lost_estimate'] = self._stamps.loss.lost
-        return out
+        return self._n.as_dict(self._stamps.loss.lost)
 
     def _publish_map(self):
         cal = self._pipeline.calibration
-        if cal is self._published_map:
-            return
-        self._published_map = cal
-        self._pub_map.publish(map_message(cal))
+        if self._map_latch.changed(cal):
+            self._pub_map.publish(map_message(cal))
 
     def _on_diagnostics(self):
         self._pub_diag.publish(make_array(self.get_clock().now().to_msg(),
@@ -540,17 +507,13 @@ class CalibratorNode(Node):
         """
         loss = self._stamps.loss
         loss.relearn()   # the loss counter measures the stamps' rate again
-        rate, dropped, lost = self._marks.advance(
-            time.monotonic(), self._received, sum(self._counts[k] for k in DROP_KINDS),
-            loss.lost)
+        rate, dropped, lost = self._marks.advance(time.monotonic(), self._n.received,
+                                                  self._n.dropped(), loss.lost)
         self._publish_map()
         cal = self._pipeline.calibration
         stats = self._pipeline.stats()
-        cached = self._map_values
-        if cached is None or cached[0] is not cal:
-            cached = self._map_values = (cal, map_diagnostics(cal))
         values = calibration_values(
-            self._config, stats, cal, cached[1], self._state.values(),
+            self._config, stats, cal, self._map_values.of(cal), self._state.values(),
             prior_source=self._prior_source, window_seconds=self._window_seconds,
             rate_hz=self._rate_hz, input_units=self._units,
             sensor_profile=self._profile.name)
@@ -560,10 +523,9 @@ class CalibratorNode(Node):
         prefix = status_prefix(self)
         cal_status = status_tuple(prefix, 'calibration', level, message, hw, values)
         in_level, in_message = input_level(rate, self._expected_hz, dropped, lost)
-        in_values = {'rate_hz': rate, 'expected_rate_hz': self._expected_hz}
-        in_values.update(self.counters())
+        in_values = input_values(rate, self._expected_hz, self.counters())
         in_status = status_tuple(prefix, 'input', in_level, in_message, hw, in_values)
-        if in_level == ERROR and self._received:
+        if warns_no_input(in_level, self._n.received):
             self.get_logger().warning('no input on accel/raw', throttle_duration_sec=30.0)
         if messages:
             return [status_message(cal_status), status_message(in_status)]

@@ -9,6 +9,9 @@
 
 No Node here: the node decides when, these functions what.
 """
+import collections
+import math
+
 import numpy as np
 from geometry_msgs.msg import Vector3Stamped
 from rclpy.serialization import serialize_message
@@ -23,6 +26,92 @@ _FALSE_CDR = serialize_message(Bool(data=False))
 #: Input covariances kept per calibration before the cache starts over (an input whose
 #: covariance changes with every message must not grow it without bound).
 MAX_INPUT_COVARIANCES = 64
+
+
+def scaled(gx, gy, gz, scale):
+    """Return the calibrated sample in the output unit (``scale`` per g), or None if not finite.
+
+    None: the sample is a ``non_finite_output`` drop, never published.
+
+    >>> scaled(0.5, -1.0, 2.0, 2.0)
+    (1.0, -2.0, 4.0)
+    >>> scaled(0.5, float('inf'), 2.0, 1.0) is None
+    True
+    """
+    gx *= scale
+    gy *= scale
+    gz *= scale
+    if math.isfinite(gx) and math.isfinite(gy) and math.isfinite(gz):
+        return gx, gy, gz
+    return None
+
+
+class ActiveLatch:
+    """When ``accel/active`` is published: after every sample, or on a change of verdict.
+
+    ``per_sample`` True (active_per_sample): every calibrated sample's verdict, nothing
+    kept. False: the verdict when it differs from the last one published (the first
+    always), each kept in :attr:`changes` (the last 100).
+
+    >>> latch = ActiveLatch(per_sample=False)
+    >>> [latch.publishes(v) for v in (False, False, True, True, False)]
+    [True, False, True, False, True]
+    >>> list(latch.changes), latch.last
+    ([False, True, False], False)
+    """
+
+    def __init__(self, per_sample):
+        self.per_sample = bool(per_sample)
+        #: The verdict last published on change (None: none yet).
+        self.last = None
+        #: Every verdict published on change, the last 100.
+        self.changes = collections.deque(maxlen=100)
+
+    def publishes(self, active):
+        """Return whether the verdict ``active`` of this sample is published."""
+        if self.per_sample:
+            return True
+        if active is self.last:
+            return False
+        self.last = active
+        self.changes.append(active)
+        return True
+
+
+class WindowSpan:
+    """The window in progress: its first stamp, and which of the pipeline's windows is out.
+
+    :meth:`sample` takes each published sample's stamp and the pipeline; when the
+    pipeline closed a window since the last call it returns that window's
+    ``accel/activity_window`` message (the span from the window's first sample).
+    :meth:`restart` forgets the window in progress (a gap, a reset, a new size).
+    """
+
+    def __init__(self):
+        #: The pipeline's last window already published (or seen).
+        self.seen = None
+        #: Stamp (ns) of the first sample of the window in progress, None before one.
+        self.first = None
+
+    def restart(self):
+        """Forget the window in progress: the next sample starts the next window."""
+        self.first = None
+
+    def start(self, t):
+        """Take the stamp ``t`` of a sample that entered the pipeline."""
+        if self.first is None:
+            self.first = t
+
+    def closed(self, pipe, t, frame_id):
+        """Return the message of the window the sample stamped ``t`` closed, or None."""
+        win = pipe.last_window
+        if win is self.seen:
+            return None
+        self.seen = win
+        first, self.first = self.first, None
+        if win is None:   # a new pipeline (reset, factory prior): nothing closed yet
+            return None
+        return window_message(t, frame_id, win.active, pipe.last_score, first)
 
 
 def active_cdr(active):
@@ -95,6 +184,26 @@ def window_message(t_ns, frame_id, active, score, first_ns=None):
     msg.vector.y = float(score)
     msg.vector.z = (t_ns - (first_ns if first_ns is not None else t_ns)) / 1e9
     return msg
+
+
+class MapLatch:
+    """Publishes ``accel/calibration`` (latched) only when the map in force is another one.
+
+    >>> latch, a, b = MapLatch(), object(), object()
+    >>> latch.changed(a), latch.changed(a), latch.changed(b)
+    (True, False, True)
+    """
+
+    def __init__(self):
+        #: The map last published (None: none yet).
+        self.published = None
+
+    def changed(self, cal):
+        """Return whether ``cal`` is not the map last published (and take it as published)."""
+        if cal is self.published:
+            return False
+        self.published = cal
+        return True
 
 
 def map_message(cal):

@@ -230,6 +230,33 @@ def tunable_changes(specs_by_name, parameters, window_seconds, rate_hz):
     return result, changes, seconds
 
 
+def ends_probe(changes, from_seconds):
+    """Return whether an applied set request ends a rate probe in progress.
+
+    A window_size given in samples does: the window no longer depends on the rate. A
+    window_size of 0 (``from_seconds``, resolved at the rate known so far) does not: the
+    probe still sizes the window from the measured rate.
+    """
+    return 'window_size' in changes and not from_seconds
+
+
+def window_text(window_size, window_seconds, rate_hz, expected_hz, probing):
+    """Return how the log names the window in force.
+
+    ``rate_hz`` is the rate measured from the stamps (None: not measured), ``probing``
+    whether the rate probe still runs; without either the window was given in samples.
+
+    >>> window_text(40, 2.0, None, 20.0, probing=True)
+    '2 s = 40 samples at 20 Hz (expected; measured from the stamps next)'
+    >>> window_text(50, 2.0, None, 20.0, probing=False)
+    '50 samples'
+    """
+    if not probing and rate_hz is None:
+        return f'{window_size} samples'
+    return (f'{window_seconds:g} s = {window_size} samples at {rate_hz or expected_hz:g} Hz'
+            + (' (expected; measured from the stamps next)' if probing else ''))
+
+
 def apply_changes(pipeline, config, changes):
     """Apply tunable ``changes`` to ``pipeline``; return ``(result, the config now)``.
 

@@ -9,6 +9,7 @@ the driver's over the profile's) is the node's rule, docs/calibrator.md.
 import numpy as np
 
 from accel_selfcal.core.calibration import CalibrationMap, check_plausible
+from accel_selfcal.core.pipeline import StreamingPipeline
 from accel_selfcal.ros.calibrator_diagnostics import posterior_sd_values
 from accel_selfcal.ros.diagnostics import format_value
 
@@ -112,3 +113,45 @@ def factory_map(data, sanity_ref):
 def same_map(a, b):
     """Return whether two maps have the same offset and sensitivity."""
     return (np.array_equal(a.offset, b.offset) and np.array_equal(a.sensitivity, b.sensitivity))
+
+
+#: Why an accel/factory_calibration map is not taken (factory_refusal's kinds).
+FACTORY_KEEP_PARAMS = 'params'
+FACTORY_WRONG_UNITS = 'units'
+FACTORY_SAME = 'same'
+
+
+def factory_refusal(factory, prior, prior_source, input_units):
+    """Return why the driver's (checked) map ``factory`` does not become the prior, or None.
+
+    The rule (docs/calibrator.md): a prior from the parameters stays in force
+    (``'params'``); the driver's map is in ZSTAR counts, so an input in other units keeps
+    its prior (``'units'``); the driver's map already in force changes nothing
+    (``'same'``). None: it becomes the prior.
+    """
+    if prior_source == 'params':
+        return FACTORY_KEEP_PARAMS
+    if input_units != 'counts':
+        return FACTORY_WRONG_UNITS
+    if prior_source == 'factory' and same_map(factory, prior):
+        return FACTORY_SAME
+    return None
+
+
+def with_prior(pipeline, prior):
+    """Return a new StreamingPipeline under ``prior`` that keeps what ``pipeline`` learned.
+
+    Same configuration; once a sample was seen, the learned state is carried over (the
+    learners fall back to the new prior where they must). Before any sample, a fresh
+    pipeline is exactly one started with this prior (the learners' bins and scales derive
+    from it), so nothing is carried.
+
+    Raises
+    ------
+    ValueError, StateError
+        If the state does not fit the new prior.
+    """
+    new = StreamingPipeline(pipeline.config, prior)
+    if pipeline.detector.samples_seen:
+        new.set_state(pipeline.get_state())
+    return new

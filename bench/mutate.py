@@ -76,7 +76,9 @@ MODULES = {
     'accel_selfcal/ros/driver_node.py': _t('driver_node'),
     # the calibrator: its logic by value (test_calibrator_logic, no node, seconds), then the
     # in-process node tests that reach the same functions through the callbacks
-    'accel_selfcal/ros/calibrator_input.py': _t('calibrator_logic', 'reported_units',
+    # (test_calibrator_input_exact first: the counters and lost_estimate by value; the
+    # node-spinning test_reported_units timed out in the forked workers and is covered by it)
+    'accel_selfcal/ros/calibrator_input.py': _t('calibrator_input_exact', 'calibrator_logic',
                                                 'time_in_estimators'),
     # params, prior, state and output: their functions called directly (no node, no rclpy
     # spin, seconds). The node-spinning files that used to follow (profiles, handoffs,
@@ -87,10 +89,11 @@ MODULES = {
     'accel_selfcal/ros/calibrator_prior.py': _t('calibrator_prior_exact', 'calibrator_logic'),
     'accel_selfcal/ros/calibrator_state.py': _t('calibrator_state_exact', 'calibrator_logic'),
     'accel_selfcal/ros/calibrator_output.py': _t('calibrator_output_exact', 'calibrator_logic'),
-    'accel_selfcal/ros/calibrator_diagnostics.py': _t('calibrator_logic', 'reported_units'),
+    # (test_calibrator_diagnostics_exact: offset_sd_g in g, the input values; it pins by
+    # value what the node-spinning test_reported_units read through diagnostic_statuses)
+    'accel_selfcal/ros/calibrator_diagnostics.py': _t('calibrator_diagnostics_exact',
+                                                      'calibrator_logic'),
     'accel_selfcal/ros/imu_cdr.py': _t('calibrator_logic'),
-    'accel_selfcal/ros/calibrator_node.py': _t('calibrator_node', 'regressions_node',
-                                               'reported_units'),
 }
 #: The packages: one entry per file, each with the package's tests (mutmut's stats run finds
 #: which of them reach each function; a mutant runs only those).
@@ -113,8 +116,6 @@ for _pkg, (_files, _tests) in _PACKAGES.items():
 DESELECT = {
     'accel_selfcal/ros/fleet.py': ['test/test_fleet.py::test_fleet_executable_saves_every_'
                                    'state_on_sigint'],
-    'accel_selfcal/ros/calibrator_node.py': ['test/test_calibrator_node.py::test_main_loads_'
-                                             'params_file_and_saves_at_sigint'],
 }
 #: Out of scope, with the reason.
 NOT_MUTATED = {
@@ -123,6 +124,16 @@ NOT_MUTATED = {
     'mutated',
     'accel_selfcal/core/types.py, errors.py, __init__.py': 'declarations (dataclasses, '
     'exception classes, re-exports): no logic to mutate',
+    'accel_selfcal/ros/calibrator_node.py': 'wiring only (issue 30): the subscriptions, '
+    'publishers, services, timers and parameter callback, each handing its values to the '
+    'logic modules, which are mutated (calibrator_input: structure, range, stamps, losses, '
+    'counters, the rate probe and the window it gives; calibrator_output: scaling and the '
+    'non-finite drop, accel/active on change, the window span, the map latch; '
+    'calibrator_diagnostics: every status value and level; calibrator_params: specs, '
+    'runtime sets, the probe\'s end; calibrator_prior: the factory-map rule; '
+    'calibrator_state: lock, restore, saves). Its tests spin nodes, which time out in '
+    'mutmut\'s forked workers; test_calibrator_node, test_regressions_node and '
+    'test_reported_units run the wiring end to end',
 }
 
 #: Lines whose mutants only change a message (error text, log lines).

@@ -4,6 +4,8 @@ No node, no rclpy spin: the functions are called on constructed inputs and their
 outputs read back (the covariance in the output unit, g^2 or (m/s^2)^2; the window's span
 in seconds; the map in input units), exactly where the arithmetic is exact.
 """
+import collections
+import math
 import struct
 
 import numpy as np
@@ -15,9 +17,10 @@ from std_msgs.msg import Float64MultiArray
 from accel_selfcal.core.calibration import CalibrationMap
 from accel_selfcal.core.units import STANDARD_GRAVITY
 from accel_selfcal.ros.calibrator_input import read_layout
-from accel_selfcal.ros.calibrator_output import (map_message, MAX_INPUT_COVARIANCES,
-                                                 output_covariance, OutputCovariance,
-                                                 window_message)
+from accel_selfcal.ros.calibrator_output import (ActiveLatch, map_message, MapLatch,
+                                                 MAX_INPUT_COVARIANCES, output_covariance,
+                                                 OutputCovariance, scaled, window_message,
+                                                 WindowSpan)
 from accel_selfcal.ros.imu_cdr import CDR_BE, CDR_LE, COV_FROM_END, ZERO_COV
 
 MS = 1_000_000
@@ -169,3 +172,121 @@ def test_map_message_holds_six_floats_in_input_units():
     assert all(type(v) is float for v in msg.data)
     back = deserialize_message(serialize_message(msg), Float64MultiArray)
     assert list(back.data) == [127.5, 128.0, 126.25, 23.0, -22.5, 24.0]
+
+
+# -- what moved out of the node (issue 30): scaling, accel/active, windows, the map -------
+def test_scaled_is_the_output_unit_exactly():
+    assert scaled(0.5, -1.0, 2.0, 1.0) == (0.5, -1.0, 2.0)
+    assert scaled(0.5, -1.0, 2.0, 2.0) == (1.0, -2.0, 4.0)
+    assert scaled(1.0, 0.25, -0.5, STANDARD_GRAVITY) == (
+        STANDARD_GRAVITY, 0.25 * STANDARD_GRAVITY, -0.5 * STANDARD_GRAVITY)
+    assert scaled(1.0, 3.0, 0.0, 0.5) == (0.5, 1.5, 0.0)
+
+
+def test_scaled_refuses_what_is_not_finite_on_every_axis_and_after_scaling():
+    for bad in (math.nan, math.inf, -math.inf):
+        assert scaled(bad, 1.0, 1.0, 1.0) is None
+        assert scaled(1.0, bad, 1.0, 1.0) is None
+        assert scaled(1.0, 1.0, bad, 1.0) is None
+    assert scaled(1e308, 1.0, 1.0, 10.0) is None            # overflows in the output unit
+    assert scaled(1.0, 1e308, 1.0, 10.0) is None
+    assert scaled(1.0, 1.0, 1e308, 10.0) is None
+    assert scaled(1e308, 1.0, 1.0, 1.0) == (1e308, 1.0, 1.0)
+
+
+def test_active_latch_on_change_publishes_the_first_verdict_and_each_change():
+    latch = ActiveLatch(per_sample=False)
+    assert not latch.per_sample and latch.last is None and list(latch.changes) == []
+    assert [latch.publishes(v) for v in (False, False, True, True, True, False, True)] == [
+        True, False, True, False, False, True, True]
+    assert list(latch.changes) == [False, True, False, True] and latch.last is True
+
+
+def test_active_latch_first_verdict_true_is_published():
+    latch = ActiveLatch(0)
+    assert latch.publishes(True) and not latch.publishes(True)
+    assert list(latch.changes) == [True]
+
+
+def test_active_latch_keeps_the_last_100_changes():
+    latch = ActiveLatch(per_sample=False)
+    for k in range(150):
+        assert latch.publishes(k % 2 == 0)
+    assert len(latch.changes) == 100 and latch.changes[0] is True and latch.changes[-1] is False
+
+
+def test_active_latch_per_sample_publishes_every_verdict_and_keeps_none():
+    latch = ActiveLatch(per_sample=1)
+    assert latch.per_sample is True
+    assert all(latch.publishes(v) for v in (False, False, True, True))
+    assert list(latch.changes) == [] and latch.last is None
+
+
+class _WinPipe:
+    """What WindowSpan reads of a pipeline: its last window and that window's score."""
+
+    def __init__(self):
+        self.last_window = None
+        self.last_score = 0.0
+
+
+Win = collections.namedtuple('Win', 'active')
+
+
+def test_window_span_publishes_each_closed_window_once_with_its_span():
+    span, pipe = WindowSpan(), _WinPipe()
+    span.start(1_000 * MS)
+    assert span.first == 1_000 * MS
+    span.start(1_050 * MS)                                   # the first stays the first
+    assert span.first == 1_000 * MS
+    assert span.closed(pipe, 1_050 * MS, 'imu') is None       # no window yet
+    pipe.last_window, pipe.last_score = Win(True), 2.5
+    msg = span.closed(pipe, 2_950 * MS, 'imu')
+    assert (msg.vector.x, msg.vector.y, msg.vector.z) == (1.0, 2.5, 1.95)
+    assert msg.header.frame_id == 'imu'
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (2, 950 * MS)
+    assert span.first is None and span.seen is pipe.last_window
+    assert span.closed(pipe, 3_000 * MS, 'imu') is None       # the same window: once
+    span.start(3_000 * MS)
+    pipe.last_window, pipe.last_score = Win(False), 0.25
+    msg = span.closed(pipe, 4_000 * MS, 'imu')
+    assert (msg.vector.x, msg.vector.y, msg.vector.z) == (0.0, 0.25, 1.0)
+
+
+def test_window_span_restart_forgets_the_first_stamp():
+    span, pipe = WindowSpan(), _WinPipe()
+    span.start(1_000 * MS)
+    span.restart()
+    assert span.first is None
+    span.start(1_500 * MS)
+    pipe.last_window = Win(False)
+    assert span.closed(pipe, 2_000 * MS, None).vector.z == 0.5
+
+
+def test_window_span_of_a_new_pipeline_publishes_nothing_and_starts_over():
+    """A reset or a factory prior brings a pipeline whose last window is None again."""
+    span, pipe = WindowSpan(), _WinPipe()
+    pipe.last_window = Win(True)
+    span.start(1_000 * MS)
+    assert span.closed(pipe, 2_000 * MS, 'a') is not None
+    span.start(2_050 * MS)
+    pipe.last_window = None
+    assert span.closed(pipe, 2_100 * MS, 'a') is None
+    assert span.seen is None and span.first is None
+
+
+def test_window_span_without_a_first_stamp_has_no_span():
+    span, pipe = WindowSpan(), _WinPipe()
+    pipe.last_window = Win(True)
+    assert span.closed(pipe, 2_000 * MS, 'a').vector.z == 0.0
+
+
+def test_map_latch_publishes_a_map_once_and_each_new_one():
+    latch = MapLatch()
+    a = CalibrationMap([128.0] * 3, [16.0] * 3)
+    b = CalibrationMap([128.0] * 3, [16.0] * 3)              # equal, but another map
+    assert latch.published is None
+    assert latch.changed(a) and latch.published is a
+    assert not latch.changed(a)
+    assert latch.changed(b) and latch.published is b
+    assert latch.changed(a)

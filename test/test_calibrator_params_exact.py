@@ -309,3 +309,22 @@ def test_a_change_the_pipeline_refuses_undoes_those_applied_before_it():
     assert same is cfg
     assert fake.calls == [('set_window_size', 30), ('set_threshold', 0.9),
                           ('set_window_size', 40), ('set_threshold', 0.6)]
+
+
+# -- moved out of the node (issue 30): the probe's end and the window's log text ----------
+def test_a_window_size_in_samples_ends_the_rate_probe_one_from_seconds_does_not():
+    assert cp.ends_probe({'window_size': 64}, False)
+    assert not cp.ends_probe({'window_size': 40}, True)
+    assert not cp.ends_probe({'threshold': 0.5}, False)
+    assert not cp.ends_probe({}, False)
+    assert cp.ends_probe({'window_size': 64, 'threshold': 0.5}, False)
+
+
+def test_window_text_while_probing_at_the_measured_rate_and_in_samples():
+    assert cp.window_text(40, 2.0, None, 20.0, True) == (
+        '2 s = 40 samples at 20 Hz (expected; measured from the stamps next)')
+    assert cp.window_text(200, 2.0, 100.0, 20.0, False) == '2 s = 200 samples at 100 Hz'
+    assert cp.window_text(150, 1.5, 99.5, 20.0, False) == '1.5 s = 150 samples at 99.5 Hz'
+    assert cp.window_text(64, 2.0, None, 20.0, False) == '64 samples'
+    assert cp.window_text(64, 2.0, 100.0, 20.0, True) == (
+        '2 s = 64 samples at 100 Hz (expected; measured from the stamps next)')

@@ -10,12 +10,15 @@ import numpy as np
 import pytest
 
 from accel_selfcal.core.calibration import CalibrationMap, ImplausibleCalibration
-from accel_selfcal.core.pipeline import PipelineConfig
+from accel_selfcal.core.pipeline import PipelineConfig, StreamingPipeline
 from accel_selfcal.profiles import get_profile
 from accel_selfcal.ros.calibrator_params import parameter_specs
 from accel_selfcal.ros.calibrator_prior import (factory_map, MIN_GAIN_SD, MIN_OFFSET_SD_G,
                                                 prior_from_params, prior_spread, prior_text,
                                                 same_map)
+from accel_selfcal.ros.calibrator_prior import (FACTORY_KEEP_PARAMS, FACTORY_SAME,
+                                                FACTORY_WRONG_UNITS, factory_refusal,
+                                                with_prior)
 
 ZSTAR = get_profile('', 'counts')
 GENERIC = get_profile('', 'g')
@@ -167,3 +170,59 @@ def test_same_map_ignores_method_and_info():
     assert same_map(a, CalibrationMap(np.array([1, 2, 3]), [4, 5, 6], method='x'))
     assert not same_map(a, a.replace(offset=[1.0, 2.0, 3.25]))
     assert not same_map(a, a.replace(sensitivity=[4.0, 5.25, 6.0]))
+
+
+# -- the driver's map at runtime (moved out of the node, issue 30) -----------------------
+FACTORY = CalibrationMap([126.0, 130.0, 124.0], [23.0, 22.0, 24.0])
+
+
+def test_a_prior_from_parameters_stays_whatever_the_drivers_map():
+    prior = CalibrationMap([120.0] * 3, [20.0] * 3)
+    assert factory_refusal(FACTORY, prior, 'params', 'counts') == FACTORY_KEEP_PARAMS
+    assert factory_refusal(prior, prior, 'params', 'counts') == FACTORY_KEEP_PARAMS
+    assert factory_refusal(FACTORY, prior, 'params', 'g') == FACTORY_KEEP_PARAMS   # params first
+
+
+def test_the_drivers_map_in_counts_is_refused_for_an_input_in_other_units():
+    prior = ZSTAR.prior
+    for units in ('g', 'm/s^2'):
+        assert factory_refusal(FACTORY, prior, 'nominal', units) == FACTORY_WRONG_UNITS
+        assert factory_refusal(FACTORY, prior, 'factory', units) == FACTORY_WRONG_UNITS
+
+
+def test_the_drivers_map_replaces_the_profiles_prior_and_a_different_factory_one():
+    assert factory_refusal(FACTORY, ZSTAR.prior, 'nominal', 'counts') is None
+    assert factory_refusal(FACTORY, ZSTAR.prior, 'profile', 'counts') is None
+    old = CalibrationMap([126.0, 130.0, 124.0], [23.0, 22.0, 25.0])
+    assert factory_refusal(FACTORY, old, 'factory', 'counts') is None
+    # the same numbers as the profile's prior, from the profile: still taken (source)
+    assert factory_refusal(ZSTAR.prior, ZSTAR.prior, 'nominal', 'counts') is None
+
+
+def test_the_same_drivers_map_again_changes_nothing():
+    again = CalibrationMap([126.0, 130.0, 124.0], [23.0, 22.0, 24.0], method='factory')
+    assert factory_refusal(again, FACTORY, 'factory', 'counts') == FACTORY_SAME
+
+
+def _pipe(prior=None):
+    return StreamingPipeline(PipelineConfig(window_size=10), prior or ZSTAR.prior)
+
+
+def test_with_prior_before_any_sample_is_a_fresh_pipeline_under_the_new_prior():
+    old = _pipe()
+    new = with_prior(old, FACTORY)
+    assert new is not old and new.prior is FACTORY and new.config == old.config
+    assert new.detector.samples_seen == 0
+    assert same_map(new.calibration, FACTORY)
+    assert new.get_state() == _pipe(FACTORY).get_state()
+
+
+def test_with_prior_keeps_what_was_learned():
+    old = _pipe()
+    for i in range(25):
+        old.process_xyz(128.0 + i % 3, 128.0, 151.0)
+    new = with_prior(old, FACTORY)
+    assert new.prior is FACTORY and new.detector.samples_seen == 25
+    state, kept = old.get_state(), new.get_state()
+    assert kept['samples'] == state['samples'] == 25 and kept['windows'] == state['windows'] == 2
+    assert kept['detector'] == state['detector']

@@ -144,6 +144,7 @@ class CalibratorNode(Node):
 
         self._pub_cal = self.create_publisher(Imu, 'accel/calibrated', calibrated_qos())
         self._latch = ActiveLatch(p['active_per_sample'])
+        self._per_sample = self._latch.per_sample   # read by the tests' harness
         self._pub_active = self.create_publisher(
             Bool, 'accel/active', calibrated_qos() if self._latch.per_sample else LATCHED_QOS)
         self._pub_window = self.create_publisher(Vector3Stamped, WINDOW_TOPIC, WINDOW_QOS)

@@ -1,0 +1,154 @@
+"""calibrator_input by value: what moved out of the node (issue 30) and its accounting.
+
+The input counters and ``lost_estimate`` (the issue's survivor: 199 -> 0 with every other
+sample missing at 20 Hz), the range check, the on-time stamp step the node skips checking,
+and the window a finished rate probe gives. No node, no rclpy: constructed stamps and
+values, exact counts.
+"""
+import math
+
+import pytest
+
+from accel_selfcal.ros.calibrator_input import (DROP_KINDS, EVENT_KINDS, in_range,
+                                                InputCounters, probe_window, ProbeResult,
+                                                RATE_PROBE, RateProbe, StampCheck)
+
+MS = 1_000_000
+PERIOD = 50 * MS     # 20 Hz
+
+
+def _learned(sc, t=10**12):
+    """Feed 20 Hz steps until the loss counter has learned the rate; return the last stamp."""
+    while sc.loss.learning:
+        assert sc.check(t + PERIOD, t, 0, 0.05) is None
+        t += PERIOD
+    return t
+
+
+# -- counters and lost_estimate ----------------------------------------------------------
+def test_lost_estimate_with_every_other_sample_missing_at_20_hz_is_199():
+    """Issue 30's survivor: 200 arrivals at 20 Hz with every other sample missing are 199
+    steps of 100 ms, each one sample lost: ``lost_estimate`` 199, not 0, next to the
+    counts the input status shows (received 200 + the learning ones, published, drops 0)."""
+    sc, n = StampCheck(20.0, gap_periods=5.0), InputCounters()
+    t = _learned(sc)
+    assert sc.loss.lost == 0
+    for _ in range(199):
+        assert not sc.on_time(t + 2 * PERIOD, t)          # 1.5 periods < 100 ms: checked
+        assert sc.check(t + 2 * PERIOD, t, 0, 0.1) is None
+        t += 2 * PERIOD
+        n.received += 1
+        n.published += 1
+    out = n.as_dict(sc.loss.lost)
+    assert out['lost_estimate'] == 199
+    assert out['received'] == 199 and out['published'] == 199
+    assert n.dropped() == 0
+
+
+def test_input_counters_start_at_zero_with_one_key_per_kind_in_order():
+    n = InputCounters()
+    assert n.received == 0 and n.published == 0 and n.dropped() == 0
+    out = n.as_dict(lost=0)
+    assert list(out) == ['received', 'published', *DROP_KINDS, *EVENT_KINDS, 'lost_estimate']
+    assert set(out.values()) == {0}
+
+
+def test_input_counters_count_each_kind_and_drops_exclude_events():
+    n = InputCounters()
+    assert [n.count('frame_id') for _ in range(3)] == [1, 2, 3]
+    assert n.count('gap') == 1 and n.count('clock_jump') == 1 and n.count('clock_reset') == 1
+    assert n.count('future_stamp') == 1 and n.count('non_finite_output') == 1
+    assert n.dropped() == 5                                 # 3 + 1 + 1; events drop nothing
+    out = n.as_dict(lost=7)
+    assert out['frame_id'] == 3 and out['gap'] == 1 and out['future_stamp'] == 1
+    assert out['lost_estimate'] == 7 and out['received'] == 0
+    with pytest.raises(KeyError):
+        n.count('no_such_kind')
+
+
+def test_input_counters_dropped_sums_every_drop_kind():
+    n = InputCounters()
+    for i, kind in enumerate(DROP_KINDS):
+        for _ in range(i + 1):
+            n.count(kind)
+    assert n.dropped() == sum(range(1, len(DROP_KINDS) + 1))
+    for kind in EVENT_KINDS:
+        n.count(kind)
+    assert n.dropped() == sum(range(1, len(DROP_KINDS) + 1))
+
+
+def test_lost_estimate_of_a_gap_and_a_clock_reset():
+    """A 1 s gap at 20 Hz loses 19 samples; a clock reset back loses none."""
+    sc = StampCheck(20.0, 5.0)
+    t = _learned(sc)
+    ev = sc.check(t + 1000 * MS, t, 0, 1.0)
+    assert ev.kind == 'gap' and ev.skipped == 19 and sc.loss.lost == 19
+    ev = sc.check(t - 10_000 * MS, t + 1000 * MS, 0, 0.05)
+    assert ev.kind == 'clock_reset' and sc.loss.lost == 19
+    assert InputCounters().as_dict(sc.loss.lost)['lost_estimate'] == 19
+
+
+# -- the on-time step --------------------------------------------------------------------
+def test_on_time_is_a_forward_step_up_to_the_quiet_step_once_the_rate_is_learned():
+    sc = StampCheck(20.0, 5.0)
+    t = 10**12
+    assert not sc.on_time(t + PERIOD, t)                    # learning: every step checked
+    assert not sc.on_time(t, None)                          # the first stamp
+    t = _learned(sc)
+    assert sc.quiet_ns == 75 * MS
+    assert sc.on_time(t + PERIOD, t)
+    assert sc.on_time(t + 1, t)
+    assert sc.on_time(t + 75 * MS, t)                       # the quiet step itself
+    assert not sc.on_time(t + 75 * MS + 1, t)
+    assert not sc.on_time(t, t)                             # repeated
+    assert not sc.on_time(t - 1, t)                         # backwards
+    assert not sc.on_time(t + PERIOD, None)
+    sc.loss.relearn()
+    assert sc.loss.learning and not sc.on_time(t + PERIOD, t)
+
+
+def test_on_time_follows_a_quiet_step_learned_from_the_stamps():
+    """At 100 Hz under a 20 Hz expectation the quiet step becomes 15 ms."""
+    sc = StampCheck(20.0, 5.0)
+    t = 10**12
+    while sc.loss.learning:
+        sc.check(t + 10 * MS, t, 0, 0.01)
+        t += 10 * MS
+    assert sc.quiet_ns == 15 * MS
+    assert sc.on_time(t + 15 * MS, t) and not sc.on_time(t + 16 * MS, t)
+
+
+# -- the range check ---------------------------------------------------------------------
+def test_in_range_is_inclusive_on_every_axis():
+    assert in_range(0.0, 255.0, 128.0, 0.0, 255.0)
+    assert in_range(5.0, 5.0, 5.0, 5.0, 5.0)
+    for bad in ((-0.5, 1, 1), (1, -0.5, 1), (1, 1, -0.5),
+                (255.5, 1, 1), (1, 255.5, 1), (1, 1, 255.5)):
+        assert not in_range(*bad, 0.0, 255.0), bad
+
+
+def test_in_range_refuses_nan_and_infinities_on_every_axis():
+    for bad in (math.nan, math.inf, -math.inf):
+        assert not in_range(bad, 1.0, 1.0, -1e300, 1e300)
+        assert not in_range(1.0, bad, 1.0, -1e300, 1e300)
+        assert not in_range(1.0, 1.0, bad, -1e300, 1e300)
+
+
+# -- the window a rate probe gives -------------------------------------------------------
+def test_probe_window_is_window_seconds_at_the_measured_rate():
+    assert probe_window(ProbeResult(50.0, False), 2.0, 40) == 100
+    assert probe_window(ProbeResult(1000.0, True), 2.0, 40) == 2000
+    assert probe_window(ProbeResult(20.0, False), 1.5, 40) == 30
+
+
+def test_probe_window_is_none_when_the_size_stays_or_no_rate_was_found():
+    assert probe_window(ProbeResult(20.0, False), 2.0, 40) is None
+    assert probe_window(ProbeResult(20.2, False), 2.0, 40) is None    # rounds to 40
+    assert probe_window(ProbeResult(None, False), 2.0, 40) is None
+
+
+def test_probe_window_from_a_probe_of_a_100_hz_stream():
+    probe = RateProbe(20.0)
+    found = [probe.add(k * 10 * MS) for k in range(RATE_PROBE + 1)][-1]
+    assert found == ProbeResult(100.0, False)
+    assert probe_window(found, 2.0, 40) == 200

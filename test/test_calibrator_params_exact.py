@@ -328,3 +328,10 @@ def test_window_text_while_probing_at_the_measured_rate_and_in_samples():
     assert cp.window_text(64, 2.0, None, 20.0, False) == '64 samples'
     assert cp.window_text(64, 2.0, 100.0, 20.0, True) == (
         '2 s = 64 samples at 100 Hz (expected; measured from the stamps next)')
+
+
+def test_output_scale_is_m_per_s2_per_g_or_one():
+    assert cp.output_scale('m/s^2') == STANDARD_GRAVITY == 9.80665
+    assert cp.output_scale('g') == 1.0
+    default = {sp.name: sp.default for sp in parameter_specs(ZSTAR)}['output_units']
+    assert default == 'g' and cp.output_scale(default) == 1.0

@@ -31,7 +31,6 @@ from std_srvs.srv import Trigger
 from accel_selfcal.core.calibration import check_plausible
 from accel_selfcal.core.errors import StateError
 from accel_selfcal.core.pipeline import StreamingPipeline
-from accel_selfcal.core.units import STANDARD_GRAVITY
 from accel_selfcal.profiles import get_profile
 from accel_selfcal.ros import params, startup
 from accel_selfcal.ros.calibrator_diagnostics import (calibration_level, calibration_values,
@@ -45,9 +44,9 @@ from accel_selfcal.ros.calibrator_input import (Drop, DROP_KINDS, EVENT_KINDS, F
 from accel_selfcal.ros.calibrator_output import (active_cdr, ActiveLatch, map_message,
                                                  MapLatch, OutputCovariance, scaled,
                                                  WindowSpan)
-from accel_selfcal.ros.calibrator_params import (apply_changes, ends_probe, parameter_specs,
-                                                 pipeline_config, profile_specs,
-                                                 tunable_changes, window_text)
+from accel_selfcal.ros.calibrator_params import (apply_changes, ends_probe, output_scale,
+                                                 parameter_specs, pipeline_config,
+                                                 profile_specs, tunable_changes, window_text)
 from accel_selfcal.ros.calibrator_prior import (FACTORY_KEEP_PARAMS, FACTORY_WRONG_UNITS,
                                                 factory_map, factory_refusal,
                                                 prior_from_params, prior_spread, prior_text,
@@ -112,7 +111,7 @@ class CalibratorNode(Node):
         self._config = pipeline_config(p, spread)
         self._lo = p['input_min']
         self._hi = p['input_max']
-        self._scale = STANDARD_GRAVITY if p['output_units'] == 'm/s^2' else 1.0
+        self._scale = output_scale(p['output_units'])
         self._stamps = StampCheck(self._expected_hz, p['gap_periods'])
         self._want_frame = p['frame_id'] or None
         self._set_frame(self._want_frame)

@@ -12,7 +12,7 @@ from rclpy.parameter import Parameter
 from rcl_interfaces.msg import SetParametersResult
 
 from accel_selfcal.core.pipeline import DEFAULT_WINDOW_S, PipelineConfig
-from accel_selfcal.core.units import INPUT_UNITS, window_samples
+from accel_selfcal.core.units import INPUT_UNITS, STANDARD_GRAVITY, window_samples
 from accel_selfcal.profiles import get_profile
 from accel_selfcal.ros import params
 from accel_selfcal.ros.calibrator_input import RATE_PROBE
@@ -228,6 +228,11 @@ def tunable_changes(specs_by_name, parameters, window_seconds, rate_hz):
     if seconds:  # back to window_seconds, at the measured (else expected) rate
         changes['window_size'] = window_samples(window_seconds, rate_hz)
     return result, changes, seconds
+
+
+def output_scale(output_units):
+    """Return the output unit per g of ``output_units``: 9.80665 for m/s^2, 1 for g."""
+    return STANDARD_GRAVITY if output_units == 'm/s^2' else 1.0
 
 
 def ends_probe(changes, from_seconds):

@@ -7,7 +7,8 @@
   (:func:`window_message`: x the verdict, y the score m_i / m, z the window's span in s);
 - ``accel/calibration``: the map in force as six numbers (:func:`map_message`).
 
-No Node here: the node decides when, these functions what.
+No Node here: :class:`ActiveLatch`, :class:`WindowSpan` and :class:`MapLatch` say when
+(on a change of verdict, of window, of map), the functions what; the node publishes.
 """
 import collections
 import math

@@ -76,10 +76,11 @@ MODULES = {
     'accel_selfcal/ros/driver_node.py': _t('driver_node'),
     # the calibrator: its logic by value (test_calibrator_logic, no node, seconds), then the
     # in-process node tests that reach the same functions through the callbacks
-    # (test_calibrator_input_exact first: the counters and lost_estimate by value; the
-    # node-spinning test_reported_units timed out in the forked workers and is covered by it)
-    'accel_selfcal/ros/calibrator_input.py': _t('calibrator_input_exact', 'calibrator_logic',
-                                                'time_in_estimators'),
+    # (test_calibrator_input_exact first: the counters and lost_estimate by value. The
+    # node-spinning tests that followed, test_reported_units and test_time_in_estimators'
+    # calibrator test, timed out in the forked workers; the exact file pins by value what
+    # they read through the node: lost_estimate, a gap's skipped samples, the bounds)
+    'accel_selfcal/ros/calibrator_input.py': _t('calibrator_input_exact', 'calibrator_logic'),
     # params, prior, state and output: their functions called directly (no node, no rclpy
     # spin, seconds). The node-spinning files that used to follow (profiles, handoffs,
     # reported_units, regressions_node, calibrator_node) reach the same functions through
@@ -580,6 +581,16 @@ EQUIVALENT += [
      'values (the sensitivity is non-zero and finite, check_plausible)'),
     (COU, 'blob = blobs[key] = lay.cdr.cov.pack(*cov.reshape(-1).tolist())',
      'blob = blobs[key] = lay.cdr.cov.pack(*cov.reshape(-2).tolist())', _RESHAPE),
+]
+
+# what moved out of the calibrator node (issue 30, test_calibrator_{input,diagnostics}_exact)
+CIN, CDI = 'accel_selfcal/ros/calibrator_input.py', 'accel_selfcal/ros/calibrator_diagnostics.py'
+_STAMPS = 'steps = np.diff(np.asarray(probe, dtype=np.int64))'
+_STAMPS_INT = ('the stamps are Python ints below 2**63 (sec * 10**9 + nanosec, sec an int32: '
+               'under 2.2e18): numpy makes such a list int64 without being told')
+EQUIVALENT += [
+    (CIN, _STAMPS, _STAMPS.replace('dtype=np.int64', 'dtype=None'), _STAMPS_INT),
+    (CIN, _STAMPS, _STAMPS.replace(', dtype=np.int64', ', '), _STAMPS_INT),
 ]
 
 

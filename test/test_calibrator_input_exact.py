@@ -152,3 +152,36 @@ def test_probe_window_from_a_probe_of_a_100_hz_stream():
     found = [probe.add(k * 10 * MS) for k in range(RATE_PROBE + 1)][-1]
     assert found == ProbeResult(100.0, False)
     assert probe_window(found, 2.0, 40) == 200
+
+
+def test_rate_probe_exactly_ten_times_the_expected_rate_is_believed_at_once():
+    """200 Hz under a 20 Hz expectation: the median step is a tenth of the expected one,
+    exactly at RATE_PROBE_EXPECTED's bound, so the first probe gives the rate."""
+    probe = RateProbe(20.0)
+    assert probe.expected_ns == 50_000_000.0
+    found = [probe.add(10**12 + k * 5 * MS) for k in range(RATE_PROBE + 1)]
+    assert found[:-1] == [None] * RATE_PROBE and found[-1] == ProbeResult(200.0, False)
+    slow = RateProbe(20.0)                       # 2 Hz: ten times slower, believed too
+    assert [slow.add(k * 500 * MS) for k in range(RATE_PROBE + 1)][-1] == ProbeResult(
+        2.0, False)
+
+
+def test_rate_probe_of_one_nanosecond_steps_is_measured_not_empty():
+    """Steps of 1 ns are steps forward: the probe measures them (too far from the expected
+    rate to be believed alone, so it probes again) instead of finding no rate."""
+    probe = RateProbe(20.0)
+    found = [probe.add(k) for k in range(RATE_PROBE + 1)]
+    assert found == [None] * (RATE_PROBE + 1)
+    assert probe.medians == [1.0] and probe.stamps == [RATE_PROBE]
+    again = [probe.add(RATE_PROBE + k) for k in range(1, RATE_PROBE + 1)]
+    assert again[-1] == ProbeResult(1e9, False)  # agrees with the probe before it
+
+
+def test_a_stamp_one_nanosecond_past_a_minute_ahead_is_from_the_future():
+    """The bound is exactly FUTURE_STAMP_S = 60 s past the clock, for any clock > 0 ns."""
+    now = 10**18
+    sc = StampCheck(20.0, 5.0)
+    assert sc.check(now + 60 * 10**9, None, now, 0.05) is None
+    assert sc.check(now + 60 * 10**9 + 1, None, now, 0.05).kind == 'future_stamp'
+    assert sc.check(60 * 10**9 + 2, None, 1, 0.05).kind == 'future_stamp'  # a clock of 1 ns
+    assert sc.check(60 * 10**9 + 1, None, 1, 0.05) is None

@@ -185,3 +185,23 @@ def test_a_stamp_one_nanosecond_past_a_minute_ahead_is_from_the_future():
     assert sc.check(now + 60 * 10**9 + 1, None, now, 0.05).kind == 'future_stamp'
     assert sc.check(60 * 10**9 + 2, None, 1, 0.05).kind == 'future_stamp'  # a clock of 1 ns
     assert sc.check(60 * 10**9 + 1, None, 1, 0.05) is None
+
+
+def test_a_one_nanosecond_step_forward_is_kept_and_far_future_says_how_far():
+    sc = StampCheck(20.0, 5.0)
+    t = 10**12
+    assert sc.check(t + 1, t, 0, 0.05) is None                # forward, however short
+    now = 10**18
+    far = sc.check(now + 999_500_000_000, None, now, 0.05)    # 999.5 s -> '1e+03'
+    assert far.detail == f'stamp {now + 999_500_000_000} ns is 1e+03 s ahead of the clock'
+
+
+def test_the_loss_counter_learns_only_while_learning():
+    """Once the rate is learned, checked steps count losses and teach the counter nothing:
+    16 steps of 100 ms after a learned 20 Hz are 16 samples lost, the quiet step stays."""
+    sc = StampCheck(20.0, 5.0)
+    t = _learned(sc)
+    for _ in range(40):
+        sc.check(t + 2 * PERIOD, t, 0, 0.1)
+        t += 2 * PERIOD
+    assert sc.loss.lost == 40 and sc.quiet_ns == 75 * MS and not sc.loss.learning

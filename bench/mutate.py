@@ -588,11 +588,15 @@ CIN, CDI = 'accel_selfcal/ros/calibrator_input.py', 'accel_selfcal/ros/calibrato
 _STAMPS = 'steps = np.diff(np.asarray(probe, dtype=np.int64))'
 _STAMPS_INT = ('the stamps are Python ints below 2**63 (sec * 10**9 + nanosec, sec an int32: '
                'under 2.2e18): numpy makes such a list int64 without being told')
+_FRAME_SHOWN = ("return Drop('frame_id', f'{got[:-1].decode(\"utf-8\", \"replace\")!r}, "
+                "expected {frame!r}')")
 _NO_WARMUP_KEY = ('a missing warmup_done read as None instead of False: both are false, '
                   'and the value is only tested for truth (bool(), if)')
 EQUIVALENT += [
     (CIN, _STAMPS, _STAMPS.replace('dtype=np.int64', 'dtype=None'), _STAMPS_INT),
     (CIN, _STAMPS, _STAMPS.replace(', dtype=np.int64', ', '), _STAMPS_INT),
+    (CIN, _FRAME_SHOWN, _FRAME_SHOWN.replace('"utf-8"', '"UTF-8"'),
+     "codec names are read case-insensitively: 'UTF-8' is the utf-8 codec"),
     (CDI, "'past_warmup': bool(stats.get('warmup_done', False)),",
      "'past_warmup': bool(stats.get('warmup_done', None)),", _NO_WARMUP_KEY),
     (CDI, "'past_warmup': bool(stats.get('warmup_done', False)),",

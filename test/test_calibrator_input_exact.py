@@ -9,19 +9,27 @@ import math
 
 import pytest
 
-from accel_selfcal.ros.calibrator_input import (DROP_KINDS, EVENT_KINDS, in_range,
+from accel_selfcal.ros.calibrator_input import (Drop, DROP_KINDS, Event, EVENT_KINDS, in_range,
                                                 InputCounters, probe_window, ProbeResult,
-                                                RATE_PROBE, RateProbe, StampCheck)
+                                                RATE_PROBE, RateProbe, read_layout,
+                                                StampCheck)
+from accel_selfcal.ros.health import LEARN_STEPS
+from accel_selfcal.ros.imu_cdr import Layout, MIN_IMU_CDR
+from test_calibrator_output_exact import imu_cdr
 
 MS = 1_000_000
 PERIOD = 50 * MS     # 20 Hz
 
 
 def _learned(sc, t=10**12):
-    """Feed 20 Hz steps until the loss counter has learned the rate; return the last stamp."""
-    while sc.loss.learning:
+    """Feed 20 Hz steps until the loss counter has learned the rate; return the last stamp.
+
+    Bounded: the counter learns from LEARN_STEPS steps, never more.
+    """
+    for _ in range(LEARN_STEPS):
         assert sc.check(t + PERIOD, t, 0, 0.05) is None
         t += PERIOD
+    assert not sc.loss.learning
     return t
 
 
@@ -111,7 +119,7 @@ def test_on_time_follows_a_quiet_step_learned_from_the_stamps():
     """At 100 Hz under a 20 Hz expectation the quiet step becomes 15 ms."""
     sc = StampCheck(20.0, 5.0)
     t = 10**12
-    while sc.loss.learning:
+    for _ in range(LEARN_STEPS):
         sc.check(t + 10 * MS, t, 0, 0.01)
         t += 10 * MS
     assert sc.quiet_ns == 15 * MS
@@ -205,3 +213,43 @@ def test_the_loss_counter_learns_only_while_learning():
         sc.check(t + 2 * PERIOD, t, 0, 0.1)
         t += 2 * PERIOD
     assert sc.loss.lost == 40 and sc.quiet_ns == 75 * MS and not sc.loss.learning
+
+
+# -- the details a drop or an event is logged with, to the last digit shown ---------------
+def test_event_details_give_the_step_in_seconds_to_the_millisecond():
+    step = 2_062_500_001                                       # 2.0625000010 s: '2.063'
+    sc = StampCheck(20.0, 5.0)
+    t = _learned(sc)
+    assert sc.check(t + step, t, 0, 3.0) == Event('gap', '2.063 s without samples', 40)
+    t += step
+    assert sc.check(t - step, t, 0, 0.05) == Event(
+        'clock_reset', 'stamps jumped back by 2.063 s', 0)
+    hours = 7_200_000_500_001                                  # 7200.0005 s: '7200.001'
+    jump = sc.check(t + hours, t, 0, wall_dt_s=0.05)   # beyond MAX_LATENCY_S: a jump
+    assert jump.kind == 'clock_jump'
+    assert jump.detail == 'stamps jumped ahead by 7200.001 s'
+
+
+def test_gap_bound_in_nanoseconds_at_a_slow_expected_rate():
+    assert StampCheck(0.01, 5.0).gap_ns == 500_000_000_000
+    assert StampCheck(20.0, 5.0).gap_ns == 250_000_000
+    assert StampCheck(3.0, 1.5).gap_ns == 500_000_000
+
+
+def test_read_layout_of_a_message_just_long_enough_for_the_size_check():
+    n = MIN_IMU_CDR
+    data = imu_cdr(0, '', (1, 2, 3))[:n]
+    assert read_layout(data) == Drop('malformed', f'{n} bytes, frame_id length 1')
+
+
+def test_read_layout_takes_an_empty_frame_id():
+    data = imu_cdr(0, '', (1, 2, 3))
+    lay = read_layout(data)
+    assert isinstance(lay, Layout) and lay.frame_id == '' and lay.n == len(data)
+
+
+def test_a_frame_id_that_is_not_utf8_is_shown_with_replacement_characters():
+    data = bytearray(imu_cdr(0, 'ab', (1, 2, 3)))
+    data[16:18] = b'\xff\xfe'
+    drop = read_layout(bytes(data), b'ab\x00', 'ab')
+    assert drop == Drop('frame_id', "'\ufffd\ufffd', expected 'ab'")

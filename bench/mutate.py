@@ -93,8 +93,11 @@ MODULES = {
     'accel_selfcal/ros/driver_logic.py': _t('driver_logic'),
     # the calibrator: its logic by value (test_calibrator_logic, no node, seconds), then the
     # in-process node tests that reach the same functions through the callbacks
-    'accel_selfcal/ros/calibrator_input.py': _t('calibrator_logic', 'reported_units',
-                                                'time_in_estimators'),
+    # (test_calibrator_input_exact first: the counters and lost_estimate by value. The
+    # node-spinning tests that followed, test_reported_units and test_time_in_estimators'
+    # calibrator test, timed out in the forked workers; the exact file pins by value what
+    # they read through the node: lost_estimate, a gap's skipped samples, the bounds)
+    'accel_selfcal/ros/calibrator_input.py': _t('calibrator_input_exact', 'calibrator_logic'),
     # params, prior, state and output: their functions called directly (no node, no rclpy
     # spin, seconds). The node-spinning files that used to follow (profiles, handoffs,
     # reported_units, regressions_node, calibrator_node) reach the same functions through
@@ -104,10 +107,11 @@ MODULES = {
     'accel_selfcal/ros/calibrator_prior.py': _t('calibrator_prior_exact', 'calibrator_logic'),
     'accel_selfcal/ros/calibrator_state.py': _t('calibrator_state_exact', 'calibrator_logic'),
     'accel_selfcal/ros/calibrator_output.py': _t('calibrator_output_exact', 'calibrator_logic'),
-    'accel_selfcal/ros/calibrator_diagnostics.py': _t('calibrator_logic', 'reported_units'),
+    # (test_calibrator_diagnostics_exact: offset_sd_g in g, the input values; it pins by
+    # value what the node-spinning test_reported_units read through diagnostic_statuses)
+    'accel_selfcal/ros/calibrator_diagnostics.py': _t('calibrator_diagnostics_exact',
+                                                      'calibrator_logic'),
     'accel_selfcal/ros/imu_cdr.py': _t('calibrator_logic'),
-    'accel_selfcal/ros/calibrator_node.py': _t('calibrator_node', 'regressions_node',
-                                               'reported_units'),
 }
 #: The packages: one entry per file, each with the package's tests (mutmut's stats run finds
 #: which of them reach each function; a mutant runs only those).
@@ -145,8 +149,6 @@ MODULES.update({
 DESELECT = {
     'accel_selfcal/ros/fleet.py': ['test/test_fleet.py::test_fleet_executable_saves_every_'
                                    'state_on_sigint'],
-    'accel_selfcal/ros/calibrator_node.py': ['test/test_calibrator_node.py::test_main_loads_'
-                                             'params_file_and_saves_at_sigint'],
 }
 #: Out of scope, with the reason.
 NOT_MUTATED = {
@@ -161,6 +163,16 @@ NOT_MUTATED = {
     'answer accounting, pairing rule, rate, jitter, link level, values) is in '
     'ros/driver_logic.py, which is mutated; test/test_driver_node.py and the integration '
     'tests drive the node against the emulator',
+    'accel_selfcal/ros/calibrator_node.py': 'wiring only (issue 30): the subscriptions, '
+    'publishers, services, timers and parameter callback, each handing its values to the '
+    'logic modules, which are mutated (calibrator_input: structure, range, stamps, losses, '
+    'counters, the rate probe and the window it gives; calibrator_output: scaling and the '
+    'non-finite drop, accel/active on change, the window span, the map latch; '
+    'calibrator_diagnostics: every status value and level; calibrator_params: specs, '
+    'runtime sets, the probe\'s end; calibrator_prior: the factory-map rule; '
+    'calibrator_state: lock, restore, saves). Its tests spin nodes, which time out in '
+    'mutmut\'s forked workers; test_calibrator_node, test_regressions_node and '
+    'test_reported_units run the wiring end to end',
 }
 
 #: Lines whose mutants only change a message (error text, log lines).
@@ -916,6 +928,30 @@ EQUIVALENT += [
      'values (the sensitivity is non-zero and finite, check_plausible)'),
     (COU, 'blob = blobs[key] = lay.cdr.cov.pack(*cov.reshape(-1).tolist())',
      'blob = blobs[key] = lay.cdr.cov.pack(*cov.reshape(-2).tolist())', _RESHAPE),
+]
+
+# what moved out of the calibrator node (issue 30, test_calibrator_{input,diagnostics}_exact)
+CIN, CDI = 'accel_selfcal/ros/calibrator_input.py', 'accel_selfcal/ros/calibrator_diagnostics.py'
+_STAMPS = 'steps = np.diff(np.asarray(probe, dtype=np.int64))'
+_STAMPS_INT = ('the stamps are Python ints below 2**63 (sec * 10**9 + nanosec, sec an int32: '
+               'under 2.2e18): numpy makes such a list int64 without being told')
+_FRAME_SHOWN = ("return Drop('frame_id', f'{got[:-1].decode(\"utf-8\", \"replace\")!r}, "
+                "expected {frame!r}')")
+_NO_WARMUP_KEY = ('a missing warmup_done read as None instead of False: both are false, '
+                  'and the value is only tested for truth (bool(), if)')
+EQUIVALENT += [
+    (CIN, _STAMPS, _STAMPS.replace('dtype=np.int64', 'dtype=None'), _STAMPS_INT),
+    (CIN, _STAMPS, _STAMPS.replace(', dtype=np.int64', ', '), _STAMPS_INT),
+    (CIN, _FRAME_SHOWN, _FRAME_SHOWN.replace('"utf-8"', '"UTF-8"'),
+     "codec names are read case-insensitively: 'UTF-8' is the utf-8 codec"),
+    (CDI, "'past_warmup': bool(stats.get('warmup_done', False)),",
+     "'past_warmup': bool(stats.get('warmup_done', None)),", _NO_WARMUP_KEY),
+    (CDI, "'past_warmup': bool(stats.get('warmup_done', False)),",
+     "'past_warmup': bool(stats.get('warmup_done', )),", _NO_WARMUP_KEY),
+    (CDI, "if stats.get('warmup_done', False):", "if stats.get('warmup_done', None):",
+     _NO_WARMUP_KEY),
+    (CDI, "if stats.get('warmup_done', False):", "if stats.get('warmup_done', ):",
+     _NO_WARMUP_KEY),
 ]
 
 

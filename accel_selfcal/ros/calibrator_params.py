@@ -12,7 +12,7 @@ from rclpy.parameter import Parameter
 from rcl_interfaces.msg import SetParametersResult
 
 from accel_selfcal.core.pipeline import DEFAULT_WINDOW_S, PipelineConfig
-from accel_selfcal.core.units import INPUT_UNITS, window_samples
+from accel_selfcal.core.units import INPUT_UNITS, STANDARD_GRAVITY, window_samples
 from accel_selfcal.profiles import get_profile
 from accel_selfcal.ros import params
 from accel_selfcal.ros.calibrator_input import RATE_PROBE
@@ -228,6 +228,38 @@ def tunable_changes(specs_by_name, parameters, window_seconds, rate_hz):
     if seconds:  # back to window_seconds, at the measured (else expected) rate
         changes['window_size'] = window_samples(window_seconds, rate_hz)
     return result, changes, seconds
+
+
+def output_scale(output_units):
+    """Return the output unit per g of ``output_units``: 9.80665 for m/s^2, 1 for g."""
+    return STANDARD_GRAVITY if output_units == 'm/s^2' else 1.0
+
+
+def ends_probe(changes, from_seconds):
+    """Return whether an applied set request ends a rate probe in progress.
+
+    A window_size given in samples does: the window no longer depends on the rate. A
+    window_size of 0 (``from_seconds``, resolved at the rate known so far) does not: the
+    probe still sizes the window from the measured rate.
+    """
+    return 'window_size' in changes and not from_seconds
+
+
+def window_text(window_size, window_seconds, rate_hz, expected_hz, probing):
+    """Return how the log names the window in force.
+
+    ``rate_hz`` is the rate measured from the stamps (None: not measured), ``probing``
+    whether the rate probe still runs; without either the window was given in samples.
+
+    >>> window_text(40, 2.0, None, 20.0, probing=True)
+    '2 s = 40 samples at 20 Hz (expected; measured from the stamps next)'
+    >>> window_text(50, 2.0, None, 20.0, probing=False)
+    '50 samples'
+    """
+    if not probing and rate_hz is None:
+        return f'{window_size} samples'
+    return (f'{window_seconds:g} s = {window_size} samples at {rate_hz or expected_hz:g} Hz'
+            + (' (expected; measured from the stamps next)' if probing else ''))
 
 
 def apply_changes(pipeline, config, changes):

@@ -26,4 +26,7 @@ def test_the_thread_setting_is_restored(monkeypatch):
     import os
     assert os.environ['ACCEL_SELFCAL_THREADS'] == '3'
     if calls:                                 # numba installed
-        assert calls == 2 * len(warmup.DTYPES) * 4 * 4 + 1 and seconds > 0
+        # per thread count, dtype and layout: 4 kernels; per dtype and layout the
+        # still-window errors' kernel; then one estimator run
+        layouts = len(warmup._inputs(np.uint8, 512))
+        assert calls == (2 * 4 + 1) * len(warmup.DTYPES) * layouts + 1 and seconds > 0

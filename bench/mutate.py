@@ -98,8 +98,12 @@ _PACKAGES = {
     'accel_selfcal/recordings': (('__init__', 'actigraph', 'common', 'compression', 'csvfile',
                                   'csvrows', 'datetimes', 'devices', 'numpyfile',
                                   'parquetfile'),
-                                 _t('recordings', 'reader_faults', 'devices',
-                                    'safety_negative', 'units_realdata')),
+                                 # recordings_exact first (constructed files, by value,
+                                 # seconds); units_realdata left out: it spins the node on
+                                 # real recordings (27 s), and what it reads of this package
+                                 # (CSV units, rates, times) recordings_exact pins exactly
+                                 _t('recordings_exact', 'recordings', 'devices',
+                                    'safety_negative', 'reader_faults')),
 }
 for _pkg, (_files, _tests) in _PACKAGES.items():
     MODULES.update({f'{_pkg}/{f}.py': _tests for f in _files})

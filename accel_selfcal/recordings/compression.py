@@ -56,8 +56,55 @@ def open_binary(path: Path) -> BinaryStream:
     except ImportError:
         raise RecordingError(f'{path}: zstd-compressed text needs the zstandard package '
                              '(pip install zstandard)') from None
-    return io.BufferedReader(zstandard.ZstdDecompressor().stream_reader(path.open('rb'),
-                                                                        closefd=True))
+    disk = path.open('rb')
+    reader = io.BufferedReader(_ZstdFrames(disk, zstandard), buffer_size=1 << 16)
+    reader.fileobj = disk   # type: ignore[attr-defined]  # the bytes read from the disk
+    return reader
+
+
+class _ZstdFrames(io.RawIOBase):
+    """The zstd frames of a file one after another; a file ending inside a frame is an error.
+
+    zstandard's ``stream_reader`` ends without an error where a cut file ends, so a file
+    cut short would read as a shorter recording (silent data loss); gzip, xz and bzip2
+    raise EOFError there, and so does this reader (each frame's end is checked).
+    """
+
+    def __init__(self, disk, zstandard):
+        self._disk = disk
+        self._zstd = zstandard
+        self._frame = None   # the decompressor of the frame being read
+        self._out = memoryview(b'')
+        self._ahead = b''    # bytes read past a frame's end: the next frame's start
+
+    def readable(self):
+        """Return True (a reader)."""
+        return True
+
+    def readinto(self, buffer):
+        """Fill ``buffer`` with decompressed bytes; return how many (0 at the end)."""
+        while not self._out:
+            data = self._ahead or self._disk.read(1 << 17)
+            self._ahead = b''
+            if not data:
+                if self._frame is not None and not self._frame.eof:
+                    raise EOFError('Compressed file ended before the end-of-stream marker '
+                                   'was reached')
+                return 0
+            if self._frame is None or self._frame.eof:
+                self._frame = self._zstd.ZstdDecompressor().decompressobj()
+            self._out = memoryview(self._frame.decompress(data))
+            if self._frame.eof:
+                self._ahead = self._frame.unused_data
+        n = min(len(buffer), len(self._out))
+        buffer[:n] = self._out[:n]
+        self._out = self._out[n:]
+        return n
+
+    def close(self):
+        """Close the file."""
+        self._disk.close()
+        super().close()
 
 
 def open_text(path: Path, enc: str) -> TextIO:

@@ -1,0 +1,1428 @@
+"""The recordings package by value on constructed files: headers and preambles, units, the
+ActiLife clock checks, compressed files cut short, impossible dates, clock gaps.
+
+Every case is a small file in tmp_path read in-process (no subprocess, no node), each
+answer pinned exactly: times in int64 ns, values and their unit, the one-line reason.
+These are the fast tests bench/mutate.py runs first for accel_selfcal/recordings/.
+"""
+import bz2
+import csv
+import datetime
+import gzip
+import lzma
+
+import numpy as np
+import pytest
+
+from accel_selfcal.recordings import (RecordingError, input_kind, load_csv, load_npy,
+                                      load_npz, read_input)
+from accel_selfcal.recordings import actigraph, common, compression, csvfile, csvrows
+from accel_selfcal.recordings.datetimes import _datetimes_ns, _fixed_width_ns, _text
+
+S = 1_000_000_000
+G = (0.01, -0.02, 1.0)
+
+
+def _body(n=20, rate=100, t0=0.0, fmt='{:.2f}', xyz=G, delim=','):
+    return [delim.join([fmt.format(t0 + k / rate)] + [f'{v}' for v in xyz]) for k in range(n)]
+
+
+def _file(tmp_path, lines, name='r.csv', eol='\n'):
+    path = tmp_path / name
+    path.write_text(eol.join(lines) + eol)
+    return path
+
+
+def _refused(path, *args, **kwargs):
+    with pytest.raises(RecordingError) as err:
+        load_csv(path, *args, **kwargs)
+    return str(err.value)
+
+
+# -- header and preamble search ---------------------------------------------------------------
+def test_header_found_past_blank_comment_and_preamble_lines(tmp_path):
+    lines = ['', '# exported', 'Device: wrist', ''] + ['t_s,ax_g,ay_g,az_g'] + _body(12)
+    rec = load_csv(_file(tmp_path, lines))
+    np.testing.assert_array_equal(rec.t_ns, 10_000_000 * np.arange(12))
+    np.testing.assert_array_equal(rec.raw, np.tile(G, (12, 1)))
+    assert rec.meta['input_units'] == 'g' and rec.meta['reader'] == 'csv'
+    assert rec.meta['columns'] == {'time': 't_s', 'axes': ['ax_g', 'ay_g', 'az_g'],
+                                   'time_unit': 's'}
+    assert rec.rate_hz == pytest.approx(100.0, rel=1e-12)
+    assert rec.labels is None and rec.temperature is None
+
+
+@pytest.mark.parametrize('above,found', [(59, True), (60, False)])
+def test_header_is_searched_in_the_first_60_lines(tmp_path, above, found):
+    lines = ['Device: wrist'] * above + ['t_s,ax_g,ay_g,az_g'] + _body(12)
+    path = _file(tmp_path, lines)
+    if found:
+        assert len(load_csv(path)) == 12
+    else:
+        assert _refused(path) == (f'{path}: missing columns: no time column and three '
+                                  'acceleration columns found in Device: wrist; give '
+                                  '--columns T,X,Y,Z (names, or field positions 1,2,3,4 and '
+                                  '--units for a file without a header)')
+
+
+def test_empty_and_comment_only_files_are_empty(tmp_path):
+    for k, text in enumerate(['', '\n\n', '# only\n  \n']):
+        path = tmp_path / f'e{k}.csv'
+        path.write_text(text)
+        assert _refused(path) == f'{path}: empty file (need a header row and samples)'
+
+
+def test_header_without_rows_says_no_samples(tmp_path):
+    path = _file(tmp_path, ['t_s,ax_g,ay_g,az_g'])
+    assert _refused(path) == f'{path}: no samples after the header'
+
+
+def test_ambiguous_header_is_refused_at_once(tmp_path):
+    path = _file(tmp_path, ['t,time,ax_g,ay_g,az_g'] + ['0,0,0,0,1'] * 12)
+    assert _refused(path) == (f'{path}: ambiguous columns (time: t, time; axes: '
+                              'ax_g+ay_g+az_g); give --columns T,X,Y,Z')
+
+
+@pytest.mark.parametrize('delim', [';', '\t'])
+def test_semicolon_and_tab_headers(tmp_path, delim):
+    lines = [delim.join(['t_s', 'ax_g', 'ay_g', 'az_g'])] + _body(12, delim=delim)
+    rec = load_csv(_file(tmp_path, lines))
+    np.testing.assert_array_equal(rec.t_ns, 10_000_000 * np.arange(12))
+    np.testing.assert_array_equal(rec.raw, np.tile(G, (12, 1)))
+
+
+def test_semicolons_with_a_decimal_comma(tmp_path):
+    rows = [f'{k / 100:.2f};0,01;-0,02;1,0'.replace('.', ',') for k in range(12)]
+    rec = load_csv(_file(tmp_path, ['t_s;ax_g;ay_g;az_g'] + rows))
+    np.testing.assert_array_equal(rec.t_ns, 10_000_000 * np.arange(12))
+    np.testing.assert_array_equal(rec.raw, np.tile(G, (12, 1)))
+
+
+def test_semicolons_with_points_are_not_a_decimal_comma(tmp_path):
+    rows = [f'{k / 100:.2f};0.01;-0.02;1.0' for k in range(12)]
+    rec = load_csv(_file(tmp_path, ['t_s;ax_g;ay_g;az_g'] + rows))
+    np.testing.assert_array_equal(rec.raw, np.tile(G, (12, 1)))
+    assert not csvfile._decimal_comma(tmp_path / 'r.csv', 0, [0, 1, 2, 3], 'utf-8')
+
+
+def test_decimal_comma_decided_by_the_first_row_with_a_fraction(tmp_path):
+    rows = [f'{k};0;0;1' for k in range(5)] + ['5;0,5;0;1', '6;0.5;0;1']
+    path = _file(tmp_path, ['t;ax;ay;az'] + rows)
+    assert csvfile._decimal_comma(path, 0, [0, 1, 2, 3], 'utf-8') is True
+    rows = [f'{k};0;0;1' for k in range(5)] + ['5;0.5;0;1', '6;0,5;0;1']
+    path = _file(tmp_path, ['t;ax;ay;az'] + rows)
+    assert csvfile._decimal_comma(path, 0, [0, 1, 2, 3], 'utf-8') is False
+    # date-times say nothing (their fraction is the time's); whole numbers neither
+    rows = ['2024-01-01 00:00:00.000;0;0;1', '2024-01-01 00:00:00.010;0,5;0;1']
+    path = _file(tmp_path, ['t;ax;ay;az'] + rows)
+    assert csvfile._decimal_comma(path, 0, [0, 1, 2, 3], 'utf-8') is True
+    path = _file(tmp_path, ['t;ax;ay;az'] + [f'{k};0;0;1' for k in range(5)])
+    assert csvfile._decimal_comma(path, 0, [0, 1, 2, 3], 'utf-8') is False
+
+
+def test_decimal_comma_search_stops_after_its_rows(tmp_path, monkeypatch):
+    monkeypatch.setattr(csvfile, '_DECIMAL_SEARCH_ROWS', 3)
+    rows = [f'{k};0;0;1' for k in range(5)] + ['5;0,5;0;1']
+    path = _file(tmp_path, ['t;ax;ay;az'] + rows)
+    assert csvfile._decimal_comma(path, 0, [0, 1, 2, 3], 'utf-8') is False
+    monkeypatch.setattr(csvfile, '_DECIMAL_SEARCH_ROWS', 5)
+    assert csvfile._decimal_comma(path, 0, [0, 1, 2, 3], 'utf-8') is True
+
+
+def test_quoted_fields_and_a_byte_order_mark(tmp_path):
+    lines = ['\ufeff"t_s","ax_g","ay_g","az_g"'] + [f'"{k / 100:.2f}","0.01","-0.02","1.0"'
+                                                    for k in range(12)]
+    rec = load_csv(_file(tmp_path, lines))
+    assert rec.meta['columns']['time'] == 't_s'
+    np.testing.assert_array_equal(rec.raw, np.tile(G, (12, 1)))
+
+
+def test_latin1_file_reads(tmp_path):
+    path = tmp_path / 'l.csv'
+    path.write_bytes('Ger\xe4t: Handgelenk\nt_s,ax_g,ay_g,az_g\n'.encode('latin-1')
+                     + '\n'.join(_body(12)).encode() + b'\n')
+    rec = load_csv(path)
+    np.testing.assert_array_equal(rec.t_ns, 10_000_000 * np.arange(12))
+
+
+# -- binary data ------------------------------------------------------------------------------
+def _binary_msg(path):
+    return (f'{path}: not a text file (binary data); a CSV needs a header row and one row '
+            'per sample')
+
+
+def test_a_nul_byte_is_binary(tmp_path):
+    path = _file(tmp_path, ['t_s,ax_g,ay_g,az_g'] + _body(12))
+    path.write_bytes(path.read_bytes() + b'\x00')
+    assert _refused(path) == _binary_msg(path)
+
+
+@pytest.mark.parametrize('count,binary', [(50, False), (51, True)])
+def test_control_bytes_past_5_percent_are_binary(tmp_path, count, binary):
+    head = ('t_s,ax_g,ay_g,az_g\n' + '\n'.join(_body(12)) + '\n').encode()
+    pad = 1000 - len(head) - count
+    text = head + b'#' + b'\x01' * count + b'x' * (pad - 2) + b'\n'
+    assert len(text) == 1000
+    path = tmp_path / 'c.csv'
+    path.write_bytes(text)
+    if binary:
+        assert _refused(path) == _binary_msg(path)
+    else:
+        assert len(load_csv(path)) == 12
+
+
+def test_tabs_carriage_returns_and_spaces_are_text(tmp_path):
+    """Bytes 9-13 and 32 are text: a tab file of short CRLF rows padded with spaces."""
+    lines = ['t\tax_g\tay_g\taz_g'] + [f'{k}\t0\t0\t1   ' for k in range(40)]
+    path = tmp_path / 't.csv'
+    path.write_bytes(('\r\n'.join(lines) + '\r\n').encode())
+    rec = load_csv(path)
+    np.testing.assert_array_equal(rec.t_ns, S * np.arange(40))
+    path.write_bytes(b'\x0b\x0c' * 30 + b'\n' + ('\n'.join(lines) + '\n').encode())
+    assert len(load_csv(path)) == 40
+    path.write_bytes(b'\x0e' * 30 + b'\n' + ('\n'.join(lines) + '\n').encode())
+    assert _refused(path) == _binary_msg(path)
+    path.write_bytes(b'\x08' * 30 + b'\n' + ('\n'.join(lines) + '\n').encode())
+    assert _refused(path) == _binary_msg(path)
+    path.write_bytes(b'\x1f' * 30 + b'\n' + ('\n'.join(lines) + '\n').encode())
+    assert _refused(path) == _binary_msg(path)
+
+
+def test_a_directory_cannot_be_read(tmp_path):
+    path = tmp_path / 'd.csv'
+    path.mkdir()
+    msg = _refused(path)
+    assert msg.startswith(f'{path}: cannot read: ') and 'Is a directory' in msg
+
+
+# -- compressed files without their end ------------------------------------------------------
+_COMPRESS = {'.gz': gzip.compress, '.xz': lzma.compress, '.bz2': bz2.compress}
+_NAMES = {'.gz': 'gzip', '.xz': 'xz', '.bz2': 'bzip2', '.zst': 'zstd'}
+
+
+def _compress(suffix, data):
+    if suffix == '.zst':
+        zstandard = pytest.importorskip('zstandard')
+        return zstandard.ZstdCompressor().compress(data)
+    return _COMPRESS[suffix](data)
+
+
+def _long_text(n=4000):
+    rng = np.random.default_rng(1)
+    xyz = np.round(np.array(G) + rng.normal(0, 0.01, (n, 3)), 4)
+    return ('t_s,ax_g,ay_g,az_g\n' + ''.join(f'{k / 100:.2f},{x},{y},{z}\n'
+                                             for k, (x, y, z) in enumerate(xyz))).encode(), xyz
+
+
+@pytest.mark.parametrize('suffix', ['.gz', '.xz', '.bz2', '.zst'])
+def test_compressed_files_read_as_the_plain_one(tmp_path, suffix):
+    data, xyz = _long_text()
+    path = tmp_path / f'r.csv{suffix}'
+    path.write_bytes(_compress(suffix, data))
+    assert input_kind(path) == 'csv'
+    rec = read_input(path)
+    np.testing.assert_array_equal(rec.raw, xyz)
+    np.testing.assert_array_equal(rec.t_ns, 10_000_000 * np.arange(len(xyz)))
+    assert compression.compression_of(path) == _NAMES[suffix]
+    compression.check_stream(path)   # whole: no error
+
+
+@pytest.mark.parametrize('suffix', ['.gz', '.xz', '.bz2', '.zst'])
+@pytest.mark.parametrize('keep', [0.3, 0.8])
+def test_compressed_files_cut_short_are_named_damaged(tmp_path, suffix, keep):
+    data, _ = _long_text()
+    whole = _compress(suffix, data)
+    path = tmp_path / f'r.csv{suffix}'
+    path.write_bytes(whole[:int(len(whole) * keep)])
+    msg = _refused(path)
+    assert msg.startswith(f'{path}: damaged {_NAMES[suffix]} data ('), msg
+    assert msg.endswith(')') and '\n' not in msg
+    with pytest.raises(RecordingError) as err:
+        compression.check_stream(path)
+    assert str(err.value).startswith(f'{path}: damaged {_NAMES[suffix]} data (')
+
+
+@pytest.mark.parametrize('suffix', ['.gz', '.xz', '.bz2'])
+def test_a_compressed_file_with_its_head_cut_is_damaged(tmp_path, suffix):
+    data, _ = _long_text(20)
+    whole = _compress(suffix, data)
+    path = tmp_path / f'r.csv{suffix}'
+    path.write_bytes(whole[:12])
+    msg = _refused(path)
+    assert msg.startswith(f'{path}: damaged {_NAMES[suffix]} data ('), msg
+
+
+def test_a_gzip_member_with_a_bad_row_inside_names_the_row(tmp_path):
+    data, _ = _long_text(30)
+    data = data.replace(b'0.10,', b'0.10x,', 1)
+    path = tmp_path / 'r.csv.gz'
+    path.write_bytes(gzip.compress(data))
+    assert _refused(path) == (f"{path}: line 12, column 't_s': '0.10x' is not a number or an "
+                              'ISO-8601 date-time (YYYY-MM-DD hh:mm:ss[.fff][Z|+hh:mm]); '
+                              'convert the column, or name a numeric one with --columns '
+                              'T,X,Y,Z')
+
+
+def test_compression_names_and_kinds(tmp_path):
+    assert compression.compression_of(tmp_path / 'a.CSV.GZ') == 'gzip'
+    assert compression.compression_of(tmp_path / 'a.csv') is None
+    assert input_kind('a.csv.zip') == 'not-read' and input_kind('a.tsv') == 'csv'
+    assert input_kind('a.txt.xz') == 'csv' and input_kind('a.npy') == 'npy'
+    assert input_kind('a.npz') == 'npz' and input_kind('a.parquet') == 'parquet'
+    assert input_kind('a.cwa') == 'device' and input_kind('a.mcap') == 'bag'
+    assert input_kind('a.gz') == 'bag' and input_kind('a.csv.lz4') == 'not-read'
+    path = tmp_path / 'a.csv.7z'
+    path.write_bytes(b'7z')
+    with pytest.raises(RecordingError) as err:
+        read_input(path)
+    assert str(err.value) == (f'{path}: 7-Zip-compressed text is not read; decompress it, or '
+                              'compress it with gzip, xz, bzip2 or zstd (.csv.gz, .csv.xz, '
+                              '.csv.bz2, .csv.zst)')
+    with pytest.raises(RecordingError) as err:
+        read_input(tmp_path / 'none.csv')
+    assert str(err.value) == f'no file at {tmp_path / "none.csv"}'
+
+
+def test_open_text_reads_each_compression(tmp_path):
+    for suffix in ('.gz', '.xz', '.bz2', '.zst'):
+        path = tmp_path / f'a.txt{suffix}'
+        path.write_bytes(_compress(suffix, 'a\r\nb\xe9\n'.encode('latin-1')))
+        with compression.open_text(path, 'latin-1') as handle:
+            assert handle.read() == 'a\r\nb\xe9\n'
+    path = tmp_path / 'a.txt'
+    path.write_bytes(b'a\r\nb\n')
+    with compression.open_text(path, 'utf-8') as handle:
+        assert handle.read() == 'a\r\nb\n'   # newline='': the csv module sees \r\n
+
+
+# -- units and rates --------------------------------------------------------------------------
+@pytest.mark.parametrize('header,unit,scale', [
+    ('t_s,ax_g,ay_g,az_g', 'g', 1.0),
+    ('t_s,acc_x[m/s^2],acc_y[m/s^2],acc_z[m/s^2]', 'm/s^2', 9.80665),
+    ('t_s,raw_x,raw_y,raw_z', 'counts', 100.0),
+    ('t_s,x (m/s²),y (m/s²),z (m/s²)', 'm/s^2', 9.80665)])
+def test_units_from_the_header(tmp_path, header, unit, scale):
+    xyz = tuple(round(v * scale, 5) for v in G)
+    rec = load_csv(_file(tmp_path, [header] + _body(12, xyz=xyz)))
+    assert rec.meta['input_units'] == unit
+    np.testing.assert_array_equal(rec.raw, np.tile(xyz, (12, 1)))
+
+
+def test_no_unit_in_the_header_asks_for_units(tmp_path):
+    path = _file(tmp_path, ['t,ax,ay,az'] + _body(12))
+    assert _refused(path) == (f'{path}: the unit of ax, ay, az is not in the header: give '
+                              '--units (counts | g | m/s^2)')
+    assert load_csv(path, units='g').meta['input_units'] == 'g'
+    with pytest.raises(RecordingError) as err:
+        load_csv(path, units='furlong')
+    assert str(err.value) == "units must be one of counts, g, m/s^2, got 'furlong'"
+
+
+@pytest.mark.parametrize('norm,units,other', [(5.0, 'g', 'm/s^2'), (20.0, 'g', 'm/s^2'),
+                                              (0.5, 'm/s^2', 'g'), (2.0, 'm/s^2', 'g')])
+def test_values_in_the_other_unit_are_refused_at_the_bounds(tmp_path, norm, units, other):
+    path = _file(tmp_path, ['t,ax,ay,az'] + _body(10, xyz=(0, 0, norm)))
+    msg = _refused(path, units=units)
+    assert msg == (f'{path}: the median |a| is {norm:.3g}, which is {other}, not {units}: '
+                   f'give --units {other} (or fix the header)')
+
+
+@pytest.mark.parametrize('norm,units', [(4.99, 'g'), (20.01, 'g'), (0.49, 'm/s^2'),
+                                        (2.01, 'm/s^2'), (9.8, 'counts')])
+def test_values_just_outside_the_bounds_are_read(tmp_path, norm, units):
+    path = _file(tmp_path, ['t,ax,ay,az'] + _body(10, xyz=(0, 0, norm)))
+    np.testing.assert_array_equal(load_csv(path, units=units).raw[:, 2], np.full(10, norm))
+
+
+def test_the_unit_check_needs_ten_rows_and_finite_ones(tmp_path):
+    path = _file(tmp_path, ['t,ax,ay,az'] + _body(9, xyz=(0, 0, 9.8)))
+    assert len(load_csv(path, units='g')) == 9
+    raw = np.tile([0, 0, 9.8], (12, 1))
+    raw[:5] = np.nan
+    with pytest.raises(RecordingError, match='median .a. is 9.8, which is m/s.2'):
+        common._check_unit('p', raw, 'g')
+    common._check_unit('p', np.full((12, 3), np.nan), 'g')   # nothing finite: no verdict
+    long = np.tile([0.0, 0.0, 1.0], (300_000, 1))
+    long[::3] = [0, 0, 9.8]   # every third row: the subsample (every 3rd) sees only these
+    with pytest.raises(RecordingError, match='median .a. is 9.8'):
+        common._check_unit('p', long, 'g')
+
+
+def test_counts_that_fit_a_byte_are_kept_as_uint8(tmp_path):
+    rows = [f'{k / 100:.2f},{k},{255 - k},128' for k in range(12)]
+    rec = load_csv(_file(tmp_path, ['t_s,raw_x,raw_y,raw_z'] + rows))
+    assert rec.raw.dtype == np.uint8
+    np.testing.assert_array_equal(rec.raw[:, 0], np.arange(12))
+    for bad in ('256', '-1', '1.5'):
+        rows2 = rows[:-1] + [f'0.11,{bad},0,128']
+        rec = load_csv(_file(tmp_path, ['t_s,raw_x,raw_y,raw_z'] + rows2, name='b.csv'))
+        assert rec.raw.dtype == np.float64 and rec.raw[11, 0] == float(bad)
+    rec = load_csv(_file(tmp_path, ['t_s,ax_g,ay_g,az_g'] + rows, name='g.csv'), units='g')
+    assert rec.raw.dtype == np.float64
+
+
+def test_rate_and_time_unit_from_the_column_name(tmp_path):
+    for name, step, scale in (('t_ms', 10, 1_000_000), ('time_us', 10_000, 1000),
+                              ('t_ns', 10_000_000, 1), ('time [s]', 0.01, S),
+                              ('Time (ms)', 10, 1_000_000), ('time [sec]', 0.01, S)):
+        rows = [f'{k * step},0,0,1' for k in range(12)]
+        rec = load_csv(_file(tmp_path, [f'{name},ax_g,ay_g,az_g'] + rows))
+        np.testing.assert_array_equal(rec.t_ns, 10_000_000 * np.arange(12), err_msg=name)
+        assert rec.rate_hz == pytest.approx(100.0, rel=1e-12)
+        assert rec.meta['columns']['time_unit'] == common._UNIT_OF_SCALE[scale]
+
+
+def test_time_scale_words():
+    assert common._time_scale('t_ms') == (1_000_000, True)
+    assert common._time_scale('time [ us ]') == (1000, True)
+    assert common._time_scale('Time(NS)') == (1, True)
+    assert common._time_scale('time_sec') == (S, True)
+    assert common._time_scale('time') == (S, False)
+    assert common._time_scale('t', default=1) == (1, False)
+    assert common._time_scale('t_ms', 'us') == (1000, True)
+    assert common._time_scale('stamps') == (S, False)
+
+
+def test_a_misread_time_unit_is_refused_with_the_fix(tmp_path):
+    rows = [f'{k * 10},0,0,1' for k in range(12)]   # ms written, read as s: 0.1 Hz
+    path = _file(tmp_path, ['t,ax_g,ay_g,az_g'] + rows)
+    assert _refused(path) == (f"{path}: times in 't' read as s give a sample rate of 0.1 Hz, "
+                              'outside 0.5 Hz to 100000 Hz; as ms they give 100 Hz: give '
+                              '--time-unit ms')
+    assert len(load_csv(path, time_unit='ms')) == 12
+    path = _file(tmp_path, ['t_s,ax_g,ay_g,az_g'] + rows, name='n.csv')
+    assert _refused(path) == (f"{path}: times in 't_s' named as s give a sample rate of "
+                              '0.1 Hz, outside 0.5 Hz to 100000 Hz; as ms they give 100 Hz: '
+                              'give --time-unit ms')
+
+
+def test_rate_bounds_and_hints():
+    common._check_rate('p', 't', 2.0, S, False)          # 0.5 Hz: in
+    common._check_rate('p', 't', 10_000, 1, False)       # 100 kHz: in
+    with pytest.raises(RecordingError) as err:
+        common._check_rate('p', 't', 2.0001, S, False)
+    assert str(err.value) == ("p: times in 't' read as s give a sample rate of 0.5 Hz, "
+                              'outside 0.5 Hz to 100000 Hz; as ms they give 500 Hz: give '
+                              '--time-unit ms')
+    with pytest.raises(RecordingError) as err:
+        common._check_rate('p', 't', 9_999, 1, True)
+    assert str(err.value) == ("p: times in 't' named as ns give a sample rate of 1e+05 Hz, "
+                              'outside 0.5 Hz to 100000 Hz; as us they give 100 Hz: give '
+                              '--time-unit us')
+    # two units fit, one typical: the typical one (4000 in ms: 0.25 Hz out; in us 250 Hz)
+    with pytest.raises(RecordingError) as err:
+        common._check_rate('p', 't', 4000.0, S, False)
+    assert str(err.value).endswith('; as us they give 250 Hz: give --time-unit us')
+    # none fits: every unit listed
+    with pytest.raises(RecordingError) as err:
+        common._check_rate('p', 't', 1e13, 1, False)
+    assert str(err.value).endswith('; give --time-unit (s | ms | us | ns)')
+    # a scale that is no unit's: named in ns
+    with pytest.raises(RecordingError) as err:
+        common._check_rate('p', 't', 1e9, 7, False)
+    assert str(err.value) == ("p: times in 't' read as 7 ns give a sample rate of 0.1429 Hz, "
+                              'outside 0.5 Hz to 100000 Hz; as ns they give 1 Hz: give '
+                              '--time-unit ns')
+    # two units fit (s: 0.5 Hz, ms: 500 Hz), one of them typical: that one
+    with pytest.raises(RecordingError) as err:
+        common._check_rate('p', 't', 2.0, 1, False)
+    assert str(err.value).endswith('; as ms they give 500 Hz: give --time-unit ms')
+    # two fit, both typical-less but one: 10 steps (ms 100 Hz typical, us 1e5 Hz not)
+    with pytest.raises(RecordingError) as err:
+        common._check_rate('p', 't', 10.0, S, False)
+    assert str(err.value).endswith('; as ms they give 100 Hz: give --time-unit ms')
+
+
+def test_times_must_increase_and_be_finite(tmp_path):
+    rows = _body(12)
+    rows[5] = rows[4]
+    path = _file(tmp_path, ['t_s,ax_g,ay_g,az_g'] + rows)
+    assert _refused(path) == f'{path}: times must increase: sample 6 repeated (0.04 after 0.04)'
+    rows = _body(12)
+    rows[5], rows[6] = rows[6], rows[5]
+    path = _file(tmp_path, ['t_s,ax_g,ay_g,az_g'] + rows)
+    assert _refused(path) == (f'{path}: times must increase: sample 7 goes back (0.05 after '
+                              '0.06)')
+    rows = _body(12)
+    rows[3] = 'nan,0.01,-0.02,1.0'
+    path = _file(tmp_path, ['t_s,ax_g,ay_g,az_g'] + rows)
+    assert _refused(path) == f'{path}: sample 4: the time is not finite'
+    t = np.array([3, 2], dtype=np.uint8)   # unsigned: no wrap-around in the difference
+    with pytest.raises(RecordingError, match='sample 2 goes back'):
+        common._recording('p', t, np.zeros((2, 3)), 1, 'counts', None, 'x', {'time': 't'})
+
+
+def test_clock_gaps_are_kept_and_the_rate_is_the_median(tmp_path):
+    t = [k / 100 for k in range(12)] + [3600 + k / 100 for k in range(12)]
+    rows = [f'{v:.2f},0.01,-0.02,1.0' for v in t]
+    rec = load_csv(_file(tmp_path, ['t_s,ax_g,ay_g,az_g'] + rows))
+    np.testing.assert_array_equal(rec.t_ns, np.round(np.array(t) * S).astype(np.int64))
+    assert rec.rate_hz == pytest.approx(100.0, rel=1e-9)
+    assert rec.t_ns[12] - rec.t_ns[11] == 3600 * S - 110_000_000
+
+
+def test_one_sample_reads_at_the_default_rate(tmp_path):
+    rec = load_csv(_file(tmp_path, ['t_s,ax_g,ay_g,az_g', '5,0,0,1']))
+    assert rec.rate_hz == 20.0 and rec.t_ns.tolist() == [5 * S]
+
+
+def test_epoch_nanoseconds_read_exactly(tmp_path):
+    base = 1_700_000_000_123_456_789
+    rows = [f'{base + k * 10_000_000},0.01,-0.02,1.0' for k in range(12)]
+    rec = load_csv(_file(tmp_path, ['t_ns,ax_g,ay_g,az_g'] + rows))
+    np.testing.assert_array_equal(rec.t_ns, base + 10_000_000 * np.arange(12))
+    assert rec.t_ns.dtype == np.int64
+    # the numpy path (a comment row inside the body) reads them exactly too
+    rows.insert(4, '# pause')
+    rec = load_csv(_file(tmp_path, ['t_ns,ax_g,ay_g,az_g'] + rows, name='c.csv'))
+    np.testing.assert_array_equal(rec.t_ns, base + 10_000_000 * np.arange(12))
+    # a semicolon file with a decimal comma: read exactly past pyarrow too
+    rows = [f'{base + k * 10_000_000};0,01;-0,02;1,0' for k in range(12)]
+    rec = load_csv(_file(tmp_path, ['t_ns;ax_g;ay_g;az_g'] + rows, name='s.csv'))
+    np.testing.assert_array_equal(rec.t_ns, base + 10_000_000 * np.arange(12))
+
+
+def test_times_that_overflow_nanoseconds_are_refused(tmp_path):
+    rows = [f'{1e10 + k / 100:.2f},0,0,1' for k in range(12)]
+    path = _file(tmp_path, ['t_s,ax_g,ay_g,az_g'] + rows)
+    assert _refused(path) == (f"{path}: times in 't_s' overflow 64-bit nanoseconds; give "
+                              '--time-unit')
+    with pytest.raises(RecordingError, match='overflow'):
+        common._recording('p', np.array([-1e10, -1e10 + 0.01]), np.zeros((2, 3)), S, 'g',
+                          None, 'x', {'time': 't'})
+    rec = common._recording('p', np.array([9.2e9, 9.2e9 + 0.01]), np.zeros((2, 3)), S, 'g',
+                            None, 'x', {'time': 't'})
+    assert rec.t_ns[0] == 9_200_000_000 * S
+
+
+def test_integer_times_are_scaled_and_kept(tmp_path):
+    rec = common._recording('p', np.array([0, 10, 20], dtype=np.int32), np.zeros((3, 3)),
+                            1_000_000, 'counts', None, 'npy', {'time': 't'})
+    assert rec.t_ns.tolist() == [0, 10_000_000, 20_000_000] and rec.t_ns.dtype == np.int64
+    assert rec.rate_hz == 100.0 and rec.meta['columns']['time_unit'] == 'ms'
+    assert rec.meta == {'source': 'p', 'reader': 'npy', 'input_units': 'counts',
+                        'columns': {'time': 't', 'time_unit': 'ms'}, 'non_finite_raw': 0}
+    rec = common._recording('p', np.array([0, 10_000_000, 30_000_000, 40_000_000]),
+                            np.zeros((4, 3)), 1, 'counts', None, 'npy', {'time': 't'})
+    assert rec.rate_hz == 100.0 and rec.raw.dtype == np.uint8
+    raw = np.zeros((3, 3))
+    raw[1, 2] = np.inf
+    rec = common._recording('p', np.array([0.0, 0.5, 1.0]), raw, S, 'counts', None, 'x',
+                            {'time': 't'})
+    assert rec.meta['non_finite_raw'] == 1 and rec.raw.dtype == np.float64
+    assert rec.rate_hz == 2.0
+
+
+def test_temperature_per_sample(tmp_path):
+    rows = [f'{k / 100:.2f},0.01,-0.02,1.0,{20 + k / 10:.1f}' for k in range(12)]
+    for name in ('temperature', 'temp', 'Temperature (°C)', 'temp [degC]', 'temperature_c'):
+        rec = load_csv(_file(tmp_path, [f't_s,ax_g,ay_g,az_g,{name}'] + rows))
+        np.testing.assert_allclose(rec.temperature, 20 + np.arange(12) / 10, rtol=0,
+                                   atol=1e-12)
+        assert rec.meta['columns']['temperature'] == name
+    rec = load_csv(_file(tmp_path, ['t_s,ax_g,ay_g,az_g,temp,temperature'] + [
+        r + ',1' for r in rows]))
+    assert rec.temperature is None and 'temperature' not in rec.meta['columns']
+    rec = load_csv(_file(tmp_path, ['t_s,ax_g,ay_g,az_g,temp_f'] + rows))
+    assert rec.temperature is None
+    assert common.temperature_column(['Temp', 'x']) == 'Temp'
+    assert common.temperature_column(['temperature (celsius)']) == 'temperature (celsius)'
+    assert common.temperature_column(['temperatures']) is None
+    with pytest.raises(RecordingError) as err:
+        common._recording('p', np.array([0.0, 1.0]), np.zeros((2, 3)), S, 'g', None, 'x',
+                          {'time': 't'}, temperature=[1.0])
+    assert str(err.value) == 'p: 1 temperatures for 2 samples'
+
+
+def test_temperature_with_empty_cells_on_the_numpy_path(tmp_path):
+    rows = [f'{k / 100:.2f},0.01,-0.02,1.0,{20 + k}' for k in range(12)]
+    rows[3] = '0.03,0.01,-0.02,1.0,'
+    rows[6] = '0.06,0.01,,1.0,26'
+    rec = load_csv(_file(tmp_path, ['t_s,ax_g,ay_g,az_g,temp'] + rows))
+    assert np.isnan(rec.temperature[3]) and rec.temperature[4] == 24.0
+    assert np.isnan(rec.raw[6, 1]) and rec.meta['non_finite_raw'] == 1
+    rows[8] = '0.08,0.01,-0.02,1.0,warm'
+    rec = load_csv(_file(tmp_path, ['t_s,ax_g,ay_g,az_g,temp'] + rows, name='w.csv'))
+    assert rec.temperature is None and len(rec) == 12
+
+
+def test_labels_by_row(tmp_path):
+    rows = [f'{k / 100:.2f},0.01,-0.02,1.0, {"walk" if k < 6 else "sit"} ' for k in range(12)]
+    rec = load_csv(_file(tmp_path, ['t_s,ax_g,ay_g,az_g,label'] + rows))
+    assert rec.labels.tolist() == ['walk'] * 6 + ['sit'] * 6
+    rows.insert(3, '')
+    rows[7] = '0.06,0.01,,1.0,sit'   # numpy path
+    rec = load_csv(_file(tmp_path, ['t_s,ax_g,ay_g,az_g,label'] + rows, name='n.csv'))
+    assert rec.labels.tolist() == ['walk'] * 6 + ['sit'] * 6
+    assert rec.labels.dtype == object
+
+
+# -- the numpy path: bad cells, empty cells, short rows ---------------------------------------
+def test_a_bad_cell_names_its_line_and_column(tmp_path):
+    rows = _body(12)
+    rows[4] = '0.04,0.01,x,1.0'
+    path = _file(tmp_path, ['# top', 't_s,ax_g,ay_g,az_g'] + rows)
+    assert _refused(path) == f"{path}: line 7, column 'ay_g': 'x' is not a number"
+
+
+def test_a_text_time_is_told_what_a_time_may_be(tmp_path):
+    rows = _body(12)
+    rows[2] = '3/1/2024 10:00,0.01,-0.02,1.0'
+    path = _file(tmp_path, ['t_s,ax_g,ay_g,az_g'] + rows)
+    assert _refused(path) == (f"{path}: line 4, column 't_s': '3/1/2024 10:00' is not a "
+                              'number or an ISO-8601 date-time (YYYY-MM-DD hh:mm:ss[.fff]'
+                              '[Z|+hh:mm]); convert the column, or name a numeric one with '
+                              '--columns T,X,Y,Z')
+
+
+def test_a_short_row_is_named(tmp_path):
+    rows = _body(12)
+    rows[6] = '0.06,0.01'
+    path = _file(tmp_path, ['t_s,ax_g,ay_g,az_g,label'] + [r + ',a' for r in rows[:6]]
+                 + [rows[6]] + [r + ',a' for r in rows[7:]])
+    assert _refused(path) == (f'{path}: line 8: 2 fields, where the columns read need 4 '
+                              '(the header has 5)')
+
+
+def test_empty_cells_and_blank_lines_are_missing_values(tmp_path):
+    rows = _body(12)
+    rows[2] = '0.02,,-0.02,1.0'
+    rows.insert(5, '')
+    rows.insert(6, '   ')
+    rows.insert(8, '# note')
+    path = _file(tmp_path, ['t_s,ax_g,ay_g,az_g'] + rows)
+    rec = load_csv(path)
+    np.testing.assert_array_equal(rec.t_ns, 10_000_000 * np.arange(12))
+    assert np.isnan(rec.raw[2, 0]) and rec.raw[2, 1] == -0.02
+    assert rec.meta['non_finite_raw'] == 1
+    assert int(np.isnan(rec.raw).sum()) == 1
+
+
+def test_rows_of_the_csv_module(tmp_path):
+    path = _file(tmp_path, ['h', 'a,b', '', ',,,', '  ', '# c', ' #d,e', 'f,g'])
+    assert list(csvrows.rows(path, 0, ',', 'utf-8')) == [(2, ['a', 'b']), (4, ['', '', '', '']),
+                                                         (8, ['f', 'g'])]
+    assert list(csvrows.rows(path, 1, ',', 'utf-8')) == [(4, ['', '', '', '']), (8, ['f', 'g'])]
+    assert csvrows.split(' a ; b ;c', ';') == ['a', 'b', 'c']
+    assert csvrows.split('"a,b",c', ',') == ['a,b', 'c']
+
+
+def test_a_field_past_the_csv_limit_names_its_line(tmp_path):
+    limit = csv.field_size_limit()
+    path = _file(tmp_path, ['h', 'a,b', 'c,' + 'x' * (limit + 1)])
+    with pytest.raises(RecordingError) as err:
+        list(csvrows.rows(path, 0, ',', 'utf-8'))
+    assert str(err.value) == (f'{path}: line 3: a field longer than {limit} characters: not a '
+                              'row of a recording (cells are numbers or short labels)')
+    assert str(csvrows.too_long('p')) == (f'p: a field longer than {limit} characters: not a '
+                                          'row of a recording (cells are numbers or short '
+                                          'labels)')
+    big = _file(tmp_path, ['"' + 'x' * (limit + 10)] + ['t_s,ax_g,ay_g,az_g'] + _body(12),
+                name='big.csv')
+    assert _refused(big) == str(csvrows.too_long(big))
+
+
+# -- date-time columns ------------------------------------------------------------------------
+def _stamps(n, start='2024-02-28 23:59:59.950', step_ms=10, fmt=None):
+    base = datetime.datetime.fromisoformat(start)
+    out = []
+    for k in range(n):
+        when = base + datetime.timedelta(milliseconds=k * step_ms)
+        out.append(fmt(when) if fmt else when.isoformat(' ', 'milliseconds'))
+    return out
+
+
+def _ns(text):
+    when = datetime.datetime.fromisoformat(text.replace('Z', '+00:00'))
+    if when.tzinfo is None:
+        when = when.replace(tzinfo=datetime.timezone.utc)
+    return int(when.timestamp()) * S + when.microsecond * 1000
+
+
+def test_date_time_column_reads_exact_nanoseconds(tmp_path):
+    cells = _stamps(12)   # across midnight and into Feb 29 of a leap year
+    rows = [f'{c},0.01,-0.02,1.0' for c in cells]
+    rec = load_csv(_file(tmp_path, ['time,ax_g,ay_g,az_g'] + rows))
+    np.testing.assert_array_equal(rec.t_ns, [_ns(c) for c in cells])
+    assert rec.meta['columns']['time_format'] == 'date-time'
+    assert rec.meta['columns']['time_unit'] == 'ns'
+    rows[3] = rows[3].replace('0.01,', ',', 1)   # the numpy path: the same times
+    rec = load_csv(_file(tmp_path, ['time,ax_g,ay_g,az_g'] + rows, name='n.csv'))
+    np.testing.assert_array_equal(rec.t_ns, [_ns(c) for c in cells])
+    with pytest.raises(RecordingError) as err:
+        load_csv(tmp_path / 'n.csv', time_unit='ms')
+    assert str(err.value) == (f"{tmp_path / 'n.csv'}: 'time' holds date-times, which carry "
+                              'their unit; --time-unit is for numeric times')
+
+
+@pytest.mark.parametrize('cell', ['2023-02-29 10:00:00.000', '2024-04-31 10:00:00.000',
+                                  '2024-13-01 10:00:00.000', '2024-00-10 10:00:00.000',
+                                  '2024-01-00 10:00:00.000', '2024-01-01 24:00:00.000',
+                                  '2024-01-01 10:60:00.000', '2024-01-01 10:00:60.000',
+                                  '1900-02-29 10:00:00.000'])
+def test_impossible_dates_among_good_rows_name_the_line(tmp_path, cell):
+    cells = _stamps(12, '2024-01-01 10:00:00.000')
+    cells[7] = cell
+    rows = [f'{c},0.01,-0.02,1.0' for c in cells]
+    path = _file(tmp_path, ['time,ax_g,ay_g,az_g'] + rows)
+    assert _refused(path) == (f"{path}: line 9, column 'time': {cell!r} is not a number or "
+                              'an ISO-8601 date-time (YYYY-MM-DD hh:mm:ss[.fff][Z|+hh:mm]); '
+                              'convert the column, or name a numeric one with --columns '
+                              'T,X,Y,Z')
+
+
+@pytest.mark.parametrize('cells,want', [
+    (['2000-02-29 00:00:00', '2000-03-01 00:00:00'], None),
+    (['2024-02-29T12:30:45.5', '2024-02-29T12:30:46.5'], None),
+    (['1678-01-01 00:00:00', '2261-12-31 23:59:59'], None),
+    (['2024-01-01 10:00:00:500', '2024-01-01 10:00:00:510'],   # GENEActiv: ms after a colon
+     [_ns('2024-01-01 10:00:00.500'), _ns('2024-01-01 10:00:00.510')]),
+    (['2024-01-01 10:00:00,25', '2024-01-01 10:00:00,50'],
+     [_ns('2024-01-01 10:00:00.250'), _ns('2024-01-01 10:00:00.500')]),
+    (['2024-01-01 10:00:00.1234567891', '2024-01-01 10:00:00.1234567899'],
+     [_ns('2024-01-01 10:00:00') + 123456789] * 2),
+    (['2024-01-01T10:00:00Z', '2024-01-01T10:00:01Z'], None),
+    (['2024-01-01T10:00:00.5Z', '2024-01-01T10:00:01.25Z'], None),
+])
+def test_date_times_by_both_parsers(cells, want):
+    want = [_ns(c) for c in cells] if want is None else want
+    t, bad, why = _datetimes_ns(np.array(cells, dtype='S'))
+    assert (t.tolist(), bad, why) == (want, None, None)
+    t, bad, why = _datetimes_ns(cells)
+    assert (t.tolist(), bad, why) == (want, None, None)
+    # row by row (cells of two widths): the same nanoseconds
+    t, bad, why = _datetimes_ns([c + ' ' if k else c for k, c in enumerate(cells)])
+    assert (t.tolist(), bad, why) == (want, None, None)
+
+
+@pytest.mark.parametrize('cells,want', [
+    (['2024-01-01 10:00:00+01:00', '2024-01-01 10:00:00.5+01:00'],
+     [_ns('2024-01-01 09:00:00'), _ns('2024-01-01 09:00:00.500')]),
+    (['2024-01-01 10:00:00-05:30', '2024-01-01 10:00:01-0530'],
+     [_ns('2024-01-01 15:30:00'), _ns('2024-01-01 15:30:01')]),
+    (['2024-01-01 10:00:00+14', '2024-01-01 10:00:01-14:00'],
+     [_ns('2023-12-31 20:00:00'), _ns('2024-01-02 00:00:01')]),
+])
+def test_zones_shift_to_utc(cells, want):
+    t, bad, why = _datetimes_ns(cells)
+    assert (t.tolist(), bad, why) == (want, None, None)
+
+
+@pytest.mark.parametrize('cells,bad,why', [
+    (['2024-01-01 10:00:00+15:00'], 0, '+15:00 is not a zone (UTC-14:00 to UTC+14:00)'),
+    (['2024-01-01 10:00:00', '2024-01-01 10:00:01+00:60'], 1,
+     'the column mixes cells with and without a zone; give every cell its zone, or none'),
+    (['2024-01-01 10:00:00+00:60'], 0, '+00:60 is not a zone (UTC-14:00 to UTC+14:00)'),
+    (['2024-01-01 10:00:00', '1677-12-31 23:59:59'], 1,
+     'the year is outside 1678-2261, the span 64-bit nanoseconds since 1970 hold'),
+    (['2262-01-01 00:00:00'], 0,
+     'the year is outside 1678-2261, the span 64-bit nanoseconds since 1970 hold'),
+    (['2024-01-01 10:00:00', 'later'], 1, None),
+    (['2024-01-01 10:00:00', '2024-01-01 10:61:00 '], 1, None),
+    (['2024-01-01 10:00:00', '2024-01-01 10:00:61 '], 1, None),
+    (['2024-01-01 10:00:00', '2024-01-01 25:00:00 '], 1, None),
+])
+def test_unusable_date_times_are_named(cells, bad, why):
+    _, got_bad, got_why = _datetimes_ns(cells)
+    assert (got_bad, got_why) == (bad, why)
+
+
+def test_fixed_width_parser_refuses_what_is_not_a_date():
+    def codes(cells):
+        return np.array(cells, dtype='S').view(np.uint8).reshape(len(cells), -1)
+    ok = ['2024-03-01 10:00:00.125', '2024-03-01 10:00:00.250']
+    assert _fixed_width_ns(codes(ok), False).tolist() == [_ns(c) for c in ok]
+    assert _fixed_width_ns(codes(['2024-03-01T10:00:00.125']), False).tolist() == [_ns(ok[0])]
+    for cell in ('2024/03/01 10:00:00', '2024-03/01 10:00:00', '2024-03-01 10-00:00',
+                 '2024-03-01 10:00-00', '2024-03-01_10:00:00', '2024-03-01 10:00:00;5',
+                 '2024-03-01 10:00:0x', '2024-03-01 10:00:00.1x', '2024-03-01 10:00:00.',
+                 '2024-03-01 10:00:0', '1677-03-01 10:00:00', '2262-03-01 10:00:00',
+                 '2024-02-30 10:00:00', '2023-02-29 10:00:00', '2100-02-29 10:00:00',
+                 '2024-06-31 10:00:00', '2024-03-01 24:00:00', '2024-03-01 10:60:00',
+                 '2024-03-01 10:00:60', '2024-00-01 10:00:00', '2024-03-00 10:00:00'):
+        assert _fixed_width_ns(codes([cell]), False) is None, cell
+    assert _fixed_width_ns(codes(['2024-03-01 10:00:00X']), True) is None
+    assert _fixed_width_ns(codes(['2024-03-01 10:00:00Z']), True).tolist() == [
+        _ns('2024-03-01 10:00:00')]
+    assert _fixed_width_ns(codes(['2000-02-29 10:00:00']), False).tolist() == [
+        _ns('2000-02-29 10:00:00')]
+    assert _fixed_width_ns(codes(['2024-12-31 23:59:59']), False).tolist() == [
+        _ns('2024-12-31 23:59:59')]
+    assert _fixed_width_ns(codes(['1970-01-01 00:00:00']), False).tolist() == [0]
+    assert _fixed_width_ns(codes(['1969-12-31 23:59:59']), False).tolist() == [-S]
+    # unicode cells are read the same (uint32 codes)
+    u = np.array(ok).view(np.uint32).reshape(2, -1)
+    assert _fixed_width_ns(u, False).tolist() == [_ns(c) for c in ok]
+    assert _datetimes_ns(np.zeros(0, dtype='S1'))[0].tolist() == []
+    assert _text(b'ab\xe9') == 'ab\xe9' and _text(np.bytes_(b'x')) == 'x' and _text(3) == '3'
+
+
+def test_every_day_of_four_years_reads_as_datetime_does():
+    base = datetime.datetime(2023, 1, 1)
+    days = [base + datetime.timedelta(days=k) for k in range(0, 4 * 366, 1)]
+    days += [datetime.datetime(1700, 3, 1), datetime.datetime(1600 + 400, 2, 29, 5, 6, 7),
+             datetime.datetime(1678, 1, 1), datetime.datetime(2261, 12, 31, 23, 59, 59)]
+    cells = [d.strftime('%Y-%m-%d %H:%M:%S') for d in days]
+    want = [int((d - datetime.datetime(1970, 1, 1)).total_seconds()) * S for d in days]
+    assert _datetimes_ns(np.array(cells, dtype='S'))[0].tolist() == want
+    assert _datetimes_ns([c + ' ' for c in cells])[0].tolist() == want
+
+
+# -- files without a header: fields by position -----------------------------------------------
+def test_positions_of_columns():
+    assert csvfile._positions(None) is None
+    assert csvfile._positions('1,2,3,4') == (0, 1, 2, 3)
+    assert csvfile._positions(' 4, 3 ,2,1') == (3, 2, 1, 0)
+    assert csvfile._positions('1,2,3') is None and csvfile._positions('t,x,y,z') is None
+    assert csvfile._positions('1,2,3,x') is None and csvfile._positions('1,2,3,4,5') is None
+    for bad in ('0,1,2,3', '1,1,2,3'):
+        with pytest.raises(RecordingError) as err:
+            csvfile._positions(bad)
+        assert str(err.value) == ('--columns positions count from 1 and name four different '
+                                  f'fields, got {bad!r}')
+
+
+def test_headerless_file_past_a_preamble(tmp_path):
+    pre = [f'Device Unique Serial Code:{k}' for k in range(100)] + ['Calibration Data',
+                                                                    'x gain:25548']
+    cells = _stamps(15, '2013-05-13 10:51:35.000')
+    rows = [f'{c.replace(".", ":")},0.01,-0.02,1.0,0,21.5' for c in cells]
+    path = _file(tmp_path, pre + rows)
+    rec = load_csv(path, columns='1,2,3,4', units='g')
+    np.testing.assert_array_equal(rec.t_ns, [_ns(c) for c in cells])
+    np.testing.assert_array_equal(rec.raw, np.tile(G, (15, 1)))
+    assert rec.meta['columns']['first_data_line'] == 103
+    assert rec.meta['columns']['time'] == 'field 1'
+    assert rec.meta['columns']['axes'] == ['field 2', 'field 3', 'field 4']
+    assert _refused(path, columns='1,2,3,4') == (f'{path}: columns given by position carry '
+                                                 'no unit: give --units (counts | g | m/s^2)')
+    rec = load_csv(path, columns='1,4,3,2', units='g')
+    np.testing.assert_array_equal(rec.raw, np.tile(G[::-1], (15, 1)))
+
+
+def test_headerless_numbers_past_a_numeric_preamble_line(tmp_path):
+    """Numbers above epoch seconds (a calibration line) are preamble: the step is too big."""
+    rows = ['25548,0.5,0.5,0.5'] + [f'{1_700_000 + k},0.01,-0.02,1.0' for k in range(15)]
+    path = _file(tmp_path, rows)
+    rec = load_csv(path, columns='1,2,3,4', units='g')
+    assert len(rec) == 15 and rec.meta['columns']['first_data_line'] == 2
+    np.testing.assert_array_equal(rec.t_ns, 1_700_000 * S + S * np.arange(15))
+    # a first row of the samples' own rhythm is a sample
+    rows = ['1699999,0.5,0.5,0.5'] + rows[1:]
+    rec = load_csv(_file(tmp_path, rows, name='b.csv'), columns='1,2,3,4', units='g')
+    assert len(rec) == 16 and rec.meta['columns']['first_data_line'] == 1
+
+
+def test_lead_judged_as_preamble_by_kind_and_step():
+    assert not csvfile._lead_is_preamble(['1'])
+    assert csvfile._lead_is_preamble(['1', '2024-01-01 00:00:00'])
+    assert csvfile._lead_is_preamble(['2024-01-01 00:00:00', '1'])
+    assert not csvfile._lead_is_preamble(['0', '1', '2'])          # one step of the rest
+    assert not csvfile._lead_is_preamble(['0', '1', '2', '3'])
+    assert csvfile._lead_is_preamble(['0', '1001.0001', '1001.0002', '1001.0003'][:1] + [
+        '1000.02', '1000.03', '1000.04'])
+    # exactly 1000 times the median step is a sample; past it a preamble line
+    assert not csvfile._lead_is_preamble(['0', '1000', '1001', '1002'])
+    assert csvfile._lead_is_preamble(['0', '1001', '1002', '1003'])
+    assert csvfile._lead_is_preamble(['0', '1001', '1002', '1002', '1003'])  # 0-steps left out
+    assert not csvfile._lead_is_preamble(['0', '1001', '1002', '1002'])     # one step left
+    assert csvfile._lead_is_preamble(['0', '1001', '1002', '1003'][::-1][::-1])
+    assert csvfile._lead_is_preamble(['2000', '999', '998', '997'])       # |steps|
+    assert csvfile._lead_is_preamble(['0', '1001,5', '1002,5', '1003,5'])
+    dated = ['2024-01-01 00:00:00.000', '2024-01-01 01:00:00.000', '2024-01-01 01:00:00.010',
+             '2024-01-01 01:00:00.020']
+    assert csvfile._lead_is_preamble(dated)
+    assert not csvfile._lead_is_preamble(dated[1:] + ['2024-01-01 01:00:00.030'])
+    assert not csvfile._lead_is_preamble(['2024-13-01 00:00:00'] + dated[1:])
+    assert csvfile._lead_is_preamble(['0', '1001', '1001.001', '1001.002'])
+
+
+def test_headerless_search_needs_a_run_of_three_rows(tmp_path):
+    rows = ['1.0,2,3,4', 'note', '2.0,2,3,4', 'note', 'x'] + [
+        f'{k / 100:.2f},0.01,-0.02,1.0' for k in range(12)]
+    rec = load_csv(_file(tmp_path, rows), columns='1,2,3,4', units='g')
+    assert len(rec) == 12 and rec.meta['columns']['first_data_line'] == 6
+    rows = ['1.0,2,3,4', '2.0,2,3,4', 'note'] + [f'{k / 100:.2f},0.01,-0.02,1.0'
+                                                 for k in range(12)]
+    rec = load_csv(_file(tmp_path, rows, name='b.csv'), columns='1,2,3,4', units='g')
+    assert len(rec) == 12 and rec.meta['columns']['first_data_line'] == 4
+    # two rows at the end of the file are a run (fewer at the end)
+    rec = load_csv(_file(tmp_path, ['x', '0,0,0,1', '1,0,0,1'], name='c.csv'),
+                   columns='1,2,3,4', units='g')
+    assert len(rec) == 2 and rec.meta['columns']['first_data_line'] == 2
+
+
+@pytest.mark.parametrize('at,found', [(999, True), (1000, False)])
+def test_headerless_data_are_searched_in_1000_lines(tmp_path, at, found):
+    rows = ['preamble'] * at + [f'{k / 100:.2f},0.01,-0.02,1.0' for k in range(12)]
+    path = _file(tmp_path, rows)
+    if found:
+        rec = load_csv(path, columns='1,2,3,4', units='g')
+        assert len(rec) == 12 and rec.meta['columns']['first_data_line'] == at + 1
+    else:
+        assert _refused(path, columns='1,2,3,4', units='g') == (
+            f'{path}: no line among the first 1000 has fields 1, 2, 3, 4 with a time in field '
+            '1, and rows below it alike (--columns counts fields from 1)')
+
+
+def test_headerless_delimiter_is_the_one_that_reads_numbers(tmp_path):
+    rows = [f'{k / 100:.2f};0,01;-0,02;1,0' for k in range(12)]
+    rec = load_csv(_file(tmp_path, rows), columns='1,2,3,4', units='g')
+    np.testing.assert_array_equal(rec.raw, np.tile(G, (12, 1)))
+    np.testing.assert_array_equal(rec.t_ns, 10_000_000 * np.arange(12))
+    rows = [f'{k}\t0\t0\t1' for k in range(12)]
+    rec = load_csv(_file(tmp_path, rows, name='t.csv'), columns='1,2,3,4', units='g')
+    np.testing.assert_array_equal(rec.t_ns, S * np.arange(12))
+    # a field that is no number: the delimiter splitting the most fields that have a time
+    rows = [f'{k},a,b,c' for k in range(12)]
+    path = _file(tmp_path, rows, name='x.csv')
+    assert _refused(path, columns='1,2,3,4', units='g') == (
+        f"{path}: line 1, column 'field 2': 'a' is not a number")
+    rows = [f'{k},1,2' for k in range(12)]
+    path = _file(tmp_path, rows, name='y.csv')
+    assert 'no line among the first 1000 has fields 1, 2, 3, 4' in _refused(
+        path, columns='1,2,3,4', units='g')
+
+
+def test_headerless_short_row_names_the_first_data_row(tmp_path):
+    rows = [f'{k / 100:.2f},0.01,-0.02,1.0' for k in range(12)]
+    rows[7] = '0.07,0.01'
+    path = _file(tmp_path, rows)
+    assert _refused(path, columns='1,2,3,4', units='g') == (
+        f'{path}: line 8: 2 fields, where the columns read need 4 (the first data row has 4)')
+
+
+def test_reads_as_data_and_is_time():
+    assert csvfile._reads_as_data(['1', '2', '', '3'], (0, 1, 2, 3), ',')
+    assert not csvfile._reads_as_data(['1', '2', 'a', '3'], (0, 1, 2, 3), ',')
+    assert not csvfile._reads_as_data(['1', '2', '3'], (0, 1, 2, 3), ',')
+    assert not csvfile._reads_as_data(['a', '2', '3', '4'], (0, 1, 2, 3), ',')
+    assert csvfile._reads_as_data(['1', '2,5', '3', '4'], (0, 1, 2, 3), ';')
+    assert not csvfile._reads_as_data(['1', '2,5', '3', '4'], (0, 1, 2, 3), ',')
+    assert csvfile._is_time('2024-01-01 00:00:00') and csvfile._is_time('1,5')
+    assert not csvfile._is_time('x')
+    assert csvfile._reads_number('1,5', ';') and not csvfile._reads_number('1,5', ',')
+
+
+# -- the time column's kind -------------------------------------------------------------------
+def test_dated_is_decided_by_the_first_cell_with_text(tmp_path):
+    path = _file(tmp_path, ['t,ax', ',1', '  ,1', '2024-01-01 00:00:00,1'])
+    assert csvfile._dated(path, 0, ',', 0, 'utf-8') is True
+    path = _file(tmp_path, ['t,ax', ',1', '1,5;1'])
+    assert csvfile._dated(path, 0, ',', 0, 'utf-8') is False
+    path = _file(tmp_path, ['t,ax', '1,1'])
+    assert csvfile._dated(path, 0, ',', 5, 'utf-8') is False
+    path = _file(tmp_path, ['t,ax', 'noon,1'])
+    assert csvfile._dated(path, 0, ',', 0, 'utf-8') is False
+    path = _file(tmp_path, ['t;ax', '1,5;1'])
+    assert csvfile._dated(path, 0, ';', 0, 'utf-8') is False
+
+
+def test_data_line_counts_blank_lines(tmp_path):
+    path = _file(tmp_path, ['t,ax', '1,1', '', '2,2', '#', '3,3'])
+    assert [csvfile._data_line(path, 0, ',', 'utf-8', k) for k in range(4)] == [2, 4, 6, '?']
+
+
+def test_mended_lines(tmp_path):
+    lines = ['h;h\n', '1,5;\n', '\n', '# c\n', ' ;2,5\r\n']
+    assert list(csvfile._mended(iter(lines), 0, ';', True, True, True)) == [
+        'h;h\n', '1.5;nan', 'nan;2.5']
+    assert list(csvfile._mended(iter(lines), 0, ';', False, False, False)) == lines
+    assert list(csvfile._mended(iter(lines), 1, ';', True, False, False)) == [
+        'h;h\n', '1,5;\n', '\n', '# c\n', ' ;2.5\r\n']
+
+
+def test_numpy_and_arrow_paths_agree(tmp_path, monkeypatch):
+    rows = [f'{k / 100:.2f},{0.01 * k:.2f},-0.02,1.0,{k % 3},{20 + k}' for k in range(30)]
+    path = _file(tmp_path, ['t_s,ax_g,ay_g,az_g,label,temp'] + rows)
+    fast = load_csv(path)
+    monkeypatch.setattr(csvfile, '_arrow_body', lambda *a, **k: None)
+    slow = load_csv(path)
+    for rec in (fast, slow):
+        np.testing.assert_array_equal(rec.t_ns, 10_000_000 * np.arange(30))
+        np.testing.assert_array_equal(rec.raw[:, 0], np.round(0.01 * np.arange(30), 2))
+        np.testing.assert_array_equal(rec.temperature, 20.0 + np.arange(30))
+        assert rec.labels.tolist() == [str(k % 3) for k in range(30)]
+        assert rec.raw.dtype == np.float64 and rec.raw.shape == (30, 3)
+    np.testing.assert_array_equal(fast.raw, slow.raw)
+
+
+def test_growing_array_keeps_every_row():
+    grow = csvfile._Growing((3,), capacity=2)
+    grow.append(np.ones((2, 3)))
+    grow.append(np.full((3, 3), 2.0))
+    grow.reserve(1)[...] = 5.0
+    out = grow.array()
+    assert out.shape == (6, 3) and out[:2].tolist() == [[1.0] * 3] * 2
+    assert out[2:5].tolist() == [[2.0] * 3] * 3 and out[5].tolist() == [5.0] * 3
+    grow = csvfile._Growing((), np.int64, capacity=0)
+    grow.append(np.arange(100_000))
+    assert grow.array().tolist() == list(range(100_000))
+    assert csvfile._Growing(()).array().shape == (0,)
+
+
+def test_a_long_plain_file_reads_every_row(tmp_path):
+    data, xyz = _long_text(60_000)
+    path = tmp_path / 'long.csv'
+    path.write_bytes(data)
+    rec = load_csv(path)
+    np.testing.assert_array_equal(rec.raw, xyz)
+    np.testing.assert_array_equal(rec.t_ns, 10_000_000 * np.arange(60_000))
+
+
+# -- ActiLife ---------------------------------------------------------------------------------
+_START = datetime.datetime(2023, 8, 18, 9, 6, 0)
+_START_NS = 1_692_349_560_000_000_000
+
+
+def _actilife(path, rate=100, n=300, drop_first=0, stamped=True, shift_ms=0, fmt='M/d/yyyy',
+              epoch='00:00:00', day='8/18/2023', extra=None, tail=()):
+    lines = ['------------ Data File Created By ActiGraph GT3X+ ActiLife v6.13.5 Firmware '
+             f'v1.7.2 date format {fmt} at {rate} Hz  Filter Normal -----------',
+             'Serial Number: TAS1H45190074', 'Start Time 09:06:00', f'Start Date {day}',
+             f'Epoch Period (hh:mm:ss) {epoch}', 'Download Time 15:16:26',
+             'Download Date 8/30/2023', 'Current Memory Address: 0',
+             'Current Battery Voltage: 3.75     Mode = 12',
+             '--------------------------------------------------',
+             ('Timestamp,' if stamped else '') + 'Accelerometer X,Accelerometer Y,'
+             'Accelerometer Z']
+    if extra:
+        lines = extra(lines)
+    for k in range(drop_first, n):
+        when = _START + datetime.timedelta(microseconds=round(k * 1e6 / rate) + 1000 * shift_ms)
+        date = (f'{when.month}/{when.day}/{when.year}' if fmt == 'M/d/yyyy'
+                else f'{when.day:02d}/{when.month:02d}/{when.year}')
+        stamp = f'{date} {when:%H:%M:%S}.{when.microsecond // 1000:03d},' if stamped else ''
+        lines.append(f'{stamp}0.010,-0.020,1.000')
+    lines += list(tail)
+    text = ('\r\n'.join(lines) + '\r\n').encode()
+    path.write_bytes(gzip.compress(text) if path.suffix == '.gz' else text)
+    return path
+
+
+@pytest.mark.parametrize('name', ['rec.csv.gz', 'rec.csv'])
+def test_actilife_gz_missing_its_first_50_rows_is_refused_not_read_half_a_second_off(
+        tmp_path, name):
+    """Issue 30's survivor: a compressed ActiLife file is not read from its end, so the
+    first row's Timestamp is its only check; 50 rows missing at 100 Hz put every stamp
+    0.5 s after the preamble's clock, and the file must be refused, not read shifted."""
+    path = _actilife(tmp_path / name, n=3000, drop_first=50)
+    with pytest.raises(RecordingError) as err:
+        read_input(path)
+    assert str(err.value) == (f'{path}: row 1 is stamped 8/18/2023 09:06:00.500 but the '
+                              "preamble's start and 100 Hz put it +0.500 s away: rows are "
+                              'missing or the rate is wrong')
+    whole = read_input(_actilife(tmp_path / ('ok_' + name), n=3000))
+    np.testing.assert_array_equal(whole.t_ns, _START_NS + 10_000_000 * np.arange(3000))
+    np.testing.assert_array_equal(whole.raw, np.tile(G, (3000, 1)))
+    assert whole.meta['input_units'] == 'g' and whole.rate_hz == pytest.approx(100.0)
+    assert whole.meta['columns']['time_format'] == 'actigraph preamble'
+    assert whole.meta['columns']['rate_hz'] == 100.0
+
+
+@pytest.mark.parametrize('shift_ms,ok', [(6, True), (-6, True), (7, False), (-7, False)])
+def test_actilife_first_stamp_tolerance_is_half_a_period_and_a_millisecond(
+        tmp_path, shift_ms, ok):
+    path = _actilife(tmp_path / 'r.csv.gz', shift_ms=shift_ms)
+    if ok:
+        np.testing.assert_array_equal(read_input(path).t_ns,
+                                      _START_NS + 10_000_000 * np.arange(300))
+    else:
+        with pytest.raises(RecordingError) as err:
+            read_input(path)
+        assert 'row 1 is stamped' in str(err.value)
+        assert f'put it {shift_ms / 1000:+.3f} s away' in str(err.value)
+
+
+def test_actilife_plain_file_checks_its_last_stamp(tmp_path):
+    def drop(lines):
+        return lines
+    path = _actilife(tmp_path / 'gap.csv', n=300, extra=drop)
+    text = path.read_bytes().split(b'\r\n')
+    del text[11 + 100:11 + 110]   # 10 rows missing inside: the last row is 0.1 s late
+    path.write_bytes(b'\r\n'.join(text))
+    with pytest.raises(RecordingError) as err:
+        read_input(path)
+    assert str(err.value) == (f'{path}: row 290 is stamped 8/18/2023 09:06:02.990 but the '
+                              "preamble's start and 100 Hz put it +0.100 s away: rows are "
+                              'missing or the rate is wrong')
+    # the same file gzipped: only the first row is checked, and it agrees
+    gz = tmp_path / 'gap.csv.gz'
+    gz.write_bytes(gzip.compress(path.read_bytes()))
+    assert len(read_input(gz)) == 290
+
+
+def test_actilife_trailing_empty_rows_and_comments_are_counted_back(tmp_path):
+    path = _actilife(tmp_path / 'r.csv', n=300, tail=['# end', ',,,', ''])
+    rec = read_input(path)
+    assert len(rec) == 301   # the ,,, row is a row (of missing values) after the last stamp
+    np.testing.assert_array_equal(rec.t_ns, _START_NS + 10_000_000 * np.arange(301))
+    assert np.all(np.isnan(rec.raw[300])) and rec.meta['non_finite_raw'] == 1
+    assert actigraph._last_row(path, ',', 'utf-8', 0) == (
+        1, ['8/18/2023 09:06:02.990', '0.010', '-0.020', '1.000'])
+    assert actigraph._last_row(path, ',', 'utf-8', 7) == (312, [])   # every line
+
+
+def test_actilife_last_row_found_in_a_long_tail(tmp_path):
+    path = _actilife(tmp_path / 'r.csv', n=4000)
+    assert actigraph._last_row(path, ',', 'utf-8', 0) == (
+        0, ['8/18/2023 09:06:39.990', '0.010', '-0.020', '1.000'])
+    assert len(read_input(path)) == 4000
+
+
+def test_actilife_without_timestamps_and_day_first(tmp_path):
+    rec = read_input(_actilife(tmp_path / 'plain.csv', stamped=False))
+    np.testing.assert_array_equal(rec.t_ns, _START_NS + 10_000_000 * np.arange(300))
+    rec = read_input(_actilife(tmp_path / 'dmy.csv', fmt='dd/MM/yyyy', day='18/08/2023'))
+    np.testing.assert_array_equal(rec.t_ns, _START_NS + 10_000_000 * np.arange(300))
+    with pytest.raises(RecordingError) as err:
+        load_csv(tmp_path / 'dmy.csv', time_unit='s')
+    assert str(err.value) == (f"{tmp_path / 'dmy.csv'}: the ActiGraph preamble gives the "
+                              'times; --time-unit is for a numeric time column')
+
+
+def test_actilife_rate_with_a_fraction_and_its_rounding(tmp_path):
+    path = _actilife(tmp_path / 'r.csv', rate=30, n=90, stamped=False)
+    rec = read_input(path)
+    want = _START_NS + np.round(np.arange(90) * (1e9 / 30)).astype(np.int64)
+    np.testing.assert_array_equal(rec.t_ns, want)
+    assert rec.t_ns[1] - rec.t_ns[0] == 33_333_333 and rec.t_ns[2] - rec.t_ns[0] == 66_666_667
+    text = path.read_text().replace('at 30 Hz', 'at 12.5 Hz')
+    path.write_text(text)
+    rec = read_input(path)
+    assert rec.t_ns[1] - rec.t_ns[0] == 80_000_000
+
+
+def test_actilife_stamp_not_in_its_format(tmp_path):
+    path = _actilife(tmp_path / 'r.csv')
+    text = path.read_text().replace('8/18/2023 09:06:00.000', '2023-08-18 09:06:00.000')
+    path.write_text(text)
+    with pytest.raises(RecordingError) as err:
+        read_input(path)
+    assert str(err.value) == (f"{path}: Timestamp '2023-08-18 09:06:00.000' is not in the "
+                              "preamble's date format M/d/yyyy hh:mm:ss.fff")
+
+
+def test_actilife_first_stamp_may_follow_rows_without_one(tmp_path):
+    path = _actilife(tmp_path / 'r.csv')
+    text = path.read_text().replace('8/18/2023 09:06:00.000,', ',', 1)
+    path.write_text(text)
+    np.testing.assert_array_equal(read_input(path).t_ns,
+                                  _START_NS + 10_000_000 * np.arange(300))
+    text = text.replace('8/18/2023 09:06:00.010,', ',', 1)
+    text = text.replace('8/18/2023 09:06:00.020,', '8/18/2023 09:06:00.000,', 1)
+    path.write_text(text)
+    with pytest.raises(RecordingError, match=r'row 3 is stamped 8/18/2023 09:06:00.000 but .* '
+                                             r'-0.020 s away'):
+        read_input(path)
+
+
+@pytest.mark.parametrize('edit,reason', [
+    (lambda t: t.replace(' at 100 Hz', ''), 'an ActiGraph preamble without the rate (at N Hz)'),
+    (lambda t: t.replace('date format M/d/yyyy ', ''),
+     'an ActiGraph preamble without the date format'),
+    (lambda t: t.replace('Start Time 09:06:00', 'Start Time 9h'),
+     'an ActiGraph preamble without Start Time'),
+    (lambda t: t.replace('Start Date 8/18/2023', 'Start Day 8/18/2023'),
+     'an ActiGraph preamble without Start Date'),
+    (lambda t: t.replace(' at 100 Hz', '').replace('Start Time 09:06:00', ''),
+     'an ActiGraph preamble without the rate (at N Hz), Start Time'),
+    (lambda t: t.replace('at 100 Hz', 'at 0 Hz'), 'the ActiGraph preamble gives a rate of 0 Hz'),
+    (lambda t: t.replace('Start Date 8/18/2023', 'Start Date 18.8.2023'),
+     "Start Date '18.8.2023' is not in the preamble's date format M/d/yyyy"),
+    (lambda t: t.replace('Start Date 8/18/2023', 'Start Date 13/18/2023'),
+     "Start Date '13/18/2023' is not in the preamble's date format M/d/yyyy"),
+    (lambda t: t.replace('00:00:00\n', '00:01:00\n', 1),
+     'an ActiGraph epoch file (activity counts per 00:01:00), not raw acceleration: export '
+     'the raw data'),
+])
+def test_actilife_preamble_faults(tmp_path, edit, reason):
+    path = _actilife(tmp_path / 'r.csv')
+    path.write_text(edit(path.read_text()))
+    with pytest.raises(RecordingError) as err:
+        read_input(path)
+    assert str(err.value) == f'{path}: {reason}'
+
+
+def test_actilife_clock_by_value():
+    lines = ['\ufeff------------ Data File Created By ActiGraph GT3X+ ActiLife v6.13.5 date '
+             'format d/M/yyyy at 30.5 Hz  Filter Normal\n', 'Start Time 9:06:00,,\n',
+             'Start Date 18/8/2023,,\n', 'Epoch Period (hh:mm:ss) 00:00:00,,\n']
+    want = {'rate_hz': 30.5, 'start_ns': _START_NS, 'date_format': 'd/M/yyyy'}
+    assert actigraph.clock('p', lines) == want
+    assert actigraph.clock('p', ['\n', ' \n'] + lines) == want
+    assert actigraph.clock('p', ['# made by ActiGraph\n'] + lines) is None
+    assert actigraph.clock('p', ['x\n', '---- Data File Created By ActiGraph\n']) is None
+    assert actigraph.clock('p', []) is None
+    # the preamble is read in its first 12 lines
+    assert actigraph.clock('p', lines[:1] + ['x\n'] * 9 + lines[1:]) == want
+    with pytest.raises(RecordingError, match='without Start Date$'):
+        actigraph.clock('p', lines[:1] + ['x\n'] * 10 + lines[1:])
+    lower = ['-- data file created by actigraph at 50 Hz, date format M/d/yyyy\n',
+             'Start Time 23:59:59\n', 'Start Date 12/31/2023\n']
+    assert actigraph.clock('p', lower) == {
+        'rate_hz': 50.0, 'start_ns': 1_704_067_199 * S, 'date_format': 'M/d/yyyy'}
+
+
+def test_actilife_time_formats():
+    assert actigraph._actigraph_time('8/18/2023 09:06:00.5', 'M/d/yyyy') == _START_NS + S // 2
+    assert actigraph._actigraph_time(' 18/08/2023 9:06:00 ', 'dd/MM/yyyy') == _START_NS
+    assert actigraph._actigraph_time('2023-08-18 09:06:00', 'yyyy-MM-dd') == _START_NS
+    assert actigraph._actigraph_time('18.08.2023 09:06:00.123456789', 'dd.MM.yyyy') == (
+        _START_NS + 123_456_789)
+    assert actigraph._actigraph_time('8/18/2023 09:06', 'M/d/yyyy') is None
+    assert actigraph._actigraph_time('8-18-2023 09:06:00', 'M/d/yyyy') is None
+    assert actigraph._actigraph_time('8/18/23 09:06:00', 'M/d/yy') is None
+    assert actigraph._actigraph_time('Aug/18/2023 09:06:00', 'MMM/d/yyyy') is None
+    assert actigraph._actigraph_time('2/30/2023 09:06:00', 'M/d/yyyy') is None
+    assert actigraph._actigraph_pattern('M/d/yyyy').pattern == (
+        r'^\s*(?P<month>\d{1,2})/(?P<day>\d{1,2})/(?P<year>\d{4})'
+        r'\s+(?P<hms>\d{1,2}:\d{2}:\d{2})(?:\.(?P<frac>\d{1,9}))?\s*$')
+
+
+def test_actilife_row_times_without_a_column_or_rows(tmp_path):
+    clock = {'rate_hz': 100.0, 'start_ns': 5, 'date_format': 'M/d/yyyy'}
+    assert actigraph.row_times(tmp_path / 'none', clock, 3, 0, ',', 'utf-8', None).tolist() == [
+        5, 10_000_005, 20_000_005]
+    assert actigraph.row_times(tmp_path / 'none', clock, 0, 0, ',', 'utf-8', 0).tolist() == []
+
+
+# -- NumPy inputs -----------------------------------------------------------------------------
+def test_npy_times_and_units(tmp_path):
+    arr = np.column_stack([np.arange(12) * 0.01, np.tile(G, (12, 1))])
+    np.save(tmp_path / 'a.npy', arr)
+    rec = load_npy(tmp_path / 'a.npy', 'g')
+    np.testing.assert_array_equal(rec.t_ns, 10_000_000 * np.arange(12))
+    np.testing.assert_array_equal(rec.raw, np.tile(G, (12, 1)))
+    assert rec.meta['columns'] == {'time': 'column 0 (s)', 'axes': ['column 1', 'column 2',
+                                                                    'column 3'],
+                                   'time_unit': 's'}
+    assert rec.meta['reader'] == 'npy'
+    ints = np.column_stack([np.arange(12) * 10_000_000, np.tile([0, 0, 100], (12, 1))])
+    np.save(tmp_path / 'i.npy', ints.astype(np.int64))
+    rec = load_npy(tmp_path / 'i.npy', 'counts')
+    np.testing.assert_array_equal(rec.t_ns, 10_000_000 * np.arange(12))
+    assert rec.meta['columns']['time'] == 'column 0 (ns)'
+    rec = load_npy(tmp_path / 'a.npy', 'g', time_unit='s')
+    assert rec.meta['columns']['time'] == 'column 0 (s)'
+    np.save(tmp_path / 'ms.npy', ints.astype(np.int64) // 1_000_000)
+    rec = load_npy(tmp_path / 'ms.npy', 'counts', 'ms')
+    np.testing.assert_array_equal(rec.t_ns, 10_000_000 * np.arange(12))
+    assert rec.meta['columns']['time'] == 'column 0 (ms)'
+
+
+@pytest.mark.parametrize('arr,reason', [
+    (np.zeros((3, 3)), 'need an (N, 4) array [t, x, y, z], got shape (3, 3)'),
+    (np.zeros(4), 'need an (N, 4) array [t, x, y, z], got shape (4,)'),
+    (np.zeros((0, 4)), 'empty array (no samples)'),
+    (np.zeros((3, 4), dtype=bool), 'need numbers, got dtype bool'),
+    (np.zeros((3, 4), dtype=complex), 'need numbers, got dtype complex128'),
+])
+def test_npy_refusals(tmp_path, arr, reason):
+    np.save(tmp_path / 'a.npy', arr)
+    with pytest.raises(RecordingError) as err:
+        load_npy(tmp_path / 'a.npy', 'g')
+    assert str(err.value) == f"{tmp_path / 'a.npy'}: {reason}"
+
+
+def test_npy_without_units_and_not_npy(tmp_path):
+    np.save(tmp_path / 'a.npy', np.column_stack([np.arange(12.0), np.zeros((12, 3))]))
+    with pytest.raises(RecordingError) as err:
+        load_npy(tmp_path / 'a.npy')
+    assert str(err.value) == (f"{tmp_path / 'a.npy'}: a .npy file carries no unit: give "
+                              '--units (counts | g | m/s^2)')
+    (tmp_path / 'b.npy').write_bytes(b'not numpy at all')
+    with pytest.raises(RecordingError) as err:
+        load_npy(tmp_path / 'b.npy', 'g')
+    assert str(err.value).startswith(f"{tmp_path / 'b.npy'}: not a NumPy array file: ")
+    np.save(tmp_path / 'o.npy', np.array([[1, 'a', None, 2]], dtype=object))
+    with pytest.raises(RecordingError) as err:
+        load_npy(tmp_path / 'o.npy', 'g')
+    assert str(err.value) == (f"{tmp_path / 'o.npy'}: not a NumPy array file: it holds Python "
+                              'objects (or is not a NumPy file at all), not numeric arrays')
+
+
+def test_npy_header_that_claims_more_than_the_file(tmp_path):
+    path = tmp_path / 'a.npy'
+    np.save(path, np.zeros((10, 4)))
+    path.write_bytes(path.read_bytes()[:-8])
+    with pytest.raises(RecordingError) as err:
+        load_npy(path, 'g')
+    assert str(err.value) == (f'{path}: the array header says shape (10, 4) of float64 (320 '
+                              'bytes), but the file holds 312 bytes after it: truncated or not '
+                              'a NumPy file')
+    np.save(path, np.column_stack([np.arange(10.0), np.zeros((10, 3))]))
+    assert len(load_npy(path, 'counts', 's')) == 10   # exactly the bytes: read
+
+
+def test_npz_names_units_labels_and_acc(tmp_path):
+    t = np.arange(12) * 10
+    np.savez(tmp_path / 'a.npz', t_ms=t, acc=np.tile(G, (12, 1)), units=np.array('g'),
+             labels=np.array(['a'] * 12))
+    rec = load_npz(tmp_path / 'a.npz')
+    np.testing.assert_array_equal(rec.t_ns, 10_000_000 * np.arange(12))
+    np.testing.assert_array_equal(rec.raw, np.tile(G, (12, 1)))
+    assert rec.meta['input_units'] == 'g' and rec.labels.tolist() == ['a'] * 12
+    assert rec.meta['columns'] == {'time': 't_ms', 'axes': ['acc_x', 'acc_y', 'acc_z'],
+                                   'time_unit': 'ms'}
+    assert rec.meta['reader'] == 'npz'
+    rec = load_npz(tmp_path / 'a.npz', units='counts')
+    assert rec.meta['input_units'] == 'counts'
+    np.savez(tmp_path / 'b.npz', time=t / 1000, ax=np.zeros(12), ay=np.zeros(12),
+             az=np.ones(12), label=np.array(['x'] * 11))
+    rec = load_npz(tmp_path / 'b.npz', units='g')
+    assert rec.labels is None and rec.meta['columns']['time_unit'] == 's'
+    rec = load_npz(tmp_path / 'b.npz', units='g', columns='time,az,ay,ax')
+    np.testing.assert_array_equal(rec.raw, np.tile([1, 0, 0], (12, 1)))
+    rec = load_npz(tmp_path / 'b.npz', units='g', time_unit='ms')
+    np.testing.assert_array_equal(rec.t_ns, 10_000 * np.arange(12))
+
+
+@pytest.mark.parametrize('arrays,reason', [
+    ({}, 'empty .npz (no arrays)'),
+    ({'t': np.arange(3), 'acc': np.zeros((3, 2))}, '"acc" must have shape (N, 3), got (3, 2)'),
+    ({'t': np.arange(3), 'acc': np.zeros(3)}, '"acc" must have shape (N, 3), got (3,)'),
+    ({'t': np.arange(3), 'ax_g': np.zeros(3), 'ay_g': np.zeros(3), 'az_g': np.zeros(2)},
+     't, ax_g, ay_g, az_g must be 1-D arrays of the same length'),
+    ({'t': np.zeros((3, 1)), 'ax_g': np.zeros(3), 'ay_g': np.zeros(3), 'az_g': np.zeros(3)},
+     't, ax_g, ay_g, az_g must be 1-D arrays of the same length'),
+    ({'t': np.arange(3), 'ax_g': np.array(['a'] * 3), 'ay_g': np.zeros(3),
+      'az_g': np.zeros(3)}, "'ax_g' is not numeric (dtype <U1)"),
+    ({'t': np.arange(0), 'ax_g': np.zeros(0), 'ay_g': np.zeros(0), 'az_g': np.zeros(0)},
+     'no samples'),
+])
+def test_npz_refusals(tmp_path, arrays, reason):
+    np.savez(tmp_path / 'a.npz', **arrays)
+    with pytest.raises(RecordingError) as err:
+        load_npz(tmp_path / 'a.npz')
+    assert str(err.value) == f"{tmp_path / 'a.npz'}: {reason}"
+
+
+def test_npz_that_is_not_a_zip_and_a_crafted_member(tmp_path):
+    (tmp_path / 'a.npz').write_bytes(b'PK junk')
+    with pytest.raises(RecordingError) as err:
+        load_npz(tmp_path / 'a.npz')
+    assert str(err.value).startswith(f"{tmp_path / 'a.npz'}: not a NumPy .npz file: ")
+    np.savez(tmp_path / 'b.npz', t=np.zeros((4, 4)))
+    import zipfile
+    with zipfile.ZipFile(tmp_path / 'b.npz') as z:
+        data = z.read('t.npy')
+    data = data.replace(b'(4, 4)', b'(9, 4)')
+    with zipfile.ZipFile(tmp_path / 'c.npz', 'w') as z:
+        z.writestr('t.npy', data)
+    with pytest.raises(RecordingError) as err:
+        load_npz(tmp_path / 'c.npz')
+    assert str(err.value) == (f"{tmp_path / 'c.npz'} (t.npy): the array header says shape "
+                              '(9, 4) of float64 (288 bytes), but the file holds 128 bytes '
+                              'after it: truncated or not a NumPy file')
+
+
+# -- column names -----------------------------------------------------------------------------
+@pytest.mark.parametrize('name,split', [
+    ('acc_x[m/s^2]', ('acc_x', 'm/s^2')), ('ax_g', ('ax', 'g')), (' AX_G ', ('ax', 'g')),
+    ('raw_x', ('raw_x', 'counts')), ('raw x', ('raw x', 'counts')),
+    ('x (m/s²)', ('x', 'm/s^2')), ('acc_x [ m / s2 ]', ('acc_x', 'm/s^2')),
+    ('acc_x [foo]', ('acc_x', 'foo')), ('ax counts', ('ax', 'counts')),
+    ('ax_m_s2', ('ax', 'm/s^2')), ('ax_ms-2', ('ax', 'm/s^2')), ('ax_lsb', ('ax', 'counts')),
+    ('ax', ('ax', None)), ('x_mps2', ('x', 'm/s^2')), ('x_m_s^2', ('x', 'm/s^2')),
+    ('rawx', ('rawx', None)), ('z_count', ('z', 'counts')),
+])
+def test_split_unit(name, split):
+    assert common._split_unit(name) == split
+
+
+def test_pick_columns_by_name():
+    pick = common._pick_columns
+    assert pick(['t', 'ax', 'ay', 'az'], None, 'p') == ('t', ('ax', 'ay', 'az'), None)
+    assert pick(['Time [s]', 'Acc X (g)', 'Acc Y (g)', 'Acc Z (g)'], None, 'p') == (
+        'Time [s]', ('Acc X (g)', 'Acc Y (g)', 'Acc Z (g)'), 'g')
+    assert pick(['ts', 'linear_acceleration.x', 'linear_acceleration.y',
+                 'linear_acceleration.z'], None, 'p')[1] == (
+        'linear_acceleration.x', 'linear_acceleration.y', 'linear_acceleration.z')
+    assert pick(['stamp_ns', 'wrist_acc_x', 'wrist_acc_y', 'wrist_acc_z'], None, 'p') == (
+        'stamp_ns', ('wrist_acc_x', 'wrist_acc_y', 'wrist_acc_z'), None)
+    # a reference triple beside the plain one: the plain one
+    assert pick(['t', 'ax_g', 'ay_g', 'az_g', 'ref_acc_x', 'ref_acc_y', 'ref_acc_z'], None,
+                'p') == ('t', ('ax_g', 'ay_g', 'az_g'), 'g')
+    assert pick(['t', 'gyro_x', 'gyro_y', 'gyro_z', 'x', 'y', 'z'], None, 'p') == (
+        't', ('x', 'y', 'z'), None)
+    with pytest.raises(RecordingError) as err:
+        pick(['t', 'a_acc_x', 'a_acc_y', 'a_acc_z', 'b_acc_x', 'b_acc_y', 'b_acc_z'], None, 'p')
+    assert str(err.value) == ('p: ambiguous columns (time: t; axes: a_acc_x+a_acc_y+a_acc_z, '
+                              'b_acc_x+b_acc_y+b_acc_z); give --columns T,X,Y,Z')
+    assert pick(['ax', 'ay', 'az'], None, 'p', need_time=False) == (
+        None, ('ax', 'ay', 'az'), None)
+    with pytest.raises(RecordingError) as err:
+        pick(['ax', 'ay', 'az'], None, 'p')
+    assert str(err.value).startswith('p: missing columns: no time column found in ax, ay, az;')
+    with pytest.raises(RecordingError) as err:
+        pick(['t', 'ax', 'ay'], None, 'p')
+    assert str(err.value).startswith('p: missing columns: no three acceleration columns found '
+                                     'in t, ax, ay;')
+    with pytest.raises(RecordingError) as err:
+        pick([], None, 'p', need_time=False)
+    assert str(err.value).startswith('p: missing columns: no three acceleration columns found '
+                                     'in an empty header;')
+    with pytest.raises(RecordingError) as err:
+        pick(['a', 'b'], None, 'p')
+    assert str(err.value).startswith('p: missing columns: no time column and three '
+                                     'acceleration columns found in a, b;')
+
+
+def test_pick_columns_given():
+    pick = common._pick_columns
+    assert pick(['T', 'X', 'Y', 'Z'], ' T , X,Y,Z', 'p') == ('T', ('X', 'Y', 'Z'), None)
+    assert pick(['T', 'X_g', 'Y_g', 'Z_g'], 'T,X_g,Y_g,Z_g', 'p') == (
+        'T', ('X_g', 'Y_g', 'Z_g'), 'g')
+    assert pick(['T', 'X_g', 'Y_g', 'Z'], 'T,X_g,Y_g,Z', 'p')[2] is None
+    with pytest.raises(RecordingError) as err:
+        pick(['T', 'X', 'Y', 'Z'], 'T,X,Y', 'p')
+    assert str(err.value) == "--columns needs four names T,X,Y,Z, got 'T,X,Y'"
+    with pytest.raises(RecordingError) as err:
+        pick(['T', 'X', 'Y', 'Z'], 'T,X,Q,W', 'p')
+    assert str(err.value) == "p: no column 'Q', 'W'; the header has T, X, Y, Z"
+
+
+def test_given_columns_in_a_csv(tmp_path):
+    rows = [f'{k},0.01,-0.02,1.0,5' for k in range(12)]
+    path = _file(tmp_path, ['when,a,b,c,d'] + rows)
+    rec = load_csv(path, units='g', columns='when,c,b,a', time_unit='s')
+    np.testing.assert_array_equal(rec.raw, np.tile(G[::-1], (12, 1)))
+    np.testing.assert_array_equal(rec.t_ns, S * np.arange(12))
+    assert _refused(path, units='g', columns='when,a,b,e') == (
+        f"{path}: no column 'e'; the header has when, a, b, c, d")
+
+
+def test_zstd_frames_read_one_after_another_and_a_cut_frame_is_damaged(tmp_path):
+    """zstandard's stream reader ends quietly where a cut file ends: the reader here
+    checks that each frame ends, so a cut .zst is "damaged zstd data", never fewer rows."""
+    zstandard = pytest.importorskip('zstandard')
+    data, xyz = _long_text(3000)
+    cut = data.index(b'\n', len(data) // 2) + 1
+    zc = zstandard.ZstdCompressor()
+    two = zc.compress(data[:cut]) + zc.compress(data[cut:])
+    path = tmp_path / 'two.csv.zst'
+    path.write_bytes(two)
+    np.testing.assert_array_equal(read_input(path).raw, xyz)
+    with compression.open_binary(path) as handle:
+        assert handle.read() == data
+        assert handle.fileobj.tell() == len(two)   # the disk's bytes: the progress bar's
+    for name, blob in (('cut', two[:-5]), ('cut1', two[:len(two) // 3])):
+        path = tmp_path / f'{name}.csv.zst'
+        path.write_bytes(blob)
+        assert _refused(path) == (f'{path}: damaged zstd data (Compressed file ended before '
+                                  'the end-of-stream marker was reached)')
+    path = tmp_path / 'junk.csv.zst'
+    path.write_bytes(two + b'xyz')
+    assert _refused(path).startswith(f'{path}: damaged zstd data (')
+    with compression.open_binary(path) as handle:
+        assert handle.read(10) == data[:10]
+    for size in (1, 7, 4096):
+        path = tmp_path / 'two.csv.zst'
+        got = bytearray()
+        with compression.open_binary(path) as handle:
+            while chunk := handle.read(size):
+                got += chunk
+                if len(got) > 40_000:
+                    break
+        assert bytes(got) == data[:len(got)] and len(got) > 40_000 - size

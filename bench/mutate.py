@@ -517,6 +517,25 @@ EQUIVALENT = [
      'return flen, pos + (-(pos + 4) % 8) + IMU_TAIL',
      'pos - 4 and pos + 4 differ by 8: the same padding modulo 8'),
 ]
+CSV = 'accel_selfcal/recordings/csvfile.py'
+_SAME_KIND = ('reached only where dated[0] == dated[1] (the line above returns True '
+              'otherwise): either index reads the same')
+_INT_STEPS = ('t is int64 ns (_datetimes_ns): its steps are exact in int64 and within 512 ns '
+              'of those in float64; only the 1000x comparison reads them, whose verdict the '
+              'rounding does not change')
+_RSTRIP = "text = text.rstrip('\\r\\n')   # leading tabs are empty fields: kept"
+_RSTRIP_WHY = ('csv.reader ends the one line at its \\r\\n either way, and split() strips '
+               'every field: the same fields (X, CR and LF stripped from the right never remove '
+               'a delimiter, so the count of fields is the same)')
+EQUIVALENT += [
+    (CSV, 'same = [c for c, d in zip(cells, dated) if d == dated[0]]',
+     'same = [c for c, d in zip(cells, dated) if d == dated[1]]', _SAME_KIND),
+    (CSV, 'if dated[0]:', 'if dated[1]:', _SAME_KIND),
+    (CSV, 't = np.asarray(t, dtype=float)', 't = np.asarray(t, dtype=None)', _INT_STEPS),
+    (CSV, 't = np.asarray(t, dtype=float)', 't = np.asarray(t, )', _INT_STEPS),
+    (CSV, _RSTRIP, _RSTRIP.replace('rstrip(', 'lstrip('), _RSTRIP_WHY),
+    (CSV, _RSTRIP, _RSTRIP.replace("'\\r\\n'", "'XX\\r\\nXX'"), _RSTRIP_WHY),
+]
 
 
 def _lines(diff):
@@ -656,7 +675,11 @@ def mutmut_cfg(module, tests, also):
     lines += ['pytest_add_cli_args =']
     for test in DESELECT.get(module, ()):
         lines += ['    --deselect', f'    {test}']
+    # --tb=native: pytest's own traceback parses each frame's file for its statement range,
+    # and a mutated file is tens of thousands of lines (csvfile.py: 84 k): a mutant that
+    # raises inside it spent its whole CPU limit formatting the failure (a timeout, not a kill)
     lines += ['    -p', '    no:cacheprovider', '    -m', '    not linter', '    -q', '    -x',
+              '    --tb=native',
               'do_not_mutate_patterns =']
     lines += [f'    {p}' for p in MESSAGE_LINES]
     return '\n'.join(lines) + '\n'

@@ -1426,3 +1426,75 @@ def test_zstd_frames_read_one_after_another_and_a_cut_frame_is_damaged(tmp_path)
                 if len(got) > 40_000:
                     break
         assert bytes(got) == data[:len(got)] and len(got) > 40_000 - size
+
+
+# -- survivors of the first mutmut run of csvfile.py --------------------------------------
+def test_a_latin1_file_is_read_in_latin1_on_every_path(tmp_path):
+    """Every reader of the lines past the header gets the file's encoding: a Windows
+    export's 'é' in a label, a preamble or a row before a bad cell is no decoding error."""
+    head = 'Gerät: Handgelenk\n'.encode('latin-1')
+    body = ''.join(f'{k / 100:.2f},0.01,-0.02,1.0\n' for k in range(12)).encode()
+    path = tmp_path / 'h.csv'
+    path.write_bytes(head + body)
+    rec = load_csv(path, columns='1,2,3,4', units='g')
+    assert len(rec) == 12 and rec.meta['columns']['first_data_line'] == 2
+    rows = [f'{k / 100:.2f},0.01,-0.02,1.0,caf\xe9' for k in range(12)]
+    rows[4] = '0.04,0.01,,1.0,caf\xe9'   # an empty cell: the numpy path reads the labels
+    path = tmp_path / 'l.csv'
+    path.write_bytes(('t_s,ax_g,ay_g,az_g,label\n' + '\n'.join(rows) + '\n').encode('latin-1'))
+    assert load_csv(path).labels.tolist() == ['caf\xe9'] * 12
+    cells = _stamps(12, '2024-01-01 10:00:00.000')
+    cells[9] = '2024-02-30 10:00:00.090'
+    rows = [f'{c},0.01,-0.02,1.0,caf\xe9' for c in cells]
+    path = tmp_path / 'd.csv'
+    path.write_bytes(('time,ax_g,ay_g,az_g,label\n' + '\n'.join(rows) + '\n').encode('latin-1'))
+    assert _refused(path).startswith(f"{path}: line 11, column 'time': '2024-02-30 ")
+
+
+def test_headerless_rows_ending_in_an_empty_tab_field_are_data(tmp_path):
+    """A tab file's last field may be empty ('...\\t'): the line keeps its fields, so the
+    data start at its first row, not where the rows happen to end in a number."""
+    rows = [f'{k / 100:.2f}\t0.01\t-0.02\t' for k in range(3)] + [
+        f'{k / 100:.2f}\t0.01\t-0.02\t1.0' for k in range(3, 12)]
+    rec = load_csv(_file(tmp_path, rows), columns='1,2,3,4', units='g')
+    assert len(rec) == 12 and rec.meta['columns']['first_data_line'] == 1
+    assert np.isnan(rec.raw[:3, 2]).all() and rec.meta['non_finite_raw'] == 3
+
+
+def test_headerless_data_run_skips_blank_and_comment_lines(tmp_path):
+    rows = ['0.00,0.01,-0.02,1.0', '', '  # pause', '0.01,0.01,-0.02,1.0', '   ',
+            '\t# c', '0.02,0.01,-0.02,1.0'] + [f'{k / 100:.2f},0.01,-0.02,1.0'
+                                                for k in range(3, 12)]
+    rec = load_csv(_file(tmp_path, rows), columns='1,2,3,4', units='g')
+    assert rec.meta['columns']['first_data_line'] == 1
+    np.testing.assert_array_equal(rec.t_ns, 10_000_000 * np.arange(12))
+
+
+def test_decimal_comma_edge_rows(tmp_path):
+    # a row shorter than the columns read says nothing; the next decides
+    path = _file(tmp_path, ['t;ax;ay;az', '0;0', '1;0,5;0;1'])
+    assert csvfile._decimal_comma(path, 0, [0, 1, 2, 3], 'utf-8') is True
+    # a cell with a comma and a point (thousands) is no decimal comma
+    path = _file(tmp_path, ['t;ax;ay;az', '1;1.000,5;0;1'])
+    assert csvfile._decimal_comma(path, 0, [0, 1, 2, 3], 'utf-8') is False
+    path = _file(tmp_path, ['t;ax;ay;az', '1;1,5;2.5;1'])
+    assert csvfile._decimal_comma(path, 0, [0, 1, 2, 3], 'utf-8') is True
+
+
+def test_decimal_comma_search_reads_exactly_its_rows(tmp_path, monkeypatch):
+    rows = [f'{k};0;0;1' for k in range(5)] + ['5;0,5;0;1']   # the fraction at row k = 5
+    path = _file(tmp_path, ['t;ax;ay;az'] + rows)
+    monkeypatch.setattr(csvfile, '_DECIMAL_SEARCH_ROWS', 4)
+    assert csvfile._decimal_comma(path, 0, [0, 1, 2, 3], 'utf-8') is False
+    monkeypatch.setattr(csvfile, '_DECIMAL_SEARCH_ROWS', 5)
+    assert csvfile._decimal_comma(path, 0, [0, 1, 2, 3], 'utf-8') is True
+
+
+def test_labels_of_rows_without_a_label_field_are_empty(tmp_path):
+    rows = [f'{k / 100:.2f},0.01,-0.02,1.0,walk' for k in range(12)]
+    rows[3] = '0.03,0.01,-0.02,1.0'   # no label field: a row of another length
+    rec = load_csv(_file(tmp_path, ['t_s,ax_g,ay_g,az_g,label'] + rows))
+    assert rec.labels.tolist() == ['walk'] * 3 + [''] + ['walk'] * 8
+    path = _file(tmp_path, ['t,a,label'] + ['1,2', '3,4,x'], name='s.csv')
+    assert csvfile._labels(path, 0, ',', 2, 2, 'utf-8').tolist() == ['', 'x']
+    assert csvfile._labels(path, 0, ',', 2, 3, 'utf-8') is None

@@ -1463,8 +1463,8 @@ def test_headerless_rows_ending_in_an_empty_tab_field_are_data(tmp_path):
 
 def test_headerless_data_run_skips_blank_and_comment_lines(tmp_path):
     rows = ['0.00,0.01,-0.02,1.0', '', '  # pause', '0.01,0.01,-0.02,1.0', '   ',
-            '\t# c', '0.02,0.01,-0.02,1.0'] + [f'{k / 100:.2f},0.01,-0.02,1.0'
-                                                for k in range(3, 12)]
+            '\t# c', '0.02,0.01,-0.02,1.0']
+    rows += [f'{k / 100:.2f},0.01,-0.02,1.0' for k in range(3, 12)]
     rec = load_csv(_file(tmp_path, rows), columns='1,2,3,4', units='g')
     assert rec.meta['columns']['first_data_line'] == 1
     np.testing.assert_array_equal(rec.t_ns, 10_000_000 * np.arange(12))
@@ -1498,3 +1498,95 @@ def test_labels_of_rows_without_a_label_field_are_empty(tmp_path):
     path = _file(tmp_path, ['t,a,label'] + ['1,2', '3,4,x'], name='s.csv')
     assert csvfile._labels(path, 0, ',', 2, 2, 'utf-8').tolist() == ['', 'x']
     assert csvfile._labels(path, 0, ',', 2, 3, 'utf-8') is None
+
+
+def test_rate_hints_at_the_typical_bounds():
+    """200 steps: 5 Hz in ms and 5 kHz in us, both typical (bounds included): no unit is
+    singled out, every unit is listed."""
+    with pytest.raises(RecordingError) as err:
+        common._check_rate('p', 't', 200.0, 1, False)
+    assert str(err.value) == ("p: times in 't' read as ns give a sample rate of 5e+06 Hz, "
+                              'outside 0.5 Hz to 100000 Hz; give --time-unit (s | ms | us | ns)')
+    # 2e-9 s steps: 5e8 Hz; no unit fits (as ns 5e17 Hz): every unit listed
+    with pytest.raises(RecordingError) as err:
+        common._check_rate('p', 't', 2e-9, S, False)
+    assert str(err.value).endswith('Hz; give --time-unit (s | ms | us | ns)')
+
+
+def test_date_times_row_by_row_across_hours_days_and_zones():
+    cells = ['2024-01-01 09:59:59.999', '2024-01-01 10:00:00', '2024-01-01 10:59:59.5',
+             '2024-01-01 11:00:00.25', '2024-01-01 19:00:00', '2024-01-02 01:00:00',
+             '2024-02-01 01:00:00', '2025-02-01 01:00:00']
+    t, bad, why = _datetimes_ns(cells)
+    assert (bad, why) == (None, None)
+    assert t.tolist() == [_ns(c) for c in cells]
+    zoned = ['2024-01-01 10:00:00+00:59', '2024-01-01 10:00:00.5-00:59', '2024-01-01 10:00Z']
+    t, bad, why = _datetimes_ns(zoned[:2])
+    assert (bad, why) == (None, None)
+    assert t.tolist() == [_ns('2024-01-01 09:01:00'), _ns('2024-01-01 10:59:00.500')]
+    t, bad, why = _datetimes_ns(['2024-01-01 10:00:00Z', '2024-01-01 10:00:00.5Z'])
+    assert (t.tolist(), bad, why) == ([_ns('2024-01-01 10:00:00'),
+                                       _ns('2024-01-01 10:00:00.500')], None, None)
+    # a first cell that is no date-time: row by row, named at 0
+    assert _datetimes_ns(['noon', '2024-01-01 10:00:00'])[1:] == (0, None)
+    assert _datetimes_ns(np.array([b'2024-01-01 10:00:00', b'2024-01-01 10:00:01']))[
+        0].tolist() == [_ns('2024-01-01 10:00:00'), _ns('2024-01-01 10:00:01')]
+    assert _datetimes_ns(np.array([1, 2]))[1] == 0   # numbers are not date-times
+
+
+def test_split_unit_prefers_the_longest_word_and_brackets():
+    assert common._split_unit('acc_x (m / s^2)') == ('acc_x', 'm/s^2')
+    assert common._split_unit('acc_x(count)') == ('acc_x', 'counts')
+    assert common._split_unit('acc x g') == ('acc x', 'g')
+    assert common._split_unit('acc_x_raw') == ('acc_x', 'counts')
+    assert common._split_unit('raw ') == ('raw', None)
+
+
+def test_axis_triples_stems_and_separators():
+    names = ['acc.x', 'acc.y', 'acc.z', 'gyro-x', 'gyro-y', 'gyro-z', 'accel_x_g', 'accel_y_g',
+             'accel_z_g', 'foo_x', 'foo_y', 'foo_z', 'ax2', 'xacc_x', 'xacc_y', 'xacc_z']
+    got = list(common._axis_triples(names))
+    assert got == [('acc', ('acc.x', 'acc.y', 'acc.z'), None),
+                   ('accel', ('accel_x_g', 'accel_y_g', 'accel_z_g'), 'g'),
+                   ('xacc', ('xacc_x', 'xacc_y', 'xacc_z'), None)]
+    assert list(common._axis_triples(['acc_x', 'acc_y'])) == []
+    assert list(common._axis_triples(['X', 'Y', 'Z'])) == [('', ('X', 'Y', 'Z'), None)]
+
+
+def test_read_input_passes_the_arguments_to_each_reader(tmp_path):
+    import argparse
+    import pathlib
+    parser = argparse.ArgumentParser()
+    from accel_selfcal.recordings import add_input_arguments
+    add_input_arguments(parser)
+    rows = [f'{k * 10},0.01,-0.02,1.0' for k in range(12)]
+    path = _file(tmp_path, ['when,a,b,c'] + rows)
+    args = parser.parse_args(['--units', 'g', '--columns', 'when,c,b,a', '--time-unit', 'ms'])
+    rec = read_input(str(path), args)
+    np.testing.assert_array_equal(rec.t_ns, 10_000_000 * np.arange(12))
+    np.testing.assert_array_equal(rec.raw, np.tile(G[::-1], (12, 1)))
+    assert parser.parse_args([]).units is None and parser.parse_args([]).columns is None
+    assert parser.parse_args([]).time_unit is None
+    arr = np.column_stack([np.arange(12) * 10.0, np.tile(G, (12, 1))])
+    np.save(tmp_path / 'a.npy', arr)
+    rec = read_input(tmp_path / 'a.npy', parser.parse_args(['--units', 'g', '--time-unit',
+                                                            'ms']))
+    np.testing.assert_array_equal(rec.t_ns, 10_000_000 * np.arange(12))
+    np.savez(tmp_path / 'a.npz', when=np.arange(12) * 10, q=np.zeros(12), r=np.zeros(12),
+             s=np.ones(12))
+    rec = read_input(tmp_path / 'a.npz', parser.parse_args(
+        ['--units', 'counts', '--columns', 'when,s,r,q', '--time-unit', 'ms']))
+    np.testing.assert_array_equal(rec.t_ns, 10_000_000 * np.arange(12))
+    assert rec.raw[0].tolist() == [1, 0, 0] and rec.meta['input_units'] == 'counts'
+    bag = pathlib.Path(__file__).resolve().parent.parent / 'bags' / 'faults'
+    rec = read_input(bag)
+    assert rec.meta['input_units'] == 'counts'
+    rec = read_input(bag, parser.parse_args(['--units', 'g']))
+    assert rec.meta['input_units'] == 'g'
+    with pytest.raises(RecordingError) as err:
+        read_input(tmp_path / 'a.cwa', parser.parse_args(['--units', 'm/s^2']))
+    assert 'no file at' in str(err.value)
+    (tmp_path / 'a.cwa').write_bytes(b'x' * 10)
+    with pytest.raises(RecordingError) as err:
+        read_input(tmp_path / 'a.cwa', parser.parse_args(['--units', 'm/s^2']))
+    assert str(err.value).startswith(f"{tmp_path / 'a.cwa'}: a Axivity CWA file is read in g")

@@ -1590,3 +1590,97 @@ def test_read_input_passes_the_arguments_to_each_reader(tmp_path):
     with pytest.raises(RecordingError) as err:
         read_input(tmp_path / 'a.cwa', parser.parse_args(['--units', 'm/s^2']))
     assert str(err.value).startswith(f"{tmp_path / 'a.cwa'}: a Axivity CWA file is read in g")
+
+
+def _no_numpy_path(*args, **kwargs):
+    raise AssertionError('the numpy path was taken')
+
+
+@pytest.mark.parametrize('kind', ['plain', 'blank', 'quoted', 'crlf', 'labels', 'dated',
+                                  'gz', 'semicolon', 'actilife', 'big', 'headerless'])
+def test_the_strict_pyarrow_path_takes_well_formed_files(tmp_path, monkeypatch, kind):
+    """What pyarrow's strict read is for: every well-formed file is read by it (the numpy
+    path is only the fallback), with the numpy path's answer."""
+    n = 40
+    t = 10_000_000 * np.arange(n)
+    xyz = np.round(np.array(G) + 0.001 * np.arange(n)[:, None], 3)
+    rows = [f'{k / 100:.2f},{x},{y},{z}' for k, (x, y, z) in enumerate(xyz.tolist())]
+    header, name, kwargs = 't_s,ax_g,ay_g,az_g', 'r.csv', {}
+    labels = temperature = None
+    if kind == 'blank':
+        rows = rows[:5] + [''] + rows[5:]
+    elif kind == 'quoted':
+        rows = [','.join(f'"{c}"' for c in r.split(',')) for r in rows]
+    elif kind == 'labels':
+        header += ',label,temp'
+        rows = [r + f',{"ab"[k % 2]},{20 + k / 4}' for k, r in enumerate(rows)]
+        labels = ['ab'[k % 2] for k in range(n)]
+        temperature = 20 + np.arange(n) / 4
+    elif kind == 'dated':
+        header = 'time,ax_g,ay_g,az_g'
+        cells = _stamps(n, '2024-02-28 23:59:59.950')
+        rows = [c + r[r.index(','):] for c, r in zip(cells, rows)]
+        t = np.array([_ns(c) for c in cells])
+    elif kind == 'semicolon':
+        header = header.replace(',', ';')
+        rows = [r.replace(',', ';').replace('.', ',') for r in rows]
+    elif kind == 'big':
+        header = 't_ns,ax_g,ay_g,az_g'
+        base = 1_700_000_000_123_456_789
+        rows = [f'{base + v}' + r[r.index(','):] for v, r in zip(t, rows)]
+        t = base + t
+    elif kind == 'headerless':
+        header, kwargs = 'Serial: 1', dict(columns='1,2,3,4', units='g')
+    text = header + '\n' + '\n'.join(rows) + '\n'
+    if kind == 'crlf':
+        text = text.replace('\n', '\r\n')
+    path = tmp_path / name
+    if kind == 'gz':
+        path = tmp_path / 'r.csv.gz'
+        path.write_bytes(gzip.compress(text.encode()))
+    elif kind == 'actilife':
+        path = _actilife(tmp_path / 'r.csv', n=n)
+        t, xyz = _START_NS + t, np.tile(G, (n, 1))
+    else:
+        path.write_text(text)
+    monkeypatch.setattr(csvfile, '_numpy_body', _no_numpy_path)
+    monkeypatch.setattr(csvfile, '_loadtxt', _no_numpy_path)
+    rec = load_csv(path, **kwargs)
+    np.testing.assert_array_equal(rec.t_ns, t)
+    np.testing.assert_array_equal(rec.raw, xyz)
+    assert rec.raw.dtype == np.float64 and rec.t_ns.dtype == np.int64
+    if labels is not None:
+        assert rec.labels.tolist() == labels
+        np.testing.assert_array_equal(rec.temperature, temperature)
+    else:
+        assert rec.labels is None and rec.temperature is None
+
+
+def test_the_strict_path_gives_way_where_it_must(tmp_path, monkeypatch):
+    """Empty cells, a comment row, a row of another length, a zone, a GENEActiv fraction,
+    cells of two widths: pyarrow's read says None and the numpy path answers."""
+    calls = []
+    real = csvfile._numpy_body
+
+    def spy(*args):
+        calls.append(1)
+        return real(*args)
+    monkeypatch.setattr(csvfile, '_numpy_body', spy)
+    rows = _body(12)
+    for k, edit in enumerate([lambda r: r[:2] + ['0.02,,-0.02,1.0'] + r[3:],
+                              lambda r: r[:4] + ['# note'] + r[4:],
+                              lambda r: r[:4] + ['0.04,0.01,-0.02,1.0,7'] + r[5:]]):
+        calls.clear()
+        rec = load_csv(_file(tmp_path, ['t_s,ax_g,ay_g,az_g'] + edit(list(rows)),
+                             name=f'{k}.csv'))
+        assert calls == [1] and len(rec) == 12
+    for k, cells in enumerate([['2024-01-01 10:00:00.000+01:00',
+                                '2024-01-01 10:00:00.010+01:00'],
+                               ['2013-05-13 10:51:35:500', '2013-05-13 10:51:35:510'],
+                               ['2024-01-01 10:00:00.5', '2024-01-01 10:00:00.51'],
+                               [' 2024-01-01 10:00:00.5', ' 2024-01-01 10:00:00.6']]):
+        calls.clear()
+        body = [f'{c},0.01,-0.02,1.0' for c in cells]
+        rec = load_csv(_file(tmp_path, ['time,ax_g,ay_g,az_g'] + body, name=f'd{k}.csv'))
+        assert calls == [1], cells
+        np.testing.assert_array_equal(rec.t_ns, _datetimes_ns([c.strip() for c in cells])[0])

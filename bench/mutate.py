@@ -107,6 +107,14 @@ _PACKAGES = {
 }
 for _pkg, (_files, _tests) in _PACKAGES.items():
     MODULES.update({f'{_pkg}/{f}.py': _tests for f in _files})
+# recordings: test_devices reads device files through actfast (seconds each) and only
+# devices.py (and the shared checks) needs it; reader_faults runs the command line in
+# subprocesses, which mutants do not reach, but for its in-process NumPy reads
+_REC = 'accel_selfcal/recordings'
+MODULES.update({f'{_REC}/devices.py': _t('recordings_exact', 'devices'),
+                f'{_REC}/numpyfile.py': _t('recordings_exact', 'recordings', 'reader_faults')})
+MODULES.update({f'{_REC}/{f}.py': _t('recordings_exact', 'recordings', 'safety_negative')
+                for f in ('__init__', 'actigraph', 'compression', 'csvrows', 'datetimes')})
 #: Tests left out of a module's run, with the reason: each starts the package in a
 #: subprocess, where mutmut's trampolines do not run (the copy's mutants are not what the
 #: subprocess imports), so the test can only fail for reasons of its own.

@@ -1684,3 +1684,16 @@ def test_the_strict_path_gives_way_where_it_must(tmp_path, monkeypatch):
         rec = load_csv(_file(tmp_path, ['time,ax_g,ay_g,az_g'] + body, name=f'd{k}.csv'))
         assert calls == [1], cells
         np.testing.assert_array_equal(rec.t_ns, _datetimes_ns([c.strip() for c in cells])[0])
+
+
+def test_binary_data_are_looked_for_in_the_first_4096_bytes(tmp_path):
+    lines = ['t_s,ax_g,ay_g,az_g'] + _body(12)
+    text = ('\n'.join(lines) + '\n').encode()
+    pad = b'#' + b'x' * (4096 - len(text) - 2) + b'\n'
+    path = tmp_path / 'b.csv'
+    path.write_bytes(text + pad + b'\x00\n')   # the NUL is byte 4097: a row, not binary
+    assert len(text + pad) == 4096
+    assert _refused(path) == (f'{path}: line 15: 1 fields, where the columns read need 4 (the '
+                              'header has 4)')
+    path.write_bytes(text + pad[:-2] + b'\n\x00\n')   # byte 4096: binary
+    assert _refused(path) == _binary_msg(path)

@@ -114,7 +114,8 @@ _REC = 'accel_selfcal/recordings'
 MODULES.update({f'{_REC}/devices.py': _t('recordings_exact', 'devices'),
                 f'{_REC}/numpyfile.py': _t('recordings_exact', 'recordings', 'reader_faults')})
 MODULES.update({f'{_REC}/{f}.py': _t('recordings_exact', 'recordings', 'safety_negative')
-                for f in ('__init__', 'actigraph', 'compression', 'csvrows', 'datetimes')})
+                for f in ('__init__', 'actigraph', 'common', 'compression', 'csvrows',
+                          'datetimes')})
 #: Tests left out of a module's run, with the reason: each starts the package in a
 #: subprocess, where mutmut's trampolines do not run (the copy's mutants are not what the
 #: subprocess imports), so the test can only fail for reasons of its own.

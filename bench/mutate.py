@@ -544,6 +544,14 @@ EQUIVALENT += [
     (CSV, 't = np.asarray(t, dtype=float)', 't = np.asarray(t, )', _INT_STEPS),
     (CSV, _RSTRIP, _RSTRIP.replace('rstrip(', 'lstrip('), _RSTRIP_WHY),
     (CSV, _RSTRIP, _RSTRIP.replace("'\\r\\n'", "'XX\\r\\nXX'"), _RSTRIP_WHY),
+    (CSV, 'while len(run) > 1 and _lead_is_preamble(',
+     'while len(run) >= 1 and _lead_is_preamble(',
+     '_lead_is_preamble of one cell is False (it needs two): with one row the loop ends '
+     'either way'),
+    (CSV, 'return None if column.null_count else column.to_numpy()',
+     'return None if (column.null_count) and False else column.to_numpy()',
+     'called only when every time read is finite: an empty time cell is NaN on the numpy '
+     'path and makes the strict pyarrow read give way, so the column read again has no null'),
 ]
 
 

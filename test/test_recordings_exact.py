@@ -1697,3 +1697,44 @@ def test_binary_data_are_looked_for_in_the_first_4096_bytes(tmp_path):
                               'header has 4)')
     path.write_bytes(text + pad[:-2] + b'\n\x00\n')   # byte 4096: binary
     assert _refused(path) == _binary_msg(path)
+
+
+def test_epoch_nanoseconds_in_a_later_column_of_a_semicolon_file_read_by_pyarrow(
+        tmp_path, monkeypatch):
+    """The exact int64 read (past float64's 53 bits) is pyarrow's own, with the file's
+    delimiter and the time's column, not the numpy fallback's."""
+    base = 1_700_000_000_123_456_789
+    rows = [f'{k};{base + k * 10_000_000};0.01;-0.02;1.0' for k in range(12)]
+    path = _file(tmp_path, ['n;t_ns;ax_g;ay_g;az_g'] + rows)
+    got = csvfile._arrow_int_column(path, 'utf-8', 0, ';', 1)
+    assert got.dtype == np.int64 and got.tolist() == [base + k * 10_000_000 for k in range(12)]
+    monkeypatch.setattr(csvfile, '_loadtxt', _no_numpy_path)
+    rec = load_csv(path)
+    np.testing.assert_array_equal(rec.t_ns, base + 10_000_000 * np.arange(12))
+    assert csvfile._arrow_int_column(path, 'utf-8', 0, ';', 2) is None   # 0.01: no int
+    assert csvfile._arrow_int_column(tmp_path / 'none.csv', 'utf-8', 0, ';', 1) is None
+
+
+def test_headerless_delimiter_with_the_most_fields_wins(tmp_path):
+    """Both ',' and ';' split these rows into the fields asked for with a time first; the
+    one giving the most fields (';', 5) is taken, and its second field is then no number."""
+    rows = [f'{k},1;a,b,c;d;e;f' for k in range(12)]
+    path = _file(tmp_path, rows)
+    assert _refused(path, columns='1,2,3,4', units='g') == (
+        f"{path}: line 1, column 'field 2': 'a,b,c' is not a number")
+
+
+def test_headerless_candidate_past_the_top_needs_its_run(tmp_path):
+    rows = ['Serial', 'Model', 'Site', '1.0,2,3,4', 'note', 'x'] + [
+        f'{k / 100:.2f},0.01,-0.02,1.0' for k in range(12)]
+    rec = load_csv(_file(tmp_path, rows), columns='1,2,3,4', units='g')
+    assert len(rec) == 12 and rec.meta['columns']['first_data_line'] == 7
+
+
+def test_headerless_run_of_two_rows_judges_its_lead(tmp_path):
+    """Two rows at the end of a file are a run; a number above a date-time is preamble."""
+    rows = ['1.5,0,0,1', '2024-01-01 00:00:00,0.01,-0.02,1.0']
+    rec = load_csv(_file(tmp_path, rows), columns='1,2,3,4', units='g')
+    assert rec.meta['columns']['first_data_line'] == 2
+    assert rec.t_ns.tolist() == [_ns('2024-01-01 00:00:00')]
+    np.testing.assert_array_equal(rec.raw, [G])

@@ -552,6 +552,10 @@ EQUIVALENT += [
      'return None if (column.null_count) and False else column.to_numpy()',
      'called only when every time read is finite: an empty time cell is NaN on the numpy '
      'path and makes the strict pyarrow read give way, so the column read again has no null'),
+    ('accel_selfcal/recordings/csvrows.py',
+     "if row_no <= start + 1 or (len(row) <= 1 and not ''.join(row).strip()):",
+     "if row_no <= start + 1 or (len(row) <= 1 and not 'XXXX'.join(row).strip()):",
+     'joined only where the row has at most one field: no separator is ever placed'),
 ]
 
 

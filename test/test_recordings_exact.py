@@ -599,10 +599,11 @@ def test_empty_cells_and_blank_lines_are_missing_values(tmp_path):
 
 
 def test_rows_of_the_csv_module(tmp_path):
-    path = _file(tmp_path, ['h', 'a,b', '', ',,,', '  ', '# c', ' #d,e', 'f,g'])
+    path = _file(tmp_path, ['h', 'a,b', '', ',,,', '  ', '# c', ' #d,e', 'f,g', ','])
     assert list(csvrows.rows(path, 0, ',', 'utf-8')) == [(2, ['a', 'b']), (4, ['', '', '', '']),
-                                                         (8, ['f', 'g'])]
-    assert list(csvrows.rows(path, 1, ',', 'utf-8')) == [(4, ['', '', '', '']), (8, ['f', 'g'])]
+                                                         (8, ['f', 'g']), (9, ['', ''])]
+    assert list(csvrows.rows(path, 1, ',', 'utf-8')) == [(4, ['', '', '', '']), (8, ['f', 'g']),
+                                                         (9, ['', ''])]
     assert csvrows.split(' a ; b ;c', ';') == ['a', 'b', 'c']
     assert csvrows.split('"a,b",c', ',') == ['a,b', 'c']
 

@@ -557,6 +557,21 @@ EQUIVALENT += [
      "if row_no <= start + 1 or (len(row) <= 1 and not 'XXXX'.join(row).strip()):",
      'joined only where the row has at most one field: no separator is ever placed'),
 ]
+CMP = 'accel_selfcal/recordings/compression.py'
+_DISK_READ = 'data = self._ahead or self._disk.read(1 << 17)'
+_CHUNK = ('the size of one read from the disk: the decompressor takes a chunk of any size and '
+          'gives the same bytes out (read(None): the whole file at once)')
+_FALSE = ('only ever tested for truth (while not self._out; self._ahead or ...) before a '
+          'real value is set: None and an empty bytes or view are both false')
+EQUIVALENT += [
+    (CMP, _DISK_READ, _DISK_READ.replace('1 << 17', 'None'), _CHUNK),
+    (CMP, _DISK_READ, _DISK_READ.replace('1 << 17', '2 << 17'), _CHUNK),
+    (CMP, _DISK_READ, _DISK_READ.replace('1 << 17', '1 << 18'), _CHUNK),
+    (CMP, "self._out = memoryview(b'')", 'self._out = None', _FALSE),
+    (CMP, "self._ahead = b''    # bytes read past a frame's end: the next frame's start",
+     "self._ahead = None    # bytes read past a frame's end: the next frame's start", _FALSE),
+    (CMP, "self._ahead = b''", 'self._ahead = None', _FALSE),
+]
 
 
 def _lines(diff):

@@ -1408,6 +1408,8 @@ def test_zstd_frames_read_one_after_another_and_a_cut_frame_is_damaged(tmp_path)
     with compression.open_binary(path) as handle:
         assert handle.read() == data
         assert handle.fileobj.tell() == len(two)   # the disk's bytes: the progress bar's
+    with compression.open_binary(path) as handle:   # the end is 0 bytes, not one more
+        assert handle.read(len(data) + 10) == data and handle.read(5) == b''
     for name, blob in (('cut', two[:-5]), ('cut1', two[:len(two) // 3])):
         path = tmp_path / f'{name}.csv.zst'
         path.write_bytes(blob)

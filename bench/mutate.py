@@ -577,6 +577,10 @@ EQUIVALENT += [
      "self._ahead = None    # bytes read past a frame's end: the next frame's start", _FALSE),
     (CMP, "self._ahead = b''", 'self._ahead = None', _FALSE),
 ]
+_TO_THE_END = ('check_stream reads the stream to its end in chunks of this size; any size '
+               '(None: all at once) meets the same damage')
+EQUIVALENT += [(CMP, 'while handle.read(1 << 20):', f'while handle.read({n}):', _TO_THE_END)
+               for n in ('None', '2 << 20', '1 << 21')]
 
 
 def _lines(diff):

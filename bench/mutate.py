@@ -581,6 +581,12 @@ _TO_THE_END = ('check_stream reads the stream to its end in chunks of this size;
                '(None: all at once) meets the same damage')
 EQUIVALENT += [(CMP, 'while handle.read(1 << 20):', f'while handle.read({n}):', _TO_THE_END)
                for n in ('None', '2 << 20', '1 << 21')]
+EQUIVALENT += [
+    ('accel_selfcal/recordings/datetimes.py',
+     "if width > 19 and not np.all(np.isin(codes[:, 19], (ord('.'), ord(','), ord(':')))):",
+     "if width > 20 and not np.all(np.isin(codes[:, 19], (ord('.'), ord(','), ord(':')))):",
+     'width 20 has returned None above (width == 20): past 19 and past 20 are the same'),
+]
 
 
 def _lines(diff):

@@ -1741,3 +1741,16 @@ def test_headerless_run_of_two_rows_judges_its_lead(tmp_path):
     assert rec.meta['columns']['first_data_line'] == 2
     assert rec.t_ns.tolist() == [_ns('2024-01-01 00:00:00')]
     np.testing.assert_array_equal(rec.raw, [G])
+
+
+def test_fixed_width_parser_alone_at_its_bounds():
+    """The one-pass parser by itself (the row-by-row one gives the same answer where it
+    declines, so its own bounds are pinned here): years 1678 and 2261 are read; a digit
+    position holding '/' (code -1) or ':' (10) is no digit, even where the sum would fit."""
+    def codes(cells):
+        return np.array(cells, dtype='S').view(np.uint8).reshape(len(cells), -1)
+    for cell in ('1678-01-01 00:00:00', '2261-12-31 23:59:59', '2024-12-31 23:59:59.999999999'):
+        assert _fixed_width_ns(codes([cell]), False).tolist() == [_datetimes_ns([cell + ' '])[0][0]]
+    for cell in ('2024-03-01 10:00:0/', '2024-03-01 10:00:0:', '20/4-03-01 10:00:00',
+                 '2024-03-01 10:00:00.1/', '2024-03-01 10:00:00.:', '2024-03-01 1/:00:00'):
+        assert _fixed_width_ns(codes([cell]), False) is None, cell

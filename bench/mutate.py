@@ -586,6 +586,10 @@ EQUIVALENT += [
      "if width > 19 and not np.all(np.isin(codes[:, 19], (ord('.'), ord(','), ord(':')))):",
      "if width > 20 and not np.all(np.isin(codes[:, 19], (ord('.'), ord(','), ord(':')))):",
      'width 20 has returned None above (width == 20): past 19 and past 20 are the same'),
+    ('accel_selfcal/recordings/datetimes.py',
+     'if width > 20:   # the fraction, cut past nanoseconds',
+     'if width >= 20:   # the fraction, cut past nanoseconds',
+     'width 20 has returned None above (width == 20): past 20 and from 20 are the same'),
 ]
 
 

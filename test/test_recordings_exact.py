@@ -767,6 +767,11 @@ def test_every_day_of_four_years_reads_as_datetime_does():
     want = [int((d - datetime.datetime(1970, 1, 1)).total_seconds()) * S for d in days]
     assert _datetimes_ns(np.array(cells, dtype='S'))[0].tolist() == want
     assert _datetimes_ns([c + ' ' for c in cells])[0].tolist() == want
+    codes = np.array(cells, dtype='S').view(np.uint8).reshape(len(cells), -1)
+    assert _fixed_width_ns(codes, False).tolist() == want   # the one-pass parser alone
+    for cell in ('2021-02-29 00:00:00', '2023-02-29 00:00:00', '1900-02-29 00:00:00'):
+        one = np.array([cell], dtype='S').view(np.uint8).reshape(1, -1)
+        assert _fixed_width_ns(one, False) is None, cell
 
 
 # -- files without a header: fields by position -----------------------------------------------

@@ -581,6 +581,7 @@ _TO_THE_END = ('check_stream reads the stream to its end in chunks of this size;
                '(None: all at once) meets the same damage')
 EQUIVALENT += [(CMP, 'while handle.read(1 << 20):', f'while handle.read({n}):', _TO_THE_END)
                for n in ('None', '2 << 20', '1 << 21')]
+DT = 'accel_selfcal/recordings/datetimes.py'
 EQUIVALENT += [
     ('accel_selfcal/recordings/datetimes.py',
      "if width > 19 and not np.all(np.isin(codes[:, 19], (ord('.'), ord(','), ord(':')))):",
@@ -590,6 +591,29 @@ EQUIVALENT += [
      'if width > 20:   # the fraction, cut past nanoseconds',
      'if width >= 20:   # the fraction, cut past nanoseconds',
      'width 20 has returned None above (width == 20): past 20 and from 20 are the same'),
+]
+_HOUR = ('a cache of each hour\'s base: not read, not kept, or keyed by "hh:" (the same '
+         'partition as "hh"), the same base is computed again')
+_GET = 'base = hours.get((day, hms[:2]))'
+_SET = 'hours[(day, hms[:2])] = base'
+EQUIVALENT += [(DT, _GET, new, _HOUR) for new in (
+    'base = None', 'base = hours.get(None)', 'base = hours.get((day, hms[:3]))')] + [
+    (DT, _SET, 'hours[(day, hms[:2])] = None', _HOUR),
+    (DT, _SET, 'hours[(day, hms[:3])] = base', _HOUR)]
+ACT = 'accel_selfcal/recordings/actigraph.py'
+_TAIL_FROM = ('where the tail is read from: these read from an earlier byte (the whole file: '
+              'seek(2), seek(0), SEEK_DATA) or one byte later (of the partial first line): '
+              'the last row with a cell is found the same')
+_DECODED = ('_last_row runs after the body\'s reader decoded the whole file in enc: no byte '
+            'of the tail fails to decode, so the error handler is never called')
+_TAIL = "tail = handle.read().decode(enc, errors='replace')"
+EQUIVALENT += [(ACT, 'handle.seek(0, 2)', new, _TAIL_FROM) for new in (
+    'handle.seek(2)', 'handle.seek(0, )', 'handle.seek(1, 2)', 'handle.seek(0, 3)')] + [
+    (ACT, 'handle.seek(max(0, size - 65536))', 'handle.seek(max(1, size - 65536))', _TAIL_FROM),
+    (ACT, 'handle.seek(max(0, size - 65536))', 'handle.seek(max(0, size - 65537))', _TAIL_FROM),
+    (ACT, _TAIL, "tail = handle.read().decode(enc, )", _DECODED),
+    (ACT, _TAIL, "tail = handle.read().decode(enc, errors='XXreplaceXX')", _DECODED),
+    (ACT, _TAIL, "tail = handle.read().decode(enc, errors='REPLACE')", _DECODED),
 ]
 
 

@@ -1759,3 +1759,38 @@ def test_fixed_width_parser_alone_at_its_bounds():
     for cell in ('2024-03-01 10:00:0/', '2024-03-01 10:00:0:', '20/4-03-01 10:00:00',
                  '2024-03-01 10:00:00.1/', '2024-03-01 10:00:00.:', '2024-03-01 1/:00:00'):
         assert _fixed_width_ns(codes([cell]), False) is None, cell
+
+
+def test_actilife_latin1_semicolons_and_a_padded_comment_at_the_end(tmp_path):
+    """A European ActiLife export: Latin-1 in its preamble, ';' and decimal commas, and a
+    comment line with a leading space at its end: its clock checks read it as it is."""
+    path = _actilife(tmp_path / 'r.csv', n=300, tail=[' # end'])
+    text = path.read_bytes().decode()
+    text = text.replace('Serial Number: TAS1H45190074', 'Ger\xe4t: TAS1H45190074')
+    lines = text.split('\r\n')
+    body = [';'.join([line.split(',')[0]] + [c.replace('.', ',') for c in line.split(',')[1:]])
+            if k >= 10 and not line.startswith(' #') else line for k, line in enumerate(lines)]
+    path.write_bytes('\r\n'.join(body).encode('latin-1'))
+    rec = read_input(path)
+    np.testing.assert_array_equal(rec.t_ns, _START_NS + 10_000_000 * np.arange(300))
+    np.testing.assert_array_equal(rec.raw, np.tile(G, (300, 1)))
+    assert actigraph._last_row(path, ';', 'latin-1', 0) == (
+        0, ['8/18/2023 09:06:02.990', '0,010', '-0,020', '1,000'])
+
+
+def test_the_one_pass_date_time_parser_is_taken_for_cells_of_one_width(monkeypatch):
+    """Cells of one width, with no zone or a Z on each, are parsed in one pass; the row
+    by row parser (strptime) is not reached."""
+    from accel_selfcal.recordings import datetimes
+
+    class _NoStrptime:
+        class datetime:
+            @staticmethod
+            def strptime(*args):
+                raise AssertionError('the row-by-row parser was taken')
+    monkeypatch.setattr(datetimes, 'datetime', _NoStrptime)
+    for cells in (['2024-03-01T10:00:00Z', '2024-03-01T10:00:01Z'],
+                  ['2024-03-01 10:00:00.125', '2024-03-01 10:00:00.250'],
+                  ['2024-03-01 10:00:00.125Z', '2024-03-01 10:00:00.250Z']):
+        t, bad, why = _datetimes_ns(np.array(cells, dtype='S'))
+        assert (t.tolist(), bad, why) == ([_ns(c) for c in cells], None, None)

@@ -609,11 +609,32 @@ _DECODED = ('_last_row runs after the body\'s reader decoded the whole file in e
 _TAIL = "tail = handle.read().decode(enc, errors='replace')"
 EQUIVALENT += [(ACT, 'handle.seek(0, 2)', new, _TAIL_FROM) for new in (
     'handle.seek(2)', 'handle.seek(0, )', 'handle.seek(1, 2)', 'handle.seek(0, 3)')] + [
-    (ACT, 'handle.seek(max(0, size - 65536))', 'handle.seek(max(1, size - 65536))', _TAIL_FROM),
-    (ACT, 'handle.seek(max(0, size - 65536))', 'handle.seek(max(0, size - 65537))', _TAIL_FROM),
+    (ACT, 'handle.seek(max(0, size - 65536))', 'handle.seek(max(1, size - 65536))',
+     _TAIL_FROM),
+    (ACT, 'handle.seek(max(0, size - 65536))', 'handle.seek(max(0, size - 65537))',
+     _TAIL_FROM),
     (ACT, _TAIL, "tail = handle.read().decode(enc, )", _DECODED),
     (ACT, _TAIL, "tail = handle.read().decode(enc, errors='XXreplaceXX')", _DECODED),
     (ACT, _TAIL, "tail = handle.read().decode(enc, errors='REPLACE')", _DECODED),
+    (ACT, 'if not row or not 0 <= k < n:', 'if not row or not 0 <= k <= n:',
+     'k is never n: the first end is a row\'s index among the n read, the last n - 1 - back '
+     'with back >= 0'),
+    (ACT, 'continue   # no row with a Timestamp at that end',
+     'break   # no row with a Timestamp at that end',
+     'only the last of the two ends can be passed over (the first is kept only with a '
+     'stamped row at an index among the n read): continue and break both end the loop'),
+] + [(ACT, "cell = row[col].strip() if col < len(row) else ''", new,
+      'each end\'s row was kept because col < len(row) and its cell is not empty: the '
+      'else is never taken') for new in (
+    "cell = row[col].strip() if (col < len(row)) or True else ''",
+    "cell = row[col].strip() if col <= len(row) else ''",
+    "cell = row[col].strip() if col < len(row) else 'XXXX'")] + [
+    # (the same, as the lines read since the window's cut first line is dropped)
+    (ACT, 'start = max(0, size - 65536)', 'start = max(1, size - 65536)', _TAIL_FROM),
+    (ACT, 'start = max(0, size - 65536)', 'start = max(0, size - 65537)', _TAIL_FROM),
+] + [(ACT, _TAIL + '.splitlines()', new + '.splitlines()', _DECODED) for new in (
+    "tail = handle.read().decode(enc, )", "tail = handle.read().decode(enc, errors='XXreplaceXX')",
+    "tail = handle.read().decode(enc, errors='REPLACE')")] + [
 ]
 
 

@@ -1794,3 +1794,46 @@ def test_the_one_pass_date_time_parser_is_taken_for_cells_of_one_width(monkeypat
                   ['2024-03-01 10:00:00.125Z', '2024-03-01 10:00:00.250Z']):
         t, bad, why = _datetimes_ns(np.array(cells, dtype='S'))
         assert (t.tolist(), bad, why) == ([_ns(c) for c in cells], None, None)
+
+
+def test_actilife_last_stamp_counted_back_past_empty_rows(tmp_path):
+    """Rows missing inside, then a row of empty cells after the last stamp: the last stamp
+    is row n - 1 - 1, and it is 0.1 s late."""
+    path = _actilife(tmp_path / 'gap.csv', n=300, tail=[',,,'])
+    text = path.read_bytes().split(b'\r\n')
+    del text[11 + 100:11 + 110]
+    path.write_bytes(b'\r\n'.join(text))
+    with pytest.raises(RecordingError) as err:
+        read_input(path)
+    assert str(err.value) == (f'{path}: row 290 is stamped 8/18/2023 09:06:02.990 but the '
+                              "preamble's start and 100 Hz put it +0.100 s away: rows are "
+                              'missing or the rate is wrong')
+
+
+def test_actilife_stamp_tolerance_to_the_nanosecond(tmp_path):
+    """Half a period and a millisecond, exactly: 6 ms at 100 Hz is in, 6 ms + 1 ns out."""
+    for frac, ok in (('006000000', True), ('006000001', False), ('993999999', False)):
+        path = _actilife(tmp_path / f'r{frac}.csv.gz', n=300)
+        data = gzip.decompress(path.read_bytes()).replace(
+            b'8/18/2023 09:06:00.000,', b'8/18/2023 09:06:0' + (
+                b'0.' if frac[0] == '0' else b'0.') + frac.encode() + b',', 1)
+        if frac[0] == '9':   # before the start: 09:05:59.993999999 is 6 ms + 1 ns early
+            data = data.replace(b'8/18/2023 09:06:00.993999999,', b'8/18/2023 09:05:59.'
+                                + frac.encode() + b',', 1)
+        path.write_bytes(gzip.compress(data))
+        if ok:
+            assert read_input(path).t_ns[0] == _START_NS
+        else:
+            with pytest.raises(RecordingError, match='row 1 is stamped'):
+                read_input(path)
+
+
+def test_actilife_without_stamps_in_a_long_file_reads(tmp_path):
+    """A Timestamp column left empty: nothing to check at either end (the tail holds no
+    stamped row), the preamble's clock gives the times."""
+    path = _actilife(tmp_path / 'r.csv', n=4000)
+    text = path.read_bytes().decode().split('\r\n')
+    text = text[:11] + [',' + line.split(',', 1)[1] for line in text[11:] if line] + ['']
+    path.write_bytes('\r\n'.join(text).encode())
+    rec = read_input(path)
+    np.testing.assert_array_equal(rec.t_ns, _START_NS + 10_000_000 * np.arange(4000))

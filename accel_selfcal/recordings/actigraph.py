@@ -131,10 +131,13 @@ def _last_row(path, delim, enc, col):
     with path.open('rb') as handle:
         handle.seek(0, 2)
         size = handle.tell()
-        handle.seek(max(0, size - 65536))
-        tail = handle.read().decode(enc, errors='replace')
+        start = max(0, size - 65536)
+        handle.seek(start)
+        tail = handle.read().decode(enc, errors='replace').splitlines()
+    if start > 0:   # the window's first line is cut: not a row ('0,-0.020,...' of a number)
+        tail = tail[1:]
     back = 0
-    for line in reversed(tail.splitlines()):
+    for line in reversed(tail):
         if line.strip() and not line.lstrip().startswith('#'):
             row = next(csv.reader([line], delimiter=delim))
             if col < len(row) and row[col].strip():

@@ -114,13 +114,13 @@ _REC = 'accel_selfcal/recordings'
 MODULES.update({f'{_REC}/devices.py': _t('recordings_exact', 'devices'),
                 f'{_REC}/numpyfile.py': _t('recordings_exact', 'recordings', 'reader_faults')})
 MODULES.update({f'{_REC}/{f}.py': _t('recordings_exact', 'recordings', 'safety_negative')
-                for f in ('compression', 'csvrows')})
+                for f in ('csvrows',)})
 # these read nothing test_recordings_exact does not pin by value (the date-time parsers on
 # constructed cells, the ActiLife clock and its checks with issue 30's named survivor,
 # read_input's dispatch, the shared time and unit checks): each mutant's fork collects one
 # file, not three (at this machine's load the collection was most of a mutant's 10 s)
 MODULES.update({f'{_REC}/{f}.py': _t('recordings_exact')
-                for f in ('__init__', 'actigraph', 'common', 'datetimes')})
+                for f in ('__init__', 'actigraph', 'common', 'compression', 'datetimes')})
 #: Tests left out of a module's run, with the reason: each starts the package in a
 #: subprocess, where mutmut's trampolines do not run (the copy's mutants are not what the
 #: subprocess imports), so the test can only fail for reasons of its own.

@@ -629,6 +629,17 @@ EQUIVALENT += [(ACT, 'handle.seek(0, 2)', new, _TAIL_FROM) for new in (
     "cell = row[col].strip() if (col < len(row)) or True else ''",
     "cell = row[col].strip() if col <= len(row) else ''",
     "cell = row[col].strip() if col < len(row) else 'XXXX'")] + [
+    (ACT, "first = next((line for line in lines if line.strip()), '')",
+     "first = next((line for line in lines if line.strip()), 'XXXX')",
+     'the default is only matched against the ActiLife pattern: neither it nor XXXX matches'),
+] + [(ACT, "if not re.match(r'^\\ufeff?-+\\s*Data File Created By ActiGraph', first, "
+      "re.IGNORECASE):", new, 'matched with re.IGNORECASE: the pattern\'s case does not count')
+     for new in ("if not re.match(r'^\\ufeff?-+\\s*data file created by actigraph', first, "
+                 "re.IGNORECASE):",
+                 "if not re.match(r'^\\uFEFF?-+\\s*DATA FILE CREATED BY ACTIGRAPH', first, "
+                 "re.IGNORECASE):")] + [
+    ('accel_selfcal/recordings/compression.py', "return gzip.open(path, 'rb')",
+     'return gzip.open(path, )', "gzip.open's mode is 'rb' by default"),
     # (the same, as the lines read since the window's cut first line is dropped)
     (ACT, 'start = max(0, size - 65536)', 'start = max(1, size - 65536)', _TAIL_FROM),
     (ACT, 'start = max(0, size - 65536)', 'start = max(0, size - 65537)', _TAIL_FROM),

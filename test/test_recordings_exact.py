@@ -1837,3 +1837,10 @@ def test_actilife_without_stamps_in_a_long_file_reads(tmp_path):
     path.write_bytes('\r\n'.join(text).encode())
     rec = read_input(path)
     np.testing.assert_array_equal(rec.t_ns, _START_NS + 10_000_000 * np.arange(4000))
+
+
+def test_actilife_rate_below_one_hertz_is_a_rate(tmp_path):
+    path = _actilife(tmp_path / 'r.csv', rate=100, n=20, stamped=False)
+    path.write_text(path.read_text().replace('at 100 Hz', 'at 0.5 Hz'))
+    rec = read_input(path)
+    np.testing.assert_array_equal(rec.t_ns, _START_NS + 2 * S * np.arange(20))

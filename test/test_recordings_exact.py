@@ -1844,3 +1844,29 @@ def test_actilife_rate_below_one_hertz_is_a_rate(tmp_path):
     path.write_text(path.read_text().replace('at 100 Hz', 'at 0.5 Hz'))
     rec = read_input(path)
     np.testing.assert_array_equal(rec.t_ns, _START_NS + 2 * S * np.arange(20))
+
+
+def test_input_arguments_as_the_command_line_shows_them():
+    """--units, --columns and --time-unit: their choices, defaults and help, as --help
+    prints them (what a user reads to give them)."""
+    import argparse
+    from accel_selfcal.recordings import add_input_arguments
+    parser = argparse.ArgumentParser()
+    add_input_arguments(parser)
+    got = {a.dest: (a.option_strings, a.choices, a.default, a.metavar, a.help)
+           for a in parser._actions if a.dest != 'help'}
+    assert got == {
+        'units': (['--units'], ('counts', 'g', 'm/s^2'), None, None,
+                  'unit of the acceleration in a CSV or NumPy input (default: from the header; '
+                  'bags: counts)'),
+        'columns': (['--columns'], None, None, 'T,X,Y,Z',
+                    'CSV/npz column names of time and the three axes (default: found in the '
+                    'header); for a CSV without a header, their 1-based field positions '
+                    '(1,2,3,4), with --units'),
+        'time_unit': (['--time-unit'], ['ms', 'ns', 's', 'us'], None, None,
+                      'unit of the time column of a CSV or NumPy input (default: from its '
+                      'name, e.g. t_ms; else s, or ns for integer .npy times)')}
+    with pytest.raises(SystemExit):
+        parser.parse_args(['--units', 'furlong'])
+    with pytest.raises(SystemExit):
+        parser.parse_args(['--time-unit', 'h'])

@@ -648,6 +648,36 @@ EQUIVALENT += [(ACT, 'handle.seek(0, 2)', new, _TAIL_FROM) for new in (
     "tail = handle.read().decode(enc, errors='REPLACE')")] + [
 ]
 
+COM = 'accel_selfcal/recordings/common.py'
+_DT_LINE = "dt = np.diff(t.astype(np.int64, copy=False) if t.dtype.kind in 'iu' else t)"
+_COPY = 'astype makes a copy or not: the same values are read'
+_MEDIAN_DT = ('dt is not read after its median (del dt below): sorted in place or copied, '
+              'the median is the same')
+_BOUND_RATE = ('a rate on a bound in one unit is 1000x inside the range in the next, which is '
+               'typical and so the hint either way (the fits and the hint differ only at a '
+               'bound, by 1e-9 relative)')
+_FITS = 'fits = [u for u, ns_per in TIME_UNITS.items() if lo <= 1e9 / (step * ns_per) <= hi]'
+_T_NS = 't_ns = t.astype(np.int64) * scale if scale != 1 else t.astype(np.int64, copy=False)'
+EQUIVALENT += [(COM, _DT_LINE, _DT_LINE.replace('copy=False', new), _COPY)
+               for new in ('copy=None', '', 'copy=True')] + [
+    (COM, _DT_LINE, _DT_LINE.replace("'iu'", "'XXiuXX'"), _KINDS),
+    (COM, "stem = m.group(1).strip('_ .-')", "stem = m.group(1).strip('XX_ .-XX')",
+     'the name was lower-cased (_split_unit): there is no X to strip'),
+] + [(COM, 'step = np.median(dt, overwrite_input=True)', new, _MEDIAN_DT)
+     for new in ('step = np.median(dt, overwrite_input=None)', 'step = np.median(dt, )',
+                 'step = np.median(dt, overwrite_input=False)')] + [
+    (COM, _T_NS, _T_NS.replace('if scale != 1', 'if (scale != 1) or True'),
+     'with scale 1, t.astype(np.int64) * 1 is the same int64 array'),
+    (COM, _T_NS, _T_NS.replace('if scale != 1', 'if scale != 2'),
+     'no time unit is 2 ns (the scales are 1, 1e3, 1e6, 1e9): with 1, * 1 gives the same'),
+    (COM, _FITS, _FITS.replace('lo <= 1e9', 'lo < 1e9'), _BOUND_RATE),
+    (COM, _FITS, _FITS.replace('<= hi]', '< hi]'), _BOUND_RATE),
+    (COM, _FITS, _FITS.replace('1e9', '1000000001.0'), _BOUND_RATE),
+    (COM, "hint = (f'; as {fits[0]} they give {1e9 / (step * TIME_UNITS[fits[0]]):.4g} Hz: give '",
+     "hint = (f'; as {fits[0]} they give {1000000001.0 / (step * TIME_UNITS[fits[0]]):.4g} Hz: "
+     "give '", 'printed to 4 significant figures: 1e9 + 1 reads the same'),
+]
+
 
 def _lines(diff):
     """Return the removed and the added lines of a mutant's diff (stripped)."""

@@ -1870,3 +1870,32 @@ def test_input_arguments_as_the_command_line_shows_them():
         parser.parse_args(['--units', 'furlong'])
     with pytest.raises(SystemExit):
         parser.parse_args(['--time-unit', 'h'])
+
+
+def test_overflow_is_judged_at_both_ends_exactly():
+    """Times past 2**63 ns at either end are refused (the ends, as the times increase);
+    exactly 2**63 is already past."""
+    def rec(t, scale=S):
+        return common._recording('p', np.array(t), np.zeros((len(t), 3)), scale, 'counts',
+                                 None, 'x', {'time': 't'})
+    for t in ([9223372036.83, 9223372036.84, 9223372036.85, 9223372036.86],
+              [-9223372036.86, -9223372036.85, -9223372036.84, -9223372036.83]):
+        with pytest.raises(RecordingError, match='overflow 64-bit nanoseconds'):
+            rec(t)
+    with pytest.raises(RecordingError, match='overflow 64-bit nanoseconds'):
+        rec([2.0 ** 63 - 2e7, 2.0 ** 63 - 1e7, 2.0 ** 63], scale=1)
+    assert rec([9223372036.83, 9223372036.84]).t_ns[-1] == round(9223372036.84 * S)
+
+
+def test_the_unit_check_reads_every_row_of_a_short_recording():
+    raw = np.tile([0.0, 0.0, 1.0], (12, 1))
+    raw[1::2] = [0.0, 0.0, 9.8]   # half the rows at 9.8: the median |a| 5.4, which is m/s^2
+    with pytest.raises(RecordingError, match=r'the median \|a\| is 5.4, which is m/s\^2'):
+        common._check_unit('p', raw, 'g')
+
+
+def test_axis_stems_lose_every_separator():
+    assert list(common._axis_triples(['a__x', 'a__y', 'a__z'])) == [
+        ('a', ('a__x', 'a__y', 'a__z'), None)]
+    assert list(common._axis_triples(['acc-.x', 'acc-.y', 'acc-.z'])) == [
+        ('acc', ('acc-.x', 'acc-.y', 'acc-.z'), None)]

@@ -563,6 +563,8 @@ EQUIVALENT += [
      'joined only where the row has at most one field: no separator is ever placed'),
 ]
 CMP = 'accel_selfcal/recordings/compression.py'
+_ZBUF = 'reader = io.BufferedReader(_ZstdFrames(disk, zstandard), buffer_size=1 << 16)'
+_ZBUF_WHY = "the buffer's size (8 KiB by default): the bytes read through it are the same"
 _DISK_READ = 'data = self._ahead or self._disk.read(1 << 17)'
 _CHUNK = ('the size of one read from the disk: the decompressor takes a chunk of any size and '
           'gives the same bytes out (read(None): the whole file at once)')
@@ -638,8 +640,11 @@ EQUIVALENT += [(ACT, 'handle.seek(0, 2)', new, _TAIL_FROM) for new in (
                  "re.IGNORECASE):",
                  "if not re.match(r'^\\uFEFF?-+\\s*DATA FILE CREATED BY ACTIGRAPH', first, "
                  "re.IGNORECASE):")] + [
-    ('accel_selfcal/recordings/compression.py', "return gzip.open(path, 'rb')",
-     'return gzip.open(path, )', "gzip.open's mode is 'rb' by default"),
+] + [(CMP, f"return {m}.open(path, 'rb')", f'return {m}.open(path, )',
+      f"{m}.open's mode is 'rb' by default") for m in ('gzip', 'lzma', 'bz2')] + [
+    (CMP, _ZBUF, _ZBUF.replace(', buffer_size=1 << 16', ', '), _ZBUF_WHY),
+    (CMP, _ZBUF, _ZBUF.replace('1 << 16', '2 << 16'), _ZBUF_WHY),
+    (CMP, _ZBUF, _ZBUF.replace('1 << 16', '1 << 17'), _ZBUF_WHY),
     # (the same, as the lines read since the window's cut first line is dropped)
     (ACT, 'start = max(0, size - 65536)', 'start = max(1, size - 65536)', _TAIL_FROM),
     (ACT, 'start = max(0, size - 65536)', 'start = max(0, size - 65537)', _TAIL_FROM),

@@ -1399,6 +1399,16 @@ def test_given_columns_in_a_csv(tmp_path):
         f"{path}: no column 'e'; the header has when, a, b, c, d")
 
 
+def test_zstd_reader_ends_with_zero_bytes(tmp_path):
+    """The end of a .zst reads as 0 bytes (bounded reads only: an end that said 1 byte
+    would make an unbounded read loop)."""
+    pytest.importorskip('zstandard')
+    path = tmp_path / 'a.csv.zst'
+    path.write_bytes(_compress('.zst', b'abc\n'))
+    with compression.open_binary(path) as handle:
+        assert handle.read(10) == b'abc\n' and handle.read(3) == b''
+
+
 def test_zstd_frames_read_one_after_another_and_a_cut_frame_is_damaged(tmp_path):
     """zstandard's stream reader ends quietly where a cut file ends: the reader here
     checks that each frame ends, so a cut .zst is "damaged zstd data", never fewer rows."""

@@ -653,6 +653,18 @@ EQUIVALENT += [(ACT, 'handle.seek(0, 2)', new, _TAIL_FROM) for new in (
     "tail = handle.read().decode(enc, errors='REPLACE')")] + [
 ]
 
+INIT = 'accel_selfcal/recordings/__init__.py'
+_NONE_DEFAULT = "argparse's default for an option is None already"
+EQUIVALENT += [
+    (INIT, "parser.add_argument('--units', choices=INPUT_UNITS, default=None,",
+     "parser.add_argument('--units', choices=INPUT_UNITS, help='unit of the acceleration in "
+     "a CSV or NumPy input (default: '", _NONE_DEFAULT),
+    (INIT, "parser.add_argument('--columns', default=None, metavar='T,X,Y,Z',",
+     "parser.add_argument('--columns', metavar='T,X,Y,Z',", _NONE_DEFAULT),
+    (INIT, "parser.add_argument('--time-unit', choices=sorted(TIME_UNITS), default=None,",
+     "parser.add_argument('--time-unit', choices=sorted(TIME_UNITS), help='unit of the time "
+     "column of a CSV or NumPy input (default: '", _NONE_DEFAULT),
+]
 COM = 'accel_selfcal/recordings/common.py'
 _DT_LINE = "dt = np.diff(t.astype(np.int64, copy=False) if t.dtype.kind in 'iu' else t)"
 _COPY = 'astype makes a copy or not: the same values are read'

@@ -1909,3 +1909,31 @@ def test_axis_stems_lose_every_separator():
         ('a', ('a__x', 'a__y', 'a__z'), None)]
     assert list(common._axis_triples(['acc-.x', 'acc-.y', 'acc-.z'])) == [
         ('acc', ('acc-.x', 'acc-.y', 'acc-.z'), None)]
+
+
+def test_read_input_dispatch_for_parquet_directories_and_progress(tmp_path, capsys):
+    import argparse
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    from accel_selfcal.recordings import add_input_arguments
+    parser = argparse.ArgumentParser()
+    add_input_arguments(parser)
+    pq.write_table(pa.table({'when': np.arange(12) * 10, 'a': np.zeros(12), 'b': np.zeros(12),
+                             'c': np.ones(12)}), tmp_path / 'r.parquet')
+    rec = read_input(tmp_path / 'r.parquet', parser.parse_args(
+        ['--units', 'g', '--columns', 'when,c,b,a', '--time-unit', 'ms']))
+    np.testing.assert_array_equal(rec.t_ns, 10_000_000 * np.arange(12))
+    assert rec.raw[0].tolist() == [1.0, 0.0, 0.0] and rec.meta['input_units'] == 'g'
+    assert input_kind('walk.csv.npy') == 'npy' and input_kind('walk.txt.parquet') == 'parquet'
+    # a directory is a bag, whatever its name
+    (tmp_path / 'd.csv').mkdir()
+    with pytest.raises(ValueError) as err:
+        read_input(tmp_path / 'd.csv')
+    assert 'no file at' not in str(err.value)
+    # the progress bar is asked for, or not
+    path = _file(tmp_path, ['t_s,ax_g,ay_g,az_g'] + _body(12))
+    capsys.readouterr()
+    read_input(path, progress=False)
+    assert capsys.readouterr().err == ''
+    read_input(path, progress=True)
+    assert capsys.readouterr().err != ''

@@ -112,7 +112,7 @@ for _pkg, (_files, _tests) in _PACKAGES.items():
 # subprocesses, which mutants do not reach, but for its in-process NumPy reads
 _REC = 'accel_selfcal/recordings'
 MODULES.update({f'{_REC}/devices.py': _t('recordings_exact', 'devices'),
-                f'{_REC}/numpyfile.py': _t('recordings_exact', 'recordings', 'reader_faults')})
+                f'{_REC}/numpyfile.py': _t('recordings_exact', 'reader_faults')})
 MODULES.update({f'{_REC}/{f}.py': _t('recordings_exact', 'recordings', 'safety_negative')
                 for f in ('csvrows',)})
 # these read nothing test_recordings_exact does not pin by value (the date-time parsers on

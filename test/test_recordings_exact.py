@@ -1937,3 +1937,37 @@ def test_read_input_dispatch_for_parquet_directories_and_progress(tmp_path, caps
     assert capsys.readouterr().err == ''
     read_input(path, progress=True)
     assert capsys.readouterr().err != ''
+
+
+def test_numpy_inputs_name_their_path_unit_and_labels(tmp_path):
+    t = np.array([0.0, 10.0, 10.0, 30.0])
+    np.save(tmp_path / 'a.npy', np.column_stack([t, np.zeros((4, 3))]))
+    with pytest.raises(RecordingError) as err:
+        load_npy(tmp_path / 'a.npy', 'g')
+    assert str(err.value) == (f"{tmp_path / 'a.npy'}: times must increase: sample 3 repeated "
+                              '(10.0 after 10.0)')
+    np.save(tmp_path / 'b.npy', np.column_stack([10.0 * np.arange(4), np.zeros((4, 3))]))
+    with pytest.raises(RecordingError, match=r"b.npy: times in 'column 0 \(s\)' read as s"):
+        load_npy(tmp_path / 'b.npy', 'g')
+    with pytest.raises(RecordingError, match=r"b.npy: times in 'column 0 \(s\)' named as s"):
+        load_npy(tmp_path / 'b.npy', 'g', 's')
+    np.savez(tmp_path / 'c.npz', t_s=10.0 * np.arange(4), ax=np.zeros(4), ay=np.zeros(4),
+             az=np.ones(4), label=np.array(list('abcd')))
+    with pytest.raises(RecordingError) as err:
+        load_npz(tmp_path / 'c.npz')
+    assert str(err.value) == (f"{tmp_path / 'c.npz'}: the unit of ax, ay, az is not in the "
+                              'header: give --units (counts | g | m/s^2)')
+    with pytest.raises(RecordingError, match=r"c.npz: times in 't_s' named as s"):
+        load_npz(tmp_path / 'c.npz', 'g')
+    np.savez(tmp_path / 'd.npz', t=0.01 * np.arange(4), ax=np.zeros(4), ay=np.zeros(4),
+             az=np.ones(4), label=np.array(list('abcd')))
+    assert load_npz(tmp_path / 'd.npz', 'g').labels.tolist() == list('abcd')
+    np.savez(tmp_path / 'e.npz', t=0.01 * np.arange(4), ax=np.zeros(4))
+    with pytest.raises(RecordingError) as err:
+        load_npz(tmp_path / 'e.npz', 'g')
+    assert str(err.value).startswith(f"{tmp_path / 'e.npz'}: missing columns:")
+    np.savez(tmp_path / 'f.npz', t=np.array([0.0, 0.0]), ax=np.zeros(2), ay=np.zeros(2),
+             az=np.ones(2))
+    with pytest.raises(RecordingError) as err:
+        load_npz(tmp_path / 'f.npz', 'g')
+    assert str(err.value).startswith(f"{tmp_path / 'f.npz'}: times must increase")

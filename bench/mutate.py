@@ -653,6 +653,22 @@ EQUIVALENT += [(ACT, 'handle.seek(0, 2)', new, _TAIL_FROM) for new in (
     "tail = handle.read().decode(enc, errors='REPLACE')")] + [
 ]
 
+NPY = 'accel_selfcal/recordings/numpyfile.py'
+_LOAD = "arr = np.load(path, allow_pickle=False, mmap_mode='r')"
+_NO_PICKLE = ('an object array is refused before np.load (_check_header: dtype.hasobject), and '
+              "allow_pickle is False by default (None is false): no pickle is ever loaded")
+EQUIVALENT += [(NPY, _LOAD, new, _NO_PICKLE) for new in (
+    "arr = np.load(path, allow_pickle=None, mmap_mode='r')", "arr = np.load(path, mmap_mode='r')",
+    "arr = np.load(path, allow_pickle=True, mmap_mode='r')")] + [
+    (NPY, _LOAD, "arr = np.load(path, allow_pickle=False, mmap_mode=None)",
+     'memory-mapped or read whole: the same values'),
+    (NPY, _LOAD, "arr = np.load(path, allow_pickle=False, )",
+     'memory-mapped or read whole: the same values'),
+    (NPY, "if arr.dtype.kind not in 'iuf':", "if arr.dtype.kind not in 'XXiufXX':", _KINDS),
+    (NPY, "if col.dtype.kind not in 'iuf':", "if col.dtype.kind not in 'XXiufXX':", _KINDS),
+    (NPY, "default = TIME_UNITS['ns'] if arr.dtype.kind in 'iu' else TIME_UNITS['s']",
+     "default = TIME_UNITS['ns'] if arr.dtype.kind in 'XXiuXX' else TIME_UNITS['s']", _KINDS),
+]
 INIT = 'accel_selfcal/recordings/__init__.py'
 _NONE_DEFAULT = "argparse's default for an option is None already"
 EQUIVALENT += [

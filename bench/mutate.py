@@ -123,26 +123,43 @@ _PACKAGES = {
     'accel_selfcal/recordings': (('__init__', 'actigraph', 'common', 'compression', 'csvfile',
                                   'csvrows', 'datetimes', 'devices', 'numpyfile',
                                   'parquetfile'),
-                                 _t('recordings', 'reader_faults', 'devices',
-                                    'safety_negative', 'units_realdata')),
+                                 # recordings_exact first (constructed files, by value,
+                                 # seconds); units_realdata left out: it spins the node on
+                                 # real recordings (27 s), and what it reads of this package
+                                 # (CSV units, rates, times) recordings_exact pins exactly
+                                 _t('recordings_exact', 'recordings', 'devices',
+                                    'safety_negative', 'reader_faults')),
 }
 for _pkg, (_files, _tests) in _PACKAGES.items():
-    MODULES.update({f'{_pkg}/{f}.py': _tests for f in _files})
+    MODULES.update({f'{_pkg}/{f}.py': _tests for f in _files if f != '__init__'
+                    or _pkg != 'accel_selfcal/core/gravity'})
 # the gravity package's smaller files (not fit.py, streaming.py): their exact tests alone
 # (constructed bins, vectors and posteriors, exact values: seconds a file). The package's
 # slow files (test_gravity, _contract, _models, ...; minutes each, every survivor ran them
 # all) are left out: what they reached in these files (indices, bin sums, residuals, the
 # noise model, the choice, the bands) the exact tests pin by value.
-_GRAVITY = ()
 MODULES.update({
-    'accel_selfcal/core/gravity/model.py': _t('gravity_model_exact') + _GRAVITY,
-    'accel_selfcal/core/gravity/posterior.py': _t('gravity_model_exact') + _GRAVITY,
-    'accel_selfcal/core/gravity/bins.py': _t('gravity_bins_exact') + _GRAVITY,
-    'accel_selfcal/core/gravity/choice.py': _t('gravity_choice_exact') + _GRAVITY,
-    'accel_selfcal/core/gravity/temperature.py': _t('gravity_temperature_exact') + _GRAVITY,
-    'accel_selfcal/core/gravity/batch.py': _t('gravity_batch_exact') + _GRAVITY,
-    'accel_selfcal/core/gravity/__init__.py': _t('gravity_model_exact') + _GRAVITY,
+    'accel_selfcal/core/gravity/model.py': _t('gravity_model_exact'),
+    'accel_selfcal/core/gravity/posterior.py': _t('gravity_model_exact'),
+    'accel_selfcal/core/gravity/bins.py': _t('gravity_bins_exact'),
+    'accel_selfcal/core/gravity/choice.py': _t('gravity_choice_exact'),
+    'accel_selfcal/core/gravity/temperature.py': _t('gravity_temperature_exact'),
+    'accel_selfcal/core/gravity/batch.py': _t('gravity_batch_exact'),
 })
+# recordings: test_devices reads device files through actfast (seconds each) and only
+# devices.py (and the shared checks) needs it; reader_faults runs the command line in
+# subprocesses, which mutants do not reach, but for its in-process NumPy reads
+_REC = 'accel_selfcal/recordings'
+MODULES.update({f'{_REC}/devices.py': _t('recordings_exact', 'devices'),
+                f'{_REC}/numpyfile.py': _t('recordings_exact', 'reader_faults')})
+MODULES.update({f'{_REC}/{f}.py': _t('recordings_exact', 'recordings', 'safety_negative')
+                for f in ('csvrows',)})
+# these read nothing test_recordings_exact does not pin by value (the date-time parsers on
+# constructed cells, the ActiLife clock and its checks with issue 30's named survivor,
+# read_input's dispatch, the shared time and unit checks): each mutant's fork collects one
+# file, not three (at this machine's load the collection was most of a mutant's 10 s)
+MODULES.update({f'{_REC}/{f}.py': _t('recordings_exact')
+                for f in ('__init__', 'actigraph', 'common', 'compression', 'datetimes')})
 #: Tests left out of a module's run, with the reason: each starts the package in a
 #: subprocess, where mutmut's trampolines do not run (the copy's mutants are not what the
 #: subprocess imports), so the test can only fail for reasons of its own.
@@ -155,8 +172,8 @@ NOT_MUTATED = {
     'accel_selfcal/core/_kernels_numba.py': 'compiled by numba (a trampoline cannot be '
     'jitted); test/test_windows.py pins it to the numpy reference in kernels.py, which is '
     'mutated',
-    'accel_selfcal/core/types.py, errors.py, __init__.py': 'declarations (dataclasses, '
-    'exception classes, re-exports): no logic to mutate',
+    'accel_selfcal/core/types.py, errors.py, __init__.py, gravity/__init__.py':
+    'declarations (dataclasses, exception classes, re-exports): no logic to mutate',
     'accel_selfcal/ros/driver_node.py': 'the driver\'s wiring: parameter declarations, '
     'timers, the serial worker thread, the connect sequence\'s I/O, publishers and main; '
     'every decision it takes from numbers (parameter checks, backoff, poll timeout, stamps, '
@@ -1095,6 +1112,185 @@ EQUIVALENT += [
                                               'math.isfinite(x0) or math.isfinite(x1)'),
      _PIPE_DETECTOR),
 ]
+CSV = 'accel_selfcal/recordings/csvfile.py'
+_SAME_KIND = ('reached only where dated[0] == dated[1] (the line above returns True '
+              'otherwise): either index reads the same')
+_INT_STEPS = ('t is int64 ns (_datetimes_ns): its steps are exact in int64 and within 512 ns '
+              'of those in float64; only the 1000x comparison reads them, whose verdict the '
+              'rounding does not change')
+_RSTRIP = "text = text.rstrip('\\r\\n')   # leading tabs are empty fields: kept"
+_RSTRIP_WHY = ('csv.reader ends the one line at its \\r\\n either way, and split() strips '
+               'every field: the same fields (X, CR and LF stripped from the right never remove '
+               'a delimiter, so the count of fields is the same)')
+EQUIVALENT += [
+    (CSV, 'same = [c for c, d in zip(cells, dated) if d == dated[0]]',
+     'same = [c for c, d in zip(cells, dated) if d == dated[1]]', _SAME_KIND),
+    (CSV, 'if dated[0]:', 'if dated[1]:', _SAME_KIND),
+    (CSV, 't = np.asarray(t, dtype=float)', 't = np.asarray(t, dtype=None)', _INT_STEPS),
+    (CSV, 't = np.asarray(t, dtype=float)', 't = np.asarray(t, )', _INT_STEPS),
+    (CSV, _RSTRIP, _RSTRIP.replace('rstrip(', 'lstrip('), _RSTRIP_WHY),
+    (CSV, _RSTRIP, _RSTRIP.replace("'\\r\\n'", "'XX\\r\\nXX'"), _RSTRIP_WHY),
+    (CSV, 'while len(run) > 1 and _lead_is_preamble(',
+     'while len(run) >= 1 and _lead_is_preamble(',
+     '_lead_is_preamble of one cell is False (it needs two): with one row the loop ends '
+     'either way'),
+    (CSV, 'return None if column.null_count else column.to_numpy()',
+     'return None if (column.null_count) and False else column.to_numpy()',
+     'called only when every time read is finite: an empty time cell is NaN on the numpy '
+     'path and makes the strict pyarrow read give way, so the column read again has no null'),
+    ('accel_selfcal/recordings/csvrows.py',
+     "if row_no <= start + 1 or (len(row) <= 1 and not ''.join(row).strip()):",
+     "if row_no <= start + 1 or (len(row) <= 1 and not 'XXXX'.join(row).strip()):",
+     'joined only where the row has at most one field: no separator is ever placed'),
+]
+CMP = 'accel_selfcal/recordings/compression.py'
+_ZBUF = 'reader = io.BufferedReader(_ZstdFrames(disk, zstandard), buffer_size=1 << 16)'
+_ZBUF_WHY = "the buffer's size (8 KiB by default): the bytes read through it are the same"
+_DISK_READ = 'data = self._ahead or self._disk.read(1 << 17)'
+_CHUNK = ('the size of one read from the disk: the decompressor takes a chunk of any size and '
+          'gives the same bytes out (read(None): the whole file at once)')
+_FALSE = ('only ever tested for truth (while not self._out; self._ahead or ...) before a '
+          'real value is set: None and an empty bytes or view are both false')
+EQUIVALENT += [
+    (CMP, _DISK_READ, _DISK_READ.replace('1 << 17', 'None'), _CHUNK),
+    (CMP, _DISK_READ, _DISK_READ.replace('1 << 17', '2 << 17'), _CHUNK),
+    (CMP, _DISK_READ, _DISK_READ.replace('1 << 17', '1 << 18'), _CHUNK),
+    (CMP, "self._out = memoryview(b'')", 'self._out = None', _FALSE),
+    (CMP, "self._ahead = b''    # bytes read past a frame's end: the next frame's start",
+     "self._ahead = None    # bytes read past a frame's end: the next frame's start", _FALSE),
+    (CMP, "self._ahead = b''", 'self._ahead = None', _FALSE),
+]
+_TO_THE_END = ('check_stream reads the stream to its end in chunks of this size; any size '
+               '(None: all at once) meets the same damage')
+EQUIVALENT += [(CMP, 'while handle.read(1 << 20):', f'while handle.read({n}):', _TO_THE_END)
+               for n in ('None', '2 << 20', '1 << 21')]
+DT = 'accel_selfcal/recordings/datetimes.py'
+EQUIVALENT += [
+    ('accel_selfcal/recordings/datetimes.py',
+     "if width > 19 and not np.all(np.isin(codes[:, 19], (ord('.'), ord(','), ord(':')))):",
+     "if width > 20 and not np.all(np.isin(codes[:, 19], (ord('.'), ord(','), ord(':')))):",
+     'width 20 has returned None above (width == 20): past 19 and past 20 are the same'),
+    ('accel_selfcal/recordings/datetimes.py',
+     'if width > 20:   # the fraction, cut past nanoseconds',
+     'if width >= 20:   # the fraction, cut past nanoseconds',
+     'width 20 has returned None above (width == 20): past 20 and from 20 are the same'),
+]
+_HOUR = ('a cache of each hour\'s base: not read, not kept, or keyed by "hh:" (the same '
+         'partition as "hh"), the same base is computed again')
+_GET = 'base = hours.get((day, hms[:2]))'
+_SET = 'hours[(day, hms[:2])] = base'
+EQUIVALENT += [(DT, _GET, new, _HOUR) for new in (
+    'base = None', 'base = hours.get(None)', 'base = hours.get((day, hms[:3]))')] + [
+    (DT, _SET, 'hours[(day, hms[:2])] = None', _HOUR),
+    (DT, _SET, 'hours[(day, hms[:3])] = base', _HOUR)]
+ACT = 'accel_selfcal/recordings/actigraph.py'
+_TAIL_FROM = ('where the tail is read from: these read from an earlier byte (the whole file: '
+              'seek(2), seek(0), SEEK_DATA) or one byte later (of the partial first line): '
+              'the last row with a cell is found the same')
+_DECODED = ('_last_row runs after the body\'s reader decoded the whole file in enc: no byte '
+            'of the tail fails to decode, so the error handler is never called')
+_TAIL = "tail = handle.read().decode(enc, errors='replace')"
+EQUIVALENT += [(ACT, 'handle.seek(0, 2)', new, _TAIL_FROM) for new in (
+    'handle.seek(2)', 'handle.seek(0, )', 'handle.seek(1, 2)', 'handle.seek(0, 3)')] + [
+    (ACT, 'handle.seek(max(0, size - 65536))', 'handle.seek(max(1, size - 65536))',
+     _TAIL_FROM),
+    (ACT, 'handle.seek(max(0, size - 65536))', 'handle.seek(max(0, size - 65537))',
+     _TAIL_FROM),
+    (ACT, _TAIL, "tail = handle.read().decode(enc, )", _DECODED),
+    (ACT, _TAIL, "tail = handle.read().decode(enc, errors='XXreplaceXX')", _DECODED),
+    (ACT, _TAIL, "tail = handle.read().decode(enc, errors='REPLACE')", _DECODED),
+    (ACT, 'if not row or not 0 <= k < n:', 'if not row or not 0 <= k <= n:',
+     'k is never n: the first end is a row\'s index among the n read, the last n - 1 - back '
+     'with back >= 0'),
+    (ACT, 'continue   # no row with a Timestamp at that end',
+     'break   # no row with a Timestamp at that end',
+     'only the last of the two ends can be passed over (the first is kept only with a '
+     'stamped row at an index among the n read): continue and break both end the loop'),
+] + [(ACT, "cell = row[col].strip() if col < len(row) else ''", new,
+      'each end\'s row was kept because col < len(row) and its cell is not empty: the '
+      'else is never taken') for new in (
+    "cell = row[col].strip() if (col < len(row)) or True else ''",
+    "cell = row[col].strip() if col <= len(row) else ''",
+    "cell = row[col].strip() if col < len(row) else 'XXXX'")] + [
+    (ACT, "first = next((line for line in lines if line.strip()), '')",
+     "first = next((line for line in lines if line.strip()), 'XXXX')",
+     'the default is only matched against the ActiLife pattern: neither it nor XXXX matches'),
+] + [(ACT, "if not re.match(r'^\\ufeff?-+\\s*Data File Created By ActiGraph', first, "
+      "re.IGNORECASE):", new, 'matched with re.IGNORECASE: the pattern\'s case does not count')
+     for new in ("if not re.match(r'^\\ufeff?-+\\s*data file created by actigraph', first, "
+                 "re.IGNORECASE):",
+                 "if not re.match(r'^\\uFEFF?-+\\s*DATA FILE CREATED BY ACTIGRAPH', first, "
+                 "re.IGNORECASE):")] + [
+] + [(CMP, f"return {m}.open(path, 'rb')", f'return {m}.open(path, )',
+      f"{m}.open's mode is 'rb' by default") for m in ('gzip', 'lzma', 'bz2')] + [
+    (CMP, _ZBUF, _ZBUF.replace(', buffer_size=1 << 16', ', '), _ZBUF_WHY),
+    (CMP, _ZBUF, _ZBUF.replace('1 << 16', '2 << 16'), _ZBUF_WHY),
+    (CMP, _ZBUF, _ZBUF.replace('1 << 16', '1 << 17'), _ZBUF_WHY),
+    # (the same, as the lines read since the window's cut first line is dropped)
+    (ACT, 'start = max(0, size - 65536)', 'start = max(1, size - 65536)', _TAIL_FROM),
+    (ACT, 'start = max(0, size - 65536)', 'start = max(0, size - 65537)', _TAIL_FROM),
+] + [(ACT, _TAIL + '.splitlines()', new + '.splitlines()', _DECODED) for new in (
+    "tail = handle.read().decode(enc, )", "tail = handle.read().decode(enc, errors='XXreplaceXX')",
+    "tail = handle.read().decode(enc, errors='REPLACE')")] + [
+]
+
+NPY = 'accel_selfcal/recordings/numpyfile.py'
+_LOAD = "arr = np.load(path, allow_pickle=False, mmap_mode='r')"
+_NO_PICKLE = ('an object array is refused before np.load (_check_header: dtype.hasobject), and '
+              "allow_pickle is False by default (None is false): no pickle is ever loaded")
+EQUIVALENT += [(NPY, _LOAD, new, _NO_PICKLE) for new in (
+    "arr = np.load(path, allow_pickle=None, mmap_mode='r')", "arr = np.load(path, mmap_mode='r')",
+    "arr = np.load(path, allow_pickle=True, mmap_mode='r')")] + [
+    (NPY, _LOAD, "arr = np.load(path, allow_pickle=False, mmap_mode=None)",
+     'memory-mapped or read whole: the same values'),
+    (NPY, _LOAD, "arr = np.load(path, allow_pickle=False, )",
+     'memory-mapped or read whole: the same values'),
+    (NPY, "if arr.dtype.kind not in 'iuf':", "if arr.dtype.kind not in 'XXiufXX':", _KINDS),
+    (NPY, "if col.dtype.kind not in 'iuf':", "if col.dtype.kind not in 'XXiufXX':", _KINDS),
+    (NPY, "default = TIME_UNITS['ns'] if arr.dtype.kind in 'iu' else TIME_UNITS['s']",
+     "default = TIME_UNITS['ns'] if arr.dtype.kind in 'XXiuXX' else TIME_UNITS['s']", _KINDS),
+]
+INIT = 'accel_selfcal/recordings/__init__.py'
+_NONE_DEFAULT = "argparse's default for an option is None already"
+EQUIVALENT += [
+    (INIT, "parser.add_argument('--units', choices=INPUT_UNITS, default=None,",
+     "parser.add_argument('--units', choices=INPUT_UNITS, help='unit of the acceleration in "
+     "a CSV or NumPy input (default: '", _NONE_DEFAULT),
+    (INIT, "parser.add_argument('--columns', default=None, metavar='T,X,Y,Z',",
+     "parser.add_argument('--columns', metavar='T,X,Y,Z',", _NONE_DEFAULT),
+    (INIT, "parser.add_argument('--time-unit', choices=sorted(TIME_UNITS), default=None,",
+     "parser.add_argument('--time-unit', choices=sorted(TIME_UNITS), help='unit of the time "
+     "column of a CSV or NumPy input (default: '", _NONE_DEFAULT),
+]
+COM = 'accel_selfcal/recordings/common.py'
+_DT_LINE = "dt = np.diff(t.astype(np.int64, copy=False) if t.dtype.kind in 'iu' else t)"
+_COPY = 'astype makes a copy or not: the same values are read'
+_MEDIAN_DT = ('dt is not read after its median (del dt below): sorted in place or copied, '
+              'the median is the same')
+_BOUND_RATE = ('a rate on a bound in one unit is 1000x inside the range in the next, which is '
+               'typical and so the hint either way (the fits and the hint differ only at a '
+               'bound, by 1e-9 relative)')
+_FITS = 'fits = [u for u, ns_per in TIME_UNITS.items() if lo <= 1e9 / (step * ns_per) <= hi]'
+_T_NS = 't_ns = t.astype(np.int64) * scale if scale != 1 else t.astype(np.int64, copy=False)'
+EQUIVALENT += [(COM, _DT_LINE, _DT_LINE.replace('copy=False', new), _COPY)
+               for new in ('copy=None', '', 'copy=True')] + [
+    (COM, _DT_LINE, _DT_LINE.replace("'iu'", "'XXiuXX'"), _KINDS),
+    (COM, "stem = m.group(1).strip('_ .-')", "stem = m.group(1).strip('XX_ .-XX')",
+     'the name was lower-cased (_split_unit): there is no X to strip'),
+] + [(COM, 'step = np.median(dt, overwrite_input=True)', new, _MEDIAN_DT)
+     for new in ('step = np.median(dt, overwrite_input=None)', 'step = np.median(dt, )',
+                 'step = np.median(dt, overwrite_input=False)')] + [
+    (COM, _T_NS, _T_NS.replace('if scale != 1', 'if (scale != 1) or True'),
+     'with scale 1, t.astype(np.int64) * 1 is the same int64 array'),
+    (COM, _T_NS, _T_NS.replace('if scale != 1', 'if scale != 2'),
+     'no time unit is 2 ns (the scales are 1, 1e3, 1e6, 1e9): with 1, * 1 gives the same'),
+    (COM, _FITS, _FITS.replace('lo <= 1e9', 'lo < 1e9'), _BOUND_RATE),
+    (COM, _FITS, _FITS.replace('<= hi]', '< hi]'), _BOUND_RATE),
+    (COM, _FITS, _FITS.replace('1e9', '1000000001.0'), _BOUND_RATE),
+    (COM, "hint = (f'; as {fits[0]} they give {1e9 / (step * TIME_UNITS[fits[0]]):.4g} Hz: give '",
+     "hint = (f'; as {fits[0]} they give {1000000001.0 / (step * TIME_UNITS[fits[0]]):.4g} Hz: "
+     "give '", 'printed to 4 significant figures: 1e9 + 1 reads the same'),
+]
 
 
 def _lines(diff):
@@ -1234,7 +1430,11 @@ def mutmut_cfg(module, tests, also):
     lines += ['pytest_add_cli_args =']
     for test in DESELECT.get(module, ()):
         lines += ['    --deselect', f'    {test}']
+    # --tb=native: pytest's own traceback parses each frame's file for its statement range,
+    # and a mutated file is tens of thousands of lines (csvfile.py: 84 k): a mutant that
+    # raises inside it spent its whole CPU limit formatting the failure (a timeout, not a kill)
     lines += ['    -p', '    no:cacheprovider', '    -m', '    not linter', '    -q', '    -x',
+              '    --tb=native',
               'do_not_mutate_patterns =']
     lines += [f'    {p}' for p in MESSAGE_LINES]
     return '\n'.join(lines) + '\n'

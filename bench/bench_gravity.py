@@ -53,6 +53,7 @@ import numpy as np
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 
+from _paired import paired_ratio  # noqa: E402
 from _results import Results  # noqa: E402
 from accel_selfcal.core.calibration import CalibrationMap  # noqa: E402
 from accel_selfcal.core.errors import InsufficientDataError  # noqa: E402
@@ -567,16 +568,11 @@ def vs_prior(ours, prior):
     a loss. ``seeds_worse``: how many seeds ours is above the prior on.
     """
     ours, prior = np.asarray(ours, dtype=float), np.asarray(prior, dtype=float)
-    log = np.log(ours / prior)
-    n = log.size
-    means = log[np.random.default_rng(27).integers(0, n, size=(10000, n))].mean(axis=1)
-    lo, hi = np.quantile(means, [0.025, 0.975])
-    mean = float(log.mean())
+    gmean, lo, hi = paired_ratio(ours, prior)
     return {'median_ok': bool(np.median(ours) <= np.median(prior) + 1e-9),
             'worst_ok': bool(ours.max() <= prior.max() + 1e-9),
-            'paired_gmean': float(np.exp(mean)), 'paired_lo': float(np.exp(lo)),
-            'paired_hi': float(np.exp(hi)), 'worse': bool(lo > 0),
-            'seeds_worse': int(np.sum(ours > prior + 1e-12)), 'seeds': int(n)}
+            'paired_gmean': gmean, 'paired_lo': lo, 'paired_hi': hi, 'worse': bool(lo > 1.0),
+            'seeds_worse': int(np.sum(ours > prior + 1e-12)), 'seeds': int(ours.size)}
 
 
 def vs_prior_text(v):
@@ -620,7 +616,17 @@ def verdict(cells, learned):
         why += (f"; ours learned {100 * lr[axis]:.0f} % of {'xyz'[axis]}'s offset and "
                 f"{100 * lr[axis + 3]:.0f} % of its gain prior variance")
     why += f': {PEER_WHY.get(best, "")}'
+    why += '; ' + paired_text(ours['per_seed'], cells[best]['per_seed'], best)
     return {'winner': best, 'why': why, 'best_peer': best, 'best_worst_peer': worst_best}
+
+
+def paired_text(ours, peer, name):
+    """Return the same-seed comparison of ours with a peer that wins a row, in words."""
+    gmean, lo, hi = paired_ratio(ours, peer)
+    verdict = ('the seeds cannot tell them apart' if lo <= 1.0 <= hi
+               else ('ours better' if hi < 1.0 else f'{name} better'))
+    return (f'paired over the {len(ours)} seeds, ours / {name} {gmean:.3f} (95 % {lo:.3f}-'
+            f'{hi:.3f}): {verdict}')
 
 
 def closing_note(rows):

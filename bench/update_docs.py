@@ -260,10 +260,21 @@ def gen_gravity_peers(results=RESULTS):
         return text + (f" ({c['refused']} refused)" if c['refused'] else '')
     rows = []
     for r in fig['rows']:
+        why = r.get('why') or ''
+        if r['winner'] in r['cells'] and 'paired over' not in why:
+            # a result file from before bench_gravity wrote it: the same words, from its
+            # per-seed errors (bench/_paired.py, as bench_gravity.paired_text)
+            from _paired import paired_ratio
+            ours, peer = r['cells']['ours']['per_seed'], r['cells'][r['winner']]['per_seed']
+            gmean, lo, hi = paired_ratio(ours, peer)
+            verdict = ('the seeds cannot tell them apart' if lo <= 1.0 <= hi
+                       else ('ours better' if hi < 1.0 else f"{r['winner']} better"))
+            why += (f"; paired over the {len(ours)} seeds, ours / {r['winner']} {gmean:.3f} "
+                    f"(95 % {lo:.3f}-{hi:.3f}): {verdict}")
         rows.append([r['where'], r.get('prior', ''), r['form'],
                      str(r['cells']['ours']['seeds'])]
                     + [cell(r['cells'].get(c)) for c in cols]
-                    + [r['winner'] + (f": {r['why']}" if r.get('why') else '')])
+                    + [r['winner'] + (f": {why}" if why else '')])
     return (_table(['recording', 'prior', 'form', 'seeds'] + cols + ['who wins (why)'], rows)
             + '\n\nError / floor over all values (median / worst seed); a refusal keeps the '
             'prior (its error is counted). ' + fig['note'] + ' '

@@ -103,6 +103,15 @@ _PACKAGES = {
 }
 for _pkg, (_files, _tests) in _PACKAGES.items():
     MODULES.update({f'{_pkg}/{f}.py': _tests for f in _files})
+# the fit and the streaming learner: their exact tests first (constructed bins and
+# windows, known answers, well under a second each), then the package's own tests that
+# reach them (test_gravity: seconds in all; test_time_in_estimators: the gaps); the
+# node-spinning and whole-pipeline files are left out (the exact tests pin what they
+# reached of these two files: the fit's terms and the learner's clock)
+MODULES['accel_selfcal/core/gravity/fit.py'] = _t('gravity_fit_exact', 'gravity',
+                                                  'gravity_models')
+MODULES['accel_selfcal/core/gravity/streaming.py'] = _t('gravity_streaming_exact',
+                                                        'time_in_estimators', 'gravity')
 #: Tests left out of a module's run, with the reason: each starts the package in a
 #: subprocess, where mutmut's trampolines do not run (the copy's mutants are not what the
 #: subprocess imports), so the test can only fail for reasons of its own.
@@ -111,6 +120,11 @@ DESELECT = {
                                    'state_on_sigint'],
     'accel_selfcal/ros/calibrator_node.py': ['test/test_calibrator_node.py::test_main_loads_'
                                              'params_file_and_saves_at_sigint'],
+    # spins a calibrator node (seconds per mutant); the learner's clock is pinned by
+    # test_gravity_streaming_exact without it
+    'accel_selfcal/core/gravity/streaming.py': ['test/test_time_in_estimators.py::test_the_'
+                                                'calibrator_turns_a_gap_in_the_stamps_into_'
+                                                'time'],
 }
 #: Out of scope, with the reason.
 NOT_MUTATED = {

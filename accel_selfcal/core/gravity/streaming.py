@@ -392,7 +392,15 @@ class GravityLearner:
         if self._first_t is None:
             self._first_t = t
         if self._last_t is not None and self._q_on and t > self._last_t:
-            self._cov[self._diag] += self._q * (t - self._last_t)
+            var = self._cov[self._diag]
+            grown = var + self._q * (t - self._last_t)
+            self._cov[self._diag] = grown
+            # the applied map (and its sd) is rebuilt when the walk widened an sd by 0.1 mg
+            # (or 1e-4 of a gain), as when the mean moves that much: after a gap the mean
+            # need not move for the sd to grow
+            if self._map is not None and np.any(np.sqrt(grown) - np.sqrt(np.maximum(var, 0.0))
+                                                > 1e-4 * self._map_scale):
+                self._map = None
         self._last_t = t
         index = direction_bin_one(g0, g1, g2, self.bins_per_face)
         # the window's share of its direction's information, from the windows ever seen

@@ -103,15 +103,16 @@ _PACKAGES = {
 }
 for _pkg, (_files, _tests) in _PACKAGES.items():
     MODULES.update({f'{_pkg}/{f}.py': _tests for f in _files})
-# the fit and the streaming learner: their exact tests first (constructed bins and
-# windows, known answers, well under a second each), then the package's own tests that
-# reach them (test_gravity: seconds in all; test_time_in_estimators: the gaps); the
-# node-spinning and whole-pipeline files are left out (the exact tests pin what they
-# reached of these two files: the fit's terms and the learner's clock)
-MODULES['accel_selfcal/core/gravity/fit.py'] = _t('gravity_fit_exact', 'gravity',
-                                                  'gravity_models')
+# the fit and the streaming learner: their exact tests (constructed bins and windows,
+# known answers, well under a second each; fit.py has ~1300 mutants, streaming.py ~1700),
+# and for the learner the gaps of test_time_in_estimators. The package's other files are
+# left out here: with test_gravity and test_gravity_models a mutant of the fit took
+# ~6 s on the shared machine (every one of their tests reaches fit_bins), 2 h a run; the
+# exact tests pin what they reached of these two files (the fit's terms, the learner's
+# clock, its update, schedule and state)
+MODULES['accel_selfcal/core/gravity/fit.py'] = _t('gravity_fit_exact')
 MODULES['accel_selfcal/core/gravity/streaming.py'] = _t('gravity_streaming_exact',
-                                                        'time_in_estimators', 'gravity')
+                                                        'time_in_estimators')
 #: Tests left out of a module's run, with the reason: each starts the package in a
 #: subprocess, where mutmut's trampolines do not run (the copy's mutants are not what the
 #: subprocess imports), so the test can only fail for reasons of its own.

@@ -190,6 +190,10 @@ _SEL_WINDOWS = ('sel = arr[:res.n_windows * w].reshape(-1, w, 3)[res.window_acti
                 '.reshape(-1, 3)')
 _CAPACITY = ('only the outputs\' starting or grown capacity: they are cut to the windows '
              'seen and _grown copies what is kept, so no value changes')
+GFIT = 'accel_selfcal/core/gravity/fit.py'
+_BOOLS = 'numpy makes a list of Python bools a bool array without being told'
+_SIGN_TEST = ('if not np.all(np.isfinite(theta)) or not np.all(theta[3:] * '
+              'prior.mean.sensitivity > 0):')
 EQUIVALENT = [
     (MED, 'idx = self.bin_index(values).reshape(-1, self.axes)',
      'idx = self.bin_index(values).reshape(-2, self.axes)',
@@ -527,6 +531,17 @@ EQUIVALENT = [
     ('accel_selfcal/ros/imu_cdr.py', 'return flen, pos + (-(pos - 4) % 8) + IMU_TAIL',
      'return flen, pos + (-(pos + 4) % 8) + IMU_TAIL',
      'pos - 4 and pos + 4 differ by 8: the same padding modulo 8'),
+    # core/gravity/fit.py
+    (GFIT, 'return np.array([int(k) in keep for k in rep], dtype=bool)',
+     'return np.array([int(k) in keep for k in rep], dtype=None)', _BOOLS),
+    (GFIT, 'return np.array([int(k) in keep for k in rep], dtype=bool)',
+     'return np.array([int(k) in keep for k in rep], )', _BOOLS),
+    (GFIT, _SIGN_TEST, _SIGN_TEST.replace('theta[3:] * prior', 'theta[3:] / prior'),
+     'a quotient has the sign of the product: the prior\'s sensitivities are finite and '
+     'non-zero (CalibrationMap refuses a zero one)'),
+    (GFIT, "f'{1000 * CONTRADICTION_RMS_G:.0f} mg): they are not gravity seen through '",
+     "f'{1001 * CONTRADICTION_RMS_G:.0f} mg): they are not gravity seen through '",
+     '1001 * 0.05 = 50.05 prints as 50 with :.0f, as 1000 * 0.05 does'),
 ]
 
 

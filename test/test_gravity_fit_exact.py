@@ -375,3 +375,89 @@ def test_fit_bins_vectors_give_the_error_figures():
     vec = TRUE.inverse(DIRS * 1.01)
     cal = F.fit_bins(bins, PRIOR, vectors=vec, model='offset+gain')
     assert cal.info['error_after_g'] == pytest.approx(0.01, abs=1e-4)
+
+
+# -- the profile over a near-horizontal offset --------------------------------------------------
+def _trunk_bins():
+    """12 directions round the horizon, z within 0.3 g: z is the near-horizontal axis."""
+    a = np.linspace(0.0, 2.0 * np.pi, 12, endpoint=False)
+    dirs = np.stack([np.cos(a), np.sin(a), 0.3 * np.sin(3.0 * a)], 1)
+    return _binset(dirs=dirs / np.linalg.norm(dirs, axis=1, keepdims=True), weight=30.0)
+
+
+def test_profile_is_the_evidence_weighted_mixture_of_the_grid():
+    """Every grid point fitted on its own (to convergence, from the MAP), weighted by
+    exp(-data cost - prior cost) sqrt(det(conditional covariance)): the mixture's mean
+    and covariance (plus the grid cell's step^2 / 12) are _profile's."""
+    assert (F.PROFILE_POINTS, F.PROFILE_HALF_WIDTH, F.PROFILE_CUTOFF) == (17, 4.0, 20.0)
+    idx, w, mean, cov = _trunk_bins().summary()
+    pt, ps = _full(PRIOR)
+    free = np.arange(6)
+    th, info, _, _ = F._map_fit(pt.copy(), pt, ps, mean, cov, w, free=free)
+    assert F._horizontal_axis(th, mean, w) == 2
+    mu, post, points = F._profile(2, th, pt, ps, 1.0, mean, cov, w, free=free)
+    values = pt[2] + ps[2] * np.linspace(-4.0, 4.0, 17)
+    held = ps.copy()
+    held[2] *= 1e-6
+    logw, thetas, covs = [], [], []
+    for v in values:
+        start, centre = th.copy(), pt.copy()
+        start[2] = centre[2] = v
+        t_k, i_k, _, c_k = F._map_fit(start, centre, held, mean, cov, w, free=free,
+                                      max_iter=60, tol=1e-13)
+        o = [0, 1, 3, 4, 5]
+        cond = np.linalg.inv(i_k[np.ix_(o, o)] + np.diag(ps[o] ** -2.0))
+        logw.append(-c_k - 0.5 * np.sum(((t_k[:6] - pt[:6]) / ps[:6]) ** 2)
+                    + 0.5 * np.linalg.slogdet(cond)[1])
+        thetas.append(t_k[:6])
+        covs.append(F.consider_covariance(i_k[:6, :6], held[:6], 1.0, np.ones(6, bool)))
+    logw = np.array(logw)
+    wk = np.exp(logw - logw.max())
+    wk /= wk.sum()
+    assert 2 <= points < 17 and np.sum(wk > np.exp(-20.0)) <= points
+    want = wk @ np.array(thetas)
+    np.testing.assert_allclose(mu[:6], want, atol=2e-3 * ps[2])
+    want_cov = sum(k * (c + np.outer(t - want, t - want)) for k, c, t in zip(wk, covs, thetas))
+    want_cov[2, 2] += (values[1] - values[0]) ** 2 / 12.0
+    np.testing.assert_allclose(post[:6, :6], want_cov, rtol=0.02, atol=1e-4 * ps[2] ** 2)
+    np.testing.assert_array_equal(post, post.T)
+    # fit_bins reports it: the profiled axis, its points, the mixture's mean
+    cal = F.fit_bins(_trunk_bins(), PRIOR, model='offset+gain')
+    assert cal.info['profiled_axis'] == 'z' and cal.info['profile_points'] == points
+    np.testing.assert_allclose(cal.offset, mu[:3], rtol=1e-9)
+    np.testing.assert_allclose(cal.info['covariance'], post[:6, :6], rtol=1e-9, atol=1e-12)
+
+
+def test_contradiction_reasons_exactly():
+    """Unit scales (std 1 count, sensitivity 4 counts/g) so z is exact at the edge."""
+    prior = Prior(CalibrationMap([0.0, 0.0, 0.0], [4.0, 4.0, 4.0]), np.full(3, 0.25),
+                  np.full(3, 0.25), 'unit')
+    np.testing.assert_array_equal(prior.std, 1.0)
+    th = prior.theta.copy()
+    assert F._contradiction(th, prior, 0.9) == (
+        'still windows are 900 mg rms off the best sphere (> 50 mg): they are not gravity '
+        'seen through a per-axis map')
+    bad = th.copy()
+    bad[5] = -4.0
+    assert F._contradiction(bad, prior, 0.0) == ('the fit diverged (non-finite or '
+                                                 'sign-flipped sensitivity)')
+    edge = th.copy()
+    edge[0] = 6.0                               # z exactly 6: not past
+    assert F._contradiction(edge, prior, 0.0) is None
+    edge[1] = -7.0
+    edge[3] = 4.0 + 6.5
+    assert F._contradiction(edge, prior, 0.0) == (
+        'offset y, sensitivity x 7.0 prior sd from the prior (unit): the prior is '
+        'contradicted')
+    # small sensitivities (a map in g): a product below 1 is still the same sign
+    small = Prior(CalibrationMap([0.0, 0.0, 0.0], [0.5, 0.5, 0.5]), np.full(3, 0.1),
+                  np.full(3, 0.1), 'g')
+    assert F._contradiction(small.theta, small, 0.0) is None
+
+
+def test_horizontal_axis_at_exactly_half_a_g_is_not():
+    th = np.array([0.0, 0.0, 0.0, 1.0, 1.0, 1.0])
+    mean = np.array([[0.5, 0.9, 0.1], [-0.25, 0.3, 0.95]])
+    assert F._horizontal_axis(th, mean, np.ones(2)) is None
+    mean[0, 0] = 0.4375
+    assert F._horizontal_axis(th, mean, np.ones(2)) == 0

@@ -539,6 +539,10 @@ EQUIVALENT = [
     (GFIT, _SIGN_TEST, _SIGN_TEST.replace('theta[3:] * prior', 'theta[3:] / prior'),
      'a quotient has the sign of the product: the prior\'s sensitivities are finite and '
      'non-zero (CalibrationMap refuses a zero one)'),
+    ('accel_selfcal/core/gravity/streaming.py', 'value = getattr(config, name, default)',
+     'value = getattr(config, name, None)',
+     'get() returns default for a value of None: a missing attribute read as None ends '
+     'the same'),
     (GFIT, "f'{1000 * CONTRADICTION_RMS_G:.0f} mg): they are not gravity seen through '",
      "f'{1001 * CONTRADICTION_RMS_G:.0f} mg): they are not gravity seen through '",
      '1001 * 0.05 = 50.05 prints as 50 with :.0f, as 1000 * 0.05 does'),

@@ -575,6 +575,13 @@ def test_from_config_reads_the_drift_and_rate():
     assert lrn.model == 'offset+gain'
     np.testing.assert_allclose(lrn.prior.offset_std_g, 0.05)
     np.testing.assert_allclose(lrn.prior.gain_std, 0.04)
+    cfg = SimpleNamespace(offset_std_g=None, gain_std=0.02, drift_offset_g=0.05,
+                          drift_gain=None, rate_hz=None, gravity_model=None)
+    lrn = GravityLearner.from_config(cfg, NOMINAL)
+    assert (lrn.drift_offset_g, lrn.drift_gain, lrn.rate_hz, lrn.model) == \
+        (0.05, 0.003, 20.0, 'auto')
+    np.testing.assert_allclose(lrn.prior.offset_std_g, 0.275)
+    np.testing.assert_allclose(lrn.prior.gain_std, 0.02)
     bare = GravityLearner.from_config(SimpleNamespace(), NOMINAL)
     assert (bare.drift_offset_g, bare.drift_gain, bare.rate_hz, bare.model) == \
         (0.02, 0.003, 20.0, 'auto')
@@ -631,3 +638,85 @@ def test_bad_state_details_raise_state_error():
                 dict(map=snap)):
         with pytest.raises(StateError):
             GravityLearner(NOMINAL, rate_hz=RATE).set_state(dict(state, **bad))
+
+
+# -- the quick refit -----------------------------------------------------------------------------
+def _fed(count=12, seed=4):
+    rng = np.random.default_rng(seed)
+    v = rng.normal(size=(count, 3))
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    lrn = GravityLearner(NOMINAL, rate_hz=RATE)
+    for k, g in enumerate(v):
+        lrn.on_window(_win(k * 10 * W, g=g + rng.normal(0.0, 0.01, 3)))
+    return lrn
+
+
+def _quick_by_hand(lrn, base, held=None):
+    from accel_selfcal.core.gravity.choice import MODELS, reported
+    from accel_selfcal.core.gravity.fit import (_map_fit, _member, _noise_scale,
+                                                consider_covariance)
+    from accel_selfcal.core.gravity.model import _full
+    t = lrn._last_t
+    _, weight, mean, cov = lrn._bins.for_fit(t, lrn._q_res).summary()
+    pt, ps_free = _full(lrn._prior_now(t))
+    ps = ps_free.copy()
+    start = np.concatenate([lrn._theta, lrn._cross])
+    if held is not None:
+        pt = pt.copy()
+        pt[held] = start[held]
+        ps[held] *= 1e-6
+    free = np.asarray(MODELS[base], dtype=np.int64)
+    rep = reported(free)
+    theta, info, resid, _ = _map_fit(start, pt, ps, mean, cov, weight, max_iter=2, tol=1e-7,
+                                     free=free)
+    post = consider_covariance(info[np.ix_(rep, rep)], ps_free[rep],
+                               _noise_scale(resid, weight), _member(rep, free))[:6, :6]
+    return theta, post
+
+
+@pytest.mark.parametrize('chosen, base', [(None, 'offset+gain+cross'),
+                                          ('offset', 'offset'),
+                                          ('offset+gain+temperature', 'offset+gain')])
+def test_quick_refit_is_a_few_map_steps_of_the_chosen_model(chosen, base):
+    lrn = _fed()
+    lrn._chosen = chosen
+    lrn._theta = lrn._theta + np.array([0.3, -0.2, 0.1, 0.05, 0.0, -0.05])  # off the MAP
+    theta, post = _quick_by_hand(lrn, base)
+    counts = dict(lrn.counts)
+    full = (lrn._next_full, lrn._last_full, lrn._full_wanted)
+    lrn._refit_wanted = True
+    lrn._quick_refit()
+    assert lrn.counts['quick_refits'] == counts['quick_refits'] + 1
+    assert lrn.counts['refits'] == counts['refits']
+    assert (lrn._next_full, lrn._last_full, lrn._full_wanted) == full
+    assert lrn._last_refit == lrn.counts['used'] and not lrn._refit_wanted
+    np.testing.assert_allclose(lrn._theta, theta[:6], rtol=1e-12)
+    np.testing.assert_allclose(lrn._cross, theta[6:9], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(lrn._cov, 0.5 * (post + post.T), rtol=1e-9, atol=1e-15)
+    assert lrn._map is None
+    if base == 'offset':
+        np.testing.assert_array_equal(lrn._theta[3:], theta[3:6])
+
+
+def test_quick_refit_holds_a_profiled_offset():
+    lrn = _fed()
+    lrn._chosen = 'offset+gain'
+    lrn._theta = lrn._theta + np.array([0.4, -0.2, 0.1, 0.0, 0.0, 0.0])
+    lrn._held, lrn._held_var, lrn._held_t = 1, 0.0, lrn._last_t
+    theta, post = _quick_by_hand(lrn, 'offset+gain', held=1)
+    before = lrn._theta[1]
+    lrn._quick_refit()
+    assert abs(lrn._theta[1] - before) < 1e-3
+    np.testing.assert_allclose(lrn._theta, theta[:6], rtol=1e-12)
+    np.testing.assert_allclose(lrn._cov, 0.5 * (post + post.T), rtol=1e-9, atol=1e-15)
+
+
+def test_quick_refit_of_one_bin_and_of_none():
+    lrn = GravityLearner(NOMINAL, rate_hz=RATE)
+    lrn.on_window(_win(0))
+    lrn._quick_refit()
+    assert lrn.counts['quick_refits'] == 1 and lrn.counts['refits_refused'] == 0
+    none = GravityLearner(NOMINAL, rate_hz=RATE)
+    none._last_t = 5.0
+    none._quick_refit()
+    assert none.counts['quick_refits'] == 0

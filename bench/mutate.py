@@ -191,6 +191,10 @@ _SEL_WINDOWS = ('sel = arr[:res.n_windows * w].reshape(-1, w, 3)[res.window_acti
 _CAPACITY = ('only the outputs\' starting or grown capacity: they are cut to the windows '
              'seen and _grown copies what is kept, so no value changes')
 GFIT = 'accel_selfcal/core/gravity/fit.py'
+GSTR = 'accel_selfcal/core/gravity/streaming.py'
+_INT_TUPLE = "MODELS' values are tuples of Python ints: numpy makes them an int64 array itself"
+_QUICK_SIGN = ('if not (np.all(np.isfinite(theta)) and np.all(theta[3:6] * self._prior_sens '
+               '> 0)):')
 _BOOLS = 'numpy makes a list of Python bools a bool array without being told'
 _SIGN_TEST = ('if not np.all(np.isfinite(theta)) or not np.all(theta[3:] * '
               'prior.mean.sensitivity > 0):')
@@ -539,6 +543,24 @@ EQUIVALENT = [
     (GFIT, _SIGN_TEST, _SIGN_TEST.replace('theta[3:] * prior', 'theta[3:] / prior'),
      'a quotient has the sign of the product: the prior\'s sensitivities are finite and '
      'non-zero (CalibrationMap refuses a zero one)'),
+    (GSTR, 'self._schedule(False)', 'self._schedule(None)',
+     '_schedule only asks `if full:`: None is as false as False'),
+    (GSTR, 'free = np.asarray(MODELS[base], dtype=np.int64)',
+     'free = np.asarray(MODELS[base], dtype=None)', _INT_TUPLE),
+    (GSTR, 'free = np.asarray(MODELS[base], dtype=np.int64)',
+     'free = np.asarray(MODELS[base], )', _INT_TUPLE),
+    (GSTR, _QUICK_SIGN, _QUICK_SIGN.replace('* self._prior_sens', '/ self._prior_sens'),
+     "a quotient has the sign of the product: the prior's sensitivities are finite and "
+     'non-zero (CalibrationMap refuses a zero one)'),
+    (GSTR, 'self._cross = theta[6:9].copy()', 'self._cross = theta[6:10].copy()',
+     'the quick fit starts from 9 values (theta and cross) and returns 9: [6:10] is [6:9]'),
+    (GSTR, "last = np.asarray(data['last'], dtype=float).reshape(-1)",
+     "last = np.asarray(data['last'], dtype=float).reshape(-2)", _RESHAPE),
+    (GSTR, 'if floor > post[a, a] > 0:', 'if floor >= post[a, a] > 0:',
+     'at floor == post[a, a] the scaling is by sqrt(1) = 1: nothing changes'),
+    (GSTR, 'if floor > post[a, a] > 0:', 'if floor > post[a, a] >= 0:',
+     "Laplace's variance of the held offset is positive (its prior variance, ps * 1e-6, "
+     'is): post[a, a] is never 0'),
     ('accel_selfcal/core/gravity/streaming.py', 'value = getattr(config, name, default)',
      'value = getattr(config, name, None)',
      'get() returns default for a value of None: a missing attribute read as None ends '

@@ -461,3 +461,32 @@ def test_horizontal_axis_at_exactly_half_a_g_is_not():
     assert F._horizontal_axis(th, mean, np.ones(2)) is None
     mean[0, 0] = 0.4375
     assert F._horizontal_axis(th, mean, np.ones(2)) == 0
+
+
+def test_profile_holds_what_is_not_free_and_reports_rep():
+    """Offsets and gains free, cross terms held at the start: every grid point keeps them,
+    so the mixture does; with rep the offsets only, the covariance is theirs."""
+    idx, w, mean, cov = _trunk_bins().summary()
+    pt, ps = _full(PRIOR)
+    free = np.arange(6)
+    th, _, _, _ = F._map_fit(pt.copy(), pt, ps, mean, cov, w, free=free)
+    th[6:9] = [1e-3, -2e-3, 5e-4]
+    mu, post, points = F._profile(2, th, pt, ps, 1.0, mean, cov, w, free=free)
+    np.testing.assert_allclose(mu[6:9], th[6:9], rtol=1e-13)
+    assert post.shape == (6, 6)
+    mu3, post3, _ = F._profile(2, th, pt, ps, 1.0, mean, cov, w, free=np.arange(3),
+                               rep=np.arange(6))
+    np.testing.assert_allclose(mu3[3:9], th[3:9], rtol=1e-13)
+    assert post3.shape == (6, 6)
+    # the held gains are consider parameters: their prior variance, as the prior's
+    np.testing.assert_allclose(np.diag(post3)[3:], ps[3:6] ** 2, rtol=1e-9)
+    assert np.all(np.diag(post3)[:3] > 0)
+
+
+def test_fit_bins_offset_model_profiles_with_the_gains_at_the_prior():
+    cal = F.fit_bins(_trunk_bins(), PRIOR, model='offset')
+    assert cal.info['profiled_axis'] == 'z' and cal.info['profile_points'] >= 2
+    np.testing.assert_array_equal(cal.sensitivity, NOMINAL.sensitivity)
+    cov = np.array(cal.info['covariance'])
+    np.testing.assert_allclose(np.diag(cov)[3:], (0.1 * NOMINAL.sensitivity) ** 2, rtol=1e-9)
+    assert cal.info['model']['parameters'] == 3

@@ -216,6 +216,10 @@ def test_fading_bins_round_trip_and_refuse_bad_times():
     back.load(data)
     np.testing.assert_array_equal(back.last, fb.last)
     np.testing.assert_array_equal(back.bins.weight, fb.bins.weight)
+    nested = _FadingBins(6, 1.0, 10.0)
+    nested.load(dict(data, last=[[5], [7]]))                # any shape of one per bin
+    np.testing.assert_array_equal(nested.last, fb.last)
+    assert nested.last.dtype == np.float64
     with pytest.raises(ValueError, match='bins_per_face'):
         _FadingBins(5, 1.0, 10.0).load(data)
     with pytest.raises(ValueError, match='one per bin'):
@@ -485,6 +489,10 @@ def test_held_offset_keeps_its_floor_plus_the_walk_since():
     assert free._theta[0] == run(0.0, 1e9)._theta[0]
     below = run(0.25 * base, t)                   # the posterior is above the floor
     assert below._cov[0, 0] == pytest.approx(base, rel=1e-9)
+    now = run(2.0 * base, t)                      # held at this very time: no walk
+    assert now._cov[0, 0] == pytest.approx(2.0 * base, rel=1e-12)
+    later = run(2.0 * base, t + 50.0)             # a stamp after t: no negative walk
+    assert later._cov[0, 0] == pytest.approx(2.0 * base, rel=1e-12)
     assert floored.counts['quick_refits'] == free.counts['quick_refits']
 
 
@@ -641,13 +649,13 @@ def test_bad_state_details_raise_state_error():
 
 
 # -- the quick refit -----------------------------------------------------------------------------
-def _fed(count=12, seed=4):
+def _fed(count=12, seed=4, noise_g=0.01):
     rng = np.random.default_rng(seed)
     v = rng.normal(size=(count, 3))
     v /= np.linalg.norm(v, axis=1, keepdims=True)
     lrn = GravityLearner(NOMINAL, rate_hz=RATE)
     for k, g in enumerate(v):
-        lrn.on_window(_win(k * 10 * W, g=g + rng.normal(0.0, 0.01, 3)))
+        lrn.on_window(_win(k * 10 * W, g=g + rng.normal(0.0, noise_g, 3)))
     return lrn
 
 
@@ -720,3 +728,36 @@ def test_quick_refit_of_one_bin_and_of_none():
     none._last_t = 5.0
     none._quick_refit()
     assert none.counts['quick_refits'] == 0
+
+
+def test_quick_refit_scales_by_the_chi_square_of_noisy_bins():
+    """Windows 40 mg off the sphere: the bins' reduced chi-square (> 1) scales Laplace's
+    covariance, as in fit_bins."""
+    from accel_selfcal.core.gravity.fit import _noise_scale
+    lrn = _fed(noise_g=0.04)
+    lrn._chosen = 'offset+gain'
+    _, weight, mean, cov = lrn._bins.for_fit(lrn._last_t, lrn._q_res).summary()
+    theta, post = _quick_by_hand(lrn, 'offset+gain')
+    from accel_selfcal.core.gravity.model import _residuals
+    assert _noise_scale(_residuals(theta, mean, cov)[0], weight) > 2.0
+    lrn._quick_refit()
+    np.testing.assert_allclose(lrn._cov, 0.5 * (post + post.T), rtol=1e-9, atol=1e-15)
+
+
+def test_quick_refit_refused_leaves_the_filter():
+    lrn = _fed()
+    lrn.counts['refits_refused'] = 2
+    theta, cov = lrn._theta.copy(), lrn._cov.copy()
+    lrn._prior_sens = -lrn._prior_sens                 # every fit now reads as sign-flipped
+    lrn._quick_refit()
+    assert lrn.counts['refits_refused'] == 3
+    np.testing.assert_array_equal(lrn._theta, theta)
+    np.testing.assert_array_equal(lrn._cov, cov)
+    lrn = _fed()
+    lrn.counts['refits_refused'] = 2
+    theta, cov = lrn._theta.copy(), lrn._cov.copy()
+    lrn._held, lrn._held_var, lrn._held_t = 0, math.inf, lrn._last_t   # a covariance of inf
+    lrn._quick_refit()
+    assert lrn.counts['refits_refused'] == 3
+    np.testing.assert_array_equal(lrn._theta, theta)
+    np.testing.assert_array_equal(lrn._cov, cov)

@@ -20,6 +20,10 @@ TRUE = CalibrationMap([131.0, 124.5, 133.0], [24.6, 21.9, 23.8])
 NOMINAL = CalibrationMap.nominal(4.0)
 PRIOR = Prior(NOMINAL, np.full(3, 0.3), np.full(3, 0.1), 'test prior')
 
+#: a prior about the truth, narrow on z's offset: many grid points of its profile weigh
+NARROW = Prior(CalibrationMap(TRUE.offset, NOMINAL.sensitivity), np.array([0.3, 0.3, 0.05]),
+               np.full(3, 0.1), 'narrow z')
+
 #: 14 directions spread over the sphere: the 6 faces and the 8 corners
 DIRS = np.vstack([np.eye(3), -np.eye(3),
                   np.array([[a, b, c] for a in (1, -1) for b in (1, -1) for c in (1, -1)])
@@ -385,13 +389,15 @@ def _trunk_bins():
     return _binset(dirs=dirs / np.linalg.norm(dirs, axis=1, keepdims=True), weight=30.0)
 
 
-def test_profile_is_the_evidence_weighted_mixture_of_the_grid():
+@pytest.mark.parametrize('prior', [PRIOR, NARROW])
+def test_profile_is_the_evidence_weighted_mixture_of_the_grid(prior):
     """Every grid point fitted on its own (to convergence, from the MAP), weighted by
     exp(-data cost - prior cost) sqrt(det(conditional covariance)): the mixture's mean
-    and covariance (plus the grid cell's step^2 / 12) are _profile's."""
+    and covariance (plus the grid cell's step^2 / 12) are _profile's. With a narrow
+    prior on the profiled offset many points weigh, so the weights themselves are pinned."""
     assert (F.PROFILE_POINTS, F.PROFILE_HALF_WIDTH, F.PROFILE_CUTOFF) == (17, 4.0, 20.0)
     idx, w, mean, cov = _trunk_bins().summary()
-    pt, ps = _full(PRIOR)
+    pt, ps = _full(prior)
     free = np.arange(6)
     th, info, _, _ = F._map_fit(pt.copy(), pt, ps, mean, cov, w, free=free)
     assert F._horizontal_axis(th, mean, w) == 2
@@ -414,15 +420,15 @@ def test_profile_is_the_evidence_weighted_mixture_of_the_grid():
     logw = np.array(logw)
     wk = np.exp(logw - logw.max())
     wk /= wk.sum()
-    assert 2 <= points < 17 and np.sum(wk > np.exp(-20.0)) <= points
+    assert 2 <= points <= 17 and np.sum(wk > np.exp(-20.0)) <= points
     want = wk @ np.array(thetas)
-    np.testing.assert_allclose(mu[:6], want, atol=2e-3 * ps[2])
+    np.testing.assert_allclose(mu[:6], want, rtol=5e-4, atol=2e-3 * ps[2])
     want_cov = sum(k * (c + np.outer(t - want, t - want)) for k, c, t in zip(wk, covs, thetas))
     want_cov[2, 2] += (values[1] - values[0]) ** 2 / 12.0
     np.testing.assert_allclose(post[:6, :6], want_cov, rtol=0.02, atol=1e-4 * ps[2] ** 2)
     np.testing.assert_array_equal(post, post.T)
     # fit_bins reports it: the profiled axis, its points, the mixture's mean
-    cal = F.fit_bins(_trunk_bins(), PRIOR, model='offset+gain')
+    cal = F.fit_bins(_trunk_bins(), prior, model='offset+gain')
     assert cal.info['profiled_axis'] == 'z' and cal.info['profile_points'] == points
     np.testing.assert_allclose(cal.offset, mu[:3], rtol=1e-9)
     np.testing.assert_allclose(cal.info['covariance'], post[:6, :6], rtol=1e-9, atol=1e-12)

@@ -761,3 +761,73 @@ def test_quick_refit_refused_leaves_the_filter():
     assert lrn.counts['refits_refused'] == 3
     np.testing.assert_array_equal(lrn._theta, theta)
     np.testing.assert_array_equal(lrn._cov, cov)
+
+
+def test_state_with_slopes_reason_and_flags_round_trips():
+    lrn = _learned()
+    lrn._slopes = (np.array([0.1, -0.2, 0.3]), np.array([1e-3, -2e-3, 5e-4]), 20.45)
+    lrn._slope_sd = np.array([0.01, 0.02, 0.03, 1e-4, 2e-4, 3e-4])
+    lrn._reason = 'gravity: a reason'
+    lrn._full_wanted, lrn._refit_wanted = True, True
+    lrn.set_temperature(21.5)
+    state = lrn.get_state()
+    assert set(state) == {'version', 'kind', 'prior', 'theta', 'covariance', 'bins',
+                          'first_t', 'last_t', 'schedule', 'cross', 'held', 'held_var',
+                          'reason', 'deviation_sum', 'recent', 'counts', 'map', 'model',
+                          'temperature'}
+    assert state['prior'] == lrn.prior.to_dict()
+    assert state['schedule'][3] is True and state['schedule'][5] is True
+    temp = state['temperature']
+    assert temp['now'] == 21.5 and temp['slopes'] == [[0.1, -0.2, 0.3],
+                                                      [1e-3, -2e-3, 5e-4], 20.45]
+    assert temp['slope_sd'] == lrn._slope_sd.tolist()
+    assert temp['last'] == lrn._temp_last and temp['base'] == lrn._temp_base
+    back = GravityLearner(NOMINAL, rate_hz=RATE)
+    back.set_state(state)
+    assert back.get_state() == state
+    assert back._reason == 'gravity: a reason' and back.quality()['accepted'] is False
+    assert back.temperature == 21.5
+    for got, want in zip(back._slopes, lrn._slopes):
+        np.testing.assert_array_equal(got, want)
+    assert isinstance(back._slopes[2], float)
+    np.testing.assert_array_equal(back._slope_sd, lrn._slope_sd)
+    np.testing.assert_array_equal(back._temp_bins.temperature, np.zeros(6 * 36 * 48))
+    np.testing.assert_array_equal(back._temp_t, lrn._temp_t)
+    # the filter follows the temperature after a restore as before it
+    lrn.on_window(_win(900, g=(0.0, 0.0, 1.0)), temperature=22.0)
+    back.on_window(_win(900, g=(0.0, 0.0, 1.0)), temperature=22.0)
+    np.testing.assert_array_equal(back._theta, lrn._theta)
+
+
+@pytest.mark.parametrize('bad', [
+    lambda t: t['slopes'][0].__setitem__(1, float('nan')),
+    lambda t: t['slopes'][1].__setitem__(0, float('inf')),
+    lambda t: t['slopes'].__setitem__(2, float('nan')),
+    lambda t: t['slope_sd'].__setitem__(5, float('nan')),
+    lambda t: t['slope_sd'].append(1.0),
+    lambda t: t['slopes'][0].append(1.0),
+    lambda t: t['slopes'][1].append(1.0),
+    lambda t: t.__setitem__('now', float('inf')),
+    lambda t: t['mean_degc'].__setitem__(0, float('nan')),
+    lambda t: t['bins'].__setitem__('bands', 24),
+    lambda t: t.__setitem__('last', float('nan'))])
+def test_bad_temperature_states_raise_state_error(bad):
+    lrn = _learned()
+    lrn._slopes = (np.array([0.1, -0.2, 0.3]), np.array([1e-3, -2e-3, 5e-4]), 20.45)
+    lrn._slope_sd = np.array([0.01, 0.02, 0.03, 1e-4, 2e-4, 3e-4])
+    state = lrn.get_state()
+    bad(state['temperature'])
+    with pytest.raises(StateError, match='bad gravity learner state'):
+        GravityLearner(NOMINAL, rate_hz=RATE).set_state(state)
+
+
+def test_state_map_snapshot_only_after_a_used_window():
+    lrn = GravityLearner(NOMINAL, rate_hz=RATE)
+    lrn.quality()                                   # a map of the prior, nothing used
+    assert lrn.get_state()['map'] is None
+    lrn.on_window(_win(0))
+    lrn.quality()
+    snap = lrn.get_state()['map']
+    assert snap['theta'] == lrn._theta.tolist() and len(snap['noise_g']) == 3
+    lrn._map = None
+    assert lrn.get_state()['map'] is None

@@ -192,6 +192,9 @@ _CAPACITY = ('only the outputs\' starting or grown capacity: they are cut to the
              'seen and _grown copies what is kept, so no value changes')
 GFIT = 'accel_selfcal/core/gravity/fit.py'
 GSTR = 'accel_selfcal/core/gravity/streaming.py'
+_BAND = 'band = 0 if band < 0 else (STREAM_BANDS - 1 if band >= STREAM_BANDS else band)'
+_SIGN_WHY = ("a quotient has the sign of the product: the prior's sensitivities are finite "
+             'and non-zero (CalibrationMap refuses a zero one)')
 _INT_TUPLE = "MODELS' values are tuples of Python ints: numpy makes them an int64 array itself"
 _QUICK_SIGN = ('if not (np.all(np.isfinite(theta)) and np.all(theta[3:6] * self._prior_sens '
                '> 0)):')
@@ -543,6 +546,15 @@ EQUIVALENT = [
     (GFIT, _SIGN_TEST, _SIGN_TEST.replace('theta[3:] * prior', 'theta[3:] / prior'),
      'a quotient has the sign of the product: the prior\'s sensitivities are finite and '
      'non-zero (CalibrationMap refuses a zero one)'),
+    (GSTR, _BAND, _BAND.replace('band < 0', 'band <= 0'), 'at band 0 both forms give 0'),
+    (GSTR, 'arr = np.asarray(temperature, dtype=float).reshape(-1)',
+     'arr = np.asarray(temperature, dtype=float).reshape(None)',
+     'only arr.size, np.isfinite(arr) over all and arr.mean() are read: none depends on '
+     'the shape'),
+    (GSTR, 'if np.all(theta[3:] * self._prior_sens > 0):',
+     'if np.all(theta[3:] / self._prior_sens > 0):', _SIGN_WHY),
+    (GSTR, 'if not np.all(theta[3:] * self.prior.theta[3:] > 0) \\',
+     'if not np.all(theta[3:] / self.prior.theta[3:] > 0) \\', _SIGN_WHY),
     (GSTR, 'self._schedule(False)', 'self._schedule(None)',
      '_schedule only asks `if full:`: None is as false as False'),
     (GSTR, 'free = np.asarray(MODELS[base], dtype=np.int64)',

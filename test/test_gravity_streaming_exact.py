@@ -506,6 +506,8 @@ def test_temperature_bands_and_reference():
     lrn.on_window(_win(0))
     tb = lrn._temp_bins
     assert tb.bands == S.STREAM_BANDS == 48
+    assert tb.outlier_scale == pytest.approx(BIN_OUTLIER_G * SENS, rel=1e-12)
+    np.testing.assert_array_equal(tb.temperature, np.zeros(tb.capacity))
     assert lrn._temp_base == 25 - 24
     k = direction_bin_one(0.0, 0.0, 1.0, 6)
     assert tb.count[k * 48 + 24] == 1 and lrn._temp_t[k * 48 + 24] == 25.3
@@ -514,8 +516,12 @@ def test_temperature_bands_and_reference():
     lrn.on_window(_win(40), temperature=90.0)             # past the top: the last band
     lrn.on_window(_win(60), temperature=-40.0)            # below: the first
     assert tb.count[k * 48 + 47] == 1 and tb.count[k * 48] == 1
-    assert lrn._temp_sum == [pytest.approx(25.3 + 25.5 + 90.0 - 40.0), 4]
-    assert lrn._temp_last == -40.0
+    lrn.on_window(_win(70), temperature=49.0)             # band 48: the last, 47
+    assert tb.count[k * 48 + 47] == 2 and tb.count[(k + 1) * 48] == 0
+    lrn.on_window(_win(75), temperature=48.99)            # band 47 itself
+    assert tb.count[k * 48 + 47] == 3
+    assert lrn._temp_sum == [pytest.approx(25.3 + 25.5 + 90.0 - 40.0 + 49.0 + 48.99), 6]
+    assert lrn._temp_last == 48.99
     with pytest.raises(ValueError, match='finite'):
         lrn.on_window(_win(80), temperature=[])
     with pytest.raises(ValueError, match='finite'):
@@ -531,13 +537,17 @@ def test_follow_temperature_moves_the_map_by_the_slopes():
     lrn._slopes = (a, c, 20.0)
     lrn._slope_sd = np.array([0.01, 0.02, 0.03, 1e-4, 2e-4, 3e-4])
     cov = lrn._cov.copy()
-    lrn._follow_temperature(2.0)
-    np.testing.assert_allclose(lrn._theta[:3], 128.0 + 2.0 * a, rtol=1e-12)
-    np.testing.assert_allclose(lrn._theta[3:], SENS * (1.0 + 2.0 * c), rtol=1e-12)
+    lrn._follow_temperature(3.0)
+    np.testing.assert_allclose(lrn._theta[:3], 128.0 + 3.0 * a, rtol=1e-12)
+    np.testing.assert_allclose(lrn._theta[3:], SENS * (1.0 + 3.0 * c), rtol=1e-12)
     add = np.concatenate([lrn._slope_sd[:3] ** 2,
-                          (lrn._theta[3:] * lrn._slope_sd[3:]) ** 2]) * 4.0
+                          (lrn._theta[3:] * lrn._slope_sd[3:]) ** 2]) * 9.0
     np.testing.assert_allclose(np.diag(lrn._cov), np.diag(cov) + add, rtol=1e-12)
-    lrn._temp_last = 22.0
+    cal = lrn._posterior_map()                             # rebuilt at the moved map
+    np.testing.assert_allclose(cal.offset, 128.0 + 3.0 * a, rtol=1e-12)
+    now = lrn._theta.copy()
+    np.testing.assert_array_equal(lrn._at_reference(20.0)[:6], now)   # no window yet
+    lrn._temp_last = 23.0
     back = lrn._at_reference(20.0)
     np.testing.assert_allclose(back[:6], [128.0] * 3 + [SENS] * 3, rtol=1e-12)
     np.testing.assert_array_equal(back[9:12], a)
@@ -831,3 +841,35 @@ def test_state_map_snapshot_only_after_a_used_window():
     assert snap['theta'] == lrn._theta.tolist() and len(snap['noise_g']) == 3
     lrn._map = None
     assert lrn.get_state()['map'] is None
+
+
+def test_state_edges_that_are_accepted():
+    lrn = _learned()
+    state = lrn.get_state()
+    for ok in (dict(held=0), dict(schedule=[1, 1, 0, False, 0, False]),
+               dict(first_t=None, last_t=None)):
+        back = GravityLearner(NOMINAL, rate_hz=RATE)
+        back.set_state(dict(state, **ok))
+    assert back._first_t is None and back._last_t is None
+    g = CalibrationMap([0.0, 0.0, 0.0], [0.5, 0.5, 0.5])      # a map in g: products < 1
+    small = GravityLearner(g, rate_hz=RATE)
+    small.on_window(_win(0, cal=g))
+    small.quality()
+    again = GravityLearner(g, rate_hz=RATE)
+    again.set_state(small.get_state())
+    assert again.get_state() == small.get_state()
+    snap = dict(state['map'], covariance=[[float('nan')] * 6] * 6)
+    with pytest.raises(StateError):
+        GravityLearner(NOMINAL, rate_hz=RATE).set_state(dict(state, map=snap))
+
+
+def test_quality_reports_the_errors_by_value():
+    from accel_selfcal.core.gravity.posterior import calibration_error
+    lrn = _learned()
+    q = lrn.quality()
+    rec = lrn._recent_vectors()
+    assert q['error_before_g'] == calibration_error(rec, NOMINAL)
+    assert q['error_after_g'] == calibration_error(rec, lrn.calibration())
+    assert q['offset_sd_g'] == lrn.calibration().info['offset_sd_g']
+    assert q['gain_sd'] == lrn.calibration().info['gain_sd']
+    assert q['learned'] == lrn.calibration().info['learned']

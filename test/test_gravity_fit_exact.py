@@ -496,3 +496,32 @@ def test_fit_bins_offset_model_profiles_with_the_gains_at_the_prior():
     cov = np.array(cal.info['covariance'])
     np.testing.assert_allclose(np.diag(cov)[3:], (0.1 * NOMINAL.sensitivity) ** 2, rtol=1e-9)
     assert cal.info['model']['parameters'] == 3
+
+
+def test_fit_bins_auto_chooses_a_nested_model_by_savage_dickey():
+    """Exact bins without cross-axis terms: 'auto' fits the richest model once, gives each
+    nested one the richest's log evidence plus its Savage-Dickey factor, and refits the
+    chosen one (a few steps from the conditional mean): the same map as fitting it alone."""
+    from accel_selfcal.core.gravity.choice import MODELS, log_evidence, savage_dickey
+    bins = _binset(weight=50.0)
+    cal = F.fit_bins(bins, PRIOR)
+    info = cal.info['model']
+    ev = info['log_evidence']
+    assert list(ev) == ['offset+gain+cross', 'offset+gain', 'offset']
+    _, weight, mean, cov = bins.summary()
+    pt, ps = _full(PRIOR)
+    free = np.asarray(MODELS['offset+gain+cross'])
+    th, di, r, dc = F._map_fit(pt.copy(), pt, ps, mean, cov, weight, free=free)
+    scale = F._noise_scale(r, weight)
+    post = F.posterior_covariance(di[np.ix_(free, free)], ps[free], scale)
+    rich = log_evidence(dc, scale, th, pt, ps, post, free)
+    assert ev['offset+gain+cross'] == pytest.approx(rich, rel=1e-9)
+    assert ev['offset+gain'] == pytest.approx(rich + savage_dickey(th, post, pt, ps, free,
+                                                                   [6, 7, 8]), rel=1e-9)
+    chosen = info['chosen']
+    assert chosen != 'offset+gain+cross' and info['parameters'] == len(MODELS[chosen])
+    alone = F.fit_bins(bins, PRIOR, model=chosen)
+    np.testing.assert_allclose(cal.offset, alone.offset, atol=1e-3)
+    np.testing.assert_allclose(cal.sensitivity, alone.sensitivity, atol=1e-3)
+    np.testing.assert_allclose(cal.info['offset_sd_g'], alone.info['offset_sd_g'], rtol=1e-3)
+    assert cal.info['cross_axis_xy_xz_yz'] == [0.0, 0.0, 0.0]

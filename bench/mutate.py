@@ -160,12 +160,27 @@ MODULES.update({f'{_REC}/{f}.py': _t('recordings_exact', 'recordings', 'safety_n
 # file, not three (at this machine's load the collection was most of a mutant's 10 s)
 MODULES.update({f'{_REC}/{f}.py': _t('recordings_exact')
                 for f in ('__init__', 'actigraph', 'common', 'compression', 'datetimes')})
+# the fit and the streaming learner: their exact tests (constructed bins and windows,
+# known answers, well under a second each; fit.py has ~1300 mutants, streaming.py ~1700),
+# and for the learner the gaps of test_time_in_estimators. The package's other files are
+# left out here: with test_gravity and test_gravity_models a mutant of the fit took
+# ~6 s on the shared machine (every one of their tests reaches fit_bins), 2 h a run; the
+# exact tests pin what they reached of these two files (the fit's terms, the learner's
+# clock, its update, schedule and state)
+MODULES['accel_selfcal/core/gravity/fit.py'] = _t('gravity_fit_exact')
+MODULES['accel_selfcal/core/gravity/streaming.py'] = _t('gravity_streaming_exact',
+                                                        'time_in_estimators')
 #: Tests left out of a module's run, with the reason: each starts the package in a
 #: subprocess, where mutmut's trampolines do not run (the copy's mutants are not what the
 #: subprocess imports), so the test can only fail for reasons of its own.
 DESELECT = {
     'accel_selfcal/ros/fleet.py': ['test/test_fleet.py::test_fleet_executable_saves_every_'
                                    'state_on_sigint'],
+    # spins a calibrator node (seconds per mutant); the learner's clock is pinned by
+    # test_gravity_streaming_exact without it
+    'accel_selfcal/core/gravity/streaming.py': ['test/test_time_in_estimators.py::test_the_'
+                                                'calibrator_turns_a_gap_in_the_stamps_into_'
+                                                'time'],
 }
 #: Out of scope, with the reason.
 NOT_MUTATED = {
@@ -285,6 +300,17 @@ _CAL_VEC = 'vec = np.asarray(raw_vectors, dtype=float).reshape(-1, 3)'
 _BE_THETA = 'theta = np.asarray(theta, dtype=float).copy()'
 _BE_RESID = 'resid, _ = _residuals(theta, mean, cov, with_jacobian=False, dt=dt)'
 _NO_JAC = 'the Jacobian is discarded (resid, _): only the residuals are read'
+GFIT = 'accel_selfcal/core/gravity/fit.py'
+GSTR = 'accel_selfcal/core/gravity/streaming.py'
+_BAND = 'band = 0 if band < 0 else (STREAM_BANDS - 1 if band >= STREAM_BANDS else band)'
+_SIGN_WHY = ("a quotient has the sign of the product: the prior's sensitivities are finite "
+             'and non-zero (CalibrationMap refuses a zero one)')
+_INT_TUPLE = "MODELS' values are tuples of Python ints: numpy makes them an int64 array itself"
+_QUICK_SIGN = ('if not (np.all(np.isfinite(theta)) and np.all(theta[3:6] * self._prior_sens '
+               '> 0)):')
+_BOOLS = 'numpy makes a list of Python bools a bool array without being told'
+_SIGN_TEST = ('if not np.all(np.isfinite(theta)) or not np.all(theta[3:] * '
+              'prior.mean.sensitivity > 0):')
 EQUIVALENT = [
     (MED, 'idx = self.bin_index(values).reshape(-1, self.axes)',
      'idx = self.bin_index(values).reshape(-2, self.axes)',
@@ -1290,6 +1316,48 @@ EQUIVALENT += [(COM, _DT_LINE, _DT_LINE.replace('copy=False', new), _COPY)
     (COM, "hint = (f'; as {fits[0]} they give {1e9 / (step * TIME_UNITS[fits[0]]):.4g} Hz: give '",
      "hint = (f'; as {fits[0]} they give {1000000001.0 / (step * TIME_UNITS[fits[0]]):.4g} Hz: "
      "give '", 'printed to 4 significant figures: 1e9 + 1 reads the same'),
+    # core/gravity/fit.py
+    (GFIT, 'return np.array([int(k) in keep for k in rep], dtype=bool)',
+     'return np.array([int(k) in keep for k in rep], dtype=None)', _BOOLS),
+    (GFIT, 'return np.array([int(k) in keep for k in rep], dtype=bool)',
+     'return np.array([int(k) in keep for k in rep], )', _BOOLS),
+    (GFIT, _SIGN_TEST, _SIGN_TEST.replace('theta[3:] * prior', 'theta[3:] / prior'),
+     'a quotient has the sign of the product: the prior\'s sensitivities are finite and '
+     'non-zero (CalibrationMap refuses a zero one)'),
+    (GSTR, _BAND, _BAND.replace('band < 0', 'band <= 0'), 'at band 0 both forms give 0'),
+    (GSTR, 'arr = np.asarray(temperature, dtype=float).reshape(-1)',
+     'arr = np.asarray(temperature, dtype=float).reshape(None)',
+     'only arr.size, np.isfinite(arr) over all and arr.mean() are read: none depends on '
+     'the shape'),
+    (GSTR, 'if np.all(theta[3:] * self._prior_sens > 0):',
+     'if np.all(theta[3:] / self._prior_sens > 0):', _SIGN_WHY),
+    (GSTR, 'if not np.all(theta[3:] * self.prior.theta[3:] > 0) \\',
+     'if not np.all(theta[3:] / self.prior.theta[3:] > 0) \\', _SIGN_WHY),
+    (GSTR, 'self._schedule(False)', 'self._schedule(None)',
+     '_schedule only asks `if full:`: None is as false as False'),
+    (GSTR, 'free = np.asarray(MODELS[base], dtype=np.int64)',
+     'free = np.asarray(MODELS[base], dtype=None)', _INT_TUPLE),
+    (GSTR, 'free = np.asarray(MODELS[base], dtype=np.int64)',
+     'free = np.asarray(MODELS[base], )', _INT_TUPLE),
+    (GSTR, _QUICK_SIGN, _QUICK_SIGN.replace('* self._prior_sens', '/ self._prior_sens'),
+     "a quotient has the sign of the product: the prior's sensitivities are finite and "
+     'non-zero (CalibrationMap refuses a zero one)'),
+    (GSTR, 'self._cross = theta[6:9].copy()', 'self._cross = theta[6:10].copy()',
+     'the quick fit starts from 9 values (theta and cross) and returns 9: [6:10] is [6:9]'),
+    (GSTR, "last = np.asarray(data['last'], dtype=float).reshape(-1)",
+     "last = np.asarray(data['last'], dtype=float).reshape(-2)", _RESHAPE),
+    (GSTR, 'if floor > post[a, a] > 0:', 'if floor >= post[a, a] > 0:',
+     'at floor == post[a, a] the scaling is by sqrt(1) = 1: nothing changes'),
+    (GSTR, 'if floor > post[a, a] > 0:', 'if floor > post[a, a] >= 0:',
+     "Laplace's variance of the held offset is positive (its prior variance, ps * 1e-6, "
+     'is): post[a, a] is never 0'),
+    ('accel_selfcal/core/gravity/streaming.py', 'value = getattr(config, name, default)',
+     'value = getattr(config, name, None)',
+     'get() returns default for a value of None: a missing attribute read as None ends '
+     'the same'),
+    (GFIT, "f'{1000 * CONTRADICTION_RMS_G:.0f} mg): they are not gravity seen through '",
+     "f'{1001 * CONTRADICTION_RMS_G:.0f} mg): they are not gravity seen through '",
+     '1001 * 0.05 = 50.05 prints as 50 with :.0f, as 1000 * 0.05 does'),
 ]
 
 

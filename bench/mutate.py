@@ -1509,8 +1509,13 @@ def mutmut_cfg(module, tests, also):
 
 
 def run_module(module, tests, budget, keep=False):
-    """Run mutmut on one module; return its result row."""
+    """Run mutmut on one module; return its result row.
+
+    The row's commit and date are the tree's when it is copied (what the mutants are made
+    of): a commit made while the run goes on is not what it measured.
+    """
     t0 = time.monotonic()
+    meta = run_meta()
     with tempfile.TemporaryDirectory(prefix='accel_selfcal_mutmut_') as tmp:
         copy = pathlib.Path(tmp) / 'repo'
         make_copy(copy)
@@ -1578,7 +1583,7 @@ def run_module(module, tests, budget, keep=False):
             **{k.replace(' ', '_'): v for k, v in counts.items()},
             'killed_share_non_equivalent': round(killed / checked, 4) if checked else None,
             'rechecked_in_plain_fork': rechecked,
-            'not_killed': rows, 'log_tail': tail.strip()[-300:], **run_meta()}
+            'not_killed': rows, 'log_tail': tail.strip()[-300:], **meta}
 
 
 def write_results(rows):

@@ -162,8 +162,8 @@ MUTATIONS = [
        '        self._set_frame(self._want_frame)\n', T_NODE),
     # -- issue 30's survivors (each caught by the named test in docs/testing.md) ------------
     _m('gravity_process_noise_per_window', 'the random walk added per window, not per '
-       'second (no * dt)', GRAV_S, 'self._cov[self._diag] += self._q * (t - self._last_t)',
-       'self._cov[self._diag] += self._q', T_TIME, 30),
+       'second (no * dt)', GRAV_S, 'grown = var + self._q * (t - self._last_t)',
+       'grown = var + self._q', T_TIME, 30),
     _m('gravity_bins_never_fade', "the direction bins' means never fade", GRAV_S,
        'keep = 1.0 if math.isinf(self.tau_s) or age <= 0 else math.exp(-age / self.tau_s)',
        'keep = 1.0', T_TIME, 30),

@@ -1765,7 +1765,8 @@ def test_fixed_width_parser_alone_at_its_bounds():
     def codes(cells):
         return np.array(cells, dtype='S').view(np.uint8).reshape(len(cells), -1)
     for cell in ('1678-01-01 00:00:00', '2261-12-31 23:59:59', '2024-12-31 23:59:59.999999999'):
-        assert _fixed_width_ns(codes([cell]), False).tolist() == [_datetimes_ns([cell + ' '])[0][0]]
+        want = _datetimes_ns([cell + ' '])[0][0]
+        assert _fixed_width_ns(codes([cell]), False).tolist() == [want]
     for cell in ('2024-03-01 10:00:0/', '2024-03-01 10:00:0:', '20/4-03-01 10:00:00',
                  '2024-03-01 10:00:00.1/', '2024-03-01 10:00:00.:', '2024-03-01 1/:00:00'):
         assert _fixed_width_ns(codes([cell]), False) is None, cell

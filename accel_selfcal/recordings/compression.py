@@ -11,7 +11,7 @@ import io
 import lzma
 import zlib
 from pathlib import Path
-from typing import Optional, TextIO, Union
+from typing import Any, Optional, TextIO, Union
 
 from accel_selfcal.recordings.common import RecordingError
 
@@ -20,7 +20,7 @@ COMPRESSIONS = {'.gz': 'gzip', '.xz': 'xz', '.bz2': 'bzip2', '.zst': 'zstd'}
 #: Archive or compression suffixes that are not read, named in the error.
 NOT_READ = {'.zip': 'zip', '.7z': '7-Zip', '.lz4': 'lz4'}
 #: What :func:`open_binary` returns: a file, or a decompressor reading one.
-BinaryStream = Union[io.BufferedReader, gzip.GzipFile, lzma.LZMAFile, bz2.BZ2File]
+BinaryStream = Union['io.BufferedReader[Any]', gzip.GzipFile, lzma.LZMAFile, bz2.BZ2File]
 
 
 def _zstd_errors() -> tuple[type[Exception], ...]:

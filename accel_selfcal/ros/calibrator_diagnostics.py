@@ -130,18 +130,22 @@ def input_level(rate_hz, expected_hz, dropped=0, lost=0):
 
 
 def input_values(rate_hz, expected_hz, counters):
-    """Return the ``input`` status's values: the rate of this period, the expected rate,
-    then the counters (InputCounters.as_dict: received, published, each drop and event
-    kind, lost_estimate), in that order."""
+    """Return the ``input`` status's values, in order.
+
+    The rate of this period, the expected rate, then the counters
+    (InputCounters.as_dict: received, published, each drop and event kind, lost_estimate).
+    """
     values = {'rate_hz': rate_hz, 'expected_rate_hz': expected_hz}
     values.update(counters)
     return values
 
 
 def warns_no_input(level, received):
-    """Return whether the ``input`` status at ``level`` is worth a log line: an ERROR (no
-    input this period) after samples had arrived (a node that never had any says so in
-    diagnostics only)."""
+    """Return whether the ``input`` status at ``level`` is worth a log line.
+
+    It is when an ERROR (no input this period) comes after samples had arrived; a node
+    that never had any says so in diagnostics only.
+    """
     return level == ERROR and received > 0
 
 

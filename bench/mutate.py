@@ -150,7 +150,7 @@ MODULES.update({
 # devices.py (and the shared checks) needs it; reader_faults runs the command line in
 # subprocesses, which mutants do not reach, but for its in-process NumPy reads
 _REC = 'accel_selfcal/recordings'
-MODULES.update({f'{_REC}/devices.py': _t('recordings_exact', 'devices'),
+MODULES.update({f'{_REC}/devices.py': _t('devices_exact', 'recordings_exact', 'devices'),
                 f'{_REC}/numpyfile.py': _t('recordings_exact', 'reader_faults')})
 MODULES.update({f'{_REC}/{f}.py': _t('recordings_exact', 'recordings', 'safety_negative')
                 for f in ('csvrows',)})

@@ -56,7 +56,8 @@ def load_device(path: StrPath, units: Optional[str] = None,
     if series is None:
         raise RecordingError(f'{path}: the {name} file holds no acceleration samples')
     t_ns = np.asarray(series['datetime'], dtype=np.int64)
-    acc = np.asarray(series['acceleration'], dtype=np.float64)
+    # float64 by _recording (actfast's float32 is converted once, there)
+    acc = np.asarray(series['acceleration'])
     if acc.ndim != 2 or acc.shape[1] != 3 or acc.shape[0] != t_ns.shape[0]:
         raise RecordingError(f'{path}: the {name} file\'s acceleration has shape '
                              f'{acc.shape} for {t_ns.shape[0]} times')
@@ -93,7 +94,7 @@ def _temperature(data, t_ns):
     """Return the temperature (degC) at each of ``t_ns``, or None when the file has none."""
     for series in (data.get('timeseries') or {}).values():
         if isinstance(series, dict) and 'temperature' in series and 'datetime' in series:
-            stamps = np.asarray(series['datetime'], dtype=np.int64)
+            stamps = np.asarray(series['datetime'])   # int64 ns by temperature_at
             values = np.asarray(series['temperature'], dtype=np.float64)
             ok = np.isfinite(values)
             if stamps.shape != values.shape or not np.any(ok):
@@ -132,8 +133,7 @@ def _describe(data, name, t_ns, has_temperature):
             out['calibration'] = {'counts_per_g': scale, 'applied_by': 'actfast'}
     elif name == 'GENEActiv BIN':
         out.update(model=flat.get('device type'), serial=flat.get('device unique serial code'),
-                   configured_rate_hz=_number(str(flat.get('measurement frequency', ''))
-                                              .split(' ')[0]))
+                   configured_rate_hz=_leading_number(flat.get('measurement frequency')))
         cal = meta.get('Calibration Data') or {}
         if isinstance(cal, dict) and cal:
             out['calibration'] = {
@@ -153,6 +153,12 @@ def _number(value):
     except (TypeError, ValueError):
         return None
     return out if np.isfinite(out) else None
+
+
+def _leading_number(text):
+    """Return the number a header value such as ``'60 Hz'`` starts with, or None."""
+    words = str(text).split()
+    return _number(words[0]) if words else None
 
 
 def _iso(ns):

@@ -156,7 +156,7 @@ def test_units_other_than_g_refused(fake, tmp_path, name, fmt):
     with pytest.raises(RecordingError) as err:
         _load(tmp_path, name, units='counts')
     assert str(err.value) == (
-        f"{tmp_path / name}: a {fmt} file is read in g (the device's own calibration "
+        f"{tmp_path / name}: {fmt} files are read in g (the device's own calibration "
         'applied); --units counts is for CSV and NumPy inputs')
     assert fake.calls == []
 

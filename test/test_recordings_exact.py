@@ -1607,7 +1607,7 @@ def test_read_input_passes_the_arguments_to_each_reader(tmp_path):
     (tmp_path / 'a.cwa').write_bytes(b'x' * 10)
     with pytest.raises(RecordingError) as err:
         read_input(tmp_path / 'a.cwa', parser.parse_args(['--units', 'm/s^2']))
-    assert str(err.value).startswith(f"{tmp_path / 'a.cwa'}: a Axivity CWA file is read in g")
+    assert str(err.value).startswith(f"{tmp_path / 'a.cwa'}: Axivity CWA files are read in g")
 
 
 def _no_numpy_path(*args, **kwargs):

@@ -38,7 +38,7 @@ def load_device(path: StrPath, units: Optional[str] = None,
     path = pathlib.Path(path)
     name = DEVICES.get(path.suffix.lower(), 'device')
     if units not in (None, 'g'):
-        raise RecordingError(f'{path}: a {name} file is read in g (the device\'s own '
+        raise RecordingError(f'{path}: {name} files are read in g (the device\'s own '
                              f'calibration applied); --units {units} is for CSV and NumPy '
                              'inputs')
     try:

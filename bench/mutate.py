@@ -160,6 +160,11 @@ MODULES.update({f'{_REC}/{f}.py': _t('recordings_exact', 'recordings', 'safety_n
 # file, not three (at this machine's load the collection was most of a mutant's 10 s)
 MODULES.update({f'{_REC}/{f}.py': _t('recordings_exact')
                 for f in ('__init__', 'actigraph', 'common', 'compression', 'datetimes')})
+# the Parquet reader: its exact tests (constructed files of every time type, nulls in the
+# first and a later row group, a spy on the reads; 3 s) and recordings_exact's dispatch.
+# test_recordings, _devices, _safety_negative and _reader_faults write and read no Parquet
+# file (none reaches load_parquet): left out
+MODULES[f'{_REC}/parquetfile.py'] = _t('parquet_exact', 'recordings_exact')
 # the fit and the streaming learner: their exact tests (constructed bins and windows,
 # known answers, well under a second each; fit.py has ~1300 mutants, streaming.py ~1700),
 # and for the learner the gaps of test_time_in_estimators. The package's other files are
@@ -1358,6 +1363,33 @@ EQUIVALENT += [(COM, _DT_LINE, _DT_LINE.replace('copy=False', new), _COPY)
     (GFIT, "f'{1000 * CONTRADICTION_RMS_G:.0f} mg): they are not gravity seen through '",
      "f'{1001 * CONTRADICTION_RMS_G:.0f} mg): they are not gravity seen through '",
      '1001 * 0.05 = 50.05 prints as 50 with :.0f, as 1000 * 0.05 does'),
+]
+
+PQ = 'accel_selfcal/recordings/parquetfile.py'
+_NAN_NUMPY = ("ChunkedArray.to_numpy() makes a null NaN itself (pa.chunked_array([pa.array("
+              "[1.0, None])]).to_numpy() is [1, nan]); fill_null(None) leaves the nulls")
+_NAN_WORD = "float() reads 'NAN' as it reads 'nan' (case-insensitive): the same NaN"
+_CHUNKS = ('got holds a chunk of every row group read (n > 0 rows: at least one), each of '
+           "the field's type as read_row_group gives it: the inferred type is the given one")
+EQUIVALENT += [
+    (PQ, "direct = time_type in (pa.timestamp('ns'), pa.int64(), pa.float64())",
+     'direct = None',
+     'the time column is then gathered with the other columns and converted below as the '
+     'other types are: timestamp[ns] cast to int64 is the same int64 the view gives, int64 '
+     'and float64 to_numpy the same array; a null gives the same errors (it is the path the '
+     'fast one re-reads into): only the memory held differs'),
+    (PQ, "col.cast(pa.float64()).fill_null(float('nan')).to_numpy()",
+     'col.cast(pa.float64()).fill_null(None).to_numpy()', _NAN_NUMPY),
+    (PQ, "col.cast(pa.float64()).fill_null(float('nan')).to_numpy()",
+     "col.cast(pa.float64()).fill_null(float('NAN')).to_numpy()", _NAN_WORD),
+    (PQ, "temperature = col.cast(pa.float64()).fill_null(float('nan')).to_numpy()",
+     'temperature = col.cast(pa.float64()).fill_null(None).to_numpy()', _NAN_NUMPY),
+    (PQ, "temperature = col.cast(pa.float64()).fill_null(float('nan')).to_numpy()",
+     "temperature = col.cast(pa.float64()).fill_null(float('NAN')).to_numpy()", _NAN_WORD),
+    (PQ, 'rest = {name: pa.chunked_array(got, schema.field(name).type)',
+     'rest = {name: pa.chunked_array(got, None)', _CHUNKS),
+    (PQ, 'rest = {name: pa.chunked_array(got, schema.field(name).type)',
+     'rest = {name: pa.chunked_array(got, )', _CHUNKS),
 ]
 
 

@@ -176,7 +176,8 @@ def _recording(path, t, xyz, scale, units, labels, reader, columns, explicit=Fal
             raise RecordingError(f'{path}: times in {name!r} overflow 64-bit nanoseconds; '
                                  'give --time-unit')
     if t.dtype.kind == 'f':
-        t_ns = np.round(t * scale).astype(np.int64)
+        # in float64: float32 seconds times 1e9 in float32 are off by up to tens of us
+        t_ns = np.round(t.astype(np.float64, copy=False) * scale).astype(np.int64)
     else:
         t_ns = t.astype(np.int64) * scale if scale != 1 else t.astype(np.int64, copy=False)
     # integer nanoseconds already: the steps are dt, their median is known

@@ -279,7 +279,7 @@ def test_a_temperature_column_is_read_in_degc(tmp_path, name, col, want):
     np.testing.assert_array_equal(rec.temperature, want)
     assert rec.meta['columns'] == {'time': 'time', 'axes': AXES, 'temperature': name,
                                    'time_unit': 'ns'}
-    assert rec.labels.tolist() == ['walk'] * N
+    assert rec.labels.dtype == object and rec.labels.tolist() == ['walk'] * N  # no None
 
 
 def test_two_temperature_columns_are_not_guessed_between(tmp_path):

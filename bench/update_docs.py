@@ -264,6 +264,9 @@ def gen_gravity_peers(results=RESULTS):
         if r['winner'] in r['cells'] and 'paired over' not in why:
             # a result file from before bench_gravity wrote it: the same words, from its
             # per-seed errors (bench/_paired.py, as bench_gravity.paired_text)
+            here = str(pathlib.Path(__file__).resolve().parent)
+            if here not in sys.path:   # imported by test_figures from its file
+                sys.path.insert(0, here)
             from _paired import paired_ratio
             ours, peer = r['cells']['ours']['per_seed'], r['cells'][r['winner']]['per_seed']
             gmean, lo, hi = paired_ratio(ours, peer)

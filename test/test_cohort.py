@@ -206,6 +206,9 @@ def test_resume_after_a_kill_recomputes_nothing_written(tmp_path):
     assert sorted(f'{r["key"]}.json' for r in reused) == sorted(written)
 
 
+# slow by nature: a distributed cluster's scheduler and two worker processes start, each
+# importing numpy, dask and the package (12 CPU-seconds, a tenth of make test's budget)
+@pytest.mark.slow
 def test_dask_cluster_gives_the_local_result(mixed, tmp_path):
     pytest.importorskip('distributed')
     import psutil

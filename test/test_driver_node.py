@@ -186,7 +186,10 @@ def test_every_sample_published_in_order_at_20_hz(ros_context, emulator):
     assert level(conn) == diag.OK
     v = values(conn)
     assert v['device_info'] == emulator.info_text and v['g_range_device'] == '4'
-    assert int(v['timeouts']) <= c['timeouts'] and v['resyncs'] == '0'
+    assert int(v['timeouts']) <= c['timeouts']
+    # a late answer (load) costs the line its sync once, never more than once a timeout;
+    # with no timeout the line never lost it
+    assert int(v['resyncs']) <= c['timeouts'] and (c['timeouts'] or v['resyncs'] == '0')
     assert level(h.status('sample rate')) in (diag.OK, diag.WARN)
 
 
@@ -372,13 +375,16 @@ def test_zstar3_stick_left_in_16_bit_mode_with_leftover_bytes(ros_context):
     from accel_selfcal.zstar.transport import SerialTransport
     with ZstarEmulator(synthetic_recording(n=500), zstar3=True) as emu:
         with SerialTransport(emu.port_path) as other_program:
-            emu.delay_answers(2, seconds=0.4)     # arrive while the driver already polls
+            # held until the driver polls (released below), however long it takes to start
+            emu.delay_answers(2, seconds=600.0)
             other_program.write(b'rVV')           # 16-bit mode, two 9-byte answers pending
             assert other_program.read(timeout=1.0) == b'z'
         h = Harness(ros_context, emu.port_path)
         try:
-            assert h.spin_until(lambda: len(emu.served) >= 2 and len(h.published) >= 15,
-                                10.0)
+            assert h.spin_until(lambda: len(h.published) >= 3, 10.0)
+            emu.release_delayed()                 # they arrive while the driver polls
+            assert h.spin_until(lambda: sum(i in (0, 1) for i, _ in emu.served) == 2
+                                and len(h.published) >= 15, 10.0)
         finally:
             h.stop(emu, other_answers=2)
         served = [(i, ok) for i, ok in emu.served]

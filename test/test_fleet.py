@@ -242,7 +242,23 @@ def test_help_starts_nothing(capsys):
     assert '--sensors' in capsys.readouterr().out
 
 
-def test_fleet_executable_saves_every_state_on_sigint(tmp_path):
+def _wait_for_nodes(context, names, timeout):
+    """Wait until every node in ``names`` is in the ROS graph; return whether they are."""
+    probe = rclpy.create_node('fleet_readiness_probe', context=context)
+    try:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            have = {f"{ns.rstrip('/')}/{name}"
+                    for name, ns in probe.get_node_names_and_namespaces()}
+            if set(names) <= have:
+                return True
+            time.sleep(0.1)
+        return False
+    finally:
+        probe.destroy_node()
+
+
+def test_fleet_executable_saves_every_state_on_sigint(ros_context, tmp_path):
     import os
     import signal
     import subprocess
@@ -258,8 +274,11 @@ def test_fleet_executable_saves_every_state_on_sigint(tmp_path):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=dict(os.environ))
     try:
-        time.sleep(3.0)
-        assert proc.poll() is None, proc.communicate()
+        # SIGINT once both calibrators are up (the fleet's handler is set before it makes
+        # them), not after a guessed start-up time
+        up = _wait_for_nodes(ros_context, ['/p/accel_calibrator', '/q/accel_calibrator'],
+                             timeout=60.0)
+        assert up and proc.poll() is None, proc.communicate()
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=20)
     finally:

@@ -17,16 +17,17 @@ import pytest
 HARNESS = pathlib.Path(__file__).resolve().parent / 'fuzz_harness.py'
 
 
-#: The forms in three runs of about the same cost (each on its own well under 10 s): the
-#: text files and the binary files and bags, 7 cases a form, and the cohort forms, whose
-#: case is a whole cohort, 6 cases a form (the first of them that reach a refusal).
+#: The forms in three runs (each on its own well under 10 s): the text files and the
+#: binary files and bags, 4 cases a form (each group reaches refusals and undamaged
+#: answers by then), and the cohort forms, whose case is a whole cohort, 6 cases a form
+#: (the first of them that reach a refusal). The long run is ``make fuzz``.
 GROUPS = {
     'text': ['csv', 'csv_semicolon_decimal_comma', 'tsv_ms', 'csv_headerless',
              'csv_datetime', 'actigraph'],
     'binary': ['csv_gz', 'npy', 'npz', 'rosbag2_dir', 'mcap'],
     'cohort': ['cohort_dir', 'resume_cache'],
 }
-CASES_PER_FORM = {'text': 7, 'binary': 7, 'cohort': 6}
+CASES_PER_FORM = {'text': 4, 'binary': 4, 'cohort': 6}
 
 
 def test_the_groups_hold_every_form():

@@ -167,6 +167,7 @@ class ZstarEmulator:
         self._thread = None
         self._stop = False
         self._unplug_until = None
+        self._release = False       # release_delayed() asked: send the held answers now
         self._t0 = None
 
     # -- life cycle -------------------------------------------------------------------
@@ -276,6 +277,17 @@ class ZstarEmulator:
             self._once['late'] += int(count)
             self._late_s = float(seconds)
 
+    def release_delayed(self):
+        """Send every delayed answer now, whatever its delay.
+
+        A readiness signal for a test: delay answers by far more than they need, then
+        release them once the program under test shows it is running (instead of guessing
+        how long it takes to start on a loaded machine).
+        """
+        with self._cond:
+            self._release = True
+        self._wake()
+
     def miss_answers(self, count=1):
         """Do not answer the next ``count`` sample polls."""
         with self._cond:
@@ -339,6 +351,13 @@ class ZstarEmulator:
                     os.read(self._wake_r, 4096)
                 except OSError:
                     pass
+            with self._cond:
+                release, self._release = self._release, False
+            if release and self._pending:
+                # due now, in the order they were queued (the heap's second key)
+                self._pending = [(now, seq, data, record)
+                                 for _, seq, data, record in self._pending]
+                heapq.heapify(self._pending)
             if self._master is not None and self._master in ready:
                 try:
                     data = os.read(self._master, 4096)

@@ -139,14 +139,23 @@ def test_start_end_are_the_first_and_last_sample_exact_to_the_ms(fake, tmp_path)
     assert device['end'] == '2023-11-14T22:13:21.019'
 
 
-def test_times_named_ns_in_the_rate_error(fake, tmp_path):
-    fake.data = _data(n=20, step=1)   # 1 ns steps: 1 GHz
+@pytest.mark.parametrize('step, rate', [(1, '1e+09'), (9_999, '100010'),
+                                         (2_100_000_000, '0.47619'), (10 ** 10, '0.1')])
+def test_a_device_clock_out_of_range_is_the_files_not_a_unit(fake, tmp_path, step, rate):
+    # the device's own clock: --time-unit cannot change it, so no unit is suggested
+    fake.data = _data(n=20, step=step)
     with pytest.raises(RecordingError) as err:
         _load(tmp_path)
     assert str(err.value) == (
-        f"{tmp_path / 'rec.cwa'}: times in 'device clock' named as ns give a sample rate "
-        'of 1e+09 Hz, outside 0.5 Hz to 100000 Hz; as ms they give 1000 Hz: give '
-        '--time-unit ms')
+        f"{tmp_path / 'rec.cwa'}: the device clock's times give a sample rate of {rate} Hz, "
+        "outside 0.5 Hz to 100000 Hz: the file's times are damaged (--time-unit is for "
+        'CSV, NumPy and Parquet time columns)')
+
+
+@pytest.mark.parametrize('step', [10_000, 2_000_000_000])
+def test_a_device_clock_at_the_rate_bounds_reads(fake, tmp_path, step):
+    fake.data = _data(n=20, step=step)                  # exactly 100 kHz and 0.5 Hz
+    assert _load(tmp_path).rate_hz == 1e9 / step
 
 
 # -- refusals, each with its message -------------------------------------------------------

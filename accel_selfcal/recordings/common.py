@@ -151,13 +151,15 @@ def _resolve_units(given, found, axes, where):
 
 
 def _recording(path, t, xyz, scale, units, labels, reader, columns, explicit=False,
-               temperature=None):
+               temperature=None, device_clock=False):
     """Check times and values; return the Recording.
 
     The times must increase strictly, and their median step must give a rate within
     :data:`PLAUSIBLE_RATE_HZ` in the unit they are read in (``scale`` ns per unit): else
     the error says which unit would (``--time-unit``). ``explicit``: the unit was named
     (column suffix or ``--time-unit``), so the error says so rather than guessing.
+    ``device_clock``: the times are a device file's own clock, which ``--time-unit`` does
+    not change, so an implausible rate is said to be the file's, with no unit hint.
     """
     t = np.asarray(t)
     if t.dtype.kind == 'f' and not np.all(np.isfinite(t)):
@@ -170,7 +172,10 @@ def _recording(path, t, xyz, scale, units, labels, reader, columns, explicit=Fal
                              f'({t[bad + 1]} after {t[bad]})')
     name = columns['time']
     if step is not None:
-        _check_rate(path, name, float(step), scale, explicit)
+        if device_clock:
+            _check_device_rate(path, float(step) * scale)
+        else:
+            _check_rate(path, name, float(step), scale, explicit)
         span_ns = max(abs(float(t[0])), abs(float(t[-1]))) * scale  # increasing: the ends
         if span_ns >= 2.0 ** 63:
             raise RecordingError(f'{path}: times in {name!r} overflow 64-bit nanoseconds; '
@@ -252,6 +257,17 @@ def _check_rate(path, name, step, scale, explicit):
     raise RecordingError(f'{path}: times in {name!r} {"named" if explicit else "read"} as '
                          f'{read_as} give a sample rate of {rate:.4g} Hz, outside {lo:g} Hz '
                          f'to {hi:g} Hz{hint}')
+
+
+def _check_device_rate(path, step_ns):
+    """Refuse a device clock whose median step ``step_ns`` gives an implausible rate."""
+    lo, hi = PLAUSIBLE_RATE_HZ
+    rate = 1e9 / step_ns
+    if not lo <= rate <= hi:
+        raise RecordingError(f'{path}: the device clock\'s times give a sample rate of '
+                             f'{rate:.6g} Hz, outside {lo:g} Hz to {hi:g} Hz: the file\'s '
+                             'times are damaged (--time-unit is for CSV, NumPy and Parquet '
+                             'time columns)')
 
 
 def _check_unit(path, raw, units):

@@ -24,7 +24,9 @@ export OPENBLAS_NUM_THREADS ?= 1
 
 venv: $(STAMP)
 
-$(STAMP): requirements.txt requirements.lock setup.py
+# (the compiled kernels' source too: numba's cache is per source file, so a changed kernel
+# is warmed again here rather than compiled in the first test or demo that calls it)
+$(STAMP): requirements.txt requirements.lock setup.py accel_selfcal/core/_kernels_numba.py
 	test -x $(VPY) || $(PYTHON) -m venv $(VENV)
 	$(VPY) -m pip install -q --disable-pip-version-check -r requirements.txt -c requirements.lock
 	$(VPY) -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation -e .

@@ -41,6 +41,7 @@ section 5 (``nice .venv/bin/python bench/bench_models.py --sections 5``)
 docs/results/bench_models_cpu.txt and .json.
 """
 import argparse
+import json
 import pathlib
 import sys
 import time
@@ -230,16 +231,25 @@ def lowest_again(low, sensors, quick):
     return out
 
 
-def temperature(seeds, sensors, quick):
-    """Section 3: the temperature term on the drift scenario; its coverage."""
-    duration = 3600.0 if quick else 4 * 3600.0
-    print(f'\n3. temperature: drift scenario ({duration / 3600:g} h), batch error / floor per '
-          'axis x y z: one map | with the temperature term (the model chosen)')
+def _perfect_one_map(rec, temp):
+    """Return the sensor's true map at the recording's mean temperature (no slopes)."""
+    p = sensor_params(rec)
+    ref = float(np.mean(temp))
+    return CalibrationMap(p.offset_at([ref])[0], p.sensitivity_at([ref])[0])
+
+
+def _temperature_cells(seeds, duration, faces):
+    """Return {prior: {...}}: one map against the temperature term, per seed and axis.
+
+    ``faces``: the table sensor on its six faces in turn (``simulate(table_faces=True)``);
+    then without the streaming learner (the batch is the target).
+    """
     cells = {}
     for seed in seeds:
-        rec = simulate('drift', seed=seed, duration=duration)
+        rec = simulate('drift', seed=seed, duration=duration, table_faces=faces)
         temp = temperature_c(rec)
         floor = mae(oracle_g(rec), rec.truth_g)
+        perfect = mae(_perfect_one_map(rec, temp).apply(rec.raw), rec.truth_g) / floor
         for pname, prior in priors_of(rec).items():
             one = _fit(rec.raw, prior)
             warm = _fit(rec.raw, prior, temperature=temp)
@@ -247,55 +257,76 @@ def temperature(seeds, sensors, quick):
             r2 = mae(prior.apply(rec.raw) if warm is None else
                      apply_temperature(warm, rec.raw, temp), rec.truth_g) / floor
             c = cells.setdefault(pname, {'one': [], 'temperature': [], 'chosen': [],
-                                         'stream': [], 'stream_temperature': []})
+                                         'perfect': [], 'stream': [],
+                                         'stream_temperature': []})
             c['one'].append(r1)
             c['temperature'].append(r2)
-            # the streaming learner, second half, without and with the temperature input
-            half = len(rec) // 2
-            floor2 = mae(oracle_g(rec)[half:], rec.truth_g[half:])
-            for key, t_in in (('stream', None), ('stream_temperature', temp)):
-                g, _ = _stream(rec.raw, prior, t_in)
-                c[key].append(mae(g[half:], rec.truth_g[half:]) / floor2)
+            c['perfect'].append(perfect)
+            if not faces:
+                # the streaming learner, second half, without and with the temperature input
+                half = len(rec) // 2
+                floor2 = mae(oracle_g(rec)[half:], rec.truth_g[half:])
+                for key, t_in in (('stream', None), ('stream_temperature', temp)):
+                    g, _ = _stream(rec.raw, prior, t_in)
+                    c[key].append(mae(g[half:], rec.truth_g[half:]) / floor2)
             c['chosen'].append('refused' if warm is None else warm.info['model']['chosen'])
             print(f'  seed {seed:2d} {pname:8s} ' + ' '.join(f'{v:5.2f}' for v in r1)
-                  + ' | ' + ' '.join(f'{v:5.2f}' for v in r2) + f'  ({c["chosen"][-1]})',
+                  + ' | ' + ' '.join(f'{v:5.2f}' for v in r2) + ' | '
+                  + ' '.join(f'{v:5.2f}' for v in perfect) + f'  ({c["chosen"][-1]})',
                   flush=True)
-    out = {'duration_s': duration}
+    out = {}
     for pname, c in cells.items():
         one, warm = np.asarray(c['one']), np.asarray(c['temperature'])
+        perfect = np.asarray(c['perfect'])
         target = one >= 1.5
+        # the cells where the temperature is what puts a one-map at 1.5x: the true map at
+        # the mean temperature is 1.5x or more too; in the others the one-map's excess is
+        # the map the still windows leave open (an axis seen along one direction or none)
+        caused = target & (perfect >= 1.5)
         out[pname] = {
             'one_map': {'median': np.median(one, axis=0).tolist(),
                         'worst': one.max(axis=0).tolist()},
             'temperature': {'median': np.median(warm, axis=0).tolist(),
                             'worst': warm.max(axis=0).tolist()},
+            'perfect_one_map': {'median': np.median(perfect, axis=0).tolist()},
             'chosen': dict(Counter(c['chosen'])),
-            'stream': {'median': np.median(c['stream'], axis=0).tolist()},
-            'stream_temperature': {'median': np.median(c['stream_temperature'],
-                                                       axis=0).tolist()},
             'target_cells': int(target.sum()),
             'target_met': int(np.sum(warm[target] <= 1.2)),
             'target_cells_temperature': warm[target].tolist(),
-            'target_cells_axis': np.nonzero(target)[1].tolist()}
+            'target_cells_axis': np.nonzero(target)[1].tolist(),
+            'temperature_caused_cells': int(caused.sum()),
+            'temperature_caused_met': int(np.sum(warm[caused] <= 1.2))}
         o = out[pname]
+        if c['stream']:
+            o['stream'] = {'median': np.median(c['stream'], axis=0).tolist()}
+            o['stream_temperature'] = {'median': np.median(c['stream_temperature'],
+                                                           axis=0).tolist()}
         one_med = ' '.join(f'{v:5.2f}' for v in o['one_map']['median'])
         warm_med = ' '.join(f'{v:5.2f}' for v in o['temperature']['median'])
-        s_med = ' '.join(f'{v:5.2f}' for v in o['stream']['median'])
-        sw_med = ' '.join(f'{v:5.2f}' for v in o['stream_temperature']['median'])
+        streaming = ''
+        if c['stream']:
+            s_med = ' '.join(f'{v:5.2f}' for v in o['stream']['median'])
+            sw_med = ' '.join(f'{v:5.2f}' for v in o['stream_temperature']['median'])
+            streaming = f'; streaming 2nd half {s_med} | with temperature {sw_med}'
         print(f'  {pname:8s} median one map {one_med}  with temperature {warm_med}'
-              f'; streaming 2nd half {s_med} | with temperature {sw_med}'
+              + streaming
               + f"; cells (seed x axis) where one map >= 1.5: {o['target_cells']}, at "
               f"<= 1.2 with temperature: {o['target_met']} (axes "
-              f"{Counter('xyz'[a] for a in o['target_cells_axis'])})")
-    # coverage with the temperature term: the map at the reference temperature (the
-    # recording's mean) and the slopes
+              f"{Counter('xyz'[a] for a in o['target_cells_axis'])}); of them with the "
+              f"true map at the mean temperature >= 1.5 too (the temperature's doing): "
+              f"{o['temperature_caused_cells']}, met {o['temperature_caused_met']}")
+    return out
+
+
+def _temperature_coverage(sensors, faces):
+    """Return {prior: {...}}: coverage of the map and the slopes, temperature term on."""
     t0 = time.perf_counter()
     cov = {}
     for pname in ('factory', 'nominal'):
         hits, slope_hits = [], []
         for k in range(sensors):
             seed = 2000 + k
-            rec = simulate('drift', seed=seed, duration=3600.0)
+            rec = simulate('drift', seed=seed, duration=3600.0, table_faces=faces)
             temp = temperature_c(rec)
             prior, true = _drawn(rec, pname, np.random.default_rng([seed, 7]))
             cal = _fit(rec.raw, prior, temperature=temp)
@@ -317,12 +348,36 @@ def temperature(seeds, sensors, quick):
         cov[pname] = {'batch': float(np.mean(hits)), 'sensors': sensors,
                       'slopes': float(np.mean(slope_hits)) if slope_hits else None,
                       'with_temperature_term': len(slope_hits)}
-        print(f'  coverage with temperature, drift 1 h, {pname:8s}: map '
-              f"{cov[pname]['batch']:.3f}, slopes "
+        print(f'  coverage with temperature, drift 1 h{", on six faces" if faces else ""}, '
+              f'{pname:8s}: map {cov[pname]["batch"]:.3f}, slopes '
               + ('-' if not slope_hits else f"{cov[pname]['slopes']:.3f}")
               + f' ({len(slope_hits)} of {sensors} chose the temperature term)', flush=True)
     print(f'    [{time.perf_counter() - t0:.0f} s]')
-    out['coverage'] = cov
+    return cov
+
+
+def temperature(seeds, sensors, quick):
+    """Section 3: the temperature term on the drift scenario; its coverage.
+
+    Twice: the scenario as it is (the table sensor z up on every rest, worn upright: y
+    horizontal all day, x seen along +x only) and with the table sensor laid on its six
+    faces in turn (``table_faces``: the sphere populated at several temperatures, the
+    precondition of van Hees et al. 2014 and GGIR). Per cell also the true map at the
+    mean temperature (a perfect one-map): where it is under 1.5x, the one-map's excess is
+    not the temperature's. bench/studies/temperature_cells.py takes the failing cells apart.
+    """
+    duration = 3600.0 if quick else 4 * 3600.0
+    print(f'\n3. temperature: drift scenario ({duration / 3600:g} h), batch error / floor per '
+          'axis x y z: one map | with the temperature term (the model chosen) | the true '
+          'map at the mean temperature')
+    out = {'duration_s': duration}
+    out.update(_temperature_cells(seeds, duration, faces=False))
+    print('  the same, the table sensor laid on its six faces in turn (table_faces)')
+    out['faces'] = _temperature_cells(seeds, duration, faces=True)
+    # coverage with the temperature term: the map at the reference temperature (the
+    # recording's mean) and the slopes
+    out['coverage'] = _temperature_coverage(sensors, faces=False)
+    out['faces']['coverage'] = _temperature_coverage(sensors, faces=True)
     return out
 
 
@@ -468,14 +523,60 @@ def main(argv=None):
         res.figures['settings'] = {'seeds': args.seeds, 'sensors': args.sensors,
                                    'draws': args.draws, 'quick': args.quick,
                                    'sections': args.sections}
-        if '1' in args.sections:
-            res.figures['variants'] = variants(seeds, args.quick)
-        if '2' in args.sections:
-            res.figures['coverage'] = coverage(args.sensors, args.quick)
-        if '3' in args.sections:
-            res.figures['temperature'] = temperature(seeds, args.sensors, args.quick)
-        if '4' in args.sections:
-            res.figures['worst_recording'] = worst_recording(res, args.draws)
+        carried = _carried(res, args.sections)
+        runs = {'1': lambda: variants(seeds, args.quick),
+                '2': lambda: coverage(args.sensors, args.quick),
+                '3': lambda: temperature(seeds, args.sensors, args.quick),
+                '4': lambda: worst_recording(res, args.draws)}
+        for number, key in SECTION_KEYS.items():
+            if number in args.sections:
+                res.figures[key] = runs[number]()
+            elif key in carried:
+                res.figures[key] = carried[key]
+
+
+#: The result file's key of each section.
+SECTION_KEYS = {'1': 'variants', '2': 'coverage', '3': 'temperature', '4': 'worst_recording'}
+
+
+def _carried(res, sections):
+    """Return the figures of the sections not run, from the result file in place; print them.
+
+    A run of some sections (``--sections 3``) keeps the others' figures and text from the
+    last run that made them (each block says which run: its commit and date), so the
+    result file always holds all four. Nothing when the file is absent or results are off.
+    """
+    path = res.directory / 'bench_models.json'
+    if not res.enabled or not path.exists():
+        return {}
+    record = json.loads(path.read_text())
+    figures = record.get('figures', {})
+    settings = figures.get('settings', {})
+    runs = settings.get('carried', {})
+    meta = record.get('meta', {})
+    text = (res.directory / 'bench_models.txt').read_text().splitlines()
+    blocks, number = {}, None
+    for line in text[1:]:
+        head = line.split('.', 1)[0]
+        if head in SECTION_KEYS and line[len(head):len(head) + 2] == '. ':
+            number = head
+        elif line.startswith('{') or line.startswith('  (carried from'):
+            continue
+        if number is not None:
+            blocks.setdefault(number, []).append(line)
+    out, where = {}, {}
+    for number, key in SECTION_KEYS.items():
+        if number in sections or key not in figures:
+            continue
+        out[key] = figures[key]
+        where[key] = runs.get(key) or {'commit': meta.get('commit'),
+                                       'date_utc': meta.get('date_utc'),
+                                       'command': meta.get('command')}
+        print('\n'.join(blocks.get(number, [f'{number}. {key}'])))
+        print(f"  (carried from the run of {where[key]['date_utc']}, commit "
+              f"{where[key]['commit']}: {where[key]['command']})")
+    res.figures['settings']['carried'] = where
+    return out
 
 
 if __name__ == '__main__':

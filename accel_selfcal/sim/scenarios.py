@@ -54,7 +54,8 @@ _MAX_SAMPLES = 200_000_000
 SENSORS = ('zstar', 'generic_si')
 
 
-def simulate(scenario, seed=0, duration=None, rate_hz=20.0, sensor='zstar', cross_axis=1.0):
+def simulate(scenario, seed=0, duration=None, rate_hz=20.0, sensor='zstar', cross_axis=1.0,
+             table_faces=False):
     """Return a simulated recording of ``scenario`` by the sensor that ``seed`` picks.
 
     Parameters
@@ -84,6 +85,12 @@ def simulate(scenario, seed=0, duration=None, rate_hz=20.0, sensor='zstar', cros
     cross_axis : float
         Scales the sensor's cross-axis terms (the off-diagonal of its matrix): 1 as drawn,
         0 a sensor without them, 2 the spread doubled. Finite and >= 0.
+    table_faces : bool
+        ``drift`` only: each rest on the table is split in three and the sensor laid on
+        its six faces in turn (:data:`POSES`, cycling over the recording), so that every
+        axis is seen at +1 g and -1 g at several temperatures (the sphere van Hees et al.
+        2014 and GGIR ask of a recording before they calibrate it). False: z up on every
+        rest (the recording as before).
 
     Returns
     -------
@@ -107,6 +114,8 @@ def simulate(scenario, seed=0, duration=None, rate_hz=20.0, sensor='zstar', cros
     """
     if scenario not in SCENARIOS:
         raise ValueError(f'scenario must be one of {", ".join(SCENARIOS)}, not {scenario!r}')
+    if table_faces and scenario != 'drift':
+        raise ValueError(f'table_faces is a drift scenario option, not {scenario!r}\'s')
     rate = _check_rate(rate_hz)
     if isinstance(sensor, SensorParams):
         params, sensor = sensor, 'zstar'
@@ -140,6 +149,8 @@ def simulate(scenario, seed=0, duration=None, rate_hz=20.0, sensor='zstar', cros
         plan = {'showcase': _showcase_plan, 'drift': _drift_plan,
                 'freeliving': _freeliving_plan,
                 'shortwaist': _shortwaist_plan}[scenario](wearer, duration)
+        if table_faces:
+            plan = _on_faces(plan)
         if scenario == 'shortwaist' and duration is None:
             duration = sum(seg[1] for seg in plan)
         mounting = params.mounting
@@ -161,6 +172,8 @@ def simulate(scenario, seed=0, duration=None, rate_hz=20.0, sensor='zstar', cros
         'schedule': schedule, 'mounted': mounting is not None,
         'sensor_kind': sensor, 'input_units': 'counts' if sensor == 'zstar' else 'm/s^2',
     }
+    if table_faces:
+        meta['table_faces'] = True
     return Recording(t_ns=_stamps(n, rate), raw=raw, truth_g=truth, labels=labels,
                      factory=params.factory_calibration(),
                      true_calibration=params.true_calibration(), rate_hz=rate, meta=meta)
@@ -287,6 +300,30 @@ def _drift_plan(rng, duration):
         plan += worn
         t += sum(seg[1] for seg in worn)
     return plan
+
+
+#: Seconds of the turn between two faces of a table rest (``table_faces``).
+FACE_TURN_S = 2.0
+
+
+def _on_faces(plan):
+    """Return the drift plan with each table rest split in three, on the faces in turn.
+
+    No draw from the wearer's generator: the schedule's lengths and the rest of the plan
+    stay as drawn (the three parts and their two turns last what the rest lasted).
+    """
+    out, face = [], 0
+    for label, seconds, kind, options in plan:
+        if label != 'lie:table':
+            out.append((label, seconds, kind, options))
+            continue
+        part = (seconds - 2 * FACE_TURN_S) / 3.0
+        for k in range(3):
+            if k:
+                out.append(('transition', FACE_TURN_S, 'transition', {}))
+            out.append((label, part, kind, dict(options, pose=POSES[face % len(POSES)])))
+            face += 1
+    return out
 
 
 _NEXT = {

@@ -275,3 +275,20 @@ def test_simulator_cross_axis_variants():
     np.testing.assert_array_equal(none.offset_counts, base.offset_counts)
     with pytest.raises(ValueError, match='cross_axis'):
         simulate('showcase', seed=3, duration=60.0, cross_axis=-1)
+
+
+def test_on_a_populated_sphere_the_temperature_term_reaches_the_floor():
+    # issue 28's target on one drift recording whose table sensor is laid on its six
+    # faces (every axis at +-1 g at several temperatures): where the one map is 1.5x the
+    # floor or more, the map with the temperature term is within 1.2x
+    from accel_selfcal.sim.scenarios import oracle_g, simulate, temperature_c
+    rec = simulate('drift', seed=6, duration=4 * 3600.0, table_faces=True)
+    temp = temperature_c(rec)
+    floor = np.abs(oracle_g(rec) - rec.truth_g).mean(axis=0)
+    one = calibrate_gravity(rec.raw, W, S, rec.factory)
+    cal = calibrate_gravity(rec.raw, W, S, rec.factory, temperature=temp)
+    r1 = np.abs(one.apply(rec.raw) - rec.truth_g).mean(axis=0) / floor
+    r2 = np.abs(apply_temperature(cal, rec.raw, temp) - rec.truth_g).mean(axis=0) / floor
+    assert 'temperature' in cal.info['model']['chosen'], cal.info['model']
+    assert np.any(r1 >= 1.5), r1
+    assert np.all(r2[r1 >= 1.5] <= 1.2), (r1, r2)

@@ -305,3 +305,19 @@ def test_measure_rejects_bad_truth():
         measure(params, [[np.nan, 0.0, 1.0]], 25.0, rng)
     with pytest.raises(ValueError, match='shape'):
         measure(params, [1.0, 0.0, 0.0], 25.0, rng)
+
+
+def test_drift_on_table_faces_shows_every_axis_both_ways():
+    plain = simulate('drift', seed=3, duration=3600)
+    rec = simulate('drift', seed=3, duration=3600, table_faces=True)
+    assert 'table_faces' not in plain.meta and rec.meta['table_faces'] is True
+    table = rec.labels == 'lie:table'
+    g = rec.truth_g[table]
+    assert np.all(g.max(axis=0) > 0.9) and np.all(g.min(axis=0) < -0.9)
+    # as drawn, the table sensor lies z up on every rest
+    assert np.all(plain.truth_g[plain.labels == 'lie:table'][:, 2] > 0.9)
+    # the same schedule apart from the table rests: they last what they lasted
+    assert len(rec) == len(plain)
+    assert abs(table.mean() - (plain.labels == 'lie:table').mean()) < 0.01
+    with pytest.raises(ValueError, match='table_faces'):
+        simulate('showcase', seed=3, table_faces=True)

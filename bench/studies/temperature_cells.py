@@ -21,7 +21,9 @@ batch error over the oracle floor (the sensor's true map at each sample's temper
   (what the temperature costs a perfect one-map).
 
 Then what the scenario shows each axis: the range of the still windows' calibrated
-reading (g) and the temperatures at which the axis reads beyond +-0.5 g.
+reading (g) and the temperatures at which the axis reads beyond +-0.5 g. ``--faces``: the
+same on ``simulate('drift', table_faces=True)`` (the table sensor on its six faces in turn).
+``--band-noise``: the band bins' residuals at the true map (what BAND_NOISE_G stands for).
 """
 import argparse
 import contextlib
@@ -118,6 +120,58 @@ def coverage_of(rec, temp, off, sens):
     return '; '.join(lines), ', '.join(spans), (float(temp.min()), float(temp.max()))
 
 
+def band_noise(seeds, hours, faces):
+    """Print the band bins' residuals at the true map (slopes too) about their direction's mean.
+
+    What BAND_NOISE_G (12 mg, independent from band to band) stands for: the rms scatter
+    of the bins of >= 5 windows, the windows' own noise part (sigma_w / sqrt(n)), and the
+    median lag-1 correlation of a direction's band residuals in temperature order.
+    """
+    from accel_selfcal.core.gravity import batch
+    from accel_selfcal.core.gravity.bins import BIN_OUTLIER_G, BinSet, direction_bin
+    from accel_selfcal.core.gravity.model import WINDOW_NOISE_G, _residuals
+    from accel_selfcal.core.gravity.temperature import bands_of
+    scatter, own, lag = [], [], []
+    for seed in seeds:
+        rec = simulate('drift', seed=seed, duration=hours * 3600.0, table_faces=faces)
+        temp = temperature_c(rec)
+        ref = float(np.mean(temp))
+        off, sens, a, c = truth_at(rec, ref)
+        truth = CalibrationMap(off, sens)
+        cand, temps = batch._still_with_temperature(rec.raw, W, S, truth, 'midmean', 0.06,
+                                                    temp)
+        info = {'used': True, 'reference_degc': ref,
+                'offset_slope_counts_per_degc': a.tolist(), 'gain_slope_per_degc': c.tolist()}
+        keep = batch._in_band(cand, CalibrationMap(off, sens, info={'temperature': info}),
+                              temps)
+        vec, tw = cand[keep], temps[keep]
+        index = direction_bin(truth.apply(vec), 6)
+        band, bands, _ = bands_of(tw, ref)
+        bins = BinSet(6, BIN_OUTLIER_G * float(np.mean(np.abs(sens))), bands=bands)
+        bins.add_many(index * bands + band, vec)
+        bins.add_temperatures(index * bands + band, tw, ref)
+        idx, weight, mean, cov = bins.summary()
+        theta = np.concatenate([off, sens, np.zeros(3), a, c])
+        dt = bins.temperature[idx]
+        r, _ = _residuals(theta, mean, cov, with_jacobian=False, dt=dt)
+        group = bins.groups(idx)
+        for g in np.unique(group):
+            m = group == g
+            if m.sum() < 4:
+                continue
+            big = weight[m] >= 5
+            scatter.append((r[m] - np.average(r[m], weights=weight[m]))[big])
+            own.append(WINDOW_NOISE_G / np.sqrt(weight[m][big]))
+            x = r[m][np.argsort(dt[m])]
+            if x.size > 5:
+                lag.append(np.corrcoef(x[:-1], x[1:])[0, 1])
+    rr, oo = np.concatenate(scatter), np.concatenate(own)
+    print(f'band bins at the true map{" (six faces)" if faces else ""}: scatter about their '
+          f'direction {1000 * np.sqrt(np.mean(rr ** 2)):.1f} mg rms, of it the windows\' own '
+          f'{1000 * np.sqrt(np.mean(oo ** 2)):.1f} mg; lag-1 correlation in temperature order '
+          f'{np.median(lag):.2f} (median of {len(lag)} directions)')
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--seeds', default='1-8')
@@ -126,11 +180,16 @@ def main(argv=None):
     parser.add_argument('--faces', action='store_true',
                         help="the table sensor on each of its six faces in turn (simulate's "
                         'table_faces)')
+    parser.add_argument('--band-noise', action='store_true',
+                        help='only the band bins\' residuals at the true map (band_noise)')
     parser.add_argument('--all', action='store_true',
                         help='every cell, not only those where one map >= 1.5x')
     args = parser.parse_args(argv)
     lo, _, hi = args.seeds.partition('-')
     seeds = range(int(lo), int(hi or lo) + 1)
+    if args.band_noise:
+        band_noise(seeds, args.hours, args.faces)
+        return
     cols = ('one', 'a', 'c', 'b', 'e', 'd', 'd0')
     rows = []
     print('cell           ' + ' '.join(f'{c:>5s}' for c in cols) + '   chosen / slopes '

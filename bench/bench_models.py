@@ -20,9 +20,12 @@ Run from the repository root (niced; about 25 min on 2 shared cores with the def
 3. Temperature (issue 28): the drift scenario (4 h, a 14-20 degC sunny-day cycle) with
    its temperature channel: the one-map batch against the batch with the temperature
    term (map applied at each sample's temperature), per axis and seed; the target: at
-   most 1.2x the floor wherever the one-map batch is 1.5x or more. Coverage with the
+   most 1.2x the floor wherever the one-map batch is 1.5x or more; per cell also the true
+   map at the mean temperature (a perfect one-map: where it is under 1.5x the excess is not
+   the temperature's). Again on the same recordings with the table sensor laid on its six
+   faces in turn (``simulate(table_faces=True)``, batch only). Coverage with the
    temperature on (drift 1 h, sensors drawn from the prior; the slopes against the
-   sensor's true temperature coefficients too).
+   sensor's true temperature coefficients too), as drawn and on six faces.
 4. The worst real recording (mobgap lower back, 8-bit counts with injected datasheet
    miscalibrations, nominal prior, as bench_gravity.py section 4): per injection the
    ratio to the floor, the windows kept against those the injected (true) map keeps,
@@ -36,7 +39,9 @@ Run from the repository root (niced; about 25 min on 2 shared cores with the def
    pass answered at once, over the whole calibrate_gravity plus apply; each the best of
    its calls in 3 interleaved rounds).
 
-Prints tables; the result files are docs/results/bench_models.txt and .json, and for
+Prints tables; the result files are docs/results/bench_models.txt and .json (a run of some
+of sections 1-4 keeps the others' figures and text from the file in place, each saying
+which run made it), and for
 section 5 (``nice .venv/bin/python bench/bench_models.py --sections 5``)
 docs/results/bench_models_cpu.txt and .json.
 """

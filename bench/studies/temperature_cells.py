@@ -23,7 +23,8 @@ batch error over the oracle floor (the sensor's true map at each sample's temper
 Then what the scenario shows each axis: the range of the still windows' calibrated
 reading (g) and the temperatures at which the axis reads beyond +-0.5 g. ``--faces``: the
 same on ``simulate('drift', table_faces=True)`` (the table sensor on its six faces in turn).
-``--band-noise``: the band bins' residuals at the true map (what BAND_NOISE_G stands for).
+``--slope-prior-scale 0.5``: the slopes' prior halved. ``--band-noise``: the band bins'
+residuals at the true map (what BAND_NOISE_G stands for).
 """
 import argparse
 import contextlib
@@ -180,6 +181,10 @@ def main(argv=None):
     parser.add_argument('--faces', action='store_true',
                         help="the table sensor on each of its six faces in turn (simulate's "
                         'table_faces)')
+    parser.add_argument('--slope-prior-scale', type=float, default=1.0,
+                        help="scale the slopes' prior sd (model.TEMP_OFFSET_STD_G, "
+                             'TEMP_GAIN_STD) for the whole run: 0.5 is the datasheet\'s '
+                             'typical values as one sd')
     parser.add_argument('--band-noise', action='store_true',
                         help='only the band bins\' residuals at the true map (band_noise)')
     parser.add_argument('--all', action='store_true',
@@ -187,6 +192,9 @@ def main(argv=None):
     args = parser.parse_args(argv)
     lo, _, hi = args.seeds.partition('-')
     seeds = range(int(lo), int(hi or lo) + 1)
+    from accel_selfcal.core.gravity import model
+    model.TEMP_OFFSET_STD_G *= args.slope_prior_scale   # _full reads them at each call
+    model.TEMP_GAIN_STD *= args.slope_prior_scale
     if args.band_noise:
         band_noise(seeds, args.hours, args.faces)
         return

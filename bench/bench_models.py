@@ -537,7 +537,8 @@ def main(argv=None):
             if number in args.sections:
                 res.figures[key] = runs[number]()
             elif key in carried:
-                res.figures[key] = carried[key]
+                res.figures[key], text = carried[key]
+                print(text)
 
 
 #: The result file's key of each section.
@@ -545,7 +546,7 @@ SECTION_KEYS = {'1': 'variants', '2': 'coverage', '3': 'temperature', '4': 'wors
 
 
 def _carried(res, sections):
-    """Return the figures of the sections not run, from the result file in place; print them.
+    """Return {key: (figures, text)} of the sections not run, from the result file in place.
 
     A run of some sections (``--sections 3``) keeps the others' figures and text from the
     last run that made them (each block says which run: its commit and date), so the
@@ -555,6 +556,7 @@ def _carried(res, sections):
     if not res.enabled or not path.exists():
         return {}
     record = json.loads(path.read_text())
+    # (the blocks are printed in section order by the caller)
     figures = record.get('figures', {})
     settings = figures.get('settings', {})
     runs = settings.get('carried', {})
@@ -573,13 +575,15 @@ def _carried(res, sections):
     for number, key in SECTION_KEYS.items():
         if number in sections or key not in figures:
             continue
-        out[key] = figures[key]
         where[key] = runs.get(key) or {'commit': meta.get('commit'),
                                        'date_utc': meta.get('date_utc'),
                                        'command': meta.get('command')}
-        print('\n'.join(blocks.get(number, [f'{number}. {key}'])))
-        print(f"  (carried from the run of {where[key]['date_utc']}, commit "
-              f"{where[key]['commit']}: {where[key]['command']})")
+        lines = blocks.get(number, [f'{number}. {key}'])
+        while lines and not lines[-1].strip():
+            lines = lines[:-1]
+        out[key] = (figures[key], '\n'.join(['', *lines]) + (
+            f"\n  (carried from the run of {where[key]['date_utc']}, commit "
+            f"{where[key]['commit']}: {where[key]['command']})"))
     res.figures['settings']['carried'] = where
     return out
 

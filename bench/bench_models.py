@@ -584,7 +584,7 @@ def _carried(res, sections):
         out[key] = (figures[key], '\n'.join(['', *lines]) + (
             f"\n  (carried from the run of {where[key]['date_utc']}, commit "
             f"{where[key]['commit']}: {where[key]['command']})"))
-    res.figures['settings']['carried'] = where
+    res.figures.setdefault('settings', {})['carried'] = where
     return out
 
 

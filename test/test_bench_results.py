@@ -57,3 +57,26 @@ def test_every_hand_mutation_still_applies():
             if found != 1:
                 stale.append(f'{mutation.name}: {path} has the target {found} times')
     assert not stale, stale
+
+
+def test_bench_models_keeps_the_sections_a_partial_run_leaves_out(tmp_path, capsys):
+    import bench_models
+    figures = {'variants': {'v': 1}, 'coverage': {'c': 2}, 'temperature': {'t': 3},
+               'worst_recording': {'w': 4}, 'settings': {}}
+    meta = {'command': 'bench/bench_models.py', 'commit': 'abc', 'date_utc': 'then'}
+    (tmp_path / 'bench_models.json').write_text(json.dumps({'figures': figures, 'meta': meta}))
+    (tmp_path / 'bench_models.txt').write_text(
+        '# header\n\n1. variants\n  row one\n\n2. coverage\n  row two\n\n3. temperature\n'
+        '  old row three\n\n4. worst\n  row four\n{"json": 1}\n')
+    with Results('bench_models', directory=tmp_path) as res:
+        carried = bench_models._carried(res, '3')
+    assert sorted(carried) == ['coverage', 'variants', 'worst_recording']
+    assert carried['coverage'][0] == {'c': 2}
+    text = carried['worst_recording'][1]
+    assert '4. worst' in text and 'row four' in text and 'json' not in text
+    assert 'old row three' not in ''.join(t for _, t in carried.values())
+    assert 'carried from the run of then, commit abc' in text
+    assert res.figures['settings']['carried']['variants']['commit'] == 'abc'
+    # a run of every section carries nothing
+    with Results('bench_models', directory=tmp_path, enabled=False) as res:
+        assert bench_models._carried(res, '1234') == {}

@@ -173,7 +173,11 @@ MODULES[f'{_REC}/parquetfile.py'] = _t('parquet_exact', 'recordings_exact')
 # exact tests pin what they reached of these two files (the fit's terms, the learner's
 # clock, its update, schedule and state)
 MODULES['accel_selfcal/core/gravity/fit.py'] = _t('gravity_fit_exact')
-MODULES['accel_selfcal/core/gravity/streaming.py'] = _t('gravity_streaming_exact',
+# streaming.py: its refits, triggers, thresholds and state replayed by hand first (1.4 s),
+# then the clock, update and schedule pins (3 s), then test_time_in_estimators' gaps
+# through the pipeline (its calibrator-node test is deselected below)
+MODULES['accel_selfcal/core/gravity/streaming.py'] = _t('gravity_streaming_refits_exact',
+                                                        'gravity_streaming_exact',
                                                         'time_in_estimators')
 #: Tests left out of a module's run, with the reason: each starts the package in a
 #: subprocess, where mutmut's trampolines do not run (the copy's mutants are not what the
@@ -316,6 +320,41 @@ _QUICK_SIGN = ('if not (np.all(np.isfinite(theta)) and np.all(theta[3:6] * self.
 _BOOLS = 'numpy makes a list of Python bools a bool array without being told'
 _SIGN_TEST = ('if not np.all(np.isfinite(theta)) or not np.all(theta[3:] * '
               'prior.mean.sensitivity > 0):')
+_KEEP = 'keep = 1.0 if math.isinf(self.tau_s) or age <= 0 else math.exp(-age / self.tau_s)'
+_WNOW = 'if w <= 0 or math.isinf(self.tau_s):'
+_WNOW_WHY = ('weights are never negative: at w == 0 the other branch gives 0.0 * exp(..) = '
+             '0.0, and at an infinite tau w * exp(-max(dt, 0) / inf) = w * exp(-0.0) = w')
+_VALIDATES = ('the call only validates the statistic (its result is dropped): any (K, W, 3) '
+              'block of zeros passes or fails alike')
+_MIDMEAN = "if self.statistic == 'midmean':   # robust_vectors' midmean, without its checks"
+_MIDMEAN_WHY = ("the else branch, robust_vectors(samples[None], 'midmean')[0], is "
+                'midmean(samples[None], axis=1)[0]: the same sort and mean of the same float64 '
+                'samples (bitwise equal on 1580 random windows of 1 to 79 samples)')
+_WALK = 'if self._last_t is not None and self._q_on and t > self._last_t:'
+_FALSY = ('the flag is read only by truth value (`or self._refit_wanted`, `self._full_wanted '
+          "and ...`, get_state's bool()): None is as false as False")
+_MAP_THETA = ('self._map_theta (the array) is only assigned, never read: _update reads '
+              '_map_theta_list, which the next line sets from snap[0]')
+_VEC_FLOATS = ('vec is a list of Python floats (midmean(..).tolist() or robust_vectors(..)'
+               '.tolist()): numpy makes it float64 itself')
+_REFIT_COV = "cov = np.asarray(cal.info['covariance'], dtype=float)"
+_REFIT_CROSS = ("self._cross = np.asarray(cal.info.get('cross_axis_xy_xz_yz', np.zeros(3)), "
+                'dtype=float)')
+_INFO_LISTS = ("fit_bins' info holds these as lists of Python floats (posterior_info's "
+               "cov.tolist(), fit.py's theta[6:9].tolist() or [0.0] * 3) or the default "
+               'np.zeros(3): numpy makes float64 of them itself')
+_SET_MODEL = "self._set_model(cal.info.get('model', {}).get('chosen'))"
+_HAS_MODEL = ("fit_bins' info always has 'model' (fit.py: the empty bins' prior answer and "
+              'the fit): the default is never read')
+_BUILD_ID = ('identified = tuple(bool(learned[i] > 0.5 and learned[i + 3] > 0.5) for i in '
+             'range(3))')
+_SLOPE_LISTS = ("temperature_info gives the slopes as lists of Python floats ([float(..)] or "
+                '[0.0] * 3) and covariance_map_slopes as .tolist(): numpy makes float64 of '
+                'them itself')
+_SIGNS = 'new[3] * s0 > 0 and new[4] * s1 > 0 and new[5] * s2 > 0):'
+_UPDATE_SIGN = ('s0, s1, s2 divide earlier in _update (x0 = (vec[0] - t0) / s0, Python '
+                'floats): at a zero one it raises before this line; elsewhere a quotient has '
+                'the sign of the product')
 EQUIVALENT = [
     (MED, 'idx = self.bin_index(values).reshape(-1, self.axes)',
      'idx = self.bin_index(values).reshape(-2, self.axes)',
@@ -1356,6 +1395,82 @@ EQUIVALENT += [(COM, _DT_LINE, _DT_LINE.replace('copy=False', new), _COPY)
     (GSTR, 'if floor > post[a, a] > 0:', 'if floor > post[a, a] >= 0:',
      "Laplace's variance of the held offset is positive (its prior variance, ps * 1e-6, "
      'is): post[a, a] is never 0'),
+    (GSTR, 'weight, keep = 1.0, 0.0', 'weight, keep = 1.0, 1.0',
+     "an empty bin's m2 is zero (BinSet starts at zeros, from_dict fills only the occupied "
+     'bins): m2 scaled by 0 or left as it is stays zero'),
+    (GSTR, _KEEP, _KEEP.replace('age <= 0', 'age < 0'),
+     'at age 0 math.exp(-0.0 / tau) is 1.0: the same keep, and `keep != 1.0` skips alike'),
+    (GSTR, 'weight = 1.0 if dist <= bins.outlier_scale else bins.outlier_scale / dist',
+     'weight = 1.0 if dist < bins.outlier_scale else bins.outlier_scale / dist',
+     'at dist == outlier_scale the quotient is 1.0, the weight of the other branch'),
+    (GSTR, 'if keep != 1.0:', 'if keep != 2.0:',
+     'keep is in (0, 1]: at keep == 1.0 the mutant multiplies m2 by 1.0, which changes no '
+     'value'),
+    (GSTR, _WNOW, _WNOW.replace(' or ', ' and '), _WNOW_WHY),
+    (GSTR, _WNOW, _WNOW.replace('w <= 0', 'w < 0'), _WNOW_WHY),
+    (GSTR, 'robust_vectors(np.zeros((1, 1, 3)), statistic)  # validates statistic',
+     'robust_vectors(np.zeros((2, 1, 3)), statistic)  # validates statistic', _VALIDATES),
+    (GSTR, 'robust_vectors(np.zeros((1, 1, 3)), statistic)  # validates statistic',
+     'robust_vectors(np.zeros((1, 2, 3)), statistic)  # validates statistic', _VALIDATES),
+    (GSTR, _MIDMEAN, _MIDMEAN.replace("'midmean'", "'XXmidmeanXX'"), _MIDMEAN_WHY),
+    (GSTR, _MIDMEAN, _MIDMEAN.replace("'midmean'", "'MIDMEAN'"), _MIDMEAN_WHY),
+    (GSTR, _WALK, _WALK.replace('t > self._last_t', 't >= self._last_t'),
+     'at t == last_t the walk adds q * 0.0: grown is var exactly, and the map check sees '
+     'sqrt(var) - sqrt(var) = 0'),
+    (GSTR, 'self._refit_wanted = False', 'self._refit_wanted = None', _FALSY),
+    (GSTR, 'self._full_wanted = False', 'self._full_wanted = None', _FALSY),
+    (GSTR, 'self._fixed: tuple[int, ...] = ()    # gains outside the model: consider states',
+     'self._fixed: tuple[int, ...] = None    # gains outside the model: consider states',
+     '_fixed is read only in _set_model, which assigns it first'),
+    (GSTR, 'self._consider: tuple[int, ...] = ()',
+     'self._consider: tuple[int, ...] = None',
+     "read only by _update's `if consider:` until _set_model assigns it: None is as false "
+     'as ()'),
+    (GSTR, 'self._map_theta_list: list[float] = self._map_theta.tolist()',
+     'self._map_theta_list: list[float] = None',
+     'read only by _update under `if self._map is not None`, and each map made '
+     '(_posterior_map, set_state) sets it with the map'),
+    (GSTR, 'bins = _FadingBins(self.bins_per_face, BIN_OUTLIER_G * self._scale, self.memory_s)',
+     'bins = _FadingBins(self.bins_per_face, BIN_OUTLIER_G / self._scale, self.memory_s)',
+     "bins.load replaces the BinSet with BinSet.from_dict(state['bins']), which carries "
+     'the saved outlier_scale'),
+    (GSTR, "recent = np.asarray(state['recent'], dtype=float).reshape(-1, 3)",
+     "recent = np.asarray(state['recent'], dtype=float).reshape(-2, 3)", _RESHAPE),
+    (GSTR, 'self._map_theta = snap[0]', 'self._map_theta = None', _MAP_THETA),
+    (GSTR, 'self._map_theta = snap[0]', 'self._map_theta = snap[1]', _MAP_THETA),
+    (GSTR, 'arr = np.asarray(temperature, dtype=float).reshape(-1)',
+     'arr = np.asarray(temperature, dtype=float).reshape(-2)', _RESHAPE),
+    (GSTR, _BAND, _BAND.replace('band < 0', 'band < 1'),
+     'band is an int: below 1 and not below 0 is band 0, which both forms give as 0'),
+    (GSTR, 'bins.add(k, np.asarray(vec, dtype=float))', 'bins.add(k, np.asarray(vec, dtype=None))',
+     _VEC_FLOATS),
+    (GSTR, 'bins.add(k, np.asarray(vec, dtype=float))', 'bins.add(k, np.asarray(vec, ))',
+     _VEC_FLOATS),
+    (GSTR, _REFIT_COV, _REFIT_COV.replace('dtype=float', 'dtype=None'), _INFO_LISTS),
+    (GSTR, _REFIT_COV, _REFIT_COV.replace(', dtype=float', ', '), _INFO_LISTS),
+    (GSTR, _REFIT_CROSS, _REFIT_CROSS.replace('dtype=float', 'dtype=None'), _INFO_LISTS),
+    (GSTR, _REFIT_CROSS, _REFIT_CROSS.replace(', dtype=float', ', '), _INFO_LISTS),
+    (GSTR, _SET_MODEL, _SET_MODEL.replace("get('model', {})", "get('model', None)"),
+     _HAS_MODEL),
+    (GSTR, _SET_MODEL, _SET_MODEL.replace("get('model', {})", "get('model', )"), _HAS_MODEL),
+    (GSTR, _BUILD_ID, _BUILD_ID.replace('learned[i + 3]', 'learned[i - 3]'),
+     "learned has 6 entries: for i in 0..2, learned[i - 3] is learned[i + 3]"),
+]
+for _slope in ("a = np.asarray(temp['offset_slope_counts_per_degc'], dtype=float)",
+               "c = np.asarray(temp['gain_slope_per_degc'], dtype=float)",
+               "full = np.asarray(temp['covariance_map_slopes'], dtype=float)"):
+    EQUIVALENT += [(GSTR, _slope, _slope.replace('dtype=float', 'dtype=None'), _SLOPE_LISTS),
+                   (GSTR, _slope, _slope.replace(', dtype=float', ', '), _SLOPE_LISTS)]
+for _prod, _quot in (('new[3] * s0 > 0', 'new[3] / s0 > 0'), ('new[4] * s1 > 0', 'new[4] / s1 > 0'),
+                     ('new[5] * s2 > 0', 'new[5] / s2 > 0')):
+    EQUIVALENT.append((GSTR, _SIGNS, _SIGNS.replace(_prod, _quot), _UPDATE_SIGN))
+for _temp_t in ("temp_t[idx] = np.asarray(data['mean_degc'], dtype=None).reshape(idx.size)",
+                "temp_t[idx] = np.asarray(data['mean_degc'], ).reshape(idx.size)"):
+    EQUIVALENT.append((GSTR, "temp_t[idx] = np.asarray(data['mean_degc'], dtype=float)"
+                       ".reshape(idx.size)", _temp_t,
+                       'assigned into the float64 array temp_t, which converts numbers and '
+                       'numeric strings alike (and the finite check reads temp_t)'))
+EQUIVALENT += [
     ('accel_selfcal/core/gravity/streaming.py', 'value = getattr(config, name, default)',
      'value = getattr(config, name, None)',
      'get() returns default for a value of None: a missing attribute read as None ends '

@@ -565,3 +565,135 @@ def test_a_state_with_slopes_and_reason_reads_each_field():
     old = {k: v for k, v in state.items() if k != 'model'}
     back.set_state(old)
     assert back._chosen == 'offset+gain+cross'
+
+
+def test_a_restored_map_keeps_following_as_the_original():
+    lrn = GravityLearner(NOMINAL, rate_hz=RATE)
+    for k, g in enumerate(_sphere(7, 5)):
+        lrn.on_window(_win(k * W, g=g))
+    lrn.quality()
+    state = lrn.get_state()
+    noise = state['map']['noise_g']
+    back = GravityLearner(NOMINAL, rate_hz=RATE)
+    back.set_state(dict(state, map=dict(state['map'], noise_g=noise + [0.5])))
+    assert back._snapshot[2] == noise                    # the first three noise values
+    assert back._map_theta_list == state['map']['theta']
+    for one in (lrn, back):
+        one.on_window(_win(10 * W))
+    assert (back._map is None) == (lrn._map is None)
+    np.testing.assert_array_equal(back._theta, lrn._theta)
+    theta = list(state['theta'])
+    theta[4] = 0.0                                       # a gain of zero: no sign
+    with pytest.raises(S.StateError):
+        GravityLearner(NOMINAL, rate_hz=RATE).set_state(dict(state, theta=theta))
+
+
+def test_a_fresh_learner_reports_its_starting_state():
+    lrn = GravityLearner(NOMINAL)
+    assert lrn.rate_hz == 20.0 and lrn.recent_windows == 256
+    state = lrn.get_state()
+    assert state['schedule'] == [4, 4, 0, False, 0, False]
+    assert state['held_var'] == [0.0, 0.0] and state['held'] is None
+    assert state['model'] is None and state['reason'] is None
+    assert state['cross'] == [0.0, 0.0, 0.0] and state['first_t'] is None
+    assert GravityLearner(NOMINAL, prior_source='factory').prior.source == 'factory'
+    assert GravityLearner(NOMINAL, prior_source='factory').prior_source == 'factory'
+    # the smallest settings allowed
+    small = GravityLearner(NOMINAL, rate_hz=0.5, bins_per_face=1, memory_s=0.5)
+    assert (small.rate_hz, small.bins_per_face, small.memory_s) == (0.5, 1, 0.5)
+    for kw, msg in ((dict(drift_offset_g=-1.0), '^drift_offset_g must'),
+                    (dict(drift_gain=-1.0), '^drift_gain must')):
+        with pytest.raises(ValueError, match=msg):
+            GravityLearner(NOMINAL, **kw)
+
+
+def test_a_learner_with_slopes_and_no_sd_follows_and_saves():
+    lrn = GravityLearner(NOMINAL, rate_hz=RATE)
+    lrn.on_window(_win(0), temperature=20.0)
+    assert lrn.get_state()['temperature']['slope_sd'] is None
+    assert lrn.get_state()['temperature']['slopes'] is None
+    lrn._slopes = (np.array([0.5, 0.0, 0.0]), np.zeros(3), 20.0)
+    cov = lrn._cov.copy()
+    lrn._follow_temperature(2.0)
+    assert lrn._theta[0] == 129.0
+    np.testing.assert_array_equal(lrn._cov, cov)          # no sd: no widening
+    g = GravityLearner(CalibrationMap([0.0] * 3, [0.5] * 3), rate_hz=RATE)
+    g._slopes = (np.array([0.01, 0.0, 0.0]), np.array([0.1, 0.0, 0.0]), 20.0)
+    g._follow_temperature(1.0)                             # gains of 0.55: products < 1
+    np.testing.assert_allclose(g._theta, [0.01, 0.0, 0.0, 0.55, 0.5, 0.5], rtol=1e-12)
+
+
+def test_noise_after_one_window_is_its_deviation():
+    lrn = GravityLearner(NOMINAL, rate_hz=RATE)
+    lrn.on_window(_win(0, dev=0.2))
+    np.testing.assert_allclose(lrn.noise_g(), math.sqrt(math.pi / 2.0) * 0.2 / SENS,
+                               rtol=1e-9)
+
+
+def test_huber_outliers_and_quick_refits_are_counted_one_by_one():
+    lrn = GravityLearner(NOMINAL, rate_hz=RATE, offset_std_g=0.001, gain_std=0.001)
+    lrn.counts['outliers'] = 5
+    lrn._update(NOMINAL.inverse(np.array([[0.0, 0.0, 1.2]]))[0].tolist(), 1e-6)
+    assert lrn.counts['outliers'] == 6
+    lrn.on_window(_win(0))
+    lrn.counts['quick_refits'] = 7
+    lrn._quick_refit()
+    assert lrn.counts['quick_refits'] == 8
+
+
+def test_quick_refit_in_g_units_and_refusing_a_nan(monkeypatch):
+    lrn = GravityLearner(CalibrationMap([0.0] * 3, [0.5] * 3), rate_hz=RATE)
+    half = CalibrationMap([0.0] * 3, [0.5] * 3)
+    for k, g in enumerate(_sphere(8, 8)):
+        lrn.on_window(_win(k * W, g=g, cal=half))
+    theta = lrn._theta.copy()
+    lrn.counts['refits_refused'] = 0
+    lrn._theta = theta + np.array([0.01, 0.0, 0.0, 0.0, 0.0, 0.0])
+    lrn._quick_refit()                                     # gains of 0.5: accepted
+    assert lrn.counts['refits_refused'] == 0
+    assert not np.array_equal(lrn._theta, theta + np.array([0.01, 0, 0, 0, 0, 0]))
+    from accel_selfcal.core.gravity import fit as F
+
+    def nan_fit(*a, **k):
+        out = F._map_fit(*a, **k)
+        theta = out[0].copy()
+        theta[0] = np.nan
+        return (theta,) + tuple(out[1:])
+    monkeypatch.setattr(S, '_map_fit', nan_fit)
+    before = lrn._theta.copy()
+    lrn._quick_refit()
+    assert lrn.counts['refits_refused'] == 1
+    np.testing.assert_array_equal(lrn._theta, before)
+
+
+_INTS = ('schedule', 'counts', 'index', 'count', 'bins_per_face', 'bands')
+
+
+def _strings(x):
+    """A writer that quotes its floats (YAML, a hand edit): '0.25' for 0.25."""
+    if isinstance(x, bool) or x is None:
+        return x
+    if isinstance(x, float):
+        return repr(x)
+    if isinstance(x, dict):
+        return {k: v if k in _INTS else _strings(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_strings(v) for v in x]
+    return x
+
+
+def test_a_state_with_its_numbers_quoted_restores_to_the_same_floats():
+    """Every number of a state is read through float() or a float array, so a number
+    written as its decimal string is read as its value, in every field alike."""
+    lrn = GravityLearner(NOMINAL, rate_hz=RATE)
+    for k, g in enumerate(_sphere(6, 6)):
+        lrn.on_window(_win(k * W, g=g, dev=0.1), temperature=20.0 + k)
+    lrn.quality()
+    lrn._slopes = (np.array([1.5, -2.0, 3.0]), np.array([0.0, 1e-3, 0.0]), 20.0)
+    lrn._slope_sd = np.array([1.0, 2.0, 3.0, 0.0, 1.0, 0.0])
+    state = lrn.get_state()
+    text = json.dumps(state, sort_keys=True)
+    back = GravityLearner(NOMINAL, rate_hz=RATE)
+    back.set_state(_strings(state))
+    assert json.dumps(back.get_state(), sort_keys=True) == text
+    assert back._bins.last.dtype == np.float64 and back._cross.dtype == np.float64

@@ -697,3 +697,6 @@ def test_a_state_with_its_numbers_quoted_restores_to_the_same_floats():
     back.set_state(_strings(state))
     assert json.dumps(back.get_state(), sort_keys=True) == text
     assert back._bins.last.dtype == np.float64 and back._cross.dtype == np.float64
+    # a window's temperature alike (as set_temperature's float() reads it)
+    back.on_window(_win(40 * W), temperature=['25.5', '26.5'])
+    assert back._temp_last == 26.0

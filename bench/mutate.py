@@ -1456,6 +1456,10 @@ EQUIVALENT += [(COM, _DT_LINE, _DT_LINE.replace('copy=False', new), _COPY)
     (GSTR, _BUILD_ID, _BUILD_ID.replace('learned[i + 3]', 'learned[i - 3]'),
      "learned has 6 entries: for i in 0..2, learned[i - 3] is learned[i + 3]"),
 ]
+EQUIVALENT.append((GSTR, 'jac[3:, 9:12] = np.diag(cal.sensitivity * d)',
+                   'jac[3:, 9:13] = np.diag(cal.sensitivity * d)',
+                   'jac is np.zeros((6, 12)): the slice 9:13 stops at column 12, the same '
+                   'columns as 9:12'))
 for _slope in ("a = np.asarray(temp['offset_slope_counts_per_degc'], dtype=float)",
                "c = np.asarray(temp['gain_slope_per_degc'], dtype=float)",
                "full = np.asarray(temp['covariance_map_slopes'], dtype=float)"):

@@ -1465,9 +1465,9 @@ for _slope in ("a = np.asarray(temp['offset_slope_counts_per_degc'], dtype=float
                "full = np.asarray(temp['covariance_map_slopes'], dtype=float)"):
     EQUIVALENT += [(GSTR, _slope, _slope.replace('dtype=float', 'dtype=None'), _SLOPE_LISTS),
                    (GSTR, _slope, _slope.replace(', dtype=float', ', '), _SLOPE_LISTS)]
-for _prod, _quot in (('new[3] * s0 > 0', 'new[3] / s0 > 0'), ('new[4] * s1 > 0', 'new[4] / s1 > 0'),
-                     ('new[5] * s2 > 0', 'new[5] / s2 > 0')):
-    EQUIVALENT.append((GSTR, _SIGNS, _SIGNS.replace(_prod, _quot), _UPDATE_SIGN))
+for _prod in ('new[3] * s0 > 0', 'new[4] * s1 > 0', 'new[5] * s2 > 0'):
+    EQUIVALENT.append((GSTR, _SIGNS, _SIGNS.replace(_prod, _prod.replace(' * ', ' / ')),
+                       _UPDATE_SIGN))
 for _temp_t in ("temp_t[idx] = np.asarray(data['mean_degc'], dtype=None).reshape(idx.size)",
                 "temp_t[idx] = np.asarray(data['mean_degc'], ).reshape(idx.size)"):
     EQUIVALENT.append((GSTR, "temp_t[idx] = np.asarray(data['mean_degc'], dtype=float)"

@@ -230,8 +230,8 @@ def _arrow_body(path, enc, line_no, delim, decimal_comma, num_idx, time_col, lab
     wanted = {i: pa.float64() for i in num_idx}
     if time_col is not None:
         wanted[time_col] = pa.string()
-    if label_col is not None:
-        wanted[label_col] = pa.string()
+    if label_col is not None:   # (a few distinct labels: one str object each, _take_batch)
+        wanted[label_col] = pa.dictionary(pa.int32(), pa.string())
     if temp_col is not None:
         wanted.setdefault(temp_col, pa.float64())
     names = {i: f'f{i}' for i in wanted}
@@ -265,15 +265,30 @@ def _arrow_body(path, enc, line_no, delim, decimal_comma, num_idx, time_col, lab
         cap = None if lines < 16 else int((size - start) / (_SHORTER * len(sample) / lines))
     else:
         cap = None
-    parts: dict[str, Any] = {
-        'data': _Growing((3 if numeric_time else len(num_idx),), capacity=cap),
-        'time': _Growing((), np.float64 if numeric_time else np.int64,
-                         capacity=cap if (numeric_time or time_col is not None) else 0),
-        'label': [], 'temp': _Growing((), capacity=cap if temp_col is not None else 0)}
+
+    def fresh() -> dict[str, Any]:
+        return {
+            'data': _Growing((3 if numeric_time else len(num_idx),), capacity=cap),
+            'time': _Growing((), np.float64 if numeric_time else np.int64,
+                             capacity=cap if (numeric_time or time_col is not None) else 0),
+            'label': [], 'temp': _Growing((), capacity=cap if temp_col is not None else 0)}
+    parts = fresh()
     try:
         with Progress(size, f'reading {path.name}', enabled=progress, unit='B') as bar, \
                 contextlib.ExitStack() as stack:
-            if plain:   # read by Arrow itself from the body's first byte
+            taken = None
+            if plain:   # on every core, a chunk at a time (None: quotes, streamed below)
+                taken = _threaded_body(path, start, read_opts, parse_opts, conv_opts, delim,
+                                       lambda batch: _take_batch(
+                                           batch, names, num_idx, time_col, label_col,
+                                           temp_col, parts, numeric_time), bar)
+                if taken is False:
+                    return None
+                if taken is None:
+                    parts = fresh()
+            if taken:
+                pass
+            elif plain:   # read by Arrow itself from the body's first byte
                 source = stack.enter_context(pa.OSFile(str(path)))
                 source.seek(start)
             else:   # through Python's decompressor, the bar advanced as it reads the disk
@@ -281,9 +296,9 @@ def _arrow_body(path, enc, line_no, delim, decimal_comma, num_idx, time_col, lab
                 for _ in range(line_no + 1):
                     stream.readline()
                 source = _Counted(stream, bar)
-            reader = pacsv.open_csv(source, read_options=read_opts, parse_options=parse_opts,
-                                    convert_options=conv_opts,
-                                    memory_pool=pa.system_memory_pool())
+            reader = () if taken else pacsv.open_csv(
+                source, read_options=read_opts, parse_options=parse_opts,
+                convert_options=conv_opts, memory_pool=pa.system_memory_pool())
             last = 0
             for batch in reader:
                 if not _take_batch(batch, names, num_idx, time_col, label_col, temp_col,
@@ -303,6 +318,79 @@ def _arrow_body(path, enc, line_no, delim, decimal_comma, num_idx, time_col, lab
                   else np.zeros(0, dtype=object))
     temperature = parts['temp'].array() if temp_col is not None else None
     return data, cells, labels, temperature
+
+
+#: A plain file's body is parsed this many bytes at a time by ``pyarrow.csv.read_csv``,
+#: which spreads a chunk's blocks over every core (``open_csv``, the streaming reader, is
+#: single-threaded: on two cores the 4.32 M-row file of bench/bench_devices.py was parsed
+#: in about half the wall time); the peak RSS grows by about one chunk and its table.
+_CHUNK_BYTES = 16 << 20
+
+
+#: The first byte of a line that is not empty, and the end of a line.
+_NOT_NEWLINE = re.compile(rb'[^\r\n]')
+_NEWLINE = re.compile(rb'[\r\n]')
+
+
+def _threaded_body(path, start, read_opts, parse_opts, conv_opts, delim, take, bar):
+    """Parse a plain file's body from byte ``start``, chunk by chunk on every core.
+
+    Each chunk (:data:`_CHUNK_BYTES`, more where one line is longer) ends at a line's end
+    and is parsed by ``read_csv`` with ``read_opts``' block size and encoding, its batches
+    handed in order to ``take`` (False: the strict read gives way). Every row must have the
+    fields of the body's first row, as in the stream (named ``f0``... as pyarrow names
+    them), so a row of another length is pyarrow's error, as there. Returns True when the
+    whole body was taken, False when ``take`` refused a batch, None when the body holds a
+    quote character: a quoted field may hold a newline, which the streaming reader reads
+    by its own block boundaries; the caller streams such a body (the bar set back to
+    0). The bar counts the file's bytes from its first, as the stream's does.
+    pyarrow's errors are raised.
+    """
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+    options = None
+    pos = start   # the file's byte where the next chunk starts (the bar counts from 0)
+    bar.update(start)
+    want = _CHUNK_BYTES
+    with open(path, 'rb') as raw:
+        raw.seek(start)
+        while True:
+            data = raw.read(want)
+            if not data:
+                return True
+            cut = len(data)
+            if cut == want:   # (a shorter read is the file's end)
+                cut = max(data.rfind(b'\n'), data.rfind(b'\r')) + 1
+                if cut == 0:   # one line longer than the chunk: read more of it
+                    raw.seek(pos)
+                    want *= 2
+                    continue
+                raw.seek(pos + cut)
+                want = _CHUNK_BYTES
+            if data.find(b'"', 0, cut) >= 0:
+                bar.update(-pos)
+                return None
+            if options is None:
+                row = _NOT_NEWLINE.search(data, 0, cut)
+                if row is None:   # blank lines only, so far
+                    pos += cut
+                    bar.update(cut)
+                    continue
+                end = _NEWLINE.search(data, row.start(), cut)
+                fields = data.count(delim.encode(), row.start(),
+                                    cut if end is None else end.start()) + 1
+                options = pacsv.ReadOptions(
+                    column_names=[f'f{i}' for i in range(fields)],
+                    block_size=read_opts.block_size, encoding=read_opts.encoding)
+            table = pacsv.read_csv(pa.py_buffer(memoryview(data)[:cut]), read_options=options,
+                                   parse_options=parse_opts, convert_options=conv_opts,
+                                   memory_pool=pa.system_memory_pool())
+            for batch in table.to_batches():
+                if not take(batch):
+                    return False
+            del table
+            pos += cut
+            bar.update(cut)
 
 
 class _Growing:
@@ -365,10 +453,11 @@ def _take_batch(batch, names, num_idx, time_col, label_col, temp_col, parts,
     block = parts['data'].reserve(batch.num_rows)
     for k, i in enumerate(axes):
         block[:, k] = columns[names[i]].to_numpy()
-    if label_col is not None:
+    if label_col is not None:   # each distinct label trimmed once, the rows index it
         import pyarrow.compute as pc
-        parts['label'].append(pc.utf8_trim_whitespace(columns[names[label_col]])
-                              .to_numpy(zero_copy_only=False))
+        coded = columns[names[label_col]]
+        texts = pc.utf8_trim_whitespace(coded.dictionary).to_numpy(zero_copy_only=False)
+        parts['label'].append(texts[coded.indices.to_numpy()])
     if temp_col is not None:
         parts['temp'].append(columns[names[temp_col]].to_numpy(zero_copy_only=False)
                              .astype(np.float64))

@@ -209,3 +209,22 @@ def test_a_dated_and_an_epoch_nanosecond_file(tmp_path, monkeypatch):
     chunked, streamed, taken = _both(monkeypatch, path, 90)
     assert taken == [True] and chunked == streamed
     assert np.frombuffer(chunked[1], dtype=np.int64)[-1] == base + 149 * 10_000_000
+
+
+def test_labels_trimmed_alike_by_str_strip_by_pyarrow_and_by_the_numpy_path(
+        tmp_path, monkeypatch):
+    """A few distinct labels are trimmed by ``str.strip``, many by pyarrow's
+    ``utf8_trim_whitespace``, the numpy path's by ``str.strip`` row by row: the same text,
+    every kind of white space at either end (none of them ends a line of a CSV)."""
+    spaces = [chr(c) for c in range(0x3001) if chr(c).isspace() and chr(c) not in '\r\n']
+    assert len(spaces) == 27   # (\t \v \f \x1c-\x1f \x20 \x85 \xa0, the Unicode spaces...)
+    rows = [r.rsplit(',', 1)[0] + f',{s}l{k % 3}{s}\u00a0' for k, (r, s) in
+            enumerate(zip(_rows(92), spaces * 4))]
+    path = _write(tmp_path, 't_s,ax_g,ay_g,az_g,label', rows)
+    want = [f'l{k % 3}' for k in range(92)]
+    few = load_csv(path).labels.tolist()
+    monkeypatch.setattr(csvfile, '_FEW_LABELS', 0)
+    many = load_csv(path).labels.tolist()
+    monkeypatch.setattr(csvfile, '_arrow_body', lambda *a, **k: None)
+    slow = load_csv(path).labels.tolist()
+    assert few == many == slow == want

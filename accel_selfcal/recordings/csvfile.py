@@ -431,6 +431,13 @@ class _Growing:
         return self._a
 
 
+#: Distinct labels of a batch up to which they are trimmed by ``str.strip`` (which trims
+#: exactly what pyarrow's ``utf8_trim_whitespace`` does, the characters ``str.isspace``
+#: holds: every code point was compared), so that a file of a few labels needs no import
+#: of ``pyarrow.compute`` (about 0.1 s); more are trimmed by pyarrow.
+_FEW_LABELS = 1 << 10
+
+
 def _take_batch(batch, names, num_idx, time_col, label_col, temp_col, parts,
                 numeric_time=False):
     """Convert one record batch into ``parts``; False when the strict read must give way.
@@ -454,9 +461,12 @@ def _take_batch(batch, names, num_idx, time_col, label_col, temp_col, parts,
     for k, i in enumerate(axes):
         block[:, k] = columns[names[i]].to_numpy()
     if label_col is not None:   # each distinct label trimmed once, the rows index it
-        import pyarrow.compute as pc
         coded = columns[names[label_col]]
-        texts = pc.utf8_trim_whitespace(coded.dictionary).to_numpy(zero_copy_only=False)
+        if len(coded.dictionary) <= _FEW_LABELS:   # (without pyarrow.compute's import)
+            texts = np.array([v.strip() for v in coded.dictionary.to_pylist()], dtype=object)
+        else:
+            import pyarrow.compute as pc
+            texts = pc.utf8_trim_whitespace(coded.dictionary).to_numpy(zero_copy_only=False)
         parts['label'].append(texts[coded.indices.to_numpy()])
     if temp_col is not None:
         parts['temp'].append(columns[names[temp_col]].to_numpy(zero_copy_only=False)

@@ -5,12 +5,33 @@ Run from the repository root::
     .venv/bin/python bench/bench_devices.py [--rows 4320000] [--days 7] [--rounds 3]
                                             [--no-peers] [--no-e2e] [--no-results]
 
-1. **CSV read.** A generated CSV of ``--rows`` rows (4.32 M: 12 h at 100 Hz; an ISO
-   date-time, three axes with four decimals: the 160 MB file of the issue), read by
+1. **CSV read.** Three generated CSVs of ``--rows`` rows (4.32 M: 12 h at 100 Hz), read by
    main's reader before this change (``git show MAIN_READER:accel_selfcal/recordings.py``,
-   run as it was) and by ``read_input`` now, each in a fresh process (``ru_maxrss`` its
-   peak memory), best of ``--rounds``; the two must give the same times and values bit for
-   bit (sha256 of the arrays). The same for a file with a numeric ``t_s`` time column.
+   run as it was: "today's reader" of issue 28) and by ``read_input`` now, each in a fresh
+   process (its own VmHWM the peak memory), best of ``--rounds``; the two must give the
+   same times, values, labels and temperatures bit for bit (sha256 of the arrays).
+
+   - ``issue.csv``, **the issue's shape**: ``t_s,ax,ay,az,label``, the time in seconds with
+     three decimals, g with six, a 0/1 label (walking bouts): the columns, digits and label
+     of the recordings users hold (mobgap_lower_back's CSVs have exactly these; imucal's
+     the same with more columns), 4.32 M rows of it are about 160 MiB (the issue: "a
+     4.32 M-row, 160 MB file"). It is the one that gives the issue's figures with main's
+     reader: after ``np.loadtxt`` its label column is read there again by Python's csv
+     module, row by row, which doubles main's time (4.7 s with the label, 2.2 s for the
+     same file without it, in one run here), so a 160 MB file takes the 5.4 s the issue
+     measured where the date-time file below, 199 MB, takes 2.8 s. Figures
+     ``csv_read_*_issue``: the must-show's 8x is judged on it.
+   - ``dated.csv``: an ISO date-time, three axes with four decimals (199 MB; figures
+     without a suffix, as before).
+   - ``numeric.csv``: a ``t_s`` time with two decimals, the same axes (133 MB;
+     ``*_numeric``).
+
+   Beside both readers, **pyarrow alone**: its ``read_csv`` of the whole file on every
+   core, given the column types (the label a dictionary), the columns to numpy (the axes
+   stacked, the labels decoded), no checks: the most a reader above pyarrow reaches with
+   pyarrow's own threads. CPU time (every thread) is printed beside wall time: on a
+   shared machine the threads get what is left of the cores, and wall time then says
+   more about the load than about the reader.
 2. **End to end** on a simulated ``--days`` recording at 100 Hz (still poses and movement,
    a known miscalibration), written as CSV.gz (``time`` ISO date-time, ``x, y, z`` in g) and
    as Parquet: read, calibrate, write the calibrated signal in the input's format.
@@ -30,8 +51,10 @@ Run from the repository root::
    writes through pyarrow. And **actipy's read alone** on the
    Parquet (``import actipy``, pandas' read, the time index).
 
-Closing JSON (figures): ``csv_read_speedup`` (main's reader / ours, date-time file),
-``csv_read_speedup_numeric``, ``csv_read_identical``, ``csv_read_peak_rss_bytes``,
+Closing JSON (figures): ``csv_read_speedup_issue`` (main's reader / ours, wall, the
+issue's file), ``csv_read_cpu_speedup_issue``, ``csv_read_identical_issue``,
+``csv_read_peak_rss_bytes_issue``, the same without a suffix for the date-time file and
+with ``_numeric``; ``--no-e2e`` writes them alone to docs/results/bench_devices_csv;
 ``e2e_<fmt>_<tool>_s`` and ``..._rss_bytes``, ``e2e_<fmt>_speedup_vs_best_peer``,
 ``e2e_<fmt>_rss_ratio_vs_best_peer`` (ours / the faster peer's), ``e2e_days``,
 ``e2e_<fmt>_floor_s``, ``e2e_<fmt>_floor_speedup_vs_best_peer`` (the most any tool
@@ -129,40 +152,64 @@ if which == 'arrow':
         names = head.readline().strip().split(',')
     kinds = {n: pa.float64() for n in names}
     kinds[names[0]] = pa.timestamp('ns') if names[0] == 'timestamp' else pa.float64()
+    if 'label' in kinds:
+        kinds['label'] = pa.dictionary(pa.int32(), pa.string())
     table = pacsv.read_csv(path, convert_options=pacsv.ConvertOptions(column_types=kinds))
     cols = [c.cast(pa.int64()) if pa.types.is_timestamp(c.type) else c for c in table.columns]
     t = cols[0].to_numpy()
     class rec:
         t_ns = t
-        raw = np.column_stack([c.to_numpy() for c in cols[1:]])
+        raw = np.column_stack([c.to_numpy() for c in cols[1:4]])
+        labels = table.column('label').to_numpy() if 'label' in kinds else None
 else:
     rec = read(path, Args) if which == 'main' else read(path, Args, progress=False)
 seconds, cpu = time.perf_counter() - t0, time.process_time() - c0   # cpu: every thread
 if which == 'arrow':
     print(json.dumps({'seconds': seconds, 'cpu_seconds': cpu, 'samples': len(t), 't': '',
-                      'raw': ''}))
+                      'raw': '', 'labels': '', 'temperature': ''}))
     sys.exit(0)
+def digest(values):
+    if values is None:
+        return None
+    if values.dtype == object:   # labels: their text, one a line
+        return hashlib.sha256('\n'.join(map(str, values)).encode()).hexdigest()
+    return hashlib.sha256(values.dtype.str.encode() + values.tobytes()).hexdigest()
 print(json.dumps({'seconds': seconds, 'cpu_seconds': cpu, 'samples': len(rec),
-                  't': hashlib.sha256(rec.t_ns.tobytes()).hexdigest(),
-                  'raw': hashlib.sha256(rec.raw.tobytes()).hexdigest()}))
+                  't': digest(rec.t_ns), 'raw': digest(rec.raw),
+                  'labels': digest(rec.labels),
+                  'temperature': digest(getattr(rec, 'temperature', None))}))
 '''
 
+#: The CSV-read bench's files: name -> (result figures' suffix, what it is).
+CSV_FILES = {
+    'issue.csv': ('_issue', "the issue's shape: t_s (3 decimals), ax, ay, az in g "
+                  '(6 decimals), label'),
+    'dated.csv': ('', 'ISO date-time, x, y, z (4 decimals)'),
+    'numeric.csv': ('_numeric', 't_s (2 decimals), x, y, z (4 decimals)'),
+}
 
-def write_csv_file(path, rows, dated):
-    """Write the CSV-read bench's file: ISO date-time (or t_s), x, y, z (4 decimals)."""
+
+def write_csv_file(path, rows, shape):
+    """Write one of the CSV-read bench's files (:data:`CSV_FILES`; ``shape`` its name)."""
     rng = np.random.default_rng(28)
     base = np.datetime64('2024-03-01T00:00:00.000', 'ms')
+    header = {'issue.csv': 't_s,ax,ay,az,label', 'dated.csv': 'timestamp,x,y,z',
+              'numeric.csv': 't_s,x,y,z'}[shape]
     with open(path, 'w') as out:
-        out.write('timestamp,x,y,z\n' if dated else 't_s,x,y,z\n')
+        out.write(header + '\n')
         for lo in range(0, rows, 500_000):
             k = min(500_000, rows - lo)
             acc = rng.normal(0.0, 0.3, (k, 3)) + (0.0, 0.0, 1.0)
-            if dated:
+            if shape == 'dated.csv':
                 t = np.char.replace((base + np.arange(lo, lo + k) * np.timedelta64(10, 'ms'))
                                     .astype(str), 'T', ' ')
             else:
-                t = np.char.mod('%.2f', np.arange(lo, lo + k) * 0.01)
-            cols = [t] + [np.char.mod('%.4f', acc[:, i]) for i in range(3)]
+                t = np.char.mod('%.3f' if shape == 'issue.csv' else '%.2f',
+                                np.arange(lo, lo + k) * 0.01)
+            digits = '%.6f' if shape == 'issue.csv' else '%.4f'
+            cols = [t] + [np.char.mod(digits, acc[:, i]) for i in range(3)]
+            if shape == 'issue.csv':   # 30 s walking bouts (1) between 60 s of rest (0)
+                cols.append(np.char.mod('%d', (np.arange(lo, lo + k) // 3000) % 3 == 1))
             lines = cols[0]
             for col in cols[1:]:
                 lines = np.char.add(np.char.add(lines, ','), col)
@@ -182,11 +229,11 @@ def csv_read(res, tmp, rows, rounds):
     main_src.write_text(got.stdout)
     child = tmp / 'read_child.py'
     child.write_text(_READ_CHILD)
-    for dated, key in ((True, ''), (False, '_numeric')):
-        path = tmp / ('dated.csv' if dated else 'numeric.csv')
+    for shape, (key, what) in CSV_FILES.items():
+        path = tmp / shape
         t0 = time.perf_counter()
-        write_csv_file(path, rows, dated)
-        print(f'{path.name}: {rows} rows, {path.stat().st_size / 1e6:.1f} MB '
+        write_csv_file(path, rows, shape)
+        print(f'{path.name} ({what}): {rows} rows, {path.stat().st_size / 1e6:.1f} MB '
               f'(written in {time.perf_counter() - t0:.1f} s)', flush=True)
         runs = {'main': [], 'ours': [], 'arrow': []}
         for _ in range(rounds):   # alternating, so all see the same load
@@ -207,7 +254,8 @@ def csv_read(res, tmp, rows, rounds):
             out[which]['seconds'] = min(out[which]['all_seconds'])
         ceiling = out['main']['seconds'] / out['arrow']['seconds']
         cpu_ratio = out['main']['cpu_seconds'] / out['ours']['cpu_seconds']
-        same = out['main']['t'] == out['ours']['t'] and out['main']['raw'] == out['ours']['raw']
+        same = all(out['main'][k] == out['ours'][k]
+                   for k in ('t', 'raw', 'labels', 'temperature'))
         ratio = out['main']['seconds'] / out['ours']['seconds']
         print(f'  main\'s reader: {out["main"]["seconds"]:.3f} s (runs '
               f'{", ".join(f"{s:.2f}" for s in out["main"]["all_seconds"])}), peak RSS '
@@ -217,7 +265,7 @@ def csv_read(res, tmp, rows, rounds):
               f'{out["ours"]["rss"] / 1e6:.0f} MB')
         print(f'  speedup {ratio:.2f}x wall, {cpu_ratio:.2f}x CPU time (main '
               f'{out["main"]["cpu_seconds"]:.2f} s, ours {out["ours"]["cpu_seconds"]:.2f} s, '
-              f'every thread); same times and values bit for bit: {same}')
+              f'every thread); same times, values and labels bit for bit: {same}')
         print(f'  pyarrow alone (read_csv given the types, columns to numpy, no checks): '
               f'{out["arrow"]["seconds"]:.3f} s (runs '
               f'{", ".join(f"{s:.2f}" for s in out["arrow"]["all_seconds"])}), peak RSS '
@@ -236,6 +284,7 @@ def csv_read(res, tmp, rows, rounds):
             f'csv_read_arrow_s{key}': out['arrow']['seconds'],
             f'csv_read_arrow_peak_rss_bytes{key}': out['arrow']['rss'],
             f'csv_read_ceiling{key}': ceiling,
+            f'csv_read_arrow_cpu_s{key}': out['arrow']['cpu_seconds'],
             f'csv_read_file_bytes{key}': path.stat().st_size, 'csv_read_rows': rows})
         path.unlink()
 

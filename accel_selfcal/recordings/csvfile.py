@@ -182,7 +182,9 @@ def _load_csv(path, units, columns, time_unit, enc, progress=None):
     if times is None:   # (the numpy path: the time is the first column read)
         times, data = data[:, 0], data[:, 1:4]
     t = times
-    if t.size and np.all(np.isfinite(t)) and np.max(np.abs(t)) >= 2.0 ** 53:
+    # the ends alone (no array made): a NaN makes both NaN, so finite ends are finite times
+    ends = (float(t.min()), float(t.max())) if t.size else None
+    if ends and np.all(np.isfinite(ends)) and max(-ends[0], ends[1]) >= 2.0 ** 53:
         # integers past float64's 53 bits (epoch nanoseconds): read them exactly
         exact = _arrow_int_column(path, enc, line_no, delim, idx[0])
         if exact is None:

@@ -8,7 +8,8 @@ Run from the repository root::
 1. **CSV read.** Three generated CSVs of ``--rows`` rows (4.32 M: 12 h at 100 Hz), read by
    main's reader before this change (``git show MAIN_READER:accel_selfcal/recordings.py``,
    run as it was: "today's reader" of issue 28) and by ``read_input`` now, each in a fresh
-   process (its own VmHWM the peak memory), best of ``--rounds``; the two must give the
+   process (its VmHWM at the end of the read the peak memory: the digests below are
+   after it), best of ``--rounds``; the two must give the
    same times, values, labels and temperatures bit for bit (sha256 of the arrays).
 
    - ``issue.csv``, **the issue's shape**: ``t_s,ax,ay,az,label``, the time in seconds with
@@ -28,10 +29,11 @@ Run from the repository root::
 
    Beside both readers, **pyarrow alone**: its ``read_csv`` of the whole file on every
    core, given the column types (the label a dictionary), the columns to numpy (the axes
-   stacked, the labels decoded), no checks: the most a reader above pyarrow reaches with
-   pyarrow's own threads. CPU time (every thread) is printed beside wall time: on a
-   shared machine the threads get what is left of the cores, and wall time then says
-   more about the load than about the reader.
+   stacked, the labels decoded), no checks, pyarrow's import timed (ours imports it inside
+   its read): the most a reader above pyarrow reaches with pyarrow's own threads. CPU
+   time (every thread) is printed beside wall time: on a shared machine the threads get
+   what is left of the cores, and wall time then says more about the load than about
+   the reader.
 2. **End to end** on a simulated ``--days`` recording at 100 Hz (still poses and movement,
    a known miscalibration), written as CSV.gz (``time`` ISO date-time, ``x, y, z`` in g) and
    as Parquet: read, calibrate, write the calibrated signal in the input's format.
@@ -144,10 +146,11 @@ if which == 'main':
 elif which == 'ours':
     from accel_selfcal.recordings import read_input as read
 else:   # pyarrow alone: its read_csv given the types, the columns to numpy (no checks)
-    import numpy as np, pyarrow as pa, pyarrow.csv as pacsv
+    import numpy as np
 class Args: units = 'g'; columns = None; time_unit = None
 t0, c0 = time.perf_counter(), time.process_time()
-if which == 'arrow':
+if which == 'arrow':   # (its import timed, as ours imports pyarrow inside its read)
+    import pyarrow as pa, pyarrow.csv as pacsv
     with open(path) as head:
         names = head.readline().strip().split(',')
     kinds = {n: pa.float64() for n in names}
@@ -164,19 +167,26 @@ if which == 'arrow':
 else:
     rec = read(path, Args) if which == 'main' else read(path, Args, progress=False)
 seconds, cpu = time.perf_counter() - t0, time.process_time() - c0   # cpu: every thread
+with open('/proc/self/status') as status:   # the peak of the read (the digests add theirs)
+    peak = [int(line.split()[1]) * 1024 for line in status if line.startswith('VmHWM:')][0]
 if which == 'arrow':
     print(json.dumps({'seconds': seconds, 'cpu_seconds': cpu, 'samples': len(t), 't': '',
-                      'raw': '', 'labels': '', 'temperature': ''}))
+                      'raw': '', 'labels': '', 'temperature': '', 'peak_rss': peak}))
     sys.exit(0)
-def digest(values):
+def digest(values):   # (no copy of the arrays: their bytes as they are)
     if values is None:
         return None
+    h = hashlib.sha256(values.dtype.str.encode())
     if values.dtype == object:   # labels: their text, one a line
-        return hashlib.sha256('\n'.join(map(str, values)).encode()).hexdigest()
-    return hashlib.sha256(values.dtype.str.encode() + values.tobytes()).hexdigest()
+        for lo in range(0, len(values), 1 << 16):
+            h.update(''.join(f'{v}\n' for v in values[lo:lo + (1 << 16)]).encode())
+    else:
+        h.update(memoryview(values.reshape(-1) if values.flags.c_contiguous
+                            else values.copy().reshape(-1)).cast('B'))
+    return h.hexdigest()
 print(json.dumps({'seconds': seconds, 'cpu_seconds': cpu, 'samples': len(rec),
                   't': digest(rec.t_ns), 'raw': digest(rec.raw),
-                  'labels': digest(rec.labels),
+                  'labels': digest(rec.labels), 'peak_rss': peak,
                   'temperature': digest(getattr(rec, 'temperature', None))}))
 '''
 
@@ -248,7 +258,9 @@ def csv_read(res, tmp, rows, rounds):
                 return
             body = json.loads(b[2].strip().splitlines()[-1])
             bodies = [json.loads(r[2].strip().splitlines()[-1]) for r in rs if r[3] == 0]
-            out[which] = dict(body, rss=b[1], all_seconds=[x['seconds'] for x in bodies],
+            # the peak at the end of the read (VmHWM then), else the process's own
+            out[which] = dict(body, rss=body.get('peak_rss') or b[1],
+                              all_seconds=[x['seconds'] for x in bodies],
                               cpu_seconds=min(x['cpu_seconds'] for x in bodies))
         for which in out:
             out[which]['seconds'] = min(out[which]['all_seconds'])

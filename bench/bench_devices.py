@@ -30,10 +30,13 @@ Run from the repository root::
    Beside both readers, **pyarrow alone**: its ``read_csv`` of the whole file on every
    core, given the column types (the label a dictionary), the columns to numpy (the axes
    stacked, the labels decoded), no checks, pyarrow's import timed (ours imports it inside
-   its read): the most a reader above pyarrow reaches with pyarrow's own threads. CPU
-   time (every thread) is printed beside wall time: on a shared machine the threads get
-   what is left of the cores, and wall time then says more about the load than about
-   the reader.
+   its read): the most a reader above pyarrow reaches with pyarrow's own threads; and the
+   same on **one thread** (``use_threads=False``), whose CPU time is the floor of any
+   reader above pyarrow in CPU time: main's CPU time over it (``csv_read_cpu_ceiling``)
+   is the most such a reader gains in CPU time, and wall time past that only by more
+   than one free core. CPU time (every thread) is printed beside wall time: on a shared
+   machine the threads get what is left of the cores, and wall time then says more
+   about the load than about the reader.
 2. **End to end** on a simulated ``--days`` recording at 100 Hz (still poses and movement,
    a known miscalibration), written as CSV.gz (``time`` ISO date-time, ``x, y, z`` in g) and
    as Parquet: read, calibrate, write the calibrated signal in the input's format.
@@ -149,7 +152,7 @@ else:   # pyarrow alone: its read_csv given the types, the columns to numpy (no 
     import numpy as np
 class Args: units = 'g'; columns = None; time_unit = None
 t0, c0 = time.perf_counter(), time.process_time()
-if which == 'arrow':   # (its import timed, as ours imports pyarrow inside its read)
+if which in ('arrow', 'arrow1'):   # (its import timed, as ours imports it in its read)
     import pyarrow as pa, pyarrow.csv as pacsv
     with open(path) as head:
         names = head.readline().strip().split(',')
@@ -157,7 +160,8 @@ if which == 'arrow':   # (its import timed, as ours imports pyarrow inside its r
     kinds[names[0]] = pa.timestamp('ns') if names[0] == 'timestamp' else pa.float64()
     if 'label' in kinds:
         kinds['label'] = pa.dictionary(pa.int32(), pa.string())
-    table = pacsv.read_csv(path, convert_options=pacsv.ConvertOptions(column_types=kinds))
+    table = pacsv.read_csv(path, convert_options=pacsv.ConvertOptions(column_types=kinds),
+                           read_options=pacsv.ReadOptions(use_threads=which == 'arrow'))
     cols = [c.cast(pa.int64()) if pa.types.is_timestamp(c.type) else c for c in table.columns]
     t = cols[0].to_numpy()
     class rec:
@@ -169,7 +173,7 @@ else:
 seconds, cpu = time.perf_counter() - t0, time.process_time() - c0   # cpu: every thread
 with open('/proc/self/status') as status:   # the peak of the read (the digests add theirs)
     peak = [int(line.split()[1]) * 1024 for line in status if line.startswith('VmHWM:')][0]
-if which == 'arrow':
+if which in ('arrow', 'arrow1'):
     print(json.dumps({'seconds': seconds, 'cpu_seconds': cpu, 'samples': len(t), 't': '',
                       'raw': '', 'labels': '', 'temperature': '', 'peak_rss': peak}))
     sys.exit(0)
@@ -245,9 +249,9 @@ def csv_read(res, tmp, rows, rounds):
         write_csv_file(path, rows, shape)
         print(f'{path.name} ({what}): {rows} rows, {path.stat().st_size / 1e6:.1f} MB '
               f'(written in {time.perf_counter() - t0:.1f} s)', flush=True)
-        runs = {'main': [], 'ours': [], 'arrow': []}
+        runs = {'main': [], 'ours': [], 'arrow': [], 'arrow1': []}
         for _ in range(rounds):   # alternating, so all see the same load
-            for which in ('main', 'ours', 'arrow'):
+            for which in runs:
                 runs[which].append(timed([sys.executable, 'path', str(child), str(path),
                                           which, str(main_src)]))
         out = {}
@@ -283,7 +287,13 @@ def csv_read(res, tmp, rows, rounds):
               f'{", ".join(f"{s:.2f}" for s in out["arrow"]["all_seconds"])}), peak RSS '
               f'{out["arrow"]["rss"] / 1e6:.0f} MB: main\'s reader / it = {ceiling:.2f}x, the '
               f'most a reader above pyarrow reaches here; ours at '
-              f'{out["ours"]["seconds"] / out["arrow"]["seconds"]:.2f}x its time', flush=True)
+              f'{out["ours"]["seconds"] / out["arrow"]["seconds"]:.2f}x its time; its CPU '
+              f'time {out["arrow"]["cpu_seconds"]:.2f} s', flush=True)
+        cpu_ceiling = out['main']['cpu_seconds'] / out['arrow1']['cpu_seconds']
+        print(f'  pyarrow alone on one thread (the same, use_threads=False): CPU time '
+              f'{out["arrow1"]["cpu_seconds"]:.2f} s (wall {out["arrow1"]["seconds"]:.2f} s): '
+              f'main\'s CPU time / it = {cpu_ceiling:.2f}x, the most any reader above '
+              f'pyarrow reaches in CPU time (past it only by more than one core)', flush=True)
         res.figures.update({
             f'csv_read_speedup{key}': ratio, f'csv_read_identical{key}': same,
             f'csv_read_cpu_speedup{key}': cpu_ratio,
@@ -297,6 +307,9 @@ def csv_read(res, tmp, rows, rounds):
             f'csv_read_arrow_peak_rss_bytes{key}': out['arrow']['rss'],
             f'csv_read_ceiling{key}': ceiling,
             f'csv_read_arrow_cpu_s{key}': out['arrow']['cpu_seconds'],
+            f'csv_read_arrow1_cpu_s{key}': out['arrow1']['cpu_seconds'],
+            f'csv_read_arrow1_s{key}': out['arrow1']['seconds'],
+            f'csv_read_cpu_ceiling{key}': cpu_ceiling,
             f'csv_read_file_bytes{key}': path.stat().st_size, 'csv_read_rows': rows})
         path.unlink()
 

@@ -28,13 +28,14 @@ Run from the repository root::
      ``*_numeric``).
 
    Beside both readers, **pyarrow alone**: its ``read_csv`` of the whole file on every
-   core, given the column types (the label a dictionary), the columns to numpy (the axes
-   stacked, the labels decoded), no checks, pyarrow's import timed (ours imports it inside
-   its read): the most a reader above pyarrow reaches with pyarrow's own threads; and the
-   same on **one thread** (``use_threads=False``), whose CPU time is the floor of any
-   reader above pyarrow in CPU time: main's CPU time over it (``csv_read_cpu_ceiling``)
-   is the most such a reader gains in CPU time, and wall time past that only by more
-   than one free core. CPU time (every thread) is printed beside wall time: on a shared
+   core, given the column types (the label a dictionary), the table made and nothing
+   more (no column converted to numpy, no check), pyarrow's import timed (ours imports it
+   inside its read): the parse every reader above pyarrow does, so main's time over it
+   (``csv_read_ceiling``) is the most such a reader reaches with pyarrow's threads; and
+   the same on **one thread** (``use_threads=False``), whose CPU time is the floor of any
+   such reader in CPU time: main's CPU time over it (``csv_read_cpu_ceiling``) is the most
+   such a reader gains in CPU time, and wall time past that only by more than one free
+   core. CPU time (every thread) is printed beside wall time: on a shared
    machine the threads get what is left of the cores, and wall time then says more
    about the load than about the reader.
 2. **End to end** on a simulated ``--days`` recording at 100 Hz (still poses and movement,
@@ -148,7 +149,7 @@ if which == 'main':
     read = mod.read_input
 elif which == 'ours':
     from accel_selfcal.recordings import read_input as read
-else:   # pyarrow alone: its read_csv given the types, the columns to numpy (no checks)
+else:   # pyarrow alone: its read_csv given the types, the table alone (nothing converted)
     import numpy as np
 class Args: units = 'g'; columns = None; time_unit = None
 t0, c0 = time.perf_counter(), time.process_time()
@@ -161,13 +162,9 @@ if which in ('arrow', 'arrow1'):   # (its import timed, as ours imports it in it
     if 'label' in kinds:
         kinds['label'] = pa.dictionary(pa.int32(), pa.string())
     table = pacsv.read_csv(path, convert_options=pacsv.ConvertOptions(column_types=kinds),
-                           read_options=pacsv.ReadOptions(use_threads=which == 'arrow'))
-    cols = [c.cast(pa.int64()) if pa.types.is_timestamp(c.type) else c for c in table.columns]
-    t = cols[0].to_numpy()
-    class rec:
-        t_ns = t
-        raw = np.column_stack([c.to_numpy() for c in cols[1:4]])
-        labels = table.column('label').to_numpy() if 'label' in kinds else None
+                           read_options=pacsv.ReadOptions(use_threads=which == 'arrow'),
+                           memory_pool=pa.system_memory_pool())
+    t = table.column(0)
 else:
     rec = read(path, Args) if which == 'main' else read(path, Args, progress=False)
 seconds, cpu = time.perf_counter() - t0, time.process_time() - c0   # cpu: every thread
@@ -282,7 +279,7 @@ def csv_read(res, tmp, rows, rounds):
         print(f'  speedup {ratio:.2f}x wall, {cpu_ratio:.2f}x CPU time (main '
               f'{out["main"]["cpu_seconds"]:.2f} s, ours {out["ours"]["cpu_seconds"]:.2f} s, '
               f'every thread); same times, values and labels bit for bit: {same}')
-        print(f'  pyarrow alone (read_csv given the types, columns to numpy, no checks): '
+        print(f'  pyarrow alone (read_csv given the types, the table alone): '
               f'{out["arrow"]["seconds"]:.3f} s (runs '
               f'{", ".join(f"{s:.2f}" for s in out["arrow"]["all_seconds"])}), peak RSS '
               f'{out["arrow"]["rss"] / 1e6:.0f} MB: main\'s reader / it = {ceiling:.2f}x, the '

@@ -324,8 +324,9 @@ def _arrow_body(path, enc, line_no, delim, decimal_comma, num_idx, time_col, lab
 
 #: A plain file's body is parsed this many bytes at a time by ``pyarrow.csv.read_csv``,
 #: which spreads a chunk's blocks over every core (``open_csv``, the streaming reader, is
-#: single-threaded: on two cores the 4.32 M-row file of bench/bench_devices.py was parsed
-#: in about half the wall time); the peak RSS grows by about one chunk and its table.
+#: single-threaded; bench/bench_devices.py times pyarrow's parse on one thread and on all);
+#: the peak RSS grows by about one chunk and its table (16 MiB of text, about as much
+#: again in columns).
 _CHUNK_BYTES = 16 << 20
 
 

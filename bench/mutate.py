@@ -172,7 +172,10 @@ MODULES[f'{_REC}/parquetfile.py'] = _t('parquet_exact', 'recordings_exact')
 # ~6 s on the shared machine (every one of their tests reaches fit_bins), 2 h a run; the
 # exact tests pin what they reached of these two files (the fit's terms, the learner's
 # clock, its update, schedule and state)
-MODULES['accel_selfcal/core/gravity/fit.py'] = _t('gravity_fit_exact')
+# (fit.py: test_gravity_fit_paths first: the MAP's every evaluated point against the method
+# written out, the profile's visits and the nested refit through spies, the temperature
+# bands' branch of fit_bins; then test_gravity_fit_exact's terms. Both by value, ~10 s)
+MODULES['accel_selfcal/core/gravity/fit.py'] = _t('gravity_fit_paths', 'gravity_fit_exact')
 MODULES['accel_selfcal/core/gravity/streaming.py'] = _t('gravity_streaming_exact',
                                                         'time_in_estimators')
 #: Tests left out of a module's run, with the reason: each starts the package in a
@@ -1363,6 +1366,98 @@ EQUIVALENT += [(COM, _DT_LINE, _DT_LINE.replace('copy=False', new), _COPY)
     (GFIT, "f'{1000 * CONTRADICTION_RMS_G:.0f} mg): they are not gravity seen through '",
      "f'{1001 * CONTRADICTION_RMS_G:.0f} mg): they are not gravity seen through '",
      '1001 * 0.05 = 50.05 prints as 50 with :.0f, as 1000 * 0.05 does'),
+]
+
+# core/gravity/fit.py: the MAP's, the profile's and fit_bins' equivalents
+_MF_FREE = 'free = np.arange(n) if free is None else np.asarray(free, dtype=np.int64)'
+_MF_IDX = ("the indices are integers wherever they come from (fit_bins' int64 arrays of MODELS' "
+           'tuples, np.arange, reported(): int64; a list of Python ints): numpy makes them '
+           'int64 itself, and they are only used to index')
+_MF_GROUPS = 'groups = 0 if group is None else int(np.max(group)) + 1'
+_MF_RHO = 'rho = np.where(a <= cut, 0.5 * r * r, cut * (a - 0.5 * cut))'
+_MF_COST = 'data_cost = float(np.sum(np.where(a <= cut, 0.5 * r * r, cut * (a - 0.5 * cut))'
+_MF_HUBER = ('Huber is continuous at its corner: at |r| == cut, 0.5 * r * r = (0.5 cut) cut and '
+             'cut * (cut - 0.5 cut) = cut (0.5 cut) are the same float (cut - 0.5 cut is exact)')
+_MF_W = 'return np.where(a <= cut, 1.0, cut / np.maximum(a, 1e-300)) / noise_var'
+_MF_OWN = ("own_var does not read its argument: a bin's own variance is its noise less the "
+           "shared model error, plus the band's (no residual in it)")
+_MF_REP = 'rep = free if rep is None else np.asarray(rep, dtype=np.int64)'
+_MF_GRID = ('values = pt[axis] + ps[axis] * np.linspace(-PROFILE_HALF_WIDTH, '
+            'PROFILE_HALF_WIDTH,')
+_MF_FINITE = 'if not np.all(np.isfinite(th)) or not np.all(th[3:6] * pt[3:6] > 0):'
+_MF_LOGDET = '_, logdet = np.linalg.slogdet(post / np.outer(held_std[rep], held_std[rep]))'
+_MF_START = 'start = np.asarray(start, dtype=float).reshape(-1)[:pt.size]'
+_MF_MODEL = 'free = np.asarray(MODELS[rich], dtype=np.int64)'
+_MF_KEEP = 'keep = np.asarray(MODELS[chosen], dtype=np.int64)'
+_MF_CHOSEN = 'free = np.asarray(MODELS[chosen], dtype=np.int64)'
+_MF_SHIFT = 'if not np.all(start_m[3:6] * pt[3:6] > 0):'
+_MF_HOR = '_horizontal_axis reads the mean and theta only: its weight argument is unused'
+_MF_SD = ("extra['cross_axis_sd'] = np.sqrt(np.clip(np.diag(post)[cross_at], 0.0, None))"
+          '.tolist()')
+_MF_ID = ('identified = tuple(bool(learned[i] > 0.5 and learned[i + 3] > 0.5) for i in '
+          'range(3))')
+EQUIVALENT += [(GFIT, _MF_FREE, _MF_FREE.replace('dtype=np.int64', new), _MF_IDX)
+               for new in ('dtype=None', '')] + [
+    (GFIT, _MF_GROUPS, _MF_GROUPS.replace('groups = 0', 'groups = 1'),
+     'groups is read only when group is given (the grouped terms): ungrouped it is unused'),
+    (GFIT, _MF_GROUPS, _MF_GROUPS.replace('+ 1', '+ 2'),
+     'an extra group holding no bin adds nothing: its sums are 0 (rd = 0, agg row 0), so its '
+     'kappa multiplies zeros in q, the gradient and the information'),
+    (GFIT, _MF_RHO, _MF_RHO.replace('a <= cut', 'a < cut'), _MF_HUBER),
+    (GFIT, _MF_COST, _MF_COST.replace('a <= cut', 'a < cut'), _MF_HUBER),
+    (GFIT, _MF_W, _MF_W.replace('a <= cut', 'a < cut'),
+     'at |r| == cut the weight is cut / |r| = 1.0 exactly, as the inside branch gives'),
+    (GFIT, 'd = None if group is None else own_var(r)',
+     'd = None if (group is None) and False else own_var(r)',
+     'd is read only by the grouped terms (cost_of passes it on only with a group): '
+     'ungrouped it is computed and unused'),
+    (GFIT, 'd = None if group is None else own_var(r)',
+     'd = None if group is None else own_var(None)', _MF_OWN),
+    (GFIT, 'q, _, info = _grouped_terms(r, jac, own_var(r), group, groups)',
+     'q, _, info = _grouped_terms(r, jac, own_var(None), group, groups)', _MF_OWN),
+    (GFIT, 'improved = False', 'improved = None',
+     'improved is only read as `if not improved`: None is as false as False'),
+] + [(GFIT, line, line.replace('dtype=np.int64', new), _MF_IDX)
+     for line in (_MF_FREE, _MF_REP, _MF_MODEL, _MF_KEEP, _MF_CHOSEN)
+     for new in ('dtype=None', '')] + [
+    (GFIT, _MF_GRID, _MF_GRID.replace('] + ps[', '] - ps['),
+     'linspace(-4, 4, 17) is exactly symmetric (steps of 0.5, exact in binary): pt - ps l is '
+     'the same grid in reverse index order. The points are visited in the same order (by '
+     'distance from the MAP; an exact tie of two distances aside, where either is as '
+     'near), each warm-started from the same neighbour and left on the same side, and the '
+     'mixture sums the same terms in the other order (the same to rounding); the cell '
+     'width enters squared'),
+    (GFIT, _MF_FINITE, _MF_FINITE.replace('th[3:6] * pt', 'th[3:6] / pt'), _SIGN_WHY),
+    (GFIT, _MF_SHIFT, _MF_SHIFT.replace('* pt', '/ pt'), _SIGN_WHY),
+    (GFIT, _MF_LOGDET, _MF_LOGDET.replace('post / np.outer', 'post * np.outer'),
+     'held_std is the same at every grid point: the product instead of the quotient '
+     'changes every point\'s log det by the same constant (4 sum log held_std), which the '
+     'weights (normalised) and the cut-off (relative to the best) cancel'),
+    (GFIT, _MF_START, _MF_START.replace('dtype=float', 'dtype=None'),
+     'start is only assigned into theta0, a float64 copy of the prior mean: the values are '
+     'converted to float64 there, as asarray(dtype=float) would'),
+    (GFIT, _MF_START, _MF_START.replace('dtype=float', ''),
+     'start is only assigned into theta0, a float64 copy of the prior mean: the values are '
+     'converted to float64 there, as asarray(dtype=float) would'),
+    (GFIT, _MF_START, _MF_START.replace('reshape(-1)', 'reshape(-2)'), _RESHAPE),
+    (GFIT, 'horizontal = _horizontal_axis(theta, mean, weight)',
+     'horizontal = _horizontal_axis(theta, mean, None)', _MF_HOR),
+    (GFIT, 'horizontal = _horizontal_axis(pt, mean, weight)',
+     'horizontal = _horizontal_axis(pt, mean, None)', _MF_HOR),
+    (GFIT, 'if 6 in where:', 'if 7 in where:',
+     'the cross-axis terms are freed together (CROSS = 6, 7, 8 in every model that has one) '
+     'and reported() keeps what is free: 7 is reported exactly when 6 is'),
+    (GFIT, _MF_SD, _MF_SD.replace('0.0, None', 'None, None'),
+     "the diagonal of the posterior covariance is positive (Laplace's inverse of a "
+     'positive definite matrix, its consider form, or a mixture of them plus outer '
+     'products): the 0 floor never binds, and np.clip takes None for both bounds'),
+    (GFIT, 'after = bins_error(bins, cal, theta_all)',
+     'after = bins_error(bins, None, theta_all)',
+     'this is the banded branch: theta_all has 15 values and bins.temperature is set, so '
+     'bins_error evaluates theta_all (its cross terms zeroed) and never reads the map'),
+    (GFIT, _MF_ID, _MF_ID.replace('learned[i + 3]', 'learned[i - 3]'),
+     'learned has 6 values (posterior_info: the map\'s): for i in 0..2, learned[i - 3] is '
+     'learned[i + 3]'),
 ]
 
 PQ = 'accel_selfcal/recordings/parquetfile.py'

@@ -832,3 +832,61 @@ def test_contradiction_calls_a_zero_sensitivity_diverged():
                                                 'sign-flipped sensitivity)')
     th[4] = 1e-300                  # positive: not diverged, but far from the prior
     assert F._contradiction(th, PRIOR, 0.0).startswith('sensitivity y 10.0 prior sd')
+
+
+def test_map_fit_at_a_stationary_start_evaluates_nothing_more(monkeypatch):
+    """Six faces exactly on the sphere of the prior's map (offsets 128, 32 counts per g:
+    every residual exactly 0) and the start at the prior's mean: the gradient is exactly
+    0, so is the predicted gain, and even at tol 0 no trial is evaluated (0 <= 0)."""
+    cal = CalibrationMap([128.0, 128.0, 128.0], [32.0, 32.0, 32.0])
+    prior = Prior(cal, np.full(3, 0.3), np.full(3, 0.1), 'exact')
+    bins = _binset(cal=cal, dirs=DIRS[:6], weight=50.0)
+    pt, ps, w, mean, cov, _, _ = _inputs(bins, prior)
+    np.testing.assert_array_equal(_residuals(pt, mean, cov)[0], 0.0)
+    _, _, _, _, events = _reference_fit(pt, pt, ps, mean, cov, w, tol=0.0)
+    assert events == [('gain', 0.0, 0.0)]
+    (theta, _, r, cost), seen = _spied_fit(monkeypatch, pt.copy(), pt, ps, mean, cov, w,
+                                           tol=0.0)
+    assert len(seen) == 1 and cost == 0.0
+    np.testing.assert_array_equal(theta, pt)
+    np.testing.assert_array_equal(r, 0.0)
+
+
+def test_profile_goes_on_past_a_point_weighing_exactly_the_cut_off(monkeypatch):
+    """A side is left once a point weighs LESS than e^-20 of the best: the MAP's neighbour
+    above made to weigh exactly e^-20 of it (its cost set to the float that gives
+    logw == best - 20) does not end its side."""
+    th, pt, ps, w, mean, cov, _, _ = _profile_case(NARROW)
+    free = np.arange(6)
+    values = pt[2] + ps[2] * np.linspace(-4.0, 4.0, 17)
+    centre = int(np.argmin(np.abs(values - th[2])))
+    held = ps.copy()
+    held[2] = ps[2] * 1e-6
+    best = []
+
+    def parts(out):
+        post = F.consider_covariance(out[1][np.ix_(free, free)], held[free], 1.0,
+                                     F._member(free, free))
+        logdet = np.linalg.slogdet(post / np.outer(held[free], held[free]))[1]
+        return 0.5 * float(np.sum(((out[0][free] - pt[free]) / ps[free]) ** 2)), logdet
+
+    def replace(k, out):
+        prior_cost, logdet = parts(out)
+        if k == centre:
+            best.append(-out[3] / 1.0 - prior_cost + 0.5 * logdet)
+        if k != centre + 1:
+            return out
+        target = best[0] - F.PROFILE_CUTOFF
+        cost = -(target + prior_cost - 0.5 * logdet)
+        for _ in range(200):
+            got = -cost / 1.0 - prior_cost + 0.5 * logdet
+            if got == target:
+                return out[:3] + (cost,)
+            cost = np.nextafter(cost, np.inf if got > target else -np.inf)
+        raise AssertionError('no cost gives the cut-off exactly')
+    (mu, _, points), calls = _spied_profile(monkeypatch, 2, th, pt, ps, 1.0, mean, cov, w,
+                                            free=free, replace=replace)
+    assert calls[0][0] == centre and calls[1][0] == centre + 1
+    want_mu, _, n, visited, _ = _expected_profile(calls, 2, th, pt, ps, 1.0, free, free)
+    assert centre + 2 in visited and points == n
+    np.testing.assert_allclose(mu, want_mu, rtol=1e-12)

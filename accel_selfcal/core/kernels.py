@@ -37,6 +37,8 @@ import numpy.typing as npt
 _STATE: dict[str, Any] = {'tried': False, 'scan': None, 'apply': None, 'error': None,
                           'pid': None, 'module': None}
 _THREAD_LOCK = threading.Lock()
+#: Held while numba and the kernels are imported (:func:`preload` does it in a thread).
+_LOAD_LOCK = threading.Lock()
 
 #: Below this many rows a kernel runs on one thread (starting threads costs more).
 MIN_PARALLEL_SAMPLES = 1 << 16
@@ -93,9 +95,18 @@ def _threaded(numba_fn, rows):
 
 
 def _load():
-    if _STATE['tried']:
+    if _STATE['tried']:   # set once loading is over, either way (preload's thread too)
         return
-    _STATE['tried'] = True
+    with _LOAD_LOCK:
+        if _STATE['tried']:
+            return
+        try:
+            _load_locked()
+        finally:
+            _STATE['tried'] = True
+
+
+def _load_locked():
     try:
         import numba  # noqa: F401 - optional accelerator
     except ImportError as exc:  # the numpy reference is used instead
@@ -112,6 +123,39 @@ def _load():
             x, offset, sensitivity, matrix, has_matrix, out, parts), x.shape[0])
 
     _STATE['scan'], _STATE['apply'], _STATE['module'] = scan, apply, nk
+
+
+def preload() -> Optional[threading.Thread]:
+    """Import numba and load the cached kernels in a daemon thread; return it (or None).
+
+    For a caller about to spend a while in a read that releases the GIL (pyarrow's decode,
+    numpy's copies): numba's import and its first cached call (LLVM's start, about 0.4 s
+    and 0.4 s of CPU here) then run beside it instead of after it. Nothing else changes:
+    the kernels are the same, a caller that needs them first waits on the load's lock, and
+    an error in the thread leaves the load to be tried again (and raise) in the caller.
+    """
+    if _STATE['tried'] or not wanted():
+        return None
+
+    def run() -> None:
+        with _LOAD_LOCK:
+            if _STATE['tried']:
+                return
+            try:
+                _load_locked()
+            except BaseException:  # noqa: B036 - left for the caller's own load to meet
+                _STATE.update(scan=None, apply=None, module=None, error=None)
+                return
+            _STATE['tried'] = True
+        nk = _STATE['module']
+        if nk is not None:   # one tiny call: LLVM's start and the cache's first load
+            try:
+                nk.row_norms(np.zeros((1, 3)), np.empty(1))
+            except Exception:  # noqa: BLE001 - the caller's own calls meet it again
+                pass
+    thread = threading.Thread(target=run, name='accel_selfcal-kernels', daemon=True)
+    thread.start()
+    return thread
 
 
 def compiled(rows: Optional[int] = None) -> Any:

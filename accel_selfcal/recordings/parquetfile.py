@@ -5,6 +5,7 @@ its name, ``--time-unit``, else seconds) or an Arrow timestamp. A ``label`` and 
 ``temperature`` column are read if present, as in a CSV. This is also the form
 ``calibrate --apply OUT.parquet`` writes (:mod:`accel_selfcal.signal_out`).
 """
+import concurrent.futures
 import pathlib
 from typing import Any, Optional
 
@@ -64,9 +65,22 @@ def load_parquet(path: StrPath, units: Optional[str] = None, columns: Optional[s
     if not direct:
         parts[t_name] = []
     lo = 0
+
+    def read_group(i):
+        return handle.read_row_group(i, columns=wanted, use_threads=False)
+    # the next row group decoded in a thread while this one is copied (both release the
+    # GIL): on 2 cores the copy's first touch of the arrays' pages hides the decode
+    ahead = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix='parquet-read') \
+        if handle.num_row_groups > 1 else None
     try:
+        pending = None
         for i in range(handle.num_row_groups):
-            group = handle.read_row_group(i, columns=wanted, use_threads=False)
+            if ahead is None:
+                group = read_group(i)
+            else:
+                group = (pending or ahead.submit(read_group, i)).result()
+                pending = ahead.submit(read_group, i + 1) if i + 1 < handle.num_row_groups \
+                    else None
             hi = lo + group.num_rows
             if hi > n:
                 raise ValueError('more rows than the footer says')
@@ -87,6 +101,9 @@ def load_parquet(path: StrPath, units: Optional[str] = None, columns: Optional[s
             parts[t_name] = handle.read(columns=[t_name], use_threads=False).column(0).chunks
     except (pa.ArrowException, OSError, ValueError) as exc:
         raise RecordingError(f'{path}: cannot read: {exc}') from None
+    finally:
+        if ahead is not None:
+            ahead.shutdown(wait=True, cancel_futures=True)
     if lo != n:
         raise RecordingError(f'{path}: cannot read: {lo} rows where the footer says {n}')
     rest = {name: pa.chunked_array(got, schema.field(name).type)

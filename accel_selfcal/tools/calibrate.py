@@ -74,6 +74,10 @@ def run(args):
     if getattr(args, 'apply', None):
         from accel_selfcal.signal_out import output_format
         output_format(args.apply)   # a bad name is exit 2 before a long read
+    # numba's import and first kernel load beside the read (its decode and copies release
+    # the GIL): the same kernels, about 0.8 s of CPU no longer after the read
+    from accel_selfcal.core import kernels
+    kernels.preload()
     recording = read_input(args.bag, args, progress=progress)
     window_size, threshold = default_settings(recording.rate_hz)
     window_size = window_size if args.window_size is None else args.window_size

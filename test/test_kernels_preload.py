@@ -1,0 +1,42 @@
+"""kernels.preload: numba loaded in a thread beside a read, the same kernels after it."""
+import pytest
+
+from accel_selfcal.core import kernels
+
+
+@pytest.fixture
+def fresh_state(monkeypatch):
+    """A kernels state as in a new process (restored after the test)."""
+    monkeypatch.setattr(kernels, '_STATE', dict(kernels._STATE, tried=False, scan=None,
+                                                apply=None, module=None, error=None))
+    monkeypatch.delenv('ACCEL_SELFCAL_KERNEL', raising=False)
+    return kernels._STATE
+
+
+def test_preload_loads_what_the_caller_would(fresh_state):
+    pytest.importorskip('numba', reason='numba not installed')
+    thread = kernels.preload()
+    assert thread is not None
+    thread.join(120)
+    assert fresh_state['tried'] and fresh_state['module'] is not None
+    from accel_selfcal.core import _kernels_numba
+    assert kernels.compiled() is _kernels_numba
+    assert kernels.preload() is None   # loaded already: no second thread
+
+
+def test_preload_is_off_when_numpy_is_asked_for(fresh_state, monkeypatch):
+    monkeypatch.setenv('ACCEL_SELFCAL_KERNEL', 'numpy')
+    assert kernels.preload() is None
+    assert not fresh_state['tried']
+
+
+def test_an_error_in_the_thread_is_met_again_by_the_caller(fresh_state, monkeypatch):
+    def broken():
+        raise RuntimeError('broken numba')
+    monkeypatch.setattr(kernels, '_load_locked', broken)
+    thread = kernels.preload()
+    thread.join(60)
+    assert not fresh_state['tried']   # left for the caller, not silently numpy
+    with pytest.raises(RuntimeError, match='broken numba'):
+        kernels.compiled()
+    assert fresh_state['tried'] and fresh_state['module'] is None

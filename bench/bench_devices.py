@@ -36,7 +36,9 @@ Closing JSON (figures): ``csv_read_speedup`` (main's reader / ours, date-time fi
 ``e2e_<fmt>_rss_ratio_vs_best_peer`` (ours / the faster peer's), ``e2e_days``,
 ``e2e_<fmt>_floor_s``, ``e2e_<fmt>_floor_speedup_vs_best_peer`` (the most any tool
 reading and writing through pyarrow could reach), ``e2e_<fmt>_ours_over_floor``,
-``e2e_parquet_actipy_read_s``.
+``e2e_parquet_actipy_read_s``. Result file: ``bench_devices`` (everything),
+``bench_devices_csv`` (``--no-e2e``), ``bench_devices_e2e`` (``--no-csv``) or
+``bench_devices_e2e_parquet`` (``--no-csv --formats parquet``).
 """
 import argparse
 import json
@@ -491,17 +493,18 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.no_results:
         os.environ['ACCEL_SELFCAL_RESULTS_DIR'] = '-'
-    # one result file per part run alone (a full run: bench_devices)
-    name = ('bench_devices_csv' if args.no_e2e else 'bench_devices_e2e' if args.no_csv
-            else 'bench_devices')
+    formats = tuple(f.strip() for f in args.formats.split(','))
+    # one result file per part run alone (a full run: bench_devices); the Parquet end to
+    # end alone (minutes, where the CSV.gz one takes most of an hour) has its own
+    e2e = 'bench_devices_e2e_parquet' if formats == ('parquet',) else 'bench_devices_e2e'
+    name = 'bench_devices_csv' if args.no_e2e else e2e if args.no_csv else 'bench_devices'
     with Results(name) as res, tempfile.TemporaryDirectory(
             prefix='accel_selfcal_bench_devices_') as tmp:
         tmp = pathlib.Path(tmp)
         if not args.no_csv:
             csv_read(res, tmp, args.rows, args.rounds)
         if not args.no_e2e:
-            end_to_end(res, tmp, args.days, args.rounds, not args.no_peers,
-                       tuple(f.strip() for f in args.formats.split(',')))
+            end_to_end(res, tmp, args.days, args.rounds, not args.no_peers, formats)
     return 0
 
 

@@ -165,6 +165,15 @@ MODULES.update({f'{_REC}/{f}.py': _t('recordings_exact')
 # test_recordings, _devices, _safety_negative and _reader_faults write and read no Parquet
 # file (none reaches load_parquet): left out
 MODULES[f'{_REC}/parquetfile.py'] = _t('parquet_exact', 'recordings_exact')
+# the CSV reader: test_csvfile_exact (which path reads what, the rows reserved, the progress
+# bar's bytes, the date-time columns pyarrow may parse, the numpy path's reads; 6 s), then
+# test_recordings_exact (headers, preambles, delimiters, units, times, ActiLife, refusals
+# by value). test_recordings (the command line on real recordings), _devices (actfast's
+# files), _safety_negative and _reader_faults (a mutant took ~2 s with them; the run did
+# not finish in 30 min) are left out: what they read of csvfile.py (dialects, date-times,
+# empty cells, blank rows, headerless files, ActiLife gaps, the field limit, damaged gzip)
+# test_recordings_exact pins by value on constructed files
+MODULES[f'{_REC}/csvfile.py'] = _t('csvfile_exact', 'recordings_exact')
 # the fit and the streaming learner: their exact tests (constructed bins and windows,
 # known answers, well under a second each; fit.py has ~1300 mutants, streaming.py ~1700),
 # and for the learner the gaps of test_time_in_estimators. The package's other files are
@@ -1174,6 +1183,129 @@ EQUIVALENT += [
      "if row_no <= start + 1 or (len(row) <= 1 and not 'XXXX'.join(row).strip()):",
      'joined only where the row has at most one field: no separator is ever placed'),
 ]
+_PA_DEFAULT = ("pyarrow's default for the option (None is the default: "
+               "ParseOptions(quote_char=None).quote_char == '\"', and so on)")
+_ENC = "encoding='utf8' if enc == 'utf-8-sig' else enc)"
+_ENC_WHY = ("pyarrow transcodes any encoding but its own 'utf8' through Python's codec: "
+            "'utf-8-sig' or 'UTF8' decode the body (read from the line after the header, "
+            'where no byte-order mark is) to the same text, only slower')
+_CAP = 'capacity=cap if (numeric_time or time_col is not None) else 0),'
+_CAP_WHY = '_Growing reserves max(int(capacity), 1) rows: 0 and 1 reserve the same one row'
+_REF = ('no view of the array outlives the statement that wrote it (_take_batch writes each '
+        'reserved block before the next reserve; array() is called once, at the end): '
+        "numpy's reference check finds no other reference and resizes as with refcheck=False")
+_CELLS_NONE = ('cells are read only under `if dated` in _load_csv, and a dated body with no '
+               'rows is refused (no samples) before they are: the value of cells when not '
+               'dated, or with no rows, is never read')
+_IF_DATED = ('if dated and data.shape[0]:   # rows as the numbers were read (blank lines '
+             'dropped too)')
+_NO_ROWS = ('differs from shape[0] only when no row was read (shape[1] is 3 or 4), and then '
+            '_load_csv refuses "no samples after the header" before labels, temperature or '
+            'cells are read')
+_DATED_COMMA = ('a cell float() refuses is a date-time only if _DATETIME matches it, and no '
+                'string is both a number (commas made points) and a date-time (YYYY-MM-DD): '
+                'a cell with a comma is False either way')
+EQUIVALENT += [
+    (CSV, 'read_opts = pacsv.ReadOptions(autogenerate_column_names=True, block_size=_BLOCK_BYTES,',
+     'read_opts = pacsv.ReadOptions(autogenerate_column_names=True, block_size=None,',
+     "ReadOptions(block_size=None).block_size is pyarrow's default, 1 << 20 == _BLOCK_BYTES "
+     '(test_csvfile_exact sets _BLOCK_BYTES lower where blocks matter; the unpatched value '
+     'is the default)'),
+    (CSV, _ENC, "encoding='utf8' if (enc == 'utf-8-sig') and False else enc)", _ENC_WHY),
+    (CSV, _ENC, "encoding='UTF8' if enc == 'utf-8-sig' else enc)", _ENC_WHY),
+    (CSV, _ENC, "encoding='utf8' if enc == 'XXutf-8-sigXX' else enc)", _ENC_WHY),
+    (CSV, _ENC, "encoding='utf8' if enc == 'UTF-8-SIG' else enc)", _ENC_WHY),
+    (CSV, 'start = 0', 'start = None',
+     'start is assigned (raw.tell()) before every read of it, all in the plain branch'),
+    (CSV, 'start = 0', 'start = 1',
+     'start is assigned (raw.tell()) before every read of it, all in the plain branch'),
+    (CSV, "'data': _Growing((3 if numeric_time else len(num_idx),), capacity=cap),",
+     "'data': _Growing((3 if (numeric_time) or True else len(num_idx),), capacity=cap),",
+     'num_idx has four entries only where neither date-times nor a preamble clock are read '
+     '(_load_csv), which is where numeric_time is True: otherwise len(num_idx) is 3'),
+    (CSV, _CAP, 'capacity=cap if (numeric_time or time_col is not None) else 1),', _CAP_WHY),
+    (CSV, "'label': [], 'temp': _Growing((), capacity=cap if temp_col is not None else 0)}",
+     "'label': [], 'temp': _Growing((), capacity=cap if temp_col is not None else 1)}",
+     _CAP_WHY),
+    (CSV, 'self._a.resize((rows,) + self._a.shape[1:], refcheck=False)',
+     'self._a.resize((rows,) + self._a.shape[1:], )', _REF),
+    (CSV, 'self._a.resize((rows,) + self._a.shape[1:], refcheck=False)',
+     'self._a.resize((rows,) + self._a.shape[1:], refcheck=True)', _REF),
+    (CSV, 'self._a.resize((self._n,) + self._a.shape[1:], refcheck=False)',
+     'self._a.resize((self._n,) + self._a.shape[1:], )', _REF),
+    (CSV, 'self._a.resize((self._n,) + self._a.shape[1:], refcheck=False)',
+     'self._a.resize((self._n,) + self._a.shape[1:], refcheck=True)', _REF),
+    (CSV, 'numeric_time=False):', 'numeric_time=True):',
+     "the default is never used: _arrow_body, the one caller, passes numeric_time"),
+    (CSV, '.to_numpy(zero_copy_only=False))', '.to_numpy(zero_copy_only=None))',
+     "pyarrow reads zero_copy_only as a bool: None is False (a copy allowed)"),
+    (CSV, "parts['temp'].append(columns[names[temp_col]].to_numpy(zero_copy_only=False)",
+     "parts['temp'].append(columns[names[temp_col]].to_numpy(zero_copy_only=None)",
+     "pyarrow reads zero_copy_only as a bool: None is False (a copy allowed)"),
+    (CSV, '.astype(np.float64))', '.astype(None))',
+     "numpy's dtype None is float64"),
+    (CSV, 'if first is None or first.group(4) is not None or cell != cell.strip():',
+     'if first is None or first.group(4) is not None and cell != cell.strip():',
+     "pyarrow's cast to timestamp('ns') refuses a zone ('Z', '+01:00') and a cell padded with "
+     'spaces itself (ArrowInvalid: None): a first cell with either gives None either way'),
+    (CSV, 'if width > 19:', 'if width > 20:',
+     'a first cell of 20 bytes never gets here: _DATETIME past 19 characters needs a '
+     "fraction of two ('.5'), 'Z' is a zone and spaces are padding (both refused above); a "
+     "non-ASCII digit (two bytes) is one pyarrow's cast refuses (None either way)"),
+    (CSV, 'return out[0] if len(out) == 1 else np.concatenate(out)',
+     'return out[0] if (len(out) == 1) and False else np.concatenate(out)',
+     'np.concatenate of one int64 array is a copy of it: the same values and dtype'),
+    (CSV, "warnings.simplefilter('ignore', UserWarning)  # an empty body: answered by the caller",
+     "warnings.simplefilter('ignore', )  # an empty body: answered by the caller",
+     'inside catch_warnings, around np.loadtxt, whose only warning is the UserWarning of an '
+     'empty input: ignoring every category ignores the same one'),
+    (CSV, 'lines = handle if not (decimal_comma or mended) else _mended(',
+     'lines = handle if (not (decimal_comma or mended)) and False else _mended(',
+     'with neither flag _mended yields every line unchanged: fill_empty is passed only with '
+     'mended=True (both callers), and its other branches need decimal_comma or drop_blank'),
+    (CSV, "ndmin=2, dtype=dtype, quotechar='\"', comments='#')",
+     "ndmin=2, dtype=dtype, quotechar='\"', )", "np.loadtxt's default comments is '#'"),
+    (CSV, 'data = _loadtxt(path, enc, line_no, delim, decimal_comma, False, num_idx)',
+     'data = _loadtxt(path, enc, line_no, delim, decimal_comma, None, num_idx)',
+     '_loadtxt reads mended only as `not (decimal_comma or mended)`: None is False'),
+    (CSV, 'problem = str(exc2).splitlines()[0] or str(exc).splitlines()[0]',
+     'problem = str(exc2).splitlines()[0] or str(None).splitlines()[0]',
+     "reached only when loadtxt's message begins with a line break (its first line empty), "
+     "which numpy's never does"),
+    (CSV, 'problem = str(exc2).splitlines()[0] or str(exc).splitlines()[0]',
+     'problem = str(exc2).splitlines()[0] or str(exc).splitlines()[1]',
+     "reached only when loadtxt's message begins with a line break (its first line empty), "
+     "which numpy's never does"),
+    (CSV, 'if label_col is not None and data.shape[0]:',
+     'if label_col is not None and data.shape[1]:', _NO_ROWS),
+    (CSV, 'if temp_col is not None and data.shape[0]:',
+     'if temp_col is not None and data.shape[1]:', _NO_ROWS),
+    (CSV, _IF_DATED, _IF_DATED.replace('data.shape[0]', 'data.shape[1]'), _NO_ROWS),
+    (CSV, _IF_DATED, _IF_DATED.replace('dated and', 'dated or'),
+     _CELLS_NONE + "; _read_cells of a column loadtxt just read as numbers raises nothing"),
+    (CSV, 'cells = None', 'cells = ""', _CELLS_NONE),
+    (CSV, "float(cell.replace(',', '.'))", "float(cell.replace('XX,XX', '.'))", _DATED_COMMA),
+    (CSV, "float(cell.replace(',', '.'))", "float(cell.replace(',', 'XX.XX'))", _DATED_COMMA),
+]
+_PA_OPTS = [
+    ("parse_opts = pacsv.ParseOptions(delimiter=delim, quote_char='\"', double_quote=True,",
+     "parse_opts = pacsv.ParseOptions(delimiter=delim, quote_char=None, double_quote=True,"),
+    ("parse_opts = pacsv.ParseOptions(delimiter=delim, quote_char='\"', double_quote=True,",
+     "parse_opts = pacsv.ParseOptions(delimiter=delim, quote_char='\"', double_quote=None,"),
+    ("parse_opts = pacsv.ParseOptions(delimiter=delim, quote_char='\"', double_quote=True,",
+     'parse_opts = pacsv.ParseOptions(delimiter=delim, double_quote=True,'),
+    ('newlines_in_values=False, ignore_empty_lines=True)',
+     'newlines_in_values=None, ignore_empty_lines=True)'),
+    ('newlines_in_values=False, ignore_empty_lines=True)',
+     'newlines_in_values=False, ignore_empty_lines=None)'),
+    ('newlines_in_values=False, ignore_empty_lines=True)', 'ignore_empty_lines=True)'),
+    ('newlines_in_values=False, ignore_empty_lines=True)', 'newlines_in_values=False, )'),
+    ('strings_can_be_null=False, quoted_strings_can_be_null=False)',
+     'strings_can_be_null=None, quoted_strings_can_be_null=False)'),
+    ('strings_can_be_null=False, quoted_strings_can_be_null=False)',
+     'quoted_strings_can_be_null=False)'),
+]
+EQUIVALENT += [(CSV, old, new, _PA_DEFAULT) for old, new in _PA_OPTS]
 CMP = 'accel_selfcal/recordings/compression.py'
 _ZBUF = 'reader = io.BufferedReader(_ZstdFrames(disk, zstandard), buffer_size=1 << 16)'
 _ZBUF_WHY = "the buffer's size (8 KiB by default): the bytes read through it are the same"

@@ -796,7 +796,8 @@ def _mended(handle, line_no, delim, decimal_comma, drop_blank, fill_empty):
 
     Past the header (line ``line_no``): a decimal comma becomes a point; with
     ``drop_blank``, whitespace-only and ``#`` lines are left out (as :func:`_rows` leaves
-    them); with ``fill_empty`` an empty cell reads ``nan`` (a sensor that did not report).
+    them); with ``fill_empty`` an empty cell, quoted (``""``) or not, reads ``nan`` (a
+    sensor that did not report).
     Every column of one file is read with the same ``drop_blank``, so rows stay aligned.
     """
     for k, line in enumerate(handle):
@@ -806,7 +807,7 @@ def _mended(handle, line_no, delim, decimal_comma, drop_blank, fill_empty):
             if decimal_comma:
                 line = line.replace(',', '.')
             if fill_empty:
-                line = delim.join(f if f.strip() else 'nan'
+                line = delim.join(f if f.strip() not in ('', '""') else 'nan'
                                   for f in line.rstrip('\r\n').split(delim))
         yield line
 

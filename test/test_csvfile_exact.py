@@ -507,3 +507,28 @@ def test_dated_skips_rows_too_short_for_the_time_column(tmp_path):
     path = _file(tmp_path, ['ax_g,ay_g,az_g,time', '0.01,-0.02,1.0', '0.01,-0.02,1.0,0,5'],
                  name='n.csv')
     assert csvfile._dated(path, 0, ',', 3, 'utf-8-sig') is False
+
+
+def test_headerless_lead_rows_are_judged_within_twice_the_window(tmp_path):
+    """The search reads 2 * _LEAD_ROWS rows past a candidate: 30 rows of a numeric preamble
+    (each step ten times the next) are dropped only while those rows leave two steps to
+    judge the lead by, so the data are taken to start at the 18th of them (line 19)."""
+    lines = (['Serial: 1'] + [f'{10.0 ** (30 - k):.0e},0.01,-0.02,1.0' for k in range(30)]
+             + [f'{k / 100:.2f},0.01,-0.02,1.0' for k in range(20)])
+    path = _file(tmp_path, lines)
+    line_no, delim, names, t_name, axes, unit = csvfile._find_data(path, 'utf-8-sig',
+                                                                   (0, 1, 2, 3))
+    assert (line_no, delim, names.first_line, t_name, axes, unit) == (
+        17, ',', 19, 'field 1', ('field 2', 'field 3', 'field 4'), None)
+    assert list(names) == ['field 1', 'field 2', 'field 3', 'field 4']
+
+
+def test_headerless_search_reads_its_lines_and_twice_the_window_past_them(tmp_path):
+    """The top read is _DATA_SEARCH_LINES + 2 * _LEAD_ROWS lines (1024): a numeric preamble
+    with 46 blank lines after each row has 22 rows in them (the 23rd is line 1036), so the
+    lead search ends among those 22, at the 16th (line 707)."""
+    lines = ['Serial: 1']
+    for k in range(30):
+        lines += [f'{10.0 ** (30 - k):.0e},0.01,-0.02,1.0'] + [''] * 46
+    found = csvfile._find_data(_file(tmp_path, lines), 'utf-8-sig', (0, 1, 2, 3))
+    assert (found[0], found[2].first_line) == (705, 707)

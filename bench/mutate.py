@@ -1306,6 +1306,43 @@ _PA_OPTS = [
      'quoted_strings_can_be_null=False)'),
 ]
 EQUIVALENT += [(CSV, old, new, _PA_DEFAULT) for old, new in _PA_OPTS]
+_MENDED_ROWS = ('mended only routes the lines through _mended, whose drop_blank leaves out the '
+                "blank and '#' lines past the header, which np.loadtxt skips itself "
+                "(comments='#', empty lines): the same rows")
+_POOL = ("the pool Arrow allocates the batches from: the same values (the system pool gives "
+         'freed batches back, a peak RSS bench/bench_devices.py measures, not a value)')
+_NO_LABEL_ROWS = ('reached only when no batch was read (an empty body), which _load_csv refuses '
+                  '(no samples after the header) before the labels are read')
+EQUIVALENT += [
+    (CSV, 'read_opts = pacsv.ReadOptions(autogenerate_column_names=True, block_size=_BLOCK_BYTES,',
+     "read_opts = pacsv.ReadOptions(autogenerate_column_names=True, encoding='utf8' if enc == "
+     "'utf-8-sig' else enc)",
+     "block_size left out is pyarrow's default, 1 << 20 == _BLOCK_BYTES"),
+    (CSV, "parse_opts = pacsv.ParseOptions(delimiter=delim, quote_char='\"', double_quote=True,",
+     "parse_opts = pacsv.ParseOptions(delimiter=delim, quote_char='\"', "
+     'newlines_in_values=False, ignore_empty_lines=True)', _PA_DEFAULT),
+    (CSV, 'memory_pool=pa.system_memory_pool())', 'memory_pool=None)', _POOL),
+    (CSV, 'memory_pool=pa.system_memory_pool())', ')', _POOL),
+    (CSV, "cells = parts['time'].array() if (time_col is not None or numeric_time) else None",
+     "cells = parts['time'].array() if (time_col is not None or numeric_time) or True else None",
+     "cells of neither a date-time nor a numeric time column are read by no one: _load_csv "
+     "keeps them only `if not dated and clock is None` (numeric_time) or `if dated`"),
+    (CSV, 'else np.zeros(0, dtype=object))', 'else np.zeros(None, dtype=object))', _NO_LABEL_ROWS),
+    (CSV, 'else np.zeros(0, dtype=object))', 'else np.zeros(1, dtype=object))', _NO_LABEL_ROWS),
+    (CSV, 'else np.zeros(0, dtype=object))', 'else np.zeros(0, dtype=None))', _NO_LABEL_ROWS),
+    (CSV, 'else np.zeros(0, dtype=object))', 'else np.zeros(dtype=object))', _NO_LABEL_ROWS),
+    (CSV, 'else np.zeros(0, dtype=object))', 'else np.zeros(0, ))', _NO_LABEL_ROWS),
+    (CSV, 'data = _loadtxt(path, enc, line_no, delim, decimal_comma, False, num_idx)',
+     'data = _loadtxt(path, enc, line_no, delim, decimal_comma, True, num_idx)', _MENDED_ROWS),
+    (CSV, 'cells = _read_cells(path, enc, line_no, delim, idx[0], decimal_comma, mended)',
+     'cells = _read_cells(path, enc, line_no, delim, idx[0], decimal_comma, None)', _MENDED_ROWS),
+    (CSV, "return _loadtxt(path, enc, line_no, delim, decimal_comma, mended, [col], 'S')[:, 0]",
+     "return _loadtxt(path, enc, line_no, delim, decimal_comma, None, [col], 'S')[:, 0]",
+     _MENDED_ROWS),
+    (CSV, 'return _loadtxt(path, enc, line_no, delim, decimal_comma, mended, [col], str)[:, 0]',
+     'return _loadtxt(path, enc, line_no, delim, decimal_comma, None, [col], str)[:, 0]',
+     _MENDED_ROWS),
+]
 CMP = 'accel_selfcal/recordings/compression.py'
 _ZBUF = 'reader = io.BufferedReader(_ZstdFrames(disk, zstandard), buffer_size=1 << 16)'
 _ZBUF_WHY = "the buffer's size (8 KiB by default): the bytes read through it are the same"

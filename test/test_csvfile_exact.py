@@ -127,19 +127,24 @@ def test_an_empty_label_is_empty_text_by_pyarrow(tmp_path, monkeypatch):
 
 def test_a_quoted_empty_cell_is_a_missing_value_as_an_empty_one(tmp_path, monkeypatch):
     """A quoted "" is never a null for pyarrow: its read gives way, and the numpy path
-    reads it as the empty cell it is (NaN: missing), in an axis and in the temperature.
+    reads it as the empty cell it is (NaN: missing), in the temperature and in an axis.
     (It was refused with loadtxt's "could not convert string '' to float64 at row 3".)"""
     calls = _spy(monkeypatch)
     rows = _rows(12, lambda k: ',' + ('""' if k == 5 else f'{20 + k}'))
-    rows[3] = '0.03,"",-0.02,1.0,23'
     rec = load_csv(_file(tmp_path, [HEADER + ',temperature'] + rows))
     assert calls == [1]
     want = 20.0 + np.arange(12)
     want[5] = np.nan
     np.testing.assert_array_equal(rec.temperature, want)
+    np.testing.assert_array_equal(rec.raw, np.tile(G, (12, 1)))
+    rows[3] = '0.03,"",-0.02,1.0,23'
+    calls.clear()
+    rec = load_csv(_file(tmp_path, [HEADER + ',temperature'] + rows, name='a.csv'))
+    assert calls == [1]
     raw = np.tile(G, (12, 1))
     raw[3, 0] = np.nan
     np.testing.assert_array_equal(rec.raw, raw)
+    np.testing.assert_array_equal(rec.temperature, want)
     np.testing.assert_array_equal(rec.t_ns, 10_000_000 * np.arange(12))
 
 
@@ -233,15 +238,33 @@ def test_growing_array_grows_by_a_quarter_and_only_when_full():
 
 
 # -- the progress bar -----------------------------------------------------------------------------
-def test_progress_bar_names_the_file_and_counts_its_bytes(tmp_path, capsys):
-    pytest.importorskip('tqdm')
+def test_progress_bar_names_the_file_and_counts_its_bytes(tmp_path, monkeypatch):
+    from accel_selfcal import progress
+    bars = []
+
+    class Recorder:
+        def __init__(self, total, label='', stream=None, enabled=None, min_interval=0.1,
+                     unit='it'):
+            self.args = (total, label, enabled, unit)
+            self.steps = []
+            bars.append(self)
+
+        def update(self, n=1):
+            self.steps.append(n)
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+    monkeypatch.setattr(progress, 'Progress', Recorder)
+    monkeypatch.setattr(csvfile, '_BLOCK_BYTES', 256)   # batch by batch
     path = _file(tmp_path, [HEADER] + _rows(40))
-    load_csv(path, progress=True)
-    err = capsys.readouterr().err
-    last = err.replace('\r', '\n').strip().splitlines()[-1]
     size = path.stat().st_size
-    assert last.startswith('reading r.csv: 100%'), last
-    assert f'| {size}/{size} [' in last and last.endswith('B/s]'), last
+    load_csv(path, progress=True)
+    assert len(bars) == 1 and bars[0].args == (size, 'reading r.csv', True, 'B')
+    # the file's position after each batch: the bar ends at the file's size
+    assert sum(bars[0].steps) == size and len(bars[0].steps) > 1
 
 
 class _Bar:
@@ -532,3 +555,45 @@ def test_headerless_search_reads_its_lines_and_twice_the_window_past_them(tmp_pa
         lines += [f'{10.0 ** (30 - k):.0e},0.01,-0.02,1.0'] + [''] * 46
     found = csvfile._find_data(_file(tmp_path, lines), 'utf-8-sig', (0, 1, 2, 3))
     assert (found[0], found[2].first_line) == (705, 707)
+
+
+def test_an_empty_date_time_among_mended_rows_is_named_empty(tmp_path):
+    rows = [f'{c},0.01,-0.02,1.0' for c in CELLS]
+    rows[1] = '2024-01-01 10:00:00.510,,-0.02,1.0'   # an empty axis cell: rows mended
+    rows[2] = ',0.01,-0.02,1.0'
+    path = _file(tmp_path, ['time,ax_g,ay_g,az_g'] + rows)
+    with pytest.raises(RecordingError) as err:
+        load_csv(path)
+    assert str(err.value).startswith(f"{path}: line 4, column 'time': ''"), str(err.value)
+
+
+def test_a_date_time_beyond_latin1_with_a_decimal_comma_is_named_with_a_point(tmp_path):
+    rows = [f'{c.replace(".", ",")};0,01;-0,02;1,0' for c in CELLS]
+    rows[2] = '2024-01-01 10:00:00,52€;0,01;-0,02;1,0'
+    path = _file(tmp_path, ['time;ax_g;ay_g;az_g'] + rows)
+    with pytest.raises(RecordingError) as err:
+        load_csv(path)
+    assert str(err.value).startswith(f"{path}: line 4, column 'time': "
+                                     "'2024-01-01 10:00:00.52€'"), str(err.value)
+
+
+def test_headerless_semicolons_with_a_decimal_comma_beat_more_comma_fields(tmp_path):
+    rows = [f'{k},5;0,01;-0,02;1,0' for k in range(12)]
+    rec = load_csv(_file(tmp_path, ['Serial: 1'] + rows), columns='1,2,3,4', units='g')
+    np.testing.assert_array_equal(rec.t_ns, 1_000_000_000 * np.arange(12) + 500_000_000)
+    np.testing.assert_array_equal(rec.raw, np.tile(G, (12, 1)))
+
+
+def test_a_labelled_header_without_rows_says_no_samples(tmp_path):
+    path = _file(tmp_path, [HEADER + ',label'])
+    with pytest.raises(RecordingError) as err:
+        load_csv(path)
+    assert str(err.value) == f'{path}: no samples after the header'
+
+
+def test_a_reservation_the_system_refuses_is_grown_as_needed(tmp_path):
+    g = csvfile._Growing((3,), capacity=1 << 40)   # 26 TB: MemoryError
+    assert g._a.shape == (1 << 16, 3)
+    g.append(np.ones((2, 3)))
+    np.testing.assert_array_equal(g.array(), np.ones((2, 3)))
+    assert csvfile._size(tmp_path / 'gone.csv') == 0

@@ -2067,6 +2067,17 @@ def _mutmut_version():
         return 'unknown'
 
 
+def merged_rows(dirs, modules):
+    """Return, per module in ``modules``, the newest row (by date) among ``dirs``' results."""
+    rows = {}
+    for folder in dirs:
+        stored = json.loads((pathlib.Path(folder) / 'mutate.json').read_text())
+        for mod, row in stored['figures']['modules'].items():
+            if mod in modules and (mod not in rows or row['date_utc'] > rows[mod]['date_utc']):
+                rows[mod] = row
+    return list(rows.values())
+
+
 def main(argv=None):
     """Run mutmut module by module; merge each module's figures into the result file."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -2080,6 +2091,10 @@ def main(argv=None):
     parser.add_argument('--reclassify', action='store_true', help='apply EQUIVALENT to the '
                         'stored result (runs no mutant) and rewrite the result files')
     parser.add_argument('--keep', action='store_true', help='keep mutants/ in build/')
+    parser.add_argument('--merge', nargs='+', metavar='DIR', help='fold the rows of runs '
+                        'made apart (each with ACCEL_SELFCAL_RESULTS_DIR=DIR, one module '
+                        'each, at once) into the result file: per module the newest row; '
+                        'runs no mutant')
     args = parser.parse_args(argv)
     chosen = [m for m in MODULES if not args.only or any(
         m == o or m.endswith('/' + o) or pathlib.Path(m).stem == o for o in args.only)]
@@ -2091,6 +2106,9 @@ def main(argv=None):
         path = pathlib.Path(os.environ.get('ACCEL_SELFCAL_RESULTS_DIR', DEFAULT_DIR))
         stored = json.loads((path / 'mutate.json').read_text())['figures']['modules']
         write_results([reclassify(stored[m]) for m in chosen if m in stored])
+        return 0
+    if args.merge:
+        write_results(merged_rows(args.merge, chosen))
         return 0
     if shutil.which('mutmut', path=str(pathlib.Path(sys.executable).parent)) is None:
         print('mutmut is not installed: make mutate installs it (requirements-mutate.txt)',

@@ -80,3 +80,24 @@ def test_bench_models_keeps_the_sections_a_partial_run_leaves_out(tmp_path, caps
     # a run of every section carries nothing
     with Results('bench_models', directory=tmp_path, enabled=False) as res:
         assert bench_models._carried(res, '1234') == {}
+
+
+def test_mutate_merge_keeps_the_newest_row_of_each_listed_module(tmp_path):
+    import mutate
+    one, two = 'accel_selfcal/core/median.py', 'accel_selfcal/core/metrics.py'
+
+    def results(folder, rows):
+        folder.mkdir()
+        (folder / 'mutate.json').write_text(json.dumps({'figures': {'modules': rows}}))
+        return folder
+
+    a = results(tmp_path / 'a', {one: {'module': one, 'date_utc': '2026-12-24T10:00:00Z'},
+                                 two: {'module': two, 'date_utc': '2026-12-24T12:00:00Z'},
+                                 'gone.py': {'module': 'gone.py', 'date_utc': '2027'}})
+    b = results(tmp_path / 'b', {one: {'module': one, 'date_utc': '2026-12-24T11:00:00Z'},
+                                 two: {'module': two, 'date_utc': '2026-12-24T09:00:00Z'}})
+    rows = {r['module']: r['date_utc'] for r in mutate.merged_rows([a, b], list(mutate.MODULES))}
+    # per module the newest of the folders, whichever folder holds it; an unlisted one left
+    assert rows == {one: '2026-12-24T11:00:00Z', two: '2026-12-24T12:00:00Z'}
+    assert mutate.merged_rows([a, b], [one]) == [{'module': one,
+                                                  'date_utc': '2026-12-24T11:00:00Z'}]

@@ -140,7 +140,7 @@ def test_start_end_are_the_first_and_last_sample_exact_to_the_ms(fake, tmp_path)
 
 
 @pytest.mark.parametrize('step, rate', [(1, '1e+09'), (9_999, '100010'),
-                                         (2_100_000_000, '0.47619'), (10 ** 10, '0.1')])
+                                        (2_100_000_000, '0.47619'), (10 ** 10, '0.1')])
 def test_a_device_clock_out_of_range_is_the_files_not_a_unit(fake, tmp_path, step, rate):
     # the device's own clock: --time-unit cannot change it, so no unit is suggested
     fake.data = _data(n=20, step=step)

@@ -643,11 +643,16 @@ def compute_isolated(todo: Sequence[tuple[int, Task]],
     from multiprocessing.context import BaseContext
     from multiprocessing.process import BaseProcess
 
+    from accel_selfcal.core import kernels
+
     mp: BaseContext
     try:
         mp = multiprocessing.get_context('fork')
     except ValueError:   # no fork (not POSIX): each worker starts its own interpreter
         mp = multiprocessing.get_context('spawn')
+    # a worker forked while numba loads in a thread (a calibrate just before, in this
+    # process) would inherit its locks held and block on its first kernel
+    kernels.finish_preload()
     pending = list(reversed(todo))
     busy: dict[Connection, tuple[BaseProcess, int, Task]] = {}   # -> (process, index, task)
     idle: list[tuple[BaseProcess, Connection]] = []              # (process, connection)

@@ -2067,11 +2067,20 @@ def _mutmut_version():
         return 'unknown'
 
 
-def merged_rows(dirs, modules):
-    """Return, per module in ``modules``, the newest row (by date) among ``dirs``' results."""
+def merged_rows(dirs, modules, target=None):
+    """Return, per module in ``modules``, the newest row (by date) among ``dirs``' results.
+
+    ``target``: the result folder merged into; its own rows take part, so an older row
+    never replaces a newer one. A folder without a result file is a ValueError.
+    """
     rows = {}
-    for folder in dirs:
-        stored = json.loads((pathlib.Path(folder) / 'mutate.json').read_text())
+    folders = [pathlib.Path(f) for f in dirs]
+    if target is not None and (pathlib.Path(target) / 'mutate.json').exists():
+        folders.insert(0, pathlib.Path(target))
+    for folder in folders:
+        if not (folder / 'mutate.json').is_file():
+            raise ValueError(f'{folder} has no mutate.json')
+        stored = json.loads((folder / 'mutate.json').read_text())
         for mod, row in stored['figures']['modules'].items():
             if mod in modules and (mod not in rows or row['date_utc'] > rows[mod]['date_utc']):
                 rows[mod] = row
@@ -2108,7 +2117,13 @@ def main(argv=None):
         write_results([reclassify(stored[m]) for m in chosen if m in stored])
         return 0
     if args.merge:
-        write_results(merged_rows(args.merge, chosen))
+        target = os.environ.get('ACCEL_SELFCAL_RESULTS_DIR', DEFAULT_DIR)
+        try:
+            rows = merged_rows(args.merge, chosen, target if target != '-' else None)
+        except ValueError as exc:
+            print(f'mutate.py --merge: {exc}', file=sys.stderr)
+            return 2
+        write_results(rows)
         return 0
     if shutil.which('mutmut', path=str(pathlib.Path(sys.executable).parent)) is None:
         print('mutmut is not installed: make mutate installs it (requirements-mutate.txt)',

@@ -101,3 +101,10 @@ def test_mutate_merge_keeps_the_newest_row_of_each_listed_module(tmp_path):
     assert rows == {one: '2026-12-24T11:00:00Z', two: '2026-12-24T12:00:00Z'}
     assert mutate.merged_rows([a, b], [one]) == [{'module': one,
                                                   'date_utc': '2026-12-24T11:00:00Z'}]
+    # the folder merged into takes part: its newer row stays
+    target = results(tmp_path / 'target', {two: {'module': two, 'date_utc': '2027-01-01'}})
+    rows = {r['module']: r['date_utc']
+            for r in mutate.merged_rows([a, b], list(mutate.MODULES), target)}
+    assert rows == {one: '2026-12-24T11:00:00Z', two: '2027-01-01'}
+    with pytest.raises(ValueError, match='has no mutate.json'):
+        mutate.merged_rows([tmp_path / 'absent'], [one])

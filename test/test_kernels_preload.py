@@ -40,3 +40,34 @@ def test_an_error_in_the_thread_is_met_again_by_the_caller(fresh_state, monkeypa
     with pytest.raises(RuntimeError, match='broken numba'):
         kernels.compiled()
     assert fresh_state['tried'] and fresh_state['module'] is None
+
+
+def test_a_fork_during_the_preload_waits_for_it(fresh_state, monkeypatch):
+    # the cohort forks its workers: a child forked while the thread held the load's lock
+    # would block on its first kernel for ever (the thread is not in the child)
+    import os
+    import threading
+    import time
+    started = threading.Event()
+
+    def slow():
+        started.set()
+        time.sleep(0.5)
+    monkeypatch.setattr(kernels, '_load_locked', slow)
+    thread = kernels.preload()
+    assert started.wait(10) and kernels._LOAD_LOCK.locked()
+    pid = os.fork()
+    if pid == 0:   # the child: the load is over and its lock free
+        os._exit(0 if fresh_state['tried'] and not kernels._LOAD_LOCK.locked() else 1)
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline:
+        done, status = os.waitpid(pid, os.WNOHANG)
+        if done:
+            break
+        time.sleep(0.01)
+    else:
+        os.kill(pid, 9)
+        os.waitpid(pid, 0)
+        pytest.fail('the forked child hung')
+    assert os.waitstatus_to_exitcode(status) == 0
+    assert not thread.is_alive() and kernels._PRELOAD == []

@@ -141,13 +141,27 @@ def test_the_bar_is_set_back_when_the_stream_reads_the_body_again(tmp_path, monk
     rec = load_csv(path)
     assert rec.labels[75] == 'rest'
     size = path.stat().st_size   # (both count the file's bytes, the header's too)
-    back = counts.index(0)   # set back to none read, then the stream's own count
-    assert 0 < back and max(counts[:back]) < size and counts[-1] == size
+    # the quote is found before any chunk is read: the stream's own count, never set back
+    assert counts == sorted(counts) and counts[-1] == size
     counts.clear()
     monkeypatch.setattr(csvfile, '_CHUNK_BYTES', 1 << 20)
     path.write_text(path.read_text().replace('"', ''))
     assert load_csv(path).labels[75] == 'rest'
     assert counts[-1] == size - 2 and 0 not in counts
+
+
+def test_a_quote_past_every_chunk_is_found_before_any_chunk_is_parsed(tmp_path, monkeypatch):
+    import pyarrow.csv as pacsv
+    calls = []
+    real = pacsv.read_csv
+    monkeypatch.setattr(pacsv, 'read_csv', lambda *a, **k: calls.append(1) or real(*a, **k))
+    monkeypatch.setattr(csvfile, '_CHUNK_BYTES', 64)
+    rows = _rows(80)
+    rows[79] = rows[79].rsplit(',', 1)[0] + ',"rest"'   # the last line's label
+    path = _write(tmp_path, 't_s,ax_g,ay_g,az_g,label', rows)
+    assert load_csv(path).labels[79] == 'rest' and calls == []   # streamed, none parsed twice
+    path.write_text(path.read_text().replace('"', ''))
+    assert load_csv(path).labels[79] == 'rest' and len(calls) > 1  # chunk by chunk
 
 
 @pytest.mark.parametrize('edit', ['longer', 'shorter', 'empty', 'text', 'comment',

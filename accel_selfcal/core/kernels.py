@@ -39,6 +39,24 @@ _STATE: dict[str, Any] = {'tried': False, 'scan': None, 'apply': None, 'error': 
 _THREAD_LOCK = threading.Lock()
 #: Held while numba and the kernels are imported (:func:`preload` does it in a thread).
 _LOAD_LOCK = threading.Lock()
+#: The preload's thread while it runs: a fork waits for it (:func:`finish_preload`).
+_PRELOAD: list[threading.Thread] = []
+_FORK_HOOK: list[bool] = []
+
+
+def finish_preload() -> None:
+    """Wait for a running :func:`preload`; call it before forking workers.
+
+    A child forked while the thread holds the load's lock (or numba's import locks, or
+    logging's) would inherit them held by a thread it does not have, and block on its
+    first kernel for ever; the cohort forks its workers. Waiting (about a second at most,
+    once a process) gives the child the kernels loaded and no lock held. Every fork waits
+    too (``os.register_at_fork``), but only after the hooks registered later than the
+    preload's, logging's among them, have run: a caller that forks calls this first.
+    """
+    for thread in list(_PRELOAD):
+        thread.join()
+
 
 #: Below this many rows a kernel runs on one thread (starting threads costs more).
 MIN_PARALLEL_SAMPLES = 1 << 16
@@ -136,6 +154,10 @@ def preload() -> Optional[threading.Thread]:
     """
     if _STATE['tried'] or not wanted():
         return None
+    if not _FORK_HOOK:   # after logging's own hook (it locks logging): this one runs first
+        import logging  # noqa: F401 - imported so that its fork hook is registered before
+        os.register_at_fork(before=finish_preload)
+        _FORK_HOOK.append(True)
 
     def run() -> None:
         with _LOAD_LOCK:
@@ -153,7 +175,14 @@ def preload() -> Optional[threading.Thread]:
                 nk.row_norms(np.zeros((1, 3)), np.empty(1))
             except Exception:  # noqa: BLE001 - the caller's own calls meet it again
                 pass
-    thread = threading.Thread(target=run, name='accel_selfcal-kernels', daemon=True)
+
+    def tracked() -> None:
+        try:
+            run()
+        finally:
+            _PRELOAD.remove(thread)
+    thread = threading.Thread(target=tracked, name='accel_selfcal-kernels', daemon=True)
+    _PRELOAD.append(thread)
     thread.start()
     return thread
 

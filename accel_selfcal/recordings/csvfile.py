@@ -31,6 +31,7 @@ every file both read (bench/bench_devices.py checks a 4.32 M-row file).
 """
 import contextlib
 import csv
+import mmap
 import pathlib
 import re
 import warnings
@@ -353,9 +354,11 @@ def _threaded_body(path, start, read_opts, parse_opts, conv_opts, delim, take, b
     import pyarrow.csv as pacsv
     options = None
     pos = start   # the file's byte where the next chunk starts (the bar counts from 0)
-    bar.update(start)
     want = _CHUNK_BYTES
     with open(path, 'rb') as raw:
+        if _holds_quote(raw, start):   # before any chunk is parsed: none parsed twice
+            return None
+        bar.update(start)
         raw.seek(start)
         while True:
             data = raw.read(want)
@@ -394,6 +397,20 @@ def _threaded_body(path, start, read_opts, parse_opts, conv_opts, delim, take, b
             del table
             pos += cut
             bar.update(cut)
+
+
+def _holds_quote(raw, start):
+    """Return whether the open file ``raw`` holds a quote character at or past ``start``.
+
+    Searched in the file's pages mapped read-only (memchr over the page cache: about 8 ms
+    for 184 MB here), so a body with a quote is streamed from its first byte without a
+    chunk parsed first and thrown away.
+    """
+    try:
+        with mmap.mmap(raw.fileno(), 0, access=mmap.ACCESS_READ) as pages:
+            return pages.find(b'"', start) >= 0
+    except (ValueError, OSError):   # an empty file (nothing to map), or not mappable
+        return False
 
 
 class _Growing:

@@ -278,7 +278,7 @@ class ZstarEmulator:
             self._late_s = float(seconds)
 
     def release_delayed(self):
-        """Send every delayed answer now, whatever its delay.
+        """Send every delayed answer now, whatever its delay (or the next, if none is held).
 
         A readiness signal for a test: delay answers by far more than they need, then
         release them once the program under test shows it is running (instead of guessing
@@ -351,9 +351,10 @@ class ZstarEmulator:
                     os.read(self._wake_r, 4096)
                 except OSError:
                     pass
-            with self._cond:
-                release, self._release = self._release, False
-            if release and self._pending:
+            with self._cond:   # (kept until something is held: none is lost)
+                release = self._release and bool(self._pending)
+                self._release = self._release and not release
+            if release:
                 # due now, in the order they were queued (the heap's second key)
                 self._pending = [(now, seq, data, record)
                                  for _, seq, data, record in self._pending]

@@ -58,8 +58,10 @@ MODULES = {
     'accel_selfcal/core/units.py': _t('profiles', 'reported_units'),
     'accel_selfcal/core/calibration.py': _t('calibration_exact', 'selfcal', 'rotational',
                                             'regressions'),
-    'accel_selfcal/state_store.py': _t('state_store_exact', 'state_store', 'state_files',
-                                       'safety_negative'),
+    # (state_store_legacy_exact: the legacy path's adoption, the owner check, modes and
+    # umask, the refusals' names: the functions the last run found no test for)
+    'accel_selfcal/state_store.py': _t('state_store_exact', 'state_store_legacy_exact',
+                                       'state_store', 'state_files', 'safety_negative'),
     # profiles by value alone: test_profiles.py and test_config_precedence.py reach it only
     # through spun nodes and the detector (minutes per run, timeouts under load), and
     # test_profiles_exact pins every field, default and refusal they touch
@@ -173,7 +175,9 @@ MODULES[f'{_REC}/parquetfile.py'] = _t('parquet_exact', 'recordings_exact')
 # not finish in 30 min) are left out: what they read of csvfile.py (dialects, date-times,
 # empty cells, blank rows, headerless files, ActiLife gaps, the field limit, damaged gzip)
 # test_recordings_exact pins by value on constructed files
-MODULES[f'{_REC}/csvfile.py'] = _t('csvfile_exact', 'recordings_exact')
+# (and test_recordings_chunks: the chunked read on every core against the stream, its
+# quote search, chunk ends, long lines and bad rows in a later chunk)
+MODULES[f'{_REC}/csvfile.py'] = _t('csvfile_exact', 'recordings_chunks', 'recordings_exact')
 # the fit and the streaming learner: their exact tests (constructed bins and windows,
 # known answers, well under a second each; fit.py has ~1300 mutants, streaming.py ~1700),
 # and for the learner the gaps of test_time_in_estimators. The package's other files are

@@ -59,10 +59,9 @@ demo: $(STAMP)
 # by --no-loadscope-reorder: no long file left to run alone at the end), then the slowest
 # ten. make test leaves out the tests marked `slow` (pytest.ini: slow by nature, such as
 # firmware simulator runs and wheel installs).
-# Three workers on 2 cores: about a third of each worker's time is waiting (the emulator's
-# 20 Hz, node spins, subprocesses), which a third worker fills (side by side in one
-# session: make test 117 s on three, 134 s on two).
-PYTEST_JOBS ?= 3
+# Two workers on 2 cores (a third filled their waits, but the CPU-bound tests then took
+# over 10 s each: 15.6 s for the fuzz harness's cohort run, against 7 s on two).
+PYTEST_JOBS ?= 2
 PYTEST_RUN = $(VPY) -m pytest test -n $(PYTEST_JOBS) --dist loadfile --no-loadscope-reorder --durations=10
 test: $(STAMP)
 	$(PYTEST_RUN) -m 'not slow' $(PYTEST_ARGS)

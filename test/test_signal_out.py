@@ -1,10 +1,10 @@
 """Issue 28: compressed and Parquet inputs, CSV temperature, and ``calibrate --apply OUT``."""
 import bz2
+import contextlib
 import gzip
+import io
 import json
 import lzma
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -58,10 +58,8 @@ def test_damaged_xz_is_named(plain, tmp_path):
     path, _, _ = plain
     body = lzma.compress(path.read_bytes())
     (tmp_path / 'cut.csv.xz').write_bytes(body[:len(body) // 2])
-    proc = subprocess.run([sys.executable, '-m', 'accel_selfcal', 'calibrate',
-                           str(tmp_path / 'cut.csv.xz'), '--method', 'gravity', '--json'],
-                          capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 2 and 'damaged xz data' in json.loads(proc.stdout)['error']
+    code, body, _ = _calibrate(tmp_path / 'cut.csv.xz', '--method', 'gravity')
+    assert code == 2 and 'damaged xz data' in body['error']
 
 
 def test_csv_temperature_column_is_read_per_sample(plain):
@@ -98,9 +96,14 @@ def test_parquet_input_reads_as_the_csv(plain, tmp_path):
 
 
 def _calibrate(*argv):
-    proc = subprocess.run([sys.executable, '-m', 'accel_selfcal', 'calibrate', *map(str, argv),
-                           '--json'], capture_output=True, text=True, timeout=300)
-    return proc.returncode, json.loads(proc.stdout), proc.stderr
+    """Run ``accel-selfcal calibrate ARGV --json`` in this process (the command line's own
+    main: its exit code, its one JSON object, its stderr), without an interpreter's start
+    and imports per call (test_cli_entry runs the installed entry point itself)."""
+    from accel_selfcal import cli
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = cli.main(['calibrate', *map(str, argv), '--json'])
+    return code, json.loads(out.getvalue()), err.getvalue()
 
 
 @pytest.mark.parametrize('out_name', ['cal.csv.gz', 'cal.parquet', 'cal.csv'])
@@ -154,18 +157,16 @@ def test_apply_refuses_a_bad_name_before_reading(plain, tmp_path):
     assert code == 2 and 'no folder' in body['error']
 
 
-def test_cohort_apply_writes_one_file_per_recording(plain, tmp_path):
+def test_cohort_apply_writes_one_file_per_recording(plain, tmp_path, monkeypatch):
     path, _, _ = plain
     folder = tmp_path / 'cohort'
     folder.mkdir()
     for name in ('a', 'b'):
         (folder / f'{name}.csv').write_text(path.read_text())
     out = tmp_path / 'signals'
-    proc = subprocess.run([sys.executable, '-m', 'accel_selfcal', 'calibrate', str(folder),
-                           '--method', 'gravity', '--apply', str(out),
-                           '--json'],
-                          capture_output=True, text=True, timeout=300, cwd=tmp_path)
-    assert proc.returncode == 0, proc.stderr
+    monkeypatch.chdir(tmp_path)   # (the cohort's summary folder is made in the cwd)
+    code, _, err = _calibrate(folder, '--method', 'gravity', '--apply', out)
+    assert code == 0, err
     written = sorted(p.name for p in out.iterdir())
     assert written == ['a.calibrated.parquet', 'b.calibrated.parquet']
     assert len(read_input(out / 'a.calibrated.parquet')) == N

@@ -17,6 +17,12 @@ export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 # a Fast DDS profile; `make demo FASTRTPS_DEFAULT_PROFILES_FILE=` opens it (README).
 export FASTRTPS_DEFAULT_PROFILES_FILE ?= $(CURDIR)/config/dds/fastdds_loopback.xml
 export PYTHONUNBUFFERED := 1
+# Byte code is written (__pycache__, git-ignored) even where the environment says not to
+# (PYTHONDONTWRITEBYTECODE=1 on this machine): pytest keeps its assertion-rewritten test
+# modules there (rewriting the 120 files took 8 CPU-s in each worker, each run), and every
+# process the suite starts (the command line's, the nodes') compiles each module once
+# instead of once a process.
+unexport PYTHONDONTWRITEBYTECODE
 # numpy on (N, 3) arrays: BLAS threads only contend on 2 cores
 export OPENBLAS_NUM_THREADS ?= 1
 

@@ -37,7 +37,10 @@ def test_the_groups_hold_every_form():
     assert len(names) == 13 and sorted(names) == sorted(sum(GROUPS.values(), []))
 
 
-@pytest.mark.parametrize('group', sorted(GROUPS))
+# the cohort forms are slow by nature (each case a whole cohort through a process pool:
+# 10 CPU-s for the group): make test-all and make fuzz run them, make test the file forms
+@pytest.mark.parametrize('group', [pytest.param(g, marks=pytest.mark.slow) if g == 'cohort'
+                                   else g for g in sorted(GROUPS)])
 def test_fuzz_short_seeded_run_every_form_keeps_the_contract(tmp_path, group):
     forms = GROUPS[group]
     per = CASES_PER_FORM[group]

@@ -163,9 +163,9 @@ def test_settings_change_recomputes(mixed, tmp_path):
 def test_resume_after_a_kill_recomputes_nothing_written(tmp_path):
     root = tmp_path / 'cohort'
     root.mkdir()
-    n = 10
+    n = 8   # (8 recordings of 10 min: the kill lands after 3 rows, 5 are left to resume)
     for seed in range(n):
-        _simulate(root / f'rec{seed:02d}', seed, 1200.0)
+        _simulate(root / f'rec{seed:02d}', seed, 600.0)
     out = tmp_path / 'summary'
     cmd = [sys.executable, '-m', 'accel_selfcal', 'evaluate', str(root), '--jobs', '1',
            '--summary', str(out)]

@@ -73,7 +73,10 @@ MODULES = {
     'accel_selfcal/core/selfcal.py': _t('selfcal_exact', 'selfcal', 'pipeline', 'firmware_exact'),
     'accel_selfcal/core/rotational.py': _t('rotational_exact', 'rotational'),
     'accel_selfcal/core/windows.py': _t('windows_exact', 'windows'),
-    'accel_selfcal/core/kernels.py': _t('kernels_exact', 'windows_exact', 'windows', 'detector'),
+    # (kernels_preload: the load in a thread, a fork waiting for it; calibration_exact: the
+    # compiled apply against the numpy map on every layout)
+    'accel_selfcal/core/kernels.py': _t('kernels_exact', 'kernels_preload', 'calibration_exact',
+                                        'windows_exact', 'windows', 'detector'),
     'accel_selfcal/core/detector.py': _t('detector_exact', 'detector', 'regressions',
                                          'firmware_exact'),
     # deviation and networks: their exact files pin every function directly (test_detector

@@ -164,7 +164,10 @@ MODULES.update({f'{_REC}/{f}.py': _t('recordings_exact', 'recordings', 'safety_n
 # read_input's dispatch, the shared time and unit checks): each mutant's fork collects one
 # file, not three (at this machine's load the collection was most of a mutant's 10 s)
 MODULES.update({f'{_REC}/{f}.py': _t('recordings_exact')
-                for f in ('__init__', 'actigraph', 'common', 'compression', 'datetimes')})
+                for f in ('__init__', 'actigraph', 'compression', 'datetimes')})
+# common.py too, and test_devices_exact for the device clock's rate check (a stand-in for
+# actfast's result: milliseconds a test)
+MODULES[f'{_REC}/common.py'] = _t('recordings_exact', 'devices_exact')
 # the Parquet reader: its exact tests (constructed files of every time type, nulls in the
 # first and a later row group, a spy on the reads; 3 s) and recordings_exact's dispatch.
 # test_recordings, _devices, _safety_negative and _reader_faults write and read no Parquet
@@ -484,6 +487,10 @@ EQUIVALENT = [
      'at m == min_m both branches give the same m'),
     (DET, 'flags[pos:pos + take - 1] = self._last',
      'flags[pos:pos + take + 1] = self._last', _FLAG_REWRITTEN),
+    ('accel_selfcal/core/kernels.py', '_FORK_HOOK.append(True)', '_FORK_HOOK.append(None)',
+     'the list is only tested for being empty: holding None or True it is not'),
+    ('accel_selfcal/core/kernels.py', '_FORK_HOOK.append(True)', '_FORK_HOOK.append(False)',
+     'the list is only tested for being empty: holding False or True it is not'),
     ('accel_selfcal/core/kernels.py', _WANTED, _WANTED.replace("'auto'", "'XXautoXX'"),
      'the default is only compared with the off values (numpy, off, 0, none): any other '
      'word means auto'),

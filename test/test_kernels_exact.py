@@ -188,10 +188,14 @@ def test_the_wrappers_pass_the_thread_split_on(monkeypatch, numba_loaded):
     _fresh_state(monkeypatch)
     seen = []
     monkeypatch.setattr(nk, 'scan_windows', lambda *a, **k: seen.append(('scan', a[-1])))
-    monkeypatch.setattr(nk, 'apply_rows', lambda *a, **k: seen.append(('apply', a[-1])))
+    applied = []
+    monkeypatch.setattr(nk, 'apply_rows', lambda *a, **k: seen.append(('apply', a[-1]))
+                        or applied.append(a))
     n = kernels.MIN_PARALLEL_SAMPLES
     x = np.zeros((n, 3))
     kernels.scan_kernel()(x, 4, 1.0, 1.0, None, None, None, 0)
-    kernels.apply_kernel()(x, None, None, None, False, None)
+    args = (object(), object(), object(), object(), object())   # offset ... out, as given
+    kernels.apply_kernel()(x, *args)
     kernels.scan_kernel()(x[:n - 1], 4, 1.0, 1.0, None, None, None, 0)
     assert seen == [('scan', 2), ('apply', 2), ('scan', 1)]
+    assert applied[0][0] is x and applied[0][1:6] == args

@@ -71,3 +71,40 @@ def test_a_fork_during_the_preload_waits_for_it(fresh_state, monkeypatch):
         pytest.fail('the forked child hung')
     assert os.waitstatus_to_exitcode(status) == 0
     assert not thread.is_alive() and kernels._PRELOAD == []
+
+
+def test_the_fork_hook_is_registered_once(fresh_state, monkeypatch):
+    calls = []
+    monkeypatch.setattr(kernels, '_FORK_HOOK', [])
+    monkeypatch.setattr(kernels.os, 'register_at_fork', lambda **kw: calls.append(kw))
+    monkeypatch.setattr(kernels, '_load_locked', lambda: None)
+    kernels.preload().join(10)
+    monkeypatch.setitem(fresh_state, 'tried', False)
+    kernels.preload().join(10)
+    assert calls == [{'before': kernels.finish_preload}]
+
+
+def test_an_error_in_the_thread_clears_what_it_had_set(fresh_state, monkeypatch):
+    def half_loaded():
+        kernels._STATE.update(scan='s', apply='a', module='m', error='e')
+        raise RuntimeError('half loaded')
+    monkeypatch.setattr(kernels, '_load_locked', half_loaded)
+    kernels.preload().join(10)
+    assert {k: fresh_state[k] for k in ('scan', 'apply', 'module', 'error', 'tried')} == \
+        {'scan': None, 'apply': None, 'module': None, 'error': None, 'tried': False}
+
+
+def test_the_preload_is_a_named_daemon_making_one_tiny_kernel_call(fresh_state, monkeypatch):
+    calls = []
+
+    class Kernels:
+        @staticmethod
+        def row_norms(g, out):
+            calls.append((g.copy(), out.shape))
+    monkeypatch.setattr(kernels, '_load_locked',
+                        lambda: kernels._STATE.update(module=Kernels))
+    thread = kernels.preload()
+    thread.join(10)
+    assert thread.name == 'accel_selfcal-kernels' and thread.daemon
+    assert len(calls) == 1 and calls[0][0].shape == (1, 3) and not calls[0][0].any()
+    assert calls[0][1] == (1,)

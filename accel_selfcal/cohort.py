@@ -665,7 +665,7 @@ def compute_isolated(todo: Sequence[tuple[int, Task]],
                     conn, child = mp.Pipe()
                     proc = mp.Process(target=_worker_main, args=(child, os.getpid()),
                                       daemon=True)
-                    proc.start()
+                    _start_frozen(proc)
                     child.close()
                 index, task = pending.pop()
                 try:
@@ -695,6 +695,25 @@ def compute_isolated(todo: Sequence[tuple[int, Task]],
     finally:
         for proc, conn in idle + [(p, c) for c, (p, _, _) in busy.items()]:
             _reap(proc, conn)
+
+
+def _start_frozen(proc):
+    """Start ``proc`` with every object of this process frozen out of the collector.
+
+    A forked worker inherits this process's uncollected garbage: a ROS node nobody
+    destroyed, say, whose finalizer joins DDS threads that only exist here. Collected in
+    the worker, it crashed it (SIGSEGV inside the collector, seen in the test suite after
+    the driver node's tests, as rclpy#328 describes). Frozen (``gc.freeze``, the pattern
+    the gc module documents for fork), the worker's collector never visits what it
+    inherited, and the parent collects it as before once it is unfrozen here. The pages
+    of the inherited objects also stay shared: the worker's collections never write them.
+    """
+    import gc
+    gc.freeze()
+    try:
+        proc.start()
+    finally:
+        gc.unfreeze()
 
 
 def _worker_main(conn, parent):

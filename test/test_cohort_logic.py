@@ -675,6 +675,44 @@ def test_local_workers_isolate_a_death_and_take_one_task_each(monkeypatch, capfd
     assert list(cohort.compute_isolated([], 2)) == []
 
 
+class _FinalizedIn:
+    """Cyclic garbage that records, in a file, the process its finalizer ran in."""
+
+    def __init__(self, path):
+        self.path = path
+        self.me = self   # a cycle: only the collector frees it
+
+    def __del__(self):
+        with open(self.path, 'a') as f:
+            f.write(f'{os.getpid()}\n')
+
+
+def _collecting(task):
+    import gc
+    gc.collect()
+    return {'path': task['path'], 'pid': os.getpid()}
+
+
+def test_a_worker_never_collects_the_garbage_it_inherited(monkeypatch, tmp_path):
+    # the parent's uncollected garbage (an undestroyed ROS node, in the suite: SIGSEGV in
+    # the worker's collector) is frozen out of the workers' collections, not finalized there
+    import gc
+    monkeypatch.setattr(cohort, 'run_one', _collecting)
+    marker = tmp_path / 'finalized'
+    gc.disable()
+    try:
+        _FinalizedIn(marker)
+        got = _bounded(lambda: dict(cohort.compute_isolated(
+            [(i, _task(f'r{i}')) for i in range(3)], 2)))
+        assert len(got) == 3 and all(r['pid'] != os.getpid() for r in got.values())
+        assert not marker.exists()   # no worker ran its finalizer
+        assert not gc.get_freeze_count()   # the parent is unfrozen after each start
+        gc.collect()
+    finally:
+        gc.enable()
+    assert marker.read_text() == f'{os.getpid()}\n'   # the parent collected it, once
+
+
 def test_one_job_runs_tasks_one_after_another_in_one_worker(monkeypatch):
     import multiprocessing
     monkeypatch.setattr(cohort, 'run_one', _trivial)

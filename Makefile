@@ -39,6 +39,11 @@ $(STAMP): requirements.txt requirements.lock setup.py accel_selfcal/core/_kernel
 	# numba compiles its kernels once per clone (its cache sits beside the source): here,
 	# not in the first run (about a minute; accel_selfcal/core/warmup.py)
 	$(VPY) -m accel_selfcal.core.warmup
+	# byte code once, here: the package's (each process the suite starts would compile
+	# what it imports) and pytest's assertion-rewritten test modules (a collection writes
+	# them; rewriting the suite's files took each worker 8 CPU-s in a fresh clone's first run)
+	$(VPY) -m compileall -q accel_selfcal
+	$(VPY) -m pytest test --collect-only -q -p no:cacheprovider > /dev/null
 	touch $(STAMP)
 
 # The ros2 command line (launch, launch_ros, ros2cli: no pip wheels exist) from the Jazzy

@@ -44,12 +44,11 @@
   <exec_depend>mcap-ros2-support</exec_depend>
 
   <test_depend>ament_copyright</test_depend>
-  <test_depend>ament_flake8</test_depend>
-  <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
-  <test_depend>pydocstyle</test_depend>
-  <test_depend>python3-flake8</test_depend>
+  <!-- the lint (test/test_lint.py): ruff, with ament_flake8's and ament_pep257's checks -->
+  <test_depend>python3-ruff-pip</test_depend>
+  <test_depend>python3-pycodestyle</test_depend>
   <test_depend>python3-pytest-timeout</test_depend>
 
   <export>

@@ -92,8 +92,8 @@ EXTRAS_REQUIRE = {
         'ros-jazzy-common-interfaces==5.3.6',
     ],
     'dask': ['dask>=2024.1', 'distributed>=2024.1'],  # cohort --scheduler (issue 13)
-    'test': ['pytest>=8', 'pytest-timeout>=2.3', 'hypothesis>=6.100', 'flake8>=7',
-             'pydocstyle>=6.3'],
+    'test': ['pytest>=8', 'pytest-timeout>=2.3', 'hypothesis>=6.100', 'ruff>=0.15',
+             'pycodestyle>=2.11'],
     # Optional: the batch passes compiled (accel_selfcal/core/kernels.py); numpy without it.
     'fast': ['numba>=0.60'],
     # Device files (.cwa, .gt3x, .bin) through actfast (Rust, MIT); refused with this fix

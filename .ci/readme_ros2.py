@@ -1,4 +1,4 @@
-"""Run every ``ros2`` command line of the README, as written, and check what each prints.
+r"""Run every ``ros2`` command line of the README, as written, and check what each prints.
 
 Run by .ci/run inside the colcon workspace it built (``install/setup.sh`` sourced, the
 venv with the Jazzy wheels and the vendored ros2 tools first on PATH). Every line of a

@@ -9,7 +9,7 @@ across unrelated edits; when its original text is no longer in the file (the cod
 rewritten) it is reported ``not applicable``, never silently skipped. The tracked files
 are copied once to a temporary folder; for each mutation the edits are applied there, the
 tests run with ``-m "not linter"`` (a mutation must be caught by a behaviour test, not by
-flake8 or pep257), and the file is put back. The unmutated copy's tests are run first: a
+the lint), and the file is put back. The unmutated copy's tests are run first: a
 baseline that fails makes every ``caught`` meaningless, so the script stops.
 
 Targeted subsets: each mutation names the test files that exercise the code it changes

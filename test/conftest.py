@@ -135,13 +135,13 @@ def pytest_make_collect_report(collector):
 #: that `make venv`'s warm-up leaves, about 6 s on a fresh clone), run first: the
 #: Makefile's `--dist loadfile --no-loadscope-reorder` hands the files to the workers in
 #: collection order, so no long file starts last and runs alone at the end (xdist's own
-#: order, most tests first, put the one-test flake8 and fuzz files last). The other files
+#: order, most tests first, put the one-test lint and fuzz files last). The other files
 #: follow in their usual order.
 LONG_FIRST = ('test_windows.py', 'test_driver_node.py', 'test_issue15.py', 'test_cohort.py',
-              'test_fuzz_offline.py', 'test_flake8.py', 'test_record_replay.py',
+              'test_fuzz_offline.py', 'test_record_replay.py',
               'test_signal_out.py', 'test_demo.py', 'test_calibrator_node.py',
               'test_fleet.py', 'test_frozen.py', 'test_zstar_emulator.py',
-              'test_recordings.py', 'test_pep257.py', 'test_reader_faults.py')
+              'test_recordings.py', 'test_reader_faults.py')
 
 
 def pytest_collection_modifyitems(config, items):

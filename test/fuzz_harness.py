@@ -458,7 +458,9 @@ def run_forked(argv, cwd, timeout, memory_bytes=6 << 30):
         os.killpg(pid, signal.SIGKILL)    # a cohort's workers, if any were left
     code = os.WEXITSTATUS(status) if os.WIFEXITED(status) else None
     sig = os.WTERMSIG(status) if os.WIFSIGNALED(status) else None
-    read = (lambda p: p.read_text(errors='replace') if p.exists() else '')
+
+    def read(path):
+        return path.read_text(errors='replace') if path.exists() else ''
     return Outcome(code, sig, read(out_path), read(err_path), time.monotonic() - t0,
                    timed_out)
 

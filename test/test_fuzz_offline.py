@@ -63,9 +63,10 @@ def test_fuzz_judge_catches_what_breaks_the_contract():
     import fuzz_harness as fh
     good = json.dumps({'offset': [1.0, 2.0, 3.0], 'sensitivity': [4.0, 5.0, 6.0]})
     base = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
-    judge = (lambda **kw: fh.judge(fh.Outcome(**dict(
-        dict(code=0, sig=None, out=good + '\n', err='', seconds=0.1), **kw)), base,
-        True, False))
+
+    def judge(**kw):
+        outcome = dict(dict(code=0, sig=None, out=good + '\n', err='', seconds=0.1), **kw)
+        return fh.judge(fh.Outcome(**outcome), base, True, False)
     assert judge() == 'ok_same'
     assert judge(sig=11, code=None) == 'signal_SIGSEGV'
     assert judge(code=1, err='Traceback (most recent call last):\n  x\nKeyError: 1\n') \

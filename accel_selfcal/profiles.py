@@ -183,8 +183,8 @@ def _read_file(path):
         text = pathlib.Path(path).read_text()
     except OSError as exc:
         raise ProfileError(f'cannot read sensors file {path}: {exc.strerror or exc}') from None
-    try:
-        data = yaml.safe_load(text)
+    try:   # libyaml's safe loader where PyYAML has it: 40 ms a read in pure Python
+        data = yaml.load(text, Loader=getattr(yaml, 'CSafeLoader', yaml.SafeLoader))
     except yaml.YAMLError as exc:
         raise ProfileError(f'sensors file {path} is not valid YAML: '
                            f'{str(exc).splitlines()[0]}') from None

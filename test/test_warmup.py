@@ -30,3 +30,26 @@ def test_the_thread_setting_is_restored(monkeypatch):
         # still-window errors' kernel; then one estimator run
         layouts = len(warmup._inputs(np.uint8, 512))
         assert calls == (2 * 4 + 1) * len(warmup.DTYPES) * layouts + 1 and seconds > 0
+
+
+def test_the_sizes_reach_every_layout_and_the_threaded_kernels():
+    from accel_selfcal.core import kernels, windows
+    small, large = warmup.SIZES
+    # handed over whole, as one block of whole 40-sample windows: Fortran order kept
+    assert small % 40 == 0 and small <= windows.CHUNK_SAMPLES
+    assert small < kernels.MIN_PARALLEL_SAMPLES
+    f = warmup._inputs(np.float64, small)[1]
+    blocks = list(windows._whole_window_blocks(f, 40, None))   # noqa: SLF001
+    assert len(blocks) == 1 and blocks[0].flags.f_contiguous
+    # its whole windows are enough rows for the threaded kernels (one thread below that)
+    assert (large // 40) * 40 >= kernels.MIN_PARALLEL_SAMPLES
+
+
+def test_every_size_is_warmed_unless_one_is_given(monkeypatch):
+    seen = []
+    monkeypatch.setattr(warmup, '_warm_size', lambda n: seen.append(n) or 2)
+    monkeypatch.setattr(warmup.kernels, 'scan_kernel', lambda: object())
+    calls, seconds = warmup.warm()
+    assert seen == list(warmup.SIZES) and calls == 2 * len(warmup.SIZES) and seconds >= 0
+    seen.clear()
+    assert warmup.warm(n=100)[0] == 2 and seen == [100]

@@ -10,6 +10,7 @@ reader hands them; nothing here changes a result. Without numba it does nothing.
 """
 import sys
 import time
+from typing import Optional
 
 import numpy as np
 import numpy.typing as npt
@@ -39,16 +40,34 @@ def _inputs(dtype: npt.DTypeLike, n: int) -> tuple[np.ndarray, ...]:
     return raw, np.asfortranarray(raw), wide, frozen
 
 
-def warm(n: int = kernels.MIN_PARALLEL_SAMPLES) -> tuple[int, float]:
-    """Call every kernel once per dtype, layout and thread count; return ``(calls, s)``.
+#: The input sizes warmed, in samples. numba compiles per layout, and the layout a kernel
+#: sees depends on the size: an array of whole windows (of 40 samples) within one block of
+#: ``windows.CHUNK_SAMPLES`` is handed over as it is (Fortran order stays Fortran order),
+#: a longer one in row slices (Fortran order becomes strided), and only a call of at least
+#: ``kernels.MIN_PARALLEL_SAMPLES`` rows takes the threaded kernels. One size of each kind
+#: (with one, at ``MIN_PARALLEL_SAMPLES``, the threaded scan and the Fortran-order scan were
+#: left to the first test run: 22 s of compiling on a fresh clone).
+SIZES = (300 * 40, 2 * kernels.MIN_PARALLEL_SAMPLES)
 
-    ``(0, 0.0)`` when numba is not installed or ``ACCEL_SELFCAL_KERNEL=numpy``. One and two
-    threads (``ACCEL_SELFCAL_THREADS``): the threaded kernels are compiled apart.
+
+def warm(n: Optional[int] = None) -> tuple[int, float]:
+    """Call every kernel once per dtype, layout, thread count and size; return ``(calls, s)``.
+
+    ``n`` samples, or each of :data:`SIZES` (None). ``(0, 0.0)`` when numba is not
+    installed or ``ACCEL_SELFCAL_KERNEL=numpy``. One and two threads
+    (``ACCEL_SELFCAL_THREADS``): the threaded kernels are compiled apart.
     """
-    import os
     if kernels.scan_kernel() is None:
         return 0, 0.0
     t0 = time.perf_counter()
+    calls = 0
+    for size in SIZES if n is None else (n,):
+        calls += _warm_size(size)
+    return calls, time.perf_counter() - t0
+
+
+def _warm_size(n: int) -> int:
+    import os
     calls = 0
     cal = CalibrationMap(np.full(3, 128.0), np.full(3, 23.0))
     tilted = CalibrationMap(np.full(3, 128.0), np.full(3, 23.0),
@@ -85,8 +104,7 @@ def warm(n: int = kernels.MIN_PARALLEL_SAMPLES) -> tuple[int, float]:
         calibrate_gravity(_inputs(np.uint8, n)[0], 40, 1.2, CalibrationMap.nominal(4.0))
     except ValueError:   # (InsufficientDataError included) the steps ran; the fit may refuse
         pass
-    calls += 1
-    return calls, time.perf_counter() - t0
+    return calls + 1
 
 
 def main() -> int:

@@ -31,8 +31,10 @@ export OPENBLAS_NUM_THREADS ?= 1
 venv: $(STAMP)
 
 # (the compiled kernels' source too: numba's cache is per source file, so a changed kernel
-# is warmed again here rather than compiled in the first test or demo that calls it)
-$(STAMP): requirements.txt requirements.lock setup.py accel_selfcal/core/_kernels_numba.py
+# is warmed again here rather than compiled in the first test or demo that calls it; and
+# the warm-up itself, which says what is warmed)
+$(STAMP): requirements.txt requirements.lock setup.py accel_selfcal/core/_kernels_numba.py \
+          accel_selfcal/core/warmup.py
 	test -x $(VPY) || $(PYTHON) -m venv $(VENV)
 	$(VPY) -m pip install -q --disable-pip-version-check -r requirements.txt -c requirements.lock
 	$(VPY) -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation -e .

@@ -400,3 +400,36 @@ def test_replay_refuses_unreadable_input_and_bad_syntax(tmp_path, capsys):
                      '-p', 'window_size=3']) == 2
     err = capsys.readouterr().err
     assert 'NAME:=VALUE' in err and 'not a readable bag' in err
+
+
+def test_replay_starts_only_once_the_calibrator_sees_the_replayer(tmp_path, monkeypatch):
+    # a subscription can see its publisher before the publisher sees it: the replay waits
+    # until the calibrator's answer publishers match too (accel/active on change keeps one
+    # message for a late joiner, so a verdict changed before that would lose the start)
+    from rclpy.publisher import Publisher
+    answers = ('accel/calibrated', 'accel/active', 'accel/activity_window')
+    asked = {}
+    real = Publisher.get_subscription_count
+
+    def late(self):
+        name = self.topic_name.split('/', 2)[-1]   # /<the replay's namespace>/accel/...
+        if name in answers:
+            asked[name] = asked.get(name, 0) + 1
+            if asked[name] <= 3:   # not yet matched, three times over
+                return 0
+        return real(self)
+    monkeypatch.setattr(Publisher, 'get_subscription_count', late)
+    n = 200
+    rng = np.random.default_rng(5)
+    raw = np.clip(np.round(128 + rng.normal(0, 8, (n, 3))), 0, 255)
+    t_ns = T0_NS + PERIOD_NS * np.arange(n)
+    rows = schema.encode_imu_block(t_ns, raw)
+    bag = tmp_path / 'short'
+    writer = open_bag_writer(bag)
+    conn = writer.add_connection(schema.RAW_TOPIC, schema.IMU_TYPE, typestore=typestore())
+    for i in range(n):
+        writer.write(conn, int(t_ns[i]), rows[i].tobytes())
+    writer.close()
+    result = replay_bag(bag, tmp_path / 'out', overrides={'window_size': 10})
+    assert result.calibrated_out == n
+    assert set(asked) == set(answers) and all(k > 3 for k in asked.values()), asked

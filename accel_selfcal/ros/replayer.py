@@ -366,13 +366,6 @@ class _Replay:
         self.executor = make_executor(self.ctx)
         for n in self.nodes:
             self.executor.add_node(n)
-        self._wait(lambda: (self.raw_pub.get_subscription_count() > 0
-                            and self.factory_pub.get_subscription_count() > 0
-                            and (self.temp_pub is None
-                                 or self.temp_pub.get_subscription_count() > 0)
-                            and all(s.get_publisher_count() > 0 for s in self.subs)),
-                   10.0, 'the calibrator to connect', fatal=True)
-
         self.writer = open_bag_writer(self.result.out_path, records=True)
         self.out_conns = {}
         replaced = (self.cal_topic, self.active_topic, self.window_topic)
@@ -407,6 +400,18 @@ class _Replay:
         self.window_conn = self.writer.add_connection(
             self.window_topic, schema.VECTOR3_STAMPED_TYPE, typestore=store,
             offered_qos_profiles=[schema.OFFERED_QOS[schema.WINDOW_TOPIC]])
+        # (the bag is open first: the start state may arrive during this wait)
+        # both ends of every link matched: a subscription may see its publisher before the
+        # publisher sees it, and accel/active on change keeps one message for a late
+        # joiner (a verdict changed before the match would overwrite the start state)
+        answers = (self.cal._pub_cal, self.cal._pub_active, self.cal._pub_window)
+        self._wait(lambda: (self.raw_pub.get_subscription_count() > 0
+                            and self.factory_pub.get_subscription_count() > 0
+                            and (self.temp_pub is None
+                                 or self.temp_pub.get_subscription_count() > 0)
+                            and all(s.get_publisher_count() > 0 for s in self.subs)
+                            and all(p.get_subscription_count() > 0 for p in answers)),
+                   10.0, 'the calibrator to connect', fatal=True)
 
     def _wait(self, cond, timeout, what, fatal=False):
         deadline = time.monotonic() + timeout

@@ -23,7 +23,20 @@ def _simulate(path, seed, duration):
 
 
 @pytest.fixture(scope='module')
-def mixed(tmp_path_factory):
+def kernels_loaded():
+    """numba's kernels loaded in this process before any cohort forks its workers.
+
+    As in a process that calibrated a recording before: each forked worker inherits them
+    instead of loading its own (about 0.7 CPU-s a worker, two workers a run, every run).
+    What the workers compute is the same (the kernels are the same cached ones).
+    """
+    from accel_selfcal.core import kernels
+    kernels.preload()
+    kernels.finish_preload()
+
+
+@pytest.fixture(scope='module')
+def mixed(tmp_path_factory, kernels_loaded):
     """Three good recordings, a corrupt bag, an empty file and a 1 s recording."""
     root = tmp_path_factory.mktemp('mixed')
     for seed in (1, 2, 3):
@@ -160,12 +173,14 @@ def test_settings_change_recomputes(mixed, tmp_path):
     assert json.loads(text)['computed'] == 1
 
 
-def test_resume_after_a_kill_recomputes_nothing_written(tmp_path):
+def test_resume_after_a_kill_recomputes_nothing_written(tmp_path, kernels_loaded):
     root = tmp_path / 'cohort'
     root.mkdir()
-    n = 8   # (8 recordings of 10 min: the kill lands after 3 rows, 5 are left to resume)
+    # 6 recordings of 5 min (a row takes a tenth of a second or more, the poll below 10 ms):
+    # the kill lands after 3 rows, 3 are left to resume
+    n = 6
     for seed in range(n):
-        _simulate(root / f'rec{seed:02d}', seed, 600.0)
+        _simulate(root / f'rec{seed:02d}', seed, 300.0)
     out = tmp_path / 'summary'
     cmd = [sys.executable, '-m', 'accel_selfcal', 'evaluate', str(root), '--jobs', '1',
            '--summary', str(out)]
@@ -193,9 +208,11 @@ def test_resume_after_a_kill_recomputes_nothing_written(tmp_path):
     for _, (_, data) in written.items():
         assert json.loads(data)['status'] == 'ok'  # no torn row
 
-    result = subprocess.run(cmd + ['--json'], capture_output=True, text=True, timeout=300)
-    assert result.returncode == 0, result.stderr
-    summary = json.loads(result.stdout)
+    # the resumed run in this process (what is under test is the killed one's leftovers;
+    # its workers fork from here, the kernels already loaded)
+    code, text = _cli(*cmd[3:], '--json')
+    assert code == 0
+    summary = json.loads(text)
     assert summary['reused'] == len(written)
     assert summary['computed'] == n - len(written)
     assert summary["ok"] == n, [r["error"] for r in summary["rows"] if r["error"]]

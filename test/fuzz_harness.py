@@ -666,8 +666,11 @@ def run(cases, seed, timeout=60.0, keep=None, forms_only=None, progress=None,
     t0 = time.monotonic()
     try:
         # every form, whichever are run: a cohort's workers fork from this process and
-        # find the readers and kernels a single recording loads already here
-        warm_up(every, work)
+        # find the readers and kernels a single recording loads already here; the cohort
+        # forms themselves (a cohort run, its summary plot: 1.7 CPU-s) only where a
+        # cohort form is run
+        cohorts = any(f.kind in ('cohort', 'resume') for f in forms)
+        warm_up([f for f in every if cohorts or f.kind not in ('cohort', 'resume')], work)
         base = baselines(forms, work, timeout)
         counts = {f.name: {} for f in forms}
         failures = []

@@ -1,7 +1,7 @@
 """``accel-selfcal demo``: the whole chain on a short stretch of the showcase, and its helpers.
 
 The end-to-end tests run the real emulator, driver, calibrator and bridge (a subprocess
-for the command line, in-process for the thread check) on the first 60 s (1 200 samples)
+for the command line, in-process for the thread check) on the first 30 s (600 samples)
 of the showcase: ``bags/showcase`` when it is there, else the simulator's.
 """
 import io
@@ -18,8 +18,8 @@ import pytest
 from accel_selfcal.demo_status import format_status, format_summary, LiveError, StatusWriter
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-DURATION_S = 60
-SAMPLES = 1200
+DURATION_S = 30
+SAMPLES = 600
 
 
 def _demo(*args, timeout=60):

@@ -78,8 +78,12 @@ def test_device_file_is_read(name):
 
 
 @pytest.mark.parametrize('name', ['actfast_geneactiv.bin', 'ggirread_ax3_testfile.cwa'])
-def test_device_json_reports_units_rate_start_temperature(name):
-    code, body, err = _calibrate(_devices() / name)
+def test_device_json_reports_units_rate_start_temperature(name, capsys):
+    # in this process (a good file read, its report): what the command prints is the same
+    from accel_selfcal.cli import main
+    code = main(['calibrate', str(_devices() / name), '--method', 'gravity', '--json'])
+    out, err = capsys.readouterr()
+    body = json.loads(out)
     assert 'Traceback' not in err
     assert code == 0, err
     device = body['device']

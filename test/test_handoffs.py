@@ -24,16 +24,29 @@ def _cli(*args, cwd):
                           capture_output=True, text=True, timeout=300)
 
 
+def _cli_here(*args):
+    """Run ``accel-selfcal ARGS`` in this process; return (exit code, stdout)."""
+    import contextlib
+    import io
+
+    from accel_selfcal.cli import main
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        code = main([str(a) for a in args])
+    return code, out.getvalue()
+
+
 @pytest.fixture(scope='module')
 def gravity_prior(tmp_path_factory):
+    # in this process: what is under test is the file written, not the process
     import pathlib
     repo = pathlib.Path(__file__).resolve().parents[1]
     tmp = tmp_path_factory.mktemp('handoff')
     out = tmp / 'prior.yaml'
-    proc = _cli('calibrate', str(repo / BAG), '--method', 'gravity', '--json', '--out',
-                str(out), cwd=tmp)
-    assert proc.returncode == 0, proc.stderr
-    return json.loads(proc.stdout), yaml.safe_load(out.read_text()), out
+    code, text = _cli_here('calibrate', repo / BAG, '--method', 'gravity', '--json', '--out',
+                           out)
+    assert code == 0
+    return json.loads(text), yaml.safe_load(out.read_text()), out
 
 
 def test_calibrate_out_writes_the_posterior_sd_and_the_model(gravity_prior):
@@ -92,8 +105,7 @@ def test_a_prior_without_sd_keeps_the_profile_spread(ros_context, tmp_path):
 
 def test_an_implausible_result_is_exit_3_and_never_written(tmp_path):
     bag = tmp_path / 'short'
-    sim = _cli('simulate', 'showcase', '--out', str(bag), '--duration', '60', cwd=tmp_path)
-    assert sim.returncode == 0, sim.stderr
+    assert _cli_here('simulate', 'showcase', '--out', bag, '--duration', '60')[0] == 0
     out = tmp_path / 'p.yaml'
     proc = _cli('calibrate', str(bag), '--method', 'gietzelt2008', '--out', str(out),
                 cwd=tmp_path)

@@ -36,6 +36,10 @@ def run_one(task):
             'duration_s': 1.0, 'errors_g': {}}
 
 cohort.run_one = run_one
+# the summary's figure of these made-up rows is not under test here (test_cohort's and
+# test_cohort_plots' are): matplotlib's import and a plot were 0.7 of each run's 1 CPU-s
+import accel_selfcal.cohort_plots
+accel_selfcal.cohort_plots.plot_cohort = lambda summary, path: None
 paths, jobs, summary = json.loads(sys.argv[1])
 print('parent', os.getpid(), flush=True)
 c = cohort.Cohort('calibrate', paths, {'method': 'gietzelt2008'}, summary, jobs=jobs,

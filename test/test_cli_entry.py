@@ -18,10 +18,35 @@ NO_ROS = ('import sys\n'
           'sys.exit(main(sys.argv[1:]))\n')
 
 
+#: ... and several command lines in turn in one such child: [exit code, stdout, stderr] each.
+NO_ROS_RUNS = ('import contextlib, io, json, sys\n'
+               'for m in {mods!r}: sys.modules[m] = None\n'
+               'from accel_selfcal.cli import main\n'
+               'runs = []\n'
+               'for argv in json.loads(sys.argv[1]):\n'
+               '    out, err = io.StringIO(), io.StringIO()\n'
+               '    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):\n'
+               '        try:\n'
+               '            code = main(argv)\n'
+               '        except SystemExit as exc:\n'
+               '            code = exc.code\n'
+               '    runs.append([code, out.getvalue(), err.getvalue()])\n'
+               'print(json.dumps(runs))\n')
+
+
 def _no_ros(*argv, cwd=None):
     code = NO_ROS.format(mods=cli.ROS_MODULES + ('ament_index_python',))
     return subprocess.run([sys.executable, '-c', code, *argv], capture_output=True,
                           text=True, timeout=120, cwd=cwd)
+
+
+def _no_ros_runs(*argvs, cwd=None):
+    """Run each argv in turn in one child without ROS; return [(code, stdout, stderr)]."""
+    code = NO_ROS_RUNS.format(mods=cli.ROS_MODULES + ('ament_index_python',))
+    proc = subprocess.run([sys.executable, '-c', code, json.dumps(argvs)],
+                          capture_output=True, text=True, timeout=120, cwd=cwd)
+    assert proc.returncode == 0, proc.stderr
+    return [tuple(run) for run in json.loads(proc.stdout)]
 
 
 def test_version(capsys):
@@ -47,20 +72,21 @@ def test_top_level_help_imports_no_subcommand():
 
 
 def test_offline_subcommands_without_ros(tmp_path):
+    # the four in one child without ROS (one interpreter's start, not four)
     bag = tmp_path / 'sim'
-    proc = _no_ros('simulate', 'showcase', '--out', str(bag), '--duration', '120',
-                   cwd=tmp_path)
-    assert proc.returncode == 0, proc.stderr
-    proc = _no_ros('calibrate', str(bag), '--method', 'gravity', '--json', cwd=tmp_path)
-    assert proc.returncode == 0, proc.stderr
-    assert json.loads(proc.stdout)['method'] == 'gravity'
+    sim, gravity, paper, evaluate = _no_ros_runs(
+        ['simulate', 'showcase', '--out', str(bag), '--duration', '120'],
+        ['calibrate', str(bag), '--method', 'gravity', '--json'],
+        ['calibrate', str(bag), '--method', 'gietzelt2008', '--json'],
+        ['evaluate', str(bag), '--methods', 'gravity', '--json'], cwd=tmp_path)
+    assert sim[0] == 0, sim[2]
+    assert gravity[0] == 0, gravity[2]
+    assert json.loads(gravity[1])['method'] == 'gravity'
     # the paper's method on 2 minutes: an implausible map (exit 3, the reason), not a crash
-    proc = _no_ros('calibrate', str(bag), '--method', 'gietzelt2008', '--json', cwd=tmp_path)
-    assert proc.returncode == 3, proc.stderr
-    assert json.loads(proc.stdout)['exit_code'] == 3 and 'implausible' in proc.stderr
-    proc = _no_ros('evaluate', str(bag), '--methods', 'gravity', '--json', cwd=tmp_path)
-    assert proc.returncode == 0, proc.stderr
-    assert json.loads(proc.stdout)['samples'] > 0
+    assert paper[0] == 3, paper[2]
+    assert json.loads(paper[1])['exit_code'] == 3 and 'implausible' in paper[2]
+    assert evaluate[0] == 0, evaluate[2]
+    assert json.loads(evaluate[1])['samples'] > 0
 
 
 @pytest.mark.parametrize('command, args', [('driver', ['--help']), ('calibrator', []),

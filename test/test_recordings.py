@@ -35,8 +35,12 @@ def test_csv_round_trip_gives_the_bag_answer(si_rec, tmp_path, capsys):
     assert rec.meta['input_units'] == 'm/s^2' and abs(rec.rate_hz - 100.0) < 1e-6
     np.testing.assert_array_equal(rec.raw, si_rec.raw)
     np.testing.assert_array_equal(rec.t_ns, si_rec.t_ns)
+    from dataclasses import replace
+
     from accel_selfcal.bag import write_recording
-    write_recording(tmp_path / 'bag', si_rec)
+    # the bag of what the CSV holds, the stamps and the samples (the simulator's truth
+    # topic beside them was most of this test's CPU, and calibrate reads none of it)
+    write_recording(tmp_path / 'bag', replace(si_rec, truth_g=None))
     results = []
     for src in (path, tmp_path / 'bag'):
         extra = [] if src == path else ['--units', 'm/s^2']

@@ -246,6 +246,15 @@ def showcase(tmp_path_factory):
     return path, rec
 
 
+@pytest.fixture(scope='module')
+def waist(tmp_path_factory):
+    """A shorter simulated bag (2 550 messages, not 12 000): standing, then walking."""
+    rec = simulate('shortwaist', seed=1, duration=127.5)
+    path = tmp_path_factory.mktemp('replay') / 'waist'
+    write_recording(path, rec)
+    return path, rec
+
+
 def _reference(rec, **changes):
     """Return what the core pipeline gives on the raw input (the node's defaults)."""
     prior = rec.factory
@@ -310,9 +319,9 @@ def test_replay_matches_the_core_pipeline_message_by_message(showcase, tmp_path)
     assert back.meta['final_calibration'] is not None
 
 
-def test_replay_with_the_per_sample_flag_keeps_the_old_form(showcase, tmp_path):
+def test_replay_with_the_per_sample_flag_keeps_the_old_form(waist, tmp_path):
     """active_per_sample: one Bool after each calibrated message, paired by order."""
-    path, rec = showcase
+    path, rec = waist
     out = tmp_path / 'old'
     result = replay_bag(path, out, overrides=parse_overrides(['active_per_sample:=true']))
     n = len(rec)
@@ -323,6 +332,7 @@ def test_replay_with_the_per_sample_flag_keeps_the_old_form(showcase, tmp_path):
     assert [t for t, _ in active_items] == [t for t, _ in raw_items]
     flags = np.array([d[4] for _, d in active_items]).astype(bool)
     _, active, _ = _reference(rec)
+    assert 0 < active.sum() < n   # both kinds of flag to compare
     np.testing.assert_array_equal(flags, active)
     np.testing.assert_array_equal(read_recording(out).active, active)
 
@@ -374,11 +384,12 @@ def test_replay_survives_bad_input_and_counts_it(tmp_path):
     assert all(math.isfinite(v) for v in result.calibration.offset)
 
 
-def test_replay_reads_a_bare_mcap(showcase, tmp_path):
-    path, rec = showcase
+def test_replay_reads_a_bare_mcap(waist, tmp_path):
+    path, rec = waist   # a bag's .mcap alone, without its metadata.yaml
     result = replay_bag(next(path.glob('*.mcap')), tmp_path / 'bare_out')
     assert result.calibrated_out == len(rec) and result.windows_out > len(rec) // 100
     _, active, _ = _reference(rec)
+    assert 0 < active.sum() < len(rec)   # both kinds of flag to compare
     np.testing.assert_array_equal(read_recording(tmp_path / 'bare_out').active, active)
 
 

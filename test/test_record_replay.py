@@ -337,8 +337,8 @@ def test_replay_with_the_per_sample_flag_keeps_the_old_form(waist, tmp_path):
     np.testing.assert_array_equal(read_recording(out).active, active)
 
 
-def test_replay_with_another_window_changes_the_flags(showcase, tmp_path):
-    path, rec = showcase
+def test_replay_with_another_window_changes_the_flags(waist, tmp_path):
+    path, rec = waist
     code = cli.main(['replay', str(path), '--out', str(tmp_path / 'w10'), '--no-progress',
                      '-p', 'window_size:=10', '-p', 'threshold:=0.8'])
     assert code == 0

@@ -37,11 +37,21 @@ def run(pipe, data, cuts):
 CONFIG = PipelineConfig(window_size=20, threshold=0.8, warmup_windows=3, method='gietzelt2008')
 
 
+_WHOLE = {}
+
+
+def _whole(n):
+    """Return counts(n) and the unsplit run over it (computed once: every example's same)."""
+    if n not in _WHOLE:
+        data = counts(n)
+        _WHOLE[n] = (data, *StreamingPipeline(CONFIG, PRIOR).process(data))
+    return _WHOLE[n]
+
+
 @settings(max_examples=15, deadline=None)
 @given(cuts=st.lists(st.integers(0, 3000), max_size=12))
 def test_block_and_any_split_give_identical_results(cuts):
-    data = counts(3000)
-    g_all, a_all = StreamingPipeline(CONFIG, PRIOR).process(data)
+    data, g_all, a_all = _whole(3000)
     g, a = run(StreamingPipeline(CONFIG, PRIOR), data, cuts)
     assert np.array_equal(g, g_all) and np.array_equal(a, a_all)
 

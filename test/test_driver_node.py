@@ -78,7 +78,10 @@ class Harness:
                 self._read_leftover(emulator, transport, other_answers)
             finally:
                 real_close()
-        self.spin_for(0.2)             # deliver what is in flight
+        # deliver what is in flight: every sample published reached the listener (or,
+        # one lost on the way, the wait ends after 0.5 s)
+        published = self.driver.counters['published']
+        self.spin_until(lambda: len(self.raw) >= published, 0.5)
         self.executor.shutdown(timeout_sec=1.0)
         self.listener.destroy_node()
 
@@ -91,11 +94,23 @@ class Harness:
                and time.monotonic() < deadline):
             time.sleep(0.01)
         self.leftover_parser = parser = proto.FrameParser(self.driver._parser.kind)
-        while True:
+        # read until 0.2 s of quiet; without other answers, or as soon as every byte the
+        # emulator served is in a counted frame or counted as discarded (nothing more
+        # can come: the emulator writes nothing else unasked)
+        expected = None if other_answers else served_bytes(emulator, parser.frame_length)
+        while expected is None or self._bytes_read(parser) < expected:
             data = transport.read(timeout=0.2)
             if not data:
                 break
             self.leftover += parser.feed(data)
+
+    def _bytes_read(self, left):
+        """Return the bytes the driver and the leftover parser have taken in (framed,
+        discarded or pending), as ``check_accounting`` counts them."""
+        c, node_parser = self.driver.counters, self.driver._parser
+        frames = c['published'] + c['late_frames'] + len(self.leftover)
+        return (left.frame_length * frames + node_parser.bytes_discarded
+                + left.bytes_discarded + left.pending)
 
     def counts(self):
         return np.array([xyz for _, xyz, _ in self.raw]).reshape(-1, 3)
@@ -121,6 +136,13 @@ def is_subsequence(sub, seq):
     return all(any(np.array_equal(a, b) for b in it) for a in sub)
 
 
+def served_bytes(emu, n):
+    """Return the bytes of the sample answers ``emu`` wrote (``n``-byte frames, some cut)."""
+    intact = sum(1 for _, ok in emu.served if ok)
+    cut = len(emu.served) - intact
+    return n * intact + (n - 1) * cut + emu.counters['garbage_bytes']
+
+
 def check_accounting(h, emu):
     """Assert nothing misframed was published and every served answer is accounted for.
 
@@ -144,9 +166,8 @@ def check_accounting(h, emu):
     # every byte served is in a counted frame or counted as discarded
     left = h.leftover_parser
     frames = c['published'] + c['late_frames'] + len(h.leftover)
-    served_bytes = n * len(intact) + (n - 1) * cut + emu.counters['garbage_bytes']
-    assert served_bytes == (n * frames + node._parser.bytes_discarded
-                            + left.bytes_discarded + left.pending)
+    assert served_bytes(emu, n) == (n * frames + node._parser.bytes_discarded
+                                    + left.bytes_discarded + left.pending)
     # every intact answer not published was counted late (or left unread at stop); a
     # frame counted late beyond them can only be made of a cut answer's bytes
     assert 0 <= frames - len(intact) <= cut
@@ -163,14 +184,18 @@ def emulator():
 def test_every_sample_published_in_order_at_20_hz(ros_context, emulator):
     h = Harness(ros_context, emulator.port_path)
     try:
-        assert h.spin_until(lambda: len(h.raw) >= 50, 10.0)
+        # 25 samples (1.2 s at 20 Hz) and diagnostics sent after the first 5 arrived (of
+        # a connected period: the 1 Hz timer's first tick may come before the connect)
+        assert h.spin_until(lambda: len(h.raw) >= 5, 10.0)
+        n_diags = len(h.diags)
+        assert h.spin_until(lambda: len(h.raw) >= 25 and len(h.diags) > n_diags, 10.0)
         first, last = h.raw[0][0], h.raw[-1][0]
-        h.spin_until(lambda: h.status('sample rate') is not None, 3.0)
+        assert h.status('sample rate') is not None
     finally:
         h.stop(emulator)
     intact, published = check_accounting(h, emulator)
     got = h.counts()
-    assert len(got) >= 50 and len(intact) == len(emulator.served)
+    assert len(got) >= 25 and len(intact) == len(emulator.served)
     # a loaded host may deliver an answer after its window: it is then a timeout and a
     # late frame, never a gap in the published order nor a discarded byte
     c = h.driver.counters
@@ -178,7 +203,7 @@ def test_every_sample_published_in_order_at_20_hz(ros_context, emulator):
     assert h.driver._parser.bytes_discarded == 0
     stamps = np.array([t for t, _, _ in h.raw])
     assert np.all(np.diff(stamps) > 0)
-    rate = (len(h.raw[:50]) - 1) / ((h.raw[49][0] - first) * 1e-9) if last > first else 0
+    rate = (len(h.raw[:25]) - 1) / ((h.raw[24][0] - first) * 1e-9) if last > first else 0
     assert 10.0 < rate < 30.0
     assert {f for _, _, f in h.raw} == {'accel_link'}
     assert h.factory == [[126.0, 130.0, 124.0, 23.0, 22.0, 24.0]]
@@ -198,13 +223,16 @@ def test_garbage_and_lost_bytes_never_misframe(ros_context):
     with ZstarEmulator(synthetic_recording(n=2000), faults=faults) as emu:
         h = Harness(ros_context, emu.port_path, rate_hz=50.0, read_timeout_s=0.01)
         try:
-            assert h.spin_until(lambda: len(h.published) >= 80, 15.0)
+            # until 30 published and the faults met: 5 cut answers, 5 behind garbage
+            assert h.spin_until(lambda: len(h.published) >= 30
+                                and emu.counters['lost_bytes'] >= 5
+                                and emu.counters['garbage_bytes'] >= 20, 15.0)
         finally:
             h.stop(emu)
         intact, published = check_accounting(h, emu)
         lost = emu.counters['lost_bytes']
         garbage = emu.counters['garbage_bytes']
-    assert lost >= 5 and garbage >= 20 and len(published) >= 80
+    assert lost >= 5 and garbage >= 20 and len(published) >= 30
     # every cut answer is a timeout (its 5 bytes frame nothing); the other timeouts are
     # intact answers that came after the window and were counted late
     c = h.driver.counters
@@ -233,12 +261,13 @@ def test_unplug_and_replug_recovers(ros_context, tmp_path):
         h = Harness(ros_context, link)
         try:
             assert h.spin_until(lambda: len(h.raw) >= 10, 10.0)
-            emu.unplug(1.5)
+            emu.unplug(60.0)               # out until the driver has said so (below)
             n_before = len(h.raw)
             assert h.spin_until(lambda: not h.driver.connected, 2.0)
             h.spin_until(lambda: (h.status('connection') is not None
                                   and level(h.status('connection')) == diag.ERROR), 2.0)
             assert level(h.status('connection')) == diag.ERROR
+            emu.unplug(0.0)                # plugged in again now
             assert h.spin_until(lambda: emu.connected, 3.0)
             back = time.monotonic()
             assert h.spin_until(lambda: len(h.raw) > n_before + 5, 5.0)
@@ -319,6 +348,9 @@ def test_sim_time_lockstep_gives_exact_stamps_and_matching_truth(ros_context):
     from std_msgs.msg import String
     from accel_selfcal.ros.emulator_bridge import EmulatorBridge
     rec = synthetic_recording(n=3000)
+    # the activity changes after 100 samples (not 200): the run below meets it sooner
+    rec.labels = np.array(['stand' if (i // 100) % 2 == 0 else 'walk'
+                           for i in range(len(rec))], dtype=object)
     with ZstarEmulator(rec) as emu:
         h = Harness(ros_context, emu.port_path, use_sim_time=True)
         truth, labels = [], []
@@ -332,7 +364,7 @@ def test_sim_time_lockstep_gives_exact_stamps_and_matching_truth(ros_context):
         assert h.spin_until(lambda: h.driver.connected, 5.0)
         bridge.start()
         try:
-            assert h.spin_until(lambda: len(h.raw) >= 240 and len(truth) >= 240, 20.0)
+            assert h.spin_until(lambda: len(h.raw) >= 120 and len(truth) >= 120, 20.0)
         finally:
             bridge.stop()
             h.stop()
@@ -345,8 +377,8 @@ def test_sim_time_lockstep_gives_exact_stamps_and_matching_truth(ros_context):
     served = [i for i, _ in emu.served]
     by_stamp = dict(zip(bridge.stamps, served))
     matched = [t for t, _ in truth if t in raw_by_stamp]
-    assert len(matched) >= 200
-    for t, g in truth[:200]:
+    assert len(matched) >= 100
+    for t, g in truth[:100]:
         assert np.allclose(g, rec.truth_g[by_stamp[t] % len(rec)])
         if t in raw_by_stamp:
             assert np.array_equal(raw_by_stamp[t], rec.raw[by_stamp[t] % len(rec)])
@@ -358,7 +390,9 @@ def test_late_missing_and_frozen_answers(ros_context):
     with ZstarEmulator(synthetic_recording(n=2000), faults=faults) as emu:
         h = Harness(ros_context, emu.port_path, rate_hz=50.0, read_timeout_s=0.01)
         try:
-            assert h.spin_until(lambda: len(h.published) >= 80, 15.0)
+            # until 20 published and 3 answers of each fault met
+            assert h.spin_until(lambda: len(h.published) >= 20 and all(
+                emu.counters[k] >= 3 for k in ('late', 'missing', 'frozen')), 15.0)
         finally:
             h.stop(emu)
         intact, published = check_accounting(h, emu)
@@ -379,7 +413,7 @@ def test_zstar3_stick_left_in_16_bit_mode_with_leftover_bytes(ros_context):
             emu.delay_answers(2, seconds=600.0)
             other_program.write(b'rVV')           # 16-bit mode, two 9-byte answers pending
             assert other_program.read(timeout=1.0) == b'z'
-        h = Harness(ros_context, emu.port_path)
+        h = Harness(ros_context, emu.port_path, rate_hz=50.0)
         try:
             assert h.spin_until(lambda: len(h.published) >= 3, 10.0)
             emu.release_delayed()                 # they arrive while the driver polls
@@ -403,7 +437,7 @@ def test_zstar3_stick_left_in_16_bit_mode_with_leftover_bytes(ros_context):
 
 
 def test_poll_command_v_with_buttons(ros_context, emulator):
-    h = Harness(ros_context, emulator.port_path, poll_command='v')
+    h = Harness(ros_context, emulator.port_path, poll_command='v', rate_hz=50.0)
     try:
         assert h.spin_until(lambda: len(h.published) >= 10, 10.0)
     finally:
@@ -414,13 +448,14 @@ def test_poll_command_v_with_buttons(ros_context, emulator):
 
 
 def test_outage_is_logged_once_and_retried(ros_context, tmp_path, capfd):
-    h = Harness(ros_context, str(tmp_path / 'absent'), reconnect_backoff_s=0.05)
+    h = Harness(ros_context, str(tmp_path / 'absent'), reconnect_backoff_s=0.01)
     try:
-        h.spin_for(1.6)
+        # (attempts after 0.01, 0.02, 0.04, 0.08, 0.16 s ...: retried, logged once)
+        h.spin_until(lambda: h.driver.counters['connect_attempts'] >= 6, 5.0)
     finally:
         h.stop()
     err = capfd.readouterr().err
-    assert h.driver.counters['connect_attempts'] >= 4   # 0.05, 0.1, 0.2, 0.4, 0.8 s ...
+    assert h.driver.counters['connect_attempts'] >= 4
     assert err.count('retrying every') == 1
 
 

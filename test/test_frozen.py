@@ -80,8 +80,8 @@ def test_a_stuck_stick_warns_and_a_moving_one_does_not(ros_context):
         while not node.connected and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
         assert node.connected
-        # 2.5 s moving: over twice frozen_warn_s, two diagnostics periods
-        moving = connection_messages(2.5)
+        # 2.1 s moving: over twice frozen_warn_s, two diagnostics periods
+        moving = connection_messages(2.1)
         assert moving and not any('frozen' in m for _, m in moving), moving
         stick.freeze(10 ** 6)            # the stick repeats its last answer from now on
 

@@ -127,9 +127,11 @@ def _indexed_recording(n=3000):
 
 @pytest.mark.ros
 @pytest.mark.parametrize('rate, faults, wanted', [
-    # (a sample costs a poll period of real time: 60 at 20 Hz, 3 s, meet ~12 late answers)
-    (20.0, dict(late=0.2, late_s=0.2, seed=3), 60),
-    (100.0, dict(late=0.1, late_s=0.05, garbage=0.1, lost=0.1, missing=0.05, seed=4), 150),
+    # (a sample costs a poll period of real time, a late answer its delay, a missing one
+    # the answer horizon: 30 at 20 Hz meet ~5 late answers, 50 at 100 Hz 3 or more of
+    # each fault; the run goes on until 3 of each fault were met, whatever the load)
+    (20.0, dict(late=0.2, late_s=0.2, seed=3), 30),
+    (100.0, dict(late=0.1, late_s=0.05, garbage=0.1, lost=0.1, missing=0.05, seed=4), 50),
 ])
 def test_4_no_late_answer_published_for_a_later_poll(ros_context, rate, faults, wanted):
     from rclpy.parameter import Parameter
@@ -148,15 +150,24 @@ def test_4_no_late_answer_published_for_a_later_poll(ros_context, rate, faults, 
         node._emit = spy
         ex = SingleThreadedExecutor(context=ros_context)
         ex.add_node(node)
+        # the emulator's counter of each fault asked for (garbage: 4 bytes an answer)
+        met = {'late': ('late', 1), 'garbage': ('garbage_bytes', 4),
+               'lost': ('lost_bytes', 1), 'missing': ('missing', 1)}
+        met = [met[k] for k in met if faults.get(k, 0) > 0]
+
+        def done():
+            return len(published) >= wanted and all(emu.counters[name] >= 3 * size
+                                                    for name, size in met)
         deadline = time.monotonic() + 25.0
         try:
-            while len(published) < wanted and time.monotonic() < deadline:
+            while not done() and time.monotonic() < deadline:
                 ex.spin_once(timeout_sec=0.05)
         finally:
             node.destroy_node()
             ex.shutdown(timeout_sec=1.0)
         answers = dict(emu.poll_answers)
-    assert len(published) >= wanted
+    assert len(published) >= wanted and all(emu.counters[name] >= 3 * size
+                                            for name, size in met)
     stale = [(poll, counts) for poll, counts in published
              if answers.get(poll) != (tuple(int(v) for v in counts), True)]
     assert stale == []
@@ -325,8 +336,10 @@ def test_7_driver_counts_resyncs_per_event_and_warns_under_garbage(ros_context):
         ex = SingleThreadedExecutor(context=ros_context)
         ex.add_node(node)
         try:
+            # until 30 published and 24 answers behind garbage (half of them over 10)
             deadline = time.monotonic() + 15
-            while node.counters['published'] < 100 and time.monotonic() < deadline:
+            while ((node.counters['published'] < 30 or emu.counters['garbage_bytes'] < 4 * 24)
+                   and time.monotonic() < deadline):
                 ex.spin_once(timeout_sec=0.05)
             node._diag_mark = {}       # the whole run as one diagnostics period
             level, message = node._link_level()

@@ -60,7 +60,8 @@ def port(emulator):
 def test_handshakes_info_and_factory(emulator, port):
     assert ask(port, b'R', 1) == b'N'
     assert ask(port, b'r', 1) == b'Z'
-    assert proto.parse_info(ask(port, b'I', 200, timeout=0.3)) == emulator.info_text
+    info = answer_of(port, b'I', len(emulator.info_text) + 2)   # text, CR LF
+    assert proto.parse_info(info) == emulator.info_text
     fc = proto.parse_factory(ask(port, b'K', 9))
     assert fc.zero == (127, 129, 126) and fc.one_g == (151, 151, 150)
 
@@ -109,18 +110,18 @@ def test_zstar3_mode_switches_to_16_bit_until_reset(small_recording):
 
 def test_one_shot_faults(emulator, port):
     emulator.drop_bytes(1)
-    assert len(quiet_after(port, b'V')) == 5
+    assert len(answer_of(port, b'V', 5)) == 5
     emulator.inject_garbage(1)
-    answer = quiet_after(port, b'V')
+    answer = answer_of(port, b'V', 6 + emulator.faults.garbage_bytes)
     assert len(answer) == 6 + emulator.faults.garbage_bytes
     assert proto.FrameParser().feed(answer) == [proto.Sample(1, 2, 3)]
     emulator.miss_answers(1)
     assert quiet_after(port, b'V') == b''
     emulator.freeze(1)
-    assert proto.FrameParser().feed(quiet_after(port, b'V')) == [proto.Sample(1, 2, 3)]
+    assert proto.FrameParser().feed(answer_of(port, b'V', 6)) == [proto.Sample(1, 2, 3)]
     emulator.delay_answers(1, seconds=0.3)
     assert quiet_after(port, b'V', 0.1) == b''
-    assert proto.FrameParser().feed(quiet(port, 0.6)) == [proto.Sample(255, 0, 128)]
+    assert proto.FrameParser().feed(answer_of(port, b'', 6)) == [proto.Sample(255, 0, 128)]
     assert emulator.wait_served(4)
     assert [i for i, _ in emulator.served] == [0, 1, 1, 2]
     assert [ok for _, ok in emulator.served] == [False, True, True, True]
@@ -133,13 +134,34 @@ def quiet_after(port, command, seconds=0.25):
     return quiet(port, seconds)
 
 
+def answer_of(port, command, n_bytes, timeout=1.0, then=0.05):
+    """Write ``command``; read until ``n_bytes`` came (or ``timeout``), then ``then`` s more.
+
+    An answer is written at once: what comes after its bytes (the quiet ``then``) is
+    a byte too many.
+    """
+    return ask(port, command, n_bytes, timeout) + quiet(port, then)
+
+
 def test_random_faults_are_reproducible(small_recording):
     def run():
         faults = FaultRates(garbage=0.3, lost=0.3, missing=0.2, freeze=0.2, seed=3)
         with ZstarEmulator(small_recording, faults=faults) as emu:
             with SerialTransport(emu.port_path) as port:
-                stream = b''.join(quiet_after(port, b'V', 0.03) for _ in range(20))
-                stream += quiet(port, 0.3)    # what a loaded host delivered late
+                stream = b''
+                for k in range(1, 21):        # one poll at a time, each one handled
+                    port.write(b'V')
+                    deadline = time.monotonic() + 2.0
+                    while (emu.counters['answers'] + emu.counters['missing'] < k
+                           and time.monotonic() < deadline):
+                        time.sleep(0.002)
+                    stream += port.read_available()
+                # what a loaded host delivers late: every byte served (intact answers,
+                # cut ones, garbage), then a quiet 0.05 s for a byte too many
+                intact = sum(ok for _, ok in emu.served)
+                n_bytes = (6 * intact + 5 * (len(emu.served) - intact)
+                           + emu.counters['garbage_bytes'])
+                stream += answer_of(port, b'', n_bytes - len(stream))
             return stream, list(emu.served)
     first, second = run(), run()
     assert first == second
@@ -153,7 +175,7 @@ def test_unplug_removes_and_restores_the_link(small_recording, tmp_path):
         port = SerialTransport(link)
         port.open()
         assert ask(port, b'R', 1) == b'N'
-        emu.unplug(0.4)
+        emu.unplug(60.0)               # out until plugged in again below
         deadline = time.monotonic() + 1.0
         while os.path.lexists(link) and time.monotonic() < deadline:
             time.sleep(0.01)
@@ -163,6 +185,7 @@ def test_unplug_removes_and_restores_the_link(small_recording, tmp_path):
                 port.write(b'V')
                 port.read(timeout=0.05)
         port.close()
+        emu.unplug(0.0)
         deadline = time.monotonic() + 2.0
         while not os.path.lexists(link) and time.monotonic() < deadline:
             time.sleep(0.02)

@@ -155,11 +155,11 @@ class EmulatorBridge(Node):
                 n = len(self.emulator.served)
                 self._publish_clock(t_k)
                 self.steps += 1
-                served = self.emulator.wait_served(n + 1, timeout=self.step_timeout_s)
-                if not served:
+                served = self._wait_served(n + 1)
+                if not served and not self._stop.is_set():
                     self.timeouts += 1
                     self._publish_clock(t_k)   # once more, in case it was missed
-                    served = self.emulator.wait_served(n + 1, self.step_timeout_s)
+                    served = self._wait_served(n + 1)
                 if served:
                     index = self.emulator.served[n][0]
                     self._publish_sample(t_k, index)
@@ -174,6 +174,23 @@ class EmulatorBridge(Node):
                 raise
         finally:
             self.done.set()
+
+    def _wait_served(self, count):
+        """Wait up to ``step_timeout_s`` for the emulator's ``count``-th answer.
+
+        In slices, so that :meth:`stop` ends the wait (a stopped driver answers no more
+        polls: without it, a stop would wait out two step timeouts).
+        """
+        deadline = time.monotonic() + self.step_timeout_s
+        while True:
+            now = time.monotonic()
+            wait = max(0.0, min(deadline - now, 0.05))
+            if self.emulator.wait_served(count, timeout=wait):
+                return True
+            end = time.monotonic()
+            # (False before its slice's end: the emulator is stopping)
+            if end >= deadline or end < now + wait or self._stop.is_set():
+                return False
 
     def _publish_sample(self, t_ns, index):
         self.stamps.append(t_ns)

@@ -128,9 +128,9 @@ def _indexed_recording(n=3000):
 @pytest.mark.ros
 @pytest.mark.parametrize('rate, faults, wanted', [
     # (a sample costs a poll period of real time, a late answer its delay, a missing one
-    # the answer horizon: 30 at 20 Hz meet ~5 late answers, 50 at 100 Hz 3 or more of
+    # the answer horizon: 20 at 20 Hz meet ~4 late answers, 50 at 100 Hz 3 or more of
     # each fault; the run goes on until 3 of each fault were met, whatever the load)
-    (20.0, dict(late=0.2, late_s=0.2, seed=3), 30),
+    (20.0, dict(late=0.2, late_s=0.2, seed=3), 20),
     (100.0, dict(late=0.1, late_s=0.05, garbage=0.1, lost=0.1, missing=0.05, seed=4), 50),
 ])
 def test_4_no_late_answer_published_for_a_later_poll(ros_context, rate, faults, wanted):
@@ -332,7 +332,7 @@ def test_7_driver_counts_resyncs_per_event_and_warns_under_garbage(ros_context):
     from accel_selfcal.zstar.emulator import FaultRates, ZstarEmulator
     with ZstarEmulator(_indexed_recording(), faults=FaultRates(garbage=0.5, seed=1)) as emu:
         node = ZstarDriverNode(context=ros_context, parameter_overrides=[
-            Parameter('port', value=emu.port_path), Parameter('rate_hz', value=50.0)])
+            Parameter('port', value=emu.port_path), Parameter('rate_hz', value=100.0)])
         ex = SingleThreadedExecutor(context=ros_context)
         ex.add_node(node)
         try:

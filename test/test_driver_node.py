@@ -123,6 +123,16 @@ class Harness:
         return None
 
 
+def fast_diagnostics(node, period_s=0.1):
+    """Fire ``node``'s 1 Hz diagnostics timer every ``period_s`` from now on.
+
+    For a test of what a status says (disconnected, cannot open), not of its period,
+    which is no parameter: the same timer and callback, without waiting up to a second.
+    """
+    node._diag_timer.timer_period_ns = int(period_s * 1e9)
+    node._diag_timer.reset()       # (a new period applies from the next call on)
+
+
 def level(status):
     return status.level[0] if isinstance(status.level, bytes) else int(status.level)
 
@@ -259,6 +269,7 @@ def test_unplug_and_replug_recovers(ros_context, tmp_path):
     link = str(tmp_path / 'ttyZSTAR')
     with ZstarEmulator(synthetic_recording(n=2000), link=link) as emu:
         h = Harness(ros_context, link)
+        fast_diagnostics(h.driver)
         try:
             assert h.spin_until(lambda: len(h.raw) >= 10, 10.0)
             emu.unplug(60.0)               # out until the driver has said so (below)
@@ -326,6 +337,7 @@ def test_parameter_services_answer_while_polling_and_while_disconnected(ros_cont
 
 def test_missing_device_stays_up_with_error(ros_context, tmp_path):
     h = Harness(ros_context, str(tmp_path / 'nothing_here'), reconnect_backoff_s=0.05)
+    fast_diagnostics(h.driver)
     try:
         h.spin_until(lambda: h.status('connection') is not None, 3.0)
         conn = h.status('connection')

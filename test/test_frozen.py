@@ -57,6 +57,10 @@ def test_a_stuck_stick_warns_and_a_moving_one_does_not(ros_context):
     stick = ZstarEmulator(synthetic_recording(n=4000)).start()   # noisy: never repeats long
     node = ZstarDriverNode(context=ros_context, parameter_overrides=[
         Parameter('port', value=stick.port_path), Parameter('frozen_warn_s', value=1.0)])
+    # its 1 Hz diagnostics every 0.1 s (the frozen rule counts samples, not periods; the
+    # period is no parameter): a stuck stick is said as soon as the rule fires
+    node._diag_timer.timer_period_ns = 100_000_000
+    node._diag_timer.reset()
     peer = rclpy.create_node('frozen_probe', context=ros_context)
     got = []
     peer.create_subscription(DiagnosticArray, '/diagnostics', got.append, 50)
@@ -80,7 +84,7 @@ def test_a_stuck_stick_warns_and_a_moving_one_does_not(ros_context):
         while not node.connected and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
         assert node.connected
-        # 2.1 s moving: over twice frozen_warn_s, two diagnostics periods
+        # 2.1 s moving: over twice frozen_warn_s, many diagnostics periods
         moving = connection_messages(2.1)
         assert moving and not any('frozen' in m for _, m in moving), moving
         stick.freeze(10 ** 6)            # the stick repeats its last answer from now on

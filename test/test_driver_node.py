@@ -64,10 +64,11 @@ class Harness:
     def spin_for(self, seconds):
         self.spin_until(lambda: False, seconds)
 
-    def stop(self, emulator=None, other_answers=0):
+    def stop(self, emulator=None, other_answers=0, other_length=None):
         """Stop the driver; with ``emulator``, also collect the answers it never read.
 
-        ``other_answers``: sample answers served to someone else than the driver's polls.
+        ``other_answers``: sample answers served to someone else than the driver's polls,
+        each ``other_length`` bytes long (None: unknown).
         """
         transport = self.driver._transport if emulator is not None else None
         if transport is not None:
@@ -75,7 +76,7 @@ class Harness:
         self.driver.destroy_node()     # joins the worker: no poll after this
         if transport is not None:
             try:
-                self._read_leftover(emulator, transport, other_answers)
+                self._read_leftover(emulator, transport, other_answers, other_length)
             finally:
                 real_close()
         # deliver what is in flight: every sample published reached the listener (or,
@@ -85,7 +86,7 @@ class Harness:
         self.executor.shutdown(timeout_sec=1.0)
         self.listener.destroy_node()
 
-    def _read_leftover(self, emulator, transport, other_answers):
+    def _read_leftover(self, emulator, transport, other_answers, other_length):
         # every poll written was answered (or dropped by a 'missing' fault): wait for the
         # answers a loaded emulator has not written yet, then read what is in the port
         polls = self.driver.counters['polls'] + other_answers
@@ -94,10 +95,14 @@ class Harness:
                and time.monotonic() < deadline):
             time.sleep(0.01)
         self.leftover_parser = parser = proto.FrameParser(self.driver._parser.kind)
-        # read until 0.2 s of quiet; without other answers, or as soon as every byte the
-        # emulator served is in a counted frame or counted as discarded (nothing more
-        # can come: the emulator writes nothing else unasked)
-        expected = None if other_answers else served_bytes(emulator, parser.frame_length)
+        # read until 0.2 s of quiet, or as soon as every byte the emulator served (when
+        # known) is in a counted frame or counted as discarded (nothing more can come:
+        # the emulator writes nothing else unasked)
+        n = parser.frame_length
+        expected = None
+        if not other_answers or other_length is not None:
+            expected = (served_bytes(emulator, n)
+                        + other_answers * ((other_length or n) - n))
         while expected is None or self._bytes_read(parser) < expected:
             data = transport.read(timeout=0.2)
             if not data:
@@ -432,7 +437,7 @@ def test_zstar3_stick_left_in_16_bit_mode_with_leftover_bytes(ros_context):
             assert h.spin_until(lambda: sum(i in (0, 1) for i, _ in emu.served) == 2
                                 and len(h.published) >= 15, 10.0)
         finally:
-            h.stop(emu, other_answers=2)
+            h.stop(emu, other_answers=2, other_length=9)   # 16-bit answers
         served = [(i, ok) for i, ok in emu.served]
     late = [k for k, (i, _) in enumerate(served) if i in (0, 1)]
     assert len(late) == 2 and late[0] > 0               # they came after the driver's polls

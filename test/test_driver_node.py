@@ -110,8 +110,10 @@ class Harness:
             self.leftover += parser.feed(data)
 
     def _bytes_read(self, left):
-        """Return the bytes the driver and the leftover parser have taken in (framed,
-        discarded or pending), as ``check_accounting`` counts them."""
+        """Return the bytes the driver and ``left`` took in, as check_accounting counts.
+
+        Framed (published, late, left over), discarded or pending.
+        """
         c, node_parser = self.driver.counters, self.driver._parser
         frames = c['published'] + c['late_frames'] + len(self.leftover)
         return (left.frame_length * frames + node_parser.bytes_discarded

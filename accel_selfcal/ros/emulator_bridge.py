@@ -133,7 +133,7 @@ class EmulatorBridge(Node):
         return self
 
     def stop(self):
-        """Stop the loop (the node itself is destroyed by the caller)."""
+        """Stop the loop, ending a step's wait at once (the caller destroys the node)."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=2.0)

@@ -392,3 +392,38 @@ def test_spread_refusals_of_a_parsed_entry_name_the_profile():
 def test_description_and_source_are_folded_to_single_spaces():
     p = parse_profile('t', _entry(description='one\n  two', source=' a\tb  c '))
     assert (p.description, p.source) == ('one two', 'a b c')
+
+
+def _loaders_used(monkeypatch):
+    import yaml
+    used, real = [], yaml.load
+
+    def spy(text, Loader):   # noqa: N803 - PyYAML's own keyword
+        used.append(Loader)
+        return real(text, Loader=Loader)
+    monkeypatch.setattr(yaml, 'load', spy)
+    return used
+
+
+def test_sensors_files_are_read_by_libyamls_safe_loader_where_pyyaml_has_it(tmp_path,
+                                                                           monkeypatch):
+    import yaml
+    path = tmp_path / 'mine.yaml'
+    plain = load_profiles()
+    used = _loaders_used(monkeypatch)
+    assert load_profiles() == plain
+    want = yaml.CSafeLoader if yaml.__with_libyaml__ else yaml.SafeLoader
+    assert used == [want]
+    path.write_text('profiles: !!python/object/apply:os.getpid []\n')   # safe: no objects
+    with pytest.raises(ProfileError, match='is not valid YAML: could not determine a '
+                                           'constructor'):
+        load_profiles(path)
+    assert used == [want] * 3
+
+
+def test_without_libyaml_the_pure_python_safe_loader_reads_the_same_profiles(monkeypatch):
+    import yaml
+    plain = load_profiles()
+    monkeypatch.delattr(yaml, 'CSafeLoader', raising=False)
+    used = _loaders_used(monkeypatch)
+    assert load_profiles() == plain and used == [yaml.SafeLoader]

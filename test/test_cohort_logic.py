@@ -753,6 +753,51 @@ def test_a_worker_that_died_idle_is_replaced_before_its_next_task(monkeypatch):
     assert rest == [] and left == []
 
 
+def _wait_for(*paths, limit=3.0):
+    end = time.monotonic() + limit
+    while not all(os.path.exists(p) for p in paths) and time.monotonic() < end:
+        time.sleep(0.005)
+
+
+def _gated(task):
+    """A worker's task: die or give its row when told, or hold (files beside its path)."""
+    where, what = os.path.split(task['path'])
+    if what in ('die', 'row'):
+        _wait_for(os.path.join(where, 'start'))
+    if what == 'die':
+        open(os.path.join(where, 'died'), 'w').close()
+        os._exit(7)
+    if what == 'hold':
+        _wait_for(os.path.join(where, 'go'))
+    if what == 'row':
+        open(os.path.join(where, 'rowed'), 'w').close()
+    return {'path': what, 'pid': os.getpid()}
+
+
+def test_a_death_seen_with_other_rows_leaves_no_row_waiting_for_a_new_worker(monkeypatch,
+                                                                             tmp_path):
+    # one wait sees a worker dead and another's row: both are taken before the next task is
+    # sent, so it goes to the worker that is idle again instead of a newly forked one
+    monkeypatch.setattr(cohort, 'run_one', _gated)
+    names = ['quick', 'die', 'row', 'hold', 'next']
+    todo = [(i, _task(tmp_path / n)) for i, n in enumerate(names)]
+
+    def run():
+        gen = cohort.compute_isolated(todo, 3)
+        got = [next(gen)]                  # quick: the other two wait for it
+        (tmp_path / 'start').write_text('')
+        _wait_for(tmp_path / 'died', tmp_path / 'rowed')
+        time.sleep(0.2)                    # the death and the row are both at the pipes
+        got += [next(gen), next(gen)]      # (hold holds its worker meanwhile)
+        (tmp_path / 'go').write_text('')
+        return got + list(gen)
+    got = dict(_bounded(run))
+    assert sorted(got) == [0, 1, 2, 3, 4] and 'pid' not in got[1]
+    assert [got[i]['path'] for i in (0, 2, 3, 4)] == ['quick', 'row', 'hold', 'next']
+    assert got[3]['pid'] == got[0]['pid'] and got[4]['pid'] == got[2]['pid']
+    assert len({got[i]['pid'] for i in (0, 2, 3, 4)}) == 2
+
+
 def test_without_fork_the_workers_are_spawned(monkeypatch):
     import multiprocessing
     asked = []

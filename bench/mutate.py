@@ -55,10 +55,11 @@ MODULES = {
     'accel_selfcal/core/median.py': _t('median', 'median_exact', 'regressions'),
     'accel_selfcal/core/priors.py': _t('priors_exact', 'reported_units'),
     'accel_selfcal/core/metrics.py': _t('metrics', 'metrics_exact'),
-    # units by value first (test_units_exact: every code, count per g, unit and window
-    # bound, in under a second); test_profiles and test_reported_units reach it through
-    # spun nodes
-    'accel_selfcal/core/units.py': _t('units_exact', 'profiles', 'reported_units'),
+    # units by value (test_units_exact: every code, count per g, unit and window bound, in
+    # under a second); test_profiles and test_reported_units are left out: they reach it
+    # through spun nodes (587 s a run), and mutmut runs a mutant's tests in no set order,
+    # so a spun node's test that went first timed out where the exact one would kill
+    'accel_selfcal/core/units.py': _t('units_exact'),
     'accel_selfcal/core/calibration.py': _t('calibration_exact', 'selfcal', 'rotational',
                                             'regressions'),
     # (state_store_legacy_exact: the legacy path's adoption, the owner check, modes and

@@ -53,7 +53,10 @@ def _t(*names):
 #: its function, as mutmut's stats run finds). Files that do not exist are left out.
 MODULES = {
     'accel_selfcal/core/median.py': _t('median', 'median_exact', 'regressions'),
-    'accel_selfcal/core/priors.py': _t('priors_exact', 'reported_units'),
+    # priors by value alone: test_reported_units reaches it through spun nodes, and mutmut
+    # runs a mutant's tests in no set order: with it first, 59 mutants test_priors_exact
+    # kills timed out (83 %); test_priors_exact pins every branch of prior_for by value
+    'accel_selfcal/core/priors.py': _t('priors_exact'),
     'accel_selfcal/core/metrics.py': _t('metrics', 'metrics_exact'),
     # units by value (test_units_exact: every code, count per g, unit and window bound, in
     # under a second); test_profiles and test_reported_units are left out: they reach it
@@ -263,6 +266,9 @@ _CHOSEN_BIN = ('the bin that reaches half always holds weight (inside > 0): the 
                'its fallback are never taken')
 _PRIOR_FLOAT = ('Prior.__post_init__ makes each spread float64 itself (np.asarray(..., '
                 'dtype=float)) before keeping it')
+_SD_FLOOR = ('np.maximum of the spreads (numbers: a gravity map\'s info) and the float '
+              'floor is float64 for integer or float spreads alike, and Prior.__post_init__ '
+              'makes each spread float64 again')
 _OFFSET_FLOAT = ('offset is float64: raw - offset is float64 for raw of any bool, integer '
                  'or float dtype (numpy promotes to float64), as dtype=float makes it')
 ROT = 'accel_selfcal/core/rotational.py'
@@ -399,6 +405,18 @@ EQUIVALENT = [
      'offset_std_g)) == 0 else np.asarray(offset_std_g, )', _PRIOR_FLOAT),
     ('accel_selfcal/core/priors.py', 'else np.asarray(gain_std, dtype=float)',
      'else np.asarray(gain_std, dtype=None)', _PRIOR_FLOAT),
+    ('accel_selfcal/core/priors.py',
+     "off = np.maximum(np.asarray(cal.info['offset_sd_g'], dtype=float), 1e-4)",
+     "off = np.maximum(np.asarray(cal.info['offset_sd_g'], dtype=None), 1e-4)", _SD_FLOOR),
+    ('accel_selfcal/core/priors.py',
+     "off = np.maximum(np.asarray(cal.info['offset_sd_g'], dtype=float), 1e-4)",
+     "off = np.maximum(np.asarray(cal.info['offset_sd_g'], ), 1e-4)", _SD_FLOOR),
+    ('accel_selfcal/core/priors.py',
+     "gain = np.maximum(np.asarray(cal.info['gain_sd'], dtype=float), 1e-5)",
+     "gain = np.maximum(np.asarray(cal.info['gain_sd'], dtype=None), 1e-5)", _SD_FLOOR),
+    ('accel_selfcal/core/priors.py',
+     "gain = np.maximum(np.asarray(cal.info['gain_sd'], dtype=float), 1e-5)",
+     "gain = np.maximum(np.asarray(cal.info['gain_sd'], ), 1e-5)", _SD_FLOOR),
     ('accel_selfcal/core/priors.py', 'else np.asarray(gain_std, dtype=float)',
      'else np.asarray(gain_std, )', _PRIOR_FLOAT),
     ('accel_selfcal/core/calibration.py', 'arr = np.array(values, dtype=float).reshape(-1)',

@@ -1,5 +1,6 @@
 """core/priors.py pinned by value: every spread from the datasheet numbers, every branch of
 prior_for, the Prior's checks and its round trip (from make mutate's survivors)."""
+import json
 import math
 
 import numpy as np
@@ -137,3 +138,67 @@ def test_counts_like_is_within_a_quarter_of_a_nominal():
     far = CalibrationMap([128.0] * 3, [0.74 * six] * 3, method='factory')
     assert prior_for(far).source == 'MMA7260Q datasheet at 4 g'
     np.testing.assert_allclose(prior_for(far).offset_std_g, datasheet_spread(4.0)[0])
+
+
+def test_a_saved_calibration_carries_its_posterior_spread_aged_by_temperature():
+    info = {'offset_sd_g': [0.03, 0.0, 1e-6], 'gain_sd': [0.004, 2e-6, 0.0]}
+    saved = CalibrationMap(NOMINAL.offset, NOMINAL.sensitivity, method='gravity', info=info)
+    p = prior_for(saved)
+    assert p.source == 'saved calibration' and p.mean is saved
+    # floors 1e-4 g and 1e-5, then the temperature part: 0.002 g/degC and 0.0003/degC over
+    # 10 degC at 2 sigma
+    np.testing.assert_allclose(p.offset_std_g, np.hypot([0.03, 1e-4, 1e-4], 0.01), rtol=1e-15)
+    np.testing.assert_allclose(p.gain_std, np.hypot([0.004, 1e-5, 1e-5], 0.0015), rtol=1e-15)
+    ints = CalibrationMap(NOMINAL.offset, NOMINAL.sensitivity, method='gravity',
+                          info={'offset_sd_g': [1, 0, 2], 'gain_sd': [0, 1, 0]})
+    p = prior_for(ints)
+    np.testing.assert_allclose(p.offset_std_g, np.hypot([1, 1e-4, 2], 0.01), rtol=1e-15)
+    np.testing.assert_allclose(p.gain_std, np.hypot([1e-5, 1, 1e-5], 0.0015), rtol=1e-15)
+    p = prior_for(saved, gain_std=0.5)   # an explicit spread still replaces its own
+    assert p.source == 'config'
+    np.testing.assert_array_equal(p.gain_std, [0.5] * 3)
+    np.testing.assert_allclose(p.offset_std_g, np.hypot([0.03, 1e-4, 1e-4], 0.01), rtol=1e-15)
+    # a gravity map in g with a posterior: its own spread too, not the datasheet's
+    in_g = CalibrationMap([0.0] * 3, [1.0] * 3, method='gravity', info=info)
+    assert prior_for(in_g).source == 'saved calibration'
+
+
+def test_the_datasheet_prior_of_a_map_keeps_the_map_and_names_its_range():
+    for g_range in (1.5, 2.0, 4.0, 6.0):
+        nominal = CalibrationMap.nominal(g_range)
+        p = prior_for(nominal)
+        assert p.mean is nominal and p.source == f'MMA7260Q datasheet at {g_range:g} g'
+        off, gain = datasheet_spread(g_range)
+        np.testing.assert_array_equal(p.offset_std_g, [off] * 3)
+        np.testing.assert_array_equal(p.gain_std, [gain] * 3)
+
+
+def test_the_defaults_are_the_papers_4_g_range():
+    assert datasheet_spread() == datasheet_spread(4.0)
+    p = datasheet_prior()
+    assert p.source == 'datasheet'
+    np.testing.assert_array_equal(p.mean.offset, CalibrationMap.nominal(4.0).offset)
+    np.testing.assert_array_equal(p.mean.sensitivity, CalibrationMap.nominal(4.0).sensitivity)
+    np.testing.assert_array_equal(p.offset_std_g, [datasheet_spread(4.0)[0]] * 3)
+    np.testing.assert_array_equal(p.gain_std, [datasheet_spread(4.0)[1]] * 3)
+    assert Prior(NOMINAL, 0.1, 0.1).source == 'datasheet'
+
+
+def test_spreads_given_as_integers_are_kept_as_float64():
+    p = Prior(NOMINAL, 1, [1, 2, 3], 'ints')
+    assert p.offset_std_g.dtype == np.float64 and p.gain_std.dtype == np.float64
+    assert json.dumps(p.to_dict()['gain_std']) == '[1.0, 2.0, 3.0]'
+
+
+def test_a_quarter_off_every_nominal_is_not_counts_like():
+    # exactly 25 % from the 1.5 g and the 6 g nominal (the float quotient is exactly 1.25
+    # and 0.75) and farther from the others: not 8-bit counts, so not a factory K answer
+    for sens in (1.25 * nominal_counts_per_g(1.5), 0.75 * nominal_counts_per_g(6.0)):
+        edge = CalibrationMap([128.0] * 3, [sens] * 3, method='factory')
+        assert prior_for(edge).source == 'MMA7260Q datasheet at 4 g'
+
+
+def test_to_dict_names_every_field():
+    p = Prior(NOMINAL, [0.1, 0.2, 0.3], [0.01, 0.02, 0.03], 'here')
+    assert p.to_dict() == {'mean': NOMINAL.to_dict(), 'offset_std_g': [0.1, 0.2, 0.3],
+                           'gain_std': [0.01, 0.02, 0.03], 'source': 'here'}

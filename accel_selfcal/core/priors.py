@@ -176,7 +176,6 @@ def prior_for(cal: CalibrationMap, offset_std_g: Optional[ArrayLike] = None,
             off, gain = factory_spread(cal.sensitivity)
             prior = Prior(cal, off, gain, 'factory K answer')
         elif method == 'gravity' and 'offset_sd_g' in cal.info:
-            fo, fg = factory_spread(cal.sensitivity)
             off = np.maximum(np.asarray(cal.info['offset_sd_g'], dtype=float), 1e-4)
             gain = np.maximum(np.asarray(cal.info['gain_sd'], dtype=float), 1e-5)
             # a saved calibration ages: never tighter than the temperature part alone
@@ -186,9 +185,8 @@ def prior_for(cal: CalibrationMap, offset_std_g: Optional[ArrayLike] = None,
         else:
             # input not in ZSTAR counts (g, m/s^2): the datasheet spread in g at 4 g
             g_range = guess_g_range(cal.sensitivity) if counts_like else 4.0
-            prior = datasheet_prior(g_range, mean=cal)
-            prior = Prior(cal, prior.offset_std_g, prior.gain_std,
-                          f'MMA7260Q datasheet at {g_range:g} g')
+            off, gain = datasheet_spread(g_range)
+            prior = Prior(cal, off, gain, f'MMA7260Q datasheet at {g_range:g} g')
     if offset_std_g is not None or gain_std is not None:
         given = [v is not None and len(np.atleast_1d(v)) > 0
                  for v in (offset_std_g, gain_std)]

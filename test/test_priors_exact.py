@@ -202,3 +202,15 @@ def test_to_dict_names_every_field():
     p = Prior(NOMINAL, [0.1, 0.2, 0.3], [0.01, 0.02, 0.03], 'here')
     assert p.to_dict() == {'mean': NOMINAL.to_dict(), 'offset_std_g': [0.1, 0.2, 0.3],
                            'gain_std': [0.01, 0.02, 0.03], 'source': 'here'}
+
+
+def test_both_spreads_given_replace_both_and_one_empty_one_replaces_nothing():
+    p = prior_for(NOMINAL, offset_std_g=0.05, gain_std=[0.01, 0.02, 0.03])
+    assert p.source == 'config'
+    np.testing.assert_array_equal(p.offset_std_g, [0.05] * 3)
+    np.testing.assert_array_equal(p.gain_std, [0.01, 0.02, 0.03])
+    for empty in ({'offset_std_g': []}, {'gain_std': []}, {'gain_std': np.array([])}):
+        p = prior_for(NOMINAL, **empty)   # an empty spread is none given: not 'config'
+        assert p.source == 'MMA7260Q datasheet at 4 g'
+        np.testing.assert_array_equal(p.offset_std_g, [datasheet_spread(4.0)[0]] * 3)
+        np.testing.assert_array_equal(p.gain_std, [datasheet_spread(4.0)[1]] * 3)

@@ -267,8 +267,8 @@ _CHOSEN_BIN = ('the bin that reaches half always holds weight (inside > 0): the 
 _PRIOR_FLOAT = ('Prior.__post_init__ makes each spread float64 itself (np.asarray(..., '
                 'dtype=float)) before keeping it')
 _SD_FLOOR = ('np.maximum of the spreads (numbers: a gravity map\'s info) and the float '
-              'floor is float64 for integer or float spreads alike, and Prior.__post_init__ '
-              'makes each spread float64 again')
+             'floor is float64 for integer or float spreads alike, and Prior.__post_init__ '
+             'makes each spread float64 again')
 _OFFSET_FLOAT = ('offset is float64: raw - offset is float64 for raw of any bool, integer '
                  'or float dtype (numpy promotes to float64), as dtype=float makes it')
 ROT = 'accel_selfcal/core/rotational.py'

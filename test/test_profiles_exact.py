@@ -405,8 +405,8 @@ def _loaders_used(monkeypatch):
     return used
 
 
-def test_sensors_files_are_read_by_libyamls_safe_loader_where_pyyaml_has_it(tmp_path,
-                                                                           monkeypatch):
+def test_sensors_files_are_read_by_libyamls_safe_loader_where_pyyaml_has_it(
+        tmp_path, monkeypatch):
     import yaml
     path = tmp_path / 'mine.yaml'
     plain = load_profiles()

@@ -28,8 +28,7 @@ def test_g_range_code_refuses_a_range_not_on_the_datasheet(g_range):
 
 @pytest.mark.parametrize('g_range,volts_per_g', [(1.5, 0.800), (2.0, 0.600), (4.0, 0.300),
                                                  (6.0, 0.200)])
-def test_nominal_counts_per_g_is_the_sensitivity_over_one_count_in_volts(g_range,
-                                                                          volts_per_g):
+def test_nominal_counts_per_g_is_the_sensitivity_over_one_count_in_volts(g_range, volts_per_g):
     got = nominal_counts_per_g(g_range)
     assert got == pytest.approx(volts_per_g * ADC_COUNTS / 3.3, rel=1e-14)
     assert ADC_COUNTS == 256

@@ -186,7 +186,8 @@ def prior_for(cal: CalibrationMap, offset_std_g: Optional[ArrayLike] = None,
             # input not in ZSTAR counts (g, m/s^2): the datasheet spread in g at 4 g
             g_range = guess_g_range(cal.sensitivity) if counts_like else 4.0
             sheet_off, sheet_gain = datasheet_spread(g_range)
-            prior = Prior(cal, sheet_off, sheet_gain, f'MMA7260Q datasheet at {g_range:g} g')
+            prior = Prior(cal, np.full(3, sheet_off), np.full(3, sheet_gain),
+                          f'MMA7260Q datasheet at {g_range:g} g')
     if offset_std_g is not None or gain_std is not None:
         given = [v is not None and len(np.atleast_1d(v)) > 0
                  for v in (offset_std_g, gain_std)]

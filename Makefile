@@ -1,6 +1,6 @@
 # accel_selfcal: two commands on a fresh machine.
 #   make demo   the main job on the embedded default (emulated ZSTAR -> driver -> calibrator)
-#   make test   the test suite less what is slow by nature (about 2 minutes on 2 cores)
+#   make test   the test suite less what is slow by nature (about 1.5 minutes on 2 cores)
 #   make test-all  everything, as CI runs it
 # Both create .venv with the pinned requirements and the package (editable) on first use.
 

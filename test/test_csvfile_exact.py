@@ -27,6 +27,17 @@ def _rows(n=20, extra=lambda k: ''):
     return [f'{k / 100:.2f},0.01,-0.02,1.0{extra(k)}' for k in range(n)]
 
 
+#: An ActiLife CSV's header (its preamble and column names), as ActiLife v6 writes it.
+ACTILIFE_HEADER = [
+    '------------ Data File Created By ActiGraph GT3X+ ActiLife v6.13.5 Firmware '
+    'v1.7.2 date format M/d/yyyy at 100 Hz  Filter Normal -----------',
+    'Serial Number: TAS1H45190074', 'Start Time 09:06:00', 'Start Date 8/18/2023',
+    'Epoch Period (hh:mm:ss) 00:00:00', 'Download Time 15:16:26', 'Download Date 8/30/2023',
+    'Current Memory Address: 0', 'Current Battery Voltage: 3.75     Mode = 12',
+    '--------------------------------------------------',
+    'Accelerometer X,Accelerometer Y,Accelerometer Z']
+
+
 def _file(tmp_path, lines, name='r.csv', enc='utf-8'):
     path = tmp_path / name
     path.write_bytes(('\n'.join(lines) + '\n').encode(enc))
@@ -201,14 +212,7 @@ def test_rows_reserved_for_dates_temperature_and_a_preamble_clock(tmp_path, monk
     assert made == [((53, 3), np.float64), ((53,), np.int64), ((53,), np.float64)]
     made.clear()
     path = tmp_path / 'act.csv'
-    lines = ['------------ Data File Created By ActiGraph GT3X+ ActiLife v6.13.5 Firmware '
-             'v1.7.2 date format M/d/yyyy at 100 Hz  Filter Normal -----------',
-             'Serial Number: TAS1H45190074', 'Start Time 09:06:00', 'Start Date 8/18/2023',
-             'Epoch Period (hh:mm:ss) 00:00:00', 'Download Time 15:16:26',
-             'Download Date 8/30/2023', 'Current Memory Address: 0',
-             'Current Battery Voltage: 3.75     Mode = 12',
-             '--------------------------------------------------',
-             'Accelerometer X,Accelerometer Y,Accelerometer Z'] + ['0.010,-0.020,1.000'] * 40
+    lines = ACTILIFE_HEADER + ['0.010,-0.020,1.000'] * 40
     path.write_text('\r\n'.join(lines) + '\r\n')
     assert len(load_csv(path)) == 40
     assert made == [((53, 3), np.float64), ((1,), np.int64), ((1,), np.float64)]
@@ -480,14 +484,7 @@ def test_numbers_numpy_reads_and_python_does_not_name_the_line(tmp_path):
 
 def test_an_actilife_bad_axis_cell_is_not_a_number(tmp_path):
     path = tmp_path / 'act.csv'
-    lines = ['------------ Data File Created By ActiGraph GT3X+ ActiLife v6.13.5 Firmware '
-             'v1.7.2 date format M/d/yyyy at 100 Hz  Filter Normal -----------',
-             'Serial Number: TAS1H45190074', 'Start Time 09:06:00', 'Start Date 8/18/2023',
-             'Epoch Period (hh:mm:ss) 00:00:00', 'Download Time 15:16:26',
-             'Download Date 8/30/2023', 'Current Memory Address: 0',
-             'Current Battery Voltage: 3.75     Mode = 12',
-             '--------------------------------------------------',
-             'Accelerometer X,Accelerometer Y,Accelerometer Z'] + ['0.010,-0.020,1.000'] * 40
+    lines = ACTILIFE_HEADER + ['0.010,-0.020,1.000'] * 40
     lines[20] = 'oops,-0.020,1.000'
     path.write_text('\r\n'.join(lines) + '\r\n')
     with pytest.raises(RecordingError) as err:

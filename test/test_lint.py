@@ -21,8 +21,8 @@ LINTED = ('accel_selfcal', 'test', 'bench', 'launch', 'firmware/tools', 'setup.p
 EXCLUDED = ('bench/studies', 'vendor', 'build', 'install', 'log')
 
 
-def _run(*argv):
-    return subprocess.run([*argv], capture_output=True, text=True, cwd=REPO)
+def _run(*argv, cwd=REPO):
+    return subprocess.run([*argv], capture_output=True, text=True, cwd=cwd)
 
 
 def test_the_settings_are_ament_s():
@@ -54,9 +54,8 @@ def test_ruff_finds_what_flake8_and_pep257_would(tmp_path):
     bad.write_text('"""Module."""\nimport os\n\n\ndef f(a,b):\n    """returns things"""\n'
                    '    x=a+b\n    if x == None:\n        pass\n    return  x \n'
                    'def g():\n    return undefined + "' + 'x' * 90 + '"\n\n\n')
-    proc = subprocess.run([sys.executable, '-m', 'ruff', 'check', '--no-cache',
-                           '--output-format', 'json', 'pkg'],
-                          capture_output=True, text=True, cwd=tmp_path)
+    proc = _run(sys.executable, '-m', 'ruff', 'check', '--no-cache', '--output-format', 'json',
+                'pkg', cwd=tmp_path)
     codes = {'F401', 'E231', 'E225', 'E711', 'E271', 'W291', 'E302', 'F821', 'E501',
              'W391', 'D400', 'D401', 'D403'}
     assert proc.returncode == 1

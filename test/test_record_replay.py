@@ -237,22 +237,23 @@ def test_record_command_stops_cleanly_on_sigint(ros_context, tmp_path):
 
 
 # -- replay -------------------------------------------------------------------------------
+def _simulated_bag(tmp_path_factory, scenario, duration, name):
+    rec = simulate(scenario, seed=1, duration=duration)
+    path = tmp_path_factory.mktemp('replay') / name
+    write_recording(path, rec)
+    return path, rec
+
+
 @pytest.fixture(scope='module')
 def showcase(tmp_path_factory):
     """The first ten minutes of a simulated showcase bag (standing, sitting, walking)."""
-    rec = simulate('showcase', seed=1, duration=600)
-    path = tmp_path_factory.mktemp('replay') / 'showcase'
-    write_recording(path, rec)
-    return path, rec
+    return _simulated_bag(tmp_path_factory, 'showcase', 600, 'showcase')
 
 
 @pytest.fixture(scope='module')
 def waist(tmp_path_factory):
     """A shorter simulated bag (2 550 messages, not 12 000): standing, then walking."""
-    rec = simulate('shortwaist', seed=1, duration=127.5)
-    path = tmp_path_factory.mktemp('replay') / 'waist'
-    write_recording(path, rec)
-    return path, rec
+    return _simulated_bag(tmp_path_factory, 'shortwaist', 127.5, 'waist')
 
 
 def _reference(rec, **changes):

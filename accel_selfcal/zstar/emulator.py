@@ -353,7 +353,8 @@ class ZstarEmulator:
                     pass
             with self._cond:   # (kept until something is held: none is lost)
                 release = self._release and bool(self._pending)
-                self._release = self._release and not release
+                if release:
+                    self._release = False
             if release:
                 # due now, in the order they were queued (the heap's second key)
                 self._pending = [(now, seq, data, record)

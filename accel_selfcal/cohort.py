@@ -663,7 +663,8 @@ def compute_isolated(todo: Sequence[tuple[int, Task]],
                     proc, conn = idle.pop()
                 else:
                     conn, child = mp.Pipe()
-                    proc = mp.Process(target=_worker_main, args=(child, os.getpid()),
+                    proc = mp.Process(target=_worker_main,
+                                      args=(child, os.getpid(), int(jobs) > 1),
                                       daemon=True)
                     _start_frozen(proc)
                     child.close()
@@ -716,10 +717,16 @@ def _start_frozen(proc):
         gc.unfreeze()
 
 
-def _worker_main(conn, parent):
-    """Run tasks from ``conn`` until it closes (a worker); die with the parent."""
+def _worker_main(conn, parent, one_core=False):
+    """Run tasks from ``conn`` until it closes (a worker); die with the parent.
+
+    ``one_core``: one of several workers, whose processes fill the cores; Arrow's reads
+    then decode on one thread instead of a pool as wide as the machine.
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _die_with_parent(parent)
+    if one_core:
+        _one_arrow_thread()
     try:
         sys.stdout.flush()
         os.dup2(2, 1)   # whatever a library prints never lands in the parent's --json
@@ -735,6 +742,14 @@ def _worker_main(conn, parent):
             conn.send(row)
         except (OSError, ValueError):
             os._exit(0)
+
+
+def _one_arrow_thread():
+    """Size Arrow's CPU pool to one thread, now or (not imported yet) when it is imported."""
+    os.environ['OMP_NUM_THREADS'] = '1'   # Arrow's pool takes its size from it at import
+    arrow = sys.modules.get('pyarrow')
+    if arrow is not None:
+        arrow.set_cpu_count(1)
 
 
 def _die_with_parent(parent):

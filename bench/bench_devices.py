@@ -113,8 +113,11 @@ def timed(cmd, env=None):
     """Run ``[python, ('module'|'path'), target, args...]``; return its measures.
 
     ``(wall s, peak RSS bytes, stdout, returncode)``; the peak is the child's own VmHWM
-    (:data:`_HWM`).
+    (:data:`_HWM`). The page cache's dirty pages are written first (``os.sync``), so no
+    run pays for the writing of the file the run before it wrote (each writes up to 2 GB;
+    this machine flushes from 10 % of its memory dirty and holds dirty pages 10 minutes).
     """
+    os.sync()
     env = dict(os.environ if env is None else env)
     with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err, \
             tempfile.NamedTemporaryFile(prefix='hwm_') as hwm:

@@ -675,6 +675,66 @@ def test_local_workers_isolate_a_death_and_take_one_task_each(monkeypatch, capfd
     assert list(cohort.compute_isolated([], 2)) == []
 
 
+def _arrow_threads(task):
+    import pyarrow
+    return {'path': task['path'], 'arrow_threads': pyarrow.cpu_count(),
+            'omp': os.environ.get('OMP_NUM_THREADS')}
+
+
+def test_several_workers_each_decode_on_one_arrow_thread_and_a_lone_one_on_all(monkeypatch):
+    pyarrow = pytest.importorskip('pyarrow')
+    monkeypatch.delenv('OMP_NUM_THREADS', raising=False)
+    monkeypatch.setattr(cohort, 'run_one', _arrow_threads)
+    mine = pyarrow.cpu_count()
+    todo = [(i, _task(f'r{i}')) for i in range(2)]
+    many = _bounded(lambda: dict(cohort.compute_isolated(todo, 2)))
+    assert [many[i]['arrow_threads'] for i in (0, 1)] == [1, 1]
+    assert [many[i]['omp'] for i in (0, 1)] == ['1', '1']
+    lone = _bounded(lambda: dict(cohort.compute_isolated(todo, 1)))
+    assert [lone[i]['arrow_threads'] for i in (0, 1)] == [mine, mine]
+    assert [lone[i]['omp'] for i in (0, 1)] == [None, None]
+    assert pyarrow.cpu_count() == mine and 'OMP_NUM_THREADS' not in os.environ
+
+
+def test_one_arrow_thread_sizes_an_imported_arrow_and_one_imported_later(monkeypatch):
+    sized = []
+    monkeypatch.setitem(sys.modules, 'pyarrow',
+                        types.SimpleNamespace(set_cpu_count=sized.append))
+    monkeypatch.setenv('OMP_NUM_THREADS', '8')
+    cohort._one_arrow_thread()   # noqa: SLF001
+    assert sized == [1] and os.environ['OMP_NUM_THREADS'] == '1'
+    monkeypatch.delitem(sys.modules, 'pyarrow')
+    monkeypatch.delenv('OMP_NUM_THREADS')
+    cohort._one_arrow_thread()   # noqa: SLF001 - not imported: the size its import takes
+    assert sized == [1] and os.environ['OMP_NUM_THREADS'] == '1'
+
+
+def test_a_worker_of_several_sizes_arrow_before_its_first_task(monkeypatch):
+    import multiprocessing
+    done = []
+
+    class Exit(Exception):
+        pass
+    monkeypatch.setattr(cohort.signal, 'signal', lambda s, h: None)
+    monkeypatch.setattr(cohort, '_die_with_parent', lambda p: done.append('parent'))
+    monkeypatch.setattr(cohort, '_one_arrow_thread', lambda: done.append('one thread'))
+    _fake_os(monkeypatch, _exit=lambda code: (_ for _ in ()).throw(Exit()),
+             dup2=lambda a, b: None)
+    for one_core, want in ((True, ['parent', 'one thread']), (False, ['parent'])):
+        done.clear()
+        parent, child = multiprocessing.Pipe()
+        parent.close()
+        with pytest.raises(Exit):
+            cohort._worker_main(child, 1, one_core)   # noqa: SLF001
+        assert done == want
+    done.clear()
+    parent, child = multiprocessing.Pipe()
+    parent.close()
+    with pytest.raises(Exit):
+        cohort._worker_main(child, 1)   # noqa: SLF001 - one worker: Arrow as it is
+    assert done == ['parent']
+
+
 class _FinalizedIn:
     """Cyclic garbage that records, in a file, the process its finalizer ran in."""
 

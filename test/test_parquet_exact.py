@@ -5,7 +5,7 @@ copy, a null met in the first or a later group, and the whole-column re-read aft
 all reached. Times are chosen exact in every type (100 Hz in integers, 1/64 s in floats),
 so ``t_ns`` is compared by value. Errors are compared whole: each names the file.
 A spy on ``pyarrow.parquet.ParquetFile`` pins which reads are made: the columns asked for,
-one thread, and the whole time column read again only after a null in a fast-path type.
+Arrow's threads, and the whole time column read again only after a null in a fast-path type.
 """
 import numpy as np
 import pytest
@@ -66,7 +66,7 @@ class _Spy:
         monkeypatch.setattr(pq, 'ParquetFile', ParquetFile)
 
     def each_group(self, wanted):
-        return [(i, wanted, False) for i in range(N // GROUP)]
+        return [(i, wanted, True) for i in range(N // GROUP)]
 
 
 F_S = 1000.0 + np.arange(N) * 0.015625      # seconds, 64 Hz: exact in float32 and float64
@@ -187,7 +187,7 @@ def test_a_null_timestamp_is_a_time_that_is_not_finite(tmp_path, monkeypatch, ro
         load_parquet(path)
     assert str(err.value) == f'{path}: sample {row + 1}: the time is not finite'
     assert spy.groups == spy.each_group([name, *AXES, 'label'])
-    assert spy.reads == ([([name], False)] if fast else [])
+    assert spy.reads == ([([name], True)] if fast else [])
 
 
 @pytest.mark.parametrize('row', [0, 5, 11])
@@ -202,7 +202,7 @@ def test_a_null_number_time_is_refused_as_empty(tmp_path, monkeypatch, row, typ,
     with pytest.raises(RecordingError) as err:
         load_parquet(path)
     assert str(err.value) == f'{path}: {name!r} has empty times'
-    assert spy.reads == ([([name], False)] if fast else [])
+    assert spy.reads == ([([name], True)] if fast else [])
 
 
 def test_null_values_are_nan_and_their_rows_counted(tmp_path):

@@ -179,3 +179,42 @@ def test_progress_bar_draws_rate_and_eta_when_enabled(plain, capsys):
     assert f'reading {path.name}' in err and 'B/s' in err
     csvfile.load_csv(path, progress=False)
     assert capsys.readouterr().err == ''
+
+
+def test_apply_computes_the_error_beside_the_write_and_fails_as_either_fails(plain, tmp_path,
+                                                                            monkeypatch):
+    import threading
+    from accel_selfcal import signal_out
+    from accel_selfcal.evaluation import default_settings, prior_of
+    from accel_selfcal.tools import calibrate
+    path, _, _ = plain
+    rec = read_input(path)
+    cal, _ = calibrate.calibrate_recording(rec, 'gravity', *default_settings(rec.rate_hz))
+    want = signal_out.calibration_error_mg(rec, prior_of(rec), cal,
+                                           calibrate.finite_rows(rec))
+    seen = []
+    real = signal_out.calibration_error_mg
+
+    def error_pass(*args):
+        seen.append(threading.current_thread().name)
+        return real(*args)
+    monkeypatch.setattr(signal_out, 'calibration_error_mg', error_pass)
+    got = calibrate.apply_calibration(rec, cal, tmp_path / 'out.parquet')
+    assert (got['error_before_mg'], got['error_after_mg'], got['still_windows']) == want
+    assert got['apply']['samples'] == len(rec)
+    assert len(seen) == 1 and seen[0].startswith('calibration-error')
+
+    def broken_write(*args, **kw):
+        raise OSError('disk full')
+    monkeypatch.setattr(signal_out, 'write_calibrated', broken_write)
+    with pytest.raises(OSError, match='disk full'):
+        calibrate.apply_calibration(rec, cal, tmp_path / 'never.parquet')
+    assert len(seen) == 2   # the error's pass ran and was joined before the write's error
+    assert not [t for t in threading.enumerate() if t.name.startswith('calibration-error')]
+    monkeypatch.undo()
+
+    def broken_pass(*args):
+        raise ValueError('no windows')
+    monkeypatch.setattr(signal_out, 'calibration_error_mg', broken_pass)
+    with pytest.raises(ValueError, match='no windows'):
+        calibrate.apply_calibration(rec, cal, tmp_path / 'out2.parquet')

@@ -5,7 +5,6 @@ its name, ``--time-unit``, else seconds) or an Arrow timestamp. A ``label`` and 
 ``temperature`` column are read if present, as in a CSV. This is also the form
 ``calibrate --apply OUT.parquet`` writes (:mod:`accel_selfcal.signal_out`).
 """
-import concurrent.futures
 import pathlib
 from typing import Any, Optional
 
@@ -54,8 +53,10 @@ def load_parquet(path: StrPath, units: Optional[str] = None, columns: Optional[s
         kind = schema.field(name).type
         if not (pa.types.is_integer(kind) or pa.types.is_floating(kind)):
             raise RecordingError(f'{path}: {name!r} is {kind}, not numbers')
-    # row group by row group into an array made once: no whole table beside the array
-    # (one thread: on a shared machine Arrow's threads made the read 2x slower)
+    # row group by row group into an array made once: no whole table beside the array.
+    # Each group is decoded by Arrow's own pool (its columns in parallel; one thread in a
+    # cohort's workers): faster than one decoding thread ahead of the copy, measured in
+    # docs/sensors.md
     xyz = np.empty((n, 3))
     # times of the common types (nanosecond timestamps, int64, float64) also go straight
     # into their array; any other type, or a null met, is gathered and converted below
@@ -65,22 +66,9 @@ def load_parquet(path: StrPath, units: Optional[str] = None, columns: Optional[s
     if not direct:
         parts[t_name] = []
     lo = 0
-
-    def read_group(i):
-        return handle.read_row_group(i, columns=wanted, use_threads=False)
-    # the next row group decoded in a thread while this one is copied (both release the
-    # GIL): on 2 cores the copy's first touch of the arrays' pages hides the decode
-    ahead = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix='parquet-read') \
-        if handle.num_row_groups > 1 else None
     try:
-        pending = None
         for i in range(handle.num_row_groups):
-            if ahead is None:
-                group = read_group(i)
-            else:
-                group = (pending or ahead.submit(read_group, i)).result()
-                pending = ahead.submit(read_group, i + 1) if i + 1 < handle.num_row_groups \
-                    else None
+            group = handle.read_row_group(i, columns=wanted, use_threads=True)
             hi = lo + group.num_rows
             if hi > n:
                 raise ValueError('more rows than the footer says')
@@ -98,12 +86,9 @@ def load_parquet(path: StrPath, units: Optional[str] = None, columns: Optional[s
                 got.extend(group.column(name).chunks)
             lo = hi
         if t is None and t_name not in parts:
-            parts[t_name] = handle.read(columns=[t_name], use_threads=False).column(0).chunks
+            parts[t_name] = handle.read(columns=[t_name], use_threads=True).column(0).chunks
     except (pa.ArrowException, OSError, ValueError) as exc:
         raise RecordingError(f'{path}: cannot read: {exc}') from None
-    finally:
-        if ahead is not None:
-            ahead.shutdown(wait=True, cancel_futures=True)
     if lo != n:
         raise RecordingError(f'{path}: cannot read: {lo} rows where the footer says {n}')
     rest = {name: pa.chunked_array(got, schema.field(name).type)

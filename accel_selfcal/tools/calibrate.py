@@ -145,9 +145,15 @@ def apply_calibration(recording, cal, out_path, progress=None):
     """Write the calibrated signal; return ``apply`` and actipy's errors for the JSON."""
     from accel_selfcal.evaluation import prior_of
     from accel_selfcal.signal_out import calibration_error_mg, write_calibrated
-    before, after, windows = calibration_error_mg(recording, prior_of(recording), cal,
-                                                  finite_rows(recording))
-    written = write_calibrated(out_path, recording, cal, progress=progress)
+    # the error's pass (compiled, without the GIL where numba is) beside the write (Arrow's
+    # encoding and the compressors release it too): on 2 cores the error costs no wall time
+    import concurrent.futures
+    with concurrent.futures.ThreadPoolExecutor(
+            1, thread_name_prefix='calibration-error') as pool:
+        errors = pool.submit(calibration_error_mg, recording, prior_of(recording), cal,
+                             finite_rows(recording))
+        written = write_calibrated(out_path, recording, cal, progress=progress)
+        before, after, windows = errors.result()
     return {'apply': written, 'error_before_mg': before, 'error_after_mg': after,
             'still_windows': windows}
 

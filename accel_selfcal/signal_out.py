@@ -77,9 +77,12 @@ def cohort_target(target, recording_path):
     return str(out)
 
 
-def write_calibrated(path, recording, calibration, progress=None):
+def write_calibrated(path, recording, calibration, progress=None, blocks=None):
     """Write ``recording``'s samples calibrated by ``calibration`` to ``path``.
 
+    ``blocks``: the samples as ``(t_ns, raw, temperature or None)`` of :data:`CHUNK` rows
+    each (the last shorter), for a recording whose samples were not read whole
+    (:mod:`accel_selfcal.streamed`; CSV and Parquet outputs); None: the recording's own.
     Returns the dict the JSON reports: ``path``, ``format``, ``samples``, ``columns``.
     """
     from accel_selfcal.progress import Progress
@@ -89,6 +92,8 @@ def write_calibrated(path, recording, calibration, progress=None):
         raise OutputError(f'--apply {path} exists already; not overwriting')
     if not path.parent.is_dir():
         raise OutputError(f'--apply {path}: no folder {path.parent}')
+    if fmt == 'mcap' and blocks is not None:
+        raise OutputError(f'--apply {path}: a bag is written from a recording read whole')
     if fmt != 'mcap':
         try:
             import pyarrow  # noqa: F401
@@ -111,7 +116,8 @@ def write_calibrated(path, recording, calibration, progress=None):
                 _remove(tmp)
             else:
                 columns = writer(tmp, recording, calibration, bar, compression,
-                                 delimiter='\t' if '.tsv' in path.name.lower() else ',')
+                                 delimiter='\t' if '.tsv' in path.name.lower() else ',',
+                                 blocks=blocks)
                 os.replace(tmp, path)
     except BaseException:
         _remove(tmp)
@@ -131,22 +137,29 @@ def _remove(path):
         pass
 
 
-def _chunks(recording, calibration, bar):
-    """Yield ``(t_ns, calibrated g (k, 3), temperature or None)`` chunk by chunk.
-
-    The calibrated chunk is column-major (each axis contiguous, handed to Arrow without a
-    copy) and its buffer reused: a chunk is valid until the next one is asked for.
-    """
+def _blocks(recording):
+    """Yield ``recording``'s ``(t_ns, raw, temperature or None)`` :data:`CHUNK` rows at a time."""
     t_ns = np.asarray(recording.t_ns, dtype=np.int64)
     raw = recording.raw
     temp = recording.temperature
-    buf = np.empty((3, min(CHUNK, t_ns.shape[0])))
     for lo in range(0, t_ns.shape[0], CHUNK):
         hi = min(lo + CHUNK, t_ns.shape[0])
-        chunk_temp = None if temp is None else np.asarray(temp[lo:hi], np.float64)
-        yield t_ns[lo:hi], _apply(calibration, raw[lo:hi], chunk_temp,
-                                  buf[:, :hi - lo].T), chunk_temp
-        bar.update(hi - lo)
+        yield t_ns[lo:hi], raw[lo:hi], \
+            None if temp is None else np.asarray(temp[lo:hi], np.float64)
+
+
+def _chunks(recording, calibration, bar, blocks=None):
+    """Yield ``(t_ns, calibrated g (k, 3), temperature or None)`` chunk by chunk.
+
+    ``blocks``: as :func:`write_calibrated` takes them (None: :func:`_blocks`). The
+    calibrated chunk is column-major (each axis contiguous, handed to Arrow without a
+    copy) and its buffer reused: a chunk is valid until the next one is asked for.
+    """
+    buf = np.empty((3, min(CHUNK, len(recording))))
+    for t_ns, raw, temp in (_blocks(recording) if blocks is None else blocks):
+        k = t_ns.shape[0]
+        yield t_ns, _apply(calibration, raw, temp, buf[:, :k].T), temp
+        bar.update(k)
 
 
 def _apply(calibration, raw, temperature, out=None):
@@ -185,7 +198,7 @@ def _table(names, t, g, temp):
     return pa.table(arrays, names=names)
 
 
-def _write_csv(tmp, recording, calibration, bar, compression, delimiter=','):
+def _write_csv(tmp, recording, calibration, bar, compression, delimiter=',', blocks=None):
     import pyarrow as pa
     import pyarrow.csv as pacsv
     names = _names(recording)
@@ -204,7 +217,7 @@ def _write_csv(tmp, recording, calibration, bar, compression, delimiter=','):
     schema = _table(names, np.zeros(0, np.int64), np.zeros((0, 3)),
                     None if recording.temperature is None else np.zeros(0)).schema
     with sink, pacsv.CSVWriter(sink, schema, write_options=options) as writer:
-        for t, g, temp in _chunks(recording, calibration, bar):
+        for t, g, temp in _chunks(recording, calibration, bar, blocks):
             writer.write_table(_table(names, t, g, temp))
     return names
 
@@ -221,7 +234,8 @@ PARQUET_ENCODING = {'t_ns': 'DELTA_BINARY_PACKED', 'ax_g': 'BYTE_STREAM_SPLIT',
                     'temperature_c': 'BYTE_STREAM_SPLIT'}
 
 
-def _write_parquet(tmp, recording, calibration, bar, compression=None, delimiter=None):
+def _write_parquet(tmp, recording, calibration, bar, compression=None, delimiter=None,
+                   blocks=None):
     import pyarrow.parquet as pq
     names = _names(recording)
     schema = _table(names, np.zeros(0, np.int64), np.zeros((0, 3)),
@@ -229,12 +243,13 @@ def _write_parquet(tmp, recording, calibration, bar, compression=None, delimiter
     encoding = {name: PARQUET_ENCODING[name] for name in names}
     with pq.ParquetWriter(str(tmp), schema, column_encoding=encoding,
                           **PARQUET_OPTIONS) as writer:
-        for t, g, temp in _chunks(recording, calibration, bar):   # a row group per chunk
+        for t, g, temp in _chunks(recording, calibration, bar, blocks):   # a group a chunk
             writer.write_table(_table(names, t, g, temp), row_group_size=CHUNK)
     return names
 
 
-def _write_mcap(tmp, recording, calibration, bar, compression=None, delimiter=None):
+def _write_mcap(tmp, recording, calibration, bar, compression=None, delimiter=None,
+                blocks=None):
     from accel_selfcal.bag import schema
     from accel_selfcal.bag.writer import BagWriter, _recording_record
     frame = recording.meta.get('frame_id') or schema.DEFAULT_FRAME_ID
@@ -271,9 +286,7 @@ def calibration_error_mg(recording, before, after, keep=None):
     One compiled pass where numba is installed (``_kernels_numba.still_window_means``, a
     recording without temperature); :func:`_still_window_means` is its numpy reference.
     """
-    rate = float(recording.rate_hz) if recording.rate_hz else 20.0
-    w = max(2, int(round(STILL_WINDOW_S * rate)))
-    step = max(w, (CHUNK // w) * w)
+    w, step = error_windows(recording.rate_hz)
     raw = np.asarray(recording.raw)
     from accel_selfcal.core import kernels
     nk = None
@@ -291,6 +304,18 @@ def calibration_error_mg(recording, before, after, keep=None):
     else:
         found_after, found_before = _still_window_means(recording, before, after, keep, w,
                                                         step)
+    return _errors(found_before, found_after)
+
+
+def error_windows(rate_hz):
+    """Return ``(w, step)``: the still windows' samples and the block they are cut in."""
+    rate = float(rate_hz) if rate_hz else 20.0
+    w = max(2, int(round(STILL_WINDOW_S * rate)))
+    return w, max(w, (CHUNK // w) * w)
+
+
+def _errors(found_before, found_after):
+    """Return ``(before mg, after mg, windows)`` of the still windows' means found."""
     count = found_after.shape[0]
     if count == 0:
         return None, None, 0
@@ -298,6 +323,47 @@ def calibration_error_mg(recording, before, after, keep=None):
     def error(means):
         return float(np.mean(np.abs(np.linalg.norm(means, axis=1) - 1.0)) * 1000.0)
     return error(found_before), error(found_after), int(count)
+
+
+class BlockErrors:
+    """:func:`calibration_error_mg` of a recording not read whole, fed block by block.
+
+    Each block is ``step`` consecutive samples (:func:`error_windows`; the last one
+    shorter), float64, no temperature; ``finite``: the recording has only finite rows
+    (else each block's rows with a NaN or an infinity are left out, as ``keep`` does).
+    The windows and their means are those of the whole recording's pass, so
+    :meth:`result` equals :func:`calibration_error_mg` of the recording.
+    """
+
+    def __init__(self, rate_hz, rows, before, after, finite=True):
+        from accel_selfcal.core import kernels
+        self.w, self.step = error_windows(rate_hz)
+        self.maps = (before, after)
+        self.finite = finite
+        self.nk = kernels.compiled(rows) if kernels.supports(np.dtype(np.float64)) else None
+        self.found_before, self.found_after = [np.zeros((0, 3))], [np.zeros((0, 3))]
+
+    def block(self, raw):
+        """Take the next block of samples (k, 3)."""
+        before, after = self.maps
+        keep = None if self.finite else np.isfinite(raw).all(axis=1)
+        if self.nk is not None:
+            size = raw.shape[0] // self.w + 1
+            found_after, found_before = np.empty((size, 3)), np.empty((size, 3))
+            count = self.nk.still_window_means(
+                raw, np.zeros(0, dtype=bool) if keep is None else keep, keep is not None,
+                self.w, self.step, *_map_args(after), *_map_args(before), STILL_SD_G,
+                found_after, found_before)
+            found_after, found_before = found_after[:count], found_before[:count]
+        else:
+            found_after, found_before = _block_means(
+                raw if keep is None else raw[keep], None, before, after, self.w)
+        self.found_after.append(found_after)
+        self.found_before.append(found_before)
+
+    def result(self):
+        """Return ``(before mg, after mg, still windows)`` of the blocks taken."""
+        return _errors(np.concatenate(self.found_before), np.concatenate(self.found_after))
 
 
 def _map_args(cal):
@@ -318,19 +384,25 @@ def _still_window_means(recording, before, after, keep, w, step):
         if keep is not None:
             block = block[keep[lo:lo + step]]
             temp = None if temp is None else temp[keep[lo:lo + step]]
-        k = block.shape[0] // w
-        if k == 0:
-            continue
-        win = _apply(after, block[:k * w],
-                     None if temp is None else temp[:k * w]).reshape(k, w, 3)
-        mean = win.mean(axis=1)
-        # the sd as np.std takes it (the same sum, mean, squares), the mean taken once
-        dev = win - mean[:, None, :]
-        np.multiply(dev, dev, out=dev)
-        sd = np.sqrt(np.add.reduce(dev, axis=1) / w)
-        del dev
-        still = np.all(sd < STILL_SD_G, axis=1) & np.all(np.abs(mean) < 2.0, axis=1)
-        found_after.append(mean[still])
-        found_before.append(before.apply(block[:k * w].reshape(k, w, 3)[still]
-                                         .reshape(-1, 3)).reshape(-1, w, 3).mean(axis=1))
+        after_means, before_means = _block_means(block, temp, before, after, w)
+        found_after.append(after_means)
+        found_before.append(before_means)
     return np.concatenate(found_after), np.concatenate(found_before)
+
+
+def _block_means(block, temp, before, after, w):
+    """Return one block's still windows' means ``(after (k, 3), before (k, 3))`` (numpy)."""
+    k = block.shape[0] // w
+    if k == 0:
+        return np.zeros((0, 3)), np.zeros((0, 3))
+    win = _apply(after, block[:k * w],
+                 None if temp is None else temp[:k * w]).reshape(k, w, 3)
+    mean = win.mean(axis=1)
+    # the sd as np.std takes it (the same sum, mean, squares), the mean taken once
+    dev = win - mean[:, None, :]
+    np.multiply(dev, dev, out=dev)
+    sd = np.sqrt(np.add.reduce(dev, axis=1) / w)
+    del dev
+    still = np.all(sd < STILL_SD_G, axis=1) & np.all(np.abs(mean) < 2.0, axis=1)
+    return mean[still], before.apply(block[:k * w].reshape(k, w, 3)[still]
+                                     .reshape(-1, 3)).reshape(-1, w, 3).mean(axis=1)

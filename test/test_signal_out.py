@@ -181,8 +181,8 @@ def test_progress_bar_draws_rate_and_eta_when_enabled(plain, capsys):
     assert capsys.readouterr().err == ''
 
 
-def test_apply_computes_the_error_beside_the_write_and_fails_as_either_fails(plain, tmp_path,
-                                                                            monkeypatch):
+def test_apply_computes_the_error_beside_the_write_and_fails_as_either_fails(
+        plain, tmp_path, monkeypatch):
     import threading
     from accel_selfcal import signal_out
     from accel_selfcal.evaluation import default_settings, prior_of

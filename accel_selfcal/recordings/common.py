@@ -161,6 +161,27 @@ def _recording(path, t, xyz, scale, units, labels, reader, columns, explicit=Fal
     ``device_clock``: the times are a device file's own clock, which ``--time-unit`` does
     not change, so an implausible rate is said to be the file's, with no unit hint.
     """
+    t_ns, rate = _checked_times(path, t, scale, columns['time'], explicit, device_clock)
+    raw, non_finite = _checked_values(path, xyz, units)
+    if columns is not None:
+        columns = dict(columns, time_unit=_UNIT_OF_SCALE.get(scale))
+    meta = {'source': str(path), 'reader': reader, 'input_units': units,
+            'columns': columns, 'non_finite_raw': non_finite}
+    if temperature is not None:
+        temperature = np.asarray(temperature, dtype=np.float64).reshape(-1)
+        if temperature.shape[0] != raw.shape[0]:
+            raise RecordingError(f'{path}: {temperature.shape[0]} temperatures for '
+                                 f'{raw.shape[0]} samples')
+    return Recording(t_ns=t_ns, raw=raw, labels=labels, rate_hz=rate, meta=meta,
+                     temperature=temperature)
+
+
+def _checked_times(path, t, scale, name, explicit=False, device_clock=False):
+    """Return ``(t_ns int64, rate Hz)`` of the times ``t`` (``scale`` ns per unit), checked.
+
+    The checks of :func:`_recording` on the time column ``name``: finite, strictly
+    increasing, a plausible median rate, no 64-bit overflow in nanoseconds.
+    """
     t = np.asarray(t)
     if t.dtype.kind == 'f' and not np.all(np.isfinite(t)):
         bad = int(np.flatnonzero(~np.isfinite(t))[0])
@@ -170,7 +191,6 @@ def _recording(path, t, xyz, scale, units, labels, reader, columns, explicit=Fal
         what = 'repeated' if t[bad + 1] == t[bad] else 'goes back'
         raise RecordingError(f'{path}: times must increase: sample {bad + 2} {what} '
                              f'({t[bad + 1]} after {t[bad]})')
-    name = columns['time']
     if step is not None:
         if device_clock:
             _check_device_rate(path, float(step) * scale)
@@ -188,6 +208,16 @@ def _recording(path, t, xyz, scale, units, labels, reader, columns, explicit=Fal
     # integer nanoseconds already: the steps are dt, their median is known
     same = t.dtype == np.int64 and scale == 1 and step is not None
     steps = np.diff(t_ns) if not same else np.array([step])
+    rate = float(1e9 / np.median(steps, overwrite_input=True)) if steps.size else 20.0
+    return t_ns, rate
+
+
+def _checked_values(path, xyz, units):
+    """Return ``(raw, non-finite rows)``: the samples as float64 (uint8 for whole counts).
+
+    The unit's check (:func:`_check_unit`), then the rows with a NaN or an infinity
+    counted (none when the finite sum says so, in one pass).
+    """
     raw = np.asarray(xyz, dtype=np.float64)
     _check_unit(path, raw, units)
     # a finite sum has no NaN or inf in it (one pass; else the rows are counted)
@@ -197,19 +227,7 @@ def _recording(path, t, xyz, scale, units, labels, reader, columns, explicit=Fal
     if units == 'counts' and non_finite == 0 and np.all(
             (raw >= 0) & (raw <= 255) & (raw == np.round(raw))):
         raw = raw.astype(np.uint8)
-    rate = float(1e9 / np.median(steps, overwrite_input=True)) if steps.size else 20.0
-    del steps
-    if columns is not None:
-        columns = dict(columns, time_unit=_UNIT_OF_SCALE.get(scale))
-    meta = {'source': str(path), 'reader': reader, 'input_units': units,
-            'columns': columns, 'non_finite_raw': non_finite}
-    if temperature is not None:
-        temperature = np.asarray(temperature, dtype=np.float64).reshape(-1)
-        if temperature.shape[0] != raw.shape[0]:
-            raise RecordingError(f'{path}: {temperature.shape[0]} temperatures for '
-                                 f'{raw.shape[0]} samples')
-    return Recording(t_ns=t_ns, raw=raw, labels=labels, rate_hz=rate, meta=meta,
-                     temperature=temperature)
+    return raw, non_finite
 
 
 #: Time steps checked a block at a time (cache-sized: no array of every step is made).
@@ -272,9 +290,22 @@ def _check_device_rate(path, step_ns):
 
 def _check_unit(path, raw, units):
     """Refuse values that cannot be in ``units``: a body at rest reads 1 g, 9.81 m/s^2."""
-    if units not in ('g', 'm/s^2') or raw.shape[0] < 10:
-        return
-    sub = raw[::max(1, raw.shape[0] // 100_000)]   # a long recording: every k-th row
+    if unit_checked(units, raw.shape[0]):
+        _check_unit_rows(path, raw[::unit_stride(raw.shape[0])], units)
+
+
+def unit_checked(units: str, rows: int) -> bool:
+    """Return whether :func:`_check_unit` looks at a recording of ``rows`` in ``units``."""
+    return units in ('g', 'm/s^2') and rows >= 10
+
+
+def unit_stride(rows: int) -> int:
+    """Return the step between the rows :func:`_check_unit` looks at (about 100 000)."""
+    return max(1, rows // 100_000)
+
+
+def _check_unit_rows(path, sub, units):
+    """:func:`_check_unit` on the rows it looks at, ``sub`` (every :func:`unit_stride`-th)."""
     ok = np.all(np.isfinite(sub), axis=1)
     if not np.any(ok):
         return

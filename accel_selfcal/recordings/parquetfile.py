@@ -6,19 +6,36 @@ its name, ``--time-unit``, else seconds) or an Arrow timestamp. A ``label`` and 
 ``calibrate --apply OUT.parquet`` writes (:mod:`accel_selfcal.signal_out`).
 """
 import pathlib
-from typing import Any, Optional
+from typing import Any, Iterator, NamedTuple, Optional
 
 import numpy as np
 
 from accel_selfcal.core.types import Recording
 from accel_selfcal.recordings.common import (RecordingError, StrPath, TIME_UNITS,
-                                             _pick_columns, _recording, _resolve_units,
-                                             _time_scale, temperature_column)
+                                             _UNIT_OF_SCALE, _checked_times, _pick_columns,
+                                             _recording, _resolve_units, _time_scale,
+                                             temperature_column)
 
 
-def load_parquet(path: StrPath, units: Optional[str] = None, columns: Optional[str] = None,
-                 time_unit: Optional[str] = None) -> Recording:
-    """Return the Recording of a Parquet file."""
+class _File(NamedTuple):
+    """A Parquet recording opened and its columns resolved (:func:`_open`)."""
+
+    path: pathlib.Path
+    handle: Any           # pyarrow.parquet.ParquetFile
+    t_name: str
+    axes: list[str]
+    units: str
+    extra: list[str]      # 'label' when present
+    temp_name: Optional[str]
+    wanted: list[str]     # the columns read: time, the axes, then extra and temperature
+    rows: int
+    time_type: Any        # the time column's Arrow type
+    scale: int            # ns per time unit
+    named: bool           # the unit was named (a timestamp, a suffix, --time-unit)
+
+
+def _open(path, units, columns, time_unit) -> _File:
+    """Open ``path`` and resolve its columns, units and time unit (the checks of a read)."""
     path = pathlib.Path(path)
     try:
         import pyarrow as pa
@@ -53,6 +70,33 @@ def load_parquet(path: StrPath, units: Optional[str] = None, columns: Optional[s
         kind = schema.field(name).type
         if not (pa.types.is_integer(kind) or pa.types.is_floating(kind)):
             raise RecordingError(f'{path}: {name!r} is {kind}, not numbers')
+    return _File(path, handle, t_name, list(axes), units, extra, temp_name, wanted, n,
+                 time_type, scale, named)
+
+
+def _direct_time(pa, time_type):
+    """Return the numpy dtype the time column is copied into as it is, or None."""
+    if time_type == pa.float64():
+        return np.float64
+    return np.int64 if time_type in (pa.timestamp('ns'), pa.int64()) else None
+
+
+def _axes_into(pa, group, axes, out):
+    """Copy a row group's axis columns into ``out`` (k, 3) float64; nulls become NaN."""
+    for k, name in enumerate(axes):
+        col = group.column(name)
+        out[:, k] = col.to_numpy() if col.null_count == 0 else \
+            col.cast(pa.float64()).fill_null(float('nan')).to_numpy()
+
+
+def load_parquet(path: StrPath, units: Optional[str] = None, columns: Optional[str] = None,
+                 time_unit: Optional[str] = None) -> Recording:
+    """Return the Recording of a Parquet file."""
+    import pyarrow as pa
+    f = _open(path, units, columns, time_unit)
+    path, handle, t_name, axes, units = f.path, f.handle, f.t_name, f.axes, f.units
+    extra, temp_name, wanted, n, time_type = f.extra, f.temp_name, f.wanted, f.rows, f.time_type
+    schema = handle.schema_arrow
     # row group by row group into an array made once: no whole table beside the array.
     # Each group is decoded by Arrow's own pool (its columns in parallel; one thread in a
     # cohort's workers): faster than one decoding thread ahead of the copy, measured in
@@ -60,8 +104,9 @@ def load_parquet(path: StrPath, units: Optional[str] = None, columns: Optional[s
     xyz = np.empty((n, 3))
     # times of the common types (nanosecond timestamps, int64, float64) also go straight
     # into their array; any other type, or a null met, is gathered and converted below
-    direct = time_type in (pa.timestamp('ns'), pa.int64(), pa.float64())
-    t = np.empty(n, np.float64 if time_type == pa.float64() else np.int64) if direct else None
+    kind = _direct_time(pa, time_type)
+    direct = kind is not None
+    t = np.empty(n, kind) if direct else None
     parts: dict[str, list[Any]] = {name: [] for name in wanted[4:]}
     if not direct:
         parts[t_name] = []
@@ -72,10 +117,7 @@ def load_parquet(path: StrPath, units: Optional[str] = None, columns: Optional[s
             hi = lo + group.num_rows
             if hi > n:
                 raise ValueError('more rows than the footer says')
-            for k, name in enumerate(axes):
-                col = group.column(name)
-                xyz[lo:hi, k] = col.to_numpy() if col.null_count == 0 else \
-                    col.cast(pa.float64()).fill_null(float('nan')).to_numpy()
+            _axes_into(pa, group, axes, xyz[lo:hi])
             if t is not None:
                 col = group.column(t_name)
                 if col.null_count == 0:
@@ -112,5 +154,125 @@ def load_parquet(path: StrPath, units: Optional[str] = None, columns: Optional[s
     meta = {'time': t_name, 'axes': list(axes)}
     if temp_name is not None:
         meta['temperature'] = temp_name
-    return _recording(path, t, xyz, scale, units, labels, 'parquet', meta, explicit=named,
-                      temperature=temperature)
+    return _recording(path, t, xyz, f.scale, units, labels, 'parquet', meta,
+                      explicit=f.named, temperature=temperature)
+
+
+class ParquetPasses:
+    """A Parquet recording read in passes, never whole (``calibrate --apply``'s long files).
+
+    :func:`open_passes` opens one. :meth:`chunks` yields its samples row group by row
+    group, each pass anew, the first pass also filling :attr:`t` (the time column as the
+    file holds it); :meth:`head` then checks the times as a read does. The values are
+    those :func:`load_parquet` gives.
+    """
+
+    def __init__(self, f: _File) -> None:
+        self.file = f
+        self.t: Optional[np.ndarray] = None   # the times, once a pass has read them all
+        self.null_time = False                # a null time met: the file is read whole
+
+    @property
+    def rows(self) -> int:
+        """The samples in the file (its footer's count)."""
+        return self.file.rows
+
+    def head(self) -> Recording:
+        """Return the Recording's times, rate and metadata; its samples stay in the file.
+
+        The times (:attr:`t`, read by a whole pass) are checked as :func:`load_parquet`
+        checks them (the same errors). The samples, ``raw``, are a read-only stand-in of
+        NaN rows of the file's length.
+        """
+        f = self.file
+        assert self.t is not None, 'a whole pass reads the times first'
+        t_ns, rate = _checked_times(f.path, self.t, f.scale, f.t_name, f.named)
+        meta = {'source': str(f.path), 'reader': 'parquet', 'input_units': f.units,
+                'columns': {'time': f.t_name, 'axes': list(f.axes),
+                            'time_unit': _UNIT_OF_SCALE.get(f.scale)},
+                'non_finite_raw': None}
+        raw = np.broadcast_to(np.full(3, np.nan), (f.rows, 3))
+        return Recording(t_ns=t_ns, raw=raw, rate_hz=rate, meta=meta)
+
+    def chunks(self) -> Iterator[tuple[Optional[np.ndarray], np.ndarray]]:
+        """Yield ``(times or None, samples (k, 3) float64)`` row group by row group.
+
+        The times (as the file holds them, a view of :attr:`t`) come with every chunk of
+        the first pass, which fills :attr:`t`; None after (or with a null time met:
+        :attr:`null_time`). The samples are one buffer reused: valid until the next chunk.
+        """
+        import pyarrow as pa
+        f = self.file
+        first = self.t is None
+        if first:
+            t = np.empty(f.rows, _direct_time(pa, f.time_type))
+        buf = None
+        lo = 0
+        for group in self._groups([f.t_name, *f.axes] if first else f.axes):
+            k = group.num_rows
+            if buf is None or buf.shape[0] < k:
+                buf = np.empty((k, 3))
+            _axes_into(pa, group, f.axes, buf[:k])
+            times = None
+            if first and not self.null_time:
+                col = group.column(f.t_name)
+                if col.null_count:
+                    self.null_time = True
+                else:
+                    times = t[lo:lo + k]
+                    times[...] = col.to_numpy().view(t.dtype)
+            lo += k
+            yield times, buf[:k]
+        if first and not self.null_time:
+            self.t = t
+
+    def _groups(self, columns: list[str]) -> Iterator[Any]:
+        """Yield the row groups of ``columns``, their rows checked against the footer.
+
+        Arrow's pool decodes each, the next one in a thread while this one is used.
+        """
+        import concurrent.futures
+        import pyarrow as pa
+        f = self.file
+        count = f.handle.num_row_groups
+
+        def read(i):
+            return f.handle.read_row_group(i, columns=columns, use_threads=True)
+        lo = 0
+        with concurrent.futures.ThreadPoolExecutor(
+                1, thread_name_prefix='parquet-pass') as ahead:
+            try:
+                pending: Optional[concurrent.futures.Future] = ahead.submit(read, 0)
+                for i in range(count):
+                    assert pending is not None
+                    group = pending.result()
+                    pending = ahead.submit(read, i + 1) if i + 1 < count else None
+                    lo += group.num_rows
+                    if lo > f.rows:
+                        raise ValueError('more rows than the footer says')
+                    yield group
+            except (pa.ArrowException, OSError, ValueError) as exc:
+                raise RecordingError(f'{f.path}: cannot read: {exc}') from None
+            finally:
+                if pending is not None:
+                    pending.cancel()
+        if lo != f.rows:
+            raise RecordingError(f'{f.path}: cannot read: {lo} rows where the footer says '
+                                 f'{f.rows}')
+
+
+def open_passes(path: StrPath, units: Optional[str] = None, columns: Optional[str] = None,
+                time_unit: Optional[str] = None) -> Optional[ParquetPasses]:
+    """Return ``path`` as :class:`ParquetPasses`, or None where it must be read whole.
+
+    Read whole: a temperature column (the temperature fit takes every sample's), samples
+    in counts (read whole as uint8 when they are whole counts), a time column of a type
+    other than nanosecond timestamps, int64 or float64. Raises the errors
+    :func:`load_parquet` raises for the file's columns and units.
+    """
+    import pyarrow as pa
+    f = _open(path, units, columns, time_unit)
+    if f.temp_name is not None or f.units == 'counts' or \
+            _direct_time(pa, f.time_type) is None:
+        return None
+    return ParquetPasses(f)

@@ -78,12 +78,23 @@ def run(args):
     # the GIL): the same kernels, about 0.8 s of CPU no longer after the read
     from accel_selfcal.core import kernels
     kernels.preload()
-    recording = read_input(args.bag, args, progress=progress)
-    window_size, threshold = default_settings(recording.rate_hz)
-    window_size = window_size if args.window_size is None else args.window_size
-    threshold = threshold if args.threshold is None else args.threshold
-    cal, used = calibrate_recording(recording, args.method, window_size, threshold,
-                                    args.statistic, args.least_squares)
+    # a Parquet file the gravity fit calibrates and writes: read in passes, never whole
+    from accel_selfcal.streamed import open_streamed
+    streamed = open_streamed(args)
+    fitted = streamed.calibrate(args.window_size, args.threshold, progress) \
+        if streamed else None
+    if fitted is not None:
+        cal, used, window_size, threshold = fitted
+        recording = streamed.head
+        check_result(cal, recording.meta['input_units'])
+    else:
+        streamed = None
+        recording = read_input(args.bag, args, progress=progress)
+        window_size, threshold = default_settings(recording.rate_hz)
+        window_size = window_size if args.window_size is None else args.window_size
+        threshold = threshold if args.threshold is None else args.threshold
+        cal, used = calibrate_recording(recording, args.method, window_size, threshold,
+                                        args.statistic, args.least_squares)
     if args.method == 'gravity' and cal.info.get('accepted') is False:
         from accel_selfcal.core.errors import InsufficientDataError
         raise InsufficientDataError(
@@ -113,7 +124,8 @@ def run(args):
         result['true_calibration'] = recording.true_calibration.to_dict()
     result.update(describe_input(recording))
     if getattr(args, 'apply', None):
-        result.update(apply_calibration(recording, cal, args.apply, progress))
+        result.update(streamed.apply(cal, args.apply, progress) if streamed else
+                      apply_calibration(recording, cal, args.apply, progress))
     if args.out:
         _write_text(args.out, cal.to_params_yaml(
             input_units=recording.meta.get('input_units') or 'counts'))

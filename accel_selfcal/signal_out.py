@@ -153,13 +153,32 @@ def _chunks(recording, calibration, bar, blocks=None):
 
     ``blocks``: as :func:`write_calibrated` takes them (None: :func:`_blocks`). The
     calibrated chunk is column-major (each axis contiguous, handed to Arrow without a
-    copy) and its buffer reused: a chunk is valid until the next one is asked for.
+    copy), in one of two buffers taken in turn: a chunk is valid until the one after the
+    next is asked for (:func:`_written_beside` writes one while the next is made).
     """
-    buf = np.empty((3, min(CHUNK, len(recording))))
-    for t_ns, raw, temp in (_blocks(recording) if blocks is None else blocks):
+    bufs = [np.empty((3, min(CHUNK, len(recording)))) for _ in range(2)]
+    for i, (t_ns, raw, temp) in enumerate(_blocks(recording) if blocks is None else blocks):
         k = t_ns.shape[0]
-        yield t_ns, _apply(calibration, raw, temp, buf[:, :k].T), temp
+        yield t_ns, _apply(calibration, raw, temp, bufs[i % 2][:, :k].T), temp
         bar.update(k)
+
+
+def _written_beside(write, chunks):
+    """Call ``write(chunk)`` for each of ``chunks`` in a thread while the next is made.
+
+    One write at a time, in order: Arrow's encoders and the compressors release the GIL,
+    so the next chunk's read, error pass and calibration run beside the last one's
+    encoding. A write's error is raised here, after the write before it has ended.
+    """
+    import concurrent.futures
+    with concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix='apply-write') as pool:
+        pending = None
+        for chunk in chunks:
+            if pending is not None:
+                pending.result()
+            pending = pool.submit(write, chunk)
+        if pending is not None:
+            pending.result()
 
 
 def _apply(calibration, raw, temperature, out=None):
@@ -217,8 +236,8 @@ def _write_csv(tmp, recording, calibration, bar, compression, delimiter=',', blo
     schema = _table(names, np.zeros(0, np.int64), np.zeros((0, 3)),
                     None if recording.temperature is None else np.zeros(0)).schema
     with sink, pacsv.CSVWriter(sink, schema, write_options=options) as writer:
-        for t, g, temp in _chunks(recording, calibration, bar, blocks):
-            writer.write_table(_table(names, t, g, temp))
+        _written_beside(lambda chunk: writer.write_table(_table(names, *chunk)),
+                        _chunks(recording, calibration, bar, blocks))
     return names
 
 
@@ -227,8 +246,11 @@ def _write_csv(tmp, recording, calibration, bar, compression, delimiter=',', blo
 #: exponent bytes apart from the noisy mantissas) under snappy, Parquet's default codec that
 #: every reader has: 177 MB in 0.30 s of CPU where plain zstd took 191 MB in 0.45 s, plain
 #: uncompressed 208 MB in 0.26 s; no dictionary pages (float samples barely repeat: trying
-#: one first made the write 6x slower); the increasing times delta-coded.
-PARQUET_OPTIONS = {'compression': 'snappy', 'use_dictionary': False}
+#: one first made the write 6x slower); the increasing times delta-coded; statistics (each
+#: page's min and max) for the times alone, which a reader filters on (those of the float
+#: columns took 13 % of the write: 0.38 s against 0.33 s a day, best of 3).
+PARQUET_OPTIONS = {'compression': 'snappy', 'use_dictionary': False,
+                   'write_statistics': ['t_ns']}
 PARQUET_ENCODING = {'t_ns': 'DELTA_BINARY_PACKED', 'ax_g': 'BYTE_STREAM_SPLIT',
                     'ay_g': 'BYTE_STREAM_SPLIT', 'az_g': 'BYTE_STREAM_SPLIT',
                     'temperature_c': 'BYTE_STREAM_SPLIT'}
@@ -243,8 +265,9 @@ def _write_parquet(tmp, recording, calibration, bar, compression=None, delimiter
     encoding = {name: PARQUET_ENCODING[name] for name in names}
     with pq.ParquetWriter(str(tmp), schema, column_encoding=encoding,
                           **PARQUET_OPTIONS) as writer:
-        for t, g, temp in _chunks(recording, calibration, bar, blocks):   # a group a chunk
-            writer.write_table(_table(names, t, g, temp), row_group_size=CHUNK)
+        _written_beside(lambda chunk: writer.write_table(_table(names, *chunk),   # a group
+                                                         row_group_size=CHUNK),   # a chunk
+                        _chunks(recording, calibration, bar, blocks))
     return names
 
 

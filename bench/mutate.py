@@ -176,10 +176,14 @@ MODULES.update({f'{_REC}/{f}.py': _t('recordings_exact')
 # actfast's result: milliseconds a test)
 MODULES[f'{_REC}/common.py'] = _t('recordings_exact', 'devices_exact')
 # the Parquet reader: its exact tests (constructed files of every time type, nulls in the
-# first and a later row group, a spy on the reads; 3 s) and recordings_exact's dispatch.
+# first and a later row group, a spy on the reads; 3 s), recordings_exact's dispatch and
+# test_streamed for the passes (ParquetPasses).
 # test_recordings, _devices, _safety_negative and _reader_faults write and read no Parquet
 # file (none reaches load_parquet): left out
-MODULES[f'{_REC}/parquetfile.py'] = _t('parquet_exact', 'recordings_exact')
+MODULES[f'{_REC}/parquetfile.py'] = _t('parquet_exact', 'recordings_exact', 'streamed')
+# the passes over a long Parquet file: each case run both ways, the JSON and the file
+# compared byte for byte with the whole read's (2 s)
+MODULES['accel_selfcal/streamed.py'] = _t('streamed')
 # the CSV reader: test_csvfile_exact (which path reads what, the rows reserved, the progress
 # bar's bytes, the date-time columns pyarrow may parse, the numpy path's reads; 6 s), then
 # test_recordings_exact (headers, preambles, delimiters, units, times, ActiLife, refusals

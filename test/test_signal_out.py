@@ -218,3 +218,60 @@ def test_apply_computes_the_error_beside_the_write_and_fails_as_either_fails(
     monkeypatch.setattr(signal_out, 'calibration_error_mg', broken_pass)
     with pytest.raises(ValueError, match='no windows'):
         calibrate.apply_calibration(rec, cal, tmp_path / 'out2.parquet')
+
+
+def test_writes_run_one_at_a_time_in_order_beside_the_next_chunk():
+    import threading
+    import time
+    from accel_selfcal import signal_out
+    events, active = [], []
+
+    def chunks():
+        for i in range(5):
+            events.append(('made', i, threading.current_thread().name))
+            yield i
+
+    def write(i):
+        active.append(i)
+        assert len(active) == 1   # never two writes at once
+        time.sleep(0.01)
+        events.append(('wrote', i, threading.current_thread().name))
+        active.remove(i)
+    signal_out._written_beside(write, chunks())   # noqa: SLF001
+    wrote = [e for e in events if e[0] == 'wrote']
+    assert [e[1] for e in wrote] == list(range(5))
+    assert all(e[2].startswith('apply-write') for e in wrote)
+    assert all(e[2] == threading.current_thread().name for e in events if e[0] == 'made')
+    # chunk i+1 is made before write i is waited for: the next is made beside the last
+    assert events.index(('made', 1, threading.current_thread().name)) < \
+        events.index(wrote[0])
+
+    def failing(i):
+        if i == 2:
+            raise OSError('disk full')
+        events.append(('late', i))
+    events.clear()
+    with pytest.raises(OSError, match='disk full'):
+        signal_out._written_beside(failing, chunks())   # noqa: SLF001
+    assert ('late', 3) not in events and ('late', 4) not in events   # no write after it
+    assert not [t for t in threading.enumerate() if t.name.startswith('apply-write')]
+
+
+def test_a_calibrated_chunk_stays_valid_while_the_next_is_made(plain):
+    from accel_selfcal import signal_out
+    from accel_selfcal.progress import Progress
+    rec = read_input(plain[0])
+    cal = CalibrationMap(offset=[0.1, 0.2, 0.3], sensitivity=[1.1, 0.9, 1.0])
+    old, signal_out.CHUNK = signal_out.CHUNK, 1000
+    try:
+        with Progress(len(rec), 'x', enabled=False) as bar:
+            it = signal_out._chunks(rec, cal, bar)   # noqa: SLF001
+            _, first, _ = next(it)
+            kept = first.copy()
+            _, second, _ = next(it)
+            np.testing.assert_array_equal(first, kept)   # two buffers: not overwritten yet
+            assert not np.shares_memory(first, second)
+            _, third, _ = next(it)
+            assert np.shares_memory(first, third)         # the first buffer's turn again
+    finally:
+        signal_out.CHUNK = old

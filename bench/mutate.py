@@ -173,17 +173,23 @@ MODULES.update({f'{_REC}/{f}.py': _t('recordings_exact', 'recordings', 'safety_n
 MODULES.update({f'{_REC}/{f}.py': _t('recordings_exact')
                 for f in ('__init__', 'actigraph', 'compression', 'datetimes')})
 # common.py too, and test_devices_exact for the device clock's rate check (a stand-in for
-# actfast's result: milliseconds a test)
-MODULES[f'{_REC}/common.py'] = _t('recordings_exact', 'devices_exact')
+# actfast's result: milliseconds a test); test_common_exact first (the time checks, their
+# shortcuts through spies on numpy, the unit check's rows and bounds: under a second)
+MODULES[f'{_REC}/common.py'] = _t('common_exact', 'recordings_exact', 'devices_exact')
 # the Parquet reader: its exact tests (constructed files of every time type, nulls in the
 # first and a later row group, a spy on the reads; 3 s), recordings_exact's dispatch and
 # test_streamed for the passes (ParquetPasses).
 # test_recordings, _devices, _safety_negative and _reader_faults write and read no Parquet
 # file (none reaches load_parquet): left out
-MODULES[f'{_REC}/parquetfile.py'] = _t('parquet_exact', 'recordings_exact', 'streamed')
+# (test_parquet_passes_exact first: open_passes and ParquetPasses by value on constructed
+# files: the times of the first pass, the buffer reused, a null time, the head, each pass's
+# columns and thread, the footer's count; under a second)
+MODULES[f'{_REC}/parquetfile.py'] = _t('parquet_passes_exact', 'parquet_exact',
+                                       'recordings_exact', 'streamed')
 # the passes over a long Parquet file: each case run both ways, the JSON and the file
 # compared byte for byte with the whole read's (2 s)
-MODULES['accel_selfcal/streamed.py'] = _t('streamed')
+# (test_streamed_exact first: Regroup with every loop bounded, the first row group's rate)
+MODULES['accel_selfcal/streamed.py'] = _t('streamed_exact', 'streamed')
 # the CSV reader: test_csvfile_exact (which path reads what, the rows reserved, the progress
 # bar's bytes, the date-time columns pyarrow may parse, the numpy path's reads; 6 s), then
 # test_recordings_exact (headers, preambles, delimiters, units, times, ActiLife, refusals
@@ -1558,6 +1564,23 @@ _BOUND_RATE = ('a rate on a bound in one unit is 1000x inside the range in the n
                'bound, by 1e-9 relative)')
 _FITS = 'fits = [u for u, ns_per in TIME_UNITS.items() if lo <= 1e9 / (step * ns_per) <= hi]'
 _T_NS = 't_ns = t.astype(np.int64) * scale if scale != 1 else t.astype(np.int64, copy=False)'
+_SORTED = 'for word in sorted(_UNIT_WORDS, key=len, reverse=True):'
+_ONE_WORD = ("no unit word ends in '_' or ' ' and another unit word, so no two (word, "
+             'separator) pairs are both suffixes of a name: the order they are tried in '
+             'decides nothing')
+_TRIPLES = 'if len(triples) > 1:  # prefer the plain acceleration names over e.g. a reference'
+_T_FLOAT = 't_ns = np.round(t.astype(np.float64, copy=False) * scale).astype(np.int64)'
+_PRODUCT = ('the product with scale is a new float64 array either way (astype(None) is '
+            'float64) and t is not written: copied or not, the same values')
+_NON_FINITE = ('non_finite = 0 if np.isfinite(total) else '
+               'int(np.count_nonzero(~np.isfinite(raw).all(axis=1)))')
+_RATE = ('rate = float(1e9 / np.median(steps, overwrite_input=True)) if steps.size else '
+         '20.0')
+_TEMP_STEPS = ('the steps are a temporary of this function (np.diff or a new array), not read '
+               'after their median: sorted in place or copied, the same median')
+_TEMP = 'temperature = np.asarray(temperature, dtype=np.float64).reshape(-1)'
+_STEPS_T = "t = t.astype(np.int64, copy=False) if t.dtype.kind in 'iu' else t"
+_ALL_STEPS = 'return None, np.median(np.diff(t), overwrite_input=True)'
 EQUIVALENT += [(COM, _DT_LINE, _DT_LINE.replace('copy=False', new), _COPY)
                for new in ('copy=None', '', 'copy=True')] + [
     (COM, _DT_LINE, _DT_LINE.replace("'iu'", "'XXiuXX'"), _KINDS),
@@ -1576,6 +1599,39 @@ EQUIVALENT += [(COM, _DT_LINE, _DT_LINE.replace('copy=False', new), _COPY)
     (COM, "hint = (f'; as {fits[0]} they give {1e9 / (step * TIME_UNITS[fits[0]]):.4g} Hz: give '",
      "hint = (f'; as {fits[0]} they give {1000000001.0 / (step * TIME_UNITS[fits[0]]):.4g} Hz: "
      "give '", 'printed to 4 significant figures: 1e9 + 1 reads the same'),
+    # (session 36: the checks split into _checked_times/_checked_values/_check_unit_rows)
+] + [(COM, _SORTED, new, _ONE_WORD) for new in (
+    'for word in sorted(_UNIT_WORDS, key=None, reverse=True):',
+    'for word in sorted(_UNIT_WORDS, reverse=True):',
+    'for word in sorted(_UNIT_WORDS, key=len, ):',
+    'for word in sorted(_UNIT_WORDS, key=len, reverse=False):')] + [
+    (COM, _TRIPLES, _TRIPLES.replace('> 1:', '>= 1:'),
+     'with one triple, plain is that triple (its stem plain) or empty: either way triples '
+     'stays the one triple'),
+] + [(COM, _T_FLOAT, _T_FLOAT.replace('np.float64, copy=False', new), _PRODUCT)
+     for new in ('None, copy=False', 'np.float64, copy=None', 'np.float64, ',
+                 'np.float64, copy=True')] + [
+    (COM, _T_NS, _T_NS.replace('copy=False)', 'copy=None)'),
+     'numpy 2.4 reads copy=None as a copy only when needed, as copy=False '
+     '(np.shares_memory(t.astype(np.int64, copy=None), t) for int64 t)'),
+    (COM, _NON_FINITE, _NON_FINITE.replace('if np.isfinite(total) else',
+                                           'if (np.isfinite(total)) and False else'),
+     'a finite sum has no NaN or infinity among its terms: counting the rows gives 0 too'),
+] + [(COM, _RATE, _RATE.replace('overwrite_input=True)', new), _TEMP_STEPS)
+     for new in ('overwrite_input=None)', ')', 'overwrite_input=False)')] + [
+    (COM, _TEMP, _TEMP.replace('reshape(-1)', 'reshape(-2)'), _RESHAPE),
+] + [(COM, _STEPS_T, _STEPS_T.replace('copy=False', new), _COPY)
+     for new in ('copy=None', '', 'copy=True')] + [
+    (COM, _STEPS_T, _STEPS_T.replace("'iu'", "'XXiuXX'"), _KINDS),
+    (COM, 'dt = np.diff(t[lo:lo + _STEP_BLOCK + 1])', 'dt = np.diff(t[lo:lo + _STEP_BLOCK + 2])',
+     'the one more step is the next block\'s first (or past the end): the blocks\' steps are '
+     'the same set, and the first bad one is met first either way'),
+    (COM, 'low = a if low is None or a < low else low',
+     'low = a if low is None or a <= low else low', 'at a == low both keep the same value'),
+    (COM, 'high = b if high is None or b > high else high',
+     'high = b if high is None or b >= high else high', 'at b == high both keep the same value'),
+] + [(COM, _ALL_STEPS, _ALL_STEPS.replace('overwrite_input=True)', new), _TEMP_STEPS)
+     for new in ('overwrite_input=None)', ')', 'overwrite_input=False)')] + [
     # core/gravity/fit.py
     (GFIT, 'return np.array([int(k) in keep for k in rep], dtype=bool)',
      'return np.array([int(k) in keep for k in rep], dtype=None)', _BOOLS),
@@ -1796,6 +1852,8 @@ PQ = 'accel_selfcal/recordings/parquetfile.py'
 _NAN_NUMPY = ("ChunkedArray.to_numpy() makes a null NaN itself (pa.chunked_array([pa.array("
               "[1.0, None])]).to_numpy() is [1, nan]); fill_null(None) leaves the nulls")
 _NAN_WORD = "float() reads 'NAN' as it reads 'nan' (case-insensitive): the same NaN"
+_ONE_AHEAD = ('one read is in flight at a time (the next is submitted once this one\'s '
+              'result is taken): one worker or more, the same reads in the same order')
 _CHUNKS = ('got holds a chunk of every row group read (n > 0 rows: at least one), each of '
            "the field's type as read_row_group gives it: the inferred type is the given one")
 EQUIVALENT += [
@@ -1817,7 +1875,10 @@ EQUIVALENT += [
      'rest = {name: pa.chunked_array(got, None)', _CHUNKS),
     (PQ, 'rest = {name: pa.chunked_array(got, schema.field(name).type)',
      'rest = {name: pa.chunked_array(got, )', _CHUNKS),
-]
+] + [(PQ, '1, thread_name_prefix=\'parquet-pass\') as ahead:', new, _ONE_AHEAD)
+     for new in ("None, thread_name_prefix='parquet-pass') as ahead:",
+                 "thread_name_prefix='parquet-pass') as ahead:",
+                 "2, thread_name_prefix='parquet-pass') as ahead:")]
 
 
 def _lines(diff):

@@ -1,0 +1,215 @@
+"""recordings/common.py's shared checks by value: columns, the time checks and their
+shortcuts, the unit check's rows and bounds, the values' non-finite count.
+
+Constructed arrays and names only (no file), each answer exact; what the shortcuts save
+(no copy of a nanosecond clock, no median of every step of a regular one, the steps taken
+a block at a time) is pinned through spies on numpy.
+"""
+import warnings
+
+import numpy as np
+import pytest
+
+from accel_selfcal.recordings import RecordingError, common
+
+S = 1_000_000_000
+
+
+# -- columns ----------------------------------------------------------------------------------
+def test_given_columns_have_a_unit_only_when_all_three_axes_share_it():
+    pick = common._pick_columns
+    names = ['t', 'ax_g', 'ay_ms2', 'az_ms2']
+    want = ('t', ('ax_g', 'ay_ms2', 'az_ms2'), None)
+    assert pick(names, 't,ax_g,ay_ms2,az_ms2', 'w') == want
+    names = ['t', 'ax_ms2', 'ay_g', 'az_g']
+    assert pick(names, 't,ax_ms2,ay_g,az_g', 'w') == ('t', ('ax_ms2', 'ay_g', 'az_g'), None)
+    names = ['t', 'ax_g', 'ay_g', 'az_g']
+    assert pick(names, 't,ax_g,ay_g,az_g', 'w') == ('t', ('ax_g', 'ay_g', 'az_g'), 'g')
+
+
+@pytest.mark.parametrize('time', ['t (s)', 'T [ms]', 'time (us)', 'Timestamp [ns]',
+                                  'timestamp(s)'])
+def test_a_time_column_is_found_by_its_name_before_a_bracketed_unit(time):
+    names = [time, 'acc_x', 'acc_y', 'acc_z']
+    assert common._pick_columns(names, None, 'w') == (time, ('acc_x', 'acc_y', 'acc_z'), None)
+
+
+def test_one_triple_of_another_stem_is_taken_as_it_is():
+    names = ['t', 'wrist_acc_x', 'wrist_acc_y', 'wrist_acc_z']
+    assert common._pick_columns(names, None, 'w') == (
+        't', ('wrist_acc_x', 'wrist_acc_y', 'wrist_acc_z'), None)
+
+
+# -- times ------------------------------------------------------------------------------------
+def test_an_implausible_rate_is_said_read_unless_the_unit_was_named():
+    t, raw = np.array([0.0, 1000.0]), np.zeros((2, 3))
+    with pytest.raises(RecordingError) as err:
+        common._recording('p', t, raw, S, 'g', None, 'x', {'time': 't'})
+    assert "times in 't' read as s give a sample rate of 0.001 Hz" in str(err.value)
+    with pytest.raises(RecordingError) as err:
+        common._checked_times('p', t, S, 't')
+    assert "times in 't' read as s give" in str(err.value)
+    with pytest.raises(RecordingError) as err:
+        common._checked_times('p', t, S, 't', True)
+    assert "times in 't' named as s give" in str(err.value)
+
+
+def test_a_device_clock_rate_is_its_step_in_nanoseconds():
+    t = np.array([0, 10_000, 20_000], np.int64)   # microseconds: 100 Hz
+    t_ns, rate = common._checked_times('p', t, 1000, 't', device_clock=True)
+    assert t_ns.tolist() == [0, 10_000_000, 20_000_000] and rate == 100.0
+    with pytest.raises(RecordingError) as err:   # 1 us steps: 1 MHz
+        common._checked_times('p', np.array([0, 1, 2], np.int64), 1000, 't',
+                              device_clock=True)
+    assert "the device clock's times give a sample rate of 1e+06 Hz" in str(err.value)
+
+
+def test_the_rate_of_float_nanoseconds_is_that_of_the_rounded_times():
+    t = np.array([0.0, 10_000.4, 20_000.8])   # ns as floats: rounded to 0, 10000, 20001
+    t_ns, rate = common._checked_times('p', t, 1, 't')
+    assert t_ns.tolist() == [0, 10_000, 20_001] and t_ns.dtype == np.int64
+    assert rate == 1e9 / 10_000.5
+
+
+def test_integer_times_in_another_unit_give_the_rate_in_hz():
+    t = np.array([0, 10_000, 20_000, 30_000], np.int64)   # microseconds
+    t_ns, rate = common._checked_times('p', t, 1000, 't')
+    assert t_ns.tolist() == [0, 10_000_000, 20_000_000, 30_000_000] and rate == 100.0
+    t = np.array([0, 10, 20], np.uint16)   # milliseconds, unsigned
+    t_ns, rate = common._checked_times('p', t, 1_000_000, 't')
+    assert t_ns.tolist() == [0, 10_000_000, 20_000_000] and rate == 100.0
+
+
+class _Spy:
+    """Records the size of every array a numpy function is called with."""
+
+    def __init__(self, monkeypatch, name):
+        self.sizes = []
+        real = getattr(np, name)
+
+        def spy(a, *args, **kw):
+            self.sizes.append(np.asarray(a).size)
+            return real(a, *args, **kw)
+        monkeypatch.setattr(np, name, spy)
+
+
+def test_a_nanosecond_clock_is_neither_copied_nor_given_a_median_of_every_step(monkeypatch):
+    t = 1_700_000_000 * S + np.arange(1000, dtype=np.int64) * 10_000_000
+    median = _Spy(monkeypatch, 'median')
+    t_ns, rate = common._checked_times('p', t, 1, 't')
+    assert np.shares_memory(t_ns, t) and t_ns.dtype == np.int64
+    assert rate == 100.0 and median.sizes == [1]   # the one known step
+    # irregular: the median of every step, once (in _time_steps), then the known one
+    t = np.array([0, 10_000_000, 30_000_000, 40_000_000, 60_000_000], np.int64)
+    median.sizes.clear()
+    t_ns, rate = common._checked_times('p', t, 1, 't')
+    assert np.shares_memory(t_ns, t) and rate == 1e9 / 15_000_000
+    assert median.sizes == [4, 1]
+
+
+def test_a_regular_clock_takes_no_median(monkeypatch):
+    median = _Spy(monkeypatch, 'median')
+    assert common._time_steps(np.arange(0.0, 10.0, 0.5)) == (None, 0.5)
+    assert common._time_steps(np.arange(0, 700_000, 7, dtype=np.int32)) == (None, 7.0)
+    assert median.sizes == []
+
+
+def test_the_steps_are_taken_a_block_at_a_time(monkeypatch):
+    monkeypatch.setattr(common, '_STEP_BLOCK', 4)
+    diff = _Spy(monkeypatch, 'diff')
+    assert common._time_steps(np.arange(5, dtype=np.int64)) == (None, 1.0)   # one block
+    assert diff.sizes == [5]
+    diff.sizes.clear()
+    assert common._time_steps(np.arange(9, dtype=np.int64) * 3) == (None, 3.0)
+    assert diff.sizes == [5, 5]   # two blocks of 4 steps, each with the next block's first time
+    diff.sizes.clear()
+    assert common._time_steps(np.arange(10, dtype=np.int64)) == (None, 1.0)
+    assert diff.sizes == [5, 5, 2]
+
+
+def test_a_bad_step_at_a_block_boundary_is_found(monkeypatch):
+    monkeypatch.setattr(common, '_STEP_BLOCK', 4)
+    t = np.array([0, 1, 2, 3, 2, 5, 6, 7, 8], np.int64)   # step 3 goes back
+    assert common._time_steps(t) == (3, None)
+    t = np.array([0, 1, 2, 3, 4, 4, 6, 7, 8], np.int64)   # step 4 (the second block's first)
+    assert common._time_steps(t) == (4, None)
+    t = np.array([0, 1, 2, 3, 4, 5, 6, 7, 7], np.int64)   # the last step
+    assert common._time_steps(t) == (7, None)
+
+
+def test_the_median_of_blocks_with_different_steps_is_every_steps(monkeypatch):
+    monkeypatch.setattr(common, '_STEP_BLOCK', 4)
+    up = np.concatenate([[0], np.cumsum([1, 1, 1, 1, 2, 2, 2, 2])]).astype(np.int64)
+    assert common._time_steps(up) == (None, 1.5)
+    down = np.concatenate([[0], np.cumsum([2, 2, 2, 2, 1, 1, 1, 1])]).astype(np.int64)
+    assert common._time_steps(down) == (None, 1.5)
+    mixed = np.concatenate([[0], np.cumsum([1, 3, 1, 3, 2, 2, 2, 2, 1])]).astype(np.int64)
+    assert common._time_steps(mixed) == (None, 2.0)
+
+
+# -- values -----------------------------------------------------------------------------------
+def test_non_finite_rows_are_counted_without_a_warning():
+    raw = np.zeros((4, 3))
+    raw[1] = [np.inf, -np.inf, 0.0]    # inf - inf: invalid in the sum
+    raw[3, 0] = np.nan
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')
+        got, non_finite = common._checked_values('p', raw, 'counts')
+        assert non_finite == 2 and got.dtype == np.float64
+        big = np.full((3, 3), 1e308)   # finite values whose sum overflows
+        got, non_finite = common._checked_values('p', big, 'g')
+        assert non_finite == 0
+    np.testing.assert_array_equal(got, big)
+
+
+def test_the_temperature_is_one_float64_per_sample():
+    t = np.array([0.0, 0.01, 0.02])
+    rec = common._recording('p', t, np.zeros((3, 3)), S, 'g', None, 'x', {'time': 't'},
+                            temperature=[[20], [21], [22]])
+    assert rec.temperature.shape == (3,) and rec.temperature.dtype == np.float64
+    assert rec.temperature.tolist() == [20.0, 21.0, 22.0]
+    with pytest.raises(RecordingError, match='2 temperatures for 3 samples'):
+        common._recording('p', t, np.zeros((3, 3)), S, 'g', None, 'x', {'time': 't'},
+                          temperature=[20, 21])
+
+
+# -- the unit check ---------------------------------------------------------------------------
+def test_the_unit_check_looks_at_ten_rows_or_more_of_g_or_m_s2():
+    assert common.unit_checked('g', 10) and common.unit_checked('m/s^2', 10)
+    assert not common.unit_checked('g', 9) and not common.unit_checked('m/s^2', 9)
+    assert not common.unit_checked('counts', 10 ** 6)
+    assert [common.unit_stride(n) for n in (0, 10, 99_999, 100_000, 199_999, 200_000,
+                                            350_000)] == [1, 1, 1, 1, 1, 2, 3]
+
+
+@pytest.mark.parametrize('units, norm, refused', [
+    ('g', 4.99, False), ('g', 5.0, True), ('g', 20.0, True), ('g', 20.01, False),
+    ('g', 1.0, False), ('m/s^2', 0.49, False), ('m/s^2', 0.5, True), ('m/s^2', 2.0, True),
+    ('m/s^2', 2.01, False), ('m/s^2', 9.81, False)])
+def test_the_unit_check_bounds(units, norm, refused):
+    sub = np.tile([0.0, 0.0, norm], (11, 1))
+    sub[0] = np.nan   # (a non-finite row is left out)
+    other = 'm/s^2' if units == 'g' else 'g'
+    if refused:
+        with pytest.raises(RecordingError) as err:
+            common._check_unit_rows('p', sub, units)
+        assert str(err.value) == (f'p: the median |a| is {norm:.3g}, which is {other}, not '
+                                  f'{units}: give --units {other} (or fix the header)')
+        with pytest.raises(RecordingError):
+            common._check_unit('p', sub, units)
+    else:
+        common._check_unit_rows('p', sub, units)
+        common._check_unit('p', sub, units)
+
+
+def test_the_unit_check_takes_every_strideth_row(monkeypatch):
+    raw = np.tile([0.0, 0.0, 1.0], (200_000, 1))
+    raw[::2] = [0.0, 0.0, 9.81]   # every second row (the stride at 200 000 rows)
+    seen = []
+    monkeypatch.setattr(common, '_check_unit_rows',
+                        lambda path, sub, units: seen.append((path, sub.shape, units)))
+    common._check_unit('p', raw, 'g')
+    assert seen == [('p', (100_000, 3), 'g')]
+    common._check_unit('p', raw[:9], 'g')
+    common._check_unit('p', raw, 'counts')
+    assert len(seen) == 1

@@ -1856,6 +1856,21 @@ _ONE_AHEAD = ('one read is in flight at a time (the next is submitted once this 
               'result is taken): one worker or more, the same reads in the same order')
 _CHUNKS = ('got holds a chunk of every row group read (n > 0 rows: at least one), each of '
            "the field's type as read_row_group gives it: the inferred type is the given one")
+STM = 'accel_selfcal/streamed.py'
+_PRIOR_REC = ('prior = gravity_prior_of(Recording(t_ns=np.zeros(0, np.int64), '
+              'raw=np.zeros((0, 3)),')
+_PRIOR_UNITS = ("gravity_prior_of reads only the recording's factory map (None here) and "
+                "meta['input_units'] (evaluation.prior_of, input_units): its times and "
+                'samples are never read')
+EQUIVALENT += [(STM, _PRIOR_REC, _PRIOR_REC.replace(old, new), _PRIOR_UNITS) for old, new in (
+    ('t_ns=np.zeros(0, np.int64)', 't_ns=None'), ('raw=np.zeros((0, 3))', 'raw=None'),
+    ('np.zeros(0, np.int64)', 'np.zeros(0, None)'), ('np.zeros(0, np.int64)', 'np.zeros(0, )'),
+    ('np.zeros(0, np.int64)', 'np.zeros(1, np.int64)'),
+    ('np.zeros((0, 3))', 'np.zeros((1, 3))'), ('np.zeros((0, 3))', 'np.zeros((0, 4))'))] + [
+    (STM, 'self._filled = 0', 'self._filled = None',
+     "_filled is read by truth alone (if self._filled) until a number is set "
+     '(self._filled = k - i): None and 0 are both false'),
+]
 EQUIVALENT += [
     (PQ, "direct = time_type in (pa.timestamp('ns'), pa.int64(), pa.float64())",
      'direct = None',

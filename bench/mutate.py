@@ -1852,6 +1852,8 @@ PQ = 'accel_selfcal/recordings/parquetfile.py'
 _NAN_NUMPY = ("ChunkedArray.to_numpy() makes a null NaN itself (pa.chunked_array([pa.array("
               "[1.0, None])]).to_numpy() is [1, nan]); fill_null(None) leaves the nulls")
 _NAN_WORD = "float() reads 'NAN' as it reads 'nan' (case-insensitive): the same NaN"
+_ARROW_THREADS = ("pyarrow's ParquetFile.read_row_group and read take use_threads=True by "
+                  'default (pyarrow 27: inspect.signature)')
 _ONE_AHEAD = ('one read is in flight at a time (the next is submitted once this one\'s '
               'result is taken): one worker or more, the same reads in the same order')
 _CHUNKS = ('got holds a chunk of every row group read (n > 0 rows: at least one), each of '
@@ -1890,6 +1892,17 @@ EQUIVALENT += [
      'rest = {name: pa.chunked_array(got, None)', _CHUNKS),
     (PQ, 'rest = {name: pa.chunked_array(got, schema.field(name).type)',
      'rest = {name: pa.chunked_array(got, )', _CHUNKS),
+    (PQ, 'group = handle.read_row_group(i, columns=wanted, use_threads=True)',
+     'group = handle.read_row_group(i, columns=wanted, )', _ARROW_THREADS),
+    (PQ, 'parts[t_name] = handle.read(columns=[t_name], use_threads=True).column(0).chunks',
+     'parts[t_name] = handle.read(columns=[t_name], ).column(0).chunks', _ARROW_THREADS),
+    (PQ, 'return f.handle.read_row_group(i, columns=columns, use_threads=True)',
+     'return f.handle.read_row_group(i, columns=columns, )', _ARROW_THREADS),
+] + [(PQ, "assert self.t is not None, 'a whole pass reads the times first'",
+      f"assert self.t is not None, {new}",
+      "only the text of an internal assertion's message (head after a whole pass)")
+     for new in ("'XXa whole pass reads the times firstXX'",
+                 "'A WHOLE PASS READS THE TIMES FIRST'")
 ] + [(PQ, '1, thread_name_prefix=\'parquet-pass\') as ahead:', new, _ONE_AHEAD)
      for new in ("None, thread_name_prefix='parquet-pass') as ahead:",
                  "thread_name_prefix='parquet-pass') as ahead:",

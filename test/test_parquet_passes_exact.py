@@ -247,3 +247,17 @@ def test_the_direct_time_types(tmp_path):
     for other in (pa.float32(), pa.int32(), pa.uint64(), pa.timestamp('us'),
                   pa.timestamp('ns', tz='UTC')):
         assert parquetfile._direct_time(pa, other) is None
+
+
+def test_a_null_sample_is_nan_in_its_pass(tmp_path):
+    ay = [None if i in (2, 9) else v for i, v in enumerate(XYZ[:, 1].tolist())]
+    path = tmp_path / 'r.parquet'
+    pq.write_table(pa.table({'time': pa.array(NS, pa.timestamp('ns')), 'ax_g': XYZ[:, 0],
+                             'ay_g': pa.array(ay, pa.float64()), 'az_g': XYZ[:, 2]}), path,
+                   row_group_size=GROUP)
+    want = XYZ.copy()
+    want[[2, 9], 1] = np.nan
+    passes = open_passes(path)
+    for _ in range(2):
+        got, _ = _pass(passes)
+        np.testing.assert_array_equal(np.concatenate([s for _, s in got]), want)

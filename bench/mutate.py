@@ -1902,11 +1902,11 @@ EQUIVALENT += [
       f"assert self.t is not None, {new}",
       "only the text of an internal assertion's message (head after a whole pass)")
      for new in ("'XXa whole pass reads the times firstXX'",
-                 "'A WHOLE PASS READS THE TIMES FIRST'")
-] + [(PQ, '1, thread_name_prefix=\'parquet-pass\') as ahead:', new, _ONE_AHEAD)
-     for new in ("None, thread_name_prefix='parquet-pass') as ahead:",
-                 "thread_name_prefix='parquet-pass') as ahead:",
-                 "2, thread_name_prefix='parquet-pass') as ahead:")]
+                 "'A WHOLE PASS READS THE TIMES FIRST'")]
+EQUIVALENT += [(PQ, '1, thread_name_prefix=\'parquet-pass\') as ahead:', new, _ONE_AHEAD)
+               for new in ("None, thread_name_prefix='parquet-pass') as ahead:",
+                           "thread_name_prefix='parquet-pass') as ahead:",
+                           "2, thread_name_prefix='parquet-pass') as ahead:")]
 
 
 def _lines(diff):

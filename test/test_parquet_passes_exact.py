@@ -261,3 +261,15 @@ def test_a_null_sample_is_nan_in_its_pass(tmp_path):
     for _ in range(2):
         got, _ = _pass(passes)
         np.testing.assert_array_equal(np.concatenate([s for _, s in got]), want)
+
+
+def test_no_group_past_the_last_is_read_ahead(tmp_path, monkeypatch):
+    import time
+    passes = open_passes(_write(tmp_path / 'r.parquet'))
+    reads = _Reads(monkeypatch)
+    for pass_ in range(2):
+        reads.calls.clear()
+        for k, _ in enumerate(passes.chunks()):
+            if k == 2:          # the last group: time for a read ahead of it to start
+                time.sleep(0.2)
+        assert [c[0] for c in reads.calls] == [0, 1, 2]

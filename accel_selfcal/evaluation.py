@@ -83,18 +83,20 @@ class Evaluation:
     floor_g: object = None
 
 
-def default_settings(rate_hz=None):
+def default_settings(rate_hz=None, window_size=None, threshold=None):
     """Return ``(window_size, threshold)``: the calibrator's defaults (PipelineConfig).
 
     With ``rate_hz`` the window is the calibrator's 2 s (``DEFAULT_WINDOW_S``) at that
     rate, as the node sizes it from the stamps (40 samples at 20 Hz, 200 at 100 Hz).
+    ``window_size`` and ``threshold``, where given (the command line's), replace them.
     """
     from accel_selfcal.core.pipeline import DEFAULT_WINDOW_S, PipelineConfig
     from accel_selfcal.core.units import window_samples
     config = PipelineConfig()
-    if rate_hz is None:
-        return int(config.window_size), float(config.threshold)
-    return window_samples(DEFAULT_WINDOW_S, rate_hz), float(config.threshold)
+    if window_size is None:
+        window_size = int(config.window_size) if rate_hz is None else \
+            window_samples(DEFAULT_WINDOW_S, rate_hz)
+    return window_size, float(config.threshold) if threshold is None else threshold
 
 
 def input_units(recording):
@@ -208,10 +210,7 @@ def evaluate_recording(recording, reference=None, methods=DEFAULT_METHODS, windo
                          f'{", ".join(METHODS)}')
     if mode not in metrics.MODES:
         raise ValueError(f"mode must be 'norm' or 'sum', got {mode!r}")
-    if window_size is None or threshold is None:
-        dw, dt = default_settings(recording.rate_hz)
-        window_size = dw if window_size is None else window_size
-        threshold = dt if threshold is None else threshold
+    window_size, threshold = default_settings(recording.rate_hz, window_size, threshold)
     raw, keep = _finite(recording.raw)
     n = raw.shape[0]
     if n == 0:

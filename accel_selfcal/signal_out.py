@@ -316,18 +316,22 @@ def calibration_error_mg(recording, before, after, keep=None):
     if recording.temperature is None and raw.ndim == 2 and kernels.supports(raw.dtype):
         nk = kernels.compiled(raw.shape[0])
     if nk is not None:
-        size = raw.shape[0] // w + 1
-        found_after, found_before = np.empty((size, 3)), np.empty((size, 3))
-        has_keep = keep is not None
-        mask = np.asarray(keep, dtype=bool) if has_keep else np.zeros(0, dtype=bool)
-        count = nk.still_window_means(raw, mask, has_keep, w, step, *_map_args(after),
-                                      *_map_args(before), STILL_SD_G, found_after,
-                                      found_before)
-        found_after, found_before = found_after[:count], found_before[:count]
+        found_after, found_before = _compiled_means(nk, raw, keep, w, step, before, after)
     else:
         found_after, found_before = _still_window_means(recording, before, after, keep, w,
                                                         step)
     return _errors(found_before, found_after)
+
+
+def _compiled_means(nk, raw, keep, w, step, before, after):
+    """Return the still windows' means ``(after, before)`` of ``raw`` by the kernel."""
+    size = raw.shape[0] // w + 1
+    found_after, found_before = np.empty((size, 3)), np.empty((size, 3))
+    has_keep = keep is not None
+    mask = np.asarray(keep, dtype=bool) if has_keep else np.zeros(0, dtype=bool)
+    count = nk.still_window_means(raw, mask, has_keep, w, step, *_map_args(after),
+                                  *_map_args(before), STILL_SD_G, found_after, found_before)
+    return found_after[:count], found_before[:count]
 
 
 def error_windows(rate_hz):
@@ -371,13 +375,8 @@ class BlockErrors:
         before, after = self.maps
         keep = None if self.finite else np.isfinite(raw).all(axis=1)
         if self.nk is not None:
-            size = raw.shape[0] // self.w + 1
-            found_after, found_before = np.empty((size, 3)), np.empty((size, 3))
-            count = self.nk.still_window_means(
-                raw, np.zeros(0, dtype=bool) if keep is None else keep, keep is not None,
-                self.w, self.step, *_map_args(after), *_map_args(before), STILL_SD_G,
-                found_after, found_before)
-            found_after, found_before = found_after[:count], found_before[:count]
+            found_after, found_before = _compiled_means(self.nk, raw, keep, self.w,
+                                                        self.step, before, after)
         else:
             found_after, found_before = _block_means(
                 raw if keep is None else raw[keep], None, before, after, self.w)

@@ -25,7 +25,7 @@ The answers (the JSON, the file written) are those of the whole read, bit for bi
 take (:func:`~accel_selfcal.recordings.parquetfile.open_passes`: a temperature column,
 counts, another time type, a null time), are read whole.
 """
-from typing import Any, Iterator, Optional
+from typing import Any, Iterable, Iterator, Optional
 
 import numpy as np
 
@@ -90,9 +90,7 @@ class Streamed:
         from accel_selfcal.progress import Progress
 
         def settings(rate):
-            ws, th = default_settings(rate)
-            return (ws if window_size is None else window_size,
-                    th if threshold is None else threshold)
+            return default_settings(rate, window_size, threshold)
         # the prior depends on the units alone (a Parquet file has no factory calibration)
         units = self.passes.file.units
         prior = gravity_prior_of(Recording(t_ns=np.zeros(0, np.int64), raw=np.zeros((0, 3)),
@@ -171,18 +169,12 @@ class Streamed:
 
         def blocks():
             lo = 0
-            by_chunk = Regroup(CHUNK)
-            for _, chunk in self.passes.chunks():
-                for block in by_chunk.push(chunk):
-                    for part in by_step.push(block):
-                        errors.block(part)
-                    hi = lo + block.shape[0]
-                    yield head.t_ns[lo:hi], block, None
-                    lo = hi
-            for block in by_chunk.rest():
+            for block in Regroup(CHUNK).over(chunk for _, chunk in self.passes.chunks()):
                 for part in by_step.push(block):
                     errors.block(part)
-                yield head.t_ns[lo:lo + block.shape[0]], block, None
+                hi = lo + block.shape[0]
+                yield head.t_ns[lo:hi], block, None
+                lo = hi
             for part in by_step.rest():
                 errors.block(part)
         written = write_calibrated(out_path, head, cal, progress=progress, blocks=blocks())
@@ -233,6 +225,12 @@ class Regroup:
                 self._buf = np.empty((size,) + rows.shape[1:], rows.dtype)
             self._buf[:k - i] = rows[i:]
             self._filled = k - i
+
+    def over(self, chunks: Iterable[np.ndarray]) -> Iterator[np.ndarray]:
+        """Yield every block of ``chunks`` pushed in turn, then the rest."""
+        for rows in chunks:
+            yield from self.push(rows)
+        yield from self.rest()
 
     def rest(self) -> Iterator[np.ndarray]:
         """Yield the last, shorter block, if any rows are left."""

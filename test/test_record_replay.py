@@ -350,6 +350,22 @@ def test_replay_with_another_window_changes_the_flags(waist, tmp_path):
     assert not np.array_equal(back.active, default_flags)
 
 
+def _raw_bag(bag, t_ns, raw, truncated_after=None):
+    """Write ``/accel/raw`` of ``raw`` at ``t_ns`` to the bag ``bag``; return its path.
+
+    ``truncated_after``: after that message, a copy of it cut to 40 bytes.
+    """
+    rows = schema.encode_imu_block(t_ns, raw)
+    writer = open_bag_writer(bag)
+    conn = writer.add_connection(schema.RAW_TOPIC, schema.IMU_TYPE, typestore=typestore())
+    for i in range(len(rows)):
+        writer.write(conn, int(t_ns[i]), rows[i].tobytes())
+        if i == truncated_after:
+            writer.write(conn, int(t_ns[i]), rows[i].tobytes()[:40])  # truncated
+    writer.close()
+    return bag
+
+
 def test_replay_survives_bad_input_and_counts_it(tmp_path):
     n = 400
     rng = np.random.default_rng(3)
@@ -359,15 +375,7 @@ def test_replay_survives_bad_input_and_counts_it(tmp_path):
     raw[70] = (np.inf, -np.inf, 1.0)
     t_ns = T0_NS + PERIOD_NS * np.arange(n)
     t_ns[100] = t_ns[99]  # a repeated stamp
-    rows = schema.encode_imu_block(t_ns, raw)
-    bag = tmp_path / 'faults'
-    writer = open_bag_writer(bag)
-    conn = writer.add_connection(schema.RAW_TOPIC, schema.IMU_TYPE, typestore=typestore())
-    for i in range(n):
-        writer.write(conn, int(t_ns[i]), rows[i].tobytes())
-        if i == 200:
-            writer.write(conn, int(t_ns[i]), rows[i].tobytes()[:40])  # truncated
-    writer.close()
+    bag = _raw_bag(tmp_path / 'faults', t_ns, raw, truncated_after=200)
 
     result = replay_bag(bag, tmp_path / 'out', overrides={'window_size': 10})
     assert result.undecodable == 1 and result.lost == 0
@@ -435,13 +443,7 @@ def test_replay_starts_only_once_the_calibrator_sees_the_replayer(tmp_path, monk
     rng = np.random.default_rng(5)
     raw = np.clip(np.round(128 + rng.normal(0, 8, (n, 3))), 0, 255)
     t_ns = T0_NS + PERIOD_NS * np.arange(n)
-    rows = schema.encode_imu_block(t_ns, raw)
-    bag = tmp_path / 'short'
-    writer = open_bag_writer(bag)
-    conn = writer.add_connection(schema.RAW_TOPIC, schema.IMU_TYPE, typestore=typestore())
-    for i in range(n):
-        writer.write(conn, int(t_ns[i]), rows[i].tobytes())
-    writer.close()
+    bag = _raw_bag(tmp_path / 'short', t_ns, raw)
     result = replay_bag(bag, tmp_path / 'out', overrides={'window_size': 10})
     assert result.calibrated_out == n
     assert set(asked) == set(answers) and all(k > 3 for k in asked.values()), asked

@@ -90,9 +90,8 @@ def run(args):
     else:
         streamed = None
         recording = read_input(args.bag, args, progress=progress)
-        window_size, threshold = default_settings(recording.rate_hz)
-        window_size = window_size if args.window_size is None else args.window_size
-        threshold = threshold if args.threshold is None else args.threshold
+        window_size, threshold = default_settings(recording.rate_hz, args.window_size,
+                                                  args.threshold)
         cal, used = calibrate_recording(recording, args.method, window_size, threshold,
                                         args.statistic, args.least_squares)
     if args.method == 'gravity' and cal.info.get('accepted') is False:

@@ -66,8 +66,10 @@ with ``_numeric``; ``--no-e2e`` writes them alone to docs/results/bench_devices_
 ``e2e_<fmt>_floor_s``, ``e2e_<fmt>_floor_speedup_vs_best_peer`` (the most any tool
 reading and writing through pyarrow could reach), ``e2e_<fmt>_ours_over_floor``,
 ``e2e_parquet_actipy_read_s``. Result file: ``bench_devices`` (everything),
-``bench_devices_csv`` (``--no-e2e``), ``bench_devices_e2e`` (``--no-csv``) or
-``bench_devices_e2e_parquet`` (``--no-csv --formats parquet``).
+``bench_devices_csv`` (``--no-e2e``), ``bench_devices_e2e`` (``--no-csv``),
+``bench_devices_e2e_parquet`` (``--no-csv --formats parquet``) or ``bench_devices_e2e_csv``
+(``--no-csv --formats csv``: the 7-day CSV.gz run, about an hour and a half a round here,
+the peers' pandas reads most of it).
 """
 import argparse
 import json
@@ -569,8 +571,9 @@ def main(argv=None):
         os.environ['ACCEL_SELFCAL_RESULTS_DIR'] = '-'
     formats = tuple(f.strip() for f in args.formats.split(','))
     # one result file per part run alone (a full run: bench_devices); the Parquet end to
-    # end alone (minutes, where the CSV.gz one takes most of an hour) has its own
-    e2e = 'bench_devices_e2e_parquet' if formats == ('parquet',) else 'bench_devices_e2e'
+    # end alone (minutes) and the CSV.gz one alone (hours at 7 days) have their own
+    e2e = {('parquet',): 'bench_devices_e2e_parquet', ('csv',): 'bench_devices_e2e_csv'}.get(
+        formats, 'bench_devices_e2e')
     name = 'bench_devices_csv' if args.no_e2e else e2e if args.no_csv else 'bench_devices'
     with Results(name) as res, tempfile.TemporaryDirectory(
             prefix='accel_selfcal_bench_devices_') as tmp:

@@ -15,6 +15,12 @@ from accel_selfcal.recordings import RecordingError, common
 S = 1_000_000_000
 
 
+def _time_steps(t):
+    """The first bad step, else the median step, as ``_checked_times`` takes them."""
+    bad, low, high = common._step_bounds(t)
+    return (bad, None) if low is None else (None, common._median_step(t, low, high))
+
+
 # -- columns ----------------------------------------------------------------------------------
 def test_given_columns_have_a_unit_only_when_all_three_axes_share_it():
     pick = common._pick_columns
@@ -98,53 +104,104 @@ def test_a_nanosecond_clock_is_neither_copied_nor_given_a_median_of_every_step(m
     median = _Spy(monkeypatch, 'median')
     t_ns, rate = common._checked_times('p', t, 1, 't')
     assert np.shares_memory(t_ns, t) and t_ns.dtype == np.int64
-    assert rate == 100.0 and median.sizes == [1]   # the one known step
-    # irregular: the median of every step, once (in _time_steps), then the known one
+    assert rate == 100.0 and median.sizes == []   # one step, known: nothing sorted
+    # irregular: the least and greatest steps say the rate is plausible, so the median of
+    # every step is taken once, for the rate
     t = np.array([0, 10_000_000, 30_000_000, 40_000_000, 60_000_000], np.int64)
     median.sizes.clear()
     t_ns, rate = common._checked_times('p', t, 1, 't')
     assert np.shares_memory(t_ns, t) and rate == 1e9 / 15_000_000
-    assert median.sizes == [4, 1]
+    assert median.sizes == [4]
+
+
+def test_float_seconds_take_no_median_when_their_nanoseconds_are_regular(monkeypatch):
+    t = np.arange(2000) * 0.01   # steps of 0.01 s that differ in float64, not in ns
+    assert np.diff(t).min() != np.diff(t).max()
+    median = _Spy(monkeypatch, 'median')
+    t_ns, rate = common._checked_times('p', t, S, 't_s')
+    assert median.sizes == [] and rate == 100.0
+    assert t_ns.tolist() == (np.arange(2000) * 10_000_000).tolist()
+
+
+def test_a_gap_takes_the_median_for_the_check_and_passes_as_before(monkeypatch):
+    # one 10 s gap: the greatest step's rate (0.1 Hz) is not plausible, the median's is
+    t = np.concatenate([np.arange(100) * 0.01, 11.0 + np.arange(100) * 0.01])
+    median = _Spy(monkeypatch, 'median')
+    t_ns, rate = common._checked_times('p', t, S, 't_s')
+    assert median.sizes == [199, 199]   # the check's (seconds), the rate's (nanoseconds)
+    assert rate == 1e9 / np.median(np.diff(np.round(t * S).astype(np.int64)))
+    # a median that is not plausible either: the error as before, from the median
+    with pytest.raises(RecordingError, match=r"read as s give a sample rate of 0\.25 Hz"):
+        common._checked_times('p', np.array([0.0, 4.0, 8.0, 8.5]), S, 't')
+
+
+@pytest.mark.parametrize('step', [1e-9 * 2e9, 1 / 100_000, 1 / 100_001, 2.0, 2.0001])
+def test_the_bounds_shortcut_decides_as_the_median_would(step):
+    """At and just past each end of the plausible range, with a regular clock (the bounds
+    are the median) and a jittered one: the shortcut and the median agree."""
+    for t in (np.arange(50) * step, np.cumsum(np.full(50, step) * (1 + 1e-9 * np.arange(50)))):
+        rate = 1e9 / (float(np.median(np.diff(t))) * S)
+        plausible = common.PLAUSIBLE_RATE_HZ[0] <= rate <= common.PLAUSIBLE_RATE_HZ[1]
+        try:
+            common._checked_times('p', t, S, 't')
+            ok = True
+        except RecordingError:
+            ok = False
+        assert ok == plausible, (step, rate)
+
+
+@pytest.mark.parametrize('dtype', [np.float64, np.float32])
+def test_float_times_become_nanoseconds_as_the_whole_column_would(monkeypatch, dtype):
+    monkeypatch.setattr(common, '_STEP_BLOCK', 7)   # many blocks, one partial
+    rng = np.random.default_rng(3)
+    t = np.cumsum(rng.uniform(0.0095, 0.0105, 103)).astype(dtype) + dtype(1_700_000.0)
+    for scale in (S, 1_000_000, 1):
+        want = np.round(t.astype(np.float64) * scale).astype(np.int64)
+        got = common._float_ns(t, scale)
+        assert got.dtype == np.int64 and got.tolist() == want.tolist()
+        strided = np.repeat(t, 2)[::2]   # (a column of a wider array)
+        assert common._float_ns(strided, scale).tolist() == want.tolist()
+    assert common._float_ns(np.zeros(0), S).shape == (0,)
 
 
 def test_a_regular_clock_takes_no_median(monkeypatch):
     median = _Spy(monkeypatch, 'median')
-    assert common._time_steps(np.arange(0.0, 10.0, 0.5)) == (None, 0.5)
-    assert common._time_steps(np.arange(0, 700_000, 7, dtype=np.int32)) == (None, 7.0)
+    assert _time_steps(np.arange(0.0, 10.0, 0.5)) == (None, 0.5)
+    assert _time_steps(np.arange(0, 700_000, 7, dtype=np.int32)) == (None, 7.0)
     assert median.sizes == []
 
 
 def test_the_steps_are_taken_a_block_at_a_time(monkeypatch):
     monkeypatch.setattr(common, '_STEP_BLOCK', 4)
     diff = _Spy(monkeypatch, 'diff')
-    assert common._time_steps(np.arange(5, dtype=np.int64)) == (None, 1.0)   # one block
+    assert _time_steps(np.arange(5, dtype=np.int64)) == (None, 1.0)   # one block
     assert diff.sizes == [5]
     diff.sizes.clear()
-    assert common._time_steps(np.arange(9, dtype=np.int64) * 3) == (None, 3.0)
+    assert _time_steps(np.arange(9, dtype=np.int64) * 3) == (None, 3.0)
     assert diff.sizes == [5, 5]   # two blocks of 4 steps, each with the next block's first time
     diff.sizes.clear()
-    assert common._time_steps(np.arange(10, dtype=np.int64)) == (None, 1.0)
+    assert _time_steps(np.arange(10, dtype=np.int64)) == (None, 1.0)
     assert diff.sizes == [5, 5, 2]
 
 
 def test_a_bad_step_at_a_block_boundary_is_found(monkeypatch):
     monkeypatch.setattr(common, '_STEP_BLOCK', 4)
     t = np.array([0, 1, 2, 3, 2, 5, 6, 7, 8], np.int64)   # step 3 goes back
-    assert common._time_steps(t) == (3, None)
+    assert _time_steps(t) == (3, None)
     t = np.array([0, 1, 2, 3, 4, 4, 6, 7, 8], np.int64)   # step 4 (the second block's first)
-    assert common._time_steps(t) == (4, None)
+    assert _time_steps(t) == (4, None)
     t = np.array([0, 1, 2, 3, 4, 5, 6, 7, 7], np.int64)   # the last step
-    assert common._time_steps(t) == (7, None)
+    assert _time_steps(t) == (7, None)
 
 
 def test_the_median_of_blocks_with_different_steps_is_every_steps(monkeypatch):
     monkeypatch.setattr(common, '_STEP_BLOCK', 4)
     up = np.concatenate([[0], np.cumsum([1, 1, 1, 1, 2, 2, 2, 2])]).astype(np.int64)
-    assert common._time_steps(up) == (None, 1.5)
+    assert _time_steps(up) == (None, 1.5)
     down = np.concatenate([[0], np.cumsum([2, 2, 2, 2, 1, 1, 1, 1])]).astype(np.int64)
-    assert common._time_steps(down) == (None, 1.5)
+    assert _time_steps(down) == (None, 1.5)
     mixed = np.concatenate([[0], np.cumsum([1, 3, 1, 3, 2, 2, 2, 2, 1])]).astype(np.int64)
-    assert common._time_steps(mixed) == (None, 2.0)
+    assert _time_steps(mixed) == (None, 2.0)
 
 
 # -- values -----------------------------------------------------------------------------------

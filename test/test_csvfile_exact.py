@@ -189,6 +189,28 @@ def test_rows_reserved_from_the_body_sample(tmp_path, monkeypatch, n, rows):
     assert made == [((rows, 3), np.float64), ((rows,), np.float64), ((1,), np.float64)]
 
 
+def test_labels_are_taken_into_one_reserved_array_plain_and_compressed(tmp_path, monkeypatch):
+    """A labelled body's labels go batch by batch into one object array reserved like the
+    others (no list of parts joined at the end); a compressed file's grows as it reads,
+    its new rows written before they are read."""
+    import gzip
+    made = _reserved(monkeypatch)
+    monkeypatch.setattr(csvfile, '_BLOCK_BYTES', 64)   # many batches
+    lines = [HEADER + ',label'] + _rows(40, lambda k: f',{"walk" if k % 3 else "rest"}')
+    want = ['rest' if k % 3 == 0 else 'walk' for k in range(40)]
+    rec = load_csv(_file(tmp_path, lines))
+    assert made[2] == ((int(40 / 0.75),), np.dtype(object))
+    assert rec.labels.dtype == object and rec.labels.tolist() == want
+    made.clear()
+    path = tmp_path / 'r.csv.gz'
+    path.write_bytes(gzip.compress(('\n'.join([HEADER + ',label'] + _rows(
+        70_000, lambda k: f',{"walk" if k % 3 else "rest"}')) + '\n').encode()))
+    rec = load_csv(path)   # (past the 65 536 rows reserved unknowing: grown)
+    assert made[2] == ((1 << 16,), np.dtype(object))
+    assert len(rec) == 70_000 and rec.labels.dtype == object
+    assert rec.labels.tolist() == ['rest' if k % 3 == 0 else 'walk' for k in range(70_000)]
+
+
 def test_rows_reserved_past_a_long_sample_scale_with_the_file(tmp_path, monkeypatch):
     monkeypatch.setattr(csvfile, '_SAMPLE_BYTES', 400)
     made = _reserved(monkeypatch)

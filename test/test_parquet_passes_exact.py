@@ -216,6 +216,24 @@ def test_the_groups_rows_are_held_against_the_footer(tmp_path, monkeypatch, chan
     assert str(err.value) == f'{src}: cannot read: {words}'
 
 
+@pytest.mark.parametrize('change, words', [
+    (lambda i, t: t.slice(0, 3) if i == 1 else t, '11 rows where the footer says 12'),
+    (lambda i, t: pa.concat_tables([t, t]) if i == 2 else t, 'more rows than the footer says'),
+    (lambda i, t: (_ for _ in ()).throw(pa.ArrowInvalid('broken')) if i == 1 else t,
+     'broken'),
+])
+def test_the_whole_read_holds_its_groups_to_the_footer_alike(tmp_path, monkeypatch, change,
+                                                             words):
+    """load_parquet reads the same groups (in its own thread, none ahead) and says the same
+    reason, once: not wrapped a second time by its own read errors' clause."""
+    src = _write(tmp_path / 'r.parquet')
+    reads = _Reads(monkeypatch, change)
+    with pytest.raises(RecordingError) as err:
+        parquetfile.load_parquet(src)
+    assert str(err.value) == f'{src}: cannot read: {words}'
+    assert {c[3] for c in reads.calls} == {threading.current_thread().name}
+
+
 def test_an_exact_footer_count_passes(tmp_path, monkeypatch):
     passes = open_passes(_write(tmp_path / 'r.parquet'))
     _Reads(monkeypatch, lambda i, t: t.slice(0, 3) if i == 0 else (

@@ -1,10 +1,11 @@
 """The readers' one-pass checks and the Parquet reader's direct copies (issue 28's speed).
 
-``common._time_steps`` checks the times block by block (no array of every step) and takes
-a regular clock's step as the median without sorting; ``_recording`` counts non-finite
-rows only when the sum says there are some; ``load_parquet`` copies the common time types
-straight into their array, row group by row group, and reads the column again whole when
-it meets a null. Each is pinned here against the plain numpy form it replaces.
+``common._step_bounds`` checks the times block by block (no array of every step) and
+``_median_step`` takes a regular clock's step as the median without sorting;
+``_recording`` counts non-finite rows only when the sum says there are some;
+``load_parquet`` copies the common time types straight into their array, row group by row
+group, and reads the column again whole when it meets a null. Each is pinned here against
+the plain numpy form it replaces.
 """
 import numpy as np
 import pytest
@@ -13,6 +14,12 @@ from accel_selfcal.recordings import common, read_input, RecordingError
 
 pa = pytest.importorskip('pyarrow')
 pq = pytest.importorskip('pyarrow.parquet')
+
+
+def _time_steps(t):
+    """The first bad step, else the median step, as ``_checked_times`` takes them."""
+    bad, low, high = common._step_bounds(t)
+    return (bad, None) if low is None else (None, common._median_step(t, low, high))
 
 
 def _reference_steps(t):
@@ -33,7 +40,7 @@ def test_time_steps_equal_the_numpy_form(monkeypatch, kind):
          'float': np.cumsum(rng.uniform(0.009, 0.011, n)),
          'uint': np.arange(n, dtype=np.uint16) * 3,
          'short': np.array([5], dtype=np.int64)}[kind]
-    got = common._time_steps(t)
+    got = _time_steps(t)
     want = _reference_steps(t)
     assert got[0] is want[0] is None
     assert got[1] == want[1] and (got[1] is None or np.asarray(got[1]).dtype == np.float64)
@@ -47,7 +54,7 @@ def test_time_steps_find_the_first_bad_step(monkeypatch, at, repeat):
     t[at + 1] = t[at] if repeat else t[at] - 3
     if at + 2 < t.size:
         t[at + 2:] -= 100   # a later bad step too: the first one is reported
-    assert common._time_steps(t) == _reference_steps(t) == (at, None)
+    assert _time_steps(t) == _reference_steps(t) == (at, None)
 
 
 def test_bad_time_message_says_repeated_or_goes_back(tmp_path):

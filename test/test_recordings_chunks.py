@@ -242,3 +242,64 @@ def test_labels_trimmed_alike_by_str_strip_by_pyarrow_and_by_the_numpy_path(
     monkeypatch.setattr(csvfile, '_arrow_body', lambda *a, **k: None)
     slow = load_csv(path).labels.tolist()
     assert few == many == slow == want
+
+
+def test_a_quote_met_in_a_chunk_sets_the_bar_back_past_the_chunks_in_flight(
+        tmp_path, monkeypatch):
+    """Where the file's map shows no quote (not mappable) and a chunk then holds one, the
+    chunk parsed ahead is taken first (its error, or its refusal, would come first), the
+    bar is set back to 0 by all it was advanced, and the stream reads the body again."""
+    rows = _rows(80)
+    rows[70] = rows[70].rsplit(',', 1)[0] + ',"walk, slow"'
+    path = _write(tmp_path, 't_s,ax_g,ay_g,az_g,label', rows)
+    counts = []
+
+    class Bar:
+        def __init__(self, total, *args, **kwargs):
+            self.count = 0
+
+        def update(self, n=1):
+            self.count += n
+            counts.append(self.count)
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+    import accel_selfcal.progress
+    monkeypatch.setattr(accel_selfcal.progress, 'Progress', Bar)
+    monkeypatch.setattr(csvfile, '_holds_quote', lambda raw, start: False)
+    chunked, streamed, taken = _both(monkeypatch, path, 64)
+    assert taken == [None] and chunked == streamed and chunked[4][70] == 'walk, slow'
+    counts.clear()
+    monkeypatch.setattr(csvfile, '_threaded_body', _THREADED)
+    load_csv(path)
+    back = counts.index(0)   # set back once, after the chunks read before the quote's
+    assert back > 2 and counts[:back] == sorted(counts[:back])
+    assert counts[back:] == sorted(counts[back:]) and counts[-1] == path.stat().st_size
+
+
+def test_a_later_chunk_s_error_comes_after_the_chunks_before_it_are_taken(
+        tmp_path, monkeypatch):
+    """The chunk parsed ahead raises only when its turn comes: the batches before it are
+    all handed to ``take`` first, in order, as when each chunk was parsed in turn."""
+    rows = _rows(120, label=False)
+    rows[100] = rows[100] + ',7'   # a row too long, in a later chunk: pyarrow's error
+    path = _write(tmp_path, 't_s,ax_g,ay_g,az_g', rows)
+    monkeypatch.setattr(csvfile, '_CHUNK_BYTES', 200)
+    seen = []
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+    header = len(b't_s,ax_g,ay_g,az_g\n')
+
+    class NoBar:
+        def update(self, n=1):
+            pass
+    with pytest.raises(pa.ArrowInvalid):
+        csvfile._threaded_body(
+            path, header, pacsv.ReadOptions(block_size=1 << 20), pacsv.ParseOptions(),
+            pacsv.ConvertOptions(), ',',
+            lambda batch: seen.append(batch.column(0).to_pylist()) or True, NoBar())
+    taken = [t for part in seen for t in part]
+    assert taken == [k / 100 for k in range(len(taken))] and 50 < len(taken) <= 100

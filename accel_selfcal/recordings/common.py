@@ -176,40 +176,77 @@ def _recording(path, t, xyz, scale, units, labels, reader, columns, explicit=Fal
                      temperature=temperature)
 
 
+#: Times checked and converted a block at a time (cache-sized: no array of every step,
+#: nor any float array of the whole column, is made).
+_STEP_BLOCK = 1 << 16
+
+
 def _checked_times(path, t, scale, name, explicit=False, device_clock=False):
     """Return ``(t_ns int64, rate Hz)`` of the times ``t`` (``scale`` ns per unit), checked.
 
     The checks of :func:`_recording` on the time column ``name``: finite, strictly
-    increasing, a plausible median rate, no 64-bit overflow in nanoseconds.
+    increasing, a plausible median rate, no 64-bit overflow in nanoseconds. The steps are
+    taken block by block (no array of every step); their median only where the least and
+    the greatest step do not already say the rate is plausible (the rate falls as the step
+    grows, so the median's lies between theirs), and for the rate only where the
+    nanosecond steps are not all the same.
     """
     t = np.asarray(t)
     if t.dtype.kind == 'f' and not np.all(np.isfinite(t)):
         bad = int(np.flatnonzero(~np.isfinite(t))[0])
         raise RecordingError(f'{path}: sample {bad + 1}: the time is not finite')
-    bad, step = _time_steps(t)
+    bad, low, high = _step_bounds(t)
     if bad is not None:
         what = 'repeated' if t[bad + 1] == t[bad] else 'goes back'
         raise RecordingError(f'{path}: times must increase: sample {bad + 2} {what} '
                              f'({t[bad + 1]} after {t[bad]})')
-    if step is not None:
-        if device_clock:
-            _check_device_rate(path, float(step) * scale)
-        else:
-            _check_rate(path, name, float(step), scale, explicit)
+    if low is not None:
+        if not (_plausible(float(low) * scale) and _plausible(float(high) * scale)):
+            step = _median_step(t, low, high)
+            if device_clock:
+                _check_device_rate(path, float(step) * scale)
+            else:
+                _check_rate(path, name, float(step), scale, explicit)
         span_ns = max(abs(float(t[0])), abs(float(t[-1]))) * scale  # increasing: the ends
         if span_ns >= 2.0 ** 63:
             raise RecordingError(f'{path}: times in {name!r} overflow 64-bit nanoseconds; '
                                  'give --time-unit')
     if t.dtype.kind == 'f':
-        # in float64: float32 seconds times 1e9 in float32 are off by up to tens of us
-        t_ns = np.round(t.astype(np.float64, copy=False) * scale).astype(np.int64)
+        t_ns = _float_ns(t, scale)
     else:
         t_ns = t.astype(np.int64) * scale if scale != 1 else t.astype(np.int64, copy=False)
-    # integer nanoseconds already: the steps are dt, their median is known
-    same = t.dtype == np.int64 and scale == 1 and step is not None
-    steps = np.diff(t_ns) if not same else np.array([step])
-    rate = float(1e9 / np.median(steps, overwrite_input=True)) if steps.size else 20.0
-    return t_ns, rate
+    if t_ns.shape[0] < 2:
+        return t_ns, 20.0
+    if t_ns is not t:   # (an int64 nanosecond clock: its steps were just taken)
+        _, low, high = _step_bounds(t_ns)   # (None: rounding made two times one)
+    return t_ns, float(1e9 / _median_step(t_ns, low, high))
+
+
+def _plausible(step_ns):
+    """Return whether a step of ``step_ns`` nanoseconds gives a rate in :data:`PLAUSIBLE_RATE_HZ`.
+
+    The rate as :func:`_check_rate` and :func:`_check_device_rate` compute it.
+    """
+    return PLAUSIBLE_RATE_HZ[0] <= 1e9 / step_ns <= PLAUSIBLE_RATE_HZ[1]
+
+
+def _float_ns(t, scale):
+    """Return float times ``t`` times ``scale`` rounded to int64 nanoseconds.
+
+    A block at a time through one float64 buffer, where ``np.round(t * scale)`` makes two
+    float arrays of the whole column: half its time here (4.32 M times: 9.9 ms against
+    18.5 ms, in one process). In float64 first: float32 seconds times 1e9 in float32 are
+    off by up to tens of us.
+    """
+    t_ns = np.empty(t.shape[0], np.int64)
+    buf = np.empty(min(_STEP_BLOCK, t.shape[0]), np.float64)
+    for lo in range(0, t.shape[0], _STEP_BLOCK):
+        part = buf[:min(_STEP_BLOCK, t.shape[0] - lo)]
+        part[...] = t[lo:lo + part.shape[0]]
+        np.multiply(part, scale, out=part)
+        np.round(part, out=part)
+        t_ns[lo:lo + part.shape[0]] = part
+    return t_ns
 
 
 def _checked_values(path, xyz, units):
@@ -230,32 +267,37 @@ def _checked_values(path, xyz, units):
     return raw, non_finite
 
 
-#: Time steps checked a block at a time (cache-sized: no array of every step is made).
-_STEP_BLOCK = 1 << 16
+def _step_bounds(t):
+    """Return ``(first bad index or None, least step, greatest step)`` of increasing times ``t``.
 
-
-def _time_steps(t):
-    """Return ``(first bad index or None, median step or None)`` of increasing times ``t``.
-
-    Bad: the first ``i`` with ``t[i + 1] <= t[i]`` (the median is then None). The steps are
-    taken in the column's own unit (integers as int64: no wrap-around of a small or
-    unsigned type), block by block; when every step is the same (a regular clock) that is
-    the median, else the median of all of them (``np.median``).
+    Bad: the first ``i`` with ``t[i + 1] <= t[i]`` (the steps are then None, as they are
+    for fewer than two times). The steps are taken in the column's own unit (integers as
+    int64: no wrap-around of a small or unsigned type), block by block.
     """
     t = t.astype(np.int64, copy=False) if t.dtype.kind in 'iu' else t
     if t.shape[0] < 2:
-        return None, None
+        return None, None, None
     low = high = None
     for lo in range(0, t.shape[0] - 1, _STEP_BLOCK):
         dt = np.diff(t[lo:lo + _STEP_BLOCK + 1])
         if not np.all(dt > 0):
-            return lo + int(np.flatnonzero(dt <= 0)[0]), None
+            return lo + int(np.flatnonzero(dt <= 0)[0]), None, None
         a, b = dt.min(), dt.max()
         low = a if low is None or a < low else low
         high = b if high is None or b > high else high
-    if low == high:
-        return None, np.float64(low)
-    return None, np.median(np.diff(t), overwrite_input=True)
+    return None, low, high
+
+
+def _median_step(t, low, high):
+    """Return the median step (float64) of times ``t`` whose steps lie in ``[low, high]``.
+
+    When every step is the same (a regular clock) that is the median, without sorting;
+    else, or when the bounds are None, the median of all of them (``np.median``).
+    """
+    if low is not None and low == high:
+        return np.float64(low)
+    t = t.astype(np.int64, copy=False) if t.dtype.kind in 'iu' else t
+    return np.median(np.diff(t), overwrite_input=True)
 
 
 def _check_rate(path, name, step, scale, explicit):

@@ -274,7 +274,8 @@ def _arrow_body(path, enc, line_no, delim, decimal_comma, num_idx, time_col, lab
             'data': _Growing((3 if numeric_time else len(num_idx),), capacity=cap),
             'time': _Growing((), np.float64 if numeric_time else np.int64,
                              capacity=cap if (numeric_time or time_col is not None) else 0),
-            'label': [], 'temp': _Growing((), capacity=cap if temp_col is not None else 0)}
+            'label': None if label_col is None else _Growing((), object, capacity=cap),
+            'temp': _Growing((), capacity=cap if temp_col is not None else 0)}
     parts = fresh()
     try:
         with Progress(size, f'reading {path.name}', enabled=progress, unit='B') as bar, \
@@ -317,8 +318,7 @@ def _arrow_body(path, enc, line_no, delim, decimal_comma, num_idx, time_col, lab
     cells = parts['time'].array() if (time_col is not None or numeric_time) else None
     labels = None
     if label_col is not None:
-        labels = (np.concatenate(parts['label']) if parts['label']
-                  else np.zeros(0, dtype=object))
+        labels = parts['label'].array()
     temperature = parts['temp'].array() if temp_col is not None else None
     return data, cells, labels, temperature
 
@@ -348,22 +348,43 @@ def _threaded_body(path, start, read_opts, parse_opts, conv_opts, delim, take, b
     quote character: a quoted field may hold a newline, which the streaming reader reads
     by its own block boundaries; the caller streams such a body (the bar set back to
     0). The bar counts the file's bytes from its first, as the stream's does.
-    pyarrow's errors are raised.
+    pyarrow's errors are raised, in the order of the chunks.
+
+    The next chunk is parsed (in a thread: pyarrow's parse holds no lock) while ``take``
+    converts this one's batches, so the conversion fills the cores the end of each
+    chunk's parse leaves idle: one chunk more of text and columns in memory.
     """
+    import concurrent.futures
     import pyarrow as pa
     import pyarrow.csv as pacsv
     options = None
     pos = start   # the file's byte where the next chunk starts (the bar counts from 0)
     want = _CHUNK_BYTES
-    with open(path, 'rb') as raw:
+    parsed = None   # (the chunk being parsed, its bytes): taken when the next is on its way
+
+    def parse(data, cut):
+        return pacsv.read_csv(pa.py_buffer(memoryview(data)[:cut]), read_options=options,
+                              parse_options=parse_opts, convert_options=conv_opts,
+                              memory_pool=pa.system_memory_pool())
+
+    def taken(chunk):
+        table = chunk[0].result()   # (its parse's error raised here, in the chunks' order)
+        for batch in table.to_batches():
+            if not take(batch):
+                return False
+        bar.update(chunk[1])
+        return True
+
+    with open(path, 'rb') as raw, concurrent.futures.ThreadPoolExecutor(1) as pool:
         if _holds_quote(raw, start):   # before any chunk is parsed: none parsed twice
             return None
         bar.update(start)
+        shown = start   # what the bar counts
         raw.seek(start)
         while True:
             data = raw.read(want)
             if not data:
-                return True
+                return parsed is None or taken(parsed)
             cut = len(data)
             if cut == want:   # (a shorter read is the file's end)
                 cut = max(data.rfind(b'\n'), data.rfind(b'\r')) + 1
@@ -374,12 +395,15 @@ def _threaded_body(path, start, read_opts, parse_opts, conv_opts, delim, take, b
                 raw.seek(pos + cut)
                 want = _CHUNK_BYTES
             if data.find(b'"', 0, cut) >= 0:
-                bar.update(-pos)
+                if parsed is not None and not taken(parsed):
+                    return False
+                bar.update(-shown - (0 if parsed is None else parsed[1]))
                 return None
             if options is None:
                 row = _NOT_NEWLINE.search(data, 0, cut)
                 if row is None:   # blank lines only, so far
                     pos += cut
+                    shown += cut
                     bar.update(cut)
                     continue
                 end = _NEWLINE.search(data, row.start(), cut)
@@ -388,15 +412,13 @@ def _threaded_body(path, start, read_opts, parse_opts, conv_opts, delim, take, b
                 options = pacsv.ReadOptions(
                     column_names=[f'f{i}' for i in range(fields)],
                     block_size=read_opts.block_size, encoding=read_opts.encoding)
-            table = pacsv.read_csv(pa.py_buffer(memoryview(data)[:cut]), read_options=options,
-                                   parse_options=parse_opts, convert_options=conv_opts,
-                                   memory_pool=pa.system_memory_pool())
-            for batch in table.to_batches():
-                if not take(batch):
+            chunk = (pool.submit(parse, data, cut), cut)
+            if parsed is not None:
+                if not taken(parsed):
                     return False
-            del table
+                shown += parsed[1]
+            parsed = chunk
             pos += cut
-            bar.update(cut)
 
 
 def _holds_quote(raw, start):
@@ -487,7 +509,10 @@ def _take_batch(batch, names, num_idx, time_col, label_col, temp_col, parts,
         else:
             import pyarrow.compute as pc
             texts = pc.utf8_trim_whitespace(coded.dictionary).to_numpy(zero_copy_only=False)
-        parts['label'].append(texts[coded.indices.to_numpy()])
+        # into the labels' array itself ('clip': a dictionary's indices are in range, and
+        # 'raise' would index into a temporary first)
+        np.take(texts, coded.indices.to_numpy(), out=parts['label'].reserve(batch.num_rows),
+                mode='clip')
     if temp_col is not None:
         parts['temp'].append(columns[names[temp_col]].to_numpy(zero_copy_only=False)
                              .astype(np.float64))

@@ -112,11 +112,8 @@ def load_parquet(path: StrPath, units: Optional[str] = None, columns: Optional[s
         parts[t_name] = []
     lo = 0
     try:
-        for i in range(handle.num_row_groups):
-            group = handle.read_row_group(i, columns=wanted, use_threads=True)
+        for group in _row_groups(f, wanted):
             hi = lo + group.num_rows
-            if hi > n:
-                raise ValueError('more rows than the footer says')
             _axes_into(pa, group, axes, xyz[lo:hi])
             if t is not None:
                 col = group.column(t_name)
@@ -129,10 +126,10 @@ def load_parquet(path: StrPath, units: Optional[str] = None, columns: Optional[s
             lo = hi
         if t is None and t_name not in parts:
             parts[t_name] = handle.read(columns=[t_name], use_threads=True).column(0).chunks
+    except RecordingError:
+        raise   # (_row_groups': the file's own reason, said once)
     except (pa.ArrowException, OSError, ValueError) as exc:
         raise RecordingError(f'{path}: cannot read: {exc}') from None
-    if lo != n:
-        raise RecordingError(f'{path}: cannot read: {lo} rows where the footer says {n}')
     rest = {name: pa.chunked_array(got, schema.field(name).type)
             for name, got in parts.items()}
     if t is None:
@@ -227,38 +224,50 @@ class ParquetPasses:
             self.t = t
 
     def _groups(self, columns: list[str]) -> Iterator[Any]:
-        """Yield the row groups of ``columns``, their rows checked against the footer.
+        """Yield the row groups of ``columns``, the next decoded while this one is used."""
+        return _row_groups(self.file, columns, ahead=True)
 
-        Arrow's pool decodes each, the next one in a thread while this one is used.
-        """
-        import concurrent.futures
-        import pyarrow as pa
-        f = self.file
-        count = f.handle.num_row_groups
 
-        def read(i):
-            return f.handle.read_row_group(i, columns=columns, use_threads=True)
-        lo = 0
-        with concurrent.futures.ThreadPoolExecutor(
-                1, thread_name_prefix='parquet-pass') as ahead:
-            try:
-                pending: Optional[concurrent.futures.Future] = ahead.submit(read, 0)
-                for i in range(count):
-                    assert pending is not None
+def _row_groups(f: _File, columns: list[str], ahead: bool = False) -> Iterator[Any]:
+    """Yield the row groups of ``columns``, their rows checked against the footer.
+
+    Arrow's pool decodes each; ``ahead``: the next one in a thread while this one is used
+    (the passes, which calibrate or write each; a whole read only copies each, and is
+    faster without: docs/sensors.md). A damaged group, or rows other than the footer's
+    count, is a RecordingError.
+    """
+    import concurrent.futures
+    import contextlib
+    import pyarrow as pa
+    count = f.handle.num_row_groups
+
+    def read(i):
+        return f.handle.read_row_group(i, columns=columns, use_threads=True)
+    lo = 0
+    with (concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix='parquet-pass')
+          if ahead else contextlib.nullcontext()) as pool:
+        pending: Optional[concurrent.futures.Future] = None
+        try:
+            if pool is not None:
+                pending = pool.submit(read, 0)
+            for i in range(count):
+                if pending is None:
+                    group = read(i)
+                else:
                     group = pending.result()
-                    pending = ahead.submit(read, i + 1) if i + 1 < count else None
-                    lo += group.num_rows
-                    if lo > f.rows:
-                        raise ValueError('more rows than the footer says')
-                    yield group
-            except (pa.ArrowException, OSError, ValueError) as exc:
-                raise RecordingError(f'{f.path}: cannot read: {exc}') from None
-            finally:
-                if pending is not None:
-                    pending.cancel()
-        if lo != f.rows:
-            raise RecordingError(f'{f.path}: cannot read: {lo} rows where the footer says '
-                                 f'{f.rows}')
+                    pending = pool.submit(read, i + 1) if i + 1 < count else None
+                lo += group.num_rows
+                if lo > f.rows:
+                    raise ValueError('more rows than the footer says')
+                yield group
+        except (pa.ArrowException, OSError, ValueError) as exc:
+            raise RecordingError(f'{f.path}: cannot read: {exc}') from None
+        finally:
+            if pending is not None:
+                pending.cancel()
+    if lo != f.rows:
+        raise RecordingError(f'{f.path}: cannot read: {lo} rows where the footer says '
+                             f'{f.rows}')
 
 
 def open_passes(path: StrPath, units: Optional[str] = None, columns: Optional[str] = None,

@@ -270,3 +270,57 @@ def test_the_unit_check_takes_every_strideth_row(monkeypatch):
     common._check_unit('p', raw[:9], 'g')
     common._check_unit('p', raw, 'counts')
     assert len(seen) == 1
+
+
+def test_owned_float_times_become_their_nanoseconds_in_place(monkeypatch):
+    monkeypatch.setattr(common, '_STEP_BLOCK', 5)   # blocks read before they are written
+    t = np.arange(23) * 0.01 + 1_700_000_000.0
+    want = np.round(t * S).astype(np.int64)
+    mine = t.copy()
+    t_ns, rate = common._checked_times('p', mine, S, 't_s', owned=True)
+    assert t_ns.tolist() == want.tolist() and rate == 100.0
+    assert np.shares_memory(t_ns, mine)   # no second array
+    theirs = t.copy()
+    t_ns, _ = common._checked_times('p', theirs, S, 't_s')
+    assert t_ns.tolist() == want.tolist() and not np.shares_memory(t_ns, theirs)
+    assert theirs.tolist() == t.tolist()   # not given: left as it was
+    small = np.arange(23) * 0.01 + 1000.0   # (float32 holds these apart)
+    for kept in (np.repeat(small, 2)[::2], small.astype(np.float32), small.copy()):
+        if kept.dtype == np.float64 and kept.flags.c_contiguous:
+            kept.flags.writeable = False   # (a read-only array is never written)
+        before = kept.copy()
+        t_ns, _ = common._checked_times('p', kept, S, 't_s', owned=True)
+        assert not np.shares_memory(t_ns, kept) and np.array_equal(kept, before)
+    # the checks read the seconds before anything is written
+    bad = t.copy()
+    bad[9] = bad[8]
+    with pytest.raises(RecordingError, match=r'sample 10 repeated \(1700000000\.08 after '):
+        common._checked_times('p', bad, S, 't_s', owned=True)
+    assert bad[9] == bad[8] == t[8]
+
+
+def test_a_csv_and_a_parquet_read_give_their_time_array_to_the_nanoseconds(tmp_path):
+    pa = pytest.importorskip('pyarrow')
+    pq = pytest.importorskip('pyarrow.parquet')
+    from accel_selfcal.recordings import load_csv
+    from accel_selfcal.recordings.parquetfile import load_parquet
+    lines = ['t_s,ax_g,ay_g,az_g'] + [f'{k / 100:.2f},0.01,-0.02,1.0' for k in range(50)]
+    (tmp_path / 'r.csv').write_text('\n'.join(lines) + '\n')
+    seen = []
+    real = common._checked_times
+
+    def spy(*args, **kwargs):
+        seen.append(args[-1] if len(args) > 6 else kwargs.get('owned'))
+        return real(*args, **kwargs)
+    import accel_selfcal.recordings.common as mod
+    try:
+        mod._checked_times = spy
+        csv = load_csv(tmp_path / 'r.csv', progress=False)
+        pq.write_table(pa.table({'t_s': np.arange(50) / 100, 'ax_g': np.full(50, 0.01),
+                                 'ay_g': np.full(50, -0.02), 'az_g': np.ones(50)}),
+                       tmp_path / 'r.parquet')
+        par = load_parquet(tmp_path / 'r.parquet')
+    finally:
+        mod._checked_times = real
+    assert seen == [True, True]
+    assert csv.t_ns.tolist() == par.t_ns.tolist() == [k * 10_000_000 for k in range(50)]

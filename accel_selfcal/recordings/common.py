@@ -151,7 +151,7 @@ def _resolve_units(given, found, axes, where):
 
 
 def _recording(path, t, xyz, scale, units, labels, reader, columns, explicit=False,
-               temperature=None, device_clock=False):
+               temperature=None, device_clock=False, times_owned=False):
     """Check times and values; return the Recording.
 
     The times must increase strictly, and their median step must give a rate within
@@ -160,8 +160,11 @@ def _recording(path, t, xyz, scale, units, labels, reader, columns, explicit=Fal
     (column suffix or ``--time-unit``), so the error says so rather than guessing.
     ``device_clock``: the times are a device file's own clock, which ``--time-unit`` does
     not change, so an implausible rate is said to be the file's, with no unit hint.
+    ``times_owned``: ``t`` is the reader's own array, read by nothing else: float64 times
+    become the nanoseconds in its memory (:func:`_checked_times`).
     """
-    t_ns, rate = _checked_times(path, t, scale, columns['time'], explicit, device_clock)
+    t_ns, rate = _checked_times(path, t, scale, columns['time'], explicit, device_clock,
+                                times_owned)
     raw, non_finite = _checked_values(path, xyz, units)
     if columns is not None:
         columns = dict(columns, time_unit=_UNIT_OF_SCALE.get(scale))
@@ -181,7 +184,7 @@ def _recording(path, t, xyz, scale, units, labels, reader, columns, explicit=Fal
 _STEP_BLOCK = 1 << 16
 
 
-def _checked_times(path, t, scale, name, explicit=False, device_clock=False):
+def _checked_times(path, t, scale, name, explicit=False, device_clock=False, owned=False):
     """Return ``(t_ns int64, rate Hz)`` of the times ``t`` (``scale`` ns per unit), checked.
 
     The checks of :func:`_recording` on the time column ``name``: finite, strictly
@@ -189,7 +192,9 @@ def _checked_times(path, t, scale, name, explicit=False, device_clock=False):
     taken block by block (no array of every step); their median only where the least and
     the greatest step do not already say the rate is plausible (the rate falls as the step
     grows, so the median's lies between theirs), and for the rate only where the
-    nanosecond steps are not all the same.
+    nanosecond steps are not all the same. ``owned``: ``t`` is the caller's to give up, so
+    float64 times (contiguous, writeable) are turned into the nanoseconds in place, after
+    every check has read them: no second array of the whole column is made.
     """
     t = np.asarray(t)
     if t.dtype.kind == 'f' and not np.all(np.isfinite(t)):
@@ -212,7 +217,8 @@ def _checked_times(path, t, scale, name, explicit=False, device_clock=False):
             raise RecordingError(f'{path}: times in {name!r} overflow 64-bit nanoseconds; '
                                  'give --time-unit')
     if t.dtype.kind == 'f':
-        t_ns = _float_ns(t, scale)
+        reuse = owned and t.dtype == np.float64 and t.flags.c_contiguous and t.flags.writeable
+        t_ns = _float_ns(t, scale, t.view(np.int64) if reuse else None)
     else:
         t_ns = t.astype(np.int64) * scale if scale != 1 else t.astype(np.int64, copy=False)
     if t_ns.shape[0] < 2:
@@ -230,15 +236,16 @@ def _plausible(step_ns):
     return PLAUSIBLE_RATE_HZ[0] <= 1e9 / step_ns <= PLAUSIBLE_RATE_HZ[1]
 
 
-def _float_ns(t, scale):
+def _float_ns(t, scale, out=None):
     """Return float times ``t`` times ``scale`` rounded to int64 nanoseconds.
 
     A block at a time through one float64 buffer, where ``np.round(t * scale)`` makes two
     float arrays of the whole column: half its time here (4.32 M times: 9.9 ms against
     18.5 ms, in one process). In float64 first: float32 seconds times 1e9 in float32 are
-    off by up to tens of us.
+    off by up to tens of us. ``out``: the int64 array written (``t``'s own memory may be
+    it: each block is read into the buffer before its nanoseconds are written).
     """
-    t_ns = np.empty(t.shape[0], np.int64)
+    t_ns = np.empty(t.shape[0], np.int64) if out is None else out
     buf = np.empty(min(_STEP_BLOCK, t.shape[0]), np.float64)
     for lo in range(0, t.shape[0], _STEP_BLOCK):
         part = buf[:min(_STEP_BLOCK, t.shape[0] - lo)]

@@ -182,7 +182,7 @@ def _load_csv(path, units, columns, time_unit, enc, progress=None):
     scale, named = _time_scale(t_name, time_unit)
     if times is None:   # (the numpy path: the time is the first column read)
         times, data = data[:, 0], data[:, 1:4]
-    t = times
+    t = times   # (our own array: its float64 times become the nanoseconds in place)
     # the ends alone (no array made): a NaN makes both NaN, so finite ends are finite times
     ends = (float(t.min()), float(t.max())) if t.size else None
     if ends and np.all(np.isfinite(ends)) and max(-ends[0], ends[1]) >= 2.0 ** 53:
@@ -196,7 +196,7 @@ def _load_csv(path, units, columns, time_unit, enc, progress=None):
                 pass   # not integers: float64 it is
         t = t if exact is None else exact
     return _recording(path, t, data, scale, units, labels, 'csv', meta,
-                      explicit=named, temperature=temperature)
+                      explicit=named, temperature=temperature, times_owned=True)
 
 
 # -- the body: pyarrow, strict ----------------------------------------------------------------

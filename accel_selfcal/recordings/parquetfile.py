@@ -132,6 +132,7 @@ def load_parquet(path: StrPath, units: Optional[str] = None, columns: Optional[s
         raise RecordingError(f'{path}: cannot read: {exc}') from None
     rest = {name: pa.chunked_array(got, schema.field(name).type)
             for name, got in parts.items()}
+    owned = t is not None   # (the array made above: its float times become ns in place)
     if t is None:
         time_col = rest[t_name]
         if pa.types.is_timestamp(time_type):
@@ -152,7 +153,7 @@ def load_parquet(path: StrPath, units: Optional[str] = None, columns: Optional[s
     if temp_name is not None:
         meta['temperature'] = temp_name
     return _recording(path, t, xyz, f.scale, units, labels, 'parquet', meta,
-                      explicit=f.named, temperature=temperature)
+                      explicit=f.named, temperature=temperature, times_owned=owned)
 
 
 class ParquetPasses:

@@ -324,3 +324,28 @@ def test_a_csv_and_a_parquet_read_give_their_time_array_to_the_nanoseconds(tmp_p
         mod._checked_times = real
     assert seen == [True, True]
     assert csv.t_ns.tolist() == par.t_ns.tolist() == [k * 10_000_000 for k in range(50)]
+
+
+def test_the_unit_check_s_norm_is_numpy_s_to_the_bit():
+    """|a| of the rows looked at is x*x + y*y + z*z in that order, which is what
+    np.linalg.norm(axis=1) computes: the same float64 bits, so the same median and the
+    same refusal at every bound."""
+    rng = np.random.default_rng(11)
+    for scale in (1e-3, 1.0, 9.81, 1e5):
+        sub = rng.normal(0.0, scale, (5000, 3))
+        sub[::7] = np.nan   # (some rows not finite: left out of both)
+        ok = np.isfinite(sub).all(axis=1)
+        want = float(np.median(np.linalg.norm(sub[ok], axis=1)))
+        for units, lo, hi in (('g', 5.0, 20.0), ('m/s^2', 0.5, 2.0)):
+            # a recording whose median |a| is exactly a bound is refused, a hair past it not
+            for bound in (lo, hi):
+                scaled = sub * (bound / want)
+                norm = float(np.median(np.linalg.norm(scaled[ok], axis=1)))
+                refused = lo <= norm <= hi
+                try:
+                    common._check_unit_rows('p', scaled[::1], units)
+                    said = False
+                except RecordingError as exc:
+                    said = True
+                    assert f'the median |a| is {norm:.3g}' in str(exc)
+                assert said == refused, (scale, units, bound)

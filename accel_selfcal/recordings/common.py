@@ -355,10 +355,16 @@ def unit_stride(rows: int) -> int:
 
 def _check_unit_rows(path, sub, units):
     """:func:`_check_unit` on the rows it looks at, ``sub`` (every :func:`unit_stride`-th)."""
-    ok = np.all(np.isfinite(sub), axis=1)
+    sub = np.ascontiguousarray(sub)   # (gathered once: the rows are far apart)
+    ok = np.isfinite(sub).all(axis=1)
     if not np.any(ok):
         return
-    norm = float(np.median(np.linalg.norm(sub[ok], axis=1)))
+    if not ok.all():
+        sub = sub[ok]
+    # |a| as np.linalg.norm(sub, axis=1) computes it, x*x + y*y + z*z in that order (the
+    # same float64 bits), without its reduction over rows of three: a third of its time
+    norm = float(np.median(np.sqrt(sub[:, 0] * sub[:, 0] + sub[:, 1] * sub[:, 1]
+                                   + sub[:, 2] * sub[:, 2])))
     if units == 'g' and 5.0 <= norm <= 20.0:
         other = 'm/s^2'
     elif units == 'm/s^2' and 0.5 <= norm <= 2.0:

@@ -331,6 +331,13 @@ def _arrow_body(path, enc, line_no, delim, decimal_comma, num_idx, time_col, lab
 _CHUNK_BYTES = 16 << 20
 
 
+#: Chunks parsed ahead of the one converted (each in its own thread). Two ahead were no
+#: faster than one on the issue's 4.32 M-row file (best of 12 alternating fresh runs: 0.468 s
+#: against 0.480 s, medians 0.58 s and 0.64 s, within this machine's noise) and hold one
+#: chunk more.
+_AHEAD = 1
+
+
 #: The first byte of a line that is not empty, and the end of a line.
 _NOT_NEWLINE = re.compile(rb'[^\r\n]')
 _NEWLINE = re.compile(rb'[\r\n]')
@@ -350,41 +357,46 @@ def _threaded_body(path, start, read_opts, parse_opts, conv_opts, delim, take, b
     0). The bar counts the file's bytes from its first, as the stream's does.
     pyarrow's errors are raised, in the order of the chunks.
 
-    The next chunk is parsed (in a thread: pyarrow's parse holds no lock) while ``take``
-    converts this one's batches, so the conversion fills the cores the end of each
-    chunk's parse leaves idle: one chunk more of text and columns in memory.
+    The next :data:`_AHEAD` chunks are parsed (each in a thread: pyarrow's parse holds no
+    lock) while ``take`` converts this one's batches, so neither the conversion nor the
+    end of one chunk's parse leaves a core idle: that many chunks more of text and
+    columns in memory.
     """
+    import collections
     import concurrent.futures
     import pyarrow as pa
     import pyarrow.csv as pacsv
     options = None
     pos = start   # the file's byte where the next chunk starts (the bar counts from 0)
     want = _CHUNK_BYTES
-    parsed = None   # (the chunk being parsed, its bytes): taken when the next is on its way
+    ahead = collections.deque()   # (a chunk's parse, its bytes), oldest first
 
     def parse(data, cut):
         return pacsv.read_csv(pa.py_buffer(memoryview(data)[:cut]), read_options=options,
                               parse_options=parse_opts, convert_options=conv_opts,
                               memory_pool=pa.system_memory_pool())
 
-    def taken(chunk):
-        table = chunk[0].result()   # (its parse's error raised here, in the chunks' order)
+    def take_oldest():
+        parsed, size = ahead.popleft()
+        table = parsed.result()   # (its parse's error raised here, in the chunks' order)
         for batch in table.to_batches():
             if not take(batch):
                 return False
-        bar.update(chunk[1])
+        bar.update(size)
         return True
 
-    with open(path, 'rb') as raw, concurrent.futures.ThreadPoolExecutor(1) as pool:
+    with open(path, 'rb') as raw, concurrent.futures.ThreadPoolExecutor(_AHEAD) as pool:
         if _holds_quote(raw, start):   # before any chunk is parsed: none parsed twice
             return None
         bar.update(start)
-        shown = start   # what the bar counts
         raw.seek(start)
         while True:
             data = raw.read(want)
             if not data:
-                return parsed is None or taken(parsed)
+                while ahead:
+                    if not take_oldest():
+                        return False
+                return True
             cut = len(data)
             if cut == want:   # (a shorter read is the file's end)
                 cut = max(data.rfind(b'\n'), data.rfind(b'\r')) + 1
@@ -395,15 +407,15 @@ def _threaded_body(path, start, read_opts, parse_opts, conv_opts, delim, take, b
                 raw.seek(pos + cut)
                 want = _CHUNK_BYTES
             if data.find(b'"', 0, cut) >= 0:
-                if parsed is not None and not taken(parsed):
-                    return False
-                bar.update(-shown - (0 if parsed is None else parsed[1]))
+                while ahead:   # (what was parsed before it comes first, as it would)
+                    if not take_oldest():
+                        return False
+                bar.update(-pos)
                 return None
             if options is None:
                 row = _NOT_NEWLINE.search(data, 0, cut)
                 if row is None:   # blank lines only, so far
                     pos += cut
-                    shown += cut
                     bar.update(cut)
                     continue
                 end = _NEWLINE.search(data, row.start(), cut)
@@ -412,12 +424,9 @@ def _threaded_body(path, start, read_opts, parse_opts, conv_opts, delim, take, b
                 options = pacsv.ReadOptions(
                     column_names=[f'f{i}' for i in range(fields)],
                     block_size=read_opts.block_size, encoding=read_opts.encoding)
-            chunk = (pool.submit(parse, data, cut), cut)
-            if parsed is not None:
-                if not taken(parsed):
-                    return False
-                shown += parsed[1]
-            parsed = chunk
+            ahead.append((pool.submit(parse, data, cut), cut))
+            if len(ahead) > _AHEAD and not take_oldest():
+                return False
             pos += cut
 
 

@@ -369,7 +369,8 @@ def _threaded_body(path, start, read_opts, parse_opts, conv_opts, delim, take, b
     options = None
     pos = start   # the file's byte where the next chunk starts (the bar counts from 0)
     want = _CHUNK_BYTES
-    ahead = collections.deque()   # (a chunk's parse, its bytes), oldest first
+    # (a chunk's parse, its bytes), oldest first
+    ahead: collections.deque[tuple[concurrent.futures.Future, int]] = collections.deque()
 
     def parse(data, cut):
         return pacsv.read_csv(pa.py_buffer(memoryview(data)[:cut]), read_options=options,

@@ -252,9 +252,10 @@ def _row_groups(f: _File, columns: list[str], ahead: bool = False) -> Iterator[A
             if pool is not None:
                 pending = pool.submit(read, 0)
             for i in range(count):
-                if pending is None:
+                if pool is None:
                     group = read(i)
                 else:
+                    assert pending is not None   # (one is always ahead of the last)
                     group = pending.result()
                     pending = pool.submit(read, i + 1) if i + 1 < count else None
                 lo += group.num_rows

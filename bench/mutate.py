@@ -1555,10 +1555,7 @@ EQUIVALENT += [
      "column of a CSV or NumPy input (default: '", _NONE_DEFAULT),
 ]
 COM = 'accel_selfcal/recordings/common.py'
-_DT_LINE = "dt = np.diff(t.astype(np.int64, copy=False) if t.dtype.kind in 'iu' else t)"
 _COPY = 'astype makes a copy or not: the same values are read'
-_MEDIAN_DT = ('dt is not read after its median (del dt below): sorted in place or copied, '
-              'the median is the same')
 _BOUND_RATE = ('a rate on a bound in one unit is 1000x inside the range in the next, which is '
                'typical and so the hint either way (the fits and the hint differ only at a '
                'bound, by 1e-9 relative)')
@@ -1569,26 +1566,20 @@ _ONE_WORD = ("no unit word ends in '_' or ' ' and another unit word, so no two (
              'separator) pairs are both suffixes of a name: the order they are tried in '
              'decides nothing')
 _TRIPLES = 'if len(triples) > 1:  # prefer the plain acceleration names over e.g. a reference'
-_T_FLOAT = 't_ns = np.round(t.astype(np.float64, copy=False) * scale).astype(np.int64)'
-_PRODUCT = ('the product with scale is a new float64 array either way (astype(None) is '
-            'float64) and t is not written: copied or not, the same values')
+# (session 37: _float_ns's buffer; the float times' old one-line conversion is gone)
+_BUF = 'buf = np.empty(min(_STEP_BLOCK, t.shape[0]), np.float64)'
+_BUF_WHY = ("numpy's dtype None, and no dtype, is float64: np.empty(3, None).dtype == "
+            'np.float64, the same buffer')
 _NON_FINITE = ('non_finite = 0 if np.isfinite(total) else '
                'int(np.count_nonzero(~np.isfinite(raw).all(axis=1)))')
-_RATE = ('rate = float(1e9 / np.median(steps, overwrite_input=True)) if steps.size else '
-         '20.0')
-_TEMP_STEPS = ('the steps are a temporary of this function (np.diff or a new array), not read '
+_TEMP_STEPS = ('the steps are a temporary of this function (np.diff makes them), not read '
                'after their median: sorted in place or copied, the same median')
 _TEMP = 'temperature = np.asarray(temperature, dtype=np.float64).reshape(-1)'
 _STEPS_T = "t = t.astype(np.int64, copy=False) if t.dtype.kind in 'iu' else t"
-_ALL_STEPS = 'return None, np.median(np.diff(t), overwrite_input=True)'
-EQUIVALENT += [(COM, _DT_LINE, _DT_LINE.replace('copy=False', new), _COPY)
-               for new in ('copy=None', '', 'copy=True')] + [
-    (COM, _DT_LINE, _DT_LINE.replace("'iu'", "'XXiuXX'"), _KINDS),
+_ALL_STEPS = 'return np.median(np.diff(t), overwrite_input=True)'   # (_median_step's)
+EQUIVALENT += [
     (COM, "stem = m.group(1).strip('_ .-')", "stem = m.group(1).strip('XX_ .-XX')",
      'the name was lower-cased (_split_unit): there is no X to strip'),
-] + [(COM, 'step = np.median(dt, overwrite_input=True)', new, _MEDIAN_DT)
-     for new in ('step = np.median(dt, overwrite_input=None)', 'step = np.median(dt, )',
-                 'step = np.median(dt, overwrite_input=False)')] + [
     (COM, _T_NS, _T_NS.replace('if scale != 1', 'if (scale != 1) or True'),
      'with scale 1, t.astype(np.int64) * 1 is the same int64 array'),
     (COM, _T_NS, _T_NS.replace('if scale != 1', 'if scale != 2'),
@@ -1608,17 +1599,15 @@ EQUIVALENT += [(COM, _DT_LINE, _DT_LINE.replace('copy=False', new), _COPY)
     (COM, _TRIPLES, _TRIPLES.replace('> 1:', '>= 1:'),
      'with one triple, plain is that triple (its stem plain) or empty: either way triples '
      'stays the one triple'),
-] + [(COM, _T_FLOAT, _T_FLOAT.replace('np.float64, copy=False', new), _PRODUCT)
-     for new in ('None, copy=False', 'np.float64, copy=None', 'np.float64, ',
-                 'np.float64, copy=True')] + [
+] + [(COM, _BUF, _BUF.replace('np.float64)', new), _BUF_WHY)
+     for new in ('None)', ')')] + [
     (COM, _T_NS, _T_NS.replace('copy=False)', 'copy=None)'),
      'numpy 2.4 reads copy=None as a copy only when needed, as copy=False '
      '(np.shares_memory(t.astype(np.int64, copy=None), t) for int64 t)'),
     (COM, _NON_FINITE, _NON_FINITE.replace('if np.isfinite(total) else',
                                            'if (np.isfinite(total)) and False else'),
      'a finite sum has no NaN or infinity among its terms: counting the rows gives 0 too'),
-] + [(COM, _RATE, _RATE.replace('overwrite_input=True)', new), _TEMP_STEPS)
-     for new in ('overwrite_input=None)', ')', 'overwrite_input=False)')] + [
+] + [
     (COM, _TEMP, _TEMP.replace('reshape(-1)', 'reshape(-2)'), _RESHAPE),
 ] + [(COM, _STEPS_T, _STEPS_T.replace('copy=False', new), _COPY)
      for new in ('copy=None', '', 'copy=True')] + [

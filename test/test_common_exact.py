@@ -204,6 +204,46 @@ def test_the_median_of_blocks_with_different_steps_is_every_steps(monkeypatch):
     assert _time_steps(mixed) == (None, 2.0)
 
 
+def test_a_regular_clock_at_an_implausible_rate_is_refused_without_a_median(monkeypatch):
+    # every step the same: the refusal's median is that step, nothing sorted
+    median = _Spy(monkeypatch, 'median')
+    with pytest.raises(RecordingError, match=r"read as s give a sample rate of 0\.001 Hz"):
+        common._checked_times('p', np.arange(5, dtype=np.int64) * 1000, S, 't')
+    with pytest.raises(RecordingError, match=r"sample rate of 1e\+06 Hz"):   # 1 us steps
+        common._checked_times('p', np.arange(5, dtype=np.int64), 1000, 't', device_clock=True)
+    assert median.sizes == []
+
+
+def test_two_times_give_their_own_rate():
+    t_ns, rate = common._checked_times('p', np.array([0, 10_000_000], np.int64), 1, 't')
+    assert t_ns.tolist() == [0, 10_000_000] and rate == 100.0
+    t_ns, rate = common._checked_times('p', np.array([0.0, 0.004]), S, 't')   # 4 ms
+    assert t_ns.tolist() == [0, 4_000_000] and rate == 250.0
+    t_ns, rate = common._checked_times('p', np.array([7], np.int64), 1, 't')   # one: 20 Hz
+    assert t_ns.tolist() == [7] and rate == 20.0
+
+
+def test_a_step_at_either_end_of_the_plausible_range_is_plausible():
+    # 0.5 Hz is a 2 s step, 100 kHz a 10 us step: both exact in float64
+    assert common.PLAUSIBLE_RATE_HZ == (0.5, 100_000.0)
+    assert common._plausible(2e9) and common._plausible(1e4)
+    assert not common._plausible(2e9 + 1) and not common._plausible(1e4 - 1e-3)
+    common._check_device_rate('p', 2e9)   # (no error)
+    common._check_device_rate('p', 1e4)
+    for step, rate in ((2e9 + 4e3, '0.499999'), (9_999.0, '100010')):
+        with pytest.raises(RecordingError) as err:
+            common._check_device_rate('p', step)
+        assert f"the device clock's times give a sample rate of {rate} Hz" in str(err.value)
+
+
+def test_the_median_step_of_small_signed_integers_does_not_wrap():
+    # int8 steps of 130 wrap to -126 in int8: taken in int64 they do not
+    t = np.array([-128, 2, 3, 127], np.int8)   # steps 130, 1, 124
+    assert common._median_step(t, 1, 130) == 124.0
+    assert common._median_step(t, None, None) == 124.0
+    assert _time_steps(t) == (None, 124.0)
+
+
 # -- values -----------------------------------------------------------------------------------
 def test_non_finite_rows_are_counted_without_a_warning():
     raw = np.zeros((4, 3))

@@ -1282,6 +1282,7 @@ _ENC_WHY = ("pyarrow transcodes any encoding but its own 'utf8' through Python's
             "'utf-8-sig' or 'UTF8' decode the body (read from the line after the header, "
             'where no byte-order mark is) to the same text, only slower')
 _CAP = 'capacity=cap if (numeric_time or time_col is not None) else 0),'
+_TEXTS = 'texts = pc.utf8_trim_whitespace(coded.dictionary).to_numpy(zero_copy_only=False)'
 _CAP_WHY = '_Growing reserves max(int(capacity), 1) rows: 0 and 1 reserve the same one row'
 _REF = ('no view of the array outlives the statement that wrote it (_take_batch writes each '
         'reserved block before the next reserve; array() is called once, at the end): '
@@ -1316,9 +1317,8 @@ EQUIVALENT += [
      'num_idx has four entries only where neither date-times nor a preamble clock are read '
      '(_load_csv), which is where numeric_time is True: otherwise len(num_idx) is 3'),
     (CSV, _CAP, 'capacity=cap if (numeric_time or time_col is not None) else 1),', _CAP_WHY),
-    (CSV, "'label': [], 'temp': _Growing((), capacity=cap if temp_col is not None else 0)}",
-     "'label': [], 'temp': _Growing((), capacity=cap if temp_col is not None else 1)}",
-     _CAP_WHY),
+    (CSV, "'temp': _Growing((), capacity=cap if temp_col is not None else 0)}",
+     "'temp': _Growing((), capacity=cap if temp_col is not None else 1)}", _CAP_WHY),
     (CSV, 'self._a.resize((rows,) + self._a.shape[1:], refcheck=False)',
      'self._a.resize((rows,) + self._a.shape[1:], )', _REF),
     (CSV, 'self._a.resize((rows,) + self._a.shape[1:], refcheck=False)',
@@ -1329,7 +1329,7 @@ EQUIVALENT += [
      'self._a.resize((self._n,) + self._a.shape[1:], refcheck=True)', _REF),
     (CSV, 'numeric_time=False):', 'numeric_time=True):',
      "the default is never used: _arrow_body, the one caller, passes numeric_time"),
-    (CSV, '.to_numpy(zero_copy_only=False))', '.to_numpy(zero_copy_only=None))',
+    (CSV, _TEXTS, _TEXTS.replace('=False)', '=None)'),
      "pyarrow reads zero_copy_only as a bool: None is False (a copy allowed)"),
     (CSV, "parts['temp'].append(columns[names[temp_col]].to_numpy(zero_copy_only=False)",
      "parts['temp'].append(columns[names[temp_col]].to_numpy(zero_copy_only=None)",
@@ -1403,8 +1403,6 @@ _MENDED_ROWS = ('mended only routes the lines through _mended, whose drop_blank 
                 "(comments='#', empty lines): the same rows")
 _POOL = ("the pool Arrow allocates the batches from: the same values (the system pool gives "
          'freed batches back, a peak RSS bench/bench_devices.py measures, not a value)')
-_NO_LABEL_ROWS = ('reached only when no batch was read (an empty body), which _load_csv refuses '
-                  '(no samples after the header) before the labels are read')
 EQUIVALENT += [
     (CSV, 'read_opts = pacsv.ReadOptions(autogenerate_column_names=True, block_size=_BLOCK_BYTES,',
      "read_opts = pacsv.ReadOptions(autogenerate_column_names=True, encoding='utf8' if enc == "
@@ -1419,11 +1417,6 @@ EQUIVALENT += [
      "cells = parts['time'].array() if (time_col is not None or numeric_time) or True else None",
      "cells of neither a date-time nor a numeric time column are read by no one: _load_csv "
      "keeps them only `if not dated and clock is None` (numeric_time) or `if dated`"),
-    (CSV, 'else np.zeros(0, dtype=object))', 'else np.zeros(None, dtype=object))', _NO_LABEL_ROWS),
-    (CSV, 'else np.zeros(0, dtype=object))', 'else np.zeros(1, dtype=object))', _NO_LABEL_ROWS),
-    (CSV, 'else np.zeros(0, dtype=object))', 'else np.zeros(0, dtype=None))', _NO_LABEL_ROWS),
-    (CSV, 'else np.zeros(0, dtype=object))', 'else np.zeros(dtype=object))', _NO_LABEL_ROWS),
-    (CSV, 'else np.zeros(0, dtype=object))', 'else np.zeros(0, ))', _NO_LABEL_ROWS),
     (CSV, 'data = _loadtxt(path, enc, line_no, delim, decimal_comma, False, num_idx)',
      'data = _loadtxt(path, enc, line_no, delim, decimal_comma, True, num_idx)', _MENDED_ROWS),
     (CSV, 'cells = _read_cells(path, enc, line_no, delim, idx[0], decimal_comma, mended)',
@@ -1881,8 +1874,6 @@ EQUIVALENT += [
      'rest = {name: pa.chunked_array(got, None)', _CHUNKS),
     (PQ, 'rest = {name: pa.chunked_array(got, schema.field(name).type)',
      'rest = {name: pa.chunked_array(got, )', _CHUNKS),
-    (PQ, 'group = handle.read_row_group(i, columns=wanted, use_threads=True)',
-     'group = handle.read_row_group(i, columns=wanted, )', _ARROW_THREADS),
     (PQ, 'parts[t_name] = handle.read(columns=[t_name], use_threads=True).column(0).chunks',
      'parts[t_name] = handle.read(columns=[t_name], ).column(0).chunks', _ARROW_THREADS),
     (PQ, 'return f.handle.read_row_group(i, columns=columns, use_threads=True)',
@@ -1892,10 +1883,10 @@ EQUIVALENT += [
       "only the text of an internal assertion's message (head after a whole pass)")
      for new in ("'XXa whole pass reads the times firstXX'",
                  "'A WHOLE PASS READS THE TIMES FIRST'")]
-EQUIVALENT += [(PQ, '1, thread_name_prefix=\'parquet-pass\') as ahead:', new, _ONE_AHEAD)
-               for new in ("None, thread_name_prefix='parquet-pass') as ahead:",
-                           "thread_name_prefix='parquet-pass') as ahead:",
-                           "2, thread_name_prefix='parquet-pass') as ahead:")]
+# (session 37: the pool is _row_groups', made only with ahead=True)
+_POOL_LINE = "with (concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix='parquet-pass')"
+EQUIVALENT += [(PQ, _POOL_LINE, _POOL_LINE.replace('(1, ', new), _ONE_AHEAD)
+               for new in ('(None, ', '(', '(2, ')]
 
 
 def _lines(diff):

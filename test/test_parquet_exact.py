@@ -389,3 +389,29 @@ def test_a_path_given_as_str_is_reported_as_given(tmp_path):
     rec = load_parquet(str(path))
     assert rec.meta['source'] == str(path)
     np.testing.assert_array_equal(rec.t_ns, NS)
+
+
+#: the time types load_parquet copies into an array of its own (_direct_time)
+OWNED = {'timestamp[ns]', 'int64 t_ns', 'int64 time', 'int64 t_ms', 'float64 time',
+         'float64 t_ms'}
+
+
+@pytest.mark.parametrize('kind', list(TIMES))
+def test_the_times_array_of_its_own_is_given_to_the_nanoseconds(tmp_path, monkeypatch, kind):
+    """times_owned: only the array load_parquet made (the direct types) may become the
+    nanoseconds in place; Arrow's own arrays (any other type) are never written."""
+    from accel_selfcal.recordings import common
+    name, col, want, _, rate = TIMES[kind]
+    seen, real = [], common._checked_times
+
+    def spy(path, t, scale, tname, explicit=False, device_clock=False, owned=False):
+        seen.append((t, owned))
+        return real(path, t, scale, tname, explicit, device_clock, owned)
+    monkeypatch.setattr(common, '_checked_times', spy)
+    rec = load_parquet(_file(tmp_path, name, col))
+    [(t, owned)] = seen
+    assert owned is (kind in OWNED)
+    np.testing.assert_array_equal(rec.t_ns, want)
+    assert rec.rate_hz == rate
+    if t.dtype.kind == 'f':   # float64 times become their ns in the array itself
+        assert np.shares_memory(rec.t_ns, t) is (kind in OWNED)

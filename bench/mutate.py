@@ -1889,6 +1889,19 @@ EQUIVALENT += [(PQ, _POOL_LINE, _POOL_LINE.replace('(1, ', new), _ONE_AHEAD)
                for new in ('(None, ', '(', '(2, ')]
 
 
+# (session 37: _threaded_body parses _AHEAD chunks ahead, each in the pool's threads)
+_CSV_POOL = "with open(path, 'rb') as raw, concurrent.futures.ThreadPoolExecutor(_AHEAD) as pool:"
+_PARSE_AHEAD = ('the chunks are parsed in the pool and their tables taken from the deque in the '
+                'order submitted (take_oldest): more workers, or none parsed ahead (each taken '
+                'as soon as it is submitted), hand the same batches to take in the same order, '
+                'the bar advanced by the same sizes before the same set-back: the parse ahead '
+                'is speed alone')
+EQUIVALENT += [(CSV, _CSV_POOL, _CSV_POOL.replace('Executor(_AHEAD)', new), _PARSE_AHEAD)
+               for new in ('Executor(None)', 'Executor()')] + [
+    (CSV, 'if len(ahead) > _AHEAD and not take_oldest():',
+     'if len(ahead) >= _AHEAD and not take_oldest():', _PARSE_AHEAD)]
+
+
 def _lines(diff):
     """Return the removed and the added lines of a mutant's diff (stripped)."""
     minus = [ln[1:].strip() for ln in diff.splitlines()

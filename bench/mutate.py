@@ -1899,7 +1899,15 @@ _PARSE_AHEAD = ('the chunks are parsed in the pool and their tables taken from t
 EQUIVALENT += [(CSV, _CSV_POOL, _CSV_POOL.replace('Executor(_AHEAD)', new), _PARSE_AHEAD)
                for new in ('Executor(None)', 'Executor()')] + [
     (CSV, 'if len(ahead) > _AHEAD and not take_oldest():',
-     'if len(ahead) >= _AHEAD and not take_oldest():', _PARSE_AHEAD)]
+     'if len(ahead) >= _AHEAD and not take_oldest():', _PARSE_AHEAD),
+    # (with `or` each chunk is taken as soon as it is submitted, so len(ahead) is 1 at
+    # most, never over _AHEAD: as `>=`)
+    (CSV, 'if len(ahead) > _AHEAD and not take_oldest():',
+     'if len(ahead) > _AHEAD or not take_oldest():', _PARSE_AHEAD)] + [
+    (CSV, "mode='clip')", new,
+     "a dictionary array's indices are within its dictionary (Arrow validates them): "
+     "numpy's default mode 'raise' (and None, read as it) takes the same rows, through a "
+     'temporary') for new in ('mode=None)', ')')]
 
 
 def _lines(diff):

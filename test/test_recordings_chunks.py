@@ -303,3 +303,40 @@ def test_a_later_chunk_s_error_comes_after_the_chunks_before_it_are_taken(
             lambda batch: seen.append(batch.column(0).to_pylist()) or True, NoBar())
     taken = [t for part in seen for t in part]
     assert taken == [k / 100 for k in range(len(taken))] and 50 < len(taken) <= 100
+
+
+def _refusing_body(path, header, after, monkeypatch):
+    """Run the threaded body with a ``take`` that refuses after ``after`` batches."""
+    import pyarrow as pa  # noqa: F401  (the body's own import)
+    import pyarrow.csv as pacsv
+    monkeypatch.setattr(csvfile, '_CHUNK_BYTES', 200)
+    seen = []
+
+    class NoBar:
+        def update(self, n=1):
+            pass
+
+    def take(batch):
+        seen.append(batch.num_rows)
+        return len(seen) <= after
+    got = csvfile._threaded_body(path, header, pacsv.ReadOptions(block_size=1 << 20),
+                                 pacsv.ParseOptions(), pacsv.ConvertOptions(), ',', take,
+                                 NoBar())
+    return got, seen
+
+
+@pytest.mark.parametrize('quote', [False, True])
+def test_a_batch_refused_in_a_chunk_taken_late_is_false(tmp_path, monkeypatch, quote):
+    """A chunk still in flight at the file's end, or when a later chunk holds a quote, is
+    taken then: its batch refused makes the body False (the stream reads it), not done
+    (True) nor streamed for the quote (None)."""
+    # (rows of about 31 bytes, chunks of 200: one chunk of 5 rows, the file's end next; or
+    # two of 10, the quote in the second)
+    rows = _rows(10 if quote else 5, label=False)
+    if quote:
+        rows[-1] = rows[-1] + ',"x"'
+    path = _write(tmp_path, 't_s,ax_g,ay_g,az_g', rows)
+    monkeypatch.setattr(csvfile, '_holds_quote', lambda raw, start: False)
+    header = len(b't_s,ax_g,ay_g,az_g\n')
+    got, seen = _refusing_body(path, header, 0, monkeypatch)   # the first batch refused
+    assert got is False and len(seen) == 1

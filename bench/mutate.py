@@ -1282,6 +1282,7 @@ _ENC_WHY = ("pyarrow transcodes any encoding but its own 'utf8' through Python's
             "'utf-8-sig' or 'UTF8' decode the body (read from the line after the header, "
             'where no byte-order mark is) to the same text, only slower')
 _CAP = 'capacity=cap if (numeric_time or time_col is not None) else 0),'
+_TEXTS = 'texts = pc.utf8_trim_whitespace(coded.dictionary).to_numpy(zero_copy_only=False)'
 _CAP_WHY = '_Growing reserves max(int(capacity), 1) rows: 0 and 1 reserve the same one row'
 _REF = ('no view of the array outlives the statement that wrote it (_take_batch writes each '
         'reserved block before the next reserve; array() is called once, at the end): '
@@ -1316,9 +1317,8 @@ EQUIVALENT += [
      'num_idx has four entries only where neither date-times nor a preamble clock are read '
      '(_load_csv), which is where numeric_time is True: otherwise len(num_idx) is 3'),
     (CSV, _CAP, 'capacity=cap if (numeric_time or time_col is not None) else 1),', _CAP_WHY),
-    (CSV, "'label': [], 'temp': _Growing((), capacity=cap if temp_col is not None else 0)}",
-     "'label': [], 'temp': _Growing((), capacity=cap if temp_col is not None else 1)}",
-     _CAP_WHY),
+    (CSV, "'temp': _Growing((), capacity=cap if temp_col is not None else 0)}",
+     "'temp': _Growing((), capacity=cap if temp_col is not None else 1)}", _CAP_WHY),
     (CSV, 'self._a.resize((rows,) + self._a.shape[1:], refcheck=False)',
      'self._a.resize((rows,) + self._a.shape[1:], )', _REF),
     (CSV, 'self._a.resize((rows,) + self._a.shape[1:], refcheck=False)',
@@ -1329,7 +1329,7 @@ EQUIVALENT += [
      'self._a.resize((self._n,) + self._a.shape[1:], refcheck=True)', _REF),
     (CSV, 'numeric_time=False):', 'numeric_time=True):',
      "the default is never used: _arrow_body, the one caller, passes numeric_time"),
-    (CSV, '.to_numpy(zero_copy_only=False))', '.to_numpy(zero_copy_only=None))',
+    (CSV, _TEXTS, _TEXTS.replace('=False)', '=None)'),
      "pyarrow reads zero_copy_only as a bool: None is False (a copy allowed)"),
     (CSV, "parts['temp'].append(columns[names[temp_col]].to_numpy(zero_copy_only=False)",
      "parts['temp'].append(columns[names[temp_col]].to_numpy(zero_copy_only=None)",
@@ -1403,8 +1403,6 @@ _MENDED_ROWS = ('mended only routes the lines through _mended, whose drop_blank 
                 "(comments='#', empty lines): the same rows")
 _POOL = ("the pool Arrow allocates the batches from: the same values (the system pool gives "
          'freed batches back, a peak RSS bench/bench_devices.py measures, not a value)')
-_NO_LABEL_ROWS = ('reached only when no batch was read (an empty body), which _load_csv refuses '
-                  '(no samples after the header) before the labels are read')
 EQUIVALENT += [
     (CSV, 'read_opts = pacsv.ReadOptions(autogenerate_column_names=True, block_size=_BLOCK_BYTES,',
      "read_opts = pacsv.ReadOptions(autogenerate_column_names=True, encoding='utf8' if enc == "
@@ -1419,11 +1417,6 @@ EQUIVALENT += [
      "cells = parts['time'].array() if (time_col is not None or numeric_time) or True else None",
      "cells of neither a date-time nor a numeric time column are read by no one: _load_csv "
      "keeps them only `if not dated and clock is None` (numeric_time) or `if dated`"),
-    (CSV, 'else np.zeros(0, dtype=object))', 'else np.zeros(None, dtype=object))', _NO_LABEL_ROWS),
-    (CSV, 'else np.zeros(0, dtype=object))', 'else np.zeros(1, dtype=object))', _NO_LABEL_ROWS),
-    (CSV, 'else np.zeros(0, dtype=object))', 'else np.zeros(0, dtype=None))', _NO_LABEL_ROWS),
-    (CSV, 'else np.zeros(0, dtype=object))', 'else np.zeros(dtype=object))', _NO_LABEL_ROWS),
-    (CSV, 'else np.zeros(0, dtype=object))', 'else np.zeros(0, ))', _NO_LABEL_ROWS),
     (CSV, 'data = _loadtxt(path, enc, line_no, delim, decimal_comma, False, num_idx)',
      'data = _loadtxt(path, enc, line_no, delim, decimal_comma, True, num_idx)', _MENDED_ROWS),
     (CSV, 'cells = _read_cells(path, enc, line_no, delim, idx[0], decimal_comma, mended)',
@@ -1555,10 +1548,7 @@ EQUIVALENT += [
      "column of a CSV or NumPy input (default: '", _NONE_DEFAULT),
 ]
 COM = 'accel_selfcal/recordings/common.py'
-_DT_LINE = "dt = np.diff(t.astype(np.int64, copy=False) if t.dtype.kind in 'iu' else t)"
 _COPY = 'astype makes a copy or not: the same values are read'
-_MEDIAN_DT = ('dt is not read after its median (del dt below): sorted in place or copied, '
-              'the median is the same')
 _BOUND_RATE = ('a rate on a bound in one unit is 1000x inside the range in the next, which is '
                'typical and so the hint either way (the fits and the hint differ only at a '
                'bound, by 1e-9 relative)')
@@ -1569,26 +1559,20 @@ _ONE_WORD = ("no unit word ends in '_' or ' ' and another unit word, so no two (
              'separator) pairs are both suffixes of a name: the order they are tried in '
              'decides nothing')
 _TRIPLES = 'if len(triples) > 1:  # prefer the plain acceleration names over e.g. a reference'
-_T_FLOAT = 't_ns = np.round(t.astype(np.float64, copy=False) * scale).astype(np.int64)'
-_PRODUCT = ('the product with scale is a new float64 array either way (astype(None) is '
-            'float64) and t is not written: copied or not, the same values')
+# (session 37: _float_ns's buffer; the float times' old one-line conversion is gone)
+_BUF = 'buf = np.empty(min(_STEP_BLOCK, t.shape[0]), np.float64)'
+_BUF_WHY = ("numpy's dtype None, and no dtype, is float64: np.empty(3, None).dtype == "
+            'np.float64, the same buffer')
 _NON_FINITE = ('non_finite = 0 if np.isfinite(total) else '
                'int(np.count_nonzero(~np.isfinite(raw).all(axis=1)))')
-_RATE = ('rate = float(1e9 / np.median(steps, overwrite_input=True)) if steps.size else '
-         '20.0')
-_TEMP_STEPS = ('the steps are a temporary of this function (np.diff or a new array), not read '
+_TEMP_STEPS = ('the steps are a temporary of this function (np.diff makes them), not read '
                'after their median: sorted in place or copied, the same median')
 _TEMP = 'temperature = np.asarray(temperature, dtype=np.float64).reshape(-1)'
 _STEPS_T = "t = t.astype(np.int64, copy=False) if t.dtype.kind in 'iu' else t"
-_ALL_STEPS = 'return None, np.median(np.diff(t), overwrite_input=True)'
-EQUIVALENT += [(COM, _DT_LINE, _DT_LINE.replace('copy=False', new), _COPY)
-               for new in ('copy=None', '', 'copy=True')] + [
-    (COM, _DT_LINE, _DT_LINE.replace("'iu'", "'XXiuXX'"), _KINDS),
+_ALL_STEPS = 'return np.median(np.diff(t), overwrite_input=True)'   # (_median_step's)
+EQUIVALENT += [
     (COM, "stem = m.group(1).strip('_ .-')", "stem = m.group(1).strip('XX_ .-XX')",
      'the name was lower-cased (_split_unit): there is no X to strip'),
-] + [(COM, 'step = np.median(dt, overwrite_input=True)', new, _MEDIAN_DT)
-     for new in ('step = np.median(dt, overwrite_input=None)', 'step = np.median(dt, )',
-                 'step = np.median(dt, overwrite_input=False)')] + [
     (COM, _T_NS, _T_NS.replace('if scale != 1', 'if (scale != 1) or True'),
      'with scale 1, t.astype(np.int64) * 1 is the same int64 array'),
     (COM, _T_NS, _T_NS.replace('if scale != 1', 'if scale != 2'),
@@ -1608,17 +1592,15 @@ EQUIVALENT += [(COM, _DT_LINE, _DT_LINE.replace('copy=False', new), _COPY)
     (COM, _TRIPLES, _TRIPLES.replace('> 1:', '>= 1:'),
      'with one triple, plain is that triple (its stem plain) or empty: either way triples '
      'stays the one triple'),
-] + [(COM, _T_FLOAT, _T_FLOAT.replace('np.float64, copy=False', new), _PRODUCT)
-     for new in ('None, copy=False', 'np.float64, copy=None', 'np.float64, ',
-                 'np.float64, copy=True')] + [
+] + [(COM, _BUF, _BUF.replace('np.float64)', new), _BUF_WHY)
+     for new in ('None)', ')')] + [
     (COM, _T_NS, _T_NS.replace('copy=False)', 'copy=None)'),
      'numpy 2.4 reads copy=None as a copy only when needed, as copy=False '
      '(np.shares_memory(t.astype(np.int64, copy=None), t) for int64 t)'),
     (COM, _NON_FINITE, _NON_FINITE.replace('if np.isfinite(total) else',
                                            'if (np.isfinite(total)) and False else'),
      'a finite sum has no NaN or infinity among its terms: counting the rows gives 0 too'),
-] + [(COM, _RATE, _RATE.replace('overwrite_input=True)', new), _TEMP_STEPS)
-     for new in ('overwrite_input=None)', ')', 'overwrite_input=False)')] + [
+] + [
     (COM, _TEMP, _TEMP.replace('reshape(-1)', 'reshape(-2)'), _RESHAPE),
 ] + [(COM, _STEPS_T, _STEPS_T.replace('copy=False', new), _COPY)
      for new in ('copy=None', '', 'copy=True')] + [
@@ -1892,8 +1874,6 @@ EQUIVALENT += [
      'rest = {name: pa.chunked_array(got, None)', _CHUNKS),
     (PQ, 'rest = {name: pa.chunked_array(got, schema.field(name).type)',
      'rest = {name: pa.chunked_array(got, )', _CHUNKS),
-    (PQ, 'group = handle.read_row_group(i, columns=wanted, use_threads=True)',
-     'group = handle.read_row_group(i, columns=wanted, )', _ARROW_THREADS),
     (PQ, 'parts[t_name] = handle.read(columns=[t_name], use_threads=True).column(0).chunks',
      'parts[t_name] = handle.read(columns=[t_name], ).column(0).chunks', _ARROW_THREADS),
     (PQ, 'return f.handle.read_row_group(i, columns=columns, use_threads=True)',
@@ -1903,10 +1883,31 @@ EQUIVALENT += [
       "only the text of an internal assertion's message (head after a whole pass)")
      for new in ("'XXa whole pass reads the times firstXX'",
                  "'A WHOLE PASS READS THE TIMES FIRST'")]
-EQUIVALENT += [(PQ, '1, thread_name_prefix=\'parquet-pass\') as ahead:', new, _ONE_AHEAD)
-               for new in ("None, thread_name_prefix='parquet-pass') as ahead:",
-                           "thread_name_prefix='parquet-pass') as ahead:",
-                           "2, thread_name_prefix='parquet-pass') as ahead:")]
+# (session 37: the pool is _row_groups', made only with ahead=True)
+_POOL_LINE = "with (concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix='parquet-pass')"
+EQUIVALENT += [(PQ, _POOL_LINE, _POOL_LINE.replace('(1, ', new), _ONE_AHEAD)
+               for new in ('(None, ', '(', '(2, ')]
+
+
+# (session 37: _threaded_body parses _AHEAD chunks ahead, each in the pool's threads)
+_CSV_POOL = "with open(path, 'rb') as raw, concurrent.futures.ThreadPoolExecutor(_AHEAD) as pool:"
+_PARSE_AHEAD = ('the chunks are parsed in the pool and their tables taken from the deque in the '
+                'order submitted (take_oldest): more workers, or none parsed ahead (each taken '
+                'as soon as it is submitted), hand the same batches to take in the same order, '
+                'the bar advanced by the same sizes before the same set-back: the parse ahead '
+                'is speed alone')
+EQUIVALENT += [(CSV, _CSV_POOL, _CSV_POOL.replace('Executor(_AHEAD)', new), _PARSE_AHEAD)
+               for new in ('Executor(None)', 'Executor()')] + [
+    (CSV, 'if len(ahead) > _AHEAD and not take_oldest():',
+     'if len(ahead) >= _AHEAD and not take_oldest():', _PARSE_AHEAD),
+    # (with `or` each chunk is taken as soon as it is submitted, so len(ahead) is 1 at
+    # most, never over _AHEAD: as `>=`)
+    (CSV, 'if len(ahead) > _AHEAD and not take_oldest():',
+     'if len(ahead) > _AHEAD or not take_oldest():', _PARSE_AHEAD)] + [
+    (CSV, "mode='clip')", new,
+     "a dictionary array's indices are within its dictionary (Arrow validates them): "
+     "numpy's default mode 'raise' (and None, read as it) takes the same rows, through a "
+     'temporary') for new in ('mode=None)', ')')]
 
 
 def _lines(diff):

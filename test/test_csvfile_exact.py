@@ -202,6 +202,7 @@ def test_labels_are_taken_into_one_reserved_array_plain_and_compressed(tmp_path,
     assert made[2] == ((int(40 / 0.75),), np.dtype(object))
     assert rec.labels.dtype == object and rec.labels.tolist() == want
     made.clear()
+    monkeypatch.setattr(csvfile, '_BLOCK_BYTES', 1 << 16)   # (a few dozen batches here)
     path = tmp_path / 'r.csv.gz'
     path.write_bytes(gzip.compress(('\n'.join([HEADER + ',label'] + _rows(
         70_000, lambda k: f',{"walk" if k % 3 else "rest"}')) + '\n').encode()))

@@ -47,6 +47,28 @@ def _both(monkeypatch, path, chunk=40, **kwargs):
     return chunked, streamed, taken
 
 
+def _counting_bar(monkeypatch):
+    """Stand a bar in for the reader's; return the list of its count after each update."""
+    counts = []
+
+    class Bar:
+        def __init__(self, total, *args, **kwargs):
+            self.count = 0
+
+        def update(self, n=1):
+            self.count += n
+            counts.append(self.count)
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+    import accel_selfcal.progress
+    monkeypatch.setattr(accel_selfcal.progress, 'Progress', Bar)
+    return counts
+
+
 def _rows(n, label=True, temp=False):
     rng = np.random.default_rng(5)
     xyz = np.round(rng.normal(0.0, 0.3, (n, 3)) + (0.0, 0.0, 1.0), 6)
@@ -120,23 +142,7 @@ def test_the_bar_is_set_back_when_the_stream_reads_the_body_again(tmp_path, monk
     rows = _rows(80)
     rows[75] = rows[75].rsplit(',', 1)[0] + ',"rest"'
     path = _write(tmp_path, 't_s,ax_g,ay_g,az_g,label', rows)
-    counts = []
-
-    class Bar:
-        def __init__(self, total, *args, **kwargs):
-            self.count = 0
-
-        def update(self, n=1):
-            self.count += n
-            counts.append(self.count)
-
-        def __enter__(self):
-            return self
-
-        def __exit__(self, *exc):
-            return False
-    import accel_selfcal.progress
-    monkeypatch.setattr(accel_selfcal.progress, 'Progress', Bar)
+    counts = _counting_bar(monkeypatch)
     monkeypatch.setattr(csvfile, '_CHUNK_BYTES', 64)
     rec = load_csv(path)
     assert rec.labels[75] == 'rest'
@@ -252,23 +258,7 @@ def test_a_quote_met_in_a_chunk_sets_the_bar_back_past_the_chunks_in_flight(
     rows = _rows(80)
     rows[70] = rows[70].rsplit(',', 1)[0] + ',"walk, slow"'
     path = _write(tmp_path, 't_s,ax_g,ay_g,az_g,label', rows)
-    counts = []
-
-    class Bar:
-        def __init__(self, total, *args, **kwargs):
-            self.count = 0
-
-        def update(self, n=1):
-            self.count += n
-            counts.append(self.count)
-
-        def __enter__(self):
-            return self
-
-        def __exit__(self, *exc):
-            return False
-    import accel_selfcal.progress
-    monkeypatch.setattr(accel_selfcal.progress, 'Progress', Bar)
+    counts = _counting_bar(monkeypatch)
     monkeypatch.setattr(csvfile, '_holds_quote', lambda raw, start: False)
     chunked, streamed, taken = _both(monkeypatch, path, 64)
     assert taken == [None] and chunked == streamed and chunked[4][70] == 'walk, slow'

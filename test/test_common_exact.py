@@ -389,3 +389,11 @@ def test_the_unit_check_s_norm_is_numpy_s_to_the_bit():
                     said = True
                     assert f'the median |a| is {norm:.3g}' in str(exc)
                 assert said == refused, (scale, units, bound)
+
+
+def test_a_nanosecond_clock_with_a_gap_takes_its_median_once(monkeypatch):
+    # the gap's 0.05 Hz step sends the check to the median; the rate then reuses it
+    t = np.concatenate([np.arange(100), 2000 + np.arange(100)]).astype(np.int64) * 10_000_000
+    median = _Spy(monkeypatch, 'median')
+    t_ns, rate = common._checked_times('p', t, 1, 't_ns')
+    assert median.sizes == [199] and rate == 100.0 and np.shares_memory(t_ns, t)

@@ -205,6 +205,7 @@ def _checked_times(path, t, scale, name, explicit=False, device_clock=False, own
         what = 'repeated' if t[bad + 1] == t[bad] else 'goes back'
         raise RecordingError(f'{path}: times must increase: sample {bad + 2} {what} '
                              f'({t[bad + 1]} after {t[bad]})')
+    step = None   # the median step, where the check needed it
     if low is not None:
         if not (_plausible(float(low) * scale) and _plausible(float(high) * scale)):
             step = _median_step(t, low, high)
@@ -223,9 +224,12 @@ def _checked_times(path, t, scale, name, explicit=False, device_clock=False, own
         t_ns = t.astype(np.int64) * scale if scale != 1 else t.astype(np.int64, copy=False)
     if t_ns.shape[0] < 2:
         return t_ns, 20.0
-    if t_ns is not t:   # (an int64 nanosecond clock: its steps were just taken)
+    if t_ns is not t:   # (an int64 nanosecond clock: its steps, and median, were just taken)
         _, low, high = _step_bounds(t_ns)   # (None: rounding made two times one)
-    return t_ns, float(1e9 / _median_step(t_ns, low, high))
+        step = None
+    if step is None:
+        step = _median_step(t_ns, low, high)
+    return t_ns, float(1e9 / step)
 
 
 def _plausible(step_ns):

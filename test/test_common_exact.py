@@ -62,11 +62,11 @@ def test_an_implausible_rate_is_said_read_unless_the_unit_was_named():
 
 def test_a_device_clock_rate_is_its_step_in_nanoseconds():
     t = np.array([0, 10_000, 20_000], np.int64)   # microseconds: 100 Hz
-    t_ns, rate = common._checked_times('p', t, 1000, 't', device_clock=True)
+    t_ns, rate = common._checked_times('p', t, 1000, 't', clock='device')
     assert t_ns.tolist() == [0, 10_000_000, 20_000_000] and rate == 100.0
     with pytest.raises(RecordingError) as err:   # 1 us steps: 1 MHz
         common._checked_times('p', np.array([0, 1, 2], np.int64), 1000, 't',
-                              device_clock=True)
+                              clock='device')
     assert "the device clock's times give a sample rate of 1e+06 Hz" in str(err.value)
 
 
@@ -210,7 +210,7 @@ def test_a_regular_clock_at_an_implausible_rate_is_refused_without_a_median(monk
     with pytest.raises(RecordingError, match=r"read as s give a sample rate of 0\.001 Hz"):
         common._checked_times('p', np.arange(5, dtype=np.int64) * 1000, S, 't')
     with pytest.raises(RecordingError, match=r"sample rate of 1e\+06 Hz"):   # 1 us steps
-        common._checked_times('p', np.arange(5, dtype=np.int64), 1000, 't', device_clock=True)
+        common._checked_times('p', np.arange(5, dtype=np.int64), 1000, 't', clock='device')
     assert median.sizes == []
 
 
@@ -228,12 +228,27 @@ def test_a_step_at_either_end_of_the_plausible_range_is_plausible():
     assert common.PLAUSIBLE_RATE_HZ == (0.5, 100_000.0)
     assert common._plausible(2e9) and common._plausible(1e4)
     assert not common._plausible(2e9 + 1) and not common._plausible(1e4 - 1e-3)
-    common._check_device_rate('p', 2e9)   # (no error)
-    common._check_device_rate('p', 1e4)
+    common._check_clock_rate('p', 't', 2e9, 'device')   # (no error)
+    common._check_clock_rate('p', 't', 1e4, 'device')
     for step, rate in ((2e9 + 4e3, '0.499999'), (9_999.0, '100010')):
         with pytest.raises(RecordingError) as err:
-            common._check_device_rate('p', step)
+            common._check_clock_rate('p', 't', step, 'device')
         assert f"the device clock's times give a sample rate of {rate} Hz" in str(err.value)
+
+
+def test_date_times_at_an_implausible_rate_are_the_file_s_not_a_unit_s():
+    t = np.arange(4, dtype=np.int64) * 4_000_000_000   # 4 s steps: 0.25 Hz
+    with pytest.raises(RecordingError) as err:
+        common._checked_times('p', t, 1, 'time', clock='date-time')
+    assert str(err.value) == (
+        "p: the date-times in 'time' give a sample rate of 0.25 Hz, outside 0.5 Hz to "
+        '100000 Hz: date-times carry their unit (--time-unit is for numeric times)')
+    with pytest.raises(RecordingError) as err:   # (the device's words, its own reason)
+        common._checked_times('p', t, 1, 'time', clock='device')
+    assert str(err.value) == (
+        "p: the device clock's times give a sample rate of 0.25 Hz, outside 0.5 Hz to "
+        "100000 Hz: the file's times are damaged (--time-unit is for CSV, NumPy and Parquet "
+        'time columns)')
 
 
 def test_the_median_step_of_small_signed_integers_does_not_wrap():

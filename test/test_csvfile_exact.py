@@ -617,3 +617,70 @@ def test_a_reservation_the_system_refuses_is_grown_as_needed(tmp_path):
     g.append(np.ones((2, 3)))
     np.testing.assert_array_equal(g.array(), np.ones((2, 3)))
     assert csvfile._size(tmp_path / 'gone.csv') == 0
+
+
+# -- what each form of the times gives the Recording --------------------------------------------
+def _dated_lines(step_s, n=40, extra=lambda k: ''):
+    base = datetime.datetime(2024, 1, 1, 10)
+    return ['time,ax_g,ay_g,az_g' + extra(None)] + [
+        f'{(base + datetime.timedelta(seconds=step_s * k)).isoformat(" ", "milliseconds")},'
+        f'0.01,-0.02,1.0{extra(k)}' for k in range(n)]
+
+
+def _labelled(k):
+    return ',label,temperature' if k is None else f',{"ab"[k % 2]},{20 + k / 10}'
+
+
+def test_date_times_and_a_preamble_clock_keep_labels_temperature_and_provenance(tmp_path):
+    dated = _file(tmp_path, _dated_lines(0.01, extra=_labelled), 'dated.csv')
+    act = tmp_path / 'act.csv'
+    act.write_text('\r\n'.join(
+        ACTILIFE_HEADER[:-1] + ['Accelerometer X,Accelerometer Y,Accelerometer Z,label,'
+                                'temperature']
+        + [f'0.010,-0.020,1.000{_labelled(k)}' for k in range(40)]) + '\r\n')
+    for path, form in ((dated, 'date-time'), (act, 'actigraph preamble')):
+        rec = load_csv(path)
+        assert rec.rate_hz == 100.0 and rec.meta['columns']['time_format'] == form
+        assert (rec.meta['source'], rec.meta['reader'], rec.meta['input_units']) == (
+            str(path), 'csv', 'g')
+        assert rec.labels.tolist() == ['a', 'b'] * 20
+        np.testing.assert_array_equal(rec.temperature, 20 + np.arange(40) / 10)
+        np.testing.assert_array_equal(rec.raw, np.tile(G, (40, 1)))
+
+
+def test_date_times_at_an_implausible_rate_give_no_time_unit_hint(tmp_path):
+    path = _file(tmp_path, _dated_lines(4.0))   # 4 s apart: 0.25 Hz
+    with pytest.raises(RecordingError) as err:
+        load_csv(path)
+    assert str(err.value) == (
+        f"{path}: the date-times in 'time' give a sample rate of 0.25 Hz, outside 0.5 Hz to "
+        '100000 Hz: date-times carry their unit (--time-unit is for numeric times)')
+    with pytest.raises(RecordingError, match='carry their unit; --time-unit is for numeric'):
+        load_csv(path, time_unit='s')   # (and the hint's flag is refused for them)
+
+
+def test_a_latin1_file_keeps_the_time_unit_and_the_progress_bar(tmp_path, monkeypatch):
+    from accel_selfcal import progress
+    bars = []
+
+    class Recorder:
+        def __init__(self, total, label='', stream=None, enabled=None, min_interval=0.1,
+                     unit='it'):
+            self.enabled = enabled
+            bars.append(self)
+
+        def update(self, n=1):
+            pass
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+    monkeypatch.setattr(progress, 'Progress', Recorder)
+    rows = [f'{10 * k},0.01,-0.02,1.0,{"é" if k % 2 else "e"}' for k in range(12)]
+    path = _file(tmp_path, ['t,ax_g,ay_g,az_g,label'] + rows, enc='latin-1')
+    rec = load_csv(path, time_unit='ms', progress=True)   # UTF-8 first, then Latin-1
+    assert rec.t_ns.tolist() == [10_000_000 * k for k in range(12)] and rec.rate_hz == 100.0
+    assert rec.labels.tolist() == ['e', 'é'] * 6
+    assert [bar.enabled for bar in bars] == [True]   # (the UTF-8 try fails before its bar)

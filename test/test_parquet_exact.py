@@ -404,9 +404,9 @@ def test_the_times_array_of_its_own_is_given_to_the_nanoseconds(tmp_path, monkey
     name, col, want, _, rate = TIMES[kind]
     seen, real = [], common._checked_times
 
-    def spy(path, t, scale, tname, explicit=False, device_clock=False, owned=False):
+    def spy(path, t, scale, tname, explicit=False, clock=None, owned=False):
         seen.append((t, owned))
-        return real(path, t, scale, tname, explicit, device_clock, owned)
+        return real(path, t, scale, tname, explicit, clock, owned)
     monkeypatch.setattr(common, '_checked_times', spy)
     rec = load_parquet(_file(tmp_path, name, col))
     [(t, owned)] = seen

@@ -1133,7 +1133,12 @@ def test_actilife_first_stamp_may_follow_rows_without_one(tmp_path):
      'an ActiGraph preamble without Start Date'),
     (lambda t: t.replace(' at 100 Hz', '').replace('Start Time 09:06:00', ''),
      'an ActiGraph preamble without the rate (at N Hz), Start Time'),
-    (lambda t: t.replace('at 100 Hz', 'at 0 Hz'), 'the ActiGraph preamble gives a rate of 0 Hz'),
+    (lambda t: t.replace('at 100 Hz', 'at 0 Hz'),
+     'the ActiGraph preamble gives a rate of 0 Hz, outside 0.5 Hz to 100000 Hz'),
+    (lambda t: t.replace('at 100 Hz', 'at 0.499 Hz'),
+     'the ActiGraph preamble gives a rate of 0.499 Hz, outside 0.5 Hz to 100000 Hz'),
+    (lambda t: t.replace('at 100 Hz', 'at 100001 Hz'),
+     'the ActiGraph preamble gives a rate of 100001 Hz, outside 0.5 Hz to 100000 Hz'),
     (lambda t: t.replace('Start Date 8/18/2023', 'Start Date 18.8.2023'),
      "Start Date '18.8.2023' is not in the preamble's date format M/d/yyyy"),
     (lambda t: t.replace('Start Date 8/18/2023', 'Start Date 13/18/2023'),
@@ -1148,6 +1153,15 @@ def test_actilife_preamble_faults(tmp_path, edit, reason):
     with pytest.raises(RecordingError) as err:
         read_input(path)
     assert str(err.value) == f'{path}: {reason}'
+
+
+def test_actilife_clock_at_either_end_of_the_plausible_range_is_read():
+    for rate in ('0.5', '100000'):
+        lines = [f'------------ Data File Created By ActiGraph GT3X+ ActiLife v6.13.5 date '
+                 f'format M/d/yyyy at {rate} Hz  Filter Normal\n',
+                 'Start Time 09:06:00\n', 'Start Date 8/18/2023\n',
+                 'Epoch Period (hh:mm:ss) 00:00:00\n']
+        assert actigraph.clock('p', lines)['rate_hz'] == float(rate)
 
 
 def test_actilife_clock_by_value():

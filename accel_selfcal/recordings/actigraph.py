@@ -12,7 +12,7 @@ from typing import Any, Optional, Sequence
 import numpy as np
 
 from accel_selfcal.core.arrays import IntArray
-from accel_selfcal.recordings.common import RecordingError
+from accel_selfcal.recordings.common import PLAUSIBLE_RATE_HZ, RecordingError
 from accel_selfcal.recordings.compression import compression_of
 from accel_selfcal.recordings.csvrows import rows
 from accel_selfcal.recordings.datetimes import _datetimes_ns
@@ -47,8 +47,10 @@ def clock(path: Path, lines: Sequence[str]) -> Optional[dict[str, Any]]:
     if rate is None or fmt is None or start_time is None or start_date is None:   # missing
         raise RecordingError(f'{path}: an ActiGraph preamble without {", ".join(missing)}')
     rate_hz = float(rate.group(1))
-    if not rate_hz > 0:
-        raise RecordingError(f'{path}: the ActiGraph preamble gives a rate of {rate_hz:g} Hz')
+    lo, hi = PLAUSIBLE_RATE_HZ
+    if not lo <= rate_hz <= hi:   # (a rate the times would give: said as the preamble's)
+        raise RecordingError(f'{path}: the ActiGraph preamble gives a rate of {rate_hz:g} Hz, '
+                             f'outside {lo:g} Hz to {hi:g} Hz')
     start = _actigraph_time(f'{start_date.group(1)} {start_time.group(1)}', fmt.group(1))
     if start is None:
         raise RecordingError(f'{path}: Start Date {start_date.group(1)!r} is not in the '

@@ -37,6 +37,15 @@ _TIME_WORDS = dict(TIME_UNITS, sec=TIME_UNITS['s'])
 _UNIT_OF_SCALE = {ns: unit for unit, ns in TIME_UNITS.items()}
 
 
+#: Times that carry their own unit (``_recording(clock=)``), which ``--time-unit`` does not
+#: change: the words an implausible rate is said in, and why it is the file's, not a unit's.
+_CLOCKS = {
+    'device': ("the device clock's times", "the file's times are damaged (--time-unit is for "
+               'CSV, NumPy and Parquet time columns)'),
+    'date-time': ('the date-times in {name!r}', 'date-times carry their unit (--time-unit is '
+                  'for numeric times)')}
+
+
 _TIME_NAMES = ('t', 't_s', 'time', 'time_s', 'timestamp', 'stamp', 'seconds', 'sec', 'ts',
                't_ms', 'time_ms', 'timestamp_ms', 't_us', 'time_us', 'timestamp_us',
                't_ns', 'time_ns', 'timestamp_ns', 'stamp_ns')
@@ -151,19 +160,20 @@ def _resolve_units(given, found, axes, where):
 
 
 def _recording(path, t, xyz, scale, units, labels, reader, columns, explicit=False,
-               temperature=None, device_clock=False, times_owned=False):
+               temperature=None, clock=None, times_owned=False):
     """Check times and values; return the Recording.
 
     The times must increase strictly, and their median step must give a rate within
     :data:`PLAUSIBLE_RATE_HZ` in the unit they are read in (``scale`` ns per unit): else
     the error says which unit would (``--time-unit``). ``explicit``: the unit was named
     (column suffix or ``--time-unit``), so the error says so rather than guessing.
-    ``device_clock``: the times are a device file's own clock, which ``--time-unit`` does
-    not change, so an implausible rate is said to be the file's, with no unit hint.
+    ``clock``: the times carry their own unit (a key of :data:`_CLOCKS`: a device file's
+    clock, a CSV's date-times), which ``--time-unit`` does not change, so an implausible
+    rate is said to be the file's, with no unit hint.
     ``times_owned``: ``t`` is the reader's own array, read by nothing else: float64 times
     become the nanoseconds in its memory (:func:`_checked_times`).
     """
-    t_ns, rate = _checked_times(path, t, scale, columns['time'], explicit, device_clock,
+    t_ns, rate = _checked_times(path, t, scale, columns['time'], explicit, clock,
                                 times_owned)
     raw, non_finite = _checked_values(path, xyz, units)
     if columns is not None:
@@ -184,7 +194,7 @@ def _recording(path, t, xyz, scale, units, labels, reader, columns, explicit=Fal
 _STEP_BLOCK = 1 << 16
 
 
-def _checked_times(path, t, scale, name, explicit=False, device_clock=False, owned=False):
+def _checked_times(path, t, scale, name, explicit=False, clock=None, owned=False):
     """Return ``(t_ns int64, rate Hz)`` of the times ``t`` (``scale`` ns per unit), checked.
 
     The checks of :func:`_recording` on the time column ``name``: finite, strictly
@@ -209,8 +219,8 @@ def _checked_times(path, t, scale, name, explicit=False, device_clock=False, own
     if low is not None:
         if not (_plausible(float(low) * scale) and _plausible(float(high) * scale)):
             step = _median_step(t, low, high)
-            if device_clock:
-                _check_device_rate(path, float(step) * scale)
+            if clock is not None:
+                _check_clock_rate(path, name, float(step) * scale, clock)
             else:
                 _check_rate(path, name, float(step), scale, explicit)
         span_ns = max(abs(float(t[0])), abs(float(t[-1]))) * scale  # increasing: the ends
@@ -235,7 +245,7 @@ def _checked_times(path, t, scale, name, explicit=False, device_clock=False, own
 def _plausible(step_ns):
     """Return whether a step of ``step_ns`` nanoseconds gives a rate in :data:`PLAUSIBLE_RATE_HZ`.
 
-    The rate as :func:`_check_rate` and :func:`_check_device_rate` compute it.
+    The rate as :func:`_check_rate` and :func:`_check_clock_rate` compute it.
     """
     return PLAUSIBLE_RATE_HZ[0] <= 1e9 / step_ns <= PLAUSIBLE_RATE_HZ[1]
 
@@ -330,15 +340,17 @@ def _check_rate(path, name, step, scale, explicit):
                          f'to {hi:g} Hz{hint}')
 
 
-def _check_device_rate(path, step_ns):
-    """Refuse a device clock whose median step ``step_ns`` gives an implausible rate."""
+def _check_clock_rate(path, name, step_ns, clock):
+    """Refuse times of their own unit (``clock``: :data:`_CLOCKS`) at an implausible rate.
+
+    ``step_ns``: their median step. The rate is the file's, said with no unit hint.
+    """
     lo, hi = PLAUSIBLE_RATE_HZ
     rate = 1e9 / step_ns
     if not lo <= rate <= hi:
-        raise RecordingError(f'{path}: the device clock\'s times give a sample rate of '
-                             f'{rate:.6g} Hz, outside {lo:g} Hz to {hi:g} Hz: the file\'s '
-                             'times are damaged (--time-unit is for CSV, NumPy and Parquet '
-                             'time columns)')
+        what, why = _CLOCKS[clock]
+        raise RecordingError(f'{path}: {what.format(name=name)} give a sample rate of '
+                             f'{rate:.6g} Hz, outside {lo:g} Hz to {hi:g} Hz: {why}')
 
 
 def _check_unit(path, raw, units):

@@ -165,7 +165,7 @@ def _load_csv(path, units, columns, time_unit, enc, progress=None):
                                 None if t_name is None else header.index(t_name))
         meta.update(time_format='actigraph preamble', rate_hz=clock['rate_hz'])
         return _recording(path, t, data, TIME_UNITS['ns'], units, labels, 'csv', meta,
-                          explicit=True, temperature=temperature)
+                          temperature=temperature, clock='device')
     if dated:
         if cells.dtype == np.int64:   # parsed by pyarrow (_arrow_datetimes)
             t, bad, why = cells, None, None
@@ -178,7 +178,7 @@ def _load_csv(path, units, columns, time_unit, enc, progress=None):
                                  f'{_text(cells[bad])!r}{reason}')
         meta['time_format'] = 'date-time'
         return _recording(path, t, data, TIME_UNITS['ns'], units, labels, 'csv', meta,
-                          explicit=True, temperature=temperature)
+                          temperature=temperature, clock='date-time')
     scale, named = _time_scale(t_name, time_unit)
     if times is None:   # (the numpy path: the time is the first column read)
         times, data = data[:, 0], data[:, 1:4]

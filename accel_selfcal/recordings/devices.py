@@ -68,7 +68,7 @@ def load_device(path: StrPath, units: Optional[str] = None,
     device = _describe(data, name, t_ns, temperature is not None)
     meta = {'time': 'device clock', 'axes': ['x', 'y', 'z'], 'device': device}
     rec = _recording(path, t_ns, acc, TIME_UNITS['ns'], 'g', None, 'actfast', meta,
-                     explicit=True, temperature=temperature, device_clock=True)
+                     temperature=temperature, clock='device')
     rec.meta['device'] = device
     return rec
 

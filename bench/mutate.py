@@ -1910,6 +1910,74 @@ EQUIVALENT += [(CSV, _CSV_POOL, _CSV_POOL.replace('Executor(_AHEAD)', new), _PAR
      'temporary') for new in ('mode=None)', ')')]
 
 
+# (session 38: the CSV reader's survivors read for a reason each)
+_CONTROL = "if b'\\x00' in head or control > 0.05 * max(len(head), 1):"
+_CODEC = ("Python's codec names are not case-sensitive (open, TextIOWrapper), and pyarrow "
+          "decodes any encoding but its own 'utf8' through Python's codec: the same text")
+_FALLBACK = 'return _load_csv(path, units, columns, time_unit, {!r}, progress)'
+_EXACT_LOADTXT = 'exact = _loadtxt(path, enc, line_no, delim, decimal_comma, mended,'
+_QUOTE_FIND = "if data.find(b'\"', 0, cut) >= 0:"
+_QUOTE_GUARD = ("a guard behind _holds_quote, which found no quote past the body's start: "
+                'reached with a quote only where a test stands a False _holds_quote in; '
+                'the search from None is from 0, rfind finds one where find does, and a quote '
+                "found a chunk early or one at a chunk's first byte missed (read_csv parses a "
+                'quoted field with no newline in it as the stream does) gives the same arrays, '
+                'the stream reading the body again from its first byte')
+_HOLDS = "return pages.find(b'\"', start) >= 0"
+_HOLDS_WHY = ("find returns -1 or an index at or past start, and start is past the header "
+              "line (at least 1): `> 0` and `>= 1` are `>= 0`; rfind finds one where find does")
+_FIELDS = 'fields = data.count(delim.encode(), row.start(),'
+_OPTS_BLOCK = 'block_size=read_opts.block_size, encoding=read_opts.encoding)'
+_OPTS_BLOCK_WHY = ("read_csv's block size cuts a chunk into batches, which take() converts in "
+                   'order into the same arrays (the bar advances by the chunk): the same '
+                   'arrays, and None is the default, 1 << 20 == _BLOCK_BYTES')
+_OPEN_POOL = 'convert_options=conv_opts, memory_pool=pa.system_memory_pool())'
+EQUIVALENT += [
+    (CSV, _CONTROL, _CONTROL.replace('max(len(head), 1)', 'max(len(head), 2)'),
+     'control counts bytes of head, so control <= len(head): with 0 or 1 bytes the bound '
+     '0.05 or 0.1 gives the same verdict (0 is below both, 1 above both)'),
+    (CSV, _FALLBACK.format('utf-8-sig'), _FALLBACK.format('UTF-8-SIG'), _CODEC),
+    (CSV, _FALLBACK.format('latin-1'), _FALLBACK.format('LATIN-1'), _CODEC),
+    (CSV, 'mended = False', 'mended = None', _MENDED_ROWS + ' (None is false as False)'),
+    (CSV, 'mended = False', 'mended = True',
+     _MENDED_ROWS + ': mended is read only by the exact integers\' _loadtxt, and where '
+     "pyarrow took the body it holds no '#' or whitespace-only line (each a row it refuses)"),
+    (CSV, _EXACT_LOADTXT, _EXACT_LOADTXT.replace('mended,', 'None,'), _MENDED_ROWS),
+    (CSV, _EXACT_LOADTXT, _EXACT_LOADTXT.replace('decimal_comma, mended', 'None, mended'),
+     'the column read is integers, with no comma to make a point, and np.loadtxt converts '
+     'only the columns it uses: raw or comma-mended lines give the same integers'),
+    (CSV, 'times, data = data[:, 0], data[:, 1:4]', 'times, data = data[:, 0], data[:, 1:5]',
+     'the numpy path reads four columns here (the time and three axes): 1:5 is 1:4'),
+    (CSV, 'ends = (float(t.min()), float(t.max())) if t.size else None',
+     'ends = (float(t.min()), float(t.max())) if (t.size) or True else None',
+     'reached after "no samples after the header" is refused: t has a row at least'),
+    (CSV, 'taken = None', 'taken = ""',
+     'read only in the plain branch after _threaded_body set it, and by `if taken:`, '
+     'where "" is false as None is'),
+    (CSV, 'first_error = None', 'first_error = ""',
+     '`first_error or exc` makes "" the first error as it does None'),
+    (CSV, 'seen = False', 'seen = None', 'read only as `not seen`: None is false as False'),
+    (CSV, _FIELDS, _FIELDS.replace('row.start(),', 'None,'),
+     'the bytes before row.start() are line ends only (_NOT_NEWLINE found the first other '
+     'byte): they hold no delimiter, so the count from 0 is the same'),
+    (CSV, 'end = _NEWLINE.search(data, row.start(), cut)',
+     'end = _NEWLINE.search(data, row.start(), )',
+     'cut is just past a line end at or after row.start(), or the end of data: the first '
+     'line end from row.start() is found before cut either way'),
+    (CSV, _OPTS_BLOCK, 'block_size=None, encoding=read_opts.encoding)', _OPTS_BLOCK_WHY),
+    (CSV, _OPTS_BLOCK, 'encoding=read_opts.encoding)', _OPTS_BLOCK_WHY),
+    (CSV, _OPEN_POOL, 'convert_options=conv_opts, memory_pool=None)', _POOL),
+    (CSV, _OPEN_POOL, 'convert_options=conv_opts, )', _POOL),
+    (CSV, _HOLDS, _HOLDS.replace('find(', 'rfind('), _HOLDS_WHY),
+    (CSV, _HOLDS, _HOLDS.replace('>= 0', '> 0'), _HOLDS_WHY),
+    (CSV, _HOLDS, _HOLDS.replace('>= 0', '>= 1'), _HOLDS_WHY)] + [
+    (CSV, _QUOTE_FIND, new, _QUOTE_GUARD) for new in (
+        _QUOTE_FIND.replace("0, cut", "None, cut"), _QUOTE_FIND.replace("0, cut", "0, None"),
+        _QUOTE_FIND.replace("0, cut", "0, "), _QUOTE_FIND.replace('data.find', 'data.rfind'),
+        _QUOTE_FIND.replace("0, cut", "1, cut"), _QUOTE_FIND.replace('>= 0', '> 0'),
+        _QUOTE_FIND.replace('>= 0', '>= 1'))]
+
+
 def _lines(diff):
     """Return the removed and the added lines of a mutant's diff (stripped)."""
     minus = [ln[1:].strip() for ln in diff.splitlines()

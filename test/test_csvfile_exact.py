@@ -103,12 +103,14 @@ def test_a_newline_in_a_quoted_label_at_a_block_boundary_gives_way(tmp_path, mon
     assert 0 < sum(taken) < 12, taken
 
 
-def test_an_extra_column_of_mixed_kinds_is_not_read(tmp_path, monkeypatch):
+@pytest.mark.parametrize('quoted', [False, True])
+def test_an_extra_column_of_mixed_kinds_is_not_read(tmp_path, monkeypatch, quoted):
     """Only the columns read are converted: a note column of numbers, then text in a later
-    block, leaves the strict read alone."""
+    block, leaves the strict read alone, chunk by chunk and streamed (a quote: the stream
+    infers a column's type from its first block)."""
     monkeypatch.setattr(csvfile, '_BLOCK_BYTES', 256)
     calls = _spy(monkeypatch)
-    rows = _rows(60, lambda k: f',{k}' if k < 40 else ',text')
+    rows = _rows(60, lambda k: f',{k}' if k < 40 else (',"text"' if quoted else ',text'))
     rec = load_csv(_file(tmp_path, [HEADER + ',note'] + rows))
     assert calls == []
     np.testing.assert_array_equal(rec.t_ns, 10_000_000 * np.arange(60))
@@ -402,7 +404,7 @@ def test_a_comment_line_first_in_a_dated_body_is_read_by_the_numpy_path(tmp_path
 # -- the exact integer column ---------------------------------------------------------------------
 def test_arrow_int_column_gives_way_to_pyarrow_errors_only(tmp_path, monkeypatch):
     path = _file(tmp_path, ['t_ns,ax_g,ay_g,az_g', '1,0,0,1', '2,0,0,1'])
-    np.testing.assert_array_equal(csvfile._arrow_int_column(path, 'utf-8-sig', 0, ',', 0),
+    np.testing.assert_array_equal(csvfile._arrow_int_column(path, 0, ',', 0),
                                   [1, 2])
     import pyarrow.csv as pacsv
 
@@ -411,10 +413,10 @@ def test_arrow_int_column_gives_way_to_pyarrow_errors_only(tmp_path, monkeypatch
             raise exc
         return read_csv
     monkeypatch.setattr(pacsv, 'read_csv', raise_(pa.ArrowNotImplementedError('no')))
-    assert csvfile._arrow_int_column(path, 'utf-8-sig', 0, ',', 0) is None
+    assert csvfile._arrow_int_column(path, 0, ',', 0) is None
     monkeypatch.setattr(pacsv, 'read_csv', raise_(RuntimeError('a bug')))
     with pytest.raises(RuntimeError, match='a bug'):
-        csvfile._arrow_int_column(path, 'utf-8-sig', 0, ',', 0)
+        csvfile._arrow_int_column(path, 0, ',', 0)
 
 
 # -- the numpy path -------------------------------------------------------------------------------
@@ -614,6 +616,8 @@ def test_a_labelled_header_without_rows_says_no_samples(tmp_path):
 def test_a_reservation_the_system_refuses_is_grown_as_needed(tmp_path):
     g = csvfile._Growing((3,), capacity=1 << 40)   # 26 TB: MemoryError
     assert g._a.shape == (1 << 16, 3)
+    for dtype in (np.int64, object):   # (the type asked for, in the fallback too)
+        assert csvfile._Growing((), dtype, capacity=1 << 44)._a.dtype == dtype
     g.append(np.ones((2, 3)))
     np.testing.assert_array_equal(g.array(), np.ones((2, 3)))
     assert csvfile._size(tmp_path / 'gone.csv') == 0
@@ -684,3 +688,136 @@ def test_a_latin1_file_keeps_the_time_unit_and_the_progress_bar(tmp_path, monkey
     assert rec.t_ns.tolist() == [10_000_000 * k for k in range(12)] and rec.rate_hz == 100.0
     assert rec.labels.tolist() == ['e', 'é'] * 6
     assert [bar.enabled for bar in bars] == [True]   # (the UTF-8 try fails before its bar)
+
+
+# -- the header search, the streamed body, the exact integers ------------------------------------
+def test_an_ambiguous_header_is_refused_before_a_later_line_is_tried(tmp_path):
+    path = _file(tmp_path, ['time,t_s,ax_g,ay_g,az_g', HEADER] + _rows(10))
+    with pytest.raises(RecordingError, match='ambiguous columns'):
+        load_csv(path)
+
+
+def test_one_row_without_a_final_newline_is_read_by_the_chunks(tmp_path, monkeypatch):
+    calls = _spy(monkeypatch)
+    path = tmp_path / 'one.csv'
+    path.write_bytes(b'  \n' + (HEADER + '\n0.00,0.01,-0.02,1.0').encode())
+    rec = load_csv(path)
+    assert calls == [] and rec.t_ns.tolist() == [0] and rec.raw.tolist() == [list(G)]
+
+
+def test_a_quote_in_the_header_alone_leaves_the_body_to_the_chunks(tmp_path, monkeypatch):
+    import pyarrow.csv as pacsv
+    streamed = []
+    real = pacsv.open_csv
+    monkeypatch.setattr(pacsv, 'open_csv', lambda *a, **k: streamed.append(1) or real(*a, **k))
+    quoted = '"t_s","ax_g","ay_g","az_g"'
+    assert len(load_csv(_file(tmp_path, [quoted] + _rows(30)))) == 30 and streamed == []
+    path = tmp_path / 'empty.csv'
+    path.write_bytes(b'')
+    with open(path, 'rb') as raw:   # (nothing to map: no quote)
+        assert csvfile._holds_quote(raw, 0) is False
+
+
+def test_a_streamed_body_counts_its_bytes_and_keeps_its_delimiter(tmp_path, monkeypatch):
+    from accel_selfcal import progress
+    steps = []
+
+    class Recorder:
+        def __init__(self, *args, **kwargs):
+            pass
+
+        def update(self, n=1):
+            steps.append(n)
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+    monkeypatch.setattr(progress, 'Progress', Recorder)
+    monkeypatch.setattr(csvfile, '_BLOCK_BYTES', 256)   # batch by batch
+    calls = _spy(monkeypatch)
+    rows = [r.replace(',', ';') + (';"walk"' if k == 50 else ';rest')
+            for k, r in enumerate(_rows(80))]
+    path = _file(tmp_path, [HEADER.replace(',', ';') + ';label'] + rows)
+    rec = load_csv(path, progress=True)   # a quote: streamed by open_csv
+    assert calls == [] and rec.labels[50] == 'walk' and rec.labels[49] == 'rest'
+    assert sum(steps) == path.stat().st_size and len(steps) > 2 and min(steps) >= 0
+
+
+@pytest.mark.parametrize('top', [2 ** 53 - 1, 2 ** 53, -(2 ** 53) - 1001])
+def test_integer_times_are_read_exactly_from_2_53_either_side_of_zero(
+        tmp_path, monkeypatch, top):
+    # (float64 holds every integer up to 2^53: the exact read is for times past it)
+    asked = []
+    real = csvfile._arrow_int_column
+    monkeypatch.setattr(csvfile, '_arrow_int_column',
+                        lambda *a: asked.append(1) or real(*a))
+    t = [top - 10_000_000 * (39 - k) for k in range(40)] if top > 0 else [
+        top + 10_000_000 * k for k in range(40)]
+    path = _file(tmp_path, ['t_ns,ax_g,ay_g,az_g'] + [f'{v},0.01,-0.02,1.0' for v in t])
+    rec = load_csv(path)
+    assert rec.t_ns.tolist() == t and rec.rate_hz == 100.0
+    assert asked == ([] if top == 2 ** 53 - 1 else [1])
+
+
+def test_epoch_nanoseconds_in_a_latin1_body_with_a_comment_are_exact(tmp_path):
+    # the comment line sends pyarrow's integer read to numpy's, in the file's encoding
+    t = [2 ** 53 + 1 + 10_000_000 * k for k in range(12)]   # odd: not a float64
+    rows = [f'{v},0.01,-0.02,1.0,{"é" if k % 2 else "e"}' for k, v in enumerate(t)]
+    path = _file(tmp_path, ['t_ns,ax_g,ay_g,az_g,label', '# a note'] + rows, enc='latin-1')
+    rec = load_csv(path)
+    assert rec.t_ns.tolist() == t and rec.labels.tolist() == ['e', 'é'] * 6
+
+
+def test_damage_that_reads_as_a_bad_header_is_named_as_the_stream_s(tmp_path):
+    # stored (level 0) blocks: a changed byte decompresses as text; only the CRC tells
+    text = ('\n'.join([HEADER] + _rows(3000)) + '\n').encode()   # (past the head)
+    raw = bytearray(gzip.compress(text, compresslevel=0))
+    raw[raw.index(b't_s')] = ord('x')   # the header's time column no longer a time
+    path = tmp_path / 'r.csv.gz'
+    path.write_bytes(bytes(raw))
+    with pytest.raises(RecordingError, match=r'r\.csv\.gz: damaged gzip data \(CRC check'):
+        load_csv(path)
+    path.write_bytes(gzip.compress(text.replace(b't_s', b'x_s', 1), compresslevel=0))
+    with pytest.raises(RecordingError, match='missing columns: no time column'):
+        load_csv(path)   # (the same text, undamaged: the header's own error)
+
+
+def test_integer_times_past_2_53_written_as_floats_are_read_as_floats(tmp_path):
+    # one '.0' sends the column through float64 (2 ns apart there): read, not refused
+    t = [2 ** 53 + 10_000_000 * k for k in range(12)]
+    path = _file(tmp_path, ['t_ns,ax_g,ay_g,az_g'] + [f'{v}.0,0.01,-0.02,1.0' for v in t])
+    rec = load_csv(path)
+    assert rec.t_ns.tolist() == [int(float(v)) for v in t] and rec.rate_hz == 100.0
+
+
+def test_numeric_times_become_nanoseconds_in_the_reader_s_own_array(tmp_path, monkeypatch):
+    from accel_selfcal.recordings import common
+    given = []
+    real = common._float_ns
+    monkeypatch.setattr(common, '_float_ns',
+                        lambda t, scale, out=None: given.append(out is not None)
+                        or real(t, scale, out))
+    rec = load_csv(_file(tmp_path, [HEADER] + _rows(20)))
+    assert given == [True] and rec.t_ns.tolist() == [10_000_000 * k for k in range(20)]
+
+
+def test_a_date_time_out_of_the_nanosecond_span_says_why(tmp_path):
+    cells = [f'2024-01-01 10:00:00.{k:02d}0' for k in range(20)]
+    cells[7] = '1500-01-01 10:00:00.070'
+    path = _file(tmp_path, ['time,ax_g,ay_g,az_g'] + [f'{c},0.01,-0.02,1.0' for c in cells])
+    with pytest.raises(RecordingError) as err:
+        load_csv(path)
+    assert str(err.value).startswith(
+        f"{path}: line 9, column 'time': '1500-01-01 10:00:00.070': the year is outside ")
+
+
+def test_a_latin1_date_time_cell_beyond_ascii_is_named_in_latin1(tmp_path):
+    cells = [f'2024-01-01 10:00:00.{k:02d}0' for k in range(20)]
+    cells[5] = 'vorbei é'
+    path = _file(tmp_path, ['time,ax_g,ay_g,az_g'] + [f'{c},0.01,-0.02,1.0' for c in cells],
+                 enc='latin-1')
+    with pytest.raises(RecordingError) as err:
+        load_csv(path)
+    assert str(err.value).startswith(f"{path}: line 7, column 'time': 'vorbei é' is not ")

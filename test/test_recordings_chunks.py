@@ -244,7 +244,11 @@ def test_labels_trimmed_alike_by_str_strip_by_pyarrow_and_by_the_numpy_path(
     want = [f'l{k % 3}' for k in range(92)]
     few = load_csv(path).labels.tolist()
     monkeypatch.setattr(csvfile, '_FEW_LABELS', 0)
+    numpy_reads = []
+    real = csvfile._numpy_body
+    monkeypatch.setattr(csvfile, '_numpy_body', lambda *a: numpy_reads.append(1) or real(*a))
     many = load_csv(path).labels.tolist()
+    assert numpy_reads == []   # (pyarrow's trim took them, not the numpy path)
     monkeypatch.setattr(csvfile, '_arrow_body', lambda *a, **k: None)
     slow = load_csv(path).labels.tolist()
     assert few == many == slow == want
@@ -330,3 +334,48 @@ def test_a_batch_refused_in_a_chunk_taken_late_is_false(tmp_path, monkeypatch, q
     header = len(b't_s,ax_g,ay_g,az_g\n')
     got, seen = _refusing_body(path, header, 0, monkeypatch)   # the first batch refused
     assert got is False and len(seen) == 1
+
+
+@pytest.mark.parametrize('eol', ['\n', '\r\n', '\r'])
+def test_each_chunk_is_the_longest_run_of_whole_lines_that_fits(tmp_path, monkeypatch, eol):
+    """A chunk ends at the last line end within the chunk's bytes, or within twice, four
+    times... as many where one line is longer: never shorter, never longer."""
+    import pyarrow.csv as pacsv
+    sizes = []
+    real = pacsv.read_csv
+    monkeypatch.setattr(pacsv, 'read_csv',
+                        lambda source, **k: sizes.append(source.size) or real(source, **k))
+    chunk = 64
+    monkeypatch.setattr(csvfile, '_CHUNK_BYTES', chunk)
+    rows = _rows(40)
+    rows[20] = rows[20].rsplit(',', 1)[0] + ',' + 'x' * 150   # longer than two chunks
+    path = tmp_path / 'c.csv'
+    path.write_bytes(b't_s,ax_g,ay_g,az_g,label\n' + eol.join(rows).encode() + b'\n')
+    rec = load_csv(path)
+    assert len(rec) == 40 and rec.labels[20] == 'x' * 150
+    body = path.read_bytes()[len('t_s,ax_g,ay_g,az_g,label\n'):]
+    assert sum(sizes) == len(body) and len(sizes) > 10
+    pos = 0
+    for size in sizes[:-1]:
+        part = body[pos:pos + size]
+        assert part[-1:] in (b'\n', b'\r')
+        window = chunk   # the least chunk * 2^k that holds a line end, from pos
+        while not any(c in body[pos:pos + window] for c in (b'\n', b'\r')):
+            window *= 2
+        rest = body[pos + size:pos + window]
+        assert b'\n' not in rest and b'\r' not in rest, (pos, size, window)
+        pos += size
+
+
+def test_up_to_the_few_labels_pyarrow_compute_is_not_asked(tmp_path, monkeypatch):
+    import pyarrow.compute as pc
+    asked = []
+    real = pc.utf8_trim_whitespace
+    monkeypatch.setattr(pc, 'utf8_trim_whitespace', lambda a: asked.append(len(a)) or real(a))
+    rows = [r.rsplit(',', 1)[0] + f', {"abc"[k % 3]}' for k, r in enumerate(_rows(30))]
+    path = _write(tmp_path, 't_s,ax_g,ay_g,az_g,label', rows)
+    for few, want in ((3, []), (2, [3])):   # three distinct labels in the one batch
+        monkeypatch.setattr(csvfile, '_FEW_LABELS', few)
+        asked.clear()
+        assert load_csv(path).labels.tolist() == ['a', 'b', 'c'] * 10
+        assert asked == want, few

@@ -1738,13 +1738,13 @@ def test_epoch_nanoseconds_in_a_later_column_of_a_semicolon_file_read_by_pyarrow
     base = 1_700_000_000_123_456_789
     rows = [f'{k};{base + k * 10_000_000};0.01;-0.02;1.0' for k in range(12)]
     path = _file(tmp_path, ['n;t_ns;ax_g;ay_g;az_g'] + rows)
-    got = csvfile._arrow_int_column(path, 'utf-8', 0, ';', 1)
+    got = csvfile._arrow_int_column(path, 0, ';', 1)
     assert got.dtype == np.int64 and got.tolist() == [base + k * 10_000_000 for k in range(12)]
     monkeypatch.setattr(csvfile, '_loadtxt', _no_numpy_path)
     rec = load_csv(path)
     np.testing.assert_array_equal(rec.t_ns, base + 10_000_000 * np.arange(12))
-    assert csvfile._arrow_int_column(path, 'utf-8', 0, ';', 2) is None   # 0.01: no int
-    assert csvfile._arrow_int_column(tmp_path / 'none.csv', 'utf-8', 0, ';', 1) is None
+    assert csvfile._arrow_int_column(path, 0, ';', 2) is None   # 0.01: no int
+    assert csvfile._arrow_int_column(tmp_path / 'none.csv', 0, ';', 1) is None
 
 
 def test_headerless_delimiter_with_the_most_fields_wins(tmp_path):

@@ -112,8 +112,7 @@ def _load_csv(path, units, columns, time_unit, enc, progress=None):
     positions = _positions(columns)
     clock = actigraph.clock(path, head) if positions is None else None
     try:
-        found = _find_header(path, head, columns, clock)
-        positions = None   # (numbers that a header names, 1, 2...: read by name)
+        found = _find_header(path, head, columns, clock)   # (numbers it names: by name)
     except RecordingError:
         if positions is None:
             raise
@@ -164,8 +163,9 @@ def _load_csv(path, units, columns, time_unit, enc, progress=None):
         t = actigraph.row_times(path, clock, data.shape[0], line_no, delim, enc,
                                 None if t_name is None else header.index(t_name))
         meta.update(time_format='actigraph preamble', rate_hz=clock['rate_hz'])
+        # (the preamble's rate is in range, actigraph.clock: the times' rate is too)
         return _recording(path, t, data, TIME_UNITS['ns'], units, labels, 'csv', meta,
-                          temperature=temperature, clock='device')
+                          temperature=temperature)
     if dated:
         if cells.dtype == np.int64:   # parsed by pyarrow (_arrow_datetimes)
             t, bad, why = cells, None, None
@@ -187,7 +187,7 @@ def _load_csv(path, units, columns, time_unit, enc, progress=None):
     ends = (float(t.min()), float(t.max())) if t.size else None
     if ends and np.all(np.isfinite(ends)) and max(-ends[0], ends[1]) >= 2.0 ** 53:
         # integers past float64's 53 bits (epoch nanoseconds): read them exactly
-        exact = _arrow_int_column(path, enc, line_no, delim, idx[0])
+        exact = _arrow_int_column(path, line_no, delim, idx[0])
         if exact is None:
             try:
                 exact = _loadtxt(path, enc, line_no, delim, decimal_comma, mended,
@@ -615,8 +615,13 @@ def _arrow_datetimes(column):
     return out[0] if len(out) == 1 else np.concatenate(out)
 
 
-def _arrow_int_column(path, enc, line_no, delim, col):
-    """Return column ``col`` read as int64 by pyarrow, or None."""
+def _arrow_int_column(path, line_no, delim, col):
+    """Return column ``col`` read as int64 by pyarrow, or None.
+
+    In no encoding but pyarrow's own: the column's digits are ASCII, the same bytes in
+    either encoding the reader takes (UTF-8, Latin-1), and pyarrow decodes no column it
+    does not convert (a Latin-1 label beside them is not read).
+    """
     try:
         import pyarrow as pa
         import pyarrow.csv as pacsv
@@ -683,10 +688,8 @@ def _numpy_body(path, enc, line_no, delim, decimal_comma, header, t_name, idx, n
         try:
             temperature = _loadtxt(path, enc, line_no, delim, decimal_comma, True,
                                    [temp_col], fill_empty=True)[:, 0]
-        except ValueError:
+        except ValueError:   # (else one per row: the same rows, mended alike)
             temperature = None   # a temperature column that is not numbers: left out
-        if temperature is not None and temperature.shape[0] != data.shape[0]:
-            temperature = None
     cells = None
     if dated and data.shape[0]:   # rows as the numbers were read (blank lines dropped too)
         cells = _read_cells(path, enc, line_no, delim, idx[0], decimal_comma, mended)

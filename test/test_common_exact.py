@@ -259,6 +259,13 @@ def test_the_median_step_of_small_signed_integers_does_not_wrap():
     assert _time_steps(t) == (None, 124.0)
 
 
+def test_the_median_step_of_epoch_nanoseconds_is_exact():
+    # past 2^53 float64 holds only every 256th ns: the steps are taken in int64
+    t = 1_700_000_000_000_000_000 + np.cumsum([0, 9_999_999, 10_000_001, 10_000_003])
+    assert common._median_step(t.astype(np.int64), None, None) == 10_000_001.0
+    assert common._median_step(t.astype(np.uint64), None, None) == 10_000_001.0
+
+
 # -- values -----------------------------------------------------------------------------------
 def test_non_finite_rows_are_counted_without_a_warning():
     raw = np.zeros((4, 3))

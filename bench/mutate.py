@@ -1968,6 +1968,12 @@ EQUIVALENT += [
     (CSV, _OPTS_BLOCK, 'encoding=read_opts.encoding)', _OPTS_BLOCK_WHY),
     (CSV, _OPEN_POOL, 'convert_options=conv_opts, memory_pool=None)', _POOL),
     (CSV, _OPEN_POOL, 'convert_options=conv_opts, )', _POOL),
+    (CSV, 'idx = [header.index(name) for name in (t_name or axes[0], *axes)]',
+     'idx = [header.index(name) for name in (t_name or axes[1], *axes)]',
+     'the time is None only under a preamble clock (need_time False), where the body is '
+     'not dated and num_idx is idx[1:]: idx[0] is read by _decimal_comma alone, which asks '
+     'whether any of the cells of idx writes a fraction, and *axes holds axes[0] and '
+     'axes[1] both: the same cells'),
     (CSV, _HOLDS, _HOLDS.replace('find(', 'rfind('), _HOLDS_WHY),
     (CSV, _HOLDS, _HOLDS.replace('>= 0', '> 0'), _HOLDS_WHY),
     (CSV, _HOLDS, _HOLDS.replace('>= 0', '>= 1'), _HOLDS_WHY)] + [

@@ -386,6 +386,12 @@ def _threaded_body(path, start, read_opts, parse_opts, conv_opts, delim, take, b
         bar.update(size)
         return True
 
+    def take_all():   # (every chunk parsed ahead, oldest first; False: a batch refused)
+        while ahead:
+            if not take_oldest():
+                return False
+        return True
+
     with open(path, 'rb') as raw, concurrent.futures.ThreadPoolExecutor(_AHEAD) as pool:
         if _holds_quote(raw, start):   # before any chunk is parsed: none parsed twice
             return None
@@ -394,10 +400,7 @@ def _threaded_body(path, start, read_opts, parse_opts, conv_opts, delim, take, b
         while True:
             data = raw.read(want)
             if not data:
-                while ahead:
-                    if not take_oldest():
-                        return False
-                return True
+                return take_all()
             cut = len(data)
             if cut == want:   # (a shorter read is the file's end)
                 cut = max(data.rfind(b'\n'), data.rfind(b'\r')) + 1
@@ -408,9 +411,8 @@ def _threaded_body(path, start, read_opts, parse_opts, conv_opts, delim, take, b
                 raw.seek(pos + cut)
                 want = _CHUNK_BYTES
             if data.find(b'"', 0, cut) >= 0:
-                while ahead:   # (what was parsed before it comes first, as it would)
-                    if not take_oldest():
-                        return False
+                if not take_all():   # (what was parsed before it comes first, as it would)
+                    return False
                 bar.update(-pos)
                 return None
             if options is None:

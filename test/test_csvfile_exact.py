@@ -267,7 +267,9 @@ def test_growing_array_grows_by_a_quarter_and_only_when_full():
 
 
 # -- the progress bar -----------------------------------------------------------------------------
-def test_progress_bar_names_the_file_and_counts_its_bytes(tmp_path, monkeypatch):
+def _recorded_bars(monkeypatch):
+    """Stand a recorder in for the reader's bar; return the list of the bars made (each
+    with its ``args``: total, label, enabled, unit; and ``steps``: every update's n)."""
     from accel_selfcal import progress
     bars = []
 
@@ -287,6 +289,11 @@ def test_progress_bar_names_the_file_and_counts_its_bytes(tmp_path, monkeypatch)
         def __exit__(self, *exc):
             return False
     monkeypatch.setattr(progress, 'Progress', Recorder)
+    return bars
+
+
+def test_progress_bar_names_the_file_and_counts_its_bytes(tmp_path, monkeypatch):
+    bars = _recorded_bars(monkeypatch)
     monkeypatch.setattr(csvfile, '_BLOCK_BYTES', 256)   # batch by batch
     path = _file(tmp_path, [HEADER] + _rows(40))
     size = path.stat().st_size
@@ -664,30 +671,13 @@ def test_date_times_at_an_implausible_rate_give_no_time_unit_hint(tmp_path):
 
 
 def test_a_latin1_file_keeps_the_time_unit_and_the_progress_bar(tmp_path, monkeypatch):
-    from accel_selfcal import progress
-    bars = []
-
-    class Recorder:
-        def __init__(self, total, label='', stream=None, enabled=None, min_interval=0.1,
-                     unit='it'):
-            self.enabled = enabled
-            bars.append(self)
-
-        def update(self, n=1):
-            pass
-
-        def __enter__(self):
-            return self
-
-        def __exit__(self, *exc):
-            return False
-    monkeypatch.setattr(progress, 'Progress', Recorder)
+    bars = _recorded_bars(monkeypatch)
     rows = [f'{10 * k},0.01,-0.02,1.0,{"é" if k % 2 else "e"}' for k in range(12)]
     path = _file(tmp_path, ['t,ax_g,ay_g,az_g,label'] + rows, enc='latin-1')
     rec = load_csv(path, time_unit='ms', progress=True)   # UTF-8 first, then Latin-1
     assert rec.t_ns.tolist() == [10_000_000 * k for k in range(12)] and rec.rate_hz == 100.0
     assert rec.labels.tolist() == ['e', 'é'] * 6
-    assert [bar.enabled for bar in bars] == [True]   # (the UTF-8 try fails before its bar)
+    assert [bar.args[2] for bar in bars] == [True]   # (the UTF-8 try fails before its bar)
 
 
 # -- the header search, the streamed body, the exact integers ------------------------------------
@@ -719,22 +709,7 @@ def test_a_quote_in_the_header_alone_leaves_the_body_to_the_chunks(tmp_path, mon
 
 
 def test_a_streamed_body_counts_its_bytes_and_keeps_its_delimiter(tmp_path, monkeypatch):
-    from accel_selfcal import progress
-    steps = []
-
-    class Recorder:
-        def __init__(self, *args, **kwargs):
-            pass
-
-        def update(self, n=1):
-            steps.append(n)
-
-        def __enter__(self):
-            return self
-
-        def __exit__(self, *exc):
-            return False
-    monkeypatch.setattr(progress, 'Progress', Recorder)
+    bars = _recorded_bars(monkeypatch)
     monkeypatch.setattr(csvfile, '_BLOCK_BYTES', 256)   # batch by batch
     calls = _spy(monkeypatch)
     rows = [r.replace(',', ';') + (';"walk"' if k == 50 else ';rest')
@@ -742,6 +717,7 @@ def test_a_streamed_body_counts_its_bytes_and_keeps_its_delimiter(tmp_path, monk
     path = _file(tmp_path, [HEADER.replace(',', ';') + ';label'] + rows)
     rec = load_csv(path, progress=True)   # a quote: streamed by open_csv
     assert calls == [] and rec.labels[50] == 'walk' and rec.labels[49] == 'rest'
+    steps = [n for bar in bars for n in bar.steps]
     assert sum(steps) == path.stat().st_size and len(steps) > 2 and min(steps) >= 0
 
 

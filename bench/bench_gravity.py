@@ -53,7 +53,7 @@ import numpy as np
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 
-from _paired import paired_ratio  # noqa: E402
+from _paired import paired_ratio, paired_text, won_text  # noqa: E402
 from _results import Results  # noqa: E402
 from accel_selfcal.core.calibration import CalibrationMap  # noqa: E402
 from accel_selfcal.core.errors import InsufficientDataError  # noqa: E402
@@ -595,8 +595,8 @@ def verdict(cells, learned):
     med_ok = ours['median'] <= cells[best]['median'] + 1e-9
     worst_ok = ours['worst'] <= cells[best]['worst'] + 1e-9
     if med_ok and worst_ok:
-        return {'winner': 'ours', 'why': '', 'best_peer': best,
-                'best_worst_peer': worst_best}
+        return {'winner': 'ours', 'best_peer': best, 'best_worst_peer': worst_best,
+                'why': won_text(ours, cells[best], best)}
     if np.allclose(ours['per_seed'], cells['prior']['per_seed']):
         return {'winner': best, 'best_peer': best, 'best_worst_peer': worst_best,
                 'why': f"{best} {cells[best]['median']:.2f} < ours {ours['median']:.2f}: "
@@ -618,15 +618,6 @@ def verdict(cells, learned):
     why += f': {PEER_WHY.get(best, "")}'
     why += '; ' + paired_text(ours['per_seed'], cells[best]['per_seed'], best)
     return {'winner': best, 'why': why, 'best_peer': best, 'best_worst_peer': worst_best}
-
-
-def paired_text(ours, peer, name):
-    """Return the same-seed comparison of ours with a peer that wins a row, in words."""
-    gmean, lo, hi = paired_ratio(ours, peer)
-    verdict = ('the seeds cannot tell them apart' if lo <= 1.0 <= hi
-               else ('ours better' if hi < 1.0 else f'{name} better'))
-    return (f'paired over the {len(ours)} seeds, ours / {name} {gmean:.3f} (95 % {lo:.3f}-'
-            f'{hi:.3f}): {verdict}')
 
 
 def closing_note(rows):

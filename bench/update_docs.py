@@ -261,19 +261,18 @@ def gen_gravity_peers(results=RESULTS):
     rows = []
     for r in fig['rows']:
         why = r.get('why') or ''
-        if r['winner'] in r['cells'] and 'paired over' not in why:
+        # the peer ours is set against: the winner, or where ours wins the best forced peer
+        other = r['winner'] if r['winner'] != 'ours' else r.get('best_peer')
+        if other in r['cells'] and 'paired over' not in why:
             # a result file from before bench_gravity wrote it: the same words, from its
-            # per-seed errors (bench/_paired.py, as bench_gravity.paired_text)
+            # per-seed errors
             here = str(pathlib.Path(__file__).resolve().parent)
             if here not in sys.path:   # imported by test_figures from its file
                 sys.path.insert(0, here)
-            from _paired import paired_ratio
-            ours, peer = r['cells']['ours']['per_seed'], r['cells'][r['winner']]['per_seed']
-            gmean, lo, hi = paired_ratio(ours, peer)
-            verdict = ('the seeds cannot tell them apart' if lo <= 1.0 <= hi
-                       else ('ours better' if hi < 1.0 else f"{r['winner']} better"))
-            why += (f"; paired over the {len(ours)} seeds, ours / {r['winner']} {gmean:.3f} "
-                    f"(95 % {lo:.3f}-{hi:.3f}): {verdict}")
+            from _paired import paired_text, won_text
+            ours, peer = r['cells']['ours'], r['cells'][other]
+            why = (won_text(ours, peer, other) if other != r['winner'] else
+                   why + '; ' + paired_text(ours['per_seed'], peer['per_seed'], other))
         rows.append([r['where'], r.get('prior', ''), r['form'],
                      str(r['cells']['ours']['seeds'])]
                     + [cell(r['cells'].get(c)) for c in cols]

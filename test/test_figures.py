@@ -119,3 +119,19 @@ def test_each_generator_renders_from_the_committed_results(generator):
     assert body.startswith('| ')
     if generator != 'results_index':  # the index is the list of sources itself
         assert 'Source: `docs/results/' in body
+
+
+def test_the_peers_table_sets_ours_against_a_peer_on_every_row():
+    """Where ours wins, the row names the best forced peer and the same-seed ratio to it,
+    not ours against itself."""
+    rows = [line for line in ud.gen_gravity_peers().splitlines()[2:] if line.startswith('| ')]
+    assert rows
+    for line in rows:
+        who = line.rstrip(' |').rsplit('| ', 1)[1]
+        assert 'ours / ours' not in who, line
+        winner, why = who.split(': ', 1)
+        assert 'paired over the' in why, line
+        if winner == 'ours':
+            peer = why.split(' next, median ', 1)[0]
+            assert peer in ud.load('bench_gravity')['figures']['side_by_side']['columns']
+            assert peer != 'ours' and f'ours / {peer} ' in why, line

@@ -64,6 +64,14 @@ def shared_data():
 
 
 @pytest.fixture
+def recorded_bars(monkeypatch):
+    """The progress bars made during the test, each recording how it was made and its
+    updates (test/bars.py); none draws."""
+    from bars import record_bars
+    return record_bars(monkeypatch)
+
+
+@pytest.fixture
 def ros_context():
     """A private rclpy Context, initialised for one test and shut down after it."""
     import rclpy

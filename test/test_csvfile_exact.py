@@ -16,6 +16,7 @@ import pytest
 
 from accel_selfcal.recordings import RecordingError, load_csv, csvfile
 from accel_selfcal.recordings.datetimes import _datetimes_ns
+from bars import StepBar
 
 pa = pytest.importorskip('pyarrow')
 
@@ -267,33 +268,8 @@ def test_growing_array_grows_by_a_quarter_and_only_when_full():
 
 
 # -- the progress bar -----------------------------------------------------------------------------
-def _recorded_bars(monkeypatch):
-    """Stand a recorder in for the reader's bar; return the list of the bars made (each
-    with its ``args``: total, label, enabled, unit; and ``steps``: every update's n)."""
-    from accel_selfcal import progress
-    bars = []
-
-    class Recorder:
-        def __init__(self, total, label='', stream=None, enabled=None, min_interval=0.1,
-                     unit='it'):
-            self.args = (total, label, enabled, unit)
-            self.steps = []
-            bars.append(self)
-
-        def update(self, n=1):
-            self.steps.append(n)
-
-        def __enter__(self):
-            return self
-
-        def __exit__(self, *exc):
-            return False
-    monkeypatch.setattr(progress, 'Progress', Recorder)
-    return bars
-
-
-def test_progress_bar_names_the_file_and_counts_its_bytes(tmp_path, monkeypatch):
-    bars = _recorded_bars(monkeypatch)
+def test_progress_bar_names_the_file_and_counts_its_bytes(tmp_path, monkeypatch, recorded_bars):
+    bars = recorded_bars
     monkeypatch.setattr(csvfile, '_BLOCK_BYTES', 256)   # batch by batch
     path = _file(tmp_path, [HEADER] + _rows(40))
     size = path.stat().st_size
@@ -303,20 +279,12 @@ def test_progress_bar_names_the_file_and_counts_its_bytes(tmp_path, monkeypatch)
     assert sum(bars[0].steps) == size and len(bars[0].steps) > 1
 
 
-class _Bar:
-    def __init__(self):
-        self.steps = []
-
-    def update(self, n):
-        self.steps.append(n)
-
-
 @pytest.mark.parametrize('suffix,comp', [('.gz', gzip.compress), ('.xz', lzma.compress)])
 def test_counted_reader_advances_by_the_bytes_on_disk(tmp_path, suffix, comp):
     text = ('\n'.join([HEADER] + _rows(400)) + '\n').encode()
     path = tmp_path / f'r.csv{suffix}'
     path.write_bytes(comp(text))
-    bar = _Bar()
+    bar = StepBar()
     with csvfile.open_binary(path) as handle:
         counted = csvfile._Counted(handle, bar)
         assert counted.readable() is True and counted.closed is False
@@ -332,7 +300,7 @@ def test_counted_reader_advances_by_the_bytes_on_disk(tmp_path, suffix, comp):
 
 def test_counted_reader_without_a_disk_handle_counts_the_stream():
     import io
-    bar = _Bar()
+    bar = StepBar()
     counted = csvfile._Counted(io.BytesIO(b'abcdefgh'), bar)   # no disk: nothing drawn
     assert counted.read(3) == b'abc' and counted.read(5) == b'defgh'
     assert bar.steps == []
@@ -342,7 +310,7 @@ def test_counted_reader_without_a_disk_handle_counts_the_stream():
             raise OSError('no position')
     stream = io.BytesIO(b'abcdefgh')
     stream.fileobj = NoDiskTell()
-    bar = _Bar()
+    bar = StepBar()
     counted = csvfile._Counted(stream, bar)   # the disk cannot tell: the stream's position
     assert counted.read(3) == b'abc' and counted.read(5) == b'defgh'
     assert bar.steps == [3, 5]
@@ -350,7 +318,7 @@ def test_counted_reader_without_a_disk_handle_counts_the_stream():
     class NoTell(io.BytesIO):
         def tell(self):
             raise OSError('no position')
-    bar = _Bar()
+    bar = StepBar()
     counted = csvfile._Counted(NoTell(b'abc'), bar)
     assert counted.read(2) == b'ab' and bar.steps == []
 
@@ -670,8 +638,8 @@ def test_date_times_at_an_implausible_rate_give_no_time_unit_hint(tmp_path):
         load_csv(path, time_unit='s')   # (and the hint's flag is refused for them)
 
 
-def test_a_latin1_file_keeps_the_time_unit_and_the_progress_bar(tmp_path, monkeypatch):
-    bars = _recorded_bars(monkeypatch)
+def test_a_latin1_file_keeps_the_time_unit_and_the_progress_bar(tmp_path, recorded_bars):
+    bars = recorded_bars
     rows = [f'{10 * k},0.01,-0.02,1.0,{"é" if k % 2 else "e"}' for k in range(12)]
     path = _file(tmp_path, ['t,ax_g,ay_g,az_g,label'] + rows, enc='latin-1')
     rec = load_csv(path, time_unit='ms', progress=True)   # UTF-8 first, then Latin-1
@@ -708,8 +676,9 @@ def test_a_quote_in_the_header_alone_leaves_the_body_to_the_chunks(tmp_path, mon
         assert csvfile._holds_quote(raw, 0) is False
 
 
-def test_a_streamed_body_counts_its_bytes_and_keeps_its_delimiter(tmp_path, monkeypatch):
-    bars = _recorded_bars(monkeypatch)
+def test_a_streamed_body_counts_its_bytes_and_keeps_its_delimiter(tmp_path, monkeypatch,
+                                                                  recorded_bars):
+    bars = recorded_bars
     monkeypatch.setattr(csvfile, '_BLOCK_BYTES', 256)   # batch by batch
     calls = _spy(monkeypatch)
     rows = [r.replace(',', ';') + (';"walk"' if k == 50 else ';rest')

@@ -14,7 +14,6 @@ import sys
 import numpy as np
 import pytest
 
-import accel_selfcal.progress
 from accel_selfcal.recordings import devices, read_input
 from accel_selfcal.recordings.common import RecordingError
 from accel_selfcal.recordings.devices import _describe, _iso, _number, load_device
@@ -319,21 +318,10 @@ def test_all_temperatures_missing_is_no_temperature(fake, tmp_path):
 # -- progress ------------------------------------------------------------------------------
 
 @pytest.mark.parametrize('progress', [True, False, None])
-def test_progress_bar_label_and_switch(fake, tmp_path, monkeypatch, progress):
-    seen = []
-
-    class Bar:
-        def __init__(self, *args, **kwargs):
-            seen.append((args, kwargs))
-
-        def __enter__(self):
-            return self
-
-        def __exit__(self, *exc):
-            return False
-    monkeypatch.setattr(accel_selfcal.progress, 'Progress', Bar)
+def test_progress_bar_label_and_switch(fake, tmp_path, recorded_bars, progress):
     _load(tmp_path, 'x.gt3x', progress=progress)
-    assert seen == [((0, 'reading x.gt3x (actfast)'), {'enabled': progress})]
+    assert [bar.given for bar in recorded_bars] == [((0, 'reading x.gt3x (actfast)'),
+                                                     {'enabled': progress})]
 
 
 # -- what the header says ------------------------------------------------------------------

@@ -262,3 +262,22 @@ def test_segments_are_the_paper_table(evaluated):
             rows = [s for s in segments if s['label'] == label]
             weighted = sum(s['errors_g'][method] * s['samples'] for s in rows)
             assert weighted / sum(s['samples'] for s in rows) == pytest.approx(value)
+
+
+def test_the_recorded_bar_takes_what_the_real_bar_takes(recorded_bars):
+    """The suite's stand-in (test/bars.py) reads a call as Progress does and refuses what
+    Progress refuses, so a test with it cannot pass on a call the real bar would not take."""
+    import accel_selfcal.progress as progress
+    with progress.Progress(7, 'x', unit='B', enabled=False) as bar:
+        bar.update(3)
+        bar.update(-1)
+    made = recorded_bars[0]
+    assert made.args == (7, 'x', False, 'B') and made.given == ((7, 'x'),
+                                                                {'unit': 'B', 'enabled': False})
+    assert made.steps == [3, -1] and made.counts == [3, 2]
+    assert progress.Progress(0).args == (0, '', None, 'it')
+    with pytest.raises(TypeError):
+        progress.Progress(7, colour='red')
+    with pytest.raises(TypeError):
+        progress.Progress()
+    assert len(recorded_bars) == 2

@@ -11,6 +11,7 @@ import pytest
 
 from accel_selfcal.recordings import RecordingError, load_csv
 from accel_selfcal.recordings import csvfile
+from bars import StepBar
 
 _THREADED = csvfile._threaded_body   # (the real one: _both switches it off in turn)
 
@@ -47,26 +48,9 @@ def _both(monkeypatch, path, chunk=40, **kwargs):
     return chunked, streamed, taken
 
 
-def _counting_bar(monkeypatch):
-    """Stand a bar in for the reader's; return the list of its count after each update."""
-    counts = []
-
-    class Bar:
-        def __init__(self, total, *args, **kwargs):
-            self.count = 0
-
-        def update(self, n=1):
-            self.count += n
-            counts.append(self.count)
-
-        def __enter__(self):
-            return self
-
-        def __exit__(self, *exc):
-            return False
-    import accel_selfcal.progress
-    monkeypatch.setattr(accel_selfcal.progress, 'Progress', Bar)
-    return counts
+def _counts(bars):
+    """The count of every bar made after each of its updates, bar after bar."""
+    return [c for bar in bars for c in bar.counts]
 
 
 def _rows(n, label=True, temp=False):
@@ -138,21 +122,23 @@ def test_quotes_anywhere_leave_the_body_to_the_stream(tmp_path, monkeypatch):
     assert chunked == streamed and chunked[4][70] == 'walk, slow'
 
 
-def test_the_bar_is_set_back_when_the_stream_reads_the_body_again(tmp_path, monkeypatch):
+def test_the_bar_is_set_back_when_the_stream_reads_the_body_again(
+        tmp_path, monkeypatch, recorded_bars):
     rows = _rows(80)
     rows[75] = rows[75].rsplit(',', 1)[0] + ',"rest"'
     path = _write(tmp_path, 't_s,ax_g,ay_g,az_g,label', rows)
-    counts = _counting_bar(monkeypatch)
     monkeypatch.setattr(csvfile, '_CHUNK_BYTES', 64)
     rec = load_csv(path)
     assert rec.labels[75] == 'rest'
     size = path.stat().st_size   # (both count the file's bytes, the header's too)
     # the quote is found before any chunk is read: the stream's own count, never set back
+    counts = _counts(recorded_bars)
     assert counts == sorted(counts) and counts[-1] == size
-    counts.clear()
+    recorded_bars.clear()
     monkeypatch.setattr(csvfile, '_CHUNK_BYTES', 1 << 20)
     path.write_text(path.read_text().replace('"', ''))
     assert load_csv(path).labels[75] == 'rest'
+    counts = _counts(recorded_bars)
     assert counts[-1] == size - 2 and 0 not in counts
 
 
@@ -255,20 +241,20 @@ def test_labels_trimmed_alike_by_str_strip_by_pyarrow_and_by_the_numpy_path(
 
 
 def test_a_quote_met_in_a_chunk_sets_the_bar_back_past_the_chunks_in_flight(
-        tmp_path, monkeypatch):
+        tmp_path, monkeypatch, recorded_bars):
     """Where the file's map shows no quote (not mappable) and a chunk then holds one, the
     chunk parsed ahead is taken first (its error, or its refusal, would come first), the
     bar is set back to 0 by all it was advanced, and the stream reads the body again."""
     rows = _rows(80)
     rows[70] = rows[70].rsplit(',', 1)[0] + ',"walk, slow"'
     path = _write(tmp_path, 't_s,ax_g,ay_g,az_g,label', rows)
-    counts = _counting_bar(monkeypatch)
     monkeypatch.setattr(csvfile, '_holds_quote', lambda raw, start: False)
     chunked, streamed, taken = _both(monkeypatch, path, 64)
     assert taken == [None] and chunked == streamed and chunked[4][70] == 'walk, slow'
-    counts.clear()
+    recorded_bars.clear()
     monkeypatch.setattr(csvfile, '_threaded_body', _THREADED)
     load_csv(path)
+    counts = _counts(recorded_bars)
     back = counts.index(0)   # set back once, after the chunks read before the quote's
     assert back > 2 and counts[:back] == sorted(counts[:back])
     assert counts[back:] == sorted(counts[back:]) and counts[-1] == path.stat().st_size
@@ -287,14 +273,11 @@ def test_a_later_chunk_s_error_comes_after_the_chunks_before_it_are_taken(
     import pyarrow.csv as pacsv
     header = len(b't_s,ax_g,ay_g,az_g\n')
 
-    class NoBar:
-        def update(self, n=1):
-            pass
     with pytest.raises(pa.ArrowInvalid):
         csvfile._threaded_body(
             path, header, pacsv.ReadOptions(block_size=1 << 20), pacsv.ParseOptions(),
             pacsv.ConvertOptions(), ',',
-            lambda batch: seen.append(batch.column(0).to_pylist()) or True, NoBar())
+            lambda batch: seen.append(batch.column(0).to_pylist()) or True, StepBar())
     taken = [t for part in seen for t in part]
     assert taken == [k / 100 for k in range(len(taken))] and 50 < len(taken) <= 100
 
@@ -306,16 +289,12 @@ def _refusing_body(path, header, after, monkeypatch):
     monkeypatch.setattr(csvfile, '_CHUNK_BYTES', 200)
     seen = []
 
-    class NoBar:
-        def update(self, n=1):
-            pass
-
     def take(batch):
         seen.append(batch.num_rows)
         return len(seen) <= after
     got = csvfile._threaded_body(path, header, pacsv.ReadOptions(block_size=1 << 20),
                                  pacsv.ParseOptions(), pacsv.ConvertOptions(), ',', take,
-                                 NoBar())
+                                 StepBar())
     return got, seen
 
 

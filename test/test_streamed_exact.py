@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from accel_selfcal import streamed
+from bars import StepBar
 
 
 def _take(gen, most):
@@ -130,14 +131,6 @@ class _Passes:
                          meta={'input_units': self.file.units, 'non_finite_raw': None})
 
 
-class _Bar:
-    def __init__(self):
-        self.updates = []
-
-    def update(self, k):
-        self.updates.append(k)
-
-
 def _rows(n, seed=0):
     return np.random.default_rng(seed).normal(0.0, 0.01, (n, 3)) + [0.0, 0.0, 1.0]
 
@@ -147,7 +140,7 @@ def _finite(passes, wanted=(200, 0.5), settings=None):
     counts = {'used': 0, 'non_finite': 0}
     chunks = passes.chunks()
     first = next(chunks, None)
-    bar = _Bar()
+    bar = StepBar()
     settings = settings or (lambda rate: wanted)
     got = [r for r in itertools.islice(
         s._finite_rows(first, chunks, counts, bar, settings, wanted), 50)]
@@ -168,7 +161,7 @@ def test_the_fit_is_given_the_finite_rows_of_each_chunk_and_they_are_counted():
     assert got[0] is passes.parts[0]                # a finite chunk is handed on as it is
     np.testing.assert_array_equal(got[1], passes.parts[1][[1, 3]])
     np.testing.assert_array_equal(got[2], passes.parts[3][[0, 2, 3, 4]])
-    assert bar.updates == [5, 4, 3, 6]
+    assert bar.steps == [5, 4, 3, 6]
     assert s.head.meta['non_finite_raw'] == 7 and passes.heads == 1
 
 
@@ -221,27 +214,11 @@ def test_a_window_other_than_the_recordings_is_scanned_again():
     assert counts['used'] == 12
 
 
-class _Progress:
-    made = []
-
-    def __init__(self, total, label='', enabled=None, **kw):
-        self.made.append((total, label, enabled))
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False
-
-    def update(self, k):
-        pass
-
-
 @pytest.fixture
-def fit(monkeypatch):
-    """calibrate_gravity replaced: it takes every row and records what it was given."""
+def fit(monkeypatch, recorded_bars):
+    """calibrate_gravity replaced: it takes every row and records what it was given (and no
+    bar draws)."""
     import accel_selfcal.core.gravity as gravity
-    import accel_selfcal.progress as progress
     calls = []
 
     def calibrate_gravity(rows, window_size, threshold, prior):
@@ -250,12 +227,10 @@ def fit(monkeypatch):
         calls[-1] = tuple(calls[-1])
         return 'CAL'
     monkeypatch.setattr(gravity, 'calibrate_gravity', calibrate_gravity)
-    _Progress.made = []
-    monkeypatch.setattr(progress, 'Progress', _Progress)
     return calls
 
 
-def test_calibrate_with_the_defaults_at_the_rate_of_the_first_row_group(fit):
+def test_calibrate_with_the_defaults_at_the_rate_of_the_first_row_group(fit, recorded_bars):
     from accel_selfcal.evaluation import default_settings, gravity_prior_of
     from accel_selfcal.core.types import Recording
     parts = [_rows(30, 1), _rows(30, 2)]
@@ -268,11 +243,11 @@ def test_calibrate_with_the_defaults_at_the_rate_of_the_first_row_group(fit):
                                             meta={'input_units': 'g'}))
     assert [c[:3] for c in fit] == [(59, ws, th)]
     assert fit[0][3].mean == want_prior.mean and fit[0][3].source == want_prior.source
-    assert _Progress.made == [(60, 'fitting rec.parquet', True)]
+    assert [b.args[:3] for b in recorded_bars] == [(60, 'fitting rec.parquet', True)]
     assert s.head.meta['non_finite_raw'] == 1 and passes.passes == 1
     s = streamed.Streamed(_Passes(parts))
     assert s.calibrate(7, 0.125, progress=False) == ('CAL', 59, 7, 0.125)
-    assert _Progress.made[-1] == (60, 'fitting rec.parquet', False)
+    assert recorded_bars[-1].args[:3] == (60, 'fitting rec.parquet', False)
     assert s.head.meta['non_finite_raw'] == 1
 
 

@@ -15,15 +15,12 @@ See docs/calibrator.md.
 """
 import dataclasses
 import sys
-import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3Stamped
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Imu, Temperature
 from std_msgs.msg import Bool, Float64MultiArray
 from std_srvs.srv import Trigger
@@ -571,26 +568,8 @@ def main(args=None):
             'default; output_units:=m/s^2 for REP-145) and accel/active.',
             {sp.name: sp.descriptor() for sp in specs}, {sp.name: sp.default for sp in specs}))
         return 0
-    stop = threading.Event()
-    previous = startup.stop_on_signals(stop)
-    node = None
-    try:
-        with startup.startup_errors('calibrator'):
-            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-            node = CalibratorNode()
-        executor = make_executor()
-        executor.add_node(node)
-        spin(executor, stop=stop)
-    except ExternalShutdownException:
-        pass
-    except startup.StartupFailed as exc:
-        return exc.code
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        startup.restore_signals(previous)
-    return 0
+    return startup.run('calibrator', CalibratorNode, make_executor,
+                       lambda executor, stop: spin(executor, stop=stop), args)
 
 
 if __name__ == '__main__':

@@ -16,7 +16,7 @@ import time
 import rclpy
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType, SetParametersResult)
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64MultiArray
@@ -184,6 +184,7 @@ class ZstarDriverNode(Node):
         self._diag_timer = startup.wall_timer(self, 1.0, self._publish_diagnostics)
         self._worker = threading.Thread(target=self._run, name='zstar_driver_io', daemon=True)
         self._worker.start()
+        startup.warn_unknown_parameters(self)
 
     # -- parameters ---------------------------------------------------------------------
     def _on_set_parameters(self, params):
@@ -528,35 +529,19 @@ def main(args=None):
     or params file that cannot be read) is one line on standard error and exit 2.
     """
     import sys
-    from rclpy.signals import SignalHandlerOptions
     from accel_selfcal.ros import params
     if params.wants_help(args):
         sys.stdout.write(params.help_text(
             'zstar_driver', 'Polls a Freescale ZSTAR USB stick and publishes accel/raw '
             '(sensor_msgs/Imu, raw 8-bit counts).', _descriptors(), _DEFAULTS))
         return 0
-    stop = threading.Event()
-    previous = startup.stop_on_signals(stop)
-    node = None
-    try:
-        with startup.startup_errors('zstar_driver'):
-            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-            node = ZstarDriverNode()
-            startup.warn_unknown_parameters(node)
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while rclpy.ok() and not stop.is_set():
-            executor.spin_once(timeout_sec=0.25)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except startup.StartupFailed as exc:
-        return exc.code
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        startup.restore_signals(previous)
-    return 0
+    return startup.run('zstar_driver', ZstarDriverNode, SingleThreadedExecutor, _spin, args)
+
+
+def _spin(executor, stop):
+    """Serve the driver's callbacks until the context shuts down or ``stop`` is set."""
+    while rclpy.ok() and not stop.is_set():
+        executor.spin_once(timeout_sec=0.25)
 
 
 if __name__ == '__main__':

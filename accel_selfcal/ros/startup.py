@@ -7,6 +7,8 @@
   no parameter declares gets a warning naming it and the closest declared name.
 - :func:`stop_on_signals`: SIGINT, SIGTERM and SIGHUP (a closed terminal or ssh session)
   only set a flag, so the node is destroyed (and its state saved) outside any handler.
+- :func:`run`: one node executable's life, from ``rclpy.init`` to its shutdown, with the
+  above: the exit status of ``main``.
 - :func:`wall_timer`: a timer on the steady (wall) clock, for persistence and diagnostics,
   which must run whatever the ROS clock does (``use_sim_time`` without ``/clock``).
 """
@@ -14,7 +16,9 @@ import contextlib
 import difflib
 import signal
 import sys
+import threading
 
+import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterException)
@@ -115,6 +119,41 @@ def restore_signals(previous):
     """Put back the handlers :func:`stop_on_signals` replaced."""
     for sig, handler in previous.items():
         signal.signal(sig, handler)
+
+
+def run(name, make_node, make_executor, spin, args=None):
+    """Run one node executable until SIGINT, SIGTERM or SIGHUP; return its exit status.
+
+    ``make_node()`` builds the node after ``rclpy.init(args)`` (rclpy's own signal handlers
+    off: the signals only set the flag ``spin(executor, stop)`` checks, so the node is
+    destroyed, and its state saved, outside any interrupted code); ``make_executor()``
+    gives the executor it is added to. A start-up error (:func:`startup_errors`, under
+    ``name``) is one line on standard error and exit 2; a normal shutdown, or the context
+    shut down from outside, is 0. The node is destroyed, rclpy shut down and the old signal
+    handlers put back whatever happens.
+    """
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.signals import SignalHandlerOptions
+    stop = threading.Event()
+    previous = stop_on_signals(stop)
+    node = None
+    try:
+        with startup_errors(name):
+            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+            node = make_node()
+        executor = make_executor()
+        executor.add_node(node)
+        spin(executor, stop)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except StartupFailed as exc:
+        return exc.code
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+        restore_signals(previous)
+    return 0
 
 
 def wall_timer(node, period_s, callback):

@@ -1,4 +1,7 @@
-"""argparse value types shared by the subcommands (a bad value is exit 2 with a reason)."""
+"""argparse value types shared by the subcommands, and the options several of them take.
+
+A bad value is exit 2 with a reason.
+"""
 import argparse
 import math
 
@@ -35,3 +38,17 @@ def positive_float(text):
 def non_negative_float(text):
     """Return ``text`` as a finite float >= 0, or raise argparse.ArgumentTypeError."""
     return _finite_float(text, lambda v: v >= 0, '>= 0')
+
+
+def add_detector_options(parser):
+    """Add the activity detector's options to a subcommand's ``parser``.
+
+    ``--window-size``, ``--threshold`` and gietzelt2008's ``--statistic``, as ``calibrate``
+    and ``evaluate`` take them.
+    """
+    parser.add_argument('--window-size', type=int_at_least(2), default=None, metavar='N',
+                        help="detector window in samples (default: the calibrator's)")
+    parser.add_argument('--threshold', type=positive_float, default=None, metavar='S',
+                        help="detector threshold s of equation (3) (default: the calibrator's)")
+    parser.add_argument('--statistic', choices=('mean', 'median'), default='mean',
+                        help='gietzelt2008 step 1 statistic (default mean)')

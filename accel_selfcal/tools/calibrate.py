@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 from accel_selfcal import cohort
 from accel_selfcal.recordings import add_input_arguments, read_input
-from accel_selfcal.tools.argtypes import int_at_least, positive_float
+from accel_selfcal.tools.argtypes import add_detector_options
 
 METHODS = ('gietzelt2008', 'gravity', 'rotational')
 _AXES = 'xyz'
@@ -53,12 +53,7 @@ def add_arguments(parser):
                              'temperature_c) to OUT.csv[.gz|.xz|.bz2|.zst], OUT.parquet, or '
                              'OUT.mcap (/accel/raw and /accel/calibrated); in a cohort run a '
                              'folder, one file per recording (docs/calibrator.md)')
-    parser.add_argument('--window-size', type=int_at_least(2), default=None, metavar='N',
-                        help="detector window in samples (default: the calibrator's)")
-    parser.add_argument('--threshold', type=positive_float, default=None, metavar='S',
-                        help="detector threshold s of equation (3) (default: the calibrator's)")
-    parser.add_argument('--statistic', choices=('mean', 'median'), default='mean',
-                        help='gietzelt2008 step 1 statistic (default mean)')
+    add_detector_options(parser)
     parser.add_argument('--least-squares', action='store_true',
                         help='rotational: also fit the 12-parameter model (adds "matrix")')
 

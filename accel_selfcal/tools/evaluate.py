@@ -11,7 +11,7 @@ from accel_selfcal import cohort
 from accel_selfcal.evaluation import DEFAULT_METHODS, METHODS
 from accel_selfcal.core.units import INPUT_UNITS
 from accel_selfcal.recordings import add_input_arguments, read_input, TIME_UNITS
-from accel_selfcal.tools.argtypes import int_at_least, positive_float
+from accel_selfcal.tools.argtypes import add_detector_options
 
 #: Order of the per-label columns of the table (the paper's Table I, then the rest).
 _LABEL_ORDER = ('stand', 'sit', 'walk', 'lie', 'transition')
@@ -44,12 +44,7 @@ def add_arguments(parser):
                         metavar='METHOD',
                         help=f'methods to evaluate (default: {" ".join(DEFAULT_METHODS)}; '
                              f'also {" ".join(m for m in METHODS if m not in DEFAULT_METHODS)})')
-    parser.add_argument('--window-size', type=int_at_least(2), default=None, metavar='N',
-                        help="detector window in samples (default: the calibrator's)")
-    parser.add_argument('--threshold', type=positive_float, default=None, metavar='S',
-                        help="detector threshold s (default: the calibrator's)")
-    parser.add_argument('--statistic', choices=('mean', 'median'), default='mean',
-                        help='gietzelt2008 step 1 statistic (default mean)')
+    add_detector_options(parser)
     parser.add_argument('--mode', choices=('norm', 'sum'), default='norm',
                         help='a triaxial error as the norm of the error vector (default) or '
                              'the sum of its absolute components')

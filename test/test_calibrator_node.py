@@ -27,6 +27,7 @@ from accel_selfcal.core.pipeline import PipelineConfig, StreamingPipeline
 from accel_selfcal.ros.calibrator_node import (CalibratorNode, DROP_KINDS, make_executor,
                                                parameter_specs)
 from accel_selfcal.ros.conversions import calibrated_qos, LATCHED_QOS, make_imu, RAW_QOS
+from spinning import wait_for
 
 pytestmark = pytest.mark.ros
 
@@ -100,11 +101,7 @@ class Harness:
                   and self.node._pub_active.get_subscription_count() > 0, what='discovery')
 
     def wait(self, cond, timeout=10.0, what='condition'):
-        deadline = time.monotonic() + timeout
-        while not cond():
-            if time.monotonic() > deadline:
-                raise AssertionError(f'timed out waiting for {what}')
-            self.executor.spin_once(timeout_sec=0.02)
+        wait_for(self.executor, cond, timeout, what)
 
     def call(self, client, request):
         assert client.wait_for_service(timeout_sec=5.0)

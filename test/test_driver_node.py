@@ -4,6 +4,8 @@ import time
 import numpy as np
 import pytest
 
+from spinning import spin_for, spin_until
+
 rclpy = pytest.importorskip('rclpy')
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
@@ -54,15 +56,10 @@ class Harness:
         self.driver._emit = spy        # no poll runs before the executor spins
 
     def spin_until(self, predicate, timeout):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.02)
-            if predicate():
-                return True
-        return False
+        return spin_until(self.executor, predicate, timeout)
 
     def spin_for(self, seconds):
-        self.spin_until(lambda: False, seconds)
+        spin_for(self.executor, seconds)
 
     def stop(self, emulator=None, other_answers=0, other_length=None):
         """Stop the driver; with ``emulator``, also collect the answers it never read.

@@ -13,6 +13,7 @@ from std_msgs.msg import Bool
 from accel_selfcal.ros.calibrator_node import make_executor
 from accel_selfcal.ros.conversions import calibrated_qos, make_imu, RAW_QOS
 from accel_selfcal.ros.fleet import Fleet, FleetConfigError, load_fleet, main
+from spinning import wait_for
 
 pytestmark = [pytest.mark.ros]
 REPO = pathlib.Path(__file__).resolve().parents[1]
@@ -56,11 +57,7 @@ class Peer:
                   what='discovery')
 
     def wait(self, cond, timeout=10.0, what='condition'):
-        deadline = time.monotonic() + timeout
-        while not cond():
-            if time.monotonic() > deadline:
-                raise AssertionError(f'timed out waiting for {what}')
-            self.executor.spin_once(timeout_sec=0.02)
+        wait_for(self.executor, cond, timeout, what)
 
     def feed(self, fleet, ns, n, seed):
         rng = np.random.default_rng(seed)

@@ -10,11 +10,12 @@ CalibratorNode, and the ``faults`` bag must be survived with every drop counted.
 
 Regenerate the bags with ``python -m accel_selfcal.tools.make_bags`` (bags/README.md).
 """
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+from spinning import spin_until
 
 rclpy = pytest.importorskip('rclpy')
 
@@ -244,12 +245,7 @@ class Streamer:
                                    5.0)
 
     def spin_until(self, cond, timeout):
-        deadline = time.monotonic() + timeout
-        while not cond():
-            if time.monotonic() > deadline:
-                return False
-            self.executor.spin_once(timeout_sec=0.01)
-        return True
+        return spin_until(self.executor, cond, timeout, period=0.01)
 
     def send(self, data):
         before = self.cal.counters()

@@ -5,10 +5,11 @@ lockstep from the EmulatorBridge, bounded waits (every step must complete within
 seconds of wall time). Also the regression tests of the sim-time stamping glitch: a
 second poll request at the same simulated instant, and a slow answer on a loaded host.
 """
-import time
 
 import numpy as np
 import pytest
+
+from spinning import spin_until
 
 rclpy = pytest.importorskip('rclpy')
 
@@ -97,12 +98,7 @@ class SimClockHarness:
         self.executor.add_node(self.node)
 
     def spin_until(self, predicate, timeout):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.01)
-            if predicate():
-                return True
-        return False
+        return spin_until(self.executor, predicate, timeout, period=0.01)
 
     def set_clock(self, t_ns):
         msg = Clock()

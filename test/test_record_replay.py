@@ -12,7 +12,6 @@ import signal
 import struct
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -34,19 +33,11 @@ from accel_selfcal.ros.recorder import header_stamp_ns, open_bag_writer, Recorde
 from accel_selfcal.ros.replayer import (calibrator_parameters, parse_overrides, replay_bag,
                                         ReplayError)
 from accel_selfcal.sim.scenarios import simulate
+from spinning import wait_for
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PERIOD_NS = 50_000_000
 T0_NS = 1_000_000_000
-
-
-def wait_for(executor, cond, timeout=10.0, what='condition'):
-    """Spin until ``cond()`` holds; fail after ``timeout`` seconds."""
-    deadline = time.monotonic() + timeout
-    while not cond():
-        if time.monotonic() > deadline:
-            raise AssertionError(f'timed out waiting for {what}')
-        executor.spin_once(timeout_sec=0.02)
 
 
 def read_bag(path):

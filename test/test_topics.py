@@ -18,6 +18,8 @@ import time
 
 import pytest
 
+from spinning import spin_until
+
 rclpy = pytest.importorskip('rclpy')
 
 from rclpy.qos import (DurabilityPolicy, qos_profile_sensor_data, QoSProfile,  # noqa: E402
@@ -111,13 +113,6 @@ def running_nodes(tmp_path_factory):
         stick.stop()
 
 
-def _spin_until(executor, cond, timeout):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline and not cond():
-        executor.spin_once(timeout_sec=0.05)
-    return cond()
-
-
 def test_the_table_matches_the_graph(running_nodes):
     node, executor = running_nodes
     table = topic_table()
@@ -132,7 +127,7 @@ def test_the_table_matches_the_graph(running_nodes):
                 return None
             out.update(dict(pairs))
         return out
-    assert _spin_until(executor, lambda: (published() or {}).keys() >= {
+    assert spin_until(executor, lambda: (published() or {}).keys() >= {
         _full(t) for t in table}, 30.0), f'graph: {published()}'
     graph = published()
     # every topic the nodes publish is in the table (ROS's own aside), and the reverse
@@ -167,10 +162,10 @@ def test_default_and_sensor_data_subscribers_connect_to_every_topic(running_node
                                                  event_callbacks=events)
     t0 = time.monotonic()
     streaming = [k for k in got if k[0] in STREAMING]
-    assert _spin_until(executor, lambda: all(len(got[k]) >= 2 for k in streaming)
-                       and all(s.get_publisher_count() > 0 for s in subs.values()), 30.0), \
+    assert spin_until(executor, lambda: all(len(got[k]) >= 2 for k in streaming)
+                      and all(s.get_publisher_count() > 0 for s in subs.values()), 30.0), \
         {k: (len(v), subs[k].get_publisher_count()) for k, v in got.items()}
-    _spin_until(executor, lambda: False, 1.0)
+    spin_until(executor, lambda: False, 1.0)
     assert incompatible == []
     # the rates the table states, over the time both streams ran (from discovery on)
     span = time.monotonic() - t0
@@ -195,7 +190,7 @@ def test_latched_topics_reach_a_late_subscriber(running_nodes):
             node.create_subscription(get_message(row['type']), _full(topic),
                                      got[topic].append, latched)
     assert set(got) == {'accel/factory_calibration', 'accel/active', 'accel/calibration'}
-    assert _spin_until(executor, lambda: all(got.values()), 20.0), \
+    assert spin_until(executor, lambda: all(got.values()), 20.0), \
         {k: len(v) for k, v in got.items()}
 
 
@@ -209,7 +204,7 @@ def test_a_best_effort_publisher_is_what_a_default_subscriber_misses(running_nod
         Bool, f'{NS}/qos_probe', lambda m: None, DEFAULT_QOS,
         event_callbacks=SubscriptionEventCallbacks(
             incompatible_qos=lambda e: incompatible.append(e)))
-    assert _spin_until(executor, lambda: incompatible, 10.0)
+    assert spin_until(executor, lambda: incompatible, 10.0)
     assert sub.get_publisher_count() == 0
     node.destroy_subscription(sub)
     node.destroy_publisher(pub)
@@ -226,7 +221,7 @@ def test_no_warn_at_start_at_rest_or_in_warm_up(running_nodes):
     node, executor = running_nodes
     got = []
     sub = node.create_subscription(DiagnosticArray, '/diagnostics', got.append, 50)
-    _spin_until(executor, lambda: False, 8.0)
+    spin_until(executor, lambda: False, 8.0)
     node.destroy_subscription(sub)
     statuses = [s for a in got for s in a.status if s.name.startswith(NS.strip('/'))]
     names = {s.name for s in statuses}

@@ -15,7 +15,9 @@ one JSON object ``{"error": reason, "exit_code": status, "command": name}``.
 import argparse
 import importlib
 import json
+import signal
 import sys
+import threading
 import warnings
 
 from accel_selfcal import __version__
@@ -160,6 +162,19 @@ def _one_line(exc):
     return ' '.join(str(exc).split()) or type(exc).__name__
 
 
+#: Exit status of a run stopped by SIGINT or SIGTERM (128 + the signal), and what its one
+#: JSON object says.
+_STOPPED = {130: 'interrupted (SIGINT)', 143: 'terminated (SIGTERM)'}
+
+
+class _Terminated(BaseException):
+    """SIGTERM, raised in the main thread as Ctrl-C is: files being written are removed."""
+
+
+def _terminate(signum, frame):
+    raise _Terminated()
+
+
 def _json_failure(reason, code, command):
     sys.stdout.write(json.dumps({'error': reason, 'exit_code': int(code),
                                  'command': command}) + '\n')
@@ -193,6 +208,10 @@ def main(argv=None):
     as_json = bool(getattr(args, 'json', False))
     stderr = sys.stderr
     tee = sys.stderr = _LastLine(stderr)
+    # SIGTERM (a scheduler's kill, systemd's stop) unwinds like Ctrl-C: a half-written
+    # --apply or cohort file is removed, and the exit status says which signal (143)
+    own = threading.current_thread() is threading.main_thread()   # (signals: its alone)
+    previous = signal.signal(signal.SIGTERM, _terminate) if own else None
     try:
         with warnings.catch_warnings():
             # numpy's overflow notes on absurd input (1e300 counts): the reason or the
@@ -215,9 +234,15 @@ def main(argv=None):
         tee.write(f'accel-selfcal {args.command}: {ROS_HINT} (No module named {exc.name!r})\n')
     except KeyboardInterrupt:
         code = 130
+    except _Terminated:
+        code = 143
     finally:
         sys.stderr = stderr
-    if as_json and code in (EXIT_USAGE, EXIT_INSUFFICIENT):
+        if own:   # (None: a handler not set from Python, put back as the default)
+            signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
+    if as_json and code in _STOPPED:
+        _json_failure(f'accel-selfcal {args.command}: {_STOPPED[code]}', code, args.command)
+    elif as_json and code in (EXIT_USAGE, EXIT_INSUFFICIENT):
         _json_failure(tee.last or f'accel-selfcal {args.command}: failed', code, args.command)
     return code
 

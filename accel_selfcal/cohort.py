@@ -208,6 +208,109 @@ def _read_list(path):
     return out
 
 
+# -- where --apply writes each recording ---------------------------------------------------
+def recording_name(path: StrPath) -> str:
+    """Return a recording's NAME: its file name without the suffix that makes it one.
+
+    Only a suffix of :data:`RECORDING_SUFFIXES` goes (``.csv.gz`` whole), so a dotted name
+    keeps its dots (``P01_2024.05.01.csv.gz``: ``P01_2024.05.01``); a bag folder keeps its
+    name.
+    """
+    name = Path(path).name or str(path)
+    lower = name.lower()
+    for suffix in sorted(RECORDING_SUFFIXES, key=len, reverse=True):
+        if lower.endswith(suffix) and len(name) > len(suffix):
+            return name[:-len(suffix)]
+    return name
+
+
+def apply_targets(target: StrPath, paths: Sequence[StrPath]
+                  ) -> tuple[list[str], dict[str, str], list[str]]:
+    """Plan a cohort's ``--apply``: ``(recordings kept, {recording: its output}, left out)``.
+
+    ``target`` is a folder (each recording's ``NAME.calibrated.parquet`` in it) or a pattern
+    with ``{name}`` (``out/{name}.csv.gz``); NAME is :func:`recording_name`. Where several
+    recordings would share a NAME, each of them is named by its path below the folder they
+    all lie in, its folders joined by ``__`` (``s1/a.csv``, ``s2/a.csv``: ``s1__a``,
+    ``s2__a``), and where that still clashes (``a.csv`` beside ``a.csv.gz``) by its whole
+    file name (``a.csv``, ``a.csv.gz``): no two recordings write one file. A recording that
+    is this run's output (found below the folder, or another recording's output: a run
+    before wrote it into the scanned folder) is left out, not calibrated again.
+
+    Raises
+    ------
+    CohortError
+        A name that is no output format, a file name without ``{name}`` (one file cannot
+        hold every recording), or a recording that would be written over by its output.
+    """
+    from accel_selfcal.signal_out import OutputError, output_format, same_path
+    text = str(target)
+    pattern = '{name}' in text
+    try:
+        fmt = output_format(text.replace('{name}', 'NAME'))[0] if pattern else None
+    except OutputError as exc:
+        raise CohortError(str(exc)) from None
+    folder = None if pattern else Path(text)
+    if folder is not None and not folder.is_dir():
+        try:
+            fmt = output_format(folder)[0]
+        except OutputError:
+            fmt = None
+        if fmt is not None and folder.suffix:
+            raise CohortError(f'--apply {text}: a cohort writes one file per recording: name '
+                              f"a folder, or a pattern with {{name}} ('out/{{name}}"
+                              f"{''.join(folder.suffixes)}')")
+    resolved_folder = folder.resolve() if folder is not None else None
+
+    def inside(path):
+        return resolved_folder is not None and resolved_folder in Path(path).resolve().parents
+
+    def plan(kept):
+        names = _unique_names(kept)
+        return {p: text.replace('{name}', names[p]) if pattern
+                else os.path.join(text, f'{names[p]}.calibrated.parquet') for p in kept}
+    first = plan([str(p) for p in paths])
+    left_out = [p for p in first if inside(p)
+                or any(same_path(p, o) for q, o in first.items() if q != p)]
+    kept = [p for p in first if p not in left_out]
+    targets = plan(kept)
+    for p, out in targets.items():
+        if any(same_path(out, q) for q in kept):
+            raise CohortError(f'--apply {text}: {p} would be written to {out}, which is a '
+                              'recording of this run; name another folder or pattern')
+    return kept, targets, left_out
+
+
+def _unique_names(paths):
+    """Return each recording's NAME, made longer where two would be the same (see above)."""
+    resolved = {p: Path(p).resolve() for p in paths}
+    parents = [str(r.parent) for r in resolved.values()]
+    root = Path(os.path.commonpath(parents)) if parents else Path('.')
+
+    def below(p, name):
+        rel = resolved[p].parent.relative_to(root)
+        return '__'.join(rel.parts + (name,))
+    levels = (lambda p: recording_name(p), lambda p: below(p, recording_name(p)),
+              lambda p: below(p, Path(p).name or str(p)))
+    names = {p: levels[0](p) for p in paths}
+    for level in levels[1:]:
+        counts: dict[str, int] = {}
+        for name in names.values():
+            counts[name] = counts.get(name, 0) + 1
+        clashing = [p for p, name in names.items() if counts[name] > 1]
+        if not clashing:
+            break
+        for p in clashing:
+            names[p] = level(p)
+    seen: dict[str, str] = {}
+    for p, name in names.items():
+        if name in seen:   # the same file by two spellings
+            raise CohortError(f'{seen[name]} and {p} would write the same --apply output '
+                              f'({name}): name each recording once')
+        seen[name] = p
+    return names
+
+
 def content_hash(path: StrPath) -> str:
     """Return the SHA-256 (hex) of a recording's content: a file's bytes, or a folder's files.
 
@@ -286,12 +389,16 @@ def run_one(task: Task) -> Row:
            'command': task['command'], 'status': 'ok', 'error': None, 'error_kind': None,
            'exit': 0, 'worker_pid': os.getpid()}
     try:
-        result = _call_tool(task['command'], task['path'], task['settings'])
+        result = _call_tool(task['command'], task['path'], task['settings'],
+                            task.get('apply'))
         row['result'] = result
     except Exception as exc:  # noqa: BLE001 - one bad recording is one row, never a failed run
         from accel_selfcal.core.errors import InsufficientDataError
+        from accel_selfcal.signal_out import OutputError
         if isinstance(exc, InsufficientDataError):
             kind, code = 'insufficient', 3
+        elif isinstance(exc, OutputError):   # the output's fault: not the recording's
+            kind, code = 'output', 2
         elif isinstance(exc, (OSError, ValueError, EOFError)):
             kind, code = 'unreadable', 2
         else:
@@ -305,8 +412,12 @@ def run_one(task: Task) -> Row:
     return row
 
 
-def _call_tool(command, path, settings):
-    """Return the one JSON object the ``command --json`` prints for one recording."""
+def _call_tool(command, path, settings, target=None):
+    """Return the one JSON object the ``command --json`` prints for one recording.
+
+    ``target``: its ``--apply`` output (:func:`apply_targets`; planned here for a lone
+    recording where the settings have ``apply`` and no target is given).
+    """
     import importlib
     module = importlib.import_module(f'accel_selfcal.tools.{command}')
     parser = argparse.ArgumentParser(add_help=False)
@@ -323,8 +434,10 @@ def _call_tool(command, path, settings):
     if hasattr(args, 'out'):
         args.out = None
     if getattr(args, 'apply', None):   # a folder (or a {name} pattern): one file each
-        from accel_selfcal.signal_out import cohort_target
-        args.apply = cohort_target(args.apply, path)
+        if target is None:
+            target = apply_targets(args.apply, [str(path)])[1][str(path)]
+        Path(target).parent.mkdir(parents=True, exist_ok=True)
+        args.apply = target
     buffer = io.StringIO()
     with contextlib.redirect_stdout(buffer):
         status = module.run(args)
@@ -426,6 +539,17 @@ class Cohort:
         self.force = bool(force)
         self.progress = progress
         self.stream = sys.stderr if stream is None else stream
+        #: Each recording's ``--apply`` output (planned before any work: no two write one
+        #: file), and the recordings left out as this run's own outputs.
+        self.targets: dict[str, str] = {}
+        self.left_out: list[str] = []
+        if command == 'calibrate' and self.settings.get('apply'):
+            kept, self.targets, self.left_out = apply_targets(self.settings['apply'],
+                                                              self.paths)
+            self.paths = [p for p in kept]
+            if not self.paths:
+                raise CohortError(f'no recording left: every one is an output of --apply '
+                                  f'{self.settings["apply"]}')
         self.settings_key = settings_hash(command, self.settings)
         self.computed = 0
         self.reused = 0
@@ -446,15 +570,22 @@ class Cohort:
             except OSError as exc:
                 known[index] = self._unreadable_row(path, exc)
                 continue
+            target = self.targets.get(str(path))
             key = f'{digest[:24]}-{self.settings_key}'
+            if target is not None:   # the output's place decides the row too
+                key += '-' + hashlib.sha256(str(Path(target).resolve()).encode()).hexdigest()[:8]
             cached = None if self.force else self._load_row(key)
+            if cached is not None and target is not None and not _written(cached, target):
+                cached = None   # its output was removed or replaced since: written again
             if cached is not None:
                 cached = dict(cached, recording=str(path), name=_name(path), cached=True)
                 known[index] = cached
                 continue
-            todo.append((index, {'command': self.command, 'path': str(path),
-                                 'settings': self.settings, 'content_sha256': digest,
-                                 'key': key}))
+            task = {'command': self.command, 'path': str(path), 'settings': self.settings,
+                    'content_sha256': digest, 'key': key}
+            if target is not None:
+                task['apply'] = target
+            todo.append((index, task))
         return known, todo
 
     def _unreadable_row(self, path, exc):
@@ -486,7 +617,7 @@ class Cohort:
 
     def _store_row(self, row):
         """Write one row atomically (temporary file, fsync, rename)."""
-        if not row.get('key') or row.get('error_kind') == 'worker':
+        if not row.get('key') or row.get('error_kind') in ('worker', 'output'):
             return  # not a result of the recording: computed again next time
         self.rows_dir.mkdir(parents=True, exist_ok=True)
         stored = {k: v for k, v in row.items() if k not in ('cached', 'row_sha256')}
@@ -507,6 +638,11 @@ class Cohort:
         if self.rejected:
             self.stream.write(f'{self.command} cohort: {self.rejected} cached row(s) in '
                               f'{self.rows_dir} damaged: computed again\n')
+        if self.left_out:
+            self.stream.write(f'{self.command} cohort: {len(self.left_out)} file(s) left out, '
+                              f'outputs of --apply {self.settings["apply"]}: '
+                              + ', '.join(self.left_out[:3])
+                              + (' ...' if len(self.left_out) > 3 else '') + '\n')
         rows = dict(known)
         label = f'{self.command} cohort'
         with Progress(len(self.paths), label, stream=self.stream,
@@ -584,6 +720,7 @@ class Cohort:
             'wall_s': round(wall_s, 3),
             'hours_of_data': round(sum(r.get('duration_s') or 0.0 for r in ok) / 3600.0, 4),
             'methods': stats,
+            'left_out': list(self.left_out),
             'summary_dir': str(self.summary_dir),
             'files': {'table': str(self.summary_dir / 'summary.txt'),
                       'json': str(self.summary_dir / 'cohort.json'),
@@ -796,6 +933,18 @@ def _stats(values):
         return {'n': 0, 'mean': None, 'median': None, 'p90': None, 'max': None}
     return {'n': int(arr.size), 'mean': float(arr.mean()), 'median': float(np.median(arr)),
             'p90': float(np.percentile(arr, 90)), 'max': float(arr.max())}
+
+
+def _written(row, target):
+    """Return whether a cached ok row's ``--apply`` output is still the file it wrote."""
+    if row.get('status') != 'ok':
+        return True   # (a recording's own failure: nothing was written)
+    apply = (row.get('result') or {}).get('apply') or {}
+    path = Path(target)
+    if apply.get('path') != str(target) or not path.exists():
+        return False
+    size = apply.get('bytes')
+    return size is None or path.is_dir() or path.stat().st_size == size
 
 
 def _row_digest(row):

@@ -12,8 +12,13 @@ recording has one. The format follows OUT's name:
   and ``/accel/calibrated`` (sensor_msgs/Imu in g, the same stamps).
 
 Written in chunks of :data:`CHUNK` samples (only one chunk's calibrated copy exists at a
-time), to a temporary name beside OUT that is renamed when complete: a failed write
-leaves no partial file. Both files read back with ``calibrate``/``read_input``.
+time), to a temporary name beside OUT (``.OUT.HOST.PID.part``) that is renamed when
+complete: a failed or interrupted write leaves no partial file at OUT, and a temporary
+file left by a process that was killed (``kill -9``) is removed by the next write of the
+same OUT on that host. An existing CSV or Parquet OUT is replaced (atomically, by the
+rename); an existing bag (``.mcap`` or a directory) is never written over, as rosbag2's
+recorder refuses; OUT may not be the input (:func:`check_target`, before any read).
+Both files read back with ``calibrate``/``read_input``.
 
 :func:`calibration_error_mg` is the error before and after as actipy reports it
 (``CalibErrorBefore(mg)``/``CalibErrorAfter(mg)``): the mean of ``| |m| - 1 g |`` over
@@ -21,8 +26,11 @@ the still 10 s windows (every axis' sd below 13 mg), in mg, where ``m`` is a win
 acceleration; before = the input as the calibration found it (in g by the prior's
 nominal map for counts), after = calibrated.
 """
+import errno
+import glob
 import os
 import pathlib
+import socket
 
 import numpy as np
 
@@ -58,23 +66,36 @@ def output_format(path):
     return fmt, compression
 
 
-def cohort_target(target, recording_path):
-    """Return where a cohort run writes one recording's calibrated signal.
+def check_target(path, inputs=()):
+    """Return OUT's ``(format, compression)``, or raise OutputError where it cannot be written.
 
-    ``target`` is a folder (each recording ``NAME.calibrated.parquet`` in it) or a pattern
-    with ``{name}`` (``out/{name}.csv.gz``); NAME is the recording's file name without its
-    suffixes. The folder is made if missing.
+    Checked before any read (a bad OUT is exit 2 at once, not after the fit): the name's
+    format, the folder it goes in, an existing bag (never written over), and OUT being one
+    of ``inputs`` (the same file by any spelling: writing it would replace the raw data).
     """
-    path = pathlib.Path(recording_path)
-    name = path.name
-    while pathlib.Path(name).suffix and name != pathlib.Path(name).stem:
-        name = pathlib.Path(name).stem
-    if '{name}' in str(target):
-        out = pathlib.Path(str(target).replace('{name}', name))
-    else:
-        out = pathlib.Path(target) / f'{name}.calibrated.parquet'
-    out.parent.mkdir(parents=True, exist_ok=True)
-    return str(out)
+    path = pathlib.Path(path)
+    fmt, compression = output_format(path)
+    if path.exists() and (path.is_dir() or fmt == 'mcap'):
+        raise OutputError(f'--apply {path} exists already; not overwriting (a bag is never '
+                          'written over)')
+    if not path.parent.is_dir():
+        raise OutputError(f'--apply {path}: no folder {path.parent}')
+    for item in inputs:
+        if same_path(path, item):
+            raise OutputError(f'--apply {path} is the input {item}: writing it would replace '
+                              'the raw recording; name another file')
+    return fmt, compression
+
+
+def same_path(a, b):
+    """Return whether paths ``a`` and ``b`` name the same file (or would, once made)."""
+    a, b = pathlib.Path(a), pathlib.Path(b)
+    try:
+        if a.exists() and b.exists():
+            return os.path.samefile(a, b)
+        return a.resolve() == b.resolve()
+    except OSError:
+        return False
 
 
 def write_calibrated(path, recording, calibration, progress=None, blocks=None):
@@ -87,11 +108,7 @@ def write_calibrated(path, recording, calibration, progress=None, blocks=None):
     """
     from accel_selfcal.progress import Progress
     path = pathlib.Path(path)
-    fmt, compression = output_format(path)
-    if path.exists() and (path.is_dir() or fmt == 'mcap'):
-        raise OutputError(f'--apply {path} exists already; not overwriting')
-    if not path.parent.is_dir():
-        raise OutputError(f'--apply {path}: no folder {path.parent}')
+    fmt, compression = check_target(path)
     if fmt == 'mcap' and blocks is not None:
         raise OutputError(f'--apply {path}: a bag is written from a recording read whole')
     if fmt != 'mcap':
@@ -101,7 +118,8 @@ def write_calibrated(path, recording, calibration, progress=None, blocks=None):
             raise OutputError(f'--apply {path}: CSV and Parquet are written by pyarrow: '
                               'pip install pyarrow') from None
     n = len(recording)
-    tmp = path.with_name(f'.{path.name}.{os.getpid()}.part')
+    _remove_stale_parts(path)
+    tmp = path.with_name(f'.{path.name}.{_HOST}.{os.getpid()}.part')
     writer = {'csv': _write_csv, 'parquet': _write_parquet, 'mcap': _write_mcap}[fmt]
     try:
         with Progress(n, f'writing {path.name}', enabled=progress) as bar:
@@ -116,14 +134,62 @@ def write_calibrated(path, recording, calibration, progress=None, blocks=None):
                 _remove(tmp)
             else:
                 columns = writer(tmp, recording, calibration, bar, compression,
-                                 delimiter='\t' if '.tsv' in path.name.lower() else ',',
+                                 delimiter='\t' if _is_tsv(path, compression) else ',',
                                  blocks=blocks)
                 os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         _remove(tmp)
+        if _writing_error(exc, tmp, path):   # the disk's reason, said of OUT
+            raise OutputError(f'--apply {path}: {os.strerror(exc.errno)}') from exc
         raise
     return {'path': str(path), 'format': fmt + (f'+{compression}' if compression else ''),
-            'samples': n, 'columns': columns}
+            'samples': n, 'columns': columns,
+            'bytes': path.stat().st_size if path.is_file() else None}
+
+
+#: This host's name in a temporary file's name (PIDs are one host's: the stale check).
+_HOST = socket.gethostname().replace('.', '_').replace(os.sep, '_') or 'host'
+
+
+def _is_tsv(path, compression):
+    """Return whether OUT names a ``.tsv`` (its format suffix, under any compression's)."""
+    name = path.with_suffix('') if compression else path
+    return name.suffix.lower() == '.tsv'
+
+
+def _writing_error(exc, tmp, path):
+    """Return whether ``exc`` is the file system refusing the write (not a read's error)."""
+    if not isinstance(exc, OSError) or exc.errno is None:
+        return False
+    named = [f for f in (exc.filename, exc.filename2) if f is not None]
+    if named:   # a write's error names the temporary file (or OUT, at the rename)
+        return any(str(f) in (str(tmp), str(path)) or str(f).startswith(str(tmp))
+                   for f in named)
+    return exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EFBIG, errno.EACCES,
+                         errno.EPERM)
+
+
+def _remove_stale_parts(path):
+    """Remove the temporary files of earlier writes of ``path`` whose process is gone.
+
+    Only this host's (a ``kill -9``, a killed cohort worker); a live writer's is kept.
+    """
+    prefix = f'.{path.name}.{_HOST}.'
+    for old in path.parent.glob(glob.escape(prefix) + '*.part'):
+        pid = old.name[len(prefix):-len('.part')]
+        if pid.isdigit() and not _alive(int(pid)):
+            _remove(old)
+
+
+def _alive(pid):
+    """Return whether a process ``pid`` runs on this host (one of another user's counts)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def _remove(path):

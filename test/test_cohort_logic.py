@@ -512,6 +512,7 @@ def test_summary_of_constructed_rows(tmp_path):
         'methods': {'g': {'n': 2, 'mean': pytest.approx(0.2), 'median': pytest.approx(0.2),
                           'p90': pytest.approx(0.28), 'max': 0.3},
                     'm': {'n': 0, 'mean': None, 'median': None, 'p90': None, 'max': None}},
+        'left_out': [],
         'summary_dir': str(tmp_path / 's'),
         'files': {'table': str(tmp_path / 's' / 'summary.txt'),
                   'json': str(tmp_path / 's' / 'cohort.json'),

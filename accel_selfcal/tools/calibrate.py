@@ -67,8 +67,8 @@ def run(args):
     from accel_selfcal.progress import cli_progress
     progress = cli_progress(args.json)   # bars on a terminal's stderr, not under --json
     if getattr(args, 'apply', None):
-        from accel_selfcal.signal_out import output_format
-        output_format(args.apply)   # a bad name is exit 2 before a long read
+        from accel_selfcal.signal_out import check_target
+        check_target(args.apply, [args.bag])   # a bad OUT is exit 2 before a long read
     # numba's import and first kernel load beside the read (its decode and copies release
     # the GIL): the same kernels, about 0.8 s of CPU no longer after the read
     from accel_selfcal.core import kernels
@@ -275,9 +275,18 @@ def summary(result, out=None):
         lines.append('against the simulator\'s true calibration: offset '
                      + ' '.join(f'{v:+.2f}' for v in off) + ' counts, sensitivity '
                      + ' '.join(f'{100 * v:+.1f}%' for v in gain))
-    if out:
+    written = result.get('apply')
+    if out or written:
         lines.append('')
+    if out:
         lines.append(f'wrote {out}')
+    if written:
+        before, after = result.get('error_before_mg'), result.get('error_after_mg')
+        error = ('' if before is None or after is None else
+                 f'; error before {before:.1f} mg, after {after:.1f} mg over '
+                 f'{result["still_windows"]} still windows')
+        lines.append(f'wrote the calibrated signal to {written["path"]} '
+                     f'({written["samples"]} samples{error})')
     return '\n'.join(lines) + '\n'
 
 

@@ -98,8 +98,9 @@ MODULES = {
     # test_cohort, test_reported_units' and test_safety_negative's cohort runs fork workers
     # over real files (minutes per mutant): what they check of cohort.py (errors_g in g, a
     # dead worker's row never cached, resume, exit 3, --out/--plot refused, the Dask path)
-    # test_cohort_logic checks by value, so they are left out of this module's run
-    'accel_selfcal/cohort.py': _t('cohort_logic', 'cohort_exact'),
+    # test_cohort_logic checks by value, so they are left out of this module's run; so are
+    # test_apply_faults' cohort runs (test_cohort_apply_exact: the same planning by value)
+    'accel_selfcal/cohort.py': _t('cohort_logic', 'cohort_exact', 'cohort_apply_exact'),
     # the driver's decisions by value (no node, no port); the node itself is wiring
     # (NOT_MUTATED)
     'accel_selfcal/ros/driver_logic.py': _t('driver_logic'),

@@ -12,7 +12,7 @@ import signal
 import numpy as np
 import pytest
 
-from accel_selfcal import cohort, signal_out
+from accel_selfcal import signal_out
 from accel_selfcal.core.calibration import CalibrationMap
 from accel_selfcal.recordings import read_input
 
@@ -146,42 +146,7 @@ def test_the_text_summary_says_where_the_signal_went(tmp_path):
         f'wrote the calibrated signal to {tmp_path / "s.csv"} ({N} samples)')
 
 
-# -- a cohort: the outputs planned ----------------------------------------------------------
-def test_names_keep_their_dots_and_lose_only_the_recording_suffix():
-    assert cohort.recording_name('d/P01_2024.05.01.csv.gz') == 'P01_2024.05.01'
-    assert cohort.recording_name('1.5g.csv') == '1.5g'
-    assert cohort.recording_name('subj.01.PARQUET') == 'subj.01'
-    assert cohort.recording_name('bags/showcase') == 'showcase'
-    assert cohort.recording_name('.csv') == '.csv'
-
-
-def test_recordings_that_would_share_a_name_get_their_paths(tmp_path):
-    paths = [str(tmp_path / p) for p in ('s1/a.csv', 's2/a.csv', 'b.csv', 'b.csv.gz',
-                                         'b.parquet', 'subj.01.parquet', 'subj.02.csv')]
-    kept, targets, left = cohort.apply_targets(tmp_path / 'out', paths)
-    assert kept == paths and left == []
-    names = {os.path.relpath(p, tmp_path): os.path.basename(t) for p, t in targets.items()}
-    assert names == {'s1/a.csv': 's1__a.calibrated.parquet',
-                     's2/a.csv': 's2__a.calibrated.parquet',
-                     'b.csv': 'b.csv.calibrated.parquet',
-                     'b.csv.gz': 'b.csv.gz.calibrated.parquet',
-                     'b.parquet': 'b.parquet.calibrated.parquet',
-                     'subj.01.parquet': 'subj.01.calibrated.parquet',
-                     'subj.02.csv': 'subj.02.calibrated.parquet'}
-    pattern = cohort.apply_targets(str(tmp_path / 'o' / '{name}.csv.gz'), paths[:2])[1]
-    assert sorted(map(os.path.basename, pattern.values())) == ['s1__a.csv.gz', 's2__a.csv.gz']
-
-
-def test_this_runs_own_outputs_are_left_out(tmp_path):
-    inside = [str(tmp_path / 'a.csv'), str(tmp_path / 'cal' / 'a.calibrated.parquet')]
-    kept, targets, left = cohort.apply_targets(tmp_path / 'cal', inside)
-    assert kept == inside[:1] and left == inside[1:]
-    assert targets == {inside[0]: str(tmp_path / 'cal' / 'a.calibrated.parquet')}
-    beside = [str(tmp_path / 'a.csv'), str(tmp_path / 'a.cal.parquet')]
-    kept, targets, left = cohort.apply_targets(str(tmp_path / '{name}.cal.parquet'), beside)
-    assert kept == beside[:1] and left == beside[1:]
-
-
+# -- a cohort ---------------------------------------------------------------------------------
 @pytest.mark.parametrize('target, words', [
     ('{root}/out/{name}.txt', 'name a .csv'),
     ('{root}/all.csv', 'one file per recording'),

@@ -45,11 +45,22 @@ def _commit():
     return commit + ('-dirty' if dirty.stdout.strip() else '')
 
 
+def _local(arg):
+    """Return a command-line word as a result file keeps it: a path outside the repository
+    (a scratch folder of this machine's) by its last part alone, ``.../NAME``."""
+    if not os.path.isabs(arg):
+        return arg
+    here = os.path.abspath(os.getcwd())
+    inside = os.path.commonpath([here, os.path.abspath(arg)]) == here
+    return os.path.relpath(arg, here) if inside else '.../' + os.path.basename(arg.rstrip('/'))
+
+
 def run_meta():
     """Return the metadata every result file carries (command, commit, date, load, cores)."""
     load = loadavg()
     return {
-        'command': ' '.join([os.path.relpath(sys.argv[0], os.getcwd())] + sys.argv[1:]),
+        'command': ' '.join([os.path.relpath(sys.argv[0], os.getcwd())]
+                            + [_local(arg) for arg in sys.argv[1:]]),
         'commit': _commit(),
         'date_utc': datetime.datetime.now(datetime.timezone.utc).strftime('%Y-%m-%dT%H:%M:%SZ'),
         'loadavg': load,

@@ -178,8 +178,8 @@ MUTATIONS = [
        "o / abs(s) + g for o, s, g in zip(off, true['sensitivity'], gain))",
        "o + g for o, s, g in zip(off, true['sensitivity'], gain))", T_UNITS, 30),
     _m('cohort_worker_death_cached', "a worker-death row written to the resume cache", COH,
-       "if not row.get('key') or row.get('error_kind') == 'worker':",
-       "if not row.get('key'):", T_SAFE, 30),
+       "if not row.get('key') or row.get('error_kind') in ('worker', 'output'):",
+       "if not row.get('key') or row.get('error_kind') == 'output':", T_SAFE, 30),
     _m('fleet_state_dir_over_state_file', "a sensor's explicit state_file replaced by the "
        'state_dir default', FLEET, "if not cal.get('state_file') and state_dir is not None:",
        'if state_dir is not None:', T_PREC, 30),

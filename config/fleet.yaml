@@ -9,7 +9,7 @@
 # params_file, the sensor's parameters, then --ros-args --params-file / -p on the command
 # line. Paths are relative to this file.
 fleet:
-  state_dir: ''                  # '' = $ROS_HOME/accel_selfcal/<ns>_accel_calibrator_state.json
+  state_dir: ''                  # '' = $ROS_HOME/accel_selfcal/<ns>/accel_calibrator_state.json
   calibrator:                    # every calibrator
     params_file: calibrator.yaml # the single-node params file works as it is
     parameters:

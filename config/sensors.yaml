@@ -34,8 +34,8 @@ profiles:
     source: &zstar_src >-
       nominal: MMA7260Q data sheet (Freescale, Rev 5, 2008), 0 g at VDD/2 = count 128,
       sensitivity 800/600/300/200 mV/g at 1.5/2/4/6 g over 3.3 V / 256 counts; spreads:
-      the gravity learner's defaults of release 1 (0.1 g, 5 %), kept so that today's
-      behaviour is unchanged (the data sheet's own bounds are wider, docs/sensors.md)
+      by the prior's source (the data sheet's: 0.103/0.138/0.275/0.413 g and 3.75-4 %;
+      a factory K map's: about 0.019 g and 1.8 %; docs/sensors.md, docs/gravity.md)
   mma7260q_2g:
     description: Freescale ZSTAR / MMA7260Q at 2 g, 8-bit ADC counts
     units: counts

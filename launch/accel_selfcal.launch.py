@@ -19,7 +19,8 @@ Arguments (``ros2 launch accel_selfcal accel_selfcal.launch.py --show-args``):
   ``accel/calibrated``, ...) become ``/<namespace>/accel/...``, the nodes
   ``/<namespace>/zstar_driver`` and ``/<namespace>/accel_calibrator``, their diagnostics
   ``<namespace>/zstar_driver: ...`` (``/diagnostics`` itself stays global), and the
-  calibrator's default state file ``<namespace>_accel_calibrator_state.json``;
+  calibrator's default state file ``$ROS_HOME/accel_selfcal/<namespace>/
+  accel_calibrator_state.json`` (one folder per namespace level);
 - ``driver``: ``true`` starts the driver; ``false`` is the calibrator-only mode;
 - ``input_topic``: what the calibrator subscribes to as ``accel/raw`` (a remap; raw
   counts or uncalibrated g in ``sensor_msgs/Imu.linear_acceleration``);

@@ -30,6 +30,14 @@ def test_results_writes_text_json_metadata_and_skips(tmp_path, capsys):
 
 
 @pytest.mark.slow
+def test_a_result_files_command_names_no_scratch_folder_of_this_machine(monkeypatch):
+    import _results
+    monkeypatch.chdir(REPO)
+    monkeypatch.setattr(sys, 'argv', [str(REPO / 'bench' / 'mutate.py'), '--merge',
+                                      '/work/wt/mutres/s38/csvfile2/', str(REPO / 'docs'), 'x'])
+    assert _results.run_meta()['command'] == 'bench/mutate.py --merge .../csvfile2 docs x'
+
+
 def test_sweep_without_the_real_recordings_says_what_it_skipped(tmp_path):
     env = dict(os.environ, ACCEL_SELFCAL_SHARED_DATA=str(tmp_path / 'absent'),
                ACCEL_SELFCAL_RESULTS_DIR=str(tmp_path))

@@ -72,7 +72,7 @@ def test_a_device_clock_rate_is_its_step_in_nanoseconds():
 
 def test_the_rate_of_float_nanoseconds_is_that_of_the_rounded_times():
     t = np.array([0.0, 10_000.4, 20_000.8])   # ns as floats: rounded to 0, 10000, 20001
-    t_ns, rate = common._checked_times('p', t, 1, 't')
+    t_ns, rate = common._checked_times('p', t, 1, 't', explicit=True)
     assert t_ns.tolist() == [0, 10_000, 20_001] and t_ns.dtype == np.int64
     assert rate == 1e9 / 10_000.5
 
@@ -142,8 +142,8 @@ def test_the_bounds_shortcut_decides_as_the_median_would(step):
     for t in (np.arange(50) * step, np.cumsum(np.full(50, step) * (1 + 1e-9 * np.arange(50)))):
         rate = 1e9 / (float(np.median(np.diff(t))) * S)
         plausible = common.PLAUSIBLE_RATE_HZ[0] <= rate <= common.PLAUSIBLE_RATE_HZ[1]
-        try:
-            common._checked_times('p', t, S, 't')
+        try:   # (the unit said: the typical-rate check is for an assumed one)
+            common._checked_times('p', t, S, 't', explicit=True)
             ok = True
         except RecordingError:
             ok = False
@@ -419,3 +419,124 @@ def test_a_nanosecond_clock_with_a_gap_takes_its_median_once(monkeypatch):
     median = _Spy(monkeypatch, 'median')
     t_ns, rate = common._checked_times('p', t, 1, 't_ns')
     assert median.sizes == [199] and rate == 100.0 and np.shares_memory(t_ns, t)
+
+
+# -- a rate no body-worn accelerometer records at, in a unit that was assumed -----------------
+@pytest.mark.parametrize('rate, scale, unit, other', [
+    (0.5, S, 's', 'ms'),             # ms at 500 Hz read as s
+    (1.0, S, 's', 'ms'),             # ms at 1 kHz
+    (4.999, S, 's', 'ms'),
+    (100_000.0, 1, 'ns', 'us'),      # us at 100 Hz read as ns
+    (3.0, 1_000_000, 'ms', 'us'),    # us at 3 kHz read as ms
+])
+def test_an_atypical_rate_in_an_assumed_unit_names_the_typical_one(rate, scale, unit, other):
+    with pytest.raises(RecordingError) as err:
+        common._check_typical('p', 't', rate, scale)
+    fixed = rate * scale / common.TIME_UNITS[other]
+    assert str(err.value) == (
+        f"p: times in 't' read as {unit} (their unit is not named) give {rate:.4g} Hz, "
+        f'outside the 5-5000 Hz body-worn accelerometers record at; as {other} they give '
+        f'{fixed:.4g} Hz: give --time-unit {other} (or --time-unit {unit} if {rate:.4g} Hz '
+        'is right)')
+
+
+@pytest.mark.parametrize('rate, scale', [
+    (5.0, S), (5000.0, S), (100.0, S), (5000.0, 1),   # typical as read
+    (5e6, 1),       # two others typical (us: 5000 Hz, ms: 5 Hz): which is unknown, no hint
+    (1e-12, S),     # none typical
+])
+def test_a_typical_rate_or_no_one_typical_unit_passes(rate, scale):
+    common._check_typical('p', 't', rate, scale)
+
+
+def test_the_typical_check_is_for_assumed_units_and_numeric_times_alone():
+    t = np.arange(20) * 2   # 2-steps: ms at 500 Hz, read as s
+    with pytest.raises(RecordingError, match='give --time-unit ms'):
+        common._checked_times('p', t, S, 't')
+    assert common._checked_times('p', t, S, 't', explicit=True)[1] == 0.5   # said: kept
+    assert common._checked_times('p', t, 1_000_000, 't')[1] == 500.0
+    ns = np.arange(20, dtype=np.int64) * 2 * S
+    assert common._checked_times('p', ns, 1, 't', clock='date-time')[1] == 0.5
+
+
+def test_whole_float_times_past_2_53_ns_become_nanoseconds_exactly():
+    t = 1_714_521_600_000.0 + np.arange(2000, dtype=np.float64)   # epoch ms, 1 kHz
+    t_ns, rate = common._checked_times('p', t, 1_000_000, 't')
+    assert t_ns.tolist() == (1_714_521_600_000 * 1_000_000
+                             + 1_000_000 * np.arange(2000)).tolist() and rate == 1000.0
+    assert common._integral(t) and not common._integral(t + 0.5)
+    frac = t + 0.25   # not whole: the float path (as before), off by the float's grain
+    t_ns, _ = common._checked_times('p', frac, 1_000_000, 't')
+    assert t_ns.tolist() == common._float_ns(frac, 1_000_000).tolist()
+    small = np.arange(2000, dtype=np.float64)   # (below 2^53 ns the float path is exact)
+    assert common._checked_times('p', small, 1_000_000, 't')[0].tolist() == (
+        1_000_000 * np.arange(2000)).tolist()
+
+
+def test_integral_is_judged_on_every_block(monkeypatch):
+    monkeypatch.setattr(common, '_STEP_BLOCK', 4)
+    t = np.arange(10, dtype=np.float64)
+    assert common._integral(t)
+    t[9] = 9.5   # in the last, partial block
+    assert not common._integral(t)
+
+
+def test_date_times_that_go_back_are_said_as_date_times():
+    t = np.array([1729994399990000000, 1729994400000000000, 1729990800000000000])
+    with pytest.raises(RecordingError) as err:
+        common._checked_times('p', t, 1, 'time', clock='date-time')
+    assert str(err.value) == (
+        'p: times must increase: sample 3 goes back (2024-10-27T01:00:00 after '
+        '2024-10-27T02:00:00) (a clock change? local times without a zone repeat an hour '
+        'in autumn)')
+    with pytest.raises(RecordingError) as err:
+        common._checked_times('p', t[[0, 1, 1]], 1, 'time', clock='device')
+    assert str(err.value) == ('p: times must increase: sample 3 repeated '
+                              '(2024-10-27T02:00:00 after 2024-10-27T02:00:00)')
+    with pytest.raises(RecordingError) as err:
+        common._checked_times('p', np.array([0.0, 0.01, 0.005]), S, 't')
+    assert str(err.value) == 'p: times must increase: sample 3 goes back (0.005 after 0.01)'
+    assert common._said_time(1_500_000_000) == '1970-01-01T00:00:01.5'
+    assert common._said_time(1_000_000_123) == '1970-01-01T00:00:01.000000123'
+
+
+@pytest.mark.parametrize('norm, units, refused', [
+    (1000.0, 'g', True), (50.01, 'g', True), (50.0, 'g', False), (20.01, 'g', False),
+    (9810.0, 'm/s^2', True), (500.01, 'm/s^2', True), (500.0, 'm/s^2', False)])
+def test_a_median_no_unit_reads_at_rest_is_said_to_be_mg_or_counts(norm, units, refused):
+    raw = np.tile([0.0, 0.0, norm], (12, 1))
+    if not refused:
+        common._check_unit_rows('p', raw, units)
+        return
+    with pytest.raises(RecordingError) as err:
+        common._check_unit_rows('p', raw, units)
+    assert str(err.value) == (
+        f'p: the median |a| is {norm:.4g}, where a body at rest reads 1 g (9.81 m/s^2): mg '
+        '(about 1000 at rest)? divide by 1000 for g; the ADC counts of a sensor with no '
+        'profile here? convert them to g')
+
+
+def test_a_unit_the_header_names_but_is_not_read_is_said():
+    with pytest.raises(RecordingError) as err:
+        common._resolve_units(None, 'mg', ('acc_x [mg]', 'acc_y [mg]', 'acc_z [mg]'), 'f')
+    assert str(err.value) == (
+        "f: the header names the unit 'mg' for acc_x [mg], acc_y [mg], acc_z [mg], which is "
+        'not one read here (counts | g | m/s^2): divide by 1000 for g; convert the columns, '
+        'or give --units if the header is wrong')
+    with pytest.raises(RecordingError, match="'mm/s2' for x, y, z, which is not one read "
+                                             r'here \(counts \| g \| m/s\^2\); convert'):
+        common._resolve_units(None, 'mm/s2', ('x', 'y', 'z'), 'f')
+    with pytest.raises(RecordingError, match='is not in the header: give --units'):
+        common._resolve_units(None, None, ('x', 'y', 'z'), 'f')
+    assert common._resolve_units('g', 'mg', ('x', 'y', 'z'), 'f') == 'g'   # given: taken
+
+
+def test_a_column_the_header_repeats_is_refused():
+    names = ['t_s', 'ax', 'ay', 'az', 'ax']
+    with pytest.raises(RecordingError) as err:
+        common._pick_columns(names, None, 'f')
+    assert str(err.value) == "f: the header names 'ax' more than once (fields 2, 5): rename one"
+    with pytest.raises(RecordingError, match="'t_s' more than once"):
+        common._pick_columns(['t_s', 'ax', 'ay', 'az', 't_s'], 't_s,ax,ay,az', 'f')
+    assert common._pick_columns(['t_s', 'ax', 'ay', 'az', 'label', 'label'], None, 'f') == (
+        't_s', ('ax', 'ay', 'az'), None)   # (a repeated column not read: no matter)

@@ -576,7 +576,8 @@ def test_a_date_time_beyond_latin1_with_a_decimal_comma_is_named_with_a_point(tm
 
 def test_headerless_semicolons_with_a_decimal_comma_beat_more_comma_fields(tmp_path):
     rows = [f'{k},5;0,01;-0,02;1,0' for k in range(12)]
-    rec = load_csv(_file(tmp_path, ['Serial: 1'] + rows), columns='1,2,3,4', units='g')
+    rec = load_csv(_file(tmp_path, ['Serial: 1'] + rows), columns='1,2,3,4', units='g',
+                   time_unit='s')
     np.testing.assert_array_equal(rec.t_ns, 1_000_000_000 * np.arange(12) + 500_000_000)
     np.testing.assert_array_equal(rec.raw, np.tile(G, (12, 1)))
 

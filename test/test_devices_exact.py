@@ -165,8 +165,26 @@ def test_units_other_than_g_refused(fake, tmp_path, name, fmt):
         _load(tmp_path, name, units='counts')
     assert str(err.value) == (
         f"{tmp_path / name}: {fmt} files are read in g (the device's own calibration "
-        'applied); --units counts is for CSV and NumPy inputs')
+        'applied); --units counts is for CSV, NumPy and Parquet inputs')
     assert fake.calls == []
+
+
+@pytest.mark.parametrize('flag, kwargs', [('--columns', {'columns': '1,2,3,4'}),
+                                          ('--time-unit', {'time_unit': 'ms'})])
+def test_columns_and_time_unit_refused_not_ignored(fake, tmp_path, flag, kwargs):
+    with pytest.raises(RecordingError) as err:
+        _load(tmp_path, 'a.cwa', **kwargs)
+    assert str(err.value) == (f'{tmp_path / "a.cwa"}: Axivity CWA files name their own '
+                              f'channels and clock; {flag} is for CSV, NumPy and Parquet '
+                              'inputs')
+    assert fake.calls == []
+    _load(tmp_path, 'b.cwa', columns='', time_unit=None)   # (nothing given: read)
+    import argparse
+    from accel_selfcal.recordings import read_input
+    (tmp_path / 'c.cwa').write_bytes(b'x')
+    with pytest.raises(RecordingError, match=f'; {flag} is for CSV'):   # the command line's
+        read_input(tmp_path / 'c.cwa', argparse.Namespace(units=None, **dict(
+            {'columns': None, 'time_unit': None}, **kwargs)))
 
 
 @pytest.mark.parametrize('units', ['G', 'm/s^2'])

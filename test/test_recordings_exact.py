@@ -173,7 +173,7 @@ def test_control_bytes_past_5_percent_are_binary(tmp_path, count, binary):
 
 def test_tabs_carriage_returns_and_spaces_are_text(tmp_path):
     """Bytes 9-13 and 32 are text: a tab file of short CRLF rows padded with spaces."""
-    lines = ['t\tax_g\tay_g\taz_g'] + [f'{k}\t0\t0\t1   ' for k in range(40)]
+    lines = ['t_s\tax_g\tay_g\taz_g'] + [f'{k}\t0\t0\t1   ' for k in range(40)]
     path = tmp_path / 't.csv'
     path.write_bytes(('\r\n'.join(lines) + '\r\n').encode())
     rec = load_csv(path)
@@ -357,7 +357,8 @@ def test_counts_that_fit_a_byte_are_kept_as_uint8(tmp_path):
         rows2 = rows[:-1] + [f'0.11,{bad},0,128']
         rec = load_csv(_file(tmp_path, ['t_s,raw_x,raw_y,raw_z'] + rows2, name='b.csv'))
         assert rec.raw.dtype == np.float64 and rec.raw[11, 0] == float(bad)
-    rec = load_csv(_file(tmp_path, ['t_s,ax_g,ay_g,az_g'] + rows, name='g.csv'), units='g')
+    ones = [f'{k / 100:.2f},{k % 2},0,1' for k in range(12)]   # (a byte's values, and g's)
+    rec = load_csv(_file(tmp_path, ['t_s,ax_g,ay_g,az_g'] + ones, name='g.csv'), units='g')
     assert rec.raw.dtype == np.float64
 
 
@@ -508,7 +509,7 @@ def test_integer_times_are_scaled_and_kept(tmp_path):
     raw = np.zeros((3, 3))
     raw[1, 2] = np.inf
     rec = common._recording('p', np.array([0.0, 0.5, 1.0]), raw, S, 'counts', None, 'x',
-                            {'time': 't'})
+                            {'time': 't'}, explicit=True)   # (2 Hz: said, not assumed)
     assert rec.meta['non_finite_raw'] == 1 and rec.raw.dtype == np.float64
     assert rec.rate_hz == 2.0
 
@@ -530,7 +531,7 @@ def test_temperature_per_sample(tmp_path):
     assert common.temperature_column(['temperatures']) is None
     with pytest.raises(RecordingError) as err:
         common._recording('p', np.array([0.0, 1.0]), np.zeros((2, 3)), S, 'g', None, 'x',
-                          {'time': 't'}, temperature=[1.0])
+                          {'time': 't'}, temperature=[1.0], explicit=True)
     assert str(err.value) == 'p: 1 temperatures for 2 samples'
 
 
@@ -810,12 +811,13 @@ def test_headerless_numbers_past_a_numeric_preamble_line(tmp_path):
     """Numbers above epoch seconds (a calibration line) are preamble: the step is too big."""
     rows = ['25548,0.5,0.5,0.5'] + [f'{1_700_000 + k},0.01,-0.02,1.0' for k in range(15)]
     path = _file(tmp_path, rows)
-    rec = load_csv(path, columns='1,2,3,4', units='g')
+    rec = load_csv(path, columns='1,2,3,4', units='g', time_unit='s')   # (1 Hz: said)
     assert len(rec) == 15 and rec.meta['columns']['first_data_line'] == 2
     np.testing.assert_array_equal(rec.t_ns, 1_700_000 * S + S * np.arange(15))
     # a first row of the samples' own rhythm is a sample
     rows = ['1699999,0.5,0.5,0.5'] + rows[1:]
-    rec = load_csv(_file(tmp_path, rows, name='b.csv'), columns='1,2,3,4', units='g')
+    rec = load_csv(_file(tmp_path, rows, name='b.csv'), columns='1,2,3,4', units='g',
+                   time_unit='s')
     assert len(rec) == 16 and rec.meta['columns']['first_data_line'] == 1
 
 
@@ -854,7 +856,7 @@ def test_headerless_search_needs_a_run_of_three_rows(tmp_path):
     assert len(rec) == 12 and rec.meta['columns']['first_data_line'] == 4
     # two rows at the end of the file are a run (fewer at the end)
     rec = load_csv(_file(tmp_path, ['x', '0,0,0,1', '1,0,0,1'], name='c.csv'),
-                   columns='1,2,3,4', units='g')
+                   columns='1,2,3,4', units='g', time_unit='s')
     assert len(rec) == 2 and rec.meta['columns']['first_data_line'] == 2
 
 
@@ -877,7 +879,8 @@ def test_headerless_delimiter_is_the_one_that_reads_numbers(tmp_path):
     np.testing.assert_array_equal(rec.raw, np.tile(G, (12, 1)))
     np.testing.assert_array_equal(rec.t_ns, 10_000_000 * np.arange(12))
     rows = [f'{k}\t0\t0\t1' for k in range(12)]
-    rec = load_csv(_file(tmp_path, rows, name='t.csv'), columns='1,2,3,4', units='g')
+    rec = load_csv(_file(tmp_path, rows, name='t.csv'), columns='1,2,3,4', units='g',
+                   time_unit='s')
     np.testing.assert_array_equal(rec.t_ns, S * np.arange(12))
     # a field that is no number: the delimiter splitting the most fields that have a time
     rows = [f'{k},a,b,c' for k in range(12)]
@@ -1986,3 +1989,67 @@ def test_numpy_inputs_name_their_path_unit_and_labels(tmp_path):
     with pytest.raises(RecordingError) as err:
         load_npz(tmp_path / 'f.npz', 'g')
     assert str(err.value).startswith(f"{tmp_path / 'f.npz'}: times must increase")
+
+
+# -- what a reader probe found (2026-12-25): units and clocks misread without a word ----------
+def test_milliseconds_at_500_hz_in_an_unnamed_column_are_not_read_as_seconds(tmp_path):
+    rows = [f'{2 * k},0.01,-0.02,1.0' for k in range(40)]
+    path = _file(tmp_path, ['time,x,y,z'] + rows)
+    assert _refused(path, 'g') == (
+        f"{path}: times in 'time' read as s (their unit is not named) give 0.5 Hz, outside "
+        'the 5-5000 Hz body-worn accelerometers record at; as ms they give 500 Hz: give '
+        '--time-unit ms (or --time-unit s if 0.5 Hz is right)')
+    assert load_csv(path, 'g', time_unit='ms').rate_hz == 500.0
+    assert load_csv(path, 'g', time_unit='s').rate_hz == 0.5   # said: taken as said
+
+
+def test_microseconds_in_integer_parquet_and_npy_times_are_not_read_as_ns(tmp_path):
+    pa = pytest.importorskip('pyarrow')
+    import pyarrow.parquet as pq
+    from accel_selfcal.recordings import load_npy, load_parquet
+    t = np.arange(40, dtype=np.int64) * 10_000   # us, 100 Hz
+    pq.write_table(pa.table({'time': t, 'x': np.zeros(40), 'y': np.zeros(40),
+                             'z': np.ones(40)}), tmp_path / 'u.parquet')
+    with pytest.raises(RecordingError, match=r"read as ns \(their unit is not named\) give "
+                                             r'1e\+05 Hz.*as us they give 100 Hz: give '
+                                             '--time-unit us'):
+        load_parquet(tmp_path / 'u.parquet', 'g')
+    assert load_parquet(tmp_path / 'u.parquet', 'g', time_unit='us').rate_hz == 100.0
+    np.save(tmp_path / 'u.npy', np.column_stack([t, np.zeros((40, 2)), np.ones(40)]
+                                                ).astype(np.int64))
+    with pytest.raises(RecordingError, match='give --time-unit us'):
+        load_npy(tmp_path / 'u.npy', 'counts')
+
+
+def test_whole_epoch_milliseconds_in_a_csv_are_exact_nanoseconds(tmp_path):
+    start = 1_714_521_600_000
+    rows = [f'{start + k},0.01,-0.02,1.0' for k in range(3000)]
+    rec = load_csv(_file(tmp_path, ['timestamp,x,y,z'] + rows), 'g', time_unit='ms')
+    assert rec.rate_hz == 1000.0
+    np.testing.assert_array_equal(rec.t_ns, (start + np.arange(3000)) * 1_000_000)
+
+
+def test_a_header_naming_mg_and_values_in_mg_are_said_to_be_mg(tmp_path):
+    rows = [f'{k / 100:.2f},10,-20,1000' for k in range(40)]
+    path = _file(tmp_path, ['t_s,acc_x [mg],acc_y [mg],acc_z [mg]'] + rows)
+    assert 'names the unit \'mg\'' in _refused(path)
+    assert 'divide by 1000 for g' in _refused(path, 'g')   # given g, the values are not
+
+
+def test_a_header_repeated_in_the_body_is_named_as_such(tmp_path):
+    rows = [f'{k / 100:.2f},0.01,-0.02,1.0' for k in range(40)]
+    path = _file(tmp_path, ['t_s,ax,ay,az'] + rows[:20] + ['t_s,ax,ay,az'] + rows[20:])
+    assert _refused(path, 'g') == (f'{path}: line 22 repeats the header: two files joined? '
+                                   'remove the line (and check the times go on across it)')
+
+
+@pytest.mark.parametrize('word', ['NA', 'null', 'N/A', '#N/A', '-'])
+def test_another_tools_missing_value_gets_a_hint(tmp_path, word):
+    rows = [f'{k / 100:.2f},0.01,-0.02,1.0' for k in range(40)]
+    rows[5] = f'0.05,{word},-0.02,1.0'
+    path = _file(tmp_path, ['t_s,ax,ay,az'] + rows)
+    assert _refused(path, 'g') == (f"{path}: line 7, column 'ax': {word!r} is not a number "
+                                   '(a missing value is an empty cell or nan)')
+    rows[5] = '0.05,abc,-0.02,1.0'
+    assert _refused(_file(tmp_path, ['t_s,ax,ay,az'] + rows, name='b.csv'), 'g').endswith(
+        "'abc' is not a number")

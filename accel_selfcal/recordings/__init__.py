@@ -114,5 +114,6 @@ def read_input(path: StrPath, args: Any = None, progress: Optional[bool] = None)
     if kind == 'parquet':
         return load_parquet(path, units, columns, time_unit)
     if kind == 'device':
-        return load_device(path, units, progress=progress)
+        return load_device(path, units, progress=progress, columns=columns,
+                           time_unit=time_unit)
     return load_csv(path, units, columns, time_unit, progress=progress)

@@ -113,8 +113,20 @@ def _axis_triples(names):
 def _pick_columns(names, columns, where, need_time=True):
     """Return ``(time name, (x, y, z) names, unit from the names or None)``.
 
-    ``need_time`` False: a header without a time column is fine (time None).
+    ``need_time`` False: a header without a time column is fine (time None). A column
+    picked whose name the header holds twice is refused: which one was meant is unknown.
     """
+    time, axes, unit = _picked_columns(names, columns, where, need_time)
+    for name in (time, *axes):
+        if name is not None and list(names).count(name) > 1:
+            where_ = [k + 1 for k, n in enumerate(names) if n == name]
+            raise RecordingError(f'{where}: the header names {name!r} more than once '
+                                 f'(fields {", ".join(map(str, where_))}): rename one')
+    return time, axes, unit
+
+
+def _picked_columns(names, columns, where, need_time):
+    """:func:`_pick_columns` before the check of names the header repeats."""
     if columns is not None:
         chosen = [c.strip() for c in str(columns).split(',')]
         if len(chosen) != 4:
@@ -155,6 +167,12 @@ def _resolve_units(given, found, axes, where):
         return given
     if found in INPUT_UNITS:
         return found
+    if found:   # a unit named that is none of the package's ('mg', 'mm/s^2', ...)
+        hint = ': divide by 1000 for g' if found == 'mg' else ''
+        raise RecordingError(f'{where}: the header names the unit {found!r} for '
+                             f'{", ".join(axes)}, which is not one read here '
+                             f'({" | ".join(INPUT_UNITS)}){hint}; convert the columns, or '
+                             'give --units if the header is wrong')
     raise RecordingError(f'{where}: the unit of {", ".join(axes)} is not in the header: '
                          f'give --units ({" | ".join(INPUT_UNITS)})')
 
@@ -213,8 +231,12 @@ def _checked_times(path, t, scale, name, explicit=False, clock=None, owned=False
     bad, low, high = _step_bounds(t)
     if bad is not None:
         what = 'repeated' if t[bad + 1] == t[bad] else 'goes back'
+        said = (_said_time if clock is not None else str)
         raise RecordingError(f'{path}: times must increase: sample {bad + 2} {what} '
-                             f'({t[bad + 1]} after {t[bad]})')
+                             f'({said(t[bad + 1])} after {said(t[bad])})'
+                             + (' (a clock change? local times without a zone repeat an '
+                                'hour in autumn)' if clock == 'date-time'
+                                and what == 'goes back' else ''))
     step = None   # the median step, where the check needed it
     if low is not None:
         if not (_plausible(float(low) * scale) and _plausible(float(high) * scale)):
@@ -227,7 +249,12 @@ def _checked_times(path, t, scale, name, explicit=False, clock=None, owned=False
         if span_ns >= 2.0 ** 63:
             raise RecordingError(f'{path}: times in {name!r} overflow 64-bit nanoseconds; '
                                  'give --time-unit')
-    if t.dtype.kind == 'f':
+    if t.dtype.kind == 'f' and scale != 1 and low is not None and span_ns >= 2.0 ** 53 \
+            and _integral(t):
+        # whole numbers (epoch ms, say): exact in int64, where their product with the
+        # scale in float64 would be off by up to 2^-53 of it (hundreds of ns at epoch ms)
+        t_ns = t.astype(np.int64) * scale
+    elif t.dtype.kind == 'f':
         reuse = owned and t.dtype == np.float64 and t.flags.c_contiguous and t.flags.writeable
         t_ns = _float_ns(t, scale, t.view(np.int64) if reuse else None)
     else:
@@ -239,7 +266,46 @@ def _checked_times(path, t, scale, name, explicit=False, clock=None, owned=False
         step = None
     if step is None:
         step = _median_step(t_ns, low, high)
-    return t_ns, float(1e9 / step)
+    rate = float(1e9 / step)
+    if not explicit and clock is None:
+        _check_typical(path, name, rate, scale)
+    return t_ns, rate
+
+
+def _integral(t):
+    """Return whether float times ``t`` are all whole numbers (block by block, no copy)."""
+    for lo in range(0, t.shape[0], _STEP_BLOCK):
+        block = t[lo:lo + _STEP_BLOCK]
+        if not np.array_equal(block, np.floor(block)):
+            return False
+    return True
+
+
+def _check_typical(path, name, rate, scale):
+    """Refuse an atypical rate in an assumed time unit where one other unit is typical.
+
+    Milliseconds read as seconds at 500 Hz give 0.5 Hz, microseconds read as nanoseconds
+    at 100 Hz give 100 kHz: both plausible, both wrong. A unit that was named (a column
+    suffix, ``--time-unit``) is taken as said.
+    """
+    lo, hi = TYPICAL_RATE_HZ
+    if lo <= rate <= hi:
+        return
+    typical = [u for u, ns_per in TIME_UNITS.items()
+               if ns_per != scale and lo <= rate * scale / ns_per <= hi]
+    if len(typical) != 1:
+        return
+    unit, read_as = typical[0], _UNIT_OF_SCALE.get(scale, f'{scale} ns')
+    raise RecordingError(
+        f'{path}: times in {name!r} read as {read_as} (their unit is not named) give '
+        f'{rate:.4g} Hz, outside the {lo:g}-{hi:g} Hz body-worn accelerometers record at; '
+        f'as {unit} they give {rate * scale / TIME_UNITS[unit]:.4g} Hz: give --time-unit '
+        f'{unit} (or --time-unit {read_as} if {rate:.4g} Hz is right)')
+
+
+def _said_time(t_ns):
+    """Return an int64 nanosecond time as the date-time it is (UTC, to the nanosecond)."""
+    return str(np.datetime64(int(t_ns), 'ns')).rstrip('0').rstrip('.')
 
 
 def _plausible(step_ns):
@@ -385,6 +451,11 @@ def _check_unit_rows(path, sub, units):
         other = 'm/s^2'
     elif units == 'm/s^2' and 0.5 <= norm <= 2.0:
         other = 'g'
+    elif norm > (50.0 if units == 'g' else 500.0):   # (no unit here reads 50 g at rest)
+        raise RecordingError(
+            f'{path}: the median |a| is {norm:.4g}, where a body at rest reads 1 g (9.81 '
+            f'm/s^2): mg (about 1000 at rest)? divide by 1000 for g; the ADC counts of a '
+            f'sensor with no profile here? convert them to g')
     else:
         return
     raise RecordingError(f'{path}: the median |a| is {norm:.3g}, which is {other}, not '

@@ -936,18 +936,29 @@ def _number_problem(path, line_no, delim, header, idx, enc, time_col=None):
     told what that column may hold (:data:`_DATETIME_HELP`).
     """
     need = max(idx) + 1
+    named = not isinstance(header, _FieldNames)
     for row_no, row in rows(path, line_no, delim, enc):   # not UTF-8: load_csv retries
         if len(row) < need:
-            has = (f'the first data row has {len(header)}' if isinstance(header, _FieldNames)
+            has = (f'the first data row has {len(header)}' if not named
                    else f'the header has {len(header)}')
             return (f'line {row_no}: {len(row)} fields, where the columns read need '
                     f'{need} ({has})')
+        if named and all(row[i].strip() == str(header[i]).strip() for i in idx):
+            return (f'line {row_no} repeats the header: two files joined? remove the line '
+                    '(and check the times go on across it)')
         for i in idx:
             cell = row[i].strip()
             if cell and not _reads_number(cell, delim):
                 wanted = _DATETIME_HELP if i == time_col else 'a number'
-                return f'line {row_no}, column {header[i]!r}: {cell!r} is not {wanted}'
+                hint = (' (a missing value is an empty cell or nan)'
+                        if cell.lower() in _MISSING_WORDS and i != time_col else '')
+                return (f'line {row_no}, column {header[i]!r}: {cell!r} is not '
+                        f'{wanted}{hint}')
     return None
+
+
+#: How other tools write a missing value (R's NA, SQL's NULL, ...): not read as one here.
+_MISSING_WORDS = ('na', 'n/a', '#n/a', 'null', 'none', '-', '?')
 
 
 def _mended(handle, line_no, delim, decimal_comma, drop_blank, fill_empty):

@@ -33,14 +33,23 @@ DEVICE_SUFFIXES = tuple(DEVICES)
 
 
 def load_device(path: StrPath, units: Optional[str] = None,
-                progress: Optional[bool] = None) -> Recording:
-    """Return the Recording of a device file (acceleration in g, temperature in degC)."""
+                progress: Optional[bool] = None, columns: Optional[str] = None,
+                time_unit: Optional[str] = None) -> Recording:
+    """Return the Recording of a device file (acceleration in g, temperature in degC).
+
+    ``columns`` and ``time_unit`` (``--columns``, ``--time-unit``) are refused, as
+    ``units`` other than g: a device file's channels and clock are its own.
+    """
     path = pathlib.Path(path)
     name = DEVICES.get(path.suffix.lower(), 'device')
     if units not in (None, 'g'):
         raise RecordingError(f'{path}: {name} files are read in g (the device\'s own '
-                             f'calibration applied); --units {units} is for CSV and NumPy '
-                             'inputs')
+                             f'calibration applied); --units {units} is for CSV, NumPy and '
+                             'Parquet inputs')
+    for flag, given in (('--columns', columns), ('--time-unit', time_unit)):
+        if given:
+            raise RecordingError(f'{path}: {name} files name their own channels and clock; '
+                                 f'{flag} is for CSV, NumPy and Parquet inputs')
     try:
         import actfast
     except ImportError:

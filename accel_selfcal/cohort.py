@@ -218,7 +218,7 @@ def recording_name(path: StrPath) -> str:
     """
     name = Path(path).name or str(path)
     lower = name.lower()
-    for suffix in sorted(RECORDING_SUFFIXES, key=len, reverse=True):
+    for suffix in RECORDING_SUFFIXES:   # (none ends another: at most one matches)
         if lower.endswith(suffix) and len(name) > len(suffix):
             return name[:-len(suffix)]
     return name
@@ -246,10 +246,11 @@ def apply_targets(target: StrPath, paths: Sequence[StrPath]
     from accel_selfcal.signal_out import OutputError, output_format, same_path
     text = str(target)
     pattern = '{name}' in text
-    try:
-        fmt = output_format(text.replace('{name}', 'NAME'))[0] if pattern else None
-    except OutputError as exc:
-        raise CohortError(str(exc)) from None
+    if pattern:
+        try:
+            output_format(text.replace('{name}', 'NAME'))
+        except OutputError as exc:
+            raise CohortError(str(exc)) from None
     folder = None if pattern else Path(text)
     if folder is not None and not folder.is_dir():
         try:
@@ -283,15 +284,16 @@ def apply_targets(target: StrPath, paths: Sequence[StrPath]
 
 def _unique_names(paths):
     """Return each recording's NAME, made longer where two would be the same (see above)."""
+    if not paths:
+        return {}
     resolved = {p: Path(p).resolve() for p in paths}
-    parents = [str(r.parent) for r in resolved.values()]
-    root = Path(os.path.commonpath(parents)) if parents else Path('.')
+    root = Path(os.path.commonpath([str(r.parent) for r in resolved.values()]))
 
     def below(p, name):
         rel = resolved[p].parent.relative_to(root)
         return '__'.join(rel.parts + (name,))
     levels = (lambda p: recording_name(p), lambda p: below(p, recording_name(p)),
-              lambda p: below(p, Path(p).name or str(p)))
+              lambda p: below(p, Path(p).name))
     names = {p: levels[0](p) for p in paths}
     for level in levels[1:]:
         counts: dict[str, int] = {}

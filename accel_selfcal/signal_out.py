@@ -284,27 +284,42 @@ def _table(names, t, g, temp):
 
 
 def _write_csv(tmp, recording, calibration, bar, compression, delimiter=',', blocks=None):
-    import pyarrow as pa
+    import contextlib
     import pyarrow.csv as pacsv
     names = _names(recording)
-    if compression == 'gzip':   # zlib level 1: 13x the speed of Arrow's level 9, 9 % larger
-        import gzip
-        sink = gzip.open(tmp, 'wb', compresslevel=GZIP_LEVEL)
-    elif compression in ('bz2', 'zstd'):
-        sink = pa.CompressedOutputStream(str(tmp), compression)
-    elif compression == 'xz':
-        import lzma
-        sink = lzma.open(tmp, 'wb', preset=1)
-    else:
-        sink = pa.OSFile(str(tmp), 'wb')
-    options = pacsv.WriteOptions(include_header=True, delimiter=delimiter,
+    # the header written here: Arrow's quotes its names whatever the quoting style
+    options = pacsv.WriteOptions(include_header=False, delimiter=delimiter,
                                  quoting_style='none')
     schema = _table(names, np.zeros(0, np.int64), np.zeros((0, 3)),
                     None if recording.temperature is None else np.zeros(0)).schema
-    with sink, pacsv.CSVWriter(sink, schema, write_options=options) as writer:
-        _written_beside(lambda chunk: writer.write_table(_table(names, *chunk)),
-                        _chunks(recording, calibration, bar, blocks))
+    with contextlib.ExitStack() as stack:
+        sink = _csv_sink(stack, tmp, compression)
+        sink.write((delimiter.join(names) + '\n').encode('ascii'))
+        with pacsv.CSVWriter(sink, schema, write_options=options) as writer:
+            _written_beside(lambda chunk: writer.write_table(_table(names, *chunk)),
+                            _chunks(recording, calibration, bar, blocks))
     return names
+
+
+def _csv_sink(stack, tmp, compression):
+    """Return the binary stream a CSV is written to, closed by ``stack``, for ``compression``.
+
+    gzip at zlib's level 1 (13x the speed of Arrow's level 9, the file 9 % larger), with no
+    name or time in its header, so the same signal is the same bytes whatever the temporary
+    name and the hour; xz at preset 1; bz2 and zstd by Arrow.
+    """
+    import pyarrow as pa
+    if compression == 'gzip':
+        import gzip
+        disk = stack.enter_context(open(tmp, 'wb'))
+        return stack.enter_context(gzip.GzipFile(filename='', mode='wb', fileobj=disk,
+                                                 compresslevel=GZIP_LEVEL, mtime=0))
+    if compression in ('bz2', 'zstd'):
+        return stack.enter_context(pa.CompressedOutputStream(str(tmp), compression))
+    if compression == 'xz':
+        import lzma
+        return stack.enter_context(lzma.open(tmp, 'wb', preset=1))
+    return stack.enter_context(pa.OSFile(str(tmp), 'wb'))
 
 
 #: How the Parquet columns are written (measured on a day at 100 Hz, bench/bench_devices.py

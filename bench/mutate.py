@@ -191,10 +191,12 @@ MODULES[f'{_REC}/parquetfile.py'] = _t('parquet_passes_exact', 'parquet_exact',
 # compared byte for byte with the whole read's (2 s)
 # (test_streamed_exact first: Regroup with every loop bounded, the first row group's rate)
 MODULES['accel_selfcal/streamed.py'] = _t('streamed_exact', 'streamed')
-# the calibrated signal written out: test_apply_faults (OUT's checks, the temporary file, a
-# signal mid-write, tabs; 4 s) and test_signal_out (each format read back, the error
-# before and after, the chunks and the write thread; 5 s)
-MODULES['accel_selfcal/signal_out.py'] = _t('apply_faults', 'signal_out')
+# the calibrated signal written out: test_signal_out_exact first (every format's file read
+# back, OUT's checks, the chunks, the write thread, the bag, the error against a plain
+# reference; 3 s), then test_apply_faults (OUT under faults through the command line) and
+# test_signal_out; test_streamed_exact for BlockErrors, the streamed path's error
+MODULES['accel_selfcal/signal_out.py'] = _t('signal_out_exact', 'apply_faults', 'signal_out',
+                                            'streamed_exact')
 # the CSV reader: test_csvfile_exact (which path reads what, the rows reserved, the progress
 # bar's bytes, the date-time columns pyarrow may parse, the numpy path's reads; 6 s), then
 # test_recordings_exact (headers, preambles, delimiters, units, times, ActiLife, refusals

@@ -75,8 +75,17 @@ def test_one_recording_by_two_spellings_is_refused(tmp_path):
     (tmp_path / 'a.csv').write_text('x')
     (tmp_path / 'x').mkdir()
     paths = [str(tmp_path / 'a.csv'), os.path.join(str(tmp_path), 'x', '..', 'a.csv')]
-    with pytest.raises(cohort.CohortError, match='would write the same --apply output'):
+    with pytest.raises(cohort.CohortError) as err:
         cohort.apply_targets(tmp_path / 'out', paths)
+    assert str(err.value) == (f'{paths[0]} and {paths[1]} would write the same --apply '
+                              'output (a.csv): name each recording once')
+    assert cohort._unique_names([]) == {}   # noqa: SLF001
+
+
+def test_no_recording_suffix_ends_another():
+    """recording_name takes the first suffix that matches: there is only ever one."""
+    for a in cohort.RECORDING_SUFFIXES:
+        assert not [b for b in cohort.RECORDING_SUFFIXES if b != a and a.endswith(b)], a
 
 
 def test_this_runs_outputs_are_left_out_and_the_rest_planned_again(tmp_path):
@@ -210,6 +219,13 @@ def test_the_outputs_left_out_are_said_and_listed(tmp_path, monkeypatch):
     assert summary['left_out'] == [str(p) for p in left] and summary['recordings'] == 1
     assert (f'calibrate cohort: 4 file(s) left out, outputs of --apply {cal}: '
             f'{left[0]}, {left[1]}, {left[2]} ...\n') in stream.getvalue()
+    stream = io.StringIO()   # three: each named, nothing more
+    run = _cohort(tmp_path, [tmp_path / 'a.csv'] + left[:3], cal, stream=stream, force=True)
+    monkeypatch.setattr(run, '_compute', lambda todo: iter(
+        [(i, _ok(t, t['apply'], None)) for i, t in todo]))
+    run.run()
+    assert (f'calibrate cohort: 3 file(s) left out, outputs of --apply {cal}: '
+            f'{left[0]}, {left[1]}, {left[2]}\n') in stream.getvalue()
 
 
 def test_an_outputs_failure_is_its_own_kind_and_never_stored(tmp_path, monkeypatch):
@@ -228,3 +244,30 @@ def test_an_outputs_failure_is_its_own_kind_and_never_stored(tmp_path, monkeypat
     monkeypatch.setattr(cohort, '_call_tool', lambda *a: seen.append(a) or {'x': 1})
     cohort.run_one(dict(task, apply=None))
     assert seen == [('calibrate', 'r.csv', {'method': 'gravity'}, None)]
+
+
+def test_the_worker_makes_the_outputs_folders(tmp_path, monkeypatch):
+    """A pattern's folders are made where the output goes, however deep, again and again."""
+    seen = []
+
+    class Tool:
+        @staticmethod
+        def add_arguments(parser):
+            parser.add_argument('bag')
+            parser.add_argument('--method')
+            parser.add_argument('--apply', default=None)
+
+        @staticmethod
+        def run(args):
+            seen.append(args.apply)
+            print('{"ok": 1}')
+            return 0
+    import importlib
+    real = importlib.import_module
+    monkeypatch.setattr(importlib, 'import_module',
+                        lambda name: Tool if name.endswith('.calibrate') else real(name))
+    deep = tmp_path / 'o' / 'a' / 'b' / 'cal.csv'
+    for _ in range(2):   # (the second: the folders are there already)
+        assert cohort._call_tool('calibrate', 'r.csv', {'method': 'gravity', 'apply': 'x'},   # noqa
+                                 str(deep)) == {'ok': 1}
+    assert deep.parent.is_dir() and seen == [str(deep)] * 2

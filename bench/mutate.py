@@ -2364,5 +2364,26 @@ def main(argv=None):
     return 0
 
 
+#: common.py's exact path for whole float times (epoch ms, say) and what the words say.
+_WHOLE = ("if t.dtype.kind == 'f' and low is not None and span_ns >= 2.0 ** 53 and "
+          '_integral(t):')
+_BELOW_2_53 = ('below 2^53 ns every whole float time times its scale is exact in float64 '
+               'too, so the float path gives the same int64 nanoseconds as the exact one: the '
+               'bound only spares the integral check')
+EQUIVALENT += [
+    (COM, _WHOLE, _WHOLE.replace('>= 2.0 ** 53', '> 2.0 ** 53'), _BELOW_2_53 + ' (2^53 '
+     'itself is exact)'),
+    (COM, _WHOLE, _WHOLE.replace('2.0 ** 53', '2.0 * 53'), _BELOW_2_53),
+    (COM, 'for lo in range(0, t.shape[0], _STEP_BLOCK):',
+     'for lo in range(0, t.shape[0], ):', '_integral with blocks of one time: the same '
+     'answer, each time judged'),
+    (COM, "return str(np.datetime64(int(t_ns), 'ns')).rstrip('0').rstrip('.')",
+     "return str(np.datetime64(int(t_ns), 'ns')).rstrip('XX0XX').rstrip('.')",
+     'an ISO date-time holds no X: stripping X and 0 from its end strips the 0s alone'),
+    (COM, "return str(np.datetime64(int(t_ns), 'ns')).rstrip('0').rstrip('.')",
+     "return str(np.datetime64(int(t_ns), 'ns')).rstrip('0').rstrip('XX.XX')",
+     'an ISO date-time holds no X: stripping X and . from its end strips the point alone'),
+]
+
 if __name__ == '__main__':
     sys.exit(main())

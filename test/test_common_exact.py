@@ -479,6 +479,20 @@ def test_integral_is_judged_on_every_block(monkeypatch):
     assert common._integral(t)
     t[9] = 9.5   # in the last, partial block
     assert not common._integral(t)
+    t[9], t[0] = 9.0, 0.5   # the first time of the first block
+    assert not common._integral(t)
+
+
+def test_whole_float_times_of_a_scale_that_is_no_unit_are_exact_past_2_53():
+    # 7 ns a unit: odd products past 2^53 ns, which float64 cannot hold (its grain is 2)
+    step = 1_428_571   # (7 ns each: about 100 Hz)
+    t = float(2 ** 53 // 7 + 1) + np.arange(200, dtype=np.float64) * step
+    t_ns, _ = common._checked_times('p', t, 7, 't', explicit=True)
+    want = (2 ** 53 // 7 + 1 + step * np.arange(200, dtype=np.int64)) * 7
+    assert t_ns.tolist() == want.tolist()
+    assert common._float_ns(t, 7).tolist() != want.tolist()   # (the float path is not)
+    with pytest.raises(RecordingError, match=r"read as 7 ns \(their unit is not named\)"):
+        common._check_typical('p', 't', 1e6, 7)   # (as ms: 7 Hz, the one typical unit)
 
 
 def test_date_times_that_go_back_are_said_as_date_times():

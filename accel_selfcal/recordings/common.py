@@ -249,8 +249,7 @@ def _checked_times(path, t, scale, name, explicit=False, clock=None, owned=False
         if span_ns >= 2.0 ** 63:
             raise RecordingError(f'{path}: times in {name!r} overflow 64-bit nanoseconds; '
                                  'give --time-unit')
-    if t.dtype.kind == 'f' and scale != 1 and low is not None and span_ns >= 2.0 ** 53 \
-            and _integral(t):
+    if t.dtype.kind == 'f' and low is not None and span_ns >= 2.0 ** 53 and _integral(t):
         # whole numbers (epoch ms, say): exact in int64, where their product with the
         # scale in float64 would be off by up to 2^-53 of it (hundreds of ns at epoch ms)
         t_ns = t.astype(np.int64) * scale

@@ -1055,10 +1055,40 @@ def test_actilife_plain_file_checks_its_last_stamp(tmp_path):
     assert str(err.value) == (f'{path}: row 290 is stamped 8/18/2023 09:06:02.990 but the '
                               "preamble's start and 100 Hz put it +0.100 s away: rows are "
                               'missing or the rate is wrong')
-    # the same file gzipped: only the first row is checked, and it agrees
+    # the same file gzipped: its last row is read from the tail of its stream, as parsed
     gz = tmp_path / 'gap.csv.gz'
     gz.write_bytes(gzip.compress(path.read_bytes()))
-    assert len(read_input(gz)) == 290
+    with pytest.raises(RecordingError) as err:
+        read_input(gz)
+    assert str(err.value) == (f'{gz}: row 290 is stamped 8/18/2023 09:06:02.990 but the '
+                              "preamble's start and 100 Hz put it +0.100 s away: rows are "
+                              'missing or the rate is wrong')
+
+
+def test_actilife_gz_longer_than_its_tail_checks_its_last_row(tmp_path):
+    """A stream past the tail's bytes: the tail's first line is a part and left out."""
+    whole = _actilife(tmp_path / 'long.csv.gz', n=6000)   # ~220 KB of text
+    assert len(read_input(whole)) == 6000
+    path = _actilife(tmp_path / 'long.csv', n=6000)
+    text = path.read_bytes().split(b'\r\n')
+    del text[11 + 3000:11 + 3050]   # 50 rows missing in the middle
+    gz = tmp_path / 'gap.csv.gz'
+    gz.write_bytes(gzip.compress(b'\r\n'.join(text)))
+    with pytest.raises(RecordingError, match=r'row 5950 is stamped 8/18/2023 09:06:59\.990 '
+                                             r'.* put it \+0\.500 s away'):
+        read_input(gz)
+
+
+def test_a_counted_stream_keeps_its_last_bytes(monkeypatch):
+    import io
+    monkeypatch.setattr(csvfile, '_TAIL_BYTES', 8)
+    bar = type('Bar', (), {'update': lambda self, n: None})()
+    counted = csvfile._Counted(io.BytesIO(b'0123456789abcdef'), bar)
+    assert counted.read(5) == b'01234' and (counted.tail, counted.cut) == (b'01234', False)
+    assert counted.read(3) == b'567' and (counted.tail, counted.cut) == (b'01234567', False)
+    assert counted.read(1) == b'8' and (counted.tail, counted.cut) == (b'12345678', True)
+    counted.read()
+    assert (counted.tail, counted.cut) == (b'89abcdef', True)
 
 
 def test_actilife_trailing_empty_rows_and_comments_are_counted_back(tmp_path):

@@ -90,12 +90,14 @@ def _actigraph_time(text, fmt):
 
 
 def row_times(path: Path, clock: dict[str, Any], n: int, line_no: int, delim: str, enc: str,
-              col: Optional[int]) -> IntArray:
+              col: Optional[int], tail: Optional[tuple[bytes, bool]] = None) -> IntArray:
     """Return the times of ``n`` ActiLife rows: the preamble's start plus k / rate.
 
     ActiLife writes the rows contiguously from its start; a ``Timestamp`` column (``col``)
-    is checked against that clock at its first row and (for a file not compressed) its
-    last, so missing rows or a wrong rate are an error, not a silent shift.
+    is checked against that clock at its first row and its last, so missing rows or a
+    wrong rate are an error, not a silent shift. A plain file's last row is read from its
+    end; a compressed file's from ``tail``, the last bytes of its decompressed stream as
+    it was parsed (and whether bytes came before them), where the caller has it.
     """
     period = 1e9 / clock['rate_hz']
     t = clock['start_ns'] + np.round(np.arange(n) * period).astype(np.int64)
@@ -108,6 +110,10 @@ def row_times(path: Path, clock: dict[str, Any], n: int, line_no: int, delim: st
             break
     if compression_of(path) is None:
         back, row = _last_row(path, delim, enc, col)
+        ends.append((n - 1 - back, row))
+    elif tail is not None:
+        back, row = _last_row_of(tail[0].decode(enc, errors='replace').splitlines(), tail[1],
+                                 delim, col)
         ends.append((n - 1 - back, row))
     for k, row in ends:
         if not row or not 0 <= k < n:
@@ -136,7 +142,15 @@ def _last_row(path, delim, enc, col):
         start = max(0, size - 65536)
         handle.seek(start)
         tail = handle.read().decode(enc, errors='replace').splitlines()
-    if start > 0:   # the window's first line is cut: not a row ('0,-0.020,...' of a number)
+    return _last_row_of(tail, start > 0, delim, col)
+
+
+def _last_row_of(tail, cut, delim, col):
+    """Return ``(rows after it, fields)`` of the last row with a cell ``col`` in ``tail``.
+
+    ``tail``: the last lines of a file; ``cut``: its first line may be a part, not a row.
+    """
+    if cut:   # the window's first line is cut: not a row ('0,-0.020,...' of a number)
         tail = tail[1:]
     back = 0
     for line in reversed(tail):

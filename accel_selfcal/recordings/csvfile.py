@@ -140,8 +140,9 @@ def _load_csv(path, units, columns, time_unit, enc, progress=None):
     temp_name = temperature_column([h for h in header if h not in (t_name, *axes)])
     temp_col = None if temp_name is None else header.index(temp_name)
 
+    streams = [] if clock is not None else None   # (an ActiLife file's last row: its tail)
     body = _arrow_body(path, enc, line_no, delim, decimal_comma, num_idx,
-                       idx[0] if dated else None, label_col, temp_col, progress)
+                       idx[0] if dated else None, label_col, temp_col, progress, streams)
     mended = False
     times = None   # a numeric time column pyarrow read apart from the axes
     if body is not None:
@@ -160,8 +161,10 @@ def _load_csv(path, units, columns, time_unit, enc, progress=None):
     if isinstance(header, _FieldNames):   # no header: say where the data were taken to start
         meta['first_data_line'] = header.first_line
     if clock is not None:
+        read = streams[-1] if body is not None and streams else None
         t = actigraph.row_times(path, clock, data.shape[0], line_no, delim, enc,
-                                None if t_name is None else header.index(t_name))
+                                None if t_name is None else header.index(t_name),
+                                tail=None if read is None else (read.tail, read.cut))
         meta.update(time_format='actigraph preamble', rate_hz=clock['rate_hz'])
         # (the preamble's rate is in range, actigraph.clock: the times' rate is too)
         return _recording(path, t, data, TIME_UNITS['ns'], units, labels, 'csv', meta,
@@ -215,8 +218,11 @@ _SHORTER = 0.75
 
 
 def _arrow_body(path, enc, line_no, delim, decimal_comma, num_idx, time_col, label_col,
-                temp_col, progress=None):
+                temp_col, progress=None, tail=None):
     """Return ``(numbers (N, k) float64, time cells or None, labels, temperature)``.
+
+    ``tail``: a list that a compressed file's last bytes (:data:`_TAIL_BYTES` of its
+    decompressed stream, as parsed) are appended to, for a check of its last row.
 
     Read by pyarrow from the line after the header: ``num_idx`` as float64, the date-time
     column ``time_col`` (if any) parsed to int64 ns (:func:`_arrow_datetimes`), the label
@@ -300,6 +306,8 @@ def _arrow_body(path, enc, line_no, delim, decimal_comma, num_idx, time_col, lab
                 for _ in range(line_no + 1):
                     stream.readline()
                 source = _Counted(stream, bar)
+                if tail is not None:
+                    tail.append(source)   # (its tail once the stream is read)
             reader = () if taken else pacsv.open_csv(
                 source, read_options=read_opts, parse_options=parse_opts,
                 convert_options=conv_opts, memory_pool=pa.system_memory_pool())
@@ -539,8 +547,16 @@ def _size(path):
         return 0
 
 
+#: The last bytes of a compressed stream kept as it is read (a row's worth many times over).
+_TAIL_BYTES = 1 << 16
+
+
 class _Counted:
-    """A binary reader that advances a progress bar by the bytes read from the disk."""
+    """A binary reader that advances a progress bar by the bytes read from the disk.
+
+    ``tail``: the last :data:`_TAIL_BYTES` (at most) of what was read; ``cut``: whether
+    bytes were read before them (so the tail's first line may be a part).
+    """
 
     def __init__(self, handle, bar):
         self._handle = handle
@@ -548,10 +564,15 @@ class _Counted:
         self._disk = getattr(handle, 'fileobj', None) or getattr(handle, '_fp', None)
         self._last = 0
         self.closed = False
+        self.tail = b''
+        self.cut = False
 
     def read(self, n=-1):
-        """Return up to ``n`` bytes; advance the bar."""
+        """Return up to ``n`` bytes; advance the bar; keep the tail."""
         chunk = self._handle.read(n)
+        kept = self.tail + chunk
+        self.cut = self.cut or len(kept) > _TAIL_BYTES
+        self.tail = kept[-_TAIL_BYTES:]
         where = self._where()
         if where is not None:
             self._bar.update(where - self._last)

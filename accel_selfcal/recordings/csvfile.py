@@ -140,7 +140,7 @@ def _load_csv(path, units, columns, time_unit, enc, progress=None):
     temp_name = temperature_column([h for h in header if h not in (t_name, *axes)])
     temp_col = None if temp_name is None else header.index(temp_name)
 
-    streams = [] if clock is not None else None   # (an ActiLife file's last row: its tail)
+    streams: Optional[list] = [] if clock is not None else None   # (ActiLife: its tail)
     body = _arrow_body(path, enc, line_no, delim, decimal_comma, num_idx,
                        idx[0] if dated else None, label_col, temp_col, progress, streams)
     mended = False

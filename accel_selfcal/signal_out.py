@@ -274,6 +274,13 @@ def _names(recording):
     return names + (['temperature_c'] if recording.temperature is not None else [])
 
 
+def _schema(names):
+    """Return the Arrow schema of the columns ``names``: ``t_ns`` int64, the rest float64."""
+    import pyarrow as pa
+    return pa.schema([(name, pa.int64() if name == 't_ns' else pa.float64())
+                      for name in names])
+
+
 def _table(names, t, g, temp):
     import pyarrow as pa
     arrays = [pa.array(t, pa.int64()), pa.array(g[:, 0]), pa.array(g[:, 1]),
@@ -283,15 +290,14 @@ def _table(names, t, g, temp):
     return pa.table(arrays, names=names)
 
 
-def _write_csv(tmp, recording, calibration, bar, compression, delimiter=',', blocks=None):
+def _write_csv(tmp, recording, calibration, bar, compression, delimiter, blocks=None):
     import contextlib
     import pyarrow.csv as pacsv
     names = _names(recording)
-    # the header written here: Arrow's quotes its names whatever the quoting style
-    options = pacsv.WriteOptions(include_header=False, delimiter=delimiter,
-                                 quoting_style='none')
-    schema = _table(names, np.zeros(0, np.int64), np.zeros((0, 3)),
-                    None if recording.temperature is None else np.zeros(0)).schema
+    # the header written here (Arrow's writer quotes its names); the cells are numbers,
+    # which no quoting style quotes
+    options = pacsv.WriteOptions(include_header=False, delimiter=delimiter)
+    schema = _schema(names)
     with contextlib.ExitStack() as stack:
         sink = _csv_sink(stack, tmp, compression)
         sink.write((delimiter.join(names) + '\n').encode('ascii'))
@@ -341,8 +347,7 @@ def _write_parquet(tmp, recording, calibration, bar, compression=None, delimiter
                    blocks=None):
     import pyarrow.parquet as pq
     names = _names(recording)
-    schema = _table(names, np.zeros(0, np.int64), np.zeros((0, 3)),
-                    None if recording.temperature is None else np.zeros(0)).schema
+    schema = _schema(names)
     encoding = {name: PARQUET_ENCODING[name] for name in names}
     with pq.ParquetWriter(str(tmp), schema, column_encoding=encoding,
                           **PARQUET_OPTIONS) as writer:

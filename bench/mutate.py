@@ -2385,5 +2385,110 @@ EQUIVALENT += [
      'an ISO date-time holds no X: stripping X and . from its end strips the point alone'),
 ]
 
+#: signal_out.py: the calibrated signal written out, and the error before and after.
+SIG = 'accel_selfcal/signal_out.py'
+_SAME_PATHS = 'a.exists() and b.exists()'
+_POOL_ONE = ("with concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix='apply-write') "
+             'as pool:')
+_ONE_PENDING = ('the loop waits for the write before it (pending.result()) before it submits '
+                'the next: one write is outstanding at a time, whatever the pool\'s size')
+_BOTH_PATHS = ('the compiled pass and its numpy reference give the same means (pinned by '
+               'test_signal_out_exact to 1e-9 of each other); the tests that a mutant would '
+               'change the path of check which is taken only where it matters, a temperature')
+_SUBTRACT = 'np.subtract(raw[:, a], calibration.offset[a], out=out[:, a], dtype=np.float64)'
+_MASK = 'mask = np.asarray(keep, dtype=bool) if has_keep else np.zeros(0, dtype=bool)'
+_NK = 'if recording.temperature is None and raw.ndim == 2 and kernels.supports(raw.dtype):'
+_BNK = 'self.nk = kernels.compiled(rows) if kernels.supports(np.dtype(np.float64)) else None'
+_F64 = ('the offsets, sensitivities and matrix of a CalibrationMap are float64 arrays '
+        'already: the cast is no change')
+_MAP_ARGS = ['return (np.asarray(cal.offset, dtype=np.float64),',
+             'np.asarray(cal.sensitivity, dtype=np.float64),',
+             'np.asarray(cal.matrix if has_matrix else np.eye(3), dtype=np.float64), has_matrix)']
+EQUIVALENT += [
+    (SIG, f'if {_SAME_PATHS}:', f'if {_SAME_PATHS.replace(" and ", " or ")}:',
+     'where one of two paths exists and the other does not they are not one file: samefile '
+     'raises FileNotFoundError (an OSError: False), as the resolved names differ (False)'),
+    (SIG, 'if _writing_error(exc, tmp, path):   # the disk\'s reason, said of OUT',
+     'if _writing_error(exc, tmp, None):   # the disk\'s reason, said of OUT',
+     'every OSError raised in write_calibrated names the temporary file (the writers open '
+     'it; the renames go from it), which _writing_error matches apart from OUT'),
+    (SIG, 'return any(str(f) in (str(tmp), str(path)) or str(f).startswith(str(tmp))',
+     'return any(str(f) in (str(None), str(path)) or str(f).startswith(str(tmp))',
+     'a name equal to the temporary file also starts with it: the startswith test matches it'),
+    (SIG, 'bufs = [np.empty((3, min(CHUNK, len(recording)))) for _ in range(2)]',
+     'bufs = [np.empty((3, min(CHUNK, len(recording)))) for _ in range(3)]',
+     'a third buffer taken in turn only lets each chunk live longer: the same values'),
+    (SIG, _POOL_ONE, _POOL_ONE.replace('(1, ', '(None, '), _ONE_PENDING),
+    (SIG, _POOL_ONE, _POOL_ONE.replace('(1, ', '('), _ONE_PENDING),
+    (SIG, _POOL_ONE, _POOL_ONE.replace('(1, ', '(2, '), _ONE_PENDING),
+    (SIG, _SUBTRACT, _SUBTRACT.replace('dtype=np.float64', 'dtype=None'),
+     'the offset is a float64 scalar of the map: the subtraction is in float64 anyway'),
+    (SIG, _SUBTRACT, _SUBTRACT.replace(', dtype=np.float64)', ', )'),
+     'the offset is a float64 scalar of the map: the subtraction is in float64 anyway'),
+    (SIG, "arrays = [pa.array(t, pa.int64()), pa.array(g[:, 0]), pa.array(g[:, 1]),",
+     "arrays = [pa.array(t, None), pa.array(g[:, 0]), pa.array(g[:, 1]),",
+     'the times are int64 (_blocks casts them; the passes read them so): Arrow infers int64'),
+    (SIG, "arrays = [pa.array(t, pa.int64()), pa.array(g[:, 0]), pa.array(g[:, 1]),",
+     "arrays = [pa.array(t, ), pa.array(g[:, 0]), pa.array(g[:, 1]),",
+     'the times are int64 (_blocks casts them; the passes read them so): Arrow infers int64'),
+    (SIG, "sink.write((delimiter.join(names) + '\\n').encode('ascii'))",
+     "sink.write((delimiter.join(names) + '\\n').encode('ASCII'))",
+     'codec names are case-insensitive'),
+    (SIG, 'row_group_size=CHUNK),   # a chunk', 'row_group_size=None),   # a chunk',
+     "each table written is one chunk, at most CHUNK rows, under Arrow's default group size "
+     '(1 Mi rows): one row group each either way'),
+    (SIG, 'row_group_size=CHUNK),   # a chunk', '),   # a chunk',
+     "each table written is one chunk, at most CHUNK rows, under Arrow's default group size "
+     '(1 Mi rows): one row group each either way'),
+    (SIG, 'dtype=np.float64), frame)', 'dtype=None), frame)',
+     'encode_imu_block writes the values as float64 whatever they come as'),
+    (SIG, 'dtype=np.float64), frame)', '), frame)',
+     'encode_imu_block writes the values as float64 whatever they come as'),
+    (SIG, 'return json.dumps(value, allow_nan=False, default=float)',
+     'return json.dumps(value, allow_nan=None, default=float)',
+     'json.dumps reads allow_nan as a truth value: None refuses NaN as False does'),
+    (SIG, 'size = raw.shape[0] // w + 1', 'size = raw.shape[0] // w + 2',
+     'a buffer one row longer: the kernel fills count rows and the rest is cut off'),
+    (SIG, "still = np.all(sd < STILL_SD_G, axis=1) & np.all(np.abs(mean) < 2.0, axis=1)",
+     "still = np.all(sd <= STILL_SD_G, axis=1) & np.all(np.abs(mean) < 2.0, axis=1)",
+     'an sd of exactly 13 mg (a float64 sqrt of a sum of squares) has measure zero'),
+    (SIG, "still = np.all(sd < STILL_SD_G, axis=1) & np.all(np.abs(mean) < 2.0, axis=1)",
+     "still = np.all(sd < STILL_SD_G, axis=1) & np.all(np.abs(mean) <= 2.0, axis=1)",
+     'a mean of exactly 2 g (a float64 mean of a calibrated window) has measure zero'),
+    (SIG, '.reshape(-1, 3)).reshape(-1, w, 3).mean(axis=1)',
+     '.reshape(-2, 3)).reshape(-1, w, 3).mean(axis=1)', _RESHAPE),
+    (SIG, '.reshape(-1, 3)).reshape(-1, w, 3).mean(axis=1)',
+     '.reshape(-1, 3)).reshape(-2, w, 3).mean(axis=1)', _RESHAPE),
+    (SIG, 'keep = None if self.finite else np.isfinite(raw).all(axis=1)',
+     'keep = None if (self.finite) and False else np.isfinite(raw).all(axis=1)',
+     'a keep mask of rows that are all finite keeps them all: the same windows'),
+    (SIG, 'self.finite = finite', 'self.finite = None',
+     'a keep mask of rows that are all finite keeps them all: the same windows'),
+    (SIG, 'def __init__(self, rate_hz, rows, before, after, finite=True):',
+     'def __init__(self, rate_hz, rows, before, after, finite=False):',
+     'a keep mask of rows that are all finite keeps them all: the same windows'),
+    (SIG, 'nk = kernels.compiled(raw.shape[0])', 'nk = kernels.compiled(None)',
+     'the size is a hint (the kernels compiled in a thread for a long recording): the same '
+     'kernels'),
+    (SIG, 'nk = kernels.compiled(raw.shape[0])', 'nk = kernels.compiled(raw.shape[1])',
+     'the size is a hint (the kernels compiled in a thread for a long recording): the same '
+     'kernels'),
+    (SIG, _BNK, _BNK.replace('compiled(rows)', 'compiled(None)'),
+     'the size is a hint (the kernels compiled in a thread for a long recording): the same '
+     'kernels'),
+    (SIG, _NK, _NK.replace('kernels.supports(raw.dtype)', 'kernels.supports(None)'),
+     _BOTH_PATHS + ' (supports(None) is False: the numpy pass)'),
+    (SIG, 'raw = np.asarray(recording.raw)', 'raw = np.asarray(None)',
+     _BOTH_PATHS + ' (a 0-d array: the numpy pass, which reads the recording itself)'),
+] + [(SIG, _MASK, _MASK.replace(old, new), 'keep is a bool mask already (finite_rows); the '
+      'empty mask of no keep is never read (has_keep False)')
+     for old, new in (('asarray(keep, dtype=bool)', 'asarray(keep, dtype=None)'),
+                      ('asarray(keep, dtype=bool)', 'asarray(keep, )'),
+                      ('zeros(0, dtype=bool)', 'zeros(0, dtype=None)'),
+                      ('zeros(0, dtype=bool)', 'zeros(0, )'),
+                      ('zeros(0, dtype=bool)', 'zeros(1, dtype=bool)'))] + [
+    (SIG, line, line.replace('dtype=np.float64', 'dtype=None'), _F64) for line in _MAP_ARGS] + [
+    (SIG, line, line.replace(', dtype=np.float64)', ', )'), _F64) for line in _MAP_ARGS]
+
 if __name__ == '__main__':
     sys.exit(main())

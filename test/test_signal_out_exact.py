@@ -332,7 +332,7 @@ def _still_rec(n=24_000, rate=100.0, temperature=False):
     """Four minutes at 100 Hz: rests of 30 s in turn on each face, a moving stretch between."""
     rng = np.random.default_rng(11)
     g = np.repeat(POSES, -(-n // 6), axis=0)[:n] + rng.normal(0, 0.002, (n, 3))
-    g[3000:3600] += rng.normal(0, 0.3, (600, 3))   # moving: no still window there
+    g[3000:3600] += rng.normal(0, 0.3, g[3000:3600].shape)   # moving: no still window there
     temp = 20.0 + np.arange(n) / n if temperature else None
     return Recording(t_ns=np.arange(n, dtype=np.int64) * 10_000_000, raw=AFTER.inverse(g),
                      rate_hz=rate, meta={}, temperature=temp)
@@ -403,3 +403,101 @@ def test_json_is_strict_and_floats_numpy():
     assert so._json({'a': np.float32(0.5)}) == json.dumps({'a': 0.5})   # noqa: SLF001
     with pytest.raises(ValueError):
         so._json({'a': float('nan')})   # noqa: SLF001
+
+
+# -- what the mutation run of signal_out left, pinned ---------------------------------------
+def _temperature_map():
+    """A map with a used temperature term: the signal depends on each sample's temperature."""
+    return CalibrationMap([0.03, -0.02, 0.05], [1.04, 0.97, 1.02], info={'temperature': {
+        'used': True, 'reference_degc': 20.0, 'offset_slope_counts_per_degc': [0.01, 0, 0],
+        'gain_slope_per_degc': [0.0, 0.002, 0.0]}})
+
+
+def test_without_pyarrow_csv_and_parquet_are_refused_and_a_bag_is_written(tmp_path,
+                                                                          monkeypatch):
+    import sys
+    monkeypatch.setitem(sys.modules, 'pyarrow', None)
+    rec = _rec(n=30)
+    for name in ('o.csv', 'o.parquet'):
+        with pytest.raises(so.OutputError, match='written by pyarrow: pip install pyarrow'):
+            so.write_calibrated(tmp_path / name, rec, AFTER)
+    assert so.write_calibrated(tmp_path / 'o.mcap', rec, AFTER)['samples'] == 30
+
+
+def test_the_bag_holds_its_records_and_every_chunk_in_its_rows(tmp_path, monkeypatch):
+    from mcap.reader import make_reader
+    from accel_selfcal.bag import read_recording, schema
+    monkeypatch.setattr(so, 'CHUNK', 25)   # three chunks: each chunk's raw rows its own
+    rec = _rec(n=60, frame='wrist_link')
+    so.write_calibrated(tmp_path / 'o.mcap', rec, AFTER)
+    back = read_recording(tmp_path / 'o.mcap')
+    np.testing.assert_array_equal(back.raw, rec.raw)
+    records = back.meta['mcap_metadata']
+    assert json.loads(records['accel_selfcal.calibration']['calibration']) == AFTER.to_dict()
+    assert schema.RECORDING_RECORD in records
+    with open(tmp_path / 'o.mcap', 'rb') as handle:
+        frames = {channel.topic: message.data for _, channel, message in
+                  make_reader(handle).iter_messages()}
+    assert b'wrist_link' in frames['/accel/calibrated'] and b'wrist_link' in frames['/accel/raw']
+
+
+def test_a_temperature_term_is_applied_at_each_samples_temperature(monkeypatch):
+    from accel_selfcal.core.gravity.temperature import apply_temperature
+    monkeypatch.setattr(so, 'CHUNK', 5000)
+    rec = _still_rec(temperature=True)
+    rec = Recording(t_ns=rec.t_ns, raw=rec.raw, rate_hz=rec.rate_hz, meta={},
+                    temperature=20.0 + 10.0 * np.arange(len(rec)) / len(rec))
+    cal = _temperature_map()
+    got = so.calibration_error_mg(rec, BEFORE, cal)
+    want = _reference(rec, BEFORE, cal)
+    assert got[2] == want[2] > 10
+    np.testing.assert_allclose(got[:2], want[:2], rtol=1e-9)
+    flat = so.calibration_error_mg(Recording(t_ns=rec.t_ns, raw=rec.raw, rate_hz=100.0,
+                                             meta={}), BEFORE, AFTER)
+    assert got[1] != pytest.approx(flat[1], rel=1e-6)   # (the temperature moved it)
+    keep = np.ones(len(rec), bool)
+    keep[[3, 4000]] = False
+    got = so.calibration_error_mg(rec, BEFORE, cal, keep)
+    np.testing.assert_allclose(got[:2], _reference(rec, BEFORE, cal, keep)[:2], rtol=1e-9)
+    g = so._apply(cal, rec.raw[:10], rec.temperature[:10], np.empty((10, 3)))   # noqa: SLF001
+    np.testing.assert_array_equal(g, apply_temperature(cal, rec.raw[:10],
+                                                       rec.temperature[:10]))
+
+
+def test_the_compiled_pass_is_taken_where_it_can_be(monkeypatch):
+    """Numba's one pass for a recording without temperature; the numpy one with it."""
+    from accel_selfcal.core import kernels
+    if not kernels.supports(np.dtype(np.float64)):
+        pytest.skip('numba is not installed: the numpy path alone')
+    used = []
+    real_c, real_n = so._compiled_means, so._still_window_means   # noqa: SLF001
+    monkeypatch.setattr(so, '_compiled_means', lambda *a: used.append('compiled') or real_c(*a))
+    monkeypatch.setattr(so, '_still_window_means',
+                        lambda *a: used.append('numpy') or real_n(*a))
+    monkeypatch.setattr(so, '_block_means', lambda *a, real=so._block_means: used.append(
+        'block') or real(*a))
+    rec = _still_rec(n=3000)
+    so.calibration_error_mg(rec, BEFORE, AFTER)
+    so.calibration_error_mg(_still_rec(n=3000, temperature=True), BEFORE, AFTER)
+    blocks = so.BlockErrors(100.0, 3000, BEFORE, AFTER)
+    blocks.block(np.asarray(rec.raw))
+    assert used[0] == 'compiled' and used[1] == 'numpy' and used[-1] == 'compiled'
+
+
+def test_one_window_a_short_last_block_and_windows_out_of_range(monkeypatch):
+    from accel_selfcal.core import kernels
+    monkeypatch.setattr(kernels, 'supports', lambda dtype: False)   # the numpy reference
+    monkeypatch.setattr(so, 'CHUNK', 5000)
+    rng = np.random.default_rng(4)
+    n = 20_500   # blocks of 5000, the last one 500: shorter than a window
+    g = np.tile([0.0, 0.0, 1.0], (n, 1)) + rng.normal(0, 0.002, (n, 3))
+    g[1000:2000, 0] += rng.normal(0, 0.02, 1000)   # one axis moving: not still
+    g[6000:7000] = [2.5, 0.0, 0.0]                 # saturated: beyond 2 g, not a window
+    rec = Recording(t_ns=np.arange(n, dtype=np.int64) * 10_000_000, raw=AFTER.inverse(g),
+                    rate_hz=100.0, meta={})
+    got = so.calibration_error_mg(rec, BEFORE, AFTER)
+    assert got[2] == _reference(rec, BEFORE, AFTER)[2] == 18   # 20 whole windows, 2 out
+    np.testing.assert_allclose(got[:2], _reference(rec, BEFORE, AFTER)[:2], rtol=1e-9)
+    one = Recording(t_ns=rec.t_ns[:1500], raw=rec.raw[2000:3500], rate_hz=100.0,
+                    meta={})   # 1500 samples: one whole window, in one block
+    assert so.calibration_error_mg(one, BEFORE, AFTER)[2] == 1

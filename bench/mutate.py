@@ -2490,5 +2490,15 @@ EQUIVALENT += [
     (SIG, line, line.replace('dtype=np.float64', 'dtype=None'), _F64) for line in _MAP_ARGS] + [
     (SIG, line, line.replace(', dtype=np.float64)', ', )'), _F64) for line in _MAP_ARGS]
 
+#: csvfile.py: a compressed ActiLife file's tail, kept for its last row's check.
+_STREAMS = 'streams: Optional[list] = [] if clock is not None else None   # (ActiLife: its tail)'
+EQUIVALENT += [
+    (CSV, _STREAMS, _STREAMS.replace('if clock is not None', 'if (clock is not None) or True'),
+     "a list for the streams of a file that is no ActiLife export is filled and never read "
+     "(row_times alone reads it)"),
+    (CSV, 'self.cut = False', 'self.cut = None',
+     'read only as a truth value (`self.cut or ...`, `if cut:`): None is false as False'),
+]
+
 if __name__ == '__main__':
     sys.exit(main())

@@ -2083,3 +2083,35 @@ def test_another_tools_missing_value_gets_a_hint(tmp_path, word):
     rows[5] = '0.05,abc,-0.02,1.0'
     assert _refused(_file(tmp_path, ['t_s,ax,ay,az'] + rows, name='b.csv'), 'g').endswith(
         "'abc' is not a number")
+
+
+# -- read_input's dispatch: what each reader is handed -------------------------------------------
+def test_read_input_hands_each_reader_its_options_and_the_bar(tmp_path, monkeypatch):
+    import argparse
+    import accel_selfcal.bag
+    import accel_selfcal.recordings as recordings
+    seen = {}
+
+    def spy(name):
+        def reader(path, *args, **kwargs):
+            seen[name] = (args, kwargs)
+            return 'REC'
+        return reader
+    monkeypatch.setattr(recordings, 'load_device', spy('device'))
+    monkeypatch.setattr(accel_selfcal.bag, 'read_recording', spy('bag'))
+    (tmp_path / 'a.cwa').write_bytes(b'x')
+    args = argparse.Namespace(units=None, columns='1,2,3,4', time_unit='ms')
+    assert read_input(tmp_path / 'a.cwa', args, progress=True) == 'REC'
+    assert seen['device'] == ((None,), {'progress': True, 'columns': '1,2,3,4',
+                                        'time_unit': 'ms'})
+    (tmp_path / 'b.mcap').write_bytes(b'x')   # a bare .mcap: a bag, though no folder
+    assert read_input(tmp_path / 'b.mcap', progress=False) == 'REC'
+    assert seen['bag'] == ((), {'progress': False})
+
+
+@pytest.mark.parametrize('name', ['r.csv', 'r.csv.gz'])
+def test_actilife_trailing_empty_rows_are_counted_back_in_a_gz_too(tmp_path, name):
+    path = _actilife(tmp_path / name, n=300, tail=['# end', ',,,', ',,,', ''])
+    rec = read_input(path)
+    assert len(rec) == 302   # the ,,, rows are rows (of missing values) after the last stamp
+    np.testing.assert_array_equal(rec.t_ns, _START_NS + 10_000_000 * np.arange(302))

@@ -262,25 +262,24 @@ def apply_targets(target: StrPath, paths: Sequence[StrPath]
                               f"a folder, or a pattern with {{name}} ('out/{{name}}"
                               f"{''.join(folder.suffixes)}')")
     resolved_folder = folder.resolve() if folder is not None else None
-
-    def inside(path):
-        return resolved_folder is not None and resolved_folder in Path(path).resolve().parents
+    # (each path resolved once; compared by resolved name in sets, not pair by pair)
+    resolved = {str(p): Path(p).resolve() for p in paths}
 
     def plan(kept):
-        names = _unique_names(kept)
+        names = _unique_names(kept, resolved)
         return {p: text.replace('{name}', names[p]) if pattern
                 else os.path.join(text, f'{names[p]}.calibrated.parquet') for p in kept}
-    first = plan([str(p) for p in paths])
-    # (by resolved path, in sets: 100 000 recordings are planned in 16 s here, not hours)
-    where = {p: str(Path(p).resolve()) for p in first}
+    first = plan(list(resolved))
     outputs: dict[str, list[str]] = {}
     for p, out in first.items():
         outputs.setdefault(str(Path(out).resolve()), []).append(p)
-    left_out = [p for p in first if inside(p)
-                or any(q != p for q in outputs.get(where[p], ()))]
-    kept = [p for p in first if p not in set(left_out)]
+    left_out = [p for p in first
+                if (resolved_folder is not None and resolved_folder in resolved[p].parents)
+                or any(q != p for q in outputs.get(str(resolved[p]), ()))]
+    dropped = set(left_out)
+    kept = [p for p in first if p not in dropped]
     targets = plan(kept)
-    inputs = {where[p] for p in kept}
+    inputs = {str(resolved[p]) for p in kept}
     for p, out in targets.items():
         if str(Path(out).resolve()) in inputs:
             raise CohortError(f'--apply {text}: {p} would be written to {out}, which is a '
@@ -288,12 +287,15 @@ def apply_targets(target: StrPath, paths: Sequence[StrPath]
     return kept, targets, left_out
 
 
-def _unique_names(paths):
-    """Return each recording's NAME, made longer where two would be the same (see above)."""
+def _unique_names(paths, resolved=None):
+    """Return each recording's NAME, made longer where two would be the same (see above).
+
+    ``resolved``: each path's resolved form, where the caller has it.
+    """
     if not paths:
         return {}
-    resolved = {p: Path(p).resolve() for p in paths}
-    root = Path(os.path.commonpath([str(r.parent) for r in resolved.values()]))
+    resolved = resolved or {p: Path(p).resolve() for p in paths}
+    root = Path(os.path.commonpath([str(resolved[p].parent) for p in paths]))
 
     def below(p, name):
         rel = resolved[p].parent.relative_to(root)

@@ -1043,26 +1043,31 @@ def test_actilife_first_stamp_tolerance_is_half_a_period_and_a_millisecond(
         assert f'put it {shift_ms / 1000:+.3f} s away' in str(err.value)
 
 
-def test_actilife_plain_file_checks_its_last_stamp(tmp_path):
-    def drop(lines):
-        return lines
-    path = _actilife(tmp_path / 'gap.csv', n=300, extra=drop)
+def _ten_rows_missing(path, **kwargs):
+    """An ActiLife file of 300 rows with rows 101-110 cut out: its last stamp 0.1 s late."""
+    path = _actilife(path, n=300, **kwargs)
     text = path.read_bytes().split(b'\r\n')
-    del text[11 + 100:11 + 110]   # 10 rows missing inside: the last row is 0.1 s late
+    del text[11 + 100:11 + 110]
     path.write_bytes(b'\r\n'.join(text))
+    return path
+
+
+def _refused_late(path):
+    """Assert ``path`` is refused with row 290's stamp 0.1 s after the preamble's clock."""
     with pytest.raises(RecordingError) as err:
         read_input(path)
     assert str(err.value) == (f'{path}: row 290 is stamped 8/18/2023 09:06:02.990 but the '
                               "preamble's start and 100 Hz put it +0.100 s away: rows are "
                               'missing or the rate is wrong')
+
+
+def test_actilife_plain_file_checks_its_last_stamp(tmp_path):
+    path = _ten_rows_missing(tmp_path / 'gap.csv', extra=lambda lines: lines)
+    _refused_late(path)
     # the same file gzipped: its last row is read from the tail of its stream, as parsed
     gz = tmp_path / 'gap.csv.gz'
     gz.write_bytes(gzip.compress(path.read_bytes()))
-    with pytest.raises(RecordingError) as err:
-        read_input(gz)
-    assert str(err.value) == (f'{gz}: row 290 is stamped 8/18/2023 09:06:02.990 but the '
-                              "preamble's start and 100 Hz put it +0.100 s away: rows are "
-                              'missing or the rate is wrong')
+    _refused_late(gz)
 
 
 def test_actilife_gz_longer_than_its_tail_checks_its_last_row(tmp_path):
@@ -1857,15 +1862,7 @@ def test_the_one_pass_date_time_parser_is_taken_for_cells_of_one_width(monkeypat
 def test_actilife_last_stamp_counted_back_past_empty_rows(tmp_path):
     """Rows missing inside, then a row of empty cells after the last stamp: the last stamp
     is row n - 1 - 1, and it is 0.1 s late."""
-    path = _actilife(tmp_path / 'gap.csv', n=300, tail=[',,,'])
-    text = path.read_bytes().split(b'\r\n')
-    del text[11 + 100:11 + 110]
-    path.write_bytes(b'\r\n'.join(text))
-    with pytest.raises(RecordingError) as err:
-        read_input(path)
-    assert str(err.value) == (f'{path}: row 290 is stamped 8/18/2023 09:06:02.990 but the '
-                              "preamble's start and 100 Hz put it +0.100 s away: rows are "
-                              'missing or the rate is wrong')
+    _refused_late(_ten_rows_missing(tmp_path / 'gap.csv', tail=[',,,']))
 
 
 def test_actilife_stamp_tolerance_to_the_nanosecond(tmp_path):

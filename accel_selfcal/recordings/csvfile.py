@@ -570,9 +570,9 @@ class _Counted:
     def read(self, n=-1):
         """Return up to ``n`` bytes; advance the bar; keep the tail."""
         chunk = self._handle.read(n)
-        kept = self.tail + chunk
-        self.cut = self.cut or len(kept) > _TAIL_BYTES
-        self.tail = kept[-_TAIL_BYTES:]
+        self.cut = self.cut or len(self.tail) + len(chunk) > _TAIL_BYTES
+        # (only the chunk's end is copied: the stream passes through here once, whole)
+        self.tail = (self.tail + chunk[-_TAIL_BYTES:])[-_TAIL_BYTES:]
         where = self._where()
         if where is not None:
             self._bar.update(where - self._last)

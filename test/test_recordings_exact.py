@@ -697,6 +697,19 @@ def test_date_times_by_both_parsers(cells, want):
     assert (t.tolist(), bad, why) == (want, None, None)
 
 
+def test_lower_case_t_and_z_read_as_upper_case():
+    """RFC 3339 allows ``t`` and ``z``: the same instants, in one pass and row by row."""
+    upper = ['2024-01-01T10:00:00.5Z', '2024-01-01T10:00:01Z']
+    lower = [c.lower() for c in upper]
+    want = [_ns('2024-01-01 10:00:00.500'), _ns('2024-01-01 10:00:01')]
+    for cells in (upper, lower, [upper[0], lower[1]]):
+        assert _datetimes_ns(cells)[0].tolist() == want, cells
+        assert _datetimes_ns([c + ' ' for c in cells])[0].tolist() == want, cells
+    fixed = np.array(['2024-01-01t10:00:00.500z', '2024-01-01T10:00:01.000z'], dtype='S')
+    t, bad, why = _datetimes_ns(fixed)
+    assert (t.tolist(), bad, why) == (want, None, None)
+
+
 @pytest.mark.parametrize('cells,want', [
     (['2024-01-01 10:00:00+01:00', '2024-01-01 10:00:00.5+01:00'],
      [_ns('2024-01-01 09:00:00'), _ns('2024-01-01 09:00:00.500')]),
@@ -744,6 +757,12 @@ def test_fixed_width_parser_refuses_what_is_not_a_date():
                  '2024-03-01 10:00:60', '2024-00-01 10:00:00', '2024-03-00 10:00:00'):
         assert _fixed_width_ns(codes([cell]), False) is None, cell
     assert _fixed_width_ns(codes(['2024-03-01 10:00:00X']), True) is None
+    # RFC 3339's lower-case t and z read as T and Z; any other letter does not
+    for cell in ('2024-03-01t10:00:00Z', '2024-03-01T10:00:00z', '2024-03-01t10:00:00z'):
+        assert _fixed_width_ns(codes([cell]), True).tolist() == [
+            _ns('2024-03-01 10:00:00')], cell
+    assert _fixed_width_ns(codes(['2024-03-01x10:00:00']), False) is None
+    assert _fixed_width_ns(codes(['2024-03-01 10:00:00y']), True) is None
     assert _fixed_width_ns(codes(['2024-03-01 10:00:00Z']), True).tolist() == [
         _ns('2024-03-01 10:00:00')]
     assert _fixed_width_ns(codes(['2000-02-29 10:00:00']), False).tolist() == [
@@ -1439,6 +1458,14 @@ def test_pick_columns_given():
     with pytest.raises(RecordingError) as err:
         pick(['T', 'X', 'Y', 'Z'], 'T,X,Q,W', 'p')
     assert str(err.value) == "p: no column 'Q', 'W'; the header has T, X, Y, Z"
+    # a name matched but for case (and spaces in the header) picks the header's spelling
+    assert pick(['Time', ' X_g', 'Y_g', 'Z_g'], 'time,x_g,Y_G,z_g', 'p') == (
+        'Time', (' X_g', 'Y_g', 'Z_g'), 'g')
+    # two header names equal but for case: only the exact one is taken
+    assert pick(['t', 'T', 'X', 'Y', 'Z'], 'T,x,y,z', 'p') == ('T', ('X', 'Y', 'Z'), None)
+    with pytest.raises(RecordingError) as err:
+        pick(['time', 'TIME', 'X', 'Y', 'Z'], 'Time,X,Y,Z', 'p')
+    assert str(err.value) == "p: no column 'Time'; the header has time, TIME, X, Y, Z"
 
 
 def test_given_columns_in_a_csv(tmp_path):
@@ -1449,6 +1476,16 @@ def test_given_columns_in_a_csv(tmp_path):
     np.testing.assert_array_equal(rec.t_ns, S * np.arange(12))
     assert _refused(path, units='g', columns='when,a,b,e') == (
         f"{path}: no column 'e'; the header has when, a, b, c, d")
+    again = load_csv(path, units='g', columns='WHEN,C,b,A', time_unit='s')
+    np.testing.assert_array_equal(again.raw, rec.raw)
+    assert again.meta['columns']['axes'] == ['c', 'b', 'a']
+
+
+def test_a_csv_of_lower_case_rfc3339_times(tmp_path):
+    rows = [f'2024-05-01t10:00:{k:02d}.500z,0.01,-0.02,1.0' for k in range(12)]
+    rec = load_csv(_file(tmp_path, ['time,x_g,y_g,z_g'] + rows))
+    np.testing.assert_array_equal(rec.t_ns - rec.t_ns[0], S * np.arange(12))
+    assert rec.t_ns[0] == _ns('2024-05-01 10:00:00.500')
 
 
 def test_zstd_reader_ends_with_zero_bytes(tmp_path):

@@ -131,6 +131,7 @@ def _picked_columns(names, columns, where, need_time):
         chosen = [c.strip() for c in str(columns).split(',')]
         if len(chosen) != 4:
             raise RecordingError(f'--columns needs four names T,X,Y,Z, got {columns!r}')
+        chosen = [_header_name(c, names) for c in chosen]
         missing = [c for c in chosen if c not in names]
         if missing:
             raise RecordingError(f'{where}: no column {", ".join(map(repr, missing))}; '
@@ -157,6 +158,20 @@ def _picked_columns(names, columns, where, need_time):
         raise RecordingError(f'{where}: ambiguous columns (time: {", ".join(times)}; axes: '
                              f'{opts}); give --columns T,X,Y,Z')
     return times[0], triples[0][1], triples[0][2]
+
+
+def _header_name(name, names):
+    """Return the header's spelling of a ``--columns`` name.
+
+    The name itself where the header holds it, else the one header name equal to it but for
+    case and surrounding spaces (``--columns time,x,y,z`` for ``Time,X,Y,Z``); else the
+    name as given (the caller names it missing). Two header names equal but for case
+    leave the choice to an exact name.
+    """
+    if name in names:
+        return name
+    alike = [n for n in names if n.strip().lower() == name.lower()]
+    return alike[0] if len(alike) == 1 else name
 
 
 def _resolve_units(given, found, axes, where):

@@ -12,10 +12,10 @@ import re
 import numpy as np
 
 #: A date-time time cell: ISO 8601 (``2024-03-01T10:00:00.125``, a space for the ``T``, a
-#: zone ``Z`` or ``+01:00``), and GENEActiv's ``2013-05-13 10:51:35:500`` (milliseconds after
+#: zone ``Z`` or ``+01:00``; RFC 3339's lower-case ``t`` and ``z`` too), and GENEActiv's ``2013-05-13 10:51:35:500`` (milliseconds after
 #: a colon). Groups: date, time, fraction, zone.
-_DATETIME = re.compile(r'^\s*(\d{4}-\d{2}-\d{2})[T ](\d{2}:\d{2}:\d{2})(?:[.,:](\d+))?'
-                       r'\s*(Z|[+-]\d{2}(?::?\d{2})?)?\s*$')
+_DATETIME = re.compile(r'^\s*(\d{4}-\d{2}-\d{2})[Tt ](\d{2}:\d{2}:\d{2})(?:[.,:](\d+))?'
+                       r'\s*([Zz]|[+-]\d{2}(?::?\d{2})?)?\s*$')
 
 
 #: Years whose every instant fits int64 nanoseconds since 1970 (1677-09-21 to 2262-04-11).
@@ -50,11 +50,12 @@ def _datetimes_ns(cells):
     width = len(cells[0])
     kind = cells.dtype.kind
     lo, hi = _DATETIME_YEARS
-    if first is not None and first.group(4) in (None, 'Z') \
+    zulu = first is not None and first.group(4) in ('Z', 'z')
+    if first is not None and (first.group(4) is None or zulu) \
             and np.all(np.char.str_len(cells) == width):
         codes = np.ascontiguousarray(cells).view(np.uint8 if kind == 'S' else np.uint32)
         codes = codes.reshape(n, -1)
-        fast = _fixed_width_ns(codes, first.group(4) == 'Z')
+        fast = _fixed_width_ns(codes, zulu)
         if fast is not None:
             return fast, None, None
         # a cell the one-pass parse does not take: the row-by-row pass says which
@@ -86,7 +87,7 @@ def _datetimes_ns(cells):
         ns = base + (minute * 60 + second) * 1_000_000_000
         if frac:
             ns += int(frac[:9].ljust(9, '0'))
-        if zone and zone != 'Z':
+        if zone and zone not in ('Z', 'z'):
             digits = zone[1:].replace(':', '')
             hours_off, minutes_off = int(digits[:2]), int(digits[2:4] or 0)
             if hours_off > 14 or minutes_off > 59:
@@ -111,19 +112,20 @@ _DAYS_IN_MONTH = np.array([31, 28, 31, 30, 31, 30, 31, 31, 30, 31, 30, 31])
 def _fixed_width_ns(codes, zulu):
     """Return int64 ns of cells of one width (character codes, (N, width)), or None.
 
-    Every cell must be ``YYYY-MM-DD[T ]hh:mm:ss`` with an optional fraction after ``.``,
-    ``,`` or ``:`` (GENEActiv) and, with ``zulu``, a final ``Z``; the fields must name a
+    Every cell must be ``YYYY-MM-DD[Tt ]hh:mm:ss`` with an optional fraction after ``.``,
+    ``,`` or ``:`` (GENEActiv) and, with ``zulu``, a final ``Z`` or ``z``; the fields must name a
     real instant (month 1-12, the day within its month, hour 0-23, minute and second
     0-59) in the years :data:`_DATETIME_YEARS`. None when any cell is not such: the caller
     then goes row by row and names it.
     """
     width = codes.shape[1] - (1 if zulu else 0)
-    if width < 19 or width == 20 or (zulu and not np.all(codes[:, width] == ord('Z'))):
+    if width < 19 or width == 20 \
+            or (zulu and not np.all(np.isin(codes[:, width], (ord('Z'), ord('z'))))):
         return None
     for pos, char in ((4, '-'), (7, '-'), (13, ':'), (16, ':')):
         if not np.all(codes[:, pos] == ord(char)):
             return None
-    if not np.all((codes[:, 10] == ord('T')) | (codes[:, 10] == ord(' '))):
+    if not np.all(np.isin(codes[:, 10], (ord('T'), ord('t'), ord(' ')))):
         return None
     if width > 19 and not np.all(np.isin(codes[:, 19], (ord('.'), ord(','), ord(':')))):
         return None

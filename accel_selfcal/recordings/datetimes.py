@@ -12,8 +12,9 @@ import re
 import numpy as np
 
 #: A date-time time cell: ISO 8601 (``2024-03-01T10:00:00.125``, a space for the ``T``, a
-#: zone ``Z`` or ``+01:00``; RFC 3339's lower-case ``t`` and ``z`` too), and GENEActiv's ``2013-05-13 10:51:35:500`` (milliseconds after
-#: a colon). Groups: date, time, fraction, zone.
+#: zone ``Z`` or ``+01:00``; RFC 3339's lower-case ``t`` and ``z`` too), and GENEActiv's
+#: ``2013-05-13 10:51:35:500`` (milliseconds after a colon). Groups: date, time, fraction,
+#: zone.
 _DATETIME = re.compile(r'^\s*(\d{4}-\d{2}-\d{2})[Tt ](\d{2}:\d{2}:\d{2})(?:[.,:](\d+))?'
                        r'\s*([Zz]|[+-]\d{2}(?::?\d{2})?)?\s*$')
 

@@ -33,8 +33,8 @@ from accel_selfcal.ros.calibrator_input import (Drop, Event, RATE_PROBE, RATE_PR
                                                 RateProbe, read_layout, StampCheck,
                                                 value_drop, within)
 from accel_selfcal.ros.calibrator_output import (active_cdr, map_message,
-                                                 MAX_INPUT_COVARIANCES, output_covariance,
-                                                 OutputCovariance, window_message)
+                                                 output_covariance,
+                                                 window_message)
 from accel_selfcal.ros.calibrator_params import (apply_changes, parameter_specs,
                                                  pipeline_config, profile_specs, TUNABLE,
                                                  tunable_changes)
@@ -46,23 +46,12 @@ from accel_selfcal.ros.conversions import make_imu
 from accel_selfcal.ros.diagnostics import ERROR, OK, WARN
 from accel_selfcal.ros.imu_cdr import (Cdr, CDR_BE, CDR_LE, Layout, MIN_IMU_CDR,
                                        with_acceleration)
+from imu_bytes import imu_cdr
 
 MS = 1_000_000          # ns
 PERIOD = 50 * MS        # 20 Hz, the ZSTAR profile's rate
 ZSTAR = get_profile('', 'counts')
 G2 = STANDARD_GRAVITY ** 2
-
-
-def imu_cdr(t_ns, frame, xyz, cov=None, order='<'):
-    """Return a serialized Imu built by hand, in either byte order."""
-    head = b'\x00\x01\x00\x00' if order == '<' else b'\x00\x00\x00\x00'
-    name = frame.encode() + b'\x00'
-    out = head + struct.pack(order + 'iI', t_ns // 10**9, t_ns % 10**9)
-    out += struct.pack(order + 'I', len(name)) + name
-    out += bytes(-(len(out) - 4) % 8)
-    doubles = [0.0, 0.0, 0.0, 1.0] + [-1.0] + [0.0] * 8 + [0.0] * 3 + [-1.0] + [0.0] * 8
-    doubles += list(xyz) + list(cov if cov is not None else [0.0] * 9)
-    return out + struct.pack(order + '37d', *doubles)
 
 
 def defaults(profile=ZSTAR, **over):
@@ -324,70 +313,6 @@ def test_output_covariance_carries_the_input_covariance_into_g_and_m_per_s2():
     bad = given.copy()
     bad[1, 1] = math.inf
     np.testing.assert_array_equal(output_covariance(own, bad, sens, 1.0), own)
-
-
-class _Pipe:
-    """What OutputCovariance reads of a pipeline: its map and output covariance."""
-
-    def __init__(self, cov, sens=(20.0, 20.0, 20.0)):
-        self.calibration = CalibrationMap([128.0] * 3, list(sens))
-        self.cov = np.asarray(cov, dtype=float)
-        self.calls = 0
-
-    def output_covariance(self):
-        self.calls += 1
-        return self.cov
-
-
-def _cov_of(blob, cdr=CDR_LE):
-    return np.array(cdr.cov.unpack(blob)).reshape(3, 3)
-
-
-def test_covariance_blob_is_the_pipelines_in_the_output_unit():
-    real = StreamingPipeline(PipelineConfig(window_size=10), CalibrationMap.nominal(4.0))
-    data = imu_cdr(0, 'f', (128, 128, 151))
-    lay = read_layout(data)
-    out = OutputCovariance()
-    g = _cov_of(out.blob(real, 1.0, lay, data))
-    np.testing.assert_allclose(g, real.output_covariance(), rtol=1e-15)
-    assert g[0, 0] > 0
-    si = _cov_of(out.blob(real, STANDARD_GRAVITY, lay, data))
-    np.testing.assert_allclose(si, g * G2, rtol=1e-12)
-
-
-def test_covariance_blob_adds_the_inputs_and_keeps_its_byte_order():
-    pipe = _Pipe(np.eye(3) * 1e-4)
-    out = OutputCovariance()
-    cov_in = [4.0, 0, 0, 0, 4.0, 0, 0, 0, 4.0]
-    for order, cdr in (('<', CDR_LE), ('>', CDR_BE)):
-        data = imu_cdr(0, 'f', (1, 2, 3), cov=cov_in, order=order)
-        cov = _cov_of(out.blob(pipe, 1.0, read_layout(data), data), cdr)
-        np.testing.assert_allclose(np.diag(cov), [0.01 + 1e-4] * 3)
-
-
-def test_covariance_blob_is_computed_once_per_pipeline_map_and_unit():
-    pipe = _Pipe(np.eye(3))
-    out = OutputCovariance()
-    data = imu_cdr(0, 'f', (1, 2, 3))
-    lay = read_layout(data)
-    first = out.blob(pipe, 1.0, lay, data)
-    assert out.blob(pipe, 1.0, lay, data) is first and pipe.calls == 1
-    assert _cov_of(out.blob(pipe, 2.0, lay, data))[0, 0] == 4.0 and pipe.calls == 2
-    pipe.calibration = CalibrationMap([128.0] * 3, [20.0] * 3)   # a new map
-    out.blob(pipe, 2.0, lay, data)
-    assert pipe.calls == 3
-    other = _Pipe(np.eye(3) * 3)
-    assert _cov_of(out.blob(other, 1.0, lay, data))[0, 0] == 3.0
-
-
-def test_covariance_blob_cache_stays_bounded_and_right_for_changing_inputs():
-    pipe = _Pipe(np.zeros((3, 3)))
-    out = OutputCovariance()
-    for k in range(3 * MAX_INPUT_COVARIANCES):
-        data = imu_cdr(0, 'f', (1, 2, 3), cov=[float(k + 1)] + [0.0] * 8)
-        cov = _cov_of(out.blob(pipe, 1.0, read_layout(data), data))
-        assert cov[0, 0] == pytest.approx((k + 1) / 400.0)
-        assert len(out._cache[4]) <= MAX_INPUT_COVARIANCES + 1
 
 
 def test_active_cdr_is_the_serialized_verdict():

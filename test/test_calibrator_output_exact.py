@@ -6,7 +6,6 @@ in seconds; the map in input units), exactly where the arithmetic is exact.
 """
 import collections
 import math
-import struct
 
 import numpy as np
 import pytest
@@ -15,6 +14,7 @@ from geometry_msgs.msg import Vector3Stamped
 from std_msgs.msg import Float64MultiArray
 
 from accel_selfcal.core.calibration import CalibrationMap
+from accel_selfcal.core.pipeline import PipelineConfig, StreamingPipeline
 from accel_selfcal.core.units import STANDARD_GRAVITY
 from accel_selfcal.ros.calibrator_input import read_layout
 from accel_selfcal.ros.calibrator_output import (ActiveLatch, map_message, MapLatch,
@@ -22,20 +22,9 @@ from accel_selfcal.ros.calibrator_output import (ActiveLatch, map_message, MapLa
                                                  OutputCovariance, scaled, window_message,
                                                  WindowSpan)
 from accel_selfcal.ros.imu_cdr import CDR_BE, CDR_LE, COV_FROM_END, ZERO_COV
+from imu_bytes import imu_cdr
 
 MS = 1_000_000
-
-
-def imu_cdr(t_ns, frame, xyz, cov=None, order='<'):
-    """Return a serialized Imu built by hand, in either byte order."""
-    head = b'\x00\x01\x00\x00' if order == '<' else b'\x00\x00\x00\x00'
-    name = frame.encode() + b'\x00'
-    out = head + struct.pack(order + 'iI', t_ns // 10**9, t_ns % 10**9)
-    out += struct.pack(order + 'I', len(name)) + name
-    out += bytes(-(len(out) - 4) % 8)
-    doubles = [0.0, 0.0, 0.0, 1.0] + [-1.0] + [0.0] * 8 + [0.0] * 3 + [-1.0] + [0.0] * 8
-    doubles += list(xyz) + list(cov if cov is not None else [0.0] * 9)
-    return out + struct.pack(order + '37d', *doubles)
 
 
 class _Pipe:
@@ -85,6 +74,27 @@ def test_blob_in_m_per_s2_is_the_g_covariance_times_g_squared_exactly():
     assert np.diag(si).tolist() == (np.diag(own) * STANDARD_GRAVITY ** 2).tolist()
     three = _cov(OutputCovariance().blob(pipe, 3.0, lay, data))
     np.testing.assert_allclose(np.diag(three), np.diag(own) * 9.0, rtol=1e-15)
+
+
+def test_blob_of_a_real_pipeline_is_its_output_covariance_in_the_output_unit():
+    real = StreamingPipeline(PipelineConfig(window_size=10), CalibrationMap.nominal(4.0))
+    data = imu_cdr(0, 'f', (128, 128, 151))
+    lay = read_layout(data)
+    g = _cov(OutputCovariance().blob(real, 1.0, lay, data))
+    np.testing.assert_allclose(g, real.output_covariance(), rtol=1e-15)
+    assert g[0, 0] > 0
+    si = _cov(OutputCovariance().blob(real, STANDARD_GRAVITY, lay, data))
+    np.testing.assert_allclose(si, g * STANDARD_GRAVITY ** 2, rtol=1e-12)
+
+
+def test_blob_adds_the_input_covariance_to_the_pipelines_in_either_byte_order():
+    pipe = _Pipe(np.eye(3) * 1e-4)
+    out = OutputCovariance()
+    cov_in = [4.0, 0, 0, 0, 4.0, 0, 0, 0, 4.0]
+    for order, cdr in (('<', CDR_LE), ('>', CDR_BE)):
+        data = imu_cdr(0, 'f', (1, 2, 3), cov=cov_in, order=order)
+        cov = _cov(out.blob(pipe, 1.0, read_layout(data), data), cdr)
+        np.testing.assert_allclose(np.diag(cov), [4.0 / 256 + 1e-4] * 3, rtol=1e-15)
 
 
 def test_blob_of_the_same_zero_covariance_bytes_follows_each_messages_byte_order():

@@ -11,21 +11,12 @@ from accel_selfcal.core.gravity import (BinSet, calibrate_gravity, calibration_e
                                         direction_bin, fit_bins, GravityLearner,
                                         robust_vectors, still_vectors)
 from accel_selfcal.core.priors import datasheet_prior, datasheet_spread, Prior, prior_for
-
-W = 20
-S = 0.5
-TRUE = CalibrationMap([131.0, 124.5, 133.0], [24.6, 21.9, 23.8])
-NOMINAL = CalibrationMap.nominal(4.0)
-
-
-def _unit(v):
-    v = np.asarray(v, dtype=float)
-    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+from gravity_sensor import W, S, TRUE, NOMINAL, unit
 
 
 def full_sphere_poses(rng, count):
     """Return random still orientations all over the sphere (a wrist)."""
-    return _unit(rng.normal(size=(count, 3)))
+    return unit(rng.normal(size=(count, 3)))
 
 
 def trunk_poses(rng, count):
@@ -52,7 +43,7 @@ def trunk_poses(rng, count):
         else:
             v = [tilt[0], -1.0, tilt[1]]
         out[i] = v
-    return _unit(out)
+    return unit(out)
 
 
 def make_raw(poses, rng, cal=TRUE, windows_per_pose=3, noise_g=0.01, quantise=True):
@@ -174,7 +165,7 @@ def test_few_bins_still_scale_the_noise_model_by_their_chi_square():
     """Upright poses whose norms disagree by +-20 mg in turn (more than the 8 mg floor
     allows) fill only 4 bins: the posterior still widens by the bins' reduced chi-square."""
     rng = np.random.default_rng(21)
-    base = _unit(np.array([[1.0, 0.05, 0.1], [1.0, 0.05, 0.3], [1.0, 0.05, 0.5],
+    base = unit(np.array([[1.0, 0.05, 0.1], [1.0, 0.05, 0.3], [1.0, 0.05, 0.5],
                            [1.0, 0.25, 0.1], [1.0, 0.25, 0.3], [1.0, 0.25, 0.5]]))
     poses = np.repeat(base * (1 + 0.02 * np.array([1, -1, 1, -1, 1, -1]))[:, None], 10,
                       axis=0)

@@ -15,9 +15,8 @@ from accel_selfcal.core.gravity.bins import BinSet
 from accel_selfcal.core.gravity.model import (BAND_NOISE_G, MODEL_NOISE_G, WINDOW_NOISE_G,
                                               _full, _residuals, bin_noise_var)
 from accel_selfcal.core.priors import Prior
+from gravity_sensor import TRUE, NOMINAL
 
-TRUE = CalibrationMap([131.0, 124.5, 133.0], [24.6, 21.9, 23.8])
-NOMINAL = CalibrationMap.nominal(4.0)
 PRIOR = Prior(NOMINAL, np.full(3, 0.3), np.full(3, 0.1), 'test prior')
 
 #: a prior about the truth, narrow on z's offset: many grid points of its profile weigh

@@ -5,7 +5,6 @@ import json
 import numpy as np
 import pytest
 
-from accel_selfcal.core.calibration import CalibrationMap
 from accel_selfcal.core.errors import StateError
 from accel_selfcal.core.gravity import BinSet, GravityLearner, calibrate_gravity, fit_bins
 from accel_selfcal.core.gravity.choice import MODELS, savage_dickey
@@ -13,16 +12,7 @@ from accel_selfcal.core.gravity.fit import _map_fit, posterior_covariance
 from accel_selfcal.core.gravity.model import _full
 from accel_selfcal.core.gravity.temperature import apply_temperature
 from accel_selfcal.core.priors import prior_for
-
-W = 20
-S = 0.5
-TRUE = CalibrationMap([131.0, 124.5, 133.0], [24.6, 21.9, 23.8])
-NOMINAL = CalibrationMap.nominal(4.0)
-
-
-def _unit(v):
-    v = np.asarray(v, dtype=float)
-    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+from gravity_sensor import W, S, TRUE, NOMINAL, unit
 
 
 def recording(rng, poses, offset, sens, cross=np.eye(3), temp=None, slope_g=0.0,
@@ -50,7 +40,7 @@ def recording(rng, poses, offset, sens, cross=np.eye(3), temp=None, slope_g=0.0,
 
 def test_the_model_is_chosen_from_the_data_and_reported():
     rng = np.random.default_rng(3)
-    poses = _unit(rng.normal(size=(150, 3)))
+    poses = unit(rng.normal(size=(150, 3)))
     # strong cross-axis terms on a full sphere: the 9-parameter model is kept
     cross = np.eye(3) + np.array([[0, 0.05, 0.04], [0.05, 0, -0.05], [0.04, -0.05, 0]])
     raw, _ = recording(rng, poses, TRUE.offset, TRUE.sensitivity, cross=cross)
@@ -78,7 +68,7 @@ def test_the_model_is_chosen_from_the_data_and_reported():
 
 def test_a_model_can_be_set_and_bad_models_are_refused():
     rng = np.random.default_rng(4)
-    raw, temp = recording(rng, _unit(rng.normal(size=(60, 3))), TRUE.offset, TRUE.sensitivity)
+    raw, temp = recording(rng, unit(rng.normal(size=(60, 3))), TRUE.offset, TRUE.sensitivity)
     cal = calibrate_gravity(raw, W, S, NOMINAL, model='offset+gain')
     assert cal.info['model']['chosen'] == 'offset+gain'
     assert cal.info['cross_axis_sd'] == [0.0, 0.0, 0.0]
@@ -99,7 +89,7 @@ def test_a_model_can_be_set_and_bad_models_are_refused():
 def test_savage_dickey_matches_the_nested_fit():
     """The one-fit evidence of a nested model is within 0.3 of its own fit's (Laplace)."""
     rng = np.random.default_rng(5)
-    raw, _ = recording(rng, _unit(rng.normal(size=(120, 3))), TRUE.offset,
+    raw, _ = recording(rng, unit(rng.normal(size=(120, 3))), TRUE.offset,
                        TRUE.sensitivity * [1.02, 0.98, 1.0])
     prior = prior_for(NOMINAL)
     from accel_selfcal.core.gravity import direction_bin, still_vectors
@@ -123,7 +113,7 @@ def test_savage_dickey_matches_the_nested_fit():
 
 
 def _warm_recording(rng, slope_g, gain_slope, count=240):
-    poses = _unit(rng.normal(size=(count, 3)))
+    poses = unit(rng.normal(size=(count, 3)))
     temp = np.linspace(15.0, 40.0, count)          # warming through the recording
     return recording(rng, poses, TRUE.offset, TRUE.sensitivity, temp=temp, slope_g=slope_g,
                      gain_slope=gain_slope, noise_g=0.006)
@@ -227,7 +217,7 @@ def test_streaming_learner_carries_the_model_and_the_temperature():
 
 def test_a_version_3_state_is_still_read():
     rng = np.random.default_rng(9)
-    raw, temp = recording(rng, _unit(rng.normal(size=(60, 3))), TRUE.offset, TRUE.sensitivity)
+    raw, temp = recording(rng, unit(rng.normal(size=(60, 3))), TRUE.offset, TRUE.sensitivity)
     learner = GravityLearner(NOMINAL)
     for win, _ in _windows(raw, temp):
         learner.on_window(win)
@@ -244,7 +234,7 @@ def test_a_version_3_state_is_still_read():
 def test_offsets_only_model_holds_the_gains_in_the_filter():
     """A learner whose full refit chose offsets only does not move the gains."""
     rng = np.random.default_rng(10)
-    poses = _unit(rng.normal(size=(200, 3)))
+    poses = unit(rng.normal(size=(200, 3)))
     raw, temp = recording(rng, poses, TRUE.offset, NOMINAL.sensitivity)
     learner = GravityLearner(NOMINAL, drift_offset_g=0.0, drift_gain=0.0)
     seen = []

@@ -10,12 +10,10 @@ import pytest
 
 from accel_selfcal.core.calibration import CalibrationMap
 from accel_selfcal.core.gravity import GravityLearner
+from gravity_sensor import W, TRUE, NOMINAL
 
-W = 20
 RATE = 20.0
 HOUR = int(3600 * RATE)          # samples in one hour
-TRUE = CalibrationMap([131.0, 124.5, 133.0], [24.6, 21.9, 23.8])
-NOMINAL = CalibrationMap.nominal(4.0)
 DRIFT = 0.02                     # the learner's default offset random walk, g per sqrt(h)
 
 

@@ -404,7 +404,7 @@ class StateStore:
             os.close(fd)
         try:
             envelope = json.loads(text)
-        except ValueError as exc:
+        except (ValueError, RecursionError) as exc:   # too deep a nesting: RecursionError
             raise StateError(f'{self.path} is not valid JSON: {exc}') from None
         if not isinstance(envelope, dict) or envelope.get('format') != STATE_FORMAT:
             raise StateError(f'{self.path} is not an accel_selfcal calibrator state')

@@ -13,7 +13,7 @@ from accel_selfcal.bag import (add_metadata_records, BagError, CALIBRATION_RECOR
                                calibration_record, read_metadata_records, read_recording,
                                RECORDING_RECORD, write_recording)
 from accel_selfcal.bag import schema
-from accel_selfcal.bag.reader import decode_imus
+from accel_selfcal.bag.reader import _json, decode_imus
 from accel_selfcal.core.calibration import CalibrationMap
 from accel_selfcal.core.types import Recording
 
@@ -433,3 +433,10 @@ def test_labels_follow_bag_time_not_header_stamps(tmp_path):
     got = read_recording(path)
     assert got.t_ns[0] == 0  # header stamps kept
     assert list(got.labels) == [''] * 10 + ['walk'] * 15 + ['sit'] * 15
+
+
+def test_a_metadata_record_nested_past_the_json_decoders_depth_is_no_record():
+    """json raises RecursionError, not ValueError, on deep nesting: read as the default."""
+    assert _json('[' * 100_000 + ']' * 100_000, 'none') == 'none'
+    assert _json('not json', None) is None and _json(None, 3) == 3
+    assert _json('{"a": [1]}', None) == {'a': [1]}

@@ -15,7 +15,7 @@ from accel_selfcal.ros.calibrator_input import (Drop, DROP_KINDS, Event, EVENT_K
                                                 StampCheck)
 from accel_selfcal.ros.health import LEARN_STEPS
 from accel_selfcal.ros.imu_cdr import Layout, MIN_IMU_CDR
-from test_calibrator_output_exact import imu_cdr
+from imu_bytes import imu_cdr
 
 MS = 1_000_000
 PERIOD = 50 * MS     # 20 Hz
@@ -51,6 +51,47 @@ def test_lost_estimate_with_every_other_sample_missing_at_20_hz_is_199():
     assert out['lost_estimate'] == 199
     assert out['received'] == 199 and out['published'] == 199
     assert n.dropped() == 0
+
+
+def test_samples_that_arrived_and_were_dropped_are_not_lost():
+    """A step over samples dropped on arrival (a NaN, another frame) spans them as time
+    (the value returned) but loses none of them; one more missing than arrived counts."""
+    sc = StampCheck(20.0, gap_periods=5.0)
+    t = _learned(sc)
+    assert sc.check(t + 2 * PERIOD, t, 0, 0.1, arrived=1) is None
+    assert sc.loss.lost == 0
+    assert sc.loss.step(4 * PERIOD, 0.2, arrived=1) == 3 and sc.loss.lost == 2
+    assert sc.loss.step(4 * PERIOD, 0.2, arrived=5) == 3 and sc.loss.lost == 2
+    gap = sc.check(t + 12 * PERIOD, t, 0, 0.6, arrived=4)
+    assert gap == Event('gap', '0.600 s without samples', 11) and sc.loss.lost == 9
+
+
+def test_a_start_up_burst_is_not_the_rate_the_losses_count_at():
+    """Sixteen steps of 1 us (a publisher's backlog) are not believed as the rate at 20
+    Hz: the next 20 Hz steps lose nothing; a second agreeing measurement is believed."""
+    sc = StampCheck(20.0, gap_periods=5.0)
+    t = 10**12
+    for _ in range(LEARN_STEPS):
+        sc.check(t + 1000, t, 0, 0.0)
+        t += 1000
+    assert not sc.loss.learning and sc.loss.period_ns == PERIOD
+    for _ in range(20):
+        sc.check(t + PERIOD, t, 0, 0.05)
+        t += PERIOD
+    assert sc.loss.lost == 0
+    # a 2 kHz stream under the 20 Hz profile: believed from its second measurement
+    loss = StampCheck(20.0, 5.0).loss
+    for k in range(2 * LEARN_STEPS):
+        if k == LEARN_STEPS:
+            assert loss.period_ns == PERIOD     # one measurement 100x off: not yet
+            loss.relearn()
+        loss.learn(500_000)
+    assert loss.period_ns == 500_000 and loss.rate_hz == 2000.0
+    # within 10x of the expected rate: believed at once
+    near = StampCheck(20.0, 5.0).loss
+    for _ in range(LEARN_STEPS):
+        near.learn(5 * MS)
+    assert near.period_ns == 5 * MS
 
 
 def test_input_counters_start_at_zero_with_one_key_per_kind_in_order():

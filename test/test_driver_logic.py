@@ -322,6 +322,12 @@ def test_link_level_by_exact_message():
                                   "2 s: a stuck stick?)")
     frozen.identical = 39
     assert link_level(_delta(polls=20, published=20), '', frozen) == (diag.OK, 'connected')
+    # bytes outside the answers (noise on the line) WARN, even while no poll goes out
+    assert link_level(_delta(stray_bytes=100, polls_held=1), '', quiet) == (
+        diag.WARN, '100 bytes outside any answer in the last second (1 polls held until '
+                   'the line is quiet)')
+    assert link_level(_delta(polls=20, published=20, stray_bytes=0), '', quiet) == (
+        diag.OK, 'connected')
 
 
 def test_connection_values_by_name_and_value():

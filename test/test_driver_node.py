@@ -300,6 +300,35 @@ def test_unplug_and_replug_recovers(ros_context, tmp_path):
     assert stamps == sorted(stamps)
 
 
+def test_a_line_never_quiet_reconnects_and_says_why(ros_context, tmp_path):
+    """Noise that never stops (a byte every 10 ms, shorter than answer_horizon_s) holds
+    every poll: the driver says so (WARN), reopens the port after NOISE_RECONNECT_S, and
+    polls again once the line is quiet."""
+    link = str(tmp_path / 'ttyZSTAR')
+    with ZstarEmulator(synthetic_recording(n=2000), link=link) as emu:
+        h = Harness(ros_context, link)
+        fast_diagnostics(h.driver)
+        reasons = []
+        lose = h.driver._lose_connection
+        h.driver._lose_connection = lambda reason: (reasons.append(reason), lose(reason))
+        try:
+            assert h.spin_until(lambda: len(h.raw) >= 10, 10.0)
+            emu.babble(60.0, every_s=0.01)
+            assert h.spin_until(lambda: h.driver.counters['disconnects'] >= 1, 10.0)
+            warned = [s for a in h.diags for s in a.status if s.name.endswith('connection')
+                      and level(s) == diag.WARN and 'bytes outside any answer' in s.message]
+            assert warned, 'no WARN while polls were held'
+            assert reasons[0].startswith('device lost: the line was never quiet for '
+                                         'answer_horizon_s 0.3 s in 2.0 s ('), reasons
+            emu.babble(0.0)                # quiet again
+            n_before = len(h.raw)
+            assert h.spin_until(lambda: len(h.raw) > n_before + 5, 10.0)
+        finally:
+            h.stop()
+    assert emu.counters['babble_bytes'] > 100
+    assert h.driver.counters['connects'] >= 2
+
+
 @pytest.mark.parametrize('g_answer', ['ascii', 'binary'])
 def test_g_range_verified_with_either_answer(ros_context, g_answer):
     with ZstarEmulator(synthetic_recording(n=100), g_answer=g_answer, g_range=1.5) as emu:

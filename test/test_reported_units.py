@@ -188,15 +188,16 @@ def test_unit_constants_and_conversions_by_value():
 @pytest.mark.parametrize('seconds,rate,want', [
     (2.0, 20.0, 40), (2.0, 100.0, 200), (0.05, 20.0, 2), (0.01, 20.0, 2), (0.075, 20.0, 2),
     (0.125, 20.0, 2), (0.175, 20.0, 4), (1000.0, 200.0, 100000), (1000.0, 99.0, 99000),
-    (5000.0, 20.0, 100000), (1e-3, 1e3, 2), (2.0, 0.5, 2)])
+    (5000.0, 20.0, 100000), (1e-3, 1e3, 2), (2.0, 0.5, 2), (1e7, 1e5, 100000),
+    (3600.0, 1e9, 100000)])
 def test_window_samples_rounds_and_clamps(seconds, rate, want):
     from accel_selfcal.core.units import window_samples
     assert window_samples(seconds, rate) == want
 
 
 @pytest.mark.parametrize('seconds,rate', [(0.0, 20.0), (-1.0, 20.0), (2.0, 0.0), (2.0, -5.0),
-                                          (1e7, 1e5), (float('nan'), 20.0),
-                                          (float('inf'), 20.0)])
+                                          (1e300, 1e300), (float('nan'), 20.0),
+                                          (float('inf'), 20.0), (2.0, float('inf'))])
 def test_window_samples_refuses_what_is_not_a_window(seconds, rate):
     from accel_selfcal.core.units import window_samples
     with pytest.raises(ValueError, match='need window_seconds > 0'):

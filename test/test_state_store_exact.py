@@ -59,6 +59,7 @@ def test_bad_payloads_are_refused_and_nothing_is_written(tmp_path, payload, matc
 
 @pytest.mark.parametrize('text,match', [
     ('not json', 'not valid JSON'), ('[1, 2]', 'not an accel_selfcal calibrator state'),
+    ('[' * 100_000 + ']' * 100_000, 'not valid JSON'),   # json's RecursionError
     (json.dumps({'format': 'other', 'version': 1, 'payload': {}}), 'not an accel_selfcal'),
     (json.dumps({'format': STATE_FORMAT, 'version': 1, 'payload': [1]}), 'has no payload'),
     (json.dumps({'format': STATE_FORMAT, 'version': 1}), 'has no payload'),

@@ -921,7 +921,7 @@ def _json(text, default):
         return default
     try:
         return json.loads(text)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, RecursionError):   # too deep a nesting: RecursionError
         return default
 
 

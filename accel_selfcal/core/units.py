@@ -1,4 +1,5 @@
 """Units and the ZSTAR / MMA7260Q constants, in one place."""
+import math
 
 #: Standard gravity in m/s^2 (used when ``output_units`` is ``m/s^2``).
 STANDARD_GRAVITY = 9.80665
@@ -71,13 +72,15 @@ def units_per_g(units: str) -> float:
 def window_samples(window_seconds: float, rate_hz: float) -> int:
     """Return the detector window in samples that spans ``window_seconds`` at ``rate_hz``.
 
-    At least 2 samples (the detector's minimum), at most 100000.
+    At least 2 samples (the detector's minimum), at most 100000 (an hour at a stamp rate
+    of 1 GHz, stamps 1 ns apart, is 100000 too). ValueError unless both are positive and
+    their product finite.
 
     >>> window_samples(2.0, 20.0), window_samples(2.0, 100.0), window_samples(2.0, 1000.0)
     (40, 200, 2000)
     """
     seconds, rate = float(window_seconds), float(rate_hz)
-    if not (seconds > 0 and rate > 0 and seconds * rate < 1e12):
+    if not (seconds > 0 and rate > 0 and math.isfinite(seconds * rate)):
         raise ValueError(f'need window_seconds > 0 and rate_hz > 0, got {window_seconds!r}, '
                          f'{rate_hz!r}')
     return int(min(100000, max(2, round(seconds * rate))))

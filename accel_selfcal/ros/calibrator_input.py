@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 from accel_selfcal.core.units import window_samples
-from accel_selfcal.ros.health import LossCounter
+from accel_selfcal.ros.health import LossCounter, within
 from accel_selfcal.ros.imu_cdr import cdr_of, frame_block_end, Layout, MIN_IMU_CDR
 
 #: What a dropped or suspicious input sample is counted as (diagnostics keys).
@@ -44,11 +44,6 @@ Event = collections.namedtuple('Event', 'kind detail skipped')
 #: A finished rate probe: the rate in Hz (None: no stamp moved forward) and whether the
 #: probes stayed irregular, so the rate is the median of their medians.
 ProbeResult = collections.namedtuple('ProbeResult', 'rate_hz irregular')
-
-
-def within(a, b, ratio):
-    """Return whether two positive values are within ``ratio`` of each other."""
-    return max(a, b) <= ratio * min(a, b)
 
 
 def in_range(x, y, z, lo, hi):
@@ -114,12 +109,12 @@ class StampCheck:
         return (last is not None and 0 < t - last <= self.quiet_ns
                 and not self.loss.learning)
 
-    def check(self, t, last, now_ns, wall_dt_s):
+    def check(self, t, last, now_ns, wall_dt_s, arrived=0):
         """Return the Drop or Event of stamp ``t`` after ``last`` (None: the first), or None.
 
         ``now_ns``: this node's clock (0 or less: unknown, no future check);
         ``wall_dt_s``: wall time since the previous sample arrived (tells a clock jump
-        from samples lost).
+        from samples lost); ``arrived``: samples dropped since ``last`` (not lost).
         """
         if now_ns > 0 and t > now_ns + FUTURE_STAMP_S * 1e9:
             return Drop('future_stamp', f'stamp {t} ns is {(t - now_ns) / 1e9:.3g} s ahead '
@@ -138,7 +133,7 @@ class StampCheck:
         jumps = self.loss.jumps
         # the samples a gap lost count as time for the learners (issue 30): their random
         # walk grows by the gap's duration (a clock jump: by the wall time)
-        skipped = self.loss.step(dt, wall_dt_s)
+        skipped = self.loss.step(dt, wall_dt_s, arrived)
         if self.loss.jumps > jumps:
             return Event('clock_jump', f'stamps jumped ahead by {dt / 1e9:.3f} s', skipped)
         if dt > self.gap_ns:

@@ -64,6 +64,8 @@ __all__ = ['CalibratorNode', 'DROP_KINDS', 'EVENT_KINDS', 'FUTURE_STAMP_S', 'mai
            'profile_specs', 'RATE_PROBE', 'spin', 'WINDOW_TOPIC']
 
 NODE_NAME = 'accel_calibrator'
+#: Drops of a sample sent twice or out of order: they fill no stamp step (InputCounters).
+_DUPLICATES = ('repeated_stamp', 'backwards_stamp')
 #: The stamped per-window activity (docs/interfaces.md): geometry_msgs/Vector3Stamped.
 WINDOW_TOPIC = 'accel/activity_window'
 
@@ -127,6 +129,9 @@ class CalibratorNode(Node):
         # Counters, read by diagnostics.
         self._n = InputCounters()
         self._last_t = None
+        #: Samples dropped since the last one published but for duplicates (repeated or
+        #: backward stamps): they arrived, so a stamp step over them lost none of them.
+        self._dropped_since = 0
         self._marks = PeriodMarks(time.monotonic())
         self._map_latch = MapLatch()
         self._map_values = MapValues()
@@ -226,6 +231,8 @@ class CalibratorNode(Node):
     # -- the per-message path --------------------------------------------------------------
     def _drop(self, kind, detail):
         so_far = self._n.count(kind)
+        if kind not in _DUPLICATES:
+            self._dropped_since += 1
         if self._throttle.ready(kind):   # one throttle per kind, not one for all
             self.get_logger().warning(f'dropped input sample ({kind}): {detail} '
                                       f'[{so_far} so far]')
@@ -274,6 +281,7 @@ class CalibratorNode(Node):
             return self._drop('non_finite_output',
                               f'calibrated ({gx * scale}, {gy * scale}, {gz * scale})')
         self._last_t = t
+        self._dropped_since = 0
         self._last_arrival = time.monotonic()
         self._pub_cal.publish(with_acceleration(data, lay, *out,
                                                 self._cov.blob(pipe, scale, lay, data)))
@@ -318,7 +326,8 @@ class CalibratorNode(Node):
         again once a diagnostics period), so losses count at the rate of the stamps.
         """
         found = self._stamps.check(t, last, self.get_clock().now().nanoseconds,
-                                   time.monotonic() - self._last_arrival)
+                                   time.monotonic() - self._last_arrival,
+                                   self._dropped_since)
         if found is not None:
             if type(found) is Drop:
                 self._drop(*found)
@@ -364,6 +373,7 @@ class CalibratorNode(Node):
                                       f'kept [{kind} {so_far} so far]')
 
     def _on_temperature(self, msg):
+        """Take the sensor's temperature; a value that is no reading is a counted drop."""
         try:
             self._pipeline.set_temperature(float(msg.temperature))
         except ValueError as exc:
@@ -451,6 +461,7 @@ class CalibratorNode(Node):
         self._set_frame(self._want_frame)
         self._span.restart()
         self._last_t = None
+        self._dropped_since = 0
         ok, message = self._save_logged()
         self.get_logger().info('calibration reset to the prior')
         response.success = ok
@@ -520,7 +531,8 @@ class CalibratorNode(Node):
         prefix = status_prefix(self)
         cal_status = status_tuple(prefix, 'calibration', level, message, hw, values)
         in_level, in_message = input_level(rate, self._expected_hz, dropped, lost)
-        in_values = input_values(rate, self._expected_hz, self.counters())
+        counts = dict(self.counters(), temperature_dropped=self._bad_temperature)
+        in_values = input_values(rate, self._expected_hz, counts)
         in_status = status_tuple(prefix, 'input', in_level, in_message, hw, in_values)
         if warns_no_input(in_level, self._n.received):
             self.get_logger().warning('no input on accel/raw', throttle_duration_sec=30.0)

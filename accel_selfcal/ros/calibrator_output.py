@@ -127,13 +127,44 @@ def output_covariance(own, input_cov, sensitivity, scale):
     posterior plus the still-window sample noise); ``input_cov`` the input's 3x3
     covariance in input units^2, or None where the input has none (all zero): it is
     carried into the output unit, ``scale / sensitivity`` per axis, and added. A sum that
-    is not finite gives ``own`` (never a NaN published).
+    is not finite gives ``own`` (never a NaN published), and so does an input matrix that
+    is no covariance (not symmetric, or an eigenvalue below zero beyond rounding: a
+    negative variance, REP-145's -1 "no estimate" among them), which is then ignored.
     """
     if input_cov is None:
         return own
+    given = np.asarray(input_cov, dtype=float)
     inv = scale / np.asarray(sensitivity, dtype=float)
-    total = np.asarray(input_cov, dtype=float) * np.outer(inv, inv) + own
-    return total if np.all(np.isfinite(total)) else own
+    total = given * np.outer(inv, inv) + own
+    if not (np.all(np.isfinite(total)) and is_covariance(given)):
+        return own
+    return total
+
+
+def is_covariance(matrix):
+    """Return whether a finite 3x3 ``matrix`` is a covariance, to rounding.
+
+    Symmetric (to 1e-9 of its largest entry) and no eigenvalue below -1e-9 times the
+    largest (a positive semi-definite matrix written in decimals rounds a little).
+
+    >>> is_covariance([[1, 0.5, 0], [0.5, 1, 0], [0, 0, 0]])
+    True
+    >>> is_covariance([[-1, 0, 0], [0, 0, 0], [0, 0, 0]]), is_covariance([[1, 2], [0, 1]])
+    (False, False)
+    """
+    m = np.asarray(matrix, dtype=float)
+    if m.ndim != 2 or m.shape[0] != m.shape[1] or not np.all(np.isfinite(m)):
+        return False
+    top = float(np.abs(m).max(initial=0.0))
+    if top == 0.0:
+        return True
+    m = m / top   # (1e308 entries: no overflow below)
+    if np.any(np.abs(m - m.T) > 1e-9):
+        return False
+    try:
+        return bool(np.linalg.eigvalsh((m + m.T) / 2).min() >= -1e-9)
+    except np.linalg.LinAlgError:
+        return False
 
 
 class OutputCovariance:

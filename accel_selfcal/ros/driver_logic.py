@@ -267,7 +267,8 @@ def link_level(delta, problem, frozen):
     ``delta``: the counters' increase in the period (:func:`counter_delta`); ``problem``:
     the connect's warning ('' for none); ``frozen``: the node's FrozenRule. ERROR when
     polls were sent and none was published; WARN with the connect's problem, faulty
-    answers (timeouts, unpaired, resyncs) or frozen samples; else OK.
+    answers (timeouts, unpaired, resyncs), bytes outside the polls' answers (stray
+    bytes: a late answer, noise on the line) or frozen samples; else OK.
     """
     faults = {k: delta[k] for k in ('timeouts', 'unpaired', 'resyncs') if delta[k]}
     polls = delta['polls']
@@ -277,6 +278,9 @@ def link_level(delta, problem, frozen):
     if faults:
         problems.append(f'faulty answers in the last second: {faults}, '
                         f'{delta["published"]} of {polls} polls published')
+    if delta.get('stray_bytes'):
+        problems.append(f'{delta["stray_bytes"]} bytes outside any answer in the last second '
+                        f'({delta.get("polls_held", 0)} polls held until the line is quiet)')
     if frozen.frozen:
         problems.append(f'samples frozen: {frozen.identical + 1} identical in a row '
                         f'(over frozen_warn_s {frozen.seconds:g} s: a stuck stick?)')

@@ -36,6 +36,11 @@ NODE_NAME = 'zstar_driver'
 HANDSHAKE_TIMEOUT_S = 0.5
 #: Seconds without a byte from the stick (while connected) after which the port is reopened.
 SILENCE_RECONNECT_S = 2.0
+#: Seconds polls may stay held by a line that is never quiet for answer_horizon_s (a
+#: babbling stick, noise on the line) before the port is reopened, at least this many
+#: horizons: without it no poll would go out again, and nothing would say so.
+NOISE_RECONNECT_S = 2.0
+NOISE_RECONNECT_HORIZONS = 4
 #: Frozen: this many seconds of identical samples in a row makes the connection WARN
 #: (parameter frozen_warn_s; far longer than any rest of an 8-bit sensor: health.FrozenRule).
 FROZEN_WARN_S = FrozenRule.DEFAULT_S
@@ -434,17 +439,29 @@ class ZstarDriverNode(Node):
 
         Out of sync, drain the line until it was quiet for ``answer_horizon_s`` (or the
         owed answer came whole); the pending poll waits, so under simulated time the
-        lockstep goes on, and its stamp is taken when it is sent.
+        lockstep goes on, and its stamp is taken when it is sent. A line never quiet that
+        long for :data:`NOISE_RECONNECT_S` (or :data:`NOISE_RECONNECT_HORIZONS` horizons)
+        is a lost device (TransportError): the port is reopened, and the connection
+        status says why.
         """
         if self._line.in_sync:
             return True
         self.counters['polls_held'] += 1
+        held = time.monotonic()
+        limit = max(NOISE_RECONNECT_S, NOISE_RECONNECT_HORIZONS * self._horizon_s)
+        stray = self.counters['stray_bytes']
         while not self._line.in_sync:
             if self._stopping:
                 return False
-            left = self._line.quiet_left(time.monotonic(), self._horizon_s)
+            now = time.monotonic()
+            left = self._line.quiet_left(now, self._horizon_s)
             if left <= 0:
                 break
+            if now - held >= limit:
+                raise TransportError(
+                    f'the line was never quiet for answer_horizon_s {self._horizon_s:g} s '
+                    f'in {now - held:.1f} s ({self.counters["stray_bytes"] - stray} stray '
+                    'bytes): noise on the line or a babbling stick')
             self._check_silence()
             self._take_stray(transport.read(timeout=min(left, 0.05)))
         return True

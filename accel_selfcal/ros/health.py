@@ -36,20 +36,34 @@ class KindThrottle:
 LEARN_STEPS = 16
 #: Measurements whose median is the period in force (a burst of one second is outvoted).
 LEARN_MEMORY = 5
+#: A rate measurement this far from the expected rate (a factor) is believed only when
+#: the next one agrees with it within LEARN_AGREEMENT (calibrator_input's RateProbe
+#: rule, for the same reason: a burst is regular, and not the stream's rate).
+LEARN_EXPECTED = 10.0
+LEARN_AGREEMENT = 1.25
 #: A forward stamp step longer than the time since the previous sample arrived plus this
 #: is a jump of the sender's clock, not samples lost: no queue holds a sample for an hour,
 #: and a bag replayed faster than real time keeps its gaps shorter than that.
 MAX_LATENCY_S = 3600.0
 
 
+def within(a, b, ratio):
+    """Return whether two positive values are within ``ratio`` of each other."""
+    return max(a, b) <= ratio * min(a, b)
+
+
 class LossCounter:
     """Samples lost upstream, estimated from the stamps and the rate measured from them.
 
-    Each stamp step ``dt`` longer than 1.5 periods counts ``round(dt / period) - 1``
-    samples lost (a gap's samples included: they never arrived either). The period is
-    the median of the last :data:`LEARN_MEMORY` measurements, each the lower quartile of
-    :data:`LEARN_STEPS` steps (the expected rate until the first): a stream at 2 kHz
-    under a 20 Hz profile is counted at 2 kHz, and a burst is outvoted. The owner feeds
+    Each stamp step ``dt`` longer than 1.5 periods spans ``round(dt / period) - 1``
+    samples, lost but for those that arrived and were dropped (a gap's samples included:
+    they never arrived either). The period is the median of the last
+    :data:`LEARN_MEMORY` measurements, each the lower quartile of :data:`LEARN_STEPS`
+    steps (the expected rate until the first believed): a stream at 2 kHz under a 20 Hz
+    profile is counted at 2 kHz, and a burst is outvoted. A measurement is believed
+    within :data:`LEARN_EXPECTED` of the expected rate, or when it agrees with the one
+    before it (within :data:`LEARN_AGREEMENT`): a start-up burst (a publisher catching
+    up, stamps 1 ns apart) is not the rate of the stream. The owner feeds
     steps to :meth:`learn` while :attr:`learning` and calls :meth:`relearn` now and then
     (the calibrator: once a diagnostics period). Steps back (a clock reset) count
     nothing, and a step forward longer than the wall time since the previous arrival
@@ -67,7 +81,8 @@ class LossCounter:
     """
 
     def __init__(self, expected_hz):
-        self._set_period(1e9 / float(expected_hz))
+        self._expected_ns = 1e9 / float(expected_hz)
+        self._set_period(self._expected_ns)
         self.lost = 0
         #: Forward steps taken for clock jumps (not counted as losses).
         self.jumps = 0
@@ -96,6 +111,11 @@ class LossCounter:
         self._medians = (self._medians + [self._steps[LEARN_STEPS // 4]])[-LEARN_MEMORY:]
         self._steps = []
         self.learning = False
+        last = self._medians[-1]
+        if not (within(last, self._expected_ns, LEARN_EXPECTED)
+                or (len(self._medians) > 1
+                    and within(last, self._medians[-2], LEARN_AGREEMENT))):
+            return False
         period = sorted(self._medians)[len(self._medians) // 2]
         if period == self.period_ns:
             return False
@@ -106,12 +126,14 @@ class LossCounter:
         """Start the next rate measurement (with the next stamp steps)."""
         self.learning = True
 
-    def step(self, dt_ns, wall_dt_s=None):
-        """Return how many samples a stamp difference of dt_ns says were lost; add them up.
+    def step(self, dt_ns, wall_dt_s=None, arrived=0):
+        """Return how many samples a stamp difference of dt_ns spans; add up the lost.
 
         ``wall_dt_s``: the wall time since the previous sample arrived (None: unknown);
         a step beyond it plus :data:`MAX_LATENCY_S` is a clock jump, counted by
         :attr:`jumps`, and only the samples the wall time could have held count.
+        ``arrived``: samples that came within the step and were dropped (a NaN, another
+        frame): they are not lost, but still time the caller did not use.
         """
         if dt_ns <= self.quiet_ns:
             return 0
@@ -121,7 +143,7 @@ class LossCounter:
             if dt_ns <= self.quiet_ns:
                 return 0
         missing = int(round(dt_ns / self.period_ns)) - 1
-        self.lost += missing
+        self.lost += max(0, missing - int(arrived))
         return missing
 
 

@@ -112,7 +112,7 @@ class ZstarEmulator:
         For each sample answer written: the source index and whether it went out intact.
     counters : dict
         ``answers``, ``garbage_bytes``, ``lost_bytes``, ``late``, ``missing``, ``frozen``,
-        ``unplugs``, ``commands``, ``unknown``.
+        ``unplugs``, ``commands``, ``unknown``, ``babble_bytes``.
     """
 
     def __init__(self, recording=None, link=None, zstar3=False, g_answer='ascii',
@@ -149,7 +149,7 @@ class ZstarEmulator:
         self._plugs = 0
         self.counters = dict.fromkeys(('answers', 'garbage_bytes', 'lost_bytes', 'late',
                                        'missing', 'frozen', 'unplugs', 'commands',
-                                       'unknown'), 0)
+                                       'unknown', 'babble_bytes'), 0)
         self._rng = random.Random(self.faults.seed)
         self._next = 0
         self._last = None
@@ -167,6 +167,7 @@ class ZstarEmulator:
         self._thread = None
         self._stop = False
         self._unplug_until = None
+        self._babble = None         # (until, every, next due) of babble(), monotonic s
         self._release = False       # release_delayed() asked: send the held answers now
         self._t0 = None
 
@@ -304,6 +305,18 @@ class ZstarEmulator:
             self._unplug_until = time.monotonic() + max(0.0, float(seconds))
         self._wake()
 
+    def babble(self, seconds=1.0, every_s=0.01, data=b'?'):
+        """Write ``data`` unasked every ``every_s`` for ``seconds`` from now.
+
+        Noise on the line, or a stick stuck in a debug mode: whatever the polls, and the
+        answers go on as well. ``seconds`` 0 stops it.
+        """
+        now = time.monotonic()
+        with self._cond:
+            self._babble = (now + max(0.0, float(seconds)), max(1e-4, float(every_s)), now,
+                            bytes(data))
+        self._wake()
+
     def wait_served(self, count, timeout=1.0):
         """Block until ``count`` sample answers were written; return True if they were."""
         deadline = time.monotonic() + timeout
@@ -342,6 +355,7 @@ class ZstarEmulator:
             timeout = 0.5
             if self._pending:
                 timeout = max(0.0, min(timeout, self._pending[0][0] - now))
+            timeout = min(timeout, self._babble_now(now))
             try:
                 ready, _, _ = select.select([self._master, self._wake_r], [], [], timeout)
             except (OSError, ValueError):
@@ -370,6 +384,29 @@ class ZstarEmulator:
                 for byte in data:
                     self._command(byte)
             self._flush_pending()
+
+    def _babble_now(self, now):
+        """Write the babble due by ``now``; return the seconds to its next byte (0.5: none)."""
+        with self._cond:
+            babble = self._babble
+        if babble is None:
+            return 0.5
+        until, every, due, data = babble
+        if now >= until:
+            with self._cond:
+                self._babble = None
+            return 0.5
+        if now >= due and self._master is not None:
+            try:
+                os.write(self._master, data)
+                self.counters['babble_bytes'] += len(data)
+            except OSError:
+                pass
+            due = now + every
+            with self._cond:
+                if self._babble is babble:
+                    self._babble = (until, every, due, data)
+        return max(0.0, due - now)
 
     def _sleep_wake(self, seconds):
         try:

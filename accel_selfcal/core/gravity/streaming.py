@@ -19,6 +19,7 @@ from accel_selfcal.core.gravity.model import (_AXIS_NAMES, GAINS, MODEL_NOISE_G,
                                               WINDOW_NOISE_G, _full)
 from accel_selfcal.core.gravity.posterior import (_as_prior, calibration_error,
                                                   posterior_info)
+from accel_selfcal.core.gravity.temperature import check_temperature
 from accel_selfcal.core.priors import Prior
 from accel_selfcal.core.windows import NORM_BAND_G, midmean, robust_vectors
 
@@ -330,15 +331,13 @@ class GravityLearner:
     def set_temperature(self, degc: Optional[float]) -> None:
         """Set the sensor temperature (degC) for the windows that follow; None: unknown.
 
-        Raises ValueError for a value that is not a finite number.
+        Raises ValueError for a value that is not a finite number in
+        :data:`~accel_selfcal.core.gravity.temperature.TEMPERATURE_RANGE_C`.
         """
         if degc is None:
             self._temp_now = None
             return
-        value = float(degc)
-        if not math.isfinite(value):
-            raise ValueError(f'temperature must be finite, got {degc!r}')
-        self._temp_now = value
+        self._temp_now = check_temperature(degc)
 
     @property
     def temperature(self) -> Optional[float]:
@@ -428,7 +427,7 @@ class GravityLearner:
         arr = np.asarray(temperature, dtype=float).reshape(-1)
         if arr.size == 0 or not np.all(np.isfinite(arr)):
             raise ValueError('temperature must be finite (and not empty)')
-        return float(arr.mean())
+        return check_temperature(arr.mean())
 
     def _add_temperature(self, index: int, vec: list[float], temp: float) -> None:
         """Add a used window to the direction x temperature band bins (made at the first)."""

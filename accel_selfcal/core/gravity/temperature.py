@@ -24,6 +24,20 @@ from accel_selfcal.core.gravity.model import TEMP_GAINS, TEMP_OFFSETS
 TEMPERATURE_BAND_C = 1.0
 #: At most this many bands (a wider range gets wider bands).
 MAX_BANDS = 48
+#: The temperatures (degC) a sensor can report: an accelerometer works from -40 to 125
+#: degC at the most; a value outside this range is no reading (a wrong unit, Kelvin or
+#: Fahrenheit beyond it, or garbage), refused like a NaN.
+TEMPERATURE_RANGE_C = (-100.0, 200.0)
+
+
+def check_temperature(degc: float) -> float:
+    """Return ``degc`` as float; ValueError unless finite and in :data:`TEMPERATURE_RANGE_C`."""
+    value = float(degc)
+    lo, hi = TEMPERATURE_RANGE_C
+    if not lo <= value <= hi:   # NaN fails too
+        raise ValueError(f'temperature must be a finite degC in [{lo:g}, {hi:g}], '
+                         f'got {degc!r}')
+    return value
 
 
 def temperature_at(t_ns: ArrayLike, stamps: ArrayLike, degc: ArrayLike) -> FloatArray:
@@ -54,6 +68,10 @@ def window_temperatures(temperature: ArrayLike, index: ArrayLike, window_size: i
         raise ValueError(f'temperature must have one value per sample ({n}), got {temp.size}')
     if not np.all(np.isfinite(temp)):
         raise ValueError('temperature must be finite (NaN or inf found)')
+    lo, hi = TEMPERATURE_RANGE_C
+    if temp.size and not (lo <= temp.min() and temp.max() <= hi):
+        raise ValueError(f'temperature must lie in [{lo:g}, {hi:g}] degC, got '
+                         f'{temp.min():g} to {temp.max():g}')
     w = int(window_size)
     whole = (n // w) * w
     means = temp[:whole].reshape(-1, w).mean(axis=1)

@@ -185,7 +185,7 @@ MUTATIONS = [
        'if state_dir is not None:', T_PREC, 30),
     _m('node_loss_not_counted_on_short_steps', 'lost_estimate misses steps shorter than a '
        'gap (every other sample missing reads 0)', NODE_IN,
-       'skipped = self.loss.step(dt, wall_dt_s)',
+       'skipped = self.loss.step(dt, wall_dt_s, arrived)',
        'skipped = 0', T_UNITS, 30),
     _m('node_offset_sd_g_in_counts', "diagnostics' offset_sd_g in counts, not g", NODE_DIAG,
        "'offset_sd_g': (np.asarray(off) / scale).tolist(),",

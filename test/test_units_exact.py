@@ -66,11 +66,18 @@ def test_window_samples_rounds_seconds_times_rate_between_2_and_100000(seconds, 
     assert got == n and type(got) is int
 
 
+@pytest.mark.parametrize('seconds,rate', [(1e6, 1e6), (1e12, 1.0), (1.0, 1e12),
+                                          (3600.0, 1e9), (1e154, 1e154)])
+def test_window_samples_of_any_finite_span_is_at_most_the_cap(seconds, rate):
+    """An hour of stamps 1 ns apart (a rate probe's 1 GHz) is a window, not an error."""
+    got = window_samples(seconds, rate)
+    assert got == 100000 and type(got) is int
+
+
 @pytest.mark.parametrize('seconds,rate', [(0.0, 20.0), (0, 20), (-1.0, 20.0), (2.0, 0.0),
                                           (2.0, -5.0), (math.nan, 20.0), (2.0, math.nan),
-                                          (1e6, 1e6), (1e12, 1.0), (1.0, 1e12),
-                                          (math.inf, 20.0)])
-def test_window_samples_refuses_a_window_or_rate_not_positive_or_too_long(seconds, rate):
+                                          (1e155, 1e155), (math.inf, 20.0), (2.0, math.inf)])
+def test_window_samples_refuses_a_window_or_rate_not_positive_or_not_finite(seconds, rate):
     with pytest.raises(ValueError) as err:
         window_samples(seconds, rate)
     assert str(err.value) == (f'need window_seconds > 0 and rate_hz > 0, got {seconds!r}, '

@@ -28,10 +28,10 @@ POSES = [(128.0, 128.0, 151.0), (151.0, 128.0, 128.0), (128.0, 151.0, 128.0)]
 def make_node(ros_context, tmp_path):
     made = []
 
-    def make(**params):
+    def make(namespace='', **params):
         params.setdefault('state_file', str(tmp_path / f'state{len(made)}.json'))
         params.setdefault('save_period_s', 0.0)
-        node = CalibratorNode(context=ros_context, diagnostics_timer=False,
+        node = CalibratorNode(context=ros_context, diagnostics_timer=False, namespace=namespace,
                               parameter_overrides=[Parameter(k, value=v)
                                                    for k, v in params.items()])
         node.sent = []
@@ -162,3 +162,38 @@ def test_an_input_covariance_that_is_no_covariance_is_ignored(make_node, cov):
     node._on_raw(_raw(t + 2 * PERIOD, cov=[16.0, 0, 0, 0, 16.0, 0, 0, 0, 16.0]))
     carried = deserialize_message(node.sent[-1], Imu).linear_acceleration_covariance
     assert carried[0] > own[0] + 0.02
+
+
+def _calibration(node):
+    statuses = node.diagnostic_statuses(messages=False)
+    (status,) = [s for s in statuses if s[1].endswith(': calibration')]
+    return status[0], status[2]
+
+
+@pytest.mark.parametrize('units,one_g,why', [('g', 9.80665, '0 far from 1 g'),
+                                             ('m/s^2', 1.0, 'far from 1 g under the prior, 0')])
+def test_a_stream_in_another_unit_than_input_units_warns(make_node, units, one_g, why):
+    """m/s^2 data under input_units g (and g under m/s^2): no still window is usable, and
+    the calibration status says to check input_units, where it stayed OK in warm-up."""
+    node = make_node(input_units=units)
+    rng = np.random.default_rng(0)
+    t = _start()
+    poses = [(0, 0, 1), (1, 0, 0), (0, 1, 0), (0, 0, -1)]
+    for k in range(20):
+        for _ in range(60):
+            t += PERIOD
+            node._on_raw(_raw(t, tuple(one_g * np.asarray(poses[k % 4])
+                                       + rng.normal(0, 0.01 * one_g, 3))))
+    level, message = _calibration(node)
+    assert level == 1 and message.endswith('moving too much): is input_units right?')
+    assert why in message
+    # the same stream in the unit it is said to be in: OK
+    right = make_node('right', input_units=units)
+    t = _start()
+    for k in range(20):
+        for _ in range(60):
+            t += PERIOD
+            right._on_raw(_raw(t, tuple(np.asarray(poses[k % 4]) * (9.80665 if units ==
+                                                                    'm/s^2' else 1.0)
+                                        + rng.normal(0, 0.01, 3))))
+    assert _calibration(right)[0] == 0

@@ -94,11 +94,42 @@ def calibration_values(config, stats, cal, by_map, state_values, *, prior_source
     return values
 
 
+#: Still windows the gravity learner must have refused, with none used, before the
+#: calibration status WARNs that the input's unit may be wrong (m/s^2 read as g: every
+#: still window 9.8 g long; g read as m/s^2: 0.1 g).
+UNIT_SUSPECT_WINDOWS = 10
+
+
+def unusable_still_windows(stats):
+    """Return ``(rejected for their norm, for their motion)`` of unusable still windows.
+
+    None unless no still window was usable and at least :data:`UNIT_SUSPECT_WINDOWS`,
+    half the still ones, were refused for either (``stats``: the pipeline's, with its
+    ``gravity_quality``).
+
+    >>> unusable_still_windows({'gravity_quality': {'passive': 12, 'used': 0,
+    ...                                             'rejected_norm': 12}})
+    (12, 0)
+    >>> unusable_still_windows({'gravity_quality': {'passive': 12, 'used': 1,
+    ...                                             'rejected_norm': 11}}) is None
+    True
+    """
+    quality = stats.get('gravity_quality') or {}
+    norm, motion = quality.get('rejected_norm', 0), quality.get('rejected_motion', 0)
+    refused = norm + motion
+    if quality.get('used', 0) or refused < UNIT_SUSPECT_WINDOWS \
+            or 2 * refused < quality.get('passive', 0):
+        return None
+    return norm, motion
+
+
 def calibration_level(config, stats, cal, prior_source, save_error=None):
     """Return ``(level, message)`` of the ``calibration`` status.
 
-    Warm-up is a normal phase, not a fault: OK, and the message says how far it is. A
-    failing save (``save_error``, its reason) raises the level to WARN.
+    Warm-up is a normal phase, not a fault: OK, and the message says how far it is;
+    WARN when no still window could be used (:func:`unusable_still_windows`: the input's
+    unit is likely wrong). A failing save (``save_error``, its reason) raises the level
+    to WARN.
     """
     if stats.get('warmup_done', False):
         level, message = OK, f'{cal.method} calibration in force'
@@ -109,6 +140,11 @@ def calibration_level(config, stats, cal, prior_source, save_error=None):
         level, message = OK, (f'warm-up: publishing the prior ({prior_source}); '
                               f'{learned if learned is not None else 0} of '
                               f'{need} windows learned')
+        refused = unusable_still_windows(stats)
+        if refused is not None:
+            level = WARN
+            message += (f'; no still window usable ({refused[0]} far from 1 g under the '
+                        f'prior, {refused[1]} moving too much): is input_units right?')
     if save_error is not None:
         level, message = max(level, WARN), f'{message}; saves fail: {save_error}'
     return level, message

@@ -360,7 +360,7 @@ _BE_RESID = 'resid, _ = _residuals(theta, mean, cov, with_jacobian=False, dt=dt)
 _NO_JAC = 'the Jacobian is discarded (resid, _): only the residuals are read'
 GFIT = 'accel_selfcal/core/gravity/fit.py'
 GSTR = 'accel_selfcal/core/gravity/streaming.py'
-_BAND = 'band = 0 if band < 0 else (STREAM_BANDS - 1 if band >= STREAM_BANDS else band)'
+_STREAM_BAND = 'band = 0 if band < 0 else (STREAM_BANDS - 1 if band >= STREAM_BANDS else band)'
 _SIGN_WHY = ("a quotient has the sign of the product: the prior's sensitivities are finite "
              'and non-zero (CalibrationMap refuses a zero one)')
 _INT_TUPLE = "MODELS' values are tuples of Python ints: numpy makes them an int64 array itself"
@@ -1074,10 +1074,16 @@ EQUIVALENT += [
      'inv = scale / np.asarray(sensitivity, dtype=None)', _COV_FLOAT),
     (COU, 'inv = scale / np.asarray(sensitivity, dtype=float)',
      'inv = scale / np.asarray(sensitivity, )', _COV_FLOAT),
-    (COU, 'total = np.asarray(input_cov, dtype=float) * np.outer(inv, inv) + own',
-     'total = np.asarray(input_cov, dtype=None) * np.outer(inv, inv) + own', _COV_FLOAT),
-    (COU, 'total = np.asarray(input_cov, dtype=float) * np.outer(inv, inv) + own',
-     'total = np.asarray(input_cov, ) * np.outer(inv, inv) + own', _COV_FLOAT),
+    (COU, 'given = np.asarray(input_cov, dtype=float)',
+     'given = np.asarray(input_cov, dtype=None)', _COV_FLOAT),
+    (COU, 'given = np.asarray(input_cov, dtype=float)',
+     'given = np.asarray(input_cov, )', _COV_FLOAT),
+    (COU, 'm = np.asarray(matrix, dtype=float)', 'm = np.asarray(matrix, dtype=None)',
+     _COV_FLOAT),
+    (COU, 'm = np.asarray(matrix, dtype=float)', 'm = np.asarray(matrix, )', _COV_FLOAT),
+    (COU, 'low = -np.inf', 'low = ',
+     'the LinAlgError branch of is_covariance: eigvalsh of a finite symmetric matrix scaled '
+     'to entries of at most 1 converges (kept against a LAPACK build that would not)'),
     (COU, 'given = (None if key[1] == ZERO_COV',
      'given = (None if (key[1] == ZERO_COV) and False',
      'an all-zero input covariance unpacked adds exact zeros: own + 0 * inv * inv has own\'s '
@@ -1100,6 +1106,13 @@ EQUIVALENT += [
     (CIN, _STAMPS, _STAMPS.replace(', dtype=np.int64', ', '), _STAMPS_INT),
     (CIN, _FRAME_SHOWN, _FRAME_SHOWN.replace('"utf-8"', '"UTF-8"'),
      "codec names are read case-insensitively: 'UTF-8' is the utf-8 codec"),
+    (CDI, "if quality.get('used', 0) or refused", "if quality.get('used', None) or refused",
+     'a count absent is no window used: 0 and None are both false'),
+    (CDI, "if quality.get('used', 0) or refused", "if quality.get('used', ) or refused",
+     'a count absent is no window used: 0 and None are both false'),
+    (CDI, "or 2 * refused < quality.get('passive', 0):",
+     "or 2 * refused < quality.get('passive', 1):",
+     'reached only with refused >= 10: 2 * refused is below neither 0 nor 1'),
     (CDI, "'past_warmup': bool(stats.get('warmup_done', False)),",
      "'past_warmup': bool(stats.get('warmup_done', None)),", _NO_WARMUP_KEY),
     (CDI, "'past_warmup': bool(stats.get('warmup_done', False)),",
@@ -1629,7 +1642,8 @@ EQUIVALENT += [
     (GFIT, _SIGN_TEST, _SIGN_TEST.replace('theta[3:] * prior', 'theta[3:] / prior'),
      'a quotient has the sign of the product: the prior\'s sensitivities are finite and '
      'non-zero (CalibrationMap refuses a zero one)'),
-    (GSTR, _BAND, _BAND.replace('band < 0', 'band <= 0'), 'at band 0 both forms give 0'),
+    (GSTR, _STREAM_BAND, _STREAM_BAND.replace('band < 0', 'band <= 0'),
+     'at band 0 both forms give 0'),
     (GSTR, 'arr = np.asarray(temperature, dtype=float).reshape(-1)',
      'arr = np.asarray(temperature, dtype=float).reshape(None)',
      'only arr.size, np.isfinite(arr) over all and arr.mean() are read: none depends on '
@@ -1701,7 +1715,7 @@ EQUIVALENT += [
     (GSTR, 'self._map_theta = snap[0]', 'self._map_theta = snap[1]', _MAP_THETA),
     (GSTR, 'arr = np.asarray(temperature, dtype=float).reshape(-1)',
      'arr = np.asarray(temperature, dtype=float).reshape(-2)', _RESHAPE),
-    (GSTR, _BAND, _BAND.replace('band < 0', 'band < 1'),
+    (GSTR, _STREAM_BAND, _STREAM_BAND.replace('band < 0', 'band < 1'),
      'band is an int: below 1 and not below 0 is band 0, which both forms give as 0'),
     (GSTR, 'bins.add(k, np.asarray(vec, dtype=float))', 'bins.add(k, np.asarray(vec, dtype=None))',
      _VEC_FLOATS),

@@ -13,7 +13,8 @@ from accel_selfcal.ros.calibrator_diagnostics import (calibration_level, calibra
                                                       input_level, input_values,
                                                       map_diagnostics, MapValues,
                                                       PeriodMarks, posterior_sd_values,
-                                                      warns_no_input)
+                                                      UNIT_SUSPECT_WINDOWS,
+                                                      unusable_still_windows, warns_no_input)
 from accel_selfcal.ros.calibrator_input import InputCounters, StampCheck
 from accel_selfcal.ros.diagnostics import ERROR, OK, STALE, WARN
 
@@ -133,6 +134,40 @@ def test_calibration_level_without_stats_is_warm_up():
         OK, 'warm-up: publishing the prior (nominal); 0 of 10 windows learned')
     assert calibration_level(_config(), {'warmup_done': True}, cal, 'nominal') == (
         OK, 'nominal calibration in force')
+
+
+def _quality(**counts):
+    return {'gravity_quality': counts}
+
+
+def test_unusable_still_windows_counts_both_refusals_when_none_was_used():
+    assert UNIT_SUSPECT_WINDOWS == 10
+    q = unusable_still_windows
+    assert q(_quality(passive=12, used=0, rejected_norm=7, rejected_motion=3)) == (7, 3)
+    assert q(_quality(passive=10, used=0, rejected_motion=10)) == (0, 10)
+    assert q(_quality(passive=10, used=0, rejected_norm=10)) == (10, 0)
+    assert q(_quality(passive=20, used=0, rejected_norm=10)) == (10, 0)   # half: enough
+    assert q(_quality(passive=21, used=0, rejected_norm=10)) is None      # under half
+    assert q(_quality(passive=12, used=0, rejected_norm=9)) is None       # under ten
+    assert q(_quality(passive=12, used=1, rejected_norm=11)) is None      # one was used
+    assert q(_quality(rejected_norm=6, rejected_motion=4)) == (6, 4)      # counts absent: 0
+    assert q(_quality(passive=9, rejected_norm=3, rejected_motion=8)) == (3, 8)
+    assert q({}) is None and q({'gravity_quality': None}) is None
+    assert q({'gravity_quality': {'error': 'x'}}) is None
+
+
+def test_calibration_level_warns_in_warm_up_when_no_still_window_was_usable():
+    cal = CalibrationMap.nominal(4.0)
+    stats = _quality(passive=12, used=0, rejected_norm=11, rejected_motion=1)
+    assert calibration_level(_config(), stats, cal, 'profile') == (
+        WARN, 'warm-up: publishing the prior (profile); 0 of 4 windows learned; no still '
+              'window usable (11 far from 1 g under the prior, 1 moving too much): is '
+              'input_units right?')
+    # after warm-up the learner's own checks speak; a failing save adds its reason
+    assert calibration_level(_config(), dict(stats, warmup_done=True), cal, 'profile') == (
+        OK, 'nominal calibration in force')
+    assert calibration_level(_config(), stats, cal, 'profile', save_error='disk full')[0] \
+        == WARN
 
 
 def test_period_marks_start_at_zero_counts():

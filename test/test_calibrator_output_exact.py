@@ -17,7 +17,8 @@ from accel_selfcal.core.calibration import CalibrationMap
 from accel_selfcal.core.pipeline import PipelineConfig, StreamingPipeline
 from accel_selfcal.core.units import STANDARD_GRAVITY
 from accel_selfcal.ros.calibrator_input import read_layout
-from accel_selfcal.ros.calibrator_output import (ActiveLatch, map_message, MapLatch,
+from accel_selfcal.ros.calibrator_output import (ActiveLatch, is_covariance, map_message,
+                                                 MapLatch,
                                                  MAX_INPUT_COVARIANCES, output_covariance,
                                                  OutputCovariance, scaled, window_message,
                                                  WindowSpan)
@@ -62,6 +63,48 @@ def test_output_covariance_scales_by_the_unit_per_g_squared():
     nan = np.eye(3)
     nan[2, 0] = np.nan
     assert output_covariance(own, nan, [16.0] * 3, 1.0) is own
+
+
+def test_an_input_matrix_that_is_no_covariance_leaves_the_own_one():
+    own = np.eye(3) * 0.5
+    for bad in ([[-1, 0, 0], [0, 0, 0], [0, 0, 0]],                 # REP-145: no estimate
+                [[1, 0.5, 0], [-0.5, 1, 0], [0, 0, 1]],             # not symmetric
+                [[1, 2, 0], [2, 1, 0], [0, 0, 1]]):                 # an eigenvalue -1
+        assert output_covariance(own, bad, [16.0] * 3, 1.0) is own
+    # integers are read as floats (an integer matrix's eigenvalues, its quotient)
+    got = output_covariance(own, [[256, 0, 0], [0, 256, 0], [0, 0, 256]], [16, 16, 16], 1)
+    assert np.diag(got).tolist() == [1.5, 1.5, 1.5]
+
+
+def test_is_covariance_to_rounding_at_any_scale():
+    assert is_covariance(np.zeros((3, 3)))                            # all zero: a covariance
+    assert is_covariance(np.zeros((0, 0)))                            # nothing to refuse
+    assert is_covariance(np.diag([1e300, 1e300, 0.0]))                # no overflow
+    assert is_covariance(np.diag([1e-300, 2e-300, 3e-300]))           # no underflow to "0"
+    assert not is_covariance(np.diag([1e-300, 1e-300, -1e-300]))
+    assert is_covariance([[1, 0.5, 0], [0.5, 1, 0], [0, 0, 0]])
+    assert is_covariance([[4, 2, 0], [2, 1, 0], [0, 0, 1]])           # singular, PSD
+    # rounding: off by 1e-10 of the largest passes, by 1e-8 does not
+    m = np.array([[1.0, 0.5, 0], [0.5 + 1e-10, 1.0, 0], [0, 0, 1.0]])
+    assert is_covariance(m) and is_covariance(m * 1e6)
+    m[1, 0] = 0.5 + 1e-8
+    assert not is_covariance(m) and not is_covariance(m * 1e6)
+    assert is_covariance([[1, 0, 0], [1e-9, 1, 0], [0, 0, 1]])      # 1e-9 off: still taken
+    # an eigenvalue down to -1e-9 of the largest passes, below it does not (at any scale)
+    for scale in (1.0, 1e-6, 1e6):
+        assert is_covariance(np.diag([1.0, 1.0, -1e-10]) * scale)
+        assert is_covariance(np.diag([1.0, 1.0, -5e-10]) * scale)
+        assert not is_covariance(np.diag([1.0, 1.0, -1.2e-9]) * scale)
+        assert not is_covariance(np.diag([1.0, 1.0, -1e-8]) * scale)
+    assert is_covariance(np.diag([1.0, 1.0, -1e-9]))
+    assert not is_covariance([[np.nan, 0], [0, 1]]) and not is_covariance([[np.inf]])
+    assert not is_covariance(np.ones((2, 3))) and not is_covariance(np.ones(3))
+    assert not is_covariance(np.ones((3, 3, 3)))
+    # a matrix whose symmetric part is PSD but whose skew part is not zero: refused
+    assert not is_covariance([[1, 1, 0], [-1, 1, 0], [0, 0, 1]])
+    assert is_covariance([[2, 1, 0], [1, 2, 0], [0, 0, 2]])
+    assert not is_covariance([[1, 1.5, 0], [1.5, 1, 0], [0, 0, 1]])   # eigenvalue -0.5
+    assert type(is_covariance(np.eye(3))) is bool
 
 
 # -- the cached blob -------------------------------------------------------------------
@@ -152,6 +195,11 @@ def test_blob_recomputes_for_a_new_scale_pipeline_or_map_only():
     given = imu_cdr(0, 'f', (1, 2, 3), cov=[1024.0] + [0.0] * 8)
     assert _cov(out.blob(pipe, 1.0, read_layout(given), given))[0, 0] == 2.0   # 1 + 1024/32^2
     assert pipe.calls == 3
+    # another pipeline holding the same map object (a reset starts from the same prior)
+    other = _Pipe(np.eye(3) * 3.0)
+    other.calibration = pipe.calibration
+    assert _cov(out.blob(other, 1.0, read_layout(given), given))[0, 0] == 4.0
+    assert other.calls == 1
 
 
 # -- accel/activity_window -------------------------------------------------------------

@@ -328,6 +328,9 @@ def test_link_level_by_exact_message():
                    'the line is quiet)')
     assert link_level(_delta(polls=20, published=20, stray_bytes=0), '', quiet) == (
         diag.OK, 'connected')
+    assert link_level(_delta(polls=20, published=20, stray_bytes=3), '', quiet) == (
+        diag.WARN, '3 bytes outside any answer in the last second (0 polls held until the '
+                   'line is quiet)')
 
 
 def test_connection_values_by_name_and_value():

@@ -7,7 +7,8 @@ import pytest
 from accel_selfcal.core.calibration import CalibrationMap
 from accel_selfcal.core.gravity import temperature as temp
 from accel_selfcal.core.gravity.temperature import (apply_temperature, bands_of,
-                                                    temperature_at, temperature_info,
+                                                    check_temperature, temperature_at,
+                                                    temperature_info, TEMPERATURE_RANGE_C,
                                                     window_temperatures)
 
 BASE = 1_700_000_000_123_456_789
@@ -43,6 +44,30 @@ def test_temperature_at_keeps_the_order_of_readings_with_one_stamp():
     t = np.arange(0, 200, 5)
     want = np.interp(t.astype(float), stamps[order].astype(float), values[order])
     np.testing.assert_array_equal(temperature_at(t, stamps, values), want)
+
+
+def test_a_temperature_is_a_finite_degc_within_the_range_ends_included():
+    assert TEMPERATURE_RANGE_C == (-100.0, 200.0)
+    for ok in (-100.0, 200.0, 0, 36.6, np.float32(21.5)):
+        got = check_temperature(ok)
+        assert got == float(ok) and type(got) is float
+    for bad in (-100.0000001, 200.0000001, float('nan'), float('inf'), -float('inf'), 1e308):
+        with pytest.raises(ValueError) as err:
+            check_temperature(bad)
+        assert str(err.value) == (f'temperature must be a finite degC in [-100, 200], got '
+                                  f'{bad!r}')
+    with pytest.raises((TypeError, ValueError)):
+        check_temperature(None)
+
+
+def test_window_temperatures_refuse_readings_outside_the_range_ends_included():
+    ends = np.array([-100.0, 200.0, 20.0, 20.0])
+    np.testing.assert_allclose(window_temperatures(ends, [0, 1], 2, 4), [50.0, 20.0])
+    for bad, text in ((-100.5, '-100.5 to 20'), (200.5, '20 to 200.5')):
+        with pytest.raises(ValueError) as err:
+            window_temperatures(np.array([bad, 20.0, 20.0, 20.0]), [0], 2, 4)
+        assert str(err.value) == f'temperature must lie in [-100, 200] degC, got {text}'
+    assert window_temperatures(np.zeros(0), [], 2, 0).tolist() == []
 
 
 def test_window_temperatures_are_the_means_of_whole_windows():

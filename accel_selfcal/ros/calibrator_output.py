@@ -162,9 +162,10 @@ def is_covariance(matrix):
     if np.any(np.abs(m - m.T) > 1e-9):
         return False
     try:
-        return bool(np.linalg.eigvalsh((m + m.T) / 2).min() >= -1e-9)
-    except np.linalg.LinAlgError:
-        return False
+        low = np.linalg.eigvalsh((m + m.T) / 2).min()
+    except np.linalg.LinAlgError:   # a guard: a finite matrix scaled to 1 converges
+        low = -np.inf
+    return bool(low >= -1e-9)
 
 
 class OutputCovariance:

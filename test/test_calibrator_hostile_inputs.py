@@ -197,3 +197,64 @@ def test_a_stream_in_another_unit_than_input_units_warns(make_node, units, one_g
                                                                     'm/s^2' else 1.0)
                                         + rng.normal(0, 0.01, 3))))
     assert _calibration(right)[0] == 0
+
+
+@pytest.mark.parametrize('field,value', [('mean_degc', -300.0), ('last', 1e9), ('now', 250.0)])
+def test_a_saved_temperature_that_is_no_reading_moves_the_state_aside(make_node, tmp_path,
+                                                                      field, value):
+    """A state saved before readings were range-checked (-300 and 1e9 degC went in, and
+    slopes fitted to them) is not restored: moved aside, the node starts fresh."""
+    path = str(tmp_path / 'warm.json')
+    node = make_node('warm', state_file=path)
+    t = _start()
+    for k in range(30):
+        node._on_temperature(Temperature(temperature=20.0 + k / 3))
+        t = _stream(node, t, 60, POSES[k % 3])
+    assert node._save_logged()[0]
+    node.destroy_node()
+    envelope = json.loads(open(path).read())
+    state = envelope['payload']['pipeline']['learners']['gravity']['temperature']
+    assert 'bins' in state and state['mean_degc']
+    if field == 'mean_degc':
+        state['mean_degc'][0] = value
+    else:
+        state[field] = value
+    open(path, 'w').write(json.dumps(envelope))
+    again = make_node('warm', state_file=path)
+    assert again._pipeline.learners['gravity'].temperature is None      # fresh
+    moved = [p for p in tmp_path.iterdir() if p.name.startswith('warm.json.')]
+    assert moved, sorted(p.name for p in tmp_path.iterdir())
+
+
+def _at_rate(node, t, hz, seconds):
+    """Feed ``seconds`` of samples at ``hz`` with a diagnostics period each second (the
+    loss counter measures the rate again then, as the node's 1 Hz timer makes it)."""
+    step = int(round(1e9 / hz))
+    for _ in range(int(seconds)):
+        for _ in range(int(hz)):
+            t += step
+            node._on_raw(_raw(t))
+        node.diagnostic_statuses(messages=False)
+    return t
+
+
+def test_a_driver_rate_changed_at_runtime_resizes_the_window_and_loses_nothing(make_node):
+    """20 Hz, then 50 Hz (``ros2 param set /zstar_driver rate_hz 50.0``), then 20 Hz: the
+    2 s window follows (40, 100, 40 samples) and no sample is counted lost."""
+    node = make_node()
+    t = _at_rate(node, _start(), 20, 5)
+    assert node._config.window_size == 40
+    t = _at_rate(node, t, 50, 5)
+    assert node._config.window_size == 100 and node._rate_hz == pytest.approx(50.0)
+    t = _at_rate(node, t, 20, 5)
+    assert node._config.window_size == 40 and node._rate_hz == pytest.approx(20.0)
+    assert node.counters()['lost_estimate'] == 0
+    # samples really lost at the new rate still count
+    t += 3 * 50_000_000
+    node._on_raw(_raw(t))
+    assert node.counters()['lost_estimate'] == 2
+    # a window given in samples stays as given
+    fixed = make_node('fixed', window_size=40)
+    t = _at_rate(fixed, _start(), 20, 3)
+    _at_rate(fixed, t, 50, 4)
+    assert fixed._config.window_size == 40

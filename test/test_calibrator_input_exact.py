@@ -94,6 +94,35 @@ def test_a_start_up_burst_is_not_the_rate_the_losses_count_at():
     assert near.period_ns == 5 * MS
 
 
+def test_a_change_of_rate_confirmed_twice_is_followed_and_its_steps_counted_again():
+    """50 Hz learned, then 20 Hz: the first 20 Hz measurement is outvoted by the memory
+    (the steps counted one loss each meanwhile), the second agrees with it: the period
+    follows at once and those losses are taken back; losses at 20 Hz count again after."""
+    from accel_selfcal.ros.health import LossCounter
+    loss = LossCounter(20.0)
+    fast, slow = 20 * MS, PERIOD
+    for _ in range(3):
+        for _ in range(LEARN_STEPS):
+            loss.learn(fast)
+        loss.relearn()
+    assert loss.period_ns == fast
+    for k in range(2):
+        for _ in range(LEARN_STEPS):
+            changed = loss.learn(slow)
+            loss.step(slow)                      # 2.5 periods of 20 ms: 1 "lost" (round 2)
+        loss.relearn()
+        if k == 0:
+            assert not changed and loss.period_ns == fast and loss.lost == LEARN_STEPS
+    assert changed and loss.period_ns == slow
+    assert loss.lost == 0
+    assert loss.step(3 * slow) == 2 and loss.lost == 2
+    # a one-measurement burst in between is still outvoted
+    for _ in range(LEARN_STEPS):
+        loss.learn(1000)
+    loss.relearn()
+    assert loss.period_ns == slow
+
+
 def test_input_counters_start_at_zero_with_one_key_per_kind_in_order():
     n = InputCounters()
     assert n.received == 0 and n.published == 0 and n.dropped() == 0

@@ -134,6 +134,15 @@ def test_prior_text_of_the_nominal_prior_names_source_method_map_and_spread():
         'learners start with offset sd 0.05 g, gain sd 0.02')
 
 
+def test_prior_text_without_a_spread_says_whose_the_learners_take():
+    prior = CalibrationMap([128.0] * 3, [16.0, 16.0, 32.0], method='nominal')
+    text = prior_text(prior, 'nominal', PipelineConfig(window_size=40))
+    assert text.endswith("learners start with offset sd the nominal prior's own, gain sd "
+                         "the nominal prior's own") and 'None' not in text
+    half = prior_text(prior, 'factory', PipelineConfig(window_size=40, gain_std=0.02))
+    assert half.endswith("offset sd the factory prior's own, gain sd 0.02")
+
+
 def test_prior_text_of_a_params_prior_with_posterior_sd():
     p = values(**POSTERIOR, prior_method='gravity')
     prior, source = prior_from_params(p, ZSTAR)

@@ -37,7 +37,8 @@ from accel_selfcal.ros.calibrator_diagnostics import (calibration_level, calibra
 from accel_selfcal.ros.calibrator_input import (Drop, DROP_KINDS, EVENT_KINDS, FUTURE_STAMP_S,
                                                 in_range, InputCounters, probe_window,
                                                 RATE_PROBE, RATE_PROBE_MAX, RateProbe,
-                                                read_layout, StampCheck, value_drop)
+                                                read_layout, StampCheck, value_drop,
+                                                within)
 from accel_selfcal.ros.calibrator_output import (active_cdr, ActiveLatch, map_message,
                                                  MapLatch, OutputCovariance, scaled,
                                                  WindowSpan)
@@ -66,6 +67,9 @@ __all__ = ['CalibratorNode', 'DROP_KINDS', 'EVENT_KINDS', 'FUTURE_STAMP_S', 'mai
 NODE_NAME = 'accel_calibrator'
 #: Drops of a sample sent twice or out of order: they fill no stamp step (InputCounters).
 _DUPLICATES = ('repeated_stamp', 'backwards_stamp')
+#: A window given in seconds is sized again when the loss counter's rate (measured once a
+#: diagnostics period) leaves the rate it was sized at by more than this factor.
+RATE_FOLLOW = 1.25
 #: The stamped per-window activity (docs/interfaces.md): geometry_msgs/Vector3Stamped.
 WINDOW_TOPIC = 'accel/activity_window'
 
@@ -102,7 +106,11 @@ class CalibratorNode(Node):
         self._expected_hz = p['expected_rate_hz']
         self._window_seconds = p['window_seconds']
         self._rate_hz = None  # measured from the stamps (window_size 0 only)
-        self._probe = RateProbe(self._expected_hz) if p['window_size'] == 0 else None
+        #: The window is given in seconds (window_size 0): it follows the input's rate.
+        self._from_seconds = p['window_size'] == 0
+        self._probe = RateProbe(self._expected_hz) if self._from_seconds else None
+        #: The loss counter's rate when the last probe ended (None: none ended yet).
+        self._probed_at = None
         self._prior, self._prior_source = prior_from_params(p, self._profile)
         offset_std_g, gain_std = prior_spread(p, self._prior)
         spread = self._profile.with_prior(self._prior, offset_std_g,
@@ -335,6 +343,14 @@ class CalibratorNode(Node):
             self._event(*found)
         if self._probe is not None:
             self._probe_rate(t)
+        elif self._from_seconds and self._probed_at is not None \
+                and not within(self._stamps.loss.rate_hz, self._probed_at, RATE_FOLLOW):
+            # the stamps' rate moved (a driver's rate_hz set at runtime): measure it again
+            self.get_logger().info(
+                f'input rate now about {self._stamps.loss.rate_hz:.3f} Hz from the stamps '
+                f'(the window was sized at {self._rate_hz or self._expected_hz:.3f} Hz): '
+                'measuring it again')
+            self._probe = RateProbe(self._stamps.loss.rate_hz)
         return True
 
     def _probe_rate(self, t):
@@ -348,6 +364,7 @@ class CalibratorNode(Node):
         if found is None:
             return
         self._probe = None
+        self._probed_at = self._stamps.loss.rate_hz   # the loss counter's rate by then
         if found.rate_hz is None:
             return
         if found.irregular:
@@ -422,6 +439,8 @@ class CalibratorNode(Node):
             return result
         if ends_probe(changes, seconds):
             self._probe = None  # samples from now on; a probe in progress is moot
+        if 'window_size' in changes:
+            self._from_seconds = seconds
         self.get_logger().info('set ' + ', '.join(f'{k}={v!r}' for k, v in changes.items()))
         return result
 
@@ -535,7 +554,8 @@ class CalibratorNode(Node):
         in_values = input_values(rate, self._expected_hz, counts)
         in_status = status_tuple(prefix, 'input', in_level, in_message, hw, in_values)
         if warns_no_input(in_level, self._n.received):
-            self.get_logger().warning('no input on accel/raw', throttle_duration_sec=30.0)
+            self.get_logger().warning(f'no input on {self._raw_sub.topic_name}',
+                                      throttle_duration_sec=30.0)
         if messages:
             return [status_message(cal_status), status_message(in_status)]
         return [cal_status, in_status]

@@ -177,6 +177,10 @@ def parameter_specs(profile=None):
     )
 
 
+#: Why a window_size of 1 is refused, at start-up and at runtime alike.
+WINDOW_SIZE_1 = 'window_size must be 0 (from window_seconds) or in the range [2, 100000], got 1'
+
+
 def pipeline_config(p, spread):
     """Return the PipelineConfig the parameter values ``p`` give.
 
@@ -190,6 +194,8 @@ def pipeline_config(p, spread):
         If the values do not make a valid configuration (PipelineConfig's reason: an
         input_min not below input_max, say).
     """
+    if p['window_size'] == 1:
+        raise ValueError(WINDOW_SIZE_1)
     window = p['window_size'] or window_samples(p['window_seconds'], p['expected_rate_hz'])
     config = PipelineConfig(
         window_size=window, threshold=p['threshold'], method=p['method'],
@@ -222,8 +228,7 @@ def tunable_changes(specs_by_name, parameters, window_seconds, rate_hz):
     if not changes:
         return result, changes, False
     if changes.get('window_size') == 1:
-        return _refused('window_size must be 0 (from window_seconds) or in the range '
-                        '[2, 100000], got 1'), {}, False
+        return _refused(WINDOW_SIZE_1), {}, False
     seconds = changes.get('window_size') == 0
     if seconds:  # back to window_seconds, at the measured (else expected) rate
         changes['window_size'] = window_samples(window_seconds, rate_hz)

@@ -80,8 +80,10 @@ def prior_spread(p, prior):
 def prior_text(prior, source, config):
     """Return the log line that says which prior and which spread the node starts from."""
     sd = posterior_sd_values(prior)
-    spread = (f'learners start with offset sd {format_value(config.offset_std_g)} g, gain '
-              f'sd {format_value(config.gain_std)}')
+    own = f'the {source} prior\'s own'   # None: the spread the prior's source gives
+    offset = own if config.offset_std_g is None else f'{format_value(config.offset_std_g)} g'
+    gain = own if config.gain_std is None else format_value(config.gain_std)
+    spread = f'learners start with offset sd {offset}, gain sd {gain}'
     what = (f'prior from {source} ({prior.method}): offset '
             f'{format_value(prior.offset.tolist())}, sensitivity '
             f'{format_value(prior.sensitivity.tolist())}')

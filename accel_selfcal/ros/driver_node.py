@@ -82,6 +82,7 @@ def _descriptors():
                         'is the sample rate); may be changed at runtime'),
         'g_range': ParameterDescriptor(
             type=d.PARAMETER_DOUBLE, read_only=True, floating_point_range=fr(1.5, 6.0),
+            additional_constraints='one of 1.5, 2.0, 4.0, 6.0',
             description="g-range 1.5, 2.0, 4.0 or 6.0: sent with 'g' at each connect and "
                         "verified with 'G'"),
         'frame_id': ParameterDescriptor(
@@ -98,6 +99,7 @@ def _descriptors():
                         f'each failure up to {MAX_BACKOFF_S} s'),
         'poll_command': ParameterDescriptor(
             type=d.PARAMETER_STRING, read_only=True,
+            additional_constraints="one of 'V', 'v'",
             description="'V' (6-byte samples) or 'v' (8 bytes, with the buttons)"),
         'frozen_warn_s': ParameterDescriptor(
             type=d.PARAMETER_DOUBLE, floating_point_range=fr(1.0, 86400.0),

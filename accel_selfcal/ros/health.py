@@ -2,6 +2,7 @@
 
 See docs/faults.md for what each counter means and which test proves it.
 """
+import collections
 import time
 
 
@@ -47,6 +48,14 @@ LEARN_AGREEMENT = 1.25
 MAX_LATENCY_S = 3600.0
 
 
+#: Counted steps kept per measurement, to be counted again when the rate changed.
+RECOUNT_STEPS = 4096
+
+
+def _recent():
+    return collections.deque(maxlen=RECOUNT_STEPS)
+
+
 def within(a, b, ratio):
     """Return whether two positive values are within ``ratio`` of each other."""
     return max(a, b) <= ratio * min(a, b)
@@ -63,7 +72,11 @@ class LossCounter:
     profile is counted at 2 kHz, and a burst is outvoted. A measurement is believed
     within :data:`LEARN_EXPECTED` of the expected rate, or when it agrees with the one
     before it (within :data:`LEARN_AGREEMENT`): a start-up burst (a publisher catching
-    up, stamps 1 ns apart) is not the rate of the stream. The owner feeds
+    up, stamps 1 ns apart) is not the rate of the stream. Two measurements in a row that
+    agree with each other and not with the period in force are a change of rate (a
+    driver's ``rate_hz`` set at runtime): the period follows the newer at once, and the
+    steps counted since the first of the two are counted again at it (they were not
+    losses at the new rate). The owner feeds
     steps to :meth:`learn` while :attr:`learning` and calls :meth:`relearn` now and then
     (the calibrator: once a diagnostics period). Steps back (a clock reset) count
     nothing, and a step forward longer than the wall time since the previous arrival
@@ -90,6 +103,10 @@ class LossCounter:
         self.learning = True
         self._steps = []
         self._medians = []
+        #: ``(dt_ns, arrived, counted)`` of the steps counted since the measurement before
+        #: the last ended (``_counted[0]``) and since the last ended (``_counted[1]``), the
+        #: newest :data:`RECOUNT_STEPS` of each (an owner that never calls relearn).
+        self._counted = (_recent(), _recent())
 
     def _set_period(self, period_ns):
         self.period_ns = float(period_ns)
@@ -112,15 +129,29 @@ class LossCounter:
         self._steps = []
         self.learning = False
         last = self._medians[-1]
-        if not (within(last, self._expected_ns, LEARN_EXPECTED)
-                or (len(self._medians) > 1
-                    and within(last, self._medians[-2], LEARN_AGREEMENT))):
+        agrees = len(self._medians) > 1 and within(last, self._medians[-2], LEARN_AGREEMENT)
+        counted = self._counted
+        self._counted = (counted[1], _recent())
+        if not (agrees or within(last, self._expected_ns, LEARN_EXPECTED)):
             return False
+        if agrees and not within(last, self.period_ns, LEARN_AGREEMENT):
+            # the rate changed: follow it now, and count again what it made look lost
+            self._medians = self._medians[-2:]
+            self._set_period(last)
+            for dt_ns, arrived, was in (*counted[0], *counted[1]):
+                self.lost += self._missing(dt_ns, arrived) - was
+            return True
         period = sorted(self._medians)[len(self._medians) // 2]
         if period == self.period_ns:
             return False
         self._set_period(period)
         return True
+
+    def _missing(self, dt_ns, arrived):
+        """Return the samples a step of ``dt_ns`` (over ``arrived`` dropped) lost."""
+        if dt_ns <= self.quiet_ns:
+            return 0
+        return max(0, int(round(dt_ns / self.period_ns)) - 1 - int(arrived))
 
     def relearn(self):
         """Start the next rate measurement (with the next stamp steps)."""
@@ -143,7 +174,9 @@ class LossCounter:
             if dt_ns <= self.quiet_ns:
                 return 0
         missing = int(round(dt_ns / self.period_ns)) - 1
-        self.lost += max(0, missing - int(arrived))
+        lost = max(0, missing - int(arrived))
+        self.lost += lost
+        self._counted[1].append((dt_ns, arrived, lost))
         return missing
 
 

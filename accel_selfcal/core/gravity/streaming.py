@@ -816,9 +816,7 @@ class GravityLearner:
     def _parse_temperature(self, data: dict[str, Any]) -> dict[str, Any]:
         """Return :meth:`_temperature_state`'s attributes (ValueError, KeyError if bad)."""
         now = data.get('now')
-        out: dict[str, Any] = {'_temp_now': None if now is None else float(now)}
-        if out['_temp_now'] is not None and not math.isfinite(out['_temp_now']):
-            raise ValueError('temperature must be finite')
+        out: dict[str, Any] = {'_temp_now': None if now is None else check_temperature(now)}
         if 'bins' not in data:
             return out
         big = BinSet.from_dict(dict(data['bins']))
@@ -843,6 +841,12 @@ class GravityLearner:
             values.append(slope_sd)
         if not all(np.all(np.isfinite(v)) for v in values):
             raise ValueError('temperature values must be finite')
+        # degC a sensor can read (a state saved before readings were range-checked may
+        # hold -300 or 1e9, and slopes fitted to them): refused, the state moved aside
+        degc = np.concatenate([temp_t[idx], [float(data['last'])],
+                               [slopes[2]] if slopes else [], [total / count] if count else []])
+        for value in (degc.min(), degc.max()):
+            check_temperature(value)
         out.update(_temp_bins=big, _temp_t=temp_t, _temp_sum=[total, int(count)],
                    _temp_last=float(data['last']), _temp_base=int(data['base']),
                    _slopes=slopes, _slope_sd=slope_sd)

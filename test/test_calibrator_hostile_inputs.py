@@ -246,8 +246,13 @@ def test_a_driver_rate_changed_at_runtime_resizes_the_window_and_loses_nothing(m
     assert node._config.window_size == 40
     t = _at_rate(node, t, 50, 5)
     assert node._config.window_size == 100 and node._rate_hz == pytest.approx(50.0)
+    learner = node._pipeline.learners['gravity']
+    assert learner.rate_hz == pytest.approx(50.0)   # its seconds are the stream's
     t = _at_rate(node, t, 20, 5)
     assert node._config.window_size == 40 and node._rate_hz == pytest.approx(20.0)
+    assert learner.rate_hz == pytest.approx(20.0)
+    # 15 s of stream: the learner's clock says 15 s too, within the probes' windows
+    assert learner._last_t == pytest.approx(15.0, abs=2.5)
     assert node.counters()['lost_estimate'] == 0
     # samples really lost at the new rate still count
     t += 3 * 50_000_000

@@ -117,6 +117,39 @@ def test_rate_turns_samples_into_seconds():
                                            rel=1e-12)
 
 
+def test_a_change_of_rate_counts_time_on_from_where_it_came():
+    """An hour at 20 Hz (72 000 samples), then 100 Hz: the next hour is 360 000 samples
+    more; the walk grows by the seconds, not by the samples at either rate."""
+    lrn = GravityLearner(NOMINAL, rate_hz=RATE, offset_std_g=0.001, gain_std=0.001)
+    lrn.on_window(_win(0))
+    lrn.set_rate(100.0, int(RATE * 3600))
+    assert lrn._clock == (3600.0, 72000) and lrn.rate_hz == 100.0
+    lrn.on_window(_win(72000 + 360000 - W // 2, n=W))
+    assert lrn._last_t - lrn._first_t == pytest.approx(2 * 3600.0 - 0.5 * W / RATE)
+    lrn.set_rate(100.0, 10**9)                       # the same rate: nothing moves
+    assert lrn._clock == (3600.0, 72000)
+    lrn.set_rate(50, 432000)                         # an int rate: seconds still exact
+    assert lrn._clock == (7200.0, 432000) and lrn.rate_hz == 50.0
+    assert type(lrn.rate_hz) is float
+    for bad in (0.0, -20.0, math.nan, math.inf):
+        with pytest.raises(ValueError, match='rate_hz must be positive'):
+            lrn.set_rate(bad, 0)
+    state = lrn.get_state()
+    assert state['clock'] == [7200.0, 432000, 50.0]
+    back = GravityLearner(NOMINAL, rate_hz=RATE, offset_std_g=0.001, gain_std=0.001)
+    back.set_state(state)
+    assert back._clock == (7200.0, 432000) and back.rate_hz == 50.0
+    assert back.get_state() == state
+    old = {k: v for k, v in state.items() if k != 'clock'}   # saved before: from 0 at 20
+    again = GravityLearner(NOMINAL, rate_hz=RATE)
+    again.set_state(old)
+    assert again._clock == (0.0, 0) and again.rate_hz == RATE
+    for clock in ([math.nan, 0, 20.0], [0.0, -1, 20.0], [0.0, 0, 0.0], [0.0, 0, math.inf],
+                  [0.0, 0]):
+        with pytest.raises(StateError, match='bad gravity learner state'):
+            GravityLearner(NOMINAL, rate_hz=RATE).set_state(dict(state, clock=clock))
+
+
 def test_prior_widens_by_the_walk_since_the_first_window():
     lrn = _tight()
     assert lrn._prior_now(100.0) is lrn.prior            # no window yet
@@ -782,9 +815,9 @@ def test_state_with_slopes_reason_and_flags_round_trips():
     lrn.set_temperature(21.5)
     state = lrn.get_state()
     assert set(state) == {'version', 'kind', 'prior', 'theta', 'covariance', 'bins',
-                          'first_t', 'last_t', 'schedule', 'cross', 'held', 'held_var',
-                          'reason', 'deviation_sum', 'recent', 'counts', 'map', 'model',
-                          'temperature'}
+                          'first_t', 'last_t', 'clock', 'schedule', 'cross', 'held',
+                          'held_var', 'reason', 'deviation_sum', 'recent', 'counts', 'map',
+                          'model', 'temperature'}
     assert state['prior'] == lrn.prior.to_dict()
     assert state['schedule'][3] is True and state['schedule'][5] is True
     temp = state['temperature']

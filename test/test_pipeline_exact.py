@@ -887,3 +887,17 @@ def test_the_covariance_is_kept_while_the_map_in_force_stays(fake):
     np.testing.assert_allclose(pipe.output_covariance(),
                                pipeline_mod._output_covariance(scripted(3), None), rtol=1e-15,
                                atol=0)
+
+
+def test_set_rate_reaches_the_gravity_learner_at_the_samples_seen():
+    pipe = StreamingPipeline(PipelineConfig(window_size=W, rate_hz=20.0), PRIOR)
+    pipe.process(np.full((10, 3), 128.0))              # 10 samples: 0.5 s at 20 Hz
+    pipe.set_rate(100.0)
+    learner = pipe.learners['gravity']
+    assert learner.rate_hz == 100.0 and learner._clock == (0.5, 10)
+    pipe.set_rate(100.0)
+    assert learner._clock == (0.5, 10)
+    with pytest.raises(ValueError):
+        pipe.set_rate(0.0)
+    median = StreamingPipeline(PipelineConfig(window_size=W, method='gietzelt2008'), PRIOR)
+    median.set_rate(50.0)                              # a learner without a clock: nothing

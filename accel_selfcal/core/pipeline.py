@@ -486,6 +486,18 @@ class StreamingPipeline:
             if setter is not None:
                 setter(degc)
 
+    def set_rate(self, rate_hz: float) -> None:
+        """Tell the learners that count time the stream's rate from the next sample on.
+
+        The rate measured from the stamps, once at start and again when it moves (the
+        calibrator node): their time in seconds follows the stream's, not
+        :attr:`PipelineConfig.rate_hz`. Raises ValueError unless positive and finite.
+        """
+        for learner in self._learners.values():
+            setter = getattr(learner, 'set_rate', None)
+            if setter is not None:
+                setter(rate_hz, self._detector.samples_seen)
+
     def reset_window(self, skipped: int = 0) -> None:
         """Drop the detector's window in progress (after a gap); nothing learned is lost.
 

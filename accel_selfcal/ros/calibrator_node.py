@@ -372,6 +372,7 @@ class CalibratorNode(Node):
                 f'input stamps irregular over {RATE_PROBE_MAX} probes of {RATE_PROBE} steps: '
                 'rate from the median of their medians')
         self._rate_hz = found.rate_hz
+        self._pipeline.set_rate(found.rate_hz)   # the learners' seconds follow the stamps
         window = probe_window(found, self._window_seconds, self._config.window_size)
         if window is not None:
             self._pipeline.reset_window()

@@ -244,6 +244,9 @@ class GravityLearner:
         self.drift_offset_g = float(drift_offset_g)
         self.drift_gain = float(drift_gain)
         self.rate_hz = float(rate_hz)
+        #: ``(seconds, sample index)`` where :attr:`rate_hz` took over (:meth:`set_rate`):
+        #: a window's time is the seconds there plus its samples since at the rate.
+        self._clock = (0.0, 0)
         self.recent_windows = int(recent_windows)
         self.prior_source = self.prior.source
         self._scale = float(np.mean(np.abs(self.prior.mean.sensitivity)))
@@ -339,6 +342,28 @@ class GravityLearner:
             return
         self._temp_now = check_temperature(degc)
 
+    def set_rate(self, rate_hz: float, index: int) -> None:
+        """Count time at ``rate_hz`` from sample ``index`` on (the rate the stamps show).
+
+        The learner knows its windows by sample index; their time in seconds (the random
+        walk's) is the time at the last change of rate plus the samples since at the
+        rate. Raises ValueError unless ``rate_hz`` is positive and finite.
+
+        >>> from accel_selfcal.core.calibration import CalibrationMap
+        >>> learner = GravityLearner(CalibrationMap.nominal(), rate_hz=20.0)
+        >>> learner.set_rate(100.0, 2000)          # 100 s at 20 Hz, then 100 Hz
+        >>> learner._clock, learner.rate_hz
+        ((100.0, 2000), 100.0)
+        """
+        rate = float(rate_hz)
+        if not (math.isfinite(rate) and rate > 0):
+            raise ValueError(f'rate_hz must be positive, got {rate_hz!r}')
+        if rate == self.rate_hz:
+            return
+        t0, i0 = self._clock
+        self._clock = (t0 + (int(index) - i0) / self.rate_hz, int(index))
+        self.rate_hz = rate
+
     @property
     def temperature(self) -> Optional[float]:
         """Return the degC last given by :meth:`set_temperature`; None: unknown."""
@@ -387,7 +412,8 @@ class GravityLearner:
             self._follow_temperature(temp - self._temp_last)
         self.counts['used'] += 1
         used = self.counts['used']
-        t = (int(getattr(window, 'start', 0)) + 0.5 * samples.shape[0]) / self.rate_hz
+        t0, i0 = self._clock
+        t = t0 + (int(getattr(window, 'start', 0)) + 0.5 * samples.shape[0] - i0) / self.rate_hz
         if self._first_t is None:
             self._first_t = t
         if self._last_t is not None and self._q_on and t > self._last_t:
@@ -788,6 +814,7 @@ class GravityLearner:
                 'prior': self.prior.to_dict(), 'theta': self._theta.tolist(),
                 'covariance': self._cov.tolist(), 'bins': self._bins.to_dict(),
                 'first_t': self._first_t, 'last_t': self._last_t,
+                'clock': [self._clock[0], self._clock[1], self.rate_hz],
                 'schedule': [self._next_refit, self._next_full, self._last_refit,
                              bool(self._refit_wanted), self._last_full,
                              bool(self._full_wanted)],
@@ -885,6 +912,14 @@ class GravityLearner:
             reason = None if reason is None else str(reason)
             times = [None if state.get(k) is None else float(state[k])
                      for k in ('first_t', 'last_t')]
+            clock = state.get('clock')   # absent (saved before): time at rate_hz from 0
+            if clock is not None and len(clock) != 3:
+                raise ValueError('clock must be [seconds, sample index, rate_hz]')
+            clock = ((0.0, 0), self.rate_hz) if clock is None else (
+                (float(clock[0]), int(clock[1])), float(clock[2]))
+            if not (math.isfinite(clock[0][0]) and clock[0][1] >= 0
+                    and math.isfinite(clock[1]) and clock[1] > 0):
+                raise ValueError('clock out of range')
             snap = state.get('map')
             if snap is not None:
                 snap = (np.asarray(snap['theta'], dtype=float).reshape(6),
@@ -907,6 +942,7 @@ class GravityLearner:
         self._theta, self._cov, self._bins = theta, 0.5 * (cov + cov.T), bins
         self._dev_sum = dev_sum
         self._first_t, self._last_t = times
+        self._clock, self.rate_hz = clock
         self._next_refit, self._next_full = next_refit, next_full
         self._last_refit, self._refit_wanted = last_refit, wanted
         self._last_full, self._full_wanted = last_full, full_wanted

@@ -134,6 +134,12 @@ def test_calibration_level_without_stats_is_warm_up():
         OK, 'warm-up: publishing the prior (nominal); 0 of 10 windows learned')
     assert calibration_level(_config(), {'warmup_done': True}, cal, 'nominal') == (
         OK, 'nominal calibration in force')
+    # gravity_warmup_windows 0 (the g and m/s^2 profiles): no "0 of 0"
+    zero = _config(gravity_warmup_windows=0)
+    assert calibration_level(zero, {'windows_learned': {'gravity': 0}}, cal, 'profile') == (
+        OK, 'warm-up: publishing the prior (profile) until the first still window')
+    assert calibration_level(_config(), {'windows_learned': {'gravity': 2}}, cal, 'p') == (
+        OK, 'warm-up: publishing the prior (p); 2 of 4 windows learned')
 
 
 def _quality(**counts):

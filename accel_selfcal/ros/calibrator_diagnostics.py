@@ -137,9 +137,11 @@ def calibration_level(config, stats, cal, prior_source, save_error=None):
         learned = (stats.get('windows_learned') or {}).get(config.method)
         need = (config.gravity_warmup_windows if config.method == 'gravity'
                 else config.warmup_windows)
-        level, message = OK, (f'warm-up: publishing the prior ({prior_source}); '
-                              f'{learned if learned is not None else 0} of '
-                              f'{need} windows learned')
+        learned = learned if learned is not None else 0
+        level, message = OK, (
+            f'warm-up: publishing the prior ({prior_source}); {learned} of {need} windows '
+            'learned' if need else
+            f'warm-up: publishing the prior ({prior_source}) until the first still window')
         refused = unusable_still_windows(stats)
         if refused is not None:
             level = WARN

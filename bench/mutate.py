@@ -1042,6 +1042,9 @@ _DEFAULT_PROFILE = ("get_profile reads an empty or None name as DEFAULT_PROFILE[
 _TRUE_DIV = ('true division and np.maximum with a float floor give float64 for integer or '
              'float inputs, with the same values (integers are exact in float64): '
              'test_calibrator_prior_exact gives integer sds')
+_LINALG_GUARD = ('the LinAlgError branch of is_covariance: eigvalsh of a finite symmetric '
+                 'matrix scaled to entries of at most 1 converges (kept against a LAPACK '
+                 'build that would not)')
 _COV_FLOAT = ('float64 either way: the other operand is float64 (inv, the outer product) and '
               'numpy promotes int or float32 to it exactly; test_calibrator_output_exact '
               'gives integer sensitivities and covariances')
@@ -1081,9 +1084,8 @@ EQUIVALENT += [
     (COU, 'm = np.asarray(matrix, dtype=float)', 'm = np.asarray(matrix, dtype=None)',
      _COV_FLOAT),
     (COU, 'm = np.asarray(matrix, dtype=float)', 'm = np.asarray(matrix, )', _COV_FLOAT),
-    (COU, 'low = -np.inf', 'low = ',
-     'the LinAlgError branch of is_covariance: eigvalsh of a finite symmetric matrix scaled '
-     'to entries of at most 1 converges (kept against a LAPACK build that would not)'),
+    (COU, 'low = -np.inf', 'low = None', _LINALG_GUARD),
+    (COU, 'low = -np.inf', 'low = +np.inf', _LINALG_GUARD),
     (COU, 'given = (None if key[1] == ZERO_COV',
      'given = (None if (key[1] == ZERO_COV) and False',
      'an all-zero input covariance unpacked adds exact zeros: own + 0 * inv * inv has own\'s '
@@ -1106,9 +1108,11 @@ EQUIVALENT += [
     (CIN, _STAMPS, _STAMPS.replace(', dtype=np.int64', ', '), _STAMPS_INT),
     (CIN, _FRAME_SHOWN, _FRAME_SHOWN.replace('"utf-8"', '"UTF-8"'),
      "codec names are read case-insensitively: 'UTF-8' is the utf-8 codec"),
-    (CDI, "if quality.get('used', 0) or refused", "if quality.get('used', None) or refused",
+    (CDI, "if quality.get('used', 0) or refused < UNIT_SUSPECT_WINDOWS \\",
+     "if quality.get('used', None) or refused < UNIT_SUSPECT_WINDOWS \\",
      'a count absent is no window used: 0 and None are both false'),
-    (CDI, "if quality.get('used', 0) or refused", "if quality.get('used', ) or refused",
+    (CDI, "if quality.get('used', 0) or refused < UNIT_SUSPECT_WINDOWS \\",
+     "if quality.get('used', ) or refused < UNIT_SUSPECT_WINDOWS \\",
      'a count absent is no window used: 0 and None are both false'),
     (CDI, "or 2 * refused < quality.get('passive', 0):",
      "or 2 * refused < quality.get('passive', 1):",

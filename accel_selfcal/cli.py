@@ -31,7 +31,9 @@ SUBCOMMANDS = {
     'replay': ('accel_selfcal.tools.replay',
                "run a bag's /accel/raw through the real calibrator node"),
     'evaluate': ('accel_selfcal.tools.evaluate', "the paper's figures and ours for a bag"),
-    'calibrate': ('accel_selfcal.tools.calibrate', 'offline calibration of a whole bag'),
+    'calibrate': ('accel_selfcal.tools.calibrate',
+                  'offline calibration of a recording (bag, CSV, Parquet, NumPy, device '
+                  'file) or a folder of them'),
 }
 
 #: node subcommand -> (module with main(argv), ros2 run executable, one-line help)

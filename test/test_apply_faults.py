@@ -143,7 +143,8 @@ def test_the_text_summary_says_where_the_signal_went(tmp_path):
     code, text, _ = _calibrate(short, '--method', 'gravity', '--apply', tmp_path / 's.csv',
                                json_out=False)
     assert code == 0 and text.strip().splitlines()[-1] == (
-        f'wrote the calibrated signal to {tmp_path / "s.csv"} ({N} samples)')
+        f'wrote the calibrated signal to {tmp_path / "s.csv"} ({N} samples; no still-window '
+        'error: 0 10 s windows still enough (sd under 13 mg))')
 
 
 # -- a cohort ---------------------------------------------------------------------------------

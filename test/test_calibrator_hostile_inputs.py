@@ -115,8 +115,8 @@ def test_stamps_one_nanosecond_apart_with_an_hour_window_are_taken(make_node):
 
 
 @pytest.mark.parametrize('reading', [1e308, 1e200, -300.0, 1000.0, math.inf])
-def test_a_temperature_that_is_no_reading_is_a_counted_drop_and_saves_go_on(make_node,
-                                                                             reading):
+def test_a_temperature_that_is_no_reading_is_a_counted_drop_and_saves_go_on(
+        make_node, reading):
     node = make_node()
     learner = node._pipeline.learners['gravity']
     t = _start()

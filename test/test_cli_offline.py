@@ -252,3 +252,61 @@ def test_rotational_reference_without_finite_samples_exits_3(bags, tmp_path, cap
     code = cli.main(['evaluate', str(show), '--reference', str(empty), '--json'])
     captured = capsys.readouterr()
     assert code == 3 and len(captured.err.strip().splitlines()) == 1, captured.err
+
+
+def _result(**info):
+    base = {'bag': 'r.csv', 'samples': 100, 'used_samples': 100, 'method': 'gravity',
+            'offset': [0.0] * 3, 'sensitivity': [1.0] * 3}
+    return dict(base, info=info) if info else base
+
+
+def test_the_text_says_how_good_the_map_is_and_what_the_data_could_not_give():
+    from accel_selfcal.tools.calibrate import quality_notes, summary, THIN_STILL_WINDOWS
+    assert THIN_STILL_WINDOWS == 6
+    good = _result(error_before_g=0.048, error_after_g=0.003, still_windows=53,
+                   axes={'x': 'offset+gain', 'y': 'prior', 'z': 'offset+gain'})
+    assert quality_notes(good) == [
+        'still-window error: 48.0 mg with the prior, 3.0 mg with this map over 53 still '
+        'windows',
+        'note: y not identified by the still windows: it leans on the prior (record in '
+        'more orientations)']
+    text = summary(good)
+    assert text.startswith('recording: r.csv (100 samples, 100 used)\n')
+    assert 'still-window error: 48.0 mg' in text
+    thin = _result(error_before_g=0.0053, error_after_g=0.0013, still_windows=1)
+    assert quality_notes(thin)[1] == (
+        'note: the fit rests on 1 still window: record longer, or still in more '
+        'orientations, for a calibration to trust')
+    assert 'rests on 5 still windows' in quality_notes(dict(thin, info=dict(
+        thin['info'], still_windows=5)))[1]
+    assert not any('rests on' in n for n in quality_notes(dict(thin, info=dict(
+        thin['info'], still_windows=6))))
+    worse = _result(error_before_g=0.01, error_after_g=0.07, still_windows=40)
+    assert quality_notes(worse)[1] == (
+        'note: this map raises the still-window error: keep the prior')
+    two = _result(axes={'x': 'prior', 'y': 'prior', 'z': 'offset'})
+    assert quality_notes(two) == ['note: x, y not identified by the still windows: they lean '
+                                  'on the prior (record in more orientations)']
+    damaged = dict(_result(), device={'damage': ['sector 3: checksum', 'sector 9: x']})
+    assert quality_notes(damaged) == [
+        'note: 2 damaged blocks read around (the times have gaps there): sector 3: checksum']
+    assert quality_notes(_result()) == []
+    crossed = dict(good, model={'chosen': 'offset+gain+cross', 'reason': 'r'})
+    assert '(the cross-axis terms are marginalised, not applied' in summary(crossed)
+    assert 'marginalised' not in summary(dict(good, model={'chosen': 'offset+gain'}))
+
+
+def test_start_is_a_date_only_where_the_times_carry_one():
+    from types import SimpleNamespace
+    from accel_selfcal.tools.calibrate import ABSOLUTE_TIME_NS, describe_input
+
+    class Rec(SimpleNamespace):
+        def __len__(self):
+            return len(self.t_ns)
+    assert ABSOLUTE_TIME_NS == 10**17
+    for t0, start in ((0, None), (ABSOLUTE_TIME_NS - 1, None),
+                      (ABSOLUTE_TIME_NS, '1973-03-03T09:46:40.000'),
+                      (1_714_557_600_000_000_000, '2024-05-01T10:00:00.000')):
+        r = Rec(meta={'input_units': 'g'}, rate_hz=20.0, temperature=None,
+                t_ns=np.array([t0, t0 + 50_000_000]))
+        assert describe_input(r)['start'] == start, t0

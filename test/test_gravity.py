@@ -166,7 +166,7 @@ def test_few_bins_still_scale_the_noise_model_by_their_chi_square():
     allows) fill only 4 bins: the posterior still widens by the bins' reduced chi-square."""
     rng = np.random.default_rng(21)
     base = unit(np.array([[1.0, 0.05, 0.1], [1.0, 0.05, 0.3], [1.0, 0.05, 0.5],
-                           [1.0, 0.25, 0.1], [1.0, 0.25, 0.3], [1.0, 0.25, 0.5]]))
+                          [1.0, 0.25, 0.1], [1.0, 0.25, 0.3], [1.0, 0.25, 0.5]]))
     poses = np.repeat(base * (1 + 0.02 * np.array([1, -1, 1, -1, 1, -1]))[:, None], 10,
                       axis=0)
     raw, _ = make_raw(poses, rng, noise_g=0.004, quantise=False)

@@ -1,4 +1,9 @@
-"""``accel-selfcal calibrate BAG --method METHOD``: offline calibration of a whole bag.
+"""``accel-selfcal calibrate INPUT --method METHOD``: offline calibration of a recording.
+
+INPUT is a bag, a CSV (compressed too), a Parquet, ``.npy`` / ``.npz`` or a device file
+(Axivity ``.cwa``, ActiGraph ``.gt3x``, GENEActiv ``.bin``), or a folder of them (a
+cohort: :mod:`accel_selfcal.cohort`). The text output says, beside the map, how good it
+is (the still-window error before and after) and what the data could not give.
 
 ``--json`` prints one object, ``CalibrationMap.to_dict()`` (``method``, ``offset``,
 ``sensitivity``; for gravity ``identified`` and the posterior standard deviations
@@ -12,9 +17,10 @@ CSV without a header);
 compressed CSV, Parquet, or an MCAP bag with ``/accel/calibrated``) and adds ``apply``
 (where, what) and actipy's ``error_before_mg`` / ``error_after_mg`` / ``still_windows``.
 Every input also reports ``input_units``, ``rate_hz`` and ``start`` (the first sample's
-time); a device file ``device`` (format, model, configured rate, range, the device's own
-calibration, damage read around); a recording with a temperature ``temperature_c``
-(min, median, max). Exit 3 with a reason when the data cannot support the method.
+date-time; null where the times run from 0, with no date); a device file ``device``
+(format, model, configured rate, range, the device's own calibration, damage read
+around); a recording with a temperature ``temperature_c`` (min, median, max). Exit 3
+with a reason when the data cannot support the method.
 """
 import json
 import sys
@@ -36,8 +42,11 @@ _AXIS_STATE = {'offset+gain': 'identified',
 
 def add_arguments(parser):
     """Register the arguments of ``calibrate``."""
-    parser.add_argument('bag', help='bag directory or .mcap file with /accel/raw, or a '
-                                    '.csv, .npy or .npz recording (docs/calibrator.md)')
+    parser.add_argument('bag', metavar='INPUT',
+                        help='a bag (directory or .mcap with /accel/raw), a .csv (.gz, .xz, '
+                             '.bz2, .zst), .parquet, .npy or .npz recording, a device file '
+                             '(.cwa, .gt3x, .bin), or a folder or pattern of them '
+                             '(docs/sensors.md, docs/cohort.md)')
     add_input_arguments(parser)
     parser.add_argument('--method', required=True, choices=METHODS,
                         help="the paper's self-calibration, the gravity sphere, or the "
@@ -136,7 +145,9 @@ def describe_input(recording):
            'rate_hz': float(recording.rate_hz)}
     if len(recording):
         from accel_selfcal.recordings.devices import _iso
-        out['start'] = _iso(int(recording.t_ns[0]))
+        t0 = int(recording.t_ns[0])
+        # times from 0 (seconds since the recording began) carry no date: no start
+        out['start'] = _iso(t0) if t0 >= ABSOLUTE_TIME_NS else None
     if recording.meta.get('device'):
         out['device'] = recording.meta['device']
     temp = recording.temperature
@@ -239,9 +250,18 @@ def check_result(cal, input_units):
                                     'as its prior)') from None
 
 
+#: A first time at or past this (1973-03-03, 1e17 ns since 1970) is a date; an earlier one
+#: is a recording's own clock from 0 (seconds since it began), and ``start`` is null.
+ABSOLUTE_TIME_NS = 10**17
+
+#: Fewer still windows than this (the six poses of a six-position session) and the text
+#: output says the result rests on few of them.
+THIN_STILL_WINDOWS = 6
+
+
 def summary(result, out=None):
     """Return the human-readable form of a ``calibrate`` result."""
-    lines = [f'bag: {result["bag"]} ({result["samples"]} samples, '
+    lines = [f'recording: {result["bag"]} ({result["samples"]} samples, '
              f'{result["used_samples"]} used)',
              f'method: {result["method"]}' + _settings(result),
              '',
@@ -252,7 +272,7 @@ def summary(result, out=None):
     for i, axis in enumerate(_AXES):
         note = ''
         if sd_off is not None:
-            note = (f'  +- {sd_off[i]:.3f} / {sd_sens[i]:.3f} (posterior sd; learned '
+            note = (f'  (posterior sd {sd_off[i]:.3f} / {sd_sens[i]:.3f}; learned '
                     f'{100 * result["info"]["learned"][i]:.0f} % / '
                     f'{100 * result["info"]["learned"][i + 3]:.0f} % of the prior variance)')
         elif identified is not None:
@@ -264,6 +284,9 @@ def summary(result, out=None):
         lines.append(f'prior: {result["prior_source"]}')
     if result.get('model'):
         lines.append(f'model: {result["model"].get("reason", result["model"]["chosen"])}')
+        if 'cross' in str(result['model'].get('chosen', '')):
+            lines.append('  (the cross-axis terms are marginalised, not applied: the map '
+                         'written and applied is the per-axis one above)')
     if 'matrix' in result:
         lines.append('matrix (applied after the per-axis map):')
         lines.extend('  ' + '  '.join(f'{v:9.5f}' for v in row) for row in result['matrix'])
@@ -275,6 +298,10 @@ def summary(result, out=None):
         lines.append('against the simulator\'s true calibration: offset '
                      + ' '.join(f'{v:+.2f}' for v in off) + ' counts, sensitivity '
                      + ' '.join(f'{100 * v:+.1f}%' for v in gain))
+    notes = quality_notes(result)
+    if notes:
+        lines.append('')
+        lines.extend(notes)
     written = result.get('apply')
     if out or written:
         lines.append('')
@@ -285,9 +312,48 @@ def summary(result, out=None):
         error = ('' if before is None or after is None else
                  f'; error before {before:.1f} mg, after {after:.1f} mg over '
                  f'{result["still_windows"]} still windows')
+        if before is None or after is None:
+            error = (f'; no still-window error: {result.get("still_windows", 0)} 10 s '
+                     'windows still enough (sd under 13 mg)')
         lines.append(f'wrote the calibrated signal to {written["path"]} '
                      f'({written["samples"]} samples{error})')
     return '\n'.join(lines) + '\n'
+
+
+def quality_notes(result):
+    """Return the lines that say how good a result is and what the data could not give.
+
+    The still-window error before (the prior) and after (the map) over the windows the
+    gravity fit used; an axis the data left at the prior; a fit resting on fewer than
+    :data:`THIN_STILL_WINDOWS` still windows; a map that raises the error; a device file
+    read around damaged blocks.
+    """
+    info = result.get('info') or {}
+    lines = []
+    before, after = info.get('error_before_g'), info.get('error_after_g')
+    windows = info.get('still_windows')
+    if before is not None and after is not None:
+        over = ('' if windows is None else
+                f' over {windows} still window{"" if windows == 1 else "s"}')
+        lines.append(f'still-window error: {1000 * before:.1f} mg with the prior, '
+                     f'{1000 * after:.1f} mg with this map{over}')
+        if after > before:
+            lines.append('note: this map raises the still-window error: keep the prior')
+    if windows is not None and windows < THIN_STILL_WINDOWS:
+        lines.append(f'note: the fit rests on {windows} still window'
+                     f'{"" if windows == 1 else "s"}: record longer, or still in more '
+                     'orientations, for a calibration to trust')
+    axes = info.get('axes') or {}
+    left = [axis for axis in _AXES if axes.get(axis) == 'prior']
+    if left:
+        lines.append(f'note: {", ".join(left)} not identified by the still windows: '
+                     '{} on the prior (record in more orientations)'.format(
+                         'it leans' if len(left) == 1 else 'they lean'))
+    damage = (result.get('device') or {}).get('damage')
+    if damage:
+        lines.append(f'note: {len(damage)} damaged block{"" if len(damage) == 1 else "s"} '
+                     f'read around (the times have gaps there): {damage[0]}')
+    return lines
 
 
 def _settings(result):

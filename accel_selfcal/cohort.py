@@ -485,6 +485,10 @@ def _figures(command, result):
         out['method'] = result.get('method')
         out['offset'] = result.get('offset')
         out['sensitivity'] = result.get('sensitivity')
+        rate, samples = result.get('rate_hz'), result.get('samples')
+        if rate and samples:   # the samples over the rate (a recording's gaps not counted)
+            out['duration_s'] = samples / rate
+        out['still_error_g'] = still_errors(result)
         if true:
             off = [abs(a - b) for a, b in zip(result['offset'], true['offset'])]
             gain = [abs(a / b - 1.0) for a, b in zip(result['sensitivity'],
@@ -496,6 +500,25 @@ def _figures(command, result):
             out['errors_g'][result.get('method')] = max(
                 o / abs(s) + g for o, s, g in zip(off, true['sensitivity'], gain))
     return out
+
+
+def still_errors(result: dict[str, Any]) -> Optional[dict[str, Optional[float]]]:
+    """Return ``{'before', 'after'}``: a ``calibrate`` result's still-window error (g).
+
+    With the prior and with the map: the gravity fit's own (``info.error_before_g`` /
+    ``error_after_g``, over the still windows it used), else ``--apply``'s (actipy's
+    ``error_before_mg`` / ``error_after_mg``); None without either. No truth is needed:
+    it is how far the still windows' norms are from 1 g, the figure a real recording
+    can give.
+    """
+    info = result.get('info') or {}
+    before, after = info.get('error_before_g'), info.get('error_after_g')
+    if before is None or after is None:
+        mg_before, mg_after = result.get('error_before_mg'), result.get('error_after_mg')
+        if mg_before is None or mg_after is None:
+            return None
+        before, after = mg_before / 1000.0, mg_after / 1000.0
+    return {'before': float(before), 'after': float(after)}
 
 
 def _method_error(entry):
@@ -719,6 +742,7 @@ class Cohort:
             for method, value in (row.get('errors_g') or {}).items():
                 methods.setdefault(method, []).append(value)
         stats = {m: _stats(v) for m, v in methods.items()}
+        still = [r.get('still_error_g') for r in ok if r.get('still_error_g')]
         return {
             'schema': 'accel_selfcal/cohort', 'version': SCHEMA_VERSION,
             'command': self.command, 'settings': _jsonable(self.settings),
@@ -730,6 +754,8 @@ class Cohort:
             'wall_s': round(wall_s, 3),
             'hours_of_data': round(sum(r.get('duration_s') or 0.0 for r in ok) / 3600.0, 4),
             'methods': stats,
+            'still_window_error_g': {'before': _stats([e['before'] for e in still]),
+                                     'after': _stats([e['after'] for e in still])},
             'left_out': list(self.left_out),
             'summary_dir': str(self.summary_dir),
             'files': {'table': str(self.summary_dir / 'summary.txt'),
@@ -1001,6 +1027,10 @@ def valid_row(row: object, key: str, command: str) -> bool:
         return False
     if row['status'] == 'failed' and not isinstance(row.get('error_kind'), str):
         return False
+    still = row.get('still_error_g')
+    if still is not None and not (isinstance(still, dict) and set(still) == {'before', 'after'}
+                                  and all(_finite_or_none(v) for v in still.values())):
+        return False
     method_errors = row.get('method_errors')
     return method_errors is None or isinstance(method_errors, dict)
 
@@ -1070,7 +1100,10 @@ def default_jobs() -> int:
 def format_table(summary: dict[str, Any]) -> str:
     """Return the readable table: one line per recording, then the per-method figures."""
     methods = list(summary['methods'])
+    still = any(r.get('still_error_g') for r in summary['rows'])
     head = ['recording', 'status', 'samples', 'hours'] + methods
+    if still:
+        head += ['still mg prior', 'still mg map']
     rows = []
     for row in summary['rows']:
         hours = row.get('duration_s')
@@ -1079,6 +1112,9 @@ def format_table(summary: dict[str, Any]) -> str:
                 '-' if hours is None else f'{hours / 3600:.2f}']
         errors = row.get('errors_g') or {}
         line += [_g(errors.get(m)) for m in methods]
+        if still:
+            pair = row.get('still_error_g') or {}
+            line += [_mg(pair.get('before')), _mg(pair.get('after'))]
         rows.append(line)
     widths = [max(len(r[i]) for r in [head] + rows) for i in range(len(head))]
     out = [f'{summary["command"]} cohort: {summary["recordings"]} recordings, '
@@ -1100,11 +1136,25 @@ def format_table(summary: dict[str, Any]) -> str:
         for m, s in summary['methods'].items():
             out.append(f'  {m:12s}  {s["n"]:<4d}  {_g(s["mean"]):6s}  {_g(s["median"]):6s}  '
                        f'{_g(s["p90"]):6s}  {_g(s["max"])}')
+    errors = summary.get('still_window_error_g') or {}
+    if (errors.get('after') or {}).get('n'):
+        out.append('')
+        out.append('still-window error in mg (| |m| - 1 g | over the still windows, no truth '
+                   'needed) over the recordings:')
+        out.append('  with          n     mean    median  p90     max')
+        for when, name in (('before', 'the prior'), ('after', 'the map')):
+            s = errors[when]
+            out.append(f'  {name:12s}  {s["n"]:<4d}  {_mg(s["mean"]):6s}  '
+                       f'{_mg(s["median"]):6s}  {_mg(s["p90"]):6s}  {_mg(s["max"])}')
     return '\n'.join(out) + '\n'
 
 
 def _g(value):
     return '-' if value is None else f'{value:.3f}'
+
+
+def _mg(value):
+    return '-' if value is None else f'{1000 * value:.1f}'
 
 
 # -- the command line ---------------------------------------------------------------------

@@ -22,6 +22,10 @@ if TYPE_CHECKING:   # (matplotlib is imported when a figure is drawn)
 
 #: Methods whose error is the recording's before calibration.
 BEFORE = ('nominal', 'factory')
+#: The groups of a cohort without truth: each recording's still-window error with its
+#: prior and with its map (cohort.still_errors).
+STILL = '(still windows)'
+STILL_PRIOR = f'prior {STILL}'
 #: Rows of the worst-recordings table.
 WORST_ROWS = 8
 _REASON_CHARS = 70
@@ -67,6 +71,18 @@ def errors_by_model(
                 continue
             name = chosen if (chosen and method == chosen) else method
             (before if name in BEFORE else after).setdefault(name, []).append(float(value))
+    if before or after:
+        return before, after
+    # no recording has a truth (real ones): the still-window errors, prior and map
+    for row in summary.get('rows') or ():
+        pair = row.get('still_error_g') if row.get('status') == 'ok' else None
+        if not pair:
+            continue
+        for when, group, name in (('before', before, STILL_PRIOR),
+                                  ('after', after, f'{row.get("method")} {STILL}')):
+            value = pair.get(when)
+            if value is not None and np.isfinite(value) and value > 0.0:
+                group.setdefault(name, []).append(float(value))
     return before, after
 
 
@@ -88,6 +104,9 @@ def worst_recordings(summary: dict[str, Any],
             continue
         errors = {m: v for m, v in (row.get('errors_g') or {}).items()
                   if v is not None and m not in BEFORE}
+        pair = row.get('still_error_g') or {}
+        if not errors and pair.get('after') is not None:   # no truth: the still windows
+            errors = {f'{row.get("method")} {STILL}': pair['after']}
         if not errors:
             continue
         method, value = min(errors.items(), key=lambda kv: kv[1])
@@ -137,7 +156,11 @@ def cohort_figure(summary: dict[str, Any]) -> 'Figure':
     else:
         ax.text(0.5, 0.5, 'no recording gave an error figure', ha='center', va='center',
                 transform=ax.transAxes)
-    ax.set_title(f'{summary.get("command", "")} cohort: {summary.get("ok", 0)} recordings '
+    still = any(STILL in name for name, _, _ in groups)
+    if still:
+        ax.set_ylabel('still-window error (g): | |m| - 1 g |, no truth needed')
+    total = summary.get('recordings', summary.get('ok', 0) + summary.get('failed', 0))
+    ax.set_title(f'{summary.get("command", "")} cohort: {total} recordings '
                  f'({summary.get("failed", 0)} failed): error before and after, per model',
                  fontsize=10)
     worst = worst_recordings(summary)

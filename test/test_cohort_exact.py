@@ -148,6 +148,31 @@ def test_figures_of_a_calibrate_result_in_g():
     bare = cohort._figures('calibrate', {'samples': 3, 'method': 'gravity', 'offset': [0] * 3,
                                          'sensitivity': [1] * 3})
     assert bare['errors_g'] == {} and 'offset_error_counts' not in bare
+    assert bare['duration_s'] is None and bare['still_error_g'] is None
+
+
+def test_figures_of_a_real_calibrate_result_are_its_still_window_errors():
+    result = {'samples': 17400, 'rate_hz': 100.0, 'method': 'gravity', 'offset': [0] * 3,
+              'sensitivity': [1] * 3, 'info': {'error_before_g': 0.048, 'error_after_g': 0.003}}
+    out = cohort._figures('calibrate', result)   # noqa: SLF001
+    assert out['still_error_g'] == {'before': 0.048, 'after': 0.003}
+    assert out['duration_s'] == 174.0 and out['errors_g'] == {}
+    # no fit of its own (another method): --apply's actipy errors, mg to g
+    applied = dict(result, info={}, error_before_mg=12.5, error_after_mg=2.0)
+    assert cohort.still_errors(applied) == {'before': 0.0125, 'after': 0.002}
+    assert cohort.still_errors(dict(applied, error_after_mg=None)) is None
+    assert cohort.still_errors({'info': {'error_before_g': 0.1}}) is None
+    assert cohort._figures('calibrate', dict(result, rate_hz=0))['duration_s'] is None
+
+
+def test_a_cached_row_with_a_damaged_still_error_is_not_trusted():
+    row = {'key': 'k', 'status': 'ok', 'errors_g': {}, 'result': {}, 'samples': 3,
+           'still_error_g': {'before': 0.01, 'after': 0.002}}
+    assert cohort.valid_row(row, 'k', 'calibrate')
+    for bad in ({'before': 0.01}, {'before': 'x', 'after': 0.1}, [0.01, 0.002],
+                {'before': 0.01, 'after': float('nan')}):
+        assert not cohort.valid_row(dict(row, still_error_g=bad), 'k', 'calibrate'), bad
+    assert cohort.valid_row(dict(row, still_error_g=None), 'k', 'calibrate')
 
 
 def test_statistics_skip_missing_and_non_finite():
@@ -178,6 +203,31 @@ def test_table_of_a_summary():
     assert row[:5] == ['bb', 'failed', '-', '-', '-']
     assert '  bb: [unreadable] no data' in lines
     assert not math.isnan(summary['methods']['gravity']['mean'])
+
+
+def test_table_of_a_cohort_without_truth_has_the_still_window_errors():
+    rows = [{'name': 'a', 'status': 'ok', 'samples': 100, 'duration_s': 3600.0,
+             'errors_g': {}, 'still_error_g': {'before': 0.0482, 'after': 0.0031}},
+            {'name': 'b', 'status': 'ok', 'samples': 100, 'duration_s': None,
+             'errors_g': {}, 'still_error_g': None}]
+    summary = {'command': 'calibrate', 'recordings': 2, 'ok': 2, 'failed': 0, 'computed': 2,
+               'reused': 0, 'hours_of_data': 1.0, 'wall_s': 1.0, 'engine': 'processes',
+               'methods': {}, 'rows': rows,
+               'still_window_error_g': {'before': cohort._stats([0.0482]),   # noqa: SLF001
+                                        'after': cohort._stats([0.0031])}}   # noqa: SLF001
+    lines = cohort.format_table(summary).splitlines()
+    assert lines[2].split() == ['recording', 'status', 'samples', 'hours', 'still', 'mg',
+                                'prior', 'still', 'mg', 'map']
+    assert [ln for ln in lines if ln.startswith('a ')][0].split() == [
+        'a', 'ok', '100', '1.00', '48.2', '3.1']
+    assert [ln for ln in lines if ln.startswith('b ')][0].split() == [
+        'b', 'ok', '100', '-', '-', '-']
+    assert lines[-2].split() == ['the', 'prior', '1', '48.2', '48.2', '48.2', '48.2']
+    assert lines[-1].split() == ['the', 'map', '1', '3.1', '3.1', '3.1', '3.1']
+    # without any: no such columns and no such block
+    bare = dict(summary, rows=[dict(rows[1])], still_window_error_g={
+        'before': cohort._stats([]), 'after': cohort._stats([])})   # noqa: SLF001
+    assert 'still' not in cohort.format_table(bare)
 
 
 def test_a_recording_that_cannot_be_read_is_a_row_that_says_so(tmp_path):

@@ -173,7 +173,7 @@ def test_run_one_gives_the_tools_json_and_the_row_figures(monkeypatch, tmp_path)
                    'samples': 10, 'duration_s': None, 'method': 'gravity',
                    'offset': [129.0, 128.0, 128.0], 'sensitivity': [22.0] * 3,
                    'offset_error_counts': 1.0, 'sensitivity_error': 0.0,
-                   'errors_g': {'gravity': 1.0 / 22.0}}
+                   'errors_g': {'gravity': 1.0 / 22.0}, 'still_error_g': None}
     (args,) = tool.seen
     assert (args.bag, args.method, args.extra, args.json, args.cohort_item) == (
         str(tmp_path / 'wrist.csv'), 'gravity', 5, True, True)
@@ -512,6 +512,8 @@ def test_summary_of_constructed_rows(tmp_path):
         'methods': {'g': {'n': 2, 'mean': pytest.approx(0.2), 'median': pytest.approx(0.2),
                           'p90': pytest.approx(0.28), 'max': 0.3},
                     'm': {'n': 0, 'mean': None, 'median': None, 'p90': None, 'max': None}},
+        'still_window_error_g': {when: {'n': 0, 'mean': None, 'median': None, 'p90': None,
+                                        'max': None} for when in ('before', 'after')},
         'left_out': [],
         'summary_dir': str(tmp_path / 's'),
         'files': {'table': str(tmp_path / 's' / 'summary.txt'),

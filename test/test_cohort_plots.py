@@ -40,6 +40,33 @@ def test_before_and_after_per_model():
     assert errors_by_model(calibrate) == ({}, {'gravity': [0.01], 'gietzelt2008': [0.2]})
 
 
+def _real_summary():
+    rows = [{'name': f'r{k}', 'status': 'ok', 'method': 'gravity', 'errors_g': {},
+             'still_error_g': {'before': 0.01 * (k + 1), 'after': 0.001 * (k + 1)}}
+            for k in range(3)]
+    rows.append({'name': 'bad.cwa', 'status': 'failed', 'error_kind': 'insufficient',
+                 'error': 'no usable still window', 'errors_g': {}})
+    return {'command': 'calibrate', 'recordings': 4, 'ok': 3, 'failed': 1, 'rows': rows,
+            'methods': {}}
+
+
+def test_a_cohort_without_truth_shows_its_still_window_errors():
+    before, after = errors_by_model(_real_summary())
+    assert before == {'prior (still windows)': [0.01, 0.02, 0.03]}
+    assert after == {'gravity (still windows)': [0.001, 0.002, 0.003]}
+    worst = worst_recordings(_real_summary())
+    assert worst[0][0] == 'bad.cwa' and worst[1] == (
+        'r2', 'ok', '3.0 mg', 'best: gravity (still windows)')
+    # a truth anywhere: the errors against it, not the still windows
+    mixed = _real_summary()
+    mixed['rows'][0]['errors_g'] = {'gravity': 0.05}
+    assert errors_by_model(mixed) == ({}, {'gravity': [0.05]})
+    fig = cohort_figure(_real_summary())
+    dist = fig.axes[0]
+    assert dist.get_ylabel() == 'still-window error (g): | |m| - 1 g |, no truth needed'
+    assert dist.get_title().startswith('calibrate cohort: 4 recordings (1 failed)')
+
+
 def test_worst_recordings_failed_first_then_largest_error_with_reasons():
     worst = worst_recordings(_summary())
     assert worst[0][:2] == ('broken.mcap', 'error') and 'unreadable' in worst[0][3]

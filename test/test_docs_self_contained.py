@@ -24,3 +24,15 @@ def test_no_reference_outside_the_repository(doc):
 def test_contract_and_protocol_are_in_docs():
     for name in ('interfaces.md', 'protocol.md'):
         assert (REPO / 'docs' / name).is_file()
+
+
+def test_every_module_has_its_line_in_the_architecture_file_list():
+    """docs/architecture.md's "Every file, one purpose" names every module of the package
+    (tools/ by its one line), so a newcomer finds each concept's file there."""
+    doc = (REPO / 'docs' / 'architecture.md').read_text()
+    block = doc.split('## Every file, one purpose')[1].split('```')[1]
+    listed = set(re.findall(r'([A-Za-z_0-9]+\.py)\b', block))
+    missing = [str(p.relative_to(REPO)) for p in sorted((REPO / 'accel_selfcal').rglob('*.py'))
+               if p.name != '__init__.py' and p.parent.name != 'tools'
+               and p.name not in listed]
+    assert not missing, f'not in docs/architecture.md: {missing}'

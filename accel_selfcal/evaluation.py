@@ -104,6 +104,13 @@ def input_units(recording):
     return str(recording.meta.get('input_units') or 'counts')
 
 
+def profile_of(recording):
+    """Return the SensorProfile of a recording: ``--sensor-profile`` or its unit's default."""
+    from accel_selfcal.profiles import get_profile
+    return get_profile(recording.meta.get('sensor_profile') or '', input_units(recording),
+                       recording.meta.get('sensors_file') or None)
+
+
 def pipeline_config(recording, **changes):
     """Return the PipelineConfig the calibrator would run this recording with.
 
@@ -112,8 +119,7 @@ def pipeline_config(recording, **changes):
     or m/s^2 is streamed as the node streams it with ``input_units`` set.
     """
     from accel_selfcal.core.pipeline import PipelineConfig
-    from accel_selfcal.profiles import get_profile
-    fields = get_profile('', input_units(recording)).pipeline_fields()
+    fields = profile_of(recording).pipeline_fields()
     fields.update(changes)
     return PipelineConfig(**fields)
 
@@ -338,31 +344,29 @@ def _run_batch(method, recording, raw, keep, window_size, threshold, statistic, 
 def prior_of(recording):
     """Return the prior a calibrator would start from: factory if known, else the profile's.
 
-    The profile is the default one of the recording's unit: the MMA7260Q nominal for
-    counts, the driver's own scaling (offset 0, 1 g = 1 g or 9.80665 m/s^2) for SI.
+    The profile is the one chosen (``--sensor-profile``, :func:`profile_of`), else the
+    default one of the recording's unit: the MMA7260Q nominal for counts, the driver's own
+    scaling (offset 0, 1 g = 1 g or 9.80665 m/s^2) for SI.
     """
     if recording.factory is not None:
         return recording.factory
-    units = input_units(recording)
-    if units == 'counts':
+    if input_units(recording) == 'counts' and not recording.meta.get('sensor_profile'):
         return CalibrationMap.nominal()
-    from accel_selfcal.profiles import get_profile
-    return get_profile('', units).prior
+    return profile_of(recording).prior
 
 
 def gravity_prior_of(recording):
     """Return the gravity estimator's prior: :func:`prior_of` with its honest spread.
 
     In counts, the spread its source gives (``core/priors.py``: factory or datasheet);
-    in g or m/s^2, the default profile's spread of that unit (``config/sensors.yaml``).
+    in g or m/s^2, the profile's spread (``config/sensors.yaml``: the chosen one, else the
+    default of that unit).
     """
     from accel_selfcal.core.priors import Prior, prior_for
     cal = prior_of(recording)
-    units = input_units(recording)
-    if units == 'counts':
+    if input_units(recording) == 'counts':
         return prior_for(cal)
-    from accel_selfcal.profiles import get_profile
-    prof = get_profile('', units)
+    prof = profile_of(recording)
     if prof.offset_std_g is None or prof.gain_std is None:
         return prior_for(cal)
     return Prior(cal, prof.offset_std_g, prof.gain_std, f'profile {prof.name}')

@@ -40,6 +40,13 @@ def test_a_time_column_is_found_by_its_name_before_a_bracketed_unit(time):
     assert common._pick_columns(names, None, 'w') == (time, ('acc_x', 'acc_y', 'acc_z'), None)
 
 
+@pytest.mark.parametrize('time, ns', [('millis', 1_000_000), ('micros', 1_000)])
+def test_an_arduino_clock_name_is_a_time_column_in_its_own_unit(time, ns):
+    names = [time, 'accX', 'accY', 'accZ']
+    assert common._pick_columns(names, None, 'w') == (time, ('accX', 'accY', 'accZ'), None)
+    assert common._time_scale(time) == (ns, True)
+
+
 def test_one_triple_of_another_stem_is_taken_as_it_is():
     names = ['t', 'wrist_acc_x', 'wrist_acc_y', 'wrist_acc_z']
     assert common._pick_columns(names, None, 'w') == (

@@ -250,3 +250,53 @@ def test_imu_params_file_starts_an_si_calibrator(ros_context, tmp_path):
         assert node._scale == STANDARD_GRAVITY
     finally:
         node.destroy_node()
+
+
+def _g_csv(tmp_path):
+    rec = simulate('showcase', seed=2, duration=300, rate_hz=100.0, sensor='generic_si')
+    g = rec.raw / STANDARD_GRAVITY
+    path = tmp_path / 'imu.csv'
+    path.write_text('millis,accX,accY,accZ\n' + ''.join(
+        f'{t / 1e6:.3f},{x:.6f},{y:.6f},{z:.6f}\n' for t, (x, y, z) in zip(rec.t_ns, g)))
+    return path
+
+
+def test_calibrate_and_evaluate_take_a_sensor_profile_offline(tmp_path, capsys):
+    """--sensor-profile / --sensors-file: the calibrator's two parameters, offline; a user's
+    profile gives the prior and its spread; Arduino's millis is a time column in ms."""
+    import json
+
+    from accel_selfcal import cli
+    path = _g_csv(tmp_path)
+    mine = tmp_path / 'mine.yaml'
+    mine.write_text('profiles:\n  my_imu:\n    units: g\n    prior: {offset: 0.0, '
+                    'sensitivity: 1.0}\n    offset_std_g: [0.075, 0.075, 0.125]\n'
+                    '    gain_std: 0.05\n    input_min: -16.0\n    input_max: 16.0\n'
+                    '    integer_input: false\n    noise_g: 0.004\n    rate_hz: 100.0\n')
+    outs = {}
+    for extra in ([], ['--sensor-profile', 'my_imu', '--sensors-file', str(mine)]):
+        assert cli.main(['calibrate', str(path), '--method', 'gravity', '--units', 'g',
+                         '--json', *extra]) == 0
+        outs[bool(extra)] = json.loads(capsys.readouterr().out)
+    assert outs[False]['prior_source'] == 'profile generic_mems'
+    assert outs[True]['prior_source'] == 'profile my_imu'
+    assert outs[True]['info']['prior_offset_sd_g'] == [0.075, 0.075, 0.125]
+    assert outs[True]['columns']['time'] == 'millis' and outs[True]['rate_hz'] == \
+        pytest.approx(100.0)
+    assert cli.main(['evaluate', str(path), '--units', 'g', '--json', '--sensor-profile',
+                     'my_imu', '--sensors-file', str(mine)]) == 0
+    assert json.loads(capsys.readouterr().out)['methods']
+
+
+@pytest.mark.parametrize('extra, words', [
+    (['--sensor-profile', 'nosuch'], "no sensor profile 'nosuch'; known: generic_mems"),
+    (['--sensor-profile', 'mma7260q_4g'], "profile 'mma7260q_4g' is in counts"),
+])
+def test_a_sensor_profile_that_cannot_serve_is_exit_2_with_the_reason(tmp_path, capsys, extra,
+                                                                      words):
+    from accel_selfcal import cli
+    path = _g_csv(tmp_path)
+    assert cli.main(['calibrate', str(path), '--method', 'gravity', '--units', 'g',
+                     *extra]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and words in err

@@ -93,7 +93,13 @@ def read_input(path: StrPath, args: Any = None, progress: Optional[bool] = None)
     units = getattr(args, 'units', None)
     columns = getattr(args, 'columns', None)
     time_unit = getattr(args, 'time_unit', None)
-    path = pathlib.Path(path)
+    rec = _read(pathlib.Path(path), units, columns, time_unit, progress)
+    rec.meta['sensor_profile'] = getattr(args, 'sensor_profile', '') or ''
+    rec.meta['sensors_file'] = getattr(args, 'sensors_file', '') or ''
+    return rec
+
+
+def _read(path, units, columns, time_unit, progress):
     kind = input_kind(path)
     if kind == 'bag' or path.is_dir():
         from accel_selfcal.bag import read_recording

@@ -48,7 +48,9 @@ _CLOCKS = {
 
 _TIME_NAMES = ('t', 't_s', 'time', 'time_s', 'timestamp', 'stamp', 'seconds', 'sec', 'ts',
                't_ms', 'time_ms', 'timestamp_ms', 't_us', 'time_us', 'timestamp_us',
-               't_ns', 'time_ns', 'timestamp_ns', 'stamp_ns')
+               't_ns', 'time_ns', 'timestamp_ns', 'stamp_ns', 'millis', 'micros')
+#: Time names that are a unit in themselves (Arduino's ``millis()`` and ``micros()``).
+_TIME_NAME_UNITS = {'millis': 'ms', 'micros': 'us'}
 
 
 #: Axis-name stems: the name with the axis letter and any unit removed.
@@ -73,6 +75,8 @@ def _time_scale(name, time_unit=None, default=TIME_UNITS['s']):
     if time_unit:
         return TIME_UNITS[time_unit], True
     low = name.lower().replace(' ', '')
+    if low in _TIME_NAME_UNITS:
+        return TIME_UNITS[_TIME_NAME_UNITS[low]], True
     for word, scale in _TIME_WORDS.items():
         if low.endswith((f'_{word}', f'[{word}]', f'({word})')):
             return scale, True

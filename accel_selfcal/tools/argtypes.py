@@ -40,6 +40,15 @@ def non_negative_float(text):
     return _finite_float(text, lambda v: v >= 0, '>= 0')
 
 
+def add_profile_options(parser):
+    """Add ``--sensor-profile`` and ``--sensors-file`` (the calibrator's two parameters)."""
+    parser.add_argument('--sensor-profile', default='', metavar='NAME',
+                        help='sensor profile of config/sensors.yaml (default: the one of '
+                             'the input unit, as the calibrator)')
+    parser.add_argument('--sensors-file', default='', metavar='FILE',
+                        help='a YAML file of extra sensor profiles (docs/sensors.md)')
+
+
 def add_detector_options(parser):
     """Add the activity detector's options to a subcommand's ``parser``.
 

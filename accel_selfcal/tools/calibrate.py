@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 from accel_selfcal import cohort
 from accel_selfcal.recordings import add_input_arguments, read_input
-from accel_selfcal.tools.argtypes import add_detector_options
+from accel_selfcal.tools.argtypes import add_detector_options, add_profile_options
 
 METHODS = ('gietzelt2008', 'gravity', 'rotational')
 _AXES = 'xyz'
@@ -63,6 +63,7 @@ def add_arguments(parser):
                              'OUT.mcap (/accel/raw and /accel/calibrated); in a cohort run a '
                              'folder, one file per recording (docs/calibrator.md)')
     add_detector_options(parser)
+    add_profile_options(parser)
     parser.add_argument('--least-squares', action='store_true',
                         help='rotational: also fit the 12-parameter model (adds "matrix")')
 
@@ -90,7 +91,8 @@ def run(args):
     if fitted is not None:
         cal, used, window_size, threshold = fitted
         recording = streamed.head
-        check_result(cal, recording.meta['input_units'])
+        check_result(cal, recording.meta['input_units'], args.sensor_profile,
+                     args.sensors_file or None)
     else:
         streamed = None
         recording = read_input(args.bag, args, progress=progress)
@@ -228,11 +230,13 @@ def calibrate_recording(recording, method, window_size, threshold, statistic='me
                                    least_squares=least_squares)
     else:
         raise ValueError(f'unknown method {method!r}; choose from {", ".join(METHODS)}')
-    check_result(cal, recording.meta.get('input_units') or 'counts')
+    check_result(cal, recording.meta.get('input_units') or 'counts',
+                 recording.meta.get('sensor_profile') or '',
+                 recording.meta.get('sensors_file') or None)
     return cal, int(raw.shape[0])
 
 
-def check_result(cal, input_units):
+def check_result(cal, input_units, profile='', sensors_file=None):
     """Refuse a result the calibrator would refuse to start from (exit 3, never written).
 
     The calibrator checks every map against its sensor profile's prior (the ZSTAR's
@@ -244,7 +248,8 @@ def check_result(cal, input_units):
     from accel_selfcal.core.errors import InsufficientDataError
     from accel_selfcal.profiles import get_profile
     try:
-        check_plausible(cal, get_profile('', input_units).prior, f'{cal.method} result')
+        check_plausible(cal, get_profile(profile, input_units, sensors_file).prior,
+                        f'{cal.method} result')
     except ImplausibleCalibration as exc:
         raise InsufficientDataError(f'{exc}; not written (the calibrator would refuse it '
                                     'as its prior)') from None

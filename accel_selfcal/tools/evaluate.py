@@ -11,7 +11,7 @@ from accel_selfcal import cohort
 from accel_selfcal.evaluation import DEFAULT_METHODS, METHODS
 from accel_selfcal.core.units import INPUT_UNITS
 from accel_selfcal.recordings import add_input_arguments, read_input, TIME_UNITS
-from accel_selfcal.tools.argtypes import add_detector_options
+from accel_selfcal.tools.argtypes import add_detector_options, add_profile_options
 
 #: Order of the per-label columns of the table (the paper's Table I, then the rest).
 _LABEL_ORDER = ('stand', 'sit', 'walk', 'lie', 'transition')
@@ -45,6 +45,7 @@ def add_arguments(parser):
                         help=f'methods to evaluate (default: {" ".join(DEFAULT_METHODS)}; '
                              f'also {" ".join(m for m in METHODS if m not in DEFAULT_METHODS)})')
     add_detector_options(parser)
+    add_profile_options(parser)
     parser.add_argument('--mode', choices=('norm', 'sum'), default='norm',
                         help='a triaxial error as the norm of the error vector (default) or '
                              'the sum of its absolute components')

@@ -742,7 +742,7 @@ class Cohort:
             for method, value in (row.get('errors_g') or {}).items():
                 methods.setdefault(method, []).append(value)
         stats = {m: _stats(v) for m, v in methods.items()}
-        still = [r.get('still_error_g') for r in ok if r.get('still_error_g')]
+        still = [r['still_error_g'] for r in ok if r.get('still_error_g')]
         return {
             'schema': 'accel_selfcal/cohort', 'version': SCHEMA_VERSION,
             'command': self.command, 'settings': _jsonable(self.settings),

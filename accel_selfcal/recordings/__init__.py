@@ -81,7 +81,9 @@ def input_kind(path: StrPath) -> str:
 def read_input(path: StrPath, args: Any = None, progress: Optional[bool] = None) -> Recording:
     """Return the Recording at ``path`` (see the module's docstring for the formats).
 
-    ``args`` may carry ``units``, ``columns`` and ``time_unit`` (:func:`add_input_arguments`).
+    ``args`` may carry ``units``, ``columns`` and ``time_unit`` (:func:`add_input_arguments`),
+    and ``sensor_profile`` / ``sensors_file`` (kept in ``meta`` where given: the profile
+    ``evaluation.profile_of`` takes).
     ``progress``: a bar on standard error while a long file is read (None: only when
     standard error is a terminal; False never).
 
@@ -94,8 +96,9 @@ def read_input(path: StrPath, args: Any = None, progress: Optional[bool] = None)
     columns = getattr(args, 'columns', None)
     time_unit = getattr(args, 'time_unit', None)
     rec = _read(pathlib.Path(path), units, columns, time_unit, progress)
-    rec.meta['sensor_profile'] = getattr(args, 'sensor_profile', '') or ''
-    rec.meta['sensors_file'] = getattr(args, 'sensors_file', '') or ''
+    for name in ('sensor_profile', 'sensors_file'):   # --sensor-profile, --sensors-file
+        if getattr(args, name, ''):
+            rec.meta[name] = getattr(args, name)
     return rec
 
 

@@ -150,6 +150,35 @@ def test_a_change_of_rate_counts_time_on_from_where_it_came():
             GravityLearner(NOMINAL, rate_hz=RATE).set_state(dict(state, clock=clock))
 
 
+def test_a_slow_rate_is_a_rate():
+    lrn = GravityLearner(NOMINAL, rate_hz=RATE)
+    lrn.set_rate(0.5, 100)                       # a sample every 2 s: still a rate
+    assert lrn.rate_hz == 0.5 and lrn._clock == (5.0, 100)
+    state = lrn.get_state()
+    back = GravityLearner(NOMINAL, rate_hz=RATE)
+    back.set_state(state)
+    assert back.rate_hz == 0.5
+
+
+def test_a_saved_temperature_outside_what_a_sensor_reads_is_a_bad_state():
+    """Each saved temperature is range-checked: the running mean, the reference of the
+    slopes, the last; a state with no window counted yet (sum count 0) still loads."""
+    state = _learned().get_state()
+    temp = state['temperature']
+    assert temp['sum'][1] > 0 and temp['slopes'] is None
+    good = GravityLearner(NOMINAL, rate_hz=RATE)
+    good.set_state(state)
+    for bad in (dict(temp, sum=[250.0 * temp['sum'][1], temp['sum'][1]]),   # mean 250 degC
+                dict(temp, slopes=[[0.0] * 3, [0.0] * 3, 300.0]),            # reference
+                dict(temp, last=-150.0)):
+        with pytest.raises(StateError, match='bad gravity learner state'):
+            GravityLearner(NOMINAL, rate_hz=RATE).set_state(dict(state, temperature=bad))
+    ok = dict(temp, slopes=[[0.001] * 3, [0.0001] * 3, 25.0])
+    GravityLearner(NOMINAL, rate_hz=RATE).set_state(dict(state, temperature=ok))
+    empty = dict(temp, sum=[0.0, 0])                                   # no division by 0
+    GravityLearner(NOMINAL, rate_hz=RATE).set_state(dict(state, temperature=empty))
+
+
 def test_prior_widens_by_the_walk_since_the_first_window():
     lrn = _tight()
     assert lrn._prior_now(100.0) is lrn.prior            # no window yet

@@ -2143,6 +2143,22 @@ def test_read_input_hands_each_reader_its_options_and_the_bar(tmp_path, monkeypa
     assert seen['bag'] == ((), {'progress': False})
 
 
+def test_read_input_keeps_a_sensor_profile_choice_in_meta_where_given(tmp_path):
+    import argparse
+    path = _file(tmp_path, ['t,x_g,y_g,z_g'] + _body())
+    chosen = argparse.Namespace(units=None, columns=None, time_unit=None,
+                                sensor_profile='my_imu', sensors_file='/x/mine.yaml')
+    rec = read_input(path, chosen)
+    assert (rec.meta['sensor_profile'], rec.meta['sensors_file']) == ('my_imu', '/x/mine.yaml')
+    only = argparse.Namespace(units=None, columns=None, time_unit=None,
+                              sensor_profile='my_imu', sensors_file='')
+    meta = read_input(path, only).meta
+    assert meta['sensor_profile'] == 'my_imu' and 'sensors_file' not in meta
+    for args in (None, argparse.Namespace(units=None, columns=None, time_unit=None)):
+        meta = read_input(path, args).meta
+        assert 'sensor_profile' not in meta and 'sensors_file' not in meta
+
+
 @pytest.mark.parametrize('name', ['r.csv', 'r.csv.gz'])
 def test_actilife_trailing_empty_rows_are_counted_back_in_a_gz_too(tmp_path, name):
     path = _actilife(tmp_path / name, n=300, tail=['# end', ',,,', ',,,', ''])

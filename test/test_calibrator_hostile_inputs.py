@@ -7,6 +7,7 @@ Each sample goes through the node's real callback (``_on_raw`` on serialized byt
 import json
 import math
 import time
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -258,6 +259,11 @@ def test_a_driver_rate_changed_at_runtime_resizes_the_window_and_loses_nothing(m
     t += 3 * 50_000_000
     node._on_raw(_raw(t))
     assert node.counters()['lost_estimate'] == 2
+    # a reset keeps counting the learner's seconds at the rate the stamps show
+    other = make_node('other')
+    _at_rate(other, _start(), 50, 3)
+    other._srv_reset(None, SimpleNamespace(success=None, message=None))
+    assert other._pipeline.learners['gravity'].rate_hz == pytest.approx(50.0)
     # a window given in samples stays as given
     fixed = make_node('fixed', window_size=40)
     t = _at_rate(fixed, _start(), 20, 3)

@@ -478,6 +478,8 @@ class CalibratorNode(Node):
 
     def _srv_reset(self, request, response):
         self._pipeline = StreamingPipeline(self._config, self._prior)
+        if self._rate_hz:   # the rate the stamps showed, not expected_rate_hz
+            self._pipeline.set_rate(self._rate_hz)
         self._set_frame(self._want_frame)
         self._span.restart()
         self._last_t = None

@@ -291,6 +291,16 @@ def test_the_text_says_how_good_the_map_is_and_what_the_data_could_not_give():
     assert quality_notes(damaged) == [
         'note: 2 damaged blocks read around (the times have gaps there): sector 3: checksum']
     assert quality_notes(_result()) == []
+    # another method: actipy's 10 s windows (what --apply reports), and none still enough
+    median = dict(_result(), method='gietzelt2008', error_before_mg=2.9, error_after_mg=28.6,
+                  still_windows=20)
+    assert quality_notes(median) == [
+        'still-window error: 2.9 mg with the prior, 28.6 mg with this map over 20 still 10 s '
+        'windows', 'note: this map raises the still-window error: keep the prior']
+    none = dict(_result(), error_before_mg=None, error_after_mg=None, still_windows=0)
+    assert quality_notes(none) == ['note: no 10 s window is still enough (sd under 13 mg on '
+                                   'every axis) to measure how good this map is']
+    assert quality_notes(dict(none, apply={'path': 'x'})) == []   # said on the apply line
     crossed = dict(good, model={'chosen': 'offset+gain+cross', 'reason': 'r'})
     assert '(the cross-axis terms are marginalised, not applied' in summary(crossed)
     assert 'marginalised' not in summary(dict(good, model={'chosen': 'offset+gain'}))
@@ -310,3 +320,14 @@ def test_start_is_a_date_only_where_the_times_carry_one():
         r = Rec(meta={'input_units': 'g'}, rate_hz=20.0, temperature=None,
                 t_ns=np.array([t0, t0 + 50_000_000]))
         assert describe_input(r)['start'] == start, t0
+
+
+def test_calibrate_reports_the_still_window_error_of_every_method(bags, capsys):
+    show, _ = bags
+    assert cli.main(['calibrate', str(show), '--method', 'gietzelt2008', '--json']) == 0
+    result = _one_json(capsys.readouterr().out)
+    assert result['still_windows'] > 0
+    assert result['error_before_mg'] > 0 and result['error_after_mg'] > 0
+    assert cli.main(['calibrate', str(show), '--method', 'gravity', '--json']) == 0
+    gravity = _one_json(capsys.readouterr().out)
+    assert 'error_before_mg' not in gravity and gravity['info']['error_after_g'] > 0

@@ -15,7 +15,8 @@ CSV without a header);
 ``--out FILE.yaml`` writes a params file giving the result as the calibrator's prior.
 ``--apply OUT`` writes the calibrated signal (:mod:`accel_selfcal.signal_out`: CSV,
 compressed CSV, Parquet, or an MCAP bag with ``/accel/calibrated``) and adds ``apply``
-(where, what) and actipy's ``error_before_mg`` / ``error_after_mg`` / ``still_windows``.
+(where, what) and actipy's ``error_before_mg`` / ``error_after_mg`` / ``still_windows``
+(which every method but gravity, whose ``info`` holds its own, reports without it too).
 Every input also reports ``input_units``, ``rate_hz`` and ``start`` (the first sample's
 date-time; null where the times run from 0, with no date); a device file ``device``
 (format, model, configured rate, range, the device's own calibration, damage read
@@ -131,6 +132,10 @@ def run(args):
     if getattr(args, 'apply', None):
         result.update(streamed.apply(cal, args.apply, progress) if streamed else
                       apply_calibration(recording, cal, args.apply, progress))
+    elif args.method != 'gravity' and not streamed:
+        # the gravity fit reports its own still-window error (info); the other methods get
+        # actipy's, as --apply gives it: a map that makes the data worse is seen
+        result.update(still_window_error(recording, cal))
     if args.out:
         _write_text(args.out, cal.to_params_yaml(
             input_units=recording.meta.get('input_units') or 'counts'))
@@ -175,6 +180,19 @@ def apply_calibration(recording, cal, out_path, progress=None):
         before, after, windows = errors.result()
     return {'apply': written, 'error_before_mg': before, 'error_after_mg': after,
             'still_windows': windows}
+
+
+def still_window_error(recording, cal):
+    """Return actipy's ``error_before_mg`` / ``error_after_mg`` / ``still_windows`` of a map.
+
+    The prior as found (:func:`~accel_selfcal.evaluation.prior_of`) against ``cal`` on
+    ``recording``; the errors are None where no 10 s window is still.
+    """
+    from accel_selfcal.evaluation import prior_of
+    from accel_selfcal.signal_out import calibration_error_mg
+    before, after, windows = calibration_error_mg(recording, prior_of(recording), cal,
+                                                  finite_rows(recording))
+    return {'error_before_mg': before, 'error_after_mg': after, 'still_windows': windows}
 
 
 def finite_rows(recording):
@@ -336,10 +354,17 @@ def quality_notes(result):
     info = result.get('info') or {}
     lines = []
     before, after = info.get('error_before_g'), info.get('error_after_g')
-    windows = info.get('still_windows')
+    windows, kind = info.get('still_windows'), 'still window'
+    if (before is None or after is None) and result.get('error_after_mg') is not None \
+            and result.get('error_before_mg') is not None:   # another method: actipy's
+        before, after = result['error_before_mg'] / 1000, result['error_after_mg'] / 1000
+        windows, kind = result.get('still_windows'), 'still 10 s window'
+    elif before is None and 'still_windows' in result and 'apply' not in result:
+        lines.append('note: no 10 s window is still enough (sd under 13 mg on every axis) to '
+                     'measure how good this map is')
     if before is not None and after is not None:
         over = ('' if windows is None else
-                f' over {windows} still window{"" if windows == 1 else "s"}')
+                f' over {windows} {kind}{"" if windows == 1 else "s"}')
         lines.append(f'still-window error: {1000 * before:.1f} mg with the prior, '
                      f'{1000 * after:.1f} mg with this map{over}')
         if after > before:

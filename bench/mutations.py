@@ -158,8 +158,8 @@ MUTATIONS = [
        "return Drop('repeated_stamp', f'stamp {t} ns seen before')", 'return None', T_NODE),
     _m('node_reset_keeps_learning', '~/reset_calibration keeps the learned state', NODE,
        '        self._pipeline = StreamingPipeline(self._config, self._prior)\n'
-       '        self._set_frame(self._want_frame)\n',
-       '        self._set_frame(self._want_frame)\n', T_NODE),
+       '        if self._rate_hz:',
+       '        if self._rate_hz:', T_NODE),
     # -- issue 30's survivors (each caught by the named test in docs/testing.md) ------------
     _m('gravity_process_noise_per_window', 'the random walk added per window, not per '
        'second (no * dt)', GRAV_S, 'grown = var + self._q * (t - self._last_t)',

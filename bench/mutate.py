@@ -404,6 +404,8 @@ _SIGNS = 'new[3] * s0 > 0 and new[4] * s1 > 0 and new[5] * s2 > 0):'
 _UPDATE_SIGN = ('s0, s1, s2 divide earlier in _update (x0 = (vec[0] - t0) / s0, Python '
                 'floats): at a zero one it raises before this line; elsewhere a quotient has '
                 'the sign of the product')
+_RESOLVED_ONCE = ('the same resolved paths: apply_targets hands over the ones it resolved '
+                  'already (speed only), _unique_names resolves them itself without')
 EQUIVALENT = [
     (MED, 'idx = self.bin_index(values).reshape(-1, self.axes)',
      'idx = self.bin_index(values).reshape(-2, self.axes)',
@@ -699,6 +701,12 @@ EQUIVALENT = [
      'a pid and its newline are far shorter than 64 bytes'),
     ('accel_selfcal/state_store.py', "os.pwrite(fd, f'{os.getpid()}\\n'.encode('ascii'), 0)",
      "os.pwrite(fd, f'{os.getpid()}\\n'.encode('ASCII'), 0)", 'the same codec'),
+    ('accel_selfcal/cohort.py', 'names = _unique_names(kept, resolved)',
+     'names = _unique_names(kept, None)', _RESOLVED_ONCE),
+    ('accel_selfcal/cohort.py', 'names = _unique_names(kept, resolved)',
+     'names = _unique_names(resolved)', _RESOLVED_ONCE),
+    ('accel_selfcal/cohort.py', 'names = _unique_names(kept, resolved)',
+     'names = _unique_names(kept, )', _RESOLVED_ONCE),
     ('accel_selfcal/cohort.py', 'return path.suffix.lower() in LIST_SUFFIXES',
      'return path.suffix.upper() in LIST_SUFFIXES',
      "reached only for a file _list_path did not take: its suffix is no list suffix in "

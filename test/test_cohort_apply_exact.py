@@ -47,6 +47,14 @@ def test_unique_names_keep_the_short_name_where_no_other_shares_it(tmp_path):
                                          'c.parquet': 'out/c.calibrated.parquet'}
 
 
+def test_unique_names_resolve_the_paths_themselves_or_take_the_callers(tmp_path):
+    paths = [str(p) for p in _paths(tmp_path, 'x/s1/a.csv', 'x/s2/a.csv', 'x/c.csv')]
+    want = {paths[0]: 's1__a', paths[1]: 's2__a', paths[2]: 'c'}
+    assert cohort._unique_names(paths) == want   # noqa: SLF001
+    resolved = {p: Path(p).resolve() for p in paths}
+    assert cohort._unique_names(paths, resolved) == want   # noqa: SLF001
+
+
 def test_names_shared_get_the_folders_below_the_common_one_then_the_file_name(tmp_path):
     paths = _paths(tmp_path, 'x/s1/a.csv', 'x/s2/a.csv', 'x/b.csv', 'x/b.csv.gz',
                    'x/s1/b.parquet', 'x/c.csv')

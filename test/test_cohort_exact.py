@@ -222,6 +222,9 @@ def test_table_of_a_cohort_without_truth_has_the_still_window_errors():
         'a', 'ok', '100', '1.00', '48.2', '3.1']
     assert [ln for ln in lines if ln.startswith('b ')][0].split() == [
         'b', 'ok', '100', '-', '-', '-']
+    assert lines[-5:-2] == [
+        '', 'still-window error in mg (| |m| - 1 g | over the still windows, no truth '
+        'needed) over the recordings:', '  with          n     mean    median  p90     max']
     assert lines[-2].split() == ['the', 'prior', '1', '48.2', '48.2', '48.2', '48.2']
     assert lines[-1].split() == ['the', 'map', '1', '3.1', '3.1', '3.1', '3.1']
     # without any: no such columns and no such block

@@ -496,6 +496,21 @@ def test_a_run_refuses_another_users_summary_folder(tmp_path, monkeypatch):
         _cohort(tmp_path, [tmp_path / 'x']).run()
 
 
+def test_summary_of_still_window_errors_counts_the_ok_rows_that_have_them(tmp_path):
+    run = _cohort(tmp_path)
+    rows = [dict(_ok_row(_task(key='1')), still_error_g={'before': 0.04, 'after': 0.002}),
+            dict(_ok_row(_task(key='2')), still_error_g={'before': 0.02, 'after': 0.004}),
+            dict(_ok_row(_task(key='3')), still_error_g=None),
+            dict(_ok_row(_task(key='4')), status='failed',
+                 still_error_g={'before': 9.0, 'after': 9.0})]
+    got = run.summarise(rows, 1.0)['still_window_error_g']
+    assert got['before'] == {'n': 2, 'mean': pytest.approx(0.03), 'median': pytest.approx(0.03),
+                             'p90': pytest.approx(0.038), 'max': 0.04}
+    assert got['after'] == {'n': 2, 'mean': pytest.approx(0.003),
+                            'median': pytest.approx(0.003), 'p90': pytest.approx(0.0038),
+                            'max': 0.004}
+
+
 def test_summary_of_constructed_rows(tmp_path):
     run = _cohort(tmp_path, jobs=3)
     rows = [_ok_row(_task(key='1'), {'g': 0.1, 'm': None}, duration=1800.0),

@@ -46,11 +46,11 @@ def open_streamed(args: Any) -> Optional['Streamed']:
     import pathlib
     if not pathlib.Path(args.bag).is_file():
         return None   # (the whole read's own error)
+    from accel_selfcal.recordings import profile_choice
     from accel_selfcal.recordings.parquetfile import open_passes
     passes = open_passes(args.bag, getattr(args, 'units', None),
                          getattr(args, 'columns', None), getattr(args, 'time_unit', None))
-    profile = (getattr(args, 'sensor_profile', '') or '', getattr(args, 'sensors_file', '') or '')
-    return None if passes is None else Streamed(passes, profile)
+    return None if passes is None else Streamed(passes, profile_choice(args))
 
 
 class _Rescan(Exception):
@@ -72,9 +72,10 @@ class Streamed:
     (:meth:`ParquetPasses.head`, ``meta['non_finite_raw']`` filled in).
     """
 
-    def __init__(self, passes: Any, profile: tuple[str, str] = ('', '')) -> None:
+    def __init__(self, passes: Any, profile: Optional[dict[str, str]] = None) -> None:
         self.passes = passes
-        self._profile = profile
+        #: The sensor profile chosen (recordings.profile_choice), kept in the head's meta.
+        self._profile = dict(profile or {})
         self.head: Any = None
 
     def calibrate(self, window_size: Optional[int], threshold: Optional[float],
@@ -96,9 +97,7 @@ class Streamed:
         # the prior depends on the units alone (a Parquet file has no factory calibration)
         units = self.passes.file.units
         prior = gravity_prior_of(Recording(t_ns=np.zeros(0, np.int64), raw=np.zeros((0, 3)),
-                                           meta={'input_units': units,
-                                                 'sensor_profile': self._profile[0],
-                                                 'sensors_file': self._profile[1]}))
+                                           meta={'input_units': units, **self._profile}))
         name = self.passes.file.path.name
         wanted = None
         while True:
@@ -153,7 +152,7 @@ class Streamed:
             raise _NullTime()
         if self.head is None:
             self.head = self.passes.head()   # the read's time errors
-            self.head.meta.update(sensor_profile=self._profile[0], sensors_file=self._profile[1])
+            self.head.meta.update(self._profile)
         if looked is not None:
             _check_unit_rows(self.passes.file.path, np.concatenate(looked), units)
         self.head.meta['non_finite_raw'] = counts['non_finite']

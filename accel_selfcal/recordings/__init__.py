@@ -96,10 +96,20 @@ def read_input(path: StrPath, args: Any = None, progress: Optional[bool] = None)
     columns = getattr(args, 'columns', None)
     time_unit = getattr(args, 'time_unit', None)
     rec = _read(pathlib.Path(path), units, columns, time_unit, progress)
-    for name in ('sensor_profile', 'sensors_file'):   # --sensor-profile, --sensors-file
-        if getattr(args, name, ''):
-            rec.meta[name] = getattr(args, name)
+    choice = profile_choice(args)
+    if choice:
+        rec.meta.update(choice)
     return rec
+
+
+def profile_choice(args: Any) -> dict[str, str]:
+    """Return the sensor profile ``args`` chose: the options given only.
+
+    ``--sensor-profile`` and ``--sensors-file``, as a Recording's ``meta`` keeps them for
+    ``evaluation.profile_of``.
+    """
+    return {name: getattr(args, name) for name in ('sensor_profile', 'sensors_file')
+            if getattr(args, name, '')}
 
 
 def _read(path, units, columns, time_unit, progress):

@@ -174,7 +174,7 @@ class LossCounter:
             if dt_ns <= self.quiet_ns:
                 return 0
         missing = int(round(dt_ns / self.period_ns)) - 1
-        lost = max(0, missing - int(arrived))
+        lost = self._missing(dt_ns, arrived)
         self.lost += lost
         self._counted[1].append((dt_ns, arrived, lost))
         return missing

@@ -332,12 +332,12 @@ def summary(result, out=None):
         lines.append(f'wrote {out}')
     if written:
         before, after = result.get('error_before_mg'), result.get('error_after_mg')
-        error = ('' if before is None or after is None else
-                 f'; error before {before:.1f} mg, after {after:.1f} mg over '
-                 f'{result["still_windows"]} still windows')
         if before is None or after is None:
             error = (f'; no still-window error: {result.get("still_windows", 0)} 10 s '
                      'windows still enough (sd under 13 mg)')
+        else:
+            error = (f'; error before {before:.1f} mg, after {after:.1f} mg over '
+                     f'{result["still_windows"]} still windows')
         lines.append(f'wrote the calibrated signal to {written["path"]} '
                      f'({written["samples"]} samples{error})')
     return '\n'.join(lines) + '\n'
@@ -353,22 +353,20 @@ def quality_notes(result):
     """
     info = result.get('info') or {}
     lines = []
-    before, after = info.get('error_before_g'), info.get('error_after_g')
-    windows, kind = info.get('still_windows'), 'still window'
-    if (before is None or after is None) and result.get('error_after_mg') is not None \
-            and result.get('error_before_mg') is not None:   # another method: actipy's
-        before, after = result['error_before_mg'] / 1000, result['error_after_mg'] / 1000
-        windows, kind = result.get('still_windows'), 'still 10 s window'
-    elif before is None and 'still_windows' in result and 'apply' not in result:
+    errors = cohort.still_errors(result)   # the fit's own, else actipy's 10 s windows
+    own = info.get('error_before_g') is not None and info.get('error_after_g') is not None
+    windows = info.get('still_windows')   # the fit's still windows (gravity)
+    if errors is not None:
+        shown, kind = (windows, 'still window') if own else (result.get('still_windows'),
+                                                             'still 10 s window')
+        over = '' if shown is None else f' over {shown} {kind}{"" if shown == 1 else "s"}'
+        lines.append(f'still-window error: {1000 * errors["before"]:.1f} mg with the prior, '
+                     f'{1000 * errors["after"]:.1f} mg with this map{over}')
+        if errors['after'] > errors['before']:
+            lines.append('note: this map raises the still-window error: keep the prior')
+    elif 'still_windows' in result and 'apply' not in result:
         lines.append('note: no 10 s window is still enough (sd under 13 mg on every axis) to '
                      'measure how good this map is')
-    if before is not None and after is not None:
-        over = ('' if windows is None else
-                f' over {windows} {kind}{"" if windows == 1 else "s"}')
-        lines.append(f'still-window error: {1000 * before:.1f} mg with the prior, '
-                     f'{1000 * after:.1f} mg with this map{over}')
-        if after > before:
-            lines.append('note: this map raises the still-window error: keep the prior')
     if windows is not None and windows < THIN_STILL_WINDOWS:
         lines.append(f'note: the fit rests on {windows} still window'
                      f'{"" if windows == 1 else "s"}: record longer, or still in more '

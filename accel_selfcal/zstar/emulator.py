@@ -167,7 +167,7 @@ class ZstarEmulator:
         self._thread = None
         self._stop = False
         self._unplug_until = None
-        self._babble = None         # (until, every, next due) of babble(), monotonic s
+        self._babble = None         # (until, every, next due, bytes) of babble(); monotonic s
         self._release = False       # release_delayed() asked: send the held answers now
         self._t0 = None
 

@@ -1578,7 +1578,7 @@ EQUIVALENT += [
     (INIT, "parser.add_argument('--time-unit', choices=sorted(TIME_UNITS), default=None,",
      "parser.add_argument('--time-unit', choices=sorted(TIME_UNITS), help='unit of the time "
      "column of a CSV or NumPy input (default: '", _NONE_DEFAULT),
-    (INIT, "if getattr(args, name, ''):", "if getattr(args, name, None):",
+    (INIT, "if getattr(args, name, '')}", "if getattr(args, name, None)}",
      "an absent option is no choice: '' and None are both false"),
 ]
 COM = 'accel_selfcal/recordings/common.py'
